@@ -1,0 +1,60 @@
+"""The ``flutterscope`` command line: one module per command, each thin.
+
+Every command module defines ``register(subparsers)``, which adds its sub-parser and sets
+``func`` to a function that takes the parsed arguments and returns the exit status. Heavy
+imports (scipy, zenoh, rerun) happen inside those functions, so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from flutterscope import __version__
+
+# The order in which `flutterscope --help` lists the commands.
+COMMAND_MODULES = ()
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2, no traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="flutterscope",
+        description=(
+            "Flutter diagrams from one running time-marching aeroelastic simulation: identify "
+            "the aerodynamics online from generalized coordinates and forces, predict damping "
+            "and frequency at other dynamic pressures, stop the run when the answer has "
+            "converged. SI units; frequencies in rad/s; damping ratio positive when stable."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"flutterscope {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"flutterscope.cli.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as error:
+        print(f"flutterscope {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Pure numerics of identification and prediction: no I/O, no plotting, no zenoh."""

@@ -1,0 +1,1 @@
+"""Pure numerics of the aeroelastic model: no I/O, no plotting, no zenoh."""

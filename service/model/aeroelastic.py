@@ -1,0 +1,80 @@
+"""The aeroelastic model: structure plus a table of generalized aerodynamic forces.
+
+This is the in-memory form of the model file (``schemas/model.schema.json``). Reading and
+validating the file lives in :mod:`flutterscope.model.modelfile`; this module only holds
+the data and the conventions of ``method.md`` section 1::
+
+    M q'' + D q' + K q = f + f_excitation,      f = dynamic_pressure * Q(ik) q,
+    k = omega * b / V,                            dynamic_pressure = rho V^2 / 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GafTable:
+    """Generalized aerodynamic force matrix ``Q(ik)`` tabulated at reduced frequencies.
+
+    Attributes
+    ----------
+    reduced_frequencies : ndarray, shape (n_k,)
+        Strictly increasing reduced frequencies ``k = omega b / V`` [-].
+    values : ndarray of complex, shape (n_k, n_modes, n_modes)
+        ``Q(i k)`` at each reduced frequency [-], so that ``f = dynamic_pressure * Q q``.
+    """
+
+    reduced_frequencies: np.ndarray
+    values: np.ndarray
+
+    @property
+    def n_modes(self) -> int:
+        return self.values.shape[1]
+
+
+@dataclass(frozen=True)
+class AeroelasticModel:
+    """Structure in generalized coordinates plus its aerodynamic table at one flight condition.
+
+    Attributes
+    ----------
+    name : str
+        Human-readable description.
+    modes : tuple of str, length n_modes
+        Names of the generalized coordinates.
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized mass [kg], damping [kg/s] and stiffness [N/m] (SI, generalized).
+    reference_length : float
+        ``b`` in ``k = omega b / V`` [m], usually the semi-chord.
+    velocity : float
+        Flight speed ``V`` [m/s] of the condition the table belongs to.
+    density : float
+        Air density ``rho`` [kg/m^3].
+    gaf : GafTable
+        ``Q(ik)`` at the model's Mach number.
+    mach : float or None
+        Mach number, when known.
+    """
+
+    name: str
+    modes: tuple[str, ...]
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    reference_length: float
+    velocity: float
+    density: float
+    gaf: GafTable
+    mach: float | None = None
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.modes)
+
+    @property
+    def dynamic_pressure(self) -> float:
+        """``rho V^2 / 2`` [Pa] of the model's own flight condition."""
+        return 0.5 * self.density * self.velocity**2

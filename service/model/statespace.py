@@ -1,0 +1,187 @@
+"""Rational aerodynamics in state-space form and the coupled aeroelastic system.
+
+Every rational function approximation of ``Q(ik)`` (Roger's shared lags, the paper's
+per-element Pade fits, the identified rational regression) is brought to one form in the
+reduced Laplace variable ``p = s b / V`` (``method.md`` 2.1-2.2, the paper's eqs. 20-21)::
+
+    Q(p) = Q0 + Q1 p + Q2 p^2 + C (p I - A)^-1 B
+
+In physical time, with aerodynamic states ``x_a``, this reads::
+
+    f = dynamic_pressure * (Q0 q + Q1 (b/V) q' + Q2 (b/V)^2 q'' + C x_a)
+    (b/V) x_a' = A x_a + B q
+
+Coupled to ``M q'' + D q' + K q = f`` it gives the first-order system ``X' = S X`` with
+``X = [q, q', x_a]`` (the paper's appendix A, eqs. 22-26: ``Q2`` adds to the mass,
+``Q1`` to the damping, ``Q0`` to the stiffness)::
+
+        | 0            I            0          |
+    S = | -Me^-1 Ke   -Me^-1 De    Me^-1 qd C  |     Me = M - qd (b/V)^2 Q2
+        | (V/b) B      0            (V/b) A    |     De = D - qd (b/V) Q1
+                                                     Ke = K - qd Q0
+
+Its eigenvalues are the exact damping and frequency of that linear system (method.md 2.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RationalAerodynamics:
+    """``Q(p) = Q0 + Q1 p + Q2 p^2 + C (p I - A)^-1 B`` in the reduced variable ``p = s b / V``.
+
+    Attributes
+    ----------
+    q0, q1, q2 : ndarray, shape (n_modes, n_modes)
+        Polynomial part [-].
+    state_matrix : ndarray, shape (n_states, n_states)
+        ``A`` of the aerodynamic states, in reduced time; stable when all its eigenvalues
+        have negative real parts.
+    input_matrix : ndarray, shape (n_states, n_modes)
+        ``B``: the states are driven by the generalized coordinates ``q``.
+    output_matrix : ndarray, shape (n_modes, n_states)
+        ``C``.
+    """
+
+    q0: np.ndarray
+    q1: np.ndarray
+    q2: np.ndarray
+    state_matrix: np.ndarray
+    input_matrix: np.ndarray
+    output_matrix: np.ndarray
+
+    @property
+    def n_modes(self) -> int:
+        return self.q0.shape[0]
+
+    @property
+    def n_states(self) -> int:
+        return self.state_matrix.shape[0]
+
+    @classmethod
+    def from_roger(cls, coefficients: np.ndarray, lags: np.ndarray) -> RationalAerodynamics:
+        """Roger's form ``Q(p) = A0 + A1 p + A2 p^2 + sum_j A_{j+2} p / (p + beta_j)``.
+
+        Each lag term is rewritten as ``A (1 - beta / (p + beta))``, so one block of
+        ``n_modes`` states per lag, driven by ``q``: ``p x_j = -beta_j x_j + q``.
+
+        Parameters
+        ----------
+        coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
+            ``A0, A1, A2, A3, ...`` [-].
+        lags : ndarray, shape (n_lags,)
+            Lag roots ``beta_j > 0`` in reduced frequency [-].
+        """
+        coefficients = np.asarray(coefficients, dtype=float)
+        lags = np.asarray(lags, dtype=float).reshape(-1)
+        n_modes = coefficients.shape[1]
+        identity = np.eye(n_modes)
+        lag_matrices = coefficients[3:]
+        return cls(
+            q0=coefficients[0] + lag_matrices.sum(axis=0),
+            q1=coefficients[1],
+            q2=coefficients[2],
+            state_matrix=np.kron(np.diag(-lags), identity),
+            input_matrix=np.tile(identity, (len(lags), 1)),
+            output_matrix=np.hstack([-beta * a for beta, a in zip(lags, lag_matrices)])
+            if len(lags)
+            else np.zeros((n_modes, 0)),
+        )
+
+    def evaluate(self, p: np.ndarray) -> np.ndarray:
+        """``Q(p)`` at reduced Laplace variables ``p`` (``p = i k`` on the frequency axis).
+
+        Parameters
+        ----------
+        p : array_like of complex, shape (n_p,)
+
+        Returns
+        -------
+        ndarray of complex, shape (n_p, n_modes, n_modes)
+        """
+        p = np.atleast_1d(np.asarray(p, dtype=complex))
+        values = self.q0 + p[:, None, None] * self.q1 + (p**2)[:, None, None] * self.q2
+        if self.n_states:
+            identity = np.eye(self.n_states)
+            resolvent_b = np.linalg.solve(
+                p[:, None, None] * identity - self.state_matrix, self.input_matrix
+            )
+            values = values + self.output_matrix @ resolvent_b
+        return values
+
+
+def aeroelastic_system(
+    mass: np.ndarray,
+    damping: np.ndarray,
+    stiffness: np.ndarray,
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+    velocity: float,
+    dynamic_pressure: float,
+) -> np.ndarray:
+    """First-order system matrix ``S`` of structure plus aerodynamic states (appendix A).
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [SI].
+    aerodynamics : RationalAerodynamics
+        Rational approximation of ``Q`` with ``n_states`` aerodynamic states.
+    reference_length : float
+        ``b`` [m].
+    velocity : float
+        ``V`` [m/s]; it turns reduced time into physical time.
+    dynamic_pressure : float
+        [Pa].
+
+    Returns
+    -------
+    ndarray, shape (2 n_modes + n_states, 2 n_modes + n_states)
+        ``S`` in ``X' = S X``, ``X = [q, q', x_a]`` [1/s].
+    """
+    n_modes = mass.shape[0]
+    n_states = aerodynamics.n_states
+    time_scale = reference_length / velocity  # b/V [s]: p = s b/V
+    effective_mass = mass - dynamic_pressure * time_scale**2 * aerodynamics.q2
+    effective_damping = damping - dynamic_pressure * time_scale * aerodynamics.q1
+    effective_stiffness = stiffness - dynamic_pressure * aerodynamics.q0
+    inverse_mass_times = np.linalg.solve(
+        effective_mass,
+        np.hstack(
+            [-effective_stiffness, -effective_damping, dynamic_pressure * aerodynamics.output_matrix]
+        ),
+    )
+    system = np.zeros((2 * n_modes + n_states, 2 * n_modes + n_states))
+    system[:n_modes, n_modes : 2 * n_modes] = np.eye(n_modes)
+    system[n_modes : 2 * n_modes, :] = inverse_mass_times
+    system[2 * n_modes :, :n_modes] = aerodynamics.input_matrix / time_scale
+    system[2 * n_modes :, 2 * n_modes :] = aerodynamics.state_matrix / time_scale
+    return system
+
+
+def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frequency and damping ratio of continuous-time eigenvalues (method.md section 1).
+
+    Parameters
+    ----------
+    eigenvalues : array_like of complex, any shape
+        ``lam`` [1/s].
+
+    Returns
+    -------
+    frequency : ndarray, same shape
+        ``|Im lam|`` [rad/s].
+    damping_ratio : ndarray, same shape
+        ``-Re lam / |lam|`` [-], positive when stable; 0 where ``lam = 0`` (a rigid-body
+        mode at rest is neither damped nor unstable).
+    """
+    eigenvalues = np.asarray(eigenvalues, dtype=complex)
+    magnitude = np.abs(eigenvalues)
+    damping_ratio = np.divide(
+        -eigenvalues.real, magnitude, out=np.zeros_like(magnitude), where=magnitude > 0
+    )
+    return np.abs(eigenvalues.imag), damping_ratio

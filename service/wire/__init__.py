@@ -1,0 +1,1 @@
+"""The wire contract: protobuf messages generated from ``schemas/``, keys, session config."""
