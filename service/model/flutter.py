@@ -1,0 +1,487 @@
+"""Mode tracking across a sweep of flight conditions and the location of the flutter point.
+
+Every flutter solver in flutterscope (p-k on the tabulated ``Q(ik)``, the rational state
+space of method.md 2.3, the identified discrete-time closed loops of method.md 4) reduces
+to one *eigenproblem* closure::
+
+    eigenproblem(velocity, density) -> (eigenvalues, shapes)
+        eigenvalues : ndarray of complex, shape (n_roots,)           [1/s]
+        shapes      : ndarray of complex, shape (n_modes, n_roots)   displacement part
+
+which returns **all** roots of the system at that condition (aerodynamic lag roots and
+conjugates included). :func:`trace_branches` follows the ``n_modes`` structural branches
+through the sweep and finds the first crossing of the damping ratio from positive
+(stable) to negative, by root bracketing on the tracked branch, never the nearest point.
+
+Tracking (method.md 4: "by continuity and mode shape"). From one condition to the next,
+each branch ``b`` is compared with each candidate root ``c`` by::
+
+    cost[b, c] = |lam_c - lam_pred_b| / scale_b  +  (1 - MAC(phi_b, psi_c))
+
+where ``lam_pred`` extrapolates the branch linearly from its previous step, ``scale_b`` is
+the branch's own magnitude (with a floor, so rigid-body roots near zero stay comparable)
+and ``MAC = |phi^H psi|^2 / (|phi|^2 |psi|^2)``. The assignment is one linear sum
+assignment (``scipy.optimize.linear_sum_assignment``) over all branches at once, so no
+root is ever dropped or given to two branches. When a branch's assigned root is not
+clearly better than its second-best candidate the step is halved (recursively, a bounded
+number of times): fine steps make continuity unambiguous except at exact coalescence.
+
+Candidates are the roots in the closed upper half plane (``Im lam >= 0``): one of each
+conjugate pair and every real root. The branches start from ``start_eigenvalues``, the
+structure's own roots at dynamic pressure 0 (:func:`structural_eigenvalues`); when the
+first sweep point already has a positive dynamic pressure the branches are first tracked
+from density 0 up to it, at the first velocity, so they are the *structural* branches.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from flutterscope.model.statespace import (
+    RationalAerodynamics,
+    aeroelastic_system,
+    modal_properties,
+)
+from scipy.optimize import brentq, linear_sum_assignment
+
+logger = logging.getLogger(__name__)
+
+Eigenproblem = Callable[[float, float], tuple[np.ndarray, np.ndarray]]
+
+#: Damping ratios below this on both sides of a sign change are round-off, not flutter
+#: (the BAH wing's rigid-body and aerodynamically uncoupled modes sit at 1e-15 to 1e-9).
+DAMPING_RATIO_NOISE = 1e-6
+#: How many times a tracking step may be halved when the assignment is ambiguous.
+MAX_STEP_HALVINGS = 6
+#: Steps taken from density 0 to the first sweep point when that point has a load.
+LEAD_IN_STEPS = 8
+
+
+@dataclass(frozen=True)
+class FlutterPoint:
+    """The first crossing of a tracked branch's damping ratio from positive to negative.
+
+    Attributes
+    ----------
+    dynamic_pressure : float
+        ``rho V^2 / 2`` at the crossing [Pa].
+    velocity : float
+        Flight speed at the crossing [m/s].
+    density : float
+        Air density at the crossing [kg/m^3].
+    frequency : float
+        ``|Im lam|`` of the branch at the crossing [rad/s].
+    mode : int
+        Index of the branch that goes unstable, in the order of ``start_eigenvalues``
+        (structural mode order).
+    """
+
+    dynamic_pressure: float
+    velocity: float
+    density: float
+    frequency: float
+    mode: int
+
+
+@dataclass(frozen=True)
+class FlutterDiagram:
+    """Tracked structural branches over a sweep of flight conditions.
+
+    Attributes
+    ----------
+    velocity : ndarray, shape (n_points,)
+        Flight speed of each sweep point [m/s].
+    density : ndarray, shape (n_points,)
+        Air density of each sweep point [kg/m^3].
+    dynamic_pressure : ndarray, shape (n_points,)
+        ``rho V^2 / 2`` [Pa].
+    eigenvalue : ndarray of complex, shape (n_points, n_modes)
+        The root on each tracked branch [1/s]; column ``j`` starts at ``start_eigenvalues[j]``.
+    frequency : ndarray, shape (n_points, n_modes)
+        ``|Im lam|`` [rad/s].
+    damping_ratio : ndarray, shape (n_points, n_modes)
+        ``-Re lam / |lam|`` [-], positive when stable.
+    flutter : FlutterPoint or None
+        The lowest-dynamic-pressure crossing of ``damping_ratio`` from positive to negative
+        among the branches not ignored, located to the requested relative tolerance in
+        dynamic pressure; ``None`` when there is none in the sweep.
+    """
+
+    velocity: np.ndarray
+    density: np.ndarray
+    dynamic_pressure: np.ndarray
+    eigenvalue: np.ndarray
+    frequency: np.ndarray
+    damping_ratio: np.ndarray
+    flutter: FlutterPoint | None
+
+    @property
+    def n_modes(self) -> int:
+        return self.eigenvalue.shape[1]
+
+
+@dataclass(frozen=True)
+class _BranchState:
+    """The tracked branches at one condition of the sweep (internal)."""
+
+    velocity: float
+    density: float
+    eigenvalue: np.ndarray  # (n_modes,) complex [1/s]
+    shapes: np.ndarray  # (n_dof, n_modes) complex, unit columns
+    slope: np.ndarray  # (n_modes,) d lam / d s, s the step parameter; zeros when unknown
+
+
+def structural_eigenvalues(
+    mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray
+) -> np.ndarray:
+    """One root per structural mode of ``M q'' + D q' + K q = 0``, ``Im >= 0``, by frequency.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [kg], [kg/s], [N/m].
+
+    Returns
+    -------
+    ndarray of complex, shape (n_modes,)
+        ``lam`` [1/s], ordered by ``|Im lam|`` then ``|lam|``. An oscillatory mode gives its
+        upper-half-plane root; a mode with two real roots (rigid body, overdamped) gives
+        the one of smaller magnitude, the slow one.
+    """
+    mass, damping, stiffness = (
+        _square_matrix(matrix, name)
+        for matrix, name in ((mass, "mass"), (damping, "damping"), (stiffness, "stiffness"))
+    )
+    n_modes = mass.shape[0]
+    if damping.shape != mass.shape or stiffness.shape != mass.shape:
+        raise ValueError(
+            f"mass, damping and stiffness must have one shape; found {mass.shape}, "
+            f"{damping.shape} and {stiffness.shape}"
+        )
+    companion = np.zeros((2 * n_modes, 2 * n_modes))
+    companion[:n_modes, n_modes:] = np.eye(n_modes)
+    companion[n_modes:, :n_modes] = -np.linalg.solve(mass, stiffness)
+    companion[n_modes:, n_modes:] = -np.linalg.solve(mass, damping)
+    roots = np.linalg.eigvals(companion)
+    oscillatory = roots[roots.imag > 0]
+    real = roots[roots.imag == 0]
+    # Each real-root mode contributes two real roots; keep the slower half.
+    n_real_modes = n_modes - len(oscillatory)
+    real = real[np.argsort(np.abs(real))][:n_real_modes]
+    chosen = np.concatenate([oscillatory, real])
+    return chosen[np.lexsort((np.abs(chosen), np.abs(chosen.imag)))]
+
+
+def statespace_eigenproblem(
+    mass: np.ndarray,
+    damping: np.ndarray,
+    stiffness: np.ndarray,
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+) -> Eigenproblem:
+    """Eigenproblem closure of the rational aeroelastic state space (method.md 2.3).
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [SI].
+    aerodynamics : RationalAerodynamics
+        Rational approximation of ``Q(p)``.
+    reference_length : float
+        ``b`` [m].
+
+    Returns
+    -------
+    callable ``(velocity [m/s], density [kg/m^3]) -> (eigenvalues, shapes)``
+        All ``2 n_modes + n_states`` eigenvalues of the appendix-A system matrix [1/s] and
+        the ``q`` part of each eigenvector, shape ``(n_modes, 2 n_modes + n_states)``.
+    """
+    mass, damping, stiffness = (
+        np.asarray(matrix, dtype=float) for matrix in (mass, damping, stiffness)
+    )
+    n_modes = mass.shape[0]
+    if aerodynamics.n_modes != n_modes:
+        raise ValueError(
+            f"aerodynamics must have {n_modes} modes like the mass matrix; "
+            f"found {aerodynamics.n_modes}"
+        )
+
+    def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+        dynamic_pressure = 0.5 * density * velocity**2
+        system = aeroelastic_system(
+            mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
+        )
+        eigenvalues, eigenvectors = np.linalg.eig(system)
+        return eigenvalues, eigenvectors[:n_modes, :]
+
+    return eigenproblem
+
+
+def trace_branches(
+    eigenproblem: Eigenproblem,
+    velocity: np.ndarray,
+    density: np.ndarray,
+    start_eigenvalues: np.ndarray,
+    *,
+    relative_tolerance: float = 1e-4,
+    ignore: Sequence[int] | None = None,
+) -> FlutterDiagram:
+    """Track the structural branches through a sweep and locate the flutter point.
+
+    Parameters
+    ----------
+    eigenproblem : callable ``(velocity, density) -> (eigenvalues, shapes)``
+        All roots at one condition, shape ``(n_roots,)`` [1/s], and the displacement part
+        of each eigenvector, shape ``(n_dof, n_roots)`` (see the module docstring).
+    velocity : array_like, shape (n_points,)
+        Flight speed of each sweep point [m/s], positive.
+    density : array_like, shape (n_points,)
+        Air density of each sweep point [kg/m^3], non-negative. One of ``velocity`` and
+        ``density`` is usually constant; the dynamic pressure must increase strictly.
+    start_eigenvalues : array_like of complex, shape (n_modes,)
+        The roots the branches start from: the structure's own modes at dynamic pressure 0
+        (:func:`structural_eigenvalues`).
+    relative_tolerance : float
+        Relative accuracy of the flutter dynamic pressure [-].
+    ignore : sequence of int, optional
+        Branches excluded from flutter detection (still tracked), e.g. rigid-body modes.
+
+    Returns
+    -------
+    FlutterDiagram
+    """
+    velocity, density, start, ignored = _validate_sweep(
+        velocity, density, start_eigenvalues, relative_tolerance, ignore
+    )
+    dynamic_pressure = 0.5 * density * velocity**2
+    tracker = _Tracker(eigenproblem, len(start), ignored)
+    states = [tracker.initial(velocity[0], density[0], start)]
+    for index in range(1, len(velocity)):
+        states.append(tracker.advance(states[-1], velocity[index], density[index]))
+    eigenvalue = np.array([state.eigenvalue for state in states])
+    frequency, damping_ratio = modal_properties(eigenvalue)
+    flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
+    if tracker.unresolved:
+        # Two roots this close (near an exact coalescence) may be swapped between branches.
+        velocities, densities = np.array(tracker.unresolved).T
+        logger.warning(
+            "mode tracking stayed ambiguous after %d step halvings in %d steps, velocity "
+            "%.6g .. %.6g m/s, density %.6g .. %.6g kg/m^3: branches may swap there",
+            MAX_STEP_HALVINGS, len(velocities), velocities.min(), velocities.max(),
+            densities.min(), densities.max(),
+        )
+    return FlutterDiagram(
+        velocity=velocity,
+        density=density,
+        dynamic_pressure=dynamic_pressure,
+        eigenvalue=eigenvalue,
+        frequency=frequency,
+        damping_ratio=damping_ratio,
+        flutter=flutter,
+    )
+
+
+def _validate_sweep(velocity, density, start_eigenvalues, relative_tolerance, ignore):
+    velocity = np.asarray(velocity, dtype=float).reshape(-1)
+    density = np.asarray(density, dtype=float).reshape(-1)
+    start = np.asarray(start_eigenvalues, dtype=complex).reshape(-1)
+    if velocity.shape != density.shape or len(velocity) < 2:
+        raise ValueError(
+            "velocity and density must be 1-D arrays of one length >= 2; found shapes "
+            f"{velocity.shape} and {density.shape}"
+        )
+    for name, values in (("velocity", velocity), ("density", density), ("start_eigenvalues",
+                                                                        start)):
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"{name} must be finite; found {values}")
+    if np.any(velocity <= 0) or np.any(density < 0):
+        raise ValueError(
+            "velocity must be positive and density non-negative; found velocity "
+            f"{velocity.min()} .. {velocity.max()}, density {density.min()} .. {density.max()}"
+        )
+    if np.any(np.diff(0.5 * density * velocity**2) <= 0):
+        raise ValueError("the sweep's dynamic pressure rho V^2 / 2 must increase strictly")
+    if len(start) == 0:
+        raise ValueError("start_eigenvalues must hold at least one root; found none")
+    if not 0 < relative_tolerance < 0.1:
+        raise ValueError(f"relative_tolerance must be in (0, 0.1); found {relative_tolerance}")
+    ignored = frozenset(int(mode) for mode in (ignore or ()))
+    if any(mode < 0 or mode >= len(start) for mode in ignored):
+        raise ValueError(
+            f"ignore must hold branch indices in 0 .. {len(start) - 1}; found {sorted(ignored)}"
+        )
+    return velocity, density, start, ignored
+
+
+class _Tracker:
+    """Continuation of the branches with one eigenproblem (internal).
+
+    ``checked`` marks the branches whose assignment must be unambiguous; ignored branches
+    (rigid-body pairs split by round-off) are tracked but never force a step halving.
+    """
+
+    def __init__(self, eigenproblem: Eigenproblem, n_modes: int, ignored: frozenset[int]):
+        self.eigenproblem = eigenproblem
+        self.n_modes = n_modes
+        self.checked = np.array([mode not in ignored for mode in range(n_modes)])
+        self.unresolved: list[tuple[float, float]] = []  # (velocity, density) of such steps
+
+    def solve(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate roots (closed upper half plane) and unit displacement shapes."""
+        eigenvalues, shapes = self.eigenproblem(float(velocity), float(density))
+        eigenvalues = np.asarray(eigenvalues, dtype=complex).reshape(-1)
+        shapes = np.asarray(shapes, dtype=complex)
+        if shapes.ndim != 2 or shapes.shape[1] != len(eigenvalues):
+            raise ValueError(
+                f"eigenproblem must return shapes of shape (n_dof, {len(eigenvalues)}) for "
+                f"{len(eigenvalues)} eigenvalues; found {shapes.shape}"
+            )
+        candidate = eigenvalues.imag >= 0
+        if np.count_nonzero(candidate) < self.n_modes:
+            raise ValueError(
+                f"eigenproblem returned {np.count_nonzero(candidate)} roots with Im >= 0 at "
+                f"velocity {velocity}, density {density}; expected at least {self.n_modes}"
+            )
+        shapes = shapes[:, candidate]
+        norms = np.linalg.norm(shapes, axis=0)
+        shapes = np.divide(shapes, norms, out=np.zeros_like(shapes), where=norms > 0)
+        return eigenvalues[candidate], shapes
+
+    def initial(self, velocity: float, density: float, start: np.ndarray) -> _BranchState:
+        """Branches at the first sweep point, tracked from dynamic pressure 0 when needed."""
+        eigenvalues, shapes = self.solve(velocity, 0.0)
+        distance = np.abs(eigenvalues[None, :] - start[:, None]) / _scales(start)[:, None]
+        _, columns = linear_sum_assignment(distance)
+        state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
+                             np.zeros(self.n_modes, dtype=complex))
+        if density == 0.0:
+            return state
+        for lead_density in np.linspace(0.0, density, LEAD_IN_STEPS + 1)[1:]:
+            state = self.advance(state, velocity, lead_density)
+        return state
+
+    def advance(self, state: _BranchState, velocity: float, density: float,
+                halvings: int = 0) -> _BranchState:
+        """Track from ``state`` to ``(velocity, density)``, halving the step if ambiguous."""
+        eigenvalues, shapes = self.solve(velocity, density)
+        predicted = state.eigenvalue + state.slope
+        distance = (np.abs(eigenvalues[None, :] - predicted[:, None])
+                    / _scales(state.eigenvalue)[:, None])
+        mac = np.abs(state.shapes.conj().T @ shapes) ** 2
+        cost = distance + (1.0 - mac)
+        _, columns = linear_sum_assignment(cost)
+        ambiguous = _is_ambiguous(cost[self.checked], columns[self.checked])
+        if ambiguous and halvings < MAX_STEP_HALVINGS:
+            # Halve the step: the slope predicted over a half step is half the last one.
+            half_slope = _BranchState(state.velocity, state.density, state.eigenvalue,
+                                      state.shapes, 0.5 * state.slope)
+            middle = self.advance(half_slope, 0.5 * (state.velocity + velocity),
+                                  0.5 * (state.density + density), halvings + 1)
+            return self.advance(middle, velocity, density, halvings + 1)
+        if ambiguous:
+            self.unresolved.append((velocity, density))
+        new_eigenvalue = eigenvalues[columns]
+        return _BranchState(velocity, density, new_eigenvalue, shapes[:, columns],
+                            new_eigenvalue - state.eigenvalue)
+
+
+def _scales(eigenvalue: np.ndarray) -> np.ndarray:
+    # A floor keeps rigid-body branches (lam ~ 0) from turning every step into a jump.
+    floor = 1e-3 * max(float(np.max(np.abs(eigenvalue))), 1e-12)
+    return np.maximum(np.abs(eigenvalue), floor)
+
+
+def _is_ambiguous(cost: np.ndarray, columns: np.ndarray) -> bool:
+    """True when some branch's root is not clearly better than its next-best candidate."""
+    if cost.shape[0] == 0 or cost.shape[1] < 2:
+        return False
+    rows = np.arange(cost.shape[0])
+    assigned = cost[rows, columns]
+    others = cost.copy()
+    others[rows, columns] = np.inf
+    runner_up = others.min(axis=1)
+    clear = (assigned <= 0.5 * runner_up) | (runner_up - assigned >= 0.5)
+    return not bool(np.all(clear))
+
+
+def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_tolerance):
+    """The lowest-dynamic-pressure + to - crossing, bracketed on the tracked branch."""
+    best: FlutterPoint | None = None
+    for mode in range(damping_ratio.shape[1]):
+        if mode in ignored:
+            continue
+        zeta = damping_ratio[:, mode]
+        for index in range(len(zeta) - 1):
+            if not (zeta[index] > 0 >= zeta[index + 1]):
+                continue
+            if max(abs(zeta[index]), abs(zeta[index + 1])) < DAMPING_RATIO_NOISE:
+                continue  # round-off on an aerodynamically inert branch, not flutter
+            point = _bracket(tracker, states[index], states[index + 1], mode,
+                             relative_tolerance)
+            if best is None or point.dynamic_pressure < best.dynamic_pressure:
+                best = point
+            break  # only the first crossing of each branch matters
+    return best
+
+
+def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int,
+             relative_tolerance: float) -> FlutterPoint:
+    """Root of the branch's damping ratio between two sweep points, in dynamic pressure.
+
+    The condition moves on the straight line between the two points' (V, rho); brentq works
+    on the dynamic pressure itself so its relative tolerance is the one asked for.
+    """
+    low_pressure = 0.5 * low.density * low.velocity**2
+    high_pressure = 0.5 * high.density * high.velocity**2
+
+    def condition(dynamic_pressure: float) -> tuple[float, float]:
+        # Fraction s of the way from low to high with rho(s) V(s)^2 / 2 = dynamic_pressure;
+        # it is monotone in s because the sweep's dynamic pressure increases.
+        def residual(s: float) -> float:
+            v = low.velocity + s * (high.velocity - low.velocity)
+            rho = low.density + s * (high.density - low.density)
+            return 0.5 * rho * v**2 - dynamic_pressure
+
+        s = brentq(residual, 0.0, 1.0, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        return (low.velocity + s * (high.velocity - low.velocity),
+                low.density + s * (high.density - low.density))
+
+    # Every evaluation continues the branch from the nearest condition already tracked
+    # below it, so brentq sees one continuous branch even where two roots pass close.
+    tracked = {low_pressure: low, high_pressure: high}
+    interval_change = high.eigenvalue - low.eigenvalue
+
+    def state_at(dynamic_pressure: float) -> _BranchState:
+        if dynamic_pressure not in tracked:
+            nearest = max(pressure for pressure in tracked if pressure < dynamic_pressure)
+            origin = tracked[nearest]
+            fraction = (dynamic_pressure - nearest) / (high_pressure - low_pressure)
+            origin = _BranchState(origin.velocity, origin.density, origin.eigenvalue,
+                                  origin.shapes, fraction * interval_change)
+            tracked[dynamic_pressure] = tracker.advance(origin, *condition(dynamic_pressure))
+        return tracked[dynamic_pressure]
+
+    def damping_ratio(dynamic_pressure: float) -> float:
+        return float(modal_properties(state_at(dynamic_pressure).eigenvalue[mode])[1])
+
+    root = brentq(damping_ratio, low_pressure, high_pressure,
+                  xtol=1e-12 * high_pressure, rtol=0.5 * relative_tolerance)
+    state = state_at(root)
+    velocity, density = condition(root)
+    return FlutterPoint(
+        dynamic_pressure=float(root),
+        velocity=float(velocity),
+        density=float(density),
+        frequency=float(abs(state.eigenvalue[mode].imag)),
+        mode=mode,
+    )
+
+
+def _square_matrix(matrix, name: str) -> np.ndarray:
+    matrix = np.asarray(matrix, dtype=float)
+    if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:
+        raise ValueError(f"{name} must be a square matrix; found shape {matrix.shape}")
+    return matrix

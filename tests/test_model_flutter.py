@@ -1,0 +1,161 @@
+"""Mode tracking and flutter location against closed-form answers."""
+
+import numpy as np
+import pytest
+from flutterscope.model.flutter import (
+    FlutterDiagram,
+    statespace_eigenproblem,
+    structural_eigenvalues,
+    trace_branches,
+)
+from flutterscope.model.statespace import RationalAerodynamics
+
+
+def quasi_static(q0: np.ndarray) -> RationalAerodynamics:
+    """``Q(p) = Q0``: aerodynamic stiffness only, no states."""
+    n_modes = q0.shape[0]
+    zeros = np.zeros((n_modes, n_modes))
+    return RationalAerodynamics(
+        q0=q0, q1=zeros, q2=zeros, state_matrix=np.zeros((0, 0)),
+        input_matrix=np.zeros((0, n_modes)), output_matrix=np.zeros((n_modes, 0)),
+    )
+
+
+# Two modes coupled by circulatory-like stiffness: K - qd Q0 = [[k1, -qd s1], [qd s2, k2]],
+# damping diag(c1, c2). The flutter determinant at lam = i omega,
+#   (k1 - omega^2 + i c1 omega)(k2 - omega^2 + i c2 omega) + qd^2 s1 s2 = 0,
+# gives from its imaginary part omega^2 = (c1 k2 + c2 k1) / (c1 + c2) and from its real part
+# qd^2 = (c1 c2 omega^2 - (k1 - omega^2)(k2 - omega^2)) / (s1 s2).
+K1, K2, S1, S2, C1, C2 = 4.0, 9.0, 0.03, 0.02, 0.05, 0.4
+
+
+def coalescence_problem():
+    mass = np.eye(2)
+    damping = np.diag([C1, C2])
+    stiffness = np.diag([K1, K2])
+    q0 = np.array([[0.0, S1], [-S2, 0.0]])
+    eigenproblem = statespace_eigenproblem(mass, damping, stiffness, quasi_static(q0), 1.0)
+    return eigenproblem, structural_eigenvalues(mass, damping, stiffness)
+
+
+def exact_flutter() -> tuple[float, float]:
+    """Flutter dynamic pressure [Pa] and frequency [rad/s] of :func:`coalescence_problem`."""
+    omega_squared = (C1 * K2 + C2 * K1) / (C1 + C2)
+    qd_squared = (C1 * C2 * omega_squared - (K1 - omega_squared) * (K2 - omega_squared)) / (
+        S1 * S2
+    )
+    return float(np.sqrt(qd_squared)), float(np.sqrt(omega_squared))
+
+
+def test_structural_eigenvalues_are_damped_roots_in_frequency_order():
+    omega = np.array([3.0, 1.0])
+    zeta = np.array([0.02, 0.1])
+    mass = np.diag([2.0, 5.0])
+    stiffness = mass * omega**2
+    damping = mass * 2 * zeta * omega
+    roots = structural_eigenvalues(mass, damping, stiffness)
+    expected = -zeta * omega + 1j * omega * np.sqrt(1 - zeta**2)
+    np.testing.assert_allclose(roots, expected[::-1], rtol=1e-12)
+
+
+def test_structural_eigenvalues_give_one_root_per_rigid_or_overdamped_mode():
+    mass = np.eye(3)
+    stiffness = np.diag([0.0, 1.0, 4.0])
+    damping = np.diag([0.5, 3.0, 0.0])  # mode 1: overdamped, roots -0.38 and -2.62
+    roots = structural_eigenvalues(mass, damping, stiffness)
+    assert roots.shape == (3,)
+    np.testing.assert_allclose(sorted(roots.real[:2]), [-0.5 * (3 - np.sqrt(5)), 0.0],
+                               atol=1e-12)
+    np.testing.assert_allclose(roots[2], 2j, rtol=1e-12)
+
+
+def test_flutter_of_coalescing_modes_matches_closed_form_to_relative_tolerance():
+    eigenproblem, start = coalescence_problem()
+    velocity = np.linspace(1.0, 150.0, 25)  # grid spacing far coarser than the tolerance
+    diagram = trace_branches(eigenproblem, velocity, np.full(25, 0.01), start)
+    assert isinstance(diagram, FlutterDiagram)
+    exact, frequency = exact_flutter()
+    assert diagram.flutter is not None
+    assert diagram.flutter.dynamic_pressure == pytest.approx(exact, rel=1e-4)
+    assert diagram.flutter.frequency == pytest.approx(frequency, rel=1e-4)
+    assert diagram.flutter.velocity == pytest.approx(np.sqrt(2 * exact / 0.01), rel=1e-4)
+    # Not the nearest grid point: no sweep point lies within 1 % of the answer.
+    assert np.min(np.abs(diagram.dynamic_pressure / exact - 1)) > 1e-2
+
+
+def test_density_sweep_from_zero_finds_the_same_flutter_point():
+    eigenproblem, start = coalescence_problem()
+    density = np.linspace(0.0, 0.01, 17)
+    diagram = trace_branches(eigenproblem, np.full(17, 150.0), density, start)
+    exact, _ = exact_flutter()
+    assert diagram.flutter.dynamic_pressure == pytest.approx(exact, rel=1e-4)
+    assert diagram.flutter.density == pytest.approx(2 * exact / 150.0**2, rel=1e-4)
+    # At density 0 the branches are the structure's own roots.
+    np.testing.assert_allclose(diagram.eigenvalue[0], start, rtol=1e-12)
+
+
+def test_branches_keep_their_mode_when_frequencies_cross():
+    # Uncoupled modes: stiffness k1 - qd a falls, k2 + qd a rises; they cross at qd = 2.5.
+    mass, stiffness = np.eye(2), np.diag([4.0, 9.0])
+    a = 1.0
+    eigenproblem = statespace_eigenproblem(
+        mass, 0.02 * mass, stiffness, quasi_static(np.diag([a, -a])), 1.0
+    )
+    start = structural_eigenvalues(mass, 0.02 * mass, stiffness)
+    velocity = np.linspace(0.5, 2.8, 12)  # qd = 0.5 V^2: 0.125 .. 3.9
+    diagram = trace_branches(eigenproblem, velocity, np.ones(12), start)
+    qd = diagram.dynamic_pressure
+    for branch, effective in enumerate((4.0 - qd * a, 9.0 + qd * a)):
+        # Roots of lam^2 + 0.02 lam + k_eff: the branch stays on its own mode.
+        expected = -0.01 + 1j * np.sqrt(effective - 1e-4)
+        np.testing.assert_allclose(diagram.eigenvalue[:, branch], expected, rtol=1e-10)
+    assert diagram.flutter is None
+
+
+def generic_problem(damping_of_branch_one):
+    """A closure that is not a state space: fixed shapes, prescribed roots (plus a lag)."""
+
+    def eigenproblem(velocity, density):
+        zeta = damping_of_branch_one(velocity)
+        roots = np.array([
+            -0.01 + 2j,
+            -zeta * 5.0 + 5j * np.sqrt(1 - zeta**2),
+            -3.0 + 0j,  # an aerodynamic lag root
+            -0.01 - 2j,
+        ])
+        shapes = np.array([[1, 0, 0.3, 1], [0, 1, 0.3, 0]], dtype=complex)
+        return roots, shapes
+
+    return eigenproblem
+
+
+def test_round_off_sign_changes_are_not_flutter():
+    eigenproblem = generic_problem(lambda v: 1e-12 * np.cos(7 * v))
+    start = np.array([-0.01 + 2j, 5j])
+    diagram = trace_branches(eigenproblem, np.linspace(1, 10, 30), np.ones(30), start)
+    assert np.any(np.diff(np.sign(diagram.damping_ratio[:, 1])) != 0)
+    assert diagram.flutter is None
+
+
+def test_ignored_branch_is_never_the_flutter_mode():
+    eigenproblem = generic_problem(lambda v: 0.05 - 0.01 * v)
+    start = np.array([-0.01 + 2j, 5j])
+    velocity = np.linspace(1, 10, 12)
+    found = trace_branches(eigenproblem, velocity, np.ones(12), start)
+    # zeta = 0.05 - 0.01 V crosses zero at V = 5 exactly.
+    assert found.flutter.mode == 1
+    assert found.flutter.velocity == pytest.approx(5.0, rel=1e-4)
+    ignored = trace_branches(eigenproblem, velocity, np.ones(12), start, ignore=[1])
+    assert ignored.flutter is None
+
+
+def test_sweep_with_falling_dynamic_pressure_is_rejected():
+    eigenproblem, start = coalescence_problem()
+    with pytest.raises(ValueError, match="must increase strictly"):
+        trace_branches(eigenproblem, np.array([2.0, 1.0]), np.ones(2), start)
+
+
+def test_ignore_out_of_range_is_rejected_with_the_allowed_range():
+    eigenproblem, start = coalescence_problem()
+    with pytest.raises(ValueError, match=r"0 \.\. 1; found \[5\]"):
+        trace_branches(eigenproblem, np.array([1.0, 2.0]), np.ones(2), start, ignore=[5])
