@@ -1,0 +1,200 @@
+"""Publish one run over zenoh: the shared shell of every run source (simulation, replay,
+external solver adapters).
+
+::
+
+    with RunPublisher(info, wait_for_subscriber=5.0) as run:
+        for sample in samples:
+            if run.stop_requested:
+                break
+            run.publish(sample)
+
+On entry it opens a session (or uses the one given), declares the liveliness token
+``flutterscope/alive/run/<run_id>``, a queryable answering ``.../info`` for late joiners,
+lossless publishers (RELIABLE, congestion control BLOCK) and a subscriber on the run's
+``control`` key; it waits for a subscriber to match, then publishes the RunInfo. On exit it
+undeclares everything in reverse order and closes the session it opened.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import RejectedMessage, decode, encode, validate_control, validate_info
+from flutterscope.wire.keys import alive_key, run_key
+from flutterscope.wire.session import DEFAULT_PORT, open_session
+
+if TYPE_CHECKING:
+    import zenoh
+
+logger = logging.getLogger(__name__)
+
+# Polling interval while waiting for a subscriber to match [s].
+_MATCH_POLL = 0.002
+
+
+class RunPublisher:
+    """Context manager that publishes the messages of one run.
+
+    Parameters
+    ----------
+    info : RunInfo
+        Description of the run; validated, published on entry and served by the queryable.
+    session : zenoh.Session or None
+        An open session to use (not closed on exit). ``None``: open one from
+        ``config_file`` or the loopback defaults (``role``, ``port``) and close it on exit.
+    config_file, role, port
+        See :func:`flutterscope.wire.session.open_session`.
+    wait_for_subscriber : float
+        How long to wait for a subscriber of the run's samples before the first put [s]
+        (puts before a match reach nobody). After the timeout it publishes anyway, with a
+        warning. 0 does not wait.
+
+    Attributes
+    ----------
+    control : Control or None
+        The last valid Control message received on the run's ``control`` key.
+    matched : bool
+        Whether a subscriber matched before the first put.
+    n_published : int
+        Samples published so far.
+    """
+
+    def __init__(
+        self,
+        info: pb.RunInfo,
+        *,
+        session: zenoh.Session | None = None,
+        config_file: str | Path | None = None,
+        role: str = "auto",
+        port: int = DEFAULT_PORT,
+        wait_for_subscriber: float = 5.0,
+    ):
+        try:
+            self.info = validate_info(info)
+        except RejectedMessage as rejection:
+            raise ValueError(f"cannot publish this RunInfo: {rejection}") from None
+        if not wait_for_subscriber >= 0:
+            raise ValueError(f"wait_for_subscriber must be >= 0 s; got {wait_for_subscriber!r}")
+        self.run_id = info.run_id
+        self.control: pb.Control | None = None
+        self.matched = False
+        self.n_published = 0
+        self._session = session
+        self._owns_session = session is None
+        self._session_options = (config_file, role, port)
+        self._wait_for_subscriber = wait_for_subscriber
+        self._info_bytes = encode(info)
+        self._stop = threading.Event()
+        self._declared: list = []
+        self._publishers: dict[str, zenoh.Publisher] = {}
+
+    @property
+    def stop_requested(self) -> bool:
+        """True once a Control STOP arrived for this run."""
+        return self._stop.is_set()
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise RuntimeError("RunPublisher is not open: use it in a `with` block")
+        return self._session
+
+    def __enter__(self) -> RunPublisher:
+        import zenoh
+
+        if self._owns_session:
+            config_file, role, port = self._session_options
+            self._session = open_session(config_file, role=role, port=port)
+        try:
+            self._declare(zenoh)
+            self.matched = self._wait_for_match()
+            self._publishers["info"].put(self._info_bytes)
+        except BaseException:
+            self.close()
+            raise
+        logger.info("run %r published (subscriber matched: %s)", self.run_id, self.matched)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def publish(self, sample: pb.Sample) -> None:
+        """Put one Sample on ``flutterscope/run/<run_id>/sample`` (blocks when congested)."""
+        self._publishers["sample"].put(sample.SerializeToString())
+        self.n_published += 1
+
+    def publish_message(self, channel: str, message) -> None:
+        """Put any message of the run's own channels (``info``, ``sample``)."""
+        if channel not in self._publishers:
+            raise ValueError(f"channel must be one of {set(self._publishers)}; got {channel!r}")
+        self._publishers[channel].put(encode(message))
+
+    def close(self) -> None:
+        """Undeclare in reverse order; close the session if this object opened it."""
+        while self._declared:
+            entity = self._declared.pop()
+            try:
+                entity.undeclare()
+            except Exception as error:  # one failing undeclare must not keep the rest open
+                logger.warning("undeclare failed on run %r: %s", self.run_id, error)
+        self._publishers.clear()
+        if self._owns_session and self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def _declare(self, zenoh) -> None:
+        session = self.session
+        for channel in ("info", "sample"):
+            publisher = session.declare_publisher(
+                run_key(self.run_id, channel),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+            self._publishers[channel] = publisher
+            self._declared.append(publisher)
+        self._declared.append(
+            session.declare_queryable(run_key(self.run_id, "info"), self._answer_info)
+        )
+        self._declared.append(
+            session.declare_subscriber(run_key(self.run_id, "control"), self._on_control)
+        )
+        self._declared.append(session.liveliness().declare_token(alive_key(self.run_id)))
+
+    def _wait_for_match(self) -> bool:
+        deadline = time.monotonic() + self._wait_for_subscriber
+        publisher = self._publishers["sample"]
+        while not publisher.matching_status.matching:
+            if time.monotonic() >= deadline:
+                if self._wait_for_subscriber > 0:
+                    logger.warning(
+                        "run %r: no subscriber after %.1f s; publishing anyway",
+                        self.run_id,
+                        self._wait_for_subscriber,
+                    )
+                return False
+            time.sleep(_MATCH_POLL)
+        return True
+
+    def _answer_info(self, query) -> None:
+        query.reply(run_key(self.run_id, "info"), self._info_bytes)
+
+    def _on_control(self, zenoh_sample) -> None:
+        try:
+            control = validate_control(decode("control", zenoh_sample.payload.to_bytes()))
+        except RejectedMessage as rejection:
+            logger.warning("run %r: ignored a control message: %s", self.run_id, rejection)
+            return
+        self.control = control
+        if control.action == pb.Control.STOP:
+            logger.info(
+                "run %r: stop requested at step %d (%s)", self.run_id, control.step, control.reason
+            )
+            self._stop.set()
+        else:
+            self._stop.clear()

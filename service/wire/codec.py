@@ -1,0 +1,313 @@
+"""Encode run messages and validate incoming ones, with counted and logged rejections.
+
+Everything that arrives over the wire passes :class:`StreamValidator` before anyone uses or
+records it. A bad message is dropped with one of the :data:`REJECTION_REASONS`, counted,
+and logged (the first few of each reason, then every 1000th); the stream goes on.
+
+Rules, per run (``method.md`` section 1 conventions, ``schemas/flutterscope.proto``):
+
+- ``info`` first: a run's other messages are rejected (``unknown_run``) until its RunInfo
+  was accepted. A RunInfo identical to the known one is a ``duplicate_info`` (late-join
+  query answers, re-publication); a different one for the same run id starts a new run.
+- ``sample``: ``q`` has ``n_modes`` values; ``qdot``, ``qddot``, ``force``, ``excitation``
+  have ``n_modes`` or none; all finite; ``step`` strictly increasing.
+- ``estimate``: per-mode vectors of ``n_modes`` values or none; ``step`` never decreasing.
+- ``prediction``: ``damping_ratio`` and ``frequency`` of ``n_points x n_modes``; ``step``
+  never decreasing.
+- ``control``: a known ``action``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, validate_run_id
+from google.protobuf.message import DecodeError, Message
+
+logger = logging.getLogger(__name__)
+
+REJECTION_REASONS = (
+    "unknown_key",  # not flutterscope/run/<run_id>/<channel>
+    "malformed",  # payload is not the channel's protobuf message
+    "invalid_info",  # RunInfo inconsistent (sizes, dt, run_id)
+    "duplicate_info",  # RunInfo identical to the known one
+    "unknown_run",  # message for a run whose RunInfo was not seen
+    "wrong_length",  # vector length does not match n_modes
+    "not_finite",  # NaN or infinity
+    "step_not_increasing",  # step repeats or goes backwards
+    "invalid_control",  # unknown Control action
+)
+# Log the first few rejections of each reason in full, then only every n-th, so that a
+# misbehaving source cannot flood the log.
+_LOG_FIRST = 5
+_LOG_EVERY = 1000
+
+
+class RejectedMessage(ValueError):
+    """A message that fails validation; ``reason`` is one of :data:`REJECTION_REASONS`."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class Accepted:
+    """A validated message and where it came from."""
+
+    run_id: str
+    channel: str
+    message: Message
+
+
+def encode(message: Message) -> bytes:
+    """Protobuf wire bytes of any run message."""
+    return message.SerializeToString()
+
+
+def decode(channel: str, payload: bytes) -> Message:
+    """Parse ``payload`` as the message type of ``channel``; ``RejectedMessage`` if it is not."""
+    if channel not in MESSAGE_TYPES:
+        raise RejectedMessage(
+            "unknown_key", f"channel {channel!r} is not one of {set(MESSAGE_TYPES)}"
+        )
+    message = MESSAGE_TYPES[channel]()
+    try:
+        message.ParseFromString(bytes(payload))
+    except DecodeError as error:
+        raise RejectedMessage(
+            "malformed", f"{len(payload)} bytes are not a {message.DESCRIPTOR.name}: {error}"
+        ) from None
+    return message
+
+
+def matrix(info: pb.RunInfo, field: str) -> np.ndarray:
+    """A row-major matrix field of RunInfo (``mass``, ``damping``, ``stiffness``) as
+    ``ndarray, shape (n_modes, n_modes)``."""
+    n_modes = len(info.modes)
+    return np.asarray(getattr(info, field), dtype=float).reshape(n_modes, n_modes)
+
+
+def make_sample(
+    step: int,
+    time: float,
+    q: np.ndarray,
+    qdot: np.ndarray | None = None,
+    qddot: np.ndarray | None = None,
+    force: np.ndarray | None = None,
+    excitation: np.ndarray | None = None,
+) -> pb.Sample:
+    """A Sample from arrays of shape (n_modes,) (``None`` leaves a channel empty)."""
+    sample = pb.Sample(step=int(step), time=float(time))
+    for field, values in (
+        ("q", q),
+        ("qdot", qdot),
+        ("qddot", qddot),
+        ("force", force),
+        ("excitation", excitation),
+    ):
+        if values is not None:
+            getattr(sample, field).extend(np.asarray(values, dtype=float).tolist())
+    return sample
+
+
+def sample_arrays(sample: pb.Sample) -> dict[str, np.ndarray]:
+    """The vectors of a Sample as ``ndarray, shape (n_modes,)`` (or (0,) when empty)."""
+    return {
+        field: np.asarray(getattr(sample, field), dtype=float)
+        for field in ("q", "qdot", "qddot", "force", "excitation")
+    }
+
+
+def validate_info(info: pb.RunInfo) -> pb.RunInfo:
+    """Check a RunInfo's sizes and values; return it or raise ``RejectedMessage``."""
+    try:
+        validate_run_id(info.run_id)
+    except ValueError as error:
+        raise RejectedMessage("invalid_info", f"RunInfo.run_id: {error}") from None
+    n_modes = len(info.modes)
+    if n_modes == 0:
+        raise RejectedMessage("invalid_info", "RunInfo.modes: expected at least one mode, got none")
+    if not (math.isfinite(info.dt) and info.dt > 0):
+        raise RejectedMessage(
+            "invalid_info", f"RunInfo.dt: expected a finite dt > 0, got {info.dt}"
+        )
+    for field in ("mass", "damping", "stiffness"):
+        _check_vector(info, field, (n_modes * n_modes,), "RunInfo", reason="invalid_info")
+    for field in ("reference_frequency", "reference_damping_ratio"):
+        _check_vector(info, field, (n_modes, 0), "RunInfo", reason="invalid_info")
+    scalars = ("dynamic_pressure", "velocity", "density", "reference_length")
+    for field in scalars:
+        if not math.isfinite(getattr(info, field)):
+            raise RejectedMessage("not_finite", f"RunInfo.{field} is {getattr(info, field)}")
+    return info
+
+
+def validate_sample(sample: pb.Sample, n_modes: int) -> pb.Sample:
+    """Check a Sample's vector lengths (``n_modes``) and values; raise ``RejectedMessage``."""
+    _check_vector(sample, "q", (n_modes,), "Sample")
+    for field in ("qdot", "qddot", "force", "excitation"):
+        _check_vector(sample, field, (n_modes, 0), "Sample")
+    if not math.isfinite(sample.time):
+        raise RejectedMessage("not_finite", f"Sample.time is {sample.time}")
+    return sample
+
+
+def validate_estimate(estimate: pb.Estimate, n_modes: int) -> pb.Estimate:
+    """Check an Estimate's per-mode vectors; raise ``RejectedMessage``."""
+    for field in ("frequency", "damping_ratio"):
+        _check_vector(estimate, field, (n_modes, 0), "Estimate")
+    if not math.isfinite(estimate.residual_rms):
+        raise RejectedMessage("not_finite", f"Estimate.residual_rms is {estimate.residual_rms}")
+    return estimate
+
+
+def validate_prediction(prediction: pb.Prediction) -> pb.Prediction:
+    """Check that the grids are ``n_points x n_modes`` and finite; raise ``RejectedMessage``."""
+    n_points, n_modes = len(prediction.dynamic_pressure), prediction.n_modes
+    _check_vector(prediction, "dynamic_pressure", (n_points,), "Prediction")
+    for field in ("damping_ratio", "frequency"):
+        _check_vector(prediction, field, (n_points * n_modes,), "Prediction")
+    for field in ("current_frequency", "current_damping_ratio"):
+        _check_vector(prediction, field, (n_modes, 0), "Prediction")
+    for field in (
+        "flutter_dynamic_pressure",
+        "flutter_dynamic_pressure_low",
+        "flutter_dynamic_pressure_high",
+        "flutter_frequency",
+    ):
+        if prediction.HasField(field) and not math.isfinite(getattr(prediction, field)):
+            raise RejectedMessage(
+                "not_finite", f"Prediction.{field} is {getattr(prediction, field)}"
+            )
+    return prediction
+
+
+def validate_control(control: pb.Control) -> pb.Control:
+    """Check that a Control carries STOP or CONTINUE; raise ``RejectedMessage``."""
+    if control.action not in (pb.Control.STOP, pb.Control.CONTINUE):
+        raise RejectedMessage(
+            "invalid_control", f"Control.action must be STOP or CONTINUE; got {control.action}"
+        )
+    return control
+
+
+class StreamValidator:
+    """Validate the messages of many runs as they arrive, remembering each run's state.
+
+    Attributes
+    ----------
+    runs : dict of str to RunInfo
+        Accepted RunInfo per run id.
+    rejections : collections.Counter
+        Number of rejected messages per reason (:data:`REJECTION_REASONS`).
+    n_accepted : int
+        Number of accepted messages.
+    """
+
+    def __init__(self) -> None:
+        self.runs: dict[str, pb.RunInfo] = {}
+        self.rejections: Counter[str] = Counter()
+        self.n_accepted = 0
+        self._last_step: dict[tuple[str, str], int] = {}
+
+    def accept(self, key: str, payload: bytes) -> Accepted | None:
+        """Validate one message; return it, or ``None`` after counting and logging why not."""
+        try:
+            accepted = self._validate(str(key), payload)
+        except RejectedMessage as rejection:
+            self._reject(str(key), rejection)
+            return None
+        self.n_accepted += 1
+        return accepted
+
+    def accept_message(self, run_id: str, channel: str, message: Message) -> Accepted | None:
+        """:meth:`accept` for a message already decoded (a recording being read)."""
+        return self.accept(f"flutterscope/run/{run_id}/{channel}", encode(message))
+
+    def forget(self, run_id: str) -> None:
+        """Drop a finished run (its liveliness token went away): its id may start afresh."""
+        self.runs.pop(run_id, None)
+        for channel in MESSAGE_TYPES:
+            self._last_step.pop((run_id, channel), None)
+
+    def _validate(self, key: str, payload: bytes) -> Accepted:
+        try:
+            run_id, channel = parse_run_key(key)
+        except ValueError as error:
+            raise RejectedMessage("unknown_key", str(error)) from None
+        message = decode(channel, payload)
+        if channel == "info":
+            self._accept_info(run_id, validate_info(message))
+            return Accepted(run_id, channel, message)
+        info = self.runs.get(run_id)
+        if info is None:
+            raise RejectedMessage("unknown_run", f"{channel} for run {run_id!r} before its RunInfo")
+        n_modes = len(info.modes)
+        if channel == "sample":
+            self._check_step(run_id, channel, validate_sample(message, n_modes).step, strict=True)
+        elif channel == "estimate":
+            self._check_step(
+                run_id, channel, validate_estimate(message, n_modes).step, strict=False
+            )
+        elif channel == "prediction":
+            self._check_step(run_id, channel, validate_prediction(message).step, strict=False)
+        elif channel == "control":
+            validate_control(message)
+        else:
+            raise RejectedMessage("unknown_key", f"channel {channel!r} has no validation rule")
+        return Accepted(run_id, channel, message)
+
+    def _accept_info(self, run_id: str, info: pb.RunInfo) -> None:
+        if info.run_id != run_id:
+            raise RejectedMessage(
+                "invalid_info", f"RunInfo.run_id {info.run_id!r} on the key of run {run_id!r}"
+            )
+        known = self.runs.get(run_id)
+        if known is not None and known == info:
+            raise RejectedMessage("duplicate_info", f"RunInfo of run {run_id!r} seen before")
+        if known is not None:
+            logger.warning("run %r: a new RunInfo starts the run afresh", run_id)
+            self.forget(run_id)
+        self.runs[run_id] = info
+
+    def _check_step(self, run_id: str, channel: str, step: int, *, strict: bool) -> None:
+        previous = self._last_step.get((run_id, channel))
+        if previous is not None and (step <= previous if strict else step < previous):
+            raise RejectedMessage(
+                "step_not_increasing",
+                f"{channel} of run {run_id!r}: step {step} after step {previous}",
+            )
+        self._last_step[(run_id, channel)] = step
+
+    def _reject(self, key: str, rejection: RejectedMessage) -> None:
+        self.rejections[rejection.reason] += 1
+        count = self.rejections[rejection.reason]
+        if count <= _LOG_FIRST or count % _LOG_EVERY == 0:
+            logger.warning(
+                "rejected %s on %s (%d so far): %s", rejection.reason, key, count, rejection.detail
+            )
+
+
+def _check_vector(
+    message: Message,
+    field: str,
+    allowed_lengths: tuple[int, ...],
+    message_name: str,
+    *,
+    reason: str = "wrong_length",
+) -> None:
+    values = getattr(message, field)
+    if len(values) not in allowed_lengths:
+        expected = " or ".join(str(length) for length in allowed_lengths)
+        raise RejectedMessage(
+            reason, f"{message_name}.{field}: expected {expected} values, found {len(values)}"
+        )
+    if len(values) and not np.isfinite(np.asarray(values, dtype=float)).all():
+        raise RejectedMessage("not_finite", f"{message_name}.{field} contains NaN or infinity")

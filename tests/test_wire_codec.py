@@ -1,0 +1,138 @@
+"""Bad input is rejected with a counted reason and the stream goes on."""
+
+import logging
+import math
+
+import numpy as np
+import pytest
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import StreamValidator, encode, make_sample, matrix
+from flutterscope.wire.keys import run_key
+
+N_MODES = 2
+
+
+def run_info(run_id="run1"):
+    mass = np.diag([1.0, 2.0])
+    return pb.RunInfo(
+        run_id=run_id,
+        modes=["plunge", "pitch"],
+        dt=0.01,
+        mass=mass.ravel(),
+        damping=np.zeros(4),
+        stiffness=np.diag([100.0, 400.0]).ravel(),
+    )
+
+
+def good_sample(step):
+    return make_sample(step, step * 0.01, [1.0, 2.0], [0.1, 0.2], force=[3.0, 4.0])
+
+
+@pytest.fixture
+def validator():
+    validator = StreamValidator()
+    assert validator.accept(run_key("run1", "info"), encode(run_info())) is not None
+    return validator
+
+
+def feed(validator, channel, message_or_bytes, run_id="run1"):
+    payload = message_or_bytes if isinstance(message_or_bytes, bytes) else encode(message_or_bytes)
+    return validator.accept(run_key(run_id, channel), payload)
+
+
+def test_matrices_come_back_row_major():
+    info = run_info()
+    info.mass[:] = [1.0, 2.0, 3.0, 4.0]
+    np.testing.assert_array_equal(matrix(info, "mass"), [[1.0, 2.0], [3.0, 4.0]])
+
+
+def assert_rejected_then_stream_continues(validator, reason, bad_channel, bad):
+    assert feed(validator, "sample", good_sample(1)) is not None
+    assert feed(validator, bad_channel, bad) is None
+    assert validator.rejections == {reason: 1}
+    accepted = feed(validator, "sample", good_sample(2))
+    assert accepted is not None and accepted.message.step == 2
+    assert validator.n_accepted == 3  # info and both good samples
+
+
+def test_malformed_bytes_are_rejected(validator, caplog):
+    with caplog.at_level(logging.WARNING, logger="flutterscope.wire.codec"):
+        assert_rejected_then_stream_continues(validator, "malformed", "sample", b"\xff\xff\xff")
+    assert "rejected malformed" in caplog.text
+
+
+@pytest.mark.parametrize("field", ["q", "qdot", "force", "excitation"])
+def test_a_vector_of_the_wrong_length_is_rejected(validator, field):
+    sample = good_sample(5)
+    getattr(sample, field)[:] = [1.0, 2.0, 3.0]
+    assert_rejected_then_stream_continues(validator, "wrong_length", "sample", sample)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_nan_and_infinity_are_rejected(validator, value):
+    sample = good_sample(5)
+    sample.force[1] = value
+    assert_rejected_then_stream_continues(validator, "not_finite", "sample", sample)
+
+
+@pytest.mark.parametrize("step", [0, 1])
+def test_a_step_that_goes_backwards_or_repeats_is_rejected(validator, step):
+    assert feed(validator, "sample", good_sample(1)) is not None
+    assert feed(validator, "sample", good_sample(step)) is None
+    assert validator.rejections == {"step_not_increasing": 1}
+    assert feed(validator, "sample", good_sample(2)) is not None
+
+
+def test_a_sample_for_an_unknown_run_is_rejected(validator):
+    assert feed(validator, "sample", good_sample(1), run_id="ghost") is None
+    assert validator.rejections == {"unknown_run": 1}
+    assert feed(validator, "sample", good_sample(1)) is not None
+
+
+def test_an_identical_info_is_a_duplicate_and_a_new_one_restarts_the_run(validator):
+    assert feed(validator, "sample", good_sample(7)) is not None
+    assert feed(validator, "info", run_info()) is None
+    assert validator.rejections == {"duplicate_info": 1}
+    changed = run_info()
+    changed.dt = 0.02
+    assert feed(validator, "info", changed) is not None
+    assert feed(validator, "sample", good_sample(0)) is not None  # steps start afresh
+
+
+def test_info_with_inconsistent_matrix_size_names_the_field():
+    validator = StreamValidator()
+    info = run_info()
+    del info.stiffness[-1]
+    assert validator.accept(run_key("run1", "info"), encode(info)) is None
+    assert validator.rejections == {"invalid_info": 1}
+
+
+def test_info_on_another_runs_key_is_rejected():
+    validator = StreamValidator()
+    assert validator.accept(run_key("other", "info"), encode(run_info("run1"))) is None
+    assert validator.rejections == {"invalid_info": 1}
+
+
+def test_unknown_keys_and_control_actions_are_rejected(validator):
+    assert validator.accept("flutterscope/run/run1/nonsense", b"") is None
+    assert feed(validator, "control", pb.Control(action=pb.Control.ACTION_UNSPECIFIED)) is None
+    assert feed(validator, "control", pb.Control(action=pb.Control.STOP)) is not None
+    assert validator.rejections == {"unknown_key": 1, "invalid_control": 1}
+
+
+def test_prediction_grid_must_be_points_times_modes(validator):
+    prediction = pb.Prediction(
+        step=3, n_modes=2, dynamic_pressure=[1.0, 2.0, 3.0], damping_ratio=[0.1] * 6
+    )
+    prediction.frequency.extend([1.0] * 5)
+    assert feed(validator, "prediction", prediction) is None
+    prediction.frequency.append(1.0)
+    assert feed(validator, "prediction", prediction) is not None
+    assert validator.rejections == {"wrong_length": 1}
+
+
+def test_estimate_steps_may_repeat_but_not_go_back(validator):
+    assert feed(validator, "estimate", pb.Estimate(step=5, frequency=[1, 2])) is not None
+    assert feed(validator, "estimate", pb.Estimate(step=5)) is not None
+    assert feed(validator, "estimate", pb.Estimate(step=4)) is None
+    assert validator.rejections == {"step_not_increasing": 1}

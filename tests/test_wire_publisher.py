@@ -1,0 +1,86 @@
+"""RunPublisher over real zenoh sessions on loopback."""
+
+import time
+
+import pytest
+import zenoh
+from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import StreamValidator, encode, make_sample
+from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, alive_key, run_key
+from flutterscope.wire.session import free_port, open_session
+
+
+def run_info(run_id="pub1"):
+    return pb.RunInfo(
+        run_id=run_id, modes=["a"], dt=0.1, mass=[1.0], damping=[0.0], stiffness=[4.0]
+    )
+
+
+@pytest.fixture
+def router():
+    port = free_port()
+    with open_session(role="router", port=port) as session:
+        yield session, port
+
+
+def test_a_subscriber_gets_info_then_every_sample_in_order(router):
+    session, port = router
+    subscriber = session.declare_subscriber(ALL_RUNS, zenoh.handlers.FifoChannel(10_000))
+    try:
+        with RunPublisher(run_info(), role="client", port=port, wait_for_subscriber=5) as run:
+            assert run.matched
+            for step in range(500):
+                run.publish(make_sample(step, 0.1 * step, [float(step)]))
+        validator = StreamValidator()
+        received = []
+        while len(received) < 501:
+            zenoh_sample = subscriber.recv()
+            accepted = validator.accept(str(zenoh_sample.key_expr), zenoh_sample.payload.to_bytes())
+            received.append(accepted)
+    finally:
+        subscriber.undeclare()
+    assert received[0].channel == "info" and received[0].message == run_info()
+    assert [item.message.step for item in received[1:]] == list(range(500))
+    assert not validator.rejections
+
+
+def test_late_joiner_gets_info_from_the_queryable_and_sees_the_token(router):
+    session, port = router
+    with RunPublisher(run_info("late"), role="client", port=port, wait_for_subscriber=0):
+        replies = list(session.get(run_key("late", "info"), timeout=5))
+        tokens = [str(r.ok.key_expr) for r in session.liveliness().get(ALL_ALIVE, timeout=5)]
+    assert len(replies) == 1
+    assert pb.RunInfo.FromString(replies[0].ok.payload.to_bytes()) == run_info("late")
+    assert tokens == [alive_key("late")]
+    # after exit the token is gone
+    assert list(session.liveliness().get(ALL_ALIVE, timeout=1)) == []
+
+
+def test_stop_control_sets_stop_requested(router):
+    session, port = router
+    with RunPublisher(run_info("stoppable"), session=session, wait_for_subscriber=0) as run:
+        assert not run.stop_requested
+        session.put(run_key("stoppable", "control"), b"\xff\xff")  # malformed: ignored
+        stop = pb.Control(action=pb.Control.STOP, reason="converged", step=42)
+        session.put(run_key("stoppable", "control"), encode(stop))
+        deadline = time.monotonic() + 5
+        while not run.stop_requested and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert run.stop_requested
+        assert run.control.step == 42 and run.control.reason == "converged"
+
+
+def test_without_subscriber_it_gives_up_waiting_after_the_timeout(router):
+    _, port = router
+    started = time.monotonic()
+    with RunPublisher(run_info("alone"), role="client", port=port, wait_for_subscriber=0.2) as run:
+        assert not run.matched
+    assert 0.2 <= time.monotonic() - started < 3
+
+
+def test_an_invalid_run_info_is_refused_before_opening_anything():
+    info = run_info()
+    info.dt = -1
+    with pytest.raises(ValueError, match="RunInfo.dt"):
+        RunPublisher(info)
