@@ -1,0 +1,539 @@
+"""The live rerun view of every run the service follows.
+
+One rerun recording holds all runs, each under ``runs/<run_id>/``::
+
+    signals/q/<mode>, signals/force/<mode>          q and f against time
+    estimate/frequency/<mode>[_reference]           current frequency [rad/s], with the
+    estimate/damping_ratio/<mode>[_reference]       run's exact value when it knows one
+    flutter/{estimate,low,high,reference}           flutter dynamic pressure [Pa] vs time
+    status/{identifiable,converged}, status/summary identifiability and convergence
+    diagram/damping/..., diagram/frequency/...      the predicted flutter diagram
+
+Rerun has no x-y plot (its time series are always against a timeline), so the flutter
+diagram is drawn into a 2-D view as line strips on a canvas with its own axes, tick labels,
+the run's dynamic pressure as a vertical line and the predicted flutter point marked; every
+prediction replaces the previous drawing. The default blueprint lays this out in one tab per
+run. Timelines: ``step`` (sample number) and ``time`` (simulated time [s]).
+
+The view is a thin shell over :class:`rerun.RecordingStream`: it takes plain arrays, so the
+service, the offline analysis and the tests drive it the same way. Sinks: ``spawn`` starts the
+bundled viewer binary on 127.0.0.1, ``serve`` starts that binary as a gRPC server bound to
+127.0.0.1 only (``rr.serve_grpc`` would bind every interface), ``save:FILE.rrd`` writes a
+file, ``none`` logs nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import socket
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+logger = logging.getLogger(__name__)
+
+APPLICATION_ID = "flutterscope"
+VIEWER_MODES = ("spawn", "serve", "save:FILE.rrd", "none")
+
+# Tableau 10: one colour per mode, the same in every panel.
+MODE_COLOURS = np.array(
+    [
+        [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
+        [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207],
+    ],
+    dtype=np.uint8,
+)
+GREY = (150, 150, 150)
+MARKER = (255, 255, 255)
+# The diagram canvas: x in [0, WIDTH], y in [0, HEIGHT] (2-D views draw y downwards).
+WIDTH, HEIGHT = 160.0, 90.0
+
+
+@dataclass(frozen=True)
+class ViewerTarget:
+    """Where the view goes: ``kind`` is one of :data:`VIEWER_MODES` without the argument."""
+
+    kind: str
+    path: Path | None = None
+    port: int | None = None
+
+
+def parse_viewer_target(text: str, *, port: int | None = None) -> ViewerTarget:
+    """Parse ``spawn|serve|save:FILE.rrd|none`` (the ``--viewer`` option)."""
+    if text in ("spawn", "serve"):
+        return ViewerTarget(kind=text, port=port)
+    if text == "none":
+        return ViewerTarget(kind="none")
+    if text.startswith("save:") and len(text) > len("save:"):
+        return ViewerTarget(kind="save", path=Path(text[len("save:") :]))
+    raise ValueError(
+        f"The viewer must be one of {{{', '.join(VIEWER_MODES)}}}. Got {text!r} instead."
+    )
+
+
+def display_available() -> bool:
+    """Whether a native viewer window can open here."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def viewer_binary() -> Path:
+    """The viewer executable bundled with rerun-sdk (not the ``rerun`` Python wrapper,
+    whose termination would leave the real server running)."""
+    import rerun_cli
+
+    binary = Path(rerun_cli.__file__).parent / "rerun"
+    if not binary.is_file():
+        found = shutil.which("rerun")
+        raise FileNotFoundError(
+            f"the rerun viewer binary was expected at {binary}; not found (PATH has {found})"
+        )
+    return binary
+
+
+def free_loopback_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def start_viewer_process(kind: str, port: int, *, timeout: float = 15.0) -> subprocess.Popen:
+    """Start the bundled viewer (``spawn``) or a headless gRPC server (``serve``) that
+    listens on ``127.0.0.1:port`` only, and wait until it accepts connections."""
+    if kind == "serve":
+        arguments = ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
+    elif kind == "spawn":
+        arguments = ["--bind", "127.0.0.1", "--port", str(port), "--expect-data-soon"]
+    else:
+        raise ValueError(f"A viewer process is either 'spawn' or 'serve'. Got {kind!r} instead.")
+    process = subprocess.Popen(
+        [str(viewer_binary()), *arguments],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"the rerun viewer exited at start with status {process.returncode}")
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return process
+        except OSError:
+            time.sleep(0.05)
+    process.terminate()
+    raise TimeoutError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout} s")
+
+
+def grpc_url(port: int) -> str:
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+@dataclass
+class _RunLayout:
+    modes: tuple[str, ...]
+    dynamic_pressure: float
+    reference_frequency: np.ndarray | None
+    reference_damping_ratio: np.ndarray | None
+    reference_flutter_dynamic_pressure: float | None
+    last_prediction_wall_time: float = field(default=-np.inf)
+
+
+class LiveView:
+    """Log the runs the service follows into one rerun recording.
+
+    Parameters
+    ----------
+    stream : rerun.RecordingStream or None
+        Where to log; None makes every method a no-op (``--viewer none``).
+    min_prediction_interval : float, default 0.25
+        Wall-clock seconds between two drawn flutter diagrams of one run: predictions that
+        come faster are not drawn (their scalars still are), so the view never falls behind.
+    """
+
+    def __init__(
+        self, stream: rr.RecordingStream | None, *, min_prediction_interval: float = 0.25
+    ) -> None:
+        self.stream = stream
+        self.min_prediction_interval = min_prediction_interval
+        self.processes: list[subprocess.Popen] = []
+        self._runs: dict[str, _RunLayout] = {}
+
+    @classmethod
+    def open(
+        cls,
+        target: ViewerTarget,
+        *,
+        save_path: Path | None = None,
+        recording_id: str | None = None,
+        min_prediction_interval: float = 0.25,
+    ) -> LiveView:
+        """Open the sinks ``target`` names, plus an .rrd copy at ``save_path`` if given."""
+        sinks: list = []
+        processes: list[subprocess.Popen] = []
+        if target.kind in ("spawn", "serve"):
+            port = target.port or free_loopback_port()
+            processes.append(start_viewer_process(target.kind, port))
+            sinks.append(rr.GrpcSink(grpc_url(port)))
+        elif target.kind == "save":
+            sinks.append(rr.FileSink(str(target.path)))
+        elif target.kind != "none":
+            raise ValueError(
+                f"The viewer must be one of {{{', '.join(VIEWER_MODES)}}}. "
+                f"Got {target.kind!r} instead."
+            )
+        if save_path is not None and save_path != target.path:
+            sinks.append(rr.FileSink(str(save_path)))
+        if not sinks:
+            return cls(None)
+        stream = rr.RecordingStream(
+            APPLICATION_ID, recording_id=recording_id, send_properties=False
+        )
+        stream.set_sinks(*sinks)
+        view = cls(stream, min_prediction_interval=min_prediction_interval)
+        view.processes = processes
+        return view
+
+    def close(self) -> None:
+        """Flush everything to the sinks; the viewer process (if any) keeps running so that
+        the person watching can go on looking."""
+        if self.stream is not None:
+            self.stream.flush()
+            self.stream.disconnect()
+            self.stream = None
+
+    # ---------------------------------------------------------------- runs and blueprint
+
+    def add_run(
+        self,
+        run_id: str,
+        modes: tuple[str, ...],
+        dynamic_pressure: float,
+        *,
+        reference_frequency: np.ndarray | None = None,
+        reference_damping_ratio: np.ndarray | None = None,
+        reference_flutter_dynamic_pressure: float | None = None,
+    ) -> None:
+        """Register a run: series styles, and a blueprint with one more tab.
+
+        Parameters
+        ----------
+        modes : tuple of str, length n_modes
+        dynamic_pressure : float
+            The run's own dynamic pressure [Pa].
+        reference_frequency, reference_damping_ratio : ndarray, shape (n_modes,), optional
+            Exact values at the run's dynamic pressure [rad/s], [-].
+        reference_flutter_dynamic_pressure : float, optional
+            Exact flutter dynamic pressure [Pa].
+        """
+        self._runs[run_id] = _RunLayout(
+            tuple(modes),
+            float(dynamic_pressure),
+            None if reference_frequency is None else np.asarray(reference_frequency, float),
+            None if reference_damping_ratio is None else np.asarray(reference_damping_ratio, float),
+            reference_flutter_dynamic_pressure,
+        )
+        if self.stream is None:
+            return
+        root = f"runs/{run_id}"
+        for index, mode in enumerate(modes):
+            colour = MODE_COLOURS[index % len(MODE_COLOURS)]
+            for group in ("signals/q", "signals/force", "estimate/frequency",
+                          "estimate/damping_ratio"):
+                self._static(f"{root}/{group}/{mode}", rr.SeriesLines(colors=colour, names=mode))
+                self._static(
+                    f"{root}/{group}/{mode}_reference",
+                    rr.SeriesPoints(colors=colour, names=f"{mode} exact", marker_sizes=1.0),
+                )
+        for name, colour in (("estimate", MARKER), ("low", GREY), ("high", GREY),
+                             ("reference", (220, 60, 60))):
+            self._static(f"{root}/flutter/{name}", rr.SeriesLines(colors=colour, names=name))
+        for name in ("identifiable", "converged"):
+            self._static(f"{root}/status/{name}", rr.SeriesLines(names=name))
+        self.stream.send_blueprint(blueprint(list(self._runs)), make_active=True)
+
+    def _static(self, path: str, archetype) -> None:
+        self.stream.log(path, archetype, static=True)
+
+    # ---------------------------------------------------------------- data
+
+    def log_samples(
+        self, run_id: str, step: np.ndarray, time_s: np.ndarray, q: np.ndarray,
+        force: np.ndarray,
+    ) -> None:
+        """q and f of a batch of samples.
+
+        Parameters
+        ----------
+        step : ndarray of int, shape (n_samples,)
+        time_s : ndarray, shape (n_samples,)
+            Simulated time [s].
+        q, force : ndarray, shape (n_samples, n_modes)
+            Generalized coordinates [-] and aerodynamic forces [N].
+        """
+        if self.stream is None or len(step) == 0:
+            return
+        indexes = _time_columns(step, time_s)
+        root = f"runs/{run_id}/signals"
+        for index, mode in enumerate(self._runs[run_id].modes):
+            self.stream.send_columns(
+                f"{root}/q/{mode}", indexes=indexes, columns=rr.Scalars.columns(scalars=q[:, index])
+            )
+            self.stream.send_columns(
+                f"{root}/force/{mode}", indexes=indexes,
+                columns=rr.Scalars.columns(scalars=force[:, index]),
+            )
+
+    def log_estimate(
+        self, run_id: str, step: int, time_s: float, frequency: np.ndarray,
+        damping_ratio: np.ndarray, *, identifiable: bool,
+    ) -> None:
+        """Current frequency [rad/s] and damping ratio [-] per mode, shape (n_modes,)."""
+        if self.stream is None:
+            return
+        run = self._runs[run_id]
+        self._set_time(step, time_s)
+        root = f"runs/{run_id}"
+        for index, mode in enumerate(run.modes):
+            if identifiable:
+                self.stream.log(f"{root}/estimate/frequency/{mode}", rr.Scalars(frequency[index]))
+                self.stream.log(
+                    f"{root}/estimate/damping_ratio/{mode}", rr.Scalars(damping_ratio[index])
+                )
+            if run.reference_frequency is not None:
+                self.stream.log(
+                    f"{root}/estimate/frequency/{mode}_reference",
+                    rr.Scalars(run.reference_frequency[index]),
+                )
+            if run.reference_damping_ratio is not None:
+                self.stream.log(
+                    f"{root}/estimate/damping_ratio/{mode}_reference",
+                    rr.Scalars(run.reference_damping_ratio[index]),
+                )
+        self.stream.log(f"{root}/status/identifiable", rr.Scalars(float(identifiable)))
+
+    def log_prediction(
+        self,
+        run_id: str,
+        step: int,
+        time_s: float,
+        *,
+        dynamic_pressure: np.ndarray,
+        damping_ratio: np.ndarray,
+        frequency: np.ndarray,
+        flutter_dynamic_pressure: float | None,
+        flutter_interval: tuple[float, float] | None,
+        flutter_frequency: float | None,
+        identifiable: bool,
+        converged: bool,
+        reason: str,
+        force_draw: bool = False,
+    ) -> None:
+        """One prediction: flutter estimate vs time, status, and the flutter diagram.
+
+        Parameters
+        ----------
+        dynamic_pressure : ndarray, shape (n_points,)
+            Grid [Pa].
+        damping_ratio, frequency : ndarray, shape (n_points, n_modes)
+            Tracked branches [-], [rad/s].
+        flutter_dynamic_pressure, flutter_interval, flutter_frequency
+            The predicted flutter point [Pa], its interval [Pa] and frequency [rad/s];
+            None when no crossing was found.
+        force_draw : bool
+            Draw the diagram even if the last one was drawn less than
+            ``min_prediction_interval`` ago (the final prediction of a run).
+        """
+        if self.stream is None:
+            return
+        run = self._runs[run_id]
+        root = f"runs/{run_id}"
+        self._set_time(step, time_s)
+        if flutter_dynamic_pressure is not None:
+            self.stream.log(f"{root}/flutter/estimate", rr.Scalars(flutter_dynamic_pressure))
+            if flutter_interval is not None:
+                self.stream.log(f"{root}/flutter/low", rr.Scalars(flutter_interval[0]))
+                self.stream.log(f"{root}/flutter/high", rr.Scalars(flutter_interval[1]))
+        if run.reference_flutter_dynamic_pressure is not None:
+            self.stream.log(
+                f"{root}/flutter/reference", rr.Scalars(run.reference_flutter_dynamic_pressure)
+            )
+        self.stream.log(f"{root}/status/converged", rr.Scalars(float(converged)))
+        self.stream.log(
+            f"{root}/status/summary",
+            rr.TextDocument(
+                _summary_markdown(run_id, step, flutter_dynamic_pressure, flutter_interval,
+                                  flutter_frequency, identifiable, converged, reason, run),
+                media_type=rr.MediaType.MARKDOWN,
+            ),
+        )
+        now = time.monotonic()
+        if not identifiable or (
+            not force_draw and now - run.last_prediction_wall_time < self.min_prediction_interval
+        ):
+            return
+        run.last_prediction_wall_time = now
+        flutter_point = None if flutter_dynamic_pressure is None else flutter_dynamic_pressure
+        for panel, values, flutter_value in (
+            ("damping", np.asarray(damping_ratio), 0.0),
+            ("frequency", np.asarray(frequency), flutter_frequency),
+        ):
+            self._draw_diagram(
+                f"{root}/diagram/{panel}", run, np.asarray(dynamic_pressure), values,
+                flutter_point, flutter_value,
+            )
+
+    def _set_time(self, step: int, time_s: float) -> None:
+        self.stream.set_time("step", sequence=int(step))
+        self.stream.set_time("time", duration=float(time_s))
+
+    def _draw_diagram(self, path, run, grid, values, flutter_q, flutter_value) -> None:
+        finite = values[np.isfinite(values)]
+        if grid.size < 2 or finite.size == 0:
+            return
+        x_range = (0.0, float(grid.max()))
+        low, high = float(finite.min()), float(finite.max())
+        if path.endswith("damping"):
+            low = min(low, 0.0)  # always show the stability boundary zeta = 0
+        pad = 0.05 * (high - low or abs(high) or 1.0)
+        y_range = (low - pad, high + pad)
+        to_canvas = _Canvas(x_range, y_range)
+        strips = [to_canvas(grid, values[:, index]) for index in range(values.shape[1])]
+        colours = [MODE_COLOURS[index % len(MODE_COLOURS)] for index in range(values.shape[1])]
+        self.stream.log(
+            f"{path}/branches",
+            rr.LineStrips2D(strips, colors=colours, labels=list(run.modes), radii=0.3),
+        )
+        axes, labels, label_positions = to_canvas.axes(
+            "dynamic pressure [Pa]",
+            "damping ratio [-] (positive stable)" if path.endswith("damping")
+            else "frequency [rad/s]",
+        )
+        self.stream.log(f"{path}/axes", rr.LineStrips2D(axes, colors=GREY, radii=0.15))
+        self.stream.log(
+            f"{path}/ticks", rr.Points2D(label_positions, labels=labels, radii=0.01, colors=GREY)
+        )
+        run_line = to_canvas(np.full(2, run.dynamic_pressure), np.array(y_range))
+        self.stream.log(
+            f"{path}/run_dynamic_pressure",
+            rr.LineStrips2D([run_line], colors=(90, 200, 255), radii=0.2,
+                            labels=[f"run q = {run.dynamic_pressure:.4g} Pa"]),
+        )
+        if flutter_q is not None and flutter_value is not None:
+            self.stream.log(
+                f"{path}/flutter_point",
+                rr.Points2D(to_canvas(np.array([flutter_q]), np.array([flutter_value])),
+                            radii=1.2, colors=(220, 60, 60),
+                            labels=[f"flutter q = {flutter_q:.5g} Pa"]),
+            )
+        else:
+            self.stream.log(f"{path}/flutter_point", rr.Clear(recursive=False))
+
+
+class _Canvas:
+    """Map data coordinates onto the diagram canvas and draw its axes with tick labels."""
+
+    def __init__(self, x_range: tuple[float, float], y_range: tuple[float, float]) -> None:
+        self.x_range, self.y_range = x_range, y_range
+
+    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        u = (np.asarray(x, float) - x0) / ((x1 - x0) or 1.0) * WIDTH
+        v = HEIGHT - (np.asarray(y, float) - y0) / ((y1 - y0) or 1.0) * HEIGHT
+        return np.column_stack([u, v])
+
+    def axes(self, x_title: str, y_title: str):
+        frame = np.array([[0, 0], [0, HEIGHT], [WIDTH, HEIGHT]], dtype=float)
+        strips, labels, positions = [frame], [], []
+        for value in nice_ticks(*self.x_range):
+            (u, _), = self(np.array([value]), np.array([self.y_range[0]]))
+            strips.append(np.array([[u, HEIGHT], [u, HEIGHT + 1.5]]))
+            labels.append(f"{value:.4g}")
+            positions.append([u, HEIGHT + 4.0])
+        for value in nice_ticks(*self.y_range):
+            (_, v), = self(np.array([self.x_range[0]]), np.array([value]))
+            strips.append(np.array([[-1.5, v], [0, v]]))
+            labels.append(f"{value:.3g}")
+            positions.append([-9.0, v])
+        if self.y_range[0] < 0 < self.y_range[1]:
+            strips.append(self(np.array(self.x_range), np.zeros(2)))
+        labels += [x_title, y_title]
+        positions += [[WIDTH / 2, HEIGHT + 9.0], [0.0, -5.0]]
+        return strips, labels, np.array(positions)
+
+
+def nice_ticks(low: float, high: float, count: int = 5) -> np.ndarray:
+    """Round tick values (1, 2, 5 times a power of ten) covering ``[low, high]``."""
+    span = high - low
+    if not np.isfinite(span) or span <= 0:
+        return np.array([low])
+    raw = span / count
+    magnitude = 10.0 ** np.floor(np.log10(raw))
+    step = magnitude * min(m for m in (1, 2, 5, 10) if m * magnitude >= raw)
+    return np.arange(np.ceil(low / step), np.floor(high / step) + 1) * step
+
+
+def _time_columns(step: np.ndarray, time_s: np.ndarray) -> list[rr.TimeColumn]:
+    return [
+        rr.TimeColumn("step", sequence=np.asarray(step, dtype=np.int64)),
+        rr.TimeColumn("time", duration=np.asarray(time_s, dtype=float)),
+    ]
+
+
+def _summary_markdown(run_id, step, flutter_q, interval, flutter_frequency, identifiable,
+                      converged, reason, run: _RunLayout) -> str:
+    lines = [f"## run `{run_id}` at step {step}", "",
+             f"* run dynamic pressure: {run.dynamic_pressure:.6g} Pa",
+             f"* identifiable: **{'yes' if identifiable else 'no'}**",
+             f"* converged: **{'yes' if converged else 'no'}** ({reason})"]
+    if flutter_q is not None:
+        lines.append(f"* predicted flutter dynamic pressure: **{flutter_q:.6g} Pa**")
+        if interval is not None:
+            lines.append(f"* 95 % interval: [{interval[0]:.6g}, {interval[1]:.6g}] Pa")
+        if flutter_frequency is not None:
+            lines.append(f"* flutter frequency: {flutter_frequency:.6g} rad/s")
+    else:
+        lines.append("* no flutter crossing predicted in the range")
+    if run.reference_flutter_dynamic_pressure is not None:
+        exact = run.reference_flutter_dynamic_pressure
+        lines.append(f"* exact flutter dynamic pressure: {exact:.6g} Pa")
+    return "\n".join(lines)
+
+
+def blueprint(run_ids: list[str]) -> rrb.Blueprint:
+    """The default layout: one tab per run, each a 2 x 4 grid an aeroelastician reads at once."""
+    tabs = []
+    for run_id in run_ids:
+        root = f"/runs/{run_id}"
+        tabs.append(
+            rrb.Grid(
+                rrb.TimeSeriesView(origin=f"{root}/signals/q", name="q per mode"),
+                rrb.TimeSeriesView(origin=f"{root}/estimate/frequency",
+                                   name="frequency [rad/s] (dots: exact)"),
+                rrb.Spatial2DView(origin=f"{root}/diagram/damping",
+                                  name="predicted damping ratio vs dynamic pressure"),
+                rrb.TimeSeriesView(origin=f"{root}/flutter",
+                                   name="flutter dynamic pressure [Pa] with interval"),
+                rrb.TimeSeriesView(origin=f"{root}/signals/force", name="f per mode [N]"),
+                rrb.TimeSeriesView(origin=f"{root}/estimate/damping_ratio",
+                                   name="damping ratio [-] (dots: exact)"),
+                rrb.Spatial2DView(origin=f"{root}/diagram/frequency",
+                                  name="predicted frequency vs dynamic pressure"),
+                rrb.Vertical(
+                    rrb.TextDocumentView(origin=f"{root}/status/summary", name="status"),
+                    rrb.TimeSeriesView(origin=f"{root}/status",
+                                       contents=[f"{root}/status/identifiable",
+                                                 f"{root}/status/converged"],
+                                       name="identifiable / converged"),
+                ),
+                grid_columns=4,
+                name=run_id,
+            )
+        )
+    return rrb.Blueprint(rrb.Tabs(*tabs) if tabs else rrb.Grid(), collapse_panels=True)
