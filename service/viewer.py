@@ -19,7 +19,7 @@ The view is a thin shell over :class:`rerun.RecordingStream`: it takes plain arr
 service, the offline analysis and the tests drive it the same way. Sinks: ``spawn`` starts the
 bundled viewer binary on 127.0.0.1, ``serve`` starts that binary as a gRPC server bound to
 127.0.0.1 only (``rr.serve_grpc`` would bind every interface), ``save:FILE.rrd`` writes a
-file, ``none`` logs nothing.
+file, ``connect:URL`` streams to a viewer someone else runs, ``none`` logs nothing.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import rerun.blueprint as rrb
 logger = logging.getLogger(__name__)
 
 APPLICATION_ID = "flutterscope"
-VIEWER_MODES = ("spawn", "serve", "save:FILE.rrd", "none")
+VIEWER_MODES = ("spawn", "serve", "save:FILE.rrd", "connect:URL", "none")
 
 # Tableau 10: one colour per mode, the same in every panel.
 MODE_COLOURS = np.array(
@@ -63,16 +63,22 @@ class ViewerTarget:
     kind: str
     path: Path | None = None
     port: int | None = None
+    url: str | None = None
 
 
 def parse_viewer_target(text: str, *, port: int | None = None) -> ViewerTarget:
-    """Parse ``spawn|serve|save:FILE.rrd|none`` (the ``--viewer`` option)."""
+    """Parse ``spawn|serve|save:FILE.rrd|connect:URL|none`` (the ``--viewer`` option).
+
+    ``connect:URL`` streams to a rerun gRPC server someone else runs (a deployment's
+    viewer, ``rerun+http://HOST:PORT/proxy``)."""
     if text in ("spawn", "serve"):
         return ViewerTarget(kind=text, port=port)
     if text == "none":
         return ViewerTarget(kind="none")
     if text.startswith("save:") and len(text) > len("save:"):
         return ViewerTarget(kind="save", path=Path(text[len("save:") :]))
+    if text.startswith("connect:rerun"):
+        return ViewerTarget(kind="connect", url=text[len("connect:") :])
     raise ValueError(
         f"The viewer must be one of {{{', '.join(VIEWER_MODES)}}}. Got {text!r} instead."
     )
@@ -183,6 +189,8 @@ class LiveView:
             sinks.append(rr.GrpcSink(grpc_url(port)))
         elif target.kind == "save":
             sinks.append(rr.FileSink(str(target.path)))
+        elif target.kind == "connect":
+            sinks.append(rr.GrpcSink(target.url))
         elif target.kind != "none":
             raise ValueError(
                 f"The viewer must be one of {{{', '.join(VIEWER_MODES)}}}. "

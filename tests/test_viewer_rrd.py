@@ -109,8 +109,11 @@ def test_viewer_option_parses_every_mode_and_rejects_others(tmp_path):
     assert parse_viewer_target("save:out.rrd").path.name == "out.rrd"
     assert parse_viewer_target("serve", port=9).port == 9
     assert parse_viewer_target("none").kind == "none"
-    with pytest.raises(ValueError, match=r"one of \{spawn, serve, save:FILE.rrd, none\}. "
-                                         r"Got 'save:' instead"):
+    assert parse_viewer_target("connect:rerun+http://viewer:9876/proxy").url == (
+        "rerun+http://viewer:9876/proxy"
+    )
+    with pytest.raises(ValueError, match=r"one of \{spawn, serve, save:FILE.rrd, connect:URL, "
+                                         r"none\}. Got 'save:' instead"):
         parse_viewer_target("save:")
 
 
