@@ -1,0 +1,442 @@
+"""Newmark time integration of the rational aeroelastic system (method.md 2.4).
+
+The structure ``M q'' + D q' + K q + r(q) = f + f_excitation`` with the rational aerodynamic
+force of :mod:`flutterscope.model.statespace`::
+
+    f = qd (Q0 q + Q1 tau q' + Q2 tau^2 q'' + C x),   tau x' = A x + B q,   tau = b / V
+
+is advanced with Newmark's scheme for ``q`` (average acceleration by default,
+``beta = 1/4``, ``gamma = 1/2``) and the trapezoidal rule for the aerodynamic states ``x``:
+the same A-stable second-order family, so for the linear system the whole step is the
+trapezoidal rule on ``X' = S X`` (each eigenvalue ``lam`` of ``S`` maps to
+``z = (1 + lam dt/2) / (1 - lam dt/2)``)::
+
+    q' = q + dt v + dt^2 ((1/2 - beta) a + beta a')                 Newmark displacement
+    v' = v + dt ((1 - gamma) a + gamma a')                          Newmark velocity
+    Me a' + De v' + Ke q' - qd C x' = fe' - r(q')                   equilibrium at n+1
+    (I - h A) x' - h B q' = (I + h A) x + h B q,   h = dt / (2 tau) trapezoidal rule
+
+with ``Me = M - qd tau^2 Q2``, ``De = D - qd tau Q1``, ``Ke = K - qd Q0`` (appendix A). In
+the state ``z = [q, v, a, x]`` this is one linear solve ``L z' = R z + G (fe' - r(q'))``,
+factored once: ``z' = Phi z + Gamma (fe' - r(q'))``. Without nonlinearity each step is one
+matrix-vector product; with freeplay or cubic stiffness ``q'`` is found per step by Newton's
+method on ``q' = P (Phi z + Gamma fe') - P Gamma r(q')`` (``P`` picks ``q``).
+
+Excitation generators live here too, as pure functions of a seeded generator.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from flutterscope.model.statespace import RationalAerodynamics
+
+logger = logging.getLogger(__name__)
+
+NONLINEARITY_KINDS = ("freeplay", "cubic")
+EXCITATION_KINDS = ("random", "multisine", "impulse", "none")
+# Newton iterations per step for the nonlinear case; freeplay is piecewise linear, so a
+# step converges in at most a few iterations once the active segment is right.
+MAX_NEWTON_ITERATIONS = 30
+NEWTON_TOLERANCE = 1e-12
+
+
+@dataclass(frozen=True)
+class Nonlinearity:
+    """A structural nonlinearity on one mode, added to the restoring force ``r(q)``.
+
+    Attributes
+    ----------
+    kind : {'freeplay', 'cubic'}
+        ``freeplay``: no restoring stiffness of the mode's own diagonal term inside
+        ``|q| < value`` (``r = -K_ii clip(q, -gap, gap)``, the gap is the half-width).
+        ``cubic``: ``r = value * q^3`` (hardening when positive).
+    mode : int
+        Index of the generalized coordinate.
+    value : float
+        Gap [generalized displacement] or cubic coefficient [N / unit^3].
+    """
+
+    kind: str
+    mode: int
+    value: float
+
+    def restoring(self, q: float, diagonal_stiffness: float) -> tuple[float, float]:
+        """Restoring force ``r(q)`` and its derivative ``dr/dq`` at displacement ``q``."""
+        if self.kind == "freeplay":
+            inside = abs(q) < self.value
+            return -diagonal_stiffness * float(np.clip(q, -self.value, self.value)), (
+                -diagonal_stiffness if inside else 0.0
+            )
+        elif self.kind == "cubic":
+            return self.value * q**3, 3.0 * self.value * q**2
+        else:
+            raise ValueError(f"kind must be one of {set(NONLINEARITY_KINDS)}; got {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of a simulated run.
+
+    Attributes
+    ----------
+    q, qdot, qddot : ndarray, shape (n_steps, n_modes)
+        Generalized displacement [-], velocity [1/s], acceleration [1/s^2].
+    force : ndarray, shape (n_steps, n_modes)
+        Generalized aerodynamic force ``f`` only (never the excitation) [N].
+    excitation : ndarray, shape (n_steps, n_modes)
+        Applied generalized force [N].
+    """
+
+    q: np.ndarray
+    qdot: np.ndarray
+    qddot: np.ndarray
+    force: np.ndarray
+    excitation: np.ndarray
+
+    @property
+    def n_steps(self) -> int:
+        return self.q.shape[0]
+
+
+class NewmarkSimulation:
+    """Time integration of the aeroelastic system at one dynamic pressure.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [kg], [kg/s], [N/m].
+    aerodynamics : RationalAerodynamics
+        ``Q(p)`` in state-space form with ``n_states`` aerodynamic states.
+    reference_length : float
+        ``b`` [m].
+    velocity : float
+        ``V`` [m/s].
+    dynamic_pressure : float
+        ``qd`` [Pa], non-negative.
+    dt : float
+        Time step [s].
+    beta, gamma : float
+        Newmark parameters; the default average acceleration is unconditionally stable
+        and has no numerical damping.
+    nonlinearities : sequence of Nonlinearity
+        Structural nonlinearities; empty for the linear system (one product per step).
+
+    Attributes
+    ----------
+    transition : ndarray, shape (n_state, n_state)
+        ``Phi`` with ``n_state = 3 n_modes + n_states``, state ``z = [q, v, a, x]``.
+    input_gain : ndarray, shape (n_state, n_modes)
+        ``Gamma``: response of ``z'`` to the force at the new step.
+    """
+
+    def __init__(
+        self,
+        mass: np.ndarray,
+        damping: np.ndarray,
+        stiffness: np.ndarray,
+        aerodynamics: RationalAerodynamics,
+        *,
+        reference_length: float,
+        velocity: float,
+        dynamic_pressure: float,
+        dt: float,
+        beta: float = 0.25,
+        gamma: float = 0.5,
+        nonlinearities: tuple[Nonlinearity, ...] = (),
+    ):
+        self.mass, self.damping, self.stiffness = _structure(mass, damping, stiffness)
+        n_modes = self.mass.shape[0]
+        if aerodynamics.n_modes != n_modes:
+            raise ValueError(
+                f"aerodynamics has {aerodynamics.n_modes} modes; the structure has {n_modes}"
+            )
+        for name, value in (
+            ("reference_length", reference_length),
+            ("velocity", velocity),
+            ("dt", dt),
+        ):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0; got {value!r}")
+        if not (np.isfinite(dynamic_pressure) and dynamic_pressure >= 0):
+            raise ValueError(f"dynamic_pressure must be finite and >= 0; got {dynamic_pressure!r}")
+        if not (gamma >= 0.5 and beta >= 0.25 * (0.5 + gamma) ** 2):
+            # Outside this region the scheme is only conditionally stable (Hughes 9.1).
+            logger.warning("Newmark beta=%g gamma=%g is not unconditionally stable", beta, gamma)
+        for nonlinearity in nonlinearities:
+            if not 0 <= nonlinearity.mode < n_modes:
+                raise ValueError(
+                    f"nonlinearity mode must be in 0..{n_modes - 1}; got {nonlinearity.mode}"
+                )
+            nonlinearity.restoring(0.0, 1.0)  # rejects an unknown kind now, not mid-run
+        self.aerodynamics = aerodynamics
+        self.dynamic_pressure = float(dynamic_pressure)
+        self.time_scale = reference_length / velocity  # tau = b / V [s]
+        self.dt = float(dt)
+        self.nonlinearities = tuple(nonlinearities)
+        self.transition, self.input_gain = self._step_matrices(beta, gamma)
+        self._force_map = self._aerodynamic_force_map()
+
+    @property
+    def n_modes(self) -> int:
+        return self.mass.shape[0]
+
+    def initial_state(
+        self, q0: np.ndarray, qdot0: np.ndarray, excitation0: np.ndarray
+    ) -> np.ndarray:
+        """State ``z0 = [q0, v0, a0, 0]``, ``a0`` from equilibrium at t = 0 (aero states at rest).
+
+        Returns
+        -------
+        ndarray, shape (3 n_modes + n_states,)
+        """
+        n = self.n_modes
+        q0, qdot0, excitation0 = (
+            np.asarray(v, dtype=float).reshape(n) for v in (q0, qdot0, excitation0)
+        )
+        tau, qd, aero = self.time_scale, self.dynamic_pressure, self.aerodynamics
+        effective_mass = self.mass - qd * tau**2 * aero.q2
+        effective_damping = self.damping - qd * tau * aero.q1
+        effective_stiffness = self.stiffness - qd * aero.q0
+        restoring = self._restoring(q0)[0]
+        a0 = np.linalg.solve(
+            effective_mass,
+            excitation0 - restoring - effective_damping @ qdot0 - effective_stiffness @ q0,
+        )
+        return np.concatenate([q0, qdot0, a0, np.zeros(aero.n_states)])
+
+    def run(self, state: np.ndarray, excitation: np.ndarray) -> tuple[Trajectory, np.ndarray]:
+        """Advance ``len(excitation)`` steps from ``state`` (which is not part of the output).
+
+        Parameters
+        ----------
+        state : ndarray, shape (3 n_modes + n_states,)
+            ``z`` at the step before the first output (from :meth:`initial_state` or the
+            previous call).
+        excitation : ndarray, shape (n_steps, n_modes)
+            Applied generalized force at each new step [N].
+
+        Returns
+        -------
+        trajectory : Trajectory
+            The ``n_steps`` new samples.
+        state : ndarray
+            ``z`` at the last step, to continue from.
+        """
+        excitation = np.asarray(excitation, dtype=float)
+        if excitation.ndim != 2 or excitation.shape[1] != self.n_modes:
+            raise ValueError(
+                f"excitation must have shape (n_steps, {self.n_modes}); found {excitation.shape}"
+            )
+        states = np.empty((excitation.shape[0], self.transition.shape[0]))
+        if self.nonlinearities:
+            state = self._run_nonlinear(np.array(state, dtype=float), excitation, states)
+        else:
+            state = self._run_linear(np.array(state, dtype=float), excitation, states)
+        return self._trajectory(states, excitation), state
+
+    def trajectory_of(self, states: np.ndarray, excitation: np.ndarray) -> Trajectory:
+        """:class:`Trajectory` of given states ``z``, shape (n_steps, n_state)."""
+        return self._trajectory(np.atleast_2d(states), np.atleast_2d(excitation))
+
+    def _run_linear(self, state, excitation, states) -> np.ndarray:
+        forced = excitation @ self.input_gain.T  # Gamma fe', all steps at once
+        transition = self.transition
+        for index in range(excitation.shape[0]):
+            state = transition @ state + forced[index]
+            states[index] = state
+        return state
+
+    def _run_nonlinear(self, state, excitation, states) -> np.ndarray:
+        n = self.n_modes
+        gain_q = self.input_gain[:n]  # P Gamma
+        for index in range(excitation.shape[0]):
+            linear = self.transition @ state + self.input_gain @ excitation[index]
+            q_new = linear[:n].copy()
+            for _ in range(MAX_NEWTON_ITERATIONS):
+                restoring, slope = self._restoring(q_new)
+                residual = q_new - linear[:n] + gain_q @ restoring
+                if np.max(np.abs(residual)) <= NEWTON_TOLERANCE * (1 + np.max(np.abs(q_new))):
+                    break
+                jacobian = np.eye(n) + gain_q * slope  # I + P Gamma diag(r'(q))
+                q_new = q_new - np.linalg.solve(jacobian, residual)
+            else:
+                logger.warning(
+                    "Newton did not converge at step %d (residual %.3g)",
+                    index,
+                    np.max(np.abs(residual)),
+                )
+            state = linear - self.input_gain @ self._restoring(q_new)[0]
+            states[index] = state
+        return state
+
+    def _restoring(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        restoring = np.zeros(self.n_modes)
+        slope = np.zeros(self.n_modes)
+        for nonlinearity in self.nonlinearities:
+            mode = nonlinearity.mode
+            r, dr = nonlinearity.restoring(float(q[mode]), float(self.stiffness[mode, mode]))
+            restoring[mode] += r
+            slope[mode] += dr
+        return restoring, slope
+
+    def _trajectory(self, states: np.ndarray, excitation: np.ndarray) -> Trajectory:
+        n = self.n_modes
+        return Trajectory(
+            q=states[:, :n],
+            qdot=states[:, n : 2 * n],
+            qddot=states[:, 2 * n : 3 * n],
+            force=states @ self._force_map.T,
+            excitation=excitation,
+        )
+
+    def _aerodynamic_force_map(self) -> np.ndarray:
+        """``f = H z``: qd (Q0 q + Q1 tau v + Q2 tau^2 a + C x) (statespace.py)."""
+        aero, qd, tau = self.aerodynamics, self.dynamic_pressure, self.time_scale
+        return qd * np.hstack([aero.q0, tau * aero.q1, tau**2 * aero.q2, aero.output_matrix])
+
+    def _step_matrices(self, beta: float, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+        n, aero = self.n_modes, self.aerodynamics
+        s, dt, qd, tau = aero.n_states, self.dt, self.dynamic_pressure, self.time_scale
+        eye, eye_s = np.eye(n), np.eye(s)
+        iq, iv, ia, ix = (
+            slice(0, n),
+            slice(n, 2 * n),
+            slice(2 * n, 3 * n),
+            slice(3 * n, 3 * n + s),
+        )
+        size = 3 * n + s
+        lhs, rhs, gain = np.zeros((size, size)), np.zeros((size, size)), np.zeros((size, n))
+        # Newmark displacement and velocity updates
+        lhs[iq, iq], lhs[iq, ia] = eye, -(dt**2) * beta * eye
+        rhs[iq, iq], rhs[iq, iv], rhs[iq, ia] = eye, dt * eye, dt**2 * (0.5 - beta) * eye
+        lhs[iv, iv], lhs[iv, ia] = eye, -dt * gamma * eye
+        rhs[iv, iv], rhs[iv, ia] = eye, dt * (1 - gamma) * eye
+        # equilibrium at the new step (appendix A: Q2 -> mass, Q1 -> damping, Q0 -> stiffness)
+        lhs[ia, iq] = self.stiffness - qd * aero.q0
+        lhs[ia, iv] = self.damping - qd * tau * aero.q1
+        lhs[ia, ia] = self.mass - qd * tau**2 * aero.q2
+        lhs[ia, ix] = -qd * aero.output_matrix
+        gain[ia] = eye
+        # trapezoidal rule on tau x' = A x + B q
+        h = dt / (2 * tau)
+        lhs[ix, iq], lhs[ix, ix] = -h * aero.input_matrix, eye_s - h * aero.state_matrix
+        rhs[ix, iq], rhs[ix, ix] = h * aero.input_matrix, eye_s + h * aero.state_matrix
+        return np.linalg.solve(lhs, rhs), np.linalg.solve(lhs, gain)
+
+
+def default_time_step(system_eigenvalues: np.ndarray, samples_per_period: int = 40) -> float:
+    """``dt`` that resolves the fastest oscillatory mode with ``samples_per_period`` samples.
+
+    Parameters
+    ----------
+    system_eigenvalues : ndarray of complex, shape (n,)
+        Eigenvalues of the aeroelastic system [1/s] (the aerodynamic lag roots are real
+        and ignored).
+    """
+    frequencies = np.abs(np.imag(system_eigenvalues))
+    fastest = frequencies.max() if frequencies.size else 0.0
+    if not fastest > 0:
+        raise ValueError("the system has no oscillatory mode: give the time step explicitly")
+    return 2 * np.pi / fastest / samples_per_period
+
+
+def excitation_signal(
+    kind: str,
+    n_steps: int,
+    dt: float,
+    amplitude: np.ndarray,
+    frequency_band: tuple[float, float],
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Applied generalized force on every mode.
+
+    Parameters
+    ----------
+    kind : {'random', 'multisine', 'impulse', 'none'}
+        ``random``: independent white Gaussian force per mode, standard deviation
+        ``amplitude``. ``multisine``: per mode a sum of 16 sines spread over
+        ``frequency_band`` with random phases, RMS ``amplitude``. ``impulse``: an impulse
+        of ``amplitude * dt`` on every mode at step 0. ``none``: zero.
+    n_steps : int
+    dt : float
+        [s].
+    amplitude : ndarray, shape (n_modes,)
+        [N].
+    frequency_band : (float, float)
+        Lowest and highest frequency of the multisine [rad/s].
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray, shape (n_steps, n_modes)
+    """
+    amplitude = np.asarray(amplitude, dtype=float)
+    n_modes = amplitude.shape[0]
+    if kind == "random":
+        return rng.standard_normal((n_steps, n_modes)) * amplitude
+    elif kind == "multisine":
+        n_lines = 16
+        frequencies = np.linspace(*frequency_band, n_lines)
+        phases = rng.uniform(0, 2 * np.pi, (n_lines, n_modes))
+        time = np.arange(n_steps)[:, None] * dt
+        signal = np.zeros((n_steps, n_modes))
+        for frequency, phase in zip(frequencies, phases, strict=True):
+            signal += np.sin(frequency * time + phase)
+        # RMS of a sum of n_lines unit sines is sqrt(n_lines / 2)
+        return signal * amplitude / np.sqrt(n_lines / 2)
+    elif kind == "impulse":
+        signal = np.zeros((n_steps, n_modes))
+        signal[0] = amplitude
+        return signal
+    elif kind == "none":
+        return np.zeros((n_steps, n_modes))
+    else:
+        raise ValueError(f"excitation must be one of {set(EXCITATION_KINDS)}; got {kind!r}")
+
+
+def add_measurement_noise(
+    trajectory: Trajectory,
+    relative_sigma: float,
+    rms: dict[str, np.ndarray],
+    rng: np.random.Generator,
+) -> Trajectory:
+    """Gaussian noise on q, qdot, qddot and force, ``relative_sigma`` times each channel's RMS.
+
+    Parameters
+    ----------
+    rms : dict of str to ndarray, shape (n_modes,)
+        Reference RMS per channel and mode (``channel_rms`` of a stretch of the run).
+    """
+    if relative_sigma == 0:
+        return trajectory
+    noisy = {
+        name: getattr(trajectory, name)
+        + relative_sigma * rms[name] * rng.standard_normal(getattr(trajectory, name).shape)
+        for name in ("q", "qdot", "qddot", "force")
+    }
+    return Trajectory(excitation=trajectory.excitation, **noisy)
+
+
+def channel_rms(trajectory: Trajectory) -> dict[str, np.ndarray]:
+    """RMS per mode of q, qdot, qddot and force, shape (n_modes,) each."""
+    return {
+        name: np.sqrt(np.mean(getattr(trajectory, name) ** 2, axis=0))
+        for name in ("q", "qdot", "qddot", "force")
+    }
+
+
+def _structure(mass, damping, stiffness) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    matrices = tuple(np.asarray(m, dtype=float) for m in (mass, damping, stiffness))
+    n_modes = matrices[0].shape[0] if matrices[0].ndim == 2 else 0
+    for name, matrix in zip(("mass", "damping", "stiffness"), matrices, strict=True):
+        if matrix.shape != (n_modes, n_modes) or n_modes == 0:
+            raise ValueError(
+                f"{name} must be a square matrix of shape ({n_modes}, {n_modes}); "
+                f"found {matrix.shape}"
+            )
+        if not np.all(np.isfinite(matrix)):
+            raise ValueError(f"{name} contains NaN or infinity")
+    return matrices

@@ -1,0 +1,249 @@
+"""Newmark integration: the scheme's analytic properties and the exact eigenvalues."""
+
+import numpy as np
+import pytest
+from flutterscope.adapters.simulation import (
+    NewmarkSimulation,
+    Nonlinearity,
+    default_time_step,
+    excitation_signal,
+)
+from flutterscope.model.cases import typical_section
+from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
+
+JONES_LAGS = np.array([0.0455, 0.3])
+
+
+def roger_fit_of_jones_section():
+    """Least-squares Roger fit of the Jones typical section: exact with Jones' two lags."""
+    model = typical_section(theodorsen="jones")
+    k = model.gaf.reduced_frequencies
+    p = 1j * k
+    basis = np.column_stack([np.ones_like(p), p, p**2] + [p / (p + beta) for beta in JONES_LAGS])
+    stacked = np.vstack([basis.real, basis.imag])
+    values = model.gaf.values.reshape(len(k), -1)
+    targets = np.vstack([values.real, values.imag])
+    coefficients, *_ = np.linalg.lstsq(stacked, targets, rcond=None)
+    fit_error = np.abs(basis @ coefficients - values).max()
+    assert fit_error < 1e-10  # Jones' C(k) is exactly Roger's form with these lags
+    n = model.n_modes
+    aero = RationalAerodynamics.from_roger(coefficients.reshape(-1, n, n), JONES_LAGS)
+    return model, aero
+
+
+def undamped_oscillator(omega, dt, **kwargs):
+    no_aero = RationalAerodynamics.from_roger(np.zeros((3, 1, 1)), np.zeros(0))
+    return NewmarkSimulation(
+        [[1.0]],
+        [[0.0]],
+        [[omega**2]],
+        no_aero,
+        reference_length=1.0,
+        velocity=1.0,
+        dynamic_pressure=0.0,
+        dt=dt,
+        **kwargs,
+    )
+
+
+@pytest.mark.parametrize("samples_per_period", [8, 20, 40])
+def test_average_acceleration_has_the_analytic_period_elongation_and_no_decay(
+    samples_per_period,
+):
+    omega = 3.0
+    dt = 2 * np.pi / omega / samples_per_period
+    simulation = undamped_oscillator(omega, dt)
+    state = simulation.initial_state([1.0], [0.0], [0.0])
+    trajectory, _ = simulation.run(state, np.zeros((2000, 1)))
+    # Amplification-matrix eigenvalues exp(+-i phase), phase = 2 atan(Omega/2), |z| = 1:
+    # the period grows by Omega/phase and the amplitude never decays.
+    phase = 2 * np.arctan(omega * dt / 2)
+    steps = np.arange(1, 2001)
+    np.testing.assert_allclose(trajectory.q[:, 0], np.cos(steps * phase), atol=1e-9)
+    eigenvalues = np.linalg.eigvals(simulation.transition)
+    oscillatory = eigenvalues[np.abs(eigenvalues.imag) > 1e-12]
+    np.testing.assert_allclose(np.abs(oscillatory), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.abs(np.angle(oscillatory)), phase, rtol=1e-12)
+
+
+def test_linear_acceleration_damps_nothing_but_shortens_the_period_less():
+    # Newmark beta=1/6 (linear acceleration) is also energy-conserving for gamma = 1/2;
+    # its phase per step follows cos(phase) = 1 - Omega^2 / (2 (1 + beta Omega^2)).
+    omega, dt, beta = 2.0, 0.1, 1 / 6
+    simulation = undamped_oscillator(omega, dt, beta=beta)
+    eigenvalues = np.linalg.eigvals(simulation.transition)
+    oscillatory = eigenvalues[np.abs(eigenvalues.imag) > 1e-12]
+    big_omega2 = (omega * dt) ** 2
+    phase = np.arccos(1 - big_omega2 / (2 * (1 + beta * big_omega2)))
+    np.testing.assert_allclose(np.abs(oscillatory), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.abs(np.angle(oscillatory)), phase, rtol=1e-12)
+
+
+def test_coupled_step_is_the_trapezoidal_map_of_the_exact_aeroelastic_eigenvalues():
+    model, aero = roger_fit_of_jones_section()
+    dynamic_pressure = 0.5 * model.dynamic_pressure
+    exact = np.linalg.eigvals(
+        aeroelastic_system(
+            model.mass,
+            model.damping,
+            model.stiffness,
+            aero,
+            model.reference_length,
+            model.velocity,
+            dynamic_pressure,
+        )
+    )
+    dt = default_time_step(exact)
+    simulation = NewmarkSimulation(
+        model.mass,
+        model.damping,
+        model.stiffness,
+        aero,
+        reference_length=model.reference_length,
+        velocity=model.velocity,
+        dynamic_pressure=dynamic_pressure,
+        dt=dt,
+    )
+    discrete = np.linalg.eigvals(simulation.transition)
+    expected = (1 + exact * dt / 2) / (1 - exact * dt / 2)
+    for z in expected:
+        assert np.min(np.abs(discrete - z)) < 1e-9 * max(1.0, abs(z))
+
+
+def test_default_time_step_gives_forty_samples_per_period_of_the_fastest_mode():
+    dt = default_time_step(np.array([-0.1 + 2j, -0.1 - 2j, -5 + 10j, -3.0]))
+    assert dt == pytest.approx(2 * np.pi / 10 / 40)
+
+
+def test_force_is_the_aerodynamic_force_only():
+    model, aero = roger_fit_of_jones_section()
+    dynamic_pressure = 0.3 * model.dynamic_pressure
+    simulation = NewmarkSimulation(
+        model.mass,
+        model.damping,
+        model.stiffness,
+        aero,
+        reference_length=model.reference_length,
+        velocity=model.velocity,
+        dynamic_pressure=dynamic_pressure,
+        dt=0.05,
+    )
+    rng = np.random.default_rng(0)
+    excitation = excitation_signal("random", 400, 0.05, np.ones(2), (0.1, 1.0), rng)
+    state = simulation.initial_state(np.zeros(2), np.zeros(2), excitation[0])
+    trajectory, _ = simulation.run(state, excitation[1:])
+    # equilibrium: M q'' + D q' + K q = f + f_excitation holds sample by sample
+    residual = (
+        trajectory.qddot @ model.mass.T
+        + trajectory.qdot @ model.damping.T
+        + trajectory.q @ model.stiffness.T
+        - trajectory.force
+        - trajectory.excitation
+    )
+    assert np.abs(residual).max() < 1e-10 * np.abs(trajectory.excitation).max()
+    assert np.abs(trajectory.force).max() > 0.01 * np.abs(trajectory.excitation).max()
+
+
+def test_chunked_runs_continue_exactly():
+    simulation = undamped_oscillator(2.0, 0.05)
+    state = simulation.initial_state([1.0], [0.0], [0.0])
+    whole, _ = simulation.run(state, np.zeros((300, 1)))
+    first, middle = simulation.run(state, np.zeros((100, 1)))
+    second, _ = simulation.run(middle, np.zeros((200, 1)))
+    np.testing.assert_array_equal(np.vstack([first.q, second.q]), whole.q)
+
+
+def test_inactive_nonlinearity_reproduces_the_linear_step():
+    model, aero = roger_fit_of_jones_section()
+    common = dict(
+        reference_length=model.reference_length,
+        velocity=model.velocity,
+        dynamic_pressure=0.5 * model.dynamic_pressure,
+        dt=0.05,
+    )
+    linear = NewmarkSimulation(model.mass, model.damping, model.stiffness, aero, **common)
+    with_zero_cubic = NewmarkSimulation(
+        model.mass,
+        model.damping,
+        model.stiffness,
+        aero,
+        nonlinearities=(Nonlinearity("cubic", 1, 0.0),),
+        **common,
+    )
+    state = linear.initial_state([0.1, 0.05], [0.0, 0.0], [0.0, 0.0])
+    a, _ = linear.run(state, np.zeros((500, 2)))
+    b, _ = with_zero_cubic.run(state, np.zeros((500, 2)))
+    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
+
+
+def test_freeplay_gap_removes_the_stiffness_inside_the_gap():
+    # A free oscillator released inside the gap moves at constant velocity until it
+    # reaches the gap edge (no restoring force there).
+    simulation = undamped_oscillator(2.0, 0.01, nonlinearities=(Nonlinearity("freeplay", 0, 1.0),))
+    state = simulation.initial_state([0.0], [0.5], [0.0])
+    trajectory, _ = simulation.run(state, np.zeros((100, 1)))
+    np.testing.assert_allclose(trajectory.q[:, 0], 0.5 * 0.01 * np.arange(1, 101), atol=1e-12)
+
+
+def test_cubic_hardening_bounds_the_motion_above_the_linear_flutter_point():
+    model, aero = roger_fit_of_jones_section()
+    dynamic_pressure = 3.0 * model.dynamic_pressure  # the section flutters below this
+    exact = np.linalg.eigvals(
+        aeroelastic_system(
+            model.mass,
+            model.damping,
+            model.stiffness,
+            aero,
+            model.reference_length,
+            model.velocity,
+            dynamic_pressure,
+        )
+    )
+    assert exact.real.max() > 0, "test premise: linearly unstable at this dynamic pressure"
+    common = dict(
+        reference_length=model.reference_length,
+        velocity=model.velocity,
+        dynamic_pressure=dynamic_pressure,
+        dt=default_time_step(exact),
+    )
+    cubic = Nonlinearity("cubic", 1, 50.0 * model.stiffness[1, 1])
+    results = {}
+    for name, nonlinear in (("linear", ()), ("cubic", (cubic,))):
+        simulation = NewmarkSimulation(
+            model.mass, model.damping, model.stiffness, aero, nonlinearities=nonlinear, **common
+        )
+        state = simulation.initial_state([0.0, 0.01], [0.0, 0.0], [0.0, 0.0])
+        results[name], _ = simulation.run(state, np.zeros((6000, 2)))
+    linear_growth = np.abs(results["linear"].q[-500:, 1]).max() / 0.01
+    cubic_late = np.abs(results["cubic"].q[-1000:, 1]).max()
+    cubic_earlier = np.abs(results["cubic"].q[-2000:-1000, 1]).max()
+    assert linear_growth > 100
+    assert cubic_late < 1.0 and cubic_late == pytest.approx(cubic_earlier, rel=0.05)  # LCO
+
+
+def test_bad_inputs_name_the_field():
+    no_aero = RationalAerodynamics.from_roger(np.zeros((3, 1, 1)), np.zeros(0))
+    with pytest.raises(ValueError, match="dt must be"):
+        NewmarkSimulation(
+            [[1.0]],
+            [[0.0]],
+            [[1.0]],
+            no_aero,
+            reference_length=1.0,
+            velocity=1.0,
+            dynamic_pressure=0.0,
+            dt=0.0,
+        )
+    with pytest.raises(ValueError, match=r"stiffness must be a square matrix of shape \(1, 1\)"):
+        NewmarkSimulation(
+            [[1.0]],
+            [[0.0]],
+            [[1.0, 2.0]],
+            no_aero,
+            reference_length=1.0,
+            velocity=1.0,
+            dynamic_pressure=0.0,
+            dt=0.1,
+        )
+    with pytest.raises(ValueError, match="excitation must be one of"):
+        excitation_signal("white", 10, 0.1, np.ones(1), (1, 2), np.random.default_rng(0))
