@@ -155,17 +155,13 @@ def structural_eigenvalues(
         _square_matrix(matrix, name)
         for matrix, name in ((mass, "mass"), (damping, "damping"), (stiffness, "stiffness"))
     )
-    n_modes = mass.shape[0]
     if damping.shape != mass.shape or stiffness.shape != mass.shape:
         raise ValueError(
             f"mass, damping and stiffness must have one shape; found {mass.shape}, "
             f"{damping.shape} and {stiffness.shape}"
         )
-    companion = np.zeros((2 * n_modes, 2 * n_modes))
-    companion[:n_modes, n_modes:] = np.eye(n_modes)
-    companion[n_modes:, :n_modes] = -np.linalg.solve(mass, stiffness)
-    companion[n_modes:, n_modes:] = -np.linalg.solve(mass, damping)
-    roots = np.linalg.eigvals(companion)
+    n_modes = mass.shape[0]
+    roots, _ = quadratic_eigenproblem(mass, damping, stiffness)
     oscillatory = roots[roots.imag > 0]
     real = roots[roots.imag == 0]
     # Each real-root mode contributes two real roots; keep the slower half.
@@ -173,6 +169,32 @@ def structural_eigenvalues(
     real = real[np.argsort(np.abs(real))][:n_real_modes]
     chosen = np.concatenate([oscillatory, real])
     return chosen[np.lexsort((np.abs(chosen), np.abs(chosen.imag)))]
+
+
+def quadratic_eigenproblem(
+    mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """All roots of ``det(s^2 M + s D + K) = 0`` and their displacement shapes.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Real matrices [SI].
+
+    Returns
+    -------
+    eigenvalues : ndarray of complex, shape (2 n_modes,)
+        [1/s]; complex roots in conjugate pairs.
+    shapes : ndarray of complex, shape (n_modes, 2 n_modes)
+        The ``q`` part of each eigenvector of the companion form ``[q, q']``.
+    """
+    n_modes = mass.shape[0]
+    companion = np.zeros((2 * n_modes, 2 * n_modes))
+    companion[:n_modes, n_modes:] = np.eye(n_modes)
+    companion[n_modes:, :n_modes] = -np.linalg.solve(mass, stiffness)
+    companion[n_modes:, n_modes:] = -np.linalg.solve(mass, damping)
+    eigenvalues, eigenvectors = np.linalg.eig(companion)
+    return eigenvalues, eigenvectors[:n_modes]
 
 
 def statespace_eigenproblem(
@@ -345,15 +367,13 @@ class _Tracker:
                 f"eigenproblem returned {np.count_nonzero(candidate)} roots with Im >= 0 at "
                 f"velocity {velocity}, density {density}; expected at least {self.n_modes}"
             )
-        shapes = shapes[:, candidate]
-        norms = np.linalg.norm(shapes, axis=0)
-        shapes = np.divide(shapes, norms, out=np.zeros_like(shapes), where=norms > 0)
-        return eigenvalues[candidate], shapes
+        return eigenvalues[candidate], unit_columns(shapes[:, candidate])
 
     def initial(self, velocity: float, density: float, start: np.ndarray) -> _BranchState:
         """Branches at the first sweep point, tracked from dynamic pressure 0 when needed."""
         eigenvalues, shapes = self.solve(velocity, 0.0)
-        distance = np.abs(eigenvalues[None, :] - start[:, None]) / _scales(start)[:, None]
+        scale = branch_scales(start)
+        distance = np.abs(eigenvalues[None, :] - start[:, None]) / scale[:, None]
         _, columns = linear_sum_assignment(distance)
         state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
                              np.zeros(self.n_modes, dtype=complex))
@@ -367,11 +387,8 @@ class _Tracker:
                 halvings: int = 0) -> _BranchState:
         """Track from ``state`` to ``(velocity, density)``, halving the step if ambiguous."""
         eigenvalues, shapes = self.solve(velocity, density)
-        predicted = state.eigenvalue + state.slope
-        distance = (np.abs(eigenvalues[None, :] - predicted[:, None])
-                    / _scales(state.eigenvalue)[:, None])
-        mac = np.abs(state.shapes.conj().T @ shapes) ** 2
-        cost = distance + (1.0 - mac)
+        cost = match_cost(state.eigenvalue + state.slope, state.shapes, eigenvalues, shapes,
+                          scale=branch_scales(state.eigenvalue))
         _, columns = linear_sum_assignment(cost)
         ambiguous = _is_ambiguous(cost[self.checked], columns[self.checked])
         if ambiguous and halvings < MAX_STEP_HALVINGS:
@@ -388,7 +405,46 @@ class _Tracker:
                             new_eigenvalue - state.eigenvalue)
 
 
-def _scales(eigenvalue: np.ndarray) -> np.ndarray:
+def match_cost(
+    eigenvalue: np.ndarray,
+    shapes: np.ndarray,
+    candidate_eigenvalues: np.ndarray,
+    candidate_shapes: np.ndarray,
+    *,
+    scale: np.ndarray,
+) -> np.ndarray:
+    """Cost of continuing each branch with each candidate root (module docstring).
+
+    Parameters
+    ----------
+    eigenvalue : ndarray of complex, shape (n_branches,)
+        Expected root of each branch [1/s].
+    shapes : ndarray of complex, shape (n_dof, n_branches)
+        Unit-norm displacement shape of each branch.
+    candidate_eigenvalues : ndarray of complex, shape (n_candidates,)
+    candidate_shapes : ndarray of complex, shape (n_dof, n_candidates)
+        Unit-norm (or zero) columns.
+    scale : ndarray, shape (n_branches,)
+        Magnitude that makes each branch's eigenvalue distance relative [1/s], positive.
+
+    Returns
+    -------
+    ndarray, shape (n_branches, n_candidates)
+        ``|lam_c - lam_b| / scale_b + 1 - MAC(b, c)``; 0 is a perfect match.
+    """
+    distance = np.abs(candidate_eigenvalues[None, :] - eigenvalue[:, None]) / scale[:, None]
+    mac = np.abs(shapes.conj().T @ candidate_shapes) ** 2
+    return distance + (1.0 - mac)
+
+
+def unit_columns(shapes: np.ndarray) -> np.ndarray:
+    """``shapes`` with every column scaled to unit 2-norm (zero columns stay zero)."""
+    norms = np.linalg.norm(shapes, axis=0)
+    return np.divide(shapes, norms, out=np.zeros_like(shapes), where=norms > 0)
+
+
+def branch_scales(eigenvalue: np.ndarray) -> np.ndarray:
+    """Per-branch magnitude for :func:`match_cost`: ``|lam|`` with a floor of 1e-3 max |lam|."""
     # A floor keeps rigid-body branches (lam ~ 0) from turning every step into a jump.
     floor = 1e-3 * max(float(np.max(np.abs(eigenvalue))), 1e-12)
     return np.maximum(np.abs(eigenvalue), floor)

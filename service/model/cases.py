@@ -1,0 +1,187 @@
+"""Built-in aeroelastic cases: a registry of named model builders with typed parameters.
+
+- ``typical-section``: the pitch-plunge section of Hodges & Pierce (chapter 5) with exact
+  Theodorsen aerodynamics (or R.T. Jones' approximation), :mod:`flutterscope.model.theodorsen`.
+- ``bah``: the BAH wing at Mach 0.2 (MSC Nastran SOL 145 QHH, pyNastran's BSD-licensed
+  ``models/aero/bah_plane``), the same file as ``shared/validation/bah/bah_m02.json``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
+from flutterscope.model.modelfile import model_from_dict
+from flutterscope.model.theodorsen import jones_function, theodorsen_function, typical_section_gaf
+
+#: The typical section's default table: dense at low k, where C(k) changes fastest.
+TYPICAL_SECTION_REDUCED_FREQUENCIES = np.concatenate(
+    [np.geomspace(1e-3, 0.05, 12, endpoint=False), np.linspace(0.05, 3.0, 60)]
+)
+LIFT_DEFICIENCY = {"exact": theodorsen_function, "jones": jones_function}
+
+
+@dataclass(frozen=True)
+class Case:
+    """A named built-in model.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+        One line for ``flutterscope cases``.
+    build : callable ``(**parameters) -> AeroelasticModel``
+        Keyword-only parameters with defaults; the type of each default is the parameter's.
+    """
+
+    name: str
+    description: str
+    build: Callable[..., AeroelasticModel]
+
+    @property
+    def defaults(self) -> dict[str, float | str]:
+        """Parameter names and default values, read from ``build``'s signature."""
+        return {
+            name: parameter.default
+            for name, parameter in inspect.signature(self.build).parameters.items()
+        }
+
+
+def typical_section(
+    *,
+    a: float = -0.2,
+    e: float = -0.1,
+    mu: float = 20.0,
+    r2: float = 0.24,
+    sigma: float = 0.4,
+    b: float = 1.0,
+    omega_theta: float = 1.0,
+    mass: float = 1.0,
+    velocity: float = 2.0,
+    theodorsen: str = "exact",
+) -> AeroelasticModel:
+    """Pitch-plunge typical section (Hodges & Pierce ch. 5), ``q = [h (down) [m], theta [rad]]``.
+
+    Parameters
+    ----------
+    a : float
+        Elastic axis aft of midchord [semichords].
+    e : float
+        Mass centre aft of midchord [semichords]; ``x_theta = e - a``.
+    mu : float
+        Mass ratio ``m / (pi rho b^2)`` [-]; it sets the density.
+    r2 : float
+        Squared radius of gyration about the elastic axis, ``I_theta / (m b^2)`` [-].
+    sigma : float
+        Frequency ratio ``omega_h / omega_theta`` [-].
+    b : float
+        Semichord [m], the reference length.
+    omega_theta : float
+        Uncoupled pitch frequency [rad/s].
+    mass : float
+        Mass per span ``m`` [kg/m].
+    velocity : float
+        Flight speed of the model's nominal condition [m/s].
+    theodorsen : {'exact', 'jones'}
+        Theodorsen's function from Hankel functions, or R.T. Jones' approximation.
+
+    Returns
+    -------
+    AeroelasticModel
+        ``M = m [[1, b x_theta], [b x_theta, b^2 r2]]``, ``K = m diag(omega_h^2,
+        b^2 r2 omega_theta^2)``, no structural damping, ``Q(ik)`` of
+        :func:`~flutterscope.model.theodorsen.typical_section_gaf` on
+        ``TYPICAL_SECTION_REDUCED_FREQUENCIES``.
+    """
+    if theodorsen not in LIFT_DEFICIENCY:
+        raise ValueError(
+            f"The 'theodorsen' parameter of typical-section must be one of "
+            f"{sorted(LIFT_DEFICIENCY)}. Got {theodorsen!r} instead."
+        )
+    for name, value in (("mu", mu), ("r2", r2), ("b", b), ("omega_theta", omega_theta),
+                        ("mass", mass), ("velocity", velocity), ("sigma", sigma)):
+        if not value > 0:
+            raise ValueError(f"The {name!r} parameter of typical-section must be > 0; got {value}")
+    x_theta = e - a
+    if r2 <= x_theta**2:
+        raise ValueError(
+            f"typical-section needs r2 > (e - a)^2 for a positive-definite mass; got r2 = {r2},"
+            f" (e - a)^2 = {x_theta**2}"
+        )
+    k = TYPICAL_SECTION_REDUCED_FREQUENCIES
+    omega_h = sigma * omega_theta
+    return AeroelasticModel(
+        name=(
+            f"typical section (Hodges & Pierce): a={a:g}, e={e:g}, mu={mu:g}, r2={r2:g}, "
+            f"sigma={sigma:g}, b={b:g} m, omega_theta={omega_theta:g} rad/s, "
+            f"{theodorsen} Theodorsen"
+        ),
+        modes=("plunge_h", "pitch_theta"),
+        mass=mass * np.array([[1.0, b * x_theta], [b * x_theta, b**2 * r2]]),
+        damping=np.zeros((2, 2)),
+        stiffness=mass * np.diag([omega_h**2, b**2 * r2 * omega_theta**2]),
+        reference_length=b,
+        velocity=velocity,
+        density=mass / (np.pi * mu * b**2),  # mu = m / (pi rho b^2)
+        gaf=GafTable(reduced_frequencies=k,
+                     values=typical_section_gaf(k, a, b, LIFT_DEFICIENCY[theodorsen])),
+    )
+
+
+def bah_wing() -> AeroelasticModel:
+    """The BAH wing at Mach 0.2 from the package data (Nastran SOL 145 QHH, SI units)."""
+    text = resources.files("flutterscope.model").joinpath("data/bah_m02.json").read_text()
+    return model_from_dict(json.loads(text))
+
+
+CASES: dict[str, Case] = {
+    case.name: case
+    for case in (
+        Case(
+            "typical-section",
+            "pitch-plunge section, Theodorsen aerodynamics (Hodges & Pierce ch. 5)",
+            typical_section,
+        ),
+        Case(
+            "bah",
+            "BAH wing, 10 modes, Nastran QHH at Mach 0.2 (PK flutter 394.03 m/s, 3.178 Hz)",
+            bah_wing,
+        ),
+    )
+}
+
+
+def build_case(name: str, overrides: Mapping[str, str] | None = None) -> AeroelasticModel:
+    """Build a registered case, with parameters given as text (``--set key=value``).
+
+    Raises
+    ------
+    ValueError
+        Unknown case or parameter, or a value that does not parse as the parameter's type.
+    """
+    if name not in CASES:
+        raise ValueError(f"unknown case {name!r}; the built-in cases are {sorted(CASES)}")
+    case = CASES[name]
+    defaults = case.defaults
+    parameters: dict[str, float | str] = {}
+    for key, text in (overrides or {}).items():
+        if key not in defaults:
+            raise ValueError(
+                f"case {name!r} has no parameter {key!r}; its parameters are "
+                f"{sorted(defaults) or 'none'}"
+            )
+        if isinstance(defaults[key], str):
+            parameters[key] = str(text)
+        else:
+            try:
+                parameters[key] = float(text)
+            except ValueError:
+                raise ValueError(
+                    f"parameter {key!r} of case {name!r} expects a number; got {text!r}"
+                ) from None
+    return case.build(**parameters)

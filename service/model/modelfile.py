@@ -1,0 +1,194 @@
+"""Reading and writing the JSON model file (``schemas/model.schema.json``).
+
+The JSON Schema checks the structure (keys, types, at least 4 reduced frequencies); this
+module checks what a schema cannot: that every matrix is ``n_modes x n_modes`` with
+``n_modes = len(modes)``, one ``Q`` matrix per reduced frequency, all numbers finite, the
+mass symmetric positive-definite, the stiffness non-negative (eigenvalues of its symmetric
+part ``>= -tol``) and the reduced frequencies strictly increasing. Every defect raises one
+:class:`ModelFileError` whose message names the field, e.g.
+``gaf.real[3]: expected a 2x2 matrix, found 2x3``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import numpy as np
+from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
+
+#: Relative tolerance of the symmetry and non-negativity checks.
+MATRIX_TOLERANCE = 1e-9
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be read or breaks the format; the message names the field."""
+
+
+@cache
+def model_schema() -> dict[str, Any]:
+    """The JSON Schema of the model file, from the ``flutterscope.schemas`` package data."""
+    text = resources.files("flutterscope.schemas").joinpath("model.schema.json").read_text()
+    return json.loads(text)
+
+
+def load_model(path: str | Path) -> AeroelasticModel:
+    """Read and validate a model file.
+
+    Raises
+    ------
+    ModelFileError
+        The file is missing, not JSON, or breaks the format (message names the field).
+    """
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text())
+    except OSError as error:
+        raise ModelFileError(f"{path}: cannot read the model file ({error.strerror})") from None
+    except json.JSONDecodeError as error:
+        raise ModelFileError(
+            f"{path}: not valid JSON at line {error.lineno} column {error.colno}: {error.msg}"
+        ) from None
+    return model_from_dict(document)
+
+
+def save_model(model: AeroelasticModel, path: str | Path) -> None:
+    """Write ``model`` as a model file (indented JSON)."""
+    Path(path).write_text(json.dumps(model_to_dict(model), indent=1) + "\n")
+
+
+def model_to_dict(model: AeroelasticModel) -> dict[str, Any]:
+    """The JSON document of ``model`` (plain lists and floats)."""
+    document: dict[str, Any] = {
+        "name": model.name,
+        "modes": list(model.modes),
+        "mass": model.mass.tolist(),
+        "damping": model.damping.tolist(),
+        "stiffness": model.stiffness.tolist(),
+        "reference_length": float(model.reference_length),
+        "velocity": float(model.velocity),
+        "density": float(model.density),
+    }
+    if model.mach is not None:
+        document["mach"] = float(model.mach)
+    document["gaf"] = {
+        "reduced_frequencies": model.gaf.reduced_frequencies.tolist(),
+        "real": model.gaf.values.real.tolist(),
+        "imag": model.gaf.values.imag.tolist(),
+    }
+    return document
+
+
+def model_from_dict(document: Any) -> AeroelasticModel:
+    """Validate a parsed model document and build the model.
+
+    Raises
+    ------
+    ModelFileError
+        On the first defect found, naming the field.
+    """
+    error = jsonschema.exceptions.best_match(
+        jsonschema.Draft202012Validator(model_schema()).iter_errors(document)
+    )
+    if error is not None:
+        raise ModelFileError(f"{_field_name(error.absolute_path)}: {error.message}")
+    modes = tuple(document["modes"])
+    n_modes = len(modes)
+    mass = _matrix(document["mass"], "mass", n_modes)
+    damping = _matrix(document["damping"], "damping", n_modes)
+    stiffness = _matrix(document["stiffness"], "stiffness", n_modes)
+    _check_mass(mass)
+    _check_stiffness(stiffness)
+    for name in ("reference_length", "velocity", "density", "mach"):
+        if name in document and not math.isfinite(document[name]):
+            raise ModelFileError(f"{name}: expected a finite number, found {document[name]}")
+    gaf = document["gaf"]
+    reduced_frequencies = np.asarray(gaf["reduced_frequencies"], dtype=float)
+    _check_reduced_frequencies(reduced_frequencies)
+    parts = []
+    for part in ("real", "imag"):
+        matrices = gaf[part]
+        if len(matrices) != len(reduced_frequencies):
+            raise ModelFileError(
+                f"gaf.{part}: expected {len(reduced_frequencies)} matrices (one per reduced "
+                f"frequency), found {len(matrices)}"
+            )
+        parts.append(np.array([
+            _matrix(matrix, f"gaf.{part}[{index}]", n_modes)
+            for index, matrix in enumerate(matrices)
+        ]))
+    return AeroelasticModel(
+        name=document["name"],
+        modes=modes,
+        mass=mass,
+        damping=damping,
+        stiffness=stiffness,
+        reference_length=float(document["reference_length"]),
+        velocity=float(document["velocity"]),
+        density=float(document["density"]),
+        gaf=GafTable(reduced_frequencies=reduced_frequencies, values=parts[0] + 1j * parts[1]),
+        mach=float(document["mach"]) if "mach" in document else None,
+    )
+
+
+def _field_name(path) -> str:
+    name = ""
+    for element in path:
+        name += f"[{element}]" if isinstance(element, int) else f".{element}"
+    return name.lstrip(".") or "model"
+
+
+def _matrix(rows: list, field: str, n_modes: int) -> np.ndarray:
+    lengths = {len(row) for row in rows}
+    if len(rows) != n_modes or lengths != {n_modes}:
+        found = f"{len(rows)}x{lengths.pop()}" if len(lengths) == 1 else (
+            f"{len(rows)} rows of lengths {sorted(lengths)}"
+        )
+        raise ModelFileError(f"{field}: expected a {n_modes}x{n_modes} matrix, found {found}")
+    matrix = np.asarray(rows, dtype=float)
+    bad = np.argwhere(~np.isfinite(matrix))
+    if len(bad):
+        row, column = bad[0]
+        raise ModelFileError(
+            f"{field}[{row}][{column}]: expected a finite number, found {matrix[row, column]}"
+        )
+    return matrix
+
+
+def _check_mass(mass: np.ndarray) -> None:
+    asymmetry = np.max(np.abs(mass - mass.T))
+    if asymmetry > MATRIX_TOLERANCE * np.max(np.abs(mass)):
+        raise ModelFileError(f"mass: expected a symmetric matrix, found |M - M^T| = {asymmetry:g}")
+    try:
+        np.linalg.cholesky(mass)
+    except np.linalg.LinAlgError:
+        smallest = np.linalg.eigvalsh(mass).min()
+        raise ModelFileError(
+            f"mass: expected a positive-definite matrix, found smallest eigenvalue {smallest:g}"
+        ) from None
+
+
+def _check_stiffness(stiffness: np.ndarray) -> None:
+    eigenvalues = np.linalg.eigvalsh(0.5 * (stiffness + stiffness.T))
+    tolerance = MATRIX_TOLERANCE * max(np.max(np.abs(eigenvalues)), 1.0)
+    if eigenvalues.min() < -tolerance:
+        raise ModelFileError(
+            f"stiffness: expected non-negative eigenvalues, found {eigenvalues.min():g}"
+        )
+
+
+def _check_reduced_frequencies(reduced_frequencies: np.ndarray) -> None:
+    if not np.all(np.isfinite(reduced_frequencies)):
+        raise ModelFileError("gaf.reduced_frequencies: expected finite numbers")
+    steps = np.diff(reduced_frequencies)
+    if np.any(steps <= 0):
+        index = int(np.argmax(steps <= 0)) + 1
+        raise ModelFileError(
+            f"gaf.reduced_frequencies[{index}]: expected strictly increasing values, found "
+            f"{reduced_frequencies[index]:g} after {reduced_frequencies[index - 1]:g}"
+        )

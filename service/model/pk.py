@@ -1,0 +1,243 @@
+"""The p-k method on the tabulated ``Q(ik)`` (method.md 2, Nastran PK / NLR PK style).
+
+For each mode, at a flight condition ``(V, rho)``, iterate on the reduced frequency::
+
+    Q(k) by cubic spline of Re Q and Im Q in k
+    [s^2 M + s (D - qd (b/V) Im Q(k) / k) + (K - qd Re Q(k))] u = 0      (method.md 2)
+    pick the root s of this mode, k_new = |Im s| b / V
+
+until ``k_new = k``. The damping term is ``Im Q / k`` times ``s b / V``: on the imaginary
+axis ``s b / V = i k``, so the matrix equals ``s^2 M + s D + K - qd Q(ik)`` exactly at the
+converged root, which is why p-k and the exact answer coincide at the flutter point.
+
+The root of "this mode" is the one closest to the mode's previous root in eigenvalue and
+shape (:func:`flutterscope.model.flutter.match_cost`). The eigenproblem object remembers the
+last converged root and shape of every mode and warm-starts from them, so along a sweep
+(and inside the flutter bracketing) each mode continues from where it was. Below the
+table's first reduced frequency ``Q`` and ``Im Q / k`` are frozen at their values there:
+that is the quasi-steady limit a real (``k = 0``) root, e.g. a rigid-body mode, needs.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
+from flutterscope.model.flutter import (
+    FlutterDiagram,
+    branch_scales,
+    match_cost,
+    quadratic_eigenproblem,
+    structural_eigenvalues,
+    trace_branches,
+    unit_columns,
+)
+from scipy.interpolate import CubicSpline
+
+logger = logging.getLogger(__name__)
+
+
+class PkEigenproblem:
+    """p-k roots of every mode at ``(velocity, density)``: an eigenproblem for tracing.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [kg], [kg/s], [N/m].
+    gaf : GafTable
+        Tabulated ``Q(ik)``.
+    reference_length : float
+        ``b`` [m].
+    tolerance : float
+        Convergence of the reduced frequency: ``|k_new - k| <= tolerance * (1 + k)`` [-].
+    max_iterations : int
+        Iteration cap per mode and condition; past it the last root is used and a warning
+        gives the values.
+    relaxation : float
+        Under-relaxation ``k <- k + relaxation (k_new - k)``, in (0, 1]. Plain substitution
+        (1) converges for well-separated modes; it is halved automatically whenever the
+        update changes sign and does not shrink (the iteration oscillates).
+
+    Attributes
+    ----------
+    eigenvalue_ : ndarray of complex, shape (n_modes,)
+        Last converged root of each mode [1/s] (the warm start).
+    shapes_ : ndarray of complex, shape (n_modes, n_modes)
+        Their unit displacement shapes, one column per mode.
+    n_unconverged_ : int
+        How many mode solutions hit ``max_iterations`` so far.
+    """
+
+    def __init__(
+        self,
+        mass: np.ndarray,
+        damping: np.ndarray,
+        stiffness: np.ndarray,
+        gaf: GafTable,
+        reference_length: float,
+        *,
+        tolerance: float = 1e-9,
+        max_iterations: int = 60,
+        relaxation: float = 1.0,
+    ):
+        if not 0 < relaxation <= 1:
+            raise ValueError(f"relaxation must be in (0, 1]; found {relaxation}")
+        if max_iterations < 1 or not tolerance > 0:
+            raise ValueError(
+                f"max_iterations must be >= 1 and tolerance > 0; found {max_iterations}, "
+                f"{tolerance}"
+            )
+        self.mass = np.asarray(mass, dtype=float)
+        self.damping = np.asarray(damping, dtype=float)
+        self.stiffness = np.asarray(stiffness, dtype=float)
+        self.reference_length = float(reference_length)
+        self.tolerance = tolerance
+        self.max_iterations = max_iterations
+        self.relaxation = relaxation
+        if gaf.n_modes != self.mass.shape[0]:
+            raise ValueError(
+                f"gaf must have {self.mass.shape[0]} modes like the mass matrix; found "
+                f"{gaf.n_modes}"
+            )
+        # Cubic splines of Re Q and Im Q in k (the BAH reproduction: linear interpolation
+        # moves the flutter speed by 0.2 %, a spline agrees with Nastran within 0.03 %).
+        self._spline = CubicSpline(gaf.reduced_frequencies, gaf.values, axis=0)
+        self._lowest_k = float(gaf.reduced_frequencies[0])
+        if self._lowest_k <= 0:
+            # Im Q / k needs k > 0; the spline still gives Q(0) through the next point.
+            self._lowest_k = float(gaf.reduced_frequencies[1])
+        self.eigenvalue_, self.shapes_ = self._structural_roots()
+        # Solved conditions (velocity, density) -> roots and shapes: the warm start of a new
+        # condition is the nearest solved one, so jumping back into a bracket after the
+        # sweep went on does not start two modes from one far-away root.
+        self._solved: list[tuple[float, float, np.ndarray, np.ndarray]] = []
+        self.n_unconverged_ = 0
+
+    def _structural_roots(self) -> tuple[np.ndarray, np.ndarray]:
+        roots = structural_eigenvalues(self.mass, self.damping, self.stiffness)
+        candidates, shapes = self._upper_roots(self.damping, self.stiffness)
+        nearest = [int(np.argmin(np.abs(candidates - root))) for root in roots]
+        return roots, shapes[:, nearest]
+
+    def __call__(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+        """Converged p-k root and shape of every mode.
+
+        Returns
+        -------
+        eigenvalues : ndarray of complex, shape (n_modes,)
+            [1/s], ``Im >= 0``.
+        shapes : ndarray of complex, shape (n_modes, n_modes)
+            Unit displacement shape of each root, one column per root.
+        """
+        if not velocity > 0:
+            raise ValueError(f"p-k needs a positive velocity; found {velocity}")
+        dynamic_pressure = 0.5 * density * velocity**2
+        start, start_shapes = self._warm_start(velocity, density)
+        eigenvalues = np.empty_like(start)
+        shapes = np.empty_like(start_shapes)
+        scales = branch_scales(start)
+        for mode in range(len(eigenvalues)):
+            eigenvalues[mode], shapes[:, mode] = self._solve_mode(
+                start[mode], start_shapes[:, mode], scales[mode : mode + 1],
+                velocity, density, dynamic_pressure, eigenvalues[:mode], shapes[:, :mode],
+            )
+        self.eigenvalue_, self.shapes_ = eigenvalues, shapes
+        self._solved.append((velocity, density, eigenvalues, shapes))
+        return eigenvalues.copy(), shapes.copy()
+
+    def _warm_start(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+        if not self._solved:
+            return self.eigenvalue_, self.shapes_
+        solved_velocity, solved_density = np.array([entry[:2] for entry in self._solved]).T
+        distance = (np.abs(solved_velocity - velocity) / max(velocity, solved_velocity.max())
+                    + np.abs(solved_density - density) / max(density, solved_density.max(),
+                                                             1e-300))
+        _, _, eigenvalues, shapes = self._solved[int(np.argmin(distance))]
+        return eigenvalues, shapes
+
+    def _solve_mode(self, root, shape, scale, velocity, density, dynamic_pressure,
+                    claimed, claimed_shapes):
+        """Iterate one mode from ``root`` (and ``shape``) to its p-k fixed point.
+
+        ``claimed`` roots (and shapes) are the fixed points earlier modes converged to at this
+        condition: a candidate that is one of them (within 1e-3 relative, MAC > 0.99) is not
+        eligible, so two modes never share one root (e.g. a rigid-body pair near zero).
+        """
+        time_scale = self.reference_length / velocity  # b / V [s]
+        start_root = root
+        k = abs(root.imag) * time_scale
+        relaxation, previous_update = self.relaxation, 0.0
+        for _ in range(self.max_iterations):
+            k_table = max(k, self._lowest_k)
+            gaf = self._spline(k_table)
+            # method.md 2: damping (b/V) Im Q / k, stiffness Re Q, at the current k.
+            damping = self.damping - dynamic_pressure * time_scale * gaf.imag / k_table
+            stiffness = self.stiffness - dynamic_pressure * gaf.real
+            roots, candidate_shapes = self._upper_roots(damping, stiffness)
+            cost = match_cost(np.array([root]), shape[:, None], roots, candidate_shapes,
+                              scale=scale)
+            if len(claimed):
+                taken = match_cost(claimed, claimed_shapes, roots, candidate_shapes,
+                                   scale=branch_scales(claimed))
+                cost[0, np.any(taken < 1e-3 + 0.01, axis=0)] = np.inf
+            best = int(np.argmin(cost[0]))
+            root, shape = roots[best], candidate_shapes[:, best]
+            update = abs(root.imag) * time_scale - k
+            if abs(update) <= self.tolerance * (1 + k):
+                return root, shape
+            if update * previous_update < 0 and abs(update) > 0.5 * abs(previous_update):
+                relaxation *= 0.5  # oscillating about the fixed point: damp the update
+            k, previous_update = k + relaxation * update, update
+        self.n_unconverged_ += 1
+        logger.warning(
+            "p-k: a mode did not converge in %d iterations at velocity %.6g m/s, density "
+            "%.6g kg/m^3: k = %.6g, last update %.3g, root %s (started from %s)",
+            self.max_iterations, velocity, density, k, previous_update, root, start_root,
+        )
+        return root, shape
+
+    def _upper_roots(self, damping, stiffness) -> tuple[np.ndarray, np.ndarray]:
+        roots, shapes = quadratic_eigenproblem(self.mass, damping, stiffness)
+        upper = roots.imag >= 0
+        return roots[upper], unit_columns(shapes[:, upper])
+
+
+def rigid_body_modes(model: AeroelasticModel, relative_frequency: float = 1e-3) -> list[int]:
+    """Modes whose structural frequency is below ``relative_frequency`` times the highest.
+
+    Their p-k roots are real pairs split by round-off-level aerodynamics (BAH notes): they
+    are tracked but excluded from flutter detection.
+    """
+    magnitude = np.abs(structural_eigenvalues(model.mass, model.damping, model.stiffness))
+    return [int(mode) for mode in np.flatnonzero(magnitude < relative_frequency * magnitude.max())]
+
+
+def pk_flutter(
+    model: AeroelasticModel,
+    velocity: np.ndarray,
+    density: np.ndarray,
+    *,
+    ignore: Sequence[int] | None = None,
+    relative_tolerance: float = 1e-4,
+) -> FlutterDiagram:
+    """p-k flutter diagram of ``model`` over a sweep (see :func:`trace_branches`).
+
+    Parameters
+    ----------
+    model : AeroelasticModel
+    velocity, density : array_like, shape (n_points,)
+        The sweep [m/s], [kg/m^3]; dynamic pressure strictly increasing.
+    ignore : sequence of int, optional
+        Branches excluded from flutter detection; default :func:`rigid_body_modes`.
+    relative_tolerance : float
+        Of the flutter dynamic pressure.
+    """
+    eigenproblem = PkEigenproblem(model.mass, model.damping, model.stiffness, model.gaf,
+                                  model.reference_length)
+    return trace_branches(
+        eigenproblem, velocity, density, eigenproblem.eigenvalue_,
+        relative_tolerance=relative_tolerance,
+        ignore=rigid_body_modes(model) if ignore is None else ignore,
+    )

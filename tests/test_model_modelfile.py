@@ -1,0 +1,127 @@
+"""The model file: round trip, the shared BAH file, one test per class of defect."""
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+from flutterscope.model.cases import build_case
+from flutterscope.model.modelfile import (
+    ModelFileError,
+    load_model,
+    model_from_dict,
+    model_to_dict,
+    save_model,
+)
+
+BAH_FILE = "/work/shared/validation/bah/bah_m02.json"
+
+
+@pytest.fixture
+def document():
+    return model_to_dict(build_case("typical-section"))
+
+
+def test_save_then_load_gives_the_same_model(tmp_path):
+    model = build_case("typical-section")
+    save_model(model, tmp_path / "model.json")
+    loaded = load_model(tmp_path / "model.json")
+    np.testing.assert_array_equal(loaded.gaf.values, model.gaf.values)
+    np.testing.assert_array_equal(loaded.mass, model.mass)
+    assert (loaded.name, loaded.modes, loaded.density) == (model.name, model.modes, model.density)
+
+
+def test_shared_bah_file_loads_with_its_mach_number():
+    model = load_model(BAH_FILE)
+    assert model.n_modes == 10 and model.mach == 0.2
+    assert model.gaf.values.shape == (15, 10, 10)
+
+
+def test_extra_keys_are_allowed(document):
+    document["source"] = "a note"
+    assert model_from_dict(document).n_modes == 2
+
+
+def defect(document, edit):
+    broken = copy.deepcopy(document)
+    edit(broken)
+    with pytest.raises(ModelFileError) as error:
+        model_from_dict(broken)
+    return str(error.value)
+
+
+def test_missing_key_is_named(document):
+    assert defect(document, lambda d: d.pop("stiffness")) == (
+        "model: 'stiffness' is a required property"
+    )
+
+
+def test_wrong_type_is_named_with_its_path(document):
+    message = defect(document, lambda d: d["gaf"]["real"][3][1].__setitem__(0, "x"))
+    assert message.startswith("gaf.real[3][1][0]: 'x' is not of type 'number'")
+
+
+def test_wrong_matrix_shape_says_expected_and_found(document):
+    message = defect(document, lambda d: [row.append(0.0) for row in d["gaf"]["real"][3]])
+    assert message == "gaf.real[3]: expected a 2x2 matrix, found 2x3"
+    assert defect(document, lambda d: d["mass"].pop()) == (
+        "mass: expected a 2x2 matrix, found 1x2"
+    )
+
+
+def test_non_finite_number_is_located(document):
+    message = defect(document, lambda d: d["damping"][1].__setitem__(0, math.nan))
+    assert message == "damping[1][0]: expected a finite number, found nan"
+
+
+def test_asymmetric_mass_is_rejected(document):
+    message = defect(document, lambda d: d["mass"][0].__setitem__(1, 0.5))
+    assert message.startswith("mass: expected a symmetric matrix")
+
+
+def test_indefinite_mass_is_rejected(document):
+    def make_indefinite(d):
+        d["mass"] = [[1.0, 2.0], [2.0, 1.0]]
+
+    assert defect(document, make_indefinite) == (
+        "mass: expected a positive-definite matrix, found smallest eigenvalue -1"
+    )
+
+
+def test_negative_stiffness_is_rejected(document):
+    message = defect(document, lambda d: d["stiffness"][0].__setitem__(0, -1.0))
+    assert message == "stiffness: expected non-negative eigenvalues, found -1"
+
+
+def test_reduced_frequencies_must_increase_strictly(document):
+    message = defect(document, lambda d: d["gaf"]["reduced_frequencies"].__setitem__(5, 0.0))
+    assert message.startswith("gaf.reduced_frequencies[5]: expected strictly increasing")
+
+
+def test_at_least_four_reduced_frequencies(document):
+    def truncate(d):
+        for key in ("reduced_frequencies", "real", "imag"):
+            d["gaf"][key] = d["gaf"][key][:3]
+
+    assert defect(document, truncate).startswith("gaf.reduced_frequencies: ")
+
+
+def test_one_gaf_matrix_per_reduced_frequency(document):
+    assert defect(document, lambda d: d["gaf"]["imag"].pop()) == (
+        "gaf.imag: expected 72 matrices (one per reduced frequency), found 71"
+    )
+
+
+def test_unreadable_or_invalid_json_files_give_one_line(tmp_path):
+    with pytest.raises(ModelFileError, match="cannot read the model file"):
+        load_model(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text('{"name": ')
+    with pytest.raises(ModelFileError, match=r"bad.json: not valid JSON at line 1 column 10"):
+        load_model(tmp_path / "bad.json")
+
+
+def test_saved_file_is_valid_json_with_the_issue_layout(tmp_path):
+    save_model(build_case("typical-section"), tmp_path / "m.json")
+    document = json.loads((tmp_path / "m.json").read_text())
+    assert set(document["gaf"]) == {"reduced_frequencies", "real", "imag"}

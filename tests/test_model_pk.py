@@ -1,0 +1,53 @@
+"""p-k flutter solutions against published numbers and the exact flutter determinant."""
+
+import numpy as np
+import pytest
+from flutterscope.model.cases import build_case
+from flutterscope.model.pk import pk_flutter, rigid_body_modes
+from flutterscope.model.theodorsen import theodorsen_function, typical_section_gaf
+
+
+def velocity_sweep(model, reduced_from, reduced_to, points):
+    velocity = np.linspace(reduced_from, reduced_to, points) * model.reference_length
+    return velocity, np.full(points, model.density)
+
+
+@pytest.mark.parametrize(
+    ("theodorsen", "reduced_speed", "frequency_ratio"),
+    [("exact", 2.184, 0.649), ("jones", 2.170, 0.644)],
+)
+def test_typical_section_flutter_matches_hodges_and_pierce(
+    theodorsen, reduced_speed, frequency_ratio
+):
+    model = build_case("typical-section", {"theodorsen": theodorsen})
+    diagram = pk_flutter(model, *velocity_sweep(model, 0.2, 4.0, 40))
+    # b = 1 m and omega_theta = 1 rad/s, so these are U / (b omega_theta), omega / omega_theta.
+    assert diagram.flutter.velocity == pytest.approx(reduced_speed, rel=2e-3)
+    assert diagram.flutter.frequency == pytest.approx(frequency_ratio, rel=5e-3)
+    assert diagram.flutter.mode == 1  # the pitch branch goes unstable
+
+
+def test_pk_flutter_point_is_a_root_of_the_exact_flutter_determinant():
+    model = build_case("typical-section")
+    flutter = pk_flutter(model, *velocity_sweep(model, 0.2, 4.0, 30)).flutter
+    k = flutter.frequency * model.reference_length / flutter.velocity
+    gaf = typical_section_gaf([k], -0.2, model.reference_length, theodorsen_function)[0]
+    s = 1j * flutter.frequency
+    matrix = s**2 * model.mass + s * model.damping + model.stiffness
+    matrix = matrix - flutter.dynamic_pressure * gaf
+    singular_values = np.linalg.svd(matrix, compute_uv=False)
+    assert singular_values[-1] / singular_values[0] < 1e-4
+
+
+def test_bah_wing_flutter_matches_nastran_and_skips_rigid_and_uncoupled_modes():
+    model = build_case("bah")
+    assert rigid_body_modes(model) == [0, 1]
+    velocity = np.linspace(30.0, 450.0, 30)
+    diagram = pk_flutter(model, velocity, np.full(30, model.density))
+    # MSC Nastran SOL 145 PK: V = 394.03 m/s, 3.178 Hz, on its 4th structural mode.
+    assert diagram.flutter.velocity == pytest.approx(394.03, rel=3e-3)
+    assert diagram.flutter.frequency / (2 * np.pi) == pytest.approx(3.178, rel=1e-2)
+    assert diagram.flutter.mode == 3
+    # Never one root for two branches.
+    for row in diagram.eigenvalue:
+        assert len(np.unique(np.round(row, 10))) == model.n_modes
