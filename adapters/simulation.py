@@ -343,58 +343,84 @@ def default_time_step(system_eigenvalues: np.ndarray, samples_per_period: int = 
     return 2 * np.pi / fastest / samples_per_period
 
 
-def excitation_signal(
-    kind: str,
-    n_steps: int,
-    dt: float,
-    amplitude: np.ndarray,
-    frequency_band: tuple[float, float],
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Applied generalized force on every mode.
+class Excitation:
+    """Applied generalized force on every mode, produced chunk by chunk from one seed.
 
     Parameters
     ----------
     kind : {'random', 'multisine', 'impulse', 'none'}
         ``random``: independent white Gaussian force per mode, standard deviation
         ``amplitude``. ``multisine``: per mode a sum of 16 sines spread over
-        ``frequency_band`` with random phases, RMS ``amplitude``. ``impulse``: an impulse
-        of ``amplitude * dt`` on every mode at step 0. ``none``: zero.
-    n_steps : int
+        ``frequency_band`` with random phases, RMS ``amplitude``. ``impulse`` and
+        ``none``: no force; they act through the initial conditions
+        (:meth:`initial_conditions`).
+    amplitude : ndarray, shape (n_modes,)
+        [N] (``impulse``: [N s]).
     dt : float
         [s].
-    amplitude : ndarray, shape (n_modes,)
-        [N].
     frequency_band : (float, float)
-        Lowest and highest frequency of the multisine [rad/s].
+        Lowest and highest multisine frequency [rad/s].
     rng : numpy.random.Generator
-
-    Returns
-    -------
-    ndarray, shape (n_steps, n_modes)
     """
-    amplitude = np.asarray(amplitude, dtype=float)
-    n_modes = amplitude.shape[0]
-    if kind == "random":
-        return rng.standard_normal((n_steps, n_modes)) * amplitude
-    elif kind == "multisine":
-        n_lines = 16
-        frequencies = np.linspace(*frequency_band, n_lines)
-        phases = rng.uniform(0, 2 * np.pi, (n_lines, n_modes))
-        time = np.arange(n_steps)[:, None] * dt
-        signal = np.zeros((n_steps, n_modes))
-        for frequency, phase in zip(frequencies, phases, strict=True):
-            signal += np.sin(frequency * time + phase)
-        # RMS of a sum of n_lines unit sines is sqrt(n_lines / 2)
-        return signal * amplitude / np.sqrt(n_lines / 2)
-    elif kind == "impulse":
-        signal = np.zeros((n_steps, n_modes))
-        signal[0] = amplitude
-        return signal
-    elif kind == "none":
-        return np.zeros((n_steps, n_modes))
-    else:
-        raise ValueError(f"excitation must be one of {set(EXCITATION_KINDS)}; got {kind!r}")
+
+    N_LINES = 16
+
+    def __init__(
+        self,
+        kind: str,
+        amplitude: np.ndarray,
+        dt: float,
+        frequency_band: tuple[float, float],
+        rng: np.random.Generator,
+    ):
+        if kind not in EXCITATION_KINDS:
+            raise ValueError(f"excitation must be one of {set(EXCITATION_KINDS)}; got {kind!r}")
+        self.kind = kind
+        self.amplitude = np.asarray(amplitude, dtype=float).reshape(-1)
+        self.dt = float(dt)
+        self._rng = rng
+        self._next_step = 0
+        if kind == "multisine":
+            self._frequencies = np.linspace(*frequency_band, self.N_LINES)
+            self._phases = rng.uniform(0, 2 * np.pi, (self.N_LINES, self.amplitude.size))
+
+    def initial_conditions(
+        self, mass: np.ndarray, stiffness: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(q0, qdot0)``: rest, except ``impulse`` (``qdot0 = M^-1 amplitude``, an impulse
+        on every mode at t = 0) and ``none`` (``q0 = K^-1 amplitude``, free decay from the
+        static deflection under the amplitude)."""
+        zero = np.zeros(self.amplitude.size)
+        if self.kind == "impulse":
+            return zero, np.linalg.solve(mass, self.amplitude)
+        elif self.kind == "none":
+            return np.linalg.lstsq(stiffness, self.amplitude, rcond=None)[0], zero
+        elif self.kind in ("random", "multisine"):
+            return zero, zero
+        else:
+            raise ValueError(
+                f"excitation must be one of {set(EXCITATION_KINDS)}; got {self.kind!r}"
+            )
+
+    def next(self, n_steps: int) -> np.ndarray:
+        """The force at the next ``n_steps`` steps, shape (n_steps, n_modes) [N]."""
+        n_modes = self.amplitude.size
+        first, self._next_step = self._next_step, self._next_step + n_steps
+        if self.kind == "random":
+            return self._rng.standard_normal((n_steps, n_modes)) * self.amplitude
+        elif self.kind == "multisine":
+            time = np.arange(first, first + n_steps)[:, None] * self.dt
+            signal = np.zeros((n_steps, n_modes))
+            for frequency, phase in zip(self._frequencies, self._phases, strict=True):
+                signal += np.sin(frequency * time + phase)
+            # the RMS of a sum of N unit sines of distinct frequencies is sqrt(N / 2)
+            return signal * self.amplitude / np.sqrt(self.N_LINES / 2)
+        elif self.kind in ("impulse", "none"):
+            return np.zeros((n_steps, n_modes))
+        else:
+            raise ValueError(
+                f"excitation must be one of {set(EXCITATION_KINDS)}; got {self.kind!r}"
+            )
 
 
 def add_measurement_noise(

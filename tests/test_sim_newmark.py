@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 from flutterscope.adapters.simulation import (
+    Excitation,
     NewmarkSimulation,
     Nonlinearity,
     default_time_step,
-    excitation_signal,
 )
 from flutterscope.model.cases import typical_section
 from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
@@ -129,7 +129,7 @@ def test_force_is_the_aerodynamic_force_only():
         dt=0.05,
     )
     rng = np.random.default_rng(0)
-    excitation = excitation_signal("random", 400, 0.05, np.ones(2), (0.1, 1.0), rng)
+    excitation = Excitation("random", np.ones(2), 0.05, (0.1, 1.0), rng).next(400)
     state = simulation.initial_state(np.zeros(2), np.zeros(2), excitation[0])
     trajectory, _ = simulation.run(state, excitation[1:])
     # equilibrium: M q'' + D q' + K q = f + f_excitation holds sample by sample
@@ -246,4 +246,27 @@ def test_bad_inputs_name_the_field():
             dt=0.1,
         )
     with pytest.raises(ValueError, match="excitation must be one of"):
-        excitation_signal("white", 10, 0.1, np.ones(1), (1, 2), np.random.default_rng(0))
+        Excitation("white", np.ones(1), 0.1, (1, 2), np.random.default_rng(0))
+
+
+def test_multisine_continues_across_chunks_with_the_requested_rms():
+    def make():
+        return Excitation(
+            "multisine", np.array([2.0, 0.5]), 0.01, (1.0, 5.0), np.random.default_rng(3)
+        )
+
+    whole = make().next(20000)
+    chunked = make()
+    np.testing.assert_allclose(np.vstack([chunked.next(7000), chunked.next(13000)]), whole)
+    np.testing.assert_allclose(np.sqrt(np.mean(whole**2, axis=0)), [2.0, 0.5], rtol=0.05)
+
+
+def test_impulse_is_an_initial_velocity_and_none_a_static_deflection():
+    mass, stiffness = np.diag([2.0, 4.0]), np.diag([10.0, 20.0])
+    rng = np.random.default_rng(0)
+    q0, qdot0 = Excitation("impulse", np.ones(2), 0.1, (1, 2), rng).initial_conditions(
+        mass, stiffness
+    )
+    np.testing.assert_allclose(qdot0, [0.5, 0.25])
+    q0, qdot0 = Excitation("none", np.ones(2), 0.1, (1, 2), rng).initial_conditions(mass, stiffness)
+    np.testing.assert_allclose(q0, [0.1, 0.05])

@@ -1,0 +1,103 @@
+"""Publish a recording over zenoh as if its runs were live.
+
+Each run of the file gets its own :class:`~flutterscope.adapters.publisher.RunPublisher`
+(RunInfo on entry, liveliness token, ``info`` queryable, ``control`` listener), opened when
+its RunInfo comes up in the file; its samples follow with the recorded pacing (``log_time``)
+divided by ``speed``, or as fast as the subscribers take them (``speed=None``). Only the
+runs' own channels (info, sample) are replayed: estimates, predictions and controls came
+from the service listening to the run, which recomputes them from the replay. A run told to
+STOP publishes no more samples.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.recording import RecordedMessage, read_recording
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Samples published per run id (the published id), and the runs told to stop."""
+
+    n_samples: dict[str, int]
+    stopped: tuple[str, ...]
+
+
+def recorded_runs(messages: list[RecordedMessage]) -> list[str]:
+    """Run ids that have a RunInfo in ``messages``, in order of appearance."""
+    return list(dict.fromkeys(m.run_id for m in messages if m.channel == "info"))
+
+
+def replay(
+    path: str | Path,
+    session,
+    *,
+    speed: float | None = 1.0,
+    run_id: str | None = None,
+    wait_for_subscriber: float = 5.0,
+) -> ReplayResult:
+    """Publish the runs of the recording at ``path`` on ``session``.
+
+    Parameters
+    ----------
+    speed : float or None
+        Pacing factor (2 = twice as fast as recorded); ``None``: no pacing.
+    run_id : str, optional
+        Publish the recording's (single) run under this id instead.
+    wait_for_subscriber : float
+        Passed to each RunPublisher [s].
+
+    Raises
+    ------
+    ValueError
+        ``speed`` not positive, no run in the file, or ``run_id`` given for a file of
+        several runs.
+    """
+    if speed is not None and not speed > 0:
+        raise ValueError(f"speed must be > 0 (or None for no pacing); got {speed!r}")
+    messages = [m for m in read_recording(path) if m.channel in ("info", "sample")]
+    runs = recorded_runs(messages)
+    if not runs:
+        raise ValueError(f"{path} holds no RunInfo: nothing to replay")
+    if run_id is not None and len(runs) != 1:
+        raise ValueError(f"run_id can rename a single run; {path} holds {len(runs)}: {runs}")
+    rename = {runs[0]: run_id} if run_id is not None else {}
+    publishers: dict[str, RunPublisher] = {}
+    counts: dict[str, int] = {}
+    start_wall, start_log = time.monotonic(), messages[0].log_time
+    with contextlib.ExitStack() as stack:
+        for recorded in messages:
+            if speed is not None:
+                due = start_wall + (recorded.log_time - start_log) * 1e-9 / speed
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            published_id = rename.get(recorded.run_id, recorded.run_id)
+            if recorded.channel == "info":
+                if recorded.run_id not in publishers:
+                    info = type(recorded.message)()
+                    info.CopyFrom(recorded.message)
+                    info.run_id = published_id
+                    publishers[recorded.run_id] = stack.enter_context(
+                        RunPublisher(info, session=session, wait_for_subscriber=wait_for_subscriber)
+                    )
+                    counts[published_id] = 0
+                continue
+            publisher = publishers.get(recorded.run_id)
+            if publisher is None:
+                logger.warning(
+                    "%s: sample of run %r before its RunInfo: skipped", path, recorded.run_id
+                )
+            elif not publisher.stop_requested:
+                publisher.publish(recorded.message)
+                counts[published_id] += 1
+        stopped = tuple(rename.get(r, r) for r, p in publishers.items() if p.stop_requested)
+    return ReplayResult(n_samples=counts, stopped=stopped)

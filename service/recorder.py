@@ -1,0 +1,126 @@
+"""Record every message of every run from zenoh into an MCAP file.
+
+::
+
+    with open_session(...) as session, RecordingWriter(path) as writer:
+        stats = record(session, writer, stop=threading.Event())
+
+Each incoming message passes :class:`~flutterscope.wire.codec.StreamValidator` (bad input
+is counted and logged, never written); what is accepted is written as received, so the
+recording holds the exact bytes the run published. At start the recorder asks the ``info``
+queryables of runs already live, so it can record runs it joined late; when a run's
+liveliness token goes away the run is forgotten, so its id may be reused (a replay).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+
+from flutterscope.recording import RecordingWriter
+from flutterscope.wire.codec import StreamValidator
+from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, parse_alive_key
+
+logger = logging.getLogger(__name__)
+
+# FIFO capacity of the subscriber: a full FIFO blocks the publishers (lossless), it never
+# drops, so this only sets how much the recorder may fall behind before they wait.
+FIFO_CAPACITY = 100_000
+# Sleep when there is nothing to read [s]; short, so that latency stays low.
+IDLE_SLEEP = 0.0005
+# How long to wait for the info of runs already live [s].
+INFO_QUERY_TIMEOUT = 2.0
+ALL_INFO = "flutterscope/run/*/info"
+
+
+@dataclass
+class RecorderStats:
+    """What a recording session did.
+
+    Attributes
+    ----------
+    n_written : int
+        Messages written.
+    rejections : dict of str to int
+        Rejected messages per reason.
+    runs : list of str
+        Run ids seen.
+    """
+
+    n_written: int = 0
+    rejections: dict[str, int] = field(default_factory=dict)
+    runs: list[str] = field(default_factory=list)
+
+
+def record(
+    session,
+    writer: RecordingWriter,
+    *,
+    key: str = ALL_RUNS,
+    stop: threading.Event,
+    duration: float | None = None,
+    on_ready: threading.Event | None = None,
+) -> RecorderStats:
+    """Record from ``session`` into ``writer`` until ``stop`` is set or ``duration`` passes.
+
+    Parameters
+    ----------
+    key : str
+        Key expression to subscribe to (default: every channel of every run).
+    stop : threading.Event
+        Set it (from a signal handler or another thread) to end the recording.
+    duration : float, optional
+        Stop after this many seconds [s].
+    on_ready : threading.Event, optional
+        Set once the subscriptions are declared (for callers that start runs afterwards).
+    """
+    import zenoh
+
+    validator = StreamValidator()
+    stats = RecorderStats()
+    deadline = None if duration is None else time.monotonic() + duration
+    subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(FIFO_CAPACITY))
+    alive = session.liveliness().declare_subscriber(ALL_ALIVE, zenoh.handlers.FifoChannel(1024))
+    try:
+        wanted = zenoh.KeyExpr(key)
+        for reply in session.get(ALL_INFO, timeout=INFO_QUERY_TIMEOUT):
+            if reply.ok is not None and wanted.intersects(reply.ok.key_expr):
+                _write(validator, writer, stats, str(reply.ok.key_expr), reply.ok.payload)
+        if on_ready is not None:
+            on_ready.set()
+        while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            received = subscriber.try_recv()
+            if received is not None:
+                _write(validator, writer, stats, str(received.key_expr), received.payload)
+                continue
+            token = alive.try_recv()
+            if token is not None and token.kind == zenoh.SampleKind.DELETE:
+                # the FIFO is empty here: everything the run sent before leaving is written
+                run_id = parse_alive_key(str(token.key_expr))
+                logger.info("run %r left", run_id)
+                validator.forget(run_id)
+                continue
+            writer.flush_if_due()
+            time.sleep(IDLE_SLEEP)
+        while (received := subscriber.try_recv()) is not None:
+            _write(validator, writer, stats, str(received.key_expr), received.payload)
+    finally:
+        alive.undeclare()
+        subscriber.undeclare()
+    stats.rejections = dict(validator.rejections)
+    return stats
+
+
+def _write(
+    validator: StreamValidator, writer: RecordingWriter, stats: RecorderStats, key: str, payload
+) -> None:
+    data = payload.to_bytes()
+    accepted = validator.accept(key, data)
+    if accepted is None:
+        return
+    writer.write(key, data)
+    stats.n_written += 1
+    if accepted.channel == "info" and accepted.run_id not in stats.runs:
+        stats.runs.append(accepted.run_id)

@@ -1,0 +1,295 @@
+"""MCAP recordings of runs: protobuf with the schema embedded, flushed on a schedule, and
+a tolerant reader that returns every flushed message of a truncated file.
+
+Topics are the zenoh keys (``flutterscope/run/<run_id>/<channel>``); each channel's schema is
+the ``FileDescriptorSet`` of its message type, so Foxglove and rerun decode the fields.
+``log_time`` is when the message happened: the reception time for the recorder, the
+simulated time (offset by the start of the run) for a simulation that writes directly.
+Replay paces by it.
+
+A writer killed mid-run leaves a file the normal MCAP reader rejects. Each flush closes the
+chunk in progress and hands it to the operating system, so :func:`read_recording`
+(``NonSeekingReader``, linear) recovers every message up to the last flush: a kill loses at
+most ``flush_messages`` messages or ``flush_seconds`` of them.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from itertools import pairwise
+from pathlib import Path
+
+from flutterscope.wire.codec import RejectedMessage, decode
+from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key
+from google.protobuf.message import Message
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import build_file_descriptor_set
+
+logger = logging.getLogger(__name__)
+
+FLUSH_MESSAGES = 1000
+FLUSH_SECONDS = 1.0
+
+
+@dataclass(frozen=True)
+class RecordedMessage:
+    """One message read back from a recording.
+
+    Attributes
+    ----------
+    run_id, channel : str
+        From the topic ``flutterscope/run/<run_id>/<channel>``.
+    log_time : int
+        [ns] since the Unix epoch.
+    message : protobuf Message
+        RunInfo, Sample, Estimate, Prediction or Control.
+    data : bytes
+        The encoded message as recorded.
+    """
+
+    run_id: str
+    channel: str
+    log_time: int
+    message: Message
+    data: bytes
+
+    @property
+    def topic(self) -> str:
+        return f"flutterscope/run/{self.run_id}/{self.channel}"
+
+
+class RecordingWriter:
+    """Write run messages to an MCAP file, flushing every ``flush_messages`` or ``flush_seconds``.
+
+    Use as a context manager; :meth:`close` finishes the file (summary and index).
+
+    Parameters
+    ----------
+    path : path
+        Output file (overwritten).
+    flush_messages : int
+        Close the chunk after this many messages.
+    flush_seconds : float
+        ... or when the oldest unflushed message is this old [s] (checked on every write
+        and by :meth:`flush_if_due`, which an idle caller calls periodically).
+    compression : {'zstd', 'none'}
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        flush_messages: int = FLUSH_MESSAGES,
+        flush_seconds: float = FLUSH_SECONDS,
+        compression: str = "zstd",
+    ):
+        if compression == "zstd":
+            compression_type = CompressionType.ZSTD
+        elif compression == "none":
+            compression_type = CompressionType.NONE
+        else:
+            raise ValueError(f"compression must be one of {{'zstd', 'none'}}; got {compression!r}")
+        if not (flush_messages >= 1 and flush_seconds > 0):
+            raise ValueError(
+                f"flush_messages must be >= 1 and flush_seconds > 0; got {flush_messages!r} "
+                f"and {flush_seconds!r}"
+            )
+        self.path = Path(path)
+        self.flush_messages = int(flush_messages)
+        self.flush_seconds = float(flush_seconds)
+        self.n_messages = 0
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        # chunk_size larger than any flush interval: the schedule, not the size, closes chunks
+        self._writer = Writer(self._file, chunk_size=64 * 2**20, compression=compression_type)
+        self._writer.start(profile="", library="flutterscope")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._unflushed = 0
+        self._oldest_unflushed = 0.0
+        self._closed = False
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def write(self, topic: str, data: bytes, log_time: int | None = None) -> None:
+        """Append one encoded message on ``topic`` (a run key).
+
+        Parameters
+        ----------
+        topic : str
+            ``flutterscope/run/<run_id>/<channel>``.
+        data : bytes
+            The protobuf encoding of the channel's message type.
+        log_time : int, optional
+            [ns] since the epoch; now when omitted.
+        """
+        now = time.time_ns()
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            channel_id = self._register(topic)
+        self._writer.add_message(
+            channel_id,
+            log_time=now if log_time is None else int(log_time),
+            data=data,
+            publish_time=now,
+            sequence=self.n_messages,
+        )
+        self.n_messages += 1
+        if self._unflushed == 0:
+            self._oldest_unflushed = time.monotonic()
+        self._unflushed += 1
+        if self._unflushed >= self.flush_messages:
+            self.flush()
+        else:
+            self.flush_if_due()
+
+    def write_message(self, topic: str, message: Message, log_time: int | None = None) -> None:
+        """:meth:`write` for a protobuf message object."""
+        self.write(topic, message.SerializeToString(), log_time)
+
+    def flush_if_due(self) -> None:
+        """Flush when the oldest unflushed message is older than ``flush_seconds``."""
+        if self._unflushed and time.monotonic() - self._oldest_unflushed >= self.flush_seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand it to the operating system."""
+        if self._unflushed:
+            self._writer.flush()
+            self._unflushed = 0
+
+    def close(self) -> None:
+        """Finish the file: last chunk, summary, index."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        self._file.close()
+
+    def _register(self, topic: str) -> int:
+        _, channel = parse_run_key(topic)
+        message_type = MESSAGE_TYPES[channel]
+        name = message_type.DESCRIPTOR.full_name
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_schema(
+                name=name,
+                encoding="protobuf",
+                data=build_file_descriptor_set(message_type).SerializeToString(),
+            )
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding="protobuf", schema_id=self._schemas[name]
+        )
+        self._channels[topic] = channel_id
+        return channel_id
+
+
+def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
+    """Every message of a recording in file order, also from a truncated (crashed) file.
+
+    Reading stops quietly at the first incomplete record, so a file whose writer was killed
+    yields everything up to its last flush. Messages on topics that are not run keys, or
+    that do not decode as their channel's type, are skipped with a warning.
+    """
+    with open(path, "rb") as stream:
+        reader = NonSeekingReader(stream, validate_crcs=True)
+        messages = reader.iter_messages(log_time_order=False)
+        while True:
+            try:
+                _, channel_record, record = next(messages)
+            except StopIteration:
+                return
+            except (McapError, EOFError, ValueError, OSError, struct.error) as error:
+                # the truncated tail of a crashed writer: everything before it was returned
+                logger.info("%s ends in an incomplete record (%s): stopping there", path, error)
+                return
+            try:
+                run_id, channel = parse_run_key(channel_record.topic)
+                message = decode(channel, record.data)
+            except (ValueError, RejectedMessage) as error:
+                logger.warning("%s: skipped a message on %r: %s", path, channel_record.topic, error)
+                continue
+            yield RecordedMessage(run_id, channel, record.log_time, message, record.data)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a recording holds of one run (``flutterscope info``).
+
+    Attributes
+    ----------
+    run_id, model_name, source : str
+    n_modes : int
+        0 when the recording has no RunInfo of the run.
+    dt : float
+        [s].
+    dynamic_pressure : float
+        [Pa].
+    counts : dict of str to int
+        Messages per channel.
+    first_step, last_step : int or None
+        Of the samples.
+    gaps : tuple of (int, int)
+        ``(step, next_step)`` where samples are missing between two recorded ones.
+    n_missing : int
+        Samples missing inside ``first_step..last_step``.
+    duration : float
+        Simulated time from the first to the last sample [s].
+    """
+
+    run_id: str
+    model_name: str
+    source: str
+    n_modes: int
+    dt: float
+    dynamic_pressure: float
+    counts: dict[str, int]
+    first_step: int | None
+    last_step: int | None
+    gaps: tuple[tuple[int, int], ...]
+    n_missing: int
+    duration: float
+
+
+def summarize_recording(path: str | Path) -> list[RunSummary]:
+    """One :class:`RunSummary` per run of the recording, in order of first appearance."""
+    runs: dict[str, dict] = {}
+    for recorded in read_recording(path):
+        run = runs.setdefault(
+            recorded.run_id, {"info": None, "counts": {}, "steps": [], "times": []}
+        )
+        run["counts"][recorded.channel] = run["counts"].get(recorded.channel, 0) + 1
+        if recorded.channel == "info" and run["info"] is None:
+            run["info"] = recorded.message
+        elif recorded.channel == "sample":
+            run["steps"].append(recorded.message.step)
+            run["times"].append(recorded.message.time)
+    summaries = []
+    for run_id, run in runs.items():
+        info, steps, times = run["info"], run["steps"], run["times"]
+        gaps = tuple((a, b) for a, b in pairwise(steps) if b != a + 1)
+        summaries.append(
+            RunSummary(
+                run_id=run_id,
+                model_name=info.model_name if info else "",
+                source=info.source if info else "",
+                n_modes=len(info.modes) if info else 0,
+                dt=info.dt if info else 0.0,
+                dynamic_pressure=info.dynamic_pressure if info else 0.0,
+                counts=dict(run["counts"]),
+                first_step=steps[0] if steps else None,
+                last_step=steps[-1] if steps else None,
+                gaps=gaps,
+                n_missing=sum(max(b - a - 1, 0) for a, b in gaps),
+                duration=times[-1] - times[0] if times else 0.0,
+            )
+        )
+    return summaries

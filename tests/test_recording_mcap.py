@@ -1,0 +1,127 @@
+"""MCAP recordings: schema embedded, typed decode by other readers, truncation tolerance."""
+
+import shutil
+import time
+
+import numpy as np
+import pytest
+from flutterscope.recording import RecordingWriter, read_recording, summarize_recording
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import make_sample
+from flutterscope.wire.keys import run_key
+
+INFO = pb.RunInfo(
+    run_id="rec",
+    modes=["a", "b"],
+    dt=0.01,
+    mass=[1, 0, 0, 1],
+    damping=[0] * 4,
+    stiffness=[1, 0, 0, 4],
+    model_name="test",
+)
+
+
+def write_run(path, n_samples, steps=None, **writer_options):
+    with RecordingWriter(path, **writer_options) as writer:
+        writer.write_message(run_key("rec", "info"), INFO, log_time=10**18)
+        for step in steps if steps is not None else range(n_samples):
+            sample = make_sample(step, 0.01 * step, [step, -step], [1.0, 2.0], force=[0.5, 0.25])
+            writer.write_message(run_key("rec", "sample"), sample, log_time=10**18 + step)
+
+
+def test_messages_read_back_identical(tmp_path):
+    path = tmp_path / "run.mcap"
+    write_run(path, 300)
+    messages = list(read_recording(path))
+    assert messages[0].message == INFO and messages[0].topic == "flutterscope/run/rec/info"
+    assert [m.message.step for m in messages[1:]] == list(range(300))
+    assert list(messages[7].message.q) == [6.0, -6.0]
+
+
+def test_the_standard_mcap_protobuf_decoder_reads_the_embedded_schema(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    path = tmp_path / "run.mcap"
+    write_run(path, 10)
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = [
+            (channel.topic, message) for _, channel, _, message in reader.iter_decoded_messages()
+        ]
+    # the decoder builds its classes from the file's FileDescriptorSet, not from our module
+    assert decoded[0][1].model_name == "test"
+    assert [message.step for _, message in decoded[1:]] == list(range(10))
+
+
+def test_rerun_mcap_reader_decodes_typed_fields(tmp_path):
+    from rerun.chunk import McapReader
+
+    path = tmp_path / "run.mcap"
+    write_run(path, 50)
+    steps, forces = [], []
+    for chunk in McapReader(path, decoders=["protobuf"]).stream().to_chunks():
+        if chunk.entity_path != "/flutterscope/run/rec/sample":
+            continue
+        column = chunk.to_record_batch().column("flutterscope.Sample:message").to_pylist()
+        for row in column:
+            steps.append(row[0]["step"])
+            forces.append(row[0]["force"])
+    assert steps == list(range(50))
+    assert forces[3] == [0.5, 0.25]
+
+
+def test_a_file_cut_anywhere_returns_every_message_before_the_last_flush(tmp_path):
+    path = tmp_path / "run.mcap"
+    write_run(path, 1000, flush_messages=100)
+    data = path.read_bytes()
+    complete = len(list(read_recording(path)))
+    assert complete == 1001
+    previous = 0
+    for fraction in np.linspace(0.05, 0.999, 25):
+        cut = tmp_path / "cut.mcap"
+        cut.write_bytes(data[: int(fraction * len(data))])
+        messages = list(read_recording(cut))
+        steps = [m.message.step for m in messages if m.channel == "sample"]
+        assert steps == list(range(len(steps)))  # a prefix, nothing out of order
+        assert len(messages) >= previous  # more file, never fewer messages
+        previous = len(messages)
+    assert previous >= complete - 100
+
+
+def test_a_writer_that_never_closed_loses_at_most_the_last_flush_interval(tmp_path):
+    path = tmp_path / "open.mcap"
+    writer = RecordingWriter(path, flush_messages=100)
+    writer.write_message(run_key("rec", "info"), INFO)
+    for step in range(1234):
+        writer.write_message(run_key("rec", "sample"), make_sample(step, 0.0, [0.0, 0.0]))
+    crashed = tmp_path / "crashed.mcap"
+    shutil.copy(path, crashed)  # what a kill -9 leaves behind: the flushed bytes
+    writer.close()
+    assert len(list(read_recording(crashed))) == 1200  # 1235 written, 12 flushes of 100
+
+
+def test_time_based_flush_hands_idle_messages_to_the_file(tmp_path):
+    path = tmp_path / "idle.mcap"
+    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=0.01)
+    writer.write_message(run_key("rec", "info"), INFO)
+    time.sleep(0.02)
+    writer.flush_if_due()
+    assert len(list(read_recording(path))) == 1
+    writer.close()
+
+
+def test_summary_reports_counts_duration_and_gaps(tmp_path):
+    path = tmp_path / "gaps.mcap"
+    write_run(path, 0, steps=[0, 1, 2, 5, 6, 10])
+    (summary,) = summarize_recording(path)
+    assert summary.run_id == "rec" and summary.n_modes == 2 and summary.model_name == "test"
+    assert summary.counts == {"info": 1, "sample": 6}
+    assert summary.gaps == ((2, 5), (6, 10))
+    assert summary.n_missing == 5
+    assert summary.duration == pytest.approx(0.1)
+
+
+def test_bad_writer_options_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="compression must be one of"):
+        RecordingWriter(tmp_path / "x.mcap", compression="lz5")
