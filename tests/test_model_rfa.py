@@ -1,0 +1,93 @@
+"""Rational function fits: exact recovery of rational tables, stability, flutter agreement."""
+
+import numpy as np
+import pytest
+from flutterscope.model.aeroelastic import GafTable
+from flutterscope.model.cases import build_case
+from flutterscope.model.flutter import (
+    statespace_eigenproblem,
+    structural_eigenvalues,
+    trace_branches,
+)
+from flutterscope.model.pk import pk_flutter
+from flutterscope.model.rfa import fit_pade, fit_roger
+
+K = np.linspace(0.01, 2.0, 30)
+
+
+def rational_table(numerator, denominator):
+    """1x1 table of N(ik) / D(ik), coefficients in ascending powers of p."""
+    p = 1j * K
+    values = np.polyval(numerator[::-1], p) / np.polyval(denominator[::-1], p)
+    return GafTable(reduced_frequencies=K, values=values[:, None, None])
+
+
+def test_jones_typical_section_is_exactly_a_two_lag_roger_form():
+    # 1 / (1 - i beta / k) = p / (p + beta): Jones' C(k) is Roger's lag term.
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    fit = fit_roger(model.gaf, lags=[0.0455, 0.3])
+    assert fit.relative_error.max() < 1e-10
+    assert fit.relative_error.shape == (2, 2)
+
+
+def test_pade_recovers_a_stable_rational_function_and_its_state_space_evaluates_it():
+    numerator = np.array([0.3, -1.0, 0.5, 0.2, -0.1])  # m = 4
+    denominator = np.array([1.0, 3.0, 2.0])  # roots p = -1, -0.5
+    fit = fit_pade(rational_table(numerator, denominator), denominator_order=2)
+    assert fit.relative_error[0, 0] < 1e-9
+    extrapolated = 2.5 + 0.7j
+    expected = np.polyval(numerator[::-1], extrapolated) / np.polyval(
+        denominator[::-1], extrapolated
+    )
+    assert fit.aerodynamics.evaluate([extrapolated])[0, 0, 0] == pytest.approx(expected)
+    np.testing.assert_allclose(
+        sorted(np.linalg.eigvals(fit.aerodynamics.state_matrix).real), [-1.0, -0.5], rtol=1e-7
+    )
+
+
+def test_pade_reflects_unstable_poles_into_the_left_half_plane():
+    # A right-half-plane pole at p = +0.4: |1/(p - 0.4)| = |1/(p + 0.4)| on p = ik.
+    table = rational_table(np.array([1.0]), np.array([1.0, -2.5]))
+    fit = fit_pade(table, denominator_order=1, numerator_order=0)
+    # The Levy solution finds the pole at +0.4 exactly; it is reflected to -0.4.
+    np.testing.assert_allclose(np.linalg.eigvals(fit.aerodynamics.state_matrix), [-0.4])
+
+
+def test_fits_reject_orders_outside_the_papers_limits():
+    table = rational_table(np.array([1.0]), np.array([1.0, 1.0]))
+    with pytest.raises(ValueError, match="1 <= n <= 3 and 0 <= m <= n \\+ 2; found n = 4"):
+        fit_pade(table, denominator_order=4)
+    with pytest.raises(ValueError, match="lags must be positive and distinct"):
+        fit_roger(table, lags=[0.1, -0.2])
+
+
+@pytest.mark.parametrize("fit", [fit_roger, fit_pade])
+def test_state_space_flutter_of_fitted_typical_section_agrees_with_pk(fit):
+    model = build_case("typical-section")
+    velocity = np.linspace(0.2, 4.0, 40)
+    density = np.full(40, model.density)
+    pk = pk_flutter(model, velocity, density).flutter
+    aerodynamics = fit(model.gaf).aerodynamics
+    eigenproblem = statespace_eigenproblem(
+        model.mass, model.damping, model.stiffness, aerodynamics, model.reference_length
+    )
+    start = structural_eigenvalues(model.mass, model.damping, model.stiffness)
+    statespace = trace_branches(eigenproblem, velocity, density, start).flutter
+    assert statespace.velocity == pytest.approx(pk.velocity, rel=5e-3)
+    assert statespace.mode == pk.mode
+
+
+def test_exact_roger_form_gives_the_pk_flutter_point_of_the_same_table():
+    # For an exactly rational Q, the state space and p-k answers coincide at flutter.
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    aerodynamics = fit_roger(model.gaf, lags=[0.0455, 0.3]).aerodynamics
+    velocity = np.linspace(0.2, 4.0, 40)
+    density = np.full(40, model.density)
+    eigenproblem = statespace_eigenproblem(
+        model.mass, model.damping, model.stiffness, aerodynamics, model.reference_length
+    )
+    start = structural_eigenvalues(model.mass, model.damping, model.stiffness)
+    statespace = trace_branches(eigenproblem, velocity, density, start).flutter
+    pk = pk_flutter(model, velocity, density).flutter
+    assert statespace.velocity == pytest.approx(pk.velocity, rel=2e-4)
+    assert statespace.frequency == pytest.approx(pk.frequency, rel=2e-4)
