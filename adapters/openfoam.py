@@ -1,0 +1,561 @@
+"""OpenFOAM's wingMotion tutorial as a flutterscope run source.
+
+The tutorial ``incompressible/pimpleFoam/RAS/wingMotion`` (OpenFOAM v1912) is a 2-D wing
+on a plunge spring and a torsion spring, moved by ``sixDoFRigidBodyMotion``. This module
+
+- prepares a small, fast copy of it (:func:`prepare_case`): coarser wing refinement, a fixed
+  time step (the identification needs one ``dt``), optional stiffer springs and another
+  free-stream density, a ``forces`` function object written every step;
+- reads the structure and the flight condition from the case (:func:`read_case`);
+- turns the files the solver appends to into generalized coordinates and forces
+  (:class:`WingMotionSampler`).
+
+Generalized coordinates, in OpenFOAM's own right-handed axes (x downstream, y up, z span)::
+
+    q = (plunge, pitch)
+    plunge = (r_CoR - r_CoR,0) . d         [m]    d: direction of the `line` constraint (+y)
+    pitch  = rotation about +z - its value in referenceOrientation     [rad]
+    f      = (F . d, M_z about the moving centre of rotation)           [N, N m]
+
+Positive pitch about +z is nose-down for a flow along +x. ``f`` is work-conjugate to ``q``
+(virtual work ``f . dq``), so ``M qddot + D qdot + K q = f + gravity``. The forces function
+object takes moments about a fixed point ``CofR``; the moment about the moving centre of
+rotation adds ``(CofR - r_CoR) x F``, i.e. ``plunge * F_x`` for d = +y.
+
+The structure is the one the solver integrates, which was checked against its output:
+``sixDoFRigidBodyMotion`` moves the centre of rotation with the body mass and turns the
+body about it with the inertia carried there by the parallel-axis theorem, with no inertial
+coupling between the two, so the generalized mass is diagonal::
+
+    M = diag(m, J_zz + m |r|^2),  r = r_CoM - r_CoR,0
+    K = diag(k_linear, k_angular + m g . r)      (g . r: the gravity pendulum term)
+    D = diag(c_linear, c_angular)
+
+With these, ``M qddot + D qdot + K q - f`` of a real run is constant (the weight) to within
+0.01 % of the force's variation (``tests/test_openfoam_case.py``). The solver couples
+explicitly: the motion at step k uses the force of step k - 1.
+"""
+
+from __future__ import annotations
+
+import gzip
+import logging
+import math
+import os
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from flutterscope.adapters.foamdict import FoamDictError, lookup, read_foam_dict
+from flutterscope.adapters.tail import ColumnFile, RowJoiner, StepOrder, TailRow
+from flutterscope.adapters.tailmap import FileSpec
+
+logger = logging.getLogger(__name__)
+
+TUTORIAL = Path("incompressible/pimpleFoam/RAS/wingMotion")
+# Where Debian's openfoam-examples and other installs put the tutorials.
+TUTORIAL_ROOTS = (
+    "/usr/share/doc/openfoam-examples/examples",
+    "/usr/share/openfoam/tutorials",
+    "/usr/lib/openfoam/openfoam/tutorials",
+)
+DEFAULT_PROJECT_DIR = "/usr/share/openfoam"
+# Sub-cases of the tutorial that build the mesh, kept below the prepared case.
+MESH_FOLDER = "mesh"
+SNAPPY_CASE = "wingMotion_snappyHexMesh"
+EXTRUDE_CASE = "wingMotion2D_simpleFoam"
+TRANSIENT_CASE = "wingMotion2D_pimpleFoam"
+STATE_FILE = Path("postProcessing/sixDoFRigidBodyState/0/sixDoFRigidBodyState.dat")
+FORCES_NAME = "forces"
+# Mesh utilities in the order the tutorial's Allrun runs them (no RunFunctions in Debian).
+MESH_STEPS = (
+    (SNAPPY_CASE, ("blockMesh",)),
+    (SNAPPY_CASE, ("snappyHexMesh", "-overwrite")),
+    (EXTRUDE_CASE, ("extrudeMesh",)),
+    (EXTRUDE_CASE, ("createPatch", "-overwrite")),
+)
+
+# Columns of the files once OpenFOAM's parentheses are blanked out.
+_STATE = {"time": 0, "centre_of_rotation": slice(1, 4), "rotation": slice(7, 10),
+          "velocity": slice(10, 13), "omega": slice(13, 16)}  # fmt: skip
+_TOTAL = slice(1, 4)  # (total_x total_y total_z) of force.dat and moment.dat
+_OPENFOAM_FILE = FileSpec(format="whitespace", header=False, comment="#", strip="()")
+
+
+class OpenFoamError(RuntimeError):
+    """A case that cannot be prepared or read, or a utility that failed."""
+
+
+def find_tutorial() -> Path:
+    """Folder of the installed wingMotion tutorial."""
+    roots = [os.environ.get("FOAM_TUTORIALS", ""), *TUTORIAL_ROOTS]
+    for root in filter(None, roots):
+        candidate = Path(root) / TUTORIAL
+        if (candidate / TRANSIENT_CASE).is_dir():
+            return candidate
+    raise OpenFoamError(
+        f"the OpenFOAM tutorial {TUTORIAL} is not installed (looked under {roots}); on Debian: "
+        "apt-get install --no-install-recommends openfoam openfoam-examples"
+    )
+
+
+def foam_environment() -> dict[str, str]:
+    """The environment OpenFOAM's utilities need (Debian's build wants WM_PROJECT_DIR)."""
+    environment = dict(os.environ)
+    environment.setdefault("WM_PROJECT_DIR", DEFAULT_PROJECT_DIR)
+    return environment
+
+
+def prepare_case(
+    case_dir: str | Path,
+    *,
+    stiffness_scale: float = 1.0,
+    rho_inf: float | None = None,
+    end_time: float = 0.3,
+    time_step: float = 1e-4,
+    wing_refinement: int = 4,
+    mesh: bool = True,
+) -> Path:
+    """Copy the tutorial into ``case_dir`` as a run-ready transient case and mesh it.
+
+    The tutorial's steady simpleFoam start is skipped: the transient case starts from the
+    uniform free stream, and that impulsive start, together with the tutorial's initial
+    angular momentum, excites both modes. Run it with ``pimpleFoam -case case_dir``.
+
+    Parameters
+    ----------
+    case_dir : path
+        New folder (must not exist). The transient case is at its top; the mesh-building
+        sub-cases go to ``case_dir/mesh``.
+    stiffness_scale : float
+        Multiplies both spring stiffnesses (the tutorial's modes are ~2 Hz; 30 gives
+        ~12 Hz and a run of a few periods in about two minutes on one core).
+    rho_inf : float or None
+        Free-stream density [kg/m^3] for forces and motion; None keeps the tutorial's 1.
+    end_time : float
+        Simulated time [s].
+    time_step : float
+        Fixed solver time step [s] (the adjustable step of the tutorial is switched off).
+    wing_refinement : int
+        snappyHexMesh refinement level at the wing (tutorial: 5; 4 has 9.5k cells).
+    mesh : bool
+        Run the mesh utilities (about 5 s at level 4); False only writes the files.
+
+    Returns
+    -------
+    Path
+        ``case_dir``.
+    """
+    _check_positive(stiffness_scale=stiffness_scale, end_time=end_time, time_step=time_step)
+    if rho_inf is not None:
+        _check_positive(rho_inf=rho_inf)
+    if isinstance(wing_refinement, bool) or wing_refinement not in range(1, 8):
+        raise ValueError(f"wing_refinement must be an integer 1..7; got {wing_refinement!r}")
+    case_dir = Path(case_dir)
+    if case_dir.exists():
+        raise FileExistsError(f"case_dir {str(case_dir)!r} exists; give a new folder")
+    tutorial = find_tutorial()
+    shutil.copytree(tutorial / TRANSIENT_CASE, case_dir)
+    mesh_dir = case_dir / MESH_FOLDER
+    for name in (SNAPPY_CASE, EXTRUDE_CASE):
+        shutil.copytree(tutorial / name, mesh_dir / name)
+    _gunzip_all(mesh_dir)
+    snappy_dict = mesh_dir / SNAPPY_CASE / "system/snappyHexMeshDict"
+    _substitute(
+        snappy_dict, r"level\s*\(\s*5\s+5\s*\)", f"level ({wing_refinement} {wing_refinement})"
+    )
+    _edit_dynamic_mesh_dict(case_dir / "constant/dynamicMeshDict", stiffness_scale, rho_inf)
+    structure = read_foam_dict(case_dir / "constant/dynamicMeshDict")
+    centre = lookup(structure, "constraints.yLine.centreOfRotation")
+    (case_dir / "system/controlDict").write_text(
+        _control_dict(end_time, time_step, float(structure["rhoInf"]), centre)
+    )
+    shutil.copytree(case_dir / "0.orig", case_dir / "0")
+    if mesh:
+        mesh_case(case_dir)
+    return case_dir
+
+
+def mesh_case(case_dir: str | Path) -> None:
+    """Run the tutorial's mesh utilities and put the 2-D mesh into the transient case."""
+    case_dir = Path(case_dir)
+    for sub_case, command in MESH_STEPS:
+        run_utility(command, case_dir / MESH_FOLDER / sub_case, log_dir=case_dir)
+    target = case_dir / "constant/polyMesh"
+    shutil.rmtree(target, ignore_errors=True)
+    shutil.copytree(case_dir / MESH_FOLDER / EXTRUDE_CASE / "constant/polyMesh", target)
+
+
+def run_utility(command: tuple[str, ...], case: Path, *, log_dir: Path) -> None:
+    """Run one OpenFOAM utility on ``case``, its output in ``log_dir/log.<utility>``."""
+    log_path = log_dir / f"log.{command[0]}"
+    with open(log_path, "w") as log:
+        try:
+            status = subprocess.run(
+                list(command),
+                cwd=case,  # the tutorial's dictionaries name sibling cases relative to it
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=foam_environment(),
+                check=False,
+            ).returncode
+        except FileNotFoundError:
+            raise OpenFoamError(f"{command[0]} is not on PATH: is OpenFOAM installed?") from None
+    if status != 0:
+        tail = log_path.read_text()[-600:]
+        raise OpenFoamError(f"{command[0]} failed with status {status}; end of {log_path}:\n{tail}")
+
+
+def start_solver(case_dir: str | Path) -> subprocess.Popen:
+    """Start ``pimpleFoam`` on the case (output in ``log.pimpleFoam``); the caller waits."""
+    case_dir = Path(case_dir)
+    log = open(case_dir / "log.pimpleFoam", "w")  # noqa: SIM115 - owned by the process
+    try:
+        return subprocess.Popen(
+            ["pimpleFoam", "-case", str(case_dir)],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=foam_environment(),
+        )
+    finally:
+        log.close()  # the child holds its own descriptor
+
+
+@dataclass(frozen=True)
+class WingMotionCase:
+    """Structure, flight condition and output files of a wingMotion case.
+
+    Attributes
+    ----------
+    modes : tuple of str
+        ``("plunge", "pitch")``.
+    mass, damping, stiffness : ndarray, shape (2, 2)
+        Generalized [kg, kg m^2], [kg/s, N m s/rad], [N/m, N m/rad] (module docstring).
+    centre_of_rotation : ndarray, shape (3,)
+        Initial centre of rotation [m].
+    plunge_direction : ndarray, shape (3,)
+        Unit vector of the line constraint.
+    reference_pitch : float
+        Rotation about +z of the springs' referenceOrientation [rad].
+    moment_point : ndarray, shape (3,)
+        ``CofR`` of the forces function object [m].
+    density, velocity : float
+        Free stream ``rhoInf`` [kg/m^3] and speed [m/s].
+    reference_length : float
+        Semi-chord of the wing [m].
+    time_step : float
+        The fixed solver time step [s].
+    angle_unit : {'degrees', 'radians'}
+        Unit of the angles in the state file.
+    forces_name : str
+        Name of the forces function object (its output folder).
+    """
+
+    modes: tuple[str, ...]
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    centre_of_rotation: np.ndarray
+    plunge_direction: np.ndarray
+    reference_pitch: float
+    moment_point: np.ndarray
+    density: float
+    velocity: float
+    reference_length: float
+    time_step: float
+    angle_unit: str
+    forces_name: str
+
+    @property
+    def dynamic_pressure(self) -> float:
+        """``rhoInf |U|^2 / 2`` [Pa]."""
+        return 0.5 * self.density * self.velocity**2
+
+
+def read_case(case_dir: str | Path, *, reference_length: float | None = None) -> WingMotionCase:
+    """Structure and flight condition of a wingMotion case (see the module docstring).
+
+    Parameters
+    ----------
+    case_dir : path
+        The transient case (``constant/dynamicMeshDict``, ``system/controlDict``,
+        ``0/include/initialConditions``).
+    reference_length : float or None
+        Semi-chord [m]; None measures it on the wing surface of the tutorial's mesh case.
+    """
+    case_dir = Path(case_dir)
+    motion_path = case_dir / "constant/dynamicMeshDict"
+    motion = read_foam_dict(motion_path)
+    source = str(motion_path)
+    mass = float(lookup(motion, "mass", source=source))
+    centre_of_mass = np.asarray(lookup(motion, "centreOfMass", source=source), dtype=float)
+    inertia = np.asarray(lookup(motion, "momentOfInertia", source=source), dtype=float)
+    line, axis = _constraints(motion, source)
+    centre = np.asarray(line["centreOfRotation"], dtype=float)
+    direction = np.asarray(line["direction"], dtype=float)
+    direction = direction / np.linalg.norm(direction)
+    linear, angular = _restraints(motion, source, centre)
+    arm = centre_of_mass - centre
+    gravity = np.asarray(motion.get("g", [0.0, 0.0, 0.0]), dtype=float)
+    pitch_inertia = inertia[2] + mass * (arm[0] ** 2 + arm[1] ** 2)
+    orientation = np.asarray(angular.get("referenceOrientation", motion.get("orientation")), float)
+    controls = read_foam_dict(case_dir / "system/controlDict")
+    if str(controls.get("adjustTimeStep", "no")) in ("yes", "on", "true"):
+        raise OpenFoamError(
+            f"{case_dir}/system/controlDict: adjustTimeStep is on; flutterscope needs a fixed "
+            "time step (set adjustTimeStep no, or prepare the case with flutterscope)"
+        )
+    state_function, forces_name, forces_function = _function_objects(controls, case_dir)
+    free_stream = read_foam_dict(case_dir / "0/include/initialConditions")
+    velocity = np.asarray(lookup(free_stream, "flowVelocity", source="initialConditions"), float)
+    return WingMotionCase(
+        modes=("plunge", "pitch"),
+        mass=np.diag([mass, pitch_inertia]),
+        damping=np.diag([float(linear.get("damping", 0.0)), float(angular.get("damping", 0.0))]),
+        stiffness=np.diag(
+            [float(linear["stiffness"]), float(angular["stiffness"]) + mass * gravity @ arm]
+        ),
+        centre_of_rotation=centre,
+        plunge_direction=direction,
+        reference_pitch=math.atan2(
+            orientation.reshape(3, 3)[1, 0], orientation.reshape(3, 3)[0, 0]
+        ),
+        moment_point=np.asarray(forces_function.get("CofR", centre), dtype=float),
+        density=float(lookup(motion, "rhoInf", source=source)),
+        velocity=float(np.linalg.norm(velocity)),
+        reference_length=(
+            reference_length if reference_length is not None else semi_chord(case_dir)
+        ),
+        time_step=float(lookup(controls, "deltaT", source="controlDict")),
+        angle_unit=str(state_function.get("angleFormat", "radians")),
+        forces_name=forces_name,
+    )
+
+
+def semi_chord(case_dir: str | Path) -> float:
+    """Half the largest distance between two vertices of the wing surface (``*.obj``) [m]."""
+    surfaces = sorted(Path(case_dir).glob(f"{MESH_FOLDER}/*/constant/triSurface/*.obj"))
+    if not surfaces:
+        raise OpenFoamError(
+            f"no wing surface (*.obj) under {case_dir}/{MESH_FOLDER}: give the reference "
+            "length (semi-chord) explicitly"
+        )
+    vertices = np.array(
+        [
+            line.split()[1:4]
+            for line in surfaces[0].read_text().splitlines()
+            if line.startswith("v ")
+        ],
+        dtype=float,
+    )[:, :2]
+    # The diameter of an airfoil's outline is its chord: the vertex farthest from any point
+    # is a tip (leading or trailing edge), and the vertex farthest from that is the other.
+    tip = vertices[np.argmax(np.linalg.norm(vertices - vertices.mean(axis=0), axis=1))]
+    return 0.5 * float(np.max(np.linalg.norm(vertices - tip, axis=1)))
+
+
+class WingMotionSampler:
+    """Generalized coordinates and forces of a running wingMotion case, step by step.
+
+    Parameters
+    ----------
+    case_dir : path
+        The transient case the solver writes into.
+    case : WingMotionCase
+        Its description (:func:`read_case`).
+
+    Attributes
+    ----------
+    order : StepOrder
+        Times emitted so far (``order.last_time``).
+    """
+
+    def __init__(self, case_dir: str | Path, case: WingMotionCase):
+        case_dir = Path(case_dir)
+        forces_dir = case_dir / "postProcessing" / case.forces_name / "0"
+        self.case = case
+        self.files = {
+            "state": ColumnFile(case_dir / STATE_FILE, _OPENFOAM_FILE),
+            "force": ColumnFile(forces_dir / "force.dat", _OPENFOAM_FILE),
+            "moment": ColumnFile(forces_dir / "moment.dat", _OPENFOAM_FILE),
+        }
+        tolerance = 1e-6 * case.time_step
+        self._joiner = RowJoiner(self.files, lambda name, row: float(row[0]), tolerance)
+        self.order = StepOrder(tolerance)
+        self._angle = 1.0 if case.angle_unit == "radians" else math.pi / 180.0
+        if case.angle_unit not in ("radians", "degrees"):
+            raise ValueError(f"angle_unit must be 'radians' or 'degrees'; got {case.angle_unit!r}")
+
+    def poll(self) -> list[TailRow]:
+        """The time steps whose three rows (state, force, moment) are complete, in order."""
+        rows = []
+        for joined in self._joiner.poll():
+            time = float(joined["state"][0])
+            if self.order.accept(time):
+                rows.append(self.generalized(time, joined))
+        return rows
+
+    def generalized(self, time: float, rows: dict[str, np.ndarray]) -> TailRow:
+        """q, qdot and f of one step from its state, force and moment rows."""
+        case, state = self.case, rows["state"]
+        direction = case.plunge_direction
+        centre = state[_STATE["centre_of_rotation"]]
+        force = rows["force"][_TOTAL]
+        moment = rows["moment"][_TOTAL]
+        plunge = (centre - case.centre_of_rotation) @ direction
+        pitch = self._angle * state[_STATE["rotation"]][2] - case.reference_pitch
+        # Moment about the moving centre of rotation: M_CoR = M_CofR + (CofR - r_CoR) x F.
+        moment_about_centre = moment[2] + np.cross(case.moment_point - centre, force)[2]
+        return TailRow(
+            time=time,
+            q=np.array([plunge, pitch]),
+            qdot=np.array(
+                [state[_STATE["velocity"]] @ direction, self._angle * state[_STATE["omega"]][2]]
+            ),
+            force=np.array([force @ direction, moment_about_centre]),
+        )
+
+
+def _constraints(motion: dict, source: str) -> tuple[dict, dict]:
+    constraints = lookup(motion, "constraints", source=source)
+    kinds = {entry.get("sixDoFRigidBodyMotionConstraint"): entry for entry in constraints.values()}
+    if set(kinds) != {"line", "axis"}:
+        raise FoamDictError(
+            f"{source}: flutterscope reads plunge-pitch cases: expected one 'line' and one "
+            f"'axis' constraint, found {sorted(map(str, kinds))}"
+        )
+    axis = np.asarray(kinds["axis"]["axis"], dtype=float)
+    if not np.allclose(np.abs(axis), [0.0, 0.0, 1.0]):
+        raise FoamDictError(
+            f"{source}: expected the axis constraint along z, found {axis.tolist()}"
+        )
+    return kinds["line"], kinds["axis"]
+
+
+def _restraints(motion: dict, source: str, centre: np.ndarray) -> tuple[dict, dict]:
+    restraints = lookup(motion, "restraints", source=source)
+    kinds = {entry.get("sixDoFRigidBodyMotionRestraint"): entry for entry in restraints.values()}
+    expected = {"linearSpring", "linearAxialAngularSpring"}
+    if set(kinds) != expected:
+        raise FoamDictError(
+            f"{source}: expected restraints {sorted(expected)}, found {sorted(map(str, kinds))}"
+        )
+    linear = kinds["linearSpring"]
+    anchored_at_centre = np.allclose(linear["anchor"], centre) and np.allclose(
+        linear["refAttachmentPt"], centre
+    )
+    if not anchored_at_centre or float(linear.get("restLength", 0.0)) != 0.0:
+        raise FoamDictError(
+            f"{source}: the linearSpring must be anchored and attached at the centre of "
+            f"rotation {centre.tolist()} with restLength 0 (else plunge and pitch stiffness "
+            "couple); found anchor {linear['anchor']}, refAttachmentPt "
+            f"{linear['refAttachmentPt']}, restLength {linear.get('restLength', 0.0)}"
+        )
+    return linear, kinds["linearAxialAngularSpring"]
+
+
+def _function_objects(controls: dict, case_dir: Path) -> tuple[dict, str, dict]:
+    functions = controls.get("functions", {})
+    state = [
+        entry
+        for entry in functions.values()
+        if isinstance(entry, dict) and entry.get("type") == "sixDoFRigidBodyState"
+    ]
+    forces = [
+        (name, entry)
+        for name, entry in functions.items()
+        if isinstance(entry, dict) and entry.get("type") == "forces"
+    ]
+    if not state or not forces:
+        raise OpenFoamError(
+            f"{case_dir}/system/controlDict: expected a sixDoFRigidBodyState and a forces "
+            "function object (prepare the case with `flutterscope openfoam prepare`)"
+        )
+    name, entry = forces[0]
+    if entry.get("writeControl") != "timeStep" or float(entry.get("writeInterval", 0)) != 1:
+        raise OpenFoamError(f"function object {name}: must write every time step")
+    return state[0], name, entry
+
+
+def _edit_dynamic_mesh_dict(path: Path, stiffness_scale: float, rho_inf: float | None) -> None:
+    def scaled(match: re.Match) -> str:
+        return f"{match.group(1)}{float(match.group(2)) * stiffness_scale:.12g};"
+
+    text = re.sub(r"(\bstiffness\s+)([-+0-9.eE]+)\s*;", scaled, path.read_text())
+    if rho_inf is not None:
+        text = re.sub(r"(\brhoInf\s+)[-+0-9.eE]+\s*;", rf"\g<1>{rho_inf:.12g};", text)
+    path.write_text(text)
+
+
+def _substitute(path: Path, pattern: str, replacement: str) -> None:
+    text, count = re.subn(pattern, replacement, path.read_text())
+    if count == 0:
+        raise OpenFoamError(f"{path}: expected to find {pattern!r} to edit; the tutorial changed?")
+    path.write_text(text)
+
+
+def _gunzip_all(folder: Path) -> None:
+    for packed in folder.rglob("*.gz"):
+        with gzip.open(packed, "rb") as source:
+            packed.with_suffix("").write_bytes(source.read())
+        packed.unlink()
+
+
+def _control_dict(end_time: float, time_step: float, rho_inf: float, centre) -> str:
+    centre_text = " ".join(f"{value:.12g}" for value in centre)
+    return f"""FoamFile
+{{
+    version     2.0;
+    format      ascii;
+    class       dictionary;
+    object      controlDict;
+}}
+// Written by flutterscope: fixed time step, state and forces written every step.
+application     pimpleFoam;
+startFrom       startTime;
+startTime       0;
+stopAt          endTime;
+endTime         {end_time:.12g};
+deltaT          {time_step:.12g};
+writeControl    runTime;
+writeInterval   {end_time:.12g};
+purgeWrite      0;
+writeFormat     ascii;
+writePrecision  12;
+writeCompression off;
+timeFormat      general;
+timePrecision   12;
+runTimeModifiable true;
+adjustTimeStep  no;
+
+functions
+{{
+    sixDoFRigidBodyState
+    {{
+        type            sixDoFRigidBodyState;
+        libs            (sixDoFRigidBodyState);
+        angleFormat     radians;
+    }}
+    {FORCES_NAME}
+    {{
+        type            forces;
+        libs            (forces);
+        writeControl    timeStep;
+        writeInterval   1;
+        log             false;
+        patches         (wing);
+        rho             rhoInf;
+        rhoInf          {rho_inf:.12g};
+        CofR            ({centre_text});
+    }}
+}}
+"""
+
+
+def _check_positive(**values: float) -> None:
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise ValueError(f"{name} must be a number > 0; got {value!r}")
