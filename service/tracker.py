@@ -1,0 +1,460 @@
+"""Per-run state of the online service: one estimator fed sample by sample.
+
+A :class:`RunTracker` is pure (no zenoh, no files, no clock): it takes samples in step
+order and returns what the service should publish. The zenoh shell (:mod:`flutterscope.watch`)
+and the offline analysis of a recording (:mod:`flutterscope.analysis`) drive the very same
+object, so live, replayed and offline analyses of the same samples give identical numbers.
+
+Per run::
+
+    samples ──> estimator.update ──(every `estimate_every`)──> EstimateRecord
+                       │
+                       └──(every `predict_every`)──> predict ──> PredictionRecord
+                                                           └──> ConvergenceMonitor
+
+A gap in the step numbers (a lost or skipped sample) is counted and the estimator restarts
+from its prior after it: its regressors hold a history of the signal (lag filters, FIR
+taps) that cannot be carried across missing samples, and bridging it would bias every
+later row. Samples are taken in blocks (the estimator's batch path runs the same per-sample
+code), split at prediction steps and gaps, so the block size never changes a number.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from flutterscope.ident.data import RunCondition, Samples
+from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.model.statespace import modal_properties
+from flutterscope.monitor import ConvergenceMonitor
+
+logger = logging.getLogger(__name__)
+
+#: ``--model`` names and what they build. "rational" is the one that predicts best at
+#: other dynamic pressures (issue 3); "coupled" gives the current modes only.
+MODEL_NAMES = ("rational", "mimo", "mimo0", "mimo-ar", "coupled")
+
+
+def make_estimator(name: str, *, has_acceleration: bool):
+    """A fresh, unfitted estimator for ``--model NAME``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`MODEL_NAMES`.
+    has_acceleration : bool
+        Whether the run's samples carry ``qddot``; the rational model regresses on it when
+        they do (apparent mass), and goes without otherwise.
+    """
+    from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
+
+    if name == "rational":
+        return RationalModel(use_acceleration=has_acceleration)
+    elif name == "mimo":
+        return MimoModel(order=4)
+    elif name == "mimo0":
+        return MimoModel(order=1)
+    elif name == "mimo-ar":
+        return MimoModel(order=4, autoregressive=2)
+    elif name == "coupled":
+        return CoupledMimo()
+    else:
+        raise ValueError(
+            f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {name!r} instead."
+        )
+
+
+@dataclass(frozen=True)
+class RunDescription:
+    """What the tracker needs to know about a run (the RunInfo message, as arrays).
+
+    Attributes
+    ----------
+    run_id : str
+    modes : tuple of str, length n_modes
+    condition : RunCondition
+        Flight condition, structure and sampling step.
+    reference_frequency, reference_damping_ratio : ndarray, shape (n_modes,), or None
+        Exact values at the run's dynamic pressure, when the run knows them [rad/s], [-].
+    reference_flutter_dynamic_pressure : float or None
+        Exact flutter dynamic pressure [Pa], when known.
+    """
+
+    run_id: str
+    modes: tuple[str, ...]
+    condition: RunCondition
+    reference_frequency: np.ndarray | None = None
+    reference_damping_ratio: np.ndarray | None = None
+    reference_flutter_dynamic_pressure: float | None = None
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.modes)
+
+
+@dataclass(frozen=True)
+class EstimateRecord:
+    """The estimator's view of the run's own condition after sample ``step``.
+
+    Attributes
+    ----------
+    frequency, damping_ratio : ndarray, shape (n_modes,)
+        Current modes [rad/s], [-]; empty when not identifiable.
+    residual_rms : float
+        RMS of the regression residual over all outputs [target units].
+    """
+
+    step: int
+    time: float
+    frequency: np.ndarray
+    damping_ratio: np.ndarray
+    residual_rms: float
+    identifiable: bool
+    model_name: str
+
+
+@dataclass(frozen=True)
+class PredictionRecord:
+    """A prediction at other dynamic pressures after sample ``step``.
+
+    Attributes
+    ----------
+    dynamic_pressure : ndarray, shape (n_points,)
+        Grid [Pa]; empty when the model is not identifiable.
+    damping_ratio, frequency : ndarray, shape (n_points, n_modes)
+        Tracked structural branches [-], [rad/s].
+    flutter_dynamic_pressure : float or None
+        [Pa]; None when no branch crosses zero damping on the grid.
+    flutter_interval : (float, float) or None
+        95 % interval of it [Pa].
+    flutter_frequency : float or None
+        [rad/s].
+    flutter_mode : int or None
+        Index of the branch that goes unstable.
+    current_frequency, current_damping_ratio : ndarray, shape (n_modes,)
+        At the run's own dynamic pressure.
+    converged : bool
+        The stop decision after this prediction (latched).
+    reason : str
+        Why (not) identifiable or (not) converged.
+    """
+
+    step: int
+    time: float
+    model_name: str
+    dynamic_pressure: np.ndarray
+    damping_ratio: np.ndarray
+    frequency: np.ndarray
+    flutter_dynamic_pressure: float | None
+    flutter_interval: tuple[float, float] | None
+    flutter_frequency: float | None
+    flutter_mode: int | None
+    current_frequency: np.ndarray
+    current_damping_ratio: np.ndarray
+    identifiable: bool
+    converged: bool
+    reason: str
+
+
+class RunTracker:
+    """Identification of one run, fed in step order; pure and deterministic.
+
+    Parameters
+    ----------
+    run : RunDescription
+    model : str, default "rational"
+        One of :data:`MODEL_NAMES`.
+    predict_every : int, default 500
+        Samples between two predictions (counted since the estimator's last start).
+    estimate_every : int, default 100
+        Samples between two estimates of the current modes.
+    grid_points : int, default 41
+        Points of the dynamic-pressure grid of the flutter diagram.
+    grid_max_ratio : float, default 4.0
+        The grid spans ``[0, grid_max_ratio * run dynamic pressure]``.
+    tolerance, window
+        Of the :class:`~flutterscope.monitor.ConvergenceMonitor`.
+
+    Attributes
+    ----------
+    n_samples_ : int
+        Samples taken (all of them, across restarts).
+    n_gaps_ : int
+        Gaps in the step numbers seen.
+    n_missing_ : int
+        Steps missing in those gaps.
+    last_step_ : int or None
+    latest_prediction_ : PredictionRecord or None
+    latest_estimate_ : EstimateRecord or None
+    monitor_ : ConvergenceMonitor
+    """
+
+    def __init__(
+        self,
+        run: RunDescription,
+        *,
+        model: str = "rational",
+        predict_every: int = 500,
+        estimate_every: int = 100,
+        grid_points: int = 41,
+        grid_max_ratio: float = 4.0,
+        tolerance: float = 0.01,
+        window: int = 5,
+    ) -> None:
+        for name, value in (("predict_every", predict_every), ("estimate_every", estimate_every),
+                            ("grid_points", grid_points)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(
+                    f"The {name!r} parameter of RunTracker must be an integer >= 1. "
+                    f"Got {value!r} instead."
+                )
+        if model not in MODEL_NAMES:
+            raise ValueError(
+                f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."
+            )
+        self.run = run
+        self.model_name = model
+        self.predict_every = predict_every
+        self.estimate_every = estimate_every
+        self.grid = np.linspace(0.0, grid_max_ratio * run.condition.dynamic_pressure, grid_points)
+        self.monitor_ = ConvergenceMonitor(tolerance=tolerance, window=window).reset()
+        self.n_samples_ = 0
+        self.n_gaps_ = 0
+        self.n_missing_ = 0
+        self.last_step_: int | None = None
+        self.latest_prediction_: PredictionRecord | None = None
+        self.latest_estimate_: EstimateRecord | None = None
+        self._estimator = None
+        self._since_start = 0
+        self._last_time = 0.0
+
+    @property
+    def estimator_(self):
+        """The current estimator (restarted after every gap); None before the first sample."""
+        return self._estimator
+
+    def add_samples(
+        self,
+        step: np.ndarray,
+        time: np.ndarray,
+        q: np.ndarray,
+        qdot: np.ndarray,
+        force: np.ndarray,
+        qddot: np.ndarray | None = None,
+    ) -> list[EstimateRecord | PredictionRecord]:
+        """Take a block of samples in step order; return what to publish, in order.
+
+        Parameters
+        ----------
+        step : ndarray of int, shape (n_samples,)
+            Strictly increasing step numbers.
+        time : ndarray, shape (n_samples,)
+            [s].
+        q, qdot, force : ndarray, shape (n_samples, n_modes)
+        qddot : ndarray, shape (n_samples, n_modes), or None
+        """
+        step = np.asarray(step, dtype=np.int64).reshape(-1)
+        if step.size == 0:
+            return []
+        previous = self.last_step_
+        if np.any(np.diff(step) <= 0) or (previous is not None and step[0] <= previous):
+            raise ValueError(
+                f"RunTracker.add_samples: steps must increase strictly; got {step[:3]}... "
+                f"after step {self.last_step_}"
+            )
+        time = np.asarray(time, dtype=float).reshape(-1)
+        outputs: list[EstimateRecord | PredictionRecord] = []
+        start = 0
+        while start < step.size:
+            if self._estimator is None or (
+                self.last_step_ is not None and step[start] != self.last_step_ + 1
+            ):
+                self._restart(step[start], qddot is not None)
+            # The block runs up to the next gap, prediction step or estimate step.
+            contiguous = np.flatnonzero(np.diff(step[start:]) != 1)
+            end = step.size if contiguous.size == 0 else start + contiguous[0] + 1
+            to_boundary = min(
+                self.estimate_every - self._since_start % self.estimate_every,
+                self.predict_every - self._since_start % self.predict_every,
+            )
+            end = min(end, start + to_boundary)
+            block = slice(start, end)
+            self._estimator.update(
+                Samples(
+                    dt=self.run.condition.dt,
+                    q=q[block],
+                    qdot=qdot[block],
+                    force=force[block],
+                    qddot=None if qddot is None else qddot[block],
+                )
+            )
+            self._since_start += end - start
+            self.n_samples_ += end - start
+            self.last_step_ = int(step[end - 1])
+            last_time = self._last_time = float(time[end - 1])
+            if self._since_start % self.estimate_every == 0:
+                outputs.append(self._estimate(self.last_step_, last_time))
+            if self._since_start % self.predict_every == 0:
+                outputs.append(self._predict(self.last_step_, last_time))
+            start = end
+        return outputs
+
+    def finish(self) -> PredictionRecord | None:
+        """A last prediction from every sample taken (at the end of a run or recording)."""
+        if self._estimator is None or self.last_step_ is None:
+            return None
+        latest = self.latest_prediction_
+        if latest is not None and latest.step == self.last_step_:
+            return latest
+        return self._predict(self.last_step_, self._last_time)
+
+    # ------------------------------------------------------------------ internals
+
+    def _restart(self, first_step: int, has_acceleration: bool) -> None:
+        if self.last_step_ is not None:
+            self.n_gaps_ += 1
+            self.n_missing_ += int(first_step - self.last_step_ - 1)
+            logger.warning(
+                "run %r: gap of %d steps after step %d; the identification restarts",
+                self.run.run_id, first_step - self.last_step_ - 1, self.last_step_,
+            )
+            self.monitor_.reset()
+        self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration)
+        self._estimator.reset(self.run.condition)
+        self._since_start = 0
+        condition = self.run.condition
+        # Estimates pick their roots nearest these: the structure's own modes until a
+        # prediction has tracked the branches up to the run's dynamic pressure.
+        self._reference_roots = structural_eigenvalues(
+            condition.mass, condition.damping, condition.stiffness
+        )
+
+    def _estimate(self, step: int, time: float) -> EstimateRecord:
+        identifiable = bool(self._estimator.identifiable_)
+        frequency = damping_ratio = np.zeros(0)
+        if identifiable:
+            roots = current_modes(self._estimator, self._reference_roots)
+            frequency, damping_ratio = modal_properties(roots)
+        record = EstimateRecord(
+            step=step,
+            time=time,
+            frequency=frequency,
+            damping_ratio=damping_ratio,
+            residual_rms=float(np.sqrt(np.mean(self._estimator.rls_.residual_variance_))),
+            identifiable=identifiable,
+            model_name=self.model_name,
+        )
+        self.latest_estimate_ = record
+        return record
+
+    def _predict(self, step: int, time: float) -> PredictionRecord:
+        summary = predict_summary(self._estimator, self.run.condition, self.grid)
+        self.monitor_.update(
+            step,
+            summary["flutter_dynamic_pressure"],
+            summary["flutter_interval"],
+            identifiable=summary["identifiable"],
+        )
+        reason = summary["reason"] if not summary["identifiable"] else self.monitor_.reason_
+        if summary["identifiable"]:
+            self._reference_roots = eigenvalue_of(
+                summary["current_frequency"], summary["current_damping_ratio"]
+            )
+        record = PredictionRecord(
+            step=step,
+            time=time,
+            model_name=self.model_name,
+            converged=self.monitor_.converged_,
+            reason=reason,
+            **{key: value for key, value in summary.items() if key != "reason"},
+        )
+        self.latest_prediction_ = record
+        return record
+
+
+def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
+    """Eigenvalues of the identified system at the run's own condition, one per mode.
+
+    Cheaper than a tracked prediction (one eigenproblem): the oscillatory roots are matched
+    to ``previous`` (the last estimate's roots, or the structure's own at first) by one
+    linear sum assignment on their distance, so no root is taken twice.
+
+    Parameters
+    ----------
+    estimator : fitted, identifiable estimator
+    previous : ndarray of complex, shape (n_modes,)
+        [1/s].
+
+    Returns
+    -------
+    ndarray of complex, shape (n_modes,)
+        [1/s]; NaN where fewer oscillatory roots than modes were found.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    if hasattr(estimator, "current_modes"):  # the coupled MIMO: current condition only
+        candidates = estimator.current_modes().eigenvalue
+    else:
+        condition = estimator.condition_
+        candidates = estimator.eigenproblem()(condition.velocity, condition.density)[0]
+    candidates = candidates[candidates.imag > 0]
+    result = np.full(previous.shape, np.nan + 0j)
+    if candidates.size:
+        scale = np.maximum(np.abs(previous), 1e-12)[:, None]
+        rows, columns = linear_sum_assignment(np.abs(previous[:, None] - candidates) / scale)
+        result[rows] = candidates[columns]
+    return result
+
+
+def eigenvalue_of(frequency: np.ndarray, damping_ratio: np.ndarray) -> np.ndarray:
+    """The upper-half-plane eigenvalue with this frequency [rad/s] and damping ratio [-]
+    (the inverse of :func:`~flutterscope.model.statespace.modal_properties`)."""
+    magnitude = frequency / np.sqrt(np.maximum(1.0 - damping_ratio**2, 1e-300))
+    return -damping_ratio * magnitude + 1j * frequency
+
+
+def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dict:
+    """The prediction of ``estimator`` on ``grid`` as the fields of a PredictionRecord."""
+    n_modes = condition.n_modes
+    unidentified = {
+        "dynamic_pressure": np.zeros(0),
+        "damping_ratio": np.zeros((0, n_modes)),
+        "frequency": np.zeros((0, n_modes)),
+        "flutter_dynamic_pressure": None,
+        "flutter_interval": None,
+        "flutter_frequency": None,
+        "flutter_mode": None,
+        "current_frequency": np.zeros(0),
+        "current_damping_ratio": np.zeros(0),
+        "identifiable": False,
+        "reason": estimator.reason_,
+    }
+    if not hasattr(estimator, "eigenproblem"):
+        unidentified["reason"] = "this model describes the current condition only"
+        return unidentified
+    if not estimator.identifiable_:
+        return unidentified
+    from flutterscope.ident.prediction import predict
+
+    prediction = predict(estimator, condition, grid)
+    if not prediction.identifiable:
+        unidentified["reason"] = prediction.reason
+        return unidentified
+    has_flutter = prediction.flutter_dynamic_pressure is not None
+    has_interval = has_flutter and prediction.flutter_low is not None
+    return {
+        "dynamic_pressure": prediction.dynamic_pressure,
+        "damping_ratio": prediction.damping_ratio,
+        "frequency": prediction.frequency,
+        "flutter_dynamic_pressure": prediction.flutter_dynamic_pressure,
+        "flutter_interval": (prediction.flutter_low, prediction.flutter_high)
+        if has_interval else None,
+        "flutter_frequency": prediction.flutter_frequency,
+        "flutter_mode": prediction.flutter_mode,
+        "current_frequency": prediction.current_frequency,
+        "current_damping_ratio": prediction.current_damping_ratio,
+        "identifiable": True,
+        "reason": "",
+    }

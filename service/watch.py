@@ -1,0 +1,411 @@
+"""The online service over zenoh: follow every run, identify, predict, decide when to stop.
+
+::
+
+    with open_session(...) as session, WatchService(session, view=view) as service:
+        service.run(stop_event)
+
+On start it subscribes to the run keys (a wildcard, ``flutterscope/run/*/*`` by default)
+with a FIFO handler, and to the liveliness tokens of the runs with history, so runs that
+were already going are joined too. A run that joins (token appears, or a sample arrives for
+an unknown run) gets its ``info`` fetched from the run's queryable; samples before the info
+are rejected by the validator (counted) and the run is tracked from the first sample after.
+Every accepted sample goes to the run's :class:`~flutterscope.tracker.RunTracker`; its
+Estimate and Prediction records are published on the run's ``estimate`` and ``prediction``
+keys, logged to the view and recorded. When a run converges (``stop_when="converged"``)
+the service publishes ``Control: STOP`` with the reason, once. A run whose token goes away
+gets a last prediction and is forgotten.
+
+All zenoh callbacks only enqueue; one thread (the caller of :meth:`WatchService.run`) does
+the work, so the trackers need no locks. Samples are drained in batches: a batch per run is
+one call of the tracker, which splits it at prediction steps, so batching never changes a
+number.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from flutterscope.ident.data import RunCondition
+from flutterscope.tracker import EstimateRecord, PredictionRecord, RunDescription, RunTracker
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import StreamValidator, encode, matrix
+from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, parse_alive_key, run_key
+
+logger = logging.getLogger(__name__)
+
+STOP_WHEN = ("converged", "never")
+# Messages drained from the subscriber per batch: large enough to amortize the per-call
+# cost of the tracker, small enough that estimates follow the samples closely.
+BATCH_MESSAGES = 2000
+# Sleep when the subscriber is empty [s]; bounds the added latency.
+IDLE_SLEEP = 0.0002
+# FIFO capacity of the sample subscriber; a full FIFO blocks the publisher (lossless).
+SUBSCRIBER_CAPACITY = 65536
+INFO_QUERY_TIMEOUT = 5.0
+
+
+def run_description(info: pb.RunInfo) -> RunDescription:
+    """A tracker's :class:`RunDescription` from a validated RunInfo."""
+    n_modes = len(info.modes)
+    reference_frequency = np.asarray(info.reference_frequency, dtype=float)
+    reference_damping = np.asarray(info.reference_damping_ratio, dtype=float)
+    return RunDescription(
+        run_id=info.run_id,
+        modes=tuple(info.modes),
+        condition=RunCondition(
+            dynamic_pressure=info.dynamic_pressure,
+            velocity=info.velocity,
+            density=info.density,
+            reference_length=info.reference_length,
+            mass=matrix(info, "mass"),
+            damping=matrix(info, "damping"),
+            stiffness=matrix(info, "stiffness"),
+            dt=info.dt,
+        ),
+        reference_frequency=reference_frequency if reference_frequency.size == n_modes else None,
+        reference_damping_ratio=reference_damping if reference_damping.size == n_modes else None,
+        reference_flutter_dynamic_pressure=info.reference_flutter_dynamic_pressure
+        if info.HasField("reference_flutter_dynamic_pressure")
+        else None,
+    )
+
+
+def estimate_message(record: EstimateRecord) -> pb.Estimate:
+    message = pb.Estimate(
+        step=record.step, time=record.time, residual_rms=record.residual_rms,
+        identifiable=record.identifiable, model_name=record.model_name,
+    )
+    message.frequency.extend(record.frequency.tolist())
+    message.damping_ratio.extend(record.damping_ratio.tolist())
+    return message
+
+
+def prediction_message(record: PredictionRecord, n_modes: int) -> pb.Prediction:
+    message = pb.Prediction(
+        step=record.step, time=record.time, model_name=record.model_name, n_modes=n_modes,
+        identifiable=record.identifiable, converged=record.converged, reason=record.reason,
+    )
+    message.dynamic_pressure.extend(record.dynamic_pressure.tolist())
+    message.damping_ratio.extend(record.damping_ratio.ravel().tolist())
+    message.frequency.extend(record.frequency.ravel().tolist())
+    message.current_frequency.extend(record.current_frequency.tolist())
+    message.current_damping_ratio.extend(record.current_damping_ratio.tolist())
+    if record.flutter_dynamic_pressure is not None:
+        message.flutter_dynamic_pressure = record.flutter_dynamic_pressure
+        message.flutter_frequency = record.flutter_frequency
+    if record.flutter_interval is not None:
+        message.flutter_dynamic_pressure_low, message.flutter_dynamic_pressure_high = (
+            record.flutter_interval
+        )
+    return message
+
+
+@dataclass
+class _FollowedRun:
+    info: pb.RunInfo
+    tracker: RunTracker
+    stop_sent: bool = False
+    publishers: dict = field(default_factory=dict)
+
+
+class WatchService:
+    """Follow every run on ``key``; see the module docstring.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        Open session (the caller closes it).
+    key : str
+        Key expression of the runs' messages; only ``info`` and ``sample`` are used.
+    tracker_options : dict
+        Keyword arguments of :class:`~flutterscope.tracker.RunTracker` (``model``,
+        ``predict_every``, ``tolerance``, ...).
+    stop_when : {'converged', 'never'}
+    view : LiveView or None
+    recorder : RecordingWriter or None
+        Gets every accepted message and everything the service publishes.
+    on_record : callable(run_id, record) or None
+        Called with every Estimate/Prediction record (progress display, benchmarks).
+    on_samples : callable(run_id, last_step, n_samples) or None
+        Called after each batch of samples went into a tracker (latency measurement).
+    source : str
+        ``Control.source`` of the stop messages.
+
+    Attributes
+    ----------
+    runs : dict of str to _FollowedRun
+        The runs followed now.
+    finished : dict of str to RunTracker
+        Runs that left, with their trackers (their last predictions).
+    validator : StreamValidator
+        Its ``rejections`` count every rejected message by reason.
+    """
+
+    def __init__(
+        self,
+        session,
+        *,
+        key: str = ALL_RUNS,
+        tracker_options: dict | None = None,
+        stop_when: str = "converged",
+        view=None,
+        recorder=None,
+        on_record: Callable | None = None,
+        on_samples: Callable | None = None,
+        source: str = "flutterscope watch",
+    ) -> None:
+        if stop_when not in STOP_WHEN:
+            raise ValueError(
+                f"stop_when must be one of {{{', '.join(STOP_WHEN)}}}. Got {stop_when!r} instead."
+            )
+        self.session = session
+        self.key = key
+        self.tracker_options = dict(tracker_options or {})
+        self.stop_when = stop_when
+        self.view = view
+        self.recorder = recorder
+        self.on_record = on_record
+        self.on_samples = on_samples
+        self.source = source
+        self.runs: dict[str, _FollowedRun] = {}
+        self.finished: dict[str, RunTracker] = {}
+        self.validator = StreamValidator()
+        self._events: queue.SimpleQueue = queue.SimpleQueue()
+        self._declared: list = []
+        self._pending_info: set[str] = set()
+        self._leaving: set[str] = set()
+        self._subscriber = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def __enter__(self) -> WatchService:
+        import zenoh
+
+        self._subscriber = self.session.declare_subscriber(
+            self.key, zenoh.handlers.FifoChannel(SUBSCRIBER_CAPACITY)
+        )
+        self._declared.append(self._subscriber)
+        self._declared.append(
+            self.session.liveliness().declare_subscriber(
+                ALL_ALIVE, self._on_liveliness, history=True
+            )
+        )
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Undeclare everything (the session stays open), finish the open runs."""
+        for run_id in list(self.runs):
+            self._leave(run_id)
+        while self._declared:
+            try:
+                self._declared.pop().undeclare()
+            except Exception as error:  # one failing undeclare must not keep the rest open
+                logger.warning("undeclare failed: %s", error)
+
+    def run(self, stop: threading.Event, *, until: Callable[[], bool] | None = None) -> None:
+        """Serve until ``stop`` is set (or ``until()`` is true)."""
+        while not stop.is_set() and not (until is not None and until()):
+            if not self.poll():
+                time.sleep(IDLE_SLEEP)
+                if self.recorder is not None:
+                    self.recorder.flush_if_due()
+
+    def poll(self) -> int:
+        """Handle the pending join/leave events and one batch of messages; return how many
+        messages it handled."""
+        self._handle_events()
+        batch = []
+        for _ in range(BATCH_MESSAGES):
+            message = self._subscriber.try_recv()
+            if message is None:
+                break
+            batch.append(message)
+        if batch:
+            self._handle_batch(batch)
+        else:
+            # A run leaves once the samples it published before its token went away have
+            # been taken: liveliness and data travel separately.
+            for run_id in list(self._leaving):
+                self._leaving.discard(run_id)
+                if run_id in self.runs:
+                    self._leave(run_id)
+        return len(batch)
+
+    # ------------------------------------------------------------------ joining and leaving
+
+    def _on_liveliness(self, sample) -> None:
+        import zenoh
+
+        try:
+            run_id = parse_alive_key(str(sample.key_expr))
+        except ValueError as error:
+            logger.warning("ignored a liveliness token: %s", error)
+            return
+        self._events.put(("join" if sample.kind == zenoh.SampleKind.PUT else "leave", run_id))
+
+    def _handle_events(self) -> None:
+        while True:
+            try:
+                kind, run_id = self._events.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "join" and run_id not in self.runs:
+                self._leaving.discard(run_id)
+                self._fetch_info(run_id)
+            elif kind == "leave" and run_id in self.runs:
+                self._leaving.add(run_id)
+
+    def _fetch_info(self, run_id: str) -> None:
+        """Ask the run's queryable for its RunInfo (late join, or info missed)."""
+        if run_id in self._pending_info:
+            return
+        self._pending_info.add(run_id)
+        key = run_key(run_id, "info")
+        try:
+            replies = self.session.get(key, timeout=INFO_QUERY_TIMEOUT)
+            for reply in replies:
+                if reply.ok is not None:
+                    self._accept(key, reply.ok.payload.to_bytes())
+        finally:
+            self._pending_info.discard(run_id)
+
+    def _join(self, info: pb.RunInfo) -> None:
+        run = _FollowedRun(info, RunTracker(run_description(info), **self.tracker_options))
+        self.runs[info.run_id] = run
+        description = run.tracker.run
+        logger.info("following run %r (%d modes)", info.run_id, description.n_modes)
+        if self.view is not None:
+            self.view.add_run(
+                info.run_id, description.modes, description.condition.dynamic_pressure,
+                reference_frequency=description.reference_frequency,
+                reference_damping_ratio=description.reference_damping_ratio,
+                reference_flutter_dynamic_pressure=description.reference_flutter_dynamic_pressure,
+            )
+
+    def _leave(self, run_id: str) -> None:
+        run = self.runs.pop(run_id)
+        final = run.tracker.finish()
+        if final is not None and final is not run.tracker.latest_prediction_:
+            self._emit(run_id, run, [final])
+        elif final is not None:
+            self._draw_final(run_id, final)
+        for publisher in run.publishers.values():
+            publisher.undeclare()
+        self.validator.forget(run_id)
+        self.finished[run_id] = run.tracker
+        logger.info("run %r left after %d samples", run_id, run.tracker.n_samples_)
+
+    # ------------------------------------------------------------------ messages
+
+    def _accept(self, key: str, payload: bytes):
+        accepted = self.validator.accept(key, payload)
+        if accepted is None:
+            return None
+        if self.recorder is not None:
+            self.recorder.write(key, payload)
+        if accepted.channel == "info":
+            if accepted.run_id in self.runs:
+                self._leave(accepted.run_id)  # a new RunInfo starts the run afresh
+            self._join(accepted.message)
+        return accepted
+
+    def _handle_batch(self, batch) -> None:
+        samples: dict[str, list[pb.Sample]] = {}
+        for message in batch:
+            key = str(message.key_expr)
+            if not (key.endswith("/sample") or key.endswith("/info")):
+                continue  # the service's own (and other services') outputs
+            payload = message.payload.to_bytes()
+            accepted = self._accept(key, payload)
+            if accepted is None:
+                if key.endswith("/sample"):
+                    run_id = key.split("/")[2]
+                    if run_id not in self.runs and run_id not in self._pending_info:
+                        self._fetch_info(run_id)
+                continue
+            if accepted.channel == "sample":
+                samples.setdefault(accepted.run_id, []).append(accepted.message)
+        for run_id, messages in samples.items():
+            self._feed(run_id, messages)
+
+    def _feed(self, run_id: str, messages: list[pb.Sample]) -> None:
+        run = self.runs[run_id]
+        n_modes = run.tracker.run.n_modes
+        step = np.fromiter((m.step for m in messages), dtype=np.int64, count=len(messages))
+        time_s = np.fromiter((m.time for m in messages), dtype=float, count=len(messages))
+        q = np.array([m.q for m in messages], dtype=float).reshape(-1, n_modes)
+        qdot = np.array([m.qdot for m in messages], dtype=float).reshape(-1, n_modes)
+        force = np.array([m.force for m in messages], dtype=float).reshape(-1, n_modes)
+        has_acceleration = all(len(m.qddot) == n_modes for m in messages)
+        qddot = (
+            np.array([m.qddot for m in messages], dtype=float).reshape(-1, n_modes)
+            if has_acceleration else None
+        )
+        records = run.tracker.add_samples(step, time_s, q, qdot, force, qddot)
+        if self.on_samples is not None:
+            self.on_samples(run_id, int(step[-1]), len(messages))
+        if self.view is not None:
+            self.view.log_samples(run_id, step, time_s, q, force)
+        self._emit(run_id, run, records)
+
+    def _emit(self, run_id: str, run: _FollowedRun, records) -> None:
+        for record in records:
+            if isinstance(record, EstimateRecord):
+                self._publish(run, "estimate", estimate_message(record))
+                if self.view is not None:
+                    self.view.log_estimate(
+                        run_id, record.step, record.time, record.frequency,
+                        record.damping_ratio, identifiable=record.identifiable,
+                    )
+            else:
+                n_modes = run.tracker.run.n_modes
+                self._publish(run, "prediction", prediction_message(record, n_modes))
+                self._draw_final(run_id, record, force=False)
+                if record.converged and self.stop_when == "converged" and not run.stop_sent:
+                    control = pb.Control(
+                        action=pb.Control.STOP, reason=record.reason, step=record.step,
+                        source=self.source,
+                    )
+                    self._publish(run, "control", control)
+                    run.stop_sent = True
+                    logger.info("run %r: stop at step %d (%s)", run_id, record.step, record.reason)
+            if self.on_record is not None:
+                self.on_record(run_id, record)
+
+    def _draw_final(self, run_id: str, record: PredictionRecord, *, force: bool = True) -> None:
+        if self.view is None:
+            return
+        self.view.log_prediction(
+            run_id, record.step, record.time,
+            dynamic_pressure=record.dynamic_pressure, damping_ratio=record.damping_ratio,
+            frequency=record.frequency, flutter_dynamic_pressure=record.flutter_dynamic_pressure,
+            flutter_interval=record.flutter_interval, flutter_frequency=record.flutter_frequency,
+            identifiable=record.identifiable, converged=record.converged, reason=record.reason,
+            force_draw=force,
+        )
+
+    def _publish(self, run: _FollowedRun, channel: str, message) -> None:
+        import zenoh
+
+        publisher = run.publishers.get(channel)
+        if publisher is None:
+            publisher = self.session.declare_publisher(
+                run_key(run.info.run_id, channel),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+            run.publishers[channel] = publisher
+        payload = encode(message)
+        publisher.put(payload)
+        if self.recorder is not None:
+            self.recorder.write(run_key(run.info.run_id, channel), payload)

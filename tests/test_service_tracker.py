@@ -1,0 +1,98 @@
+"""The per-run tracker: identification fed sample by sample, gaps, cadence, the answer."""
+
+import numpy as np
+import pytest
+from flutterscope.tracker import EstimateRecord, PredictionRecord, RunTracker
+from flutterscope.watch import run_description
+from service_runs import jones_run
+
+
+def tracker(run, **options):
+    defaults = dict(predict_every=500, estimate_every=250, window=3)
+    return RunTracker(run_description(run.info), **{**defaults, **options})
+
+
+def predictions(records):
+    return [record for record in records if isinstance(record, PredictionRecord)]
+
+
+@pytest.fixture(scope="module")
+def fed_at_once():
+    run = jones_run()
+    follower = tracker(run)
+    return run, follower, follower.add_samples(*run.arrays())
+
+
+def test_predicts_the_exact_flutter_dynamic_pressure_within_one_percent_and_converges(fed_at_once):
+    run, follower, records = fed_at_once
+    last = predictions(records)[-1]
+    assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                          rel=0.01)
+    assert last.flutter_mode is not None
+    low, high = last.flutter_interval
+    assert low < last.flutter_dynamic_pressure < high
+    assert follower.monitor_.converged_ and last.converged
+    assert follower.monitor_.converged_at_step_ < run.n_steps - 1
+
+
+def test_current_estimate_matches_the_exact_modes_at_the_run_condition(fed_at_once):
+    run, _, records = fed_at_once
+    estimate = [record for record in records if isinstance(record, EstimateRecord)][-1]
+    assert estimate.identifiable
+    np.testing.assert_allclose(estimate.frequency, run.info.reference_frequency, rtol=0.01)
+    np.testing.assert_allclose(estimate.damping_ratio, run.info.reference_damping_ratio,
+                               atol=0.005)
+
+
+def test_records_come_at_the_cadence_in_samples(fed_at_once):
+    _, _, records = fed_at_once
+    assert [r.step for r in records if isinstance(r, PredictionRecord)] == [
+        499, 999, 1499, 1999, 2499, 2999]
+    assert [r.step for r in records if isinstance(r, EstimateRecord)][:3] == [249, 499, 749]
+
+
+def test_block_size_never_changes_a_number(fed_at_once):
+    run, _, at_once = fed_at_once
+    follower = tracker(run)
+    edges = [0, 1, 7, 250, 251, 999, 1000, 1733, 2500, run.n_steps]
+    in_blocks = []
+    for start, end in zip(edges[:-1], edges[1:], strict=True):
+        in_blocks += follower.add_samples(*run.arrays(slice(start, end)))
+    assert len(in_blocks) == len(at_once)
+    for one, other in zip(in_blocks, at_once, strict=True):
+        assert type(one) is type(other) and one.step == other.step
+        if isinstance(one, PredictionRecord):
+            assert one.flutter_dynamic_pressure == other.flutter_dynamic_pressure
+            assert one.flutter_interval == other.flutter_interval
+            np.testing.assert_array_equal(one.damping_ratio, other.damping_ratio)
+
+
+def test_a_gap_is_counted_and_restarts_the_identification():
+    run = jones_run()
+    follower = tracker(run)
+    follower.add_samples(*run.arrays(slice(0, 700)))
+    first_estimator = follower.estimator_
+    records = follower.add_samples(*run.arrays(slice(710, 1300)))
+    assert (follower.n_gaps_, follower.n_missing_) == (1, 10)
+    assert follower.estimator_ is not first_estimator
+    assert follower.n_samples_ == 700 + 590
+    # The cadence counts from the restart: the first prediction after it is 500 samples on.
+    assert [r.step for r in predictions(records)] == [710 + 499]
+
+
+def test_steps_that_do_not_increase_are_refused():
+    run = jones_run()
+    follower = tracker(run)
+    follower.add_samples(*run.arrays(slice(0, 10)))
+    with pytest.raises(ValueError, match=r"steps must increase strictly; got \[5 6 7\]"):
+        follower.add_samples(*run.arrays(slice(5, 20)))
+
+
+def test_unknown_model_and_bad_cadence_are_rejected_with_the_allowed_values():
+    info = jones_run().info
+    with pytest.raises(ValueError, match=r"model must be one of \{rational, mimo, mimo0, "
+                                         r"mimo-ar, coupled\}. Got 'arx' instead"):
+        RunTracker(run_description(info), model="arx")
+    with pytest.raises(ValueError, match=r"'predict_every' parameter of RunTracker must be an "
+                                         r"integer >= 1. Got 0 instead"):
+        RunTracker(run_description(info), predict_every=0)
