@@ -1,0 +1,182 @@
+"""The inputs of identification: sampled signals and the condition of the run.
+
+Both are frozen dataclasses checked once at construction, so every estimator can trust
+their shapes. Conventions of ``method.md`` section 1: ``f`` is the generalized
+*aerodynamic* force only (never the applied excitation), SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _as_signal(name: str, value: object, n_modes: int | None) -> np.ndarray:
+    """``value`` as a finite float array of shape (n_samples, n_modes); 1-D is one sample."""
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 1:
+        array = array[None, :]
+    if array.ndim != 2:
+        raise ValueError(
+            f"Samples.{name} must have shape (n_samples, n_modes); found {array.ndim} dimensions"
+        )
+    if n_modes is not None and array.shape[1] != n_modes:
+        raise ValueError(
+            f"Samples.{name} must have {n_modes} columns (one per mode, as q); "
+            f"found shape {array.shape}"
+        )
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"Samples.{name} must be finite; found NaN or infinity")
+    return array
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Equally spaced samples of one run, rows in time order.
+
+    Attributes
+    ----------
+    dt : float
+        Sampling step [s].
+    q : ndarray, shape (n_samples, n_modes)
+        Generalized coordinates [-].
+    qdot : ndarray, shape (n_samples, n_modes)
+        Their time derivatives [1/s].
+    force : ndarray, shape (n_samples, n_modes)
+        Generalized aerodynamic force ``f`` [N, generalized].
+    qddot : ndarray, shape (n_samples, n_modes), or None
+        Second derivatives [1/s^2]; needed only by models that regress on them.
+    """
+
+    dt: float
+    q: np.ndarray
+    qdot: np.ndarray
+    force: np.ndarray
+    qddot: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"Samples.dt must be a positive step in seconds; found {self.dt!r}")
+        q = _as_signal("q", self.q, None)
+        object.__setattr__(self, "dt", float(self.dt))
+        object.__setattr__(self, "q", q)
+        for name in ("qdot", "force", "qddot"):
+            value = getattr(self, name)
+            if value is None and name == "qddot":
+                continue
+            array = _as_signal(name, value, q.shape[1])
+            if array.shape[0] != q.shape[0]:
+                raise ValueError(
+                    f"Samples.{name} must have {q.shape[0]} rows like Samples.q; "
+                    f"found {array.shape[0]}"
+                )
+            object.__setattr__(self, name, array)
+
+    @property
+    def n_samples(self) -> int:
+        return self.q.shape[0]
+
+    @property
+    def n_modes(self) -> int:
+        return self.q.shape[1]
+
+    def __getitem__(self, index: slice) -> Samples:
+        """The rows ``index`` (a slice) as a new ``Samples``."""
+        if not isinstance(index, slice):
+            raise TypeError(f"Samples can be sliced only by a slice; found {type(index).__name__}")
+        return Samples(
+            dt=self.dt,
+            q=self.q[index],
+            qdot=self.qdot[index],
+            force=self.force[index],
+            qddot=None if self.qddot is None else self.qddot[index],
+        )
+
+
+def _as_square(name: str, value: object, n_modes: int) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != (n_modes, n_modes):
+        raise ValueError(
+            f"RunCondition.{name} must have shape ({n_modes}, {n_modes}); found {array.shape}"
+        )
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"RunCondition.{name} must be finite; found NaN or infinity")
+    return array
+
+
+@dataclass(frozen=True)
+class RunCondition:
+    """Flight condition and structure of the run the samples come from.
+
+    Attributes
+    ----------
+    dynamic_pressure : float
+        ``q1 = rho V^2 / 2`` of the run [Pa]; must agree with ``density`` and ``velocity``.
+    velocity : float
+        Flight speed ``V`` [m/s].
+    density : float
+        Air density ``rho`` [kg/m^3].
+    reference_length : float
+        ``b`` in ``k = omega b / V`` [m].
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [SI].
+    dt : float
+        Sampling step [s].
+    """
+
+    dynamic_pressure: float
+    velocity: float
+    density: float
+    reference_length: float
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    dt: float
+
+    def __post_init__(self) -> None:
+        for name in ("dynamic_pressure", "velocity", "density", "reference_length", "dt"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"RunCondition.{name} must be positive and finite; found {value}")
+            object.__setattr__(self, name, value)
+        expected = 0.5 * self.density * self.velocity**2
+        if abs(self.dynamic_pressure - expected) > 1e-9 * expected:
+            raise ValueError(
+                "RunCondition.dynamic_pressure must equal density * velocity**2 / 2 = "
+                f"{expected!r} Pa; found {self.dynamic_pressure!r}"
+            )
+        n_modes = np.asarray(self.mass).shape[0] if np.ndim(self.mass) == 2 else -1
+        for name in ("mass", "damping", "stiffness"):
+            object.__setattr__(self, name, _as_square(name, getattr(self, name), n_modes))
+
+    @classmethod
+    def from_density(cls, *, density: float, velocity: float, **fields) -> RunCondition:
+        """The condition with ``dynamic_pressure`` computed as ``rho V^2 / 2``."""
+        return cls(
+            dynamic_pressure=0.5 * density * velocity**2,
+            density=density,
+            velocity=velocity,
+            **fields,
+        )
+
+    @property
+    def n_modes(self) -> int:
+        return self.mass.shape[0]
+
+    @property
+    def time_scale(self) -> float:
+        """``b / V`` [s]: reduced time ``p = s b / V``."""
+        return self.reference_length / self.velocity
+
+    def check_samples(self, samples: Samples) -> None:
+        """Raise ``ValueError`` unless ``samples`` fit this condition (modes, step)."""
+        if samples.n_modes != self.n_modes:
+            raise ValueError(
+                f"Samples have {samples.n_modes} modes but the RunCondition structure has "
+                f"{self.n_modes}"
+            )
+        if abs(samples.dt - self.dt) > 1e-9 * self.dt:
+            raise ValueError(
+                f"Samples.dt must equal RunCondition.dt = {self.dt!r} s; found {samples.dt!r}"
+            )

@@ -1,0 +1,115 @@
+"""Is a regression identifiable from the samples seen so far? (the paper's closed-loop problem)
+
+Free decay of an autonomous aeroelastic system, with no excitation independent of the
+aerodynamic feedback, keeps the regressor on an invariant subspace of the system's states:
+a model with more regressor directions than that, or one that can also express the
+structure's own reaction ``M q'' + D q' + K q`` (which equals ``f`` in free decay), has an
+information matrix that is singular up to round-off and fits the data perfectly with
+coefficients that predict nonsense at other dynamic pressures.
+
+The test works on the *scaled* data information ``G = D^-1/2 Phi W Phi^T D^-1/2`` with
+``D = diag(Phi W Phi^T)``, so it does not depend on the units of the regressors. It is
+recovered from the RLS
+square root ``P = S S^T``, less the prior ridge the RLS started from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """The verdict on one fitted regression.
+
+    Attributes
+    ----------
+    identifiable : bool
+    reason : str
+        Why not (empty when identifiable).
+    reciprocal_condition : float
+        Smallest over largest eigenvalue of the scaled information matrix [-]; 0 before
+        enough samples.
+    rank : int
+        Number of scaled-information eigenvalues above ``tolerance`` times the largest.
+    n_parameters : int
+        Regressor length.
+    """
+
+    identifiable: bool
+    reason: str
+    reciprocal_condition: float
+    rank: int
+    n_parameters: int
+
+
+def assess_information(
+    sqrt_covariance: np.ndarray,
+    information_diagonal: np.ndarray,
+    effective_samples: float,
+    names: list[str],
+    *,
+    prior_weight: np.ndarray,
+    tolerance: float,
+) -> Identifiability:
+    """Rank and conditioning of the information matrix of an RLS fit.
+
+    Parameters
+    ----------
+    sqrt_covariance : ndarray, shape (n_parameters, n_parameters)
+        ``S`` with ``P = S S^T``.
+    information_diagonal : ndarray, shape (n_parameters,)
+        ``diag(Phi W Phi^T)``, the data's own excitation of each regressor.
+    effective_samples : float
+        ``sum_k lambda^(n-k)``.
+    names : list of str, length n_parameters
+        Regressor names, for the reason.
+    prior_weight : ndarray, shape (n_parameters,)
+        ``lambda^n delta``: the prior's remaining share of the information.
+    tolerance : float
+        Smallest acceptable reciprocal condition of the scaled information [-].
+    """
+    n_parameters = len(information_diagonal)
+    if effective_samples <= n_parameters:
+        return Identifiability(
+            False,
+            f"{effective_samples:.0f} samples for {n_parameters} regressors: need more samples "
+            "than regressors",
+            0.0,
+            0,
+            n_parameters,
+        )
+    peak = float(np.max(information_diagonal))
+    silent = np.flatnonzero(information_diagonal <= 1e-300 + 1e-24 * peak)
+    if silent.size:
+        listed = ", ".join(names[i] for i in silent[:6])
+        return Identifiability(
+            False,
+            f"{silent.size} regressors never excited ({listed}): every mode needs excitation",
+            0.0,
+            n_parameters - silent.size,
+            n_parameters,
+        )
+    # Data information alone: P^-1 = S^-T S^-1 minus the (decayed) prior ridge, so that
+    # directions the data never excited show as ~0, not as the prior.
+    inverse_root = np.linalg.inv(sqrt_covariance)
+    information = inverse_root.T @ inverse_root - np.diag(prior_weight)
+    scale = 1.0 / np.sqrt(information_diagonal)
+    eigenvalues = np.linalg.eigvalsh(scale[:, None] * information * scale)[::-1]
+    reciprocal_condition = float(max(eigenvalues[-1], 0.0) / eigenvalues[0])
+    rank = int(np.count_nonzero(eigenvalues > tolerance * eigenvalues[0]))
+    if reciprocal_condition < tolerance:
+        return Identifiability(
+            False,
+            f"information matrix numerically singular: the data span {rank} of "
+            f"{n_parameters} regressor directions (reciprocal condition "
+            f"{reciprocal_condition:.1e} < {tolerance:.0e}); free decay without an excitation "
+            "independent of the aerodynamic feedback cannot separate aerodynamic from "
+            "structural forces",
+            reciprocal_condition,
+            rank,
+            n_parameters,
+        )
+    return Identifiability(True, "", reciprocal_condition, rank, n_parameters)

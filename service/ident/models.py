@@ -1,0 +1,401 @@
+"""The estimators: one interface for every regression model of ``method.md`` section 3.
+
+Scikit-learn style: the keyword-only ``__init__`` only stores options; ``reset(condition)``
+starts from the prior; ``update(samples)`` feeds samples in time order (one row or many,
+through the same per-sample code); ``fit(samples, condition)`` is ``reset`` then
+``update``. Every state lives in the estimator, so feeding a run sample by sample online
+and fitting its recording offline give the same numbers bit for bit.
+
+- :class:`RationalModel`: continuous-time Roger-form regression (the default; predicts at
+  other dynamic pressures through the appendix-A state space).
+- :class:`MimoModel`: the paper's decoupled MIMO (eqs. 1-4), MIMO* (``autoregressive > 0``)
+  and MIMO0 (``order=1``); predicts through the discrete-time closed loop.
+- :class:`CoupledMimo`: the paper's coupled MIMO (eqs. 5-16): the current modes only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from flutterscope.ident.closedloop import fir_eigenproblem, rational_eigenproblem
+from flutterscope.ident.data import RunCondition, Samples
+from flutterscope.ident.identifiability import Identifiability, assess_information
+from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
+from flutterscope.ident.rls import RecursiveLeastSquares
+from flutterscope.model.flutter import Eigenproblem
+from flutterscope.model.statespace import modal_properties
+
+
+def _check_integer(owner: str, name: str, value: object, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(
+            f"The {name!r} parameter of {owner} must be an integer >= {minimum}; "
+            f"got {value!r} instead"
+        )
+    return int(value)
+
+
+class NotFittedError(RuntimeError):
+    """The estimator was used before ``reset``/``fit``."""
+
+
+class _RegressionEstimator:
+    """Regressor builder + shared-regressor RLS + identifiability (internal base)."""
+
+    #: Smallest acceptable reciprocal condition of the scaled information matrix.
+    rank_tolerance: float
+
+    def _make_regressor(self, condition: RunCondition):
+        raise NotImplementedError
+
+    def _check_options(self) -> None:
+        """Validate the stored options (at ``reset``, scikit-learn style)."""
+
+    def reset(self, condition: RunCondition) -> _RegressionEstimator:
+        """Start over for a run with ``condition``."""
+        if not isinstance(condition, RunCondition):
+            raise TypeError(f"condition must be a RunCondition; found {type(condition).__name__}")
+        self._check_options()
+        if not (np.isfinite(self.relative_prior) and 0 < self.relative_prior < 1e-3):
+            raise ValueError(
+                f"The 'relative_prior' parameter of {type(self).__name__} must be in (0, 1e-3); "
+                f"got {self.relative_prior!r} instead"
+            )
+        self.condition_ = condition
+        self.regressor_ = self._make_regressor(condition)
+        self.rls_: RecursiveLeastSquares | None = None
+        self._warm_up: list[tuple[np.ndarray, np.ndarray]] = []
+        self.__dict__.pop("identifiability_", None)
+        return self
+
+    def update(self, samples: Samples) -> _RegressionEstimator:
+        """Feed ``samples`` (one row or many, in time order) after :meth:`reset`."""
+        if not hasattr(self, "regressor_"):
+            raise NotFittedError(f"{type(self).__name__}.update called before reset or fit")
+        self.condition_.check_samples(samples)
+        needs_acceleration = getattr(self.regressor_, "use_acceleration", False)
+        if needs_acceleration and samples.qddot is None:
+            raise ValueError(
+                f"{type(self).__name__} with use_acceleration=True needs Samples.qddot; found None"
+            )
+        qddot = samples.qddot if samples.qddot is not None else samples.q  # unused when absent
+        push = self.regressor_.push
+        for row in map(push, samples.q, samples.qdot, qddot, samples.force):
+            if row is None:
+                continue
+            if self.rls_ is None:
+                self._warm_up.append(row)
+                self._start_when_warm()
+            else:
+                self.rls_.update(*row)
+        self.__dict__.pop("identifiability_", None)
+        return self
+
+    def _start_when_warm(self) -> None:
+        """Start the RLS once ``n_parameters`` rows exist, with a prior scaled to them.
+
+        The prior of regressor ``i`` is ``relative_prior`` times its information in those
+        rows (floored at 1e-6 of the largest), so it is equally negligible whatever the
+        regressor's units; then the buffered rows are replayed through the RLS.
+        """
+        n_parameters = self.regressor_.n_parameters
+        if len(self._warm_up) < n_parameters:
+            return
+        regressors = np.array([row[0] for row in self._warm_up])
+        energy = np.sum(regressors**2, axis=0)
+        if energy.max() == 0.0:
+            return  # still at rest: nothing sets a scale yet
+        self.rls_ = RecursiveLeastSquares(
+            n_parameters=n_parameters,
+            n_outputs=self.regressor_.n_modes,
+            forgetting_factor=self.forgetting_factor,
+            prior_information=self.relative_prior * np.maximum(energy, 1e-6 * energy.max()),
+        )
+        for row in self._warm_up:
+            self.rls_.update(*row)
+        self._warm_up = []
+
+    def fit(self, samples: Samples, condition: RunCondition) -> _RegressionEstimator:
+        """``reset(condition)`` then ``update(samples)``."""
+        return self.reset(condition).update(samples)
+
+    def _fitted(self) -> RecursiveLeastSquares:
+        if not hasattr(self, "regressor_"):
+            raise NotFittedError(f"{type(self).__name__} is not fitted: call fit or reset first")
+        if self.rls_ is None:
+            raise NotFittedError(
+                f"{type(self).__name__} has seen {len(self._warm_up)} regression rows; it starts "
+                f"estimating after {self.regressor_.n_parameters} (one per regressor)"
+            )
+        return self.rls_
+
+    @property
+    def coefficients_(self) -> np.ndarray:
+        """``Theta``, shape (n_modes, n_parameters), in the regressor's layout."""
+        return self._fitted().coefficients_
+
+    @property
+    def n_samples_seen_(self) -> int:
+        """Regression rows so far (samples that only filled a history do not count)."""
+        return self._fitted().n_samples_seen_
+
+    @property
+    def regressor_names_(self) -> list[str]:
+        self._fitted()
+        return self.regressor_.names
+
+    @cached_property
+    def identifiability_(self) -> Identifiability:
+        """Rank and conditioning verdict; recomputed after every update."""
+        if hasattr(self, "regressor_") and self.rls_ is None:
+            n_parameters = self.regressor_.n_parameters
+            return Identifiability(
+                False,
+                f"{len(self._warm_up)} regression rows for {n_parameters} regressors: need "
+                "more rows than regressors, and motion",
+                0.0,
+                0,
+                n_parameters,
+            )
+        rls = self._fitted()
+        return assess_information(
+            rls.sqrt_covariance_,
+            rls.information_diagonal_,
+            rls.effective_samples_,
+            self.regressor_.names,
+            prior_weight=rls.prior_weight_,
+            tolerance=self.rank_tolerance,
+        )
+
+    @property
+    def identifiable_(self) -> bool:
+        return self.identifiability_.identifiable
+
+    @property
+    def reason_(self) -> str:
+        return self.identifiability_.reason
+
+
+class ForceModel(_RegressionEstimator):
+    """A model of the aerodynamic force: can predict at other dynamic pressures."""
+
+    def eigenproblem(
+        self, coefficients: np.ndarray | None = None, condition: RunCondition | None = None
+    ) -> Eigenproblem:
+        """The closed loop with the structure, for ``coefficients`` (default: the fitted ones).
+
+        ``condition`` supplies the structure (default: the run's own).
+        """
+        raise NotImplementedError
+
+
+class RationalModel(ForceModel):
+    """Continuous-time Roger-form regression of ``f / q1`` (recommended default).
+
+    ``f / q1 = A0 q + A1 (b/V) q' + A2 (b/V)^2 q'' + sum_j A_{j+2} y_j`` with lag states
+    ``y_j' = q' - (V/b) beta_j y_j`` filtered from the samples (``method.md`` 3 and the issue).
+    Identifiable with an excitation independent of the aerodynamic feedback that reaches every
+    mode (random or multisine forcing, impulses during the run); free decay makes its
+    information singular when ``use_acceleration`` is on (``f`` then equals the structure's
+    own ``M q'' + D q' + K q``, which the model can express).
+
+    Parameters
+    ----------
+    lags : tuple of float, default (0.05, 0.2, 0.6)
+        Lag roots ``beta_j > 0`` in reduced frequency [-]; ``()`` is quasi-steady.
+    use_acceleration : bool, default True
+        Regress on ``(b/V)^2 q''`` (apparent mass); samples then need ``qddot``.
+    forgetting_factor : float, default 1.0
+        RLS ``lambda`` in (0, 1].
+    relative_prior : float, default 1e-12
+        RLS prior information of each regressor as a fraction of its information in the
+        first ``n_parameters`` rows (see :class:`~flutterscope.ident.rls.RecursiveLeastSquares`).
+    rank_tolerance : float, default 1e-10
+        Smallest acceptable reciprocal condition of the scaled information matrix.
+
+    Attributes
+    ----------
+    coefficients_ : ndarray, shape (n_modes, n_modes (2 + use_acceleration + n_lags))
+    roger_coefficients_ : ndarray, shape (3 + n_lags, n_modes, n_modes)
+        ``A0, A1, A2, A3, ...`` [-].
+    rls_ : RecursiveLeastSquares
+    identifiable_ : bool
+    reason_ : str
+    """
+
+    def __init__(
+        self,
+        *,
+        lags: tuple[float, ...] = (0.05, 0.2, 0.6),
+        use_acceleration: bool = True,
+        forgetting_factor: float = 1.0,
+        relative_prior: float = 1e-12,
+        rank_tolerance: float = 1e-10,
+    ) -> None:
+        self.lags = lags
+        self.use_acceleration = use_acceleration
+        self.forgetting_factor = forgetting_factor
+        self.relative_prior = relative_prior
+        self.rank_tolerance = rank_tolerance
+
+    def _check_options(self) -> None:
+        lags = np.asarray(self.lags, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(lags) & (lags > 0)) or len(set(lags)) != len(lags):
+            raise ValueError(
+                "The 'lags' parameter of RationalModel must be distinct positive reduced "
+                f"frequencies; got {self.lags!r} instead"
+            )
+        if not isinstance(self.use_acceleration, bool):
+            raise ValueError(
+                "The 'use_acceleration' parameter of RationalModel must be one of {True, False}; "
+                f"got {self.use_acceleration!r} instead"
+            )
+
+    def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
+        return RationalRegressor(
+            n_modes=condition.n_modes,
+            lags=np.asarray(self.lags, dtype=float).reshape(-1),
+            use_acceleration=self.use_acceleration,
+            time_scale=condition.time_scale,
+            dynamic_pressure=condition.dynamic_pressure,
+            dt=condition.dt,
+        )
+
+    @property
+    def roger_coefficients_(self) -> np.ndarray:
+        return self.regressor_.roger_coefficients(self.coefficients_)
+
+    def eigenproblem(self, coefficients=None, condition=None) -> Eigenproblem:
+        coefficients = self.coefficients_ if coefficients is None else coefficients
+        return rational_eigenproblem(
+            self.regressor_.roger_coefficients(coefficients),
+            self.regressor_.lags,
+            condition or self.condition_,
+        )
+
+
+class MimoModel(ForceModel):
+    """The paper's decoupled MIMO force model (eqs. 1-4), MIMO* and MIMO0.
+
+    ``f_k = sum_{n<N} (a_n q'_{k-n} + b_n q_{k-n}) + sum_{n=1}^{Na} c_n f_{k-n}``. Predicts by
+    closing the loop with the structure held first-order between samples (``method.md`` 4).
+    Identifiable with an independent excitation on every mode; free decay spans only as many
+    regressor directions as the system has states, so ``2 n_modes N + n_modes Na`` above
+    that is singular, and for ``N >= 2`` the model can also express the structure's reaction.
+
+    Parameters
+    ----------
+    order : int, default 4
+        ``N >= 1``; 1 is MIMO0, the static model.
+    autoregressive : int, default 0
+        ``Na >= 0``; positive is MIMO*.
+    forgetting_factor, relative_prior, rank_tolerance : float
+        As for :class:`RationalModel`.
+    """
+
+    def __init__(
+        self,
+        *,
+        order: int = 4,
+        autoregressive: int = 0,
+        forgetting_factor: float = 1.0,
+        relative_prior: float = 1e-12,
+        rank_tolerance: float = 1e-10,
+    ) -> None:
+        self.order = order
+        self.autoregressive = autoregressive
+        self.forgetting_factor = forgetting_factor
+        self.relative_prior = relative_prior
+        self.rank_tolerance = rank_tolerance
+
+    def _check_options(self) -> None:
+        _check_integer("MimoModel", "order", self.order, 1)
+        _check_integer("MimoModel", "autoregressive", self.autoregressive, 0)
+
+    def _make_regressor(self, condition: RunCondition) -> FirRegressor:
+        return FirRegressor(
+            n_modes=condition.n_modes,
+            order=self.order,
+            autoregressive=self.autoregressive,
+            dynamic_pressure=condition.dynamic_pressure,
+        )
+
+    def eigenproblem(self, coefficients=None, condition=None) -> Eigenproblem:
+        coefficients = self.coefficients_ if coefficients is None else coefficients
+        return fir_eigenproblem(
+            coefficients, self.order, self.autoregressive, condition or self.condition_
+        )
+
+
+@dataclass(frozen=True)
+class CurrentModes:
+    """Modes of the coupled system at the run's own condition.
+
+    Attributes
+    ----------
+    eigenvalue : ndarray of complex, shape (n_found,)
+        ``lam`` [1/s], upper half plane, by frequency.
+    frequency : ndarray, shape (n_found,)
+        [rad/s].
+    damping_ratio : ndarray, shape (n_found,)
+        [-], positive when stable.
+    """
+
+    eigenvalue: np.ndarray
+    frequency: np.ndarray
+    damping_ratio: np.ndarray
+
+
+class CoupledMimo(_RegressionEstimator):
+    """The paper's coupled MIMO (eqs. 5-16): current modes from displacements alone.
+
+    Regresses ``D1_{k+L}`` on ``[x_k; D1_k]`` to get ``[A, I + B]`` (eq. 13); the eigenvalues
+    ``z`` of ``[[I, I], [A, I + B]]`` give ``lam = ln(z) / (L dt)``. Exact for a system with
+    ``2 n_modes`` states (no aerodynamic lags) in free decay or any response not driven during
+    the fit window; an independent excitation or unmodelled lag states act as noise. It
+    describes the run's condition only and cannot predict at other dynamic pressures.
+
+    Parameters
+    ----------
+    lag : int, default 1
+        ``L >= 1`` samples between the differences.
+    forgetting_factor, relative_prior, rank_tolerance : float
+        As for :class:`RationalModel`.
+    """
+
+    def __init__(
+        self,
+        *,
+        lag: int = 1,
+        forgetting_factor: float = 1.0,
+        relative_prior: float = 1e-12,
+        rank_tolerance: float = 1e-10,
+    ) -> None:
+        self.lag = lag
+        self.forgetting_factor = forgetting_factor
+        self.relative_prior = relative_prior
+        self.rank_tolerance = rank_tolerance
+
+    def _check_options(self) -> None:
+        _check_integer("CoupledMimo", "lag", self.lag, 1)
+
+    def _make_regressor(self, condition: RunCondition) -> CoupledRegressor:
+        return CoupledRegressor(n_modes=condition.n_modes, lag=self.lag)
+
+    def current_modes(self) -> CurrentModes:
+        """Eigenvalues of the identified ``2 n_modes`` transition (eqs. 14-16)."""
+        if not self.identifiable_:
+            raise ValueError(f"CoupledMimo is not identifiable: {self.reason_}")
+        m = self.condition_.n_modes
+        transition = np.zeros((2 * m, 2 * m))
+        transition[:m, :m] = np.eye(m)
+        transition[:m, m:] = np.eye(m)
+        transition[m:] = self.coefficients_
+        multipliers = np.linalg.eigvals(transition)
+        eigenvalues = np.log(multipliers.astype(complex)) / (self.lag * self.condition_.dt)
+        eigenvalues = eigenvalues[eigenvalues.imag >= 0]
+        eigenvalues = eigenvalues[np.argsort(eigenvalues.imag)]
+        frequency, damping_ratio = modal_properties(eigenvalues)
+        return CurrentModes(eigenvalues, frequency, damping_ratio)

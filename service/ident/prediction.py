@@ -1,0 +1,284 @@
+"""Prediction at other dynamic pressures from one identified force model (method.md 4).
+
+The identified model of ``f / q1`` is scaled to ``q2``, closed with the known structure
+(:mod:`flutterscope.ident.closedloop`), and its structural branches are tracked from
+``q2 = 0`` and the flutter point bracketed to 1e-4 by
+:func:`flutterscope.model.flutter.trace_branches` (a density sweep at the run's velocity).
+
+Uncertainty (linearized sensitivity). The fit's parameter covariance is
+``C = Sigma_e (x) P`` (residual covariance times inverse information, row-major
+``vec(Theta)``), factored as ``C = L L^T`` with ``L = chol(Sigma_e) (x) S``. Each column
+``l_i`` of ``L`` is a one-standard-deviation direction; a central difference along it::
+
+    s_i = [zeta(Theta + h l_i) - zeta(Theta - h l_i)] / (2 h)      (h small, see below)
+
+gives the damping ratio's sensitivity, ``var(zeta) = sum_i s_i^2``. At the flutter point
+``zeta(q_F, Theta) = 0``, so by the implicit-function theorem
+``d q_F = -(d zeta / d Theta) / (d zeta / d q)`` and ``var(q_F) = sum_i (s_i / zeta_q)^2``.
+The interval is ``estimate +- z sigma`` with ``z`` the normal quantile of the confidence.
+The perturbed root is the one nearest the nominal root of the branch. This is first order:
+it is honest while the interval is small against the distance to other roots and the
+estimate is unbiased; the tests check its coverage against independent noise seeds.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from flutterscope.ident.data import RunCondition
+from flutterscope.ident.models import ForceModel
+from flutterscope.model.flutter import structural_eigenvalues, trace_branches
+from flutterscope.model.statespace import modal_properties
+from scipy.stats import norm
+
+logger = logging.getLogger(__name__)
+
+#: Central-difference step, relative to |Theta| / |l_i|: small against the parameters,
+#: far above round-off of the eigenvalues.
+_RELATIVE_STEP = 1e-6
+#: Relative step in dynamic pressure for d zeta / d q at the flutter point.
+_PRESSURE_STEP = 1e-5
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Flutter diagram predicted from one run, with intervals.
+
+    When ``identifiable`` is false every numeric field is ``None``: an unidentifiable model
+    never publishes numbers.
+
+    Attributes
+    ----------
+    identifiable : bool
+    reason : str
+        Why not identifiable (empty otherwise).
+    confidence : float
+        Probability content of the intervals (e.g. 0.95).
+    dynamic_pressure : ndarray, shape (n_points,)
+        The grid [Pa].
+    frequency : ndarray, shape (n_points, n_modes)
+        Of each structural branch, columns in structural mode order [rad/s].
+    damping_ratio : ndarray, shape (n_points, n_modes)
+        [-], positive when stable.
+    damping_ratio_low, damping_ratio_high : ndarray, shape (n_points, n_modes), or None
+        Interval bounds (``None`` without uncertainty).
+    flutter_dynamic_pressure : float or None
+        First crossing of a damping ratio from positive to negative [Pa]; ``None`` when
+        there is none on the grid.
+    flutter_low, flutter_high : float or None
+        Its interval [Pa].
+    flutter_frequency : float or None
+        [rad/s].
+    flutter_mode : int or None
+        Branch that goes unstable.
+    current_frequency, current_damping_ratio : ndarray, shape (n_modes,)
+        The branches at the run's own dynamic pressure [rad/s], [-].
+    """
+
+    identifiable: bool
+    reason: str
+    confidence: float
+    dynamic_pressure: np.ndarray | None = None
+    frequency: np.ndarray | None = None
+    damping_ratio: np.ndarray | None = None
+    damping_ratio_low: np.ndarray | None = None
+    damping_ratio_high: np.ndarray | None = None
+    flutter_dynamic_pressure: float | None = None
+    flutter_low: float | None = None
+    flutter_high: float | None = None
+    flutter_frequency: float | None = None
+    flutter_mode: int | None = None
+    current_frequency: np.ndarray | None = None
+    current_damping_ratio: np.ndarray | None = None
+
+
+def _check_inputs(model, condition, dynamic_pressures, confidence) -> np.ndarray:
+    if not isinstance(model, ForceModel):
+        raise TypeError(
+            "predict needs a force model (RationalModel or MimoModel); found "
+            f"{type(model).__name__} (CoupledMimo describes the current condition only: "
+            "use its current_modes())"
+        )
+    if not isinstance(condition, RunCondition):
+        raise TypeError(f"condition must be a RunCondition; found {type(condition).__name__}")
+    fitted = model.condition_
+    for name in ("dynamic_pressure", "velocity", "reference_length", "dt"):
+        expected, found = getattr(fitted, name), getattr(condition, name)
+        if abs(expected - found) > 1e-9 * abs(expected):
+            raise ValueError(
+                f"condition.{name} must equal the fitted run's {expected!r}; found {found!r} "
+                "(the identified coefficients are normalized with it)"
+            )
+    if fitted.n_modes != condition.n_modes:
+        raise ValueError(
+            f"condition must have {fitted.n_modes} modes like the fitted run; found "
+            f"{condition.n_modes}"
+        )
+    grid = np.asarray(dynamic_pressures, dtype=float).reshape(-1)
+    if len(grid) < 2 or not np.all(np.isfinite(grid)) or grid[0] < 0 or np.any(np.diff(grid) <= 0):
+        raise ValueError(
+            "dynamic_pressures must be at least 2 finite, non-negative, strictly increasing "
+            f"values [Pa]; found {grid}"
+        )
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1); found {confidence!r}")
+    return grid
+
+
+def predict(
+    model: ForceModel,
+    condition: RunCondition,
+    dynamic_pressures: np.ndarray,
+    *,
+    confidence: float = 0.95,
+    uncertainty: bool = True,
+) -> Prediction:
+    """Damping and frequency of every structural branch over ``dynamic_pressures``.
+
+    Parameters
+    ----------
+    model : RationalModel or MimoModel
+        Fitted on the run.
+    condition : RunCondition
+        The run's ``q1, V, b, dt`` (must match the fit) and the structure ``M, D, K`` to
+        close the loop with.
+    dynamic_pressures : array_like, shape (n_points,)
+        Strictly increasing grid ``q2`` [Pa], at the run's velocity.
+    confidence : float
+        Probability content of the intervals.
+    uncertainty : bool
+        Compute the intervals (``2 n_modes n_parameters`` extra eigenvalue problems per
+        grid point).
+
+    Returns
+    -------
+    Prediction
+    """
+    grid = _check_inputs(model, condition, dynamic_pressures, confidence)
+    if not model.identifiable_:
+        return Prediction(identifiable=False, reason=model.reason_, confidence=confidence)
+    velocity = condition.velocity
+    density = 2.0 * grid / velocity**2
+    start = structural_eigenvalues(condition.mass, condition.damping, condition.stiffness)
+    eigenproblem = model.eigenproblem(condition=condition)
+    diagram = trace_branches(eigenproblem, np.full_like(density, velocity), density, start)
+    here = trace_branches(
+        eigenproblem,
+        np.full(2, velocity),
+        np.array([0.5, 1.0]) * condition.density,
+        start,
+    )
+    current_frequency, current_damping = modal_properties(here.eigenvalue[-1])
+    flutter = diagram.flutter
+    fields = dict(
+        identifiable=True,
+        reason="",
+        confidence=confidence,
+        dynamic_pressure=grid,
+        frequency=diagram.frequency,
+        damping_ratio=diagram.damping_ratio,
+        current_frequency=current_frequency,
+        current_damping_ratio=current_damping,
+    )
+    if flutter is not None:
+        fields.update(
+            flutter_dynamic_pressure=flutter.dynamic_pressure,
+            flutter_frequency=flutter.frequency,
+            flutter_mode=flutter.mode,
+        )
+    if uncertainty:
+        quantile = float(norm.ppf(0.5 + 0.5 * confidence))
+        sensitivity = _Sensitivity(model, condition)
+        damping_std = sensitivity.damping_std(diagram.eigenvalue, density)
+        fields.update(
+            damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
+            damping_ratio_high=diagram.damping_ratio + quantile * damping_std,
+        )
+        if flutter is not None:
+            flutter_std = sensitivity.flutter_std(eigenproblem, flutter)
+            fields.update(
+                flutter_low=flutter.dynamic_pressure - quantile * flutter_std,
+                flutter_high=flutter.dynamic_pressure + quantile * flutter_std,
+            )
+    return Prediction(**fields)
+
+
+def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
+    return eigenvalues[np.argmin(np.abs(eigenvalues - target))]
+
+
+def _damping(eigenvalue: complex) -> float:
+    return float(-eigenvalue.real / abs(eigenvalue)) if eigenvalue != 0 else 0.0
+
+
+class _Sensitivity:
+    """Central differences of tracked roots along one-sigma parameter directions."""
+
+    def __init__(self, model: ForceModel, condition: RunCondition) -> None:
+        coefficients = model.coefficients_
+        factor = model.rls_.parameter_covariance_factor()
+        norms = np.linalg.norm(factor, axis=0)
+        keep = norms > 0
+        self.velocity = condition.velocity
+        self.steps = _RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep]
+        self.perturbed = [
+            (
+                model.eigenproblem(coefficients + step * direction.reshape(coefficients.shape),
+                                   condition),
+                model.eigenproblem(coefficients - step * direction.reshape(coefficients.shape),
+                                   condition),
+            )
+            for step, direction in zip(self.steps, factor[:, keep].T, strict=True)
+        ]
+
+    def gradient(self, eigenvalues: np.ndarray, density: float) -> np.ndarray:
+        """d zeta / d (one-sigma direction), shape (n_directions, n_roots)."""
+        rows = []
+        for step, (plus, minus) in zip(self.steps, self.perturbed, strict=True):
+            roots_plus = plus(self.velocity, density)[0]
+            roots_minus = minus(self.velocity, density)[0]
+            rows.append(
+                [
+                    (_damping(_nearest(roots_plus, root)) - _damping(_nearest(roots_minus, root)))
+                    / (2 * step)
+                    for root in eigenvalues
+                ]
+            )
+        return np.array(rows).reshape(len(self.steps), len(eigenvalues))
+
+    def damping_std(self, eigenvalues: np.ndarray, density: np.ndarray) -> np.ndarray:
+        """Standard deviation of each tracked damping ratio, shape (n_points, n_modes)."""
+        return np.array(
+            [
+                np.sqrt(np.sum(self.gradient(roots, rho) ** 2, axis=0))
+                for roots, rho in zip(eigenvalues, density, strict=True)
+            ]
+        )
+
+    def flutter_std(self, eigenproblem, flutter) -> float:
+        """Standard deviation of the flutter dynamic pressure (implicit-function theorem)."""
+        pressure = flutter.dynamic_pressure
+        root = _flutter_root(eigenproblem, self.velocity, flutter)
+        gradient = self.gradient(np.array([root]), flutter.density)[:, 0]
+        # d zeta / d q on the branch, by a central difference in dynamic pressure.
+        delta = _PRESSURE_STEP * pressure
+        roots_up = eigenproblem(self.velocity, 2 * (pressure + delta) / self.velocity**2)[0]
+        roots_down = eigenproblem(self.velocity, 2 * (pressure - delta) / self.velocity**2)[0]
+        slope = (_damping(_nearest(roots_up, root)) - _damping(_nearest(roots_down, root))) / (
+            2 * delta
+        )
+        if slope >= 0:
+            logger.warning(
+                "damping ratio does not decrease through the flutter point (slope %.3g 1/Pa): "
+                "no finite interval", slope,
+            )
+            return float("inf")
+        return float(np.sqrt(np.sum((gradient / slope) ** 2)))
+
+
+def _flutter_root(eigenproblem, velocity: float, flutter) -> complex:
+    """The root of the flutter branch at the crossing: on the axis, at its frequency."""
+    roots = eigenproblem(velocity, flutter.density)[0]
+    return _nearest(roots, 1j * flutter.frequency)

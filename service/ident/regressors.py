@@ -1,0 +1,255 @@
+"""Streaming regressor builders: one sample in, one ``(regressor, target)`` row out.
+
+The online estimator pushes each sample as it arrives; the batch path
+(:func:`build_regressors`) loops the very same ``push``, so both give identical numbers.
+Each builder holds the only state the regression needs (histories, lag filters).
+
+Models (``method.md`` section 3, the paper's eqs. 1-16):
+
+- :class:`RationalRegressor`: the continuous-time Roger-form regression::
+
+      f / q1 = A0 q + A1 (b/V) q' + A2 (b/V)^2 q'' + sum_j A_{j+2} y_j,
+      y_j' = q' - (V/b) beta_j y_j          (y_j = p / (p + beta_j) q, p = s b / V)
+
+  integrated exactly for ``q'`` linear between samples (first-order hold).
+- :class:`FirRegressor`: decoupled MIMO, eqs. 1-4, ``f_k = sum_n a_n q'_{k-n} + b_n q_{k-n}``,
+  with ``autoregressive`` terms ``c_n f_{k-n}`` (MIMO*), ``order=1`` is MIMO0.
+- :class:`CoupledRegressor`: coupled MIMO, eqs. 5-16, from displacements alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+Row = tuple[np.ndarray, np.ndarray]
+
+
+def first_order_hold_weights(rate: float, dt: float) -> tuple[float, float, float]:
+    """Exact step of ``y' = -rate y + u`` for ``u`` linear between samples.
+
+    ``y_{k+1} = decay y_k + weight_now u_k + weight_next u_{k+1}``, from the matrix
+    exponential of the system augmented with the hold (exact for any ``rate * dt``,
+    no cancellation at small steps).
+
+    Parameters
+    ----------
+    rate : float
+        Pole ``rate > 0`` [1/s].
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    decay, weight_now, weight_next : float
+        [-], [s], [s].
+    """
+    # d/dt [y, u, du] = [[-rate, 1, 0], [0, 0, 1/dt], [0, 0, 0]] [y, u, du], du = u_{k+1} - u_k
+    augmented = np.array([[-rate * dt, dt, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    decay, hold, ramp = scipy.linalg.expm(augmented)[0]
+    return float(decay), float(hold - ramp), float(ramp)
+
+
+class RationalRegressor:
+    """Regressor ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n]`` and target ``f / q1``.
+
+    The lag states start at zero with the first sample, i.e. the run is assumed to start
+    from rest; otherwise their initial error decays with time constant ``b / (V beta_min)``.
+
+    Parameters
+    ----------
+    n_modes : int
+    lags : ndarray, shape (n_lags,)
+        Roger lag roots ``beta_j > 0`` in reduced frequency [-].
+    use_acceleration : bool
+        Include the ``(b/V)^2 q''`` block (apparent mass); then samples need ``qddot``.
+    time_scale : float
+        ``b / V`` [s].
+    dynamic_pressure : float
+        ``q1`` of the run [Pa].
+    dt : float
+        Sampling step [s].
+    """
+
+    def __init__(
+        self,
+        *,
+        n_modes: int,
+        lags: np.ndarray,
+        use_acceleration: bool,
+        time_scale: float,
+        dynamic_pressure: float,
+        dt: float,
+    ) -> None:
+        self.n_modes = n_modes
+        self.lags = np.asarray(lags, dtype=float)
+        self.use_acceleration = use_acceleration
+        self.time_scale = time_scale
+        self.inverse_dynamic_pressure = 1.0 / dynamic_pressure
+        weights = np.array(
+            [first_order_hold_weights(beta / time_scale, dt) for beta in self.lags]
+        ).reshape(-1, 3)
+        # Shapes (n_lags, 1): broadcast over the modes of each lag block.
+        self._decay, self._weight_now, self._weight_next = weights.T[:, :, None]
+        n_blocks = 2 + int(use_acceleration) + len(self.lags)
+        self.n_parameters = n_blocks * n_modes
+        self._row = np.zeros(self.n_parameters)
+        self._lag_start = (2 + int(use_acceleration)) * n_modes
+        self.reset()
+
+    @property
+    def names(self) -> list[str]:
+        blocks = ["q", "(b/V) qdot"] + (["(b/V)^2 qddot"] if self.use_acceleration else [])
+        blocks += [f"y(beta={beta:g})" for beta in self.lags]
+        return [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
+
+    def reset(self) -> None:
+        self._lag_states = np.zeros((len(self.lags), self.n_modes))
+        self._previous_qdot: np.ndarray | None = None
+
+    def push(self, q, qdot, qddot, force) -> Row:
+        m = self.n_modes
+        if self._previous_qdot is not None:
+            # y_{k+1} = e^{-a dt} y_k + w0 q'_k + w1 q'_{k+1}  (first-order hold on q')
+            self._lag_states *= self._decay
+            self._lag_states += self._weight_now * self._previous_qdot
+            self._lag_states += self._weight_next * qdot
+        self._previous_qdot = np.array(qdot, dtype=float)
+        row = self._row.copy()
+        row[:m] = q
+        row[m : 2 * m] = self.time_scale * qdot
+        if self.use_acceleration:
+            row[2 * m : 3 * m] = self.time_scale**2 * qddot
+        row[self._lag_start :] = self._lag_states.ravel()
+        return row, force * self.inverse_dynamic_pressure
+
+    def roger_coefficients(self, coefficients: np.ndarray) -> np.ndarray:
+        """``Theta`` (n_modes, n_parameters) as Roger's ``A0, A1, A2, A3, ...``.
+
+        Returns
+        -------
+        ndarray, shape (3 + n_lags, n_modes, n_modes)
+            ``A2`` is zero when the acceleration block is off.
+        """
+        m = self.n_modes
+        blocks = coefficients.reshape(m, -1, m).transpose(1, 0, 2)
+        if not self.use_acceleration:
+            blocks = np.concatenate([blocks[:2], np.zeros((1, m, m)), blocks[2:]])
+        return blocks
+
+
+class FirRegressor:
+    """Decoupled MIMO regressor (eqs. 1-4) with optional autoregression on ``f`` (MIMO*).
+
+    Row ``[q'_k .. q'_{k-N+1}, q_k .. q_{k-N+1}, f_{k-1}/q1 .. f_{k-Na}/q1]``, target
+    ``f_k / q1``. The first ``max(N, Na + 1) - 1`` samples only fill the history.
+
+    Parameters
+    ----------
+    n_modes : int
+    order : int
+        ``N >= 1``; 1 is MIMO0 (static).
+    autoregressive : int
+        ``Na >= 0``.
+    dynamic_pressure : float
+        ``q1`` [Pa].
+    """
+
+    def __init__(
+        self, *, n_modes: int, order: int, autoregressive: int, dynamic_pressure: float
+    ) -> None:
+        self.n_modes = n_modes
+        self.order = order
+        self.autoregressive = autoregressive
+        self.inverse_dynamic_pressure = 1.0 / dynamic_pressure
+        self.n_parameters = (2 * order + autoregressive) * n_modes
+        self.reset()
+
+    @property
+    def names(self) -> list[str]:
+        blocks = [f"qdot[k-{n}]" for n in range(self.order)]
+        blocks += [f"q[k-{n}]" for n in range(self.order)]
+        blocks += [f"f[k-{n}]" for n in range(1, self.autoregressive + 1)]
+        return [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
+
+    def reset(self) -> None:
+        # Newest first: _motion[0] = [q'_k, q_k]; _forces[0] = f_{k-1} / q1.
+        self._motion = np.zeros((self.order, 2, self.n_modes))
+        self._forces = np.zeros((self.autoregressive + 1, self.n_modes))
+        self._filled = 0
+
+    def push(self, q, qdot, qddot, force) -> Row | None:
+        self._motion[1:] = self._motion[:-1]
+        self._motion[0, 0] = qdot
+        self._motion[0, 1] = q
+        target = force * self.inverse_dynamic_pressure
+        self._filled += 1
+        ready = self._filled >= max(self.order, self.autoregressive + 1)
+        row = None
+        if ready:
+            row = np.concatenate(
+                [self._motion.transpose(1, 0, 2).ravel(), self._forces[:-1].ravel()]
+            )
+        self._forces[1:] = self._forces[:-1]
+        self._forces[0] = target
+        return (row, target) if ready else None
+
+
+class CoupledRegressor:
+    """Coupled MIMO regressor (eqs. 5-16): ``D1_{k+L}`` on ``[x_k; D1_k]``.
+
+    With ``D1_k = x_{k+L} - x_k`` and ``D2 = A D0 + B D1``, the pushed sample ``x`` plays
+    ``x_{k+2L}``; row ``[x_k, x_{k+L} - x_k]``, target ``x_{k+2L} - x_{k+L}``, whose
+    coefficients are ``[A, I + B]`` (eq. 13).
+
+    Parameters
+    ----------
+    n_modes : int
+    lag : int
+        ``L >= 1`` samples.
+    """
+
+    def __init__(self, *, n_modes: int, lag: int) -> None:
+        self.n_modes = n_modes
+        self.lag = lag
+        self.n_parameters = 2 * n_modes
+        self.reset()
+
+    @property
+    def names(self) -> list[str]:
+        return [f"{block}[{mode}]" for block in ("x", "D1") for mode in range(self.n_modes)]
+
+    def reset(self) -> None:
+        self._history = np.zeros((2 * self.lag + 1, self.n_modes))  # newest first
+        self._filled = 0
+
+    def push(self, q, qdot, qddot, force) -> Row | None:
+        self._history[1:] = self._history[:-1]
+        self._history[0] = q
+        self._filled += 1
+        if self._filled <= 2 * self.lag:
+            return None
+        newest, middle, oldest = self._history[[0, self.lag, 2 * self.lag]]
+        return np.concatenate([oldest, middle - oldest]), newest - middle
+
+
+def build_regressors(builder, samples) -> tuple[np.ndarray, np.ndarray]:
+    """All rows of ``samples`` through ``builder.push`` (after ``reset``), stacked.
+
+    Returns
+    -------
+    regressors : ndarray, shape (n_rows, n_parameters)
+    targets : ndarray, shape (n_rows, n_modes)
+    """
+    builder.reset()
+    qddot = samples.qddot if samples.qddot is not None else np.zeros_like(samples.q)
+    rows = [
+        row
+        for row in map(builder.push, samples.q, samples.qdot, qddot, samples.force)
+        if row is not None
+    ]
+    if not rows:
+        n = builder.n_parameters
+        return np.zeros((0, n)), np.zeros((0, builder.n_modes))
+    regressors, targets = zip(*rows, strict=False)
+    return np.array(regressors), np.array(targets)

@@ -1,0 +1,239 @@
+"""Exponentially weighted recursive least squares in Potter's square-root form.
+
+The regression ``y_k = Theta phi_k + e_k`` has ``n_outputs`` outputs that share one
+regressor ``phi_k`` (``method.md`` section 3, "Online form"). The cost::
+
+    J(Theta) = sum_k lambda^(n-k) |y_k - Theta phi_k|^2  +  lambda^n |Theta diag(sqrt(delta))|^2
+
+is minimized by ``Theta = Y W Phi^T (Phi W Phi^T + lambda^n diag(delta))^-1``: batch least
+squares with a tiny ridge ``delta`` (the prior information, ``prior_information``). Because
+the regressor is shared, the covariance ``P = (Phi W Phi^T + lambda^n diag(delta))^-1`` and the
+gain are the same for every output: one gain update serves them all.
+
+``P`` is never stored, only a square root ``S`` with ``P = S S^T`` (Potter 1963; Bierman,
+*Factorization Methods for Discrete Sequential Estimation*, 1977, ch. V). One update with
+``f = S^T phi`` and ``alpha = lambda + f^T f``::
+
+    K  = S f / alpha                                 gain, shape (n_parameters,)
+    S <- (S - S f f^T / (alpha + sqrt(lambda alpha))) / sqrt(lambda)
+
+gives exactly ``P <- (P - P phi phi^T P / (lambda + phi^T P phi)) / lambda``. ``S S^T`` is
+symmetric and positive semi-definite by construction, and the factor multiplying ``S`` has
+eigenvalues 1 and ``sqrt(lambda / alpha) > 0``, so ``S`` stays non-singular: ``P`` stays
+symmetric positive definite over any number of updates, which the plain covariance update
+does not guarantee in floating point.
+
+The minimized cost is carried along exactly (Haykin, *Adaptive Filter Theory*, RLS
+chapter): ``J_n = lambda J_(n-1) + e_prior e_post^T`` with ``e_post = e_prior lambda/alpha``.
+"""
+
+from __future__ import annotations
+
+import logging
+from math import sqrt
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+
+def _check_positive(name: str, value: float, upper: float | None = None) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value <= 0 or (upper is not None and value > upper):
+        bound = f" and at most {upper}" if upper is not None else ""
+        raise ValueError(f"The {name!r} parameter must be positive{bound}; got {value!r} instead")
+    return value
+
+
+class RecursiveLeastSquares:
+    """Shared-regressor RLS with forgetting, Potter square-root covariance.
+
+    Parameters
+    ----------
+    n_parameters : int
+        Length of the regressor ``phi``.
+    n_outputs : int
+        Number of outputs ``y`` that share the regressor.
+    forgetting_factor : float, default 1.0
+        ``lambda`` in (0, 1]; 1 weights every sample equally (no forgetting).
+    prior_information : float or ndarray, shape (n_parameters,), default 1e-8
+        ``delta``: the initial information ``diag(delta)`` (initial covariance
+        ``diag(1 / delta)``), a ridge that keeps never-excited directions finite. Its weight
+        decays as ``lambda^n``; with ``lambda = 1`` it stays, and
+        :func:`batch_least_squares` with the same ``ridge`` reproduces the estimate. Keep it
+        ~1e-12 of the data's information per regressor: much smaller costs accuracy in
+        the square root's first updates, much larger biases the estimate.
+
+    Attributes
+    ----------
+    coefficients_ : ndarray, shape (n_outputs, n_parameters)
+        ``Theta``.
+    sqrt_covariance_ : ndarray, shape (n_parameters, n_parameters)
+        ``S`` with ``covariance_ = S S^T``.
+    residual_cost_ : ndarray, shape (n_outputs, n_outputs)
+        Weighted sum of residual outer products at the current estimate, ``J``.
+    information_diagonal_ : ndarray, shape (n_parameters,)
+        ``diag(Phi W Phi^T)`` without the prior: per-regressor excitation.
+    n_samples_seen_ : int
+        Number of updates.
+    effective_samples_ : float
+        ``sum_k lambda^(n-k)``; equals ``n_samples_seen_`` when ``lambda = 1``.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_parameters: int,
+        n_outputs: int,
+        forgetting_factor: float = 1.0,
+        prior_information: float = 1e-8,
+    ) -> None:
+        if int(n_parameters) < 1 or int(n_outputs) < 1:
+            raise ValueError(
+                "RecursiveLeastSquares needs n_parameters >= 1 and n_outputs >= 1; "
+                f"got {n_parameters} and {n_outputs}"
+            )
+        self.n_parameters = int(n_parameters)
+        self.n_outputs = int(n_outputs)
+        self.forgetting_factor = _check_positive("forgetting_factor", forgetting_factor, 1.0)
+        prior = np.broadcast_to(np.asarray(prior_information, dtype=float), (self.n_parameters,))
+        if not np.all(np.isfinite(prior) & (prior > 0)):
+            raise ValueError(
+                "The 'prior_information' parameter must be positive and finite (a scalar or "
+                f"one value per parameter); got {prior_information!r} instead"
+            )
+        self.prior_information = prior.copy()
+        self.reset()
+
+    def reset(self) -> RecursiveLeastSquares:
+        """Forget every sample: back to the prior."""
+        self.coefficients_ = np.zeros((self.n_outputs, self.n_parameters))
+        self.sqrt_covariance_ = np.diag(1.0 / np.sqrt(self.prior_information))
+        self.residual_cost_ = np.zeros((self.n_outputs, self.n_outputs))
+        self.information_diagonal_ = np.zeros(self.n_parameters)
+        self.n_samples_seen_ = 0
+        self.effective_samples_ = 0.0
+        return self
+
+    def update(self, regressor: np.ndarray, target: np.ndarray) -> RecursiveLeastSquares:
+        """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,)."""
+        lam = self.forgetting_factor
+        s = self.sqrt_covariance_
+        f = regressor @ s  # S^T phi
+        alpha = lam + f @ f
+        s_f = s @ f  # P phi
+        # Potter: S <- (S - gamma S f f^T) / sqrt(lambda), gamma = 1 / (alpha + sqrt(lambda alpha))
+        s -= (s_f / (alpha + sqrt(lam * alpha)))[:, None] * f
+        error = target - self.coefficients_ @ regressor  # a-priori residual
+        self.coefficients_ += error[:, None] * (s_f / alpha)
+        self.residual_cost_ *= lam
+        self.residual_cost_ += (lam / alpha) * (error[:, None] * error)
+        self.information_diagonal_ *= lam
+        self.information_diagonal_ += regressor * regressor
+        if lam != 1.0:
+            s *= 1.0 / sqrt(lam)
+        self.effective_samples_ = lam * self.effective_samples_ + 1.0
+        self.n_samples_seen_ += 1
+        return self
+
+    def update_many(self, regressors: np.ndarray, targets: np.ndarray) -> RecursiveLeastSquares:
+        """:meth:`update` for each row in order: shapes (n, n_parameters) and (n, n_outputs)."""
+        regressors = np.asarray(regressors, dtype=float)
+        targets = np.asarray(targets, dtype=float)
+        expected = (regressors.shape[0], self.n_outputs)
+        if regressors.ndim != 2 or regressors.shape[1] != self.n_parameters:
+            raise ValueError(
+                f"regressors must have shape (n, {self.n_parameters}); found {regressors.shape}"
+            )
+        if targets.shape != expected:
+            raise ValueError(f"targets must have shape {expected}; found {targets.shape}")
+        for regressor, target in zip(regressors, targets, strict=True):
+            self.update(regressor, target)
+        return self
+
+    @property
+    def covariance_(self) -> np.ndarray:
+        """``P = S S^T``, shape (n_parameters, n_parameters): inverse information."""
+        return self.sqrt_covariance_ @ self.sqrt_covariance_.T
+
+    @property
+    def prior_weight_(self) -> np.ndarray:
+        """``lambda^n delta``: what is left of the prior in the information, (n_parameters,)."""
+        return self.prior_information * self.forgetting_factor**self.n_samples_seen_
+
+    @property
+    def information_(self) -> np.ndarray:
+        """``P^-1 = Phi W Phi^T + diag(lambda^n delta)``, shape (n_parameters, n_parameters)."""
+        inverse_root = np.linalg.inv(self.sqrt_covariance_)
+        return inverse_root.T @ inverse_root
+
+    @property
+    def residual_variance_(self) -> np.ndarray:
+        """Residual covariance ``J / (n_eff - n_parameters)``, shape (n_outputs, n_outputs).
+
+        Raises ``ValueError`` while there are not more samples than parameters.
+        """
+        degrees_of_freedom = self.effective_samples_ - self.n_parameters
+        if degrees_of_freedom <= 0:
+            raise ValueError(
+                f"residual variance needs more than {self.n_parameters} effective samples; "
+                f"found {self.effective_samples_:.1f}"
+            )
+        return self.residual_cost_ / degrees_of_freedom
+
+    @property
+    def parameter_covariance_(self) -> np.ndarray:
+        """Covariance of ``vec(Theta)`` (row-major), ``kron(residual_variance_, P)``.
+
+        Shape (n_outputs * n_parameters, n_outputs * n_parameters).
+        """
+        return np.kron(self.residual_variance_, self.covariance_)
+
+    def parameter_covariance_factor(self) -> np.ndarray:
+        """``L`` with ``L L^T = parameter_covariance_``: ``kron(chol(Sigma_e), S)``.
+
+        Its columns are one-standard-deviation directions of ``vec(Theta)`` (row-major),
+        shape (n_outputs * n_parameters, n_outputs * n_parameters).
+        """
+        residual = self.residual_variance_
+        # eigh instead of cholesky: a noise-free fit may have a singular residual covariance.
+        values, vectors = np.linalg.eigh(residual)
+        root = vectors * np.sqrt(np.clip(values, 0.0, None))
+        return np.kron(root, self.sqrt_covariance_)
+
+
+def batch_least_squares(
+    regressors: np.ndarray,
+    targets: np.ndarray,
+    *,
+    forgetting_factor: float = 1.0,
+    ridge: float | np.ndarray = 0.0,
+) -> np.ndarray:
+    """Weighted batch least squares, the reference :class:`RecursiveLeastSquares` must equal.
+
+    Solves ``min sum_k lambda^(n-k) |y_k - Theta phi_k|^2 + lambda^n ridge |Theta|^2`` by a QR
+    factorization of the weighted, ridge-augmented regressor matrix (no normal equations).
+
+    Parameters
+    ----------
+    regressors : ndarray, shape (n_samples, n_parameters)
+    targets : ndarray, shape (n_samples, n_outputs)
+    forgetting_factor : float
+        ``lambda`` in (0, 1].
+    ridge : float or ndarray, shape (n_parameters,)
+        ``delta >= 0``, the ridge ``lambda^n |diag(sqrt(delta)) Theta^T|^2``.
+
+    Returns
+    -------
+    ndarray, shape (n_outputs, n_parameters)
+        ``Theta``.
+    """
+    regressors = np.asarray(regressors, dtype=float)
+    targets = np.asarray(targets, dtype=float)
+    n_samples, n_parameters = regressors.shape
+    weights = np.sqrt(forgetting_factor ** np.arange(n_samples - 1, -1, -1.0))
+    ridge_root = np.sqrt(np.broadcast_to(ridge, (n_parameters,)) * forgetting_factor**n_samples)
+    design = np.vstack([weights[:, None] * regressors, np.diag(ridge_root)])
+    right = np.vstack([weights[:, None] * targets, np.zeros((n_parameters, targets.shape[1]))])
+    solution, *_ = np.linalg.lstsq(design, right, rcond=None)
+    return solution.T

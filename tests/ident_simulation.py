@@ -1,0 +1,235 @@
+"""Exact reference systems and simulations for the identification tests and benchmarks.
+
+The Jones typical section is exactly a Roger model: R.T. Jones' approximation
+``C(p) = 1 - 0.165 p/(p + 0.0455) - 0.335 p/(p + 0.3)`` is rational, so Theodorsen's forces
+with it are ``A0 + A1 p + A2 p^2 + sum_j A_{j+2} p/(p + beta_j)`` with ``beta = 0.0455, 0.3``.
+Simulations step its state space exactly (matrix exponential with the excitation linear
+between samples), so the only errors the identifier sees are its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from flutterscope.ident.data import RunCondition, Samples
+from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
+
+JONES_LAGS = np.array([0.0455, 0.3])
+JONES_WEIGHTS = np.array([0.165, 0.335])
+
+
+@dataclass(frozen=True)
+class Section:
+    """A structure with exact rational aerodynamics at a fixed flight speed."""
+
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    aerodynamics: RationalAerodynamics
+    reference_length: float
+    velocity: float
+
+    def system(self, dynamic_pressure: float) -> np.ndarray:
+        return aeroelastic_system(
+            self.mass,
+            self.damping,
+            self.stiffness,
+            self.aerodynamics,
+            self.reference_length,
+            self.velocity,
+            dynamic_pressure,
+        )
+
+    def eigenvalues(self, dynamic_pressure: float) -> np.ndarray:
+        return np.linalg.eigvals(self.system(dynamic_pressure))
+
+    def condition(self, dynamic_pressure: float, dt: float) -> RunCondition:
+        return RunCondition.from_density(
+            density=2 * dynamic_pressure / self.velocity**2,
+            velocity=self.velocity,
+            reference_length=self.reference_length,
+            mass=self.mass,
+            damping=self.damping,
+            stiffness=self.stiffness,
+            dt=dt,
+        )
+
+    def flutter_dynamic_pressure(self, upper: float = 1e3) -> float:
+        """First zero of the largest real part over all exact eigenvalues (Brent, 1e-13)."""
+        growth = lambda qd: np.max(self.eigenvalues(qd).real)  # noqa: E731
+        grid = np.linspace(0.0, upper, 2001)[1:]  # at rest an undamped structure has Re = 0
+        values = np.array([growth(qd) for qd in grid])
+        first = int(np.argmax(values > 0))
+        if first == 0:
+            raise ValueError("no flutter below the upper dynamic pressure")
+        return scipy.optimize.brentq(growth, grid[first - 1], grid[first], xtol=1e-13, rtol=1e-14)
+
+    def structural_eigenvalues(self, dynamic_pressure: float) -> np.ndarray:
+        """The oscillatory exact eigenvalues (positive imaginary part), by frequency."""
+        values = self.eigenvalues(dynamic_pressure)
+        values = values[values.imag > 1e-9]
+        return values[np.argsort(values.imag)]
+
+
+def typical_section(
+    *,
+    jones: bool = True,
+    a: float = -0.2,
+    e: float = -0.1,
+    mu: float = 20.0,
+    r2: float = 6 / 25,
+    sigma: float = 0.4,
+    reference_length: float = 1.0,
+    pitch_frequency: float = 1.0,
+    reference_density: float = 1.0,
+    velocity: float = 2.17,
+    structural_damping_ratio: float = 0.0,
+) -> Section:
+    """Hodges & Pierce pitch-plunge section, ``q = [h, theta]`` (h down [m], theta nose up).
+
+    Theodorsen's lift and moment about the elastic axis (Bisplinghoff, Ashley & Halfman),
+    divided by ``rho V^2 / 2``, in ``p = s b / V``; ``jones=False`` gives quasi-steady
+    aerodynamics (``C = 1``, no lag states). ``mu`` fixes the mass at ``reference_density``.
+    """
+    b = reference_length
+    mass_per_span = mu * np.pi * reference_density * b**2
+    x_theta = e - a
+    mass = mass_per_span * np.array([[1.0, b * x_theta], [b * x_theta, b**2 * r2]])
+    stiffness = np.diag(
+        [mass_per_span * (sigma * pitch_frequency) ** 2, mass[1, 1] * pitch_frequency**2]
+    )
+    modal_frequency = np.sqrt(np.diag(stiffness) / np.diag(mass))
+    damping = np.diag(2 * structural_damping_ratio * modal_frequency * np.diag(mass))
+    pi = np.pi
+    # Non-circulatory part: f = [-L, M] / q_dyn = N0 + N1 p + N2 p^2 acting on [h, theta].
+    noncirculatory_1 = 2 * pi * np.array([[0.0, -b], [0.0, -(b**2) * (0.5 - a)]])
+    noncirculatory_2 = 2 * pi * np.array([[-1.0, b * a], [b * a, -(b**2) * (1 / 8 + a**2)]])
+    # Circulatory part: C(p) (W0 + W1 p), W from 4 pi C (p h + b theta + b (1/2 - a) p theta).
+    lever = np.array([-1.0, b * (a + 0.5)])[:, None]
+    w0 = 4 * pi * lever * np.array([[0.0, b]])
+    w1 = 4 * pi * lever * np.array([[1.0, b * (0.5 - a)]])
+    lags = JONES_LAGS if jones else np.zeros(0)
+    weights = JONES_WEIGHTS if jones else np.zeros(0)
+    # C W = W0 + (1 - sum c) W1 p + sum_j (-c_j)(W0 - beta_j W1) p/(p + beta_j)
+    coefficients = [w0, noncirculatory_1 + (1 - weights.sum()) * w1, noncirculatory_2]
+    coefficients += [-c * (w0 - beta * w1) for c, beta in zip(weights, lags, strict=True)]
+    return Section(
+        mass=mass,
+        damping=damping,
+        stiffness=stiffness,
+        aerodynamics=RationalAerodynamics.from_roger(np.array(coefficients), lags),
+        reference_length=b,
+        velocity=velocity,
+    )
+
+
+def excitation_input_matrix(section: Section, dynamic_pressure: float) -> np.ndarray:
+    """``B_e`` in ``X' = S X + B_e f_excitation``: the force enters through ``Me``."""
+    n_modes = section.mass.shape[0]
+    time_scale = section.reference_length / section.velocity
+    effective_mass = section.mass - dynamic_pressure * time_scale**2 * section.aerodynamics.q2
+    n_states = 2 * n_modes + section.aerodynamics.n_states
+    matrix = np.zeros((n_states, n_modes))
+    matrix[n_modes : 2 * n_modes] = np.linalg.inv(effective_mass)
+    return matrix
+
+
+def simulate(
+    section: Section,
+    dynamic_pressure: float,
+    dt: float,
+    excitation: np.ndarray,
+    initial_state: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Exact response to ``excitation`` linear between samples (first-order hold).
+
+    Parameters
+    ----------
+    excitation : ndarray, shape (n_runs, n_samples, n_modes)
+        Applied generalized force at the sample times [N].
+    initial_state : ndarray, shape (n_states,), optional
+        ``[q, q', x_a]`` at the first sample; rest by default.
+
+    Returns
+    -------
+    dict of ndarray, each shape (n_runs, n_samples, n_modes)
+        ``q, qdot, qddot, force`` (the aerodynamic force only).
+    """
+    system = section.system(dynamic_pressure)
+    inputs = excitation_input_matrix(section, dynamic_pressure)
+    n_runs, n_samples, n_modes = excitation.shape
+    n_states = system.shape[0]
+    # d/dt [X, u, du] = [[S, B, 0], [0, 0, I/dt], [0, 0, 0]]: exact for u linear in a step.
+    augmented = np.zeros((n_states + 2 * n_modes, n_states + 2 * n_modes))
+    augmented[:n_states, :n_states] = system * dt
+    augmented[:n_states, n_states : n_states + n_modes] = inputs * dt
+    augmented[n_states : n_states + n_modes, n_states + n_modes :] = np.eye(n_modes)
+    propagator = scipy.linalg.expm(augmented)[:n_states]
+    transition = propagator[:, :n_states]
+    hold = propagator[:, n_states : n_states + n_modes]
+    ramp = propagator[:, n_states + n_modes :]
+    states = np.zeros((n_runs, n_samples, n_states))
+    if initial_state is not None:
+        states[:, 0] = initial_state
+    for k in range(n_samples - 1):
+        states[:, k + 1] = (
+            states[:, k] @ transition.T
+            + excitation[:, k] @ (hold - ramp).T
+            + excitation[:, k + 1] @ ramp.T
+        )
+    derivatives = states @ system.T + excitation @ inputs.T
+    q = states[..., :n_modes]
+    qdot = states[..., n_modes : 2 * n_modes]
+    qddot = derivatives[..., n_modes : 2 * n_modes]
+    aero = section.aerodynamics
+    time_scale = section.reference_length / section.velocity
+    force = dynamic_pressure * (
+        q @ aero.q0.T
+        + time_scale * qdot @ aero.q1.T
+        + time_scale**2 * qddot @ aero.q2.T
+        + states[..., 2 * n_modes :] @ aero.output_matrix.T
+    )
+    return {"q": q, "qdot": qdot, "qddot": qddot, "force": force}
+
+
+def add_noise(signals: dict[str, np.ndarray], level: float, rng) -> dict[str, np.ndarray]:
+    """Gaussian noise of ``level`` times each channel's RMS (per run, per mode)."""
+    noisy = {}
+    for name, value in signals.items():
+        rms = np.sqrt(np.mean(value**2, axis=-2, keepdims=True))
+        noisy[name] = value + level * rms * rng.standard_normal(value.shape)
+    return noisy
+
+
+def samples_of(signals: dict[str, np.ndarray], dt: float, run: int = 0) -> Samples:
+    return Samples(
+        dt=dt,
+        q=signals["q"][run],
+        qdot=signals["qdot"][run],
+        qddot=signals["qddot"][run],
+        force=signals["force"][run],
+    )
+
+
+def random_excitation(rng, n_runs: int, n_samples: int, n_modes: int, scale) -> np.ndarray:
+    """White Gaussian force at the sample times, ``scale`` per mode [N]."""
+    return rng.standard_normal((n_runs, n_samples, n_modes)) * np.asarray(scale)
+
+
+def band_limited_excitation(
+    rng, n_runs: int, n_samples: int, n_modes: int, scale, dt: float, cutoff: float
+) -> np.ndarray:
+    """Gaussian force low-passed (4th-order Butterworth, zero phase) at ``cutoff`` [rad/s].
+
+    Keeps the excitation's power in the band of the modes, where it informs the fit, instead
+    of spreading it to the Nyquist frequency where it only feeds ``q''`` noise-like content.
+    """
+    import scipy.signal
+
+    white = rng.standard_normal((n_runs, n_samples + 200, n_modes))
+    sos = scipy.signal.butter(4, cutoff * dt / np.pi, output="sos")
+    filtered = scipy.signal.sosfiltfilt(sos, white, axis=1)[:, 100:-100]
+    return filtered / filtered.std(axis=1, keepdims=True) * np.asarray(scale)
