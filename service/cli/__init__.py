@@ -15,7 +15,7 @@ import sys
 from flutterscope import __version__
 
 # The order in which `flutterscope --help` lists the commands.
-COMMAND_MODULES = ()
+COMMAND_MODULES = ("cases", "case", "flutter", "rfa", "demo")
 
 
 class UsageError(Exception):

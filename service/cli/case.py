@@ -1,0 +1,43 @@
+"""``flutterscope case NAME [--set key=value ...] -o model.json``: write a built-in model."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "case", help="write a built-in model as a model file",
+        description="Write a built-in model (see `flutterscope cases`) as a JSON model file.",
+    )
+    parser.add_argument("name", metavar="NAME", help="built-in case, e.g. typical-section")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a parameter (repeatable)")
+    parser.add_argument("-o", "--output", required=True, metavar="FILE",
+                        help="model file to write")
+    parser.set_defaults(func=run)
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    """``['a=-0.3', 'mu=40']`` -> ``{'a': '-0.3', 'mu': '40'}``."""
+    from flutterscope.cli import UsageError
+
+    overrides = {}
+    for item in items:
+        key, separator, value = item.partition("=")
+        if not separator or not key:
+            raise UsageError(f"--set expects KEY=VALUE; got {item!r}")
+        overrides[key.strip()] = value.strip()
+    return overrides
+
+
+def run(args) -> int:
+    from flutterscope.cli import UsageError
+    from flutterscope.model.cases import build_case
+    from flutterscope.model.modelfile import save_model
+
+    try:
+        model = build_case(args.name, parse_overrides(args.overrides))
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    save_model(model, args.output)
+    print(f"wrote {args.output}: {model.name}")
+    return 0

@@ -1,0 +1,99 @@
+"""``flutterscope flutter MODEL|CASE``: flutter diagram and flutter point of a model."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "flutter", help="flutter diagram and flutter point (p-k or state space)",
+        description="Track the structural modes over a velocity or density sweep and locate "
+                    "the flutter point (first zero crossing of a damping ratio, positive = "
+                    "stable) to 1e-4 relative. Frequencies in rad/s.",
+    )
+    parser.add_argument("model", metavar="MODEL|CASE", help="model file or built-in case name")
+    parser.add_argument("--method", choices=("pk", "statespace"), default="pk",
+                        help="p-k on the table, or the state space of a rational fit "
+                             "(default pk)")
+    parser.add_argument("--fit", choices=("roger", "pade"), default="roger",
+                        help="rational fit for --method statespace (default roger)")
+    parser.add_argument("--sweep", choices=("velocity", "density"), default="velocity",
+                        help="velocity at the model's density, or density at its velocity")
+    parser.add_argument("--from", dest="start", type=float, metavar="X",
+                        help="start of the swept variable [m/s or kg/m^3]")
+    parser.add_argument("--to", dest="stop", type=float, metavar="Y",
+                        help="end of the swept variable")
+    parser.add_argument("--points", type=int, default=100, help="sweep points (default 100)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.add_argument("--plot", metavar="FILE.png", help="write the flutter diagram")
+    parser.set_defaults(func=run)
+
+
+def resolve_model(text: str):
+    """A model file path or a built-in case name -> AeroelasticModel (UsageError if bad)."""
+    from flutterscope.cli import UsageError
+    from flutterscope.model.cases import CASES, build_case
+    from flutterscope.model.modelfile import ModelFileError, load_model
+
+    if Path(text).exists():
+        try:
+            return load_model(text)
+        except ModelFileError as error:
+            raise UsageError(str(error)) from None
+    if text in CASES:
+        return build_case(text)
+    raise UsageError(
+        f"{text!r} is neither a model file nor a built-in case ({', '.join(sorted(CASES))})"
+    )
+
+
+def describe(flutter, sweep: str) -> str:
+    """One line for a FlutterPoint (or its absence)."""
+    if flutter is None:
+        return f"no flutter in the {sweep} sweep"
+    return (
+        f"flutter: velocity {flutter.velocity:.6g} m/s, density {flutter.density:.6g} kg/m^3, "
+        f"dynamic pressure {flutter.dynamic_pressure:.6g} Pa, frequency "
+        f"{flutter.frequency:.6g} rad/s ({flutter.frequency / 6.283185307179586:.6g} Hz), "
+        f"mode {flutter.mode}"
+    )
+
+
+def run(args) -> int:
+    import json
+
+    from flutterscope.cli import UsageError
+    from flutterscope.model.analysis import diagram_report, flutter_analysis
+    from tqdm import tqdm
+
+    model = resolve_model(args.model)
+    if (args.start is None) != (args.stop is None):
+        raise UsageError("--from and --to go together: give both or neither")
+    index = 0 if args.sweep == "velocity" else 1
+    with tqdm(total=None, unit="solve", leave=False, disable=args.json or None,
+              file=sys.stderr) as bar:
+        def progress(velocity: float, density: float) -> None:
+            bar.update(1)
+            bar.set_postfix_str(f"{args.sweep} {(velocity, density)[index]:.4g}", refresh=False)
+
+        try:
+            diagram = flutter_analysis(
+                model, method=args.method, sweep=args.sweep, start=args.start,
+                stop=args.stop, points=args.points, fit=args.fit, progress=progress,
+            )
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+    if args.plot:
+        from flutterscope.plots import plot_flutter_diagram
+
+        plot_flutter_diagram(diagram, args.plot, sweep=args.sweep, mode_names=model.modes,
+                             title=f"{model.name}\n{args.method}, {args.sweep} sweep")
+    if args.json:
+        print(json.dumps(diagram_report(diagram, method=args.method, sweep=args.sweep)))
+    else:
+        print(describe(diagram.flutter, args.sweep))
+        if args.plot:
+            print(f"wrote {args.plot}")
+    return 0

@@ -1,0 +1,176 @@
+"""Flutter analysis of a model: the sweep, the solver, and the report (what the CLI runs).
+
+``flutter_analysis`` picks the sweep (``velocity`` at the model's density, or ``density``
+at the model's velocity), the solver (``pk`` on the table, or ``statespace`` on a rational
+fit of it) and the branches to ignore (rigid-body modes), and returns the
+:class:`~flutterscope.model.flutter.FlutterDiagram`. Without explicit bounds the sweep
+starts from a default range and widens it (``DEFAULT_WIDENINGS`` times, by
+``WIDENING_FACTOR`` in the swept variable) until a flutter point is found.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from flutterscope.model.aeroelastic import AeroelasticModel
+from flutterscope.model.flutter import (
+    FlutterDiagram,
+    statespace_eigenproblem,
+    structural_eigenvalues,
+    trace_branches,
+)
+from flutterscope.model.pk import PkEigenproblem, rigid_body_modes
+from flutterscope.model.rfa import fit_pade, fit_roger
+
+METHODS = ("pk", "statespace")
+SWEEPS = ("velocity", "density")
+FITS = {"roger": fit_roger, "pade": fit_pade}
+#: Default sweeps, as multiples of the model's own velocity or density.
+DEFAULT_VELOCITY_RANGE = (0.05, 3.0)
+DEFAULT_DENSITY_RANGE = (0.0, 4.0)
+WIDENING_FACTOR = 3.0
+DEFAULT_WIDENINGS = 2
+
+Progress = Callable[[float, float], None]
+
+
+def sweep_conditions(
+    model: AeroelasticModel, sweep: str, start: float, stop: float, points: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and density arrays of a sweep, shape (points,) each [m/s], [kg/m^3]."""
+    if points < 2:
+        raise ValueError(f"a sweep needs at least 2 points; got {points}")
+    if not stop > start:
+        raise ValueError(f"the sweep's end must exceed its start; got {start} .. {stop}")
+    swept = np.linspace(start, stop, points)
+    if sweep == "velocity":
+        if start <= 0:
+            raise ValueError(f"a velocity sweep must start above 0 m/s; got {start}")
+        return swept, np.full(points, model.density)
+    elif sweep == "density":
+        if start < 0:
+            raise ValueError(f"a density sweep must start at >= 0 kg/m^3; got {start}")
+        return np.full(points, model.velocity), swept
+    else:
+        raise ValueError(f"The 'sweep' parameter must be one of {SWEEPS}. Got {sweep!r} instead.")
+
+
+def flutter_analysis(
+    model: AeroelasticModel,
+    *,
+    method: str = "pk",
+    sweep: str = "velocity",
+    start: float | None = None,
+    stop: float | None = None,
+    points: int = 100,
+    fit: str = "roger",
+    progress: Progress | None = None,
+) -> FlutterDiagram:
+    """Flutter diagram of ``model`` over a velocity or density sweep.
+
+    Parameters
+    ----------
+    model : AeroelasticModel
+    method : {'pk', 'statespace'}
+        p-k on the tabulated ``Q(ik)``, or the exact eigenvalues of the aeroelastic state
+        space of a rational fit of it (method.md 2.3).
+    sweep : {'velocity', 'density'}
+        Velocity at the model's density [m/s], or density at the model's velocity [kg/m^3].
+    start, stop : float, optional
+        Bounds of the swept variable; both or neither. Without them the default range is
+        widened until flutter is found (module docstring).
+    points : int
+        Number of sweep points.
+    fit : {'roger', 'pade'}
+        The rational fit used by ``statespace``.
+    progress : callable ``(velocity, density) -> None``, optional
+        Called after every eigenproblem solve (for a progress bar in a shell).
+    """
+    if (start is None) != (stop is None):
+        raise ValueError("give both bounds of the sweep or neither")
+    eigenproblem_factory = _eigenproblem_factory(model, method, fit)
+    if start is None:
+        scale = model.velocity if sweep == "velocity" else model.density
+        low, high = DEFAULT_VELOCITY_RANGE if sweep == "velocity" else DEFAULT_DENSITY_RANGE
+        bounds = [(low * scale, high * scale * WIDENING_FACTOR**n)
+                  for n in range(DEFAULT_WIDENINGS + 1)]
+    else:
+        bounds = [(start, stop)]
+    for sweep_start, sweep_stop in bounds:
+        velocity, density = sweep_conditions(model, sweep, sweep_start, sweep_stop, points)
+        eigenproblem = eigenproblem_factory()
+        if progress is not None:
+            eigenproblem = _reporting(eigenproblem, progress)
+        diagram = trace_branches(
+            eigenproblem, velocity, density,
+            structural_eigenvalues(model.mass, model.damping, model.stiffness),
+            ignore=rigid_body_modes(model),
+        )
+        if diagram.flutter is not None:
+            break
+    return diagram
+
+
+def _eigenproblem_factory(model: AeroelasticModel, method: str, fit: str):
+    if method == "pk":
+        return lambda: PkEigenproblem(model.mass, model.damping, model.stiffness, model.gaf,
+                                      model.reference_length)
+    elif method == "statespace":
+        if fit not in FITS:
+            raise ValueError(
+                f"The 'fit' parameter must be one of {sorted(FITS)}. Got {fit!r} instead."
+            )
+        aerodynamics = FITS[fit](model.gaf).aerodynamics
+        return lambda: statespace_eigenproblem(model.mass, model.damping, model.stiffness,
+                                               aerodynamics, model.reference_length)
+    else:
+        raise ValueError(
+            f"The 'method' parameter must be one of {METHODS}. Got {method!r} instead."
+        )
+
+
+def _reporting(eigenproblem, progress: Progress):
+    def reporting(velocity: float, density: float):
+        result = eigenproblem(velocity, density)
+        progress(velocity, density)
+        return result
+
+    return reporting
+
+
+def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[str, Any]:
+    """The ``flutterscope flutter --json`` document of a diagram (issue 2's format).
+
+    ``{"method", "sweep", "flutter": {"velocity", "density", "dynamic_pressure",
+    "frequency", "mode"} or None, "points": [{"velocity", "density", "dynamic_pressure",
+    "modes": [{"frequency", "damping_ratio"}]}]}``; frequencies in rad/s, damping ratio
+    positive when stable.
+    """
+    flutter = diagram.flutter
+    return {
+        "method": method,
+        "sweep": sweep,
+        "flutter": None if flutter is None else {
+            "velocity": flutter.velocity,
+            "density": flutter.density,
+            "dynamic_pressure": flutter.dynamic_pressure,
+            "frequency": flutter.frequency,
+            "mode": flutter.mode,
+        },
+        "points": [
+            {
+                "velocity": float(diagram.velocity[index]),
+                "density": float(diagram.density[index]),
+                "dynamic_pressure": float(diagram.dynamic_pressure[index]),
+                "modes": [
+                    {"frequency": float(frequency), "damping_ratio": float(damping_ratio)}
+                    for frequency, damping_ratio in zip(
+                        diagram.frequency[index], diagram.damping_ratio[index], strict=True
+                    )
+                ],
+            }
+            for index in range(len(diagram.velocity))
+        ],
+    }

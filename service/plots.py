@@ -1,0 +1,122 @@
+"""Matplotlib figures of model-core results (Agg backend: files only, no display).
+
+One function per figure, each taking a result object and a path:
+
+- :func:`plot_flutter_diagram`: damping ratio and frequency against the swept variable,
+  one colour per branch, the flutter point marked;
+- :func:`plot_rational_fit`: tabulated against fitted ``Q(ik)`` per element (the paper's
+  figure 4), real and imaginary parts.
+"""
+
+from __future__ import annotations
+
+import textwrap
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+import numpy as np  # noqa: E402
+from flutterscope.model.flutter import FlutterDiagram  # noqa: E402
+from flutterscope.model.rfa import RationalFit  # noqa: E402
+
+SWEPT_AXIS = {"velocity": ("velocity", "velocity V [m/s]"),
+              "density": ("density", "density rho [kg/m^3]")}
+
+
+def plot_flutter_diagram(
+    diagram: FlutterDiagram,
+    path: str | Path,
+    *,
+    sweep: str = "velocity",
+    mode_names: Sequence[str] | None = None,
+    title: str | None = None,
+) -> None:
+    """Write the flutter diagram of ``diagram`` to ``path`` (PNG, PDF, SVG by suffix).
+
+    Parameters
+    ----------
+    diagram : FlutterDiagram
+    path : str or Path
+    sweep : {'velocity', 'density'}
+        The variable on the horizontal axis.
+    mode_names : sequence of str, optional
+        Legend entries, one per branch.
+    title : str, optional
+    """
+    if sweep not in SWEPT_AXIS:
+        raise ValueError(
+            f"The 'sweep' parameter must be one of {sorted(SWEPT_AXIS)}. Got {sweep!r} instead."
+        )
+    attribute, label = SWEPT_AXIS[sweep]
+    swept = getattr(diagram, attribute)
+    names = mode_names or [f"mode {index}" for index in range(diagram.n_modes)]
+    figure, (damping_axes, frequency_axes) = plt.subplots(2, 1, sharex=True, figsize=(8, 7))
+    colours = plt.get_cmap("tab10")
+    for mode in range(diagram.n_modes):
+        colour = colours(mode % 10)
+        damping_axes.plot(swept, diagram.damping_ratio[:, mode], color=colour, label=names[mode])
+        frequency_axes.plot(swept, diagram.frequency[:, mode], color=colour)
+    damping_axes.axhline(0.0, color="black", linewidth=0.8)
+    flutter = diagram.flutter
+    if flutter is not None:
+        at = getattr(flutter, attribute)
+        for axes in (damping_axes, frequency_axes):
+            axes.axvline(at, color="black", linestyle="--", linewidth=0.8)
+        damping_axes.plot([at], [0.0], "kx", markersize=10, markeredgewidth=2)
+        frequency_axes.plot([at], [flutter.frequency], "kx", markersize=10, markeredgewidth=2,
+                            label=f"flutter: {label.split(' [')[0]} = {at:.4g}, "
+                                  f"omega = {flutter.frequency:.4g} rad/s, mode {flutter.mode}")
+        frequency_axes.legend(loc="best", fontsize="small")
+    damping_axes.set_ylabel("damping ratio zeta [-]\n(positive = stable)")
+    frequency_axes.set_ylabel("frequency omega [rad/s]")
+    frequency_axes.set_xlabel(label)
+    damping_axes.legend(loc="best", fontsize="small", ncol=2)
+    damping_axes.grid(True, alpha=0.3)
+    frequency_axes.grid(True, alpha=0.3)
+    if title:
+        lines = [textwrap.shorten(line, 110) for line in title.splitlines()]
+        damping_axes.set_title("\n".join(lines), fontsize="medium")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_rational_fit(
+    fit: RationalFit, path: str | Path, *, mode_names: Sequence[str] | None = None
+) -> None:
+    """Write tabulated (markers) against fitted (lines) ``Q(ik)`` per element to ``path``.
+
+    One panel per element ``(i, j)``: real part in blue, imaginary part in orange, against
+    ``k``; the panel title gives the element's relative error.
+    """
+    n_modes = fit.tabulated.shape[1]
+    names = mode_names or [str(index) for index in range(n_modes)]
+    k = fit.reduced_frequencies
+    dense = np.linspace(k.min(), k.max(), 400)
+    fitted = fit.aerodynamics.evaluate(1j * dense)
+    size = max(2.2, 12.0 / n_modes)
+    figure, axes = plt.subplots(n_modes, n_modes, figsize=(size * n_modes, size * n_modes),
+                                squeeze=False)
+    for i in range(n_modes):
+        for j in range(n_modes):
+            panel = axes[i, j]
+            panel.plot(k, fit.tabulated[:, i, j].real, "o", color="C0", markersize=3)
+            panel.plot(k, fit.tabulated[:, i, j].imag, "s", color="C1", markersize=3)
+            panel.plot(dense, fitted[:, i, j].real, "-", color="C0", linewidth=1)
+            panel.plot(dense, fitted[:, i, j].imag, "-", color="C1", linewidth=1)
+            panel.set_title(f"Q[{names[i]}, {names[j]}]  err {fit.relative_error[i, j]:.1e}",
+                            fontsize="x-small")
+            panel.tick_params(labelsize="xx-small")
+    for j in range(n_modes):
+        axes[-1, j].set_xlabel("k [-]", fontsize="x-small")
+    figure.suptitle(
+        f"{fit.method} fit of Q(ik): markers tabulated, lines fitted; "
+        "blue Re Q, orange Im Q", fontsize="small",
+    )
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    plt.close(figure)

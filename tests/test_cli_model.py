@@ -1,0 +1,112 @@
+"""The model-core commands end to end, in process: files written and read back."""
+
+import json
+
+import pytest
+from flutterscope.cli import main
+from flutterscope.model.modelfile import load_model
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def test_cases_lists_every_built_in_case_with_its_parameters(capsys):
+    assert main(["cases"]) == 0
+    out = capsys.readouterr().out
+    assert "typical-section:" in out and "bah:" in out
+    assert "    mu = 20.0" in out and "    theodorsen = exact" in out
+
+
+def test_case_writes_a_model_file_with_the_overrides(tmp_path, capsys):
+    path = tmp_path / "section.json"
+    assert main(["case", "typical-section", "--set", "mu=40", "--set", "b=2", "-o",
+                 str(path)]) == 0
+    model = load_model(path)
+    assert model.reference_length == 2.0
+    assert model.density == pytest.approx(1.0 / (3.141592653589793 * 40 * 4))
+
+
+def test_case_with_a_bad_parameter_is_a_one_line_usage_error(tmp_path, capsys):
+    assert main(["case", "typical-section", "--set", "mu=abc", "-o",
+                 str(tmp_path / "x.json")]) == 2
+    error = capsys.readouterr().err
+    assert error == (
+        "flutterscope case: error: parameter 'mu' of case 'typical-section' expects a number;"
+        " got 'abc'\n"
+    )
+
+
+def test_flutter_json_has_the_issue_format_and_the_textbook_answer(capsys):
+    assert main(["flutter", "typical-section", "--json", "--points", "40"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) == {"method", "sweep", "flutter", "points"}
+    assert (report["method"], report["sweep"]) == ("pk", "velocity")
+    assert set(report["flutter"]) == {"velocity", "density", "dynamic_pressure", "frequency",
+                                      "mode"}
+    assert report["flutter"]["velocity"] == pytest.approx(2.184, rel=2e-3)
+    assert len(report["points"]) == 40
+    point = report["points"][-1]
+    assert set(point) == {"velocity", "density", "dynamic_pressure", "modes"}
+    assert set(point["modes"][0]) == {"frequency", "damping_ratio"}
+    # Past flutter the pitch branch is unstable: negative damping ratio.
+    assert point["modes"][report["flutter"]["mode"]]["damping_ratio"] < 0
+
+
+def test_flutter_density_sweep_in_state_space_finds_the_same_dynamic_pressure(capsys):
+    assert main(["flutter", "typical-section", "--json"]) == 0
+    pk = json.loads(capsys.readouterr().out)["flutter"]
+    assert main(["flutter", "typical-section", "--json", "--method", "statespace",
+                 "--sweep", "density", "--from", "0", "--to", "0.05", "--points", "30"]) == 0
+    statespace = json.loads(capsys.readouterr().out)["flutter"]
+    # Another velocity, so another reduced frequency: only roughly the same pressure.
+    assert statespace["dynamic_pressure"] == pytest.approx(pk["dynamic_pressure"], rel=0.1)
+    assert statespace["velocity"] == 2.0  # the model's own velocity
+
+
+def test_flutter_without_a_crossing_in_range_reports_null(capsys):
+    assert main(["flutter", "typical-section", "--json", "--from", "0.5", "--to", "1.5",
+                 "--points", "10"]) == 0
+    assert json.loads(capsys.readouterr().out)["flutter"] is None
+
+
+def test_flutter_plot_is_written(tmp_path, capsys):
+    path = tmp_path / "diagram.png"
+    assert main(["flutter", "typical-section", "--points", "30", "--plot", str(path)]) == 0
+    assert path.read_bytes().startswith(PNG_SIGNATURE)
+    assert "flutter: velocity 2.18" in capsys.readouterr().out
+
+
+def test_bad_model_file_is_a_one_line_error_naming_the_field(tmp_path, capsys):
+    path = tmp_path / "bad.json"
+    assert main(["case", "typical-section", "-o", str(path)]) == 0
+    document = json.loads(path.read_text())
+    document["gaf"]["real"][3] = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    path.write_text(json.dumps(document))
+    capsys.readouterr()
+    assert main(["flutter", str(path)]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope flutter: error: gaf.real[3]: expected a 2x2 matrix, found 2x3\n"
+    )
+
+
+def test_unknown_model_and_half_bounds_are_usage_errors(capsys):
+    assert main(["flutter", "no-such-thing"]) == 2
+    assert "neither a model file nor a built-in case" in capsys.readouterr().err
+    assert main(["flutter", "typical-section", "--from", "1"]) == 2
+    assert "--from and --to go together" in capsys.readouterr().err
+
+
+def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):
+    path = tmp_path / "fit.png"
+    assert main(["rfa", "typical-section", "--method", "pade", "--plot", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("pade fit, 8 aerodynamic states")
+    assert "largest" in out
+    assert path.read_bytes().startswith(PNG_SIGNATURE)
+
+
+def test_demo_prints_the_flutter_point_and_writes_the_diagram(tmp_path, capsys):
+    path = tmp_path / "demo" / "flutter.png"
+    assert main(["demo", "-o", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "U/(b omega_theta) = 2.18" in out
+    assert path.read_bytes().startswith(PNG_SIGNATURE)
