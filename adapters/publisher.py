@@ -129,6 +129,11 @@ class RunPublisher:
         self._publishers["sample"].put(sample.SerializeToString())
         self.n_published += 1
 
+    def publish_encoded(self, data: bytes) -> None:
+        """:meth:`publish` for a Sample already encoded (``codec.encode_samples``)."""
+        self._publishers["sample"].put(data)
+        self.n_published += 1
+
     def publish_message(self, channel: str, message) -> None:
         """Put any message of the run's own channels (``info``, ``sample``)."""
         if channel not in self._publishers:

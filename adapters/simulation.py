@@ -231,10 +231,17 @@ class NewmarkSimulation:
                 f"excitation must have shape (n_steps, {self.n_modes}); found {excitation.shape}"
             )
         states = np.empty((excitation.shape[0], self.transition.shape[0]))
-        if self.nonlinearities:
-            state = self._run_nonlinear(np.array(state, dtype=float), excitation, states)
-        else:
-            state = self._run_linear(np.array(state, dtype=float), excitation, states)
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported below
+            if self.nonlinearities:
+                state = self._run_nonlinear(np.array(state, dtype=float), excitation, states)
+            else:
+                state = self._run_linear(np.array(state, dtype=float), excitation, states)
+        if not np.all(np.isfinite(state)):
+            raise FloatingPointError(
+                f"the response overflowed within {excitation.shape[0]} steps: the system is "
+                "unstable at this dynamic pressure (above flutter); simulate fewer steps or "
+                "add a structural nonlinearity"
+            )
         return self._trajectory(states, excitation), state
 
     def trajectory_of(self, states: np.ndarray, excitation: np.ndarray) -> Trajectory:

@@ -152,6 +152,34 @@ class RecordingWriter:
         else:
             self.flush_if_due()
 
+    def write_many(self, topic: str, datas: list[bytes], log_times: list[int]) -> None:
+        """:meth:`write` for a block of encoded messages on one topic (a simulation chunk).
+
+        The flush schedule holds as for single writes: the block is split at every
+        ``flush_messages`` boundary.
+        """
+        if len(datas) != len(log_times):
+            raise ValueError(
+                f"expected one log time per message; got {len(datas)} messages and "
+                f"{len(log_times)} log times"
+            )
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            channel_id = self._register(topic)
+        now = time.time_ns()
+        add_message = self._writer.add_message
+        for data, log_time in zip(datas, log_times, strict=True):
+            add_message(
+                channel_id, log_time=log_time, data=data, publish_time=now, sequence=self.n_messages
+            )
+            self.n_messages += 1
+            if self._unflushed == 0:
+                self._oldest_unflushed = time.monotonic()
+            self._unflushed += 1
+            if self._unflushed >= self.flush_messages:
+                self.flush()
+        self.flush_if_due()
+
     def write_message(self, topic: str, message: Message, log_time: int | None = None) -> None:
         """:meth:`write` for a protobuf message object."""
         self.write(topic, message.SerializeToString(), log_time)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import StreamValidator, encode, make_sample, matrix
+from flutterscope.wire.codec import StreamValidator, encode, encode_samples, make_sample, matrix
 from flutterscope.wire.keys import run_key
 
 N_MODES = 2
@@ -136,3 +136,18 @@ def test_estimate_steps_may_repeat_but_not_go_back(validator):
     assert feed(validator, "estimate", pb.Estimate(step=5)) is not None
     assert feed(validator, "estimate", pb.Estimate(step=4)) is None
     assert validator.rejections == {"step_not_increasing": 1}
+
+
+@pytest.mark.parametrize("n_modes, first_step", [(1, 0), (2, 100), (20, 16_370), (4, 2**21 - 5)])
+def test_block_encoding_equals_protobuf_serialization(n_modes, first_step):
+    rng = np.random.default_rng(n_modes)
+    n_rows = 40
+    vectors = tuple(rng.standard_normal((n_rows, n_modes)) for _ in range(4)) + (
+        np.zeros((n_rows, 0)),
+    )
+    time = 0.01 * np.arange(first_step, first_step + n_rows)
+    encoded = encode_samples(first_step, time, vectors)
+    for row, data in enumerate(encoded):
+        expected = make_sample(first_step + row, time[row], *(v[row] for v in vectors[:4]))
+        assert data == expected.SerializeToString(), f"row {row}"
+    assert len(encoded) == n_rows

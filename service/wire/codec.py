@@ -117,6 +117,94 @@ def make_sample(
     return sample
 
 
+# Wire-format tags of Sample (schemas/flutterscope.proto): field number << 3 | wire type.
+_STEP_TAG, _TIME_TAG = 0x08, 0x11  # varint, fixed64
+_VECTOR_TAGS = (0x1A, 0x22, 0x2A, 0x32, 0x3A)  # q, qdot, qddot, force, excitation: packed
+
+
+def encode_samples(
+    first_step: int, time: np.ndarray, vectors: tuple[np.ndarray, ...]
+) -> list[bytes]:
+    """Protobuf encodings of consecutive Samples, built for a whole block at once.
+
+    Byte for byte what ``Sample(...).SerializeToString()`` gives (a test pins this), at a
+    fraction of the cost: every Sample of a run has the same layout apart from the varint
+    of its step, so the block is one ``uint8`` array per step-varint width.
+
+    Parameters
+    ----------
+    first_step : int
+        Step of the first row; the rows have steps ``first_step, first_step + 1, ...``.
+    time : ndarray, shape (n_rows,)
+        [s].
+    vectors : tuple of 5 ndarrays, shape (n_rows, n_modes) or (n_rows, 0)
+        ``q, qdot, qddot, force, excitation`` (width 0: the field is left empty).
+    """
+    n_rows = len(time)
+    steps = np.arange(first_step, first_step + n_rows, dtype=np.uint64)
+    body_parts = []
+    for tag, values in zip(_VECTOR_TAGS, vectors, strict=True):
+        values = np.ascontiguousarray(values, dtype="<f8").reshape(n_rows, -1)
+        if values.shape[1] == 0:
+            continue
+        header = np.frombuffer(bytes([tag]) + _varint(8 * values.shape[1]), dtype=np.uint8)
+        body_parts += [np.broadcast_to(header, (n_rows, header.size)), values.view(np.uint8)]
+    time_bytes = np.ascontiguousarray(time, dtype="<f8").reshape(n_rows, 1).view(np.uint8)
+    encoded: list[bytes] = []
+    start = 0
+    while start < n_rows:
+        width = _varint_width(int(steps[start]))
+        # rows whose step varint has this width: up to the next power of 128
+        stop = start + min(n_rows - start, int(128**width) - int(steps[start]))
+        if steps[start] == 0 or time[start] == 0.0:
+            # proto3 leaves zero scalars out: let protobuf encode this one row
+            encoded.append(_one_sample(int(steps[start]), time[start], vectors, start))
+            start += 1
+            continue
+        rows = slice(start, stop)
+        step_bytes = np.empty((stop - start, width), dtype=np.uint8)
+        remaining = steps[rows].copy()
+        for column in range(width):
+            step_bytes[:, column] = (remaining & np.uint64(0x7F)) | (
+                np.uint64(0x80) if column < width - 1 else np.uint64(0)
+            )
+            remaining >>= np.uint64(7)
+        block = np.hstack(
+            [
+                np.full((stop - start, 1), _STEP_TAG, dtype=np.uint8),
+                step_bytes,
+                np.full((stop - start, 1), _TIME_TAG, dtype=np.uint8),
+                time_bytes[rows],
+            ]
+            + [part[rows] for part in body_parts]
+        )
+        flat, row_length = block.tobytes(), block.shape[1]
+        encoded.extend(flat[i : i + row_length] for i in range(0, len(flat), row_length))
+        start = stop
+    return encoded
+
+
+def _one_sample(step: int, time: float, vectors, row: int) -> bytes:
+    fields = ("q", "qdot", "qddot", "force", "excitation")
+    sample = pb.Sample(step=step, time=float(time))
+    for field, values in zip(fields, vectors, strict=True):
+        getattr(sample, field).extend(np.asarray(values[row], dtype=float).tolist())
+    return sample.SerializeToString()
+
+
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while value >= 0x80:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def _varint_width(value: int) -> int:
+    return max(1, (value.bit_length() + 6) // 7)
+
+
 def sample_arrays(sample: pb.Sample) -> dict[str, np.ndarray]:
     """The vectors of a Sample as ``ndarray, shape (n_modes,)`` (or (0,) when empty)."""
     return {

@@ -1,0 +1,257 @@
+"""A built-in simulation run: the model at one dynamic pressure, its RunInfo with the exact
+reference answer, and its samples chunk by chunk, for the ``sim`` command to record or publish.
+
+The reference fields come from the linear system the simulation integrates: the tracked
+structural branches of :func:`flutterscope.model.statespace.aeroelastic_system` at the run's
+dynamic pressure (frequency, damping ratio per mode) and the flutter point of a density sweep
+at the model's velocity (method.md 1: other dynamic pressures are other densities).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from flutterscope.adapters.simulation import (
+    Excitation,
+    NewmarkSimulation,
+    Nonlinearity,
+    Trajectory,
+    add_measurement_noise,
+    channel_rms,
+    default_time_step,
+)
+from flutterscope.model.aeroelastic import AeroelasticModel
+from flutterscope.model.flutter import (
+    statespace_eigenproblem,
+    structural_eigenvalues,
+    trace_branches,
+)
+from flutterscope.model.statespace import (
+    RationalAerodynamics,
+    aeroelastic_system,
+    modal_properties,
+)
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import encode_samples
+
+logger = logging.getLogger(__name__)
+
+# Reference flutter search: density sweep from 0 to this multiple of the larger of the
+# run's and the model's own dynamic pressure, in this many points.
+FLUTTER_SEARCH_FACTOR = 4.0
+FLUTTER_SEARCH_POINTS = 41
+# Default excitation amplitude: the force that deflects each mode statically by this [-].
+DEFAULT_STATIC_DEFLECTION = 0.01
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """What ``flutterscope sim`` was asked to do.
+
+    Attributes
+    ----------
+    dynamic_pressure : float
+        [Pa].
+    n_steps : int
+        Samples to produce, including the initial one at t = 0.
+    dt : float or None
+        [s]; ``None``: 40 samples per period of the fastest mode.
+    excitation : str
+        See :class:`~flutterscope.adapters.simulation.Excitation`.
+    amplitude : float or None
+        [N] on every mode; ``None``: per mode the force that deflects it statically by
+        ``DEFAULT_STATIC_DEFLECTION``.
+    noise : float
+        Measurement noise, relative to each channel's RMS [-].
+    seed : int
+    nonlinearities : tuple of Nonlinearity
+    chunk_steps : int
+        Samples integrated per chunk (memory bound; the noise RMS is taken on the first).
+    """
+
+    dynamic_pressure: float
+    n_steps: int
+    dt: float | None = None
+    excitation: str = "random"
+    amplitude: float | None = None
+    noise: float = 0.0
+    seed: int = 0
+    nonlinearities: tuple[Nonlinearity, ...] = ()
+    chunk_steps: int = 16384
+
+
+class SimulationRun:
+    """The model, its rational aerodynamics and the settings, ready to produce samples.
+
+    Attributes
+    ----------
+    simulation : NewmarkSimulation
+    info : RunInfo
+        With the reference fields filled in.
+    """
+
+    def __init__(
+        self,
+        model: AeroelasticModel,
+        aerodynamics: RationalAerodynamics,
+        settings: SimulationSettings,
+        *,
+        run_id: str,
+        source: str = "flutterscope sim (Newmark average acceleration)",
+    ):
+        if not settings.n_steps >= 1:
+            raise ValueError(f"n_steps must be >= 1; got {settings.n_steps!r}")
+        if not (np.isfinite(settings.noise) and settings.noise >= 0):
+            raise ValueError(f"noise must be finite and >= 0; got {settings.noise!r}")
+        self.model, self.aerodynamics, self.settings = model, aerodynamics, settings
+        dynamic_pressure = settings.dynamic_pressure
+        system = aeroelastic_system(
+            model.mass,
+            model.damping,
+            model.stiffness,
+            aerodynamics,
+            model.reference_length,
+            model.velocity,
+            dynamic_pressure,
+        )
+        dt = (
+            settings.dt if settings.dt is not None else default_time_step(np.linalg.eigvals(system))
+        )
+        self.simulation = NewmarkSimulation(
+            model.mass,
+            model.damping,
+            model.stiffness,
+            aerodynamics,
+            reference_length=model.reference_length,
+            velocity=model.velocity,
+            dynamic_pressure=dynamic_pressure,
+            dt=dt,
+            nonlinearities=settings.nonlinearities,
+        )
+        self.info = self._run_info(run_id, source)
+
+    @property
+    def dt(self) -> float:
+        return self.simulation.dt
+
+    def chunks(self) -> Iterator[tuple[int, Trajectory]]:
+        """``(first_step, trajectory)`` chunks covering steps ``0 .. n_steps - 1``."""
+        model, settings = self.model, self.settings
+        rng = np.random.default_rng(settings.seed)
+        excitation = Excitation(
+            settings.excitation, self._amplitude(), self.dt, self._frequency_band(), rng
+        )
+        noise_rng = np.random.default_rng([settings.seed, 1])
+        q0, qdot0 = excitation.initial_conditions(model.mass, model.stiffness)
+        first_force = excitation.next(1)
+        state = self.simulation.initial_state(q0, qdot0, first_force[0])
+        # the first chunk starts with the initial sample at t = 0, the others continue
+        chunk = self.simulation.trajectory_of(state, first_force)
+        rms, step = None, 0
+        while step < settings.n_steps:
+            n_new = min(settings.chunk_steps, settings.n_steps - step) - (
+                chunk.n_steps if chunk is not None else 0
+            )
+            if n_new > 0:
+                trajectory, state = self.simulation.run(state, excitation.next(n_new))
+                chunk = trajectory if chunk is None else _concatenate(chunk, trajectory)
+            rms = channel_rms(chunk) if rms is None else rms
+            yield step, add_measurement_noise(chunk, settings.noise, rms, noise_rng)
+            step += chunk.n_steps
+            chunk = None
+
+    def _amplitude(self) -> np.ndarray:
+        if self.settings.amplitude is not None:
+            return np.full(self.model.n_modes, float(self.settings.amplitude))
+        diagonal = np.diag(self.model.stiffness).copy()
+        # rigid-body modes have no stiffness: scale them like the stiffest mode instead
+        diagonal[diagonal <= 0] = diagonal.max() if diagonal.max() > 0 else 1.0
+        return DEFAULT_STATIC_DEFLECTION * diagonal
+
+    def _frequency_band(self) -> tuple[float, float]:
+        frequencies = np.abs(
+            structural_eigenvalues(self.model.mass, self.model.damping, self.model.stiffness).imag
+        )
+        frequencies = frequencies[frequencies > 0]
+        if frequencies.size == 0:
+            return (0.1, 1.0)
+        return (0.5 * frequencies.min(), 1.5 * frequencies.max())
+
+    def _run_info(self, run_id: str, source: str) -> pb.RunInfo:
+        model, dynamic_pressure = self.model, self.settings.dynamic_pressure
+        density = 2 * dynamic_pressure / model.velocity**2
+        info = pb.RunInfo(
+            run_id=run_id,
+            modes=list(model.modes),
+            dt=self.dt,
+            dynamic_pressure=dynamic_pressure,
+            velocity=model.velocity,
+            density=density,
+            reference_length=model.reference_length,
+            mass=model.mass.ravel(),
+            damping=model.damping.ravel(),
+            stiffness=model.stiffness.ravel(),
+            source=source,
+            model_name=model.name,
+            description=_describe(self.settings),
+        )
+        if model.mach is not None:
+            info.mach = model.mach
+        eigenproblem = statespace_eigenproblem(
+            model.mass, model.damping, model.stiffness, self.aerodynamics, model.reference_length
+        )
+        start = structural_eigenvalues(model.mass, model.damping, model.stiffness)
+        velocity = np.full(FLUTTER_SEARCH_POINTS, model.velocity)
+        if density > 0:
+            # the run's own condition: track the structural branches from density 0 to it
+            at_run = trace_branches(
+                eigenproblem, velocity[:8], np.linspace(0, density, 9)[1:], start
+            )
+            frequency, damping_ratio = at_run.frequency[-1], at_run.damping_ratio[-1]
+        else:
+            frequency, damping_ratio = modal_properties(start)
+        info.reference_frequency.extend(frequency)
+        info.reference_damping_ratio.extend(damping_ratio)
+        top = FLUTTER_SEARCH_FACTOR * max(dynamic_pressure, model.dynamic_pressure)
+        densities = np.linspace(0, 2 * top / model.velocity**2, FLUTTER_SEARCH_POINTS + 1)[1:]
+        sweep = trace_branches(eigenproblem, velocity, densities, start)
+        if sweep.flutter is not None:
+            info.reference_flutter_dynamic_pressure = sweep.flutter.dynamic_pressure
+            info.reference_flutter_frequency = sweep.flutter.frequency
+        else:
+            logger.info("no flutter up to %.4g Pa in the reference sweep", top)
+        return info
+
+
+def _concatenate(first: Trajectory, second: Trajectory) -> Trajectory:
+    return Trajectory(
+        *(
+            np.vstack([getattr(first, name), getattr(second, name)])
+            for name in ("q", "qdot", "qddot", "force", "excitation")
+        )
+    )
+
+
+def _describe(settings: SimulationSettings) -> str:
+    nonlinear = ", ".join(f"{n.kind} mode {n.mode} {n.value:g}" for n in settings.nonlinearities)
+    return (
+        f"excitation={settings.excitation} amplitude={settings.amplitude} "
+        f"noise={settings.noise:g} seed={settings.seed}"
+        + (f" nonlinear: {nonlinear}" if nonlinear else "")
+    )
+
+
+def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[bytes]:
+    """Encoded Samples of a chunk, steps from ``first_step``, ``time = step dt``."""
+    time = dt * np.arange(first_step, first_step + trajectory.n_steps)
+    vectors = (
+        trajectory.q,
+        trajectory.qdot,
+        trajectory.qddot,
+        trajectory.force,
+        trajectory.excitation,
+    )
+    return encode_samples(first_step, time, vectors)

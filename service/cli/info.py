@@ -1,0 +1,55 @@
+"""``flutterscope info``: what a recording holds: runs, channels, message counts, duration
+and missing steps. Reads truncated (crashed) recordings up to their last flush."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+# Gaps listed in full up to this many; beyond, only their number.
+MAX_LISTED_GAPS = 10
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("info", help="summarize an MCAP recording", description=__doc__)
+    parser.add_argument("recording", type=Path, metavar="FILE.mcap")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from flutterscope.cli import UsageError
+    from flutterscope.recording import summarize_recording
+
+    if not args.recording.is_file():
+        raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    summaries = summarize_recording(args.recording)
+    print(f"{args.recording}: {len(summaries)} run(s)")
+    for summary in summaries:
+        print(f"run {summary.run_id}")
+        if summary.n_modes:
+            print(f"  model       {summary.model_name}")
+            print(f"  source      {summary.source}")
+            print(
+                f"  modes       {summary.n_modes}, dt {summary.dt:.6g} s, dynamic pressure "
+                f"{summary.dynamic_pressure:.6g} Pa"
+            )
+        else:
+            print("  (no RunInfo recorded)")
+        for channel, count in summary.counts.items():
+            print(f"  {channel:<11} {count} message(s)")
+        if summary.first_step is not None:
+            print(
+                f"  steps       {summary.first_step} .. {summary.last_step}, "
+                f"{summary.duration:.6g} s simulated"
+            )
+            listed = ", ".join(f"{a}->{b}" for a, b in summary.gaps[:MAX_LISTED_GAPS])
+            more = (
+                f" (+{len(summary.gaps) - MAX_LISTED_GAPS} more)"
+                if (len(summary.gaps) > MAX_LISTED_GAPS)
+                else ""
+            )
+            print(
+                f"  gaps        {len(summary.gaps)} ({summary.n_missing} missing step(s))"
+                + (f": {listed}{more}" if listed else "")
+            )
+    return 0

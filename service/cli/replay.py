@@ -1,0 +1,59 @@
+"""``flutterscope replay``: publish a recording over zenoh with its original pacing (scaled
+by ``--speed``, or as fast as subscribers take it with ``--fast``), like a live run."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    from flutterscope.wire.session import add_session_arguments
+
+    parser = subparsers.add_parser(
+        "replay", help="publish a recorded run over zenoh as if it were live", description=__doc__
+    )
+    parser.add_argument("recording", type=Path, metavar="FILE.mcap")
+    pacing = parser.add_mutually_exclusive_group()
+    pacing.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="X times the recorded pace (default 1)",
+    )
+    pacing.add_argument("--fast", action="store_true", help="no pacing")
+    parser.add_argument("--run-id", metavar="NEW", help="publish the (single) run as NEW")
+    parser.add_argument(
+        "--wait-for-subscriber",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="wait this long for a subscriber before each run starts [s]",
+    )
+    add_session_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from flutterscope.adapters.replay import replay
+    from flutterscope.cli import UsageError
+    from flutterscope.wire.session import session_from_arguments
+
+    if not args.recording.is_file():
+        raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    with session_from_arguments(args) as session:
+        try:
+            result = replay(
+                args.recording,
+                session,
+                speed=None if args.fast else args.speed,
+                run_id=args.run_id,
+                wait_for_subscriber=args.wait_for_subscriber,
+            )
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+    for run_id, count in result.n_samples.items():
+        stopped = " (stopped by control)" if run_id in result.stopped else ""
+        print(f"replayed run {run_id}: {count} samples{stopped}")
+    return 0

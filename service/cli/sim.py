@@ -1,0 +1,280 @@
+"""``flutterscope sim``: the built-in Newmark simulation of a model or case at one dynamic
+pressure, written to MCAP directly (fast) and/or published over zenoh step by step."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+from flutterscope.cli import UsageError
+
+logger = logging.getLogger(__name__)
+
+EXCITATIONS = ("random", "multisine", "impulse", "none")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "sim",
+        help="simulate a model at one dynamic pressure (Newmark), record and/or publish it",
+        description=__doc__,
+    )
+    parser.add_argument("model", metavar="MODEL|CASE", help="model file (JSON) or built-in case")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="parameter of a built-in case (repeatable)",
+    )
+    parser.add_argument(
+        "--dynamic-pressure",
+        type=float,
+        required=True,
+        metavar="Q",
+        help="dynamic pressure of the run [Pa], at the model's velocity",
+    )
+    parser.add_argument(
+        "--dt",
+        type=float,
+        help="time step [s] (default: 40 samples per period of the fastest mode)",
+    )
+    length = parser.add_mutually_exclusive_group()
+    length.add_argument("--steps", type=int, help="number of samples (default 10000)")
+    length.add_argument("--duration", type=float, help="simulated time [s]")
+    parser.add_argument(
+        "--excitation",
+        choices=EXCITATIONS,
+        default="random",
+        help="applied force on every mode: white noise, multisine, an impulse "
+        "at t=0, or none (free decay from the static deflection)",
+    )
+    parser.add_argument(
+        "--amplitude",
+        type=float,
+        help="excitation amplitude [N] (impulse: [N s]); default: the force "
+        "that deflects each mode statically by 0.01",
+    )
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian measurement noise relative to each channel's RMS",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--freeplay",
+        action="append",
+        default=[],
+        metavar="MODE:GAP",
+        help="freeplay of half-width GAP on MODE (index or name), repeatable",
+    )
+    parser.add_argument(
+        "--cubic",
+        action="append",
+        default=[],
+        metavar="MODE:COEF",
+        help="cubic stiffness COEF*q^3 [N/unit^3] on MODE, repeatable",
+    )
+    parser.add_argument(
+        "--lags",
+        type=str,
+        metavar="B1,B2,...",
+        help="Roger lag roots of the rational fit (default: spread over the table)",
+    )
+    parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="write the run here")
+    parser.add_argument(
+        "--publish",
+        action="store_true",
+        help="publish over zenoh step by step; stops on a Control STOP",
+    )
+    parser.add_argument("--run-id", help="run id (default sim-<UTC time>)")
+    parser.add_argument(
+        "--wait-for-subscriber",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="with --publish: wait this long for a subscriber [s]",
+    )
+    from flutterscope.wire.session import add_session_arguments
+
+    add_session_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from flutterscope.adapters.simulation_run import SimulationRun
+
+    if args.record is None and not args.publish:
+        raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
+    model = _load_model(args.model, args.set)
+    aerodynamics = _rational_fit(model, args.lags)
+    settings = _settings(args, model)
+    run_id = args.run_id or time.strftime("sim-%Y%m%dT%H%M%SZ", time.gmtime())
+    try:
+        simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    started = time.perf_counter()
+    try:
+        n_samples, stopped = _execute(simulation_run, args)
+    except FloatingPointError as error:
+        print(f"flutterscope sim: {error}", file=sys.stderr)
+        return 1
+    elapsed = time.perf_counter() - started
+    info = simulation_run.info
+    flutter = (
+        f"{info.reference_flutter_dynamic_pressure:.6g} Pa"
+        if info.HasField("reference_flutter_dynamic_pressure")
+        else "none found"
+    )
+    print(
+        f"run {run_id}: {n_samples} samples, dt {info.dt:.6g} s, dynamic pressure "
+        f"{info.dynamic_pressure:.6g} Pa, reference flutter {flutter}, "
+        f"{n_samples / max(elapsed, 1e-9):,.0f} steps/s"
+        + (", stopped by control" if stopped else "")
+    )
+    if args.record is not None:
+        print(f"recorded {args.record}")
+    return 0
+
+
+def _execute(simulation_run, args) -> tuple[int, bool]:
+    """Produce every chunk into the recording and/or the publisher; (samples, stopped)."""
+    import contextlib
+
+    import numpy as np
+    from flutterscope.adapters.simulation_run import encoded_samples
+    from flutterscope.recording import RecordingWriter
+    from flutterscope.wire.keys import run_key
+
+    info = simulation_run.info
+    with contextlib.ExitStack() as stack:
+        writer = (
+            stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
+        )
+        publisher = None
+        if args.publish:
+            from flutterscope.adapters.publisher import RunPublisher
+
+            publisher = stack.enter_context(
+                RunPublisher(
+                    info,
+                    config_file=args.zenoh_config,
+                    role=args.zenoh_role,
+                    port=args.zenoh_port,
+                    wait_for_subscriber=args.wait_for_subscriber,
+                )
+            )
+        start_ns = time.time_ns()
+        sample_topic = run_key(info.run_id, "sample")
+        if writer is not None:
+            writer.write_message(run_key(info.run_id, "info"), info, log_time=start_ns)
+        n_samples = 0
+        for first_step, chunk in simulation_run.chunks():
+            datas = encoded_samples(first_step, info.dt, chunk)
+            if publisher is not None:
+                for data in datas:
+                    if publisher.stop_requested:
+                        break
+                    publisher.publish_encoded(data)
+                datas = datas[: publisher.n_published - n_samples]
+            if writer is not None:
+                # log time = start + simulated time, so replay paces by the simulation
+                steps = np.arange(first_step, first_step + len(datas))
+                writer.write_many(
+                    sample_topic,
+                    datas,
+                    (start_ns + np.round(steps * info.dt * 1e9)).astype(int).tolist(),
+                )
+            n_samples += len(datas)
+            if publisher is not None and publisher.stop_requested:
+                return n_samples, True
+    return n_samples, False
+
+
+def _settings(args, model):
+    from flutterscope.adapters.simulation import Nonlinearity
+    from flutterscope.adapters.simulation_run import SimulationSettings
+
+    nonlinearities = tuple(
+        Nonlinearity(kind, *_mode_value(text, model.modes, f"--{kind}"))
+        for kind, texts in (("freeplay", args.freeplay), ("cubic", args.cubic))
+        for text in texts
+    )
+    if args.duration is not None and args.dt is None:
+        raise UsageError("--duration needs --dt (or give --steps)")
+    if args.duration is not None:
+        n_steps = int(round(args.duration / args.dt)) + 1
+    else:
+        n_steps = args.steps if args.steps is not None else 10_000
+    if n_steps < 1:
+        raise UsageError(f"--steps must be >= 1; got {n_steps}")
+    return SimulationSettings(
+        dynamic_pressure=args.dynamic_pressure,
+        n_steps=n_steps,
+        dt=args.dt,
+        excitation=args.excitation,
+        amplitude=args.amplitude,
+        noise=args.noise,
+        seed=args.seed,
+        nonlinearities=nonlinearities,
+    )
+
+
+def _mode_value(text: str, modes: tuple[str, ...], option: str) -> tuple[int, float]:
+    mode, separator, value = text.rpartition(":")
+    if not separator:
+        raise UsageError(f"{option} expects MODE:VALUE; got {text!r}")
+    if mode in modes:
+        index = modes.index(mode)
+    elif mode.isdigit() and int(mode) < len(modes):
+        index = int(mode)
+    else:
+        raise UsageError(
+            f"{option}: mode {mode!r} is neither an index 0..{len(modes) - 1} "
+            f"nor one of {list(modes)}"
+        )
+    try:
+        return index, float(value)
+    except ValueError:
+        raise UsageError(f"{option}: value {value!r} is not a number") from None
+
+
+def _load_model(spec: str, overrides: list[str]):
+    from flutterscope.model.cases import CASES, build_case
+    from flutterscope.model.modelfile import load_model
+
+    try:
+        if Path(spec).is_file():
+            if overrides:
+                raise UsageError("--set applies to built-in cases, not to model files")
+            return load_model(spec)
+        if spec in CASES:
+            pairs = dict(item.partition("=")[::2] for item in overrides)
+            return build_case(spec, pairs)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    raise UsageError(f"{spec!r} is neither a model file nor a built-in case {sorted(CASES)}")
+
+
+def _rational_fit(model, lags_text: str | None):
+    import numpy as np
+    from flutterscope.model.rfa import fit_roger
+
+    lags = None
+    if lags_text:
+        try:
+            lags = np.array([float(x) for x in lags_text.split(",")])
+        except ValueError:
+            raise UsageError(f"--lags expects comma-separated numbers; got {lags_text!r}") from None
+    try:
+        fit = fit_roger(model.gaf, lags=lags)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    logger.info("Roger fit, largest relative element error %.3g", fit.relative_error.max())
+    return fit.aerodynamics
