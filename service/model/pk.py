@@ -38,6 +38,9 @@ from scipy.interpolate import CubicSpline
 
 logger = logging.getLogger(__name__)
 
+#: Non-converged mode solutions logged with their values; later ones are only counted.
+MAX_DETAILED_WARNINGS = 5
+
 
 class PkEigenproblem:
     """p-k roots of every mode at ``(velocity, density)``: an eigenproblem for tracing.
@@ -78,7 +81,7 @@ class PkEigenproblem:
         gaf: GafTable,
         reference_length: float,
         *,
-        tolerance: float = 1e-9,
+        tolerance: float = 1e-8,
         max_iterations: int = 60,
         relaxation: float = 1.0,
     ):
@@ -191,6 +194,10 @@ class PkEigenproblem:
                 relaxation *= 0.5  # oscillating about the fixed point: damp the update
             k, previous_update = k + relaxation * update, update
         self.n_unconverged_ += 1
+        if self.n_unconverged_ > MAX_DETAILED_WARNINGS:
+            if self.n_unconverged_ == MAX_DETAILED_WARNINGS + 1:
+                logger.warning("p-k: more unconverged mode solutions; see n_unconverged_")
+            return root, shape
         logger.warning(
             "p-k: a mode did not converge in %d iterations at velocity %.6g m/s, density "
             "%.6g kg/m^3: k = %.6g, last update %.3g, root %s (started from %s)",
