@@ -1,0 +1,265 @@
+"""Acceptance over real processes: a published 100k-step run arrives complete and in order
+at a subscriber in another process and in the recording; kill -9 of the recorder; replay."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
+from flutterscope.model.cases import typical_section
+from flutterscope.model.modelfile import save_model
+from flutterscope.recording import read_recording
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import make_sample
+from flutterscope.wire.keys import run_key
+from flutterscope.wire.session import free_port, open_session
+
+FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
+
+
+def four_mode_model(path):
+    """Two uncoupled typical sections side by side: 4 modes, block-diagonal everything."""
+    first, second = typical_section(), typical_section(sigma=0.3, omega_theta=1.5)
+
+    values = np.zeros((len(first.gaf.reduced_frequencies), 4, 4), dtype=complex)
+    values[:, :2, :2], values[:, 2:, 2:] = first.gaf.values, second.gaf.values
+    matrices = {}
+    for name in ("mass", "damping", "stiffness"):
+        matrix = np.zeros((4, 4))
+        matrix[:2, :2], matrix[2:, 2:] = getattr(first, name), getattr(second, name)
+        matrices[name] = matrix
+    model = AeroelasticModel(
+        name="two typical sections",
+        modes=("h1", "theta1", "h2", "theta2"),
+        reference_length=first.reference_length,
+        velocity=first.velocity,
+        density=first.density,
+        gaf=GafTable(first.gaf.reduced_frequencies, values),
+        **matrices,
+    )
+    save_model(model, path)
+    return path
+
+
+class Recorder:
+    """`flutterscope record` in a subprocess, started and ready."""
+
+    def __init__(self, port, output, *extra):
+        self.output = output
+        self.process = subprocess.Popen(
+            [
+                FLUTTERSCOPE,
+                "record",
+                "-o",
+                str(output),
+                "--zenoh-role",
+                "client",
+                "--zenoh-port",
+                str(port),
+                *extra,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        line = self.process.stderr.readline()
+        assert "recording to" in line, line + self.process.stderr.read()
+
+    def stop(self):
+        self.process.send_signal(signal.SIGTERM)
+        out, err = self.process.communicate(timeout=30)
+        assert self.process.returncode == 0, err
+        return out
+
+
+@pytest.fixture
+def router():
+    port = free_port()
+    with open_session(role="router", port=port) as session:
+        yield session, port
+
+
+def samples_of(path, run_id):
+    return [m for m in read_recording(path) if m.channel == "sample" and m.run_id == run_id]
+
+
+def test_published_100k_steps_arrive_complete_in_order_and_in_the_recording(router, tmp_path):
+    session, port = router
+    model = four_mode_model(tmp_path / "four.json")
+    recorder = Recorder(port, tmp_path / "recorded.mcap")
+    subscriber = session.declare_subscriber(
+        run_key("accept", "sample"), zenoh.handlers.FifoChannel(200_000)
+    )
+    try:
+        sim = subprocess.Popen(
+            [
+                FLUTTERSCOPE,
+                "sim",
+                str(model),
+                "--dynamic-pressure",
+                "0.02",
+                "--steps",
+                "100000",
+                "--publish",
+                "--run-id",
+                "accept",
+                "--record",
+                str(tmp_path / "direct.mcap"),
+                "--zenoh-role",
+                "client",
+                "--zenoh-port",
+                str(port),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        steps = np.empty(100_000, dtype=np.int64)
+        deadline = time.monotonic() + 120
+        for index in range(100_000):
+            while (received := subscriber.try_recv()) is None:
+                assert time.monotonic() < deadline, "timed out waiting for samples"
+                time.sleep(0.0005)
+            steps[index] = pb.Sample.FromString(received.payload.to_bytes()).step
+        out, err = sim.communicate(timeout=60)
+        assert sim.returncode == 0, err
+    finally:
+        subscriber.undeclare()
+    np.testing.assert_array_equal(steps, np.arange(100_000))
+    time.sleep(0.5)
+    summary = recorder.stop()
+    assert "recorded 100001 messages of 1 run(s)" in summary
+    recorded = samples_of(tmp_path / "recorded.mcap", "accept")
+    direct = samples_of(tmp_path / "direct.mcap", "accept")
+    assert [m.message.step for m in recorded] == list(range(100_000))
+    # what arrived over zenoh is byte for byte what the simulation wrote directly
+    assert [m.data for m in recorded] == [m.data for m in direct]
+
+
+def publish_slowly(port, run_id, steps):
+    info = pb.RunInfo(
+        run_id=run_id, modes=["a"], dt=0.01, mass=[1.0], damping=[0.0], stiffness=[1.0]
+    )
+    return RunPublisher(info, role="client", port=port, wait_for_subscriber=10), [
+        make_sample(step, 0.01 * step, [float(step)]) for step in steps
+    ]
+
+
+def test_kill_9_of_the_recorder_loses_at_most_the_last_flush_interval(router, tmp_path):
+    _, port = router
+    recorder = Recorder(
+        port, tmp_path / "killed.mcap", "--flush-messages", "1000", "--flush-seconds", "1"
+    )
+    run, samples = publish_slowly(port, "killed", range(3200))
+    with run:
+        for sample in samples[:2500]:
+            run.publish(sample)
+        time.sleep(1.6)  # longer than the flush interval: all of the above is on disk
+        for sample in samples[2500:]:
+            run.publish(sample)
+        time.sleep(0.05)
+        os.kill(recorder.process.pid, signal.SIGKILL)
+        recorder.process.wait(timeout=10)
+    steps = [m.message.step for m in samples_of(tmp_path / "killed.mcap", "killed")]
+    assert steps == list(range(len(steps)))  # a complete prefix
+    assert len(steps) >= 2500
+
+
+def test_replay_recorded_again_gives_the_same_samples(router, tmp_path):
+    _, port = router
+    original = tmp_path / "original.mcap"
+    subprocess.run(
+        [
+            FLUTTERSCOPE,
+            "sim",
+            "typical-section",
+            "--dynamic-pressure",
+            "0.02",
+            "--steps",
+            "3000",
+            "--record",
+            str(original),
+            "--run-id",
+            "orig",
+            "--noise",
+            "0.01",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    recorder = Recorder(port, tmp_path / "again.mcap")
+    result = subprocess.run(
+        [
+            FLUTTERSCOPE,
+            "replay",
+            str(original),
+            "--fast",
+            "--run-id",
+            "again",
+            "--zenoh-role",
+            "client",
+            "--zenoh-port",
+            str(port),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    assert "replayed run again: 3000 samples" in result.stdout
+    time.sleep(0.5)
+    recorder.stop()
+    replayed = samples_of(tmp_path / "again.mcap", "again")
+    assert [m.data for m in replayed] == [m.data for m in samples_of(original, "orig")]
+    (info,) = [m.message for m in read_recording(tmp_path / "again.mcap") if m.channel == "info"]
+    assert info.run_id == "again"
+
+
+def test_replay_keeps_the_recorded_pacing_scaled_by_speed(router, tmp_path):
+    _, port = router
+    original = tmp_path / "paced.mcap"
+    subprocess.run(  # 201 samples at dt = 0.01 s: 2 s of simulated time
+        [
+            FLUTTERSCOPE,
+            "sim",
+            "typical-section",
+            "--dynamic-pressure",
+            "0.02",
+            "--dt",
+            "0.01",
+            "--steps",
+            "201",
+            "--record",
+            str(original),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    with open_session(role="client", port=port) as session:
+        subscriber = session.declare_subscriber(
+            "flutterscope/run/*/sample", zenoh.handlers.FifoChannel(1000)
+        )
+        replay = subprocess.Popen(
+            [FLUTTERSCOPE, "replay", str(original), "--speed", "4"]
+            + ["--zenoh-role", "client", "--zenoh-port", str(port)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        arrivals = []
+        deadline = time.monotonic() + 30
+        while len(arrivals) < 201 and time.monotonic() < deadline:
+            if subscriber.try_recv() is not None:
+                arrivals.append(time.monotonic())
+            else:
+                time.sleep(0.0005)
+        replay.communicate(timeout=30)
+        subscriber.undeclare()
+    assert len(arrivals) == 201
+    # 2 s of recorded time at speed 4: the samples arrive spread over 0.5 s
+    assert arrivals[-1] - arrivals[0] == pytest.approx(0.5, abs=0.1)
