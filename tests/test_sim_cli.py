@@ -1,0 +1,134 @@
+"""`flutterscope sim` end to end: recorded samples obey the equations, RunInfo carries the
+exact reference, a Control STOP ends a published run with a finished recording."""
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+from flutterscope.cli import main
+from flutterscope.model.cases import typical_section
+from flutterscope.model.rfa import fit_roger
+from flutterscope.model.statespace import aeroelastic_system, modal_properties
+from flutterscope.recording import read_recording
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import encode, matrix
+from flutterscope.wire.keys import run_key
+from flutterscope.wire.session import free_port, open_session
+
+FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
+
+
+def simulate(tmp_path, *extra):
+    path = tmp_path / "sim.mcap"
+    status = main(["sim", "typical-section", "--dynamic-pressure", "0.025", "--record",
+                   str(path), "--run-id", "cli", *extra])
+    assert status == 0
+    messages = list(read_recording(path))
+    info = messages[0].message
+    samples = [m.message for m in messages[1:]]
+    return info, samples
+
+
+def arrays(samples, field):
+    return np.array([list(getattr(s, field)) for s in samples])
+
+
+def test_recorded_samples_satisfy_the_structural_equation_with_force_aerodynamic_only(tmp_path):
+    info, samples = simulate(tmp_path, "--steps", "2000", "--excitation", "multisine")
+    assert [s.step for s in samples] == list(range(2000))
+    np.testing.assert_allclose([s.time for s in samples], info.dt * np.arange(2000))
+    mass, damping, stiffness = (matrix(info, name) for name in ("mass", "damping", "stiffness"))
+    q, qdot, qddot = arrays(samples, "q"), arrays(samples, "qdot"), arrays(samples, "qddot")
+    force, excitation = arrays(samples, "force"), arrays(samples, "excitation")
+    residual = qddot @ mass.T + qdot @ damping.T + q @ stiffness.T - force - excitation
+    assert np.abs(residual).max() < 1e-9 * np.abs(excitation).max()
+    assert np.abs(force).max() > 0.05 * np.abs(excitation).max()  # the air does act
+
+
+def test_run_info_reference_fields_are_the_exact_eigenvalues_at_that_pressure(tmp_path):
+    info, _ = simulate(tmp_path, "--steps", "10")
+    model = typical_section()
+    aerodynamics = fit_roger(model.gaf).aerodynamics
+    eigenvalues = np.linalg.eigvals(aeroelastic_system(
+        model.mass, model.damping, model.stiffness, aerodynamics, model.reference_length,
+        model.velocity, 0.025))
+    frequency, damping_ratio = modal_properties(eigenvalues)
+    for f, z in zip(info.reference_frequency, info.reference_damping_ratio, strict=True):
+        assert np.min(np.abs(frequency - f) + np.abs(damping_ratio - z)) < 1e-9
+    # default step: 40 samples per period of the fastest mode
+    assert info.dt == pytest.approx(2 * np.pi / frequency.max() / 40)
+    # flutter: the reference flutter pressure is where a branch's damping crosses zero
+    assert info.HasField("reference_flutter_dynamic_pressure")
+    at_flutter = np.linalg.eigvals(aeroelastic_system(
+        model.mass, model.damping, model.stiffness, aerodynamics, model.reference_length,
+        model.velocity, info.reference_flutter_dynamic_pressure))
+    _, zeta = modal_properties(at_flutter[np.abs(at_flutter.imag) > 0])
+    assert np.min(np.abs(zeta)) < 1e-4
+    assert info.density == pytest.approx(2 * 0.025 / model.velocity**2)
+
+
+def test_noise_is_relative_to_the_channel_rms(tmp_path):
+    info, clean = simulate(tmp_path, "--steps", "4000", "--seed", "5")
+    _, noisy = simulate(tmp_path, "--steps", "4000", "--seed", "5", "--noise", "0.1")
+    for field in ("q", "force"):
+        difference = arrays(noisy, field) - arrays(clean, field)
+        rms = np.sqrt(np.mean(arrays(clean, field)[:4000] ** 2, axis=0))
+        np.testing.assert_allclose(difference.std(axis=0) / rms, 0.1, rtol=0.1)
+    np.testing.assert_array_equal(arrays(noisy, "excitation"), arrays(clean, "excitation"))
+
+
+def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
+    from mcap.reader import make_reader
+
+    port = free_port()
+    path = tmp_path / "stopped.mcap"
+    with open_session(role="router", port=port) as session:
+        subscriber = session.declare_subscriber(run_key("stop-me", "sample"),
+                                                zenoh.handlers.FifoChannel(1000))
+        sim = subprocess.Popen(
+            [FLUTTERSCOPE, "sim", "typical-section", "--dynamic-pressure", "0.02",
+             "--steps", "50000000", "--publish", "--record", str(path), "--run-id", "stop-me",
+             "--zenoh-role", "client", "--zenoh-port", str(port)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        received = 0
+        deadline = time.monotonic() + 60
+        while received < 500 and time.monotonic() < deadline:
+            if subscriber.recv() is not None:
+                received += 1
+        stop = pb.Control(action=pb.Control.STOP, reason="converged", step=500)
+        session.put(run_key("stop-me", "control"), encode(stop))
+        while sim.poll() is None and time.monotonic() < deadline:
+            subscriber.try_recv()  # keep draining, so the publisher never blocks
+            time.sleep(0.0005)
+        out, err = sim.communicate(timeout=30)
+        subscriber.undeclare()
+    assert sim.returncode == 0, err
+    assert "stopped by control" in out
+    with open(path, "rb") as stream:  # finished: the strict reader with summary accepts it
+        summary = make_reader(stream).get_summary()
+    n_samples = summary.statistics.channel_message_counts[2]
+    assert 500 <= n_samples < 50_000_000
+
+
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--steps", "10"], "nothing to do"),
+        (["--steps", "10", "--record", "x.mcap", "--freeplay", "wing:0.1"], "neither an index"),
+        (["--steps", "10", "--record", "x.mcap", "--cubic", "1"], "expects MODE:VALUE"),
+        (["--record", "x.mcap", "--duration", "3"], "--duration needs --dt"),
+    ],
+)
+def test_bad_options_are_one_line_usage_errors(arguments, message, capsys):
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.01", *arguments]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_an_unknown_model_is_a_usage_error(capsys):
+    assert main(["sim", "no-such-case", "--dynamic-pressure", "1", "--record", "x.mcap"]) == 2
+    assert "neither a model file nor a built-in case" in capsys.readouterr().err
