@@ -60,7 +60,7 @@ class Section:
     def flutter_dynamic_pressure(self, upper: float = 1e3) -> float:
         """First zero of the largest real part over all exact eigenvalues (Brent, 1e-13)."""
         growth = lambda qd: np.max(self.eigenvalues(qd).real)  # noqa: E731
-        grid = np.linspace(0.0, upper, 2001)[1:]  # at rest an undamped structure has Re = 0
+        grid = np.geomspace(1e-6 * upper, upper, 3000)  # at rest an undamped structure: Re = 0
         values = np.array([growth(qd) for qd in grid])
         first = int(np.argmax(values > 0))
         if first == 0:

@@ -1,0 +1,229 @@
+"""Estimators on the exactly simulated Jones typical section (the issue's acceptance data)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from flutterscope.ident.closedloop import fir_eigenproblem
+from flutterscope.ident.data import Samples
+from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
+from flutterscope.ident.prediction import predict
+from flutterscope.model.statespace import RationalAerodynamics
+from ident_simulation import (
+    JONES_LAGS,
+    add_noise,
+    random_excitation,
+    samples_of,
+    simulate,
+    typical_section,
+)
+
+
+@pytest.fixture(scope="module")
+def jones():
+    """Jones section at 50 % of its exact flutter dynamic pressure, 40 samples per period."""
+    section = typical_section()
+    flutter = section.flutter_dynamic_pressure()
+    run_pressure = 0.5 * flutter
+    roots = section.structural_eigenvalues(run_pressure)
+    dt = 2 * np.pi / roots.imag.max() / 40
+    slowest_period = 2 * np.pi / roots.imag.min()
+    return {
+        "section": section,
+        "flutter": flutter,
+        "run_pressure": run_pressure,
+        "dt": dt,
+        "n_three_periods": int(3 * slowest_period / dt) + 1,
+        "condition": section.condition(run_pressure, dt),
+        "grid": np.linspace(0.0, 1.5 * flutter, 16),
+    }
+
+
+def excited(jones, n_samples, seeds):
+    section = jones["section"]
+    rng = np.random.default_rng(seeds)
+    force = random_excitation(rng, 1, n_samples, 2, 0.01 * np.diag(section.stiffness))
+    return simulate(section, jones["run_pressure"], jones["dt"], force)
+
+
+def free_decay(jones):
+    section = jones["section"]
+    start = np.zeros(2 * 2 + section.aerodynamics.n_states)
+    start[:2] = [0.1, 0.05]
+    silent = np.zeros((1, jones["n_three_periods"], 2))
+    return simulate(section, jones["run_pressure"], jones["dt"], silent, initial_state=start)
+
+
+def flutter_error(model, jones, samples):
+    model.fit(samples, jones["condition"])
+    prediction = predict(model, jones["condition"], jones["grid"], uncertainty=False)
+    return prediction.flutter_dynamic_pressure / jones["flutter"] - 1
+
+
+def test_rational_model_with_the_sections_lags_predicts_flutter_within_0p1_percent(jones):
+    # The model structure contains the truth: only the first-order hold of q' is approximate.
+    for seed in range(3):
+        signals = excited(jones, jones["n_three_periods"], seed)
+        model = RationalModel(lags=tuple(JONES_LAGS))
+        assert abs(flutter_error(model, jones, samples_of(signals, jones["dt"]))) < 1e-3
+
+
+def test_rational_model_default_lags_predict_flutter_within_half_percent_noise_free(jones):
+    # Three periods of the slowest mode, no noise. The generic lags (0.05, 0.2, 0.6) do not
+    # contain Jones' (0.0455, 0.3): the error depends on the excitation realization, so the
+    # median over realizations is pinned (BENCHMARKS.md gives the spread).
+    errors = [
+        flutter_error(RationalModel(), jones, samples_of(excited(jones, jones["n_three_periods"],
+                                                                 seed), jones["dt"]))
+        for seed in range(7)
+    ]
+    assert np.median(np.abs(errors)) < 5e-3
+
+
+def test_identified_roger_coefficients_match_the_section_when_the_lags_do(jones):
+    signals = excited(jones, 4 * jones["n_three_periods"], 11)
+    model = RationalModel(lags=tuple(JONES_LAGS)).fit(samples_of(signals, jones["dt"]),
+                                                       jones["condition"])
+    identified = RationalAerodynamics.from_roger(model.roger_coefficients_, JONES_LAGS)
+    reduced_frequency = np.array([0.1, 0.3, 0.6])
+    exact = jones["section"].aerodynamics.evaluate(1j * reduced_frequency)
+    found = identified.evaluate(1j * reduced_frequency)
+    # The first-order hold of q' in the lag filters errs by O((omega dt)^2) ~ 1e-3 here.
+    assert np.max(np.abs(found - exact)) < 5e-3 * np.max(np.abs(exact))
+
+
+def test_feeding_samples_one_by_one_gives_the_offline_fit_bit_for_bit(jones):
+    samples = samples_of(add_noise(excited(jones, 300, 5), 0.01, np.random.default_rng(0)),
+                         jones["dt"])
+    for make in (RationalModel, lambda: MimoModel(order=3, autoregressive=1)):
+        offline = make().fit(samples, jones["condition"])
+        online = make().reset(jones["condition"])
+        for index in range(samples.n_samples):
+            online.update(samples[index : index + 1])
+        np.testing.assert_array_equal(online.coefficients_, offline.coefficients_)
+        np.testing.assert_array_equal(online.rls_.sqrt_covariance_,
+                                      offline.rls_.sqrt_covariance_)
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        RationalModel(),
+        RationalModel(use_acceleration=False),
+        MimoModel(order=2),
+        MimoModel(order=4),
+        MimoModel(order=4, autoregressive=2),
+    ],
+    ids=["rational", "rational-no-qddot", "mimo-2", "mimo-4", "mimo*-4-2"],
+)
+def test_free_decay_is_flagged_not_identifiable_and_predicts_nothing(jones, model):
+    model.fit(samples_of(free_decay(jones), jones["dt"]), jones["condition"])
+    assert not model.identifiable_
+    assert "numerically singular" in model.reason_
+    prediction = predict(model, jones["condition"], jones["grid"])
+    assert not prediction.identifiable
+    assert prediction.flutter_dynamic_pressure is None and prediction.damping_ratio is None
+
+
+def test_free_decay_does_not_defeat_the_static_mimo0(jones):
+    # 2 n_modes = 4 regressors against 8 states: the information stays regular; the
+    # static model is merely biased (BENCHMARKS.md), not unidentifiable.
+    model = MimoModel(order=1).fit(samples_of(free_decay(jones), jones["dt"]), jones["condition"])
+    assert model.identifiable_
+    assert model.identifiability_.rank == 4
+
+
+def test_excited_models_are_identifiable_with_one_percent_noise(jones):
+    samples = samples_of(add_noise(excited(jones, jones["n_three_periods"], 1), 0.01,
+                                   np.random.default_rng(1)), jones["dt"])
+    for model in (RationalModel(), MimoModel(order=1), MimoModel(order=4),
+                  MimoModel(order=4, autoregressive=2)):
+        assert model.fit(samples, jones["condition"]).identifiable_, model.reason_
+
+
+def test_too_few_samples_is_not_identifiable_and_says_why(jones):
+    samples = samples_of(excited(jones, 10, 2), jones["dt"])
+    model = RationalModel().fit(samples, jones["condition"])
+    assert not model.identifiable_
+    assert "need more rows than regressors" in model.reason_
+
+
+def test_fir_loop_with_zero_force_model_has_the_structures_own_roots(jones):
+    condition = jones["condition"]
+    coefficients = np.zeros((2, 2 * (2 * 3 + 1)))
+    eigenvalues, _ = fir_eigenproblem(coefficients, 3, 1, condition)(1.0, 1.0)
+    structural = jones["section"].structural_eigenvalues(0.0)
+    for root in structural:
+        assert np.min(np.abs(eigenvalues - root)) < 1e-10 * abs(root)
+
+
+def test_mimo0_loop_of_quasi_steady_forces_converges_to_the_exact_roots():
+    # f = q2 (A0 q + A1 (b/V) q') exactly: MIMO0 holds it; the first-order hold of f over a
+    # step is the only error, second order in dt.
+    quasi_steady = typical_section(jones=False)
+    aerodynamics = dataclasses.replace(
+        quasi_steady.aerodynamics, q2=np.zeros((2, 2))
+    )  # no apparent mass: MIMO0 has no q'' term
+    section = dataclasses.replace(quasi_steady, aerodynamics=aerodynamics)
+    run_pressure = 0.5
+    exact = section.structural_eigenvalues(run_pressure)
+    errors = []
+    for dt in (0.02, 0.01):
+        condition = section.condition(run_pressure, dt)
+        time_scale = section.reference_length / section.velocity
+        coefficients = np.hstack([time_scale * aerodynamics.q1, aerodynamics.q0])
+        model_roots, _ = fir_eigenproblem(coefficients, 1, 0, condition)(
+            section.velocity, condition.density
+        )
+        errors.append(max(np.min(np.abs(model_roots - root)) / abs(root) for root in exact))
+    assert errors[0] < 1e-3
+    assert 3.0 < errors[0] / errors[1] < 5.0  # second order
+
+
+def test_coupled_mimo_recovers_quasi_steady_modes_within_0p1_percent():
+    section = typical_section(jones=False)  # no lag states: 2 n_modes states, eqs. 5-16 exact
+    run_pressure = 0.5 * section.flutter_dynamic_pressure()
+    exact = section.structural_eigenvalues(run_pressure)
+    dt = 2 * np.pi / exact.imag.max() / 40
+    start = np.array([0.1, 0.05, 0.0, 0.0])
+    signals = simulate(section, run_pressure, dt, np.zeros((1, 400, 2)), initial_state=start)
+    model = CoupledMimo(lag=2).fit(samples_of(signals, dt), section.condition(run_pressure, dt))
+    modes = model.current_modes()
+    exact_frequency = exact.imag
+    exact_damping = -exact.real / np.abs(exact)
+    np.testing.assert_allclose(modes.frequency, exact_frequency, rtol=1e-3)
+    np.testing.assert_allclose(modes.damping_ratio, exact_damping, rtol=1e-3)
+
+
+def test_predict_refuses_a_coupled_model_and_a_different_run(jones):
+    samples = samples_of(excited(jones, 200, 3), jones["dt"])
+    coupled = CoupledMimo().fit(samples, jones["condition"])
+    with pytest.raises(TypeError, match="current_modes"):
+        predict(coupled, jones["condition"], jones["grid"])
+    model = RationalModel().fit(samples, jones["condition"])
+    other = jones["section"].condition(2 * jones["run_pressure"], jones["dt"])
+    with pytest.raises(ValueError, match="condition.dynamic_pressure must equal the fitted run"):
+        predict(model, other, jones["grid"])
+
+
+@pytest.mark.parametrize(
+    ("model", "message"),
+    [
+        (RationalModel(lags=(0.1, -0.2)), r"'lags' parameter of RationalModel must be distinct"),
+        (RationalModel(use_acceleration="yes"), r"must be one of \{True, False\}"),
+        (MimoModel(order=0), r"'order' parameter of MimoModel must be an integer >= 1"),
+        (CoupledMimo(lag=1.5), r"'lag' parameter of CoupledMimo must be an integer >= 1"),
+        (RationalModel(relative_prior=0.5), r"'relative_prior' parameter .* got 0.5"),
+    ],
+)
+def test_bad_options_are_reported_at_fit_with_the_allowed_values(jones, model, message):
+    samples = samples_of(excited(jones, 50, 4), jones["dt"])
+    with pytest.raises(ValueError, match=message):
+        model.fit(samples, jones["condition"])
+
+
+def test_samples_with_inconsistent_shapes_name_the_field():
+    with pytest.raises(ValueError, match=r"Samples.force must have 2 columns"):
+        Samples(dt=0.1, q=np.zeros((5, 2)), qdot=np.zeros((5, 2)), force=np.zeros((5, 3)))
+    with pytest.raises(ValueError, match=r"Samples.qdot must have 5 rows"):
+        Samples(dt=0.1, q=np.zeros((5, 2)), qdot=np.zeros((4, 2)), force=np.zeros((5, 2)))
