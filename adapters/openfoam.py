@@ -117,13 +117,18 @@ def prepare_case(
     end_time: float = 0.3,
     time_step: float = 1e-4,
     wing_refinement: int = 4,
+    steady_iterations: int = 1000,
     mesh: bool = True,
 ) -> Path:
     """Copy the tutorial into ``case_dir`` as a run-ready transient case and mesh it.
 
-    The tutorial's steady simpleFoam start is skipped: the transient case starts from the
-    uniform free stream, and that impulsive start, together with the tutorial's initial
-    angular momentum, excites both modes. Run it with ``pimpleFoam -case case_dir``.
+    As in the tutorial's Allrun, a steady simpleFoam solution at the rest attitude (springs
+    unstretched) is mapped onto the transient case. Its forces are the steady reference
+    ``f0`` that :class:`WingMotionSampler` subtracts, so the published force is the
+    perturbation ``f - f0`` that vanishes at ``q = 0, qdot = 0``: the linear force models
+    have no constant term. Released from rest, the wing swings about its aeroelastic
+    equilibrium (weight plus steady lift), and with the tutorial's initial angular momentum
+    this excites both modes. Run it with ``pimpleFoam -case case_dir``.
 
     Parameters
     ----------
@@ -141,8 +146,10 @@ def prepare_case(
         Fixed solver time step [s] (the adjustable step of the tutorial is switched off).
     wing_refinement : int
         snappyHexMesh refinement level at the wing (tutorial: 5; 4 has 9.5k cells).
+    steady_iterations : int
+        simpleFoam iterations of the steady start (converged after ~500 at level 4).
     mesh : bool
-        Run the mesh utilities (about 5 s at level 4); False only writes the files.
+        Mesh and run the steady start (about 15 s at level 4); False only writes the files.
 
     Returns
     -------
@@ -154,6 +161,10 @@ def prepare_case(
         _check_positive(rho_inf=rho_inf)
     if isinstance(wing_refinement, bool) or wing_refinement not in range(1, 8):
         raise ValueError(f"wing_refinement must be an integer 1..7; got {wing_refinement!r}")
+    if isinstance(steady_iterations, bool) or not isinstance(steady_iterations, int):
+        raise ValueError(f"steady_iterations must be an integer >= 1; got {steady_iterations!r}")
+    if steady_iterations < 1:
+        raise ValueError(f"steady_iterations must be an integer >= 1; got {steady_iterations!r}")
     case_dir = Path(case_dir)
     if case_dir.exists():
         raise FileExistsError(f"case_dir {str(case_dir)!r} exists; give a new folder")
@@ -173,6 +184,16 @@ def prepare_case(
     (case_dir / "system/controlDict").write_text(
         _control_dict(end_time, time_step, float(structure["rhoInf"]), centre)
     )
+    rho_text = f"{float(structure['rhoInf']):.12g}"
+    steady_case = mesh_dir / EXTRUDE_CASE
+    forces_dict = steady_case / "system/forces"
+    _substitute(forces_dict, r"writeInterval\s+\d+;", "writeInterval   1;")
+    _substitute(forces_dict, r"rhoInf\s+[-+0-9.eE]+;", f"rhoInf          {rho_text};")
+    centre_text = " ".join(f"{value:.12g}" for value in centre)
+    _substitute(forces_dict, r"CofR\s*\([^)]*\);", f"CofR            ({centre_text});")
+    steady_controls = steady_case / "system/controlDict"
+    _substitute(steady_controls, r"\bendTime\s+\d+;", f"endTime         {steady_iterations};")
+    _substitute(steady_controls, r"\bwriteInterval\s+\d+;", f"writeInterval   {steady_iterations};")
     shutil.copytree(case_dir / "0.orig", case_dir / "0")
     if mesh:
         mesh_case(case_dir)
@@ -180,13 +201,47 @@ def prepare_case(
 
 
 def mesh_case(case_dir: str | Path) -> None:
-    """Run the tutorial's mesh utilities and put the 2-D mesh into the transient case."""
+    """Mesh as the tutorial's Allrun does, solve the steady start, map it onto the case."""
     case_dir = Path(case_dir)
     for sub_case, command in MESH_STEPS:
         run_utility(command, case_dir / MESH_FOLDER / sub_case, log_dir=case_dir)
+    steady_case = case_dir / MESH_FOLDER / EXTRUDE_CASE
+    shutil.rmtree(steady_case / "0", ignore_errors=True)
+    shutil.copytree(steady_case / "0.orig", steady_case / "0")
+    run_utility(("simpleFoam",), steady_case, log_dir=case_dir)
     target = case_dir / "constant/polyMesh"
     shutil.rmtree(target, ignore_errors=True)
-    shutil.copytree(case_dir / MESH_FOLDER / EXTRUDE_CASE / "constant/polyMesh", target)
+    shutil.copytree(steady_case / "constant/polyMesh", target)
+    run_utility(
+        ("mapFields", str(steady_case), "-sourceTime", "latestTime", "-consistent"),
+        case_dir,
+        log_dir=case_dir,
+    )
+    # mapFields leaves the (unmapped) point field aside; the motion solver needs it back.
+    unmapped = case_dir / "0/pointDisplacement.unmapped"
+    if unmapped.exists():
+        unmapped.replace(case_dir / "0/pointDisplacement")
+
+
+def steady_force(case_dir: str | Path, plunge_direction: np.ndarray) -> np.ndarray:
+    """Generalized force of the steady start at the rest attitude, ``ndarray, shape (2,)``.
+
+    The last row of the steady case's forces output (moments taken about the centre of
+    rotation by :func:`prepare_case`). Zeros, with a warning, for a case without one.
+    """
+    forces_dir = Path(case_dir) / MESH_FOLDER / EXTRUDE_CASE / "postProcessing/forces/0"
+    rows = {}
+    for name in ("force", "moment"):
+        column_file = ColumnFile(forces_dir / f"{name}.dat", _OPENFOAM_FILE)
+        found, _ = column_file.poll()
+        if not found:
+            logger.warning(
+                "%s has no steady forces: publishing the total force, not its perturbation",
+                forces_dir,
+            )
+            return np.zeros(2)
+        rows[name] = found[-1][_TOTAL]
+    return np.array([rows["force"] @ plunge_direction, rows["moment"][2]])
 
 
 def run_utility(command: tuple[str, ...], case: Path, *, log_dir: Path) -> None:
@@ -224,6 +279,16 @@ def start_solver(case_dir: str | Path) -> subprocess.Popen:
         log.close()  # the child holds its own descriptor
 
 
+def request_stop(case_dir: str | Path) -> None:
+    """Ask a running solver to write its state and stop (``stopAt writeNow``).
+
+    OpenFOAM re-reads ``system/controlDict`` during the run (``runTimeModifiable``), so this
+    is how the service's stop decision reaches a solver that flutterscope did not start.
+    """
+    path = Path(case_dir) / "system/controlDict"
+    _substitute(path, r"(?m)^(\s*stopAt\s+)\w+\s*;", r"\g<1>writeNow;")
+
+
 @dataclass(frozen=True)
 class WingMotionCase:
     """Structure, flight condition and output files of a wingMotion case.
@@ -252,6 +317,9 @@ class WingMotionCase:
         Unit of the angles in the state file.
     forces_name : str
         Name of the forces function object (its output folder).
+    steady_force : ndarray, shape (2,)
+        Generalized force of the steady start at ``q = 0`` [N, N m] (:func:`steady_force`);
+        the sampler publishes ``f - steady_force``.
     """
 
     modes: tuple[str, ...]
@@ -268,6 +336,7 @@ class WingMotionCase:
     time_step: float
     angle_unit: str
     forces_name: str
+    steady_force: np.ndarray
 
     @property
     def dynamic_pressure(self) -> float:
@@ -332,6 +401,7 @@ def read_case(case_dir: str | Path, *, reference_length: float | None = None) ->
         time_step=float(lookup(controls, "deltaT", source="controlDict")),
         angle_unit=str(state_function.get("angleFormat", "radians")),
         forces_name=forces_name,
+        steady_force=steady_force(case_dir, direction),
     )
 
 
@@ -415,7 +485,7 @@ class WingMotionSampler:
             qdot=np.array(
                 [state[_STATE["velocity"]] @ direction, self._angle * state[_STATE["omega"]][2]]
             ),
-            force=np.array([force @ direction, moment_about_centre]),
+            force=np.array([force @ direction, moment_about_centre]) - case.steady_force,
         )
 
 

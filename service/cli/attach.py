@@ -1,0 +1,329 @@
+"""``flutterscope attach openfoam DIR`` and ``flutterscope attach tail FILE --map MAP.toml``.
+
+Follow the files a running solver appends to and publish one Sample per time step (with
+``--publish``), record them (``--record FILE.mcap``), or print them as CSV (neither). With
+``--publish`` and ``--record`` together the recording also holds what the service publishes
+for the run (estimates, predictions, the stop decision).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import sys
+import threading
+import time
+from pathlib import Path
+
+from flutterscope.cli import UsageError
+
+logger = logging.getLogger(__name__)
+
+# After the run ended, how long the recorder keeps listening for the service's last
+# prediction for it [s].
+RECORD_LINGER = 3.0
+
+
+def register(subparsers) -> None:
+    from flutterscope.wire.session import add_session_arguments
+
+    parser = subparsers.add_parser(
+        "attach",
+        help="follow a running external solver and publish its time steps",
+        description="Follow the output files of a running solver and publish one sample per "
+        "time step: generalized coordinates q, their rates qdot and the generalized "
+        "aerodynamic force.",
+    )
+    sources = parser.add_subparsers(dest="source", metavar="SOURCE", required=True)
+    openfoam = sources.add_parser("openfoam", help="a wingMotion-type OpenFOAM case")
+    openfoam.add_argument("case_dir", metavar="DIR", help="the case the solver writes into")
+    openfoam.add_argument(
+        "--run", action="store_true", help="start pimpleFoam on DIR and follow it until it ends"
+    )
+    openfoam.add_argument(
+        "--reference-length",
+        type=float,
+        metavar="B",
+        help="semi-chord [m] (default: measured on the tutorial's wing surface)",
+    )
+    tail = sources.add_parser("tail", help="any solver's column file, described by a TOML map")
+    tail.add_argument("file", metavar="FILE", help="the (first) column file of the map")
+    tail.add_argument("--map", required=True, metavar="MAP.toml", help="columns, scales, structure")
+    for sub_parser in (openfoam, tail):
+        sub_parser.add_argument("--run-id", help="run id (default: from the case or the map)")
+        sub_parser.add_argument("--publish", action="store_true", help="publish over zenoh")
+        sub_parser.add_argument("--record", metavar="FILE.mcap", help="record the run to MCAP")
+        sub_parser.add_argument(
+            "--idle-timeout",
+            type=float,
+            default=60.0,
+            metavar="S",
+            help="end when no new step arrived for S seconds (default 60)",
+        )
+        sub_parser.add_argument(
+            "--poll-interval", type=float, default=0.05, metavar="S", help="[s] (default 0.05)"
+        )
+        sub_parser.add_argument(
+            "--wait-for-subscriber",
+            type=float,
+            default=10.0,
+            metavar="S",
+            help="wait this long for a subscriber before the first sample (default 10)",
+        )
+        add_session_arguments(sub_parser)
+        sub_parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    for name in ("idle_timeout", "poll_interval"):
+        if not getattr(args, name) > 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be > 0; got {getattr(args, name)}")
+    if args.source == "openfoam":
+        source = _OpenFoamSource(args)
+    elif args.source == "tail":
+        source = _TailSource(args)
+    else:
+        raise UsageError(f"SOURCE must be one of {{openfoam, tail}}; got {args.source!r}")
+    rows = _Rows(source.rows())
+    info = source.run_info(rows)
+    if args.publish:
+        n_steps = _publish(args, source, info, rows)
+    elif args.record:
+        n_steps = _record_only(args.record, info, rows)
+    else:
+        n_steps = _print(info, rows)
+    print(f"attach {args.source}: run {info.run_id!r}, {n_steps} time steps", file=sys.stderr)
+    return 0
+
+
+class _FollowedSource:
+    """Rows of a sampler while the solver runs: until its process ends or the files idle."""
+
+    def __init__(self, args: argparse.Namespace):
+        self.args = args
+        self.process = None
+        self.sampler = None
+
+    def rows(self):
+        args, sampler = self.args, self.sampler
+        last_progress = time.monotonic()
+        while True:
+            finished = self.process is not None and self.process.poll() is not None
+            new_rows = sampler.poll()
+            yield from new_rows
+            if new_rows:
+                last_progress = time.monotonic()
+            elif finished:
+                yield from self._finish()
+                return
+            elif self.process is None and time.monotonic() - last_progress > args.idle_timeout:
+                logger.info("no new time step for %.1f s: done", args.idle_timeout)
+                yield from self._finish()
+                return
+            else:
+                time.sleep(args.poll_interval)
+
+    def _finish(self):
+        return []
+
+    def stop(self, reason: str) -> None:
+        logger.warning("the service asked to stop (%s); this source cannot stop its solver", reason)
+
+
+class _OpenFoamSource(_FollowedSource):
+    def __init__(self, args: argparse.Namespace):
+        from flutterscope.adapters.foamdict import FoamDictError
+        from flutterscope.adapters.openfoam import (
+            OpenFoamError,
+            WingMotionSampler,
+            read_case,
+            start_solver,
+        )
+
+        super().__init__(args)
+        self.case_dir = Path(args.case_dir)
+        try:
+            self.case = read_case(self.case_dir, reference_length=args.reference_length)
+        except (OSError, FoamDictError, OpenFoamError) as error:
+            raise UsageError(str(error)) from None
+        self.sampler = WingMotionSampler(self.case_dir, self.case)
+        # The solver starts before any zenoh session exists (sessions are not fork-safe).
+        self.process = start_solver(self.case_dir) if args.run else None
+
+    def run_info(self, rows):
+        from flutterscope.adapters.solver import run_info
+
+        case = self.case
+        run_id = self.args.run_id or _run_id(f"openfoam-{self.case_dir.resolve().name}")
+        return run_info(
+            run_id=run_id,
+            modes=case.modes,
+            dt=case.time_step,
+            mass=case.mass,
+            damping=case.damping,
+            stiffness=case.stiffness,
+            dynamic_pressure=case.dynamic_pressure,
+            velocity=case.velocity,
+            density=case.density,
+            reference_length=case.reference_length,
+            source="OpenFOAM pimpleFoam, sixDoFRigidBodyMotion",
+            model_name=str(self.case_dir),
+            description="q = (plunge [m], pitch about +z [rad]); f = (lift, moment about the "
+            "centre of rotation) minus the steady start's",
+        )
+
+    def stop(self, reason: str) -> None:
+        from flutterscope.adapters.openfoam import request_stop
+
+        logger.info("the service asked to stop (%s): stopAt writeNow", reason)
+        request_stop(self.case_dir)
+
+
+class _TailSource(_FollowedSource):
+    def __init__(self, args: argparse.Namespace):
+        from flutterscope.adapters.tail import TailSampler
+        from flutterscope.adapters.tailmap import TailMapError, load_tail_map
+
+        super().__init__(args)
+        try:
+            self.tail_map = load_tail_map(args.map)
+        except (OSError, TailMapError) as error:
+            raise UsageError(str(error)) from None
+        first = Path(args.file)
+        paths = {
+            name: first if index == 0 else first.parent / spec.path
+            for index, (name, spec) in enumerate(self.tail_map.files.items())
+        }
+        self.sampler = TailSampler(self.tail_map, paths)
+
+    def _finish(self):
+        return self.sampler.flush()
+
+    def run_info(self, rows):
+        from flutterscope.adapters.solver import run_info
+
+        run = dict(self.tail_map.run)
+        if "dt" not in run:
+            # Not in the map: the spacing of the first two steps (they stay in `rows`).
+            first, second = _peek(rows, 2)
+            run["dt"] = second.time - first.time
+        run["run_id"] = self.args.run_id or run.get("run_id") or _run_id(Path(self.args.file).stem)
+        try:
+            return run_info(**run, **self.tail_map.structure)
+        except (TypeError, ValueError) as error:
+            raise UsageError(f"{self.args.map}: [run] or [structure]: {error}") from None
+
+
+def _peek(rows, count: int):
+    # Take the first rows of a generator and put them back in front of it.
+    taken = []
+    for row in rows.generator:
+        taken.append(row)
+        if len(taken) == count:
+            break
+    if len(taken) < count:
+        raise UsageError(f"the file ended after {len(taken)} time steps; cannot infer dt")
+    rows.pushed_back.extend(taken)
+    return taken
+
+
+class _Rows:
+    """A generator with a push-back buffer (so dt can be read from the first rows)."""
+
+    def __init__(self, generator):
+        self.generator = generator
+        self.pushed_back: list = []
+
+    def __iter__(self):
+        while self.pushed_back:
+            yield self.pushed_back.pop(0)
+        yield from self.generator
+
+
+def _publish(args, source: _FollowedSource, info, rows) -> int:
+    from flutterscope.adapters.solver import SolverRun
+    from flutterscope.wire.session import session_from_arguments
+
+    recording = None
+    with session_from_arguments(args) as session:
+        if args.record:
+            recording = _RecorderThread(session, args.record, info.run_id)
+        try:
+            with SolverRun(
+                info, session=session, wait_for_subscriber=args.wait_for_subscriber
+            ) as solver_run:
+                stop_sent = False
+                for row in rows:
+                    solver_run.publish_step(
+                        row.time, q=row.q, qdot=row.qdot, force=row.force, qddot=row.qddot
+                    )
+                    if solver_run.stop_requested and not stop_sent:
+                        stop_sent = True
+                        source.stop(solver_run.control.reason)
+                n_steps = solver_run.next_step
+        finally:
+            if recording is not None:
+                recording.finish()
+    return n_steps
+
+
+class _RecorderThread:
+    """Record the run's channels (ours and the service's) from the same session."""
+
+    def __init__(self, session, path: str, run_id: str):
+        from flutterscope.recorder import record
+        from flutterscope.recording import RecordingWriter
+        from flutterscope.wire.keys import run_keys
+
+        self.writer = RecordingWriter(path)
+        self.stop_event = threading.Event()
+        ready = threading.Event()
+        self.thread = threading.Thread(
+            target=record,
+            args=(session, self.writer),
+            kwargs={"key": run_keys(run_id), "stop": self.stop_event, "on_ready": ready},
+            daemon=True,
+        )
+        self.thread.start()
+        ready.wait(timeout=30.0)
+
+    def finish(self) -> None:
+        time.sleep(RECORD_LINGER)
+        self.stop_event.set()
+        self.thread.join()
+        self.writer.close()
+
+
+def _record_only(path: str, info, rows) -> int:
+    from flutterscope.recording import RecordingWriter
+    from flutterscope.wire.codec import make_sample
+    from flutterscope.wire.keys import run_key
+
+    n_steps = 0
+    with RecordingWriter(path) as writer:
+        writer.write_message(run_key(info.run_id, "info"), info)
+        topic = run_key(info.run_id, "sample")
+        for row in rows:
+            sample = make_sample(n_steps, row.time, row.q, row.qdot, row.qddot, row.force)
+            writer.write_message(topic, sample)
+            n_steps += 1
+    return n_steps
+
+
+def _print(info, rows) -> int:
+    modes = list(info.modes)
+    columns = ["step", "time"] + [
+        f"{kind}[{mode}]" for kind in ("q", "qdot", "force") for mode in modes
+    ]
+    print(",".join(columns))
+    n_steps = 0
+    for row in rows:
+        values = [row.time, *row.q, *row.qdot, *row.force]
+        print(f"{n_steps}," + ",".join(f"{value:.12g}" for value in values), flush=True)
+        n_steps += 1
+    return n_steps
+
+
+def _run_id(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.\-]", "-", text) or "run"

@@ -1,0 +1,201 @@
+"""The tail adapter on files written the way solvers write them: row by row, in pieces,
+truncated, replaced and rewritten; SU2's history format; the TOML map's validation."""
+
+from __future__ import annotations
+
+import os
+import textwrap
+
+import numpy as np
+import pytest
+from flutterscope.adapters.tail import ColumnFile, LineFollower, TailSampler
+from flutterscope.adapters.tailmap import FileSpec, TailMapError, tail_map_from_dict
+from flutterscope.cli import main
+
+STRUCTURE = {
+    "mass": [[2.0, 0.0], [0.0, 0.5]],
+    "damping": [[0.0, 0.0], [0.0, 0.0]],
+    "stiffness": [[800.0, 0.0], [0.0, 300.0]],
+}
+RUN = {
+    "run_id": "su2-test",
+    "dynamic_pressure": 1000.0,
+    "velocity": 50.0,
+    "density": 0.8,
+    "reference_length": 0.5,
+}
+SU2_HEADER = (
+    '"Time_Iter","Outer_Iter","Inner_Iter","Cur_Time","CL","CMz",'
+    '"plunge(airfoil)","pitch(airfoil)"\n'
+)
+
+
+def su2_map(**extra) -> dict:
+    return {"preset": "su2", "run": RUN, "structure": STRUCTURE, **extra}
+
+
+def su2_row(step: int, inner: int, time: float, q, force) -> str:
+    values = [step, 0, inner, f"{time:.10e}", force[0], force[1], q[0], q[1]]
+    return ",".join(f"{value:>14}" for value in values) + "\n"
+
+
+def test_a_row_without_its_newline_is_not_read_until_completed(tmp_path):
+    path = tmp_path / "out.dat"
+    follower = LineFollower(path)
+    assert follower.poll() == ([], False)  # the file does not exist yet
+    with open(path, "w") as stream:
+        stream.write("0.1 1 2\n0.2 3")
+        stream.flush()
+        assert follower.poll() == (["0.1 1 2"], False)
+        stream.write(" 4\n")
+        stream.flush()
+        assert follower.poll() == (["0.2 3 4"], False)
+
+
+def test_truncation_replacement_and_in_place_rewrite_start_again_from_the_top(tmp_path):
+    path = tmp_path / "out.dat"
+    follower = LineFollower(path)
+    path.write_text("1 10\n2 20\n3 30\n")
+    assert follower.poll()[0] == ["1 10", "2 20", "3 30"]
+    path.write_text("1 11\n")  # truncated: shorter than what was read
+    assert follower.poll() == (["1 11"], True)
+    replacement = tmp_path / "new.dat"
+    replacement.write_text("5 50\n")
+    os.replace(replacement, path)  # another inode, as `mv` of a new file
+    assert follower.poll() == (["5 50"], True)
+    with open(path, "r+") as stream:  # same size, same inode, new contents
+        stream.write("6 60\n")
+    assert follower.poll() == (["6 60"], True)
+    assert follower.n_restarts == 3
+
+
+def test_openfoam_vectors_and_comments_become_flat_numeric_rows(tmp_path):
+    path = tmp_path / "force.dat"
+    path.write_text(
+        "# Force\n# Time (total_x total_y total_z)\n"
+        "0.001\t(1.5e+01 -2.0e+00 0)\t(1 2 3)\n0.002\t(1.6e+01 -2.5e+00 0)\t(4 5 6)\n"
+    )
+    rows, _ = ColumnFile(path, FileSpec(strip="()")).poll()
+    np.testing.assert_array_equal(rows[1], [0.002, 16.0, -2.5, 0.0, 4.0, 5.0, 6.0])
+
+
+def test_su2_preset_keeps_the_last_inner_iteration_and_derives_exact_rates(tmp_path):
+    # q(t) = (a t^2 + b t, c t^2): the backward difference is exact for quadratics.
+    path = tmp_path / "history.csv"
+    times = 0.01 * np.arange(1, 8)
+    plunge, pitch = 3.0 * times**2 + 0.5 * times, -2.0 * times**2
+    with open(path, "w") as stream:
+        stream.write(SU2_HEADER)
+        for step, time in enumerate(times):
+            # two unconverged inner iterations with wrong values, then the converged row
+            stream.write(su2_row(step, 0, time, (99.0, 99.0), (99.0, 99.0)))
+            stream.write(su2_row(step, 1, time, (plunge[step], pitch[step]), (0.3, 0.02)))
+    sampler = TailSampler(tail_map_from_dict(su2_map()), {"history": path})
+    rows = sampler.poll() + sampler.flush()
+    # the first two steps only start the difference; the rest come once each, in order
+    assert [row.time for row in rows] == pytest.approx(times[2:])
+    expected_rate = np.column_stack([6.0 * times + 0.5, -4.0 * times])[2:]
+    np.testing.assert_allclose([row.qdot for row in rows], expected_rate, rtol=1e-9)
+    # the preset's signs: work-conjugate forces are -CL and -CMz
+    np.testing.assert_allclose(rows[0].force, [-0.3, -0.02])
+
+
+def test_rows_rewritten_after_a_restart_are_not_emitted_twice(tmp_path):
+    path = tmp_path / "history.csv"
+    times = 0.01 * np.arange(1, 9)
+
+    def write(upto: int, mode: str) -> None:
+        with open(path, mode) as stream:
+            if mode == "w":
+                stream.write(SU2_HEADER)
+            for step in range(upto[0], upto[1]):
+                stream.write(su2_row(step, 0, times[step], (times[step], 0.0), (0.0, 0.0)))
+
+    sampler = TailSampler(tail_map_from_dict(su2_map(rows_per_step="one")), {"history": path})
+    write((0, 5), "w")
+    first = sampler.poll()
+    write((3, 8), "w")  # restarted from a checkpoint at step 3: the file is written anew
+    second = sampler.poll()
+    emitted = [row.time for row in first + second]
+    assert emitted == pytest.approx(times[2:])
+    assert np.all(np.diff(emitted) > 0)
+
+
+def test_a_growing_file_read_in_arbitrary_pieces_gives_every_row_once(tmp_path):
+    path = tmp_path / "history.csv"
+    lines = [SU2_HEADER] + [
+        su2_row(step, 0, 0.01 * (step + 1), (0.001 * step, 0.0), (1.0, 2.0)) for step in range(40)
+    ]
+    text = "".join(lines)
+    sampler = TailSampler(tail_map_from_dict(su2_map(rows_per_step="one")), {"history": path})
+    rng = np.random.default_rng(7)
+    cuts = np.sort(rng.choice(len(text), size=30, replace=False))
+    emitted = []
+    with open(path, "w") as stream:
+        for start, end in zip([0, *cuts], [*cuts, len(text)], strict=True):
+            stream.write(text[start:end])
+            stream.flush()
+            emitted += sampler.poll()
+    assert len(emitted) == 38  # 40 rows, the first two only start the rate
+    assert [row.time for row in emitted] == pytest.approx(0.01 * np.arange(3, 41))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            {"columns": {"q": ["plunge(airfoil)"], "force": ["CL", "CMz"]}},
+            r"columns.force: expected 1",
+        ),
+        ({"signs": {"force": [1, 2]}}, r"signs.force: expected \+1 or -1"),
+        ({"rows_per_step": "first"}, r"rows_per_step: must be one of \('one', 'last'\)"),
+        ({"structure": {"mass": [[1.0]]}}, r"structure.mass: expected a finite 2 x 2"),
+        ({"run": {"velocity": 1.0}}, r"run.dynamic_pressure: required"),
+        ({"preset": "nastran"}, r"preset: must be one of \['openfoam', 'su2'\]"),
+    ],
+)
+def test_map_errors_name_the_key_and_say_what_was_expected(change, message):
+    document = su2_map()
+    for key, value in change.items():
+        document[key] = value
+    with pytest.raises(TailMapError, match=message):
+        tail_map_from_dict(document)
+
+
+def test_attach_tail_prints_the_samples_of_a_finished_file(tmp_path, capsys):
+    path = tmp_path / "history.csv"
+    with open(path, "w") as stream:
+        stream.write(SU2_HEADER)
+        for step in range(6):
+            stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.002 * step, 0.0), (0.5, 0.1)))
+    map_path = tmp_path / "map.toml"
+    map_path.write_text(
+        textwrap.dedent(
+            """
+            preset = "su2"
+            rows_per_step = "one"
+            [scales]
+            force = [100.0, 10.0]
+            [run]
+            run_id = "cli"
+            dynamic_pressure = 1000.0
+            velocity = 50.0
+            density = 0.8
+            reference_length = 0.5
+            [structure]
+            mass = [[2.0, 0.0], [0.0, 0.5]]
+            damping = [[0.0, 0.0], [0.0, 0.0]]
+            stiffness = [[800.0, 0.0], [0.0, 300.0]]
+            """
+        )
+    )
+    status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
+    lines = capsys.readouterr().out.splitlines()
+    assert status == 0
+    assert lines[0].startswith("step,time,q[plunge],q[pitch],qdot[plunge]")
+    first = [float(value) for value in lines[1].split(",")]
+    # step 0 is the file's third row: t = 0.03 s, plunge rate 0.2 m/s, force -(50, 1)
+    assert first[:3] == pytest.approx([0.0, 0.03, 0.004])
+    assert first[4] == pytest.approx(0.2)
+    assert first[6:] == pytest.approx([-50.0, -1.0])
+    assert len(lines) == 1 + 4
