@@ -15,7 +15,7 @@ import sys
 from flutterscope import __version__
 
 # The order in which `flutterscope --help` lists the commands.
-COMMAND_MODULES = ("cases", "case", "flutter", "rfa", "demo")
+COMMAND_MODULES = ("cases", "case", "flutter", "rfa", "demo", "openfoam", "attach")
 
 
 class UsageError(Exception):
