@@ -40,6 +40,11 @@ logger = logging.getLogger(__name__)
 
 #: Non-converged mode solutions logged with their values; later ones are only counted.
 MAX_DETAILED_WARNINGS = 5
+#: A candidate within 1e-3 relative and MAC > 0.99 of a root an earlier mode converged to
+#: is that root (``match_cost`` below 1e-3 + 0.01).
+CLAIMED_ROOT_COST = 1e-3 + 0.01
+#: Plain substitution iterations before secant steps are tried.
+SECANT_AFTER = 10
 
 
 class PkEigenproblem:
@@ -59,9 +64,12 @@ class PkEigenproblem:
         Iteration cap per mode and condition; past it the last root is used and a warning
         gives the values.
     relaxation : float
-        Under-relaxation ``k <- k + relaxation (k_new - k)``, in (0, 1]. Plain substitution
-        (1) converges for well-separated modes; it is halved automatically whenever the
-        update changes sign and does not shrink (the iteration oscillates).
+        Under-relaxation ``k <- k + relaxation (k_new - k)`` of the first step and of any
+        step where the secant update is rejected, in (0, 1]. Plain substitution (1)
+        converges for well-separated modes; it is halved automatically whenever the update
+        changes sign and does not shrink (the iteration oscillates). From the second
+        iterate on, a secant step on the residual ``k_new - k`` is taken when it is no
+        larger than 4 plain steps, after ``SECANT_AFTER`` plain iterations.
 
     Attributes
     ----------
@@ -171,8 +179,8 @@ class PkEigenproblem:
         time_scale = self.reference_length / velocity  # b / V [s]
         start_root = root
         k = abs(root.imag) * time_scale
-        relaxation, previous_update = self.relaxation, 0.0
-        for _ in range(self.max_iterations):
+        relaxation, previous_k, previous_update = self.relaxation, k, 0.0
+        for iteration in range(self.max_iterations):
             k_table = max(k, self._lowest_k)
             gaf = self._spline(k_table)
             # method.md 2: damping (b/V) Im Q / k, stiffness Re Q, at the current k.
@@ -184,15 +192,24 @@ class PkEigenproblem:
             if len(claimed):
                 taken = match_cost(claimed, claimed_shapes, roots, candidate_shapes,
                                    scale=branch_scales(claimed))
-                cost[0, np.any(taken < 1e-3 + 0.01, axis=0)] = np.inf
+                cost[0, np.any(taken < CLAIMED_ROOT_COST, axis=0)] = np.inf
             best = int(np.argmin(cost[0]))
             root, shape = roots[best], candidate_shapes[:, best]
-            update = abs(root.imag) * time_scale - k
+            update = abs(root.imag) * time_scale - k  # fixed-point residual k_new - k
             if abs(update) <= self.tolerance * (1 + k):
                 return root, shape
             if update * previous_update < 0 and abs(update) > 0.5 * abs(previous_update):
                 relaxation *= 0.5  # oscillating about the fixed point: damp the update
-            k, previous_update = k + relaxation * update, update
+            step = relaxation * update
+            # Secant on the residual once plain substitution has had SECANT_AFTER tries:
+            # superlinear where substitution contracts slowly. Kept only when it is no
+            # wilder than 4 plain steps (a root switch makes the residual jump).
+            if iteration >= SECANT_AFTER and update != previous_update:
+                secant = -update * (k - previous_k) / (update - previous_update)
+                if abs(secant) <= 4 * abs(update):
+                    step = secant
+            previous_k, previous_update = k, update
+            k = max(k + step, 0.0)
         self.n_unconverged_ += 1
         if self.n_unconverged_ > MAX_DETAILED_WARNINGS:
             if self.n_unconverged_ == MAX_DETAILED_WARNINGS + 1:
