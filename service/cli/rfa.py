@@ -33,9 +33,11 @@ def run(args) -> int:
     try:
         if args.method == "roger":
             fit = fit_roger(model.gaf, lags=args.lags)
-        else:
+        elif args.method == "pade":
             fit = fit_pade(model.gaf, denominator_order=args.denominator_order,
                            numerator_order=args.numerator_order)
+        else:
+            raise UsageError(f"--method must be one of roger, pade; got {args.method!r}")
     except ValueError as error:
         raise UsageError(str(error)) from None
     print(f"{fit.method} fit, {fit.aerodynamics.n_states} aerodynamic states; "

@@ -39,7 +39,23 @@ Progress = Callable[[float, float], None]
 def sweep_conditions(
     model: AeroelasticModel, sweep: str, start: float, stop: float, points: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity and density arrays of a sweep, shape (points,) each [m/s], [kg/m^3]."""
+    """Velocity and density arrays of a sweep.
+
+    Parameters
+    ----------
+    model : AeroelasticModel
+        Supplies the constant density (velocity sweep) or velocity (density sweep).
+    sweep : {'velocity', 'density'}
+    start, stop : float
+        Bounds of the swept variable [m/s] or [kg/m^3].
+    points : int
+        Number of points, >= 2.
+
+    Returns
+    -------
+    velocity, density : ndarray, shape (points,)
+        [m/s], [kg/m^3].
+    """
     if points < 2:
         raise ValueError(f"a sweep needs at least 2 points; got {points}")
     if not stop > start:

@@ -159,6 +159,13 @@ CASES: dict[str, Case] = {
 def build_case(name: str, overrides: Mapping[str, str] | None = None) -> AeroelasticModel:
     """Build a registered case, with parameters given as text (``--set key=value``).
 
+    Parameters
+    ----------
+    name : str
+        A key of ``CASES``.
+    overrides : mapping of str to str, optional
+        Parameter values as text, parsed with the type of the parameter's default.
+
     Raises
     ------
     ValueError

@@ -444,7 +444,18 @@ def unit_columns(shapes: np.ndarray) -> np.ndarray:
 
 
 def branch_scales(eigenvalue: np.ndarray) -> np.ndarray:
-    """Per-branch magnitude for :func:`match_cost`: ``|lam|`` with a floor of 1e-3 max |lam|."""
+    """Per-branch magnitude for :func:`match_cost`: ``|lam|`` with a floor of 1e-3 max |lam|.
+
+    Parameters
+    ----------
+    eigenvalue : ndarray of complex, shape (n_branches,)
+        The branches' current roots [1/s].
+
+    Returns
+    -------
+    ndarray, shape (n_branches,)
+        Positive scale [1/s].
+    """
     # A floor keeps rigid-body branches (lam ~ 0) from turning every step into a jump.
     floor = 1e-3 * max(float(np.max(np.abs(eigenvalue))), 1e-12)
     return np.maximum(np.abs(eigenvalue), floor)

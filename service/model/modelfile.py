@@ -40,6 +40,11 @@ def model_schema() -> dict[str, Any]:
 def load_model(path: str | Path) -> AeroelasticModel:
     """Read and validate a model file.
 
+    Parameters
+    ----------
+    path : str or Path
+        JSON model file (``schemas/model.schema.json``).
+
     Raises
     ------
     ModelFileError
@@ -58,7 +63,13 @@ def load_model(path: str | Path) -> AeroelasticModel:
 
 
 def save_model(model: AeroelasticModel, path: str | Path) -> None:
-    """Write ``model`` as a model file (indented JSON)."""
+    """Write ``model`` as a model file (indented JSON) at ``path``.
+
+    Parameters
+    ----------
+    model : AeroelasticModel
+    path : str or Path
+    """
     Path(path).write_text(json.dumps(model_to_dict(model), indent=1) + "\n")
 
 

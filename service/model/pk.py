@@ -233,6 +233,17 @@ def rigid_body_modes(model: AeroelasticModel, relative_frequency: float = 1e-3) 
 
     Their p-k roots are real pairs split by round-off-level aerodynamics (BAH notes): they
     are tracked but excluded from flutter detection.
+
+    Parameters
+    ----------
+    model : AeroelasticModel
+    relative_frequency : float
+        Threshold on ``|lam_j| / max |lam|`` of the structural roots [-].
+
+    Returns
+    -------
+    list of int
+        Mode indices, ascending.
     """
     magnitude = np.abs(structural_eigenvalues(model.mass, model.damping, model.stiffness))
     return [int(mode) for mode in np.flatnonzero(magnitude < relative_frequency * magnitude.max())]

@@ -70,7 +70,19 @@ class RationalFit:
 
 
 def default_lags(reduced_frequencies: np.ndarray, n_lags: int = 4) -> np.ndarray:
-    """Lag roots spread geometrically over the table: ``k_max / 50 .. k_max / 2`` [-]."""
+    """Lag roots spread geometrically over the table: ``k_max / 50 .. k_max / 2`` [-].
+
+    Parameters
+    ----------
+    reduced_frequencies : ndarray, shape (n_k,)
+        The table's ``k`` [-].
+    n_lags : int
+        Number of lag roots.
+
+    Returns
+    -------
+    ndarray, shape (n_lags,)
+    """
     if n_lags < 1:
         raise ValueError(f"n_lags must be >= 1; found {n_lags}")
     k_max = float(np.max(reduced_frequencies))

@@ -87,7 +87,7 @@ class RationalAerodynamics:
             q2=coefficients[2],
             state_matrix=np.kron(np.diag(-lags), identity),
             input_matrix=np.tile(identity, (len(lags), 1)),
-            output_matrix=np.hstack([-beta * a for beta, a in zip(lags, lag_matrices)])
+            output_matrix=np.hstack([-beta * a for beta, a in zip(lags, lag_matrices, strict=True)])
             if len(lags)
             else np.zeros((n_modes, 0)),
         )
@@ -152,7 +152,11 @@ def aeroelastic_system(
     inverse_mass_times = np.linalg.solve(
         effective_mass,
         np.hstack(
-            [-effective_stiffness, -effective_damping, dynamic_pressure * aerodynamics.output_matrix]
+            [
+                -effective_stiffness,
+                -effective_damping,
+                dynamic_pressure * aerodynamics.output_matrix,
+            ]
         ),
     )
     system = np.zeros((2 * n_modes + n_states, 2 * n_modes + n_states))

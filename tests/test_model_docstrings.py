@@ -1,0 +1,31 @@
+"""Every parameter of the model core's public functions is documented in its docstring."""
+
+import importlib
+import inspect
+
+import pytest
+
+MODULES = ["flutter", "pk", "rfa", "theodorsen", "cases", "modelfile", "analysis"]
+
+
+def public_callables():
+    for name in MODULES:
+        module = importlib.import_module(f"flutterscope.model.{name}")
+        for attribute, value in vars(module).items():
+            if attribute.startswith("_") or getattr(value, "__module__", None) != module.__name__:
+                continue
+            if inspect.isfunction(value):
+                yield f"{name}.{attribute}", value
+            elif inspect.isclass(value) and "__init__" in vars(value):
+                yield f"{name}.{attribute}", value  # parameters documented on the class
+
+
+@pytest.mark.parametrize(("name", "function"), list(public_callables()))
+def test_public_parameters_are_documented(name, function):
+    target = function.__init__ if inspect.isclass(function) else function
+    documented = inspect.getdoc(function) or ""
+    missing = [
+        parameter for parameter in inspect.signature(target).parameters
+        if parameter not in ("self", "args", "kwargs") and parameter not in documented
+    ]
+    assert not missing, f"{name} does not document {missing}"
