@@ -211,7 +211,7 @@ def frf_fit(
     excitation, response : ndarray, shape (n_samples,)
         Known input and measured output.
     segment : int, optional
-        Welch segment length (default ``n_samples // 8``).
+        Welch segment length (default ``n_samples // 4``: long segments, little leakage).
     """
     response = _check_signal(response, dt, n_modes)
     excitation = np.asarray(excitation, dtype=float)
@@ -220,7 +220,7 @@ def frf_fit(
             f"excitation must have the shape of response {response.shape}; found "
             f"{excitation.shape}"
         )
-    segment = segment or max(len(response) // 8, 8 * n_modes)
+    segment = segment or max(len(response) // 4, 8 * n_modes)
     frequency_hz, cross = scipy.signal.csd(excitation, response, fs=1 / dt, nperseg=segment)
     _, auto = scipy.signal.welch(excitation, fs=1 / dt, nperseg=segment)
     keep = auto > 0

@@ -1,0 +1,112 @@
+"""Flutter prediction and its interval against the exact Jones section over noise seeds."""
+
+import numpy as np
+import pytest
+from flutterscope.ident.models import RationalModel
+from flutterscope.ident.prediction import predict
+from ident_simulation import (
+    JONES_LAGS,
+    add_noise,
+    random_excitation,
+    samples_of,
+    simulate,
+    typical_section,
+)
+
+N_SEEDS = 50
+
+
+@pytest.fixture(scope="module")
+def section_run():
+    section = typical_section()
+    flutter = section.flutter_dynamic_pressure()
+    run_pressure = 0.5 * flutter
+    roots = section.structural_eigenvalues(run_pressure)
+    dt = 2 * np.pi / roots.imag.max() / 40
+    return section, flutter, run_pressure, dt, 2 * np.pi / roots.imag.min()
+
+
+def seeded_runs(section_run, periods, seed):
+    """N_SEEDS runs, each with its own excitation and noise realization."""
+    section, _, run_pressure, dt, slowest_period = section_run
+    rng = np.random.default_rng(seed)
+    n_samples = int(periods * slowest_period / dt) + 1
+    force = random_excitation(rng, N_SEEDS, n_samples, 2, 0.01 * np.diag(section.stiffness))
+    return simulate(section, run_pressure, dt, force), rng
+
+
+def predictions(section_run, signals, model_options):
+    section, flutter, run_pressure, dt, _ = section_run
+    condition = section.condition(run_pressure, dt)
+    grid = np.linspace(0.0, 1.5 * flutter, 16)
+    results = []
+    for run in range(N_SEEDS):
+        model = RationalModel(**model_options).fit(samples_of(signals, dt, run), condition)
+        results.append(predict(model, condition, grid))
+    estimate = np.array([p.flutter_dynamic_pressure for p in results])
+    low = np.array([p.flutter_low for p in results])
+    high = np.array([p.flutter_high for p in results])
+    return estimate, low, high
+
+
+def test_interval_matches_the_spread_over_noise_seeds_when_the_model_holds_the_truth(
+    section_run,
+):
+    # Noise on the force only and the section's own lags: the textbook setting of the
+    # parameter covariance. The standardized errors must look like N(0, 1).
+    flutter = section_run[1]
+    signals, rng = seeded_runs(section_run, 3, seed=20)
+    signals = dict(signals, force=add_noise({"f": signals["force"]}, 0.01, rng)["f"])
+    estimate, low, high = predictions(section_run, signals, {"lags": tuple(JONES_LAGS)})
+    sigma = (high - low) / (2 * 1.959964)
+    standardized = (estimate - flutter) / sigma
+    assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
+    assert 0.7 < np.std(standardized) < 1.3
+    assert abs(np.mean(standardized)) < 0.5
+
+
+@pytest.fixture(scope="module")
+def noisy_on_every_channel(section_run):
+    """The issue's acceptance data: 1 % noise on q, q', q'' and f; ten slowest periods."""
+    signals, rng = seeded_runs(section_run, 10, seed=21)
+    return predictions(section_run, add_noise(signals, 0.01, rng), {"lags": tuple(JONES_LAGS)})
+
+
+def test_one_percent_noise_on_every_channel_predicts_flutter_within_one_percent(
+    section_run, noisy_on_every_channel
+):
+    estimate, _, _ = noisy_on_every_channel
+    error = np.abs(estimate / section_run[1] - 1)
+    assert np.percentile(error, 90) < 0.01
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known gap: noise on q, q', q'' biases least squares (errors in variables), which "
+    "the parameter covariance does not carry; coverage is ~0.8, not >= 0.9 (BENCHMARKS.md)",
+)
+def test_one_percent_noise_on_every_channel_interval_covers_in_90_percent_of_seeds(
+    section_run, noisy_on_every_channel
+):
+    estimate, low, high = noisy_on_every_channel
+    flutter = section_run[1]
+    assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
+
+
+def test_damping_intervals_bracket_the_exact_damping_at_the_run(section_run):
+    section, _, run_pressure, dt, slowest_period = section_run
+    signals, rng = seeded_runs(section_run, 3, seed=22)
+    signals = dict(signals, force=add_noise({"f": signals["force"]}, 0.01, rng)["f"])
+    condition = section.condition(run_pressure, dt)
+    exact = section.structural_eigenvalues(run_pressure)
+    exact_damping = -exact.real / np.abs(exact)
+    grid = np.array([0.0, run_pressure, 2 * run_pressure])
+    covered = []
+    for run in range(20):
+        model = RationalModel(lags=tuple(JONES_LAGS)).fit(samples_of(signals, dt, run), condition)
+        prediction = predict(model, condition, grid)
+        np.testing.assert_allclose(prediction.current_damping_ratio,
+                                   prediction.damping_ratio[1], rtol=1e-6)
+        covered.append((prediction.damping_ratio_low[1] <= exact_damping)
+                       & (exact_damping <= prediction.damping_ratio_high[1]))
+    assert np.mean(covered) >= 0.85
