@@ -10,6 +10,7 @@ starts from a default range and widens it (``DEFAULT_WIDENINGS`` times, by
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from typing import Any
 
@@ -32,6 +33,10 @@ DEFAULT_VELOCITY_RANGE = (0.05, 3.0)
 DEFAULT_DENSITY_RANGE = (0.0, 4.0)
 WIDENING_FACTOR = 3.0
 DEFAULT_WIDENINGS = 2
+#: A rational fit worse than this (relative error of some element) is reported.
+FIT_WARNING_ERROR = 0.02
+
+logger = logging.getLogger(__name__)
 
 Progress = Callable[[float, float], None]
 
@@ -138,7 +143,16 @@ def _eigenproblem_factory(model: AeroelasticModel, method: str, fit: str):
             raise ValueError(
                 f"The 'fit' parameter must be one of {sorted(FITS)}. Got {fit!r} instead."
             )
-        aerodynamics = FITS[fit](model.gaf).aerodynamics
+        result = FITS[fit](model.gaf)
+        worst = np.unravel_index(np.argmax(result.relative_error), result.relative_error.shape)
+        if result.relative_error[worst] > FIT_WARNING_ERROR:
+            # The state space is exact for the fit, not for the table: say how far off it is.
+            logger.warning(
+                "%s fit of Q(ik) is off by up to %.1f %% (element %s); state-space flutter "
+                "results follow the fit, compare with --method pk",
+                fit, 100 * result.relative_error[worst], tuple(int(i) for i in worst),
+            )
+        aerodynamics = result.aerodynamics
         return lambda: statespace_eigenproblem(model.mass, model.damping, model.stiffness,
                                                aerodynamics, model.reference_length)
     else:
