@@ -263,3 +263,31 @@ def test_replay_keeps_the_recorded_pacing_scaled_by_speed(router, tmp_path):
     assert len(arrivals) == 201
     # 2 s of recorded time at speed 4: the samples arrive spread over 0.5 s
     assert arrivals[-1] - arrivals[0] == pytest.approx(0.5, abs=0.1)
+
+
+def test_the_recorder_rejects_bad_input_with_counted_reasons_and_keeps_the_rest(router, tmp_path):
+    session, port = router
+    recorder = Recorder(port, tmp_path / "bad.mcap")
+    info = pb.RunInfo(run_id="bad", modes=["a", "b"], dt=0.1, mass=[1, 0, 0, 1],
+                      damping=[0] * 4, stiffness=[1, 0, 0, 1])
+    nan_sample = make_sample(2, 0.2, [0.0, 0.0])
+    nan_sample.q[1] = float("nan")
+    puts = [
+        (run_key("bad", "info"), info.SerializeToString()),
+        (run_key("bad", "sample"), make_sample(0, 0.0, [1.0, 2.0]).SerializeToString()),
+        (run_key("bad", "sample"), b"\xff\xfe\xfd"),
+        (run_key("bad", "sample"), make_sample(0, 0.0, [1.0, 2.0]).SerializeToString()),
+        (run_key("bad", "sample"), nan_sample.SerializeToString()),
+        (run_key("bad", "sample"), make_sample(3, 0.3, [1.0]).SerializeToString()),
+        (run_key("ghost", "sample"), make_sample(1, 0.1, [1.0, 2.0]).SerializeToString()),
+        (run_key("bad", "sample"), make_sample(1, 0.1, [3.0, 4.0]).SerializeToString()),
+    ]
+    for key, payload in puts:
+        session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
+    time.sleep(0.5)
+    summary = recorder.stop()
+    assert "recorded 3 messages of 1 run(s)" in summary
+    for reason in ("malformed 1", "not_finite 1", "step_not_increasing 1", "unknown_run 1",
+                   "wrong_length 1"):
+        assert reason in summary
+    assert [m.message.step for m in samples_of(tmp_path / "bad.mcap", "bad")] == [0, 1]

@@ -11,8 +11,6 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
-    from flutterscope.recording import FLUSH_MESSAGES, FLUSH_SECONDS
-    from flutterscope.wire.keys import ALL_RUNS
     from flutterscope.wire.session import add_session_arguments
 
     parser = subparsers.add_parser(
@@ -20,25 +18,14 @@ def register(subparsers) -> None:
     )
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap")
     parser.add_argument(
-        "--key",
-        default=ALL_RUNS,
-        metavar="EXPR",
-        help=f"key expression to record (default {ALL_RUNS})",
+        "--key", metavar="EXPR", help="key expression to record (default flutterscope/run/*/*)"
     )
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     parser.add_argument(
-        "--flush-messages",
-        type=int,
-        default=FLUSH_MESSAGES,
-        metavar="N",
-        help=f"flush after N messages (default {FLUSH_MESSAGES})",
+        "--flush-messages", type=int, metavar="N", help="flush after N messages (default 1000)"
     )
     parser.add_argument(
-        "--flush-seconds",
-        type=float,
-        default=FLUSH_SECONDS,
-        metavar="S",
-        help=f"... or after S seconds (default {FLUSH_SECONDS:g})",
+        "--flush-seconds", type=float, metavar="S", help="... or after S seconds (default 1)"
     )
     add_session_arguments(parser)
     parser.set_defaults(func=run)
@@ -47,7 +34,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
     from flutterscope.recorder import record
-    from flutterscope.recording import RecordingWriter
+    from flutterscope.recording import FLUSH_MESSAGES, FLUSH_SECONDS, RecordingWriter
+    from flutterscope.wire.keys import ALL_RUNS
     from flutterscope.wire.session import session_from_arguments
 
     stop = threading.Event()
@@ -57,14 +45,17 @@ def run(args: argparse.Namespace) -> int:
     ready = threading.Event()
     try:
         writer = RecordingWriter(
-            args.output, flush_messages=args.flush_messages, flush_seconds=args.flush_seconds
+            args.output,
+            flush_messages=FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages,
+            flush_seconds=FLUSH_SECONDS if args.flush_seconds is None else args.flush_seconds,
         )
     except (ValueError, OSError) as error:
         raise UsageError(str(error)) from None
     with writer, session_from_arguments(args) as session:
         threading.Thread(target=_announce, args=(ready, args.output), daemon=True).start()
         stats = record(
-            session, writer, key=args.key, stop=stop, duration=args.duration, on_ready=ready
+            session, writer, key=args.key or ALL_RUNS, stop=stop, duration=args.duration,
+            on_ready=ready,
         )
     rejected = ", ".join(f"{reason} {count}" for reason, count in sorted(stats.rejections.items()))
     print(
