@@ -1,0 +1,168 @@
+"""Acceptance: a real OpenFOAM wingMotion run, attached live, identified by the service.
+
+One module fixture prepares a small case (stiffer springs: ~12 Hz modes), starts the
+service (``WatchService``) on a loopback router, and runs ``flutterscope attach openfoam
+DIR --run --publish --record`` as a separate process, which starts pimpleFoam itself and
+follows its files while it writes them. About three minutes on one core.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import threading
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from flutterscope.adapters.openfoam import STATE_FILE, WingMotionSampler, prepare_case, read_case
+from flutterscope.adapters.tail import TailSampler
+from flutterscope.adapters.tailmap import tail_map_from_dict
+from flutterscope.ident.siso import matrix_pencil
+from flutterscope.recording import read_recording
+from flutterscope.watch import WatchService
+from flutterscope.wire.session import free_port, open_session
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("pimpleFoam") is None, reason="OpenFOAM is not installed (.ci/run installs it)"
+)
+
+END_TIME = 0.25  # > 2 periods of the slower mode (72 rad/s: 0.087 s)
+STIFFNESS_SCALE = 30.0
+TRANSIENT = 0.02  # the impulsive start of the mesh motion [s]
+
+
+def read_openfoam_rows(path: Path) -> np.ndarray:
+    """The file's numbers, parsed here independently of the adapter."""
+    lines = [line for line in path.read_text().splitlines() if line and not line.startswith("#")]
+    return np.array([line.replace("(", " ").replace(")", " ").split() for line in lines], float)
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("wingmotion")
+    case_dir = prepare_case(root / "case", stiffness_scale=STIFFNESS_SCALE, end_time=END_TIME)
+    recording = root / "run.mcap"
+    port = free_port()
+    command = [
+        str(Path(sys.executable).with_name("flutterscope")),
+        "attach", "openfoam", str(case_dir), "--run", "--publish", "--record", str(recording),
+        "--run-id", "wing", "--zenoh-role", "client", "--zenoh-port", str(port),
+    ]  # fmt: skip
+    with open_session(role="router", port=port) as session:
+        with WatchService(session, stop_when="never") as service:
+            stop = threading.Event()
+            thread = threading.Thread(target=service.run, args=(stop,), daemon=True)
+            thread.start()
+            try:
+                completed = subprocess.run(command, capture_output=True, text=True, timeout=900)
+            finally:
+                stop.set()
+                thread.join(timeout=60)
+    assert completed.returncode == 0, completed.stderr[-2000:]
+    messages = list(read_recording(recording))
+    return SimpleNamespace(
+        case_dir=case_dir,
+        samples=[m.message for m in messages if m.channel == "sample"],
+        predictions=[m.message for m in messages if m.channel == "prediction"],
+        infos=[m.message for m in messages if m.channel == "info"],
+    )
+
+
+def test_every_time_step_the_solver_wrote_is_published_once_and_in_order(live_run):
+    written = read_openfoam_rows(live_run.case_dir / STATE_FILE)[:, 0]
+    assert written.size == round(END_TIME / 1e-4)
+    steps = [sample.step for sample in live_run.samples]
+    assert steps == list(range(written.size))
+    np.testing.assert_allclose([sample.time for sample in live_run.samples], written, rtol=1e-12)
+
+
+def test_run_info_carries_the_structure_and_free_stream_of_the_case(live_run):
+    (info,) = live_run.infos
+    assert list(info.modes) == ["plunge", "pitch"]
+    assert info.dt == pytest.approx(1e-4)
+    # the tutorial: 100 m/s, rhoInf 1; springs 4000 N/m and 700 N m/rad, scaled
+    assert info.dynamic_pressure == pytest.approx(0.5 * 1.0 * 100.0**2)
+    assert info.stiffness[0] == pytest.approx(4000.0 * STIFFNESS_SCALE)
+    assert info.mass[0] == pytest.approx(22.9)
+
+
+def test_current_frequencies_match_a_matrix_pencil_fit_of_the_recorded_motion(live_run):
+    time = np.array([sample.time for sample in live_run.samples])
+    plunge_rate = np.array([sample.qdot[0] for sample in live_run.samples])
+    # The plunge carries both modes. Its rate, not the plunge: the motion is about an
+    # equilibrium offset (weight, steady lift) that differentiation removes exactly, and
+    # the poles stay the same. Every 5th step: 0.5 ms, still 160 samples per period.
+    reference = matrix_pencil(plunge_rate[time > TRANSIENT][::5], 5e-4, 2).frequency
+    identified = [p for p in live_run.predictions if p.identifiable]
+    assert identified, [p.reason for p in live_run.predictions]
+    current = np.sort(np.asarray(identified[-1].current_frequency))
+    np.testing.assert_allclose(current, reference, rtol=0.03)
+    # the two modes are distinct (plunge ~72, pitch ~78 rad/s): both were excited
+    assert reference[1] / reference[0] > 1.03
+
+
+def test_a_prediction_at_other_dynamic_pressures_is_published(live_run):
+    prediction = [p for p in live_run.predictions if p.identifiable][-1]
+    n_points = len(prediction.dynamic_pressure)
+    assert n_points > 2 and prediction.n_modes == 2
+    assert len(prediction.damping_ratio) == n_points * 2
+    assert np.all(np.isfinite(prediction.damping_ratio))
+
+
+def test_structure_from_dynamic_mesh_dict_reproduces_the_solvers_motion(live_run):
+    # The solver integrates M qddot + D qdot + K q = f_{k-1} + weight (explicit coupling);
+    # with the structure read from the case the residual is constant to 1e-4 of f's spread.
+    case = read_case(live_run.case_dir)
+    rows = WingMotionSampler(live_run.case_dir, case).poll()
+    q = np.array([row.q for row in rows])
+    qdot = np.array([row.qdot for row in rows])
+    force = np.array([row.force for row in rows]) + case.steady_force
+    qddot = np.gradient(qdot, case.time_step, axis=0)
+    residual = qddot @ case.mass.T + qdot @ case.damping.T + q @ case.stiffness.T
+    residual[1:] -= force[:-1]
+    spread = force[100:].std(axis=0)
+    assert np.all(residual[100:-2].std(axis=0) < 1e-3 * spread)
+    # a diagonal-free (coupled) mass matrix would not: the check can fail
+    coupled = case.mass.copy()
+    coupled[0, 1] = coupled[1, 0] = 22.9 * 0.2475
+    residual_coupled = qddot @ coupled.T + qdot @ case.damping.T + q @ case.stiffness.T
+    residual_coupled[1:] -= force[:-1]
+    assert residual_coupled[100:-2, 0].std() > 10 * spread[0]
+
+
+def test_openfoam_tail_preset_reads_the_same_steps_as_the_openfoam_adapter(live_run):
+    case = read_case(live_run.case_dir)
+    state_path = live_run.case_dir / STATE_FILE
+    document = {
+        "preset": "openfoam",
+        "offsets": {
+            "q": [case.centre_of_rotation[1], case.reference_pitch],
+            "force": case.steady_force.tolist(),
+        },
+        "run": {"dynamic_pressure": 5000.0, "velocity": 100.0, "density": 1.0,
+                "reference_length": 0.5},
+        "structure": {name: getattr(case, name).tolist()
+                      for name in ("mass", "damping", "stiffness")},
+    }  # fmt: skip
+    tail_map = tail_map_from_dict(document)
+    paths = {name: state_path.parent / spec.path for name, spec in tail_map.files.items()}
+    tail_rows = TailSampler(tail_map, paths).poll()
+    adapter_rows = WingMotionSampler(live_run.case_dir, case).poll()
+    assert len(tail_rows) == len(adapter_rows) == round(END_TIME / 1e-4)
+    for name in ("q", "qdot"):
+        np.testing.assert_allclose(
+            [getattr(row, name) for row in tail_rows],
+            [getattr(row, name) for row in adapter_rows],
+            rtol=1e-9,
+            atol=1e-12,
+        )
+    tail_force = np.array([row.force for row in tail_rows])
+    adapter_force = np.array([row.force for row in adapter_rows])
+    np.testing.assert_allclose(tail_force[:, 0], adapter_force[:, 0], rtol=1e-12)
+    # the preset's moment is about the fixed CofR; the adapter's about the moving centre
+    # of rotation: they differ by plunge * F_x, well under 1 % of the moment's spread
+    difference = np.abs(tail_force[:, 1] - adapter_force[:, 1])
+    assert 0 < difference[100:].max() < 0.01 * adapter_force[100:, 1].std()

@@ -1,0 +1,109 @@
+"""The Python API for in-process solvers, over real zenoh sessions on loopback."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import zenoh
+from flutterscope.adapters.solver import SolverRun, run_info
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.keys import alive_key, run_key
+from flutterscope.wire.session import free_port, open_session
+
+N_STEPS = 300
+
+
+def wing_info(run_id: str = "py-solver") -> pb.RunInfo:
+    return run_info(
+        run_id=run_id,
+        modes=("plunge", "pitch"),
+        dt=1e-3,
+        mass=np.diag([2.0, 0.5]),
+        damping=np.zeros((2, 2)),
+        stiffness=np.diag([800.0, 300.0]),
+        dynamic_pressure=1000.0,
+        velocity=50.0,
+        density=0.8,
+        reference_length=0.5,
+        source="test loop",
+    )
+
+
+@pytest.fixture
+def router():
+    port = free_port()
+    with open_session(role="router", port=port) as session:
+        yield session, port
+
+
+def wait_until(condition, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_a_solver_loop_publishes_every_step_in_order_with_its_arrays(router):
+    session, port = router
+    subscriber = session.declare_subscriber(
+        run_key("py-solver", "sample"), zenoh.handlers.FifoChannel(10_000)
+    )
+    times = 1e-3 * np.arange(N_STEPS)
+    q = np.column_stack([np.sin(50 * times), np.cos(70 * times)])
+    with SolverRun(wing_info(), role="client", port=port, wait_for_subscriber=10.0) as run:
+        assert run.publisher.matched
+        # late joiners get the description from the queryable, and see the run alive
+        replies = list(session.get(run_key("py-solver", "info"), timeout=5.0))
+        info = pb.RunInfo.FromString(replies[0].ok.payload.to_bytes())
+        assert list(info.stiffness) == [800.0, 0.0, 0.0, 300.0]
+        assert list(session.liveliness().get(alive_key("py-solver"), timeout=5.0))
+        for k in range(N_STEPS):
+            run.publish_step(times[k], q=q[k], qdot=-q[k], force=2 * q[k])
+    received = []
+    assert wait_until(lambda: _drain(subscriber, received) >= N_STEPS)
+    assert [sample.step for sample in received] == list(range(N_STEPS))
+    np.testing.assert_array_equal([sample.q for sample in received], q)
+    np.testing.assert_array_equal([sample.force for sample in received], 2 * q)
+    subscriber.undeclare()
+
+
+def test_the_services_stop_decision_reaches_the_solver_loop(router):
+    session, port = router
+    subscriber = session.declare_subscriber(
+        run_key("py-solver", "sample"), zenoh.handlers.FifoChannel(100)
+    )
+    with SolverRun(wing_info(), role="client", port=port, wait_for_subscriber=10.0) as run:
+        run.publish_step(0.0, q=[0.0, 0.0], qdot=[0.0, 0.0], force=[0.0, 0.0])
+        assert not run.stop_requested
+        stop = pb.Control(action=pb.Control.STOP, reason="converged", step=0, source="test")
+        session.put(run_key("py-solver", "control"), stop.SerializeToString())
+        assert wait_until(lambda: run.stop_requested)
+        assert run.control.reason == "converged"
+    subscriber.undeclare()
+
+
+def test_a_vector_of_the_wrong_length_is_refused_naming_the_field(router):
+    _, port = router
+    with SolverRun(wing_info(), role="client", port=port, wait_for_subscriber=0) as run:
+        with pytest.raises(ValueError, match=r"force: expected shape \(2,\) .* found \(3,\)"):
+            run.publish_step(0.0, q=[0.0, 0.0], force=[1.0, 2.0, 3.0])
+        assert run.next_step == 0
+
+
+def test_run_info_refuses_a_structure_matrix_of_the_wrong_shape():
+    with pytest.raises(ValueError, match=r"stiffness matrix; expected \(2, 2\) .* found \(3,\)"):
+        run_info(
+            run_id="x", modes=("a", "b"), dt=1e-3, mass=np.eye(2), damping=np.eye(2),
+            stiffness=np.ones(3), dynamic_pressure=1.0, velocity=1.0, density=1.0,
+            reference_length=1.0,
+        )  # fmt: skip
+
+
+def _drain(subscriber, received: list) -> int:
+    while (message := subscriber.try_recv()) is not None:
+        received.append(pb.Sample.FromString(message.payload.to_bytes()))
+    return len(received)
