@@ -81,8 +81,8 @@ def assess_information(
             0,
             n_parameters,
         )
-    peak = float(np.max(information_diagonal))
-    silent = np.flatnonzero(information_diagonal <= 1e-300 + 1e-24 * peak)
+    # Never excited: no more information than (ten times) what the prior put there.
+    silent = np.flatnonzero(information_diagonal <= 10.0 * prior_weight)
     if silent.size:
         listed = ", ".join(names[i] for i in silent[:6])
         return Identifiability(

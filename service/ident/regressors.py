@@ -93,8 +93,7 @@ class RationalRegressor:
         self._decay, self._weight_now, self._weight_next = weights.T[:, :, None]
         n_blocks = 2 + int(use_acceleration) + len(self.lags)
         self.n_parameters = n_blocks * n_modes
-        self._row = np.zeros(self.n_parameters)
-        self._lag_start = (2 + int(use_acceleration)) * n_modes
+        self._time_scale_squared = time_scale**2
         self.reset()
 
     @property
@@ -108,19 +107,17 @@ class RationalRegressor:
         self._previous_qdot: np.ndarray | None = None
 
     def push(self, q, qdot, qddot, force) -> Row:
-        m = self.n_modes
         if self._previous_qdot is not None:
             # y_{k+1} = e^{-a dt} y_k + w0 q'_k + w1 q'_{k+1}  (first-order hold on q')
             self._lag_states *= self._decay
             self._lag_states += self._weight_now * self._previous_qdot
             self._lag_states += self._weight_next * qdot
         self._previous_qdot = np.array(qdot, dtype=float)
-        row = self._row.copy()
-        row[:m] = q
-        row[m : 2 * m] = self.time_scale * qdot
         if self.use_acceleration:
-            row[2 * m : 3 * m] = self.time_scale**2 * qddot
-        row[self._lag_start :] = self._lag_states.ravel()
+            parts = (q, self.time_scale * qdot, self._time_scale_squared * qddot)
+        else:
+            parts = (q, self.time_scale * qdot)
+        row = np.concatenate((*parts, self._lag_states.ravel()))
         return row, force * self.inverse_dynamic_pressure
 
     def roger_coefficients(self, coefficients: np.ndarray) -> np.ndarray:

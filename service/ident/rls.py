@@ -72,8 +72,6 @@ class RecursiveLeastSquares:
         ``S`` with ``covariance_ = S S^T``.
     residual_cost_ : ndarray, shape (n_outputs, n_outputs)
         Weighted sum of residual outer products at the current estimate, ``J``.
-    information_diagonal_ : ndarray, shape (n_parameters,)
-        ``diag(Phi W Phi^T)`` without the prior: per-regressor excitation.
     n_samples_seen_ : int
         Number of updates.
     effective_samples_ : float
@@ -110,7 +108,6 @@ class RecursiveLeastSquares:
         self.coefficients_ = np.zeros((self.n_outputs, self.n_parameters))
         self.sqrt_covariance_ = np.diag(1.0 / np.sqrt(self.prior_information))
         self.residual_cost_ = np.zeros((self.n_outputs, self.n_outputs))
-        self.information_diagonal_ = np.zeros(self.n_parameters)
         self.n_samples_seen_ = 0
         self.effective_samples_ = 0.0
         return self
@@ -120,18 +117,16 @@ class RecursiveLeastSquares:
         lam = self.forgetting_factor
         s = self.sqrt_covariance_
         f = regressor @ s  # S^T phi
-        alpha = lam + f @ f
+        alpha = lam + float(f @ f)
         s_f = s @ f  # P phi
         # Potter: S <- (S - gamma S f f^T) / sqrt(lambda), gamma = 1 / (alpha + sqrt(lambda alpha))
-        s -= (s_f / (alpha + sqrt(lam * alpha)))[:, None] * f
+        s -= (s_f * (1.0 / (alpha + sqrt(lam * alpha))))[:, None] * f
         error = target - self.coefficients_ @ regressor  # a-priori residual
-        self.coefficients_ += error[:, None] * (s_f / alpha)
-        self.residual_cost_ *= lam
-        self.residual_cost_ += (lam / alpha) * (error[:, None] * error)
-        self.information_diagonal_ *= lam
-        self.information_diagonal_ += regressor * regressor
-        if lam != 1.0:
+        self.coefficients_ += error[:, None] * (s_f * (1.0 / alpha))  # gain K = P phi / alpha
+        if lam != 1.0:  # (the common case lam = 1 skips the decays)
             s *= 1.0 / sqrt(lam)
+            self.residual_cost_ *= lam
+        self.residual_cost_ += error[:, None] * (error * (lam / alpha))  # e_prior e_post^T
         self.effective_samples_ = lam * self.effective_samples_ + 1.0
         self.n_samples_seen_ += 1
         return self
@@ -160,6 +155,16 @@ class RecursiveLeastSquares:
     def prior_weight_(self) -> np.ndarray:
         """``lambda^n delta``: what is left of the prior in the information, (n_parameters,)."""
         return self.prior_information * self.forgetting_factor**self.n_samples_seen_
+
+    @property
+    def information_diagonal_(self) -> np.ndarray:
+        """``diag(Phi W Phi^T)`` without the prior, shape (n_parameters,): excitation per regressor.
+
+        A regressor that was always zero keeps its row of ``S`` untouched, so its entry is
+        exactly 0.
+        """
+        inverse_root = np.linalg.inv(self.sqrt_covariance_)
+        return np.einsum("ij,ij->j", inverse_root, inverse_root) - self.prior_weight_
 
     @property
     def information_(self) -> np.ndarray:
