@@ -228,6 +228,7 @@ class RunTracker:
         self.latest_estimate_: EstimateRecord | None = None
         self._estimator = None
         self._since_start = 0
+        self._warmup_left = 0
         self._last_time = 0.0
 
     @property
@@ -279,8 +280,20 @@ class RunTracker:
                 self.estimate_every - self._since_start % self.estimate_every,
                 self.predict_every - self._since_start % self.predict_every,
             )
-            end = min(end, start + to_boundary)
+            if self._warmup_left:
+                end = min(end, start + self._warmup_left)
+            else:
+                end = min(end, start + to_boundary)
             block = slice(start, end)
+            self.n_samples_ += end - start
+            self.last_step_ = int(step[end - 1])
+            self._last_time = float(time[end - 1])
+            if self._warmup_left:
+                self._warm_up(q[block], qdot[block], force[block],
+                              None if qddot is None else qddot[block])
+                self._warmup_left -= end - start
+                start = end
+                continue
             self._estimator.update(
                 Samples(
                     dt=self.run.condition.dt,
@@ -291,13 +304,10 @@ class RunTracker:
                 )
             )
             self._since_start += end - start
-            self.n_samples_ += end - start
-            self.last_step_ = int(step[end - 1])
-            last_time = self._last_time = float(time[end - 1])
             if self._since_start % self.estimate_every == 0:
-                outputs.append(self._estimate(self.last_step_, last_time))
+                outputs.append(self._estimate(self.last_step_, self._last_time))
             if self._since_start % self.predict_every == 0:
-                outputs.append(self._predict(self.last_step_, last_time))
+                outputs.append(self._predict(self.last_step_, self._last_time))
             start = end
         return outputs
 
@@ -324,12 +334,27 @@ class RunTracker:
         self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
+        # A run followed from its first step starts from rest, as the regressors assume;
+        # one joined late or after a gap does not.
+        self._warmup_left = 0 if first_step == 0 else warmup_samples(
+            self._estimator, self.run.condition
+        )
+        if self._warmup_left:
+            logger.info("run %r: %d warm-up samples from step %d before identifying",
+                        self.run.run_id, self._warmup_left, first_step)
         condition = self.run.condition
         # Estimates pick their roots nearest these: the structure's own modes until a
         # prediction has tracked the branches up to the run's dynamic pressure.
         self._reference_roots = structural_eigenvalues(
             condition.mass, condition.damping, condition.stiffness
         )
+
+    def _warm_up(self, q, qdot, force, qddot) -> None:
+        """Run samples through the estimator's regressor only: its lag filters settle on
+        the signal without their start-up error entering the fit."""
+        push = self._estimator.regressor_.push
+        for row in zip(q, qdot, q if qddot is None else qddot, force, strict=True):
+            push(*row)
 
     def _estimate(self, step: int, time: float) -> EstimateRecord:
         identifiable = bool(self._estimator.identifiable_)
@@ -372,6 +397,26 @@ class RunTracker:
         )
         self.latest_prediction_ = record
         return record
+
+
+#: Start-up error of the lag filters left when the fit begins, relative to where it began.
+WARMUP_DECAY = 1e-4
+
+
+def warmup_samples(estimator, condition: RunCondition) -> int:
+    """Samples to run through the regressor before fitting, when the run did not start
+    from rest with the first sample (late join, restart after a gap).
+
+    The rational model's lag states ``y_j' = q' - (V/b) beta_j y_j`` start at zero; their
+    error decays like ``exp(-(V/b) beta_j t)``, so the slowest lag needs
+    ``ln(1 / WARMUP_DECAY) b / (V beta_min)`` seconds. FIR models only wait for their
+    taps to fill, which their regressors already do (no row until then): 0.
+    """
+    lags = np.asarray(getattr(estimator, "lags", ()), dtype=float).reshape(-1)
+    if lags.size == 0:
+        return 0
+    settle_time = np.log(1.0 / WARMUP_DECAY) * condition.time_scale / lags.min()
+    return int(np.ceil(settle_time / condition.dt))
 
 
 def current_modes(estimator, previous: np.ndarray) -> np.ndarray:

@@ -49,6 +49,11 @@ IDLE_SLEEP = 0.0002
 # FIFO capacity of the sample subscriber; a full FIFO blocks the publisher (lossless).
 SUBSCRIBER_CAPACITY = 65536
 INFO_QUERY_TIMEOUT = 5.0
+# When idle, compare the followed runs with the live tokens this often [s]: a liveliness
+# change can be missed when many runs declare their tokens at once (seen with 8 runs on
+# zenoh 1.10.2), and a run must neither stay followed forever nor be missed.
+RECONCILE_INTERVAL = 1.0
+RECONCILE_TIMEOUT = 1.0
 
 
 def run_description(info: pb.RunInfo) -> RunDescription:
@@ -182,6 +187,7 @@ class WatchService:
         self._pending_info: set[str] = set()
         self._leaving: set[str] = set()
         self._subscriber = None
+        self._last_reconcile = time.monotonic()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -239,7 +245,24 @@ class WatchService:
                 self._leaving.discard(run_id)
                 if run_id in self.runs:
                     self._leave(run_id)
+            if time.monotonic() - self._last_reconcile > RECONCILE_INTERVAL:
+                self._reconcile()
         return len(batch)
+
+    def _reconcile(self) -> None:
+        """Ask which run tokens are alive; join the missing runs, let the gone ones leave."""
+        alive = set()
+        for reply in self.session.liveliness().get(ALL_ALIVE, timeout=RECONCILE_TIMEOUT):
+            if reply.ok is not None:
+                try:
+                    alive.add(parse_alive_key(str(reply.ok.key_expr)))
+                except ValueError:
+                    continue
+        self._last_reconcile = time.monotonic()
+        for run_id in alive - set(self.runs):
+            self._events.put(("join", run_id))
+        for run_id in set(self.runs) - alive:
+            self._events.put(("leave", run_id))
 
     # ------------------------------------------------------------------ joining and leaving
 

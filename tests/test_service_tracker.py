@@ -72,12 +72,24 @@ def test_a_gap_is_counted_and_restarts_the_identification():
     follower = tracker(run)
     follower.add_samples(*run.arrays(slice(0, 700)))
     first_estimator = follower.estimator_
-    records = follower.add_samples(*run.arrays(slice(710, 1300)))
+    records = follower.add_samples(*run.arrays(slice(710, 2000)))
     assert (follower.n_gaps_, follower.n_missing_) == (1, 10)
     assert follower.estimator_ is not first_estimator
-    assert follower.n_samples_ == 700 + 590
-    # The cadence counts from the restart: the first prediction after it is 500 samples on.
-    assert [r.step for r in predictions(records)] == [710 + 499]
+    assert follower.n_samples_ == 700 + 1290
+    # After the restart the lag filters settle first (the slowest lag, beta = 0.05, to
+    # 1e-4 of its start-up error), then the cadence counts 500 fitted samples.
+    settle = int(np.ceil(np.log(1e4) * run.info.reference_length
+                         / (run.info.velocity * 0.05) / run.info.dt))
+    assert [r.step for r in predictions(records)] == [710 + settle + 499]
+
+
+def test_a_late_join_settles_the_lag_filters_and_still_predicts_within_one_percent():
+    run = jones_run(n_steps=3500)
+    follower = tracker(run)
+    records = follower.add_samples(*run.arrays(slice(1000, None)))
+    last = predictions(records)[-1]
+    assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                          rel=0.01)
 
 
 def test_steps_that_do_not_increase_are_refused():

@@ -15,7 +15,10 @@ import sys
 from flutterscope import __version__
 
 # The order in which `flutterscope --help` lists the commands.
-COMMAND_MODULES = ("cases", "case", "flutter", "rfa", "demo", "openfoam", "attach")
+COMMAND_MODULES = (
+    "sim", "record", "replay", "info", "cases", "case", "flutter", "rfa", "demo", "watch",
+    "openfoam", "attach",
+)
 
 
 class UsageError(Exception):

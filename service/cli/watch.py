@@ -1,0 +1,147 @@
+"""``flutterscope watch``: the online service. Follows every run on the key expression,
+identifies each one while it runs, publishes Estimate and Prediction messages, tells a run
+to stop when its flutter prediction has converged, and shows it all live in rerun."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+from pathlib import Path
+
+from flutterscope.cli import UsageError
+
+logger = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "watch",
+        help="the online service: identify live runs, predict flutter, stop them when converged",
+        description=__doc__,
+    )
+    add_tracker_arguments(parser)
+    parser.add_argument(
+        "--key",
+        default="flutterscope/run/*/*",
+        metavar="EXPR",
+        help="key expression of the runs to follow (default: every run)",
+    )
+    parser.add_argument(
+        "--stop-when",
+        choices=("converged", "never"),
+        default="converged",
+        help="publish Control STOP when a run's flutter prediction has converged (default)",
+    )
+    parser.add_argument("--record", type=Path, metavar="FILE.mcap",
+                        help="record every run message seen and published")
+    parser.add_argument(
+        "--viewer",
+        default=None,
+        metavar="spawn|serve|save:FILE.rrd|connect:URL|none",
+        help="live view: spawn the rerun viewer, serve it on 127.0.0.1 (--viewer-port), save "
+        "an .rrd, stream to a viewer's URL, or nothing (default: spawn when a display is "
+        "available, else none)",
+    )
+    parser.add_argument("--viewer-port", type=int, metavar="P",
+                        help="port of the viewer on 127.0.0.1 (default: a free one)")
+    parser.add_argument(
+        "--exit-after-runs",
+        type=int,
+        metavar="N",
+        help="exit when N runs have ended (default: serve until interrupted)",
+    )
+    from flutterscope.wire.session import add_session_arguments
+
+    add_session_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the identification that ``watch`` and ``analyze`` share."""
+    from flutterscope.tracker import MODEL_NAMES
+
+    parser.add_argument("--model", choices=MODEL_NAMES, default="rational",
+                        help="identified model (default rational: predicts best)")
+    parser.add_argument("--predict-every", type=int, default=500, metavar="N",
+                        help="samples between predictions (default 500)")
+    parser.add_argument("--estimate-every", type=int, default=250, metavar="N",
+                        help="samples between estimates of the current modes (default 250)")
+    parser.add_argument("--tolerance", type=float, default=0.01, metavar="REL",
+                        help="converged when the flutter interval half-width is within this "
+                        "fraction of the estimate (default 0.01) ...")
+    parser.add_argument("--window", type=int, default=5, metavar="N",
+                        help="... for N predictions in a row, each estimate inside the "
+                        "current interval (default 5)")
+
+
+def tracker_options(args: argparse.Namespace) -> dict:
+    return {
+        "model": args.model,
+        "predict_every": args.predict_every,
+        "estimate_every": args.estimate_every,
+        "tolerance": args.tolerance,
+        "window": args.window,
+    }
+
+
+def open_view(text: str | None, port: int | None, *, save_path: Path | None = None):
+    """The LiveView the ``--viewer`` option names (UsageError when it is malformed)."""
+    from flutterscope.viewer import LiveView, display_available, parse_viewer_target
+
+    if text is None:
+        text = "spawn" if display_available() else "none"
+    try:
+        target = parse_viewer_target(text, port=port)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    if target.kind == "spawn" and not display_available():
+        raise UsageError("--viewer spawn needs a display (DISPLAY or WAYLAND_DISPLAY); "
+                         "use serve, save:FILE.rrd or none")
+    return LiveView.open(target, save_path=save_path)
+
+
+def run(args: argparse.Namespace) -> int:
+    import contextlib
+
+    from flutterscope.recording import RecordingWriter
+    from flutterscope.watch import WatchService
+    from flutterscope.wire.session import session_from_arguments
+
+    options = tracker_options(args)
+    if args.exit_after_runs is not None and args.exit_after_runs < 1:
+        raise UsageError(f"--exit-after-runs must be >= 1; got {args.exit_after_runs}")
+    view = open_view(args.viewer, args.viewer_port)
+    stop = threading.Event()
+    for signal_number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signal_number, lambda *_: stop.set())
+
+    def report(run_id, record) -> None:
+        if getattr(record, "dynamic_pressure", None) is None:
+            return
+        flutter = record.flutter_dynamic_pressure
+        print(f"{run_id} step {record.step}: flutter "
+              + (f"{flutter:.6g} Pa" if flutter is not None else "-")
+              + (" converged" if record.converged else ""), flush=True)
+
+    with contextlib.ExitStack() as stack:
+        session = stack.enter_context(session_from_arguments(args))
+        recorder = (
+            stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
+        )
+        stack.callback(view.close)
+        try:
+            service = stack.enter_context(
+                WatchService(session, key=args.key, tracker_options=options,
+                             stop_when=args.stop_when, view=view, recorder=recorder,
+                             on_record=report)
+            )
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        limit = args.exit_after_runs
+        service.run(stop, until=None if limit is None else lambda: len(service.finished) >= limit)
+    rejected = sum(service.validator.rejections.values())
+    if rejected:
+        logger.warning("rejected %d messages: %s", rejected, dict(service.validator.rejections))
+    return 0

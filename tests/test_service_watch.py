@@ -1,0 +1,141 @@
+"""The online service over real zenoh sessions on loopback: follow, predict, stop, late join,
+eight runs at once."""
+
+import threading
+import time
+
+import pytest
+from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.watch import WatchService
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import decode
+from flutterscope.wire.session import free_port, open_session
+from service_runs import jones_run
+
+TRACKING = dict(predict_every=500, estimate_every=250, window=3)
+
+
+class PublishedRun(threading.Thread):
+    """Publish a simulated run over zenoh, paced, obeying Control STOP (as the sim does)."""
+
+    def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=5.0):
+        super().__init__(daemon=True)
+        self.run_data, self.port, self.pace = run, port, pace
+        self.wait_for_subscriber = wait_for_subscriber
+        self.published = []
+        self.stopped_at = None
+        self.error = None
+
+    def run(self):
+        try:
+            with RunPublisher(self.run_data.info, role="client", port=self.port,
+                              wait_for_subscriber=self.wait_for_subscriber) as publisher:
+                started = time.perf_counter()
+                for step in range(self.run_data.n_steps):
+                    if publisher.stop_requested:
+                        self.stopped_at = step
+                        break
+                    publisher.publish(self.run_data.sample(step))
+                    self.published.append(step)
+                    ahead = (step + 1) / self.pace - (time.perf_counter() - started)
+                    if ahead > 0:
+                        time.sleep(ahead)
+        except Exception as error:  # reported by the test
+            self.error = error
+
+
+class Observer:
+    """Another session that listens to what the service publishes."""
+
+    def __init__(self, session):
+        self.messages = {"prediction": [], "control": [], "estimate": []}
+        self.subscriber = session.declare_subscriber("flutterscope/run/*/*", self._on_message)
+
+    def _on_message(self, sample):
+        channel = str(sample.key_expr).rsplit("/", 1)[-1]
+        if channel in self.messages:
+            self.messages[channel].append(decode(channel, sample.payload.to_bytes()))
+
+    def close(self):
+        self.subscriber.undeclare()
+
+
+def serve_until(service, done, timeout=90.0):
+    deadline = time.monotonic() + timeout
+    service.run(threading.Event(), until=lambda: done() or time.monotonic() > deadline)
+    assert done(), "the service did not finish in time"
+
+
+def test_follows_a_run_publishes_predictions_and_stops_it_when_converged():
+    # A solver slower than the service (as CFD is), with room to run far past convergence.
+    run = jones_run(run_id="followed", n_steps=30000)
+    port = free_port()
+    with open_session(role="router", port=port) as session, \
+            open_session(role="client", port=port) as observer_session:
+        observer = Observer(observer_session)
+        with WatchService(session, tracker_options=TRACKING) as service:
+            publisher = PublishedRun(run, port)
+            publisher.start()
+            serve_until(service, lambda: "followed" in service.finished)
+            publisher.join(10)
+        observer.close()
+    assert publisher.error is None
+    tracker = service.finished["followed"]
+    converged_at = tracker.monitor_.converged_at_step_
+    # The simulation obeyed the stop: it ended early, after the step the decision was taken at.
+    assert publisher.stopped_at is not None and converged_at < publisher.stopped_at < run.n_steps
+    assert tracker.n_samples_ == publisher.stopped_at and tracker.n_gaps_ == 0
+    (control,) = observer.messages["control"]
+    assert control.action == pb.Control.STOP and control.step == converged_at
+    assert "converged" in control.reason
+    last = observer.messages["prediction"][-1]
+    assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                          rel=0.01)
+    assert last.flutter_dynamic_pressure_low < last.flutter_dynamic_pressure
+    assert len(last.damping_ratio) == len(last.dynamic_pressure) * 2
+    assert observer.messages["estimate"][-1].identifiable
+    assert set(service.validator.rejections) <= {"duplicate_info"}
+
+
+def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run():
+    run = jones_run(run_id="late", n_steps=30000)
+    port = free_port()
+    with open_session(role="router", port=port) as router:
+        publisher = PublishedRun(run, port, wait_for_subscriber=0.0)
+        publisher.start()
+        while len(publisher.published) < 2000:
+            time.sleep(0.01)
+        with open_session(role="client", port=port) as session, \
+                WatchService(session, tracker_options=TRACKING) as service:
+            serve_until(service, lambda: "late" in service.finished)
+        publisher.join(10)
+        del router
+    tracker = service.finished["late"]
+    assert publisher.error is None and publisher.stopped_at is not None
+    assert tracker.n_samples_ < publisher.stopped_at - 2000  # it joined late ...
+    last = tracker.latest_prediction_
+    assert last.converged  # ... and still converged, on the info fetched from the queryable
+    assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                          rel=0.01)
+
+
+def test_eight_runs_at_once_arrive_complete_and_each_gets_its_prediction():
+    runs = [jones_run(run_id=f"run{index}", n_steps=1200, seed=index) for index in range(8)]
+    port = free_port()
+    with open_session(role="router", port=port) as session:
+        with WatchService(session, stop_when="never",
+                          tracker_options=dict(predict_every=1000, estimate_every=1000)) as service:
+            publishers = [PublishedRun(run, port, pace=1e9) for run in runs]
+            for publisher in publishers:
+                publisher.start()
+            serve_until(service, lambda: len(service.finished) == 8, timeout=120)
+            for publisher in publishers:
+                publisher.join(10)
+    assert all(publisher.error is None for publisher in publishers)
+    for run in runs:
+        tracker = service.finished[run.info.run_id]
+        assert (tracker.n_samples_, tracker.n_gaps_, tracker.last_step_) == (1200, 0, 1199)
+        assert tracker.latest_prediction_.identifiable
+        assert tracker.latest_prediction_.flutter_dynamic_pressure == pytest.approx(
+            run.exact_flutter_dynamic_pressure, rel=0.02)
+    assert set(service.validator.rejections) <= {"duplicate_info"}
