@@ -317,10 +317,11 @@ class WatchService:
 
     def _leave(self, run_id: str) -> None:
         run = self.runs.pop(run_id)
+        previous = run.tracker.latest_prediction_
         final = run.tracker.finish()
-        if final is not None and final is not run.tracker.latest_prediction_:
-            self._emit(run_id, run, [final])
-        elif final is not None:
+        if final is not None and final is not previous:
+            self._emit(run_id, run, [final])  # the prediction from every sample of the run
+        if final is not None:
             self._draw_final(run_id, final)
         for publisher in run.publishers.values():
             publisher.undeclare()

@@ -1,69 +1,15 @@
 """The online service over real zenoh sessions on loopback: follow, predict, stop, late join,
 eight runs at once."""
 
-import threading
 import time
 
 import pytest
-from flutterscope.adapters.publisher import RunPublisher
 from flutterscope.watch import WatchService
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import decode
 from flutterscope.wire.session import free_port, open_session
-from service_runs import jones_run
+from service_runs import Observer, PublishedRun, jones_run, serve_until
 
 TRACKING = dict(predict_every=500, estimate_every=250, window=3)
-
-
-class PublishedRun(threading.Thread):
-    """Publish a simulated run over zenoh, paced, obeying Control STOP (as the sim does)."""
-
-    def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=5.0):
-        super().__init__(daemon=True)
-        self.run_data, self.port, self.pace = run, port, pace
-        self.wait_for_subscriber = wait_for_subscriber
-        self.published = []
-        self.stopped_at = None
-        self.error = None
-
-    def run(self):
-        try:
-            with RunPublisher(self.run_data.info, role="client", port=self.port,
-                              wait_for_subscriber=self.wait_for_subscriber) as publisher:
-                started = time.perf_counter()
-                for step in range(self.run_data.n_steps):
-                    if publisher.stop_requested:
-                        self.stopped_at = step
-                        break
-                    publisher.publish(self.run_data.sample(step))
-                    self.published.append(step)
-                    ahead = (step + 1) / self.pace - (time.perf_counter() - started)
-                    if ahead > 0:
-                        time.sleep(ahead)
-        except Exception as error:  # reported by the test
-            self.error = error
-
-
-class Observer:
-    """Another session that listens to what the service publishes."""
-
-    def __init__(self, session):
-        self.messages = {"prediction": [], "control": [], "estimate": []}
-        self.subscriber = session.declare_subscriber("flutterscope/run/*/*", self._on_message)
-
-    def _on_message(self, sample):
-        channel = str(sample.key_expr).rsplit("/", 1)[-1]
-        if channel in self.messages:
-            self.messages[channel].append(decode(channel, sample.payload.to_bytes()))
-
-    def close(self):
-        self.subscriber.undeclare()
-
-
-def serve_until(service, done, timeout=90.0):
-    deadline = time.monotonic() + timeout
-    service.run(threading.Event(), until=lambda: done() or time.monotonic() > deadline)
-    assert done(), "the service did not finish in time"
 
 
 def test_follows_a_run_publishes_predictions_and_stops_it_when_converged():

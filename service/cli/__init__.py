@@ -17,7 +17,7 @@ from flutterscope import __version__
 # The order in which `flutterscope --help` lists the commands.
 COMMAND_MODULES = (
     "sim", "record", "replay", "info", "cases", "case", "flutter", "rfa", "demo", "watch",
-    "openfoam", "attach",
+    "analyze", "openfoam", "attach",
 )
 
 

@@ -1,0 +1,200 @@
+"""Offline analysis of a recording with exactly the code of the online service.
+
+The recorded messages of one run pass the same :class:`~flutterscope.wire.codec.StreamValidator`
+and feed the same :class:`~flutterscope.tracker.RunTracker` as they would live, so the
+predictions are identical to those the service published for the same samples (the test
+checks it bit for bit). The summary is the ``flutterscope analyze --json`` document::
+
+    {"run_id", "samples", "model", "dynamic_pressure", "identifiable",
+     "current": [{"frequency", "damping_ratio"}],
+     "flutter": {"dynamic_pressure", "frequency", "mode", "interval": [low, high]} or null,
+     "converged_at_step": int or null}
+
+SI units, frequencies in rad/s, damping ratio positive when stable.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from flutterscope.tracker import PredictionRecord, RunTracker
+from flutterscope.wire.codec import StreamValidator
+
+logger = logging.getLogger(__name__)
+
+# Samples handed to the tracker per call; the tracker splits blocks at its own cadence,
+# so this only trades memory for call overhead.
+BLOCK_SAMPLES = 4096
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """The outcome of following one recorded run to its end.
+
+    Attributes
+    ----------
+    run_id : str
+    samples : int
+        Samples the tracker took.
+    model : str
+    dynamic_pressure : float
+        The run's own [Pa].
+    final : PredictionRecord or None
+        The prediction from every sample (None when the run had no sample).
+    predictions : tuple of PredictionRecord
+        Every prediction at the service's cadence, in order.
+    converged_at_step : int or None
+    n_gaps : int
+        Gaps in the step numbers (each restarted the identification).
+    rejections : dict of str to int
+        Messages the validator rejected, by reason.
+    """
+
+    run_id: str
+    samples: int
+    model: str
+    dynamic_pressure: float
+    final: PredictionRecord | None
+    predictions: tuple[PredictionRecord, ...]
+    converged_at_step: int | None
+    n_gaps: int
+    rejections: dict[str, int]
+
+    def to_json(self) -> dict:
+        """The ``--json`` document (format of issue 5)."""
+        final = self.final
+        identifiable = final is not None and final.identifiable
+        current = []
+        flutter = None
+        if identifiable:
+            current = [
+                {"frequency": float(frequency), "damping_ratio": float(damping)}
+                for frequency, damping in zip(
+                    final.current_frequency, final.current_damping_ratio, strict=True
+                )
+            ]
+            if final.flutter_dynamic_pressure is not None:
+                flutter = {
+                    "dynamic_pressure": float(final.flutter_dynamic_pressure),
+                    "frequency": float(final.flutter_frequency),
+                    "mode": int(final.flutter_mode),
+                    "interval": None if final.flutter_interval is None
+                    else [float(value) for value in final.flutter_interval],
+                }
+        return {
+            "run_id": self.run_id,
+            "samples": self.samples,
+            "model": self.model,
+            "dynamic_pressure": self.dynamic_pressure,
+            "identifiable": identifiable,
+            "current": current,
+            "flutter": flutter,
+            "converged_at_step": self.converged_at_step,
+        }
+
+
+def recorded_run_ids(messages: Iterable) -> list[str]:
+    """Run ids with a RunInfo among recorded messages, in order of appearance."""
+    return list(dict.fromkeys(m.run_id for m in messages if m.channel == "info"))
+
+
+def analyze_messages(messages: list, *, run_id: str | None = None,
+                     tracker_options: dict | None = None) -> AnalysisResult:
+    """Follow one run of recorded messages (:class:`~flutterscope.recording.RecordedMessage`).
+
+    Parameters
+    ----------
+    messages : list of RecordedMessage
+        In recorded order.
+    run_id : str, optional
+        Which run; may be omitted when the messages hold exactly one.
+    tracker_options : dict, optional
+        Keyword arguments of :class:`~flutterscope.tracker.RunTracker`.
+
+    Raises
+    ------
+    ValueError
+        No run, an unknown ``run_id``, or several runs and no ``run_id``.
+    """
+    from flutterscope.watch import run_description
+
+    runs = recorded_run_ids(messages)
+    if run_id is None:
+        if len(runs) != 1:
+            raise ValueError(
+                f"the recording holds {len(runs)} runs {runs}: choose one with --run"
+            )
+        run_id = runs[0]
+    elif run_id not in runs:
+        raise ValueError(f"run {run_id!r} is not in the recording; it holds {runs}")
+    options = dict(tracker_options or {})
+    validator = StreamValidator()
+    tracker: RunTracker | None = None
+    predictions: list[PredictionRecord] = []
+    pending: list = []
+
+    def feed() -> None:
+        if not pending:
+            return
+        n_modes = tracker.run.n_modes
+        arrays = {
+            name: np.array([getattr(m, name) for m in pending], dtype=float).reshape(-1, n_modes)
+            for name in ("q", "qdot", "force")
+        }
+        has_acceleration = all(len(m.qddot) == n_modes for m in pending)
+        qddot = (np.array([m.qddot for m in pending], dtype=float).reshape(-1, n_modes)
+                 if has_acceleration else None)
+        records = tracker.add_samples(
+            np.array([m.step for m in pending], dtype=np.int64),
+            np.array([m.time for m in pending], dtype=float),
+            arrays["q"], arrays["qdot"], arrays["force"], qddot,
+        )
+        predictions.extend(r for r in records if isinstance(r, PredictionRecord))
+        pending.clear()
+
+    for recorded in messages:
+        if recorded.run_id != run_id or recorded.channel not in ("info", "sample"):
+            continue
+        accepted = validator.accept_message(run_id, recorded.channel, recorded.message)
+        if accepted is None:
+            continue
+        if accepted.channel == "info":
+            if tracker is not None:
+                logger.warning("run %r: a second RunInfo in the recording; analysing the "
+                               "first stretch only", run_id)
+                break
+            tracker = RunTracker(run_description(accepted.message), **options)
+        else:
+            pending.append(accepted.message)
+            if len(pending) >= BLOCK_SAMPLES:
+                feed()
+    if tracker is None:
+        raise ValueError(f"run {run_id!r} has no valid RunInfo in the recording")
+    feed()
+    final = tracker.finish()
+    if final is not None and (not predictions or predictions[-1] is not final):
+        predictions.append(final)
+    return AnalysisResult(
+        run_id=run_id,
+        samples=tracker.n_samples_,
+        model=tracker.model_name,
+        dynamic_pressure=tracker.run.condition.dynamic_pressure,
+        final=final,
+        predictions=tuple(predictions),
+        converged_at_step=tracker.monitor_.converged_at_step_,
+        n_gaps=tracker.n_gaps_,
+        rejections=dict(validator.rejections),
+    )
+
+
+def analyze_recording(path: str | Path, *, run_id: str | None = None,
+                      tracker_options: dict | None = None) -> AnalysisResult:
+    """:func:`analyze_messages` over an MCAP recording (also a crashed, truncated one)."""
+    from flutterscope.recording import read_recording
+
+    return analyze_messages(list(read_recording(path)), run_id=run_id,
+                            tracker_options=tracker_options)

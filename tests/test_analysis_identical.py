@@ -1,0 +1,125 @@
+"""Live, replayed and offline analyses of the same samples give identical predictions, and
+``flutterscope analyze --json`` prints the issue's document."""
+
+import json
+import threading
+
+import numpy as np
+import pytest
+from flutterscope.adapters.replay import replay
+from flutterscope.analysis import analyze_recording
+from flutterscope.cli import main
+from flutterscope.recording import RecordingWriter, read_recording
+from flutterscope.tracker import PredictionRecord
+from flutterscope.watch import WatchService
+from flutterscope.wire.session import free_port, open_session
+from service_runs import PublishedRun, jones_run, serve_until
+
+TRACKING = dict(predict_every=500, estimate_every=500, window=3)
+
+
+def follow(port, start_source, run_id, recorder=None):
+    """Serve on a router at ``port`` until ``run_id`` has left; return its predictions."""
+    predictions = []
+
+    def collect(name, record):
+        if name == run_id and isinstance(record, PredictionRecord):
+            predictions.append(record)
+
+    with open_session(role="router", port=port) as session, \
+            WatchService(session, stop_when="never", tracker_options=TRACKING,
+                         recorder=recorder, on_record=collect) as service:
+        source = start_source()
+        serve_until(service, lambda: run_id in service.finished)
+        source.join(30)
+    return predictions
+
+
+@pytest.fixture(scope="module")
+def live_recording(tmp_path_factory):
+    run = jones_run(run_id="same", n_steps=2200)
+    path = tmp_path_factory.mktemp("live") / "live.mcap"
+    port = free_port()
+
+    def start():
+        publisher = PublishedRun(run, port, pace=1e9)
+        publisher.start()
+        return publisher
+
+    with RecordingWriter(path) as writer:
+        predictions = follow(port, start, "same", recorder=writer)
+    return run, path, predictions
+
+
+def assert_identical(these, those):
+    assert [p.step for p in these] == [p.step for p in those]
+    for one, other in zip(these, those, strict=True):
+        assert one.flutter_dynamic_pressure == other.flutter_dynamic_pressure
+        assert one.flutter_interval == other.flutter_interval
+        np.testing.assert_array_equal(one.damping_ratio, other.damping_ratio)
+        np.testing.assert_array_equal(one.frequency, other.frequency)
+        assert one.converged == other.converged
+
+
+def test_offline_analysis_of_the_recording_repeats_the_live_predictions(live_recording):
+    run, path, live = live_recording
+    assert [p.step for p in live] == [499, 999, 1499, 1999, 2199]  # cadence, then the last
+    offline = analyze_recording(path, tracker_options=TRACKING)
+    assert_identical(offline.predictions, live)
+    assert offline.samples == run.n_steps and offline.n_gaps == 0
+
+
+def test_a_replay_of_the_recording_gets_the_same_predictions_from_the_service(live_recording):
+    _, path, live = live_recording
+    port = free_port()
+
+    def start():
+        def publish():
+            with open_session(role="client", port=port) as session:
+                replay(path, session, speed=None)
+
+        thread = threading.Thread(target=publish, daemon=True)
+        thread.start()
+        return thread
+
+    replayed = follow(port, start, "same")
+    assert_identical(replayed, live)
+
+
+def test_the_recording_holds_the_service_outputs_beside_the_run(live_recording):
+    _, path, live = live_recording
+    channels = [message.channel for message in read_recording(path)]
+    assert channels.count("sample") == 2200
+    assert channels.count("prediction") == len(live)
+    assert channels.count("info") == 1
+
+
+def test_analyze_json_prints_the_issue_document(live_recording, capsys):
+    run, path, live = live_recording
+    assert main(["analyze", str(path), "--json", "--predict-every", "500",
+                 "--estimate-every", "500", "--window", "3"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert list(document) == ["run_id", "samples", "model", "dynamic_pressure", "identifiable",
+                              "current", "flutter", "converged_at_step"]
+    assert document["run_id"] == "same" and document["samples"] == 2200
+    assert document["model"] == "rational" and document["identifiable"] is True
+    assert document["dynamic_pressure"] == run.info.dynamic_pressure
+    assert [set(mode) for mode in document["current"]] == [{"frequency", "damping_ratio"}] * 2
+    flutter = document["flutter"]
+    assert set(flutter) == {"dynamic_pressure", "frequency", "mode", "interval"}
+    assert flutter["dynamic_pressure"] == live[-1].flutter_dynamic_pressure
+    assert flutter["dynamic_pressure"] == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                        rel=0.01)
+    low, high = flutter["interval"]
+    assert low < flutter["dynamic_pressure"] < high
+    assert document["converged_at_step"] in [p.step for p in live if p.converged][:1]
+
+
+def test_analyze_names_the_runs_when_the_file_has_several_and_none_was_chosen(tmp_path, capsys):
+    path = tmp_path / "two.mcap"
+    with RecordingWriter(path) as writer:
+        for run_id in ("first", "second"):
+            run = jones_run(run_id=run_id, n_steps=20)
+            writer.write_message(f"flutterscope/run/{run_id}/info", run.info)
+    assert main(["analyze", str(path)]) == 2
+    assert "holds 2 runs ['first', 'second']: choose one with --run" in capsys.readouterr().err
