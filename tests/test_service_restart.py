@@ -1,0 +1,85 @@
+"""The service killed with -9 mid-run and started again: the run goes on unaffected, the
+service joins it again and converges, and the run's recording is intact."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from flutterscope.recorder import record
+from flutterscope.recording import RecordingWriter, read_recording
+from flutterscope.wire.session import free_port, open_session
+from service_runs import Observer, PublishedRun, jones_run
+
+SERVICE = "import sys; from flutterscope.cli import main; sys.exit(main())"
+
+
+def start_service(port, recording):
+    return subprocess.Popen(
+        [sys.executable, "-c", SERVICE, "watch", "--zenoh-role", "client", "--zenoh-port",
+         str(port), "--viewer", "none", "--predict-every", "500", "--window", "3",
+         "--record", str(recording)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+
+
+def wait_for(condition, timeout, what):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def test_kill_9_and_restart_leave_the_run_and_its_recording_intact(tmp_path):
+    run = jones_run(run_id="survivor", n_steps=60000)
+    port = free_port()
+    run_recording = tmp_path / "run.mcap"
+    stop_recorder = threading.Event()
+    with open_session(role="router", port=port), \
+            open_session(role="client", port=port) as recorder_session, \
+            open_session(role="client", port=port) as observer_session, \
+            RecordingWriter(run_recording) as writer:
+        ready = threading.Event()
+        recorder = threading.Thread(
+            target=record, args=(recorder_session, writer),
+            kwargs=dict(stop=stop_recorder, on_ready=ready), daemon=True,
+        )
+        recorder.start()
+        ready.wait(10)
+        observer = Observer(observer_session)
+        first = start_service(port, tmp_path / "service-1.mcap")
+        publisher = PublishedRun(run, port, pace=1000.0, wait_for_subscriber=10.0)
+        publisher.start()
+        second = None
+        try:
+            wait_for(lambda: observer.messages["prediction"], 60, "a first prediction")
+            first.send_signal(signal.SIGKILL)
+            first.wait(10)
+            published_at_kill = len(publisher.published)
+            wait_for(lambda: len(publisher.published) > published_at_kill + 500, 30,
+                     "the run to go on without the service")
+            second = start_service(port, tmp_path / "service-2.mcap")
+            wait_for(lambda: publisher.stopped_at is not None, 120, "the restarted service's stop")
+        finally:
+            for process in (first, second):
+                if process is not None and process.poll() is None:
+                    process.send_signal(signal.SIGTERM)
+                    process.wait(30)
+        publisher.join(10)
+        time.sleep(0.5)  # let the recorder take the last samples
+        stop_recorder.set()
+        recorder.join(10)
+        observer.close()
+    assert publisher.error is None
+    assert first.returncode == -signal.SIGKILL and second.returncode == 0
+    (control,) = observer.messages["control"]  # one STOP, from the restarted service
+    assert control.step > published_at_kill
+    # The run's own recording: every sample, once, in order, up to the stop.
+    steps = [m.message.step for m in read_recording(run_recording) if m.channel == "sample"]
+    assert steps == list(range(publisher.stopped_at))
+    # The killed service's file is readable up to its last flush.
+    killed = list(read_recording(tmp_path / "service-1.mcap"))
+    assert any(message.channel == "sample" for message in killed)
+    assert os.path.getsize(tmp_path / "service-2.mcap") > 0
