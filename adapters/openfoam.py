@@ -32,7 +32,7 @@ coupling between the two, so the generalized mass is diagonal::
     D = diag(c_linear, c_angular)
 
 With these, ``M qddot + D qdot + K q - f`` of a real run is constant (the weight) to within
-0.01 % of the force's variation (``tests/test_openfoam_case.py``). The solver couples
+0.1 % of the force's spread (``tests/test_openfoam_live.py``). The solver couples
 explicitly: the motion at step k uses the force of step k - 1.
 """
 
