@@ -332,6 +332,10 @@ class WatchService:
     # ------------------------------------------------------------------ messages
 
     def _accept(self, key: str, payload: bytes):
+        run_id = key.split("/")[2] if key.count("/") == 3 else ""
+        known = self.runs.get(run_id)
+        if key.endswith("/info") and known is not None and encode(known.info) == payload:
+            return None  # the same RunInfo published and fetched: nothing new, not an error
         accepted = self.validator.accept(key, payload)
         if accepted is None:
             return None

@@ -1,38 +1,216 @@
-"""``flutterscope demo`` (interim): p-k flutter analysis of the built-in typical section."""
+"""``flutterscope demo``: the whole system on the built-in typical section, on loopback only.
+
+An in-process zenoh router, the built-in Newmark simulation of the Jones typical section at
+half its flutter dynamic pressure with random forcing on both modes, the online service
+(identification, prediction, stop decision), the recorder and the live view (the rerun
+viewer when a display is available; always an .rrd). The service stops the run when its
+flutter prediction has converged; the demo prints predicted against exact flutter dynamic
+pressure and the steps used, and leaves ``runs/<run_id>/`` with ``recording.mcap``,
+``view.rrd`` and ``flutter.png``."""
 
 from __future__ import annotations
 
-DEFAULT_OUTPUT = "runs/demo/flutter.png"
+import argparse
+import threading
+import time
+from pathlib import Path
+
+from flutterscope.cli import UsageError
+
+# R.T. Jones' lags: with them a Roger fit of the Jones table is exact, so the simulated
+# system is exactly the one whose eigenvalues give the reference answer.
+JONES_LAGS = (0.0455, 0.3)
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "demo", help="flutter analysis of the built-in typical section",
-        description="p-k velocity sweep of the typical section (Hodges & Pierce defaults, "
-                    "exact Theodorsen): prints the flutter point, writes the flutter diagram.",
+        "demo",
+        help="the main job: simulate, identify online, predict flutter, stop early, show it",
+        description=__doc__,
     )
-    parser.add_argument("-o", "--output", default=DEFAULT_OUTPUT, metavar="FILE.png",
-                        help=f"flutter diagram to write (default {DEFAULT_OUTPUT})")
+    parser.add_argument("--runs-dir", type=Path, default=Path("runs"), metavar="DIR",
+                        help="where runs/<run_id>/ goes (default ./runs)")
+    parser.add_argument("--fraction", type=float, default=0.5, metavar="F",
+                        help="run dynamic pressure as a fraction of the exact flutter one "
+                        "(default 0.5)")
+    parser.add_argument("--max-steps", type=int, default=20000, metavar="N",
+                        help="the run's limit in steps (default 20000)")
+    parser.add_argument("--pace", type=float, default=1000.0, metavar="STEPS_PER_S",
+                        help="simulation speed, as a solver would run (default 1000 steps/s)")
+    parser.add_argument("--viewer", default=None, metavar="spawn|serve|none",
+                        help="live view besides the .rrd (default: spawn when a display is "
+                        "available, else none)")
+    parser.add_argument("--seed", type=int, default=0)
     parser.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from pathlib import Path
-
-    from flutterscope.cli.flutter import describe
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
     from flutterscope.model.analysis import flutter_analysis
     from flutterscope.model.cases import build_case
-    from flutterscope.plots import plot_flutter_diagram
+    from flutterscope.model.rfa import fit_roger
 
-    model = build_case("typical-section")
-    diagram = flutter_analysis(model, method="pk", sweep="velocity", points=120)
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    plot_flutter_diagram(diagram, args.output, sweep="velocity", mode_names=model.modes,
-                         title=f"{model.name}\np-k, velocity sweep")
-    print(model.name)
-    print(describe(diagram.flutter, "velocity"))
-    if diagram.flutter is not None:
-        print(f"U/(b omega_theta) = {diagram.flutter.velocity:.4f} (Hodges & Pierce: 2.184), "
-              f"omega/omega_theta = {diagram.flutter.frequency:.4f} (0.649)")
-    print(f"wrote {args.output}")
-    return 0
+    if not 0 < args.fraction < 1:
+        raise UsageError(f"--fraction must be in (0, 1); got {args.fraction}")
+    if args.max_steps < 1000 or args.pace <= 0:
+        raise UsageError("--max-steps must be >= 1000 and --pace > 0")
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
+    probe = SimulationRun(model, aerodynamics,
+                          SimulationSettings(dynamic_pressure=model.dynamic_pressure, n_steps=1),
+                          run_id="probe")
+    exact_flutter = probe.info.reference_flutter_dynamic_pressure
+    pk = flutter_analysis(model, method="pk", sweep="density").flutter
+    run_id = time.strftime("demo-%Y%m%dT%H%M%SZ", time.gmtime())
+    simulation = SimulationRun(
+        model, aerodynamics,
+        SimulationSettings(dynamic_pressure=args.fraction * exact_flutter,
+                           n_steps=args.max_steps, excitation="random", seed=args.seed),
+        run_id=run_id, source="flutterscope demo (Newmark average acceleration)",
+    )
+    directory = args.runs_dir / run_id
+    directory.mkdir(parents=True, exist_ok=True)
+    print(f"{model.name}\nrun {run_id}: dynamic pressure {simulation.info.dynamic_pressure:.6g} Pa"
+          f" ({100 * args.fraction:.0f} % of the exact flutter {exact_flutter:.6g} Pa), "
+          f"dt {simulation.dt:.4g} s, limit {args.max_steps} steps", flush=True)
+    outcome = _run_system(simulation, directory, args)
+    tracker = outcome["tracker"]
+    final = tracker.latest_prediction_
+    _print_table(final, exact_flutter, pk, outcome, args.max_steps, tracker)
+    if final is not None and final.identifiable:
+        _plot(final, simulation.info, directory / "flutter.png", exact_flutter)
+    print(f"wrote {directory}/recording.mcap, view.rrd" +
+          (", flutter.png" if (directory / "flutter.png").exists() else ""))
+    converged = tracker.monitor_.converged_
+    accurate = (final is not None and final.flutter_dynamic_pressure is not None
+                and abs(final.flutter_dynamic_pressure / exact_flutter - 1) <= 0.01)
+    return 0 if converged and accurate else 1
+
+
+def _run_system(simulation, directory: Path, args) -> dict:
+    """Router, service, recorder and view in this process; the simulation in a thread."""
+    from flutterscope.cli.watch import open_view
+    from flutterscope.recording import RecordingWriter
+    from flutterscope.watch import WatchService
+    from flutterscope.wire.session import free_port, open_session
+    from tqdm import tqdm
+
+    port = free_port()
+    view = open_view(args.viewer, None, save_path=directory / "view.rrd")
+    progress = tqdm(total=args.max_steps, unit="step", desc="identified", leave=True)
+    published = {"steps": 0, "stopped": False, "error": None}
+
+    def on_samples(run_id, last_step, n_samples) -> None:
+        progress.update(n_samples)
+
+    def on_record(run_id, record) -> None:
+        if not hasattr(record, "flutter_dynamic_pressure"):
+            return
+        flutter, interval = record.flutter_dynamic_pressure, record.flutter_interval
+        if flutter is None:
+            text = "no flutter predicted yet"
+        else:
+            text = f"flutter {flutter:.5g} Pa"
+            if interval is not None:
+                text += f" +-{50 * (interval[1] - interval[0]) / flutter:.2g} %"
+        progress.set_postfix_str(text + (", converged" if record.converged else ""))
+
+    with open_session(role="router", port=port) as session, \
+            RecordingWriter(directory / "recording.mcap") as recorder:
+        try:
+            with WatchService(session, view=view, recorder=recorder, on_record=on_record,
+                              on_samples=on_samples, source="flutterscope demo") as service:
+                thread = threading.Thread(
+                    target=_simulate, args=(simulation, port, args.pace, published), daemon=True
+                )
+                thread.start()
+                service.run(threading.Event(),
+                            until=lambda: simulation.info.run_id in service.finished)
+                thread.join(30)
+        finally:
+            progress.close()
+            view.close()
+    if published["error"] is not None:
+        raise published["error"]
+    return {"tracker": service.finished[simulation.info.run_id], **published}
+
+
+def _simulate(simulation, port: int, pace: float, published: dict) -> None:
+    """The built-in simulation as a solver runs: paced, publishing, obeying Control STOP."""
+    from flutterscope.adapters.publisher import RunPublisher
+    from flutterscope.wire.codec import make_sample
+
+    try:
+        with RunPublisher(simulation.info, role="client", port=port) as publisher:
+            started = time.perf_counter()
+            dt = simulation.dt
+            for first_step, chunk in simulation.chunks():
+                for index in range(chunk.n_steps):
+                    if publisher.stop_requested:
+                        published["stopped"] = True
+                        return
+                    step = first_step + index
+                    publisher.publish(make_sample(
+                        step, step * dt, chunk.q[index], chunk.qdot[index], chunk.qddot[index],
+                        chunk.force[index], chunk.excitation[index]))
+                    published["steps"] = step + 1
+                    ahead = (step + 1) / pace - (time.perf_counter() - started)
+                    if ahead > 0:
+                        time.sleep(ahead)
+    except Exception as error:  # reported by the main thread
+        published["error"] = error
+
+
+def _print_table(final, exact_flutter, pk, outcome, max_steps, tracker) -> None:
+    print()
+    if final is None or final.flutter_dynamic_pressure is None:
+        reason = final.reason if final is not None else "no prediction"
+        print(f"no flutter predicted ({reason})")
+        return
+    predicted = final.flutter_dynamic_pressure
+    low, high = final.flutter_interval or (float("nan"), float("nan"))
+    rows = [
+        ("predicted (online, one run)", predicted, f"[{low:.5g}, {high:.5g}]"),
+        ("exact (simulated system)", exact_flutter, ""),
+    ]
+    if pk is not None:
+        rows.append(("p-k on the Jones table", pk.dynamic_pressure, ""))
+    print(f"{'flutter dynamic pressure':<30} {'[Pa]':>10}  {'error':>8}  95 % interval [Pa]")
+    for name, value, interval in rows:
+        print(f"{name:<30} {value:>10.6g}  {100 * (value / exact_flutter - 1):>+7.3f}%  {interval}")
+    print(f"{'flutter frequency [rad/s]':<30} {final.flutter_frequency:>10.5g}")
+    converged_at = tracker.monitor_.converged_at_step_
+    steps_used = outcome["steps"]
+    print(f"steps used: {steps_used} of {max_steps} "
+          + (f"(converged at step {converged_at}, stopped early: "
+             f"{100 * (1 - steps_used / max_steps):.0f} % saved)" if outcome["stopped"]
+             else "(not stopped early)"))
+
+
+def _plot(final, info, path: Path, exact_flutter: float) -> None:
+    import numpy as np
+    from flutterscope.model.flutter import FlutterDiagram, FlutterPoint
+    from flutterscope.plots import plot_flutter_diagram
+    from flutterscope.tracker import eigenvalue_of
+
+    velocity = np.full_like(final.dynamic_pressure, info.velocity)
+    density = 2 * final.dynamic_pressure / info.velocity**2
+    flutter = None
+    if final.flutter_dynamic_pressure is not None:
+        flutter = FlutterPoint(
+            dynamic_pressure=final.flutter_dynamic_pressure, velocity=info.velocity,
+            density=2 * final.flutter_dynamic_pressure / info.velocity**2,
+            frequency=final.flutter_frequency, mode=final.flutter_mode,
+        )
+    diagram = FlutterDiagram(
+        velocity=velocity, density=density, dynamic_pressure=final.dynamic_pressure,
+        eigenvalue=eigenvalue_of(final.frequency, final.damping_ratio),
+        frequency=final.frequency, damping_ratio=final.damping_ratio, flutter=flutter,
+    )
+    plot_flutter_diagram(
+        diagram, path, sweep="density", mode_names=list(info.modes),
+        title=f"predicted online from run {info.run_id} at {info.dynamic_pressure:.4g} Pa "
+              f"(step {final.step})\nexact flutter {exact_flutter:.5g} Pa, predicted "
+              f"{final.flutter_dynamic_pressure:.5g} Pa",
+    )

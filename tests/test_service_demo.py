@@ -1,0 +1,55 @@
+"""`flutterscope demo`, the main job, end to end on loopback (no viewer window: .rrd only)."""
+
+import contextlib
+import io
+import re
+
+import pytest
+from flutterscope.cli import main
+from flutterscope.recording import read_recording
+from flutterscope.wire import flutterscope_pb2 as pb
+from rerun.chunk import RrdReader
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("runs")
+    output = io.StringIO()
+    with contextlib.redirect_stdout(output):
+        status = main(["demo", "--runs-dir", str(runs), "--viewer", "none", "--max-steps",
+                       "12000", "--pace", "1500"])
+    (directory,) = runs.iterdir()
+    return status, directory, output.getvalue()
+
+
+def test_demo_stops_early_within_one_percent_and_leaves_its_files(demo):
+    status, directory, _ = demo
+    assert status == 0
+    assert {path.name for path in directory.iterdir()} == {"recording.mcap", "view.rrd",
+                                                            "flutter.png"}
+    messages = list(read_recording(directory / "recording.mcap"))
+    (info,) = [m.message for m in messages if m.channel == "info"]
+    exact = info.reference_flutter_dynamic_pressure
+    assert info.dynamic_pressure == pytest.approx(0.5 * exact)
+    (control,) = [m.message for m in messages if m.channel == "control"]
+    assert control.action == pb.Control.STOP
+    samples = [m.message.step for m in messages if m.channel == "sample"]
+    assert samples == list(range(len(samples))) and len(samples) < 12000
+    final = [m.message for m in messages if m.channel == "prediction"][-1]
+    assert final.flutter_dynamic_pressure == pytest.approx(exact, rel=0.01)
+
+
+def test_demo_view_holds_the_run_and_its_flutter_diagram(demo):
+    _, directory, _ = demo
+    entities = {chunk.entity_path for chunk in RrdReader(directory / "view.rrd").stream()}
+    run = f"/runs/{directory.name}"
+    for entity in ("signals/q/plunge_h", "estimate/frequency/pitch_theta",
+                   "diagram/damping/branches", "diagram/damping/flutter_point",
+                   "flutter/estimate", "status/summary"):
+        assert f"{run}/{entity}" in entities
+
+
+def test_demo_prints_predicted_against_exact_and_the_steps_used(demo):
+    out = demo[2]
+    assert re.search(r"predicted \(online, one run\)\s+0\.03\d+\s+[+-]0\.\d+%", out)
+    assert re.search(r"steps used: \d+ of 12000 \(converged at step \d+, stopped early", out)
