@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from flutterscope.adapters.openfoam import WingMotionSampler, prepare_case, read_case, start_solver
+from flutterscope.adapters.openfoam import WingMotionSampler, read_case
+from flutterscope.adapters.openfoam_setup import prepare_case, start_solver
 from flutterscope.ident.data import RunCondition
 from flutterscope.ident.siso import matrix_pencil
 from flutterscope.tracker import RunDescription, RunTracker

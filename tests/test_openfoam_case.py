@@ -10,13 +10,12 @@ import time
 import numpy as np
 import pytest
 from flutterscope.adapters.foamdict import FoamDictError, parse_foam_dict, read_foam_dict
-from flutterscope.adapters.openfoam import (
-    STATE_FILE,
+from flutterscope.adapters.openfoam import STATE_FILE, read_case
+from flutterscope.adapters.openfoam_setup import (
     TRANSIENT_CASE,
     OpenFoamError,
     find_tutorial,
     prepare_case,
-    read_case,
     request_stop,
     start_solver,
 )

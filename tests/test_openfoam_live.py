@@ -17,7 +17,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from flutterscope.adapters.openfoam import STATE_FILE, WingMotionSampler, prepare_case, read_case
+from flutterscope.adapters.openfoam import STATE_FILE, WingMotionSampler, read_case
+from flutterscope.adapters.openfoam_setup import prepare_case
 from flutterscope.adapters.tail import TailSampler
 from flutterscope.adapters.tailmap import tail_map_from_dict
 from flutterscope.ident.siso import matrix_pencil

@@ -134,12 +134,8 @@ class _FollowedSource:
 class _OpenFoamSource(_FollowedSource):
     def __init__(self, args: argparse.Namespace):
         from flutterscope.adapters.foamdict import FoamDictError
-        from flutterscope.adapters.openfoam import (
-            OpenFoamError,
-            WingMotionSampler,
-            read_case,
-            start_solver,
-        )
+        from flutterscope.adapters.openfoam import WingMotionSampler, read_case
+        from flutterscope.adapters.openfoam_setup import OpenFoamError, start_solver
 
         super().__init__(args)
         self.case_dir = Path(args.case_dir)
@@ -174,7 +170,7 @@ class _OpenFoamSource(_FollowedSource):
         )
 
     def stop(self, reason: str) -> None:
-        from flutterscope.adapters.openfoam import request_stop
+        from flutterscope.adapters.openfoam_setup import request_stop
 
         logger.info("the service asked to stop (%s): stopAt writeNow", reason)
         request_stop(self.case_dir)

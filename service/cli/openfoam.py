@@ -49,7 +49,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from flutterscope.adapters.openfoam import OpenFoamError, prepare_case
+    from flutterscope.adapters.openfoam_setup import OpenFoamError, prepare_case
 
     try:
         case_dir = prepare_case(
