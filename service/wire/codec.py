@@ -377,9 +377,16 @@ class StreamValidator:
     def _reject(self, key: str, rejection: RejectedMessage) -> None:
         self.rejections[rejection.reason] += 1
         count = self.rejections[rejection.reason]
+        # a repeated RunInfo is routine (the info queryable answers late joiners): not a warning
+        level = logging.INFO if rejection.reason == "duplicate_info" else logging.WARNING
         if count <= _LOG_FIRST or count % _LOG_EVERY == 0:
-            logger.warning(
-                "rejected %s on %s (%d so far): %s", rejection.reason, key, count, rejection.detail
+            logger.log(
+                level,
+                "rejected %s on %s (%d so far): %s",
+                rejection.reason,
+                key,
+                count,
+                rejection.detail,
             )
 
 
