@@ -196,16 +196,13 @@ class NewmarkSimulation:
         q0, qdot0, excitation0 = (
             np.asarray(v, dtype=float).reshape(n) for v in (q0, qdot0, excitation0)
         )
-        tau, qd, aero = self.time_scale, self.dynamic_pressure, self.aerodynamics
-        effective_mass = self.mass - qd * tau**2 * aero.q2
-        effective_damping = self.damping - qd * tau * aero.q1
-        effective_stiffness = self.stiffness - qd * aero.q0
+        effective_mass, effective_damping, effective_stiffness = self._effective_structure()
         restoring = self._restoring(q0)[0]
         a0 = np.linalg.solve(
             effective_mass,
             excitation0 - restoring - effective_damping @ qdot0 - effective_stiffness @ q0,
         )
-        return np.concatenate([q0, qdot0, a0, np.zeros(aero.n_states)])
+        return np.concatenate([q0, qdot0, a0, np.zeros(self.aerodynamics.n_states)])
 
     def run(self, state: np.ndarray, excitation: np.ndarray) -> tuple[Trajectory, np.ndarray]:
         """Advance ``len(excitation)`` steps from ``state`` (which is not part of the output).
@@ -304,6 +301,16 @@ class NewmarkSimulation:
         aero, qd, tau = self.aerodynamics, self.dynamic_pressure, self.time_scale
         return qd * np.hstack([aero.q0, tau * aero.q1, tau**2 * aero.q2, aero.output_matrix])
 
+    def _effective_structure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``Me, De, Ke`` (appendix A: Q2 adds to the mass, Q1 to the damping, Q0 to the
+        stiffness)."""
+        tau, qd, aero = self.time_scale, self.dynamic_pressure, self.aerodynamics
+        return (
+            self.mass - qd * tau**2 * aero.q2,
+            self.damping - qd * tau * aero.q1,
+            self.stiffness - qd * aero.q0,
+        )
+
     def _step_matrices(self, beta: float, gamma: float) -> tuple[np.ndarray, np.ndarray]:
         n, aero = self.n_modes, self.aerodynamics
         s, dt, qd, tau = aero.n_states, self.dt, self.dynamic_pressure, self.time_scale
@@ -321,10 +328,8 @@ class NewmarkSimulation:
         rhs[iq, iq], rhs[iq, iv], rhs[iq, ia] = eye, dt * eye, dt**2 * (0.5 - beta) * eye
         lhs[iv, iv], lhs[iv, ia] = eye, -dt * gamma * eye
         rhs[iv, iv], rhs[iv, ia] = eye, dt * (1 - gamma) * eye
-        # equilibrium at the new step (appendix A: Q2 -> mass, Q1 -> damping, Q0 -> stiffness)
-        lhs[ia, iq] = self.stiffness - qd * aero.q0
-        lhs[ia, iv] = self.damping - qd * tau * aero.q1
-        lhs[ia, ia] = self.mass - qd * tau**2 * aero.q2
+        # equilibrium at the new step
+        lhs[ia, ia], lhs[ia, iv], lhs[ia, iq] = self._effective_structure()
         lhs[ia, ix] = -qd * aero.output_matrix
         gain[ia] = eye
         # trapezoidal rule on tau x' = A x + B q

@@ -132,25 +132,7 @@ class RecordingWriter:
         log_time : int, optional
             [ns] since the epoch; now when omitted.
         """
-        now = time.time_ns()
-        channel_id = self._channels.get(topic)
-        if channel_id is None:
-            channel_id = self._register(topic)
-        self._writer.add_message(
-            channel_id,
-            log_time=now if log_time is None else int(log_time),
-            data=data,
-            publish_time=now,
-            sequence=self.n_messages,
-        )
-        self.n_messages += 1
-        if self._unflushed == 0:
-            self._oldest_unflushed = time.monotonic()
-        self._unflushed += 1
-        if self._unflushed >= self.flush_messages:
-            self.flush()
-        else:
-            self.flush_if_due()
+        self.write_many(topic, [data], [time.time_ns() if log_time is None else int(log_time)])
 
     def write_many(self, topic: str, datas: list[bytes], log_times: list[int]) -> None:
         """:meth:`write` for a block of encoded messages on one topic (a simulation chunk).

@@ -1,5 +1,7 @@
 """Newmark integration: the scheme's analytic properties and the exact eigenvalues."""
 
+import functools
+
 import numpy as np
 import pytest
 from flutterscope.adapters.simulation import (
@@ -14,36 +16,49 @@ from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_syst
 JONES_LAGS = np.array([0.0455, 0.3])
 
 
-def roger_fit_of_jones_section():
+@functools.cache
+def jones_section():
     """Least-squares Roger fit of the Jones typical section: exact with Jones' two lags."""
     model = typical_section(theodorsen="jones")
     k = model.gaf.reduced_frequencies
     p = 1j * k
     basis = np.column_stack([np.ones_like(p), p, p**2] + [p / (p + beta) for beta in JONES_LAGS])
-    stacked = np.vstack([basis.real, basis.imag])
     values = model.gaf.values.reshape(len(k), -1)
-    targets = np.vstack([values.real, values.imag])
-    coefficients, *_ = np.linalg.lstsq(stacked, targets, rcond=None)
-    fit_error = np.abs(basis @ coefficients - values).max()
-    assert fit_error < 1e-10  # Jones' C(k) is exactly Roger's form with these lags
+    coefficients, *_ = np.linalg.lstsq(
+        np.vstack([basis.real, basis.imag]), np.vstack([values.real, values.imag]), rcond=None
+    )
+    assert np.abs(basis @ coefficients - values).max() < 1e-10  # Jones' C(k) is Roger's form
     n = model.n_modes
-    aero = RationalAerodynamics.from_roger(coefficients.reshape(-1, n, n), JONES_LAGS)
-    return model, aero
+    return model, RationalAerodynamics.from_roger(coefficients.reshape(-1, n, n), JONES_LAGS)
 
 
-def undamped_oscillator(omega, dt, **kwargs):
+def exact_eigenvalues(dynamic_pressure):
+    model, aero = jones_section()
+    return np.linalg.eigvals(aeroelastic_system(
+        model.mass, model.damping, model.stiffness, aero, model.reference_length,
+        model.velocity, dynamic_pressure))
+
+
+def jones_simulation(dynamic_pressure, dt, nonlinearities=()):
+    model, aero = jones_section()
+    return NewmarkSimulation(
+        model.mass, model.damping, model.stiffness, aero,
+        reference_length=model.reference_length, velocity=model.velocity,
+        dynamic_pressure=dynamic_pressure, dt=dt, nonlinearities=nonlinearities,
+    )
+
+
+def undamped_oscillator(omega, dt, stiffness=None, **kwargs):
     no_aero = RationalAerodynamics.from_roger(np.zeros((3, 1, 1)), np.zeros(0))
     return NewmarkSimulation(
-        [[1.0]],
-        [[0.0]],
-        [[omega**2]],
-        no_aero,
-        reference_length=1.0,
-        velocity=1.0,
-        dynamic_pressure=0.0,
-        dt=dt,
-        **kwargs,
+        [[1.0]], [[0.0]], stiffness or [[omega**2]], no_aero, reference_length=1.0,
+        velocity=1.0, dynamic_pressure=0.0, dt=dt, **kwargs,
     )
+
+
+def oscillatory_eigenvalues(simulation):
+    eigenvalues = np.linalg.eigvals(simulation.transition)
+    return eigenvalues[np.abs(eigenvalues.imag) > 1e-12]
 
 
 @pytest.mark.parametrize("samples_per_period", [8, 20, 40])
@@ -58,21 +73,17 @@ def test_average_acceleration_has_the_analytic_period_elongation_and_no_decay(
     # Amplification-matrix eigenvalues exp(+-i phase), phase = 2 atan(Omega/2), |z| = 1:
     # the period grows by Omega/phase and the amplitude never decays.
     phase = 2 * np.arctan(omega * dt / 2)
-    steps = np.arange(1, 2001)
-    np.testing.assert_allclose(trajectory.q[:, 0], np.cos(steps * phase), atol=1e-9)
-    eigenvalues = np.linalg.eigvals(simulation.transition)
-    oscillatory = eigenvalues[np.abs(eigenvalues.imag) > 1e-12]
+    np.testing.assert_allclose(trajectory.q[:, 0], np.cos(np.arange(1, 2001) * phase), atol=1e-9)
+    oscillatory = oscillatory_eigenvalues(simulation)
     np.testing.assert_allclose(np.abs(oscillatory), 1.0, atol=1e-12)
     np.testing.assert_allclose(np.abs(np.angle(oscillatory)), phase, rtol=1e-12)
 
 
-def test_linear_acceleration_damps_nothing_but_shortens_the_period_less():
-    # Newmark beta=1/6 (linear acceleration) is also energy-conserving for gamma = 1/2;
-    # its phase per step follows cos(phase) = 1 - Omega^2 / (2 (1 + beta Omega^2)).
+def test_linear_acceleration_damps_nothing_and_has_its_own_phase():
+    # Newmark beta=1/6 (linear acceleration), gamma = 1/2: |z| = 1 as long as it is stable,
+    # and cos(phase) = 1 - Omega^2 / (2 (1 + beta Omega^2)).
     omega, dt, beta = 2.0, 0.1, 1 / 6
-    simulation = undamped_oscillator(omega, dt, beta=beta)
-    eigenvalues = np.linalg.eigvals(simulation.transition)
-    oscillatory = eigenvalues[np.abs(eigenvalues.imag) > 1e-12]
+    oscillatory = oscillatory_eigenvalues(undamped_oscillator(omega, dt, beta=beta))
     big_omega2 = (omega * dt) ** 2
     phase = np.arccos(1 - big_omega2 / (2 * (1 + beta * big_omega2)))
     np.testing.assert_allclose(np.abs(oscillatory), 1.0, atol=1e-12)
@@ -80,33 +91,12 @@ def test_linear_acceleration_damps_nothing_but_shortens_the_period_less():
 
 
 def test_coupled_step_is_the_trapezoidal_map_of_the_exact_aeroelastic_eigenvalues():
-    model, aero = roger_fit_of_jones_section()
+    model, _ = jones_section()
     dynamic_pressure = 0.5 * model.dynamic_pressure
-    exact = np.linalg.eigvals(
-        aeroelastic_system(
-            model.mass,
-            model.damping,
-            model.stiffness,
-            aero,
-            model.reference_length,
-            model.velocity,
-            dynamic_pressure,
-        )
-    )
+    exact = exact_eigenvalues(dynamic_pressure)
     dt = default_time_step(exact)
-    simulation = NewmarkSimulation(
-        model.mass,
-        model.damping,
-        model.stiffness,
-        aero,
-        reference_length=model.reference_length,
-        velocity=model.velocity,
-        dynamic_pressure=dynamic_pressure,
-        dt=dt,
-    )
-    discrete = np.linalg.eigvals(simulation.transition)
-    expected = (1 + exact * dt / 2) / (1 - exact * dt / 2)
-    for z in expected:
+    discrete = np.linalg.eigvals(jones_simulation(dynamic_pressure, dt).transition)
+    for z in (1 + exact * dt / 2) / (1 - exact * dt / 2):
         assert np.min(np.abs(discrete - z)) < 1e-9 * max(1.0, abs(z))
 
 
@@ -116,30 +106,15 @@ def test_default_time_step_gives_forty_samples_per_period_of_the_fastest_mode():
 
 
 def test_force_is_the_aerodynamic_force_only():
-    model, aero = roger_fit_of_jones_section()
-    dynamic_pressure = 0.3 * model.dynamic_pressure
-    simulation = NewmarkSimulation(
-        model.mass,
-        model.damping,
-        model.stiffness,
-        aero,
-        reference_length=model.reference_length,
-        velocity=model.velocity,
-        dynamic_pressure=dynamic_pressure,
-        dt=0.05,
-    )
+    model, _ = jones_section()
+    simulation = jones_simulation(0.3 * model.dynamic_pressure, 0.05)
     rng = np.random.default_rng(0)
     excitation = Excitation("random", np.ones(2), 0.05, (0.1, 1.0), rng).next(400)
     state = simulation.initial_state(np.zeros(2), np.zeros(2), excitation[0])
     trajectory, _ = simulation.run(state, excitation[1:])
     # equilibrium: M q'' + D q' + K q = f + f_excitation holds sample by sample
-    residual = (
-        trajectory.qddot @ model.mass.T
-        + trajectory.qdot @ model.damping.T
-        + trajectory.q @ model.stiffness.T
-        - trajectory.force
-        - trajectory.excitation
-    )
+    residual = (trajectory.qddot @ model.mass.T + trajectory.qdot @ model.damping.T
+                + trajectory.q @ model.stiffness.T - trajectory.force - trajectory.excitation)
     assert np.abs(residual).max() < 1e-10 * np.abs(trajectory.excitation).max()
     assert np.abs(trajectory.force).max() > 0.01 * np.abs(trajectory.excitation).max()
 
@@ -154,22 +129,10 @@ def test_chunked_runs_continue_exactly():
 
 
 def test_inactive_nonlinearity_reproduces_the_linear_step():
-    model, aero = roger_fit_of_jones_section()
-    common = dict(
-        reference_length=model.reference_length,
-        velocity=model.velocity,
-        dynamic_pressure=0.5 * model.dynamic_pressure,
-        dt=0.05,
-    )
-    linear = NewmarkSimulation(model.mass, model.damping, model.stiffness, aero, **common)
-    with_zero_cubic = NewmarkSimulation(
-        model.mass,
-        model.damping,
-        model.stiffness,
-        aero,
-        nonlinearities=(Nonlinearity("cubic", 1, 0.0),),
-        **common,
-    )
+    model, _ = jones_section()
+    linear = jones_simulation(0.5 * model.dynamic_pressure, 0.05)
+    with_zero_cubic = jones_simulation(0.5 * model.dynamic_pressure, 0.05,
+                                       (Nonlinearity("cubic", 1, 0.0),))
     state = linear.initial_state([0.1, 0.05], [0.0, 0.0], [0.0, 0.0])
     a, _ = linear.run(state, np.zeros((500, 2)))
     b, _ = with_zero_cubic.run(state, np.zeros((500, 2)))
@@ -186,32 +149,14 @@ def test_freeplay_gap_removes_the_stiffness_inside_the_gap():
 
 
 def test_cubic_hardening_bounds_the_motion_above_the_linear_flutter_point():
-    model, aero = roger_fit_of_jones_section()
+    model, _ = jones_section()
     dynamic_pressure = 3.0 * model.dynamic_pressure  # the section flutters below this
-    exact = np.linalg.eigvals(
-        aeroelastic_system(
-            model.mass,
-            model.damping,
-            model.stiffness,
-            aero,
-            model.reference_length,
-            model.velocity,
-            dynamic_pressure,
-        )
-    )
+    exact = exact_eigenvalues(dynamic_pressure)
     assert exact.real.max() > 0, "test premise: linearly unstable at this dynamic pressure"
-    common = dict(
-        reference_length=model.reference_length,
-        velocity=model.velocity,
-        dynamic_pressure=dynamic_pressure,
-        dt=default_time_step(exact),
-    )
     cubic = Nonlinearity("cubic", 1, 50.0 * model.stiffness[1, 1])
     results = {}
     for name, nonlinear in (("linear", ()), ("cubic", (cubic,))):
-        simulation = NewmarkSimulation(
-            model.mass, model.damping, model.stiffness, aero, nonlinearities=nonlinear, **common
-        )
+        simulation = jones_simulation(dynamic_pressure, default_time_step(exact), nonlinear)
         state = simulation.initial_state([0.0, 0.01], [0.0, 0.0], [0.0, 0.0])
         results[name], _ = simulation.run(state, np.zeros((6000, 2)))
     linear_growth = np.abs(results["linear"].q[-500:, 1]).max() / 0.01
@@ -221,39 +166,29 @@ def test_cubic_hardening_bounds_the_motion_above_the_linear_flutter_point():
     assert cubic_late < 1.0 and cubic_late == pytest.approx(cubic_earlier, rel=0.05)  # LCO
 
 
+def test_an_overflowing_linear_run_is_reported_not_returned():
+    model, _ = jones_section()
+    simulation = jones_simulation(10 * model.dynamic_pressure, 0.2)
+    state = simulation.initial_state([0.0, 0.01], [0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(FloatingPointError, match="unstable at this dynamic pressure"):
+        simulation.run(state, np.zeros((200_000, 2)))
+
+
 def test_bad_inputs_name_the_field():
-    no_aero = RationalAerodynamics.from_roger(np.zeros((3, 1, 1)), np.zeros(0))
     with pytest.raises(ValueError, match="dt must be"):
-        NewmarkSimulation(
-            [[1.0]],
-            [[0.0]],
-            [[1.0]],
-            no_aero,
-            reference_length=1.0,
-            velocity=1.0,
-            dynamic_pressure=0.0,
-            dt=0.0,
-        )
+        undamped_oscillator(1.0, 0.0)
     with pytest.raises(ValueError, match=r"stiffness must be a square matrix of shape \(1, 1\)"):
-        NewmarkSimulation(
-            [[1.0]],
-            [[0.0]],
-            [[1.0, 2.0]],
-            no_aero,
-            reference_length=1.0,
-            velocity=1.0,
-            dynamic_pressure=0.0,
-            dt=0.1,
-        )
+        undamped_oscillator(1.0, 0.1, stiffness=[[1.0, 2.0]])
     with pytest.raises(ValueError, match="excitation must be one of"):
         Excitation("white", np.ones(1), 0.1, (1, 2), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="kind must be one of"):
+        undamped_oscillator(1.0, 0.1, nonlinearities=(Nonlinearity("bilinear", 0, 1.0),))
 
 
 def test_multisine_continues_across_chunks_with_the_requested_rms():
     def make():
-        return Excitation(
-            "multisine", np.array([2.0, 0.5]), 0.01, (1.0, 5.0), np.random.default_rng(3)
-        )
+        return Excitation("multisine", np.array([2.0, 0.5]), 0.01, (1.0, 5.0),
+                          np.random.default_rng(3))
 
     whole = make().next(20000)
     chunked = make()
@@ -264,9 +199,8 @@ def test_multisine_continues_across_chunks_with_the_requested_rms():
 def test_impulse_is_an_initial_velocity_and_none_a_static_deflection():
     mass, stiffness = np.diag([2.0, 4.0]), np.diag([10.0, 20.0])
     rng = np.random.default_rng(0)
-    q0, qdot0 = Excitation("impulse", np.ones(2), 0.1, (1, 2), rng).initial_conditions(
-        mass, stiffness
-    )
+    _, qdot0 = Excitation("impulse", np.ones(2), 0.1, (1, 2), rng).initial_conditions(
+        mass, stiffness)
     np.testing.assert_allclose(qdot0, [0.5, 0.25])
-    q0, qdot0 = Excitation("none", np.ones(2), 0.1, (1, 2), rng).initial_conditions(mass, stiffness)
+    q0, _ = Excitation("none", np.ones(2), 0.1, (1, 2), rng).initial_conditions(mass, stiffness)
     np.testing.assert_allclose(q0, [0.1, 0.05])
