@@ -1,0 +1,57 @@
+"""`flutterscope info` and the usage errors of `replay`."""
+
+import re
+
+from flutterscope.cli import main
+from flutterscope.recording import RecordingWriter
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import make_sample
+from flutterscope.wire.keys import run_key
+from flutterscope.wire.session import free_port
+
+
+def write_runs(path, steps_by_run, flush_messages=1000):
+    with RecordingWriter(path, flush_messages=flush_messages) as writer:
+        for run_id, steps in steps_by_run.items():
+            info = pb.RunInfo(run_id=run_id, modes=["a"], dt=0.5, mass=[1.0], damping=[0.0],
+                              stiffness=[1.0], model_name=f"model of {run_id}", source="test")
+            writer.write_message(run_key(run_id, "info"), info)
+            for step in steps:
+                sample = make_sample(step, 0.5 * step, [0.0])
+                writer.write_message(run_key(run_id, "sample"), sample)
+
+
+def test_info_lists_runs_counts_duration_and_gaps(tmp_path, capsys):
+    path = tmp_path / "two.mcap"
+    write_runs(path, {"first": [0, 1, 2, 7, 8], "second": range(10)})
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "2 run(s)" in out
+    assert "model of first" in out and "model of second" in out
+    assert "sample      5 message(s)" in out and "sample      10 message(s)" in out
+    assert "gaps        1 (4 missing step(s)): 2->7" in out
+    assert "0 .. 9, 4.5 s simulated" in out
+
+
+def test_info_reads_a_truncated_recording_up_to_its_last_flush(tmp_path, capsys):
+    path = tmp_path / "whole.mcap"
+    write_runs(path, {"cut": range(2000)}, flush_messages=500)
+    truncated = tmp_path / "truncated.mcap"
+    data = path.read_bytes()
+    truncated.write_bytes(data[: int(0.8 * len(data))])
+    assert main(["info", str(truncated)]) == 0
+    out = capsys.readouterr().out
+    assert "gaps        0" in out
+    n_samples = int(re.search(r"sample +(\d+) message", out).group(1))
+    # whole flushes of 500 messages (the first holds the RunInfo too), most of the file
+    assert (n_samples + 1) % 500 == 0 and n_samples >= 999
+
+
+def test_replay_usage_errors_are_one_line(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "missing.mcap")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    path = tmp_path / "two.mcap"
+    write_runs(path, {"a": [0], "b": [0]})
+    assert main(["replay", str(path), "--fast", "--run-id", "x", "--zenoh-role", "router",
+                 "--zenoh-port", str(free_port())]) == 2
+    assert "run_id can rename a single run" in capsys.readouterr().err
