@@ -176,6 +176,10 @@ class NewmarkSimulation:
         self.time_scale = reference_length / velocity  # tau = b / V [s]
         self.dt = float(dt)
         self.nonlinearities = tuple(nonlinearities)
+        self._nonlinear_modes = np.unique([n.mode for n in self.nonlinearities]).astype(int)
+        self._nonlinear_positions = [
+            int(np.searchsorted(self._nonlinear_modes, n.mode)) for n in self.nonlinearities
+        ]
         self.transition, self.input_gain = self._step_matrices(beta, gamma)
         self._force_map = self._aerodynamic_force_map()
 
@@ -197,7 +201,7 @@ class NewmarkSimulation:
             np.asarray(v, dtype=float).reshape(n) for v in (q0, qdot0, excitation0)
         )
         effective_mass, effective_damping, effective_stiffness = self._effective_structure()
-        restoring = self._restoring(q0)[0]
+        restoring = self._restoring(q0)
         a0 = np.linalg.solve(
             effective_mass,
             excitation0 - restoring - effective_damping @ qdot0 - effective_stiffness @ q0,
@@ -254,37 +258,52 @@ class NewmarkSimulation:
         return state
 
     def _run_nonlinear(self, state, excitation, states) -> np.ndarray:
-        n = self.n_modes
-        gain_q = self.input_gain[:n]  # P Gamma
+        # Only the k modes with a nonlinearity need Newton: with G = P Gamma restricted to
+        # them, q'_k = c_k - G_kk r(q'_k), and the rest of z' follows linearly from r.
+        modes = self._nonlinear_modes
+        gain = self.input_gain[:, modes]  # response of z' to the restoring force [N]
+        gain_kk = gain[modes]
+        identity = np.eye(len(modes))
+        forced = excitation @ self.input_gain.T
         for index in range(excitation.shape[0]):
-            linear = self.transition @ state + self.input_gain @ excitation[index]
-            q_new = linear[:n].copy()
+            linear = self.transition @ state + forced[index]
+            target = linear[modes]
+            q_k = target.copy()
             for _ in range(MAX_NEWTON_ITERATIONS):
-                restoring, slope = self._restoring(q_new)
-                residual = q_new - linear[:n] + gain_q @ restoring
-                if np.max(np.abs(residual)) <= NEWTON_TOLERANCE * (1 + np.max(np.abs(q_new))):
+                restoring, slope = self._restoring_on(q_k)
+                residual = q_k - target + gain_kk @ restoring
+                if np.max(np.abs(residual)) <= NEWTON_TOLERANCE * (1 + np.max(np.abs(q_k))):
                     break
-                jacobian = np.eye(n) + gain_q * slope  # I + P Gamma diag(r'(q))
-                q_new = q_new - np.linalg.solve(jacobian, residual)
+                q_k = q_k - np.linalg.solve(identity + gain_kk * slope, residual)
             else:
                 logger.warning(
                     "Newton did not converge at step %d (residual %.3g)",
                     index,
                     np.max(np.abs(residual)),
                 )
-            state = linear - self.input_gain @ self._restoring(q_new)[0]
+            state = linear - gain @ restoring
             states[index] = state
         return state
 
-    def _restoring(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        restoring = np.zeros(self.n_modes)
-        slope = np.zeros(self.n_modes)
-        for nonlinearity in self.nonlinearities:
+    def _restoring_on(self, q_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``r`` and ``dr/dq`` on the nonlinear modes (``q_k`` in ``_nonlinear_modes`` order)."""
+        restoring = np.zeros(len(q_k))
+        slope = np.zeros(len(q_k))
+        for position, nonlinearity in zip(
+            self._nonlinear_positions, self.nonlinearities, strict=True
+        ):
             mode = nonlinearity.mode
-            r, dr = nonlinearity.restoring(float(q[mode]), float(self.stiffness[mode, mode]))
-            restoring[mode] += r
-            slope[mode] += dr
+            r, dr = nonlinearity.restoring(float(q_k[position]), float(self.stiffness[mode, mode]))
+            restoring[position] += r
+            slope[position] += dr
         return restoring, slope
+
+    def _restoring(self, q: np.ndarray) -> np.ndarray:
+        """Restoring force ``r(q)`` on every mode, shape (n_modes,) [N]."""
+        restoring = np.zeros(self.n_modes)
+        if self.nonlinearities:
+            restoring[self._nonlinear_modes] = self._restoring_on(q[self._nonlinear_modes])[0]
+        return restoring
 
     def _trajectory(self, states: np.ndarray, excitation: np.ndarray) -> Trajectory:
         n = self.n_modes

@@ -204,3 +204,20 @@ def test_impulse_is_an_initial_velocity_and_none_a_static_deflection():
     np.testing.assert_allclose(qdot0, [0.5, 0.25])
     q0, _ = Excitation("none", np.ones(2), 0.1, (1, 2), rng).initial_conditions(mass, stiffness)
     np.testing.assert_allclose(q0, [0.1, 0.05])
+
+
+def test_nonlinear_steps_satisfy_the_equilibrium_with_the_restoring_force():
+    model, _ = jones_section()
+    cubic, freeplay = Nonlinearity("cubic", 1, 30.0), Nonlinearity("freeplay", 0, 0.002)
+    simulation = jones_simulation(1.2 * model.dynamic_pressure, 0.1, (cubic, freeplay))
+    excitation = Excitation("random", np.array([0.01, 0.005]), 0.1, (0.1, 1.0),
+                            np.random.default_rng(2)).next(3000)
+    state = simulation.initial_state(np.zeros(2), np.zeros(2), excitation[0])
+    t, _ = simulation.run(state, excitation)
+    restoring = np.zeros_like(t.q)
+    restoring[:, 1] = 30.0 * t.q[:, 1] ** 3
+    restoring[:, 0] = -model.stiffness[0, 0] * np.clip(t.q[:, 0], -0.002, 0.002)
+    residual = (t.qddot @ model.mass.T + t.qdot @ model.damping.T + t.q @ model.stiffness.T
+                + restoring - t.force - t.excitation)
+    assert np.abs(residual).max() < 1e-9 * np.abs(t.excitation).max()
+    assert np.abs(t.q[:, 0]).max() > 0.002  # the freeplay edge was crossed
