@@ -11,6 +11,7 @@ diverges):
 - ``solve_ivp`` (RK45, and the implicit BDF) is run on ``X' = S X`` at the same sample times
   with the loosest ``rtol`` (decades 1e-1 .. 1e-10, ``atol = rtol * max|X_0|``) that reaches
   that error, and timed (it writes nothing: a baseline in its favour);
+- every time is the best of ``REPEATS`` (the shared machine only ever adds time);
 - Newmark's throughput is timed over ``THROUGHPUT_STEPS`` samples with random excitation,
   including the protobuf encoding and the MCAP writing, as ``flutterscope sim --record`` does.
 """
@@ -35,6 +36,7 @@ from bench.bench_flutter import random_model
 ACCURACY_STEPS = 4000
 THROUGHPUT_STEPS = 100_000
 RTOLS = 10.0 ** -np.arange(1, 10.5, 0.5)  # half decades
+REPEATS = 3
 
 
 def prepared(model, settings: dict) -> SimulationRun:
@@ -78,57 +80,72 @@ def relative_error(q: np.ndarray, exact_q: np.ndarray) -> float:
     return float(np.abs(q - exact_q).max() / np.abs(exact_q).max())
 
 
+def best_time(function, repeats: int = REPEATS) -> float:
+    """Shortest of ``repeats`` wall-clock times of ``function()`` [s]: the shared machine's
+    noise only ever adds time."""
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - started)
+    return min(times)
+
+
 def solve_ivp_to(error_target, system, exact, n_modes, dt, method) -> tuple[float, float, float]:
     """(rtol, error, seconds) of the loosest rtol whose ``q`` meets ``error_target``."""
     times = dt * np.arange(ACCURACY_STEPS)
     options = {"jac": system} if method == "BDF" else {}
     for rtol in RTOLS:
-        started = time.perf_counter()
-        solution = solve_ivp(
-            lambda t, x: system @ x,
-            (0, times[-1]),
-            exact[0],
-            method=method,
-            t_eval=times,
-            rtol=rtol,
-            atol=rtol * np.abs(exact[0]).max(),
-            **options,
-        )
-        seconds = time.perf_counter() - started
-        error = relative_error(solution.y.T[:, :n_modes], exact[:, :n_modes])
+
+        def solve(rtol=rtol):
+            return solve_ivp(
+                lambda t, x: system @ x,
+                (0, times[-1]),
+                exact[0],
+                method=method,
+                t_eval=times,
+                rtol=rtol,
+                atol=rtol * np.abs(exact[0]).max(),
+                **options,
+            )
+
+        error = relative_error(solve().y.T[:, :n_modes], exact[:, :n_modes])
         if error <= error_target:
-            return rtol, error, seconds
-    return rtol, error, seconds
+            break
+    return rtol, error, best_time(solve)
 
 
 def newmark_throughput(run: SimulationRun) -> tuple[float, float]:
     """(steps/s integrating only, steps/s integrating + encoding + writing MCAP)."""
-    started = time.perf_counter()
-    for _ in run.chunks():
-        pass
-    integrate_only = THROUGHPUT_STEPS / (time.perf_counter() - started)
+
+    def integrate():
+        for _ in run.chunks():
+            pass
+
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "bench.mcap"
-        started = time.perf_counter()
-        with RecordingWriter(path) as writer:
-            for first_step, chunk in run.chunks():
-                datas = encoded_samples(first_step, run.dt, chunk)
-                writer.write_many(
-                    "flutterscope/run/bench/sample",
-                    datas,
-                    list(range(first_step, first_step + len(datas))),
-                )
-        with_writing = THROUGHPUT_STEPS / (time.perf_counter() - started)
-    return integrate_only, with_writing
+
+        def integrate_and_write():
+            with RecordingWriter(path) as writer:
+                for first_step, chunk in run.chunks():
+                    datas = encoded_samples(first_step, run.dt, chunk)
+                    writer.write_many(
+                        "flutterscope/run/bench/sample",
+                        datas,
+                        list(range(first_step, first_step + len(datas))),
+                    )
+
+        with_writing = THROUGHPUT_STEPS / best_time(integrate_and_write)
+    return THROUGHPUT_STEPS / best_time(integrate), with_writing
 
 
 def main() -> None:
     print(
         "| case | modes | Newmark error | Newmark + MCAP [steps/s] | integration only "
         "[steps/s] | solve_ivp RK45 [samples/s] (rtol) | BDF [samples/s] (rtol) | "
-        "Newmark+MCAP / RK45 |"
+        "Newmark+MCAP / RK45 | integration only / RK45 |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     models = {
         "typical section": build_case("typical-section"),
         "random 10-mode (bench_flutter)": random_model(),
@@ -150,7 +167,8 @@ def main() -> None:
         print(
             f"| {case} | {decay.model.n_modes} | {error:.2e} | {with_writing:,.0f} | "
             f"{integrate_only:,.0f} | {rk_rate:,.0f} ({ivp['RK45'][0]:.0e}) | "
-            f"{bdf_rate:,.0f} ({ivp['BDF'][0]:.0e}) | {with_writing / rk_rate:.1f}x |"
+            f"{bdf_rate:,.0f} ({ivp['BDF'][0]:.0e}) | {with_writing / rk_rate:.1f}x | "
+            f"{integrate_only / rk_rate:.1f}x |"
         )
 
 
