@@ -55,8 +55,11 @@ class SimulationSettings:
     ----------
     dynamic_pressure : float
         [Pa].
-    n_steps : int
+    n_steps : int or None
         Samples to produce, including the initial one at t = 0.
+    duration : float or None
+        ... or the simulated time they cover [s] (``n_steps = round(duration / dt) + 1``);
+        exactly one of the two.
     dt : float or None
         [s]; ``None``: 40 samples per period of the fastest mode.
     excitation : str
@@ -73,7 +76,8 @@ class SimulationSettings:
     """
 
     dynamic_pressure: float
-    n_steps: int
+    n_steps: int | None = None
+    duration: float | None = None
     dt: float | None = None
     excitation: str = "random"
     amplitude: float | None = None
@@ -102,8 +106,11 @@ class SimulationRun:
         run_id: str,
         source: str = "flutterscope sim (Newmark average acceleration)",
     ):
-        if not settings.n_steps >= 1:
-            raise ValueError(f"n_steps must be >= 1; got {settings.n_steps!r}")
+        if (settings.n_steps is None) == (settings.duration is None):
+            raise ValueError(
+                f"give exactly one of n_steps and duration; got {settings.n_steps!r} and "
+                f"{settings.duration!r}"
+            )
         if not (np.isfinite(settings.noise) and settings.noise >= 0):
             raise ValueError(f"noise must be finite and >= 0; got {settings.noise!r}")
         self.model, self.aerodynamics, self.settings = model, aerodynamics, settings
@@ -131,6 +138,13 @@ class SimulationRun:
             dt=dt,
             nonlinearities=settings.nonlinearities,
         )
+        self.n_steps = (
+            settings.n_steps
+            if settings.n_steps is not None
+            else int(round(settings.duration / self.simulation.dt)) + 1
+        )
+        if not self.n_steps >= 1:
+            raise ValueError(f"n_steps must be >= 1; got {self.n_steps!r}")
         self.info = self._run_info(run_id, source)
 
     @property
@@ -139,6 +153,7 @@ class SimulationRun:
 
     def chunks(self) -> Iterator[tuple[int, Trajectory]]:
         """``(first_step, trajectory)`` chunks covering steps ``0 .. n_steps - 1``."""
+        n_steps = self.n_steps
         model, settings = self.model, self.settings
         rng = np.random.default_rng(settings.seed)
         excitation = Excitation(
@@ -151,8 +166,8 @@ class SimulationRun:
         # the first chunk starts with the initial sample at t = 0, the others continue
         chunk = self.simulation.trajectory_of(state, first_force)
         rms, step = None, 0
-        while step < settings.n_steps:
-            n_new = min(settings.chunk_steps, settings.n_steps - step) - (
+        while step < n_steps:
+            n_new = min(settings.chunk_steps, n_steps - step) - (
                 chunk.n_steps if chunk is not None else 0
             )
             if n_new > 0:

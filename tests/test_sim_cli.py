@@ -121,7 +121,7 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
         (["--steps", "10"], "nothing to do"),
         (["--steps", "10", "--record", "x.mcap", "--freeplay", "wing:0.1"], "neither an index"),
         (["--steps", "10", "--record", "x.mcap", "--cubic", "1"], "expects MODE:VALUE"),
-        (["--record", "x.mcap", "--duration", "3"], "--duration needs --dt"),
+        (["--record", "x.mcap", "--duration", "-3"], "--duration must be > 0"),
     ],
 )
 def test_bad_options_are_one_line_usage_errors(arguments, message, capsys):
@@ -132,3 +132,9 @@ def test_bad_options_are_one_line_usage_errors(arguments, message, capsys):
 def test_an_unknown_model_is_a_usage_error(capsys):
     assert main(["sim", "no-such-case", "--dynamic-pressure", "1", "--record", "x.mcap"]) == 2
     assert "neither a model file nor a built-in case" in capsys.readouterr().err
+
+
+def test_duration_with_the_default_step_sets_the_number_of_samples(tmp_path):
+    info, samples = simulate(tmp_path, "--duration", "100")
+    assert len(samples) == round(100 / info.dt) + 1
+    assert samples[-1].time == pytest.approx(100, abs=info.dt)

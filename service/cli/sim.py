@@ -14,6 +14,7 @@ from flutterscope.cli import UsageError
 logger = logging.getLogger(__name__)
 
 EXCITATIONS = ("random", "multisine", "impulse", "none")
+DEFAULT_STEPS = 10_000
 
 
 def register(subparsers) -> None:
@@ -206,17 +207,15 @@ def _settings(args, model):
         for kind, texts in (("freeplay", args.freeplay), ("cubic", args.cubic))
         for text in texts
     )
-    if args.duration is not None and args.dt is None:
-        raise UsageError("--duration needs --dt (or give --steps)")
-    if args.duration is not None:
-        n_steps = int(round(args.duration / args.dt)) + 1
-    else:
-        n_steps = args.steps if args.steps is not None else 10_000
-    if n_steps < 1:
-        raise UsageError(f"--steps must be >= 1; got {n_steps}")
+    if args.duration is None and args.steps is None:
+        args.steps = DEFAULT_STEPS
+    for name, value in (("--steps", args.steps), ("--duration", args.duration)):
+        if value is not None and not value > 0:
+            raise UsageError(f"{name} must be > 0; got {value}")
     return SimulationSettings(
         dynamic_pressure=args.dynamic_pressure,
-        n_steps=n_steps,
+        n_steps=args.steps,
+        duration=args.duration,
         dt=args.dt,
         excitation=args.excitation,
         amplitude=args.amplitude,
