@@ -134,12 +134,6 @@ class RunPublisher:
         self._publishers["sample"].put(data)
         self.n_published += 1
 
-    def publish_message(self, channel: str, message) -> None:
-        """Put any message of the run's own channels (``info``, ``sample``)."""
-        if channel not in self._publishers:
-            raise ValueError(f"channel must be one of {set(self._publishers)}; got {channel!r}")
-        self._publishers[channel].put(encode(message))
-
     def close(self) -> None:
         """Undeclare in reverse order; close the session if this object opened it."""
         while self._declared:

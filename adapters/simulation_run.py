@@ -1,5 +1,6 @@
 """A built-in simulation run: the model at one dynamic pressure, its RunInfo with the exact
-reference answer, and its samples chunk by chunk, for the ``sim`` command to record or publish.
+reference answer, its samples chunk by chunk, and :func:`stream_run`, which records and/or
+publishes them (the ``sim`` command).
 
 The reference fields come from the linear system the simulation integrates: the tracked
 structural branches of :func:`flutterscope.model.statespace.aeroelastic_system` at the run's
@@ -10,6 +11,7 @@ at the model's velocity (method.md 1: other dynamic pressures are other densitie
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -36,6 +38,7 @@ from flutterscope.model.statespace import (
 )
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode_samples
+from flutterscope.wire.keys import run_key
 
 logger = logging.getLogger(__name__)
 
@@ -270,3 +273,46 @@ def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[
         trajectory.excitation,
     )
     return encode_samples(first_step, time, vectors)
+
+
+def stream_run(run: SimulationRun, *, writer=None, publisher=None) -> tuple[int, bool]:
+    """Produce the whole run into a recording and/or over zenoh, chunk by chunk.
+
+    Parameters
+    ----------
+    writer : RecordingWriter, optional
+        Gets the RunInfo and every sample, ``log_time`` = start + simulated time (so that a
+        replay paces by the simulation).
+    publisher : RunPublisher, optional
+        Open; gets every sample until a Control STOP arrives (the recording then ends at
+        the same sample).
+
+    Returns
+    -------
+    n_samples : int
+        Samples produced.
+    stopped : bool
+        Whether a Control STOP ended the run early.
+    """
+    info = run.info
+    start_ns = time.time_ns()
+    sample_topic = run_key(info.run_id, "sample")
+    if writer is not None:
+        writer.write_message(run_key(info.run_id, "info"), info, log_time=start_ns)
+    n_samples = 0
+    for first_step, chunk in run.chunks():
+        datas = encoded_samples(first_step, info.dt, chunk)
+        if publisher is not None:
+            for data in datas:
+                if publisher.stop_requested:
+                    break
+                publisher.publish_encoded(data)
+            datas = datas[: publisher.n_published - n_samples]
+        if writer is not None:
+            steps = np.arange(first_step, first_step + len(datas))
+            log_times = start_ns + np.round(steps * info.dt * 1e9).astype(np.int64)
+            writer.write_many(sample_topic, datas, log_times.tolist())
+        n_samples += len(datas)
+        if publisher is not None and publisher.stop_requested:
+            return n_samples, True
+    return n_samples, False

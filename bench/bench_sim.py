@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings, encoded_samples
+from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings, stream_run
 from flutterscope.model.cases import build_case
 from flutterscope.model.rfa import fit_roger
 from flutterscope.model.statespace import aeroelastic_system
@@ -127,13 +127,7 @@ def newmark_throughput(run: SimulationRun) -> tuple[float, float]:
 
         def integrate_and_write():
             with RecordingWriter(path) as writer:
-                for first_step, chunk in run.chunks():
-                    datas = encoded_samples(first_step, run.dt, chunk)
-                    writer.write_many(
-                        "flutterscope/run/bench/sample",
-                        datas,
-                        list(range(first_step, first_step + len(datas))),
-                    )
+                stream_run(run, writer=writer)
 
         with_writing = THROUGHPUT_STEPS / best_time(integrate_and_write)
     return THROUGHPUT_STEPS / best_time(integrate), with_writing

@@ -148,10 +148,8 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
     """Produce every chunk into the recording and/or the publisher; (samples, stopped)."""
     import contextlib
 
-    import numpy as np
-    from flutterscope.adapters.simulation_run import encoded_samples
+    from flutterscope.adapters.simulation_run import stream_run
     from flutterscope.recording import RecordingWriter
-    from flutterscope.wire.keys import run_key
 
     info = simulation_run.info
     with contextlib.ExitStack() as stack:
@@ -171,31 +169,7 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
                     wait_for_subscriber=args.wait_for_subscriber,
                 )
             )
-        start_ns = time.time_ns()
-        sample_topic = run_key(info.run_id, "sample")
-        if writer is not None:
-            writer.write_message(run_key(info.run_id, "info"), info, log_time=start_ns)
-        n_samples = 0
-        for first_step, chunk in simulation_run.chunks():
-            datas = encoded_samples(first_step, info.dt, chunk)
-            if publisher is not None:
-                for data in datas:
-                    if publisher.stop_requested:
-                        break
-                    publisher.publish_encoded(data)
-                datas = datas[: publisher.n_published - n_samples]
-            if writer is not None:
-                # log time = start + simulated time, so replay paces by the simulation
-                steps = np.arange(first_step, first_step + len(datas))
-                writer.write_many(
-                    sample_topic,
-                    datas,
-                    (start_ns + np.round(steps * info.dt * 1e9)).astype(int).tolist(),
-                )
-            n_samples += len(datas)
-            if publisher is not None and publisher.stop_requested:
-                return n_samples, True
-    return n_samples, False
+        return stream_run(simulation_run, writer=writer, publisher=publisher)
 
 
 def _settings(args, model):

@@ -205,14 +205,6 @@ def _varint_width(value: int) -> int:
     return max(1, (value.bit_length() + 6) // 7)
 
 
-def sample_arrays(sample: pb.Sample) -> dict[str, np.ndarray]:
-    """The vectors of a Sample as ``ndarray, shape (n_modes,)`` (or (0,) when empty)."""
-    return {
-        field: np.asarray(getattr(sample, field), dtype=float)
-        for field in ("q", "qdot", "qddot", "force", "excitation")
-    }
-
-
 def validate_info(info: pb.RunInfo) -> pb.RunInfo:
     """Check a RunInfo's sizes and values; return it or raise ``RejectedMessage``."""
     try:
