@@ -291,3 +291,33 @@ def test_the_recorder_rejects_bad_input_with_counted_reasons_and_keeps_the_rest(
                    "wrong_length 1"):
         assert reason in summary
     assert [m.message.step for m in samples_of(tmp_path / "bad.mcap", "bad")] == [0, 1]
+
+
+def test_a_replay_looks_live_and_the_same_id_can_be_replayed_again(router, tmp_path):
+    session, port = router
+    original = tmp_path / "short.mcap"
+    subprocess.run(  # 101 samples at dt = 0.01 s: 1 s of simulated time
+        [FLUTTERSCOPE, "sim", "typical-section", "--dynamic-pressure", "0.02", "--dt", "0.01",
+         "--steps", "101", "--record", str(original), "--run-id", "again"],
+        check=True, capture_output=True,
+    )
+    recorder = Recorder(port, tmp_path / "twice.mcap")
+    for _ in range(2):
+        replay = subprocess.Popen(
+            [FLUTTERSCOPE, "replay", str(original), "--zenoh-role", "client",
+             "--zenoh-port", str(port)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )
+        deadline = time.monotonic() + 20
+        tokens = []
+        while not tokens and time.monotonic() < deadline:
+            tokens = list(session.liveliness().get("flutterscope/alive/run/*", timeout=1))
+        replies = list(session.get(run_key("again", "info"), timeout=5))
+        replay.communicate(timeout=30)
+        assert [str(token.ok.key_expr) for token in tokens] == ["flutterscope/alive/run/again"]
+        assert pb.RunInfo.FromString(replies[0].ok.payload.to_bytes()).run_id == "again"
+        time.sleep(0.3)  # the recorder sees the token go and forgets the run
+    out = recorder.stop()
+    assert "recorded 204 messages" in out  # two runs of info + 101 samples
+    steps = [m.message.step for m in samples_of(tmp_path / "twice.mcap", "again")]
+    assert steps == list(range(101)) * 2
