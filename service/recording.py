@@ -253,6 +253,9 @@ class RunSummary:
         Samples missing inside ``first_step..last_step``.
     duration : float
         Simulated time from the first to the last sample [s].
+    recorded_seconds : float
+        ``log_time`` span of the run's messages [s]: wall-clock time for a recorder's file,
+        simulated time for a simulation that wrote directly.
     """
 
     run_id: str
@@ -267,6 +270,7 @@ class RunSummary:
     gaps: tuple[tuple[int, int], ...]
     n_missing: int
     duration: float
+    recorded_seconds: float
 
 
 def summarize_recording(path: str | Path) -> list[RunSummary]:
@@ -274,8 +278,9 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
     runs: dict[str, dict] = {}
     for recorded in read_recording(path):
         run = runs.setdefault(
-            recorded.run_id, {"info": None, "counts": {}, "steps": [], "times": []}
+            recorded.run_id, {"info": None, "counts": {}, "steps": [], "times": [], "log": []}
         )
+        run["log"].append(recorded.log_time)
         run["counts"][recorded.channel] = run["counts"].get(recorded.channel, 0) + 1
         if recorded.channel == "info" and run["info"] is None:
             run["info"] = recorded.message
@@ -300,6 +305,7 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                 gaps=gaps,
                 n_missing=sum(max(b - a - 1, 0) for a, b in gaps),
                 duration=times[-1] - times[0] if times else 0.0,
+                recorded_seconds=(max(run["log"]) - min(run["log"])) * 1e-9,
             )
         )
     return summaries

@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
             print("  (no RunInfo recorded)")
         for channel, count in summary.counts.items():
             print(f"  {channel:<11} {count} message(s)")
+        print(f"  log time    {summary.recorded_seconds:.6g} s from first to last message")
         if summary.first_step is not None:
             print(
                 f"  steps       {summary.first_step} .. {summary.last_step}, "
@@ -45,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
             listed = ", ".join(f"{a}->{b}" for a, b in summary.gaps[:MAX_LISTED_GAPS])
             more = (
                 f" (+{len(summary.gaps) - MAX_LISTED_GAPS} more)"
-                if (len(summary.gaps) > MAX_LISTED_GAPS)
+                if len(summary.gaps) > MAX_LISTED_GAPS
                 else ""
             )
             print(
