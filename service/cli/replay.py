@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
-    from flutterscope.wire.session import add_session_arguments
+    from flutterscope.wire.session import add_publisher_arguments
 
     parser = subparsers.add_parser(
         "replay", help="publish a recorded run over zenoh as if it were live", description=__doc__
@@ -24,14 +24,7 @@ def register(subparsers) -> None:
     )
     pacing.add_argument("--fast", action="store_true", help="no pacing")
     parser.add_argument("--run-id", metavar="NEW", help="publish the (single) run as NEW")
-    parser.add_argument(
-        "--wait-for-subscriber",
-        type=float,
-        default=5.0,
-        metavar="S",
-        help="wait this long for a subscriber before each run starts [s]",
-    )
-    add_session_arguments(parser)
+    add_publisher_arguments(parser)
     parser.set_defaults(func=run)
 
 

@@ -94,16 +94,9 @@ def register(subparsers) -> None:
         help="publish over zenoh step by step; stops on a Control STOP",
     )
     parser.add_argument("--run-id", help="run id (default sim-<UTC time>)")
-    parser.add_argument(
-        "--wait-for-subscriber",
-        type=float,
-        default=5.0,
-        metavar="S",
-        help="with --publish: wait this long for a subscriber [s]",
-    )
-    from flutterscope.wire.session import add_session_arguments
+    from flutterscope.wire.session import add_publisher_arguments
 
-    add_session_arguments(parser)
+    add_publisher_arguments(parser)
     parser.set_defaults(func=run)
 
 

@@ -136,6 +136,20 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_publisher_arguments(parser: argparse.ArgumentParser, wait_default: float = 5.0) -> None:
+    """The ``--zenoh-*`` options plus ``--wait-for-subscriber`` of commands that publish a run
+    (:class:`flutterscope.adapters.publisher.RunPublisher`)."""
+    add_session_arguments(parser)
+    parser.add_argument(
+        "--wait-for-subscriber",
+        type=float,
+        default=wait_default,
+        metavar="S",
+        help=f"wait this long for a subscriber before the first sample [s] "
+        f"(default {wait_default:g})",
+    )
+
+
 def session_from_arguments(args: argparse.Namespace) -> zenoh.Session:
     """Open the session the ``--zenoh-*`` options of :func:`add_session_arguments` describe."""
     return open_session(args.zenoh_config, role=args.zenoh_role, port=args.zenoh_port)
