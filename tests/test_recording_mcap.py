@@ -125,3 +125,22 @@ def test_summary_reports_counts_duration_and_gaps(tmp_path):
 def test_bad_writer_options_are_refused(tmp_path):
     with pytest.raises(ValueError, match="compression must be one of"):
         RecordingWriter(tmp_path / "x.mcap", compression="lz5")
+
+
+def test_rerun_recovers_the_typed_samples_of_a_crashed_recording(tmp_path):
+    from rerun.chunk import McapReader
+
+    path = tmp_path / "open.mcap"
+    writer = RecordingWriter(path, flush_messages=100)
+    writer.write_message(run_key("rec", "info"), INFO)
+    for step in range(450):
+        writer.write_message(run_key("rec", "sample"), make_sample(step, 0.0, [step, 0.0]))
+    crashed = tmp_path / "crashed.mcap"
+    shutil.copy(path, crashed)  # no summary, no footer: what a kill -9 leaves
+    writer.close()
+    steps = []
+    for chunk in McapReader(crashed, decoders=["protobuf"], recover=True).stream().to_chunks():
+        if chunk.entity_path == "/flutterscope/run/rec/sample":
+            column = chunk.to_record_batch().column("flutterscope.Sample:message").to_pylist()
+            steps += [row[0]["step"] for row in column]
+    assert steps == list(range(399))  # 4 flushes of 100 messages, the first with the info
