@@ -6,7 +6,8 @@ its RunInfo comes up in the file; its samples follow with the recorded pacing (`
 divided by ``speed``, or as fast as the subscribers take them (``speed=None``). Only the
 runs' own channels (info, sample) are replayed: estimates, predictions and controls came
 from the service listening to the run, which recomputes them from the replay. A run told to
-STOP publishes no more samples.
+STOP publishes no more samples. The recording is read into memory first (about 100 bytes
+per sample of a few modes).
 """
 
 from __future__ import annotations
@@ -86,9 +87,12 @@ def replay(
                     info = type(recorded.message)()
                     info.CopyFrom(recorded.message)
                     info.run_id = published_id
+                    opening = time.monotonic()
                     publishers[recorded.run_id] = stack.enter_context(
                         RunPublisher(info, session=session, wait_for_subscriber=wait_for_subscriber)
                     )
+                    # waiting for a subscriber must not make the samples after it burst
+                    start_wall += time.monotonic() - opening
                     counts[published_id] = 0
                 continue
             publisher = publishers.get(recorded.run_id)
@@ -97,7 +101,7 @@ def replay(
                     "%s: sample of run %r before its RunInfo: skipped", path, recorded.run_id
                 )
             elif not publisher.stop_requested:
-                publisher.publish(recorded.message)
+                publisher.publish_encoded(recorded.data)  # the recorded bytes, unchanged
                 counts[published_id] += 1
         stopped = tuple(rename.get(r, r) for r, p in publishers.items() if p.stop_requested)
     return ReplayResult(n_samples=counts, stopped=stopped)
