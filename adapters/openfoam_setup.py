@@ -123,7 +123,7 @@ def prepare_case(
         raise ValueError(f"steady_iterations must be an integer >= 1; got {steady_iterations!r}")
     if steady_iterations < 1:
         raise ValueError(f"steady_iterations must be an integer >= 1; got {steady_iterations!r}")
-    case_dir = Path(case_dir)
+    case_dir = Path(case_dir).absolute()  # the utilities run in other folders
     if case_dir.exists():
         raise FileExistsError(f"case_dir {str(case_dir)!r} exists; give a new folder")
     tutorial = find_tutorial()
@@ -160,7 +160,7 @@ def prepare_case(
 
 def mesh_case(case_dir: str | Path) -> None:
     """Mesh as the tutorial's Allrun does, solve the steady start, map it onto the case."""
-    case_dir = Path(case_dir)
+    case_dir = Path(case_dir).absolute()  # the utilities run in other folders
     for sub_case, command in MESH_STEPS:
         run_utility(command, case_dir / MESH_FOLDER / sub_case, log_dir=case_dir)
     steady_case = case_dir / MESH_FOLDER / EXTRUDE_CASE
@@ -203,7 +203,7 @@ def run_utility(command: tuple[str, ...], case: Path, *, log_dir: Path) -> None:
 
 def start_solver(case_dir: str | Path) -> subprocess.Popen:
     """Start ``pimpleFoam`` on the case (output in ``log.pimpleFoam``); the caller waits."""
-    case_dir = Path(case_dir)
+    case_dir = Path(case_dir).absolute()  # the utilities run in other folders
     log = open(case_dir / "log.pimpleFoam", "w")  # noqa: SIM115 - owned by the process
     try:
         return subprocess.Popen(

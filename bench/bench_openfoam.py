@@ -2,16 +2,24 @@
 
 Run 1 (density 1) is identified by the service's tracker; its prediction at the dynamic
 pressure of run 2 (density ``DENSITY_RATIO`` times higher, the same flow) is compared with
-what run 2 itself shows: the tracker's current modes identified from run 2 and, as an
-estimator that shares nothing with the service, a matrix pencil fit of run 2's plunge rate.
-The two solver runs go in parallel (one core each); about four minutes.
+what run 2 itself shows: a matrix pencil fit of run 2's plunge rate (an estimator that
+shares nothing with the service) and the tracker's current modes identified from run 2.
+
+The solver couples explicitly: the motion of step k is driven by the force of step k-1
+(``tests/test_openfoam_live.py`` checks this on the solver's output). The samples pair
+``q_k`` with the force at ``q_k``; the loop the CFD run closes has a one-step delay in it.
+Both pairings are identified here: "as published" (``f_k``) and "as felt" (``f_{k-1}``,
+the force that entered the structure's equation at step k).
+
+The two solver runs go in parallel (one core each), about five minutes; the cases stay in
+``runs/bench_openfoam`` for inspection.
 
     python -m bench.bench_openfoam
 """
 
 from __future__ import annotations
 
-import tempfile
+import shutil
 import time
 from pathlib import Path
 
@@ -28,24 +36,26 @@ STIFFNESS_SCALE = 30.0
 END_TIME = 0.3
 TRANSIENT = 0.02  # [s] of impulsive start left out of the matrix pencil fit
 DECIMATION = 5
+FOLDER = Path("runs/bench_openfoam")
 
 
-def run_case(root: Path, density: float) -> dict:
-    case_dir = prepare_case(
-        root / f"rho-{density:g}", stiffness_scale=STIFFNESS_SCALE, rho_inf=density,
-        end_time=END_TIME,
-    )  # fmt: skip
-    return {"case_dir": case_dir, "process": start_solver(case_dir), "start": time.monotonic()}
+def solve(density: float) -> tuple[Path, float]:
+    """Prepared case folder and its start time; the solver runs in the background."""
+    case_dir = FOLDER / f"rho-{density:g}"
+    shutil.rmtree(case_dir, ignore_errors=True)
+    prepare_case(case_dir, stiffness_scale=STIFFNESS_SCALE, rho_inf=density, end_time=END_TIME)
+    return case_dir, start_solver(case_dir)
 
 
-def analyse(run: dict) -> dict:
-    case_dir = run["case_dir"]
+def identify(case_dir: Path, *, force_as_felt: bool):
+    """The tracker's last prediction from the whole run."""
     case = read_case(case_dir)
     rows = WingMotionSampler(case_dir, case).poll()
-    time_ = np.array([row.time for row in rows])
     q = np.array([row.q for row in rows])
     qdot = np.array([row.qdot for row in rows])
     force = np.array([row.force for row in rows])
+    if force_as_felt:
+        q, qdot, force = q[1:], qdot[1:], force[:-1]
     condition = RunCondition(
         dynamic_pressure=case.dynamic_pressure, velocity=case.velocity, density=case.density,
         reference_length=case.reference_length, mass=case.mass, damping=case.damping,
@@ -56,63 +66,81 @@ def analyse(run: dict) -> dict:
         grid_points=81,
         grid_max_ratio=2.0 * DENSITY_RATIO,
     )
-    tracker.add_samples(np.arange(len(rows)), time_, q, qdot, force)
-    tracker.finish()
-    pencil = matrix_pencil(
-        qdot[time_ > TRANSIENT, 0][::DECIMATION], DECIMATION * case.time_step, 2
+    steps = np.arange(len(q))
+    tracker.add_samples(steps, steps * case.time_step, q, qdot, force)
+    return case.dynamic_pressure, tracker.finish()
+
+
+def pencil(case_dir: Path):
+    """Matrix pencil of the plunge rate (both modes, no equilibrium offset)."""
+    case = read_case(case_dir)
+    rows = WingMotionSampler(case_dir, case).poll()
+    time_ = np.array([row.time for row in rows])
+    plunge_rate = np.array([row.qdot[0] for row in rows])
+    return matrix_pencil(
+        plunge_rate[time_ > TRANSIENT][::DECIMATION], DECIMATION * case.time_step, 2
     )
-    return {
-        "dynamic_pressure": case.dynamic_pressure,
-        "n_steps": len(rows),
-        "wall_time": run["wall_time"],
-        "prediction": tracker.latest_prediction_,
-        "pencil": pencil,
-    }
+
+
+def at(prediction, dynamic_pressure: float, field: str) -> np.ndarray:
+    """``field`` of the prediction's branches at ``dynamic_pressure``, by frequency order."""
+    values = getattr(prediction, field)
+    interpolated = np.array(
+        [np.interp(dynamic_pressure, prediction.dynamic_pressure, column) for column in values.T]
+    )
+    frequency = np.array(
+        [np.interp(dynamic_pressure, prediction.dynamic_pressure, column)
+         for column in prediction.frequency.T]
+    )  # fmt: skip
+    return interpolated[np.argsort(frequency)]
 
 
 def main() -> None:
-    with tempfile.TemporaryDirectory(prefix="flutterscope-bench-") as folder:
-        root = Path(folder)
-        runs = [run_case(root, DENSITY), run_case(root, DENSITY * DENSITY_RATIO)]
-        for run in runs:
-            status = run["process"].wait()
-            run["wall_time"] = time.monotonic() - run["start"]
-            if status != 0:
-                raise RuntimeError(f"pimpleFoam failed ({status}) in {run['case_dir']}")
-        first, second = (analyse(run) for run in runs)
-    prediction = first["prediction"]
-    if prediction is None or not prediction.identifiable:
-        print(f"run 1 not identifiable: {None if prediction is None else prediction.reason}")
-        return
-    predicted = np.array(
-        [np.interp(second["dynamic_pressure"], prediction.dynamic_pressure, column)
-         for column in prediction.damping_ratio.T]
-    )  # fmt: skip
-    predicted_frequency = np.array(
-        [np.interp(second["dynamic_pressure"], prediction.dynamic_pressure, column)
-         for column in prediction.frequency.T]
-    )  # fmt: skip
-    measured = second["prediction"]
-    print(f"wingMotion, springs x{STIFFNESS_SCALE:g}, dt 1e-4 s, {END_TIME:g} s per run; "
-          f"run 1 q = {first['dynamic_pressure']:.0f} Pa ({first['n_steps']} steps, "
-          f"{first['wall_time']:.0f} s), run 2 q = {second['dynamic_pressure']:.0f} Pa "
-          f"({second['n_steps']} steps, {second['wall_time']:.0f} s)\n")
-    print("| mode | zeta predicted from run 1 | zeta run 2 (service) | zeta run 2 (matrix pencil) "
-          "| ratio predicted / pencil | omega predicted [rad/s] | omega run 2 pencil [rad/s] |")
+    FOLDER.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+    runs = [solve(DENSITY), solve(DENSITY * DENSITY_RATIO)]
+    for case_dir, process in runs:
+        if process.wait() != 0:
+            raise RuntimeError(f"pimpleFoam failed in {case_dir} (see its log.pimpleFoam)")
+    wall_time = time.monotonic() - started
+    (first_dir, _), (second_dir, _) = runs
+    reference = pencil(second_dir)
+    own = pencil(first_dir)
+    print(
+        f"wingMotion, springs x{STIFFNESS_SCALE:g}, dt 1e-4 s, {END_TIME:g} s "
+        f"({round(END_TIME / 1e-4)} steps) per run, two runs in parallel in {wall_time:.0f} s. "
+        f"Matrix pencil of run 1 itself: zeta {own.damping_ratio.round(4).tolist()}, "
+        f"omega {own.frequency.round(2).tolist()} rad/s.\n"
+    )
+    print(
+        "| force paired with q_k | zeta predicted at run 2 from run 1 | zeta run 2, service "
+        "| zeta run 2, matrix pencil | ratio predicted / pencil | omega predicted / pencil "
+        "| flutter predicted from run 1 |"
+    )
     print("|---|---|---|---|---|---|---|")
-    order = np.argsort(predicted_frequency)
-    current_by_frequency = (
-        measured.current_damping_ratio[np.argsort(measured.current_frequency)]
-        if measured.identifiable else [float("nan")] * 2
-    )  # fmt: skip
-    for rank, mode in enumerate(order):
-        pencil_zeta = second["pencil"].damping_ratio[rank]
-        print(f"| {rank + 1} | {predicted[mode]:.4f} | {current_by_frequency[rank]:.4f} | "
-              f"{pencil_zeta:.4f} | {predicted[mode] / pencil_zeta:.2f} | "
-              f"{predicted_frequency[mode]:.2f} | {second['pencil'].frequency[rank]:.2f} |")
-    flutter = prediction.flutter_dynamic_pressure
-    print(f"\nflutter dynamic pressure predicted from run 1: "
-          f"{'none on the grid' if flutter is None else f'{flutter:.0f} Pa'}")
+    for as_felt in (False, True):
+        dynamic_pressure_1, first = identify(first_dir, force_as_felt=as_felt)
+        dynamic_pressure_2, second = identify(second_dir, force_as_felt=as_felt)
+        label = "f_{k-1} (as felt)" if as_felt else "f_k (as published)"
+        if first is None or not first.identifiable:
+            print(f"| {label} | run 1 not identifiable: {first and first.reason} | | | | | |")
+            continue
+        predicted = at(first, dynamic_pressure_2, "damping_ratio")
+        predicted_frequency = at(first, dynamic_pressure_2, "frequency")
+        if second is not None and second.identifiable:
+            order = np.argsort(second.current_frequency)
+            service = second.current_damping_ratio[order].round(4).tolist()
+        else:
+            service = f"not identifiable ({second and second.reason[:60]})"
+        flutter = first.flutter_dynamic_pressure
+        print(
+            f"| {label} | {predicted.round(4).tolist()} | {service} "
+            f"| {reference.damping_ratio.round(4).tolist()} "
+            f"| {(predicted / reference.damping_ratio).round(2).tolist()} "
+            f"| {(predicted_frequency / reference.frequency).round(3).tolist()} "
+            f"| {'none' if flutter is None else f'{flutter:.0f} Pa'} "
+            f"({flutter / dynamic_pressure_1 if flutter else float('nan'):.1f} x run 1) |"
+        )
 
 
 if __name__ == "__main__":

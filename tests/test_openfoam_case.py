@@ -94,8 +94,9 @@ def test_prepare_refuses_an_existing_folder_and_a_bad_scale(tmp_path):
 
 
 @requires_openfoam
-def test_stop_request_ends_a_running_solver_before_its_end_time(tmp_path):
-    case_dir = prepare_case(tmp_path / "case", stiffness_scale=30.0, end_time=1.0)
+def test_a_case_prepared_by_relative_path_runs_and_stops_on_request(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # as `flutterscope openfoam prepare wing` is used
+    case_dir = prepare_case("wing", stiffness_scale=30.0, end_time=1.0)
     solver = start_solver(case_dir)
     try:
         state = case_dir / STATE_FILE
