@@ -20,7 +20,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from flutterscope.tracker import PredictionRecord, RunTracker
 from flutterscope.wire.codec import StreamValidator
 
@@ -120,7 +119,7 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
     ValueError
         No run, an unknown ``run_id``, or several runs and no ``run_id``.
     """
-    from flutterscope.watch import run_description
+    from flutterscope.watch import run_description, sample_block
 
     runs = recorded_run_ids(messages)
     if run_id is None:
@@ -138,23 +137,10 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
     pending: list = []
 
     def feed() -> None:
-        if not pending:
-            return
-        n_modes = tracker.run.n_modes
-        arrays = {
-            name: np.array([getattr(m, name) for m in pending], dtype=float).reshape(-1, n_modes)
-            for name in ("q", "qdot", "force")
-        }
-        has_acceleration = all(len(m.qddot) == n_modes for m in pending)
-        qddot = (np.array([m.qddot for m in pending], dtype=float).reshape(-1, n_modes)
-                 if has_acceleration else None)
-        records = tracker.add_samples(
-            np.array([m.step for m in pending], dtype=np.int64),
-            np.array([m.time for m in pending], dtype=float),
-            arrays["q"], arrays["qdot"], arrays["force"], qddot,
-        )
-        predictions.extend(r for r in records if isinstance(r, PredictionRecord))
-        pending.clear()
+        if pending:
+            records = tracker.add_samples(**sample_block(pending, tracker.run.n_modes))
+            predictions.extend(r for r in records if isinstance(r, PredictionRecord))
+            pending.clear()
 
     for recorded in messages:
         if recorded.run_id != run_id or recorded.channel not in ("info", "sample"):

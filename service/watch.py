@@ -24,6 +24,7 @@ number.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import queue
 import threading
@@ -80,6 +81,31 @@ def run_description(info: pb.RunInfo) -> RunDescription:
         if info.HasField("reference_flutter_dynamic_pressure")
         else None,
     )
+
+
+def sample_block(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarray]:
+    """Validated Samples as the arrays of :meth:`RunTracker.add_samples`.
+
+    Returns
+    -------
+    dict with ``step`` (n,) int, ``time`` (n,) [s], ``q``, ``qdot``, ``force``, shape
+    (n, n_modes), and ``qddot`` (n, n_modes) when every sample carries it, else None.
+    """
+    count = len(messages)
+
+    def stacked(field: str) -> np.ndarray:
+        values = itertools.chain.from_iterable(getattr(m, field) for m in messages)
+        return np.fromiter(values, dtype=float, count=count * n_modes).reshape(count, n_modes)
+
+    has_acceleration = all(len(m.qddot) == n_modes for m in messages)
+    return {
+        "step": np.fromiter((m.step for m in messages), dtype=np.int64, count=count),
+        "time": np.fromiter((m.time for m in messages), dtype=float, count=count),
+        "q": stacked("q"),
+        "qdot": stacked("qdot"),
+        "force": stacked("force"),
+        "qddot": stacked("qddot") if has_acceleration else None,
+    }
 
 
 def estimate_message(record: EstimateRecord) -> pb.Estimate:
@@ -368,22 +394,13 @@ class WatchService:
 
     def _feed(self, run_id: str, messages: list[pb.Sample]) -> None:
         run = self.runs[run_id]
-        n_modes = run.tracker.run.n_modes
-        step = np.fromiter((m.step for m in messages), dtype=np.int64, count=len(messages))
-        time_s = np.fromiter((m.time for m in messages), dtype=float, count=len(messages))
-        q = np.array([m.q for m in messages], dtype=float).reshape(-1, n_modes)
-        qdot = np.array([m.qdot for m in messages], dtype=float).reshape(-1, n_modes)
-        force = np.array([m.force for m in messages], dtype=float).reshape(-1, n_modes)
-        has_acceleration = all(len(m.qddot) == n_modes for m in messages)
-        qddot = (
-            np.array([m.qddot for m in messages], dtype=float).reshape(-1, n_modes)
-            if has_acceleration else None
-        )
-        records = run.tracker.add_samples(step, time_s, q, qdot, force, qddot)
+        block = sample_block(messages, run.tracker.run.n_modes)
+        records = run.tracker.add_samples(**block)
         if self.on_samples is not None:
-            self.on_samples(run_id, int(step[-1]), len(messages))
+            self.on_samples(run_id, int(block["step"][-1]), len(messages))
         if self.view is not None:
-            self.view.log_samples(run_id, step, time_s, q, force)
+            self.view.log_samples(run_id, block["step"], block["time"], block["q"],
+                                  block["force"])
         self._emit(run_id, run, records)
 
     def _emit(self, run_id: str, run: _FollowedRun, records) -> None:

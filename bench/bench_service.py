@@ -1,0 +1,296 @@
+"""The online service end to end on loopback: samples per second without loss, latency from
+sample published to estimate updated, with 1 and 8 runs at once; and the steps early
+stopping saves at equal final accuracy.
+
+Setup: a 4-mode system (two Jones typical sections side by side, exact Roger aerodynamics)
+simulated with the built-in Newmark scheme at half its flutter dynamic pressure, random
+forcing on every mode. Publishers run in separate processes (spawn) with RunPublisher
+(lossless: RELIABLE, BLOCK); the service (:class:`~flutterscope.watch.WatchService`) runs
+in this process on the router session.
+
+- Throughput: every sample of the run as fast as the publisher can put it; the rate is the
+  samples the service took (all of them, checked: no gap, none missing) over the time from
+  its first to its last sample. Baseline in the same run: a bare zenoh FIFO subscriber that
+  only counts the same messages from the same publisher.
+- Latency: samples paced at a modest rate (no queue builds up); ``perf_counter`` when the
+  publisher put the sample minus ``perf_counter`` when the batch holding it had gone through
+  the recursive estimator (one monotonic clock on one machine). Baseline: arrival at the bare
+  subscriber.
+- Predictions cost far more than a sample (a tracked sweep with sensitivities), so the
+  throughput figures are given with identification only (``predict_every`` and
+  ``estimate_every`` beyond the run) and with the service's default cadence.
+- Early stopping: the Jones section run offline by the service's tracker to a limit of
+  20,000 steps; steps to convergence and the flutter error there and at the limit.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+import time
+
+import numpy as np
+import scipy.linalg
+
+RATE_BURST = 1e9  # publish as fast as possible
+N_BURST = 60_000
+N_DEFAULT_CADENCE = 5_000  # a 4-mode prediction takes seconds: keep the count small
+N_PACED = 3_000
+PACE = 2_000.0  # samples per second for the latency runs, per run
+N_RUNS = 8
+EARLY_STOP_LIMIT = 20_000
+EARLY_STOP_SEEDS = (0, 1, 2)
+
+
+def four_mode_run(n_steps: int, seed: int = 0):
+    """(info, arrays) of two Jones typical sections side by side at half flutter."""
+    from flutterscope.adapters.simulation import NewmarkSimulation, default_time_step
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.model.cases import build_case
+    from flutterscope.model.rfa import fit_roger
+    from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
+    from flutterscope.wire import flutterscope_pb2 as pb
+
+    models = [build_case("typical-section", {"theodorsen": "jones", "sigma": str(sigma)})
+              for sigma in (0.4, 0.55)]
+    lags = np.array([0.0455, 0.3])
+    fits = [fit_roger(model.gaf, lags=lags) for model in models]
+    coefficients = np.zeros((5, 4, 4))
+    for index, fit in enumerate(fits):
+        roger = _roger_coefficients(fit.aerodynamics, lags)
+        coefficients[:, 2 * index: 2 * index + 2, 2 * index: 2 * index + 2] = roger
+    aerodynamics = RationalAerodynamics.from_roger(coefficients, lags)
+    mass, damping, stiffness = (
+        scipy.linalg.block_diag(*(getattr(m, name) for m in models))
+        for name in ("mass", "damping", "stiffness")
+    )
+    model = models[0]
+    flutter = min(
+        SimulationRun(m, f.aerodynamics, SimulationSettings(dynamic_pressure=m.dynamic_pressure,
+                                                            n_steps=1), run_id="probe")
+        .info.reference_flutter_dynamic_pressure for m, f in zip(models, fits, strict=True)
+    )
+    dynamic_pressure = 0.5 * flutter
+    system = aeroelastic_system(mass, damping, stiffness, aerodynamics, model.reference_length,
+                                model.velocity, dynamic_pressure)
+    dt = default_time_step(np.linalg.eigvals(system))
+    simulation = NewmarkSimulation(mass, damping, stiffness, aerodynamics,
+                                   reference_length=model.reference_length,
+                                   velocity=model.velocity, dynamic_pressure=dynamic_pressure,
+                                   dt=dt)
+    excitation = 0.01 * np.diag(stiffness) * np.random.default_rng(seed).standard_normal(
+        (n_steps, 4))
+    state = simulation.initial_state(np.zeros(4), np.zeros(4), excitation[0])
+    trajectory, _ = simulation.run(state, excitation)
+    info = pb.RunInfo(
+        run_id="bench", modes=["h1", "theta1", "h2", "theta2"], dt=dt,
+        dynamic_pressure=dynamic_pressure, velocity=model.velocity,
+        density=2 * dynamic_pressure / model.velocity**2,
+        reference_length=model.reference_length, mass=mass.ravel(), damping=damping.ravel(),
+        stiffness=stiffness.ravel(), reference_flutter_dynamic_pressure=flutter,
+    )
+    return info, (trajectory.q, trajectory.qdot, trajectory.qddot, trajectory.force)
+
+
+def _roger_coefficients(aerodynamics, lags: np.ndarray) -> np.ndarray:
+    """Back from ``from_roger``'s state-space form to ``A0, A1, A2, A3, ...``."""
+    n = aerodynamics.n_modes
+    lag_matrices = [-aerodynamics.output_matrix[:, j * n:(j + 1) * n] / beta
+                    for j, beta in enumerate(lags)]
+    a0 = aerodynamics.q0 - sum(lag_matrices)
+    return np.array([a0, aerodynamics.q1, aerodynamics.q2, *lag_matrices])
+
+
+def _publish(port: int, info_bytes: bytes, arrays, rate: float, results) -> None:
+    """A publisher process: put every sample at ``rate``, send back the put times."""
+    from flutterscope.adapters.publisher import RunPublisher
+    from flutterscope.wire import flutterscope_pb2 as pb
+    from flutterscope.wire.codec import make_sample
+
+    info = pb.RunInfo.FromString(info_bytes)
+    q, qdot, qddot, force = arrays
+    samples = [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k])
+               for k in range(q.shape[0])]
+    put_times = np.empty(len(samples))
+    with RunPublisher(info, role="client", port=port, wait_for_subscriber=20.0) as publisher:
+        started = time.perf_counter()
+        for step, sample in enumerate(samples):
+            ahead = step / rate - (time.perf_counter() - started)
+            if ahead > 0:
+                time.sleep(ahead)
+            put_times[step] = time.perf_counter()
+            publisher.publish(sample)
+        time.sleep(0.5)  # the token goes after the samples
+    results.put((info.run_id, put_times))
+
+
+def _start_publishers(port, infos, arrays, rate):
+    context = multiprocessing.get_context("spawn")
+    results = context.Queue()
+    processes = [context.Process(target=_publish, args=(port, info.SerializeToString(),
+                                                        arrays, rate, results))
+                 for info in infos]
+    for process in processes:
+        process.start()
+    return processes, results
+
+
+def _runs(info, n_runs: int):
+    infos = []
+    for index in range(n_runs):
+        copy = type(info)()
+        copy.CopyFrom(info)
+        copy.run_id = f"bench{index}"
+        infos.append(copy)
+    return infos
+
+
+def measure_service(info, arrays, *, n_runs: int, rate: float, tracker_options: dict) -> dict:
+    """Samples/s and latency of the service for ``n_runs`` publishers at ``rate`` each."""
+    from flutterscope.watch import WatchService
+    from flutterscope.wire.session import free_port, open_session
+
+    infos = _runs(info, n_runs)
+    port = free_port()
+    taken: dict[str, list] = {i.run_id: [] for i in infos}
+
+    def on_samples(run_id, last_step, n_samples) -> None:
+        taken[run_id].append((last_step, n_samples, time.perf_counter()))
+
+    with open_session(role="router", port=port) as session, \
+            WatchService(session, stop_when="never", tracker_options=tracker_options,
+                         on_samples=on_samples) as service:
+        processes, results = _start_publishers(port, infos, arrays, rate)
+        service.run(threading.Event(), until=lambda: len(service.finished) == n_runs)
+        put_times = dict(results.get(timeout=60) for _ in infos)
+        for process in processes:
+            process.join(30)
+    n_steps = arrays[0].shape[0]
+    for run_id in taken:
+        tracker = service.finished[run_id]
+        if (tracker.n_samples_, tracker.n_gaps_) != (n_steps, 0):
+            raise RuntimeError(f"{run_id}: {tracker.n_samples_} samples, {tracker.n_gaps_} gaps")
+    return _figures(taken, put_times)
+
+
+def measure_bare(info, arrays, *, n_runs: int, rate: float) -> dict:
+    """The baseline: a zenoh FIFO subscriber that only notes arrivals."""
+    import zenoh
+    from flutterscope.wire.keys import ALL_ALIVE
+    from flutterscope.wire.session import free_port, open_session
+
+    infos = _runs(info, n_runs)
+    port = free_port()
+    taken: dict[str, list] = {i.run_id: [] for i in infos}
+    n_steps = arrays[0].shape[0]
+    with open_session(role="router", port=port) as session:
+        subscriber = session.declare_subscriber("flutterscope/run/*/sample",
+                                                zenoh.handlers.FifoChannel(65536))
+        token_watch = session.liveliness().declare_subscriber(ALL_ALIVE, lambda sample: None)
+        processes, results = _start_publishers(port, infos, arrays, rate)
+        counts = dict.fromkeys(taken, 0)
+        while sum(counts.values()) < n_runs * n_steps:
+            sample = subscriber.try_recv()
+            if sample is None:
+                time.sleep(0.0002)
+                continue
+            run_id = str(sample.key_expr).split("/")[2]
+            taken[run_id].append((counts[run_id], 1, time.perf_counter()))
+            counts[run_id] += 1
+        put_times = dict(results.get(timeout=60) for _ in infos)
+        for process in processes:
+            process.join(30)
+        token_watch.undeclare()
+        subscriber.undeclare()
+    return _figures(taken, put_times)
+
+
+def _figures(taken: dict, put_times: dict) -> dict:
+    latencies, first, last, total = [], np.inf, -np.inf, 0
+    for run_id, batches in taken.items():
+        for last_step, n_samples, when in batches:
+            steps = np.arange(last_step - n_samples + 1, last_step + 1)
+            latencies.append(when - put_times[run_id][steps])
+            total += n_samples
+        first = min(first, put_times[run_id][0])
+        last = max(last, batches[-1][2])
+    latencies = np.concatenate(latencies)
+    return {
+        "rate": total / (last - first),
+        "median_ms": 1e3 * float(np.median(latencies)),
+        "p99_ms": 1e3 * float(np.percentile(latencies, 99)),
+    }
+
+
+def early_stopping() -> list[tuple]:
+    """Steps to convergence and errors there and at the limit, per seed (Jones section)."""
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.model.cases import build_case
+    from flutterscope.model.rfa import fit_roger
+    from flutterscope.tracker import PredictionRecord, RunTracker
+    from flutterscope.watch import run_description
+
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    aerodynamics = fit_roger(model.gaf, lags=np.array([0.0455, 0.3])).aerodynamics
+    rows = []
+    for seed in EARLY_STOP_SEEDS:
+        probe = SimulationRun(model, aerodynamics, SimulationSettings(
+            dynamic_pressure=model.dynamic_pressure, n_steps=1), run_id="probe")
+        exact = probe.info.reference_flutter_dynamic_pressure
+        simulation = SimulationRun(model, aerodynamics, SimulationSettings(
+            dynamic_pressure=0.5 * exact, n_steps=EARLY_STOP_LIMIT, seed=seed), run_id="early")
+        tracker = RunTracker(run_description(simulation.info))
+        records = []
+        for first_step, chunk in simulation.chunks():
+            step = np.arange(first_step, first_step + chunk.n_steps)
+            records += tracker.add_samples(step, step * simulation.dt, chunk.q, chunk.qdot,
+                                           chunk.force, chunk.qddot)
+        predictions = [r for r in records if isinstance(r, PredictionRecord)]
+        converged_at = tracker.monitor_.converged_at_step_
+        at_stop = next(p for p in predictions if p.step == converged_at)
+        at_end = predictions[-1]
+        rows.append((seed, converged_at + 1, EARLY_STOP_LIMIT,
+                     100 * (at_stop.flutter_dynamic_pressure / exact - 1),
+                     100 * (at_end.flutter_dynamic_pressure / exact - 1)))
+    return rows
+
+
+def main() -> None:
+    info, arrays = four_mode_run(N_BURST)
+    paced = tuple(array[:N_PACED] for array in arrays)
+    identification_only = dict(predict_every=10**9, estimate_every=10**9)
+    default_cadence = dict(predict_every=500, estimate_every=250)
+    print("| runs | cadence | samples/s (service) | samples/s (bare zenoh) | ratio |")
+    print("|---|---|---|---|---|")
+    cases = [(1, "identification only", identification_only, N_BURST),
+             (N_RUNS, "identification only", identification_only, N_BURST // N_RUNS),
+             (1, "default (predict 500, estimate 250)", default_cadence, N_DEFAULT_CADENCE)]
+    for n_runs, name, options, n_steps in cases:
+        burst = tuple(array[:n_steps] for array in arrays)
+        bare = measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)
+        service = measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
+                                  tracker_options=options)
+        print(f"| {n_runs} | {name} | {service['rate']:,.0f} | {bare['rate']:,.0f} | "
+              f"{service['rate'] / bare['rate']:.2f} |", flush=True)
+    print()
+    print("| runs | rate per run [samples/s] | latency median [ms] | p99 [ms] | "
+          "bare zenoh median [ms] | p99 [ms] |")
+    print("|---|---|---|---|---|---|")
+    for n_runs in (1, N_RUNS):
+        rate = PACE / n_runs
+        service = measure_service(info, paced, n_runs=n_runs, rate=rate,
+                                  tracker_options=identification_only)
+        bare = measure_bare(info, paced, n_runs=n_runs, rate=rate)
+        print(f"| {n_runs} | {rate:,.0f} | {service['median_ms']:.2f} | {service['p99_ms']:.2f} |"
+              f" {bare['median_ms']:.2f} | {bare['p99_ms']:.2f} |", flush=True)
+    print()
+    print("| seed | steps to convergence | run limit | saved | flutter error at stop | "
+          "at the limit |")
+    print("|---|---|---|---|---|---|")
+    for seed, used, limit, error_stop, error_end in early_stopping():
+        print(f"| {seed} | {used:,} | {limit:,} | {100 * (1 - used / limit):.0f} % | "
+              f"{error_stop:+.3f} % | {error_end:+.3f} % |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
