@@ -61,10 +61,18 @@ services:
   sim:
     image: flutterscope
     command:
+      # The Jones typical section at half its flutter dynamic pressure (0.038661 Pa at
+      # V = 2 m/s, the case's default speed), random forcing on both modes.
       - sim
       - typical-section
+      - --set
+      - theodorsen=jones
+      - --lags
+      - "0.0455,0.3"
       - --dynamic-pressure
-      - "SIM_Q"
+      - "0.01933"
+      - --steps
+      - "20000"
       - --excitation
       - random
       - --publish

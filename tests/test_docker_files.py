@@ -8,7 +8,7 @@ import pytest
 import yaml
 import zenoh
 from flutterscope.cli import build_parser
-from flutterscope.viewer import viewer_binary
+from flutterscope.viewer import parse_viewer_target, viewer_binary
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 DOCKER = REPOSITORY / "docker"
@@ -83,6 +83,15 @@ def _copied_directory_file(image_path):
         if image_path.startswith(destination + "/") and source.is_dir():
             return source / image_path[len(destination) + 1 :]
     return None
+
+
+def test_the_service_streams_to_the_viewer_service_of_the_compose_file(compose):
+    arguments = build_parser().parse_args(compose["services"]["service"]["command"])
+    target = parse_viewer_target(arguments.viewer)
+    assert target.kind == "connect"
+    host, port = target.url.removeprefix("rerun+http://").removesuffix("/proxy").split(":")
+    entrypoint = compose["services"]["viewer"]["entrypoint"]
+    assert host == "viewer" and port == entrypoint[entrypoint.index("--port") + 1]
 
 
 def test_zenoh_configs_parse_with_zenoh_and_the_client_names_the_router(compose):
