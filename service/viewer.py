@@ -16,18 +16,13 @@ prediction replaces the previous drawing. The default blueprint lays this out in
 run. Timelines: ``step`` (sample number) and ``time`` (simulated time [s]).
 
 The view is a thin shell over :class:`rerun.RecordingStream`: it takes plain arrays, so the
-service, the offline analysis and the tests drive it the same way. Sinks: ``spawn`` starts the
-bundled viewer binary on 127.0.0.1, ``serve`` starts that binary as a gRPC server bound to
-127.0.0.1 only (``rr.serve_grpc`` would bind every interface), ``save:FILE.rrd`` writes a
-file, ``connect:URL`` streams to a viewer someone else runs, ``none`` logs nothing.
+service, the offline analysis and the tests drive it the same way. Where it goes (spawn,
+serve, save, connect, none) is :mod:`flutterscope.viewer_sinks`.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import shutil
-import socket
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -36,11 +31,17 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from flutterscope.viewer_sinks import (
+    VIEWER_MODES,
+    ViewerTarget,
+    grpc_url,
+    start_viewer_process,
+)
+from flutterscope.wire.session import free_port
 
 logger = logging.getLogger(__name__)
 
 APPLICATION_ID = "flutterscope"
-VIEWER_MODES = ("spawn", "serve", "save:FILE.rrd", "connect:URL", "none")
 
 # Tableau 10: one colour per mode, the same in every panel.
 MODE_COLOURS = np.array(
@@ -54,91 +55,6 @@ GREY = (150, 150, 150)
 MARKER = (255, 255, 255)
 # The diagram canvas: x in [0, WIDTH], y in [0, HEIGHT] (2-D views draw y downwards).
 WIDTH, HEIGHT = 160.0, 90.0
-
-
-@dataclass(frozen=True)
-class ViewerTarget:
-    """Where the view goes: ``kind`` is one of :data:`VIEWER_MODES` without the argument."""
-
-    kind: str
-    path: Path | None = None
-    port: int | None = None
-    url: str | None = None
-
-
-def parse_viewer_target(text: str, *, port: int | None = None) -> ViewerTarget:
-    """Parse ``spawn|serve|save:FILE.rrd|connect:URL|none`` (the ``--viewer`` option).
-
-    ``connect:URL`` streams to a rerun gRPC server someone else runs (a deployment's
-    viewer, ``rerun+http://HOST:PORT/proxy``)."""
-    if text in ("spawn", "serve"):
-        return ViewerTarget(kind=text, port=port)
-    if text == "none":
-        return ViewerTarget(kind="none")
-    if text.startswith("save:") and len(text) > len("save:"):
-        return ViewerTarget(kind="save", path=Path(text[len("save:") :]))
-    if text.startswith("connect:rerun"):
-        return ViewerTarget(kind="connect", url=text[len("connect:") :])
-    raise ValueError(
-        f"The viewer must be one of {{{', '.join(VIEWER_MODES)}}}. Got {text!r} instead."
-    )
-
-
-def display_available() -> bool:
-    """Whether a native viewer window can open here."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def viewer_binary() -> Path:
-    """The viewer executable bundled with rerun-sdk (not the ``rerun`` Python wrapper,
-    whose termination would leave the real server running)."""
-    import rerun_cli
-
-    binary = Path(rerun_cli.__file__).parent / "rerun"
-    if not binary.is_file():
-        found = shutil.which("rerun")
-        raise FileNotFoundError(
-            f"the rerun viewer binary was expected at {binary}; not found (PATH has {found})"
-        )
-    return binary
-
-
-def free_loopback_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def start_viewer_process(kind: str, port: int, *, timeout: float = 15.0) -> subprocess.Popen:
-    """Start the bundled viewer (``spawn``) or a headless gRPC server (``serve``) that
-    listens on ``127.0.0.1:port`` only, and wait until it accepts connections."""
-    if kind == "serve":
-        arguments = ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
-    elif kind == "spawn":
-        arguments = ["--bind", "127.0.0.1", "--port", str(port), "--expect-data-soon"]
-    else:
-        raise ValueError(f"A viewer process is either 'spawn' or 'serve'. Got {kind!r} instead.")
-    process = subprocess.Popen(
-        [str(viewer_binary()), *arguments],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            raise RuntimeError(f"the rerun viewer exited at start with status {process.returncode}")
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return process
-        except OSError:
-            time.sleep(0.05)
-    process.terminate()
-    raise TimeoutError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout} s")
-
-
-def grpc_url(port: int) -> str:
-    return f"rerun+http://127.0.0.1:{port}/proxy"
 
 
 @dataclass
@@ -184,7 +100,7 @@ class LiveView:
         sinks: list = []
         processes: list[subprocess.Popen] = []
         if target.kind in ("spawn", "serve"):
-            port = target.port or free_loopback_port()
+            port = target.port or free_port()
             processes.append(start_viewer_process(target.kind, port))
             sinks.append(rr.GrpcSink(grpc_url(port)))
         elif target.kind == "save":

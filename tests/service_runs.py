@@ -14,7 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 from flutterscope.adapters.publisher import RunPublisher
-from flutterscope.adapters.simulation import NewmarkSimulation, default_time_step
+from flutterscope.adapters.simulation import NewmarkSimulation, Trajectory, default_time_step
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import decode, make_sample
 from ident_simulation import typical_section
@@ -26,31 +26,23 @@ MODES = ("plunge", "pitch")
 class SimulatedRun:
     info: pb.RunInfo
     exact_flutter_dynamic_pressure: float
-    q: np.ndarray
-    qdot: np.ndarray
-    qddot: np.ndarray
-    force: np.ndarray
-    excitation: np.ndarray
+    trajectory: Trajectory
 
     @property
     def n_steps(self) -> int:
-        return self.q.shape[0]
-
-    @property
-    def time(self) -> np.ndarray:
-        return np.arange(self.n_steps) * self.info.dt
+        return self.trajectory.n_steps
 
     def sample(self, step: int) -> pb.Sample:
-        return make_sample(
-            step, step * self.info.dt, self.q[step], self.qdot[step], self.qddot[step],
-            self.force[step], self.excitation[step],
-        )
+        t = self.trajectory
+        return make_sample(step, step * self.info.dt, t.q[step], t.qdot[step], t.qddot[step],
+                           t.force[step], t.excitation[step])
 
     def arrays(self, steps: slice = slice(None)):
         """(step, time, q, qdot, force, qddot) of the tracker's ``add_samples``."""
+        t = self.trajectory
         step = np.arange(self.n_steps)[steps]
-        return step, step * self.info.dt, self.q[steps], self.qdot[steps], self.force[steps], \
-            self.qddot[steps]
+        return step, step * self.info.dt, t.q[steps], t.qdot[steps], t.force[steps], \
+            t.qddot[steps]
 
 
 @lru_cache(maxsize=8)
@@ -77,8 +69,7 @@ def jones_run(run_id: str = "jones", n_steps: int = 3000, seed: int = 1) -> Simu
         reference_damping_ratio=-exact.real / np.abs(exact),
         reference_flutter_dynamic_pressure=flutter, model_name="jones typical section",
     )
-    return SimulatedRun(info, flutter, trajectory.q, trajectory.qdot, trajectory.qddot,
-                        trajectory.force, excitation)
+    return SimulatedRun(info, flutter, trajectory)
 
 
 class PublishedRun(threading.Thread):

@@ -3,7 +3,9 @@
 from pathlib import Path
 
 import numpy as np
-from flutterscope.viewer import LiveView, ViewerTarget, free_loopback_port
+from flutterscope.viewer import LiveView
+from flutterscope.viewer_sinks import ViewerTarget
+from flutterscope.wire.session import free_port
 
 LISTEN = "0A"
 
@@ -24,7 +26,7 @@ def listening_addresses(port):
 
 
 def test_serve_listens_on_loopback_only_and_accepts_the_log_stream():
-    port = free_loopback_port()
+    port = free_port()
     view = LiveView.open(ViewerTarget(kind="serve", port=port))
     (process,) = view.processes
     try:

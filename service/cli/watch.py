@@ -88,7 +88,8 @@ def tracker_options(args: argparse.Namespace) -> dict:
 
 def open_view(text: str | None, port: int | None, *, save_path: Path | None = None):
     """The LiveView the ``--viewer`` option names (UsageError when it is malformed)."""
-    from flutterscope.viewer import LiveView, display_available, parse_viewer_target
+    from flutterscope.viewer import LiveView
+    from flutterscope.viewer_sinks import display_available, parse_viewer_target
 
     if text is None:
         text = "spawn" if display_available() else "none"
