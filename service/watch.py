@@ -212,6 +212,7 @@ class WatchService:
         self._declared: list = []
         self._pending_info: set[str] = set()
         self._leaving: set[str] = set()
+        self._last_fetch: dict[str, float] = {}
         self._subscriber = None
         self._last_reconcile = time.monotonic()
 
@@ -264,15 +265,15 @@ class WatchService:
             batch.append(message)
         if batch:
             self._handle_batch(batch)
-        else:
-            # A run leaves once the samples it published before its token went away have
-            # been taken: liveliness and data travel separately.
+        if len(batch) < BATCH_MESSAGES:
+            # The subscriber ran dry: the samples a leaving run published before its token
+            # went away have all been taken (liveliness and data travel separately).
             for run_id in list(self._leaving):
                 self._leaving.discard(run_id)
                 if run_id in self.runs:
                     self._leave(run_id)
-            if time.monotonic() - self._last_reconcile > RECONCILE_INTERVAL:
-                self._reconcile()
+        if time.monotonic() - self._last_reconcile > RECONCILE_INTERVAL:
+            self._reconcile()
         return len(batch)
 
     def _reconcile(self) -> None:
@@ -315,9 +316,14 @@ class WatchService:
                 self._leaving.add(run_id)
 
     def _fetch_info(self, run_id: str) -> None:
-        """Ask the run's queryable for its RunInfo (late join, or info missed)."""
-        if run_id in self._pending_info:
+        """Ask the run's queryable for its RunInfo (late join, or info missed); at most once
+        per ``RECONCILE_INTERVAL`` per run, so a run without a queryable cannot stall us."""
+        now = time.monotonic()
+        if run_id in self._pending_info or now - self._last_fetch.get(run_id, -np.inf) < (
+            RECONCILE_INTERVAL
+        ):
             return
+        self._last_fetch[run_id] = now
         self._pending_info.add(run_id)
         key = run_key(run_id, "info")
         try:
