@@ -85,6 +85,7 @@ class LiveView:
         self.stream = stream
         self.min_prediction_interval = min_prediction_interval
         self.processes: list[subprocess.Popen] = []
+        self.serving: list[subprocess.Popen] = []
         self._runs: dict[str, _RunLayout] = {}
 
     @classmethod
@@ -122,15 +123,21 @@ class LiveView:
         stream.set_sinks(*sinks)
         view = cls(stream, min_prediction_interval=min_prediction_interval)
         view.processes = processes
+        view.serving = list(processes) if target.kind == "serve" else []
         return view
 
     def close(self) -> None:
-        """Flush everything to the sinks; the viewer process (if any) keeps running so that
-        the person watching can go on looking."""
+        """Flush everything to the sinks. A spawned viewer window keeps running, so that the
+        person watching can go on looking; a headless ``serve`` server is stopped with us
+        (it would otherwise outlive the service, holding a port)."""
         if self.stream is not None:
             self.stream.flush()
             self.stream.disconnect()
             self.stream = None
+        for process in self.serving:
+            process.terminate()
+            process.wait(timeout=10)
+        self.serving.clear()
 
     # ---------------------------------------------------------------- runs and blueprint
 

@@ -25,7 +25,7 @@ def listening_addresses(port):
     return found
 
 
-def test_serve_listens_on_loopback_only_and_accepts_the_log_stream():
+def test_serve_listens_on_loopback_only_takes_the_stream_and_stops_with_the_view():
     port = free_port()
     view = LiveView.open(ViewerTarget(kind="serve", port=port))
     (process,) = view.processes
@@ -34,8 +34,11 @@ def test_serve_listens_on_loopback_only_and_accepts_the_log_stream():
         view.add_run("r", ("plunge", "pitch"), 1.0)
         view.log_samples("r", np.arange(10), 0.1 * np.arange(10), np.ones((10, 2)),
                          np.ones((10, 2)))
-        view.close()
+        view.stream.flush()
         assert process.poll() is None  # the server took the stream and is still up
+        view.close()
+        assert process.poll() is not None and listening_addresses(port) == []
     finally:
-        process.terminate()
-        process.wait(timeout=10)
+        if process.poll() is None:
+            process.terminate()
+            process.wait(timeout=10)
