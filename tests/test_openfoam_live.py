@@ -170,3 +170,18 @@ def test_openfoam_tail_preset_reads_the_same_steps_as_the_openfoam_adapter(live_
     # of rotation: they differ by plunge * F_x, well under 1 % of the moment's spread
     difference = np.abs(tail_force[:, 1] - adapter_force[:, 1])
     assert 0 < difference[100:].max() < 0.01 * adapter_force[100:, 1].std()
+
+
+def test_a_finished_case_recorded_afterwards_holds_the_same_samples(live_run, tmp_path):
+    # Without --publish the adapter writes the MCAP itself; no session, no service.
+    recording = tmp_path / "again.mcap"
+    command = [
+        str(Path(sys.executable).with_name("flutterscope")), "attach", "openfoam",
+        str(live_run.case_dir), "--run-id", "wing", "--record", str(recording),
+        "--idle-timeout", "0.5",
+    ]  # fmt: skip
+    subprocess.run(command, check=True, capture_output=True, timeout=120)
+    again = [m.message for m in read_recording(recording) if m.channel == "sample"]
+    assert [sample.SerializeToString() for sample in again] == [
+        sample.SerializeToString() for sample in live_run.samples
+    ]

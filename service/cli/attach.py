@@ -94,6 +94,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         n_steps = _print(info, rows)
     print(f"attach {args.source}: run {info.run_id!r}, {n_steps} time steps", file=sys.stderr)
+    if source.process is not None and source.process.returncode != 0:
+        print(
+            f"attach {args.source}: the solver failed with status {source.process.returncode}",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
