@@ -222,6 +222,35 @@ def _figures(taken: dict, put_times: dict) -> dict:
     }
 
 
+def cost_breakdown(info, arrays) -> dict[str, float]:
+    """Per-sample cost [us] of the service's stages, offline in this process."""
+    from flutterscope.tracker import RunTracker
+    from flutterscope.watch import run_description, sample_block
+    from flutterscope.wire.codec import StreamValidator, make_sample
+    from flutterscope.wire.keys import run_key
+
+    q, qdot, qddot, force = arrays
+    n = q.shape[0]
+    payloads = [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k])
+                .SerializeToString() for k in range(n)]
+    validator = StreamValidator()
+    validator.accept(run_key(info.run_id, "info"), info.SerializeToString())
+    key = run_key(info.run_id, "sample")
+    started = time.perf_counter()
+    messages = [validator.accept(key, payload).message for payload in payloads]
+    validated = time.perf_counter()
+    block = sample_block(messages, len(info.modes))
+    converted = time.perf_counter()
+    RunTracker(run_description(info), predict_every=10**9, estimate_every=10**9).add_samples(
+        **block)
+    identified = time.perf_counter()
+    return {
+        "decode and validate (codec.StreamValidator)": (validated - started) / n * 1e6,
+        "to arrays (watch.sample_block)": (converted - validated) / n * 1e6,
+        "recursive identification (tracker, RationalModel)": (identified - converted) / n * 1e6,
+    }
+
+
 def early_stopping() -> list[tuple]:
     """Steps to convergence and errors there and at the limit, per seed (Jones section)."""
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
@@ -272,6 +301,11 @@ def main() -> None:
                                   tracker_options=options)
         print(f"| {n_runs} | {name} | {service['rate']:,.0f} | {bare['rate']:,.0f} | "
               f"{service['rate'] / bare['rate']:.2f} |", flush=True)
+    print()
+    print("| stage, 4 modes, offline | cost per sample [us] |")
+    print("|---|---|")
+    for stage, cost in cost_breakdown(info, tuple(a[:20_000] for a in arrays)).items():
+        print(f"| {stage} | {cost:.1f} |")
     print()
     print("| runs | rate per run [samples/s] | latency median [ms] | p99 [ms] | "
           "bare zenoh median [ms] | p99 [ms] |")
