@@ -29,11 +29,11 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.analysis import analyze_recording
     from flutterscope.cli.watch import tracker_options
 
+    options = tracker_options(args)
     if not args.recording.is_file():
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
     try:
-        result = analyze_recording(args.recording, run_id=args.run,
-                                   tracker_options=tracker_options(args))
+        result = analyze_recording(args.recording, run_id=args.run, tracker_options=options)
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = result.to_json()

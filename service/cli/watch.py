@@ -77,6 +77,13 @@ def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def tracker_options(args: argparse.Namespace) -> dict:
+    """The RunTracker options of the command line, checked now rather than when a run joins."""
+    for option, value in (("--predict-every", args.predict_every),
+                          ("--estimate-every", args.estimate_every), ("--window", args.window)):
+        if value < 1:
+            raise UsageError(f"{option} must be an integer >= 1; got {value}")
+    if not args.tolerance > 0:
+        raise UsageError(f"--tolerance must be > 0; got {args.tolerance}")
     return {
         "model": args.model,
         "predict_every": args.predict_every,

@@ -1,0 +1,32 @@
+"""Bad input to `watch` and `analyze`: one line naming what was expected, exit status 2."""
+
+import pytest
+from flutterscope.cli import main
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["watch", "--viewer", "window"],
+         "The viewer must be one of {spawn, serve, save:FILE.rrd, connect:URL, none}. "
+         "Got 'window' instead."),
+        (["watch", "--viewer", "none", "--exit-after-runs", "0"],
+         "--exit-after-runs must be >= 1; got 0"),
+        (["analyze", "missing.mcap"], "recording 'missing.mcap' does not exist"),
+        (["watch", "--predict-every", "0"], "--predict-every must be an integer >= 1; got 0"),
+        (["analyze", "x.mcap", "--tolerance", "-1"], "--tolerance must be > 0; got -1.0"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_status_2(argv, message, capsys, tmp_path,
+                                                 monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    error = capsys.readouterr().err
+    assert error == f"flutterscope {argv[0]}: error: {message}\n"
+
+
+def test_spawn_without_a_display_is_refused(capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["watch", "--viewer", "spawn"]) == 2
+    assert "--viewer spawn needs a display" in capsys.readouterr().err
