@@ -45,15 +45,20 @@ class ModalEstimate:
     damping_ratio: np.ndarray
 
 
-def _estimate(eigenvalues: np.ndarray, n_modes: int, method: str) -> ModalEstimate:
-    """The ``n_modes`` oscillatory roots of largest residual weight, sorted by frequency."""
+def _estimate(
+    eigenvalues: np.ndarray, n_modes: int, method: str, weights: np.ndarray | None = None
+) -> ModalEstimate:
+    """The ``n_modes`` oscillatory roots (largest ``weights`` first), sorted by frequency."""
     eigenvalues = np.asarray(eigenvalues, dtype=complex)
-    oscillatory = eigenvalues[eigenvalues.imag > 0]
+    upper = eigenvalues.imag > 0
+    oscillatory = eigenvalues[upper]
     if len(oscillatory) < n_modes:
         raise ValueError(
             f"{method} found {len(oscillatory)} oscillatory roots; expected {n_modes} "
             "(is the signal long enough and really oscillating?)"
         )
+    if weights is not None:
+        oscillatory = oscillatory[np.argsort(-np.asarray(weights)[upper])][:n_modes]
     chosen = oscillatory[np.argsort(oscillatory.imag)][:n_modes]
     magnitude = np.abs(chosen)
     return ModalEstimate(chosen, chosen.imag.copy(), -chosen.real / magnitude)
@@ -77,8 +82,20 @@ def _check_signal(signal, dt: float, n_modes: int, minimum_per_mode: int = 4) ->
     return signal
 
 
+def _amplitudes(signal: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """``|c_i|`` of ``x_k = sum_i c_i z_i^k`` by least squares on the Vandermonde matrix."""
+    vandermonde = poles[None, :] ** np.arange(len(signal))[:, None]
+    coefficients, *_ = np.linalg.lstsq(vandermonde, signal.astype(complex), rcond=None)
+    return np.abs(coefficients)
+
+
 def matrix_pencil(
-    signal: np.ndarray, dt: float, n_modes: int, *, pencil_parameter: int | None = None
+    signal: np.ndarray,
+    dt: float,
+    n_modes: int,
+    *,
+    order: int | None = None,
+    pencil_parameter: int | None = None,
 ) -> ModalEstimate:
     """Hua & Sarkar's matrix pencil on a sum of ``n_modes`` real damped sinusoids.
 
@@ -88,13 +105,19 @@ def matrix_pencil(
     dt : float
         Step [s].
     n_modes : int
-        Oscillatory modes sought; the model order is ``2 n_modes`` (conjugate pairs).
+        Oscillatory modes sought (conjugate pairs).
+    order : int, optional
+        Number of exponentials ``M >= 2 n_modes`` (default ``2 n_modes``); more absorbs
+        non-oscillatory content (aerodynamic lag states, offsets), and the ``n_modes``
+        oscillatory roots of largest amplitude are kept.
     pencil_parameter : int, optional
         ``L``; default ``n_samples // 3`` (between N/3 and N/2 minimizes the variance).
     """
     signal = _check_signal(signal, dt, n_modes)
     n_samples = len(signal)
-    order = 2 * n_modes
+    order = 2 * n_modes if order is None else int(order)
+    if order < 2 * n_modes:
+        raise ValueError(f"order must be at least 2 n_modes = {2 * n_modes}; found {order}")
     pencil = n_samples // 3 if pencil_parameter is None else int(pencil_parameter)
     if not order <= pencil <= n_samples - order:
         raise ValueError(
@@ -106,7 +129,8 @@ def matrix_pencil(
     _, _, right = np.linalg.svd(hankel, full_matrices=False)
     signal_space = right[:order].conj().T
     poles = np.linalg.eigvals(np.linalg.pinv(signal_space[:-1]) @ signal_space[1:])
-    return _estimate(np.log(poles.astype(complex)) / dt, n_modes, "matrix_pencil")
+    weights = _amplitudes(signal, poles) if order > 2 * n_modes else None
+    return _estimate(np.log(poles.astype(complex)) / dt, n_modes, "matrix_pencil", weights)
 
 
 def prony(signal: np.ndarray, dt: float, n_modes: int) -> ModalEstimate:
