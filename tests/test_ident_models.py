@@ -227,3 +227,18 @@ def test_samples_with_inconsistent_shapes_name_the_field():
         Samples(dt=0.1, q=np.zeros((5, 2)), qdot=np.zeros((5, 2)), force=np.zeros((5, 3)))
     with pytest.raises(ValueError, match=r"Samples.qdot must have 5 rows"):
         Samples(dt=0.1, q=np.zeros((5, 2)), qdot=np.zeros((4, 2)), force=np.zeros((5, 2)))
+
+
+def test_the_exact_jones_section_of_the_tests_is_the_model_cores_tabulated_case():
+    # Independent implementations: the tests' Roger form of Jones' section against issue
+    # 2's Theodorsen table with Jones' function, element by element on the whole table.
+    from flutterscope.model.cases import typical_section as case_section
+
+    case = case_section(theodorsen="jones", mass=20 * np.pi, velocity=2.17)
+    section = typical_section()
+    np.testing.assert_allclose(case.mass, section.mass, rtol=1e-12)
+    np.testing.assert_allclose(case.stiffness, section.stiffness, rtol=1e-12)
+    assert case.density == pytest.approx(1.0)
+    table = case.gaf.values
+    exact = section.aerodynamics.evaluate(1j * case.gaf.reduced_frequencies)
+    assert np.max(np.abs(exact - table)) < 1e-10 * np.max(np.abs(table))
