@@ -9,7 +9,8 @@ Each incoming message passes :class:`~flutterscope.wire.codec.StreamValidator` (
 is counted and logged, never written); what is accepted is written as received, so the
 recording holds the exact bytes the run published. At start the recorder asks the ``info``
 queryables of runs already live, so it can record runs it joined late; when a run's
-liveliness token goes away the run is forgotten, so its id may be reused (a replay).
+liveliness token goes away its id may start afresh (a replay of the same run), while its last
+samples, which the token's removal can overtake, are still recorded.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def record(
                 continue
             token = alive.try_recv()
             if token is not None and token.kind == zenoh.SampleKind.DELETE:
-                # the FIFO is empty here: everything the run sent before leaving is written
+                # the id may start afresh; samples still on their way are accepted (codec)
                 run_id = parse_alive_key(str(token.key_expr))
                 logger.info("run %r left", run_id)
                 validator.forget(run_id)

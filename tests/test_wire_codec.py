@@ -151,3 +151,13 @@ def test_block_encoding_equals_protobuf_serialization(n_modes, first_step):
         expected = make_sample(first_step + row, time[row], *(v[row] for v in vectors[:4]))
         assert data == expected.SerializeToString(), f"row {row}"
     assert len(encoded) == n_rows
+
+
+def test_a_run_that_left_still_accepts_late_samples_and_restarts_on_its_next_info(validator):
+    assert feed(validator, "sample", good_sample(0)) is not None
+    validator.forget("run1")  # the token's removal overtook the last sample
+    assert feed(validator, "sample", good_sample(1)) is not None
+    assert feed(validator, "info", run_info()) is not None  # identical, yet a new run
+    assert feed(validator, "sample", good_sample(0)) is not None
+    assert feed(validator, "info", run_info()) is None  # now a duplicate again
+    assert validator.rejections == {"duplicate_info": 1}

@@ -296,6 +296,7 @@ class StreamValidator:
         self.rejections: Counter[str] = Counter()
         self.n_accepted = 0
         self._last_step: dict[tuple[str, str], int] = {}
+        self._left: set[str] = set()
 
     def accept(self, key: str, payload: bytes) -> Accepted | None:
         """Validate one message; return it, or ``None`` after counting and logging why not."""
@@ -312,10 +313,14 @@ class StreamValidator:
         return self.accept(f"flutterscope/run/{run_id}/{channel}", encode(message))
 
     def forget(self, run_id: str) -> None:
-        """Drop a finished run (its liveliness token went away): its id may start afresh."""
-        self.runs.pop(run_id, None)
-        for channel in MESSAGE_TYPES:
-            self._last_step.pop((run_id, channel), None)
+        """The run left (its liveliness token went away): its id may start afresh.
+
+        Its state is kept until a RunInfo for the id arrives, which then starts a new run
+        even when identical: the token's removal is a declaration and can overtake the run's
+        last samples on the way, which must still be accepted.
+        """
+        if run_id in self.runs:
+            self._left.add(run_id)
 
     def _validate(self, key: str, payload: bytes) -> Accepted:
         try:
@@ -350,11 +355,13 @@ class StreamValidator:
                 "invalid_info", f"RunInfo.run_id {info.run_id!r} on the key of run {run_id!r}"
             )
         known = self.runs.get(run_id)
-        if known is not None and known == info:
-            raise RejectedMessage("duplicate_info", f"RunInfo of run {run_id!r} seen before")
-        if known is not None:
-            logger.warning("run %r: a new RunInfo starts the run afresh", run_id)
-            self.forget(run_id)
+        if known is not None and run_id not in self._left:
+            if known == info:
+                raise RejectedMessage("duplicate_info", f"RunInfo of run {run_id!r} seen before")
+            logger.warning("run %r: a different RunInfo starts the run afresh", run_id)
+        self._left.discard(run_id)
+        for channel in MESSAGE_TYPES:
+            self._last_step.pop((run_id, channel), None)
         self.runs[run_id] = info
 
     def _check_step(self, run_id: str, channel: str, step: int, *, strict: bool) -> None:
