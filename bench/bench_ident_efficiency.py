@@ -28,11 +28,11 @@ from flutterscope.ident.siso import matrix_pencil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
+    acceptance_run,
     add_noise,
     random_excitation,
     samples_of,
     simulate,
-    typical_section,
 )
 
 N_REALIZATIONS = 5
@@ -54,15 +54,13 @@ def converged_step(steps: np.ndarray, errors: np.ndarray) -> float:
     return float(steps[outside[-1] + 1])
 
 
-def single_run(section, flutter, seed: int) -> float:
-    run_pressure = 0.5 * flutter
-    roots = section.structural_eigenvalues(run_pressure)
-    dt = 2 * np.pi / roots.imag.max() / 40
-    n_samples = int(20 * 2 * np.pi / roots.imag.min() / dt)
+def single_run(run, seed: int) -> float:
+    section, flutter, dt, condition = run.section, run.flutter, run.dt, run.condition
+    n_samples = run.n_samples(20)
     rng = np.random.default_rng(seed)
     force = random_excitation(rng, 1, n_samples, 2, 0.01 * np.diag(section.stiffness))
-    samples = samples_of(add_noise(simulate(section, run_pressure, dt, force), NOISE, rng), dt)
-    condition = section.condition(run_pressure, dt)
+    signals = simulate(section, run.run_pressure, dt, force)
+    samples = samples_of(add_noise(signals, NOISE, rng), dt)
     grid = np.linspace(0.0, 1.5 * flutter, 16)
     model = RationalModel().reset(condition)
     steps, errors = [], []
@@ -127,10 +125,9 @@ def classical(section, flutter, seed: int) -> float:
 
 
 def main() -> None:
-    section = typical_section()
-    flutter = section.flutter_dynamic_pressure()
-    single = [single_run(section, flutter, seed) for seed in range(N_REALIZATIONS)]
-    per_run = [classical(section, flutter, seed) for seed in range(N_REALIZATIONS)]
+    run = acceptance_run()
+    single = [single_run(run, seed) for seed in range(N_REALIZATIONS)]
+    per_run = [classical(run.section, run.flutter, seed) for seed in range(N_REALIZATIONS)]
     n_runs = len(CLASSICAL_FRACTIONS)
     single_median = np.median(single)
     print("| approach | steps to 1 % (median of 5) | all realizations |")

@@ -19,11 +19,11 @@ from flutterscope.ident.prediction import predict
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
     JONES_LAGS,
+    acceptance_run,
     add_noise,
     random_excitation,
     samples_of,
     simulate,
-    typical_section,
 )
 
 N_REALIZATIONS = 5
@@ -40,18 +40,14 @@ MODELS = {
 }
 
 
-def scenario(section, flutter, periods: float, noise: float):
-    run_pressure = 0.5 * flutter
-    roots = section.structural_eigenvalues(run_pressure)
-    dt = 2 * np.pi / roots.imag.max() / 40
-    n_samples = int(periods * 2 * np.pi / roots.imag.min() / dt) + 1
+def scenario(run, periods: float, noise: float):
     rng = np.random.default_rng(int(100 * periods + 1000 * noise))
-    force = random_excitation(rng, N_REALIZATIONS, n_samples, 2,
-                              0.01 * np.diag(section.stiffness))
-    signals = simulate(section, run_pressure, dt, force)
+    force = random_excitation(rng, N_REALIZATIONS, run.n_samples(periods), 2,
+                              0.01 * np.diag(run.section.stiffness))
+    signals = simulate(run.section, run.run_pressure, run.dt, force)
     if noise:
         signals = add_noise(signals, noise, rng)
-    return signals, section.condition(run_pressure, dt), dt
+    return signals
 
 
 def evaluate(make, signals, condition, dt, flutter):
@@ -71,12 +67,12 @@ def evaluate(make, signals, condition, dt, flutter):
 
 
 def main() -> None:
-    section = typical_section()
-    flutter = section.flutter_dynamic_pressure()
+    run = acceptance_run()
+    section, flutter, condition, dt = run.section, run.flutter, run.condition, run.dt
     print("| model | data | identifiable | median error | worst error | 95 % coverage |")
     print("|---|---|---|---|---|---|")
     for periods, noise in ((3, 0.0), (3, 0.01), (10, 0.01)):
-        signals, condition, dt = scenario(section, flutter, periods, noise)
+        signals = scenario(run, periods, noise)
         label = f"{periods} periods, {100 * noise:.0f} % noise"
         for name, make in MODELS.items():
             errors, covered, identifiable = evaluate(make, signals, condition, dt, flutter)
@@ -87,9 +83,8 @@ def main() -> None:
                   f"| {coverage} |")
     start = np.zeros(4 + section.aerodynamics.n_states)
     start[:2] = [0.1, 0.05]
-    _, condition, dt = scenario(section, flutter, 3, 0.0)
-    n_samples = int(3 * 2 * np.pi / section.structural_eigenvalues(0.5 * flutter).imag.min() / dt)
-    decay = simulate(section, 0.5 * flutter, dt, np.zeros((1, n_samples, 2)), initial_state=start)
+    decay = simulate(section, run.run_pressure, dt, np.zeros((1, run.n_samples(3), 2)),
+                     initial_state=start)
     print()
     print("| model, free decay (no excitation), 3 periods | identifiable | reason |")
     print("|---|---|---|")

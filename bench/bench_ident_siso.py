@@ -7,6 +7,9 @@ Cramér-Rao bound (1 is efficient), and its bias in units of the bound's standar
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 from flutterscope.ident.siso import (
     damping_cramer_rao_bound,
@@ -15,22 +18,27 @@ from flutterscope.ident.siso import (
     prony,
 )
 
-DT = 0.05
-POLES = np.array([-0.05 + 2.0j, -0.2 + 5.0j])
-AMPLITUDES = np.array([1.0, 0.7])
-PHASES = np.array([0.3, -1.0])
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from ident_simulation import (  # noqa: E402  (the reference signals live with the tests)
+    SINUSOID_AMPLITUDES,
+    SINUSOID_DT,
+    SINUSOID_PHASES,
+    SINUSOID_POLES,
+    two_damped_sinusoids,
+)
+
+DT = SINUSOID_DT
+POLES = SINUSOID_POLES
 N_SAMPLES = 400
 N_REALIZATIONS = 500
 
 
 def main() -> None:
-    time = DT * np.arange(N_SAMPLES)
-    signal = sum(
-        amplitude * np.exp(pole.real * time) * np.cos(pole.imag * time + phase)
-        for pole, amplitude, phase in zip(POLES, AMPLITUDES, PHASES, strict=True)
-    )
+    signal = two_damped_sinusoids(N_SAMPLES)
     noise_std = np.sqrt(np.mean(signal**2) / 10 ** (30 / 10))
-    bound = damping_cramer_rao_bound(POLES, AMPLITUDES, PHASES, DT, N_SAMPLES, noise_std)
+    bound = damping_cramer_rao_bound(
+        POLES, SINUSOID_AMPLITUDES, SINUSOID_PHASES, DT, N_SAMPLES, noise_std
+    )
     exact = -POLES.real / np.abs(POLES)
     rng = np.random.default_rng(0)
     noise = noise_std * rng.standard_normal((N_REALIZATIONS, N_SAMPLES))

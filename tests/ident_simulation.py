@@ -233,3 +233,54 @@ def band_limited_excitation(
     sos = scipy.signal.butter(4, cutoff * dt / np.pi, output="sos")
     filtered = scipy.signal.sosfiltfilt(sos, white, axis=1)[:, 100:-100]
     return filtered / filtered.std(axis=1, keepdims=True) * np.asarray(scale)
+
+
+@dataclass(frozen=True)
+class AcceptanceRun:
+    """The issue's acceptance setting: Jones section at 50 % of its exact flutter pressure,
+    40 samples per period of the fastest mode there."""
+
+    section: Section
+    flutter: float
+    run_pressure: float
+    dt: float
+    slowest_period: float
+
+    def n_samples(self, periods: float) -> int:
+        """Samples in ``periods`` periods of the slowest mode."""
+        return int(periods * self.slowest_period / self.dt) + 1
+
+    @property
+    def condition(self) -> RunCondition:
+        return self.section.condition(self.run_pressure, self.dt)
+
+
+def acceptance_run() -> AcceptanceRun:
+    section = typical_section()
+    flutter = section.flutter_dynamic_pressure()
+    roots = section.structural_eigenvalues(0.5 * flutter)
+    return AcceptanceRun(
+        section=section,
+        flutter=flutter,
+        run_pressure=0.5 * flutter,
+        dt=2 * np.pi / roots.imag.max() / 40,
+        slowest_period=2 * np.pi / roots.imag.min(),
+    )
+
+
+#: Two damped sinusoids for the SISO checks: poles [1/s], amplitudes, phases [rad], step [s].
+SINUSOID_POLES = np.array([-0.05 + 2.0j, -0.2 + 5.0j])
+SINUSOID_AMPLITUDES = np.array([1.0, 0.7])
+SINUSOID_PHASES = np.array([0.3, -1.0])
+SINUSOID_DT = 0.05
+
+
+def two_damped_sinusoids(n_samples: int = 400) -> np.ndarray:
+    """``sum_i A_i e^{sigma_i t} cos(w_i t + phi_i)`` at ``SINUSOID_DT``, shape (n_samples,)."""
+    time = SINUSOID_DT * np.arange(n_samples)
+    return sum(
+        amplitude * np.exp(pole.real * time) * np.cos(pole.imag * time + phase)
+        for pole, amplitude, phase in zip(
+            SINUSOID_POLES, SINUSOID_AMPLITUDES, SINUSOID_PHASES, strict=True
+        )
+    )

@@ -11,6 +11,7 @@ from flutterscope.ident.prediction import predict
 from flutterscope.model.statespace import RationalAerodynamics
 from ident_simulation import (
     JONES_LAGS,
+    acceptance_run,
     add_noise,
     random_excitation,
     samples_of,
@@ -22,20 +23,15 @@ from ident_simulation import (
 @pytest.fixture(scope="module")
 def jones():
     """Jones section at 50 % of its exact flutter dynamic pressure, 40 samples per period."""
-    section = typical_section()
-    flutter = section.flutter_dynamic_pressure()
-    run_pressure = 0.5 * flutter
-    roots = section.structural_eigenvalues(run_pressure)
-    dt = 2 * np.pi / roots.imag.max() / 40
-    slowest_period = 2 * np.pi / roots.imag.min()
+    run = acceptance_run()
     return {
-        "section": section,
-        "flutter": flutter,
-        "run_pressure": run_pressure,
-        "dt": dt,
-        "n_three_periods": int(3 * slowest_period / dt) + 1,
-        "condition": section.condition(run_pressure, dt),
-        "grid": np.linspace(0.0, 1.5 * flutter, 16),
+        "section": run.section,
+        "flutter": run.flutter,
+        "run_pressure": run.run_pressure,
+        "dt": run.dt,
+        "n_three_periods": run.n_samples(3),
+        "condition": run.condition,
+        "grid": np.linspace(0.0, 1.5 * run.flutter, 16),
     }
 
 

@@ -6,11 +6,11 @@ from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from ident_simulation import (
     JONES_LAGS,
+    acceptance_run,
     add_noise,
     random_excitation,
     samples_of,
     simulate,
-    typical_section,
 )
 
 N_SEEDS = 50
@@ -18,12 +18,8 @@ N_SEEDS = 50
 
 @pytest.fixture(scope="module")
 def section_run():
-    section = typical_section()
-    flutter = section.flutter_dynamic_pressure()
-    run_pressure = 0.5 * flutter
-    roots = section.structural_eigenvalues(run_pressure)
-    dt = 2 * np.pi / roots.imag.max() / 40
-    return section, flutter, run_pressure, dt, 2 * np.pi / roots.imag.min()
+    run = acceptance_run()
+    return run.section, run.flutter, run.run_pressure, run.dt, run.slowest_period
 
 
 def seeded_runs(section_run, periods, seed):

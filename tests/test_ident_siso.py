@@ -11,19 +11,18 @@ from flutterscope.ident.siso import (
     matrix_pencil,
     prony,
 )
+from ident_simulation import (
+    SINUSOID_AMPLITUDES,
+    SINUSOID_DT,
+    SINUSOID_PHASES,
+    SINUSOID_POLES,
+    two_damped_sinusoids,
+)
 
-DT = 0.05
-POLES = np.array([-0.05 + 2.0j, -0.2 + 5.0j])
-AMPLITUDES = np.array([1.0, 0.7])
-PHASES = np.array([0.3, -1.0])
-
-
-def two_damped_sinusoids(n_samples=400, poles=POLES):
-    time = DT * np.arange(n_samples)
-    return sum(
-        amplitude * np.exp(pole.real * time) * np.cos(pole.imag * time + phase)
-        for pole, amplitude, phase in zip(poles, AMPLITUDES, PHASES, strict=True)
-    )
+DT = SINUSOID_DT
+POLES = SINUSOID_POLES
+AMPLITUDES = SINUSOID_AMPLITUDES
+PHASES = SINUSOID_PHASES
 
 
 def exact_damping(poles=POLES):

@@ -12,11 +12,17 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def _as_signal(name: str, value: object, n_modes: int | None) -> np.ndarray:
-    """``value`` as a finite float array of shape (n_samples, n_modes); 1-D is one sample."""
+def _finite(field: str, value: object) -> np.ndarray:
+    """``value`` as a float array; ``field`` (e.g. ``Samples.q``) names it in the error."""
     array = np.asarray(value, dtype=float)
-    if array.ndim == 1:
-        array = array[None, :]
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{field} must be finite; found NaN or infinity")
+    return array
+
+
+def _as_signal(name: str, value: object, n_modes: int | None) -> np.ndarray:
+    """``value`` as a finite array of shape (n_samples, n_modes); 1-D is one sample."""
+    array = np.atleast_2d(_finite(f"Samples.{name}", value))
     if array.ndim != 2:
         raise ValueError(
             f"Samples.{name} must have shape (n_samples, n_modes); found {array.ndim} dimensions"
@@ -26,8 +32,6 @@ def _as_signal(name: str, value: object, n_modes: int | None) -> np.ndarray:
             f"Samples.{name} must have {n_modes} columns (one per mode, as q); "
             f"found shape {array.shape}"
         )
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"Samples.{name} must be finite; found NaN or infinity")
     return array
 
 
@@ -94,17 +98,6 @@ class Samples:
         )
 
 
-def _as_square(name: str, value: object, n_modes: int) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != (n_modes, n_modes):
-        raise ValueError(
-            f"RunCondition.{name} must have shape ({n_modes}, {n_modes}); found {array.shape}"
-        )
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"RunCondition.{name} must be finite; found NaN or infinity")
-    return array
-
-
 @dataclass(frozen=True)
 class RunCondition:
     """Flight condition and structure of the run the samples come from.
@@ -146,9 +139,17 @@ class RunCondition:
                 "RunCondition.dynamic_pressure must equal density * velocity**2 / 2 = "
                 f"{expected!r} Pa; found {self.dynamic_pressure!r}"
             )
-        n_modes = np.asarray(self.mass).shape[0] if np.ndim(self.mass) == 2 else -1
+        mass = _finite("RunCondition.mass", self.mass)
+        if mass.ndim != 2 or mass.shape[0] != mass.shape[1]:
+            raise ValueError(f"RunCondition.mass must be a square matrix; found shape {mass.shape}")
         for name in ("mass", "damping", "stiffness"):
-            object.__setattr__(self, name, _as_square(name, getattr(self, name), n_modes))
+            matrix = _finite(f"RunCondition.{name}", getattr(self, name))
+            if matrix.shape != mass.shape:
+                raise ValueError(
+                    f"RunCondition.{name} must have shape {mass.shape} like mass; "
+                    f"found {matrix.shape}"
+                )
+            object.__setattr__(self, name, matrix)
 
     @classmethod
     def from_density(cls, *, density: float, velocity: float, **fields) -> RunCondition:
