@@ -91,7 +91,11 @@ def test_identified_roger_coefficients_match_the_section_when_the_lags_do(jones)
 def test_feeding_samples_one_by_one_gives_the_offline_fit_bit_for_bit(jones):
     samples = samples_of(add_noise(excited(jones, 300, 5), 0.01, np.random.default_rng(0)),
                          jones["dt"])
-    for make in (RationalModel, lambda: MimoModel(order=3, autoregressive=1)):
+    for make in (
+        RationalModel,
+        lambda: RationalModel(prefilter_cutoff=1.7),
+        lambda: MimoModel(order=3, autoregressive=1),
+    ):
         offline = make().fit(samples, jones["condition"])
         online = make().reset(jones["condition"])
         for index in range(samples.n_samples):
@@ -238,3 +242,18 @@ def test_the_exact_jones_section_of_the_tests_is_the_model_cores_tabulated_case(
     table = case.gaf.values
     exact = section.aerodynamics.evaluate(1j * case.gaf.reduced_frequencies)
     assert np.max(np.abs(exact - table)) < 1e-10 * np.max(np.abs(table))
+
+
+def test_streaming_prefilter_equals_scipy_sosfilt_sample_by_sample():
+    import scipy.signal
+    from flutterscope.ident.prefilter import StreamingLowPass
+
+    rng = np.random.default_rng(7)
+    signal = rng.standard_normal((300, 3))
+    low_pass = StreamingLowPass(order=4, cutoff=2.0, dt=0.1, n_channels=3)
+    streamed = np.array([low_pass.push(row) for row in signal])
+    reference = scipy.signal.sosfilt(scipy.signal.butter(4, 2.0 / (np.pi / 0.1), output="sos"),
+                                     signal, axis=0)
+    np.testing.assert_allclose(streamed, reference, rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match=r"prefilter cutoff must be in \(0, 31.4159\)"):
+        StreamingLowPass(order=4, cutoff=40.0, dt=0.1, n_channels=1)

@@ -65,26 +65,47 @@ def test_interval_matches_the_spread_over_noise_seeds_when_the_model_holds_the_t
 def noisy_on_every_channel(section_run):
     """The issue's acceptance data: 1 % noise on q, q', q'' and f; ten slowest periods."""
     signals, rng = seeded_runs(section_run, 10, seed=21)
-    return predictions(section_run, add_noise(signals, 0.01, rng), {"lags": tuple(JONES_LAGS)})
+    return add_noise(signals, 0.01, rng)
 
 
-def test_one_percent_noise_on_every_channel_predicts_flutter_within_one_percent(
-    section_run, noisy_on_every_channel
+def highest_modal_frequency(section_run):
+    section, _, run_pressure, _, _ = section_run
+    return section.structural_eigenvalues(run_pressure).imag.max()
+
+
+@pytest.fixture(scope="module")
+def prefiltered_predictions(section_run, noisy_on_every_channel):
+    # The common low-pass at twice the highest modal frequency (and every 10th row) takes
+    # the noise out of the regressors, where it biases least squares; the section's own
+    # lags keep model-structure error out (the default lags add their own bias).
+    options = {
+        "prefilter_cutoff": 2 * highest_modal_frequency(section_run),
+        "lags": tuple(JONES_LAGS),
+    }
+    return predictions(section_run, noisy_on_every_channel, options)
+
+
+def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nominal_interval(
+    section_run, prefiltered_predictions
 ):
-    estimate, _, _ = noisy_on_every_channel
-    error = np.abs(estimate / section_run[1] - 1)
-    assert np.percentile(error, 90) < 0.01
+    estimate, low, high = prefiltered_predictions
+    flutter = section_run[1]
+    assert np.percentile(np.abs(estimate / flutter - 1), 90) < 0.01
+    standardized = (estimate - flutter) / ((high - low) / (2 * 1.959964))
+    assert np.std(standardized) < 1.3 and abs(np.mean(standardized)) < 0.5
+    assert np.mean((low <= flutter) & (flutter <= high)) >= 0.85
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap: noise on q, q', q'' biases least squares (errors in variables), which "
-    "the parameter covariance does not carry; coverage is ~0.8, not >= 0.9 (BENCHMARKS.md)",
+    reason="known gap: with 1 % noise on q, q', q'' the interval is ~15 % too narrow even "
+    "prefiltered (standardized error std ~1.15): coverage 0.86 on these 50 seeds, the issue "
+    "asks >= 0.9 (BENCHMARKS.md)",
 )
 def test_one_percent_noise_on_every_channel_interval_covers_in_90_percent_of_seeds(
-    section_run, noisy_on_every_channel
+    section_run, prefiltered_predictions
 ):
-    estimate, low, high = noisy_on_every_channel
+    estimate, low, high = prefiltered_predictions
     flutter = section_run[1]
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
 

@@ -22,10 +22,14 @@ import numpy as np
 from flutterscope.ident.closedloop import fir_eigenproblem, rational_eigenproblem
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.identifiability import Identifiability, assess_information
+from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
 from flutterscope.ident.rls import RecursiveLeastSquares
 from flutterscope.model.flutter import Eigenproblem
 from flutterscope.model.statespace import modal_properties
+
+#: Butterworth order of the optional common prefilter.
+PREFILTER_ORDER = 4
 
 
 def _check_integer(owner: str, name: str, value: object, minimum: int) -> int:
@@ -65,6 +69,16 @@ class _RegressionEstimator:
             )
         self.condition_ = condition
         self.regressor_ = self._make_regressor(condition)
+        cutoff = getattr(self, "prefilter_cutoff", None)  # CoupledMimo has none
+        if cutoff is None:
+            self._prefilter, self._decimation = None, 1
+        else:
+            n = condition.n_modes
+            self._prefilter = StreamingLowPass(
+                order=PREFILTER_ORDER, cutoff=float(cutoff), dt=condition.dt, n_channels=4 * n
+            )
+            self._decimation = max(1, int(np.pi / condition.dt / float(cutoff)))
+        self._rows_built = 0
         self.rls_: RecursiveLeastSquares | None = None
         self._warm_up: list[tuple[np.ndarray, np.ndarray]] = []
         self.__dict__.pop("identifiability_", None)
@@ -82,9 +96,18 @@ class _RegressionEstimator:
             )
         qddot = samples.qddot if samples.qddot is not None else samples.q  # unused when absent
         push = self.regressor_.push
-        for row in map(push, samples.q, samples.qdot, qddot, samples.force):
+        if self._prefilter is not None:
+            filtered = map(self._prefilter.push,
+                           np.hstack([samples.q, samples.qdot, qddot, samples.force]))
+            rows = (push(*np.split(sample, 4)) for sample in filtered)
+        else:
+            rows = map(push, samples.q, samples.qdot, qddot, samples.force)
+        for row in rows:
             if row is None:
                 continue
+            self._rows_built += 1
+            if (self._rows_built - 1) % self._decimation:
+                continue  # prefiltered rows: every D-th keeps the residuals near white
             if self.rls_ is None:
                 self._warm_up.append(row)
                 self._start_when_warm()
@@ -214,6 +237,11 @@ class RationalModel(ForceModel):
         first ``n_parameters`` rows (see :class:`~flutterscope.ident.rls.RecursiveLeastSquares`).
     rank_tolerance : float, default 1e-10
         Smallest acceptable reciprocal condition of the scaled information matrix.
+    prefilter_cutoff : float or None, default None
+        When set, every channel is low-passed (4th-order Butterworth) at this frequency
+        [rad/s] before the regression and every ``D = floor(Nyquist / cutoff)``-th row is
+        used (:mod:`flutterscope.ident.prefilter`): less errors-in-variables bias from
+        noise on ``q, q', q''``. A few times the highest modal frequency is a good choice.
 
     Attributes
     ----------
@@ -233,12 +261,14 @@ class RationalModel(ForceModel):
         forgetting_factor: float = 1.0,
         relative_prior: float = 1e-12,
         rank_tolerance: float = 1e-10,
+        prefilter_cutoff: float | None = None,
     ) -> None:
         self.lags = lags
         self.use_acceleration = use_acceleration
         self.forgetting_factor = forgetting_factor
         self.relative_prior = relative_prior
         self.rank_tolerance = rank_tolerance
+        self.prefilter_cutoff = prefilter_cutoff
 
     def _check_options(self) -> None:
         lags = np.asarray(self.lags, dtype=float).reshape(-1)
@@ -291,7 +321,7 @@ class MimoModel(ForceModel):
         ``N >= 1``; 1 is MIMO0, the static model.
     autoregressive : int, default 0
         ``Na >= 0``; positive is MIMO*.
-    forgetting_factor, relative_prior, rank_tolerance : float
+    forgetting_factor, relative_prior, rank_tolerance, prefilter_cutoff : float
         As for :class:`RationalModel`.
     """
 
@@ -303,12 +333,14 @@ class MimoModel(ForceModel):
         forgetting_factor: float = 1.0,
         relative_prior: float = 1e-12,
         rank_tolerance: float = 1e-10,
+        prefilter_cutoff: float | None = None,
     ) -> None:
         self.order = order
         self.autoregressive = autoregressive
         self.forgetting_factor = forgetting_factor
         self.relative_prior = relative_prior
         self.rank_tolerance = rank_tolerance
+        self.prefilter_cutoff = prefilter_cutoff
 
     def _check_options(self) -> None:
         _check_integer("MimoModel", "order", self.order, 1)
