@@ -1,0 +1,70 @@
+"""Honesty of the 95 % flutter interval over 50 noise seeds (rational model, Jones section).
+
+Each seed has its own random force and its own 1 % noise on q, q', q'' and f (or on f
+only); ten periods of the slowest mode at 50 % of the exact flutter dynamic pressure. For
+each setting: the share of intervals that contain the exact value (the nominal is 95 %),
+the mean and standard deviation of the standardized error (0 and 1 when the interval is
+right), and the 90th percentile of the error. The baseline is the nominal 95 %.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from flutterscope.ident.models import RationalModel
+from flutterscope.ident.prediction import predict
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
+    JONES_LAGS,
+    acceptance_run,
+    add_noise,
+    random_excitation,
+    samples_of,
+    simulate,
+)
+
+N_SEEDS = 50
+PERIODS = 10
+
+
+def main() -> None:
+    run = acceptance_run()
+    rng = np.random.default_rng(21)
+    force = random_excitation(rng, N_SEEDS, run.n_samples(PERIODS), 2,
+                              0.01 * np.diag(run.section.stiffness))
+    clean = simulate(run.section, run.run_pressure, run.dt, force)
+    noisy = add_noise(clean, 0.01, rng)
+    force_only = dict(clean, force=noisy["force"])
+    cutoff = 2 * run.section.structural_eigenvalues(run.run_pressure).imag.max()
+    settings = [
+        ("default lags", "every channel", noisy, {}),
+        ("default lags, prefilter", "every channel", noisy, {"prefilter_cutoff": cutoff}),
+        ("Jones' lags", "every channel", noisy, {"lags": tuple(JONES_LAGS)}),
+        ("Jones' lags, prefilter", "every channel", noisy,
+         {"lags": tuple(JONES_LAGS), "prefilter_cutoff": cutoff}),
+        ("Jones' lags", "force only", force_only, {"lags": tuple(JONES_LAGS)}),
+    ]
+    grid = np.linspace(0.0, 1.5 * run.flutter, 16)
+    print("| rational model | 1 % noise on | coverage of 95 % interval | standardized error "
+          "mean, std | 90th percentile error |")
+    print("|---|---|---|---|---|")
+    for name, channels, signals, options in settings:
+        estimate, half_width = [], []
+        for seed in range(N_SEEDS):
+            model = RationalModel(**options).fit(samples_of(signals, run.dt, seed), run.condition)
+            prediction = predict(model, run.condition, grid)
+            estimate.append(prediction.flutter_dynamic_pressure)
+            half_width.append(0.5 * (prediction.flutter_high - prediction.flutter_low))
+        estimate, half_width = np.array(estimate), np.array(half_width)
+        covered = np.mean(np.abs(estimate - run.flutter) <= half_width)
+        standardized = (estimate - run.flutter) / (half_width / 1.959964)
+        error = np.percentile(np.abs(estimate / run.flutter - 1), 90)
+        print(f"| {name} | {channels} | {covered:.0%} | {np.mean(standardized):+.2f}, "
+              f"{np.std(standardized):.2f} | {100 * error:.2f} % |")
+
+
+if __name__ == "__main__":
+    main()
