@@ -5,8 +5,9 @@
     with open_session(...) as session, WatchService(session, view=view) as service:
         service.run(stop_event)
 
-On start it subscribes to the run keys (a wildcard, ``flutterscope/run/*/*`` by default)
-with a FIFO handler, and to the liveliness tokens of the runs with history, so runs that
+On start it subscribes to the ``info`` and ``sample`` channels of the runs its key selects
+(every run by default) with FIFO handlers, never to the channels it publishes on (see
+:func:`run_channel_keys`), and to the liveliness tokens of the runs with history, so runs that
 were already going are joined too. A run that joins (token appears, or a sample arrives for
 an unknown run) gets its ``info`` fetched from the run's queryable; samples before the info
 are rejected by the validator (counted) and the run is tracked from the first sample after.
@@ -37,7 +38,7 @@ from flutterscope.ident.data import RunCondition
 from flutterscope.tracker import EstimateRecord, PredictionRecord, RunDescription, RunTracker
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode, matrix
-from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, parse_alive_key, run_key
+from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, RUN_PREFIX, parse_alive_key, run_key
 
 logger = logging.getLogger(__name__)
 
@@ -55,6 +56,28 @@ INFO_QUERY_TIMEOUT = 5.0
 # zenoh 1.10.2), and a run must neither stay followed forever nor be missed.
 RECONCILE_INTERVAL = 1.0
 RECONCILE_TIMEOUT = 1.0
+
+
+def run_channel_keys(key: str) -> tuple[str, str]:
+    """The ``info`` and ``sample`` key expressions of the runs that ``key`` selects.
+
+    The service subscribes to those two channels only, never to the channels it publishes
+    on itself: a subscriber that also received the service's own puts could fill its FIFO
+    while the one thread that drains it waits in that put (BLOCK), a deadlock.
+
+    Parameters
+    ----------
+    key : str
+        ``flutterscope/run/<runs>/<channel>``: ``<runs>`` a run id or a wildcard (``*``),
+        ``<channel>`` ignored (``*`` in the default ``flutterscope/run/*/*``).
+    """
+    parts = key.split("/")
+    if len(parts) != 4 or parts[:2] != RUN_PREFIX.split("/") or not parts[2]:
+        raise ValueError(
+            f"The key must be {RUN_PREFIX}/<run id or *>/<channel or *>. Got {key!r} instead."
+        )
+    runs = f"{RUN_PREFIX}/{parts[2]}"
+    return f"{runs}/info", f"{runs}/sample"
 
 
 def run_description(info: pb.RunInfo) -> RunDescription:
@@ -154,7 +177,7 @@ class WatchService:
     session : zenoh.Session
         Open session (the caller closes it).
     key : str
-        Key expression of the runs' messages; only ``info`` and ``sample`` are used.
+        Which runs: ``flutterscope/run/<run id or *>/*`` (:func:`run_channel_keys`).
     tracker_options : dict
         Keyword arguments of :class:`~flutterscope.tracker.RunTracker` (``model``,
         ``predict_every``, ``tolerance``, ...).
@@ -168,6 +191,9 @@ class WatchService:
         Called after each batch of samples went into a tracker (latency measurement).
     source : str
         ``Control.source`` of the stop messages.
+    subscriber_capacity : int
+        Messages the subscriber's FIFO holds; when full, the publishers wait (lossless), so
+        it also bounds how far a fast run can get ahead of the service.
 
     Attributes
     ----------
@@ -191,12 +217,14 @@ class WatchService:
         on_record: Callable | None = None,
         on_samples: Callable | None = None,
         source: str = "flutterscope watch",
+        subscriber_capacity: int = SUBSCRIBER_CAPACITY,
     ) -> None:
         if stop_when not in STOP_WHEN:
             raise ValueError(
                 f"stop_when must be one of {{{', '.join(STOP_WHEN)}}}. Got {stop_when!r} instead."
             )
         self.session = session
+        run_channel_keys(key)  # rejects a key that selects no run channels, now
         self.key = key
         self.tracker_options = dict(tracker_options or {})
         self.stop_when = stop_when
@@ -205,6 +233,7 @@ class WatchService:
         self.on_record = on_record
         self.on_samples = on_samples
         self.source = source
+        self.subscriber_capacity = subscriber_capacity
         self.runs: dict[str, _FollowedRun] = {}
         self.finished: dict[str, RunTracker] = {}
         self.validator = StreamValidator()
@@ -221,10 +250,14 @@ class WatchService:
     def __enter__(self) -> WatchService:
         import zenoh
 
-        self._subscriber = self.session.declare_subscriber(
-            self.key, zenoh.handlers.FifoChannel(SUBSCRIBER_CAPACITY)
+        info_key, sample_key = run_channel_keys(self.key)
+        self._info_subscriber = self.session.declare_subscriber(
+            info_key, zenoh.handlers.FifoChannel(1024)
         )
-        self._declared.append(self._subscriber)
+        self._subscriber = self.session.declare_subscriber(
+            sample_key, zenoh.handlers.FifoChannel(self.subscriber_capacity)
+        )
+        self._declared += [self._info_subscriber, self._subscriber]
         self._declared.append(
             self.session.liveliness().declare_subscriber(
                 ALL_ALIVE, self._on_liveliness, history=True
@@ -257,6 +290,10 @@ class WatchService:
         """Handle the pending join/leave events and one batch of messages; return how many
         messages it handled."""
         self._handle_events()
+        # RunInfo first: a run's info reaches its FIFO before the run's first sample reaches
+        # the other (one link, one receiving thread), so a sample taken below has its info.
+        while (message := self._info_subscriber.try_recv()) is not None:
+            self._accept(str(message.key_expr), message.payload.to_bytes())
         batch = []
         for _ in range(BATCH_MESSAGES):
             message = self._subscriber.try_recv()
@@ -309,11 +346,19 @@ class WatchService:
                 kind, run_id = self._events.get_nowait()
             except queue.Empty:
                 return
-            if kind == "join" and run_id not in self.runs:
+            if kind == "join" and run_id not in self.runs and self._selects(run_id):
                 self._leaving.discard(run_id)
                 self._fetch_info(run_id)
             elif kind == "leave" and run_id in self.runs:
                 self._leaving.add(run_id)
+
+    def _selects(self, run_id: str) -> bool:
+        """Whether the service's key selects this run."""
+        import zenoh
+
+        return zenoh.KeyExpr(run_channel_keys(self.key)[0]).intersects(
+            zenoh.KeyExpr(run_key(run_id, "info"))
+        )
 
     def _fetch_info(self, run_id: str) -> None:
         """Ask the run's queryable for its RunInfo (late join, or info missed); at most once
@@ -383,8 +428,6 @@ class WatchService:
         samples: dict[str, list[pb.Sample]] = {}
         for message in batch:
             key = str(message.key_expr)
-            if not (key.endswith("/sample") or key.endswith("/info")):
-                continue  # the service's own (and other services') outputs
             payload = message.payload.to_bytes()
             accepted = self._accept(key, payload)
             if accepted is None:

@@ -85,3 +85,27 @@ def test_eight_runs_at_once_arrive_complete_and_each_gets_its_prediction():
         assert tracker.latest_prediction_.flutter_dynamic_pressure == pytest.approx(
             run.exact_flutter_dynamic_pressure, rel=0.02)
     assert set(service.validator.rejections) <= {"duplicate_info"}
+
+
+def test_a_service_keyed_to_one_run_follows_only_that_run():
+    chosen, other = (jones_run(run_id=name, n_steps=600) for name in ("chosen", "other"))
+    port = free_port()
+    with open_session(role="router", port=port) as session, \
+            WatchService(session, key="flutterscope/run/chosen/*", stop_when="never",
+                         tracker_options=dict(predict_every=1000)) as service:
+        publishers = [PublishedRun(run, port, pace=1e9) for run in (chosen, other)]
+        for publisher in publishers:
+            publisher.start()
+        serve_until(service, lambda: "chosen" in service.finished)
+        for publisher in publishers:
+            publisher.join(10)
+        time.sleep(1.5)  # a reconciliation of the live tokens passes, too
+        service.poll()
+    assert list(service.finished) == ["chosen"] and not service.runs
+    assert service.finished["chosen"].n_samples_ == 600
+
+
+def test_a_key_that_selects_no_run_channel_is_refused():
+    with pytest.raises(ValueError, match=r"The key must be flutterscope/run/<run id or \*>/"
+                                         r"<channel or \*>. Got 'flutterscope/alive/run/x'"):
+        WatchService(None, key="flutterscope/alive/run/x")

@@ -1,0 +1,40 @@
+"""The built-in simulation (`flutterscope sim --publish`, another process) obeys the
+service's Control STOP."""
+
+import subprocess
+import sys
+
+import pytest
+from flutterscope.watch import WatchService
+from flutterscope.wire.session import free_port, open_session
+from service_runs import serve_until
+
+SIM = "import sys; from flutterscope.cli import main; sys.exit(main())"
+LIMIT = 200_000
+
+
+def test_the_built_in_simulation_stops_when_the_service_says_converged():
+    port = free_port()
+    with open_session(role="router", port=port) as session, \
+            WatchService(session, tracker_options=dict(predict_every=500, window=3),
+                         subscriber_capacity=1000) as service:
+        simulation = subprocess.Popen(
+            [sys.executable, "-c", SIM, "sim", "typical-section", "--set", "theodorsen=jones",
+             "--lags", "0.0455,0.3", "--dynamic-pressure", "0.01933", "--steps", str(LIMIT),
+             "--publish", "--run-id", "obedient", "--zenoh-role", "client", "--zenoh-port",
+             str(port)],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        )
+        try:
+            serve_until(service, lambda: "obedient" in service.finished, timeout=120)
+            output, _ = simulation.communicate(timeout=60)
+        finally:
+            if simulation.poll() is None:
+                simulation.kill()
+    tracker = service.finished["obedient"]
+    assert simulation.returncode == 0 and "stopped by control" in output
+    assert tracker.monitor_.converged_ and tracker.n_gaps_ == 0
+    assert tracker.n_samples_ < LIMIT
+    info = tracker.run
+    assert tracker.latest_prediction_.flutter_dynamic_pressure == pytest.approx(
+        info.reference_flutter_dynamic_pressure, rel=0.01)
