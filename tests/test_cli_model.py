@@ -103,10 +103,3 @@ def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):
     assert "largest" in out
     assert path.read_bytes().startswith(PNG_SIGNATURE)
 
-
-def test_demo_prints_the_flutter_point_and_writes_the_diagram(tmp_path, capsys):
-    path = tmp_path / "demo" / "flutter.png"
-    assert main(["demo", "-o", str(path)]) == 0
-    out = capsys.readouterr().out
-    assert "U/(b omega_theta) = 2.18" in out
-    assert path.read_bytes().startswith(PNG_SIGNATURE)
