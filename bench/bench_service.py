@@ -101,8 +101,9 @@ def _roger_coefficients(aerodynamics, lags: np.ndarray) -> np.ndarray:
     return np.array([a0, aerodynamics.q1, aerodynamics.q2, *lag_matrices])
 
 
-def _publish(port: int, info_bytes: bytes, arrays, rate: float, results) -> None:
-    """A publisher process: put every sample at ``rate``, send back the put times."""
+def _publish(port: int, info_bytes: bytes, arrays, rate: float, results, ready, go) -> None:
+    """A publisher process: once every publisher is matched (``go``), put every sample at
+    ``rate``; send back the put times."""
     from flutterscope.adapters.publisher import RunPublisher
     from flutterscope.wire import flutterscope_pb2 as pb
     from flutterscope.wire.codec import make_sample
@@ -113,6 +114,8 @@ def _publish(port: int, info_bytes: bytes, arrays, rate: float, results) -> None
                for k in range(q.shape[0])]
     put_times = np.empty(len(samples))
     with RunPublisher(info, role="client", port=port, wait_for_subscriber=20.0) as publisher:
+        ready.put(info.run_id)
+        go.wait(60)  # all publishers start together: no start-up of one in another's figures
         started = time.perf_counter()
         for step, sample in enumerate(samples):
             ahead = step / rate - (time.perf_counter() - started)
@@ -126,12 +129,19 @@ def _publish(port: int, info_bytes: bytes, arrays, rate: float, results) -> None
 
 def _start_publishers(port, infos, arrays, rate):
     context = multiprocessing.get_context("spawn")
-    results = context.Queue()
+    results, ready, go = context.Queue(), context.Queue(), context.Event()
     processes = [context.Process(target=_publish, args=(port, info.SerializeToString(),
-                                                        arrays, rate, results))
+                                                        arrays, rate, results, ready, go))
                  for info in infos]
     for process in processes:
         process.start()
+
+    def release() -> None:
+        for _ in infos:
+            ready.get(timeout=120)
+        go.set()
+
+    threading.Thread(target=release, daemon=True).start()
     return processes, results
 
 
