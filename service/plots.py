@@ -10,6 +10,7 @@ One function per figure, each taking a result object and a path:
 
 from __future__ import annotations
 
+import itertools
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,7 +25,8 @@ from flutterscope.model.flutter import FlutterDiagram  # noqa: E402
 from flutterscope.model.rfa import RationalFit  # noqa: E402
 
 SWEPT_AXIS = {"velocity": ("velocity", "velocity V [m/s]"),
-              "density": ("density", "density rho [kg/m^3]")}
+              "density": ("density", "density rho [kg/m^3]"),
+              "dynamic_pressure": ("dynamic_pressure", "dynamic pressure [Pa]")}
 
 
 def plot_flutter_diagram(
@@ -34,6 +36,7 @@ def plot_flutter_diagram(
     sweep: str = "velocity",
     mode_names: Sequence[str] | None = None,
     title: str | None = None,
+    marks: Sequence[tuple[float, str]] = (),
 ) -> None:
     """Write the flutter diagram of ``diagram`` to ``path`` (PNG, PDF, SVG by suffix).
 
@@ -41,11 +44,14 @@ def plot_flutter_diagram(
     ----------
     diagram : FlutterDiagram
     path : str or Path
-    sweep : {'velocity', 'density'}
+    sweep : {'velocity', 'density', 'dynamic_pressure'}
         The variable on the horizontal axis.
     mode_names : sequence of str, optional
         Legend entries, one per branch.
     title : str, optional
+    marks : sequence of (float, str)
+        Further vertical lines at values of the swept variable, with their labels (for
+        instance the run's own dynamic pressure and the exact flutter point).
     """
     if sweep not in SWEPT_AXIS:
         raise ValueError(
@@ -70,6 +76,11 @@ def plot_flutter_diagram(
         frequency_axes.plot([at], [flutter.frequency], "kx", markersize=10, markeredgewidth=2,
                             label=f"flutter: {label.split(' [')[0]} = {at:.4g}, "
                                   f"omega = {flutter.frequency:.4g} rad/s, mode {flutter.mode}")
+    for (at, text), style in zip(marks, itertools.cycle((":", "-.", (0, (1, 3))))):
+        for axes in (damping_axes, frequency_axes):
+            axes.axvline(at, color="grey", linestyle=style, linewidth=1.0)
+        frequency_axes.plot([], [], color="grey", linestyle=style, label=f"{text}: {at:.4g}")
+    if flutter is not None or marks:
         frequency_axes.legend(loc="best", fontsize="small")
     damping_axes.set_ylabel("damping ratio zeta [-]\n(positive = stable)")
     frequency_axes.set_ylabel("frequency omega [rad/s]")
