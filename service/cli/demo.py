@@ -209,7 +209,8 @@ def _plot(final, info, path: Path, exact_flutter: float) -> None:
         frequency=final.frequency, damping_ratio=final.damping_ratio, flutter=flutter,
     )
     plot_flutter_diagram(
-        diagram, path, sweep="density", mode_names=list(info.modes),
+        diagram, path, sweep="dynamic_pressure", mode_names=list(info.modes),
+        marks=[(info.dynamic_pressure, "the run"), (exact_flutter, "exact flutter")],
         title=f"predicted online from run {info.run_id} at {info.dynamic_pressure:.4g} Pa "
               f"(step {final.step})\nexact flutter {exact_flutter:.5g} Pa, predicted "
               f"{final.flutter_dynamic_pressure:.5g} Pa",
