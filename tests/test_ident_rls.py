@@ -1,7 +1,5 @@
 """Recursive least squares in square-root form against batch least squares."""
 
-import time
-
 import numpy as np
 import pytest
 from flutterscope.ident.rls import RecursiveLeastSquares, batch_least_squares
@@ -90,16 +88,6 @@ def test_parameter_covariance_is_residual_variance_times_inverse_information():
     residual = targets - regressors @ theta.T
     cost = residual.T @ residual + 1e-8 * theta @ theta.T  # the default ridge is in the cost
     np.testing.assert_allclose(rls.residual_variance_, cost / (400 - 5), rtol=1e-8)
-
-
-def test_update_rate_is_reported_not_asserted():
-    # A smoke check that one update is cheap enough for the online service; the rate
-    # itself is measured in bench/bench_ident_rls.py against a batch refit.
-    regressors, targets = correlated_regression(2000, 24, 4, seed=5)
-    rls = RecursiveLeastSquares(n_parameters=24, n_outputs=4)
-    start = time.perf_counter()
-    rls.update_many(regressors, targets)
-    assert time.perf_counter() - start < 5.0
 
 
 @pytest.mark.parametrize(

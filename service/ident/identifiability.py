@@ -9,8 +9,8 @@ coefficients that predict nonsense at other dynamic pressures.
 
 The test works on the *scaled* data information ``G = D^-1/2 Phi W Phi^T D^-1/2`` with
 ``D = diag(Phi W Phi^T)``, so it does not depend on the units of the regressors. It is
-recovered from the RLS
-square root ``P = S S^T``, less the prior ridge the RLS started from.
+recovered from the RLS square root (``P = S S^T``, so ``P^-1 = S^-T S^-1``) less the prior
+ridge the RLS started from, so that never-excited directions show as ~0, not as the prior.
 """
 
 from __future__ import annotations
