@@ -257,3 +257,13 @@ def test_streaming_prefilter_equals_scipy_sosfilt_sample_by_sample():
     np.testing.assert_allclose(streamed, reference, rtol=1e-12, atol=1e-14)
     with pytest.raises(ValueError, match=r"prefilter cutoff must be in \(0, 31.4159\)"):
         StreamingLowPass(order=4, cutoff=40.0, dt=0.1, n_channels=1)
+
+
+def test_mimo_prediction_carries_an_interval_around_its_estimate(jones):
+    samples = samples_of(add_noise(excited(jones, jones["n_three_periods"], 6), 0.01,
+                                   np.random.default_rng(6)), jones["dt"])
+    model = MimoModel(order=4, autoregressive=2).fit(samples, jones["condition"])
+    prediction = predict(model, jones["condition"], jones["grid"])
+    assert prediction.flutter_low < prediction.flutter_dynamic_pressure < prediction.flutter_high
+    assert np.all(prediction.damping_ratio_low <= prediction.damping_ratio)
+    assert np.all(prediction.damping_ratio <= prediction.damping_ratio_high)
