@@ -80,8 +80,12 @@ def test_the_services_stop_decision_reaches_the_solver_loop(router):
         run.publish_step(0.0, q=[0.0, 0.0], qdot=[0.0, 0.0], force=[0.0, 0.0])
         assert not run.stop_requested
         stop = pb.Control(action=pb.Control.STOP, reason="converged", step=0, source="test")
-        session.put(run_key("py-solver", "control"), stop.SerializeToString())
+        # as the service does: put once the run's control subscriber is known to match
+        control = session.declare_publisher(run_key("py-solver", "control"))
+        assert wait_until(lambda: control.matching_status.matching)
+        control.put(stop.SerializeToString())
         assert wait_until(lambda: run.stop_requested)
+        control.undeclare()
         assert run.control.reason == "converged"
     subscriber.undeclare()
 
