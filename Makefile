@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(VENV)/bin/flutterscope demo
 
+# One BLAS thread: the suite runs solvers and zenoh peers side by side on small machines,
+# where a multithreaded SVD under load was seen to run 25x slower.
 test: $(STAMP)
-	$(PYTHON) -m pytest
+	OPENBLAS_NUM_THREADS=1 $(PYTHON) -m pytest
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
