@@ -4,7 +4,6 @@ the edits ``prepare`` makes, what ``read_case`` refuses, and the stop request on
 from __future__ import annotations
 
 import math
-import shutil
 import time
 
 import numpy as np
@@ -19,10 +18,7 @@ from flutterscope.adapters.openfoam_setup import (
     request_stop,
     start_solver,
 )
-
-requires_openfoam = pytest.mark.skipif(
-    shutil.which("pimpleFoam") is None, reason="OpenFOAM is not installed (.ci/run installs it)"
-)
+from openfoam_marks import requires_openfoam
 
 
 def test_foam_dict_reader_resolves_references_and_nested_lists():

@@ -8,7 +8,6 @@ follows its files while it writes them. About three minutes on one core.
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import threading
@@ -25,10 +24,9 @@ from flutterscope.ident.siso import matrix_pencil
 from flutterscope.recording import read_recording
 from flutterscope.watch import WatchService
 from flutterscope.wire.session import free_port, open_session
+from openfoam_marks import requires_openfoam
 
-pytestmark = pytest.mark.skipif(
-    shutil.which("pimpleFoam") is None, reason="OpenFOAM is not installed (.ci/run installs it)"
-)
+pytestmark = requires_openfoam
 
 END_TIME = 0.25  # > 2 periods of the slower mode (72 rad/s: 0.087 s)
 STIFFNESS_SCALE = 30.0
