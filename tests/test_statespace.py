@@ -1,7 +1,6 @@
 """The state-space form of rational aerodynamics against the formulas it encodes."""
 
 import numpy as np
-
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system,
@@ -24,7 +23,7 @@ def test_roger_state_space_evaluates_to_roger_formula_on_frequency_axis():
         + 1j * k[:, None, None] * coefficients[1]
         - (k**2)[:, None, None] * coefficients[2]
     )
-    for beta, a in zip(lags, coefficients[3:]):
+    for beta, a in zip(lags, coefficients[3:], strict=True):
         expected = expected + ((k**2 + 1j * k * beta) / (k**2 + beta**2))[:, None, None] * a
     aerodynamics = RationalAerodynamics.from_roger(coefficients, lags)
     np.testing.assert_allclose(aerodynamics.evaluate(1j * k), expected, rtol=1e-12, atol=1e-12)
