@@ -16,8 +16,10 @@ from flutterscope import __version__
 
 # The order in which `flutterscope --help` lists the commands.
 COMMAND_MODULES = (
-    "sim", "record", "replay", "info", "cases", "case", "flutter", "rfa", "demo", "watch",
-    "analyze", "openfoam", "attach",
+    "demo", "watch", "analyze",  # the product: online identification and prediction
+    "sim", "record", "replay", "info",  # runs: simulate, record, replay, inspect
+    "openfoam", "attach",  # external solvers
+    "flutter", "rfa", "cases", "case",  # the frequency-domain model core
 )
 
 
