@@ -3,8 +3,9 @@
 Each seed has its own random force and its own 1 % noise on q, q', q'' and f (or on f
 only); ten periods of the slowest mode at 50 % of the exact flutter dynamic pressure. For
 each setting: the share of intervals that contain the exact value (the nominal is 95 %),
-the mean and standard deviation of the standardized error (0 and 1 when the interval is
-right), and the 90th percentile of the error. The baseline is the nominal 95 %.
+the mean and standard deviation of the standardized error (error over the interval's
+sigma, half-width / Student quantile; 0 and 1 when the interval is right), and the 90th
+percentile of the error. The baseline is the nominal 95 %.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from scipy.stats import t as student
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
@@ -52,15 +54,17 @@ def main() -> None:
           "mean, std | 90th percentile error |")
     print("|---|---|---|---|---|")
     for name, channels, signals, options in settings:
-        estimate, half_width = [], []
+        estimate, half_width, sigma = [], [], []
         for seed in range(N_SEEDS):
             model = RationalModel(**options).fit(samples_of(signals, run.dt, seed), run.condition)
             prediction = predict(model, run.condition, grid)
             estimate.append(prediction.flutter_dynamic_pressure)
             half_width.append(0.5 * (prediction.flutter_high - prediction.flutter_low))
+            dof = model.rls_.effective_samples_ - model.rls_.n_parameters
+            sigma.append(half_width[-1] / student.ppf(0.975, dof))
         estimate, half_width = np.array(estimate), np.array(half_width)
         covered = np.mean(np.abs(estimate - run.flutter) <= half_width)
-        standardized = (estimate - run.flutter) / (half_width / 1.959964)
+        standardized = (estimate - run.flutter) / np.array(sigma)
         error = np.percentile(np.abs(estimate / run.flutter - 1), 90)
         print(f"| {name} | {channels} | {covered:.0%} | {np.mean(standardized):+.2f}, "
               f"{np.std(standardized):.2f} | {100 * error:.2f} % |")

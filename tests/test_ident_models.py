@@ -4,10 +4,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+import scipy.integrate
 from flutterscope.ident.closedloop import fir_eigenproblem
 from flutterscope.ident.data import Samples
 from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.regressors import cubic_hold_weights, first_order_hold_weights
 from flutterscope.model.statespace import RationalAerodynamics
 from ident_simulation import (
     JONES_LAGS,
@@ -56,12 +58,32 @@ def flutter_error(model, jones, samples):
     return prediction.flutter_dynamic_pressure / jones["flutter"] - 1
 
 
-def test_rational_model_with_the_sections_lags_predicts_flutter_within_0p1_percent(jones):
-    # The model structure contains the truth: only the first-order hold of q' is approximate.
+def test_rational_model_with_the_sections_lags_predicts_flutter_within_0p02_percent(jones):
+    # The model structure contains the truth: only the cubic hold of q' between samples is
+    # approximate (the first-order hold's O(dt^2) error was ~0.06 % here), and the flutter
+    # point is bracketed to 1e-4.
     for seed in range(3):
         signals = excited(jones, jones["n_three_periods"], seed)
         model = RationalModel(lags=tuple(JONES_LAGS))
-        assert abs(flutter_error(model, jones, samples_of(signals, jones["dt"]))) < 1e-3
+        assert abs(flutter_error(model, jones, samples_of(signals, jones["dt"]))) < 2e-4
+
+
+def test_cubic_hold_step_integrates_a_cubic_input_exactly():
+    # Reference: adaptive quadrature of y(dt) = int_0^dt e^{-rate (dt - t)} u(t) dt.
+    rate, dt = 0.7, 0.13
+    u = np.polynomial.Polynomial([1.0, -2.0, 5.0, 3.0])
+    slope = u.deriv()
+    exact = scipy.integrate.quad(lambda t: np.exp(-rate * (dt - t)) * u(t), 0, dt,
+                                 epsabs=1e-15)[0]
+    decay, now, following, slope_now, slope_next = cubic_hold_weights(rate, dt)
+    step = now * u(0) + following * u(dt) + slope_now * slope(0) + slope_next * slope(dt)
+    assert abs(step - exact) < 1e-14 * abs(exact)
+    assert decay == pytest.approx(np.exp(-rate * dt), rel=1e-14)
+    # On a linear input (slope (u1 - u0) / dt at both ends) it is the first-order hold.
+    u0, u1 = 0.4, -1.1
+    _, hold_now, hold_next = first_order_hold_weights(rate, dt)
+    linear = now * u0 + following * u1 + (slope_now + slope_next) * (u1 - u0) / dt
+    assert linear == pytest.approx(hold_now * u0 + hold_next * u1, rel=1e-12)
 
 
 def test_rational_model_default_lags_predict_flutter_within_half_percent_noise_free(jones):

@@ -96,15 +96,11 @@ def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nomin
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.85
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: with 1 % noise on q, q', q'' the interval is ~15 % too narrow even "
-    "prefiltered (standardized error std ~1.15): coverage 0.86 on these 50 seeds, the issue "
-    "asks >= 0.9 (BENCHMARKS.md)",
-)
 def test_one_percent_noise_on_every_channel_interval_covers_in_90_percent_of_seeds(
     section_run, prefiltered_predictions
 ):
+    # The issue's acceptance. Needs the cubic hold of q' in the lag states (no +0.06 %
+    # discretization bias) and the Student quantile for the estimated residual variance.
     estimate, low, high = prefiltered_predictions
     flutter = section_run[1]
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9

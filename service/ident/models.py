@@ -229,7 +229,8 @@ class RationalModel(ForceModel):
     lags : tuple of float, default (0.05, 0.2, 0.6)
         Lag roots ``beta_j > 0`` in reduced frequency [-]; ``()`` is quasi-steady.
     use_acceleration : bool, default True
-        Regress on ``(b/V)^2 q''`` (apparent mass); samples then need ``qddot``.
+        Regress on ``(b/V)^2 q''`` (apparent mass); samples then need ``qddot``, and the
+        lag filters hold ``q'`` cubic between samples (slopes ``q''``) instead of linear.
     forgetting_factor : float, default 1.0
         RLS ``lambda`` in (0, 1].
     relative_prior : float, default 1e-12

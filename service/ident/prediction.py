@@ -15,7 +15,10 @@ Uncertainty (linearized sensitivity). The fit's parameter covariance is
 gives the damping ratio's sensitivity, ``var(zeta) = sum_i s_i^2``. At the flutter point
 ``zeta(q_F, Theta) = 0``, so by the implicit-function theorem
 ``d q_F = -(d zeta / d Theta) / (d zeta / d q)`` and ``var(q_F) = sum_i (s_i / zeta_q)^2``.
-The interval is ``estimate +- z sigma`` with ``z`` the normal quantile of the confidence.
+The interval is ``estimate +- t sigma`` with ``t`` the Student quantile of the confidence
+for the residual variance's ``n_eff - n_parameters`` degrees of freedom (``sigma`` uses an
+estimated residual variance, not a known one; e.g. 1.99 instead of 1.96 for 80 rows and
+10 regressors).
 The perturbed root is the one nearest the nominal root of the branch. This is first order:
 it is honest while the interval is small against the distance to other roots and the
 estimate is unbiased; the tests check its coverage against independent noise seeds.
@@ -31,7 +34,7 @@ from flutterscope.ident.data import RunCondition
 from flutterscope.ident.models import ForceModel
 from flutterscope.model.flutter import structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
-from scipy.stats import norm
+from scipy.stats import t as student
 
 logger = logging.getLogger(__name__)
 
@@ -189,7 +192,9 @@ def predict(
             flutter_mode=flutter.mode,
         )
     if uncertainty:
-        quantile = float(norm.ppf(0.5 + 0.5 * confidence))
+        rls = model.rls_
+        degrees_of_freedom = rls.effective_samples_ - rls.n_parameters
+        quantile = float(student.ppf(0.5 + 0.5 * confidence, degrees_of_freedom))
         sensitivity = _Sensitivity(model, condition)
         damping_std = sensitivity.damping_std(diagram.eigenvalue, density)
         fields.update(

@@ -11,7 +11,8 @@ Models (``method.md`` section 3, the paper's eqs. 1-16):
       f / q1 = A0 q + A1 (b/V) q' + A2 (b/V)^2 q'' + sum_j A_{j+2} y_j,
       y_j' = q' - (V/b) beta_j y_j          (y_j = p / (p + beta_j) q, p = s b / V)
 
-  integrated exactly for ``q'`` linear between samples (first-order hold).
+  integrated exactly for ``q'`` cubic between samples (Hermite, slopes ``q''``) when
+  ``q''`` is regressed, else linear between samples (first-order hold).
 - :class:`FirRegressor`: decoupled MIMO, eqs. 1-4, ``f_k = sum_n a_n q'_{k-n} + b_n q_{k-n}``,
   with ``autoregressive`` terms ``c_n f_{k-n}`` (MIMO*), ``order=1`` is MIMO0.
 - :class:`CoupledRegressor`: coupled MIMO, eqs. 5-16, from displacements alone.
@@ -50,6 +51,39 @@ def first_order_hold_weights(rate: float, dt: float) -> tuple[float, float, floa
     return float(decay), float(hold - ramp), float(ramp)
 
 
+def cubic_hold_weights(rate: float, dt: float) -> tuple[float, float, float, float, float]:
+    """Exact step of ``y' = -rate y + u`` for ``u`` cubic (Hermite) between samples.
+
+    ``u`` is the cubic through ``u_k, u_{k+1}`` with slopes ``u'_k, u'_{k+1}``;
+    ``y_{k+1} = decay y_k + w_now u_k + w_next u_{k+1} + v_now u'_k + v_next u'_{k+1}``.
+    Its error is ``O(dt^4)`` in ``u`` against ``O(dt^2)`` for the first-order hold.
+    ``rate`` [1/s] and ``dt`` [s] as for :func:`first_order_hold_weights`; returns
+    ``decay, weight_now, weight_next, slope_weight_now, slope_weight_next`` in
+    [-], [s], [s], [s^2], [s^2].
+    """
+    # g_n = int_0^dt e^{-rate (dt - t)} (t/dt)^n dt, n = 0..3, from one matrix exponential:
+    # d/dt [y, p_0, .., p_3] with p_n = (t/dt)^n, p_n' = n p_(n-1) / dt, y' = -rate y + p_n.
+    # The y rows are four copies (one per n), each driven by one p_n.
+    augmented = np.zeros((8, 8))
+    for n in range(4):
+        augmented[n, n] = -rate * dt
+        augmented[n, 4 + n] = dt
+    for n in range(1, 4):
+        augmented[4 + n, 4 + n - 1] = float(n)
+    propagator = scipy.linalg.expm(augmented)
+    decay = propagator[0, 0]
+    g0, g1, g2, g3 = (propagator[n, 4] for n in range(4))  # p starts at (1, 0, 0, 0)
+    # Hermite basis in tau = t/dt: h00 = 1 - 3 tau^2 + 2 tau^3, h01 = 3 tau^2 - 2 tau^3,
+    # h10 = dt (tau - 2 tau^2 + tau^3), h11 = dt (tau^3 - tau^2).
+    return (
+        float(decay),
+        float(g0 - 3 * g2 + 2 * g3),
+        float(3 * g2 - 2 * g3),
+        float(dt * (g1 - 2 * g2 + g3)),
+        float(dt * (g3 - g2)),
+    )
+
+
 class RationalRegressor:
     """Regressor ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n]`` and target ``f / q1``.
 
@@ -86,11 +120,23 @@ class RationalRegressor:
         self.use_acceleration = use_acceleration
         self.time_scale = time_scale
         self.inverse_dynamic_pressure = 1.0 / dynamic_pressure
-        weights = np.array(
-            [first_order_hold_weights(beta / time_scale, dt) for beta in self.lags]
-        ).reshape(-1, 3)
-        # Shapes (n_lags, 1): broadcast over the modes of each lag block.
-        self._decay, self._weight_now, self._weight_next = weights.T[:, :, None]
+        # With q'' sampled, q' is held cubic between samples (Hermite): the first-order
+        # hold's O(dt^2) error in the lag states biased the flutter estimate by +0.06 %
+        # at 40 samples per period (noise-free Jones section), a sixth of the standard
+        # deviation with 1 % noise on every channel; the cubic hold's error is O(dt^4).
+        hold, now, following = (
+            (cubic_hold_weights, [1, 3], [2, 4]) if use_acceleration
+            else (first_order_hold_weights, [1], [2])
+        )
+        weights = np.array([hold(beta / time_scale, dt) for beta in self.lags]).reshape(
+            len(self.lags), 1 + 2 * len(now)
+        )
+        # Shape (n_lags, 1): broadcast over the modes of each lag block.
+        self._decay = weights[:, :1]
+        # Shapes (n_lags, n_held): act on the held signals stacked as rows, shape
+        # (n_held, n_modes): q' (and q'' with the cubic hold).
+        self._weights_now = weights[:, now]
+        self._weights_next = weights[:, following]
         n_blocks = 2 + int(use_acceleration) + len(self.lags)
         self.n_parameters = n_blocks * n_modes
         self._time_scale_squared = time_scale**2
@@ -104,15 +150,16 @@ class RationalRegressor:
 
     def reset(self) -> None:
         self._lag_states = np.zeros((len(self.lags), self.n_modes))
-        self._previous_qdot: np.ndarray | None = None
+        self._previous_held: np.ndarray | None = None
 
     def push(self, q, qdot, qddot, force) -> Row:
-        if self._previous_qdot is not None:
-            # y_{k+1} = e^{-a dt} y_k + w0 q'_k + w1 q'_{k+1}  (first-order hold on q')
+        held = np.array((qdot, qddot) if self.use_acceleration else (qdot,), dtype=float)
+        if self._previous_held is not None:
+            # y_{k+1} = e^{-a dt} y_k + w0 q'_k + w1 q'_{k+1} [+ v0 q''_k + v1 q''_{k+1}]
             self._lag_states *= self._decay
-            self._lag_states += self._weight_now * self._previous_qdot
-            self._lag_states += self._weight_next * qdot
-        self._previous_qdot = np.array(qdot, dtype=float)
+            self._lag_states += self._weights_now @ self._previous_held
+            self._lag_states += self._weights_next @ held
+        self._previous_held = held
         if self.use_acceleration:
             parts = (q, self.time_scale * qdot, self._time_scale_squared * qddot)
         else:
