@@ -3,17 +3,27 @@
 For the 2-mode typical section and the random 10-mode model of ``bench_flutter`` at half
 their reference flutter dynamic pressure (not the BAH wing: its free-free rigid-body modes
 make the linear system statically unstable at any dynamic pressure, so a long linear run
-diverges):
+diverges), two runs of ``ACCURACY_STEPS`` samples at the default step (40 samples per period
+of the fastest mode):
 
-- accuracy: a free decay (``--excitation none``) over ``ACCURACY_STEPS`` samples at the
-  default step (40 samples per period of the fastest mode), compared with the exact solution
-  ``X_k = expm(S dt)^k X_0`` of the same linear system; its relative error is the target;
-- ``solve_ivp`` (RK45, and the implicit BDF) is run on ``X' = S X`` at the same sample times
-  with the loosest ``rtol`` (decades 1e-1 .. 1e-10, ``atol = rtol * max|X_0|``) that reaches
-  that error, and timed (it writes nothing: a baseline in its favour);
-- every time is the best of ``REPEATS`` (the shared machine only ever adds time);
-- Newmark's throughput is timed over ``THROUGHPUT_STEPS`` samples with random excitation,
-  including the protobuf encoding and the MCAP writing, as ``flutterscope sim --record`` does.
+- **forced**, the simulation's actual use (``--excitation random``): from rest, a random
+  force on every mode sampled at each step and linear between samples; the exact response
+  is the first-order-hold propagator of the augmented system (``expm`` of
+  ``[[S, B], [0, 0]]`` with the ramp, as in ``tests/ident_simulation.py``), and
+  ``solve_ivp``'s right-hand side interpolates the same force, so RK45 has to resolve the
+  kinks of the forcing at every sample;
+- **free decay** (``--excitation none``) from the static deflection, exact
+  ``X_k = expm(S dt)^k X_0``: the damped decay lets RK45 take steps of several samples.
+
+Newmark's relative error on ``q`` at the samples against the exact response is the
+target; ``solve_ivp`` (RK45, and the implicit BDF with the exact Jacobian) is run at the
+same sample times with the loosest ``rtol`` of the half decades 1e-1 .. 1e-10 that reaches it
+(``atol = rtol`` times each state's largest exact magnitude, a scale it is given for free),
+and timed; it writes nothing, a baseline in its favour. Newmark's throughput is timed over
+``THROUGHPUT_STEPS`` samples with random excitation (the same cost per step as a free decay:
+one product), integrating only, and integrating plus the protobuf encoding and the MCAP
+writing, as ``flutterscope sim --record`` does. Every time is the best of ``REPEATS`` (the
+shared machine only ever adds time).
 """
 
 from __future__ import annotations
@@ -37,6 +47,8 @@ ACCURACY_STEPS = 4000
 THROUGHPUT_STEPS = 100_000
 RTOLS = 10.0 ** -np.arange(1, 10.5, 0.5)  # half decades
 REPEATS = 3
+IVP_METHODS = ("RK45", "BDF")
+RUNS = {"forced (random)": "random", "free decay": "none"}
 
 
 def prepared(model, settings: dict) -> SimulationRun:
@@ -56,24 +68,61 @@ def prepared(model, settings: dict) -> SimulationRun:
     )
 
 
-def exact_free_decay(run: SimulationRun, start_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """System matrix ``S`` and the exact states ``X_k = expm(S dt)^k X_0`` at every sample."""
-    model = run.model
+def first_order_system(run: SimulationRun) -> tuple[np.ndarray, np.ndarray]:
+    """``S`` and ``B`` of ``X' = S X + B f_excitation``, ``X = [q, q', x_a]``.
+
+    Returns
+    -------
+    system : ndarray, shape (n_state, n_state) [1/s]
+    inputs : ndarray, shape (n_state, n_modes): the force enters through ``Me^-1``.
+    """
+    model, aero = run.model, run.aerodynamics
+    dynamic_pressure = run.settings.dynamic_pressure
     system = aeroelastic_system(
         model.mass,
         model.damping,
         model.stiffness,
-        run.aerodynamics,
+        aero,
         model.reference_length,
         model.velocity,
-        run.settings.dynamic_pressure,
+        dynamic_pressure,
     )
-    exact = np.zeros((ACCURACY_STEPS, system.shape[0]))
-    exact[0, : model.n_modes] = start_q
-    step_map = expm(system * run.dt)
-    for index in range(1, ACCURACY_STEPS):
-        exact[index] = step_map @ exact[index - 1]
-    return system, exact
+    time_scale = model.reference_length / model.velocity
+    effective_mass = model.mass - dynamic_pressure * time_scale**2 * aero.q2
+    inputs = np.zeros((system.shape[0], model.n_modes))
+    inputs[model.n_modes : 2 * model.n_modes] = np.linalg.inv(effective_mass)
+    return system, inputs
+
+
+def exact_response(system, inputs, dt, start, excitation) -> np.ndarray:
+    """Exact states at the samples for a force linear between them (first-order hold).
+
+    ``d/dt [X, u, u'] = [[S, B, 0], [0, 0, I], [0, 0, 0]]`` over one step, with ``u' dt`` the
+    step's increment, gives ``X_{k+1} = Phi X_k + (H - R) u_k + R u_{k+1}``.
+
+    Parameters
+    ----------
+    start : ndarray, shape (n_state,)
+    excitation : ndarray, shape (n_samples, n_modes) [N]
+
+    Returns
+    -------
+    ndarray, shape (n_samples, n_state)
+    """
+    n_state, n_modes = inputs.shape
+    augmented = np.zeros((n_state + 2 * n_modes, n_state + 2 * n_modes))
+    augmented[:n_state, :n_state] = system * dt
+    augmented[:n_state, n_state : n_state + n_modes] = inputs * dt
+    augmented[n_state : n_state + n_modes, n_state + n_modes :] = np.eye(n_modes)
+    propagator = expm(augmented)[:n_state]
+    transition = propagator[:, :n_state]
+    hold, ramp = propagator[:, n_state : n_state + n_modes], propagator[:, n_state + n_modes :]
+    driven = excitation[:-1] @ (hold - ramp).T + excitation[1:] @ ramp.T
+    states = np.empty((excitation.shape[0], n_state))
+    states[0] = start
+    for index in range(1, excitation.shape[0]):
+        states[index] = transition @ states[index - 1] + driven[index - 1]
+    return states
 
 
 def relative_error(q: np.ndarray, exact_q: np.ndarray) -> float:
@@ -91,28 +140,55 @@ def best_time(function, repeats: int = REPEATS) -> float:
     return min(times)
 
 
-def solve_ivp_to(error_target, system, exact, n_modes, dt, method) -> tuple[float, float, float]:
-    """(rtol, error, seconds) of the loosest rtol whose ``q`` meets ``error_target``."""
-    times = dt * np.arange(ACCURACY_STEPS)
+def right_hand_side(system, inputs, dt, excitation):
+    """``f(t, X) = S X + B u(t)``, ``u`` linear between the samples of ``excitation``."""
+    if not np.any(excitation):
+        return lambda t, x: system @ x
+    driven = excitation @ inputs.T  # B u_k at every sample
+    last = excitation.shape[0] - 2
+
+    def derivative(t, x):
+        position = t / dt
+        index = min(max(int(position), 0), last)
+        fraction = position - index
+        return system @ x + driven[index] + fraction * (driven[index + 1] - driven[index])
+
+    return derivative
+
+
+def solve_ivp_to(error_target, system, inputs, dt, exact, excitation, method) -> dict:
+    """The loosest rtol whose ``q`` meets ``error_target``: rtol, error, whether it met the
+    target (else the tightest rtol's figures), seconds, right-hand-side evaluations."""
+    n_modes = inputs.shape[1]
+    times = dt * np.arange(exact.shape[0])
+    function = right_hand_side(system, inputs, dt, excitation)
     options = {"jac": system} if method == "BDF" else {}
+    scale = np.abs(exact).max(axis=0)
     for rtol in RTOLS:
 
         def solve(rtol=rtol):
             return solve_ivp(
-                lambda t, x: system @ x,
+                function,
                 (0, times[-1]),
                 exact[0],
                 method=method,
                 t_eval=times,
                 rtol=rtol,
-                atol=rtol * np.abs(exact[0]).max(),
+                atol=rtol * scale,
                 **options,
             )
 
-        error = relative_error(solve().y.T[:, :n_modes], exact[:, :n_modes])
+        solution = solve()
+        error = relative_error(solution.y.T[:, :n_modes], exact[:, :n_modes])
         if error <= error_target:
             break
-    return rtol, error, best_time(solve)
+    return dict(
+        rtol=rtol,
+        error=error,
+        met=error <= error_target,
+        seconds=best_time(solve),
+        evaluations=solution.nfev,
+    )
 
 
 def newmark_throughput(run: SimulationRun) -> tuple[float, float]:
@@ -133,37 +209,53 @@ def newmark_throughput(run: SimulationRun) -> tuple[float, float]:
     return THROUGHPUT_STEPS / best_time(integrate), with_writing
 
 
+def accuracy_run(model, excitation: str) -> tuple[float, dict]:
+    """Newmark's error on ``q`` and each ``solve_ivp`` method's figures at that error."""
+    run = prepared(model, dict(n_steps=ACCURACY_STEPS, excitation=excitation))
+    ((_, trajectory),) = list(run.chunks())
+    system, inputs = first_order_system(run)
+    n_modes = model.n_modes
+    start = np.zeros(system.shape[0])
+    start[: 2 * n_modes] = np.concatenate([trajectory.q[0], trajectory.qdot[0]])
+    exact = exact_response(system, inputs, run.dt, start, trajectory.excitation)
+    error = relative_error(trajectory.q, exact[:, :n_modes])
+    ivp = {
+        method: solve_ivp_to(error, system, inputs, run.dt, exact, trajectory.excitation, method)
+        for method in IVP_METHODS
+    }
+    return error, ivp
+
+
+def ivp_cell(figures: dict) -> str:
+    rate = ACCURACY_STEPS / figures["seconds"]
+    reached = "" if figures["met"] else f", not reached: {figures['error']:.1e}"
+    return f"{rate:,.0f} ({figures['rtol']:.0e}{reached})"
+
+
 def main() -> None:
     print(
-        "| case | modes | Newmark error | Newmark + MCAP [steps/s] | integration only "
-        "[steps/s] | solve_ivp RK45 [samples/s] (rtol) | BDF [samples/s] (rtol) | "
-        "Newmark+MCAP / RK45 | integration only / RK45 |"
+        "| case | modes | run | Newmark error on q | Newmark + MCAP [steps/s] | "
+        "integration only [steps/s] | RK45 [samples/s] (rtol) | RK45 f-evals / sample | "
+        "BDF [samples/s] (rtol) | Newmark+MCAP / RK45 | integration only / RK45 |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     models = {
         "typical section": build_case("typical-section"),
         "random 10-mode (bench_flutter)": random_model(),
     }
     for case, model in models.items():
-        decay = prepared(model, dict(n_steps=ACCURACY_STEPS, excitation="none"))
-        ((_, trajectory),) = list(decay.chunks())
-        system, exact = exact_free_decay(decay, trajectory.q[0])
-        n_modes = model.n_modes
-        error = relative_error(trajectory.q, exact[:, :n_modes])
-        ivp = {
-            method: solve_ivp_to(error, system, exact, n_modes, decay.dt, method)
-            for method in ("RK45", "BDF")
-        }
-        forced = prepared(model, dict(n_steps=THROUGHPUT_STEPS, excitation="random"))
-        integrate_only, with_writing = newmark_throughput(forced)
-        rk_rate = ACCURACY_STEPS / ivp["RK45"][2]
-        bdf_rate = ACCURACY_STEPS / ivp["BDF"][2]
-        print(
-            f"| {case} | {decay.model.n_modes} | {error:.2e} | {with_writing:,.0f} | "
-            f"{integrate_only:,.0f} | {rk_rate:,.0f} ({ivp['RK45'][0]:.0e}) | "
-            f"{bdf_rate:,.0f} ({ivp['BDF'][0]:.0e}) | {with_writing / rk_rate:.1f}x | "
-            f"{integrate_only / rk_rate:.1f}x |"
+        integrate_only, with_writing = newmark_throughput(
+            prepared(model, dict(n_steps=THROUGHPUT_STEPS, excitation="random"))
         )
+        for label, excitation in RUNS.items():
+            error, ivp = accuracy_run(model, excitation)
+            rk_rate = ACCURACY_STEPS / ivp["RK45"]["seconds"]
+            print(
+                f"| {case} | {model.n_modes} | {label} | {error:.2e} | {with_writing:,.0f} | "
+                f"{integrate_only:,.0f} | {ivp_cell(ivp['RK45'])} | "
+                f"{ivp['RK45']['evaluations'] / ACCURACY_STEPS:.1f} | {ivp_cell(ivp['BDF'])} | "
+                f"{with_writing / rk_rate:.1f}x | {integrate_only / rk_rate:.1f}x |"
+            )
 
 
 if __name__ == "__main__":
