@@ -288,21 +288,20 @@ class RunTracker:
             self.n_samples_ += end - start
             self.last_step_ = int(step[end - 1])
             self._last_time = float(time[end - 1])
+            samples = Samples(
+                dt=self.run.condition.dt,
+                q=q[block],
+                qdot=qdot[block],
+                force=force[block],
+                qddot=None if qddot is None else qddot[block],
+            )
             if self._warmup_left:
-                self._warm_up(q[block], qdot[block], force[block],
-                              None if qddot is None else qddot[block])
+                # The lag filters settle on the signal; their start-up error stays out of the fit.
+                self._estimator.settle(samples)
                 self._warmup_left -= end - start
                 start = end
                 continue
-            self._estimator.update(
-                Samples(
-                    dt=self.run.condition.dt,
-                    q=q[block],
-                    qdot=qdot[block],
-                    force=force[block],
-                    qddot=None if qddot is None else qddot[block],
-                )
-            )
+            self._estimator.update(samples)
             self._since_start += end - start
             if self._since_start % self.estimate_every == 0:
                 outputs.append(self._estimate(self.last_step_, self._last_time))
@@ -348,13 +347,6 @@ class RunTracker:
         self._reference_roots = structural_eigenvalues(
             condition.mass, condition.damping, condition.stiffness
         )
-
-    def _warm_up(self, q, qdot, force, qddot) -> None:
-        """Run samples through the estimator's regressor only: its lag filters settle on
-        the signal without their start-up error entering the fit."""
-        push = self._estimator.regressor_.push
-        for row in zip(q, qdot, q if qddot is None else qddot, force, strict=True):
-            push(*row)
 
     def _estimate(self, step: int, time: float) -> EstimateRecord:
         identifiable = bool(self._estimator.identifiable_)

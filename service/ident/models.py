@@ -86,6 +86,30 @@ class _RegressionEstimator:
 
     def update(self, samples: Samples) -> _RegressionEstimator:
         """Feed ``samples`` (one row or many, in time order) after :meth:`reset`."""
+        for row in self._rows(samples):
+            self._rows_built += 1
+            if (self._rows_built - 1) % self._decimation:
+                continue  # prefiltered rows: every D-th keeps the residuals near white
+            if self.rls_ is None:
+                self._warm_up.append(row)
+                self._start_when_warm()
+            else:
+                self.rls_.update(*row)
+        self.__dict__.pop("identifiability_", None)
+        return self
+
+    def settle(self, samples: Samples) -> _RegressionEstimator:
+        """Run ``samples`` through the signal filters only (prefilter, lag states), not the fit.
+
+        After a late join or a gap the filters start from rest, not from the run's state;
+        settling them on the first samples keeps that start-up error out of the fit.
+        """
+        for _ in self._rows(samples):
+            pass
+        return self
+
+    def _rows(self, samples: Samples):
+        """The regression rows of ``samples``: ``(regressor, output)`` pairs, once filtered."""
         if not hasattr(self, "regressor_"):
             raise NotFittedError(f"{type(self).__name__}.update called before reset or fit")
         self.condition_.check_samples(samples)
@@ -102,19 +126,7 @@ class _RegressionEstimator:
             rows = (push(*np.split(sample, 4)) for sample in filtered)
         else:
             rows = map(push, samples.q, samples.qdot, qddot, samples.force)
-        for row in rows:
-            if row is None:
-                continue
-            self._rows_built += 1
-            if (self._rows_built - 1) % self._decimation:
-                continue  # prefiltered rows: every D-th keeps the residuals near white
-            if self.rls_ is None:
-                self._warm_up.append(row)
-                self._start_when_warm()
-            else:
-                self.rls_.update(*row)
-        self.__dict__.pop("identifiability_", None)
-        return self
+        return (row for row in rows if row is not None)
 
     def _start_when_warm(self) -> None:
         """Start the RLS once ``n_parameters`` rows exist, with a prior scaled to them.
