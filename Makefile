@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 .PHONY: demo test lint bench clean
 
 $(STAMP): pyproject.toml constraints.txt
-	python3 -m venv $(VENV)
+	python3 -m venv $(VENV) || { echo 'python3 cannot create a venv here: apt-get install python3-venv' >&2; exit 1; }
 	$(PYTHON) -m pip install --quiet --upgrade pip
 	$(PYTHON) -m pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
