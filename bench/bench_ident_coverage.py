@@ -10,16 +10,12 @@ percentile of the error. The baseline is the nominal 95 %.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from scipy.stats import t as student
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
+from tests.ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,

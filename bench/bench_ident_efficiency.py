@@ -18,16 +18,12 @@ Gaussian noise on every channel, five realizations (median reported).
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.siso import matrix_pencil
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
+from tests.ident_simulation import (
     acceptance_run,
     add_noise,
     random_excitation,

@@ -9,15 +9,11 @@ decay (no excitation) verdict of each model. The in-run baseline is the exact an
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 from flutterscope.ident.models import MimoModel, RationalModel
 from flutterscope.ident.prediction import predict
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from ident_simulation import (  # noqa: E402  (the exact simulation lives with the tests)
+from tests.ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,

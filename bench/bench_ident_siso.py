@@ -7,9 +7,6 @@ Cramér-Rao bound (1 is efficient), and its bias in units of the bound's standar
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 from flutterscope.ident.siso import (
     damping_cramer_rao_bound,
@@ -18,8 +15,7 @@ from flutterscope.ident.siso import (
     prony,
 )
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from ident_simulation import (  # noqa: E402  (the reference signals live with the tests)
+from tests.ident_simulation import (
     SINUSOID_AMPLITUDES,
     SINUSOID_DT,
     SINUSOID_PHASES,
