@@ -119,16 +119,16 @@ def flutter_analysis(
                   for n in range(DEFAULT_WIDENINGS + 1)]
     else:
         bounds = [(start, stop)]
+    # The structure's roots and its rigid-body modes do not depend on the sweep's bounds.
+    start_eigenvalues = structural_eigenvalues(model.mass, model.damping, model.stiffness)
+    ignore = rigid_body_modes(model)
     for sweep_start, sweep_stop in bounds:
         velocity, density = sweep_conditions(model, sweep, sweep_start, sweep_stop, points)
         eigenproblem = eigenproblem_factory()
         if progress is not None:
             eigenproblem = _reporting(eigenproblem, progress)
-        diagram = trace_branches(
-            eigenproblem, velocity, density,
-            structural_eigenvalues(model.mass, model.damping, model.stiffness),
-            ignore=rigid_body_modes(model),
-        )
+        diagram = trace_branches(eigenproblem, velocity, density, start_eigenvalues,
+                                 ignore=ignore)
         if diagram.flutter is not None:
             break
     return diagram
