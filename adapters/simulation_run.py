@@ -118,18 +118,18 @@ class SimulationRun:
             raise ValueError(f"noise must be finite and >= 0; got {settings.noise!r}")
         self.model, self.aerodynamics, self.settings = model, aerodynamics, settings
         dynamic_pressure = settings.dynamic_pressure
-        system = aeroelastic_system(
-            model.mass,
-            model.damping,
-            model.stiffness,
-            aerodynamics,
-            model.reference_length,
-            model.velocity,
-            dynamic_pressure,
-        )
-        dt = (
-            settings.dt if settings.dt is not None else default_time_step(np.linalg.eigvals(system))
-        )
+        dt = settings.dt
+        if dt is None:  # the system's eigenvalues are needed only for the default step
+            system = aeroelastic_system(
+                model.mass,
+                model.damping,
+                model.stiffness,
+                aerodynamics,
+                model.reference_length,
+                model.velocity,
+                dynamic_pressure,
+            )
+            dt = default_time_step(np.linalg.eigvals(system))
         self.simulation = NewmarkSimulation(
             model.mass,
             model.damping,
