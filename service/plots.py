@@ -24,9 +24,10 @@ import numpy as np  # noqa: E402
 from flutterscope.model.flutter import FlutterDiagram  # noqa: E402
 from flutterscope.model.rfa import RationalFit  # noqa: E402
 
-SWEPT_AXIS = {"velocity": ("velocity", "velocity V [m/s]"),
-              "density": ("density", "density rho [kg/m^3]"),
-              "dynamic_pressure": ("dynamic_pressure", "dynamic pressure [Pa]")}
+#: Axis label of each swept variable; the key is also the FlutterDiagram/FlutterPoint field.
+SWEPT_AXIS = {"velocity": "velocity V [m/s]",
+              "density": "density rho [kg/m^3]",
+              "dynamic_pressure": "dynamic pressure [Pa]"}
 
 
 def plot_flutter_diagram(
@@ -57,8 +58,8 @@ def plot_flutter_diagram(
         raise ValueError(
             f"The 'sweep' parameter must be one of {sorted(SWEPT_AXIS)}. Got {sweep!r} instead."
         )
-    attribute, label = SWEPT_AXIS[sweep]
-    swept = getattr(diagram, attribute)
+    label = SWEPT_AXIS[sweep]
+    swept = getattr(diagram, sweep)
     names = mode_names or [f"mode {index}" for index in range(diagram.n_modes)]
     figure, (damping_axes, frequency_axes) = plt.subplots(2, 1, sharex=True, figsize=(8, 7))
     colours = plt.get_cmap("tab10")
@@ -69,7 +70,7 @@ def plot_flutter_diagram(
     damping_axes.axhline(0.0, color="black", linewidth=0.8)
     flutter = diagram.flutter
     if flutter is not None:
-        at = getattr(flutter, attribute)
+        at = getattr(flutter, sweep)
         for axes in (damping_axes, frequency_axes):
             axes.axvline(at, color="black", linestyle="--", linewidth=0.8)
         damping_axes.plot([at], [0.0], "kx", markersize=10, markeredgewidth=2)
