@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -56,7 +57,7 @@ def describe(flutter, sweep: str) -> str:
     return (
         f"flutter: velocity {flutter.velocity:.6g} m/s, density {flutter.density:.6g} kg/m^3, "
         f"dynamic pressure {flutter.dynamic_pressure:.6g} Pa, frequency "
-        f"{flutter.frequency:.6g} rad/s ({flutter.frequency / 6.283185307179586:.6g} Hz), "
+        f"{flutter.frequency:.6g} rad/s ({flutter.frequency / math.tau:.6g} Hz), "
         f"mode {flutter.mode}"
     )
 
