@@ -310,7 +310,7 @@ def _restraints(motion: dict, source: str, centre: np.ndarray) -> tuple[dict, di
         raise FoamDictError(
             f"{source}: the linearSpring must be anchored and attached at the centre of "
             f"rotation {centre.tolist()} with restLength 0 (else plunge and pitch stiffness "
-            "couple); found anchor {linear['anchor']}, refAttachmentPt "
+            f"couple); found anchor {linear['anchor']}, refAttachmentPt "
             f"{linear['refAttachmentPt']}, restLength {linear.get('restLength', 0.0)}"
         )
     return linear, kinds["linearAxialAngularSpring"]

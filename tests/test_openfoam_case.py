@@ -81,6 +81,18 @@ def test_read_case_refuses_an_adjustable_time_step(tmp_path):
         read_case(case_dir)
 
 
+
+@requires_openfoam
+def test_read_case_refuses_a_plunge_spring_off_the_centre_and_names_its_anchor(tmp_path):
+    case_dir = prepare_case(tmp_path / "case", mesh=False)
+    motion = case_dir / "constant/dynamicMeshDict"
+    text = motion.read_text()
+    assert text.count("anchor          (0.25 0.007 0.125);") == 1
+    motion.write_text(text.replace("anchor          (0.25 0.007 0.125);",
+                                   "anchor          (0.25 0.5 0.125);"))
+    with pytest.raises(FoamDictError, match=r"found anchor \[0\.25, 0\.5, 0\.125\], "):
+        read_case(case_dir)
+
 @requires_openfoam
 def test_prepare_refuses_an_existing_folder_and_a_bad_scale(tmp_path):
     with pytest.raises(FileExistsError, match="exists; give a new folder"):
