@@ -2,10 +2,13 @@
 
 import importlib
 import inspect
+import re
 
 import pytest
 
 MODULES = ["flutter", "pk", "rfa", "theodorsen", "cases", "modelfile", "analysis"]
+#: A numpy-style parameter line: ``name : type`` or ``name, other : type`` (or the names alone).
+PARAMETER_LINE = re.compile(r"^\s*(\w+(?:, \w+)*)\s*(?::.*)?$", re.MULTILINE)
 
 
 def public_callables():
@@ -23,7 +26,11 @@ def public_callables():
 @pytest.mark.parametrize(("name", "function"), list(public_callables()))
 def test_public_parameters_are_documented(name, function):
     target = function.__init__ if inspect.isclass(function) else function
-    documented = inspect.getdoc(function) or ""
+    # Named on a parameter line, not merely a substring of the text (``a`` is in any text).
+    documented = {
+        name for line in PARAMETER_LINE.finditer(inspect.getdoc(function) or "")
+        for name in line.group(1).split(", ")
+    }
     missing = [
         parameter for parameter in inspect.signature(target).parameters
         if parameter not in ("self", "args", "kwargs") and parameter not in documented

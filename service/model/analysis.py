@@ -177,6 +177,12 @@ def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[
     "frequency", "mode"} or None, "points": [{"velocity", "density", "dynamic_pressure",
     "modes": [{"frequency", "damping_ratio"}]}]}``; frequencies in rad/s, damping ratio
     positive when stable.
+
+    Parameters
+    ----------
+    diagram : FlutterDiagram
+    method, sweep : str
+        Copied into the document as given (the solver and the swept variable).
     """
     flutter = diagram.flutter
     return {

@@ -438,7 +438,16 @@ def match_cost(
 
 
 def unit_columns(shapes: np.ndarray) -> np.ndarray:
-    """``shapes`` with every column scaled to unit 2-norm (zero columns stay zero)."""
+    """``shapes`` with every column scaled to unit 2-norm (zero columns stay zero).
+
+    Parameters
+    ----------
+    shapes : ndarray of complex, shape (n_dof, n_columns)
+
+    Returns
+    -------
+    ndarray of complex, shape (n_dof, n_columns)
+    """
     norms = np.linalg.norm(shapes, axis=0)
     return np.divide(shapes, norms, out=np.zeros_like(shapes), where=norms > 0)
 

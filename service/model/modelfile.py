@@ -74,7 +74,17 @@ def save_model(model: AeroelasticModel, path: str | Path) -> None:
 
 
 def model_to_dict(model: AeroelasticModel) -> dict[str, Any]:
-    """The JSON document of ``model`` (plain lists and floats)."""
+    """The JSON document of ``model`` (plain lists and floats).
+
+    Parameters
+    ----------
+    model : AeroelasticModel
+
+    Returns
+    -------
+    dict
+        The layout of ``schemas/model.schema.json``.
+    """
     document: dict[str, Any] = {
         "name": model.name,
         "modes": list(model.modes),
@@ -97,6 +107,15 @@ def model_to_dict(model: AeroelasticModel) -> dict[str, Any]:
 
 def model_from_dict(document: Any) -> AeroelasticModel:
     """Validate a parsed model document and build the model.
+
+    Parameters
+    ----------
+    document : object
+        The parsed JSON (``schemas/model.schema.json``).
+
+    Returns
+    -------
+    AeroelasticModel
 
     Raises
     ------
