@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode_samples
+from flutterscope.wire.keys import run_key
 
 N_BURST = 20_000
 N_PACED = 2_000
@@ -42,7 +43,6 @@ def stamped(payload: bytes) -> bytes:
 
 def _receive_zenoh(port: int, count: int, results) -> None:
     import zenoh
-    from flutterscope.wire.keys import run_key
     from flutterscope.wire.session import open_session
 
     with open_session(role="client", port=port) as session:
@@ -135,7 +135,7 @@ def measure_recording(n_modes: int) -> tuple[float, float, float]:
     from flutterscope.recording import RecordingWriter
 
     messages = payloads(n_modes, N_BURST)
-    topic = f"flutterscope/run/{RUN_ID}/sample"
+    topic = run_key(RUN_ID, "sample")
     rates = []
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "bench.mcap"

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from flutterscope.recording import RecordingWriter
 from flutterscope.wire.codec import StreamValidator
-from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, parse_alive_key
+from flutterscope.wire.keys import ALL_ALIVE, ALL_INFO, ALL_RUNS, parse_alive_key
 
 logger = logging.getLogger(__name__)
 
@@ -33,7 +33,6 @@ FIFO_CAPACITY = 100_000
 IDLE_SLEEP = 0.0005
 # How long to wait for the info of runs already live [s].
 INFO_QUERY_TIMEOUT = 2.0
-ALL_INFO = "flutterscope/run/*/info"
 
 
 @dataclass

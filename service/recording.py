@@ -24,7 +24,7 @@ from itertools import pairwise
 from pathlib import Path
 
 from flutterscope.wire.codec import RejectedMessage, decode
-from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key
+from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, run_key
 from google.protobuf.message import Message
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
@@ -61,7 +61,7 @@ class RecordedMessage:
 
     @property
     def topic(self) -> str:
-        return f"flutterscope/run/{self.run_id}/{self.channel}"
+        return run_key(self.run_id, self.channel)
 
 
 class RecordingWriter:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, validate_run_id
+from flutterscope.wire.keys import MESSAGE_TYPES, RUN_PREFIX, parse_run_key, validate_run_id
 from google.protobuf.message import DecodeError, Message
 
 logger = logging.getLogger(__name__)
@@ -310,7 +310,7 @@ class StreamValidator:
 
     def accept_message(self, run_id: str, channel: str, message: Message) -> Accepted | None:
         """:meth:`accept` for a message already decoded (a recording being read)."""
-        return self.accept(f"flutterscope/run/{run_id}/{channel}", encode(message))
+        return self.accept(f"{RUN_PREFIX}/{run_id}/{channel}", encode(message))
 
     def forget(self, run_id: str) -> None:
         """The run left (its liveliness token went away): its id may start afresh.

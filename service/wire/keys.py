@@ -32,6 +32,8 @@ CHANNELS = tuple(MESSAGE_TYPES)
 
 #: Every message of every run.
 ALL_RUNS = f"{RUN_PREFIX}/*/*"
+#: The RunInfo of every run (the ``info`` queryables of live runs answer it).
+ALL_INFO = f"{RUN_PREFIX}/*/info"
 #: Liveliness tokens of every live run.
 ALL_ALIVE = f"{ALIVE_PREFIX}/*"
 
