@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from flutterscope.model.statespace import (
@@ -393,8 +393,7 @@ class _Tracker:
         ambiguous = _is_ambiguous(cost[self.checked], columns[self.checked])
         if ambiguous and halvings < MAX_STEP_HALVINGS:
             # Halve the step: the slope predicted over a half step is half the last one.
-            half_slope = _BranchState(state.velocity, state.density, state.eigenvalue,
-                                      state.shapes, 0.5 * state.slope)
+            half_slope = replace(state, slope=0.5 * state.slope)
             middle = self.advance(half_slope, 0.5 * (state.velocity + velocity),
                                   0.5 * (state.density + density), halvings + 1)
             return self.advance(middle, velocity, density, halvings + 1)
@@ -535,8 +534,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
             nearest = max(pressure for pressure in tracked if pressure < dynamic_pressure)
             origin = tracked[nearest]
             fraction = (dynamic_pressure - nearest) / (high_pressure - low_pressure)
-            origin = _BranchState(origin.velocity, origin.density, origin.eigenvalue,
-                                  origin.shapes, fraction * interval_change)
+            origin = replace(origin, slope=fraction * interval_change)
             tracked[dynamic_pressure] = tracker.advance(origin, *condition(dynamic_pressure))
         return tracked[dynamic_pressure]
 
