@@ -158,7 +158,8 @@ def encode_samples(
         stop = start + min(n_rows - start, int(128**width) - int(steps[start]))
         if steps[start] == 0 or time[start] == 0.0:
             # proto3 leaves zero scalars out: let protobuf encode this one row
-            encoded.append(_one_sample(int(steps[start]), time[start], vectors, start))
+            row = [values[start] for values in vectors]
+            encoded.append(make_sample(int(steps[start]), time[start], *row).SerializeToString())
             start += 1
             continue
         rows = slice(start, stop)
@@ -182,14 +183,6 @@ def encode_samples(
         encoded.extend(flat[i : i + row_length] for i in range(0, len(flat), row_length))
         start = stop
     return encoded
-
-
-def _one_sample(step: int, time: float, vectors, row: int) -> bytes:
-    fields = ("q", "qdot", "qddot", "force", "excitation")
-    sample = pb.Sample(step=step, time=float(time))
-    for field, values in zip(fields, vectors, strict=True):
-        getattr(sample, field).extend(np.asarray(values[row], dtype=float).tolist())
-    return sample.SerializeToString()
 
 
 def _varint(value: int) -> bytes:
