@@ -126,8 +126,7 @@ class RunPublisher:
 
     def publish(self, sample: pb.Sample) -> None:
         """Put one Sample on ``flutterscope/run/<run_id>/sample`` (blocks when congested)."""
-        self._publishers["sample"].put(sample.SerializeToString())
-        self.n_published += 1
+        self.publish_encoded(sample.SerializeToString())
 
     def publish_encoded(self, data: bytes) -> None:
         """:meth:`publish` for a Sample already encoded (``codec.encode_samples``)."""
