@@ -63,6 +63,11 @@ class Nonlinearity:
     mode: int
     value: float
 
+    def __post_init__(self) -> None:
+        # reject an unknown kind when the nonlinearity is made, not mid-run
+        if self.kind not in NONLINEARITY_KINDS:
+            raise ValueError(f"kind must be one of {set(NONLINEARITY_KINDS)}; got {self.kind!r}")
+
     def restoring(self, q: float, diagonal_stiffness: float) -> tuple[float, float]:
         """Restoring force ``r(q)`` and its derivative ``dr/dq`` at displacement ``q``."""
         if self.kind == "freeplay":
@@ -170,7 +175,6 @@ class NewmarkSimulation:
                 raise ValueError(
                     f"nonlinearity mode must be in 0..{n_modes - 1}; got {nonlinearity.mode}"
                 )
-            nonlinearity.restoring(0.0, 1.0)  # rejects an unknown kind now, not mid-run
         self.aerodynamics = aerodynamics
         self.dynamic_pressure = float(dynamic_pressure)
         self.time_scale = reference_length / velocity  # tau = b / V [s]
