@@ -1,6 +1,7 @@
 """Session configuration: loopback only, auto role, user config file replaces the defaults."""
 
 import json
+import time
 
 import pytest
 import zenoh
@@ -22,8 +23,10 @@ def test_auto_role_makes_the_first_session_the_router_and_the_next_a_client():
         received = []
         subscriber = first.declare_subscriber("t/x", zenoh.handlers.FifoChannel(10))
         publisher = second.declare_publisher("t/x")
+        deadline = time.monotonic() + 10
         while not publisher.matching_status.matching:
-            pass
+            assert time.monotonic() < deadline, "the client's publisher never matched"
+            time.sleep(0.001)
         publisher.put(b"hello")
         received.append(subscriber.recv().payload.to_bytes())
         publisher.undeclare()
