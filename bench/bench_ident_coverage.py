@@ -19,9 +19,8 @@ from tests.ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
-    random_excitation,
     samples_of,
-    simulate,
+    white_force_response,
 )
 
 N_SEEDS = 50
@@ -31,9 +30,8 @@ PERIODS = 10
 def main() -> None:
     run = acceptance_run()
     rng = np.random.default_rng(21)
-    force = random_excitation(rng, N_SEEDS, run.n_samples(PERIODS), 2,
-                              0.01 * np.diag(run.section.stiffness))
-    clean = simulate(run.section, run.run_pressure, run.dt, force)
+    clean = white_force_response(run.section, run.run_pressure, run.dt, rng, N_SEEDS,
+                                 run.n_samples(PERIODS))
     noisy = add_noise(clean, 0.01, rng)
     force_only = dict(clean, force=noisy["force"])
     cutoff = 2 * run.section.structural_eigenvalues(run.run_pressure).imag.max()

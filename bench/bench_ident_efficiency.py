@@ -26,9 +26,9 @@ from flutterscope.ident.siso import matrix_pencil
 from tests.ident_simulation import (
     acceptance_run,
     add_noise,
-    random_excitation,
+    free_decay,
     samples_of,
-    simulate,
+    white_force_response,
 )
 
 N_REALIZATIONS = 5
@@ -54,8 +54,7 @@ def single_run(run, seed: int) -> float:
     section, flutter, dt, condition = run.section, run.flutter, run.dt, run.condition
     n_samples = run.n_samples(20)
     rng = np.random.default_rng(seed)
-    force = random_excitation(rng, 1, n_samples, 2, 0.01 * np.diag(section.stiffness))
-    signals = simulate(section, run.run_pressure, dt, force)
+    signals = white_force_response(section, run.run_pressure, dt, rng, 1, n_samples)
     samples = samples_of(add_noise(signals, NOISE, rng), dt)
     grid = np.linspace(0.0, 1.5 * flutter, 16)
     model = RationalModel().reset(condition)
@@ -85,13 +84,8 @@ def classical(section, flutter, seed: int) -> float:
     branch = flutter_branch(section, pressures[-1])
     rng = np.random.default_rng(seed)
     dt = 2 * np.pi / section.structural_eigenvalues(pressures[0]).imag.max() / 40
-    start = np.zeros(4 + section.aerodynamics.n_states)
-    start[:2] = [0.1, 0.05]
     longest = max(CLASSICAL_LENGTHS)
-    pitch = []
-    for pressure in pressures:
-        signals = simulate(section, pressure, dt, np.zeros((1, longest, 2)), initial_state=start)
-        pitch.append(signals["q"][0, :, 1])
+    pitch = [free_decay(section, pressure, dt, longest)["q"][0, :, 1] for pressure in pressures]
     errors = []
     for length in CLASSICAL_LENGTHS:
         damping = []

@@ -17,9 +17,9 @@ from tests.ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
-    random_excitation,
+    free_decay,
     samples_of,
-    simulate,
+    white_force_response,
 )
 
 N_REALIZATIONS = 5
@@ -38,9 +38,8 @@ MODELS = {
 
 def scenario(run, periods: float, noise: float):
     rng = np.random.default_rng(int(100 * periods + 1000 * noise))
-    force = random_excitation(rng, N_REALIZATIONS, run.n_samples(periods), 2,
-                              0.01 * np.diag(run.section.stiffness))
-    signals = simulate(run.section, run.run_pressure, run.dt, force)
+    signals = white_force_response(run.section, run.run_pressure, run.dt, rng, N_REALIZATIONS,
+                                   run.n_samples(periods))
     if noise:
         signals = add_noise(signals, noise, rng)
     return signals
@@ -77,10 +76,7 @@ def main() -> None:
             coverage = f"{np.mean(covered):.0%}" if covered else "-"
             print(f"| {name} | {label} | {identifiable}/{N_REALIZATIONS} | {median} | {worst} "
                   f"| {coverage} |")
-    start = np.zeros(4 + section.aerodynamics.n_states)
-    start[:2] = [0.1, 0.05]
-    decay = simulate(section, run.run_pressure, dt, np.zeros((1, run.n_samples(3), 2)),
-                     initial_state=start)
+    decay = free_decay(section, run.run_pressure, dt, run.n_samples(3))
     print()
     print("| model, free decay (no excitation), 3 periods | identifiable | reason |")
     print("|---|---|---|")

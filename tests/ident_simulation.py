@@ -219,6 +219,26 @@ def random_excitation(rng, n_runs: int, n_samples: int, n_modes: int, scale) -> 
     return rng.standard_normal((n_runs, n_samples, n_modes)) * np.asarray(scale)
 
 
+def white_force_response(
+    section: Section, dynamic_pressure: float, dt: float, rng, n_runs: int, n_samples: int
+) -> dict[str, np.ndarray]:
+    """Exact response to white force at 1 % of each modal stiffness [N] (``simulate``)."""
+    n_modes = section.mass.shape[0]
+    force = random_excitation(rng, n_runs, n_samples, n_modes, 0.01 * np.diag(section.stiffness))
+    return simulate(section, dynamic_pressure, dt, force)
+
+
+def free_decay(
+    section: Section, dynamic_pressure: float, dt: float, n_samples: int
+) -> dict[str, np.ndarray]:
+    """Exact unexcited response (one run) released at rest from ``q = [0.1, 0.05]``."""
+    n_modes = section.mass.shape[0]
+    start = np.zeros(2 * n_modes + section.aerodynamics.n_states)
+    start[:2] = [0.1, 0.05]
+    silent = np.zeros((1, n_samples, n_modes))
+    return simulate(section, dynamic_pressure, dt, silent, initial_state=start)
+
+
 def band_limited_excitation(
     rng, n_runs: int, n_samples: int, n_modes: int, scale, dt: float, cutoff: float
 ) -> np.ndarray:

@@ -15,10 +15,10 @@ from ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
-    random_excitation,
+    free_decay,
     samples_of,
-    simulate,
     typical_section,
+    white_force_response,
 )
 
 
@@ -38,18 +38,14 @@ def jones():
 
 
 def excited(jones, n_samples, seeds):
-    section = jones["section"]
     rng = np.random.default_rng(seeds)
-    force = random_excitation(rng, 1, n_samples, 2, 0.01 * np.diag(section.stiffness))
-    return simulate(section, jones["run_pressure"], jones["dt"], force)
+    return white_force_response(jones["section"], jones["run_pressure"], jones["dt"], rng, 1,
+                                n_samples)
 
 
-def free_decay(jones):
-    section = jones["section"]
-    start = np.zeros(2 * 2 + section.aerodynamics.n_states)
-    start[:2] = [0.1, 0.05]
-    silent = np.zeros((1, jones["n_three_periods"], 2))
-    return simulate(section, jones["run_pressure"], jones["dt"], silent, initial_state=start)
+def three_periods_of_free_decay(jones):
+    return free_decay(jones["section"], jones["run_pressure"], jones["dt"],
+                      jones["n_three_periods"])
 
 
 def flutter_error(model, jones, samples):
@@ -139,7 +135,7 @@ def test_feeding_samples_one_by_one_gives_the_offline_fit_bit_for_bit(jones):
     ids=["rational", "rational-no-qddot", "mimo-2", "mimo-4", "mimo*-4-2"],
 )
 def test_free_decay_is_flagged_not_identifiable_and_predicts_nothing(jones, model):
-    model.fit(samples_of(free_decay(jones), jones["dt"]), jones["condition"])
+    model.fit(samples_of(three_periods_of_free_decay(jones), jones["dt"]), jones["condition"])
     assert not model.identifiable_
     assert "numerically singular" in model.reason_
     prediction = predict(model, jones["condition"], jones["grid"])
@@ -150,7 +146,8 @@ def test_free_decay_is_flagged_not_identifiable_and_predicts_nothing(jones, mode
 def test_free_decay_does_not_defeat_the_static_mimo0(jones):
     # 2 n_modes = 4 regressors against 8 states: the information stays regular; the
     # static model is merely biased (BENCHMARKS.md), not unidentifiable.
-    model = MimoModel(order=1).fit(samples_of(free_decay(jones), jones["dt"]), jones["condition"])
+    samples = samples_of(three_periods_of_free_decay(jones), jones["dt"])
+    model = MimoModel(order=1).fit(samples, jones["condition"])
     assert model.identifiable_
     assert model.identifiability_.rank == 4
 
@@ -207,8 +204,7 @@ def test_coupled_mimo_recovers_quasi_steady_modes_within_0p1_percent():
     run_pressure = 0.5 * section.flutter_dynamic_pressure()
     exact = section.structural_eigenvalues(run_pressure)
     dt = 2 * np.pi / exact.imag.max() / 40
-    start = np.array([0.1, 0.05, 0.0, 0.0])
-    signals = simulate(section, run_pressure, dt, np.zeros((1, 400, 2)), initial_state=start)
+    signals = free_decay(section, run_pressure, dt, 400)
     model = CoupledMimo(lag=2).fit(samples_of(signals, dt), section.condition(run_pressure, dt))
     modes = model.current_modes()
     exact_frequency = exact.imag

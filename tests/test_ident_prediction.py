@@ -8,33 +8,29 @@ from ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
-    random_excitation,
     samples_of,
-    simulate,
+    white_force_response,
 )
 
 N_SEEDS = 50
 
 
 @pytest.fixture(scope="module")
-def section_run():
-    run = acceptance_run()
-    return run.section, run.flutter, run.run_pressure, run.dt, run.slowest_period
+def acceptance():
+    return acceptance_run()
 
 
-def seeded_runs(section_run, periods, seed):
+def seeded_runs(acceptance, periods, seed):
     """N_SEEDS runs, each with its own excitation and noise realization."""
-    section, _, run_pressure, dt, slowest_period = section_run
     rng = np.random.default_rng(seed)
-    n_samples = int(periods * slowest_period / dt) + 1
-    force = random_excitation(rng, N_SEEDS, n_samples, 2, 0.01 * np.diag(section.stiffness))
-    return simulate(section, run_pressure, dt, force), rng
+    signals = white_force_response(acceptance.section, acceptance.run_pressure, acceptance.dt,
+                                   rng, N_SEEDS, acceptance.n_samples(periods))
+    return signals, rng
 
 
-def predictions(section_run, signals, model_options):
-    section, flutter, run_pressure, dt, _ = section_run
-    condition = section.condition(run_pressure, dt)
-    grid = np.linspace(0.0, 1.5 * flutter, 16)
+def predictions(acceptance, signals, model_options):
+    condition, dt = acceptance.condition, acceptance.dt
+    grid = np.linspace(0.0, 1.5 * acceptance.flutter, 16)
     results = []
     for run in range(N_SEEDS):
         model = RationalModel(**model_options).fit(samples_of(signals, dt, run), condition)
@@ -46,14 +42,14 @@ def predictions(section_run, signals, model_options):
 
 
 def test_interval_matches_the_spread_over_noise_seeds_when_the_model_holds_the_truth(
-    section_run,
+    acceptance,
 ):
     # Noise on the force only and the section's own lags: the textbook setting of the
     # parameter covariance. The standardized errors must look like N(0, 1).
-    flutter = section_run[1]
-    signals, rng = seeded_runs(section_run, 3, seed=20)
+    flutter = acceptance.flutter
+    signals, rng = seeded_runs(acceptance, 3, seed=20)
     signals = dict(signals, force=add_noise({"f": signals["force"]}, 0.01, rng)["f"])
-    estimate, low, high = predictions(section_run, signals, {"lags": tuple(JONES_LAGS)})
+    estimate, low, high = predictions(acceptance, signals, {"lags": tuple(JONES_LAGS)})
     sigma = (high - low) / (2 * 1.959964)
     standardized = (estimate - flutter) / sigma
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
@@ -62,34 +58,33 @@ def test_interval_matches_the_spread_over_noise_seeds_when_the_model_holds_the_t
 
 
 @pytest.fixture(scope="module")
-def noisy_on_every_channel(section_run):
+def noisy_on_every_channel(acceptance):
     """The issue's acceptance data: 1 % noise on q, q', q'' and f; ten slowest periods."""
-    signals, rng = seeded_runs(section_run, 10, seed=21)
+    signals, rng = seeded_runs(acceptance, 10, seed=21)
     return add_noise(signals, 0.01, rng)
 
 
-def highest_modal_frequency(section_run):
-    section, _, run_pressure, _, _ = section_run
-    return section.structural_eigenvalues(run_pressure).imag.max()
+def highest_modal_frequency(acceptance):
+    return acceptance.section.structural_eigenvalues(acceptance.run_pressure).imag.max()
 
 
 @pytest.fixture(scope="module")
-def prefiltered_predictions(section_run, noisy_on_every_channel):
+def prefiltered_predictions(acceptance, noisy_on_every_channel):
     # The common low-pass at twice the highest modal frequency (and every 10th row) takes
     # the noise out of the regressors, where it biases least squares; the section's own
     # lags keep model-structure error out (the default lags add their own bias).
     options = {
-        "prefilter_cutoff": 2 * highest_modal_frequency(section_run),
+        "prefilter_cutoff": 2 * highest_modal_frequency(acceptance),
         "lags": tuple(JONES_LAGS),
     }
-    return predictions(section_run, noisy_on_every_channel, options)
+    return predictions(acceptance, noisy_on_every_channel, options)
 
 
 def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nominal_interval(
-    section_run, prefiltered_predictions
+    acceptance, prefiltered_predictions
 ):
     estimate, low, high = prefiltered_predictions
-    flutter = section_run[1]
+    flutter = acceptance.flutter
     assert np.percentile(np.abs(estimate / flutter - 1), 90) < 0.01
     standardized = (estimate - flutter) / ((high - low) / (2 * 1.959964))
     assert np.std(standardized) < 1.3 and abs(np.mean(standardized)) < 0.5
@@ -97,20 +92,20 @@ def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nomin
 
 
 def test_one_percent_noise_on_every_channel_interval_covers_in_90_percent_of_seeds(
-    section_run, prefiltered_predictions
+    acceptance, prefiltered_predictions
 ):
     # The issue's acceptance. Needs the cubic hold of q' in the lag states (no +0.06 %
     # discretization bias) and the Student quantile for the estimated residual variance.
     estimate, low, high = prefiltered_predictions
-    flutter = section_run[1]
+    flutter = acceptance.flutter
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
 
 
-def test_damping_intervals_bracket_the_exact_damping_at_the_run(section_run):
-    section, _, run_pressure, dt, slowest_period = section_run
-    signals, rng = seeded_runs(section_run, 3, seed=22)
+def test_damping_intervals_bracket_the_exact_damping_at_the_run(acceptance):
+    section, run_pressure, dt = acceptance.section, acceptance.run_pressure, acceptance.dt
+    signals, rng = seeded_runs(acceptance, 3, seed=22)
     signals = dict(signals, force=add_noise({"f": signals["force"]}, 0.01, rng)["f"])
-    condition = section.condition(run_pressure, dt)
+    condition = acceptance.condition
     exact = section.structural_eigenvalues(run_pressure)
     exact_damping = -exact.real / np.abs(exact)
     grid = np.array([0.0, run_pressure, 2 * run_pressure])
