@@ -51,9 +51,11 @@ IDLE_SLEEP = 0.0002
 # FIFO capacity of the sample subscriber; a full FIFO blocks the publisher (lossless).
 SUBSCRIBER_CAPACITY = 65536
 INFO_QUERY_TIMEOUT = 5.0
-# When idle, compare the followed runs with the live tokens this often [s]: a liveliness
-# change can be missed when many runs declare their tokens at once (seen with 8 runs on
-# zenoh 1.10.2), and a run must neither stay followed forever nor be missed.
+# Compare the followed runs with the live tokens this often [s]: a liveliness change can be
+# missed when many runs declare their tokens at once (seen with 8 runs on zenoh 1.10.2), and
+# a run must neither stay followed forever nor be missed. The query can also come back
+# empty while a token is alive (seen from a client session following a run that streams),
+# so a run only leaves by reconciliation when no sample of it arrived since the last one.
 RECONCILE_INTERVAL = 1.0
 RECONCILE_TIMEOUT = 1.0
 
@@ -167,6 +169,8 @@ class _FollowedRun:
     tracker: RunTracker
     stop_sent: bool = False
     publishers: dict = field(default_factory=dict)
+    # tracker.n_samples_ at the last reconciliation: more since then proves the run alive
+    samples_at_reconcile: int = 0
 
 
 class WatchService:
@@ -314,7 +318,8 @@ class WatchService:
         return len(batch)
 
     def _reconcile(self) -> None:
-        """Ask which run tokens are alive; join the missing runs, let the gone ones leave."""
+        """Ask which run tokens are alive; join the missing runs, let the gone ones (no token,
+        no sample since the last reconciliation) leave."""
         alive = set()
         for reply in self.session.liveliness().get(ALL_ALIVE, timeout=RECONCILE_TIMEOUT):
             if reply.ok is not None:
@@ -325,8 +330,11 @@ class WatchService:
         self._last_reconcile = time.monotonic()
         for run_id in alive - set(self.runs):
             self._events.put(("join", run_id))
-        for run_id in set(self.runs) - alive:
-            self._events.put(("leave", run_id))
+        for run_id, run in self.runs.items():
+            quiet = run.tracker.n_samples_ == run.samples_at_reconcile
+            run.samples_at_reconcile = run.tracker.n_samples_
+            if run_id not in alive and quiet:
+                self._events.put(("leave", run_id))
 
     # ------------------------------------------------------------------ joining and leaving
 
