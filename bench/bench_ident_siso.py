@@ -15,16 +15,12 @@ from flutterscope.ident.siso import (
     prony,
 )
 
-from tests.ident_simulation import (
-    SINUSOID_AMPLITUDES,
-    SINUSOID_DT,
-    SINUSOID_PHASES,
-    SINUSOID_POLES,
-    two_damped_sinusoids,
-)
+from tests.ident_simulation import SINUSOID_AMPLITUDES as AMPLITUDES
+from tests.ident_simulation import SINUSOID_DT as DT
+from tests.ident_simulation import SINUSOID_PHASES as PHASES
+from tests.ident_simulation import SINUSOID_POLES as POLES
+from tests.ident_simulation import two_damped_sinusoids
 
-DT = SINUSOID_DT
-POLES = SINUSOID_POLES
 N_SAMPLES = 400
 N_REALIZATIONS = 500
 
@@ -33,7 +29,7 @@ def main() -> None:
     signal = two_damped_sinusoids(N_SAMPLES)
     noise_std = np.sqrt(np.mean(signal**2) / 10 ** (30 / 10))
     bound = damping_cramer_rao_bound(
-        POLES, SINUSOID_AMPLITUDES, SINUSOID_PHASES, DT, N_SAMPLES, noise_std
+        POLES, AMPLITUDES, PHASES, DT, N_SAMPLES, noise_std
     )
     exact = -POLES.real / np.abs(POLES)
     rng = np.random.default_rng(0)

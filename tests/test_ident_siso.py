@@ -11,18 +11,11 @@ from flutterscope.ident.siso import (
     matrix_pencil,
     prony,
 )
-from ident_simulation import (
-    SINUSOID_AMPLITUDES,
-    SINUSOID_DT,
-    SINUSOID_PHASES,
-    SINUSOID_POLES,
-    two_damped_sinusoids,
-)
-
-DT = SINUSOID_DT
-POLES = SINUSOID_POLES
-AMPLITUDES = SINUSOID_AMPLITUDES
-PHASES = SINUSOID_PHASES
+from ident_simulation import SINUSOID_AMPLITUDES as AMPLITUDES
+from ident_simulation import SINUSOID_DT as DT
+from ident_simulation import SINUSOID_PHASES as PHASES
+from ident_simulation import SINUSOID_POLES as POLES
+from ident_simulation import two_damped_sinusoids
 
 
 def exact_damping(poles=POLES):
