@@ -310,14 +310,13 @@ class LiveView:
         ):
             return
         run.last_prediction_wall_time = now
-        flutter_point = None if flutter_dynamic_pressure is None else flutter_dynamic_pressure
         for panel, values, flutter_value in (
             ("damping", np.asarray(damping_ratio), 0.0),
             ("frequency", np.asarray(frequency), flutter_frequency),
         ):
             self._draw_diagram(
                 f"{root}/diagram/{panel}", run, np.asarray(dynamic_pressure), values,
-                flutter_point, flutter_value,
+                flutter_dynamic_pressure, flutter_value,
             )
 
     def _set_time(self, step: int, time_s: float) -> None:
