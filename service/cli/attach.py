@@ -208,26 +208,13 @@ class _TailSource(_FollowedSource):
         run = dict(self.tail_map.run)
         if "dt" not in run:
             # Not in the map: the spacing of the first two steps (they stay in `rows`).
-            first, second = _peek(rows, 2)
+            first, second = rows.peek(2)
             run["dt"] = second.time - first.time
         run["run_id"] = self.args.run_id or run.get("run_id") or _run_id(Path(self.args.file).stem)
         try:
             return run_info(**run, **self.tail_map.structure)
         except (TypeError, ValueError) as error:
             raise UsageError(f"{self.args.map}: [run] or [structure]: {error}") from None
-
-
-def _peek(rows, count: int):
-    # Take the first rows of a generator and put them back in front of it.
-    taken = []
-    for row in rows.generator:
-        taken.append(row)
-        if len(taken) == count:
-            break
-    if len(taken) < count:
-        raise UsageError(f"the file ended after {len(taken)} time steps; cannot infer dt")
-    rows.pushed_back.extend(taken)
-    return taken
 
 
 class _Rows:
@@ -241,6 +228,18 @@ class _Rows:
         while self.pushed_back:
             yield self.pushed_back.pop(0)
         yield from self.generator
+
+    def peek(self, count: int) -> list:
+        """Take the next ``count`` rows of the generator and put them back in front of it."""
+        taken = []
+        for row in self.generator:
+            taken.append(row)
+            if len(taken) == count:
+                break
+        if len(taken) < count:
+            raise UsageError(f"the file ended after {len(taken)} time steps; cannot infer dt")
+        self.pushed_back.extend(taken)
+        return taken
 
 
 def _publish(args, source: _FollowedSource, info, rows) -> int:
