@@ -441,8 +441,8 @@ class WatchService:
             if accepted is None:
                 if key.endswith("/sample"):
                     run_id = key.split("/")[2]
-                    if run_id not in self.runs and run_id not in self._pending_info:
-                        self._fetch_info(run_id)
+                    if run_id not in self.runs:
+                        self._fetch_info(run_id)  # it skips a run whose info is on its way
                 continue
             if accepted.channel == "sample":
                 samples.setdefault(accepted.run_id, []).append(accepted.message)
