@@ -20,6 +20,7 @@ The two solver runs go in parallel (one core each), about five minutes; the case
 from __future__ import annotations
 
 import shutil
+import subprocess
 import time
 from pathlib import Path
 
@@ -39,8 +40,8 @@ DECIMATION = 5
 FOLDER = Path("runs/bench_openfoam")
 
 
-def solve(density: float) -> tuple[Path, float]:
-    """Prepared case folder and its start time; the solver runs in the background."""
+def solve(density: float) -> tuple[Path, subprocess.Popen]:
+    """Prepared case folder and its solver process, running in the background."""
     case_dir = FOLDER / f"rho-{density:g}"
     shutil.rmtree(case_dir, ignore_errors=True)
     prepare_case(case_dir, stiffness_scale=STIFFNESS_SCALE, rho_inf=density, end_time=END_TIME)
