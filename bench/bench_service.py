@@ -271,11 +271,11 @@ def early_stopping() -> list[tuple]:
 
     model = build_case("typical-section", {"theodorsen": "jones"})
     aerodynamics = fit_roger(model.gaf, lags=np.array([0.0455, 0.3])).aerodynamics
+    probe = SimulationRun(model, aerodynamics, SimulationSettings(
+        dynamic_pressure=model.dynamic_pressure, n_steps=1), run_id="probe")
+    exact = probe.info.reference_flutter_dynamic_pressure  # the same for every seed
     rows = []
     for seed in EARLY_STOP_SEEDS:
-        probe = SimulationRun(model, aerodynamics, SimulationSettings(
-            dynamic_pressure=model.dynamic_pressure, n_steps=1), run_id="probe")
-        exact = probe.info.reference_flutter_dynamic_pressure
         simulation = SimulationRun(model, aerodynamics, SimulationSettings(
             dynamic_pressure=0.5 * exact, n_steps=EARLY_STOP_LIMIT, seed=seed), run_id="early")
         tracker = RunTracker(run_description(simulation.info))
