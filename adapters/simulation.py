@@ -31,7 +31,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from flutterscope.model.statespace import RationalAerodynamics
+from flutterscope.model.statespace import RationalAerodynamics, effective_structure
 
 logger = logging.getLogger(__name__)
 
@@ -177,7 +177,8 @@ class NewmarkSimulation:
                 )
         self.aerodynamics = aerodynamics
         self.dynamic_pressure = float(dynamic_pressure)
-        self.time_scale = reference_length / velocity  # tau = b / V [s]
+        self.reference_length = float(reference_length)
+        self.velocity = float(velocity)
         self.dt = float(dt)
         self.nonlinearities = tuple(nonlinearities)
         self._nonlinear_modes = np.unique([n.mode for n in self.nonlinearities]).astype(int)
@@ -190,6 +191,11 @@ class NewmarkSimulation:
     @property
     def n_modes(self) -> int:
         return self.mass.shape[0]
+
+    @property
+    def time_scale(self) -> float:
+        """``tau = b / V`` [s]: the reduced time of the aerodynamic states."""
+        return self.reference_length / self.velocity
 
     def initial_state(
         self, q0: np.ndarray, qdot0: np.ndarray, excitation0: np.ndarray
@@ -325,13 +331,10 @@ class NewmarkSimulation:
         return qd * np.hstack([aero.q0, tau * aero.q1, tau**2 * aero.q2, aero.output_matrix])
 
     def _effective_structure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``Me, De, Ke`` (appendix A: Q2 adds to the mass, Q1 to the damping, Q0 to the
-        stiffness)."""
-        tau, qd, aero = self.time_scale, self.dynamic_pressure, self.aerodynamics
-        return (
-            self.mass - qd * tau**2 * aero.q2,
-            self.damping - qd * tau * aero.q1,
-            self.stiffness - qd * aero.q0,
+        """``Me, De, Ke`` of :func:`~flutterscope.model.statespace.effective_structure`."""
+        return effective_structure(
+            self.mass, self.damping, self.stiffness, self.aerodynamics,
+            self.reference_length, self.velocity, self.dynamic_pressure,
         )
 
     def _step_matrices(self, beta: float, gamma: float) -> tuple[np.ndarray, np.ndarray]:

@@ -36,7 +36,7 @@ import numpy as np
 from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings, stream_run
 from flutterscope.model.cases import build_case
 from flutterscope.model.rfa import fit_roger
-from flutterscope.model.statespace import aeroelastic_system
+from flutterscope.model.statespace import aeroelastic_system, effective_structure
 from flutterscope.recording import RecordingWriter
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
@@ -87,8 +87,10 @@ def first_order_system(run: SimulationRun) -> tuple[np.ndarray, np.ndarray]:
         model.velocity,
         dynamic_pressure,
     )
-    time_scale = model.reference_length / model.velocity
-    effective_mass = model.mass - dynamic_pressure * time_scale**2 * aero.q2
+    effective_mass, _, _ = effective_structure(
+        model.mass, model.damping, model.stiffness, aero, model.reference_length,
+        model.velocity, dynamic_pressure,
+    )
     inputs = np.zeros((system.shape[0], model.n_modes))
     inputs[model.n_modes : 2 * model.n_modes] = np.linalg.inv(effective_mass)
     return system, inputs

@@ -114,6 +114,33 @@ class RationalAerodynamics:
         return values
 
 
+def effective_structure(
+    mass: np.ndarray,
+    damping: np.ndarray,
+    stiffness: np.ndarray,
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+    velocity: float,
+    dynamic_pressure: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Me, De, Ke``: the structure with the polynomial part of ``Q`` moved to the left.
+
+    Appendix A (eqs. 22-26): ``Q2`` adds to the mass, ``Q1`` to the damping, ``Q0`` to the
+    stiffness, with ``p = s b/V``. Arguments as in :func:`aeroelastic_system`.
+
+    Returns
+    -------
+    effective_mass, effective_damping, effective_stiffness : ndarray, shape (n_modes, n_modes)
+        ``M - qd (b/V)^2 Q2``, ``D - qd (b/V) Q1``, ``K - qd Q0`` [SI].
+    """
+    time_scale = reference_length / velocity  # b/V [s]: p = s b/V
+    return (
+        mass - dynamic_pressure * time_scale**2 * aerodynamics.q2,
+        damping - dynamic_pressure * time_scale * aerodynamics.q1,
+        stiffness - dynamic_pressure * aerodynamics.q0,
+    )
+
+
 def aeroelastic_system(
     mass: np.ndarray,
     damping: np.ndarray,
@@ -146,9 +173,9 @@ def aeroelastic_system(
     n_modes = mass.shape[0]
     n_states = aerodynamics.n_states
     time_scale = reference_length / velocity  # b/V [s]: p = s b/V
-    effective_mass = mass - dynamic_pressure * time_scale**2 * aerodynamics.q2
-    effective_damping = damping - dynamic_pressure * time_scale * aerodynamics.q1
-    effective_stiffness = stiffness - dynamic_pressure * aerodynamics.q0
+    effective_mass, effective_damping, effective_stiffness = effective_structure(
+        mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
+    )
     inverse_mass_times = np.linalg.solve(
         effective_mass,
         np.hstack(
