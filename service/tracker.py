@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.model.flutter import structural_eigenvalues
-from flutterscope.model.statespace import modal_properties
+from flutterscope.model.statespace import modal_eigenvalue, modal_properties
 from flutterscope.monitor import ConvergenceMonitor
 
 logger = logging.getLogger(__name__)
@@ -376,7 +376,7 @@ class RunTracker:
         )
         reason = summary["reason"] if not summary["identifiable"] else self.monitor_.reason_
         if summary["identifiable"]:
-            self._reference_roots = eigenvalue_of(
+            self._reference_roots = modal_eigenvalue(
                 summary["current_frequency"], summary["current_damping_ratio"]
             )
         record = PredictionRecord(
@@ -443,13 +443,6 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
         rows, columns = linear_sum_assignment(np.abs(previous[:, None] - candidates) / scale)
         result[rows] = candidates[columns]
     return result
-
-
-def eigenvalue_of(frequency: np.ndarray, damping_ratio: np.ndarray) -> np.ndarray:
-    """The upper-half-plane eigenvalue with this frequency [rad/s] and damping ratio [-]
-    (the inverse of :func:`~flutterscope.model.statespace.modal_properties`)."""
-    magnitude = frequency / np.sqrt(np.maximum(1.0 - damping_ratio**2, 1e-300))
-    return -damping_ratio * magnitude + 1j * frequency
 
 
 #: Half-width of the grid around the flutter point on which its interval is computed,

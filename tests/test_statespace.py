@@ -4,6 +4,7 @@ import numpy as np
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system,
+    modal_eigenvalue,
     modal_properties,
 )
 
@@ -54,3 +55,9 @@ def test_modal_properties_follow_the_stable_positive_convention():
     frequency, damping_ratio = modal_properties(np.array([-1 + 10j, 2 - 5j, 0.0]))
     np.testing.assert_allclose(frequency, [10.0, 5.0, 0.0])
     np.testing.assert_allclose(damping_ratio, [1 / np.sqrt(101), -2 / np.sqrt(29), 0.0])
+
+
+def test_modal_eigenvalue_inverts_modal_properties_for_oscillatory_roots():
+    roots = np.array([-0.3 + 2.0j, 0.05 + 7.0j, -4.0 + 1.0j])
+    frequency, damping_ratio = modal_properties(roots)
+    np.testing.assert_allclose(modal_eigenvalue(frequency, damping_ratio), roots, rtol=1e-12)

@@ -191,8 +191,8 @@ def _print_table(final, exact_flutter, pk, outcome, max_steps, tracker) -> None:
 def _plot(final, info, path: Path, exact_flutter: float) -> None:
     import numpy as np
     from flutterscope.model.flutter import FlutterDiagram, FlutterPoint
+    from flutterscope.model.statespace import modal_eigenvalue
     from flutterscope.plots import plot_flutter_diagram
-    from flutterscope.tracker import eigenvalue_of
 
     velocity = np.full_like(final.dynamic_pressure, info.velocity)
     density = 2 * final.dynamic_pressure / info.velocity**2
@@ -205,7 +205,7 @@ def _plot(final, info, path: Path, exact_flutter: float) -> None:
         )
     diagram = FlutterDiagram(
         velocity=velocity, density=density, dynamic_pressure=final.dynamic_pressure,
-        eigenvalue=eigenvalue_of(final.frequency, final.damping_ratio),
+        eigenvalue=modal_eigenvalue(final.frequency, final.damping_ratio),
         frequency=final.frequency, damping_ratio=final.damping_ratio, flutter=flutter,
     )
     plot_flutter_diagram(

@@ -216,3 +216,26 @@ def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         -eigenvalues.real, magnitude, out=np.zeros_like(magnitude), where=magnitude > 0
     )
     return np.abs(eigenvalues.imag), damping_ratio
+
+
+def modal_eigenvalue(frequency: np.ndarray, damping_ratio: np.ndarray) -> np.ndarray:
+    """The upper-half-plane eigenvalue of a frequency and damping ratio.
+
+    The inverse of :func:`modal_properties` for oscillatory roots.
+
+    Parameters
+    ----------
+    frequency : array_like, any shape
+        ``|Im lam|`` [rad/s].
+    damping_ratio : array_like, same shape
+        ``-Re lam / |lam|`` [-], below 1 in magnitude.
+
+    Returns
+    -------
+    ndarray of complex, same shape
+        ``lam`` [1/s] with ``Im lam >= 0``.
+    """
+    frequency = np.asarray(frequency, dtype=float)
+    damping_ratio = np.asarray(damping_ratio, dtype=float)
+    magnitude = frequency / np.sqrt(np.maximum(1.0 - damping_ratio**2, 1e-300))
+    return -damping_ratio * magnitude + 1j * frequency
