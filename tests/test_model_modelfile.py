@@ -12,6 +12,7 @@ from flutterscope.model.modelfile import (
     load_model,
     model_from_dict,
     model_to_dict,
+    model_validator,
     save_model,
 )
 
@@ -125,3 +126,11 @@ def test_saved_file_is_valid_json_with_the_issue_layout(tmp_path):
     save_model(build_case("typical-section"), tmp_path / "m.json")
     document = json.loads((tmp_path / "m.json").read_text())
     assert set(document["gaf"]) == {"reduced_frequencies", "real", "imag"}
+
+
+def test_the_schema_validator_is_built_once_for_every_load(document):
+    model_validator.cache_clear()
+    for _ in range(3):
+        model_from_dict(document)
+    assert model_validator.cache_info().misses == 1
+    assert model_validator.cache_info().hits == 2

@@ -37,6 +37,13 @@ def model_schema() -> dict[str, Any]:
     return json.loads(text)
 
 
+@cache
+def model_validator() -> jsonschema.Draft202012Validator:
+    """The validator of :func:`model_schema`, built once: building it (checking the schema,
+    compiling its keywords) costs more than validating a small model."""
+    return jsonschema.Draft202012Validator(model_schema())
+
+
 def load_model(path: str | Path) -> AeroelasticModel:
     """Read and validate a model file.
 
@@ -122,9 +129,7 @@ def model_from_dict(document: Any) -> AeroelasticModel:
     ModelFileError
         On the first defect found, naming the field.
     """
-    error = jsonschema.exceptions.best_match(
-        jsonschema.Draft202012Validator(model_schema()).iter_errors(document)
-    )
+    error = jsonschema.exceptions.best_match(model_validator().iter_errors(document))
     if error is not None:
         raise ModelFileError(f"{_field_name(error.absolute_path)}: {error.message}")
     modes = tuple(document["modes"])
