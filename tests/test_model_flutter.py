@@ -159,3 +159,39 @@ def test_ignore_out_of_range_is_rejected_with_the_allowed_range():
     eigenproblem, start = coalescence_problem()
     with pytest.raises(ValueError, match=r"0 \.\. 1; found \[5\]"):
         trace_branches(eigenproblem, np.array([1.0, 2.0]), np.ones(2), start, ignore=[5])
+
+
+@pytest.mark.parametrize(("arguments", "message"), [
+    (dict(damping=np.eye(3)),
+     r"damping: expected shape \(2, 2\) \(n_modes, n_modes\) like mass; found shape \(3, 3\)"),
+    (dict(aerodynamics=quasi_static(np.zeros((3, 3)))),
+     r"aerodynamics.q0: expected shape \(2, 2\) \(n_modes, n_modes\) like mass; found shape "
+     r"\(3, 3\)"),
+    (dict(aerodynamics=quasi_static(np.array([[0.0, np.inf], [0.0, 0.0]]))),
+     r"aerodynamics.q0: expected finite values; found inf at index \[0, 1\]"),
+    (dict(reference_length=-1.0),
+     r"reference_length: expected a finite number > 0 \[m\]; found -1.0"),
+])
+def test_statespace_eigenproblem_rejects_bad_inputs_when_built(arguments, message):
+    inputs = dict(mass=np.eye(2), damping=np.zeros((2, 2)), stiffness=np.diag([K1, K2]),
+                  aerodynamics=quasi_static(np.zeros((2, 2))), reference_length=1.0)
+    with pytest.raises(ValueError, match=message):
+        statespace_eigenproblem(**{**inputs, **arguments})
+
+
+def test_statespace_eigenproblem_rejects_a_non_positive_velocity_or_negative_density():
+    eigenproblem, _ = coalescence_problem()
+    with pytest.raises(ValueError, match=r"velocity: expected a finite number > 0 \[m/s\]; "
+                                         r"found 0.0"):
+        eigenproblem(0.0, 1.0)
+    with pytest.raises(ValueError, match=r"density: expected a finite number >= 0 "
+                                         r"\[kg/m\^3\]; found -0.1"):
+        eigenproblem(1.0, -0.1)
+
+
+def test_structural_eigenvalues_name_a_non_square_or_non_finite_matrix():
+    with pytest.raises(ValueError, match=r"mass: expected a square matrix .*found shape "
+                                         r"\(2, 3\)"):
+        structural_eigenvalues(np.ones((2, 3)), np.eye(2), np.eye(2))
+    with pytest.raises(ValueError, match=r"stiffness: expected finite values; found nan"):
+        structural_eigenvalues(np.eye(2), np.eye(2), np.full((2, 2), np.nan))

@@ -1,6 +1,9 @@
 """The state-space form of rational aerodynamics against the formulas it encodes."""
 
+import dataclasses
+
 import numpy as np
+import pytest
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system,
@@ -61,3 +64,60 @@ def test_modal_eigenvalue_inverts_modal_properties_for_oscillatory_roots():
     roots = np.array([-0.3 + 2.0j, 0.05 + 7.0j, -4.0 + 1.0j])
     frequency, damping_ratio = modal_properties(roots)
     np.testing.assert_allclose(modal_eigenvalue(frequency, damping_ratio), roots, rtol=1e-12)
+
+
+def _valid_inputs():
+    lags = np.array([0.2, 0.5])
+    aerodynamics = RationalAerodynamics.from_roger(random_roger(2, lags, seed=4), lags)
+    mass = np.diag([2.0, 1.0])
+    stiffness = np.diag([50.0, 300.0])
+    return dict(mass=mass, damping=0.01 * stiffness, stiffness=stiffness,
+                aerodynamics=aerodynamics, reference_length=0.5, velocity=30.0,
+                dynamic_pressure=40.0)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (dict(mass=np.ones((2, 3))), r"mass: expected a square matrix .*found shape \(2, 3\)"),
+    (dict(damping=np.ones((3, 3))),
+     r"damping: expected shape \(2, 2\) \(n_modes, n_modes\) like mass; found shape \(3, 3\)"),
+    (dict(stiffness=np.array([[1.0, np.nan], [0.0, 1.0]])),
+     r"stiffness: expected finite values; found nan at index \[0, 1\]"),
+    (dict(reference_length=0.0), r"reference_length: expected a finite number > 0 \[m\]; "
+                                 r"found 0.0"),
+    (dict(velocity=-3.0), r"velocity: expected a finite number > 0 \[m/s\]; found -3.0"),
+    (dict(dynamic_pressure=np.inf), r"dynamic_pressure: expected a finite number >= 0 \[Pa\]"),
+])
+def test_aeroelastic_system_names_the_bad_field_what_it_expected_and_found(change, message):
+    with pytest.raises(ValueError, match=message):
+        aeroelastic_system(**{**_valid_inputs(), **change})
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("q1", np.zeros((3, 3)), r"aerodynamics.q1: expected shape \(2, 2\) \(n_modes, n_modes\) "
+                             r"like mass; found shape \(3, 3\)"),
+    ("input_matrix", np.zeros((4, 3)), r"aerodynamics.input_matrix: expected shape \(4, 2\) "
+                                       r"\(n_states, n_modes\); found shape \(4, 3\)"),
+    ("output_matrix", np.zeros((2, 3)), r"aerodynamics.output_matrix: expected shape "
+                                        r"\(2, 4\) \(n_modes, n_states\)"),
+    ("state_matrix", np.full((4, 4), np.nan), r"aerodynamics.state_matrix: expected finite"),
+])
+def test_aeroelastic_system_checks_the_shapes_and_values_of_the_aerodynamics(field, value,
+                                                                              message):
+    inputs = _valid_inputs()
+    inputs["aerodynamics"] = dataclasses.replace(inputs["aerodynamics"], **{field: value})
+    with pytest.raises(ValueError, match=message):
+        aeroelastic_system(**inputs)
+
+
+def test_a_zero_dynamic_pressure_is_the_structure_alone():
+    inputs = _valid_inputs()
+    system = aeroelastic_system(**{**inputs, "dynamic_pressure": 0.0})
+    # With no load the displacement block's roots are those of M q'' + D q' + K q = 0.
+    structural = np.linalg.eigvals(np.block([
+        [np.zeros((2, 2)), np.eye(2)],
+        [-np.linalg.solve(inputs["mass"], inputs["stiffness"]),
+         -np.linalg.solve(inputs["mass"], inputs["damping"])],
+    ]))
+    roots = np.linalg.eigvals(system)
+    for root in structural:
+        assert np.min(np.abs(roots - root)) < 1e-9 * abs(root)

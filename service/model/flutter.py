@@ -42,8 +42,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from flutterscope.model.statespace import (
     RationalAerodynamics,
-    aeroelastic_system,
+    aeroelastic_system_unchecked,
     modal_properties,
+    validate_aeroelastic_inputs,
+    validate_number,
+    validate_structure,
 )
 from scipy.optimize import brentq, linear_sum_assignment
 
@@ -151,15 +154,7 @@ def structural_eigenvalues(
         upper-half-plane root; a mode with two real roots (rigid body, overdamped) gives
         the one of smaller magnitude, the slow one.
     """
-    mass, damping, stiffness = (
-        _square_matrix(matrix, name)
-        for matrix, name in ((mass, "mass"), (damping, "damping"), (stiffness, "stiffness"))
-    )
-    if damping.shape != mass.shape or stiffness.shape != mass.shape:
-        raise ValueError(
-            f"mass, damping and stiffness must have one shape; found {mass.shape}, "
-            f"{damping.shape} and {stiffness.shape}"
-        )
+    mass, damping, stiffness = validate_structure(mass, damping, stiffness)
     n_modes = mass.shape[0]
     roots, _ = quadratic_eigenproblem(mass, damping, stiffness)
     oscillatory = roots[roots.imag > 0]
@@ -213,27 +208,32 @@ def statespace_eigenproblem(
     aerodynamics : RationalAerodynamics
         Rational approximation of ``Q(p)``.
     reference_length : float
-        ``b`` [m].
+        ``b`` [m], > 0.
 
     Returns
     -------
     callable ``(velocity [m/s], density [kg/m^3]) -> (eigenvalues, shapes)``
         All ``2 n_modes + n_states`` eigenvalues of the appendix-A system matrix [1/s] and
-        the ``q`` part of each eigenvector, shape ``(n_modes, 2 n_modes + n_states)``.
+        the ``q`` part of each eigenvector, shape ``(n_modes, 2 n_modes + n_states)``;
+        ``velocity`` finite and > 0, ``density`` finite and >= 0.
+
+    Raises
+    ------
+    ValueError
+        From :func:`~flutterscope.model.statespace.validate_aeroelastic_inputs`, now (and
+        from the closure for a bad velocity or density); the message names the field.
     """
-    mass, damping, stiffness = (
-        np.asarray(matrix, dtype=float) for matrix in (mass, damping, stiffness)
+    # Checked once here; the closure is called thousands of times in a sweep.
+    mass, damping, stiffness = validate_aeroelastic_inputs(
+        mass, damping, stiffness, aerodynamics, reference_length
     )
     n_modes = mass.shape[0]
-    if aerodynamics.n_modes != n_modes:
-        raise ValueError(
-            f"aerodynamics must have {n_modes} modes like the mass matrix; "
-            f"found {aerodynamics.n_modes}"
-        )
 
     def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+        validate_number(velocity, "velocity", "[m/s]")
+        validate_number(density, "density", "[kg/m^3]", allow_zero=True)
         dynamic_pressure = 0.5 * density * velocity**2
-        system = aeroelastic_system(
+        system = aeroelastic_system_unchecked(
             mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
         )
         eigenvalues, eigenvectors = np.linalg.eig(system)
@@ -553,9 +553,3 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
         mode=mode,
     )
 
-
-def _square_matrix(matrix, name: str) -> np.ndarray:
-    matrix = np.asarray(matrix, dtype=float)
-    if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:
-        raise ValueError(f"{name} must be a square matrix; found shape {matrix.shape}")
-    return matrix

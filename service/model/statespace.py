@@ -141,6 +141,128 @@ def effective_structure(
     )
 
 
+def validate_structure(
+    mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``mass, damping, stiffness`` as float arrays, or ``ValueError`` naming the matrix.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : array_like, shape (n_modes, n_modes)
+        Generalized structural matrices [kg], [kg/s], [N/m]; finite, ``n_modes >= 1``.
+
+    Returns
+    -------
+    mass, damping, stiffness : ndarray of float, shape (n_modes, n_modes)
+    """
+    mass = np.asarray(mass, dtype=float)
+    if mass.ndim != 2 or mass.shape[0] != mass.shape[1] or mass.shape[0] == 0:
+        raise ValueError(
+            f"mass: expected a square matrix of shape (n_modes, n_modes), n_modes >= 1; "
+            f"found shape {mass.shape}"
+        )
+    matrices = {"mass": mass}
+    for name, matrix in (("damping", damping), ("stiffness", stiffness)):
+        matrices[name] = _shaped(matrix, name, mass.shape, "(n_modes, n_modes) like mass")
+    for name, matrix in matrices.items():
+        _finite(matrix, name)
+    return matrices["mass"], matrices["damping"], matrices["stiffness"]
+
+
+def validate_aeroelastic_inputs(
+    mass: np.ndarray,
+    damping: np.ndarray,
+    stiffness: np.ndarray,
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+    *,
+    velocity: float | None = None,
+    dynamic_pressure: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checks of :func:`aeroelastic_system`: ``ValueError`` naming the field, what was
+    expected and what was found.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : array_like, shape (n_modes, n_modes)
+        See :func:`validate_structure`.
+    aerodynamics : RationalAerodynamics
+        ``q0, q1, q2`` of shape (n_modes, n_modes), ``state_matrix`` (n_states, n_states),
+        ``input_matrix`` (n_states, n_modes), ``output_matrix`` (n_modes, n_states); finite.
+    reference_length : float
+        ``b`` [m], finite and > 0.
+    velocity : float, optional
+        ``V`` [m/s], finite and > 0 (checked when given).
+    dynamic_pressure : float, optional
+        [Pa], finite and >= 0 (checked when given).
+
+    Returns
+    -------
+    mass, damping, stiffness : ndarray of float, shape (n_modes, n_modes)
+    """
+    mass, damping, stiffness = validate_structure(mass, damping, stiffness)
+    n_modes = mass.shape[0]
+    state_shape = np.shape(aerodynamics.state_matrix)
+    n_states = state_shape[0] if state_shape else 0
+    like_mass = "(n_modes, n_modes) like mass"
+    expected = {
+        "q0": ((n_modes, n_modes), like_mass),
+        "q1": ((n_modes, n_modes), like_mass),
+        "q2": ((n_modes, n_modes), like_mass),
+        "state_matrix": ((n_states, n_states), "(n_states, n_states)"),
+        "input_matrix": ((n_states, n_modes), "(n_states, n_modes)"),
+        "output_matrix": ((n_modes, n_states), "(n_modes, n_states)"),
+    }
+    for name, (shape, meaning) in expected.items():
+        field = f"aerodynamics.{name}"
+        _finite(_shaped(getattr(aerodynamics, name), field, shape, meaning), field)
+    validate_number(reference_length, "reference_length", "[m]")
+    if velocity is not None:
+        validate_number(velocity, "velocity", "[m/s]")
+    if dynamic_pressure is not None:
+        validate_number(dynamic_pressure, "dynamic_pressure", "[Pa]", allow_zero=True)
+    return mass, damping, stiffness
+
+
+def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = False) -> float:
+    """``value`` as a float when it is finite and > 0 (>= 0 with ``allow_zero``).
+
+    Parameters
+    ----------
+    value : float
+    name : str
+        The field named in the message.
+    unit : str
+        Its unit, e.g. ``[m/s]``.
+    allow_zero : bool
+        Whether 0 is allowed.
+    """
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if not (np.isfinite(number) and (number >= 0 if allow_zero else number > 0)):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name}: expected a finite number {bound} {unit}; found {value!r}")
+    return number
+
+
+def _shaped(matrix, field: str, shape: tuple[int, ...], meaning: str) -> np.ndarray:
+    matrix = np.asarray(matrix, dtype=float)
+    if matrix.shape != shape:
+        raise ValueError(f"{field}: expected shape {shape} {meaning}; found shape {matrix.shape}")
+    return matrix
+
+
+def _finite(matrix: np.ndarray, field: str) -> None:
+    bad = np.argwhere(~np.isfinite(matrix))
+    if len(bad):
+        index = tuple(int(i) for i in bad[0])
+        raise ValueError(
+            f"{field}: expected finite values; found {matrix[index]} at index {list(index)}"
+        )
+
+
 def aeroelastic_system(
     mass: np.ndarray,
     damping: np.ndarray,
@@ -159,17 +281,50 @@ def aeroelastic_system(
     aerodynamics : RationalAerodynamics
         Rational approximation of ``Q`` with ``n_states`` aerodynamic states.
     reference_length : float
-        ``b`` [m].
+        ``b`` [m], > 0.
     velocity : float
-        ``V`` [m/s]; it turns reduced time into physical time.
+        ``V`` [m/s], > 0; it turns reduced time into physical time.
     dynamic_pressure : float
-        [Pa].
+        [Pa], finite and >= 0.
 
     Returns
     -------
     ndarray, shape (2 n_modes + n_states, 2 n_modes + n_states)
         ``S`` in ``X' = S X``, ``X = [q, q', x_a]`` [1/s].
+
+    Raises
+    ------
+    ValueError
+        A matrix of the wrong shape or with a non-finite value, ``b`` or ``V`` not > 0, a
+        negative dynamic pressure (:func:`validate_aeroelastic_inputs`); the message names
+        the field.
     """
+    mass, damping, stiffness = validate_aeroelastic_inputs(
+        mass,
+        damping,
+        stiffness,
+        aerodynamics,
+        reference_length,
+        velocity=velocity,
+        dynamic_pressure=dynamic_pressure,
+    )
+    return aeroelastic_system_unchecked(
+        mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
+    )
+
+
+def aeroelastic_system_unchecked(
+    mass: np.ndarray,
+    damping: np.ndarray,
+    stiffness: np.ndarray,
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+    velocity: float,
+    dynamic_pressure: float,
+) -> np.ndarray:
+    """:func:`aeroelastic_system` without its checks, for a caller that validated the
+    structure and aerodynamics once (:func:`validate_aeroelastic_inputs`) and builds the
+    system at many flight conditions. Parameters and result as there."""
     n_modes = mass.shape[0]
     n_states = aerodynamics.n_states
     time_scale = reference_length / velocity  # b/V [s]: p = s b/V
