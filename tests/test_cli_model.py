@@ -103,3 +103,32 @@ def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):
     assert "largest" in out
     assert path.read_bytes().startswith(PNG_SIGNATURE)
 
+
+
+def test_flutter_set_on_a_case_gives_the_model_file_written_with_the_same_set(tmp_path, capsys):
+    path = tmp_path / "heavy.json"
+    assert main(["case", "typical-section", "--set", "mu=40", "-o", str(path)]) == 0
+    capsys.readouterr()
+    assert main(["flutter", str(path), "--json", "--points", "30"]) == 0
+    from_file = json.loads(capsys.readouterr().out)["flutter"]
+    assert main(["flutter", "typical-section", "--set", "mu=40", "--json", "--points", "30"]) == 0
+    from_case = json.loads(capsys.readouterr().out)["flutter"]
+    assert main(["flutter", "typical-section", "--json", "--points", "30"]) == 0
+    default = json.loads(capsys.readouterr().out)["flutter"]
+    assert from_case == from_file
+    assert from_case["velocity"] != pytest.approx(default["velocity"], rel=1e-3)
+
+
+@pytest.mark.parametrize("command", [["flutter"], ["sim", "--dynamic-pressure", "1",
+                                                   "--record", "x.mcap"]])
+def test_set_is_checked_alike_by_every_command_that_takes_a_model(command, tmp_path, capsys):
+    path = tmp_path / "section.json"
+    assert main(["case", "typical-section", "-o", str(path)]) == 0
+    capsys.readouterr()
+    name, *options = command
+    assert main([name, str(path), "--set", "mu=40", *options]) == 2
+    assert "--set applies to built-in cases, not to model files" in capsys.readouterr().err
+    assert main([name, "typical-section", "--set", "mu", *options]) == 2
+    assert "--set expects KEY=VALUE; got 'mu'" in capsys.readouterr().err
+    assert main([name, "typical-section", "--set", "nu=1", *options]) == 2
+    assert "case 'typical-section' has no parameter 'nu'" in capsys.readouterr().err

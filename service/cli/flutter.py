@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 
@@ -14,7 +15,7 @@ def register(subparsers) -> None:
                     "the flutter point (first zero crossing of a damping ratio, positive = "
                     "stable) to 1e-4 relative. Frequencies in rad/s.",
     )
-    parser.add_argument("model", metavar="MODEL|CASE", help="model file or built-in case name")
+    add_model_arguments(parser)
     parser.add_argument("--method", choices=("pk", "statespace"), default="pk",
                         help="p-k on the table, or the state space of a rational fit "
                              "(default pk)")
@@ -32,19 +33,40 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def resolve_model(text: str):
-    """A model file path or a built-in case name -> AeroelasticModel (UsageError if bad)."""
+def add_model_arguments(parser) -> None:
+    """The ``MODEL|CASE`` argument and its ``--set KEY=VALUE`` (:func:`resolve_model`)."""
+    parser.add_argument("model", metavar="MODEL|CASE", help="model file (JSON) or built-in case")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="parameter of a built-in case (repeatable)")
+
+
+def resolve_model(text: str, overrides: Sequence[str] = ()):
+    """A model file path or a built-in case name -> AeroelasticModel (UsageError if bad).
+
+    Parameters
+    ----------
+    text : str
+        A model file (JSON) or the name of a built-in case.
+    overrides : sequence of str
+        ``KEY=VALUE`` parameters of the built-in case (``--set``); a model file takes none.
+    """
     from flutterscope.cli import UsageError
+    from flutterscope.cli.case import parse_overrides
     from flutterscope.model.cases import CASES, build_case
     from flutterscope.model.modelfile import ModelFileError, load_model
 
     if Path(text).exists():
+        if overrides:
+            raise UsageError("--set applies to built-in cases, not to model files")
         try:
             return load_model(text)
         except ModelFileError as error:
             raise UsageError(str(error)) from None
     if text in CASES:
-        return build_case(text)
+        try:
+            return build_case(text, parse_overrides(list(overrides)))
+        except ValueError as error:
+            raise UsageError(str(error)) from None
     raise UsageError(
         f"{text!r} is neither a model file nor a built-in case ({', '.join(sorted(CASES))})"
     )
@@ -69,7 +91,7 @@ def run(args) -> int:
     from flutterscope.model.analysis import diagram_report, flutter_analysis
     from tqdm import tqdm
 
-    model = resolve_model(args.model)
+    model = resolve_model(args.model, args.overrides)
     if (args.start is None) != (args.stop is None):
         raise UsageError("--from and --to go together: give both or neither")
     index = 0 if args.sweep == "velocity" else 1

@@ -23,14 +23,10 @@ def register(subparsers) -> None:
         help="simulate a model at one dynamic pressure (Newmark), record and/or publish it",
         description=__doc__,
     )
-    parser.add_argument("model", metavar="MODEL|CASE", help="model file (JSON) or built-in case")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="parameter of a built-in case (repeatable)",
-    )
+    from flutterscope.cli.flutter import add_model_arguments
+    from flutterscope.wire.session import add_publisher_arguments
+
+    add_model_arguments(parser)
     parser.add_argument(
         "--dynamic-pressure",
         type=float,
@@ -94,18 +90,17 @@ def register(subparsers) -> None:
         help="publish over zenoh step by step; stops on a Control STOP",
     )
     parser.add_argument("--run-id", help="run id (default sim-<UTC time>)")
-    from flutterscope.wire.session import add_publisher_arguments
-
     add_publisher_arguments(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.simulation_run import SimulationRun
+    from flutterscope.cli.flutter import resolve_model
 
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
-    model = _load_model(args.model, args.set)
+    model = resolve_model(args.model, args.overrides)
     aerodynamics = _rational_fit(model, args.lags)
     settings = _settings(args, model)
     run_id = args.run_id or time.strftime("sim-%Y%m%dT%H%M%SZ", time.gmtime())
@@ -209,23 +204,6 @@ def _mode_value(text: str, modes: tuple[str, ...], option: str) -> tuple[int, fl
         return index, float(value)
     except ValueError:
         raise UsageError(f"{option}: value {value!r} is not a number") from None
-
-
-def _load_model(spec: str, overrides: list[str]):
-    from flutterscope.model.cases import CASES, build_case
-    from flutterscope.model.modelfile import load_model
-
-    try:
-        if Path(spec).is_file():
-            if overrides:
-                raise UsageError("--set applies to built-in cases, not to model files")
-            return load_model(spec)
-        if spec in CASES:
-            pairs = dict(item.partition("=")[::2] for item in overrides)
-            return build_case(spec, pairs)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
-    raise UsageError(f"{spec!r} is neither a model file nor a built-in case {sorted(CASES)}")
 
 
 def _rational_fit(model, lags_text: str | None):
