@@ -275,17 +275,27 @@ def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[
     return encode_samples(first_step, time, vectors)
 
 
-def stream_run(run: SimulationRun, *, writer=None, publisher=None) -> tuple[int, bool]:
+def stream_run(
+    run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None
+) -> tuple[int, bool]:
     """Produce the whole run into a recording and/or over zenoh, chunk by chunk.
 
     Parameters
     ----------
+    run : SimulationRun
+        Or anything with its ``info`` and ``chunks()``.
     writer : RecordingWriter, optional
         Gets the RunInfo and every sample, ``log_time`` = start + simulated time (so that a
         replay paces by the simulation).
     publisher : RunPublisher, optional
         Open; gets every sample until a Control STOP arrives (the recording then ends at
         the same sample).
+    pace : float, optional
+        Publish at most this many samples per second of wall-clock time [1/s], as a solver
+        of that speed would (sample ``n`` goes out no earlier than ``n / pace`` s after
+        sample 0); a run that falls behind catches up without sleeping. Steps per second, not
+        a real-time factor, because a solver's speed is counted in steps. Needs
+        ``publisher``; ``None`` (default): as fast as the subscribers take them.
 
     Returns
     -------
@@ -294,17 +304,29 @@ def stream_run(run: SimulationRun, *, writer=None, publisher=None) -> tuple[int,
     stopped : bool
         Whether a Control STOP ended the run early.
     """
+    if pace is not None:
+        if publisher is None:
+            raise ValueError("pace needs a publisher: a recording alone is written at once")
+        if not (np.isfinite(pace) and pace > 0):
+            raise ValueError(f"pace must be a finite number > 0 [samples/s]; got {pace!r}")
     info = run.info
     start_ns = time.time_ns()
     sample_topic = run_key(info.run_id, "sample")
     if writer is not None:
         writer.write_message(run_key(info.run_id, "info"), info, log_time=start_ns)
     n_samples = 0
+    first_published = None  # the pace counts from the first sample, not from set-up
     for first_step, chunk in run.chunks():
         datas = encoded_samples(first_step, info.dt, chunk)
         if publisher is not None:
-            for data in datas:
-                if publisher.stop_requested:
+            for index, data in enumerate(datas, start=n_samples):
+                if pace is not None:
+                    now = time.perf_counter()
+                    first_published = now if first_published is None else first_published
+                    ahead = index / pace - (now - first_published)
+                    if ahead > 0:
+                        time.sleep(ahead)
+                if publisher.stop_requested:  # after the wait: a STOP may come during it
                     break
                 publisher.publish_encoded(data)
             datas = datas[: publisher.n_published - n_samples]

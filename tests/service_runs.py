@@ -15,8 +15,9 @@ from functools import lru_cache
 import numpy as np
 from flutterscope.adapters.publisher import RunPublisher
 from flutterscope.adapters.simulation import NewmarkSimulation, Trajectory, default_time_step
+from flutterscope.adapters.simulation_run import stream_run
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import decode, make_sample
+from flutterscope.wire.codec import decode
 from ident_simulation import typical_section
 
 MODES = ("plunge", "pitch")
@@ -32,10 +33,9 @@ class SimulatedRun:
     def n_steps(self) -> int:
         return self.trajectory.n_steps
 
-    def sample(self, step: int) -> pb.Sample:
-        t = self.trajectory
-        return make_sample(step, step * self.info.dt, t.q[step], t.qdot[step], t.qddot[step],
-                           t.force[step], t.excitation[step])
+    def chunks(self):
+        """The whole run as one chunk, as :meth:`SimulationRun.chunks` yields them."""
+        yield 0, self.trajectory
 
     def arrays(self, steps: slice = slice(None)):
         """(step, time, q, qdot, force, qddot) of the tracker's ``add_samples``."""
@@ -73,30 +73,34 @@ def jones_run(run_id: str = "jones", n_steps: int = 3000, seed: int = 1) -> Simu
 
 
 class PublishedRun(threading.Thread):
-    """Publish a simulated run over zenoh, paced, obeying Control STOP (as the sim does)."""
+    """Publish a simulated run over zenoh, paced, obeying Control STOP: the sim's own
+    :func:`~flutterscope.adapters.simulation_run.stream_run`, in a thread.
+
+    ``pace`` [samples/s], ``None``: as fast as the subscribers take them. ``n_published``
+    counts the samples put so far, ``stopped_at`` is the count when a STOP ended the run.
+    """
 
     def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=5.0):
         super().__init__(daemon=True)
         self.run_data, self.port, self.pace = run, port, pace
         self.wait_for_subscriber = wait_for_subscriber
-        self.published = []
+        self.publisher = None
         self.stopped_at = None
         self.error = None
+
+    @property
+    def n_published(self) -> int:
+        return 0 if self.publisher is None else self.publisher.n_published
 
     def run(self):
         try:
             with RunPublisher(self.run_data.info, role="client", port=self.port,
                               wait_for_subscriber=self.wait_for_subscriber) as publisher:
-                started = time.perf_counter()
-                for step in range(self.run_data.n_steps):
-                    if publisher.stop_requested:
-                        self.stopped_at = step
-                        break
-                    publisher.publish(self.run_data.sample(step))
-                    self.published.append(step)
-                    ahead = (step + 1) / self.pace - (time.perf_counter() - started)
-                    if ahead > 0:
-                        time.sleep(ahead)
+                self.publisher = publisher
+                n_samples, stopped = stream_run(self.run_data, publisher=publisher,
+                                                pace=self.pace)
+                if stopped:
+                    self.stopped_at = n_samples
         except Exception as error:  # reported by the test
             self.error = error
 

@@ -57,8 +57,8 @@ def test_kill_9_and_restart_leave_the_run_and_its_recording_intact(tmp_path):
             wait_for(lambda: observer.messages["prediction"], 60, "a first prediction")
             first.send_signal(signal.SIGKILL)
             first.wait(10)
-            published_at_kill = len(publisher.published)
-            wait_for(lambda: len(publisher.published) > published_at_kill + 500, 30,
+            published_at_kill = publisher.n_published
+            wait_for(lambda: publisher.n_published > published_at_kill + 500, 30,
                      "the run to go on without the service")
             second = start_service(port, tmp_path / "service-2.mcap")
             wait_for(lambda: publisher.stopped_at is not None, 120, "the restarted service's stop")

@@ -49,7 +49,7 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run():
     with open_session(role="router", port=port) as router:
         publisher = PublishedRun(run, port, wait_for_subscriber=0.0)
         publisher.start()
-        while len(publisher.published) < 2000:
+        while publisher.n_published < 2000:
             time.sleep(0.01)
         with open_session(role="client", port=port) as session, \
                 WatchService(session, tracker_options=TRACKING) as service:
@@ -71,7 +71,7 @@ def test_eight_runs_at_once_arrive_complete_and_each_gets_its_prediction():
     with open_session(role="router", port=port) as session:
         with WatchService(session, stop_when="never",
                           tracker_options=dict(predict_every=1000, estimate_every=1000)) as service:
-            publishers = [PublishedRun(run, port, pace=1e9) for run in runs]
+            publishers = [PublishedRun(run, port, pace=None) for run in runs]
             for publisher in publishers:
                 publisher.start()
             serve_until(service, lambda: len(service.finished) == 8, timeout=120)
@@ -93,7 +93,7 @@ def test_a_service_keyed_to_one_run_follows_only_that_run():
     with open_session(role="router", port=port) as session, \
             WatchService(session, key="flutterscope/run/chosen/*", stop_when="never",
                          tracker_options=dict(predict_every=1000)) as service:
-        publishers = [PublishedRun(run, port, pace=1e9) for run in (chosen, other)]
+        publishers = [PublishedRun(run, port, pace=None) for run in (chosen, other)]
         for publisher in publishers:
             publisher.start()
         serve_until(service, lambda: "chosen" in service.finished)

@@ -138,3 +138,30 @@ def test_duration_with_the_default_step_sets_the_number_of_samples(tmp_path):
     info, samples = simulate(tmp_path, "--duration", "100")
     assert len(samples) == round(100 / info.dt) + 1
     assert samples[-1].time == pytest.approx(100, abs=info.dt)
+
+
+def test_a_paced_published_run_goes_no_faster_than_its_pace(capsys):
+    port = free_port()
+    arrivals = []
+    with open_session(role="router", port=port) as session:
+        subscriber = session.declare_subscriber(
+            run_key("paced", "sample"),
+            lambda sample: arrivals.append((time.perf_counter(),
+                                            pb.Sample.FromString(sample.payload.to_bytes()))),
+        )
+        try:
+            assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "400",
+                         "--publish", "--pace", "1000", "--run-id", "paced", "--zenoh-role",
+                         "client", "--zenoh-port", str(port)]) == 0
+            deadline = time.monotonic() + 10
+            while len(arrivals) < 400 and time.monotonic() < deadline:
+                time.sleep(0.01)
+        finally:
+            subscriber.undeclare()
+    assert [sample.step for _, sample in arrivals] == list(range(400))
+    times = np.array([arrived for arrived, _ in arrivals])
+    # Sample n leaves no earlier than n / pace after the first one (1 ms of slack: latency).
+    assert np.all(times - times[0] >= np.arange(400) / 1000 - 1e-3)
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--record", "x.mcap",
+                 "--pace", "1000"]) == 2
+    assert "--pace goes with --publish" in capsys.readouterr().err

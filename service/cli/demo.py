@@ -139,25 +139,13 @@ def _run_system(simulation, directory: Path, args) -> dict:
 def _simulate(simulation, port: int, pace: float, published: dict) -> None:
     """The built-in simulation as a solver runs: paced, publishing, obeying Control STOP."""
     from flutterscope.adapters.publisher import RunPublisher
-    from flutterscope.wire.codec import make_sample
+    from flutterscope.adapters.simulation_run import stream_run
 
     try:
         with RunPublisher(simulation.info, role="client", port=port) as publisher:
-            started = time.perf_counter()
-            dt = simulation.dt
-            for first_step, chunk in simulation.chunks():
-                for index in range(chunk.n_steps):
-                    if publisher.stop_requested:
-                        published["stopped"] = True
-                        return
-                    step = first_step + index
-                    publisher.publish(make_sample(
-                        step, step * dt, chunk.q[index], chunk.qdot[index], chunk.qddot[index],
-                        chunk.force[index], chunk.excitation[index]))
-                    published["steps"] = step + 1
-                    ahead = (step + 1) / pace - (time.perf_counter() - started)
-                    if ahead > 0:
-                        time.sleep(ahead)
+            published["steps"], published["stopped"] = stream_run(
+                simulation, publisher=publisher, pace=pace
+            )
     except Exception as error:  # reported by the main thread
         published["error"] = error
 

@@ -89,6 +89,13 @@ def register(subparsers) -> None:
         action="store_true",
         help="publish over zenoh step by step; stops on a Control STOP",
     )
+    parser.add_argument(
+        "--pace",
+        type=float,
+        metavar="STEPS_PER_S",
+        help="with --publish: at most this many steps per second, as a solver of that speed "
+        "would run (default: as fast as the subscribers take them)",
+    )
     parser.add_argument("--run-id", help="run id (default sim-<UTC time>)")
     add_publisher_arguments(parser)
     parser.set_defaults(func=run)
@@ -100,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
+    if args.pace is not None and not (args.publish and 0 < args.pace < float("inf")):
+        raise UsageError(f"--pace goes with --publish and must be > 0; got {args.pace}")
     model = resolve_model(args.model, args.overrides)
     aerodynamics = _rational_fit(model, args.lags)
     settings = _settings(args, model)
@@ -157,7 +166,7 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
                     wait_for_subscriber=args.wait_for_subscriber,
                 )
             )
-        return stream_run(simulation_run, writer=writer, publisher=publisher)
+        return stream_run(simulation_run, writer=writer, publisher=publisher, pace=args.pace)
 
 
 def _settings(args, model):
