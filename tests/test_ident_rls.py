@@ -1,7 +1,11 @@
-"""Recursive least squares in square-root form against batch least squares."""
+"""Recursive least squares in square-root form against batch least squares; the rational
+regressor's rows against the exact lag filter; the trusted Samples slice against validation."""
 
 import numpy as np
 import pytest
+import scipy.integrate
+from flutterscope.ident.data import Samples
+from flutterscope.ident.regressors import RationalRegressor, build_regressors
 from flutterscope.ident.rls import RecursiveLeastSquares, batch_least_squares
 
 
@@ -106,3 +110,87 @@ def test_residual_variance_before_enough_samples_says_how_many_are_needed():
     rls = RecursiveLeastSquares(n_parameters=3, n_outputs=1).update(np.ones(3), np.ones(1))
     with pytest.raises(ValueError, match="more than 3 effective samples; found 1.0"):
         _ = rls.residual_variance_
+
+
+def test_update_rejects_a_regressor_or_target_of_the_wrong_length():
+    rls = RecursiveLeastSquares(n_parameters=3, n_outputs=2)
+    with pytest.raises(ValueError, match="regressor of 3 values and a target of 2; found 4 and 2"):
+        rls.update(np.ones(4), np.ones(2))
+    with pytest.raises(ValueError, match="found 3 and 1"):
+        rls.update(np.ones(3), np.ones(1))
+
+
+def test_learned_matrices_are_read_only_views_of_the_state():
+    rls = RecursiveLeastSquares(n_parameters=3, n_outputs=2).update(np.ones(3), np.ones(2))
+    for matrix in (rls.coefficients_, rls.sqrt_covariance_):
+        with pytest.raises(ValueError, match="read-only"):
+            matrix[0, 0] = 1.0
+
+
+def lag_state_by_quadrature(velocity, rate, end):
+    """``y(end) = int_0^end e^(-rate (end - s)) q'(s) ds``: the lag filter from rest."""
+    return scipy.integrate.quad(lambda s: np.exp(-rate * (end - s)) * velocity(s), 0.0, end,
+                                epsabs=1e-14, epsrel=1e-13)[0]
+
+
+@pytest.mark.parametrize("use_acceleration", [True, False])
+def test_rational_regressor_rows_equal_the_exact_lag_filter(use_acceleration):
+    # The cubic hold is exact for a cubic q', the first-order hold for a linear one; the
+    # reference integrates y' = q' - (V/b) beta y by quadrature of its convolution integral.
+    lags, time_scale, dt, dynamic_pressure = np.array([0.05, 0.7]), 0.02, 0.004, 800.0
+    degree = 3 if use_acceleration else 1
+    rng = np.random.default_rng(5)
+    velocities = [np.polynomial.Polynomial(rng.standard_normal(degree + 1)) for _ in range(2)]
+    builder = RationalRegressor(n_modes=2, lags=lags, use_acceleration=use_acceleration,
+                                time_scale=time_scale, dynamic_pressure=dynamic_pressure, dt=dt)
+    times = dt * np.arange(60)
+    qdot = np.stack([v(times) for v in velocities], axis=1)
+    qddot = np.stack([v.deriv()(times) for v in velocities], axis=1)
+    q = np.stack([v.integ()(times) for v in velocities], axis=1)
+    force = rng.standard_normal(q.shape)
+    regressors, targets = build_regressors(
+        builder, Samples(dt=dt, q=q, qdot=qdot, qddot=qddot, force=force)
+    )
+    n_direct = 2 + int(use_acceleration)
+    direct = [q, time_scale * qdot, time_scale**2 * qddot][:n_direct]
+    np.testing.assert_array_equal(regressors[:, : 2 * n_direct], np.hstack(direct))
+    np.testing.assert_allclose(targets, force / dynamic_pressure, rtol=1e-15, atol=0)
+    lag_part = regressors[:, 2 * n_direct :].reshape(len(times), len(lags), 2)
+    for k in (0, 1, 17, 59):
+        for j, beta in enumerate(lags):
+            for mode, velocity in enumerate(velocities):
+                expected = lag_state_by_quadrature(velocity, beta / time_scale, times[k])
+                assert abs(lag_part[k, j, mode] - expected) < 1e-12 * (1 + abs(expected))
+    assert builder.names[2 * n_direct] == "y(beta=0.05)[0]"
+
+
+def test_sliced_samples_equal_the_validated_construction_bit_for_bit():
+    rng = np.random.default_rng(6)
+    signals = {name: rng.standard_normal((20, 3)) for name in ("q", "qdot", "qddot", "force")}
+    samples = Samples(dt=0.01, **signals)
+    for index in (slice(4, 5), slice(2, 17, 3), slice(15, 3, -2), slice(30, 40)):
+        rows = samples[index]
+        validated = Samples(dt=0.01, **{name: value[index] for name, value in signals.items()})
+        assert rows.dt == validated.dt and type(rows.dt) is type(validated.dt)
+        for name in signals:
+            found, expected = getattr(rows, name), getattr(validated, name)
+            assert found.dtype == expected.dtype
+            np.testing.assert_array_equal(found, expected, strict=True)
+    without_acceleration = Samples(dt=0.01, q=signals["q"], qdot=signals["qdot"],
+                                   force=signals["force"])
+    assert without_acceleration[1:2].qddot is None
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"force": [[1.0, np.nan]]}, r"Samples.force must be finite; found NaN"),
+        ({"dt": "fast"}, r"Samples.dt must be a positive step in seconds; found 'fast'"),
+        ({"dt": -0.1}, r"Samples.dt must be a positive step in seconds; found -0.1"),
+        ({"qdot": [1.0, 2.0, 3.0]}, r"Samples.qdot must have 2 columns .* found shape \(1, 3\)"),
+    ],
+)
+def test_public_samples_construction_still_validates_every_field(fields, message):
+    values = {"dt": 0.01, "q": [1.0, 2.0], "qdot": [0.0, 0.0], "force": [[0.5, 0.5]]}
+    with pytest.raises(ValueError, match=message):
+        Samples(**(values | fields))

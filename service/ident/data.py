@@ -7,6 +7,7 @@ their shapes. Conventions of ``method.md`` section 1: ``f`` is the generalized
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,14 +16,18 @@ import numpy as np
 def _finite(field: str, value: object) -> np.ndarray:
     """``value`` as a float array; ``field`` (e.g. ``Samples.q``) names it in the error."""
     array = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(array)):
+    # (the method, not np.all: an online service builds one Samples per received sample,
+    # and the function form costs twice as much)
+    if not np.isfinite(array).all():
         raise ValueError(f"{field} must be finite; found NaN or infinity")
     return array
 
 
 def _as_signal(name: str, value: object, n_modes: int | None) -> np.ndarray:
     """``value`` as a finite array of shape (n_samples, n_modes); 1-D is one sample."""
-    array = np.atleast_2d(_finite(f"Samples.{name}", value))
+    array = _finite(f"Samples.{name}", value)
+    if array.ndim < 2:  # (np.atleast_2d without its function-call overhead)
+        array = array.reshape(1, -1)
     if array.ndim != 2:
         raise ValueError(
             f"Samples.{name} must have shape (n_samples, n_modes); found {array.ndim} dimensions"
@@ -60,10 +65,14 @@ class Samples:
     qddot: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.dt) and self.dt > 0):
+        try:
+            dt = float(self.dt)
+        except (TypeError, ValueError):
+            dt = math.nan
+        if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"Samples.dt must be a positive step in seconds; found {self.dt!r}")
         q = _as_signal("q", self.q, None)
-        object.__setattr__(self, "dt", float(self.dt))
+        object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "q", q)
         for name in ("qdot", "force", "qddot"):
             value = getattr(self, name)
@@ -89,13 +98,19 @@ class Samples:
         """The rows ``index`` (a slice) as a new ``Samples``."""
         if not isinstance(index, slice):
             raise TypeError(f"Samples can be sliced only by a slice; found {type(index).__name__}")
-        return Samples(
-            dt=self.dt,
-            q=self.q[index],
-            qdot=self.qdot[index],
-            force=self.force[index],
-            qddot=None if self.qddot is None else self.qddot[index],
-        )
+        # Rows of validated arrays are valid: skip __post_init__ (it costs more than one
+        # online update; a recording replayed sample by sample slices once per sample).
+        rows = object.__new__(Samples)
+        fields = {
+            "dt": self.dt,
+            "q": self.q[index],
+            "qdot": self.qdot[index],
+            "force": self.force[index],
+            "qddot": None if self.qddot is None else self.qddot[index],
+        }
+        for name, value in fields.items():
+            object.__setattr__(rows, name, value)
+        return rows
 
 
 @dataclass(frozen=True)

@@ -128,18 +128,32 @@ class RationalRegressor:
             (cubic_hold_weights, [1, 3], [2, 4]) if use_acceleration
             else (first_order_hold_weights, [1], [2])
         )
+        n_lags, n_held = len(self.lags), len(now)
         weights = np.array([hold(beta / time_scale, dt) for beta in self.lags]).reshape(
-            len(self.lags), 1 + 2 * len(now)
+            n_lags, 1 + 2 * n_held
         )
-        # Shape (n_lags, 1): broadcast over the modes of each lag block.
-        self._decay = weights[:, :1]
-        # Shapes (n_lags, n_held): act on the held signals stacked as rows, shape
-        # (n_held, n_modes): q' (and q'' with the cubic hold).
-        self._weights_now = weights[:, now]
-        self._weights_next = weights[:, following]
-        n_blocks = 2 + int(use_acceleration) + len(self.lags)
+        n_blocks = 1 + n_held + n_lags
         self.n_parameters = n_blocks * n_modes
-        self._time_scale_squared = time_scale**2
+        # push() is one matrix product, blocks_(k+1) = step @ work, every row of both one
+        # signal over the modes: a handful of numpy calls per sample instead of ~15 (at
+        # these sizes the per-sample cost is call overhead, not arithmetic). The regressor
+        # blocks are [q; (b/V) q'; ((b/V)^2 q''); y_1 .. y_n] and
+        #   work = [blocks_k; q_(k+1); held_(k+1)],  held = q' (and q'' with the cubic hold),
+        #   y_(k+1) = e^(-a dt) y_k + w0 q'_k + w1 q'_(k+1) [+ v0 q''_k + v1 q''_(k+1)],
+        # with q'_k, q''_k read from blocks_k, hence w0, v0 divided by b/V, (b/V)^2.
+        self._q_row = n_blocks
+        lag_blocks = slice(1 + n_held, n_blocks)
+        scales = time_scale ** np.arange(1.0, n_held + 1)  # b/V, (b/V)^2
+        step = np.zeros((n_blocks, n_blocks + 1 + n_held))
+        step[0, n_blocks] = 1.0
+        step[1 : 1 + n_held, n_blocks + 1 :] = np.diag(scales)
+        step[lag_blocks, lag_blocks] = np.diag(weights[:, 0])
+        step[lag_blocks, 1 : 1 + n_held] = weights[:, now] / scales
+        step[lag_blocks, n_blocks + 1 :] = weights[:, following]
+        self._step = step
+        # The first sample only starts the lag states (at rest: zero).
+        self._first_step = step.copy()
+        self._first_step[lag_blocks] = 0.0
         self.reset()
 
     @property
@@ -149,23 +163,19 @@ class RationalRegressor:
         return [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
 
     def reset(self) -> None:
-        self._lag_states = np.zeros((len(self.lags), self.n_modes))
-        self._previous_held: np.ndarray | None = None
+        self._work = np.zeros((self._step.shape[1], self.n_modes))
+        self._propagator = self._first_step
 
     def push(self, q, qdot, qddot, force) -> Row:
-        held = np.array((qdot, qddot) if self.use_acceleration else (qdot,), dtype=float)
-        if self._previous_held is not None:
-            # y_{k+1} = e^{-a dt} y_k + w0 q'_k + w1 q'_{k+1} [+ v0 q''_k + v1 q''_{k+1}]
-            self._lag_states *= self._decay
-            self._lag_states += self._weights_now @ self._previous_held
-            self._lag_states += self._weights_next @ held
-        self._previous_held = held
+        work, q_row = self._work, self._q_row
+        work[q_row] = q
+        work[q_row + 1] = qdot
         if self.use_acceleration:
-            parts = (q, self.time_scale * qdot, self._time_scale_squared * qddot)
-        else:
-            parts = (q, self.time_scale * qdot)
-        row = np.concatenate((*parts, self._lag_states.ravel()))
-        return row, force * self.inverse_dynamic_pressure
+            work[q_row + 2] = qddot
+        blocks = self._propagator @ work
+        self._propagator = self._step
+        work[:q_row] = blocks  # the next sample's blocks_k
+        return blocks.ravel(), force * self.inverse_dynamic_pressure
 
     def roger_coefficients(self, coefficients: np.ndarray) -> np.ndarray:
         """``Theta`` (n_modes, n_parameters) as Roger's ``A0, A1, A2, A3, ...``.

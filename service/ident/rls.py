@@ -25,6 +25,13 @@ does not guarantee in floating point.
 
 The minimized cost is carried along exactly (Haykin, *Adaptive Filter Theory*, RLS
 chapter): ``J_n = lambda J_(n-1) + e_prior e_post^T`` with ``e_post = e_prior lambda/alpha``.
+
+In the code ``S^T`` and ``Theta`` are one stacked block ``[S^T; Theta]``: ``f`` and the
+prediction ``Theta phi`` are one product with ``phi``, and the Potter step
+``S^T <- S^T - f (S f)^T / (alpha + sqrt(lambda alpha))`` and the gain step
+``Theta <- Theta + e (S f)^T / alpha`` share the right factor ``(S f)^T``, so both are one
+rank-1 update. With BLAS on preallocated buffers a 24-regressor, 4-output update is about
+ten calls (``bench/bench_ident_rls.py``).
 """
 
 from __future__ import annotations
@@ -33,6 +40,11 @@ import logging
 from math import sqrt
 
 import numpy as np
+from scipy.linalg.blas import dcopy as _dcopy
+from scipy.linalg.blas import ddot as _ddot
+from scipy.linalg.blas import dgemv as _dgemv
+from scipy.linalg.blas import dger as _dger
+from scipy.linalg.blas import dscal as _dscal
 
 logger = logging.getLogger(__name__)
 
@@ -105,28 +117,72 @@ class RecursiveLeastSquares:
 
     def reset(self) -> RecursiveLeastSquares:
         """Forget every sample: back to the prior."""
-        self.coefficients_ = np.zeros((self.n_outputs, self.n_parameters))
-        self.sqrt_covariance_ = np.diag(1.0 / np.sqrt(self.prior_information))
-        self.residual_cost_ = np.zeros((self.n_outputs, self.n_outputs))
+        n = self.n_parameters
+        # One Fortran-ordered block [S^T; Theta], shape (n_parameters + n_outputs,
+        # n_parameters): S^T phi and Theta phi are one matrix-vector product, and the Potter
+        # step of S^T and the gain step of Theta share the right factor (S f)^T, so both are
+        # one BLAS rank-1 update (dger, in place; it needs Fortran order to avoid a copy).
+        self._state = np.zeros((n + self.n_outputs, n), order="F")
+        self._state[:n] = np.diag(1.0 / np.sqrt(self.prior_information))
+        self.residual_cost_ = np.zeros((self.n_outputs, self.n_outputs), order="F")
+        # Scratch vector of update() and its two parts (views: written in place by BLAS).
+        self._work = np.zeros(n + self.n_outputs)
+        self._work_f, self._work_tail = self._work[:n], self._work[n:]
         self.n_samples_seen_ = 0
         self.effective_samples_ = 0.0
         return self
 
+    @property
+    def coefficients_(self) -> np.ndarray:
+        """``Theta``, shape (n_outputs, n_parameters) (a read-only view of the state)."""
+        view = self._state[self.n_parameters :]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def sqrt_covariance_(self) -> np.ndarray:
+        """``S``, shape (n_parameters, n_parameters), ``covariance_ = S S^T`` (read-only view)."""
+        view = self._state[: self.n_parameters].T
+        view.flags.writeable = False
+        return view
+
     def update(self, regressor: np.ndarray, target: np.ndarray) -> RecursiveLeastSquares:
-        """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,)."""
+        """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,).
+
+        The hot path of online identification (one call per sample), hence BLAS level 1-2
+        calls on preallocated buffers: a numpy call costs 0.3-0.7 us against 0.1-0.4 us for
+        the BLAS wrapper, and at 24 regressors the call overhead is most of the time.
+        The BLAS wrappers get positional arguments because f2py parses keywords ~0.3 us
+        slower; the positions are spelled out in the comments.
+        """
+        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
+            raise ValueError(
+                f"RecursiveLeastSquares.update needs a regressor of {self.n_parameters} values "
+                f"and a target of {self.n_outputs}; found {len(regressor)} and {len(target)}"
+            )
         lam = self.forgetting_factor
-        s = self.sqrt_covariance_
-        f = regressor @ s  # S^T phi
-        alpha = lam + float(f @ f)
-        s_f = s @ f  # P phi
-        # Potter: S <- (S - gamma S f f^T) / sqrt(lambda), gamma = 1 / (alpha + sqrt(lambda alpha))
-        s -= (s_f * (1.0 / (alpha + sqrt(lam * alpha))))[:, None] * f
-        error = target - self.coefficients_ @ regressor  # a-priori residual
-        self.coefficients_ += error[:, None] * (s_f * (1.0 / alpha))  # gain K = P phi / alpha
+        state = self._state
+        work, f, tail = self._work, self._work_f, self._work_tail
+        # work = [S^T; Theta] phi = [f; Theta phi]   (dgemv alpha, a, x, beta, y, offx, incx,
+        # offy, incy, trans, overwrite_y: in place into work)
+        _dgemv(1.0, state, regressor, 0.0, work, 0, 1, 0, 1, 0, 1)
+        error = target - tail  # a-priori residual e
+        alpha = lam + _ddot(f, f)
+        _dscal(0.0, tail)
+        # S f = P phi = [S, Theta^T] [f; 0]   (the same positions, trans = 1, a new vector)
+        s_f = _dgemv(1.0, state, work, 0.0, None, 0, 1, 0, 1, 1)
+        # Potter, transposed: S^T <- S^T - gamma f (S f)^T, gamma = 1 / (alpha + sqrt(lam alpha));
+        # gain K = P phi / alpha: Theta <- Theta + e (S f)^T / alpha. Both are one rank-1
+        # update of the block: (1 / alpha) [-gamma alpha f; e] (S f)^T.
+        _dscal(-alpha / (alpha + sqrt(lam * alpha)), f)
+        _dcopy(error, tail)
+        # (dger alpha, x, y, incx, incy, a, overwrite_x, overwrite_y, overwrite_a: in place)
+        _dger(1.0 / alpha, work, s_f, 1, 1, state, 0, 0, 1)
         if lam != 1.0:  # (the common case lam = 1 skips the decays)
-            s *= 1.0 / sqrt(lam)
+            state[: self.n_parameters] *= 1.0 / sqrt(lam)
             self.residual_cost_ *= lam
-        self.residual_cost_ += error[:, None] * (error * (lam / alpha))  # e_prior e_post^T
+        # J <- lam J + e_prior e_post^T, e_post = e_prior lam / alpha
+        _dger(lam / alpha, error, error, 1, 1, self.residual_cost_, 0, 0, 1)
         self.effective_samples_ = lam * self.effective_samples_ + 1.0
         self.n_samples_seen_ += 1
         return self
