@@ -5,27 +5,120 @@ For 2, 4, 10 and 20 modes, the default :class:`~flutterscope.ident.models.Ration
 
 - ``fit``: samples/s of the estimator over a recorded batch (regressor + Potter RLS per row);
 - ``update``: samples/s when each sample arrives as its own one-row ``Samples`` (the online
-  service's path, validation included);
+  service's path; the rows are sliced beforehand, the per-call checks of ``update`` count);
+- ``reference update``: the same calls with the model's regressor and RLS replaced by
+  :class:`ReferenceRationalRegressor` and :class:`ReferenceRls`, the implementations
+  before the per-sample speed work (commit f8ebd54), kept here to measure the gain in the
+  same run; both paths must reach the same estimate;
+- ``validated + update``: ``update`` plus building each one-row ``Samples`` through its
+  public, validating constructor (a service wrapping every received sample);
 - baseline: one batch least-squares refit (``numpy.linalg.lstsq``) on a 1000-sample window,
   the cost of getting the same estimate without recursion, per new sample.
 
-Then 10^6 updates of the 4-mode regression (24 regressors, 4 outputs) through the bare RLS,
-checking that the covariance is still symmetric positive definite and that the information
-equals the accumulated ``Phi^T Phi`` to 1e-8.
+The machine is shared: every rate is the best of ``REPEATS`` timings.
+
+Then the 4-mode per-sample cost split into its parts, and 10^6 updates of the 4-mode
+regression (24 regressors, 4 outputs) through the bare RLS, checking that the covariance
+is still symmetric positive definite and that the information equals the accumulated
+``Phi^T Phi`` to 1e-8.
 """
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Callable
+from math import sqrt
 
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.models import RationalModel
+from flutterscope.ident.regressors import (
+    RationalRegressor,
+    build_regressors,
+    cubic_hold_weights,
+    first_order_hold_weights,
+)
 from flutterscope.ident.rls import RecursiveLeastSquares
 
 N_SAMPLES = 4000
+N_ONE_ROW = 1000
+REPEATS = 5
 WINDOW = 1000
 N_LONG = 1_000_000
+
+
+class ReferenceRationalRegressor(RationalRegressor):
+    """``RationalRegressor.push`` as it was before the speed work: ~15 numpy calls a sample.
+
+    Same rows as :class:`RationalRegressor` to rounding (the lag update summed in another
+    order), kept only to time the gain in the same run.
+    """
+
+    def __init__(self, **options) -> None:
+        super().__init__(**options)
+        hold, now, following = (
+            (cubic_hold_weights, [1, 3], [2, 4]) if self.use_acceleration
+            else (first_order_hold_weights, [1], [2])
+        )
+        weights = np.array(
+            [hold(beta / self.time_scale, options["dt"]) for beta in self.lags]
+        ).reshape(len(self.lags), 1 + 2 * len(now))
+        self._decay = weights[:, :1]
+        self._weights_now = weights[:, now]
+        self._weights_next = weights[:, following]
+        self._time_scale_squared = self.time_scale**2
+
+    def reset(self) -> None:
+        self._lag_states = np.zeros((len(self.lags), self.n_modes))
+        self._previous_held = None
+
+    def push(self, q, qdot, qddot, force):
+        held = np.array((qdot, qddot) if self.use_acceleration else (qdot,), dtype=float)
+        if self._previous_held is not None:
+            self._lag_states *= self._decay
+            self._lag_states += self._weights_now @ self._previous_held
+            self._lag_states += self._weights_next @ held
+        self._previous_held = held
+        if self.use_acceleration:
+            parts = (q, self.time_scale * qdot, self._time_scale_squared * qddot)
+        else:
+            parts = (q, self.time_scale * qdot)
+        row = np.concatenate((*parts, self._lag_states.ravel()))
+        return row, force * self.inverse_dynamic_pressure
+
+
+class ReferenceRls:
+    """``RecursiveLeastSquares.update`` as it was before the speed work.
+
+    Potter's step with numpy products and outer-product temporaries on separate ``S``,
+    ``Theta`` and ``J``; starts from the state of ``rls``.
+    """
+
+    def __init__(self, rls: RecursiveLeastSquares) -> None:
+        self.forgetting_factor = rls.forgetting_factor
+        self.sqrt_covariance_ = np.array(rls.sqrt_covariance_)
+        self.coefficients_ = np.array(rls.coefficients_)
+        self.residual_cost_ = np.array(rls.residual_cost_)
+        self.n_samples_seen_ = rls.n_samples_seen_
+        self.effective_samples_ = rls.effective_samples_
+
+    def update(self, regressor: np.ndarray, target: np.ndarray) -> ReferenceRls:
+        lam = self.forgetting_factor
+        s = self.sqrt_covariance_
+        f = regressor @ s
+        alpha = lam + float(f @ f)
+        s_f = s @ f
+        s -= (s_f * (1.0 / (alpha + sqrt(lam * alpha))))[:, None] * f
+        error = target - self.coefficients_ @ regressor
+        self.coefficients_ += error[:, None] * (s_f * (1.0 / alpha))
+        if lam != 1.0:
+            s *= 1.0 / sqrt(lam)
+            self.residual_cost_ *= lam
+        self.residual_cost_ += error[:, None] * (error * (lam / alpha))
+        self.effective_samples_ = lam * self.effective_samples_ + 1.0
+        self.n_samples_seen_ += 1
+        return self
 
 
 def random_run(n_modes: int, n_samples: int, seed: int = 0) -> tuple[Samples, RunCondition]:
@@ -52,30 +145,115 @@ def random_run(n_modes: int, n_samples: int, seed: int = 0) -> tuple[Samples, Ru
     return samples, condition
 
 
+def best_seconds(action: Callable[[], object]) -> float:
+    """Shortest of ``REPEATS`` wall-clock timings of ``action()`` [s]."""
+    timings = []
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        action()
+        timings.append(time.perf_counter() - start)
+    return min(timings)
+
+
+def warm_model(samples: Samples, condition: RunCondition, reference: bool) -> RationalModel:
+    """A model past its warm-up (RLS started), optionally on the reference implementations."""
+    model = RationalModel().reset(condition)
+    if reference:
+        model.regressor_ = ReferenceRationalRegressor(
+            n_modes=condition.n_modes,
+            lags=np.asarray(model.lags, dtype=float),
+            use_acceleration=model.use_acceleration,
+            time_scale=condition.time_scale,
+            dynamic_pressure=condition.dynamic_pressure,
+            dt=condition.dt,
+        )
+    model.update(samples)
+    if reference:
+        model.rls_ = ReferenceRls(model.rls_)
+    return model
+
+
+def one_row_rates(samples: Samples, condition: RunCondition) -> dict[str, float]:
+    """Samples/s of one-row updates: optimized, reference, and with public validation."""
+    start = samples.n_samples - REPEATS * N_ONE_ROW
+    batches = [
+        [samples[index : index + 1] for index in range(begin, begin + N_ONE_ROW)]
+        for begin in range(start, samples.n_samples, N_ONE_ROW)
+    ]
+    figures = {}
+    estimates = {}
+    for name, reference in (("update", False), ("reference", True)):
+        model = warm_model(samples[:start], condition, reference)
+        pending = iter(batches)
+
+        def feed(model=model, pending=pending):
+            for row in next(pending):
+                model.update(row)
+
+        figures[name] = N_ONE_ROW / best_seconds(feed)
+        estimates[name] = np.array(model.coefficients_)
+    figures["agreement"] = float(
+        np.max(np.abs(estimates["update"] - estimates["reference"]))
+        / np.max(np.abs(estimates["reference"]))
+    )
+    model = warm_model(samples[:start], condition, False)
+    raw = [(samples.q[i], samples.qdot[i], samples.qddot[i], samples.force[i])
+           for i in range(start, samples.n_samples)]
+    pending = iter(range(0, len(raw), N_ONE_ROW))
+
+    def validate_and_feed():
+        begin = next(pending)
+        for q, qdot, qddot, force in raw[begin : begin + N_ONE_ROW]:
+            model.update(Samples(dt=samples.dt, q=q, qdot=qdot, qddot=qddot, force=force))
+
+    figures["validated"] = N_ONE_ROW / best_seconds(validate_and_feed)
+    return figures
+
+
 def rates(n_modes: int) -> dict[str, float]:
-    samples, condition = random_run(n_modes, N_SAMPLES)
-    model = RationalModel()
-    start = time.perf_counter()
-    model.fit(samples, condition)
-    fit_rate = N_SAMPLES / (time.perf_counter() - start)
-
-    model.reset(condition)
-    rows = [samples[index : index + 1] for index in range(N_SAMPLES // 4)]
-    start = time.perf_counter()
-    for row in rows:
-        model.update(row)
-    update_rate = len(rows) / (time.perf_counter() - start)
-
+    samples, condition = random_run(n_modes, N_SAMPLES + REPEATS * N_ONE_ROW)
+    fit_samples = samples[:N_SAMPLES]
+    figures = {"fit": N_SAMPLES / best_seconds(lambda: RationalModel().fit(fit_samples,
+                                                                           condition))}
+    figures |= one_row_rates(samples, condition)
     n_parameters = 6 * n_modes
     rng = np.random.default_rng(1)
     design = rng.standard_normal((WINDOW, n_parameters))
     targets = rng.standard_normal((WINDOW, n_modes))
-    repeats = 20
-    start = time.perf_counter()
-    for _ in range(repeats):
-        np.linalg.lstsq(design, targets, rcond=None)
-    refit_rate = repeats / (time.perf_counter() - start)
-    return {"fit": fit_rate, "update": update_rate, "refit": refit_rate}
+    figures["refit"] = 1.0 / best_seconds(lambda: np.linalg.lstsq(design, targets, rcond=None))
+    return figures
+
+
+def per_call_microseconds(action: Callable[[], object], calls: int = 20_000) -> float:
+    """Best-of-``REPEATS`` cost of one ``action()`` [us]."""
+    return 1e6 * best_seconds(lambda: [action() for _ in range(calls)]) / calls
+
+
+def cost_split(n_modes: int = 4) -> list[tuple[str, float, float]]:
+    """(part, reference [us], now [us]) of one 4-mode sample, each part timed alone."""
+    samples, condition = random_run(n_modes, 200)
+    options = dict(n_modes=n_modes, lags=np.array([0.05, 0.2, 0.6]), use_acceleration=True,
+                   time_scale=condition.time_scale,
+                   dynamic_pressure=condition.dynamic_pressure, dt=condition.dt)
+    signals = (samples.q[7], samples.qdot[7], samples.qddot[7], samples.force[7])
+    regressors, targets = build_regressors(RationalRegressor(**options), samples)
+    regressor, target = regressors[7], targets[7]
+    rls = RecursiveLeastSquares(n_parameters=regressor.size, n_outputs=n_modes)
+    rls.update_many(regressors, targets)
+    reference_rls = ReferenceRls(rls)
+    new_push, old_push = RationalRegressor(**options), ReferenceRationalRegressor(**options)
+    one_row = {name: getattr(samples, name)[7:8] for name in ("q", "qdot", "qddot", "force")}
+    return [
+        ("regressor push", per_call_microseconds(lambda: old_push.push(*signals)),
+         per_call_microseconds(lambda: new_push.push(*signals))),
+        ("RLS update", per_call_microseconds(lambda: reference_rls.update(regressor, target)),
+         per_call_microseconds(lambda: rls.update(regressor, target))),
+        # Before, a slice went through the public, validating constructor; it is the
+        # reference here (that constructor is itself ~2.5x faster than it was).
+        ("one-row `Samples` slice (reference: validating constructor)",
+         per_call_microseconds(lambda: Samples(dt=samples.dt, **one_row)),
+         per_call_microseconds(lambda: samples[7:8])),
+    ]
 
 
 def long_run() -> tuple[float, bool, float]:
@@ -104,15 +282,26 @@ def long_run() -> tuple[float, bool, float]:
 
 
 def main() -> None:
-    print("| modes | regressors | fit [samples/s] | update, one-row Samples [samples/s] "
-          "| batch refit, 1000-sample window [refits/s] | fit / refit |")
-    print("|---|---|---|---|---|---|")
+    print(f"load average at start: {os.getloadavg()[0]:.2f}; "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+    print()
+    print("| modes | regressors | fit [samples/s] | update, one-row `Samples` [samples/s] "
+          "| reference update [samples/s] | update / reference | validated + update "
+          "[samples/s] | batch refit [refits/s] | update / refit | same estimate, relative |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n_modes in (2, 4, 10, 20):
-        figures = rates(n_modes)
+        f = rates(n_modes)
         print(
-            f"| {n_modes} | {6 * n_modes} | {figures['fit']:,.0f} | {figures['update']:,.0f} "
-            f"| {figures['refit']:,.0f} | {figures['fit'] / figures['refit']:.0f} x |"
+            f"| {n_modes} | {6 * n_modes} | {f['fit']:,.0f} | {f['update']:,.0f} "
+            f"| {f['reference']:,.0f} | {f['update'] / f['reference']:.2f} x "
+            f"| {f['validated']:,.0f} | {f['refit']:,.0f} | {f['update'] / f['refit']:.0f} x "
+            f"| {f['agreement']:.0e} |"
         )
+    print()
+    print("| 4 modes, per sample | reference [us] | now [us] | ratio |")
+    print("|---|---|---|---|")
+    for part, before, now in cost_split():
+        print(f"| {part} | {before:.2f} | {now:.2f} | {before / now:.1f} x |")
     seconds, definite, error = long_run()
     print()
     print("| 10^6 updates, 24 regressors, 4 outputs | value |")
@@ -120,6 +309,8 @@ def main() -> None:
     print(f"| time [s] | {seconds:.1f} ({N_LONG / seconds:,.0f} updates/s) |")
     print(f"| covariance symmetric positive definite | {definite} |")
     print(f"| information vs accumulated Phi^T Phi, relative | {error:.1e} |")
+    print()
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

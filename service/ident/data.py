@@ -16,16 +16,17 @@ import numpy as np
 def _finite(field: str, value: object) -> np.ndarray:
     """``value`` as a float array; ``field`` (e.g. ``Samples.q``) names it in the error."""
     array = np.asarray(value, dtype=float)
-    # (the method, not np.all: an online service builds one Samples per received sample,
-    # and the function form costs twice as much)
-    if not np.isfinite(array).all():
+    if not np.all(np.isfinite(array)):
         raise ValueError(f"{field} must be finite; found NaN or infinity")
     return array
 
 
 def _as_signal(name: str, value: object, n_modes: int | None) -> np.ndarray:
-    """``value`` as a finite array of shape (n_samples, n_modes); 1-D is one sample."""
-    array = _finite(f"Samples.{name}", value)
+    """``value`` as a float array of shape (n_samples, n_modes); 1-D is one sample.
+
+    Finiteness is checked by the caller, once for every signal.
+    """
+    array = np.asarray(value, dtype=float)
     if array.ndim < 2:  # (np.atleast_2d without its function-call overhead)
         array = array.reshape(1, -1)
     if array.ndim != 2:
@@ -72,8 +73,7 @@ class Samples:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"Samples.dt must be a positive step in seconds; found {self.dt!r}")
         q = _as_signal("q", self.q, None)
-        object.__setattr__(self, "dt", dt)
-        object.__setattr__(self, "q", q)
+        signals = {"q": q}
         for name in ("qdot", "force", "qddot"):
             value = getattr(self, name)
             if value is None and name == "qddot":
@@ -84,6 +84,15 @@ class Samples:
                     f"Samples.{name} must have {q.shape[0]} rows like Samples.q; "
                     f"found {array.shape[0]}"
                 )
+            signals[name] = array
+        # One finiteness check over all signals (an online service may build one Samples
+        # per received sample; a reduction per signal cost more than the update), then one
+        # per signal only to name the culprit.
+        if not np.isfinite(np.concatenate(tuple(signals.values()))).all():
+            for name, array in signals.items():
+                _finite(f"Samples.{name}", array)
+        object.__setattr__(self, "dt", dt)
+        for name, array in signals.items():
             object.__setattr__(self, name, array)
 
     @property
