@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import time
+import timeit
 from collections.abc import Callable
 from math import sqrt
 
@@ -146,13 +147,8 @@ def random_run(n_modes: int, n_samples: int, seed: int = 0) -> tuple[Samples, Ru
 
 
 def best_seconds(action: Callable[[], object]) -> float:
-    """Shortest of ``REPEATS`` wall-clock timings of ``action()`` [s]."""
-    timings = []
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        action()
-        timings.append(time.perf_counter() - start)
-    return min(timings)
+    """Shortest of ``REPEATS`` wall-clock timings of ``action()`` [s] (load only adds time)."""
+    return min(timeit.repeat(action, number=1, repeat=REPEATS))
 
 
 def warm_model(samples: Samples, condition: RunCondition, reference: bool) -> RationalModel:
