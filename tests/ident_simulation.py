@@ -304,3 +304,28 @@ def two_damped_sinusoids(n_samples: int = 400) -> np.ndarray:
             SINUSOID_POLES, SINUSOID_AMPLITUDES, SINUSOID_PHASES, strict=True
         )
     )
+
+
+def theodorsen_section(n_lags: int = 8) -> Section:
+    """The typical section of :func:`typical_section` with exact Theodorsen aerodynamics.
+
+    Theodorsen's function is not rational: a Roger fit with ``n_lags`` roots
+    (:func:`flutterscope.model.rfa.fit_roger`, roots ``k_max / 50 .. k_max / 2``) of the
+    exact-Theodorsen table of :func:`flutterscope.model.cases.typical_section` stands in
+    for it, so the truth is simulated exactly while a model with two or three lags meets
+    a structure error like that of a real flow.
+    """
+    from flutterscope.model.cases import typical_section as case_section
+    from flutterscope.model.rfa import default_lags, fit_roger
+
+    jones = typical_section()
+    case = case_section(theodorsen="exact", mass=20 * np.pi, velocity=jones.velocity)
+    lags = default_lags(case.gaf.reduced_frequencies, n_lags)
+    return Section(
+        mass=jones.mass,
+        damping=jones.damping,
+        stiffness=jones.stiffness,
+        aerodynamics=fit_roger(case.gaf, lags=lags).aerodynamics,
+        reference_length=jones.reference_length,
+        velocity=jones.velocity,
+    )

@@ -82,13 +82,16 @@ def test_cubic_hold_step_integrates_a_cubic_input_exactly():
     assert linear == pytest.approx(hold_now * u0 + hold_next * u1, rel=1e-12)
 
 
-def test_rational_model_default_lags_predict_flutter_within_half_percent_noise_free(jones):
+def test_rational_model_fixed_generic_lags_predict_flutter_within_half_percent_noise_free(
+    jones,
+):
     # Three periods of the slowest mode, no noise. The generic lags (0.05, 0.2, 0.6) do not
     # contain Jones' (0.0455, 0.3): the error depends on the excitation realization, so the
-    # median over realizations is pinned (BENCHMARKS.md gives the spread).
+    # median over realizations is pinned (BENCHMARKS.md gives the spread; the default
+    # estimates the lags instead, tests/test_ident_lags.py).
     errors = [
-        flutter_error(RationalModel(), jones, samples_of(excited(jones, jones["n_three_periods"],
-                                                                 seed), jones["dt"]))
+        flutter_error(RationalModel(lags=(0.05, 0.2, 0.6), estimate_lags=False), jones,
+                      samples_of(excited(jones, jones["n_three_periods"], seed), jones["dt"]))
         for seed in range(7)
     ]
     assert np.median(np.abs(errors)) < 5e-3
@@ -106,15 +109,18 @@ def test_identified_roger_coefficients_match_the_section_when_the_lags_do(jones)
     assert np.max(np.abs(found - exact)) < 5e-3 * np.max(np.abs(exact))
 
 
-def test_feeding_samples_one_by_one_gives_the_offline_fit_bit_for_bit(jones):
+def test_feeding_samples_one_by_one_gives_the_offline_replay_bit_for_bit(jones):
+    # The service and the offline analysis feed the same samples through update in
+    # different blocks; the lag estimates (default) run at the same sample counts.
     samples = samples_of(add_noise(excited(jones, 300, 5), 0.01, np.random.default_rng(0)),
                          jones["dt"])
     for make in (
         RationalModel,
         lambda: RationalModel(prefilter_cutoff=1.7),
+        lambda: RationalModel(estimate_lags=False),
         lambda: MimoModel(order=3, autoregressive=1),
     ):
-        offline = make().fit(samples, jones["condition"])
+        offline = make().reset(jones["condition"]).update(samples)
         online = make().reset(jones["condition"])
         for index in range(samples.n_samples):
             online.update(samples[index : index + 1])
@@ -161,7 +167,7 @@ def test_excited_models_are_identifiable_with_one_percent_noise(jones):
 
 
 def test_too_few_samples_is_not_identifiable_and_says_why(jones):
-    samples = samples_of(excited(jones, 10, 2), jones["dt"])
+    samples = samples_of(excited(jones, 6, 2), jones["dt"])
     model = RationalModel().fit(samples, jones["condition"])
     assert not model.identifiable_
     assert "need more rows than regressors" in model.reason_

@@ -4,7 +4,9 @@ Scikit-learn style: the keyword-only ``__init__`` only stores options; ``reset(c
 starts from the prior; ``update(samples)`` feeds samples in time order (one row or many,
 through the same per-sample code); ``fit(samples, condition)`` is ``reset`` then
 ``update``. Every state lives in the estimator, so feeding a run sample by sample online
-and fitting its recording offline give the same numbers bit for bit.
+and replaying its recording offline give the same numbers bit for bit. (The rational
+model with estimated lag roots, the default, re-estimates them at fixed sample counts;
+its ``fit`` estimates them once on the whole batch.)
 
 - :class:`RationalModel`: continuous-time Roger-form regression (the default; predicts at
   other dynamic pressures through the appendix-A state space).
@@ -22,10 +24,11 @@ import numpy as np
 from flutterscope.ident.closedloop import fir_eigenproblem, rational_eigenproblem
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.identifiability import Identifiability, assess_information
+from flutterscope.ident.lags import LAG_BAND, MIN_SEPARATION, LagEstimate, estimate_lags
 from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
 from flutterscope.ident.rls import RecursiveLeastSquares
-from flutterscope.model.flutter import Eigenproblem
+from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues
 from flutterscope.model.statespace import modal_properties
 
 #: Butterworth order of the optional common prefilter.
@@ -108,8 +111,8 @@ class _RegressionEstimator:
             pass
         return self
 
-    def _rows(self, samples: Samples):
-        """The regression rows of ``samples``: ``(regressor, output)`` pairs, once filtered."""
+    def _check_samples(self, samples: Samples) -> None:
+        """Raise unless the estimator was reset and ``samples`` fit its run and regressor."""
         if not hasattr(self, "regressor_"):
             raise NotFittedError(f"{type(self).__name__}.update called before reset or fit")
         self.condition_.check_samples(samples)
@@ -118,6 +121,10 @@ class _RegressionEstimator:
             raise ValueError(
                 f"{type(self).__name__} with use_acceleration=True needs Samples.qddot; found None"
             )
+
+    def _rows(self, samples: Samples):
+        """The regression rows of ``samples``: ``(regressor, output)`` pairs, once filtered."""
+        self._check_samples(samples)
         qddot = samples.qddot if samples.qddot is not None else samples.q  # unused when absent
         push = self.regressor_.push
         if self._prefilter is not None:
@@ -176,11 +183,6 @@ class _RegressionEstimator:
         """Regression rows so far (samples that only filled a history do not count)."""
         return self._fitted().n_samples_seen_
 
-    @property
-    def regressor_names_(self) -> list[str]:
-        self._fitted()
-        return self.regressor_.names
-
     @cached_property
     def identifiability_(self) -> Identifiability:
         """Rank and conditioning verdict; recomputed after every update."""
@@ -236,10 +238,25 @@ class RationalModel(ForceModel):
     information singular when ``use_acceleration`` is on (``f`` then equals the structure's
     own ``M q'' + D q' + K q``, which the model can express).
 
+    Lag roots estimated from the data (``estimate_lags=True``): ``lags`` is then only the
+    start. The roots are fitted by variable projection (:mod:`flutterscope.ident.lags`) on
+    every sample seen so far, first once ``lag_estimation_periods`` periods of the
+    structure's slowest mode have been fed, then each time the count of samples doubles
+    (a deterministic schedule: feeding the same samples in any blocks gives the same
+    numbers); after each estimate the regressor and the RLS are rebuilt from the stored
+    samples with the new roots. :meth:`fit` estimates once on the whole batch. Storing
+    stops after ``max_lag_samples`` samples (the roots then stay). A degenerate estimate
+    (merging roots, a root at the band's edge, a singular Jacobian) keeps the roots in
+    use. The roots' covariance enters the prediction interval
+    (:mod:`flutterscope.ident.prediction`).
+
     Parameters
     ----------
     lags : tuple of float, default (0.05, 0.2, 0.6)
-        Lag roots ``beta_j > 0`` in reduced frequency [-]; ``()`` is quasi-steady.
+        Lag roots ``beta_j > 0`` in reduced frequency [-] (the start when estimated);
+        ``()`` is quasi-steady.
+    estimate_lags : bool, default False
+        Fit the lag roots to the data (variable projection) instead of keeping ``lags``.
     use_acceleration : bool, default True
         Regress on ``(b/V)^2 q''`` (apparent mass); samples then need ``qddot``, and the
         lag filters hold ``q'`` cubic between samples (slopes ``q''``) instead of linear.
@@ -255,9 +272,18 @@ class RationalModel(ForceModel):
         [rad/s] before the regression and every ``D = floor(Nyquist / cutoff)``-th row is
         used (:mod:`flutterscope.ident.prefilter`): less errors-in-variables bias from
         noise on ``q, q', q''``. A few times the highest modal frequency is a good choice.
+    lag_estimation_periods : float, default 2.0
+        Periods of the structure's slowest mode (``M, K`` of the condition) fed before the
+        first lag estimate.
+    max_lag_samples : int, default 131072
+        Samples stored for the lag estimates; no estimate after the count would exceed it.
 
     Attributes
     ----------
+    lags_ : ndarray, shape (n_lags,)
+        The roots in use [-].
+    lag_estimate_ : LagEstimate or None
+        The latest estimate (None before the first, or without ``estimate_lags``).
     coefficients_ : ndarray, shape (n_modes, n_modes (2 + use_acceleration + n_lags))
     roger_coefficients_ : ndarray, shape (3 + n_lags, n_modes, n_modes)
         ``A0, A1, A2, A3, ...`` [-].
@@ -269,19 +295,25 @@ class RationalModel(ForceModel):
     def __init__(
         self,
         *,
-        lags: tuple[float, ...] = (0.05, 0.2, 0.6),
+        lags: tuple[float, ...] = (0.1, 0.5),
+        estimate_lags: bool = True,
         use_acceleration: bool = True,
         forgetting_factor: float = 1.0,
         relative_prior: float = 1e-12,
         rank_tolerance: float = 1e-10,
         prefilter_cutoff: float | None = None,
+        lag_estimation_periods: float = 2.0,
+        max_lag_samples: int = 2**17,
     ) -> None:
         self.lags = lags
+        self.estimate_lags = estimate_lags
         self.use_acceleration = use_acceleration
         self.forgetting_factor = forgetting_factor
         self.relative_prior = relative_prior
         self.rank_tolerance = rank_tolerance
         self.prefilter_cutoff = prefilter_cutoff
+        self.lag_estimation_periods = lag_estimation_periods
+        self.max_lag_samples = max_lag_samples
 
     def _check_options(self) -> None:
         lags = np.asarray(self.lags, dtype=float).reshape(-1)
@@ -290,16 +322,143 @@ class RationalModel(ForceModel):
                 "The 'lags' parameter of RationalModel must be distinct positive reduced "
                 f"frequencies; got {self.lags!r} instead"
             )
-        if not isinstance(self.use_acceleration, bool):
+        for name in ("use_acceleration", "estimate_lags"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"The {name!r} parameter of RationalModel must be one of {{True, False}}; "
+                    f"got {getattr(self, name)!r} instead"
+                )
+        ordered = np.sort(lags)
+        low, high = LAG_BAND
+        if self.estimate_lags and (
+            lags.size == 0 or ordered[0] <= low or ordered[-1] >= high
+            or np.any(ordered[1:] / ordered[:-1] - 1 < MIN_SEPARATION)
+        ):
             raise ValueError(
-                "The 'use_acceleration' parameter of RationalModel must be one of {True, False}; "
-                f"got {self.use_acceleration!r} instead"
+                "The 'lags' parameter of RationalModel must hold at least one starting root "
+                f"in ({low:g}, {high:g}), each {MIN_SEPARATION:.0%} above the previous, when "
+                f"estimate_lags=True; got {self.lags!r} instead"
             )
+        periods = self.lag_estimation_periods
+        if not (isinstance(periods, int | float) and np.isfinite(periods) and periods > 0):
+            raise ValueError(
+                "The 'lag_estimation_periods' parameter of RationalModel must be a positive "
+                f"number of periods; got {periods!r} instead"
+            )
+        _check_integer("RationalModel", "max_lag_samples", self.max_lag_samples, 1)
+
+    def reset(self, condition: RunCondition) -> RationalModel:
+        self.lags_ = np.sort(np.asarray(self.lags, dtype=float).reshape(-1))
+        self.lag_estimate_: LagEstimate | None = None
+        super().reset(condition)
+        self._stored: list[tuple[Samples, bool]] = []  # (chunk, fitted) in time order
+        self._n_fitted = 0  # samples fed to update (not settle) while storing
+        self._next_lag_estimate = (
+            self._first_lag_estimate(condition) if self.estimate_lags else None
+        )
+        return self
+
+    def _first_lag_estimate(self, condition: RunCondition) -> int | None:
+        frequencies = np.abs(structural_eigenvalues(condition.mass, condition.damping,
+                                                    condition.stiffness))
+        frequencies = frequencies[frequencies > 0]
+        if frequencies.size == 0:
+            raise ValueError(
+                "RationalModel with estimate_lags=True needs a structure with an oscillating "
+                "mode (its slowest period sets the first estimate); RunCondition.stiffness "
+                "has none"
+            )
+        period = 2 * np.pi / frequencies.min()
+        first = int(np.ceil(self.lag_estimation_periods * period / condition.dt))
+        return first if first <= self.max_lag_samples else None
+
+    def update(self, samples: Samples) -> RationalModel:
+        self._check_samples(samples)
+        start, n_samples = 0, samples.n_samples
+        while self._next_lag_estimate is not None and start < n_samples:
+            stop = min(n_samples, start + self._next_lag_estimate - self._n_fitted)
+            chunk = samples if (start, stop) == (0, n_samples) else samples[start:stop]
+            self._store(chunk, fitted=True)
+            if self._n_fitted == self._next_lag_estimate:
+                self._estimate_and_rebuild()  # replays the stored samples, this chunk too
+            else:
+                super().update(chunk)
+            start = stop
+        if start < n_samples:
+            super().update(samples[start:] if start else samples)
+        return self
+
+    def settle(self, samples: Samples) -> RationalModel:
+        self._check_samples(samples)
+        if self._next_lag_estimate is not None:
+            self._store(samples, fitted=False)
+        super().settle(samples)
+        return self
+
+    def fit(self, samples: Samples, condition: RunCondition) -> RationalModel:
+        """``reset(condition)`` and the fit of ``samples``; with ``estimate_lags``, the lag
+        roots are estimated once on all of them (when they span the first estimate's
+        periods), then the coefficients fitted with those roots."""
+        self.reset(condition)
+        if self._next_lag_estimate is not None and samples.n_samples >= self._next_lag_estimate:
+            self._check_samples(samples)
+            self._store(samples, fitted=True)
+            self._estimate_and_rebuild()
+            return self
+        return self.update(samples)
+
+    def _store(self, samples: Samples, *, fitted: bool) -> None:
+        self._stored.append((samples, fitted))
+        self._n_fitted += samples.n_samples if fitted else 0
+
+    def _estimate_and_rebuild(self) -> None:
+        """Estimate the roots on every stored sample, then refit from the stored samples."""
+        stored = self._regressor_inputs()
+        fitted = np.concatenate([np.full(chunk.n_samples, flag) for chunk, flag in self._stored])
+        estimate = estimate_lags(
+            stored,
+            self.condition_,
+            initial=self.lags_,
+            use_acceleration=self.use_acceleration,
+            rows=np.flatnonzero(fitted)[:: self._decimation],
+            forgetting_factor=self.forgetting_factor,
+        )
+        self.lag_estimate_ = estimate
+        self.lags_ = estimate.lags
+        chunks, self._stored = self._stored, []
+        super().reset(self.condition_)  # new regressor with lags_, prefilter and RLS from rest
+        for chunk, flag in chunks:
+            (super().update if flag else super().settle)(chunk)
+        self._stored = chunks
+        doubled = 2 * self._n_fitted
+        if doubled <= self.max_lag_samples:
+            self._next_lag_estimate = doubled
+        else:
+            self._next_lag_estimate, self._stored = None, []
+
+    def _regressor_inputs(self) -> Samples:
+        """The stored samples as one ``Samples``, prefiltered like the regression's rows."""
+        chunks = [chunk for chunk, _ in self._stored]
+        has_acceleration = chunks[0].qddot is not None
+        signals = [np.concatenate([getattr(chunk, name) for chunk in chunks])
+                   for name in ("q", "qdot", "force")]
+        qddot = np.concatenate([chunk.qddot for chunk in chunks]) if has_acceleration else None
+        if self.prefilter_cutoff is not None:
+            n = self.condition_.n_modes
+            low_pass = StreamingLowPass(order=PREFILTER_ORDER, cutoff=float(self.prefilter_cutoff),
+                                        dt=self.condition_.dt, n_channels=4 * n)
+            stacked = np.hstack([signals[0], signals[1], qddot if has_acceleration
+                                 else signals[0], signals[2]])
+            filtered = np.array([low_pass.push(row) for row in stacked])
+            signals = [filtered[:, :n], filtered[:, n : 2 * n], filtered[:, 3 * n :]]
+            qddot = filtered[:, 2 * n : 3 * n] if has_acceleration else None
+        q, qdot, force = signals
+        return Samples(dt=self.condition_.dt, q=q, qdot=qdot, force=force, qddot=qddot)
 
     def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
         return RationalRegressor(
             n_modes=condition.n_modes,
-            lags=np.asarray(self.lags, dtype=float).reshape(-1),
+            lags=self.lags_,
             use_acceleration=self.use_acceleration,
             time_scale=condition.time_scale,
             dynamic_pressure=condition.dynamic_pressure,
@@ -310,11 +469,13 @@ class RationalModel(ForceModel):
     def roger_coefficients_(self) -> np.ndarray:
         return self.regressor_.roger_coefficients(self.coefficients_)
 
-    def eigenproblem(self, coefficients=None, condition=None) -> Eigenproblem:
+    def eigenproblem(self, coefficients=None, condition=None, *, lags=None) -> Eigenproblem:
+        """As :meth:`ForceModel.eigenproblem`; ``lags`` (default the roots in use) pairs with
+        ``coefficients`` (e.g. a perturbed pair for the interval)."""
         coefficients = self.coefficients_ if coefficients is None else coefficients
         return rational_eigenproblem(
             self.regressor_.roger_coefficients(coefficients),
-            self.regressor_.lags,
+            self.regressor_.lags if lags is None else lags,
             condition or self.condition_,
         )
 

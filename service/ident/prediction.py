@@ -19,6 +19,11 @@ The interval is ``estimate +- t sigma`` with ``t`` the Student quantile of the c
 for the residual variance's ``n_eff - n_parameters`` degrees of freedom (``sigma`` uses an
 estimated residual variance, not a known one; e.g. 1.99 instead of 1.96 for 80 rows and
 10 regressors).
+With estimated lag roots (:mod:`flutterscope.ident.lags`) the covariance of ``[ln beta,
+Theta]`` adds one direction per factor column ``r_i`` of the roots' covariance: the
+roots move to ``beta exp(h r_i)`` and ``Theta`` by ``h (dTheta/d ln beta) r_i`` (the
+least-squares refit at the moved roots); at fixed roots the fit's ``Theta`` is
+uncorrelated with them (variable projection), so the variances add.
 The perturbed root is the one nearest the nominal root of the branch. This is first order:
 it is honest while the interval is small against the distance to other roots and the
 estimate is unbiased; the tests check its coverage against independent noise seeds.
@@ -41,6 +46,8 @@ logger = logging.getLogger(__name__)
 #: Central-difference step, relative to |Theta| / |l_i|: small against the parameters,
 #: far above round-off of the eigenvalues.
 _RELATIVE_STEP = 1e-6
+#: Step in ``ln beta`` along a lag direction (relative change of the roots).
+_LAG_STEP = 1e-5
 #: Relative step in dynamic pressure for d zeta / d q at the flutter point.
 _PRESSURE_STEP = 1e-5
 
@@ -78,6 +85,9 @@ class Prediction:
         Branch that goes unstable.
     current_frequency, current_damping_ratio : ndarray, shape (n_modes,)
         The branches at the run's own dynamic pressure [rad/s], [-].
+    quantile : float or None
+        The Student quantile ``t`` of the intervals (half-width = ``t`` sigma), None
+        without uncertainty.
     """
 
     identifiable: bool
@@ -95,6 +105,7 @@ class Prediction:
     flutter_mode: int | None = None
     current_frequency: np.ndarray | None = None
     current_damping_ratio: np.ndarray | None = None
+    quantile: float | None = None
 
 
 def _check_inputs(model, condition, dynamic_pressures, confidence) -> np.ndarray:
@@ -198,6 +209,7 @@ def predict(
         sensitivity = _Sensitivity(model, condition)
         damping_std = sensitivity.damping_std(diagram.eigenvalue, density)
         fields.update(
+            quantile=quantile,
             damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
             damping_ratio_high=diagram.damping_ratio + quantile * damping_std,
         )
@@ -227,7 +239,7 @@ class _Sensitivity:
         norms = np.linalg.norm(factor, axis=0)
         keep = norms > 0
         self.velocity = condition.velocity
-        self.steps = _RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep]
+        steps = list(_RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep])
         self.perturbed = [
             (
                 model.eigenproblem(coefficients + step * direction.reshape(coefficients.shape),
@@ -235,8 +247,12 @@ class _Sensitivity:
                 model.eigenproblem(coefficients - step * direction.reshape(coefficients.shape),
                                    condition),
             )
-            for step, direction in zip(self.steps, factor[:, keep].T, strict=True)
+            for step, direction in zip(steps, factor[:, keep].T, strict=True)
         ]
+        for step, pair in _lag_directions(model, condition):
+            steps.append(step)
+            self.perturbed.append(pair)
+        self.steps = np.array(steps)
 
     def gradient(self, eigenvalues: np.ndarray, density: float) -> np.ndarray:
         """d zeta / d (one-sigma direction), shape (n_directions, n_roots)."""
@@ -281,6 +297,38 @@ class _Sensitivity:
             )
             return float("inf")
         return float(np.sqrt(np.sum((gradient / slope) ** 2)))
+
+
+def _lag_directions(model: ForceModel, condition: RunCondition):
+    """``(step, (plus, minus))`` along each one-sigma direction of estimated lag roots.
+
+    With ``C_u`` the covariance of ``u = ln beta`` (:mod:`flutterscope.ident.lags`) and
+    ``C_u = R R^T``, direction ``r_i`` moves the roots to ``beta exp(+-h r_i)`` and the
+    coefficients by ``+-h (d Theta / d u) r_i``: the least-squares refit that goes with
+    the roots. Nothing when the lags are fixed or their estimate did not converge.
+    """
+    estimate = getattr(model, "lag_estimate_", None)
+    if estimate is None or not estimate.converged:
+        return []
+    lags = model.regressor_.lags
+    if not np.array_equal(estimate.lags, lags):
+        return []  # (not the estimate the coefficients were fitted with)
+    values, vectors = np.linalg.eigh(estimate.log_lag_covariance)
+    root = vectors * np.sqrt(np.clip(values, 0.0, None))
+    coefficients = model.coefficients_
+    directions = []
+    for direction in root.T:
+        size = np.linalg.norm(direction)
+        if size == 0:
+            continue
+        step = _LAG_STEP / size
+        change = np.tensordot(direction, estimate.coefficient_gradient, axes=1)
+        directions.append((step, tuple(
+            model.eigenproblem(coefficients + sign * step * change, condition,
+                               lags=lags * np.exp(sign * step * direction))
+            for sign in (1.0, -1.0)
+        )))
+    return directions
 
 
 def _flutter_root(eigenproblem, velocity: float, flutter) -> complex:

@@ -1,0 +1,399 @@
+"""Lag roots of the rational model estimated from the data (variable projection).
+
+For fixed lag roots ``beta`` the force of the rational model (``method.md`` 3)::
+
+    f / q1 = A0 q + A1 (b/V) q' + A2 (b/V)^2 q'' + sum_j A_{j+2} y_j(beta_j)
+
+is linear in ``Theta = [A0, A1, A2, A3, ...]``: least squares gives ``Theta(beta)`` and the
+residual ``r(beta) = Y - Phi(beta) Theta(beta)^T``, the data projected off the regressors.
+Variable projection (Golub & Pereyra 1973) minimizes ``|r(beta)|^2`` over the few lag
+roots only, here in ``u = ln beta`` (positive roots, relative steps) with
+:func:`scipy.optimize.least_squares`. Each output column is divided by its target RMS so
+that forces of different units weigh alike.
+
+The lag columns ``y_j`` are the same exact-hold filters of ``q'`` (and ``q''``) as
+:class:`~flutterscope.ident.regressors.RationalRegressor` (same hold, the weights in
+closed form), run as one :func:`scipy.signal.lfilter` per lag
+instead of a Python loop per sample: a residual costs one small least-squares solve, so
+a few thousand samples take tens of milliseconds.
+
+Ordered, distinct roots: the optimizer works on ``x = [ln beta_1, ln(beta_2 / beta_1),
+...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. A root whose lag term
+carries no force (a model with more roots than the flow has lag states) is dropped and
+the others fitted again. Merging roots, roots at the bounds of the band, no root with
+force, or a singular Jacobian mean the data do not determine the roots: the estimate
+then falls back to the initial roots with ``converged=False`` and the reason.
+
+Uncertainty (Gauss-Newton). With ``J = dr/du`` (the projected Jacobian, which already
+contains the refit of ``Theta``) and the weighted residual covariance ``Sigma`` of the
+outputs, ``cov(u) = H^-1 J^T (Sigma (x) I) J H^-1`` with ``H = J^T J`` (the sandwich form:
+the outputs are weighted by their RMS, not by ``Sigma^-1``). Because ``dr/du`` is
+orthogonal to the regressors, ``u`` and ``Theta`` at fixed ``u`` are uncorrelated: the
+full covariance of ``[u, Theta]`` is this block plus the linear fit's own, coupled only
+through ``dTheta/du`` (returned as ``coefficient_gradient``), which is how
+:mod:`flutterscope.ident.prediction` carries it into the flutter interval.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+import scipy.signal
+from flutterscope.ident.data import RunCondition, Samples
+from scipy.special import factorial
+
+logger = logging.getLogger(__name__)
+
+#: Default band of admissible lag roots, reduced frequency [-].
+LAG_BAND = (1e-3, 10.0)
+#: Smallest relative gap ``beta_{j+1} / beta_j - 1`` between neighbouring roots.
+MIN_SEPARATION = 0.05
+#: Step in ``ln beta`` of the central differences for the Jacobian and ``dTheta/du``.
+_LOG_STEP = 1e-5
+#: A root closer than this (in ``ln beta``) to a bound of the band counts as at the bound.
+_AT_BOUND = 1e-3
+#: A lag term with less RMS force than this fraction of ``f / q1``'s is not determined.
+_SILENT_TERM = 1e-6
+#: Smallest acceptable reciprocal condition of the Jacobian ``H``.
+_CONDITION_TOLERANCE = 1e-12
+
+
+@dataclass(frozen=True)
+class LagEstimate:
+    """Lag roots fitted by variable projection, with what the interval needs.
+
+    Attributes
+    ----------
+    lags : ndarray, shape (n_lags,)
+        ``beta_j`` [-], increasing; the initial roots when not ``converged``.
+    initial : ndarray, shape (n_lags,)
+        Where the search started [-].
+    converged : bool
+        The optimizer converged to an interior, well-determined minimum.
+    reason : str
+        Why not (empty when converged).
+    residual_cost : float
+        ``|r|^2`` of the RMS-weighted residual at ``lags`` [-].
+    initial_cost : float
+        The same at ``initial`` [-].
+    n_evaluations : int
+        Residual evaluations spent (optimizer and differences).
+    n_rows : int
+        Regression rows used.
+    dropped : ndarray, shape (n_dropped,)
+        Roots left out because their lag term carried no force; ``lags`` then has
+        ``n_lags = len(initial) - n_dropped`` roots.
+    log_lag_covariance : ndarray, shape (n_lags, n_lags), or None
+        Covariance of ``ln beta`` (None when not converged).
+    coefficient_gradient : ndarray, shape (n_lags, n_modes, n_parameters), or None
+        ``d Theta / d ln beta_j`` of the least-squares fit, in the regressor's layout.
+    """
+
+    lags: np.ndarray
+    initial: np.ndarray
+    converged: bool
+    reason: str
+    residual_cost: float
+    initial_cost: float
+    n_evaluations: int
+    n_rows: int
+    dropped: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    log_lag_covariance: np.ndarray | None = None
+    coefficient_gradient: np.ndarray | None = None
+
+
+def _moments(rate_step: float, n_moments: int) -> np.ndarray:
+    """``I_n = int_0^1 exp(-x (1 - tau)) tau^n d tau`` for ``n < n_moments``, ``x = rate dt``.
+
+    The series ``I_n = sum_k (-x)^k n! / (n + k + 1)!`` below ``x = 2`` (the recursion
+    cancels there), the recursion ``I_n = (1 - n I_(n-1)) / x`` from
+    ``I_0 = (1 - e^-x) / x`` above. Relative error ~1e-15 either way.
+    """
+    x = rate_step
+    n = np.arange(n_moments)
+    if x < 2.0:
+        k = np.arange(30)[:, None]
+        return np.sum((-x) ** k * factorial(n) / factorial(n + k + 1), axis=0)
+    moments = np.empty(n_moments)
+    moments[0] = -np.expm1(-x) / x
+    for order in n[1:]:
+        moments[order] = (1.0 - order * moments[order - 1]) / x
+    return moments
+
+
+def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
+    """The exact hold steps of :mod:`flutterscope.ident.regressors`, in closed form.
+
+    Same values as :func:`~flutterscope.ident.regressors.cubic_hold_weights` (``cubic``)
+    and :func:`~flutterscope.ident.regressors.first_order_hold_weights` to round-off,
+    without a matrix exponential (``g_n = dt I_n(rate dt)``, :func:`_moments`): the
+    optimizer evaluates them for every trial root.
+    """
+    g0, g1, g2, g3 = dt * _moments(rate * dt, 4)
+    decay = float(np.exp(-rate * dt))
+    if cubic:
+        return (decay, g0 - 3 * g2 + 2 * g3, 3 * g2 - 2 * g3, dt * (g1 - 2 * g2 + g3),
+                dt * (g3 - g2))
+    return decay, g0 - g1, g1
+
+
+def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
+               use_acceleration: bool) -> np.ndarray:
+    """The lag states ``y_j`` at every sample, from rest at the first one.
+
+    The recursion of :class:`~flutterscope.ident.regressors.RationalRegressor`,
+    ``y_{k+1} = d y_k + w0 q'_k + w1 q'_{k+1} [+ v0 q''_k + v1 q''_{k+1}]``, ``y_0 = 0``,
+    as a linear filter: ``lfilter`` starts with ``z_0 = w1 q'_0 [+ v1 q''_0]`` instead
+    of 0, and that start-up term decays as ``d^k``, so ``y_k = z_k - d^k z_0``.
+
+    Parameters
+    ----------
+    samples : Samples
+        ``qdot`` (and ``qddot`` with ``use_acceleration``), shape (n_samples, n_modes).
+    lags : ndarray, shape (n_lags,)
+        ``beta_j > 0`` [-].
+    time_scale : float
+        ``b / V`` [s].
+    use_acceleration : bool
+        Cubic (Hermite) hold of ``q'`` with slopes ``q''``; else first-order hold.
+
+    Returns
+    -------
+    ndarray, shape (n_samples, n_lags, n_modes)
+    """
+    held = [samples.qdot, samples.qddot] if use_acceleration else [samples.qdot]
+    decay_powers = np.arange(samples.n_samples)[:, None]
+    states = np.empty((samples.n_samples, len(lags), samples.n_modes))
+    for j, beta in enumerate(np.asarray(lags, dtype=float)):
+        decay, *weights = hold_weights(beta / time_scale, samples.dt, cubic=use_acceleration)
+        # weights: (w0, w1) or (w0, w1, v0, v1); one filter per held signal.
+        filtered = sum(
+            scipy.signal.lfilter([weights[1 + 2 * i], weights[2 * i]], [1.0, -decay], signal,
+                                 axis=0)
+            for i, signal in enumerate(held)
+        )
+        states[:, j] = filtered - decay**decay_powers * filtered[:1]
+    return states
+
+
+def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition, *,
+                    use_acceleration: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Every row of the rational regression: ``RationalRegressor``'s rows, vectorized.
+
+    Returns
+    -------
+    regressors : ndarray, shape (n_samples, n_parameters)
+        ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n]`` per row (blocks of n_modes).
+    targets : ndarray, shape (n_samples, n_modes)
+        ``f / q1``.
+    """
+    time_scale = condition.time_scale
+    parts = [samples.q, time_scale * samples.qdot]
+    if use_acceleration:
+        parts.append(time_scale**2 * samples.qddot)
+    states = lag_states(samples, lags, time_scale, use_acceleration=use_acceleration)
+    regressors = np.hstack([*parts, states.reshape(samples.n_samples, -1)])
+    return regressors, samples.force / condition.dynamic_pressure
+
+
+class _Projection:
+    """The variable-projection residual on a fixed set of rows (counts evaluations)."""
+
+    def __init__(self, samples, condition, rows, weights, use_acceleration):
+        self.samples, self.condition, self.rows = samples, condition, rows
+        self.weights = weights[:, None]
+        self.use_acceleration = use_acceleration
+        targets = samples.force[rows] / condition.dynamic_pressure
+        scale = np.sqrt(np.mean(targets**2, axis=0))
+        self.output_scale = np.where(scale > 0, scale, 1.0)
+        self.targets = self.weights * targets / self.output_scale
+        self.n_evaluations = 0
+
+    def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
+        self.n_evaluations += 1
+        regressors, _ = rational_design(self.samples, lags, self.condition,
+                                        use_acceleration=self.use_acceleration)
+        design = self.weights * regressors[self.rows]
+        solution, *_ = np.linalg.lstsq(design, self.targets, rcond=None)
+        residual = self.targets - design @ solution
+        return (solution * self.output_scale).T, residual
+
+    def residual(self, log_lags: np.ndarray) -> np.ndarray:
+        return self.solve(np.exp(log_lags))[1].ravel()
+
+
+def _silent_roots(samples, condition, rows, lags, theta, use_acceleration) -> np.ndarray:
+    """Indices of the roots whose lag term ``A_{j+2} y_j`` is negligible against ``f / q1``."""
+    regressors, targets = rational_design(samples, lags, condition,
+                                          use_acceleration=use_acceleration)
+    regressors, targets = regressors[rows], targets[rows]
+    n_modes = samples.n_modes
+    first = n_modes * (2 + int(use_acceleration))
+    force = np.sqrt(np.mean(targets**2))
+    terms = [
+        np.sqrt(np.mean((regressors[:, block] @ theta[:, block].T) ** 2))
+        for block in (slice(first + j * n_modes, first + (j + 1) * n_modes)
+                      for j in range(len(lags)))
+    ]
+    return np.flatnonzero(np.array(terms) < _SILENT_TERM * force)
+
+
+def _to_lags(x: np.ndarray) -> np.ndarray:
+    return np.exp(np.cumsum(x))
+
+
+def _to_x(lags: np.ndarray) -> np.ndarray:
+    logs = np.log(lags)
+    return np.concatenate([logs[:1], np.diff(logs)])
+
+
+def _check(samples, condition, initial, bounds, rows) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(samples, Samples):
+        raise TypeError(f"samples must be Samples; found {type(samples).__name__}")
+    if not isinstance(condition, RunCondition):
+        raise TypeError(f"condition must be a RunCondition; found {type(condition).__name__}")
+    condition.check_samples(samples)
+    initial = np.sort(np.asarray(initial, dtype=float).reshape(-1))
+    low, high = (float(v) for v in bounds)
+    if not 0 < low < high:
+        raise ValueError(f"bounds must be 0 < low < high reduced frequencies; found {bounds!r}")
+    if initial.size == 0 or np.any(initial <= low) or np.any(initial >= high) or np.any(
+        initial[1:] / initial[:-1] - 1 < MIN_SEPARATION
+    ):
+        raise ValueError(
+            f"initial lags must be at least one root inside bounds {bounds!r}, each "
+            f"{MIN_SEPARATION:.0%} above the previous; found {initial}"
+        )
+    rows = np.arange(samples.n_samples) if rows is None else np.asarray(rows, dtype=int)
+    if rows.ndim != 1 or rows.size and (rows.min() < 0 or rows.max() >= samples.n_samples):
+        raise ValueError(
+            f"rows must be indices into the {samples.n_samples} samples; found {rows.size} "
+            "rows out of range"
+        )
+    return initial, rows
+
+
+def estimate_lags(
+    samples: Samples,
+    condition: RunCondition,
+    *,
+    initial: np.ndarray,
+    use_acceleration: bool,
+    rows: np.ndarray | None = None,
+    forgetting_factor: float = 1.0,
+    bounds: tuple[float, float] = LAG_BAND,
+    max_evaluations: int = 100,
+) -> LagEstimate:
+    """Least-squares lag roots of the rational model for ``samples`` (variable projection).
+
+    Parameters
+    ----------
+    samples : Samples
+        What the regressor sees (already prefiltered when a prefilter is on), from rest at
+        the first sample (the lag states start at zero there).
+    condition : RunCondition
+        ``q1, b/V, dt`` of the run.
+    initial : array_like, shape (n_lags,)
+        Starting roots ``beta_j`` [-], distinct, inside ``bounds``.
+    use_acceleration : bool
+        Regress on ``(b/V)^2 q''`` (then ``samples.qddot`` is needed).
+    rows : ndarray of int, shape (n_rows,), optional
+        The rows that enter the fit (the others only run the lag filters): e.g. leave out
+        a late join's settling samples, or keep every D-th prefiltered row. Default all.
+    forgetting_factor : float
+        Rows weighted ``lambda^(n_rows - 1 - i)`` like the recursive fit.
+    bounds : (float, float)
+        Band of admissible roots [-].
+    max_evaluations : int
+        Cap on residual evaluations of the optimizer.
+
+    Returns
+    -------
+    LagEstimate
+    """
+    initial, rows = _check(samples, condition, initial, bounds, rows)
+    n_lags = initial.size
+    n_parameters = samples.n_modes * (2 + int(use_acceleration) + n_lags)
+    degrees_of_freedom = rows.size * samples.n_modes - n_parameters * samples.n_modes - n_lags
+    weights = np.sqrt(forgetting_factor ** np.arange(rows.size - 1, -1, -1.0))
+    problem = _Projection(samples, condition, rows, weights, use_acceleration)
+    initial_cost = float(np.sum(problem.solve(initial)[1] ** 2))
+
+    def fall_back(reason: str) -> LagEstimate:
+        logger.info("lag estimation falls back to %s: %s", initial, reason)
+        return LagEstimate(initial, initial, False, reason, initial_cost, initial_cost,
+                           problem.n_evaluations, rows.size)
+
+    if degrees_of_freedom <= n_lags:
+        return fall_back(f"{rows.size} rows are too few for {n_parameters} coefficients per "
+                         f"output and {n_lags} lags")
+    low, high = np.log(bounds[0]), np.log(bounds[1])
+    separation = np.log1p(MIN_SEPARATION)
+    lower = np.concatenate([[low], np.full(n_lags - 1, separation)])
+    upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
+    result = scipy.optimize.least_squares(
+        lambda x: problem.residual(np.cumsum(x)), _to_x(initial), bounds=(lower, upper),
+        method="trf", x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
+        max_nfev=max_evaluations,
+    )
+    lags = _to_lags(result.x)
+    log_lags = np.log(lags)
+    if result.status <= 0:
+        return fall_back(f"the optimizer stopped: {result.message}")
+    if np.any(log_lags < low + _AT_BOUND) or np.any(log_lags > high - _AT_BOUND):
+        return fall_back(f"a root reached the band {bounds} ({lags}): the data do not pin it")
+    if np.any(result.x[1:] < separation + _AT_BOUND):
+        return fall_back(f"neighbouring roots merge ({lags}): fewer lags describe the data")
+    # Central differences in ln beta_j: the Jacobian and d Theta / d ln beta_j.
+    jacobian = np.empty((rows.size, samples.n_modes, n_lags))
+    gradient = np.empty((n_lags, samples.n_modes, n_parameters))
+    for j in range(n_lags):
+        step = np.zeros(n_lags)
+        step[j] = _LOG_STEP
+        theta_plus, residual_plus = problem.solve(np.exp(log_lags + step))
+        theta_minus, residual_minus = problem.solve(np.exp(log_lags - step))
+        jacobian[..., j] = (residual_plus - residual_minus) / (2 * _LOG_STEP)
+        gradient[j] = (theta_plus - theta_minus) / (2 * _LOG_STEP)
+    theta, residual = problem.solve(lags)
+    silent = _silent_roots(samples, condition, rows, lags, theta, use_acceleration)
+    if silent.size == n_lags:
+        return fall_back(f"the lag terms of roots {lags} carry no force (below "
+                         f"{_SILENT_TERM:g} of it): the data do not pin them")
+    if silent.size:
+        # Fewer roots describe the data: drop the silent ones and fit the others again.
+        logger.info("lag roots %s carry no force: estimating without them", lags[silent])
+        kept = estimate_lags(samples, condition, initial=np.delete(lags, silent),
+                             use_acceleration=use_acceleration, rows=rows,
+                             forgetting_factor=forgetting_factor, bounds=bounds,
+                             max_evaluations=max_evaluations)
+        return dataclasses.replace(
+            kept, initial=initial, initial_cost=initial_cost,
+            dropped=np.concatenate([lags[silent], kept.dropped]),
+            n_evaluations=problem.n_evaluations + kept.n_evaluations,
+        )
+    flat = jacobian.reshape(-1, n_lags)
+    hessian = flat.T @ flat
+    if 1.0 / np.linalg.cond(hessian) < _CONDITION_TOLERANCE:
+        return fall_back("the Jacobian of the residual in the lags is singular")
+    # Sandwich: J^T (Sigma (x) I_rows) J with Sigma the outputs' weighted residual covariance.
+    output_covariance = residual.T @ residual / (degrees_of_freedom / samples.n_modes)
+    middle = np.einsum("rak,ab,rbl->kl", jacobian, output_covariance, jacobian)
+    inverse = np.linalg.inv(hessian)
+    covariance = inverse @ middle @ inverse
+    return LagEstimate(
+        lags=lags,
+        initial=initial,
+        converged=True,
+        reason="",
+        residual_cost=float(np.sum(residual**2)),
+        initial_cost=initial_cost,
+        n_evaluations=problem.n_evaluations,
+        n_rows=rows.size,
+        log_lag_covariance=0.5 * (covariance + covariance.T),
+        coefficient_gradient=gradient,
+    )

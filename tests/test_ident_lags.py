@@ -1,0 +1,240 @@
+"""Lag roots estimated by variable projection, on the exactly simulated Jones section.
+
+Independent references: R.T. Jones' constants (0.0455, 0.3) for the roots, the exact
+eigenvalues of the simulated state space for the flutter point, and the streaming
+regressor and matrix-exponential hold steps of ``regressors.py`` for the vectorized path.
+"""
+
+import numpy as np
+import pytest
+from flutterscope.ident.lags import estimate_lags, hold_weights, rational_design
+from flutterscope.ident.models import RationalModel
+from flutterscope.ident.prediction import predict
+from flutterscope.ident.regressors import (
+    RationalRegressor,
+    build_regressors,
+    cubic_hold_weights,
+    first_order_hold_weights,
+)
+from ident_simulation import (
+    JONES_LAGS,
+    acceptance_run,
+    add_noise,
+    samples_of,
+    theodorsen_section,
+    typical_section,
+    white_force_response,
+)
+
+
+@pytest.fixture(scope="module")
+def acceptance():
+    return acceptance_run()
+
+
+def excited(acceptance, periods, n_runs, seed):
+    rng = np.random.default_rng(seed)
+    return white_force_response(acceptance.section, acceptance.run_pressure, acceptance.dt,
+                                rng, n_runs, acceptance.n_samples(periods))
+
+
+@pytest.mark.parametrize("rate", [1e-4, 0.05, 1.9, 2.1, 30.0])
+@pytest.mark.parametrize("dt", [0.01, 0.2])
+def test_closed_form_hold_steps_equal_the_matrix_exponential_ones(rate, dt):
+    np.testing.assert_allclose(hold_weights(rate, dt, cubic=True), cubic_hold_weights(rate, dt),
+                               rtol=1e-12)
+    np.testing.assert_allclose(hold_weights(rate, dt, cubic=False),
+                               first_order_hold_weights(rate, dt), rtol=1e-12)
+
+
+@pytest.mark.parametrize("use_acceleration", [True, False])
+def test_vectorized_design_equals_the_streaming_regressor_rows(acceptance, use_acceleration):
+    samples = samples_of(excited(acceptance, 3, 1, 0), acceptance.dt)
+    condition = acceptance.condition
+    lags = np.array([0.03, 0.2, 0.9])
+    streaming = RationalRegressor(
+        n_modes=2, lags=lags, use_acceleration=use_acceleration,
+        time_scale=condition.time_scale, dynamic_pressure=condition.dynamic_pressure,
+        dt=condition.dt,
+    )
+    expected_rows, expected_targets = build_regressors(streaming, samples)
+    rows, targets = rational_design(samples, lags, condition, use_acceleration=use_acceleration)
+    np.testing.assert_allclose(rows, expected_rows, rtol=0, atol=1e-13 * np.abs(rows).max())
+    np.testing.assert_allclose(targets, expected_targets, rtol=1e-15)
+
+
+def test_two_roots_noise_free_recover_jones_constants_from_a_generic_start(acceptance):
+    samples = samples_of(excited(acceptance, 3, 1, 1), acceptance.dt)
+    estimate = estimate_lags(samples, acceptance.condition, initial=(0.1, 0.5),
+                             use_acceleration=True)
+    assert estimate.converged, estimate.reason
+    # Only the cubic hold of q' between samples is approximate (O(dt^4)).
+    np.testing.assert_allclose(estimate.lags, JONES_LAGS, rtol=1e-4)
+    assert estimate.residual_cost < 1e-8 * estimate.initial_cost
+    # Tens of residuals, not hundreds: the problem has two unknowns.
+    assert estimate.n_evaluations < 60
+
+
+def test_a_redundant_third_root_is_dropped_and_the_other_two_are_jones(acceptance):
+    # The Jones section has two lag states: the third root's term carries no force.
+    samples = samples_of(excited(acceptance, 3, 1, 2), acceptance.dt)
+    estimate = estimate_lags(samples, acceptance.condition, initial=(0.05, 0.2, 0.6),
+                             use_acceleration=True)
+    assert estimate.converged, estimate.reason
+    assert estimate.dropped.size == 1
+    np.testing.assert_allclose(estimate.lags, JONES_LAGS, rtol=1e-4)
+
+
+def test_quasi_steady_data_pin_no_root_and_fall_back_to_the_start():
+    # No lag states in the truth: every lag term fits zero force, the roots are free.
+    section = typical_section(jones=False)
+    run_pressure = 0.5 * section.flutter_dynamic_pressure()
+    modes = section.structural_eigenvalues(run_pressure)
+    dt = 2 * np.pi / modes.imag.max() / 40
+    n_samples = int(3 * 2 * np.pi / modes.imag.min() / dt)
+    signals = white_force_response(section, run_pressure, dt, np.random.default_rng(3), 1,
+                                   n_samples)
+    estimate = estimate_lags(samples_of(signals, dt), section.condition(run_pressure, dt),
+                             initial=(0.1, 0.5), use_acceleration=True)
+    assert not estimate.converged
+    assert "carry no force" in estimate.reason
+    np.testing.assert_array_equal(estimate.lags, [0.1, 0.5])
+    assert estimate.log_lag_covariance is None
+
+
+def test_too_few_rows_fall_back_with_a_reason(acceptance):
+    samples = samples_of(excited(acceptance, 3, 1, 3), acceptance.dt)[:8]
+    estimate = estimate_lags(samples, acceptance.condition, initial=(0.1, 0.5),
+                             use_acceleration=True)
+    assert not estimate.converged and "too few" in estimate.reason
+
+
+def flutter_errors(acceptance, signals, n_runs, **options):
+    grid = np.linspace(0.0, 1.5 * acceptance.flutter, 16)
+    errors = []
+    for run in range(n_runs):
+        model = RationalModel(**options).fit(samples_of(signals, acceptance.dt, run),
+                                             acceptance.condition)
+        prediction = predict(model, acceptance.condition, grid, uncertainty=False)
+        errors.append(prediction.flutter_dynamic_pressure / acceptance.flutter - 1)
+    return np.array(errors)
+
+
+def test_default_model_predicts_flutter_within_half_percent_noise_free_from_three_periods(
+    acceptance,
+):
+    # The issue's acceptance without passing the section's lags: the default estimates them
+    # (fixed generic lags erred up to 1.0 % on single realizations here).
+    errors = flutter_errors(acceptance, excited(acceptance, 3, 5, 4), 5)
+    assert np.max(np.abs(errors)) < 5e-3
+    assert np.max(np.abs(errors)) < 2e-4  # the roots are found, so only the hold errs
+
+
+def test_estimated_roots_beat_fixed_generic_ones_on_exact_theodorsen_aerodynamics():
+    # Theodorsen's function is not rational: no root set is exact, the best two are fitted.
+    section = theodorsen_section()
+    flutter = section.flutter_dynamic_pressure()
+    run_pressure = 0.5 * flutter
+    roots = section.eigenvalues(run_pressure)
+    modes = roots[(roots.imag > 0) & (-roots.real / np.abs(roots) < 0.5)]
+    dt = 2 * np.pi / modes.imag.max() / 40
+    n_samples = int(10 * 2 * np.pi / modes.imag.min() / dt)
+    signals = white_force_response(section, run_pressure, dt, np.random.default_rng(6), 4,
+                                   n_samples)
+    condition = section.condition(run_pressure, dt)
+    grid = np.linspace(0.0, 1.5 * flutter, 16)
+
+    def errors(**options):
+        found = []
+        for run in range(4):
+            model = RationalModel(**options).fit(samples_of(signals, dt, run), condition)
+            found.append(predict(model, condition, grid, uncertainty=False)
+                         .flutter_dynamic_pressure / flutter - 1)
+        return np.abs(found)
+
+    estimated = errors()
+    fixed = errors(lags=(0.05, 0.2, 0.6), estimate_lags=False)
+    assert np.max(estimated) < 3e-3
+    assert np.median(estimated) < np.median(fixed)
+
+
+def test_online_estimates_follow_the_doubling_schedule_whatever_the_block_size(acceptance):
+    samples = samples_of(excited(acceptance, 6, 1, 7), acceptance.dt)
+    condition = acceptance.condition
+    one_by_one = RationalModel().reset(condition)
+    thresholds = []
+    for index in range(samples.n_samples):
+        before = one_by_one.lag_estimate_
+        one_by_one.update(samples[index : index + 1])
+        if one_by_one.lag_estimate_ is not before:
+            thresholds.append(index + 1)
+    blocks = RationalModel().reset(condition)
+    for start in range(0, samples.n_samples, 37):
+        blocks.update(samples[start : start + 37])
+    first = thresholds[0]
+    assert thresholds == [first * 2**i for i in range(len(thresholds))]
+    assert len(thresholds) >= 2
+    np.testing.assert_array_equal(blocks.lags_, one_by_one.lags_)
+    np.testing.assert_array_equal(blocks.coefficients_, one_by_one.coefficients_)
+    np.testing.assert_array_equal(blocks.rls_.sqrt_covariance_, one_by_one.rls_.sqrt_covariance_)
+    # The last estimate saw the samples up to its threshold, no more.
+    last = thresholds[-1]
+    direct = estimate_lags(samples[:last], condition, initial=_previous_lags(samples, condition,
+                                                                             thresholds),
+                           use_acceleration=True)
+    np.testing.assert_array_equal(one_by_one.lags_, direct.lags)
+
+
+def _previous_lags(samples, condition, thresholds):
+    """The roots in use before the last estimate: the chain of estimates up to it."""
+    lags = np.array([0.1, 0.5])
+    for threshold in thresholds[:-1]:
+        lags = estimate_lags(samples[:threshold], condition, initial=lags,
+                             use_acceleration=True).lags
+    return lags
+
+
+def test_settled_samples_run_the_filters_but_stay_out_of_the_lag_fit(acceptance):
+    # A late join settles the lag filters on the first samples; the estimate must use the
+    # rows after them only, with the filters started at the first settled sample.
+    samples = samples_of(excited(acceptance, 4, 1, 8), acceptance.dt)
+    condition = acceptance.condition
+    n_settle = 50
+    model = RationalModel().reset(condition).settle(samples[:n_settle])
+    model.update(samples[n_settle:])
+    rows = np.arange(n_settle, n_settle + model.lag_estimate_.n_rows)
+    direct = estimate_lags(samples[: rows[-1] + 1], condition, initial=(0.1, 0.5),
+                           use_acceleration=True, rows=rows)
+    np.testing.assert_array_equal(model.lag_estimate_.lags, direct.lags)
+
+
+def test_interval_with_estimated_roots_widens_by_their_uncertainty(acceptance):
+    signals = add_noise(excited(acceptance, 3, 1, 9), 0.01, np.random.default_rng(9))
+    samples = samples_of(signals, acceptance.dt)
+    grid = np.linspace(0.0, 1.5 * acceptance.flutter, 16)
+    model = RationalModel().fit(samples, acceptance.condition)
+    assert model.lag_estimate_.converged
+    with_lags = predict(model, acceptance.condition, grid)
+    fixed = RationalModel(lags=tuple(model.lags_), estimate_lags=False).fit(
+        samples, acceptance.condition)
+    without = predict(fixed, acceptance.condition, grid)
+    assert with_lags.flutter_dynamic_pressure == pytest.approx(
+        without.flutter_dynamic_pressure, rel=1e-6)
+    width = with_lags.flutter_high - with_lags.flutter_low
+    assert width > 1.001 * (without.flutter_high - without.flutter_low)
+    assert with_lags.quantile == pytest.approx(without.quantile)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"lags": (0.1, 0.102)}, r"each 5% above the previous"),
+        ({"lags": ()}, r"at least one starting root"),
+        ({"estimate_lags": 1}, r"'estimate_lags' parameter .* one of \{True, False\}"),
+        ({"lag_estimation_periods": 0}, r"'lag_estimation_periods' parameter"),
+        ({"max_lag_samples": 0.5}, r"'max_lag_samples' parameter .* integer >= 1"),
+    ],
+)
+def test_bad_lag_options_are_reported_at_reset_with_what_was_found(acceptance, options, message):
+    with pytest.raises(ValueError, match=message):
+        RationalModel(**options).reset(acceptance.condition)
