@@ -5,7 +5,9 @@ only); ten periods of the slowest mode at 50 % of the exact flutter dynamic pres
 each setting: the share of intervals that contain the exact value (the nominal is 95 %),
 the mean and standard deviation of the standardized error (error over the interval's
 sigma, half-width / Student quantile; 0 and 1 when the interval is right), and the 90th
-percentile of the error. The baseline is the nominal 95 %.
+percentile of the error. The baseline is the nominal 95 %. Fixed generic lags
+(0.05, 0.2, 0.6), the lags estimated from the data (the default, two roots from
+(0.05, 0.5); three from the generic ones) and the section's own lags (0.0455, 0.3).
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
-from scipy.stats import t as student
 
 from tests.ident_simulation import (
     JONES_LAGS,
@@ -35,13 +36,21 @@ def main() -> None:
     noisy = add_noise(clean, 0.01, rng)
     force_only = dict(clean, force=noisy["force"])
     cutoff = 2 * run.section.structural_eigenvalues(run.run_pressure).imag.max()
+    generic = {"lags": (0.05, 0.2, 0.6), "estimate_lags": False}
+    jones = {"lags": tuple(JONES_LAGS), "estimate_lags": False}
     settings = [
-        ("default lags", "every channel", noisy, {}),
-        ("default lags, prefilter", "every channel", noisy, {"prefilter_cutoff": cutoff}),
-        ("Jones' lags", "every channel", noisy, {"lags": tuple(JONES_LAGS)}),
-        ("Jones' lags, prefilter", "every channel", noisy,
-         {"lags": tuple(JONES_LAGS), "prefilter_cutoff": cutoff}),
-        ("Jones' lags", "force only", force_only, {"lags": tuple(JONES_LAGS)}),
+        ("fixed generic lags", "every channel", noisy, generic),
+        ("fixed generic lags, prefilter", "every channel", noisy,
+         {**generic, "prefilter_cutoff": cutoff}),
+        ("estimated lags (default)", "every channel", noisy, {}),
+        ("estimated lags, prefilter", "every channel", noisy, {"prefilter_cutoff": cutoff}),
+        ("3 estimated lags, prefilter", "every channel", noisy,
+         {"lags": (0.05, 0.2, 0.6), "prefilter_cutoff": cutoff}),
+        ("fixed Jones' lags", "every channel", noisy, jones),
+        ("fixed Jones' lags, prefilter", "every channel", noisy,
+         {**jones, "prefilter_cutoff": cutoff}),
+        ("fixed Jones' lags", "force only", force_only, jones),
+        ("estimated lags", "force only", force_only, {}),
     ]
     grid = np.linspace(0.0, 1.5 * run.flutter, 16)
     print("| rational model | 1 % noise on | coverage of 95 % interval | standardized error "
@@ -54,8 +63,7 @@ def main() -> None:
             prediction = predict(model, run.condition, grid)
             estimate.append(prediction.flutter_dynamic_pressure)
             half_width.append(0.5 * (prediction.flutter_high - prediction.flutter_low))
-            dof = model.rls_.effective_samples_ - model.rls_.n_parameters
-            sigma.append(half_width[-1] / student.ppf(0.975, dof))
+            sigma.append(half_width[-1] / prediction.quantile)
         estimate, half_width = np.array(estimate), np.array(half_width)
         covered = np.mean(np.abs(estimate - run.flutter) <= half_width)
         standardized = (estimate - run.flutter) / np.array(sigma)

@@ -4,10 +4,16 @@ Exact simulation at 50 % of the flutter dynamic pressure, 40 samples per period 
 fastest mode, random white force on both modes; five excitation realizations (each with
 its own noise), median and worst flutter error, and how many fits were identifiable. The
 95 % interval coverage of the rational models is over the same realizations. Then the free
-decay (no excitation) verdict of each model. The in-run baseline is the exact answer.
+decay (no excitation) verdict of each model. The rational models again on the typical
+section with exact Theodorsen aerodynamics (an 8-lag Roger fit of it as the simulated
+truth: no root set of two or three is exact). The in-run baseline is the exact answer.
+Last, the amortized cost per sample of the online model with estimated lags against fixed
+ones (the doubling schedule's estimates and rebuilds included).
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from flutterscope.ident.models import MimoModel, RationalModel
@@ -19,15 +25,27 @@ from tests.ident_simulation import (
     add_noise,
     free_decay,
     samples_of,
+    theodorsen_section,
     white_force_response,
 )
 
 N_REALIZATIONS = 5
+GENERIC_LAGS = (0.05, 0.2, 0.6)
+RATIONAL_MODELS = {
+    "rational, fixed generic lags (0.05, 0.2, 0.6)":
+        lambda: RationalModel(lags=GENERIC_LAGS, estimate_lags=False),
+    "rational, fixed Jones' lags (0.0455, 0.3)":
+        lambda: RationalModel(lags=tuple(JONES_LAGS), estimate_lags=False),
+    "rational, 4 fixed lags (0.03, 0.1, 0.3, 0.8)":
+        lambda: RationalModel(lags=(0.03, 0.1, 0.3, 0.8), estimate_lags=False),
+    "rational, 2 estimated lags from (0.05, 0.5) (default)": lambda: RationalModel(),
+    "rational, 3 estimated lags from (0.05, 0.2, 0.6)": lambda: RationalModel(lags=GENERIC_LAGS),
+    "rational, fixed generic lags, no q''":
+        lambda: RationalModel(lags=GENERIC_LAGS, estimate_lags=False, use_acceleration=False),
+    "rational, 2 estimated lags, no q''": lambda: RationalModel(use_acceleration=False),
+}
 MODELS = {
-    "rational, default lags (0.05, 0.2, 0.6)": lambda: RationalModel(),
-    "rational, Jones' lags (0.0455, 0.3)": lambda: RationalModel(lags=tuple(JONES_LAGS)),
-    "rational, 4 lags (0.03, 0.1, 0.3, 0.8)": lambda: RationalModel(lags=(0.03, 0.1, 0.3, 0.8)),
-    "rational, default lags, no q''": lambda: RationalModel(use_acceleration=False),
+    **RATIONAL_MODELS,
     "MIMO0 (N = 1)": lambda: MimoModel(order=1),
     "MIMO N = 2": lambda: MimoModel(order=2),
     "MIMO N = 4": lambda: MimoModel(order=4),
@@ -36,10 +54,9 @@ MODELS = {
 }
 
 
-def scenario(run, periods: float, noise: float):
-    rng = np.random.default_rng(int(100 * periods + 1000 * noise))
-    signals = white_force_response(run.section, run.run_pressure, run.dt, rng, N_REALIZATIONS,
-                                   run.n_samples(periods))
+def scenario(section, run_pressure, dt, n_samples, noise: float, seed: int):
+    rng = np.random.default_rng(seed)
+    signals = white_force_response(section, run_pressure, dt, rng, N_REALIZATIONS, n_samples)
     if noise:
         signals = add_noise(signals, noise, rng)
     return signals
@@ -61,21 +78,57 @@ def evaluate(make, signals, condition, dt, flutter):
     return errors, covered, identifiable
 
 
-def main() -> None:
-    run = acceptance_run()
-    section, flutter, condition, dt = run.section, run.flutter, run.condition, run.dt
-    print("| model | data | identifiable | median error | worst error | 95 % coverage |")
-    print("|---|---|---|---|---|---|")
+def accuracy_rows(models, section, flutter, run_pressure, dt, slowest_period, case):
+    condition = section.condition(run_pressure, dt)
     for periods, noise in ((3, 0.0), (3, 0.01), (10, 0.01)):
-        signals = scenario(run, periods, noise)
-        label = f"{periods} periods, {100 * noise:.0f} % noise"
-        for name, make in MODELS.items():
+        n_samples = int(periods * slowest_period / dt) + 1
+        signals = scenario(section, run_pressure, dt, n_samples, noise,
+                           int(100 * periods + 1000 * noise))
+        label = f"{case}, {periods} periods, {100 * noise:.0f} % noise"
+        for name, make in models.items():
             errors, covered, identifiable = evaluate(make, signals, condition, dt, flutter)
             median = f"{100 * np.median(errors):.2f} %" if errors else "-"
             worst = f"{100 * np.max(errors):.2f} %" if errors else "-"
             coverage = f"{np.mean(covered):.0%}" if covered else "-"
             print(f"| {name} | {label} | {identifiable}/{N_REALIZATIONS} | {median} | {worst} "
                   f"| {coverage} |")
+
+
+def online_cost(run) -> None:
+    """Amortized cost per sample fed one by one: estimated lags against fixed ones."""
+    signals = scenario(run.section, run.run_pressure, run.dt, 4096, 0.01, 7)
+    samples = samples_of(signals, run.dt)
+    rows = [samples[index : index + 1] for index in range(samples.n_samples)]
+    print()
+    print("| online rational model, 4096 samples one by one | us per sample | ratio |")
+    print("|---|---|---|")
+    baseline = None
+    for name, options in (("fixed lags (baseline)", {"estimate_lags": False}),
+                          ("estimated lags (default)", {})):
+        best = np.inf
+        for _ in range(3):
+            model = RationalModel(**options).reset(run.condition)
+            start = time.perf_counter()
+            for row in rows:
+                model.update(row)
+            best = min(best, time.perf_counter() - start)
+        baseline = baseline or best
+        print(f"| {name} | {1e6 * best / len(rows):.1f} | {best / baseline:.2f} |")
+
+
+def main() -> None:
+    run = acceptance_run()
+    section, flutter, condition, dt = run.section, run.flutter, run.condition, run.dt
+    print("| model | data | identifiable | median error | worst error | 95 % coverage |")
+    print("|---|---|---|---|---|---|")
+    accuracy_rows(MODELS, section, flutter, run.run_pressure, dt, run.slowest_period, "Jones")
+    theodorsen = theodorsen_section()
+    flutter = theodorsen.flutter_dynamic_pressure()
+    roots = theodorsen.eigenvalues(0.5 * flutter)
+    modes = roots[(roots.imag > 0) & (-roots.real / np.abs(roots) < 0.5)]
+    accuracy_rows(RATIONAL_MODELS, theodorsen, flutter, 0.5 * flutter,
+                  2 * np.pi / modes.imag.max() / 40, 2 * np.pi / modes.imag.min(),
+                  "Theodorsen (8-lag truth)")
     decay = free_decay(section, run.run_pressure, dt, run.n_samples(3))
     print()
     print("| model, free decay (no excitation), 3 periods | identifiable | reason |")
@@ -85,6 +138,7 @@ def main() -> None:
         verdict = model.identifiability_
         print(f"| {name} | {verdict.identifiable} (rank {verdict.rank} of "
               f"{verdict.n_parameters}) | {verdict.reason.split(':')[0] or '-'} |")
+    online_cost(run)
 
 
 if __name__ == "__main__":

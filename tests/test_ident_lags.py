@@ -187,7 +187,7 @@ def test_online_estimates_follow_the_doubling_schedule_whatever_the_block_size(a
 
 def _previous_lags(samples, condition, thresholds):
     """The roots in use before the last estimate: the chain of estimates up to it."""
-    lags = np.array([0.1, 0.5])
+    lags = np.array([0.05, 0.5])  # the default start
     for threshold in thresholds[:-1]:
         lags = estimate_lags(samples[:threshold], condition, initial=lags,
                              use_acceleration=True).lags
@@ -203,7 +203,7 @@ def test_settled_samples_run_the_filters_but_stay_out_of_the_lag_fit(acceptance)
     model = RationalModel().reset(condition).settle(samples[:n_settle])
     model.update(samples[n_settle:])
     rows = np.arange(n_settle, n_settle + model.lag_estimate_.n_rows)
-    direct = estimate_lags(samples[: rows[-1] + 1], condition, initial=(0.1, 0.5),
+    direct = estimate_lags(samples[: rows[-1] + 1], condition, initial=(0.05, 0.5),
                            use_acceleration=True, rows=rows)
     np.testing.assert_array_equal(model.lag_estimate_.lags, direct.lags)
 

@@ -38,7 +38,8 @@ def predictions(acceptance, signals, model_options):
     estimate = np.array([p.flutter_dynamic_pressure for p in results])
     low = np.array([p.flutter_low for p in results])
     high = np.array([p.flutter_high for p in results])
-    return estimate, low, high
+    quantile = np.array([p.quantile for p in results])
+    return estimate, low, high, quantile
 
 
 def test_interval_matches_the_spread_over_noise_seeds_when_the_model_holds_the_truth(
@@ -49,8 +50,9 @@ def test_interval_matches_the_spread_over_noise_seeds_when_the_model_holds_the_t
     flutter = acceptance.flutter
     signals, rng = seeded_runs(acceptance, 3, seed=20)
     signals = dict(signals, force=add_noise({"f": signals["force"]}, 0.01, rng)["f"])
-    estimate, low, high = predictions(acceptance, signals, {"lags": tuple(JONES_LAGS)})
-    sigma = (high - low) / (2 * 1.959964)
+    estimate, low, high, quantile = predictions(
+        acceptance, signals, {"lags": tuple(JONES_LAGS), "estimate_lags": False})
+    sigma = (high - low) / (2 * quantile)
     standardized = (estimate - flutter) / sigma
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
     assert 0.7 < np.std(standardized) < 1.3
@@ -71,22 +73,20 @@ def highest_modal_frequency(acceptance):
 @pytest.fixture(scope="module")
 def prefiltered_predictions(acceptance, noisy_on_every_channel):
     # The common low-pass at twice the highest modal frequency (and every 10th row) takes
-    # the noise out of the regressors, where it biases least squares; the section's own
-    # lags keep model-structure error out (the default lags add their own bias).
-    options = {
-        "prefilter_cutoff": 2 * highest_modal_frequency(acceptance),
-        "lags": tuple(JONES_LAGS),
-    }
+    # the noise out of the regressors, where it biases least squares. The lag roots are
+    # estimated from the data (the default), not the section's own: their uncertainty is
+    # in the interval.
+    options = {"prefilter_cutoff": 2 * highest_modal_frequency(acceptance)}
     return predictions(acceptance, noisy_on_every_channel, options)
 
 
 def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nominal_interval(
     acceptance, prefiltered_predictions
 ):
-    estimate, low, high = prefiltered_predictions
+    estimate, low, high, quantile = prefiltered_predictions
     flutter = acceptance.flutter
     assert np.percentile(np.abs(estimate / flutter - 1), 90) < 0.01
-    standardized = (estimate - flutter) / ((high - low) / (2 * 1.959964))
+    standardized = (estimate - flutter) / ((high - low) / (2 * quantile))
     assert np.std(standardized) < 1.3 and abs(np.mean(standardized)) < 0.5
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.85
 
@@ -94,9 +94,10 @@ def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nomin
 def test_one_percent_noise_on_every_channel_interval_covers_in_90_percent_of_seeds(
     acceptance, prefiltered_predictions
 ):
-    # The issue's acceptance. Needs the cubic hold of q' in the lag states (no +0.06 %
-    # discretization bias) and the Student quantile for the estimated residual variance.
-    estimate, low, high = prefiltered_predictions
+    # The issue's acceptance, without the section's lags. Needs the cubic hold of q' in the
+    # lag states (no +0.06 % discretization bias), the Student quantile for the estimated
+    # residual variance and the lag roots' covariance in the interval.
+    estimate, low, high, _ = prefiltered_predictions
     flutter = acceptance.flutter
     assert np.mean((low <= flutter) & (flutter <= high)) >= 0.9
 
@@ -111,10 +112,23 @@ def test_damping_intervals_bracket_the_exact_damping_at_the_run(acceptance):
     grid = np.array([0.0, run_pressure, 2 * run_pressure])
     covered = []
     for run in range(20):
-        model = RationalModel(lags=tuple(JONES_LAGS)).fit(samples_of(signals, dt, run), condition)
+        model = RationalModel().fit(samples_of(signals, dt, run), condition)
         prediction = predict(model, condition, grid)
         np.testing.assert_allclose(prediction.current_damping_ratio,
                                    prediction.damping_ratio[1], rtol=1e-6)
         covered.append((prediction.damping_ratio_low[1] <= exact_damping)
                        & (exact_damping <= prediction.damping_ratio_high[1]))
     assert np.mean(covered) >= 0.85
+
+
+def test_prediction_exposes_the_student_quantile_of_its_intervals(acceptance):
+    from scipy.stats import t as student
+
+    signals, rng = seeded_runs(acceptance, 3, seed=23)
+    samples = samples_of(add_noise(signals, 0.01, rng), acceptance.dt, 0)
+    model = RationalModel().fit(samples, acceptance.condition)
+    grid = np.linspace(0.0, 1.5 * acceptance.flutter, 16)
+    prediction = predict(model, acceptance.condition, grid, confidence=0.9)
+    dof = model.rls_.effective_samples_ - model.rls_.n_parameters
+    assert prediction.quantile == pytest.approx(student.ppf(0.95, dof), rel=1e-12)
+    assert predict(model, acceptance.condition, grid, uncertainty=False).quantile is None

@@ -252,10 +252,12 @@ class RationalModel(ForceModel):
 
     Parameters
     ----------
-    lags : tuple of float, default (0.05, 0.2, 0.6)
-        Lag roots ``beta_j > 0`` in reduced frequency [-] (the start when estimated);
-        ``()`` is quasi-steady.
-    estimate_lags : bool, default False
+    lags : tuple of float, default (0.05, 0.5)
+        Lag roots ``beta_j > 0`` in reduced frequency [-]; with ``estimate_lags`` the start
+        of the search (a decade around typical modal reduced frequencies; a root whose
+        term carries no force is dropped). ``()`` is quasi-steady (fixed only). Fixed
+        generic roots were ``(0.05, 0.2, 0.6)`` before the estimate became the default.
+    estimate_lags : bool, default True
         Fit the lag roots to the data (variable projection) instead of keeping ``lags``.
     use_acceleration : bool, default True
         Regress on ``(b/V)^2 q''`` (apparent mass); samples then need ``qddot``, and the
@@ -295,7 +297,7 @@ class RationalModel(ForceModel):
     def __init__(
         self,
         *,
-        lags: tuple[float, ...] = (0.1, 0.5),
+        lags: tuple[float, ...] = (0.05, 0.5),
         estimate_lags: bool = True,
         use_acceleration: bool = True,
         forgetting_factor: float = 1.0,
