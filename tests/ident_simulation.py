@@ -306,6 +306,96 @@ def two_damped_sinusoids(n_samples: int = 400) -> np.ndarray:
     )
 
 
+#: The BAH wing's elastic modes with aerodynamics (0-based indices into the 10-mode case):
+#: 2.45, 3.75, 9.00 and 14.5 Hz. Left out: the two rigid-body modes (their double zero root,
+#: split by round-off-level aerodynamics, is no flutter and only makes the system
+#: degenerate), mode 5 (8.70 Hz) and mode 10 (a residual vector), which have no aerodynamic
+#: coupling at all, and the 22.2 Hz mode and the 41 Hz residual vector, which would set the
+#: sampling step without taking part in the flutter.
+BAH_MODES = (2, 3, 5, 6)
+#: The Roger fit covers the table up to this reduced frequency: the kept modes lie at
+#: k = 0.08-0.46 at the flutter speed; fitted up to k = 10 the shared lags trade the low-k
+#: damping terms for the high-k points and two modes are unstable from q = 0.
+BAH_MAX_REDUCED_FREQUENCY = 3.0
+#: Speed of Nastran's flutter point [m/s]; the truth system is swept in dynamic pressure at it.
+BAH_VELOCITY = 394.03
+
+
+def bah_section(n_lags: int = 3) -> Section:
+    """Four elastic BAH modes with a Roger fit of the Nastran QHH as exact aerodynamics.
+
+    The fit (:func:`flutterscope.model.rfa.fit_roger`, its default lags for the restricted
+    table, ``k_max / 50 .. k_max / 2``) is not Nastran's aerodynamics (its flutter point lies
+    about a third below Nastran's), but as a truth system it is exactly what is simulated.
+    """
+    from flutterscope.model.aeroelastic import GafTable
+    from flutterscope.model.cases import build_case
+    from flutterscope.model.rfa import default_lags, fit_roger
+
+    wing = build_case("bah")
+    keep = np.array(BAH_MODES)
+    rows = wing.gaf.reduced_frequencies <= BAH_MAX_REDUCED_FREQUENCY
+    table = GafTable(
+        reduced_frequencies=wing.gaf.reduced_frequencies[rows],
+        values=wing.gaf.values[rows][:, keep][:, :, keep],
+    )
+    fit = fit_roger(table, lags=default_lags(table.reduced_frequencies, n_lags))
+    return Section(
+        mass=wing.mass[np.ix_(keep, keep)],
+        damping=wing.damping[np.ix_(keep, keep)],
+        stiffness=wing.stiffness[np.ix_(keep, keep)],
+        aerodynamics=fit.aerodynamics,
+        reference_length=wing.reference_length,
+        velocity=BAH_VELOCITY,
+    )
+
+
+#: Exact oscillatory roots damped more than this are the aerodynamic lag states', not modes.
+MODAL_DAMPING_LIMIT = 0.5
+
+
+def modal_roots(section: Section, dynamic_pressure: float) -> np.ndarray:
+    """The structural branches among the exact roots (``Im > 0``, damping ratio below
+    ``MODAL_DAMPING_LIMIT``), by frequency [1/s]."""
+    roots = section.structural_eigenvalues(dynamic_pressure)
+    return roots[-roots.real / np.abs(roots) < MODAL_DAMPING_LIMIT]
+
+
+def run_setting(
+    section: Section, fraction: float = 0.5, samples_per_period: int = 40, upper: float = 1e3
+) -> AcceptanceRun:
+    """Like :func:`acceptance_run` for any section: a run at ``fraction`` of its exact flutter
+    dynamic pressure (searched below ``upper`` [Pa]), sampled ``samples_per_period`` times
+    per period of its fastest mode there."""
+    flutter = section.flutter_dynamic_pressure(upper)
+    roots = modal_roots(section, fraction * flutter)
+    return AcceptanceRun(
+        section=section,
+        flutter=flutter,
+        run_pressure=fraction * flutter,
+        dt=2 * np.pi / roots.imag.max() / samples_per_period,
+        slowest_period=2 * np.pi / roots.imag.min(),
+    )
+
+
+def released_decay(
+    section: Section, dynamic_pressure: float, dt: float, n_samples: int,
+    displacement: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """Exact unexcited response (one run) released at rest from ``q = displacement``.
+
+    Parameters
+    ----------
+    displacement : ndarray, shape (n_modes,)
+        Initial generalized displacement [m]; velocity and lag states start at zero.
+    """
+    n_modes = section.mass.shape[0]
+    start = np.zeros(2 * n_modes + section.aerodynamics.n_states)
+    start[:n_modes] = displacement
+    silent = np.zeros((1, n_samples, n_modes))
+    return simulate(section, dynamic_pressure, dt, silent, initial_state=start)
+
+
 def theodorsen_section(n_lags: int = 8) -> Section:
     """The typical section of :func:`typical_section` with exact Theodorsen aerodynamics.
 
