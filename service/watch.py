@@ -9,13 +9,23 @@ On start it subscribes to the ``info`` and ``sample`` channels of the runs its k
 (every run by default) with FIFO handlers, never to the channels it publishes on (see
 :func:`run_channel_keys`), and to the liveliness tokens of the runs with history, so runs that
 were already going are joined too. A run that joins (token appears, or a sample arrives for
-an unknown run) gets its ``info`` fetched from the run's queryable; samples before the info
-are rejected by the validator (counted) and the run is tracked from the first sample after.
+an unknown run) gets its ``info`` fetched from the run's queryable, without waiting: the
+replies come back as events, and the run's samples that arrive meanwhile are held (up to
+``INFO_BUFFER_SAMPLES``) and go to its tracker once the info is there, so a run whose
+queryable is slow or silent never holds up the others. If the fetch ends without an info,
+the held samples are rejected by the validator (counted) and the next sample asks again.
 Every accepted sample goes to the run's :class:`~flutterscope.tracker.RunTracker`; its
 Estimate and Prediction records are published on the run's ``estimate`` and ``prediction``
 keys, logged to the view and recorded. When a run converges (``stop_when="converged"``)
 the service publishes ``Control: STOP`` with the reason, once. A run whose token goes away
 gets a last prediction and is forgotten.
+
+Every second the live tokens are also queried (reconciliation, also without waiting), to
+catch a join or leave the liveliness subscriber missed. An empty or partial reply cannot
+end a run the subscriber holds as declared (its token seen, no DELETE since): such a run
+leaves on its DELETE, or only after its token has been missing from every reply for
+``UNDECLARED_AFTER`` seconds with no sample in that time (a DELETE can be missed too), so a
+run whose solver stalls keeps its tracker.
 
 All zenoh callbacks only enqueue; one thread (the caller of :meth:`WatchService.run`) does
 the work, so the trackers need no locks. Samples are drained in batches: a batch per run is
@@ -51,13 +61,18 @@ IDLE_SLEEP = 0.0002
 # FIFO capacity of the sample subscriber; a full FIFO blocks the publisher (lossless).
 SUBSCRIBER_CAPACITY = 65536
 INFO_QUERY_TIMEOUT = 5.0
+# Samples of one run held while its info is being fetched; more are rejected (counted).
+INFO_BUFFER_SAMPLES = SUBSCRIBER_CAPACITY
 # Compare the followed runs with the live tokens this often [s]: a liveliness change can be
 # missed when many runs declare their tokens at once (seen with 8 runs on zenoh 1.10.2), and
 # a run must neither stay followed forever nor be missed. The query can also come back
 # empty while a token is alive (seen from a client session following a run that streams),
-# so a run only leaves by reconciliation when no sample of it arrived since the last one.
+# so a run only leaves by reconciliation when no sample of it arrived since the last one
+# and, if the liveliness subscriber holds its token as declared, only after its token has
+# been missing from the replies this long [s].
 RECONCILE_INTERVAL = 1.0
 RECONCILE_TIMEOUT = 1.0
+UNDECLARED_AFTER = 10.0
 
 
 def run_channel_keys(key: str) -> tuple[str, str]:
@@ -241,13 +256,18 @@ class WatchService:
         self.runs: dict[str, _FollowedRun] = {}
         self.finished: dict[str, RunTracker] = {}
         self.validator = StreamValidator()
+        # Filled by zenoh callbacks, emptied by the service thread: (kind, run_id, *data).
         self._events: queue.SimpleQueue = queue.SimpleQueue()
         self._declared: list = []
-        self._pending_info: set[str] = set()
+        self._tokens: set[str] = set()  # run tokens the liveliness subscriber holds declared
+        self._pending_info: set[str] = set()  # runs whose info fetch is in flight
+        self._held: dict[str, list[tuple[str, bytes]]] = {}  # their samples meanwhile
         self._leaving: set[str] = set()
         self._last_fetch: dict[str, float] = {}
         self._subscriber = None
         self._last_reconcile = time.monotonic()
+        self._alive_replies: set[str] | None = None  # a reconciliation in flight collects here
+        self._missing_since: dict[str, float] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -303,7 +323,7 @@ class WatchService:
             message = self._subscriber.try_recv()
             if message is None:
                 break
-            batch.append(message)
+            batch.append((str(message.key_expr), message.payload.to_bytes()))
         if batch:
             self._handle_batch(batch)
         if len(batch) < BATCH_MESSAGES:
@@ -318,22 +338,44 @@ class WatchService:
         return len(batch)
 
     def _reconcile(self) -> None:
-        """Ask which run tokens are alive; join the missing runs, let the gone ones (no token,
-        no sample since the last reconciliation) leave."""
-        alive = set()
-        for reply in self.session.liveliness().get(ALL_ALIVE, timeout=RECONCILE_TIMEOUT):
+        """Ask which run tokens are alive; the replies come back as events (one query at a
+        time) and :meth:`_apply_reconciliation` compares them with the followed runs."""
+        import zenoh
+
+        self._last_reconcile = time.monotonic()
+        if self._alive_replies is not None:
+            return
+        self._alive_replies = set()
+
+        def on_reply(reply) -> None:
             if reply.ok is not None:
                 try:
-                    alive.add(parse_alive_key(str(reply.ok.key_expr)))
+                    self._events.put(("alive", parse_alive_key(str(reply.ok.key_expr))))
                 except ValueError:
-                    continue
-        self._last_reconcile = time.monotonic()
+                    return
+
+        self.session.liveliness().get(
+            ALL_ALIVE,
+            zenoh.handlers.Callback(on_reply, lambda: self._events.put(("reconciled", ""))),
+            timeout=RECONCILE_TIMEOUT,
+        )
+
+    def _apply_reconciliation(self, alive: set[str]) -> None:
+        """Join the live runs not followed; let a followed run whose token ``alive`` lacks
+        leave when no sample of it arrived since the last reconciliation and the liveliness
+        subscriber does not hold its token declared, or its token has been missing for
+        ``UNDECLARED_AFTER`` s (see the module docstring)."""
+        now = time.monotonic()
         for run_id in alive - set(self.runs):
             self._events.put(("join", run_id))
         for run_id, run in self.runs.items():
             quiet = run.tracker.n_samples_ == run.samples_at_reconcile
             run.samples_at_reconcile = run.tracker.n_samples_
-            if run_id not in alive and quiet:
+            if run_id in alive or not quiet:
+                self._missing_since.pop(run_id, None)
+                continue
+            missing_since = self._missing_since.setdefault(run_id, now)
+            if run_id not in self._tokens or now - missing_since >= UNDECLARED_AFTER:
                 self._events.put(("leave", run_id))
 
     # ------------------------------------------------------------------ joining and leaving
@@ -351,14 +393,35 @@ class WatchService:
     def _handle_events(self) -> None:
         while True:
             try:
-                kind, run_id = self._events.get_nowait()
+                kind, run_id, *data = self._events.get_nowait()
             except queue.Empty:
                 return
-            if kind == "join" and run_id not in self.runs and self._selects(run_id):
-                self._leaving.discard(run_id)
-                self._fetch_info(run_id)
-            elif kind == "leave" and run_id in self.runs:
-                self._leaving.add(run_id)
+            if kind == "join":
+                self._tokens.add(run_id)
+                if run_id not in self.runs and self._selects(run_id):
+                    self._leaving.discard(run_id)
+                    self._fetch_info(run_id)
+            elif kind == "leave":
+                self._tokens.discard(run_id)
+                if run_id in self.runs:
+                    self._leaving.add(run_id)
+            elif kind == "info":
+                self._accept(*data)  # a reply of _fetch_info: (key, payload)
+            elif kind == "info_done":
+                self._pending_info.discard(run_id)
+                # Held samples of a run that got no info: rejected (counted) by the validator.
+                self._handle_batch(self._held.pop(run_id, []))
+            elif kind == "alive":
+                if self._alive_replies is not None:
+                    self._alive_replies.add(run_id)
+            elif kind == "reconciled":
+                alive, self._alive_replies = self._alive_replies or set(), None
+                self._apply_reconciliation(alive)
+            else:
+                raise ValueError(
+                    f"event kind must be one of {{'join', 'leave', 'info', 'info_done', 'alive', "
+                    f"'reconciled'}}. Got {kind!r} instead."
+                )
 
     def _selects(self, run_id: str) -> bool:
         """Whether the service's key selects this run."""
@@ -368,24 +431,32 @@ class WatchService:
             zenoh.KeyExpr(run_key(run_id, "info"))
         )
 
-    def _fetch_info(self, run_id: str) -> None:
-        """Ask the run's queryable for its RunInfo (late join, or info missed); at most once
-        per ``RECONCILE_INTERVAL`` per run, so a run without a queryable cannot stall us."""
+    def _fetch_info(self, run_id: str) -> bool:
+        """Ask the run's queryable for its RunInfo (late join, or info missed), without
+        waiting: replies and the query's end come back as ``info`` and ``info_done`` events.
+        At most once per ``RECONCILE_INTERVAL`` per run; return whether a fetch is in flight.
+        """
+        import zenoh
+
         now = time.monotonic()
-        if run_id in self._pending_info or now - self._last_fetch.get(run_id, -np.inf) < (
-            RECONCILE_INTERVAL
-        ):
-            return
+        if run_id in self._pending_info:
+            return True
+        if now - self._last_fetch.get(run_id, -np.inf) < RECONCILE_INTERVAL:
+            return False
         self._last_fetch[run_id] = now
         self._pending_info.add(run_id)
         key = run_key(run_id, "info")
-        try:
-            replies = self.session.get(key, timeout=INFO_QUERY_TIMEOUT)
-            for reply in replies:
-                if reply.ok is not None:
-                    self._accept(key, reply.ok.payload.to_bytes())
-        finally:
-            self._pending_info.discard(run_id)
+
+        def on_reply(reply) -> None:
+            if reply.ok is not None:
+                self._events.put(("info", run_id, key, reply.ok.payload.to_bytes()))
+
+        self.session.get(
+            key,
+            zenoh.handlers.Callback(on_reply, lambda: self._events.put(("info_done", run_id))),
+            timeout=INFO_QUERY_TIMEOUT,
+        )
+        return True
 
     def _join(self, info: pb.RunInfo) -> None:
         run = _FollowedRun(info, RunTracker(run_description(info), **self.tracker_options))
@@ -399,6 +470,8 @@ class WatchService:
                 reference_damping_ratio=description.reference_damping_ratio,
                 reference_flutter_dynamic_pressure=description.reference_flutter_dynamic_pressure,
             )
+        # the samples that came while the info was on its way, in the order they came
+        self._handle_batch(self._held.pop(info.run_id, []))
 
     def _leave(self, run_id: str) -> None:
         run = self.runs.pop(run_id)
@@ -411,6 +484,7 @@ class WatchService:
         for publisher in run.publishers.values():
             publisher.undeclare()
         self.validator.forget(run_id)
+        self._missing_since.pop(run_id, None)
         self.finished[run_id] = run.tracker
         logger.info("run %r left after %d samples", run_id, run.tracker.n_samples_)
 
@@ -432,19 +506,19 @@ class WatchService:
             self._join(accepted.message)
         return accepted
 
-    def _handle_batch(self, batch) -> None:
+    def _handle_batch(self, batch: list[tuple[str, bytes]]) -> None:
+        """Messages ``(key, payload)``; the samples of a run whose info is being fetched are
+        held (:meth:`_fetch_info`), those of known runs go to their trackers in one call."""
         samples: dict[str, list[pb.Sample]] = {}
-        for message in batch:
-            key = str(message.key_expr)
-            payload = message.payload.to_bytes()
+        for key, payload in batch:
+            run_id = key.split("/")[2] if key.count("/") == 3 else ""
+            if run_id and run_id not in self.runs and key.endswith("/sample"):
+                held = self._held.get(run_id, ())
+                if len(held) < INFO_BUFFER_SAMPLES and self._fetch_info(run_id):
+                    self._held.setdefault(run_id, []).append((key, payload))
+                    continue
             accepted = self._accept(key, payload)
-            if accepted is None:
-                if key.endswith("/sample"):
-                    run_id = key.split("/")[2]
-                    if run_id not in self.runs:
-                        self._fetch_info(run_id)  # it skips a run whose info is on its way
-                continue
-            if accepted.channel == "sample":
+            if accepted is not None and accepted.channel == "sample":
                 samples.setdefault(accepted.run_id, []).append(accepted.message)
         for run_id, messages in samples.items():
             self._feed(run_id, messages)

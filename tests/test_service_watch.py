@@ -1,11 +1,16 @@
 """The online service over real zenoh sessions on loopback: follow, predict, stop, late join,
 eight runs at once."""
 
+import threading
 import time
 
 import pytest
+from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.adapters.simulation_run import encoded_samples
 from flutterscope.watch import WatchService
 from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.codec import encode, make_sample
+from flutterscope.wire.keys import alive_key, run_key
 from flutterscope.wire.session import free_port, open_session
 from service_runs import Observer, PublishedRun, jones_run, serve_until
 
@@ -109,3 +114,88 @@ def test_a_key_that_selects_no_run_channel_is_refused():
     with pytest.raises(ValueError, match=r"The key must be flutterscope/run/<run id or \*>/"
                                          r"<channel or \*>. Got 'flutterscope/alive/run/x'"):
         WatchService(None, key="flutterscope/alive/run/x")
+
+
+def test_a_run_whose_info_never_comes_does_not_hold_up_another_run():
+    run = jones_run(run_id="healthy", n_steps=3000)
+    port = free_port()
+    batches = []  # when each batch of the healthy run reached its tracker
+    unanswered = []  # the ghost's info queries, kept open: no reply, no final
+
+    def on_samples(run_id, last_step, n_samples):
+        if run_id == "healthy":
+            batches.append(time.monotonic())
+
+    with open_session(role="router", port=port) as session, \
+            open_session(role="client", port=port) as ghost:
+        token = ghost.liveliness().declare_token(alive_key("ghost"))
+        queryable = ghost.declare_queryable(run_key("ghost", "info"), unanswered.append)
+        stop_ghost = threading.Event()
+
+        def ghost_samples():
+            step = 0
+            while not stop_ghost.wait(0.05):
+                ghost.put(run_key("ghost", "sample"), encode(make_sample(step, 0.01 * step, [0.0])))
+                step += 1
+
+        with WatchService(session, stop_when="never", on_samples=on_samples,
+                          tracker_options=dict(predict_every=1000)) as service:
+            sender = threading.Thread(target=ghost_samples, daemon=True)
+            sender.start()
+            publisher = PublishedRun(run, port, pace=1000.0)
+            publisher.start()
+            serve_until(service, lambda: "healthy" in service.finished, timeout=60)
+            held = len(service._held.get("ghost", ()))
+            stop_ghost.set()
+            sender.join(5)
+            publisher.join(10)
+        unanswered.clear()
+        queryable.undeclare()
+        token.undeclare()
+    assert publisher.error is None
+    assert service.finished["healthy"].n_samples_ == 3000
+    # The ghost's fetch (5 s timeout) never blocked the service: the healthy run's samples
+    # reached its tracker steadily (a blocking fetch left gaps of ~5 s).
+    gaps = [later - earlier for earlier, later in zip(batches, batches[1:], strict=False)]
+    assert max(gaps) < 1.0, f"the service stalled for {max(gaps):.2f} s"
+    assert "ghost" not in service.runs and held > 0  # its samples wait for an info
+
+
+def test_a_stalled_run_keeps_its_tracker_through_an_empty_liveliness_reply():
+    run = jones_run(run_id="stalling", n_steps=1200)
+    port = free_port()
+    resume = threading.Event()
+    failures = []
+
+    def publish_with_a_stall():
+        try:
+            with RunPublisher(run.info, role="client", port=port) as publisher:
+                for step, data in enumerate(encoded_samples(0, run.info.dt, run.trajectory)):
+                    if step == 600:
+                        resume.wait(30)  # the solver stalls: no samples, token declared
+                    publisher.publish_encoded(data)
+        except Exception as error:  # reported below
+            failures.append(error)
+
+    with open_session(role="router", port=port) as session, \
+            WatchService(session, stop_when="never",
+                         tracker_options=dict(predict_every=1000)) as service:
+        publisher = threading.Thread(target=publish_with_a_stall, daemon=True)
+        publisher.start()
+        serve_until(service, lambda: "stalling" in service.runs
+                    and service.runs["stalling"].tracker.n_samples_ == 600)
+        tracker = service.runs["stalling"].tracker
+        # Two real reconciliations pass during the stall, and then twice the reply zenoh
+        # gave a client under load: no token at all.
+        stall_ends = time.monotonic() + 2.5
+        serve_until(service, lambda: time.monotonic() > stall_ends)
+        for _ in range(2):
+            service._apply_reconciliation(set())
+            service.poll()
+        assert "stalling" in service.runs and "stalling" not in service.finished
+        resume.set()
+        serve_until(service, lambda: "stalling" in service.finished)
+        publisher.join(10)
+    assert not failures
+    assert service.finished["stalling"] is tracker  # the same tracker, never re-joined
+    assert (tracker.n_samples_, tracker.n_gaps_, tracker.last_step_) == (1200, 0, 1199)
