@@ -97,7 +97,7 @@ def test_quasi_steady_data_pin_no_root_and_fall_back_to_the_start():
     estimate = estimate_lags(samples_of(signals, dt), section.condition(run_pressure, dt),
                              initial=(0.1, 0.5), use_acceleration=True)
     assert not estimate.converged
-    assert "carry no force" in estimate.reason
+    assert "no root is pinned" in estimate.reason and "term below" in estimate.reason
     np.testing.assert_array_equal(estimate.lags, [0.1, 0.5])
     assert estimate.log_lag_covariance is None
 

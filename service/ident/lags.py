@@ -18,11 +18,12 @@ instead of a Python loop per sample: a residual costs one small least-squares so
 a few thousand samples take tens of milliseconds.
 
 Ordered, distinct roots: the optimizer works on ``x = [ln beta_1, ln(beta_2 / beta_1),
-...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. A root whose lag term
-carries no force (a model with more roots than the flow has lag states) is dropped and
-the others fitted again. Merging roots, roots at the bounds of the band, no root with
-force, or a singular Jacobian mean the data do not determine the roots: the estimate
-then falls back to the initial roots with ``converged=False`` and the reason.
+...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. Roots the data
+do not pin (a model with more roots than the flow has lag states) are dropped and the
+others fitted again: a root whose lag term carries no force, a root at the edge of the
+band, one of two roots that merge. With no root left, an optimizer failure or a singular
+Jacobian the estimate falls back to the initial roots with ``converged=False`` and the
+reason.
 
 Uncertainty (Gauss-Newton). With ``J = dr/du`` (the projected Jacobian, which already
 contains the refit of ``Theta``) and the weighted residual covariance ``Sigma`` of the
@@ -50,8 +51,10 @@ logger = logging.getLogger(__name__)
 
 #: Default band of admissible lag roots, reduced frequency [-].
 LAG_BAND = (1e-3, 10.0)
-#: Smallest relative gap ``beta_{j+1} / beta_j - 1`` between neighbouring roots.
+#: Smallest relative gap ``beta_{j+1} / beta_j - 1`` between neighbouring roots (a bound).
 MIN_SEPARATION = 0.05
+#: Roots closer than this relative gap after the fit count as merged.
+MERGE_SEPARATION = 0.1
 #: Step in ``ln beta`` of the central differences for the Jacobian and ``dTheta/du``.
 _LOG_STEP = 1e-5
 #: A root closer than this (in ``ln beta``) to a bound of the band counts as at the bound.
@@ -85,7 +88,7 @@ class LagEstimate:
     n_rows : int
         Regression rows used.
     dropped : ndarray, shape (n_dropped,)
-        Roots left out because their lag term carried no force; ``lags`` then has
+        Roots left out because the data did not pin them; ``lags`` then has
         ``n_lags = len(initial) - n_dropped`` roots.
     log_lag_covariance : ndarray, shape (n_lags, n_lags), or None
         Covariance of ``ln beta`` (None when not converged).
@@ -106,6 +109,11 @@ class LagEstimate:
     coefficient_gradient: np.ndarray | None = None
 
 
+#: ``n! / (n + k + 1)!`` for ``k < 30`` (rows), ``n < 4`` (columns), and the powers ``k``.
+_SERIES_POWERS = np.arange(30)[:, None]
+_SERIES_RATIOS = factorial(np.arange(4)) / factorial(np.arange(4) + _SERIES_POWERS + 1)
+
+
 def _moments(rate_step: float, n_moments: int) -> np.ndarray:
     """``I_n = int_0^1 exp(-x (1 - tau)) tau^n d tau`` for ``n < n_moments``, ``x = rate dt``.
 
@@ -116,8 +124,7 @@ def _moments(rate_step: float, n_moments: int) -> np.ndarray:
     x = rate_step
     n = np.arange(n_moments)
     if x < 2.0:
-        k = np.arange(30)[:, None]
-        return np.sum((-x) ** k * factorial(n) / factorial(n + k + 1), axis=0)
+        return ((-x) ** _SERIES_POWERS * _SERIES_RATIOS[:, :n_moments]).sum(axis=0)
     moments = np.empty(n_moments)
     moments[0] = -np.expm1(-x) / x
     for order in n[1:]:
@@ -147,8 +154,7 @@ def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
 
     The recursion of :class:`~flutterscope.ident.regressors.RationalRegressor`,
     ``y_{k+1} = d y_k + w0 q'_k + w1 q'_{k+1} [+ v0 q''_k + v1 q''_{k+1}]``, ``y_0 = 0``,
-    as a linear filter: ``lfilter`` starts with ``z_0 = w1 q'_0 [+ v1 q''_0]`` instead
-    of 0, and that start-up term decays as ``d^k``, so ``y_k = z_k - d^k z_0``.
+    as one first-order ``lfilter`` per root on the two-tap drive (zero at ``k = 0``).
 
     Parameters
     ----------
@@ -166,17 +172,15 @@ def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
     ndarray, shape (n_samples, n_lags, n_modes)
     """
     held = [samples.qdot, samples.qddot] if use_acceleration else [samples.qdot]
-    decay_powers = np.arange(samples.n_samples)[:, None]
     states = np.empty((samples.n_samples, len(lags), samples.n_modes))
+    drive = np.zeros((samples.n_samples, samples.n_modes))
     for j, beta in enumerate(np.asarray(lags, dtype=float)):
         decay, *weights = hold_weights(beta / time_scale, samples.dt, cubic=use_acceleration)
-        # weights: (w0, w1) or (w0, w1, v0, v1); one filter per held signal.
-        filtered = sum(
-            scipy.signal.lfilter([weights[1 + 2 * i], weights[2 * i]], [1.0, -decay], signal,
-                                 axis=0)
-            for i, signal in enumerate(held)
-        )
-        states[:, j] = filtered - decay**decay_powers * filtered[:1]
+        # drive_k = w0 q'_(k-1) + w1 q'_k [+ v0 q''_(k-1) + v1 q''_k]; drive_0 = 0 keeps y_0 = 0.
+        drive[1:] = 0.0
+        for i, signal in enumerate(held):
+            drive[1:] += weights[2 * i] * signal[:-1] + weights[2 * i + 1] * signal[1:]
+        states[:, j] = scipy.signal.lfilter([1.0], [1.0, -decay], drive, axis=0)
     return states
 
 
@@ -201,7 +205,12 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
 
 
 class _Projection:
-    """The variable-projection residual on a fixed set of rows (counts evaluations)."""
+    """The variable-projection residual on a fixed set of rows (counts evaluations).
+
+    The columns ``q, (b/V) q', (b/V)^2 q''`` do not depend on the roots: they are
+    factored once (``F = Q R``), and each trial projects the lag columns ``L`` and the
+    targets off them, so a trial solves only the small ``(I - Q Q^T) L`` problem.
+    """
 
     def __init__(self, samples, condition, rows, weights, use_acceleration):
         self.samples, self.condition, self.rows = samples, condition, rows
@@ -211,24 +220,33 @@ class _Projection:
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
         self.targets = self.weights * targets / self.output_scale
+        fixed, _ = rational_design(samples, np.zeros(0), condition,
+                                   use_acceleration=use_acceleration)
+        self.basis, self.triangle = np.linalg.qr(self.weights * fixed[rows])
+        self.projected_targets = self.targets - self.basis @ (self.basis.T @ self.targets)
         self.n_evaluations = 0
 
     def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
         self.n_evaluations += 1
-        regressors, _ = rational_design(self.samples, lags, self.condition,
-                                        use_acceleration=self.use_acceleration)
-        design = self.weights * regressors[self.rows]
-        solution, *_ = np.linalg.lstsq(design, self.targets, rcond=None)
-        residual = self.targets - design @ solution
+        time_scale = self.condition.time_scale
+        states = lag_states(self.samples, lags, time_scale,
+                            use_acceleration=self.use_acceleration)
+        lag_columns = self.weights * states.reshape(self.samples.n_samples, -1)[self.rows]
+        projected = lag_columns - self.basis @ (self.basis.T @ lag_columns)
+        lag_solution, *_ = np.linalg.lstsq(projected, self.projected_targets, rcond=None)
+        residual = self.projected_targets - projected @ lag_solution
+        fixed_solution, *_ = np.linalg.lstsq(
+            self.triangle, self.basis.T @ (self.targets - lag_columns @ lag_solution), rcond=None)
+        solution = np.vstack([fixed_solution, lag_solution])
         return (solution * self.output_scale).T, residual
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
         return self.solve(np.exp(log_lags))[1].ravel()
 
 
-def _silent_roots(samples, condition, rows, lags, theta, use_acceleration) -> np.ndarray:
-    """Indices of the roots whose lag term ``A_{j+2} y_j`` is negligible against ``f / q1``."""
+def _lag_term_shares(samples, condition, rows, lags, theta, use_acceleration) -> np.ndarray:
+    """RMS of each lag term ``A_{j+2} y_j`` over the RMS of ``f / q1``, shape (n_lags,)."""
     regressors, targets = rational_design(samples, lags, condition,
                                           use_acceleration=use_acceleration)
     regressors, targets = regressors[rows], targets[rows]
@@ -240,7 +258,28 @@ def _silent_roots(samples, condition, rows, lags, theta, use_acceleration) -> np
         for block in (slice(first + j * n_modes, first + (j + 1) * n_modes)
                       for j in range(len(lags)))
     ]
-    return np.flatnonzero(np.array(terms) < _SILENT_TERM * force)
+    return np.array(terms) / force if force > 0 else np.zeros(len(lags))
+
+
+def _superfluous_roots(shares, log_lags, increments, band) -> tuple[np.ndarray, str]:
+    """Roots the data do not pin, and why.
+
+    A root whose term carries no force; a root at the edge of the band (its term mimics
+    ``A0 q`` at the low edge, ``A1 (b/V) q'`` at the high one); of two roots that merge
+    (within ``MERGE_SEPARATION``: their terms act as one root and its derivative, with
+    large cancelling coefficients), the one with the smaller term.
+    """
+    low, high = band
+    reasons = {}
+    for j in np.flatnonzero(shares < _SILENT_TERM):
+        reasons[j] = f"term below {_SILENT_TERM:g} of the force"
+    for j in np.flatnonzero((log_lags < low + _AT_BOUND) | (log_lags > high - _AT_BOUND)):
+        reasons[j] = "at the band's edge"
+    for j in np.flatnonzero(increments < np.log1p(MERGE_SEPARATION)):
+        pair = np.array([j, j + 1])
+        reasons.setdefault(int(pair[np.argmin(shares[pair])]), "merges with a neighbour")
+    found = np.array(sorted(reasons), dtype=int)
+    return found, "; ".join(f"{np.exp(log_lags[j]):.4g} {reasons[j]}" for j in found)
 
 
 def _to_lags(x: np.ndarray) -> np.ndarray:
@@ -338,17 +377,31 @@ def estimate_lags(
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
     result = scipy.optimize.least_squares(
         lambda x: problem.residual(np.cumsum(x)), _to_x(initial), bounds=(lower, upper),
-        method="trf", x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
+        method="trf", x_scale=1.0, xtol=1e-8, ftol=1e-10, gtol=1e-10,
         max_nfev=max_evaluations,
     )
     lags = _to_lags(result.x)
     log_lags = np.log(lags)
     if result.status <= 0:
         return fall_back(f"the optimizer stopped: {result.message}")
-    if np.any(log_lags < low + _AT_BOUND) or np.any(log_lags > high - _AT_BOUND):
-        return fall_back(f"a root reached the band {bounds} ({lags}): the data do not pin it")
-    if np.any(result.x[1:] < separation + _AT_BOUND):
-        return fall_back(f"neighbouring roots merge ({lags}): fewer lags describe the data")
+    theta, residual = problem.solve(lags)
+    superfluous, why = _superfluous_roots(
+        _lag_term_shares(samples, condition, rows, lags, theta, use_acceleration),
+        log_lags, result.x[1:], (low, high))
+    if superfluous.size == n_lags:
+        return fall_back(f"no root is pinned by the data ({lags}: {why})")
+    if superfluous.size:
+        # Fewer roots describe the data: drop the superfluous ones and fit the others again.
+        logger.info("lag roots %s dropped (%s): estimating without them", lags[superfluous], why)
+        kept = estimate_lags(samples, condition, initial=np.delete(lags, superfluous),
+                             use_acceleration=use_acceleration, rows=rows,
+                             forgetting_factor=forgetting_factor, bounds=bounds,
+                             max_evaluations=max_evaluations)
+        return dataclasses.replace(
+            kept, initial=initial, initial_cost=initial_cost,
+            dropped=np.concatenate([lags[superfluous], kept.dropped]),
+            n_evaluations=problem.n_evaluations + kept.n_evaluations,
+        )
     # Central differences in ln beta_j: the Jacobian and d Theta / d ln beta_j.
     jacobian = np.empty((rows.size, samples.n_modes, n_lags))
     gradient = np.empty((n_lags, samples.n_modes, n_parameters))
@@ -359,23 +412,6 @@ def estimate_lags(
         theta_minus, residual_minus = problem.solve(np.exp(log_lags - step))
         jacobian[..., j] = (residual_plus - residual_minus) / (2 * _LOG_STEP)
         gradient[j] = (theta_plus - theta_minus) / (2 * _LOG_STEP)
-    theta, residual = problem.solve(lags)
-    silent = _silent_roots(samples, condition, rows, lags, theta, use_acceleration)
-    if silent.size == n_lags:
-        return fall_back(f"the lag terms of roots {lags} carry no force (below "
-                         f"{_SILENT_TERM:g} of it): the data do not pin them")
-    if silent.size:
-        # Fewer roots describe the data: drop the silent ones and fit the others again.
-        logger.info("lag roots %s carry no force: estimating without them", lags[silent])
-        kept = estimate_lags(samples, condition, initial=np.delete(lags, silent),
-                             use_acceleration=use_acceleration, rows=rows,
-                             forgetting_factor=forgetting_factor, bounds=bounds,
-                             max_evaluations=max_evaluations)
-        return dataclasses.replace(
-            kept, initial=initial, initial_cost=initial_cost,
-            dropped=np.concatenate([lags[silent], kept.dropped]),
-            n_evaluations=problem.n_evaluations + kept.n_evaluations,
-        )
     flat = jacobian.reshape(-1, n_lags)
     hessian = flat.T @ flat
     if 1.0 / np.linalg.cond(hessian) < _CONDITION_TOLERANCE:

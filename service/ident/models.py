@@ -17,6 +17,7 @@ its ``fit`` estimates them once on the whole batch.)
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -375,7 +376,8 @@ class RationalModel(ForceModel):
         return first if first <= self.max_lag_samples else None
 
     def update(self, samples: Samples) -> RationalModel:
-        self._check_samples(samples)
+        if getattr(self, "_next_lag_estimate", None) is not None:
+            self._check_samples(samples)  # before storing (the fixed-lag path checks below)
         start, n_samples = 0, samples.n_samples
         while self._next_lag_estimate is not None and start < n_samples:
             stop = min(n_samples, start + self._next_lag_estimate - self._n_fitted)
@@ -391,8 +393,8 @@ class RationalModel(ForceModel):
         return self
 
     def settle(self, samples: Samples) -> RationalModel:
-        self._check_samples(samples)
-        if self._next_lag_estimate is not None:
+        if getattr(self, "_next_lag_estimate", None) is not None:
+            self._check_samples(samples)
             self._store(samples, fitted=False)
         super().settle(samples)
         return self
@@ -427,7 +429,11 @@ class RationalModel(ForceModel):
         )
         self.lag_estimate_ = estimate
         self.lags_ = estimate.lags
-        chunks, self._stored = self._stored, []
+        # One chunk per run of settled or fitted samples: fewer, larger replays from now on.
+        chunks = [
+            (_concatenate([chunk for chunk, _ in group]), flag)
+            for flag, group in itertools.groupby(self._stored, key=lambda item: item[1])
+        ]
         super().reset(self.condition_)  # new regressor with lags_, prefilter and RLS from rest
         for chunk, flag in chunks:
             (super().update if flag else super().settle)(chunk)
@@ -440,22 +446,19 @@ class RationalModel(ForceModel):
 
     def _regressor_inputs(self) -> Samples:
         """The stored samples as one ``Samples``, prefiltered like the regression's rows."""
-        chunks = [chunk for chunk, _ in self._stored]
-        has_acceleration = chunks[0].qddot is not None
-        signals = [np.concatenate([getattr(chunk, name) for chunk in chunks])
-                   for name in ("q", "qdot", "force")]
-        qddot = np.concatenate([chunk.qddot for chunk in chunks]) if has_acceleration else None
-        if self.prefilter_cutoff is not None:
-            n = self.condition_.n_modes
-            low_pass = StreamingLowPass(order=PREFILTER_ORDER, cutoff=float(self.prefilter_cutoff),
-                                        dt=self.condition_.dt, n_channels=4 * n)
-            stacked = np.hstack([signals[0], signals[1], qddot if has_acceleration
-                                 else signals[0], signals[2]])
-            filtered = np.array([low_pass.push(row) for row in stacked])
-            signals = [filtered[:, :n], filtered[:, n : 2 * n], filtered[:, 3 * n :]]
-            qddot = filtered[:, 2 * n : 3 * n] if has_acceleration else None
-        q, qdot, force = signals
-        return Samples(dt=self.condition_.dt, q=q, qdot=qdot, force=force, qddot=qddot)
+        stored = _concatenate([chunk for chunk, _ in self._stored])
+        if self.prefilter_cutoff is None:
+            return stored
+        n = self.condition_.n_modes
+        low_pass = StreamingLowPass(order=PREFILTER_ORDER, cutoff=float(self.prefilter_cutoff),
+                                    dt=self.condition_.dt, n_channels=4 * n)
+        has_acceleration = stored.qddot is not None
+        stacked = np.hstack([stored.q, stored.qdot,
+                             stored.qddot if has_acceleration else stored.q, stored.force])
+        filtered = np.array([low_pass.push(row) for row in stacked])
+        return Samples(dt=stored.dt, q=filtered[:, :n], qdot=filtered[:, n : 2 * n],
+                       force=filtered[:, 3 * n :],
+                       qddot=filtered[:, 2 * n : 3 * n] if has_acceleration else None)
 
     def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
         return RationalRegressor(
@@ -480,6 +483,20 @@ class RationalModel(ForceModel):
             self.regressor_.lags if lags is None else lags,
             condition or self.condition_,
         )
+
+
+def _concatenate(chunks: list[Samples]) -> Samples:
+    """Consecutive ``Samples`` of one run as one."""
+    if len(chunks) == 1:
+        return chunks[0]
+    qddot = None if chunks[0].qddot is None else np.concatenate([c.qddot for c in chunks])
+    return Samples(
+        dt=chunks[0].dt,
+        q=np.concatenate([chunk.q for chunk in chunks]),
+        qdot=np.concatenate([chunk.qdot for chunk in chunks]),
+        force=np.concatenate([chunk.force for chunk in chunks]),
+        qddot=qddot,
+    )
 
 
 class MimoModel(ForceModel):
