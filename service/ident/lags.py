@@ -377,7 +377,7 @@ def estimate_lags(
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
     result = scipy.optimize.least_squares(
         lambda x: problem.residual(np.cumsum(x)), _to_x(initial), bounds=(lower, upper),
-        method="trf", x_scale=1.0, xtol=1e-8, ftol=1e-10, gtol=1e-10,
+        method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, gtol=1e-8,
         max_nfev=max_evaluations,
     )
     lags = _to_lags(result.x)
