@@ -238,3 +238,20 @@ def test_interval_with_estimated_roots_widens_by_their_uncertainty(acceptance):
 def test_bad_lag_options_are_reported_at_reset_with_what_was_found(acceptance, options, message):
     with pytest.raises(ValueError, match=message):
         RationalModel(**options).reset(acceptance.condition)
+
+
+def test_estimates_stop_once_the_next_would_exceed_max_lag_samples(acceptance):
+    samples = samples_of(excited(acceptance, 8, 1, 10), acceptance.dt)
+    # The first estimate comes after 2 periods of the structure's slowest mode (M, K only).
+    section = acceptance.section
+    slowest = np.sqrt(np.min(np.linalg.eigvals(np.linalg.solve(section.mass, section.stiffness)
+                                               ).real))
+    first = int(np.ceil(2 * 2 * np.pi / slowest / acceptance.dt))
+    capped = RationalModel(max_lag_samples=2 * first - 1).reset(acceptance.condition)
+    capped.update(samples[:first])
+    estimate = capped.lag_estimate_
+    assert estimate is not None and estimate.n_rows == first
+    capped.update(samples[first:])
+    assert capped.lag_estimate_ is estimate  # no second estimate at 2 * first
+    uncapped = RationalModel().fit(samples, acceptance.condition)
+    assert uncapped.lag_estimate_.n_rows == samples.n_samples
