@@ -26,16 +26,27 @@ def start_service(port, recording):
 
 
 def wait_for(condition, timeout, what):
+    """Poll ``condition`` until it holds; the timeout only bounds a failure (generous: the
+    conditions count samples and messages, so a loaded machine only makes them later)."""
     deadline = time.monotonic() + timeout
     while not condition():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.05)
 
 
+def recorded_steps(path):
+    """Steps of the samples flushed to a recording so far (the writer may still be open)."""
+    if not path.exists():
+        return []
+    return [m.message.step for m in read_recording(path) if m.channel == "sample"]
+
+
 def test_kill_9_and_restart_leave_the_run_and_its_recording_intact(tmp_path):
-    run = jones_run(run_id="survivor", n_steps=60000)
+    # Long enough that only the restarted service's STOP ends it, however slow the machine.
+    run = jones_run(run_id="survivor", n_steps=150000)
     port = free_port()
     run_recording = tmp_path / "run.mcap"
+    killed_recording = tmp_path / "service-1.mcap"
     stop_recorder = threading.Event()
     with open_session(role="router", port=port), \
             open_session(role="client", port=port) as recorder_session, \
@@ -47,28 +58,38 @@ def test_kill_9_and_restart_leave_the_run_and_its_recording_intact(tmp_path):
             kwargs=dict(stop=stop_recorder, on_ready=ready), daemon=True,
         )
         recorder.start()
-        ready.wait(10)
+        assert ready.wait(30)
         observer = Observer(observer_session)
-        first = start_service(port, tmp_path / "service-1.mcap")
+        first = start_service(port, killed_recording)
         publisher = PublishedRun(run, port, pace=1000.0, wait_for_subscriber=10.0)
         publisher.start()
         second = None
         try:
-            wait_for(lambda: observer.messages["prediction"], 60, "a first prediction")
+            # Killed once it has predicted and its recording holds a flushed sample.
+            wait_for(lambda: observer.messages["prediction"], 120, "a first prediction")
+            wait_for(lambda: recorded_steps(killed_recording), 60,
+                     "a flushed sample in the first service's recording")
             first.send_signal(signal.SIGKILL)
             first.wait(10)
             published_at_kill = publisher.n_published
-            wait_for(lambda: publisher.n_published > published_at_kill + 500, 30,
+            wait_for(lambda: publisher.n_published > published_at_kill + 500, 60,
                      "the run to go on without the service")
             second = start_service(port, tmp_path / "service-2.mcap")
-            wait_for(lambda: publisher.stopped_at is not None, 120, "the restarted service's stop")
+            wait_for(lambda: publisher.stopped_at is not None or not publisher.is_alive()
+                     or second.poll() is not None, 150, "the restarted service's stop")
+            assert publisher.stopped_at is not None, (
+                f"the run ended without a stop (published {publisher.n_published}, restarted "
+                f"service exit code {second.poll()})"
+            )
+            # The run's own recording takes every sample up to the stop (flushed within 1 s).
+            wait_for(lambda: len(recorded_steps(run_recording)) >= publisher.stopped_at, 60,
+                     "the run's recording to hold every sample")
         finally:
             for process in (first, second):
                 if process is not None and process.poll() is None:
                     process.send_signal(signal.SIGTERM)
                     process.wait(30)
         publisher.join(10)
-        time.sleep(0.5)  # let the recorder take the last samples
         stop_recorder.set()
         recorder.join(10)
         observer.close()
@@ -77,9 +98,7 @@ def test_kill_9_and_restart_leave_the_run_and_its_recording_intact(tmp_path):
     (control,) = observer.messages["control"]  # one STOP, from the restarted service
     assert control.step > published_at_kill
     # The run's own recording: every sample, once, in order, up to the stop.
-    steps = [m.message.step for m in read_recording(run_recording) if m.channel == "sample"]
-    assert steps == list(range(publisher.stopped_at))
+    assert recorded_steps(run_recording) == list(range(publisher.stopped_at))
     # The killed service's file is readable up to its last flush.
-    killed = list(read_recording(tmp_path / "service-1.mcap"))
-    assert any(message.channel == "sample" for message in killed)
+    assert recorded_steps(killed_recording)
     assert os.path.getsize(tmp_path / "service-2.mcap") > 0
