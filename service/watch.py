@@ -18,7 +18,8 @@ Every accepted sample goes to the run's :class:`~flutterscope.tracker.RunTracker
 Estimate and Prediction records are published on the run's ``estimate`` and ``prediction``
 keys, logged to the view and recorded. When a run converges (``stop_when="converged"``)
 the service publishes ``Control: STOP`` with the reason, once. A run whose token goes away
-gets a last prediction and is forgotten.
+gets a last prediction and is forgotten, once ``LEAVE_QUIET`` s passed without a sample of
+it (its last samples can arrive after the token's DELETE).
 
 Every second the live tokens are also queried (reconciliation, also without waiting), to
 catch a join or leave the liveliness subscriber missed. An empty or partial reply cannot
@@ -73,6 +74,8 @@ INFO_BUFFER_SAMPLES = SUBSCRIBER_CAPACITY
 RECONCILE_INTERVAL = 1.0
 RECONCILE_TIMEOUT = 1.0
 UNDECLARED_AFTER = 10.0
+# A run whose token went away leaves after this long without a sample of it [s].
+LEAVE_QUIET = 0.5
 
 
 def run_channel_keys(key: str) -> tuple[str, str]:
@@ -262,7 +265,8 @@ class WatchService:
         self._tokens: set[str] = set()  # run tokens the liveliness subscriber holds declared
         self._pending_info: set[str] = set()  # runs whose info fetch is in flight
         self._held: dict[str, list[tuple[str, bytes]]] = {}  # their samples meanwhile
-        self._leaving: set[str] = set()
+        # leaving runs: (when their sample count last changed, that count)
+        self._leaving: dict[str, tuple[float, int]] = {}
         self._last_fetch: dict[str, float] = {}
         self._subscriber = None
         self._last_reconcile = time.monotonic()
@@ -327,15 +331,26 @@ class WatchService:
         if batch:
             self._handle_batch(batch)
         if len(batch) < BATCH_MESSAGES:
-            # The subscriber ran dry: the samples a leaving run published before its token
-            # went away have all been taken (liveliness and data travel separately).
-            for run_id in list(self._leaving):
-                self._leaving.discard(run_id)
-                if run_id in self.runs:
-                    self._leave(run_id)
+            self._let_leave()
         if time.monotonic() - self._last_reconcile > RECONCILE_INTERVAL:
             self._reconcile()
         return len(batch)
+
+    def _let_leave(self) -> None:
+        """The subscriber ran dry: a leaving run leaves once no sample of it came for
+        ``LEAVE_QUIET`` s. Its token's DELETE can overtake its last samples (liveliness and
+        data travel separately: seen losing the last 25 of 1200 samples with 8 runs), so
+        an empty FIFO alone does not prove they have all been taken."""
+        now = time.monotonic()
+        for run_id, (since, n_samples) in list(self._leaving.items()):
+            run = self.runs.get(run_id)
+            if run is None:
+                del self._leaving[run_id]
+            elif run.tracker.n_samples_ != n_samples:
+                self._leaving[run_id] = (now, run.tracker.n_samples_)
+            elif now - since >= LEAVE_QUIET:
+                del self._leaving[run_id]
+                self._leave(run_id)
 
     def _reconcile(self) -> None:
         """Ask which run tokens are alive; the replies come back as events (one query at a
@@ -399,12 +414,12 @@ class WatchService:
             if kind == "join":
                 self._tokens.add(run_id)
                 if run_id not in self.runs and self._selects(run_id):
-                    self._leaving.discard(run_id)
+                    self._leaving.pop(run_id, None)
                     self._fetch_info(run_id)
             elif kind == "leave":
                 self._tokens.discard(run_id)
-                if run_id in self.runs:
-                    self._leaving.add(run_id)
+                if run_id in self.runs and run_id not in self._leaving:
+                    self._leaving[run_id] = (time.monotonic(), self.runs[run_id].tracker.n_samples_)
             elif kind == "info":
                 self._accept(*data)  # a reply of _fetch_info: (key, payload)
             elif kind == "info_done":
