@@ -224,17 +224,17 @@ def statespace_eigenproblem(
         from the closure for a bad velocity or density); the message names the field.
     """
     # Checked once here; the closure is called thousands of times in a sweep.
-    mass, damping, stiffness = validate_aeroelastic_inputs(
+    structure = validate_aeroelastic_inputs(
         mass, damping, stiffness, aerodynamics, reference_length
     )
-    n_modes = mass.shape[0]
+    n_modes = structure[0].shape[0]
 
     def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
         validate_number(velocity, "velocity", "[m/s]")
         validate_number(density, "density", "[kg/m^3]", allow_zero=True)
         dynamic_pressure = 0.5 * density * velocity**2
         system = aeroelastic_system_unchecked(
-            mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
+            structure, aerodynamics, reference_length, velocity, dynamic_pressure
         )
         eigenvalues, eigenvectors = np.linalg.eig(system)
         return eigenvalues, eigenvectors[:n_modes, :]

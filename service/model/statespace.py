@@ -309,14 +309,12 @@ def aeroelastic_system(
         dynamic_pressure=dynamic_pressure,
     )
     return aeroelastic_system_unchecked(
-        mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
+        (mass, damping, stiffness), aerodynamics, reference_length, velocity, dynamic_pressure
     )
 
 
 def aeroelastic_system_unchecked(
-    mass: np.ndarray,
-    damping: np.ndarray,
-    stiffness: np.ndarray,
+    structure: tuple[np.ndarray, np.ndarray, np.ndarray],
     aerodynamics: RationalAerodynamics,
     reference_length: float,
     velocity: float,
@@ -324,7 +322,16 @@ def aeroelastic_system_unchecked(
 ) -> np.ndarray:
     """:func:`aeroelastic_system` without its checks, for a caller that validated the
     structure and aerodynamics once (:func:`validate_aeroelastic_inputs`) and builds the
-    system at many flight conditions. Parameters and result as there."""
+    system at many flight conditions.
+
+    Parameters
+    ----------
+    structure : tuple of 3 ndarrays, shape (n_modes, n_modes)
+        ``mass, damping, stiffness`` as :func:`validate_aeroelastic_inputs` returns them.
+    aerodynamics, reference_length, velocity, dynamic_pressure
+        As in :func:`aeroelastic_system`.
+    """
+    mass, damping, stiffness = structure
     n_modes = mass.shape[0]
     n_states = aerodynamics.n_states
     time_scale = reference_length / velocity  # b/V [s]: p = s b/V
