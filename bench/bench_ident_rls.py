@@ -1,7 +1,9 @@
 """Online identification cost: RLS per sample against refitting by batch least squares.
 
-For 2, 4, 10 and 20 modes, the default :class:`~flutterscope.ident.models.RationalModel`
-(three lags, acceleration on: ``6 n_modes`` regressors shared by ``n_modes`` outputs):
+For 2, 4, 10 and 20 modes, :class:`~flutterscope.ident.models.RationalModel` with the
+issue's target configuration, three fixed lags (0.05, 0.2, 0.6) and acceleration on
+(``6 n_modes`` regressors shared by ``n_modes`` outputs; the default before the lag roots
+were estimated):
 
 - ``fit``: samples/s of the estimator over a recorded batch (regressor + Potter RLS per row);
 - ``update``: samples/s when each sample arrives as its own one-row ``Samples`` (the online
@@ -17,7 +19,9 @@ For 2, 4, 10 and 20 modes, the default :class:`~flutterscope.ident.models.Ration
 
 The machine is shared: every rate is the best of ``REPEATS`` timings.
 
-Then the 4-mode per-sample cost split into its parts, and 10^6 updates of the 4-mode
+Then the 4-mode per-sample cost split into its parts; the current default model (lag
+roots estimated, the estimates' rebuilds replaying the stored samples) fed one row at a
+time from rest, amortized over ``N_DEFAULT`` samples; and 10^6 updates of the 4-mode
 regression (24 regressors, 4 outputs) through the bare RLS, checking that the covariance
 is still symmetric positive definite and that the information equals the accumulated
 ``Phi^T Phi`` to 1e-8.
@@ -47,6 +51,9 @@ N_ONE_ROW = 1000
 REPEATS = 5
 WINDOW = 1000
 N_LONG = 1_000_000
+N_DEFAULT = 8000
+#: The issue's target configuration: three fixed lags, q'' regressed.
+FIXED_LAGS = {"lags": (0.05, 0.2, 0.6), "estimate_lags": False}
 
 
 class ReferenceRationalRegressor(RationalRegressor):
@@ -153,7 +160,7 @@ def best_seconds(action: Callable[[], object]) -> float:
 
 def warm_model(samples: Samples, condition: RunCondition, reference: bool) -> RationalModel:
     """A model past its warm-up (RLS started), optionally on the reference implementations."""
-    model = RationalModel().reset(condition)
+    model = RationalModel(**FIXED_LAGS).reset(condition)
     if reference:
         model.regressor_ = ReferenceRationalRegressor(
             n_modes=condition.n_modes,
@@ -209,8 +216,8 @@ def one_row_rates(samples: Samples, condition: RunCondition) -> dict[str, float]
 def rates(n_modes: int) -> dict[str, float]:
     samples, condition = random_run(n_modes, N_SAMPLES + REPEATS * N_ONE_ROW)
     fit_samples = samples[:N_SAMPLES]
-    figures = {"fit": N_SAMPLES / best_seconds(lambda: RationalModel().fit(fit_samples,
-                                                                           condition))}
+    figures = {"fit": N_SAMPLES / best_seconds(
+        lambda: RationalModel(**FIXED_LAGS).fit(fit_samples, condition))}
     figures |= one_row_rates(samples, condition)
     n_parameters = 6 * n_modes
     rng = np.random.default_rng(1)
@@ -250,6 +257,21 @@ def cost_split(n_modes: int = 4) -> list[tuple[str, float, float]]:
          per_call_microseconds(lambda: Samples(dt=samples.dt, **one_row)),
          per_call_microseconds(lambda: samples[7:8])),
     ]
+
+
+def default_model_rate(n_modes: int = 4) -> tuple[float, int]:
+    """One-row updates of ``RationalModel()`` from rest: samples/s and lag estimates made."""
+    samples, condition = random_run(n_modes, N_DEFAULT)
+    rows = [samples[index : index + 1] for index in range(N_DEFAULT)]
+    model = RationalModel().reset(condition)
+    estimates = 0
+    start = time.perf_counter()
+    for row in rows:
+        before = model.lag_estimate_
+        model.update(row)
+        estimates += model.lag_estimate_ is not before
+    seconds = time.perf_counter() - start
+    return N_DEFAULT / seconds, estimates
 
 
 def long_run() -> tuple[float, bool, float]:
@@ -298,6 +320,11 @@ def main() -> None:
     print("|---|---|---|---|")
     for part, before, now in cost_split():
         print(f"| {part} | {before:.2f} | {now:.2f} | {before / now:.1f} x |")
+    rate, estimates = default_model_rate()
+    print()
+    print(f"Default `RationalModel()` (estimated lags), 4 modes, one-row updates from rest: "
+          f"{rate:,.0f} samples/s amortized over {N_DEFAULT} samples ({estimates} lag "
+          f"estimates, each rebuilding the regression from the stored samples).")
     seconds, definite, error = long_run()
     print()
     print("| 10^6 updates, 24 regressors, 4 outputs | value |")
