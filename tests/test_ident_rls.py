@@ -1,6 +1,8 @@
 """Recursive least squares in square-root form against batch least squares; the rational
 regressor's rows against the exact lag filter; the trusted Samples slice against validation."""
 
+import copy
+
 import numpy as np
 import pytest
 import scipy.integrate
@@ -196,3 +198,24 @@ def test_public_samples_construction_still_validates_every_field(fields, message
     values = {"dt": 0.01, "q": [1.0, 2.0], "qdot": [0.0, 0.0], "force": [[0.5, 0.5]]}
     with pytest.raises(ValueError, match=message):
         Samples(**(values | fields))
+
+
+def test_a_deep_copy_continues_exactly_like_the_original():
+    # The update works on preallocated buffers in place: a copy must own its own.
+    regressors, targets = correlated_regression(300, 6, 2, seed=7)
+    original = RecursiveLeastSquares(n_parameters=6, n_outputs=2)
+    original.update_many(regressors[:100], targets[:100])
+    twin = copy.deepcopy(original)
+    original.update_many(regressors[100:], targets[100:])
+    twin.update_many(regressors[100:], targets[100:])
+    np.testing.assert_array_equal(twin.coefficients_, original.coefficients_)
+    np.testing.assert_array_equal(twin.sqrt_covariance_, original.sqrt_covariance_)
+    np.testing.assert_array_equal(twin.residual_cost_, original.residual_cost_)
+    builder = RationalRegressor(n_modes=1, lags=np.array([0.2]), use_acceleration=True,
+                                time_scale=0.1, dynamic_pressure=1.0, dt=0.01)
+    signals = np.random.default_rng(8).standard_normal((40, 4, 1))
+    for sample in signals[:20]:
+        builder.push(*sample)
+    builder_twin = copy.deepcopy(builder)
+    for sample in signals[20:]:
+        np.testing.assert_array_equal(builder_twin.push(*sample)[0], builder.push(*sample)[0])

@@ -125,9 +125,9 @@ class RecursiveLeastSquares:
         self._state = np.zeros((n + self.n_outputs, n), order="F")
         self._state[:n] = np.diag(1.0 / np.sqrt(self.prior_information))
         self.residual_cost_ = np.zeros((self.n_outputs, self.n_outputs), order="F")
-        # Scratch vector of update() and its two parts (views: written in place by BLAS).
+        # Scratch vector of update(), written in place by BLAS. (Its parts are sliced per
+        # call, not stored as views: a deep copy or pickle would cut a stored view loose.)
         self._work = np.zeros(n + self.n_outputs)
-        self._work_f, self._work_tail = self._work[:n], self._work[n:]
         self.n_samples_seen_ = 0
         self.effective_samples_ = 0.0
         return self
@@ -162,7 +162,8 @@ class RecursiveLeastSquares:
             )
         lam = self.forgetting_factor
         state = self._state
-        work, f, tail = self._work, self._work_f, self._work_tail
+        work = self._work
+        f, tail = work[: self.n_parameters], work[self.n_parameters :]
         # work = [S^T; Theta] phi = [f; Theta phi]   (dgemv alpha, a, x, beta, y, offx, incx,
         # offy, incy, trans, overwrite_y: in place into work)
         _dgemv(1.0, state, regressor, 0.0, work, 0, 1, 0, 1, 0, 1)
