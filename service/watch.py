@@ -49,7 +49,14 @@ from flutterscope.ident.data import RunCondition
 from flutterscope.tracker import EstimateRecord, PredictionRecord, RunDescription, RunTracker
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode, matrix
-from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, RUN_PREFIX, parse_alive_key, run_key
+from flutterscope.wire.keys import (
+    ALL_ALIVE,
+    ALL_RUNS,
+    RUN_PREFIX,
+    parse_alive_key,
+    run_key,
+    validate_run_id,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -527,16 +534,29 @@ class WatchService:
         samples: dict[str, list[pb.Sample]] = {}
         for key, payload in batch:
             run_id = key.split("/")[2] if key.count("/") == 3 else ""
-            if run_id and run_id not in self.runs and key.endswith("/sample"):
-                held = self._held.get(run_id, ())
-                if len(held) < INFO_BUFFER_SAMPLES and self._fetch_info(run_id):
-                    self._held.setdefault(run_id, []).append((key, payload))
-                    continue
+            if run_id not in self.runs and key.endswith("/sample") and self._hold(
+                run_id, key, payload
+            ):
+                continue
             accepted = self._accept(key, payload)
             if accepted is not None and accepted.channel == "sample":
                 samples.setdefault(accepted.run_id, []).append(accepted.message)
         for run_id, messages in samples.items():
             self._feed(run_id, messages)
+
+    def _hold(self, run_id: str, key: str, payload: bytes) -> bool:
+        """Hold a sample of an unknown run while its info is fetched (starting the fetch);
+        False (not held) for a key that names no run, a full buffer, or a run asked for
+        less than ``RECONCILE_INTERVAL`` ago whose fetch has ended."""
+        try:
+            validate_run_id(run_id)
+        except ValueError:
+            return False
+        held = self._held.get(run_id, ())
+        if len(held) >= INFO_BUFFER_SAMPLES or not self._fetch_info(run_id):
+            return False
+        self._held.setdefault(run_id, []).append((key, payload))
+        return True
 
     def _feed(self, run_id: str, messages: list[pb.Sample]) -> None:
         run = self.runs[run_id]
