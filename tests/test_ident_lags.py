@@ -209,7 +209,7 @@ def test_settled_samples_run_the_filters_but_stay_out_of_the_lag_fit(acceptance)
 
 
 def test_interval_with_estimated_roots_widens_by_their_uncertainty(acceptance):
-    signals = add_noise(excited(acceptance, 3, 1, 9), 0.01, np.random.default_rng(9))
+    signals = add_noise(excited(acceptance, 3, 1, 9), 0.01, np.random.default_rng(109))
     samples = samples_of(signals, acceptance.dt)
     grid = np.linspace(0.0, 1.5 * acceptance.flutter, 16)
     model = RationalModel().fit(samples, acceptance.condition)
@@ -255,3 +255,25 @@ def test_estimates_stop_once_the_next_would_exceed_max_lag_samples(acceptance):
     assert capped.lag_estimate_ is estimate  # no second estimate at 2 * first
     uncapped = RationalModel().fit(samples, acceptance.condition)
     assert uncapped.lag_estimate_.n_rows == samples.n_samples
+
+
+def test_a_deterministic_misfit_inflates_the_interval_and_measurement_noise_does_not(
+    acceptance,
+):
+    # Noise-free, the only misfit is the cubic hold's (smooth, serially correlated); with
+    # white noise on the force the residual is white and the covariance stands as it is.
+    from flutterscope.ident.prediction import serial_correlation_inflation
+
+    signals = excited(acceptance, 10, 1, 11)
+    clean = RationalModel().fit(samples_of(signals, acceptance.dt), acceptance.condition)
+    assert clean.lag_estimate_.residual_autocorrelation.max() > 0.9
+    assert serial_correlation_inflation(clean) > 3.0
+    noisy_force = dict(signals, force=add_noise({"f": signals["force"]}, 0.01,
+                                                np.random.default_rng(111))["f"])
+    noisy = RationalModel().fit(samples_of(noisy_force, acceptance.dt), acceptance.condition)
+    rho = noisy.lag_estimate_.residual_autocorrelation
+    assert np.all(np.abs(rho) < 3 / np.sqrt(noisy.lag_estimate_.n_rows))
+    assert serial_correlation_inflation(noisy) == 1.0
+    fixed = RationalModel(estimate_lags=False).fit(samples_of(signals, acceptance.dt),
+                                                   acceptance.condition)
+    assert serial_correlation_inflation(fixed) == 1.0

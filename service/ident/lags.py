@@ -13,9 +13,10 @@ that forces of different units weigh alike.
 
 The lag columns ``y_j`` are the same exact-hold filters of ``q'`` (and ``q''``) as
 :class:`~flutterscope.ident.regressors.RationalRegressor` (same hold, the weights in
-closed form), run as one :func:`scipy.signal.lfilter` per lag
-instead of a Python loop per sample: a residual costs one small least-squares solve, so
-a few thousand samples take tens of milliseconds.
+closed form), run as one first-order :func:`scipy.signal.lfilter` per root instead of a
+Python loop per sample; the root-independent columns are factored once, so a residual
+costs one small least-squares solve and an estimate on a few thousand samples tens of
+milliseconds.
 
 Ordered, distinct roots: the optimizer works on ``x = [ln beta_1, ln(beta_2 / beta_1),
 ...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. Roots the data
@@ -73,7 +74,7 @@ class LagEstimate:
     ----------
     lags : ndarray, shape (n_lags,)
         ``beta_j`` [-], increasing; the initial roots when not ``converged``.
-    initial : ndarray, shape (n_lags,)
+    initial : ndarray, shape (n_initial,)
         Where the search started [-].
     converged : bool
         The optimizer converged to an interior, well-determined minimum.
@@ -87,6 +88,10 @@ class LagEstimate:
         Residual evaluations spent (optimizer and differences).
     n_rows : int
         Regression rows used.
+    residual_autocorrelation : ndarray, shape (n_modes,)
+        Lag-1 autocorrelation of each output's residual over the rows used, at ``lags``
+        [-]: near 0 for measurement noise, near 1 for a deterministic misfit (e.g. a
+        simulator's integration error in noise-free data).
     dropped : ndarray, shape (n_dropped,)
         Roots left out because the data did not pin them; ``lags`` then has
         ``n_lags = len(initial) - n_dropped`` roots.
@@ -104,6 +109,7 @@ class LagEstimate:
     initial_cost: float
     n_evaluations: int
     n_rows: int
+    residual_autocorrelation: np.ndarray
     dropped: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     log_lag_covariance: np.ndarray | None = None
     coefficient_gradient: np.ndarray | None = None
@@ -282,6 +288,13 @@ def _superfluous_roots(shares, log_lags, increments, band) -> tuple[np.ndarray, 
     return found, "; ".join(f"{np.exp(log_lags[j]):.4g} {reasons[j]}" for j in found)
 
 
+def _autocorrelation(residual: np.ndarray) -> np.ndarray:
+    """Lag-1 autocorrelation of each column of ``residual`` (n_rows, n_outputs) [-]."""
+    energy = np.sum(residual**2, axis=0)
+    lagged = np.sum(residual[1:] * residual[:-1], axis=0)
+    return np.divide(lagged, energy, out=np.zeros_like(energy), where=energy > 0)
+
+
 def _to_lags(x: np.ndarray) -> np.ndarray:
     return np.exp(np.cumsum(x))
 
@@ -361,12 +374,13 @@ def estimate_lags(
     degrees_of_freedom = rows.size * samples.n_modes - n_parameters * samples.n_modes - n_lags
     weights = np.sqrt(forgetting_factor ** np.arange(rows.size - 1, -1, -1.0))
     problem = _Projection(samples, condition, rows, weights, use_acceleration)
-    initial_cost = float(np.sum(problem.solve(initial)[1] ** 2))
+    initial_residual = problem.solve(initial)[1]
+    initial_cost = float(np.sum(initial_residual**2))
 
     def fall_back(reason: str) -> LagEstimate:
         logger.info("lag estimation falls back to %s: %s", initial, reason)
         return LagEstimate(initial, initial, False, reason, initial_cost, initial_cost,
-                           problem.n_evaluations, rows.size)
+                           problem.n_evaluations, rows.size, _autocorrelation(initial_residual))
 
     if degrees_of_freedom <= n_lags:
         return fall_back(f"{rows.size} rows are too few for {n_parameters} coefficients per "
@@ -397,6 +411,8 @@ def estimate_lags(
                              use_acceleration=use_acceleration, rows=rows,
                              forgetting_factor=forgetting_factor, bounds=bounds,
                              max_evaluations=max_evaluations)
+        if not kept.converged:
+            return fall_back(f"after dropping {lags[superfluous]} ({why}): {kept.reason}")
         return dataclasses.replace(
             kept, initial=initial, initial_cost=initial_cost,
             dropped=np.concatenate([lags[superfluous], kept.dropped]),
@@ -430,6 +446,7 @@ def estimate_lags(
         initial_cost=initial_cost,
         n_evaluations=problem.n_evaluations,
         n_rows=rows.size,
+        residual_autocorrelation=_autocorrelation(residual),
         log_lag_covariance=0.5 * (covariance + covariance.T),
         coefficient_gradient=gradient,
     )

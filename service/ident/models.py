@@ -246,10 +246,13 @@ class RationalModel(ForceModel):
     (a deterministic schedule: feeding the same samples in any blocks gives the same
     numbers); after each estimate the regressor and the RLS are rebuilt from the stored
     samples with the new roots. :meth:`fit` estimates once on the whole batch. Storing
-    stops after ``max_lag_samples`` samples (the roots then stay). A degenerate estimate
-    (merging roots, a root at the band's edge, a singular Jacobian) keeps the roots in
-    use. The roots' covariance enters the prediction interval
-    (:mod:`flutterscope.ident.prediction`).
+    stops after ``max_lag_samples`` samples (the roots then stay). Roots the data do not
+    pin (a term without force, a root at the band's edge, one of two merging roots) are
+    dropped, so the number of roots (and of regressors) can shrink; an estimate that pins
+    none, or fails, keeps the roots in use (``lag_estimate_.reason`` says why). The roots'
+    covariance enters the prediction interval (:mod:`flutterscope.ident.prediction`).
+    Amortized, the estimates cost about 4-6x the fixed-lag update per sample
+    (``BENCHMARKS.md``); ``estimate_lags=False`` keeps ``lags`` fixed.
 
     Parameters
     ----------
@@ -428,7 +431,8 @@ class RationalModel(ForceModel):
             forgetting_factor=self.forgetting_factor,
         )
         self.lag_estimate_ = estimate
-        self.lags_ = estimate.lags
+        if estimate.converged:
+            self.lags_ = estimate.lags  # (a degenerate estimate keeps the roots in use)
         # One chunk per run of settled or fitted samples: fewer, larger replays from now on.
         chunks = [
             (_concatenate([chunk for chunk, _ in group]), flag)

@@ -23,7 +23,12 @@ With estimated lag roots (:mod:`flutterscope.ident.lags`) the covariance of ``[l
 Theta]`` adds one direction per factor column ``r_i`` of the roots' covariance: the
 roots move to ``beta exp(h r_i)`` and ``Theta`` by ``h (dTheta/d ln beta) r_i`` (the
 least-squares refit at the moved roots); at fixed roots the fit's ``Theta`` is
-uncorrelated with them (variable projection), so the variances add.
+uncorrelated with them (variable projection), so the variances add. Online, the roots'
+covariance is that of their latest estimate, on up to half the samples the coefficients
+have seen (the doubling schedule): conservative by at most about sqrt(2) in that term.
+With estimated roots, residuals serially correlated beyond chance (a deterministic
+misfit) inflate the standard deviations by the AR(1) factor ``sqrt((1 + rho) / (1 - rho))``
+(:func:`serial_correlation_inflation`).
 The perturbed root is the one nearest the nominal root of the branch. This is first order:
 it is honest while the interval is small against the distance to other roots and the
 estimate is unbiased; the tests check its coverage against independent noise seeds.
@@ -48,6 +53,10 @@ logger = logging.getLogger(__name__)
 _RELATIVE_STEP = 1e-6
 #: Step in ``ln beta`` along a lag direction (relative change of the roots).
 _LAG_STEP = 1e-5
+#: Residual autocorrelation above this many ``1 / sqrt(n_rows)`` is not chance.
+SERIAL_SIGNIFICANCE = 3.0
+#: Cap on the autocorrelation used in the AR(1) factor (a factor of at most ~45).
+_LARGEST_AUTOCORRELATION = 0.999
 #: Relative step in dynamic pressure for d zeta / d q at the flutter point.
 _PRESSURE_STEP = 1e-5
 
@@ -207,19 +216,41 @@ def predict(
         degrees_of_freedom = rls.effective_samples_ - rls.n_parameters
         quantile = float(student.ppf(0.5 + 0.5 * confidence, degrees_of_freedom))
         sensitivity = _Sensitivity(model, condition)
-        damping_std = sensitivity.damping_std(diagram.eigenvalue, density)
+        inflation = serial_correlation_inflation(model)
+        damping_std = inflation * sensitivity.damping_std(diagram.eigenvalue, density)
         fields.update(
             quantile=quantile,
             damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
             damping_ratio_high=diagram.damping_ratio + quantile * damping_std,
         )
         if flutter is not None:
-            flutter_std = sensitivity.flutter_std(eigenproblem, flutter)
+            flutter_std = inflation * sensitivity.flutter_std(eigenproblem, flutter)
             fields.update(
                 flutter_low=flutter.dynamic_pressure - quantile * flutter_std,
                 flutter_high=flutter.dynamic_pressure + quantile * flutter_std,
             )
     return Prediction(**fields)
+
+
+def serial_correlation_inflation(model: ForceModel) -> float:
+    """Factor on the standard deviations for serially correlated residuals (AR(1)).
+
+    The covariance ``Sigma_e (x) P`` assumes white residuals. With estimated lag roots the
+    estimate records the lag-1 autocorrelation ``rho`` of its residuals; when the largest
+    over the outputs exceeds chance (``rho > SERIAL_SIGNIFICANCE / sqrt(n_rows)``), the
+    misfit is deterministic (e.g. a simulator's integration error in noise-free data) and
+    the variance of a least-squares estimate on slowly varying regressors grows by about
+    ``(1 + rho) / (1 - rho)`` (an AR(1) residual's long-run variance ratio). White
+    residuals (measurement noise, prefiltered and decimated rows) give 1. Fixed lags: 1.
+    """
+    estimate = getattr(model, "lag_estimate_", None)
+    if estimate is None:
+        return 1.0
+    rho = float(np.max(estimate.residual_autocorrelation))
+    if rho <= SERIAL_SIGNIFICANCE / np.sqrt(estimate.n_rows):
+        return 1.0
+    rho = min(rho, _LARGEST_AUTOCORRELATION)
+    return float(np.sqrt((1.0 + rho) / (1.0 - rho)))
 
 
 def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
