@@ -52,6 +52,7 @@ from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from tests.ident_simulation import (
+    AcceptanceRun,
     acceptance_run,
     add_noise,
     bah_section,
@@ -102,7 +103,7 @@ class Case:
     """A truth system, its run setting and how the classical search observes it."""
 
     name: str
-    run: object  # tests.ident_simulation.AcceptanceRun
+    run: AcceptanceRun
     noise: float  # Gaussian noise, relative to each channel's RMS [-]
     release: np.ndarray  # initial displacement of the free-decay runs, shape (n_modes,)
     sensor: np.ndarray  # weights of the modal displacements in the signal, shape (n_modes,)
