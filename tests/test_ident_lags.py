@@ -233,6 +233,7 @@ def test_interval_with_estimated_roots_widens_by_their_uncertainty(acceptance):
         ({"estimate_lags": 1}, r"'estimate_lags' parameter .* one of \{True, False\}"),
         ({"lag_estimation_periods": 0}, r"'lag_estimation_periods' parameter"),
         ({"max_lag_samples": 0.5}, r"'max_lag_samples' parameter .* integer >= 1"),
+        ({"lag_tolerance": -0.1}, r"'lag_tolerance' parameter .* got -0.1"),
     ],
 )
 def test_bad_lag_options_are_reported_at_reset_with_what_was_found(acceptance, options, message):
@@ -277,3 +278,21 @@ def test_a_deterministic_misfit_inflates_the_interval_and_measurement_noise_does
     fixed = RationalModel(estimate_lags=False).fit(samples_of(signals, acceptance.dt),
                                                    acceptance.condition)
     assert serial_correlation_inflation(fixed) == 1.0
+
+
+def test_estimates_stop_once_the_roots_settle(acceptance):
+    # Noise-free Jones data pin the roots at the first estimate; the second moves them by
+    # far less than 1 %, and no third follows however long the run.
+    samples = samples_of(excited(acceptance, 20, 1, 12), acceptance.dt)
+    model = RationalModel().reset(acceptance.condition)
+    estimates = []
+    for start in range(0, samples.n_samples, 50):
+        model.update(samples[start : start + 50])
+        latest = model.lag_estimate_
+        if latest is not None and all(latest is not seen for seen in estimates):
+            estimates.append(latest)
+    assert len(estimates) == 2
+    np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=1e-4)
+    assert model.n_samples_seen_ == samples.n_samples  # the fit goes on with the roots kept
+    never = RationalModel(lag_tolerance=0.0).reset(acceptance.condition).update(samples)
+    assert never.lag_estimate_.n_rows > estimates[-1].n_rows  # a zero tolerance goes on

@@ -245,14 +245,16 @@ class RationalModel(ForceModel):
     structure's slowest mode have been fed, then each time the count of samples doubles
     (a deterministic schedule: feeding the same samples in any blocks gives the same
     numbers); after each estimate the regressor and the RLS are rebuilt from the stored
-    samples with the new roots. :meth:`fit` estimates once on the whole batch. Storing
-    stops after ``max_lag_samples`` samples (the roots then stay). Roots the data do not
+    samples with the new roots. :meth:`fit` estimates once on the whole batch. The
+    estimates stop, and the stored samples are dropped, once the roots have settled (an
+    estimate moved none by more than its standard deviation or ``lag_tolerance``) or the
+    next would exceed ``max_lag_samples`` samples. Roots the data do not
     pin (a term without force, a root at the band's edge, one of two merging roots) are
     dropped, so the number of roots (and of regressors) can shrink; an estimate that pins
     none, or fails, keeps the roots in use (``lag_estimate_.reason`` says why). The roots'
     covariance enters the prediction interval (:mod:`flutterscope.ident.prediction`).
-    Amortized, the estimates cost about 4-6x the fixed-lag update per sample
-    (``BENCHMARKS.md``); ``estimate_lags=False`` keeps ``lags`` fixed.
+    Each estimate and rebuild blocks ``update`` for a time that grows with the samples
+    seen (``BENCHMARKS.md`` gives the cost); ``estimate_lags=False`` keeps ``lags`` fixed.
 
     Parameters
     ----------
@@ -283,6 +285,10 @@ class RationalModel(ForceModel):
         first lag estimate.
     max_lag_samples : int, default 131072
         Samples stored for the lag estimates; no estimate after the count would exceed it.
+    lag_tolerance : float, default 0.01
+        The estimates stop (and storing ends) once one moves every root by less than its
+        standard deviation or this relative change from the roots in use: the flutter
+        prediction is insensitive to such moves (its coefficients refit absorbs them).
 
     Attributes
     ----------
@@ -310,6 +316,7 @@ class RationalModel(ForceModel):
         prefilter_cutoff: float | None = None,
         lag_estimation_periods: float = 2.0,
         max_lag_samples: int = 2**17,
+        lag_tolerance: float = 0.01,
     ) -> None:
         self.lags = lags
         self.estimate_lags = estimate_lags
@@ -320,6 +327,7 @@ class RationalModel(ForceModel):
         self.prefilter_cutoff = prefilter_cutoff
         self.lag_estimation_periods = lag_estimation_periods
         self.max_lag_samples = max_lag_samples
+        self.lag_tolerance = lag_tolerance
 
     def _check_options(self) -> None:
         lags = np.asarray(self.lags, dtype=float).reshape(-1)
@@ -352,6 +360,12 @@ class RationalModel(ForceModel):
                 f"number of periods; got {periods!r} instead"
             )
         _check_integer("RationalModel", "max_lag_samples", self.max_lag_samples, 1)
+        tolerance = self.lag_tolerance
+        if not (isinstance(tolerance, int | float) and np.isfinite(tolerance) and tolerance >= 0):
+            raise ValueError(
+                "The 'lag_tolerance' parameter of RationalModel must be a relative change "
+                f">= 0; got {tolerance!r} instead"
+            )
 
     def reset(self, condition: RunCondition) -> RationalModel:
         self.lags_ = np.sort(np.asarray(self.lags, dtype=float).reshape(-1))
@@ -431,6 +445,7 @@ class RationalModel(ForceModel):
             forgetting_factor=self.forgetting_factor,
         )
         self.lag_estimate_ = estimate
+        settled = _roots_settled(self.lags_, estimate, self.lag_tolerance)
         if estimate.converged:
             self.lags_ = estimate.lags  # (a degenerate estimate keeps the roots in use)
         # One chunk per run of settled or fitted samples: fewer, larger replays from now on.
@@ -443,7 +458,7 @@ class RationalModel(ForceModel):
             (super().update if flag else super().settle)(chunk)
         self._stored = chunks
         doubled = 2 * self._n_fitted
-        if doubled <= self.max_lag_samples:
+        if doubled <= self.max_lag_samples and not settled:
             self._next_lag_estimate = doubled
         else:
             self._next_lag_estimate, self._stored = None, []
@@ -487,6 +502,19 @@ class RationalModel(ForceModel):
             self.regressor_.lags if lags is None else lags,
             condition or self.condition_,
         )
+
+
+def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float) -> bool:
+    """Whether ``estimate`` moved no root more than its standard deviation or ``tolerance``.
+
+    Compared in ``ln beta`` with the roots in use before it; an estimate that did not
+    converge or changed the number of roots has not settled.
+    """
+    if not estimate.converged or estimate.lags.shape != previous.shape:
+        return False
+    moved = np.abs(np.log(estimate.lags / previous))
+    sigma = np.sqrt(np.clip(np.diag(estimate.log_lag_covariance), 0.0, None))
+    return bool(np.all(moved <= np.maximum(sigma, tolerance)))
 
 
 def _concatenate(chunks: list[Samples]) -> Samples:
