@@ -4,12 +4,16 @@ A run has converged when, for the last ``window`` predictions j (issue 5, "Decid
 to stop")::
 
     half_width_j = (high_j - low_j) / 2 <= tolerance * estimate_j                (1)
-    low <= estimate_j <= high    with (low, high) the current interval           (2)
+    |estimate_j - estimate| <= max(half_width, settle_fraction * tolerance * estimate)   (2)
 
 (1) says the answer is precise enough, and has been for a while; (2) says it has stopped
 moving: the recent estimates all lie inside today's interval, so the interval is not just
 narrow but also in the right place (a narrow interval that still drifts with every
-prediction is not an answer). A prediction that is not precise, has no flutter point or
+prediction is not an answer). The floor ``settle_fraction * tolerance`` on the band of (2)
+is for noise-free data (a CFD run): there the interval shrinks to ~1e-8 relative, narrower
+than the estimates' own drift from the solver's integration error, and an answer that moves
+by less than a tenth of the admissible error has stopped moving for the purpose of stopping.
+A prediction that is not precise, has no flutter point or
 comes from an unidentifiable model empties the window.
 Convergence latches: once declared, the run is told to stop and the decision stands.
 
@@ -26,7 +30,12 @@ import numpy as np
 
 
 def window_converged(
-    estimates: np.ndarray, low: float, high: float, *, tolerance: float
+    estimates: np.ndarray,
+    low: float,
+    high: float,
+    *,
+    tolerance: float,
+    settle_fraction: float = 0.1,
 ) -> bool:
     """Criteria (1) and (2) on the last predictions.
 
@@ -39,6 +48,8 @@ def window_converged(
         Interval of the current prediction [Pa].
     tolerance : float
         Admissible half-width relative to the current estimate [-].
+    settle_fraction : float, default 0.1
+        Smallest band of criterion (2), as a fraction of ``tolerance`` [-].
 
     Returns
     -------
@@ -50,7 +61,10 @@ def window_converged(
     current = estimates[-1]
     half_width = 0.5 * (high - low)
     precise = half_width <= tolerance * abs(current)
-    settled = bool(np.all((estimates >= low) & (estimates <= high)))
+    floor = settle_fraction * tolerance * abs(current)
+    settled = bool(
+        np.all((estimates >= min(low, current - floor)) & (estimates <= max(high, current + floor)))
+    )
     return bool(precise and settled)
 
 
@@ -64,6 +78,10 @@ class ConvergenceMonitor:
     window : int, default 5
         Number of consecutive predictions whose estimates must lie inside the current
         interval.
+    settle_fraction : float, default 0.1
+        Smallest band of criterion (2), as a fraction of ``tolerance``: estimates within
+        ``settle_fraction * tolerance`` of the current one count as settled even when the
+        interval is narrower (noise-free runs).
 
     Attributes
     ----------
@@ -76,13 +94,16 @@ class ConvergenceMonitor:
         Predictions seen since the last reset.
     """
 
-    def __init__(self, *, tolerance: float = 0.01, window: int = 5) -> None:
+    def __init__(
+        self, *, tolerance: float = 0.01, window: int = 5, settle_fraction: float = 0.1
+    ) -> None:
         self.tolerance = tolerance
         self.window = window
+        self.settle_fraction = settle_fraction
 
     def reset(self) -> ConvergenceMonitor:
         """Forget every prediction (e.g. when the identifier restarted across a gap)."""
-        _validate_parameters(self.tolerance, self.window)
+        _validate_parameters(self.tolerance, self.window, self.settle_fraction)
         self._recent: deque[float] = deque(maxlen=self.window)
         self.converged_ = False
         self.converged_at_step_: int | None = None
@@ -131,14 +152,18 @@ class ConvergenceMonitor:
         else:
             self._recent.append(float(flutter_dynamic_pressure))
         if len(self._recent) == self.window and window_converged(
-            np.fromiter(self._recent, dtype=float), low, high, tolerance=self.tolerance
+            np.fromiter(self._recent, dtype=float),
+            low,
+            high,
+            tolerance=self.tolerance,
+            settle_fraction=self.settle_fraction,
         ):
             self.converged_ = True
             self.converged_at_step_ = int(step)
             self.reason_ = (
                 f"converged: flutter dynamic pressure {flutter_dynamic_pressure:.6g} Pa, "
                 f"interval half-width {100 * relative_half_width:.3g} % <= "
-                f"{100 * self.tolerance:.3g} %, last {self.window} estimates inside it"
+                f"{100 * self.tolerance:.3g} %, last {self.window} estimates settled inside it"
             )
         else:
             self.reason_ = (
@@ -149,7 +174,7 @@ class ConvergenceMonitor:
         return self
 
 
-def _validate_parameters(tolerance: float, window: int) -> None:
+def _validate_parameters(tolerance: float, window: int, settle_fraction: float) -> None:
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(
             f"The 'tolerance' parameter of ConvergenceMonitor must be a positive number. "
@@ -159,4 +184,9 @@ def _validate_parameters(tolerance: float, window: int) -> None:
         raise ValueError(
             f"The 'window' parameter of ConvergenceMonitor must be an integer >= 1. "
             f"Got {window!r} instead."
+        )
+    if not (np.isfinite(settle_fraction) and 0 <= settle_fraction <= 1):
+        raise ValueError(
+            "The 'settle_fraction' parameter of ConvergenceMonitor must be a number in "
+            f"[0, 1]. Got {settle_fraction!r} instead."
         )

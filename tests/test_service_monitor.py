@@ -60,6 +60,21 @@ def test_convergence_latches_and_reset_forgets_it():
     assert not monitor.converged_ and monitor.n_predictions_ == 0
 
 
+def test_a_noise_free_answer_narrower_than_its_drift_converges_once_the_drift_is_small():
+    # A noise-free fit: half-width 1e-8 relative, estimates drifting by 2e-5 relative per
+    # prediction (integration error). Inside a tenth of the 1 % tolerance: settled.
+    estimates = 100.0 * (1.0 + 2e-5 * np.arange(10))
+    monitor = feed(ConvergenceMonitor(tolerance=0.01, window=5), estimates, np.full(10, 1e-6))
+    assert monitor.converged_at_step_ == 100 + 4 * 100
+    # The same drift with the floor switched off never settles inside the tiny interval.
+    strict = ConvergenceMonitor(tolerance=0.01, window=5, settle_fraction=0.0)
+    assert not feed(strict, estimates, np.full(10, 1e-6)).converged_
+    # A drift of 0.06 % per prediction spans 0.24 % over the window: more than the floor.
+    drifting = 100.0 * (1.0 + 6e-4 * np.arange(10))
+    monitor = feed(ConvergenceMonitor(tolerance=0.01, window=5), drifting, np.full(10, 1e-6))
+    assert not monitor.converged_
+
+
 def test_window_converged_checks_half_width_relative_to_the_current_estimate():
     assert window_converged(np.array([100.0, 100.2]), 99.1, 100.9, tolerance=0.01)
     assert not window_converged(np.array([100.0, 100.2]), 98.9, 101.5, tolerance=0.01)
@@ -73,6 +88,7 @@ def test_window_converged_checks_half_width_relative_to_the_current_estimate():
         ({"tolerance": 0.0}, r"'tolerance' parameter of ConvergenceMonitor .* Got 0.0"),
         ({"window": 0}, r"'window' parameter of ConvergenceMonitor .* Got 0 instead"),
         ({"window": 2.5}, r"'window' parameter .* Got 2.5 instead"),
+        ({"settle_fraction": -0.1}, r"'settle_fraction' parameter .* Got -0.1 instead"),
     ],
 )
 def test_bad_parameters_are_rejected_naming_the_parameter_and_the_value(kwargs, message):
