@@ -100,11 +100,14 @@ def online_cost(run) -> None:
     samples = samples_of(signals, run.dt)
     rows = [samples[index : index + 1] for index in range(samples.n_samples)]
     print()
-    print("| online rational model, 4096 samples one by one | us per sample | ratio |")
-    print("|---|---|---|")
+    print("| online rational model, 4096 samples one by one, 1 % noise | us per sample | ratio "
+          "| last estimate on |")
+    print("|---|---|---|---|")
     baseline = None
     for name, options in (("fixed lags (baseline)", {"estimate_lags": False}),
-                          ("estimated lags (default)", {})):
+                          ("estimated lags (default)", {}),
+                          ("estimated lags, never settling (lag_tolerance=0)",
+                           {"lag_tolerance": 0.0})):
         best = np.inf
         for _ in range(3):
             model = RationalModel(**options).reset(run.condition)
@@ -113,7 +116,9 @@ def online_cost(run) -> None:
                 model.update(row)
             best = min(best, time.perf_counter() - start)
         baseline = baseline or best
-        print(f"| {name} | {1e6 * best / len(rows):.1f} | {best / baseline:.2f} |")
+        last = model.lag_estimate_
+        print(f"| {name} | {1e6 * best / len(rows):.1f} | {best / baseline:.2f} | "
+              f"{'-' if last is None else f'{last.n_rows} samples'} |")
 
 
 def main() -> None:
