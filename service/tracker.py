@@ -37,7 +37,31 @@ logger = logging.getLogger(__name__)
 MODEL_NAMES = ("rational", "mimo", "mimo0", "mimo-ar", "coupled")
 
 
-def make_estimator(name: str, *, has_acceleration: bool):
+def check_fixed_lags(fixed_lags, model: str) -> tuple[float, ...] | None:
+    """``fixed_lags`` as a tuple of floats (None: estimate the lag roots), or ValueError.
+
+    The roots are the rational model's ``beta_j`` in reduced frequency [-]: finite, > 0 and
+    distinct, at least one; only ``model`` "rational" has them.
+    """
+    if fixed_lags is None:
+        return None
+    if model != "rational":
+        raise ValueError(
+            f"fixed lag roots apply to the 'rational' model only (the one with lag roots); "
+            f"got them with model {model!r}"
+        )
+    roots = tuple(float(value) for value in np.asarray(fixed_lags, dtype=float).reshape(-1))
+    if not roots or not all(np.isfinite(root) and root > 0 for root in roots) \
+            or len(set(roots)) != len(roots):
+        raise ValueError(
+            "The 'fixed_lags' lag roots must be one or more distinct finite reduced "
+            f"frequencies > 0. Got {fixed_lags!r} instead."
+        )
+    return roots
+
+
+def make_estimator(name: str, *, has_acceleration: bool,
+                   fixed_lags: tuple[float, ...] | None = None):
     """A fresh, unfitted estimator for ``--model NAME``.
 
     Parameters
@@ -47,11 +71,20 @@ def make_estimator(name: str, *, has_acceleration: bool):
     has_acceleration : bool
         Whether the run's samples carry ``qddot``; the rational model regresses on it when
         they do (apparent mass), and goes without otherwise.
+    fixed_lags : tuple of float, optional
+        The rational model's lag roots [-], kept fixed. None (default): estimated from the
+        data, the more accurate choice; fixed roots cost the same per sample throughout
+        (no estimate and rebuild stalling the run), for many concurrent runs or a hard
+        latency bound. Only the rational model has lag roots.
     """
     from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
 
+    fixed_lags = check_fixed_lags(fixed_lags, name)
     if name == "rational":
-        return RationalModel(use_acceleration=has_acceleration)
+        if fixed_lags is None:
+            return RationalModel(use_acceleration=has_acceleration)
+        return RationalModel(use_acceleration=has_acceleration, lags=fixed_lags,
+                             estimate_lags=False)
     elif name == "mimo":
         return MimoModel(order=4)
     elif name == "mimo0":
@@ -166,6 +199,9 @@ class RunTracker:
     run : RunDescription
     model : str, default "rational"
         One of :data:`MODEL_NAMES`.
+    fixed_lags : tuple of float, optional
+        Keep the rational model's lag roots fixed at these reduced frequencies [-] instead
+        of estimating them (see :func:`make_estimator`).
     predict_every : int, default 500
         Samples between two predictions (counted since the estimator's last start).
     estimate_every : int, default 100
@@ -196,6 +232,7 @@ class RunTracker:
         run: RunDescription,
         *,
         model: str = "rational",
+        fixed_lags: tuple[float, ...] | None = None,
         predict_every: int = 500,
         estimate_every: int = 100,
         grid_points: int = 41,
@@ -214,6 +251,7 @@ class RunTracker:
             raise ValueError(
                 f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."
             )
+        self.fixed_lags = check_fixed_lags(fixed_lags, model)
         self.run = run
         self.model_name = model
         self.predict_every = predict_every
@@ -330,7 +368,8 @@ class RunTracker:
                 self.run.run_id, first_step - self.last_step_ - 1, self.last_step_,
             )
             self.monitor_.reset()
-        self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration)
+        self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration,
+                                         fixed_lags=self.fixed_lags)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
         # A run followed from its first step starts from rest, as the regressors assume;

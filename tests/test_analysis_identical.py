@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from flutterscope.adapters.replay import replay
 from flutterscope.analysis import analyze_recording
-from flutterscope.cli import main
+from flutterscope.cli import build_parser, main
+from flutterscope.cli.watch import tracker_options
 from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.tracker import PredictionRecord
 from flutterscope.watch import WatchService
@@ -16,9 +17,12 @@ from flutterscope.wire.session import free_port, open_session
 from service_runs import PublishedRun, jones_run, serve_until
 
 TRACKING = dict(predict_every=500, estimate_every=500, window=3)
+CADENCE_ARGUMENTS = ["--predict-every", "500", "--estimate-every", "500", "--window", "3"]
+# Generic roots, not the simulated section's own (0.0455, 0.3).
+FIXED_LAGS = "0.05,0.2,0.6"
 
 
-def follow(port, start_source, run_id, recorder=None):
+def follow(port, start_source, run_id, recorder=None, options=TRACKING):
     """Serve on a router at ``port`` until ``run_id`` has left; return its predictions."""
     predictions = []
 
@@ -27,7 +31,7 @@ def follow(port, start_source, run_id, recorder=None):
             predictions.append(record)
 
     with open_session(role="router", port=port) as session, \
-            WatchService(session, stop_when="never", tracker_options=TRACKING,
+            WatchService(session, stop_when="never", tracker_options=options,
                          recorder=recorder, on_record=collect) as service:
         source = start_source()
         serve_until(service, lambda: run_id in service.finished)
@@ -35,10 +39,10 @@ def follow(port, start_source, run_id, recorder=None):
     return predictions
 
 
-@pytest.fixture(scope="module")
-def live_recording(tmp_path_factory):
+def record_live(directory, options):
+    """A live run followed by the service with ``options``, recorded: (run, path, predictions)."""
     run = jones_run(run_id="same", n_steps=2200)
-    path = tmp_path_factory.mktemp("live") / "live.mcap"
+    path = directory / "live.mcap"
     port = free_port()
 
     def start():
@@ -47,8 +51,20 @@ def live_recording(tmp_path_factory):
         return publisher
 
     with RecordingWriter(path) as writer:
-        predictions = follow(port, start, "same", recorder=writer)
+        predictions = follow(port, start, "same", recorder=writer, options=options)
     return run, path, predictions
+
+
+@pytest.fixture(scope="module")
+def live_recording(tmp_path_factory):
+    return record_live(tmp_path_factory.mktemp("live"), TRACKING)
+
+
+@pytest.fixture(scope="module")
+def fixed_lag_recording(tmp_path_factory):
+    """The service started as ``flutterscope watch --fixed-lags ...`` would be."""
+    args = build_parser().parse_args(["watch", "--fixed-lags", FIXED_LAGS, *CADENCE_ARGUMENTS])
+    return record_live(tmp_path_factory.mktemp("fixed"), tracker_options(args))
 
 
 def assert_identical(these, those):
@@ -96,8 +112,7 @@ def test_the_recording_holds_the_service_outputs_beside_the_run(live_recording):
 
 def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     run, path, live = live_recording
-    assert main(["analyze", str(path), "--json", "--predict-every", "500",
-                 "--estimate-every", "500", "--window", "3"]) == 0
+    assert main(["analyze", str(path), "--json", *CADENCE_ARGUMENTS]) == 0
     document = json.loads(capsys.readouterr().out)
     assert list(document) == ["run_id", "samples", "model", "dynamic_pressure", "identifiable",
                               "current", "flutter", "converged_at_step"]
@@ -123,3 +138,28 @@ def test_analyze_names_the_runs_when_the_file_has_several_and_none_was_chosen(tm
             writer.write_message(f"flutterscope/run/{run_id}/info", run.info)
     assert main(["analyze", str(path)]) == 2
     assert "holds 2 runs ['first', 'second']: choose one with --run" in capsys.readouterr().err
+
+
+def test_analyze_with_the_services_fixed_lags_repeats_its_live_answer(fixed_lag_recording,
+                                                                      capsys):
+    run, path, live = fixed_lag_recording
+    assert main(["analyze", str(path), "--json", "--fixed-lags", FIXED_LAGS,
+                 *CADENCE_ARGUMENTS]) == 0
+    flutter = json.loads(capsys.readouterr().out)["flutter"]
+    assert flutter["dynamic_pressure"] == live[-1].flutter_dynamic_pressure
+    assert flutter["interval"] == list(live[-1].flutter_interval)
+    assert flutter["dynamic_pressure"] == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                        rel=0.01)
+    offline = analyze_recording(path, tracker_options={**TRACKING, "fixed_lags": (0.05, 0.2, 0.6)})
+    assert_identical(offline.predictions, live)
+
+
+def test_the_fixed_lag_option_changes_the_answer_so_analyze_needs_it_too(
+        fixed_lag_recording, live_recording):
+    _, fixed_path, fixed_live = fixed_lag_recording
+    _, _, estimated_live = live_recording
+    # The same samples (same seed, same run) give another answer with estimated roots.
+    assert fixed_live[-1].flutter_dynamic_pressure != estimated_live[-1].flutter_dynamic_pressure
+    estimated_offline = analyze_recording(fixed_path, tracker_options=TRACKING)
+    assert estimated_offline.final.flutter_dynamic_pressure == \
+        estimated_live[-1].flutter_dynamic_pressure

@@ -15,6 +15,17 @@ from flutterscope.cli import main
         (["analyze", "missing.mcap"], "recording 'missing.mcap' does not exist"),
         (["watch", "--predict-every", "0"], "--predict-every must be an integer >= 1; got 0"),
         (["analyze", "x.mcap", "--tolerance", "-1"], "--tolerance must be > 0; got -1.0"),
+        (["watch", "--fixed-lags", "0.05,fast"],
+         "--fixed-lags expects comma-separated distinct reduced frequencies > 0 with --model "
+         "rational; got '0.05,fast' (could not convert string to float: 'fast')"),
+        (["analyze", "x.mcap", "--model", "mimo", "--fixed-lags", "0.05"],
+         "--fixed-lags expects comma-separated distinct reduced frequencies > 0 with --model "
+         "rational; got '0.05' (fixed lag roots apply to the 'rational' model only (the one "
+         "with lag roots); got them with model 'mimo')"),
+        (["demo", "--fixed-lags", "0.5,0.5"],
+         "--fixed-lags expects comma-separated distinct reduced frequencies > 0 with --model "
+         "rational; got '0.5,0.5' (The 'fixed_lags' lag roots must be one or more distinct "
+         "finite reduced frequencies > 0. Got [0.5, 0.5] instead.)"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_status_2(argv, message, capsys, tmp_path,

@@ -108,3 +108,26 @@ def test_unknown_model_and_bad_cadence_are_rejected_with_the_allowed_values():
     with pytest.raises(ValueError, match=r"'predict_every' parameter of RunTracker must be an "
                                          r"integer >= 1. Got 0 instead"):
         RunTracker(run_description(info), predict_every=0)
+
+
+def test_fixed_lags_keep_the_given_roots_where_the_default_estimates_them(fed_at_once):
+    run, estimating, _ = fed_at_once
+    assert estimating.estimator_.lag_estimate_ is not None  # the default estimated its roots
+    # The simulated section's own roots (R.T. Jones'): the fit with them fixed is exact.
+    fixed = tracker(run, fixed_lags=(0.0455, 0.3))
+    last = predictions(fixed.add_samples(*run.arrays()))[-1]
+    np.testing.assert_array_equal(fixed.estimator_.lags_, [0.0455, 0.3])
+    assert fixed.estimator_.lag_estimate_ is None
+    assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                          rel=0.01)
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (dict(fixed_lags=(0.05, -0.2)), r"distinct finite reduced frequencies > 0. "
+                                    r"Got \(0.05, -0.2\) instead"),
+    (dict(fixed_lags=(0.3, 0.3)), r"distinct finite reduced frequencies > 0"),
+    (dict(fixed_lags=(0.3,), model="mimo"), r"apply to the 'rational' model only .* 'mimo'"),
+])
+def test_bad_fixed_lags_are_rejected_when_the_tracker_is_built(options, message):
+    with pytest.raises(ValueError, match=message):
+        RunTracker(run_description(jones_run().info), **options)

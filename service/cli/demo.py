@@ -41,12 +41,16 @@ def register(subparsers) -> None:
                         help="live view besides the .rrd (default: spawn when a display is "
                         "available, else none)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fixed-lags", metavar="BETA,BETA,...",
+                        help="keep the identifier's lag roots fixed (as `watch --fixed-lags`); "
+                        "default: estimated, more accurate")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.cli.watch import fixed_lags
     from flutterscope.model.analysis import flutter_analysis
     from flutterscope.model.cases import build_case
     from flutterscope.model.rfa import fit_roger
@@ -55,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--fraction must be in (0, 1); got {args.fraction}")
     if args.max_steps < 1000 or args.pace <= 0:
         raise UsageError("--max-steps must be >= 1000 and --pace > 0")
+    tracker_options = {"fixed_lags": fixed_lags(args.fixed_lags, "rational")}
     model = build_case("typical-section", {"theodorsen": "jones"})
     aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
     probe = SimulationRun(model, aerodynamics,
@@ -74,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"{model.name}\nrun {run_id}: dynamic pressure {simulation.info.dynamic_pressure:.6g} Pa"
           f" ({100 * args.fraction:.0f} % of the exact flutter {exact_flutter:.6g} Pa), "
           f"dt {simulation.dt:.4g} s, limit {args.max_steps} steps", flush=True)
-    outcome = _run_system(simulation, directory, args)
+    outcome = _run_system(simulation, directory, args, tracker_options)
     tracker = outcome["tracker"]
     final = tracker.latest_prediction_
     _print_table(final, exact_flutter, pk, outcome, args.max_steps, tracker)
@@ -88,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if converged and accurate else 1
 
 
-def _run_system(simulation, directory: Path, args) -> dict:
+def _run_system(simulation, directory: Path, args, tracker_options: dict) -> dict:
     """Router, service, recorder and view in this process; the simulation in a thread."""
     from flutterscope.cli.watch import open_view
     from flutterscope.recording import RecordingWriter
@@ -119,8 +124,9 @@ def _run_system(simulation, directory: Path, args) -> dict:
     with open_session(role="router", port=port) as session, \
             RecordingWriter(directory / "recording.mcap") as recorder:
         try:
-            with WatchService(session, view=view, recorder=recorder, on_record=on_record,
-                              on_samples=on_samples, source="flutterscope demo") as service:
+            with WatchService(session, tracker_options=tracker_options, view=view,
+                              recorder=recorder, on_record=on_record, on_samples=on_samples,
+                              source="flutterscope demo") as service:
                 thread = threading.Thread(
                     target=_simulate, args=(simulation, port, args.pace, published), daemon=True
                 )

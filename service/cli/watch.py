@@ -64,6 +64,11 @@ def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--model", choices=MODEL_NAMES, default="rational",
                         help="identified model (default rational: predicts best)")
+    parser.add_argument("--fixed-lags", metavar="BETA,BETA,...",
+                        help="keep the rational model's lag roots fixed at these reduced "
+                        "frequencies (e.g. 0.05,0.2,0.6): a constant per-sample cost for many "
+                        "concurrent runs or a hard latency bound; default: estimated from "
+                        "the data, more accurate but each estimate stalls the service")
     parser.add_argument("--predict-every", type=int, default=500, metavar="N",
                         help="samples between predictions (default 500)")
     parser.add_argument("--estimate-every", type=int, default=250, metavar="N",
@@ -86,11 +91,25 @@ def tracker_options(args: argparse.Namespace) -> dict:
         raise UsageError(f"--tolerance must be > 0; got {args.tolerance}")
     return {
         "model": args.model,
+        "fixed_lags": fixed_lags(args.fixed_lags, args.model),
         "predict_every": args.predict_every,
         "estimate_every": args.estimate_every,
         "tolerance": args.tolerance,
         "window": args.window,
     }
+
+
+def fixed_lags(text: str | None, model: str) -> tuple[float, ...] | None:
+    """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed)."""
+    from flutterscope.tracker import check_fixed_lags
+
+    if text is None:
+        return None
+    try:
+        return check_fixed_lags([float(part) for part in text.split(",")], model)
+    except ValueError as error:
+        raise UsageError(f"--fixed-lags expects comma-separated distinct reduced frequencies "
+                         f"> 0 with --model rational; got {text!r} ({error})") from None
 
 
 def open_view(text: str | None, port: int | None, *, save_path: Path | None = None):
