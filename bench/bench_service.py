@@ -21,6 +21,9 @@ in this process on the router session.
   ``estimate_every`` beyond the run) and with the service's default cadence.
 - Early stopping: the Jones section run offline by the service's tracker to a limit of
   20,000 steps; steps to convergence and the flutter error there and at the limit.
+- Every figure for each lag setting of the rational model (:data:`LAG_SETTINGS`: lag roots
+  estimated, the default, or kept fixed with ``--fixed-lags``), in the same run, with the
+  ratio to the estimated default.
 """
 
 from __future__ import annotations
@@ -40,6 +43,16 @@ PACE = 2_000.0  # samples per second for the latency runs, per run
 N_RUNS = 8
 EARLY_STOP_LIMIT = 20_000
 EARLY_STOP_SEEDS = (0, 1, 2)
+GOAL = 20_000  # samples/s for 4 modes (issue 5)
+
+#: (name, RunTracker options): the estimated default first, the baseline of the ratios.
+#: Fixed generic roots (the earlier default) and the default's starting roots kept fixed;
+#: neither is the simulated sections' own (0.0455, 0.3).
+LAG_SETTINGS = (
+    ("estimated (default)", {}),
+    ("fixed 0.05,0.2,0.6", {"fixed_lags": (0.05, 0.2, 0.6)}),
+    ("fixed 0.05,0.5", {"fixed_lags": (0.05, 0.5)}),
+)
 
 
 def four_mode_run(n_steps: int, seed: int = 0):
@@ -232,7 +245,7 @@ def _figures(taken: dict, put_times: dict) -> dict:
     }
 
 
-def cost_breakdown(info, arrays) -> dict[str, float]:
+def cost_breakdown(info, arrays, lag_settings=LAG_SETTINGS) -> dict[str, float]:
     """Per-sample cost [us] of the service's stages, offline in this process."""
     from flutterscope.tracker import RunTracker
     from flutterscope.watch import run_description, sample_block
@@ -251,17 +264,20 @@ def cost_breakdown(info, arrays) -> dict[str, float]:
     validated = time.perf_counter()
     block = sample_block(messages, len(info.modes))
     converted = time.perf_counter()
-    RunTracker(run_description(info), predict_every=10**9, estimate_every=10**9).add_samples(
-        **block)
-    identified = time.perf_counter()
-    return {
+    costs = {
         "decode and validate (codec.StreamValidator)": (validated - started) / n * 1e6,
         "to arrays (watch.sample_block)": (converted - validated) / n * 1e6,
-        "recursive identification (tracker, RationalModel)": (identified - converted) / n * 1e6,
     }
+    for name, options in lag_settings:
+        started = time.perf_counter()
+        RunTracker(run_description(info), predict_every=10**9, estimate_every=10**9,
+                   **options).add_samples(**block)
+        costs[f"recursive identification (tracker, RationalModel, lags {name})"] = (
+            time.perf_counter() - started) / n * 1e6
+    return costs
 
 
-def early_stopping() -> list[tuple]:
+def early_stopping(tracker_options: dict) -> list[tuple]:
     """Steps to convergence and errors there and at the limit, per seed (Jones section)."""
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
     from flutterscope.model.cases import build_case
@@ -278,14 +294,17 @@ def early_stopping() -> list[tuple]:
     for seed in EARLY_STOP_SEEDS:
         simulation = SimulationRun(model, aerodynamics, SimulationSettings(
             dynamic_pressure=0.5 * exact, n_steps=EARLY_STOP_LIMIT, seed=seed), run_id="early")
-        tracker = RunTracker(run_description(simulation.info))
+        tracker = RunTracker(run_description(simulation.info), **tracker_options)
         records = []
         for first_step, chunk in simulation.chunks():
             step = np.arange(first_step, first_step + chunk.n_steps)
             records += tracker.add_samples(step, step * simulation.dt, chunk.q, chunk.qdot,
                                            chunk.force, chunk.qddot)
         predictions = [r for r in records if isinstance(r, PredictionRecord)]
+        # Not converged within the limit: the run would have gone on to its end.
         converged_at = tracker.monitor_.converged_at_step_
+        if converged_at is None:
+            converged_at = predictions[-1].step
         at_stop = next(p for p in predictions if p.step == converged_at)
         at_end = predictions[-1]
         rows.append((seed, converged_at + 1, EARLY_STOP_LIMIT,
@@ -299,41 +318,51 @@ def main() -> None:
     paced = tuple(array[:N_PACED] for array in arrays)
     identification_only = dict(predict_every=10**9, estimate_every=10**9)
     default_cadence = dict(predict_every=500, estimate_every=250)
-    print("| runs | cadence | samples/s (service) | samples/s (bare zenoh) | ratio |")
-    print("|---|---|---|---|---|")
+    print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
+          f"goal {GOAL // 1000}k | samples/s (bare zenoh) | vs bare |")
+    print("|---|---|---|---|---|---|---|---|")
     cases = [(1, "identification only", identification_only, N_BURST),
              (N_RUNS, "identification only", identification_only, N_BURST // N_RUNS),
              (1, "default (predict 500, estimate 250)", default_cadence, N_DEFAULT_CADENCE)]
-    for n_runs, name, options, n_steps in cases:
+    for n_runs, cadence, cadence_options, n_steps in cases:
         burst = tuple(array[:n_steps] for array in arrays)
         bare = measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)
-        service = measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
-                                  tracker_options=options)
-        print(f"| {n_runs} | {name} | {service['rate']:,.0f} | {bare['rate']:,.0f} | "
-              f"{service['rate'] / bare['rate']:.2f} |", flush=True)
+        baseline = None
+        for lags, lag_options in LAG_SETTINGS:
+            rate = measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
+                                   tracker_options={**cadence_options, **lag_options})["rate"]
+            baseline = baseline or rate
+            print(f"| {n_runs} | {cadence} | {lags} | {rate:,.0f} | {rate / baseline:.2f} | "
+                  f"{'met' if rate >= GOAL else 'not met'} | {bare['rate']:,.0f} | "
+                  f"{rate / bare['rate']:.2f} |", flush=True)
     print()
     print("| stage, 4 modes, offline | cost per sample [us] |")
     print("|---|---|")
     for stage, cost in cost_breakdown(info, tuple(a[:20_000] for a in arrays)).items():
         print(f"| {stage} | {cost:.1f} |")
     print()
-    print("| runs | rate per run [samples/s] | latency median [ms] | p99 [ms] | "
-          "bare zenoh median [ms] | p99 [ms] |")
-    print("|---|---|---|---|---|---|")
+    print("| runs | rate per run [samples/s] | lags | latency median [ms] | p99 [ms] | "
+          "p99 vs estimated | bare zenoh median [ms] | p99 [ms] |")
+    print("|---|---|---|---|---|---|---|---|")
     for n_runs in (1, N_RUNS):
         rate = PACE / n_runs
-        service = measure_service(info, paced, n_runs=n_runs, rate=rate,
-                                  tracker_options=identification_only)
         bare = measure_bare(info, paced, n_runs=n_runs, rate=rate)
-        print(f"| {n_runs} | {rate:,.0f} | {service['median_ms']:.2f} | {service['p99_ms']:.2f} |"
-              f" {bare['median_ms']:.2f} | {bare['p99_ms']:.2f} |", flush=True)
+        baseline = None
+        for lags, lag_options in LAG_SETTINGS:
+            service = measure_service(info, paced, n_runs=n_runs, rate=rate,
+                                      tracker_options={**identification_only, **lag_options})
+            baseline = baseline or service["p99_ms"]
+            print(f"| {n_runs} | {rate:,.0f} | {lags} | {service['median_ms']:.2f} | "
+                  f"{service['p99_ms']:.2f} | {service['p99_ms'] / baseline:.2f} | "
+                  f"{bare['median_ms']:.2f} | {bare['p99_ms']:.2f} |", flush=True)
     print()
-    print("| seed | steps to convergence | run limit | saved | flutter error at stop | "
+    print("| seed | lags | steps to convergence | run limit | saved | flutter error at stop | "
           "at the limit |")
-    print("|---|---|---|---|---|---|")
-    for seed, used, limit, error_stop, error_end in early_stopping():
-        print(f"| {seed} | {used:,} | {limit:,} | {100 * (1 - used / limit):.0f} % | "
-              f"{error_stop:+.3f} % | {error_end:+.3f} % |", flush=True)
+    print("|---|---|---|---|---|---|---|")
+    for lags, lag_options in LAG_SETTINGS:
+        for seed, used, limit, error_stop, error_end in early_stopping(lag_options):
+            print(f"| {seed} | {lags} | {used:,} | {limit:,} | {100 * (1 - used / limit):.0f} % | "
+                  f"{error_stop:+.3f} % | {error_end:+.3f} % |", flush=True)
 
 
 if __name__ == "__main__":
