@@ -5,7 +5,9 @@ Topics are the zenoh keys (``flutterscope/run/<run_id>/<channel>``); each channe
 the ``FileDescriptorSet`` of its message type, so Foxglove and rerun decode the fields.
 ``log_time`` is when the message happened: the reception time for the recorder, the
 simulated time (offset by the start of the run) for a simulation that writes directly.
-Replay paces by it.
+Replay paces by it. The online service writes its identification settings first, on
+:data:`SETTINGS_TOPIC` (a ``TrackerSettings``); :func:`read_settings` returns them and
+:func:`read_recording`, which yields the run messages, passes over them.
 
 A writer killed mid-run leaves a file the normal MCAP reader rejects. Each flush closes the
 chunk in progress and hands it to the operating system, so :func:`read_recording`
@@ -23,9 +25,10 @@ from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
 
+from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import RejectedMessage, decode
 from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, run_key
-from google.protobuf.message import Message
+from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
@@ -35,6 +38,10 @@ logger = logging.getLogger(__name__)
 
 FLUSH_MESSAGES = 1000
 FLUSH_SECONDS = 1.0
+#: MCAP topic of the service's TrackerSettings; not a zenoh key (nothing publishes it).
+SETTINGS_TOPIC = "flutterscope/service/settings"
+# What the MCAP reader raises at the incomplete tail of a crashed writer's file.
+TRUNCATED = (McapError, EOFError, ValueError, OSError, struct.error)
 
 
 @dataclass(frozen=True)
@@ -166,6 +173,14 @@ class RecordingWriter:
         """:meth:`write` for a protobuf message object."""
         self.write(topic, message.SerializeToString(), log_time)
 
+    def write_settings(self, settings: pb.TrackerSettings) -> None:
+        """Record the service's identification settings (once, before any run message)."""
+        if SETTINGS_TOPIC in self._channels:
+            raise ValueError(f"{self.path} already holds the service's settings")
+        self._channels[SETTINGS_TOPIC] = self._register_channel(SETTINGS_TOPIC,
+                                                                pb.TrackerSettings)
+        self.write(SETTINGS_TOPIC, settings.SerializeToString())
+
     def flush_if_due(self) -> None:
         """Flush when the oldest unflushed message is older than ``flush_seconds``."""
         if self._unflushed and time.monotonic() - self._oldest_unflushed >= self.flush_seconds:
@@ -187,7 +202,11 @@ class RecordingWriter:
 
     def _register(self, topic: str) -> int:
         _, channel = parse_run_key(topic)
-        message_type = MESSAGE_TYPES[channel]
+        channel_id = self._register_channel(topic, MESSAGE_TYPES[channel])
+        self._channels[topic] = channel_id
+        return channel_id
+
+    def _register_channel(self, topic: str, message_type) -> int:
         name = message_type.DESCRIPTOR.full_name
         if name not in self._schemas:
             self._schemas[name] = self._writer.register_schema(
@@ -195,11 +214,9 @@ class RecordingWriter:
                 encoding="protobuf",
                 data=build_file_descriptor_set(message_type).SerializeToString(),
             )
-        channel_id = self._writer.register_channel(
+        return self._writer.register_channel(
             topic=topic, message_encoding="protobuf", schema_id=self._schemas[name]
         )
-        self._channels[topic] = channel_id
-        return channel_id
 
 
 def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
@@ -217,10 +234,12 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
                 _, channel_record, record = next(messages)
             except StopIteration:
                 return
-            except (McapError, EOFError, ValueError, OSError, struct.error) as error:
+            except TRUNCATED as error:
                 # the truncated tail of a crashed writer: everything before it was returned
                 logger.info("%s ends in an incomplete record (%s): stopping there", path, error)
                 return
+            if channel_record.topic == SETTINGS_TOPIC:
+                continue
             try:
                 run_id, channel = parse_run_key(channel_record.topic)
                 message = decode(channel, record.data)
@@ -228,6 +247,27 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
                 logger.warning("%s: skipped a message on %r: %s", path, channel_record.topic, error)
                 continue
             yield RecordedMessage(run_id, channel, record.log_time, message, record.data)
+
+
+def read_settings(path: str | Path) -> pb.TrackerSettings | None:
+    """The service's settings recorded in ``path``, or None when it holds none.
+
+    The service writes them before any run message, so only the first message is read.
+    """
+    with open(path, "rb") as stream:
+        messages = NonSeekingReader(stream, validate_crcs=True).iter_messages(
+            log_time_order=False)
+        try:
+            _, channel_record, record = next(messages)
+        except (StopIteration, *TRUNCATED):
+            return None
+    if channel_record.topic != SETTINGS_TOPIC:
+        return None
+    try:
+        return pb.TrackerSettings.FromString(record.data)
+    except DecodeError as error:
+        raise ValueError(f"{path}: the recorded service settings do not decode as "
+                         f"TrackerSettings ({error})") from None
 
 
 @dataclass(frozen=True)

@@ -154,7 +154,7 @@ def test_analyze_with_the_services_fixed_lags_repeats_its_live_answer(fixed_lag_
     assert_identical(offline.predictions, live)
 
 
-def test_the_fixed_lag_option_changes_the_answer_so_analyze_needs_it_too(
+def test_the_fixed_lag_option_changes_the_answer_so_analyze_must_use_the_same(
         fixed_lag_recording, live_recording):
     _, fixed_path, fixed_live = fixed_lag_recording
     _, _, estimated_live = live_recording

@@ -1,10 +1,15 @@
 """``flutterscope analyze``: follow a recorded run offline with exactly the code of the online
-service, and print its flutter prediction (``--json`` for the machine-readable summary)."""
+service, and print its flutter prediction (``--json`` for the machine-readable summary).
+
+The identification options default to the settings the service recorded (``watch --record``);
+an option typed here overrides its recorded value. A recording without them (``record`` of a
+simulation) is analysed with the defaults. Either is reported in one line on stderr."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from flutterscope.cli import UsageError
@@ -20,19 +25,64 @@ def register(subparsers) -> None:
     )
     parser.add_argument("recording", type=Path, metavar="FILE.mcap")
     parser.add_argument("--run", metavar="RUN", help="run id (needed when the file has several)")
-    add_tracker_arguments(parser)
+    add_tracker_arguments(parser, from_recording=True)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(func=run)
 
 
+def typed_options(args: argparse.Namespace) -> tuple[dict, list[str]]:
+    """The RunTracker options typed on the command line, the defaults for the others, and
+    the names of those typed."""
+    from flutterscope.cli.watch import tracker_defaults, tracker_options
+
+    defaults = vars(tracker_defaults())
+    typed = [name for name in defaults if getattr(args, name) is not None]
+    return tracker_options(argparse.Namespace(
+        **{name: getattr(args, name) if name in typed else value
+           for name, value in defaults.items()})), typed
+
+
+def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, str]:
+    """The recorded ``settings`` (None: the defaults in ``options``) overridden by the
+    ``typed`` ones of ``options``, and the line that says which were used."""
+    from flutterscope.cli.watch import settings_options
+
+    if settings is None:
+        return options, ("analyze: the recording holds no service settings (not made by "
+                         "watch --record): " + ("the defaults" if not typed else
+                         "the defaults except " + shown(options, typed)))
+    recorded = settings_options(settings)
+    merged = {**recorded, **{name: options[name] for name in typed}}
+    if "model" in typed and "fixed_lags" not in typed and merged["model"] != "rational":
+        merged["fixed_lags"] = None  # recorded roots of the rational model do not apply
+    if not typed:
+        return merged, "analyze: the service's recorded settings: " + shown(merged, merged)
+    return merged, ("analyze: the service's recorded settings, except " + shown(merged, typed)
+                    + " typed here (recorded " + shown(recorded, typed) + ")")
+
+
+def shown(options: dict, names) -> str:
+    """``--name value`` for each of ``names``, as typed on a command line."""
+    def text(value) -> str:
+        if value is None:  # the fixed lag roots of a service that estimated them
+            return "estimated"
+        if isinstance(value, tuple):
+            return ",".join(f"{root:g}" for root in value)
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return " ".join(f"--{name.replace('_', '-')} {text(options[name])}" for name in names)
+
+
 def run(args: argparse.Namespace) -> int:
     from flutterscope.analysis import analyze_recording
-    from flutterscope.cli.watch import tracker_options
+    from flutterscope.recording import read_settings
 
-    options = tracker_options(args)
+    options, typed = typed_options(args)
     if not args.recording.is_file():
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
     try:
+        options, line = analysis_options(options, typed, read_settings(args.recording))
+        print(line, file=sys.stderr)
         result = analyze_recording(args.recording, run_id=args.run, tracker_options=options)
     except ValueError as error:
         raise UsageError(str(error)) from None

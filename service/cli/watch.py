@@ -58,27 +58,44 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of the identification that ``watch`` and ``analyze`` share."""
+def add_tracker_arguments(parser: argparse.ArgumentParser, *,
+                          from_recording: bool = False) -> None:
+    """Options of the identification that ``watch`` and ``analyze`` share.
+
+    Each option's destination is the name of a :class:`RunTracker` keyword and of a field
+    of the ``TrackerSettings`` message (``--predict-every`` is ``predict_every``). With
+    ``from_recording`` every option defaults to None: the value the recording holds.
+    """
     from flutterscope.tracker import MODEL_NAMES
 
-    parser.add_argument("--model", choices=MODEL_NAMES, default="rational",
+    def default(value):
+        return None if from_recording else value
+
+    parser.add_argument("--model", choices=MODEL_NAMES, default=default("rational"),
                         help="identified model (default rational: predicts best)")
-    parser.add_argument("--fixed-lags", metavar="BETA,BETA,...",
+    parser.add_argument("--fixed-lags", metavar="BETA,BETA,...|estimated",
                         help="keep the rational model's lag roots fixed at these reduced "
                         "frequencies (e.g. 0.05,0.2,0.6): a constant per-sample cost for many "
-                        "concurrent runs or a hard latency bound; default: estimated from "
-                        "the data, more accurate but each estimate stalls the service")
-    parser.add_argument("--predict-every", type=int, default=500, metavar="N",
+                        "concurrent runs or a hard latency bound; default (or 'estimated'): "
+                        "estimated from the data, more accurate but each estimate stalls the "
+                        "service")
+    parser.add_argument("--predict-every", type=int, default=default(500), metavar="N",
                         help="samples between predictions (default 500)")
-    parser.add_argument("--estimate-every", type=int, default=250, metavar="N",
+    parser.add_argument("--estimate-every", type=int, default=default(250), metavar="N",
                         help="samples between estimates of the current modes (default 250)")
-    parser.add_argument("--tolerance", type=float, default=0.01, metavar="REL",
+    parser.add_argument("--tolerance", type=float, default=default(0.01), metavar="REL",
                         help="converged when the flutter interval half-width is within this "
                         "fraction of the estimate (default 0.01) ...")
-    parser.add_argument("--window", type=int, default=5, metavar="N",
+    parser.add_argument("--window", type=int, default=default(5), metavar="N",
                         help="... for N predictions in a row, each estimate inside the "
                         "current interval (default 5)")
+
+
+def tracker_defaults() -> argparse.Namespace:
+    """The identification options as the command line gives them when none is typed."""
+    parser = argparse.ArgumentParser(add_help=False)
+    add_tracker_arguments(parser)
+    return parser.parse_args([])
 
 
 def tracker_options(args: argparse.Namespace) -> dict:
@@ -103,13 +120,34 @@ def fixed_lags(text: str | None, model: str) -> tuple[float, ...] | None:
     """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed)."""
     from flutterscope.tracker import check_fixed_lags
 
-    if text is None:
+    if text is None or text == "estimated":
         return None
     try:
         return check_fixed_lags([float(part) for part in text.split(",")], model)
     except ValueError as error:
         raise UsageError(f"--fixed-lags expects comma-separated distinct reduced frequencies "
                          f"> 0 with --model rational; got {text!r} ({error})") from None
+
+
+def settings_message(options: dict):
+    """The ``TrackerSettings`` message of :func:`tracker_options` (the field of each is the
+    option's name)."""
+    from flutterscope.wire import flutterscope_pb2 as pb
+
+    names = {field.name for field in pb.TrackerSettings.DESCRIPTOR.fields}
+    if names != set(options):
+        raise ValueError(f"TrackerSettings has the fields {sorted(names)}; the tracker options "
+                         f"are {sorted(options)}: the schema and the options disagree")
+    return pb.TrackerSettings(**{**options, "fixed_lags": options["fixed_lags"] or ()})
+
+
+def settings_options(settings) -> dict:
+    """The RunTracker options of a recorded ``TrackerSettings`` (inverse of
+    :func:`settings_message`)."""
+    options = {field.name: getattr(settings, field.name)
+               for field in settings.DESCRIPTOR.fields}
+    options["fixed_lags"] = tuple(options["fixed_lags"]) or None
+    return options
 
 
 def open_view(text: str | None, port: int | None, *, save_path: Path | None = None):
@@ -157,6 +195,9 @@ def run(args: argparse.Namespace) -> int:
         recorder = (
             stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
         )
+        if recorder is not None:
+            # first in the file, so that ``analyze`` repeats this service's predictions
+            recorder.write_settings(settings_message(options))
         stack.callback(view.close)
         try:
             service = stack.enter_context(

@@ -1,0 +1,117 @@
+"""The service's settings travel with its recording: ``flutterscope analyze FILE`` with no
+option repeats what ``flutterscope watch --record FILE`` published, bit for bit; an option
+typed on the command line overrides its recorded value and says so."""
+
+import json
+import signal
+import threading
+
+import numpy as np
+import pytest
+from flutterscope.analysis import analyze_recording
+from flutterscope.cli import main
+from flutterscope.cli.watch import settings_options, tracker_defaults, tracker_options
+from flutterscope.recording import RecordingWriter, read_recording, read_settings
+from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.wire.session import free_port
+from service_runs import PublishedRun, jones_run
+
+# Not the defaults (500, 250, estimated lag roots, 0.01, 5): each one changes a number.
+WATCH_OPTIONS = ["--predict-every", "250", "--estimate-every", "125", "--fixed-lags",
+                 "0.05,0.2,0.6", "--window", "3", "--tolerance", "0.02"]
+N_STEPS = 1100
+
+
+@pytest.fixture(scope="module")
+def watched(tmp_path_factory):
+    """``flutterscope watch --record`` of one live run: (path, the predictions it published)."""
+    path = tmp_path_factory.mktemp("watch") / "watched.mcap"
+    port = free_port()
+    publisher = PublishedRun(jones_run(run_id="watched", n_steps=N_STEPS), port, pace=1e9,
+                             wait_for_subscriber=20.0)
+    # The service opens the router; the run joins it as a client a moment later.
+    starter = threading.Timer(1.0, publisher.start)
+    handlers = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    starter.start()
+    try:
+        status = main(["watch", "--record", str(path), "--viewer", "none", "--stop-when", "never",
+                       "--exit-after-runs", "1", "--zenoh-role", "router", "--zenoh-port",
+                       str(port), *WATCH_OPTIONS])
+    finally:
+        for number, handler in handlers.items():
+            signal.signal(number, handler)
+    publisher.join(30)
+    assert status == 0 and publisher.error is None
+    published = [m.message for m in read_recording(path) if m.channel == "prediction"]
+    return path, published
+
+
+def analyze_json(capsys, *arguments):
+    """``analyze --json`` of ``arguments``: (document, the stderr line)."""
+    assert main(["analyze", "--json", *arguments]) == 0
+    captured = capsys.readouterr()
+    return json.loads(captured.out), captured.err.strip()
+
+
+def test_the_recording_holds_the_settings_the_service_ran_with(watched):
+    path, _ = watched
+    settings = read_settings(path)
+    assert settings.model == "rational" and list(settings.fixed_lags) == [0.05, 0.2, 0.6]
+    assert (settings.predict_every, settings.estimate_every, settings.window) == (250, 125, 3)
+    assert settings.tolerance == 0.02
+
+
+def test_analyze_without_options_repeats_the_published_predictions_bit_for_bit(watched,
+                                                                                capsys):
+    path, published = watched
+    # the cadence of --predict-every 250, then the last sample's prediction
+    assert [p.step for p in published] == [249, 499, 749, 999, N_STEPS - 1]
+    document, line = analyze_json(capsys, str(path))
+    assert line.startswith("analyze: the service's recorded settings: ")
+    assert "--predict-every 250" in line and "--fixed-lags 0.05,0.2,0.6" in line
+    assert document["flutter"]["dynamic_pressure"] == published[-1].flutter_dynamic_pressure
+    assert document["flutter"]["interval"] == [published[-1].flutter_dynamic_pressure_low,
+                                               published[-1].flutter_dynamic_pressure_high]
+    # every prediction, not only the last: the library path with the recorded settings
+    offline = analyze_recording(path, tracker_options=settings_options(read_settings(path)))
+    assert [p.step for p in offline.predictions] == [p.step for p in published]
+    for mine, theirs in zip(offline.predictions, published, strict=True):
+        np.testing.assert_array_equal(mine.damping_ratio.ravel(), theirs.damping_ratio)
+        np.testing.assert_array_equal(mine.frequency.ravel(), theirs.frequency)
+        assert mine.converged == theirs.converged
+
+
+def test_a_typed_option_overrides_the_recorded_one_and_is_reported(watched, capsys):
+    path, published = watched
+    document, line = analyze_json(capsys, str(path), "--fixed-lags", "estimated")
+    assert line == ("analyze: the service's recorded settings, except --fixed-lags estimated "
+                    "typed here (recorded --fixed-lags 0.05,0.2,0.6)")
+    assert document["flutter"]["dynamic_pressure"] != published[-1].flutter_dynamic_pressure
+
+
+def test_another_model_typed_leaves_the_recorded_lag_roots_of_the_rational_one(watched,
+                                                                               capsys):
+    path, _ = watched
+    document, line = analyze_json(capsys, str(path), "--model", "coupled")
+    assert line.endswith("except --model coupled typed here (recorded --model rational)")
+    assert document["model"] == "coupled"
+
+
+def test_a_recording_without_settings_is_analysed_with_the_defaults_and_says_so(tmp_path,
+                                                                                 capsys):
+    run = jones_run(run_id="plain", n_steps=1200)
+    path = tmp_path / "plain.mcap"
+    with RecordingWriter(path) as writer:  # as `flutterscope record` writes: no settings
+        writer.write_message("flutterscope/run/plain/info", run.info)
+        for step, time, q, qdot, force, qddot in zip(*run.arrays(), strict=True):
+            writer.write_message("flutterscope/run/plain/sample", pb.Sample(
+                step=step, time=time, q=q, qdot=qdot, force=force, qddot=qddot))
+    assert read_settings(path) is None
+    document, line = analyze_json(capsys, str(path))
+    assert line == ("analyze: the recording holds no service settings (not made by watch "
+                    "--record): the defaults")
+    defaults = analyze_recording(path, tracker_options=tracker_options(tracker_defaults()))
+    assert document["flutter"]["dynamic_pressure"] == defaults.final.flutter_dynamic_pressure
+    assert document["samples"] == 1200
+    _, line = analyze_json(capsys, str(path), "--window", "2")
+    assert line.endswith("the defaults except --window 2")
