@@ -7,6 +7,7 @@ regressor and matrix-exponential hold steps of ``regressors.py`` for the vectori
 
 import numpy as np
 import pytest
+from flutterscope.ident.data import Samples
 from flutterscope.ident.lags import estimate_lags, hold_weights, rational_design
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
@@ -20,11 +21,14 @@ from ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
+    bah_section,
+    run_setting,
     samples_of,
     theodorsen_section,
     typical_section,
     white_force_response,
 )
+from service_runs import jones_run
 
 
 @pytest.fixture(scope="module")
@@ -178,20 +182,8 @@ def test_online_estimates_follow_the_doubling_schedule_whatever_the_block_size(a
     np.testing.assert_array_equal(blocks.coefficients_, one_by_one.coefficients_)
     np.testing.assert_array_equal(blocks.rls_.sqrt_covariance_, one_by_one.rls_.sqrt_covariance_)
     # The last estimate saw the samples up to its threshold, no more.
-    last = thresholds[-1]
-    direct = estimate_lags(samples[:last], condition, initial=_previous_lags(samples, condition,
-                                                                             thresholds),
-                           use_acceleration=True)
-    np.testing.assert_array_equal(one_by_one.lags_, direct.lags)
-
-
-def _previous_lags(samples, condition, thresholds):
-    """The roots in use before the last estimate: the chain of estimates up to it."""
-    lags = np.array([0.05, 0.5])  # the default start
-    for threshold in thresholds[:-1]:
-        lags = estimate_lags(samples[:threshold], condition, initial=lags,
-                             use_acceleration=True).lags
-    return lags
+    assert one_by_one.lag_estimate_.n_rows == thresholds[-1]
+    np.testing.assert_allclose(one_by_one.lags_, JONES_LAGS, rtol=1e-3)
 
 
 def test_settled_samples_run_the_filters_but_stay_out_of_the_lag_fit(acceptance):
@@ -203,7 +195,7 @@ def test_settled_samples_run_the_filters_but_stay_out_of_the_lag_fit(acceptance)
     model = RationalModel().reset(condition).settle(samples[:n_settle])
     model.update(samples[n_settle:])
     rows = np.arange(n_settle, n_settle + model.lag_estimate_.n_rows)
-    direct = estimate_lags(samples[: rows[-1] + 1], condition, initial=(0.05, 0.5),
+    direct = estimate_lags(samples[: rows[-1] + 1], condition, initial=RationalModel().lags,
                            use_acceleration=True, rows=rows)
     np.testing.assert_array_equal(model.lag_estimate_.lags, direct.lags)
 
@@ -281,10 +273,11 @@ def test_a_deterministic_misfit_inflates_the_interval_and_measurement_noise_does
 
 
 def test_estimates_stop_once_the_roots_settle(acceptance):
-    # Noise-free Jones data pin the roots at the first estimate; the second moves them by
-    # far less than 1 %, and no third follows however long the run.
+    # Noise-free Jones data pin two roots at the first estimate; the second moves them by
+    # far less than 1 %, and no third follows however long the run. (Started from the two
+    # roots the data hold: from three, the exact data also keep a weak third near 0.61.)
     samples = samples_of(excited(acceptance, 20, 1, 12), acceptance.dt)
-    model = RationalModel().reset(acceptance.condition)
+    model = RationalModel(lags=(0.05, 0.5)).reset(acceptance.condition)
     estimates = []
     for start in range(0, samples.n_samples, 50):
         model.update(samples[start : start + 50])
@@ -294,5 +287,43 @@ def test_estimates_stop_once_the_roots_settle(acceptance):
     assert len(estimates) == 2
     np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=1e-4)
     assert model.n_samples_seen_ == samples.n_samples  # the fit goes on with the roots kept
-    never = RationalModel(lag_tolerance=0.0).reset(acceptance.condition).update(samples)
+    never = RationalModel(lags=(0.05, 0.5), lag_tolerance=0.0).reset(acceptance.condition)
+    never.update(samples)
     assert never.lag_estimate_.n_rows > estimates[-1].n_rows  # a zero tolerance goes on
+
+
+def test_default_start_recovers_a_three_lag_four_mode_truth_online():
+    # Four elastic BAH modes with a 3-lag Roger fit as exact aerodynamics: the default
+    # three starting roots are what such a flow needs (two give a 4 % error here).
+    bah = bah_section()
+    run = run_setting(bah, upper=1e6)
+    condition = bah.condition(run.run_pressure, run.dt)
+    signals = white_force_response(bah, run.run_pressure, run.dt, np.random.default_rng(0), 1,
+                                   run.n_samples(6))
+    samples = samples_of(signals, run.dt)
+    model = RationalModel().reset(condition)
+    for start in range(0, samples.n_samples, 100):
+        model.update(samples[start : start + 100])
+    assert len(model.lags_) == 3
+    grid = np.linspace(0.0, 1.5 * run.flutter, 31)
+    prediction = predict(model, condition, grid, uncertainty=False)
+    assert prediction.flutter_dynamic_pressure == pytest.approx(run.flutter, rel=1e-3)
+
+
+def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
+    # A Newmark run of the Jones section fed in blocks: the first estimate (two slowest
+    # periods) keeps one root of the three; a later one, started again from the configured
+    # roots as well as from the one in use, finds Jones' two.
+    run = jones_run()
+    _, _, q, qdot, force, qddot = run.arrays()
+    samples = Samples(dt=run.info.dt, q=q, qdot=qdot, qddot=qddot, force=force)
+    condition = typical_section().condition(run.info.dynamic_pressure, run.info.dt)
+    model = RationalModel().reset(condition)
+    counts = []
+    for start in range(0, samples.n_samples, 50):
+        before = model.lag_estimate_
+        model.update(samples[start : start + 50])
+        if model.lag_estimate_ is not before:
+            counts.append(len(model.lag_estimate_.lags))
+    assert counts[0] < 2 and counts[-1] == 2
+    np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=0.01)

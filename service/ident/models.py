@@ -245,7 +245,9 @@ class RationalModel(ForceModel):
     structure's slowest mode have been fed, then each time the count of samples doubles
     (a deterministic schedule: feeding the same samples in any blocks gives the same
     numbers); after each estimate the regressor and the RLS are rebuilt from the stored
-    samples with the new roots. :meth:`fit` estimates once on the whole batch. The
+    samples with the new roots; an estimate after roots were dropped also starts again
+    from ``lags`` and keeps the better fit (the first, on few rows, may drop roots that
+    more data pin). :meth:`fit` estimates once on the whole batch. The
     estimates stop, and the stored samples are dropped, once the roots have settled (an
     estimate moved none by more than its standard deviation or ``lag_tolerance``) or the
     next would exceed ``max_lag_samples`` samples. Roots the data do not
@@ -258,11 +260,11 @@ class RationalModel(ForceModel):
 
     Parameters
     ----------
-    lags : tuple of float, default (0.05, 0.5)
+    lags : tuple of float, default (0.05, 0.2, 0.6)
         Lag roots ``beta_j > 0`` in reduced frequency [-]; with ``estimate_lags`` the start
-        of the search (a decade around typical modal reduced frequencies; a root whose
-        term carries no force is dropped). ``()`` is quasi-steady (fixed only). Fixed
-        generic roots were ``(0.05, 0.2, 0.6)`` before the estimate became the default.
+        of the search (spread over typical modal reduced frequencies; roots the data do
+        not pin are dropped, so three serve a two-lag flow such as Jones' and a three-lag
+        Roger fit such as the BAH wing's alike). ``()`` is quasi-steady (fixed only).
     estimate_lags : bool, default True
         Fit the lag roots to the data (variable projection) instead of keeping ``lags``.
     use_acceleration : bool, default True
@@ -307,7 +309,7 @@ class RationalModel(ForceModel):
     def __init__(
         self,
         *,
-        lags: tuple[float, ...] = (0.05, 0.5),
+        lags: tuple[float, ...] = (0.05, 0.2, 0.6),
         estimate_lags: bool = True,
         use_acceleration: bool = True,
         forgetting_factor: float = 1.0,
@@ -436,14 +438,25 @@ class RationalModel(ForceModel):
         """Estimate the roots on every stored sample, then refit from the stored samples."""
         stored = self._regressor_inputs()
         fitted = np.concatenate([np.full(chunk.n_samples, flag) for chunk, flag in self._stored])
-        estimate = estimate_lags(
-            stored,
-            self.condition_,
-            initial=self.lags_,
-            use_acceleration=self.use_acceleration,
-            rows=np.flatnonzero(fitted)[:: self._decimation],
-            forgetting_factor=self.forgetting_factor,
-        )
+        rows = np.flatnonzero(fitted)[:: self._decimation]
+        starts = [self.lags_]
+        initial = np.asarray(self.lags, dtype=float).reshape(-1)
+        if initial.shape != self.lags_.shape or np.any(initial != self.lags_):
+            # An early estimate on few rows may have dropped roots that more data pin: also
+            # start again from the configured roots, and keep the better fit.
+            starts.append(initial)
+        candidates = [
+            estimate_lags(
+                stored,
+                self.condition_,
+                initial=start,
+                use_acceleration=self.use_acceleration,
+                rows=rows,
+                forgetting_factor=self.forgetting_factor,
+            )
+            for start in starts
+        ]
+        estimate = min(candidates, key=lambda e: (not e.converged, e.residual_cost))
         self.lag_estimate_ = estimate
         settled = _roots_settled(self.lags_, estimate, self.lag_tolerance)
         if estimate.converged:
