@@ -46,12 +46,12 @@ EARLY_STOP_SEEDS = (0, 1, 2)
 GOAL = 20_000  # samples/s for 4 modes (issue 5)
 
 #: (name, RunTracker options): the estimated default first, the baseline of the ratios.
-#: Fixed generic roots (the earlier default) and the default's starting roots kept fixed;
-#: neither is the simulated sections' own (0.0455, 0.3).
+#: The default's starting roots kept fixed (also the earlier fixed default): the same
+#: start and parameter count, so its ratio is the pure cost of estimating; not the
+#: simulated sections' own roots (0.0455, 0.3).
 LAG_SETTINGS = (
     ("estimated (default)", {}),
     ("fixed 0.05,0.2,0.6", {"fixed_lags": (0.05, 0.2, 0.6)}),
-    ("fixed 0.05,0.5", {"fixed_lags": (0.05, 0.5)}),
 )
 
 
