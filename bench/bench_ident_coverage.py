@@ -6,8 +6,9 @@ each setting: the share of intervals that contain the exact value (the nominal i
 the mean and standard deviation of the standardized error (error over the interval's
 sigma, half-width / Student quantile; 0 and 1 when the interval is right), and the 90th
 percentile of the error. The baseline is the nominal 95 %. Fixed generic lags
-(0.05, 0.2, 0.6), the lags estimated from the data (the default, two roots from
-(0.05, 0.5); three from the generic ones) and the section's own lags (0.0455, 0.3).
+(0.05, 0.2, 0.6), the lags estimated from the data (the default, three roots from
+(0.05, 0.2, 0.6); two from (0.05, 0.5), the former default) and the section's own lags
+(0.0455, 0.3).
 """
 
 from __future__ import annotations
@@ -42,15 +43,16 @@ def main() -> None:
         ("fixed generic lags", "every channel", noisy, generic),
         ("fixed generic lags, prefilter", "every channel", noisy,
          {**generic, "prefilter_cutoff": cutoff}),
-        ("estimated lags (default)", "every channel", noisy, {}),
-        ("estimated lags, prefilter", "every channel", noisy, {"prefilter_cutoff": cutoff}),
-        ("3 estimated lags, prefilter", "every channel", noisy,
-         {"lags": (0.05, 0.2, 0.6), "prefilter_cutoff": cutoff}),
+        ("3 estimated lags from (0.05, 0.2, 0.6) (default)", "every channel", noisy, {}),
+        ("3 estimated lags (default), prefilter", "every channel", noisy,
+         {"prefilter_cutoff": cutoff}),
+        ("2 estimated lags from (0.05, 0.5), prefilter", "every channel", noisy,
+         {"lags": (0.05, 0.5), "prefilter_cutoff": cutoff}),
         ("fixed Jones' lags", "every channel", noisy, jones),
         ("fixed Jones' lags, prefilter", "every channel", noisy,
          {**jones, "prefilter_cutoff": cutoff}),
         ("fixed Jones' lags", "force only", force_only, jones),
-        ("estimated lags", "force only", force_only, {}),
+        ("3 estimated lags (default)", "force only", force_only, {}),
     ]
     grid = np.linspace(0.0, 1.5 * run.flutter, 16)
     print("| rational model | 1 % noise on | coverage of 95 % interval | standardized error "

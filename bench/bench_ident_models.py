@@ -38,11 +38,11 @@ RATIONAL_MODELS = {
         lambda: RationalModel(lags=tuple(JONES_LAGS), estimate_lags=False),
     "rational, 4 fixed lags (0.03, 0.1, 0.3, 0.8)":
         lambda: RationalModel(lags=(0.03, 0.1, 0.3, 0.8), estimate_lags=False),
-    "rational, 2 estimated lags from (0.05, 0.5) (default)": lambda: RationalModel(),
-    "rational, 3 estimated lags from (0.05, 0.2, 0.6)": lambda: RationalModel(lags=GENERIC_LAGS),
+    "rational, 3 estimated lags from (0.05, 0.2, 0.6) (default)": lambda: RationalModel(),
+    "rational, 2 estimated lags from (0.05, 0.5)": lambda: RationalModel(lags=(0.05, 0.5)),
     "rational, fixed generic lags, no q''":
         lambda: RationalModel(lags=GENERIC_LAGS, estimate_lags=False, use_acceleration=False),
-    "rational, 2 estimated lags, no q''": lambda: RationalModel(use_acceleration=False),
+    "rational, 3 estimated lags (default), no q''": lambda: RationalModel(use_acceleration=False),
 }
 MODELS = {
     **RATIONAL_MODELS,
@@ -104,9 +104,10 @@ def online_cost(run) -> None:
           "| last estimate on |")
     print("|---|---|---|---|")
     baseline = None
-    for name, options in (("fixed lags (baseline)", {"estimate_lags": False}),
-                          ("estimated lags (default)", {}),
-                          ("estimated lags, never settling (lag_tolerance=0)",
+    for name, options in (("fixed lags (0.05, 0.2, 0.6) (baseline)", {"estimate_lags": False}),
+                          ("3 estimated lags from (0.05, 0.2, 0.6) (default)", {}),
+                          ("2 estimated lags from (0.05, 0.5)", {"lags": (0.05, 0.5)}),
+                          ("3 estimated lags, never settling (lag_tolerance=0)",
                            {"lag_tolerance": 0.0})):
         best = np.inf
         for _ in range(3):

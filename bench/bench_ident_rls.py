@@ -322,9 +322,10 @@ def main() -> None:
         print(f"| {part} | {before:.2f} | {now:.2f} | {before / now:.1f} x |")
     rate, estimates = default_model_rate()
     print()
-    print(f"Default `RationalModel()` (estimated lags), 4 modes, one-row updates from rest: "
-          f"{rate:,.0f} samples/s amortized over {N_DEFAULT} samples ({estimates} lag "
-          f"estimates, each rebuilding the regression from the stored samples).")
+    print(f"Default `RationalModel()` (3 estimated lags from (0.05, 0.2, 0.6)), 4 modes, "
+          f"one-row updates from rest: {rate:,.0f} samples/s amortized over {N_DEFAULT} "
+          f"samples ({estimates} lag estimates, each rebuilding the regression from the "
+          f"stored samples).")
     seconds, definite, error = long_run()
     print()
     print("| 10^6 updates, 24 regressors, 4 outputs | value |")
