@@ -78,9 +78,9 @@ MONITOR_PERIODS = 60
 #: The model option that lowers the errors-in-variables bias, in an extra row (not the
 #: default): low-pass cutoff as a multiple of the run's highest modal frequency.
 PREFILTER_RATIO = 3.0
-#: Another extra row: the lag estimate started from three roots (the default starts from
-#: two; these were the fixed generic roots before the estimate became the default).
-THREE_LAG_START = (0.05, 0.2, 0.6)
+#: Another extra row: the lag estimate started from two roots (the default starts from
+#: three, (0.05, 0.2, 0.6); two was the default start before commit f61f785).
+TWO_LAG_START = (0.05, 0.5)
 #: Prediction cadences of the service's stop decision: its default, and a finer one.
 MONITOR_CADENCES = (500, 100)
 START_FRACTION = 0.5
@@ -426,8 +426,8 @@ def labels() -> dict[str, str]:
         "a_oracle": "(a) oracle: within 1 % and staying, predicting every 25",
         "a_prefilter": f"(a) oracle, NOT the default: prefilter at {PREFILTER_RATIO:g} x the "
                        "highest modal frequency",
-        "a_three_lags": "(a) oracle, NOT the default: lags estimated from three roots "
-                        f"{THREE_LAG_START}",
+        "a_two_lags": "(a) oracle, NOT the default: two starting roots "
+                      f"{TWO_LAG_START}",
         **{f"a_monitor_{cadence}": f"(a) service stop decision, predicting every {cadence}"
            for cadence in MONITOR_CADENCES},
         "b_oracle": "(b) oracle: search, one L per search, runs x L",
@@ -487,7 +487,7 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
     found = {
         "a_oracle": single_run_oracle(case, samples, RationalModel()),
         "a_prefilter": single_run_oracle(case, samples, RationalModel(prefilter_cutoff=cutoff)),
-        "a_three_lags": single_run_oracle(case, samples, RationalModel(lags=THREE_LAG_START)),
+        "a_two_lags": single_run_oracle(case, samples, RationalModel(lags=TWO_LAG_START)),
         **{f"a_monitor_{cadence}": single_run_monitor(case, samples, cadence)
            for cadence in MONITOR_CADENCES},
         "b_oracle": classical_oracle(observer),
