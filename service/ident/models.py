@@ -441,7 +441,7 @@ class RationalModel(ForceModel):
         rows = np.flatnonzero(fitted)[:: self._decimation]
         starts = [self.lags_]
         initial = np.asarray(self.lags, dtype=float).reshape(-1)
-        if initial.shape != self.lags_.shape or np.any(initial != self.lags_):
+        if initial.shape != self.lags_.shape:
             # An early estimate on few rows may have dropped roots that more data pin: also
             # start again from the configured roots, and keep the better fit.
             starts.append(initial)
