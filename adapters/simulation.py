@@ -31,7 +31,12 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from flutterscope.model.statespace import RationalAerodynamics, effective_structure
+from flutterscope.model.statespace import (
+    RationalAerodynamics,
+    effective_structure,
+    validate_number,
+    validate_structure,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -152,21 +157,16 @@ class NewmarkSimulation:
         gamma: float = 0.5,
         nonlinearities: tuple[Nonlinearity, ...] = (),
     ):
-        self.mass, self.damping, self.stiffness = _structure(mass, damping, stiffness)
+        self.mass, self.damping, self.stiffness = validate_structure(mass, damping, stiffness)
         n_modes = self.mass.shape[0]
         if aerodynamics.n_modes != n_modes:
             raise ValueError(
                 f"aerodynamics has {aerodynamics.n_modes} modes; the structure has {n_modes}"
             )
-        for name, value in (
-            ("reference_length", reference_length),
-            ("velocity", velocity),
-            ("dt", dt),
-        ):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0; got {value!r}")
-        if not (np.isfinite(dynamic_pressure) and dynamic_pressure >= 0):
-            raise ValueError(f"dynamic_pressure must be finite and >= 0; got {dynamic_pressure!r}")
+        validate_number(reference_length, "reference_length", "[m]")
+        validate_number(velocity, "velocity", "[m/s]")
+        validate_number(dt, "dt", "[s]")
+        validate_number(dynamic_pressure, "dynamic_pressure", "[Pa]", allow_zero=True)
         if not (gamma >= 0.5 and beta >= 0.25 * (0.5 + gamma) ** 2):
             # Outside this region the scheme is only conditionally stable (Hughes 9.1).
             logger.warning("Newmark beta=%g gamma=%g is not unconditionally stable", beta, gamma)
@@ -490,17 +490,3 @@ def channel_rms(trajectory: Trajectory) -> dict[str, np.ndarray]:
         name: np.sqrt(np.mean(getattr(trajectory, name) ** 2, axis=0))
         for name in ("q", "qdot", "qddot", "force")
     }
-
-
-def _structure(mass, damping, stiffness) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    matrices = tuple(np.asarray(m, dtype=float) for m in (mass, damping, stiffness))
-    n_modes = matrices[0].shape[0] if matrices[0].ndim == 2 else 0
-    for name, matrix in zip(("mass", "damping", "stiffness"), matrices, strict=True):
-        if matrix.shape != (n_modes, n_modes) or n_modes == 0:
-            raise ValueError(
-                f"{name} must be a square matrix of shape ({n_modes}, {n_modes}); "
-                f"found {matrix.shape}"
-            )
-        if not np.all(np.isfinite(matrix)):
-            raise ValueError(f"{name} contains NaN or infinity")
-    return matrices

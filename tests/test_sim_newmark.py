@@ -175,9 +175,9 @@ def test_an_overflowing_linear_run_is_reported_not_returned():
 
 
 def test_bad_inputs_name_the_field():
-    with pytest.raises(ValueError, match="dt must be"):
+    with pytest.raises(ValueError, match=r"dt: expected a finite number > 0 \[s\]; found 0.0"):
         undamped_oscillator(1.0, 0.0)
-    with pytest.raises(ValueError, match=r"stiffness must be a square matrix of shape \(1, 1\)"):
+    with pytest.raises(ValueError, match=r"stiffness: expected shape \(1, 1\) .* \(1, 2\)"):
         undamped_oscillator(1.0, 0.1, stiffness=[[1.0, 2.0]])
     with pytest.raises(ValueError, match="excitation must be one of"):
         Excitation("white", np.ones(1), 0.1, (1, 2), np.random.default_rng(0))
