@@ -31,15 +31,13 @@ def register(subparsers) -> None:
 
 
 def typed_options(args: argparse.Namespace) -> tuple[dict, list[str]]:
-    """The RunTracker options typed on the command line, the defaults for the others, and
-    the names of those typed."""
-    from flutterscope.cli.watch import tracker_defaults, tracker_options
+    """The RunTracker options typed on the command line (the parser's default None: not
+    typed) checked with the defaults for the others, and the names of those typed."""
+    from flutterscope.cli.watch import tracker_defaults, tracker_option_names, tracker_options
 
-    defaults = vars(tracker_defaults())
-    typed = [name for name in defaults if getattr(args, name) is not None]
-    return tracker_options(argparse.Namespace(
-        **{name: getattr(args, name) if name in typed else value
-           for name, value in defaults.items()})), typed
+    typed = [name for name in tracker_option_names() if getattr(args, name) is not None]
+    values = {**vars(tracker_defaults()), **{name: getattr(args, name) for name in typed}}
+    return tracker_options(argparse.Namespace(**values)), typed
 
 
 def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, str]:
@@ -63,6 +61,8 @@ def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, s
 
 def shown(options: dict, names) -> str:
     """``--name value`` for each of ``names``, as typed on a command line."""
+    from flutterscope.cli.watch import option_flag
+
     def text(value) -> str:
         if value is None:  # the fixed lag roots of a service that estimated them
             return "estimated"
@@ -70,7 +70,7 @@ def shown(options: dict, names) -> str:
             return ",".join(f"{root:g}" for root in value)
         return f"{value:g}" if isinstance(value, float) else str(value)
 
-    return " ".join(f"--{name.replace('_', '-')} {text(options[name])}" for name in names)
+    return " ".join(f"{option_flag(name)} {text(options[name])}" for name in names)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,6 +8,8 @@ import argparse
 import logging
 import signal
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from flutterscope.cli import UsageError
@@ -58,62 +60,112 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def add_tracker_arguments(parser: argparse.ArgumentParser, *,
-                          from_recording: bool = False) -> None:
-    """Options of the identification that ``watch`` and ``analyze`` share.
+def tracker_option_names() -> tuple[str, ...]:
+    """The identification options: the fields of the ``TrackerSettings`` message, in its
+    order. Each is a :class:`RunTracker` keyword and the destination of one option
+    (``predict_every`` is ``--predict-every``), so the recorded settings name the options."""
+    from flutterscope.wire import flutterscope_pb2 as pb
 
-    Each option's destination is the name of a :class:`RunTracker` keyword and of a field
-    of the ``TrackerSettings`` message (``--predict-every`` is ``predict_every``). With
-    ``from_recording`` every option defaults to None: the value the recording holds.
+    return tuple(field.name for field in pb.TrackerSettings.DESCRIPTOR.fields)
+
+
+def option_flag(name: str) -> str:
+    """The command-line spelling of a tracker option: ``predict_every`` -> ``--predict-every``."""
+    return "--" + name.replace("_", "-")
+
+
+@dataclass(frozen=True)
+class _TrackerOption:
+    """How one ``TrackerSettings`` field is typed on the command line and checked.
+
+    ``check(flag, value, values)`` returns the RunTracker keyword's value or raises
+    UsageError naming ``flag``; ``values`` holds every option (``--fixed-lags`` needs
+    ``--model``). None: taken as parsed (argparse already checked it).
     """
+
+    default: object
+    help: str
+    type: Callable[[str], object] = str
+    metavar: str | None = None
+    choices: tuple[str, ...] | None = None
+    check: Callable[[str, object, dict], object] | None = None
+
+
+def _at_least_one(flag: str, value: int, values: dict) -> int:
+    if value < 1:
+        raise UsageError(f"{flag} must be an integer >= 1; got {value}")
+    return value
+
+
+def _positive(flag: str, value: float, values: dict) -> float:
+    if not value > 0:
+        raise UsageError(f"{flag} must be > 0; got {value}")
+    return value
+
+
+def _tracker_arguments() -> dict[str, _TrackerOption]:
+    """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
     from flutterscope.tracker import MODEL_NAMES
 
-    def default(value):
-        return None if from_recording else value
+    table = {
+        "model": _TrackerOption(
+            "rational", "identified model (default rational: predicts best)",
+            choices=MODEL_NAMES),
+        "fixed_lags": _TrackerOption(
+            None, "keep the rational model's lag roots fixed at these reduced frequencies "
+            "(e.g. 0.05,0.2,0.6): a constant per-sample cost for many concurrent runs or a hard "
+            "latency bound; default (or 'estimated'): estimated from the data, more accurate "
+            "but each estimate stalls the service",
+            metavar="BETA,BETA,...|estimated",
+            check=lambda flag, text, values: fixed_lags(text, values["model"])),
+        "predict_every": _TrackerOption(
+            500, "samples between predictions (default 500)", type=int, metavar="N",
+            check=_at_least_one),
+        "estimate_every": _TrackerOption(
+            250, "samples between estimates of the current modes (default 250)", type=int,
+            metavar="N", check=_at_least_one),
+        "tolerance": _TrackerOption(
+            0.01, "converged when the flutter interval half-width is within this fraction of "
+            "the estimate (default 0.01) ...", type=float, metavar="REL", check=_positive),
+        "window": _TrackerOption(
+            5, "... for N predictions in a row, each estimate inside the current interval "
+            "(default 5)", type=int, metavar="N", check=_at_least_one),
+    }
+    names = tracker_option_names()
+    if set(table) != set(names):
+        raise ValueError(f"TrackerSettings has the fields {sorted(names)}; the command line "
+                         f"has the tracker options {sorted(table)}: the schema and the options "
+                         f"disagree")
+    return {name: table[name] for name in names}
 
-    parser.add_argument("--model", choices=MODEL_NAMES, default=default("rational"),
-                        help="identified model (default rational: predicts best)")
-    parser.add_argument("--fixed-lags", metavar="BETA,BETA,...|estimated",
-                        help="keep the rational model's lag roots fixed at these reduced "
-                        "frequencies (e.g. 0.05,0.2,0.6): a constant per-sample cost for many "
-                        "concurrent runs or a hard latency bound; default (or 'estimated'): "
-                        "estimated from the data, more accurate but each estimate stalls the "
-                        "service")
-    parser.add_argument("--predict-every", type=int, default=default(500), metavar="N",
-                        help="samples between predictions (default 500)")
-    parser.add_argument("--estimate-every", type=int, default=default(250), metavar="N",
-                        help="samples between estimates of the current modes (default 250)")
-    parser.add_argument("--tolerance", type=float, default=default(0.01), metavar="REL",
-                        help="converged when the flutter interval half-width is within this "
-                        "fraction of the estimate (default 0.01) ...")
-    parser.add_argument("--window", type=int, default=default(5), metavar="N",
-                        help="... for N predictions in a row, each estimate inside the "
-                        "current interval (default 5)")
+
+def add_tracker_arguments(parser: argparse.ArgumentParser, *,
+                          from_recording: bool = False) -> None:
+    """Options of the identification that ``watch`` and ``analyze`` share, one per field of
+    ``TrackerSettings`` (:func:`tracker_option_names`). With ``from_recording`` every option
+    defaults to None: the value the recording holds (None is never a value typed)."""
+    for name, option in _tracker_arguments().items():
+        parser.add_argument(option_flag(name), dest=name, type=option.type,
+                            choices=option.choices, metavar=option.metavar,
+                            default=None if from_recording else option.default,
+                            help=option.help)
 
 
 def tracker_defaults() -> argparse.Namespace:
     """The identification options as the command line gives them when none is typed."""
-    parser = argparse.ArgumentParser(add_help=False)
-    add_tracker_arguments(parser)
-    return parser.parse_args([])
+    return argparse.Namespace(**{name: option.default
+                                 for name, option in _tracker_arguments().items()})
 
 
 def tracker_options(args: argparse.Namespace) -> dict:
     """The RunTracker options of the command line, checked now rather than when a run joins."""
-    for option, value in (("--predict-every", args.predict_every),
-                          ("--estimate-every", args.estimate_every), ("--window", args.window)):
-        if value < 1:
-            raise UsageError(f"{option} must be an integer >= 1; got {value}")
-    if not args.tolerance > 0:
-        raise UsageError(f"--tolerance must be > 0; got {args.tolerance}")
-    return {
-        "model": args.model,
-        "fixed_lags": fixed_lags(args.fixed_lags, args.model),
-        "predict_every": args.predict_every,
-        "estimate_every": args.estimate_every,
-        "tolerance": args.tolerance,
-        "window": args.window,
-    }
+    table = _tracker_arguments()
+    values = {name: getattr(args, name) for name in table}
+    checked = dict(values)
+    for name, option in table.items():
+        if option.check is not None:
+            checked[name] = option.check(option_flag(name), values[name], values)
+    return checked
 
 
 def fixed_lags(text: str | None, model: str) -> tuple[float, ...] | None:
@@ -134,10 +186,6 @@ def settings_message(options: dict):
     option's name)."""
     from flutterscope.wire import flutterscope_pb2 as pb
 
-    names = {field.name for field in pb.TrackerSettings.DESCRIPTOR.fields}
-    if names != set(options):
-        raise ValueError(f"TrackerSettings has the fields {sorted(names)}; the tracker options "
-                         f"are {sorted(options)}: the schema and the options disagree")
     return pb.TrackerSettings(**{**options, "fixed_lags": options["fixed_lags"] or ()})
 
 
