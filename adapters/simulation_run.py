@@ -35,6 +35,7 @@ from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system,
     modal_properties,
+    validate_number,
 )
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode_samples
@@ -114,8 +115,7 @@ class SimulationRun:
                 f"give exactly one of n_steps and duration; got {settings.n_steps!r} and "
                 f"{settings.duration!r}"
             )
-        if not (np.isfinite(settings.noise) and settings.noise >= 0):
-            raise ValueError(f"noise must be finite and >= 0; got {settings.noise!r}")
+        validate_number(settings.noise, "noise", "[-]", allow_zero=True)
         self.model, self.aerodynamics, self.settings = model, aerodynamics, settings
         dynamic_pressure = settings.dynamic_pressure
         dt = settings.dt
@@ -307,8 +307,7 @@ def stream_run(
     if pace is not None:
         if publisher is None:
             raise ValueError("pace needs a publisher: a recording alone is written at once")
-        if not (np.isfinite(pace) and pace > 0):
-            raise ValueError(f"pace must be a finite number > 0 [samples/s]; got {pace!r}")
+        validate_number(pace, "pace", "[samples/s]")
     info = run.info
     start_ns = time.time_ns()
     sample_topic = run_key(info.run_id, "sample")

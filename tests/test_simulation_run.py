@@ -1,0 +1,38 @@
+"""The checks of a built-in simulation run's settings: its measurement noise (``sim
+--noise``) and the pace of :func:`stream_run`, with the messages every numeric field of the
+project gives (``statespace.validate_number``)."""
+
+import math
+
+import pytest
+from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.adapters.simulation_run import stream_run
+from flutterscope.cli import main
+from flutterscope.wire.session import free_port
+from service_runs import jones_run
+
+
+@pytest.mark.parametrize("noise", ["-0.1", "nan"])
+def test_sim_refuses_a_negative_or_undefined_noise_in_one_line(noise, tmp_path, capsys):
+    path = tmp_path / "refused.mcap"
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.025", "--steps", "10",
+                 "--noise", noise, "--record", str(path)]) == 2
+    assert capsys.readouterr().err == (f"flutterscope sim: error: noise: expected a finite "
+                                       f"number >= 0 [-]; found {float(noise)!r}\n")
+    assert not path.exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize("pace", [0.0, -5.0, math.inf])
+def test_stream_run_refuses_a_pace_that_is_not_a_finite_positive_rate(pace):
+    run = jones_run(run_id="paced", n_steps=10)
+    with RunPublisher(run.info, role="router", port=free_port(), wait_for_subscriber=0) \
+            as publisher:
+        with pytest.raises(ValueError, match=r"^pace: expected a finite number > 0 "
+                           rf"\[samples/s\]; found {pace!r}$"):
+            stream_run(run, publisher=publisher, pace=pace)
+        assert publisher.n_published == 0
+
+
+def test_stream_run_refuses_a_pace_without_a_publisher():
+    with pytest.raises(ValueError, match="pace needs a publisher"):
+        stream_run(jones_run(run_id="paced", n_steps=10), pace=100.0)
