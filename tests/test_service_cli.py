@@ -1,4 +1,4 @@
-"""Bad input to `watch` and `analyze`: one line naming what was expected, exit status 2."""
+"""Bad input to `watch`, `analyze` and `demo`: one line naming what was expected, exit status 2."""
 
 import pytest
 from flutterscope.cli import main
@@ -22,9 +22,10 @@ from flutterscope.cli import main
          "--fixed-lags expects comma-separated distinct reduced frequencies > 0 with --model "
          "rational; got '0.05' (fixed lag roots apply to the 'rational' model only (the one "
          "with lag roots); got them with model 'mimo')"),
+        # demo has no --model option: the message does not send the user to one
         (["demo", "--fixed-lags", "0.5,0.5"],
-         "--fixed-lags expects comma-separated distinct reduced frequencies > 0 with --model "
-         "rational; got '0.5,0.5' (The 'fixed_lags' lag roots must be one or more distinct "
+         "--fixed-lags expects comma-separated distinct reduced frequencies > 0; got "
+         "'0.5,0.5' (The 'fixed_lags' lag roots must be one or more distinct "
          "finite reduced frequencies > 0. Got [0.5, 0.5] instead.)"),
     ],
 )

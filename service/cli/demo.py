@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--fraction must be in (0, 1); got {args.fraction}")
     if args.max_steps < 1000 or args.pace <= 0:
         raise UsageError("--max-steps must be >= 1000 and --pace > 0")
-    tracker_options = {"fixed_lags": fixed_lags(args.fixed_lags, "rational")}
+    tracker_options = {"fixed_lags": fixed_lags(args.fixed_lags, model=None)}
     model = build_case("typical-section", {"theodorsen": "jones"})
     aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
     probe = SimulationRun(model, aerodynamics,

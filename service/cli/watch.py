@@ -168,17 +168,22 @@ def tracker_options(args: argparse.Namespace) -> dict:
     return checked
 
 
-def fixed_lags(text: str | None, model: str) -> tuple[float, ...] | None:
-    """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed)."""
+def fixed_lags(text: str | None, model: str | None) -> tuple[float, ...] | None:
+    """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed).
+
+    ``model`` is the command's ``--model``; None for a command without that option
+    (``demo``), whose model is the rational one: its message does not mention ``--model``.
+    """
     from flutterscope.tracker import check_fixed_lags
 
     if text is None or text == "estimated":
         return None
     try:
-        return check_fixed_lags([float(part) for part in text.split(",")], model)
+        return check_fixed_lags([float(part) for part in text.split(",")], model or "rational")
     except ValueError as error:
+        with_model = "" if model is None else " with --model rational"
         raise UsageError(f"--fixed-lags expects comma-separated distinct reduced frequencies "
-                         f"> 0 with --model rational; got {text!r} ({error})") from None
+                         f"> 0{with_model}; got {text!r} ({error})") from None
 
 
 def settings_message(options: dict):
