@@ -311,14 +311,14 @@ def test_default_start_recovers_a_three_lag_four_mode_truth_online():
 
 
 def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
-    # A Newmark run of the Jones section fed in blocks: the first estimate (two slowest
-    # periods) keeps one root of the three; a later one, started again from the configured
-    # roots as well as from the one in use, finds Jones' two.
+    # A Newmark run of the Jones section fed in blocks: the first estimate, after one
+    # slowest period (few rows), keeps one root of the three; a later one, started again
+    # from the configured roots as well as from the one in use, finds Jones' two.
     run = jones_run()
     _, _, q, qdot, force, qddot = run.arrays()
     samples = Samples(dt=run.info.dt, q=q, qdot=qdot, qddot=qddot, force=force)
     condition = typical_section().condition(run.info.dynamic_pressure, run.info.dt)
-    model = RationalModel().reset(condition)
+    model = RationalModel(lag_estimation_periods=1.0).reset(condition)
     counts = []
     for start in range(0, samples.n_samples, 50):
         before = model.lag_estimate_

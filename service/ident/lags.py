@@ -16,7 +16,9 @@ The lag columns ``y_j`` are the same exact-hold filters of ``q'`` (and ``q''``) 
 closed form), run as one first-order :func:`scipy.signal.lfilter` per root instead of a
 Python loop per sample; the root-independent columns are factored once, so a residual
 costs one small least-squares solve and an estimate on a few thousand samples tens of
-milliseconds.
+milliseconds. The optimizer's Jacobian is Kaufman's approximation of the projected one
+(each ``y_j`` differentiated in its own root by two filter runs, no extra solve): a third
+to a seventh of the residual evaluations of a difference Jacobian.
 
 Ordered, distinct roots: the optimizer works on ``x = [ln beta_1, ln(beta_2 / beta_1),
 ...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. Roots the data
@@ -235,20 +237,54 @@ class _Projection:
     def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
         self.n_evaluations += 1
-        time_scale = self.condition.time_scale
-        states = lag_states(self.samples, lags, time_scale,
-                            use_acceleration=self.use_acceleration)
-        lag_columns = self.weights * states.reshape(self.samples.n_samples, -1)[self.rows]
+        lag_columns = self._lag_columns(lags)
         projected = lag_columns - self.basis @ (self.basis.T @ lag_columns)
-        lag_solution, *_ = np.linalg.lstsq(projected, self.projected_targets, rcond=None)
+        lag_basis, lag_triangle = np.linalg.qr(projected)
+        lag_solution, *_ = np.linalg.lstsq(
+            lag_triangle, lag_basis.T @ self.projected_targets, rcond=None)
         residual = self.projected_targets - projected @ lag_solution
         fixed_solution, *_ = np.linalg.lstsq(
             self.triangle, self.basis.T @ (self.targets - lag_columns @ lag_solution), rcond=None)
         solution = np.vstack([fixed_solution, lag_solution])
+        self._last = (np.array(lags, dtype=float), lag_basis, lag_solution)
         return (solution * self.output_scale).T, residual
+
+    def _lag_columns(self, lags: np.ndarray) -> np.ndarray:
+        """The weighted lag columns ``L`` of the rows, shape (n_rows, n_lags n_modes)."""
+        states = lag_states(self.samples, lags, self.condition.time_scale,
+                            use_acceleration=self.use_acceleration)
+        return self.weights * states.reshape(self.samples.n_samples, -1)[self.rows]
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
         return self.solve(np.exp(log_lags))[1].ravel()
+
+    def jacobian(self, log_lags: np.ndarray) -> np.ndarray:
+        """Kaufman's approximation of ``dr/du`` (n_rows n_modes, n_lags), ``u = ln beta``.
+
+        ``dr/du_j ~ -(I - P) (dL_j/du_j) Theta_j`` with ``P`` the projection onto every
+        regressor column (Kaufman 1975: the term with the residual dropped, exact at a
+        zero residual). Each ``y_j`` depends on its own root only, so its derivative costs
+        two lag filters by central differences and no least-squares solve: about one
+        residual evaluation instead of the ``n_lags`` of a difference Jacobian.
+        """
+        lags = np.exp(log_lags)
+        if not np.array_equal(self._last[0], lags):  # (least_squares evaluates r(x) first)
+            self.solve(lags)
+        _, lag_basis, lag_solution = self._last
+        n_rows, n_modes, n_lags = len(self.rows), self.samples.n_modes, len(lags)
+        steps = np.exp(np.array([_LOG_STEP, -_LOG_STEP]))
+        # Columns of root j at +h and -h are blocks 2j and 2j + 1 (each n_modes wide).
+        shifted = self._lag_columns(np.outer(lags, steps).ravel()).reshape(
+            n_rows, n_lags, 2, n_modes)
+        derivative = (shifted[:, :, 0] - shifted[:, :, 1]) / (2 * _LOG_STEP)
+        blocks = lag_solution.reshape(n_lags, n_modes, -1)
+        # (dL_j/du_j) Theta_j for every j, as columns (n_rows, n_lags n_outputs).
+        moved = np.matmul(derivative.transpose(1, 0, 2), blocks).transpose(1, 0, 2)
+        moved = moved.reshape(n_rows, -1)
+        for basis in (self.basis, lag_basis):
+            moved -= basis @ (basis.T @ moved)
+        # Residual layout (row, output) flattened, one column per root.
+        return -moved.reshape(n_rows, n_lags, -1).transpose(0, 2, 1).reshape(-1, n_lags)
 
 
 def _lag_term_shares(samples, condition, rows, lags, theta, use_acceleration) -> np.ndarray:
@@ -391,6 +427,8 @@ def estimate_lags(
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
     result = scipy.optimize.least_squares(
         lambda x: problem.residual(np.cumsum(x)), _to_x(initial), bounds=(lower, upper),
+        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k.
+        jac=lambda x: np.cumsum(problem.jacobian(np.cumsum(x))[:, ::-1], axis=1)[:, ::-1],
         method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, gtol=1e-8,
         max_nfev=max_evaluations,
     )
