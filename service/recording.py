@@ -6,8 +6,8 @@ the ``FileDescriptorSet`` of its message type, so Foxglove and rerun decode the 
 ``log_time`` is when the message happened: the reception time for the recorder, the
 simulated time (offset by the start of the run) for a simulation that writes directly.
 Replay paces by it. The online service writes its identification settings first, on
-:data:`SETTINGS_TOPIC` (a ``TrackerSettings``); :func:`read_settings` returns them and
-:func:`read_recording`, which yields the run messages, passes over them.
+:data:`SETTINGS_TOPIC` (a ``TrackerSettings``); :func:`read_settings` finds them anywhere in
+the file and :func:`read_recording`, which yields the run messages, passes over them.
 
 A writer killed mid-run leaves a file the normal MCAP reader rejects. Each flush closes the
 chunk in progress and hands it to the operating system, so :func:`read_recording`
@@ -30,7 +30,9 @@ from flutterscope.wire.codec import RejectedMessage, decode
 from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, run_key
 from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Channel
+from mcap.records import Message as McapMessage
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
@@ -227,24 +229,15 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
     that do not decode as their channel's type, are skipped with a warning.
     """
     with open(path, "rb") as stream:
-        reader = NonSeekingReader(stream, validate_crcs=True)
-        messages = reader.iter_messages(log_time_order=False)
-        while True:
-            try:
-                _, channel_record, record = next(messages)
-            except StopIteration:
-                return
-            except TRUNCATED as error:
-                # the truncated tail of a crashed writer: everything before it was returned
-                logger.info("%s ends in an incomplete record (%s): stopping there", path, error)
-                return
+        for channel_record, record in _linear_records(stream, path):
             if channel_record.topic == SETTINGS_TOPIC:
                 continue
             try:
                 run_id, channel = parse_run_key(channel_record.topic)
                 message = decode(channel, record.data)
             except (ValueError, RejectedMessage) as error:
-                logger.warning("%s: skipped a message on %r: %s", path, channel_record.topic, error)
+                logger.warning("%s: skipped a message on %r: %s", path, channel_record.topic,
+                               error)
                 continue
             yield RecordedMessage(run_id, channel, record.log_time, message, record.data)
 
@@ -252,22 +245,52 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
 def read_settings(path: str | Path) -> pb.TrackerSettings | None:
     """The service's settings recorded in ``path``, or None when it holds none.
 
-    The service writes them before any run message, so only the first message is read.
+    Found wherever they are in the file (``watch --record`` writes them first, another
+    writer need not). A complete file's summary says whether it has them and which chunk
+    holds them, so only that chunk is read; a truncated (crashed) file has no summary and is
+    read linearly up to its last flush.
     """
     with open(path, "rb") as stream:
-        messages = NonSeekingReader(stream, validate_crcs=True).iter_messages(
-            log_time_order=False)
         try:
-            _, channel_record, record = next(messages)
-        except (StopIteration, *TRUNCATED):
+            reader = SeekingReader(stream, validate_crcs=True)
+            summary = reader.get_summary()
+        except TRUNCATED:  # no footer: the writer was killed before it finished the file
+            summary = None
+        if summary is None:
+            stream.seek(0)
+            records = _linear_records(stream, path, topics=[SETTINGS_TOPIC])
+        elif any(channel.topic == SETTINGS_TOPIC for channel in summary.channels.values()):
+            records = ((channel, record) for _, channel, record in
+                       reader.iter_messages(topics=[SETTINGS_TOPIC], log_time_order=False))
+        else:
             return None
-    if channel_record.topic != SETTINGS_TOPIC:
+        _, record = next(records, (None, None))
+    if record is None:
         return None
     try:
         return pb.TrackerSettings.FromString(record.data)
     except DecodeError as error:
         raise ValueError(f"{path}: the recorded service settings do not decode as "
                          f"TrackerSettings ({error})") from None
+
+
+def _linear_records(stream, path: str | Path,
+                    topics: list[str] | None = None) -> Iterator[tuple[Channel, McapMessage]]:
+    """``(channel, message record)`` of the messages on ``topics`` (None: all) of the open
+    ``stream`` of ``path``, in file order, up to the first incomplete record (the truncated
+    tail of a crashed writer's file)."""
+    messages = NonSeekingReader(stream, validate_crcs=True).iter_messages(
+        topics=topics, log_time_order=False)
+    while True:
+        try:
+            _, channel_record, record = next(messages)
+        except StopIteration:
+            return
+        except TRUNCATED as error:
+            # everything before the incomplete record was returned
+            logger.info("%s ends in an incomplete record (%s): stopping there", path, error)
+            return
+        yield channel_record, record
 
 
 @dataclass(frozen=True)

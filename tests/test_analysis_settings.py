@@ -115,3 +115,12 @@ def test_a_recording_without_settings_is_analysed_with_the_defaults_and_says_so(
     assert document["samples"] == 1200
     _, line = analyze_json(capsys, str(path), "--window", "2")
     assert line.endswith("the defaults except --window 2")
+
+
+def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
+    path, _ = watched
+    assert main(["info", str(path)]) == 0
+    line = capsys.readouterr().out.splitlines()[1]
+    assert line == ("service settings (watch --record): --model rational --fixed-lags "
+                    "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
+                    "--window 3")

@@ -10,7 +10,8 @@ from flutterscope.wire.keys import run_key
 from flutterscope.wire.session import free_port
 
 
-def write_runs(path, steps_by_run, flush_messages=1000):
+def write_runs(path, steps_by_run, flush_messages=1000, settings=None):
+    """Runs of one mode; with ``settings``, the service's TrackerSettings after them."""
     with RecordingWriter(path, flush_messages=flush_messages) as writer:
         for run_id, steps in steps_by_run.items():
             info = pb.RunInfo(run_id=run_id, modes=["a"], dt=0.5, mass=[1.0], damping=[0.0],
@@ -19,6 +20,8 @@ def write_runs(path, steps_by_run, flush_messages=1000):
             for step in steps:
                 sample = make_sample(step, 0.5 * step, [0.0])
                 writer.write_message(run_key(run_id, "sample"), sample)
+        if settings is not None:
+            writer.write_settings(settings)
 
 
 def test_info_lists_runs_counts_duration_and_gaps(tmp_path, capsys):
@@ -31,6 +34,22 @@ def test_info_lists_runs_counts_duration_and_gaps(tmp_path, capsys):
     assert "sample      5 message(s)" in out and "sample      10 message(s)" in out
     assert "gaps        1 (4 missing step(s)): 2->7" in out
     assert "0 .. 9, 4.5 s simulated" in out
+    assert "settings" not in out  # `record` or `sim` wrote it: no service settings
+
+
+def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp_path, capsys):
+    path = tmp_path / "watched.mcap"
+    settings = pb.TrackerSettings(model="rational", predict_every=250, estimate_every=125,
+                                  tolerance=0.02, window=3)  # no fixed lag roots: estimated
+    write_runs(path, {"watched": range(5)}, settings=settings)
+    assert main(["info", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[:3] == [
+        f"{path}: 1 run(s)",
+        "service settings (watch --record): --model rational --fixed-lags estimated "
+        "--predict-every 250 --estimate-every 125 --tolerance 0.02 --window 3",
+        "run watched",
+    ]
 
 
 def test_info_reads_a_truncated_recording_up_to_its_last_flush(tmp_path, capsys):

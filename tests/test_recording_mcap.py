@@ -5,7 +5,12 @@ import time
 
 import numpy as np
 import pytest
-from flutterscope.recording import RecordingWriter, read_recording, summarize_recording
+from flutterscope.recording import (
+    RecordingWriter,
+    read_recording,
+    read_settings,
+    summarize_recording,
+)
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import make_sample
 from flutterscope.wire.keys import run_key
@@ -144,3 +149,38 @@ def test_rerun_recovers_the_typed_samples_of_a_crashed_recording(tmp_path):
             column = chunk.to_record_batch().column("flutterscope.Sample:message").to_pylist()
             steps += [row[0]["step"] for row in column]
     assert steps == list(range(399))  # 4 flushes of 100 messages, the first with the info
+
+
+SETTINGS = pb.TrackerSettings(model="rational", fixed_lags=[0.05, 0.5], predict_every=300,
+                              estimate_every=150, tolerance=0.02, window=4)
+
+
+def test_settings_are_found_wherever_they_are_in_the_file_complete_or_crashed(tmp_path):
+    path = tmp_path / "late.mcap"
+    writer = RecordingWriter(path, flush_messages=100)
+    writer.write_message(run_key("rec", "info"), INFO)
+    for step in range(150):  # the settings come after a flushed chunk of run messages
+        writer.write_message(run_key("rec", "sample"), make_sample(step, 0.0, [0.0, 0.0]))
+    writer.write_settings(SETTINGS)
+    unflushed = tmp_path / "unflushed.mcap"
+    shutil.copy(path, unflushed)  # a kill -9 now: the settings' chunk was never flushed
+    for step in range(150, 450):
+        writer.write_message(run_key("rec", "sample"), make_sample(step, 0.0, [0.0, 0.0]))
+    crashed = tmp_path / "crashed.mcap"
+    shutil.copy(path, crashed)  # no summary: read linearly up to the last flush (400)
+    writer.close()
+    assert read_settings(path) == SETTINGS  # through the summary's chunk index
+    assert read_settings(crashed) == SETTINGS
+    assert read_settings(unflushed) is None
+    # the run messages around them read as before, the settings passed over
+    messages = list(read_recording(path))
+    assert [m.channel for m in messages] == ["info"] + ["sample"] * 450
+    assert [m.message.step for m in messages[1:]] == list(range(450))
+
+
+def test_a_recording_without_settings_has_none_complete_or_crashed(tmp_path):
+    path = tmp_path / "plain.mcap"
+    write_run(path, 500, flush_messages=100)
+    crashed = tmp_path / "crashed.mcap"
+    crashed.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    assert read_settings(path) is None and read_settings(crashed) is None

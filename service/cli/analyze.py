@@ -43,7 +43,7 @@ def typed_options(args: argparse.Namespace) -> tuple[dict, list[str]]:
 def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, str]:
     """The recorded ``settings`` (None: the defaults in ``options``) overridden by the
     ``typed`` ones of ``options``, and the line that says which were used."""
-    from flutterscope.cli.watch import settings_options
+    from flutterscope.cli.watch import settings_options, shown
 
     if settings is None:
         return options, ("analyze: the recording holds no service settings (not made by "
@@ -57,20 +57,6 @@ def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, s
         return merged, "analyze: the service's recorded settings: " + shown(merged, merged)
     return merged, ("analyze: the service's recorded settings, except " + shown(merged, typed)
                     + " typed here (recorded " + shown(recorded, typed) + ")")
-
-
-def shown(options: dict, names) -> str:
-    """``--name value`` for each of ``names``, as typed on a command line."""
-    from flutterscope.cli.watch import option_flag
-
-    def text(value) -> str:
-        if value is None:  # the fixed lag roots of a service that estimated them
-            return "estimated"
-        if isinstance(value, tuple):
-            return ",".join(f"{root:g}" for root in value)
-        return f"{value:g}" if isinstance(value, float) else str(value)
-
-    return " ".join(f"{option_flag(name)} {text(options[name])}" for name in names)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,5 +1,6 @@
-"""``flutterscope info``: what a recording holds: runs, channels, message counts, duration
-and missing steps. Reads truncated (crashed) recordings up to their last flush."""
+"""``flutterscope info``: what a recording holds: the online service's settings (``watch
+--record``), runs, channels, message counts, duration and missing steps. Reads truncated
+(crashed) recordings up to their last flush."""
 
 from __future__ import annotations
 
@@ -18,12 +19,20 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
-    from flutterscope.recording import summarize_recording
+    from flutterscope.cli.watch import settings_options, shown
+    from flutterscope.recording import read_settings, summarize_recording
 
     if not args.recording.is_file():
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    try:
+        settings = read_settings(args.recording)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
     summaries = summarize_recording(args.recording)
     print(f"{args.recording}: {len(summaries)} run(s)")
+    if settings is not None:
+        options = settings_options(settings)
+        print(f"service settings (watch --record): {shown(options, options)}")
     for summary in summaries:
         print(f"run {summary.run_id}")
         if summary.n_modes:

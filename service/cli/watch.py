@@ -74,6 +74,19 @@ def option_flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
+def shown(options: dict, names) -> str:
+    """``--name value`` for each of ``names`` of the RunTracker ``options``, as typed on a
+    command line."""
+    def text(value) -> str:
+        if value is None:  # the fixed lag roots of a service that estimated them
+            return "estimated"
+        if isinstance(value, tuple):
+            return ",".join(f"{root:g}" for root in value)
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return " ".join(f"{option_flag(name)} {text(options[name])}" for name in names)
+
+
 @dataclass(frozen=True)
 class _TrackerOption:
     """How one ``TrackerSettings`` field is typed on the command line and checked.
