@@ -176,7 +176,8 @@ class RecordingWriter:
         self.write(topic, message.SerializeToString(), log_time)
 
     def write_settings(self, settings: pb.TrackerSettings) -> None:
-        """Record the service's identification settings (once, before any run message)."""
+        """Record the service's identification settings (once; the service writes them before
+        any run message, :func:`read_settings` finds them anywhere)."""
         if SETTINGS_TOPIC in self._channels:
             raise ValueError(f"{self.path} already holds the service's settings")
         self._channels[SETTINGS_TOPIC] = self._register_channel(SETTINGS_TOPIC,
