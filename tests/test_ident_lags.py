@@ -310,6 +310,29 @@ def test_default_start_recovers_a_three_lag_four_mode_truth_online():
     assert prediction.flutter_dynamic_pressure == pytest.approx(run.flutter, rel=1e-3)
 
 
+def test_noisy_roots_do_not_settle_by_moving_less_than_their_standard_deviation(acceptance):
+    # With 1 % noise a root moves about its standard deviation from estimate to estimate; a
+    # move inside it but above lag_tolerance does not end the estimates (it used to, and the
+    # covariance of those few rows then stayed in every later interval).
+    signals = add_noise(excited(acceptance, 150, 1, 0), 0.01, np.random.default_rng(100))
+    samples = samples_of(signals, acceptance.dt)
+    model = RationalModel(lags=(0.05, 0.5)).reset(acceptance.condition)
+    in_use, moves = model.lags_, []
+    for start in range(0, samples.n_samples, 500):
+        before = model.lag_estimate_
+        model.update(samples[start : start + 500])
+        estimate = model.lag_estimate_
+        if estimate is not before and estimate.lags.shape == in_use.shape:
+            moved = np.abs(np.log(estimate.lags / in_use))
+            sigma = np.sqrt(np.diag(estimate.log_lag_covariance))
+            moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance),
+                          model._next_lag_estimate is not None))
+        in_use = model.lags_
+    within_sigma_only = [going_on for inside, settled, going_on in moves if inside and not settled]
+    assert within_sigma_only and all(within_sigma_only)
+    assert all(going_on for _, settled, going_on in moves if not settled)
+
+
 def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
     # A Newmark run of the Jones section fed in blocks: the first estimate, after one
     # slowest period (few rows), keeps one root of the three; a later one, started again

@@ -249,7 +249,7 @@ class RationalModel(ForceModel):
     from ``lags`` and keeps the better fit (the first, on few rows, may drop roots that
     more data pin). :meth:`fit` estimates once on the whole batch. The
     estimates stop, and the stored samples are dropped, once the roots have settled (an
-    estimate moved none by more than its standard deviation or ``lag_tolerance``) or the
+    estimate moved none by more than ``lag_tolerance``) or the
     next would exceed ``max_lag_samples`` samples. Roots the data do not
     pin (a term without force, a root at the band's edge, one of two merging roots) are
     dropped, so the number of roots (and of regressors) can shrink; an estimate that pins
@@ -288,9 +288,10 @@ class RationalModel(ForceModel):
     max_lag_samples : int, default 131072
         Samples stored for the lag estimates; no estimate after the count would exceed it.
     lag_tolerance : float, default 0.01
-        The estimates stop (and storing ends) once one moves every root by less than its
-        standard deviation or this relative change from the roots in use: the flutter
-        prediction is insensitive to such moves (its coefficients refit absorbs them).
+        The estimates stop (and storing ends) once one moves every root by less than this
+        relative change from the roots in use: the flutter prediction is insensitive to
+        such moves (its coefficients refit absorbs them). Noisy data, whose roots jitter
+        by their standard deviation, go on to ``max_lag_samples``.
 
     Attributes
     ----------
@@ -443,7 +444,7 @@ class RationalModel(ForceModel):
         initial = np.asarray(self.lags, dtype=float).reshape(-1)
         if initial.shape != self.lags_.shape:
             # An early estimate on few rows may have dropped roots that more data pin: also
-            # start again from the configured roots, and keep the better fit.
+            # start again from the configured roots, and keep the better fit by BIC.
             starts.append(initial)
         candidates = [
             estimate_lags(
@@ -456,7 +457,7 @@ class RationalModel(ForceModel):
             )
             for start in starts
         ]
-        estimate = min(candidates, key=lambda e: (not e.converged, e.residual_cost))
+        estimate = min(candidates, key=lambda e: (not e.converged, self._criterion(e)))
         self.lag_estimate_ = estimate
         settled = _roots_settled(self.lags_, estimate, self.lag_tolerance)
         if estimate.converged:
@@ -475,6 +476,17 @@ class RationalModel(ForceModel):
             self._next_lag_estimate = doubled
         else:
             self._next_lag_estimate, self._stored = None, []
+
+    def _criterion(self, estimate: LagEstimate) -> float:
+        """Schwarz's criterion (BIC) of an estimate's fit, to choose between starts that
+        ended with different numbers of roots: ``n ln(cost / n) + k ln n`` with ``n``
+        residuals and ``k`` parameters (roots and coefficients). Lowest residual alone
+        would always prefer more roots, also a third that only fits the noise."""
+        n_modes, n_lags = self.condition_.n_modes, estimate.lags.size
+        n_residuals = estimate.n_rows * n_modes
+        n_parameters = n_lags + n_modes**2 * (2 + int(self.use_acceleration) + n_lags)
+        cost = max(estimate.residual_cost, np.finfo(float).tiny)
+        return n_residuals * np.log(cost / n_residuals) + n_parameters * np.log(n_residuals)
 
     def _regressor_inputs(self) -> Samples:
         """The stored samples as one ``Samples``, prefiltered like the regression's rows."""
@@ -518,16 +530,17 @@ class RationalModel(ForceModel):
 
 
 def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float) -> bool:
-    """Whether ``estimate`` moved no root more than its standard deviation or ``tolerance``.
+    """Whether ``estimate`` moved no root by more than ``tolerance`` in ``ln beta``.
 
-    Compared in ``ln beta`` with the roots in use before it; an estimate that did not
-    converge or changed the number of roots has not settled.
+    Compared with the roots in use before it; an estimate that did not converge or changed
+    the number of roots has not settled. A move within the root's standard deviation does
+    not count as settled: a poorly determined root always moves that little, and its
+    covariance, frozen once the estimates stop, would keep the flutter interval as wide as
+    the few rows it came from.
     """
     if not estimate.converged or estimate.lags.shape != previous.shape:
         return False
-    moved = np.abs(np.log(estimate.lags / previous))
-    sigma = np.sqrt(np.clip(np.diag(estimate.log_lag_covariance), 0.0, None))
-    return bool(np.all(moved <= np.maximum(sigma, tolerance)))
+    return bool(np.all(np.abs(np.log(estimate.lags / previous)) <= tolerance))
 
 
 def _concatenate(chunks: list[Samples]) -> Samples:
