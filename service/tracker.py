@@ -484,30 +484,6 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
     return result
 
 
-#: Half-width of the grid around the flutter point on which its interval is computed,
-#: relative to the flutter dynamic pressure.
-INTERVAL_BRACKET = 0.05
-
-
-def flutter_interval(estimator, condition: RunCondition, flutter_dynamic_pressure: float
-                     ) -> tuple[float, float] | None:
-    """95 % interval of the flutter dynamic pressure [Pa], or None when it has none.
-
-    Only this interval is needed, not the damping band at every grid point, which costs
-    ``2 n_parameters`` eigenproblems per point (seconds for 4 modes on 41 points). So the
-    linearized uncertainty of :func:`~flutterscope.ident.prediction.predict` is evaluated on
-    a two-point grid that brackets the flutter point (+-``INTERVAL_BRACKET``): the same
-    crossing, bracketed again to 1e-4, and the same implicit-function interval.
-    """
-    from flutterscope.ident.prediction import predict
-
-    bracket = flutter_dynamic_pressure * np.array([1 - INTERVAL_BRACKET, 1 + INTERVAL_BRACKET])
-    local = predict(estimator, condition, bracket, uncertainty=True)
-    if local.flutter_low is None or not np.isfinite(local.flutter_low + local.flutter_high):
-        return None
-    return (float(local.flutter_low), float(local.flutter_high))
-
-
 def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dict:
     """The prediction of ``estimator`` on ``grid`` as the fields of a PredictionRecord."""
     n_modes = condition.n_modes
@@ -531,13 +507,16 @@ def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dic
         return unidentified
     from flutterscope.ident.prediction import predict
 
-    prediction = predict(estimator, condition, grid, uncertainty=False)
+    # The flutter interval only: the damping bands at every grid point would cost
+    # 2 n_directions eigenproblems per point (seconds for 4 modes on 41 points).
+    prediction = predict(estimator, condition, grid, damping_intervals=False)
     if not prediction.identifiable:
         unidentified["reason"] = prediction.reason
         return unidentified
     interval = None
-    if prediction.flutter_dynamic_pressure is not None:
-        interval = flutter_interval(estimator, condition, prediction.flutter_dynamic_pressure)
+    low, high = prediction.flutter_low, prediction.flutter_high
+    if low is not None and np.isfinite(low + high):
+        interval = (float(low), float(high))
     return {
         "dynamic_pressure": prediction.dynamic_pressure,
         "damping_ratio": prediction.damping_ratio,

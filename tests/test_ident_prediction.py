@@ -132,3 +132,18 @@ def test_prediction_exposes_the_student_quantile_of_its_intervals(acceptance):
     dof = model.rls_.effective_samples_ - model.rls_.n_parameters
     assert prediction.quantile == pytest.approx(student.ppf(0.95, dof), rel=1e-12)
     assert predict(model, acceptance.condition, grid, uncertainty=False).quantile is None
+
+
+def test_flutter_interval_alone_is_the_one_with_the_damping_bands(acceptance):
+    # The stop decision asks only for the flutter interval: skipping the bands at every grid
+    # point must not change it.
+    signals, rng = seeded_runs(acceptance, 3, seed=24)
+    samples = samples_of(add_noise(signals, 0.01, rng), acceptance.dt, 0)
+    model = RationalModel().fit(samples, acceptance.condition)
+    grid = np.linspace(0.0, 1.5 * acceptance.flutter, 16)
+    full = predict(model, acceptance.condition, grid)
+    alone = predict(model, acceptance.condition, grid, damping_intervals=False)
+    assert alone.damping_ratio_low is None and alone.damping_ratio_high is None
+    assert full.flutter_low < full.flutter_dynamic_pressure < full.flutter_high
+    assert (alone.flutter_low, alone.flutter_high) == (full.flutter_low, full.flutter_high)
+    assert alone.quantile == full.quantile

@@ -82,7 +82,7 @@ class Prediction:
     damping_ratio : ndarray, shape (n_points, n_modes)
         [-], positive when stable.
     damping_ratio_low, damping_ratio_high : ndarray, shape (n_points, n_modes), or None
-        Interval bounds (``None`` without uncertainty).
+        Interval bounds (``None`` without uncertainty or ``damping_intervals``).
     flutter_dynamic_pressure : float or None
         First crossing of a damping ratio from positive to negative [Pa]; ``None`` when
         there is none on the grid.
@@ -157,6 +157,7 @@ def predict(
     *,
     confidence: float = 0.95,
     uncertainty: bool = True,
+    damping_intervals: bool = True,
 ) -> Prediction:
     """Damping and frequency of every structural branch over ``dynamic_pressures``.
 
@@ -172,8 +173,12 @@ def predict(
     confidence : float
         Probability content of the intervals.
     uncertainty : bool
-        Compute the intervals (``2 n_modes n_parameters`` extra eigenvalue problems per
-        grid point).
+        Compute the intervals.
+    damping_intervals : bool
+        With ``uncertainty``, also the damping-ratio band at every grid point
+        (``2 n_directions`` extra eigenvalue problems per point, one direction per
+        parameter and lag root); without, only the flutter interval (as many at the flutter
+        point alone), which is all the stop decision needs.
 
     Returns
     -------
@@ -215,14 +220,16 @@ def predict(
         rls = model.rls_
         degrees_of_freedom = rls.effective_samples_ - rls.n_parameters
         quantile = float(student.ppf(0.5 + 0.5 * confidence, degrees_of_freedom))
-        sensitivity = _Sensitivity(model, condition)
         inflation = serial_correlation_inflation(model)
-        damping_std = inflation * sensitivity.damping_std(diagram.eigenvalue, density)
-        fields.update(
-            quantile=quantile,
-            damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
-            damping_ratio_high=diagram.damping_ratio + quantile * damping_std,
-        )
+        fields.update(quantile=quantile)
+        if damping_intervals or flutter is not None:
+            sensitivity = _Sensitivity(model, condition)
+        if damping_intervals:
+            damping_std = inflation * sensitivity.damping_std(diagram.eigenvalue, density)
+            fields.update(
+                damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
+                damping_ratio_high=diagram.damping_ratio + quantile * damping_std,
+            )
         if flutter is not None:
             flutter_std = inflation * sensitivity.flutter_std(eigenproblem, flutter)
             fields.update(

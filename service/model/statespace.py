@@ -255,12 +255,12 @@ def _shaped(matrix, field: str, shape: tuple[int, ...], meaning: str) -> np.ndar
 
 
 def _finite(matrix: np.ndarray, field: str) -> None:
-    bad = np.argwhere(~np.isfinite(matrix))
-    if len(bad):
-        index = tuple(int(i) for i in bad[0])
-        raise ValueError(
-            f"{field}: expected finite values; found {matrix[index]} at index {list(index)}"
-        )
+    if np.isfinite(matrix).all():  # the common case, without argwhere's cost
+        return
+    index = tuple(int(i) for i in np.argwhere(~np.isfinite(matrix))[0])
+    raise ValueError(
+        f"{field}: expected finite values; found {matrix[index]} at index {list(index)}"
+    )
 
 
 def aeroelastic_system(
