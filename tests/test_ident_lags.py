@@ -193,7 +193,10 @@ def test_settled_samples_run_the_filters_but_stay_out_of_the_lag_fit(acceptance)
     condition = acceptance.condition
     n_settle = 50
     model = RationalModel().reset(condition).settle(samples[:n_settle])
-    model.update(samples[n_settle:])
+    for index in range(n_settle, samples.n_samples):  # to the first estimate (one start)
+        model.update(samples[index : index + 1])
+        if model.lag_estimate_ is not None:
+            break
     rows = np.arange(n_settle, n_settle + model.lag_estimate_.n_rows)
     direct = estimate_lags(samples[: rows[-1] + 1], condition, initial=RationalModel().lags,
                            use_acceleration=True, rows=rows)
@@ -235,11 +238,11 @@ def test_bad_lag_options_are_reported_at_reset_with_what_was_found(acceptance, o
 
 def test_estimates_stop_once_the_next_would_exceed_max_lag_samples(acceptance):
     samples = samples_of(excited(acceptance, 8, 1, 10), acceptance.dt)
-    # The first estimate comes after 2 periods of the structure's slowest mode (M, K only).
+    # The first estimate comes after one period of the structure's slowest mode (M, K only).
     section = acceptance.section
     slowest = np.sqrt(np.min(np.linalg.eigvals(np.linalg.solve(section.mass, section.stiffness)
                                                ).real))
-    first = int(np.ceil(2 * 2 * np.pi / slowest / acceptance.dt))
+    first = int(np.ceil(2 * np.pi / slowest / acceptance.dt))
     capped = RationalModel(max_lag_samples=2 * first - 1).reset(acceptance.condition)
     capped.update(samples[:first])
     estimate = capped.lag_estimate_
@@ -335,13 +338,14 @@ def test_noisy_roots_do_not_settle_by_moving_less_than_their_standard_deviation(
 
 def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
     # A Newmark run of the Jones section fed in blocks: the first estimate, after one
-    # slowest period (few rows), keeps one root of the three; a later one, started again
-    # from the configured roots as well as from the one in use, finds Jones' two.
+    # slowest period (the default; few rows), keeps one root of the three; a later one,
+    # started again from the configured roots as well as from the one in use, finds
+    # Jones' two.
     run = jones_run()
     _, _, q, qdot, force, qddot = run.arrays()
     samples = Samples(dt=run.info.dt, q=q, qdot=qdot, qddot=qddot, force=force)
     condition = typical_section().condition(run.info.dynamic_pressure, run.info.dt)
-    model = RationalModel(lag_estimation_periods=1.0).reset(condition)
+    model = RationalModel().reset(condition)
     counts = []
     for start in range(0, samples.n_samples, 50):
         before = model.lag_estimate_

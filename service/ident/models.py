@@ -245,9 +245,11 @@ class RationalModel(ForceModel):
     structure's slowest mode have been fed, then each time the count of samples doubles
     (a deterministic schedule: feeding the same samples in any blocks gives the same
     numbers); after each estimate the regressor and the RLS are rebuilt from the stored
-    samples with the new roots; an estimate after roots were dropped also starts again
-    from ``lags`` and keeps the better fit (the first, on few rows, may drop roots that
-    more data pin). :meth:`fit` estimates once on the whole batch. The
+    samples with the new roots; every estimate after the first also starts again from
+    ``lags`` (unless the roots in use are those) and keeps the better fit by BIC (the
+    first, on few rows, may drop roots that more data pin, or stop in a local minimum that
+    a start from the roots in use never leaves). :meth:`fit` estimates once on the whole
+    batch. The
     estimates stop, and the stored samples are dropped, once the roots have settled (an
     estimate moved none by more than ``lag_tolerance``) or the
     next would exceed ``max_lag_samples`` samples. Roots the data do not
@@ -282,9 +284,12 @@ class RationalModel(ForceModel):
         [rad/s] before the regression and every ``D = floor(Nyquist / cutoff)``-th row is
         used (:mod:`flutterscope.ident.prefilter`): less errors-in-variables bias from
         noise on ``q, q', q''``. A few times the highest modal frequency is a good choice.
-    lag_estimation_periods : float, default 2.0
+    lag_estimation_periods : float, default 1.0
         Periods of the structure's slowest mode (``M, K`` of the condition) fed before the
-        first lag estimate.
+        first lag estimate. One suffices noise-free (the first estimate often pins every
+        root; one that drops a root is mended at a later doubling) and gives the exact
+        answer sooner: noise-free BAH within 1 % after 225 steps instead of 450 from two
+        (``BENCHMARKS.md``, data efficiency); with 1 % noise the bench's runs are alike.
     max_lag_samples : int, default 131072
         Samples stored for the lag estimates; no estimate after the count would exceed it.
     lag_tolerance : float, default 0.01
@@ -317,7 +322,7 @@ class RationalModel(ForceModel):
         relative_prior: float = 1e-12,
         rank_tolerance: float = 1e-10,
         prefilter_cutoff: float | None = None,
-        lag_estimation_periods: float = 2.0,
+        lag_estimation_periods: float = 1.0,
         max_lag_samples: int = 2**17,
         lag_tolerance: float = 0.01,
     ) -> None:
@@ -442,9 +447,10 @@ class RationalModel(ForceModel):
         rows = np.flatnonzero(fitted)[:: self._decimation]
         starts = [self.lags_]
         initial = np.asarray(self.lags, dtype=float).reshape(-1)
-        if initial.shape != self.lags_.shape:
-            # An early estimate on few rows may have dropped roots that more data pin: also
-            # start again from the configured roots, and keep the better fit by BIC.
+        if not np.array_equal(np.sort(initial), self.lags_):
+            # An early estimate on few rows may have dropped roots that more data pin, or
+            # stopped in a local minimum it cannot leave: also start again from the
+            # configured roots, and keep the better fit by BIC.
             starts.append(initial)
         candidates = [
             estimate_lags(
