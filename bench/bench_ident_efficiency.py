@@ -18,7 +18,8 @@ errors of the flutter dynamic pressure where the approach stopped; where it neve
       (up to 20 slowest periods) stays within 1 %;
     - no oracle: the service's own stop decision (``RunTracker`` with its
       ``ConvergenceMonitor``, tolerance 1 %, window 5), at the service's default prediction
-      cadence (500) and at 100; steps at the stop and the error there.
+      cadence (500), at 100 and at 25 (a flow solver's: a prediction costs less than one of
+      its steps); steps at the stop and the error there (a stop outside 1 % is counted).
 (b) The classical approach, as an engineer who does not know the answer runs it: free-decay
     runs (released from rest at a displacement of every mode), one sensor signal (Jones:
     pitch; BAH: the sum of the modal displacements), every mode's damping fitted per run by
@@ -81,8 +82,9 @@ PREFILTER_RATIO = 3.0
 #: Another extra row: the lag estimate started from two roots (the default starts from
 #: three, (0.05, 0.2, 0.6); two was the default start before commit f61f785).
 TWO_LAG_START = (0.05, 0.5)
-#: Prediction cadences of the service's stop decision: its default, and a finer one.
-MONITOR_CADENCES = (500, 100)
+#: Prediction cadences of the service's stop decision: its default, a finer one, and a flow
+#: solver's (a 4-mode prediction, ~0.1 s, costs less than one CFD step).
+MONITOR_CADENCES = (500, 100, 25)
 START_FRACTION = 0.5
 #: The classical search's step: each run at 1.2 times the previous dynamic pressure.
 INCREMENT = 0.2
@@ -421,6 +423,12 @@ def ratio_text(numerator: float, denominator: float) -> str:
     return f"{numerator / denominator:.1f} x"
 
 
+def false_stops(outcomes: list[Outcome]) -> str:
+    """`` (k of n stopped outside 1 %)`` when the stop decision fired on a wrong answer."""
+    wrong = sum(np.isfinite(o.steps) and not abs(o.error) <= TOLERANCE for o in outcomes)
+    return f" ({wrong} of {len(outcomes)} stopped outside 1 %)" if wrong else ""
+
+
 def labels() -> dict[str, str]:
     return {
         "a_oracle": "(a) oracle: within 1 % and staying, predicting every 25",
@@ -463,12 +471,16 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
     print()
     for case, table in entries:
         steps = {key: steps_median(outcomes) for key, outcomes in table.items()}
-        monitor = steps[f"a_monitor_{MONITOR_CADENCES[0]}"]
+        stops = "; ".join(
+            f"every {cadence}: {FIXED_PERIODS} periods "
+            f"{ratio_text(steps['b_periods'], steps[f'a_monitor_{cadence}'])}, grown runs "
+            f"{ratio_text(steps['b_adaptive'], steps[f'a_monitor_{cadence}'])}"
+            + false_stops(table[f"a_monitor_{cadence}"])
+            for cadence in MONITOR_CADENCES
+        )
         print(f"- {100 * case.noise:g} % noise, ratio (b) / (a): oracles "
               f"{ratio_text(steps['b_oracle'], steps['a_oracle'])}; no oracle, against the "
-              f"service's stop at its default cadence: {FIXED_PERIODS} periods "
-              f"{ratio_text(steps['b_periods'], monitor)}, grown runs "
-              f"{ratio_text(steps['b_adaptive'], monitor)}"
+              f"service's stop predicting {stops}"
               + (f"; unfair placement against the (a) oracle "
                  f"{ratio_text(steps['b_placed'], steps['a_oracle'])}" if "b_placed" in steps
                  else ""))

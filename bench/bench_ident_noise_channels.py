@@ -1,0 +1,57 @@
+"""Errors-in-variables bias by channel: which noisy signal biases the flutter prediction.
+
+The four elastic BAH modes with their 3-lag Roger truth (``tests.ident_simulation.bah_section``)
+at half the exact flutter dynamic pressure, random force on every mode, 60 periods of the
+slowest mode, simulated exactly; 1 % Gaussian noise (of each channel's RMS) on one channel
+at a time, then on all four; the default ``RationalModel`` fitted on the whole batch
+(``fit``). The in-run baseline is the noise-free fit of the same realization. Least
+squares is unbiased for noise on its target (the force) and biased for noise on its
+regressors (q, q', q''), the more the larger that regressor's share of the force.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from flutterscope.ident.models import RationalModel
+from flutterscope.ident.prediction import predict
+
+from tests.ident_simulation import bah_section, run_setting, samples_of, white_force_response
+
+N_REALIZATIONS = 3
+PERIODS = 60
+NOISE = 0.01
+CHANNELS = ((), ("force",), ("q",), ("qdot",), ("qddot",), ("q", "qdot", "qddot", "force"))
+
+
+def with_noise(signals: dict[str, np.ndarray], channels: tuple[str, ...], rng) -> dict:
+    """``signals`` with ``NOISE`` times each named channel's RMS added to those channels."""
+    noisy = dict(signals)
+    for name in channels:
+        value = signals[name]
+        rms = np.sqrt(np.mean(value**2, axis=-2, keepdims=True))
+        noisy[name] = value + NOISE * rms * rng.standard_normal(value.shape)
+    return noisy
+
+
+def main() -> None:
+    run = run_setting(bah_section(), upper=1e6)
+    grid = np.linspace(0.0, 1.5 * run.flutter, 16)
+    errors = {channels: [] for channels in CHANNELS}
+    for seed in range(N_REALIZATIONS):
+        signals = white_force_response(run.section, run.run_pressure, run.dt,
+                                       np.random.default_rng(seed), 1, run.n_samples(PERIODS))
+        for channels in CHANNELS:
+            samples = samples_of(with_noise(signals, channels, np.random.default_rng(100 + seed)),
+                                 run.dt)
+            model = RationalModel().fit(samples, run.condition)
+            flutter = predict(model, run.condition, grid, uncertainty=False)
+            errors[channels].append(flutter.flutter_dynamic_pressure / run.flutter - 1)
+    print(f"| 1 % noise on | flutter q error, {N_REALIZATIONS} realizations |")
+    print("|---|---|")
+    for channels, found in errors.items():
+        label = ", ".join(channels) if channels else "none (baseline)"
+        print(f"| {label} | {', '.join(f'{100 * e:+.2f} %' for e in found)} |")
+
+
+if __name__ == "__main__":
+    main()
