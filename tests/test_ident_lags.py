@@ -320,20 +320,20 @@ def test_noisy_roots_do_not_settle_by_moving_less_than_their_standard_deviation(
     signals = add_noise(excited(acceptance, 150, 1, 0), 0.01, np.random.default_rng(100))
     samples = samples_of(signals, acceptance.dt)
     model = RationalModel(lags=(0.05, 0.5)).reset(acceptance.condition)
-    in_use, moves = model.lags_, []
-    for start in range(0, samples.n_samples, 500):
+    in_use, moves = model.lags_, []  # per estimate: within its sigma, within the tolerance
+    for start in range(0, samples.n_samples, 25):  # (fewer samples than between estimates)
         before = model.lag_estimate_
-        model.update(samples[start : start + 500])
+        model.update(samples[start : start + 25])
         estimate = model.lag_estimate_
         if estimate is not before and estimate.lags.shape == in_use.shape:
             moved = np.abs(np.log(estimate.lags / in_use))
             sigma = np.sqrt(np.diag(estimate.log_lag_covariance))
-            moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance),
-                          model._next_lag_estimate is not None))
+            moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance)))
         in_use = model.lags_
-    within_sigma_only = [going_on for inside, settled, going_on in moves if inside and not settled]
-    assert within_sigma_only and all(within_sigma_only)
-    assert all(going_on for _, settled, going_on in moves if not settled)
+    # Every estimate but the last (the run ends before the next) is followed by another.
+    inside_sigma_only = [inside and not settled for inside, settled in moves[:-1]]
+    assert any(inside_sigma_only)
+    assert not any(settled for _, settled in moves[:-1])
 
 
 def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
