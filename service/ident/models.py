@@ -289,7 +289,9 @@ class RationalModel(ForceModel):
         first lag estimate. One suffices noise-free (the first estimate often pins every
         root; one that drops a root is mended at a later doubling) and gives the exact
         answer sooner: noise-free BAH within 1 % after 225 steps instead of 450 from two
-        (``BENCHMARKS.md``, data efficiency); with 1 % noise the bench's runs are alike.
+        (``BENCHMARKS.md``, data efficiency); with 1 % noise on Jones the same steps
+        to 1 %, but the stop at the default cadence fired in 3 of 5 runs within 60
+        periods instead of 4.
     max_lag_samples : int, default 131072
         Samples stored for the lag estimates; no estimate after the count would exceed it.
     lag_tolerance : float, default 0.01
