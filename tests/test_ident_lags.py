@@ -75,8 +75,9 @@ def test_two_roots_noise_free_recover_jones_constants_from_a_generic_start(accep
     # Only the cubic hold of q' between samples is approximate (O(dt^4)).
     np.testing.assert_allclose(estimate.lags, JONES_LAGS, rtol=1e-4)
     assert estimate.residual_cost < 1e-8 * estimate.initial_cost
-    # Tens of residuals, not hundreds: the problem has two unknowns.
-    assert estimate.n_evaluations < 60
+    # Two unknowns, and Kaufman's Jacobian costs no residual: about one residual an
+    # iteration plus the covariance's four (a difference Jacobian needed 3 an iteration).
+    assert estimate.n_evaluations < 20
 
 
 def test_a_redundant_third_root_is_dropped_and_the_other_two_are_jones(acceptance):
