@@ -2,11 +2,12 @@
 
 import contextlib
 import io
+import json
 import re
 
 import pytest
 from flutterscope.cli import main
-from flutterscope.recording import read_recording
+from flutterscope.recording import read_recording, read_settings
 from flutterscope.wire import flutterscope_pb2 as pb
 from rerun.chunk import RrdReader
 
@@ -53,3 +54,19 @@ def test_demo_prints_predicted_against_exact_and_the_steps_used(demo):
     out = demo[2]
     assert re.search(r"predicted \(online, one run\)\s+0\.03\d+\s+[+-]0\.\d+%", out)
     assert re.search(r"steps used: \d+ of 12000 \(converged at step \d+, stopped early", out)
+
+
+def test_analyze_repeats_a_demo_with_fixed_roots_from_its_recorded_settings(tmp_path, capsys):
+    # The demo records its identification settings as `watch --record` does, so `analyze`
+    # with no option repeats it, fixed roots included (the defaults would estimate them).
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["demo", "--runs-dir", str(tmp_path), "--viewer", "none", "--max-steps",
+                     "12000", "--pace", "3000", "--fixed-lags", "0.05,0.2,0.6"]) == 0
+    (directory,) = tmp_path.iterdir()
+    path = directory / "recording.mcap"
+    assert tuple(read_settings(path).fixed_lags) == (0.05, 0.2, 0.6)
+    live = [m.message for m in read_recording(path) if m.channel == "prediction"][-1]
+    capsys.readouterr()
+    assert main(["analyze", str(path), "--json"]) == 0
+    flutter = json.loads(capsys.readouterr().out)["flutter"]
+    assert flutter["dynamic_pressure"] == live.flutter_dynamic_pressure

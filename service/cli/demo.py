@@ -50,7 +50,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
-    from flutterscope.cli.watch import fixed_lags
+    from flutterscope.cli.watch import fixed_lags, tracker_defaults, tracker_options
     from flutterscope.model.analysis import flutter_analysis
     from flutterscope.model.cases import build_case
     from flutterscope.model.rfa import fit_roger
@@ -59,7 +59,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--fraction must be in (0, 1); got {args.fraction}")
     if args.max_steps < 1000 or args.pace <= 0:
         raise UsageError("--max-steps must be >= 1000 and --pace > 0")
-    tracker_options = {"fixed_lags": fixed_lags(args.fixed_lags, model=None)}
+    # The service's defaults but the roots: the whole set is recorded for `analyze`.
+    options = {**tracker_options(tracker_defaults()),
+               "fixed_lags": fixed_lags(args.fixed_lags, model=None)}
     model = build_case("typical-section", {"theodorsen": "jones"})
     aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
     probe = SimulationRun(model, aerodynamics,
@@ -79,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"{model.name}\nrun {run_id}: dynamic pressure {simulation.info.dynamic_pressure:.6g} Pa"
           f" ({100 * args.fraction:.0f} % of the exact flutter {exact_flutter:.6g} Pa), "
           f"dt {simulation.dt:.4g} s, limit {args.max_steps} steps", flush=True)
-    outcome = _run_system(simulation, directory, args, tracker_options)
+    outcome = _run_system(simulation, directory, args, options)
     tracker = outcome["tracker"]
     final = tracker.latest_prediction_
     _print_table(final, exact_flutter, pk, outcome, args.max_steps, tracker)
@@ -93,9 +95,9 @@ def run(args: argparse.Namespace) -> int:
     return 0 if converged and accurate else 1
 
 
-def _run_system(simulation, directory: Path, args, tracker_options: dict) -> dict:
+def _run_system(simulation, directory: Path, args, options: dict) -> dict:
     """Router, service, recorder and view in this process; the simulation in a thread."""
-    from flutterscope.cli.watch import open_view
+    from flutterscope.cli.watch import open_view, settings_message
     from flutterscope.recording import RecordingWriter
     from flutterscope.watch import WatchService
     from flutterscope.wire.session import free_port, open_session
@@ -123,8 +125,9 @@ def _run_system(simulation, directory: Path, args, tracker_options: dict) -> dic
 
     with open_session(role="router", port=port) as session, \
             RecordingWriter(directory / "recording.mcap") as recorder:
+        recorder.write_settings(settings_message(options))  # as watch --record: for analyze
         try:
-            with WatchService(session, tracker_options=tracker_options, view=view,
+            with WatchService(session, tracker_options=options, view=view,
                               recorder=recorder, on_record=on_record, on_samples=on_samples,
                               source="flutterscope demo") as service:
                 thread = threading.Thread(
