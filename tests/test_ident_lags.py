@@ -5,10 +5,12 @@ eigenvalues of the simulated state space for the flutter point, and the streamin
 regressor and matrix-exponential hold steps of ``regressors.py`` for the vectorized path.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from flutterscope.ident.data import Samples
-from flutterscope.ident.lags import estimate_lags, hold_weights, rational_design
+from flutterscope.ident.lags import _Projection, estimate_lags, hold_weights, rational_design
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.regressors import (
@@ -321,20 +323,23 @@ def test_noisy_roots_do_not_settle_by_moving_less_than_their_standard_deviation(
     signals = add_noise(excited(acceptance, 150, 1, 0), 0.01, np.random.default_rng(100))
     samples = samples_of(signals, acceptance.dt)
     model = RationalModel(lags=(0.05, 0.5)).reset(acceptance.condition)
-    in_use, moves = model.lags_, []  # per estimate: within its sigma, within the tolerance
+    in_use, moves, rows = model.lags_, [], []  # moves: within its sigma, within tolerance
     for start in range(0, samples.n_samples, 25):  # (fewer samples than between estimates)
         before = model.lag_estimate_
         model.update(samples[start : start + 25])
         estimate = model.lag_estimate_
-        if estimate is not before and estimate.lags.shape == in_use.shape:
-            moved = np.abs(np.log(estimate.lags / in_use))
-            sigma = np.sqrt(np.diag(estimate.log_lag_covariance))
-            moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance)))
+        if estimate is not before:
+            rows.append(estimate.n_rows)
+            if estimate.lags.shape == in_use.shape:
+                moved = np.abs(np.log(estimate.lags / in_use))
+                sigma = np.sqrt(np.diag(estimate.log_lag_covariance))
+                moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance)))
         in_use = model.lags_
-    # Every estimate but the last (the run ends before the next) is followed by another.
-    inside_sigma_only = [inside and not settled for inside, settled in moves[:-1]]
-    assert any(inside_sigma_only)
-    assert not any(settled for _, settled in moves[:-1])
+    # Some estimate moved within its sigma but above the tolerance, and the estimates went on
+    # at every doubling to the end of the run.
+    assert any(inside and not settled for inside, settled in moves)
+    assert rows == [rows[0] * 2**i for i in range(len(rows))]
+    assert 2 * rows[-1] > samples.n_samples
 
 
 def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
@@ -355,3 +360,61 @@ def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
             counts.append(len(model.lag_estimate_.lags))
     assert counts[0] < 2 and counts[-1] == 2
     np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=0.01)
+
+
+def test_the_kaufman_jacobian_is_the_residual_derivative_at_a_zero_residual(acceptance):
+    # Kaufman's approximation drops a term proportional to the residual: at the noise-free
+    # optimum (Jones' own roots) it is the derivative itself (central differences).
+    samples = samples_of(excited(acceptance, 3, 1, 1), acceptance.dt)
+    rows = np.arange(samples.n_samples)
+    problem = _Projection(samples, acceptance.condition, rows, np.ones(rows.size), True)
+    log_lags = np.log(JONES_LAGS)
+    step = 1e-6
+    differences = np.stack([
+        (problem.residual(log_lags + h) - problem.residual(log_lags - h)) / (2 * step)
+        for h in step * np.eye(log_lags.size)
+    ], axis=1)
+    problem.residual(log_lags)
+    jacobian = problem.jacobian(log_lags)
+    np.testing.assert_allclose(jacobian, differences, rtol=0,
+                               atol=1e-4 * np.abs(differences).max())
+
+
+def test_bic_keeps_the_smaller_root_set_unless_the_larger_fits_clearly_better(acceptance):
+    # Two candidates of one estimate: a third root that lowers the residual by a hair (noise)
+    # loses; one that halves it wins.
+    signals = add_noise(excited(acceptance, 10, 1, 3), 0.01, np.random.default_rng(103))
+    samples = samples_of(signals, acceptance.dt)
+    model = RationalModel().fit(samples, acceptance.condition)
+    two = estimate_lags(samples, acceptance.condition, initial=(0.05, 0.5),
+                        use_acceleration=True)
+    three = dataclasses.replace(two, lags=np.array([0.04, 0.2, 0.35]))
+    criterion = model._criterion
+    hair = dataclasses.replace(three, residual_cost=0.999 * two.residual_cost)
+    half = dataclasses.replace(three, residual_cost=0.5 * two.residual_cost)
+    assert criterion(two) < criterion(hair)
+    assert criterion(half) < criterion(two)
+
+
+def test_a_first_estimate_in_a_local_minimum_is_left_by_the_restart_from_the_configured_roots(
+    acceptance,
+):
+    # Exact Jones data: the first estimate (one slowest period, 87 rows) ends in three roots
+    # that are a local minimum (0.0415, 0.1004, 0.3007); an estimate started from them
+    # stays there, the next estimate's second start from (0.05, 0.2, 0.6) finds Jones' two.
+    samples = samples_of(excited(acceptance, 6, 1, 7), acceptance.dt)
+    model = RationalModel().reset(acceptance.condition)
+    estimates = []
+    for index in range(samples.n_samples):
+        before = model.lag_estimate_
+        model.update(samples[index : index + 1])
+        if model.lag_estimate_ is not before:
+            estimates.append(model.lag_estimate_)
+    first = estimates[0]
+    assert first.lags.size == 3
+    rows = np.arange(2 * first.n_rows)
+    stuck = estimate_lags(samples[: rows.size], acceptance.condition, initial=first.lags,
+                          use_acceleration=True, rows=rows)
+    assert stuck.lags.size == 3  # from the local minimum alone: still three roots
+    np.testing.assert_allclose(estimates[1].lags, JONES_LAGS, rtol=1e-3)
+    np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=1e-3)
