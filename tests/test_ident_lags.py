@@ -77,8 +77,9 @@ def test_two_roots_noise_free_recover_jones_constants_from_a_generic_start(accep
     # Only the cubic hold of q' between samples is approximate (O(dt^4)).
     np.testing.assert_allclose(estimate.lags, JONES_LAGS, rtol=1e-4)
     assert estimate.residual_cost < 1e-8 * estimate.initial_cost
-    # Two unknowns, and Kaufman's Jacobian costs no residual: about one residual an
-    # iteration plus the covariance's four (a difference Jacobian needed 3 an iteration).
+    # Two unknowns, and Kaufman's Jacobian needs no residual evaluation (the count leaves
+    # out its filter runs): about one an iteration plus the covariance's four, where a
+    # difference Jacobian needed three an iteration.
     assert estimate.n_evaluations < 20
 
 

@@ -93,7 +93,8 @@ class _TrackerOption:
 
     ``check(flag, value, values)`` returns the RunTracker keyword's value or raises
     UsageError naming ``flag``; ``values`` holds every option (``--fixed-lags`` needs
-    ``--model``). None: taken as parsed (argparse already checked it).
+    ``--model``). None: taken as parsed (argparse already checked it). ``help`` names the
+    default as ``{default}``, filled from ``default``, so the two cannot drift apart.
     """
 
     default: object
@@ -122,7 +123,7 @@ def _tracker_arguments() -> dict[str, _TrackerOption]:
 
     table = {
         "model": _TrackerOption(
-            "rational", "identified model (default rational: predicts best)",
+            "rational", "identified model (default {default}: predicts best)",
             choices=MODEL_NAMES),
         "fixed_lags": _TrackerOption(
             None, "keep the rational model's lag roots fixed at these reduced frequencies "
@@ -132,17 +133,17 @@ def _tracker_arguments() -> dict[str, _TrackerOption]:
             metavar="BETA,BETA,...|estimated",
             check=lambda flag, text, values: fixed_lags(text, values["model"])),
         "predict_every": _TrackerOption(
-            500, "samples between predictions (default 500)", type=int, metavar="N",
+            500, "samples between predictions (default {default})", type=int, metavar="N",
             check=_at_least_one),
         "estimate_every": _TrackerOption(
-            250, "samples between estimates of the current modes (default 250)", type=int,
+            250, "samples between estimates of the current modes (default {default})", type=int,
             metavar="N", check=_at_least_one),
         "tolerance": _TrackerOption(
             0.01, "converged when the flutter interval half-width is within this fraction of "
-            "the estimate (default 0.01) ...", type=float, metavar="REL", check=_positive),
+            "the estimate (default {default}) ...", type=float, metavar="REL", check=_positive),
         "window": _TrackerOption(
             5, "... for N predictions in a row, each estimate inside the current interval "
-            "(default 5)", type=int, metavar="N", check=_at_least_one),
+            "(default {default})", type=int, metavar="N", check=_at_least_one),
     }
     names = tracker_option_names()
     if set(table) != set(names):
@@ -161,7 +162,7 @@ def add_tracker_arguments(parser: argparse.ArgumentParser, *,
         parser.add_argument(option_flag(name), dest=name, type=option.type,
                             choices=option.choices, metavar=option.metavar,
                             default=None if from_recording else option.default,
-                            help=option.help)
+                            help=option.help.format(default=option.default))
 
 
 def tracker_defaults() -> argparse.Namespace:

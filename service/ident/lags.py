@@ -17,8 +17,10 @@ closed form), run as one first-order :func:`scipy.signal.lfilter` per root inste
 Python loop per sample; the root-independent columns are factored once, so a residual
 costs one small least-squares solve and an estimate on a few thousand samples tens of
 milliseconds. The optimizer's Jacobian is Kaufman's approximation of the projected one
-(each ``y_j`` differentiated in its own root by two filter runs, no extra solve): a third
-to a seventh of the residual evaluations of a difference Jacobian.
+(each ``y_j`` differentiated in its own root by two filter runs and projected, no
+least-squares solve): on the test and bench cases half to a third of the residual
+evaluations of a difference Jacobian, 1.0-1.5x less time per estimate (a Jacobian costs
+about two residuals' work, which the count leaves out).
 
 Ordered, distinct roots: the optimizer works on ``x = [ln beta_1, ln(beta_2 / beta_1),
 ...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. Roots the data
@@ -87,7 +89,8 @@ class LagEstimate:
     initial_cost : float
         The same at ``initial`` [-].
     n_evaluations : int
-        Residual evaluations spent (optimizer and differences).
+        Residual evaluations spent (optimizer and the covariance's differences; the
+        optimizer's Jacobians, each about two residuals' work, are not counted).
     n_rows : int
         Regression rows used.
     residual_autocorrelation : ndarray, shape (n_modes,)
@@ -263,9 +266,10 @@ class _Projection:
 
         ``dr/du_j ~ -(I - P) (dL_j/du_j) Theta_j`` with ``P`` the projection onto every
         regressor column (Kaufman 1975: the term with the residual dropped, exact at a
-        zero residual). Each ``y_j`` depends on its own root only, so its derivative costs
-        two lag filters by central differences and no least-squares solve: about one
-        residual evaluation instead of the ``n_lags`` of a difference Jacobian.
+        zero residual; the gradient ``J^T r`` is exact anyway, the dropped term being
+        orthogonal to ``r``). Each ``y_j`` depends on its own root only, so its derivative
+        costs two lag filters by central differences and two projections, no least-squares
+        solve: about two residuals' work instead of the ``n_lags`` of a difference Jacobian.
         """
         lags = np.exp(log_lags)
         if not np.array_equal(self._last[0], lags):  # (least_squares evaluates r(x) first)

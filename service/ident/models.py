@@ -289,16 +289,15 @@ class RationalModel(ForceModel):
         first lag estimate. One suffices noise-free (the first estimate often pins every
         root; one that drops a root is mended at a later doubling) and gives the exact
         answer sooner: noise-free BAH within 1 % after 225 steps instead of 450 from two
-        (``BENCHMARKS.md``, data efficiency); with 1 % noise on Jones the same steps
-        to 1 %, but the stop at the default cadence fired in 3 of 5 runs within 60
-        periods instead of 4.
+        (``BENCHMARKS.md``, data efficiency); on the bench's noisy Jones runs one and two
+        periods give the same outcomes.
     max_lag_samples : int, default 131072
         Samples stored for the lag estimates; no estimate after the count would exceed it.
     lag_tolerance : float, default 0.01
         The estimates stop (and storing ends) once one moves every root by less than this
         relative change from the roots in use: the flutter prediction is insensitive to
         such moves (its coefficients refit absorbs them). Noisy data, whose roots jitter
-        by their standard deviation, go on to ``max_lag_samples``.
+        by about their standard deviation, usually go on to ``max_lag_samples``.
 
     Attributes
     ----------
@@ -489,7 +488,9 @@ class RationalModel(ForceModel):
         """Schwarz's criterion (BIC) of an estimate's fit, to choose between starts that
         ended with different numbers of roots: ``n ln(cost / n) + k ln n`` with ``n``
         residuals and ``k`` parameters (roots and coefficients). Lowest residual alone
-        would always prefer more roots, also a third that only fits the noise."""
+        would always prefer more roots, also a third that only fits the noise. It assumes
+        white residuals: noise-free data, whose misfit is deterministic, can still keep a
+        weak third root (the prediction does not notice it)."""
         n_modes, n_lags = self.condition_.n_modes, estimate.lags.size
         n_residuals = estimate.n_rows * n_modes
         n_parameters = n_lags + n_modes**2 * (2 + int(self.use_acceleration) + n_lags)

@@ -24,8 +24,10 @@ Theta]`` adds one direction per factor column ``r_i`` of the roots' covariance: 
 roots move to ``beta exp(h r_i)`` and ``Theta`` by ``h (dTheta/d ln beta) r_i`` (the
 least-squares refit at the moved roots); at fixed roots the fit's ``Theta`` is
 uncorrelated with them (variable projection), so the variances add. Online, the roots'
-covariance is that of their latest estimate, on up to half the samples the coefficients
-have seen (the doubling schedule): conservative by at most about sqrt(2) in that term.
+covariance is that of their latest estimate: while the roots are estimated, on at least
+half the samples the coefficients have seen (the doubling schedule), conservative by at
+most about sqrt(2) in that term; once the estimates have stopped (settled roots, or
+``max_lag_samples``) it stays that of the last estimate however long the run goes on.
 With estimated roots, residuals serially correlated beyond chance (a deterministic
 misfit) inflate the standard deviations by the AR(1) factor ``sqrt((1 + rho) / (1 - rho))``
 (:func:`serial_correlation_inflation`).
