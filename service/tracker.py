@@ -60,8 +60,23 @@ def check_fixed_lags(fixed_lags, model: str) -> tuple[float, ...] | None:
     return roots
 
 
+def check_prefilter(prefilter, model: str) -> float:
+    """``prefilter`` as a float >= 0 (0: none), or ValueError; the coupled MIMO has none."""
+    value = float(prefilter)
+    if not (np.isfinite(value) and value >= 0):
+        raise ValueError(
+            "The 'prefilter' parameter must be a finite multiple >= 0 of the highest "
+            f"structural frequency (0: none). Got {prefilter!r} instead."
+        )
+    if value and model == "coupled":
+        raise ValueError("a prefilter applies to the force models (rational, mimo, mimo0, "
+                         "mimo-ar), not to the coupled model")
+    return value
+
+
 def make_estimator(name: str, *, has_acceleration: bool,
-                   fixed_lags: tuple[float, ...] | None = None):
+                   fixed_lags: tuple[float, ...] | None = None,
+                   prefilter_cutoff: float | None = None):
     """A fresh, unfitted estimator for ``--model NAME``.
 
     Parameters
@@ -76,22 +91,28 @@ def make_estimator(name: str, *, has_acceleration: bool,
         data, the more accurate choice; fixed roots cost the same per sample throughout
         (no estimate and rebuild stalling the run), for many concurrent runs or a hard
         latency bound. Only the rational model has lag roots.
+    prefilter_cutoff : float, optional
+        Low-pass every channel at this frequency [rad/s] before the fit (the force models'
+        ``prefilter_cutoff``): less errors-in-variables bias from noise on ``q, q', q''``.
     """
     from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
 
     fixed_lags = check_fixed_lags(fixed_lags, name)
+    cutoff = {"prefilter_cutoff": prefilter_cutoff}
     if name == "rational":
         if fixed_lags is None:
-            return RationalModel(use_acceleration=has_acceleration)
+            return RationalModel(use_acceleration=has_acceleration, **cutoff)
         return RationalModel(use_acceleration=has_acceleration, lags=fixed_lags,
-                             estimate_lags=False)
+                             estimate_lags=False, **cutoff)
     elif name == "mimo":
-        return MimoModel(order=4)
+        return MimoModel(order=4, **cutoff)
     elif name == "mimo0":
-        return MimoModel(order=1)
+        return MimoModel(order=1, **cutoff)
     elif name == "mimo-ar":
-        return MimoModel(order=4, autoregressive=2)
+        return MimoModel(order=4, autoregressive=2, **cutoff)
     elif name == "coupled":
+        if prefilter_cutoff is not None:
+            raise ValueError("the coupled model has no prefilter")
         return CoupledMimo()
     else:
         raise ValueError(
@@ -202,6 +223,10 @@ class RunTracker:
     fixed_lags : tuple of float, optional
         Keep the rational model's lag roots fixed at these reduced frequencies [-] instead
         of estimating them (see :func:`make_estimator`).
+    prefilter : float, default 0.0
+        Low-pass every channel at this multiple of the run's highest structural frequency
+        (``M, K`` of the run) before the fit, e.g. 3 for noisy ``q, q', q''`` (measured
+        data); 0: none, right for a flow solver's own structural state.
     predict_every : int, default 500
         Samples between two predictions (counted since the estimator's last start).
     estimate_every : int, default 100
@@ -233,6 +258,7 @@ class RunTracker:
         *,
         model: str = "rational",
         fixed_lags: tuple[float, ...] | None = None,
+        prefilter: float = 0.0,
         predict_every: int = 500,
         estimate_every: int = 100,
         grid_points: int = 41,
@@ -252,6 +278,7 @@ class RunTracker:
                 f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."
             )
         self.fixed_lags = check_fixed_lags(fixed_lags, model)
+        self.prefilter = check_prefilter(prefilter, model)
         self.run = run
         self.model_name = model
         self.predict_every = predict_every
@@ -359,6 +386,15 @@ class RunTracker:
 
     # ------------------------------------------------------------------ internals
 
+    def _prefilter_cutoff(self) -> float | None:
+        """[rad/s] of ``prefilter`` for this run's structure, None without one."""
+        if not self.prefilter:
+            return None
+        condition = self.run.condition
+        frequencies = np.abs(structural_eigenvalues(condition.mass, condition.damping,
+                                                    condition.stiffness))
+        return self.prefilter * float(frequencies.max())
+
     def _restart(self, first_step: int, has_acceleration: bool) -> None:
         if self.last_step_ is not None:
             self.n_gaps_ += 1
@@ -369,7 +405,8 @@ class RunTracker:
             )
             self.monitor_.reset()
         self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration,
-                                         fixed_lags=self.fixed_lags)
+                                         fixed_lags=self.fixed_lags,
+                                         prefilter_cutoff=self._prefilter_cutoff())
         self._estimator.reset(self.run.condition)
         self._since_start = 0
         # A run followed from its first step starts from rest, as the regressors assume;

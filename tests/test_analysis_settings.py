@@ -123,4 +123,4 @@ def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
     line = capsys.readouterr().out.splitlines()[1]
     assert line == ("service settings (watch --record): --model rational --fixed-lags "
                     "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
-                    "--window 3")
+                    "--window 3 --prefilter 0")

@@ -8,9 +8,9 @@ from flutterscope.wire import flutterscope_pb2 as pb
 
 # A value other than the default for every option, as typed and as the tracker takes it.
 TYPED = ["--model", "rational", "--fixed-lags", "0.1,0.4", "--predict-every", "300",
-         "--estimate-every", "150", "--tolerance", "0.03", "--window", "4"]
+         "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3"]
 EXPECTED = {"model": "rational", "fixed_lags": (0.1, 0.4), "predict_every": 300,
-            "estimate_every": 150, "tolerance": 0.03, "window": 4}
+            "estimate_every": 150, "tolerance": 0.03, "window": 4, "prefilter": 3.0}
 
 
 def test_watch_options_are_recorded_as_settings_and_read_back_unchanged():
@@ -25,7 +25,7 @@ def test_watch_options_are_recorded_as_settings_and_read_back_unchanged():
 def test_watch_without_options_gives_the_documented_defaults():
     options = tracker_options(build_parser().parse_args(["watch"]))
     assert options == {"model": "rational", "fixed_lags": None, "predict_every": 500,
-                       "estimate_every": 250, "tolerance": 0.01, "window": 5}
+                       "estimate_every": 250, "tolerance": 0.01, "window": 5, "prefilter": 0.0}
 
 
 def test_analyze_reports_only_the_options_typed_and_fills_in_the_defaults():

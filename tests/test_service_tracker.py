@@ -131,3 +131,35 @@ def test_fixed_lags_keep_the_given_roots_where_the_default_estimates_them(fed_at
 def test_bad_fixed_lags_are_rejected_when_the_tracker_is_built(options, message):
     with pytest.raises(ValueError, match=message):
         RunTracker(run_description(jones_run().info), **options)
+
+
+def test_the_prefilter_low_passes_at_its_multiple_of_the_highest_structural_frequency():
+    # --prefilter 2: the model's cutoff is twice the structure's highest natural frequency
+    # (sqrt of the largest eigenvalue of K u = w^2 M u, undamped here), and the tracker's
+    # fit is the prefiltered model's on the same samples.
+    import scipy.linalg
+    from flutterscope.ident.data import Samples
+    from flutterscope.ident.models import RationalModel
+
+    run = jones_run()
+    filtered = tracker(run, prefilter=2.0)
+    filtered.add_samples(*run.arrays())
+    condition = filtered.run.condition
+    highest = np.sqrt(scipy.linalg.eigh(condition.stiffness, condition.mass,
+                                        eigvals_only=True).max())
+    assert filtered.estimator_.prefilter_cutoff == pytest.approx(2 * highest, rel=1e-12)
+    _, _, q, qdot, force, qddot = run.arrays()
+    direct = RationalModel(prefilter_cutoff=2 * highest).reset(condition).update(
+        Samples(dt=run.info.dt, q=q, qdot=qdot, qddot=qddot, force=force))
+    np.testing.assert_array_equal(filtered.estimator_.coefficients_, direct.coefficients_)
+    assert tracker(run).prefilter == 0.0  # the default: no prefilter
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (dict(prefilter=-1.0), r"finite multiple >= 0 of the highest structural frequency"),
+    (dict(prefilter=float("nan")), r"finite multiple >= 0"),
+    (dict(prefilter=3.0, model="coupled"), r"not to the coupled model"),
+])
+def test_bad_prefilters_are_rejected_when_the_tracker_is_built(options, message):
+    with pytest.raises(ValueError, match=message):
+        RunTracker(run_description(jones_run().info), **options)

@@ -117,6 +117,15 @@ def _positive(flag: str, value: float, values: dict) -> float:
     return value
 
 
+def _prefilter(flag: str, value: float, values: dict) -> float:
+    from flutterscope.tracker import check_prefilter
+
+    try:
+        return check_prefilter(value, values["model"])
+    except ValueError as error:
+        raise UsageError(f"{flag}: {error}") from None
+
+
 def _tracker_arguments() -> dict[str, _TrackerOption]:
     """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
     from flutterscope.tracker import MODEL_NAMES
@@ -144,6 +153,12 @@ def _tracker_arguments() -> dict[str, _TrackerOption]:
         "window": _TrackerOption(
             5, "... for N predictions in a row, each estimate inside the current interval "
             "(default {default})", type=int, metavar="N", check=_at_least_one),
+        "prefilter": _TrackerOption(
+            0.0, "low-pass every signal at this multiple of the run's highest structural "
+            "frequency before the fit, e.g. 3, when q, q', q'' carry noise (measured data): "
+            "less errors-in-variables bias; default {default}: none (a flow solver's own "
+            "structural state is noise-free)", type=float, metavar="MULTIPLE",
+            check=_prefilter),
     }
     names = tracker_option_names()
     if set(table) != set(names):
