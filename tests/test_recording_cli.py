@@ -74,3 +74,19 @@ def test_replay_usage_errors_are_one_line(tmp_path, capsys):
     assert main(["replay", str(path), "--fast", "--run-id", "x", "--zenoh-role", "router",
                  "--zenoh-port", str(free_port())]) == 2
     assert "run_id can rename a single run" in capsys.readouterr().err
+
+
+def test_info_into_a_closed_pipe_stops_quietly(tmp_path):
+    # `flutterscope info FILE | head`: the reader has gone when info writes; no traceback.
+    import subprocess
+    import sys
+
+    path = tmp_path / "closed.mcap"
+    write_runs(path, {"piped": range(5)})
+    command = "import sys; from flutterscope.cli import main; sys.exit(main(sys.argv[1:]))"
+    process = subprocess.Popen([sys.executable, "-c", command, "info", str(path)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()  # before the interpreter has even started
+    _, error = process.communicate(timeout=60)
+    assert b"Traceback" not in error and b"BrokenPipe" not in error
+    assert process.returncode == 141
