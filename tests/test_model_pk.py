@@ -51,3 +51,35 @@ def test_bah_wing_flutter_matches_nastran_and_skips_rigid_and_uncoupled_modes():
     # Never one root for two branches.
     for row in diagram.eigenvalue:
         assert len(np.unique(np.round(row, 10))) == model.n_modes
+
+
+def test_a_heavily_damped_mode_that_does_not_converge_is_information_not_a_warning(caplog):
+    # The Jones typical section swept in density at V = 2 m/s (the demo's p-k reference):
+    # past flutter the plunge branch is damped ~0.8, where the p-k iteration has no fixed
+    # point; that cannot move the flutter point, so it is logged at INFO, not WARNING.
+    import logging
+
+    from flutterscope.model.analysis import flutter_analysis
+    from flutterscope.model.flutter import (
+        statespace_eigenproblem,
+        structural_eigenvalues,
+        trace_branches,
+    )
+    from flutterscope.model.rfa import fit_roger
+
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    with caplog.at_level(logging.INFO, logger="flutterscope.model.pk"):
+        result = flutter_analysis(model, method="pk", sweep="density")
+    pk_records = [r for r in caplog.records if r.name == "flutterscope.model.pk"]
+    assert any(r.levelno == logging.INFO and "heavily damped" in r.getMessage()
+               for r in pk_records)
+    assert not any(r.levelno >= logging.WARNING for r in pk_records)
+    # R.T. Jones' approximation is exactly a two-lag Roger form: its state space is exact.
+    aerodynamics = fit_roger(model.gaf, lags=np.array([0.0455, 0.3])).aerodynamics
+    eigenproblem = statespace_eigenproblem(model.mass, model.damping, model.stiffness,
+                                           aerodynamics, model.reference_length)
+    density = np.linspace(0.0, 2 * result.flutter.density, 81)
+    exact = trace_branches(eigenproblem, np.full_like(density, model.velocity), density,
+                           structural_eigenvalues(model.mass, model.damping, model.stiffness))
+    assert result.flutter.dynamic_pressure == pytest.approx(exact.flutter.dynamic_pressure,
+                                                            rel=1e-4)

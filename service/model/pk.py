@@ -45,6 +45,10 @@ MAX_DETAILED_WARNINGS = 5
 CLAIMED_ROOT_COST = 1e-3 + 0.01
 #: Plain substitution iterations before secant steps are tried.
 SECANT_AFTER = 10
+#: A root damped more than this is far from any flutter crossing: its p-k iteration need
+#: not converge (p-k's k is a frequency-domain notion, meaningless for heavily damped
+#: roots), so its non-convergence is logged as information, not as a warning.
+HEAVILY_DAMPED = 0.3
 
 
 class PkEigenproblem:
@@ -211,6 +215,13 @@ class PkEigenproblem:
             previous_k, previous_update = k, update
             k = max(k + step, 0.0)
         self.n_unconverged_ += 1
+        if -root.real > HEAVILY_DAMPED * abs(root):
+            logger.info(
+                "p-k: a heavily damped mode (damping ratio %.2f) did not converge at velocity "
+                "%.6g m/s, density %.6g kg/m^3 (no flutter point there): root %s",
+                -root.real / abs(root), velocity, density, root,
+            )
+            return root, shape
         if self.n_unconverged_ > MAX_DETAILED_WARNINGS:
             if self.n_unconverged_ == MAX_DETAILED_WARNINGS + 1:
                 logger.warning("p-k: more unconverged mode solutions; see n_unconverged_")
