@@ -77,10 +77,7 @@ class _RegressionEstimator:
         if cutoff is None:
             self._prefilter, self._decimation = None, 1
         else:
-            n = condition.n_modes
-            self._prefilter = StreamingLowPass(
-                order=PREFILTER_ORDER, cutoff=float(cutoff), dt=condition.dt, n_channels=4 * n
-            )
+            self._prefilter = self._new_prefilter()
             self._decimation = max(1, int(np.pi / condition.dt / float(cutoff)))
         self._rows_built = 0
         self.rls_: RecursiveLeastSquares | None = None
@@ -126,15 +123,16 @@ class _RegressionEstimator:
     def _rows(self, samples: Samples):
         """The regression rows of ``samples``: ``(regressor, output)`` pairs, once filtered."""
         self._check_samples(samples)
-        qddot = samples.qddot if samples.qddot is not None else samples.q  # unused when absent
-        push = self.regressor_.push
         if self._prefilter is not None:
-            filtered = map(self._prefilter.push,
-                           np.hstack([samples.q, samples.qdot, qddot, samples.force]))
-            rows = (push(*np.split(sample, 4)) for sample in filtered)
-        else:
-            rows = map(push, samples.q, samples.qdot, qddot, samples.force)
+            samples = _low_passed(samples, self._prefilter)
+        qddot = samples.qddot if samples.qddot is not None else samples.q  # unused when absent
+        rows = map(self.regressor_.push, samples.q, samples.qdot, qddot, samples.force)
         return (row for row in rows if row is not None)
+
+    def _new_prefilter(self) -> StreamingLowPass:
+        """The common low-pass of every channel, from rest, for this run's step."""
+        return StreamingLowPass(order=PREFILTER_ORDER, cutoff=float(self.prefilter_cutoff),
+                                dt=self.condition_.dt, n_channels=4 * self.condition_.n_modes)
 
     def _start_when_warm(self) -> None:
         """Start the RLS once ``n_parameters`` rows exist, with a prior scaled to them.
@@ -502,16 +500,7 @@ class RationalModel(ForceModel):
         stored = _concatenate([chunk for chunk, _ in self._stored])
         if self.prefilter_cutoff is None:
             return stored
-        n = self.condition_.n_modes
-        low_pass = StreamingLowPass(order=PREFILTER_ORDER, cutoff=float(self.prefilter_cutoff),
-                                    dt=self.condition_.dt, n_channels=4 * n)
-        has_acceleration = stored.qddot is not None
-        stacked = np.hstack([stored.q, stored.qdot,
-                             stored.qddot if has_acceleration else stored.q, stored.force])
-        filtered = np.array([low_pass.push(row) for row in stacked])
-        return Samples(dt=stored.dt, q=filtered[:, :n], qdot=filtered[:, n : 2 * n],
-                       force=filtered[:, 3 * n :],
-                       qddot=filtered[:, 2 * n : 3 * n] if has_acceleration else None)
+        return _low_passed(stored, self._new_prefilter())
 
     def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
         return RationalRegressor(
@@ -550,6 +539,18 @@ def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float
     if not estimate.converged or estimate.lags.shape != previous.shape:
         return False
     return bool(np.all(np.abs(np.log(estimate.lags / previous)) <= tolerance))
+
+
+def _low_passed(samples: Samples, low_pass: StreamingLowPass) -> Samples:
+    """``samples`` through ``low_pass`` (its state carried on), every channel alike."""
+    n = samples.n_modes
+    has_acceleration = samples.qddot is not None
+    stacked = np.hstack([samples.q, samples.qdot,
+                         samples.qddot if has_acceleration else samples.q, samples.force])
+    filtered = np.array([low_pass.push(row) for row in stacked])
+    return Samples(dt=samples.dt, q=filtered[:, :n], qdot=filtered[:, n : 2 * n],
+                   force=filtered[:, 3 * n :],
+                   qddot=filtered[:, 2 * n : 3 * n] if has_acceleration else None)
 
 
 def _concatenate(chunks: list[Samples]) -> Samples:
