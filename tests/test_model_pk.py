@@ -83,3 +83,27 @@ def test_a_heavily_damped_mode_that_does_not_converge_is_information_not_a_warni
                            structural_eigenvalues(model.mass, model.damping, model.stiffness))
     assert result.flutter.dynamic_pressure == pytest.approx(exact.flutter.dynamic_pressure,
                                                             rel=1e-4)
+
+
+def test_heavily_damped_non_convergence_does_not_use_up_the_detailed_warnings(
+    caplog, monkeypatch
+):
+    # Six heavily damped failures (every root counted as heavily damped here) are INFO; a
+    # later failure of a lightly damped root must still be a detailed WARNING.
+    import logging
+
+    from flutterscope.model import pk
+
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    solver = pk.PkEigenproblem(model.mass, model.damping, model.stiffness, model.gaf,
+                               model.reference_length, max_iterations=1)
+    with caplog.at_level(logging.INFO, logger="flutterscope.model.pk"):
+        monkeypatch.setattr(pk, "HEAVILY_DAMPED", -1.0)
+        for density in (0.004, 0.008, 0.012):
+            solver(model.velocity, density)
+        assert solver.n_unconverged_ > pk.MAX_DETAILED_WARNINGS
+        monkeypatch.setattr(pk, "HEAVILY_DAMPED", 0.3)
+        caplog.clear()
+        solver(model.velocity, 0.002)
+    assert any(r.levelno == logging.WARNING and "did not converge in 1 iterations"
+               in r.getMessage() for r in caplog.records)

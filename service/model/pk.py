@@ -129,6 +129,7 @@ class PkEigenproblem:
         # sweep went on does not start two modes from one far-away root.
         self._solved: list[tuple[float, float, np.ndarray, np.ndarray]] = []
         self.n_unconverged_ = 0
+        self._n_warned = 0  # warnings logged in detail (heavily damped roots not among them)
 
     def _structural_roots(self) -> tuple[np.ndarray, np.ndarray]:
         roots = structural_eigenvalues(self.mass, self.damping, self.stiffness)
@@ -215,15 +216,17 @@ class PkEigenproblem:
             previous_k, previous_update = k, update
             k = max(k + step, 0.0)
         self.n_unconverged_ += 1
-        if -root.real > HEAVILY_DAMPED * abs(root):
+        damping_ratio = -root.real / abs(root)
+        if damping_ratio > HEAVILY_DAMPED:
             logger.info(
                 "p-k: a heavily damped mode (damping ratio %.2f) did not converge at velocity "
                 "%.6g m/s, density %.6g kg/m^3 (no flutter point there): root %s",
-                -root.real / abs(root), velocity, density, root,
+                damping_ratio, velocity, density, root,
             )
             return root, shape
-        if self.n_unconverged_ > MAX_DETAILED_WARNINGS:
-            if self.n_unconverged_ == MAX_DETAILED_WARNINGS + 1:
+        self._n_warned += 1
+        if self._n_warned > MAX_DETAILED_WARNINGS:
+            if self._n_warned == MAX_DETAILED_WARNINGS + 1:
                 logger.warning("p-k: more unconverged mode solutions; see n_unconverged_")
             return root, shape
         logger.warning(
