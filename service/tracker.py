@@ -74,6 +74,13 @@ def check_prefilter(prefilter, model: str) -> float:
     return value
 
 
+def prefilter_cutoff(structural_roots: np.ndarray, prefilter: float) -> float | None:
+    """The ``--prefilter`` multiple as a cutoff [rad/s]: times the highest structural
+    frequency ``|lambda|`` of ``structural_roots`` [1/s] (the structure's own modes, from
+    ``M, D, K``, known before any fit); None for ``prefilter`` 0 (no prefilter)."""
+    return prefilter * float(np.abs(structural_roots).max()) if prefilter else None
+
+
 def make_estimator(name: str, *, has_acceleration: bool,
                    fixed_lags: tuple[float, ...] | None = None,
                    prefilter_cutoff: float | None = None):
@@ -279,6 +286,10 @@ class RunTracker:
             )
         self.fixed_lags = check_fixed_lags(fixed_lags, model)
         self.prefilter = check_prefilter(prefilter, model)
+        condition = run.condition
+        self._structural_roots = structural_eigenvalues(condition.mass, condition.damping,
+                                                        condition.stiffness)
+        self._prefilter_cutoff = prefilter_cutoff(self._structural_roots, self.prefilter)
         self.run = run
         self.model_name = model
         self.predict_every = predict_every
@@ -386,15 +397,6 @@ class RunTracker:
 
     # ------------------------------------------------------------------ internals
 
-    def _prefilter_cutoff(self) -> float | None:
-        """[rad/s] of ``prefilter`` for this run's structure, None without one."""
-        if not self.prefilter:
-            return None
-        condition = self.run.condition
-        frequencies = np.abs(structural_eigenvalues(condition.mass, condition.damping,
-                                                    condition.stiffness))
-        return self.prefilter * float(frequencies.max())
-
     def _restart(self, first_step: int, has_acceleration: bool) -> None:
         if self.last_step_ is not None:
             self.n_gaps_ += 1
@@ -406,7 +408,7 @@ class RunTracker:
             self.monitor_.reset()
         self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration,
                                          fixed_lags=self.fixed_lags,
-                                         prefilter_cutoff=self._prefilter_cutoff())
+                                         prefilter_cutoff=self._prefilter_cutoff)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
         # A run followed from its first step starts from rest, as the regressors assume;
@@ -417,12 +419,9 @@ class RunTracker:
         if self._warmup_left:
             logger.info("run %r: %d warm-up samples from step %d before identifying",
                         self.run.run_id, self._warmup_left, first_step)
-        condition = self.run.condition
         # Estimates pick their roots nearest these: the structure's own modes until a
         # prediction has tracked the branches up to the run's dynamic pressure.
-        self._reference_roots = structural_eigenvalues(
-            condition.mass, condition.damping, condition.stiffness
-        )
+        self._reference_roots = self._structural_roots
 
     def _estimate(self, step: int, time: float) -> EstimateRecord:
         identifiable = bool(self._estimator.identifiable_)
