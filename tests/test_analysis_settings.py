@@ -124,3 +124,24 @@ def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
     assert line == ("service settings (watch --record): --model rational --fixed-lags "
                     "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
                     "--window 3 --prefilter 0")
+
+
+def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():
+    # A rational service with fixed roots and a prefilter, analysed with --model coupled:
+    # neither recorded option applies to the coupled model (each would be refused).
+    from flutterscope.cli import build_parser
+    from flutterscope.cli.analyze import analysis_options, typed_options
+    from flutterscope.wire import flutterscope_pb2 as pb
+
+    settings = pb.TrackerSettings(model="rational", fixed_lags=[0.05, 0.2, 0.6],
+                                  predict_every=250, estimate_every=125, tolerance=0.02,
+                                  window=3, prefilter=3.0)
+    options, typed = typed_options(build_parser().parse_args(
+        ["analyze", "x.mcap", "--model", "coupled"]))
+    merged, _ = analysis_options(options, typed, settings)
+    assert merged["model"] == "coupled"
+    assert merged["fixed_lags"] is None and merged["prefilter"] == 0.0
+    assert (merged["predict_every"], merged["window"]) == (250, 3)  # the others as recorded
+    kept, _ = analysis_options(*typed_options(build_parser().parse_args(
+        ["analyze", "x.mcap", "--model", "mimo"])), settings)
+    assert kept["fixed_lags"] is None and kept["prefilter"] == 3.0  # mimo takes a prefilter

@@ -43,7 +43,7 @@ def typed_options(args: argparse.Namespace) -> tuple[dict, list[str]]:
 def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, str]:
     """The recorded ``settings`` (None: the defaults in ``options``) overridden by the
     ``typed`` ones of ``options``, and the line that says which were used."""
-    from flutterscope.cli.watch import settings_options, shown
+    from flutterscope.cli.watch import refused_options, settings_options, shown
 
     if settings is None:
         return options, ("analyze: the recording holds no service settings (not made by "
@@ -51,8 +51,10 @@ def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, s
                          "the defaults except " + shown(options, typed)))
     recorded = settings_options(settings)
     merged = {**recorded, **{name: options[name] for name in typed}}
-    if "model" in typed and "fixed_lags" not in typed and merged["model"] != "rational":
-        merged["fixed_lags"] = None  # recorded roots of the rational model do not apply
+    # Recorded options a typed one refuses (another --model than the recording's: its lag
+    # roots, its prefilter) go back to their defaults; typed ones are checked as typed.
+    for name in set(refused_options(merged)) - set(typed):
+        merged[name] = options[name]
     if not typed:
         return merged, "analyze: the service's recorded settings: " + shown(merged, merged)
     return merged, ("analyze: the service's recorded settings, except " + shown(merged, typed)

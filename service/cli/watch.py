@@ -180,6 +180,20 @@ def add_tracker_arguments(parser: argparse.ArgumentParser, *,
                             help=option.help.format(default=option.default))
 
 
+def refused_options(values: dict) -> list[str]:
+    """The options of ``values`` whose check refuses them with the others (the rational
+    model's lag roots under another ``model``, a prefilter for the coupled one)."""
+    refused = []
+    for name, option in _tracker_arguments().items():
+        if option.check is None:
+            continue
+        try:
+            option.check(option_flag(name), values[name], values)
+        except UsageError:
+            refused.append(name)
+    return refused
+
+
 def tracker_defaults() -> argparse.Namespace:
     """The identification options as the command line gives them when none is typed."""
     return argparse.Namespace(**{name: option.default
@@ -197,8 +211,10 @@ def tracker_options(args: argparse.Namespace) -> dict:
     return checked
 
 
-def fixed_lags(text: str | None, model: str | None) -> tuple[float, ...] | None:
+def fixed_lags(text, model: str | None) -> tuple[float, ...] | None:
     """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed).
+
+    ``text`` as typed (``"0.05,0.2"``, ``"estimated"``) or already parsed (recorded roots).
 
     ``model`` is the command's ``--model``; None for a command without that option
     (``demo``), whose model is the rational one: its message does not mention ``--model``.
@@ -208,7 +224,8 @@ def fixed_lags(text: str | None, model: str | None) -> tuple[float, ...] | None:
     if text is None or text == "estimated":
         return None
     try:
-        return check_fixed_lags([float(part) for part in text.split(",")], model or "rational")
+        roots = [float(part) for part in text.split(",")] if isinstance(text, str) else text
+        return check_fixed_lags(roots, model or "rational")
     except ValueError as error:
         with_model = "" if model is None else " with --model rational"
         raise UsageError(f"--fixed-lags expects comma-separated distinct reduced frequencies "
