@@ -12,8 +12,11 @@ were already going are joined too. A run that joins (token appears, or a sample 
 an unknown run) gets its ``info`` fetched from the run's queryable, without waiting: the
 replies come back as events, and the run's samples that arrive meanwhile are held (up to
 ``INFO_BUFFER_SAMPLES``) and go to its tracker once the info is there, so a run whose
-queryable is slow or silent never holds up the others. If the fetch ends without an info,
-the held samples are rejected by the validator (counted) and the next sample asks again.
+queryable is slow or silent never holds up the others. When a fetch ends without an info
+the held samples are offered again: after a fetch that timed out (``INFO_QUERY_TIMEOUT``)
+they are held again and a new fetch starts, so they wait across silent fetches until the
+buffer is full; after one that ended within ``RECONCILE_INTERVAL`` of being asked (no
+queryable at all) they are rejected by the validator (counted).
 Every accepted sample goes to the run's :class:`~flutterscope.tracker.RunTracker`; its
 Estimate and Prediction records are published on the run's ``estimate`` and ``prediction``
 keys, logged to the view and recorded. When a run converges (``stop_when="converged"``)
@@ -431,7 +434,8 @@ class WatchService:
                 self._accept(*data)  # a reply of _fetch_info: (key, payload)
             elif kind == "info_done":
                 self._pending_info.discard(run_id)
-                # Held samples of a run that got no info: rejected (counted) by the validator.
+                # Held samples of a run that got no info, offered again: held for a new fetch
+                # (_hold) when this one was asked long enough ago, else rejected (counted).
                 self._handle_batch(self._held.pop(run_id, []))
             elif kind == "alive":
                 if self._alive_replies is not None:
