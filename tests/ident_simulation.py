@@ -231,12 +231,9 @@ def white_force_response(
 def free_decay(
     section: Section, dynamic_pressure: float, dt: float, n_samples: int
 ) -> dict[str, np.ndarray]:
-    """Exact unexcited response (one run) released at rest from ``q = [0.1, 0.05]``."""
-    n_modes = section.mass.shape[0]
-    start = np.zeros(2 * n_modes + section.aerodynamics.n_states)
-    start[:2] = [0.1, 0.05]
-    silent = np.zeros((1, n_samples, n_modes))
-    return simulate(section, dynamic_pressure, dt, silent, initial_state=start)
+    """Exact unexcited response (one run) of a two-mode section released at rest from
+    ``q = [0.1, 0.05]`` (:func:`released_decay`)."""
+    return released_decay(section, dynamic_pressure, dt, n_samples, np.array([0.1, 0.05]))
 
 
 def band_limited_excitation(
@@ -276,16 +273,7 @@ class AcceptanceRun:
 
 
 def acceptance_run() -> AcceptanceRun:
-    section = typical_section()
-    flutter = section.flutter_dynamic_pressure()
-    roots = section.structural_eigenvalues(0.5 * flutter)
-    return AcceptanceRun(
-        section=section,
-        flutter=flutter,
-        run_pressure=0.5 * flutter,
-        dt=2 * np.pi / roots.imag.max() / 40,
-        slowest_period=2 * np.pi / roots.imag.min(),
-    )
+    return run_setting(typical_section())
 
 
 #: Two damped sinusoids for the SISO checks: poles [1/s], amplitudes, phases [rad], step [s].
@@ -364,7 +352,7 @@ def modal_roots(section: Section, dynamic_pressure: float) -> np.ndarray:
 def run_setting(
     section: Section, fraction: float = 0.5, samples_per_period: int = 40, upper: float = 1e3
 ) -> AcceptanceRun:
-    """Like :func:`acceptance_run` for any section: a run at ``fraction`` of its exact flutter
+    """The acceptance setting for any section: a run at ``fraction`` of its exact flutter
     dynamic pressure (searched below ``upper`` [Pa]), sampled ``samples_per_period`` times
     per period of its fastest mode there."""
     flutter = section.flutter_dynamic_pressure(upper)

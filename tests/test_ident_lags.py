@@ -44,6 +44,18 @@ def excited(acceptance, periods, n_runs, seed):
                                 rng, n_runs, acceptance.n_samples(periods))
 
 
+def fed(model, samples, block):
+    """Feed ``samples`` in blocks of ``block`` (fewer than between two estimates); each new
+    lag estimate with the roots in use before it and the samples fed when it came."""
+    found = []
+    for start in range(0, samples.n_samples, block):
+        before, in_use = model.lag_estimate_, model.lags_
+        model.update(samples[start : start + block])
+        if model.lag_estimate_ is not before:
+            found.append((model.lag_estimate_, in_use, min(start + block, samples.n_samples)))
+    return found
+
+
 @pytest.mark.parametrize("rate", [1e-4, 0.05, 1.9, 2.1, 30.0])
 @pytest.mark.parametrize("dt", [0.01, 0.2])
 def test_closed_form_hold_steps_equal_the_matrix_exponential_ones(rate, dt):
@@ -170,12 +182,7 @@ def test_online_estimates_follow_the_doubling_schedule_whatever_the_block_size(a
     samples = samples_of(excited(acceptance, 6, 1, 7), acceptance.dt)
     condition = acceptance.condition
     one_by_one = RationalModel().reset(condition)
-    thresholds = []
-    for index in range(samples.n_samples):
-        before = one_by_one.lag_estimate_
-        one_by_one.update(samples[index : index + 1])
-        if one_by_one.lag_estimate_ is not before:
-            thresholds.append(index + 1)
+    thresholds = [n_fed for _, _, n_fed in fed(one_by_one, samples, 1)]
     blocks = RationalModel().reset(condition)
     for start in range(0, samples.n_samples, 37):
         blocks.update(samples[start : start + 37])
@@ -285,12 +292,7 @@ def test_estimates_stop_once_the_roots_settle(acceptance):
     # roots the data hold: from three, the exact data also keep a weak third near 0.61.)
     samples = samples_of(excited(acceptance, 20, 1, 12), acceptance.dt)
     model = RationalModel(lags=(0.05, 0.5)).reset(acceptance.condition)
-    estimates = []
-    for start in range(0, samples.n_samples, 50):
-        model.update(samples[start : start + 50])
-        latest = model.lag_estimate_
-        if latest is not None and all(latest is not seen for seen in estimates):
-            estimates.append(latest)
+    estimates = [estimate for estimate, _, _ in fed(model, samples, 50)]
     assert len(estimates) == 2
     np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=1e-4)
     assert model.n_samples_seen_ == samples.n_samples  # the fit goes on with the roots kept
@@ -324,18 +326,14 @@ def test_noisy_roots_do_not_settle_by_moving_less_than_their_standard_deviation(
     signals = add_noise(excited(acceptance, 150, 1, 0), 0.01, np.random.default_rng(100))
     samples = samples_of(signals, acceptance.dt)
     model = RationalModel(lags=(0.05, 0.5)).reset(acceptance.condition)
-    in_use, moves, rows = model.lags_, [], []  # moves: within its sigma, within tolerance
-    for start in range(0, samples.n_samples, 25):  # (fewer samples than between estimates)
-        before = model.lag_estimate_
-        model.update(samples[start : start + 25])
-        estimate = model.lag_estimate_
-        if estimate is not before:
-            rows.append(estimate.n_rows)
-            if estimate.lags.shape == in_use.shape:
-                moved = np.abs(np.log(estimate.lags / in_use))
-                sigma = np.sqrt(np.diag(estimate.log_lag_covariance))
-                moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance)))
-        in_use = model.lags_
+    estimates = fed(model, samples, 25)
+    rows = [estimate.n_rows for estimate, _, _ in estimates]
+    moves = []  # per estimate that kept the root count: within its sigma, within tolerance
+    for estimate, in_use, _ in estimates:
+        if estimate.lags.shape == in_use.shape:
+            moved = np.abs(np.log(estimate.lags / in_use))
+            sigma = np.sqrt(np.diag(estimate.log_lag_covariance))
+            moves.append((np.all(moved <= sigma), np.all(moved <= model.lag_tolerance)))
     # Some estimate moved within its sigma but above the tolerance, and the estimates went on
     # at every doubling to the end of the run.
     assert any(inside and not settled for inside, settled in moves)
@@ -353,12 +351,7 @@ def test_roots_dropped_by_an_early_estimate_come_back_when_more_rows_pin_them():
     samples = Samples(dt=run.info.dt, q=q, qdot=qdot, qddot=qddot, force=force)
     condition = typical_section().condition(run.info.dynamic_pressure, run.info.dt)
     model = RationalModel().reset(condition)
-    counts = []
-    for start in range(0, samples.n_samples, 50):
-        before = model.lag_estimate_
-        model.update(samples[start : start + 50])
-        if model.lag_estimate_ is not before:
-            counts.append(len(model.lag_estimate_.lags))
+    counts = [estimate.lags.size for estimate, _, _ in fed(model, samples, 50)]
     assert counts[0] < 2 and counts[-1] == 2
     np.testing.assert_allclose(model.lags_, JONES_LAGS, rtol=0.01)
 
@@ -405,12 +398,7 @@ def test_a_first_estimate_in_a_local_minimum_is_left_by_the_restart_from_the_con
     # stays there, the next estimate's second start from (0.05, 0.2, 0.6) finds Jones' two.
     samples = samples_of(excited(acceptance, 6, 1, 7), acceptance.dt)
     model = RationalModel().reset(acceptance.condition)
-    estimates = []
-    for index in range(samples.n_samples):
-        before = model.lag_estimate_
-        model.update(samples[index : index + 1])
-        if model.lag_estimate_ is not before:
-            estimates.append(model.lag_estimate_)
+    estimates = [estimate for estimate, _, _ in fed(model, samples, 1)]
     first = estimates[0]
     assert first.lags.size == 3
     rows = np.arange(2 * first.n_rows)

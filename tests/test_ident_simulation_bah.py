@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 from ident_simulation import (
-    acceptance_run,
     bah_section,
     modal_roots,
     released_decay,
     run_setting,
-    typical_section,
 )
 
 #: Nastran's natural frequencies of the kept modes, as the case file names them [Hz].
@@ -38,10 +36,3 @@ def test_released_decay_without_air_is_each_modes_cosine():
     frequency = np.sqrt(np.diag(section.stiffness) / np.diag(section.mass))
     time = dt * np.arange(n_samples)[:, None]
     np.testing.assert_allclose(q, displacement * np.cos(frequency * time), atol=1e-10)
-
-
-def test_run_setting_of_the_jones_section_is_the_acceptance_run():
-    general, acceptance = run_setting(typical_section()), acceptance_run()
-    assert general.flutter == acceptance.flutter
-    assert general.dt == acceptance.dt
-    assert general.slowest_period == acceptance.slowest_period
