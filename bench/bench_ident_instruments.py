@@ -16,14 +16,14 @@ the current row's, so those columns lose their bias. Same data as
 from __future__ import annotations
 
 import numpy as np
-from flutterscope.ident.closedloop import rational_eigenproblem
 from flutterscope.ident.lags import rational_design
 from flutterscope.ident.models import RationalModel
 from flutterscope.model.flutter import structural_eigenvalues, trace_branches
 
-from bench.bench_ident_noise_channels import N_REALIZATIONS, with_noise
+from bench.bench_ident_noise_channels import N_REALIZATIONS, NOISE
 from tests.ident_simulation import (
     acceptance_run,
+    add_noise,
     bah_section,
     run_setting,
     samples_of,
@@ -31,15 +31,13 @@ from tests.ident_simulation import (
 )
 
 DELAYS = (1, 2, 4)
-ALL_CHANNELS = ("q", "qdot", "qddot", "force")
 
 
-def flutter_error(coefficients: np.ndarray, lags: np.ndarray, run) -> float:
-    """Relative error of the flutter dynamic pressure of ``coefficients`` (n_modes, n_params)."""
+def flutter_error(model: RationalModel, coefficients: np.ndarray, run) -> float:
+    """Relative error of the flutter dynamic pressure of ``coefficients`` (n_modes,
+    n_parameters) in ``model``'s regression (its roots and layout)."""
     condition = run.condition
-    n_modes = condition.n_modes
-    roger = coefficients.reshape(n_modes, -1, n_modes).transpose(1, 0, 2)
-    eigenproblem = rational_eigenproblem(roger, lags, condition)
+    eigenproblem = model.eigenproblem(coefficients, condition)
     grid = np.linspace(0.0, 1.5 * run.flutter, 31)
     diagram = trace_branches(
         eigenproblem, np.full_like(grid, condition.velocity), 2 * grid / condition.velocity**2,
@@ -71,15 +69,16 @@ def main() -> None:
         for seed in range(N_REALIZATIONS):
             signals = white_force_response(run.section, run.run_pressure, run.dt,
                                            np.random.default_rng(seed), 1, run.n_samples(periods))
-            lags = RationalModel().fit(samples_of(signals, run.dt), condition).lags_
-            noisy = samples_of(with_noise(signals, ALL_CHANNELS, np.random.default_rng(100 + seed)),
+            model = RationalModel().fit(samples_of(signals, run.dt), condition)
+            noisy = samples_of(add_noise(signals, NOISE, np.random.default_rng(100 + seed)),
                                run.dt)
-            regressors, targets = rational_design(noisy, lags, condition, use_acceleration=True)
+            regressors, targets = rational_design(noisy, model.lags_, condition,
+                                                  use_acceleration=True)
             least_squares = np.linalg.lstsq(regressors, targets, rcond=None)[0].T
-            errors["ls"].append(flutter_error(least_squares, lags, run))
+            errors["ls"].append(flutter_error(model, least_squares, run))
             for delay in DELAYS:
                 errors[delay].append(flutter_error(
-                    instrumental_fit(regressors, targets, delay, acceleration), lags, run))
+                    model, instrumental_fit(regressors, targets, delay, acceleration), run))
         cells = [", ".join(f"{100 * e:+.2f} %" for e in errors[key]) for key in errors]
         print(f"| {name}, {periods} | " + " | ".join(cells) + " |")
 

@@ -15,22 +15,18 @@ import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 
-from tests.ident_simulation import bah_section, run_setting, samples_of, white_force_response
+from tests.ident_simulation import (
+    add_noise,
+    bah_section,
+    run_setting,
+    samples_of,
+    white_force_response,
+)
 
 N_REALIZATIONS = 3
 PERIODS = 60
 NOISE = 0.01
 CHANNELS = ((), ("force",), ("q",), ("qdot",), ("qddot",), ("q", "qdot", "qddot", "force"))
-
-
-def with_noise(signals: dict[str, np.ndarray], channels: tuple[str, ...], rng) -> dict:
-    """``signals`` with ``NOISE`` times each named channel's RMS added to those channels."""
-    noisy = dict(signals)
-    for name in channels:
-        value = signals[name]
-        rms = np.sqrt(np.mean(value**2, axis=-2, keepdims=True))
-        noisy[name] = value + NOISE * rms * rng.standard_normal(value.shape)
-    return noisy
 
 
 def main() -> None:
@@ -41,8 +37,9 @@ def main() -> None:
         signals = white_force_response(run.section, run.run_pressure, run.dt,
                                        np.random.default_rng(seed), 1, run.n_samples(PERIODS))
         for channels in CHANNELS:
-            samples = samples_of(with_noise(signals, channels, np.random.default_rng(100 + seed)),
-                                 run.dt)
+            noisy = add_noise({name: signals[name] for name in channels}, NOISE,
+                              np.random.default_rng(100 + seed))
+            samples = samples_of({**signals, **noisy}, run.dt)
             model = RationalModel().fit(samples, run.condition)
             flutter = predict(model, run.condition, grid, uncertainty=False)
             errors[channels].append(flutter.flutter_dynamic_pressure / run.flutter - 1)
