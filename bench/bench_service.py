@@ -245,7 +245,7 @@ def _figures(taken: dict, put_times: dict) -> dict:
     }
 
 
-def cost_breakdown(info, arrays, lag_settings=LAG_SETTINGS) -> dict[str, float]:
+def cost_breakdown(info, arrays) -> dict[str, float]:
     """Per-sample cost [us] of the service's stages, offline in this process."""
     from flutterscope.tracker import RunTracker
     from flutterscope.watch import run_description, sample_block
@@ -268,7 +268,7 @@ def cost_breakdown(info, arrays, lag_settings=LAG_SETTINGS) -> dict[str, float]:
         "decode and validate (codec.StreamValidator)": (validated - started) / n * 1e6,
         "to arrays (watch.sample_block)": (converted - validated) / n * 1e6,
     }
-    for name, options in lag_settings:
+    for name, options in LAG_SETTINGS:
         started = time.perf_counter()
         RunTracker(run_description(info), predict_every=10**9, estimate_every=10**9,
                    **options).add_samples(**block)
@@ -301,14 +301,13 @@ def early_stopping(tracker_options: dict) -> list[tuple]:
             records += tracker.add_samples(step, step * simulation.dt, chunk.q, chunk.qdot,
                                            chunk.force, chunk.qddot)
         predictions = [r for r in records if isinstance(r, PredictionRecord)]
-        # Not converged within the limit: the run would have gone on to its end.
+        # Not converged within the limit (None): the run would have gone on to its end.
         converged_at = tracker.monitor_.converged_at_step_
-        if converged_at is None:
-            converged_at = predictions[-1].step
-        at_stop = next(p for p in predictions if p.step == converged_at)
         at_end = predictions[-1]
-        rows.append((seed, converged_at + 1, EARLY_STOP_LIMIT,
-                     100 * (at_stop.flutter_dynamic_pressure / exact - 1),
+        at_stop = at_end if converged_at is None else next(
+            p for p in predictions if p.step == converged_at)
+        rows.append((seed, None if converged_at is None else converged_at + 1,
+                     EARLY_STOP_LIMIT, 100 * (at_stop.flutter_dynamic_pressure / exact - 1),
                      100 * (at_end.flutter_dynamic_pressure / exact - 1)))
     return rows
 
@@ -361,7 +360,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for lags, lag_options in LAG_SETTINGS:
         for seed, used, limit, error_stop, error_end in early_stopping(lag_options):
-            print(f"| {seed} | {lags} | {used:,} | {limit:,} | {100 * (1 - used / limit):.0f} % | "
+            steps, saved = ("never", "-") if used is None else (
+                f"{used:,}", f"{100 * (1 - used / limit):.0f} %")
+            print(f"| {seed} | {lags} | {steps} | {limit:,} | {saved} | "
                   f"{error_stop:+.3f} % | {error_end:+.3f} % |", flush=True)
 
 
