@@ -307,8 +307,9 @@ def main() -> None:
           "| reference update [samples/s] | update / reference | validated + update "
           "[samples/s] | batch refit [refits/s] | update / refit | same estimate, relative |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    by_modes = {}
     for n_modes in (2, 4, 10, 20):
-        f = rates(n_modes)
+        f = by_modes[n_modes] = rates(n_modes)
         print(
             f"| {n_modes} | {6 * n_modes} | {f['fit']:,.0f} | {f['update']:,.0f} "
             f"| {f['reference']:,.0f} | {f['update'] / f['reference']:.2f} x "
@@ -324,8 +325,9 @@ def main() -> None:
     print()
     print(f"Default `RationalModel()` (3 estimated lags from (0.05, 0.2, 0.6)), 4 modes, "
           f"one-row updates from rest: {rate:,.0f} samples/s amortized over {N_DEFAULT} "
-          f"samples ({estimates} lag estimates, each rebuilding the regression from the "
-          f"stored samples).")
+          f"samples, {rate / by_modes[4]['update']:.2f} x the table's fixed-lag one-row update "
+          f"({estimates} lag estimates, each rebuilding the regression from the stored "
+          f"samples).")
     seconds, definite, error = long_run()
     print()
     print("| 10^6 updates, 24 regressors, 4 outputs | value |")
