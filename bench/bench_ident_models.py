@@ -24,6 +24,7 @@ from tests.ident_simulation import (
     acceptance_run,
     add_noise,
     free_decay,
+    run_setting,
     samples_of,
     theodorsen_section,
     white_force_response,
@@ -54,9 +55,10 @@ MODELS = {
 }
 
 
-def scenario(section, run_pressure, dt, n_samples, noise: float, seed: int):
+def scenario(run, n_samples: int, noise: float, seed: int):
     rng = np.random.default_rng(seed)
-    signals = white_force_response(section, run_pressure, dt, rng, N_REALIZATIONS, n_samples)
+    signals = white_force_response(run.section, run.run_pressure, run.dt, rng, N_REALIZATIONS,
+                                   n_samples)
     if noise:
         signals = add_noise(signals, noise, rng)
     return signals
@@ -78,15 +80,13 @@ def evaluate(make, signals, condition, dt, flutter):
     return errors, covered, identifiable
 
 
-def accuracy_rows(models, section, flutter, run_pressure, dt, slowest_period, case):
-    condition = section.condition(run_pressure, dt)
+def accuracy_rows(models, run, case):
     for periods, noise in ((3, 0.0), (3, 0.01), (10, 0.01)):
-        n_samples = int(periods * slowest_period / dt) + 1
-        signals = scenario(section, run_pressure, dt, n_samples, noise,
-                           int(100 * periods + 1000 * noise))
+        signals = scenario(run, run.n_samples(periods), noise, int(100 * periods + 1000 * noise))
         label = f"{case}, {periods} periods, {100 * noise:.0f} % noise"
         for name, make in models.items():
-            errors, covered, identifiable = evaluate(make, signals, condition, dt, flutter)
+            errors, covered, identifiable = evaluate(make, signals, run.condition, run.dt,
+                                                     run.flutter)
             median = f"{100 * np.median(errors):.2f} %" if errors else "-"
             worst = f"{100 * np.max(errors):.2f} %" if errors else "-"
             coverage = f"{np.mean(covered):.0%}" if covered else "-"
@@ -96,7 +96,7 @@ def accuracy_rows(models, section, flutter, run_pressure, dt, slowest_period, ca
 
 def online_cost(run) -> None:
     """Amortized cost per sample fed one by one: estimated lags against fixed ones."""
-    signals = scenario(run.section, run.run_pressure, run.dt, 4096, 0.01, 7)
+    signals = scenario(run, 4096, 0.01, 7)
     samples = samples_of(signals, run.dt)
     rows = [samples[index : index + 1] for index in range(samples.n_samples)]
     print()
@@ -124,17 +124,11 @@ def online_cost(run) -> None:
 
 def main() -> None:
     run = acceptance_run()
-    section, flutter, condition, dt = run.section, run.flutter, run.condition, run.dt
+    section, condition, dt = run.section, run.condition, run.dt
     print("| model | data | identifiable | median error | worst error | 95 % coverage |")
     print("|---|---|---|---|---|---|")
-    accuracy_rows(MODELS, section, flutter, run.run_pressure, dt, run.slowest_period, "Jones")
-    theodorsen = theodorsen_section()
-    flutter = theodorsen.flutter_dynamic_pressure()
-    roots = theodorsen.eigenvalues(0.5 * flutter)
-    modes = roots[(roots.imag > 0) & (-roots.real / np.abs(roots) < 0.5)]
-    accuracy_rows(RATIONAL_MODELS, theodorsen, flutter, 0.5 * flutter,
-                  2 * np.pi / modes.imag.max() / 40, 2 * np.pi / modes.imag.min(),
-                  "Theodorsen (8-lag truth)")
+    accuracy_rows(MODELS, run, "Jones")
+    accuracy_rows(RATIONAL_MODELS, run_setting(theodorsen_section()), "Theodorsen (8-lag truth)")
     decay = free_decay(section, run.run_pressure, dt, run.n_samples(3))
     print()
     print("| model, free decay (no excitation), 3 periods | identifiable | reason |")
