@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.tracker import prefilter_cutoff
 
 from tests.ident_simulation import (
     JONES_LAGS,
@@ -36,7 +38,9 @@ def main() -> None:
                                  run.n_samples(PERIODS))
     noisy = add_noise(clean, 0.01, rng)
     force_only = dict(clean, force=noisy["force"])
-    cutoff = 2 * run.section.structural_eigenvalues(run.run_pressure).imag.max()
+    condition = run.condition
+    cutoff = prefilter_cutoff(structural_eigenvalues(condition.mass, condition.damping,
+                                                     condition.stiffness), 2.0)  # --prefilter 2
     generic = {"lags": (0.05, 0.2, 0.6), "estimate_lags": False}
     jones = {"lags": tuple(JONES_LAGS), "estimate_lags": False}
     settings = [

@@ -34,8 +34,6 @@ errors of the flutter dynamic pressure where the approach stopped; where it neve
     - no oracle, adaptive: each run grows by one slowest period (from 2, up to 16) until the
       least-damped mode's damping ratio fitted on the first half and on the whole record
       agree within 0.001.
-    Jones keeps the earlier rows for comparison: six runs placed around the KNOWN answer
-    (55 ... 105 %), quadratic through the last three (unfair to (a): no search).
 """
 
 from __future__ import annotations
@@ -48,7 +46,9 @@ import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.siso import matrix_pencil
-from flutterscope.tracker import PredictionRecord, RunDescription, RunTracker
+from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.model.statespace import modal_properties
+from flutterscope.tracker import PredictionRecord, RunDescription, RunTracker, prefilter_cutoff
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
@@ -57,7 +57,6 @@ from tests.ident_simulation import (
     acceptance_run,
     add_noise,
     bah_section,
-    free_decay,
     modal_roots,
     released_decay,
     run_setting,
@@ -77,7 +76,7 @@ CHECK_EVERY = 25
 ONLINE_PERIODS = 20
 MONITOR_PERIODS = 60
 #: The model option that lowers the errors-in-variables bias, in an extra row (not the
-#: default): low-pass cutoff as a multiple of the run's highest modal frequency.
+#: default): `--prefilter`'s multiple of the structure's highest frequency (M, D, K).
 PREFILTER_RATIO = 3.0
 #: Another extra row: the lag estimate started from two roots (the default starts from
 #: three, (0.05, 0.2, 0.6); two was the default start before commit f61f785).
@@ -94,10 +93,6 @@ LENGTH_GRID = np.unique(np.round(50 * 2 ** (np.arange(15) / 2)).astype(int))  # 
 FIXED_PERIODS = 4
 ADAPTIVE_PERIODS = (2, 16)
 DAMPING_AGREEMENT = 0.001
-#: The earlier benchmark's unfair placement (Jones only).
-PLACED_FRACTIONS = np.array([0.55, 0.65, 0.75, 0.85, 0.95, 1.05])
-PLACED_LENGTHS = (50, 100, 200, 400, 800, 1600, 3200, 6400)
-PLACED_ORDER = 8
 
 
 @dataclass(frozen=True)
@@ -207,7 +202,7 @@ def single_run_monitor(case: Case, samples, predict_every: int) -> Outcome:
 # ---------------------------------------------------------------- (b) the classical search
 
 def damping_ratio(roots: np.ndarray) -> np.ndarray:
-    return -roots.real / np.abs(roots)
+    return modal_properties(roots)[1]
 
 
 class Observer:
@@ -218,8 +213,8 @@ class Observer:
         self.seed = seed
         self.order = 2 * case.n_modes + PENCIL_MARGIN
 
-    def record(self, pressure: float, index: int, n_samples: int) -> np.ndarray:
-        """The noise-free sensor signal of run ``index`` at ``pressure``, shape (n_samples,)."""
+    def record(self, pressure: float, n_samples: int) -> np.ndarray:
+        """The noise-free sensor signal of a run at ``pressure``, shape (n_samples,)."""
         run = self.case.run
         q = released_decay(run.section, pressure, run.dt, n_samples, self.case.release)["q"][0]
         return q @ self.case.sensor
@@ -242,7 +237,7 @@ class Observer:
 def fixed_length(length: int):
     """Per-run rule: every run ``length`` samples."""
     def measure(observer: Observer, pressure: float, index: int):
-        roots = observer.modes(observer.record(pressure, index, length), index)
+        roots = observer.modes(observer.record(pressure, length), index)
         return roots, length
     return measure
 
@@ -251,7 +246,7 @@ def adaptive_length(observer: Observer, pressure: float, index: int):
     """Per-run rule: grow by one slowest period until half and whole agree on the damping."""
     period = int(round(observer.case.slowest_structural_period / observer.case.run.dt))
     low, high = ADAPTIVE_PERIODS
-    signal = observer.record(pressure, index, high * period)
+    signal = observer.record(pressure, high * period)
     roots = None
     for periods in range(low, high + 1):
         length = periods * period
@@ -356,42 +351,6 @@ def classical_oracle(observer: Observer) -> Outcome:
     return Outcome(np.inf, np.inf, 0)
 
 
-def classical_placed(case: Case, seed: int) -> float:
-    """The earlier benchmark's (b): runs placed around the known answer (Jones only)."""
-    section, flutter = case.run.section, case.run.flutter
-    pressures = PLACED_FRACTIONS * flutter
-    roots = section.structural_eigenvalues(pressures[-1])
-    branch = int(np.argmin(damping_ratio(roots)))
-    rng = np.random.default_rng(seed)
-    dt = 2 * np.pi / section.structural_eigenvalues(pressures[0]).imag.max() / 40
-    longest = max(PLACED_LENGTHS)
-    pitch = [free_decay(section, pressure, dt, longest)["q"][0, :, 1] for pressure in pressures]
-    noise = case.noise
-    errors = []
-    for length in PLACED_LENGTHS:
-        damping = []
-        for signal in pitch:
-            record = signal[:length]
-            noisy = record + noise * np.sqrt(np.mean(record**2)) * rng.standard_normal(length)
-            try:
-                estimate = matrix_pencil(noisy, dt, 2, order=PLACED_ORDER)
-                damping.append(estimate.damping_ratio[branch])
-            except ValueError:
-                damping.append(np.nan)
-        if np.any(np.isnan(damping)):
-            errors.append(np.inf)
-            continue
-        quadratic = np.roots(np.polyfit(PLACED_FRACTIONS[-3:], damping[-3:], 2))
-        real = quadratic[np.isreal(quadratic)].real
-        inside = real[(real > PLACED_FRACTIONS[-2]) & (real < PLACED_FRACTIONS[-1])]
-        errors.append(inside.min() - 1 if len(inside) else np.inf)
-    within = np.abs(np.array(errors)) < TOLERANCE
-    for index in range(len(PLACED_LENGTHS) - 1):
-        if within[index] and within[index + 1]:
-            return float(PLACED_LENGTHS[index])
-    return float("inf")
-
-
 # ---------------------------------------------------------------- report
 
 def median(values) -> float:
@@ -432,8 +391,8 @@ def false_stops(outcomes: list[Outcome]) -> str:
 def labels() -> dict[str, str]:
     return {
         "a_oracle": "(a) oracle: within 1 % and staying, predicting every 25",
-        "a_prefilter": f"(a) oracle, NOT the default: prefilter at {PREFILTER_RATIO:g} x the "
-                       "highest modal frequency",
+        "a_prefilter": f"(a) oracle, NOT the default: --prefilter {PREFILTER_RATIO:g} (x the "
+                       "highest structural frequency)",
         "a_two_lags": "(a) oracle, NOT the default: two starting roots "
                       f"{TWO_LAG_START}",
         **{f"a_monitor_{cadence}": f"(a) service stop decision, predicting every {cadence}"
@@ -441,7 +400,6 @@ def labels() -> dict[str, str]:
         "b_oracle": "(b) oracle: search, one L per search, runs x L",
         "b_periods": f"(b) search, {FIXED_PERIODS} slowest periods per run",
         "b_adaptive": "(b) search, each run grown until half and whole agree",
-        "b_placed": "(b) UNFAIR: 6 runs placed around the known answer, quadratic",
     }
 
 
@@ -465,8 +423,7 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
                 continue
             outcomes = table[key]
             runs = f" ({', '.join(str(o.runs) for o in outcomes)})" if key[0] == "b" else ""
-            errors = "-" if key == "b_placed" else error_text(outcomes)
-            cells += [steps_text(steps_median(outcomes)) + runs, errors]
+            cells += [steps_text(steps_median(outcomes)) + runs, error_text(outcomes)]
         print(f"| {label} | {' | '.join(cells)} |")
     print()
     for case, table in entries:
@@ -480,10 +437,7 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
         )
         print(f"- {100 * case.noise:g} % noise, ratio (b) / (a): oracles "
               f"{ratio_text(steps['b_oracle'], steps['a_oracle'])}; no oracle, against the "
-              f"service's stop predicting {stops}"
-              + (f"; unfair placement against the (a) oracle "
-                 f"{ratio_text(steps['b_placed'], steps['a_oracle'])}" if "b_placed" in steps
-                 else ""))
+              f"service's stop predicting {stops}")
     print("\nper realization (steps):\n")
     for case, table in entries:
         for key, outcomes in table.items():
@@ -495,7 +449,9 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
     """Every approach on one noise realization of one case."""
     samples = single_run_samples(case, seed)
     observer = Observer(case, seed)
-    cutoff = PREFILTER_RATIO * modal_roots(case.run.section, case.run.run_pressure).imag.max()
+    condition = case.run.condition
+    cutoff = prefilter_cutoff(structural_eigenvalues(condition.mass, condition.damping,
+                                                     condition.stiffness), PREFILTER_RATIO)
     found = {
         "a_oracle": single_run_oracle(case, samples, RationalModel()),
         "a_prefilter": single_run_oracle(case, samples, RationalModel(prefilter_cutoff=cutoff)),
@@ -506,9 +462,6 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
         "b_periods": classical_search(observer, periods_length),
         "b_adaptive": classical_search(observer, adaptive_length),
     }
-    if case.name == "jones" and case.noise > 0:
-        found["b_placed"] = Outcome(len(PLACED_FRACTIONS) * classical_placed(case, seed), np.nan,
-                                    len(PLACED_FRACTIONS))
     return found
 
 
