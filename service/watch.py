@@ -88,6 +88,12 @@ UNDECLARED_AFTER = 10.0
 LEAVE_QUIET = 0.5
 
 
+def _run_id_of(key: str) -> str:
+    """The run id a message key names (``flutterscope/run/<id>/<channel>``), "" for none;
+    a quick split on the hot path (the validator checks the key itself)."""
+    return key.split("/")[2] if key.count("/") == 3 else ""
+
+
 def run_channel_keys(key: str) -> tuple[str, str]:
     """The ``info`` and ``sample`` key expressions of the runs that ``key`` selects.
 
@@ -517,8 +523,7 @@ class WatchService:
     # ------------------------------------------------------------------ messages
 
     def _accept(self, key: str, payload: bytes):
-        run_id = key.split("/")[2] if key.count("/") == 3 else ""
-        known = self.runs.get(run_id)
+        known = self.runs.get(_run_id_of(key))
         if key.endswith("/info") and known is not None and encode(known.info) == payload:
             return None  # the same RunInfo published and fetched: nothing new, not an error
         accepted = self.validator.accept(key, payload)
@@ -537,7 +542,7 @@ class WatchService:
         held (:meth:`_fetch_info`), those of known runs go to their trackers in one call."""
         samples: dict[str, list[pb.Sample]] = {}
         for key, payload in batch:
-            run_id = key.split("/")[2] if key.count("/") == 3 else ""
+            run_id = _run_id_of(key)
             if run_id not in self.runs and key.endswith("/sample") and self._hold(
                 run_id, key, payload
             ):
