@@ -165,3 +165,10 @@ def test_a_paced_published_run_goes_no_faster_than_its_pace(capsys):
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--record", "x.mcap",
                  "--pace", "1000"]) == 2
     assert "--pace goes with --publish" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("pace", ["0", "-5", "inf"])
+def test_a_bad_pace_is_one_line_before_anything_starts(pace, capsys):
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--publish",
+                 "--pace", pace]) == 2
+    assert "--pace: expected a finite number > 0 [samples/s]" in capsys.readouterr().err

@@ -104,11 +104,17 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.simulation_run import SimulationRun
     from flutterscope.cli.flutter import resolve_model
+    from flutterscope.model.statespace import validate_number
 
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
-    if args.pace is not None and not (args.publish and 0 < args.pace < float("inf")):
-        raise UsageError(f"--pace goes with --publish and must be > 0; got {args.pace}")
+    if args.pace is not None:
+        if not args.publish:
+            raise UsageError(f"--pace goes with --publish; got --pace {args.pace} without it")
+        try:  # stream_run's own check, before any file is written
+            validate_number(args.pace, "--pace", "[samples/s]")
+        except ValueError as error:
+            raise UsageError(str(error)) from None
     model = resolve_model(args.model, args.overrides)
     aerodynamics = _rational_fit(model, args.lags)
     settings = _settings(args, model)
