@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.model.flutter import structural_eigenvalues
-from flutterscope.model.statespace import modal_eigenvalue, modal_properties
+from flutterscope.model.statespace import modal_eigenvalue, modal_properties, validate_number
 from flutterscope.monitor import ConvergenceMonitor
 
 logger = logging.getLogger(__name__)
@@ -60,17 +60,15 @@ def check_fixed_lags(fixed_lags, model: str) -> tuple[float, ...] | None:
     return roots
 
 
-def check_prefilter(prefilter, model: str) -> float:
-    """``prefilter`` as a float >= 0 (0: none), or ValueError; the coupled MIMO has none."""
-    value = float(prefilter)
-    if not (np.isfinite(value) and value >= 0):
-        raise ValueError(
-            "The 'prefilter' parameter must be a finite multiple >= 0 of the highest "
-            f"structural frequency (0: none). Got {prefilter!r} instead."
-        )
+def check_prefilter(prefilter, model: str, name: str = "prefilter") -> float:
+    """``prefilter`` as a float >= 0 (0: none), or ValueError naming ``name``; the coupled
+    MIMO has none."""
+    value = validate_number(prefilter, name,
+                            "[-] (a multiple of the highest structural frequency; 0: none)",
+                            allow_zero=True)
     if value and model == "coupled":
-        raise ValueError("a prefilter applies to the force models (rational, mimo, mimo0, "
-                         "mimo-ar), not to the coupled model")
+        raise ValueError(f"{name}: a prefilter applies to the force models (rational, mimo, "
+                         "mimo0, mimo-ar), not to the coupled model")
     return value
 
 

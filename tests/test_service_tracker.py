@@ -156,8 +156,9 @@ def test_the_prefilter_low_passes_at_its_multiple_of_the_highest_structural_freq
 
 
 @pytest.mark.parametrize(("options", "message"), [
-    (dict(prefilter=-1.0), r"finite multiple >= 0 of the highest structural frequency"),
-    (dict(prefilter=float("nan")), r"finite multiple >= 0"),
+    (dict(prefilter=-1.0), r"prefilter: expected a finite number >= 0 \[-\] \(a multiple of "
+                           r"the highest structural frequency"),
+    (dict(prefilter=float("nan")), r"prefilter: expected a finite number >= 0"),
     (dict(prefilter=3.0, model="coupled"), r"not to the coupled model"),
 ])
 def test_bad_prefilters_are_rejected_when_the_tracker_is_built(options, message):

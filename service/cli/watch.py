@@ -121,9 +121,9 @@ def _prefilter(flag: str, value: float, values: dict) -> float:
     from flutterscope.tracker import check_prefilter
 
     try:
-        return check_prefilter(value, values["model"])
+        return check_prefilter(value, values["model"], flag)
     except ValueError as error:
-        raise UsageError(f"{flag}: {error}") from None
+        raise UsageError(str(error)) from None
 
 
 def _tracker_arguments() -> dict[str, _TrackerOption]:
