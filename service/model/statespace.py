@@ -161,12 +161,12 @@ def validate_structure(
             f"mass: expected a square matrix of shape (n_modes, n_modes), n_modes >= 1; "
             f"found shape {mass.shape}"
         )
-    matrices = {"mass": mass}
-    for name, matrix in (("damping", damping), ("stiffness", stiffness)):
-        matrices[name] = _shaped(matrix, name, mass.shape, "(n_modes, n_modes) like mass")
-    for name, matrix in matrices.items():
+    like_mass = "(n_modes, n_modes) like mass"
+    damping = _shaped(damping, "damping", mass.shape, like_mass)
+    stiffness = _shaped(stiffness, "stiffness", mass.shape, like_mass)
+    for name, matrix in (("mass", mass), ("damping", damping), ("stiffness", stiffness)):
         _finite(matrix, name)
-    return matrices["mass"], matrices["damping"], matrices["stiffness"]
+    return mass, damping, stiffness
 
 
 def validate_aeroelastic_inputs(
