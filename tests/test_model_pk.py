@@ -66,6 +66,7 @@ def test_a_heavily_damped_mode_that_does_not_converge_is_information_not_a_warni
         trace_branches,
     )
     from flutterscope.model.rfa import fit_roger
+    from ident_simulation import JONES_LAGS
 
     model = build_case("typical-section", {"theodorsen": "jones"})
     with caplog.at_level(logging.INFO, logger="flutterscope.model.pk"):
@@ -75,7 +76,7 @@ def test_a_heavily_damped_mode_that_does_not_converge_is_information_not_a_warni
                for r in pk_records)
     assert not any(r.levelno >= logging.WARNING for r in pk_records)
     # R.T. Jones' approximation is exactly a two-lag Roger form: its state space is exact.
-    aerodynamics = fit_roger(model.gaf, lags=np.array([0.0455, 0.3])).aerodynamics
+    aerodynamics = fit_roger(model.gaf, lags=JONES_LAGS).aerodynamics
     eigenproblem = statespace_eigenproblem(model.mass, model.damping, model.stiffness,
                                            aerodynamics, model.reference_length)
     density = np.linspace(0.0, 2 * result.flutter.density, 81)

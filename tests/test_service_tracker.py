@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from flutterscope.tracker import EstimateRecord, PredictionRecord, RunTracker
 from flutterscope.watch import run_description
+from ident_simulation import JONES_LAGS
 from service_runs import jones_run
 
 
@@ -114,9 +115,9 @@ def test_fixed_lags_keep_the_given_roots_where_the_default_estimates_them(fed_at
     run, estimating, _ = fed_at_once
     assert estimating.estimator_.lag_estimate_ is not None  # the default estimated its roots
     # The simulated section's own roots (R.T. Jones'): the fit with them fixed is exact.
-    fixed = tracker(run, fixed_lags=(0.0455, 0.3))
+    fixed = tracker(run, fixed_lags=tuple(JONES_LAGS))
     last = predictions(fixed.add_samples(*run.arrays()))[-1]
-    np.testing.assert_array_equal(fixed.estimator_.lags_, [0.0455, 0.3])
+    np.testing.assert_array_equal(fixed.estimator_.lags_, JONES_LAGS)
     assert fixed.estimator_.lag_estimate_ is None
     assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
                                                           rel=0.01)
