@@ -429,8 +429,8 @@ class WatchService:
                 return
             if kind == "join":
                 self._tokens.add(run_id)
+                self._leaving.pop(run_id, None)  # its token is back: not leaving after all
                 if run_id not in self.runs and self._selects(run_id):
-                    self._leaving.pop(run_id, None)
                     self._fetch_info(run_id)
             elif kind == "leave":
                 self._tokens.discard(run_id)

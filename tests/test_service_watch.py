@@ -161,7 +161,24 @@ def test_a_run_whose_info_never_comes_does_not_hold_up_another_run():
     assert "ghost" not in service.runs and held > 0  # its samples wait for an info
 
 
-def test_a_stalled_run_keeps_its_tracker_through_an_empty_liveliness_reply():
+def empty_liveliness_replies(service, run_id):
+    # Twice the reply zenoh gave a client under load: no token at all.
+    for _ in range(2):
+        service._apply_reconciliation(set())
+        service.poll()
+
+
+def token_deleted_and_declared_again(service, run_id):
+    # The token's DELETE, then its PUT (a solver's session reconnecting), then quiet for
+    # longer than LEAVE_QUIET: the PUT must cancel the pending leave.
+    service._events.put(("leave", run_id))
+    service._events.put(("join", run_id))
+    quiet_until = time.monotonic() + 1.5
+    serve_until(service, lambda: time.monotonic() > quiet_until)
+
+
+@pytest.mark.parametrize("mislead", [empty_liveliness_replies, token_deleted_and_declared_again])
+def test_a_stalled_run_keeps_its_tracker_through_misleading_liveliness(mislead):
     run = jones_run(run_id="stalling", n_steps=1200)
     port = free_port()
     resume = threading.Event()
@@ -185,13 +202,10 @@ def test_a_stalled_run_keeps_its_tracker_through_an_empty_liveliness_reply():
         serve_until(service, lambda: "stalling" in service.runs
                     and service.runs["stalling"].tracker.n_samples_ == 600)
         tracker = service.runs["stalling"].tracker
-        # Two real reconciliations pass during the stall, and then twice the reply zenoh
-        # gave a client under load: no token at all.
+        # Two real reconciliations pass during the stall, then the misleading liveliness.
         stall_ends = time.monotonic() + 2.5
         serve_until(service, lambda: time.monotonic() > stall_ends)
-        for _ in range(2):
-            service._apply_reconciliation(set())
-            service.poll()
+        mislead(service, "stalling")
         assert "stalling" in service.runs and "stalling" not in service.finished
         resume.set()
         serve_until(service, lambda: "stalling" in service.finished)
