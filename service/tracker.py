@@ -234,7 +234,7 @@ class RunTracker:
         data); 0: none, right for a flow solver's own structural state.
     predict_every : int, default 500
         Samples between two predictions (counted since the estimator's last start).
-    estimate_every : int, default 100
+    estimate_every : int, default 250
         Samples between two estimates of the current modes.
     grid_points : int, default 41
         Points of the dynamic-pressure grid of the flutter diagram.
@@ -265,7 +265,7 @@ class RunTracker:
         fixed_lags: tuple[float, ...] | None = None,
         prefilter: float = 0.0,
         predict_every: int = 500,
-        estimate_every: int = 100,
+        estimate_every: int = 250,
         grid_points: int = 41,
         grid_max_ratio: float = 4.0,
         tolerance: float = 0.01,
