@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from flutterscope.analysis import analyze_recording
 from flutterscope.cli import main
-from flutterscope.cli.watch import settings_options, tracker_defaults, tracker_options
+from flutterscope.cli.tracker_options import settings_options, tracker_defaults
 from flutterscope.recording import RecordingWriter, read_recording, read_settings
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.session import free_port
@@ -110,7 +110,7 @@ def test_a_recording_without_settings_is_analysed_with_the_defaults_and_says_so(
     document, line = analyze_json(capsys, str(path))
     assert line == ("analyze: the recording holds no service settings (not made by watch "
                     "--record): the defaults")
-    defaults = analyze_recording(path, tracker_options=tracker_options(tracker_defaults()))
+    defaults = analyze_recording(path, tracker_options=tracker_defaults())
     assert document["flutter"]["dynamic_pressure"] == defaults.final.flutter_dynamic_pressure
     assert document["samples"] == 1200
     _, line = analyze_json(capsys, str(path), "--window", "2")

@@ -1,9 +1,18 @@
-"""The identification options of `watch` and `analyze` are the fields of the
-``TrackerSettings`` message: every field is an option, recorded and read back unchanged."""
+"""The identification options of `watch` and `analyze` (and demo's `--fixed-lags`) are the
+fields of the ``TrackerSettings`` message: every field is an option, recorded and read back
+unchanged, and its default is RunTracker's."""
+
+import inspect
 
 from flutterscope.cli import build_parser
 from flutterscope.cli.analyze import typed_options
-from flutterscope.cli.watch import settings_message, settings_options, tracker_options
+from flutterscope.cli.tracker_options import (
+    settings_message,
+    settings_options,
+    tracker_defaults,
+    tracker_options,
+)
+from flutterscope.tracker import RunTracker
 from flutterscope.wire import flutterscope_pb2 as pb
 
 # A value other than the default for every option, as typed and as the tracker takes it.
@@ -11,6 +20,35 @@ TYPED = ["--model", "rational", "--fixed-lags", "0.1,0.4", "--predict-every", "3
          "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3"]
 EXPECTED = {"model": "rational", "fixed_lags": (0.1, 0.4), "predict_every": 300,
             "estimate_every": 150, "tolerance": 0.03, "window": 4, "prefilter": 3.0}
+
+
+def test_the_options_are_the_settings_fields_in_the_message_order():
+    # The one check that the schema and the option table agree (the CLI does not repeat it
+    # at every start): a field without an option, or an option without a field, fails here.
+    fields = [field.name for field in pb.TrackerSettings.DESCRIPTOR.fields]
+    assert list(tracker_defaults()) == fields
+
+
+def _subparser(command):
+    (subparsers,) = [action for action in build_parser()._actions
+                     if action.dest == "command"]
+    return subparsers.choices[command]
+
+
+def test_the_command_line_defaults_are_the_trackers_own():
+    # One source of truth: a RunTracker built without keywords runs as `watch` without options.
+    keywords = inspect.signature(RunTracker).parameters
+    options = tracker_options(build_parser().parse_args(["watch"]))
+    assert options == {name: keywords[name].default for name in options}
+
+
+def test_demo_offers_only_the_fixed_lags_and_runs_the_others_at_the_defaults():
+    options = tracker_options(build_parser().parse_args(["demo", "--fixed-lags", "0.1,0.4"]))
+    assert options == {**tracker_options(build_parser().parse_args(["watch"])),
+                       "fixed_lags": (0.1, 0.4)}
+    demo_flags = {flag for action in _subparser("demo")._actions
+                  for flag in action.option_strings}
+    assert "--fixed-lags" in demo_flags and "--estimate-every" not in demo_flags
 
 
 def test_watch_options_are_recorded_as_settings_and_read_back_unchanged():

@@ -13,11 +13,17 @@ import sys
 from pathlib import Path
 
 from flutterscope.cli import UsageError
+from flutterscope.cli.tracker_options import (
+    add_tracker_arguments,
+    refused_options,
+    settings_options,
+    shown,
+    tracker_defaults,
+    tracker_options,
+)
 
 
 def register(subparsers) -> None:
-    from flutterscope.cli.watch import add_tracker_arguments
-
     parser = subparsers.add_parser(
         "analyze",
         help="identify and predict from a recording (MCAP), as the service would have live",
@@ -33,18 +39,15 @@ def register(subparsers) -> None:
 def typed_options(args: argparse.Namespace) -> tuple[dict, list[str]]:
     """The RunTracker options typed on the command line (the parser's default None: not
     typed) checked with the defaults for the others, and the names of those typed."""
-    from flutterscope.cli.watch import tracker_defaults, tracker_option_names, tracker_options
-
-    typed = [name for name in tracker_option_names() if getattr(args, name) is not None]
-    values = {**vars(tracker_defaults()), **{name: getattr(args, name) for name in typed}}
+    defaults = tracker_defaults()
+    typed = [name for name in defaults if getattr(args, name) is not None]
+    values = {**defaults, **{name: getattr(args, name) for name in typed}}
     return tracker_options(argparse.Namespace(**values)), typed
 
 
 def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, str]:
     """The recorded ``settings`` (None: the defaults in ``options``) overridden by the
     ``typed`` ones of ``options``, and the line that says which were used."""
-    from flutterscope.cli.watch import refused_options, settings_options, shown
-
     if settings is None:
         return options, ("analyze: the recording holds no service settings (not made by "
                          "watch --record): " + ("the defaults" if not typed else

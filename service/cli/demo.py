@@ -16,6 +16,11 @@ import time
 from pathlib import Path
 
 from flutterscope.cli import UsageError
+from flutterscope.cli.tracker_options import (
+    add_tracker_arguments,
+    settings_message,
+    tracker_options,
+)
 
 # R.T. Jones' lags: with them a Roger fit of the Jones table is exact, so the simulated
 # system is exactly the one whose eigenvalues give the reference answer.
@@ -41,16 +46,13 @@ def register(subparsers) -> None:
                         help="live view besides the .rrd (default: spawn when a display is "
                         "available, else none)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--fixed-lags", metavar="BETA,BETA,...",
-                        help="keep the identifier's lag roots fixed (as `watch --fixed-lags`); "
-                        "default: estimated, more accurate")
+    add_tracker_arguments(parser, ["fixed_lags"])  # the other options at the service's defaults
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
-    from flutterscope.cli.watch import fixed_lags, tracker_defaults, tracker_options
     from flutterscope.model.analysis import flutter_analysis
     from flutterscope.model.cases import build_case
     from flutterscope.model.rfa import fit_roger
@@ -60,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_steps < 1000 or args.pace <= 0:
         raise UsageError("--max-steps must be >= 1000 and --pace > 0")
     # The service's defaults but the roots: the whole set is recorded for `analyze`.
-    options = {**tracker_options(tracker_defaults()),
-               "fixed_lags": fixed_lags(args.fixed_lags, model=None)}
+    options = tracker_options(args)
     model = build_case("typical-section", {"theodorsen": "jones"})
     aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
     probe = SimulationRun(model, aerodynamics,
@@ -97,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_system(simulation, directory: Path, args, options: dict) -> dict:
     """Router, service, recorder and view in this process; the simulation in a thread."""
-    from flutterscope.cli.watch import open_view, settings_message
+    from flutterscope.cli.watch import open_view
     from flutterscope.recording import RecordingWriter
     from flutterscope.watch import WatchService
     from flutterscope.wire.session import free_port, open_session

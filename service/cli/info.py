@@ -19,7 +19,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
-    from flutterscope.cli.watch import settings_options, shown
+    from flutterscope.cli.tracker_options import settings_options, shown
     from flutterscope.recording import read_settings, summarize_recording
 
     if not args.recording.is_file():

@@ -1,0 +1,211 @@
+"""The identification options that ``watch``, ``analyze`` and ``demo`` share, and how they
+travel as the ``TrackerSettings`` message (``watch --record``, read back by ``analyze`` and
+``info``).
+
+One option per field of ``TrackerSettings``, in the message's order; each is a
+:class:`~flutterscope.tracker.RunTracker` keyword and the destination of its option
+(``predict_every`` is ``--predict-every``), so the recorded settings name the options. The
+defaults are RunTracker's own, so the command line and the library cannot disagree.
+(tests/test_cli_tracker_options.py pins the options to the message's fields.)
+
+Not a command: it is not in ``COMMAND_MODULES``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from flutterscope.cli import UsageError
+
+
+def option_flag(name: str) -> str:
+    """The command-line spelling of a tracker option: ``predict_every`` -> ``--predict-every``."""
+    return "--" + name.replace("_", "-")
+
+
+def shown(options: dict, names) -> str:
+    """``--name value`` for each of ``names`` of the RunTracker ``options``, as typed on a
+    command line."""
+    def text(value) -> str:
+        if value is None:  # the fixed lag roots of a service that estimated them
+            return "estimated"
+        if isinstance(value, tuple):
+            return ",".join(f"{root:g}" for root in value)
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return " ".join(f"{option_flag(name)} {text(options[name])}" for name in names)
+
+
+@dataclass(frozen=True)
+class _TrackerOption:
+    """How one ``TrackerSettings`` field is typed on the command line and checked.
+
+    ``check(flag, value, values)`` returns the RunTracker keyword's value or raises
+    UsageError naming ``flag``; ``values`` holds every option the command offers
+    (``--fixed-lags`` needs ``--model``). None: taken as parsed (argparse already checked
+    it). ``help`` names the default as ``{default}``, filled from RunTracker's default, so
+    the two cannot drift apart.
+    """
+
+    help: str
+    type: Callable[[str], object] = str
+    metavar: str | None = None
+    choices: tuple[str, ...] | None = None
+    check: Callable[[str, object, dict], object] | None = None
+
+
+def _at_least_one(flag: str, value: int, values: dict) -> int:
+    if value < 1:
+        raise UsageError(f"{flag} must be an integer >= 1; got {value}")
+    return value
+
+
+def _positive(flag: str, value: float, values: dict) -> float:
+    if not value > 0:
+        raise UsageError(f"{flag} must be > 0; got {value}")
+    return value
+
+
+def _prefilter(flag: str, value: float, values: dict) -> float:
+    from flutterscope.tracker import check_prefilter
+
+    try:
+        return check_prefilter(value, values.get("model"), flag)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+def _option_table() -> dict[str, _TrackerOption]:
+    """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
+    from flutterscope.tracker import MODEL_NAMES
+
+    return {
+        "model": _TrackerOption(
+            "identified model (default {default}: predicts best)", choices=MODEL_NAMES),
+        "fixed_lags": _TrackerOption(
+            "keep the rational model's lag roots fixed at these reduced frequencies "
+            "(e.g. 0.05,0.2,0.6): a constant per-sample cost for many concurrent runs or a hard "
+            "latency bound; default (or 'estimated'): estimated from the data, more accurate "
+            "but each estimate stalls the service",
+            metavar="BETA,BETA,...|estimated",
+            # no "model" in values: a command without --model (demo), whose model is rational
+            check=lambda flag, text, values: fixed_lags(text, values.get("model"))),
+        "predict_every": _TrackerOption(
+            "samples between predictions (default {default})", type=int, metavar="N",
+            check=_at_least_one),
+        "estimate_every": _TrackerOption(
+            "samples between estimates of the current modes (default {default})", type=int,
+            metavar="N", check=_at_least_one),
+        "tolerance": _TrackerOption(
+            "converged when the flutter interval half-width is within this fraction of "
+            "the estimate (default {default}) ...", type=float, metavar="REL", check=_positive),
+        "window": _TrackerOption(
+            "... for N predictions in a row, each estimate inside the current interval "
+            "(default {default})", type=int, metavar="N", check=_at_least_one),
+        "prefilter": _TrackerOption(
+            "low-pass every signal at this multiple of the run's highest structural "
+            "frequency before the fit, e.g. 3, when q, q', q'' carry noise (measured data): "
+            "less errors-in-variables bias; default {default}: none (a flow solver's own "
+            "structural state is noise-free)", type=float, metavar="MULTIPLE",
+            check=_prefilter),
+    }
+
+
+def add_tracker_arguments(parser: argparse.ArgumentParser, names: Iterable[str] | None = None,
+                          *, from_recording: bool = False) -> None:
+    """Add the identification options ``names`` (default: all of them, in the message's
+    order; ``demo`` offers ``fixed_lags`` only). With ``from_recording`` every option
+    defaults to None: the value the recording holds (None is never a value typed)."""
+    table = _option_table()
+    names = list(table) if names is None else list(names)
+    unknown = sorted(set(names) - set(table))
+    if unknown:
+        raise ValueError(f"The tracker options must be some of {{{', '.join(table)}}}. "
+                         f"Got {unknown} instead.")
+    defaults = tracker_defaults()
+    for name in names:
+        option, default = table[name], defaults[name]
+        parser.add_argument(option_flag(name), dest=name, type=option.type,
+                            choices=option.choices, metavar=option.metavar,
+                            default=None if from_recording else default,
+                            help=option.help.format(default=default))
+
+
+def refused_options(values: dict) -> list[str]:
+    """The options of ``values`` whose check refuses them with the others (the rational
+    model's lag roots under another ``model``, a prefilter for the coupled one)."""
+    refused = []
+    for name, option in _option_table().items():
+        if option.check is None:
+            continue
+        try:
+            option.check(option_flag(name), values[name], values)
+        except UsageError:
+            refused.append(name)
+    return refused
+
+
+def tracker_defaults() -> dict:
+    """The identification options as the command line gives them when none is typed:
+    RunTracker's own defaults, the one source of the command line's."""
+    from flutterscope.tracker import RunTracker
+
+    parameters = inspect.signature(RunTracker).parameters
+    return {name: parameters[name].default for name in _option_table()}
+
+
+def tracker_options(args: argparse.Namespace) -> dict:
+    """The RunTracker options of the command line, checked now rather than when a run joins.
+
+    An option the command does not offer (``demo`` offers ``--fixed-lags`` only) takes its
+    default, unchecked (RunTracker's defaults are valid).
+    """
+    table = _option_table()
+    offered = {name: getattr(args, name) for name in table if hasattr(args, name)}
+    checked = {**tracker_defaults(), **offered}
+    for name, value in offered.items():
+        check = table[name].check
+        if check is not None:
+            checked[name] = check(option_flag(name), value, offered)
+    return checked
+
+
+def fixed_lags(text, model: str | None) -> tuple[float, ...] | None:
+    """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed).
+
+    ``text`` as typed (``"0.05,0.2"``, ``"estimated"``) or already parsed (recorded roots).
+
+    ``model`` is the command's ``--model``; None for a command without that option
+    (``demo``), whose model is the rational one: its message does not mention ``--model``.
+    """
+    from flutterscope.tracker import check_fixed_lags
+
+    if text is None or text == "estimated":
+        return None
+    try:
+        roots = [float(part) for part in text.split(",")] if isinstance(text, str) else text
+        return check_fixed_lags(roots, model or "rational")
+    except ValueError as error:
+        with_model = "" if model is None else " with --model rational"
+        raise UsageError(f"--fixed-lags expects comma-separated distinct reduced frequencies "
+                         f"> 0{with_model}; got {text!r} ({error})") from None
+
+
+def settings_message(options: dict):
+    """The ``TrackerSettings`` message of :func:`tracker_options` (the field of each is the
+    option's name)."""
+    from flutterscope.wire import flutterscope_pb2 as pb
+
+    return pb.TrackerSettings(**{**options, "fixed_lags": options["fixed_lags"] or ()})
+
+
+def settings_options(settings) -> dict:
+    """The RunTracker options of a recorded ``TrackerSettings`` (inverse of
+    :func:`settings_message`)."""
+    options = {field.name: getattr(settings, field.name)
+               for field in settings.DESCRIPTOR.fields}
+    options["fixed_lags"] = tuple(options["fixed_lags"]) or None
+    return options
