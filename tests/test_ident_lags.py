@@ -374,6 +374,27 @@ def test_the_kaufman_jacobian_is_the_residual_derivative_at_a_zero_residual(acce
                                atol=1e-4 * np.abs(differences).max())
 
 
+def test_lag_term_shares_are_the_unweighted_terms_of_the_full_design(acceptance):
+    # The shares come from the projection's own lag rows and coefficients; the reference
+    # rebuilds every column through rational_design and weighs the rows alike, although
+    # the fit forgets (the forgetting weights order the fit, not the shares).
+    samples = samples_of(excited(acceptance, 3, 1, 2), acceptance.dt)
+    rows = np.arange(5, samples.n_samples, 2)
+    weights = np.sqrt(0.99 ** np.arange(rows.size - 1, -1, -1.0))
+    problem = _Projection(samples, acceptance.condition, rows, weights, True)
+    lags = np.array([0.05, 0.2, 0.6])
+    theta, _ = problem.solve(lags)
+    design, targets = rational_design(samples, lags, acceptance.condition,
+                                      use_acceleration=True)
+    first = 3 * samples.n_modes  # q, (b/V) q', (b/V)^2 q''
+    blocks = [slice(first + j * samples.n_modes, first + (j + 1) * samples.n_modes)
+              for j in range(lags.size)]
+    expected = [np.sqrt(np.mean((design[rows][:, block] @ theta[:, block].T) ** 2))
+                for block in blocks] / np.sqrt(np.mean(targets[rows] ** 2))
+    np.testing.assert_allclose(problem.lag_term_shares(lags), expected, rtol=1e-12)
+    assert np.all(expected > 1e-3)  # every term carries force here: the check bites
+
+
 def test_bic_keeps_the_smaller_root_set_unless_the_larger_fits_clearly_better(acceptance):
     # Two candidates of one estimate: a third root that lowers the residual by a hair (noise)
     # loses; one that halves it wins.

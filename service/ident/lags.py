@@ -220,7 +220,8 @@ class _Projection:
 
     The columns ``q, (b/V) q', (b/V)^2 q''`` do not depend on the roots: they are
     factored once (``F = Q R``), and each trial projects the lag columns ``L`` and the
-    targets off them, so a trial solves only the small ``(I - Q Q^T) L`` problem.
+    targets off them, so a trial solves only the small ``(I - Q Q^T) L`` problem. One
+    projection serves every root set on its rows (also the refit after a drop).
     """
 
     def __init__(self, samples, condition, rows, weights, use_acceleration):
@@ -228,6 +229,7 @@ class _Projection:
         self.weights = weights[:, None]
         self.use_acceleration = use_acceleration
         targets = samples.force[rows] / condition.dynamic_pressure
+        self.target_rms = np.sqrt(np.mean(targets**2))
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
         self.targets = self.weights * targets / self.output_scale
@@ -236,11 +238,14 @@ class _Projection:
         self.basis, self.triangle = np.linalg.qr(self.weights * fixed[rows])
         self.projected_targets = self.targets - self.basis @ (self.basis.T @ self.targets)
         self.n_evaluations = 0
+        # The last solve: its roots, unweighted lag rows, lag basis and lag solution.
+        self._last = None
 
     def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
         self.n_evaluations += 1
-        lag_columns = self._lag_columns(lags)
+        lag_rows = self._lag_rows(lags)
+        lag_columns = self.weights * lag_rows
         projected = lag_columns - self.basis @ (self.basis.T @ lag_columns)
         lag_basis, lag_triangle = np.linalg.qr(projected)
         lag_solution, *_ = np.linalg.lstsq(
@@ -249,14 +254,21 @@ class _Projection:
         fixed_solution, *_ = np.linalg.lstsq(
             self.triangle, self.basis.T @ (self.targets - lag_columns @ lag_solution), rcond=None)
         solution = np.vstack([fixed_solution, lag_solution])
-        self._last = (np.array(lags, dtype=float), lag_basis, lag_solution)
+        self._last = (np.array(lags, dtype=float), lag_rows, lag_basis, lag_solution)
         return (solution * self.output_scale).T, residual
 
-    def _lag_columns(self, lags: np.ndarray) -> np.ndarray:
-        """The weighted lag columns ``L`` of the rows, shape (n_rows, n_lags n_modes)."""
+    def _solved(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The solve at ``lags`` (lag rows, lag basis, lag solution): the last one's when it
+        was at ``lags`` (``least_squares`` evaluates ``r(x)`` before its Jacobian)."""
+        if self._last is None or not np.array_equal(self._last[0], lags):
+            self.solve(lags)
+        return self._last[1:]
+
+    def _lag_rows(self, lags: np.ndarray) -> np.ndarray:
+        """The unweighted lag columns of the rows, shape (n_rows, n_lags n_modes)."""
         states = lag_states(self.samples, lags, self.condition.time_scale,
                             use_acceleration=self.use_acceleration)
-        return self.weights * states.reshape(self.samples.n_samples, -1)[self.rows]
+        return states.reshape(self.samples.n_samples, -1)[self.rows]
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
         return self.solve(np.exp(log_lags))[1].ravel()
@@ -272,13 +284,11 @@ class _Projection:
         solve: about two residuals' work instead of the ``n_lags`` of a difference Jacobian.
         """
         lags = np.exp(log_lags)
-        if not np.array_equal(self._last[0], lags):  # (least_squares evaluates r(x) first)
-            self.solve(lags)
-        _, lag_basis, lag_solution = self._last
+        _, lag_basis, lag_solution = self._solved(lags)
         n_rows, n_modes, n_lags = len(self.rows), self.samples.n_modes, len(lags)
         steps = np.exp(np.array([_LOG_STEP, -_LOG_STEP]))
         # Columns of root j at +h and -h are blocks 2j and 2j + 1 (each n_modes wide).
-        shifted = self._lag_columns(np.outer(lags, steps).ravel()).reshape(
+        shifted = (self.weights * self._lag_rows(np.outer(lags, steps).ravel())).reshape(
             n_rows, n_lags, 2, n_modes)
         derivative = (shifted[:, :, 0] - shifted[:, :, 1]) / (2 * _LOG_STEP)
         blocks = lag_solution.reshape(n_lags, n_modes, -1)
@@ -290,21 +300,21 @@ class _Projection:
         # Residual layout (row, output) flattened, one column per root.
         return -moved.reshape(n_rows, n_lags, -1).transpose(0, 2, 1).reshape(-1, n_lags)
 
+    def lag_term_shares(self, lags: np.ndarray) -> np.ndarray:
+        """RMS of each lag term ``A_{j+2} y_j`` over the RMS of ``f / q1``, shape (n_lags,).
 
-def _lag_term_shares(samples, condition, rows, lags, theta, use_acceleration) -> np.ndarray:
-    """RMS of each lag term ``A_{j+2} y_j`` over the RMS of ``f / q1``, shape (n_lags,)."""
-    regressors, targets = rational_design(samples, lags, condition,
-                                          use_acceleration=use_acceleration)
-    regressors, targets = regressors[rows], targets[rows]
-    n_modes = samples.n_modes
-    first = n_modes * (2 + int(use_acceleration))
-    force = np.sqrt(np.mean(targets**2))
-    terms = [
-        np.sqrt(np.mean((regressors[:, block] @ theta[:, block].T) ** 2))
-        for block in (slice(first + j * n_modes, first + (j + 1) * n_modes)
-                      for j in range(len(lags)))
-    ]
-    return np.array(terms) / force if force > 0 else np.zeros(len(lags))
+        Over the rows, unweighted (the forgetting weights only order the fit), from the
+        solve at ``lags``: its lag rows and coefficients.
+        """
+        lag_rows, _, lag_solution = self._solved(lags)
+        if not self.target_rms > 0:
+            return np.zeros(len(lags))
+        coefficients = lag_solution * self.output_scale  # (n_lags n_modes, n_outputs)
+        n_modes = self.samples.n_modes
+        blocks = [slice(j * n_modes, (j + 1) * n_modes) for j in range(len(lags))]
+        terms = [np.sqrt(np.mean((lag_rows[:, block] @ coefficients[block]) ** 2))
+                 for block in blocks]
+        return np.array(terms) / self.target_rms
 
 
 def _superfluous_roots(shares, log_lags, increments, band) -> tuple[np.ndarray, str]:
@@ -409,11 +419,23 @@ def estimate_lags(
     LagEstimate
     """
     initial, rows = _check(samples, condition, initial, bounds, rows)
-    n_lags = initial.size
-    n_parameters = samples.n_modes * (2 + int(use_acceleration) + n_lags)
-    degrees_of_freedom = rows.size * samples.n_modes - n_parameters * samples.n_modes - n_lags
     weights = np.sqrt(forgetting_factor ** np.arange(rows.size - 1, -1, -1.0))
     problem = _Projection(samples, condition, rows, weights, use_acceleration)
+    return _estimate(problem, initial, bounds, max_evaluations)
+
+
+def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, float],
+              max_evaluations: int) -> LagEstimate:
+    """:func:`estimate_lags` from checked, sorted ``initial`` roots on ``problem``'s rows.
+
+    After a drop the kept roots are fitted again on the same ``problem`` (its factored
+    root-independent columns); its evaluation count runs on, so ``n_evaluations`` is every
+    evaluation since ``problem`` was made.
+    """
+    samples, rows = problem.samples, problem.rows
+    n_lags = initial.size
+    n_parameters = samples.n_modes * (2 + int(problem.use_acceleration) + n_lags)
+    degrees_of_freedom = rows.size * samples.n_modes - n_parameters * samples.n_modes - n_lags
     initial_residual = problem.solve(initial)[1]
     initial_cost = float(np.sum(initial_residual**2))
 
@@ -440,25 +462,20 @@ def estimate_lags(
     log_lags = np.log(lags)
     if result.status <= 0:
         return fall_back(f"the optimizer stopped: {result.message}")
-    theta, residual = problem.solve(lags)
+    residual = problem.solve(lags)[1]
     superfluous, why = _superfluous_roots(
-        _lag_term_shares(samples, condition, rows, lags, theta, use_acceleration),
-        log_lags, result.x[1:], (low, high))
+        problem.lag_term_shares(lags), log_lags, result.x[1:], (low, high))
     if superfluous.size == n_lags:
         return fall_back(f"no root is pinned by the data ({lags}: {why})")
     if superfluous.size:
         # Fewer roots describe the data: drop the superfluous ones and fit the others again.
         logger.info("lag roots %s dropped (%s): estimating without them", lags[superfluous], why)
-        kept = estimate_lags(samples, condition, initial=np.delete(lags, superfluous),
-                             use_acceleration=use_acceleration, rows=rows,
-                             forgetting_factor=forgetting_factor, bounds=bounds,
-                             max_evaluations=max_evaluations)
+        kept = _estimate(problem, np.delete(lags, superfluous), bounds, max_evaluations)
         if not kept.converged:
             return fall_back(f"after dropping {lags[superfluous]} ({why}): {kept.reason}")
         return dataclasses.replace(
             kept, initial=initial, initial_cost=initial_cost,
             dropped=np.concatenate([lags[superfluous], kept.dropped]),
-            n_evaluations=problem.n_evaluations + kept.n_evaluations,
         )
     # Central differences in ln beta_j: the Jacobian and d Theta / d ln beta_j.
     jacobian = np.empty((rows.size, samples.n_modes, n_lags))
