@@ -10,11 +10,17 @@ multiplied by ``q2``.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import scipy.linalg
 from flutterscope.ident.data import RunCondition
 from flutterscope.model.flutter import Eigenproblem, statespace_eigenproblem
-from flutterscope.model.statespace import RationalAerodynamics
+from flutterscope.model.statespace import (
+    RationalAerodynamics,
+    aeroelastic_system_unchecked,
+    validate_aeroelastic_inputs,
+)
 
 #: Smallest |z| used in ``ln(z) / dt``: history states of an FIR loop sit at z = 0.
 _SMALLEST_MULTIPLIER = 1e-300
@@ -42,6 +48,86 @@ def rational_eigenproblem(
         aerodynamics,
         condition.reference_length,
     )
+
+
+class RationalEigenproblems:
+    """Closures of :func:`rational_eigenproblem` for many coefficient sets of one model.
+
+    A prediction interval closes the loop of some 200 perturbed copies of one fit (two per
+    one-sigma direction): same structure, same shapes, mostly the same lag roots, other
+    numbers. The checks of :func:`rational_eigenproblem` run once here, on the nominal
+    model; :meth:`eigenproblem` then builds each copy without them, on the nominal's
+    aerodynamic states where the roots are the nominal's, and its closure does not check
+    velocity and density (the caller's sweep is checked). Every number equals that of
+    :func:`rational_eigenproblem` to the bit.
+
+    Parameters
+    ----------
+    roger_coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
+        The nominal ``A0, A1, A2, A3, ...`` of ``f / q1`` [-].
+    lags : ndarray, shape (n_lags,)
+        The nominal ``beta_j`` [-].
+    condition : RunCondition
+        Structure and ``b``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`rational_eigenproblem`, for the nominal model.
+    """
+
+    def __init__(
+        self, roger_coefficients: np.ndarray, lags: np.ndarray, condition: RunCondition
+    ) -> None:
+        self.lags = np.asarray(lags, dtype=float).reshape(-1)
+        self.nominal = RationalAerodynamics.from_roger(roger_coefficients, self.lags)
+        self.reference_length = condition.reference_length
+        self.structure = validate_aeroelastic_inputs(
+            condition.mass,
+            condition.damping,
+            condition.stiffness,
+            self.nominal,
+            self.reference_length,
+        )
+
+    def eigenproblem(
+        self, roger_coefficients: np.ndarray, lags: np.ndarray | None = None
+    ) -> Eigenproblem:
+        """The closure of one copy; nothing is checked.
+
+        Parameters
+        ----------
+        roger_coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
+            Finite, shaped like the nominal's [-].
+        lags : ndarray, shape (n_lags,), optional
+            Positive roots, as many as the nominal's [-]; default the nominal's (their
+            aerodynamic states are then shared, not built again).
+
+        Returns
+        -------
+        callable ``(velocity [m/s], density [kg/m^3]) -> (eigenvalues, shapes)``
+            As :func:`rational_eigenproblem`'s, for ``velocity > 0`` and ``density >= 0``.
+        """
+        if lags is None:
+            aerodynamics = self.nominal.with_roger_coefficients(roger_coefficients, self.lags)
+        else:
+            aerodynamics = RationalAerodynamics.from_roger(roger_coefficients, lags)
+        return partial(_closed_loop_modes, self.structure, aerodynamics, self.reference_length)
+
+
+def _closed_loop_modes(
+    structure: tuple[np.ndarray, np.ndarray, np.ndarray],
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+    velocity: float,
+    density: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues [1/s] and ``q`` part of the eigenvectors of the appendix-A system."""
+    system = aeroelastic_system_unchecked(
+        structure, aerodynamics, reference_length, velocity, 0.5 * density * velocity**2
+    )
+    eigenvalues, eigenvectors = np.linalg.eig(system)
+    return eigenvalues, eigenvectors[: structure[0].shape[0], :]
 
 
 def structure_first_order_hold(condition: RunCondition) -> tuple[np.ndarray, ...]:

@@ -40,10 +40,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
+from flutterscope.ident.closedloop import RationalEigenproblems
 from flutterscope.ident.data import RunCondition
-from flutterscope.ident.models import ForceModel
+from flutterscope.ident.models import ForceModel, RationalModel
 from flutterscope.model.flutter import structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
 from scipy.stats import t as student
@@ -279,20 +281,41 @@ class _Sensitivity:
         norms = np.linalg.norm(factor, axis=0)
         keep = norms > 0
         self.velocity = condition.velocity
+        perturbed_eigenproblem = self.perturbed_eigenproblems(model, condition)
         steps = list(_RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep])
         self.perturbed = [
             (
-                model.eigenproblem(coefficients + step * direction.reshape(coefficients.shape),
-                                   condition),
-                model.eigenproblem(coefficients - step * direction.reshape(coefficients.shape),
-                                   condition),
+                perturbed_eigenproblem(coefficients + step * direction.reshape(coefficients.shape)),
+                perturbed_eigenproblem(coefficients - step * direction.reshape(coefficients.shape)),
             )
             for step, direction in zip(steps, factor[:, keep].T, strict=True)
         ]
-        for step, pair in _lag_directions(model, condition):
+        for step, pair in _lag_directions(model, perturbed_eigenproblem):
             steps.append(step)
             self.perturbed.append(pair)
         self.steps = np.array(steps)
+
+    @staticmethod
+    def perturbed_eigenproblems(model: ForceModel, condition: RunCondition):
+        """``(coefficients, lags=None) -> Eigenproblem``: ``model.eigenproblem`` on
+        ``condition`` for the perturbed copies of the fit, with the same numbers.
+
+        A rational model's copies (all but the lag directions on its roots) are built
+        through :class:`~flutterscope.ident.closedloop.RationalEigenproblems`: checked once,
+        not once a copy as its public path does (about 200 copies a prediction).
+        """
+        if not isinstance(model, RationalModel):
+            return partial(model.eigenproblem, condition=condition)
+        # RationalModel.eigenproblem's own mapping of Theta to Roger's coefficients and roots.
+        regressor = model.regressor_
+        eigenproblems = RationalEigenproblems(
+            regressor.roger_coefficients(model.coefficients_), regressor.lags, condition
+        )
+
+        def perturbed_eigenproblem(coefficients, lags=None):
+            return eigenproblems.eigenproblem(regressor.roger_coefficients(coefficients), lags)
+
+        return perturbed_eigenproblem
 
     def gradient(self, eigenvalues: np.ndarray, density: float) -> np.ndarray:
         """d zeta / d (one-sigma direction), shape (n_directions, n_roots)."""
@@ -339,13 +362,15 @@ class _Sensitivity:
         return float(np.sqrt(np.sum((gradient / slope) ** 2)))
 
 
-def _lag_directions(model: ForceModel, condition: RunCondition):
+def _lag_directions(model: ForceModel, perturbed_eigenproblem):
     """``(step, (plus, minus))`` along each one-sigma direction of estimated lag roots.
 
     With ``C_u`` the covariance of ``u = ln beta`` (:mod:`flutterscope.ident.lags`) and
     ``C_u = R R^T``, direction ``r_i`` moves the roots to ``beta exp(+-h r_i)`` and the
     coefficients by ``+-h (d Theta / d u) r_i``: the least-squares refit that goes with
     the roots. Nothing when the lags are fixed or their estimate did not converge.
+    ``perturbed_eigenproblem(coefficients, lags)`` closes the loop of a copy
+    (:meth:`_Sensitivity.perturbed_eigenproblems`).
     """
     estimate = getattr(model, "lag_estimate_", None)
     if estimate is None or not estimate.converged:
@@ -364,8 +389,8 @@ def _lag_directions(model: ForceModel, condition: RunCondition):
         step = _LAG_STEP / size
         change = np.tensordot(direction, estimate.coefficient_gradient, axes=1)
         directions.append((step, tuple(
-            model.eigenproblem(coefficients + sign * step * change, condition,
-                               lags=lags * np.exp(sign * step * direction))
+            perturbed_eigenproblem(coefficients + sign * step * change,
+                                   lags=lags * np.exp(sign * step * direction))
             for sign in (1.0, -1.0)
         )))
     return directions

@@ -1,0 +1,121 @@
+"""Cost of one prediction with its interval: perturbed copies checked once against each time.
+
+:func:`~flutterscope.ident.prediction.predict` closes the loop of two perturbed copies of
+the fit per one-sigma direction (one per parameter and lag root: 198 copies for the
+default model on the four BAH modes). The copies go through
+:class:`~flutterscope.ident.closedloop.RationalEigenproblems`, which checks the structure
+and aerodynamics once and shares the nominal's lag states; the reference,
+:class:`ReferenceSensitivity`, is the path before (commit 8e4bd00): every copy through the
+model's public ``eigenproblem``, which checks the same structure, builds Roger's state
+space anew and checks velocity and density at every call. Both must give the same
+prediction to the bit.
+
+Cases: the default :class:`~flutterscope.ident.models.RationalModel` (lag roots estimated)
+fitted on the exact response to white force of the four elastic BAH modes (6 periods) and
+of Jones' section (10 periods), a 31-point grid to 1.5 times the exact flutter pressure.
+Timed: ``damping_intervals=False`` (the flutter interval alone: the tracker's call) and
+the full prediction (the damping band at every grid point too). The machine is shared:
+each figure is the best of ``REPEATS`` timings, the two paths alternating.
+"""
+
+from __future__ import annotations
+
+import timeit
+from contextlib import contextmanager
+from functools import partial
+
+import numpy as np
+from flutterscope.ident import prediction
+from flutterscope.ident.models import RationalModel
+
+from tests.ident_simulation import (
+    acceptance_run,
+    bah_section,
+    run_setting,
+    samples_of,
+    white_force_response,
+)
+
+REPEATS = 7
+N_POINTS = 31
+FIELDS = ("dynamic_pressure", "frequency", "damping_ratio", "damping_ratio_low",
+          "damping_ratio_high", "flutter_dynamic_pressure", "flutter_low", "flutter_high",
+          "flutter_frequency", "flutter_mode", "current_frequency", "current_damping_ratio",
+          "quantile")
+
+
+class ReferenceSensitivity(prediction._Sensitivity):
+    """The interval's copies as before: each through ``model.eigenproblem``, all checks."""
+
+    @staticmethod
+    def perturbed_eigenproblems(model, condition):
+        return partial(model.eigenproblem, condition=condition)
+
+
+@contextmanager
+def reference_copies():
+    """``predict`` with :class:`ReferenceSensitivity` while inside."""
+    current = prediction._Sensitivity
+    prediction._Sensitivity = ReferenceSensitivity
+    try:
+        yield
+    finally:
+        prediction._Sensitivity = current
+
+
+def fitted_case(run, periods: float):
+    signals = white_force_response(run.section, run.run_pressure, run.dt,
+                                   np.random.default_rng(0), 1, run.n_samples(periods))
+    model = RationalModel().fit(samples_of(signals, run.dt), run.condition)
+    return model, run.condition, np.linspace(0.0, 1.5 * run.flutter, N_POINTS)
+
+
+def identical(first: prediction.Prediction, second: prediction.Prediction) -> bool:
+    """Every field equal to the bit (``None`` alike)."""
+    for name in FIELDS:
+        a, b = getattr(first, name), getattr(second, name)
+        if (a is None) != (b is None):
+            return False
+        if a is not None and np.asarray(a).tobytes() != np.asarray(b).tobytes():
+            return False
+    return True
+
+
+def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float, float]:
+    """Best timings [s] of ``predict`` with the copies checked once, then as before."""
+    def run():
+        prediction.predict(model, condition, grid, damping_intervals=damping_intervals)
+
+    def reference():
+        with reference_copies():
+            run()
+
+    times = {run: [], reference: []}
+    for _ in range(REPEATS):
+        for action in times:
+            times[action].append(timeit.timeit(action, number=1))
+    return min(times[run]), min(times[reference])
+
+
+def main() -> None:
+    cases = (("BAH, 4 modes", run_setting(bah_section(), upper=1e6), 6),
+             ("Jones, 2 modes", acceptance_run(), 10))
+    print("| case | copies | flutter interval: before | after | ratio "
+          "| with damping bands: before | after | ratio | identical |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, run, periods in cases:
+        model, condition, grid = fitted_case(run, periods)
+        copies = 2 * len(prediction._Sensitivity(model, condition).steps)
+        cells = []
+        for damping_intervals in (False, True):
+            after, before = best_seconds(model, condition, grid, damping_intervals)
+            cells.append(f"{1e3 * before:.1f} ms | {1e3 * after:.1f} ms | {before / after:.2f}x")
+        result = prediction.predict(model, condition, grid)
+        with reference_copies():
+            expected = prediction.predict(model, condition, grid)
+        print(f"| {name} | {copies} | {' | '.join(cells)} | "
+              f"{'yes' if identical(result, expected) else 'NO'} |")
+
+
+if __name__ == "__main__":
+    main()
