@@ -118,6 +118,7 @@ def test_feeding_samples_one_by_one_gives_the_offline_replay_bit_for_bit(jones):
         RationalModel,
         lambda: RationalModel(prefilter_cutoff=1.7),
         lambda: RationalModel(estimate_lags=False),
+        lambda: RationalModel(regression="instrumental_variables"),
         lambda: MimoModel(order=3, autoregressive=1),
     ):
         offline = make().reset(jones["condition"]).update(samples)

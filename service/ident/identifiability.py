@@ -8,9 +8,9 @@ information matrix that is singular up to round-off and fits the data perfectly 
 coefficients that predict nonsense at other dynamic pressures.
 
 The test works on the *scaled* data information ``G = D^-1/2 Phi W Phi^T D^-1/2`` with
-``D = diag(Phi W Phi^T)``, so it does not depend on the units of the regressors. It is
-recovered from the RLS square root (``P = S S^T``, so ``P^-1 = S^-T S^-1``) less the prior
-ridge the RLS started from, so that never-excited directions show as ~0, not as the prior.
+``D = diag(Phi W Phi^T)``, so it does not depend on the units of the regressors. It is the
+fit's information (for the RLS ``P^-1 = S^-T S^-1``) less the prior ridge the fit started
+from, so that never-excited directions show as ~0, not as the prior.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class Identifiability:
 
 
 def assess_information(
-    sqrt_covariance: np.ndarray,
+    information: np.ndarray,
     information_diagonal: np.ndarray,
     effective_samples: float,
     names: list[str],
@@ -54,12 +54,12 @@ def assess_information(
     prior_weight: np.ndarray,
     tolerance: float,
 ) -> Identifiability:
-    """Rank and conditioning of the information matrix of an RLS fit.
+    """Rank and conditioning of the information matrix of a recursive fit.
 
     Parameters
     ----------
-    sqrt_covariance : ndarray, shape (n_parameters, n_parameters)
-        ``S`` with ``P = S S^T``.
+    information : ndarray, shape (n_parameters, n_parameters)
+        ``Phi W Phi^T + diag(prior_weight)``, the fit's information (its prior included).
     information_diagonal : ndarray, shape (n_parameters,)
         ``diag(Phi W Phi^T)``, the data's own excitation of each regressor.
     effective_samples : float
@@ -92,10 +92,9 @@ def assess_information(
             n_parameters - silent.size,
             n_parameters,
         )
-    # Data information alone: P^-1 = S^-T S^-1 minus the (decayed) prior ridge, so that
-    # directions the data never excited show as ~0, not as the prior.
-    inverse_root = np.linalg.inv(sqrt_covariance)
-    information = inverse_root.T @ inverse_root - np.diag(prior_weight)
+    # Data information alone: minus the (decayed) prior ridge, so that directions the data
+    # never excited show as ~0, not as the prior.
+    information = information - np.diag(prior_weight)
     scale = 1.0 / np.sqrt(information_diagonal)
     eigenvalues = np.linalg.eigvalsh(scale[:, None] * information * scale)[::-1]
     reciprocal_condition = float(max(eigenvalues[-1], 0.0) / eigenvalues[0])

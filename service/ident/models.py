@@ -17,6 +17,7 @@ its ``fit`` estimates them once on the whole batch.)
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
 from functools import cached_property
@@ -25,15 +26,26 @@ import numpy as np
 from flutterscope.ident.closedloop import fir_eigenproblem, rational_eigenproblem
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.identifiability import Identifiability, assess_information
-from flutterscope.ident.lags import LAG_BAND, MIN_SEPARATION, LagEstimate, estimate_lags
+from flutterscope.ident.iv import RecursiveInstrumentalVariables, batch_instrumental_variables
+from flutterscope.ident.lags import (
+    LAG_BAND,
+    MIN_SEPARATION,
+    LagEstimate,
+    estimate_lags,
+    rational_design,
+)
 from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
-from flutterscope.ident.rls import RecursiveLeastSquares
+from flutterscope.ident.rls import RecursiveLeastSquares, SharedRegressorFit
 from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues
 from flutterscope.model.statespace import modal_properties
 
 #: Butterworth order of the optional common prefilter.
 PREFILTER_ORDER = 4
+#: How the rational model's coefficients are fitted (its ``regression`` option).
+REGRESSIONS = ("least_squares", "instrumental_variables")
+#: Central-difference step in ``ln beta`` for the IV coefficients' gradient in the roots.
+_INSTRUMENTAL_LAG_STEP = 1e-5
 
 
 def _check_integer(owner: str, name: str, value: object, minimum: int) -> int:
@@ -148,21 +160,25 @@ class _RegressionEstimator:
         energy = np.sum(regressors**2, axis=0)
         if energy.max() == 0.0:
             return  # still at rest: nothing sets a scale yet
-        self.rls_ = RecursiveLeastSquares(
-            n_parameters=n_parameters,
-            n_outputs=self.regressor_.n_modes,
-            forgetting_factor=self.forgetting_factor,
-            prior_information=self.relative_prior * np.maximum(energy, 1e-6 * energy.max()),
-        )
+        self.rls_ = self._new_fit(self.relative_prior * np.maximum(energy, 1e-6 * energy.max()))
         for row in self._warm_up:
             self.rls_.update(*row)
         self._warm_up = []
+
+    def _new_fit(self, prior_information: np.ndarray) -> SharedRegressorFit:
+        """The recursive fit of the rows, from ``prior_information`` (n_parameters,)."""
+        return RecursiveLeastSquares(
+            n_parameters=self.regressor_.n_parameters,
+            n_outputs=self.regressor_.n_modes,
+            forgetting_factor=self.forgetting_factor,
+            prior_information=prior_information,
+        )
 
     def fit(self, samples: Samples, condition: RunCondition) -> _RegressionEstimator:
         """``reset(condition)`` then ``update(samples)``."""
         return self.reset(condition).update(samples)
 
-    def _fitted(self) -> RecursiveLeastSquares:
+    def _fitted(self) -> SharedRegressorFit:
         if not hasattr(self, "regressor_"):
             raise NotFittedError(f"{type(self).__name__} is not fitted: call fit or reset first")
         if self.rls_ is None:
@@ -197,7 +213,7 @@ class _RegressionEstimator:
             )
         rls = self._fitted()
         return assess_information(
-            rls.sqrt_covariance_,
+            rls.information_,
             rls.information_diagonal_,
             rls.effective_samples_,
             self.regressor_.names,
@@ -296,6 +312,13 @@ class RationalModel(ForceModel):
         relative change from the roots in use: the flutter prediction is insensitive to
         such moves (its coefficients refit absorbs them). Noisy data, whose roots jitter
         by about their standard deviation, usually go on to ``max_lag_samples``.
+    regression : {"least_squares", "instrumental_variables"}, default "least_squares"
+        How the coefficients are fitted. Instrumental variables
+        (:mod:`flutterscope.ident.iv`; instruments the previous row, ``q''`` its own) remove
+        most of the errors-in-variables bias that noise on ``q, q'`` gives least squares,
+        at a larger variance; for measured or noisy structural signals. Noise-free signals
+        (a coupled CFD run integrates its own ``q``) need least squares. The lag roots are
+        still estimated by least squares (variable projection).
 
     Attributes
     ----------
@@ -306,7 +329,8 @@ class RationalModel(ForceModel):
     coefficients_ : ndarray, shape (n_modes, n_modes (2 + use_acceleration + n_lags))
     roger_coefficients_ : ndarray, shape (3 + n_lags, n_modes, n_modes)
         ``A0, A1, A2, A3, ...`` [-].
-    rls_ : RecursiveLeastSquares
+    rls_ : RecursiveLeastSquares or RecursiveInstrumentalVariables
+        The recursive fit of the coefficients (``regression``).
     identifiable_ : bool
     reason_ : str
     """
@@ -324,6 +348,7 @@ class RationalModel(ForceModel):
         lag_estimation_periods: float = 1.0,
         max_lag_samples: int = 2**17,
         lag_tolerance: float = 0.01,
+        regression: str = "least_squares",
     ) -> None:
         self.lags = lags
         self.estimate_lags = estimate_lags
@@ -335,6 +360,7 @@ class RationalModel(ForceModel):
         self.lag_estimation_periods = lag_estimation_periods
         self.max_lag_samples = max_lag_samples
         self.lag_tolerance = lag_tolerance
+        self.regression = regression
 
     def _check_options(self) -> None:
         lags = np.asarray(self.lags, dtype=float).reshape(-1)
@@ -372,6 +398,11 @@ class RationalModel(ForceModel):
             raise ValueError(
                 "The 'lag_tolerance' parameter of RationalModel must be a relative change "
                 f">= 0; got {tolerance!r} instead"
+            )
+        if self.regression not in REGRESSIONS:
+            raise ValueError(
+                f"The 'regression' parameter of RationalModel must be one of {REGRESSIONS}; "
+                f"got {self.regression!r} instead"
             )
 
     def reset(self, condition: RunCondition) -> RationalModel:
@@ -463,6 +494,9 @@ class RationalModel(ForceModel):
             for start in starts
         ]
         estimate = min(candidates, key=lambda e: (not e.converged, self._criterion(e)))
+        if self.regression == "instrumental_variables" and estimate.converged:
+            estimate = dataclasses.replace(estimate, coefficient_gradient=(
+                self._instrumental_gradient(stored, rows, estimate.lags)))
         self.lag_estimate_ = estimate
         settled = _roots_settled(self.lags_, estimate, self.lag_tolerance)
         if estimate.converged:
@@ -481,6 +515,34 @@ class RationalModel(ForceModel):
             self._next_lag_estimate = doubled
         else:
             self._next_lag_estimate, self._stored = None, []
+
+    def _instrumental_gradient(self, stored: Samples, rows: np.ndarray,
+                               lags: np.ndarray) -> np.ndarray:
+        """``d Theta / d ln beta_j`` of the instrumental-variable fit, shape (n_lags, n_modes,
+        n_parameters), by central differences of its batch form on the rows the recursive fit
+        uses (each instrumented by the one before).
+
+        The variable projection's gradient is that of the least-squares refit; moving the IV
+        coefficients along it widens the interval by a bias term that is not uncertainty
+        (3-4x on noisy BAH runs).
+        """
+        n_modes = self.condition_.n_modes
+        own = slice(2 * n_modes, 3 * n_modes) if self.use_acceleration else slice(0)
+
+        def coefficients(roots: np.ndarray) -> np.ndarray:
+            regressors, targets = rational_design(stored, roots, self.condition_,
+                                                  use_acceleration=self.use_acceleration)
+            regressors, targets = regressors[rows], targets[rows]
+            instruments = regressors[:-1].copy()
+            instruments[:, own] = regressors[1:, own]
+            return batch_instrumental_variables(regressors[1:], targets[1:], instruments)
+
+        steps = _INSTRUMENTAL_LAG_STEP * np.eye(lags.size)
+        return np.array([
+            (coefficients(lags * np.exp(step)) - coefficients(lags * np.exp(-step)))
+            / (2 * _INSTRUMENTAL_LAG_STEP)
+            for step in steps
+        ])
 
     def _criterion(self, estimate: LagEstimate) -> float:
         """Schwarz's criterion (BIC) of an estimate's fit, to choose between starts that
@@ -501,6 +563,20 @@ class RationalModel(ForceModel):
         if self.prefilter_cutoff is None:
             return stored
         return _low_passed(stored, self._new_prefilter())
+
+    def _new_fit(self, prior_information: np.ndarray) -> SharedRegressorFit:
+        if self.regression == "least_squares":
+            return super()._new_fit(prior_information)
+        # q'' instruments itself (module docstring of flutterscope.ident.iv).
+        n_modes = self.regressor_.n_modes
+        acceleration = range(2 * n_modes, 3 * n_modes) if self.use_acceleration else ()
+        return RecursiveInstrumentalVariables(
+            n_parameters=self.regressor_.n_parameters,
+            n_outputs=n_modes,
+            forgetting_factor=self.forgetting_factor,
+            prior_information=prior_information,
+            own_instruments=tuple(acceleration),
+        )
 
     def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
         return RationalRegressor(

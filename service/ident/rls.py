@@ -57,7 +57,104 @@ def _check_positive(name: str, value: float, upper: float | None = None) -> floa
     return value
 
 
-class RecursiveLeastSquares:
+class SharedRegressorFit:
+    """What every shared-regressor fit has: options, prior and the covariance of ``Theta``.
+
+    A subclass keeps ``sqrt_covariance_`` (``S`` with ``covariance_ = S S^T``, the
+    inverse-information factor), ``residual_cost_``, ``effective_samples_`` and
+    ``n_samples_seen_``, and defines ``reset``; the parameter covariance
+    ``kron(residual_variance_, S S^T)`` follows from them alike for
+    :class:`RecursiveLeastSquares` and the instrumental-variable fit
+    (:mod:`flutterscope.ident.iv`). ``__init__`` checks and stores the options of
+    :class:`RecursiveLeastSquares` (its docstring gives them), then calls ``reset``.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_parameters: int,
+        n_outputs: int,
+        forgetting_factor: float = 1.0,
+        prior_information: float = 1e-8,
+    ) -> None:
+        if int(n_parameters) < 1 or int(n_outputs) < 1:
+            raise ValueError(
+                f"{type(self).__name__} needs n_parameters >= 1 and n_outputs >= 1; "
+                f"got {n_parameters} and {n_outputs}"
+            )
+        self.n_parameters = int(n_parameters)
+        self.n_outputs = int(n_outputs)
+        self.forgetting_factor = _check_positive("forgetting_factor", forgetting_factor, 1.0)
+        prior = np.broadcast_to(np.asarray(prior_information, dtype=float), (self.n_parameters,))
+        if not np.all(np.isfinite(prior) & (prior > 0)):
+            raise ValueError(
+                "The 'prior_information' parameter must be positive and finite (a scalar or "
+                f"one value per parameter); got {prior_information!r} instead"
+            )
+        self.prior_information = prior.copy()
+        self.reset()
+
+    def update_many(self, regressors: np.ndarray, targets: np.ndarray) -> SharedRegressorFit:
+        """``update`` for each row in order: shapes (n, n_parameters) and (n, n_outputs)."""
+        regressors = np.asarray(regressors, dtype=float)
+        targets = np.asarray(targets, dtype=float)
+        expected = (regressors.shape[0], self.n_outputs)
+        if regressors.ndim != 2 or regressors.shape[1] != self.n_parameters:
+            raise ValueError(
+                f"regressors must have shape (n, {self.n_parameters}); found {regressors.shape}"
+            )
+        if targets.shape != expected:
+            raise ValueError(f"targets must have shape {expected}; found {targets.shape}")
+        for regressor, target in zip(regressors, targets, strict=True):
+            self.update(regressor, target)
+        return self
+
+    @property
+    def covariance_(self) -> np.ndarray:
+        """``P = S S^T``, shape (n_parameters, n_parameters): inverse information."""
+        return self.sqrt_covariance_ @ self.sqrt_covariance_.T
+
+    @property
+    def prior_weight_(self) -> np.ndarray:
+        """``lambda^n delta``: what is left of the prior in the information, (n_parameters,)."""
+        return self.prior_information * self.forgetting_factor**self.n_samples_seen_
+
+    @property
+    def residual_variance_(self) -> np.ndarray:
+        """Residual covariance ``J / (n_eff - n_parameters)``, shape (n_outputs, n_outputs).
+
+        Raises ``ValueError`` while there are not more samples than parameters.
+        """
+        degrees_of_freedom = self.effective_samples_ - self.n_parameters
+        if degrees_of_freedom <= 0:
+            raise ValueError(
+                f"residual variance needs more than {self.n_parameters} effective samples; "
+                f"found {self.effective_samples_:.1f}"
+            )
+        return self.residual_cost_ / degrees_of_freedom
+
+    @property
+    def parameter_covariance_(self) -> np.ndarray:
+        """Covariance of ``vec(Theta)`` (row-major), ``kron(residual_variance_, P)``.
+
+        Shape (n_outputs * n_parameters, n_outputs * n_parameters).
+        """
+        return np.kron(self.residual_variance_, self.covariance_)
+
+    def parameter_covariance_factor(self) -> np.ndarray:
+        """``L`` with ``L L^T = parameter_covariance_``: ``kron(chol(Sigma_e), S)``.
+
+        Its columns are one-standard-deviation directions of ``vec(Theta)`` (row-major),
+        shape (n_outputs * n_parameters, n_outputs * n_parameters).
+        """
+        residual = self.residual_variance_
+        # eigh instead of cholesky: a noise-free fit may have a singular residual covariance.
+        values, vectors = np.linalg.eigh(residual)
+        root = vectors * np.sqrt(np.clip(values, 0.0, None))
+        return np.kron(root, self.sqrt_covariance_)
+
+
+class RecursiveLeastSquares(SharedRegressorFit):
     """Shared-regressor RLS with forgetting, Potter square-root covariance.
 
     Parameters
@@ -89,31 +186,6 @@ class RecursiveLeastSquares:
     effective_samples_ : float
         ``sum_k lambda^(n-k)``; equals ``n_samples_seen_`` when ``lambda = 1``.
     """
-
-    def __init__(
-        self,
-        *,
-        n_parameters: int,
-        n_outputs: int,
-        forgetting_factor: float = 1.0,
-        prior_information: float = 1e-8,
-    ) -> None:
-        if int(n_parameters) < 1 or int(n_outputs) < 1:
-            raise ValueError(
-                "RecursiveLeastSquares needs n_parameters >= 1 and n_outputs >= 1; "
-                f"got {n_parameters} and {n_outputs}"
-            )
-        self.n_parameters = int(n_parameters)
-        self.n_outputs = int(n_outputs)
-        self.forgetting_factor = _check_positive("forgetting_factor", forgetting_factor, 1.0)
-        prior = np.broadcast_to(np.asarray(prior_information, dtype=float), (self.n_parameters,))
-        if not np.all(np.isfinite(prior) & (prior > 0)):
-            raise ValueError(
-                "The 'prior_information' parameter must be positive and finite (a scalar or "
-                f"one value per parameter); got {prior_information!r} instead"
-            )
-        self.prior_information = prior.copy()
-        self.reset()
 
     def reset(self) -> RecursiveLeastSquares:
         """Forget every sample: back to the prior."""
@@ -188,31 +260,6 @@ class RecursiveLeastSquares:
         self.n_samples_seen_ += 1
         return self
 
-    def update_many(self, regressors: np.ndarray, targets: np.ndarray) -> RecursiveLeastSquares:
-        """:meth:`update` for each row in order: shapes (n, n_parameters) and (n, n_outputs)."""
-        regressors = np.asarray(regressors, dtype=float)
-        targets = np.asarray(targets, dtype=float)
-        expected = (regressors.shape[0], self.n_outputs)
-        if regressors.ndim != 2 or regressors.shape[1] != self.n_parameters:
-            raise ValueError(
-                f"regressors must have shape (n, {self.n_parameters}); found {regressors.shape}"
-            )
-        if targets.shape != expected:
-            raise ValueError(f"targets must have shape {expected}; found {targets.shape}")
-        for regressor, target in zip(regressors, targets, strict=True):
-            self.update(regressor, target)
-        return self
-
-    @property
-    def covariance_(self) -> np.ndarray:
-        """``P = S S^T``, shape (n_parameters, n_parameters): inverse information."""
-        return self.sqrt_covariance_ @ self.sqrt_covariance_.T
-
-    @property
-    def prior_weight_(self) -> np.ndarray:
-        """``lambda^n delta``: what is left of the prior in the information, (n_parameters,)."""
-        return self.prior_information * self.forgetting_factor**self.n_samples_seen_
-
     @property
     def information_diagonal_(self) -> np.ndarray:
         """``diag(Phi W Phi^T)`` without the prior, shape (n_parameters,): excitation per regressor.
@@ -228,41 +275,6 @@ class RecursiveLeastSquares:
         """``P^-1 = Phi W Phi^T + diag(lambda^n delta)``, shape (n_parameters, n_parameters)."""
         inverse_root = np.linalg.inv(self.sqrt_covariance_)
         return inverse_root.T @ inverse_root
-
-    @property
-    def residual_variance_(self) -> np.ndarray:
-        """Residual covariance ``J / (n_eff - n_parameters)``, shape (n_outputs, n_outputs).
-
-        Raises ``ValueError`` while there are not more samples than parameters.
-        """
-        degrees_of_freedom = self.effective_samples_ - self.n_parameters
-        if degrees_of_freedom <= 0:
-            raise ValueError(
-                f"residual variance needs more than {self.n_parameters} effective samples; "
-                f"found {self.effective_samples_:.1f}"
-            )
-        return self.residual_cost_ / degrees_of_freedom
-
-    @property
-    def parameter_covariance_(self) -> np.ndarray:
-        """Covariance of ``vec(Theta)`` (row-major), ``kron(residual_variance_, P)``.
-
-        Shape (n_outputs * n_parameters, n_outputs * n_parameters).
-        """
-        return np.kron(self.residual_variance_, self.covariance_)
-
-    def parameter_covariance_factor(self) -> np.ndarray:
-        """``L`` with ``L L^T = parameter_covariance_``: ``kron(chol(Sigma_e), S)``.
-
-        Its columns are one-standard-deviation directions of ``vec(Theta)`` (row-major),
-        shape (n_outputs * n_parameters, n_outputs * n_parameters).
-        """
-        residual = self.residual_variance_
-        # eigh instead of cholesky: a noise-free fit may have a singular residual covariance.
-        values, vectors = np.linalg.eigh(residual)
-        root = vectors * np.sqrt(np.clip(values, 0.0, None))
-        return np.kron(root, self.sqrt_covariance_)
-
 
 def batch_least_squares(
     regressors: np.ndarray,

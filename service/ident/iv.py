@@ -1,0 +1,213 @@
+"""Exponentially weighted instrumental variables over one shared regressor.
+
+Noise on the regressors (``q, q'`` measured with noise) biases least squares: the
+information ``Phi^T Phi`` carries the noise's own variance and shrinks the coefficients
+(errors in variables; ``bench_ident_noise_channels``: 1 % noise on ``q`` moves the BAH
+wing's flutter dynamic pressure by -9 to -10 %). Instrumental variables replace the
+left factor of the normal equations by instruments ``z_k``, correlated with the regressor's
+signal but not with its noise or the output's::
+
+    Theta  such that  sum_k w_k (y_k - Theta phi_k) z_k^T = 0
+    Theta^T = A^-1 B,   A = sum_k w_k z_k phi_k^T + D,   B = sum_k w_k z_k y_k^T
+
+(Söderström & Stoica, *System Identification*, 1989, ch. 8; ``w_k = lambda^(n-k)``,
+``D = lambda^n diag(delta)`` the prior ridge). The instrument of a row is the regression row
+one step earlier: white noise at the earlier sample is independent of the current one's.
+Columns listed in ``own_instruments`` instrument themselves (the rational model's ``q''``
+columns: under white forcing ``q''`` is nearly uncorrelated with its own past, a weak
+instrument, while noise on ``q''`` does not bias the fit). The first row only primes the
+instrument.
+
+The estimator runs the least-squares fit of the same rows alongside
+(:class:`~flutterscope.ident.rls.RecursiveLeastSquares`) and keeps the weighted sums
+``sum w z [z; phi; y]^T`` (one rank-1 update per sample, fixed memory); ``Theta`` is solved
+when read. The least-squares fit supplies what IV leaves unchanged or needs precisely:
+the regressors' information (identifiability is the same question) and the residual cost,
+without cancellation: for any ``Theta``, with ``H = Phi^T W Phi + D``::
+
+    sum_k w_k e_k e_k^T = J_LS + (Theta - Theta_LS) H (Theta - Theta_LS)^T - Theta D Theta^T
+
+(``J_LS`` the RLS's cost, its ridge term included). Forming the cost from the sums instead
+loses all precision on noise-free data, where the residual is many orders below the target.
+The covariance is the IV sandwich::
+
+    cov(Theta_i^T) = sigma_i^2 A^-1 (Z^T W Z + D) A^-T
+
+with ``sigma_i^2`` the residual variance of output ``i``: the RLS's Kronecker structure and,
+when the instruments are the regressors themselves, exactly its ``P``. With forgetting the
+weights are used once, as in the RLS's ``P``.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+from flutterscope.ident.rls import RecursiveLeastSquares, SharedRegressorFit
+from scipy.linalg import cho_factor, lu_factor, lu_solve
+from scipy.linalg.blas import dger as _dger
+
+
+class RecursiveInstrumentalVariables(SharedRegressorFit):
+    """Shared-regressor instrumental variables, instruments the previous row.
+
+    The interface of :class:`~flutterscope.ident.rls.RecursiveLeastSquares` (``update``,
+    ``coefficients_``, covariance and residual attributes), so a model can use either.
+
+    Parameters
+    ----------
+    n_parameters, n_outputs, forgetting_factor, prior_information
+        As for :class:`~flutterscope.ident.rls.RecursiveLeastSquares`; the prior
+        ``delta`` is the ridge ``D`` on ``A`` and on the instruments' information.
+    own_instruments : sequence of int, default ()
+        Regressor columns that instrument themselves (current value, not the previous
+        row's).
+
+    Attributes
+    ----------
+    coefficients_ : ndarray, shape (n_outputs, n_parameters)
+        ``Theta``.
+    least_squares_ : RecursiveLeastSquares
+        The least-squares fit of the same rows (its information and cost serve the IV fit).
+    n_samples_seen_ : int
+        Rows in the fit (every update but the first).
+    effective_samples_ : float
+        ``sum_k lambda^(n-k)`` over those rows.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_parameters: int,
+        n_outputs: int,
+        forgetting_factor: float = 1.0,
+        prior_information: float = 1e-8,
+        own_instruments: tuple[int, ...] = (),
+    ) -> None:
+        super().__init__(n_parameters=n_parameters, n_outputs=n_outputs,
+                         forgetting_factor=forgetting_factor,
+                         prior_information=prior_information)
+        own = np.asarray(own_instruments, dtype=int).reshape(-1)
+        if np.any((own < 0) | (own >= self.n_parameters)):
+            raise ValueError(
+                f"The 'own_instruments' parameter must list regressor columns in "
+                f"[0, {self.n_parameters}); got {own_instruments!r} instead"
+            )
+        self.own_instruments = own
+
+    def reset(self) -> RecursiveInstrumentalVariables:
+        """Forget every sample: back to the prior."""
+        n, m = self.n_parameters, self.n_outputs
+        self.least_squares_ = RecursiveLeastSquares(
+            n_parameters=n, n_outputs=m, forgetting_factor=self.forgetting_factor,
+            prior_information=self.prior_information,
+        )
+        # sum w z [z; phi; y]^T, Fortran order for dger in place.
+        self._sums = np.zeros((n, 2 * n + m), order="F")
+        self._row = np.zeros(2 * n + m)  # [z; phi; y] of the current sample
+        self._previous: np.ndarray | None = None
+        self._forget_solution()
+        return self
+
+    def update(self, regressor: np.ndarray, target: np.ndarray) -> RecursiveInstrumentalVariables:
+        """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,)."""
+        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
+            raise ValueError(
+                f"RecursiveInstrumentalVariables.update needs a regressor of "
+                f"{self.n_parameters} values and a target of {self.n_outputs}; found "
+                f"{len(regressor)} and {len(target)}"
+            )
+        n = self.n_parameters
+        if self._previous is None:
+            self._previous = np.array(regressor, dtype=float)
+            return self
+        row = self._row
+        row[:n] = self._previous
+        row[self.own_instruments] = regressor[self.own_instruments]
+        row[n : 2 * n] = regressor
+        row[2 * n :] = target
+        self._previous[:] = regressor
+        if self.forgetting_factor != 1.0:
+            self._sums *= self.forgetting_factor
+        # (dger alpha, x, y, incx, incy, a, overwrite_x, overwrite_y, overwrite_a: in place)
+        _dger(1.0, row[:n], row, 1, 1, self._sums, 0, 0, 1)
+        self.least_squares_.update(regressor, target)
+        self._forget_solution()
+        return self
+
+    def _forget_solution(self) -> None:
+        for name in ("_factored", "coefficients_", "sqrt_covariance_", "residual_cost_"):
+            self.__dict__.pop(name, None)
+
+    @property
+    def n_samples_seen_(self) -> int:
+        """Rows in the fit (every update but the first)."""
+        return self.least_squares_.n_samples_seen_
+
+    @property
+    def effective_samples_(self) -> float:
+        """``sum_k lambda^(n-k)`` over those rows."""
+        return self.least_squares_.effective_samples_
+
+    @cached_property
+    def _factored(self):
+        """LU factors of ``A = Z^T W Phi + D`` (not symmetric: no Cholesky)."""
+        n = self.n_parameters
+        return lu_factor(self._sums[:, n : 2 * n] + np.diag(self.prior_weight_))
+
+    @cached_property
+    def coefficients_(self) -> np.ndarray:
+        """``Theta = (A^-1 B)^T``, shape (n_outputs, n_parameters) (read-only)."""
+        theta = lu_solve(self._factored, self._sums[:, 2 * self.n_parameters :]).T
+        theta.flags.writeable = False
+        return theta
+
+    @cached_property
+    def sqrt_covariance_(self) -> np.ndarray:
+        """``S = A^-1 L`` with ``L L^T = Z^T W Z + D``: ``S S^T`` is the IV sandwich ``P``,
+        shape (n_parameters, n_parameters) (read-only)."""
+        n = self.n_parameters
+        root, _ = cho_factor(self._sums[:, :n] + np.diag(self.prior_weight_), lower=True)
+        factor = lu_solve(self._factored, np.tril(root))
+        factor.flags.writeable = False
+        return factor
+
+    @property
+    def information_(self) -> np.ndarray:
+        """The regressors' information ``Phi^T W Phi + D`` (the least-squares fit's), shape
+        (n_parameters, n_parameters): identifiability is judged on it, as without IV."""
+        return self.least_squares_.information_
+
+    @property
+    def information_diagonal_(self) -> np.ndarray:
+        """``diag(Phi^T W Phi)``, shape (n_parameters,): excitation per regressor."""
+        return self.least_squares_.information_diagonal_
+
+    @cached_property
+    def residual_cost_(self) -> np.ndarray:
+        """Weighted sum of residual outer products at ``Theta``, shape (n_outputs, n_outputs),
+        from the least-squares cost (module docstring)."""
+        least_squares = self.least_squares_
+        theta = self.coefficients_
+        change = theta - least_squares.coefficients_
+        prior = theta * self.prior_weight_
+        cost = (least_squares.residual_cost_ + change @ least_squares.information_ @ change.T
+                - prior @ theta.T)
+        return 0.5 * (cost + cost.T)
+
+
+def batch_instrumental_variables(
+    regressors: np.ndarray, targets: np.ndarray, instruments: np.ndarray
+) -> np.ndarray:
+    """``Theta`` with ``sum_k (y_k - Theta phi_k) z_k^T = 0``: the plain batch reference.
+
+    Parameters
+    ----------
+    regressors, instruments : ndarray, shape (n_samples, n_parameters)
+    targets : ndarray, shape (n_samples, n_outputs)
+
+    Returns
+    -------
+    ndarray, shape (n_outputs, n_parameters)
+    """
+    return np.linalg.solve(instruments.T @ regressors, instruments.T @ targets).T
