@@ -15,11 +15,14 @@ fitted on the exact response to white force of the four elastic BAH modes (6 per
 of Jones' section (10 periods), a 31-point grid to 1.5 times the exact flutter pressure.
 Timed: ``damping_intervals=False`` (the flutter interval alone: the tracker's call) and
 the full prediction (the damping band at every grid point too). The machine is shared:
-each figure is the best of ``REPEATS`` timings, the two paths alternating.
+each figure is the best of ``REPEATS`` timings of the process's CPU time (one BLAS thread;
+wall time under other sessions' load is mostly waiting), the two paths alternating.
 """
 
 from __future__ import annotations
 
+import os
+import time
 import timeit
 from contextlib import contextmanager
 from functools import partial
@@ -82,7 +85,7 @@ def identical(first: prediction.Prediction, second: prediction.Prediction) -> bo
 
 
 def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float, float]:
-    """Best timings [s] of ``predict`` with the copies checked once, then as before."""
+    """Best CPU times [s] of ``predict`` with the copies checked once, then as before."""
     def run():
         prediction.predict(model, condition, grid, damping_intervals=damping_intervals)
 
@@ -93,13 +96,17 @@ def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float
     times = {run: [], reference: []}
     for _ in range(REPEATS):
         for action in times:
-            times[action].append(timeit.timeit(action, number=1))
+            times[action].append(timeit.Timer(action, timer=time.process_time).timeit(1))
     return min(times[run]), min(times[reference])
 
 
 def main() -> None:
     cases = (("BAH, 4 modes", run_setting(bah_section(), upper=1e6), 6),
              ("Jones, 2 modes", acceptance_run(), 10))
+    print(f"CPU time per prediction, best of {REPEATS}; load average at start: "
+          f"{os.getloadavg()[0]:.2f}; "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+    print()
     print("| case | copies | flutter interval: before | after | ratio "
           "| with damping bands: before | after | ratio | identical |")
     print("|---|---|---|---|---|---|---|---|---|")

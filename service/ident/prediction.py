@@ -39,6 +39,7 @@ estimate is unbiased; the tests check its coverage against independent noise see
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
@@ -46,7 +47,7 @@ import numpy as np
 from flutterscope.ident.closedloop import RationalEigenproblems
 from flutterscope.ident.data import RunCondition
 from flutterscope.ident.models import ForceModel, RationalModel
-from flutterscope.model.flutter import structural_eigenvalues, trace_branches
+from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
 from scipy.stats import t as student
 
@@ -296,13 +297,17 @@ class _Sensitivity:
         self.steps = np.array(steps)
 
     @staticmethod
-    def perturbed_eigenproblems(model: ForceModel, condition: RunCondition):
+    def perturbed_eigenproblems(
+        model: ForceModel, condition: RunCondition
+    ) -> Callable[..., Eigenproblem]:
         """``(coefficients, lags=None) -> Eigenproblem``: ``model.eigenproblem`` on
         ``condition`` for the perturbed copies of the fit, with the same numbers.
 
-        A rational model's copies (all but the lag directions on its roots) are built
-        through :class:`~flutterscope.ident.closedloop.RationalEigenproblems`: checked once,
-        not once a copy as its public path does (about 200 copies a prediction).
+        A rational model's copies are built through
+        :class:`~flutterscope.ident.closedloop.RationalEigenproblems`: checked once, not
+        once a copy as the public path does (about 200 copies a prediction of the default
+        model on four modes), and those on the model's own roots (all but the lag
+        directions') share its lag states.
         """
         if not isinstance(model, RationalModel):
             return partial(model.eigenproblem, condition=condition)
