@@ -1,26 +1,27 @@
-"""What an instrumental-variable fit would gain against the errors-in-variables bias.
+"""Instrumental variables against least squares on noisy structural signals.
 
-Not a flutterscope estimator (yet): a batch check of the next step for noisy structural
-signals. The rows of the default rational model (``flutterscope.ident.lags.rational_design``,
-with the lag roots the model estimates on the noise-free run, so only the coefficient fit
-differs) are fitted by least squares and by instrumental variables
-``Theta = (Z^T Phi)^-1 Z^T Y``, instruments ``Z`` the rows ``d`` samples earlier except the
-``q''`` columns, which instrument themselves: white forcing makes ``q''`` nearly uncorrelated
-with its own past (a weak instrument), and noise on ``q''`` does not bias the fit
-(``bench_ident_noise_channels``). Noise on ``q, q'`` at an earlier sample is independent of
-the current row's, so those columns lose their bias. Same data as
-``bench_ident_noise_channels``: 1 % noise on every channel, 60 slowest periods (BAH) and 10
-(Jones), three realizations. The in-run baseline is least squares on the same rows.
+``RationalModel(regression="instrumental_variables")`` against the default least-squares
+fit on the same samples: 1 % Gaussian noise on every channel (q, q', q'', f), white force on
+every mode, a run at 50 % of the exact flutter dynamic pressure, lag roots estimated (the
+default), 30 seeds per row (each its own force and noise). For each truth system and run
+length: the flutter dynamic pressure's error against the exact value (the truth system's
+eigenvalues; mean, standard deviation, median of its magnitude), the median half-width of
+the 95 % interval and how many intervals contain the exact value (nominal 95 %). The BAH
+rows also run both fits behind ``--prefilter 3``. The in-run baseline is least squares on
+the same samples.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from flutterscope.ident.lags import rational_design
-from flutterscope.ident.models import RationalModel
-from flutterscope.model.flutter import structural_eigenvalues, trace_branches
+from concurrent.futures import ProcessPoolExecutor
 
-from bench.bench_ident_noise_channels import N_REALIZATIONS, NOISE
+import numpy as np
+from flutterscope.ident.models import RationalModel
+from flutterscope.ident.prediction import predict
+from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.tracker import prefilter_cutoff
+from tqdm import tqdm
+
 from tests.ident_simulation import (
     acceptance_run,
     add_noise,
@@ -30,57 +31,64 @@ from tests.ident_simulation import (
     white_force_response,
 )
 
-DELAYS = (1, 2, 4)
+N_SEEDS = 30
+NOISE = 0.01
+REGRESSIONS = ("least_squares", "instrumental_variables")
+#: (truth, periods of the slowest mode, --prefilter multiple or 0)
+ROWS = (
+    ("jones", 3, 0), ("jones", 10, 0),
+    ("bah", 10, 0), ("bah", 30, 0), ("bah", 60, 0), ("bah", 30, 3),
+)
 
 
-def flutter_error(model: RationalModel, coefficients: np.ndarray, run) -> float:
-    """Relative error of the flutter dynamic pressure of ``coefficients`` (n_modes,
-    n_parameters) in ``model``'s regression (its roots and layout)."""
+def truth(name: str):
+    return acceptance_run() if name == "jones" else run_setting(bah_section(), upper=1e6)
+
+
+def outcome(name: str, periods: float, prefilter: float, seed: int) -> dict[str, tuple]:
+    """``(relative error, relative half-width, covered)`` of each regression on one seed."""
+    run = truth(name)
     condition = run.condition
-    eigenproblem = model.eigenproblem(coefficients, condition)
+    signals = white_force_response(run.section, run.run_pressure, run.dt,
+                                   np.random.default_rng(seed), 1, run.n_samples(periods))
+    noisy = samples_of(add_noise(signals, NOISE, np.random.default_rng(100 + seed)), run.dt)
+    cutoff = prefilter_cutoff(structural_eigenvalues(condition.mass, condition.damping,
+                                                     condition.stiffness), prefilter)
     grid = np.linspace(0.0, 1.5 * run.flutter, 31)
-    diagram = trace_branches(
-        eigenproblem, np.full_like(grid, condition.velocity), 2 * grid / condition.velocity**2,
-        structural_eigenvalues(condition.mass, condition.damping, condition.stiffness),
-    )
-    flutter = diagram.flutter
-    return np.nan if flutter is None else flutter.dynamic_pressure / run.flutter - 1
-
-
-def instrumental_fit(regressors: np.ndarray, targets: np.ndarray, delay: int,
-                     acceleration: slice) -> np.ndarray:
-    """``(Z^T Phi)^-1 Z^T Y`` with ``Z`` the rows ``delay`` earlier, ``q''`` columns current."""
-    instruments = regressors[:-delay].copy()
-    current = regressors[delay:]
-    instruments[:, acceleration] = current[:, acceleration]
-    return np.linalg.solve(instruments.T @ current, instruments.T @ targets[delay:]).T
+    found = {}
+    for regression in REGRESSIONS:
+        model = RationalModel(regression=regression, prefilter_cutoff=cutoff).fit(noisy,
+                                                                                 condition)
+        prediction = predict(model, condition, grid, damping_intervals=False)
+        if prediction.flutter_dynamic_pressure is None:
+            found[regression] = (np.nan, np.nan, False)
+            continue
+        low, high = prediction.flutter_low, prediction.flutter_high
+        found[regression] = (prediction.flutter_dynamic_pressure / run.flutter - 1,
+                             0.5 * (high - low) / run.flutter, bool(low <= run.flutter <= high))
+    return found
 
 
 def main() -> None:
-    cases = (("bah", run_setting(bah_section(), upper=1e6), 60), ("jones", acceptance_run(), 10))
-    print("| truth, periods | least squares | " + " | ".join(
-        f"IV, instruments {d} sample{'s' if d > 1 else ''} earlier" for d in DELAYS) + " |")
-    print("|---|---|" + "---|" * len(DELAYS))
-    for name, run, periods in cases:
-        condition = run.condition
-        n_modes = condition.n_modes
-        acceleration = slice(2 * n_modes, 3 * n_modes)
-        errors = {key: [] for key in ("ls", *DELAYS)}
-        for seed in range(N_REALIZATIONS):
-            signals = white_force_response(run.section, run.run_pressure, run.dt,
-                                           np.random.default_rng(seed), 1, run.n_samples(periods))
-            model = RationalModel().fit(samples_of(signals, run.dt), condition)
-            noisy = samples_of(add_noise(signals, NOISE, np.random.default_rng(100 + seed)),
-                               run.dt)
-            regressors, targets = rational_design(noisy, model.lags_, condition,
-                                                  use_acceleration=True)
-            least_squares = np.linalg.lstsq(regressors, targets, rcond=None)[0].T
-            errors["ls"].append(flutter_error(model, least_squares, run))
-            for delay in DELAYS:
-                errors[delay].append(flutter_error(
-                    model, instrumental_fit(regressors, targets, delay, acceleration), run))
-        cells = [", ".join(f"{100 * e:+.2f} %" for e in errors[key]) for key in errors]
-        print(f"| {name}, {periods} | " + " | ".join(cells) + " |")
+    jobs = [(row, seed) for row in ROWS for seed in range(N_SEEDS)]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        results = list(tqdm(pool.map(outcome, *zip(*[(*row, seed) for row, seed in jobs],
+                                                   strict=True)),
+                            total=len(jobs), desc="seeds", leave=False))
+    print("| truth, periods, prefilter | fit | error mean | error std | median abs error | "
+          "median 95 % half-width | intervals containing the exact value |")
+    print("|---|---|---|---|---|---|---|")
+    for index, (name, periods, prefilter) in enumerate(ROWS):
+        seeds = results[index * N_SEEDS : (index + 1) * N_SEEDS]
+        for regression in REGRESSIONS:
+            error, half_width, covered = (np.array(values, dtype=float)
+                                          for values in zip(*(s[regression] for s in seeds),
+                                                            strict=True))
+            print(f"| {name}, {periods}, {f'--prefilter {prefilter}' if prefilter else 'none'} "
+                  f"| {regression.replace('_', ' ')} | {100 * np.nanmean(error):+.2f} % "
+                  f"| {100 * np.nanstd(error):.2f} % | {100 * np.nanmedian(np.abs(error)):.2f} % "
+                  f"| {100 * np.nanmedian(half_width):.2f} % "
+                  f"| {int(np.nansum(covered))} of {len(seeds)} |")
 
 
 if __name__ == "__main__":

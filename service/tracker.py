@@ -72,6 +72,17 @@ def check_prefilter(prefilter, model: str, name: str = "prefilter") -> float:
     return value
 
 
+def check_instruments(instruments, model: str, name: str = "instruments") -> bool:
+    """``instruments`` as a bool, or ValueError naming ``name``; only the rational model has
+    an instrumental-variable fit."""
+    if not isinstance(instruments, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False; got {instruments!r}")
+    if instruments and model != "rational":
+        raise ValueError(f"{name}: the instrumental-variable fit applies to the rational model "
+                         f"only; got model {model!r}")
+    return bool(instruments)
+
+
 def prefilter_cutoff(structural_roots: np.ndarray, prefilter: float) -> float | None:
     """The ``--prefilter`` multiple as a cutoff [rad/s]: times the highest structural
     frequency ``|lambda|`` of ``structural_roots`` [1/s] (the structure's own modes, from
@@ -81,7 +92,8 @@ def prefilter_cutoff(structural_roots: np.ndarray, prefilter: float) -> float | 
 
 def make_estimator(name: str, *, has_acceleration: bool,
                    fixed_lags: tuple[float, ...] | None = None,
-                   prefilter_cutoff: float | None = None):
+                   prefilter_cutoff: float | None = None,
+                   instruments: bool = False):
     """A fresh, unfitted estimator for ``--model NAME``.
 
     Parameters
@@ -99,16 +111,21 @@ def make_estimator(name: str, *, has_acceleration: bool,
     prefilter_cutoff : float, optional
         Low-pass every channel at this frequency [rad/s] before the fit (the force models'
         ``prefilter_cutoff``): less errors-in-variables bias from noise on ``q, q', q''``.
+    instruments : bool, default False
+        Fit the rational model's coefficients by instrumental variables
+        (``RationalModel(regression="instrumental_variables")``): most of that bias removed,
+        at a larger variance. Only the rational model has it.
     """
     from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
 
     fixed_lags = check_fixed_lags(fixed_lags, name)
+    check_instruments(instruments, name)
     cutoff = {"prefilter_cutoff": prefilter_cutoff}
     if name == "rational":
-        if fixed_lags is None:
-            return RationalModel(use_acceleration=has_acceleration, **cutoff)
-        return RationalModel(use_acceleration=has_acceleration, lags=fixed_lags,
-                             estimate_lags=False, **cutoff)
+        regression = "instrumental_variables" if instruments else "least_squares"
+        lags = {} if fixed_lags is None else {"lags": fixed_lags, "estimate_lags": False}
+        return RationalModel(use_acceleration=has_acceleration, regression=regression,
+                             **lags, **cutoff)
     elif name == "mimo":
         return MimoModel(order=4, **cutoff)
     elif name == "mimo0":
@@ -232,6 +249,10 @@ class RunTracker:
         Low-pass every channel at this multiple of the run's highest structural frequency
         (``M, K`` of the run) before the fit, e.g. 3 for noisy ``q, q', q''`` (measured
         data); 0: none, right for a flow solver's own structural state.
+    instruments : bool, default False
+        Fit the rational model by instrumental variables instead of least squares, for
+        noisy ``q, q'`` (see :func:`make_estimator`); least squares is right for a flow
+        solver's own structural state.
     predict_every : int, default 500
         Samples between two predictions (counted since the estimator's last start).
     estimate_every : int, default 250
@@ -264,6 +285,7 @@ class RunTracker:
         model: str = "rational",
         fixed_lags: tuple[float, ...] | None = None,
         prefilter: float = 0.0,
+        instruments: bool = False,
         predict_every: int = 500,
         estimate_every: int = 250,
         grid_points: int = 41,
@@ -284,6 +306,7 @@ class RunTracker:
             )
         self.fixed_lags = check_fixed_lags(fixed_lags, model)
         self.prefilter = check_prefilter(prefilter, model)
+        self.instruments = check_instruments(instruments, model)
         condition = run.condition
         self._structural_roots = structural_eigenvalues(condition.mass, condition.damping,
                                                         condition.stiffness)
@@ -406,7 +429,8 @@ class RunTracker:
             self.monitor_.reset()
         self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration,
                                          fixed_lags=self.fixed_lags,
-                                         prefilter_cutoff=self._prefilter_cutoff)
+                                         prefilter_cutoff=self._prefilter_cutoff,
+                                         instruments=self.instruments)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
         # A run followed from its first step starts from rest, as the regressors assume;

@@ -16,9 +16,10 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.session import free_port
 from service_runs import PublishedRun, jones_run
 
-# Not the defaults (500, 250, estimated lag roots, 0.01, 5): each one changes a number.
+# Not the defaults (500, 250, estimated lag roots, 0.01, 5, least squares): each one changes
+# a number.
 WATCH_OPTIONS = ["--predict-every", "250", "--estimate-every", "125", "--fixed-lags",
-                 "0.05,0.2,0.6", "--window", "3", "--tolerance", "0.02"]
+                 "0.05,0.2,0.6", "--window", "3", "--tolerance", "0.02", "--instruments"]
 N_STEPS = 1100
 
 
@@ -58,7 +59,7 @@ def test_the_recording_holds_the_settings_the_service_ran_with(watched):
     settings = read_settings(path)
     assert settings.model == "rational" and list(settings.fixed_lags) == [0.05, 0.2, 0.6]
     assert (settings.predict_every, settings.estimate_every, settings.window) == (250, 125, 3)
-    assert settings.tolerance == 0.02
+    assert settings.tolerance == 0.02 and settings.instruments
 
 
 def test_analyze_without_options_repeats_the_published_predictions_bit_for_bit(watched,
@@ -86,6 +87,14 @@ def test_a_typed_option_overrides_the_recorded_one_and_is_reported(watched, caps
     document, line = analyze_json(capsys, str(path), "--fixed-lags", "estimated")
     assert line == ("analyze: the service's recorded settings, except --fixed-lags estimated "
                     "typed here (recorded --fixed-lags 0.05,0.2,0.6)")
+    assert document["flutter"]["dynamic_pressure"] != published[-1].flutter_dynamic_pressure
+
+
+def test_least_squares_typed_over_a_recording_made_with_instruments(watched, capsys):
+    path, published = watched
+    document, line = analyze_json(capsys, str(path), "--no-instruments")
+    assert line == ("analyze: the service's recorded settings, except --no-instruments typed "
+                    "here (recorded --instruments)")
     assert document["flutter"]["dynamic_pressure"] != published[-1].flutter_dynamic_pressure
 
 
@@ -123,7 +132,7 @@ def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
     line = capsys.readouterr().out.splitlines()[1]
     assert line == ("service settings (watch --record): --model rational --fixed-lags "
                     "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
-                    "--window 3 --prefilter 0")
+                    "--window 3 --prefilter 0 --instruments")
 
 
 def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():
@@ -135,13 +144,15 @@ def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():
 
     settings = pb.TrackerSettings(model="rational", fixed_lags=[0.05, 0.2, 0.6],
                                   predict_every=250, estimate_every=125, tolerance=0.02,
-                                  window=3, prefilter=3.0)
+                                  window=3, prefilter=3.0, instruments=True)
     options, typed = typed_options(build_parser().parse_args(
         ["analyze", "x.mcap", "--model", "coupled"]))
     merged, _ = analysis_options(options, typed, settings)
     assert merged["model"] == "coupled"
     assert merged["fixed_lags"] is None and merged["prefilter"] == 0.0
+    assert merged["instruments"] is False
     assert (merged["predict_every"], merged["window"]) == (250, 3)  # the others as recorded
     kept, _ = analysis_options(*typed_options(build_parser().parse_args(
         ["analyze", "x.mcap", "--model", "mimo"])), settings)
     assert kept["fixed_lags"] is None and kept["prefilter"] == 3.0  # mimo takes a prefilter
+    assert kept["instruments"] is False  # ... but not instruments

@@ -4,11 +4,13 @@ unchanged, and its default is RunTracker's."""
 
 import inspect
 
-from flutterscope.cli import build_parser
+import pytest
+from flutterscope.cli import UsageError, build_parser
 from flutterscope.cli.analyze import typed_options
 from flutterscope.cli.tracker_options import (
     settings_message,
     settings_options,
+    shown,
     tracker_defaults,
     tracker_options,
 )
@@ -17,9 +19,11 @@ from flutterscope.wire import flutterscope_pb2 as pb
 
 # A value other than the default for every option, as typed and as the tracker takes it.
 TYPED = ["--model", "rational", "--fixed-lags", "0.1,0.4", "--predict-every", "300",
-         "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3"]
+         "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3",
+         "--instruments"]
 EXPECTED = {"model": "rational", "fixed_lags": (0.1, 0.4), "predict_every": 300,
-            "estimate_every": 150, "tolerance": 0.03, "window": 4, "prefilter": 3.0}
+            "estimate_every": 150, "tolerance": 0.03, "window": 4, "prefilter": 3.0,
+            "instruments": True}
 
 
 def test_the_options_are_the_settings_fields_in_the_message_order():
@@ -63,7 +67,8 @@ def test_watch_options_are_recorded_as_settings_and_read_back_unchanged():
 def test_watch_without_options_gives_the_documented_defaults():
     options = tracker_options(build_parser().parse_args(["watch"]))
     assert options == {"model": "rational", "fixed_lags": None, "predict_every": 500,
-                       "estimate_every": 250, "tolerance": 0.01, "window": 5, "prefilter": 0.0}
+                       "estimate_every": 250, "tolerance": 0.01, "window": 5, "prefilter": 0.0,
+                       "instruments": False}
 
 
 def test_analyze_reports_only_the_options_typed_and_fills_in_the_defaults():
@@ -74,3 +79,16 @@ def test_analyze_reports_only_the_options_typed_and_fills_in_the_defaults():
     assert options == {**defaults, "window": 2}
     options, typed = typed_options(build_parser().parse_args(["analyze", "x.mcap", *TYPED]))
     assert typed == list(EXPECTED) and options == EXPECTED
+
+
+def test_instruments_are_the_rational_models_only_and_analyze_can_switch_them_off():
+    with pytest.raises(UsageError, match="instrumental-variable fit applies to the rational "
+                                         "model only; got model 'mimo'"):
+        tracker_options(build_parser().parse_args(["watch", "--model", "mimo", "--instruments"]))
+    # a recording made with --instruments, analyzed with least squares
+    options, typed = typed_options(build_parser().parse_args(
+        ["analyze", "x.mcap", "--no-instruments"]))
+    assert typed == ["instruments"] and options["instruments"] is False
+    assert shown({"instruments": True, "window": 4}, ["instruments", "window"]) == (
+        "--instruments --window 4")
+    assert shown({"instruments": False}, ["instruments"]) == "--no-instruments"

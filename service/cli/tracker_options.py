@@ -36,7 +36,13 @@ def shown(options: dict, names) -> str:
             return ",".join(f"{root:g}" for root in value)
         return f"{value:g}" if isinstance(value, float) else str(value)
 
-    return " ".join(f"{option_flag(name)} {text(options[name])}" for name in names)
+    def typed(name: str) -> str:
+        value = options[name]
+        if isinstance(value, bool):  # a switch: --instruments / --no-instruments
+            return option_flag(name) if value else option_flag("no_" + name)
+        return f"{option_flag(name)} {text(value)}"
+
+    return " ".join(typed(name) for name in names)
 
 
 @dataclass(frozen=True)
@@ -47,7 +53,8 @@ class _TrackerOption:
     UsageError naming ``flag``; ``values`` holds every option the command offers
     (``--fixed-lags`` needs ``--model``). None: taken as parsed (argparse already checked
     it). ``help`` names the default as ``{default}``, filled from RunTracker's default, so
-    the two cannot drift apart.
+    the two cannot drift apart. ``switch``: an on/off option, ``--name`` and ``--no-name``
+    (its ``{default}`` reads "on" or "off").
     """
 
     help: str
@@ -55,6 +62,7 @@ class _TrackerOption:
     metavar: str | None = None
     choices: tuple[str, ...] | None = None
     check: Callable[[str, object, dict], object] | None = None
+    switch: bool = False
 
 
 def _at_least_one(flag: str, value: int, values: dict) -> int:
@@ -74,6 +82,15 @@ def _prefilter(flag: str, value: float, values: dict) -> float:
 
     try:
         return check_prefilter(value, values.get("model"), flag)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+def _instruments(flag: str, value: bool, values: dict) -> bool:
+    from flutterscope.tracker import check_instruments
+
+    try:
+        return check_instruments(value, values.get("model", "rational"), flag)
     except ValueError as error:
         raise UsageError(str(error)) from None
 
@@ -111,6 +128,12 @@ def _option_table() -> dict[str, _TrackerOption]:
             "less errors-in-variables bias; default {default}: none (a flow solver's own "
             "structural state is noise-free)", type=float, metavar="MULTIPLE",
             check=_prefilter),
+        "instruments": _TrackerOption(
+            "fit the rational model by instrumental variables (each regression row "
+            "instrumented by the one before, q'' by itself) instead of least squares, when "
+            "q, q' carry noise (measured data): most of the errors-in-variables bias gone, "
+            "at a larger variance; default {default}: least squares, right for a flow "
+            "solver's noise-free structural state", switch=True, check=_instruments),
     }
 
 
@@ -128,10 +151,15 @@ def add_tracker_arguments(parser: argparse.ArgumentParser, names: Iterable[str] 
     defaults = tracker_defaults()
     for name in names:
         option, default = table[name], defaults[name]
-        parser.add_argument(option_flag(name), dest=name, type=option.type,
-                            choices=option.choices, metavar=option.metavar,
-                            default=None if from_recording else default,
-                            help=option.help.format(default=default))
+        default = None if from_recording else default
+        if option.switch:
+            parser.add_argument(option_flag(name), dest=name, default=default,
+                                action=argparse.BooleanOptionalAction,
+                                help=option.help.format(default="on" if defaults[name] else "off"))
+        else:
+            parser.add_argument(option_flag(name), dest=name, type=option.type,
+                                choices=option.choices, metavar=option.metavar,
+                                default=default, help=option.help.format(default=default))
 
 
 def refused_options(values: dict) -> list[str]:
