@@ -32,7 +32,7 @@ def test_recursive_iv_equals_the_batch_formula_on_the_same_rows(forgetting_facto
     ).update_many(regressors, targets)
     weights = forgetting_factor ** np.arange(len(targets) - 2, -1, -1.0)[:, None]
     instruments = weights * delayed_instruments(regressors, own)
-    expected = batch_instrumental_variables(regressors[1:], targets[1:], instruments)
+    expected = np.linalg.solve(instruments.T @ regressors[1:], instruments.T @ targets[1:]).T
     assert iv.n_samples_seen_ == len(targets) - 1  # the first row only primes
     # Both solve normal equations of condition ~1e11 (random-walk columns; ~1e12 with the
     # ~200 effective rows of forgetting), summed in another order: round-off ~1e-8.
@@ -41,6 +41,15 @@ def test_recursive_iv_equals_the_batch_formula_on_the_same_rows(forgetting_facto
     inverse = np.linalg.inv(instruments.T @ regressors[1:])
     zz = (instruments / np.sqrt(weights)).T @ (instruments / np.sqrt(weights))
     assert relative_error(iv.covariance_, inverse @ zz @ inverse.T) < 1e-6
+
+
+def test_the_batch_form_is_the_recursion_without_prior():
+    regressors, targets = correlated_regression(2000, 6, 2, seed=11)
+    recursive = RecursiveInstrumentalVariables(
+        n_parameters=6, n_outputs=2, prior_information=1e-16, own_instruments=[5],
+    ).update_many(regressors, targets)
+    batch = batch_instrumental_variables(regressors, targets, own_instruments=[5])
+    assert relative_error(recursive.coefficients_, batch) < 1e-6
 
 
 def test_with_the_regressors_as_their_own_instruments_iv_is_least_squares():

@@ -197,17 +197,22 @@ class RecursiveInstrumentalVariables(SharedRegressorFit):
 
 
 def batch_instrumental_variables(
-    regressors: np.ndarray, targets: np.ndarray, instruments: np.ndarray
+    regressors: np.ndarray, targets: np.ndarray, *, own_instruments=()
 ) -> np.ndarray:
-    """``Theta`` with ``sum_k (y_k - Theta phi_k) z_k^T = 0``: the plain batch reference.
+    """The batch form of :class:`RecursiveInstrumentalVariables` (no prior, no forgetting):
+    ``Theta`` with ``sum_k (y_k - Theta phi_k) z_k^T = 0`` over rows ``k >= 1``, each
+    instrumented by row ``k - 1``, the ``own_instruments`` columns by themselves.
 
     Parameters
     ----------
-    regressors, instruments : ndarray, shape (n_samples, n_parameters)
+    regressors : ndarray, shape (n_samples, n_parameters)
     targets : ndarray, shape (n_samples, n_outputs)
+    own_instruments : sequence of int or slice
 
     Returns
     -------
     ndarray, shape (n_outputs, n_parameters)
     """
-    return np.linalg.solve(instruments.T @ regressors, instruments.T @ targets).T
+    instruments = regressors[:-1].copy()
+    instruments[:, own_instruments] = regressors[1:, own_instruments]
+    return np.linalg.solve(instruments.T @ regressors[1:], instruments.T @ targets[1:]).T

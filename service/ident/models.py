@@ -532,10 +532,8 @@ class RationalModel(ForceModel):
         def coefficients(roots: np.ndarray) -> np.ndarray:
             regressors, targets = rational_design(stored, roots, self.condition_,
                                                   use_acceleration=self.use_acceleration)
-            regressors, targets = regressors[rows], targets[rows]
-            instruments = regressors[:-1].copy()
-            instruments[:, own] = regressors[1:, own]
-            return batch_instrumental_variables(regressors[1:], targets[1:], instruments)
+            return batch_instrumental_variables(regressors[rows], targets[rows],
+                                                own_instruments=own)
 
         steps = _INSTRUMENTAL_LAG_STEP * np.eye(lags.size)
         return np.array([
