@@ -2,17 +2,21 @@
 
 :func:`~flutterscope.ident.prediction.predict` closes the loop of two perturbed copies of
 the fit per one-sigma direction (one per parameter and lag root: 198 copies for the
-default model on the four BAH modes). The copies go through
+default model on the four BAH modes). A rational model's copies go through
 :class:`~flutterscope.ident.closedloop.RationalEigenproblems`, which checks the structure
-and aerodynamics once and shares the nominal's lag states; the reference,
-:class:`ReferenceSensitivity`, is the path before (commit 8e4bd00): every copy through the
-model's public ``eigenproblem``, which checks the same structure, builds Roger's state
-space anew and checks velocity and density at every call. Both must give the same
+and aerodynamics once and shares the nominal's lag states; a MIMO model's through
+:class:`~flutterscope.ident.closedloop.FirEigenproblems`, which holds the structure once.
+The reference, :class:`ReferenceSensitivity`, is the path before (commit 8e4bd00): every
+copy through the model's public ``eigenproblem``, which checks the same structure, builds
+Roger's state space anew and checks velocity and density at every call (rational), or
+computes the held structure's matrix exponential again (MIMO). Both must give the same
 prediction to the bit.
 
 Cases: the default :class:`~flutterscope.ident.models.RationalModel` (lag roots estimated)
 fitted on the exact response to white force of the four elastic BAH modes (6 periods) and
-of Jones' section (10 periods), a 31-point grid to 1.5 times the exact flutter pressure.
+of Jones' section (10 periods), and the default
+:class:`~flutterscope.ident.models.MimoModel` (order 4) on the BAH run with 1 % noise on
+every channel; a 31-point grid to 1.5 times the exact flutter pressure.
 Timed: ``damping_intervals=False`` (the flutter interval alone: the tracker's call) and
 the full prediction (the damping band at every grid point too). The machine is shared:
 each figure is the best of ``REPEATS`` timings of the process's CPU time (one BLAS thread;
@@ -29,10 +33,11 @@ from functools import partial
 
 import numpy as np
 from flutterscope.ident import prediction
-from flutterscope.ident.models import RationalModel
+from flutterscope.ident.models import MimoModel, RationalModel
 
 from tests.ident_simulation import (
     acceptance_run,
+    add_noise,
     bah_section,
     run_setting,
     samples_of,
@@ -66,10 +71,13 @@ def reference_copies():
         prediction._Sensitivity = current
 
 
-def fitted_case(run, periods: float):
+def fitted_case(run, periods: float, model, noise: float):
+    """``model`` fitted on the run's white-force response with ``noise`` on every channel."""
     signals = white_force_response(run.section, run.run_pressure, run.dt,
                                    np.random.default_rng(0), 1, run.n_samples(periods))
-    model = RationalModel().fit(samples_of(signals, run.dt), run.condition)
+    if noise:
+        signals = add_noise(signals, noise, np.random.default_rng(1))
+    model.fit(samples_of(signals, run.dt), run.condition)
     return model, run.condition, np.linspace(0.0, 1.5 * run.flutter, N_POINTS)
 
 
@@ -101,8 +109,10 @@ def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float
 
 
 def main() -> None:
-    cases = (("BAH, 4 modes", run_setting(bah_section(), upper=1e6), 6),
-             ("Jones, 2 modes", acceptance_run(), 10))
+    bah = run_setting(bah_section(), upper=1e6)
+    cases = (("BAH, 4 modes", bah, 6, RationalModel(), 0.0),
+             ("Jones, 2 modes", acceptance_run(), 10, RationalModel(), 0.0),
+             ("BAH, MIMO order 4, 1 % noise", bah, 6, MimoModel(), 0.01))
     print(f"CPU time per prediction, best of {REPEATS}; load average at start: "
           f"{os.getloadavg()[0]:.2f}; "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
@@ -110,8 +120,8 @@ def main() -> None:
     print("| case | copies | flutter interval: before | after | ratio "
           "| with damping bands: before | after | ratio | identical |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for name, run, periods in cases:
-        model, condition, grid = fitted_case(run, periods)
+    for name, run, periods, unfitted, noise in cases:
+        model, condition, grid = fitted_case(run, periods, unfitted, noise)
         copies = 2 * len(prediction._Sensitivity(model, condition).steps)
         cells = []
         for damping_intervals in (False, True):

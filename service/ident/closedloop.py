@@ -230,17 +230,48 @@ def fir_eigenproblem(
 
     The ``q`` part of each eigenvector is the first ``n_modes`` entries of ``z_k``.
     """
-    structure = structure_first_order_hold(condition)
-    m = condition.n_modes
-    dt = condition.dt
+    return FirEigenproblems(order, autoregressive, condition).eigenproblem(coefficients)
 
-    def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+
+class FirEigenproblems:
+    """Closures of :func:`fir_eigenproblem` for many coefficient sets on one structure.
+
+    The held structure (:func:`structure_first_order_hold`, a matrix exponential) is
+    computed once, not once a closure: for the perturbed copies of a prediction interval.
+
+    Parameters
+    ----------
+    order, autoregressive : int
+        As :func:`fir_transition`'s.
+    condition : RunCondition
+        Structure and ``dt``.
+    """
+
+    def __init__(self, order: int, autoregressive: int, condition: RunCondition) -> None:
+        self.order = order
+        self.autoregressive = autoregressive
+        self.structure = structure_first_order_hold(condition)
+        self.n_modes = condition.n_modes
+        self.dt = condition.dt
+
+    def eigenproblem(self, coefficients: np.ndarray) -> Eigenproblem:
+        """The closure of :func:`fir_eigenproblem` for ``coefficients``.
+
+        Parameters
+        ----------
+        coefficients : ndarray, shape (n_modes, (2 order + autoregressive) n_modes)
+            ``Theta`` as :func:`fir_transition` takes it.
+        """
+        return partial(self._modes, coefficients)
+
+    def _modes(
+        self, coefficients: np.ndarray, velocity: float, density: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         matrix = fir_transition(
-            coefficients, order, autoregressive, 0.5 * density * velocity**2, structure
+            coefficients, self.order, self.autoregressive, 0.5 * density * velocity**2,
+            self.structure,
         )
         multipliers, vectors = np.linalg.eig(matrix)
         magnitude = np.maximum(np.abs(multipliers), _SMALLEST_MULTIPLIER)
-        eigenvalues = (np.log(magnitude) + 1j * np.angle(multipliers)) / dt
-        return eigenvalues, vectors[:m]
-
-    return eigenproblem
+        eigenvalues = (np.log(magnitude) + 1j * np.angle(multipliers)) / self.dt
+        return eigenvalues, vectors[: self.n_modes]

@@ -41,12 +41,11 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
-from flutterscope.ident.closedloop import RationalEigenproblems
+from flutterscope.ident.closedloop import FirEigenproblems, RationalEigenproblems
 from flutterscope.ident.data import RunCondition
-from flutterscope.ident.models import ForceModel, RationalModel
+from flutterscope.ident.models import ForceModel, MimoModel, RationalModel
 from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
 from scipy.stats import t as student
@@ -300,17 +299,25 @@ class _Sensitivity:
     def perturbed_eigenproblems(
         model: ForceModel, condition: RunCondition
     ) -> Callable[..., Eigenproblem]:
-        """``(coefficients, lags=None) -> Eigenproblem``: ``model.eigenproblem`` on
-        ``condition`` for the perturbed copies of the fit, with the same numbers.
+        """``(coefficients, lags=None) -> Eigenproblem`` (``lags`` for a rational model):
+        ``model.eigenproblem`` on ``condition`` for the perturbed copies of the fit, with
+        the same numbers.
 
         A rational model's copies are built through
         :class:`~flutterscope.ident.closedloop.RationalEigenproblems`: checked once, not
         once a copy as the public path does (about 200 copies a prediction of the default
         model on four modes), and those on the model's own roots (all but the lag
-        directions') share its lag states.
+        directions') share its lag states. A MIMO model's share one held structure
+        (:class:`~flutterscope.ident.closedloop.FirEigenproblems`).
         """
+        if isinstance(model, MimoModel):
+            # MimoModel.eigenproblem's own closure, with its order and autoregression.
+            return FirEigenproblems(model.order, model.autoregressive, condition).eigenproblem
         if not isinstance(model, RationalModel):
-            return partial(model.eigenproblem, condition=condition)
+            raise TypeError(
+                "perturbed copies need a RationalModel or MimoModel; found "
+                f"{type(model).__name__}"
+            )
         # RationalModel.eigenproblem's own mapping of Theta to Roger's coefficients and roots.
         regressor = model.regressor_
         eigenproblems = RationalEigenproblems(
