@@ -8,7 +8,8 @@ sigma, half-width / Student quantile; 0 and 1 when the interval is right), and t
 percentile of the error. The baseline is the nominal 95 %. Fixed generic lags
 (0.05, 0.2, 0.6), the lags estimated from the data (the default, three roots from
 (0.05, 0.2, 0.6); two from (0.05, 0.5), the former default) and the section's own lags
-(0.0455, 0.3).
+(0.0455, 0.3); least squares (the default) or instrumental variables
+(``regression="instrumental_variables"``, ``--instruments``).
 """
 
 from __future__ import annotations
@@ -55,6 +56,10 @@ def main() -> None:
         ("fixed Jones' lags", "every channel", noisy, jones),
         ("fixed Jones' lags, prefilter", "every channel", noisy,
          {**jones, "prefilter_cutoff": cutoff}),
+        ("3 estimated lags, instrumental variables", "every channel", noisy,
+         {"regression": "instrumental_variables"}),
+        ("fixed Jones' lags, instrumental variables", "every channel", noisy,
+         {**jones, "regression": "instrumental_variables"}),
         ("fixed Jones' lags", "force only", force_only, jones),
         ("3 estimated lags (default)", "force only", force_only, {}),
     ]

@@ -20,6 +20,8 @@ errors of the flutter dynamic pressure where the approach stopped; where it neve
       ``ConvergenceMonitor``, tolerance 1 %, window 5), at the service's default prediction
       cadence (500), at 100 and at 25 (a flow solver's: a prediction costs less than one of
       its steps); steps at the stop and the error there (a stop outside 1 % is counted).
+    - not the default, for comparison: the oracle with ``--prefilter``, with two starting
+      roots and with ``--instruments``; the stop decision with ``--instruments``.
 (b) The classical approach, as an engineer who does not know the answer runs it: free-decay
     runs (released from rest at a displacement of every mode), one sensor signal (Jones:
     pitch; BAH: the sum of the modal displacements), every mode's damping fitted per run by
@@ -174,14 +176,16 @@ def single_run_oracle(case: Case, samples, model: RationalModel) -> Outcome:
     return Outcome(step, error)
 
 
-def single_run_monitor(case: Case, samples, predict_every: int) -> Outcome:
+def single_run_monitor(case: Case, samples, predict_every: int, *,
+                       instruments: bool = False) -> Outcome:
     """The service's stop decision; not converged: inf steps and the error at the end."""
     run = case.run
     description = RunDescription(
         run_id=case.name, modes=tuple(f"m{i}" for i in range(case.n_modes)),
         condition=run.condition,
     )
-    tracker = RunTracker(description, predict_every=predict_every, estimate_every=predict_every)
+    tracker = RunTracker(description, predict_every=predict_every, estimate_every=predict_every,
+                         instruments=instruments)
     predictions = []
     # Fed a prediction interval at a time: the run stops when the service says so.
     for start in range(0, samples.n_samples, predict_every):
@@ -395,8 +399,11 @@ def labels() -> dict[str, str]:
                        "highest structural frequency)",
         "a_two_lags": "(a) oracle, NOT the default: two starting roots "
                       f"{TWO_LAG_START}",
+        "a_instruments": "(a) oracle, NOT the default: --instruments",
         **{f"a_monitor_{cadence}": f"(a) service stop decision, predicting every {cadence}"
            for cadence in MONITOR_CADENCES},
+        "a_monitor_instruments": "(a) service stop decision, NOT the default: --instruments, "
+                                 f"predicting every {MONITOR_CADENCES[0]}",
         "b_oracle": "(b) oracle: search, one L per search, runs x L",
         "b_periods": f"(b) search, {FIXED_PERIODS} slowest periods per run",
         "b_adaptive": "(b) search, each run grown until half and whole agree",
@@ -456,8 +463,12 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
         "a_oracle": single_run_oracle(case, samples, RationalModel()),
         "a_prefilter": single_run_oracle(case, samples, RationalModel(prefilter_cutoff=cutoff)),
         "a_two_lags": single_run_oracle(case, samples, RationalModel(lags=TWO_LAG_START)),
+        "a_instruments": single_run_oracle(
+            case, samples, RationalModel(regression="instrumental_variables")),
         **{f"a_monitor_{cadence}": single_run_monitor(case, samples, cadence)
            for cadence in MONITOR_CADENCES},
+        "a_monitor_instruments": single_run_monitor(case, samples, MONITOR_CADENCES[0],
+                                                    instruments=True),
         "b_oracle": classical_oracle(observer),
         "b_periods": classical_search(observer, periods_length),
         "b_adaptive": classical_search(observer, adaptive_length),
