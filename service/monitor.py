@@ -4,13 +4,14 @@ A run has converged when, for the last ``window`` predictions j (issue 5, "Decid
 to stop")::
 
     half_width_j = (high_j - low_j) / 2 <= tolerance * estimate_j                (1)
-    |estimate_j - estimate| <= max(half_width, settle_fraction * tolerance * estimate)   (2)
+    min(low, estimate - floor) <= estimate_j <= max(high, estimate + floor)       (2)
 
-(1) says the answer is precise enough, and has been for a while; (2) says it has stopped
-moving: the recent estimates all lie inside today's interval, so the interval is not just
-narrow but also in the right place (a narrow interval that still drifts with every
-prediction is not an answer). The floor ``settle_fraction * tolerance`` on the band of (2)
-is for noise-free data (a CFD run): there the interval shrinks to ~1e-8 relative, narrower
+with ``estimate, low, high`` the current prediction and its interval and
+``floor = settle_fraction * tolerance * estimate``. (1) says the answer is precise enough,
+and has been for a while; (2) says it has stopped moving: the recent estimates all lie
+inside today's interval, so the interval is not just narrow but also in the right place (a
+narrow interval that still drifts with every prediction is not an answer). The floor on the
+band of (2) is for noise-free data (a CFD run): there the interval shrinks to ~1e-8 relative, narrower
 than the estimates' own drift from the solver's integration error, and an answer that moves
 by less than a tenth of the admissible error has stopped moving for the purpose of stopping.
 A prediction that is not precise, has no flutter point or
