@@ -11,11 +11,11 @@ with ``estimate, low, high`` the current prediction and its interval and
 and has been for a while; (2) says it has stopped moving: the recent estimates all lie
 inside today's interval, so the interval is not just narrow but also in the right place (a
 narrow interval that still drifts with every prediction is not an answer). The floor on the
-band of (2) is for noise-free data (a CFD run): there the interval shrinks to ~1e-8 relative, narrower
-than the estimates' own drift from the solver's integration error, and an answer that moves
-by less than a tenth of the admissible error has stopped moving for the purpose of stopping.
-A prediction that is not precise, has no flutter point or
-comes from an unidentifiable model empties the window.
+band of (2) is for noise-free data (a CFD run): there the interval shrinks to ~1e-8
+relative, narrower than the estimates' own drift from the solver's integration error, and
+an answer that moves by less than a tenth of the admissible error has stopped moving for the
+purpose of stopping. A prediction that is not precise, has no flutter point or comes from
+an unidentifiable model empties the window.
 Convergence latches: once declared, the run is told to stop and the decision stands.
 
 The check is a pure function (:func:`window_converged`); :class:`ConvergenceMonitor` only
