@@ -9,7 +9,9 @@ model with estimated lag roots, the default, re-estimates them at fixed sample c
 its ``fit`` estimates them once on the whole batch.)
 
 - :class:`RationalModel`: continuous-time Roger-form regression (the default; predicts at
-  other dynamic pressures through the appendix-A state space).
+  other dynamic pressures through the appendix-A state space); its coefficients by
+  recursive least squares or, for noisy structural signals, instrumental variables
+  (:mod:`flutterscope.ident.iv`).
 - :class:`MimoModel`: the paper's decoupled MIMO (eqs. 1-4), MIMO* (``autoregressive > 0``)
   and MIMO0 (``order=1``); predicts through the discrete-time closed loop.
 - :class:`CoupledMimo`: the paper's coupled MIMO (eqs. 5-16): the current modes only.
@@ -62,7 +64,7 @@ class NotFittedError(RuntimeError):
 
 
 class _RegressionEstimator:
-    """Regressor builder + shared-regressor RLS + identifiability (internal base)."""
+    """Regressor builder + shared-regressor recursive fit + identifiability (internal base)."""
 
     #: Smallest acceptable reciprocal condition of the scaled information matrix.
     rank_tolerance: float
