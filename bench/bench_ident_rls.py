@@ -176,24 +176,34 @@ def warm_model(samples: Samples, condition: RunCondition, reference: bool) -> Ra
     return model
 
 
-def one_row_rates(samples: Samples, condition: RunCondition) -> dict[str, float]:
-    """Samples/s of one-row updates: optimized, reference, and with public validation."""
+def one_row_batches(samples: Samples) -> tuple[int, list[list[Samples]]]:
+    """Where the timed rows start, and ``REPEATS`` batches of ``N_ONE_ROW`` one-row slices."""
     start = samples.n_samples - REPEATS * N_ONE_ROW
-    batches = [
+    return start, [
         [samples[index : index + 1] for index in range(begin, begin + N_ONE_ROW)]
         for begin in range(start, samples.n_samples, N_ONE_ROW)
     ]
+
+
+def one_row_rate(model: RationalModel, batches: list[list[Samples]]) -> float:
+    """Samples/s of ``model.update`` on one-row slices, best of one batch per repeat."""
+    pending = iter(batches)
+
+    def feed():
+        for row in next(pending):
+            model.update(row)
+
+    return N_ONE_ROW / best_seconds(feed)
+
+
+def one_row_rates(samples: Samples, condition: RunCondition) -> dict[str, float]:
+    """Samples/s of one-row updates: optimized, reference, and with public validation."""
+    start, batches = one_row_batches(samples)
     figures = {}
     estimates = {}
     for name, reference in (("update", False), ("reference", True)):
         model = warm_model(samples[:start], condition, reference)
-        pending = iter(batches)
-
-        def feed(model=model, pending=pending):
-            for row in next(pending):
-                model.update(row)
-
-        figures[name] = N_ONE_ROW / best_seconds(feed)
+        figures[name] = one_row_rate(model, batches)
         estimates[name] = np.array(model.coefficients_)
     figures["agreement"] = float(
         np.max(np.abs(estimates["update"] - estimates["reference"]))
@@ -274,6 +284,18 @@ def default_model_rate(n_modes: int = 4) -> tuple[float, int]:
     return N_DEFAULT / seconds, estimates
 
 
+def instruments_rate(n_modes: int = 4) -> tuple[float, float]:
+    """One-row updates of the fixed-lag model: samples/s by least squares and by
+    instrumental variables (``--instruments``), in the same run."""
+    samples, condition = random_run(n_modes, N_SAMPLES + REPEATS * N_ONE_ROW)
+    start, batches = one_row_batches(samples)
+    return tuple(
+        one_row_rate(RationalModel(**FIXED_LAGS, regression=regression).fit(samples[:start],
+                                                                           condition), batches)
+        for regression in ("least_squares", "instrumental_variables")
+    )
+
+
 def long_run() -> tuple[float, bool, float]:
     """10^6 updates: seconds, positive definite?, information error vs accumulated Phi^T Phi."""
     rng = np.random.default_rng(2)
@@ -328,6 +350,13 @@ def main() -> None:
           f"samples, {rate / by_modes[4]['update']:.2f} x the table's fixed-lag one-row update "
           f"({estimates} lag estimates, each rebuilding the regression from the stored "
           f"samples).")
+    least_squares, instruments = instruments_rate()
+    print()
+    print(f"With instrumental variables (`regression=\"instrumental_variables\"`, "
+          f"`--instruments`), fixed lags, 4 modes, one-row updates: {instruments:,.0f} "
+          f"samples/s against {least_squares:,.0f} by least squares in the same run "
+          f"({instruments / least_squares:.2f} x; the IV fit runs the least-squares one "
+          f"alongside).")
     seconds, definite, error = long_run()
     print()
     print("| 10^6 updates, 24 regressors, 4 outputs | value |")
