@@ -7,6 +7,8 @@ import pytest
 from flutterscope.ident.closedloop import RationalEigenproblems, rational_eigenproblem
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.tracker import prefilter_cutoff
 from ident_simulation import (
     JONES_LAGS,
     acceptance_run,
@@ -69,18 +71,16 @@ def noisy_on_every_channel(acceptance):
     return add_noise(signals, 0.01, rng)
 
 
-def highest_modal_frequency(acceptance):
-    return acceptance.section.structural_eigenvalues(acceptance.run_pressure).imag.max()
-
-
 @pytest.fixture(scope="module")
 def prefiltered_predictions(acceptance, noisy_on_every_channel):
-    # The common low-pass at twice the highest modal frequency (and every 10th row) takes
-    # the noise out of the regressors, where it biases least squares. The lag roots are
-    # estimated from the data (the default), not the section's own: their uncertainty is
-    # in the interval.
-    options = {"prefilter_cutoff": 2 * highest_modal_frequency(acceptance)}
-    return predictions(acceptance, noisy_on_every_channel, options)
+    # `--prefilter 2`: the common low-pass at twice the structure's highest frequency (and
+    # every 10th row) takes the noise out of the regressors, where it biases least squares.
+    # The lag roots are estimated from the data (the default), not the section's own: their
+    # uncertainty is in the interval.
+    condition = acceptance.condition
+    cutoff = prefilter_cutoff(
+        structural_eigenvalues(condition.mass, condition.damping, condition.stiffness), 2.0)
+    return predictions(acceptance, noisy_on_every_channel, {"prefilter_cutoff": cutoff})
 
 
 def test_one_percent_noise_on_every_channel_within_one_percent_with_a_near_nominal_interval(
