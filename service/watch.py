@@ -199,12 +199,21 @@ def prediction_message(record: PredictionRecord, n_modes: int) -> pb.Prediction:
 
 @dataclass
 class _FollowedRun:
+    """One followed run: its info, tracker and publishers, and what the service saw of its
+    presence (reconciliation, leaving), so that none of it outlives the run. Times are
+    ``time.monotonic()`` [s].
+    """
+
     info: pb.RunInfo
     tracker: RunTracker
     stop_sent: bool = False
     publishers: dict = field(default_factory=dict)
     # tracker.n_samples_ at the last reconciliation: more since then proves the run alive
     samples_at_reconcile: int = 0
+    # since when its token has been missing from the reconciliation replies (no sample since)
+    missing_since: float | None = None
+    # its token went away: (when its sample count last changed, that count); None: staying
+    leaving: tuple[float, int] | None = None
 
 
 class WatchService:
@@ -241,6 +250,8 @@ class WatchService:
         Runs that left, with their trackers (their last predictions).
     validator : StreamValidator
         Its ``rejections`` count every rejected message by reason.
+    held_samples : dict of str to int
+        Samples held per run whose info is being fetched (read-only).
     """
 
     def __init__(
@@ -281,13 +292,16 @@ class WatchService:
         self._tokens: set[str] = set()  # run tokens the liveliness subscriber holds declared
         self._pending_info: set[str] = set()  # runs whose info fetch is in flight
         self._held: dict[str, list[tuple[str, bytes]]] = {}  # their samples meanwhile
-        # leaving runs: (when their sample count last changed, that count)
-        self._leaving: dict[str, tuple[float, int]] = {}
         self._last_fetch: dict[str, float] = {}
         self._subscriber = None
         self._last_reconcile = time.monotonic()
-        self._alive_replies: set[str] | None = None  # a reconciliation in flight collects here
-        self._missing_since: dict[str, float] = {}
+        self._reconciling = False  # a reconciliation query is in flight
+
+    @property
+    def held_samples(self) -> dict[str, int]:
+        """Samples held per run whose info is being fetched (a copy; see the module
+        docstring): a run missing here holds none."""
+        return {run_id: len(held) for run_id, held in self._held.items()}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -358,36 +372,37 @@ class WatchService:
         data travel separately: seen losing the last 25 of 1200 samples with 8 runs), so
         an empty FIFO alone does not prove they have all been taken."""
         now = time.monotonic()
-        for run_id, (since, n_samples) in list(self._leaving.items()):
-            run = self.runs.get(run_id)
-            if run is None:
-                del self._leaving[run_id]
-            elif run.tracker.n_samples_ != n_samples:
-                self._leaving[run_id] = (now, run.tracker.n_samples_)
+        for run_id, run in list(self.runs.items()):
+            if run.leaving is None:
+                continue
+            since, n_samples = run.leaving
+            if run.tracker.n_samples_ != n_samples:
+                run.leaving = (now, run.tracker.n_samples_)
             elif now - since >= LEAVE_QUIET:
-                del self._leaving[run_id]
                 self._leave(run_id)
 
     def _reconcile(self) -> None:
-        """Ask which run tokens are alive; the replies come back as events (one query at a
-        time) and :meth:`_apply_reconciliation` compares them with the followed runs."""
+        """Ask which run tokens are alive (one query at a time); the query's end comes back as
+        a ``reconciled`` event with the run ids of the replies, which
+        :meth:`_apply_reconciliation` compares with the followed runs."""
         import zenoh
 
         self._last_reconcile = time.monotonic()
-        if self._alive_replies is not None:
+        if self._reconciling:
             return
-        self._alive_replies = set()
+        self._reconciling = True
+        alive: set[str] = set()  # only the query's callbacks touch it until its end
 
         def on_reply(reply) -> None:
             if reply.ok is not None:
                 try:
-                    self._events.put(("alive", parse_alive_key(str(reply.ok.key_expr))))
+                    alive.add(parse_alive_key(str(reply.ok.key_expr)))
                 except ValueError:
                     return
 
         self.session.liveliness().get(
             ALL_ALIVE,
-            zenoh.handlers.Callback(on_reply, lambda: self._events.put(("reconciled", ""))),
+            zenoh.handlers.Callback(on_reply, lambda: self._events.put(("reconciled", "", alive))),
             timeout=RECONCILE_TIMEOUT,
         )
 
@@ -403,10 +418,11 @@ class WatchService:
             quiet = run.tracker.n_samples_ == run.samples_at_reconcile
             run.samples_at_reconcile = run.tracker.n_samples_
             if run_id in alive or not quiet:
-                self._missing_since.pop(run_id, None)
+                run.missing_since = None
                 continue
-            missing_since = self._missing_since.setdefault(run_id, now)
-            if run_id not in self._tokens or now - missing_since >= UNDECLARED_AFTER:
+            if run.missing_since is None:
+                run.missing_since = now
+            if run_id not in self._tokens or now - run.missing_since >= UNDECLARED_AFTER:
                 self._events.put(("leave", run_id))
 
     # ------------------------------------------------------------------ joining and leaving
@@ -427,15 +443,17 @@ class WatchService:
                 kind, run_id, *data = self._events.get_nowait()
             except queue.Empty:
                 return
+            run = self.runs.get(run_id)
             if kind == "join":
                 self._tokens.add(run_id)
-                self._leaving.pop(run_id, None)  # its token is back: not leaving after all
-                if run_id not in self.runs and self._selects(run_id):
+                if run is not None:
+                    run.leaving = None  # its token is back (e.g. its session reconnected)
+                elif self._selects(run_id):
                     self._fetch_info(run_id)
             elif kind == "leave":
                 self._tokens.discard(run_id)
-                if run_id in self.runs and run_id not in self._leaving:
-                    self._leaving[run_id] = (time.monotonic(), self.runs[run_id].tracker.n_samples_)
+                if run is not None and run.leaving is None:
+                    run.leaving = (time.monotonic(), run.tracker.n_samples_)
             elif kind == "info":
                 self._accept(*data)  # a reply of _fetch_info: (key, payload)
             elif kind == "info_done":
@@ -443,15 +461,12 @@ class WatchService:
                 # Held samples of a run that got no info, offered again: held for a new fetch
                 # (_hold) when this one was asked long enough ago, else rejected (counted).
                 self._handle_batch(self._held.pop(run_id, []))
-            elif kind == "alive":
-                if self._alive_replies is not None:
-                    self._alive_replies.add(run_id)
             elif kind == "reconciled":
-                alive, self._alive_replies = self._alive_replies or set(), None
-                self._apply_reconciliation(alive)
+                self._reconciling = False
+                self._apply_reconciliation(*data)  # the run ids of the replies
             else:
                 raise ValueError(
-                    f"event kind must be one of {{'join', 'leave', 'info', 'info_done', 'alive', "
+                    f"event kind must be one of {{'join', 'leave', 'info', 'info_done', "
                     f"'reconciled'}}. Got {kind!r} instead."
                 )
 
@@ -516,7 +531,6 @@ class WatchService:
         for publisher in run.publishers.values():
             publisher.undeclare()
         self.validator.forget(run_id)
-        self._missing_since.pop(run_id, None)
         self.finished[run_id] = run.tracker
         logger.info("run %r left after %d samples", run_id, run.tracker.n_samples_)
 

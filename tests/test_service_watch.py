@@ -145,7 +145,7 @@ def test_a_run_whose_info_never_comes_does_not_hold_up_another_run():
             publisher = PublishedRun(run, port, pace=1000.0)
             publisher.start()
             serve_until(service, lambda: "healthy" in service.finished, timeout=60)
-            held = len(service._held.get("ghost", ()))
+            held = service.held_samples.get("ghost", 0)
             stop_ghost.set()
             sender.join(5)
             publisher.join(10)
@@ -161,55 +161,80 @@ def test_a_run_whose_info_never_comes_does_not_hold_up_another_run():
     assert "ghost" not in service.runs and held > 0  # its samples wait for an info
 
 
-def empty_liveliness_replies(service, run_id):
+class StallingSolver(threading.Thread):
+    """A solver that publishes ``STALL_AT`` samples of its run, stalls (its token declared, no
+    samples) until ``resume`` is set, then publishes the rest. When ``reconnect`` is set
+    during the stall its session closes (the token's DELETE) and a new one opens (the
+    token's PUT, the same RunInfo again) to publish the rest; then ``reconnected`` is set."""
+
+    STALL_AT = 600
+
+    def __init__(self, run, port):
+        super().__init__(daemon=True)
+        self.info, self.port = run.info, port
+        self.samples = encoded_samples(0, run.info.dt, run.trajectory)
+        self.reconnect, self.reconnected, self.resume = (threading.Event() for _ in range(3))
+        self.error = None
+
+    def run(self):
+        try:
+            with RunPublisher(self.info, role="client", port=self.port) as publisher:
+                self.publish(publisher, self.samples[: self.STALL_AT])
+                while not (self.resume.wait(0.01) or self.reconnect.is_set()):
+                    pass
+                if self.resume.is_set():
+                    self.publish(publisher, self.samples[self.STALL_AT :])
+                    return
+            with RunPublisher(self.info, role="client", port=self.port) as publisher:
+                self.reconnected.set()
+                self.resume.wait(60)
+                self.publish(publisher, self.samples[self.STALL_AT :])
+        except Exception as error:  # reported by the test
+            self.error = error
+
+    @staticmethod
+    def publish(publisher, samples):
+        for data in samples:
+            publisher.publish_encoded(data)
+
+
+def empty_liveliness_replies(service, solver):
     # Twice the reply zenoh gave a client under load: no token at all.
     for _ in range(2):
         service._apply_reconciliation(set())
         service.poll()
 
 
-def token_deleted_and_declared_again(service, run_id):
-    # The token's DELETE, then its PUT (a solver's session reconnecting), then quiet for
-    # longer than LEAVE_QUIET: the PUT must cancel the pending leave.
-    service._events.put(("leave", run_id))
-    service._events.put(("join", run_id))
-    quiet_until = time.monotonic() + 1.5
-    serve_until(service, lambda: time.monotonic() > quiet_until)
+def session_reconnecting(service, solver):
+    # The token's DELETE, then its PUT (the solver's session reconnecting): the PUT must
+    # cancel the pending leave.
+    solver.reconnect.set()
+    serve_until(service, solver.reconnected.is_set)
 
 
-@pytest.mark.parametrize("mislead", [empty_liveliness_replies, token_deleted_and_declared_again])
+@pytest.mark.parametrize("mislead", [empty_liveliness_replies, session_reconnecting])
 def test_a_stalled_run_keeps_its_tracker_through_misleading_liveliness(mislead):
     run = jones_run(run_id="stalling", n_steps=1200)
     port = free_port()
-    resume = threading.Event()
-    failures = []
-
-    def publish_with_a_stall():
-        try:
-            with RunPublisher(run.info, role="client", port=port) as publisher:
-                for step, data in enumerate(encoded_samples(0, run.info.dt, run.trajectory)):
-                    if step == 600:
-                        resume.wait(30)  # the solver stalls: no samples, token declared
-                    publisher.publish_encoded(data)
-        except Exception as error:  # reported below
-            failures.append(error)
-
     with open_session(role="router", port=port) as session, \
             WatchService(session, stop_when="never",
                          tracker_options=dict(predict_every=1000)) as service:
-        publisher = threading.Thread(target=publish_with_a_stall, daemon=True)
-        publisher.start()
+        solver = StallingSolver(run, port)
+        solver.start()
         serve_until(service, lambda: "stalling" in service.runs
-                    and service.runs["stalling"].tracker.n_samples_ == 600)
+                    and service.runs["stalling"].tracker.n_samples_ == solver.STALL_AT)
         tracker = service.runs["stalling"].tracker
-        # Two real reconciliations pass during the stall, then the misleading liveliness.
+        # Two real reconciliations pass during the stall, then the misleading liveliness,
+        # then quiet for longer than LEAVE_QUIET (a run marked leaving would leave in it).
         stall_ends = time.monotonic() + 2.5
         serve_until(service, lambda: time.monotonic() > stall_ends)
-        mislead(service, "stalling")
+        mislead(service, solver)
+        quiet_until = time.monotonic() + 1.5
+        serve_until(service, lambda: time.monotonic() > quiet_until)
         assert "stalling" in service.runs and "stalling" not in service.finished
-        resume.set()
+        solver.resume.set()
         serve_until(service, lambda: "stalling" in service.finished)
-        publisher.join(10)
-    assert not failures
+        solver.join(10)
+    assert solver.error is None
     assert service.finished["stalling"] is tracker  # the same tracker, never re-joined
     assert (tracker.n_samples_, tracker.n_gaps_, tracker.last_step_) == (1200, 0, 1199)
