@@ -267,6 +267,7 @@ class FirEigenproblems:
     def _modes(
         self, coefficients: np.ndarray, velocity: float, density: float
     ) -> tuple[np.ndarray, np.ndarray]:
+        """``ln(z) / dt`` [1/s] and the ``q`` part of the eigenvectors at ``rho V^2 / 2``."""
         matrix = fir_transition(
             coefficients, self.order, self.autoregressive, 0.5 * density * velocity**2,
             self.structure,
