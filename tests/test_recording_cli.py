@@ -47,7 +47,8 @@ def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp
     assert lines[:3] == [
         f"{path}: 1 run(s)",
         "service settings (watch --record): --model rational --fixed-lags estimated "
-        "--predict-every 250 --estimate-every 125 --tolerance 0.02 --window 3 --prefilter 0",
+        "--predict-every 250 --estimate-every 125 --tolerance 0.02 --window 3 --prefilter 0 "
+        "--no-instruments",
         "run watched",
     ]
 

@@ -21,11 +21,17 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from flutterscope.ident.closedloop import fir_eigenproblem, rational_eigenproblem
+from flutterscope.ident.closedloop import (
+    FirEigenproblems,
+    RationalEigenproblems,
+    fir_eigenproblem,
+    rational_eigenproblem,
+)
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.identifiability import Identifiability, assess_information
 from flutterscope.ident.iv import RecursiveInstrumentalVariables, batch_instrumental_variables
@@ -241,6 +247,19 @@ class ForceModel(_RegressionEstimator):
         """The closed loop with the structure, for ``coefficients`` (default: the fitted ones).
 
         ``condition`` supplies the structure (default: the run's own).
+        """
+        raise NotImplementedError
+
+    def perturbed_eigenproblems(
+        self, condition: RunCondition | None = None
+    ) -> Callable[..., Eigenproblem]:
+        """``(coefficients, lags=None) -> Eigenproblem``: :meth:`eigenproblem` for the many
+        perturbed copies of the fit that the prediction interval needs (``lags`` for a
+        rational model), with the same numbers.
+
+        The structure and the fitted model are checked once, not once a copy as
+        :meth:`eigenproblem` does (about 200 copies a prediction of the default model on four
+        modes), and the copies share what does not change between them.
         """
         raise NotImplementedError
 
@@ -592,6 +611,20 @@ class RationalModel(ForceModel):
     def roger_coefficients_(self) -> np.ndarray:
         return self.regressor_.roger_coefficients(self.coefficients_)
 
+    def perturbed_eigenproblems(self, condition=None) -> Callable[..., Eigenproblem]:
+        # Copies on the fit's own roots share its lag states
+        # (closedloop.RationalEigenproblems); those of the lag directions move the roots.
+        regressor = self.regressor_
+        eigenproblems = RationalEigenproblems(
+            regressor.roger_coefficients(self.coefficients_), regressor.lags,
+            condition or self.condition_,
+        )
+
+        def perturbed_eigenproblem(coefficients, lags=None):
+            return eigenproblems.eigenproblem(regressor.roger_coefficients(coefficients), lags)
+
+        return perturbed_eigenproblem
+
     def eigenproblem(self, coefficients=None, condition=None, *, lags=None) -> Eigenproblem:
         """As :meth:`ForceModel.eigenproblem`; ``lags`` (default the roots in use) pairs with
         ``coefficients`` (e.g. a perturbed pair for the interval)."""
@@ -696,6 +729,11 @@ class MimoModel(ForceModel):
         return fir_eigenproblem(
             coefficients, self.order, self.autoregressive, condition or self.condition_
         )
+
+    def perturbed_eigenproblems(self, condition=None) -> Callable[..., Eigenproblem]:
+        # The copies share one held structure (closedloop.FirEigenproblems).
+        return FirEigenproblems(self.order, self.autoregressive,
+                                condition or self.condition_).eigenproblem
 
 
 @dataclass(frozen=True)

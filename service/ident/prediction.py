@@ -39,14 +39,12 @@ estimate is unbiased; the tests check its coverage against independent noise see
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from flutterscope.ident.closedloop import FirEigenproblems, RationalEigenproblems
 from flutterscope.ident.data import RunCondition
-from flutterscope.ident.models import ForceModel, MimoModel, RationalModel
-from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues, trace_branches
+from flutterscope.ident.models import ForceModel
+from flutterscope.model.flutter import structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
 from scipy.stats import t as student
 
@@ -281,7 +279,7 @@ class _Sensitivity:
         norms = np.linalg.norm(factor, axis=0)
         keep = norms > 0
         self.velocity = condition.velocity
-        perturbed_eigenproblem = self.perturbed_eigenproblems(model, condition)
+        perturbed_eigenproblem = model.perturbed_eigenproblems(condition)
         steps = list(_RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep])
         self.perturbed = [
             (
@@ -294,40 +292,6 @@ class _Sensitivity:
             steps.append(step)
             self.perturbed.append(pair)
         self.steps = np.array(steps)
-
-    @staticmethod
-    def perturbed_eigenproblems(
-        model: ForceModel, condition: RunCondition
-    ) -> Callable[..., Eigenproblem]:
-        """``(coefficients, lags=None) -> Eigenproblem`` (``lags`` for a rational model):
-        ``model.eigenproblem`` on ``condition`` for the perturbed copies of the fit, with
-        the same numbers.
-
-        A rational model's copies are built through
-        :class:`~flutterscope.ident.closedloop.RationalEigenproblems`: checked once, not
-        once a copy as the public path does (about 200 copies a prediction of the default
-        model on four modes), and those on the model's own roots (all but the lag
-        directions') share its lag states. A MIMO model's share one held structure
-        (:class:`~flutterscope.ident.closedloop.FirEigenproblems`).
-        """
-        if isinstance(model, MimoModel):
-            # MimoModel.eigenproblem's own closure, with its order and autoregression.
-            return FirEigenproblems(model.order, model.autoregressive, condition).eigenproblem
-        if not isinstance(model, RationalModel):
-            raise TypeError(
-                "perturbed copies need a RationalModel or MimoModel; found "
-                f"{type(model).__name__}"
-            )
-        # RationalModel.eigenproblem's own mapping of Theta to Roger's coefficients and roots.
-        regressor = model.regressor_
-        eigenproblems = RationalEigenproblems(
-            regressor.roger_coefficients(model.coefficients_), regressor.lags, condition
-        )
-
-        def perturbed_eigenproblem(coefficients, lags=None):
-            return eigenproblems.eigenproblem(regressor.roger_coefficients(coefficients), lags)
-
-        return perturbed_eigenproblem
 
     def gradient(self, eigenvalues: np.ndarray, density: float) -> np.ndarray:
         """d zeta / d (one-sigma direction), shape (n_directions, n_roots)."""
@@ -382,7 +346,7 @@ def _lag_directions(model: ForceModel, perturbed_eigenproblem):
     coefficients by ``+-h (d Theta / d u) r_i``: the least-squares refit that goes with
     the roots. Nothing when the lags are fixed or their estimate did not converge.
     ``perturbed_eigenproblem(coefficients, lags)`` closes the loop of a copy
-    (:meth:`_Sensitivity.perturbed_eigenproblems`).
+    (:meth:`~flutterscope.ident.models.ForceModel.perturbed_eigenproblems`).
     """
     estimate = getattr(model, "lag_estimate_", None)
     if estimate is None or not estimate.converged:
