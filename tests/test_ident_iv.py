@@ -10,7 +10,14 @@ from flutterscope.ident.iv import RecursiveInstrumentalVariables, batch_instrume
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.rls import RecursiveLeastSquares
-from ident_simulation import add_noise, bah_section, run_setting, samples_of, white_force_response
+from ident_simulation import (
+    acceptance_run,
+    add_noise,
+    bah_section,
+    run_setting,
+    samples_of,
+    white_force_response,
+)
 from test_ident_rls import correlated_regression, relative_error
 
 
@@ -152,3 +159,40 @@ def test_on_noisy_bah_runs_iv_removes_the_bias_that_least_squares_shows():
     assert np.mean(errors["least_squares"]) > 0.025
     assert np.mean(np.abs(errors["instrumental_variables"])) < 0.4 * np.mean(
         errors["least_squares"])
+
+
+@pytest.mark.parametrize("forgetting_factor", [1.0, 0.999])
+def test_the_lag_gradient_is_that_of_the_recursive_iv_fit_at_moved_roots(forgetting_factor):
+    # The interval moves the IV coefficients with the roots along d Theta / d ln beta; the
+    # reference is a central difference of two independent fixed-root recursive IV fits.
+    run = acceptance_run()
+    signals = white_force_response(run.section, run.run_pressure, run.dt,
+                                   np.random.default_rng(3), 1, run.n_samples(4))
+    noisy = samples_of(add_noise(signals, 0.01, np.random.default_rng(4)), run.dt)
+    options = {"regression": "instrumental_variables", "forgetting_factor": forgetting_factor}
+    model = RationalModel(**options).fit(noisy, run.condition)
+    estimate = model.lag_estimate_
+    assert estimate.converged
+    step = 1e-3
+    for j, direction in enumerate(np.eye(estimate.lags.size)):
+        moved = [RationalModel(lags=tuple(estimate.lags * np.exp(sign * step * direction)),
+                               estimate_lags=False, **options).fit(noisy, run.condition)
+                 for sign in (1.0, -1.0)]
+        reference = (moved[0].coefficients_ - moved[1].coefficients_) / (2 * step)
+        assert relative_error(estimate.coefficient_gradient[j], reference) < 1e-3
+
+
+def test_a_regressor_without_a_correlated_instrument_is_reported_weak():
+    # Column 2 moves only at the last row: least squares has its information, but no row
+    # before any other is an instrument for it.
+    regressors, targets = correlated_regression(400, 3, 1, seed=12)
+    regressors[:, 2] = 0.0
+    regressors[-1, 2] = 1.0
+    iv = RecursiveInstrumentalVariables(n_parameters=3, n_outputs=1).update_many(regressors,
+                                                                                 targets)
+    assert iv.least_squares_.information_diagonal_[2] == pytest.approx(1.0)
+    assert iv.instrument_reciprocal_condition_ < 1e-10
+    smooth, _ = correlated_regression(400, 3, 1, seed=12)
+    strong = RecursiveInstrumentalVariables(n_parameters=3, n_outputs=1).update_many(smooth,
+                                                                                     targets)
+    assert strong.instrument_reciprocal_condition_ > 1e-6

@@ -40,6 +40,7 @@ weights are used once, as in the RLS's ``P``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cached_property
 
 import numpy as np
@@ -173,6 +174,19 @@ class RecursiveInstrumentalVariables(SharedRegressorFit):
         return factor
 
     @property
+    def instrument_reciprocal_condition_(self) -> float:
+        """Smallest over largest singular value of ``A = Z^T W Phi``, rows and columns scaled
+        by the instruments' and the regressors' RMS [-]: near 0 when some regressor
+        direction has no instrument correlated with it (weak instruments), where the IV
+        coefficients are undetermined however well least squares would do."""
+        n = self.n_parameters
+        scale_z = 1.0 / np.sqrt(np.maximum(np.diag(self._sums[:, :n]), np.finfo(float).tiny))
+        scale_phi = 1.0 / np.sqrt(np.maximum(self.information_diagonal_, np.finfo(float).tiny))
+        values = np.linalg.svd(scale_z[:, None] * self._sums[:, n : 2 * n] * scale_phi,
+                               compute_uv=False)
+        return float(values[-1] / values[0]) if values[0] > 0 else 0.0
+
+    @property
     def information_(self) -> np.ndarray:
         """The regressors' information ``Phi^T W Phi + D`` (the least-squares fit's), shape
         (n_parameters, n_parameters): identifiability is judged on it, as without IV."""
@@ -197,22 +211,42 @@ class RecursiveInstrumentalVariables(SharedRegressorFit):
 
 
 def batch_instrumental_variables(
-    regressors: np.ndarray, targets: np.ndarray, *, own_instruments=()
+    regressors: np.ndarray,
+    targets: np.ndarray,
+    *,
+    own_instruments: Sequence[int] = (),
+    forgetting_factor: float = 1.0,
 ) -> np.ndarray:
-    """The batch form of :class:`RecursiveInstrumentalVariables` (no prior, no forgetting):
-    ``Theta`` with ``sum_k (y_k - Theta phi_k) z_k^T = 0`` over rows ``k >= 1``, each
-    instrumented by row ``k - 1``, the ``own_instruments`` columns by themselves.
+    """The batch form of :class:`RecursiveInstrumentalVariables` without its prior:
+    ``Theta`` with ``sum_k lambda^(n-k) (y_k - Theta phi_k) z_k^T = 0`` over rows
+    ``k >= 1``, each instrumented by row ``k - 1``, the ``own_instruments`` columns by
+    themselves.
 
     Parameters
     ----------
     regressors : ndarray, shape (n_samples, n_parameters)
     targets : ndarray, shape (n_samples, n_outputs)
-    own_instruments : sequence of int or slice
+    own_instruments : sequence of int
+        Columns that instrument themselves.
+    forgetting_factor : float, default 1.0
+        ``lambda`` in (0, 1], the weight ``lambda^(n-k)`` of row ``k``.
 
     Returns
     -------
     ndarray, shape (n_outputs, n_parameters)
     """
+    regressors = np.asarray(regressors, dtype=float)
+    targets = np.asarray(targets, dtype=float)
+    if regressors.ndim != 2 or targets.ndim != 2 or len(regressors) != len(targets) \
+            or len(regressors) <= regressors.shape[1]:
+        raise ValueError(
+            "batch_instrumental_variables needs regressors (n, n_parameters) and targets "
+            "(n, n_outputs) with n > n_parameters rows; found shapes "
+            f"{regressors.shape} and {targets.shape}"
+        )
+    own = list(own_instruments)
+    weights = forgetting_factor ** np.arange(len(regressors) - 2, -1, -1.0)[:, None]
     instruments = regressors[:-1].copy()
-    instruments[:, own_instruments] = regressors[1:, own_instruments]
+    instruments[:, own] = regressors[1:, own]
+    instruments *= weights
     return np.linalg.solve(instruments.T @ regressors[1:], instruments.T @ targets[1:]).T

@@ -52,8 +52,9 @@ from flutterscope.model.statespace import modal_properties
 PREFILTER_ORDER = 4
 #: How the rational model's coefficients are fitted (its ``regression`` option).
 REGRESSIONS = ("least_squares", "instrumental_variables")
-#: Central-difference step in ``ln beta`` for the IV coefficients' gradient in the roots.
-_INSTRUMENTAL_LAG_STEP = 1e-5
+#: Central-difference step in ``ln beta`` for the IV coefficients' gradient in the roots
+#: (1e-5 left round-off of 4e-5 relative in it; 1e-4, 3e-6).
+_INSTRUMENTAL_LAG_STEP = 1e-4
 
 
 def _check_integer(owner: str, name: str, value: object, minimum: int) -> int:
@@ -220,7 +221,7 @@ class _RegressionEstimator:
                 n_parameters,
             )
         rls = self._fitted()
-        return assess_information(
+        verdict = assess_information(
             rls.information_,
             rls.information_diagonal_,
             rls.effective_samples_,
@@ -228,6 +229,17 @@ class _RegressionEstimator:
             prior_weight=rls.prior_weight_,
             tolerance=self.rank_tolerance,
         )
+        if verdict.identifiable and isinstance(rls, RecursiveInstrumentalVariables):
+            strength = rls.instrument_reciprocal_condition_
+            if strength < self.rank_tolerance:
+                return Identifiability(
+                    False,
+                    f"instruments too weak: the previous rows do not correlate with every "
+                    f"regressor direction (reciprocal condition {strength:.1e} < "
+                    f"{self.rank_tolerance:.0e}); least squares may still be identifiable",
+                    strength, verdict.rank, verdict.n_parameters,
+                )
+        return verdict
 
     @property
     def identifiable_(self) -> bool:
@@ -544,17 +556,17 @@ class RationalModel(ForceModel):
         uses (each instrumented by the one before).
 
         The variable projection's gradient is that of the least-squares refit; moving the IV
-        coefficients along it widens the interval by a bias term that is not uncertainty
-        (3-4x on noisy BAH runs).
+        coefficients along it widened the interval by a term that is not uncertainty (1.6-5x
+        on three noisy BAH runs).
         """
-        n_modes = self.condition_.n_modes
-        own = slice(2 * n_modes, 3 * n_modes) if self.use_acceleration else slice(0)
+        own = self._own_instruments()
 
         def coefficients(roots: np.ndarray) -> np.ndarray:
             regressors, targets = rational_design(stored, roots, self.condition_,
                                                   use_acceleration=self.use_acceleration)
             return batch_instrumental_variables(regressors[rows], targets[rows],
-                                                own_instruments=own)
+                                                own_instruments=own,
+                                                forgetting_factor=self.forgetting_factor)
 
         steps = _INSTRUMENTAL_LAG_STEP * np.eye(lags.size)
         return np.array([
@@ -586,16 +598,19 @@ class RationalModel(ForceModel):
     def _new_fit(self, prior_information: np.ndarray) -> SharedRegressorFit:
         if self.regression == "least_squares":
             return super()._new_fit(prior_information)
-        # q'' instruments itself (module docstring of flutterscope.ident.iv).
-        n_modes = self.regressor_.n_modes
-        acceleration = range(2 * n_modes, 3 * n_modes) if self.use_acceleration else ()
         return RecursiveInstrumentalVariables(
             n_parameters=self.regressor_.n_parameters,
-            n_outputs=n_modes,
+            n_outputs=self.regressor_.n_modes,
             forgetting_factor=self.forgetting_factor,
             prior_information=prior_information,
-            own_instruments=tuple(acceleration),
+            own_instruments=self._own_instruments(),
         )
+
+    def _own_instruments(self) -> tuple[int, ...]:
+        """The columns that instrument themselves: the ``q''`` block (module docstring of
+        :mod:`flutterscope.ident.iv`)."""
+        n_modes = self.condition_.n_modes
+        return tuple(range(2 * n_modes, 3 * n_modes)) if self.use_acceleration else ()
 
     def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
         return RationalRegressor(

@@ -60,8 +60,9 @@ def _check_positive(name: str, value: float, upper: float | None = None) -> floa
 class SharedRegressorFit:
     """What every shared-regressor fit has: options, prior and the covariance of ``Theta``.
 
-    A subclass keeps ``sqrt_covariance_`` (``S`` with ``covariance_ = S S^T``, the
-    inverse-information factor), ``residual_cost_``, ``effective_samples_`` and
+    A subclass keeps ``sqrt_covariance_`` (``S`` with ``covariance_ = S S^T`` the factor
+    ``P`` of the parameter covariance: the inverse information for least squares, the
+    sandwich for instrumental variables), ``residual_cost_``, ``effective_samples_`` and
     ``n_samples_seen_``, and defines ``reset``; the parameter covariance
     ``kron(residual_variance_, S S^T)`` follows from them alike for
     :class:`RecursiveLeastSquares` and the instrumental-variable fit
