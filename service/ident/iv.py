@@ -15,8 +15,14 @@ signal but not with its noise or the output's::
 one step earlier: white noise at the earlier sample is independent of the current one's.
 Columns listed in ``own_instruments`` instrument themselves (the rational model's ``q''``
 columns: under white forcing ``q''`` is nearly uncorrelated with its own past, a weak
-instrument, while noise on ``q''`` does not bias the fit). The first row only primes the
-instrument.
+instrument, while noise on ``q''`` hardly biases least squares, ``bench_ident_noise_channels``).
+The first row only primes the instrument.
+
+What this removes, and what not (the rational model, ``bench_ident_noise_channels``): the
+bias from white noise on ``q`` (BAH, the truth's lag roots: +6 to +8 % by least squares,
++0.3 to +0.9 % by IV); about half of that from noise on ``q'`` (+0.9 to +1.1 %, +0.4 to
++0.7 %), because the lag states are filtered ``q'``: their noise is correlated from row to
+row, so the previous row's lag states are not independent of the current row's.
 
 The estimator runs the least-squares fit of the same rows alongside
 (:class:`~flutterscope.ident.rls.RecursiveLeastSquares`) and keeps the weighted sums

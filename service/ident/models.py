@@ -348,10 +348,12 @@ class RationalModel(ForceModel):
     regression : {"least_squares", "instrumental_variables"}, default "least_squares"
         How the coefficients are fitted. Instrumental variables
         (:mod:`flutterscope.ident.iv`; instruments the previous row, ``q''`` its own) remove
-        most of the errors-in-variables bias that noise on ``q, q'`` gives least squares,
-        at a larger variance; for measured or noisy structural signals. Noise-free signals
-        (a coupled CFD run integrates its own ``q``) need least squares. The lag roots are
-        still estimated by least squares (variable projection).
+        the coefficients' errors-in-variables bias from noise on ``q`` and about half of
+        that from noise on ``q'``, at a larger variance; for measured or noisy structural
+        signals. Noise-free signals (a coupled CFD run integrates its own ``q``) need least
+        squares. The lag roots are still estimated by least squares (variable projection),
+        and noise on ``q`` biases them too: on the BAH wing it leaves -4 to -5 % in the
+        flutter point (against -9 to -10 % by least squares alone).
 
     Attributes
     ----------
