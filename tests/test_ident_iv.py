@@ -141,6 +141,8 @@ def test_on_noisy_bah_runs_iv_removes_the_bias_that_least_squares_shows():
     # eigenvalues): least squares is biased by about +4 % (30 seeds: +4.2 %, its 95 %
     # interval covering none); IV's error is within three of its own standard deviations
     # (1.5 half-widths of its 95 % interval) on every seed, and a fraction of the bias.
+    # (On this mix the roots' bias from q and the coefficients' from q' partly cancel:
+    # the next test isolates what IV itself removes.)
     run = run_setting(bah_section(), upper=1e6)
     grid = np.linspace(0.0, 1.5 * run.flutter, 31)
     errors = {"least_squares": [], "instrumental_variables": []}
@@ -196,3 +198,24 @@ def test_a_regressor_without_a_correlated_instrument_is_reported_weak():
     strong = RecursiveInstrumentalVariables(n_parameters=3, n_outputs=1).update_many(smooth,
                                                                                      targets)
     assert strong.instrument_reciprocal_condition_ > 1e-6
+
+
+def test_iv_removes_the_coefficient_bias_of_noise_on_q_at_the_truths_roots():
+    # Noise on q alone, lag roots fixed at the truth's: least squares' coefficients are
+    # biased (+6 to +8 % in the flutter point, bench_ident_noise_channels); IV's are not.
+    run = run_setting(bah_section(), upper=1e6)
+    grid = np.linspace(0.0, 1.5 * run.flutter, 31)
+    signals = white_force_response(run.section, run.run_pressure, run.dt,
+                                   np.random.default_rng(0), 1, run.n_samples(60))
+    roots = RationalModel().fit(samples_of(signals, run.dt), run.condition).lags_
+    noisy = dict(signals, q=add_noise({"q": signals["q"]}, 0.01, np.random.default_rng(1))["q"])
+    errors = {}
+    for regression in ("least_squares", "instrumental_variables"):
+        model = RationalModel(lags=tuple(roots), estimate_lags=False, regression=regression)
+        model.fit(samples_of(noisy, run.dt), run.condition)
+        prediction = predict(model, run.condition, grid, damping_intervals=False)
+        errors[regression] = prediction.flutter_dynamic_pressure / run.flutter - 1
+        if regression == "instrumental_variables":
+            assert prediction.flutter_low <= run.flutter <= prediction.flutter_high
+    assert errors["least_squares"] > 0.04
+    assert abs(errors["instrumental_variables"]) < 0.015
