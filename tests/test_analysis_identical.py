@@ -9,7 +9,7 @@ import pytest
 from flutterscope.adapters.replay import replay
 from flutterscope.analysis import analyze_recording
 from flutterscope.cli import build_parser, main
-from flutterscope.cli.watch import tracker_options
+from flutterscope.cli.tracker_options import tracker_options
 from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.tracker import PredictionRecord
 from flutterscope.watch import WatchService
