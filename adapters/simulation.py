@@ -34,8 +34,8 @@ import numpy as np
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     effective_structure,
+    validate_aeroelastic_inputs,
     validate_number,
-    validate_structure,
 )
 
 logger = logging.getLogger(__name__)
@@ -119,15 +119,16 @@ class NewmarkSimulation:
     mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
         Generalized structural matrices [kg], [kg/s], [N/m].
     aerodynamics : RationalAerodynamics
-        ``Q(p)`` in state-space form with ``n_states`` aerodynamic states.
+        ``Q(p)`` in state-space form with ``n_states`` aerodynamic states, shaped for
+        ``n_modes`` and finite.
     reference_length : float
-        ``b`` [m].
+        ``b`` [m], > 0.
     velocity : float
-        ``V`` [m/s].
+        ``V`` [m/s], > 0.
     dynamic_pressure : float
-        ``qd`` [Pa], non-negative.
+        ``qd`` [Pa], >= 0.
     dt : float
-        Time step [s].
+        Time step [s], > 0.
     beta, gamma : float
         Newmark parameters; the default average acceleration is unconditionally stable
         and has no numerical damping.
@@ -140,6 +141,13 @@ class NewmarkSimulation:
         ``Phi`` with ``n_state = 3 n_modes + n_states``, state ``z = [q, v, a, x]``.
     input_gain : ndarray, shape (n_state, n_modes)
         ``Gamma``: response of ``z'`` to the force at the new step.
+
+    Raises
+    ------
+    ValueError
+        A matrix of the wrong shape or with a non-finite value, a number out of its range
+        (:func:`~flutterscope.model.statespace.validate_aeroelastic_inputs`), a
+        nonlinearity on a mode that does not exist; the message names the field.
     """
 
     def __init__(
@@ -157,16 +165,12 @@ class NewmarkSimulation:
         gamma: float = 0.5,
         nonlinearities: tuple[Nonlinearity, ...] = (),
     ):
-        self.mass, self.damping, self.stiffness = validate_structure(mass, damping, stiffness)
-        n_modes = self.mass.shape[0]
-        if aerodynamics.n_modes != n_modes:
-            raise ValueError(
-                f"aerodynamics has {aerodynamics.n_modes} modes; the structure has {n_modes}"
-            )
-        validate_number(reference_length, "reference_length", "[m]")
-        validate_number(velocity, "velocity", "[m/s]")
+        self.mass, self.damping, self.stiffness = validate_aeroelastic_inputs(
+            mass, damping, stiffness, aerodynamics, reference_length,
+            velocity=velocity, dynamic_pressure=dynamic_pressure,
+        )
         validate_number(dt, "dt", "[s]")
-        validate_number(dynamic_pressure, "dynamic_pressure", "[Pa]", allow_zero=True)
+        n_modes = self.mass.shape[0]
         if not (gamma >= 0.5 and beta >= 0.25 * (0.5 + gamma) ** 2):
             # Outside this region the scheme is only conditionally stable (Hughes 9.1).
             logger.warning("Newmark beta=%g gamma=%g is not unconditionally stable", beta, gamma)

@@ -189,8 +189,8 @@ def test_sliced_samples_equal_the_validated_construction_bit_for_bit():
         ({"force": [[1.0, np.nan]]}, r"Samples.force must be finite; found NaN"),
         ({"q": [np.inf, 1.0]}, r"Samples.q must be finite; found NaN or infinity"),
         ({"qddot": [[0.0, -np.inf]]}, r"Samples.qddot must be finite; found NaN or infinity"),
-        ({"dt": "fast"}, r"Samples.dt must be a positive step in seconds; found 'fast'"),
-        ({"dt": -0.1}, r"Samples.dt must be a positive step in seconds; found -0.1"),
+        ({"dt": "fast"}, r"Samples.dt: expected a finite number > 0 \[s\]; found 'fast'"),
+        ({"dt": -0.1}, r"Samples.dt: expected a finite number > 0 \[s\]; found -0.1"),
         ({"qdot": [1.0, 2.0, 3.0]}, r"Samples.qdot must have 2 columns .* found shape \(1, 3\)"),
     ],
 )

@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
+from flutterscope.model.aeroelastic import GafTable
 from flutterscope.model.cases import build_case
-from flutterscope.model.pk import pk_flutter, rigid_body_modes
+from flutterscope.model.pk import PkEigenproblem, pk_flutter, rigid_body_modes
 from flutterscope.model.theodorsen import theodorsen_function, typical_section_gaf
 
 
@@ -108,3 +109,51 @@ def test_heavily_damped_non_convergence_does_not_use_up_the_detailed_warnings(
         solver(model.velocity, 0.002)
     assert any(r.levelno == logging.WARNING and "did not converge in 1 iterations"
                in r.getMessage() for r in caplog.records)
+
+
+def _typical_section_inputs():
+    model = build_case("typical-section")
+    return dict(mass=model.mass, damping=model.damping, stiffness=model.stiffness,
+                gaf=model.gaf, reference_length=model.reference_length)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (dict(stiffness=np.ones((2, 3))),
+     r"stiffness: expected shape \(2, 2\) \(n_modes, n_modes\) like mass; found shape \(2, 3\)"),
+    (dict(reference_length=-1.0), r"reference_length: expected a finite number > 0 \[m\]; "
+                                  r"found -1.0"),
+    (dict(tolerance=0.0), r"tolerance: expected a finite number > 0 \[-\]; found 0.0"),
+    (dict(max_iterations=0), r"max_iterations: expected an integer >= 1; found 0"),
+    (dict(max_iterations=2.5), r"max_iterations: expected an integer >= 1; found 2.5"),
+    (dict(relaxation=1.5), r"relaxation: expected a finite number in \(0, 1\] \[-\]; found 1.5"),
+    (dict(relaxation=0.0), r"relaxation: expected a finite number in \(0, 1\] \[-\]; found 0.0"),
+])
+def test_pk_eigenproblem_names_the_bad_argument_what_it_expected_and_found(change, message):
+    with pytest.raises(ValueError, match=message):
+        PkEigenproblem(**(_typical_section_inputs() | change))
+
+
+def test_pk_eigenproblem_refuses_a_table_of_other_modes_or_an_unsorted_one():
+    inputs = _typical_section_inputs()
+    gaf = inputs["gaf"]
+    one_mode = GafTable(gaf.reduced_frequencies, gaf.values[:, :1, :1])
+    with pytest.raises(ValueError, match=r"gaf.values: expected shape \(\d+, 2, 2\) "
+                                         r"\(n_k, n_modes, n_modes\).*found shape \(\d+, 1, 1\)"):
+        PkEigenproblem(**(inputs | dict(gaf=one_mode)))
+    swapped = gaf.reduced_frequencies.copy()
+    swapped[[2, 3]] = swapped[[3, 2]]
+    with pytest.raises(ValueError, match=r"gaf.reduced_frequencies: expected strictly "
+                                         r"increasing values; found .* at index 3"):
+        PkEigenproblem(**(inputs | dict(gaf=GafTable(swapped, gaf.values))))
+
+
+@pytest.mark.parametrize(("velocity", "density", "message"), [
+    (0.0, 1.0, r"velocity: expected a finite number > 0 \[m/s\]; found 0.0"),
+    (np.nan, 1.0, r"velocity: expected a finite number > 0 \[m/s\]; found nan"),
+    (1.0, -0.1, r"density: expected a finite number >= 0 \[kg/m\^3\]; found -0.1"),
+])
+def test_pk_roots_need_a_positive_velocity_and_a_non_negative_density(velocity, density,
+                                                                      message):
+    solver = PkEigenproblem(**_typical_section_inputs())
+    with pytest.raises(ValueError, match=message):
+        solver(velocity, density)

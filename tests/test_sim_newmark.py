@@ -48,10 +48,14 @@ def jones_simulation(dynamic_pressure, dt, nonlinearities=()):
     )
 
 
+def no_aerodynamics():
+    """``Q = 0`` on one mode, without aerodynamic states."""
+    return RationalAerodynamics.from_roger(np.zeros((3, 1, 1)), np.zeros(0))
+
+
 def undamped_oscillator(omega, dt, stiffness=None, **kwargs):
-    no_aero = RationalAerodynamics.from_roger(np.zeros((3, 1, 1)), np.zeros(0))
     return NewmarkSimulation(
-        [[1.0]], [[0.0]], stiffness or [[omega**2]], no_aero, reference_length=1.0,
+        [[1.0]], [[0.0]], stiffness or [[omega**2]], no_aerodynamics(), reference_length=1.0,
         velocity=1.0, dynamic_pressure=0.0, dt=dt, **kwargs,
     )
 
@@ -179,6 +183,15 @@ def test_bad_inputs_name_the_field():
         undamped_oscillator(1.0, 0.0)
     with pytest.raises(ValueError, match=r"stiffness: expected shape \(1, 1\) .* \(1, 2\)"):
         undamped_oscillator(1.0, 0.1, stiffness=[[1.0, 2.0]])
+    _, two_mode_aerodynamics = jones_section()
+    with pytest.raises(ValueError, match=r"aerodynamics.q0: expected shape \(1, 1\) "
+                                         r"\(n_modes, n_modes\) like mass; found shape \(2, 2\)"):
+        NewmarkSimulation([[1.0]], [[0.0]], [[1.0]], two_mode_aerodynamics, reference_length=1.0,
+                          velocity=1.0, dynamic_pressure=0.0, dt=0.1)
+    with pytest.raises(ValueError, match=r"velocity: expected a finite number > 0 \[m/s\]; "
+                                         r"found inf"):
+        NewmarkSimulation([[1.0]], [[0.0]], [[1.0]], no_aerodynamics(), reference_length=1.0,
+                          velocity=np.inf, dynamic_pressure=0.0, dt=0.1)
     with pytest.raises(ValueError, match="excitation must be one of"):
         Excitation("white", np.ones(1), 0.1, (1, 2), np.random.default_rng(0))
     with pytest.raises(ValueError, match="kind must be one of"):

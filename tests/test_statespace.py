@@ -4,11 +4,15 @@ import dataclasses
 
 import numpy as np
 import pytest
+from flutterscope.model.aeroelastic import GafTable
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system,
     modal_eigenvalue,
     modal_properties,
+    validate_count,
+    validate_fraction,
+    validate_gaf_table,
 )
 
 
@@ -136,3 +140,50 @@ def test_other_coefficients_on_a_forms_roots_are_its_roger_form_to_the_bit(lags)
         assert found.shape == expected.shape and found.tobytes() == expected.tobytes(), field
     assert shared.state_matrix is nominal.state_matrix
     assert shared.input_matrix is nominal.input_matrix
+
+
+@pytest.mark.parametrize(("check", "message"), [
+    (lambda: validate_count(True, "n_lines"), r"n_lines: expected an integer >= 1; found True"),
+    (lambda: validate_count(np.int64(2), "window", minimum=3),
+     r"window: expected an integer >= 3; found np.int64\(2\)"),
+    (lambda: validate_count(4.0, "window"), r"window: expected an integer >= 1; found 4.0"),
+    (lambda: validate_fraction(np.nan, "forgetting"),
+     r"forgetting: expected a finite number in \(0, 1\] \[-\]; found nan"),
+    (lambda: validate_fraction("half", "relaxation"),
+     r"relaxation: expected a finite number in \(0, 1\] \[-\]; found 'half'"),
+])
+def test_counts_and_fractions_name_the_field_what_they_expected_and_found(check, message):
+    with pytest.raises(ValueError, match=message):
+        check()
+
+
+def test_counts_and_fractions_in_range_come_back_as_python_numbers():
+    assert validate_count(np.int64(3), "window", minimum=3) == 3
+    assert type(validate_count(np.int64(3), "window")) is int
+    assert validate_fraction(1, "relaxation") == 1.0
+    assert type(validate_fraction(np.float32(0.5), "relaxation")) is float
+
+
+@pytest.mark.parametrize(("reduced_frequencies", "values", "message"), [
+    (np.array([0.1]), np.zeros((1, 2, 2), complex),
+     r"gaf.reduced_frequencies: expected shape \(n_k,\), n_k >= 2; found shape \(1,\)"),
+    (np.array([0.1, np.inf]), np.zeros((2, 2, 2), complex),
+     r"gaf.reduced_frequencies: expected finite values; found inf at index \[1\]"),
+    (np.array([0.1, 0.3, 0.3]), np.zeros((3, 2, 2), complex),
+     r"gaf.reduced_frequencies: expected strictly increasing values; found 0.3 after 0.3 "
+     r"at index 2"),
+    (np.array([0.1, 0.3]), np.zeros((3, 2, 2), complex),
+     r"gaf.values: expected shape \(2, 2, 2\) \(n_k, n_modes, n_modes\).*found shape "
+     r"\(3, 2, 2\)"),
+    (np.array([0.1, 0.3]), np.array([np.eye(2), [[1.0, 1j * np.nan], [0.0, 1.0]]]),
+     r"gaf.values: expected finite values; found .*nan.* at index \[1, 0, 1\]"),
+])
+def test_a_gaf_table_of_the_wrong_shape_order_or_values_is_named(reduced_frequencies, values,
+                                                                  message):
+    with pytest.raises(ValueError, match=message):
+        validate_gaf_table(GafTable(reduced_frequencies, values), n_modes=2)
+
+
+def test_a_complex_gaf_table_of_the_right_shape_passes():
+    values = np.array([np.eye(2), 1j * np.eye(2)])
+    validate_gaf_table(GafTable(np.array([0.0, 0.5]), values), n_modes=2)  # no error

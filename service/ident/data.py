@@ -7,10 +7,19 @@ their shapes. Conventions of ``method.md`` section 1: ``f`` is the generalized
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+from flutterscope.model.statespace import validate_number, validate_structure
+
+#: The numbers of a :class:`RunCondition`, each finite and > 0, with its unit.
+_CONDITION_UNITS = {
+    "dynamic_pressure": "[Pa]",
+    "velocity": "[m/s]",
+    "density": "[kg/m^3]",
+    "reference_length": "[m]",
+    "dt": "[s]",
+}
 
 
 def _finite(field: str, value: object) -> np.ndarray:
@@ -66,12 +75,7 @@ class Samples:
     qddot: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        try:
-            dt = float(self.dt)
-        except (TypeError, ValueError):
-            dt = math.nan
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"Samples.dt must be a positive step in seconds; found {self.dt!r}")
+        dt = validate_number(self.dt, "Samples.dt", "[s]")
         q = _as_signal("q", self.q, None)
         signals = {"q": q}
         for name in ("qdot", "force", "qddot"):
@@ -140,6 +144,14 @@ class RunCondition:
         Generalized structural matrices [SI].
     dt : float
         Sampling step [s].
+
+    Raises
+    ------
+    ValueError
+        A number not finite and > 0, a dynamic pressure that disagrees with
+        ``density`` and ``velocity``, a matrix of the wrong shape or with a non-finite
+        value (:func:`~flutterscope.model.statespace.validate_structure`); the message
+        names the field, what was expected and what was found.
     """
 
     dynamic_pressure: float
@@ -152,27 +164,17 @@ class RunCondition:
     dt: float
 
     def __post_init__(self) -> None:
-        for name in ("dynamic_pressure", "velocity", "density", "reference_length", "dt"):
-            value = float(getattr(self, name))
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"RunCondition.{name} must be positive and finite; found {value}")
+        for name, unit in _CONDITION_UNITS.items():
+            value = validate_number(getattr(self, name), f"RunCondition.{name}", unit)
             object.__setattr__(self, name, value)
         expected = 0.5 * self.density * self.velocity**2
         if abs(self.dynamic_pressure - expected) > 1e-9 * expected:
             raise ValueError(
-                "RunCondition.dynamic_pressure must equal density * velocity**2 / 2 = "
-                f"{expected!r} Pa; found {self.dynamic_pressure!r}"
+                "RunCondition.dynamic_pressure: expected density * velocity**2 / 2 = "
+                f"{expected!r} [Pa]; found {self.dynamic_pressure!r}"
             )
-        mass = _finite("RunCondition.mass", self.mass)
-        if mass.ndim != 2 or mass.shape[0] != mass.shape[1]:
-            raise ValueError(f"RunCondition.mass must be a square matrix; found shape {mass.shape}")
-        for name in ("mass", "damping", "stiffness"):
-            matrix = _finite(f"RunCondition.{name}", getattr(self, name))
-            if matrix.shape != mass.shape:
-                raise ValueError(
-                    f"RunCondition.{name} must have shape {mass.shape} like mass; "
-                    f"found {matrix.shape}"
-                )
+        structure = validate_structure(self.mass, self.damping, self.stiffness)
+        for name, matrix in zip(("mass", "damping", "stiffness"), structure, strict=True):
             object.__setattr__(self, name, matrix)
 
     @classmethod
@@ -198,10 +200,10 @@ class RunCondition:
         """Raise ``ValueError`` unless ``samples`` fit this condition (modes, step)."""
         if samples.n_modes != self.n_modes:
             raise ValueError(
-                f"Samples have {samples.n_modes} modes but the RunCondition structure has "
-                f"{self.n_modes}"
+                f"Samples: expected {self.n_modes} modes like the RunCondition structure; "
+                f"found {samples.n_modes}"
             )
         if abs(samples.dt - self.dt) > 1e-9 * self.dt:
             raise ValueError(
-                f"Samples.dt must equal RunCondition.dt = {self.dt!r} s; found {samples.dt!r}"
+                f"Samples.dt: expected RunCondition.dt = {self.dt!r} [s]; found {samples.dt!r}"
             )

@@ -34,6 +34,13 @@ from flutterscope.model.flutter import (
     trace_branches,
     unit_columns,
 )
+from flutterscope.model.statespace import (
+    validate_count,
+    validate_fraction,
+    validate_gaf_table,
+    validate_number,
+    validate_structure,
+)
 from scipy.interpolate import CubicSpline
 
 logger = logging.getLogger(__name__)
@@ -59,14 +66,15 @@ class PkEigenproblem:
     mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
         Generalized structural matrices [kg], [kg/s], [N/m].
     gaf : GafTable
-        Tabulated ``Q(ik)``.
+        Tabulated ``Q(ik)`` of these ``n_modes`` at ``n_k >= 2`` reduced frequencies.
     reference_length : float
-        ``b`` [m].
+        ``b`` [m], > 0.
     tolerance : float
-        Convergence of the reduced frequency: ``|k_new - k| <= tolerance * (1 + k)`` [-].
+        Convergence of the reduced frequency: ``|k_new - k| <= tolerance * (1 + k)`` [-],
+        > 0.
     max_iterations : int
-        Iteration cap per mode and condition; past it the last root is used and a warning
-        gives the values.
+        Iteration cap per mode and condition, >= 1; past it the last root is used and a
+        warning gives the values.
     relaxation : float
         Under-relaxation ``k <- k + relaxation (k_new - k)`` of the first step and of any
         step where the secant update is rejected, in (0, 1]. Plain substitution (1)
@@ -83,6 +91,13 @@ class PkEigenproblem:
         Their unit displacement shapes, one column per mode.
     n_unconverged_ : int
         How many mode solutions hit ``max_iterations`` so far.
+
+    Raises
+    ------
+    ValueError
+        A matrix or table of the wrong shape or with a non-finite value, a number out of
+        its range (the shared checks of :mod:`flutterscope.model.statespace`); the message
+        names the field, what was expected and what was found.
     """
 
     def __init__(
@@ -97,25 +112,12 @@ class PkEigenproblem:
         max_iterations: int = 60,
         relaxation: float = 1.0,
     ):
-        if not 0 < relaxation <= 1:
-            raise ValueError(f"relaxation must be in (0, 1]; found {relaxation}")
-        if max_iterations < 1 or not tolerance > 0:
-            raise ValueError(
-                f"max_iterations must be >= 1 and tolerance > 0; found {max_iterations}, "
-                f"{tolerance}"
-            )
-        self.mass = np.asarray(mass, dtype=float)
-        self.damping = np.asarray(damping, dtype=float)
-        self.stiffness = np.asarray(stiffness, dtype=float)
-        self.reference_length = float(reference_length)
-        self.tolerance = tolerance
-        self.max_iterations = max_iterations
-        self.relaxation = relaxation
-        if gaf.n_modes != self.mass.shape[0]:
-            raise ValueError(
-                f"gaf must have {self.mass.shape[0]} modes like the mass matrix; found "
-                f"{gaf.n_modes}"
-            )
+        self.mass, self.damping, self.stiffness = validate_structure(mass, damping, stiffness)
+        validate_gaf_table(gaf, self.mass.shape[0])
+        self.reference_length = validate_number(reference_length, "reference_length", "[m]")
+        self.tolerance = validate_number(tolerance, "tolerance", "[-]")
+        self.max_iterations = validate_count(max_iterations, "max_iterations")
+        self.relaxation = validate_fraction(relaxation, "relaxation")
         # Cubic splines of Re Q and Im Q in k (the BAH reproduction: linear interpolation
         # moves the flutter speed by 0.2 %, a spline agrees with Nastran within 0.03 %).
         self._spline = CubicSpline(gaf.reduced_frequencies, gaf.values, axis=0)
@@ -140,6 +142,13 @@ class PkEigenproblem:
     def __call__(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
         """Converged p-k root and shape of every mode.
 
+        Parameters
+        ----------
+        velocity : float
+            ``V`` [m/s], finite and > 0.
+        density : float
+            ``rho`` [kg/m^3], finite and >= 0.
+
         Returns
         -------
         eigenvalues : ndarray of complex, shape (n_modes,)
@@ -147,8 +156,8 @@ class PkEigenproblem:
         shapes : ndarray of complex, shape (n_modes, n_modes)
             Unit displacement shape of each root, one column per root.
         """
-        if not velocity > 0:
-            raise ValueError(f"p-k needs a positive velocity; found {velocity}")
+        validate_number(velocity, "velocity", "[m/s]")
+        validate_number(density, "density", "[kg/m^3]", allow_zero=True)
         dynamic_pressure = 0.5 * density * velocity**2
         start, start_shapes = self._warm_start(velocity, density)
         eigenvalues = np.empty_like(start)

@@ -26,8 +26,12 @@ Its eigenvalues are the exact damping and frequency of that linear system (metho
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from flutterscope.model.aeroelastic import GafTable
 
 
 @dataclass(frozen=True)
@@ -277,18 +281,90 @@ def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = Fa
     allow_zero : bool
         Whether 0 is allowed.
     """
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = float("nan")
+    number = _as_float(value)
     if not (np.isfinite(number) and (number >= 0 if allow_zero else number > 0)):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name}: expected a finite number {bound} {unit}; found {value!r}")
     return number
 
 
-def _shaped(matrix, field: str, shape: tuple[int, ...], meaning: str) -> np.ndarray:
-    matrix = np.asarray(matrix, dtype=float)
+def validate_fraction(value: float, name: str) -> float:
+    """``value`` as a float when it is in (0, 1] (a relaxation or forgetting factor).
+
+    Parameters
+    ----------
+    value : float
+        [-].
+    name : str
+        The field named in the message.
+    """
+    number = _as_float(value)
+    if not 0 < number <= 1:  # NaN fails too
+        raise ValueError(f"{name}: expected a finite number in (0, 1] [-]; found {value!r}")
+    return number
+
+
+def validate_count(value: int, name: str, *, minimum: int = 1) -> int:
+    """``value`` as an int when it is an integer (not a bool) >= ``minimum``.
+
+    Parameters
+    ----------
+    value : int
+        An iteration cap, a number of samples, ...
+    name : str
+        The field named in the message.
+    minimum : int
+        The smallest value allowed.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name}: expected an integer >= {minimum}; found {value!r}")
+    return int(value)
+
+
+def validate_gaf_table(gaf: GafTable, n_modes: int) -> None:
+    """``ValueError`` naming the field unless ``gaf`` tabulates ``n_modes`` modes.
+
+    Parameters
+    ----------
+    gaf : GafTable
+        ``reduced_frequencies`` of shape (n_k,), ``n_k >= 2`` (a spline through them),
+        finite and strictly increasing [-]; ``values`` of shape (n_k, n_modes, n_modes),
+        finite [-].
+    n_modes : int
+        Of the structure the table belongs to.
+    """
+    reduced_frequencies = np.asarray(gaf.reduced_frequencies, dtype=float)
+    if reduced_frequencies.ndim != 1 or len(reduced_frequencies) < 2:
+        raise ValueError(
+            f"gaf.reduced_frequencies: expected shape (n_k,), n_k >= 2; "
+            f"found shape {reduced_frequencies.shape}"
+        )
+    _finite(reduced_frequencies, "gaf.reduced_frequencies")
+    not_increasing = np.flatnonzero(np.diff(reduced_frequencies) <= 0)
+    if len(not_increasing):
+        index = int(not_increasing[0]) + 1
+        found, before = (float(reduced_frequencies[i]) for i in (index, index - 1))
+        raise ValueError(
+            f"gaf.reduced_frequencies: expected strictly increasing values; found {found!r} "
+            f"after {before!r} at index {index}"
+        )
+    shape = (len(reduced_frequencies), n_modes, n_modes)
+    meaning = "(n_k, n_modes, n_modes): n_k like gaf.reduced_frequencies, n_modes like mass"
+    _finite(_shaped(gaf.values, "gaf.values", shape, meaning, dtype=complex), "gaf.values")
+
+
+def _as_float(value: object) -> float:
+    """``float(value)``, NaN when it has none (so the caller's range check rejects it)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _shaped(
+    matrix, field: str, shape: tuple[int, ...], meaning: str, *, dtype: type = float
+) -> np.ndarray:
+    matrix = np.asarray(matrix, dtype=dtype)
     if matrix.shape != shape:
         raise ValueError(f"{field}: expected shape {shape} {meaning}; found shape {matrix.shape}")
     return matrix
