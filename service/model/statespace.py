@@ -25,6 +25,7 @@ Its eigenvalues are the exact damping and frequency of that linear system (metho
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -282,7 +283,9 @@ def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = Fa
         Whether 0 is allowed.
     """
     number = _as_float(value)
-    if not (np.isfinite(number) and (number >= 0 if allow_zero else number > 0)):
+    # math, not numpy: a ufunc on one float costs more than the rest of the check, and
+    # Samples runs it once per received sample.
+    if not (math.isfinite(number) and (number >= 0 if allow_zero else number > 0)):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name}: expected a finite number {bound} {unit}; found {value!r}")
     return number
