@@ -27,7 +27,12 @@ from dataclasses import dataclass
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.model.flutter import structural_eigenvalues
-from flutterscope.model.statespace import modal_eigenvalue, modal_properties, validate_number
+from flutterscope.model.statespace import (
+    modal_eigenvalue,
+    modal_properties,
+    validate_count,
+    validate_number,
+)
 from flutterscope.monitor import ConvergenceMonitor
 
 logger = logging.getLogger(__name__)
@@ -293,13 +298,9 @@ class RunTracker:
         tolerance: float = 0.01,
         window: int = 5,
     ) -> None:
-        for name, value in (("predict_every", predict_every), ("estimate_every", estimate_every),
-                            ("grid_points", grid_points)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(
-                    f"The {name!r} parameter of RunTracker must be an integer >= 1. "
-                    f"Got {value!r} instead."
-                )
+        predict_every = validate_count(predict_every, "predict_every")
+        estimate_every = validate_count(estimate_every, "estimate_every")
+        grid_points = validate_count(grid_points, "grid_points")
         if model not in MODEL_NAMES:
             raise ValueError(
                 f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."

@@ -387,7 +387,13 @@ class WatchService:
         :meth:`_apply_reconciliation` compares with the followed runs."""
         import zenoh
 
-        self._last_reconcile = time.monotonic()
+        now = self._last_reconcile = time.monotonic()
+        # Forget the info fetches that no longer limit another (_fetch_info): the same
+        # behaviour, and the map no longer grows by every run id ever fetched.
+        self._last_fetch = {
+            run_id: at for run_id, at in self._last_fetch.items()
+            if now - at < RECONCILE_INTERVAL
+        }
         if self._reconciling:
             return
         self._reconciling = True

@@ -123,8 +123,9 @@ def test_a_deep_copy_continues_exactly_like_the_original():
 
 
 def test_bad_inputs_name_what_was_expected():
-    with pytest.raises(ValueError, match=r"'own_instruments' parameter must list regressor "
-                                         r"columns in \[0, 3\); got \(3,\)"):
+    with pytest.raises(ValueError, match=r"RecursiveInstrumentalVariables.own_instruments: "
+                                         r"expected regressor columns in \[0, 3\); "
+                                         r"found \(3,\)"):
         RecursiveInstrumentalVariables(n_parameters=3, n_outputs=1, own_instruments=(3,))
     iv = RecursiveInstrumentalVariables(n_parameters=3, n_outputs=2)
     with pytest.raises(ValueError, match="regressor of 3 values and a target of 2; found 4 and 2"):

@@ -237,9 +237,12 @@ def test_interval_with_estimated_roots_widens_by_their_uncertainty(acceptance):
         ({"lags": (0.1, 0.102)}, r"each 5% above the previous"),
         ({"lags": ()}, r"at least one starting root"),
         ({"estimate_lags": 1}, r"'estimate_lags' parameter .* one of \{True, False\}"),
-        ({"lag_estimation_periods": 0}, r"'lag_estimation_periods' parameter"),
-        ({"max_lag_samples": 0.5}, r"'max_lag_samples' parameter .* integer >= 1"),
-        ({"lag_tolerance": -0.1}, r"'lag_tolerance' parameter .* got -0.1"),
+        ({"lag_estimation_periods": 0},
+         r"RationalModel.lag_estimation_periods: expected a finite number > 0 \[-\]; found 0"),
+        ({"max_lag_samples": 0.5},
+         r"RationalModel.max_lag_samples: expected an integer >= 1; found 0.5"),
+        ({"lag_tolerance": -0.1},
+         r"RationalModel.lag_tolerance: expected a finite number >= 0 \[-\]; found -0.1"),
     ],
 )
 def test_bad_lag_options_are_reported_at_reset_with_what_was_found(acceptance, options, message):

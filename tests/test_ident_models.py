@@ -236,9 +236,15 @@ def test_predict_refuses_a_coupled_model_and_a_different_run(jones):
     [
         (RationalModel(lags=(0.1, -0.2)), r"'lags' parameter of RationalModel must be distinct"),
         (RationalModel(use_acceleration="yes"), r"must be one of \{True, False\}"),
-        (MimoModel(order=0), r"'order' parameter of MimoModel must be an integer >= 1"),
-        (CoupledMimo(lag=1.5), r"'lag' parameter of CoupledMimo must be an integer >= 1"),
-        (RationalModel(relative_prior=0.5), r"'relative_prior' parameter .* got 0.5"),
+        (MimoModel(order=0), r"MimoModel.order: expected an integer >= 1; found 0"),
+        (MimoModel(order=True), r"MimoModel.order: expected an integer >= 1; found True"),
+        (MimoModel(autoregressive=-1),
+         r"MimoModel.autoregressive: expected an integer >= 0; found -1"),
+        (CoupledMimo(lag=1.5), r"CoupledMimo.lag: expected an integer >= 1; found 1.5"),
+        (RationalModel(relative_prior=0.5),
+         r"RationalModel.relative_prior: expected a number < 1e-3 \[-\]; found 0.5"),
+        (MimoModel(relative_prior=-1e-12),
+         r"MimoModel.relative_prior: expected a finite number > 0 \[-\]; found -1e-12"),
     ],
 )
 def test_bad_options_are_reported_at_fit_with_the_allowed_values(jones, model, message):

@@ -99,13 +99,19 @@ def test_parameter_covariance_is_residual_variance_times_inverse_information():
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"forgetting_factor": 1.5}, r"'forgetting_factor' parameter must be positive and at "),
-        ({"prior_information": -1.0}, r"'prior_information' parameter must be positive"),
+        ({"forgetting_factor": 1.5}, r"RecursiveLeastSquares.forgetting_factor: expected a "
+                                     r"finite number in \(0, 1\] \[-\]; found 1.5"),
+        ({"prior_information": -1.0}, r"RecursiveLeastSquares.prior_information: expected "
+                                      r"finite numbers > 0 \[-\] .*; found -1.0"),
+        ({"n_parameters": 0}, r"RecursiveLeastSquares.n_parameters: expected an integer >= 1; "
+                              r"found 0"),
+        ({"n_outputs": 2.0}, r"RecursiveLeastSquares.n_outputs: expected an integer >= 1; "
+                             r"found 2.0"),
     ],
 )
 def test_bad_options_name_the_parameter_and_the_value(options, message):
     with pytest.raises(ValueError, match=message):
-        RecursiveLeastSquares(n_parameters=2, n_outputs=1, **options)
+        RecursiveLeastSquares(**{"n_parameters": 2, "n_outputs": 1, **options})
 
 
 def test_residual_variance_before_enough_samples_says_how_many_are_needed():

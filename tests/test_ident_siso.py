@@ -89,11 +89,18 @@ def test_cramer_rao_bound_scales_with_noise_variance_and_matches_a_single_mode_f
 @pytest.mark.parametrize(
     ("call", "message"),
     [
-        (lambda: matrix_pencil(np.zeros((3, 3)), DT, 1), r"signal must be 1-D"),
-        (lambda: prony(np.ones(5), DT, 2), r"needs at least 16 samples for 2 modes; found 5"),
-        (lambda: matrix_pencil(np.ones(100), -1.0, 1), r"dt must be a positive step"),
+        (lambda: matrix_pencil(np.zeros((3, 3)), DT, 1),
+         r"signal: expected shape \(n_samples,\); found shape \(3, 3\)"),
+        (lambda: prony(np.ones(5), DT, 2),
+         r"signal: expected at least 16 samples for 2 modes; found 5"),
+        (lambda: matrix_pencil(np.ones(100), -1.0, 1),
+         r"dt: expected a finite number > 0 \[s\]; found -1.0"),
+        (lambda: matrix_pencil(np.ones(100), DT, True), r"n_modes: expected an integer >= 1; "
+                                                       r"found True"),
+        (lambda: matrix_pencil(np.ones(100), DT, 1, order=1),
+         r"order: expected an integer >= 2 n_modes = 2; found 1"),
         (lambda: matrix_pencil(np.ones(100), DT, 1, pencil_parameter=99),
-         r"pencil_parameter must be in \[2, 98\]; found 99"),
+         r"pencil_parameter: expected an integer in \[2, 98\]; found 99"),
     ],
 )
 def test_bad_inputs_say_what_was_expected_and_found(call, message):

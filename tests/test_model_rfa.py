@@ -10,7 +10,7 @@ from flutterscope.model.flutter import (
     trace_branches,
 )
 from flutterscope.model.pk import pk_flutter
-from flutterscope.model.rfa import fit_pade, fit_roger
+from flutterscope.model.rfa import default_lags, fit_pade, fit_roger
 
 K = np.linspace(0.01, 2.0, 30)
 
@@ -55,10 +55,18 @@ def test_pade_reflects_unstable_poles_into_the_left_half_plane():
 
 def test_fits_reject_orders_outside_the_papers_limits():
     table = rational_table(np.array([1.0]), np.array([1.0, 1.0]))
-    with pytest.raises(ValueError, match="1 <= n <= 3 and 0 <= m <= n \\+ 2; found n = 4"):
+    with pytest.raises(ValueError, match=r"denominator_order: expected an integer in \[1, 3\]; "
+                                         r"found 4"):
         fit_pade(table, denominator_order=4)
-    with pytest.raises(ValueError, match="lags must be positive and distinct"):
+    with pytest.raises(ValueError, match=r"denominator_order: expected an integer >= 1; found 0"):
+        fit_pade(table, denominator_order=0)
+    with pytest.raises(ValueError, match=r"numerator_order: expected an integer in "
+                                         r"\[0, denominator_order \+ 2 = 3\]; found 4"):
+        fit_pade(table, denominator_order=1, numerator_order=4)
+    with pytest.raises(ValueError, match=r"lags: expected distinct numbers > 0 \[-\]; found "):
         fit_roger(table, lags=[0.1, -0.2])
+    with pytest.raises(ValueError, match=r"n_lags: expected an integer >= 1; found 0"):
+        default_lags(table.reduced_frequencies, 0)
 
 
 @pytest.mark.parametrize("fit", [fit_roger, fit_pade])

@@ -106,9 +106,10 @@ def test_unknown_model_and_bad_cadence_are_rejected_with_the_allowed_values():
     with pytest.raises(ValueError, match=r"model must be one of \{rational, mimo, mimo0, "
                                          r"mimo-ar, coupled\}. Got 'arx' instead"):
         RunTracker(run_description(info), model="arx")
-    with pytest.raises(ValueError, match=r"'predict_every' parameter of RunTracker must be an "
-                                         r"integer >= 1. Got 0 instead"):
+    with pytest.raises(ValueError, match=r"predict_every: expected an integer >= 1; found 0"):
         RunTracker(run_description(info), predict_every=0)
+    with pytest.raises(ValueError, match=r"grid_points: expected an integer >= 1; found True"):
+        RunTracker(run_description(info), grid_points=True)
 
 
 def test_fixed_lags_keep_the_given_roots_where_the_default_estimates_them(fed_at_once):

@@ -97,8 +97,8 @@ class RecursiveInstrumentalVariables(SharedRegressorFit):
         own = np.asarray(own_instruments, dtype=int).reshape(-1)
         if np.any((own < 0) | (own >= self.n_parameters)):
             raise ValueError(
-                f"The 'own_instruments' parameter must list regressor columns in "
-                f"[0, {self.n_parameters}); got {own_instruments!r} instead"
+                f"RecursiveInstrumentalVariables.own_instruments: expected regressor columns "
+                f"in [0, {self.n_parameters}); found {own_instruments!r}"
             )
         self.own_instruments = own
 

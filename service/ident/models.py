@@ -46,7 +46,7 @@ from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
 from flutterscope.ident.rls import RecursiveLeastSquares, SharedRegressorFit
 from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues
-from flutterscope.model.statespace import modal_properties
+from flutterscope.model.statespace import modal_properties, validate_count, validate_number
 
 #: Butterworth order of the optional common prefilter.
 PREFILTER_ORDER = 4
@@ -55,15 +55,6 @@ REGRESSIONS = ("least_squares", "instrumental_variables")
 #: Central-difference step in ``ln beta`` for the IV coefficients' gradient in the roots
 #: (1e-5 left round-off of 4e-5 relative in it; 1e-4, 3e-6).
 _INSTRUMENTAL_LAG_STEP = 1e-4
-
-
-def _check_integer(owner: str, name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(
-            f"The {name!r} parameter of {owner} must be an integer >= {minimum}; "
-            f"got {value!r} instead"
-        )
-    return int(value)
 
 
 class NotFittedError(RuntimeError):
@@ -87,11 +78,9 @@ class _RegressionEstimator:
         if not isinstance(condition, RunCondition):
             raise TypeError(f"condition must be a RunCondition; found {type(condition).__name__}")
         self._check_options()
-        if not (np.isfinite(self.relative_prior) and 0 < self.relative_prior < 1e-3):
-            raise ValueError(
-                f"The 'relative_prior' parameter of {type(self).__name__} must be in (0, 1e-3); "
-                f"got {self.relative_prior!r} instead"
-            )
+        name = f"{type(self).__name__}.relative_prior"
+        if validate_number(self.relative_prior, name, "[-]") >= 1e-3:
+            raise ValueError(f"{name}: expected a number < 1e-3 [-]; found {self.relative_prior!r}")
         self.condition_ = condition
         self.regressor_ = self._make_regressor(condition)
         cutoff = getattr(self, "prefilter_cutoff", None)  # CoupledMimo has none
@@ -421,19 +410,9 @@ class RationalModel(ForceModel):
                 f"in ({low:g}, {high:g}), each {MIN_SEPARATION:.0%} above the previous, when "
                 f"estimate_lags=True; got {self.lags!r} instead"
             )
-        periods = self.lag_estimation_periods
-        if not (isinstance(periods, int | float) and np.isfinite(periods) and periods > 0):
-            raise ValueError(
-                "The 'lag_estimation_periods' parameter of RationalModel must be a positive "
-                f"number of periods; got {periods!r} instead"
-            )
-        _check_integer("RationalModel", "max_lag_samples", self.max_lag_samples, 1)
-        tolerance = self.lag_tolerance
-        if not (isinstance(tolerance, int | float) and np.isfinite(tolerance) and tolerance >= 0):
-            raise ValueError(
-                "The 'lag_tolerance' parameter of RationalModel must be a relative change "
-                f">= 0; got {tolerance!r} instead"
-            )
+        validate_number(self.lag_estimation_periods, "RationalModel.lag_estimation_periods", "[-]")
+        validate_count(self.max_lag_samples, "RationalModel.max_lag_samples")
+        validate_number(self.lag_tolerance, "RationalModel.lag_tolerance", "[-]", allow_zero=True)
         if self.regression not in REGRESSIONS:
             raise ValueError(
                 f"The 'regression' parameter of RationalModel must be one of {REGRESSIONS}; "
@@ -730,8 +709,8 @@ class MimoModel(ForceModel):
         self.prefilter_cutoff = prefilter_cutoff
 
     def _check_options(self) -> None:
-        _check_integer("MimoModel", "order", self.order, 1)
-        _check_integer("MimoModel", "autoregressive", self.autoregressive, 0)
+        validate_count(self.order, "MimoModel.order")
+        validate_count(self.autoregressive, "MimoModel.autoregressive", minimum=0)
 
     def _make_regressor(self, condition: RunCondition) -> FirRegressor:
         return FirRegressor(
@@ -803,7 +782,7 @@ class CoupledMimo(_RegressionEstimator):
         self.rank_tolerance = rank_tolerance
 
     def _check_options(self) -> None:
-        _check_integer("CoupledMimo", "lag", self.lag, 1)
+        validate_count(self.lag, "CoupledMimo.lag")
 
     def _make_regressor(self, condition: RunCondition) -> CoupledRegressor:
         return CoupledRegressor(n_modes=condition.n_modes, lag=self.lag)

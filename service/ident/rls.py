@@ -40,6 +40,7 @@ import logging
 from math import sqrt
 
 import numpy as np
+from flutterscope.model.statespace import validate_count, validate_fraction
 from scipy.linalg.blas import dcopy as _dcopy
 from scipy.linalg.blas import ddot as _ddot
 from scipy.linalg.blas import dgemv as _dgemv
@@ -47,14 +48,6 @@ from scipy.linalg.blas import dger as _dger
 from scipy.linalg.blas import dscal as _dscal
 
 logger = logging.getLogger(__name__)
-
-
-def _check_positive(name: str, value: float, upper: float | None = None) -> float:
-    value = float(value)
-    if not np.isfinite(value) or value <= 0 or (upper is not None and value > upper):
-        bound = f" and at most {upper}" if upper is not None else ""
-        raise ValueError(f"The {name!r} parameter must be positive{bound}; got {value!r} instead")
-    return value
 
 
 class SharedRegressorFit:
@@ -78,19 +71,15 @@ class SharedRegressorFit:
         forgetting_factor: float = 1.0,
         prior_information: float = 1e-8,
     ) -> None:
-        if int(n_parameters) < 1 or int(n_outputs) < 1:
-            raise ValueError(
-                f"{type(self).__name__} needs n_parameters >= 1 and n_outputs >= 1; "
-                f"got {n_parameters} and {n_outputs}"
-            )
-        self.n_parameters = int(n_parameters)
-        self.n_outputs = int(n_outputs)
-        self.forgetting_factor = _check_positive("forgetting_factor", forgetting_factor, 1.0)
+        owner = type(self).__name__
+        self.n_parameters = validate_count(n_parameters, f"{owner}.n_parameters")
+        self.n_outputs = validate_count(n_outputs, f"{owner}.n_outputs")
+        self.forgetting_factor = validate_fraction(forgetting_factor, f"{owner}.forgetting_factor")
         prior = np.broadcast_to(np.asarray(prior_information, dtype=float), (self.n_parameters,))
         if not np.all(np.isfinite(prior) & (prior > 0)):
             raise ValueError(
-                "The 'prior_information' parameter must be positive and finite (a scalar or "
-                f"one value per parameter); got {prior_information!r} instead"
+                f"{owner}.prior_information: expected finite numbers > 0 [-] (a scalar or one "
+                f"per parameter); found {prior_information!r}"
             )
         self.prior_information = prior.copy()
         self.reset()

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
+from flutterscope.model.statespace import validate_count, validate_number
 
 
 @dataclass(frozen=True)
@@ -67,18 +68,16 @@ def _estimate(
 def _check_signal(signal, dt: float, n_modes: int, minimum_per_mode: int = 4) -> np.ndarray:
     signal = np.asarray(signal, dtype=float)
     if signal.ndim != 1:
-        raise ValueError(f"signal must be 1-D (n_samples,); found shape {signal.shape}")
+        raise ValueError(f"signal: expected shape (n_samples,); found shape {signal.shape}")
     if not np.all(np.isfinite(signal)):
-        raise ValueError("signal must be finite; found NaN or infinity")
-    if not (isinstance(n_modes, int | np.integer) and n_modes >= 1):
-        raise ValueError(f"n_modes must be an integer >= 1; found {n_modes!r}")
+        raise ValueError("signal: expected finite values; found NaN or infinity")
+    validate_count(n_modes, "n_modes")
     if len(signal) < minimum_per_mode * 2 * n_modes:
         raise ValueError(
-            f"signal needs at least {minimum_per_mode * 2 * n_modes} samples for {n_modes} "
-            f"modes; found {len(signal)}"
+            f"signal: expected at least {minimum_per_mode * 2 * n_modes} samples for "
+            f"{n_modes} modes; found {len(signal)}"
         )
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive step in seconds; found {dt!r}")
+    validate_number(dt, "dt", "[s]")
     return signal
 
 
@@ -117,11 +116,12 @@ def matrix_pencil(
     n_samples = len(signal)
     order = 2 * n_modes if order is None else int(order)
     if order < 2 * n_modes:
-        raise ValueError(f"order must be at least 2 n_modes = {2 * n_modes}; found {order}")
+        raise ValueError(f"order: expected an integer >= 2 n_modes = {2 * n_modes}; found {order}")
     pencil = n_samples // 3 if pencil_parameter is None else int(pencil_parameter)
     if not order <= pencil <= n_samples - order:
         raise ValueError(
-            f"pencil_parameter must be in [{order}, {n_samples - order}]; found {pencil}"
+            f"pencil_parameter: expected an integer in [{order}, {n_samples - order}]; "
+            f"found {pencil}"
         )
     # Y (N-L) x (L+1) Hankel; its M dominant right singular vectors span the signal space
     # (Hua & Sarkar eq. 13); the shifted pencil V2 - z V1 has the poles z (eqs. 16-18).
@@ -241,7 +241,7 @@ def frf_fit(
     excitation = np.asarray(excitation, dtype=float)
     if excitation.shape != response.shape:
         raise ValueError(
-            f"excitation must have the shape of response {response.shape}; found "
+            f"excitation: expected shape {response.shape} like response; found shape "
             f"{excitation.shape}"
         )
     segment = segment or max(len(response) // 4, 8 * n_modes)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.model.aeroelastic import GafTable
-from flutterscope.model.statespace import RationalAerodynamics
+from flutterscope.model.statespace import RationalAerodynamics, validate_count
 
 #: Elements whose table norm is below this fraction of the largest are treated as zero.
 ZERO_ELEMENT = 1e-12
@@ -83,8 +83,7 @@ def default_lags(reduced_frequencies: np.ndarray, n_lags: int = 4) -> np.ndarray
     -------
     ndarray, shape (n_lags,)
     """
-    if n_lags < 1:
-        raise ValueError(f"n_lags must be >= 1; found {n_lags}")
+    validate_count(n_lags, "n_lags")
     k_max = float(np.max(reduced_frequencies))
     return np.geomspace(k_max / 50, k_max / 2, n_lags)
 
@@ -102,11 +101,11 @@ def fit_roger(gaf: GafTable, *, lags: np.ndarray | None = None) -> RationalFit:
     k = gaf.reduced_frequencies
     lags = default_lags(k) if lags is None else np.asarray(lags, dtype=float).reshape(-1)
     if np.any(lags <= 0) or len(np.unique(lags)) != len(lags):
-        raise ValueError(f"lags must be positive and distinct; found {lags}")
+        raise ValueError(f"lags: expected distinct numbers > 0 [-]; found {lags}")
     if len(k) < 3 + len(lags):
         raise ValueError(
-            f"a Roger fit with {len(lags)} lags needs at least {3 + len(lags)} reduced "
-            f"frequencies; the table has {len(k)}"
+            f"gaf.reduced_frequencies: expected at least {3 + len(lags)} for a Roger fit "
+            f"with {len(lags)} lags; found {len(k)}"
         )
     p = 1j * k
     basis = np.column_stack([np.ones_like(p), p, p**2] + [p / (p + beta) for beta in lags])
@@ -140,17 +139,24 @@ def fit_pade(
     iterations : int
         Sanathanan-Koerner iterations after the first (Levy) solution.
     """
-    n = denominator_order
-    m = n + 2 if numerator_order is None else numerator_order
-    if not 1 <= n <= MAX_DENOMINATOR_ORDER or not 0 <= m <= n + 2:
+    n = validate_count(denominator_order, "denominator_order")
+    if n > MAX_DENOMINATOR_ORDER:
         raise ValueError(
-            f"Pade orders must satisfy 1 <= n <= 3 and 0 <= m <= n + 2; found n = {n}, m = {m}"
+            f"denominator_order: expected an integer in [1, {MAX_DENOMINATOR_ORDER}]; found {n}"
+        )
+    m = n + 2 if numerator_order is None else validate_count(
+        numerator_order, "numerator_order", minimum=0
+    )
+    if m > n + 2:
+        raise ValueError(
+            f"numerator_order: expected an integer in [0, denominator_order + 2 = {n + 2}]; "
+            f"found {m}"
         )
     k = gaf.reduced_frequencies
     if 2 * len(k) < m + n + 1:
         raise ValueError(
-            f"a Pade fit with m = {m}, n = {n} needs at least {(m + n + 2) // 2} reduced "
-            f"frequencies; the table has {len(k)}"
+            f"gaf.reduced_frequencies: expected at least {(m + n + 2) // 2} for a Pade fit "
+            f"with m = {m}, n = {n}; found {len(k)}"
         )
     # Fit in p / k_scale: powers of p up to 5 stay well conditioned.
     k_scale = float(np.max(k))
