@@ -13,6 +13,7 @@ from flutterscope.model.statespace import (
     validate_count,
     validate_fraction,
     validate_gaf_table,
+    validate_number,
 )
 
 
@@ -187,3 +188,10 @@ def test_a_gaf_table_of_the_wrong_shape_order_or_values_is_named(reduced_frequen
 def test_a_complex_gaf_table_of_the_right_shape_passes():
     values = np.array([np.eye(2), 1j * np.eye(2)])
     validate_gaf_table(GafTable(np.array([0.0, 0.5]), values), n_modes=2)  # no error
+
+
+def test_validate_number_refuses_a_numeric_string_where_a_number_is_used():
+    # float("1") would pass the range check and fail later, far from the option's name.
+    with pytest.raises(ValueError, match=r"lag_tolerance: expected a finite number >= 0 \[-\]; "
+                                         r"found '0.1'"):
+        validate_number("0.1", "lag_tolerance", "[-]", allow_zero=True)

@@ -357,7 +357,12 @@ def validate_gaf_table(gaf: GafTable, n_modes: int) -> None:
 
 
 def _as_float(value: object) -> float:
-    """``float(value)``, NaN when it has none (so the caller's range check rejects it)."""
+    """``float(value)``, NaN when it has none (so the caller's range check rejects it).
+
+    A string is not a number here (``float("1")`` would pass the check and fail later, where
+    the value is used): the command line parses its options before they get this far."""
+    if isinstance(value, str | bytes):
+        return float("nan")
     try:
         return float(value)
     except (TypeError, ValueError):
