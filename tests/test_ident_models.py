@@ -245,6 +245,9 @@ def test_predict_refuses_a_coupled_model_and_a_different_run(jones):
          r"RationalModel.relative_prior: expected a number < 1e-3 \[-\]; found 0.5"),
         (MimoModel(relative_prior=-1e-12),
          r"MimoModel.relative_prior: expected a finite number > 0 \[-\]; found -1e-12"),
+        (RationalModel(forgetting_factor=1.5),
+         r"RationalModel.forgetting_factor: expected a finite number in \(0, 1\] \[-\]; "
+         r"found 1.5"),
     ],
 )
 def test_bad_options_are_reported_at_fit_with_the_allowed_values(jones, model, message):

@@ -46,7 +46,12 @@ from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
 from flutterscope.ident.rls import RecursiveLeastSquares, SharedRegressorFit
 from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues
-from flutterscope.model.statespace import modal_properties, validate_count, validate_number
+from flutterscope.model.statespace import (
+    modal_properties,
+    validate_count,
+    validate_fraction,
+    validate_number,
+)
 
 #: Butterworth order of the optional common prefilter.
 PREFILTER_ORDER = 4
@@ -81,6 +86,9 @@ class _RegressionEstimator:
         name = f"{type(self).__name__}.relative_prior"
         if validate_number(self.relative_prior, name, "[-]") >= 1e-3:
             raise ValueError(f"{name}: expected a number < 1e-3 [-]; found {self.relative_prior!r}")
+        # Here, not only when the fit starts after the warm-up rows (and the lag estimate
+        # uses it before that).
+        validate_fraction(self.forgetting_factor, f"{type(self).__name__}.forgetting_factor")
         self.condition_ = condition
         self.regressor_ = self._make_regressor(condition)
         cutoff = getattr(self, "prefilter_cutoff", None)  # CoupledMimo has none
