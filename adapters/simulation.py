@@ -169,7 +169,11 @@ class NewmarkSimulation:
             mass, damping, stiffness, aerodynamics, reference_length,
             velocity=velocity, dynamic_pressure=dynamic_pressure,
         )
-        validate_number(dt, "dt", "[s]")
+        # Required here (validate_aeroelastic_inputs skips a None, "not given").
+        self.velocity = validate_number(velocity, "velocity", "[m/s]")
+        self.dynamic_pressure = validate_number(dynamic_pressure, "dynamic_pressure", "[Pa]",
+                                                allow_zero=True)
+        self.dt = validate_number(dt, "dt", "[s]")
         n_modes = self.mass.shape[0]
         if not (gamma >= 0.5 and beta >= 0.25 * (0.5 + gamma) ** 2):
             # Outside this region the scheme is only conditionally stable (Hughes 9.1).
@@ -180,10 +184,7 @@ class NewmarkSimulation:
                     f"nonlinearity mode must be in 0..{n_modes - 1}; got {nonlinearity.mode}"
                 )
         self.aerodynamics = aerodynamics
-        self.dynamic_pressure = float(dynamic_pressure)
         self.reference_length = float(reference_length)
-        self.velocity = float(velocity)
-        self.dt = float(dt)
         self.nonlinearities = tuple(nonlinearities)
         self._nonlinear_modes = np.unique([n.mode for n in self.nonlinearities]).astype(int)
         self._nonlinear_positions = [

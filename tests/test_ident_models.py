@@ -242,9 +242,11 @@ def test_predict_refuses_a_coupled_model_and_a_different_run(jones):
          r"MimoModel.autoregressive: expected an integer >= 0; found -1"),
         (CoupledMimo(lag=1.5), r"CoupledMimo.lag: expected an integer >= 1; found 1.5"),
         (RationalModel(relative_prior=0.5),
-         r"RationalModel.relative_prior: expected a number < 1e-3 \[-\]; found 0.5"),
+         r"RationalModel.relative_prior: expected a finite number in \(0, 0.001\) \[-\]; "
+         r"found 0.5"),
         (MimoModel(relative_prior=-1e-12),
-         r"MimoModel.relative_prior: expected a finite number > 0 \[-\]; found -1e-12"),
+         r"MimoModel.relative_prior: expected a finite number in \(0, 0.001\) \[-\]; "
+         r"found -1e-12"),
         (RationalModel(forgetting_factor=1.5),
          r"RationalModel.forgetting_factor: expected a finite number in \(0, 1\] \[-\]; "
          r"found 1.5"),

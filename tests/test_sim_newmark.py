@@ -192,6 +192,10 @@ def test_bad_inputs_name_the_field():
                                          r"found inf"):
         NewmarkSimulation([[1.0]], [[0.0]], [[1.0]], no_aerodynamics(), reference_length=1.0,
                           velocity=np.inf, dynamic_pressure=0.0, dt=0.1)
+    with pytest.raises(ValueError, match=r"dynamic_pressure: expected a finite number >= 0 "
+                                         r"\[Pa\]; found None"):
+        NewmarkSimulation([[1.0]], [[0.0]], [[1.0]], no_aerodynamics(), reference_length=1.0,
+                          velocity=1.0, dynamic_pressure=None, dt=0.1)
     with pytest.raises(ValueError, match="excitation must be one of"):
         Excitation("white", np.ones(1), 0.1, (1, 2), np.random.default_rng(0))
     with pytest.raises(ValueError, match="kind must be one of"):

@@ -176,7 +176,8 @@ def test_counts_and_fractions_in_range_come_back_as_python_numbers():
     (np.array([0.1, 0.3]), np.zeros((3, 2, 2), complex),
      r"gaf.values: expected shape \(2, 2, 2\) \(n_k, n_modes, n_modes\).*found shape "
      r"\(3, 2, 2\)"),
-    (np.array([0.1, 0.3]), np.array([np.eye(2), [[1.0, 1j * np.nan], [0.0, 1.0]]]),
+    # Only the imaginary part non-finite: a check on the real parts alone misses it.
+    (np.array([0.1, 0.3]), np.array([np.eye(2), [[1.0, complex(0.0, np.nan)], [0.0, 1.0]]]),
      r"gaf.values: expected finite values; found .*nan.* at index \[1, 0, 1\]"),
 ])
 def test_a_gaf_table_of_the_wrong_shape_order_or_values_is_named(reduced_frequencies, values,
@@ -185,6 +186,7 @@ def test_a_gaf_table_of_the_wrong_shape_order_or_values_is_named(reduced_frequen
         validate_gaf_table(GafTable(reduced_frequencies, values), n_modes=2)
 
 
+@pytest.mark.filterwarnings("error")  # a cast to float would only warn (ComplexWarning)
 def test_a_complex_gaf_table_of_the_right_shape_passes():
     values = np.array([np.eye(2), 1j * np.eye(2)])
     validate_gaf_table(GafTable(np.array([0.0, 0.5]), values), n_modes=2)  # no error
@@ -195,3 +197,16 @@ def test_validate_number_refuses_a_numeric_string_where_a_number_is_used():
     with pytest.raises(ValueError, match=r"lag_tolerance: expected a finite number >= 0 \[-\]; "
                                          r"found '0.1'"):
         validate_number("0.1", "lag_tolerance", "[-]", allow_zero=True)
+
+
+@pytest.mark.parametrize("value", [True, "2", b"2", np.array([2.0]), None])
+def test_validate_number_takes_real_numbers_only(value):
+    with pytest.raises(ValueError, match=r"dt: expected a finite number > 0 \[s\]; found"):
+        validate_number(value, "dt", "[s]")
+
+
+def test_validate_number_takes_numpy_scalars_and_an_exclusive_upper_bound():
+    assert validate_number(np.float32(0.5), "x", "[-]") == 0.5
+    assert validate_number(np.int64(3), "x", "[-]") == 3.0
+    with pytest.raises(ValueError, match=r"x: expected a finite number in \(0, 0.001\) \[-\]"):
+        validate_number(1e-3, "x", "[-]", below=1e-3)

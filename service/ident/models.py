@@ -83,9 +83,8 @@ class _RegressionEstimator:
         if not isinstance(condition, RunCondition):
             raise TypeError(f"condition must be a RunCondition; found {type(condition).__name__}")
         self._check_options()
-        name = f"{type(self).__name__}.relative_prior"
-        if validate_number(self.relative_prior, name, "[-]") >= 1e-3:
-            raise ValueError(f"{name}: expected a number < 1e-3 [-]; found {self.relative_prior!r}")
+        validate_number(self.relative_prior, f"{type(self).__name__}.relative_prior", "[-]",
+                        below=1e-3)
         # Here, not only when the fit starts after the warm-up rows (and the lag estimate
         # uses it before that).
         validate_fraction(self.forgetting_factor, f"{type(self).__name__}.forgetting_factor")

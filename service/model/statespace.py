@@ -269,8 +269,10 @@ def validate_aeroelastic_inputs(
     return mass, damping, stiffness
 
 
-def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = False) -> float:
-    """``value`` as a float when it is finite and > 0 (>= 0 with ``allow_zero``).
+def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = False,
+                    below: float | None = None) -> float:
+    """``value`` as a float when it is finite and > 0 (>= 0 with ``allow_zero``), and
+    < ``below`` when given.
 
     Parameters
     ----------
@@ -281,12 +283,17 @@ def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = Fa
         Its unit, e.g. ``[m/s]``.
     allow_zero : bool
         Whether 0 is allowed.
+    below : float, optional
+        Exclusive upper bound.
     """
     number = _as_float(value)
     # math, not numpy: a ufunc on one float costs more than the rest of the check, and
     # Samples runs it once per received sample.
-    if not (math.isfinite(number) and (number >= 0 if allow_zero else number > 0)):
+    if not (math.isfinite(number) and (number >= 0 if allow_zero else number > 0)
+            and (below is None or number < below)):
         bound = ">= 0" if allow_zero else "> 0"
+        if below is not None:
+            bound = f"in [0, {below:g})" if allow_zero else f"in (0, {below:g})"
         raise ValueError(f"{name}: expected a finite number {bound} {unit}; found {value!r}")
     return number
 
@@ -357,16 +364,17 @@ def validate_gaf_table(gaf: GafTable, n_modes: int) -> None:
 
 
 def _as_float(value: object) -> float:
-    """``float(value)``, NaN when it has none (so the caller's range check rejects it).
+    """``float(value)`` for a real number (Python's or numpy's), NaN for anything else, so
+    the caller's range check rejects it.
 
-    A string is not a number here (``float("1")`` would pass the check and fail later, where
-    the value is used): the command line parses its options before they get this far."""
-    if isinstance(value, str | bytes):
+    Not a number here: a bool, a string (``float("1")`` would pass the check and fail later,
+    where the value is used; the command line parses its options before), a Decimal, an
+    array."""
+    if type(value) is float:  # the common case first: Samples checks its dt once a block
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         return float("nan")
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return float("nan")
+    return float(value)
 
 
 def _shaped(
