@@ -19,11 +19,13 @@ def _condition_fields():
     (dict(dynamic_pressure=500.0),
      r"RunCondition.dynamic_pressure: expected density \* velocity\*\*2 / 2 = 540.0 \[Pa\]; "
      r"found 500.0"),
-    (dict(mass=np.ones((2, 3))), r"mass: expected a square matrix .*found shape \(2, 3\)"),
-    (dict(stiffness=np.eye(3)), r"stiffness: expected shape \(2, 2\) \(n_modes, n_modes\) "
-                                r"like mass; found shape \(3, 3\)"),
+    (dict(mass=np.ones((2, 3))),
+     r"^RunCondition.mass: expected a square matrix .*found shape \(2, 3\)"),
+    (dict(stiffness=np.eye(3)),
+     r"^RunCondition.stiffness: expected shape \(2, 2\) \(n_modes, n_modes\) like mass; "
+     r"found shape \(3, 3\)"),
     (dict(damping=[[0.0, np.nan], [0.0, 0.0]]),
-     r"damping: expected finite values; found nan at index \[0, 1\]"),
+     r"^RunCondition.damping: expected finite values; found nan at index \[0, 1\]"),
 ])
 def test_run_condition_names_the_bad_field_what_it_expected_and_found(change, message):
     with pytest.raises(ValueError, match=message):

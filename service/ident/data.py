@@ -173,7 +173,8 @@ class RunCondition:
                 "RunCondition.dynamic_pressure: expected density * velocity**2 / 2 = "
                 f"{expected!r} [Pa]; found {self.dynamic_pressure!r}"
             )
-        structure = validate_structure(self.mass, self.damping, self.stiffness)
+        structure = validate_structure(self.mass, self.damping, self.stiffness,
+                                       owner="RunCondition.")
         for name, matrix in zip(("mass", "damping", "stiffness"), structure, strict=True):
             object.__setattr__(self, name, matrix)
 

@@ -187,7 +187,7 @@ def effective_structure(
 
 
 def validate_structure(
-    mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray
+    mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray, *, owner: str = ""
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``mass, damping, stiffness`` as float arrays, or ``ValueError`` naming the matrix.
 
@@ -195,6 +195,8 @@ def validate_structure(
     ----------
     mass, damping, stiffness : array_like, shape (n_modes, n_modes)
         Generalized structural matrices [kg], [kg/s], [N/m]; finite, ``n_modes >= 1``.
+    owner : str, default ""
+        Prefix of the matrices' names in the message, e.g. ``"RunCondition."``.
 
     Returns
     -------
@@ -203,14 +205,14 @@ def validate_structure(
     mass = np.asarray(mass, dtype=float)
     if mass.ndim != 2 or mass.shape[0] != mass.shape[1] or mass.shape[0] == 0:
         raise ValueError(
-            f"mass: expected a square matrix of shape (n_modes, n_modes), n_modes >= 1; "
+            f"{owner}mass: expected a square matrix of shape (n_modes, n_modes), n_modes >= 1; "
             f"found shape {mass.shape}"
         )
     like_mass = "(n_modes, n_modes) like mass"
-    damping = _shaped(damping, "damping", mass.shape, like_mass)
-    stiffness = _shaped(stiffness, "stiffness", mass.shape, like_mass)
+    damping = _shaped(damping, f"{owner}damping", mass.shape, like_mass)
+    stiffness = _shaped(stiffness, f"{owner}stiffness", mass.shape, like_mass)
     for name, matrix in (("mass", mass), ("damping", damping), ("stiffness", stiffness)):
-        _finite(matrix, name)
+        _finite(matrix, f"{owner}{name}")
     return mass, damping, stiffness
 
 
