@@ -6,7 +6,7 @@ default model on the four BAH modes). A rational model's copies go through
 :class:`~flutterscope.ident.closedloop.RationalEigenproblems`, which checks the structure
 and aerodynamics once and shares the nominal's lag states; a MIMO model's through
 :class:`~flutterscope.ident.closedloop.FirEigenproblems`, which holds the structure once.
-The reference, :class:`ReferenceSensitivity`, is the path before (commit 8e4bd00): every
+The reference, :func:`reference_copies`, is the path before (commit 8e4bd00): every
 copy through the model's public ``eigenproblem``, which checks the same structure, builds
 Roger's state space anew and checks velocity and density at every call (rational), or
 computes the held structure's matrix exponential again (MIMO). Both must give the same
@@ -52,23 +52,16 @@ FIELDS = ("dynamic_pressure", "frequency", "damping_ratio", "damping_ratio_low",
           "quantile")
 
 
-class ReferenceSensitivity(prediction._Sensitivity):
-    """The interval's copies as before: each through ``model.eigenproblem``, all checks."""
-
-    @staticmethod
-    def perturbed_eigenproblems(model, condition):
-        return partial(model.eigenproblem, condition=condition)
-
-
 @contextmanager
-def reference_copies():
-    """``predict`` with :class:`ReferenceSensitivity` while inside."""
-    current = prediction._Sensitivity
-    prediction._Sensitivity = ReferenceSensitivity
+def reference_copies(model):
+    """While inside, ``model``'s interval copies are made as before: each through its public
+    ``eigenproblem``, with all its checks (an instance attribute over the method)."""
+    model.perturbed_eigenproblems = lambda condition=None: partial(model.eigenproblem,
+                                                                    condition=condition)
     try:
         yield
     finally:
-        prediction._Sensitivity = current
+        del model.perturbed_eigenproblems
 
 
 def fitted_case(run, periods: float, model, noise: float):
@@ -98,7 +91,7 @@ def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float
         prediction.predict(model, condition, grid, damping_intervals=damping_intervals)
 
     def reference():
-        with reference_copies():
+        with reference_copies(model):
             run()
 
     times = {run: [], reference: []}
@@ -128,7 +121,7 @@ def main() -> None:
             after, before = best_seconds(model, condition, grid, damping_intervals)
             cells.append(f"{1e3 * before:.1f} ms | {1e3 * after:.1f} ms | {before / after:.2f}x")
         result = prediction.predict(model, condition, grid)
-        with reference_copies():
+        with reference_copies(model):
             expected = prediction.predict(model, condition, grid)
         print(f"| {name} | {copies} | {' | '.join(cells)} | "
               f"{'yes' if identical(result, expected) else 'NO'} |")
