@@ -131,9 +131,10 @@ def _option_table() -> dict[str, _TrackerOption]:
         "instruments": _TrackerOption(
             "fit the rational model by instrumental variables (each regression row "
             "instrumented by the one before, q'' by itself) instead of least squares, when "
-            "q, q' carry noise (measured data): most of the errors-in-variables bias gone, "
-            "at a larger variance; default {default}: least squares, right for a flow "
-            "solver's noise-free structural state", switch=True, check=_instruments),
+            "q, q' carry noise (measured data): the coefficients' errors-in-variables bias "
+            "from noise on q goes, half of it from q', not the lag roots', at a larger "
+            "variance; default {default}: least squares, right for a flow solver's "
+            "noise-free structural state", switch=True, check=_instruments),
     }
 
 
@@ -151,15 +152,18 @@ def add_tracker_arguments(parser: argparse.ArgumentParser, names: Iterable[str] 
     defaults = tracker_defaults()
     for name in names:
         option, default = table[name], defaults[name]
-        default = None if from_recording else default
+        text = ("on" if default else "off") if option.switch else default
+        # analyze: the recorded value first, RunTracker's default for a recording without
+        if from_recording:
+            default, text = None, f"as recorded, else {text}"
         if option.switch:
             parser.add_argument(option_flag(name), dest=name, default=default,
                                 action=argparse.BooleanOptionalAction,
-                                help=option.help.format(default="on" if defaults[name] else "off"))
+                                help=option.help.format(default=text))
         else:
             parser.add_argument(option_flag(name), dest=name, type=option.type,
                                 choices=option.choices, metavar=option.metavar,
-                                default=default, help=option.help.format(default=default))
+                                default=default, help=option.help.format(default=text))
 
 
 def refused_options(values: dict) -> list[str]:

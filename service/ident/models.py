@@ -348,7 +348,7 @@ class RationalModel(ForceModel):
         that from noise on ``q'``, at a larger variance; for measured or noisy structural
         signals. Noise-free signals (a coupled CFD run integrates its own ``q``) need least
         squares. The lag roots are still estimated by least squares (variable projection),
-        and noise on ``q`` biases them too: on the BAH wing it leaves -4 to -5 % in the
+        and noise on ``q`` biases them too: on the BAH wing it leaves -3.7 to -4.9 % in the
         flutter point (against -9 to -10 % by least squares alone).
 
     Attributes
