@@ -261,8 +261,10 @@ def test_replay_keeps_the_recorded_pacing_scaled_by_speed(router, tmp_path):
         replay.communicate(timeout=30)
         subscriber.undeclare()
     assert len(arrivals) == 201
-    # 2 s of recorded time at speed 4: the samples arrive spread over 0.5 s
-    assert arrivals[-1] - arrivals[0] == pytest.approx(0.5, abs=0.1)
+    # 2 s of recorded time at speed 4: the samples arrive spread over 0.5 s. Load on a shared
+    # machine only delays arrivals (0.65 s was seen in CI), so the band is lopsided: still
+    # clear of speed 8 (0.25 s) below and of speed 2 (1 s) above.
+    assert 0.4 <= arrivals[-1] - arrivals[0] <= 0.9
 
 
 def test_the_recorder_rejects_bad_input_with_counted_reasons_and_keeps_the_rest(router, tmp_path):
