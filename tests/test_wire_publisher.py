@@ -48,8 +48,14 @@ def test_a_subscriber_gets_info_then_every_sample_in_order(router):
 def test_late_joiner_gets_info_from_the_queryable_and_sees_the_token(router):
     session, port = router
     with RunPublisher(run_info("late"), role="client", port=port, wait_for_subscriber=0):
-        replies = list(session.get(run_key("late", "info"), timeout=5))
-        tokens = [str(r.ok.key_expr) for r in session.liveliness().get(ALL_ALIVE, timeout=5)]
+        # The client's queryable and token reach the router a moment after the publisher
+        # opens (later under load): ask again until they answer, as the service does.
+        deadline = time.monotonic() + 10
+        replies, tokens = [], []
+        while not (replies and tokens) and time.monotonic() < deadline:
+            replies = list(session.get(run_key("late", "info"), timeout=2))
+            tokens = [str(r.ok.key_expr)
+                      for r in session.liveliness().get(ALL_ALIVE, timeout=2)]
     assert len(replies) == 1
     assert pb.RunInfo.FromString(replies[0].ok.payload.to_bytes()) == run_info("late")
     assert tokens == [alive_key("late")]
