@@ -166,10 +166,8 @@ class NewmarkSimulation:
         nonlinearities: tuple[Nonlinearity, ...] = (),
     ):
         self.mass, self.damping, self.stiffness = validate_aeroelastic_inputs(
-            mass, damping, stiffness, aerodynamics, reference_length,
-            velocity=velocity, dynamic_pressure=dynamic_pressure,
+            mass, damping, stiffness, aerodynamics, reference_length
         )
-        # Required here (validate_aeroelastic_inputs skips a None, "not given").
         self.velocity = validate_number(velocity, "velocity", "[m/s]")
         self.dynamic_pressure = validate_number(dynamic_pressure, "dynamic_pressure", "[Pa]",
                                                 allow_zero=True)

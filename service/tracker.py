@@ -80,12 +80,12 @@ def check_prefilter(prefilter, model: str, name: str = "prefilter") -> float:
 def check_instruments(instruments, model: str, name: str = "instruments") -> bool:
     """``instruments`` as a bool, or ValueError naming ``name``; only the rational model has
     an instrumental-variable fit."""
-    if not isinstance(instruments, bool | np.bool_):
+    if not isinstance(instruments, bool):
         raise ValueError(f"{name} must be True or False; got {instruments!r}")
     if instruments and model != "rational":
         raise ValueError(f"{name}: the instrumental-variable fit applies to the rational model "
                          f"only; got model {model!r}")
-    return bool(instruments)
+    return instruments
 
 
 def prefilter_cutoff(structural_roots: np.ndarray, prefilter: float) -> float | None:

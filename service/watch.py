@@ -543,9 +543,10 @@ class WatchService:
     # ------------------------------------------------------------------ messages
 
     def _accept(self, key: str, payload: bytes):
-        known = self.runs.get(_run_id_of(key))
-        if key.endswith("/info") and known is not None and encode(known.info) == payload:
-            return None  # the same RunInfo published and fetched: nothing new, not an error
+        if key.endswith("/info"):
+            known = self.runs.get(_run_id_of(key))
+            if known is not None and encode(known.info) == payload:
+                return None  # the same RunInfo published and fetched: nothing new, no error
         accepted = self.validator.accept(key, payload)
         if accepted is None:
             return None

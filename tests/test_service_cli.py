@@ -13,8 +13,11 @@ from flutterscope.cli import main
         (["watch", "--viewer", "none", "--exit-after-runs", "0"],
          "--exit-after-runs must be >= 1; got 0"),
         (["analyze", "missing.mcap"], "recording 'missing.mcap' does not exist"),
-        (["watch", "--predict-every", "0"], "--predict-every must be an integer >= 1; got 0"),
-        (["analyze", "x.mcap", "--tolerance", "-1"], "--tolerance must be > 0; got -1.0"),
+        (["watch", "--predict-every", "0"], "--predict-every: expected an integer >= 1; found 0"),
+        (["analyze", "x.mcap", "--tolerance", "-1"],
+         "--tolerance: expected a finite number > 0 [-]; found -1.0"),
+        (["watch", "--tolerance", "inf"],
+         "--tolerance: expected a finite number > 0 [-]; found inf"),
         (["watch", "--fixed-lags", "0.05,fast"],
          "--fixed-lags expects comma-separated distinct reduced frequencies > 0 with --model "
          "rational; got '0.05,fast' (could not convert string to float: 'fast')"),

@@ -39,10 +39,10 @@ def register(subparsers) -> None:
 def typed_options(args: argparse.Namespace) -> tuple[dict, list[str]]:
     """The RunTracker options typed on the command line (the parser's default None: not
     typed) checked with the defaults for the others, and the names of those typed."""
-    defaults = tracker_defaults()
-    typed = [name for name in defaults if getattr(args, name) is not None]
-    values = {**defaults, **{name: getattr(args, name) for name in typed}}
-    return tracker_options(argparse.Namespace(**values)), typed
+    typed = [name for name in tracker_defaults() if getattr(args, name) is not None]
+    # tracker_options gives the options not in the namespace their defaults
+    typed_values = {name: getattr(args, name) for name in typed}
+    return tracker_options(argparse.Namespace(**typed_values)), typed
 
 
 def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, str]:

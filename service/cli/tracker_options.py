@@ -65,39 +65,21 @@ class _TrackerOption:
     switch: bool = False
 
 
-def _at_least_one(flag: str, value: int, values: dict) -> int:
-    if value < 1:
-        raise UsageError(f"{flag} must be an integer >= 1; got {value}")
-    return value
-
-
-def _positive(flag: str, value: float, values: dict) -> float:
-    if not value > 0:
-        raise UsageError(f"{flag} must be > 0; got {value}")
-    return value
-
-
-def _prefilter(flag: str, value: float, values: dict) -> float:
-    from flutterscope.tracker import check_prefilter
-
+def _as_usage(check: Callable[..., object], *arguments) -> object:
+    """``check(*arguments)``, the library's own check, its ValueError the user's UsageError."""
     try:
-        return check_prefilter(value, values.get("model"), flag)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
-
-
-def _instruments(flag: str, value: bool, values: dict) -> bool:
-    from flutterscope.tracker import check_instruments
-
-    try:
-        return check_instruments(value, values.get("model", "rational"), flag)
+        return check(*arguments)
     except ValueError as error:
         raise UsageError(str(error)) from None
 
 
 def _option_table() -> dict[str, _TrackerOption]:
     """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
-    from flutterscope.tracker import MODEL_NAMES
+    from flutterscope.model.statespace import validate_count, validate_number
+    from flutterscope.tracker import MODEL_NAMES, check_instruments, check_prefilter
+
+    def count(flag, value, values):
+        return _as_usage(validate_count, value, flag)
 
     return {
         "model": _TrackerOption(
@@ -112,29 +94,32 @@ def _option_table() -> dict[str, _TrackerOption]:
             check=lambda flag, text, values: fixed_lags(text, values.get("model"))),
         "predict_every": _TrackerOption(
             "samples between predictions (default {default})", type=int, metavar="N",
-            check=_at_least_one),
+            check=count),
         "estimate_every": _TrackerOption(
             "samples between estimates of the current modes (default {default})", type=int,
-            metavar="N", check=_at_least_one),
+            metavar="N", check=count),
         "tolerance": _TrackerOption(
             "converged when the flutter interval half-width is within this fraction of "
-            "the estimate (default {default}) ...", type=float, metavar="REL", check=_positive),
+            "the estimate (default {default}) ...", type=float, metavar="REL",
+            check=lambda flag, value, values: _as_usage(validate_number, value, flag, "[-]")),
         "window": _TrackerOption(
             "... for N predictions in a row, each estimate inside the current interval "
-            "(default {default})", type=int, metavar="N", check=_at_least_one),
+            "(default {default})", type=int, metavar="N", check=count),
         "prefilter": _TrackerOption(
             "low-pass every signal at this multiple of the run's highest structural "
             "frequency before the fit, e.g. 3, when q, q', q'' carry noise (measured data): "
             "less errors-in-variables bias; default {default}: none (a flow solver's own "
             "structural state is noise-free)", type=float, metavar="MULTIPLE",
-            check=_prefilter),
+            check=lambda flag, value, values: _as_usage(
+                check_prefilter, value, values.get("model"), flag)),
         "instruments": _TrackerOption(
             "fit the rational model by instrumental variables (each regression row "
             "instrumented by the one before, q'' by itself) instead of least squares, when "
             "q, q' carry noise (measured data): the coefficients' errors-in-variables bias "
             "from noise on q goes, half of it from q', not the lag roots', at a larger "
             "variance; default {default}: least squares, right for a flow solver's "
-            "noise-free structural state", switch=True, check=_instruments),
+            "noise-free structural state", switch=True, check=lambda flag, value, values: _as_usage(
+                check_instruments, value, values.get("model", "rational"), flag)),
     }
 
 
