@@ -192,6 +192,15 @@ class RecursiveInstrumentalVariables(SharedRegressorFit):
                                compute_uv=False)
         return float(values[-1] / values[0]) if values[0] > 0 else 0.0
 
+    def weakness(self, tolerance: float) -> tuple[str, float] | None:
+        """Weak instruments: ``instrument_reciprocal_condition_`` below ``tolerance``."""
+        strength = self.instrument_reciprocal_condition_
+        if strength >= tolerance:
+            return None
+        return (f"instruments too weak: the previous rows do not correlate with every "
+                f"regressor direction (reciprocal condition {strength:.1e} < {tolerance:.0e}); "
+                "least squares may still be identifiable", strength)
+
     @property
     def information_(self) -> np.ndarray:
         """The regressors' information ``Phi^T W Phi + D`` (the least-squares fit's), shape

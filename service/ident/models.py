@@ -40,6 +40,7 @@ from flutterscope.ident.lags import (
     MIN_SEPARATION,
     LagEstimate,
     estimate_lags,
+    lag_states,
     rational_design,
 )
 from flutterscope.ident.prefilter import StreamingLowPass
@@ -141,9 +142,11 @@ class _RegressionEstimator:
         """The regression rows of ``samples``: ``(regressor, output)`` pairs, once filtered."""
         self._check_samples(samples)
         if self._prefilter is not None:
-            samples = _low_passed(samples, self._prefilter)
-        qddot = samples.qddot if samples.qddot is not None else samples.q  # unused when absent
-        rows = map(self.regressor_.push, samples.q, samples.qdot, qddot, samples.force)
+            signals = _low_passed(samples, self._prefilter)
+        else:
+            qddot = samples.qddot if samples.qddot is not None else samples.q  # unused if absent
+            signals = (samples.q, samples.qdot, qddot, samples.force)
+        rows = map(self.regressor_.push, *signals)
         return (row for row in rows if row is not None)
 
     def _new_prefilter(self) -> StreamingLowPass:
@@ -225,16 +228,11 @@ class _RegressionEstimator:
             prior_weight=rls.prior_weight_,
             tolerance=self.rank_tolerance,
         )
-        if verdict.identifiable and isinstance(rls, RecursiveInstrumentalVariables):
-            strength = rls.instrument_reciprocal_condition_
-            if strength < self.rank_tolerance:
-                return Identifiability(
-                    False,
-                    f"instruments too weak: the previous rows do not correlate with every "
-                    f"regressor direction (reciprocal condition {strength:.1e} < "
-                    f"{self.rank_tolerance:.0e}); least squares may still be identifiable",
-                    strength, verdict.rank, verdict.n_parameters,
-                )
+        weakness = rls.weakness(self.rank_tolerance) if verdict.identifiable else None
+        if weakness is not None:
+            reason, reciprocal_condition = weakness
+            return Identifiability(False, reason, reciprocal_condition, verdict.rank,
+                                   verdict.n_parameters)
         return verdict
 
     @property
@@ -548,20 +546,24 @@ class RationalModel(ForceModel):
         on three noisy BAH runs).
         """
         own = self._own_instruments()
+        condition, n_modes = self.condition_, self.condition_.n_modes
+        regressors, targets = rational_design(stored, lags, condition,
+                                              use_acceleration=self.use_acceleration)
+        regressors, targets = regressors[rows], targets[rows]
+        first_lag_column = (2 + int(self.use_acceleration)) * n_modes
 
-        def coefficients(roots: np.ndarray) -> np.ndarray:
-            regressors, targets = rational_design(stored, roots, self.condition_,
-                                                  use_acceleration=self.use_acceleration)
-            return batch_instrumental_variables(regressors[rows], targets[rows],
-                                                own_instruments=own,
+        def coefficients(j: int, sign: float) -> np.ndarray:
+            # Only root j's lag block moves; the other columns are the design's own.
+            moved = regressors.copy()
+            root = np.array([lags[j] * np.exp(sign * _INSTRUMENTAL_LAG_STEP)])
+            block = slice(first_lag_column + j * n_modes, first_lag_column + (j + 1) * n_modes)
+            moved[:, block] = lag_states(stored, root, condition.time_scale,
+                                         use_acceleration=self.use_acceleration)[rows, 0]
+            return batch_instrumental_variables(moved, targets, own_instruments=own,
                                                 forgetting_factor=self.forgetting_factor)
 
-        steps = _INSTRUMENTAL_LAG_STEP * np.eye(lags.size)
-        return np.array([
-            (coefficients(lags * np.exp(step)) - coefficients(lags * np.exp(-step)))
-            / (2 * _INSTRUMENTAL_LAG_STEP)
-            for step in steps
-        ])
+        return np.array([(coefficients(j, 1.0) - coefficients(j, -1.0))
+                         / (2 * _INSTRUMENTAL_LAG_STEP) for j in range(lags.size)])
 
     def _criterion(self, estimate: LagEstimate) -> float:
         """Schwarz's criterion (BIC) of an estimate's fit, to choose between starts that
@@ -581,7 +583,9 @@ class RationalModel(ForceModel):
         stored = _concatenate([chunk for chunk, _ in self._stored])
         if self.prefilter_cutoff is None:
             return stored
-        return _low_passed(stored, self._new_prefilter())
+        q, qdot, qddot, force = _low_passed(stored, self._new_prefilter())
+        return Samples(dt=stored.dt, q=q, qdot=qdot, force=force,
+                       qddot=qddot if stored.qddot is not None else None)
 
     def _new_fit(self, prior_information: np.ndarray) -> SharedRegressorFit:
         if self.regression == "least_squares":
@@ -619,7 +623,7 @@ class RationalModel(ForceModel):
         # (closedloop.RationalEigenproblems); those of the lag directions move the roots.
         regressor = self.regressor_
         eigenproblems = RationalEigenproblems(
-            regressor.roger_coefficients(self.coefficients_), regressor.lags,
+            self.roger_coefficients_, regressor.lags,
             condition or self.condition_,
         )
 
@@ -653,16 +657,15 @@ def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float
     return bool(np.all(np.abs(np.log(estimate.lags / previous)) <= tolerance))
 
 
-def _low_passed(samples: Samples, low_pass: StreamingLowPass) -> Samples:
-    """``samples`` through ``low_pass`` (its state carried on), every channel alike."""
-    n = samples.n_modes
-    has_acceleration = samples.qddot is not None
-    stacked = np.hstack([samples.q, samples.qdot,
-                         samples.qddot if has_acceleration else samples.q, samples.force])
+def _low_passed(samples: Samples, low_pass: StreamingLowPass) -> tuple[np.ndarray, ...]:
+    """``q, q', q'', f`` of ``samples`` through ``low_pass`` (its state carried on), every
+    channel alike, each shape (n_samples, n_modes); ``q''`` is the filtered ``q`` when the
+    samples have none (unused then). Arrays, not a new ``Samples``: this runs on every
+    received block, where building and checking one more ``Samples`` cost ~13 %."""
+    qddot = samples.qddot if samples.qddot is not None else samples.q
+    stacked = np.hstack([samples.q, samples.qdot, qddot, samples.force])
     filtered = np.array([low_pass.push(row) for row in stacked])
-    return Samples(dt=samples.dt, q=filtered[:, :n], qdot=filtered[:, n : 2 * n],
-                   force=filtered[:, 3 * n :],
-                   qddot=filtered[:, 2 * n : 3 * n] if has_acceleration else None)
+    return tuple(np.hsplit(filtered, 4))
 
 
 def _concatenate(chunks: list[Samples]) -> Samples:

@@ -84,6 +84,11 @@ class SharedRegressorFit:
         self.prior_information = prior.copy()
         self.reset()
 
+    def weakness(self, tolerance: float) -> tuple[str, float] | None:
+        """Why the coefficients are undetermined although the regressors' information is
+        not, with the measure compared with ``tolerance``; None (least squares: never)."""
+        return None
+
     def update_many(self, regressors: np.ndarray, targets: np.ndarray) -> SharedRegressorFit:
         """``update`` for each row in order: shapes (n, n_parameters) and (n, n_outputs)."""
         regressors = np.asarray(regressors, dtype=float)
