@@ -15,10 +15,9 @@ from functools import partial
 import numpy as np
 import scipy.linalg
 from flutterscope.ident.data import RunCondition
-from flutterscope.model.flutter import Eigenproblem, statespace_eigenproblem
+from flutterscope.model.flutter import Eigenproblem, statespace_eigenproblem, statespace_modes
 from flutterscope.model.statespace import (
     RationalAerodynamics,
-    aeroelastic_system_unchecked,
     validate_aeroelastic_inputs,
 )
 
@@ -112,22 +111,7 @@ class RationalEigenproblems:
             aerodynamics = self.nominal.with_roger_coefficients(roger_coefficients, self.lags)
         else:
             aerodynamics = RationalAerodynamics.from_roger(roger_coefficients, lags)
-        return partial(_closed_loop_modes, self.structure, aerodynamics, self.reference_length)
-
-
-def _closed_loop_modes(
-    structure: tuple[np.ndarray, np.ndarray, np.ndarray],
-    aerodynamics: RationalAerodynamics,
-    reference_length: float,
-    velocity: float,
-    density: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues [1/s] and ``q`` part of the eigenvectors of the appendix-A system."""
-    system = aeroelastic_system_unchecked(
-        structure, aerodynamics, reference_length, velocity, 0.5 * density * velocity**2
-    )
-    eigenvalues, eigenvectors = np.linalg.eig(system)
-    return eigenvalues, eigenvectors[: structure[0].shape[0], :]
+        return partial(statespace_modes, self.structure, aerodynamics, self.reference_length)
 
 
 def structure_first_order_hold(condition: RunCondition) -> tuple[np.ndarray, ...]:
