@@ -71,7 +71,7 @@ def main() -> None:
         estimate, half_width, sigma = [], [], []
         for seed in range(N_SEEDS):
             model = RationalModel(**options).fit(samples_of(signals, run.dt, seed), run.condition)
-            prediction = predict(model, run.condition, grid)
+            prediction = predict(model, run.condition, grid, damping_intervals=False)
             estimate.append(prediction.flutter_dynamic_pressure)
             half_width.append(0.5 * (prediction.flutter_high - prediction.flutter_low))
             sigma.append(half_width[-1] / prediction.quantile)

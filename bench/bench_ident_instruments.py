@@ -13,6 +13,7 @@ the same samples.
 
 from __future__ import annotations
 
+import functools
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -41,7 +42,9 @@ ROWS = (
 )
 
 
+@functools.cache
 def truth(name: str):
+    """The truth system's run setting, built once per worker process."""
     return acceptance_run() if name == "jones" else run_setting(bah_section(), upper=1e6)
 
 

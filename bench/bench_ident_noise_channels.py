@@ -10,9 +10,8 @@ regressors (q, q', q''), the more the larger that regressor's share of the force
 
 Each noisy set is fitted four ways: least squares (the default) and instrumental variables
 (``regression="instrumental_variables"``, ``--instruments``), each with the lag roots
-estimated from the noisy data (the default) and with the truth's own roots (as the
-noise-free fit of the realization finds them), which separates the coefficients' bias
-from the roots'.
+estimated from the noisy data (the default) and with the truth's own roots
+(``Section.lags``), which separates the coefficients' bias from the roots'.
 """
 
 from __future__ import annotations
@@ -50,14 +49,12 @@ def main() -> None:
     for seed in range(N_REALIZATIONS):
         signals = white_force_response(run.section, run.run_pressure, run.dt,
                                        np.random.default_rng(seed), 1, run.n_samples(PERIODS))
-        truth_roots = tuple(RationalModel().fit(samples_of(signals, run.dt),
-                                                run.condition).lags_)
         for channels in CHANNELS:
             noisy = add_noise({name: signals[name] for name in channels}, NOISE,
                               np.random.default_rng(100 + seed))
             samples = samples_of({**signals, **noisy}, run.dt)
             for fit, regression, fixed in FITS:
-                roots = {"lags": truth_roots, "estimate_lags": False} if fixed else {}
+                roots = {"lags": tuple(run.section.lags), "estimate_lags": False} if fixed else {}
                 model = RationalModel(regression=regression, **roots).fit(samples, run.condition)
                 flutter = predict(model, run.condition, grid, uncertainty=False)
                 errors[channels, fit].append(flutter.flutter_dynamic_pressure / run.flutter - 1)

@@ -32,6 +32,12 @@ class Section:
     reference_length: float
     velocity: float
 
+    @property
+    def lags(self) -> np.ndarray:
+        """The truth's own lag roots [-], increasing: its Roger state matrix is
+        ``diag(-beta_j)`` for every mode."""
+        return np.unique(-np.diag(self.aerodynamics.state_matrix))
+
     def system(self, dynamic_pressure: float) -> np.ndarray:
         return aeroelastic_system(
             self.mass,

@@ -107,7 +107,7 @@ def test_iv_removes_the_errors_in_variables_attenuation_of_least_squares():
     assert least_squares.coefficients_[0, 0] == pytest.approx(attenuated, rel=0.02)
     assert iv.coefficients_[0, 0] == pytest.approx(slope, rel=0.02)
     # ... and its standard deviation says how far it may be off.
-    sigma = np.sqrt(iv.parameter_covariance_factor()[0, 0] ** 2)
+    sigma = abs(iv.parameter_covariance_factor()[0, 0])
     assert abs(iv.coefficients_[0, 0] - slope) < 4 * sigma
 
 
@@ -208,7 +208,7 @@ def test_iv_removes_the_coefficient_bias_of_noise_on_q_at_the_truths_roots():
     grid = np.linspace(0.0, 1.5 * run.flutter, 31)
     signals = white_force_response(run.section, run.run_pressure, run.dt,
                                    np.random.default_rng(0), 1, run.n_samples(60))
-    roots = RationalModel().fit(samples_of(signals, run.dt), run.condition).lags_
+    roots = run.section.lags
     noisy = dict(signals, q=add_noise({"q": signals["q"]}, 0.01, np.random.default_rng(1))["q"])
     errors = {}
     for regression in ("least_squares", "instrumental_variables"):

@@ -403,7 +403,7 @@ def test_bic_keeps_the_smaller_root_set_unless_the_larger_fits_clearly_better(ac
     # loses; one that halves it wins.
     signals = add_noise(excited(acceptance, 10, 1, 3), 0.01, np.random.default_rng(103))
     samples = samples_of(signals, acceptance.dt)
-    model = RationalModel().fit(samples, acceptance.condition)
+    model = RationalModel().reset(acceptance.condition)  # _criterion needs only the run
     two = estimate_lags(samples, acceptance.condition, initial=(0.05, 0.5),
                         use_acceleration=True)
     three = dataclasses.replace(two, lags=np.array([0.04, 0.2, 0.35]))

@@ -39,7 +39,7 @@ def predictions(acceptance, signals, model_options):
     results = []
     for run in range(N_SEEDS):
         model = RationalModel(**model_options).fit(samples_of(signals, dt, run), condition)
-        results.append(predict(model, condition, grid))
+        results.append(predict(model, condition, grid, damping_intervals=False))
     estimate = np.array([p.flutter_dynamic_pressure for p in results])
     low = np.array([p.flutter_low for p in results])
     high = np.array([p.flutter_high for p in results])
