@@ -244,7 +244,20 @@ def statespace_modes(
     density: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`statespace_eigenproblem`'s closure without any check: for inputs already
-    checked (``structure`` as ``validate_aeroelastic_inputs`` returns it).
+    checked.
+
+    Parameters
+    ----------
+    structure : tuple of ndarray, each shape (n_modes, n_modes)
+        ``mass, damping, stiffness`` as ``validate_aeroelastic_inputs`` returns them [SI].
+    aerodynamics : RationalAerodynamics
+        Rational approximation of ``Q(p)``.
+    reference_length : float
+        ``b`` [m].
+    velocity : float
+        [m/s], > 0.
+    density : float
+        [kg/m^3], >= 0.
 
     Returns
     -------
