@@ -28,6 +28,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from flutterscope.model.statespace import validate_count, validate_number
 
 
 def window_converged(
@@ -176,18 +177,11 @@ class ConvergenceMonitor:
 
 
 def _validate_parameters(tolerance: float, window: int, settle_fraction: float) -> None:
-    if not (np.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(
-            f"The 'tolerance' parameter of ConvergenceMonitor must be a positive number. "
-            f"Got {tolerance!r} instead."
-        )
-    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-        raise ValueError(
-            f"The 'window' parameter of ConvergenceMonitor must be an integer >= 1. "
-            f"Got {window!r} instead."
-        )
-    if not (np.isfinite(settle_fraction) and 0 <= settle_fraction <= 1):
-        raise ValueError(
-            "The 'settle_fraction' parameter of ConvergenceMonitor must be a number in "
-            f"[0, 1]. Got {settle_fraction!r} instead."
-        )
+    validate_number(tolerance, "ConvergenceMonitor.tolerance", "[-]")
+    validate_count(window, "ConvergenceMonitor.window")
+    # [0, 1] with 0 (no floor) allowed, which validate_fraction's (0, 1] would refuse: the
+    # shared number check for >= 0, the upper bound here in its wording
+    name = "ConvergenceMonitor.settle_fraction"
+    if validate_number(settle_fraction, name, "[-]", allow_zero=True) > 1:
+        raise ValueError(f"{name}: expected a finite number in [0, 1] [-]; "
+                         f"found {settle_fraction!r}")

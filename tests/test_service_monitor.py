@@ -85,12 +85,29 @@ def test_window_converged_checks_half_width_relative_to_the_current_estimate():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"tolerance": 0.0}, r"'tolerance' parameter of ConvergenceMonitor .* Got 0.0"),
-        ({"window": 0}, r"'window' parameter of ConvergenceMonitor .* Got 0 instead"),
-        ({"window": 2.5}, r"'window' parameter .* Got 2.5 instead"),
-        ({"settle_fraction": -0.1}, r"'settle_fraction' parameter .* Got -0.1 instead"),
+        ({"tolerance": 0.0}, r"ConvergenceMonitor.tolerance: expected a finite number > 0 "
+                             r"\[-\]; found 0.0"),
+        ({"window": 0}, r"ConvergenceMonitor.window: expected an integer >= 1; found 0"),
+        ({"window": 2.5}, r"ConvergenceMonitor.window: .* found 2.5"),
+        ({"window": True}, r"ConvergenceMonitor.window: .* found True"),
+        ({"settle_fraction": -0.1}, r"ConvergenceMonitor.settle_fraction: .* found -0.1"),
+        ({"settle_fraction": 1.5}, r"ConvergenceMonitor.settle_fraction: expected a finite "
+                                   r"number in \[0, 1\] \[-\]; found 1.5"),
     ],
 )
 def test_bad_parameters_are_rejected_naming_the_parameter_and_the_value(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ConvergenceMonitor(**kwargs).reset()
+
+
+def test_a_tolerance_given_as_text_is_refused_by_name():
+    # float("0.01") would pass a range check; the monitor takes numbers only, as the
+    # command line parses its options before
+    with pytest.raises(ValueError, match=r"ConvergenceMonitor.tolerance: .* found '0.01'"):
+        ConvergenceMonitor(tolerance="0.01").reset()
+
+
+def test_the_bounds_of_the_settle_fraction_are_allowed():
+    for settle_fraction in (0.0, 1.0):
+        assert ConvergenceMonitor(settle_fraction=settle_fraction).reset().reason_ == (
+            "no prediction yet")
