@@ -17,13 +17,12 @@ from __future__ import annotations
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
-from flutterscope.model.flutter import structural_eigenvalues
-from flutterscope.tracker import prefilter_cutoff
 
 from tests.ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
+    condition_prefilter_cutoff,
     samples_of,
     white_force_response,
 )
@@ -40,8 +39,7 @@ def main() -> None:
     noisy = add_noise(clean, 0.01, rng)
     force_only = dict(clean, force=noisy["force"])
     condition = run.condition
-    cutoff = prefilter_cutoff(structural_eigenvalues(condition.mass, condition.damping,
-                                                     condition.stiffness), 2.0)  # --prefilter 2
+    cutoff = condition_prefilter_cutoff(condition, 2.0)  # --prefilter 2
     generic = {"lags": (0.05, 0.2, 0.6), "estimate_lags": False}
     jones = {"lags": tuple(JONES_LAGS), "estimate_lags": False}
     settings = [

@@ -48,9 +48,8 @@ import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.siso import matrix_pencil
-from flutterscope.model.flutter import structural_eigenvalues
 from flutterscope.model.statespace import modal_properties
-from flutterscope.tracker import PredictionRecord, RunDescription, RunTracker, prefilter_cutoff
+from flutterscope.tracker import PredictionRecord, RunDescription, RunTracker
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
@@ -59,6 +58,7 @@ from tests.ident_simulation import (
     acceptance_run,
     add_noise,
     bah_section,
+    condition_prefilter_cutoff,
     modal_roots,
     released_decay,
     run_setting,
@@ -457,8 +457,7 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
     samples = single_run_samples(case, seed)
     observer = Observer(case, seed)
     condition = case.run.condition
-    cutoff = prefilter_cutoff(structural_eigenvalues(condition.mass, condition.damping,
-                                                     condition.stiffness), PREFILTER_RATIO)
+    cutoff = condition_prefilter_cutoff(condition, PREFILTER_RATIO)
     found = {
         "a_oracle": single_run_oracle(case, samples, RationalModel()),
         "a_prefilter": single_run_oracle(case, samples, RationalModel(prefilter_cutoff=cutoff)),

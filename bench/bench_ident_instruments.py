@@ -19,14 +19,13 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
-from flutterscope.model.flutter import structural_eigenvalues
-from flutterscope.tracker import prefilter_cutoff
 from tqdm import tqdm
 
 from tests.ident_simulation import (
     acceptance_run,
     add_noise,
     bah_section,
+    condition_prefilter_cutoff,
     run_setting,
     samples_of,
     white_force_response,
@@ -55,8 +54,7 @@ def outcome(name: str, periods: float, prefilter: float, seed: int) -> dict[str,
     signals = white_force_response(run.section, run.run_pressure, run.dt,
                                    np.random.default_rng(seed), 1, run.n_samples(periods))
     noisy = samples_of(add_noise(signals, NOISE, np.random.default_rng(100 + seed)), run.dt)
-    cutoff = prefilter_cutoff(structural_eigenvalues(condition.mass, condition.damping,
-                                                     condition.stiffness), prefilter)
+    cutoff = condition_prefilter_cutoff(condition, prefilter)
     grid = np.linspace(0.0, 1.5 * run.flutter, 31)
     found = {}
     for regression in REGRESSIONS:

@@ -15,7 +15,9 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 from flutterscope.ident.data import RunCondition, Samples
+from flutterscope.model.flutter import structural_eigenvalues
 from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
+from flutterscope.tracker import prefilter_cutoff
 
 JONES_LAGS = np.array([0.0455, 0.3])
 JONES_WEIGHTS = np.array([0.165, 0.335])
@@ -218,6 +220,15 @@ def samples_of(signals: dict[str, np.ndarray], dt: float, run: int = 0) -> Sampl
         qddot=signals["qddot"][run],
         force=signals["force"][run],
     )
+
+
+def condition_prefilter_cutoff(condition: RunCondition, prefilter: float) -> float | None:
+    """The cutoff [rad/s] of ``--prefilter prefilter`` on a run of ``condition``, as
+    RunTracker sets it: the multiple times the highest frequency of the structure's own
+    modes (``M, D, K``); None for ``prefilter`` 0 (no prefilter)."""
+    return prefilter_cutoff(
+        structural_eigenvalues(condition.mass, condition.damping, condition.stiffness),
+        prefilter)
 
 
 def random_excitation(rng, n_runs: int, n_samples: int, n_modes: int, scale) -> np.ndarray:
