@@ -231,6 +231,25 @@ def condition_prefilter_cutoff(condition: RunCondition, prefilter: float) -> flo
         prefilter)
 
 
+def correlated_regression(n_samples: int, n_parameters: int, n_outputs: int,
+                          seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth, correlated regressors of very different scales, like sampled motion, and
+    targets linear in them with a little noise: shapes ``(n_samples, n_parameters)`` and
+    ``(n_samples, n_outputs)``."""
+    rng = np.random.default_rng(seed)
+    walk = np.cumsum(rng.standard_normal(n_samples + n_parameters), axis=0)
+    regressors = np.stack([walk[i : i + n_samples] for i in range(n_parameters)], axis=1)
+    regressors *= np.logspace(-3, 1, n_parameters)
+    coefficients = rng.standard_normal((n_outputs, n_parameters))
+    targets = regressors @ coefficients.T + 0.01 * rng.standard_normal((n_samples, n_outputs))
+    return regressors, targets
+
+
+def relative_error(found: np.ndarray, expected: np.ndarray) -> float:
+    """Largest absolute difference relative to the largest entry of ``expected``."""
+    return np.max(np.abs(found - expected)) / np.max(np.abs(expected))
+
+
 def random_excitation(rng, n_runs: int, n_samples: int, n_modes: int, scale) -> np.ndarray:
     """White Gaussian force at the sample times, ``scale`` per mode [N]."""
     return rng.standard_normal((n_runs, n_samples, n_modes)) * np.asarray(scale)

@@ -14,11 +14,12 @@ from ident_simulation import (
     acceptance_run,
     add_noise,
     bah_section,
+    correlated_regression,
+    relative_error,
     run_setting,
     samples_of,
     white_force_response,
 )
-from test_ident_rls import correlated_regression, relative_error
 
 
 def delayed_instruments(regressors, own=()):
