@@ -284,16 +284,13 @@ def default_model_rate(n_modes: int = 4) -> tuple[float, int]:
     return N_DEFAULT / seconds, estimates
 
 
-def instruments_rate(n_modes: int = 4) -> tuple[float, float]:
-    """One-row updates of the fixed-lag model: samples/s by least squares and by
-    instrumental variables (``--instruments``), in the same run."""
+def instruments_rate(n_modes: int = 4) -> float:
+    """Samples/s of one-row updates of the fixed-lag model fitted by instrumental variables
+    (``--instruments``), on the rows and batches of the table's least-squares ``update``."""
     samples, condition = random_run(n_modes, N_SAMPLES + REPEATS * N_ONE_ROW)
     start, batches = one_row_batches(samples)
-    return tuple(
-        one_row_rate(RationalModel(**FIXED_LAGS, regression=regression).fit(samples[:start],
-                                                                           condition), batches)
-        for regression in ("least_squares", "instrumental_variables")
-    )
+    model = RationalModel(**FIXED_LAGS, regression="instrumental_variables")
+    return one_row_rate(model.fit(samples[:start], condition), batches)
 
 
 def long_run() -> tuple[float, bool, float]:
@@ -350,13 +347,13 @@ def main() -> None:
           f"samples, {rate / by_modes[4]['update']:.2f} x the table's fixed-lag one-row update "
           f"({estimates} lag estimates, each rebuilding the regression from the stored "
           f"samples).")
-    least_squares, instruments = instruments_rate()
+    instruments, least_squares = instruments_rate(), by_modes[4]["update"]
     print()
     print(f"With instrumental variables (`regression=\"instrumental_variables\"`, "
           f"`--instruments`), fixed lags, 4 modes, one-row updates: {instruments:,.0f} "
-          f"samples/s against {least_squares:,.0f} by least squares in the same run "
-          f"({instruments / least_squares:.2f} x; the IV fit runs the least-squares one "
-          f"alongside).")
+          f"samples/s against {least_squares:,.0f} by least squares (the table's 4-mode "
+          f"update, same rows) in the same run ({instruments / least_squares:.2f} x; the IV "
+          f"fit runs the least-squares one alongside).")
     seconds, definite, error = long_run()
     print()
     print("| 10^6 updates, 24 regressors, 4 outputs | value |")
