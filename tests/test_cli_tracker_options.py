@@ -92,3 +92,17 @@ def test_instruments_are_the_rational_models_only_and_analyze_can_switch_them_of
     assert shown({"instruments": True, "window": 4}, ["instruments", "window"]) == (
         "--instruments --window 4")
     assert shown({"instruments": False}, ["instruments"]) == "--no-instruments"
+
+
+def test_options_typed_without_a_model_are_checked_against_the_default_model():
+    # analyze before it reads the recording: --instruments and --prefilter are the rational
+    # model's (RunTracker's default) to check, as demo's --fixed-lags are
+    options, typed = typed_options(build_parser().parse_args(
+        ["analyze", "x.mcap", "--instruments", "--prefilter", "3", "--fixed-lags", "0.1"]))
+    assert typed == ["fixed_lags", "prefilter", "instruments"]
+    assert (options["model"], options["fixed_lags"], options["prefilter"],
+            options["instruments"]) == ("rational", (0.1,), 3.0, True)
+    # a model that has neither is refused as typed
+    with pytest.raises(UsageError, match="--prefilter: a prefilter applies to the force models"):
+        typed_options(build_parser().parse_args(
+            ["analyze", "x.mcap", "--model", "coupled", "--prefilter", "3"]))

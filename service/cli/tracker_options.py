@@ -89,9 +89,7 @@ def _option_table() -> dict[str, _TrackerOption]:
             "(e.g. 0.05,0.2,0.6): a constant per-sample cost for many concurrent runs or a hard "
             "latency bound; default (or 'estimated'): estimated from the data, more accurate "
             "but each estimate stalls the service",
-            metavar="BETA,BETA,...|estimated",
-            # no "model" in values: a command without --model (demo), whose model is rational
-            check=lambda flag, text, values: fixed_lags(text, values.get("model"))),
+            metavar="BETA,BETA,...|estimated", check=_fixed_lags),
         "predict_every": _TrackerOption(
             "samples between predictions (default {default})", type=int, metavar="N",
             check=count),
@@ -111,7 +109,7 @@ def _option_table() -> dict[str, _TrackerOption]:
             "less errors-in-variables bias; default {default}: none (a flow solver's own "
             "structural state is noise-free)", type=float, metavar="MULTIPLE",
             check=lambda flag, value, values: _as_usage(
-                check_prefilter, value, values.get("model"), flag)),
+                check_prefilter, value, _model(values), flag)),
         "instruments": _TrackerOption(
             "fit the rational model by instrumental variables (each regression row "
             "instrumented by the one before, q'' by itself) instead of least squares, when "
@@ -119,7 +117,7 @@ def _option_table() -> dict[str, _TrackerOption]:
             "from noise on q goes, half of it from q', not the lag roots', at a larger "
             "variance; default {default}: least squares, right for a flow solver's "
             "noise-free structural state", switch=True, check=lambda flag, value, values: _as_usage(
-                check_instruments, value, values.get("model", "rational"), flag)),
+                check_instruments, value, _model(values), flag)),
     }
 
 
@@ -190,13 +188,22 @@ def tracker_options(args: argparse.Namespace) -> dict:
     return checked
 
 
-def fixed_lags(text, model: str | None) -> tuple[float, ...] | None:
+def _model(values: dict) -> str:
+    """The model the other options of ``values`` are checked against: its ``model``, else
+    RunTracker's default, the model of a command without ``--model`` (demo) and the one
+    ``analyze`` checks a typed option against before it knows the recording's (the merged
+    options are checked again: :func:`refused_options`, RunTracker)."""
+    model = values.get("model")
+    return tracker_defaults()["model"] if model is None else model
+
+
+def _fixed_lags(flag: str, text, values: dict) -> tuple[float, ...] | None:
     """The ``--fixed-lags`` roots, checked as the tracker will (UsageError when malformed).
 
-    ``text`` as typed (``"0.05,0.2"``, ``"estimated"``) or already parsed (recorded roots).
-
-    ``model`` is the command's ``--model``; None for a command without that option
-    (``demo``), whose model is the rational one: its message does not mention ``--model``.
+    ``text`` as typed (``"0.05,0.2"``, ``"estimated"``) or already parsed (recorded roots),
+    checked against :func:`_model` of ``values``; the message sends the user to
+    ``--model rational`` only when ``values`` gives a model (demo has no such option;
+    analyze gives it when typed).
     """
     from flutterscope.tracker import check_fixed_lags
 
@@ -204,10 +211,10 @@ def fixed_lags(text, model: str | None) -> tuple[float, ...] | None:
         return None
     try:
         roots = [float(part) for part in text.split(",")] if isinstance(text, str) else text
-        return check_fixed_lags(roots, model or "rational")
+        return check_fixed_lags(roots, _model(values))
     except ValueError as error:
-        with_model = "" if model is None else " with --model rational"
-        raise UsageError(f"--fixed-lags expects comma-separated distinct reduced frequencies "
+        with_model = "" if values.get("model") is None else " with --model rational"
+        raise UsageError(f"{flag} expects comma-separated distinct reduced frequencies "
                          f"> 0{with_model}; got {text!r} ({error})") from None
 
 
