@@ -1,10 +1,7 @@
 """Flutter prediction and its interval against the exact Jones section over noise seeds."""
 
-import dataclasses
-
 import numpy as np
 import pytest
-from flutterscope.ident.closedloop import RationalEigenproblems, rational_eigenproblem
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.model.flutter import structural_eigenvalues
@@ -150,36 +147,3 @@ def test_flutter_interval_alone_is_the_one_with_the_damping_bands(acceptance):
     assert full.flutter_low < full.flutter_dynamic_pressure < full.flutter_high
     assert (alone.flutter_low, alone.flutter_high) == (full.flutter_low, full.flutter_high)
     assert alone.quantile == full.quantile
-
-
-def test_copies_checked_once_have_the_numbers_of_the_checked_public_path_to_the_bit(
-    acceptance,
-):
-    # The interval's perturbed copies skip the checks; they must not move a single bit.
-    condition = acceptance.condition
-    signals, rng = seeded_runs(acceptance, 3, seed=25)
-    model = RationalModel().fit(samples_of(add_noise(signals, 0.01, rng), acceptance.dt, 0),
-                                condition)
-    roger = model.roger_coefficients_
-    copies = RationalEigenproblems(roger, model.lags_, condition)
-    moved = roger * (1 + 1e-3 * rng.standard_normal(roger.shape))
-    for lags in (None, model.lags_ * 1.01):  # the nominal's roots (states shared), moved ones
-        copy = copies.eigenproblem(moved, lags)
-        public = rational_eigenproblem(moved, model.lags_ if lags is None else lags, condition)
-        for density in (0.0, condition.density, 3 * condition.density):
-            for found, expected in zip(copy(condition.velocity, density),
-                                       public(condition.velocity, density), strict=True):
-                assert found.tobytes() == expected.tobytes()
-
-
-def test_copies_check_the_nominal_model_as_the_public_path_does(acceptance):
-    condition = acceptance.condition
-    roger = np.zeros((5, 2, 2))
-    roger[1, 0, 1] = np.nan
-    with pytest.raises(ValueError, match=r"aerodynamics.q1: expected finite values; found nan "
-                                         r"at index \[0, 1\]"):
-        RationalEigenproblems(roger, np.array([0.1, 0.5]), condition)
-    wide = dataclasses.replace(condition, mass=np.eye(3), damping=np.eye(3),
-                               stiffness=np.eye(3))
-    with pytest.raises(ValueError, match=r"aerodynamics.q0: expected shape \(3, 3\)"):
-        RationalEigenproblems(np.zeros((5, 2, 2)), np.array([0.1, 0.5]), wide)

@@ -128,21 +128,6 @@ def test_a_zero_dynamic_pressure_is_the_structure_alone():
         assert np.min(np.abs(roots - root)) < 1e-9 * abs(root)
 
 
-@pytest.mark.parametrize("lags", [np.array([0.1, 0.4, 1.3]), np.zeros(0)])
-def test_other_coefficients_on_a_forms_roots_are_its_roger_form_to_the_bit(lags):
-    # The perturbed copies of a prediction interval share the nominal's lag states; every
-    # array must be what from_roger builds anew, down to the sign of its zeros.
-    nominal = RationalAerodynamics.from_roger(random_roger(3, lags, seed=5), lags)
-    other = random_roger(3, lags, seed=6)
-    shared = nominal.with_roger_coefficients(other, lags)
-    fresh = RationalAerodynamics.from_roger(other, lags)
-    for field in dataclasses.fields(RationalAerodynamics):
-        found, expected = getattr(shared, field.name), getattr(fresh, field.name)
-        assert found.shape == expected.shape and found.tobytes() == expected.tobytes(), field
-    assert shared.state_matrix is nominal.state_matrix
-    assert shared.input_matrix is nominal.input_matrix
-
-
 @pytest.mark.parametrize(("check", "message"), [
     (lambda: validate_count(True, "n_lines"), r"n_lines: expected an integer >= 1; found True"),
     (lambda: validate_count(np.int64(2), "window", minimum=3),

@@ -10,16 +10,11 @@ multiplied by ``q2``.
 
 from __future__ import annotations
 
-from functools import partial
-
 import numpy as np
 import scipy.linalg
 from flutterscope.ident.data import RunCondition
-from flutterscope.model.flutter import Eigenproblem, statespace_eigenproblem, statespace_modes
-from flutterscope.model.statespace import (
-    RationalAerodynamics,
-    validate_aeroelastic_inputs,
-)
+from flutterscope.model.flutter import Eigenproblem, statespace_eigenproblem
+from flutterscope.model.statespace import RationalAerodynamics
 
 #: Smallest |z| used in ``ln(z) / dt``: history states of an FIR loop sit at z = 0.
 _SMALLEST_MULTIPLIER = 1e-300
@@ -47,71 +42,6 @@ def rational_eigenproblem(
         aerodynamics,
         condition.reference_length,
     )
-
-
-class RationalEigenproblems:
-    """Closures of :func:`rational_eigenproblem` for many coefficient sets of one model.
-
-    A prediction interval closes the loop of some 200 perturbed copies of one fit (two per
-    one-sigma direction): same structure, same shapes, mostly the same lag roots, other
-    numbers. The checks of :func:`rational_eigenproblem` run once here, on the nominal
-    model; :meth:`eigenproblem` then builds each copy without them, on the nominal's
-    aerodynamic states where the roots are the nominal's, and its closure does not check
-    velocity and density (the caller's sweep is checked). Every number equals that of
-    :func:`rational_eigenproblem` to the bit.
-
-    Parameters
-    ----------
-    roger_coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
-        The nominal ``A0, A1, A2, A3, ...`` of ``f / q1`` [-].
-    lags : ndarray, shape (n_lags,)
-        The nominal ``beta_j`` [-].
-    condition : RunCondition
-        Structure and ``b``.
-
-    Raises
-    ------
-    ValueError
-        As :func:`rational_eigenproblem`, for the nominal model.
-    """
-
-    def __init__(
-        self, roger_coefficients: np.ndarray, lags: np.ndarray, condition: RunCondition
-    ) -> None:
-        self.lags = np.asarray(lags, dtype=float).reshape(-1)
-        self.nominal = RationalAerodynamics.from_roger(roger_coefficients, self.lags)
-        self.reference_length = condition.reference_length
-        self.structure = validate_aeroelastic_inputs(
-            condition.mass,
-            condition.damping,
-            condition.stiffness,
-            self.nominal,
-            self.reference_length,
-        )
-
-    def eigenproblem(
-        self, roger_coefficients: np.ndarray, lags: np.ndarray | None = None
-    ) -> Eigenproblem:
-        """The closure of one copy; nothing is checked.
-
-        Parameters
-        ----------
-        roger_coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
-            Finite, shaped like the nominal's [-].
-        lags : ndarray, shape (n_lags,), optional
-            Positive roots, as many as the nominal's [-]; default the nominal's (their
-            aerodynamic states are then shared, not built again).
-
-        Returns
-        -------
-        callable ``(velocity [m/s], density [kg/m^3]) -> (eigenvalues, shapes)``
-            As :func:`rational_eigenproblem`'s, for ``velocity > 0`` and ``density >= 0``.
-        """
-        if lags is None:
-            aerodynamics = self.nominal.with_roger_coefficients(roger_coefficients, self.lags)
-        else:
-            aerodynamics = RationalAerodynamics.from_roger(roger_coefficients, lags)
-        return partial(statespace_modes, self.structure, aerodynamics, self.reference_length)
 
 
 def structure_first_order_hold(condition: RunCondition) -> tuple[np.ndarray, ...]:
@@ -214,49 +144,15 @@ def fir_eigenproblem(
 
     The ``q`` part of each eigenvector is the first ``n_modes`` entries of ``z_k``.
     """
-    return FirEigenproblems(order, autoregressive, condition).eigenproblem(coefficients)
+    structure = structure_first_order_hold(condition)
+    n_modes, dt = condition.n_modes, condition.dt
 
-
-class FirEigenproblems:
-    """Closures of :func:`fir_eigenproblem` for many coefficient sets on one structure.
-
-    The held structure (:func:`structure_first_order_hold`, a matrix exponential) is
-    computed once, not once a closure: for the perturbed copies of a prediction interval.
-
-    Parameters
-    ----------
-    order, autoregressive : int
-        As :func:`fir_transition`'s.
-    condition : RunCondition
-        Structure and ``dt``.
-    """
-
-    def __init__(self, order: int, autoregressive: int, condition: RunCondition) -> None:
-        self.order = order
-        self.autoregressive = autoregressive
-        self.structure = structure_first_order_hold(condition)
-        self.n_modes = condition.n_modes
-        self.dt = condition.dt
-
-    def eigenproblem(self, coefficients: np.ndarray) -> Eigenproblem:
-        """The closure of :func:`fir_eigenproblem` for ``coefficients``.
-
-        Parameters
-        ----------
-        coefficients : ndarray, shape (n_modes, (2 order + autoregressive) n_modes)
-            ``Theta`` as :func:`fir_transition` takes it.
-        """
-        return partial(self._modes, coefficients)
-
-    def _modes(
-        self, coefficients: np.ndarray, velocity: float, density: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """``ln(z) / dt`` [1/s] and the ``q`` part of the eigenvectors at ``rho V^2 / 2``."""
+    def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
         matrix = fir_transition(
-            coefficients, self.order, self.autoregressive, 0.5 * density * velocity**2,
-            self.structure,
+            coefficients, order, autoregressive, 0.5 * density * velocity**2, structure
         )
         multipliers, vectors = np.linalg.eig(matrix)
         magnitude = np.maximum(np.abs(multipliers), _SMALLEST_MULTIPLIER)
-        eigenvalues = (np.log(magnitude) + 1j * np.angle(multipliers)) / self.dt
-        return eigenvalues, vectors[: self.n_modes]
+        return (np.log(magnitude) + 1j * np.angle(multipliers)) / dt, vectors[:n_modes]
+
+    return eigenproblem

@@ -27,10 +27,9 @@ from functools import cached_property
 
 import numpy as np
 from flutterscope.ident.closedloop import (
-    FirEigenproblems,
-    RationalEigenproblems,
     fir_eigenproblem,
     rational_eigenproblem,
+    structure_first_order_hold,
 )
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.identifiability import Identifiability, assess_information
@@ -46,6 +45,11 @@ from flutterscope.ident.lags import (
 from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
 from flutterscope.ident.rls import RecursiveLeastSquares, SharedRegressorFit
+from flutterscope.ident.sensitivity import (
+    RootDerivatives,
+    fir_root_derivatives,
+    rational_root_derivatives,
+)
 from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues
 from flutterscope.model.statespace import (
     modal_properties,
@@ -256,16 +260,16 @@ class ForceModel(_RegressionEstimator):
         """
         raise NotImplementedError
 
-    def perturbed_eigenproblems(
+    def root_derivatives(
         self, condition: RunCondition | None = None
-    ) -> Callable[..., Eigenproblem]:
-        """``(coefficients, lags=None) -> Eigenproblem``: :meth:`eigenproblem` for the many
-        perturbed copies of the fit that the prediction interval needs (``lags`` for a
-        rational model), with the same numbers.
+    ) -> Callable[[float, float, complex], RootDerivatives]:
+        """``(velocity, density, eigenvalue) -> RootDerivatives`` of a root of
+        :meth:`eigenproblem` with respect to the fitted coefficients (and lag roots), exact
+        to first order (:mod:`flutterscope.ident.sensitivity`): what the prediction
+        interval needs.
 
-        The structure and the fitted model are checked once, not once a copy as
-        :meth:`eigenproblem` does (about 200 copies a prediction of the default model on four
-        modes), and the copies share what does not change between them.
+        ``condition`` supplies the structure (default: the run's own), checked by
+        :meth:`eigenproblem`, not here.
         """
         raise NotImplementedError
 
@@ -618,23 +622,23 @@ class RationalModel(ForceModel):
     def roger_coefficients_(self) -> np.ndarray:
         return self.regressor_.roger_coefficients(self.coefficients_)
 
-    def perturbed_eigenproblems(self, condition=None) -> Callable[..., Eigenproblem]:
-        # Copies on the fit's own roots share its lag states
-        # (closedloop.RationalEigenproblems); those of the lag directions move the roots.
-        regressor = self.regressor_
-        eigenproblems = RationalEigenproblems(
-            self.roger_coefficients_, regressor.lags,
-            condition or self.condition_,
-        )
+    def root_derivatives(self, condition=None) -> Callable[[float, float, complex],
+                                                           RootDerivatives]:
+        regressor, condition = self.regressor_, condition or self.condition_
+        roger = self.roger_coefficients_
 
-        def perturbed_eigenproblem(coefficients, lags=None):
-            return eigenproblems.eigenproblem(regressor.roger_coefficients(coefficients), lags)
+        def derivatives(velocity: float, density: float, eigenvalue: complex):
+            by_roger, log_lags, dynamic_pressure = rational_root_derivatives(
+                roger, regressor.lags, condition, velocity, density, eigenvalue
+            )
+            return RootDerivatives(regressor.coefficients_from_roger(by_roger), log_lags,
+                                   dynamic_pressure)
 
-        return perturbed_eigenproblem
+        return derivatives
 
     def eigenproblem(self, coefficients=None, condition=None, *, lags=None) -> Eigenproblem:
         """As :meth:`ForceModel.eigenproblem`; ``lags`` (default the roots in use) pairs with
-        ``coefficients`` (e.g. a perturbed pair for the interval)."""
+        ``coefficients`` (e.g. other roots with their refit)."""
         coefficients = self.coefficients_ if coefficients is None else coefficients
         return rational_eigenproblem(
             self.regressor_.roger_coefficients(coefficients),
@@ -736,10 +740,20 @@ class MimoModel(ForceModel):
             coefficients, self.order, self.autoregressive, condition or self.condition_
         )
 
-    def perturbed_eigenproblems(self, condition=None) -> Callable[..., Eigenproblem]:
-        # The copies share one held structure (closedloop.FirEigenproblems).
-        return FirEigenproblems(self.order, self.autoregressive,
-                                condition or self.condition_).eigenproblem
+    def root_derivatives(self, condition=None) -> Callable[[float, float, complex],
+                                                           RootDerivatives]:
+        condition = condition or self.condition_
+        structure = structure_first_order_hold(condition)
+        coefficients, no_lags = self.coefficients_, np.zeros(0, dtype=complex)
+
+        def derivatives(velocity: float, density: float, eigenvalue: complex):
+            by_coefficient, dynamic_pressure = fir_root_derivatives(
+                coefficients, self.order, self.autoregressive, structure, condition.dt,
+                0.5 * density * velocity**2, eigenvalue,
+            )
+            return RootDerivatives(by_coefficient, no_lags, dynamic_pressure)
+
+        return derivatives
 
 
 @dataclass(frozen=True)

@@ -7,22 +7,20 @@ The identified model of ``f / q1`` is scaled to ``q2``, closed with the known st
 
 Uncertainty (linearized sensitivity). The fit's parameter covariance is
 ``C = Sigma_e (x) P`` (residual covariance times inverse information, row-major
-``vec(Theta)``), factored as ``C = L L^T`` with ``L = chol(Sigma_e) (x) S``. Each column
-``l_i`` of ``L`` is a one-standard-deviation direction; a central difference along it::
-
-    s_i = [zeta(Theta + h l_i) - zeta(Theta - h l_i)] / (2 h)      (h small, see below)
-
-gives the damping ratio's sensitivity, ``var(zeta) = sum_i s_i^2``. At the flutter point
-``zeta(q_F, Theta) = 0``, so by the implicit-function theorem
-``d q_F = -(d zeta / d Theta) / (d zeta / d q)`` and ``var(q_F) = sum_i (s_i / zeta_q)^2``.
+``vec(Theta)``), factored as ``C = L L^T`` with ``L = chol(Sigma_e) (x) S``. The gradient
+``g`` of a tracked root's damping ratio with respect to ``vec(Theta)`` is exact
+(:mod:`flutterscope.ident.sensitivity`: the implicit-function theorem on the closed loop's
+characteristic matrix, one small SVD per root instead of two perturbed eigenproblems per
+parameter), and ``var(zeta) = |L^T g|^2``. At the flutter point ``zeta(q_F, Theta) = 0``,
+so ``d q_F = -(d zeta / d Theta) / (d zeta / d q)`` and ``var(q_F) = var(zeta) / zeta_q^2``.
 The interval is ``estimate +- t sigma`` with ``t`` the Student quantile of the confidence
 for the residual variance's ``n_eff - n_parameters`` degrees of freedom (``sigma`` uses an
 estimated residual variance, not a known one; e.g. 1.99 instead of 1.96 for 80 rows and
 10 regressors).
-With estimated lag roots (:mod:`flutterscope.ident.lags`) the covariance of ``[ln beta,
-Theta]`` adds one direction per factor column ``r_i`` of the roots' covariance: the
-roots move to ``beta exp(h r_i)`` and ``Theta`` by ``h (dTheta/d ln beta) r_i`` (the
-least-squares refit at the moved roots); at fixed roots the fit's ``Theta`` is
+With estimated lag roots (:mod:`flutterscope.ident.lags`) the covariance ``C_u`` of
+``u = ln beta`` adds ``g_u^T C_u g_u``, with ``g_u`` the total derivative along the roots:
+their own (``d zeta / d ln beta``) plus that of the least-squares refit that goes with them
+(``d zeta / d Theta`` times ``d Theta / d ln beta``); at fixed roots the fit's ``Theta`` is
 uncorrelated with them (variable projection), so the variances add. Online, the roots'
 covariance is that of their latest estimate: while the roots are estimated, on at least
 half the samples the coefficients have seen (the doubling schedule), conservative by at
@@ -31,9 +29,9 @@ most about sqrt(2) in that term; once the estimates have stopped (settled roots,
 With estimated roots, residuals serially correlated beyond chance (a deterministic
 misfit) inflate the standard deviations by the AR(1) factor ``sqrt((1 + rho) / (1 - rho))``
 (:func:`serial_correlation_inflation`).
-The perturbed root is the one nearest the nominal root of the branch. This is first order:
-it is honest while the interval is small against the distance to other roots and the
-estimate is unbiased; the tests check its coverage against independent noise seeds.
+This is first order: it is honest while the interval is small against the distance to
+other roots and the estimate is unbiased; the tests check its coverage against independent
+noise seeds.
 """
 
 from __future__ import annotations
@@ -50,17 +48,10 @@ from scipy.stats import t as student
 
 logger = logging.getLogger(__name__)
 
-#: Central-difference step, relative to |Theta| / |l_i|: small against the parameters,
-#: far above round-off of the eigenvalues.
-_RELATIVE_STEP = 1e-6
-#: Step in ``ln beta`` along a lag direction (relative change of the roots).
-_LAG_STEP = 1e-5
 #: Residual autocorrelation above this many ``1 / sqrt(n_rows)`` is not chance.
 SERIAL_SIGNIFICANCE = 3.0
 #: Cap on the autocorrelation used in the AR(1) factor (a factor of at most ~45).
 _LARGEST_AUTOCORRELATION = 0.999
-#: Relative step in dynamic pressure for d zeta / d q at the flutter point.
-_PRESSURE_STEP = 1e-5
 
 
 @dataclass(frozen=True)
@@ -178,9 +169,8 @@ def predict(
         Compute the intervals.
     damping_intervals : bool
         With ``uncertainty``, also the damping-ratio band at every grid point
-        (``2 n_directions`` extra eigenvalue problems per point, one direction per
-        parameter and lag root); without, only the flutter interval (as many at the flutter
-        point alone), which is all the stop decision needs.
+        (one small SVD per root and point); without, only the flutter interval, which is
+        all the stop decision needs.
 
     Returns
     -------
@@ -266,110 +256,59 @@ def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
     return eigenvalues[np.argmin(np.abs(eigenvalues - target))]
 
 
-def _damping(eigenvalue: complex) -> float:
-    return float(-eigenvalue.real / abs(eigenvalue)) if eigenvalue != 0 else 0.0
+def _damping_derivative(eigenvalue: complex, derivative: np.ndarray) -> np.ndarray:
+    """``d zeta`` of ``zeta = -Re(lambda) / |lambda|`` for ``d lambda = derivative``
+    (real parameters: ``d lambda`` complex, ``d zeta`` real)."""
+    x, y = eigenvalue.real, eigenvalue.imag
+    return (-(y * y) * derivative.real + x * y * derivative.imag) / abs(eigenvalue) ** 3
 
 
 class _Sensitivity:
-    """Central differences of tracked roots along one-sigma parameter directions."""
+    """Standard deviations of tracked roots' damping ratios and of the flutter point."""
 
     def __init__(self, model: ForceModel, condition: RunCondition) -> None:
-        coefficients = model.coefficients_
-        factor = model.rls_.parameter_covariance_factor()
-        norms = np.linalg.norm(factor, axis=0)
-        keep = norms > 0
         self.velocity = condition.velocity
-        perturbed_eigenproblem = model.perturbed_eigenproblems(condition)
-        steps = list(_RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep])
-        self.perturbed = [
-            (
-                perturbed_eigenproblem(coefficients + step * direction.reshape(coefficients.shape)),
-                perturbed_eigenproblem(coefficients - step * direction.reshape(coefficients.shape)),
-            )
-            for step, direction in zip(steps, factor[:, keep].T, strict=True)
-        ]
-        for step, pair in _lag_directions(model, perturbed_eigenproblem):
-            steps.append(step)
-            self.perturbed.append(pair)
-        self.steps = np.array(steps)
+        self.derivatives = model.root_derivatives(condition)
+        self.factor = model.rls_.parameter_covariance_factor()
+        estimate = getattr(model, "lag_estimate_", None)
+        # Only the estimate the coefficients were fitted with, and one that converged.
+        self.lag_estimate = estimate if (
+            estimate is not None and estimate.converged
+            and np.array_equal(estimate.lags, model.regressor_.lags)
+        ) else None
 
-    def gradient(self, eigenvalues: np.ndarray, density: float) -> np.ndarray:
-        """d zeta / d (one-sigma direction), shape (n_directions, n_roots)."""
-        rows = []
-        for step, (plus, minus) in zip(self.steps, self.perturbed, strict=True):
-            roots_plus = plus(self.velocity, density)[0]
-            roots_minus = minus(self.velocity, density)[0]
-            rows.append(
-                [
-                    (_damping(_nearest(roots_plus, root)) - _damping(_nearest(roots_minus, root)))
-                    / (2 * step)
-                    for root in eigenvalues
-                ]
+    def _variance(self, eigenvalue: complex, derivatives) -> float:
+        """``var(zeta)`` of ``eigenvalue`` from its derivatives (module docstring)."""
+        by_coefficient = _damping_derivative(eigenvalue, derivatives.coefficients)
+        variance = float(np.sum((self.factor.T @ by_coefficient.ravel()) ** 2))
+        estimate = self.lag_estimate
+        if estimate is not None:
+            along_lags = _damping_derivative(eigenvalue, derivatives.log_lags) + np.tensordot(
+                estimate.coefficient_gradient, by_coefficient, axes=by_coefficient.ndim
             )
-        return np.array(rows).reshape(len(self.steps), len(eigenvalues))
+            variance += float(along_lags @ estimate.log_lag_covariance @ along_lags)
+        return variance
 
     def damping_std(self, eigenvalues: np.ndarray, density: np.ndarray) -> np.ndarray:
         """Standard deviation of each tracked damping ratio, shape (n_points, n_modes)."""
-        return np.array(
-            [
-                np.sqrt(np.sum(self.gradient(roots, rho) ** 2, axis=0))
-                for roots, rho in zip(eigenvalues, density, strict=True)
-            ]
-        )
+        return np.array([
+            [np.sqrt(self._variance(root, self.derivatives(self.velocity, rho, root)))
+             for root in roots]
+            for roots, rho in zip(eigenvalues, density, strict=True)
+        ])
 
     def flutter_std(self, eigenproblem, flutter) -> float:
         """Standard deviation of the flutter dynamic pressure (implicit-function theorem)."""
-        pressure = flutter.dynamic_pressure
         root = _flutter_root(eigenproblem, self.velocity, flutter)
-        gradient = self.gradient(np.array([root]), flutter.density)[:, 0]
-        # d zeta / d q on the branch, by a central difference in dynamic pressure.
-        delta = _PRESSURE_STEP * pressure
-        roots_up = eigenproblem(self.velocity, 2 * (pressure + delta) / self.velocity**2)[0]
-        roots_down = eigenproblem(self.velocity, 2 * (pressure - delta) / self.velocity**2)[0]
-        slope = (_damping(_nearest(roots_up, root)) - _damping(_nearest(roots_down, root))) / (
-            2 * delta
-        )
+        derivatives = self.derivatives(self.velocity, flutter.density, root)
+        slope = float(_damping_derivative(root, np.asarray(derivatives.dynamic_pressure)))
         if slope >= 0:
             logger.warning(
                 "damping ratio does not decrease through the flutter point (slope %.3g 1/Pa): "
                 "no finite interval", slope,
             )
             return float("inf")
-        return float(np.sqrt(np.sum((gradient / slope) ** 2)))
-
-
-def _lag_directions(model: ForceModel, perturbed_eigenproblem):
-    """``(step, (plus, minus))`` along each one-sigma direction of estimated lag roots.
-
-    With ``C_u`` the covariance of ``u = ln beta`` (:mod:`flutterscope.ident.lags`) and
-    ``C_u = R R^T``, direction ``r_i`` moves the roots to ``beta exp(+-h r_i)`` and the
-    coefficients by ``+-h (d Theta / d u) r_i``: the least-squares refit that goes with
-    the roots. Nothing when the lags are fixed or their estimate did not converge.
-    ``perturbed_eigenproblem(coefficients, lags)`` closes the loop of a copy
-    (:meth:`~flutterscope.ident.models.ForceModel.perturbed_eigenproblems`).
-    """
-    estimate = getattr(model, "lag_estimate_", None)
-    if estimate is None or not estimate.converged:
-        return []
-    lags = model.regressor_.lags
-    if not np.array_equal(estimate.lags, lags):
-        return []  # (not the estimate the coefficients were fitted with)
-    values, vectors = np.linalg.eigh(estimate.log_lag_covariance)
-    root = vectors * np.sqrt(np.clip(values, 0.0, None))
-    coefficients = model.coefficients_
-    directions = []
-    for direction in root.T:
-        size = np.linalg.norm(direction)
-        if size == 0:
-            continue
-        step = _LAG_STEP / size
-        change = np.tensordot(direction, estimate.coefficient_gradient, axes=1)
-        directions.append((step, tuple(
-            perturbed_eigenproblem(coefficients + sign * step * change,
-                                   lags=lags * np.exp(sign * step * direction))
-            for sign in (1.0, -1.0)
-        )))
-    return directions
+        return float(np.sqrt(self._variance(root, derivatives)) / -slope)
 
 
 def _flutter_root(eigenproblem, velocity: float, flutter) -> complex:

@@ -227,50 +227,18 @@ def statespace_eigenproblem(
     structure = validate_aeroelastic_inputs(
         mass, damping, stiffness, aerodynamics, reference_length
     )
+    n_modes = structure[0].shape[0]
 
     def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
         validate_number(velocity, "velocity", "[m/s]")
         validate_number(density, "density", "[kg/m^3]", allow_zero=True)
-        return statespace_modes(structure, aerodynamics, reference_length, velocity, density)
+        system = aeroelastic_system_unchecked(
+            structure, aerodynamics, reference_length, velocity, 0.5 * density * velocity**2
+        )
+        eigenvalues, eigenvectors = np.linalg.eig(system)
+        return eigenvalues, eigenvectors[:n_modes, :]
 
     return eigenproblem
-
-
-def statespace_modes(
-    structure: tuple[np.ndarray, np.ndarray, np.ndarray],
-    aerodynamics: RationalAerodynamics,
-    reference_length: float,
-    velocity: float,
-    density: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`statespace_eigenproblem`'s closure without any check: for inputs already
-    checked.
-
-    Parameters
-    ----------
-    structure : tuple of ndarray, each shape (n_modes, n_modes)
-        ``mass, damping, stiffness`` as ``validate_aeroelastic_inputs`` returns them [SI].
-    aerodynamics : RationalAerodynamics
-        Rational approximation of ``Q(p)``.
-    reference_length : float
-        ``b`` [m].
-    velocity : float
-        [m/s], > 0.
-    density : float
-        [kg/m^3], >= 0.
-
-    Returns
-    -------
-    eigenvalues : ndarray, shape (2 n_modes + n_states,)
-        [1/s].
-    shapes : ndarray, shape (n_modes, 2 n_modes + n_states)
-        The ``q`` part of each eigenvector.
-    """
-    system = aeroelastic_system_unchecked(
-        structure, aerodynamics, reference_length, velocity, 0.5 * density * velocity**2
-    )
-    eigenvalues, eigenvectors = np.linalg.eig(system)
-    return eigenvalues, eigenvectors[: structure[0].shape[0], :]
 
 
 def trace_branches(

@@ -83,58 +83,18 @@ class RationalAerodynamics:
         """
         coefficients = np.asarray(coefficients, dtype=float)
         lags = np.asarray(lags, dtype=float).reshape(-1)
-        identity = np.eye(coefficients.shape[1])
-        return cls._roger(
-            coefficients,
-            lags,
-            state_matrix=np.kron(np.diag(-lags), identity),
-            input_matrix=np.tile(identity, (len(lags), 1)),
-        )
-
-    def with_roger_coefficients(
-        self, coefficients: np.ndarray, lags: np.ndarray
-    ) -> RationalAerodynamics:
-        """Roger's form of other ``coefficients`` on this form's lag roots, unchecked.
-
-        Equal to ``from_roger(coefficients, lags)`` to the bit, but the aerodynamic states
-        (``state_matrix`` and ``input_matrix``, which depend on the roots alone) are this
-        form's own arrays, not new ones: for many coefficient sets on one set of roots
-        (the perturbed models of a prediction interval). Nothing is checked.
-
-        Parameters
-        ----------
-        coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
-            ``A0, A1, A2, A3, ...`` [-], shaped like those this form was built from.
-        lags : ndarray, shape (n_lags,)
-            The roots this form was built with by :meth:`from_roger` [-].
-        """
-        return self._roger(
-            np.asarray(coefficients, dtype=float),
-            np.asarray(lags, dtype=float).reshape(-1),
-            state_matrix=self.state_matrix,
-            input_matrix=self.input_matrix,
-        )
-
-    @classmethod
-    def _roger(
-        cls,
-        coefficients: np.ndarray,
-        lags: np.ndarray,
-        *,
-        state_matrix: np.ndarray,
-        input_matrix: np.ndarray,
-    ) -> RationalAerodynamics:
-        """Roger's form given its lag states: ``A (1 - beta / (p + beta))`` per lag term."""
+        n_modes = coefficients.shape[1]
+        identity = np.eye(n_modes)
         lag_matrices = coefficients[3:]
         return cls(
             q0=coefficients[0] + lag_matrices.sum(axis=0),
             q1=coefficients[1],
             q2=coefficients[2],
-            state_matrix=state_matrix,
-            input_matrix=input_matrix,
+            state_matrix=np.kron(np.diag(-lags), identity),
+            input_matrix=np.tile(identity, (len(lags), 1)),
             output_matrix=np.hstack([-beta * a for beta, a in zip(lags, lag_matrices, strict=True)])
             if len(lags)
-            else np.zeros((coefficients.shape[1], 0)),
+            else np.zeros((n_modes, 0)),
         )
 
     def evaluate(self, p: np.ndarray) -> np.ndarray:
