@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
-from flutterscope.model.flutter import structural_eigenvalues
-from flutterscope.tracker import prefilter_cutoff
 from ident_simulation import (
     JONES_LAGS,
     acceptance_run,
     add_noise,
+    condition_prefilter_cutoff,
     samples_of,
     white_force_response,
 )
@@ -75,8 +74,7 @@ def prefiltered_predictions(acceptance, noisy_on_every_channel):
     # The lag roots are estimated from the data (the default), not the section's own: their
     # uncertainty is in the interval.
     condition = acceptance.condition
-    cutoff = prefilter_cutoff(
-        structural_eigenvalues(condition.mass, condition.damping, condition.stiffness), 2.0)
+    cutoff = condition_prefilter_cutoff(condition, 2.0)
     return predictions(acceptance, noisy_on_every_channel, {"prefilter_cutoff": cutoff})
 
 

@@ -9,21 +9,7 @@ import scipy.integrate
 from flutterscope.ident.data import Samples
 from flutterscope.ident.regressors import RationalRegressor, build_regressors
 from flutterscope.ident.rls import RecursiveLeastSquares, batch_least_squares
-
-
-def correlated_regression(n_samples, n_parameters, n_outputs, seed=0):
-    """Smooth, correlated regressors of very different scales, like sampled motion."""
-    rng = np.random.default_rng(seed)
-    walk = np.cumsum(rng.standard_normal(n_samples + n_parameters), axis=0)
-    regressors = np.stack([walk[i : i + n_samples] for i in range(n_parameters)], axis=1)
-    regressors *= np.logspace(-3, 1, n_parameters)
-    coefficients = rng.standard_normal((n_outputs, n_parameters))
-    targets = regressors @ coefficients.T + 0.01 * rng.standard_normal((n_samples, n_outputs))
-    return regressors, targets
-
-
-def relative_error(found, expected):
-    return np.max(np.abs(found - expected)) / np.max(np.abs(expected))
+from ident_simulation import correlated_regression, relative_error
 
 
 @pytest.mark.parametrize("forgetting_factor", [1.0, 0.995])
