@@ -68,10 +68,11 @@ def test_a_vector_of_the_wrong_length_is_rejected(validator, field):
     assert_rejected_then_stream_continues(validator, "wrong_length", "sample", sample)
 
 
+@pytest.mark.parametrize("field", ["q", "qdot", "force"])
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
-def test_nan_and_infinity_are_rejected(validator, value):
+def test_nan_and_infinity_are_rejected(validator, value, field):
     sample = good_sample(5)
-    sample.force[1] = value
+    getattr(sample, field)[1] = value
     assert_rejected_then_stream_continues(validator, "not_finite", "sample", sample)
 
 

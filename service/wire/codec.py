@@ -396,5 +396,7 @@ def _check_vector(
         raise RejectedMessage(
             reason, f"{message_name}.{field}: expected {expected} values, found {len(values)}"
         )
-    if len(values) and not np.isfinite(np.asarray(values, dtype=float)).all():
+    # math.isfinite over the repeated field: converting it to an array first cost ~4 us a
+    # field, most of a sample's validation.
+    if not all(map(math.isfinite, values)):
         raise RejectedMessage("not_finite", f"{message_name}.{field} contains NaN or infinity")
