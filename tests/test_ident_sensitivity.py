@@ -58,9 +58,9 @@ def test_root_derivatives_match_central_differences_of_the_closed_loop(
     velocity, density = run.condition.velocity, 1.6 * run.condition.density  # q2 != q1
     coefficients = model.coefficients_
     size = np.linalg.norm(coefficients)
-    derivatives = model.root_derivatives()
-    for root in structural_roots(model.eigenproblem(), velocity, density, run):
-        found = derivatives(velocity, density, root)
+    roots = structural_roots(model.eigenproblem(), velocity, density, run)
+    found_all = model.root_derivatives()(velocity, density, np.array(roots))  # all at once
+    for k, root in enumerate(roots):
         expected = np.zeros(coefficients.shape, dtype=complex)
         for index in np.ndindex(coefficients.shape):
             unit = np.zeros(coefficients.shape)
@@ -71,13 +71,15 @@ def test_root_derivatives_match_central_differences_of_the_closed_loop(
             )
         scale = np.abs(expected).max()
         assert scale > 0
-        np.testing.assert_allclose(found.coefficients, expected, rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(found_all.coefficients[k], expected, rtol=0,
+                                   atol=1e-5 * scale)
         pressure_step = STEP * 0.5 * density * velocity**2
         expected_pressure = central_difference(
             lambda h: lambda v, rho: model.eigenproblem()(v, rho + 2 * h / v**2),
             root, velocity, density, pressure_step,
         )
-        assert abs(found.dynamic_pressure - expected_pressure) < 1e-5 * abs(expected_pressure)
+        found_pressure = found_all.dynamic_pressure[k]
+        assert abs(found_pressure - expected_pressure) < 1e-5 * abs(expected_pressure)
 
 
 def test_lag_root_derivatives_match_central_differences_in_ln_beta(run, noisy_samples):
@@ -85,9 +87,9 @@ def test_lag_root_derivatives_match_central_differences_in_ln_beta(run, noisy_sa
     velocity, density = run.condition.velocity, 1.6 * run.condition.density
     lags = model.lags_
     assert lags.size >= 1
-    derivatives = model.root_derivatives()
-    for root in structural_roots(model.eigenproblem(), velocity, density, run):
-        found = derivatives(velocity, density, root).log_lags
+    roots = structural_roots(model.eigenproblem(), velocity, density, run)
+    for root in roots:
+        found = model.root_derivatives()(velocity, density, np.array([root])).log_lags[0]
         for j in range(lags.size):
             unit = np.zeros(lags.size)
             unit[j] = 1.0
@@ -98,11 +100,12 @@ def test_lag_root_derivatives_match_central_differences_in_ln_beta(run, noisy_sa
             assert abs(found[j] - expected) < 1e-5 * max(abs(expected), 1e-3 * abs(root))
 
 
-def test_null_vectors_of_a_singular_matrix_annihilate_it_from_both_sides():
+def test_null_vectors_of_singular_matrices_annihilate_them_from_both_sides():
     rng = np.random.default_rng(0)
-    tall = rng.standard_normal((4, 3)) + 1j * rng.standard_normal((4, 3))
-    matrix = tall @ rng.standard_normal((3, 4))  # complex, rank 3
-    left, right = null_vectors(matrix)
-    assert np.linalg.norm(matrix @ right) < 1e-12 * np.linalg.norm(matrix)
-    assert np.linalg.norm(left.conj() @ matrix) < 1e-12 * np.linalg.norm(matrix)
-    assert abs(np.linalg.norm(left) - 1) < 1e-12 and abs(np.linalg.norm(right) - 1) < 1e-12
+    tall = rng.standard_normal((5, 4, 3)) + 1j * rng.standard_normal((5, 4, 3))
+    matrices = tall @ rng.standard_normal((5, 3, 4))  # complex, rank 3, a stack of five
+    lefts, rights = null_vectors(matrices)
+    for matrix, left, right in zip(matrices, lefts, rights, strict=True):
+        assert np.linalg.norm(matrix @ right) < 1e-12 * np.linalg.norm(matrix)
+        assert np.linalg.norm(left.conj() @ matrix) < 1e-12 * np.linalg.norm(matrix)
+        assert abs(np.linalg.norm(left) - 1) < 1e-12 and abs(np.linalg.norm(right) - 1) < 1e-12

@@ -262,11 +262,12 @@ class ForceModel(_RegressionEstimator):
 
     def root_derivatives(
         self, condition: RunCondition | None = None
-    ) -> Callable[[float, float, complex], RootDerivatives]:
-        """``(velocity, density, eigenvalue) -> RootDerivatives`` of a root of
+    ) -> Callable[[float, np.ndarray, np.ndarray], RootDerivatives]:
+        """``(velocity, density, eigenvalues) -> RootDerivatives`` of roots of
         :meth:`eigenproblem` with respect to the fitted coefficients (and lag roots), exact
         to first order (:mod:`flutterscope.ident.sensitivity`): what the prediction
-        interval needs.
+        interval needs. ``eigenvalues`` shape (n_roots,) [1/s], each at its ``density``
+        (shape (n_roots,) or scalar) [kg/m^3] and the one ``velocity`` [m/s].
 
         ``condition`` supplies the structure (default: the run's own), checked by
         :meth:`eigenproblem`, not here.
@@ -622,14 +623,14 @@ class RationalModel(ForceModel):
     def roger_coefficients_(self) -> np.ndarray:
         return self.regressor_.roger_coefficients(self.coefficients_)
 
-    def root_derivatives(self, condition=None) -> Callable[[float, float, complex],
+    def root_derivatives(self, condition=None) -> Callable[[float, np.ndarray, np.ndarray],
                                                            RootDerivatives]:
         regressor, condition = self.regressor_, condition or self.condition_
         roger = self.roger_coefficients_
 
-        def derivatives(velocity: float, density: float, eigenvalue: complex):
+        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray):
             by_roger, log_lags, dynamic_pressure = rational_root_derivatives(
-                roger, regressor.lags, condition, velocity, density, eigenvalue
+                roger, regressor.lags, condition, velocity, density, eigenvalues
             )
             return RootDerivatives(regressor.coefficients_from_roger(by_roger), log_lags,
                                    dynamic_pressure)
@@ -740,17 +741,18 @@ class MimoModel(ForceModel):
             coefficients, self.order, self.autoregressive, condition or self.condition_
         )
 
-    def root_derivatives(self, condition=None) -> Callable[[float, float, complex],
+    def root_derivatives(self, condition=None) -> Callable[[float, np.ndarray, np.ndarray],
                                                            RootDerivatives]:
         condition = condition or self.condition_
         structure = structure_first_order_hold(condition)
-        coefficients, no_lags = self.coefficients_, np.zeros(0, dtype=complex)
+        coefficients = self.coefficients_
 
-        def derivatives(velocity: float, density: float, eigenvalue: complex):
+        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray):
             by_coefficient, dynamic_pressure = fir_root_derivatives(
                 coefficients, self.order, self.autoregressive, structure, condition.dt,
-                0.5 * density * velocity**2, eigenvalue,
+                0.5 * np.asarray(density) * velocity**2, eigenvalues,
             )
+            no_lags = np.zeros((len(dynamic_pressure), 0), dtype=complex)
             return RootDerivatives(by_coefficient, no_lags, dynamic_pressure)
 
         return derivatives

@@ -256,11 +256,13 @@ def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
     return eigenvalues[np.argmin(np.abs(eigenvalues - target))]
 
 
-def _damping_derivative(eigenvalue: complex, derivative: np.ndarray) -> np.ndarray:
-    """``d zeta`` of ``zeta = -Re(lambda) / |lambda|`` for ``d lambda = derivative``
-    (real parameters: ``d lambda`` complex, ``d zeta`` real)."""
-    x, y = eigenvalue.real, eigenvalue.imag
-    return (-(y * y) * derivative.real + x * y * derivative.imag) / abs(eigenvalue) ** 3
+def _damping_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
+    """``d zeta`` of ``zeta = -Re(lambda) / |lambda|`` for ``d lambda = derivatives`` (real
+    parameters: ``d lambda`` complex, ``d zeta`` real); ``eigenvalues`` shape (n_roots,),
+    ``derivatives`` shape (n_roots, ...)."""
+    eigenvalues = eigenvalues.reshape(-1, *(1,) * (derivatives.ndim - 1))
+    x, y = eigenvalues.real, eigenvalues.imag
+    return (-(y * y) * derivatives.real + x * y * derivatives.imag) / np.abs(eigenvalues) ** 3
 
 
 class _Sensitivity:
@@ -277,38 +279,39 @@ class _Sensitivity:
             and np.array_equal(estimate.lags, model.regressor_.lags)
         ) else None
 
-    def _variance(self, eigenvalue: complex, derivatives) -> float:
-        """``var(zeta)`` of ``eigenvalue`` from its derivatives (module docstring)."""
-        by_coefficient = _damping_derivative(eigenvalue, derivatives.coefficients)
-        variance = float(np.sum((self.factor.T @ by_coefficient.ravel()) ** 2))
+    def _variance(self, eigenvalues: np.ndarray, derivatives) -> np.ndarray:
+        """``var(zeta)`` of each root, shape (n_roots,), from its derivatives (module
+        docstring)."""
+        by_coefficient = _damping_derivative(eigenvalues, derivatives.coefficients)
+        variance = np.sum((by_coefficient.reshape(len(eigenvalues), -1) @ self.factor) ** 2,
+                          axis=1)
         estimate = self.lag_estimate
         if estimate is not None:
-            along_lags = _damping_derivative(eigenvalue, derivatives.log_lags) + np.tensordot(
-                estimate.coefficient_gradient, by_coefficient, axes=by_coefficient.ndim
-            )
-            variance += float(along_lags @ estimate.log_lag_covariance @ along_lags)
+            along_lags = _damping_derivative(eigenvalues, derivatives.log_lags) + np.einsum(
+                "jmp,kmp->kj", estimate.coefficient_gradient, by_coefficient)
+            variance += np.einsum("kj,jl,kl->k", along_lags, estimate.log_lag_covariance,
+                                  along_lags)
         return variance
 
     def damping_std(self, eigenvalues: np.ndarray, density: np.ndarray) -> np.ndarray:
         """Standard deviation of each tracked damping ratio, shape (n_points, n_modes)."""
-        return np.array([
-            [np.sqrt(self._variance(root, self.derivatives(self.velocity, rho, root)))
-             for root in roots]
-            for roots, rho in zip(eigenvalues, density, strict=True)
-        ])
+        roots = eigenvalues.reshape(-1)
+        at = np.repeat(density, eigenvalues.shape[1])
+        variance = self._variance(roots, self.derivatives(self.velocity, at, roots))
+        return np.sqrt(variance).reshape(eigenvalues.shape)
 
     def flutter_std(self, eigenproblem, flutter) -> float:
         """Standard deviation of the flutter dynamic pressure (implicit-function theorem)."""
-        root = _flutter_root(eigenproblem, self.velocity, flutter)
+        root = np.array([_flutter_root(eigenproblem, self.velocity, flutter)])
         derivatives = self.derivatives(self.velocity, flutter.density, root)
-        slope = float(_damping_derivative(root, np.asarray(derivatives.dynamic_pressure)))
+        slope = float(_damping_derivative(root, derivatives.dynamic_pressure)[0])
         if slope >= 0:
             logger.warning(
                 "damping ratio does not decrease through the flutter point (slope %.3g 1/Pa): "
                 "no finite interval", slope,
             )
             return float("inf")
-        return float(np.sqrt(self._variance(root, derivatives)) / -slope)
+        return float(np.sqrt(self._variance(root, derivatives)[0]) / -slope)
 
 
 def _flutter_root(eigenproblem, velocity: float, flutter) -> complex:

@@ -192,16 +192,16 @@ class RationalRegressor:
         return blocks
 
     def coefficients_from_roger(self, blocks: np.ndarray) -> np.ndarray:
-        """Roger's ``A0, A1, A2, A3, ...`` (shape (3 + n_lags, n_modes, n_modes)) in the
-        layout of ``Theta`` (n_modes, n_parameters): the inverse of
+        """Roger's ``A0, A1, A2, A3, ...`` (shape (..., 3 + n_lags, n_modes, n_modes)) in
+        the layout of ``Theta`` (shape (..., n_modes, n_parameters)): the inverse of
         :meth:`roger_coefficients`, ``A2`` dropped when the acceleration block is off.
 
         A selection, so it also takes derivatives with respect to Roger's matrices to
         derivatives with respect to ``Theta``.
         """
         if not self.use_acceleration:
-            blocks = np.delete(blocks, 2, axis=0)
-        return blocks.transpose(1, 0, 2).reshape(self.n_modes, -1)
+            blocks = np.delete(blocks, 2, axis=-3)
+        return np.moveaxis(blocks, -3, -2).reshape(*blocks.shape[:-3], self.n_modes, -1)
 
 
 class FirRegressor:

@@ -12,7 +12,9 @@ Differentiating it at a simple root and multiplying by the left null vector ``xl
     d lambda = - xl^H (dT) x / (xl^H T_lambda x)          (T_lambda = dT / d lambda)
 
 so the derivative along *every* coefficient at once costs one small SVD of ``T`` (its
-smallest singular pair is ``xl, x``), not a perturbed eigenproblem per coefficient.
+smallest singular pair is ``xl, x``), not a perturbed eigenproblem per coefficient; the
+functions here take many roots at once (every branch at every grid point of a diagram),
+their SVDs stacked.
 Written per model:
 
 - rational (Roger form, :class:`~flutterscope.ident.models.RationalModel`), on the
@@ -43,35 +45,44 @@ from flutterscope.ident.data import RunCondition
 
 @dataclass(frozen=True)
 class RootDerivatives:
-    """First derivatives of one closed-loop root ``lambda`` [1/s].
+    """First derivatives of ``n_roots`` closed-loop roots ``lambda`` [1/s].
 
     Attributes
     ----------
-    coefficients : ndarray of complex, shape (n_modes, n_parameters)
+    coefficients : ndarray of complex, shape (n_roots, n_modes, n_parameters)
         ``d lambda / d Theta`` in the regressor's layout of ``Theta`` [1/s].
-    log_lags : ndarray of complex, shape (n_lags,)
-        ``d lambda / d ln beta_j`` at fixed ``Theta`` [1/s]; empty for a model without lag
-        roots.
-    dynamic_pressure : complex
+    log_lags : ndarray of complex, shape (n_roots, n_lags)
+        ``d lambda / d ln beta_j`` at fixed ``Theta`` [1/s]; no columns for a model without
+        lag roots.
+    dynamic_pressure : ndarray of complex, shape (n_roots,)
         ``d lambda / d q2`` at fixed model [1/(s Pa)].
     """
 
     coefficients: np.ndarray
     log_lags: np.ndarray
-    dynamic_pressure: complex
+    dynamic_pressure: np.ndarray
 
 
-def null_vectors(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Left and right null vectors of a (numerically) singular square matrix.
+def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right null vectors of (numerically) singular square matrices.
+
+    Parameters
+    ----------
+    matrices : ndarray, shape (..., n, n)
 
     Returns
     -------
-    left, right : ndarray of complex, shape (n,)
+    left, right : ndarray of complex, shape (..., n)
         Unit vectors with ``left^H matrix ~ 0`` and ``matrix right ~ 0``: the singular pair
-        of the smallest singular value.
+        of each matrix's smallest singular value.
     """
-    left, _, right_h = np.linalg.svd(matrix)
-    return left[:, -1], right_h[-1].conj()
+    left, _, right_h = np.linalg.svd(matrices)
+    return left[..., :, -1], right_h[..., -1, :].conj()
+
+
+def _quadratic(left: np.ndarray, matrices: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``left_k^H matrices_k right_k`` for each ``k``: shapes (k, n), (k, n, n), (k, n)."""
+    return np.einsum("ki,kij,kj->k", left.conj(), matrices, right)
 
 
 def rational_root_derivatives(
@@ -79,10 +90,10 @@ def rational_root_derivatives(
     lags: np.ndarray,
     condition: RunCondition,
     velocity: float,
-    density: float,
-    eigenvalue: complex,
-) -> tuple[np.ndarray, np.ndarray, complex]:
-    """Derivatives of a root of the Roger-form closed loop (module docstring).
+    density: np.ndarray,
+    eigenvalues: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Derivatives of roots of the Roger-form closed loop (module docstring).
 
     Parameters
     ----------
@@ -94,45 +105,51 @@ def rational_root_derivatives(
         Structure ``M, D, K`` and ``b``.
     velocity : float
         [m/s].
-    density : float
-        [kg/m^3]; ``q2 = density velocity^2 / 2``.
-    eigenvalue : complex
-        A simple root of the closed loop at this condition [1/s].
+    density : array_like, shape (n_roots,) or scalar
+        Of each root's condition [kg/m^3]; ``q2 = density velocity^2 / 2``.
+    eigenvalues : ndarray of complex, shape (n_roots,)
+        Simple roots of the closed loop at those conditions [1/s].
 
     Returns
     -------
-    roger : ndarray of complex, shape (3 + n_lags, n_modes, n_modes)
+    roger : ndarray of complex, shape (n_roots, 3 + n_lags, n_modes, n_modes)
         ``d lambda / d A_c[r, m]`` [1/s].
-    log_lags : ndarray of complex, shape (n_lags,)
+    log_lags : ndarray of complex, shape (n_roots, n_lags)
         ``d lambda / d ln beta_j`` [1/s].
-    dynamic_pressure : complex
+    dynamic_pressure : ndarray of complex, shape (n_roots,)
         ``d lambda / d q2`` [1/(s Pa)].
     """
     lags = np.asarray(lags, dtype=float).reshape(-1)
-    dynamic_pressure = 0.5 * density * velocity**2
+    eigenvalues = np.asarray(eigenvalues, dtype=complex).reshape(-1)
+    dynamic_pressure = np.broadcast_to(0.5 * np.asarray(density) * velocity**2,
+                                       eigenvalues.shape)
     time_scale = condition.reference_length / velocity
-    p = eigenvalue * time_scale
-    lag_gains = p / (p + lags)
-    gains = np.concatenate([[1.0, p, p * p], lag_gains])  # d Q / d A_c
-    gain_slopes = np.concatenate([[0.0, 1.0, 2.0 * p], lags / (p + lags) ** 2])  # d/dp
-    aerodynamics = np.tensordot(gains, roger_coefficients, axes=1)
-    characteristic = (
-        condition.mass * eigenvalue**2 + condition.damping * eigenvalue + condition.stiffness
-        - dynamic_pressure * aerodynamics
-    )
+    p = eigenvalues * time_scale
+    polynomial = np.stack([np.ones_like(p), p, p * p], axis=1)
+    gains = np.hstack([polynomial, p[:, None] / (p[:, None] + lags)])  # (k, 3 + L): dQ / dA_c
+    gain_slopes = np.hstack([  # d gains / dp
+        np.stack([np.zeros_like(p), np.ones_like(p), 2.0 * p], axis=1),
+        lags / (p[:, None] + lags) ** 2,
+    ])
+    aerodynamics = np.einsum("kc,cij->kij", gains, roger_coefficients)  # Q(p)
+    lam = eigenvalues[:, None, None]
+    load = dynamic_pressure[:, None, None]
+    characteristic = (condition.mass * lam**2 + condition.damping * lam + condition.stiffness
+                      - load * aerodynamics)
     left, right = null_vectors(characteristic)
-    slope = (
-        2.0 * eigenvalue * condition.mass + condition.damping
-        - dynamic_pressure * time_scale * np.tensordot(gain_slopes, roger_coefficients, axes=1)
-    )
-    denominator = left.conj() @ slope @ right
+    slope = (2.0 * lam * condition.mass + condition.damping
+             - load * time_scale * np.einsum("kc,cij->kij", gain_slopes, roger_coefficients))
+    denominator = _quadratic(left, slope, right)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T
-    roger = dynamic_pressure * gains[:, None, None] * np.outer(left.conj(), right) / denominator
+    outer = left.conj()[:, :, None] * right[:, None, :]
+    roger = ((dynamic_pressure / denominator)[:, None, None, None] * gains[:, :, None, None]
+             * outer[:, None])
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
-    lag_terms = np.array([left.conj() @ a @ right for a in roger_coefficients[3:]])
-    log_lags = -dynamic_pressure * lags * p / (p + lags) ** 2 * lag_terms / denominator
+    lag_terms = np.einsum("ki,jil,kl->kj", left.conj(), roger_coefficients[3:], right)
+    log_lags = (-(dynamic_pressure / denominator)[:, None] * lags * p[:, None]
+                / (p[:, None] + lags) ** 2 * lag_terms)
     # dT / d q2 = -Q(p)
-    return roger, log_lags, complex(left.conj() @ aerodynamics @ right / denominator)
+    return roger, log_lags, _quadratic(left, aerodynamics, right) / denominator
 
 
 def fir_root_derivatives(
@@ -141,10 +158,10 @@ def fir_root_derivatives(
     autoregressive: int,
     structure: tuple[np.ndarray, ...],
     dt: float,
-    dynamic_pressure: float,
-    eigenvalue: complex,
-) -> tuple[np.ndarray, complex]:
-    """Derivatives of a root ``ln(z) / dt`` of the FIR/ARX closed loop (module docstring).
+    dynamic_pressure: np.ndarray,
+    eigenvalues: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Derivatives of roots ``ln(z) / dt`` of the FIR/ARX closed loop (module docstring).
 
     Parameters
     ----------
@@ -156,16 +173,16 @@ def fir_root_derivatives(
         :func:`~flutterscope.ident.closedloop.structure_first_order_hold` of the run.
     dt : float
         [s].
-    dynamic_pressure : float
-        ``q2`` [Pa].
-    eigenvalue : complex
-        A simple root ``ln(z) / dt`` of the closed loop at ``q2`` [1/s].
+    dynamic_pressure : array_like, shape (n_roots,) or scalar
+        ``q2`` of each root's condition [Pa].
+    eigenvalues : ndarray of complex, shape (n_roots,)
+        Simple roots ``ln(z) / dt`` of the closed loop at those conditions [1/s].
 
     Returns
     -------
-    coefficients : ndarray of complex, shape like ``coefficients``
+    coefficients : ndarray of complex, shape (n_roots, n_modes, n_parameters)
         ``d lambda / d Theta`` [1/s].
-    dynamic_pressure : complex
+    dynamic_pressure : ndarray of complex, shape (n_roots,)
         ``d lambda / d q2`` [1/(s Pa)].
     """
     transition, hold_now, hold_next = structure
@@ -173,31 +190,37 @@ def fir_root_derivatives(
     blocks = coefficients.reshape(m, 2 * order + autoregressive, m).transpose(1, 0, 2)
     motion = np.concatenate([blocks[order : 2 * order], blocks[:order]], axis=2)  # [b_n a_n]
     recursion = blocks[2 * order :]
-    z = np.exp(eigenvalue * dt)
-    delays = z ** -np.arange(order)  # z^-n, n = 0 .. N-1
-    recursion_delays = z ** -np.arange(1.0, autoregressive + 1)  # z^-n, n = 1 .. Na
-    motion_gain = np.tensordot(delays, motion, axes=1)
-    identity = np.eye(2 * m)
-    characteristic = np.block([
-        [z * identity - transition, -(hold_now + z * hold_next)],
-        [-dynamic_pressure * motion_gain,
-         np.eye(m) - np.tensordot(recursion_delays, recursion, axes=1)],
-    ])
-    slope = np.block([
-        [identity, -hold_next],
-        [dynamic_pressure * np.tensordot(np.arange(order) * delays / z, motion, axes=1),
-         np.tensordot(np.arange(1.0, autoregressive + 1) * recursion_delays / z, recursion,
-                      axes=1)],
-    ])
+    eigenvalues = np.asarray(eigenvalues, dtype=complex).reshape(-1)
+    load = np.broadcast_to(np.asarray(dynamic_pressure, dtype=float), eigenvalues.shape)
+    z = np.exp(eigenvalues * dt)[:, None]
+    delays = z ** -np.arange(order)  # (k, N): z^-n, n = 0 .. N-1
+    recursion_delays = z ** -np.arange(1.0, autoregressive + 1)  # (k, Na): n = 1 .. Na
+    motion_gain = np.einsum("kn,nij->kij", delays, motion)
+    n_roots, motion_rows = len(eigenvalues), slice(0, 2 * m)
+    force_rows = slice(2 * m, 3 * m)
+    characteristic = np.zeros((n_roots, 3 * m, 3 * m), dtype=complex)
+    characteristic[:, motion_rows, motion_rows] = z[:, :, None] * np.eye(2 * m) - transition
+    characteristic[:, motion_rows, force_rows] = -(hold_now + z[:, :, None] * hold_next)
+    characteristic[:, force_rows, motion_rows] = -load[:, None, None] * motion_gain
+    characteristic[:, force_rows, force_rows] = np.eye(m) - np.einsum(
+        "kn,nij->kij", recursion_delays, recursion)
+    slope = np.zeros_like(characteristic)  # d / dz
+    slope[:, motion_rows, motion_rows] = np.eye(2 * m)
+    slope[:, motion_rows, force_rows] = -hold_next
+    slope[:, force_rows, motion_rows] = load[:, None, None] * np.einsum(
+        "kn,nij->kij", np.arange(order) * delays / z, motion)
+    slope[:, force_rows, force_rows] = np.einsum(
+        "kn,nij->kij", np.arange(1.0, autoregressive + 1) * recursion_delays / z, recursion)
     left, right = null_vectors(characteristic)
-    force_left = left[2 * m :].conj()
-    q, qdot, force = right[:m], right[m : 2 * m], right[2 * m :]
+    force_left = left[:, force_rows].conj()
+    q, qdot, force = right[:, :m], right[:, m : 2 * m], right[:, force_rows]
     # The mode's own regressor row: [q2 z^-n q'], [q2 z^-n q], [z^-n f] (f = q2 g).
-    mode_row = np.concatenate([
-        dynamic_pressure * np.outer(delays, qdot).ravel(),
-        dynamic_pressure * np.outer(delays, q).ravel(),
-        np.outer(recursion_delays, force).ravel(),
+    mode_row = np.hstack([
+        load[:, None] * (delays[:, :, None] * qdot[:, None, :]).reshape(n_roots, -1),
+        load[:, None] * (delays[:, :, None] * q[:, None, :]).reshape(n_roots, -1),
+        (recursion_delays[:, :, None] * force[:, None, :]).reshape(n_roots, -1),
     ])
-    to_eigenvalue = 1.0 / ((left.conj() @ slope @ right) * z * dt)
-    gradient = np.outer(force_left, mode_row) * to_eigenvalue
-    return gradient, complex(force_left @ motion_gain @ right[: 2 * m] * to_eigenvalue)
+    to_eigenvalue = 1.0 / (_quadratic(left, slope, right) * z[:, 0] * dt)
+    gradient = force_left[:, :, None] * mode_row[:, None, :] * to_eigenvalue[:, None, None]
+    pressure = np.einsum("ki,kij,kj->k", force_left, motion_gain, right[:, motion_rows])
+    return gradient, pressure * to_eigenvalue
