@@ -38,6 +38,7 @@ def plot_flutter_diagram(
     mode_names: Sequence[str] | None = None,
     title: str | None = None,
     marks: Sequence[tuple[float, str]] = (),
+    damping_band: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> None:
     """Write the flutter diagram of ``diagram`` to ``path`` (PNG, PDF, SVG by suffix).
 
@@ -53,6 +54,8 @@ def plot_flutter_diagram(
     marks : sequence of (float, str)
         Further vertical lines at values of the swept variable, with their labels (for
         instance the run's own dynamic pressure and the exact flutter point).
+    damping_band : (ndarray, ndarray), each shape (n_points, n_modes), optional
+        Low and high edges of each damping ratio's interval [-], shaded around its branch.
     """
     if sweep not in SWEPT_AXIS:
         raise ValueError(
@@ -66,6 +69,9 @@ def plot_flutter_diagram(
     for mode in range(diagram.n_modes):
         colour = colours(mode % 10)
         damping_axes.plot(swept, diagram.damping_ratio[:, mode], color=colour, label=names[mode])
+        if damping_band is not None:
+            damping_axes.fill_between(swept, damping_band[0][:, mode], damping_band[1][:, mode],
+                                      color=colour, alpha=0.2, linewidth=0)
         frequency_axes.plot(swept, diagram.frequency[:, mode], color=colour)
     damping_axes.axhline(0.0, color="black", linewidth=0.8)
     flutter = diagram.flutter

@@ -206,6 +206,8 @@ class PredictionRecord:
         Grid [Pa]; empty when the model is not identifiable.
     damping_ratio, frequency : ndarray, shape (n_points, n_modes)
         Tracked structural branches [-], [rad/s].
+    damping_ratio_low, damping_ratio_high : ndarray, shape (n_points, n_modes)
+        95 % band of each damping ratio [-].
     flutter_dynamic_pressure : float or None
         [Pa]; None when no branch crosses zero damping on the grid.
     flutter_interval : (float, float) or None
@@ -228,6 +230,8 @@ class PredictionRecord:
     dynamic_pressure: np.ndarray
     damping_ratio: np.ndarray
     frequency: np.ndarray
+    damping_ratio_low: np.ndarray
+    damping_ratio_high: np.ndarray
     flutter_dynamic_pressure: float | None
     flutter_interval: tuple[float, float] | None
     flutter_frequency: float | None
@@ -550,6 +554,8 @@ def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dic
         "dynamic_pressure": np.zeros(0),
         "damping_ratio": np.zeros((0, n_modes)),
         "frequency": np.zeros((0, n_modes)),
+        "damping_ratio_low": np.zeros((0, n_modes)),
+        "damping_ratio_high": np.zeros((0, n_modes)),
         "flutter_dynamic_pressure": None,
         "flutter_interval": None,
         "flutter_frequency": None,
@@ -566,9 +572,7 @@ def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dic
         return unidentified
     from flutterscope.ident.prediction import predict
 
-    # The flutter interval only: the damping bands at every grid point would cost
-    # 2 n_directions eigenproblems per point (seconds for 4 modes on 41 points).
-    prediction = predict(estimator, condition, grid, damping_intervals=False)
+    prediction = predict(estimator, condition, grid)
     if not prediction.identifiable:
         unidentified["reason"] = prediction.reason
         return unidentified
@@ -580,6 +584,8 @@ def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dic
         "dynamic_pressure": prediction.dynamic_pressure,
         "damping_ratio": prediction.damping_ratio,
         "frequency": prediction.frequency,
+        "damping_ratio_low": prediction.damping_ratio_low,
+        "damping_ratio_high": prediction.damping_ratio_high,
         "flutter_dynamic_pressure": prediction.flutter_dynamic_pressure,
         "flutter_interval": interval,
         "flutter_frequency": prediction.flutter_frequency,

@@ -260,6 +260,7 @@ class LiveView:
         frequency: np.ndarray,
         flutter_dynamic_pressure: float | None,
         flutter_interval: tuple[float, float] | None,
+        damping_band: tuple[np.ndarray, np.ndarray] | None = None,
         flutter_frequency: float | None,
         identifiable: bool,
         converged: bool,
@@ -274,6 +275,9 @@ class LiveView:
             Grid [Pa].
         damping_ratio, frequency : ndarray, shape (n_points, n_modes)
             Tracked branches [-], [rad/s].
+        damping_band : (ndarray, ndarray), each shape (n_points, n_modes), optional
+            Low and high edges of each damping ratio's interval [-], drawn as thin lines
+            beside its branch.
         flutter_dynamic_pressure, flutter_interval, flutter_frequency
             The predicted flutter point [Pa], its interval [Pa] and frequency [rad/s];
             None when no crossing was found.
@@ -310,20 +314,21 @@ class LiveView:
         ):
             return
         run.last_prediction_wall_time = now
-        for panel, values, flutter_value in (
-            ("damping", np.asarray(damping_ratio), 0.0),
-            ("frequency", np.asarray(frequency), flutter_frequency),
+        for panel, values, band, flutter_value in (
+            ("damping", np.asarray(damping_ratio), damping_band, 0.0),
+            ("frequency", np.asarray(frequency), None, flutter_frequency),
         ):
             self._draw_diagram(
                 f"{root}/diagram/{panel}", run, np.asarray(dynamic_pressure), values,
-                flutter_dynamic_pressure, flutter_value,
+                flutter_dynamic_pressure, flutter_value, band,
             )
 
     def _set_time(self, step: int, time_s: float) -> None:
         self.stream.set_time("step", sequence=int(step))
         self.stream.set_time("time", duration=float(time_s))
 
-    def _draw_diagram(self, path, run, grid, values, flutter_q, flutter_value) -> None:
+    def _draw_diagram(self, path, run, grid, values, flutter_q, flutter_value, band) -> None:
+        band = None if band is None or np.size(band[0]) == 0 else np.asarray(band)
         finite = values[np.isfinite(values)]
         if grid.size < 2 or finite.size == 0:
             return
@@ -340,6 +345,15 @@ class LiveView:
             f"{path}/branches",
             rr.LineStrips2D(strips, colors=colours, labels=list(run.modes), radii=0.3),
         )
+        if band is not None:  # the interval's edges, thin, in the branch's colour, in the axes
+            self.stream.log(
+                f"{path}/band",
+                rr.LineStrips2D(
+                    [to_canvas(grid, np.clip(edge[:, index], *y_range)) for edge in band
+                     for index in range(values.shape[1])],
+                    colors=colours * 2, radii=0.1,
+                ),
+            )
         axes, labels, label_positions = to_canvas.axes(
             "dynamic pressure [Pa]",
             "damping ratio [-] (positive stable)" if path.endswith("damping")

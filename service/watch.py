@@ -185,6 +185,8 @@ def prediction_message(record: PredictionRecord, n_modes: int) -> pb.Prediction:
     message.dynamic_pressure.extend(record.dynamic_pressure.tolist())
     message.damping_ratio.extend(record.damping_ratio.ravel().tolist())
     message.frequency.extend(record.frequency.ravel().tolist())
+    message.damping_ratio_low.extend(record.damping_ratio_low.ravel().tolist())
+    message.damping_ratio_high.extend(record.damping_ratio_high.ravel().tolist())
     message.current_frequency.extend(record.current_frequency.tolist())
     message.current_damping_ratio.extend(record.current_damping_ratio.tolist())
     if record.flutter_dynamic_pressure is not None:
@@ -629,6 +631,7 @@ class WatchService:
         self.view.log_prediction(
             run_id, record.step, record.time,
             dynamic_pressure=record.dynamic_pressure, damping_ratio=record.damping_ratio,
+            damping_band=(record.damping_ratio_low, record.damping_ratio_high),
             frequency=record.frequency, flutter_dynamic_pressure=record.flutter_dynamic_pressure,
             flutter_interval=record.flutter_interval, flutter_frequency=record.flutter_frequency,
             identifiable=record.identifiable, converged=record.converged, reason=record.reason,

@@ -73,6 +73,8 @@ def assert_identical(these, those):
         assert one.flutter_dynamic_pressure == other.flutter_dynamic_pressure
         assert one.flutter_interval == other.flutter_interval
         np.testing.assert_array_equal(one.damping_ratio, other.damping_ratio)
+        np.testing.assert_array_equal(one.damping_ratio_low, other.damping_ratio_low)
+        np.testing.assert_array_equal(one.damping_ratio_high, other.damping_ratio_high)
         np.testing.assert_array_equal(one.frequency, other.frequency)
         assert one.converged == other.converged
 

@@ -36,6 +36,18 @@ def test_predicts_the_exact_flutter_dynamic_pressure_within_one_percent_and_conv
     assert follower.monitor_.converged_at_step_ < run.n_steps - 1
 
 
+def test_every_prediction_carries_a_damping_band_around_each_branch(fed_at_once):
+    _, _, records = fed_at_once
+    for record in predictions(records):
+        assert record.damping_ratio_low.shape == record.damping_ratio.shape
+        assert np.all(record.damping_ratio_low <= record.damping_ratio)
+        assert np.all(record.damping_ratio <= record.damping_ratio_high)
+        # no aerodynamics at q = 0: the structure's own damping, known exactly
+        np.testing.assert_allclose(record.damping_ratio_high[0] - record.damping_ratio_low[0],
+                                   0.0, atol=1e-12)
+        assert np.all(record.damping_ratio_high[1:] > record.damping_ratio_low[1:])
+
+
 def test_current_estimate_matches_the_exact_modes_at_the_run_condition(fed_at_once):
     run, _, records = fed_at_once
     estimate = [record for record in records if isinstance(record, EstimateRecord)][-1]
@@ -66,6 +78,7 @@ def test_block_size_never_changes_a_number(fed_at_once):
             assert one.flutter_dynamic_pressure == other.flutter_dynamic_pressure
             assert one.flutter_interval == other.flutter_interval
             np.testing.assert_array_equal(one.damping_ratio, other.damping_ratio)
+            np.testing.assert_array_equal(one.damping_ratio_high, other.damping_ratio_high)
 
 
 def test_a_gap_is_counted_and_restarts_the_identification():

@@ -40,7 +40,9 @@ def written_view(tmp_path):
     grid = np.linspace(0.0, 2.0, 21)
     damping = np.column_stack([0.02 - 0.02 * grid, 0.05 + 0.0 * grid])
     frequency = np.column_stack([0.4 + 0.1 * grid, 0.9 - 0.1 * grid])
+    band = (damping - 0.01 * grid[:, None], damping + 0.01 * grid[:, None])
     view.log_prediction("r1", 199, 19.9, dynamic_pressure=grid, damping_ratio=damping,
+                        damping_band=band,
                         frequency=frequency, flutter_dynamic_pressure=1.0,
                         flutter_interval=(0.98, 1.02), flutter_frequency=0.5,
                         identifiable=True, converged=True, reason="converged: test")
@@ -66,12 +68,23 @@ def test_estimate_is_logged_with_the_exact_reference_beside_it(written_view):
                   "Scalars:scalars") == [[0.02]]
 
 
-def test_prediction_draws_one_branch_per_mode_and_marks_run_and_flutter_point(written_view):
+def test_prediction_draws_each_branch_with_its_damping_band_and_marks_run_and_flutter(written_view):
     table = chunks_by_entity(written_view[0])
     strips = column(table["/runs/r1/diagram/damping/branches"], "LineStrips2D:strips")[0]
     assert len(strips) == 2 and len(strips[0]) == 21
     labels = column(table["/runs/r1/diagram/damping/branches"], "LineStrips2D:labels")[0]
     assert labels == list(MODES)
+    branches = np.array(strips, dtype=float)  # (mode, point, xy) on the canvas
+    edges = np.array(column(table["/runs/r1/diagram/damping/band"], "LineStrips2D:strips")[0],
+                     dtype=float)
+    assert edges.shape == (4, 21, 2)  # low edge of each mode, then the high edges
+    np.testing.assert_allclose(edges[:, :, 0], np.tile(branches[:, :, 0], (2, 1)))
+    # The band opens from zero width at q = 0 to both sides of each branch (canvas y grows
+    # downwards or upwards: either way the edges lie on opposite sides).
+    assert np.allclose(edges[:2, 0, 1], branches[:, 0, 1])
+    below, above = edges[:2, -1, 1] - branches[:, -1, 1], edges[2:, -1, 1] - branches[:, -1, 1]
+    assert np.all(below * above < 0)
+    assert "/runs/r1/diagram/frequency/band" not in table  # frequencies have no band
     marker = column(table["/runs/r1/diagram/damping/flutter_point"], "Points2D:labels")
     assert marker == [["flutter q = 1 Pa"]]
     run_line = column(table["/runs/r1/diagram/frequency/run_dynamic_pressure"],

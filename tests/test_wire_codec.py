@@ -132,6 +132,21 @@ def test_prediction_grid_must_be_points_times_modes(validator):
     assert validator.rejections == {"wrong_length": 1}
 
 
+def test_a_damping_band_is_points_times_modes_both_edges_or_none(validator):
+    def prediction(step, low, high):
+        return pb.Prediction(step=step, n_modes=2, dynamic_pressure=[1.0, 2.0],
+                             damping_ratio=[0.1] * 4, frequency=[1.0] * 4,
+                             damping_ratio_low=low, damping_ratio_high=high)
+
+    assert feed(validator, "prediction", prediction(1, [], [])) is not None  # older runs
+    assert feed(validator, "prediction", prediction(2, [0.0] * 4, [0.2] * 4)) is not None
+    assert feed(validator, "prediction", prediction(3, [0.0] * 3, [0.2] * 3)) is None
+    assert feed(validator, "prediction", prediction(4, [0.0] * 4, [])) is None
+    assert feed(validator, "prediction", prediction(5, [0.0] * 4, [0.2, 0.2, 0.2, math.nan])) \
+        is None
+    assert validator.rejections == {"wrong_length": 2, "not_finite": 1}
+
+
 def test_estimate_steps_may_repeat_but_not_go_back(validator):
     assert feed(validator, "estimate", pb.Estimate(step=5, frequency=[1, 2])) is not None
     assert feed(validator, "estimate", pb.Estimate(step=5)) is not None

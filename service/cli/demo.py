@@ -209,7 +209,9 @@ def _plot(final, info, path: Path, exact_flutter: float) -> None:
     plot_flutter_diagram(
         diagram, path, sweep="dynamic_pressure", mode_names=list(info.modes),
         marks=[(info.dynamic_pressure, "the run"), (exact_flutter, "exact flutter")],
+        damping_band=(final.damping_ratio_low, final.damping_ratio_high),
         title=f"predicted online from run {info.run_id} at {info.dynamic_pressure:.4g} Pa "
               f"(step {final.step})\nexact flutter {exact_flutter:.5g} Pa, predicted "
-              f"{final.flutter_dynamic_pressure:.5g} Pa",
+              f"{final.flutter_dynamic_pressure:.5g} Pa; shaded: 95 % interval of each "
+              "damping ratio",
     )
