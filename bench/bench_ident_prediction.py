@@ -3,7 +3,8 @@
 :func:`~flutterscope.ident.prediction.predict` takes the gradient of every tracked root
 with respect to the fitted coefficients (and lag roots) from the closed loop's
 characteristic matrix (:mod:`flutterscope.ident.sensitivity`: one small SVD per root).
-The reference, :class:`FiniteDifferences`, is the method before (commit 45b53a6): a
+The reference, ``tests/finite_differences.py`` (shared with the test that checks the
+intervals against it), is the method before (commit 45b53a6): a
 central difference along every one-sigma direction of the parameter covariance, i.e. two
 perturbed closed loops per parameter and lag root (198 eigenproblems per root for the
 default model on the four BAH modes), each built through the model's public
@@ -28,12 +29,14 @@ from __future__ import annotations
 import os
 import time
 import timeit
-from contextlib import contextmanager
 
 import numpy as np
 from flutterscope.ident import prediction
 from flutterscope.ident.models import MimoModel, RationalModel
+from flutterscope.model.flutter import FlutterPoint
+from flutterscope.model.statespace import modal_eigenvalue
 
+from tests.finite_differences import FiniteDifferences, finite_differences
 from tests.ident_simulation import (
     acceptance_run,
     add_noise,
@@ -45,92 +48,9 @@ from tests.ident_simulation import (
 
 REPEATS = 7
 N_POINTS = 31
-#: The reference's central-difference steps (relative to |Theta| / |l_i|; in ln beta; in q).
-RELATIVE_STEP, LAG_STEP, PRESSURE_STEP = 1e-6, 1e-5, 1e-5
-
-
-def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
-    return eigenvalues[np.argmin(np.abs(eigenvalues - target))]
-
-
-def _damping(eigenvalue: complex) -> float:
-    return float(-eigenvalue.real / abs(eigenvalue)) if eigenvalue != 0 else 0.0
-
-
-class FiniteDifferences:
-    """The reference: central differences of tracked roots along one-sigma directions."""
-
-    def __init__(self, model, condition) -> None:
-        def perturbed(coefficients, lags=None):
-            if lags is None:
-                return model.eigenproblem(coefficients, condition)
-            return model.eigenproblem(coefficients, condition, lags=lags)
-
-        coefficients = model.coefficients_
-        factor = model.rls_.parameter_covariance_factor()
-        norms = np.linalg.norm(factor, axis=0)
-        keep = norms > 0
-        self.velocity = condition.velocity
-        steps = list(RELATIVE_STEP * np.linalg.norm(coefficients) / norms[keep])
-        self.perturbed = [
-            tuple(perturbed(coefficients + sign * step * direction.reshape(coefficients.shape))
-                  for sign in (1.0, -1.0))
-            for step, direction in zip(steps, factor[:, keep].T, strict=True)
-        ]
-        estimate = getattr(model, "lag_estimate_", None)
-        if (estimate is not None and estimate.converged
-                and np.array_equal(estimate.lags, model.regressor_.lags)):
-            values, vectors = np.linalg.eigh(estimate.log_lag_covariance)
-            for direction in (vectors * np.sqrt(np.clip(values, 0.0, None))).T:
-                size = np.linalg.norm(direction)
-                if size == 0:
-                    continue
-                step = LAG_STEP / size
-                change = np.tensordot(direction, estimate.coefficient_gradient, axes=1)
-                steps.append(step)
-                self.perturbed.append(tuple(
-                    perturbed(coefficients + sign * step * change,
-                              lags=estimate.lags * np.exp(sign * step * direction))
-                    for sign in (1.0, -1.0)))
-        self.steps = np.array(steps)
-
-    def gradient(self, eigenvalues: np.ndarray, density: float) -> np.ndarray:
-        rows = []
-        for step, (plus, minus) in zip(self.steps, self.perturbed, strict=True):
-            roots_plus, roots_minus = plus(self.velocity, density)[0], minus(self.velocity,
-                                                                                density)[0]
-            rows.append([(_damping(_nearest(roots_plus, root))
-                          - _damping(_nearest(roots_minus, root))) / (2 * step)
-                         for root in eigenvalues])
-        return np.array(rows).reshape(len(self.steps), len(eigenvalues))
-
-    def damping_std(self, eigenvalues: np.ndarray, density: np.ndarray) -> np.ndarray:
-        return np.array([np.sqrt(np.sum(self.gradient(roots, rho) ** 2, axis=0))
-                         for roots, rho in zip(eigenvalues, density, strict=True)])
-
-    def flutter_std(self, eigenproblem, flutter) -> float:
-        pressure = flutter.dynamic_pressure
-        root = _nearest(eigenproblem(self.velocity, flutter.density)[0], 1j * flutter.frequency)
-        gradient = self.gradient(np.array([root]), flutter.density)[:, 0]
-        delta = PRESSURE_STEP * pressure
-        up = eigenproblem(self.velocity, 2 * (pressure + delta) / self.velocity**2)[0]
-        down = eigenproblem(self.velocity, 2 * (pressure - delta) / self.velocity**2)[0]
-        slope = (_damping(_nearest(up, root)) - _damping(_nearest(down, root))) / (2 * delta)
-        return float(np.sqrt(np.sum((gradient / slope) ** 2)))
-
-
-@contextmanager
-def finite_differences():
-    """While inside, :func:`~flutterscope.ident.prediction.predict` takes its interval from
-    :class:`FiniteDifferences`."""
-    exact = prediction._Sensitivity
-    prediction._Sensitivity = FiniteDifferences
-    try:
-        yield
-    finally:
-        prediction._Sensitivity = exact
-
-
+#: The reference's relative steps for the agreement columns: the method's own (timed), and
+#: one 100x larger, less limited by round-off.
+STEPS = (1e-6, 1e-4)
 def fitted_case(run, periods: float, model, noise: float):
     """``model`` fitted on the run's white-force response with ``noise`` on every channel."""
     signals = white_force_response(run.section, run.run_pressure, run.dt,
@@ -141,19 +61,31 @@ def fitted_case(run, periods: float, model, noise: float):
     return model, run.condition, np.linspace(0.0, 1.5 * run.flutter, N_POINTS)
 
 
-def largest_difference(exact: prediction.Prediction, reference: prediction.Prediction):
-    """Largest relative difference of the flutter half-width and of the damping bands'
-    half-widths (where a band is wider than 1e-9), and whether the nominal diagram is the
-    same to the bit."""
-    def half_width(p):
-        return 0.5 * (p.flutter_high - p.flutter_low)
-
-    band, band_reference = (p.damping_ratio_high - p.damping_ratio for p in (exact, reference))
-    wide = band_reference > 1e-9
-    nominal = all(np.array_equal(getattr(exact, name), getattr(reference, name))
-                  for name in ("frequency", "damping_ratio", "flutter_dynamic_pressure"))
-    return (abs(half_width(exact) / half_width(reference) - 1),
-            float(np.max(np.abs(band[wide] / band_reference[wide] - 1))), nominal)
+def largest_difference(model, condition, grid, relative_step: float):
+    """Largest relative difference of the standard deviations (flutter point; damping ratios
+    where above 1e-12) of the exact interval and of central differences with
+    ``relative_step``, and whether the nominal diagram is the same to the bit. The standard
+    deviations are compared, not the interval edges: ``estimate +- t sigma`` resolves a
+    sigma of 1e-8 relative only to a few digits."""
+    nominal = prediction.predict(model, condition, grid, uncertainty=False)
+    eigenproblem = model.eigenproblem(condition=condition)
+    flutter = FlutterPoint(
+        dynamic_pressure=nominal.flutter_dynamic_pressure, velocity=condition.velocity,
+        density=2 * nominal.flutter_dynamic_pressure / condition.velocity**2,
+        frequency=nominal.flutter_frequency, mode=nominal.flutter_mode)
+    roots = modal_eigenvalue(nominal.frequency, nominal.damping_ratio)
+    density = 2 * grid / condition.velocity**2
+    exact = prediction._Sensitivity(model, condition)
+    reference = FiniteDifferences(model, condition, relative_step=relative_step)
+    flutter_std = [s.flutter_std(eigenproblem, flutter) for s in (exact, reference)]
+    damping_std = [s.damping_std(roots, density) for s in (exact, reference)]
+    above = damping_std[1] > 1e-12
+    with finite_differences(relative_step):
+        same = prediction.predict(model, condition, grid)
+    identical = all(np.array_equal(getattr(nominal, name), getattr(same, name))
+                    for name in ("frequency", "damping_ratio", "flutter_dynamic_pressure"))
+    return (abs(flutter_std[0] / flutter_std[1] - 1),
+            float(np.max(np.abs(damping_std[0][above] / damping_std[1][above] - 1))), identical)
 
 
 def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float, float]:
@@ -182,9 +114,10 @@ def main() -> None:
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     print()
     print("| case | eigenproblems per root (reference) | flutter interval: reference | exact "
-          "| ratio | with damping bands: reference | exact | ratio | flutter half-width, "
-          "relative difference | damping bands, largest | nominal identical |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| ratio | with damping bands: reference | exact | ratio | "
+          + " | ".join(f"sigma difference at step {step:g}: flutter / damping, largest"
+                       for step in STEPS) + " | nominal identical |")
+    print("|---|---|---|---|---|---|---|---|" + "---|" * len(STEPS) + "---|")
     for name, run, periods, unfitted, noise in cases:
         model, condition, grid = fitted_case(run, periods, unfitted, noise)
         copies = 2 * len(FiniteDifferences(model, condition).steps)
@@ -193,11 +126,10 @@ def main() -> None:
             exact, reference = best_seconds(model, condition, grid, damping_intervals)
             cells.append(f"{1e3 * reference:.1f} ms | {1e3 * exact:.1f} ms | "
                          f"{reference / exact:.1f}x")
-        result = prediction.predict(model, condition, grid)
-        with finite_differences():
-            expected = prediction.predict(model, condition, grid)
-        flutter, bands, nominal = largest_difference(result, expected)
-        print(f"| {name} | {copies} | {' | '.join(cells)} | {flutter:.1e} | {bands:.1e} | "
+        agreement = [largest_difference(model, condition, grid, step) for step in STEPS]
+        differences = " | ".join(f"{flutter:.1e} / {bands:.1e}" for flutter, bands, _ in agreement)
+        nominal = all(identical for _, _, identical in agreement)
+        print(f"| {name} | {copies} | {' | '.join(cells)} | {differences} | "
               f"{'yes' if nominal else 'NO'} |")
 
 

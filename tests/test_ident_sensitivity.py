@@ -2,12 +2,22 @@
 
 import numpy as np
 import pytest
+from finite_differences import finite_differences
 from flutterscope.ident.models import MimoModel, RationalModel
+from flutterscope.ident.prediction import _damping_derivative, predict
 from flutterscope.ident.sensitivity import null_vectors
-from ident_simulation import acceptance_run, add_noise, samples_of, white_force_response
+from ident_simulation import (
+    JONES_LAGS,
+    acceptance_run,
+    add_noise,
+    samples_of,
+    typical_section,
+    white_force_response,
+)
 
-#: Central-difference step, relative to the coefficients' size (truncation ~1e-12, round-off
-#: of the eigenvalues ~1e-16 / 1e-6).
+#: Central-difference step, relative to the coefficients' size: on the Jones section both
+#: its truncation and the eigenvalues' round-off (~1e-16 / 1e-6) stay below 1e-6 relative
+#: (on 4 BAH modes the MIMO* derivatives want a smaller step).
 STEP = 1e-6
 
 
@@ -109,3 +119,56 @@ def test_null_vectors_of_singular_matrices_annihilate_them_from_both_sides():
         assert np.linalg.norm(matrix @ right) < 1e-12 * np.linalg.norm(matrix)
         assert np.linalg.norm(left.conj() @ matrix) < 1e-12 * np.linalg.norm(matrix)
         assert abs(np.linalg.norm(left) - 1) < 1e-12 and abs(np.linalg.norm(right) - 1) < 1e-12
+
+
+@pytest.mark.parametrize("name", ["rational", "mimo*"])
+def test_intervals_equal_those_of_central_differences_along_the_covariance(
+    run, noisy_samples, name
+):
+    # The whole chain after the derivatives (damping-ratio derivative, covariance factor,
+    # lag roots with their refit, the flutter slope) against the method it replaced.
+    model = MODELS[name]().fit(noisy_samples, run.condition)
+    grid = np.linspace(0.0, 1.5 * run.flutter, 7)
+    exact = predict(model, run.condition, grid)
+    with finite_differences(relative_step=1e-4):
+        reference = predict(model, run.condition, grid)
+    if name == "rational":  # the lag roots' term is in the interval
+        assert model.lag_estimate_.converged
+    band, reference_band = (p.damping_ratio_high - p.damping_ratio for p in (exact, reference))
+    np.testing.assert_allclose(band[1:], reference_band[1:], rtol=1e-5)
+    np.testing.assert_allclose(band[0], 0.0, atol=1e-15)  # q = 0: the structure alone
+    width, reference_width = ((p.flutter_high - p.flutter_low) for p in (exact, reference))
+    assert width == pytest.approx(reference_width, rel=1e-5)
+
+
+def test_damping_ratio_derivative_is_that_of_zeta_of_lambda():
+    roots = np.array([-0.3 + 2.0j, 0.1 + 0.5j, -1.5 + 0.0j])
+    directions = np.array([1.0 + 0.0j, 0.3 - 0.7j, -0.2 + 0.4j])
+
+    def zeta(root):
+        return -root.real / abs(root)
+
+    for root in roots:
+        expected = [(zeta(root + 1e-7 * d) - zeta(root - 1e-7 * d)) / 2e-7 for d in directions]
+        found = _damping_derivative(np.array([root]), directions[None, :])[0]
+        np.testing.assert_allclose(found, expected, rtol=1e-6, atol=1e-9)
+    assert _damping_derivative(np.zeros(1, dtype=complex), np.ones((1, 2)))[0].tolist() == [0, 0]
+
+
+def test_a_rigid_body_root_at_zero_dynamic_pressure_has_no_model_derivative():
+    # Plunge without a spring: a double root at 0, defective, where the derivative's
+    # denominator vanishes. At q = 0 the loop does not depend on the model: zeros, not NaN.
+    section = typical_section(sigma=0.0)
+    dt = 2 * np.pi / 40
+    condition = section.condition(1.0, dt)
+    signals = white_force_response(section, 1.0, dt, np.random.default_rng(0), 1, 4000)
+    samples = samples_of(add_noise(signals, 0.01, np.random.default_rng(1)), dt)
+    for model in (RationalModel(lags=tuple(JONES_LAGS), estimate_lags=False),
+                  MimoModel(order=4)):
+        model.fit(samples, condition)
+        derivatives = model.root_derivatives()(condition.velocity, 0.0,
+                                               np.array([0.0 + 0.0j, 1.0215j]))
+        assert np.all(derivatives.coefficients == 0)
+        prediction = predict(model, condition, np.linspace(0.0, 3.0, 4))
+        assert np.all(np.isfinite(prediction.damping_ratio_low))
+        assert np.all(np.isfinite(prediction.damping_ratio_high))

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from flutterscope.ident.data import RunCondition
 from flutterscope.ident.models import ForceModel
+from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.flutter import structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
 from scipy.stats import t as student
@@ -262,7 +263,11 @@ def _damping_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.
     ``derivatives`` shape (n_roots, ...)."""
     eigenvalues = eigenvalues.reshape(-1, *(1,) * (derivatives.ndim - 1))
     x, y = eigenvalues.real, eigenvalues.imag
-    return (-(y * y) * derivatives.real + x * y * derivatives.imag) / np.abs(eigenvalues) ** 3
+    cube = np.abs(eigenvalues) ** 3
+    # zeta(0) is taken as 0 (a rigid-body root at q = 0), and so is its derivative
+    return np.divide(-(y * y) * derivatives.real + x * y * derivatives.imag, cube,
+                     out=np.zeros(np.broadcast_shapes(cube.shape, derivatives.shape)),
+                     where=cube != 0)
 
 
 class _Sensitivity:
@@ -279,7 +284,7 @@ class _Sensitivity:
             and np.array_equal(estimate.lags, model.regressor_.lags)
         ) else None
 
-    def _variance(self, eigenvalues: np.ndarray, derivatives) -> np.ndarray:
+    def _variance(self, eigenvalues: np.ndarray, derivatives: RootDerivatives) -> np.ndarray:
         """``var(zeta)`` of each root, shape (n_roots,), from its derivatives (module
         docstring)."""
         by_coefficient = _damping_derivative(eigenvalues, derivatives.coefficients)

@@ -85,6 +85,21 @@ def _quadratic(left: np.ndarray, matrices: np.ndarray, right: np.ndarray) -> np.
     return np.einsum("ki,kij,kj->k", left.conj(), matrices, right)
 
 
+def _loaded_inverse(dynamic_pressure: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """``1 / (xl^H T_lambda x)``, and 0 where ``q2 = 0``: there a structural root does not
+    depend on the identified model at all (also at the defective double root ``lambda = 0``
+    of a rigid-body mode, where the denominator vanishes)."""
+    return np.divide(1.0, denominator, out=np.zeros_like(denominator),
+                     where=dynamic_pressure != 0)
+
+
+def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """``numerator / denominator``, NaN where the root is defective (denominator 0) and the
+    derivative does not exist."""
+    return np.divide(numerator, denominator, out=np.full_like(denominator, np.nan),
+                     where=denominator != 0)
+
+
 def rational_root_derivatives(
     roger_coefficients: np.ndarray,
     lags: np.ndarray,
@@ -97,12 +112,10 @@ def rational_root_derivatives(
 
     Parameters
     ----------
-    roger_coefficients : ndarray, shape (3 + n_lags, n_modes, n_modes)
-        ``A0, A1, A2, A3, ...`` of ``f / q1`` [-].
-    lags : ndarray, shape (n_lags,)
-        ``beta_j`` [-].
-    condition : RunCondition
-        Structure ``M, D, K`` and ``b``.
+    roger_coefficients, lags, condition
+        The identified ``A0, A1, A2, A3, ...`` of ``f / q1``, their ``beta_j`` and the run's
+        structure and ``b``, as :func:`~flutterscope.ident.closedloop.rational_eigenproblem`
+        takes them.
     velocity : float
         [m/s].
     density : array_like, shape (n_roots,) or scalar
@@ -140,16 +153,15 @@ def rational_root_derivatives(
     slope = (2.0 * lam * condition.mass + condition.damping
              - load * time_scale * np.einsum("kc,cij->kij", gain_slopes, roger_coefficients))
     denominator = _quadratic(left, slope, right)
+    scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T
     outer = left.conj()[:, :, None] * right[:, None, :]
-    roger = ((dynamic_pressure / denominator)[:, None, None, None] * gains[:, :, None, None]
-             * outer[:, None])
+    roger = scale[:, None, None, None] * gains[:, :, None, None] * outer[:, None]
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
     lag_terms = np.einsum("ki,jil,kl->kj", left.conj(), roger_coefficients[3:], right)
-    log_lags = (-(dynamic_pressure / denominator)[:, None] * lags * p[:, None]
-                / (p[:, None] + lags) ** 2 * lag_terms)
+    log_lags = -scale[:, None] * lags * p[:, None] / (p[:, None] + lags) ** 2 * lag_terms
     # dT / d q2 = -Q(p)
-    return roger, log_lags, _quadratic(left, aerodynamics, right) / denominator
+    return roger, log_lags, _ratio(_quadratic(left, aerodynamics, right), denominator)
 
 
 def fir_root_derivatives(
@@ -169,6 +181,7 @@ def fir_root_derivatives(
         ``Theta`` in the :class:`~flutterscope.ident.regressors.FirRegressor` layout
         ``[a_0 .. a_{N-1}, b_0 .. b_{N-1}, c_1 .. c_Na]`` (on ``q'``, ``q``, ``f / q1``).
     order, autoregressive : int
+        ``N`` (FIR taps on ``q`` and ``q'``) and ``Na`` (on ``f``), as the model's.
     structure : tuple
         :func:`~flutterscope.ident.closedloop.structure_first_order_hold` of the run.
     dt : float
@@ -220,7 +233,8 @@ def fir_root_derivatives(
         load[:, None] * (delays[:, :, None] * q[:, None, :]).reshape(n_roots, -1),
         (recursion_delays[:, :, None] * force[:, None, :]).reshape(n_roots, -1),
     ])
-    to_eigenvalue = 1.0 / (_quadratic(left, slope, right) * z[:, 0] * dt)
-    gradient = force_left[:, :, None] * mode_row[:, None, :] * to_eigenvalue[:, None, None]
+    denominator = _quadratic(left, slope, right) * z[:, 0] * dt  # d lambda = d z / (z dt)
+    gradient = (force_left[:, :, None] * mode_row[:, None, :]
+                * _loaded_inverse(load, denominator)[:, None, None])
     pressure = np.einsum("ki,kij,kj->k", force_left, motion_gain, right[:, motion_rows])
-    return gradient, pressure * to_eigenvalue
+    return gradient, _ratio(pressure, denominator)
