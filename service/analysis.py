@@ -20,7 +20,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from flutterscope.tracker import PredictionRecord, RunTracker
+from flutterscope.tracker import PredictionRecord, RunDescription, RunTracker
 from flutterscope.wire.codec import StreamValidator
 
 logger = logging.getLogger(__name__)
@@ -36,12 +36,11 @@ class AnalysisResult:
 
     Attributes
     ----------
-    run_id : str
+    run : RunDescription
+        The run as its RunInfo describes it.
     samples : int
         Samples the tracker took.
     model : str
-    dynamic_pressure : float
-        The run's own [Pa].
     final : PredictionRecord or None
         The prediction from every sample (None when the run had no sample).
     predictions : tuple of PredictionRecord
@@ -53,15 +52,23 @@ class AnalysisResult:
         Messages the validator rejected, by reason.
     """
 
-    run_id: str
+    run: RunDescription
     samples: int
     model: str
-    dynamic_pressure: float
     final: PredictionRecord | None
     predictions: tuple[PredictionRecord, ...]
     converged_at_step: int | None
     n_gaps: int
     rejections: dict[str, int]
+
+    @property
+    def run_id(self) -> str:
+        return self.run.run_id
+
+    @property
+    def dynamic_pressure(self) -> float:
+        """The run's own [Pa]."""
+        return self.run.condition.dynamic_pressure
 
     def to_json(self) -> dict:
         """The ``--json`` document (format of issue 5)."""
@@ -165,10 +172,9 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
     if final is not None and (not predictions or predictions[-1] is not final):
         predictions.append(final)
     return AnalysisResult(
-        run_id=run_id,
+        run=tracker.run,
         samples=tracker.n_samples_,
         model=tracker.model_name,
-        dynamic_pressure=tracker.run.condition.dynamic_pressure,
         final=final,
         predictions=tuple(predictions),
         converged_at_step=tracker.monitor_.converged_at_step_,

@@ -4,6 +4,9 @@ One function per figure, each taking a result object and a path:
 
 - :func:`plot_flutter_diagram`: damping ratio and frequency against the swept variable,
   one colour per branch, the flutter point marked;
+- :func:`plot_predicted_diagram`: a run's predicted diagram (a tracker's prediction) against
+  dynamic pressure, each damping ratio's interval shaded, the run and the exact flutter
+  point (when the run knows it) marked;
 - :func:`plot_rational_fit`: tabulated against fitted ``Q(ik)`` per element (the paper's
   figure 4), real and imaginary parts.
 """
@@ -21,8 +24,9 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 import numpy as np  # noqa: E402
-from flutterscope.model.flutter import FlutterDiagram  # noqa: E402
+from flutterscope.model.flutter import FlutterDiagram, FlutterPoint  # noqa: E402
 from flutterscope.model.rfa import RationalFit  # noqa: E402
+from flutterscope.model.statespace import modal_eigenvalue  # noqa: E402
 
 #: Axis label of each swept variable; the key is also the FlutterDiagram/FlutterPoint field.
 SWEPT_AXIS = {"velocity": "velocity V [m/s]",
@@ -101,6 +105,49 @@ def plot_flutter_diagram(
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def plot_predicted_diagram(record, run, path: str | Path) -> None:
+    """Write the flutter diagram one run predicted to ``path`` (PNG, PDF, SVG by suffix).
+
+    Parameters
+    ----------
+    record : PredictionRecord
+        An identifiable prediction of :class:`~flutterscope.tracker.RunTracker`.
+    run : RunDescription
+        The run it came from (its velocity, mode names, dynamic pressure and, when known,
+        exact flutter dynamic pressure).
+    path : str or Path
+    """
+    velocity = run.condition.velocity
+    flutter = None
+    if record.flutter_dynamic_pressure is not None:
+        flutter = FlutterPoint(
+            dynamic_pressure=record.flutter_dynamic_pressure, velocity=velocity,
+            density=2 * record.flutter_dynamic_pressure / velocity**2,
+            frequency=record.flutter_frequency, mode=record.flutter_mode,
+        )
+    diagram = FlutterDiagram(
+        velocity=np.full_like(record.dynamic_pressure, velocity),
+        density=2 * record.dynamic_pressure / velocity**2,
+        dynamic_pressure=record.dynamic_pressure,
+        eigenvalue=modal_eigenvalue(record.frequency, record.damping_ratio),
+        frequency=record.frequency, damping_ratio=record.damping_ratio, flutter=flutter,
+    )
+    marks = [(run.condition.dynamic_pressure, "the run")]
+    exact = run.reference_flutter_dynamic_pressure
+    answer = ("no flutter crossing on the grid" if flutter is None
+              else f"predicted flutter {flutter.dynamic_pressure:.5g} Pa")
+    if exact is not None:
+        marks.append((exact, "exact flutter"))
+        answer = f"exact flutter {exact:.5g} Pa, {answer}"
+    plot_flutter_diagram(
+        diagram, path, sweep="dynamic_pressure", mode_names=list(run.modes), marks=marks,
+        damping_band=(record.damping_ratio_low, record.damping_ratio_high),
+        title=f"predicted from run {run.run_id} at {run.condition.dynamic_pressure:.4g} Pa "
+              f"(step {record.step}, model {record.model_name})\n{answer}; shaded: 95 % "
+              "interval of each damping ratio",
+    )
 
 
 def plot_rational_fit(

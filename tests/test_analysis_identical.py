@@ -13,6 +13,7 @@ from flutterscope.cli.tracker_options import tracker_options
 from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.tracker import PredictionRecord
 from flutterscope.watch import WatchService
+from flutterscope.wire.codec import make_sample
 from flutterscope.wire.session import free_port, open_session
 from service_runs import PublishedRun, jones_run, serve_until
 
@@ -130,6 +131,35 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     low, high = flutter["interval"]
     assert low < flutter["dynamic_pressure"] < high
     assert document["converged_at_step"] in [p.step for p in live if p.converged][:1]
+
+
+def test_analyze_plots_the_last_prediction_with_its_damping_bands(live_recording, tmp_path,
+                                                                   capsys):
+    import matplotlib.image
+
+    _, path, _ = live_recording
+    figure = tmp_path / "diagram.png"
+    assert main(["analyze", str(path), "--plot", str(figure), *CADENCE_ARGUMENTS]) == 0
+    assert f"analyze: wrote {figure}" in capsys.readouterr().err
+    height, width, _ = matplotlib.image.imread(figure).shape
+    assert height > 400 and width > 400
+    missing = tmp_path / "no such folder" / "diagram.png"
+    assert main(["analyze", str(path), "--plot", str(missing), *CADENCE_ARGUMENTS]) == 2
+    assert "cannot write" in capsys.readouterr().err
+
+
+def test_analyze_says_why_it_draws_no_diagram_for_an_unidentified_run(tmp_path, capsys):
+    path = tmp_path / "short.mcap"
+    run = jones_run(run_id="short", n_steps=20)
+    with RecordingWriter(path) as writer:
+        writer.write_message("flutterscope/run/short/info", run.info)
+        for step, time, q, qdot, force, qddot in zip(*run.arrays(), strict=True):
+            writer.write_message("flutterscope/run/short/sample",
+                                 make_sample(int(step), float(time), q, qdot, qddot, force))
+    figure = tmp_path / "diagram.png"
+    assert main(["analyze", str(path), "--plot", str(figure)]) == 1
+    assert "no diagram to plot" in capsys.readouterr().err
+    assert not figure.exists()
 
 
 def test_analyze_names_the_runs_when_the_file_has_several_and_none_was_chosen(tmp_path, capsys):

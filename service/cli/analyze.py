@@ -1,5 +1,6 @@
 """``flutterscope analyze``: follow a recorded run offline with exactly the code of the online
-service, and print its flutter prediction (``--json`` for the machine-readable summary).
+service, and print its flutter prediction (``--json`` for the machine-readable summary,
+``--plot`` for the last prediction's flutter diagram with each damping ratio's interval).
 
 The identification options default to the settings the service recorded (``watch --record``);
 an option typed here overrides its recorded value. A recording without them (``record`` of a
@@ -33,6 +34,9 @@ def register(subparsers) -> None:
     parser.add_argument("--run", metavar="RUN", help="run id (needed when the file has several)")
     add_tracker_arguments(parser, from_recording=True)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--plot", type=Path, metavar="FILE.png",
+                        help="also write the last prediction's flutter diagram, each damping "
+                        "ratio's 95 %% interval shaded (format by suffix: png, pdf, svg)")
     parser.set_defaults(func=run)
 
 
@@ -78,9 +82,10 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = result.to_json()
+    plotted = _plot(result, args.plot) if args.plot is not None else True
     if args.json:
         print(json.dumps(summary, indent=2))
-        return 0
+        return 0 if plotted else 1
     print(f"run {summary['run_id']}: {summary['samples']} samples, model {summary['model']}, "
           f"dynamic pressure {summary['dynamic_pressure']:.6g} Pa, "
           f"identifiable: {'yes' if summary['identifiable'] else 'no'}")
@@ -100,4 +105,22 @@ def run(args: argparse.Namespace) -> int:
     print(f"  converged at step {converged}" if converged is not None else "  not converged")
     if result.n_gaps:
         print(f"  {result.n_gaps} gaps in the steps (identification restarted at each)")
-    return 0
+    return 0 if plotted else 1
+
+
+def _plot(result, path: Path) -> bool:
+    """Write the final prediction's diagram to ``path``; False (said on stderr) when there
+    is none to draw."""
+    final = result.final
+    if final is None or not final.identifiable:
+        reason = "no samples" if final is None else final.reason
+        print(f"analyze: no diagram to plot ({reason}); {path} not written", file=sys.stderr)
+        return False
+    from flutterscope.plots import plot_predicted_diagram
+
+    try:
+        plot_predicted_diagram(final, result.run, path)
+    except (OSError, ValueError) as error:  # a missing folder, an unknown suffix
+        raise UsageError(f"cannot write {path}: {error}") from None
+    print(f"analyze: wrote {path}", file=sys.stderr)
+    return True

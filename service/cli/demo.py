@@ -87,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
     final = tracker.latest_prediction_
     _print_table(final, exact_flutter, pk, outcome, args.max_steps, tracker)
     if final is not None and final.identifiable:
-        _plot(final, simulation.info, directory / "flutter.png", exact_flutter)
+        from flutterscope.plots import plot_predicted_diagram
+
+        plot_predicted_diagram(final, tracker.run, directory / "flutter.png")
     print(f"wrote {directory}/recording.mcap, view.rrd" +
           (", flutter.png" if (directory / "flutter.png").exists() else ""))
     converged = tracker.monitor_.converged_
@@ -184,34 +186,3 @@ def _print_table(final, exact_flutter, pk, outcome, max_steps, tracker) -> None:
           + (f"(converged at step {converged_at}, stopped early: "
              f"{100 * (1 - steps_used / max_steps):.0f} % saved)" if outcome["stopped"]
              else "(not stopped early)"))
-
-
-def _plot(final, info, path: Path, exact_flutter: float) -> None:
-    import numpy as np
-    from flutterscope.model.flutter import FlutterDiagram, FlutterPoint
-    from flutterscope.model.statespace import modal_eigenvalue
-    from flutterscope.plots import plot_flutter_diagram
-
-    velocity = np.full_like(final.dynamic_pressure, info.velocity)
-    density = 2 * final.dynamic_pressure / info.velocity**2
-    flutter = None
-    if final.flutter_dynamic_pressure is not None:
-        flutter = FlutterPoint(
-            dynamic_pressure=final.flutter_dynamic_pressure, velocity=info.velocity,
-            density=2 * final.flutter_dynamic_pressure / info.velocity**2,
-            frequency=final.flutter_frequency, mode=final.flutter_mode,
-        )
-    diagram = FlutterDiagram(
-        velocity=velocity, density=density, dynamic_pressure=final.dynamic_pressure,
-        eigenvalue=modal_eigenvalue(final.frequency, final.damping_ratio),
-        frequency=final.frequency, damping_ratio=final.damping_ratio, flutter=flutter,
-    )
-    plot_flutter_diagram(
-        diagram, path, sweep="dynamic_pressure", mode_names=list(info.modes),
-        marks=[(info.dynamic_pressure, "the run"), (exact_flutter, "exact flutter")],
-        damping_band=(final.damping_ratio_low, final.damping_ratio_high),
-        title=f"predicted online from run {info.run_id} at {info.dynamic_pressure:.4g} Pa "
-              f"(step {final.step})\nexact flutter {exact_flutter:.5g} Pa, predicted "
-              f"{final.flutter_dynamic_pressure:.5g} Pa; shaded: 95 % interval of each "
-              "damping ratio",
-    )
