@@ -17,8 +17,10 @@ import itertools
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
+import matplotlib.figure
 
 matplotlib.use("Agg")
 
@@ -27,6 +29,9 @@ import numpy as np  # noqa: E402
 from flutterscope.model.flutter import FlutterDiagram, FlutterPoint  # noqa: E402
 from flutterscope.model.rfa import RationalFit  # noqa: E402
 from flutterscope.model.statespace import modal_eigenvalue  # noqa: E402
+
+if TYPE_CHECKING:
+    from flutterscope.tracker import PredictionRecord, RunDescription
 
 #: Axis label of each swept variable; the key is also the FlutterDiagram/FlutterPoint field.
 SWEPT_AXIS = {"velocity": "velocity V [m/s]",
@@ -107,7 +112,13 @@ def plot_flutter_diagram(
     plt.close(figure)
 
 
-def plot_predicted_diagram(record, run, path: str | Path) -> None:
+def figure_formats() -> list[str]:
+    """File suffixes (without the dot) the figures can be written as, e.g. png, pdf, svg."""
+    return sorted(matplotlib.figure.Figure().canvas.get_supported_filetypes())
+
+
+def plot_predicted_diagram(record: PredictionRecord, run: RunDescription,
+                           path: str | Path) -> None:
     """Write the flutter diagram one run predicted to ``path`` (PNG, PDF, SVG by suffix).
 
     Parameters
@@ -136,17 +147,19 @@ def plot_predicted_diagram(record, run, path: str | Path) -> None:
     )
     marks = [(run.condition.dynamic_pressure, "the run")]
     exact = run.reference_flutter_dynamic_pressure
-    answer = ("no flutter crossing on the grid" if flutter is None
+    answer = ("no flutter crossing in the prediction range" if flutter is None
               else f"predicted flutter {flutter.dynamic_pressure:.5g} Pa")
     if exact is not None:
         marks.append((exact, "exact flutter"))
         answer = f"exact flutter {exact:.5g} Pa, {answer}"
+    # A well-identified run's band is thinner than the line: say how wide it is.
+    widest = 0.5 * float(np.max(record.damping_ratio_high - record.damping_ratio_low))
     plot_flutter_diagram(
         diagram, path, sweep="dynamic_pressure", mode_names=list(run.modes), marks=marks,
         damping_band=(record.damping_ratio_low, record.damping_ratio_high),
         title=f"predicted from run {run.run_id} at {run.condition.dynamic_pressure:.4g} Pa "
               f"(step {record.step}, model {record.model_name})\n{answer}; shaded: 95 % "
-              "interval of each damping ratio",
+              f"interval of each damping ratio (half-width up to {widest:.2g})",
     )
 
 

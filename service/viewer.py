@@ -327,9 +327,22 @@ class LiveView:
         self.stream.set_time("step", sequence=int(step))
         self.stream.set_time("time", duration=float(time_s))
 
-    def _draw_diagram(self, path, run, grid, values, flutter_q, flutter_value, band) -> None:
+    def _draw_diagram(
+        self,
+        path: str,
+        run: _RunLayout,
+        grid: np.ndarray,
+        values: np.ndarray,
+        flutter_q: float | None,
+        flutter_value: float | None,
+        band: tuple[np.ndarray, np.ndarray] | None,
+    ) -> None:
+        """One panel of the diagram on its own canvas: ``values`` (n_points, n_modes) over
+        ``grid`` [Pa], the band's edges (each like ``values``) beside them, the run's
+        dynamic pressure and the flutter point."""
         band = None if band is None or np.size(band[0]) == 0 else np.asarray(band)
-        finite = values[np.isfinite(values)]
+        shown = values if band is None else np.concatenate([values[None], band])
+        finite = shown[np.isfinite(shown)]
         if grid.size < 2 or finite.size == 0:
             return
         x_range = (0.0, float(grid.max()))
@@ -345,15 +358,17 @@ class LiveView:
             f"{path}/branches",
             rr.LineStrips2D(strips, colors=colours, labels=list(run.modes), radii=0.3),
         )
-        if band is not None:  # the interval's edges, thin, in the branch's colour, in the axes
+        if band is not None:  # the interval's edges, thin, in the branch's colour
             self.stream.log(
                 f"{path}/band",
                 rr.LineStrips2D(
-                    [to_canvas(grid, np.clip(edge[:, index], *y_range)) for edge in band
+                    [to_canvas(grid, edge[:, index]) for edge in band
                      for index in range(values.shape[1])],
                     colors=colours * 2, radii=0.1,
                 ),
             )
+        else:
+            self.stream.log(f"{path}/band", rr.Clear(recursive=False))
         axes, labels, label_positions = to_canvas.axes(
             "dynamic pressure [Pa]",
             "damping ratio [-] (positive stable)" if path.endswith("damping")

@@ -113,6 +113,20 @@ def test_the_recording_holds_the_service_outputs_beside_the_run(live_recording):
     assert channels.count("info") == 1
 
 
+def test_the_recorded_predictions_carry_the_live_damping_bands_point_by_mode(live_recording):
+    # The wire layout of fields 17-18: n_points x n_modes row-major, like damping_ratio.
+    _, path, live = live_recording
+    recorded = [m.message for m in read_recording(path) if m.channel == "prediction"]
+    assert [m.step for m in recorded] == [p.step for p in live]
+    for message, record in zip(recorded, live, strict=True):
+        shape = record.damping_ratio.shape
+        for field in ("damping_ratio", "damping_ratio_low", "damping_ratio_high"):
+            np.testing.assert_array_equal(
+                np.reshape(getattr(message, field), shape), getattr(record, field))
+        assert message.damping_ratio_low[-1] < message.damping_ratio[-1] \
+            < message.damping_ratio_high[-1]
+
+
 def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     run, path, live = live_recording
     assert main(["analyze", str(path), "--json", *CADENCE_ARGUMENTS]) == 0
@@ -143,9 +157,14 @@ def test_analyze_plots_the_last_prediction_with_its_damping_bands(live_recording
     assert f"analyze: wrote {figure}" in capsys.readouterr().err
     height, width, _ = matplotlib.image.imread(figure).shape
     assert height > 400 and width > 400
-    missing = tmp_path / "no such folder" / "diagram.png"
-    assert main(["analyze", str(path), "--plot", str(missing), *CADENCE_ARGUMENTS]) == 2
-    assert "cannot write" in capsys.readouterr().err
+    for wrong, message in ((tmp_path / "no such folder" / "diagram.png", "does not exist"),
+                           (tmp_path / "diagram", "expected a file name ending in one of"),
+                           (tmp_path / "diagram.xyz", "expected a file name ending in one of"),
+                           (tmp_path, "expected a file name ending in one of")):
+        assert main(["analyze", str(path), "--plot", str(wrong), *CADENCE_ARGUMENTS]) == 2
+        error = capsys.readouterr().err
+        assert message in error and "analyze: the service's" not in error  # before analysing
+    assert sorted(tmp_path.iterdir()) == [figure]  # nothing else written
 
 
 def test_analyze_says_why_it_draws_no_diagram_for_an_unidentified_run(tmp_path, capsys):

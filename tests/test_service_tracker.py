@@ -45,7 +45,9 @@ def test_every_prediction_carries_a_damping_band_around_each_branch(fed_at_once)
         # no aerodynamics at q = 0: the structure's own damping, known exactly
         np.testing.assert_allclose(record.damping_ratio_high[0] - record.damping_ratio_low[0],
                                    0.0, atol=1e-12)
-        assert np.all(record.damping_ratio_high[1:] > record.damping_ratio_low[1:])
+        # open on both sides away from q = 0 (none of the section's roots turns real here)
+        assert np.all(record.damping_ratio_low[1:] < record.damping_ratio[1:])
+        assert np.all(record.damping_ratio[1:] < record.damping_ratio_high[1:])
 
 
 def test_current_estimate_matches_the_exact_modes_at_the_run_condition(fed_at_once):
@@ -78,6 +80,7 @@ def test_block_size_never_changes_a_number(fed_at_once):
             assert one.flutter_dynamic_pressure == other.flutter_dynamic_pressure
             assert one.flutter_interval == other.flutter_interval
             np.testing.assert_array_equal(one.damping_ratio, other.damping_ratio)
+            np.testing.assert_array_equal(one.damping_ratio_low, other.damping_ratio_low)
             np.testing.assert_array_equal(one.damping_ratio_high, other.damping_ratio_high)
 
 

@@ -84,7 +84,11 @@ def test_prediction_draws_each_branch_with_its_damping_band_and_marks_run_and_fl
     assert np.allclose(edges[:2, 0, 1], branches[:, 0, 1])
     below, above = edges[:2, -1, 1] - branches[:, -1, 1], edges[2:, -1, 1] - branches[:, -1, 1]
     assert np.all(below * above < 0)
-    assert "/runs/r1/diagram/frequency/band" not in table  # frequencies have no band
+    # frequencies have no band: their band entity is only ever cleared
+    assert column(table.get("/runs/r1/diagram/frequency/band", []), "LineStrips2D:strips") == []
+    branch_colours = column(table["/runs/r1/diagram/damping/branches"], "LineStrips2D:colors")[0]
+    band_colours = column(table["/runs/r1/diagram/damping/band"], "LineStrips2D:colors")[0]
+    assert band_colours == branch_colours * 2  # low edges, then high edges, mode by mode
     marker = column(table["/runs/r1/diagram/damping/flutter_point"], "Points2D:labels")
     assert marker == [["flutter q = 1 Pa"]]
     run_line = column(table["/runs/r1/diagram/frequency/run_dynamic_pressure"],
@@ -135,3 +139,21 @@ def test_nice_ticks_are_round_and_inside_the_range():
     np.testing.assert_allclose(nice_ticks(0.0, 1.0), [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
     # span 0.064 / 5 ticks = 0.0128 per tick, rounded up to the next 1-2-5 step: 0.02
     np.testing.assert_allclose(nice_ticks(-0.013, 0.051), [0.0, 0.02, 0.04], atol=1e-15)
+
+
+def test_a_prediction_without_a_band_clears_the_previous_band(tmp_path):
+    path = tmp_path / "view.rrd"
+    view = LiveView.open(ViewerTarget(kind="save", path=path), min_prediction_interval=0.0)
+    view.add_run("r1", MODES, 0.5)
+    grid = np.linspace(0.0, 2.0, 5)
+    damping = np.column_stack([0.02 - 0.02 * grid, 0.05 + 0.0 * grid])
+    for step, band in ((1, (damping - 0.01, damping + 0.01)), (2, None)):
+        view.log_prediction("r1", step, 0.1 * step, dynamic_pressure=grid, damping_ratio=damping,
+                            damping_band=band, frequency=damping, flutter_dynamic_pressure=None,
+                            flutter_interval=None, flutter_frequency=None, identifiable=True,
+                            converged=False, reason="test")
+    view.close()
+    batches = chunks_by_entity(path)["/runs/r1/diagram/damping/band"]
+    drawn = [batch for batch in batches if "LineStrips2D:strips" in batch.schema.names]
+    cleared = [batch for batch in batches if "Clear:is_recursive" in batch.schema.names]
+    assert column(drawn, "step") == [1] and column(cleared, "step") == [2]

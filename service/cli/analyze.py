@@ -12,6 +12,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flutterscope.cli import UsageError
 from flutterscope.cli.tracker_options import (
@@ -22,6 +23,9 @@ from flutterscope.cli.tracker_options import (
     tracker_defaults,
     tracker_options,
 )
+
+if TYPE_CHECKING:
+    from flutterscope.analysis import AnalysisResult
 
 
 def register(subparsers) -> None:
@@ -75,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
     options, typed = typed_options(args)
     if not args.recording.is_file():
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    if args.plot is not None:
+        _check_plot_path(args.plot)  # before the analysis, which may take minutes
     try:
         options, line = analysis_options(options, typed, read_settings(args.recording))
         print(line, file=sys.stderr)
@@ -108,7 +114,21 @@ def run(args: argparse.Namespace) -> int:
     return 0 if plotted else 1
 
 
-def _plot(result, path: Path) -> bool:
+def _check_plot_path(path: Path) -> None:
+    """UsageError unless ``path`` names a file of a format matplotlib writes, in a folder
+    that exists (matplotlib would otherwise add ``.png`` to a name without a suffix)."""
+    from flutterscope.plots import figure_formats
+
+    formats = figure_formats()
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise UsageError(f"--plot {str(path)!r}: expected a file name ending in one of "
+                         f"{', '.join('.' + name for name in formats)}")
+    if not path.parent.is_dir():
+        raise UsageError(f"--plot {str(path)!r}: folder {str(path.parent)!r} does not exist")
+
+
+def _plot(result: AnalysisResult, path: Path) -> bool:
     """Write the final prediction's diagram to ``path``; False (said on stderr) when there
     is none to draw."""
     final = result.final
@@ -120,7 +140,7 @@ def _plot(result, path: Path) -> bool:
 
     try:
         plot_predicted_diagram(final, result.run, path)
-    except (OSError, ValueError) as error:  # a missing folder, an unknown suffix
+    except OSError as error:  # e.g. no permission to write there
         raise UsageError(f"cannot write {path}: {error}") from None
     print(f"analyze: wrote {path}", file=sys.stderr)
     return True

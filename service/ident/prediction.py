@@ -76,7 +76,8 @@ class Prediction:
     damping_ratio : ndarray, shape (n_points, n_modes)
         [-], positive when stable.
     damping_ratio_low, damping_ratio_high : ndarray, shape (n_points, n_modes), or None
-        Interval bounds (``None`` without uncertainty or ``damping_intervals``).
+        Interval bounds (``None`` without uncertainty or ``damping_intervals``); zero width
+        at ``q2 = 0`` and at a real root (``zeta = +-1`` is flat there to first order).
     flutter_dynamic_pressure : float or None
         First crossing of a damping ratio from positive to negative [Pa]; ``None`` when
         there is none on the grid.
