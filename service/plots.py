@@ -91,7 +91,8 @@ def plot_flutter_diagram(
         damping_axes.plot([at], [0.0], "kx", markersize=10, markeredgewidth=2)
         frequency_axes.plot([at], [flutter.frequency], "kx", markersize=10, markeredgewidth=2,
                             label=f"flutter: {label.split(' [')[0]} = {at:.4g}, "
-                                  f"omega = {flutter.frequency:.4g} rad/s, mode {flutter.mode}")
+                                  f"omega = {flutter.frequency:.4g} rad/s, "
+                                  f"branch {names[flutter.mode]}")
     for (at, text), style in zip(marks, itertools.cycle((":", "-.", (0, (1, 3))))):
         for axes in (damping_axes, frequency_axes):
             axes.axvline(at, color="grey", linestyle=style, linewidth=1.0)

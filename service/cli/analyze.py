@@ -95,8 +95,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"run {summary['run_id']}: {summary['samples']} samples, model {summary['model']}, "
           f"dynamic pressure {summary['dynamic_pressure']:.6g} Pa, "
           f"identifiable: {'yes' if summary['identifiable'] else 'no'}")
+    names = result.run.modes
     for index, mode in enumerate(summary["current"]):
-        print(f"  mode {index}: {mode['frequency']:.6g} rad/s, damping ratio "
+        print(f"  mode {index} ({names[index]}): {mode['frequency']:.6g} rad/s, damping ratio "
               f"{mode['damping_ratio']:.4g}")
     flutter = summary["flutter"]
     if flutter is None:
@@ -106,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
         interval = flutter["interval"]
         print(f"  flutter at {flutter['dynamic_pressure']:.6g} Pa"
               + (f" [{interval[0]:.6g}, {interval[1]:.6g}]" if interval else "")
-              + f", {flutter['frequency']:.6g} rad/s, mode {flutter['mode']}")
+              + f", {flutter['frequency']:.6g} rad/s, mode {flutter['mode']} "
+              f"({names[flutter['mode']]})")
     converged = summary["converged_at_step"]
     print(f"  converged at step {converged}" if converged is not None else "  not converged")
     if result.n_gaps:
