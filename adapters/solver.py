@@ -152,8 +152,10 @@ class SolverRun:
         q : array_like, shape (n_modes,)
             Generalized coordinates.
         qdot, force, qddot, excitation : array_like, shape (n_modes,), optional
-            Rates [1/s], generalized aerodynamic force [N], accelerations [1/s^2], applied
-            generalized force [N]. The identification needs ``qdot`` and ``force``.
+            Rates and accelerations (the coordinates' units per s and per s^2), generalized
+            aerodynamic force and applied generalized force (work-conjugate to ``q``, e.g. N
+            for a plunge in m, N m for a pitch in rad). The identification needs ``qdot``
+            and ``force``.
         """
         vectors = {"q": q, "qdot": qdot, "force": force, "qddot": qddot, "excitation": excitation}
         for name, value in vectors.items():

@@ -141,6 +141,11 @@ class ColumnFile:
     def column_index(self, column: int | str) -> int:
         """Index of a column given by number (0-based) or by header name."""
         if isinstance(column, int):
+            if self._width is not None and not 0 <= column < self._width:
+                raise ValueError(
+                    f"column {column} of {self.follower.path}: expected 0 .. "
+                    f"{self._width - 1}; the file has {self._width} columns"
+                )
             return column
         if self.names is None:
             raise ValueError(

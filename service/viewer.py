@@ -136,7 +136,11 @@ class LiveView:
             self.stream = None
         for process in self.serving:
             process.terminate()
-            process.wait(timeout=10)
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:  # it ignored SIGTERM: do not leave it running
+                process.kill()
+                process.wait()
         self.serving.clear()
 
     # ---------------------------------------------------------------- runs and blueprint
@@ -206,7 +210,8 @@ class LiveView:
         time_s : ndarray, shape (n_samples,)
             Simulated time [s].
         q, force : ndarray, shape (n_samples, n_modes)
-            Generalized coordinates [-] and aerodynamic forces [N].
+            Generalized coordinates (the units of the run's modes, e.g. m and rad) and
+            generalized aerodynamic forces (their work-conjugates, e.g. N and N m).
         """
         if self.stream is None or len(step) == 0:
             return

@@ -199,3 +199,16 @@ def test_attach_tail_prints_the_samples_of_a_finished_file(tmp_path, capsys):
     assert first[4] == pytest.approx(0.2)
     assert first[6:] == pytest.approx([-50.0, -1.0])
     assert len(lines) == 1 + 4
+
+
+def test_a_column_number_beyond_the_file_is_named_with_the_files_width(tmp_path):
+    path = tmp_path / "history.csv"
+    with open(path, "w") as stream:
+        stream.write(SU2_HEADER)
+        for step in range(4):
+            stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.0, 0.0), (0.5, 0.1)))
+    mapping = tail_map_from_dict(su2_map(columns={"q": [6, 7], "force": [4, 9]}))
+    sampler = TailSampler(mapping, {"history": path})
+    with pytest.raises(ValueError, match=r"column 9 of .*history.csv: expected 0 \.\. 7; "
+                                         r"the file has 8 columns"):
+        sampler.poll()
