@@ -2,6 +2,7 @@
 
 import re
 
+import pytest
 from flutterscope.cli import main
 from flutterscope.recording import RecordingWriter
 from flutterscope.wire import flutterscope_pb2 as pb
@@ -91,3 +92,17 @@ def test_info_into_a_closed_pipe_stops_quietly(tmp_path):
     _, error = process.communicate(timeout=60)
     assert b"Traceback" not in error and b"BrokenPipe" not in error
     assert process.returncode == 141
+
+
+def test_a_record_whose_session_cannot_open_leaves_an_existing_file_untouched(tmp_path):
+    import zenoh
+    from flutterscope.wire.session import open_session
+
+    path = tmp_path / "runs.mcap"
+    write_runs(path, {"kept": range(20)})
+    before = path.read_bytes()
+    port = free_port()
+    # a router already holds the port, so a second router cannot listen on it
+    with open_session(role="router", port=port), pytest.raises(zenoh.ZError):
+        main(["record", "-o", str(path), "--zenoh-role", "router", "--zenoh-port", str(port)])
+    assert path.read_bytes() == before

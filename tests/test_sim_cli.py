@@ -172,3 +172,17 @@ def test_a_bad_pace_is_one_line_before_anything_starts(pace, capsys):
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--publish",
                  "--pace", pace]) == 2
     assert "--pace: expected a finite number > 0 [samples/s]" in capsys.readouterr().err
+
+
+def test_a_published_sim_whose_session_cannot_open_leaves_an_existing_recording_untouched(
+    tmp_path,
+):
+    path = tmp_path / "sim.mcap"
+    path.write_bytes(b"an earlier recording")
+    port = free_port()
+    # a router already holds the port, so a second router cannot listen on it
+    with open_session(role="router", port=port), pytest.raises(zenoh.ZError):
+        main(["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10",
+              "--record", str(path), "--publish", "--zenoh-role", "router",
+              "--zenoh-port", str(port)])
+    assert path.read_bytes() == b"an earlier recording"

@@ -43,20 +43,25 @@ def run(args: argparse.Namespace) -> int:
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
     ready = threading.Event()
-    try:
-        writer = RecordingWriter(
-            args.output,
-            flush_messages=FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages,
-            flush_seconds=FLUSH_SECONDS if args.flush_seconds is None else args.flush_seconds,
-        )
-    except (ValueError, OSError) as error:
-        raise UsageError(str(error)) from None
-    with writer, session_from_arguments(args) as session:
-        threading.Thread(target=_announce, args=(ready, args.output), daemon=True).start()
-        stats = record(
-            session, writer, key=args.key or ALL_RUNS, stop=stop, duration=args.duration,
-            on_ready=ready,
-        )
+    # The session first: opening the writer truncates the file, and a session that cannot
+    # open must leave an earlier recording of the same name as it was.
+    with session_from_arguments(args) as session:
+        try:
+            writer = RecordingWriter(
+                args.output,
+                flush_messages=(
+                    FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages
+                ),
+                flush_seconds=FLUSH_SECONDS if args.flush_seconds is None else args.flush_seconds,
+            )
+        except (ValueError, OSError) as error:
+            raise UsageError(str(error)) from None
+        with writer:
+            threading.Thread(target=_announce, args=(ready, args.output), daemon=True).start()
+            stats = record(
+                session, writer, key=args.key or ALL_RUNS, stop=stop, duration=args.duration,
+                on_ready=ready,
+            )
     rejected = ", ".join(f"{reason} {count}" for reason, count in sorted(stats.rejections.items()))
     print(
         f"recorded {stats.n_written} messages of {len(stats.runs)} run(s) to {args.output}"

@@ -156,22 +156,20 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
 
     info = simulation_run.info
     with contextlib.ExitStack() as stack:
-        writer = (
-            stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
-        )
+        # The session before the writer: opening the writer truncates the file, and a
+        # session that cannot open must leave an earlier recording of that name as it was.
         publisher = None
         if args.publish:
             from flutterscope.adapters.publisher import RunPublisher
+            from flutterscope.wire.session import session_from_arguments
 
+            session = stack.enter_context(session_from_arguments(args))
             publisher = stack.enter_context(
-                RunPublisher(
-                    info,
-                    config_file=args.zenoh_config,
-                    role=args.zenoh_role,
-                    port=args.zenoh_port,
-                    wait_for_subscriber=args.wait_for_subscriber,
-                )
+                RunPublisher(info, session=session, wait_for_subscriber=args.wait_for_subscriber)
             )
+        writer = (
+            stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
+        )
         return stream_run(simulation_run, writer=writer, publisher=publisher, pace=args.pace)
 
 
