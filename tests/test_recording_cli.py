@@ -2,7 +2,6 @@
 
 import re
 
-import pytest
 from flutterscope.cli import main
 from flutterscope.recording import RecordingWriter
 from flutterscope.wire import flutterscope_pb2 as pb
@@ -95,7 +94,6 @@ def test_info_into_a_closed_pipe_stops_quietly(tmp_path):
 
 
 def test_a_record_whose_session_cannot_open_leaves_an_existing_file_untouched(tmp_path):
-    import zenoh
     from flutterscope.wire.session import open_session
 
     path = tmp_path / "runs.mcap"
@@ -103,6 +101,7 @@ def test_a_record_whose_session_cannot_open_leaves_an_existing_file_untouched(tm
     before = path.read_bytes()
     port = free_port()
     # a router already holds the port, so a second router cannot listen on it
-    with open_session(role="router", port=port), pytest.raises(zenoh.ZError):
-        main(["record", "-o", str(path), "--zenoh-role", "router", "--zenoh-port", str(port)])
+    with open_session(role="router", port=port):
+        assert main(["record", "-o", str(path), "--zenoh-role", "router",
+                     "--zenoh-port", str(port)]) == 2
     assert path.read_bytes() == before

@@ -181,8 +181,8 @@ def test_a_published_sim_whose_session_cannot_open_leaves_an_existing_recording_
     path.write_bytes(b"an earlier recording")
     port = free_port()
     # a router already holds the port, so a second router cannot listen on it
-    with open_session(role="router", port=port), pytest.raises(zenoh.ZError):
-        main(["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10",
-              "--record", str(path), "--publish", "--zenoh-role", "router",
-              "--zenoh-port", str(port)])
+    with open_session(role="router", port=port):
+        assert main(["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10",
+                     "--record", str(path), "--publish", "--zenoh-role", "router",
+                     "--zenoh-port", str(port)]) == 2
     assert path.read_bytes() == b"an earlier recording"

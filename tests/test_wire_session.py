@@ -53,3 +53,75 @@ def test_missing_config_file_and_bad_role_are_reported():
         open_session("/nonexistent/zenoh.json5")
     with pytest.raises(ValueError, match="role must be one of"):
         open_session(role="server")
+
+
+def _one_line_error(capsys, argv):
+    from flutterscope.cli import main
+
+    assert main(argv) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1, error
+    return error
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["watch", "--viewer", "none"], ["record", "-o", "r.mcap"], ["replay", __file__],
+     ["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10", "--publish"]],
+    ids=lambda argv: argv[0],
+)
+def test_a_zenoh_port_out_of_range_is_a_usage_error_naming_the_option(argv, tmp_path, capsys,
+                                                                      monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    error = _one_line_error(capsys, [*argv, "--zenoh-port", "0"])
+    assert error == f"flutterscope {argv[0]}: error: --zenoh-port: expected an integer in " \
+        "1..65535; found 0\n"
+    assert not (tmp_path / "r.mcap").exists()
+
+
+def test_a_missing_or_malformed_zenoh_config_is_a_usage_error_naming_the_option(tmp_path,
+                                                                               capsys):
+    output = str(tmp_path / "r.mcap")
+    missing = str(tmp_path / "missing.json5")
+    error = _one_line_error(capsys, ["record", "-o", output, "--zenoh-config", missing])
+    assert error.endswith(f"--zenoh-config: zenoh config file '{missing}' does not exist\n")
+    malformed = tmp_path / "bad.json5"
+    malformed.write_text("{mode: 3")
+    error = _one_line_error(capsys, ["record", "-o", output, "--zenoh-config", str(malformed)])
+    assert f"--zenoh-config {malformed}: zenoh cannot open a session from it: " in error
+    assert ".rs:" not in error  # no Rust source locations
+
+
+def test_a_router_on_a_held_port_is_a_usage_error_naming_the_role(tmp_path, capsys):
+    port = free_port()
+    with open_session(role="router", port=port):
+        error = _one_line_error(capsys, ["record", "-o", str(tmp_path / "r.mcap"),
+                                         "--zenoh-role", "router", "--zenoh-port", str(port)])
+    assert f"cannot listen on 127.0.0.1:{port} (--zenoh-role router): " in error
+    assert "Address already in use" in error
+
+
+def test_a_port_held_by_something_that_is_not_a_router_is_a_usage_error(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        port = listener.getsockname()[1]
+        error = _one_line_error(capsys, ["record", "-o", str(tmp_path / "r.mcap"),
+                                         "--zenoh-port", str(port)])
+    assert error.endswith(f"error: 127.0.0.1:{port} is taken, but no zenoh router answers on "
+                          f"it (--zenoh-role auto, --zenoh-port {port})\n")
+
+
+def test_a_client_without_a_router_is_a_usage_error_and_leaves_the_output_alone(tmp_path,
+                                                                               capsys):
+    # zenoh 1.10 tries for CONNECT_TIMEOUT_MS (10 s), then raises ZError "Unable to connect"
+    output = tmp_path / "r.mcap"
+    output.write_bytes(b"an earlier recording")
+    port = free_port()
+    error = _one_line_error(capsys, ["record", "-o", str(output), "--zenoh-role", "client",
+                                     "--zenoh-port", str(port)])
+    assert error == (f"flutterscope record: error: no zenoh router on 127.0.0.1:{port} "
+                     "(--zenoh-role client)\n")
+    assert output.read_bytes() == b"an earlier recording"

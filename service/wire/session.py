@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -151,8 +152,50 @@ def add_publisher_arguments(parser: argparse.ArgumentParser, wait_default: float
 
 
 def session_from_arguments(args: argparse.Namespace) -> zenoh.Session:
-    """Open the session the ``--zenoh-*`` options of :func:`add_session_arguments` describe."""
-    return open_session(args.zenoh_config, role=args.zenoh_role, port=args.zenoh_port)
+    """Open the session the ``--zenoh-*`` options of :func:`add_session_arguments` describe.
+
+    Every way the options can fail (a port out of range, a config file that is missing or
+    that zenoh rejects, no router to connect to, a port a router cannot listen on) raises
+    :class:`flutterscope.cli.UsageError` naming the option, never a traceback.
+    """
+    import zenoh
+    from flutterscope.cli import UsageError
+
+    if args.zenoh_config is not None:
+        try:
+            return open_session(args.zenoh_config)
+        except FileNotFoundError as error:
+            raise UsageError(f"--zenoh-config: {error}") from None
+        except zenoh.ZError as error:
+            raise UsageError(
+                f"--zenoh-config {args.zenoh_config}: zenoh cannot open a session from it: "
+                f"{_zenoh_reason(error)}"
+            ) from None
+    role, port = args.zenoh_role, args.zenoh_port
+    try:
+        _validate_port(port)
+    except ValueError:
+        raise UsageError(f"--zenoh-port: expected an integer in 1..65535; found {port}") from None
+    try:
+        return open_session(role=role, port=port)
+    except zenoh.ZError as error:
+        # zenoh 1.10 raises ZError both for a client that found no router within
+        # CONNECT_TIMEOUT_MS ("Unable to connect to any of [...]. Timeout!") and for a
+        # router whose listener cannot bind ("Can not create a new TCP listener ...").
+        if role == "router":
+            message = (f"cannot listen on 127.0.0.1:{port} (--zenoh-role router): "
+                       f"{_zenoh_reason(error)}")
+        elif role == "auto":
+            message = (f"127.0.0.1:{port} is taken, but no zenoh router answers on it "
+                       f"(--zenoh-role auto, --zenoh-port {port})")
+        else:
+            message = f"no zenoh router on 127.0.0.1:{port} (--zenoh-role {role})"
+        raise UsageError(message) from None
+
+
+def _zenoh_reason(error: Exception) -> str:
+    """A zenoh error's text on one line, without the Rust source locations it carries."""
+    return " ".join(re.sub(r" at /\S+\.rs:\d+\.?", "", str(error)).split())
 
 
 def _validate_port(port: int) -> int:
