@@ -48,10 +48,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from flutterscope.ident.data import RunCondition
 from flutterscope.tracker import EstimateRecord, PredictionRecord, RunDescription, RunTracker
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import StreamValidator, encode, matrix
+from flutterscope.wire.codec import StreamValidator, encode, run_condition
 from flutterscope.wire.keys import (
     ALL_ALIVE,
     ALL_RUNS,
@@ -117,23 +116,15 @@ def run_channel_keys(key: str) -> tuple[str, str]:
 
 
 def run_description(info: pb.RunInfo) -> RunDescription:
-    """A tracker's :class:`RunDescription` from a validated RunInfo."""
+    """A tracker's :class:`RunDescription` from a validated RunInfo; ``ValueError`` for one
+    without a flight condition (:data:`~flutterscope.wire.codec.CONDITION_FIELDS` all 0)."""
     n_modes = len(info.modes)
     reference_frequency = np.asarray(info.reference_frequency, dtype=float)
     reference_damping = np.asarray(info.reference_damping_ratio, dtype=float)
     return RunDescription(
         run_id=info.run_id,
         modes=tuple(info.modes),
-        condition=RunCondition(
-            dynamic_pressure=info.dynamic_pressure,
-            velocity=info.velocity,
-            density=info.density,
-            reference_length=info.reference_length,
-            mass=matrix(info, "mass"),
-            damping=matrix(info, "damping"),
-            stiffness=matrix(info, "stiffness"),
-            dt=info.dt,
-        ),
+        condition=run_condition(info),
         reference_frequency=reference_frequency if reference_frequency.size == n_modes else None,
         reference_damping_ratio=reference_damping if reference_damping.size == n_modes else None,
         reference_flutter_dynamic_pressure=info.reference_flutter_dynamic_pressure

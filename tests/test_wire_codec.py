@@ -6,7 +6,15 @@ import math
 import numpy as np
 import pytest
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import StreamValidator, encode, encode_samples, make_sample, matrix
+from flutterscope.wire.codec import (
+    RejectedMessage,
+    StreamValidator,
+    encode,
+    encode_samples,
+    make_sample,
+    matrix,
+    validate_info,
+)
 from flutterscope.wire.keys import run_key
 
 N_MODES = 2
@@ -104,6 +112,45 @@ def test_info_with_inconsistent_matrix_size_names_the_field():
     validator = StreamValidator()
     info = run_info()
     del info.stiffness[-1]
+    assert validator.accept(run_key("run1", "info"), encode(info)) is None
+    assert validator.rejections == {"invalid_info": 1}
+
+
+def with_condition(dynamic_pressure=1000.0, velocity=50.0, density=0.8, reference_length=0.5,
+                   dt=0.01):
+    """run_info() at a flight condition (1000 Pa = 0.8 * 50**2 / 2)."""
+    info = run_info()
+    info.dynamic_pressure, info.velocity, info.density = dynamic_pressure, velocity, density
+    info.reference_length, info.dt = reference_length, dt
+    return info
+
+
+def test_info_with_a_flight_condition_or_none_at_all_is_accepted():
+    assert validate_info(with_condition()) is not None
+    assert validate_info(run_info()) is not None  # all four 0: none given (recorded only)
+
+
+@pytest.mark.parametrize(("fields", "message"), [
+    (dict(dt=0.0), r"RunInfo.dt: expected a finite number > 0 \[s\]; found 0.0"),
+    (dict(dt=-0.01), r"RunInfo.dt: expected a finite number > 0 \[s\]; found -0.01"),
+    # what `sim --dynamic-pressure 0` publishes: the model's velocity, density 0
+    (dict(dynamic_pressure=0.0, density=0.0),
+     r"RunInfo: RunCondition.dynamic_pressure: expected a finite number > 0 \[Pa\]; found 0.0"),
+    (dict(velocity=0.0),
+     r"RunInfo: RunCondition.velocity: expected a finite number > 0 \[m/s\]; found 0.0"),
+    (dict(density=-0.8),
+     r"RunInfo: RunCondition.density: expected a finite number > 0 \[kg/m\^3\]; found -0.8"),
+    (dict(reference_length=0.0),
+     r"RunInfo: RunCondition.reference_length: expected a finite number > 0 \[m\]; found 0.0"),
+    (dict(density=1.0), r"RunInfo: RunCondition.dynamic_pressure: expected density \* "
+                        r"velocity\*\*2 / 2 = 1250.0 \[Pa\]; found 1000.0"),
+])
+def test_info_with_a_condition_the_tracker_refuses_is_rejected_naming_the_field(fields, message):
+    info = with_condition(**fields)
+    with pytest.raises(RejectedMessage, match=message) as rejection:
+        validate_info(info)
+    assert rejection.value.reason == "invalid_info"
+    validator = StreamValidator()
     assert validator.accept(run_key("run1", "info"), encode(info)) is None
     assert validator.rejections == {"invalid_info": 1}
 

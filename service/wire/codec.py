@@ -7,8 +7,11 @@ and logged (the first few of each reason, then every 1000th); the stream goes on
 Rules, per run (``method.md`` section 1 conventions, ``schemas/flutterscope.proto``):
 
 - ``info`` first: a run's other messages are rejected (``unknown_run``) until its RunInfo
-  was accepted. A RunInfo identical to the known one is a ``duplicate_info`` (late-join
-  query answers, re-publication); a different one for the same run id starts a new run.
+  was accepted. Its ``dt`` is > 0 and its flight condition is either absent (all of
+  :data:`CONDITION_FIELDS` 0) or one :class:`~flutterscope.ident.data.RunCondition`
+  accepts (each > 0, ``dynamic_pressure = density * velocity**2 / 2``). A RunInfo
+  identical to the known one is a ``duplicate_info`` (late-join query answers,
+  re-publication); a different one for the same run id starts a new run.
 - ``sample``: ``q`` has ``n_modes`` values; ``qdot``, ``qddot``, ``force``, ``excitation``
   have ``n_modes`` or none; all finite; ``step`` strictly increasing.
 - ``estimate``: per-mode vectors of ``n_modes`` values or none; ``step`` never decreasing.
@@ -25,6 +28,8 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+from flutterscope.ident.data import RunCondition
+from flutterscope.model.statespace import validate_number
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.keys import MESSAGE_TYPES, RUN_PREFIX, parse_run_key, validate_run_id
 from google.protobuf.message import DecodeError, Message
@@ -34,7 +39,7 @@ logger = logging.getLogger(__name__)
 REJECTION_REASONS = (
     "unknown_key",  # not flutterscope/run/<run_id>/<channel>
     "malformed",  # payload is not the channel's protobuf message
-    "invalid_info",  # RunInfo inconsistent (sizes, dt, run_id)
+    "invalid_info",  # RunInfo inconsistent (sizes, dt, run_id, flight condition)
     "duplicate_info",  # RunInfo identical to the known one
     "unknown_run",  # message for a run whose RunInfo was not seen
     "wrong_length",  # vector length does not match n_modes
@@ -42,6 +47,9 @@ REJECTION_REASONS = (
     "step_not_increasing",  # step repeats or goes backwards
     "invalid_control",  # unknown Control action
 )
+#: The flight condition of a RunInfo. All four 0 (proto3's default: not set) is a run
+#: without one, which is recorded but cannot be identified.
+CONDITION_FIELDS = ("dynamic_pressure", "velocity", "density", "reference_length")
 # Log the first few rejections of each reason in full, then only every n-th, so that a
 # misbehaving source cannot flood the log.
 _LOG_FIRST = 5
@@ -207,19 +215,39 @@ def validate_info(info: pb.RunInfo) -> pb.RunInfo:
     n_modes = len(info.modes)
     if n_modes == 0:
         raise RejectedMessage("invalid_info", "RunInfo.modes: expected at least one mode, got none")
-    if not (math.isfinite(info.dt) and info.dt > 0):
-        raise RejectedMessage(
-            "invalid_info", f"RunInfo.dt: expected a finite dt > 0, got {info.dt}"
-        )
+    try:
+        validate_number(info.dt, "RunInfo.dt", "[s]")
+    except ValueError as error:
+        raise RejectedMessage("invalid_info", str(error)) from None
     for field in ("mass", "damping", "stiffness"):
         _check_vector(info, field, (n_modes * n_modes,), "RunInfo", reason="invalid_info")
     for field in ("reference_frequency", "reference_damping_ratio"):
         _check_vector(info, field, (n_modes, 0), "RunInfo", reason="invalid_info")
-    scalars = ("dynamic_pressure", "velocity", "density", "reference_length")
-    for field in scalars:
+    for field in CONDITION_FIELDS:
         if not math.isfinite(getattr(info, field)):
             raise RejectedMessage("not_finite", f"RunInfo.{field} is {getattr(info, field)}")
+    if any(getattr(info, field) for field in CONDITION_FIELDS):
+        # what the service will build of it: a condition it refuses stops here, not there
+        try:
+            run_condition(info)
+        except ValueError as error:
+            raise RejectedMessage("invalid_info", f"RunInfo: {error}") from None
     return info
+
+
+def run_condition(info: pb.RunInfo) -> RunCondition:
+    """The :class:`~flutterscope.ident.data.RunCondition` of a RunInfo with a flight
+    condition; ``ValueError`` (naming the field) for one it refuses."""
+    return RunCondition(
+        dynamic_pressure=info.dynamic_pressure,
+        velocity=info.velocity,
+        density=info.density,
+        reference_length=info.reference_length,
+        mass=matrix(info, "mass"),
+        damping=matrix(info, "damping"),
+        stiffness=matrix(info, "stiffness"),
+        dt=info.dt,
+    )
 
 
 def validate_sample(sample: pb.Sample, n_modes: int) -> pb.Sample:
