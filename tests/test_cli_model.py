@@ -132,3 +132,37 @@ def test_set_is_checked_alike_by_every_command_that_takes_a_model(command, tmp_p
     assert "--set expects KEY=VALUE; got 'mu'" in capsys.readouterr().err
     assert main([name, "typical-section", "--set", "nu=1", *options]) == 2
     assert "case 'typical-section' has no parameter 'nu'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("command", "failing_computation"),
+    [(["flutter", "typical-section"], ["--points", "1"]),
+     (["rfa", "typical-section", "--method", "pade"], ["--denominator-order", "9"])],
+    ids=["flutter", "rfa"],
+)
+@pytest.mark.parametrize(
+    ("plot", "message"),
+    [("missing/diagram.png", "folder 'missing' does not exist"),
+     ("diagram", "expected a file name ending in one of "),
+     ("diagram.xyz", "expected a file name ending in one of "),
+     (".", "expected a file name ending in one of ")],
+    ids=["no-folder", "no-suffix", "unknown-suffix", "a-folder"],
+)
+def test_a_bad_plot_path_is_a_usage_error_before_anything_is_computed(
+        command, failing_computation, plot, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # the computation would fail with its own message: the path is checked before it
+    assert main([*command, *failing_computation, "--plot", plot]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"flutterscope {command[0]}: error: --plot {plot!r}: {message}")
+    assert error.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []  # matplotlib wrote no diagram.png either
+
+
+def test_case_to_a_folder_that_does_not_exist_is_a_one_line_usage_error(tmp_path, capsys):
+    path = tmp_path / "missing" / "model.json"
+    assert main(["case", "typical-section", "-o", str(path)]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope case: error: -o {str(path)!r}: folder {str(path.parent)!r} does not "
+        "exist\n"
+    )

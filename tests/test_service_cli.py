@@ -45,3 +45,30 @@ def test_spawn_without_a_display_is_refused(capsys, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert main(["watch", "--viewer", "spawn"]) == 2
     assert "--viewer spawn needs a display" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["watch", "--viewer", "none", "--record"],
+     ["record", "-o"],
+     ["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10", "--record"],
+     ["attach", "tail", "columns.dat", "--map", "map.toml", "--record"]],
+    ids=lambda argv: argv[0],
+)
+def test_a_recording_into_a_folder_that_does_not_exist_is_one_line_before_anything_starts(
+        argv, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # port 0 would be refused too: the path is checked first, before any session
+    assert main([*argv, "missing/x.mcap", "--zenoh-port", "0"]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope {argv[0]}: error: {argv[-1]} 'missing/x.mcap': folder 'missing' does "
+        "not exist\n"
+    )
+
+
+def test_a_recording_onto_a_folder_is_a_usage_error(capsys, tmp_path):
+    assert main(["record", "-o", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope record: error: -o {str(tmp_path)!r}: expected a file name; found a "
+        "folder\n"
+    )

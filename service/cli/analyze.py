@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from flutterscope.cli import UsageError
+from flutterscope.cli.paths import check_plot_path, writing
 from flutterscope.cli.tracker_options import (
     add_tracker_arguments,
     refused_options,
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.recording.is_file():
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
     if args.plot is not None:
-        _check_plot_path(args.plot)  # before the analysis, which may take minutes
+        check_plot_path(args.plot)  # before the analysis, which may take minutes
     try:
         options, line = analysis_options(options, typed, read_settings(args.recording))
         print(line, file=sys.stderr)
@@ -116,20 +117,6 @@ def run(args: argparse.Namespace) -> int:
     return 0 if plotted else 1
 
 
-def _check_plot_path(path: Path) -> None:
-    """UsageError unless ``path`` names a file of a format matplotlib writes, in a folder
-    that exists (matplotlib would otherwise add ``.png`` to a name without a suffix)."""
-    from flutterscope.plots import figure_formats
-
-    formats = figure_formats()
-    suffix = path.suffix.lower().lstrip(".")
-    if suffix not in formats:
-        raise UsageError(f"--plot {str(path)!r}: expected a file name ending in one of "
-                         f"{', '.join('.' + name for name in formats)}")
-    if not path.parent.is_dir():
-        raise UsageError(f"--plot {str(path)!r}: folder {str(path.parent)!r} does not exist")
-
-
 def _plot(result: AnalysisResult, path: Path) -> bool:
     """Write the final prediction's diagram to ``path``; False (said on stderr) when there
     is none to draw."""
@@ -140,9 +127,7 @@ def _plot(result: AnalysisResult, path: Path) -> bool:
         return False
     from flutterscope.plots import plot_predicted_diagram
 
-    try:
+    with writing(path, "--plot"):  # e.g. no permission to write there
         plot_predicted_diagram(final, result.run, path)
-    except OSError as error:  # e.g. no permission to write there
-        raise UsageError(f"cannot write {path}: {error}") from None
     print(f"analyze: wrote {path}", file=sys.stderr)
     return True

@@ -76,6 +76,10 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flutterscope.cli.paths import check_output_path
+
+    if args.record:
+        check_output_path(args.record, "--record")  # before waiting for the solver
     for name in ("idle_timeout", "poll_interval"):
         if not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be > 0; got {getattr(args, name)}")

@@ -31,13 +31,16 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
 
 def run(args) -> int:
     from flutterscope.cli import UsageError
+    from flutterscope.cli.paths import check_output_path, writing
     from flutterscope.model.cases import build_case
     from flutterscope.model.modelfile import save_model
 
+    check_output_path(args.output, "-o")
     try:
         model = build_case(args.name, parse_overrides(args.overrides))
     except ValueError as error:
         raise UsageError(str(error)) from None
-    save_model(model, args.output)
+    with writing(args.output, "-o"):
+        save_model(model, args.output)
     print(f"wrote {args.output}: {model.name}")
     return 0

@@ -88,10 +88,13 @@ def run(args) -> int:
     import json
 
     from flutterscope.cli import UsageError
+    from flutterscope.cli.paths import check_plot_path, writing
     from flutterscope.model.analysis import diagram_report, flutter_analysis
     from tqdm import tqdm
 
     model = resolve_model(args.model, args.overrides)
+    if args.plot:
+        check_plot_path(args.plot)  # before the sweep, which may take minutes
     if (args.start is None) != (args.stop is None):
         raise UsageError("--from and --to go together: give both or neither")
     index = 0 if args.sweep == "velocity" else 1
@@ -111,8 +114,9 @@ def run(args) -> int:
     if args.plot:
         from flutterscope.plots import plot_flutter_diagram
 
-        plot_flutter_diagram(diagram, args.plot, sweep=args.sweep, mode_names=model.modes,
-                             title=f"{model.name}\n{args.method}, {args.sweep} sweep")
+        with writing(args.plot, "--plot"):
+            plot_flutter_diagram(diagram, args.plot, sweep=args.sweep, mode_names=model.modes,
+                                 title=f"{model.name}\n{args.method}, {args.sweep} sweep")
     if args.json:
         print(json.dumps(diagram_report(diagram, method=args.method, sweep=args.sweep)))
     else:

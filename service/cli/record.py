@@ -33,6 +33,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
+    from flutterscope.cli.paths import check_output_path
     from flutterscope.recorder import record
     from flutterscope.recording import FLUSH_MESSAGES, FLUSH_SECONDS, RecordingWriter
     from flutterscope.wire.keys import ALL_RUNS
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
     ready = threading.Event()
+    check_output_path(args.output, "-o")
     # The session first: opening the writer truncates the file, and a session that cannot
     # open must leave an earlier recording of the same name as it was.
     with session_from_arguments(args) as session:

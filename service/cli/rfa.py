@@ -27,9 +27,12 @@ def run(args) -> int:
     import numpy as np
     from flutterscope.cli import UsageError
     from flutterscope.cli.flutter import resolve_model
+    from flutterscope.cli.paths import check_plot_path, writing
     from flutterscope.model.rfa import fit_pade, fit_roger
 
     model = resolve_model(args.model)
+    if args.plot:
+        check_plot_path(args.plot)  # before the fit
     try:
         if args.method == "roger":
             fit = fit_roger(model.gaf, lags=args.lags)
@@ -48,6 +51,7 @@ def run(args) -> int:
     if args.plot:
         from flutterscope.plots import plot_rational_fit
 
-        plot_rational_fit(fit, args.plot, mode_names=model.modes)
+        with writing(args.plot, "--plot"):
+            plot_rational_fit(fit, args.plot, mode_names=model.modes)
         print(f"wrote {args.plot}")
     return 0

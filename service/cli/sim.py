@@ -104,10 +104,13 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.simulation_run import SimulationRun
     from flutterscope.cli.flutter import resolve_model
+    from flutterscope.cli.paths import check_output_path
     from flutterscope.model.statespace import validate_number
 
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
+    if args.record is not None:
+        check_output_path(args.record, "--record")
     if args.pace is not None:
         if not args.publish:
             raise UsageError(f"--pace goes with --publish; got --pace {args.pace} without it")
@@ -152,6 +155,7 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
     import contextlib
 
     from flutterscope.adapters.simulation_run import stream_run
+    from flutterscope.cli.paths import writing
     from flutterscope.recording import RecordingWriter
 
     info = simulation_run.info
@@ -167,9 +171,10 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
             publisher = stack.enter_context(
                 RunPublisher(info, session=session, wait_for_subscriber=args.wait_for_subscriber)
             )
-        writer = (
-            stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
-        )
+        writer = None
+        if args.record is not None:
+            with writing(args.record, "--record"):
+                writer = stack.enter_context(RecordingWriter(args.record))
         return stream_run(simulation_run, writer=writer, publisher=publisher, pace=args.pace)
 
 

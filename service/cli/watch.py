@@ -11,6 +11,7 @@ import threading
 from pathlib import Path
 
 from flutterscope.cli import UsageError
+from flutterscope.cli.paths import check_output_path, writing
 from flutterscope.cli.tracker_options import (
     add_tracker_arguments,
     settings_message,
@@ -90,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
     options = tracker_options(args)
     if args.exit_after_runs is not None and args.exit_after_runs < 1:
         raise UsageError(f"--exit-after-runs must be >= 1; got {args.exit_after_runs}")
+    if args.record is not None:
+        check_output_path(args.record, "--record")
     view = open_view(args.viewer, args.viewer_port)
     stop = threading.Event()
     for signal_number in (signal.SIGINT, signal.SIGTERM):
@@ -105,10 +108,10 @@ def run(args: argparse.Namespace) -> int:
 
     with contextlib.ExitStack() as stack:
         session = stack.enter_context(session_from_arguments(args))
-        recorder = (
-            stack.enter_context(RecordingWriter(args.record)) if args.record is not None else None
-        )
-        if recorder is not None:
+        recorder = None
+        if args.record is not None:
+            with writing(args.record, "--record"):
+                recorder = stack.enter_context(RecordingWriter(args.record))
             # first in the file, so that ``analyze`` repeats this service's predictions
             recorder.write_settings(settings_message(options))
         stack.callback(view.close)

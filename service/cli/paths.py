@@ -1,0 +1,51 @@
+"""Checks of the files a command writes, made before it computes or connects anything, so
+that a bad path costs a one-line usage error instead of a traceback after minutes of work."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
+
+from flutterscope.cli import UsageError
+
+
+def check_output_path(path: str | Path, option: str) -> Path:
+    """``path`` as a Path; UsageError unless it names a file in a folder that exists.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file the command will write (created or replaced).
+    option : str
+        The option that gave it, e.g. ``'--record'``, named in the message.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"{option} {str(path)!r}: expected a file name; found a folder")
+    if not path.parent.is_dir():
+        raise UsageError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
+    return path
+
+
+def check_plot_path(path: str | Path, option: str = "--plot") -> Path:
+    """:func:`check_output_path` for a figure, whose suffix must also be one matplotlib
+    writes (given none, matplotlib would add ``.png`` and the command report another name)."""
+    from flutterscope.plots import figure_formats
+
+    path = Path(path)
+    formats = figure_formats()
+    if path.suffix.lower().lstrip(".") not in formats:
+        raise UsageError(f"{option} {str(path)!r}: expected a file name ending in one of "
+                         f"{', '.join('.' + name for name in formats)}")
+    return check_output_path(path, option)
+
+
+@contextlib.contextmanager
+def writing(path: str | Path, option: str) -> Iterator[None]:
+    """Turn an OSError while writing ``path`` (no permission, disk full) into a UsageError."""
+    try:
+        yield
+    except OSError as error:
+        raise UsageError(f"{option} {str(path)!r}: cannot write it: "
+                         f"{error.strerror or error}") from None
