@@ -72,3 +72,28 @@ def test_a_recording_onto_a_folder_is_a_usage_error(capsys, tmp_path):
         f"flutterscope record: error: -o {str(tmp_path)!r}: expected a file name; found a "
         "folder\n"
     )
+
+
+def _processes_serving_on(port: int) -> list[str]:
+    """Command lines of this machine's processes that serve rerun on ``port``."""
+    from pathlib import Path
+
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            arguments = cmdline.read_bytes().split(b"\0")
+        except OSError:  # the process ended meanwhile
+            continue
+        if b"--serve-grpc" in arguments and str(port).encode() in arguments:
+            found.append(b" ".join(arguments).decode(errors="replace"))
+    return found
+
+
+def test_a_watch_that_fails_after_serving_its_viewer_stops_the_server(capsys):
+    from flutterscope.wire.session import free_port
+
+    viewer_port = free_port()
+    assert main(["watch", "--viewer", "serve", "--viewer-port", str(viewer_port),
+                 "--zenoh-port", "0"]) == 2
+    assert "--zenoh-port: expected an integer in 1..65535; found 0" in capsys.readouterr().err
+    assert _processes_serving_on(viewer_port) == []

@@ -100,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_system(simulation, directory: Path, args, options: dict) -> dict:
     """Router, service, recorder and view in this process; the simulation in a thread."""
+    import contextlib
+
     from flutterscope.cli.watch import open_view
     from flutterscope.recording import RecordingWriter
     from flutterscope.watch import WatchService
@@ -107,8 +109,6 @@ def _run_system(simulation, directory: Path, args, options: dict) -> dict:
     from tqdm import tqdm
 
     port = free_port()
-    view = open_view(args.viewer, None, save_path=directory / "view.rrd")
-    progress = tqdm(total=args.max_steps, unit="step", desc="identified", leave=True)
     published = {"steps": 0, "stopped": False, "error": None}
 
     def on_samples(run_id, last_step, n_samples) -> None:
@@ -126,23 +126,25 @@ def _run_system(simulation, directory: Path, args, options: dict) -> dict:
                 text += f" +-{50 * (interval[1] - interval[0]) / flutter:.2g} %"
         progress.set_postfix_str(text + (", converged" if record.converged else ""))
 
-    with open_session(role="router", port=port) as session, \
-            RecordingWriter(directory / "recording.mcap") as recorder:
+    with contextlib.ExitStack() as stack:
+        view = open_view(args.viewer, None, save_path=directory / "view.rrd")
+        # closed however the rest fails: a served viewer would outlive us, holding its port
+        stack.callback(view.close)
+        progress = tqdm(total=args.max_steps, unit="step", desc="identified", leave=True)
+        stack.callback(progress.close)
+        session = stack.enter_context(open_session(role="router", port=port))
+        recorder = stack.enter_context(RecordingWriter(directory / "recording.mcap"))
         recorder.write_settings(settings_message(options))  # as watch --record: for analyze
-        try:
-            with WatchService(session, tracker_options=options, view=view,
-                              recorder=recorder, on_record=on_record, on_samples=on_samples,
-                              source="flutterscope demo") as service:
-                thread = threading.Thread(
-                    target=_simulate, args=(simulation, port, args.pace, published), daemon=True
-                )
-                thread.start()
-                service.run(threading.Event(),
-                            until=lambda: simulation.info.run_id in service.finished)
-                thread.join(30)
-        finally:
-            progress.close()
-            view.close()
+        service = stack.enter_context(
+            WatchService(session, tracker_options=options, view=view, recorder=recorder,
+                         on_record=on_record, on_samples=on_samples, source="flutterscope demo")
+        )
+        thread = threading.Thread(
+            target=_simulate, args=(simulation, port, args.pace, published), daemon=True
+        )
+        thread.start()
+        service.run(threading.Event(), until=lambda: simulation.info.run_id in service.finished)
+        thread.join(30)
     if published["error"] is not None:
         raise published["error"]
     return {"tracker": service.finished[simulation.info.run_id], **published}

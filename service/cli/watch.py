@@ -93,7 +93,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--exit-after-runs must be >= 1; got {args.exit_after_runs}")
     if args.record is not None:
         check_output_path(args.record, "--record")
-    view = open_view(args.viewer, args.viewer_port)
     stop = threading.Event()
     for signal_number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signal_number, lambda *_: stop.set())
@@ -107,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
               + (" converged" if record.converged else ""), flush=True)
 
     with contextlib.ExitStack() as stack:
+        view = open_view(args.viewer, args.viewer_port)
+        # closed however the rest fails: a served viewer would outlive us, holding its port
+        stack.callback(view.close)
         session = stack.enter_context(session_from_arguments(args))
         recorder = None
         if args.record is not None:
@@ -114,7 +116,6 @@ def run(args: argparse.Namespace) -> int:
                 recorder = stack.enter_context(RecordingWriter(args.record))
             # first in the file, so that ``analyze`` repeats this service's predictions
             recorder.write_settings(settings_message(options))
-        stack.callback(view.close)
         try:
             service = stack.enter_context(
                 WatchService(session, key=args.key, tracker_options=options,
