@@ -70,3 +70,36 @@ def test_analyze_repeats_a_demo_with_fixed_roots_from_its_recorded_settings(tmp_
     assert main(["analyze", str(path), "--json"]) == 0
     flutter = json.loads(capsys.readouterr().out)["flutter"]
     assert flutter["dynamic_pressure"] == live.flutter_dynamic_pressure
+
+
+def test_a_simulation_that_dies_before_announcing_its_run_ends_the_wait_with_its_error(
+        tmp_path):
+    import argparse
+    import threading
+
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.cli import demo
+    from flutterscope.cli.tracker_options import tracker_options
+    from flutterscope.model.cases import build_case
+    from flutterscope.model.rfa import fit_roger
+
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    aerodynamics = fit_roger(model.gaf, lags=list(demo.JONES_LAGS)).aerodynamics
+    simulation = SimulationRun(
+        model, aerodynamics,
+        SimulationSettings(dynamic_pressure=0.1 * model.dynamic_pressure, n_steps=100),
+        run_id="dies",
+    )
+    simulation.info.dt = -1.0  # the publisher refuses this RunInfo before announcing the run
+    args = argparse.Namespace(viewer="none", max_steps=100, pace=1000.0)
+    outcome = {}
+    waiting = threading.Thread(
+        target=lambda: outcome.update(demo._run_system(
+            simulation, tmp_path, args, tracker_options(argparse.Namespace()))),
+        daemon=True,
+    )
+    waiting.start()
+    waiting.join(60)  # it waited for good before
+    assert not waiting.is_alive()
+    assert outcome["tracker"] is None and outcome["steps"] == 0
+    assert "RunInfo.dt: expected a finite number > 0 [s]; found -1.0" in str(outcome["error"])

@@ -11,6 +11,7 @@ pressure and the steps used, and leaves ``runs/<run_id>/`` with ``recording.mcap
 from __future__ import annotations
 
 import argparse
+import sys
 import threading
 import time
 from pathlib import Path
@@ -83,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
           f" ({100 * args.fraction:.0f} % of the exact flutter {exact_flutter:.6g} Pa), "
           f"dt {simulation.dt:.4g} s, limit {args.max_steps} steps", flush=True)
     outcome = _run_system(simulation, directory, args, options)
+    if outcome["error"] is not None:
+        error = outcome["error"]
+        print(f"flutterscope demo: the simulation failed: {type(error).__name__}: {error}",
+              file=sys.stderr)
+        return 1
     tracker = outcome["tracker"]
     final = tracker.latest_prediction_
     _print_table(final, exact_flutter, pk, outcome, args.max_steps, tracker)
@@ -143,11 +149,16 @@ def _run_system(simulation, directory: Path, args, options: dict) -> dict:
             target=_simulate, args=(simulation, port, args.pace, published), daemon=True
         )
         thread.start()
-        service.run(threading.Event(), until=lambda: simulation.info.run_id in service.finished)
+
+        def done() -> bool:
+            # A simulation that died before announcing its run never finishes one: its
+            # error ends the wait too.
+            failed = not thread.is_alive() and published["error"] is not None
+            return failed or simulation.info.run_id in service.finished
+
+        service.run(threading.Event(), until=done)
         thread.join(30)
-    if published["error"] is not None:
-        raise published["error"]
-    return {"tracker": service.finished[simulation.info.run_id], **published}
+    return {"tracker": service.finished.get(simulation.info.run_id), **published}
 
 
 def _simulate(simulation, port: int, pace: float, published: dict) -> None:
