@@ -136,7 +136,7 @@ def test_set_is_checked_alike_by_every_command_that_takes_a_model(command, tmp_p
 
 @pytest.mark.parametrize(
     ("command", "failing_computation"),
-    [(["flutter", "typical-section"], ["--points", "1"]),
+    [(["flutter", "typical-section"], ["--from", "-1", "--to", "1"]),
      (["rfa", "typical-section", "--method", "pade"], ["--denominator-order", "9"])],
     ids=["flutter", "rfa"],
 )

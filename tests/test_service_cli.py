@@ -97,3 +97,22 @@ def test_a_watch_that_fails_after_serving_its_viewer_stops_the_server(capsys):
                  "--zenoh-port", "0"]) == 2
     assert "--zenoh-port: expected an integer in 1..65535; found 0" in capsys.readouterr().err
     assert _processes_serving_on(viewer_port) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [(["demo", "--max-steps", "999"], "--max-steps: expected an integer >= 1000; found 999"),
+     (["demo", "--pace", "0"], "--pace: expected a number > 0 [steps/s]; found 0.0"),
+     (["demo", "--pace", "nan"], "--pace: expected a number > 0 [steps/s]; found nan"),
+     (["flutter", "typical-section", "--points", "1"],
+      "--points: expected an integer >= 2; found 1"),
+     (["replay", __file__, "--speed", "-2", "--zenoh-port", "0"],
+      "--speed: expected a number > 0 (or --fast for no pacing); found -2.0")],
+    ids=["max-steps", "pace", "pace-nan", "points", "speed"],
+)
+def test_a_bad_number_is_a_usage_error_naming_its_option_and_value(argv, message, capsys,
+                                                                   tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"flutterscope {argv[0]}: error: {message}\n"
+    assert list(tmp_path.iterdir()) == []  # demo made no runs/ folder

@@ -60,8 +60,10 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 < args.fraction < 1:
         raise UsageError(f"--fraction must be in (0, 1); got {args.fraction}")
-    if args.max_steps < 1000 or args.pace <= 0:
-        raise UsageError("--max-steps must be >= 1000 and --pace > 0")
+    if args.max_steps < 1000:
+        raise UsageError(f"--max-steps: expected an integer >= 1000; found {args.max_steps}")
+    if not args.pace > 0:
+        raise UsageError(f"--pace: expected a number > 0 [steps/s]; found {args.pace}")
     # The service's defaults but the roots: the whole set is recorded for `analyze`.
     options = tracker_options(args)
     model = build_case("typical-section", {"theodorsen": "jones"})

@@ -95,6 +95,8 @@ def run(args) -> int:
     model = resolve_model(args.model, args.overrides)
     if args.plot:
         check_plot_path(args.plot)  # before the sweep, which may take minutes
+    if args.points < 2:  # flutter_analysis's own check, in the option's words
+        raise UsageError(f"--points: expected an integer >= 2; found {args.points}")
     if (args.start is None) != (args.stop is None):
         raise UsageError("--from and --to go together: give both or neither")
     index = 0 if args.sweep == "velocity" else 1

@@ -35,6 +35,9 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.recording.is_file():
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    if not args.fast and not args.speed > 0:  # replay()'s own check, in the options' words
+        raise UsageError(f"--speed: expected a number > 0 (or --fast for no pacing); "
+                         f"found {args.speed}")
     with session_from_arguments(args) as session:
         try:
             result = replay(
