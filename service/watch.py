@@ -24,6 +24,12 @@ the service publishes ``Control: STOP`` with the reason, once. A run whose token
 gets a last prediction and is forgotten, once ``LEAVE_QUIET`` s passed without a sample of
 it (its last samples can arrive after the token's DELETE).
 
+A run whose tracker fails (its RunInfo's structure is singular, its samples change shape,
+predict raises: ``ValueError``, ``numpy.linalg.LinAlgError``) is dropped with a warning
+naming it and why, as if it had left; every other run goes on. From then on its samples
+are still validated and recorded but go to no tracker, and no info is fetched for it, until
+a different RunInfo starts its id afresh.
+
 Every second the live tokens are also queried (reconciliation, also without waiting), to
 catch a join or leave the liveliness subscriber missed. An empty or partial reply cannot
 end a run the subscriber holds as declared (its token seen, no DELETE since): such a run
@@ -85,6 +91,9 @@ RECONCILE_TIMEOUT = 1.0
 UNDECLARED_AFTER = 10.0
 # A run whose token went away leaves after this long without a sample of it [s].
 LEAVE_QUIET = 0.5
+# What one run's tracker can raise on that run's own numbers (a singular structure, samples
+# that change shape, a failing eigenproblem): such a run is dropped, not the service.
+RUN_ERRORS = (ValueError, np.linalg.LinAlgError)
 
 
 def _run_id_of(key: str) -> str:
@@ -241,6 +250,8 @@ class WatchService:
         The runs followed now.
     finished : dict of str to RunTracker
         Runs that left, with their trackers (their last predictions).
+    dropped : dict of str to str
+        Runs whose tracker failed, with what failed and why (see the module docstring).
     validator : StreamValidator
         Its ``rejections`` count every rejected message by reason.
     held_samples : dict of str to int
@@ -278,6 +289,7 @@ class WatchService:
         self.subscriber_capacity = subscriber_capacity
         self.runs: dict[str, _FollowedRun] = {}
         self.finished: dict[str, RunTracker] = {}
+        self.dropped: dict[str, str] = {}
         self.validator = StreamValidator()
         # Filled by zenoh callbacks, emptied by the service thread: (kind, run_id, *data).
         self._events: queue.SimpleQueue = queue.SimpleQueue()
@@ -411,7 +423,7 @@ class WatchService:
         subscriber does not hold its token declared, or its token has been missing for
         ``UNDECLARED_AFTER`` s (see the module docstring)."""
         now = time.monotonic()
-        for run_id in alive - set(self.runs):
+        for run_id in alive - set(self.runs) - set(self.dropped):
             self._events.put(("join", run_id))
         for run_id, run in self.runs.items():
             quiet = run.tracker.n_samples_ == run.samples_at_reconcile
@@ -447,7 +459,7 @@ class WatchService:
                 self._tokens.add(run_id)
                 if run is not None:
                     run.leaving = None  # its token is back (e.g. its session reconnected)
-                elif self._selects(run_id):
+                elif run_id not in self.dropped and self._selects(run_id):
                     self._fetch_info(run_id)
             elif kind == "leave":
                 self._tokens.discard(run_id)
@@ -505,7 +517,13 @@ class WatchService:
         return True
 
     def _join(self, info: pb.RunInfo) -> None:
-        run = _FollowedRun(info, RunTracker(run_description(info), **self.tracker_options))
+        self.dropped.pop(info.run_id, None)  # a different RunInfo starts a dropped id afresh
+        try:
+            tracker = RunTracker(run_description(info), **self.tracker_options)
+        except RUN_ERRORS as error:
+            self._drop(info.run_id, "building its tracker", error)
+            return
+        run = _FollowedRun(info, tracker)
         self.runs[info.run_id] = run
         description = run.tracker.run
         logger.info("following run %r (%d modes)", info.run_id, description.n_modes)
@@ -520,9 +538,14 @@ class WatchService:
         self._handle_batch(self._held.pop(info.run_id, []))
 
     def _leave(self, run_id: str) -> None:
-        run = self.runs.pop(run_id)
+        run = self.runs[run_id]
         previous = run.tracker.latest_prediction_
-        final = run.tracker.finish()
+        try:
+            final = run.tracker.finish()
+        except RUN_ERRORS as error:
+            self._drop(run_id, "its last prediction", error)
+            return
+        del self.runs[run_id]
         if final is not None and final is not previous:
             self._emit(run_id, run, [final])  # the prediction from every sample of the run
         if final is not None:
@@ -533,13 +556,28 @@ class WatchService:
         self.finished[run_id] = run.tracker
         logger.info("run %r left after %d samples", run_id, run.tracker.n_samples_)
 
+    def _drop(self, run_id: str, what: str, error: Exception) -> None:
+        """The run's tracker failed at ``what``: warn, and let the run go without a last
+        prediction (its tracker cannot give one) and no more samples."""
+        logger.warning("run %r dropped: %s failed: %s: %s", run_id, what,
+                       type(error).__name__, error)
+        run = self.runs.pop(run_id, None)
+        if run is not None:
+            for publisher in run.publishers.values():
+                publisher.undeclare()
+        self._held.pop(run_id, None)
+        self.dropped[run_id] = f"{what} failed: {type(error).__name__}: {error}"
+
     # ------------------------------------------------------------------ messages
 
     def _accept(self, key: str, payload: bytes):
         if key.endswith("/info"):
-            known = self.runs.get(_run_id_of(key))
+            run_id = _run_id_of(key)
+            known = self.runs.get(run_id)
             if known is not None and encode(known.info) == payload:
                 return None  # the same RunInfo published and fetched: nothing new, no error
+            if run_id in self.dropped and encode(self.validator.runs[run_id]) == payload:
+                return None  # the RunInfo its tracker failed on, again
         accepted = self.validator.accept(key, payload)
         if accepted is None:
             return None
@@ -557,12 +595,14 @@ class WatchService:
         samples: dict[str, list[pb.Sample]] = {}
         for key, payload in batch:
             run_id = _run_id_of(key)
-            if run_id not in self.runs and key.endswith("/sample") and self._hold(
-                run_id, key, payload
-            ):
+            if run_id not in self.runs and run_id not in self.dropped \
+                    and key.endswith("/sample") and self._hold(run_id, key, payload):
                 continue
             accepted = self._accept(key, payload)
-            if accepted is not None and accepted.channel == "sample":
+            # A sample of a dropped run, or a late one of a run that left with no info to be
+            # had, is accepted (and recorded) but has no tracker to go to.
+            if accepted is not None and accepted.channel == "sample" \
+                    and accepted.run_id in self.runs:
                 samples.setdefault(accepted.run_id, []).append(accepted.message)
         for run_id, messages in samples.items():
             self._feed(run_id, messages)
@@ -584,7 +624,12 @@ class WatchService:
     def _feed(self, run_id: str, messages: list[pb.Sample]) -> None:
         run = self.runs[run_id]
         block = sample_block(messages, run.tracker.run.n_modes)
-        records = run.tracker.add_samples(**block)
+        try:
+            records = run.tracker.add_samples(**block)
+        except RUN_ERRORS as error:
+            self._drop(run_id, f"taking its samples up to step {int(block['step'][-1])}",
+                       error)
+            return
         if self.on_samples is not None:
             self.on_samples(run_id, int(block["step"][-1]), len(messages))
         if self.view is not None:

@@ -1,18 +1,20 @@
 """The online service over real zenoh sessions on loopback: follow, predict, stop, late join,
-eight runs at once."""
+eight runs at once, a run whose tracker fails dropped while the others go on."""
 
+import logging
 import threading
 import time
 
+import numpy as np
 import pytest
 from flutterscope.adapters.publisher import RunPublisher
 from flutterscope.adapters.simulation_run import encoded_samples
 from flutterscope.watch import WatchService
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import encode, make_sample
+from flutterscope.wire.codec import encode, encode_samples, make_sample
 from flutterscope.wire.keys import alive_key, run_key
 from flutterscope.wire.session import free_port, open_session
-from service_runs import Observer, PublishedRun, jones_run, serve_until
+from service_runs import Observer, PublishedRun, SimulatedRun, jones_run, serve_until
 
 TRACKING = dict(predict_every=500, estimate_every=250, window=3)
 
@@ -240,3 +242,83 @@ def test_a_stalled_run_keeps_its_tracker_through_misleading_liveliness(mislead):
     assert solver.error is None
     assert service.finished["stalling"] is tracker  # the same tracker, never re-joined
     assert (tracker.n_samples_, tracker.n_gaps_, tracker.last_step_) == (1200, 0, 1199)
+
+
+class ShapeChangingSolver(threading.Thread):
+    """A solver whose samples carry ``qddot`` until ``HALF`` and then stop carrying it: the
+    tracker built for accelerations cannot take them (ValueError). The second half waits
+    for ``taken`` (the service took the first), so that no batch mixes the two."""
+
+    HALF = 600
+
+    def __init__(self, run, port):
+        super().__init__(daemon=True)
+        self.info, self.port, self.trajectory = run.info, port, run.trajectory
+        self.taken = threading.Event()
+        self.error = None
+
+    def run(self):
+        t, half = self.trajectory, self.HALF
+        time_of = self.info.dt * np.arange(t.n_steps)
+        none = np.zeros((t.n_steps, 0))
+        with_acceleration = encode_samples(0, time_of[:half], (
+            t.q[:half], t.qdot[:half], t.qddot[:half], t.force[:half], none[:half]))
+        without = encode_samples(half, time_of[half:], (
+            t.q[half:], t.qdot[half:], none[half:], t.force[half:], none[half:]))
+        try:
+            with RunPublisher(self.info, role="client", port=self.port) as publisher:
+                StallingSolver.publish(publisher, with_acceleration)
+                self.taken.wait(30)
+                StallingSolver.publish(publisher, without)
+        except Exception as error:  # reported by the test
+            self.error = error
+
+
+def test_a_run_whose_tracker_fails_is_dropped_and_every_other_run_goes_on(caplog):
+    healthy = jones_run(run_id="healthy", n_steps=3000)
+    singular_info = pb.RunInfo()
+    singular_info.CopyFrom(jones_run(run_id="singular", n_steps=1200).info)
+    singular_info.mass[:] = [0.0] * 4  # finite, so the wire lets it through; no inverse
+    singular = SimulatedRun(singular_info, healthy.exact_flutter_dynamic_pressure,
+                            jones_run(run_id="singular", n_steps=1200).trajectory)
+    changing = ShapeChangingSolver(jones_run(run_id="changing", n_steps=1200), None)
+    windless = pb.RunInfo()  # what `sim --dynamic-pressure 0` would publish: the wire refuses
+    windless.CopyFrom(jones_run(run_id="windless", n_steps=1200).info)
+    windless.dynamic_pressure = windless.density = 0.0
+    port = free_port()
+    changing.port = port
+    with caplog.at_level(logging.WARNING, logger="flutterscope.watch"), \
+            open_session(role="router", port=port) as session, \
+            open_session(role="client", port=port) as other, \
+            WatchService(session, stop_when="never",
+                         tracker_options=dict(predict_every=1000)) as service:
+        publishers = [PublishedRun(run, port, pace=2000.0) for run in (healthy, singular)]
+        for thread in (*publishers, changing):
+            thread.start()
+        other.put(run_key("windless", "info"), encode(windless))
+        serve_until(service, lambda: "changing" in service.runs
+                    and service.runs["changing"].tracker.n_samples_ == changing.HALF)
+        changing.taken.set()
+        serve_until(service, lambda: "healthy" in service.finished
+                    and {"singular", "changing"} <= set(service.dropped))
+        for thread in (*publishers, changing):
+            thread.join(10)
+        assert service.poll() >= 0 and not service.runs  # still serving, nothing left over
+    assert all(thread.error is None for thread in (*publishers, changing))
+    tracker = service.finished["healthy"]
+    assert (tracker.n_samples_, tracker.n_gaps_, tracker.last_step_) == (3000, 0, 2999)
+    assert tracker.latest_prediction_.flutter_dynamic_pressure == pytest.approx(
+        healthy.exact_flutter_dynamic_pressure, rel=0.01)
+    assert set(service.finished) == {"healthy"}
+    assert service.dropped["singular"] == "building its tracker failed: LinAlgError: " \
+                                          "Singular matrix"
+    assert service.dropped["changing"].startswith(
+        "taking its samples up to step 1199 failed: ValueError: RationalModel with "
+        "use_acceleration=True needs Samples.qddot")
+    warnings = [record.getMessage() for record in caplog.records
+                if record.levelno == logging.WARNING and "dropped" in record.getMessage()]
+    assert sorted(warnings) == [f"run {run_id!r} dropped: {service.dropped[run_id]}"
+                                for run_id in ("changing", "singular")]
+    assert service.validator.rejections["invalid_info"] == 1 and "windless" not in service.runs
+    # the dropped runs' samples were still accepted (recorded), only no tracker took them
+    assert set(service.validator.rejections) <= {"invalid_info", "duplicate_info"}
