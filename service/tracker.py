@@ -267,9 +267,9 @@ class RunTracker:
     estimate_every : int, default 250
         Samples between two estimates of the current modes.
     grid_points : int, default 41
-        Points of the dynamic-pressure grid of the flutter diagram.
+        Points of the dynamic-pressure grid of the flutter diagram, >= 2.
     grid_max_ratio : float, default 4.0
-        The grid spans ``[0, grid_max_ratio * run dynamic pressure]``.
+        The grid spans ``[0, grid_max_ratio * run dynamic pressure]``; finite, > 0 [-].
     tolerance, window
         Of the :class:`~flutterscope.monitor.ConvergenceMonitor`.
 
@@ -304,7 +304,10 @@ class RunTracker:
     ) -> None:
         predict_every = validate_count(predict_every, "predict_every")
         estimate_every = validate_count(estimate_every, "estimate_every")
-        grid_points = validate_count(grid_points, "grid_points")
+        # predict needs a strictly increasing grid of two points at least
+        grid_points = validate_count(grid_points, "grid_points", minimum=2)
+        grid_max_ratio = validate_number(grid_max_ratio, "grid_max_ratio",
+                                         "[-] (times the run's dynamic pressure)")
         if model not in MODEL_NAMES:
             raise ValueError(
                 f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."

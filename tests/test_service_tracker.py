@@ -124,8 +124,22 @@ def test_unknown_model_and_bad_cadence_are_rejected_with_the_allowed_values():
         RunTracker(run_description(info), model="arx")
     with pytest.raises(ValueError, match=r"predict_every: expected an integer >= 1; found 0"):
         RunTracker(run_description(info), predict_every=0)
-    with pytest.raises(ValueError, match=r"grid_points: expected an integer >= 1; found True"):
+    with pytest.raises(ValueError, match=r"grid_points: expected an integer >= 2; found True"):
         RunTracker(run_description(info), grid_points=True)
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    # predict needs two grid points at least
+    (dict(grid_points=1), r"grid_points: expected an integer >= 2; found 1"),
+    (dict(grid_max_ratio=0.0), r"grid_max_ratio: expected a finite number > 0 \[-\] \(times "
+                               r"the run's dynamic pressure\); found 0.0"),
+    (dict(grid_max_ratio=-4.0), r"grid_max_ratio: expected a finite number > 0 .*; found -4.0"),
+    (dict(grid_max_ratio=float("inf")), r"grid_max_ratio: expected a finite number > 0 .*; "
+                                        r"found inf"),
+])
+def test_a_grid_predict_cannot_use_is_rejected_when_the_tracker_is_built(options, message):
+    with pytest.raises(ValueError, match=message):
+        RunTracker(run_description(jones_run().info), **options)
 
 
 def test_fixed_lags_keep_the_given_roots_where_the_default_estimates_them(fed_at_once):
