@@ -2,6 +2,7 @@
 
 import re
 
+import pytest
 from flutterscope.cli import main
 from flutterscope.recording import RecordingWriter
 from flutterscope.wire import flutterscope_pb2 as pb
@@ -105,3 +106,23 @@ def test_a_record_whose_session_cannot_open_leaves_an_existing_file_untouched(tm
         assert main(["record", "-o", str(path), "--zenoh-role", "router",
                      "--zenoh-port", str(port)]) == 2
     assert path.read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [(["--key", "foo/**"], "--key: The key must be flutterscope/run/<run id or *>/<channel or "
+                           "*>. Got 'foo/**' instead."),
+     (["--key", "flutterscope/run/*/samples"],
+      "--key 'flutterscope/run/*/samples': expected a channel of * or one of info, sample, "
+      "estimate, prediction, control; found 'samples'"),
+     (["--duration", "-1"], "--duration: expected a number > 0 [s]; found -1.0"),
+     (["--duration", "0"], "--duration: expected a number > 0 [s]; found 0.0")],
+    ids=["not-a-run-key", "no-such-channel", "negative-duration", "zero-duration"],
+)
+def test_a_record_that_would_record_nothing_is_a_usage_error(options, message, tmp_path,
+                                                             capsys):
+    output = tmp_path / "r.mcap"
+    # port 0 would be refused too: these are checked first, before any session
+    assert main(["record", "-o", str(output), *options, "--zenoh-port", "0"]) == 2
+    assert capsys.readouterr().err == f"flutterscope record: error: {message}\n"
+    assert not output.exists()

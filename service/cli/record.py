@@ -39,12 +39,15 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.wire.keys import ALL_RUNS
     from flutterscope.wire.session import session_from_arguments
 
+    check_output_path(args.output, "-o")
+    key = _checked_key(args.key or ALL_RUNS)
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration: expected a number > 0 [s]; found {args.duration}")
     stop = threading.Event()
     # SIGTERM and Ctrl-C end the recording cleanly: the file gets its summary and index.
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
     ready = threading.Event()
-    check_output_path(args.output, "-o")
     # The session first: opening the writer truncates the file, and a session that cannot
     # open must leave an earlier recording of the same name as it was.
     with session_from_arguments(args) as session:
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         with writer:
             threading.Thread(target=_announce, args=(ready, args.output), daemon=True).start()
             stats = record(
-                session, writer, key=args.key or ALL_RUNS, stop=stop, duration=args.duration,
+                session, writer, key=key, stop=stop, duration=args.duration,
                 on_ready=ready,
             )
     rejected = ", ".join(f"{reason} {count}" for reason, count in sorted(stats.rejections.items()))
@@ -70,6 +73,24 @@ def run(args: argparse.Namespace) -> int:
         + (f"; rejected: {rejected}" if rejected else "")
     )
     return 0
+
+
+def _checked_key(key: str) -> str:
+    """``key`` if it selects run channels as ``watch --key`` does (UsageError otherwise):
+    any other expression would record nothing, silently."""
+    from flutterscope.cli import UsageError
+    from flutterscope.watch import run_channel_keys
+    from flutterscope.wire.keys import CHANNELS
+
+    try:
+        run_channel_keys(key)
+    except ValueError as error:
+        raise UsageError(f"--key: {error}") from None
+    channel = key.split("/")[3]
+    if channel != "*" and channel not in CHANNELS:
+        raise UsageError(f"--key {key!r}: expected a channel of * or one of "
+                         f"{', '.join(CHANNELS)}; found {channel!r}")
+    return key
 
 
 def _announce(ready: threading.Event, output: Path) -> None:
