@@ -181,10 +181,19 @@ class EstimateRecord:
 
     Attributes
     ----------
+    step : int
+        Step of the last sample taken.
+    time : float
+        Its time [s].
     frequency, damping_ratio : ndarray, shape (n_modes,)
         Current modes [rad/s], [-]; empty when not identifiable.
     residual_rms : float
         RMS of the regression residual over all outputs [target units].
+    identifiable : bool
+        Whether the samples so far determine the model (the estimator's
+        ``identifiable_``: its regression's information matrix is well conditioned).
+    model_name : str
+        The estimator's ``--model`` name, one of :data:`MODEL_NAMES`.
     """
 
     step: int
@@ -202,6 +211,12 @@ class PredictionRecord:
 
     Attributes
     ----------
+    step : int
+        Step of the last sample taken.
+    time : float
+        Its time [s].
+    model_name : str
+        The estimator's ``--model`` name, one of :data:`MODEL_NAMES`.
     dynamic_pressure : ndarray, shape (n_points,)
         Grid [Pa]; empty when the model is not identifiable.
     damping_ratio, frequency : ndarray, shape (n_points, n_modes)
@@ -217,7 +232,10 @@ class PredictionRecord:
     flutter_mode : int or None
         Index of the branch that goes unstable.
     current_frequency, current_damping_ratio : ndarray, shape (n_modes,)
-        At the run's own dynamic pressure.
+        At the run's own dynamic pressure [rad/s], [-]; empty when not identifiable.
+    identifiable : bool
+        Whether the model was identified and could predict; when not, the grids are empty
+        and ``reason`` says why.
     converged : bool
         The stop decision after this prediction (latched).
     reason : str
@@ -520,14 +538,15 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
     """Eigenvalues of the identified system at the run's own condition, one per mode.
 
     Cheaper than a tracked prediction (one eigenproblem): the oscillatory roots are matched
-    to ``previous`` (the last estimate's roots, or the structure's own at first) by one
-    linear sum assignment on their distance, so no root is taken twice.
+    to ``previous`` by one linear sum assignment on their distance, so no root is taken
+    twice. The tracker passes the current modes of its last identifiable prediction since
+    the estimator (re)started, or the structure's own modes before one.
 
     Parameters
     ----------
     estimator : fitted, identifiable estimator
     previous : ndarray of complex, shape (n_modes,)
-        [1/s].
+        The roots to match [1/s].
 
     Returns
     -------
