@@ -129,6 +129,8 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
     from flutterscope.watch import run_description, sample_block
 
     runs = recorded_run_ids(messages)
+    if not runs:
+        raise ValueError("the recording holds no run: no RunInfo in it")
     if run_id is None:
         if len(runs) != 1:
             raise ValueError(

@@ -33,7 +33,7 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
 logger = logging.getLogger(__name__)
@@ -228,6 +228,11 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
     Reading stops quietly at the first incomplete record, so a file whose writer was killed
     yields everything up to its last flush. Messages on topics that are not run keys, or
     that do not decode as their channel's type, are skipped with a warning.
+
+    Raises
+    ------
+    ValueError
+        ``path`` is not an MCAP file (it lacks the magic at its start).
     """
     with open(path, "rb") as stream:
         for channel_record, record in _linear_records(stream, path):
@@ -279,7 +284,20 @@ def _linear_records(stream, path: str | Path,
                     topics: list[str] | None = None) -> Iterator[tuple[Channel, McapMessage]]:
     """``(channel, message record)`` of the messages on ``topics`` (None: all) of the open
     ``stream`` of ``path``, in file order, up to the first incomplete record (the truncated
-    tail of a crashed writer's file)."""
+    tail of a crashed writer's file).
+
+    Raises
+    ------
+    ValueError
+        The file does not begin with the MCAP magic: not a recording at all, which must
+        not pass for one truncated before its first message.
+    """
+    start = stream.read(len(MCAP0_MAGIC))
+    if start != MCAP0_MAGIC:
+        found = "it is empty" if not start else f"it begins with {start!r}"
+        raise ValueError(f"{path} is not an MCAP file: expected the MCAP magic "
+                         f"{MCAP0_MAGIC!r} at its start; {found}")
+    stream.seek(0)
     messages = NonSeekingReader(stream, validate_crcs=True).iter_messages(
         topics=topics, log_time_order=False)
     while True:

@@ -126,3 +126,29 @@ def test_a_record_that_would_record_nothing_is_a_usage_error(options, message, t
     assert main(["record", "-o", str(output), *options, "--zenoh-port", "0"]) == 2
     assert capsys.readouterr().err == f"flutterscope record: error: {message}\n"
     assert not output.exists()
+
+
+@pytest.mark.parametrize("command", ["info", "analyze", "replay"])
+@pytest.mark.parametrize("content", [b"", b"not a recording at all\n"], ids=["empty", "text"])
+def test_a_file_that_is_not_mcap_is_a_usage_error_saying_so(command, content, tmp_path,
+                                                             capsys):
+    path = tmp_path / "notes.mcap"
+    path.write_bytes(content)
+    found = "it is empty" if not content else "it begins with b'not a re'"
+    # replay reads the file with its session open: a router of its own
+    session = ["--zenoh-role", "router", "--zenoh-port", str(free_port())]
+    assert main([command, str(path), *(session if command == "replay" else [])]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope {command}: error: {path} is not an MCAP file: expected the MCAP magic "
+        f"b'\\x89MCAP0\\r\\n' at its start; {found}\n"
+    )
+
+
+def test_a_valid_recording_without_runs_says_so(tmp_path, capsys):
+    path = tmp_path / "empty.mcap"
+    write_runs(path, {})
+    assert main(["info", str(path)]) == 0
+    assert capsys.readouterr().out == f"{path}: an MCAP file without any run message\n"
+    assert main(["analyze", str(path)]) == 2
+    assert capsys.readouterr().err.endswith(
+        "flutterscope analyze: error: the recording holds no run: no RunInfo in it\n")

@@ -26,10 +26,13 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"recording {str(args.recording)!r} does not exist")
     try:
         settings = read_settings(args.recording)
-    except ValueError as error:
+        summaries = summarize_recording(args.recording)
+    except ValueError as error:  # not an MCAP file; settings that do not decode
         raise UsageError(str(error)) from None
-    summaries = summarize_recording(args.recording)
-    print(f"{args.recording}: {len(summaries)} run(s)")
+    if summaries:
+        print(f"{args.recording}: {len(summaries)} run(s)")
+    else:
+        print(f"{args.recording}: an MCAP file without any run message")
     if settings is not None:
         options = settings_options(settings)
         print(f"service settings (watch --record): {shown(options, options)}")
