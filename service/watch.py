@@ -168,6 +168,7 @@ def sample_block(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarra
 
 
 def estimate_message(record: EstimateRecord) -> pb.Estimate:
+    """The Estimate message of a tracker's EstimateRecord."""
     message = pb.Estimate(
         step=record.step, time=record.time, residual_rms=record.residual_rms,
         identifiable=record.identifiable, model_name=record.model_name,
@@ -178,6 +179,7 @@ def estimate_message(record: EstimateRecord) -> pb.Estimate:
 
 
 def prediction_message(record: PredictionRecord, n_modes: int) -> pb.Prediction:
+    """The Prediction message of a tracker's PredictionRecord (grids flattened row-major)."""
     message = pb.Prediction(
         step=record.step, time=record.time, model_name=record.model_name, n_modes=n_modes,
         identifiable=record.identifiable, converged=record.converged, reason=record.reason,
@@ -549,7 +551,7 @@ class WatchService:
         if final is not None and final is not previous:
             self._emit(run_id, run, [final])  # the prediction from every sample of the run
         if final is not None:
-            self._draw_final(run_id, final)
+            self._draw_prediction(run_id, final, final=True)
         for publisher in run.publishers.values():
             publisher.undeclare()
         self.validator.forget(run_id)
@@ -649,7 +651,7 @@ class WatchService:
             else:
                 n_modes = run.tracker.run.n_modes
                 self._publish(run, "prediction", prediction_message(record, n_modes))
-                self._draw_final(run_id, record, force=False)
+                self._draw_prediction(run_id, record, final=False)
                 if record.converged and self.stop_when == "converged" and not run.stop_sent:
                     control = pb.Control(
                         action=pb.Control.STOP, reason=record.reason, step=record.step,
@@ -661,7 +663,9 @@ class WatchService:
             if self.on_record is not None:
                 self.on_record(run_id, record)
 
-    def _draw_final(self, run_id: str, record: PredictionRecord, *, force: bool = True) -> None:
+    def _draw_prediction(self, run_id: str, record: PredictionRecord, *, final: bool) -> None:
+        """Log a prediction to the view, if any; a run's ``final`` one is drawn even when the
+        view drew another less than its ``min_prediction_interval`` ago."""
         if self.view is None:
             return
         self.view.log_prediction(
@@ -671,7 +675,7 @@ class WatchService:
             frequency=record.frequency, flutter_dynamic_pressure=record.flutter_dynamic_pressure,
             flutter_interval=record.flutter_interval, flutter_frequency=record.flutter_frequency,
             identifiable=record.identifiable, converged=record.converged, reason=record.reason,
-            force_draw=force,
+            force_draw=final,
         )
 
     def _publish(self, run: _FollowedRun, channel: str, message) -> None:
