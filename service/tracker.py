@@ -301,7 +301,6 @@ class RunTracker:
         Steps missing in those gaps.
     last_step_ : int or None
     latest_prediction_ : PredictionRecord or None
-    latest_estimate_ : EstimateRecord or None
     monitor_ : ConvergenceMonitor
     """
 
@@ -348,7 +347,6 @@ class RunTracker:
         self.n_missing_ = 0
         self.last_step_: int | None = None
         self.latest_prediction_: PredictionRecord | None = None
-        self.latest_estimate_: EstimateRecord | None = None
         self._estimator = None
         self._since_start = 0
         self._warmup_left = 0
@@ -477,7 +475,7 @@ class RunTracker:
         if identifiable:
             roots = current_modes(self._estimator, self._reference_roots)
             frequency, damping_ratio = modal_properties(roots)
-        record = EstimateRecord(
+        return EstimateRecord(
             step=step,
             time=time,
             frequency=frequency,
@@ -486,8 +484,6 @@ class RunTracker:
             identifiable=identifiable,
             model_name=self.model_name,
         )
-        self.latest_estimate_ = record
-        return record
 
     def _predict(self, step: int, time: float) -> PredictionRecord:
         summary = predict_summary(self._estimator, self.run.condition, self.grid)
