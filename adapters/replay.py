@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flutterscope.adapters.publisher import RunPublisher
-from flutterscope.recording import RecordedMessage, read_recording
+from flutterscope.recording import read_recording, recorded_run_ids
 
 logger = logging.getLogger(__name__)
 
@@ -30,11 +30,6 @@ class ReplayResult:
 
     n_samples: dict[str, int]
     stopped: tuple[str, ...]
-
-
-def recorded_runs(messages: list[RecordedMessage]) -> list[str]:
-    """Run ids that have a RunInfo in ``messages``, in order of appearance."""
-    return list(dict.fromkeys(m.run_id for m in messages if m.channel == "info"))
 
 
 def replay(
@@ -65,7 +60,7 @@ def replay(
     if speed is not None and not speed > 0:
         raise ValueError(f"speed must be > 0 (or None for no pacing); got {speed!r}")
     messages = [m for m in read_recording(path) if m.channel in ("info", "sample")]
-    runs = recorded_runs(messages)
+    runs = recorded_run_ids(messages)
     if not runs:
         raise ValueError(f"{path} holds no RunInfo: nothing to replay")
     if run_id is not None and len(runs) != 1:

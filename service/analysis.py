@@ -16,7 +16,6 @@ SI units, frequencies in rad/s, damping ratio positive when stable.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,11 +102,6 @@ class AnalysisResult:
         }
 
 
-def recorded_run_ids(messages: Iterable) -> list[str]:
-    """Run ids with a RunInfo among recorded messages, in order of appearance."""
-    return list(dict.fromkeys(m.run_id for m in messages if m.channel == "info"))
-
-
 def analyze_messages(messages: list, *, run_id: str | None = None,
                      tracker_options: dict | None = None) -> AnalysisResult:
     """Follow one run of recorded messages (:class:`~flutterscope.recording.RecordedMessage`).
@@ -126,6 +120,7 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
     ValueError
         No run, an unknown ``run_id``, or several runs and no ``run_id``.
     """
+    from flutterscope.recording import recorded_run_ids
     from flutterscope.watch import run_description, sample_block
 
     runs = recorded_run_ids(messages)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import struct
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
@@ -246,6 +246,11 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
                                error)
                 continue
             yield RecordedMessage(run_id, channel, record.log_time, message, record.data)
+
+
+def recorded_run_ids(messages: Iterable[RecordedMessage]) -> list[str]:
+    """Run ids with a RunInfo among recorded ``messages``, in order of appearance."""
+    return list(dict.fromkeys(m.run_id for m in messages if m.channel == "info"))
 
 
 def read_settings(path: str | Path) -> pb.TrackerSettings | None:

@@ -184,3 +184,19 @@ def test_a_recording_without_settings_has_none_complete_or_crashed(tmp_path):
     crashed = tmp_path / "crashed.mcap"
     crashed.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     assert read_settings(path) is None and read_settings(crashed) is None
+
+
+def test_recorded_run_ids_are_the_runs_with_a_run_info_in_order_of_appearance(tmp_path):
+    from flutterscope.recording import recorded_run_ids
+
+    path = tmp_path / "runs.mcap"
+    with RecordingWriter(path) as writer:
+        for run_id in ("second", "first"):
+            info = pb.RunInfo(run_id=run_id, modes=["a"], dt=0.5, mass=[1.0], damping=[0.0],
+                              stiffness=[1.0])
+            writer.write_message(run_key(run_id, "info"), info)
+            writer.write_message(run_key(run_id, "sample"), make_sample(0, 0.0, [0.0]))
+        # a run whose RunInfo was never recorded is not one to analyse or replay
+        writer.write_message(run_key("orphan", "sample"), make_sample(0, 0.0, [0.0]))
+        writer.write_message(run_key("first", "info"), info)  # repeated: listed once
+    assert recorded_run_ids(read_recording(path)) == ["second", "first"]
