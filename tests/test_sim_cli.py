@@ -129,6 +129,16 @@ def test_bad_options_are_one_line_usage_errors(arguments, message, capsys):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("pressure", ["0", "-1"])
+def test_a_wind_off_or_negative_dynamic_pressure_is_refused_before_simulating(pressure, capsys,
+                                                                              tmp_path):
+    path = tmp_path / "x.mcap"
+    assert main(["sim", "typical-section", "--dynamic-pressure", pressure, "--steps", "10",
+                 "--record", str(path)]) == 2
+    assert "--dynamic-pressure: expected a number > 0 [Pa]" in capsys.readouterr().err
+    assert not path.exists()
+
+
 def test_an_unknown_model_is_a_usage_error(capsys):
     assert main(["sim", "no-such-case", "--dynamic-pressure", "1", "--record", "x.mcap"]) == 2
     assert "neither a model file nor a built-in case" in capsys.readouterr().err

@@ -192,6 +192,10 @@ def _settings(args, model):
     for name, value in (("--steps", args.steps), ("--duration", args.duration)):
         if value is not None and not value > 0:
             raise UsageError(f"{name} must be > 0; got {value}")
+    if args.dynamic_pressure is not None and not args.dynamic_pressure > 0:
+        # a run's forces are identified per unit dynamic pressure: the service refuses 0
+        raise UsageError("--dynamic-pressure: expected a number > 0 [Pa] (wind on); "
+                         f"found {args.dynamic_pressure}")
     return SimulationSettings(
         dynamic_pressure=args.dynamic_pressure,
         n_steps=args.steps,
