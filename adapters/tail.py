@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from flutterscope.adapters.tailmap import ColumnRef, FileSpec, TailMap
+from flutterscope.adapters.tailmap import ColumnRef, FileSpec, TailMap, TailMapError
 
 logger = logging.getLogger(__name__)
 
@@ -142,18 +142,18 @@ class ColumnFile:
         """Index of a column given by number (0-based) or by header name."""
         if isinstance(column, int):
             if self._width is not None and not 0 <= column < self._width:
-                raise ValueError(
+                raise TailMapError(
                     f"column {column} of {self.follower.path}: expected 0 .. "
                     f"{self._width - 1}; the file has {self._width} columns"
                 )
             return column
         if self.names is None:
-            raise ValueError(
+            raise TailMapError(
                 f"column {column!r} of {self.follower.path} is a name, but the file has no "
                 "header line yet (set header = true, or give the column as a number)"
             )
         if column not in self.names:
-            raise ValueError(
+            raise TailMapError(
                 f"column {column!r} is not in the header of {self.follower.path}: {self.names}"
             )
         return self.names.index(column)

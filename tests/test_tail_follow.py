@@ -209,6 +209,35 @@ def test_a_column_number_beyond_the_file_is_named_with_the_files_width(tmp_path)
             stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.0, 0.0), (0.5, 0.1)))
     mapping = tail_map_from_dict(su2_map(columns={"q": [6, 7], "force": [4, 9]}))
     sampler = TailSampler(mapping, {"history": path})
-    with pytest.raises(ValueError, match=r"column 9 of .*history.csv: expected 0 \.\. 7; "
+    with pytest.raises(TailMapError, match=r"column 9 of .*history.csv: expected 0 \.\. 7; "
                                          r"the file has 8 columns"):
         sampler.poll()
+
+
+def test_attach_tail_with_a_column_beyond_the_file_is_a_usage_error(tmp_path, capsys):
+    path = tmp_path / "history.csv"
+    with open(path, "w") as stream:
+        stream.write(SU2_HEADER)
+        for step in range(4):
+            stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.0, 0.0), (0.5, 0.1)))
+    map_path = tmp_path / "map.toml"
+    map_path.write_text(textwrap.dedent(
+        """
+        preset = "su2"
+        [columns]
+        q = [6, 7]
+        force = [4, 9]
+        [run]
+        run_id = "cli"
+        dynamic_pressure = 1000.0
+        velocity = 50.0
+        density = 0.8
+        reference_length = 0.5
+        [structure]
+        mass = [[2.0, 0.0], [0.0, 0.5]]
+        damping = [[0.0, 0.0], [0.0, 0.0]]
+        stiffness = [[800.0, 0.0], [0.0, 300.0]]
+        """))
+    status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
+    assert status == 2
+    assert "column 9 of" in capsys.readouterr().err

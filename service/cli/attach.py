@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import re
+import subprocess
 import sys
 import threading
 import time
@@ -23,6 +24,9 @@ logger = logging.getLogger(__name__)
 # After the run ended, how long the recorder keeps listening for the service's last
 # prediction for it [s].
 RECORD_LINGER = 3.0
+# How long a solver attach started may take to stop by itself (stopAt writeNow) when attach
+# ends early, before it is terminated [s].
+SOLVER_STOP_WAIT = 30.0
 
 
 def register(subparsers) -> None:
@@ -59,7 +63,8 @@ def register(subparsers) -> None:
             type=float,
             default=60.0,
             metavar="S",
-            help="end when no new step arrived for S seconds (default 60)",
+            help="end when no new step arrived for S seconds (default 60; with --run, "
+            "attach follows the solver until it exits instead)",
         )
         sub_parser.add_argument(
             "--poll-interval", type=float, default=0.05, metavar="S", help="[s] (default 0.05)"
@@ -89,14 +94,21 @@ def run(args: argparse.Namespace) -> int:
         source = _TailSource(args)
     else:
         raise UsageError(f"SOURCE must be one of {{openfoam, tail}}; got {args.source!r}")
-    rows = _Rows(source.rows())
-    info = source.run_info(rows)
-    if args.publish:
-        n_steps = _publish(args, source, info, rows)
-    elif args.record:
-        n_steps = _record_only(args.record, info, rows)
-    else:
-        n_steps = _print(info, rows)
+    from flutterscope.adapters.tailmap import TailMapError
+
+    try:
+        rows = _Rows(source.rows())
+        info = source.run_info(rows)
+        if args.publish:
+            n_steps = _publish(args, source, info, rows)
+        elif args.record:
+            n_steps = _record_only(args.record, info, rows)
+        else:
+            n_steps = _print(info, rows)
+    except TailMapError as error:  # found only once the files are read
+        raise UsageError(str(error)) from None
+    finally:
+        end_solver(source)
     print(f"attach {args.source}: run {info.run_id!r}, {n_steps} time steps", file=sys.stderr)
     if source.process is not None and source.process.returncode != 0:
         print(
@@ -105,6 +117,26 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def end_solver(source, wait: float = SOLVER_STOP_WAIT) -> None:
+    """A solver attach started must not outlive it (an error, Ctrl-C, a failed session):
+    ask it to stop (``source.stop``), then terminate it after ``wait`` seconds [s], then
+    kill it. Nothing for a solver that has ended or that attach did not start."""
+    process = source.process
+    if process is None or process.poll() is not None:
+        return
+    logger.warning("attach is ending before the solver: stopping it")
+    source.stop("attach is ending")
+    try:
+        process.wait(timeout=wait)
+    except subprocess.TimeoutExpired:
+        process.terminate()
+        try:
+            process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 class _FollowedSource:

@@ -1,0 +1,36 @@
+"""A solver that attach started does not outlive it."""
+
+import subprocess
+import sys
+import time
+
+from flutterscope.cli.attach import end_solver
+
+
+class StartedSolver:
+    """What attach holds of a solver it started: the process and a polite stop request,
+    which this solver ignores (like one stuck in a time step)."""
+
+    def __init__(self):
+        self.process = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+        self.stop_requests = []
+
+    def stop(self, reason):
+        self.stop_requests.append(reason)
+
+
+def test_a_solver_that_ignores_the_stop_request_is_terminated():
+    solver = StartedSolver()
+    started = time.monotonic()
+    end_solver(solver, wait=0.5)
+    assert solver.process.poll() is not None  # ended, not orphaned
+    assert solver.stop_requests == ["attach is ending"]  # asked first
+    assert time.monotonic() - started < 10
+
+
+def test_a_solver_that_has_ended_is_left_alone():
+    solver = StartedSolver()
+    solver.process.kill()
+    solver.process.wait()
+    end_solver(solver, wait=0.5)
+    assert solver.stop_requests == []
