@@ -35,7 +35,8 @@ def register(subparsers) -> None:
         help="identify and predict from a recording (MCAP), as the service would have live",
         description=__doc__,
     )
-    parser.add_argument("recording", type=Path, metavar="FILE.mcap")
+    parser.add_argument("recording", type=Path, metavar="FILE.mcap",
+                        help="the recording to analyse (watch --record, record, sim --record)")
     parser.add_argument("--run", metavar="RUN", help="run id (needed when the file has several)")
     add_tracker_arguments(parser, from_recording=True)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")

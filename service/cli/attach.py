@@ -40,7 +40,12 @@ def register(subparsers) -> None:
         "aerodynamic force.",
     )
     sources = parser.add_subparsers(dest="source", metavar="SOURCE", required=True)
-    openfoam = sources.add_parser("openfoam", help="a wingMotion-type OpenFOAM case")
+    openfoam = sources.add_parser(
+        "openfoam", help="a wingMotion-type OpenFOAM case",
+        description="Follow a wingMotion-type OpenFOAM case (sixDoFRigidBodyMotion): plunge "
+        "and pitch and their rates from the motion state, the force and moment from the "
+        "forces function object. With --publish the samples go to the service over zenoh, "
+        "with --record to an MCAP file; with neither they are printed as CSV.")
     openfoam.add_argument("case_dir", metavar="DIR", help="the case the solver writes into")
     openfoam.add_argument(
         "--run", action="store_true", help="start pimpleFoam on DIR and follow it until it ends"
@@ -51,7 +56,12 @@ def register(subparsers) -> None:
         metavar="B",
         help="semi-chord [m] (default: measured on the tutorial's wing surface)",
     )
-    tail = sources.add_parser("tail", help="any solver's column file, described by a TOML map")
+    tail = sources.add_parser(
+        "tail", help="any solver's column file, described by a TOML map",
+        description="Follow any solver's column files (e.g. SU2's history.csv) as a TOML map "
+        "describes them: which columns are q and the force, their scales and signs, the "
+        "structure and the flight condition. With --publish the samples go to the service "
+        "over zenoh, with --record to an MCAP file; with neither they are printed as CSV.")
     tail.add_argument("file", metavar="FILE", help="the (first) column file of the map")
     tail.add_argument("--map", required=True, metavar="MAP.toml", help="columns, scales, structure")
     for sub_parser in (openfoam, tail):
@@ -67,7 +77,8 @@ def register(subparsers) -> None:
             "attach follows the solver until it exits instead)",
         )
         sub_parser.add_argument(
-            "--poll-interval", type=float, default=0.05, metavar="S", help="[s] (default 0.05)"
+            "--poll-interval", type=float, default=0.05, metavar="S",
+            help="how often to look for new rows in the files [s] (default 0.05)"
         )
         sub_parser.add_argument(
             "--wait-for-subscriber",

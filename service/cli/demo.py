@@ -46,7 +46,8 @@ def register(subparsers) -> None:
     parser.add_argument("--viewer", default=None, metavar="spawn|serve|none",
                         help="live view besides the .rrd (default: spawn when a display is "
                         "available, else none)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the random forcing (default 0; the same seed, the same run)")
     add_tracker_arguments(parser, ["fixed_lags"])  # the other options at the service's defaults
     parser.set_defaults(func=run)
 

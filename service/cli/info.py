@@ -13,7 +13,8 @@ MAX_LISTED_GAPS = 10
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("info", help="summarize an MCAP recording", description=__doc__)
-    parser.add_argument("recording", type=Path, metavar="FILE.mcap")
+    parser.add_argument("recording", type=Path, metavar="FILE.mcap",
+                        help="the recording to describe")
     parser.set_defaults(func=run)
 
 

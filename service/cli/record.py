@@ -16,7 +16,8 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "record", help="record runs from zenoh into an MCAP file", description=__doc__
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap",
+                        help="the MCAP file to write (replaced if it exists)")
     parser.add_argument(
         "--key", metavar="EXPR", help="key expression to record (default flutterscope/run/*/*)"
     )

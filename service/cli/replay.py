@@ -13,7 +13,8 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "replay", help="publish a recorded run over zenoh as if it were live", description=__doc__
     )
-    parser.add_argument("recording", type=Path, metavar="FILE.mcap")
+    parser.add_argument("recording", type=Path, metavar="FILE.mcap",
+                        help="the recording to publish again")
     pacing = parser.add_mutually_exclusive_group()
     pacing.add_argument(
         "--speed",

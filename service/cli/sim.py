@@ -62,7 +62,9 @@ def register(subparsers) -> None:
         metavar="SIGMA",
         help="Gaussian measurement noise relative to each channel's RMS",
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the random excitation and the noise (default 0; the same "
+                        "seed, the same run)")
     parser.add_argument(
         "--freeplay",
         action="append",

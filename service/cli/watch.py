@@ -38,7 +38,8 @@ def register(subparsers) -> None:
         "--stop-when",
         choices=("converged", "never"),
         default="converged",
-        help="publish Control STOP when a run's flutter prediction has converged (default)",
+        help="converged (default): publish Control STOP to a run once its flutter prediction "
+        "has converged; never: only predict, let every run go to its own end",
     )
     parser.add_argument("--record", type=Path, metavar="FILE.mcap",
                         help="record every run message seen and published")
