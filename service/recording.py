@@ -291,6 +291,9 @@ def _linear_records(stream, path: str | Path,
     ``stream`` of ``path``, in file order, up to the first incomplete record (the truncated
     tail of a crashed writer's file).
 
+    A file that is empty or holds only the start of the magic is a recording whose writer
+    has flushed nothing yet (or was killed before): no messages.
+
     Raises
     ------
     ValueError
@@ -298,10 +301,12 @@ def _linear_records(stream, path: str | Path,
         not pass for one truncated before its first message.
     """
     start = stream.read(len(MCAP0_MAGIC))
+    if MCAP0_MAGIC.startswith(start) and start != MCAP0_MAGIC:
+        logger.info("%s holds nothing flushed yet (%d bytes)", path, len(start))
+        return
     if start != MCAP0_MAGIC:
-        found = "it is empty" if not start else f"it begins with {start!r}"
         raise ValueError(f"{path} is not an MCAP file: expected the MCAP magic "
-                         f"{MCAP0_MAGIC!r} at its start; {found}")
+                         f"{MCAP0_MAGIC!r} at its start; it begins with {start!r}")
     stream.seek(0)
     messages = NonSeekingReader(stream, validate_crcs=True).iter_messages(
         topics=topics, log_time_order=False)

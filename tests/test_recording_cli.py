@@ -4,7 +4,7 @@ import re
 
 import pytest
 from flutterscope.cli import main
-from flutterscope.recording import RecordingWriter
+from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import make_sample
 from flutterscope.wire.keys import run_key
@@ -134,14 +134,23 @@ def test_a_file_that_is_not_mcap_is_a_usage_error_saying_so(command, content, tm
                                                              capsys):
     path = tmp_path / "notes.mcap"
     path.write_bytes(content)
-    found = "it is empty" if not content else "it begins with b'not a re'"
+    if content:
+        expected = (f"{path} is not an MCAP file: expected the MCAP magic "
+                    f"b'\\x89MCAP0\\r\\n' at its start; it begins with b'not a re'")
+    else:
+        expected = f"recording {str(path)!r} is empty: nothing recorded (yet)"
     # replay reads the file with its session open: a router of its own
     session = ["--zenoh-role", "router", "--zenoh-port", str(free_port())]
     assert main([command, str(path), *(session if command == "replay" else [])]) == 2
-    assert capsys.readouterr().err == (
-        f"flutterscope {command}: error: {path} is not an MCAP file: expected the MCAP magic "
-        f"b'\\x89MCAP0\\r\\n' at its start; {found}\n"
-    )
+    assert capsys.readouterr().err == f"flutterscope {command}: error: {expected}\n"
+
+
+@pytest.mark.parametrize("content", [b"", b"\x89MCA"], ids=["empty", "half the magic"])
+def test_a_recording_its_writer_has_not_flushed_yet_reads_as_no_messages(content, tmp_path):
+    # what a reader of a live recording sees in its first second (watch --record just began)
+    path = tmp_path / "live.mcap"
+    path.write_bytes(content)
+    assert list(read_recording(path)) == []
 
 
 def test_a_valid_recording_without_runs_says_so(tmp_path, capsys):

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from flutterscope.cli import UsageError
-from flutterscope.cli.paths import check_plot_path, writing
+from flutterscope.cli.paths import check_plot_path, check_recording_path, writing
 from flutterscope.cli.tracker_options import (
     add_tracker_arguments,
     refused_options,
@@ -79,8 +79,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.recording import read_settings
 
     options, typed = typed_options(args)
-    if not args.recording.is_file():
-        raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    check_recording_path(args.recording)
     if args.plot is not None:
         check_plot_path(args.plot)  # before the analysis, which may take minutes
     try:

@@ -20,11 +20,11 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
+    from flutterscope.cli.paths import check_recording_path
     from flutterscope.cli.tracker_options import settings_options, shown
     from flutterscope.recording import read_settings, summarize_recording
 
-    if not args.recording.is_file():
-        raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    check_recording_path(args.recording)
     try:
         settings = read_settings(args.recording)
         summaries = summarize_recording(args.recording)

@@ -10,6 +10,17 @@ from pathlib import Path
 from flutterscope.cli import UsageError
 
 
+def check_recording_path(path: str | Path) -> Path:
+    """``path`` as a Path; UsageError unless it is a file with something in it (an empty
+    one is no recording yet: its writer has flushed nothing)."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"recording {str(path)!r} does not exist")
+    if path.stat().st_size == 0:
+        raise UsageError(f"recording {str(path)!r} is empty: nothing recorded (yet)")
+    return path
+
+
 def check_output_path(path: str | Path, option: str) -> Path:
     """``path`` as a Path; UsageError unless it names a file in a folder that exists.
 

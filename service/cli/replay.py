@@ -32,10 +32,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.replay import replay
     from flutterscope.cli import UsageError
+    from flutterscope.cli.paths import check_recording_path
     from flutterscope.wire.session import session_from_arguments
 
-    if not args.recording.is_file():
-        raise UsageError(f"recording {str(args.recording)!r} does not exist")
+    check_recording_path(args.recording)
     if not args.fast and not args.speed > 0:  # replay()'s own check, in the options' words
         raise UsageError(f"--speed: expected a number > 0 (or --fast for no pacing); "
                          f"found {args.speed}")
