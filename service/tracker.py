@@ -42,6 +42,17 @@ logger = logging.getLogger(__name__)
 MODEL_NAMES = ("rational", "mimo", "mimo0", "mimo-ar", "coupled")
 
 
+def check_model(model) -> str:
+    """``model`` if it is one of :data:`MODEL_NAMES`, or ValueError listing them."""
+    if model not in MODEL_NAMES:
+        raise ValueError(_unknown_model(model))
+    return model
+
+
+def _unknown_model(model) -> str:
+    return f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."
+
+
 def check_fixed_lags(fixed_lags, model: str) -> tuple[float, ...] | None:
     """``fixed_lags`` as a tuple of floats (None: estimate the lag roots), or ValueError.
 
@@ -142,9 +153,7 @@ def make_estimator(name: str, *, has_acceleration: bool,
             raise ValueError("the coupled model has no prefilter")
         return CoupledMimo()
     else:
-        raise ValueError(
-            f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {name!r} instead."
-        )
+        raise ValueError(_unknown_model(name))
 
 
 @dataclass(frozen=True)
@@ -325,10 +334,7 @@ class RunTracker:
         grid_points = validate_count(grid_points, "grid_points", minimum=2)
         grid_max_ratio = validate_number(grid_max_ratio, "grid_max_ratio",
                                          "[-] (times the run's dynamic pressure)")
-        if model not in MODEL_NAMES:
-            raise ValueError(
-                f"The model must be one of {{{', '.join(MODEL_NAMES)}}}. Got {model!r} instead."
-            )
+        check_model(model)
         self.fixed_lags = check_fixed_lags(fixed_lags, model)
         self.prefilter = check_prefilter(prefilter, model)
         self.instruments = check_instruments(instruments, model)

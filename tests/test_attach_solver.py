@@ -34,3 +34,24 @@ def test_a_solver_that_has_ended_is_left_alone():
     solver.process.wait()
     end_solver(solver, wait=0.5)
     assert solver.stop_requests == []
+
+
+def test_sigterm_ends_attach_through_its_cleanup(tmp_path):
+    # A scheduler's SIGTERM: with exit_on_sigterm the process unwinds (finally runs, which is
+    # where attach stops its solver) and exits with 128 + 15.
+    marker = tmp_path / "cleaned"
+    script = (
+        "import time, pathlib\n"
+        "from flutterscope.cli.attach import exit_on_sigterm\n"
+        "exit_on_sigterm()\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        "    time.sleep(60)\n"
+        "finally:\n"
+        f"    pathlib.Path({str(marker)!r}).write_text('done')\n"
+    )
+    process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert process.stdout.readline().strip() == "ready"
+    process.terminate()
+    assert process.wait(timeout=20) == 128 + 15
+    assert marker.read_text() == "done"

@@ -105,6 +105,20 @@ def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):
 
 
 
+def test_rfa_set_on_a_case_fits_the_model_file_written_with_the_same_set(tmp_path, capsys):
+    path = tmp_path / "forward.json"
+    assert main(["case", "typical-section", "--set", "a=-0.4", "-o", str(path)]) == 0
+    capsys.readouterr()
+    assert main(["rfa", str(path)]) == 0
+    from_file = capsys.readouterr().out
+    assert main(["rfa", "typical-section", "--set", "a=-0.4"]) == 0
+    assert capsys.readouterr().out == from_file
+    assert main(["rfa", "typical-section"]) == 0
+    assert capsys.readouterr().out != from_file  # the elastic axis moves Q(ik)
+    assert main(["rfa", str(path), "--set", "a=-0.4"]) == 2
+    assert "--set applies to built-in cases" in capsys.readouterr().err
+
+
 def test_flutter_set_on_a_case_gives_the_model_file_written_with_the_same_set(tmp_path, capsys):
     path = tmp_path / "heavy.json"
     assert main(["case", "typical-section", "--set", "mu=40", "-o", str(path)]) == 0

@@ -196,3 +196,13 @@ def test_the_prefilter_low_passes_at_its_multiple_of_the_highest_structural_freq
 def test_bad_prefilters_are_rejected_when_the_tracker_is_built(options, message):
     with pytest.raises(ValueError, match=message):
         RunTracker(run_description(jones_run().info), **options)
+
+
+def test_an_unknown_model_is_refused_by_the_tracker_and_the_estimator_factory_alike():
+    from flutterscope.tracker import make_estimator
+
+    message = r"The model must be one of \{rational, mimo, mimo0, mimo-ar, coupled\}\. Got 'arx'"
+    with pytest.raises(ValueError, match=message):
+        RunTracker(run_description(jones_run().info), model="arx")
+    with pytest.raises(ValueError, match=message):
+        make_estimator("arx", has_acceleration=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -108,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.tailmap import TailMapError
 
     try:
+        if source.process is not None:
+            exit_on_sigterm()  # a batch scheduler's SIGTERM must stop our solver too
         rows = _Rows(source.rows())
         info = source.run_info(rows)
         if args.publish:
@@ -128,6 +131,12 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def exit_on_sigterm() -> None:
+    """Let SIGTERM end this process like Ctrl-C does, through every ``finally`` (Python's
+    default for SIGTERM ends it on the spot, and a solver it started would run on)."""
+    signal.signal(signal.SIGTERM, lambda number, frame: sys.exit(128 + number))
 
 
 def end_solver(source, wait: float = SOLVER_STOP_WAIT) -> None:

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 
 def register(subparsers) -> None:
+    from flutterscope.cli.flutter import add_model_arguments
+
     parser = subparsers.add_parser(
         "rfa", help="rational function fit of Q(ik), error table and plot",
         description="Fit the model's Q(ik) with Roger's shared lags or the paper's per-element "
                     "Pade form, print each element's relative error, optionally plot "
                     "tabulated against fitted values (the paper's figure 4).",
     )
-    parser.add_argument("model", metavar="MODEL|CASE", help="model file or built-in case name")
+    add_model_arguments(parser)
     parser.add_argument("--method", choices=("roger", "pade"), default="roger",
                         help="fit form (default roger)")
     parser.add_argument("--lags", type=float, nargs="+", metavar="BETA",
@@ -30,7 +32,7 @@ def run(args) -> int:
     from flutterscope.cli.paths import check_plot_path, writing
     from flutterscope.model.rfa import fit_pade, fit_roger
 
-    model = resolve_model(args.model)
+    model = resolve_model(args.model, args.overrides)
     if args.plot:
         check_plot_path(args.plot)  # before the fit
     try:
