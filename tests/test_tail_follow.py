@@ -39,6 +39,23 @@ def su2_row(step: int, inner: int, time: float, q, force) -> str:
     return ",".join(f"{value:>14}" for value in values) + "\n"
 
 
+def su2_history(path, q, force, n_steps: int):
+    """An SU2 history file of ``n_steps`` converged rows, ``q(step)`` at t = 0.01 (step + 1)."""
+    with open(path, "w") as stream:
+        stream.write(SU2_HEADER)
+        for step in range(n_steps):
+            stream.write(su2_row(step, 0, 0.01 * (step + 1), q(step), force))
+    return path
+
+
+def map_file(path, head: str):
+    """A TOML map: ``head`` (preset, columns, scales ...) and the RUN and STRUCTURE tables."""
+    tables = "".join(f"[{name}]\n" + "".join(f"{key} = {value!r}\n" for key, value in table.items())
+                     for name, table in (("run", RUN), ("structure", STRUCTURE)))
+    path.write_text(textwrap.dedent(head) + tables.replace("'", '"'))
+    return path
+
+
 def test_a_row_without_its_newline_is_not_read_until_completed(tmp_path):
     path = tmp_path / "out.dat"
     follower = LineFollower(path)
@@ -163,32 +180,13 @@ def test_map_errors_name_the_key_and_say_what_was_expected(change, message):
 
 
 def test_attach_tail_prints_the_samples_of_a_finished_file(tmp_path, capsys):
-    path = tmp_path / "history.csv"
-    with open(path, "w") as stream:
-        stream.write(SU2_HEADER)
-        for step in range(6):
-            stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.002 * step, 0.0), (0.5, 0.1)))
-    map_path = tmp_path / "map.toml"
-    map_path.write_text(
-        textwrap.dedent(
-            """
-            preset = "su2"
-            rows_per_step = "one"
-            [scales]
-            force = [100.0, 10.0]
-            [run]
-            run_id = "cli"
-            dynamic_pressure = 1000.0
-            velocity = 50.0
-            density = 0.8
-            reference_length = 0.5
-            [structure]
-            mass = [[2.0, 0.0], [0.0, 0.5]]
-            damping = [[0.0, 0.0], [0.0, 0.0]]
-            stiffness = [[800.0, 0.0], [0.0, 300.0]]
-            """
-        )
-    )
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 6)
+    map_path = map_file(tmp_path / "map.toml", """
+        preset = "su2"
+        rows_per_step = "one"
+        [scales]
+        force = [100.0, 10.0]
+        """)
     status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
     lines = capsys.readouterr().out.splitlines()
     assert status == 0
@@ -202,11 +200,7 @@ def test_attach_tail_prints_the_samples_of_a_finished_file(tmp_path, capsys):
 
 
 def test_a_column_number_beyond_the_file_is_named_with_the_files_width(tmp_path):
-    path = tmp_path / "history.csv"
-    with open(path, "w") as stream:
-        stream.write(SU2_HEADER)
-        for step in range(4):
-            stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.0, 0.0), (0.5, 0.1)))
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.0, 0.0), (0.5, 0.1), 4)
     mapping = tail_map_from_dict(su2_map(columns={"q": [6, 7], "force": [4, 9]}))
     sampler = TailSampler(mapping, {"history": path})
     with pytest.raises(TailMapError, match=r"column 9 of .*history.csv: expected 0 \.\. 7; "
@@ -215,29 +209,13 @@ def test_a_column_number_beyond_the_file_is_named_with_the_files_width(tmp_path)
 
 
 def test_attach_tail_with_a_column_beyond_the_file_is_a_usage_error(tmp_path, capsys):
-    path = tmp_path / "history.csv"
-    with open(path, "w") as stream:
-        stream.write(SU2_HEADER)
-        for step in range(4):
-            stream.write(su2_row(step, 0, 0.01 * (step + 1), (0.0, 0.0), (0.5, 0.1)))
-    map_path = tmp_path / "map.toml"
-    map_path.write_text(textwrap.dedent(
-        """
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.0, 0.0), (0.5, 0.1), 4)
+    map_path = map_file(tmp_path / "map.toml", """
         preset = "su2"
         [columns]
         q = [6, 7]
         force = [4, 9]
-        [run]
-        run_id = "cli"
-        dynamic_pressure = 1000.0
-        velocity = 50.0
-        density = 0.8
-        reference_length = 0.5
-        [structure]
-        mass = [[2.0, 0.0], [0.0, 0.5]]
-        damping = [[0.0, 0.0], [0.0, 0.0]]
-        stiffness = [[800.0, 0.0], [0.0, 300.0]]
-        """))
+        """)
     status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
     assert status == 2
     assert "column 9 of" in capsys.readouterr().err
