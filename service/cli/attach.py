@@ -31,7 +31,7 @@ SOLVER_STOP_WAIT = 30.0
 
 
 def register(subparsers) -> None:
-    from flutterscope.wire.session import add_session_arguments
+    from flutterscope.cli.session_options import add_session_arguments
 
     parser = subparsers.add_parser(
         "attach",
@@ -300,7 +300,7 @@ class _Rows:
 
 def _publish(args, source: _FollowedSource, info, rows) -> int:
     from flutterscope.adapters.solver import SolverRun
-    from flutterscope.wire.session import session_from_arguments
+    from flutterscope.cli.session_options import session_from_arguments
 
     recording = None
     with session_from_arguments(args) as session:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
-    from flutterscope.wire.session import add_session_arguments
+    from flutterscope.cli.session_options import add_session_arguments
 
     parser = subparsers.add_parser(
         "record", help="record runs from zenoh into an MCAP file", description=__doc__
@@ -35,10 +35,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
     from flutterscope.cli.paths import check_output_path
+    from flutterscope.cli.session_options import session_from_arguments
     from flutterscope.recorder import record
     from flutterscope.recording import FLUSH_MESSAGES, FLUSH_SECONDS, RecordingWriter
     from flutterscope.wire.keys import ALL_RUNS
-    from flutterscope.wire.session import session_from_arguments
 
     check_output_path(args.output, "-o")
     key = _checked_key(args.key or ALL_RUNS)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
-    from flutterscope.wire.session import add_publisher_arguments
+    from flutterscope.cli.session_options import add_publisher_arguments
 
     parser = subparsers.add_parser(
         "replay", help="publish a recorded run over zenoh as if it were live", description=__doc__
@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.replay import replay
     from flutterscope.cli import UsageError
     from flutterscope.cli.paths import check_recording_path
-    from flutterscope.wire.session import session_from_arguments
+    from flutterscope.cli.session_options import session_from_arguments
 
     check_recording_path(args.recording)
     if not args.fast and not args.speed > 0:  # replay()'s own check, in the options' words

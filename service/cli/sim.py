@@ -24,7 +24,7 @@ def register(subparsers) -> None:
         description=__doc__,
     )
     from flutterscope.cli.flutter import add_model_arguments
-    from flutterscope.wire.session import add_publisher_arguments
+    from flutterscope.cli.session_options import add_publisher_arguments
 
     add_model_arguments(parser)
     parser.add_argument(
@@ -167,7 +167,7 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
         publisher = None
         if args.publish:
             from flutterscope.adapters.publisher import RunPublisher
-            from flutterscope.wire.session import session_from_arguments
+            from flutterscope.cli.session_options import session_from_arguments
 
             session = stack.enter_context(session_from_arguments(args))
             publisher = stack.enter_context(

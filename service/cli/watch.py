@@ -59,7 +59,7 @@ def register(subparsers) -> None:
         metavar="N",
         help="exit when N runs have ended (default: serve until interrupted)",
     )
-    from flutterscope.wire.session import add_session_arguments
+    from flutterscope.cli.session_options import add_session_arguments
 
     add_session_arguments(parser)
     parser.set_defaults(func=run)
@@ -85,9 +85,9 @@ def open_view(text: str | None, port: int | None, *, save_path: Path | None = No
 def run(args: argparse.Namespace) -> int:
     import contextlib
 
+    from flutterscope.cli.session_options import session_from_arguments
     from flutterscope.recording import RecordingWriter
     from flutterscope.watch import WatchService
-    from flutterscope.wire.session import session_from_arguments
 
     options = tracker_options(args)
     if args.exit_after_runs is not None and args.exit_after_runs < 1:
