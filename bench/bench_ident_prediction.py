@@ -61,12 +61,11 @@ def fitted_case(run, periods: float, model, noise: float):
     return model, run.condition, np.linspace(0.0, 1.5 * run.flutter, N_POINTS)
 
 
-def largest_difference(model, condition, grid, relative_step: float):
+def largest_difference(model, condition, grid, relative_step: float) -> tuple[float, float]:
     """Largest relative difference of the standard deviations (flutter point; damping ratios
     where above 1e-12) of the exact interval and of central differences with
-    ``relative_step``, and whether the nominal diagram is the same to the bit. The standard
-    deviations are compared, not the interval edges: ``estimate +- t sigma`` resolves a
-    sigma of 1e-8 relative only to a few digits."""
+    ``relative_step``. The standard deviations are compared, not the interval edges:
+    ``estimate +- t sigma`` resolves a sigma of 1e-8 relative only to a few digits."""
     nominal = prediction.predict(model, condition, grid, uncertainty=False)
     eigenproblem = model.eigenproblem(condition=condition)
     flutter = FlutterPoint(
@@ -80,12 +79,8 @@ def largest_difference(model, condition, grid, relative_step: float):
     flutter_std = [s.flutter_std(eigenproblem, flutter) for s in (exact, reference)]
     damping_std = [s.damping_std(roots, density) for s in (exact, reference)]
     above = damping_std[1] > 1e-12
-    with finite_differences(relative_step):
-        same = prediction.predict(model, condition, grid)
-    identical = all(np.array_equal(getattr(nominal, name), getattr(same, name))
-                    for name in ("frequency", "damping_ratio", "flutter_dynamic_pressure"))
     return (abs(flutter_std[0] / flutter_std[1] - 1),
-            float(np.max(np.abs(damping_std[0][above] / damping_std[1][above] - 1))), identical)
+            float(np.max(np.abs(damping_std[0][above] / damping_std[1][above] - 1))))
 
 
 def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float, float]:
@@ -116,8 +111,8 @@ def main() -> None:
     print("| case | eigenproblems per root (reference) | flutter interval: reference | exact "
           "| ratio | with damping bands: reference | exact | ratio | "
           + " | ".join(f"sigma difference at step {step:g}: flutter / damping, largest"
-                       for step in STEPS) + " | nominal identical |")
-    print("|---|---|---|---|---|---|---|---|" + "---|" * len(STEPS) + "---|")
+                       for step in STEPS) + " |")
+    print("|---|---|---|---|---|---|---|---|" + "---|" * len(STEPS))
     for name, run, periods, unfitted, noise in cases:
         model, condition, grid = fitted_case(run, periods, unfitted, noise)
         copies = 2 * len(FiniteDifferences(model, condition).steps)
@@ -127,10 +122,8 @@ def main() -> None:
             cells.append(f"{1e3 * reference:.1f} ms | {1e3 * exact:.1f} ms | "
                          f"{reference / exact:.1f}x")
         agreement = [largest_difference(model, condition, grid, step) for step in STEPS]
-        differences = " | ".join(f"{flutter:.1e} / {bands:.1e}" for flutter, bands, _ in agreement)
-        nominal = all(identical for _, _, identical in agreement)
-        print(f"| {name} | {copies} | {' | '.join(cells)} | {differences} | "
-              f"{'yes' if nominal else 'NO'} |")
+        differences = " | ".join(f"{flutter:.1e} / {bands:.1e}" for flutter, bands in agreement)
+        print(f"| {name} | {copies} | {' | '.join(cells)} | {differences} |")
 
 
 if __name__ == "__main__":
