@@ -96,8 +96,35 @@ def test_negative_stiffness_is_rejected(document):
 
 
 def test_reduced_frequencies_must_increase_strictly(document):
+    before = document["gaf"]["reduced_frequencies"][4]
     message = defect(document, lambda d: d["gaf"]["reduced_frequencies"].__setitem__(5, 0.0))
-    assert message.startswith("gaf.reduced_frequencies[5]: expected strictly increasing")
+    assert message == (
+        f"gaf.reduced_frequencies: expected strictly increasing values; found 0.0 after "
+        f"{before!r} at index 5"
+    )
+
+
+def test_a_non_finite_reduced_frequency_is_located_with_its_value(document):
+    # the schema lets a NaN through (json.loads reads one); the table's rule refuses it
+    message = defect(document, lambda d: d["gaf"]["reduced_frequencies"].__setitem__(2, math.nan))
+    assert message == "gaf.reduced_frequencies: expected finite values; found nan at index [2]"
+
+
+def test_the_file_and_the_solvers_refuse_a_table_with_the_same_message(document):
+    from flutterscope.model.aeroelastic import GafTable
+    from flutterscope.model.statespace import validate_gaf_table
+
+    def swap(d):
+        k = d["gaf"]["reduced_frequencies"]
+        k[3], k[4] = k[4], k[3]
+
+    message = defect(document, swap)
+    model = model_from_dict(document)
+    reduced_frequencies = model.gaf.reduced_frequencies.copy()
+    reduced_frequencies[[3, 4]] = reduced_frequencies[[4, 3]]
+    with pytest.raises(ValueError) as error:
+        validate_gaf_table(GafTable(reduced_frequencies, model.gaf.values), model.n_modes)
+    assert str(error.value) == message
 
 
 def test_at_least_four_reduced_frequencies(document):

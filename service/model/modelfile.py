@@ -21,6 +21,7 @@ from typing import Any
 import jsonschema
 import numpy as np
 from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
+from flutterscope.model.statespace import validate_gaf_table
 
 #: Relative tolerance of the symmetry and non-negativity checks.
 MATRIX_TOLERANCE = 1e-9
@@ -144,7 +145,6 @@ def model_from_dict(document: Any) -> AeroelasticModel:
             raise ModelFileError(f"{name}: expected a finite number, found {document[name]}")
     gaf = document["gaf"]
     reduced_frequencies = np.asarray(gaf["reduced_frequencies"], dtype=float)
-    _check_reduced_frequencies(reduced_frequencies)
     parts = []
     for part in ("real", "imag"):
         matrices = gaf[part]
@@ -157,6 +157,13 @@ def model_from_dict(document: Any) -> AeroelasticModel:
             _matrix(matrix, f"gaf.{part}[{index}]", n_modes)
             for index, matrix in enumerate(matrices)
         ]))
+    gaf_table = GafTable(reduced_frequencies=reduced_frequencies, values=parts[0] + 1j * parts[1])
+    try:
+        # The rule of every GAF table (finite, strictly increasing reduced frequencies), in
+        # one place; its fields are named as in the file (gaf.reduced_frequencies).
+        validate_gaf_table(gaf_table, n_modes)
+    except ValueError as error:
+        raise ModelFileError(str(error)) from None
     return AeroelasticModel(
         name=document["name"],
         modes=modes,
@@ -166,7 +173,7 @@ def model_from_dict(document: Any) -> AeroelasticModel:
         reference_length=float(document["reference_length"]),
         velocity=float(document["velocity"]),
         density=float(document["density"]),
-        gaf=GafTable(reduced_frequencies=reduced_frequencies, values=parts[0] + 1j * parts[1]),
+        gaf=gaf_table,
         mach=float(document["mach"]) if "mach" in document else None,
     )
 
@@ -216,14 +223,3 @@ def _check_stiffness(stiffness: np.ndarray) -> None:
             f"stiffness: expected non-negative eigenvalues, found {eigenvalues.min():g}"
         )
 
-
-def _check_reduced_frequencies(reduced_frequencies: np.ndarray) -> None:
-    if not np.all(np.isfinite(reduced_frequencies)):
-        raise ModelFileError("gaf.reduced_frequencies: expected finite numbers")
-    steps = np.diff(reduced_frequencies)
-    if np.any(steps <= 0):
-        index = int(np.argmax(steps <= 0)) + 1
-        raise ModelFileError(
-            f"gaf.reduced_frequencies[{index}]: expected strictly increasing values, found "
-            f"{reduced_frequencies[index]:g} after {reduced_frequencies[index - 1]:g}"
-        )
