@@ -222,4 +222,3 @@ def _check_stiffness(stiffness: np.ndarray) -> None:
         raise ModelFileError(
             f"stiffness: expected non-negative eigenvalues, found {eigenvalues.min():g}"
         )
-
