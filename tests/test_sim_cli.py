@@ -118,15 +118,27 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
 @pytest.mark.parametrize(
     "arguments, message",
     [
-        (["--steps", "10"], "nothing to do"),
-        (["--steps", "10", "--record", "x.mcap", "--freeplay", "wing:0.1"], "neither an index"),
-        (["--steps", "10", "--record", "x.mcap", "--cubic", "1"], "expects MODE:VALUE"),
-        (["--record", "x.mcap", "--duration", "-3"], "--duration must be > 0"),
+        (["--steps", "10"], "nothing to do: give --record FILE.mcap and/or --publish"),
+        (["--steps", "10", "--record", "x.mcap", "--freeplay", "wing:0.1"],
+         "--freeplay: expected MODE an index 0..1 or one of ['plunge_h', 'pitch_theta']; "
+         "found 'wing' in 'wing:0.1'"),
+        (["--steps", "10", "--record", "x.mcap", "--freeplay", "1:wide"],
+         "--freeplay: expected GAP a number [unit of q] after MODE:; found 'wide' in '1:wide'"),
+        (["--steps", "10", "--record", "x.mcap", "--cubic", "1"],
+         "--cubic: expected MODE:COEF, COEF a number [N/unit^3]; found '1'"),
+        (["--record", "x.mcap", "--duration", "-3"],
+         "--duration: expected a number > 0 [s]; found -3.0"),
+        (["--record", "x.mcap", "--steps", "0"],
+         "--steps: expected an integer > 0 [samples]; found 0"),
+        (["--steps", "10", "--record", "x.mcap", "--lags", "0.1,fast"],
+         "--lags: expected comma-separated numbers (Roger lag roots [-]); found '0.1,fast'"),
     ],
+    ids=["nothing-to-do", "no-such-mode", "gap-not-a-number", "no-colon", "negative-duration",
+         "zero-steps", "lag-not-a-number"],
 )
-def test_bad_options_are_one_line_usage_errors(arguments, message, capsys):
+def test_bad_options_are_one_line_usage_errors_naming_the_option(arguments, message, capsys):
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.01", *arguments]) == 2
-    assert message in capsys.readouterr().err
+    assert capsys.readouterr().err == f"flutterscope sim: error: {message}\n"
 
 
 @pytest.mark.parametrize("pressure", ["0", "-1"])
@@ -174,7 +186,10 @@ def test_a_paced_published_run_goes_no_faster_than_its_pace(capsys):
     assert np.all(times - times[0] >= np.arange(400) / 1000 - 1e-3)
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--record", "x.mcap",
                  "--pace", "1000"]) == 2
-    assert "--pace goes with --publish" in capsys.readouterr().err
+    assert capsys.readouterr().err == (
+        "flutterscope sim: error: --pace: expected only with --publish (it paces the published "
+        "steps); found --pace 1000.0 without --publish\n"
+    )
 
 
 @pytest.mark.parametrize("pace", ["0", "-5", "inf"])

@@ -15,6 +15,8 @@ logger = logging.getLogger(__name__)
 
 EXCITATIONS = ("random", "multisine", "impulse", "none")
 DEFAULT_STEPS = 10_000
+#: The VALUE of each nonlinearity's MODE:VALUE and its unit, as its --help names them.
+NONLINEARITY_VALUES = {"freeplay": ("GAP", "[unit of q]"), "cubic": ("COEF", "[N/unit^3]")}
 
 
 def register(subparsers) -> None:
@@ -115,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
         check_output_path(args.record, "--record")
     if args.pace is not None:
         if not args.publish:
-            raise UsageError(f"--pace goes with --publish; got --pace {args.pace} without it")
+            raise UsageError(f"--pace: expected only with --publish (it paces the published "
+                             f"steps); found --pace {args.pace} without --publish")
         try:  # stream_run's own check, before any file is written
             validate_number(args.pace, "--pace", "[samples/s]")
         except ValueError as error:
@@ -185,15 +188,16 @@ def _settings(args, model):
     from flutterscope.adapters.simulation_run import SimulationSettings
 
     nonlinearities = tuple(
-        Nonlinearity(kind, *_mode_value(text, model.modes, f"--{kind}"))
+        Nonlinearity(kind, *_mode_value(text, model.modes, kind))
         for kind, texts in (("freeplay", args.freeplay), ("cubic", args.cubic))
         for text in texts
     )
     if args.duration is None and args.steps is None:
         args.steps = DEFAULT_STEPS
-    for name, value in (("--steps", args.steps), ("--duration", args.duration)):
+    for name, value, expected in (("--steps", args.steps, "an integer > 0 [samples]"),
+                                  ("--duration", args.duration, "a number > 0 [s]")):
         if value is not None and not value > 0:
-            raise UsageError(f"{name} must be > 0; got {value}")
+            raise UsageError(f"{name}: expected {expected}; found {value}")
     if args.dynamic_pressure is not None and not args.dynamic_pressure > 0:
         # a run's forces are identified per unit dynamic pressure: the service refuses 0
         raise UsageError("--dynamic-pressure: expected a number > 0 [Pa] (wind on); "
@@ -211,23 +215,29 @@ def _settings(args, model):
     )
 
 
-def _mode_value(text: str, modes: tuple[str, ...], option: str) -> tuple[int, float]:
+def _mode_value(text: str, modes: tuple[str, ...], kind: str) -> tuple[int, float]:
+    """(mode index, value) of ``--freeplay`` or ``--cubic`` ``MODE:VALUE`` (kind ``freeplay``
+    or ``cubic``); UsageError naming the option otherwise."""
+    option = f"--{kind}"
+    name, unit = NONLINEARITY_VALUES[kind]
     mode, separator, value = text.rpartition(":")
     if not separator:
-        raise UsageError(f"{option} expects MODE:VALUE; got {text!r}")
+        raise UsageError(f"{option}: expected MODE:{name}, {name} a number {unit}; found {text!r}")
     if mode in modes:
         index = modes.index(mode)
     elif mode.isdigit() and int(mode) < len(modes):
         index = int(mode)
     else:
         raise UsageError(
-            f"{option}: mode {mode!r} is neither an index 0..{len(modes) - 1} "
-            f"nor one of {list(modes)}"
+            f"{option}: expected MODE an index 0..{len(modes) - 1} or one of {list(modes)}; "
+            f"found {mode!r} in {text!r}"
         )
     try:
         return index, float(value)
     except ValueError:
-        raise UsageError(f"{option}: value {value!r} is not a number") from None
+        raise UsageError(
+            f"{option}: expected {name} a number {unit} after MODE:; found {value!r} in {text!r}"
+        ) from None
 
 
 def _rational_fit(model, lags_text: str | None):
@@ -239,7 +249,8 @@ def _rational_fit(model, lags_text: str | None):
         try:
             lags = np.array([float(x) for x in lags_text.split(",")])
         except ValueError:
-            raise UsageError(f"--lags expects comma-separated numbers; got {lags_text!r}") from None
+            raise UsageError(f"--lags: expected comma-separated numbers (Roger lag roots [-]); "
+                             f"found {lags_text!r}") from None
     try:
         fit = fit_roger(model.gaf, lags=lags)
     except ValueError as error:
