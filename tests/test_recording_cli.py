@@ -116,11 +116,18 @@ def test_a_record_whose_session_cannot_open_leaves_an_existing_file_untouched(tm
       "--key 'flutterscope/run/*/samples': expected a channel of * or one of info, sample, "
       "estimate, prediction, control; found 'samples'"),
      (["--duration", "-1"], "--duration: expected a number > 0 [s]; found -1.0"),
-     (["--duration", "0"], "--duration: expected a number > 0 [s]; found 0.0")],
-    ids=["not-a-run-key", "no-such-channel", "negative-duration", "zero-duration"],
+     (["--duration", "0"], "--duration: expected a number > 0 [s]; found 0.0"),
+     (["--flush-messages", "0"], "--flush-messages: expected an integer >= 1 [messages]; found 0"),
+     (["--flush-seconds", "-1"], "--flush-seconds: expected a finite number > 0 [s]; found -1.0"),
+     (["--flush-seconds", "nan"], "--flush-seconds: expected a finite number > 0 [s]; found nan"),
+     (["--flush-seconds", "inf"], "--flush-seconds: expected a finite number > 0 [s]; found inf")],
+    ids=["not-a-run-key", "no-such-channel", "negative-duration", "zero-duration",
+         "zero-flush-messages", "negative-flush-seconds", "nan-flush-seconds",
+         "infinite-flush-seconds"],
 )
-def test_a_record_that_would_record_nothing_is_a_usage_error(options, message, tmp_path,
-                                                             capsys):
+def test_a_record_with_a_bad_option_is_a_usage_error_before_any_session_or_file(
+    options, message, tmp_path, capsys
+):
     output = tmp_path / "r.mcap"
     # port 0 would be refused too: these are checked first, before any session
     assert main(["record", "-o", str(output), *options, "--zenoh-port", "0"]) == 2

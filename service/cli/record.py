@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
     from flutterscope.cli.paths import check_output_path
     from flutterscope.cli.session_options import session_from_arguments
+    from flutterscope.model.statespace import validate_number
     from flutterscope.recorder import record
     from flutterscope.recording import FLUSH_MESSAGES, FLUSH_SECONDS, RecordingWriter
     from flutterscope.wire.keys import ALL_RUNS
@@ -44,6 +45,18 @@ def run(args: argparse.Namespace) -> int:
     key = _checked_key(args.key or ALL_RUNS)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration: expected a number > 0 [s]; found {args.duration}")
+    # The writer's own checks, here with the option names and before the session opens.
+    flush_messages = FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages
+    if flush_messages < 1:
+        raise UsageError(f"--flush-messages: expected an integer >= 1 [messages]; "
+                         f"found {flush_messages}")
+    try:
+        flush_seconds = validate_number(
+            FLUSH_SECONDS if args.flush_seconds is None else args.flush_seconds,
+            "--flush-seconds", "[s]",
+        )
+    except ValueError as error:
+        raise UsageError(str(error)) from None
     stop = threading.Event()
     # SIGTERM and Ctrl-C end the recording cleanly: the file gets its summary and index.
     for signum in (signal.SIGINT, signal.SIGTERM):
@@ -54,13 +67,9 @@ def run(args: argparse.Namespace) -> int:
     with session_from_arguments(args) as session:
         try:
             writer = RecordingWriter(
-                args.output,
-                flush_messages=(
-                    FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages
-                ),
-                flush_seconds=FLUSH_SECONDS if args.flush_seconds is None else args.flush_seconds,
+                args.output, flush_messages=flush_messages, flush_seconds=flush_seconds
             )
-        except (ValueError, OSError) as error:
+        except OSError as error:
             raise UsageError(str(error)) from None
         with writer:
             threading.Thread(target=_announce, args=(ready, args.output), daemon=True).start()
