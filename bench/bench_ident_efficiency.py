@@ -17,11 +17,14 @@ errors of the flutter dynamic pressure where the approach stopped; where it neve
     - oracle: predicting every 25 samples, the first step after which every later prediction
       (up to 20 slowest periods) stays within 1 %;
     - no oracle: the service's own stop decision (``RunTracker`` with its
-      ``ConvergenceMonitor``, tolerance 1 %, window 5), at the service's default prediction
-      cadence (500), at 100 and at 25 (a flow solver's: a prediction costs less than one of
-      its steps); steps at the stop and the error there (a stop outside 1 % is counted).
+      ``ConvergenceMonitor``, tolerance 1 %, window 5 and the last half of the samples), at
+      the service's default prediction cadence (500), at 100 and at 25 (a flow solver's: a
+      prediction costs less than one of its steps); steps at the stop and the error there
+      (a stop outside 1 % is counted).
     - not the default, for comparison: the oracle with ``--prefilter``, with two starting
-      roots and with ``--instruments``; the stop decision with ``--instruments``.
+      roots and with ``--instruments``; the stop decision with ``--instruments``, and at 25
+      with ``--window-fraction 0`` (the last 5 predictions alone, the rule before the window
+      spanned the last half).
 (b) The classical approach, as an engineer who does not know the answer runs it: free-decay
     runs (released from rest at a displacement of every mode), one sensor signal (Jones:
     pitch; BAH: the sum of the modal displacements), every mode's damping fitted per run by
@@ -66,7 +69,7 @@ from tests.ident_simulation import (
     white_force_response,
 )
 
-N_REALIZATIONS = 5
+N_REALIZATIONS = 10
 #: Realizations run side by side (each single-threaded: set OPENBLAS_NUM_THREADS=1).
 WORKERS = min(4, os.cpu_count() or 1)
 #: 1 % on every channel (the acceptance setting); none, as a flow solver's own output.
@@ -177,7 +180,7 @@ def single_run_oracle(case: Case, samples, model: RationalModel) -> Outcome:
 
 
 def single_run_monitor(case: Case, samples, predict_every: int, *,
-                       instruments: bool = False) -> Outcome:
+                       instruments: bool = False, window_fraction: float = 0.5) -> Outcome:
     """The service's stop decision; not converged: inf steps and the error at the end."""
     run = case.run
     description = RunDescription(
@@ -185,7 +188,7 @@ def single_run_monitor(case: Case, samples, predict_every: int, *,
         condition=run.condition,
     )
     tracker = RunTracker(description, predict_every=predict_every, estimate_every=predict_every,
-                         instruments=instruments)
+                         instruments=instruments, window_fraction=window_fraction)
     predictions = []
     # Fed a prediction interval at a time: the run stops when the service says so.
     for start in range(0, samples.n_samples, predict_every):
@@ -404,6 +407,9 @@ def labels() -> dict[str, str]:
            for cadence in MONITOR_CADENCES},
         "a_monitor_instruments": "(a) service stop decision, NOT the default: --instruments, "
                                  f"predicting every {MONITOR_CADENCES[0]}",
+        "a_monitor_count": "(a) service stop decision, NOT the default: --window-fraction 0 "
+                           f"(the last 5 predictions alone), predicting every "
+                           f"{MONITOR_CADENCES[-1]}",
         "b_oracle": "(b) oracle: search, one L per search, runs x L",
         "b_periods": f"(b) search, {FIXED_PERIODS} slowest periods per run",
         "b_adaptive": "(b) search, each run grown until half and whole agree",
@@ -415,7 +421,7 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
     run = entries[0][0].run
     print(f"\n**{name}** ({entries[0][0].n_modes} modes, exact flutter q {run.flutter:.6g} Pa, "
           f"dt {run.dt:.4g} s, {run.slowest_period / run.dt:.0f} samples per slowest period "
-          "at the run; median of 5, (runs) of (b) per realization)\n")
+          f"at the run; median of {N_REALIZATIONS}, (runs) of (b) per realization)\n")
     header = " | ".join(f"{100 * case.noise:g} % noise: steps | error median / worst"
                         for case, _ in entries)
     print(f"| approach | {header} |")
@@ -445,6 +451,9 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
         print(f"- {100 * case.noise:g} % noise, ratio (b) / (a): oracles "
               f"{ratio_text(steps['b_oracle'], steps['a_oracle'])}; no oracle, against the "
               f"service's stop predicting {stops}")
+        wrong = "; ".join(f"{key}{false_stops(table[key]) or ' none'}" for key in table
+                          if key.startswith("a_monitor"))
+        print(f"- {100 * case.noise:g} % noise, stops outside 1 %: {wrong}")
     print("\nper realization (steps):\n")
     for case, table in entries:
         for key, outcomes in table.items():
@@ -468,6 +477,8 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
            for cadence in MONITOR_CADENCES},
         "a_monitor_instruments": single_run_monitor(case, samples, MONITOR_CADENCES[0],
                                                     instruments=True),
+        "a_monitor_count": single_run_monitor(case, samples, MONITOR_CADENCES[-1],
+                                              window_fraction=0.0),
         "b_oracle": classical_oracle(observer),
         "b_periods": classical_search(observer, periods_length),
         "b_adaptive": classical_search(observer, adaptive_length),

@@ -1,6 +1,6 @@
 """The stop decision: has the predicted flutter dynamic pressure converged?
 
-A run has converged when, for the last ``window`` predictions j (issue 5, "Deciding when
+A run has converged when, for every prediction j of the window (issue 5, "Deciding when
 to stop")::
 
     half_width_j = (high_j - low_j) / 2 <= tolerance * estimate_j                (1)
@@ -15,11 +15,20 @@ band of (2) is for noise-free data (a CFD run): there the interval shrinks to ~1
 relative, narrower than the estimates' own drift from the solver's integration error, and
 an answer that moves by less than a tenth of the admissible error has stopped moving for the
 purpose of stopping. A prediction that is not precise, has no flutter point or comes from
-an unidentifiable model empties the window.
+an unidentifiable model cannot be in a converged window.
+
+The window is the last ``window`` predictions and, beyond them, every prediction made in the
+last ``window_fraction`` of the samples (the second half by default). A count alone spans
+less and less of the run as predictions get more frequent: at one prediction every 25
+samples, five of them span one period of a slow mode, over which the errors of successive
+estimates are nearly the same, and noisy runs stopped on answers outside the tolerance
+(``bench_ident_efficiency``). Asking the estimate to have held since the run was half as
+long is the classical test of a damping fit (its first half against the whole), and scales
+with the run rather than with the cadence. ``window_fraction = 0`` is the count alone.
 Convergence latches: once declared, the run is told to stop and the decision stands.
 
 The check is a pure function (:func:`window_converged`); :class:`ConvergenceMonitor` only
-keeps the last ``window`` estimates so that it can be fed one prediction at a time, live or
+keeps the window's estimates so that it can be fed one prediction at a time, live or
 offline, with the same result.
 """
 
@@ -28,7 +37,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from flutterscope.model.statespace import validate_count, validate_number
+from flutterscope.model.statespace import validate_count, validate_fraction, validate_number
 
 
 def window_converged(
@@ -39,13 +48,13 @@ def window_converged(
     tolerance: float,
     settle_fraction: float = 0.1,
 ) -> bool:
-    """Criteria (1) and (2) on the last predictions.
+    """Criteria (1) and (2) on the window's predictions.
 
     Parameters
     ----------
-    estimates : ndarray, shape (window,)
-        Flutter dynamic pressures of the last ``window`` predictions, oldest first, the
-        current one last [Pa].
+    estimates : ndarray, shape (n_window,)
+        Flutter dynamic pressures of the window's predictions, oldest first, the current one
+        last [Pa].
     low, high : float
         Interval of the current prediction [Pa].
     tolerance : float
@@ -78,8 +87,10 @@ class ConvergenceMonitor:
     tolerance : float, default 0.01
         Admissible interval half-width relative to the flutter dynamic pressure [-].
     window : int, default 5
-        Number of consecutive predictions whose estimates must lie inside the current
-        interval.
+        Fewest predictions in the window: the last ``window`` ones are always in it.
+    window_fraction : float, default 0.5
+        The window also holds every prediction made in this last fraction of the samples
+        [-], in [0, 1]; 0: the last ``window`` predictions alone.
     settle_fraction : float, default 0.1
         Smallest band of criterion (2), as a fraction of ``tolerance``: estimates within
         ``settle_fraction * tolerance`` of the current one count as settled even when the
@@ -97,16 +108,21 @@ class ConvergenceMonitor:
     """
 
     def __init__(
-        self, *, tolerance: float = 0.01, window: int = 5, settle_fraction: float = 0.1
+        self, *, tolerance: float = 0.01, window: int = 5, window_fraction: float = 0.5,
+        settle_fraction: float = 0.1,
     ) -> None:
         self.tolerance = tolerance
         self.window = window
+        self.window_fraction = window_fraction
         self.settle_fraction = settle_fraction
 
     def reset(self) -> ConvergenceMonitor:
         """Forget every prediction (e.g. when the identifier restarted across a gap)."""
-        _validate_parameters(self.tolerance, self.window, self.settle_fraction)
-        self._recent: deque[float] = deque(maxlen=self.window)
+        _validate_parameters(self.tolerance, self.window, self.window_fraction,
+                             self.settle_fraction)
+        # (samples, estimate) of the precise predictions since the last one that was not
+        self._precise: deque[tuple[int, float]] = deque()
+        self._imprecise_at = -1  # samples of that last imprecise prediction
         self.converged_ = False
         self.converged_at_step_: int | None = None
         self.reason_ = "no prediction yet"
@@ -120,6 +136,7 @@ class ConvergenceMonitor:
         interval: tuple[float, float] | None,
         *,
         identifiable: bool,
+        samples: int,
     ) -> ConvergenceMonitor:
         """Take one prediction into account.
 
@@ -133,55 +150,68 @@ class ConvergenceMonitor:
             ``(low, high)`` of its interval [Pa].
         identifiable : bool
             Whether the model the prediction came from was identifiable.
+        samples : int
+            Samples the identification had taken when it predicted (since the last reset's
+            start), non-decreasing: the scale of ``window_fraction``.
         """
-        if not hasattr(self, "_recent"):
+        if not hasattr(self, "_precise"):
             self.reset()
         self.n_predictions_ += 1
         if self.converged_:
             return self
         if not identifiable:
-            self._recent.clear()
-            self.reason_ = "model not identifiable"
+            self._imprecise(samples, "model not identifiable")
             return self
         if flutter_dynamic_pressure is None or interval is None:
-            self._recent.clear()
-            self.reason_ = "no flutter crossing in the prediction range"
+            self._imprecise(samples, "no flutter crossing in the prediction range")
             return self
         low, high = interval
         relative_half_width = 0.5 * (high - low) / abs(flutter_dynamic_pressure)
         if relative_half_width > self.tolerance:
-            self._recent.clear()  # criterion (1) must hold for every prediction in the window
+            self._imprecise(samples)  # criterion (1) holds for every prediction in the window
         else:
-            self._recent.append(float(flutter_dynamic_pressure))
-        if len(self._recent) == self.window and window_converged(
-            np.fromiter(self._recent, dtype=float),
-            low,
-            high,
-            tolerance=self.tolerance,
-            settle_fraction=self.settle_fraction,
-        ):
+            self._precise.append((samples, float(flutter_dynamic_pressure)))
+        since = (1.0 - self.window_fraction) * samples  # the window's span starts after it
+        while len(self._precise) > self.window and self._precise[0][0] <= since:
+            self._precise.popleft()
+        estimates = np.array([estimate for _, estimate in self._precise])
+        if relative_half_width > self.tolerance:
+            why = "wider than the tolerance"
+        elif len(estimates) < self.window:
+            why = f"{len(estimates)} of {self.window} precise predictions in a row"
+        elif self._imprecise_at > since:
+            why = (f"the prediction at sample {self._imprecise_at}, in the last "
+                   f"{100 * self.window_fraction:.3g} % of the samples, was not precise")
+        elif not window_converged(estimates, low, high, tolerance=self.tolerance,
+                                  settle_fraction=self.settle_fraction):
+            why = f"the last {len(estimates)} estimates have not settled inside it"
+        else:
             self.converged_ = True
             self.converged_at_step_ = int(step)
             self.reason_ = (
                 f"converged: flutter dynamic pressure {flutter_dynamic_pressure:.6g} Pa, "
                 f"interval half-width {100 * relative_half_width:.3g} % <= "
-                f"{100 * self.tolerance:.3g} %, last {self.window} estimates settled inside it"
+                f"{100 * self.tolerance:.3g} %, the last {len(estimates)} estimates settled "
+                f"inside it"
             )
-        else:
-            self.reason_ = (
-                f"not converged: interval half-width {100 * relative_half_width:.3g} % "
-                f"(tolerance {100 * self.tolerance:.3g} %), "
-                f"{len(self._recent)} of {self.window} predictions in the window"
-            )
+            return self
+        self.reason_ = (
+            f"not converged: interval half-width {100 * relative_half_width:.3g} % "
+            f"(tolerance {100 * self.tolerance:.3g} %), {why}"
+        )
         return self
 
+    def _imprecise(self, samples: int, reason: str | None = None) -> None:
+        """A prediction that cannot be in a converged window: none before it counts."""
+        self._precise.clear()
+        self._imprecise_at = samples
+        if reason is not None:
+            self.reason_ = reason
 
-def _validate_parameters(tolerance: float, window: int, settle_fraction: float) -> None:
+
+def _validate_parameters(tolerance: float, window: int, window_fraction: float,
+                         settle_fraction: float) -> None:
     validate_number(tolerance, "ConvergenceMonitor.tolerance", "[-]")
     validate_count(window, "ConvergenceMonitor.window")
-    # [0, 1] with 0 (no floor) allowed, which validate_fraction's (0, 1] would refuse: the
-    # shared number check for >= 0, the upper bound here in its wording
-    name = "ConvergenceMonitor.settle_fraction"
-    if validate_number(settle_fraction, name, "[-]", allow_zero=True) > 1:
-        raise ValueError(f"{name}: expected a finite number in [0, 1] [-]; "
-                         f"found {settle_fraction!r}")
+    validate_fraction(window_fraction, "ConvergenceMonitor.window_fraction", allow_zero=True)
+    validate_fraction(settle_fraction, "ConvergenceMonitor.settle_fraction", allow_zero=True)

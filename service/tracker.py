@@ -297,8 +297,9 @@ class RunTracker:
         Points of the dynamic-pressure grid of the flutter diagram, >= 2.
     grid_max_ratio : float, default 4.0
         The grid spans ``[0, grid_max_ratio * run dynamic pressure]``; finite, > 0 [-].
-    tolerance, window
-        Of the :class:`~flutterscope.monitor.ConvergenceMonitor`.
+    tolerance, window, window_fraction
+        Of the :class:`~flutterscope.monitor.ConvergenceMonitor` (its ``window_fraction``
+        of the samples taken since the estimator's last start).
 
     Attributes
     ----------
@@ -327,6 +328,7 @@ class RunTracker:
         grid_max_ratio: float = 4.0,
         tolerance: float = 0.01,
         window: int = 5,
+        window_fraction: float = 0.5,
     ) -> None:
         predict_every = validate_count(predict_every, "predict_every")
         estimate_every = validate_count(estimate_every, "estimate_every")
@@ -347,7 +349,8 @@ class RunTracker:
         self.predict_every = predict_every
         self.estimate_every = estimate_every
         self.grid = np.linspace(0.0, grid_max_ratio * run.condition.dynamic_pressure, grid_points)
-        self.monitor_ = ConvergenceMonitor(tolerance=tolerance, window=window).reset()
+        self.monitor_ = ConvergenceMonitor(tolerance=tolerance, window=window,
+                                           window_fraction=window_fraction).reset()
         self.n_samples_ = 0
         self.n_gaps_ = 0
         self.n_missing_ = 0
@@ -498,6 +501,7 @@ class RunTracker:
             summary["flutter_dynamic_pressure"],
             summary["flutter_interval"],
             identifiable=summary["identifiable"],
+            samples=self._since_start,
         )
         reason = summary["reason"] if not summary["identifiable"] else self.monitor_.reason_
         if summary["identifiable"]:

@@ -16,10 +16,10 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.session import free_port
 from service_runs import PublishedRun, jones_run
 
-# Not the defaults (500, 250, estimated lag roots, 0.01, 5, least squares): each one changes
-# a number.
+# Not the defaults (500, 250, estimated lag roots, 0.01, 5, least squares, 0.5).
 WATCH_OPTIONS = ["--predict-every", "250", "--estimate-every", "125", "--fixed-lags",
-                 "0.05,0.2,0.6", "--window", "3", "--tolerance", "0.02", "--instruments"]
+                 "0.05,0.2,0.6", "--window", "3", "--tolerance", "0.02", "--instruments",
+                 "--window-fraction", "0.25"]
 N_STEPS = 1100
 
 
@@ -60,6 +60,22 @@ def test_the_recording_holds_the_settings_the_service_ran_with(watched):
     assert settings.model == "rational" and list(settings.fixed_lags) == [0.05, 0.2, 0.6]
     assert (settings.predict_every, settings.estimate_every, settings.window) == (250, 125, 3)
     assert settings.tolerance == 0.02 and settings.instruments
+    assert settings.window_fraction == 0.25
+
+
+def test_a_recording_from_before_the_window_fraction_keeps_its_count_only_window():
+    # TrackerSettings written before field 9 existed read back with window_fraction 0, the
+    # proto3 default, which is the stop rule those services ran: the last `window` alone.
+    older = pb.TrackerSettings(model="rational", predict_every=500, estimate_every=250,
+                               tolerance=0.01, window=5)
+    from flutterscope.cli import build_parser
+    from flutterscope.cli.analyze import analysis_options, typed_options
+
+    read_back = pb.TrackerSettings.FromString(older.SerializeToString())
+    assert settings_options(read_back)["window_fraction"] == 0.0
+    merged, _ = analysis_options(*typed_options(build_parser().parse_args(["analyze", "x.mcap"])),
+                                 read_back)
+    assert merged["window_fraction"] == 0.0  # not RunTracker's default 0.5
 
 
 def test_analyze_without_options_repeats_the_published_predictions_bit_for_bit(watched,
@@ -132,7 +148,7 @@ def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
     line = capsys.readouterr().out.splitlines()[1]
     assert line == ("service settings (watch --record): --model rational --fixed-lags "
                     "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
-                    "--window 3 --prefilter 0 --instruments")
+                    "--window 3 --prefilter 0 --instruments --window-fraction 0.25")
 
 
 def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():

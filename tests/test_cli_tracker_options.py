@@ -20,10 +20,10 @@ from flutterscope.wire import flutterscope_pb2 as pb
 # A value other than the default for every option, as typed and as the tracker takes it.
 TYPED = ["--model", "rational", "--fixed-lags", "0.1,0.4", "--predict-every", "300",
          "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3",
-         "--instruments"]
+         "--instruments", "--window-fraction", "0.25"]
 EXPECTED = {"model": "rational", "fixed_lags": (0.1, 0.4), "predict_every": 300,
             "estimate_every": 150, "tolerance": 0.03, "window": 4, "prefilter": 3.0,
-            "instruments": True}
+            "instruments": True, "window_fraction": 0.25}
 
 
 def test_the_options_are_the_settings_fields_in_the_message_order():
@@ -68,7 +68,7 @@ def test_watch_without_options_gives_the_documented_defaults():
     options = tracker_options(build_parser().parse_args(["watch"]))
     assert options == {"model": "rational", "fixed_lags": None, "predict_every": 500,
                        "estimate_every": 250, "tolerance": 0.01, "window": 5, "prefilter": 0.0,
-                       "instruments": False}
+                       "instruments": False, "window_fraction": 0.5}
 
 
 def test_analyze_reports_only_the_options_typed_and_fills_in_the_defaults():
@@ -106,3 +106,10 @@ def test_options_typed_without_a_model_are_checked_against_the_default_model():
     with pytest.raises(UsageError, match="--prefilter: a prefilter applies to the force models"):
         typed_options(build_parser().parse_args(
             ["analyze", "x.mcap", "--model", "coupled", "--prefilter", "3"]))
+
+
+@pytest.mark.parametrize("typed", ["1.5", "-0.1", "nan"])
+def test_a_window_fraction_outside_0_1_is_a_usage_error_naming_the_option(typed):
+    with pytest.raises(UsageError, match=r"^--window-fraction: expected a finite number in "
+                                         rf"\[0, 1\] \[-\]; found {typed}$"):
+        tracker_options(build_parser().parse_args(["watch", "--window-fraction", typed]))

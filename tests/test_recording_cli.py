@@ -49,7 +49,7 @@ def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp
         f"{path}: 1 run(s)",
         "service settings (watch --record): --model rational --fixed-lags estimated "
         "--predict-every 250 --estimate-every 125 --tolerance 0.02 --window 3 --prefilter 0 "
-        "--no-instruments",
+        "--no-instruments --window-fraction 0",  # field 9 unset: the count-only window
         "run watched",
     ]
 

@@ -7,11 +7,14 @@ from flutterscope.monitor import ConvergenceMonitor, window_converged
 
 def feed(monitor, estimates, half_widths, *, identifiable=True, first_step=100, every=100):
     for index, (estimate, half_width) in enumerate(zip(estimates, half_widths, strict=True)):
+        # a run followed from step 0: the samples taken are the step's number
+        step = first_step + index * every
         monitor.update(
-            first_step + index * every,
+            step,
             estimate,
             (estimate - half_width, estimate + half_width),
             identifiable=identifiable,
+            samples=step,
         )
     return monitor
 
@@ -22,12 +25,18 @@ def test_converges_at_the_first_prediction_that_completes_a_settled_narrow_windo
     n = 30
     estimates = 100.0 + 5.0 / (1.0 + np.arange(n)) ** 2
     half_widths = np.where(np.arange(n) < 10, 20.0, 0.9)
-    monitor = feed(ConvergenceMonitor(tolerance=0.01, window=5), estimates, half_widths)
+    count_only = ConvergenceMonitor(tolerance=0.01, window=5, window_fraction=0.0)
+    monitor = feed(count_only, estimates, half_widths)
     assert monitor.converged_
     # The window needs 5 narrow predictions whose estimates all lie in the current interval:
     # indices 10..14 are narrow; their estimates differ by < 0.05 Pa, well inside +-0.9 Pa.
     assert monitor.converged_at_step_ == 100 + 14 * 100
     assert "converged" in monitor.reason_
+    # With the default window_fraction 0.5 the wide prediction at sample 1000 (index 9)
+    # must also have left the last half of the samples: at sample 2000 (index 19).
+    monitor = feed(ConvergenceMonitor(tolerance=0.01, window=5), estimates, half_widths)
+    assert monitor.converged_at_step_ == 2000
+    assert "the last 10 estimates settled" in monitor.reason_
 
 
 def test_a_narrow_interval_that_keeps_drifting_never_converges():
@@ -39,16 +48,64 @@ def test_a_narrow_interval_that_keeps_drifting_never_converges():
 
 
 def test_an_unidentifiable_or_missing_prediction_restarts_the_window():
-    monitor = ConvergenceMonitor(tolerance=0.01, window=3)
+    monitor = ConvergenceMonitor(tolerance=0.01, window=3, window_fraction=0.0)
     feed(monitor, [100.0, 100.0], [0.5, 0.5])
-    monitor.update(300, None, None, identifiable=True)
+    monitor.update(300, None, None, identifiable=True, samples=300)
     assert monitor.reason_ == "no flutter crossing in the prediction range"
     feed(monitor, [100.0, 100.0], [0.5, 0.5], first_step=400)
     assert not monitor.converged_
-    monitor.update(600, 100.0, (99.5, 100.5), identifiable=False)
+    monitor.update(600, 100.0, (99.5, 100.5), identifiable=False, samples=600)
     assert monitor.reason_ == "model not identifiable"
     feed(monitor, [100.0] * 3, [0.5] * 3, first_step=700)
     assert monitor.converged_at_step_ == 900
+
+
+def test_a_failed_prediction_blocks_the_stop_while_it_is_in_the_last_fraction():
+    # Wide predictions every 100 samples, none at sample 600 (no flutter point), precise
+    # and settled ones from 700: three in a row at 900, but with window_fraction 0.5 the
+    # run may stop only once 600 <= n / 2, at 1200.
+    monitor = ConvergenceMonitor(tolerance=0.01, window=3)
+    feed(monitor, [100.0] * 5, [5.0] * 5)
+    monitor.update(600, None, None, identifiable=True, samples=600)
+    feed(monitor, [100.0] * 5, [0.5] * 5, first_step=700)
+    assert monitor.converged_at_step_ is None
+    assert monitor.reason_.endswith(
+        "the prediction at sample 600, in the last 50 % of the samples, was not precise")
+    feed(monitor, [100.0], [0.5], first_step=1200)
+    assert monitor.converged_at_step_ == 1200
+    count_only = ConvergenceMonitor(tolerance=0.01, window=3, window_fraction=0.0)
+    feed(count_only, [100.0] * 5, [5.0] * 5)
+    count_only.update(600, None, None, identifiable=True, samples=600)
+    assert feed(count_only, [100.0] * 3, [0.5] * 3, first_step=700).converged_at_step_ == 900
+
+
+def first_settled(oldest_in_window, half_width: float) -> int:
+    """First prediction j = 1, 2, ... whose window, oldest_in_window(j) ... j, of the
+    estimates 100 (1 + 10 / i) lies inside +- half_width (relative) of the j-th (they
+    decrease: the oldest is the largest)."""
+    return next(j for j in range(5, 10**6)
+                if 10 / oldest_in_window(j) - 10 / j <= half_width * (1 + 10 / j))
+
+
+def test_the_window_spans_the_last_fraction_of_the_samples_at_any_cadence():
+    # An estimate converging like 1/n from above, 100 (1 + 10 / i) at the i-th prediction,
+    # every 25 samples, with an interval of +-0.5 %: five in a row soon agree within it
+    # while the estimate is still 11 % off; the whole second half agrees only once it is
+    # 0.5 % off, the error the interval admits.
+    every, half_width = 25, 0.005
+    index = np.arange(1, 4001)
+    estimates = 100.0 * (1.0 + 10.0 / index)
+    count_only = feed(ConvergenceMonitor(tolerance=0.01, window=5, window_fraction=0.0),
+                      estimates, half_width * estimates, first_step=every, every=every)
+    halves = feed(ConvergenceMonitor(tolerance=0.01, window=5),
+                  estimates, half_width * estimates, first_step=every, every=every)
+    five = first_settled(lambda j: j - 4, half_width)
+    # the second half: predictions after sample 25 j / 2, i.e. from i = j // 2 + 1
+    half = first_settled(lambda j: j // 2 + 1, half_width)
+    assert count_only.converged_at_step_ == five * every
+    assert halves.converged_at_step_ == half * every
+    assert estimates[five - 1] / 100.0 - 1 > 0.1
+    assert estimates[half - 1] / 100.0 - 1 < 1.01 * half_width
 
 
 def test_convergence_latches_and_reset_forgets_it():

@@ -17,6 +17,7 @@ import argparse
 import inspect
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import partial
 
 from flutterscope.cli import UsageError
 
@@ -75,7 +76,7 @@ def _as_usage(check: Callable[..., object], *arguments) -> object:
 
 def _option_table() -> dict[str, _TrackerOption]:
     """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
-    from flutterscope.model.statespace import validate_count, validate_number
+    from flutterscope.model.statespace import validate_count, validate_fraction, validate_number
     from flutterscope.tracker import MODEL_NAMES, check_instruments, check_prefilter
 
     def count(flag, value, values):
@@ -118,6 +119,11 @@ def _option_table() -> dict[str, _TrackerOption]:
             "variance; default {default}: least squares, right for a flow solver's "
             "noise-free structural state", switch=True, check=lambda flag, value, values: _as_usage(
                 check_instruments, value, _model(values), flag)),
+        "window_fraction": _TrackerOption(
+            "... and for every prediction made in this last fraction of the samples "
+            "(default {default}: the second half; 0: the N predictions alone)", type=float,
+            metavar="FRACTION", check=lambda flag, value, values: _as_usage(
+                partial(validate_fraction, allow_zero=True), value, flag)),
     }
 
 

@@ -260,8 +260,9 @@ def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = Fa
     return number
 
 
-def validate_fraction(value: float, name: str) -> float:
-    """``value`` as a float when it is in (0, 1] (a relaxation or forgetting factor).
+def validate_fraction(value: float, name: str, *, allow_zero: bool = False) -> float:
+    """``value`` as a float when it is in (0, 1] (a relaxation or forgetting factor), or in
+    [0, 1] with ``allow_zero`` (a share that may be none).
 
     Parameters
     ----------
@@ -269,10 +270,14 @@ def validate_fraction(value: float, name: str) -> float:
         [-].
     name : str
         The field named in the message.
+    allow_zero : bool
+        Accept 0.
     """
     number = _as_float(value)
-    if not 0 < number <= 1:  # NaN fails too
-        raise ValueError(f"{name}: expected a finite number in (0, 1] [-]; found {value!r}")
+    low = 0 <= number if allow_zero else 0 < number
+    if not (low and number <= 1):  # NaN fails too
+        bounds = "[0, 1]" if allow_zero else "(0, 1]"
+        raise ValueError(f"{name}: expected a finite number in {bounds} [-]; found {value!r}")
     return number
 
 

@@ -144,7 +144,7 @@ class Control(_message.Message):
     def __init__(self, action: _Optional[_Union[Control.Action, str]] = ..., reason: _Optional[str] = ..., step: _Optional[int] = ..., source: _Optional[str] = ...) -> None: ...
 
 class TrackerSettings(_message.Message):
-    __slots__ = ("model", "fixed_lags", "predict_every", "estimate_every", "tolerance", "window", "prefilter", "instruments")
+    __slots__ = ("model", "fixed_lags", "predict_every", "estimate_every", "tolerance", "window", "prefilter", "instruments", "window_fraction")
     MODEL_FIELD_NUMBER: _ClassVar[int]
     FIXED_LAGS_FIELD_NUMBER: _ClassVar[int]
     PREDICT_EVERY_FIELD_NUMBER: _ClassVar[int]
@@ -153,6 +153,7 @@ class TrackerSettings(_message.Message):
     WINDOW_FIELD_NUMBER: _ClassVar[int]
     PREFILTER_FIELD_NUMBER: _ClassVar[int]
     INSTRUMENTS_FIELD_NUMBER: _ClassVar[int]
+    WINDOW_FRACTION_FIELD_NUMBER: _ClassVar[int]
     model: str
     fixed_lags: _containers.RepeatedScalarFieldContainer[float]
     predict_every: int
@@ -161,4 +162,5 @@ class TrackerSettings(_message.Message):
     window: int
     prefilter: float
     instruments: bool
-    def __init__(self, model: _Optional[str] = ..., fixed_lags: _Optional[_Iterable[float]] = ..., predict_every: _Optional[int] = ..., estimate_every: _Optional[int] = ..., tolerance: _Optional[float] = ..., window: _Optional[int] = ..., prefilter: _Optional[float] = ..., instruments: _Optional[bool] = ...) -> None: ...
+    window_fraction: float
+    def __init__(self, model: _Optional[str] = ..., fixed_lags: _Optional[_Iterable[float]] = ..., predict_every: _Optional[int] = ..., estimate_every: _Optional[int] = ..., tolerance: _Optional[float] = ..., window: _Optional[int] = ..., prefilter: _Optional[float] = ..., instruments: _Optional[bool] = ..., window_fraction: _Optional[float] = ...) -> None: ...
