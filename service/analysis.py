@@ -8,7 +8,12 @@ checks it bit for bit). The summary is the ``flutterscope analyze --json`` docum
     {"run_id", "samples", "model", "dynamic_pressure", "identifiable",
      "current": [{"frequency", "damping_ratio"}],
      "flutter": {"dynamic_pressure", "frequency", "mode", "interval": [low, high]} or null,
-     "converged_at_step": int or null}
+     "converged_at_step": int or null,
+     "points": [{"velocity", "density", "dynamic_pressure",
+                 "modes": [{"frequency", "damping_ratio", "damping_ratio_interval": [low, high]}]}]}
+
+``points`` is the last prediction's flutter diagram, in the layout of ``flutterscope flutter
+--json`` (empty when the model is not identifiable), so one script reads both.
 
 SI units, frequencies in rad/s, damping ratio positive when stable.
 """
@@ -99,7 +104,29 @@ class AnalysisResult:
             "current": current,
             "flutter": flutter,
             "converged_at_step": self.converged_at_step,
+            "points": self._diagram_points() if identifiable else [],
         }
+
+    def _diagram_points(self) -> list[dict]:
+        """The final prediction's diagram, one entry per dynamic pressure of its grid."""
+        final = self.final
+        velocity = self.run.condition.velocity
+        return [
+            {
+                "velocity": velocity,
+                "density": float(2.0 * dynamic_pressure / velocity**2),
+                "dynamic_pressure": float(dynamic_pressure),
+                "modes": [
+                    {"frequency": float(frequency), "damping_ratio": float(damping),
+                     "damping_ratio_interval": [float(low), float(high)]}
+                    for frequency, damping, low, high in zip(
+                        final.frequency[point], final.damping_ratio[point],
+                        final.damping_ratio_low[point], final.damping_ratio_high[point],
+                        strict=True)
+                ],
+            }
+            for point, dynamic_pressure in enumerate(final.dynamic_pressure)
+        ]
 
 
 def analyze_messages(messages: list, *, run_id: str | None = None,

@@ -132,7 +132,7 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     assert main(["analyze", str(path), "--json", *CADENCE_ARGUMENTS]) == 0
     document = json.loads(capsys.readouterr().out)
     assert list(document) == ["run_id", "samples", "model", "dynamic_pressure", "identifiable",
-                              "current", "flutter", "converged_at_step"]
+                              "current", "flutter", "converged_at_step", "points"]
     assert document["run_id"] == "same" and document["samples"] == 2200
     assert document["model"] == "rational" and document["identifiable"] is True
     assert document["dynamic_pressure"] == run.info.dynamic_pressure
@@ -145,6 +145,12 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     low, high = flutter["interval"]
     assert low < flutter["dynamic_pressure"] < high
     assert document["converged_at_step"] in [p.step for p in live if p.converged][:1]
+    # the diagram: the flutter branch's damping changes sign across the flutter point
+    pressures = np.array([point["dynamic_pressure"] for point in document["points"]])
+    damping = np.array([point["modes"][flutter["mode"]]["damping_ratio"]
+                        for point in document["points"]])
+    above = np.searchsorted(pressures, flutter["dynamic_pressure"])
+    assert damping[above - 1] > 0 > damping[above]
 
 
 def test_analyze_plots_the_last_prediction_with_its_damping_bands(live_recording, tmp_path,

@@ -89,6 +89,21 @@ def test_analyze_without_options_repeats_the_published_predictions_bit_for_bit(w
     assert document["flutter"]["dynamic_pressure"] == published[-1].flutter_dynamic_pressure
     assert document["flutter"]["interval"] == [published[-1].flutter_dynamic_pressure_low,
                                                published[-1].flutter_dynamic_pressure_high]
+    # the diagram of the last prediction, point by point and mode by mode, as published
+    points = document["points"]
+    assert [point["dynamic_pressure"] for point in points] == list(
+        published[-1].dynamic_pressure)
+    n_modes = len(points[0]["modes"])
+    for name in ("frequency", "damping_ratio"):
+        assert [mode[name] for point in points for mode in point["modes"]] == list(
+            getattr(published[-1], name))
+    assert [mode["damping_ratio_interval"] for point in points for mode in point["modes"]] == [
+        list(pair) for pair in zip(published[-1].damping_ratio_low,
+                                   published[-1].damping_ratio_high, strict=True)]
+    velocity = document["points"][0]["velocity"]
+    assert n_modes == 2 and all(
+        point["density"] == pytest.approx(2 * point["dynamic_pressure"] / velocity**2)
+        for point in points)
     # every prediction, not only the last: the library path with the recorded settings
     offline = analyze_recording(path, tracker_options=settings_options(read_settings(path)))
     assert [p.step for p in offline.predictions] == [p.step for p in published]
