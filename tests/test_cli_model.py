@@ -105,6 +105,15 @@ def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):
 
 
 
+def test_rfa_takes_lag_roots_typed_as_sim_and_watch_type_lists(capsys):
+    # two roots on the typical section's two modes: 2 x 2 aerodynamic states
+    assert main(["rfa", "typical-section", "--lags", "0.0455,0.3"]) == 0
+    assert capsys.readouterr().out.startswith("roger fit, 4 aerodynamic states")
+    assert main(["rfa", "typical-section", "--lags", "0.1,fast"]) == 2
+    assert capsys.readouterr().err.strip().endswith(
+        "--lags: expected comma-separated numbers (Roger lag roots [-]); found '0.1,fast'")
+
+
 def test_rfa_set_on_a_case_fits_the_model_file_written_with_the_same_set(tmp_path, capsys):
     path = tmp_path / "forward.json"
     assert main(["case", "typical-section", "--set", "a=-0.4", "-o", str(path)]) == 0

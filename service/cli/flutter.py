@@ -40,6 +40,18 @@ def add_model_arguments(parser) -> None:
                         metavar="KEY=VALUE", help="parameter of a built-in case (repeatable)")
 
 
+def parse_lag_roots(text: str, option: str = "--lags") -> tuple[float, ...]:
+    """Roger lag roots typed as ``B1,B2,...`` (reduced frequencies [-]), as every command
+    types lists; UsageError naming ``option`` otherwise (the fit checks their values)."""
+    from flutterscope.cli import UsageError
+
+    try:
+        return tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise UsageError(f"{option}: expected comma-separated numbers (Roger lag roots [-]); "
+                         f"found {text!r}") from None
+
+
 def resolve_model(text: str, overrides: Sequence[str] = ()):
     """A model file path or a built-in case name -> AeroelasticModel (UsageError if bad).
 

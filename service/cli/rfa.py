@@ -15,7 +15,7 @@ def register(subparsers) -> None:
     add_model_arguments(parser)
     parser.add_argument("--method", choices=("roger", "pade"), default="roger",
                         help="fit form (default roger)")
-    parser.add_argument("--lags", type=float, nargs="+", metavar="BETA",
+    parser.add_argument("--lags", metavar="BETA,BETA,...",
                         help="Roger lag roots [-] (default: 4 spread over the table)")
     parser.add_argument("--denominator-order", type=int, default=2, metavar="N",
                         help="Pade denominator order n, 1..3 (default 2)")
@@ -28,7 +28,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import numpy as np
     from flutterscope.cli import UsageError
-    from flutterscope.cli.flutter import resolve_model
+    from flutterscope.cli.flutter import parse_lag_roots, resolve_model
     from flutterscope.cli.paths import check_plot_path, writing
     from flutterscope.model.rfa import fit_pade, fit_roger
 
@@ -37,7 +37,7 @@ def run(args) -> int:
         check_plot_path(args.plot)  # before the fit
     try:
         if args.method == "roger":
-            fit = fit_roger(model.gaf, lags=args.lags)
+            fit = fit_roger(model.gaf, lags=parse_lag_roots(args.lags) if args.lags else None)
         elif args.method == "pade":
             fit = fit_pade(model.gaf, denominator_order=args.denominator_order,
                            numerator_order=args.numerator_order)

@@ -84,7 +84,7 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--lags",
         type=str,
-        metavar="B1,B2,...",
+        metavar="BETA,BETA,...",
         help="Roger lag roots of the rational fit (default: spread over the table)",
     )
     parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="write the run here")
@@ -241,16 +241,10 @@ def _mode_value(text: str, modes: tuple[str, ...], kind: str) -> tuple[int, floa
 
 
 def _rational_fit(model, lags_text: str | None):
-    import numpy as np
+    from flutterscope.cli.flutter import parse_lag_roots
     from flutterscope.model.rfa import fit_roger
 
-    lags = None
-    if lags_text:
-        try:
-            lags = np.array([float(x) for x in lags_text.split(",")])
-        except ValueError:
-            raise UsageError(f"--lags: expected comma-separated numbers (Roger lag roots [-]); "
-                             f"found {lags_text!r}") from None
+    lags = parse_lag_roots(lags_text) if lags_text else None
     try:
         fit = fit_roger(model.gaf, lags=lags)
     except ValueError as error:
