@@ -25,7 +25,8 @@ estimates are nearly the same, and noisy runs stopped on answers outside the tol
 (``bench_ident_efficiency``). Asking the estimate to have held since the run was half as
 long is the classical test of a damping fit (its first half against the whole), and scales
 with the run rather than with the cadence. ``window_fraction = 0`` is the count alone.
-Convergence latches: once declared, the run is told to stop and the decision stands.
+Convergence latches: once declared, the run is told to stop and the decision stands, also
+when the identification restarts across a gap (:meth:`ConvergenceMonitor.restart`).
 
 The check is a pure function (:func:`window_converged`); :class:`ConvergenceMonitor` only
 keeps the window's estimates so that it can be fed one prediction at a time, live or
@@ -79,6 +80,50 @@ def window_converged(
     return bool(precise and settled)
 
 
+class _Window:
+    """The window's precise predictions, oldest first, with their extremes at O(1) amortized
+    cost per prediction (two monotonic deques): a long run predicted every 25 samples keeps
+    tens of thousands in its last half, and criterion (2) needs only the lowest and the
+    highest estimate."""
+
+    def __init__(self) -> None:
+        self.entries: deque[tuple[int, int, float]] = deque()  # (index, samples, estimate)
+        self._lowest: deque[tuple[int, float]] = deque()  # increasing: the minimum first
+        self._highest: deque[tuple[int, float]] = deque()  # decreasing: the maximum first
+        self._count = 0
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def clear(self) -> None:
+        self.entries.clear()
+        self._lowest.clear()
+        self._highest.clear()
+
+    def append(self, samples: int, estimate: float) -> None:
+        index, self._count = self._count, self._count + 1
+        self.entries.append((index, samples, estimate))
+        while self._lowest and self._lowest[-1][1] >= estimate:
+            self._lowest.pop()
+        self._lowest.append((index, estimate))
+        while self._highest and self._highest[-1][1] <= estimate:
+            self._highest.pop()
+        self._highest.append((index, estimate))
+
+    def oldest_samples(self) -> int:
+        return self.entries[0][1]
+
+    def popleft(self) -> None:
+        index = self.entries.popleft()[0]
+        for extremes in (self._lowest, self._highest):
+            if extremes[0][0] == index:
+                extremes.popleft()
+
+    def extremes(self) -> tuple[float, float]:
+        """(lowest, highest) estimate [Pa]."""
+        return self._lowest[0][1], self._highest[0][1]
+
+
 class ConvergenceMonitor:
     """Feed predictions one at a time; latches ``converged_`` when the window holds.
 
@@ -90,7 +135,7 @@ class ConvergenceMonitor:
         Fewest predictions in the window: the last ``window`` ones are always in it.
     window_fraction : float, default 0.5
         The window also holds every prediction made in this last fraction of the samples
-        [-], in [0, 1]; 0: the last ``window`` predictions alone.
+        [-], in [0, 1); 0: the last ``window`` predictions alone.
     settle_fraction : float, default 0.1
         Smallest band of criterion (2), as a fraction of ``tolerance``: estimates within
         ``settle_fraction * tolerance`` of the current one count as settled even when the
@@ -117,16 +162,24 @@ class ConvergenceMonitor:
         self.settle_fraction = settle_fraction
 
     def reset(self) -> ConvergenceMonitor:
-        """Forget every prediction (e.g. when the identifier restarted across a gap)."""
+        """Forget every prediction and any convergence: a new run."""
         _validate_parameters(self.tolerance, self.window, self.window_fraction,
                              self.settle_fraction)
-        # (samples, estimate) of the precise predictions since the last one that was not
-        self._precise: deque[tuple[int, float]] = deque()
-        self._imprecise_at = -1  # samples of that last imprecise prediction
         self.converged_ = False
         self.converged_at_step_: int | None = None
         self.reason_ = "no prediction yet"
         self.n_predictions_ = 0
+        return self.restart()
+
+    def restart(self) -> ConvergenceMonitor:
+        """Forget the window, keep a declared convergence: the identification restarted
+        within the run (across a gap), and ``samples`` count from 0 again."""
+        # the precise predictions since the last one that was not, and that one's samples
+        # and step
+        self._precise = _Window()
+        self._imprecise_at = -1
+        self._imprecise_step: int | None = None
+        self._samples = 0
         return self
 
     def update(
@@ -156,42 +209,47 @@ class ConvergenceMonitor:
         """
         if not hasattr(self, "_precise"):
             self.reset()
+        samples = self._check_samples(samples)
         self.n_predictions_ += 1
         if self.converged_:
             return self
         if not identifiable:
-            self._imprecise(samples, "model not identifiable")
+            self._imprecise(step, samples, "model not identifiable")
             return self
         if flutter_dynamic_pressure is None or interval is None:
-            self._imprecise(samples, "no flutter crossing in the prediction range")
+            self._imprecise(step, samples, "no flutter crossing in the prediction range")
             return self
         low, high = interval
         relative_half_width = 0.5 * (high - low) / abs(flutter_dynamic_pressure)
-        if relative_half_width > self.tolerance:
-            self._imprecise(samples)  # criterion (1) holds for every prediction in the window
+        precise = relative_half_width <= self.tolerance  # False for NaN too
+        if precise:
+            self._precise.append(samples, float(flutter_dynamic_pressure))
         else:
-            self._precise.append((samples, float(flutter_dynamic_pressure)))
+            self._imprecise(step, samples)  # criterion (1) holds for every one in the window
         since = (1.0 - self.window_fraction) * samples  # the window's span starts after it
-        while len(self._precise) > self.window and self._precise[0][0] <= since:
+        while len(self._precise) > self.window and self._precise.oldest_samples() <= since:
             self._precise.popleft()
-        estimates = np.array([estimate for _, estimate in self._precise])
-        if relative_half_width > self.tolerance:
+        n_window = len(self._precise)
+        if not precise:
             why = "wider than the tolerance"
-        elif len(estimates) < self.window:
-            why = f"{len(estimates)} of {self.window} precise predictions in a row"
+        elif n_window < self.window:
+            why = f"{n_window} of {self.window} precise predictions in a row"
         elif self._imprecise_at > since:
-            why = (f"the prediction at sample {self._imprecise_at}, in the last "
+            why = (f"the prediction at step {self._imprecise_step}, in the last "
                    f"{100 * self.window_fraction:.3g} % of the samples, was not precise")
-        elif not window_converged(estimates, low, high, tolerance=self.tolerance,
-                                  settle_fraction=self.settle_fraction):
-            why = f"the last {len(estimates)} estimates have not settled inside it"
+        elif not window_converged(
+            # the band of (2) holds for every estimate when it holds for the extremes
+            np.array([*self._precise.extremes(), flutter_dynamic_pressure]), low, high,
+            tolerance=self.tolerance, settle_fraction=self.settle_fraction,
+        ):
+            why = f"the last {n_window} estimates have not settled inside it"
         else:
             self.converged_ = True
             self.converged_at_step_ = int(step)
             self.reason_ = (
                 f"converged: flutter dynamic pressure {flutter_dynamic_pressure:.6g} Pa, "
                 f"interval half-width {100 * relative_half_width:.3g} % <= "
-                f"{100 * self.tolerance:.3g} %, the last {len(estimates)} estimates settled "
+                f"{100 * self.tolerance:.3g} %, the last {n_window} estimates settled "
                 f"inside it"
             )
             return self
@@ -201,10 +259,22 @@ class ConvergenceMonitor:
         )
         return self
 
-    def _imprecise(self, samples: int, reason: str | None = None) -> None:
+    def _check_samples(self, samples: int) -> int:
+        """``samples`` as an int: an integer (not a bool) no less than the last one's."""
+        name = "ConvergenceMonitor.update: samples"
+        minimum = self._samples
+        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or (
+                samples < minimum):
+            raise ValueError(f"{name}: expected an integer >= {minimum} (the samples of the "
+                             f"last prediction since reset()); found {samples!r}")
+        self._samples = int(samples)
+        return self._samples
+
+    def _imprecise(self, step: int, samples: int, reason: str | None = None) -> None:
         """A prediction that cannot be in a converged window: none before it counts."""
         self._precise.clear()
         self._imprecise_at = samples
+        self._imprecise_step = int(step)
         if reason is not None:
             self.reason_ = reason
 
@@ -213,5 +283,11 @@ def _validate_parameters(tolerance: float, window: int, window_fraction: float,
                          settle_fraction: float) -> None:
     validate_number(tolerance, "ConvergenceMonitor.tolerance", "[-]")
     validate_count(window, "ConvergenceMonitor.window")
-    validate_fraction(window_fraction, "ConvergenceMonitor.window_fraction", allow_zero=True)
+    validate_window_fraction(window_fraction, "ConvergenceMonitor.window_fraction")
     validate_fraction(settle_fraction, "ConvergenceMonitor.settle_fraction", allow_zero=True)
+
+
+def validate_window_fraction(value: float, name: str) -> float:
+    """``value`` as a float when it is in [0, 1): 1 would keep the first predictions, which
+    are rarely precise, in the window for the whole run."""
+    return validate_number(value, name, "[-]", allow_zero=True, below=1.0)

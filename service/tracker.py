@@ -459,7 +459,7 @@ class RunTracker:
                 "run %r: gap of %d steps after step %d; the identification restarts",
                 self.run.run_id, first_step - self.last_step_ - 1, self.last_step_,
             )
-            self.monitor_.reset()
+            self.monitor_.restart()  # a convergence declared before the gap stands
         self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration,
                                          fixed_lags=self.fixed_lags,
                                          prefilter_cutoff=self._prefilter_cutoff,

@@ -108,8 +108,8 @@ def test_options_typed_without_a_model_are_checked_against_the_default_model():
             ["analyze", "x.mcap", "--model", "coupled", "--prefilter", "3"]))
 
 
-@pytest.mark.parametrize("typed", ["1.5", "-0.1", "nan"])
+@pytest.mark.parametrize("typed", ["1", "1.5", "-0.1", "nan"])
 def test_a_window_fraction_outside_0_1_is_a_usage_error_naming_the_option(typed):
     with pytest.raises(UsageError, match=r"^--window-fraction: expected a finite number in "
-                                         rf"\[0, 1\] \[-\]; found {typed}$"):
+                                         rf"\[0, 1\) \[-\]; found {typed}"):
         tracker_options(build_parser().parse_args(["watch", "--window-fraction", typed]))

@@ -70,7 +70,7 @@ def test_a_failed_prediction_blocks_the_stop_while_it_is_in_the_last_fraction():
     feed(monitor, [100.0] * 5, [0.5] * 5, first_step=700)
     assert monitor.converged_at_step_ is None
     assert monitor.reason_.endswith(
-        "the prediction at sample 600, in the last 50 % of the samples, was not precise")
+        "the prediction at step 600, in the last 50 % of the samples, was not precise")
     feed(monitor, [100.0], [0.5], first_step=1200)
     assert monitor.converged_at_step_ == 1200
     count_only = ConvergenceMonitor(tolerance=0.01, window=3, window_fraction=0.0)
@@ -148,6 +148,10 @@ def test_window_converged_checks_half_width_relative_to_the_current_estimate():
         ({"window": 2.5}, r"ConvergenceMonitor.window: .* found 2.5"),
         ({"window": True}, r"ConvergenceMonitor.window: .* found True"),
         ({"settle_fraction": -0.1}, r"ConvergenceMonitor.settle_fraction: .* found -0.1"),
+        ({"window_fraction": 1.0}, r"ConvergenceMonitor.window_fraction: expected a finite "
+                                   r"number in \[0, 1\) \[-\]; found 1.0"),
+        ({"window_fraction": -0.1}, r"ConvergenceMonitor.window_fraction: .* found -0.1"),
+        ({"window_fraction": float("nan")}, r"ConvergenceMonitor.window_fraction: .* found nan"),
         ({"settle_fraction": 1.5}, r"ConvergenceMonitor.settle_fraction: expected a finite "
                                    r"number in \[0, 1\] \[-\]; found 1.5"),
     ],
@@ -168,3 +172,74 @@ def test_the_bounds_of_the_settle_fraction_are_allowed():
     for settle_fraction in (0.0, 1.0):
         assert ConvergenceMonitor(settle_fraction=settle_fraction).reset().reason_ == (
             "no prediction yet")
+
+
+def reference_stop(predictions, *, tolerance, window, window_fraction):
+    """The documented rule by brute force: the first step whose window (the last ``window``
+    predictions and every one with samples > (1 - window_fraction) n) is all precise and
+    inside the current band. ``predictions``: (step, estimate or None, half_width,
+    identifiable), one every 10 samples from sample 10."""
+    for k, (step, estimate, half_width, _) in enumerate(predictions):
+        n = 10 * (k + 1)
+        members = [i for i in range(k + 1)
+                   if i >= k - window + 1 or 10 * (i + 1) > (1 - window_fraction) * n]
+        if k + 1 < window or estimate is None:
+            continue
+        if all(predictions[i][3] and predictions[i][1] is not None
+               and predictions[i][2] <= tolerance * abs(predictions[i][1]) for i in members):
+            if window_converged(np.array([predictions[i][1] for i in members]),
+                                estimate - half_width, estimate + half_width,
+                                tolerance=tolerance):
+                return step
+    return None
+
+
+def test_the_window_matches_a_brute_force_reading_of_the_rule_on_random_sequences():
+    rng = np.random.default_rng(0)
+    stops = 0
+    for _ in range(600):
+        window, fraction = int(rng.integers(1, 6)), float(rng.choice([0.0, 0.3, 0.5, 0.9]))
+        failing = rng.uniform(0, 0.3)
+        predictions = []
+        for k in range(int(rng.integers(1, 60))):
+            estimate = 100 * (1 + rng.normal(0, 0.003))
+            half_width = float(rng.choice([0.5, 0.9, 2.0])) if rng.random() > failing else 5.0
+            kind = rng.random()
+            # a third of the failures without a flutter point, a third unidentifiable
+            predictions.append((10 * (k + 1), None if kind < failing / 3 else estimate,
+                                half_width, not failing / 3 <= kind < 2 * failing / 3))
+        monitor = ConvergenceMonitor(tolerance=0.01, window=window,
+                                     window_fraction=fraction).reset()
+        for step, estimate, half_width, identifiable in predictions:
+            interval = None if estimate is None else (estimate - half_width,
+                                                      estimate + half_width)
+            monitor.update(step, estimate, interval, identifiable=identifiable, samples=step)
+        expected = reference_stop(predictions, tolerance=0.01, window=window,
+                                  window_fraction=fraction)
+        assert monitor.converged_at_step_ == expected
+        stops += expected is not None
+    assert 100 < stops < 500  # both outcomes are exercised
+
+
+def test_reset_forgets_a_failed_prediction_of_the_run_before():
+    monitor = ConvergenceMonitor(tolerance=0.01, window=3)
+    monitor.update(10_000, None, None, identifiable=True, samples=10_000)
+    monitor.reset()  # a gap: the samples count from 0 again
+    assert feed(monitor, [100.0] * 3, [0.5] * 3).converged_at_step_ == 300
+
+
+def test_the_samples_must_be_a_count_that_does_not_go_back():
+    monitor = ConvergenceMonitor().reset()
+    monitor.update(500, 100.0, (99.5, 100.5), identifiable=True, samples=500)
+    with pytest.raises(ValueError, match=r"ConvergenceMonitor.update: samples: expected an "
+                                         r"integer >= 500 .*; found 400"):
+        monitor.update(400, 100.0, (99.5, 100.5), identifiable=True, samples=400)
+    with pytest.raises(ValueError, match=r"samples: .* found None"):
+        monitor.update(600, 100.0, (99.5, 100.5), identifiable=True, samples=None)
+
+
+def test_an_interval_of_nan_width_is_not_precise():
+    monitor = ConvergenceMonitor(tolerance=0.01, window=2, window_fraction=0.0)
+    feed(monitor, [100.0, 100.0], [float("nan"), 0.5])
+    assert not monitor.converged_
+    assert feed(monitor, [100.0], [0.5], first_step=300).converged_at_step_ == 300

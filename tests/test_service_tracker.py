@@ -100,6 +100,57 @@ def test_a_gap_is_counted_and_restarts_the_identification():
     assert [r.step for r in predictions(records)] == [710 + settle + 499]
 
 
+def fast_follower(run, **options):
+    """A tracker predicting every 25 samples (a flow solver's cadence)."""
+    return tracker(run, predict_every=25, estimate_every=25, window=5, **options)
+
+
+def test_the_window_fraction_reaches_the_stop_decision():
+    # The last-half window holds the last 5 predictions and more: it can only stop later.
+    run = jones_run()
+    count_only, halves = fast_follower(run, window_fraction=0.0), fast_follower(run)
+    for follower in (count_only, halves):
+        follower.add_samples(*run.arrays())
+    assert (count_only.monitor_.window_fraction, halves.monitor_.window_fraction) == (0.0, 0.5)
+    assert count_only.monitor_.converged_at_step_ < halves.monitor_.converged_at_step_
+
+
+def test_after_a_gap_the_stop_decision_is_that_of_a_run_joined_there():
+    # Samples count from the restart: the predictions and the stop after a gap are those
+    # of a tracker that joined the run at the step after it.
+    run = jones_run()
+    gapped, joined = fast_follower(run), fast_follower(run)
+    gapped.add_samples(*run.arrays(slice(0, 150)))  # too short to converge
+    after_gap = predictions(gapped.add_samples(*run.arrays(slice(700, None))))
+    from_join = predictions(joined.add_samples(*run.arrays(slice(700, None))))
+    assert [(p.step, p.flutter_dynamic_pressure, p.converged, p.reason) for p in after_gap] == [
+        (p.step, p.flutter_dynamic_pressure, p.converged, p.reason) for p in from_join]
+    assert gapped.monitor_.converged_at_step_ == joined.monitor_.converged_at_step_ is not None
+
+
+def test_the_stop_decision_does_not_depend_on_the_step_numbers():
+    # The same late-joined samples labelled 1,000 steps later stop 1,000 steps later.
+    run = jones_run()
+    stops = []
+    for offset in (0, 1000):
+        step, time, *signals = run.arrays(slice(700, None))
+        follower = fast_follower(run)
+        follower.add_samples(step + offset, time + offset * run.info.dt, *signals)
+        stops.append(follower.monitor_.converged_at_step_)
+    assert stops[0] is not None and stops[1] == stops[0] + 1000
+
+
+def test_a_convergence_declared_before_a_gap_stands():
+    run = jones_run()
+    follower = fast_follower(run)
+    follower.add_samples(*run.arrays(slice(0, 1500)))
+    converged_at = follower.monitor_.converged_at_step_
+    assert converged_at is not None
+    after_gap = predictions(follower.add_samples(*run.arrays(slice(1600, None))))
+    assert follower.n_gaps_ == 1 and follower.monitor_.converged_at_step_ == converged_at
+    assert after_gap and all(p.converged for p in after_gap)
+
+
 def test_a_late_join_settles_the_lag_filters_and_still_predicts_within_one_percent():
     run = jones_run(n_steps=3500)
     follower = tracker(run)

@@ -17,7 +17,6 @@ import argparse
 import inspect
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from functools import partial
 
 from flutterscope.cli import UsageError
 
@@ -76,7 +75,8 @@ def _as_usage(check: Callable[..., object], *arguments) -> object:
 
 def _option_table() -> dict[str, _TrackerOption]:
     """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
-    from flutterscope.model.statespace import validate_count, validate_fraction, validate_number
+    from flutterscope.model.statespace import validate_count, validate_number
+    from flutterscope.monitor import validate_window_fraction
     from flutterscope.tracker import MODEL_NAMES, check_instruments, check_prefilter
 
     def count(flag, value, values):
@@ -120,10 +120,11 @@ def _option_table() -> dict[str, _TrackerOption]:
             "noise-free structural state", switch=True, check=lambda flag, value, values: _as_usage(
                 check_instruments, value, _model(values), flag)),
         "window_fraction": _TrackerOption(
-            "... and for every prediction made in this last fraction of the samples "
-            "(default {default}: the second half; 0: the N predictions alone)", type=float,
-            metavar="FRACTION", check=lambda flag, value, values: _as_usage(
-                partial(validate_fraction, allow_zero=True), value, flag)),
+            "the stop window of --window also holds every prediction of this last fraction "
+            "of the samples since the identification started, in [0, 1) (default "
+            "{default}: the estimate must have held since the run was half as long; 0: the "
+            "--window predictions alone)", type=float, metavar="FRACTION",
+            check=lambda flag, value, values: _as_usage(validate_window_fraction, value, flag)),
     }
 
 
