@@ -24,6 +24,8 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+from flutterscope.model.analysis import diagram_points
 from flutterscope.tracker import PredictionRecord, RunDescription, RunTracker
 from flutterscope.wire.codec import StreamValidator
 
@@ -110,23 +112,11 @@ class AnalysisResult:
     def _diagram_points(self) -> list[dict]:
         """The final prediction's diagram, one entry per dynamic pressure of its grid."""
         final = self.final
-        velocity = self.run.condition.velocity
-        return [
-            {
-                "velocity": velocity,
-                "density": float(2.0 * dynamic_pressure / velocity**2),
-                "dynamic_pressure": float(dynamic_pressure),
-                "modes": [
-                    {"frequency": float(frequency), "damping_ratio": float(damping),
-                     "damping_ratio_interval": [float(low), float(high)]}
-                    for frequency, damping, low, high in zip(
-                        final.frequency[point], final.damping_ratio[point],
-                        final.damping_ratio_low[point], final.damping_ratio_high[point],
-                        strict=True)
-                ],
-            }
-            for point, dynamic_pressure in enumerate(final.dynamic_pressure)
-        ]
+        grid = final.dynamic_pressure
+        velocity = np.full_like(grid, self.run.condition.velocity)
+        return diagram_points(velocity, 2.0 * grid / velocity**2, grid, final.frequency,
+                              final.damping_ratio,
+                              (final.damping_ratio_low, final.damping_ratio_high))
 
 
 def analyze_messages(messages: list, *, run_id: str | None = None,

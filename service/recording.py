@@ -73,6 +73,18 @@ class RecordedMessage:
         return run_key(self.run_id, self.channel)
 
 
+def check_flush_schedule(flush_messages: int, flush_seconds: float, *,
+                         names: tuple[str, str] = ("flush_messages", "flush_seconds"),
+                         ) -> tuple[int, float]:
+    """``(flush_messages, flush_seconds)`` of a :class:`RecordingWriter` when valid: an
+    integer >= 1 [messages] and a finite number > 0 [s]; ValueError naming ``names``
+    (the command line passes its option names) otherwise."""
+    from flutterscope.model.statespace import validate_count, validate_number
+
+    return (validate_count(flush_messages, names[0]),
+            validate_number(flush_seconds, names[1], "[s]"))
+
+
 class RecordingWriter:
     """Write run messages to an MCAP file, flushing every ``flush_messages`` or ``flush_seconds``.
 
@@ -104,14 +116,9 @@ class RecordingWriter:
             compression_type = CompressionType.NONE
         else:
             raise ValueError(f"compression must be one of {{'zstd', 'none'}}; got {compression!r}")
-        if not (flush_messages >= 1 and flush_seconds > 0):
-            raise ValueError(
-                f"flush_messages must be >= 1 and flush_seconds > 0; got {flush_messages!r} "
-                f"and {flush_seconds!r}"
-            )
+        self.flush_messages, self.flush_seconds = check_flush_schedule(flush_messages,
+                                                                       flush_seconds)
         self.path = Path(path)
-        self.flush_messages = int(flush_messages)
-        self.flush_seconds = float(flush_seconds)
         self.n_messages = 0
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         # chunk_size larger than any flush interval: the schedule, not the size, closes chunks

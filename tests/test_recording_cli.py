@@ -117,7 +117,7 @@ def test_a_record_whose_session_cannot_open_leaves_an_existing_file_untouched(tm
       "estimate, prediction, control; found 'samples'"),
      (["--duration", "-1"], "--duration: expected a number > 0 [s]; found -1.0"),
      (["--duration", "0"], "--duration: expected a number > 0 [s]; found 0.0"),
-     (["--flush-messages", "0"], "--flush-messages: expected an integer >= 1 [messages]; found 0"),
+     (["--flush-messages", "0"], "--flush-messages: expected an integer >= 1; found 0"),
      (["--flush-seconds", "-1"], "--flush-seconds: expected a finite number > 0 [s]; found -1.0"),
      (["--flush-seconds", "nan"], "--flush-seconds: expected a finite number > 0 [s]; found nan"),
      (["--flush-seconds", "inf"], "--flush-seconds: expected a finite number > 0 [s]; found inf")],

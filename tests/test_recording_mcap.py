@@ -200,3 +200,14 @@ def test_recorded_run_ids_are_the_runs_with_a_run_info_in_order_of_appearance(tm
         writer.write_message(run_key("orphan", "sample"), make_sample(0, 0.0, [0.0]))
         writer.write_message(run_key("first", "info"), info)  # repeated: listed once
     assert recorded_run_ids(read_recording(path)) == ["second", "first"]
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"flush_messages": 0}, "flush_messages: expected an integer >= 1; found 0"),
+    ({"flush_seconds": float("inf")}, r"flush_seconds: expected a finite number > 0 \[s\]"),
+])
+def test_the_writer_refuses_a_flush_schedule_that_never_flushes(tmp_path, options, message):
+    # the same check as record's --flush-messages / --flush-seconds, in the writer's names
+    with pytest.raises(ValueError, match=message):
+        RecordingWriter(tmp_path / "never.mcap", **options)
+    assert not (tmp_path / "never.mcap").exists()

@@ -36,9 +36,13 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
     from flutterscope.cli.paths import check_output_path
     from flutterscope.cli.session_options import session_from_arguments
-    from flutterscope.model.statespace import validate_number
     from flutterscope.recorder import record
-    from flutterscope.recording import FLUSH_MESSAGES, FLUSH_SECONDS, RecordingWriter
+    from flutterscope.recording import (
+        FLUSH_MESSAGES,
+        FLUSH_SECONDS,
+        RecordingWriter,
+        check_flush_schedule,
+    )
     from flutterscope.wire.keys import ALL_RUNS
 
     check_output_path(args.output, "-o")
@@ -46,14 +50,11 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration: expected a number > 0 [s]; found {args.duration}")
     # The writer's own checks, here with the option names and before the session opens.
-    flush_messages = FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages
-    if flush_messages < 1:
-        raise UsageError(f"--flush-messages: expected an integer >= 1 [messages]; "
-                         f"found {flush_messages}")
     try:
-        flush_seconds = validate_number(
+        flush_messages, flush_seconds = check_flush_schedule(
+            FLUSH_MESSAGES if args.flush_messages is None else args.flush_messages,
             FLUSH_SECONDS if args.flush_seconds is None else args.flush_seconds,
-            "--flush-seconds", "[s]",
+            names=("--flush-messages", "--flush-seconds"),
         )
     except ValueError as error:
         raise UsageError(str(error)) from None

@@ -195,18 +195,40 @@ def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[
             "frequency": flutter.frequency,
             "mode": flutter.mode,
         },
-        "points": [
-            {
-                "velocity": float(diagram.velocity[index]),
-                "density": float(diagram.density[index]),
-                "dynamic_pressure": float(diagram.dynamic_pressure[index]),
-                "modes": [
-                    {"frequency": float(frequency), "damping_ratio": float(damping_ratio)}
-                    for frequency, damping_ratio in zip(
-                        diagram.frequency[index], diagram.damping_ratio[index], strict=True
-                    )
-                ],
-            }
-            for index in range(len(diagram.velocity))
-        ],
+        "points": diagram_points(diagram.velocity, diagram.density, diagram.dynamic_pressure,
+                                 diagram.frequency, diagram.damping_ratio),
     }
+
+
+def diagram_points(velocity: np.ndarray, density: np.ndarray, dynamic_pressure: np.ndarray,
+                   frequency: np.ndarray, damping_ratio: np.ndarray,
+                   damping_interval: tuple[np.ndarray, np.ndarray] | None = None,
+                   ) -> list[dict[str, Any]]:
+    """The ``points`` of a ``--json`` document (``flutter``, and ``analyze`` with
+    ``damping_interval``): ``[{"velocity", "density", "dynamic_pressure", "modes":
+    [{"frequency", "damping_ratio"[, "damping_ratio_interval": [low, high]]}]}]``.
+
+    Parameters
+    ----------
+    velocity, density, dynamic_pressure : ndarray, shape (n_points,)
+        [m/s], [kg/m^3], [Pa].
+    frequency, damping_ratio : ndarray, shape (n_points, n_modes)
+        [rad/s], [-].
+    damping_interval : (ndarray, ndarray), optional
+        ``(low, high)`` of each damping ratio, each shape (n_points, n_modes) [-].
+    """
+    points = []
+    for index in range(len(velocity)):
+        modes = [{"frequency": float(f), "damping_ratio": float(g)}
+                 for f, g in zip(frequency[index], damping_ratio[index], strict=True)]
+        if damping_interval is not None:
+            for mode, low, high in zip(modes, *(edge[index] for edge in damping_interval),
+                                       strict=True):
+                mode["damping_ratio_interval"] = [float(low), float(high)]
+        points.append({
+            "velocity": float(velocity[index]),
+            "density": float(density[index]),
+            "dynamic_pressure": float(dynamic_pressure[index]),
+            "modes": modes,
+        })
+    return points
