@@ -116,3 +116,25 @@ def test_a_bad_number_is_a_usage_error_naming_its_option_and_value(argv, message
     assert main(argv) == 2
     assert capsys.readouterr().err == f"flutterscope {argv[0]}: error: {message}\n"
     assert list(tmp_path.iterdir()) == []  # demo made no runs/ folder
+
+
+def test_the_terminal_line_of_a_prediction_gives_its_interval_or_why_there_is_none():
+    import dataclasses
+
+    from flutterscope.cli.watch import prediction_line
+    from flutterscope.tracker import PredictionRecord, RunTracker
+    from flutterscope.watch import run_description
+    from service_runs import jones_run
+
+    run = jones_run()
+    follower = RunTracker(run_description(run.info), predict_every=500)
+    last = [r for r in follower.add_samples(*run.arrays())
+            if isinstance(r, PredictionRecord)][-1]
+    low, high = last.flutter_interval
+    assert prediction_line(last) == (f"flutter {last.flutter_dynamic_pressure:.6g} Pa "
+                                     f"[{low:.6g}, {high:.6g}], converged")
+    silent = dataclasses.replace(last, identifiable=False, reason="the data span 3 of 16")
+    assert prediction_line(silent) == "not identifiable (the data span 3 of 16)"
+    stable = dataclasses.replace(last, flutter_dynamic_pressure=None, flutter_interval=None)
+    assert prediction_line(stable) == (f"no flutter crossing up to "
+                                       f"{last.dynamic_pressure[-1]:.6g} Pa (the grid's end)")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
+import sys
 import threading
 from pathlib import Path
 
@@ -82,6 +83,22 @@ def open_view(text: str | None, port: int | None, *, save_path: Path | None = No
     return LiveView.open(target, save_path=save_path)
 
 
+def prediction_line(record) -> str:
+    """What a :class:`~flutterscope.tracker.PredictionRecord` says, for the terminal: the
+    flutter point with its interval, or why there is none."""
+    if not record.identifiable:
+        return f"not identifiable ({record.reason})"
+    flutter = record.flutter_dynamic_pressure
+    if flutter is None:
+        return (f"no flutter crossing up to {record.dynamic_pressure[-1]:.6g} Pa "
+                f"(the grid's end)")
+    line = f"flutter {flutter:.6g} Pa"
+    if record.flutter_interval is not None:
+        low, high = record.flutter_interval
+        line += f" [{low:.6g}, {high:.6g}]"
+    return line + (", converged" if record.converged else "")
+
+
 def run(args: argparse.Namespace) -> int:
     import contextlib
 
@@ -100,11 +117,9 @@ def run(args: argparse.Namespace) -> int:
 
     def report(run_id, record) -> None:
         if getattr(record, "dynamic_pressure", None) is None:
-            return
-        flutter = record.flutter_dynamic_pressure
-        print(f"{run_id} step {record.step}: flutter "
-              + (f"{flutter:.6g} Pa" if flutter is not None else "-")
-              + (" converged" if record.converged else ""), flush=True)
+            return  # an estimate of the current modes, not a prediction
+        print(f"{run_id} step {record.step}: {prediction_line(record)}", flush=True)
+
 
     with contextlib.ExitStack() as stack:
         view = open_view(args.viewer, args.viewer_port)
@@ -125,6 +140,9 @@ def run(args: argparse.Namespace) -> int:
             )
         except ValueError as error:
             raise UsageError(str(error)) from None
+        print(f"flutterscope watch: following {args.key}, predicting every "
+              f"{options['predict_every']} samples, stop when {args.stop_when}; Ctrl-C ends",
+              file=sys.stderr, flush=True)
         limit = args.exit_after_runs
         service.run(stop, until=None if limit is None else lambda: len(service.finished) >= limit)
     rejected = sum(service.validator.rejections.values())
