@@ -38,6 +38,9 @@ SWEPT_AXIS = {"velocity": "velocity V [m/s]",
               "density": "density rho [kg/m^3]",
               "dynamic_pressure": "dynamic pressure [Pa]"}
 
+#: Characters per title line (medium font over an 8 in wide figure).
+TITLE_WIDTH = 95
+
 
 def plot_flutter_diagram(
     diagram: FlutterDiagram,
@@ -101,12 +104,17 @@ def plot_flutter_diagram(
         frequency_axes.legend(loc="best", fontsize="small")
     damping_axes.set_ylabel("damping ratio zeta [-]\n(positive = stable)")
     frequency_axes.set_ylabel("frequency omega [rad/s]")
+    frequency_axes.secondary_yaxis(
+        "right", functions=(lambda omega: omega / (2 * np.pi), lambda hertz: 2 * np.pi * hertz)
+    ).set_ylabel("frequency f [Hz]")
     frequency_axes.set_xlabel(label)
     damping_axes.legend(loc="best", fontsize="small", ncol=2)
     damping_axes.grid(True, alpha=0.3)
     frequency_axes.grid(True, alpha=0.3)
     if title:
-        lines = [textwrap.shorten(line, 110) for line in title.splitlines()]
+        # Wrapped, never shortened: the title carries numbers the README promises (the
+        # widest band's half-width); tight_layout makes room for the extra lines.
+        lines = [textwrap.fill(line, TITLE_WIDTH) for line in title.splitlines()]
         damping_axes.set_title("\n".join(lines), fontsize="medium")
     figure.tight_layout()
     figure.savefig(path, dpi=110)

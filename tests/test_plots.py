@@ -1,11 +1,17 @@
-"""Figures read back as images."""
+"""Figures read back as images (PNG pixels, SVG text)."""
 
+import re
+import xml.etree.ElementTree as ElementTree
+
+import matplotlib
 import matplotlib.colors
 import matplotlib.image
 import numpy as np
+from flutterscope.ident.data import RunCondition
 from flutterscope.model.flutter import FlutterDiagram
 from flutterscope.model.statespace import modal_eigenvalue
-from flutterscope.plots import figure_formats, plot_flutter_diagram
+from flutterscope.plots import figure_formats, plot_flutter_diagram, plot_predicted_diagram
+from flutterscope.tracker import PredictionRecord, RunDescription
 
 
 def diagram():
@@ -44,3 +50,56 @@ def test_the_damping_band_is_shaded_in_the_damping_panel_only(tmp_path):
 
 def test_the_figure_formats_include_the_usual_ones():
     assert {"png", "pdf", "svg"} <= set(figure_formats())
+
+
+def svg_text(path):
+    """All text of an SVG written with svg.fonttype 'none', one space between elements."""
+    texts = ElementTree.parse(path).getroot().iter("{http://www.w3.org/2000/svg}text")
+    return re.sub(r"\s+", " ", " ".join("".join(text.itertext()) for text in texts))
+
+
+def test_a_long_title_is_wrapped_whole_not_shortened(tmp_path):
+    path = tmp_path / "long.svg"
+    words = " ".join(f"word{index}" for index in range(60))  # about 400 characters
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text as text, not as paths
+        plot_flutter_diagram(diagram(), path, sweep="dynamic_pressure",
+                             title=f"first line\n{words} the end")
+    text = svg_text(path)
+    assert f"first line {words} the end" in text
+    assert "[...]" not in text
+
+
+def test_the_predicted_diagram_title_gives_the_widest_half_width(tmp_path):
+    flutter = diagram()
+    half_width = np.column_stack([0.001 * flutter.dynamic_pressure, np.full(21, 0.0125)])
+    condition = RunCondition(dynamic_pressure=0.5, velocity=1.0, density=1.0,
+                             reference_length=1.0, mass=np.eye(2), damping=np.zeros((2, 2)),
+                             stiffness=np.diag([1.0, 4.0]), dt=0.05)
+    run = RunDescription(run_id="run-with-a-rather-long-identifier-0123456789",
+                         modes=("plunge", "pitch"), condition=condition,
+                         reference_flutter_dynamic_pressure=1.6)
+    record = PredictionRecord(
+        step=4000, time=200.0, model_name="rational", dynamic_pressure=flutter.dynamic_pressure,
+        damping_ratio=flutter.damping_ratio, frequency=flutter.frequency,
+        damping_ratio_low=flutter.damping_ratio - half_width,
+        damping_ratio_high=flutter.damping_ratio + half_width,
+        flutter_dynamic_pressure=1.3333, flutter_interval=(1.33, 1.34), flutter_frequency=1.7,
+        flutter_mode=1, current_frequency=flutter.frequency[5],
+        current_damping_ratio=flutter.damping_ratio[5], identifiable=True, converged=True,
+        reason="converged",
+    )
+    path = tmp_path / "predicted.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        plot_predicted_diagram(record, run, path)
+    text = svg_text(path)
+    # The widest band is the pitch branch's constant 0.0125 (plunge reaches 0.002).
+    assert "(half-width up to 0.013)" in text
+    assert "exact flutter 1.6 Pa, predicted flutter 1.3333 Pa" in text
+    assert run.run_id in text
+
+
+def test_the_frequency_panel_also_reads_in_hertz(tmp_path):
+    path = tmp_path / "hertz.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        plot_flutter_diagram(diagram(), path, sweep="dynamic_pressure")
+    assert "frequency f [Hz]" in svg_text(path)
