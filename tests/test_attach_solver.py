@@ -38,15 +38,20 @@ def test_a_solver_that_has_ended_is_left_alone():
 
 def test_sigterm_ends_attach_through_its_cleanup(tmp_path):
     # A scheduler's SIGTERM: with exit_on_sigterm the process unwinds (finally runs, which is
-    # where attach stops its solver) and exits with 128 + 15.
+    # where attach stops its solver) and exits with 128 + 15. The child says 'ready' inside
+    # its try (a SIGTERM between a print before it and the try ended it without the finally:
+    # 4 of 60 runs), and it sleeps in short pieces like attach's poll loop (a SIGTERM just
+    # before a sleep's system call is handled only when that sleep ends: 1 of 100 runs of
+    # one 60 s sleep outlived the 20 s wait).
     marker = tmp_path / "cleaned"
     script = (
         "import time, pathlib\n"
         "from flutterscope.cli.attach import exit_on_sigterm\n"
         "exit_on_sigterm()\n"
-        "print('ready', flush=True)\n"
         "try:\n"
-        "    time.sleep(60)\n"
+        "    print('ready', flush=True)\n"
+        "    while True:\n"
+        "        time.sleep(0.05)\n"
         "finally:\n"
         f"    pathlib.Path({str(marker)!r}).write_text('done')\n"
     )
