@@ -159,7 +159,14 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
 
     def feed() -> None:
         if pending:
-            records = tracker.add_samples(**sample_block(pending, tracker.run.n_modes))
+            block = sample_block(pending, tracker.run.n_modes)
+            try:
+                records = tracker.add_samples(**block)
+            except ValueError as error:  # e.g. a diverged response the fit overflows on
+                steps, largest = block["step"], float(np.max(np.abs(block["q"])))
+                raise ValueError(f"run {run_id!r}: the identification failed on steps "
+                                 f"{steps[0]}..{steps[-1]} (largest |q| there {largest:.3g}): "
+                                 f"{error}") from error
             predictions.extend(r for r in records if isinstance(r, PredictionRecord))
             pending.clear()
 

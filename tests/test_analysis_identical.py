@@ -187,6 +187,28 @@ def test_analyze_says_why_it_draws_no_diagram_for_an_unidentified_run(tmp_path, 
     assert not figure.exists()
 
 
+def test_analyze_says_where_a_response_grown_beyond_the_fit_failed(tmp_path, capsys):
+    # A response that grows past ~1e154 overflows the least-squares information matrix (a
+    # run far above its flutter point): one line naming the steps and the size reached.
+    path = tmp_path / "diverged.mcap"
+    run = jones_run(run_id="diverged", n_steps=1200)
+    with RecordingWriter(path) as writer:
+        writer.write_message("flutterscope/run/diverged/info", run.info)
+        for step, time, q, qdot, force, qddot in zip(*run.arrays(), strict=True):
+            scale = 10.0 ** (0.4 * max(step - 600, 0))  # 1e200 at step 1100
+            writer.write_message("flutterscope/run/diverged/sample", make_sample(
+                int(step), float(time), scale * q, scale * qdot, scale * qddot, scale * force))
+    with np.errstate(all="ignore"):
+        assert main(["analyze", str(path), "--predict-every", "100"]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    steps, _, q, *_ = run.arrays()
+    largest = np.max(np.abs(q) * 10.0 ** (0.4 * np.maximum(steps - 600, 0))[:, None])
+    assert line.startswith("flutterscope analyze: error: run 'diverged': the identification "
+                           "failed on steps 0..1199 (largest |q| there ")
+    size = float(line.split("largest |q| there ")[1].split(")")[0])
+    assert size == pytest.approx(largest, rel=1e-2) and size > 1e200
+
+
 def test_analyze_names_the_runs_when_the_file_has_several_and_none_was_chosen(tmp_path, capsys):
     path = tmp_path / "two.mcap"
     with RecordingWriter(path) as writer:
