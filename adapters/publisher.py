@@ -14,11 +14,17 @@ On entry it opens a session (or uses the one given), declares the liveliness tok
 lossless publishers (RELIABLE, congestion control BLOCK) and a subscriber on the run's
 ``control`` key; it waits for a subscriber to match, then publishes the RunInfo. On exit it
 undeclares everything in reverse order and closes the session it opened.
+
+A run id names one live run: before declaring its token the publisher asks the network
+(a liveliness query) whether that token exists already, and refuses to start when it does
+(:class:`RunIdInUse`); two runs under one id would be mixed into one by every subscriber.
+:func:`default_run_id` gives the ids no two processes share.
 """
 
 from __future__ import annotations
 
 import logging
+import secrets
 import threading
 import time
 from pathlib import Path
@@ -26,7 +32,7 @@ from typing import TYPE_CHECKING
 
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import RejectedMessage, decode, encode, validate_control, validate_info
-from flutterscope.wire.keys import alive_key, run_key
+from flutterscope.wire.keys import alive_key, run_key, validate_run_id
 from flutterscope.wire.session import DEFAULT_PORT, open_session
 
 if TYPE_CHECKING:
@@ -36,6 +42,30 @@ logger = logging.getLogger(__name__)
 
 # Polling interval while waiting for a subscriber to match [s].
 _MATCH_POLL = 0.002
+# Timeout of the liveliness query for the run's own token [s]; a router answers it in well
+# under a millisecond on loopback.
+_ALIVE_QUERY_TIMEOUT = 2.0
+
+
+class RunIdInUse(ValueError):
+    """The liveliness token of the run id is already on the network: another run is live
+    under that id."""
+
+
+def default_run_id(prefix: str) -> str:
+    """``<prefix>-<UTC time>-<6 hex digits>``, e.g. ``sim-20261214T084909Z-3fa9c1``.
+
+    The time orders a listing of runs; the 24 random bits keep apart runs started in the
+    same second by different processes (or hosts), which a time alone would give one id.
+
+    Raises
+    ------
+    ValueError
+        ``prefix`` would make an id that is not one key chunk
+        (:func:`flutterscope.wire.keys.validate_run_id`).
+    """
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return validate_run_id(f"{prefix}-{stamp}-{secrets.token_hex(3)}")
 
 
 class RunPublisher:
@@ -54,6 +84,11 @@ class RunPublisher:
         How long to wait for a subscriber of the run's samples before the first put [s]
         (puts before a match reach nobody). After the timeout it publishes anyway, with a
         warning. 0 does not wait.
+
+    Raises
+    ------
+    RunIdInUse
+        On entry, when another run is live under ``info.run_id``.
 
     Attributes
     ----------
@@ -147,6 +182,8 @@ class RunPublisher:
             self._session = None
 
     def _declare(self, zenoh) -> None:
+        # before anything of the run: its queryable would answer for the other run's info
+        self._refuse_a_live_run_id()
         session = self.session
         for channel in ("info", "sample"):
             publisher = session.declare_publisher(
@@ -163,6 +200,20 @@ class RunPublisher:
             session.declare_subscriber(run_key(self.run_id, "control"), self._on_control)
         )
         self._declared.append(session.liveliness().declare_token(alive_key(self.run_id)))
+
+    def _refuse_a_live_run_id(self) -> None:
+        """:class:`RunIdInUse` when the run's liveliness token is on the network. A client
+        asks its router, which holds every token; a peer session answers from what it has
+        learnt since it opened (a few ms on loopback), so two peers started together can
+        both pass: the default ids (:func:`default_run_id`) do not rely on this check."""
+        key = alive_key(self.run_id)
+        replies = self.session.liveliness().get(key, timeout=_ALIVE_QUERY_TIMEOUT)
+        if any(reply.ok is not None for reply in replies):
+            raise RunIdInUse(
+                f"run id {self.run_id!r} is already live on the network (its liveliness "
+                f"token {key} exists): another run is publishing under it; give this "
+                "run another id (--run-id)"
+            )
 
     def _wait_for_match(self) -> bool:
         deadline = time.monotonic() + self._wait_for_subscriber

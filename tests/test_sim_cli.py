@@ -1,6 +1,7 @@
 """`flutterscope sim` end to end: recorded samples obey the equations, RunInfo carries the
 exact reference, a Control STOP ends a published run with a finished recording."""
 
+import re
 import subprocess
 import sys
 import time
@@ -211,3 +212,34 @@ def test_a_published_sim_whose_session_cannot_open_leaves_an_existing_recording_
                      "--record", str(path), "--publish", "--zenoh-role", "router",
                      "--zenoh-port", str(port)]) == 2
     assert path.read_bytes() == b"an earlier recording"
+
+
+def test_two_sims_started_in_one_second_get_different_default_run_ids(tmp_path):
+    run_ids = []
+    for name in ("first.mcap", "second.mcap"):
+        assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "5",
+                     "--record", str(tmp_path / name)]) == 0
+        run_ids.append(next(iter(read_recording(tmp_path / name))).run_id)
+    assert run_ids[0] != run_ids[1]
+    for run_id in run_ids:
+        assert re.fullmatch(r"sim-\d{8}T\d{6}Z-[0-9a-f]{6}", run_id)
+
+
+def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_path, capsys):
+    from flutterscope.adapters.publisher import RunPublisher
+
+    port = free_port()
+    path = tmp_path / "refused.mcap"
+    live = pb.RunInfo(run_id="taken", modes=["a"], dt=0.1, mass=[1.0], damping=[0.0],
+                      stiffness=[4.0])
+    with open_session(role="router", port=port) as session, \
+            RunPublisher(live, session=session, wait_for_subscriber=0):
+        assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "5",
+                     "--publish", "--record", str(path), "--run-id", "taken",
+                     "--zenoh-role", "client", "--zenoh-port", str(port)]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope sim: error: run id 'taken' is already live on the network (its "
+        "liveliness token flutterscope/alive/run/taken exists): another run is publishing "
+        "under it; give this run another id (--run-id)\n"
+    )
+    assert not path.exists()

@@ -1,13 +1,17 @@
 """RunPublisher over real zenoh sessions on loopback."""
 
+import re
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
-from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.adapters.publisher import RunIdInUse, RunPublisher, default_run_id
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode, make_sample
-from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, alive_key, run_key
+from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, alive_key, run_key, validate_run_id
 from flutterscope.wire.session import free_port, open_session
 
 
@@ -90,3 +94,64 @@ def test_an_invalid_run_info_is_refused_before_opening_anything():
     info.dt = -1
     with pytest.raises(ValueError, match="RunInfo.dt"):
         RunPublisher(info)
+
+
+def wait_for_token(session, run_id, timeout=10.0):
+    """Until the router holds the run's liveliness token (a client's declarations reach it a
+    moment after the publisher opens)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if list(session.liveliness().get(alive_key(run_id), timeout=2)):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"the token of run {run_id!r} never reached the router")
+
+
+def test_a_second_publisher_of_a_live_run_id_is_refused_naming_the_id_and_the_option(router):
+    session, port = router
+    with RunPublisher(run_info("twice"), role="client", port=port, wait_for_subscriber=0):
+        wait_for_token(session, "twice")
+        second = RunPublisher(run_info("twice"), role="client", port=port, wait_for_subscriber=0)
+        with pytest.raises(RunIdInUse) as refused:
+            second.__enter__()
+        assert str(refused.value) == (
+            "run id 'twice' is already live on the network (its liveliness token "
+            "flutterscope/alive/run/twice exists): another run is publishing under it; give "
+            "this run another id (--run-id)"
+        )
+        # the refused publisher left nothing of its own behind: one token, the first one's
+        assert second._session is None
+        assert [str(r.ok.key_expr) for r in session.liveliness().get(ALL_ALIVE, timeout=2)] \
+            == [alive_key("twice")]
+        # a run under another id starts beside it
+        with RunPublisher(run_info("other"), role="client", port=port, wait_for_subscriber=0):
+            pass
+
+
+def test_a_run_killed_with_9_can_be_restarted_under_its_id_at_once(router):
+    # the router drops a dead client's token with its link: the check does not hold it
+    session, port = router
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; sys.path.insert(0, sys.argv[1])\n"
+        "from test_wire_publisher import run_info\n"
+        "from flutterscope.adapters.publisher import RunPublisher\n"
+        f"with RunPublisher(run_info('killed'), role='client', port={port}, "
+        "wait_for_subscriber=0):\n"
+        "    time.sleep(60)\n"
+    ), str(Path(__file__).parent)])
+    try:
+        wait_for_token(session, "killed")
+    finally:
+        holder.kill()
+        holder.wait()
+    with RunPublisher(run_info("killed"), role="client", port=port, wait_for_subscriber=0):
+        wait_for_token(session, "killed")
+
+
+def test_default_run_ids_differ_within_one_second_and_are_valid_run_ids():
+    ids = [default_run_id("sim") for _ in range(50)]
+    assert len(set(ids)) == 50
+    assert len({run_id[: -len("-abcdef")] for run_id in ids}) <= 2  # one or two seconds
+    for run_id in ids:
+        assert validate_run_id(run_id) == run_id
+        assert re.fullmatch(r"sim-\d{8}T\d{6}Z-[0-9a-f]{6}", run_id)

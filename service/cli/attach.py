@@ -383,4 +383,9 @@ def _print(info, rows) -> int:
 
 
 def _run_id(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.\-]", "-", text) or "run"
+    """A default run id from ``text`` (the case or file name): its characters that cannot be
+    in a run id replaced by ``-``, then the UTC time and random digits, so that two attaches
+    of one case never publish under one id (``publisher.default_run_id``)."""
+    from flutterscope.adapters.publisher import default_run_id
+
+    return default_run_id(re.sub(r"[^A-Za-z0-9_.\-]", "-", text) or "run")

@@ -100,12 +100,14 @@ def register(subparsers) -> None:
         help="with --publish: at most this many steps per second, as a solver of that speed "
         "would run (default: as fast as the subscribers take them)",
     )
-    parser.add_argument("--run-id", help="run id (default sim-<UTC time>)")
+    parser.add_argument("--run-id", help="run id (default sim-<UTC time>-<6 random hex digits>, "
+                        "unique to this run); refused when a live run already has it")
     add_publisher_arguments(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from flutterscope.adapters.publisher import RunIdInUse, default_run_id
     from flutterscope.adapters.simulation_run import SimulationRun
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.paths import check_output_path
@@ -126,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     model = resolve_model(args.model, args.overrides)
     aerodynamics = _rational_fit(model, args.lags)
     settings = _settings(args, model)
-    run_id = args.run_id or time.strftime("sim-%Y%m%dT%H%M%SZ", time.gmtime())
+    run_id = args.run_id or default_run_id("sim")
     try:
         simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
     except ValueError as error:
@@ -137,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
     except FloatingPointError as error:
         print(f"flutterscope sim: {error}", file=sys.stderr)
         return 1
+    except RunIdInUse as error:
+        raise UsageError(str(error)) from None
     elapsed = time.perf_counter() - started
     info = simulation_run.info
     flutter = (
