@@ -13,12 +13,15 @@ Three layers, each usable alone:
   (:class:`flutterscope.adapters.tailmap.TailMap`). Time must increase strictly: rows at or
   before the last emitted time (a solver restarted from a checkpoint rewrites them) are
   skipped, so every time step is emitted once and in order.
+- :class:`StepNumbers` numbers the rows by the time steps they are apart, so a row the
+  files lost (a malformed line, a row one file lacks) leaves a gap in the step numbers.
 """
 
 from __future__ import annotations
 
 import csv
 import logging
+import math
 import os
 from collections import deque
 from dataclasses import dataclass
@@ -244,6 +247,59 @@ class RowJoiner:
         return joined
 
 
+class StepNumbers:
+    """Step numbers from solver times, so that a time step with no row leaves a gap.
+
+    A row ``n`` time steps after the previous one (``n = round(elapsed / dt)``, at least 1)
+    is numbered ``n`` after it: the numbers count the solver's time steps, not the rows
+    read, and a row the files lost (skipped as malformed, dropped by the join) shows as a
+    gap that the service counts and never bridges. The increment is rounded rather than
+    ``time / dt``, so a ``dt`` off in its last digits does not drift over a long run.
+
+    Parameters
+    ----------
+    dt : float
+        Time step of the run [s].
+
+    Attributes
+    ----------
+    n_missing : int
+        Time steps without a row so far (inside the numbered range).
+    """
+
+    def __init__(self, dt: float):
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: expected a finite number > 0 [s]; found {dt!r}")
+        self.dt = dt
+        self.n_missing = 0
+        self._last: tuple[int, float] | None = None
+        self._warned_off_grid = False
+
+    def number(self, time: float) -> int:
+        """The step number of the row at ``time`` [s] (0 for the first row)."""
+        if self._last is None:
+            step = 0
+        else:
+            last_step, last_time = self._last
+            ratio = (time - last_time) / self.dt
+            increment = max(1, round(ratio))
+            if abs(ratio - increment) > 0.25 and not self._warned_off_grid:
+                self._warned_off_grid = True
+                logger.warning(
+                    "t = %g s is %.3g time steps of %g s after the previous row, not a whole "
+                    "number: is dt right?", time, ratio, self.dt
+                )
+            if increment > 1:
+                logger.warning(
+                    "no row for %d time step(s) between t = %g s and t = %g s: a gap in the "
+                    "step numbers", increment - 1, last_time, time
+                )
+            step = last_step + increment
+            self.n_missing += increment - 1
+        self._last = (step, time)
+        return step
+
+
 @dataclass(frozen=True)
 class TailRow:
     """One time step read from the solver's files.
@@ -348,21 +404,24 @@ class TailSampler:
         return [row]
 
     def _with_derived_rate(self, row: TailRow) -> TailRow | None:
-        # No rate column: the causal second-order backward difference
-        #   qdot_k = (3 q_k - 4 q_{k-1} + q_{k-2}) / (2 dt),
-        # exact for quadratics in t; it needs two earlier steps, so the first two steps of
-        # the file are read but not emitted.
+        # No rate column: the causal second-order backward difference on the last three
+        # times, with h1 = t_k - t_{k-1} and h2 = t_{k-1} - t_{k-2},
+        #   qdot_k = (2 h1 + h2) / (h1 (h1 + h2)) q_k - (h1 + h2) / (h1 h2) q_{k-1}
+        #            + h1 / (h2 (h1 + h2)) q_{k-2},
+        # which is (3 q_k - 4 q_{k-1} + q_{k-2}) / (2 dt) for even steps and stays exact for
+        # quadratics in t across a row the files lost (h1 = 2 dt). It needs two earlier
+        # steps, so the first two steps of the file are read but not emitted.
         recent = self._recent
         if len(recent) < 2:
             recent.append(row)
             return None
         earlier, previous = recent
-        step = row.time - previous.time
-        if abs((previous.time - earlier.time) - step) > 1e-6 * step:
-            logger.warning(
-                "time step changed at t = %g s: the derived qdot is approximate", row.time
-            )
-        qdot = (3.0 * row.q - 4.0 * previous.q + earlier.q) / (2.0 * step)
+        h1, h2 = row.time - previous.time, previous.time - earlier.time
+        qdot = (
+            (2.0 * h1 + h2) / (h1 * (h1 + h2)) * row.q
+            - (h1 + h2) / (h1 * h2) * previous.q
+            + h1 / (h2 * (h1 + h2)) * earlier.q
+        )
         recent.append(row)
         return TailRow(time=row.time, q=row.q, qdot=qdot, force=row.force, qddot=row.qddot)
 

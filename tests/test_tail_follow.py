@@ -8,9 +8,11 @@ import textwrap
 
 import numpy as np
 import pytest
-from flutterscope.adapters.tail import ColumnFile, LineFollower, TailSampler
+from flutterscope.adapters.tail import ColumnFile, LineFollower, StepNumbers, TailSampler
 from flutterscope.adapters.tailmap import FileSpec, TailMapError, tail_map_from_dict
 from flutterscope.cli import main
+from flutterscope.recording import read_recording, summarize_recording
+from flutterscope.wire.session import free_port
 
 STRUCTURE = {
     "mass": [[2.0, 0.0], [0.0, 0.5]],
@@ -219,3 +221,48 @@ def test_attach_tail_with_a_column_beyond_the_file_is_a_usage_error(tmp_path, ca
     status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
     assert status == 2
     assert "column 9 of" in capsys.readouterr().err
+
+
+def with_a_malformed_row(path, row: int):
+    """The history file with data row ``row`` (0-based) made unreadable, as a solver's
+    interrupted write leaves it."""
+    lines = path.read_text().splitlines(keepends=True)
+    lines[1 + row] = lines[1 + row].replace("e-", "e-x", 1)
+    path.write_text("".join(lines))
+    return path
+
+
+@pytest.mark.parametrize(
+    "outputs", [["--record"], ["--publish", "--wait-for-subscriber", "0", "--record"]],
+    ids=["record", "publish"],
+)
+def test_a_malformed_row_leaves_a_gap_of_one_step_in_the_recording(tmp_path, capsys, outputs):
+    # plunge = t^2 at t = 0.01 (row + 1): 30 rows, row 15 (t = 0.16 s) unreadable
+    path = with_a_malformed_row(su2_history(
+        tmp_path / "history.csv", lambda row: ((0.01 * (row + 1)) ** 2, 0.0), (0.5, 0.1), 30
+    ), 15)
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
+    recording = tmp_path / "run.mcap"
+    argv = ["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.3",
+            *outputs, str(recording), "--zenoh-role", "router", "--zenoh-port", str(free_port())]
+    assert main(argv) == 0
+    assert "27 time steps (1 missing in gaps)" in capsys.readouterr().err
+    samples = [m.message for m in read_recording(recording) if m.channel == "sample"]
+    # step 0 is row 2 (the first two rows start the rate): row 15 would have been step 13
+    assert [sample.step for sample in samples] == [*range(13), *range(14, 28)]
+    assert [sample.time for sample in samples] == pytest.approx(0.01 * np.r_[3:16, 17:31])
+    # the derived rate stays exact for t^2 across the lost row: 2 t
+    np.testing.assert_allclose([s.qdot[0] for s in samples], [2 * s.time for s in samples],
+                               rtol=1e-9)
+    (summary,) = summarize_recording(recording)
+    assert summary.gaps == ((12, 14),)
+    assert summary.n_missing == 1
+
+
+def test_step_numbers_count_time_steps_and_do_not_drift_with_a_dt_off_in_its_digits():
+    numbers = StepNumbers(1e-3)
+    solver_dt = 1e-3 * (1 + 1e-4)  # time / dt is half a step off after 5000 steps
+    times = solver_dt * np.r_[0:3000, 3003:6000]  # three rows lost at step 3000
+    steps = [numbers.number(time) for time in times]
+    assert steps == [*range(3000), *range(3003, 6000)]
+    assert numbers.n_missing == 3

@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         source = _TailSource(args)
     else:
         raise UsageError(f"SOURCE must be one of {{openfoam, tail}}; got {args.source!r}")
+    from flutterscope.adapters.tail import StepNumbers
     from flutterscope.adapters.tailmap import TailMapError
 
     try:
@@ -113,17 +114,23 @@ def run(args: argparse.Namespace) -> int:
             exit_on_sigterm()  # a batch scheduler's SIGTERM must stop our solver too
         rows = _Rows(source.rows())
         info = source.run_info(rows)
+        numbers = StepNumbers(info.dt)
+        steps = ((numbers.number(row.time), row) for row in rows)
         if args.publish:
-            n_steps = _publish(args, source, info, rows)
+            n_steps = _publish(args, source, info, steps)
         elif args.record:
-            n_steps = _record_only(args.record, info, rows)
+            n_steps = _record_only(args.record, info, steps)
         else:
-            n_steps = _print(info, rows)
+            n_steps = _print(info, steps)
     except TailMapError as error:  # found only once the files are read
         raise UsageError(str(error)) from None
     finally:
         end_solver(source)
-    print(f"attach {args.source}: run {info.run_id!r}, {n_steps} time steps", file=sys.stderr)
+    missing = f" ({numbers.n_missing} missing in gaps)" if numbers.n_missing else ""
+    print(
+        f"attach {args.source}: run {info.run_id!r}, {n_steps} time steps{missing}",
+        file=sys.stderr,
+    )
     if source.process is not None and source.process.returncode != 0:
         print(
             f"attach {args.source}: the solver failed with status {source.process.returncode}",
@@ -298,7 +305,8 @@ class _Rows:
         return taken
 
 
-def _publish(args, source: _FollowedSource, info, rows) -> int:
+def _publish(args, source: _FollowedSource, info, steps) -> int:
+    """Publish ``steps`` (``(step number, row)`` pairs); the number of samples sent."""
     from flutterscope.adapters.solver import SolverRun
     from flutterscope.cli.session_options import session_from_arguments
 
@@ -311,14 +319,16 @@ def _publish(args, source: _FollowedSource, info, rows) -> int:
                 info, session=session, wait_for_subscriber=args.wait_for_subscriber
             ) as solver_run:
                 stop_sent = False
-                for row in rows:
+                n_steps = 0
+                for step, row in steps:
+                    solver_run.next_step = step  # the row's own number: gaps stay gaps
                     solver_run.publish_step(
                         row.time, q=row.q, qdot=row.qdot, force=row.force, qddot=row.qddot
                     )
+                    n_steps += 1
                     if solver_run.stop_requested and not stop_sent:
                         stop_sent = True
                         source.stop(solver_run.control.reason)
-                n_steps = solver_run.next_step
         finally:
             if recording is not None:
                 recording.finish()
@@ -352,7 +362,7 @@ class _RecorderThread:
         self.writer.close()
 
 
-def _record_only(path: str, info, rows) -> int:
+def _record_only(path: str, info, steps) -> int:
     from flutterscope.recording import RecordingWriter
     from flutterscope.wire.codec import make_sample
     from flutterscope.wire.keys import run_key
@@ -361,23 +371,23 @@ def _record_only(path: str, info, rows) -> int:
     with RecordingWriter(path) as writer:
         writer.write_message(run_key(info.run_id, "info"), info)
         topic = run_key(info.run_id, "sample")
-        for row in rows:
-            sample = make_sample(n_steps, row.time, row.q, row.qdot, row.qddot, row.force)
+        for step, row in steps:
+            sample = make_sample(step, row.time, row.q, row.qdot, row.qddot, row.force)
             writer.write_message(topic, sample)
             n_steps += 1
     return n_steps
 
 
-def _print(info, rows) -> int:
+def _print(info, steps) -> int:
     modes = list(info.modes)
     columns = ["step", "time"] + [
         f"{kind}[{mode}]" for kind in ("q", "qdot", "force") for mode in modes
     ]
     print(",".join(columns))
     n_steps = 0
-    for row in rows:
+    for step, row in steps:
         values = [row.time, *row.q, *row.qdot, *row.force]
-        print(f"{n_steps}," + ",".join(f"{value:.12g}" for value in values), flush=True)
+        print(f"{step}," + ",".join(f"{value:.12g}" for value in values), flush=True)
         n_steps += 1
     return n_steps
 
