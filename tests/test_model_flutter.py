@@ -1,9 +1,14 @@
 """Mode tracking and flutter location against closed-form answers."""
 
+import logging
+
 import numpy as np
 import pytest
+import scipy.linalg
 from flutterscope.model.flutter import (
+    MAX_STEP_HALVINGS,
     FlutterDiagram,
+    rearm_warnings,
     statespace_eigenproblem,
     structural_eigenvalues,
     trace_branches,
@@ -195,3 +200,40 @@ def test_structural_eigenvalues_name_a_non_square_or_non_finite_matrix():
         structural_eigenvalues(np.ones((2, 3)), np.eye(2), np.eye(2))
     with pytest.raises(ValueError, match=r"stiffness: expected finite values; found nan"):
         structural_eigenvalues(np.eye(2), np.eye(2), np.full((2, 2), np.nan))
+
+
+def test_ambiguous_tracking_warns_once_per_process_with_each_step_at_debug(caplog):
+    # Three undamped pairs (k_a, k_b) with antisymmetric coupling s: the roots of
+    # [[k_a, -q s], [q s, k_b]] coalesce exactly (defective, one shape) at q s = (k_b - k_a)/2,
+    # here q = 50, 100, 150 Pa, where no step halving can tell the two branches apart.
+    pairs = [(4.0, 9.0, 50.0), (16.0, 25.0, 100.0), (36.0, 49.0, 150.0)]
+    stiffness = np.diag([k for k_a, k_b, _ in pairs for k in (k_a, k_b)])
+    q0 = scipy.linalg.block_diag(*[np.array([[0.0, 1.0], [-1.0, 0.0]]) * (k_b - k_a) / (2 * q)
+                                   for k_a, k_b, q in pairs])
+    mass, damping = np.eye(6), np.zeros((6, 6))
+    eigenproblem = statespace_eigenproblem(mass, damping, stiffness, quasi_static(q0), 1.0)
+    start = structural_eigenvalues(mass, damping, stiffness)
+    density = np.linspace(0.0, 400.0, 41)  # V = 1 m/s: q = density / 2
+    rearm_warnings()
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
+        for _ in range(3):  # a run's tracker repeats its analysis at every prediction
+            trace_branches(eigenproblem, np.ones(41), density, start)
+    records = [r for r in caplog.records if r.name == "flutterscope.model.flutter"]
+    warnings = [r for r in records if r.levelno >= logging.WARNING]
+    assert len(warnings) == 1
+    assert "stayed ambiguous at 6 steps halved 6 times, in a 41-point sweep" in (
+        warnings[0].getMessage())
+    summaries = [r for r in records if "stayed ambiguous" in r.getMessage()]
+    assert [r.levelno for r in summaries] == [logging.WARNING, logging.DEBUG, logging.DEBUG]
+    steps = [r for r in records if r.getMessage().startswith("mode tracking ambiguous")]
+    assert len(steps) == 3 * 6 and all(r.levelno == logging.DEBUG for r in steps)
+    # Each ambiguous step is at a coalescence: within one halved step of density 2 q.
+    finest = (density[1] - density[0]) / 2**MAX_STEP_HALVINGS
+    for record in steps:
+        at = record.args[2]
+        assert min(abs(at - 2 * q) for _, _, q in pairs) <= finest + 1e-9
+    caplog.clear()
+    rearm_warnings()  # an unrelated analysis warns again
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
+        trace_branches(eigenproblem, np.ones(41), density, start)
+    assert sum(r.levelno >= logging.WARNING for r in caplog.records) == 1

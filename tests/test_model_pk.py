@@ -87,28 +87,34 @@ def test_a_heavily_damped_mode_that_does_not_converge_is_information_not_a_warni
                                                             rel=1e-4)
 
 
-def test_heavily_damped_non_convergence_does_not_use_up_the_detailed_warnings(
+def test_non_convergence_warns_once_per_process_and_heavily_damped_roots_never_do(
     caplog, monkeypatch
 ):
-    # Six heavily damped failures (every root counted as heavily damped here) are INFO; a
-    # later failure of a lightly damped root must still be a detailed WARNING.
+    # Heavily damped failures (every root counted as heavily damped here) are INFO and do
+    # not use up the warning; the first lightly damped failure is the one WARNING, the later
+    # ones (each condition fails every mode with one iteration) are at DEBUG, all counted.
     import logging
 
     from flutterscope.model import pk
+    from flutterscope.model.flutter import rearm_warnings
 
     model = build_case("typical-section", {"theodorsen": "jones"})
     solver = pk.PkEigenproblem(model.mass, model.damping, model.stiffness, model.gaf,
                                model.reference_length, max_iterations=1)
-    with caplog.at_level(logging.INFO, logger="flutterscope.model.pk"):
+    rearm_warnings()
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.pk"):
         monkeypatch.setattr(pk, "HEAVILY_DAMPED", -1.0)
         for density in (0.004, 0.008, 0.012):
             solver(model.velocity, density)
-        assert solver.n_unconverged_ > pk.MAX_DETAILED_WARNINGS
+        assert {r.levelno for r in caplog.records} == {logging.INFO}
         monkeypatch.setattr(pk, "HEAVILY_DAMPED", 0.3)
         caplog.clear()
-        solver(model.velocity, 0.002)
-    assert any(r.levelno == logging.WARNING and "did not converge in 1 iterations"
-               in r.getMessage() for r in caplog.records)
+        for density in (0.002, 0.003):
+            solver(model.velocity, density)
+    failures = [r for r in caplog.records if "did not converge in 1 iterations"
+                in r.getMessage()]
+    assert [r.levelno for r in failures] == [logging.WARNING] + [logging.DEBUG] * 3
+    assert solver.n_unconverged_ == 3 * 2 + 2 * 2
 
 
 def _typical_section_inputs():

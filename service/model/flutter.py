@@ -62,6 +62,41 @@ MAX_STEP_HALVINGS = 6
 #: Steps taken from density 0 to the first sweep point when that point has a load.
 LEAD_IN_STEPS = 8
 
+#: (logger name, message template) of the warnings :func:`warn_once` has logged.
+_warned: set[tuple[str, str]] = set()
+
+
+def warn_once(log: logging.Logger, message: str, *args: object) -> None:
+    """Log ``message % args`` as a WARNING the first time its template is seen, then at DEBUG.
+
+    A run's tracker repeats one analysis at every prediction (hundreds in a long run), so a
+    per-call warning floods the terminal with near-copies; the first one says what happens
+    and the later ones (their numbers differ) stay available at DEBUG. The key is the
+    template, i.e. the call site, once per process until :func:`rearm_warnings`.
+
+    Parameters
+    ----------
+    log : logging.Logger
+    message : str
+        ``%``-style template; with the logger's name, the key of "seen".
+    *args
+        Its values.
+    """
+    key = (log.name, message)
+    if key in _warned:
+        log.debug(message, *args)
+    else:
+        _warned.add(key)
+        log.warning(message + " (later ones in this process are logged at DEBUG)", *args)
+
+
+def rearm_warnings() -> None:
+    """Let every :func:`warn_once` warning be logged as a WARNING once more.
+
+    For a long-lived process that starts an unrelated analysis (a new run, a test).
+    """
+    _warned.clear()
+
 
 @dataclass(frozen=True)
 class FlutterPoint:
@@ -286,13 +321,16 @@ def trace_branches(
     frequency, damping_ratio = modal_properties(eigenvalue)
     flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
     if tracker.unresolved:
-        # Two roots this close (near an exact coalescence) may be swapped between branches.
+        # Two roots this close (near an exact coalescence) may be swapped between branches:
+        # one line per sweep (each step is at DEBUG), once per process (warn_once).
         velocities, densities = np.array(tracker.unresolved).T
-        logger.warning(
-            "mode tracking stayed ambiguous after %d step halvings in %d steps, velocity "
-            "%.6g .. %.6g m/s, density %.6g .. %.6g kg/m^3: branches may swap there",
-            MAX_STEP_HALVINGS, len(velocities), velocities.min(), velocities.max(),
-            densities.min(), densities.max(),
+        warn_once(
+            logger,
+            "mode tracking stayed ambiguous at %d steps halved %d times, in a %d-point "
+            "sweep (first at velocity %.6g m/s, density %.6g kg/m^3; velocity %.6g .. "
+            "%.6g m/s, density %.6g .. %.6g kg/m^3): branches may swap there",
+            len(velocities), MAX_STEP_HALVINGS, len(velocity), velocities[0], densities[0],
+            velocities.min(), velocities.max(), densities.min(), densities.max(),
         )
     return FlutterDiagram(
         velocity=velocity,
@@ -397,6 +435,8 @@ class _Tracker:
                                   0.5 * (state.density + density), halvings + 1)
             return self.advance(middle, velocity, density, halvings + 1)
         if ambiguous:
+            logger.debug("mode tracking ambiguous after %d step halvings at velocity %.6g "
+                         "m/s, density %.6g kg/m^3", halvings, velocity, density)
             self.unresolved.append((velocity, density))
         new_eigenvalue = eigenvalues[columns]
         return _BranchState(velocity, density, new_eigenvalue, shapes[:, columns],

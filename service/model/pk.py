@@ -33,6 +33,7 @@ from flutterscope.model.flutter import (
     structural_eigenvalues,
     trace_branches,
     unit_columns,
+    warn_once,
 )
 from flutterscope.model.statespace import (
     validate_count,
@@ -45,8 +46,6 @@ from scipy.interpolate import CubicSpline
 
 logger = logging.getLogger(__name__)
 
-#: Non-converged mode solutions logged with their values; later ones are only counted.
-MAX_DETAILED_WARNINGS = 5
 #: A candidate within 1e-3 relative and MAC > 0.99 of a root an earlier mode converged to
 #: is that root (``match_cost`` below 1e-3 + 0.01).
 CLAIMED_ROOT_COST = 1e-3 + 0.01
@@ -74,7 +73,8 @@ class PkEigenproblem:
         > 0.
     max_iterations : int
         Iteration cap per mode and condition, >= 1; past it the last root is used and a
-        warning gives the values.
+        warning gives the values (the first one in the process; the later ones at DEBUG,
+        see :func:`~flutterscope.model.flutter.warn_once`).
     relaxation : float
         Under-relaxation ``k <- k + relaxation (k_new - k)`` of the first step and of any
         step where the secant update is rejected, in (0, 1]. Plain substitution (1)
@@ -131,7 +131,6 @@ class PkEigenproblem:
         # sweep went on does not start two modes from one far-away root.
         self._solved: list[tuple[float, float, np.ndarray, np.ndarray]] = []
         self.n_unconverged_ = 0
-        self._n_warned = 0  # warnings logged in detail (heavily damped roots not among them)
 
     def _structural_roots(self) -> tuple[np.ndarray, np.ndarray]:
         roots = structural_eigenvalues(self.mass, self.damping, self.stiffness)
@@ -233,12 +232,10 @@ class PkEigenproblem:
                 damping_ratio, velocity, density, root,
             )
             return root, shape
-        self._n_warned += 1
-        if self._n_warned > MAX_DETAILED_WARNINGS:
-            if self._n_warned == MAX_DETAILED_WARNINGS + 1:
-                logger.warning("p-k: more unconverged mode solutions; see n_unconverged_")
-            return root, shape
-        logger.warning(
+        # One warning line per process (a sweep, or each of a run's predictions, may hit
+        # this many times); n_unconverged_ counts them all.
+        warn_once(
+            logger,
             "p-k: a mode did not converge in %d iterations at velocity %.6g m/s, density "
             "%.6g kg/m^3: k = %.6g, last update %.3g, root %s (started from %s)",
             self.max_iterations, velocity, density, k, previous_update, root, start_root,
