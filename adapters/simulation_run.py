@@ -262,6 +262,21 @@ def _describe(settings: SimulationSettings) -> str:
     )
 
 
+class StreamInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) ended :func:`stream_run`; the samples that went out were recorded.
+
+    Attributes
+    ----------
+    n_samples : int
+        Samples produced, steps ``0 .. n_samples - 1``: in the recording when there is one
+        (every published sample included), else published.
+    """
+
+    def __init__(self, n_samples: int):
+        super().__init__(n_samples)
+        self.n_samples = n_samples
+
+
 def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[bytes]:
     """Encoded Samples of a chunk, steps from ``first_step``, ``time = step dt``."""
     time = dt * np.arange(first_step, first_step + trajectory.n_steps)
@@ -303,6 +318,12 @@ def stream_run(
         Samples produced.
     stopped : bool
         Whether a Control STOP ended the run early.
+
+    Raises
+    ------
+    StreamInterrupted
+        On Ctrl-C, once the published samples of the chunk in progress are recorded too (a
+        chunk of ``chunk_steps`` samples is otherwise recorded after it is published).
     """
     if pace is not None:
         if publisher is None:
@@ -313,27 +334,47 @@ def stream_run(
     sample_topic = run_key(info.run_id, "sample")
     if writer is not None:
         writer.write_message(run_key(info.run_id, "info"), info, log_time=start_ns)
+    before_samples = writer.n_messages if writer is not None else 0
     n_samples = 0
+    first_step, datas = 0, []  # the chunk in progress: its samples from step first_step
     first_published = None  # the pace counts from the first sample, not from set-up
-    for first_step, chunk in run.chunks():
-        datas = encoded_samples(first_step, info.dt, chunk)
+    try:
+        for first_step, chunk in run.chunks():
+            datas = encoded_samples(first_step, info.dt, chunk)
+            if publisher is not None:
+                for index, data in enumerate(datas, start=n_samples):
+                    if pace is not None:
+                        now = time.perf_counter()
+                        first_published = now if first_published is None else first_published
+                        ahead = index / pace - (now - first_published)
+                        if ahead > 0:
+                            time.sleep(ahead)
+                    if publisher.stop_requested:  # after the wait: a STOP may come during it
+                        break
+                    publisher.publish_encoded(data)
+                datas = datas[: publisher.n_published - n_samples]
+            if writer is not None:
+                _record(writer, sample_topic, start_ns, info.dt, first_step, datas)
+            n_samples += len(datas)
+            if publisher is not None and publisher.stop_requested:
+                return n_samples, True
+    except KeyboardInterrupt:
+        if writer is None:
+            raise StreamInterrupted(n_samples if publisher is None
+                                    else publisher.n_published) from None
+        # Ctrl-C: the published samples of the chunk in progress go into the recording too
+        # (its owner finishes the file), so that it holds every sample that went out.
+        n_recorded = writer.n_messages - before_samples
         if publisher is not None:
-            for index, data in enumerate(datas, start=n_samples):
-                if pace is not None:
-                    now = time.perf_counter()
-                    first_published = now if first_published is None else first_published
-                    ahead = index / pace - (now - first_published)
-                    if ahead > 0:
-                        time.sleep(ahead)
-                if publisher.stop_requested:  # after the wait: a STOP may come during it
-                    break
-                publisher.publish_encoded(data)
-            datas = datas[: publisher.n_published - n_samples]
-        if writer is not None:
-            steps = np.arange(first_step, first_step + len(datas))
-            log_times = start_ns + np.round(steps * info.dt * 1e9).astype(np.int64)
-            writer.write_many(sample_topic, datas, log_times.tolist())
-        n_samples += len(datas)
-        if publisher is not None and publisher.stop_requested:
-            return n_samples, True
+            missing = datas[n_recorded - first_step : publisher.n_published - first_step]
+            _record(writer, sample_topic, start_ns, info.dt, n_recorded, missing)
+        raise StreamInterrupted(writer.n_messages - before_samples) from None
     return n_samples, False
+
+
+def _record(writer, topic: str, start_ns: int, dt: float, first_step: int,
+            datas: list[bytes]) -> None:
+    """Write encoded samples from ``first_step`` on, ``log_time`` = start + step dt."""
+    steps = np.arange(first_step, first_step + len(datas))
+    log_times = start_ns + np.round(steps * dt * 1e9).astype(np.int64)
+    writer.write_many(topic, datas, log_times.tolist())

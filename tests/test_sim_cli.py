@@ -2,6 +2,7 @@
 exact reference, a Control STOP ends a published run with a finished recording."""
 
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -243,3 +244,39 @@ def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_pat
         "under it; give this run another id (--run-id)\n"
     )
     assert not path.exists()
+
+
+def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_path):
+    from mcap.reader import make_reader
+
+    port = free_port()
+    path = tmp_path / "interrupted.mcap"
+    with open_session(role="router", port=port) as session:
+        subscriber = session.declare_subscriber(run_key("ctrl-c", "sample"),
+                                                zenoh.handlers.FifoChannel(100_000))
+        # 20000 steps at 2000 steps/s: the interrupt comes inside the first 16384-step chunk
+        sim = subprocess.Popen(
+            [FLUTTERSCOPE, "sim", "typical-section", "--dynamic-pressure", "0.02",
+             "--steps", "20000", "--pace", "2000", "--publish", "--record", str(path),
+             "--run-id", "ctrl-c", "--zenoh-role", "client", "--zenoh-port", str(port)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        received = []
+        deadline = time.monotonic() + 60
+        while len(received) < 4000 and time.monotonic() < deadline:
+            received.append(pb.Sample.FromString(subscriber.recv().payload.to_bytes()).step)
+        sim.send_signal(signal.SIGINT)
+        out, err = sim.communicate(timeout=30)
+        while (sample := subscriber.try_recv()) is not None:
+            received.append(pb.Sample.FromString(sample.payload.to_bytes()).step)
+        subscriber.undeclare()
+    assert sim.returncode == 130, err
+    n_published = len(received)
+    assert received == list(range(n_published))
+    assert 4000 <= n_published < 16384
+    assert err == (f"flutterscope sim: interrupted at step {n_published}; recorded "
+                   f"{n_published} samples to {path}\n")
+    with open(path, "rb") as stream:  # finished: the strict reader with summary accepts it
+        assert make_reader(stream).get_summary() is not None
+    steps = [m.message.step for m in read_recording(path) if m.channel == "sample"]
+    assert steps == list(range(n_published))

@@ -108,7 +108,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.publisher import RunIdInUse, default_run_id
-    from flutterscope.adapters.simulation_run import SimulationRun
+    from flutterscope.adapters.simulation_run import SimulationRun, StreamInterrupted
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.paths import check_output_path
     from flutterscope.model.statespace import validate_number
@@ -141,6 +141,12 @@ def run(args: argparse.Namespace) -> int:
         return 1
     except RunIdInUse as error:
         raise UsageError(str(error)) from None
+    except StreamInterrupted as interrupted:  # the recording is finished by now
+        n_samples = interrupted.n_samples
+        done = (f"recorded {n_samples} samples to {args.record}" if args.record is not None
+                else f"published {n_samples} samples")
+        print(f"flutterscope sim: interrupted at step {n_samples}; {done}", file=sys.stderr)
+        return 130
     elapsed = time.perf_counter() - started
     info = simulation_run.info
     flutter = (
