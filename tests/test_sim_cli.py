@@ -35,6 +35,16 @@ def simulate(tmp_path, *extra):
     return info, samples
 
 
+def start_published_sim(port, path, run_id, *extra):
+    """A ``sim --publish --record PATH`` process, client of the router on ``port``."""
+    return subprocess.Popen(
+        [FLUTTERSCOPE, "sim", "typical-section", "--dynamic-pressure", "0.02", "--publish",
+         "--record", str(path), "--run-id", run_id, "--zenoh-role", "client",
+         "--zenoh-port", str(port), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+
+
 def arrays(samples, field):
     return np.array([list(getattr(s, field)) for s in samples])
 
@@ -91,12 +101,7 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
     with open_session(role="router", port=port) as session:
         subscriber = session.declare_subscriber(run_key("stop-me", "sample"),
                                                 zenoh.handlers.FifoChannel(1000))
-        sim = subprocess.Popen(
-            [FLUTTERSCOPE, "sim", "typical-section", "--dynamic-pressure", "0.02",
-             "--steps", "50000000", "--publish", "--record", str(path), "--run-id", "stop-me",
-             "--zenoh-role", "client", "--zenoh-port", str(port)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )
+        sim = start_published_sim(port, path, "stop-me", "--steps", "50000000")
         received = 0
         deadline = time.monotonic() + 60
         while received < 500 and time.monotonic() < deadline:
@@ -255,12 +260,7 @@ def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_p
         subscriber = session.declare_subscriber(run_key("ctrl-c", "sample"),
                                                 zenoh.handlers.FifoChannel(100_000))
         # 20000 steps at 2000 steps/s: the interrupt comes inside the first 16384-step chunk
-        sim = subprocess.Popen(
-            [FLUTTERSCOPE, "sim", "typical-section", "--dynamic-pressure", "0.02",
-             "--steps", "20000", "--pace", "2000", "--publish", "--record", str(path),
-             "--run-id", "ctrl-c", "--zenoh-role", "client", "--zenoh-port", str(port)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )
+        sim = start_published_sim(port, path, "ctrl-c", "--steps", "20000", "--pace", "2000")
         received = []
         deadline = time.monotonic() + 60
         while len(received) < 4000 and time.monotonic() < deadline:
