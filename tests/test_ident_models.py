@@ -150,6 +150,40 @@ def test_free_decay_is_flagged_not_identifiable_and_predicts_nothing(jones, mode
     assert prediction.flutter_dynamic_pressure is None and prediction.damping_ratio is None
 
 
+def test_free_decay_is_named_as_the_cause_when_the_samples_obey_no_integrator_relation(jones):
+    # exact (matrix exponential) samples: no trapezoidal relation between q and q'
+    model = MimoModel(order=4)
+    model.fit(samples_of(three_periods_of_free_decay(jones), jones["dt"]), jones["condition"])
+    assert model.reason_.endswith("free decay without an excitation independent of the "
+                                  "aerodynamic feedback cannot separate aerodynamic from "
+                                  "structural forces")
+
+
+@pytest.mark.parametrize("model", [MimoModel(order=2), MimoModel(order=4, autoregressive=2)],
+                         ids=["mimo-2", "mimo*-4-2"])
+def test_newmark_samples_are_named_as_the_cause_the_fir_models_cannot_be_identified(model):
+    # Newmark's average acceleration gives q_k - q_{k-1} = dt/2 (q'_k + q'_{k-1}) exactly:
+    # n_modes (N - 1) of the 2 n_modes N motion directions are never spanned, whatever the
+    # random force on both modes does
+    from flutterscope.watch import run_description
+    from service_runs import jones_run
+
+    run = jones_run()
+    _, _, q, qdot, force, qddot = run.arrays()
+    condition = run_description(run.info).condition
+    step = q[1:] - q[:-1] - 0.5 * condition.dt * (qdot[1:] + qdot[:-1])
+    assert np.max(np.abs(step)) < 1e-6 * np.max(np.abs(q[1:] - q[:-1]))  # the premise
+    model.fit(Samples(dt=condition.dt, q=q, qdot=qdot, force=force, qddot=qddot), condition)
+    assert not model.identifiable_
+    assert model.identifiability_.rank <= model.identifiability_.n_parameters - 2 * (
+        model.order - 1)
+    assert "the samples obey q[k] - q[k-1] = dt/2 (q'[k] + q'[k-1])" in model.reason_
+    assert f"ties {2 * (model.order - 1)} q lags" in model.reason_
+    # the rational model has no q lags: the same samples identify it
+    assert RationalModel().fit(Samples(dt=condition.dt, q=q, qdot=qdot, force=force,
+                                       qddot=qddot), condition).identifiable_
+
+
 def test_free_decay_does_not_defeat_the_static_mimo0(jones):
     # 2 n_modes = 4 regressors against 8 states: the information stays regular; the
     # static model is merely biased (BENCHMARKS.md), not unidentifiable.

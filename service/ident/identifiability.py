@@ -15,6 +15,7 @@ from, so that never-excited directions show as ~0, not as the prior.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,11 @@ class Identifiability:
     n_parameters: int
 
 
+#: Why an information matrix is singular when the model knows no other cause.
+FREE_DECAY = ("free decay without an excitation independent of the aerodynamic feedback "
+              "cannot separate aerodynamic from structural forces")
+
+
 def assess_information(
     information: np.ndarray,
     information_diagonal: np.ndarray,
@@ -53,6 +59,7 @@ def assess_information(
     *,
     prior_weight: np.ndarray,
     tolerance: float,
+    singular_cause: Callable[[np.ndarray], str] | None = None,
 ) -> Identifiability:
     """Rank and conditioning of the information matrix of a recursive fit.
 
@@ -70,6 +77,10 @@ def assess_information(
         ``lambda^n delta``: the prior's remaining share of the information.
     tolerance : float
         Smallest acceptable reciprocal condition of the scaled information [-].
+    singular_cause : callable, optional
+        ``singular_cause(data_information) -> str``: a model's own explanation of a
+        singular information (e.g. a relation its samples obey), '' when it has none; the
+        reason then names free decay.
     """
     n_parameters = len(information_diagonal)
     if effective_samples <= n_parameters:
@@ -104,9 +115,8 @@ def assess_information(
             False,
             f"information matrix numerically singular: the data span {rank} of "
             f"{n_parameters} regressor directions (reciprocal condition "
-            f"{reciprocal_condition:.1e} < {tolerance:.0e}); free decay without an excitation "
-            "independent of the aerodynamic feedback cannot separate aerodynamic from "
-            "structural forces",
+            f"{reciprocal_condition:.1e} < {tolerance:.0e}); "
+            f"{(singular_cause and singular_cause(information)) or FREE_DECAY}",
             reciprocal_condition,
             rank,
             n_parameters,

@@ -231,6 +231,7 @@ class _RegressionEstimator:
             self.regressor_.names,
             prior_weight=rls.prior_weight_,
             tolerance=self.rank_tolerance,
+            singular_cause=self._singular_cause,
         )
         weakness = rls.weakness(self.rank_tolerance) if verdict.identifiable else None
         if weakness is not None:
@@ -238,6 +239,11 @@ class _RegressionEstimator:
             return Identifiability(False, reason, reciprocal_condition, verdict.rank,
                                    verdict.n_parameters)
         return verdict
+
+    def _singular_cause(self, information: np.ndarray) -> str:
+        """What else than the excitation makes the data's ``information`` (the prior taken
+        out) singular, for the reason; '' when nothing is known."""
+        return ""
 
     @property
     def identifiable_(self) -> bool:
@@ -734,6 +740,34 @@ class MimoModel(ForceModel):
             autoregressive=self.autoregressive,
             dynamic_pressure=condition.dynamic_pressure,
         )
+
+    def _singular_cause(self, information: np.ndarray) -> str:
+        """Samples of a trapezoidal (Newmark average-acceleration) integrator obey
+        ``q_k - q_{k-1} = dt/2 (q'_k + q'_{k-1})`` exactly, so with ``N >= 2`` every q lag
+        but ``q_k`` is a combination of the others and the q' lags: ``n_modes (N - 1)``
+        directions the data can never span, whatever the excitation. The relation's
+        direction in the regressor space has (scaled) information ``v^T I v / v^T D v``
+        (``D = diag I``), zero when the samples obey it."""
+        if self.order < 2:
+            return ""
+        n_modes, dt = self.condition_.n_modes, self.condition_.dt
+        residuals = []
+        for mode in range(n_modes):
+            # FirRegressor's layout: q' lags (newest first), then q lags, by mode
+            direction = np.zeros(len(information))
+            direction[[mode, n_modes + mode]] = -0.5 * dt
+            direction[self.order * n_modes + mode] = 1.0
+            direction[(self.order + 1) * n_modes + mode] = -1.0
+            residuals.append(direction @ information @ direction
+                             / (direction**2 @ np.diag(information)))
+        worst = float(np.sqrt(max(max(residuals), 0.0)))
+        if worst > np.sqrt(self.rank_tolerance):
+            return ""
+        return (f"the samples obey q[k] - q[k-1] = dt/2 (q'[k] + q'[k-1]) to {worst:.0e} (a "
+                "trapezoidal or Newmark average-acceleration integrator, or very fine "
+                f"sampling), which ties {n_modes * (self.order - 1)} q lags to the q' lags: "
+                "no excitation identifies this model of order >= 2 from such samples; use the "
+                "rational model or MIMO0 (order 1)")
 
     def eigenproblem(self, coefficients=None, condition=None) -> Eigenproblem:
         coefficients = self.coefficients_ if coefficients is None else coefficients
