@@ -460,6 +460,12 @@ class RunTracker:
                 self.run.run_id, first_step - self.last_step_ - 1, self.last_step_,
             )
             self.monitor_.restart()  # a convergence declared before the gap stands
+        if not has_acceleration and self.model_name == "rational" and self.last_step_ is None:
+            logger.warning(
+                "run %r: the samples carry no q''; the rational model is fitted without its "
+                "apparent-mass term A2 (biased when the aerodynamics has one: publish q'' if "
+                "the solver has it)", self.run.run_id,
+            )
         self._estimator = make_estimator(self.model_name, has_acceleration=has_acceleration,
                                          fixed_lags=self.fixed_lags,
                                          prefilter_cutoff=self._prefilter_cutoff,

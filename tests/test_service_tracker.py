@@ -257,3 +257,17 @@ def test_an_unknown_model_is_refused_by_the_tracker_and_the_estimator_factory_al
         RunTracker(run_description(jones_run().info), model="arx")
     with pytest.raises(ValueError, match=message):
         make_estimator("arx", has_acceleration=True)
+
+
+def test_samples_without_acceleration_are_reported_once_as_a_fit_without_apparent_mass(caplog):
+    run = jones_run()
+    step, time, q, qdot, force, _ = run.arrays(slice(0, 1200))
+    follower = tracker(run)
+    with caplog.at_level("WARNING", logger="flutterscope.tracker"):
+        follower.add_samples(step[:600], time[:600], q[:600], qdot[:600], force[:600])
+        follower.add_samples(step[600:], time[600:], q[600:], qdot[600:], force[600:])
+    warnings = [r.getMessage() for r in caplog.records if "no q''" in r.getMessage()]
+    assert warnings == [f"run {run.info.run_id!r}: the samples carry no q''; the rational model "
+                        "is fitted without its apparent-mass term A2 (biased when the "
+                        "aerodynamics has one: publish q'' if the solver has it)"]
+    assert not follower.estimator_.use_acceleration
