@@ -153,6 +153,17 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     assert damping[above - 1] > 0 > damping[above]
 
 
+def test_analyze_prints_the_runs_exact_flutter_point_and_the_error_against_it(live_recording,
+                                                                              capsys):
+    run, path, live = live_recording
+    assert main(["analyze", str(path), *CADENCE_ARGUMENTS]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    exact = run.exact_flutter_dynamic_pressure
+    error = 100 * (live[-1].flutter_dynamic_pressure / exact - 1)
+    assert f"  exact flutter (from the run's RunInfo) at {exact:.6g} Pa, predicted " \
+           f"{error:+.3g} %" in lines
+
+
 def test_analyze_plots_the_last_prediction_with_its_damping_bands(live_recording, tmp_path,
                                                                    capsys):
     import matplotlib.image

@@ -110,6 +110,11 @@ def run(args: argparse.Namespace) -> int:
               + (f" [{interval[0]:.6g}, {interval[1]:.6g}]" if interval else "")
               + f", {flutter['frequency']:.6g} rad/s, mode {flutter['mode']} "
               f"({names[flutter['mode']]})")
+    exact = result.run.reference_flutter_dynamic_pressure
+    if exact is not None:  # a simulation that knows its answer
+        error = "" if flutter is None else (
+            f", predicted {100 * (flutter['dynamic_pressure'] / exact - 1):+.3g} %")
+        print(f"  exact flutter (from the run's RunInfo) at {exact:.6g} Pa{error}")
     converged = summary["converged_at_step"]
     print(f"  converged at step {converged}" if converged is not None else "  not converged")
     if result.n_gaps:
