@@ -46,6 +46,32 @@ EXCITATION_KINDS = ("random", "multisine", "impulse", "none")
 # step converges in at most a few iterations once the active segment is right.
 MAX_NEWTON_ITERATIONS = 30
 NEWTON_TOLERANCE = 1e-12
+# A state component beyond this magnitude means the response has diverged (an unstable
+# system, above its flutter boundary): no structure responds like that, and the samples up
+# to it keep sums of squares over 1e8 samples and cubes (a cubic stiffness) far from the
+# float range (~1e308), so that an identification of them does not overflow.
+DIVERGENCE_LIMIT = 1e50
+
+
+class DivergedResponse(FloatingPointError):
+    """The response grew beyond :data:`DIVERGENCE_LIMIT` (or overflowed): the system is
+    unstable at this dynamic pressure.
+
+    Attributes
+    ----------
+    step : int
+        The first diverged sample: its index in the output of the call that raised, or its
+        step in the run (:meth:`SimulationRun.chunks`).
+    trajectory : Trajectory
+        The samples of that output before ``step``, every one within the limit.
+    """
+
+    def __init__(self, step: int, trajectory: Trajectory):
+        super().__init__(
+            f"the response diverged at step {step} (a value beyond {DIVERGENCE_LIMIT:g}): the "
+            "system is unstable at this dynamic pressure (above its flutter boundary)"
+        )
+        self.step, self.trajectory = step, trajectory
 
 
 @dataclass(frozen=True)
@@ -238,6 +264,12 @@ class NewmarkSimulation:
             The ``n_steps`` new samples.
         state : ndarray
             ``z`` at the last step, to continue from.
+
+        Raises
+        ------
+        DivergedResponse
+            A state component grew beyond :data:`DIVERGENCE_LIMIT` (or overflowed); it holds
+            the samples before it.
         """
         excitation = np.asarray(excitation, dtype=float)
         if excitation.ndim != 2 or excitation.shape[1] != self.n_modes:
@@ -250,12 +282,10 @@ class NewmarkSimulation:
                 state = self._run_nonlinear(np.array(state, dtype=float), excitation, states)
             else:
                 state = self._run_linear(np.array(state, dtype=float), excitation, states)
-        if not np.all(np.isfinite(state)):
-            raise FloatingPointError(
-                f"the response overflowed within {excitation.shape[0]} steps: the system is "
-                "unstable at this dynamic pressure (above flutter); simulate fewer steps or "
-                "add a structural nonlinearity"
-            )
+        within = np.all(np.abs(states) <= DIVERGENCE_LIMIT, axis=1)  # a NaN is not within
+        if not np.all(within):
+            step = int(np.argmax(~within))  # the first sample beyond the limit
+            raise DivergedResponse(step, self._trajectory(states[:step], excitation[:step]))
         return self._trajectory(states, excitation), state
 
     def trajectory_of(self, states: np.ndarray, excitation: np.ndarray) -> Trajectory:
@@ -283,6 +313,11 @@ class NewmarkSimulation:
             target = linear[modes]
             q_k = target.copy()
             for _ in range(MAX_NEWTON_ITERATIONS):
+                if not np.all(np.abs(q_k) <= DIVERGENCE_LIMIT):
+                    # diverged (the step or its iterations): run() reports it at this step,
+                    # and the steps left neither iterate nor warn
+                    states[index:] = np.nan
+                    return states[index]
                 restoring, slope = self._restoring_on(q_k)
                 residual = q_k - target + gain_kk @ restoring
                 if np.max(np.abs(residual)) <= NEWTON_TOLERANCE * (1 + np.max(np.abs(q_k))):

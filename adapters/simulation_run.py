@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.adapters.simulation import (
+    DivergedResponse,
     Excitation,
     NewmarkSimulation,
     Nonlinearity,
@@ -155,7 +156,14 @@ class SimulationRun:
         return self.simulation.dt
 
     def chunks(self) -> Iterator[tuple[int, Trajectory]]:
-        """``(first_step, trajectory)`` chunks covering steps ``0 .. n_steps - 1``."""
+        """``(first_step, trajectory)`` chunks covering steps ``0 .. n_steps - 1``.
+
+        Raises
+        ------
+        DivergedResponse
+            After the chunk that ends where the response diverged (the system is unstable
+            at the run's dynamic pressure); its ``step`` is the run's step.
+        """
         n_steps = self.n_steps
         model, settings = self.model, self.settings
         rng = np.random.default_rng(settings.seed)
@@ -168,16 +176,22 @@ class SimulationRun:
         state = self.simulation.initial_state(q0, qdot0, first_force[0])
         # the first chunk starts with the initial sample at t = 0, the others continue
         chunk = self.simulation.trajectory_of(state, first_force)
-        rms, step = None, 0
+        rms, step, diverged = None, 0, None
         while step < n_steps:
             n_new = min(settings.chunk_steps, n_steps - step) - (
                 chunk.n_steps if chunk is not None else 0
             )
             if n_new > 0:
-                trajectory, state = self.simulation.run(state, excitation.next(n_new))
+                try:
+                    trajectory, state = self.simulation.run(state, excitation.next(n_new))
+                except DivergedResponse as error:  # yield the samples before it, then raise
+                    trajectory, diverged = error.trajectory, error
                 chunk = trajectory if chunk is None else _concatenate(chunk, trajectory)
-            rms = channel_rms(chunk) if rms is None else rms
-            yield step, add_measurement_noise(chunk, settings.noise, rms, noise_rng)
+            if chunk.n_steps > 0:
+                rms = channel_rms(chunk) if rms is None else rms
+                yield step, add_measurement_noise(chunk, settings.noise, rms, noise_rng)
+            if diverged is not None:
+                raise DivergedResponse(step + chunk.n_steps, chunk)
             step += chunk.n_steps
             chunk = None
 

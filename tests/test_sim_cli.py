@@ -280,3 +280,27 @@ def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_p
         assert make_reader(stream).get_summary() is not None
     steps = [m.message.step for m in read_recording(path) if m.channel == "sample"]
     assert steps == list(range(n_published))
+
+
+def test_a_sim_above_flutter_records_up_to_where_it_diverged_and_says_so(tmp_path, capsys):
+    from flutterscope.adapters.simulation import DIVERGENCE_LIMIT
+
+    path = tmp_path / "above.mcap"
+    # typical section: reference flutter 0.0389 Pa, so 0.06 Pa grows until it diverges
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.06", "--steps", "100000",
+                 "--record", str(path), "--run-id", "above"]) == 1
+    err = capsys.readouterr().err
+    match = re.fullmatch(
+        r"flutterscope sim: the response diverged at step (\d+) \(a value beyond 1e\+50\): "
+        r"the system is unstable at this dynamic pressure \(above its flutter boundary\); run "
+        r"at 0.06 Pa, reference flutter 0.0389\d* Pa; recorded steps 0..(\d+) to (.*)\n", err)
+    assert match, err
+    step = int(match[1])
+    assert int(match[2]) == step - 1 and match[3] == str(path)
+    samples = [m.message for m in read_recording(path) if m.channel == "sample"]
+    assert [s.step for s in samples] == list(range(step))
+    largest = max(np.abs(arrays(samples[-10:], field)).max() for field in ("q", "qdot", "force"))
+    assert DIVERGENCE_LIMIT / 1e6 < largest <= DIVERGENCE_LIMIT  # up to the divergence
+    # the recording is one analyze reads through (values near 1e308 overflowed its fit)
+    assert main(["analyze", str(path)]) == 0
+    assert "run above:" in capsys.readouterr().out

@@ -5,6 +5,8 @@ import functools
 import numpy as np
 import pytest
 from flutterscope.adapters.simulation import (
+    DIVERGENCE_LIMIT,
+    DivergedResponse,
     Excitation,
     NewmarkSimulation,
     Nonlinearity,
@@ -158,24 +160,51 @@ def test_cubic_hardening_bounds_the_motion_above_the_linear_flutter_point():
     exact = exact_eigenvalues(dynamic_pressure)
     assert exact.real.max() > 0, "test premise: linearly unstable at this dynamic pressure"
     cubic = Nonlinearity("cubic", 1, 50.0 * model.stiffness[1, 1])
-    results = {}
-    for name, nonlinear in (("linear", ()), ("cubic", (cubic,))):
-        simulation = jones_simulation(dynamic_pressure, default_time_step(exact), nonlinear)
-        state = simulation.initial_state([0.0, 0.01], [0.0, 0.0], [0.0, 0.0])
-        results[name], _ = simulation.run(state, np.zeros((6000, 2)))
-    linear_growth = np.abs(results["linear"].q[-500:, 1]).max() / 0.01
-    cubic_late = np.abs(results["cubic"].q[-1000:, 1]).max()
-    cubic_earlier = np.abs(results["cubic"].q[-2000:-1000, 1]).max()
-    assert linear_growth > 100
+    simulations = {name: jones_simulation(dynamic_pressure, default_time_step(exact), nonlinear)
+                   for name, nonlinear in (("linear", ()), ("cubic", (cubic,)))}
+    states = {name: simulation.initial_state([0.0, 0.01], [0.0, 0.0], [0.0, 0.0])
+              for name, simulation in simulations.items()}
+    with pytest.raises(DivergedResponse) as linear:  # the linear response grows without bound
+        simulations["linear"].run(states["linear"], np.zeros((6000, 2)))
+    assert linear.value.step < 6000
+    cubic_run, _ = simulations["cubic"].run(states["cubic"], np.zeros((6000, 2)))
+    cubic_late = np.abs(cubic_run.q[-1000:, 1]).max()
+    cubic_earlier = np.abs(cubic_run.q[-2000:-1000, 1]).max()
     assert cubic_late < 1.0 and cubic_late == pytest.approx(cubic_earlier, rel=0.05)  # LCO
 
 
-def test_an_overflowing_linear_run_is_reported_not_returned():
+def test_a_diverging_run_stops_at_the_first_sample_beyond_the_limit_with_those_before():
     model, _ = jones_section()
     simulation = jones_simulation(10 * model.dynamic_pressure, 0.2)
     state = simulation.initial_state([0.0, 0.01], [0.0, 0.0], [0.0, 0.0])
-    with pytest.raises(FloatingPointError, match="unstable at this dynamic pressure"):
+    with pytest.raises(DivergedResponse, match="unstable at this dynamic pressure") as raised:
         simulation.run(state, np.zeros((200_000, 2)))
+    diverged = raised.value
+    assert 0 < diverged.step < 200_000 and diverged.trajectory.n_steps == diverged.step
+    # the same run one step shorter is the diverged one's samples and stays within the limit
+    before, last_state = simulation.run(state, np.zeros((diverged.step, 2)))
+    np.testing.assert_array_equal(before.q, diverged.trajectory.q)
+    np.testing.assert_array_equal(before.force, diverged.trajectory.force)
+    assert np.abs(last_state).max() <= DIVERGENCE_LIMIT
+    # ... and the next step is beyond it: the run stopped where it diverged, not earlier
+    with pytest.raises(DivergedResponse) as next_step:
+        simulation.run(last_state, np.zeros((1, 2)))
+    assert next_step.value.step == 0 and next_step.value.trajectory.n_steps == 0
+
+
+def test_a_diverging_nonlinear_run_stops_without_a_newton_warning_per_step(caplog):
+    # softening cubic stiffness on the pitch mode: the restoring force turns destabilizing
+    model, _ = jones_section()
+    softening = Nonlinearity("cubic", 1, -50.0 * model.stiffness[1, 1])
+    simulation = jones_simulation(0.5 * model.dynamic_pressure, 0.2, (softening,))
+    state = simulation.initial_state([0.0, 0.5], [0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(DivergedResponse) as raised:
+        simulation.run(state, np.zeros((20_000, 2)))
+    step = raised.value.step
+    assert step < 20_000 and np.abs(raised.value.trajectory.q).max() <= DIVERGENCE_LIMIT
+    warned_at = [int(r.getMessage().split("at step ")[1].split()[0]) for r in caplog.records
+                 if r.getMessage().startswith("Newton did not converge")]
+    assert max(warned_at, default=0) <= step  # none for the steps after the divergence
 
 
 def test_bad_inputs_name_the_field():

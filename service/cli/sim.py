@@ -108,6 +108,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.publisher import RunIdInUse, default_run_id
+    from flutterscope.adapters.simulation import DivergedResponse
     from flutterscope.adapters.simulation_run import SimulationRun, StreamInterrupted
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.paths import check_output_path
@@ -136,8 +137,13 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     try:
         n_samples, stopped = _execute(simulation_run, args)
-    except FloatingPointError as error:
-        print(f"flutterscope sim: {error}", file=sys.stderr)
+    except DivergedResponse as diverged:  # the samples before it are recorded/published
+        kept = [f"{verb} steps 0..{diverged.step - 1}{where}" for verb, where, wanted in (
+            ("recorded", f" to {args.record}", args.record is not None),
+            ("published", "", args.publish)) if wanted]
+        print(f"flutterscope sim: {diverged}; run at {settings.dynamic_pressure:g} Pa, "
+              f"reference flutter {_reference_flutter(simulation_run.info)}; "
+              + " and ".join(kept), file=sys.stderr)
         return 1
     except RunIdInUse as error:
         raise UsageError(str(error)) from None
@@ -149,20 +155,21 @@ def run(args: argparse.Namespace) -> int:
         return 130
     elapsed = time.perf_counter() - started
     info = simulation_run.info
-    flutter = (
-        f"{info.reference_flutter_dynamic_pressure:.6g} Pa"
-        if info.HasField("reference_flutter_dynamic_pressure")
-        else "none found"
-    )
     print(
         f"run {run_id}: {n_samples} samples, dt {info.dt:.6g} s, dynamic pressure "
-        f"{info.dynamic_pressure:.6g} Pa, reference flutter {flutter}, "
+        f"{info.dynamic_pressure:.6g} Pa, reference flutter {_reference_flutter(info)}, "
         f"{n_samples / max(elapsed, 1e-9):,.0f} steps/s"
         + (", stopped by control" if stopped else "")
     )
     if args.record is not None:
         print(f"recorded {args.record}")
     return 0
+
+
+def _reference_flutter(info) -> str:
+    if info.HasField("reference_flutter_dynamic_pressure"):
+        return f"{info.reference_flutter_dynamic_pressure:.6g} Pa"
+    return "none found"
 
 
 def _execute(simulation_run, args) -> tuple[int, bool]:
