@@ -32,6 +32,7 @@ flight condition) published as RunInfo. ``preset = "NAME"`` starts from
 
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -44,6 +45,12 @@ REQUIRED_CHANNELS = ("q", "force")
 FORMATS = ("whitespace", "csv")
 ROWS_PER_STEP = ("one", "last")
 RUN_SCALARS = ("dynamic_pressure", "velocity", "density", "reference_length")
+RUN_NUMBERS = (*RUN_SCALARS, "dt", "mach")
+RUN_TEXTS = ("run_id", "source", "model_name", "description")
+RUN_KEYS = ("modes", *RUN_NUMBERS, *RUN_TEXTS)
+# Fields of [run] that the command line or the files may supply instead of the map: the
+# check at load puts any valid value in their place, and they are checked once known.
+_LATER_FIELDS = {"run_id": "map-check", "dt": 1.0}
 STRUCTURE_MATRICES = ("mass", "damping", "stiffness")
 
 
@@ -185,7 +192,7 @@ def tail_map_from_dict(document: dict) -> TailMap:
     rows_per_step = document.get("rows_per_step", "one")
     if rows_per_step not in ROWS_PER_STEP:
         raise TailMapError(f"rows_per_step: must be one of {ROWS_PER_STEP}; got {rows_per_step!r}")
-    return TailMap(
+    tail_map = TailMap(
         files=files,
         columns=columns,
         offsets=offsets,
@@ -197,6 +204,45 @@ def tail_map_from_dict(document: dict) -> TailMap:
         run=_run(document, n_modes),
         structure=_structure(document, n_modes),
     )
+    # the flight condition and structure now, not when the first sample is published
+    tail_run_info(tail_map, **{key: value for key, value in _LATER_FIELDS.items()
+                               if key not in tail_map.run})
+    return tail_map
+
+
+def tail_run_info(tail_map: TailMap, **fields):
+    """The RunInfo of the map's ``[run]`` and ``[structure]``, checked as the service checks
+    every RunInfo (:func:`flutterscope.wire.codec.validate_info`).
+
+    Parameters
+    ----------
+    tail_map : TailMap
+    **fields
+        RunInfo fields over the map's (``run_id``, ``dt`` [s], ``source``, ``model_name``).
+
+    Raises
+    ------
+    TailMapError
+        A value the codec refuses (a flight condition with ``dynamic_pressure`` other than
+        ``density * velocity**2 / 2``, a number not > 0, not finite); the message names the
+        map's key (``run.dynamic_pressure``, ``structure.mass``).
+    """
+    from flutterscope.adapters.solver import run_info
+    from flutterscope.wire.codec import RejectedMessage, validate_info
+
+    try:
+        return validate_info(run_info(**{**tail_map.run, **fields}, **tail_map.structure))
+    except RejectedMessage as rejection:
+        raise TailMapError(_in_map_terms(rejection.detail)) from None
+
+
+def _in_map_terms(detail: str) -> str:
+    # "RunInfo: RunCondition.velocity: ..." or "RunInfo.dt: ...": the map's key instead
+    def key(match: re.Match) -> str:
+        name = match.group(1)
+        return f"{'structure' if name in STRUCTURE_MATRICES else 'run'}.{name}"
+
+    return re.sub(r"(?:RunInfo: )?(?:RunInfo|RunCondition)\.(\w+)", key, detail)
 
 
 def _preset(name) -> dict:
@@ -299,9 +345,19 @@ def _run(document: dict, n_modes: int) -> dict:
     modes = run.setdefault("modes", [f"mode{index}" for index in range(n_modes)])
     if len(modes) != n_modes:
         raise TailMapError(f"run.modes: expected {n_modes} names (one per q column), found {modes}")
+    unknown = set(run) - set(RUN_KEYS)
+    if unknown:
+        raise TailMapError(f"run: unknown keys {sorted(unknown)}; allowed {sorted(RUN_KEYS)}")
     for name in RUN_SCALARS:
         if name not in run:
             raise TailMapError(f"run.{name}: required, but the map does not give it")
+    for name in RUN_NUMBERS:
+        value = run.get(name, 0.0)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TailMapError(f"run.{name}: expected a number, found {value!r}")
+    for name in RUN_TEXTS:
+        if not isinstance(run.get(name, ""), str):
+            raise TailMapError(f"run.{name}: expected a string, found {run[name]!r}")
     return run
 
 

@@ -171,6 +171,16 @@ def test_a_growing_file_read_in_arbitrary_pieces_gives_every_row_once(tmp_path):
         ({"structure": {"mass": [[1.0]]}}, r"structure.mass: expected a finite 2 x 2"),
         ({"run": {"velocity": 1.0}}, r"run.dynamic_pressure: required"),
         ({"preset": "nastran"}, r"preset: must be one of \['openfoam', 'su2'\]"),
+        # the codec's own RunInfo check, at load, in the map's terms
+        ({"run": {**RUN, "dynamic_pressure": 1200.0}},
+         r"^run.dynamic_pressure: expected density \* velocity\*\*2 / 2 = 1000.0 \[Pa\]; "
+         r"found 1200.0$"),
+        ({"run": {**RUN, "velocity": -50.0}},
+         r"^run.velocity: expected a finite number > 0 \[m/s\]; found -50.0$"),
+        ({"run": {**RUN, "dt": 0.0}}, r"^run.dt: expected a finite number > 0 \[s\]; found 0.0$"),
+        ({"run": {**RUN, "run_id": "a b"}}, r"^run.run_id: run_id must be a non-empty string"),
+        ({"run": {**RUN, "density": "0.8"}}, r"^run.density: expected a number, found '0.8'$"),
+        ({"run": {**RUN, "speed": 50.0}}, r"^run: unknown keys \['speed'\]; allowed \["),
     ],
 )
 def test_map_errors_name_the_key_and_say_what_was_expected(change, message):
@@ -266,3 +276,35 @@ def test_step_numbers_count_time_steps_and_do_not_drift_with_a_dt_off_in_its_dig
     steps = [numbers.number(time) for time in times]
     assert steps == [*range(3000), *range(3003, 6000)]
     assert numbers.n_missing == 3
+
+
+@pytest.mark.parametrize(
+    "outputs", [["--record", "run.mcap"], ["--publish", "--zenoh-port", "0"]],
+    ids=["record", "publish"],
+)
+def test_an_inconsistent_flight_condition_is_a_usage_error_before_anything_opens(
+        tmp_path, capsys, monkeypatch, outputs):
+    monkeypatch.chdir(tmp_path)
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\n')
+    map_path.write_text(map_path.read_text().replace("dynamic_pressure = 1000.0",
+                                                     "dynamic_pressure = 1200.0"))
+    # no history file yet and port 0 (refused by any session): the map is checked first
+    assert main(["attach", "tail", "history.csv", "--map", "map.toml", "--idle-timeout", "2",
+                 *outputs]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope attach: error: map.toml: run.dynamic_pressure: expected density * "
+        "velocity**2 / 2 = 1000.0 [Pa]; found 1200.0\n"
+    )
+    assert not (tmp_path / "run.mcap").exists()
+
+
+def test_a_run_id_that_cannot_be_a_key_is_a_usage_error_naming_the_option(tmp_path, capsys):
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\n')
+    assert main(["attach", "tail", str(tmp_path / "history.csv"), "--map", str(map_path),
+                 "--run-id", "my run", "--idle-timeout", "2",
+                 "--record", str(tmp_path / "run.mcap")]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope attach: error: --run-id: expected letters, digits, '_', '.', '-'; "
+        "found 'my run'\n"
+    )
+    assert not (tmp_path / "run.mcap").exists()

@@ -100,6 +100,15 @@ def run(args: argparse.Namespace) -> int:
     for name in ("idle_timeout", "poll_interval"):
         if not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be > 0; got {getattr(args, name)}")
+    if args.run_id is not None:
+        from flutterscope.wire.keys import validate_run_id
+
+        try:
+            validate_run_id(args.run_id)
+        except ValueError:
+            raise UsageError(
+                f"--run-id: expected letters, digits, '_', '.', '-'; found {args.run_id!r}"
+            ) from None
     if args.source == "openfoam":
         source = _OpenFoamSource(args)
     elif args.source == "tail":
@@ -266,7 +275,7 @@ class _TailSource(_FollowedSource):
         return self.sampler.flush()
 
     def run_info(self, rows):
-        from flutterscope.adapters.solver import run_info
+        from flutterscope.adapters.tailmap import TailMapError, tail_run_info
 
         run = dict(self.tail_map.run)
         if "dt" not in run:
@@ -275,9 +284,9 @@ class _TailSource(_FollowedSource):
             run["dt"] = second.time - first.time
         run["run_id"] = self.args.run_id or run.get("run_id") or _run_id(Path(self.args.file).stem)
         try:
-            return run_info(**run, **self.tail_map.structure)
-        except (TypeError, ValueError) as error:
-            raise UsageError(f"{self.args.map}: [run] or [structure]: {error}") from None
+            return tail_run_info(self.tail_map, run_id=run["run_id"], dt=run["dt"])
+        except TailMapError as error:
+            raise UsageError(f"{self.args.map}: {error}") from None
 
 
 class _Rows:
