@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -308,3 +309,55 @@ def test_a_run_id_that_cannot_be_a_key_is_a_usage_error_naming_the_option(tmp_pa
         "found 'my run'\n"
     )
     assert not (tmp_path / "run.mcap").exists()
+
+
+def test_a_file_that_never_appears_is_named_in_the_waiting_line_and_the_error(
+        tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    map_file(tmp_path / "map.toml", 'preset = "su2"\n')
+    assert main(["attach", "tail", "nosuch.dat", "--map", "map.toml", "--idle-timeout", "0.3",
+                 "--record", "run.mcap"]) == 2
+    assert capsys.readouterr().err == (
+        "attach tail: waiting for 'nosuch.dat' to appear (for up to --idle-timeout 0.3 s)\n"
+        "flutterscope attach: error: 'nosuch.dat' did not appear within --idle-timeout 0.3 s\n"
+    )
+    assert not (tmp_path / "run.mcap").exists()
+
+
+def test_a_file_that_appears_after_the_start_is_followed(tmp_path, capsys):
+    path = tmp_path / "history.csv"
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
+    writer = threading.Timer(0.3, su2_history, (path, lambda step: (0.0, 0.0), (0.5, 0.1), 6))
+    writer.start()
+    try:
+        assert main(["attach", "tail", str(path), "--map", str(map_path),
+                     "--idle-timeout", "1.5"]) == 0
+    finally:
+        writer.join()
+    captured = capsys.readouterr()
+    assert captured.err.startswith(f"attach tail: waiting for {str(path)!r} to appear")
+    assert len(captured.out.splitlines()) == 1 + 4  # header and the rows after the first two
+
+
+def test_a_folder_given_as_the_file_is_a_usage_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "adir").mkdir()
+    map_file(tmp_path / "map.toml", 'preset = "su2"\n')
+    assert main(["attach", "tail", "adir", "--map", "map.toml"]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope attach: error: FILE 'adir': expected the column file the solver writes; "
+        "found a folder\n"
+    )
+
+
+def test_a_file_too_short_to_give_dt_says_so_and_how_to_give_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    su2_history(tmp_path / "history.csv", lambda step: (0.0, 0.0), (0.5, 0.1), 3)
+    map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
+    assert main(["attach", "tail", "history.csv", "--map", "map.toml",
+                 "--idle-timeout", "0.3"]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope attach: error: 'history.csv': 1 time step(s) came within --idle-timeout "
+        "0.3 s (with no qdot column the first two rows only start the derived rate); dt is read "
+        "from the first two (or give run.dt in map.toml)\n"
+    )

@@ -265,11 +265,33 @@ class _TailSource(_FollowedSource):
         except (OSError, TailMapError) as error:
             raise UsageError(str(error)) from None
         first = Path(args.file)
-        paths = {
+        self.paths = {
             name: first if index == 0 else first.parent / spec.path
             for index, (name, spec) in enumerate(self.tail_map.files.items())
         }
-        self.sampler = TailSampler(self.tail_map, paths)
+        for name, path in self.paths.items():
+            if path.is_dir():
+                where = "FILE" if path == first else f"files.{name}.path of {args.map}"
+                raise UsageError(
+                    f"{where} {str(path)!r}: expected the column file the solver writes; "
+                    "found a folder"
+                )
+        self.sampler = TailSampler(self.tail_map, self.paths)
+
+    def rows(self):
+        missing = self._missing()
+        if missing:
+            print(
+                f"attach tail: waiting for {missing} to appear (for up to --idle-timeout "
+                f"{self.args.idle_timeout:g} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+        yield from super().rows()
+
+    def _missing(self) -> str:
+        """The files of the map that do not exist (yet), as text; "" for none."""
+        return ", ".join(repr(str(path)) for path in self.paths.values() if not path.exists())
 
     def _finish(self):
         return self.sampler.flush()
@@ -278,15 +300,34 @@ class _TailSource(_FollowedSource):
         from flutterscope.adapters.tailmap import TailMapError, tail_run_info
 
         run = dict(self.tail_map.run)
+        # Nothing is published or recorded before the first step has come; dt, when the map
+        # leaves it out, is the spacing of the first two steps (they stay in `rows`).
+        needed = 1 if "dt" in run else 2
+        taken = rows.peek(needed)
+        if len(taken) < needed:
+            self._no_steps(len(taken), needed)
         if "dt" not in run:
-            # Not in the map: the spacing of the first two steps (they stay in `rows`).
-            first, second = rows.peek(2)
-            run["dt"] = second.time - first.time
+            run["dt"] = taken[1].time - taken[0].time
         run["run_id"] = self.args.run_id or run.get("run_id") or _run_id(Path(self.args.file).stem)
         try:
             return tail_run_info(self.tail_map, run_id=run["run_id"], dt=run["dt"])
         except TailMapError as error:
             raise UsageError(f"{self.args.map}: {error}") from None
+
+    def _no_steps(self, n_steps: int, needed: int):
+        idle = f"--idle-timeout {self.args.idle_timeout:g} s"
+        missing = self._missing()
+        if missing:
+            raise UsageError(f"{missing} did not appear within {idle}")
+        if needed == 1:
+            raise UsageError(f"{str(self.args.file)!r}: no time step came within {idle}")
+        derived = "" if "qdot" in self.tail_map.columns else (
+            " (with no qdot column the first two rows only start the derived rate)"
+        )
+        raise UsageError(
+            f"{str(self.args.file)!r}: {n_steps} time step(s) came within {idle}{derived}; dt "
+            f"is read from the first two (or give run.dt in {self.args.map})"
+        )
 
 
 class _Rows:
@@ -302,14 +343,13 @@ class _Rows:
         yield from self.generator
 
     def peek(self, count: int) -> list:
-        """Take the next ``count`` rows of the generator and put them back in front of it."""
+        """Take the next ``count`` rows of the generator (fewer if it ends first) and put
+        them back in front of it."""
         taken = []
         for row in self.generator:
             taken.append(row)
             if len(taken) == count:
                 break
-        if len(taken) < count:
-            raise UsageError(f"the file ended after {len(taken)} time steps; cannot infer dt")
         self.pushed_back.extend(taken)
         return taken
 
