@@ -46,6 +46,9 @@ EXCITATION_KINDS = ("random", "multisine", "impulse", "none")
 # step converges in at most a few iterations once the active segment is right.
 MAX_NEWTON_ITERATIONS = 30
 NEWTON_TOLERANCE = 1e-12
+# The coarsest time step accepted: this many samples per period of the fastest mode
+# (validate_time_step says why).
+MIN_SAMPLES_PER_PERIOD = 4
 # A state component beyond this magnitude means the response has diverged (an unstable
 # system, above its flutter boundary): no structure responds like that, and the samples up
 # to it keep sums of squares over 1e8 samples and cubes (a cubic stiffness) far from the
@@ -87,7 +90,7 @@ class Nonlinearity:
     mode : int
         Index of the generalized coordinate.
     value : float
-        Gap [generalized displacement] or cubic coefficient [N / unit^3].
+        Gap [generalized displacement], > 0, or cubic coefficient [N / unit^3], finite.
     """
 
     kind: str
@@ -95,8 +98,14 @@ class Nonlinearity:
     value: float
 
     def __post_init__(self) -> None:
-        # reject an unknown kind when the nonlinearity is made, not mid-run
-        if self.kind not in NONLINEARITY_KINDS:
+        # reject an unknown kind or value when the nonlinearity is made, not mid-run
+        if self.kind == "freeplay":  # a gap <= 0 would clip q to reversed bounds
+            validate_number(self.value, "value", "[generalized displacement] (the gap)")
+        elif self.kind == "cubic":
+            if not np.isfinite(self.value):
+                raise ValueError(f"value: expected a finite number [N / unit^3] (the cubic "
+                                 f"coefficient); found {self.value!r}")
+        else:
             raise ValueError(f"kind must be one of {set(NONLINEARITY_KINDS)}; got {self.kind!r}")
 
     def restoring(self, q: float, diagonal_stiffness: float) -> tuple[float, float]:
@@ -403,8 +412,8 @@ class NewmarkSimulation:
         return np.linalg.solve(lhs, rhs), np.linalg.solve(lhs, gain)
 
 
-def default_time_step(system_eigenvalues: np.ndarray, samples_per_period: int = 40) -> float:
-    """``dt`` that resolves the fastest oscillatory mode with ``samples_per_period`` samples.
+def fastest_period(system_eigenvalues: np.ndarray) -> float | None:
+    """Period of the fastest oscillatory eigenvalue [s], ``None`` when none oscillates.
 
     Parameters
     ----------
@@ -414,9 +423,46 @@ def default_time_step(system_eigenvalues: np.ndarray, samples_per_period: int = 
     """
     frequencies = np.abs(np.imag(system_eigenvalues))
     fastest = frequencies.max() if frequencies.size else 0.0
-    if not fastest > 0:
+    return 2 * np.pi / fastest if fastest > 0 else None
+
+
+def default_time_step(system_eigenvalues: np.ndarray, samples_per_period: int = 40) -> float:
+    """``dt`` that resolves the fastest oscillatory mode with ``samples_per_period`` samples.
+
+    Parameters
+    ----------
+    system_eigenvalues : ndarray of complex, shape (n,)
+        See :func:`fastest_period`.
+    """
+    period = fastest_period(system_eigenvalues)
+    if period is None:
         raise ValueError("the system has no oscillatory mode: give the time step explicitly")
-    return 2 * np.pi / fastest / samples_per_period
+    return period / samples_per_period
+
+
+def validate_time_step(dt: float, system_eigenvalues: np.ndarray) -> float:
+    """``dt`` [s] when it is a finite number > 0 that samples the fastest oscillatory mode
+    at least :data:`MIN_SAMPLES_PER_PERIOD` times a period; ValueError naming ``dt`` (with
+    the bound and that period) otherwise.
+
+    Average acceleration stays stable at any step but stretches a period by about
+    ``(omega dt)^2 / 12`` (Hughes 9.1): ~20 % at 4 samples a period, 0.2 % at 40 (the
+    default), so a coarser step simulates another structure.
+
+    Parameters
+    ----------
+    system_eigenvalues : ndarray of complex, shape (n,)
+        At the run's condition; see :func:`fastest_period`.
+    """
+    dt = validate_number(dt, "dt", "[s]")
+    period = fastest_period(system_eigenvalues)
+    if period is not None and dt > period / MIN_SAMPLES_PER_PERIOD:
+        raise ValueError(
+            f"dt: expected at most {period / MIN_SAMPLES_PER_PERIOD:.4g} [s] "
+            f"({MIN_SAMPLES_PER_PERIOD} samples per period of the fastest mode, whose period "
+            f"is {period:.4g} s at this dynamic pressure); found {dt!r}"
+        )
+    return dt
 
 
 class Excitation:

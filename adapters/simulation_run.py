@@ -25,6 +25,7 @@ from flutterscope.adapters.simulation import (
     add_measurement_noise,
     channel_rms,
     default_time_step,
+    validate_time_step,
 )
 from flutterscope.model.aeroelastic import AeroelasticModel
 from flutterscope.model.flutter import (
@@ -36,6 +37,7 @@ from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system,
     modal_properties,
+    validate_count,
     validate_number,
 )
 from flutterscope.wire import flutterscope_pb2 as pb
@@ -66,15 +68,17 @@ class SimulationSettings:
         ... or the simulated time they cover [s] (``n_steps = round(duration / dt) + 1``);
         exactly one of the two.
     dt : float or None
-        [s]; ``None``: 40 samples per period of the fastest mode.
+        [s], at least 4 samples per period of the fastest mode (``validate_time_step``);
+        ``None``: 40.
     excitation : str
         See :class:`~flutterscope.adapters.simulation.Excitation`.
     amplitude : float or None
-        [N] on every mode; ``None``: per mode the force that deflects it statically by
+        [N] (> 0) on every mode; ``None``: per mode the force that deflects it statically by
         ``DEFAULT_STATIC_DEFLECTION``.
     noise : float
         Measurement noise, relative to each channel's RMS [-].
     seed : int
+        >= 0.
     nonlinearities : tuple of Nonlinearity
     chunk_steps : int
         Samples integrated per chunk (memory bound; the noise RMS is taken on the first).
@@ -117,20 +121,18 @@ class SimulationRun:
                 f"{settings.duration!r}"
             )
         validate_number(settings.noise, "noise", "[-]", allow_zero=True)
+        if settings.amplitude is not None:
+            validate_number(settings.amplitude, "amplitude", "[N] (impulse: [N s])")
+        validate_count(settings.seed, "seed", minimum=0)
         self.model, self.aerodynamics, self.settings = model, aerodynamics, settings
         dynamic_pressure = settings.dynamic_pressure
-        dt = settings.dt
-        if dt is None:  # the system's eigenvalues are needed only for the default step
-            system = aeroelastic_system(
-                model.mass,
-                model.damping,
-                model.stiffness,
-                aerodynamics,
-                model.reference_length,
-                model.velocity,
-                dynamic_pressure,
-            )
-            dt = default_time_step(np.linalg.eigvals(system))
+        # the eigenvalues at the run's condition set the default step and bound a given one
+        eigenvalues = np.linalg.eigvals(aeroelastic_system(
+            model.mass, model.damping, model.stiffness, aerodynamics, model.reference_length,
+            model.velocity, dynamic_pressure,
+        ))
+        dt = (default_time_step(eigenvalues) if settings.dt is None
+              else validate_time_step(settings.dt, eigenvalues))
         self.simulation = NewmarkSimulation(
             model.mass,
             model.damping,

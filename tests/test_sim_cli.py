@@ -130,9 +130,31 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
          "--freeplay: expected MODE an index 0..1 or one of ['plunge_h', 'pitch_theta']; "
          "found 'wing' in 'wing:0.1'"),
         (["--steps", "10", "--record", "x.mcap", "--freeplay", "1:wide"],
-         "--freeplay: expected GAP a number [unit of q] after MODE:; found 'wide' in '1:wide'"),
+         "--freeplay: expected GAP a finite number > 0 [unit of q] after MODE:; found 'wide' "
+         "in '1:wide'"),
+        (["--steps", "10", "--record", "x.mcap", "--freeplay", "1:0"],
+         "--freeplay: expected GAP a finite number > 0 [unit of q] after MODE:; found '0' in "
+         "'1:0'"),
+        (["--steps", "10", "--record", "x.mcap", "--freeplay", "pitch_theta:-0.1"],
+         "--freeplay: expected GAP a finite number > 0 [unit of q] after MODE:; found '-0.1' "
+         "in 'pitch_theta:-0.1'"),
         (["--steps", "10", "--record", "x.mcap", "--cubic", "1"],
-         "--cubic: expected MODE:COEF, COEF a number [N/unit^3]; found '1'"),
+         "--cubic: expected MODE:COEF, COEF a finite number [N/unit^3]; found '1'"),
+        (["--steps", "10", "--record", "x.mcap", "--cubic", "1:nan"],
+         "--cubic: expected COEF a finite number [N/unit^3] after MODE:; found 'nan' in "
+         "'1:nan'"),
+        (["--steps", "10", "--record", "x.mcap", "--dt", "-0.1"],
+         "--dt: expected a finite number > 0 [s]; found -0.1"),
+        (["--steps", "10", "--record", "x.mcap", "--amplitude", "nan"],
+         "--amplitude: expected a finite number > 0 [N] (impulse: [N s]); found nan"),
+        (["--steps", "10", "--record", "x.mcap", "--seed", "-1"],
+         "--seed: expected an integer >= 0; found -1"),
+        (["--steps", "10", "--record", "x.mcap", "--lags", "0.2,0.2"],
+         "--lags: expected distinct numbers > 0 [-]; found [0.2 0.2]"),
+        (["--steps", "10", "--record", "x.txt"],
+         "--record 'x.txt': expected a file name ending in .mcap; found '.txt'"),
+        (["--steps", "10", "--record", "x"],
+         "--record 'x': expected a file name ending in .mcap; found no suffix"),
         (["--record", "x.mcap", "--duration", "-3"],
          "--duration: expected a number > 0 [s]; found -3.0"),
         (["--record", "x.mcap", "--steps", "0"],
@@ -140,8 +162,10 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
         (["--steps", "10", "--record", "x.mcap", "--lags", "0.1,fast"],
          "--lags: expected comma-separated numbers (Roger lag roots [-]); found '0.1,fast'"),
     ],
-    ids=["nothing-to-do", "no-such-mode", "gap-not-a-number", "no-colon", "negative-duration",
-         "zero-steps", "lag-not-a-number"],
+    ids=["nothing-to-do", "no-such-mode", "gap-not-a-number", "zero-gap", "negative-gap",
+         "no-colon", "cubic-nan", "negative-dt", "amplitude-nan", "negative-seed",
+         "repeated-lag", "record-txt", "record-no-suffix", "negative-duration", "zero-steps",
+         "lag-not-a-number"],
 )
 def test_bad_options_are_one_line_usage_errors_naming_the_option(arguments, message, capsys):
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.01", *arguments]) == 2
@@ -304,3 +328,24 @@ def test_a_sim_above_flutter_records_up_to_where_it_diverged_and_says_so(tmp_pat
     # the recording is one analyze reads through (values near 1e308 overflowed its fit)
     assert main(["analyze", str(path)]) == 0
     assert "run above:" in capsys.readouterr().out
+
+
+def test_a_time_step_coarser_than_4_samples_per_period_of_the_fastest_mode_is_refused(
+    tmp_path, capsys
+):
+    model = typical_section()
+    eigenvalues = np.linalg.eigvals(aeroelastic_system(
+        model.mass, model.damping, model.stiffness, fit_roger(model.gaf).aerodynamics,
+        model.reference_length, model.velocity, 0.02))
+    period = 2 * np.pi / np.abs(eigenvalues.imag).max()  # of the fastest mode at 0.02 Pa
+    path = tmp_path / "coarse.mcap"
+    coarse = f"{1.01 * period / 4:.6g}"
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "10",
+                 "--record", str(path), "--dt", coarse]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope sim: error: --dt: expected at most {period / 4:.4g} [s] (4 samples per "
+        f"period of the fastest mode, whose period is {period:.4g} s at this dynamic "
+        f"pressure); found {float(coarse)!r}\n")
+    assert not path.exists()
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "10",
+                 "--record", str(path), "--dt", f"{0.99 * period / 4:.6g}"]) == 0

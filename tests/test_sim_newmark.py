@@ -11,6 +11,7 @@ from flutterscope.adapters.simulation import (
     NewmarkSimulation,
     Nonlinearity,
     default_time_step,
+    validate_time_step,
 )
 from flutterscope.model.cases import typical_section
 from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
@@ -267,3 +268,22 @@ def test_nonlinear_steps_satisfy_the_equilibrium_with_the_restoring_force():
                 + restoring - t.force - t.excitation)
     assert np.abs(residual).max() < 1e-9 * np.abs(t.excitation).max()
     assert np.abs(t.q[:, 0]).max() > 0.002  # the freeplay edge was crossed
+
+
+@pytest.mark.parametrize("gap", [0.0, -0.1, np.inf, np.nan])
+def test_a_freeplay_gap_must_be_a_finite_positive_half_width(gap):
+    with pytest.raises(ValueError, match=r"^value: expected a finite number > 0 "
+                       r"\[generalized displacement\] \(the gap\); found"):
+        Nonlinearity("freeplay", 0, gap)
+
+
+def test_a_time_step_is_bounded_by_4_samples_per_period_of_the_fastest_mode():
+    # undamped oscillators at 2 and 5 rad/s: the fastest period is 2 pi / 5 s
+    eigenvalues = np.array([2j, -2j, 5j, -5j, -3.0])
+    bound = 2 * np.pi / 5 / 4
+    assert validate_time_step(bound, eigenvalues) == bound
+    with pytest.raises(ValueError, match=rf"^dt: expected at most {bound:.4g} \[s\] \(4 samples "
+                       rf"per period of the fastest mode, whose period is {4 * bound:.4g} s"):
+        validate_time_step(1.001 * bound, eigenvalues)
+    # without an oscillatory mode there is no period to resolve
+    assert validate_time_step(10.0, np.array([-3.0, -0.5])) == 10.0

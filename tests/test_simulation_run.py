@@ -17,7 +17,7 @@ def test_sim_refuses_a_negative_or_undefined_noise_in_one_line(noise, tmp_path, 
     path = tmp_path / "refused.mcap"
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.025", "--steps", "10",
                  "--noise", noise, "--record", str(path)]) == 2
-    assert capsys.readouterr().err == (f"flutterscope sim: error: noise: expected a finite "
+    assert capsys.readouterr().err == (f"flutterscope sim: error: --noise: expected a finite "
                                        f"number >= 0 [-]; found {float(noise)!r}\n")
     assert not path.exists()  # refused before anything was written
 

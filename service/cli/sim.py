@@ -15,8 +15,13 @@ logger = logging.getLogger(__name__)
 
 EXCITATIONS = ("random", "multisine", "impulse", "none")
 DEFAULT_STEPS = 10_000
-#: The VALUE of each nonlinearity's MODE:VALUE and its unit, as its --help names them.
-NONLINEARITY_VALUES = {"freeplay": ("GAP", "[unit of q]"), "cubic": ("COEF", "[N/unit^3]")}
+#: The VALUE of each nonlinearity's MODE:VALUE, what it must be and its unit, as its --help
+#: names them (adapters.simulation.Nonlinearity checks the rule).
+NONLINEARITY_VALUES = {"freeplay": ("GAP", "a finite number > 0", "[unit of q]"),
+                       "cubic": ("COEF", "a finite number", "[N/unit^3]")}
+#: The option of each settings field the library's messages name ('dt: expected ...').
+FIELD_OPTIONS = {"dt": "--dt", "noise": "--noise", "amplitude": "--amplitude",
+                 "seed": "--seed", "lags": "--lags"}
 
 
 def register(subparsers) -> None:
@@ -118,6 +123,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
     if args.record is not None:
         check_output_path(args.record, "--record")
+        suffix = args.record.suffix
+        if suffix.lower() != ".mcap":  # the viewers and `rerun` open a recording by it
+            raise UsageError(f"--record {str(args.record)!r}: expected a file name ending in "
+                             f".mcap; found {repr(suffix) if suffix else 'no suffix'}")
     if args.pace is not None:
         if not args.publish:
             raise UsageError(f"--pace: expected only with --publish (it paces the published "
@@ -133,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
     except ValueError as error:
-        raise UsageError(str(error)) from None
+        raise _option_error(error) from None
     started = time.perf_counter()
     try:
         n_samples, stopped = _execute(simulation_run, args)
@@ -201,11 +210,10 @@ def _execute(simulation_run, args) -> tuple[int, bool]:
 
 
 def _settings(args, model):
-    from flutterscope.adapters.simulation import Nonlinearity
     from flutterscope.adapters.simulation_run import SimulationSettings
 
     nonlinearities = tuple(
-        Nonlinearity(kind, *_mode_value(text, model.modes, kind))
+        _nonlinearity(text, model.modes, kind)
         for kind, texts in (("freeplay", args.freeplay), ("cubic", args.cubic))
         for text in texts
     )
@@ -232,14 +240,17 @@ def _settings(args, model):
     )
 
 
-def _mode_value(text: str, modes: tuple[str, ...], kind: str) -> tuple[int, float]:
-    """(mode index, value) of ``--freeplay`` or ``--cubic`` ``MODE:VALUE`` (kind ``freeplay``
-    or ``cubic``); UsageError naming the option otherwise."""
+def _nonlinearity(text: str, modes: tuple[str, ...], kind: str):
+    """The Nonlinearity of ``--freeplay`` or ``--cubic`` ``MODE:VALUE`` (kind ``freeplay`` or
+    ``cubic``); UsageError naming the option otherwise."""
+    from flutterscope.adapters.simulation import Nonlinearity
+
     option = f"--{kind}"
-    name, unit = NONLINEARITY_VALUES[kind]
+    name, requirement, unit = NONLINEARITY_VALUES[kind]
     mode, separator, value = text.rpartition(":")
     if not separator:
-        raise UsageError(f"{option}: expected MODE:{name}, {name} a number {unit}; found {text!r}")
+        raise UsageError(f"{option}: expected MODE:{name}, {name} {requirement} {unit}; "
+                         f"found {text!r}")
     if mode in modes:
         index = modes.index(mode)
     elif mode.isdigit() and int(mode) < len(modes):
@@ -250,11 +261,20 @@ def _mode_value(text: str, modes: tuple[str, ...], kind: str) -> tuple[int, floa
             f"found {mode!r} in {text!r}"
         )
     try:
-        return index, float(value)
-    except ValueError:
+        return Nonlinearity(kind, index, float(value))
+    except ValueError:  # not a number, or not one the nonlinearity takes
         raise UsageError(
-            f"{option}: expected {name} a number {unit} after MODE:; found {value!r} in {text!r}"
+            f"{option}: expected {name} {requirement} {unit} after MODE:; found {value!r} in "
+            f"{text!r}"
         ) from None
+
+
+def _option_error(error: ValueError) -> UsageError:
+    """The library's ``field: expected ...`` message about a setting, its field replaced by
+    the option that gave it (``FIELD_OPTIONS``); other messages as they are."""
+    field, separator, rest = str(error).partition(":")
+    option = FIELD_OPTIONS.get(field) if separator else None
+    return UsageError(f"{option}:{rest}" if option else str(error))
 
 
 def _rational_fit(model, lags_text: str | None):
@@ -265,6 +285,6 @@ def _rational_fit(model, lags_text: str | None):
     try:
         fit = fit_roger(model.gaf, lags=lags)
     except ValueError as error:
-        raise UsageError(str(error)) from None
+        raise _option_error(error) from None
     logger.info("Roger fit, largest relative element error %.3g", fit.relative_error.max())
     return fit.aerodynamics
