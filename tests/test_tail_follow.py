@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from flutterscope.adapters.tail import ColumnFile, LineFollower, StepNumbers, TailSampler
 from flutterscope.adapters.tailmap import FileSpec, TailMapError, tail_map_from_dict
-from flutterscope.cli import main
+from flutterscope.cli import build_parser, main
 from flutterscope.recording import read_recording, summarize_recording
 from flutterscope.wire.session import free_port
 
@@ -361,3 +361,46 @@ def test_a_file_too_short_to_give_dt_says_so_and_how_to_give_it(tmp_path, capsys
         "0.3 s (with no qdot column the first two rows only start the derived rate); dt is read "
         "from the first two (or give run.dt in map.toml)\n"
     )
+
+
+def option(argv: list[str], name: str):
+    """The argparse action of option ``name`` of the (sub)command ``argv``."""
+    parser = build_parser()
+    for word in argv:
+        (subparsers,) = [a for a in parser._actions if a.dest in ("command", "source")]
+        parser = subparsers.choices[word]
+    (action,) = [a for a in parser._actions if name in a.option_strings]
+    return action
+
+
+def test_the_help_of_each_attach_source_is_true_for_that_source():
+    # tail has no --run: its --idle-timeout must not send the reader to one
+    assert "--run" in option(["attach", "openfoam"], "--idle-timeout").help
+    assert "--run" not in option(["attach", "tail"], "--idle-timeout").help
+    assert "FILE does not exist yet" in option(["attach", "tail"], "--idle-timeout").help
+    assert "run.run_id of the map" in option(["attach", "tail"], "--run-id").help
+    assert "DIR's name" in option(["attach", "openfoam"], "--run-id").help
+    # one --wait-for-subscriber for every command that publishes a run: unit and default
+    for source in ("openfoam", "tail"):
+        wait = option(["attach", source], "--wait-for-subscriber")
+        same = option(["sim"], "--wait-for-subscriber")
+        assert (wait.default, wait.help) == (same.default, same.help)
+        assert "[s]" in wait.help
+
+
+def test_a_tail_run_says_it_comes_from_attach_tail_and_which_file(tmp_path):
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.0, 0.0), (0.5, 0.1), 5)
+    map_path = map_file(tmp_path / "map.toml", """
+        [files.history]
+        format = "csv"
+        header = true
+        time = "Cur_Time"
+        [columns]
+        q = ["plunge(airfoil)", "pitch(airfoil)"]
+        force = ["CL", "CMz"]
+        """)
+    recording = tmp_path / "run.mcap"
+    assert main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.3",
+                 "--record", str(recording)]) == 0
+    (summary,) = summarize_recording(recording)
+    assert (summary.source, summary.model_name) == ("flutterscope attach tail", str(path))

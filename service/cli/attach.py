@@ -31,7 +31,7 @@ SOLVER_STOP_WAIT = 30.0
 
 
 def register(subparsers) -> None:
-    from flutterscope.cli.session_options import add_session_arguments
+    from flutterscope.cli.session_options import add_publisher_arguments
 
     parser = subparsers.add_parser(
         "attach",
@@ -64,31 +64,41 @@ def register(subparsers) -> None:
         "structure and the flight condition. With --publish the samples go to the service "
         "over zenoh, with --record to an MCAP file; with neither they are printed as CSV.")
     tail.add_argument("file", metavar="FILE", help="the (first) column file of the map")
-    tail.add_argument("--map", required=True, metavar="MAP.toml", help="columns, scales, structure")
-    for sub_parser in (openfoam, tail):
-        sub_parser.add_argument("--run-id", help="run id (default: from the case or the map)")
+    tail.add_argument(
+        "--map", required=True, metavar="MAP.toml",
+        help="the TOML map: files, columns, offsets, scales and signs, [run], [structure]",
+    )
+    # What differs between the sources: where the default run id comes from and what ends
+    # the run (a solver attach started ends it; tail has no --run).
+    source_help = {
+        openfoam: (
+            "run id (default: openfoam-<DIR's name>-<UTC time>-<6 hex digits>)",
+            "end when no new time step came for S seconds [s] (default 60); with --run, "
+            "attach follows the solver until it exits instead",
+        ),
+        tail: (
+            "run id (default: run.run_id of the map, else <FILE's name>-<UTC time>-<6 hex "
+            "digits>)",
+            "end when no new time step came for S seconds, counted from the start while "
+            "FILE does not exist yet [s] (default 60)",
+        ),
+    }
+    for sub_parser, (run_id_help, idle_help) in source_help.items():
+        sub_parser.add_argument("--run-id", help=run_id_help)
         sub_parser.add_argument("--publish", action="store_true", help="publish over zenoh")
-        sub_parser.add_argument("--record", metavar="FILE.mcap", help="record the run to MCAP")
         sub_parser.add_argument(
-            "--idle-timeout",
-            type=float,
-            default=60.0,
-            metavar="S",
-            help="end when no new step arrived for S seconds (default 60; with --run, "
-            "attach follows the solver until it exits instead)",
+            "--record", metavar="FILE.mcap",
+            help="record the run to MCAP (with --publish also what the service publishes for "
+            "it)",
+        )
+        sub_parser.add_argument(
+            "--idle-timeout", type=float, default=60.0, metavar="S", help=idle_help
         )
         sub_parser.add_argument(
             "--poll-interval", type=float, default=0.05, metavar="S",
             help="how often to look for new rows in the files [s] (default 0.05)"
         )
-        sub_parser.add_argument(
-            "--wait-for-subscriber",
-            type=float,
-            default=10.0,
-            metavar="S",
-            help="wait this long for a subscriber before the first sample (default 10)",
-        )
-        add_session_arguments(sub_parser)
+        add_publisher_arguments(sub_parser)
         sub_parser.set_defaults(func=run)
 
 
@@ -310,7 +320,13 @@ class _TailSource(_FollowedSource):
             run["dt"] = taken[1].time - taken[0].time
         run["run_id"] = self.args.run_id or run.get("run_id") or _run_id(Path(self.args.file).stem)
         try:
-            return tail_run_info(self.tail_map, run_id=run["run_id"], dt=run["dt"])
+            return tail_run_info(
+                self.tail_map,
+                run_id=run["run_id"],
+                dt=run["dt"],
+                source=run.get("source", "flutterscope attach tail"),
+                model_name=run.get("model_name", str(self.args.file)),
+            )
         except TailMapError as error:
             raise UsageError(f"{self.args.map}: {error}") from None
 
