@@ -35,6 +35,10 @@ def simulate(tmp_path, *extra):
     return info, samples
 
 
+GAP_EXPECTED = ("--freeplay: expected GAP a finite number > 0 [unit of that coordinate: m or "
+                "rad] after MODE:; ")
+
+
 def start_published_sim(port, path, run_id, *extra):
     """A ``sim --publish --record PATH`` process, client of the router on ``port``."""
     return subprocess.Popen(
@@ -130,18 +134,15 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
          "--freeplay: expected MODE an index 0..1 or one of ['plunge_h', 'pitch_theta']; "
          "found 'wing' in 'wing:0.1'"),
         (["--steps", "10", "--record", "x.mcap", "--freeplay", "1:wide"],
-         "--freeplay: expected GAP a finite number > 0 [unit of q] after MODE:; found 'wide' "
-         "in '1:wide'"),
+         GAP_EXPECTED + "found 'wide' in '1:wide'"),
         (["--steps", "10", "--record", "x.mcap", "--freeplay", "1:0"],
-         "--freeplay: expected GAP a finite number > 0 [unit of q] after MODE:; found '0' in "
-         "'1:0'"),
+         GAP_EXPECTED + "found '0' in '1:0'"),
         (["--steps", "10", "--record", "x.mcap", "--freeplay", "pitch_theta:-0.1"],
-         "--freeplay: expected GAP a finite number > 0 [unit of q] after MODE:; found '-0.1' "
-         "in 'pitch_theta:-0.1'"),
+         GAP_EXPECTED + "found '-0.1' in 'pitch_theta:-0.1'"),
         (["--steps", "10", "--record", "x.mcap", "--cubic", "1"],
-         "--cubic: expected MODE:COEF, COEF a finite number [N/unit^3]; found '1'"),
+         "--cubic: expected MODE:COEF, COEF a finite number [N/m^3 or N m/rad^3]; found '1'"),
         (["--steps", "10", "--record", "x.mcap", "--cubic", "1:nan"],
-         "--cubic: expected COEF a finite number [N/unit^3] after MODE:; found 'nan' in "
+         "--cubic: expected COEF a finite number [N/m^3 or N m/rad^3] after MODE:; found 'nan' in "
          "'1:nan'"),
         (["--steps", "10", "--record", "x.mcap", "--dt", "-0.1"],
          "--dt: expected a finite number > 0 [s]; found -0.1"),
@@ -349,3 +350,21 @@ def test_a_time_step_coarser_than_4_samples_per_period_of_the_fastest_mode_is_re
     assert not path.exists()
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "10",
                  "--record", str(path), "--dt", f"{0.99 * period / 4:.6g}"]) == 0
+
+
+def test_sim_help_is_plain_text_stating_units_and_defaults(capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["sim", "--help"])
+    assert exited.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps by the terminal width
+    assert "``" not in text and "flutterscope sim``" not in text  # no reST in the terminal
+    for words in (
+        "within +-GAP [unit of that coordinate: m or rad], GAP > 0",
+        "COEF*q^3 on MODE (index or name) [N/m^3 or N m/rad^3]",
+        "a generalized force [N or N m]",
+        "impulse: the impulse [N s or N m s]",
+        "(default random)",
+        "relative to each channel's RMS [-] (default 0: none)",
+        "at least 4 samples per period of the fastest mode",
+    ):
+        assert words in text, words

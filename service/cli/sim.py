@@ -13,12 +13,22 @@ from flutterscope.cli import UsageError
 
 logger = logging.getLogger(__name__)
 
+#: What ``sim --help`` says of the command: plain text (the module's docstring is reST).
+DESCRIPTION = (
+    "Simulate a model or built-in case at one dynamic pressure with the built-in Newmark "
+    "integrator (average acceleration) and write the run to an MCAP file directly (fast) "
+    "and/or publish it over zenoh step by step. Generalized coordinates and forces are in "
+    "each mode's own units: m and N for a displacement, rad and N m for a rotation."
+)
 EXCITATIONS = ("random", "multisine", "impulse", "none")
+DEFAULT_EXCITATION = "random"
 DEFAULT_STEPS = 10_000
 #: The VALUE of each nonlinearity's MODE:VALUE, what it must be and its unit, as its --help
 #: names them (adapters.simulation.Nonlinearity checks the rule).
-NONLINEARITY_VALUES = {"freeplay": ("GAP", "a finite number > 0", "[unit of q]"),
-                       "cubic": ("COEF", "a finite number", "[N/unit^3]")}
+NONLINEARITY_VALUES = {
+    "freeplay": ("GAP", "a finite number > 0", "[unit of that coordinate: m or rad]"),
+    "cubic": ("COEF", "a finite number", "[N/m^3 or N m/rad^3]"),
+}
 #: The option of each settings field the library's messages name ('dt: expected ...').
 FIELD_OPTIONS = {"dt": "--dt", "noise": "--noise", "amplitude": "--amplitude",
                  "seed": "--seed", "lags": "--lags"}
@@ -28,7 +38,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "sim",
         help="simulate a model at one dynamic pressure (Newmark), record and/or publish it",
-        description=__doc__,
+        description=DESCRIPTION,
     )
     from flutterscope.cli.flutter import add_model_arguments
     from flutterscope.cli.session_options import add_publisher_arguments
@@ -44,30 +54,39 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--dt",
         type=float,
-        help="time step [s] (default: 40 samples per period of the fastest mode)",
+        help="time step [s]; at least 4 samples per period of the fastest mode at this "
+        "dynamic pressure (default: 40 samples per period)",
     )
     length = parser.add_mutually_exclusive_group()
-    length.add_argument("--steps", type=int, help="number of samples (default 10000)")
-    length.add_argument("--duration", type=float, help="simulated time [s]")
+    length.add_argument("--steps", type=int,
+                        help=f"number of samples, the one at t=0 included (default "
+                        f"{DEFAULT_STEPS})")
+    length.add_argument("--duration", type=float, metavar="SECONDS",
+                        help="simulated time [s], instead of --steps")
     parser.add_argument(
         "--excitation",
         choices=EXCITATIONS,
-        default="random",
-        help="applied force on every mode: white noise, multisine, an impulse "
-        "at t=0, or none (free decay from the static deflection)",
+        default=DEFAULT_EXCITATION,
+        help="applied force on every mode: white noise, a multisine of 16 lines over the "
+        "structural frequencies, an impulse at t=0, or none (free decay from the static "
+        f"deflection) (default {DEFAULT_EXCITATION})",
     )
     parser.add_argument(
         "--amplitude",
         type=float,
-        help="excitation amplitude [N] (impulse: [N s]); default: the force "
-        "that deflects each mode statically by 0.01",
+        metavar="F",
+        help="excitation amplitude on every mode, a generalized force [N or N m]: random: "
+        "the white noise's standard deviation; multisine: its RMS; impulse: the impulse "
+        "[N s or N m s]; none: the static load released at t=0. Default: per mode the "
+        "force that deflects it statically by 0.01 [unit of that coordinate: m or rad]",
     )
     parser.add_argument(
         "--noise",
         type=float,
         default=0.0,
         metavar="SIGMA",
-        help="Gaussian measurement noise relative to each channel's RMS",
+        help="Gaussian measurement noise on q, qdot, qddot and force, relative to each "
+        "channel's RMS [-] (default 0: none)",
     )
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the random excitation and the noise (default 0; the same "
@@ -77,22 +96,26 @@ def register(subparsers) -> None:
         action="append",
         default=[],
         metavar="MODE:GAP",
-        help="freeplay of half-width GAP on MODE (index or name), repeatable",
+        help="freeplay on MODE (index or name): no stiffness of its own within +-GAP "
+        "[unit of that coordinate: m or rad], GAP > 0; repeatable",
     )
     parser.add_argument(
         "--cubic",
         action="append",
         default=[],
         metavar="MODE:COEF",
-        help="cubic stiffness COEF*q^3 [N/unit^3] on MODE, repeatable",
+        help="cubic stiffness COEF*q^3 on MODE (index or name) [N/m^3 or N m/rad^3], "
+        "hardening when > 0; repeatable",
     )
     parser.add_argument(
         "--lags",
         type=str,
         metavar="BETA,BETA,...",
-        help="Roger lag roots of the rational fit (default: spread over the table)",
+        help="Roger lag roots of the rational fit, reduced frequencies [-] (default: "
+        "spread over the table's)",
     )
-    parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="write the run here")
+    parser.add_argument("--record", type=Path, metavar="FILE.mcap",
+                        help="write the run to this MCAP file (replaced if it exists)")
     parser.add_argument(
         "--publish",
         action="store_true",
