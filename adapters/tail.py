@@ -34,6 +34,9 @@ logger = logging.getLogger(__name__)
 
 # Bytes at the top of a file remembered to notice an in-place rewrite of the same size.
 _FINGERPRINT_BYTES = 256
+# Gaps in the step numbers logged one by one; after them only counted (a dt that is a
+# fraction of the files' spacing would make every row one).
+_GAPS_LOGGED = 5
 
 
 class LineFollower:
@@ -265,6 +268,8 @@ class StepNumbers:
     ----------
     n_missing : int
         Time steps without a row so far (inside the numbered range).
+    n_gaps : int
+        Places where one or more time steps have no row.
     """
 
     def __init__(self, dt: float):
@@ -272,6 +277,7 @@ class StepNumbers:
             raise ValueError(f"dt: expected a finite number > 0 [s]; found {dt!r}")
         self.dt = dt
         self.n_missing = 0
+        self.n_gaps = 0
         self._last: tuple[int, float] | None = None
         self._warned_off_grid = False
 
@@ -290,12 +296,16 @@ class StepNumbers:
                     "number: is dt right?", time, ratio, self.dt
                 )
             if increment > 1:
-                logger.warning(
-                    "no row for %d time step(s) between t = %g s and t = %g s: a gap in the "
-                    "step numbers", increment - 1, last_time, time
-                )
+                self.n_gaps += 1
+                self.n_missing += increment - 1
+                if self.n_gaps <= _GAPS_LOGGED:
+                    logger.warning(
+                        "no row for %d time step(s) between t = %g s and t = %g s: a gap in "
+                        "the step numbers%s", increment - 1, last_time, time,
+                        "; further gaps are counted, not logged"
+                        if self.n_gaps == _GAPS_LOGGED else "",
+                    )
             step = last_step + increment
-            self.n_missing += increment - 1
         self._last = (step, time)
         return step
 

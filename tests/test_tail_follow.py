@@ -257,7 +257,7 @@ def test_a_malformed_row_leaves_a_gap_of_one_step_in_the_recording(tmp_path, cap
     argv = ["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.3",
             *outputs, str(recording), "--zenoh-role", "router", "--zenoh-port", str(free_port())]
     assert main(argv) == 0
-    assert "27 time steps (1 missing in gaps)" in capsys.readouterr().err
+    assert "27 time steps (1 missing in 1 gap(s))" in capsys.readouterr().err
     samples = [m.message for m in read_recording(recording) if m.channel == "sample"]
     # step 0 is row 2 (the first two rows start the rate): row 15 would have been step 13
     assert [sample.step for sample in samples] == [*range(13), *range(14, 28)]
@@ -276,7 +276,17 @@ def test_step_numbers_count_time_steps_and_do_not_drift_with_a_dt_off_in_its_dig
     times = solver_dt * np.r_[0:3000, 3003:6000]  # three rows lost at step 3000
     steps = [numbers.number(time) for time in times]
     assert steps == [*range(3000), *range(3003, 6000)]
-    assert numbers.n_missing == 3
+    assert (numbers.n_gaps, numbers.n_missing) == (1, 3)
+
+
+def test_a_dt_that_is_a_fraction_of_the_rows_spacing_logs_a_few_gaps_and_counts_all(caplog):
+    numbers = StepNumbers(1e-3)
+    steps = [numbers.number(time) for time in 1e-2 * np.arange(100)]
+    assert steps == list(range(0, 1000, 10))
+    assert (numbers.n_gaps, numbers.n_missing) == (99, 99 * 9)
+    gap_lines = [r.message for r in caplog.records if "a gap in the step numbers" in r.message]
+    assert len(gap_lines) == 5
+    assert gap_lines[-1].endswith("further gaps are counted, not logged")
 
 
 @pytest.mark.parametrize(

@@ -145,7 +145,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(error)) from None
     finally:
         end_solver(source)
-    missing = f" ({numbers.n_missing} missing in gaps)" if numbers.n_missing else ""
+    missing = (
+        f" ({numbers.n_missing} missing in {numbers.n_gaps} gap(s))" if numbers.n_gaps else ""
+    )
     print(
         f"attach {args.source}: run {info.run_id!r}, {n_steps} time steps{missing}",
         file=sys.stderr,
