@@ -2,6 +2,7 @@
 eight runs at once, a run whose tracker fails dropped while the others go on."""
 
 import logging
+import re
 import threading
 import time
 
@@ -312,9 +313,11 @@ def test_a_run_whose_tracker_fails_is_dropped_and_every_other_run_goes_on(caplog
     assert set(service.finished) == {"healthy"}
     assert service.dropped["singular"] == "building its tracker failed: LinAlgError: " \
                                           "Singular matrix"
-    assert service.dropped["changing"].startswith(
-        "taking its samples up to step 1199 failed: ValueError: RationalModel with "
-        "use_acceleration=True needs Samples.qddot")
+    # the first block without qddot fails; where it ends depends on how the samples arrived
+    dropped = re.match(r"taking its samples up to step (\d+) failed: ValueError: RationalModel "
+                       r"with use_acceleration=True needs Samples.qddot",
+                       service.dropped["changing"])
+    assert dropped and ShapeChangingSolver.HALF <= int(dropped.group(1)) <= 1199
     warnings = [record.getMessage() for record in caplog.records
                 if record.levelno == logging.WARNING and "dropped" in record.getMessage()]
     assert sorted(warnings) == [f"run {run_id!r} dropped: {service.dropped[run_id]}"

@@ -368,3 +368,12 @@ def test_sim_help_is_plain_text_stating_units_and_defaults(capsys):
         "at least 4 samples per period of the fastest mode",
     ):
         assert words in text, words
+
+
+def test_a_run_id_that_cannot_name_keys_is_a_usage_error_before_any_file(tmp_path, capsys):
+    path = tmp_path / "spaced.mcap"
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "5",
+                 "--record", str(path), "--run-id", "a b"]) == 2
+    assert capsys.readouterr().err == ("flutterscope sim: error: --run-id: expected letters, "
+                                       "digits, '_', '.', '-'; found 'a b'\n")
+    assert not path.exists()

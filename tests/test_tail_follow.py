@@ -414,3 +414,25 @@ def test_a_tail_run_says_it_comes_from_attach_tail_and_which_file(tmp_path):
                  "--record", str(recording)]) == 0
     (summary,) = summarize_recording(recording)
     assert (summary.source, summary.model_name) == ("flutterscope attach tail", str(path))
+
+
+def test_attach_under_a_run_id_already_live_is_a_usage_error(tmp_path, capsys):
+    from flutterscope.adapters.publisher import RunPublisher
+    from flutterscope.wire import flutterscope_pb2 as pb
+    from flutterscope.wire.session import open_session
+
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 6)
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
+    port = free_port()
+    live = pb.RunInfo(run_id="taken", modes=["a"], dt=0.1, mass=[1.0], damping=[0.0],
+                      stiffness=[4.0])
+    with open_session(role="router", port=port) as session, \
+            RunPublisher(live, session=session, wait_for_subscriber=0):
+        status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout",
+                       "0.2", "--publish", "--wait-for-subscriber", "0", "--run-id", "taken",
+                       "--zenoh-role", "client", "--zenoh-port", str(port)])
+    assert status == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "flutterscope attach: error: run id 'taken' is already live on the network (its "
+        "liveliness token flutterscope/alive/run/taken exists): another run is publishing "
+        "under it; give this run another id (--run-id)")

@@ -103,22 +103,16 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flutterscope.adapters.publisher import RunIdInUse
     from flutterscope.cli.paths import check_output_path
+    from flutterscope.cli.session_options import checked_run_id
 
     if args.record:
         check_output_path(args.record, "--record")  # before waiting for the solver
     for name in ("idle_timeout", "poll_interval"):
         if not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be > 0; got {getattr(args, name)}")
-    if args.run_id is not None:
-        from flutterscope.wire.keys import validate_run_id
-
-        try:
-            validate_run_id(args.run_id)
-        except ValueError:
-            raise UsageError(
-                f"--run-id: expected letters, digits, '_', '.', '-'; found {args.run_id!r}"
-            ) from None
+    checked_run_id(args.run_id)
     if args.source == "openfoam":
         source = _OpenFoamSource(args)
     elif args.source == "tail":
@@ -141,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
             n_steps = _record_only(args.record, info, steps)
         else:
             n_steps = _print(info, steps)
-    except TailMapError as error:  # found only once the files are read
+    except (TailMapError, RunIdInUse) as error:  # found only once the files are read
         raise UsageError(str(error)) from None
     finally:
         end_solver(source)

@@ -97,3 +97,19 @@ def session_from_arguments(args: argparse.Namespace) -> zenoh.Session:
 def _zenoh_reason(error: Exception) -> str:
     """A zenoh error's text on one line, without the Rust source locations it carries."""
     return " ".join(re.sub(r" at /\S+\.rs:\d+\.?", "", str(error)).split())
+
+
+def checked_run_id(text: str | None) -> str | None:
+    """``--run-id`` as typed (None: not given), or UsageError when it could not name a
+    run's keys."""
+    from flutterscope.cli import UsageError
+    from flutterscope.wire.keys import validate_run_id
+
+    if text is None:
+        return None
+    try:
+        return validate_run_id(text)
+    except ValueError:
+        raise UsageError(
+            f"--run-id: expected letters, digits, '_', '.', '-'; found {text!r}"
+        ) from None

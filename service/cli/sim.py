@@ -140,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.simulation_run import SimulationRun, StreamInterrupted
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.paths import check_output_path
+    from flutterscope.cli.session_options import checked_run_id
     from flutterscope.model.statespace import validate_number
 
     if args.record is None and not args.publish:
@@ -161,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     model = resolve_model(args.model, args.overrides)
     aerodynamics = _rational_fit(model, args.lags)
     settings = _settings(args, model)
-    run_id = args.run_id or default_run_id("sim")
+    run_id = checked_run_id(args.run_id) or default_run_id("sim")
     try:
         simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
     except ValueError as error:
