@@ -56,8 +56,12 @@ def test_a_solver_loop_publishes_every_step_in_order_with_its_arrays(router):
     q = np.column_stack([np.sin(50 * times), np.cos(70 * times)])
     with SolverRun(wing_info(), role="client", port=port, wait_for_subscriber=10.0) as run:
         assert run.publisher.matched
-        # late joiners get the description from the queryable, and see the run alive
-        replies = list(session.get(run_key("py-solver", "info"), timeout=5.0))
+        # late joiners get the description from the queryable, and see the run alive; the
+        # client's queryable reaches the router a moment after its publisher matched, so
+        # ask again until it answers (as the service does for a late join)
+        replies = []
+        assert wait_until(lambda: replies.extend(
+            session.get(run_key("py-solver", "info"), timeout=1.0)) or replies)
         info = pb.RunInfo.FromString(replies[0].ok.payload.to_bytes())
         assert list(info.stiffness) == [800.0, 0.0, 0.0, 300.0]
         assert list(session.liveliness().get(alive_key("py-solver"), timeout=5.0))
