@@ -184,14 +184,21 @@ def test_analyze_plots_the_last_prediction_with_its_damping_bands(live_recording
     assert sorted(tmp_path.iterdir()) == [figure]  # nothing else written
 
 
+def write_run(path, run, scale=lambda step: 1.0):
+    """``run`` written as a recording of its info and samples, each sample's signals times
+    ``scale(step)``."""
+    run_id = run.info.run_id
+    with RecordingWriter(path) as writer:
+        writer.write_message(f"flutterscope/run/{run_id}/info", run.info)
+        for step, time, *signals in zip(*run.arrays(), strict=True):
+            q, qdot, force, qddot = (scale(step) * signal for signal in signals)
+            writer.write_message(f"flutterscope/run/{run_id}/sample",
+                                 make_sample(int(step), float(time), q, qdot, qddot, force))
+
+
 def test_analyze_says_why_it_draws_no_diagram_for_an_unidentified_run(tmp_path, capsys):
     path = tmp_path / "short.mcap"
-    run = jones_run(run_id="short", n_steps=20)
-    with RecordingWriter(path) as writer:
-        writer.write_message("flutterscope/run/short/info", run.info)
-        for step, time, q, qdot, force, qddot in zip(*run.arrays(), strict=True):
-            writer.write_message("flutterscope/run/short/sample",
-                                 make_sample(int(step), float(time), q, qdot, qddot, force))
+    write_run(path, jones_run(run_id="short", n_steps=20))
     figure = tmp_path / "diagram.png"
     assert main(["analyze", str(path), "--plot", str(figure)]) == 1
     assert "no diagram to plot" in capsys.readouterr().err
@@ -203,12 +210,7 @@ def test_analyze_says_where_a_response_grown_beyond_the_fit_failed(tmp_path, cap
     # run far above its flutter point): one line naming the steps and the size reached.
     path = tmp_path / "diverged.mcap"
     run = jones_run(run_id="diverged", n_steps=1200)
-    with RecordingWriter(path) as writer:
-        writer.write_message("flutterscope/run/diverged/info", run.info)
-        for step, time, q, qdot, force, qddot in zip(*run.arrays(), strict=True):
-            scale = 10.0 ** (0.4 * max(step - 600, 0))  # 1e200 at step 1100
-            writer.write_message("flutterscope/run/diverged/sample", make_sample(
-                int(step), float(time), scale * q, scale * qdot, scale * qddot, scale * force))
+    write_run(path, run, scale=lambda step: 10.0 ** (0.4 * max(step - 600, 0)))  # 1e200 at 1100
     with np.errstate(all="ignore"):
         assert main(["analyze", str(path), "--predict-every", "100"]) == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
