@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,7 @@ def replay(
     speed: float | None = 1.0,
     run_id: str | None = None,
     wait_for_subscriber: float = 5.0,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> ReplayResult:
     """Publish the runs of the recording at ``path`` on ``session``.
 
@@ -50,6 +52,8 @@ def replay(
         Publish the recording's (single) run under this id instead.
     wait_for_subscriber : float
         Passed to each RunPublisher [s].
+    on_progress : callable, optional
+        ``on_progress(done, total)`` after each info or sample message (a progress bar).
 
     Raises
     ------
@@ -70,7 +74,9 @@ def replay(
     counts: dict[str, int] = {}
     start_wall, start_log = time.monotonic(), messages[0].log_time
     with contextlib.ExitStack() as stack:
-        for recorded in messages:
+        for done, recorded in enumerate(messages):
+            if on_progress is not None and done:  # the messages before this one are out
+                on_progress(done, len(messages))
             if speed is not None:
                 due = start_wall + (recorded.log_time - start_log) * 1e-9 / speed
                 delay = due - time.monotonic()
@@ -98,5 +104,7 @@ def replay(
             elif not publisher.stop_requested:
                 publisher.publish_encoded(recorded.data)  # the recorded bytes, unchanged
                 counts[published_id] += 1
+        if on_progress is not None:
+            on_progress(len(messages), len(messages))
         stopped = tuple(rename.get(r, r) for r, p in publishers.items() if p.stop_requested)
     return ReplayResult(n_samples=counts, stopped=stopped)

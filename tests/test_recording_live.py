@@ -323,3 +323,25 @@ def test_a_replay_looks_live_and_the_same_id_can_be_replayed_again(router, tmp_p
     assert "recorded 204 messages" in out  # two runs of info + 101 samples
     steps = [m.message.step for m in samples_of(tmp_path / "twice.mcap", "again")]
     assert steps == list(range(101)) * 2
+
+
+def test_a_replay_reports_its_progress_message_by_message_to_the_end(router, tmp_path):
+    from flutterscope.adapters.replay import replay
+    from flutterscope.recording import RecordingWriter
+
+    session, _ = router
+    path = tmp_path / "short.mcap"
+    info = pb.RunInfo(run_id="progress", modes=["a"], dt=0.01, mass=[1.0], damping=[0.0],
+                      stiffness=[4.0], dynamic_pressure=1.0, velocity=1.0, density=2.0,
+                      reference_length=1.0)
+    with RecordingWriter(path) as writer:
+        writer.write_message(run_key("progress", "info"), info)
+        for step in range(40):
+            writer.write_message(run_key("progress", "sample"), make_sample(
+                step, 0.01 * step, np.array([0.1 * step]), np.array([0.1]),
+                np.array([0.0]), np.array([0.0])))
+    calls = []
+    result = replay(path, session, speed=None, wait_for_subscriber=0,
+                    on_progress=lambda done, total: calls.append((done, total)))
+    assert result.n_samples == {"progress": 40}
+    assert calls == [(done, 41) for done in range(1, 42)]  # the info, then every sample

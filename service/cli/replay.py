@@ -39,7 +39,15 @@ def run(args: argparse.Namespace) -> int:
     if not args.fast and not args.speed > 0:  # replay()'s own check, in the options' words
         raise UsageError(f"--speed: expected a number > 0 (or --fast for no pacing); "
                          f"found {args.speed}")
-    with session_from_arguments(args) as session:
+    from tqdm import tqdm
+
+    with session_from_arguments(args) as session, \
+            tqdm(unit="msg", desc="replayed", leave=False, disable=None) as progress:
+
+        def advance(done: int, total: int) -> None:
+            progress.total = total
+            progress.update(done - progress.n)
+
         try:
             result = replay(
                 args.recording,
@@ -47,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
                 speed=None if args.fast else args.speed,
                 run_id=args.run_id,
                 wait_for_subscriber=args.wait_for_subscriber,
+                on_progress=advance,
             )
         except ValueError as error:
             raise UsageError(str(error)) from None
