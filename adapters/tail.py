@@ -250,6 +250,10 @@ class RowJoiner:
         return joined
 
 
+#: Rows whose spacing StepNumbers checks for a file written every k-th step.
+STRIDE_ROWS = 8
+
+
 class StepNumbers:
     """Step numbers from solver times, so that a time step with no row leaves a gap.
 
@@ -280,6 +284,7 @@ class StepNumbers:
         self.n_gaps = 0
         self._last: tuple[int, float] | None = None
         self._warned_off_grid = False
+        self._first_increments: list[int] = []
 
     def number(self, time: float) -> int:
         """The step number of the row at ``time`` [s] (0 for the first row)."""
@@ -295,6 +300,7 @@ class StepNumbers:
                     "t = %g s is %.3g time steps of %g s after the previous row, not a whole "
                     "number: is dt right?", time, ratio, self.dt
                 )
+            self._check_stride(increment)
             if increment > 1:
                 self.n_gaps += 1
                 self.n_missing += increment - 1
@@ -308,6 +314,22 @@ class StepNumbers:
             step = last_step + increment
         self._last = (step, time)
         return step
+
+    def _check_stride(self, increment: int) -> None:
+        """TailMapError when the first rows are all the same k > 1 steps apart: a file
+        written every k-th time step with the solver's dt in the map. Every sample would be
+        a gap and the service, which restarts across each, would never predict."""
+        if len(self._first_increments) >= STRIDE_ROWS:
+            return
+        self._first_increments.append(increment)
+        stride = self._first_increments[0]
+        if len(self._first_increments) == STRIDE_ROWS and stride > 1 and all(
+                k == stride for k in self._first_increments):
+            raise TailMapError(
+                f"the first {STRIDE_ROWS + 1} rows are {stride} time steps of {self.dt:g} s "
+                f"apart: the solver writes every {stride}th step; give run.dt = "
+                f"{stride * self.dt:g} (the rows' interval) in the map, or write every step"
+            )
 
 
 @dataclass(frozen=True)

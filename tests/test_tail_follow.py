@@ -279,11 +279,23 @@ def test_step_numbers_count_time_steps_and_do_not_drift_with_a_dt_off_in_its_dig
     assert (numbers.n_gaps, numbers.n_missing) == (1, 3)
 
 
-def test_a_dt_that_is_a_fraction_of_the_rows_spacing_logs_a_few_gaps_and_counts_all(caplog):
+def test_a_file_written_every_kth_step_with_the_solvers_dt_is_refused_naming_run_dt():
+    # every row a gap: the service would restart at each and never predict
     numbers = StepNumbers(1e-3)
-    steps = [numbers.number(time) for time in 1e-2 * np.arange(100)]
-    assert steps == list(range(0, 1000, 10))
-    assert (numbers.n_gaps, numbers.n_missing) == (99, 99 * 9)
+    with pytest.raises(TailMapError, match=r"the first 9 rows are 10 time steps of 0.001 s "
+                                           r"apart: the solver writes every 10th step; give "
+                                           r"run.dt = 0.01 \(the rows' interval\)"):
+        for time in 1e-2 * np.arange(100):
+            numbers.number(time)
+
+
+def test_many_lost_rows_log_a_few_gaps_and_count_all(caplog):
+    numbers = StepNumbers(1e-3)
+    # every third row lost after the first ten: 1, 1, ... then 2, 1, 2, 1, ...
+    increments = np.r_[np.ones(10, int), np.tile([2, 1], 45)]
+    steps = [numbers.number(1e-3 * step) for step in np.r_[0, np.cumsum(increments)]]
+    assert steps == [0, *np.cumsum(increments)]
+    assert (numbers.n_gaps, numbers.n_missing) == (45, 45)
     gap_lines = [r.message for r in caplog.records if "a gap in the step numbers" in r.message]
     assert len(gap_lines) == 5
     assert gap_lines[-1].endswith("further gaps are counted, not logged")
