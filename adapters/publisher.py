@@ -52,6 +52,23 @@ class RunIdInUse(ValueError):
     under that id."""
 
 
+def refuse_a_live_run_id(session, run_id: str) -> None:
+    """:class:`RunIdInUse` when the run's liveliness token is on the network (checked by
+    every RunPublisher before it declares anything; call it first where a run's outputs,
+    e.g. a recording, would be opened before the publisher). A client asks its router,
+    which holds every token; a peer session answers from what it has learnt since it opened
+    (a few ms on loopback), so two peers started together can both pass: the default ids
+    (:func:`default_run_id`) do not rely on this check."""
+    key = alive_key(run_id)
+    replies = session.liveliness().get(key, timeout=_ALIVE_QUERY_TIMEOUT)
+    if any(reply.ok is not None for reply in replies):
+        raise RunIdInUse(
+            f"run id {run_id!r} is already live on the network (its liveliness token {key} "
+            "exists): another run is publishing under it; give this run another id "
+            "(--run-id), or retry in a few seconds if that run has just ended"
+        )
+
+
 def default_run_id(prefix: str) -> str:
     """``<prefix>-<UTC time>-<6 hex digits>``, e.g. ``sim-20261214T084909Z-3fa9c1``.
 
@@ -183,7 +200,7 @@ class RunPublisher:
 
     def _declare(self, zenoh) -> None:
         # before anything of the run: its queryable would answer for the other run's info
-        self._refuse_a_live_run_id()
+        refuse_a_live_run_id(self.session, self.run_id)
         session = self.session
         for channel in ("info", "sample"):
             publisher = session.declare_publisher(
@@ -200,20 +217,6 @@ class RunPublisher:
             session.declare_subscriber(run_key(self.run_id, "control"), self._on_control)
         )
         self._declared.append(session.liveliness().declare_token(alive_key(self.run_id)))
-
-    def _refuse_a_live_run_id(self) -> None:
-        """:class:`RunIdInUse` when the run's liveliness token is on the network. A client
-        asks its router, which holds every token; a peer session answers from what it has
-        learnt since it opened (a few ms on loopback), so two peers started together can
-        both pass: the default ids (:func:`default_run_id`) do not rely on this check."""
-        key = alive_key(self.run_id)
-        replies = self.session.liveliness().get(key, timeout=_ALIVE_QUERY_TIMEOUT)
-        if any(reply.ok is not None for reply in replies):
-            raise RunIdInUse(
-                f"run id {self.run_id!r} is already live on the network (its liveliness "
-                f"token {key} exists): another run is publishing under it; give this "
-                "run another id (--run-id)"
-            )
 
     def _wait_for_match(self) -> bool:
         deadline = time.monotonic() + self._wait_for_subscriber

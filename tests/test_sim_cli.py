@@ -271,7 +271,8 @@ def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_pat
     assert capsys.readouterr().err == (
         "flutterscope sim: error: run id 'taken' is already live on the network (its "
         "liveliness token flutterscope/alive/run/taken exists): another run is publishing "
-        "under it; give this run another id (--run-id)\n"
+        "under it; give this run another id (--run-id), or retry in a few seconds if that run "
+        "has just ended\n"
     )
     assert not path.exists()
 

@@ -438,13 +438,18 @@ def test_attach_under_a_run_id_already_live_is_a_usage_error(tmp_path, capsys):
     port = free_port()
     live = pb.RunInfo(run_id="taken", modes=["a"], dt=0.1, mass=[1.0], damping=[0.0],
                       stiffness=[4.0])
+    earlier = tmp_path / "earlier.mcap"
+    earlier.write_bytes(b"an earlier recording")
     with open_session(role="router", port=port) as session, \
             RunPublisher(live, session=session, wait_for_subscriber=0):
         status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout",
                        "0.2", "--publish", "--wait-for-subscriber", "0", "--run-id", "taken",
-                       "--zenoh-role", "client", "--zenoh-port", str(port)])
+                       "--record", str(earlier), "--zenoh-role", "client", "--zenoh-port",
+                       str(port)])
     assert status == 2
+    assert earlier.read_bytes() == b"an earlier recording"  # refused before it opened
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         "flutterscope attach: error: run id 'taken' is already live on the network (its "
         "liveliness token flutterscope/alive/run/taken exists): another run is publishing "
-        "under it; give this run another id (--run-id)")
+        "under it; give this run another id (--run-id), or retry in a few seconds if that run "
+        "has just ended")

@@ -117,7 +117,8 @@ def test_a_second_publisher_of_a_live_run_id_is_refused_naming_the_id_and_the_op
         assert str(refused.value) == (
             "run id 'twice' is already live on the network (its liveliness token "
             "flutterscope/alive/run/twice exists): another run is publishing under it; give "
-            "this run another id (--run-id)"
+            "this run another id (--run-id), or retry in a few seconds if that run has just "
+            "ended"
         )
         # the refused publisher left nothing of its own behind: one token, the first one's
         assert second._session is None

@@ -368,11 +368,14 @@ class _Rows:
 
 def _publish(args, source: _FollowedSource, info, steps) -> int:
     """Publish ``steps`` (``(step number, row)`` pairs); the number of samples sent."""
+    from flutterscope.adapters.publisher import refuse_a_live_run_id
     from flutterscope.adapters.solver import SolverRun
     from flutterscope.cli.session_options import session_from_arguments
 
     recording = None
     with session_from_arguments(args) as session:
+        # before the recording opens: a refused id must leave an earlier file as it was
+        refuse_a_live_run_id(session, info.run_id)
         if args.record:
             recording = _RecorderThread(session, args.record, info.run_id)
         try:
