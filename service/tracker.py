@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
-from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.model.flutter import rearm_warnings, structural_eigenvalues
 from flutterscope.model.statespace import (
     modal_eigenvalue,
     modal_properties,
@@ -337,6 +337,8 @@ class RunTracker:
         grid_max_ratio = validate_number(grid_max_ratio, "grid_max_ratio",
                                          "[-] (times the run's dynamic pressure)")
         check_model(model)
+        # the analyses' once-per-process warnings (model.flutter.warn_once): once per run
+        rearm_warnings()
         self.fixed_lags = check_fixed_lags(fixed_lags, model)
         self.prefilter = check_prefilter(prefilter, model)
         self.instruments = check_instruments(instruments, model)

@@ -271,3 +271,23 @@ def test_samples_without_acceleration_are_reported_once_as_a_fit_without_apparen
                         "is fitted without its apparent-mass term A2 (biased when the "
                         "aerodynamics has one: publish q'' if the solver has it)"]
     assert not follower.estimator_.use_acceleration
+
+
+def test_each_run_gets_the_first_of_the_analyses_repeated_warnings(caplog):
+    # a long-lived service follows many runs: a repeated analysis warning (ambiguous mode
+    # tracking, p-k) is a WARNING once per run, not once per process
+    import logging
+
+    from flutterscope.model.flutter import warn_once
+
+    log = logging.getLogger("flutterscope.model.flutter")
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
+        tracker(jones_run())
+        warn_once(log, "ambiguous at %d", 1)
+        warn_once(log, "ambiguous at %d", 2)
+        tracker(jones_run(run_id="next"))
+        warn_once(log, "ambiguous at %d", 3)
+    levels = [(r.levelno, r.getMessage().split(" (")[0]) for r in caplog.records
+              if r.getMessage().startswith("ambiguous")]
+    assert levels == [(logging.WARNING, "ambiguous at 1"), (logging.DEBUG, "ambiguous at 2"),
+                      (logging.WARNING, "ambiguous at 3")]
