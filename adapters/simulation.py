@@ -50,9 +50,10 @@ NEWTON_TOLERANCE = 1e-12
 # (validate_time_step says why).
 MIN_SAMPLES_PER_PERIOD = 4
 # A state component beyond this magnitude means the response has diverged (an unstable
-# system, above its flutter boundary): no structure responds like that, and the samples up
-# to it keep sums of squares over 1e8 samples and cubes (a cubic stiffness) far from the
-# float range (~1e308), so that an identification of them does not overflow.
+# system: above its flutter boundary, or a softening nonlinearity): no structure responds
+# like that, and the samples up to it keep sums of squares over 1e8 samples and cubes (a
+# cubic stiffness) far from the float range (~1e308), so that an identification of them
+# does not overflow.
 DIVERGENCE_LIMIT = 1e50
 
 
@@ -72,7 +73,8 @@ class DivergedResponse(FloatingPointError):
     def __init__(self, step: int, trajectory: Trajectory):
         super().__init__(
             f"the response diverged at step {step} (a value beyond {DIVERGENCE_LIMIT:g}): the "
-            "system is unstable at this dynamic pressure (above its flutter boundary)"
+            "system is unstable at this dynamic pressure (above its flutter boundary, or "
+            "driven past it by a softening nonlinearity)"
         )
         self.step, self.trajectory = step, trajectory
 

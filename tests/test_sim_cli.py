@@ -318,7 +318,8 @@ def test_a_sim_above_flutter_records_up_to_where_it_diverged_and_says_so(tmp_pat
     err = capsys.readouterr().err
     match = re.fullmatch(
         r"flutterscope sim: the response diverged at step (\d+) \(a value beyond 1e\+50\): "
-        r"the system is unstable at this dynamic pressure \(above its flutter boundary\); run "
+        r"the system is unstable at this dynamic pressure \(above its flutter boundary, or "
+        r"driven past it by a softening nonlinearity\); run "
         r"at 0.06 Pa, reference flutter 0.0389\d* Pa; recorded steps 0..(\d+) to (.*)\n", err)
     assert match, err
     step = int(match[1])
