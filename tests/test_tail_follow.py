@@ -381,8 +381,26 @@ def test_a_file_too_short_to_give_dt_says_so_and_how_to_give_it(tmp_path, capsys
     assert capsys.readouterr().err == (
         "flutterscope attach: error: 'history.csv': 1 time step(s) came within --idle-timeout "
         "0.3 s (with no qdot column the first two rows only start the derived rate); dt is read "
-        "from the first two (or give run.dt in map.toml)\n"
+        "from the spacing of the first ones, two at least (or give run.dt in map.toml)\n"
     )
+
+
+def test_dt_from_the_files_is_the_median_spacing_of_the_first_steps(tmp_path, capsys):
+    # the first rows the sampler yields (the first two only start the derived rate) are
+    # 0.05 s apart, then 0.01 s (four rows lost): dt 0.01 s, one gap of 4 steps
+    path = tmp_path / "history.csv"
+    times = [0.0, 0.01, 0.02, *np.round(0.07 + 0.01 * np.arange(10), 10)]
+    with open(path, "w") as stream:
+        stream.write(SU2_HEADER)
+        for step, time in enumerate(times):
+            stream.write(su2_row(step, 0, time, (0.001 * step, 0.0), (0.5, 0.1)))
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
+    recording = tmp_path / "run.mcap"
+    assert main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.3",
+                 "--record", str(recording)]) == 0
+    (info,) = [m.message for m in read_recording(recording) if m.channel == "info"]
+    assert info.dt == pytest.approx(0.01)  # not the first interval's 0.05 s
+    assert "(4 missing in 1 gap(s))" in capsys.readouterr().err
 
 
 def option(argv: list[str], name: str):

@@ -28,6 +28,8 @@ RECORD_LINGER = 3.0
 # How long a solver attach started may take to stop by itself (stopAt writeNow) when attach
 # ends early, before it is terminated [s].
 SOLVER_STOP_WAIT = 30.0
+# Rows whose median spacing is dt when the map gives none.
+DT_ROWS = 5
 
 
 def register(subparsers) -> None:
@@ -303,17 +305,19 @@ class _TailSource(_FollowedSource):
         return self.sampler.flush()
 
     def run_info(self, rows):
+        import numpy as np
         from flutterscope.adapters.tailmap import TailMapError, tail_run_info
 
         run = dict(self.tail_map.run)
         # Nothing is published or recorded before the first step has come; dt, when the map
-        # leaves it out, is the spacing of the first two steps (they stay in `rows`).
+        # leaves it out, is the median spacing of the first steps (they stay in `rows`), so
+        # that one irregular first interval (a restart, a lost row) does not set it.
         needed = 1 if "dt" in run else 2
-        taken = rows.peek(needed)
+        taken = rows.peek(needed if "dt" in run else DT_ROWS)
         if len(taken) < needed:
             self._no_steps(len(taken), needed)
         if "dt" not in run:
-            run["dt"] = taken[1].time - taken[0].time
+            run["dt"] = float(np.median(np.diff([row.time for row in taken])))
         run["run_id"] = self.args.run_id or run.get("run_id") or _run_id(Path(self.args.file).stem)
         try:
             return tail_run_info(
@@ -338,7 +342,8 @@ class _TailSource(_FollowedSource):
         )
         raise UsageError(
             f"{str(self.args.file)!r}: {n_steps} time step(s) came within {idle}{derived}; dt "
-            f"is read from the first two (or give run.dt in {self.args.map})"
+            f"is read from the spacing of the first ones, two at least (or give run.dt in "
+            f"{self.args.map})"
         )
 
 
