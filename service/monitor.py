@@ -101,7 +101,8 @@ class _Window:
         self._highest.clear()
 
     def append(self, samples: int, estimate: float) -> None:
-        index, self._count = self._count, self._count + 1
+        index = self._count
+        self._count += 1
         self.entries.append((index, samples, estimate))
         while self._lowest and self._lowest[-1][1] >= estimate:
             self._lowest.pop()
