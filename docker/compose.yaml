@@ -50,7 +50,7 @@ services:
       - --stop-when
       - converged
       - --record
-      - /runs/service.mcap
+      - /runs/service-{time}.mcap  # a new file at every (re)start: none replaced
       - --viewer
       - connect:rerun+http://viewer:9876/proxy
     volumes:

@@ -168,3 +168,18 @@ def test_a_valid_recording_without_runs_says_so(tmp_path, capsys):
     assert main(["analyze", str(path)]) == 2
     assert capsys.readouterr().err.endswith(
         "flutterscope analyze: error: the recording holds no run: no RunInfo in it\n")
+
+
+def test_a_time_field_in_the_output_name_gives_a_new_file_at_every_start(tmp_path, capsys):
+    # a service restarted by its supervisor (docker compose) must not replace the
+    # recording of the run before: {time} is the UTC start time
+    import time
+
+    for _ in range(2):
+        assert main(["record", "-o", str(tmp_path / "all-{time}.mcap"), "--duration", "0.2",
+                     "--zenoh-role", "router", "--zenoh-port", str(free_port())]) == 0
+        time.sleep(1.1)  # the field has a resolution of one second
+    names = sorted(path.name for path in tmp_path.iterdir())
+    assert len(names) == 2
+    assert all(re.fullmatch(r"all-\d{8}T\d{6}Z\.mcap", name) for name in names)
+    assert f"to {tmp_path / names[-1]}" in capsys.readouterr().out

@@ -91,7 +91,7 @@ def register(subparsers) -> None:
         sub_parser.add_argument(
             "--record", metavar="FILE.mcap",
             help="record the run to MCAP (with --publish also what the service publishes for "
-            "it)",
+            "it; replaced if it exists; {time} in the name: the UTC start time)",
         )
         sub_parser.add_argument(
             "--idle-timeout", type=float, default=60.0, metavar="S", help=idle_help
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.session_options import checked_run_id
 
     if args.record:
-        check_output_path(args.record, "--record")  # before waiting for the solver
+        args.record = check_output_path(args.record, "--record")  # before the solver
     for name in ("idle_timeout", "poll_interval"):
         if not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be > 0; got {getattr(args, name)}")

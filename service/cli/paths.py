@@ -4,6 +4,7 @@ that a bad path costs a one-line usage error instead of a traceback after minute
 from __future__ import annotations
 
 import contextlib
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,8 +22,15 @@ def check_recording_path(path: str | Path) -> Path:
     return path
 
 
+#: In an output file's name, replaced by the UTC time the command started: a service that
+#: restarts (docker compose's ``restart: unless-stopped``) writes a new recording each time
+#: instead of replacing the one before.
+TIME_FIELD = "{time}"
+
+
 def check_output_path(path: str | Path, option: str) -> Path:
-    """``path`` as a Path; UsageError unless it names a file in a folder that exists.
+    """``path`` as a Path, :data:`TIME_FIELD` filled in; UsageError unless it names a file
+    in a folder that exists.
 
     Parameters
     ----------
@@ -31,7 +39,7 @@ def check_output_path(path: str | Path, option: str) -> Path:
     option : str
         The option that gave it, e.g. ``'--record'``, named in the message.
     """
-    path = Path(path)
+    path = Path(str(path).replace(TIME_FIELD, time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())))
     if path.is_dir():
         raise UsageError(f"{option} {str(path)!r}: expected a file name; found a folder")
     if not path.parent.is_dir():

@@ -17,7 +17,8 @@ def register(subparsers) -> None:
         "record", help="record runs from zenoh into an MCAP file", description=__doc__
     )
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap",
-                        help="the MCAP file to write (replaced if it exists)")
+                        help="the MCAP file to write (replaced if it exists; {time} in the name: "
+                        "the UTC start time, a new file at every start)")
     parser.add_argument(
         "--key", metavar="EXPR", help="key expression to record (default flutterscope/run/*/*)"
     )
@@ -45,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from flutterscope.wire.keys import ALL_RUNS
 
-    check_output_path(args.output, "-o")
+    args.output = check_output_path(args.output, "-o")
     key = _checked_key(args.key or ALL_RUNS)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration: expected a number > 0 [s]; found {args.duration}")

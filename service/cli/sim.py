@@ -115,7 +115,8 @@ def register(subparsers) -> None:
         "spread over the table's)",
     )
     parser.add_argument("--record", type=Path, metavar="FILE.mcap",
-                        help="write the run to this MCAP file (replaced if it exists)")
+                        help="write the run to this MCAP file (replaced if it exists; {time} in "
+                        "the name: the UTC start time)")
     parser.add_argument(
         "--publish",
         action="store_true",
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
     if args.record is not None:
-        check_output_path(args.record, "--record")
+        args.record = check_output_path(args.record, "--record")
         suffix = args.record.suffix
         if suffix.lower() != ".mcap":  # the viewers and `rerun` open a recording by it
             raise UsageError(f"--record {str(args.record)!r}: expected a file name ending in "

@@ -43,7 +43,9 @@ def register(subparsers) -> None:
         "has converged; never: only predict, let every run go to its own end",
     )
     parser.add_argument("--record", type=Path, metavar="FILE.mcap",
-                        help="record every run message seen and published")
+                        help="record every run message seen and published (replaced if it "
+                        "exists; {time} in the name: the UTC start time, a new file at every "
+                        "start of a service that restarts)")
     parser.add_argument(
         "--viewer",
         default=None,
@@ -110,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     if args.exit_after_runs is not None and args.exit_after_runs < 1:
         raise UsageError(f"--exit-after-runs must be >= 1; got {args.exit_after_runs}")
     if args.record is not None:
-        check_output_path(args.record, "--record")
+        args.record = check_output_path(args.record, "--record")
     stop = threading.Event()
     for signal_number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signal_number, lambda *_: stop.set())
