@@ -1,6 +1,7 @@
 """`flutterscope sim` end to end: recorded samples obey the equations, RunInfo carries the
 exact reference, a Control STOP ends a published run with a finished recording."""
 
+import contextlib
 import re
 import signal
 import subprocess
@@ -47,6 +48,28 @@ def start_published_sim(port, path, run_id, *extra):
          "--zenoh-port", str(port), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
+
+
+@contextlib.contextmanager
+def published_sim(path, run_id, queue, *extra):
+    """A router session with a subscriber to ``run_id``'s samples (FIFO of ``queue``) and a
+    :func:`start_published_sim` process recording to ``path``: (session, subscriber, sim)."""
+    port = free_port()
+    with open_session(role="router", port=port) as session:
+        subscriber = session.declare_subscriber(run_key(run_id, "sample"),
+                                                zenoh.handlers.FifoChannel(queue))
+        try:
+            yield session, subscriber, start_published_sim(port, path, run_id, *extra)
+        finally:
+            subscriber.undeclare()
+
+
+def finished_summary(path):
+    """The summary of the MCAP at ``path``: the strict reader accepts only a finished file."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        return make_reader(stream).get_summary()
 
 
 def arrays(samples, field):
@@ -98,14 +121,9 @@ def test_noise_is_relative_to_the_channel_rms(tmp_path):
 
 
 def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
-    from mcap.reader import make_reader
-
-    port = free_port()
     path = tmp_path / "stopped.mcap"
-    with open_session(role="router", port=port) as session:
-        subscriber = session.declare_subscriber(run_key("stop-me", "sample"),
-                                                zenoh.handlers.FifoChannel(1000))
-        sim = start_published_sim(port, path, "stop-me", "--steps", "50000000")
+    with published_sim(path, "stop-me", 1000, "--steps", "50000000") as (session, subscriber,
+                                                                           sim):
         received = 0
         deadline = time.monotonic() + 60
         while received < 500 and time.monotonic() < deadline:
@@ -117,12 +135,9 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
             subscriber.try_recv()  # keep draining, so the publisher never blocks
             time.sleep(0.0005)
         out, err = sim.communicate(timeout=30)
-        subscriber.undeclare()
     assert sim.returncode == 0, err
     assert "stopped by control" in out
-    with open(path, "rb") as stream:  # finished: the strict reader with summary accepts it
-        summary = make_reader(stream).get_summary()
-    n_samples = summary.statistics.channel_message_counts[2]
+    n_samples = finished_summary(path).statistics.channel_message_counts[2]
     assert 500 <= n_samples < 50_000_000
 
 
@@ -278,15 +293,10 @@ def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_pat
 
 
 def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_path):
-    from mcap.reader import make_reader
-
-    port = free_port()
     path = tmp_path / "interrupted.mcap"
-    with open_session(role="router", port=port) as session:
-        subscriber = session.declare_subscriber(run_key("ctrl-c", "sample"),
-                                                zenoh.handlers.FifoChannel(100_000))
-        # 20000 steps at 2000 steps/s: the interrupt comes inside the first 16384-step chunk
-        sim = start_published_sim(port, path, "ctrl-c", "--steps", "20000", "--pace", "2000")
+    # 20000 steps at 2000 steps/s: the interrupt comes inside the first 16384-step chunk
+    with published_sim(path, "ctrl-c", 100_000, "--steps", "20000", "--pace", "2000") as (
+            _, subscriber, sim):
         received = []
         deadline = time.monotonic() + 60
         while len(received) < 4000 and time.monotonic() < deadline:
@@ -295,15 +305,13 @@ def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_p
         out, err = sim.communicate(timeout=30)
         while (sample := subscriber.try_recv()) is not None:
             received.append(pb.Sample.FromString(sample.payload.to_bytes()).step)
-        subscriber.undeclare()
     assert sim.returncode == 130, err
     n_published = len(received)
     assert received == list(range(n_published))
     assert 4000 <= n_published < 16384
     assert err == (f"flutterscope sim: interrupted at step {n_published}; recorded "
                    f"{n_published} samples to {path}\n")
-    with open(path, "rb") as stream:  # finished: the strict reader with summary accepts it
-        assert make_reader(stream).get_summary() is not None
+    assert finished_summary(path) is not None
     steps = [m.message.step for m in read_recording(path) if m.channel == "sample"]
     assert steps == list(range(n_published))
 
