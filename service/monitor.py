@@ -87,7 +87,7 @@ class _Window:
     highest estimate."""
 
     def __init__(self) -> None:
-        self.entries: deque[tuple[int, int, float]] = deque()  # (index, samples, estimate)
+        self.entries: deque[tuple[int, int]] = deque()  # (index, samples)
         self._lowest: deque[tuple[int, float]] = deque()  # increasing: the minimum first
         self._highest: deque[tuple[int, float]] = deque()  # decreasing: the maximum first
         self._count = 0
@@ -103,7 +103,7 @@ class _Window:
     def append(self, samples: int, estimate: float) -> None:
         index = self._count
         self._count += 1
-        self.entries.append((index, samples, estimate))
+        self.entries.append((index, samples))
         while self._lowest and self._lowest[-1][1] >= estimate:
             self._lowest.pop()
         self._lowest.append((index, estimate))
@@ -175,11 +175,10 @@ class ConvergenceMonitor:
     def restart(self) -> ConvergenceMonitor:
         """Forget the window, keep a declared convergence: the identification restarted
         within the run (across a gap), and ``samples`` count from 0 again."""
-        # the precise predictions since the last one that was not, and that one's samples
-        # and step
+        # the precise predictions since the last one that was not, and that one's
+        # (samples, step)
         self._precise = _Window()
-        self._imprecise_at = -1
-        self._imprecise_step: int | None = None
+        self._last_imprecise: tuple[int, int] = (-1, -1)
         self._samples = 0
         return self
 
@@ -235,8 +234,8 @@ class ConvergenceMonitor:
             why = "wider than the tolerance"
         elif n_window < self.window:
             why = f"{n_window} of {self.window} precise predictions in a row"
-        elif self._imprecise_at > since:
-            why = (f"the prediction at step {self._imprecise_step}, in the last "
+        elif self._last_imprecise[0] > since:
+            why = (f"the prediction at step {self._last_imprecise[1]}, in the last "
                    f"{100 * self.window_fraction:.3g} % of the samples, was not precise")
         elif not window_converged(
             # the band of (2) holds for every estimate when it holds for the extremes
@@ -261,21 +260,15 @@ class ConvergenceMonitor:
         return self
 
     def _check_samples(self, samples: int) -> int:
-        """``samples`` as an int: an integer (not a bool) no less than the last one's."""
-        name = "ConvergenceMonitor.update: samples"
-        minimum = self._samples
-        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or (
-                samples < minimum):
-            raise ValueError(f"{name}: expected an integer >= {minimum} (the samples of the "
-                             f"last prediction since reset()); found {samples!r}")
-        self._samples = int(samples)
+        """``samples`` as an int: an integer no less than the last prediction's."""
+        self._samples = validate_count(samples, "ConvergenceMonitor.update: samples",
+                                       minimum=self._samples)
         return self._samples
 
     def _imprecise(self, step: int, samples: int, reason: str | None = None) -> None:
         """A prediction that cannot be in a converged window: none before it counts."""
         self._precise.clear()
-        self._imprecise_at = samples
-        self._imprecise_step = int(step)
+        self._last_imprecise = (samples, int(step))
         if reason is not None:
             self.reason_ = reason
 

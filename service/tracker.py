@@ -337,7 +337,8 @@ class RunTracker:
         grid_max_ratio = validate_number(grid_max_ratio, "grid_max_ratio",
                                          "[-] (times the run's dynamic pressure)")
         check_model(model)
-        # the analyses' once-per-process warnings (model.flutter.warn_once): once per run
+        # the analyses' once-per-process warnings (model.flutter.warn_once) warn again
+        # whenever a run starts in this process (also for the runs still going)
         rearm_warnings()
         self.fixed_lags = check_fixed_lags(fixed_lags, model)
         self.prefilter = check_prefilter(prefilter, model)

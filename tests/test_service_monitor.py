@@ -232,7 +232,7 @@ def test_the_samples_must_be_a_count_that_does_not_go_back():
     monitor = ConvergenceMonitor().reset()
     monitor.update(500, 100.0, (99.5, 100.5), identifiable=True, samples=500)
     with pytest.raises(ValueError, match=r"ConvergenceMonitor.update: samples: expected an "
-                                         r"integer >= 500 .*; found 400"):
+                                         r"integer >= 500; found 400"):
         monitor.update(400, 100.0, (99.5, 100.5), identifiable=True, samples=400)
     with pytest.raises(ValueError, match=r"samples: .* found None"):
         monitor.update(600, 100.0, (99.5, 100.5), identifiable=True, samples=None)

@@ -59,7 +59,7 @@ def assess_information(
     *,
     prior_weight: np.ndarray,
     tolerance: float,
-    singular_cause: Callable[[np.ndarray], str] | None = None,
+    singular_cause: Callable[[np.ndarray], str],
 ) -> Identifiability:
     """Rank and conditioning of the information matrix of a recursive fit.
 
@@ -77,7 +77,7 @@ def assess_information(
         ``lambda^n delta``: the prior's remaining share of the information.
     tolerance : float
         Smallest acceptable reciprocal condition of the scaled information [-].
-    singular_cause : callable, optional
+    singular_cause : callable
         ``singular_cause(data_information) -> str``: a model's own explanation of a
         singular information (e.g. a relation its samples obey), '' when it has none; the
         reason then names free decay.
@@ -116,7 +116,7 @@ def assess_information(
             f"information matrix numerically singular: the data span {rank} of "
             f"{n_parameters} regressor directions (reciprocal condition "
             f"{reciprocal_condition:.1e} < {tolerance:.0e}); "
-            f"{(singular_cause and singular_cause(information)) or FREE_DECAY}",
+            f"{singular_cause(information) or FREE_DECAY}",
             reciprocal_condition,
             rank,
             n_parameters,
