@@ -112,10 +112,9 @@ class AnalysisResult:
     def _diagram_points(self) -> list[dict]:
         """The final prediction's diagram, one entry per dynamic pressure of its grid."""
         final = self.final
-        grid = final.dynamic_pressure
-        velocity = np.full_like(grid, self.run.condition.velocity)
-        return diagram_points(velocity, 2.0 * grid / velocity**2, grid, final.frequency,
-                              final.damping_ratio,
+        diagram = final.diagram(self.run.condition.velocity)
+        return diagram_points(diagram.velocity, diagram.density, diagram.dynamic_pressure,
+                              diagram.frequency, diagram.damping_ratio,
                               (final.damping_ratio_low, final.damping_ratio_high))
 
 

@@ -26,9 +26,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 import numpy as np  # noqa: E402
-from flutterscope.model.flutter import FlutterDiagram, FlutterPoint  # noqa: E402
+from flutterscope.model.flutter import FlutterDiagram  # noqa: E402
 from flutterscope.model.rfa import RationalFit  # noqa: E402
-from flutterscope.model.statespace import modal_eigenvalue  # noqa: E402
 
 if TYPE_CHECKING:
     from flutterscope.tracker import PredictionRecord, RunDescription
@@ -139,21 +138,8 @@ def plot_predicted_diagram(record: PredictionRecord, run: RunDescription,
         exact flutter dynamic pressure).
     path : str or Path
     """
-    velocity = run.condition.velocity
-    flutter = None
-    if record.flutter_dynamic_pressure is not None:
-        flutter = FlutterPoint(
-            dynamic_pressure=record.flutter_dynamic_pressure, velocity=velocity,
-            density=2 * record.flutter_dynamic_pressure / velocity**2,
-            frequency=record.flutter_frequency, mode=record.flutter_mode,
-        )
-    diagram = FlutterDiagram(
-        velocity=np.full_like(record.dynamic_pressure, velocity),
-        density=2 * record.dynamic_pressure / velocity**2,
-        dynamic_pressure=record.dynamic_pressure,
-        eigenvalue=modal_eigenvalue(record.frequency, record.damping_ratio),
-        frequency=record.frequency, damping_ratio=record.damping_ratio, flutter=flutter,
-    )
+    diagram = record.diagram(run.condition.velocity)
+    flutter = diagram.flutter
     marks = [(run.condition.dynamic_pressure, "the run")]
     exact = run.reference_flutter_dynamic_pressure
     answer = ("no flutter crossing in the prediction range" if flutter is None

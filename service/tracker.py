@@ -26,7 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
-from flutterscope.model.flutter import rearm_warnings, structural_eigenvalues
+from flutterscope.model.flutter import (
+    FlutterDiagram,
+    FlutterPoint,
+    rearm_warnings,
+    structural_eigenvalues,
+)
 from flutterscope.model.statespace import (
     modal_eigenvalue,
     modal_properties,
@@ -268,6 +273,22 @@ class PredictionRecord:
     identifiable: bool
     converged: bool
     reason: str
+
+    def diagram(self, velocity: float) -> FlutterDiagram:
+        """The predicted flutter diagram on its grid, swept in density at the run's
+        ``velocity`` [m/s] (what :func:`~flutterscope.ident.prediction.predict` closed)."""
+        density = 2.0 * self.dynamic_pressure / velocity**2
+        flutter = None if self.flutter_dynamic_pressure is None else FlutterPoint(
+            dynamic_pressure=self.flutter_dynamic_pressure, velocity=velocity,
+            density=2.0 * self.flutter_dynamic_pressure / velocity**2,
+            frequency=self.flutter_frequency, mode=self.flutter_mode,
+        )
+        return FlutterDiagram(
+            velocity=np.full_like(self.dynamic_pressure, velocity), density=density,
+            dynamic_pressure=self.dynamic_pressure,
+            eigenvalue=modal_eigenvalue(self.frequency, self.damping_ratio),
+            frequency=self.frequency, damping_ratio=self.damping_ratio, flutter=flutter,
+        )
 
 
 class RunTracker:
