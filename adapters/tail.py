@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import logging
-import math
 import os
 from collections import deque
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 from flutterscope.adapters.tailmap import ColumnRef, FileSpec, TailMap, TailMapError
+from flutterscope.model.statespace import validate_number
 
 logger = logging.getLogger(__name__)
 
@@ -277,9 +277,7 @@ class StepNumbers:
     """
 
     def __init__(self, dt: float):
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt: expected a finite number > 0 [s]; found {dt!r}")
-        self.dt = dt
+        self.dt = validate_number(dt, "dt", "[s]")
         self.n_missing = 0
         self.n_gaps = 0
         self._last: tuple[int, float] | None = None

@@ -552,8 +552,7 @@ class WatchService:
             self._emit(run_id, run, [final])  # the prediction from every sample of the run
         if final is not None:
             self._draw_prediction(run_id, final, final=True)
-        for publisher in run.publishers.values():
-            publisher.undeclare()
+        _release(run)
         self.validator.forget(run_id)
         self.finished[run_id] = run.tracker
         logger.info("run %r left after %d samples", run_id, run.tracker.n_samples_)
@@ -565,8 +564,7 @@ class WatchService:
                        type(error).__name__, error)
         run = self.runs.pop(run_id, None)
         if run is not None:
-            for publisher in run.publishers.values():
-                publisher.undeclare()
+            _release(run)
         self._held.pop(run_id, None)
         self.dropped[run_id] = f"{what} failed: {type(error).__name__}: {error}"
 
@@ -693,3 +691,10 @@ class WatchService:
         publisher.put(payload)
         if self.recorder is not None:
             self.recorder.write(run_key(run.info.run_id, channel), payload)
+
+
+def _release(run) -> None:
+    """Undeclare the publishers the service declared for ``run`` (its estimates, predictions
+    and control), when it leaves or is dropped."""
+    for publisher in run.publishers.values():
+        publisher.undeclare()

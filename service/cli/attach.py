@@ -313,7 +313,7 @@ class _TailSource(_FollowedSource):
         # leaves it out, is the median spacing of the first steps (they stay in `rows`), so
         # that one irregular first interval (a restart, a lost row) does not set it.
         needed = 1 if "dt" in run else 2
-        taken = rows.peek(needed if "dt" in run else DT_ROWS)
+        taken = rows.peek(1 if "dt" in run else DT_ROWS)
         if len(taken) < needed:
             self._no_steps(len(taken), needed)
         if "dt" not in run:
