@@ -2,9 +2,10 @@
 
 Two truth systems, simulated exactly, 40 samples per period of the fastest mode at the
 run's dynamic pressure, with 1 % Gaussian noise on every channel and without noise (as a
-flow solver's own output), five realizations (median reported). Errors are absolute relative
-errors of the flutter dynamic pressure where the approach stopped; where it never got within
-1 % ("never"), at the end of the run (20 or 60 slowest periods) or of the failed search.
+flow solver's own output), ``N_REALIZATIONS`` (10) realizations (median reported). Errors
+are absolute relative errors of the flutter dynamic pressure where the approach stopped;
+where it never got within 1 % ("never"), at the end of the run (20 or 60 slowest periods) or
+of the failed search.
 
 - ``jones``: the Jones typical section (2 modes, exact Roger aerodynamics, 2 lags).
 - ``bah``: four elastic modes of the BAH wing (2.45-14.5 Hz) with a Roger fit of its Nastran
@@ -445,7 +446,6 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
             f"every {cadence}: {FIXED_PERIODS} periods "
             f"{ratio_text(steps['b_periods'], steps[f'a_monitor_{cadence}'])}, grown runs "
             f"{ratio_text(steps['b_adaptive'], steps[f'a_monitor_{cadence}'])}"
-            + false_stops(table[f"a_monitor_{cadence}"])
             for cadence in MONITOR_CADENCES
         )
         print(f"- {100 * case.noise:g} % noise, ratio (b) / (a): oracles "

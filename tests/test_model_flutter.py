@@ -221,12 +221,15 @@ def test_ambiguous_tracking_warns_once_per_process_with_each_step_at_debug(caplo
     records = [r for r in caplog.records if r.name == "flutterscope.model.flutter"]
     warnings = [r for r in records if r.levelno >= logging.WARNING]
     assert len(warnings) == 1
-    assert "stayed ambiguous at 6 steps halved 6 times, in a 41-point sweep" in (
-        warnings[0].getMessage())
+    # each coalescence sits on a grid point (density 2 q): the step into it and the step
+    # out of it are ambiguous
+    ambiguous = 2 * len(pairs)
+    assert (f"stayed ambiguous at {ambiguous} steps halved {MAX_STEP_HALVINGS} times, in a "
+            f"{density.size}-point sweep") in warnings[0].getMessage()
     summaries = [r for r in records if "stayed ambiguous" in r.getMessage()]
     assert [r.levelno for r in summaries] == [logging.WARNING, logging.DEBUG, logging.DEBUG]
     steps = [r for r in records if r.getMessage().startswith("mode tracking ambiguous")]
-    assert len(steps) == 3 * 6 and all(r.levelno == logging.DEBUG for r in steps)
+    assert len(steps) == 3 * ambiguous and all(r.levelno == logging.DEBUG for r in steps)
     # Each ambiguous step is at a coalescence: within one halved step of density 2 q.
     finest = (density[1] - density[0]) / 2**MAX_STEP_HALVINGS
     for record in steps:

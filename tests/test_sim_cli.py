@@ -324,11 +324,16 @@ def test_a_sim_above_flutter_records_up_to_where_it_diverged_and_says_so(tmp_pat
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.06", "--steps", "100000",
                  "--record", str(path), "--run-id", "above"]) == 1
     err = capsys.readouterr().err
+    (info,) = [m.message for m in read_recording(path) if m.channel == "info"]
+    reference = info.reference_flutter_dynamic_pressure
+    assert 0 < reference < 0.06  # the premise: the run is above flutter
     match = re.fullmatch(
-        r"flutterscope sim: the response diverged at step (\d+) \(a value beyond 1e\+50\): "
+        r"flutterscope sim: the response diverged at step (\d+) \(a value beyond "
+        + re.escape(f"{DIVERGENCE_LIMIT:g}") + r"\): "
         r"the system is unstable at this dynamic pressure \(above its flutter boundary, or "
         r"driven past it by a softening nonlinearity\); run "
-        r"at 0.06 Pa, reference flutter 0.0389\d* Pa; recorded steps 0..(\d+) to (.*)\n", err)
+        r"at 0.06 Pa, reference flutter " + re.escape(f"{reference:g}")
+        + r"\d* Pa; recorded steps 0..(\d+) to (.*)\n", err)
     assert match, err
     step = int(match[1])
     assert int(match[2]) == step - 1 and match[3] == str(path)

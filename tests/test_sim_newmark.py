@@ -205,7 +205,8 @@ def test_a_diverging_nonlinear_run_stops_without_a_newton_warning_per_step(caplo
     assert step < 20_000 and np.abs(raised.value.trajectory.q).max() <= DIVERGENCE_LIMIT
     warned_at = [int(r.getMessage().split("at step ")[1].split()[0]) for r in caplog.records
                  if r.getMessage().startswith("Newton did not converge")]
-    assert max(warned_at, default=0) <= step  # none for the steps after the divergence
+    assert warned_at  # Newton does struggle before the divergence ...
+    assert max(warned_at) <= step  # ... and says nothing for the steps after it
 
 
 def test_bad_inputs_name_the_field():
