@@ -121,6 +121,16 @@ class Observer:
         self.subscriber.undeclare()
 
 
+def wait_until(condition, timeout: float = 10.0, poll: float = 0.005) -> bool:
+    """Poll ``condition`` until it holds (True) or ``timeout`` [s] passes (False)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(poll)
+    return True
+
+
 def serve_until(service, done, timeout=90.0):
     deadline = time.monotonic() + timeout
     service.run(threading.Event(), until=lambda: done() or time.monotonic() > deadline)

@@ -6,12 +6,11 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 
 from flutterscope.recorder import record
 from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.wire.session import free_port, open_session
-from service_runs import Observer, PublishedRun, jones_run
+from service_runs import Observer, PublishedRun, jones_run, wait_until
 
 SERVICE = "import sys; from flutterscope.cli import main; sys.exit(main())"
 
@@ -28,10 +27,7 @@ def start_service(port, recording):
 def wait_for(condition, timeout, what):
     """Poll ``condition`` until it holds; the timeout only bounds a failure (generous: the
     conditions count samples and messages, so a loaded machine only makes them later)."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.05)
+    assert wait_until(condition, timeout, poll=0.05), f"timed out waiting for {what}"
 
 
 def recorded_steps(path):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import zenoh
@@ -11,6 +9,7 @@ from flutterscope.adapters.solver import SolverRun, run_info
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.keys import alive_key, run_key
 from flutterscope.wire.session import free_port, open_session
+from service_runs import wait_until
 
 N_STEPS = 300
 
@@ -37,14 +36,6 @@ def router():
     with open_session(role="router", port=port) as session:
         yield session, port
 
-
-def wait_until(condition, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
 
 
 def test_a_solver_loop_publishes_every_step_in_order_with_its_arrays(router):

@@ -13,6 +13,7 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode, make_sample
 from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, alive_key, run_key, validate_run_id
 from flutterscope.wire.session import free_port, open_session
+from service_runs import wait_until
 
 
 def run_info(run_id="pub1"):
@@ -99,12 +100,8 @@ def test_an_invalid_run_info_is_refused_before_opening_anything():
 def wait_for_token(session, run_id, timeout=10.0):
     """Until the router holds the run's liveliness token (a client's declarations reach it a
     moment after the publisher opens)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if list(session.liveliness().get(alive_key(run_id), timeout=2)):
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"the token of run {run_id!r} never reached the router")
+    assert wait_until(lambda: list(session.liveliness().get(alive_key(run_id), timeout=2)),
+                      timeout, poll=0.01), f"the token of run {run_id!r} never reached the router"
 
 
 def test_a_second_publisher_of_a_live_run_id_is_refused_naming_the_id_and_the_option(router):
