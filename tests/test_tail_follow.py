@@ -42,19 +42,22 @@ def su2_row(step: int, inner: int, time: float, q, force) -> str:
     return ",".join(f"{value:>14}" for value in values) + "\n"
 
 
-def su2_history(path, q, force, n_steps: int):
-    """An SU2 history file of ``n_steps`` converged rows, ``q(step)`` at t = 0.01 (step + 1)."""
+def su2_history(path, q, force, n_steps: int, times=None):
+    """An SU2 history file of ``n_steps`` converged rows, ``q(step)`` at ``times[step]``
+    (default t = 0.01 (step + 1))."""
     with open(path, "w") as stream:
         stream.write(SU2_HEADER)
         for step in range(n_steps):
-            stream.write(su2_row(step, 0, 0.01 * (step + 1), q(step), force))
+            time = 0.01 * (step + 1) if times is None else times[step]
+            stream.write(su2_row(step, 0, time, q(step), force))
     return path
 
 
-def map_file(path, head: str):
-    """A TOML map: ``head`` (preset, columns, scales ...) and the RUN and STRUCTURE tables."""
+def map_file(path, head: str, **run):
+    """A TOML map: ``head`` (preset, columns, scales ...) and the RUN (with ``run``'s keys
+    replaced) and STRUCTURE tables."""
     tables = "".join(f"[{name}]\n" + "".join(f"{key} = {value!r}\n" for key, value in table.items())
-                     for name, table in (("run", RUN), ("structure", STRUCTURE)))
+                     for name, table in (("run", {**RUN, **run}), ("structure", STRUCTURE)))
     path.write_text(textwrap.dedent(head) + tables.replace("'", '"'))
     return path
 
@@ -308,9 +311,7 @@ def test_many_lost_rows_log_a_few_gaps_and_count_all(caplog):
 def test_an_inconsistent_flight_condition_is_a_usage_error_before_anything_opens(
         tmp_path, capsys, monkeypatch, outputs):
     monkeypatch.chdir(tmp_path)
-    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\n')
-    map_path.write_text(map_path.read_text().replace("dynamic_pressure = 1000.0",
-                                                     "dynamic_pressure = 1200.0"))
+    map_file(tmp_path / "map.toml", 'preset = "su2"\n', dynamic_pressure=1200.0)
     # no history file yet and port 0 (refused by any session): the map is checked first
     assert main(["attach", "tail", "history.csv", "--map", "map.toml", "--idle-timeout", "2",
                  *outputs]) == 2
@@ -388,12 +389,9 @@ def test_a_file_too_short_to_give_dt_says_so_and_how_to_give_it(tmp_path, capsys
 def test_dt_from_the_files_is_the_median_spacing_of_the_first_steps(tmp_path, capsys):
     # the first rows the sampler yields (the first two only start the derived rate) are
     # 0.05 s apart, then 0.01 s (four rows lost): dt 0.01 s, one gap of 4 steps
-    path = tmp_path / "history.csv"
     times = [0.0, 0.01, 0.02, *np.round(0.07 + 0.01 * np.arange(10), 10)]
-    with open(path, "w") as stream:
-        stream.write(SU2_HEADER)
-        for step, time in enumerate(times):
-            stream.write(su2_row(step, 0, time, (0.001 * step, 0.0), (0.5, 0.1)))
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.001 * step, 0.0), (0.5, 0.1),
+                       len(times), times)
     map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
     recording = tmp_path / "run.mcap"
     assert main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.3",
