@@ -36,6 +36,7 @@ from flutterscope.viewer_sinks import (
     ViewerTarget,
     grpc_url,
     start_viewer_process,
+    stop_process,
 )
 from flutterscope.wire.session import free_port
 
@@ -135,12 +136,7 @@ class LiveView:
             self.stream.disconnect()
             self.stream = None
         for process in self.serving:
-            process.terminate()
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:  # it ignored SIGTERM: do not leave it running
-                process.kill()
-                process.wait()
+            stop_process(process, timeout=10.0)
         self.serving.clear()
 
     # ---------------------------------------------------------------- runs and blueprint

@@ -1,4 +1,5 @@
-"""Where the live view goes: the ``--viewer`` targets and the viewer processes.
+"""Where the live view goes: the ``--viewer`` targets and the viewer processes (started
+here, ended by :func:`stop_process`, which also ends the solvers ``attach`` starts).
 
 ``spawn`` starts the viewer binary bundled with rerun-sdk (not the ``rerun`` Python wrapper,
 whose termination would leave the real server running) on 127.0.0.1; ``serve`` starts that
@@ -93,6 +94,18 @@ def start_viewer_process(kind: str, port: int, *, timeout: float = 15.0) -> subp
             time.sleep(0.05)
     process.terminate()
     raise TimeoutError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout} s")
+
+
+def stop_process(process: subprocess.Popen, timeout: float) -> None:
+    """End ``process`` and reap it: SIGTERM, up to ``timeout`` [s] for it to exit, then
+    SIGKILL (one that ignores SIGTERM must not outlive the process that started it).
+    Nothing is sent to a process that has ended already."""
+    process.terminate()
+    try:
+        process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
 
 
 def grpc_url(port: int) -> str:

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from flutterscope.cli import UsageError
+from flutterscope.viewer_sinks import stop_process
 
 logger = logging.getLogger(__name__)
 
@@ -175,12 +176,7 @@ def end_solver(source, wait: float = SOLVER_STOP_WAIT) -> None:
     try:
         process.wait(timeout=wait)
     except subprocess.TimeoutExpired:
-        process.terminate()
-        try:
-            process.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop_process(process, timeout=10.0)
 
 
 class _FollowedSource:
