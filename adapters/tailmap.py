@@ -39,13 +39,13 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from flutterscope.ident.data import CONDITION_FIELDS
 
 CHANNELS = ("q", "qdot", "qddot", "force")
 REQUIRED_CHANNELS = ("q", "force")
 FORMATS = ("whitespace", "csv")
 ROWS_PER_STEP = ("one", "last")
-RUN_SCALARS = ("dynamic_pressure", "velocity", "density", "reference_length")
-RUN_NUMBERS = (*RUN_SCALARS, "dt", "mach")
+RUN_NUMBERS = (*CONDITION_FIELDS, "dt", "mach")
 RUN_TEXTS = ("run_id", "source", "model_name", "description")
 RUN_KEYS = ("modes", *RUN_NUMBERS, *RUN_TEXTS)
 # Fields of [run] that the command line or the files may supply instead of the map: the
@@ -348,7 +348,7 @@ def _run(document: dict, n_modes: int) -> dict:
     unknown = set(run) - set(RUN_KEYS)
     if unknown:
         raise TailMapError(f"run: unknown keys {sorted(unknown)}; allowed {sorted(RUN_KEYS)}")
-    for name in RUN_SCALARS:
+    for name in CONDITION_FIELDS:
         if name not in run:
             raise TailMapError(f"run.{name}: required, but the map does not give it")
     for name in RUN_NUMBERS:

@@ -28,7 +28,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
-from flutterscope.ident.data import RunCondition
+from flutterscope.ident.data import CONDITION_FIELDS, RunCondition
 from flutterscope.model.statespace import validate_number
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.keys import MESSAGE_TYPES, RUN_PREFIX, parse_run_key, validate_run_id
@@ -47,9 +47,6 @@ REJECTION_REASONS = (
     "step_not_increasing",  # step repeats or goes backwards
     "invalid_control",  # unknown Control action
 )
-#: The flight condition of a RunInfo. All four 0 (proto3's default: not set) is a run
-#: without one, which is recorded but cannot be identified.
-CONDITION_FIELDS = ("dynamic_pressure", "velocity", "density", "reference_length")
 # Log the first few rejections of each reason in full, then only every n-th, so that a
 # misbehaving source cannot flood the log.
 _LOG_FIRST = 5
