@@ -69,6 +69,13 @@ def refuse_a_live_run_id(session, run_id: str) -> None:
         )
 
 
+def utc_stamp() -> str:
+    """The UTC time now to the second, e.g. ``20261214T084909Z`` (ISO 8601 basic format):
+    the time in run ids and in recordings' ``{time}`` names; in this form its text order
+    is its time order."""
+    return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+
+
 def default_run_id(prefix: str) -> str:
     """``<prefix>-<UTC time>-<6 hex digits>``, e.g. ``sim-20261214T084909Z-3fa9c1``.
 
@@ -81,8 +88,7 @@ def default_run_id(prefix: str) -> str:
         ``prefix`` would make an id that is not one key chunk
         (:func:`flutterscope.wire.keys.validate_run_id`).
     """
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    return validate_run_id(f"{prefix}-{stamp}-{secrets.token_hex(3)}")
+    return validate_run_id(f"{prefix}-{utc_stamp()}-{secrets.token_hex(3)}")
 
 
 class RunPublisher:

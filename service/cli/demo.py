@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
-import time
 from pathlib import Path
 
 from flutterscope.cli import UsageError
@@ -54,6 +53,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
+    from flutterscope.adapters.publisher import utc_stamp
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
     from flutterscope.model.analysis import flutter_analysis
     from flutterscope.model.cases import build_case
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
                           run_id="probe")
     exact_flutter = probe.info.reference_flutter_dynamic_pressure
     pk = flutter_analysis(model, method="pk", sweep="density").flutter
-    run_id = time.strftime("demo-%Y%m%dT%H%M%SZ", time.gmtime())
+    run_id = f"demo-{utc_stamp()}"
     simulation = SimulationRun(
         model, aerodynamics,
         SimulationSettings(dynamic_pressure=args.fraction * exact_flutter,

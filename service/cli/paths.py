@@ -4,7 +4,6 @@ that a bad path costs a one-line usage error instead of a traceback after minute
 from __future__ import annotations
 
 import contextlib
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -39,7 +38,9 @@ def check_output_path(path: str | Path, option: str) -> Path:
     option : str
         The option that gave it, e.g. ``'--record'``, named in the message.
     """
-    path = Path(str(path).replace(TIME_FIELD, time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())))
+    from flutterscope.adapters.publisher import utc_stamp  # protobuf: not at --help time
+
+    path = Path(str(path).replace(TIME_FIELD, utc_stamp()))
     if path.is_dir():
         raise UsageError(f"{option} {str(path)!r}: expected a file name; found a folder")
     if not path.parent.is_dir():
