@@ -53,7 +53,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-    from flutterscope.adapters.publisher import utc_stamp
+    from flutterscope.adapters.publisher import default_run_id
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
     from flutterscope.model.analysis import flutter_analysis
     from flutterscope.model.cases import build_case
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
                           run_id="probe")
     exact_flutter = probe.info.reference_flutter_dynamic_pressure
     pk = flutter_analysis(model, method="pk", sweep="density").flutter
-    run_id = f"demo-{utc_stamp()}"
+    run_id = default_run_id("demo")  # two demos started in one second are two runs
     simulation = SimulationRun(
         model, aerodynamics,
         SimulationSettings(dynamic_pressure=args.fraction * exact_flutter,
