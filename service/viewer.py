@@ -315,13 +315,14 @@ class LiveView:
         ):
             return
         run.last_prediction_wall_time = now
-        for panel, values, band, flutter_value in (
-            ("damping", np.asarray(damping_ratio), damping_band, 0.0),
-            ("frequency", np.asarray(frequency), None, flutter_frequency),
+        # Only the damping panel has a band (an entity the frequency panel never draws).
+        for panel, values, band, has_band, flutter_value in (
+            ("damping", np.asarray(damping_ratio), damping_band, True, 0.0),
+            ("frequency", np.asarray(frequency), None, False, flutter_frequency),
         ):
             self._draw_diagram(
                 f"{root}/diagram/{panel}", run, np.asarray(dynamic_pressure), values,
-                flutter_dynamic_pressure, flutter_value, band,
+                flutter_dynamic_pressure, flutter_value, band, has_band=has_band,
             )
 
     def _set_time(self, step: int, time_s: float) -> None:
@@ -337,10 +338,13 @@ class LiveView:
         flutter_q: float | None,
         flutter_value: float | None,
         band: tuple[np.ndarray, np.ndarray] | None,
+        *,
+        has_band: bool,
     ) -> None:
         """One panel of the diagram on its own canvas: ``values`` (n_points, n_modes) over
         ``grid`` [Pa], the band's edges (each like ``values``) beside them, the run's
-        dynamic pressure and the flutter point."""
+        dynamic pressure and the flutter point. A panel that ``has_band`` clears the band
+        of an earlier prediction when this one has none; another logs no band entity."""
         band = None if band is None or np.size(band[0]) == 0 else np.asarray(band)
         shown = values if band is None else np.concatenate([values[None], band])
         finite = shown[np.isfinite(shown)]
@@ -368,7 +372,7 @@ class LiveView:
                     colors=colours * 2, radii=0.1,
                 ),
             )
-        else:
+        elif has_band:
             self.stream.log(f"{path}/band", rr.Clear(recursive=False))
         axes, labels, label_positions = to_canvas.axes(
             "dynamic pressure [Pa]",
