@@ -10,13 +10,13 @@ STAMP = re.compile(r"\d{8}T\d{6}Z")
 
 
 def parsed(stamp: str) -> dt.datetime:
-    return dt.datetime.strptime(stamp, "%Y%m%dT%H%M%SZ").replace(tzinfo=dt.timezone.utc)
+    return dt.datetime.strptime(stamp, "%Y%m%dT%H%M%SZ").replace(tzinfo=dt.UTC)
 
 
 def test_the_stamp_is_the_utc_time_now_to_the_second():
-    before = dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
+    before = dt.datetime.now(dt.UTC).replace(microsecond=0)
     stamp = utc_stamp()
-    after = dt.datetime.now(dt.timezone.utc)
+    after = dt.datetime.now(dt.UTC)
     assert STAMP.fullmatch(stamp)
     assert before <= parsed(stamp) <= after  # UTC, not local time
 
