@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 from flutterscope.adapters.publisher import RunPublisher
@@ -18,7 +21,12 @@ from flutterscope.adapters.simulation import NewmarkSimulation, Trajectory, defa
 from flutterscope.adapters.simulation_run import stream_run
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import decode
+from flutterscope.wire.keys import alive_key
+from flutterscope.wire.session import free_port, open_session
 from ident_simulation import typical_section
+
+if TYPE_CHECKING:
+    import zenoh
 
 MODES = ("plunge", "pitch")
 
@@ -135,3 +143,38 @@ def serve_until(service, done, timeout=90.0):
     deadline = time.monotonic() + timeout
     service.run(threading.Event(), until=lambda: done() or time.monotonic() > deadline)
     assert done(), "the service did not finish in time"
+
+
+def one_mode_run_info(run_id: str) -> pb.RunInfo:
+    """The smallest valid RunInfo: one mode, no aerodynamics."""
+    return pb.RunInfo(run_id=run_id, modes=["a"], dt=0.1, mass=[1.0], damping=[0.0],
+                      stiffness=[4.0])
+
+
+def wait_for_token(session, run_id: str, timeout: float = 10.0) -> None:
+    """Until the router ``session`` holds the run's liveliness token (a client's declarations
+    reach it a moment after the publisher opens)."""
+    assert wait_until(lambda: list(session.liveliness().get(alive_key(run_id), timeout=2)),
+                      timeout, poll=0.01), f"the token of run {run_id!r} never reached the router"
+
+
+@contextmanager
+def live_run_id(run_id: str) -> Iterator[tuple[zenoh.Session, int]]:
+    """A router on a free loopback port and a client RunPublisher of ``run_id`` whose token
+    the router already holds: ``(router session, port)``. Another run under ``run_id`` that
+    connects to the port is refused (:func:`run_id_in_use`)."""
+    port = free_port()
+    with open_session(role="router", port=port) as session, \
+            RunPublisher(one_mode_run_info(run_id), role="client", port=port,
+                         wait_for_subscriber=0):
+        wait_for_token(session, run_id)
+        yield session, port
+
+
+def run_id_in_use(run_id: str) -> str:
+    """What a run is told when ``run_id`` is live (RunIdInUse), written out here, not
+    taken from the publisher."""
+    return (f"run id {run_id!r} is already live on the network (its liveliness token "
+            f"flutterscope/alive/run/{run_id} exists): another run is publishing under it; "
+            "give this run another id (--run-id), or retry in a few seconds if that run has "
+            "just ended")

@@ -21,6 +21,7 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode, matrix
 from flutterscope.wire.keys import run_key
 from flutterscope.wire.session import free_port, open_session
+from service_runs import live_run_id, run_id_in_use
 
 FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
 
@@ -272,23 +273,12 @@ def test_two_sims_started_in_one_second_get_different_default_run_ids(tmp_path):
 
 
 def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_path, capsys):
-    from flutterscope.adapters.publisher import RunPublisher
-
-    port = free_port()
     path = tmp_path / "refused.mcap"
-    live = pb.RunInfo(run_id="taken", modes=["a"], dt=0.1, mass=[1.0], damping=[0.0],
-                      stiffness=[4.0])
-    with open_session(role="router", port=port) as session, \
-            RunPublisher(live, session=session, wait_for_subscriber=0):
+    with live_run_id("taken") as (_, port):
         assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "5",
                      "--publish", "--record", str(path), "--run-id", "taken",
                      "--zenoh-role", "client", "--zenoh-port", str(port)]) == 2
-    assert capsys.readouterr().err == (
-        "flutterscope sim: error: run id 'taken' is already live on the network (its "
-        "liveliness token flutterscope/alive/run/taken exists): another run is publishing "
-        "under it; give this run another id (--run-id), or retry in a few seconds if that run "
-        "has just ended\n"
-    )
+    assert capsys.readouterr().err == f"flutterscope sim: error: {run_id_in_use('taken')}\n"
     assert not path.exists()
 
 

@@ -14,6 +14,7 @@ from flutterscope.adapters.tailmap import FileSpec, TailMapError, tail_map_from_
 from flutterscope.cli import build_parser, main
 from flutterscope.recording import read_recording, summarize_recording
 from flutterscope.wire.session import free_port
+from service_runs import live_run_id, run_id_in_use
 
 STRUCTURE = {
     "mass": [[2.0, 0.0], [0.0, 0.5]],
@@ -445,19 +446,11 @@ def test_a_tail_run_says_it_comes_from_attach_tail_and_which_file(tmp_path):
 
 
 def test_attach_under_a_run_id_already_live_is_a_usage_error(tmp_path, capsys):
-    from flutterscope.adapters.publisher import RunPublisher
-    from flutterscope.wire import flutterscope_pb2 as pb
-    from flutterscope.wire.session import open_session
-
     path = su2_history(tmp_path / "history.csv", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 6)
     map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
-    port = free_port()
-    live = pb.RunInfo(run_id="taken", modes=["a"], dt=0.1, mass=[1.0], damping=[0.0],
-                      stiffness=[4.0])
     earlier = tmp_path / "earlier.mcap"
     earlier.write_bytes(b"an earlier recording")
-    with open_session(role="router", port=port) as session, \
-            RunPublisher(live, session=session, wait_for_subscriber=0):
+    with live_run_id("taken") as (_, port):
         status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout",
                        "0.2", "--publish", "--wait-for-subscriber", "0", "--run-id", "taken",
                        "--record", str(earlier), "--zenoh-role", "client", "--zenoh-port",
@@ -465,7 +458,4 @@ def test_attach_under_a_run_id_already_live_is_a_usage_error(tmp_path, capsys):
     assert status == 2
     assert earlier.read_bytes() == b"an earlier recording"  # refused before it opened
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
-        "flutterscope attach: error: run id 'taken' is already live on the network (its "
-        "liveliness token flutterscope/alive/run/taken exists): another run is publishing "
-        "under it; give this run another id (--run-id), or retry in a few seconds if that run "
-        "has just ended")
+        f"flutterscope attach: error: {run_id_in_use('taken')}")

@@ -13,13 +13,7 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode, make_sample
 from flutterscope.wire.keys import ALL_ALIVE, ALL_RUNS, alive_key, run_key, validate_run_id
 from flutterscope.wire.session import free_port, open_session
-from service_runs import wait_until
-
-
-def run_info(run_id="pub1"):
-    return pb.RunInfo(
-        run_id=run_id, modes=["a"], dt=0.1, mass=[1.0], damping=[0.0], stiffness=[4.0]
-    )
+from service_runs import live_run_id, one_mode_run_info, run_id_in_use, wait_for_token
 
 
 @pytest.fixture
@@ -33,7 +27,8 @@ def test_a_subscriber_gets_info_then_every_sample_in_order(router):
     session, port = router
     subscriber = session.declare_subscriber(ALL_RUNS, zenoh.handlers.FifoChannel(10_000))
     try:
-        with RunPublisher(run_info(), role="client", port=port, wait_for_subscriber=5) as run:
+        with RunPublisher(one_mode_run_info("pub1"), role="client", port=port,
+                          wait_for_subscriber=5) as run:
             assert run.matched
             for step in range(500):
                 run.publish(make_sample(step, 0.1 * step, [float(step)]))
@@ -45,14 +40,14 @@ def test_a_subscriber_gets_info_then_every_sample_in_order(router):
             received.append(accepted)
     finally:
         subscriber.undeclare()
-    assert received[0].channel == "info" and received[0].message == run_info()
+    assert received[0].channel == "info" and received[0].message == one_mode_run_info("pub1")
     assert [item.message.step for item in received[1:]] == list(range(500))
     assert not validator.rejections
 
 
 def test_late_joiner_gets_info_from_the_queryable_and_sees_the_token(router):
     session, port = router
-    with RunPublisher(run_info("late"), role="client", port=port, wait_for_subscriber=0):
+    with RunPublisher(one_mode_run_info("late"), role="client", port=port, wait_for_subscriber=0):
         # The client's queryable and token reach the router a moment after the publisher
         # opens (later under load): ask again until they answer, as the service does.
         deadline = time.monotonic() + 10
@@ -62,7 +57,7 @@ def test_late_joiner_gets_info_from_the_queryable_and_sees_the_token(router):
             tokens = [str(r.ok.key_expr)
                       for r in session.liveliness().get(ALL_ALIVE, timeout=2)]
     assert len(replies) == 1
-    assert pb.RunInfo.FromString(replies[0].ok.payload.to_bytes()) == run_info("late")
+    assert pb.RunInfo.FromString(replies[0].ok.payload.to_bytes()) == one_mode_run_info("late")
     assert tokens == [alive_key("late")]
     # after exit the token is gone
     assert list(session.liveliness().get(ALL_ALIVE, timeout=1)) == []
@@ -70,7 +65,8 @@ def test_late_joiner_gets_info_from_the_queryable_and_sees_the_token(router):
 
 def test_stop_control_sets_stop_requested(router):
     session, port = router
-    with RunPublisher(run_info("stoppable"), session=session, wait_for_subscriber=0) as run:
+    with RunPublisher(one_mode_run_info("stoppable"), session=session,
+                      wait_for_subscriber=0) as run:
         assert not run.stop_requested
         session.put(run_key("stoppable", "control"), b"\xff\xff")  # malformed: ignored
         stop = pb.Control(action=pb.Control.STOP, reason="converged", step=42)
@@ -85,44 +81,33 @@ def test_stop_control_sets_stop_requested(router):
 def test_without_subscriber_it_gives_up_waiting_after_the_timeout(router):
     _, port = router
     started = time.monotonic()
-    with RunPublisher(run_info("alone"), role="client", port=port, wait_for_subscriber=0.2) as run:
+    with RunPublisher(one_mode_run_info("alone"), role="client", port=port,
+                      wait_for_subscriber=0.2) as run:
         assert not run.matched
     assert 0.2 <= time.monotonic() - started < 3
 
 
 def test_an_invalid_run_info_is_refused_before_opening_anything():
-    info = run_info()
+    info = one_mode_run_info("pub1")
     info.dt = -1
     with pytest.raises(ValueError, match="RunInfo.dt"):
         RunPublisher(info)
 
 
-def wait_for_token(session, run_id, timeout=10.0):
-    """Until the router holds the run's liveliness token (a client's declarations reach it a
-    moment after the publisher opens)."""
-    assert wait_until(lambda: list(session.liveliness().get(alive_key(run_id), timeout=2)),
-                      timeout, poll=0.01), f"the token of run {run_id!r} never reached the router"
-
-
-def test_a_second_publisher_of_a_live_run_id_is_refused_naming_the_id_and_the_option(router):
-    session, port = router
-    with RunPublisher(run_info("twice"), role="client", port=port, wait_for_subscriber=0):
-        wait_for_token(session, "twice")
-        second = RunPublisher(run_info("twice"), role="client", port=port, wait_for_subscriber=0)
+def test_a_second_publisher_of_a_live_run_id_is_refused_naming_the_id_and_the_option():
+    with live_run_id("twice") as (session, port):
+        second = RunPublisher(one_mode_run_info("twice"), role="client", port=port,
+                              wait_for_subscriber=0)
         with pytest.raises(RunIdInUse) as refused:
             second.__enter__()
-        assert str(refused.value) == (
-            "run id 'twice' is already live on the network (its liveliness token "
-            "flutterscope/alive/run/twice exists): another run is publishing under it; give "
-            "this run another id (--run-id), or retry in a few seconds if that run has just "
-            "ended"
-        )
+        assert str(refused.value) == run_id_in_use("twice")
         # the refused publisher left nothing of its own behind: one token, the first one's
         assert second._session is None
         assert [str(r.ok.key_expr) for r in session.liveliness().get(ALL_ALIVE, timeout=2)] \
             == [alive_key("twice")]
         # a run under another id starts beside it
-        with RunPublisher(run_info("other"), role="client", port=port, wait_for_subscriber=0):
+        with RunPublisher(one_mode_run_info("other"), role="client", port=port,
+                          wait_for_subscriber=0):
             pass
 
 
@@ -131,9 +116,9 @@ def test_a_run_killed_with_9_can_be_restarted_under_its_id_at_once(router):
     session, port = router
     holder = subprocess.Popen([sys.executable, "-c", (
         "import sys, time; sys.path.insert(0, sys.argv[1])\n"
-        "from test_wire_publisher import run_info\n"
+        "from service_runs import one_mode_run_info\n"
         "from flutterscope.adapters.publisher import RunPublisher\n"
-        f"with RunPublisher(run_info('killed'), role='client', port={port}, "
+        f"with RunPublisher(one_mode_run_info('killed'), role='client', port={port}, "
         "wait_for_subscriber=0):\n"
         "    time.sleep(60)\n"
     ), str(Path(__file__).parent)])
@@ -142,7 +127,7 @@ def test_a_run_killed_with_9_can_be_restarted_under_its_id_at_once(router):
     finally:
         holder.kill()
         holder.wait()
-    with RunPublisher(run_info("killed"), role="client", port=port, wait_for_subscriber=0):
+    with RunPublisher(one_mode_run_info("killed"), role="client", port=port, wait_for_subscriber=0):
         wait_for_token(session, "killed")
 
 
