@@ -261,15 +261,14 @@ def test_a_published_sim_whose_session_cannot_open_leaves_an_existing_recording_
     assert path.read_bytes() == b"an earlier recording"
 
 
-def test_two_sims_started_in_one_second_get_different_default_run_ids(tmp_path):
-    run_ids = []
-    for name in ("first.mcap", "second.mcap"):
-        assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "5",
-                     "--record", str(tmp_path / name)]) == 0
-        run_ids.append(next(iter(read_recording(tmp_path / name))).run_id)
-    assert run_ids[0] != run_ids[1]
-    for run_id in run_ids:
-        assert re.fullmatch(r"sim-\d{8}T\d{6}Z-[0-9a-f]{6}", run_id)
+def test_a_sim_without_run_id_records_under_a_default_run_id(tmp_path):
+    # that two default ids of one second differ is default_run_id's own test
+    # (test_wire_publisher); here, that the CLI takes its id from it
+    path = tmp_path / "default.mcap"
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "5",
+                 "--record", str(path)]) == 0
+    run_id = next(iter(read_recording(path))).run_id
+    assert re.fullmatch(r"sim-\d{8}T\d{6}Z-[0-9a-f]{6}", run_id)
 
 
 def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_path, capsys):
