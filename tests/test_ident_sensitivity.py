@@ -98,8 +98,8 @@ def test_lag_root_derivatives_match_central_differences_in_ln_beta(run, noisy_sa
     lags = model.lags_
     assert lags.size >= 1
     roots = structural_roots(model.eigenproblem(), velocity, density, run)
-    for root in roots:
-        found = model.root_derivatives()(velocity, density, np.array([root])).log_lags[0]
+    found_all = model.root_derivatives()(velocity, density, np.array(roots)).log_lags
+    for root, found in zip(roots, found_all, strict=True):
         for j in range(lags.size):
             unit = np.zeros(lags.size)
             unit[j] = 1.0
