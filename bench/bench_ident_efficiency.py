@@ -19,13 +19,14 @@ of the failed search.
       (up to 20 slowest periods) stays within 1 %;
     - no oracle: the service's own stop decision (``RunTracker`` with its
       ``ConvergenceMonitor``, tolerance 1 %, window 5 and the last half of the samples), at
-      the service's default prediction cadence (500), at 100 and at 25 (a flow solver's: a
-      prediction costs less than one of its steps); steps at the stop and the error there
-      (a stop outside 1 % is counted).
+      the service's default prediction schedule (25 to 500 samples apart, growing by 1/8 of
+      the samples taken) and, with ``--predict-growth 0``, every 500 (the default before
+      the schedule grew), 100 and 25 (a flow solver's: a prediction costs less than one of
+      its steps); steps at the stop and the error there (a stop outside 1 % is counted).
     - not the default, for comparison: the oracle with ``--prefilter``, with two starting
-      roots and with ``--instruments``; the stop decision with ``--instruments``, and at 25
-      with ``--window-fraction 0`` (the last 5 predictions alone, the rule before the window
-      spanned the last half).
+      roots and with ``--instruments``; the stop decision with ``--instruments``, and every
+      25 with ``--window-fraction 0`` (the last 5 predictions alone, the rule before the
+      window spanned the last half).
 (b) The classical approach, as an engineer who does not know the answer runs it: free-decay
     runs (released from rest at a displacement of every mode), one sensor signal (Jones:
     pitch; BAH: the sum of the modal displacements), every mode's damping fitted per run by
@@ -87,9 +88,12 @@ PREFILTER_RATIO = 3.0
 #: Another extra row: the lag estimate started from two roots (the default starts from
 #: three, (0.05, 0.2, 0.6); two was the default start before commit f61f785).
 TWO_LAG_START = (0.05, 0.5)
-#: Prediction cadences of the service's stop decision: its default, a finer one, and a flow
-#: solver's (a 4-mode prediction, ~0.1 s, costs less than one CFD step).
-MONITOR_CADENCES = (500, 100, 25)
+#: Prediction schedules of the service's stop decision, (predict_every, predict_growth):
+#: its default, and fixed cadences: the default before the schedule grew, a finer one and a
+#: flow solver's (a 4-mode prediction, ~0.01 s, costs less than one CFD step).
+DEFAULT_SCHEDULE = "default"
+MONITOR_SCHEDULES = {DEFAULT_SCHEDULE: (500, 0.125), "500": (500, 0.0), "100": (100, 0.0),
+                     "25": (25, 0.0)}
 START_FRACTION = 0.5
 #: The classical search's step: each run at 1.2 times the previous dynamic pressure.
 INCREMENT = 0.2
@@ -180,20 +184,24 @@ def single_run_oracle(case: Case, samples, model: RationalModel) -> Outcome:
     return Outcome(step, error)
 
 
-def single_run_monitor(case: Case, samples, predict_every: int, *,
+def single_run_monitor(case: Case, samples, schedule: str, *,
                        instruments: bool = False, window_fraction: float = 0.5) -> Outcome:
-    """The service's stop decision; not converged: inf steps and the error at the end."""
+    """The service's stop decision with one of :data:`MONITOR_SCHEDULES`; not converged:
+    inf steps and the error at the end."""
     run = case.run
     description = RunDescription(
         run_id=case.name, modes=tuple(f"m{i}" for i in range(case.n_modes)),
         condition=run.condition,
     )
-    tracker = RunTracker(description, predict_every=predict_every, estimate_every=predict_every,
+    predict_every, predict_growth = MONITOR_SCHEDULES[schedule]
+    tracker = RunTracker(description, predict_every=predict_every,
+                         predict_growth=predict_growth, estimate_every=10**9,
                          instruments=instruments, window_fraction=window_fraction)
     predictions = []
-    # Fed a prediction interval at a time: the run stops when the service says so.
-    for start in range(0, samples.n_samples, predict_every):
-        block = slice(start, min(start + predict_every, samples.n_samples))
+    # Fed the fewest samples between predictions at a time: the run stops when the service
+    # says so.
+    for start in range(0, samples.n_samples, CHECK_EVERY):
+        block = slice(start, min(start + CHECK_EVERY, samples.n_samples))
         step = np.arange(block.start, block.stop)
         records = tracker.add_samples(step, step * run.dt, samples.q[block], samples.qdot[block],
                                       samples.force[block], samples.qddot[block])
@@ -404,13 +412,15 @@ def labels() -> dict[str, str]:
         "a_two_lags": "(a) oracle, NOT the default: two starting roots "
                       f"{TWO_LAG_START}",
         "a_instruments": "(a) oracle, NOT the default: --instruments",
-        **{f"a_monitor_{cadence}": f"(a) service stop decision, predicting every {cadence}"
-           for cadence in MONITOR_CADENCES},
-        "a_monitor_instruments": "(a) service stop decision, NOT the default: --instruments, "
-                                 f"predicting every {MONITOR_CADENCES[0]}",
+        **{f"a_monitor_{schedule}": (
+            "(a) service stop decision, the defaults: predictions 25 to 500 samples apart, "
+            "1/8 of those taken" if schedule == DEFAULT_SCHEDULE else
+            f"(a) service stop decision, NOT the default: --predict-growth 0, predicting "
+            f"every {schedule}") for schedule in MONITOR_SCHEDULES},
+        "a_monitor_instruments": "(a) service stop decision, NOT the default: --instruments",
         "a_monitor_count": "(a) service stop decision, NOT the default: --window-fraction 0 "
-                           f"(the last 5 predictions alone), predicting every "
-                           f"{MONITOR_CADENCES[-1]}",
+                           "(the last 5 predictions alone), --predict-growth 0, predicting "
+                           "every 25",
         "b_oracle": "(b) oracle: search, one L per search, runs x L",
         "b_periods": f"(b) search, {FIXED_PERIODS} slowest periods per run",
         "b_adaptive": "(b) search, each run grown until half and whole agree",
@@ -443,10 +453,11 @@ def print_case(name: str, entries: list[tuple[Case, dict[str, list[Outcome]]]]) 
     for case, table in entries:
         steps = {key: steps_median(outcomes) for key, outcomes in table.items()}
         stops = "; ".join(
-            f"every {cadence}: {FIXED_PERIODS} periods "
-            f"{ratio_text(steps['b_periods'], steps[f'a_monitor_{cadence}'])}, grown runs "
-            f"{ratio_text(steps['b_adaptive'], steps[f'a_monitor_{cadence}'])}"
-            for cadence in MONITOR_CADENCES
+            f"{'the defaults' if schedule == DEFAULT_SCHEDULE else f'every {schedule}'}: "
+            f"{FIXED_PERIODS} periods "
+            f"{ratio_text(steps['b_periods'], steps[f'a_monitor_{schedule}'])}, grown runs "
+            f"{ratio_text(steps['b_adaptive'], steps[f'a_monitor_{schedule}'])}"
+            for schedule in MONITOR_SCHEDULES
         )
         print(f"- {100 * case.noise:g} % noise, ratio (b) / (a): oracles "
               f"{ratio_text(steps['b_oracle'], steps['a_oracle'])}; no oracle, against the "
@@ -473,12 +484,11 @@ def realization(case: Case, seed: int) -> dict[str, Outcome]:
         "a_two_lags": single_run_oracle(case, samples, RationalModel(lags=TWO_LAG_START)),
         "a_instruments": single_run_oracle(
             case, samples, RationalModel(regression="instrumental_variables")),
-        **{f"a_monitor_{cadence}": single_run_monitor(case, samples, cadence)
-           for cadence in MONITOR_CADENCES},
-        "a_monitor_instruments": single_run_monitor(case, samples, MONITOR_CADENCES[0],
+        **{f"a_monitor_{schedule}": single_run_monitor(case, samples, schedule)
+           for schedule in MONITOR_SCHEDULES},
+        "a_monitor_instruments": single_run_monitor(case, samples, DEFAULT_SCHEDULE,
                                                     instruments=True),
-        "a_monitor_count": single_run_monitor(case, samples, MONITOR_CADENCES[-1],
-                                              window_fraction=0.0),
+        "a_monitor_count": single_run_monitor(case, samples, "25", window_fraction=0.0),
         "b_oracle": classical_oracle(observer),
         "b_periods": classical_search(observer, periods_length),
         "b_adaptive": classical_search(observer, adaptive_length),

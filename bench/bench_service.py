@@ -18,7 +18,9 @@ in this process on the router session.
   subscriber.
 - Predictions cost far more than a sample (a tracked sweep with sensitivities), so the
   throughput figures are given with identification only (``predict_every`` and
-  ``estimate_every`` beyond the run) and with the service's default cadence.
+  ``estimate_every`` beyond the run), with the service's default schedule (predictions 25
+  to 500 samples apart, dense in a run's first 4,000 samples) and with a prediction every
+  500 (``--predict-growth 0``).
 - Early stopping: the Jones section run offline by the service's tracker to a limit of
   20,000 steps; steps to convergence and the flutter error there and at the limit.
 - Every figure for each lag setting of the rational model (:data:`LAG_SETTINGS`: lag roots
@@ -316,13 +318,17 @@ def main() -> None:
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
     identification_only = dict(predict_every=10**9, estimate_every=10**9)
-    default_cadence = dict(predict_every=500, estimate_every=250)
+    default_schedule = dict(predict_every=500, predict_growth=0.125, estimate_every=250)
+    fixed_cadence = {**default_schedule, "predict_growth": 0.0}
     print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
           f"goal {GOAL // 1000}k | samples/s (bare zenoh) | vs bare |")
     print("|---|---|---|---|---|---|---|---|")
     cases = [(1, "identification only", identification_only, N_BURST),
              (N_RUNS, "identification only", identification_only, N_BURST // N_RUNS),
-             (1, "default (predict 500, estimate 250)", default_cadence, N_DEFAULT_CADENCE)]
+             (1, "default (predictions 25 to 500 apart, 1/8 of those taken; estimate 250)",
+              default_schedule, N_DEFAULT_CADENCE),
+             (1, "--predict-growth 0 (predict 500, estimate 250)", fixed_cadence,
+              N_DEFAULT_CADENCE)]
     for n_runs, cadence, cadence_options, n_steps in cases:
         burst = tuple(array[:n_steps] for array in arrays)
         bare = measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)

@@ -9,7 +9,7 @@ Per run::
 
     samples ──> estimator.update ──(every `estimate_every`)──> EstimateRecord
                        │
-                       └──(every `predict_every`)──> predict ──> PredictionRecord
+                       └──(prediction_spacing)──> predict ──> PredictionRecord
                                                            └──> ConvergenceMonitor
 
 A gap in the step numbers (a lost or skipped sample) is counted and the estimator restarts
@@ -22,6 +22,7 @@ code), split at prediction steps and gaps, so the block size never changes a num
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,23 @@ logger = logging.getLogger(__name__)
 #: ``--model`` names and what they build. "rational" is the one that predicts best at
 #: other dynamic pressures (issue 3); "coupled" gives the current modes only.
 MODEL_NAMES = ("rational", "mimo", "mimo0", "mimo-ar", "coupled")
+
+
+#: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0).
+MIN_PREDICTION_SPACING = 25
+
+
+def prediction_spacing(samples: int, predict_every: int, predict_growth: float) -> int:
+    """Samples from a prediction made after ``samples`` samples to the next one.
+
+    The estimate's error falls like one over the square root of the samples, so a prediction
+    tells something new when the samples have grown by a fraction ``predict_growth`` since
+    the last one: that spacing, at least :data:`MIN_PREDICTION_SPACING` and at most
+    ``predict_every``. ``predict_growth`` 0: every ``predict_every`` samples.
+    """
+    if predict_growth == 0:
+        return predict_every
+    return min(predict_every, max(MIN_PREDICTION_SPACING, math.ceil(predict_growth * samples)))
 
 
 def check_model(model) -> str:
@@ -311,7 +329,14 @@ class RunTracker:
         noisy ``q, q'`` (see :func:`make_estimator`); least squares is right for a flow
         solver's own structural state.
     predict_every : int, default 500
-        Samples between two predictions (counted since the estimator's last start).
+        Samples between two predictions (counted since the estimator's last start), the
+        most with ``predict_growth``.
+    predict_growth : float, default 0.125
+        The samples between two predictions are this fraction of the samples taken since
+        the estimator's last start, at least :data:`MIN_PREDICTION_SPACING` and at most
+        ``predict_every`` (:func:`prediction_spacing`): predictions come early while the
+        estimate moves, and a long run costs what ``predict_every`` does. 0: every
+        ``predict_every`` samples.
     estimate_every : int, default 250
         Samples between two estimates of the current modes.
     grid_points : int, default 41
@@ -344,6 +369,7 @@ class RunTracker:
         prefilter: float = 0.0,
         instruments: bool = False,
         predict_every: int = 500,
+        predict_growth: float = 0.125,
         estimate_every: int = 250,
         grid_points: int = 41,
         grid_max_ratio: float = 4.0,
@@ -352,6 +378,7 @@ class RunTracker:
         window_fraction: float = 0.5,
     ) -> None:
         predict_every = validate_count(predict_every, "predict_every")
+        predict_growth = validate_number(predict_growth, "predict_growth", "[-]", allow_zero=True)
         estimate_every = validate_count(estimate_every, "estimate_every")
         # predict needs a strictly increasing grid of two points at least
         grid_points = validate_count(grid_points, "grid_points", minimum=2)
@@ -371,6 +398,7 @@ class RunTracker:
         self.run = run
         self.model_name = model
         self.predict_every = predict_every
+        self.predict_growth = predict_growth
         self.estimate_every = estimate_every
         self.grid = np.linspace(0.0, grid_max_ratio * run.condition.dynamic_pressure, grid_points)
         self.monitor_ = ConvergenceMonitor(tolerance=tolerance, window=window,
@@ -382,6 +410,7 @@ class RunTracker:
         self.latest_prediction_: PredictionRecord | None = None
         self._estimator = None
         self._since_start = 0
+        self._next_prediction = 0
         self._warmup_left = 0
         self._last_time = 0.0
 
@@ -432,7 +461,7 @@ class RunTracker:
             end = step.size if contiguous.size == 0 else start + contiguous[0] + 1
             to_boundary = min(
                 self.estimate_every - self._since_start % self.estimate_every,
-                self.predict_every - self._since_start % self.predict_every,
+                self._next_prediction - self._since_start,
             )
             if self._warmup_left:
                 end = min(end, start + self._warmup_left)
@@ -459,8 +488,9 @@ class RunTracker:
             self._since_start += end - start
             if self._since_start % self.estimate_every == 0:
                 outputs.append(self._estimate(self.last_step_, self._last_time))
-            if self._since_start % self.predict_every == 0:
+            if self._since_start == self._next_prediction:
                 outputs.append(self._predict(self.last_step_, self._last_time))
+                self._next_prediction += self._spacing(self._since_start)
             start = end
         return outputs
 
@@ -496,6 +526,7 @@ class RunTracker:
                                          instruments=self.instruments)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
+        self._next_prediction = self._spacing(0)
         # A run followed from its first step starts from rest, as the regressors assume;
         # one joined late or after a gap does not.
         self._warmup_left = 0 if first_step == 0 else warmup_samples(
@@ -507,6 +538,9 @@ class RunTracker:
         # Estimates pick their roots nearest these: the structure's own modes until a
         # prediction has tracked the branches up to the run's dynamic pressure.
         self._reference_roots = self._structural_roots
+
+    def _spacing(self, samples: int) -> int:
+        return prediction_spacing(samples, self.predict_every, self.predict_growth)
 
     def _estimate(self, step: int, time: float) -> EstimateRecord:
         identifiable = bool(self._estimator.identifiable_)

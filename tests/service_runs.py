@@ -178,3 +178,16 @@ def run_id_in_use(run_id: str) -> str:
             f"flutterscope/alive/run/{run_id} exists): another run is publishing under it; "
             "give this run another id (--run-id), or retry in a few seconds if that run has "
             "just ended")
+
+
+def growing_schedule(n_samples: int, most: int = 500, growth: float = 0.125,
+                     fewest: int = 25) -> list[int]:
+    """Steps (from 0) of a growing prediction schedule's predictions within ``n_samples``,
+    read off its definition: each spacing is ``growth`` times the samples taken, at least
+    ``fewest`` and at most ``most`` samples (RunTracker's defaults)."""
+    taken, steps = 0, []
+    while True:
+        taken += min(most, max(fewest, int(np.ceil(growth * taken))))
+        if taken > n_samples:
+            return steps
+        steps.append(taken - 1)

@@ -15,10 +15,12 @@ from flutterscope.tracker import PredictionRecord
 from flutterscope.watch import WatchService
 from flutterscope.wire.codec import make_sample
 from flutterscope.wire.session import free_port, open_session
-from service_runs import PublishedRun, jones_run, serve_until
+from service_runs import PublishedRun, growing_schedule, jones_run, serve_until
 
-TRACKING = dict(predict_every=500, estimate_every=500, window=3)
-CADENCE_ARGUMENTS = ["--predict-every", "500", "--estimate-every", "500", "--window", "3"]
+# The default growing prediction schedule (25 to 500 samples apart), estimates every 500.
+TRACKING = dict(predict_every=500, predict_growth=0.125, estimate_every=500, window=3)
+CADENCE_ARGUMENTS = ["--predict-every", "500", "--predict-growth", "0.125", "--estimate-every",
+                     "500", "--window", "3"]
 # Generic roots, not the simulated section's own (0.0455, 0.3).
 FIXED_LAGS = "0.05,0.2,0.6"
 
@@ -82,7 +84,8 @@ def assert_identical(these, those):
 
 def test_offline_analysis_of_the_recording_repeats_the_live_predictions(live_recording):
     run, path, live = live_recording
-    assert [p.step for p in live] == [499, 999, 1499, 1999, 2199]  # cadence, then the last
+    # the schedule, then the last sample's
+    assert [p.step for p in live] == [*growing_schedule(run.n_steps), run.n_steps - 1]
     offline = analyze_recording(path, tracker_options=TRACKING)
     assert_identical(offline.predictions, live)
     assert offline.samples == run.n_steps and offline.n_gaps == 0

@@ -16,10 +16,10 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.session import free_port
 from service_runs import PublishedRun, jones_run
 
-# Not the defaults (500, 250, estimated lag roots, 0.01, 5, least squares, 0.5).
+# Not the defaults (500, 250, estimated lag roots, 0.01, 5, least squares, 0.5, 0.125).
 WATCH_OPTIONS = ["--predict-every", "250", "--estimate-every", "125", "--fixed-lags",
                  "0.05,0.2,0.6", "--window", "3", "--tolerance", "0.02", "--instruments",
-                 "--window-fraction", "0.25"]
+                 "--window-fraction", "0.25", "--predict-growth", "0.25"]
 N_STEPS = 1100
 
 
@@ -60,12 +60,13 @@ def test_the_recording_holds_the_settings_the_service_ran_with(watched):
     assert settings.model == "rational" and list(settings.fixed_lags) == [0.05, 0.2, 0.6]
     assert (settings.predict_every, settings.estimate_every, settings.window) == (250, 125, 3)
     assert settings.tolerance == 0.02 and settings.instruments
-    assert settings.window_fraction == 0.25
+    assert settings.window_fraction == 0.25 and settings.predict_growth == 0.25
 
 
 def test_a_recording_from_before_the_window_fraction_keeps_its_count_only_window():
-    # TrackerSettings written before field 9 existed read back with window_fraction 0, the
-    # proto3 default, which is the stop rule those services ran: the last `window` alone.
+    # TrackerSettings written before fields 9 and 10 existed read back with window_fraction
+    # and predict_growth 0, the proto3 default, which is what those services ran: the last
+    # `window` alone, every `predict_every` samples.
     older = pb.TrackerSettings(model="rational", predict_every=500, estimate_every=250,
                                tolerance=0.01, window=5)
     from flutterscope.cli import build_parser
@@ -76,13 +77,23 @@ def test_a_recording_from_before_the_window_fraction_keeps_its_count_only_window
     merged, _ = analysis_options(*typed_options(build_parser().parse_args(["analyze", "x.mcap"])),
                                  read_back)
     assert merged["window_fraction"] == 0.0  # not RunTracker's default 0.5
+    assert settings_options(read_back)["predict_growth"] == 0.0
+    assert merged["predict_growth"] == 0.0  # not RunTracker's default 0.125
 
 
 def test_analyze_without_options_repeats_the_published_predictions_bit_for_bit(watched,
                                                                                 capsys):
     path, published = watched
-    # the cadence of --predict-every 250, then the last sample's prediction
-    assert [p.step for p in published] == [249, 499, 749, 999, N_STEPS - 1]
+    # --predict-growth 0.25: a quarter of the samples taken, 25 to 250 apart, then the
+    # last sample's prediction
+    taken, steps = 0, []
+    while True:
+        taken += min(250, max(25, int(np.ceil(0.25 * taken))))
+        if taken > N_STEPS:
+            break
+        steps.append(taken - 1)
+    assert steps[:6] == [24, 49, 74, 99, 124, 156] and steps[-1] == 946
+    assert [p.step for p in published] == [*steps, N_STEPS - 1]
     document, line = analyze_json(capsys, str(path))
     assert line.startswith("analyze: the service's recorded settings: ")
     assert "--predict-every 250" in line and "--fixed-lags 0.05,0.2,0.6" in line
@@ -163,7 +174,8 @@ def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
     line = capsys.readouterr().out.splitlines()[1]
     assert line == ("service settings (watch --record): --model rational --fixed-lags "
                     "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
-                    "--window 3 --prefilter 0 --instruments --window-fraction 0.25")
+                    "--window 3 --prefilter 0 --instruments --window-fraction 0.25 "
+                    "--predict-growth 0.25")
 
 
 def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():

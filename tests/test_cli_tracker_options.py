@@ -8,6 +8,7 @@ import pytest
 from flutterscope.cli import UsageError, build_parser
 from flutterscope.cli.analyze import typed_options
 from flutterscope.cli.tracker_options import (
+    prediction_cadence,
     settings_message,
     settings_options,
     shown,
@@ -20,10 +21,10 @@ from flutterscope.wire import flutterscope_pb2 as pb
 # A value other than the default for every option, as typed and as the tracker takes it.
 TYPED = ["--model", "rational", "--fixed-lags", "0.1,0.4", "--predict-every", "300",
          "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3",
-         "--instruments", "--window-fraction", "0.25"]
+         "--instruments", "--window-fraction", "0.25", "--predict-growth", "0.2"]
 EXPECTED = {"model": "rational", "fixed_lags": (0.1, 0.4), "predict_every": 300,
             "estimate_every": 150, "tolerance": 0.03, "window": 4, "prefilter": 3.0,
-            "instruments": True, "window_fraction": 0.25}
+            "instruments": True, "window_fraction": 0.25, "predict_growth": 0.2}
 
 
 def test_the_options_are_the_settings_fields_in_the_message_order():
@@ -68,7 +69,7 @@ def test_watch_without_options_gives_the_documented_defaults():
     options = tracker_options(build_parser().parse_args(["watch"]))
     assert options == {"model": "rational", "fixed_lags": None, "predict_every": 500,
                        "estimate_every": 250, "tolerance": 0.01, "window": 5, "prefilter": 0.0,
-                       "instruments": False, "window_fraction": 0.5}
+                       "instruments": False, "window_fraction": 0.5, "predict_growth": 0.125}
 
 
 def test_analyze_reports_only_the_options_typed_and_fills_in_the_defaults():
@@ -113,3 +114,19 @@ def test_a_window_fraction_outside_0_1_is_a_usage_error_naming_the_option(typed)
     with pytest.raises(UsageError, match=r"^--window-fraction: expected a finite number in "
                                          rf"\[0, 1\) \[-\]; found {typed}"):
         tracker_options(build_parser().parse_args(["watch", "--window-fraction", typed]))
+
+
+@pytest.mark.parametrize("typed", ["-0.1", "nan", "inf"])
+def test_a_negative_or_infinite_predict_growth_is_a_usage_error_naming_the_option(typed):
+    with pytest.raises(UsageError, match=r"^--predict-growth: expected a finite number >= 0 "
+                                         rf"\[-\]; found {typed}"):
+        tracker_options(build_parser().parse_args(["watch", "--predict-growth", typed]))
+
+
+def test_the_watch_start_line_names_the_growing_cadence_or_the_fixed_one():
+    options = tracker_options(build_parser().parse_args(["watch"]))
+    assert prediction_cadence(options) == "every 25 to 500 samples, 0.125 of those taken"
+    fixed = tracker_options(build_parser().parse_args(["watch", "--predict-growth", "0"]))
+    assert prediction_cadence(fixed) == "every 500 samples"
+    # at most 25 apart: the growth never shows
+    assert prediction_cadence({**options, "predict_every": 20}) == "every 20 samples"

@@ -16,10 +16,12 @@ SERVICE = "import sys; from flutterscope.cli import main; sys.exit(main())"
 
 
 def start_service(port, recording):
+    # A fixed cadence of 500: the first service is killed after its first prediction, long
+    # before three in a row could converge (predictions 25 apart could stop the run first).
     return subprocess.Popen(
         [sys.executable, "-c", SERVICE, "watch", "--zenoh-role", "client", "--zenoh-port",
-         str(port), "--viewer", "none", "--predict-every", "500", "--window", "3",
-         "--record", str(recording)],
+         str(port), "--viewer", "none", "--predict-every", "500", "--predict-growth", "0",
+         "--window", "3", "--record", str(recording)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
 

@@ -5,11 +5,12 @@ import pytest
 from flutterscope.tracker import EstimateRecord, PredictionRecord, RunTracker
 from flutterscope.watch import run_description
 from ident_simulation import JONES_LAGS
-from service_runs import jones_run
+from service_runs import growing_schedule, jones_run
 
 
 def tracker(run, **options):
-    defaults = dict(predict_every=500, estimate_every=250, window=3)
+    """Predicting every 500 samples (a fixed cadence: no growth) unless told otherwise."""
+    defaults = dict(predict_every=500, predict_growth=0.0, estimate_every=250, window=3)
     return RunTracker(run_description(run.info), **{**defaults, **options})
 
 
@@ -98,6 +99,49 @@ def test_a_gap_is_counted_and_restarts_the_identification():
     settle = int(np.ceil(np.log(1e4) * run.info.reference_length
                          / (run.info.velocity * 0.05) / run.info.dt))
     assert [r.step for r in predictions(records)] == [710 + settle + 499]
+
+
+def test_by_default_predictions_come_early_then_spread_to_predict_every():
+    run = jones_run()
+    records = RunTracker(run_description(run.info)).add_samples(*run.arrays())
+    steps = [r.step for r in predictions(records)]
+    assert steps == growing_schedule(run.n_steps, most=500, growth=0.125)
+    # 25 apart for the first 200 samples, 1/8 of those taken up to 4000, then 500
+    assert steps[:9] == [24, 49, 74, 99, 124, 149, 174, 199, 224]
+    spacing = np.diff(steps)
+    assert np.all(np.diff(spacing) >= 0) and spacing.max() <= 500
+
+
+@pytest.mark.parametrize("growth", [0.0, 0.125])
+def test_block_size_never_changes_where_predictions_come(growth):
+    run = jones_run()
+    at_once = tracker(run, predict_growth=growth).add_samples(*run.arrays())
+    follower = tracker(run, predict_growth=growth)
+    edges = [0, 1, 7, 24, 26, 250, 251, 999, 1000, 1733, 2500, run.n_steps]
+    in_blocks = []
+    for start, end in zip(edges[:-1], edges[1:], strict=True):
+        in_blocks += follower.add_samples(*run.arrays(slice(start, end)))
+    assert [(type(r), r.step) for r in in_blocks] == [(type(r), r.step) for r in at_once]
+    assert [r.flutter_dynamic_pressure for r in predictions(in_blocks)] == [
+        r.flutter_dynamic_pressure for r in predictions(at_once)]
+
+
+def test_after_a_gap_the_growing_schedule_starts_again_from_its_fewest_samples():
+    run = jones_run()
+    follower = tracker(run, predict_growth=0.125)
+    follower.add_samples(*run.arrays(slice(0, 700)))
+    records = follower.add_samples(*run.arrays(slice(710, 2000)))
+    settle = int(np.ceil(np.log(1e4) * run.info.reference_length
+                         / (run.info.velocity * 0.05) / run.info.dt))
+    first = 710 + settle
+    assert [r.step for r in predictions(records)] == [
+        first + step for step in growing_schedule(2000 - first, most=500, growth=0.125)]
+
+
+@pytest.mark.parametrize("growth", [-0.1, float("nan"), float("inf")])
+def test_a_negative_or_infinite_growth_is_refused_naming_it(growth):
+    with pytest.raises(ValueError, match=r"predict_growth: expected a finite number >= 0"):
+        RunTracker(run_description(jones_run().info), predict_growth=growth)
 
 
 def fast_follower(run, **options):

@@ -45,6 +45,17 @@ def shown(options: dict, names) -> str:
     return " ".join(typed(name) for name in names)
 
 
+def prediction_cadence(options: dict) -> str:
+    """When the RunTracker ``options`` predict, in words: "every 500 samples" or "every 25
+    to 500 samples, 0.125 of those taken"."""
+    from flutterscope.tracker import MIN_PREDICTION_SPACING
+
+    most, growth = options["predict_every"], options["predict_growth"]
+    if growth == 0 or most <= MIN_PREDICTION_SPACING:
+        return f"every {most} samples"
+    return f"every {MIN_PREDICTION_SPACING} to {most} samples, {growth:g} of those taken"
+
+
 @dataclass(frozen=True)
 class _TrackerOption:
     """How one ``TrackerSettings`` field is typed on the command line and checked.
@@ -77,10 +88,18 @@ def _option_table() -> dict[str, _TrackerOption]:
     """One :class:`_TrackerOption` per field of ``TrackerSettings``, in the message's order."""
     from flutterscope.model.statespace import validate_count, validate_number
     from flutterscope.monitor import validate_window_fraction
-    from flutterscope.tracker import MODEL_NAMES, check_instruments, check_prefilter
+    from flutterscope.tracker import (
+        MIN_PREDICTION_SPACING,
+        MODEL_NAMES,
+        check_instruments,
+        check_prefilter,
+    )
 
     def count(flag, value, values):
         return _as_usage(validate_count, value, flag)
+
+    def validate_growth(value, flag):
+        return validate_number(value, flag, "[-]", allow_zero=True)
 
     return {
         "model": _TrackerOption(
@@ -92,8 +111,8 @@ def _option_table() -> dict[str, _TrackerOption]:
             "but each estimate stalls the service",
             metavar="BETA,BETA,...|estimated", check=_fixed_lags),
         "predict_every": _TrackerOption(
-            "samples between predictions (default {default})", type=int, metavar="N",
-            check=count),
+            "samples between predictions, the most with --predict-growth (default "
+            "{default})", type=int, metavar="N", check=count),
         "estimate_every": _TrackerOption(
             "samples between estimates of the current modes (default {default})", type=int,
             metavar="N", check=count),
@@ -125,6 +144,13 @@ def _option_table() -> dict[str, _TrackerOption]:
             "{default}: the estimate must have held since the run was half as long; 0: the "
             "--window predictions alone)", type=float, metavar="FRACTION",
             check=lambda flag, value, values: _as_usage(validate_window_fraction, value, flag)),
+        "predict_growth": _TrackerOption(
+            "the samples between predictions are this fraction of the samples taken since "
+            f"the identification started, at least {MIN_PREDICTION_SPACING} and at most "
+            "--predict-every: predictions come early, when a flow solver's run can stop, and "
+            "a long run costs what --predict-every does (default {default}; 0: every "
+            "--predict-every samples)", type=float, metavar="FRACTION",
+            check=lambda flag, value, values: _as_usage(validate_growth, value, flag)),
     }
 
 

@@ -15,6 +15,7 @@ from flutterscope.cli import UsageError
 from flutterscope.cli.paths import check_output_path, writing
 from flutterscope.cli.tracker_options import (
     add_tracker_arguments,
+    prediction_cadence,
     settings_message,
     tracker_options,
 )
@@ -142,8 +143,8 @@ def run(args: argparse.Namespace) -> int:
             )
         except ValueError as error:
             raise UsageError(str(error)) from None
-        print(f"flutterscope watch: following {args.key}, predicting every "
-              f"{options['predict_every']} samples, stop when {args.stop_when}; Ctrl-C ends",
+        print(f"flutterscope watch: following {args.key}, predicting "
+              f"{prediction_cadence(options)}, stop when {args.stop_when}; Ctrl-C ends",
               file=sys.stderr, flush=True)
         limit = args.exit_after_runs
         service.run(stop, until=None if limit is None else lambda: len(service.finished) >= limit)

@@ -144,7 +144,7 @@ class Control(_message.Message):
     def __init__(self, action: _Optional[_Union[Control.Action, str]] = ..., reason: _Optional[str] = ..., step: _Optional[int] = ..., source: _Optional[str] = ...) -> None: ...
 
 class TrackerSettings(_message.Message):
-    __slots__ = ("model", "fixed_lags", "predict_every", "estimate_every", "tolerance", "window", "prefilter", "instruments", "window_fraction")
+    __slots__ = ("model", "fixed_lags", "predict_every", "estimate_every", "tolerance", "window", "prefilter", "instruments", "window_fraction", "predict_growth")
     MODEL_FIELD_NUMBER: _ClassVar[int]
     FIXED_LAGS_FIELD_NUMBER: _ClassVar[int]
     PREDICT_EVERY_FIELD_NUMBER: _ClassVar[int]
@@ -154,6 +154,7 @@ class TrackerSettings(_message.Message):
     PREFILTER_FIELD_NUMBER: _ClassVar[int]
     INSTRUMENTS_FIELD_NUMBER: _ClassVar[int]
     WINDOW_FRACTION_FIELD_NUMBER: _ClassVar[int]
+    PREDICT_GROWTH_FIELD_NUMBER: _ClassVar[int]
     model: str
     fixed_lags: _containers.RepeatedScalarFieldContainer[float]
     predict_every: int
@@ -163,4 +164,5 @@ class TrackerSettings(_message.Message):
     prefilter: float
     instruments: bool
     window_fraction: float
-    def __init__(self, model: _Optional[str] = ..., fixed_lags: _Optional[_Iterable[float]] = ..., predict_every: _Optional[int] = ..., estimate_every: _Optional[int] = ..., tolerance: _Optional[float] = ..., window: _Optional[int] = ..., prefilter: _Optional[float] = ..., instruments: _Optional[bool] = ..., window_fraction: _Optional[float] = ...) -> None: ...
+    predict_growth: float
+    def __init__(self, model: _Optional[str] = ..., fixed_lags: _Optional[_Iterable[float]] = ..., predict_every: _Optional[int] = ..., estimate_every: _Optional[int] = ..., tolerance: _Optional[float] = ..., window: _Optional[int] = ..., prefilter: _Optional[float] = ..., instruments: _Optional[bool] = ..., window_fraction: _Optional[float] = ..., predict_growth: _Optional[float] = ...) -> None: ...
