@@ -84,7 +84,7 @@ def test_prediction_draws_each_branch_with_its_damping_band_and_marks_run_and_fl
     assert np.allclose(edges[:2, 0, 1], branches[:, 0, 1])
     below, above = edges[:2, -1, 1] - branches[:, -1, 1], edges[2:, -1, 1] - branches[:, -1, 1]
     assert np.all(below * above < 0)
-    # frequencies have no band: their band entity is only ever cleared
+    # frequencies have no band: no band entity is logged for them
     assert column(table.get("/runs/r1/diagram/frequency/band", []), "LineStrips2D:strips") == []
     branch_colours = column(table["/runs/r1/diagram/damping/branches"], "LineStrips2D:colors")[0]
     band_colours = column(table["/runs/r1/diagram/damping/band"], "LineStrips2D:colors")[0]
@@ -153,7 +153,12 @@ def test_a_prediction_without_a_band_clears_the_previous_band(tmp_path):
                             flutter_interval=None, flutter_frequency=None, identifiable=True,
                             converged=False, reason="test")
     view.close()
-    batches = chunks_by_entity(path)["/runs/r1/diagram/damping/band"]
+    entities = chunks_by_entity(path)
+    batches = entities["/runs/r1/diagram/damping/band"]
     drawn = [batch for batch in batches if "LineStrips2D:strips" in batch.schema.names]
     cleared = [batch for batch in batches if "Clear:is_recursive" in batch.schema.names]
     assert column(drawn, "step") == [1] and column(cleared, "step") == [2]
+    # the frequency panel has no band: nothing logged for one, neither drawn nor cleared
+    assert "/runs/r1/diagram/frequency/branches" in entities
+    assert not [entity for entity in entities
+                if entity.startswith("/runs/r1/diagram/frequency/band")]
