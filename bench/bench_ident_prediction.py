@@ -51,6 +51,8 @@ N_POINTS = 31
 #: The reference's relative steps for the agreement columns: the method's own (timed), and
 #: one 100x larger, less limited by round-off.
 STEPS = (1e-6, 1e-4)
+
+
 def fitted_case(run, periods: float, model, noise: float):
     """``model`` fitted on the run's white-force response with ``noise`` on every channel."""
     signals = white_force_response(run.section, run.run_pressure, run.dt,
@@ -61,11 +63,14 @@ def fitted_case(run, periods: float, model, noise: float):
     return model, run.condition, np.linspace(0.0, 1.5 * run.flutter, N_POINTS)
 
 
-def largest_difference(model, condition, grid, relative_step: float) -> tuple[float, float]:
-    """Largest relative difference of the standard deviations (flutter point; damping ratios
-    where above 1e-12) of the exact interval and of central differences with
-    ``relative_step``. The standard deviations are compared, not the interval edges:
-    ``estimate +- t sigma`` resolves a sigma of 1e-8 relative only to a few digits."""
+def largest_differences(model, condition, grid,
+                        relative_steps: tuple[float, ...]) -> list[tuple[float, float]]:
+    """For each of ``relative_steps``: the largest relative difference of the standard
+    deviations (flutter point; damping ratios where above 1e-12) of the exact interval and
+    of central differences with that step. The standard deviations are compared, not the
+    interval edges: ``estimate +- t sigma`` resolves a sigma of 1e-8 relative only to a few
+    digits. The nominal diagram and the exact deviations do not depend on the step: built
+    once."""
     nominal = prediction.predict(model, condition, grid, uncertainty=False)
     eigenproblem = model.eigenproblem(condition=condition)
     flutter = FlutterPoint(
@@ -75,12 +80,18 @@ def largest_difference(model, condition, grid, relative_step: float) -> tuple[fl
     roots = modal_eigenvalue(nominal.frequency, nominal.damping_ratio)
     density = 2 * grid / condition.velocity**2
     exact = prediction._Sensitivity(model, condition)
-    reference = FiniteDifferences(model, condition, relative_step=relative_step)
-    flutter_std = [s.flutter_std(eigenproblem, flutter) for s in (exact, reference)]
-    damping_std = [s.damping_std(roots, density) for s in (exact, reference)]
-    above = damping_std[1] > 1e-12
-    return (abs(flutter_std[0] / flutter_std[1] - 1),
-            float(np.max(np.abs(damping_std[0][above] / damping_std[1][above] - 1))))
+    exact_flutter_std = exact.flutter_std(eigenproblem, flutter)
+    exact_damping_std = exact.damping_std(roots, density)
+    differences = []
+    for relative_step in relative_steps:
+        reference = FiniteDifferences(model, condition, relative_step=relative_step)
+        flutter_std = reference.flutter_std(eigenproblem, flutter)
+        damping_std = reference.damping_std(roots, density)
+        above = damping_std > 1e-12
+        differences.append((
+            abs(exact_flutter_std / flutter_std - 1),
+            float(np.max(np.abs(exact_damping_std[above] / damping_std[above] - 1)))))
+    return differences
 
 
 def best_seconds(model, condition, grid, damping_intervals: bool) -> tuple[float, float]:
@@ -121,7 +132,7 @@ def main() -> None:
             exact, reference = best_seconds(model, condition, grid, damping_intervals)
             cells.append(f"{1e3 * reference:.1f} ms | {1e3 * exact:.1f} ms | "
                          f"{reference / exact:.1f}x")
-        agreement = [largest_difference(model, condition, grid, step) for step in STEPS]
+        agreement = largest_differences(model, condition, grid, STEPS)
         differences = " | ".join(f"{flutter:.1e} / {bands:.1e}" for flutter, bands in agreement)
         print(f"| {name} | {copies} | {' | '.join(cells)} | {differences} |")
 
