@@ -48,7 +48,6 @@ from flutterscope.model.statespace import (
     validate_number,
     validate_structure,
 )
-from scipy.optimize import brentq, linear_sum_assignment
 
 logger = logging.getLogger(__name__)
 
@@ -408,6 +407,8 @@ class _Tracker:
 
     def initial(self, velocity: float, density: float, start: np.ndarray) -> _BranchState:
         """Branches at the first sweep point, tracked from dynamic pressure 0 when needed."""
+        from scipy.optimize import linear_sum_assignment  # here: --help need not load it
+
         eigenvalues, shapes = self.solve(velocity, 0.0)
         scale = branch_scales(start)
         distance = np.abs(eigenvalues[None, :] - start[:, None]) / scale[:, None]
@@ -423,6 +424,8 @@ class _Tracker:
     def advance(self, state: _BranchState, velocity: float, density: float,
                 halvings: int = 0) -> _BranchState:
         """Track from ``state`` to ``(velocity, density)``, halving the step if ambiguous."""
+        from scipy.optimize import linear_sum_assignment
+
         eigenvalues, shapes = self.solve(velocity, density)
         cost = match_cost(state.eigenvalue + state.slope, state.shapes, eigenvalues, shapes,
                           scale=branch_scales(state.eigenvalue))
@@ -548,6 +551,8 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
     The condition moves on the straight line between the two points' (V, rho); brentq works
     on the dynamic pressure itself so its relative tolerance is the one asked for.
     """
+    from scipy.optimize import brentq
+
     low_pressure = 0.5 * low.density * low.velocity**2
     high_pressure = 0.5 * high.density * high.velocity**2
 
