@@ -2,6 +2,7 @@
 exact reference, a Control STOP ends a published run with a finished recording."""
 
 import contextlib
+import itertools
 import re
 import signal
 import subprocess
@@ -65,6 +66,20 @@ def published_sim(path, run_id, queue, *extra):
             subscriber.undeclare()
 
 
+def arrivals(subscriber, sim, deadline):
+    """The subscriber's samples as they arrive, until the ``sim`` process has exited (what it
+    put before drained) or ``time.monotonic()`` passes ``deadline``: a sim that dies early
+    ends the loop, where a blocking ``recv`` would wait for ever."""
+    while time.monotonic() < deadline:
+        sample = subscriber.try_recv()
+        if sample is not None:
+            yield sample
+        elif sim.poll() is not None:
+            return
+        else:
+            time.sleep(0.0005)
+
+
 def finished_summary(path):
     """The summary of the MCAP at ``path``: the strict reader accepts only a finished file."""
     from mcap.reader import make_reader
@@ -125,11 +140,9 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
     path = tmp_path / "stopped.mcap"
     with published_sim(path, "stop-me", 1000, "--steps", "50000000") as (session, subscriber,
                                                                            sim):
-        received = 0
         deadline = time.monotonic() + 60
-        while received < 500 and time.monotonic() < deadline:
-            if subscriber.recv() is not None:
-                received += 1
+        for _ in itertools.islice(arrivals(subscriber, sim, deadline), 500):
+            pass
         stop = pb.Control(action=pb.Control.STOP, reason="converged", step=500)
         session.put(run_key("stop-me", "control"), encode(stop))
         while sim.poll() is None and time.monotonic() < deadline:
@@ -286,10 +299,8 @@ def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_p
     # 20000 steps at 2000 steps/s: the interrupt comes inside the first 16384-step chunk
     with published_sim(path, "ctrl-c", 100_000, "--steps", "20000", "--pace", "2000") as (
             _, subscriber, sim):
-        received = []
-        deadline = time.monotonic() + 60
-        while len(received) < 4000 and time.monotonic() < deadline:
-            received.append(pb.Sample.FromString(subscriber.recv().payload.to_bytes()).step)
+        received = [pb.Sample.FromString(sample.payload.to_bytes()).step for sample in
+                    itertools.islice(arrivals(subscriber, sim, time.monotonic() + 60), 4000)]
         sim.send_signal(signal.SIGINT)
         out, err = sim.communicate(timeout=30)
         while (sample := subscriber.try_recv()) is not None:
