@@ -22,7 +22,8 @@ in this process on the router session.
   to 500 samples apart, dense in a run's first 4,000 samples) and with a prediction every
   500 (``--predict-growth 0``).
 - Early stopping: the Jones section run offline by the service's tracker to a limit of
-  20,000 steps; steps to convergence and the flutter error there and at the limit.
+  20,000 steps, at the default prediction schedule and at a fixed 500; steps to
+  convergence and the flutter error there and at the limit.
 - Every figure for each lag setting of the rational model (:data:`LAG_SETTINGS`: lag roots
   estimated, the default, or kept fixed with ``--fixed-lags``), in the same run, with the
   ratio to the estimated default.
@@ -46,6 +47,11 @@ N_RUNS = 8
 EARLY_STOP_LIMIT = 20_000
 EARLY_STOP_SEEDS = (0, 1, 2)
 GOAL = 20_000  # samples/s for 4 modes (issue 5)
+#: Prediction schedules of the early-stopping table: the default and the fixed 500.
+SCHEDULES = (("default (growing)", {}), ("every 500 (--predict-growth 0)", {"predict_growth": 0.0}))
+#: No prediction and no estimate within a run: a fixed cadence beyond it (a growing
+#: schedule would predict from 25 samples on).
+IDENTIFICATION_ONLY = dict(predict_every=10**9, predict_growth=0.0, estimate_every=10**9)
 
 #: (name, RunTracker options): the estimated default first, the baseline of the ratios.
 #: The default's starting roots kept fixed (also the earlier fixed default): the same
@@ -272,8 +278,7 @@ def cost_breakdown(info, arrays) -> dict[str, float]:
     }
     for name, options in LAG_SETTINGS:
         started = time.perf_counter()
-        RunTracker(run_description(info), predict_every=10**9, estimate_every=10**9,
-                   **options).add_samples(**block)
+        RunTracker(run_description(info), **IDENTIFICATION_ONLY, **options).add_samples(**block)
         costs[f"recursive identification (tracker, RationalModel, lags {name})"] = (
             time.perf_counter() - started) / n * 1e6
     return costs
@@ -317,14 +322,13 @@ def early_stopping(tracker_options: dict) -> list[tuple]:
 def main() -> None:
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
-    identification_only = dict(predict_every=10**9, estimate_every=10**9)
     default_schedule = dict(predict_every=500, predict_growth=0.125, estimate_every=250)
     fixed_cadence = {**default_schedule, "predict_growth": 0.0}
     print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
           f"goal {GOAL // 1000}k | samples/s (bare zenoh) | vs bare |")
     print("|---|---|---|---|---|---|---|---|")
-    cases = [(1, "identification only", identification_only, N_BURST),
-             (N_RUNS, "identification only", identification_only, N_BURST // N_RUNS),
+    cases = [(1, "identification only", IDENTIFICATION_ONLY, N_BURST),
+             (N_RUNS, "identification only", IDENTIFICATION_ONLY, N_BURST // N_RUNS),
              (1, "default (predictions 25 to 500 apart, 1/8 of those taken; estimate 250)",
               default_schedule, N_DEFAULT_CADENCE),
              (1, "--predict-growth 0 (predict 500, estimate 250)", fixed_cadence,
@@ -355,21 +359,23 @@ def main() -> None:
         baseline = None
         for lags, lag_options in LAG_SETTINGS:
             service = measure_service(info, paced, n_runs=n_runs, rate=rate,
-                                      tracker_options={**identification_only, **lag_options})
+                                      tracker_options={**IDENTIFICATION_ONLY, **lag_options})
             baseline = baseline or service["p99_ms"]
             print(f"| {n_runs} | {rate:,.0f} | {lags} | {service['median_ms']:.2f} | "
                   f"{service['p99_ms']:.2f} | {service['p99_ms'] / baseline:.2f} | "
                   f"{bare['median_ms']:.2f} | {bare['p99_ms']:.2f} |", flush=True)
     print()
-    print("| seed | lags | steps to convergence | run limit | saved | flutter error at stop | "
-          "at the limit |")
-    print("|---|---|---|---|---|---|---|")
-    for lags, lag_options in LAG_SETTINGS:
-        for seed, used, limit, error_stop, error_end in early_stopping(lag_options):
-            steps, saved = ("never", "-") if used is None else (
-                f"{used:,}", f"{100 * (1 - used / limit):.0f} %")
-            print(f"| {seed} | {lags} | {steps} | {limit:,} | {saved} | "
-                  f"{error_stop:+.3f} % | {error_end:+.3f} % |", flush=True)
+    print("| seed | predictions | lags | steps to convergence | run limit | saved | "
+          "flutter error at stop | at the limit |")
+    print("|---|---|---|---|---|---|---|---|")
+    for schedule, schedule_options in SCHEDULES:
+        for lags, lag_options in LAG_SETTINGS:
+            rows = early_stopping({**schedule_options, **lag_options})
+            for seed, used, limit, error_stop, error_end in rows:
+                steps, saved = ("never", "-") if used is None else (
+                    f"{used:,}", f"{100 * (1 - used / limit):.0f} %")
+                print(f"| {seed} | {schedule} | {lags} | {steps} | {limit:,} | {saved} | "
+                      f"{error_stop:+.3f} % | {error_end:+.3f} % |", flush=True)
 
 
 if __name__ == "__main__":

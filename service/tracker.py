@@ -48,7 +48,9 @@ logger = logging.getLogger(__name__)
 MODEL_NAMES = ("rational", "mimo", "mimo0", "mimo-ar", "coupled")
 
 
-#: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0).
+#: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0),
+#: unless ``predict_every`` is fewer. Not recorded in TrackerSettings: changing it changes
+#: what ``analyze`` gives on every recording made with a growing schedule.
 MIN_PREDICTION_SPACING = 25
 
 
@@ -58,11 +60,30 @@ def prediction_spacing(samples: int, predict_every: int, predict_growth: float) 
     The estimate's error falls like one over the square root of the samples, so a prediction
     tells something new when the samples have grown by a fraction ``predict_growth`` since
     the last one: that spacing, at least :data:`MIN_PREDICTION_SPACING` and at most
-    ``predict_every``. ``predict_growth`` 0: every ``predict_every`` samples.
+    ``predict_every``.
+
+    Parameters
+    ----------
+    samples : int
+        Samples taken since the estimator's last start, at the prediction [samples].
+    predict_every : int
+        The most samples between two predictions [samples], > 0.
+    predict_growth : float
+        [-], finite and >= 0 (:func:`validate_predict_growth`); 0: every ``predict_every``.
+
+    Returns
+    -------
+    int
+        [samples], in ``[min(MIN_PREDICTION_SPACING, predict_every), predict_every]``.
     """
-    if predict_growth == 0:
-        return predict_every
+    if predict_growth == 0 or predict_growth * samples >= predict_every:
+        return predict_every  # also before math.ceil, which overflows on a huge growth
     return min(predict_every, max(MIN_PREDICTION_SPACING, math.ceil(predict_growth * samples)))
+
+
+def validate_predict_growth(value, name: str = "predict_growth") -> float:
+    """``value`` as a float when it is finite and >= 0 [-], else ValueError naming ``name``."""
+    return validate_number(value, name, "[-]", allow_zero=True)
 
 
 def check_model(model) -> str:
@@ -333,10 +354,11 @@ class RunTracker:
         most with ``predict_growth``.
     predict_growth : float, default 0.125
         The samples between two predictions are this fraction of the samples taken since
-        the estimator's last start, at least :data:`MIN_PREDICTION_SPACING` and at most
-        ``predict_every`` (:func:`prediction_spacing`): predictions come early while the
-        estimate moves, and a long run costs what ``predict_every`` does. 0: every
-        ``predict_every`` samples.
+        the estimator's last start, at least :data:`MIN_PREDICTION_SPACING` (or
+        ``predict_every`` when fewer) and at most ``predict_every``
+        (:func:`prediction_spacing`): predictions come early while the estimate moves, and
+        once the spacing reaches ``predict_every`` (at 4,000 samples with the defaults) a
+        run costs what ``predict_every`` alone does. 0: every ``predict_every`` samples.
     estimate_every : int, default 250
         Samples between two estimates of the current modes.
     grid_points : int, default 41
@@ -378,7 +400,7 @@ class RunTracker:
         window_fraction: float = 0.5,
     ) -> None:
         predict_every = validate_count(predict_every, "predict_every")
-        predict_growth = validate_number(predict_growth, "predict_growth", "[-]", allow_zero=True)
+        predict_growth = validate_predict_growth(predict_growth)
         estimate_every = validate_count(estimate_every, "estimate_every")
         # predict needs a strictly increasing grid of two points at least
         grid_points = validate_count(grid_points, "grid_points", minimum=2)

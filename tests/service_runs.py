@@ -19,8 +19,9 @@ import numpy as np
 from flutterscope.adapters.publisher import RunPublisher
 from flutterscope.adapters.simulation import NewmarkSimulation, Trajectory, default_time_step
 from flutterscope.adapters.simulation_run import stream_run
+from flutterscope.recording import RecordingWriter
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import decode
+from flutterscope.wire.codec import decode, make_sample
 from flutterscope.wire.keys import alive_key
 from flutterscope.wire.session import free_port, open_session
 from ident_simulation import typical_section
@@ -191,3 +192,18 @@ def growing_schedule(n_samples: int, most: int = 500, growth: float = 0.125,
         if taken > n_samples:
             return steps
         steps.append(taken - 1)
+
+
+def write_run(path, run: SimulatedRun, scale=lambda step: 1.0,
+              settings: pb.TrackerSettings | None = None) -> None:
+    """``run`` written as a recording of its info and samples, each sample's signals times
+    ``scale(step)``; with ``settings``, a service's TrackerSettings after them."""
+    run_id = run.info.run_id
+    with RecordingWriter(path) as writer:
+        writer.write_message(f"flutterscope/run/{run_id}/info", run.info)
+        for step, sample_time, *signals in zip(*run.arrays(), strict=True):
+            q, qdot, force, qddot = (scale(step) * signal for signal in signals)
+            writer.write_message(f"flutterscope/run/{run_id}/sample",
+                                 make_sample(int(step), float(sample_time), q, qdot, qddot, force))
+        if settings is not None:
+            writer.write_settings(settings)

@@ -13,9 +13,8 @@ from flutterscope.cli.tracker_options import tracker_options
 from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.tracker import PredictionRecord
 from flutterscope.watch import WatchService
-from flutterscope.wire.codec import make_sample
 from flutterscope.wire.session import free_port, open_session
-from service_runs import PublishedRun, growing_schedule, jones_run, serve_until
+from service_runs import PublishedRun, growing_schedule, jones_run, serve_until, write_run
 
 # The default growing prediction schedule (25 to 500 samples apart), estimates every 500.
 TRACKING = dict(predict_every=500, predict_growth=0.125, estimate_every=500, window=3)
@@ -185,18 +184,6 @@ def test_analyze_plots_the_last_prediction_with_its_damping_bands(live_recording
         error = capsys.readouterr().err
         assert message in error and "analyze: the service's" not in error  # before analysing
     assert sorted(tmp_path.iterdir()) == [figure]  # nothing else written
-
-
-def write_run(path, run, scale=lambda step: 1.0):
-    """``run`` written as a recording of its info and samples, each sample's signals times
-    ``scale(step)``."""
-    run_id = run.info.run_id
-    with RecordingWriter(path) as writer:
-        writer.write_message(f"flutterscope/run/{run_id}/info", run.info)
-        for step, time, *signals in zip(*run.arrays(), strict=True):
-            q, qdot, force, qddot = (scale(step) * signal for signal in signals)
-            writer.write_message(f"flutterscope/run/{run_id}/sample",
-                                 make_sample(int(step), float(time), q, qdot, qddot, force))
 
 
 def test_analyze_says_why_it_draws_no_diagram_for_an_unidentified_run(tmp_path, capsys):

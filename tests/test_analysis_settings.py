@@ -14,7 +14,7 @@ from flutterscope.cli.tracker_options import settings_options, tracker_defaults
 from flutterscope.recording import RecordingWriter, read_recording, read_settings
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.session import free_port
-from service_runs import PublishedRun, jones_run
+from service_runs import PublishedRun, growing_schedule, jones_run, write_run
 
 # Not the defaults (500, 250, estimated lag roots, 0.01, 5, least squares, 0.5, 0.125).
 WATCH_OPTIONS = ["--predict-every", "250", "--estimate-every", "125", "--fixed-lags",
@@ -81,17 +81,30 @@ def test_a_recording_from_before_the_window_fraction_keeps_its_count_only_window
     assert merged["predict_growth"] == 0.0  # not RunTracker's default 0.125
 
 
+def test_analyze_repeats_an_older_services_fixed_cadence_and_count_only_window(tmp_path,
+                                                                               capsys):
+    # A recording whose TrackerSettings predate fields 9 and 10: analyze predicts every
+    # predict_every samples and stops on the last `window` alone, as that service did.
+    from flutterscope.tracker import RunTracker
+    from flutterscope.watch import run_description
+
+    run, path = jones_run(run_id="older"), tmp_path / "older.mcap"
+    write_run(path, run, settings=pb.TrackerSettings(
+        model="rational", predict_every=500, estimate_every=250, tolerance=0.01, window=5))
+    document, line = analyze_json(capsys, str(path))
+    assert "--window-fraction 0 --predict-growth 0" in line
+    older = RunTracker(run_description(run.info), predict_growth=0.0, window_fraction=0.0)
+    older.add_samples(*run.arrays())
+    assert document["converged_at_step"] == older.monitor_.converged_at_step_
+    assert document["converged_at_step"] % 500 == 499  # at a prediction every 500
+
+
 def test_analyze_without_options_repeats_the_published_predictions_bit_for_bit(watched,
                                                                                 capsys):
     path, published = watched
     # --predict-growth 0.25: a quarter of the samples taken, 25 to 250 apart, then the
     # last sample's prediction
-    taken, steps = 0, []
-    while True:
-        taken += min(250, max(25, int(np.ceil(0.25 * taken))))
-        if taken > N_STEPS:
-            break
-        steps.append(taken - 1)
+    steps = growing_schedule(N_STEPS, most=250, growth=0.25)
     assert steps[:6] == [24, 49, 74, 99, 124, 156] and steps[-1] == 946
     assert [p.step for p in published] == [*steps, N_STEPS - 1]
     document, line = analyze_json(capsys, str(path))

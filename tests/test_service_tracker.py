@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from flutterscope.tracker import EstimateRecord, PredictionRecord, RunTracker
+from flutterscope.tracker import EstimateRecord, PredictionRecord, RunTracker, prediction_spacing
 from flutterscope.watch import run_description
 from ident_simulation import JONES_LAGS
 from service_runs import growing_schedule, jones_run
@@ -112,6 +112,18 @@ def test_by_default_predictions_come_early_then_spread_to_predict_every():
     assert np.all(np.diff(spacing) >= 0) and spacing.max() <= 500
 
 
+def test_a_growing_schedule_stops_growing_at_predict_every():
+    # 1/8 of the samples reaches 100 at 800 samples: from there every 100
+    run = jones_run()
+    records = tracker(run, predict_every=100, predict_growth=0.125).add_samples(*run.arrays())
+    steps = [r.step for r in predictions(records)]
+    assert steps == growing_schedule(run.n_steps, most=100, growth=0.125)
+    assert np.diff(steps)[-15:].tolist() == [100] * 15
+    assert prediction_spacing(10_000, 500, 0.125) == 500
+    assert prediction_spacing(25, 500, 1e308) == 500  # no overflow in ceil
+    assert prediction_spacing(0, 20, 0.125) == 20  # fewer than 25 apart when told so
+
+
 @pytest.mark.parametrize("growth", [0.0, 0.125])
 def test_block_size_never_changes_where_predictions_come(growth):
     run = jones_run()
@@ -139,7 +151,7 @@ def test_after_a_gap_the_growing_schedule_starts_again_from_its_fewest_samples()
 
 
 @pytest.mark.parametrize("growth", [-0.1, float("nan"), float("inf")])
-def test_a_negative_or_infinite_growth_is_refused_naming_it(growth):
+def test_a_negative_infinite_or_nan_growth_is_refused_naming_it(growth):
     with pytest.raises(ValueError, match=r"predict_growth: expected a finite number >= 0"):
         RunTracker(run_description(jones_run().info), predict_growth=growth)
 

@@ -18,6 +18,8 @@ from flutterscope.wire.session import free_port, open_session
 from service_runs import Observer, PublishedRun, SimulatedRun, jones_run, serve_until
 
 TRACKING = dict(predict_every=500, estimate_every=250, window=3)
+#: For the tests of runs coming and going: a prediction every 1000 samples, no more.
+FEW_PREDICTIONS = dict(predict_every=1000, predict_growth=0.0)
 
 
 def test_follows_a_run_publishes_predictions_and_stops_it_when_converged():
@@ -80,7 +82,7 @@ def test_eight_runs_at_once_arrive_complete_and_each_gets_its_prediction():
     port = free_port()
     with open_session(role="router", port=port) as session:
         with WatchService(session, stop_when="never",
-                          tracker_options=dict(predict_every=1000, estimate_every=1000)) as service:
+                          tracker_options={**FEW_PREDICTIONS, "estimate_every": 1000}) as service:
             publishers = [PublishedRun(run, port, pace=None) for run in runs]
             for publisher in publishers:
                 publisher.start()
@@ -102,7 +104,7 @@ def test_a_service_keyed_to_one_run_follows_only_that_run():
     port = free_port()
     with open_session(role="router", port=port) as session, \
             WatchService(session, key="flutterscope/run/chosen/*", stop_when="never",
-                         tracker_options=dict(predict_every=1000)) as service:
+                         tracker_options=FEW_PREDICTIONS) as service:
         publishers = [PublishedRun(run, port, pace=None) for run in (chosen, other)]
         for publisher in publishers:
             publisher.start()
@@ -144,7 +146,7 @@ def test_a_run_whose_info_never_comes_does_not_hold_up_another_run():
                 step += 1
 
         with WatchService(session, stop_when="never", on_samples=on_samples,
-                          tracker_options=dict(predict_every=1000)) as service:
+                          tracker_options=FEW_PREDICTIONS) as service:
             sender = threading.Thread(target=ghost_samples, daemon=True)
             sender.start()
             publisher = PublishedRun(run, port, pace=1000.0)
@@ -223,7 +225,7 @@ def test_a_stalled_run_keeps_its_tracker_through_misleading_liveliness(mislead):
     port = free_port()
     with open_session(role="router", port=port) as session, \
             WatchService(session, stop_when="never",
-                         tracker_options=dict(predict_every=1000)) as service:
+                         tracker_options=FEW_PREDICTIONS) as service:
         solver = StallingSolver(run, port)
         solver.start()
         serve_until(service, lambda: "stalling" in service.runs
@@ -292,7 +294,7 @@ def test_a_run_whose_tracker_fails_is_dropped_and_every_other_run_goes_on(caplog
             open_session(role="router", port=port) as session, \
             open_session(role="client", port=port) as other, \
             WatchService(session, stop_when="never",
-                         tracker_options=dict(predict_every=1000)) as service:
+                         tracker_options=FEW_PREDICTIONS) as service:
         publishers = [PublishedRun(run, port, pace=2000.0) for run in (healthy, singular)]
         for thread in (*publishers, changing):
             thread.start()

@@ -93,13 +93,11 @@ def _option_table() -> dict[str, _TrackerOption]:
         MODEL_NAMES,
         check_instruments,
         check_prefilter,
+        validate_predict_growth,
     )
 
     def count(flag, value, values):
         return _as_usage(validate_count, value, flag)
-
-    def validate_growth(value, flag):
-        return validate_number(value, flag, "[-]", allow_zero=True)
 
     return {
         "model": _TrackerOption(
@@ -148,9 +146,10 @@ def _option_table() -> dict[str, _TrackerOption]:
             "the samples between predictions are this fraction of the samples taken since "
             f"the identification started, at least {MIN_PREDICTION_SPACING} and at most "
             "--predict-every: predictions come early, when a flow solver's run can stop, and "
-            "a long run costs what --predict-every does (default {default}; 0: every "
+            "once they are --predict-every apart (at 4,000 samples with the defaults) a run "
+            "costs what --predict-every alone does (default {default}; 0: every "
             "--predict-every samples)", type=float, metavar="FRACTION",
-            check=lambda flag, value, values: _as_usage(validate_growth, value, flag)),
+            check=lambda flag, value, values: _as_usage(validate_predict_growth, value, flag)),
     }
 
 
