@@ -158,18 +158,35 @@ def plot_predicted_diagram(record: PredictionRecord, run: RunDescription,
     )
 
 
+#: A table whose reduced frequencies span more than this ratio is drawn on a log k axis.
+LOG_K_SPAN = 100.0
+
+
 def plot_rational_fit(
     fit: RationalFit, path: str | Path, *, mode_names: Sequence[str] | None = None
 ) -> None:
     """Write tabulated (markers) against fitted (lines) ``Q(ik)`` per element to ``path``.
 
     One panel per element ``(i, j)``: real part in blue, imaginary part in orange, against
-    ``k``; the panel title gives the element's relative error.
+    ``k``; the panel title gives the element's relative error. See
+    :func:`rational_fit_figure`.
     """
+    figure = rational_fit_figure(fit, mode_names=mode_names)
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+
+
+def rational_fit_figure(fit: RationalFit, *,
+                        mode_names: Sequence[str] | None = None) -> matplotlib.figure.Figure:
+    """The figure of :func:`plot_rational_fit`. A table spanning more than
+    :data:`LOG_K_SPAN` in ``k`` (a Nastran QHH from 0.001 to 10) is drawn on a log ``k``
+    axis, so that the low reduced frequencies where flutter usually lies are not one
+    crowded corner."""
     n_modes = fit.tabulated.shape[1]
     names = mode_names or [str(index) for index in range(n_modes)]
     k = fit.reduced_frequencies
-    dense = np.linspace(k.min(), k.max(), 400)
+    logarithmic = k.min() > 0 and k.max() / k.min() > LOG_K_SPAN
+    dense = (np.geomspace if logarithmic else np.linspace)(k.min(), k.max(), 400)
     fitted = fit.aerodynamics.evaluate(1j * dense)
     size = max(2.2, 12.0 / n_modes)
     figure, axes = plt.subplots(n_modes, n_modes, figsize=(size * n_modes, size * n_modes),
@@ -184,6 +201,8 @@ def plot_rational_fit(
             panel.set_title(f"Q[{names[i]}, {names[j]}]  err {fit.relative_error[i, j]:.1e}",
                             fontsize="x-small")
             panel.tick_params(labelsize="xx-small")
+            if logarithmic:
+                panel.set_xscale("log")
     for j in range(n_modes):
         axes[-1, j].set_xlabel("k [-]", fontsize="x-small")
     figure.suptitle(
@@ -191,5 +210,4 @@ def plot_rational_fit(
         "blue Re Q, orange Im Q", fontsize="small",
     )
     figure.tight_layout()
-    figure.savefig(path, dpi=90)
-    plt.close(figure)
+    return figure

@@ -7,6 +7,7 @@ import matplotlib
 import matplotlib.colors
 import matplotlib.image
 import numpy as np
+import pytest
 from flutterscope.ident.data import RunCondition
 from flutterscope.model.flutter import FlutterDiagram
 from flutterscope.model.statespace import modal_eigenvalue
@@ -103,3 +104,28 @@ def test_the_frequency_panel_also_reads_in_hertz(tmp_path):
     with matplotlib.rc_context({"svg.fonttype": "none"}):
         plot_flutter_diagram(diagram(), path, sweep="dynamic_pressure")
     assert "frequency f [Hz]" in svg_text(path)
+
+
+def test_a_table_over_decades_of_k_is_drawn_on_a_log_k_axis():
+    from flutterscope.model.aeroelastic import GafTable
+    from flutterscope.model.cases import build_case
+    from flutterscope.model.rfa import fit_roger
+    from flutterscope.plots import LOG_K_SPAN, rational_fit_figure
+
+    wing = build_case("bah").gaf  # Nastran's QHH from k = 0.001 to 10: four decades
+    assert wing.reduced_frequencies.max() / wing.reduced_frequencies.min() > LOG_K_SPAN
+    # two of its elastic modes (a 10 x 10 grid of panels takes seconds to lay out)
+    two_modes = GafTable(reduced_frequencies=wing.reduced_frequencies,
+                         values=wing.values[:, 2:4, 2:4])
+    figure = rational_fit_figure(fit_roger(two_modes))
+    assert {axes.get_xscale() for axes in figure.axes} == {"log"}
+    # the lines are drawn at geometrically spaced k, down to the table's first point
+    line = figure.axes[0].get_lines()[2]
+    assert line.get_xdata()[0] == pytest.approx(0.001)
+    assert np.diff(np.log(line.get_xdata())) == pytest.approx(np.log(1e4) / 399)
+    section = build_case("typical-section").gaf
+    rows = (section.reduced_frequencies >= 0.1) & (section.reduced_frequencies <= 2.0)
+    narrow = GafTable(reduced_frequencies=section.reduced_frequencies[rows],
+                      values=section.values[rows])
+    assert {axes.get_xscale() for axes in rational_fit_figure(fit_roger(narrow)).axes} == {
+        "linear"}
