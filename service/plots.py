@@ -167,8 +167,9 @@ def plot_rational_fit(
 ) -> None:
     """Write tabulated (markers) against fitted (lines) ``Q(ik)`` per element to ``path``.
 
-    One panel per element ``(i, j)``: real part in blue, imaginary part in orange, against
-    ``k``; the panel title gives the element's relative error. See
+    One panel per element ``(i, j)`` (force on mode ``i``, row; motion of mode ``j``,
+    column; the modes named on the left and bottom edges): real part in blue, imaginary
+    part in orange, against ``k``; the panel title gives the element's relative error. See
     :func:`rational_fit_figure`.
     """
     figure = rational_fit_figure(fit, mode_names=mode_names)
@@ -198,16 +199,20 @@ def rational_fit_figure(fit: RationalFit, *,
             panel.plot(k, fit.tabulated[:, i, j].imag, "s", color="C1", markersize=3)
             panel.plot(dense, fitted[:, i, j].real, "-", color="C0", linewidth=1)
             panel.plot(dense, fitted[:, i, j].imag, "-", color="C1", linewidth=1)
-            panel.set_title(f"Q[{names[i]}, {names[j]}]  err {fit.relative_error[i, j]:.1e}",
+            # Indices in the title, names on the edges: a model's mode names (the BAH
+            # wing's "m5_elastic_8.703Hz_noaero") are wider than a panel.
+            panel.set_title(f"Q[{i}, {j}]  err {fit.relative_error[i, j]:.1e}",
                             fontsize="x-small")
             panel.tick_params(labelsize="xx-small")
             if logarithmic:
                 panel.set_xscale("log")
-    for j in range(n_modes):
-        axes[-1, j].set_xlabel("k [-]", fontsize="x-small")
+    for index, name in enumerate(names):
+        axes[index, 0].set_ylabel(f"{index}: {name}", fontsize="xx-small")
+        axes[-1, index].set_xlabel(f"k [-]\n{index}: {name}", fontsize="xx-small")
     figure.suptitle(
         f"{fit.method} fit of Q(ik): markers tabulated, lines fitted; "
         "blue Re Q, orange Im Q", fontsize="small",
     )
-    figure.tight_layout()
+    # room for the suptitle, which tight_layout does not count (about a third of an inch)
+    figure.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / figure.get_figheight()))
     return figure

@@ -117,8 +117,14 @@ def test_a_table_over_decades_of_k_is_drawn_on_a_log_k_axis():
     # two of its elastic modes (a 10 x 10 grid of panels takes seconds to lay out)
     two_modes = GafTable(reduced_frequencies=wing.reduced_frequencies,
                          values=wing.values[:, 2:4, 2:4])
-    figure = rational_fit_figure(fit_roger(two_modes))
+    figure = rational_fit_figure(fit_roger(two_modes), mode_names=["m3_elastic_2.454Hz",
+                                                                    "m4_elastic_3.754Hz"])
     assert {axes.get_xscale() for axes in figure.axes} == {"log"}
+    # names on the left and bottom edges, indices in the panel titles
+    assert [axes.get_ylabel() for axes in figure.axes[::2]] == ["0: m3_elastic_2.454Hz",
+                                                                "1: m4_elastic_3.754Hz"]
+    assert figure.axes[3].get_xlabel() == "k [-]\n1: m4_elastic_3.754Hz"
+    assert figure.axes[1].get_title().startswith("Q[0, 1]  err ")
     # the lines are drawn at geometrically spaced k, down to the table's first point
     line = figure.axes[0].get_lines()[2]
     assert line.get_xdata()[0] == pytest.approx(0.001)
