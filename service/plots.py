@@ -50,6 +50,7 @@ def plot_flutter_diagram(
     title: str | None = None,
     marks: Sequence[tuple[float, str]] = (),
     damping_band: tuple[np.ndarray, np.ndarray] | None = None,
+    muted: Sequence[int] = (),
 ) -> None:
     """Write the flutter diagram of ``diagram`` to ``path`` (PNG, PDF, SVG by suffix).
 
@@ -67,6 +68,10 @@ def plot_flutter_diagram(
         instance the run's own dynamic pressure and the exact flutter point).
     damping_band : (ndarray, ndarray), each shape (n_points, n_modes), optional
         Low and high edges of each damping ratio's interval [-], shaded around its branch.
+    muted : sequence of int
+        Branches drawn thin and dotted, outside the damping axis's scaling and marked
+        "not checked for flutter" in the legend: the rigid-body modes, whose real roots
+        (damping ratio +-1) would otherwise squeeze the elastic branches into a line.
     """
     if sweep not in SWEPT_AXIS:
         raise ValueError(
@@ -77,13 +82,23 @@ def plot_flutter_diagram(
     names = mode_names or [f"mode {index}" for index in range(diagram.n_modes)]
     figure, (damping_axes, frequency_axes) = plt.subplots(2, 1, sharex=True, figsize=(8, 7))
     colours = plt.get_cmap("tab10")
+    checked = [mode for mode in range(diagram.n_modes) if mode not in set(muted)]
     for mode in range(diagram.n_modes):
         colour = colours(mode % 10)
-        damping_axes.plot(swept, diagram.damping_ratio[:, mode], color=colour, label=names[mode])
+        style = dict(color=colour) if mode in checked else dict(
+            color=colour, linestyle=":", linewidth=1.0, scalex=False, scaley=False)
+        legend = names[mode] if mode in checked else f"{names[mode]} (not checked for flutter)"
+        damping_axes.plot(swept, diagram.damping_ratio[:, mode], label=legend, **style)
         if damping_band is not None:
             damping_axes.fill_between(swept, damping_band[0][:, mode], damping_band[1][:, mode],
                                       color=colour, alpha=0.2, linewidth=0)
-        frequency_axes.plot(swept, diagram.frequency[:, mode], color=colour)
+        frequency_axes.plot(swept, diagram.frequency[:, mode], **style)
+    if muted and checked:
+        # the damping axis spans the checked branches (and zero), with a margin
+        shown = diagram.damping_ratio[:, checked]
+        low, high = min(0.0, float(np.min(shown))), max(0.0, float(np.max(shown)))
+        margin = 0.1 * (high - low) or 0.01
+        damping_axes.set_ylim(low - margin, high + margin)
     damping_axes.axhline(0.0, color="black", linewidth=0.8)
     flutter = diagram.flutter
     if flutter is not None:

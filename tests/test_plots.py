@@ -135,3 +135,24 @@ def test_a_table_over_decades_of_k_is_drawn_on_a_log_k_axis():
                       values=section.values[rows])
     assert {axes.get_xscale() for axes in rational_fit_figure(fit_roger(narrow)).axes} == {
         "linear"}
+
+
+def test_rigid_body_branches_are_named_unchecked_and_left_out_of_the_damping_scale(tmp_path):
+    # branch 0 a rigid-body mode whose real roots sit at damping ratio -1 .. 1; branch 1 an
+    # elastic one between -0.02 and 0.05
+    flutter = diagram()
+    pressure = flutter.dynamic_pressure
+    damping = np.column_stack([np.linspace(-1.0, 1.0, len(pressure)),
+                               np.linspace(0.05, -0.02, len(pressure))])
+    flutter = FlutterDiagram(**{**flutter.__dict__, "damping_ratio": damping})
+    path = tmp_path / "rigid.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        plot_flutter_diagram(flutter, path, sweep="dynamic_pressure", mode_names=["rigid", "wing"],
+                             muted=[0])
+    text = svg_text(path)
+    assert "rigid (not checked for flutter)" in text and "wing (not" not in text
+    # the damping axis's ticks (its text comes first) span the elastic branch with a
+    # margin, not -1 .. 1
+    ticks = [float(tick.replace("\u2212", "-"))
+             for tick in text.split("damping ratio zeta")[0].split()]
+    assert ticks and min(ticks) >= -0.03 and max(ticks) <= 0.06

@@ -126,11 +126,13 @@ def run(args) -> int:
         except ValueError as error:
             raise UsageError(str(error)) from None
     if args.plot:
+        from flutterscope.model.pk import rigid_body_modes
         from flutterscope.plots import plot_flutter_diagram
 
         with writing(args.plot, "--plot"):
             plot_flutter_diagram(diagram, args.plot, sweep=args.sweep, mode_names=model.modes,
-                                 title=f"{model.name}\n{args.method}, {args.sweep} sweep")
+                                 title=f"{model.name}\n{args.method}, {args.sweep} sweep",
+                                 muted=rigid_body_modes(model))
     if args.json:
         print(json.dumps(diagram_report(diagram, method=args.method, sweep=args.sweep)))
     else:
