@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
+from flutterscope.ident.kinematics import KinematicCheck, noisy_misfit_limit
 from flutterscope.model.flutter import (
     FlutterDiagram,
     FlutterPoint,
@@ -47,6 +48,9 @@ logger = logging.getLogger(__name__)
 #: other dynamic pressures (issue 3); "coupled" gives the current modes only.
 MODEL_NAMES = ("rational", "mimo", "mimo0", "mimo-ar", "coupled")
 
+
+#: Consecutive samples over which a run's q and q' are checked against each other.
+KINEMATIC_CHECK_SAMPLES = 200
 
 #: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0),
 #: unless ``predict_every`` is fewer. Not recorded in TrackerSettings: changing it changes
@@ -377,6 +381,12 @@ class RunTracker:
         Gaps in the step numbers seen.
     n_missing_ : int
         Steps missing in those gaps.
+    kinematic_misfit_ : ndarray, shape (n_modes,), or None
+        How far ``q`` and ``q'`` disagree with the trapezoidal rule over the run's first
+        :data:`KINEMATIC_CHECK_SAMPLES` consecutive samples, relative to the change in ``q``
+        [-] (:class:`~flutterscope.ident.kinematics.KinematicCheck`); above
+        :func:`~flutterscope.ident.kinematics.noisy_misfit_limit` it warns once. None
+        before.
     last_step_ : int or None
     latest_prediction_ : PredictionRecord or None
     monitor_ : ConvergenceMonitor
@@ -433,6 +443,8 @@ class RunTracker:
         self._estimator = None
         self._since_start = 0
         self._next_prediction = 0
+        self.kinematic_misfit_: np.ndarray | None = None
+        self._kinematics: KinematicCheck | None = None
         self._warmup_left = 0
         self._last_time = 0.0
 
@@ -500,6 +512,7 @@ class RunTracker:
                 force=force[block],
                 qddot=None if qddot is None else qddot[block],
             )
+            self._check_kinematics(samples)
             if self._warmup_left:
                 # The lag filters settle on the signal; their start-up error stays out of the fit.
                 self._estimator.settle(samples)
@@ -549,6 +562,8 @@ class RunTracker:
         self._estimator.reset(self.run.condition)
         self._since_start = 0
         self._next_prediction = self._spacing(0)
+        if self.kinematic_misfit_ is None:  # measured over consecutive samples: start again
+            self._kinematics = KinematicCheck(KINEMATIC_CHECK_SAMPLES)
         # A run followed from its first step starts from rest, as the regressors assume;
         # one joined late or after a gap does not.
         self._warmup_left = 0 if first_step == 0 else warmup_samples(
@@ -560,6 +575,26 @@ class RunTracker:
         # Estimates pick their roots nearest these: the structure's own modes until a
         # prediction has tracked the branches up to the run's dynamic pressure.
         self._reference_roots = self._structural_roots
+
+    def _check_kinematics(self, samples: Samples) -> None:
+        """Once per run, when enough samples are in: say so if q and q' disagree like noisy
+        measurements (:mod:`flutterscope.ident.kinematics`)."""
+        check = self._kinematics
+        if check is None or check.update(samples.q, samples.qdot, samples.dt).misfit_ is None:
+            return
+        self.kinematic_misfit_, self._kinematics = check.misfit_, None
+        worst = float(np.max(check.misfit_))
+        highest_frequency = float(np.max(np.abs(self._structural_roots)))
+        if worst > noisy_misfit_limit(highest_frequency, samples.dt):
+            logger.warning(
+                "run %r: q and q' disagree by %.1f %% of the change in q per step (the "
+                "trapezoidal rule over the first %d samples; a solver's own state agrees "
+                "within 0.4 %%): noisy structural signals. Their errors-in-variables bias is "
+                "not in the interval, so the stop can come early on an answer off by more "
+                "than --tolerance: --predict-growth 0 stops later and safer, --instruments or "
+                "--prefilter 3 lower the bias", self.run.run_id, 100 * worst,
+                check.n_samples,
+            )
 
     def _spacing(self, samples: int) -> int:
         return prediction_spacing(samples, self.predict_every, self.predict_growth)
