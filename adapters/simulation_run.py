@@ -11,8 +11,11 @@ at the model's velocity (method.md 1: other dynamic pressures are other densitie
 from __future__ import annotations
 
 import logging
+import signal
+import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -306,6 +309,23 @@ def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[
     return encode_samples(first_step, time, vectors)
 
 
+@contextmanager
+def interrupts_between_samples() -> Iterator[threading.Event]:
+    """Ctrl-C (SIGINT) sets the yielded event instead of raising at once, in the main
+    thread: the stream raises KeyboardInterrupt itself between two samples, never between
+    a sample's put and its count (the sample would have gone out uncounted, so unrecorded).
+    Elsewhere (no signal reaches another thread) the event is never set."""
+    interrupted = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+    previous = signal.signal(signal.SIGINT, lambda number, frame: interrupted.set())
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def stream_run(
     run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None
 ) -> tuple[int, bool]:
@@ -355,25 +375,31 @@ def stream_run(
     first_step, datas = 0, []  # the chunk in progress: its samples from step first_step
     first_published = None  # the pace counts from the first sample, not from set-up
     try:
-        for first_step, chunk in run.chunks():
-            datas = encoded_samples(first_step, info.dt, chunk)
-            if publisher is not None:
-                for index, data in enumerate(datas, start=n_samples):
-                    if pace is not None:
-                        now = time.perf_counter()
-                        first_published = now if first_published is None else first_published
-                        ahead = index / pace - (now - first_published)
-                        if ahead > 0:
-                            time.sleep(ahead)
-                    if publisher.stop_requested:  # after the wait: a STOP may come during it
-                        break
-                    publisher.publish_encoded(data)
-                datas = datas[: publisher.n_published - n_samples]
-            if writer is not None:
-                _record(writer, sample_topic, start_ns, info.dt, first_step, datas)
-            n_samples += len(datas)
-            if publisher is not None and publisher.stop_requested:
-                return n_samples, True
+        with interrupts_between_samples() as interrupted:
+            for first_step, chunk in run.chunks():
+                datas = encoded_samples(first_step, info.dt, chunk)
+                if publisher is not None:
+                    for index, data in enumerate(datas, start=n_samples):
+                        if pace is not None:
+                            now = time.perf_counter()
+                            first_published = (now if first_published is None
+                                               else first_published)
+                            ahead = index / pace - (now - first_published)
+                            if ahead > 0:
+                                time.sleep(ahead)
+                        if interrupted.is_set():
+                            raise KeyboardInterrupt
+                        if publisher.stop_requested:  # after the wait: a STOP may come in it
+                            break
+                        publisher.publish_encoded(data)
+                    datas = datas[: publisher.n_published - n_samples]
+                if writer is not None:
+                    _record(writer, sample_topic, start_ns, info.dt, first_step, datas)
+                n_samples += len(datas)
+                if publisher is not None and publisher.stop_requested:
+                    return n_samples, True
+                if interrupted.is_set():
+                    raise KeyboardInterrupt
     except KeyboardInterrupt:
         if writer is None:
             raise StreamInterrupted(n_samples if publisher is None

@@ -309,7 +309,7 @@ def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_p
     n_published = len(received)
     assert received == list(range(n_published))
     assert 4000 <= n_published < 16384
-    assert err == (f"flutterscope sim: interrupted at step {n_published}; recorded "
+    assert err == (f"flutterscope sim: interrupted before step {n_published}; recorded "
                    f"{n_published} samples to {path}\n")
     assert finished_summary(path) is not None
     steps = [m.message.step for m in read_recording(path) if m.channel == "sample"]

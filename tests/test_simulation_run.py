@@ -36,3 +36,20 @@ def test_stream_run_refuses_a_pace_that_is_not_a_finite_positive_rate(pace):
 def test_stream_run_refuses_a_pace_without_a_publisher():
     with pytest.raises(ValueError, match="pace needs a publisher"):
         stream_run(jones_run(run_id="paced", n_steps=10), pace=100.0)
+
+
+def test_ctrl_c_during_a_stream_is_taken_between_two_samples_and_the_handler_restored():
+    # A SIGINT sets the event instead of raising wherever the interpreter is (between a
+    # sample's put and its count it would leave a published sample unrecorded); the stream
+    # raises KeyboardInterrupt itself before its next sample.
+    import os
+    import signal
+
+    from flutterscope.adapters.simulation_run import interrupts_between_samples
+
+    before = signal.getsignal(signal.SIGINT)
+    with interrupts_between_samples() as interrupted:
+        assert not interrupted.is_set()
+        os.kill(os.getpid(), signal.SIGINT)  # would raise KeyboardInterrupt here otherwise
+        assert interrupted.wait(5)
+    assert signal.getsignal(signal.SIGINT) is before

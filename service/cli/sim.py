@@ -185,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         n_samples = interrupted.n_samples
         done = (f"recorded {n_samples} samples to {args.record}" if args.record is not None
                 else f"published {n_samples} samples")
-        print(f"flutterscope sim: interrupted at step {n_samples}; {done}", file=sys.stderr)
+        print(f"flutterscope sim: interrupted before step {n_samples}; {done}", file=sys.stderr)
         return 130
     elapsed = time.perf_counter() - started
     info = simulation_run.info
