@@ -52,7 +52,9 @@ def test_demo_view_holds_the_run_and_its_flutter_diagram(demo):
 
 def test_demo_prints_predicted_against_exact_and_the_steps_used(demo):
     out = demo[2]
-    assert re.search(r"predicted \(online, one run\)\s+0\.03\d+\s+[+-]0\.\d+%", out)
+    # the answer the service stopped on, at the step it converged at
+    stop = re.search(r"converged at step (\d+)", out).group(1)
+    assert re.search(rf"predicted at the stop \(step {stop}\)\s+0\.03\d+\s+[+-]0\.\d+%", out)
     assert re.search(r"steps used: \d+ of 12000 \(converged at step \d+, stopped early", out)
 
 

@@ -94,7 +94,10 @@ def run(args: argparse.Namespace) -> int:
         return 1
     tracker = outcome["tracker"]
     final = tracker.latest_prediction_
-    _print_table(final, exact_flutter, pk, outcome, args.max_steps, tracker)
+    # The answer the service stopped the run on; samples already on their way came in after
+    # the STOP, so the last prediction is a later one.
+    at_stop = outcome["predictions"].get(tracker.monitor_.converged_at_step_, final)
+    _print_table(at_stop, final, exact_flutter, pk, outcome, args.max_steps, tracker)
     if final is not None and final.identifiable:
         from flutterscope.plots import plot_predicted_diagram
 
@@ -102,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {directory}/recording.mcap, view.rrd" +
           (", flutter.png" if (directory / "flutter.png").exists() else ""))
     converged = tracker.monitor_.converged_
-    accurate = (final is not None and final.flutter_dynamic_pressure is not None
-                and abs(final.flutter_dynamic_pressure / exact_flutter - 1) <= 0.01)
+    accurate = (at_stop is not None and at_stop.flutter_dynamic_pressure is not None
+                and abs(at_stop.flutter_dynamic_pressure / exact_flutter - 1) <= 0.01)
     return 0 if converged and accurate else 1
 
 
@@ -119,6 +122,7 @@ def _run_system(simulation, directory: Path, args, options: dict) -> dict:
 
     port = free_port()
     published = {"steps": 0, "stopped": False, "error": None}
+    predictions = {}  # by step
 
     def on_samples(run_id, last_step, n_samples) -> None:
         progress.update(n_samples)
@@ -126,6 +130,7 @@ def _run_system(simulation, directory: Path, args, options: dict) -> dict:
     def on_record(run_id, record) -> None:
         if not hasattr(record, "flutter_dynamic_pressure"):
             return
+        predictions[record.step] = record
         flutter, interval = record.flutter_dynamic_pressure, record.flutter_interval
         if flutter is None:
             text = "no flutter predicted yet"
@@ -161,7 +166,8 @@ def _run_system(simulation, directory: Path, args, options: dict) -> dict:
 
         service.run(threading.Event(), until=done)
         thread.join(30)
-    return {"tracker": service.finished.get(simulation.info.run_id), **published}
+    return {"tracker": service.finished.get(simulation.info.run_id), "predictions": predictions,
+            **published}
 
 
 def _simulate(simulation, port: int, pace: float, published: dict) -> None:
@@ -178,24 +184,29 @@ def _simulate(simulation, port: int, pace: float, published: dict) -> None:
         published["error"] = error
 
 
-def _print_table(final, exact_flutter, pk, outcome, max_steps, tracker) -> None:
+def _print_table(at_stop, final, exact_flutter, pk, outcome, max_steps, tracker) -> None:
+    """The answer at the stop and from every sample against the exact and p-k ones."""
     print()
-    if final is None or final.flutter_dynamic_pressure is None:
-        reason = final.reason if final is not None else "no prediction"
+    if at_stop is None or at_stop.flutter_dynamic_pressure is None:
+        reason = at_stop.reason if at_stop is not None else "no prediction"
         print(f"no flutter predicted ({reason})")
         return
-    predicted = final.flutter_dynamic_pressure
-    low, high = final.flutter_interval or (float("nan"), float("nan"))
-    rows = [
-        ("predicted (online, one run)", predicted, f"[{low:.5g}, {high:.5g}]"),
-        ("exact (simulated system)", exact_flutter, ""),
-    ]
+    rows = [(f"predicted at the stop (step {at_stop.step})", at_stop)]
+    if final is not at_stop and final.flutter_dynamic_pressure is not None:
+        rows.append((f"... from every sample (step {final.step})", final))
+    rows = [(name, record.flutter_dynamic_pressure,
+             "[{:.5g}, {:.5g}]".format(*(record.flutter_interval or (float("nan"),) * 2)))
+            for name, record in rows]
+    rows.append(("exact (simulated system)", exact_flutter, ""))
     if pk is not None:
         rows.append(("p-k on the Jones table", pk.dynamic_pressure, ""))
-    print(f"{'flutter dynamic pressure':<30} {'[Pa]':>10}  {'error':>8}  95 % interval [Pa]")
+    frequency = "flutter frequency at the stop [rad/s]"
+    width = max(len(frequency), *(len(name) for name, _, _ in rows))
+    print(f"{'flutter dynamic pressure':<{width}} {'[Pa]':>10}  {'error':>8}  95 % interval [Pa]")
     for name, value, interval in rows:
-        print(f"{name:<30} {value:>10.6g}  {100 * (value / exact_flutter - 1):>+7.3f}%  {interval}")
-    print(f"{'flutter frequency [rad/s]':<30} {final.flutter_frequency:>10.5g}")
+        print(f"{name:<{width}} {value:>10.6g}  {100 * (value / exact_flutter - 1):>+7.3f}%  "
+              f"{interval}")
+    print(f"{frequency:<{width}} {at_stop.flutter_frequency:>10.5g}")
     converged_at = tracker.monitor_.converged_at_step_
     steps_used = outcome["steps"]
     print(f"steps used: {steps_used} of {max_steps} "
