@@ -138,3 +138,58 @@ def test_the_terminal_line_of_a_prediction_gives_its_interval_or_why_there_is_no
     stable = dataclasses.replace(last, flutter_dynamic_pressure=None, flutter_interval=None)
     assert prediction_line(stable) == (f"no flutter crossing up to "
                                        f"{last.dynamic_pressure[-1]:.6g} Pa (the grid's end)")
+
+
+_TAIL_MAP = """[files.main]
+format = "whitespace"
+header = false
+time = 0
+
+[columns]
+q = [1, 2]
+qdot = [3, 4]
+qddot = [5, 6]
+force = [7, 8]
+
+[run]
+run_id = "tail1"
+modes = ["plunge", "pitch"]
+dynamic_pressure = 0.03
+velocity = 2.0
+density = 0.015
+reference_length = 1.0
+
+[structure]
+mass = [[1.0, 0.1], [0.1, 0.24]]
+damping = [[0.0, 0.0], [0.0, 0.0]]
+stiffness = [[0.16, 0.0], [0.0, 0.24]]
+"""
+
+
+@pytest.mark.parametrize("seconds", ["-1", "nan"])
+@pytest.mark.parametrize(
+    "argv",
+    [["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10", "--publish"],
+     ["replay", "run.mcap"],
+     ["attach", "tail", "columns.dat", "--map", "map.toml", "--idle-timeout", "0.3",
+      "--publish"]],
+    ids=lambda argv: argv[0],
+)
+def test_a_negative_wait_for_subscriber_is_one_line_before_anything_is_published(
+        argv, seconds, capsys, tmp_path, monkeypatch):
+    from flutterscope.wire.session import free_port
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "map.toml").write_text(_TAIL_MAP)
+    (tmp_path / "columns.dat").write_text("".join(
+        f"{0.2 * step:g} 0 0 0 0 0 0 0 0\n" for step in range(5)))
+    # a real recording to replay: the file is checked before the session
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10",
+                 "--record", "run.mcap"]) == 0
+    capsys.readouterr()
+    status = main([*argv, "--wait-for-subscriber", seconds,
+                   "--zenoh-role", "router", "--zenoh-port", str(free_port())])
+    assert status == 2
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f"flutterscope {argv[0]}: error: --wait-for-subscriber: expected a finite number "
+        f">= 0 [s]; found {float(seconds)!r}")

@@ -57,10 +57,15 @@ def session_from_arguments(args: argparse.Namespace) -> zenoh.Session:
 
     Every way the options can fail (a port out of range, a config file that is missing or
     that zenoh rejects, no router to connect to, a port a router cannot listen on) raises
-    :class:`flutterscope.cli.UsageError` naming the option, never a traceback.
+    :class:`flutterscope.cli.UsageError` naming the option, never a traceback. So does a
+    ``--wait-for-subscriber`` (:func:`add_publisher_arguments`) that is negative or not
+    finite: every command that has it opens its session here, before it publishes.
     """
     import zenoh
     from flutterscope.cli import UsageError
+
+    if hasattr(args, "wait_for_subscriber"):
+        checked_wait_for_subscriber(args.wait_for_subscriber)
 
     if args.zenoh_config is not None:
         try:
@@ -92,6 +97,17 @@ def session_from_arguments(args: argparse.Namespace) -> zenoh.Session:
         else:
             message = f"no zenoh router on 127.0.0.1:{port} (--zenoh-role {role})"
         raise UsageError(message) from None
+
+
+def checked_wait_for_subscriber(seconds: float) -> float:
+    """``--wait-for-subscriber`` [s] when finite and >= 0, or UsageError naming the option."""
+    from flutterscope.cli import UsageError
+    from flutterscope.model.statespace import validate_number
+
+    try:
+        return validate_number(seconds, "--wait-for-subscriber", "[s]", allow_zero=True)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
 
 
 def _zenoh_reason(error: Exception) -> str:
