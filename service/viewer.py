@@ -102,7 +102,7 @@ class LiveView:
         sinks: list = []
         processes: list[subprocess.Popen] = []
         if target.kind in ("spawn", "serve"):
-            port = target.port or free_port()
+            port = free_port() if target.port is None else target.port
             processes.append(start_viewer_process(target.kind, port))
             sinks.append(rr.GrpcSink(grpc_url(port)))
         elif target.kind == "save":

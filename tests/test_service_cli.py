@@ -10,6 +10,11 @@ from flutterscope.cli import main
         (["watch", "--viewer", "window"],
          "The viewer must be one of {spawn, serve, save:FILE.rrd, connect:URL, none}. "
          "Got 'window' instead."),
+        (["watch", "--viewer", "serve", "--viewer-port", "99999"],
+         "--viewer-port: expected an integer in 1..65535; found 99999"),
+        # 0 was taken as 'any free port' before
+        (["watch", "--viewer", "serve", "--viewer-port", "0", "--zenoh-port", "0"],
+         "--viewer-port: expected an integer in 1..65535; found 0"),
         (["watch", "--viewer", "none", "--exit-after-runs", "0"],
          "--exit-after-runs must be >= 1; got 0"),
         (["analyze", "missing.mcap"], "recording 'missing.mcap' does not exist"),

@@ -70,10 +70,18 @@ def register(subparsers) -> None:
 
 
 def open_view(text: str | None, port: int | None, *, save_path: Path | None = None):
-    """The LiveView the ``--viewer`` option names (UsageError when it is malformed)."""
+    """The LiveView the ``--viewer`` option names (UsageError when it or ``--viewer-port``
+    is malformed)."""
     from flutterscope.viewer import LiveView
     from flutterscope.viewer_sinks import display_available, parse_viewer_target
+    from flutterscope.wire.session import validate_port
 
+    if port is not None:
+        try:
+            validate_port(port)
+        except ValueError:
+            raise UsageError(
+                f"--viewer-port: expected an integer in 1..65535; found {port}") from None
     if text is None:
         text = "spawn" if display_available() else "none"
     try:
