@@ -3,6 +3,7 @@ exact reference, a Control STOP ends a published run with a finished recording."
 
 import contextlib
 import itertools
+import logging
 import re
 import signal
 import subprocess
@@ -392,3 +393,23 @@ def test_a_run_id_that_cannot_name_keys_is_a_usage_error_before_any_file(tmp_pat
     assert capsys.readouterr().err == ("flutterscope sim: error: --run-id: expected letters, "
                                        "digits, '_', '.', '-'; found 'a b'\n")
     assert not path.exists()
+
+
+def test_a_sim_above_its_reference_flutter_point_or_on_a_poor_fit_says_so(tmp_path, caplog):
+    # typical section: reference flutter 0.0389 Pa, so 0.042 Pa is above it
+    with caplog.at_level(logging.WARNING):
+        assert main(["sim", "typical-section", "--dynamic-pressure", "0.042", "--steps", "50",
+                     "--record", str(tmp_path / "above.mcap")]) == 0
+    (above,) = [r.getMessage() for r in caplog.records if "above the reference" in
+                r.getMessage()]
+    assert above.startswith("run at 0.042 Pa, above the reference flutter point 0.0389")
+    assert not [r for r in caplog.records if "fit of Q(ik) is off" in r.getMessage()]
+    caplog.clear()
+    # the BAH wing's Roger fit misses Nastran's QHH by up to 59 % (README, known limit)
+    with caplog.at_level(logging.WARNING):
+        assert main(["sim", "bah", "--dynamic-pressure", "50000", "--steps", "50",
+                     "--record", str(tmp_path / "bah.mcap")]) == 0
+    (fit,) = [r.getMessage() for r in caplog.records if "fit of Q(ik) is off" in r.getMessage()]
+    assert fit.startswith("roger fit of Q(ik) is off by up to 59.0 %")
+    assert "reference flutter point included, follows the fit" in fit
+    assert not [r for r in caplog.records if "above the reference" in r.getMessage()]

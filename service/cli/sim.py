@@ -168,6 +168,14 @@ def run(args: argparse.Namespace) -> int:
         simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
     except ValueError as error:
         raise _option_error(error) from None
+    reference = simulation_run.info.reference_flutter_dynamic_pressure
+    if simulation_run.info.HasField("reference_flutter_dynamic_pressure") \
+            and settings.dynamic_pressure > reference:
+        logger.warning(
+            "run at %g Pa, above the reference flutter point %.6g Pa of the simulated system: "
+            "its response grows until it diverges (a growing mode swamps the excitation, so "
+            "the run identifies poorly); below the flutter point is where this tool predicts "
+            "it", settings.dynamic_pressure, reference)
     started = time.perf_counter()
     try:
         n_samples, stopped = _execute(simulation_run, args)
@@ -304,6 +312,7 @@ def _option_error(error: ValueError) -> UsageError:
 
 def _rational_fit(model, lags_text: str | None):
     from flutterscope.cli.flutter import parse_lag_roots
+    from flutterscope.model.analysis import warn_if_fit_is_off
     from flutterscope.model.rfa import fit_roger
 
     lags = parse_lag_roots(lags_text) if lags_text else None
@@ -312,4 +321,6 @@ def _rational_fit(model, lags_text: str | None):
     except ValueError as error:
         raise _option_error(error) from None
     logger.info("Roger fit, largest relative element error %.3g", fit.relative_error.max())
+    warn_if_fit_is_off(fit, "the simulated system, its reference flutter point included, "
+                            "follows the fit, not the table (compare flutter --method pk)")
     return fit.aerodynamics

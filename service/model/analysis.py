@@ -23,7 +23,7 @@ from flutterscope.model.flutter import (
     trace_branches,
 )
 from flutterscope.model.pk import PkEigenproblem, rigid_body_modes
-from flutterscope.model.rfa import fit_pade, fit_roger
+from flutterscope.model.rfa import RationalFit, fit_pade, fit_roger
 
 METHODS = ("pk", "statespace")
 SWEEPS = ("velocity", "density")
@@ -144,14 +144,8 @@ def _eigenproblem_factory(model: AeroelasticModel, method: str, fit: str):
                 f"The 'fit' parameter must be one of {sorted(FITS)}. Got {fit!r} instead."
             )
         result = FITS[fit](model.gaf)
-        worst = np.unravel_index(np.argmax(result.relative_error), result.relative_error.shape)
-        if result.relative_error[worst] > FIT_WARNING_ERROR:
-            # The state space is exact for the fit, not for the table: say how far off it is.
-            logger.warning(
-                "%s fit of Q(ik) is off by up to %.1f %% (element %s); state-space flutter "
-                "results follow the fit, compare with --method pk",
-                fit, 100 * result.relative_error[worst], tuple(int(i) for i in worst),
-            )
+        warn_if_fit_is_off(result, "state-space flutter results follow the fit, compare with "
+                                   "--method pk")
         aerodynamics = result.aerodynamics
         return lambda: statespace_eigenproblem(model.mass, model.damping, model.stiffness,
                                                aerodynamics, model.reference_length)
@@ -159,6 +153,25 @@ def _eigenproblem_factory(model: AeroelasticModel, method: str, fit: str):
         raise ValueError(
             f"The 'method' parameter must be one of {METHODS}. Got {method!r} instead."
         )
+
+
+def warn_if_fit_is_off(result: RationalFit, consequence: str) -> None:
+    """Warn, naming the worst element, when a rational fit misses its table by more than
+    :data:`FIT_WARNING_ERROR`: what is built on it (a state space, a simulation) is exact
+    for the fit, not for the table.
+
+    Parameters
+    ----------
+    result : RationalFit
+        The fit and its relative error per element.
+    consequence : str
+        What follows from the misfit, appended to the warning.
+    """
+    worst = np.unravel_index(np.argmax(result.relative_error), result.relative_error.shape)
+    if result.relative_error[worst] > FIT_WARNING_ERROR:
+        logger.warning("%s fit of Q(ik) is off by up to %.1f %% (element %s); %s",
+                       result.method, 100 * result.relative_error[worst],
+                       tuple(int(i) for i in worst), consequence)
 
 
 def _reporting(eigenproblem, progress: Progress):
