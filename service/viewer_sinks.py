@@ -68,15 +68,26 @@ def viewer_binary() -> Path:
     return binary
 
 
+class ViewerStartError(RuntimeError):
+    """The viewer process could not start listening; nothing of it is left running."""
+
+
 def start_viewer_process(kind: str, port: int, *, timeout: float = 15.0) -> subprocess.Popen:
     """Start the bundled viewer (``spawn``) or a headless gRPC server (``serve``) that
-    listens on ``127.0.0.1:port`` only, and wait until it accepts connections."""
+    listens on ``127.0.0.1:port`` only, and wait until it accepts connections.
+
+    Raises :class:`ViewerStartError` naming the port when the port cannot be listened on,
+    the viewer exits at start or does not listen within ``timeout`` [s].
+    """
     if kind == "serve":
         arguments = ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
     elif kind == "spawn":
         arguments = ["--bind", "127.0.0.1", "--port", str(port), "--expect-data-soon"]
     else:
         raise ValueError(f"A viewer process is either 'spawn' or 'serve'. Got {kind!r} instead.")
+    # Before the start: a port someone else listens on would answer the readiness probe
+    # below as if our viewer did, and the viewer's own reason goes to /dev/null.
+    _check_port_available(port)
     process = subprocess.Popen(
         [str(viewer_binary()), *arguments],
         stdin=subprocess.DEVNULL,
@@ -86,14 +97,29 @@ def start_viewer_process(kind: str, port: int, *, timeout: float = 15.0) -> subp
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if process.poll() is not None:
-            raise RuntimeError(f"the rerun viewer exited at start with status {process.returncode}")
+            raise ViewerStartError(f"the rerun viewer exited at start with status "
+                                   f"{process.returncode} (port 127.0.0.1:{port})")
         try:
             with socket.create_connection(("127.0.0.1", port), timeout=0.2):
                 return process
         except OSError:
             time.sleep(0.05)
-    process.terminate()
-    raise TimeoutError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout} s")
+    stop_process(process, timeout=5.0)
+    raise ViewerStartError(f"the rerun viewer did not listen on 127.0.0.1:{port} within "
+                           f"{timeout:g} s")
+
+
+def _check_port_available(port: int) -> None:
+    """ViewerStartError when 127.0.0.1:``port`` cannot be bound (taken, or privileged)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        # as the viewer binds: a port left in TIME_WAIT by an earlier viewer is free
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as error:
+            raise ViewerStartError(
+                f"the rerun viewer cannot listen on 127.0.0.1:{port}: {error.strerror}"
+            ) from None
 
 
 def stop_process(process: subprocess.Popen, timeout: float) -> None:

@@ -198,3 +198,19 @@ def test_a_negative_wait_for_subscriber_is_one_line_before_anything_is_published
     assert capsys.readouterr().err.splitlines()[-1] == (
         f"flutterscope {argv[0]}: error: --wait-for-subscriber: expected a finite number "
         f">= 0 [s]; found {float(seconds)!r}")
+
+
+def test_a_viewer_port_someone_listens_on_is_one_line_naming_the_viewer_and_port(capsys):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        # --zenoh-port 0 would be refused next: the viewer is started (and fails) first
+        assert main(["watch", "--viewer", "serve", "--viewer-port", str(port),
+                     "--zenoh-port", "0"]) == 2
+        assert capsys.readouterr().err == (
+            f"flutterscope watch: error: --viewer serve: the rerun viewer cannot listen on "
+            f"127.0.0.1:{port}: Address already in use\n")
+        assert _processes_serving_on(port) == []

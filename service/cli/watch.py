@@ -73,7 +73,11 @@ def open_view(text: str | None, port: int | None, *, save_path: Path | None = No
     """The LiveView the ``--viewer`` option names (UsageError when it or ``--viewer-port``
     is malformed)."""
     from flutterscope.viewer import LiveView
-    from flutterscope.viewer_sinks import display_available, parse_viewer_target
+    from flutterscope.viewer_sinks import (
+        ViewerStartError,
+        display_available,
+        parse_viewer_target,
+    )
     from flutterscope.wire.session import validate_port
 
     if port is not None:
@@ -91,7 +95,10 @@ def open_view(text: str | None, port: int | None, *, save_path: Path | None = No
     if target.kind == "spawn" and not display_available():
         raise UsageError("--viewer spawn needs a display (DISPLAY or WAYLAND_DISPLAY); "
                          "use serve, save:FILE.rrd or none")
-    return LiveView.open(target, save_path=save_path)
+    try:
+        return LiveView.open(target, save_path=save_path)
+    except ViewerStartError as error:  # start_viewer_process left nothing running
+        raise UsageError(f"--viewer {target.kind}: {error}") from None
 
 
 def prediction_line(record) -> str:
