@@ -125,6 +125,10 @@ class _Window:
         return self._lowest[0][1], self._highest[0][1]
 
 
+#: The reason of a prediction without a flutter crossing (the tracker adds its range).
+NO_CROSSING = "no flutter crossing in the prediction range"
+
+
 class ConvergenceMonitor:
     """Feed predictions one at a time; latches ``converged_`` when the window holds.
 
@@ -217,7 +221,7 @@ class ConvergenceMonitor:
             self._imprecise(step, samples, "model not identifiable")
             return self
         if flutter_dynamic_pressure is None or interval is None:
-            self._imprecise(step, samples, "no flutter crossing in the prediction range")
+            self._imprecise(step, samples, NO_CROSSING)
             return self
         low, high = interval
         relative_half_width = 0.5 * (high - low) / abs(flutter_dynamic_pressure)

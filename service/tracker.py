@@ -40,7 +40,7 @@ from flutterscope.model.statespace import (
     validate_count,
     validate_number,
 )
-from flutterscope.monitor import ConvergenceMonitor
+from flutterscope.monitor import NO_CROSSING, ConvergenceMonitor
 
 logger = logging.getLogger(__name__)
 
@@ -625,6 +625,10 @@ class RunTracker:
             samples=self._since_start,
         )
         reason = summary["reason"] if not summary["identifiable"] else self.monitor_.reason_
+        if reason == NO_CROSSING:  # say where the crossing was looked for
+            reason += (f", 0 .. {self.grid[-1]:.4g} Pa "
+                       f"({self.grid[-1] / self.run.condition.dynamic_pressure:.3g} x the run's "
+                       f"dynamic pressure)")
         if summary["identifiable"]:
             self._reference_roots = modal_eigenvalue(
                 summary["current_frequency"], summary["current_damping_ratio"]

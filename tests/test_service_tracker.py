@@ -347,3 +347,14 @@ def test_each_run_gets_the_first_of_the_analyses_repeated_warnings(caplog):
               if r.getMessage().startswith("ambiguous")]
     assert levels == [(logging.WARNING, "ambiguous at 1"), (logging.DEBUG, "ambiguous at 2"),
                       (logging.WARNING, "ambiguous at 3")]
+
+
+def test_a_prediction_without_a_crossing_says_which_range_it_searched():
+    # the run is at half its flutter dynamic pressure: a range up to 1.5 x misses it
+    run = jones_run()
+    follower = tracker(run, grid_max_ratio=1.5)
+    last = predictions(follower.add_samples(*run.arrays()))[-1]
+    assert last.flutter_dynamic_pressure is None and not last.converged
+    run_pressure = run.info.dynamic_pressure
+    assert last.reason == (f"no flutter crossing in the prediction range, 0 .. "
+                           f"{1.5 * run_pressure:.4g} Pa (1.5 x the run's dynamic pressure)")
