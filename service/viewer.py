@@ -87,6 +87,8 @@ class LiveView:
         self.min_prediction_interval = min_prediction_interval
         self.processes: list[subprocess.Popen] = []
         self.serving: list[subprocess.Popen] = []
+        #: where a viewer connects to a ``serve`` server (``rerun URL``); None otherwise
+        self.serving_url: str | None = None
         self._runs: dict[str, _RunLayout] = {}
 
     @classmethod
@@ -124,7 +126,9 @@ class LiveView:
         stream.set_sinks(*sinks)
         view = cls(stream, min_prediction_interval=min_prediction_interval)
         view.processes = processes
-        view.serving = list(processes) if target.kind == "serve" else []
+        if target.kind == "serve":
+            view.serving = list(processes)
+            view.serving_url = grpc_url(port)
         return view
 
     def close(self) -> None:

@@ -161,6 +161,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"flutterscope watch: following {args.key}, predicting "
               f"{prediction_cadence(options)}, stop when {args.stop_when}; Ctrl-C ends",
               file=sys.stderr, flush=True)
+        if view.serving_url is not None:
+            print(f"flutterscope watch: viewer served; look with: rerun {view.serving_url}",
+                  file=sys.stderr, flush=True)
         limit = args.exit_after_runs
         service.run(stop, until=None if limit is None else lambda: len(service.finished) >= limit)
     rejected = sum(service.validator.rejections.values())
