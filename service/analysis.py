@@ -80,15 +80,15 @@ class AnalysisResult:
         """The ``--json`` document (format of issue 5)."""
         final = self.final
         identifiable = final is not None and final.identifiable
-        current = []
         flutter = None
+        # the current modes also of a model that predicts nothing else (coupled)
+        current = [] if final is None else [
+            {"frequency": float(frequency), "damping_ratio": float(damping)}
+            for frequency, damping in zip(
+                final.current_frequency, final.current_damping_ratio, strict=True
+            )
+        ]
         if identifiable:
-            current = [
-                {"frequency": float(frequency), "damping_ratio": float(damping)}
-                for frequency, damping in zip(
-                    final.current_frequency, final.current_damping_ratio, strict=True
-                )
-            ]
             if final.flutter_dynamic_pressure is not None:
                 flutter = {
                     "dynamic_pressure": float(final.flutter_dynamic_pressure),

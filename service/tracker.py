@@ -617,6 +617,11 @@ class RunTracker:
 
     def _predict(self, step: int, time: float) -> PredictionRecord:
         summary = predict_summary(self._estimator, self.run.condition, self.grid)
+        if not hasattr(self._estimator, "eigenproblem") and self._estimator.identifiable_:
+            # no prediction from this model (coupled), but its current modes are known
+            frequency, damping_ratio = modal_properties(
+                current_modes(self._estimator, self._reference_roots))
+            summary.update(current_frequency=frequency, current_damping_ratio=damping_ratio)
         self.monitor_.update(
             step,
             summary["flutter_dynamic_pressure"],

@@ -245,3 +245,27 @@ def test_the_fixed_lag_option_changes_the_answer_so_analyze_must_use_the_same(
     estimated_offline = analyze_recording(fixed_path, tracker_options=TRACKING)
     assert estimated_offline.final.flutter_dynamic_pressure == \
         estimated_live[-1].flutter_dynamic_pressure
+
+
+def test_analyze_with_the_coupled_model_reports_the_current_modes_it_identified(tmp_path,
+                                                                              capsys):
+    # The coupled model predicts no other condition, but its current modes are an answer:
+    # analyze gives them (text and --json) beside the exact ones of the run's RunInfo.
+    path = tmp_path / "impulse.mcap"
+    assert main(["sim", "typical-section", "--set", "theodorsen=jones", "--lags", "0.0455,0.3",
+                 "--dynamic-pressure", "0.03", "--excitation", "impulse", "--steps", "3000",
+                 "--record", str(path), "--run-id", "impulse"]) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(path), "--model", "coupled", "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert not document["identifiable"] and document["flutter"] is None
+    (info,) = [m.message for m in read_recording(path) if m.channel == "info"]
+    assert len(document["current"]) == 2
+    # the pitch mode (the lightly damped one) to 0.1 %; the plunge mode, damped 28 % at a
+    # lag-state-coupled condition, is what this model resolves worst (README)
+    assert document["current"][1]["frequency"] == pytest.approx(info.reference_frequency[1],
+                                                                rel=1e-3)
+    assert main(["analyze", str(path), "--model", "coupled"]) == 0
+    out = capsys.readouterr().out
+    assert "identifiable: current modes only" in out
+    assert f"(exact, from the run's RunInfo: {info.reference_frequency[1]:.6g} rad/s" in out

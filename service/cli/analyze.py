@@ -95,11 +95,16 @@ def run(args: argparse.Namespace) -> int:
         return 0 if plotted else 1
     print(f"run {summary['run_id']}: {summary['samples']} samples, model {summary['model']}, "
           f"dynamic pressure {summary['dynamic_pressure']:.6g} Pa, "
-          f"identifiable: {'yes' if summary['identifiable'] else 'no'}")
+          f"identifiable: {_identifiable_text(summary)}")
     names = result.run.modes
+    exact_frequency = result.run.reference_frequency
+    exact_damping = result.run.reference_damping_ratio
     for index, mode in enumerate(summary["current"]):
+        exact = "" if exact_frequency is None or exact_damping is None else (
+            f" (exact, from the run's RunInfo: {exact_frequency[index]:.6g} rad/s, "
+            f"{exact_damping[index]:.4g})")
         print(f"  mode {index} ({names[index]}): {mode['frequency']:.6g} rad/s, damping ratio "
-              f"{mode['damping_ratio']:.4g}")
+              f"{mode['damping_ratio']:.4g}{exact}")
     flutter = summary["flutter"]
     if flutter is None:
         reason = result.final.reason if result.final is not None else "no samples"
@@ -120,6 +125,13 @@ def run(args: argparse.Namespace) -> int:
     if result.n_gaps:
         print(f"  {result.n_gaps} gaps in the steps (identification restarted at each)")
     return 0 if plotted else 1
+
+
+def _identifiable_text(summary: dict) -> str:
+    """yes, no, or "current modes only" for a model that predicts nothing else (coupled)."""
+    if summary["identifiable"]:
+        return "yes"
+    return "current modes only" if summary["current"] else "no"
 
 
 def _plot(result: AnalysisResult, path: Path) -> bool:
