@@ -211,6 +211,9 @@ class _FollowedRun:
     info: pb.RunInfo
     tracker: RunTracker
     stop_sent: bool = False
+    # steps of the first and latest samples its tracker took (None: none yet)
+    first_step: int | None = None
+    last_step: int | None = None
     publishers: dict = field(default_factory=dict)
     # tracker.n_samples_ at the last reconciliation: more since then proves the run alive
     samples_at_reconcile: int = 0
@@ -528,7 +531,7 @@ class WatchService:
         run = _FollowedRun(info, tracker)
         self.runs[info.run_id] = run
         description = run.tracker.run
-        logger.info("following run %r (%d modes)", info.run_id, description.n_modes)
+        logger.debug("run %r: info received (%d modes)", info.run_id, description.n_modes)
         if self.view is not None:
             self.view.add_run(
                 info.run_id, description.modes, description.condition.dynamic_pressure,
@@ -555,7 +558,9 @@ class WatchService:
         _release(run)
         self.validator.forget(run_id)
         self.finished[run_id] = run.tracker
-        logger.info("run %r left after %d samples", run_id, run.tracker.n_samples_)
+        # INFO, like joining and the stop: the events a person at ``watch`` follows
+        logger.info("run %r: ended at step %s after %d samples", run_id, run.last_step,
+                    run.tracker.n_samples_)
 
     def _drop(self, run_id: str, what: str, error: Exception) -> None:
         """The run's tracker failed at ``what``: warn, and let the run go without a last
@@ -624,14 +629,20 @@ class WatchService:
     def _feed(self, run_id: str, messages: list[pb.Sample]) -> None:
         run = self.runs[run_id]
         block = sample_block(messages, run.tracker.run.n_modes)
+        if run.first_step is None:
+            run.first_step = int(block["step"][0])
+            late = "late, " if run.first_step > 0 else ""
+            logger.info("run %r: joined %sat step %d (%d modes)", run_id, late, run.first_step,
+                        run.tracker.run.n_modes)
         try:
             records = run.tracker.add_samples(**block)
         except RUN_ERRORS as error:
             self._drop(run_id, f"taking its samples up to step {int(block['step'][-1])}",
                        error)
             return
+        run.last_step = int(block["step"][-1])
         if self.on_samples is not None:
-            self.on_samples(run_id, int(block["step"][-1]), len(messages))
+            self.on_samples(run_id, run.last_step, len(messages))
         if self.view is not None:
             self.view.log_samples(run_id, block["step"], block["time"], block["q"],
                                   block["force"])
@@ -657,7 +668,8 @@ class WatchService:
                     )
                     self._publish(run, "control", control)
                     run.stop_sent = True
-                    logger.info("run %r: stop at step %d (%s)", run_id, record.step, record.reason)
+                    logger.info("run %r: stop sent at step %d: %s", run_id, record.step,
+                                record.reason)
             if self.on_record is not None:
                 self.on_record(run_id, record)
 

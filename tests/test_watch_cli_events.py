@@ -10,7 +10,7 @@ import threading
 
 from flutterscope.viewer_sinks import grpc_url
 from flutterscope.wire.session import free_port
-from service_runs import wait_until
+from service_runs import PublishedRun, jones_run, wait_until
 
 SERVICE = "import sys; from flutterscope.cli import main; sys.exit(main())"
 
@@ -54,3 +54,37 @@ def test_a_served_viewer_is_announced_with_the_url_a_viewer_connects_to():
         end(service, readers)
     assert errors[0].startswith("flutterscope watch: following flutterscope/run/*/*")
     assert errors[1] == f"flutterscope watch: viewer served; look with: rerun {url}\n"
+
+
+def test_a_run_joining_its_stop_and_its_end_are_one_line_each_on_stderr():
+    zenoh_port = free_port()
+    service, errors, output, readers = start_watch(
+        "--zenoh-role", "router", "--zenoh-port", str(zenoh_port), "--viewer", "none",
+        "--predict-every", "500", "--predict-growth", "0", "--window", "3",
+        "--exit-after-runs", "1")
+    published = None
+    try:
+        assert wait_until(lambda: errors, 60, poll=0.05)  # the start line: subscribed
+        # paced, so that the STOP arrives long before the run's own end
+        published = PublishedRun(jones_run(run_id="told", n_steps=20000), zenoh_port,
+                                 pace=2000.0, wait_for_subscriber=30.0)
+        published.start()
+        assert service.wait(120) == 0
+    finally:
+        end(service, readers)
+        if published is not None:
+            published.join(30)
+    assert published.error is None and published.stopped_at is not None, errors
+    events = [line for line in errors if "'told'" in line]
+    assert len(events) == 3, errors
+    joined, stop, ended = events
+    assert joined == "INFO flutterscope.watch: run 'told': joined at step 0 (2 modes)\n"
+    assert stop.startswith("INFO flutterscope.watch: run 'told': stop sent at step ")
+    stop_step = int(stop.split("stop sent at step ")[1].split(":")[0])
+    assert ended == (f"INFO flutterscope.watch: run 'told': ended at step "
+                     f"{published.stopped_at - 1} after {published.stopped_at} samples\n")
+    # the STOP went out at the step of the converged prediction stdout shows, and only
+    # stdout has the predictions
+    assert any(line.startswith(f"told step {stop_step}: flutter") and "converged" in line
+               for line in output), output
+    assert not any("told step" in line for line in errors)

@@ -129,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--exit-after-runs must be >= 1; got {args.exit_after_runs}")
     if args.record is not None:
         args.record = check_output_path(args.record, "--record")
+    # A run joining, the STOP sent to it and its end are shown at the default verbosity:
+    # the service's INFO lines (its only ones), on stderr beside the warnings.
+    service_logger = logging.getLogger("flutterscope.watch")
+    service_logger.setLevel(min(logging.INFO, service_logger.getEffectiveLevel()))
     stop = threading.Event()
     for signal_number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signal_number, lambda *_: stop.set())
