@@ -21,6 +21,7 @@ SI units, frequencies in rad/s, damping ratio positive when stable.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,7 +120,8 @@ class AnalysisResult:
 
 
 def analyze_messages(messages: list, *, run_id: str | None = None,
-                     tracker_options: dict | None = None) -> AnalysisResult:
+                     tracker_options: dict | None = None,
+                     on_progress: Callable[[int, int], None] | None = None) -> AnalysisResult:
     """Follow one run of recorded messages (:class:`~flutterscope.recording.RecordedMessage`).
 
     Parameters
@@ -130,6 +132,9 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
         Which run; may be omitted when the messages hold exactly one.
     tracker_options : dict, optional
         Keyword arguments of :class:`~flutterscope.tracker.RunTracker`.
+    on_progress : callable, optional
+        ``on_progress(done, total)``: the run's sample messages taken so far and in all,
+        after every block the tracker takes (a progress bar).
 
     Raises
     ------
@@ -151,12 +156,15 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
     elif run_id not in runs:
         raise ValueError(f"run {run_id!r} is not in the recording; it holds {runs}")
     options = dict(tracker_options or {})
+    total = sum(1 for m in messages if m.run_id == run_id and m.channel == "sample")
+    done = 0
     validator = StreamValidator()
     tracker: RunTracker | None = None
     predictions: list[PredictionRecord] = []
     pending: list = []
 
     def feed() -> None:
+        nonlocal done
         if pending:
             block = sample_block(pending, tracker.run.n_modes)
             try:
@@ -167,7 +175,10 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
                                  f"{steps[0]}..{steps[-1]} (largest |q| there {largest:.3g}): "
                                  f"{error}") from error
             predictions.extend(r for r in records if isinstance(r, PredictionRecord))
+            done += len(pending)
             pending.clear()
+            if on_progress is not None:
+                on_progress(done, total)
 
     for recorded in messages:
         if recorded.run_id != run_id or recorded.channel not in ("info", "sample"):
@@ -204,9 +215,10 @@ def analyze_messages(messages: list, *, run_id: str | None = None,
 
 
 def analyze_recording(path: str | Path, *, run_id: str | None = None,
-                      tracker_options: dict | None = None) -> AnalysisResult:
+                      tracker_options: dict | None = None,
+                      on_progress: Callable[[int, int], None] | None = None) -> AnalysisResult:
     """:func:`analyze_messages` over an MCAP recording (also a crashed, truncated one)."""
     from flutterscope.recording import read_recording
 
     return analyze_messages(list(read_recording(path)), run_id=run_id,
-                            tracker_options=tracker_options)
+                            tracker_options=tracker_options, on_progress=on_progress)

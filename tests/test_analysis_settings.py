@@ -212,3 +212,18 @@ def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():
         ["analyze", "x.mcap", "--model", "mimo"])), settings)
     assert kept["fixed_lags"] is None and kept["prefilter"] == 3.0  # mimo takes a prefilter
     assert kept["instruments"] is False  # ... but not instruments
+
+
+def test_analysis_reports_its_progress_up_to_every_sample_of_the_run(tmp_path):
+    from flutterscope.analysis import BLOCK_SAMPLES
+
+    # more samples than one block, so that progress comes in steps
+    run = jones_run(run_id="progress", n_steps=2 * BLOCK_SAMPLES + 100)
+    path = tmp_path / "progress.mcap"
+    write_run(path, run)
+    seen = []
+    analyze_recording(path, tracker_options={"predict_growth": 0.0},
+                      on_progress=lambda done, total: seen.append((done, total)))
+    assert {total for _, total in seen} == {run.n_steps}
+    done = [count for count, _ in seen]
+    assert done == [BLOCK_SAMPLES, 2 * BLOCK_SAMPLES, run.n_steps]

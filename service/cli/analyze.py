@@ -77,6 +77,7 @@ def analysis_options(options: dict, typed: list[str], settings) -> tuple[dict, s
 def run(args: argparse.Namespace) -> int:
     from flutterscope.analysis import analyze_recording
     from flutterscope.recording import read_settings
+    from tqdm import tqdm
 
     options, typed = typed_options(args)
     check_recording_path(args.recording)
@@ -85,7 +86,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         options, line = analysis_options(options, typed, read_settings(args.recording))
         print(line, file=sys.stderr)
-        result = analyze_recording(args.recording, run_id=args.run, tracker_options=options)
+        with tqdm(unit="sample", desc="analysed", leave=False, disable=None) as progress:
+
+            def advance(done: int, total: int) -> None:
+                progress.total = total
+                progress.update(done - progress.n)
+
+            result = analyze_recording(args.recording, run_id=args.run, tracker_options=options,
+                                       on_progress=advance)
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = result.to_json()
