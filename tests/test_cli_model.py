@@ -1,6 +1,7 @@
 """The model-core commands end to end, in process: files written and read back."""
 
 import json
+import re
 
 import pytest
 from flutterscope.cli import main
@@ -72,7 +73,10 @@ def test_flutter_plot_is_written(tmp_path, capsys):
     path = tmp_path / "diagram.png"
     assert main(["flutter", "typical-section", "--points", "30", "--plot", str(path)]) == 0
     assert path.read_bytes().startswith(PNG_SIGNATURE)
-    assert "flutter: velocity 2.18" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "flutter: velocity 2.18" in out
+    # the flutter mode by index and name: the section's pitch mode (omega/omega_theta 0.649)
+    assert re.search(r"\(0\.103\d+ Hz\), mode 1 \(pitch_theta\)$", out.splitlines()[0])
 
 
 def test_bad_model_file_is_a_one_line_error_naming_the_field(tmp_path, capsys):

@@ -125,7 +125,8 @@ def test_a_negative_or_infinite_predict_growth_is_a_usage_error_naming_the_optio
 
 def test_the_watch_start_line_names_the_growing_cadence_or_the_fixed_one():
     options = tracker_options(build_parser().parse_args(["watch"]))
-    assert prediction_cadence(options) == "every 25 to 500 samples, 0.125 of those taken"
+    assert prediction_cadence(options) == (
+        "every 25 to 500 samples (0.125 x the samples taken so far)")
     fixed = tracker_options(build_parser().parse_args(["watch", "--predict-growth", "0"]))
     assert prediction_cadence(fixed) == "every 500 samples"
     # at most 25 apart: the growth never shows

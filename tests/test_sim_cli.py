@@ -258,7 +258,7 @@ def test_a_paced_published_run_goes_no_faster_than_its_pace(capsys):
 def test_a_bad_pace_is_one_line_before_anything_starts(pace, capsys):
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--publish",
                  "--pace", pace]) == 2
-    assert "--pace: expected a finite number > 0 [samples/s]" in capsys.readouterr().err
+    assert "--pace: expected a finite number > 0 [steps/s]" in capsys.readouterr().err
 
 
 def test_a_published_sim_whose_session_cannot_open_leaves_an_existing_recording_untouched(

@@ -84,15 +84,16 @@ def resolve_model(text: str, overrides: Sequence[str] = ()):
     )
 
 
-def describe(flutter, sweep: str) -> str:
-    """One line for a FlutterPoint (or its absence)."""
+def describe(flutter, sweep: str, mode_names) -> str:
+    """One line for a FlutterPoint (or its absence); its mode by index (0-based, as in
+    ``--json``) and name."""
     if flutter is None:
         return f"no flutter in the {sweep} sweep"
     return (
         f"flutter: velocity {flutter.velocity:.6g} m/s, density {flutter.density:.6g} kg/m^3, "
         f"dynamic pressure {flutter.dynamic_pressure:.6g} Pa, frequency "
         f"{flutter.frequency:.6g} rad/s ({flutter.frequency / math.tau:.6g} Hz), "
-        f"mode {flutter.mode}"
+        f"mode {flutter.mode} ({mode_names[flutter.mode]})"
     )
 
 
@@ -136,7 +137,7 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(diagram_report(diagram, method=args.method, sweep=args.sweep)))
     else:
-        print(describe(diagram.flutter, args.sweep))
+        print(describe(diagram.flutter, args.sweep, model.modes))
         if args.plot:
             print(f"wrote {args.plot}")
     return 0

@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--pace: expected only with --publish (it paces the published "
                              f"steps); found --pace {args.pace} without --publish")
         try:  # stream_run's own check, before any file is written
-            validate_number(args.pace, "--pace", "[samples/s]")
+            validate_number(args.pace, "--pace", "[steps/s]")
         except ValueError as error:
             raise UsageError(str(error)) from None
     model = resolve_model(args.model, args.overrides)

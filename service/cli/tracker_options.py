@@ -47,13 +47,14 @@ def shown(options: dict, names) -> str:
 
 def prediction_cadence(options: dict) -> str:
     """When the RunTracker ``options`` predict, in words: "every 500 samples" or "every 25
-    to 500 samples, 0.125 of those taken"."""
+    to 500 samples (0.125 x the samples taken so far)"."""
     from flutterscope.tracker import MIN_PREDICTION_SPACING
 
     most, growth = options["predict_every"], options["predict_growth"]
     if growth == 0 or most <= MIN_PREDICTION_SPACING:
         return f"every {most} samples"
-    return f"every {MIN_PREDICTION_SPACING} to {most} samples, {growth:g} of those taken"
+    return (f"every {MIN_PREDICTION_SPACING} to {most} samples ({growth:g} x the samples taken "
+            f"so far)")
 
 
 @dataclass(frozen=True)
@@ -109,8 +110,9 @@ def _option_table() -> dict[str, _TrackerOption]:
             "but each estimate stalls the service",
             metavar="BETA,BETA,...|estimated", check=_fixed_lags),
         "predict_every": _TrackerOption(
-            "samples between predictions, the most with --predict-growth (default "
-            "{default})", type=int, metavar="N", check=count),
+            "the most samples between two predictions (default {default}; with "
+            "--predict-growth 0, the samples between every two)", type=int, metavar="N",
+            check=count),
         "estimate_every": _TrackerOption(
             "samples between estimates of the current modes (default {default})", type=int,
             metavar="N", check=count),
@@ -148,7 +150,7 @@ def _option_table() -> dict[str, _TrackerOption]:
             "--predict-every: predictions come early, when a flow solver's run can stop, and "
             "once they are --predict-every apart (at 4,000 samples with the defaults) a run "
             "costs what --predict-every alone does (default {default}; 0: every "
-            "--predict-every samples)", type=float, metavar="FRACTION",
+            "--predict-every samples)", type=float, metavar="RATIO",
             check=lambda flag, value, values: _as_usage(validate_predict_growth, value, flag)),
     }
 
