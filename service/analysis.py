@@ -77,11 +77,17 @@ class AnalysisResult:
         """The run's own [Pa]."""
         return self.run.condition.dynamic_pressure
 
+    @property
+    def at_convergence(self) -> PredictionRecord | None:
+        """The prediction the service stopped the run on (at :attr:`converged_at_step`), or
+        None when the run did not converge."""
+        return next((p for p in self.predictions if p.step == self.converged_at_step), None)
+
     def to_json(self) -> dict:
-        """The ``--json`` document (format of issue 5)."""
+        """The ``--json`` document (format of issue 5), with ``flutter_at_convergence``: the
+        flutter point of :attr:`at_convergence` (null when not converged or none there)."""
         final = self.final
         identifiable = final is not None and final.identifiable
-        flutter = None
         # the current modes also of a model that predicts nothing else (coupled)
         current = [] if final is None else [
             {"frequency": float(frequency), "damping_ratio": float(damping)}
@@ -89,15 +95,6 @@ class AnalysisResult:
                 final.current_frequency, final.current_damping_ratio, strict=True
             )
         ]
-        if identifiable:
-            if final.flutter_dynamic_pressure is not None:
-                flutter = {
-                    "dynamic_pressure": float(final.flutter_dynamic_pressure),
-                    "frequency": float(final.flutter_frequency),
-                    "mode": int(final.flutter_mode),
-                    "interval": None if final.flutter_interval is None
-                    else [float(value) for value in final.flutter_interval],
-                }
         return {
             "run_id": self.run_id,
             "samples": self.samples,
@@ -105,8 +102,9 @@ class AnalysisResult:
             "dynamic_pressure": self.dynamic_pressure,
             "identifiable": identifiable,
             "current": current,
-            "flutter": flutter,
+            "flutter": _flutter_document(final),
             "converged_at_step": self.converged_at_step,
+            "flutter_at_convergence": _flutter_document(self.at_convergence),
             "points": self._diagram_points() if identifiable else [],
         }
 
@@ -117,6 +115,19 @@ class AnalysisResult:
         return diagram_points(diagram.velocity, diagram.density, diagram.dynamic_pressure,
                               diagram.frequency, diagram.damping_ratio,
                               (final.damping_ratio_low, final.damping_ratio_high))
+
+
+def _flutter_document(record: PredictionRecord | None) -> dict | None:
+    """The flutter point of a prediction in the ``--json`` layout, or None."""
+    if record is None or not record.identifiable or record.flutter_dynamic_pressure is None:
+        return None
+    return {
+        "dynamic_pressure": float(record.flutter_dynamic_pressure),
+        "frequency": float(record.flutter_frequency),
+        "mode": int(record.flutter_mode),
+        "interval": None if record.flutter_interval is None
+        else [float(value) for value in record.flutter_interval],
+    }
 
 
 def analyze_messages(messages: list, *, run_id: str | None = None,

@@ -134,7 +134,8 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     assert main(["analyze", str(path), "--json", *CADENCE_ARGUMENTS]) == 0
     document = json.loads(capsys.readouterr().out)
     assert list(document) == ["run_id", "samples", "model", "dynamic_pressure", "identifiable",
-                              "current", "flutter", "converged_at_step", "points"]
+                              "current", "flutter", "converged_at_step",
+                              "flutter_at_convergence", "points"]
     assert document["run_id"] == "same" and document["samples"] == 2200
     assert document["model"] == "rational" and document["identifiable"] is True
     assert document["dynamic_pressure"] == run.info.dynamic_pressure
@@ -269,3 +270,22 @@ def test_analyze_with_the_coupled_model_reports_the_current_modes_it_identified(
     out = capsys.readouterr().out
     assert "identifiable: current modes only" in out
     assert f"(exact, from the run's RunInfo: {info.reference_frequency[1]:.6g} rad/s" in out
+
+
+def test_analyze_reports_the_answer_at_convergence_when_the_last_one_differs(tmp_path,
+                                                                             capsys):
+    # Above flutter (reference 0.0389 Pa) the growing mode swamps the forcing and the last
+    # prediction is unidentifiable; the one the run converged on came before that.
+    path = tmp_path / "above.mcap"
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.042", "--steps", "3000",
+                 "--record", str(path), "--run-id", "above"]) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(path), "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    (info,) = [m.message for m in read_recording(path) if m.channel == "info"]
+    assert document["flutter"] is None and document["converged_at_step"] is not None
+    at_convergence = document["flutter_at_convergence"]["dynamic_pressure"]
+    assert at_convergence == pytest.approx(info.reference_flutter_dynamic_pressure, rel=0.01)
+    assert main(["analyze", str(path)]) == 0
+    assert (f"converged at step {document['converged_at_step']}, on flutter at "
+            f"{at_convergence:.6g} Pa") in capsys.readouterr().out

@@ -118,21 +118,33 @@ def run(args: argparse.Namespace) -> int:
         reason = result.final.reason if result.final is not None else "no samples"
         print(f"  no flutter predicted ({reason})")
     else:
-        interval = flutter["interval"]
-        print(f"  flutter at {flutter['dynamic_pressure']:.6g} Pa"
-              + (f" [{interval[0]:.6g}, {interval[1]:.6g}]" if interval else "")
-              + f", {flutter['frequency']:.6g} rad/s, mode {flutter['mode']} "
-              f"({names[flutter['mode']]})")
+        print(f"  flutter at {_flutter_text(flutter, names)}")
     exact = result.run.reference_flutter_dynamic_pressure
     if exact is not None:  # a simulation that knows its answer
         error = "" if flutter is None else (
             f", predicted {100 * (flutter['dynamic_pressure'] / exact - 1):+.3g} %")
         print(f"  exact flutter (from the run's RunInfo) at {exact:.6g} Pa{error}")
     converged = summary["converged_at_step"]
-    print(f"  converged at step {converged}" if converged is not None else "  not converged")
+    if converged is None:
+        print("  not converged")
+    elif summary["flutter_at_convergence"] not in (None, flutter):
+        # the answer a service would have stopped the run on, when the last one differs
+        print(f"  converged at step {converged}, on flutter at "
+              f"{_flutter_text(summary['flutter_at_convergence'], names)}")
+    else:
+        print(f"  converged at step {converged}")
     if result.n_gaps:
         print(f"  {result.n_gaps} gaps in the steps (identification restarted at each)")
     return 0 if plotted else 1
+
+
+def _flutter_text(flutter: dict, names) -> str:
+    """A ``--json`` flutter point in words: pressure, interval, frequency, mode."""
+    interval = flutter["interval"]
+    return (f"{flutter['dynamic_pressure']:.6g} Pa"
+            + (f" [{interval[0]:.6g}, {interval[1]:.6g}]" if interval else "")
+            + f", {flutter['frequency']:.6g} rad/s, mode {flutter['mode']} "
+            f"({names[flutter['mode']]})")
 
 
 def _identifiable_text(summary: dict) -> str:
