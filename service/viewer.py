@@ -134,11 +134,18 @@ class LiveView:
     def close(self) -> None:
         """Flush everything to the sinks. A spawned viewer window keeps running, so that the
         person watching can go on looking; a headless ``serve`` server is stopped with us
-        (it would otherwise outlive the service, holding a port)."""
-        if self.stream is not None:
-            self.stream.flush()
-            self.stream.disconnect()
-            self.stream = None
+        (it would otherwise outlive the service, holding a port).
+
+        A viewer that cannot take what is left (``connect:URL`` to a viewer that is not
+        there, one that went away) is one warning, not an error: only the live view is
+        incomplete, the service's results and its ``--record`` file are not."""
+        stream, self.stream = self.stream, None
+        if stream is not None:
+            try:
+                stream.flush()
+                stream.disconnect()
+            except RuntimeError as error:  # rerun's gRPC sink gave up connecting
+                logger.warning("the live view is incomplete: %s", " ".join(str(error).split()))
         for process in self.serving:
             stop_process(process, timeout=10.0)
         self.serving.clear()
