@@ -1,9 +1,9 @@
-"""``flutterscope analyze``: follow a recorded run offline with exactly the code of the online
-service, and print its flutter prediction (``--json`` for the machine-readable summary,
-``--plot`` for the last prediction's flutter diagram with each damping ratio's interval).
+"""flutterscope analyze: follow a recorded run offline with exactly the code of the online
+service, and print its flutter prediction ('--json' for the machine-readable summary,
+'--plot' for the last prediction's flutter diagram with each damping ratio's interval).
 
-The identification options default to the settings the service recorded (``watch --record``);
-an option typed here overrides its recorded value. A recording without them (``record`` of a
+The identification options default to the settings the service recorded ('watch --record');
+an option typed here overrides its recorded value. A recording without them ('record' of a
 simulation) is analysed with the defaults. Either is reported in one line on stderr."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""``flutterscope info``: what a recording holds: the online service's settings (``watch
---record``), runs, channels, message counts, duration and missing steps. Reads truncated
+"""flutterscope info: what a recording holds: the online service's settings ('watch
+--record'), runs, channels, message counts, duration and missing steps. Reads truncated
 (crashed) recordings up to their last flush."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""``flutterscope record``: write every message of every run (or those matching ``--key``)
-from zenoh into an MCAP file, until interrupted (Ctrl-C, SIGTERM) or ``--duration``."""
+"""flutterscope record: write every message of every run (or those matching '--key')
+from zenoh into an MCAP file, until interrupted (Ctrl-C, SIGTERM) or '--duration'."""
 
 from __future__ import annotations
 

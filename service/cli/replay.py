@@ -1,5 +1,5 @@
-"""``flutterscope replay``: publish a recording over zenoh with its original pacing (scaled
-by ``--speed``, or as fast as subscribers take it with ``--fast``), like a live run."""
+"""flutterscope replay: publish a recording over zenoh with its original pacing (scaled
+by '--speed', or as fast as subscribers take it with '--fast'), like a live run."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``flutterscope watch``: the online service. Follows every run on the key expression,
+"""flutterscope watch: the online service. Follows every run on the key expression,
 identifies each one while it runs, publishes Estimate and Prediction messages, tells a run
 to stop when its flutter prediction has converged, and shows it all live in rerun."""
 
