@@ -145,32 +145,6 @@ def test_the_terminal_line_of_a_prediction_gives_its_interval_or_why_there_is_no
                                        f"{last.dynamic_pressure[-1]:.6g} Pa (the grid's end)")
 
 
-_TAIL_MAP = """[files.main]
-format = "whitespace"
-header = false
-time = 0
-
-[columns]
-q = [1, 2]
-qdot = [3, 4]
-qddot = [5, 6]
-force = [7, 8]
-
-[run]
-run_id = "tail1"
-modes = ["plunge", "pitch"]
-dynamic_pressure = 0.03
-velocity = 2.0
-density = 0.015
-reference_length = 1.0
-
-[structure]
-mass = [[1.0, 0.1], [0.1, 0.24]]
-damping = [[0.0, 0.0], [0.0, 0.0]]
-stiffness = [[0.16, 0.0], [0.0, 0.24]]
-"""
-
-
 @pytest.mark.parametrize("seconds", ["-1", "nan"])
 @pytest.mark.parametrize(
     "argv",
@@ -183,11 +157,12 @@ stiffness = [[0.16, 0.0], [0.0, 0.24]]
 def test_a_negative_wait_for_subscriber_is_one_line_before_anything_is_published(
         argv, seconds, capsys, tmp_path, monkeypatch):
     from flutterscope.wire.session import free_port
+    from test_tail_follow import map_file, su2_history
 
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "map.toml").write_text(_TAIL_MAP)
-    (tmp_path / "columns.dat").write_text("".join(
-        f"{0.2 * step:g} 0 0 0 0 0 0 0 0\n" for step in range(5)))
+    # a finished SU2 history and its map (the tail adapter's tests' own)
+    su2_history(tmp_path / "columns.dat", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 5)
+    map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
     # a real recording to replay: the file is checked before the session
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.01", "--steps", "10",
                  "--record", "run.mcap"]) == 0
