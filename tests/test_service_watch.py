@@ -53,9 +53,10 @@ def test_follows_a_run_publishes_predictions_and_stops_it_when_converged():
     assert set(service.validator.rejections) <= {"duplicate_info"}
 
 
-def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run():
+def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run(caplog):
     run = jones_run(run_id="late", n_steps=30000)
     port = free_port()
+    caplog.set_level(logging.INFO, logger="flutterscope.watch")
     with open_session(role="router", port=port) as router:
         publisher = PublishedRun(run, port, wait_for_subscriber=0.0)
         publisher.start()
@@ -75,6 +76,11 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run():
     assert last.converged  # ... and still converged, on the info fetched from the queryable
     assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
                                                           rel=0.01)
+    # the person at the terminal is told it joined late, and where
+    (joined,) = [r.getMessage() for r in caplog.records if "joined" in r.getMessage()]
+    first_step = publisher.stopped_at - tracker.n_samples_
+    assert first_step >= 2000
+    assert joined == f"run 'late': joined late, at step {first_step} (2 modes)"
 
 
 def test_eight_runs_at_once_arrive_complete_and_each_gets_its_prediction():
