@@ -8,18 +8,8 @@ HELP_PAGES = [[], *([name] for name in COMMAND_MODULES),
               ["attach", "tail"], ["attach", "openfoam"]]
 
 
-def _marks(argv):
-    if argv == ["demo"]:  # its description lives in demo.py, another engineer's file
-        return [pytest.mark.xfail(reason="demo.py's docstring still has ``...``",
-                                  strict=False)]
-    return []
-
-
 @pytest.mark.parametrize(
-    "argv",
-    [pytest.param(argv, marks=_marks(argv), id=" ".join(argv) or "flutterscope")
-     for argv in HELP_PAGES],
-)
+    "argv", [pytest.param(argv, id=" ".join(argv) or "flutterscope") for argv in HELP_PAGES])
 def test_help_has_no_rest_double_backticks(argv, capsys):
     with pytest.raises(SystemExit) as exit_status:
         main([*argv, "--help"])

@@ -1,12 +1,12 @@
-"""``flutterscope demo``: the whole system on the built-in typical section, on loopback only.
+"""flutterscope demo: the whole system on the built-in typical section, on loopback only.
 
 An in-process zenoh router, the built-in Newmark simulation of the Jones typical section at
 half its flutter dynamic pressure with random forcing on both modes, the online service
 (identification, prediction, stop decision), the recorder and the live view (the rerun
 viewer when a display is available; always an .rrd). The service stops the run when its
 flutter prediction has converged; the demo prints predicted against exact flutter dynamic
-pressure and the steps used, and leaves ``runs/<run_id>/`` with ``recording.mcap``,
-``view.rrd`` and ``flutter.png``."""
+pressure and the steps used, and leaves runs/<run_id>/ with recording.mcap, view.rrd and
+flutter.png."""
 
 from __future__ import annotations
 
