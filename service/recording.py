@@ -355,6 +355,10 @@ class RunSummary:
     recorded_seconds : float
         ``log_time`` span of the run's messages [s]: wall-clock time for a recorder's file,
         simulated time for a simulation that wrote directly.
+    reference_flutter_dynamic_pressure : float or None
+        The RunInfo's, for a simulation that knows its answer [Pa].
+    stops : tuple of (int, str)
+        ``(step, reason)`` of every Control STOP sent to the run.
     """
 
     run_id: str
@@ -370,6 +374,8 @@ class RunSummary:
     n_missing: int
     duration: float
     recorded_seconds: float
+    reference_flutter_dynamic_pressure: float | None = None
+    stops: tuple[tuple[int, str], ...] = ()
 
 
 def summarize_recording(path: str | Path) -> list[RunSummary]:
@@ -377,7 +383,8 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
     runs: dict[str, dict] = {}
     for recorded in read_recording(path):
         run = runs.setdefault(
-            recorded.run_id, {"info": None, "counts": {}, "steps": [], "times": [], "log": []}
+            recorded.run_id,
+            {"info": None, "counts": {}, "steps": [], "times": [], "log": [], "stops": []},
         )
         run["log"].append(recorded.log_time)
         run["counts"][recorded.channel] = run["counts"].get(recorded.channel, 0) + 1
@@ -386,6 +393,8 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
         elif recorded.channel == "sample":
             run["steps"].append(recorded.message.step)
             run["times"].append(recorded.message.time)
+        elif recorded.channel == "control" and recorded.message.action == pb.Control.STOP:
+            run["stops"].append((int(recorded.message.step), recorded.message.reason))
     summaries = []
     for run_id, run in runs.items():
         info, steps, times = run["info"], run["steps"], run["times"]
@@ -405,6 +414,10 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                 n_missing=sum(max(b - a - 1, 0) for a, b in gaps),
                 duration=times[-1] - times[0] if times else 0.0,
                 recorded_seconds=(max(run["log"]) - min(run["log"])) * 1e-9,
+                reference_flutter_dynamic_pressure=(
+                    info.reference_flutter_dynamic_pressure
+                    if info and info.HasField("reference_flutter_dynamic_pressure") else None),
+                stops=tuple(run["stops"]),
             )
         )
     return summaries

@@ -184,3 +184,19 @@ def test_a_time_field_in_the_output_name_gives_a_new_file_at_every_start(tmp_pat
     assert len(names) == 2
     assert all(re.fullmatch(r"all-\d{8}T\d{6}Z\.mcap", name) for name in names)
     assert f"to {tmp_path / names[-1]}" in capsys.readouterr().out
+
+
+def test_info_shows_the_runs_reference_flutter_point_and_the_stop_it_was_sent(tmp_path, capsys):
+    path = tmp_path / "stopped.mcap"
+    with RecordingWriter(path) as writer:
+        info = pb.RunInfo(run_id="stopped", modes=["a"], dt=0.5, mass=[1.0], damping=[0.0],
+                          stiffness=[1.0], reference_flutter_dynamic_pressure=0.0386611)
+        writer.write_message(run_key("stopped", "info"), info)
+        for step in range(5):
+            writer.write_message(run_key("stopped", "sample"), make_sample(step, 0.5 * step, [0.0]))
+        writer.write_message(run_key("stopped", "control"), pb.Control(
+            action=pb.Control.STOP, step=3, reason="converged: test", source="test"))
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "  reference   flutter at 0.0386611 Pa (the RunInfo's" in out
+    assert "  stop        sent at step 3: converged: test" in out

@@ -46,8 +46,13 @@ def run(args: argparse.Namespace) -> int:
                 f"  modes       {summary.n_modes}, dt {summary.dt:.6g} s, dynamic pressure "
                 f"{summary.dynamic_pressure:.6g} Pa"
             )
+            if summary.reference_flutter_dynamic_pressure is not None:
+                print(f"  reference   flutter at {summary.reference_flutter_dynamic_pressure:.6g}"
+                      f" Pa (the RunInfo's: the simulated system's exact point)")
         else:
             print("  (no RunInfo recorded)")
+        for step, reason in summary.stops:
+            print(f"  stop        sent at step {step}: {reason}")
         for channel, count in summary.counts.items():
             print(f"  {channel:<11} {count} message(s)")
         print(f"  log time    {summary.recorded_seconds:.6g} s from first to last message")
