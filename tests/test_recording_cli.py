@@ -200,3 +200,10 @@ def test_info_shows_the_runs_reference_flutter_point_and_the_stop_it_was_sent(tm
     out = capsys.readouterr().out
     assert "  reference   flutter at 0.0386611 Pa (the RunInfo's" in out
     assert "  stop        sent at step 3: converged: test" in out
+
+
+@pytest.mark.parametrize("command", ["info", "analyze", "replay"])
+def test_a_folder_given_as_a_recording_is_called_a_folder(command, tmp_path, capsys):
+    assert main([command, str(tmp_path)]) == 2
+    assert f"recording {str(tmp_path)!r} is a directory: expected an MCAP file" in (
+        capsys.readouterr().err)

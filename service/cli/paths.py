@@ -14,6 +14,8 @@ def check_recording_path(path: str | Path) -> Path:
     """``path`` as a Path; UsageError unless it is a file with something in it (an empty
     one is no recording yet: its writer has flushed nothing)."""
     path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"recording {str(path)!r} is a directory: expected an MCAP file")
     if not path.is_file():
         raise UsageError(f"recording {str(path)!r} does not exist")
     if path.stat().st_size == 0:
