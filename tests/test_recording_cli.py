@@ -207,3 +207,18 @@ def test_a_folder_given_as_a_recording_is_called_a_folder(command, tmp_path, cap
     assert main([command, str(tmp_path)]) == 2
     assert f"recording {str(tmp_path)!r} is a directory: expected an MCAP file" in (
         capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("argv", [
+    ["record", "-o", "{path}"],
+    ["watch", "--record", "{path}", "--viewer", "none"],
+    ["sim", "typical-section", "--dynamic-pressure", "0.02", "--record", "{path}"],
+    ["attach", "tail", "solver.dat", "--map", "map.toml", "--record", "{path}"],
+])
+def test_every_command_that_records_wants_a_name_ending_in_mcap(argv, tmp_path, capsys):
+    path = tmp_path / "out.txt"
+    assert main([str(path) if part == "{path}" else part for part in argv]) == 2
+    option = argv[argv.index("{path}") - 1]
+    assert (f"{option} {str(path)!r}: expected a file name ending in .mcap; found '.txt'"
+            in capsys.readouterr().err)
+    assert not path.exists()  # refused before anything was written

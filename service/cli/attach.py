@@ -107,11 +107,11 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.publisher import RunIdInUse
-    from flutterscope.cli.paths import check_output_path
+    from flutterscope.cli.paths import check_recording_output
     from flutterscope.cli.session_options import checked_run_id
 
     if args.record:
-        args.record = check_output_path(args.record, "--record")  # before the solver
+        args.record = check_recording_output(args.record, "--record")  # before the solver
     for name in ("idle_timeout", "poll_interval"):
         if not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be > 0; got {getattr(args, name)}")

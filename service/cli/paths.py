@@ -50,6 +50,17 @@ def check_output_path(path: str | Path, option: str) -> Path:
     return path
 
 
+def check_recording_output(path: str | Path, option: str) -> Path:
+    """:func:`check_output_path` for a recording, whose name must also end in ``.mcap``
+    (the viewers and ``rerun`` open a recording by its suffix)."""
+    path = check_output_path(path, option)
+    if path.suffix.lower() != ".mcap":
+        suffix = repr(path.suffix) if path.suffix else "no suffix"
+        raise UsageError(f"{option} {str(path)!r}: expected a file name ending in .mcap; "
+                         f"found {suffix}")
+    return path
+
+
 def check_plot_path(path: str | Path, option: str = "--plot") -> Path:
     """:func:`check_output_path` for a figure, whose suffix must also be one matplotlib
     writes (given none, matplotlib would add ``.png`` and the command report another name)."""

@@ -35,7 +35,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.cli import UsageError
-    from flutterscope.cli.paths import check_output_path
+    from flutterscope.cli.paths import check_recording_output
     from flutterscope.cli.session_options import session_from_arguments
     from flutterscope.recorder import record
     from flutterscope.recording import (
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from flutterscope.wire.keys import ALL_RUNS
 
-    args.output = check_output_path(args.output, "-o")
+    args.output = check_recording_output(args.output, "-o")
     key = _checked_key(args.key or ALL_RUNS)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration: expected a number > 0 [s]; found {args.duration}")

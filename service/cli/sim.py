@@ -140,18 +140,14 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.simulation import DivergedResponse
     from flutterscope.adapters.simulation_run import SimulationRun, StreamInterrupted
     from flutterscope.cli.flutter import resolve_model
-    from flutterscope.cli.paths import check_output_path
+    from flutterscope.cli.paths import check_recording_output
     from flutterscope.cli.session_options import checked_run_id
     from flutterscope.model.statespace import validate_number
 
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
     if args.record is not None:
-        args.record = check_output_path(args.record, "--record")
-        suffix = args.record.suffix
-        if suffix.lower() != ".mcap":  # the viewers and `rerun` open a recording by it
-            raise UsageError(f"--record {str(args.record)!r}: expected a file name ending in "
-                             f".mcap; found {repr(suffix) if suffix else 'no suffix'}")
+        args.record = check_recording_output(args.record, "--record")
     if args.pace is not None:
         if not args.publish:
             raise UsageError(f"--pace: expected only with --publish (it paces the published "

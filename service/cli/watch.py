@@ -12,7 +12,7 @@ import threading
 from pathlib import Path
 
 from flutterscope.cli import UsageError
-from flutterscope.cli.paths import check_output_path, writing
+from flutterscope.cli.paths import check_recording_output, writing
 from flutterscope.cli.tracker_options import (
     add_tracker_arguments,
     prediction_cadence,
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     if args.exit_after_runs is not None and args.exit_after_runs < 1:
         raise UsageError(f"--exit-after-runs must be >= 1; got {args.exit_after_runs}")
     if args.record is not None:
-        args.record = check_output_path(args.record, "--record")
+        args.record = check_recording_output(args.record, "--record")
     # A run joining, the STOP sent to it and its end are shown at the default verbosity:
     # the service's INFO lines (its only ones), on stderr beside the warnings.
     service_logger = logging.getLogger("flutterscope.watch")
