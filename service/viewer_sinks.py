@@ -41,7 +41,11 @@ def parse_viewer_target(text: str, *, port: int | None = None) -> ViewerTarget:
     if text == "none":
         return ViewerTarget(kind="none")
     if text.startswith("save:") and len(text) > len("save:"):
-        return ViewerTarget(kind="save", path=Path(text[len("save:") :]))
+        path = Path(text[len("save:") :])
+        if path.suffix.lower() != ".rrd":  # rerun opens a recording by its suffix
+            raise ValueError(f"--viewer save:FILE: expected a file name ending in .rrd; found "
+                             f"{repr(path.suffix) if path.suffix else 'no suffix'} in {text!r}")
+        return ViewerTarget(kind="save", path=path)
     if text.startswith("connect:rerun"):
         return ViewerTarget(kind="connect", url=text[len("connect:") :])
     raise ValueError(

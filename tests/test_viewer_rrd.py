@@ -133,6 +133,10 @@ def test_viewer_option_parses_every_mode_and_rejects_others(tmp_path):
     with pytest.raises(ValueError, match=r"one of \{spawn, serve, save:FILE.rrd, connect:URL, "
                                          r"none\}. Got 'save:' instead"):
         parse_viewer_target("save:")
+    # rerun opens an .rrd by its suffix: another one would write a file nothing opens as one
+    with pytest.raises(ValueError, match=r"^--viewer save:FILE: expected a file name ending in "
+                                         r"\.rrd; found '\.txt' in 'save:foo\.txt'"):
+        parse_viewer_target("save:foo.txt")
 
 
 def test_nice_ticks_are_round_and_inside_the_range():
