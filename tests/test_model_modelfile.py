@@ -69,6 +69,10 @@ def test_wrong_matrix_shape_says_expected_and_found(document):
     assert defect(document, lambda d: d["mass"].pop()) == (
         "mass: expected a 2x2 matrix, found 1x2"
     )
+    # ragged rows are listed in row order, so the short one can be found
+    assert defect(document, lambda d: d["mass"][1].pop()) == (
+        "mass: expected a 2x2 matrix, found 2 rows of lengths [2, 1]"
+    )
 
 
 def test_non_finite_number_is_located(document):

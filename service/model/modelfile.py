@@ -186,10 +186,10 @@ def _field_name(path) -> str:
 
 
 def _matrix(rows: list, field: str, n_modes: int) -> np.ndarray:
-    lengths = {len(row) for row in rows}
-    if len(rows) != n_modes or lengths != {n_modes}:
-        found = f"{len(rows)}x{lengths.pop()}" if len(lengths) == 1 else (
-            f"{len(rows)} rows of lengths {sorted(lengths)}"
+    lengths = [len(row) for row in rows]
+    if len(rows) != n_modes or set(lengths) != {n_modes}:
+        found = f"{len(rows)}x{lengths[0]}" if len(set(lengths)) == 1 else (
+            f"{len(rows)} rows of lengths {lengths}"  # in row order: the bad row is findable
         )
         raise ModelFileError(f"{field}: expected a {n_modes}x{n_modes} matrix, found {found}")
     matrix = np.asarray(rows, dtype=float)
