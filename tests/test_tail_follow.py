@@ -459,3 +459,23 @@ def test_attach_under_a_run_id_already_live_is_a_usage_error(tmp_path, capsys):
     assert earlier.read_bytes() == b"an earlier recording"  # refused before it opened
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         f"flutterscope attach: error: {run_id_in_use('taken')}")
+
+
+def test_attach_tail_prints_qddot_too_when_the_map_gives_it(tmp_path, capsys):
+    # SU2's history has no rates: the map takes q'' (as a solver writing it would) from two
+    # other columns, here the force's, so the printed values can be checked
+    path = su2_history(tmp_path / "history.csv", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 6)
+    map_path = map_file(tmp_path / "map.toml", """
+        preset = "su2"
+        rows_per_step = "one"
+        [columns]
+        qddot = ["CL", "CMz"]
+        """)
+    status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
+    lines = capsys.readouterr().out.splitlines()
+    assert status == 0
+    assert lines[0] == ("step,time,q[plunge],q[pitch],qdot[plunge],qdot[pitch],qddot[plunge],"
+                        "qddot[pitch],force[plunge],force[pitch]")
+    first = [float(value) for value in lines[1].split(",")]
+    assert first[6:8] == pytest.approx([0.5, 0.1])  # CL, CMz unscaled, unsigned
+    assert first[8:] == pytest.approx([-0.5, -0.1])  # the preset's signs on the force

@@ -444,16 +444,23 @@ def _record_only(path: str, info, steps) -> int:
 
 
 def _print(info, steps) -> int:
+    """The samples as CSV on stdout, with q'' when the source gives it; their count."""
     modes = list(info.modes)
-    columns = ["step", "time"] + [
-        f"{kind}[{mode}]" for kind in ("q", "qdot", "force") for mode in modes
-    ]
-    print(",".join(columns))
+
+    def header(kinds) -> None:
+        print(",".join(["step", "time"] + [f"{kind}[{mode}]" for kind in kinds
+                                           for mode in modes]))
+
     n_steps = 0
     for step, row in steps:
-        values = [row.time, *row.q, *row.qdot, *row.force]
+        kinds = ("q", "qdot", "force") if row.qddot is None else ("q", "qdot", "qddot", "force")
+        if n_steps == 0:  # once the first row says which signals there are
+            header(kinds)
+        values = [row.time, *(value for kind in kinds for value in getattr(row, kind))]
         print(f"{step}," + ",".join(f"{value:.12g}" for value in values), flush=True)
         n_steps += 1
+    if n_steps == 0:  # no row: the signals every source has
+        header(("q", "qdot", "force"))
     return n_steps
 
 
