@@ -196,17 +196,25 @@ def test_map_errors_name_the_key_and_say_what_was_expected(change, message):
         tail_map_from_dict(document)
 
 
-def test_attach_tail_prints_the_samples_of_a_finished_file(tmp_path, capsys):
+def printed_samples(tmp_path, capsys, tables: str) -> list[str]:
+    """The CSV lines ``attach tail`` prints (neither --publish nor --record) for a finished
+    six-row SU2 history, plunge 0.002 per step, CL 0.5, CMz 0.1, under the su2 preset with
+    the map's further ``tables``."""
     path = su2_history(tmp_path / "history.csv", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 6)
     map_path = map_file(tmp_path / "map.toml", """
         preset = "su2"
         rows_per_step = "one"
+        """ + tables)
+    status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
+    assert status == 0
+    return capsys.readouterr().out.splitlines()
+
+
+def test_attach_tail_prints_the_samples_of_a_finished_file(tmp_path, capsys):
+    lines = printed_samples(tmp_path, capsys, """
         [scales]
         force = [100.0, 10.0]
         """)
-    status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
-    lines = capsys.readouterr().out.splitlines()
-    assert status == 0
     assert lines[0].startswith("step,time,q[plunge],q[pitch],qdot[plunge]")
     first = [float(value) for value in lines[1].split(",")]
     # step 0 is the file's third row: t = 0.03 s, plunge rate 0.2 m/s, force -(50, 1)
@@ -464,16 +472,10 @@ def test_attach_under_a_run_id_already_live_is_a_usage_error(tmp_path, capsys):
 def test_attach_tail_prints_qddot_too_when_the_map_gives_it(tmp_path, capsys):
     # SU2's history has no rates: the map takes q'' (as a solver writing it would) from two
     # other columns, here the force's, so the printed values can be checked
-    path = su2_history(tmp_path / "history.csv", lambda step: (0.002 * step, 0.0), (0.5, 0.1), 6)
-    map_path = map_file(tmp_path / "map.toml", """
-        preset = "su2"
-        rows_per_step = "one"
+    lines = printed_samples(tmp_path, capsys, """
         [columns]
         qddot = ["CL", "CMz"]
         """)
-    status = main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout", "0.2"])
-    lines = capsys.readouterr().out.splitlines()
-    assert status == 0
     assert lines[0] == ("step,time,q[plunge],q[pitch],qdot[plunge],qdot[pitch],qddot[plunge],"
                         "qddot[pitch],force[plunge],force[pitch]")
     first = [float(value) for value in lines[1].split(",")]
