@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     import zenoh
 
 MODES = ("plunge", "pitch")
+#: ``python -c`` code that runs the command line with the arguments after it (a subprocess
+#: that can be killed with -9 or sent SIGINT, unlike an in-process ``main``).
+CLI_CODE = "import sys; from flutterscope.cli import main; sys.exit(main())"
 
 
 @dataclass(frozen=True)

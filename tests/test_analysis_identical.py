@@ -201,12 +201,15 @@ def test_analyze_says_where_a_response_grown_beyond_the_fit_failed(tmp_path, cap
     # run far above its flutter point): one line naming the steps and the size reached.
     path = tmp_path / "diverged.mcap"
     run = jones_run(run_id="diverged", n_steps=1200)
-    write_run(path, run, scale=lambda step: 10.0 ** (0.4 * max(step - 600, 0)))  # 1e200 at 1100
+    def growth(step):
+        return 10.0 ** (0.4 * np.maximum(step - 600, 0))  # 1e200 at step 1100
+
+    write_run(path, run, scale=growth)
     with np.errstate(all="ignore"):
         assert main(["analyze", str(path), "--predict-every", "100"]) == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
     steps, _, q, *_ = run.arrays()
-    largest = np.max(np.abs(q) * 10.0 ** (0.4 * np.maximum(steps - 600, 0))[:, None])
+    largest = np.max(np.abs(q) * growth(steps)[:, None])
     assert line.startswith("flutterscope analyze: error: run 'diverged': the identification "
                            "failed on steps 0..1199 (largest |q| there ")
     size = float(line.split("largest |q| there ")[1].split(")")[0])

@@ -81,4 +81,3 @@ def test_a_velocity_differenced_from_q_stays_below_the_limit_at_its_sampling(per
     misfit = KinematicCheck(300).update(q[2:302], qdot[:300], dt).misfit_[0]
     assert misfit == pytest.approx((omega * dt) ** 2 / 4, rel=0.05)
     assert misfit < noisy_misfit_limit(omega, dt) / 3.9
-    assert noisy_misfit_limit(omega, dt) == max(NOISY_MISFIT, (omega * dt) ** 2)

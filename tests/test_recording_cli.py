@@ -176,10 +176,11 @@ def test_a_time_field_in_the_output_name_gives_a_new_file_at_every_start(tmp_pat
     # recording of the run before: {time} is the UTC start time
     import time
 
-    for _ in range(2):
+    for start in range(2):
+        if start:
+            time.sleep(1.1)  # the field has a resolution of one second
         assert main(["record", "-o", str(tmp_path / "all-{time}.mcap"), "--duration", "0.2",
                      "--zenoh-role", "router", "--zenoh-port", str(free_port())]) == 0
-        time.sleep(1.1)  # the field has a resolution of one second
     names = sorted(path.name for path in tmp_path.iterdir())
     assert len(names) == 2
     assert all(re.fullmatch(r"all-\d{8}T\d{6}Z\.mcap", name) for name in names)

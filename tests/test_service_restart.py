@@ -10,16 +10,14 @@ import threading
 from flutterscope.recorder import record
 from flutterscope.recording import RecordingWriter, read_recording
 from flutterscope.wire.session import free_port, open_session
-from service_runs import Observer, PublishedRun, jones_run, wait_until
-
-SERVICE = "import sys; from flutterscope.cli import main; sys.exit(main())"
+from service_runs import CLI_CODE, Observer, PublishedRun, jones_run, wait_until
 
 
 def start_service(port, recording):
     # A fixed cadence of 500: the first service is killed after its first prediction, long
     # before three in a row could converge (predictions 25 apart could stop the run first).
     return subprocess.Popen(
-        [sys.executable, "-c", SERVICE, "watch", "--zenoh-role", "client", "--zenoh-port",
+        [sys.executable, "-c", CLI_CODE, "watch", "--zenoh-role", "client", "--zenoh-port",
          str(port), "--viewer", "none", "--predict-every", "500", "--predict-growth", "0",
          "--window", "3", "--record", str(recording)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -7,9 +7,8 @@ import sys
 import pytest
 from flutterscope.watch import WatchService
 from flutterscope.wire.session import free_port, open_session
-from service_runs import serve_until
+from service_runs import CLI_CODE, serve_until
 
-SIM = "import sys; from flutterscope.cli import main; sys.exit(main())"
 LIMIT = 200_000
 
 
@@ -19,7 +18,7 @@ def test_the_built_in_simulation_stops_when_the_service_says_converged():
             WatchService(session, tracker_options=dict(predict_every=500, window=3),
                          subscriber_capacity=1000) as service:
         simulation = subprocess.Popen(
-            [sys.executable, "-c", SIM, "sim", "typical-section", "--set", "theodorsen=jones",
+            [sys.executable, "-c", CLI_CODE, "sim", "typical-section", "--set", "theodorsen=jones",
              "--lags", "0.0455,0.3", "--dynamic-pressure", "0.01933", "--steps", str(LIMIT),
              "--publish", "--run-id", "obedient", "--zenoh-role", "client", "--zenoh-port",
              str(port)],

@@ -14,6 +14,13 @@ def tracker(run, **options):
     return RunTracker(run_description(run.info), **{**defaults, **options})
 
 
+def settle_samples(run) -> int:
+    """Samples the lag filters run after a restart before the fit: the slowest lag root
+    (beta = 0.05) to 1e-4 of its start-up error, ln(1e4) b / (V beta), read off the rule."""
+    return int(np.ceil(np.log(1e4) * run.info.reference_length
+                       / (run.info.velocity * 0.05) / run.info.dt))
+
+
 def predictions(records):
     return [record for record in records if isinstance(record, PredictionRecord)]
 
@@ -96,8 +103,7 @@ def test_a_gap_is_counted_and_restarts_the_identification():
     assert follower.n_samples_ == 700 + 1290
     # After the restart the lag filters settle first (the slowest lag, beta = 0.05, to
     # 1e-4 of its start-up error), then the cadence counts 500 fitted samples.
-    settle = int(np.ceil(np.log(1e4) * run.info.reference_length
-                         / (run.info.velocity * 0.05) / run.info.dt))
+    settle = settle_samples(run)
     assert [r.step for r in predictions(records)] == [710 + settle + 499]
 
 
@@ -143,8 +149,7 @@ def test_after_a_gap_the_growing_schedule_starts_again_from_its_fewest_samples()
     follower = tracker(run, predict_growth=0.125)
     follower.add_samples(*run.arrays(slice(0, 700)))
     records = follower.add_samples(*run.arrays(slice(710, 2000)))
-    settle = int(np.ceil(np.log(1e4) * run.info.reference_length
-                         / (run.info.velocity * 0.05) / run.info.dt))
+    settle = settle_samples(run)
     first = 710 + settle
     assert [r.step for r in predictions(records)] == [
         first + step for step in growing_schedule(2000 - first, most=500, growth=0.125)]

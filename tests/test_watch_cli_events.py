@@ -10,15 +10,13 @@ import threading
 
 from flutterscope.viewer_sinks import grpc_url
 from flutterscope.wire.session import free_port
-from service_runs import PublishedRun, jones_run, wait_until
-
-SERVICE = "import sys; from flutterscope.cli import main; sys.exit(main())"
+from service_runs import CLI_CODE, PublishedRun, jones_run, wait_until
 
 
 def start_watch(*options: str):
     """The watch CLI in another process, its stderr and stdout lines collected as they come
     (lists that grow), and the threads that collect them."""
-    service = subprocess.Popen([sys.executable, "-c", SERVICE, "watch", *options],
+    service = subprocess.Popen([sys.executable, "-c", CLI_CODE, "watch", *options],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     errors: list[str] = []
     output: list[str] = []
