@@ -50,6 +50,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
+from flutterscope.cli.tracker_options import prediction_cadence, tracker_defaults
 from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.siso import matrix_pencil
@@ -92,8 +93,9 @@ TWO_LAG_START = (0.05, 0.5)
 #: its default, and fixed cadences: the default before the schedule grew, a finer one and a
 #: flow solver's (a 4-mode prediction, ~0.01 s, costs less than one CFD step).
 DEFAULT_SCHEDULE = "default"
-MONITOR_SCHEDULES = {DEFAULT_SCHEDULE: (500, 0.125), "500": (500, 0.0), "100": (100, 0.0),
-                     "25": (25, 0.0)}
+_DEFAULTS = tracker_defaults()  # RunTracker's own
+MONITOR_SCHEDULES = {DEFAULT_SCHEDULE: (_DEFAULTS["predict_every"], _DEFAULTS["predict_growth"]),
+                     "500": (500, 0.0), "100": (100, 0.0), "25": (25, 0.0)}
 START_FRACTION = 0.5
 #: The classical search's step: each run at 1.2 times the previous dynamic pressure.
 INCREMENT = 0.2
@@ -413,8 +415,8 @@ def labels() -> dict[str, str]:
                       f"{TWO_LAG_START}",
         "a_instruments": "(a) oracle, NOT the default: --instruments",
         **{f"a_monitor_{schedule}": (
-            "(a) service stop decision, the defaults: predictions 25 to 500 samples apart, "
-            "1/8 of those taken" if schedule == DEFAULT_SCHEDULE else
+            f"(a) service stop decision, the defaults: predictions {prediction_cadence(_DEFAULTS)}"
+            if schedule == DEFAULT_SCHEDULE else
             f"(a) service stop decision, NOT the default: --predict-growth 0, predicting "
             f"every {schedule}") for schedule in MONITOR_SCHEDULES},
         "a_monitor_instruments": "(a) service stop decision, NOT the default: --instruments",

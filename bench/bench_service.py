@@ -322,16 +322,19 @@ def early_stopping(tracker_options: dict) -> list[tuple]:
 def main() -> None:
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
-    default_schedule = dict(predict_every=500, predict_growth=0.125, estimate_every=250)
-    fixed_cadence = {**default_schedule, "predict_growth": 0.0}
+    from flutterscope.cli.tracker_options import prediction_cadence, tracker_defaults
+
+    defaults = tracker_defaults()  # RunTracker's: the rows below say what they ran
+    fixed_cadence = {"predict_growth": 0.0}
     print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
           f"goal {GOAL // 1000}k | samples/s (bare zenoh) | vs bare |")
     print("|---|---|---|---|---|---|---|---|")
     cases = [(1, "identification only", IDENTIFICATION_ONLY, N_BURST),
              (N_RUNS, "identification only", IDENTIFICATION_ONLY, N_BURST // N_RUNS),
-             (1, "default (predictions 25 to 500 apart, 1/8 of those taken; estimate 250)",
-              default_schedule, N_DEFAULT_CADENCE),
-             (1, "--predict-growth 0 (predict 500, estimate 250)", fixed_cadence,
+             (1, f"default (predictions {prediction_cadence(defaults)}; estimates every "
+                 f"{defaults['estimate_every']})", {}, N_DEFAULT_CADENCE),
+             (1, f"--predict-growth 0 (predictions "
+                 f"{prediction_cadence({**defaults, **fixed_cadence})})", fixed_cadence,
               N_DEFAULT_CADENCE)]
     for n_runs, cadence, cadence_options, n_steps in cases:
         burst = tuple(array[:n_steps] for array in arrays)
