@@ -616,12 +616,8 @@ class RunTracker:
         )
 
     def _predict(self, step: int, time: float) -> PredictionRecord:
-        summary = predict_summary(self._estimator, self.run.condition, self.grid)
-        if not hasattr(self._estimator, "eigenproblem") and self._estimator.identifiable_:
-            # no prediction from this model (coupled), but its current modes are known
-            frequency, damping_ratio = modal_properties(
-                current_modes(self._estimator, self._reference_roots))
-            summary.update(current_frequency=frequency, current_damping_ratio=damping_ratio)
+        summary = predict_summary(self._estimator, self.run.condition, self.grid,
+                                  self._reference_roots)
         self.monitor_.update(
             step,
             summary["flutter_dynamic_pressure"],
@@ -705,8 +701,11 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
     return result
 
 
-def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dict:
-    """The prediction of ``estimator`` on ``grid`` as the fields of a PredictionRecord."""
+def predict_summary(estimator, condition: RunCondition, grid: np.ndarray,
+                    previous: np.ndarray) -> dict:
+    """The prediction of ``estimator`` on ``grid`` as the fields of a PredictionRecord; for
+    a model that predicts nothing else (coupled), its current modes, matched to
+    ``previous`` as :func:`current_modes` does."""
     n_modes = condition.n_modes
     unidentified = {
         "dynamic_pressure": np.zeros(0),
@@ -725,6 +724,9 @@ def predict_summary(estimator, condition: RunCondition, grid: np.ndarray) -> dic
     }
     if not hasattr(estimator, "eigenproblem"):
         unidentified["reason"] = "this model describes the current condition only"
+        if estimator.identifiable_:  # no prediction, but its current modes are known
+            unidentified["current_frequency"], unidentified["current_damping_ratio"] = (
+                modal_properties(current_modes(estimator, previous)))
         return unidentified
     if not estimator.identifiable_:
         return unidentified
