@@ -112,9 +112,7 @@ class AnalysisResult:
         """The final prediction's diagram, one entry per dynamic pressure of its grid."""
         final = self.final
         diagram = final.diagram(self.run.condition.velocity)
-        return diagram_points(diagram.velocity, diagram.density, diagram.dynamic_pressure,
-                              diagram.frequency, diagram.damping_ratio,
-                              (final.damping_ratio_low, final.damping_ratio_high))
+        return diagram_points(diagram, (final.damping_ratio_low, final.damping_ratio_high))
 
 
 def _flutter_document(record: PredictionRecord | None) -> dict | None:

@@ -12,10 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 from flutterscope.model.statespace import validate_number, validate_structure
 
-#: The flight condition of a run, the first four fields of :class:`RunCondition`. In a
-#: RunInfo all four 0 (proto3's default: not set) is a run without one, which is recorded
-#: but cannot be identified; a tail map's ``[run]`` table must give all four.
-CONDITION_FIELDS = ("dynamic_pressure", "velocity", "density", "reference_length")
 #: The numbers of a :class:`RunCondition`, each finite and > 0, with its unit.
 _CONDITION_UNITS = {
     "dynamic_pressure": "[Pa]",
@@ -24,6 +20,10 @@ _CONDITION_UNITS = {
     "reference_length": "[m]",
     "dt": "[s]",
 }
+#: The flight condition of a run, the first four fields of :class:`RunCondition`. In a
+#: RunInfo all four 0 (proto3's default: not set) is a run without one, which is recorded
+#: but cannot be identified; a tail map's ``[run]`` table must give all four.
+CONDITION_FIELDS = tuple(_CONDITION_UNITS)[:4]
 
 
 def _finite(field: str, value: object) -> np.ndarray:

@@ -208,13 +208,11 @@ def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[
             "frequency": flutter.frequency,
             "mode": flutter.mode,
         },
-        "points": diagram_points(diagram.velocity, diagram.density, diagram.dynamic_pressure,
-                                 diagram.frequency, diagram.damping_ratio),
+        "points": diagram_points(diagram),
     }
 
 
-def diagram_points(velocity: np.ndarray, density: np.ndarray, dynamic_pressure: np.ndarray,
-                   frequency: np.ndarray, damping_ratio: np.ndarray,
+def diagram_points(diagram: FlutterDiagram,
                    damping_interval: tuple[np.ndarray, np.ndarray] | None = None,
                    ) -> list[dict[str, Any]]:
     """The ``points`` of a ``--json`` document (``flutter``, and ``analyze`` with
@@ -223,25 +221,25 @@ def diagram_points(velocity: np.ndarray, density: np.ndarray, dynamic_pressure: 
 
     Parameters
     ----------
-    velocity, density, dynamic_pressure : ndarray, shape (n_points,)
-        [m/s], [kg/m^3], [Pa].
-    frequency, damping_ratio : ndarray, shape (n_points, n_modes)
-        [rad/s], [-].
+    diagram : FlutterDiagram
+        Its velocity, density and dynamic pressure [m/s], [kg/m^3], [Pa], shape (n_points,),
+        frequency and damping ratio [rad/s], [-], shape (n_points, n_modes).
     damping_interval : (ndarray, ndarray), optional
         ``(low, high)`` of each damping ratio, each shape (n_points, n_modes) [-].
     """
     points = []
-    for index in range(len(velocity)):
+    for index in range(len(diagram.velocity)):
         modes = [{"frequency": float(f), "damping_ratio": float(g)}
-                 for f, g in zip(frequency[index], damping_ratio[index], strict=True)]
+                 for f, g in zip(diagram.frequency[index], diagram.damping_ratio[index],
+                                 strict=True)]
         if damping_interval is not None:
             for mode, low, high in zip(modes, *(edge[index] for edge in damping_interval),
                                        strict=True):
                 mode["damping_ratio_interval"] = [float(low), float(high)]
         points.append({
-            "velocity": float(velocity[index]),
-            "density": float(density[index]),
-            "dynamic_pressure": float(dynamic_pressure[index]),
+            "velocity": float(diagram.velocity[index]),
+            "density": float(diagram.density[index]),
+            "dynamic_pressure": float(diagram.dynamic_pressure[index]),
             "modes": modes,
         })
     return points
