@@ -27,20 +27,30 @@ TRACKING = TrackerSettings(predict_every=500, estimate_every=250, window=3)
 FEW_PREDICTIONS = TrackerSettings(predict_every=1000, predict_growth=0.0)
 
 
-def test_follows_a_run_publishes_predictions_and_stops_it_when_converged():
-    # A solver slower than the service (as CFD is), with room to run far past convergence.
-    run = jones_run(run_id="followed", n_steps=30000)
+def watched(run: SimulatedRun, *, pace: float | None = 1000.0,
+            **service_options) -> tuple[WatchService, PublishedRun, Observer]:
+    """``run`` published at ``pace`` [samples/s] (:class:`PublishedRun`) to a router on a free
+    loopback port whose WatchService (``TRACKING``, ``service_options``) serves until the run
+    has finished, with an :class:`Observer` in another session: (service, publisher,
+    observer), all closed, the publisher's thread ended without an error."""
     port = free_port()
     with open_session(role="router", port=port) as session, \
             open_session(role="client", port=port) as observer_session:
         observer = Observer(observer_session)
-        with WatchService(session, settings=TRACKING) as service:
-            publisher = PublishedRun(run, port)
+        with WatchService(session, settings=TRACKING, **service_options) as service:
+            publisher = PublishedRun(run, port, pace=pace)
             publisher.start()
-            serve_until(service, lambda: "followed" in service.finished)
+            serve_until(service, lambda: run.info.run_id in service.finished)
             publisher.join(10)
         observer.close()
     assert publisher.error is None
+    return service, publisher, observer
+
+
+def test_follows_a_run_publishes_predictions_and_stops_it_when_converged():
+    # A solver slower than the service (as CFD is), with room to run far past convergence.
+    run = jones_run(run_id="followed", n_steps=30000)
+    service, publisher, observer = watched(run)
     tracker = service.finished["followed"]
     converged_at = tracker.monitor_.converged_at_step_
     # The simulation obeyed the stop: it ended early, after the step the decision was taken at.
@@ -62,24 +72,19 @@ def test_the_stop_goes_out_before_the_service_takes_a_sample_past_its_decision()
     # A run published as fast as zenoh takes it: the service falls behind, its batches
     # hold samples past the decision, and the STOP must not wait for them.
     run = jones_run(run_id="burst", n_steps=30000)
-    port = free_port()
+    taken_to = {}  # the step of the last sample the service had fed the run's tracker
     taken_at = {}
+
+    def on_samples(run_id, last_step, n_samples) -> None:
+        taken_to["step"] = last_step
 
     def on_record(run_id, record) -> None:
         if isinstance(record, PredictionRecord) and record.converged and not taken_at:
             # the STOP went out just before this record's callback
-            taken_at["stop"] = service.runs[run_id].tracker.last_step_
+            taken_at["stop"] = taken_to["step"]
 
-    with open_session(role="router", port=port) as session, \
-            open_session(role="client", port=port) as observer_session:
-        observer = Observer(observer_session)
-        with WatchService(session, settings=TRACKING, on_record=on_record) as service:
-            publisher = PublishedRun(run, port, pace=None)
-            publisher.start()
-            serve_until(service, lambda: "burst" in service.finished)
-            publisher.join(10)
-        observer.close()
-    assert publisher.error is None
+    service, publisher, observer = watched(run, pace=None, on_samples=on_samples,
+                                           on_record=on_record)
     tracker = service.finished["burst"]
     (control,) = observer.messages["control"]
     assert control.step == tracker.monitor_.converged_at_step_
