@@ -106,7 +106,7 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run(cap
                 WatchService(session, settings=TRACKING) as service:
             serve_until(service, lambda: "late" in service.finished)
             # The record of its info fetch goes once it no longer rate-limits a fetch.
-            serve_until(service, lambda: "late" not in service._last_fetch, timeout=5.0)
+            serve_until(service, lambda: "late" not in service._membership.last_fetch, timeout=5.0)
         publisher.join(10)
         del router
     tracker = service.finished["late"]

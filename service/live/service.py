@@ -63,7 +63,7 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Container
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,6 +193,93 @@ class _FollowedRun:
     leaving: tuple[float, int] | None = None
 
 
+class _RunMembership:
+    """The clock-based states of joining and leaving, all runs together: when each run's
+    latest held sample came, when each run's info was last asked for, and when the router
+    came back after an outage (``time.monotonic()`` [s]).
+
+    Everything else the service decides on counts samples (when to predict, when to stop,
+    what a poll takes); these three are about samples that do not come, or a network that
+    is gone (an info that is not answered, a router that went), where no count moves and
+    only the clock can say how long it has been:
+
+    - a run's held samples (:meth:`WatchService._hold`) wait for its info until none came
+      for ``UNDECLARED_AFTER`` s;
+    - a run's info is asked for at most once per ``RECONCILE_INTERVAL``;
+    - once the router is back after an outage, the runs' tokens have ``OUTAGE_GRACE`` s to
+      come back too before a run can leave.
+
+    Attributes
+    ----------
+    held_at : dict of str to float
+        When the latest held sample of each run came.
+    last_fetch : dict of str to float
+        When each run's info was last asked for, while that still limits another fetch.
+    had_router : bool
+        The session had a router when the service started.
+    outage : bool
+        It has lost that router now (:meth:`follow_router`).
+    router_back_at : float
+        When the router came back last.
+    """
+
+    def __init__(self) -> None:
+        self.held_at: dict[str, float] = {}
+        self.last_fetch: dict[str, float] = {}
+        self.had_router = False
+        self.outage = False
+        self.router_back_at = -np.inf
+
+    def held(self, run_id: str) -> None:
+        """A sample of ``run_id`` was held, now."""
+        self.held_at[run_id] = time.monotonic()
+
+    def keep_held(self, run_ids: Container[str]) -> None:
+        """Keep the held-sample times of ``run_ids`` only (the runs that hold samples)."""
+        self.held_at = {run_id: at for run_id, at in self.held_at.items() if run_id in run_ids}
+
+    def held_recently(self, run_id: str) -> bool:
+        """Whether the latest held sample of ``run_id`` came less than ``UNDECLARED_AFTER``
+        s ago."""
+        return time.monotonic() - self.held_at[run_id] < UNDECLARED_AFTER
+
+    def try_fetch(self, run_id: str) -> bool:
+        """Note a fetch of the info of ``run_id`` now, unless the last was less than
+        ``RECONCILE_INTERVAL`` ago; return whether it was noted (the fetch may go)."""
+        now = time.monotonic()
+        if now - self.last_fetch.get(run_id, -np.inf) < RECONCILE_INTERVAL:
+            return False
+        self.last_fetch[run_id] = now
+        return True
+
+    def forget_old_fetches(self) -> None:
+        """Forget the fetches that no longer limit another: the same behaviour, and the map
+        no longer grows by every run id ever fetched."""
+        now = time.monotonic()
+        self.last_fetch = {run_id: at for run_id, at in self.last_fetch.items()
+                           if now - at < RECONCILE_INTERVAL}
+
+    def follow_router(self, has_router: bool) -> bool:
+        """Whether the session has lost the router it had (an outage: every token it learnt
+        from it goes at once, no run left), given whether it ``has_router`` now; its runs
+        are kept until it is back, when their tokens come back too (or stay away: those
+        runs did end)."""
+        lost = self.had_router and not has_router
+        if lost != self.outage:
+            self.outage = lost
+            if lost:
+                logger.warning("the zenoh router is gone: the runs are kept until it is back")
+            else:
+                self.router_back_at = time.monotonic()
+                logger.warning("the zenoh router is back: the runs' tokens have %g s to come "
+                               "back too", OUTAGE_GRACE)
+        return lost
+
+    def in_outage_grace(self) -> bool:
+        """Whether the router came back less than ``OUTAGE_GRACE`` s ago."""
+        return time.monotonic() - self.router_back_at < OUTAGE_GRACE
+
+
 class WatchService:
     """Follow every run on ``key``; see the module docstring.
 
@@ -276,19 +363,16 @@ class WatchService:
         self._tokens: set[str] = set()  # run tokens the liveliness subscriber holds declared
         self._pending_info: set[str] = set()  # runs whose info fetch is in flight
         self._held: dict[str, list[tuple[str, bytes]]] = {}  # their samples meanwhile
-        self._held_at: dict[str, float] = {}  # when the latest of them came
         # Sample payloads of each followed run taken from the subscriber, not yet fed (poll)
         self._pending: dict[str, list[bytes]] = {}
         self._n_pending = 0
-        self._last_fetch: dict[str, float] = {}
+        # when held samples came, info fetches went, the router came back (clock-based)
+        self._membership = _RunMembership()
         self._subscriber = None
         self._sample_subscription: list = []
         self.sample_misses = SampleMisses("flutterscope watch")
         self._last_reconcile = time.monotonic()
         self._reconciling = False  # a reconciliation query is in flight
-        self._had_router = False  # the session had a router when the service started
-        self._outage = False  # ... and has lost it (see _router_lost)
-        self._router_back_at = -np.inf  # when it came back last
         # The stop decisions, run id -> (its RunInfo's bytes, the encoded STOP): a state,
         # answered on the run's control key to any query (the run asks after an outage,
         # which can lose the STOP's put), and published again to a run that rejoins with the
@@ -329,7 +413,7 @@ class WatchService:
         self._declared.append(self.session.declare_queryable(
             f"{info_key.rsplit('/', 1)[0]}/control", self._answer_control))
         # a client's (or a peer's) router: when it goes, its runs' tokens go, not the runs
-        self._had_router = bool(list(self.session.info.routers_zid()))
+        self._membership.had_router = bool(list(self.session.info.routers_zid()))
         return self
 
     def _answer_control(self, query) -> None:
@@ -439,11 +523,9 @@ class WatchService:
         last 25 of 1200 samples with 8 runs), so an empty FIFO alone does not prove they
         have all been taken."""
         if not any(run.leaving is not None for run in self.runs.values()) \
-                or self._router_lost():
+                or self._router_lost() or self._membership.in_outage_grace():
             return
         now = time.monotonic()
-        if now - self._router_back_at < OUTAGE_GRACE:
-            return
         for run_id, run in list(self.runs.items()):
             if run.leaving is None:
                 continue
@@ -454,19 +536,8 @@ class WatchService:
                 self._leave(run_id)
 
     def _router_lost(self) -> bool:
-        """Whether the session has lost the router it had (an outage: every token it learnt
-        from it goes at once, no run left); its runs are kept until it is back, when their
-        tokens come back too (or stay away: those runs did end)."""
-        lost = self._had_router and not list(self.session.info.routers_zid())
-        if lost != self._outage:
-            self._outage = lost
-            if lost:
-                logger.warning("the zenoh router is gone: the runs are kept until it is back")
-            else:
-                self._router_back_at = time.monotonic()
-                logger.warning("the zenoh router is back: the runs' tokens have %g s to come "
-                               "back too", OUTAGE_GRACE)
-        return lost
+        """Whether the session has lost the router it had (:meth:`_RunMembership.follow_router`)."""
+        return self._membership.follow_router(bool(list(self.session.info.routers_zid())))
 
     def _reconcile(self) -> None:
         """Ask which run tokens are alive (one query at a time); the query's end comes back as
@@ -474,13 +545,8 @@ class WatchService:
         :meth:`_apply_reconciliation` compares with the followed runs."""
         import zenoh
 
-        now = self._last_reconcile = time.monotonic()
-        # Forget the info fetches that no longer limit another (_fetch_info): the same
-        # behaviour, and the map no longer grows by every run id ever fetched.
-        self._last_fetch = {
-            run_id: at for run_id, at in self._last_fetch.items()
-            if now - at < RECONCILE_INTERVAL
-        }
+        self._last_reconcile = time.monotonic()
+        self._membership.forget_old_fetches()
         self._retry_held()
         self._router_lost()  # follows the router's going and coming back
         if self._reconciling:
@@ -581,12 +647,10 @@ class WatchService:
         """
         import zenoh
 
-        now = time.monotonic()
         if run_id in self._pending_info:
             return True
-        if now - self._last_fetch.get(run_id, -np.inf) < RECONCILE_INTERVAL:
+        if not self._membership.try_fetch(run_id):
             return False
-        self._last_fetch[run_id] = now
         self._pending_info.add(run_id)
         key = run_key(run_id, "info")
 
@@ -748,21 +812,18 @@ class WatchService:
         if not self._fetch_info(run_id) and run_id in self.validator.runs:
             return False
         self._held.setdefault(run_id, []).append((key, payload))
-        self._held_at[run_id] = time.monotonic()
+        self._membership.held(run_id)
         return True
 
     def _retry_held(self) -> None:
         """Ask again for the info of the runs whose samples are held; offer a run's held
         samples to the validator (which rejects them, counted) once none came for
         ``UNDECLARED_AFTER`` s."""
-        now = time.monotonic()
-        self._held_at = {run_id: at for run_id, at in self._held_at.items()
-                         if run_id in self._held}
+        self._membership.keep_held(self._held)
         for run_id in list(self._held):
-            if now - self._held_at[run_id] < UNDECLARED_AFTER:
+            if self._membership.held_recently(run_id):
                 self._fetch_info(run_id)
             elif run_id not in self._pending_info:
-                del self._held_at[run_id]
                 for key, payload in self._held.pop(run_id):
                     self._accept(key, payload)
 
