@@ -74,6 +74,9 @@ def main() -> None:
         points = np.array(found[name]).reshape(-1, 3)
         add_reference_points(figure, points[:, 0], points[:, 1], points[:, 2], label,
                              marker=marker)
+    # The flutter label in the empty band between the second bending's and the second
+    # torsion's frequencies: matplotlib's "best" put it on the first bending's points.
+    figure.axes[1].legend(loc="center", bbox_to_anchor=(0.5, 0.75), fontsize="small")
     save_figure(figure, args.output)
     print(f"\nwrote {args.output}")
 
