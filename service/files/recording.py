@@ -26,6 +26,7 @@ from itertools import pairwise
 from pathlib import Path
 from typing import NamedTuple
 
+from flutterscope.files.mcap_writer import COMPRESSIONS, BlockWriter
 from flutterscope.online.analysis import (
     AnalysisResult,
     analyze_messages,
@@ -40,13 +41,15 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
-from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC
 from mcap_protobuf.schema import build_file_descriptor_set
 
 logger = logging.getLogger(__name__)
 
 FLUSH_MESSAGES = 1000
 FLUSH_SECONDS = 1.0
+#: zstd level of the chunks: TODO
+ZSTD_LEVEL = 1
 #: MCAP topic of the service's TrackerSettings; not a zenoh key (nothing publishes it).
 SETTINGS_TOPIC = "flutterscope/service/settings"
 # What the MCAP reader raises at the incomplete tail of a crashed writer's file.
@@ -106,7 +109,8 @@ class RecordingWriter:
     flush_seconds : float
         ... or when the oldest unflushed message is this old [s] (checked on every write
         and by :meth:`flush_if_due`, which an idle caller calls periodically).
-    compression : {'zstd', 'none'}
+    compression : {'zstd', 'lz4', 'none'}
+        Of each chunk. zstd at level ``ZSTD_LEVEL``: ...
     """
 
     def __init__(
@@ -117,21 +121,17 @@ class RecordingWriter:
         flush_seconds: float = FLUSH_SECONDS,
         compression: str = "zstd",
     ):
-        if compression == "zstd":
-            compression_type = CompressionType.ZSTD
-        elif compression == "none":
-            compression_type = CompressionType.NONE
-        else:
-            raise ValueError(
-                f"compression: expected one of {{'zstd', 'none'}}; found {compression!r}"
-            )
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression: expected one of {set(COMPRESSIONS)}; found "
+                             f"{compression!r}")
         self.flush_messages, self.flush_seconds = check_flush_schedule(flush_messages,
                                                                        flush_seconds)
         self.path = Path(path)
         self.n_messages = 0
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         # chunk_size larger than any flush interval: the schedule, not the size, closes chunks
-        self._writer = Writer(self._file, chunk_size=64 * 2**20, compression=compression_type)
+        self._writer = BlockWriter(self._file, chunk_size=64 * 2**20, compression=compression,
+                                   zstd_level=ZSTD_LEVEL)
         self._writer.start(profile="", library="flutterscope")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -174,17 +174,18 @@ class RecordingWriter:
         if channel_id is None:
             channel_id = self._register(topic)
         now = time.time_ns()
-        add_message = self._writer.add_message
-        for data, log_time in zip(datas, log_times, strict=True):
-            add_message(
-                channel_id, log_time=log_time, data=data, publish_time=now, sequence=self.n_messages
-            )
-            self.n_messages += 1
+        start = 0
+        while start < len(datas):
             if self._unflushed == 0:
                 self._oldest_unflushed = time.monotonic()
-            self._unflushed += 1
+            stop = min(len(datas), start + self.flush_messages - self._unflushed)
+            self._writer.add_messages(channel_id, datas[start:stop], log_times[start:stop],
+                                      now, self.n_messages)
+            self.n_messages += stop - start
+            self._unflushed += stop - start
             if self._unflushed >= self.flush_messages:
                 self.flush()
+            start = stop
         self.flush_if_due()
 
     def write_message(self, topic: str, message: Message, log_time: int | None = None) -> None:
