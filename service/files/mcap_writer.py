@@ -18,6 +18,7 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Sequence
+from itertools import repeat
 from typing import BinaryIO
 
 import numpy as np
@@ -59,7 +60,7 @@ def _compressor(compression: str, zstd_level: int):
 
         return lz4.frame.compress
     if compression == "none":
-        return bytes
+        return lambda records: records
     raise ValueError(f"compression: expected one of {set(COMPRESSIONS)}; found {compression!r}")
 
 
@@ -100,7 +101,7 @@ class BlockWriter:
         # first message) the log times and offsets of its messages
         self._chunk_parts: list[bytes] = []
         self._chunk_bytes = 0
-        self._chunk_messages: dict[int, tuple[list[int], list[int]]] = {}
+        self._chunk_messages: dict[int, tuple[list[int], list[np.ndarray]]] = {}
         self._chunk_start_time = self._chunk_end_time = 0
 
     def start(self, profile: str = "", library: str = "") -> None:
@@ -210,39 +211,44 @@ class BlockWriter:
     def _pack_messages(self, channel_id, datas, log_times, publish_time, first_sequence,
                        start) -> int:
         """Message records of ``datas[start:]`` into the chunk, up to the message that
-        takes it past ``chunk_size``; returns the index after the last one added."""
-        statistics = self._statistics
-        if self._chunk_messages:
-            chunk_start, chunk_end = self._chunk_start_time, self._chunk_end_time
-        else:
-            chunk_start, chunk_end = log_times[start], 0
-        times, offsets = self._chunk_messages.setdefault(channel_id, ([], []))
-        parts, offset, limit = self._chunk_parts, self._chunk_bytes, self._chunk_size
-        pack = _MESSAGE_HEADER.pack
-        index = start
-        for index in range(start, len(datas)):
-            data, log_time = datas[index], log_times[index]
-            times.append(log_time)
-            offsets.append(offset)
-            parts.append(pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id,
-                              first_sequence + index - start, log_time, publish_time))
-            parts.append(data)
-            offset += _MESSAGE_HEADER.size + len(data)
-            if offset > limit:
-                break
-        stop = index + 1
-        block_times = log_times[start:stop]
+        takes it past ``chunk_size``; returns the index after the last one added.
+
+        Every per-message step is a C loop (``map``, slice assignment, numpy): the Python
+        interpreter runs per block, not per message.
+        """
+        sizes = _MESSAGE_HEADER.size + np.fromiter(map(len, datas[start:]), dtype=np.int64,
+                                                   count=len(datas) - start)
+        ends = self._chunk_bytes + np.cumsum(sizes)
+        # the mcap writer closes the chunk after the message that takes it past chunk_size
+        n_added = min(int(np.searchsorted(ends, self._chunk_size, side="right")) + 1,
+                      len(sizes))
+        stop = start + n_added
+        block, block_times = datas[start:stop], log_times[start:stop]
+        record_lengths = (sizes[:n_added] - 9).tolist()  # the record length leaves out 9 bytes
+        parts: list = [None] * (2 * n_added)
+        parts[0::2] = map(_MESSAGE_HEADER.pack, repeat(int(Opcode.MESSAGE)), record_lengths,
+                          repeat(channel_id), range(first_sequence, first_sequence + n_added),
+                          block_times, repeat(publish_time))
+        parts[1::2] = block
+        self._chunk_parts += parts
         earliest, latest = min(block_times), max(block_times)
-        self._chunk_start_time, self._chunk_end_time = (min(chunk_start, earliest),
-                                                        max(chunk_end, latest))
+        if self._chunk_messages:
+            self._chunk_start_time = min(self._chunk_start_time, earliest)
+            self._chunk_end_time = max(self._chunk_end_time, latest)
+        else:
+            self._chunk_start_time, self._chunk_end_time = earliest, latest
+        times, offsets = self._chunk_messages.setdefault(channel_id, ([], []))
+        times += block_times
+        offsets.append(ends[:n_added] - sizes[:n_added])
+        self._chunk_bytes = int(ends[n_added - 1])
+        statistics = self._statistics
         if statistics.message_count == 0:
             statistics.message_start_time = earliest
         statistics.message_start_time = min(statistics.message_start_time, earliest)
         statistics.message_end_time = max(statistics.message_end_time, latest)
         counts = statistics.channel_message_counts
-        counts[channel_id] = counts.get(channel_id, 0) + stop - start
-        statistics.message_count += stop - start
-        self._chunk_bytes = offset
+        counts[channel_id] = counts.get(channel_id, 0) + n_added
+        statistics.message_count += n_added
         return stop
 
     def _finalize_chunk(self) -> None:
@@ -287,9 +293,10 @@ def _record_bytes(record) -> bytes:
     return builder.end()
 
 
-def _message_index(channel_id: int, times: list[int], offsets: list[int]) -> bytes:
-    """A MessageIndex record: ``(log_time, offset in the chunk's records)`` per message."""
+def _message_index(channel_id: int, times: list[int], offsets: list[np.ndarray]) -> bytes:
+    """A MessageIndex record: ``(log_time, offset in the chunk's records)`` per message
+    (``offsets``: one array per block)."""
     pairs = np.empty((len(times), 2), dtype="<u8")
-    pairs[:, 0], pairs[:, 1] = times, offsets
+    pairs[:, 0], pairs[:, 1] = times, np.concatenate(offsets)
     return (struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + pairs.nbytes, channel_id,
                         pairs.nbytes) + pairs.tobytes())
