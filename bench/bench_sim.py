@@ -33,11 +33,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings, stream_run
+from flutterscope.adapters.simulation_run import (
+    SimulationRun,
+    SimulationSettings,
+    encoded_samples,
+    stream_run,
+)
 from flutterscope.files.cases import build_case
-from flutterscope.files.recording import RecordingWriter
+from flutterscope.files.mcap_writer import COMPRESSIONS
+from flutterscope.files.recording import FLUSH_MESSAGES, RecordingWriter
 from flutterscope.model.rfa import fit_roger
 from flutterscope.model.statespace import aeroelastic_system, effective_structure
+from mcap.writer import CompressionType, Writer
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
@@ -211,6 +218,70 @@ def newmark_throughput(run: SimulationRun) -> tuple[float, float]:
     return THROUGHPUT_STEPS / best_time(integrate), with_writing
 
 
+def recording_floor(run: SimulationRun) -> dict[str, float]:
+    """Seconds per step of each stage of ``stream_run`` into a recording, measured apart on
+    the same ``THROUGHPUT_STEPS`` samples, and the floor a writer of those bytes has.
+
+    - ``integrate``: ``run.chunks()`` (Newmark, excitation);
+    - ``encode``: :func:`encoded_samples` of the integrated chunks (one pass per chunk);
+    - ``write <compression>``: :class:`RecordingWriter` writing the pre-encoded samples, block
+      by block as ``stream_run`` does; ``write mcap package``: the ``mcap`` package's
+      ``Writer`` (what ``RecordingWriter`` used before), one ``add_message`` per sample with
+      the same flushes, zstd, as a baseline;
+    - ``plain file``: the same bytes, each chunk joined and written to a plain file: what
+      writing costs without MCAP's framing, index and CRCs.
+
+    Also ``bytes``: encoded bytes per sample.
+    """
+    chunks = list(run.chunks())
+    blocks = [encoded_samples(first, run.dt, chunk) for first, chunk in chunks]
+    times = [list(range(first, first + len(block)))
+             for (first, _), block in zip(chunks, blocks, strict=True)]
+    topic = "flutterscope/run/bench/sample"
+    figures = {
+        "integrate": best_time(lambda: list(run.chunks())),
+        "encode": best_time(lambda: [encoded_samples(first, run.dt, chunk)
+                                     for first, chunk in chunks]),
+    }
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "bench.mcap"
+        for compression in COMPRESSIONS:
+
+            def write(compression=compression):
+                with RecordingWriter(path, compression=compression) as writer:
+                    for block, block_times in zip(blocks, times, strict=True):
+                        writer.write_many(topic, block, block_times)
+
+            figures[f"write {compression}"] = best_time(write)
+
+        def write_with_mcap_package():
+            with open(path, "wb") as stream:
+                writer = Writer(stream, chunk_size=64 * 2**20, compression=CompressionType.ZSTD)
+                writer.start()
+                schema = writer.register_schema("flutterscope.Sample", "protobuf", b"")
+                channel = writer.register_channel(topic, "protobuf", schema)
+                sequence = 0
+                for block, block_times in zip(blocks, times, strict=True):
+                    for data, log_time in zip(block, block_times, strict=True):
+                        writer.add_message(channel, log_time, data, 0, sequence)
+                        sequence += 1
+                        if sequence % FLUSH_MESSAGES == 0:
+                            writer.flush()
+                writer.finish()
+
+        figures["write mcap package"] = best_time(write_with_mcap_package)
+
+        def write_plain():
+            with open(path, "wb") as stream:
+                for block in blocks:
+                    stream.write(b"".join(block))
+
+        figures["plain file"] = best_time(write_plain)
+    figures = {stage: seconds / THROUGHPUT_STEPS for stage, seconds in figures.items()}
+    figures["bytes"] = sum(len(data) for block in blocks for data in block) / THROUGHPUT_STEPS
+    return figures
+
+
 def accuracy_run(model, excitation: str) -> tuple[float, dict]:
     """Newmark's error on ``q`` and each ``solve_ivp`` method's figures at that error."""
     run = prepared(model, dict(n_steps=ACCURACY_STEPS, excitation=excitation))
@@ -235,20 +306,21 @@ def ivp_cell(figures: dict) -> str:
 
 
 def main() -> None:
+    models = {
+        "typical section": build_case("typical-section"),
+        "random 10-mode (bench_flutter)": random_model(),
+    }
     print(
         "| case | modes | run | Newmark error on q | Newmark + MCAP [steps/s] | "
         "integration only [steps/s] | RK45 [samples/s] (rtol) | RK45 f-evals / sample | "
         "BDF [samples/s] (rtol) | Newmark+MCAP / RK45 | integration only / RK45 |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    models = {
-        "typical section": build_case("typical-section"),
-        "random 10-mode (bench_flutter)": random_model(),
-    }
+    floors = {}
     for case, model in models.items():
-        integrate_only, with_writing = newmark_throughput(
-            prepared(model, dict(n_steps=THROUGHPUT_STEPS, excitation="random"))
-        )
+        throughput_run = prepared(model, dict(n_steps=THROUGHPUT_STEPS, excitation="random"))
+        integrate_only, with_writing = newmark_throughput(throughput_run)
+        floors[case] = recording_floor(throughput_run)
         for label, excitation in RUNS.items():
             error, ivp = accuracy_run(model, excitation)
             rk_rate = ACCURACY_STEPS / ivp["RK45"]["seconds"]
@@ -258,6 +330,23 @@ def main() -> None:
                 f"{ivp['RK45']['evaluations'] / ACCURACY_STEPS:.1f} | {ivp_cell(ivp['BDF'])} | "
                 f"{with_writing / rk_rate:.1f}x | {integrate_only / rk_rate:.1f}x |"
             )
+            if excitation == "random":
+                floors[case]["RK45"] = 1 / rk_rate
+                floors[case]["recorded"] = 1 / with_writing
+    print()
+    stages = ["integrate", "encode", *(f"write {name}" for name in COMPRESSIONS),
+              "write mcap package", "plain file"]
+    print("| case | bytes / sample | " + " | ".join(f"{stage} [us]" for stage in stages)
+          + " | integrate + encode + write zstd [us] | recorded (stream_run) [us] | "
+          "RK45 forced [us] | MCAP zstd / plain file [MB/s] |")
+    print("|---" * (len(stages) + 6) + "|")
+    for case, floor in floors.items():
+        stages_sum = floor["integrate"] + floor["encode"] + floor["write zstd"]
+        rates = [floor["bytes"] / floor[stage] / 1e6 for stage in ("write zstd", "plain file")]
+        print(f"| {case} | {floor['bytes']:.0f} | "
+              + " | ".join(f"{floor[stage] * 1e6:.2f}" for stage in stages)
+              + f" | {stages_sum * 1e6:.2f} | {floor['recorded'] * 1e6:.2f} | "
+              f"{floor['RK45'] * 1e6:.1f} | {rates[0]:,.0f} / {rates[1]:,.0f} |")
 
 
 if __name__ == "__main__":

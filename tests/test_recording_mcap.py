@@ -59,11 +59,12 @@ def test_the_standard_mcap_protobuf_decoder_reads_the_embedded_schema(tmp_path):
     assert [message.step for _, message in decoded[1:]] == list(range(10))
 
 
-def test_rerun_mcap_reader_decodes_typed_fields(tmp_path):
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_rerun_mcap_reader_decodes_typed_fields(tmp_path, compression):
     from rerun.chunk import McapReader
 
     path = tmp_path / "run.mcap"
-    write_run(path, 50)
+    write_run(path, 50, compression=compression)
     steps, forces = [], []
     for chunk in McapReader(path, decoders=["protobuf"]).stream().to_chunks():
         if chunk.entity_path != "/flutterscope/run/rec/sample":

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import struct
 import zlib
+from bisect import bisect_right
 from collections.abc import Sequence
-from itertools import repeat
+from itertools import accumulate, repeat
 from typing import BinaryIO
 
 import numpy as np
@@ -61,7 +62,8 @@ def _compressor(compression: str, zstd_level: int):
         return lz4.frame.compress
     if compression == "none":
         return lambda records: records
-    raise ValueError(f"compression: expected one of {set(COMPRESSIONS)}; found {compression!r}")
+    raise ValueError(f"compression: expected one of {', '.join(COMPRESSIONS)}; found "
+                     f"{compression!r}")
 
 
 class BlockWriter:
@@ -101,7 +103,7 @@ class BlockWriter:
         # first message) the log times and offsets of its messages
         self._chunk_parts: list[bytes] = []
         self._chunk_bytes = 0
-        self._chunk_messages: dict[int, tuple[list[int], list[np.ndarray]]] = {}
+        self._chunk_messages: dict[int, tuple[list[int], list[int]]] = {}
         self._chunk_start_time = self._chunk_end_time = 0
 
     def start(self, profile: str = "", library: str = "") -> None:
@@ -213,22 +215,22 @@ class BlockWriter:
         """Message records of ``datas[start:]`` into the chunk, up to the message that
         takes it past ``chunk_size``; returns the index after the last one added.
 
-        Every per-message step is a C loop (``map``, slice assignment, numpy): the Python
-        interpreter runs per block, not per message.
+        Every per-message step is a C loop (``map``, ``accumulate``, slice assignment): the
+        interpreter runs per block, not per message, and no numpy call weighs on a block
+        of one message (the recorder's).
         """
-        sizes = _MESSAGE_HEADER.size + np.fromiter(map(len, datas[start:]), dtype=np.int64,
-                                                   count=len(datas) - start)
-        ends = self._chunk_bytes + np.cumsum(sizes)
+        # offsets of the records in the chunk: [start of the first, end of each]
+        bounds = list(accumulate(map(_MESSAGE_HEADER.size.__add__, map(len, datas[start:])),
+                                 initial=self._chunk_bytes))
         # the mcap writer closes the chunk after the message that takes it past chunk_size
-        n_added = min(int(np.searchsorted(ends, self._chunk_size, side="right")) + 1,
-                      len(sizes))
+        n_added = min(bisect_right(bounds, self._chunk_size, 1), len(bounds) - 1)
         stop = start + n_added
         block, block_times = datas[start:stop], log_times[start:stop]
-        record_lengths = (sizes[:n_added] - 9).tolist()  # the record length leaves out 9 bytes
         parts: list = [None] * (2 * n_added)
-        parts[0::2] = map(_MESSAGE_HEADER.pack, repeat(int(Opcode.MESSAGE)), record_lengths,
-                          repeat(channel_id), range(first_sequence, first_sequence + n_added),
-                          block_times, repeat(publish_time))
+        parts[0::2] = map(_MESSAGE_HEADER.pack, repeat(int(Opcode.MESSAGE)),
+                          map(_MESSAGE_FIELDS.__add__, map(len, block)), repeat(channel_id),
+                          range(first_sequence, first_sequence + n_added), block_times,
+                          repeat(publish_time))
         parts[1::2] = block
         self._chunk_parts += parts
         earliest, latest = min(block_times), max(block_times)
@@ -239,8 +241,8 @@ class BlockWriter:
             self._chunk_start_time, self._chunk_end_time = earliest, latest
         times, offsets = self._chunk_messages.setdefault(channel_id, ([], []))
         times += block_times
-        offsets.append(ends[:n_added] - sizes[:n_added])
-        self._chunk_bytes = int(ends[n_added - 1])
+        offsets += bounds[:n_added]
+        self._chunk_bytes = bounds[n_added]
         statistics = self._statistics
         if statistics.message_count == 0:
             statistics.message_start_time = earliest
@@ -293,10 +295,9 @@ def _record_bytes(record) -> bytes:
     return builder.end()
 
 
-def _message_index(channel_id: int, times: list[int], offsets: list[np.ndarray]) -> bytes:
-    """A MessageIndex record: ``(log_time, offset in the chunk's records)`` per message
-    (``offsets``: one array per block)."""
+def _message_index(channel_id: int, times: list[int], offsets: list[int]) -> bytes:
+    """A MessageIndex record: ``(log_time, offset in the chunk's records)`` per message."""
     pairs = np.empty((len(times), 2), dtype="<u8")
-    pairs[:, 0], pairs[:, 1] = times, np.concatenate(offsets)
+    pairs[:, 0], pairs[:, 1] = times, offsets
     return (struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + pairs.nbytes, channel_id,
                         pairs.nbytes) + pairs.tobytes())

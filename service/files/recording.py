@@ -48,7 +48,9 @@ logger = logging.getLogger(__name__)
 
 FLUSH_MESSAGES = 1000
 FLUSH_SECONDS = 1.0
-#: zstd level of the chunks: TODO
+#: zstd level of the chunks. A run's messages are mostly doubles, which barely compress:
+#: level 1 makes chunks as small as the mcap package's level 3 (9% smaller than none for
+#: 10-mode samples, ``bench/bench_sim.py``) at a third of its cost.
 ZSTD_LEVEL = 1
 #: MCAP topic of the service's TrackerSettings; not a zenoh key (nothing publishes it).
 SETTINGS_TOPIC = "flutterscope/service/settings"
@@ -110,7 +112,7 @@ class RecordingWriter:
         ... or when the oldest unflushed message is this old [s] (checked on every write
         and by :meth:`flush_if_due`, which an idle caller calls periodically).
     compression : {'zstd', 'lz4', 'none'}
-        Of each chunk. zstd at level ``ZSTD_LEVEL``: ...
+        Of each chunk (zstd at ``ZSTD_LEVEL``); the mcap and rerun readers read all three.
     """
 
     def __init__(
@@ -122,7 +124,7 @@ class RecordingWriter:
         compression: str = "zstd",
     ):
         if compression not in COMPRESSIONS:
-            raise ValueError(f"compression: expected one of {set(COMPRESSIONS)}; found "
+            raise ValueError(f"compression: expected one of {', '.join(COMPRESSIONS)}; found "
                              f"{compression!r}")
         self.flush_messages, self.flush_seconds = check_flush_schedule(flush_messages,
                                                                        flush_seconds)
