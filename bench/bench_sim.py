@@ -24,6 +24,11 @@ and timed; it writes nothing, a baseline in its favour. Newmark's throughput is 
 one product), integrating only, and integrating plus the protobuf encoding and the MCAP
 writing, as ``flutterscope sim --record`` does. Every time is the best of ``REPEATS`` (the
 shared machine only ever adds time).
+
+A second table says where a recorded step's time goes (:func:`recording_floor`): the
+integration, the encoding and the MCAP writing of the same samples timed apart, the writer
+with each compression and the ``mcap`` package's own writer on the pre-encoded samples, and
+the floor: the same bytes written to a plain file.
 """
 
 from __future__ import annotations
