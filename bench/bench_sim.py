@@ -342,16 +342,22 @@ def main() -> None:
     stages = ["integrate", "encode", *(f"write {name}" for name in COMPRESSIONS),
               "write mcap package", "plain file"]
     print("| case | bytes / sample | " + " | ".join(f"{stage} [us]" for stage in stages)
-          + " | integrate + encode + write zstd [us] | recorded (stream_run) [us] | "
-          "RK45 forced [us] | MCAP zstd / plain file [MB/s] |")
-    print("|---" * (len(stages) + 6) + "|")
+          + " | recorded (stream_run) [us] | RK45 forced [us] | ahead of RK45: recorded | "
+          "with the mcap package's writer | with a plain file write | "
+          "MCAP zstd / plain file [MB/s] |")
+    print("|---" * (len(stages) + 8) + "|")
     for case, floor in floors.items():
-        stages_sum = floor["integrate"] + floor["encode"] + floor["write zstd"]
+        # the other writers in place of RecordingWriter's: the step's stages added up
+        integrate_and_encode = floor["integrate"] + floor["encode"]
+        ahead = [floor["RK45"] / seconds for seconds in (
+            floor["recorded"], integrate_and_encode + floor["write mcap package"],
+            integrate_and_encode + floor["plain file"])]
         rates = [floor["bytes"] / floor[stage] / 1e6 for stage in ("write zstd", "plain file")]
         print(f"| {case} | {floor['bytes']:.0f} | "
               + " | ".join(f"{floor[stage] * 1e6:.2f}" for stage in stages)
-              + f" | {stages_sum * 1e6:.2f} | {floor['recorded'] * 1e6:.2f} | "
-              f"{floor['RK45'] * 1e6:.1f} | {rates[0]:,.0f} / {rates[1]:,.0f} |")
+              + f" | {floor['recorded'] * 1e6:.2f} | {floor['RK45'] * 1e6:.1f} | "
+              + " | ".join(f"{ratio:.1f}x" for ratio in ahead)
+              + f" | {rates[0]:,.0f} / {rates[1]:,.0f} |")
 
 
 if __name__ == "__main__":
