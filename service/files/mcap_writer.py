@@ -1,11 +1,12 @@
 """A chunked MCAP writer that adds a block of messages in one pass.
 
-The ``mcap`` package's ``Writer`` costs about 5 us per message in Python (a record object,
-eight buffer writes, an index tuple per message); a simulation records 10^5 samples a
+The ``mcap`` package's ``Writer`` runs a dozen Python calls per message (a record object,
+six buffer writes, an index tuple), several microseconds; a simulation records 10^5 samples a
 second. :class:`BlockWriter` writes the same file, byte for byte, for the same calls
-(``tests/test_mcap_writer.py`` compares them) but builds a block's message records with one
-``struct`` pack each and the chunk's message index with numpy. Everything but the messages
-(schemas, channels, metadata, chunk and summary records) is written with ``mcap.records``.
+(``tests/test_mcap_writer.py`` compares them) but packs a block's message records with one
+``struct`` pack mapped over the block (C loops: no Python step per message) and the chunk's
+message index with numpy. Everything but the messages (schemas, channels, metadata, chunk
+and summary records) is written with ``mcap.records``.
 
 The layout is the ``mcap`` writer's with its defaults: schema and channel records inside the
 chunk they precede, a message index per channel after each chunk, no data-section CRC, and a
