@@ -1,6 +1,7 @@
 """The block MCAP writer writes, byte for byte, the file the ``mcap`` package's writer writes
 for the same calls: every record, index, statistic and CRC, through chunks closed by size
-and by flushes, several channels, metadata between messages, each compression."""
+and by flushes, several channels, blocks and single messages, metadata between messages,
+each compression."""
 
 import io
 
@@ -43,9 +44,16 @@ def calls():
         mcap_calls += [("add_message", dict(channel_id=channel_id, log_time=log_time, data=data,
                                             publish_time=5, sequence=sequence + index))
                        for index, (data, log_time) in enumerate(zip(datas, log_times, strict=True))]
-        block_calls.append(("add_messages", dict(channel_id=channel_id, datas=datas,
-                                                 log_times=log_times, publish_time=5,
-                                                 first_sequence=sequence)))
+        if number == 1:  # one message at a time
+            block_calls += [("add_message", dict(channel_id=channel_id, log_time=log_time,
+                                                 data=data, publish_time=5,
+                                                 sequence=sequence + index))
+                            for index, (data, log_time) in enumerate(zip(datas, log_times,
+                                                                         strict=True))]
+        else:
+            block_calls.append(("add_messages", dict(channel_id=channel_id, datas=datas,
+                                                     log_times=log_times, publish_time=5,
+                                                     first_sequence=sequence)))
         sequence += len(datas)
         metadata = ("add_metadata", dict(name=f"meta{number}", data={"key": str(number)}))
         flush = ("flush", {})

@@ -156,6 +156,19 @@ class BlockWriter:
             first_sequence += stop - start
             start = stop
 
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int) -> None:
+        """One message (the recorder's): :meth:`add_messages` without the set-up of a
+        block, which would cost twice the packing."""
+        offset = self._chunk_bytes
+        self._chunk_parts += (_MESSAGE_HEADER.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data),
+                                                   channel_id, sequence, log_time,
+                                                   publish_time), data)
+        self._account(channel_id, [log_time], [offset], log_time, log_time,
+                      offset + _MESSAGE_HEADER.size + len(data))
+        if self._chunk_bytes > self._chunk_size:
+            self._finalize_chunk()
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record, written at once (before the chunk in progress) and indexed."""
         record = _record_bytes(Metadata(name=name, metadata=data))
@@ -234,25 +247,31 @@ class BlockWriter:
                           repeat(publish_time))
         parts[1::2] = block
         self._chunk_parts += parts
-        earliest, latest = min(block_times), max(block_times)
+        self._account(channel_id, block_times, bounds[:n_added], min(block_times),
+                      max(block_times), bounds[n_added])
+        return stop
+
+    def _account(self, channel_id: int, log_times: list[int], offsets: list[int],
+                 earliest: int, latest: int, end: int) -> None:
+        """The index entries and statistics of messages just packed into the chunk, whose
+        records now end at ``end`` [bytes]."""
         if self._chunk_messages:
             self._chunk_start_time = min(self._chunk_start_time, earliest)
             self._chunk_end_time = max(self._chunk_end_time, latest)
         else:
             self._chunk_start_time, self._chunk_end_time = earliest, latest
-        times, offsets = self._chunk_messages.setdefault(channel_id, ([], []))
-        times += block_times
-        offsets += bounds[:n_added]
-        self._chunk_bytes = bounds[n_added]
+        times, chunk_offsets = self._chunk_messages.setdefault(channel_id, ([], []))
+        times += log_times
+        chunk_offsets += offsets
+        self._chunk_bytes = end
         statistics = self._statistics
         if statistics.message_count == 0:
             statistics.message_start_time = earliest
         statistics.message_start_time = min(statistics.message_start_time, earliest)
         statistics.message_end_time = max(statistics.message_end_time, latest)
         counts = statistics.channel_message_counts
-        counts[channel_id] = counts.get(channel_id, 0) + n_added
-        statistics.message_count += n_added
-        return stop
+        counts[channel_id] = counts.get(channel_id, 0) + len(offsets)
+        statistics.message_count += len(offsets)
 
     def _finalize_chunk(self) -> None:
         """Write the chunk in progress and its message indexes; a chunk without messages

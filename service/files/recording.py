@@ -159,7 +159,13 @@ class RecordingWriter:
         log_time : int, optional
             [ns] since the epoch; now when omitted.
         """
-        self.write_many(topic, [data], [time.time_ns() if log_time is None else int(log_time)])
+        now = time.time_ns()
+        channel_id = self._channel_id(topic)
+        self._note_unflushed()
+        self._writer.add_message(channel_id, now if log_time is None else int(log_time), data,
+                                 now, self.n_messages)
+        self._count_written(1)
+        self.flush_if_due()
 
     def write_many(self, topic: str, datas: list[bytes], log_times: list[int]) -> None:
         """:meth:`write` for a block of encoded messages on one topic (a simulation chunk).
@@ -172,21 +178,15 @@ class RecordingWriter:
                 f"log_times: expected one per message ({len(datas)}); found "
                 f"{len(log_times)}"
             )
-        channel_id = self._channels.get(topic)
-        if channel_id is None:
-            channel_id = self._register(topic)
+        channel_id = self._channel_id(topic)
         now = time.time_ns()
         start = 0
         while start < len(datas):
-            if self._unflushed == 0:
-                self._oldest_unflushed = time.monotonic()
+            self._note_unflushed()
             stop = min(len(datas), start + self.flush_messages - self._unflushed)
             self._writer.add_messages(channel_id, datas[start:stop], log_times[start:stop],
                                       now, self.n_messages)
-            self.n_messages += stop - start
-            self._unflushed += stop - start
-            if self._unflushed >= self.flush_messages:
-                self.flush()
+            self._count_written(stop - start)
             start = stop
         self.flush_if_due()
 
@@ -226,6 +226,22 @@ class RecordingWriter:
         self._closed = True
         self._writer.finish()
         self._file.close()
+
+    def _channel_id(self, topic: str) -> int:
+        channel_id = self._channels.get(topic)
+        return self._register(topic) if channel_id is None else channel_id
+
+    def _note_unflushed(self) -> None:
+        """Before a write: the time of the oldest unflushed message, if it is the first."""
+        if self._unflushed == 0:
+            self._oldest_unflushed = time.monotonic()
+
+    def _count_written(self, n_written: int) -> None:
+        """After a write: count the messages, and flush every ``flush_messages``."""
+        self.n_messages += n_written
+        self._unflushed += n_written
+        if self._unflushed >= self.flush_messages:
+            self.flush()
 
     def _register(self, topic: str) -> int:
         _, channel = parse_run_key(topic)
