@@ -123,7 +123,7 @@ class RecordingWriter:
         flush_seconds: float = FLUSH_SECONDS,
         compression: str = "zstd",
     ):
-        if compression not in COMPRESSIONS:
+        if compression not in COMPRESSIONS:  # before the file is opened (overwritten)
             raise ValueError(f"compression: expected one of {', '.join(COMPRESSIONS)}; found "
                              f"{compression!r}")
         self.flush_messages, self.flush_seconds = check_flush_schedule(flush_messages,
