@@ -230,8 +230,8 @@ class BlockWriter:
         takes it past ``chunk_size``; returns the index after the last one added.
 
         Every per-message step is a C loop (``map``, ``accumulate``, slice assignment): the
-        interpreter runs per block, not per message, and no numpy call weighs on a block
-        of one message (the recorder's).
+        interpreter runs per block, not per message; no numpy call either, each of which
+        costs about what packing a message does.
         """
         # offsets of the records in the chunk: [start of the first, end of each]
         bounds = list(accumulate(map(_MESSAGE_HEADER.size.__add__, map(len, datas[start:])),
