@@ -229,14 +229,13 @@ def quadratic_eigenproblem(
     return eigenvalues, eigenvectors[:n_modes]
 
 
-def statespace_eigenproblem(
-    mass: np.ndarray,
-    damping: np.ndarray,
-    stiffness: np.ndarray,
-    aerodynamics: RationalAerodynamics,
-    reference_length: float,
-) -> Eigenproblem:
-    """Eigenproblem closure of the rational aeroelastic state space (docs/method.md §3.1).
+class StateSpaceEigenproblem:
+    """Eigenproblem of the rational aeroelastic state space (docs/method.md §3.1).
+
+    Called with one condition it is an :data:`Eigenproblem`; :meth:`batch` solves a whole
+    sweep's conditions in one stacked ``np.linalg.eig`` (numpy runs LAPACK's ``geev`` on
+    each matrix in turn, so every condition's roots are those it gives alone), which
+    :func:`trace_branches` uses for its grid.
 
     Parameters
     ----------
@@ -247,35 +246,75 @@ def statespace_eigenproblem(
     reference_length : float
         ``b`` [m], > 0.
 
-    Returns
-    -------
-    callable ``(velocity [m/s], density [kg/m^3]) -> (eigenvalues, shapes)``
-        All ``2 n_modes + n_states`` eigenvalues of the appendix-A system matrix [1/s] and
-        the ``q`` part of each eigenvector, shape ``(n_modes, 2 n_modes + n_states)``;
-        ``velocity`` finite and > 0, ``density`` finite and >= 0.
-
     Raises
     ------
     ValueError
         From :func:`~flutterscope.model.statespace.validate_aeroelastic_inputs`, now (and
-        from the closure for a bad velocity or density); the message names the field.
+        from a call for a bad velocity or density); the message names the field.
     """
-    # Checked once here; the closure is called thousands of times in a sweep.
-    structure = validate_aeroelastic_inputs(
-        mass, damping, stiffness, aerodynamics, reference_length
-    )
-    n_modes = structure[0].shape[0]
 
-    def eigenproblem(velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+    def __init__(self, mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray,
+                 aerodynamics: RationalAerodynamics, reference_length: float) -> None:
+        # Checked once here; the eigenproblem is solved thousands of times in a sweep.
+        self.structure = validate_aeroelastic_inputs(
+            mass, damping, stiffness, aerodynamics, reference_length
+        )
+        self.aerodynamics = aerodynamics
+        self.reference_length = reference_length
+        self.n_modes = self.structure[0].shape[0]
+
+    def __call__(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
+        """All ``2 n_modes + n_states`` roots at one condition [1/s], shape (n_roots,), and
+        the ``q`` part of each eigenvector, shape ``(n_modes, n_roots)``; ``velocity`` [m/s]
+        finite and > 0, ``density`` [kg/m^3] finite and >= 0."""
         validate_number(velocity, "velocity", "[m/s]")
         validate_number(density, "density", "[kg/m^3]", allow_zero=True)
+        return self._solve(velocity, density)
+
+    def batch(self, velocity: np.ndarray, density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The roots of every condition at once.
+
+        Parameters
+        ----------
+        velocity, density : ndarray, shape (n_points,)
+            [m/s] finite and > 0, [kg/m^3] finite and >= 0.
+
+        Returns
+        -------
+        eigenvalues : ndarray of complex, shape (n_points, n_roots)
+            [1/s].
+        shapes : ndarray of complex, shape (n_points, n_modes, n_roots)
+            The ``q`` part of each eigenvector.
+        """
+        velocity = np.asarray(velocity, dtype=float).reshape(-1)
+        density = np.asarray(density, dtype=float).reshape(-1)
+        if not (velocity.shape == density.shape and np.all(np.isfinite(velocity))
+                and np.all(np.isfinite(density)) and np.all(velocity > 0)
+                and np.all(density >= 0)):
+            raise ValueError(
+                "velocity, density: expected 1-D arrays of one length, finite, velocity > 0 "
+                f"and density >= 0; found velocity {velocity}, density {density}"
+            )
+        return self._solve(velocity, density)
+
+    def _solve(self, velocity, density) -> tuple[np.ndarray, np.ndarray]:
         system = aeroelastic_system_unchecked(
-            structure, aerodynamics, reference_length, velocity, 0.5 * density * velocity**2
+            self.structure, self.aerodynamics, self.reference_length, velocity,
+            0.5 * density * velocity**2,
         )
         eigenvalues, eigenvectors = np.linalg.eig(system)
-        return eigenvalues, eigenvectors[:n_modes, :]
+        return eigenvalues, eigenvectors[..., : self.n_modes, :]
 
-    return eigenproblem
+
+def statespace_eigenproblem(
+    mass: np.ndarray,
+    damping: np.ndarray,
+    stiffness: np.ndarray,
+    aerodynamics: RationalAerodynamics,
+    reference_length: float,
+) -> StateSpaceEigenproblem:
+    """The :class:`StateSpaceEigenproblem` of these inputs (its parameters and errors)."""
+    return StateSpaceEigenproblem(mass, damping, stiffness, aerodynamics, reference_length)
 
 
 def trace_branches(
@@ -320,9 +359,18 @@ def trace_branches(
     )
     dynamic_pressure = 0.5 * density * velocity**2
     tracker = _Tracker(eigenproblem, len(start), ignored)
-    states = [tracker.initial(velocity[0], density[0], start)]
-    for index in range(1, len(velocity)):
-        states.append(tracker.advance(states[-1], velocity[index], density[index]))
+    # Every condition known in advance, solved at once when the eigenproblem can: the
+    # structure at the first velocity, the lead-in from density 0, the sweep's points.
+    lead_in = (np.linspace(0.0, density[0], LEAD_IN_STEPS + 1)[1:] if density[0] > 0
+               else np.zeros(0))
+    solutions = tracker.solve_all(
+        np.concatenate([np.full(1 + len(lead_in), velocity[0]), velocity[1:]]),
+        np.concatenate([[0.0], lead_in, density[1:]]),
+    )
+    states = [tracker.initial(velocity[0], lead_in, start, solutions[: 1 + len(lead_in)])]
+    for index, solution in enumerate(solutions[1 + len(lead_in):], start=1):
+        states.append(tracker.advance(states[-1], velocity[index], density[index],
+                                      solution=solution))
     eigenvalue = np.array([state.eigenvalue for state in states])
     frequency, damping_ratio = modal_properties(eigenvalue)
     flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
@@ -406,46 +454,66 @@ class _Tracker:
                 f"eigenproblem: expected shapes of shape (n_dof, {len(eigenvalues)}) for "
                 f"{len(eigenvalues)} eigenvalues; found {shapes.shape}"
             )
+        return self._candidates(eigenvalues, unit_columns(shapes), velocity, density)
+
+    def solve_all(self, velocity: np.ndarray, density: np.ndarray
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """:meth:`solve` of each condition, shapes (n_points,): in one call of the
+        eigenproblem's ``batch`` when it has one (an eigenproblem with a state, like p-k's
+        warm start, has none and is solved in order)."""
+        batch = getattr(self.eigenproblem, "batch", None)
+        if batch is None:
+            return [self.solve(v, rho) for v, rho in zip(velocity, density, strict=True)]
+        eigenvalues, shapes = batch(velocity, density)
+        shapes = unit_columns(shapes)
+        return [self._candidates(*point) for point in zip(eigenvalues, shapes, velocity,
+                                                          density, strict=True)]
+
+    def _candidates(self, eigenvalues: np.ndarray, unit_shapes: np.ndarray, velocity: float,
+                    density: float) -> tuple[np.ndarray, np.ndarray]:
         candidate = eigenvalues.imag >= 0
         if np.count_nonzero(candidate) < self.n_modes:
             raise ValueError(
                 f"eigenproblem returned {np.count_nonzero(candidate)} roots with Im >= 0 at "
                 f"velocity {velocity}, density {density}; expected at least {self.n_modes}"
             )
-        return eigenvalues[candidate], unit_columns(shapes[:, candidate])
+        return eigenvalues[candidate], unit_shapes[:, candidate]
 
-    def initial(self, velocity: float, density: float, start: np.ndarray) -> _BranchState:
-        """Branches at the first sweep point, tracked from dynamic pressure 0 when needed."""
+    def initial(self, velocity: float, lead_in: np.ndarray, start: np.ndarray,
+                solutions: list[tuple[np.ndarray, np.ndarray]]) -> _BranchState:
+        """Branches at the first sweep point, tracked from dynamic pressure 0 when needed.
+
+        ``lead_in`` are the densities from 0 (excluded) to the first point's (included),
+        empty when it has none; ``solutions`` the :meth:`solve` of density 0 and of each.
+        """
         from scipy.optimize import linear_sum_assignment  # here: --help need not load it
 
-        eigenvalues, shapes = self.solve(velocity, 0.0)
+        eigenvalues, shapes = solutions[0]
         scale = branch_scales(start)
         distance = np.abs(eigenvalues[None, :] - start[:, None]) / scale[:, None]
         _, columns = linear_sum_assignment(distance)
         state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
                              np.zeros(self.n_modes, dtype=complex))
-        if density == 0.0:
-            return state
-        for lead_density in np.linspace(0.0, density, LEAD_IN_STEPS + 1)[1:]:
-            state = self.advance(state, velocity, lead_density)
+        for lead_density, solution in zip(lead_in, solutions[1:], strict=True):
+            state = self.advance(state, velocity, lead_density, solution=solution)
         return state
 
     def advance(self, state: _BranchState, velocity: float, density: float,
-                halvings: int = 0) -> _BranchState:
-        """Track from ``state`` to ``(velocity, density)``, halving the step if ambiguous."""
-        from scipy.optimize import linear_sum_assignment
-
-        eigenvalues, shapes = self.solve(velocity, density)
+                halvings: int = 0, solution: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> _BranchState:
+        """Track from ``state`` to ``(velocity, density)``, halving the step if ambiguous;
+        ``solution`` is that condition's :meth:`solve` when already known."""
+        eigenvalues, shapes = self.solve(velocity, density) if solution is None else solution
         cost = match_cost(state.eigenvalue + state.slope, state.shapes, eigenvalues, shapes,
                           scale=branch_scales(state.eigenvalue))
-        _, columns = linear_sum_assignment(cost)
-        ambiguous = _is_ambiguous(cost[self.checked], columns[self.checked])
+        columns, ambiguous = _assign(cost, self.checked)
         if ambiguous and halvings < MAX_STEP_HALVINGS:
             # Halve the step: the slope predicted over a half step is half the last one.
             half_slope = replace(state, slope=0.5 * state.slope)
             middle = self.advance(half_slope, 0.5 * (state.velocity + velocity),
                                   0.5 * (state.density + density), halvings + 1)
-            return self.advance(middle, velocity, density, halvings + 1)
+            return self.advance(middle, velocity, density, halvings + 1,
+                                solution=(eigenvalues, shapes))
         if ambiguous:
             logger.debug("mode tracking ambiguous after %d step halvings at velocity %.6g "
                          "m/s, density %.6g kg/m^3", halvings, velocity, density)
@@ -492,13 +560,13 @@ def unit_columns(shapes: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    shapes : ndarray of complex, shape (n_dof, n_columns)
+    shapes : ndarray of complex, shape (..., n_dof, n_columns)
 
     Returns
     -------
-    ndarray of complex, shape (n_dof, n_columns)
+    ndarray of complex, shape (..., n_dof, n_columns)
     """
-    norms = np.linalg.norm(shapes, axis=0)
+    norms = np.linalg.norm(shapes, axis=-2, keepdims=True)
     return np.divide(shapes, norms, out=np.zeros_like(shapes), where=norms > 0)
 
 
@@ -518,6 +586,27 @@ def branch_scales(eigenvalue: np.ndarray) -> np.ndarray:
     # A floor keeps rigid-body branches (lam ~ 0) from turning every step into a jump.
     floor = 1e-3 * max(float(np.max(np.abs(eigenvalue))), 1e-12)
     return np.maximum(np.abs(eigenvalue), floor)
+
+
+def _assign(cost: np.ndarray, checked: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Columns of the linear sum assignment of ``cost`` (one per row) and whether a
+    ``checked`` row's is ambiguous (:func:`_is_ambiguous`).
+
+    When each row's minimum is strictly below the rest of its row and the minima are in
+    distinct columns, those columns are the one optimal assignment, taken without the
+    solver; its runner-ups are then the rows' second smallest costs.
+    """
+    if cost.shape[1] >= 2:
+        best = np.argmin(cost, axis=1)
+        smallest = np.partition(cost, 1, axis=1)
+        if np.all(smallest[:, 0] < smallest[:, 1]) and len(set(best.tolist())) == len(best):
+            assigned, runner_up = smallest[checked, 0], smallest[checked, 1]
+            clear = (assigned <= 0.5 * runner_up) | (runner_up - assigned >= 0.5)
+            return best, not bool(np.all(clear))
+    from scipy.optimize import linear_sum_assignment  # here: --help need not load it
+
+    _, columns = linear_sum_assignment(cost)
+    return columns, _is_ambiguous(cost[checked], columns[checked])
 
 
 def _is_ambiguous(cost: np.ndarray, columns: np.ndarray) -> bool:

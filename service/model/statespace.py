@@ -335,42 +335,51 @@ def aeroelastic_system_unchecked(
     structure: tuple[np.ndarray, np.ndarray, np.ndarray],
     aerodynamics: RationalAerodynamics,
     reference_length: float,
-    velocity: float,
-    dynamic_pressure: float,
+    velocity: float | np.ndarray,
+    dynamic_pressure: float | np.ndarray,
 ) -> np.ndarray:
     """:func:`aeroelastic_system` without its checks, for a caller that validated the
     structure and aerodynamics once (:func:`validate_aeroelastic_inputs`) and builds the
-    system at many flight conditions.
+    system at many flight conditions, one at a time or all at once.
 
     Parameters
     ----------
     structure : tuple of 3 ndarrays, shape (n_modes, n_modes)
         ``mass, damping, stiffness`` as :func:`validate_aeroelastic_inputs` returns them.
-    aerodynamics, reference_length, velocity, dynamic_pressure
+    aerodynamics, reference_length
         As in :func:`aeroelastic_system`.
+    velocity, dynamic_pressure : float or ndarray, shape (n_points,)
+        One condition, or one per point of a sweep [m/s], [Pa].
+
+    Returns
+    -------
+    ndarray, shape (2 n_modes + n_states, 2 n_modes + n_states), or (n_points, same)
+        ``S`` of each condition [1/s]; the matrices of a sweep are those each condition
+        gives alone (the same elementwise operations, one ``solve`` per matrix).
     """
     mass, damping, stiffness = structure
     n_modes = mass.shape[0]
     n_states = aerodynamics.n_states
+    # Trailing axes (1, 1) broadcast each condition's scalars over its matrices.
+    velocity = np.asarray(velocity, dtype=float)[..., None, None]
+    dynamic_pressure = np.asarray(dynamic_pressure, dtype=float)[..., None, None]
     time_scale = reference_length / velocity  # b/V [s]: p = s b/V
-    effective_mass, effective_damping, effective_stiffness = effective_structure(
-        mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure
+    effective_mass, effective_damping, effective_stiffness = (
+        np.broadcast_to(matrix, velocity.shape[:-2] + (n_modes, n_modes))
+        for matrix in effective_structure(mass, damping, stiffness, aerodynamics,
+                                          reference_length, velocity, dynamic_pressure)
     )
+    output = np.broadcast_to(dynamic_pressure * aerodynamics.output_matrix,
+                             velocity.shape[:-2] + (n_modes, n_states))
     inverse_mass_times = np.linalg.solve(
         effective_mass,
-        np.hstack(
-            [
-                -effective_stiffness,
-                -effective_damping,
-                dynamic_pressure * aerodynamics.output_matrix,
-            ]
-        ),
+        np.concatenate([-effective_stiffness, -effective_damping, output], axis=-1),
     )
-    system = np.zeros((2 * n_modes + n_states, 2 * n_modes + n_states))
-    system[:n_modes, n_modes : 2 * n_modes] = np.eye(n_modes)
-    system[n_modes : 2 * n_modes, :] = inverse_mass_times
-    system[2 * n_modes :, :n_modes] = aerodynamics.input_matrix / time_scale
-    system[2 * n_modes :, 2 * n_modes :] = aerodynamics.state_matrix / time_scale
+    system = np.zeros(velocity.shape[:-2] + (2 * n_modes + n_states, 2 * n_modes + n_states))
+    system[..., :n_modes, n_modes : 2 * n_modes] = np.eye(n_modes)
+    system[..., n_modes : 2 * n_modes, :] = inverse_mass_times
+    system[..., 2 * n_modes :, :n_modes] = aerodynamics.input_matrix / time_scale
+    system[..., 2 * n_modes :, 2 * n_modes :] = aerodynamics.state_matrix / time_scale
     return system
 
 
