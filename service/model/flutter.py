@@ -368,9 +368,8 @@ def trace_branches(
         np.concatenate([[0.0], lead_in, density[1:]]),
     )
     states = [tracker.initial(velocity[0], lead_in, start, solutions[: 1 + len(lead_in)])]
-    for index, solution in enumerate(solutions[1 + len(lead_in):], start=1):
-        states.append(tracker.advance(states[-1], velocity[index], density[index],
-                                      solution=solution))
+    states += tracker.advance_all(states[0], velocity[1:], density[1:],
+                                  solutions[1 + len(lead_in):])
     eigenvalue = np.array([state.eigenvalue for state in states])
     frequency, damping_ratio = modal_properties(eigenvalue)
     flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
@@ -466,6 +465,14 @@ class _Tracker:
             return [self.solve(v, rho) for v, rho in zip(velocity, density, strict=True)]
         eigenvalues, shapes = batch(velocity, density)
         shapes = unit_columns(shapes)
+        candidate = eigenvalues.imag >= 0
+        counts = np.count_nonzero(candidate, axis=1)
+        if len(counts) and np.all(counts == counts[0]) and counts[0] >= self.n_modes:
+            # One count of candidates everywhere (the usual case): one selection for all.
+            shapes = np.swapaxes(np.swapaxes(shapes, 1, 2)[candidate].reshape(
+                len(counts), counts[0], -1), 1, 2)
+            return list(zip(eigenvalues[candidate].reshape(len(counts), -1), shapes,
+                            strict=True))
         return [self._candidates(*point) for point in zip(eigenvalues, shapes, velocity,
                                                           density, strict=True)]
 
@@ -494,9 +501,76 @@ class _Tracker:
         _, columns = linear_sum_assignment(distance)
         state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
                              np.zeros(self.n_modes, dtype=complex))
-        for lead_density, solution in zip(lead_in, solutions[1:], strict=True):
-            state = self.advance(state, velocity, lead_density, solution=solution)
-        return state
+        tracked = self.advance_all(state, np.full(len(lead_in), velocity), lead_in,
+                                   solutions[1:])
+        return tracked[-1] if tracked else state
+
+    def advance_all(self, state: _BranchState, velocity: np.ndarray, density: np.ndarray,
+                    solutions: list[tuple[np.ndarray, np.ndarray]]) -> list[_BranchState]:
+        """:meth:`advance` from ``state`` through each condition in turn, ``solutions`` their
+        :meth:`solve`: the states, one per condition.
+
+        The steps that :func:`_verified_steps` confirms at once are taken together; the
+        first one it does not (an ambiguous step, one the solver must assign, a wrong
+        guess) by :meth:`advance`, and the rest again at once, as long as that confirms any.
+        """
+        states: list[_BranchState] = []
+        vectorized = True
+        while len(states) < len(velocity):
+            done = len(states)
+            last = states[-1] if states else state
+            if vectorized:
+                confirmed = self._verified_steps(last, velocity[done:], density[done:],
+                                                 solutions[done:])
+                states += confirmed
+                vectorized = bool(confirmed)
+            if len(states) < len(velocity):
+                done = len(states)
+                states.append(self.advance(states[-1] if states else state, velocity[done],
+                                           density[done], solution=solutions[done]))
+        return states
+
+    def _verified_steps(self, state: _BranchState, velocity: np.ndarray,
+                        density: np.ndarray, solutions: list[tuple[np.ndarray, np.ndarray]]
+                        ) -> list[_BranchState]:
+        """The longest run of first steps from ``state`` that :meth:`advance` takes without
+        the solver and without halving, all at once (empty when none), among those with
+        the first one's number of candidates.
+
+        Each step's match depends on the two before it, so the steps are guessed first
+        (each condition's candidates continued from the previous one's by the smallest
+        :func:`match_cost`), then every step's cost is computed from the guessed states at
+        once: where the assignment is the guess and clear, that step is :meth:`advance`'s,
+        up to the first where it is not.
+        """
+        counts = np.array([len(roots) for roots, _ in solutions])
+        if np.any(counts != counts[0]):  # up to where the number of candidates changes
+            solutions = solutions[: int(np.argmax(counts != counts[0]))]
+        eigenvalues = np.stack([roots for roots, _ in solutions])  # (n_steps, n_candidates)
+        shapes = np.stack([shape for _, shape in solutions])  # (n_steps, n_dof, n_cand.)
+        first = np.argmin(match_cost(state.eigenvalue + state.slope, state.shapes,
+                                     eigenvalues[0], shapes[0],
+                                     scale=branch_scales(state.eigenvalue)), axis=1)
+        continued = np.argmin(match_cost(eigenvalues[:-1], shapes[:-1], eigenvalues[1:],
+                                         shapes[1:], scale=branch_scales(eigenvalues[:-1])),
+                              axis=-1)  # (n_steps - 1, n_candidates): next step's column
+        guess = [first]
+        for step in continued:
+            guess.append(step[guess[-1]])
+        columns = np.array(guess)  # (n_steps, n_modes)
+        branch = np.take_along_axis(eigenvalues, columns, axis=1)
+        branch_shapes = np.take_along_axis(shapes, columns[:, None, :], axis=2)
+        change = np.diff(np.concatenate([state.eigenvalue[None], branch]), axis=0)
+        before = np.concatenate([state.eigenvalue[None], branch[:-1]])
+        slope = np.concatenate([state.slope[None], change[:-1]])
+        cost = match_cost(before + slope,
+                          np.concatenate([state.shapes[None], branch_shapes[:-1]]),
+                          eigenvalues, shapes, scale=branch_scales(before))
+        assigned, solved, ambiguous = _fast_assignment(cost, self.checked)
+        confirmed = solved & ~ambiguous & np.all(assigned == columns, axis=1)
+        count = len(confirmed) if np.all(confirmed) else int(np.argmin(confirmed))
+        return [_BranchState(velocity[k], density[k], branch[k], branch_shapes[k], change[k])
+                for k in range(count)]
 
     def advance(self, state: _BranchState, velocity: float, density: float,
                 halvings: int = 0, solution: tuple[np.ndarray, np.ndarray] | None = None
@@ -535,23 +609,25 @@ def match_cost(
 
     Parameters
     ----------
-    eigenvalue : ndarray of complex, shape (n_branches,)
-        Expected root of each branch [1/s].
-    shapes : ndarray of complex, shape (n_dof, n_branches)
+    eigenvalue : ndarray of complex, shape (..., n_branches)
+        Expected root of each branch [1/s]; leading axes (e.g. the steps of a sweep) are
+        broadcast with the candidates'.
+    shapes : ndarray of complex, shape (..., n_dof, n_branches)
         Unit-norm displacement shape of each branch.
-    candidate_eigenvalues : ndarray of complex, shape (n_candidates,)
-    candidate_shapes : ndarray of complex, shape (n_dof, n_candidates)
+    candidate_eigenvalues : ndarray of complex, shape (..., n_candidates)
+    candidate_shapes : ndarray of complex, shape (..., n_dof, n_candidates)
         Unit-norm (or zero) columns.
-    scale : ndarray, shape (n_branches,)
+    scale : ndarray, shape (..., n_branches)
         Magnitude that makes each branch's eigenvalue distance relative [1/s], positive.
 
     Returns
     -------
-    ndarray, shape (n_branches, n_candidates)
+    ndarray, shape (..., n_branches, n_candidates)
         ``|lam_c - lam_b| / scale_b + 1 - MAC(b, c)``; 0 is a perfect match.
     """
-    distance = np.abs(candidate_eigenvalues[None, :] - eigenvalue[:, None]) / scale[:, None]
-    mac = np.abs(shapes.conj().T @ candidate_shapes) ** 2
+    distance = (np.abs(candidate_eigenvalues[..., None, :] - eigenvalue[..., :, None])
+                / scale[..., :, None])
+    mac = np.abs(np.swapaxes(shapes.conj(), -1, -2) @ candidate_shapes) ** 2
     return distance + (1.0 - mac)
 
 
@@ -575,17 +651,18 @@ def branch_scales(eigenvalue: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    eigenvalue : ndarray of complex, shape (n_branches,)
-        The branches' current roots [1/s].
+    eigenvalue : ndarray of complex, shape (..., n_branches)
+        The branches' current roots [1/s] (leading axes: one floor each).
 
     Returns
     -------
-    ndarray, shape (n_branches,)
+    ndarray, shape (..., n_branches)
         Positive scale [1/s].
     """
     # A floor keeps rigid-body branches (lam ~ 0) from turning every step into a jump.
-    floor = 1e-3 * max(float(np.max(np.abs(eigenvalue))), 1e-12)
-    return np.maximum(np.abs(eigenvalue), floor)
+    magnitude = np.abs(eigenvalue)
+    floor = 1e-3 * np.maximum(np.max(magnitude, axis=-1, keepdims=True), 1e-12)
+    return np.maximum(magnitude, floor)
 
 
 def _assign(cost: np.ndarray, checked: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -596,17 +673,43 @@ def _assign(cost: np.ndarray, checked: np.ndarray) -> tuple[np.ndarray, bool]:
     distinct columns, those columns are the one optimal assignment, taken without the
     solver; its runner-ups are then the rows' second smallest costs.
     """
-    if cost.shape[1] >= 2:
-        best = np.argmin(cost, axis=1)
-        smallest = np.partition(cost, 1, axis=1)
-        if np.all(smallest[:, 0] < smallest[:, 1]) and len(set(best.tolist())) == len(best):
-            assigned, runner_up = smallest[checked, 0], smallest[checked, 1]
-            clear = (assigned <= 0.5 * runner_up) | (runner_up - assigned >= 0.5)
-            return best, not bool(np.all(clear))
+    columns, solved, ambiguous = _fast_assignment(cost[None], checked)
+    if solved[0]:
+        return columns[0], bool(ambiguous[0])
     from scipy.optimize import linear_sum_assignment  # here: --help need not load it
 
     _, columns = linear_sum_assignment(cost)
     return columns, _is_ambiguous(cost[checked], columns[checked])
+
+
+def _fast_assignment(cost: np.ndarray, checked: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_assign` of each of a stack of costs where it needs no solver.
+
+    Parameters
+    ----------
+    cost : ndarray, shape (n_steps, n_branches, n_candidates)
+    checked : ndarray of bool, shape (n_branches,)
+
+    Returns
+    -------
+    columns : ndarray of int, shape (n_steps, n_branches)
+        Each row's smallest cost's column.
+    solved : ndarray of bool, shape (n_steps,)
+        Those columns are the assignment: distinct, each row's minimum strict.
+    ambiguous : ndarray of bool, shape (n_steps,)
+        Where solved, whether a checked row's is ambiguous (:func:`_is_ambiguous`).
+    """
+    columns = np.argmin(cost, axis=2)
+    if cost.shape[2] < 2:
+        return columns, np.zeros(len(cost), dtype=bool), np.zeros(len(cost), dtype=bool)
+    smallest = np.partition(cost, 1, axis=2)
+    ordered = np.sort(columns, axis=1)
+    solved = (np.all(smallest[:, :, 0] < smallest[:, :, 1], axis=1)
+              & np.all(ordered[:, 1:] != ordered[:, :-1], axis=1))
+    assigned, runner_up = smallest[:, checked, 0], smallest[:, checked, 1]
+    clear = (assigned <= 0.5 * runner_up) | (runner_up - assigned >= 0.5)
+    return columns, solved, ~np.all(clear, axis=1)
 
 
 def _is_ambiguous(cost: np.ndarray, columns: np.ndarray) -> bool:
