@@ -246,7 +246,6 @@ def predict(
     if not model.identifiable_:
         return Prediction(identifiable=False, reason=model.reason_, confidence=confidence,
                           sweep=sweep)
-    velocity = condition.velocity
     velocities, density = sweep_conditions(condition, grid, sweep, sweep_density)
     start = structural_eigenvalues(condition.mass, condition.damping, condition.stiffness)
     eigenproblem = model.eigenproblem(condition=condition)
@@ -254,14 +253,8 @@ def predict(
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
                              warn_once=warn_once)
-    here = trace_branches(
-        eigenproblem,
-        np.full(2, velocity),
-        np.array([0.5, 1.0]) * condition.density,
-        start,
-        warn_once=warn_once,
-    )
-    current_frequency, current_damping = modal_properties(here.eigenvalue[-1])
+    current_frequency, current_damping = modal_properties(
+        _at_run(diagram, condition, eigenproblem, start, warn_once))
     flutter = diagram.flutter
     fields = dict(
         identifiable=True,
@@ -309,6 +302,25 @@ def predict(
                 flutter_high=flutter.dynamic_pressure + quantile * flutter_std,
             )
     return Prediction(**fields)
+
+
+def _at_run(diagram, condition: RunCondition, eigenproblem, start: np.ndarray,
+            warn_once: WarnOnce) -> np.ndarray:
+    """The tracked branches' roots at the run's own condition [1/s], shape (n_modes,): the
+    diagram's where that condition is one of its points (to 1e-12, as on the tracker's
+    default grid), else tracked from ``q2 = 0`` to it."""
+    here = np.flatnonzero(
+        np.isclose(diagram.velocity, condition.velocity, rtol=1e-12, atol=0.0)
+        & np.isclose(diagram.density, condition.density, rtol=1e-12, atol=0.0))
+    if len(here):
+        return diagram.eigenvalue[here[0]]
+    return trace_branches(
+        eigenproblem,
+        np.full(2, condition.velocity),
+        np.array([0.5, 1.0]) * condition.density,
+        start,
+        warn_once=warn_once,
+    ).eigenvalue[-1]
 
 
 def serial_correlation_inflation(model: ForceModel) -> float:
