@@ -290,3 +290,24 @@ def test_the_reference_length_matters_only_through_its_product_with_the_lag_root
         answers[1].flutter_dynamic_pressure, rel=1e-9)
     np.testing.assert_allclose(answers[0].damping_ratio, answers[1].damping_ratio, atol=1e-9)
     assert answers[0].flutter_dynamic_pressure == pytest.approx(acceptance.flutter, rel=0.01)
+
+
+def test_the_modes_at_the_run_are_the_same_on_or_off_the_grid_and_exact(acceptance):
+    # On a grid through the run's dynamic pressure the prediction takes the modes there from
+    # its diagram; off it, it tracks them from q2 = 0 on their own: the same roots. The
+    # identified model of noise-free samples has the section's exact roots (its bias at 40
+    # samples per period: ~1e-7).
+    signals, _ = seeded_runs(acceptance, 4, seed=25)
+    condition = acceptance.condition
+    model = RationalModel(lags=JONES_LAGS, estimate_lags=False).fit(
+        samples_of(signals, acceptance.dt, 0), condition)
+    top = 4 * acceptance.run_pressure
+    on_grid = predict(model, condition, np.linspace(0.0, top, 41), uncertainty=False)
+    assert np.any(np.isclose(on_grid.dynamic_pressure, acceptance.run_pressure, rtol=1e-12))
+    off_grid = predict(model, condition, np.linspace(0.0, top, 40), uncertainty=False)
+    assert not np.any(np.isclose(off_grid.dynamic_pressure, acceptance.run_pressure,
+                                 rtol=1e-3))
+    for name in ("current_frequency", "current_damping_ratio"):
+        np.testing.assert_allclose(getattr(on_grid, name), getattr(off_grid, name), rtol=1e-9)
+    exact = acceptance.section.structural_eigenvalues(acceptance.run_pressure)
+    np.testing.assert_allclose(on_grid.current_frequency, np.abs(exact.imag), rtol=1e-5)

@@ -264,3 +264,69 @@ def test_an_undamped_branch_that_loses_damping_at_once_flutters_at_zero(round_of
     assert (unstable.dynamic_pressure, unstable.density, unstable.mode) == (0.0, 0.0, 0)
     assert unstable.frequency == pytest.approx(1.0)
     assert trace_branches(eigenproblem(-1.0), np.ones(11), density, start).flutter is None
+
+
+def coalescing_pairs_problem():
+    """The three exactly coalescing pairs of the ambiguity test: tracking halves steps."""
+    pairs = [(4.0, 9.0, 50.0), (16.0, 25.0, 100.0), (36.0, 49.0, 150.0)]
+    stiffness = np.diag([k for k_a, k_b, _ in pairs for k in (k_a, k_b)])
+    q0 = scipy.linalg.block_diag(*[np.array([[0.0, 1.0], [-1.0, 0.0]]) * (k_b - k_a) / (2 * q)
+                                   for k_a, k_b, q in pairs])
+    mass, damping = np.eye(6), np.zeros((6, 6))
+    eigenproblem = statespace_eigenproblem(mass, damping, stiffness, quasi_static(q0), 1.0)
+    return eigenproblem, structural_eigenvalues(mass, damping, stiffness)
+
+
+def jones_problem():
+    """Jones' typical section with its two lag states (real lag roots among the roots)."""
+    from tests.reference_systems import typical_section
+
+    section = typical_section()
+    eigenproblem = statespace_eigenproblem(section.mass, section.damping, section.stiffness,
+                                           section.aerodynamics, section.reference_length)
+    return eigenproblem, structural_eigenvalues(section.mass, section.damping,
+                                                section.stiffness)
+
+
+@pytest.mark.parametrize("problem", [jones_problem, coalescing_pairs_problem])
+def test_a_batch_gives_each_condition_the_roots_it_gives_alone(problem):
+    eigenproblem, _ = problem()
+    velocity = np.linspace(0.5, 3.0, 7)
+    density = np.linspace(0.0, 40.0, 7)
+    eigenvalues, shapes = eigenproblem.batch(velocity, density)
+    assert eigenvalues.shape[0] == shapes.shape[0] == 7
+    for point, (v, rho) in enumerate(zip(velocity, density, strict=True)):
+        alone_eigenvalues, alone_shapes = eigenproblem(v, rho)
+        np.testing.assert_array_equal(eigenvalues[point], alone_eigenvalues)
+        np.testing.assert_array_equal(shapes[point], alone_shapes)
+    with pytest.raises(ValueError, match=r"velocity, density: expected .*velocity > 0"):
+        eigenproblem.batch(np.array([1.0, 0.0]), np.array([1.0, 1.0]))
+
+
+@pytest.mark.parametrize("problem, top", [(jones_problem, 3.0), (coalescing_pairs_problem,
+                                                                 400.0)])
+def test_steps_confirmed_at_once_are_the_steps_taken_one_by_one(problem, top):
+    # The reference is the step-by-step continuation (one advance per point, from the
+    # previous state): the vectorized confirmation must give the same branches exactly,
+    # also where steps are ambiguous and halved (the coalescing pairs, at every 10th point).
+    from flutterscope.model.flutter import _Tracker
+
+    eigenproblem, start = problem()
+    density = np.linspace(0.0, top, 41)
+    velocity = np.ones(41)
+    tracker = _Tracker(eigenproblem, len(start), frozenset())
+    solutions = tracker.solve_all(velocity, density)
+    first = tracker.initial(1.0, np.zeros(0), start, solutions[:1])
+    at_once = tracker.advance_all(first, velocity[1:], density[1:], solutions[1:])
+    one_by_one = [first]
+    for index in range(1, 41):
+        one_by_one.append(tracker.advance(one_by_one[-1], velocity[index], density[index]))
+    assert len(at_once) == 40
+    for state, reference in zip(at_once, one_by_one[1:], strict=True):
+        np.testing.assert_array_equal(state.eigenvalue, reference.eigenvalue)
+        np.testing.assert_array_equal(state.slope, reference.slope)
+    # and a plain closure (no batch: solved point by point) tracks the same diagram
+    batched = trace_branches(eigenproblem, velocity, density, start)
+    plain = trace_branches(lambda v, rho: eigenproblem(v, rho), velocity, density, start)
+    np.testing.assert_array_equal(batched.eigenvalue, plain.eigenvalue)
+    assert batched.flutter == plain.flutter
