@@ -315,9 +315,9 @@ def test_steps_confirmed_at_once_are_the_steps_taken_one_by_one(problem, top):
     density = np.linspace(0.0, top, 41)
     velocity = np.ones(41)
     tracker = _Tracker(eigenproblem, len(start), frozenset())
-    solutions = tracker.solve_all(velocity, density)
-    first = tracker.initial(1.0, np.zeros(0), start, solutions[:1])
-    at_once = tracker.advance_all(first, velocity[1:], density[1:], solutions[1:])
+    candidates = tracker.solve_all(velocity, density)
+    first = tracker.initial(1.0, np.zeros(0), start, candidates.part(0, 1))
+    at_once = tracker.advance_all(first, velocity[1:], density[1:], candidates.part(1, 41))
     one_by_one = [first]
     for index in range(1, 41):
         one_by_one.append(tracker.advance(one_by_one[-1], velocity[index], density[index]))

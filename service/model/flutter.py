@@ -363,13 +363,14 @@ def trace_branches(
     # structure at the first velocity, the lead-in from density 0, the sweep's points.
     lead_in = (np.linspace(0.0, density[0], LEAD_IN_STEPS + 1)[1:] if density[0] > 0
                else np.zeros(0))
-    solutions = tracker.solve_all(
+    candidates = tracker.solve_all(
         np.concatenate([np.full(1 + len(lead_in), velocity[0]), velocity[1:]]),
         np.concatenate([[0.0], lead_in, density[1:]]),
     )
-    states = [tracker.initial(velocity[0], lead_in, start, solutions[: 1 + len(lead_in)])]
+    states = [tracker.initial(velocity[0], lead_in, start,
+                              candidates.part(0, 1 + len(lead_in)))]
     states += tracker.advance_all(states[0], velocity[1:], density[1:],
-                                  solutions[1 + len(lead_in):])
+                                  candidates.part(1 + len(lead_in), len(candidates)))
     eigenvalue = np.array([state.eigenvalue for state in states])
     frequency, damping_ratio = modal_properties(eigenvalue)
     flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
@@ -430,6 +431,49 @@ def _validate_sweep(velocity, density, start_eigenvalues, relative_tolerance, ig
     return velocity, density, start, ignored
 
 
+@dataclass(frozen=True)
+class _Candidates:
+    """Candidate roots and unit shapes of a sequence of conditions (internal), each point's
+    first and zeros after them, so that all fit one array."""
+
+    eigenvalues: np.ndarray  # (n_points, width) complex [1/s]
+    shapes: np.ndarray  # (n_points, n_dof, width) complex
+    counts: np.ndarray  # (n_points,) candidates of each point
+
+    @classmethod
+    def of(cls, solutions: list[tuple[np.ndarray, np.ndarray]]) -> _Candidates:
+        """From one :meth:`_Tracker.solve` per point."""
+        counts = np.array([len(roots) for roots, _ in solutions], dtype=int)
+        width = int(np.max(counts, initial=0))
+        n_dof = solutions[0][1].shape[0] if solutions else 0
+        eigenvalues = np.zeros((len(solutions), width), dtype=complex)
+        shapes = np.zeros((len(solutions), n_dof, width), dtype=complex)
+        for index, (roots, unit_shapes) in enumerate(solutions):
+            eigenvalues[index, : len(roots)] = roots
+            shapes[index, :, : len(roots)] = unit_shapes
+        return cls(eigenvalues, shapes, counts)
+
+    def __len__(self) -> int:
+        return len(self.counts)
+
+    def point(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """The candidates of one point, as :meth:`_Tracker.solve` gives them."""
+        count = self.counts[index]
+        return self.eigenvalues[index, :count], self.shapes[index, :, :count]
+
+    def part(self, start: int, stop: int) -> _Candidates:
+        """Points ``start .. stop - 1``."""
+        return _Candidates(self.eigenvalues[start:stop], self.shapes[start:stop],
+                           self.counts[start:stop])
+
+    @staticmethod
+    def masked(cost: np.ndarray, padding: np.ndarray) -> np.ndarray:
+        """``cost`` of shape (n_points, n_branches, width) with the padding's columns
+        (``padding`` shape (n_points, width)) at infinity: never a best or a runner-up."""
+        cost[np.broadcast_to(padding[:, None, :], cost.shape)] = np.inf
+        return cost
+
+
 class _Tracker:
     """Continuation of the branches with one eigenproblem (internal).
 
@@ -455,26 +499,29 @@ class _Tracker:
             )
         return self._candidates(eigenvalues, unit_columns(shapes), velocity, density)
 
-    def solve_all(self, velocity: np.ndarray, density: np.ndarray
-                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    def solve_all(self, velocity: np.ndarray, density: np.ndarray) -> _Candidates:
         """:meth:`solve` of each condition, shapes (n_points,): in one call of the
         eigenproblem's ``batch`` when it has one (an eigenproblem with a state, like p-k's
         warm start, has none and is solved in order)."""
         batch = getattr(self.eigenproblem, "batch", None)
         if batch is None:
-            return [self.solve(v, rho) for v, rho in zip(velocity, density, strict=True)]
+            return _Candidates.of([self.solve(v, rho)
+                                   for v, rho in zip(velocity, density, strict=True)])
         eigenvalues, shapes = batch(velocity, density)
-        shapes = unit_columns(shapes)
         candidate = eigenvalues.imag >= 0
         counts = np.count_nonzero(candidate, axis=1)
-        if len(counts) and np.all(counts == counts[0]) and counts[0] >= self.n_modes:
-            # One count of candidates everywhere (the usual case): one selection for all.
-            shapes = np.swapaxes(np.swapaxes(shapes, 1, 2)[candidate].reshape(
-                len(counts), counts[0], -1), 1, 2)
-            return list(zip(eigenvalues[candidate].reshape(len(counts), -1), shapes,
-                            strict=True))
-        return [self._candidates(*point) for point in zip(eigenvalues, shapes, velocity,
-                                                          density, strict=True)]
+        if np.any(counts < self.n_modes):
+            first = int(np.argmax(counts < self.n_modes))
+            self._candidates(eigenvalues[first], shapes[first], velocity[first],
+                             density[first])  # raises, naming the condition
+        # Each point's candidates first, in their order, then zeros (a stable sort).
+        order = np.argsort(~candidate, axis=1, kind="stable")[:, : np.max(counts)]
+        padding = np.arange(order.shape[1]) >= counts[:, None]
+        eigenvalues = np.take_along_axis(eigenvalues, order, axis=1)
+        shapes = unit_columns(np.take_along_axis(shapes, order[:, None, :], axis=2))
+        eigenvalues[padding] = 0.0
+        shapes[np.broadcast_to(padding[:, None, :], shapes.shape)] = 0.0
+        return _Candidates(eigenvalues, shapes, counts)
 
     def _candidates(self, eigenvalues: np.ndarray, unit_shapes: np.ndarray, velocity: float,
                     density: float) -> tuple[np.ndarray, np.ndarray]:
@@ -487,28 +534,28 @@ class _Tracker:
         return eigenvalues[candidate], unit_shapes[:, candidate]
 
     def initial(self, velocity: float, lead_in: np.ndarray, start: np.ndarray,
-                solutions: list[tuple[np.ndarray, np.ndarray]]) -> _BranchState:
+                candidates: _Candidates) -> _BranchState:
         """Branches at the first sweep point, tracked from dynamic pressure 0 when needed.
 
         ``lead_in`` are the densities from 0 (excluded) to the first point's (included),
-        empty when it has none; ``solutions`` the :meth:`solve` of density 0 and of each.
+        empty when it has none; ``candidates`` the :meth:`solve` of density 0 and of each.
         """
         from scipy.optimize import linear_sum_assignment  # here: --help need not load it
 
-        eigenvalues, shapes = solutions[0]
+        eigenvalues, shapes = candidates.point(0)
         scale = branch_scales(start)
         distance = np.abs(eigenvalues[None, :] - start[:, None]) / scale[:, None]
         _, columns = linear_sum_assignment(distance)
         state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
                              np.zeros(self.n_modes, dtype=complex))
         tracked = self.advance_all(state, np.full(len(lead_in), velocity), lead_in,
-                                   solutions[1:])
+                                   candidates.part(1, len(candidates)))
         return tracked[-1] if tracked else state
 
     def advance_all(self, state: _BranchState, velocity: np.ndarray, density: np.ndarray,
-                    solutions: list[tuple[np.ndarray, np.ndarray]]) -> list[_BranchState]:
-        """:meth:`advance` from ``state`` through each condition in turn, ``solutions`` their
-        :meth:`solve`: the states, one per condition.
+                    candidates: _Candidates) -> list[_BranchState]:
+        """:meth:`advance` from ``state`` through each condition in turn, ``candidates``
+        their :meth:`solve`: the states, one per condition.
 
         The steps that :func:`_verified_steps` confirms at once are taken together; the
         first one it does not (an ambiguous step, one the solver must assign, a wrong
@@ -521,21 +568,20 @@ class _Tracker:
             last = states[-1] if states else state
             if vectorized:
                 confirmed = self._verified_steps(last, velocity[done:], density[done:],
-                                                 solutions[done:])
+                                                 candidates.part(done, len(candidates)))
                 states += confirmed
                 vectorized = bool(confirmed)
             if len(states) < len(velocity):
                 done = len(states)
                 states.append(self.advance(states[-1] if states else state, velocity[done],
-                                           density[done], solution=solutions[done]))
+                                           density[done],
+                                           solution=candidates.point(done)))
         return states
 
     def _verified_steps(self, state: _BranchState, velocity: np.ndarray,
-                        density: np.ndarray, solutions: list[tuple[np.ndarray, np.ndarray]]
-                        ) -> list[_BranchState]:
+                        density: np.ndarray, candidates: _Candidates) -> list[_BranchState]:
         """The longest run of first steps from ``state`` that :meth:`advance` takes without
-        the solver and without halving, all at once (empty when none), among those with
-        the first one's number of candidates.
+        the solver and without halving, all at once (empty when none).
 
         Each step's match depends on the two before it, so the steps are guessed first
         (each condition's candidates continued from the previous one's by the smallest
@@ -543,17 +589,15 @@ class _Tracker:
         once: where the assignment is the guess and clear, that step is :meth:`advance`'s,
         up to the first where it is not.
         """
-        counts = np.array([len(roots) for roots, _ in solutions])
-        if np.any(counts != counts[0]):  # up to where the number of candidates changes
-            solutions = solutions[: int(np.argmax(counts != counts[0]))]
-        eigenvalues = np.stack([roots for roots, _ in solutions])  # (n_steps, n_candidates)
-        shapes = np.stack([shape for _, shape in solutions])  # (n_steps, n_dof, n_cand.)
-        first = np.argmin(match_cost(state.eigenvalue + state.slope, state.shapes,
-                                     eigenvalues[0], shapes[0],
-                                     scale=branch_scales(state.eigenvalue)), axis=1)
-        continued = np.argmin(match_cost(eigenvalues[:-1], shapes[:-1], eigenvalues[1:],
-                                         shapes[1:], scale=branch_scales(eigenvalues[:-1])),
-                              axis=-1)  # (n_steps - 1, n_candidates): next step's column
+        eigenvalues, shapes = candidates.eigenvalues, candidates.shapes
+        padding = np.arange(eigenvalues.shape[1]) >= candidates.counts[:, None]
+        first = np.argmin(candidates.masked(match_cost(
+            state.eigenvalue + state.slope, state.shapes, eigenvalues[:1], shapes[:1],
+            scale=branch_scales(state.eigenvalue)), padding[:1])[0], axis=1)
+        continued = np.argmin(candidates.masked(match_cost(
+            eigenvalues[:-1], shapes[:-1], eigenvalues[1:], shapes[1:],
+            scale=branch_scales(eigenvalues[:-1])),
+            padding[1:]), axis=-1)  # (n_steps - 1, width): next step's column of each
         guess = [first]
         for step in continued:
             guess.append(step[guess[-1]])
@@ -563,9 +607,9 @@ class _Tracker:
         change = np.diff(np.concatenate([state.eigenvalue[None], branch]), axis=0)
         before = np.concatenate([state.eigenvalue[None], branch[:-1]])
         slope = np.concatenate([state.slope[None], change[:-1]])
-        cost = match_cost(before + slope,
-                          np.concatenate([state.shapes[None], branch_shapes[:-1]]),
-                          eigenvalues, shapes, scale=branch_scales(before))
+        cost = candidates.masked(match_cost(
+            before + slope, np.concatenate([state.shapes[None], branch_shapes[:-1]]),
+            eigenvalues, shapes, scale=branch_scales(before)), padding)
         assigned, solved, ambiguous = _fast_assignment(cost, self.checked)
         confirmed = solved & ~ambiguous & np.all(assigned == columns, axis=1)
         count = len(confirmed) if np.all(confirmed) else int(np.argmin(confirmed))
