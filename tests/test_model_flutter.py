@@ -330,3 +330,35 @@ def test_steps_confirmed_at_once_are_the_steps_taken_one_by_one(problem, top):
     plain = trace_branches(lambda v, rho: eigenproblem(v, rho), velocity, density, start)
     np.testing.assert_array_equal(batched.eigenvalue, plain.eigenvalue)
     assert batched.flutter == plain.flutter
+
+
+def test_the_lowest_of_two_branches_crossing_in_different_intervals_is_the_flutter_point():
+    # Two independent coalescence blocks (the closed form above), the second with 1.5 times
+    # the stiffness and twice the coupling: each block flutters at its own dynamic pressure,
+    # the second's lower. Only the lowest interval's crossing need be located; the answer
+    # is the second block's exact point, on its branch.
+    def exact(k1, k2, s1, s2):
+        omega_squared = (C1 * k2 + C2 * k1) / (C1 + C2)
+        q_squared = (C1 * C2 * omega_squared - (k1 - omega_squared) * (k2 - omega_squared)) / (
+            s1 * s2)
+        return float(np.sqrt(q_squared)), float(np.sqrt(omega_squared))
+
+    blocks = [(K1, K2, S1, S2), (1.5 * K1, 1.5 * K2, 2 * S1, 2 * S2)]
+    mass = np.eye(4)
+    damping = np.diag([C1, C2, C1, C2])
+    stiffness = np.diag([k for k1, k2, _, _ in blocks for k in (k1, k2)])
+    q0 = scipy.linalg.block_diag(*[np.array([[0.0, s1], [-s2, 0.0]])
+                                   for _, _, s1, s2 in blocks])
+    eigenproblem = statespace_eigenproblem(mass, damping, stiffness, quasi_static(q0), 1.0)
+    start = structural_eigenvalues(mass, damping, stiffness)
+    (first, _), (second, frequency) = (exact(*block) for block in blocks)
+    assert second < 0.8 * first  # different grid intervals below
+    density = np.linspace(0.0, 2.5 * first, 26)
+    diagram = trace_branches(eigenproblem, np.ones(26), density, start, relative_tolerance=1e-8)
+    assert diagram.flutter.dynamic_pressure == pytest.approx(second, rel=1e-8)
+    assert diagram.flutter.frequency == pytest.approx(frequency, rel=1e-8)
+    # both blocks' branches cross on the grid; the flutter mode is the one that crosses first
+    unstable = np.any(diagram.damping_ratio < 0, axis=0)
+    assert np.count_nonzero(unstable) == 2
+    crossing = np.where(unstable, np.argmax(diagram.damping_ratio < 0, axis=0), 99)
+    assert diagram.flutter.mode == int(np.argmin(crossing))

@@ -772,6 +772,7 @@ def _is_ambiguous(cost: np.ndarray, columns: np.ndarray) -> bool:
 def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_tolerance):
     """The lowest-dynamic-pressure + to - crossing, bracketed on the tracked branch."""
     best: FlutterPoint | None = None
+    crossings: list[tuple[int, int]] = []  # (grid interval, branch) of first crossings
     for mode in range(damping_ratio.shape[1]):
         if mode in ignored:
             continue
@@ -792,11 +793,18 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
                 continue
             if max(abs(zeta[index]), abs(zeta[index + 1])) < DAMPING_RATIO_NOISE:
                 continue  # round-off on an aerodynamically inert branch, not flutter
-            point = _bracket(tracker, states[index], states[index + 1], mode,
-                             relative_tolerance)
-            if best is None or point.dynamic_pressure < best.dynamic_pressure:
-                best = point
+            crossings.append((index, mode))
             break  # only the first crossing of each branch matters
+    # By grid interval (and mode): a branch that crosses above a located flutter point's
+    # interval crosses above the point itself (its damping is positive at its interval's
+    # start), so it is not located at all.
+    for index, mode in sorted(crossings):
+        low = states[index]
+        if best is not None and 0.5 * low.density * low.velocity**2 >= best.dynamic_pressure:
+            break
+        point = _bracket(tracker, low, states[index + 1], mode, relative_tolerance)
+        if best is None or point.dynamic_pressure < best.dynamic_pressure:
+            best = point
     return best
 
 
