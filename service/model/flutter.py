@@ -22,9 +22,22 @@ where ``lam_pred`` extrapolates the branch linearly from its previous step, ``sc
 the branch's own magnitude (with a floor, so rigid-body roots near zero stay comparable)
 and ``MAC = |phi^H psi|^2 / (|phi|^2 |psi|^2)``. The assignment is one linear sum
 assignment (``scipy.optimize.linear_sum_assignment``) over all branches at once, so no
-root is ever dropped or given to two branches. When a branch's assigned root is not
-clearly better than its second-best candidate the step is halved (recursively, a bounded
-number of times): fine steps make continuity unambiguous except at exact coalescence.
+root is ever dropped or given to two branches (when each branch's cheapest candidate is
+its own and strictly cheapest, that is the one optimum, taken without the solver). When
+a branch's assigned root is not clearly better than its second-best candidate the step is
+halved (recursively, a bounded number of times): fine steps make continuity unambiguous
+except at exact coalescence.
+
+An eigenproblem that can solve many conditions at once has a ``batch(velocity, density)``
+method (:class:`StateSpaceEigenproblem`: one stacked ``np.linalg.eig``, each matrix's roots
+those it gives alone); the sweep's points are then solved together, and the steps through
+them confirmed together: a guessed assignment of every step (each point's candidates
+continued from the previous point's) gives every step's cost at once, and each step where
+the guess is the one optimal assignment and clear is the step taken one by one; from the
+first where it is not, that step is taken alone (the assignment solver, halving) and the
+rest confirmed again. The flutter crossings are located by one Brent search each, at the
+lowest grid interval first: a branch that crosses above a located point's interval is not
+searched.
 
 Candidates are the roots in the closed upper half plane (``Im lam >= 0``): one of each
 conjugate pair and every real root. The branches start from ``start_eigenvalues``, the
