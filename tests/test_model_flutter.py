@@ -202,17 +202,25 @@ def test_structural_eigenvalues_name_a_non_square_or_non_finite_matrix():
         structural_eigenvalues(np.eye(2), np.eye(2), np.full((2, 2), np.nan))
 
 
-def test_ambiguous_tracking_warns_once_per_owner_with_each_step_at_debug(caplog):
-    # Three undamped pairs (k_a, k_b) with antisymmetric coupling s: the roots of
-    # [[k_a, -q s], [q s, k_b]] coalesce exactly (defective, one shape) at q s = (k_b - k_a)/2,
-    # here q = 50, 100, 150 Pa, where no step halving can tell the two branches apart.
-    pairs = [(4.0, 9.0, 50.0), (16.0, 25.0, 100.0), (36.0, 49.0, 150.0)]
-    stiffness = np.diag([k for k_a, k_b, _ in pairs for k in (k_a, k_b)])
+#: Three undamped pairs (k_a, k_b) with antisymmetric coupling s: the roots of
+#: [[k_a, -q s], [q s, k_b]] coalesce exactly (defective, one shape) at q s = (k_b - k_a)/2,
+#: here q = 50, 100, 150 Pa, where no step halving can tell the two branches apart.
+PAIRS = [(4.0, 9.0, 50.0), (16.0, 25.0, 100.0), (36.0, 49.0, 150.0)]
+
+
+def coalescing_pairs_problem():
+    """The eigenproblem of :data:`PAIRS` (V = 1 m/s, b = 1 m) and its structural roots."""
+    stiffness = np.diag([k for k_a, k_b, _ in PAIRS for k in (k_a, k_b)])
     q0 = scipy.linalg.block_diag(*[np.array([[0.0, 1.0], [-1.0, 0.0]]) * (k_b - k_a) / (2 * q)
-                                   for k_a, k_b, q in pairs])
+                                   for k_a, k_b, q in PAIRS])
     mass, damping = np.eye(6), np.zeros((6, 6))
     eigenproblem = statespace_eigenproblem(mass, damping, stiffness, quasi_static(q0), 1.0)
-    start = structural_eigenvalues(mass, damping, stiffness)
+    return eigenproblem, structural_eigenvalues(mass, damping, stiffness)
+
+
+def test_ambiguous_tracking_warns_once_per_owner_with_each_step_at_debug(caplog):
+    pairs = PAIRS
+    eigenproblem, start = coalescing_pairs_problem()
     density = np.linspace(0.0, 400.0, 41)  # V = 1 m/s: q = density / 2
     warn_once = WarnOnce()  # a run's tracker's
     with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
@@ -264,17 +272,6 @@ def test_an_undamped_branch_that_loses_damping_at_once_flutters_at_zero(round_of
     assert (unstable.dynamic_pressure, unstable.density, unstable.mode) == (0.0, 0.0, 0)
     assert unstable.frequency == pytest.approx(1.0)
     assert trace_branches(eigenproblem(-1.0), np.ones(11), density, start).flutter is None
-
-
-def coalescing_pairs_problem():
-    """The three exactly coalescing pairs of the ambiguity test: tracking halves steps."""
-    pairs = [(4.0, 9.0, 50.0), (16.0, 25.0, 100.0), (36.0, 49.0, 150.0)]
-    stiffness = np.diag([k for k_a, k_b, _ in pairs for k in (k_a, k_b)])
-    q0 = scipy.linalg.block_diag(*[np.array([[0.0, 1.0], [-1.0, 0.0]]) * (k_b - k_a) / (2 * q)
-                                   for k_a, k_b, q in pairs])
-    mass, damping = np.eye(6), np.zeros((6, 6))
-    eigenproblem = statespace_eigenproblem(mass, damping, stiffness, quasi_static(q0), 1.0)
-    return eigenproblem, structural_eigenvalues(mass, damping, stiffness)
 
 
 def jones_problem():
