@@ -434,7 +434,10 @@ class _Sensitivity:
 
 
 def _flutter_root(eigenproblem, flutter) -> complex:
-    """The root of the flutter branch at the crossing: on the axis, at its frequency."""
+    """The root of the flutter branch at the crossing: on the axis, at its frequency (the
+    tracked one, when the flutter point has it)."""
+    if flutter.eigenvalue is not None:
+        return flutter.eigenvalue
     roots = eigenproblem(flutter.velocity, flutter.density)[0]
     return _nearest(roots, 1j * flutter.frequency)
 

@@ -130,6 +130,8 @@ class FlutterPoint:
     mode : int
         Index of the branch that goes unstable, in the order of ``start_eigenvalues``
         (structural mode order).
+    eigenvalue : complex or None
+        The branch's root at the crossing [1/s] (``None`` when not known).
     """
 
     dynamic_pressure: float
@@ -137,6 +139,7 @@ class FlutterPoint:
     density: float
     frequency: float
     mode: int
+    eigenvalue: complex | None = None
 
 
 @dataclass(frozen=True)
@@ -797,7 +800,7 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
             point = FlutterPoint(dynamic_pressure=0.0, velocity=float(states[0].velocity),
                                  density=0.0,
                                  frequency=float(abs(states[0].eigenvalue[mode].imag)),
-                                 mode=mode)
+                                 mode=mode, eigenvalue=complex(states[0].eigenvalue[mode]))
             if best is None or point.dynamic_pressure < best.dynamic_pressure:
                 best = point
             continue
@@ -872,5 +875,6 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
         density=float(density),
         frequency=float(abs(state.eigenvalue[mode].imag)),
         mode=mode,
+        eigenvalue=complex(state.eigenvalue[mode]),
     )
 
