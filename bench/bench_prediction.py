@@ -15,8 +15,9 @@ the run tracked in a second sweep), in its own process, alternating with this tr
 figure the best of :data:`REPEATS` timings of the process's CPU time (one BLAS thread: the
 machine is shared). Both trees' predictions are compared (largest relative difference of
 the flutter point, the damping ratios and frequencies of the grid, the modes at the run),
-and ``bench_service.decision_cpu`` (the tracker's CPU time up to its decision) is given for
-seeds 0, 1, 2 from both.
+and ``bench_service.decision_cpu`` (the tracker's CPU time up to its decision: the
+predictions, the lag-root estimates, the identification) is given for seeds 0, 1, 2 from
+both, the best of 3 in each process.
 """
 
 from __future__ import annotations
@@ -94,7 +95,8 @@ def _measure() -> None:
             frequency=prediction.frequency.tolist(),
             current=(prediction.current_damping_ratio.tolist()
                      + prediction.current_frequency.tolist()))
-    figures["decision"] = [decision_cpu(seed) for seed in (0, 1, 2)]
+    figures["decision"] = [min((decision_cpu(seed) for _ in range(3)), key=lambda r: r[1])
+                           for seed in (0, 1, 2)]
     print(json.dumps(figures))
 
 
