@@ -384,9 +384,11 @@ def trace_branches(
         np.concatenate([[0.0], lead_in, density[1:]]),
     )
     states = [tracker.initial(velocity[0], lead_in, start,
-                              candidates.part(0, 1 + len(lead_in)))]
+                              None if candidates is None
+                              else candidates.part(0, 1 + len(lead_in)))]
     states += tracker.advance_all(states[0], velocity[1:], density[1:],
-                                  candidates.part(1 + len(lead_in), len(candidates)))
+                                  None if candidates is None
+                                  else candidates.part(1 + len(lead_in), len(candidates)))
     eigenvalue = np.array([state.eigenvalue for state in states])
     frequency, damping_ratio = modal_properties(eigenvalue)
     flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
@@ -456,19 +458,6 @@ class _Candidates:
     shapes: np.ndarray  # (n_points, n_dof, width) complex
     counts: np.ndarray  # (n_points,) candidates of each point
 
-    @classmethod
-    def of(cls, solutions: list[tuple[np.ndarray, np.ndarray]]) -> _Candidates:
-        """From one :meth:`_Tracker.solve` per point."""
-        counts = np.array([len(roots) for roots, _ in solutions], dtype=int)
-        width = int(np.max(counts, initial=0))
-        n_dof = solutions[0][1].shape[0] if solutions else 0
-        eigenvalues = np.zeros((len(solutions), width), dtype=complex)
-        shapes = np.zeros((len(solutions), n_dof, width), dtype=complex)
-        for index, (roots, unit_shapes) in enumerate(solutions):
-            eigenvalues[index, : len(roots)] = roots
-            shapes[index, :, : len(roots)] = unit_shapes
-        return cls(eigenvalues, shapes, counts)
-
     def __len__(self) -> int:
         return len(self.counts)
 
@@ -515,14 +504,13 @@ class _Tracker:
             )
         return self._candidates(eigenvalues, unit_columns(shapes), velocity, density)
 
-    def solve_all(self, velocity: np.ndarray, density: np.ndarray) -> _Candidates:
-        """:meth:`solve` of each condition, shapes (n_points,): in one call of the
-        eigenproblem's ``batch`` when it has one (an eigenproblem with a state, like p-k's
-        warm start, has none and is solved in order)."""
+    def solve_all(self, velocity: np.ndarray, density: np.ndarray) -> _Candidates | None:
+        """:meth:`solve` of each condition, shapes (n_points,), in one call of the
+        eigenproblem's ``batch``; None when it has none (an eigenproblem with a state, like
+        p-k's warm start: its conditions are solved one at a time, in the order tracked)."""
         batch = getattr(self.eigenproblem, "batch", None)
         if batch is None:
-            return _Candidates.of([self.solve(v, rho)
-                                   for v, rho in zip(velocity, density, strict=True)])
+            return None
         eigenvalues, shapes = batch(velocity, density)
         candidate = eigenvalues.imag >= 0
         counts = np.count_nonzero(candidate, axis=1)
@@ -550,34 +538,41 @@ class _Tracker:
         return eigenvalues[candidate], unit_shapes[:, candidate]
 
     def initial(self, velocity: float, lead_in: np.ndarray, start: np.ndarray,
-                candidates: _Candidates) -> _BranchState:
+                candidates: _Candidates | None) -> _BranchState:
         """Branches at the first sweep point, tracked from dynamic pressure 0 when needed.
 
         ``lead_in`` are the densities from 0 (excluded) to the first point's (included),
-        empty when it has none; ``candidates`` the :meth:`solve` of density 0 and of each.
+        empty when it has none; ``candidates`` the :meth:`solve` of density 0 and of each
+        (None: solved here).
         """
         from scipy.optimize import linear_sum_assignment  # here: --help need not load it
 
-        eigenvalues, shapes = candidates.point(0)
+        eigenvalues, shapes = (self.solve(velocity, 0.0) if candidates is None
+                               else candidates.point(0))
         scale = branch_scales(start)
         distance = np.abs(eigenvalues[None, :] - start[:, None]) / scale[:, None]
         _, columns = linear_sum_assignment(distance)
         state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
                              np.zeros(self.n_modes, dtype=complex))
         tracked = self.advance_all(state, np.full(len(lead_in), velocity), lead_in,
-                                   candidates.part(1, len(candidates)))
+                                   None if candidates is None
+                                   else candidates.part(1, len(candidates)))
         return tracked[-1] if tracked else state
 
     def advance_all(self, state: _BranchState, velocity: np.ndarray, density: np.ndarray,
-                    candidates: _Candidates) -> list[_BranchState]:
+                    candidates: _Candidates | None) -> list[_BranchState]:
         """:meth:`advance` from ``state`` through each condition in turn, ``candidates``
-        their :meth:`solve`: the states, one per condition.
+        their :meth:`solve` (None: each solved when reached): the states, one per condition.
 
         The steps that :func:`_verified_steps` confirms at once are taken together; the
         first one it does not (an ambiguous step, one the solver must assign, a wrong
         guess) by :meth:`advance`, and the rest again at once, as long as that confirms any.
         """
         states: list[_BranchState] = []
+        if candidates is None:
+            for v, rho in zip(velocity, density, strict=True):
+                states.append(self.advance(states[-1] if states else state, v, rho))
+            return states
         vectorized = True
         while len(states) < len(velocity):
             done = len(states)
