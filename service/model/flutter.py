@@ -564,7 +564,7 @@ class _Tracker:
         """:meth:`advance` from ``state`` through each condition in turn, ``candidates``
         their :meth:`solve` (None: each solved when reached): the states, one per condition.
 
-        The steps that :func:`_verified_steps` confirms at once are taken together; the
+        The steps that :meth:`_verified_steps` confirms at once are taken together; the
         first one it does not (an ambiguous step, one the solver must assign, a wrong
         guess) by :meth:`advance`, and the rest again at once, as long as that confirms any.
         """
