@@ -52,7 +52,7 @@ from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.flutter import WarnOnce, structural_eigenvalues, trace_branches
 from flutterscope.model.statespace import modal_properties
 from flutterscope.validation import validate_number
-from scipy.stats import t as student
+from scipy.special import stdtrit
 
 logger = logging.getLogger(__name__)
 
@@ -280,7 +280,8 @@ def predict(
     if uncertainty:
         rls = model.rls_
         degrees_of_freedom = rls.effective_samples_ - rls.n_parameters
-        quantile = float(student.ppf(0.5 + 0.5 * confidence, degrees_of_freedom))
+        # Student's t quantile: scipy.stats.t.ppf is this function behind ~0.2 ms of checks.
+        quantile = float(stdtrit(degrees_of_freedom, 0.5 + 0.5 * confidence))
         inflation = serial_correlation_inflation(model)
         fields.update(quantile=quantile)
         if damping_intervals or flutter is not None:
