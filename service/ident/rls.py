@@ -46,8 +46,17 @@ from scipy.linalg.blas import ddot as _ddot
 from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dger as _dger
 from scipy.linalg.blas import dscal as _dscal
+from scipy.linalg.lapack import dgeqrf as _dgeqrf
+from scipy.linalg.lapack import dgeqrf_lwork as _dgeqrf_lwork
+from scipy.linalg import solve_triangular as _solve_triangular
 
 logger = logging.getLogger(__name__)
+
+#: Rows of one QR of :class:`BlockRecursiveLeastSquares`. Fewer than OpenBLAS's threshold
+#: for a multithreaded ``dgeqrf``: at 24 + 4 columns, 128-256 rows took 0.36-0.45 us a row,
+#: 300 rows 2.0 and 400 rows 15 (threads contending on a loaded 2-core machine; 0.43-0.49
+#: with one thread).
+BLOCK_ROWS = 128
 
 
 class SharedRegressorFit:
@@ -91,6 +100,15 @@ class SharedRegressorFit:
 
     def update_many(self, regressors: np.ndarray, targets: np.ndarray) -> SharedRegressorFit:
         """``update`` for each row in order: shapes (n, n_parameters) and (n, n_outputs)."""
+        regressors, targets = self._checked_rows(regressors, targets)
+        for regressor, target in zip(regressors, targets, strict=True):
+            self.update(regressor, target)
+        return self
+
+    def _checked_rows(self, regressors: np.ndarray,
+                      targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``regressors`` and ``targets`` as float arrays, raising unless their shapes are
+        (n, n_parameters) and (n, n_outputs)."""
         regressors = np.asarray(regressors, dtype=float)
         targets = np.asarray(targets, dtype=float)
         expected = (regressors.shape[0], self.n_outputs)
@@ -100,9 +118,7 @@ class SharedRegressorFit:
             )
         if targets.shape != expected:
             raise ValueError(f"targets: expected shape {expected}; found {targets.shape}")
-        for regressor, target in zip(regressors, targets, strict=True):
-            self.update(regressor, target)
-        return self
+        return regressors, targets
 
     @property
     def covariance_(self) -> np.ndarray:
@@ -270,6 +286,184 @@ class RecursiveLeastSquares(SharedRegressorFit):
         """``P^-1 = Phi W Phi^T + diag(lambda^n delta)``, shape (n_parameters, n_parameters)."""
         inverse_root = np.linalg.inv(self.sqrt_covariance_)
         return inverse_root.T @ inverse_root
+
+
+class BlockRecursiveLeastSquares(SharedRegressorFit):
+    """Shared-regressor RLS in square-root information form, one QR per block of rows.
+
+    The same cost and estimate as :class:`RecursiveLeastSquares` (module docstring), kept as
+    the upper triangular factor ``R`` of the weighted, prior-augmented ``[Phi Y]``:
+    ``R^T R = [Phi Y]^T W [Phi Y] + diag(lambda^n delta, 0)``, so that with
+    ``R = [[R11, R12], [0, R22]]`` (blocks of n_parameters and n_outputs)::
+
+        P = (R11^T R11)^-1,   Theta^T = R11^-1 R12,   J = R22^T R22
+
+    (Bierman 1977, ch. V, the square-root information filter). The rows are taken into
+    blocks of ``block_rows`` counted from the first row since ``reset``; each complete block
+    is one LAPACK call, the QR of ``R`` stacked on the block's rows
+    ``qr([lambda^(B/2) R; diag(lambda^((B-1-i)/2)) [phi_i y_i]])``, whose triangle is the new
+    ``R``. A block still incomplete is held; what is read (coefficients, covariance, cost,
+    information) comes from ``R`` and the held rows by the same QR, without changing the
+    factor. So the partition into blocks is a function of the row count alone: feeding the
+    same rows in any chunks, and reading results at any points, gives the same numbers bit
+    for bit. The factor is orthogonally transformed, never inverted or squared, so ``P`` is
+    symmetric positive definite by construction.
+
+    Parameters
+    ----------
+    n_parameters, n_outputs, forgetting_factor, prior_information
+        As for :class:`RecursiveLeastSquares`.
+    block_rows : int, default BLOCK_ROWS
+        ``B``, the rows of one QR.
+
+    Attributes
+    ----------
+    coefficients_, sqrt_covariance_, residual_cost_, n_samples_seen_, effective_samples_
+        As for :class:`RecursiveLeastSquares` (``sqrt_covariance_`` is ``R11^-1``, another
+        square root of the same ``P`` than Potter's).
+    """
+
+    def __init__(
+        self,
+        *,
+        n_parameters: int,
+        n_outputs: int,
+        forgetting_factor: float = 1.0,
+        prior_information: float = 1e-8,
+        block_rows: int = BLOCK_ROWS,
+    ) -> None:
+        self.block_rows = validate_count(block_rows, f"{type(self).__name__}.block_rows")
+        super().__init__(n_parameters=n_parameters, n_outputs=n_outputs,
+                         forgetting_factor=forgetting_factor,
+                         prior_information=prior_information)
+
+    def reset(self) -> BlockRecursiveLeastSquares:
+        """Forget every sample: back to the prior."""
+        n, width = self.n_parameters, self.n_parameters + self.n_outputs
+        # One Fortran-ordered stack [R; rows of the block], QR'd in place (dgeqrf needs
+        # Fortran order to avoid a copy).
+        self._stack = np.zeros((width + self.block_rows, width), order="F")
+        self._stack[:n, :n] = np.diag(np.sqrt(self.prior_information))
+        self._held = 0  # rows of the incomplete block, below R in the stack
+        self._workspace = int(_dgeqrf_lwork(width + self.block_rows, width)[0])
+        self.n_samples_seen_ = 0
+        self._read: dict[str, np.ndarray] = {}  # what was read since the last update
+        return self
+
+    def update(self, regressor: np.ndarray, target: np.ndarray) -> BlockRecursiveLeastSquares:
+        """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,)."""
+        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
+            raise ValueError(
+                f"BlockRecursiveLeastSquares.update: expected a regressor of "
+                f"{self.n_parameters} values and a target of {self.n_outputs}; found "
+                f"{len(regressor)} and {len(target)}"
+            )
+        return self._take(np.reshape(regressor, (1, -1)), np.reshape(target, (1, -1)))
+
+    def update_many(self, regressors: np.ndarray,
+                    targets: np.ndarray) -> BlockRecursiveLeastSquares:
+        """The rows in order, shapes (n, n_parameters) and (n, n_outputs): the same numbers
+        as ``update`` of each."""
+        return self._take(*self._checked_rows(regressors, targets))
+
+    def _take(self, regressors: np.ndarray, targets: np.ndarray) -> BlockRecursiveLeastSquares:
+        n, width, stack = self.n_parameters, self.n_parameters + self.n_outputs, self._stack
+        taken, count = 0, len(regressors)
+        while taken < count:
+            rows = min(self.block_rows - self._held, count - taken)
+            into = slice(width + self._held, width + self._held + rows)
+            stack[into, :n] = regressors[taken : taken + rows]
+            stack[into, n:] = targets[taken : taken + rows]
+            self._held += rows
+            taken += rows
+            if self._held == self.block_rows:
+                self._absorb(stack)
+                stack[:width] = np.triu(stack[:width])  # (below: Householder vectors)
+                self._held = 0
+        self.n_samples_seen_ += count
+        self._read = {}
+        return self
+
+    def _absorb(self, stack: np.ndarray) -> None:
+        """QR of ``stack`` ``[R; held rows]`` in place: its upper triangle becomes ``R``
+        with the rows taken in (their weights applied first)."""
+        width, lam = self.n_parameters + self.n_outputs, self.forgetting_factor
+        if lam != 1.0:  # (the common case lam = 1 skips the weights)
+            held = len(stack) - width
+            stack[:width] *= lam ** (0.5 * held)
+            stack[width:] *= (lam ** (0.5 * np.arange(held - 1, -1, -1.0)))[:, None]
+        # (dgeqrf a, lwork, overwrite_a: in place)
+        _, _, _, info = _dgeqrf(stack, self._workspace, 1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dgeqrf: expected info 0; found {info}")
+
+    def _factor(self) -> np.ndarray:
+        """``R`` with the held rows taken in, shape (width, width), upper triangular; the
+        stored factor unchanged."""
+        if "factor" not in self._read:
+            width = self.n_parameters + self.n_outputs
+            if self._held == 0:
+                factor = self._stack[:width].copy()
+            else:
+                stack = np.array(self._stack[: width + self._held], order="F")
+                self._absorb(stack)
+                factor = np.triu(stack[:width])
+            self._read["factor"] = factor
+        return self._read["factor"]
+
+    def _read_only(self, name: str, compute) -> np.ndarray:
+        if name not in self._read:
+            value = compute()
+            value.flags.writeable = False
+            self._read[name] = value
+        return self._read[name]
+
+    @property
+    def coefficients_(self) -> np.ndarray:
+        """``Theta = (R11^-1 R12)^T``, shape (n_outputs, n_parameters) (read-only)."""
+        n = self.n_parameters
+
+        def solve() -> np.ndarray:
+            factor = self._factor()
+            return _solve_triangular(factor[:n, :n], factor[:n, n:], check_finite=False).T
+
+        return self._read_only("coefficients", solve)
+
+    @property
+    def sqrt_covariance_(self) -> np.ndarray:
+        """``S = R11^-1``, shape (n_parameters, n_parameters), ``covariance_ = S S^T``
+        (upper triangular, read-only)."""
+        n = self.n_parameters
+        return self._read_only("sqrt_covariance", lambda: _solve_triangular(
+            self._factor()[:n, :n], np.eye(n), check_finite=False))
+
+    @property
+    def residual_cost_(self) -> np.ndarray:
+        """``J = R22^T R22``, shape (n_outputs, n_outputs) (read-only)."""
+        n = self.n_parameters
+        return self._read_only("residual_cost", lambda: (
+            self._factor()[n:, n:].T @ self._factor()[n:, n:]))
+
+    @property
+    def effective_samples_(self) -> float:
+        """``sum_k lambda^(n-k)``; equals ``n_samples_seen_`` when ``lambda = 1``."""
+        lam, count = self.forgetting_factor, self.n_samples_seen_
+        return float(count) if lam == 1.0 else (1.0 - lam**count) / (1.0 - lam)
+
+    @property
+    def information_diagonal_(self) -> np.ndarray:
+        """``diag(Phi W Phi^T)`` without the prior, shape (n_parameters,): excitation per
+        regressor (0 for a regressor that was always zero: its column of ``R`` keeps the
+        prior alone)."""
+        root = self._factor()[: self.n_parameters, : self.n_parameters]
+        return np.einsum("ij,ij->j", root, root) - self.prior_weight_
+
+    @property
+    def information_(self) -> np.ndarray:
+        """``P^-1 = R11^T R11``, shape (n_parameters, n_parameters), the prior included."""
+        root = self._factor()[: self.n_parameters, : self.n_parameters]
+        return root.T @ root
+
 
 def batch_least_squares(
     regressors: np.ndarray,
