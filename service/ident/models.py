@@ -44,7 +44,7 @@ from flutterscope.ident.lags import (
 )
 from flutterscope.ident.prefilter import StreamingLowPass
 from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
-from flutterscope.ident.rls import RecursiveLeastSquares, SharedRegressorFit
+from flutterscope.ident.rls import BlockRecursiveLeastSquares, SharedRegressorFit
 from flutterscope.ident.sensitivity import (
     RootDerivatives,
     fir_root_derivatives,
@@ -108,7 +108,7 @@ class _RegressionEstimator:
             self._prefilter = self._new_prefilter()
             self._decimation = max(1, int(np.pi / condition.dt / float(self.prefilter_cutoff)))
         self._rows_built = 0
-        self.rls_: RecursiveLeastSquares | None = None
+        self.rls_: SharedRegressorFit | None = None
         self._warm_up: list[tuple[np.ndarray, np.ndarray]] = []
         self.forced_: bool | None = None
         self.__dict__.pop("identifiability_", None)
@@ -122,15 +122,22 @@ class _RegressionEstimator:
         """
         if samples.forced is not None:
             self.forced_ = bool(self.forced_) or samples.forced
-        for row in self._rows(samples):
-            self._rows_built += 1
-            if (self._rows_built - 1) % self._decimation:
-                continue  # prefiltered rows: every D-th keeps the residuals near white
-            if self.rls_ is None:
-                self._warm_up.append(row)
-                self._start_when_warm()
-            else:
-                self.rls_.update(*row)
+        regressors, targets = self._rows(samples)
+        built, self._rows_built = self._rows_built, self._rows_built + len(regressors)
+        if self._decimation > 1:  # prefiltered rows: every D-th keeps the residuals near white
+            kept = (built + np.arange(len(regressors))) % self._decimation == 0
+            regressors, targets = regressors[kept], targets[kept]
+        taken = 0
+        while self.rls_ is None and taken < len(regressors):
+            self._warm_up.append((regressors[taken], targets[taken]))
+            taken += 1
+            self._start_when_warm()
+        if taken < len(regressors):
+            if regressors.shape[1] != self.regressor_.n_parameters:
+                # the start dropped columns (MimoModel's displacement lags): the rows built
+                # before it are in the full layout, of which the kept columns are the rows
+                regressors = regressors[:, self.regressor_.kept]
+            self.rls_.update_many(regressors[taken:], targets[taken:])
         self.__dict__.pop("identifiability_", None)
         return self
 
@@ -140,8 +147,7 @@ class _RegressionEstimator:
         After a late join or a gap the filters start from rest, not from the run's state;
         settling them on the first samples keeps that start-up error out of the fit.
         """
-        for _ in self._rows(samples):
-            pass
+        self._rows(samples)
         return self
 
     def _check_samples(self, samples: Samples) -> None:
@@ -155,16 +161,16 @@ class _RegressionEstimator:
                 "use_acceleration=True regresses on q''); found None"
             )
 
-    def _rows(self, samples: Samples):
-        """The regression rows of ``samples``: ``(regressor, output)`` pairs, once filtered."""
+    def _rows(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
+        """The regression rows of ``samples``, once filtered: regressors (n_rows,
+        n_parameters) and outputs (n_rows, n_modes)."""
         self._check_samples(samples)
         if self._prefilter is not None:
             signals = _low_passed(samples, self._prefilter)
         else:
             qddot = samples.qddot if samples.qddot is not None else samples.q  # unused if absent
             signals = (samples.q, samples.qdot, qddot, samples.force)
-        rows = map(self.regressor_.push, *signals)
-        return (row for row in rows if row is not None)
+        return self.regressor_.push_many(*signals)
 
     def _new_prefilter(self) -> StreamingLowPass:
         """The common low-pass of every channel, from rest, for this run's step."""
@@ -186,13 +192,13 @@ class _RegressionEstimator:
         if energy.max() == 0.0:
             return  # still at rest: nothing sets a scale yet
         self.rls_ = self._new_fit(self.relative_prior * np.maximum(energy, 1e-6 * energy.max()))
-        for row in self._warm_up:
-            self.rls_.update(*row)
+        self.rls_.update_many(regressors, np.array([row[1] for row in self._warm_up]))
         self._warm_up = []
 
     def _new_fit(self, prior_information: np.ndarray) -> SharedRegressorFit:
-        """The recursive fit of the rows, from ``prior_information`` (n_parameters,)."""
-        return RecursiveLeastSquares(
+        """The recursive fit of the rows, from ``prior_information`` (n_parameters,): least
+        squares by blocks of rows (one QR each), fixed by the row count since the start."""
+        return BlockRecursiveLeastSquares(
             n_parameters=self.regressor_.n_parameters,
             n_outputs=self.regressor_.n_modes,
             forgetting_factor=self.forgetting_factor,
@@ -395,7 +401,7 @@ class RationalModel(ForceModel):
     coefficients_ : ndarray, shape (n_modes, n_modes (2 + use_acceleration + n_lags))
     roger_coefficients_ : ndarray, shape (3 + n_lags, n_modes, n_modes)
         ``A0, A1, A2, A3, ...`` [-].
-    rls_ : RecursiveLeastSquares or RecursiveInstrumentalVariables
+    rls_ : BlockRecursiveLeastSquares or RecursiveInstrumentalVariables
         The recursive fit of the coefficients (``regression``).
     identifiable_ : bool
     reason_ : str

@@ -1,8 +1,9 @@
-"""Streaming regressor builders: one sample in, one ``(regressor, target)`` row out.
+"""Streaming regressor builders: samples in, ``(regressor, target)`` rows out.
 
-The online estimator pushes each sample as it arrives; the batch path
-(:func:`build_regressors`) loops the very same ``push``, so both give identical numbers.
-Each builder holds the only state the regression needs (histories, lag filters).
+The online estimator pushes each block of samples as it arrives (``push_many``; ``push``
+for one sample); the batch path (:func:`build_regressors`) pushes the whole batch. Each
+builder holds the only state the regression needs (histories, lag filters) and carries
+it exactly from block to block, so any split of the samples gives the same rows bit for bit.
 
 Models (docs/method.md §5, the paper's eqs. 1-16):
 
@@ -22,8 +23,24 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+import scipy.signal
 
 Row = tuple[np.ndarray, np.ndarray]
+
+
+class _RowBuilder:
+    """``push`` of one sample through a builder's ``push_many`` (internal base)."""
+
+    n_modes: int
+
+    def push_many(self, q, qdot, qddot, force) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def push(self, q, qdot, qddot, force) -> Row | None:
+        """One sample's ``(regressor, target)``, None while it only fills a history."""
+        regressors, targets = self.push_many(*(None if signal is None else np.reshape(
+            signal, (1, self.n_modes)) for signal in (q, qdot, qddot, force)))
+        return (regressors[0], targets[0]) if len(regressors) else None
 
 
 def first_order_hold_weights(rate: float, dt: float) -> tuple[float, float, float]:
@@ -84,7 +101,7 @@ def cubic_hold_weights(rate: float, dt: float) -> tuple[float, float, float, flo
     )
 
 
-class RationalRegressor:
+class RationalRegressor(_RowBuilder):
     """Regressor ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n]`` and target ``f / q1``.
 
     The lag states start at zero with the first sample, i.e. the run is assumed to start
@@ -128,32 +145,17 @@ class RationalRegressor:
             (cubic_hold_weights, [1, 3], [2, 4]) if use_acceleration
             else (first_order_hold_weights, [1], [2])
         )
-        n_lags, n_held = len(self.lags), len(now)
         weights = np.array([hold(beta / time_scale, dt) for beta in self.lags]).reshape(
-            n_lags, 1 + 2 * n_held
+            len(self.lags), 1 + 2 * len(now)
         )
-        n_blocks = 1 + n_held + n_lags
-        self.n_parameters = n_blocks * n_modes
-        # push() is one matrix product, blocks_(k+1) = step @ work, every row of both one
-        # signal over the modes: a handful of numpy calls per sample instead of ~15 (at
-        # these sizes the per-sample cost is call overhead, not arithmetic). The regressor
-        # blocks are [q; (b/V) q'; ((b/V)^2 q''); y_1 .. y_n] and
-        #   work = [blocks_k; q_(k+1); held_(k+1)],  held = q' (and q'' with the cubic hold),
-        #   y_(k+1) = e^(-a dt) y_k + w0 q'_k + w1 q'_(k+1) [+ v0 q''_k + v1 q''_(k+1)],
-        # with q'_k, q''_k read from blocks_k, hence w0, v0 divided by b/V, (b/V)^2.
-        self._q_row = n_blocks
-        lag_blocks = slice(1 + n_held, n_blocks)
-        scales = time_scale ** np.arange(1.0, n_held + 1)  # b/V, (b/V)^2
-        step = np.zeros((n_blocks, n_blocks + 1 + n_held))
-        step[0, n_blocks] = 1.0
-        step[1 : 1 + n_held, n_blocks + 1 :] = np.diag(scales)
-        step[lag_blocks, lag_blocks] = np.diag(weights[:, 0])
-        step[lag_blocks, 1 : 1 + n_held] = weights[:, now] / scales
-        step[lag_blocks, n_blocks + 1 :] = weights[:, following]
-        self._step = step
-        # The first sample only starts the lag states (at rest: zero).
-        self._first_step = step.copy()
-        self._first_step[lag_blocks] = 0.0
+        # y_(j,k) = decay_j y_(j,k-1) + sum over the held signals h (q', and q'' with the
+        # cubic hold) of now_j h_(k-1) + next_j h_k: a first-order recursion per lag, run
+        # over a whole block by one lfilter call with its state carried from block to block.
+        self._decay = weights[:, 0]
+        self._weights_now = weights[:, now]
+        self._weights_next = weights[:, following]
+        self._scales = time_scale ** np.arange(1.0, len(now) + 1)  # b/V, (b/V)^2
+        self.n_parameters = (1 + len(now) + len(self.lags)) * n_modes
         self.reset()
 
     @property
@@ -163,19 +165,47 @@ class RationalRegressor:
         return [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
 
     def reset(self) -> None:
-        self._work = np.zeros((self._step.shape[1], self.n_modes))
-        self._propagator = self._first_step
+        self._previous_held: np.ndarray | None = None  # q' (and q'') of the last sample
+        # lfilter's state of each lag's recursion, shape (n_lags, 1, n_modes)
+        self._lag_filter_state = np.zeros((len(self.lags), 1, self.n_modes))
 
-    def push(self, q, qdot, qddot, force) -> Row:
-        work, q_row = self._work, self._q_row
-        work[q_row] = q
-        work[q_row + 1] = qdot
-        if self.use_acceleration:
-            work[q_row + 2] = qddot
-        blocks = self._propagator @ work
-        self._propagator = self._step
-        work[:q_row] = blocks  # the next sample's blocks_k
-        return blocks.ravel(), force * self.inverse_dynamic_pressure
+    def push_many(self, q, qdot, qddot, force) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of samples in time order, each signal shape (n_samples, n_modes)
+        (``qddot`` unused without the acceleration block).
+
+        Returns
+        -------
+        regressors : ndarray, shape (n_samples, n_parameters)
+        targets : ndarray, shape (n_samples, n_modes)
+
+        Feeding the samples in any chunks gives the same rows bit for bit: the lag
+        recursions carry their exact state (lfilter's) across chunks.
+        """
+        n_samples, n_modes = np.shape(q)
+        held = np.stack([qdot, qddot] if self.use_acceleration else [qdot], axis=1)
+        regressors = np.empty((n_samples, self.n_parameters))
+        blocks = regressors.reshape(n_samples, -1, n_modes)
+        blocks[:, 0] = q
+        n_held = held.shape[1]
+        blocks[:, 1 : 1 + n_held] = self._scales[:, None] * held
+        if n_samples:
+            first = self._previous_held is None
+            before = np.concatenate([held[:1] if first else self._previous_held[None],
+                                     held[:-1]])
+            # drive[k, j] = sum_h now_(j,h) h_(k-1) + next_(j,h) h_k, shape (n, n_lags,
+            # n_modes), by elementwise products and sums in a fixed order (a function of
+            # each sample alone, whatever the chunk's length)
+            drive = np.zeros((n_samples, len(self._decay), n_modes))
+            for h in range(n_held):
+                drive += self._weights_now[:, h, None] * before[:, None, h]
+                drive += self._weights_next[:, h, None] * held[:, None, h]
+            if first:
+                drive[0] = 0.0  # the first sample starts the lag states at rest
+            for j, decay in enumerate(self._decay):
+                blocks[:, 1 + n_held + j], self._lag_filter_state[j] = scipy.signal.lfilter(
+                    [1.0], [1.0, -decay], drive[:, j], axis=0, zi=self._lag_filter_state[j])
+            self._previous_held = held[-1].copy()
+        return regressors, force * self.inverse_dynamic_pressure
 
     def roger_coefficients(self, coefficients: np.ndarray) -> np.ndarray:
         """``Theta`` (n_modes, n_parameters) as Roger's ``A0, A1, A2, A3, ...``.
@@ -204,7 +234,7 @@ class RationalRegressor:
         return np.moveaxis(blocks, -3, -2).reshape(*blocks.shape[:-3], self.n_modes, -1)
 
 
-class FirRegressor:
+class FirRegressor(_RowBuilder):
     """Decoupled MIMO regressor (eqs. 1-4) with optional autoregression on ``f`` (MIMO*).
 
     Row ``[q'_k .. q'_{k-N+1}, q_k .. q_{k-N+1}, f_{k-1}/q1 .. f_{k-Na}/q1]``, target
@@ -274,29 +304,36 @@ class FirRegressor:
         return full
 
     def reset(self) -> None:
-        # Newest first: _motion[0] = [q'_k, q_k]; _forces[0] = f_{k-1} / q1.
-        self._motion = np.zeros((self.order, 2, self.n_modes))
-        self._forces = np.zeros((self.autoregressive + 1, self.n_modes))
+        # The last N - 1 samples' [q', q] and the last Na targets f / q1, oldest first (zero
+        # before the run: those rows are not returned).
+        self._motion = np.zeros((self.order - 1, 2, self.n_modes))
+        self._forces = np.zeros((self.autoregressive, self.n_modes))
         self._filled = 0
 
-    def push(self, q, qdot, qddot, force) -> Row | None:
-        self._motion[1:] = self._motion[:-1]
-        self._motion[0, 0] = qdot
-        self._motion[0, 1] = q
-        target = force * self.inverse_dynamic_pressure
-        self._filled += 1
-        ready = self._filled >= max(self.order, self.autoregressive + 1)
-        row = None
-        if ready:
-            row = np.concatenate(
-                [self._motion.transpose(1, 0, 2).ravel(), self._forces[:-1].ravel()]
-            )[self.kept]
-        self._forces[1:] = self._forces[:-1]
-        self._forces[0] = target
-        return (row, target) if ready else None
+    def push_many(self, q, qdot, qddot, force) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of samples in time order, each signal shape (n_samples, n_modes)
+        (``qddot`` unused): regressors (n_rows, n_parameters) and targets (n_rows, n_modes),
+        without the first ``max(N, Na + 1) - 1`` samples of the run, which only fill the
+        history. Slices of the samples: any chunks give the same rows bit for bit."""
+        n_samples = len(q)
+        targets = force * self.inverse_dynamic_pressure
+        motion = np.concatenate([self._motion, np.stack([qdot, q], axis=1)])
+        forces = np.concatenate([self._forces, targets])
+        order, autoregressive = self.order, self.autoregressive
+        # sample k's [q'_(k-n), q_(k-n)] for n = 0 .. N-1, then f_(k-n) / q1, n = 1 .. Na
+        lagged = [motion[order - 1 - n : order - 1 - n + n_samples] for n in range(order)]
+        columns = [part[:, 0] for part in lagged] + [part[:, 1] for part in lagged] + [
+            forces[autoregressive - n : autoregressive - n + n_samples]
+            for n in range(1, autoregressive + 1)]
+        regressors = np.concatenate(columns, axis=1)[:, self.kept]
+        first = max(0, max(order, autoregressive + 1) - 1 - self._filled)
+        self._filled += n_samples
+        self._motion = motion[len(motion) - (order - 1):].copy()
+        self._forces = forces[len(forces) - autoregressive:].copy()
+        return regressors[first:], targets[first:]
 
 
-class CoupledRegressor:
+class CoupledRegressor(_RowBuilder):
     """Coupled MIMO regressor (eqs. 5-16): ``D1_{k+L}`` on ``[x_k; D1_k]``.
 
     With ``D1_k = x_{k+L} - x_k`` and ``D2 = A D0 + B D1``, the pushed sample ``x`` plays
@@ -321,17 +358,22 @@ class CoupledRegressor:
         return [f"{block}[{mode}]" for block in ("x", "D1") for mode in range(self.n_modes)]
 
     def reset(self) -> None:
-        self._history = np.zeros((2 * self.lag + 1, self.n_modes))  # newest first
+        self._history = np.zeros((2 * self.lag, self.n_modes))  # the last 2L x, oldest first
         self._filled = 0
 
-    def push(self, q, qdot, qddot, force) -> Row | None:
-        self._history[1:] = self._history[:-1]
-        self._history[0] = q
-        self._filled += 1
-        if self._filled <= 2 * self.lag:
-            return None
-        newest, middle, oldest = self._history[[0, self.lag, 2 * self.lag]]
-        return np.concatenate([oldest, middle - oldest]), newest - middle
+    def push_many(self, q, qdot, qddot, force) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of samples ``q`` (n_samples, n_modes) in time order (the others unused):
+        regressors (n_rows, 2 n_modes), targets (n_rows, n_modes), without the run's first
+        ``2 L`` samples, which only fill the history. Any chunks give the same rows."""
+        n_samples, lag = len(q), self.lag
+        history = np.concatenate([self._history, q])
+        newest, middle, oldest = (history[2 * lag - back : 2 * lag - back + n_samples]
+                                  for back in (0, lag, 2 * lag))
+        first = max(0, 2 * lag - self._filled)
+        self._filled += n_samples
+        self._history = history[n_samples:].copy()
+        return (np.concatenate([oldest, middle - oldest], axis=1)[first:],
+                (newest - middle)[first:])
 
 
 def build_regressors(builder, samples) -> tuple[np.ndarray, np.ndarray]:
@@ -343,14 +385,4 @@ def build_regressors(builder, samples) -> tuple[np.ndarray, np.ndarray]:
     targets : ndarray, shape (n_rows, n_modes)
     """
     builder.reset()
-    qddot = samples.qddot if samples.qddot is not None else np.zeros_like(samples.q)
-    rows = [
-        row
-        for row in map(builder.push, samples.q, samples.qdot, qddot, samples.force)
-        if row is not None
-    ]
-    if not rows:
-        n = builder.n_parameters
-        return np.zeros((0, n)), np.zeros((0, builder.n_modes))
-    regressors, targets = zip(*rows, strict=False)
-    return np.array(regressors), np.array(targets)
+    return builder.push_many(samples.q, samples.qdot, samples.qddot, samples.force)

@@ -41,6 +41,7 @@ from math import sqrt
 
 import numpy as np
 from flutterscope.validation import validate_count, validate_fraction
+from scipy.linalg import solve_triangular as _solve_triangular
 from scipy.linalg.blas import dcopy as _dcopy
 from scipy.linalg.blas import ddot as _ddot
 from scipy.linalg.blas import dgemv as _dgemv
@@ -48,7 +49,6 @@ from scipy.linalg.blas import dger as _dger
 from scipy.linalg.blas import dscal as _dscal
 from scipy.linalg.lapack import dgeqrf as _dgeqrf
 from scipy.linalg.lapack import dgeqrf_lwork as _dgeqrf_lwork
-from scipy.linalg import solve_triangular as _solve_triangular
 
 logger = logging.getLogger(__name__)
 
