@@ -1,5 +1,6 @@
 """Estimators on the exactly simulated Jones typical section (the acceptance data)."""
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -10,7 +11,12 @@ from flutterscope.ident.data import Samples
 from flutterscope.ident.identifiability import FREE_DECAY, UNDER_EXCITED
 from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
 from flutterscope.ident.prediction import predict
-from flutterscope.ident.regressors import cubic_hold_weights, first_order_hold_weights
+from flutterscope.ident.regressors import (
+    build_regressors,
+    cubic_hold_weights,
+    first_order_hold_weights,
+)
+from flutterscope.ident.rls import RecursiveLeastSquares, batch_least_squares
 from flutterscope.model.statespace import RationalAerodynamics
 
 from tests.reference_systems import (
@@ -130,6 +136,47 @@ def test_feeding_samples_one_by_one_gives_the_offline_replay_bit_for_bit(jones):
         np.testing.assert_array_equal(online.coefficients_, offline.coefficients_)
         np.testing.assert_array_equal(online.rls_.sqrt_covariance_,
                                       offline.rls_.sqrt_covariance_)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: RationalModel(lags=(0.05, 0.2, 0.6), estimate_lags=False),
+        lambda: RationalModel(lags=(0.05, 0.2, 0.6), estimate_lags=False,
+                              forgetting_factor=0.999),
+        lambda: RationalModel(lags=(0.05, 0.3), estimate_lags=False, use_acceleration=False),
+        lambda: MimoModel(order=4, autoregressive=2),
+        lambda: CoupledMimo(lag=2),
+    ],
+)
+def test_the_block_fit_equals_potter_per_sample_and_batch_least_squares(jones, make):
+    # The estimators take their rows into blocks (one QR of the information factor each);
+    # Potter's RLS fed the same rows one by one, and batch least squares (SVD) with the
+    # same ridge, are the references. Fed in chunks of uneven length, as the service does.
+    # With 1 % noise every model is identifiable (noise-free, the FIR models' lags are
+    # collinear: coefficients the ridge sets, to 1e-9 by either path, and not used).
+    samples = samples_of(add_noise(excited(jones, 2000, 21), 0.01, np.random.default_rng(21)),
+                         jones["dt"])
+    model = make().reset(jones["condition"])
+    for start in range(0, 2000, 173):
+        model.update(samples[start : start + 173])
+    assert model.identifiable_, model.reason_
+    rls = model.rls_
+    regressors, targets = build_regressors(copy.deepcopy(model.regressor_), samples)
+    potter = RecursiveLeastSquares(n_parameters=rls.n_parameters, n_outputs=rls.n_outputs,
+                                   forgetting_factor=rls.forgetting_factor,
+                                   prior_information=rls.prior_information)
+    for regressor, target in zip(regressors, targets, strict=True):
+        potter.update(regressor, target)
+    batch = batch_least_squares(regressors, targets, forgetting_factor=rls.forgetting_factor,
+                                ridge=rls.prior_information)
+    scale = np.max(np.abs(batch))
+    assert np.max(np.abs(model.coefficients_ - potter.coefficients_)) < 1e-10 * scale
+    assert np.max(np.abs(model.coefficients_ - batch)) < 1e-10 * scale
+    for name in ("residual_cost_", "covariance_"):
+        found, expected = getattr(rls, name), getattr(potter, name)
+        assert np.max(np.abs(found - expected)) < 1e-10 * np.max(np.abs(expected)), name
+    assert rls.n_samples_seen_ == potter.n_samples_seen_ == len(targets)
 
 
 @pytest.mark.parametrize(

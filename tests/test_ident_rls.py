@@ -1,5 +1,6 @@
-"""Recursive least squares in square-root form against batch least squares; the rational
-regressor's rows against the exact lag filter; the trusted Samples slice against validation."""
+"""Recursive least squares in square-root form (Potter's per sample, the information factor's
+per block) against batch least squares and each other; the rational regressor's rows against
+the exact lag filter; the trusted Samples slice against validation."""
 
 import copy
 
@@ -8,7 +9,11 @@ import pytest
 import scipy.integrate
 from flutterscope.ident.data import Samples
 from flutterscope.ident.regressors import RationalRegressor, build_regressors
-from flutterscope.ident.rls import RecursiveLeastSquares, batch_least_squares
+from flutterscope.ident.rls import (
+    BlockRecursiveLeastSquares,
+    RecursiveLeastSquares,
+    batch_least_squares,
+)
 
 from tests.reference_systems import correlated_regression, relative_error
 
@@ -31,6 +36,61 @@ def test_rls_equals_batch_least_squares_with_the_same_ridge(forgetting_factor):
     assert relative_error(rls.residual_cost_, cost) < 1e-8
     information = (regressors * weights[:, None]).T @ regressors + ridge_weight * np.eye(12)
     assert relative_error(rls.information_, information) < 1e-8
+
+
+@pytest.mark.parametrize("forgetting_factor", [1.0, 0.995])
+def test_block_update_equals_potter_and_batch_least_squares(forgetting_factor):
+    # The same rows through Potter's per-sample update, through the information factor's
+    # QR per block, and through batch least squares (SVD): all three agree to 1e-10 (the
+    # regression's condition number is ~1e5, so each is ~1e-11 from the exact solution).
+    regressors, targets = correlated_regression(3000, 12, 3, seed=9)
+    options = dict(n_parameters=12, n_outputs=3, forgetting_factor=forgetting_factor,
+                   prior_information=1e-10)
+    potter = RecursiveLeastSquares(**options).update_many(regressors, targets)
+    block = BlockRecursiveLeastSquares(**options, block_rows=50)
+    for row in range(len(targets)):  # one row at a time: full blocks and a held rest of 0
+        block.update(regressors[row], targets[row])
+    batch = batch_least_squares(regressors, targets, forgetting_factor=forgetting_factor,
+                                ridge=1e-10)
+    assert relative_error(block.coefficients_, batch) < 1e-10
+    assert relative_error(block.coefficients_, potter.coefficients_) < 1e-10
+    for name in ("residual_cost_", "information_", "covariance_", "information_diagonal_"):
+        assert relative_error(getattr(block, name), getattr(potter, name)) < 1e-10, name
+    assert block.effective_samples_ == pytest.approx(potter.effective_samples_, rel=1e-12)
+    assert block.n_samples_seen_ == potter.n_samples_seen_ == 3000
+
+
+def test_block_update_is_the_same_bit_for_bit_whatever_the_chunks_and_reads():
+    # The blocks are cut at row counts from the start, and reading takes the held rows in
+    # without changing the factor: chunks of any length, with reads between them, give the
+    # numbers of one update of every row.
+    regressors, targets = correlated_regression(1000, 6, 2, seed=10)
+    whole = BlockRecursiveLeastSquares(n_parameters=6, n_outputs=2).update_many(regressors,
+                                                                               targets)
+    chunked = BlockRecursiveLeastSquares(n_parameters=6, n_outputs=2)
+    rng = np.random.default_rng(11)
+    cuts = np.unique(rng.integers(1, 1000, 40))
+    for start, end in zip(np.r_[0, cuts], np.r_[cuts, 1000], strict=True):
+        chunked.update_many(regressors[start:end], targets[start:end])
+        _ = chunked.coefficients_, chunked.information_, chunked.residual_cost_
+    for name in ("coefficients_", "sqrt_covariance_", "residual_cost_", "information_"):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(whole, name))
+    held = BlockRecursiveLeastSquares(n_parameters=6, n_outputs=2).update_many(
+        regressors[:1000 - 37], targets[:1000 - 37])  # 963 rows: 7 full blocks and 67 held
+    assert relative_error(held.coefficients_, batch_least_squares(
+        regressors[:963], targets[:963], ridge=1e-8)) < 1e-10
+
+
+def test_block_update_says_a_regressor_never_excited_has_no_information():
+    regressors, targets = correlated_regression(300, 4, 1, seed=12)
+    regressors[:, 2] = 0.0
+    block = BlockRecursiveLeastSquares(n_parameters=4, n_outputs=1, block_rows=64)
+    block.update_many(regressors, targets)
+    assert block.information_diagonal_[2] == 0.0
+    assert np.all(block.information_diagonal_[[0, 1, 3]] > 0)
+    with pytest.raises(ValueError, match=r"BlockRecursiveLeastSquares.block_rows: expected an "
+                                         r"integer >= 1; found 0"):
+        BlockRecursiveLeastSquares(n_parameters=4, n_outputs=1, block_rows=0)
 
 
 def test_rls_with_negligible_prior_equals_plain_least_squares():
@@ -115,8 +175,9 @@ def test_update_rejects_a_regressor_or_target_of_the_wrong_length():
         rls.update(np.ones(3), np.ones(1))
 
 
-def test_learned_matrices_are_read_only_views_of_the_state():
-    rls = RecursiveLeastSquares(n_parameters=3, n_outputs=2).update(np.ones(3), np.ones(2))
+@pytest.mark.parametrize("fit", [RecursiveLeastSquares, BlockRecursiveLeastSquares])
+def test_learned_matrices_are_read_only(fit):
+    rls = fit(n_parameters=3, n_outputs=2).update(np.ones(3), np.ones(2))
     for matrix in (rls.coefficients_, rls.sqrt_covariance_):
         with pytest.raises(ValueError, match="read-only"):
             matrix[0, 0] = 1.0
@@ -194,10 +255,11 @@ def test_public_samples_construction_still_validates_every_field(fields, message
         Samples(**(values | fields))
 
 
-def test_a_deep_copy_continues_exactly_like_the_original():
+@pytest.mark.parametrize("fit", [RecursiveLeastSquares, BlockRecursiveLeastSquares])
+def test_a_deep_copy_continues_exactly_like_the_original(fit):
     # The update works on preallocated buffers in place: a copy must own its own.
     regressors, targets = correlated_regression(300, 6, 2, seed=7)
-    original = RecursiveLeastSquares(n_parameters=6, n_outputs=2)
+    original = fit(n_parameters=6, n_outputs=2)
     original.update_many(regressors[:100], targets[:100])
     twin = copy.deepcopy(original)
     original.update_many(regressors[100:], targets[100:])
