@@ -27,6 +27,11 @@ import scipy.signal
 
 Row = tuple[np.ndarray, np.ndarray]
 
+#: Chunks of at least this many samples run the lag recursions through one lfilter call
+#: per lag (~12 us each); shorter ones by a numpy loop over the samples (~2 us a sample).
+#: Both do the same two roundings per sample, so the rows do not depend on it.
+_LFILTER_FROM = 16
+
 
 class _RowBuilder:
     """``push`` of one sample through a builder's ``push_many`` (internal base)."""
@@ -165,9 +170,10 @@ class RationalRegressor(_RowBuilder):
         return [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
 
     def reset(self) -> None:
-        self._previous_held: np.ndarray | None = None  # q' (and q'') of the last sample
-        # lfilter's state of each lag's recursion, shape (n_lags, 1, n_modes)
-        self._lag_filter_state = np.zeros((len(self.lags), 1, self.n_modes))
+        self._previous_held: tuple[np.ndarray, ...] | None = None  # q' (q'') of the last sample
+        # Each lag recursion's state as lfilter keeps it, decay_j y_(j,k-1), shape (n_lags,
+        # n_modes): zero at rest.
+        self._lag_filter_state = np.zeros((len(self.lags), self.n_modes))
 
     def push_many(self, q, qdot, qddot, force) -> tuple[np.ndarray, np.ndarray]:
         """The rows of samples in time order, each signal shape (n_samples, n_modes)
@@ -179,32 +185,43 @@ class RationalRegressor(_RowBuilder):
         targets : ndarray, shape (n_samples, n_modes)
 
         Feeding the samples in any chunks gives the same rows bit for bit: the lag
-        recursions carry their exact state (lfilter's) across chunks.
+        recursions carry their exact state across chunks, and the short chunks' loop does
+        lfilter's two roundings per sample (``y = z + drive``, ``z = decay y``).
         """
-        n_samples, n_modes = np.shape(q)
-        held = np.stack([qdot, qddot] if self.use_acceleration else [qdot], axis=1)
+        n_samples = len(q)
+        held = (qdot, qddot) if self.use_acceleration else (qdot,)
         regressors = np.empty((n_samples, self.n_parameters))
-        blocks = regressors.reshape(n_samples, -1, n_modes)
+        blocks = regressors.reshape(n_samples, -1, self.n_modes)
         blocks[:, 0] = q
-        n_held = held.shape[1]
-        blocks[:, 1 : 1 + n_held] = self._scales[:, None] * held
-        if n_samples:
-            first = self._previous_held is None
-            before = np.concatenate([held[:1] if first else self._previous_held[None],
-                                     held[:-1]])
-            # drive[k, j] = sum_h now_(j,h) h_(k-1) + next_(j,h) h_k, shape (n, n_lags,
-            # n_modes), by elementwise products and sums in a fixed order (a function of
-            # each sample alone, whatever the chunk's length)
-            drive = np.zeros((n_samples, len(self._decay), n_modes))
-            for h in range(n_held):
-                drive += self._weights_now[:, h, None] * before[:, None, h]
-                drive += self._weights_next[:, h, None] * held[:, None, h]
-            if first:
-                drive[0] = 0.0  # the first sample starts the lag states at rest
+        for h, signal in enumerate(held):
+            blocks[:, 1 + h] = self._scales[h] * signal
+        if n_samples == 0:
+            return regressors, force * self.inverse_dynamic_pressure
+        # drive[k, j] = sum_h now_(j,h) h_(k-1) + next_(j,h) h_k, written into the lag
+        # blocks, shape (n_samples, n_lags, n_modes), by elementwise products and sums in a
+        # fixed order (a function of each sample alone, whatever the chunk's length)
+        drive = blocks[:, 1 + len(held) :]
+        first = self._previous_held is None
+        previous = tuple(signal[:1] for signal in held) if first else self._previous_held
+        drive[:] = 0.0
+        for h, signal in enumerate(held):
+            drive += self._weights_now[:, h, None] * np.concatenate([previous[h],
+                                                                     signal[:-1]])[:, None]
+            drive += self._weights_next[:, h, None] * signal[:, None]
+        if first:
+            drive[0] = 0.0  # the first sample starts the lag states at rest
+        state = self._lag_filter_state
+        if n_samples < _LFILTER_FROM:
+            decay = self._decay[:, None]
+            for lag_states in drive:
+                lag_states += state
+                np.multiply(decay, lag_states, out=state)
+        else:
             for j, decay in enumerate(self._decay):
-                blocks[:, 1 + n_held + j], self._lag_filter_state[j] = scipy.signal.lfilter(
-                    [1.0], [1.0, -decay], drive[:, j], axis=0, zi=self._lag_filter_state[j])
-            self._previous_held = held[-1].copy()
+                drive[:, j], zf = scipy.signal.lfilter([1.0], [1.0, -decay], drive[:, j],
+                                                       axis=0, zi=state[j : j + 1])
+                state[j] = zf[0]
+        self._previous_held = tuple(signal[-1:].copy() for signal in held)
         return regressors, force * self.inverse_dynamic_pressure
 
     def roger_coefficients(self, coefficients: np.ndarray) -> np.ndarray:
