@@ -5,9 +5,11 @@ target configuration, three fixed lags (0.05, 0.2, 0.6) and acceleration on
 (``6 n_modes`` regressors shared by ``n_modes`` outputs; the default before the lag roots
 were estimated):
 
-- ``fit``: samples/s of the estimator over a recorded batch (regressor + Potter RLS per row);
+- ``fit``: samples/s of the estimator over a recorded batch (its rows built per block and
+  fitted by the block QR of :class:`~flutterscope.ident.rls.BlockRecursiveLeastSquares`);
 - ``update``: samples/s when each sample arrives as its own one-row ``Samples`` (the online
-  service's path; the rows are sliced beforehand, the per-call checks of ``update`` count);
+  service's path at its slowest, a sample per call; the rows are sliced beforehand, the
+  per-call checks of ``update`` count);
 - ``reference update``: the same calls with the model's regressor and RLS replaced by
   :class:`ReferenceRationalRegressor` and :class:`ReferenceRls`, the implementations
   before the per-sample speed work (commit f8ebd54), kept here to measure the gain in the
@@ -95,6 +97,12 @@ class ReferenceRationalRegressor(RationalRegressor):
         row = np.concatenate((*parts, self._lag_states.ravel()))
         return row, force * self.inverse_dynamic_pressure
 
+    def push_many(self, q, qdot, qddot, force):
+        """``push`` of each sample, stacked (how the estimators take a block)."""
+        rows = [self.push(*sample) for sample in zip(q, qdot, qddot, force, strict=True)]
+        return (np.array([row for row, _ in rows]).reshape(len(rows), self.n_parameters),
+                np.array([target for _, target in rows]).reshape(len(rows), self.n_modes))
+
 
 class ReferenceRls:
     """``RecursiveLeastSquares.update`` as it was before the speed work.
@@ -126,6 +134,11 @@ class ReferenceRls:
         self.residual_cost_ += error[:, None] * (error * (lam / alpha))
         self.effective_samples_ = lam * self.effective_samples_ + 1.0
         self.n_samples_seen_ += 1
+        return self
+
+    def update_many(self, regressors: np.ndarray, targets: np.ndarray) -> ReferenceRls:
+        for regressor, target in zip(regressors, targets, strict=True):
+            self.update(regressor, target)
         return self
 
 

@@ -1,35 +1,43 @@
-"""Block update of the square-root information factor against Potter's per-sample RLS.
+"""The block update of the square-root information factor against Potter's per-sample RLS.
 
-At forgetting factor 1 the least-squares estimate of ``n`` samples is that of the upper
-triangular factor ``R`` of ``[Phi  Y]`` (``R^T R = [Phi Y]^T [Phi Y]`` plus the prior): one QR
-of the factor stacked on a block's rows, ``qr([R; Phi_block Y_block])``, takes a whole block
-in one LAPACK call (a square-root information filter), where Potter's form
-(:class:`~flutterscope.ident.rls.RecursiveLeastSquares`) takes one sample per ``update``.
-Both are timed here on the same rows, in the same run, with the estimate of each compared
-with batch least squares (``batch_least_squares``): 4 modes' 24 regressors and 4 outputs,
-the online service's configuration; blocks of 25 (the service's earliest prediction
-spacing) and 200 rows. The block path's ``Theta`` is solved once at the end (a prediction
-reads it), its cost included.
+:class:`~flutterscope.ident.rls.BlockRecursiveLeastSquares` (what the estimators fit by)
+takes rows into blocks of ``block_rows`` counted from its start and takes each complete
+block in one QR of the factor stacked on the block's rows (a square-root information
+filter); :class:`~flutterscope.ident.rls.RecursiveLeastSquares` (Potter's form, which the
+instrumental-variable fit keeps) takes one row per ``update``. Both are timed here on the same
+rows, in the same run, with the estimate of each compared with batch least squares
+(``batch_least_squares``, an SVD): 4 modes' 24 regressors and 4 outputs, the online
+service's configuration; forgetting factor 1 and 0.999; the rows handed over in chunks of
+1 (a sample as it arrives), 25 and 2,000 (the block's rows are the same either way, so the
+estimate is the same bit for bit). The block path's ``Theta`` is read once at the end (a
+prediction reads it), its cost included; reading it takes the held rows in.
 
 ``python -m bench.bench_rls_block``
 """
 
 from __future__ import annotations
 
+import os
 import time
+from functools import partial
 
 import numpy as np
-import scipy.linalg
-from flutterscope.ident.rls import RecursiveLeastSquares, batch_least_squares
+from flutterscope.ident.rls import (
+    BLOCK_ROWS,
+    BlockRecursiveLeastSquares,
+    RecursiveLeastSquares,
+    batch_least_squares,
+)
 
 N_SAMPLES = 20_000
 N_PARAMETERS = 24
 N_OUTPUTS = 4
 PRIOR = 1e-8
-BLOCKS = (25, 200, 2000)
+CHUNKS = (1, 25, 2000)
+REPEATS = 3
 
 
-def rows(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rows(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Correlated regressors (a random mixing of smooth signals), targets with noise."""
     rng = np.random.default_rng(seed)
     time_axis = np.arange(N_SAMPLES) * 1e-3
@@ -38,54 +46,51 @@ def rows(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     regressors = signals @ rng.standard_normal((N_PARAMETERS, N_PARAMETERS))
     theta = rng.standard_normal((N_OUTPUTS, N_PARAMETERS))
     targets = regressors @ theta.T + 1e-3 * rng.standard_normal((N_SAMPLES, N_OUTPUTS))
-    return regressors, targets, theta
+    return regressors, targets
 
 
-def potter(regressors: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, float]:
-    rls = RecursiveLeastSquares(n_parameters=N_PARAMETERS, n_outputs=N_OUTPUTS,
-                                prior_information=PRIOR)
-    started = time.perf_counter()
-    for regressor, target in zip(regressors, targets, strict=True):
-        rls.update(regressor, target)
-    return rls.coefficients_.copy(), time.perf_counter() - started
-
-
-def block_qr(regressors: np.ndarray, targets: np.ndarray, block: int) -> tuple[np.ndarray, float]:
-    width = N_PARAMETERS + N_OUTPUTS
-    factor = np.zeros((width, width))
-    factor[:N_PARAMETERS, :N_PARAMETERS] = np.diag(np.full(N_PARAMETERS, np.sqrt(PRIOR)))
-    augmented = np.hstack([regressors, targets])
-    started = time.perf_counter()
-    for start in range(0, N_SAMPLES, block):
-        stacked = np.vstack([factor, augmented[start:start + block]])
-        factor = scipy.linalg.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0][:width]
-    theta = scipy.linalg.solve_triangular(
-        factor[:N_PARAMETERS, :N_PARAMETERS], factor[:N_PARAMETERS, N_PARAMETERS:],
-        check_finite=False).T
-    return theta, time.perf_counter() - started
+def timed(fit, regressors: np.ndarray, targets: np.ndarray,
+          chunk: int) -> tuple[np.ndarray, float]:
+    """``Theta`` after every row (``update`` per row for a chunk of 1, ``update_many`` per
+    chunk otherwise) and the best of :data:`REPEATS` times [s], the final read included."""
+    best, theta = np.inf, None
+    for _ in range(REPEATS):
+        model = fit()
+        started = time.perf_counter()
+        if chunk == 1:
+            for regressor, target in zip(regressors, targets, strict=True):
+                model.update(regressor, target)
+        else:
+            for start in range(0, N_SAMPLES, chunk):
+                model.update_many(regressors[start:start + chunk], targets[start:start + chunk])
+        theta = np.array(model.coefficients_)
+        best = min(best, time.perf_counter() - started)
+    return theta, best
 
 
 def main() -> None:
-    import os
-
-    regressors, targets, _ = rows()
-    reference = batch_least_squares(regressors, targets, ridge=PRIOR)
-    scale = np.abs(reference).max()
-    print(f"{N_SAMPLES:,} rows, {N_PARAMETERS} regressors, {N_OUTPUTS} outputs, forgetting "
-          f"factor 1 (load average {os.getloadavg()[0]:.1f}); best of 3")
+    regressors, targets = rows()
+    print(f"{N_SAMPLES:,} rows, {N_PARAMETERS} regressors, {N_OUTPUTS} outputs, blocks of "
+          f"{BLOCK_ROWS} rows (load average {os.getloadavg()[0]:.1f}; OPENBLAS_NUM_THREADS="
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}); best of {REPEATS}")
     print()
-    print("| path | per sample [us] | vs Potter | estimate vs batch least squares, relative |")
-    print("|---|---|---|---|")
-    theta, _ = potter(regressors, targets)
-    base = min(potter(regressors, targets)[1] for _ in range(3))
-    print(f"| Potter, one update per sample | {1e6 * base / N_SAMPLES:.2f} | 1.00 | "
-          f"{np.abs(theta - reference).max() / scale:.1e} |")
-    for block in BLOCKS:
-        theta, _ = block_qr(regressors, targets, block)
-        cost = min(block_qr(regressors, targets, block)[1] for _ in range(3))
-        print(f"| block QR of the information factor, {block} rows | "
-              f"{1e6 * cost / N_SAMPLES:.2f} | {cost / base:.2f} | "
-              f"{np.abs(theta - reference).max() / scale:.1e} |")
+    print("| forgetting factor | path | rows handed over per call | per sample [us] | "
+          "vs Potter | estimate vs batch least squares, relative |")
+    print("|---|---|---|---|---|---|")
+    for lam in (1.0, 0.999):
+        reference = batch_least_squares(regressors, targets, forgetting_factor=lam, ridge=PRIOR)
+        scale = np.abs(reference).max()
+        options = dict(n_parameters=N_PARAMETERS, n_outputs=N_OUTPUTS, forgetting_factor=lam,
+                       prior_information=PRIOR)
+        theta, base = timed(partial(RecursiveLeastSquares, **options), regressors, targets, 1)
+        print(f"| {lam:g} | Potter, one update per row | 1 | {1e6 * base / N_SAMPLES:.2f} | "
+              f"1.00 | {np.abs(theta - reference).max() / scale:.1e} |")
+        for chunk in CHUNKS:
+            theta, cost = timed(partial(BlockRecursiveLeastSquares, **options), regressors,
+                                targets, chunk)
+            print(f"| {lam:g} | block QR of the information factor | {chunk:,} | "
+                  f"{1e6 * cost / N_SAMPLES:.2f} | {cost / base:.2f} | "
+                  f"{np.abs(theta - reference).max() / scale:.1e} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -49,6 +49,10 @@ N_RUNS = 8
 EARLY_STOP_LIMIT = 20_000
 EARLY_STOP_SEEDS = (0, 1, 2)
 GOAL = 20_000  # samples/s for 4 modes
+#: Samples handed to the tracker per call in the cost breakdown: all at once, and as the
+#: service hands them over when it falls behind (up to a prediction: 25 to 500) or keeps
+#: up with a paced run (a few a poll). The estimated lags' rows: all at once only.
+ARRIVAL_BLOCKS = (10**9, 200, 25, 1)
 #: Prediction schedules of the early-stopping table: the default and the fixed 500.
 SCHEDULES = (("default (growing)", {}), ("every 500 (--predict-growth 0)", {"predict_growth": 0.0}))
 #: No prediction and no estimate within a run: a fixed cadence beyond it (a growing
@@ -286,11 +290,14 @@ def cost_breakdown(info, arrays) -> dict[str, float]:
         "to arrays (watch.sample_block)": (converted - validated) / n * 1e6,
     }
     for name, options in LAG_SETTINGS:
-        started = time.perf_counter()
-        RunTracker(run_description(info), TrackerSettings(**IDENTIFICATION_ONLY, **options)
-                   ).add_block(block)
-        costs[f"recursive identification (tracker, RationalModel, lags {name})"] = (
-            time.perf_counter() - started) / n * 1e6
+        for size in ARRIVAL_BLOCKS if "fixed_lags" in options else ARRIVAL_BLOCKS[:1]:
+            tracker = RunTracker(run_description(info),
+                                 TrackerSettings(**IDENTIFICATION_ONLY, **options))
+            started = time.perf_counter()
+            for start in range(0, n, size):
+                tracker.add_block(block.part(start, min(n, start + size)))
+            costs[f"recursive identification (tracker, RationalModel, lags {name}; blocks "
+                  f"of {min(n, size):,})"] = (time.perf_counter() - started) / n * 1e6
     return costs
 
 
