@@ -1,4 +1,6 @@
-"""Exponentially weighted recursive least squares in Potter's square-root form.
+"""Exponentially weighted recursive least squares in square-root form: per block of rows
+(:class:`BlockRecursiveLeastSquares`, the square-root information factor, what the models
+fit by) and per row (:class:`RecursiveLeastSquares`, Potter's form, described here).
 
 The regression ``y_k = Theta phi_k + e_k`` has ``n_outputs`` outputs that share one
 regressor ``phi_k`` (docs/method.md §6). The cost::
