@@ -118,12 +118,7 @@ class RecursiveInstrumentalVariables(SharedRegressorFit):
 
     def update(self, regressor: np.ndarray, target: np.ndarray) -> RecursiveInstrumentalVariables:
         """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,)."""
-        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
-            raise ValueError(
-                f"RecursiveInstrumentalVariables.update: expected a regressor of "
-                f"{self.n_parameters} values and a target of {self.n_outputs}; found "
-                f"{len(regressor)} and {len(target)}"
-            )
+        self._check_row(regressor, target)
         n = self.n_parameters
         if self._previous is None:
             self._previous = np.array(regressor, dtype=float)

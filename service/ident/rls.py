@@ -107,6 +107,15 @@ class SharedRegressorFit:
             self.update(regressor, target)
         return self
 
+    def _check_row(self, regressor: np.ndarray, target: np.ndarray) -> None:
+        """Raise unless one row's ``regressor`` and ``target`` have the fit's lengths."""
+        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
+            raise ValueError(
+                f"{type(self).__name__}.update: expected a regressor of {self.n_parameters} "
+                f"values and a target of {self.n_outputs}; found {len(regressor)} and "
+                f"{len(target)}"
+            )
+
     def _checked_rows(self, regressors: np.ndarray,
                       targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``regressors`` and ``targets`` as float arrays, raising unless their shapes are
@@ -240,11 +249,7 @@ class RecursiveLeastSquares(SharedRegressorFit):
         The BLAS wrappers get positional arguments because f2py parses keywords ~0.3 us
         slower; the positions are spelled out in the comments.
         """
-        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
-            raise ValueError(
-                f"RecursiveLeastSquares.update: expected a regressor of {self.n_parameters} values "
-                f"and a target of {self.n_outputs}; found {len(regressor)} and {len(target)}"
-            )
+        self._check_row(regressor, target)
         lam = self.forgetting_factor
         state = self._state
         work = self._work
@@ -325,19 +330,9 @@ class BlockRecursiveLeastSquares(SharedRegressorFit):
         square root of the same ``P`` than Potter's).
     """
 
-    def __init__(
-        self,
-        *,
-        n_parameters: int,
-        n_outputs: int,
-        forgetting_factor: float = 1.0,
-        prior_information: float = 1e-8,
-        block_rows: int = BLOCK_ROWS,
-    ) -> None:
+    def __init__(self, *, block_rows: int = BLOCK_ROWS, **options) -> None:
         self.block_rows = validate_count(block_rows, f"{type(self).__name__}.block_rows")
-        super().__init__(n_parameters=n_parameters, n_outputs=n_outputs,
-                         forgetting_factor=forgetting_factor,
-                         prior_information=prior_information)
+        super().__init__(**options)
 
     def reset(self) -> BlockRecursiveLeastSquares:
         """Forget every sample: back to the prior."""
@@ -354,12 +349,7 @@ class BlockRecursiveLeastSquares(SharedRegressorFit):
 
     def update(self, regressor: np.ndarray, target: np.ndarray) -> BlockRecursiveLeastSquares:
         """One sample: ``regressor`` shape (n_parameters,), ``target`` shape (n_outputs,)."""
-        if len(regressor) != self.n_parameters or len(target) != self.n_outputs:
-            raise ValueError(
-                f"BlockRecursiveLeastSquares.update: expected a regressor of "
-                f"{self.n_parameters} values and a target of {self.n_outputs}; found "
-                f"{len(regressor)} and {len(target)}"
-            )
+        self._check_row(regressor, target)
         return self._take(np.reshape(regressor, (1, -1)), np.reshape(target, (1, -1)))
 
     def update_many(self, regressors: np.ndarray,
