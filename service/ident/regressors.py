@@ -28,9 +28,10 @@ import scipy.signal
 Row = tuple[np.ndarray, np.ndarray]
 
 #: Chunks of at least this many samples run the lag recursions through one lfilter call
-#: per lag (~12 us each); shorter ones by a numpy loop over the samples (~2 us a sample).
+#: per lag; shorter ones by a numpy loop over the samples, cheaper below 16-32 samples (4
+#: modes, 3 lags: 17.7 against 33.6 us a sample at 8, 5.2 against 2.6 at 64, loaded).
 #: Both do the same two roundings per sample, so the rows do not depend on it.
-_LFILTER_FROM = 16
+_LFILTER_FROM = 24
 
 
 class _RowBuilder:
