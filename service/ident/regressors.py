@@ -158,8 +158,9 @@ class RationalRegressor(_RowBuilder):
         # cubic hold) of now_j h_(k-1) + next_j h_k: a first-order recursion per lag, run
         # over a whole block by one lfilter call with its state carried from block to block.
         self._decay = weights[:, 0]
-        self._weights_now = weights[:, now]
-        self._weights_next = weights[:, following]
+        # (n_lags, 1) columns per held signal, to broadcast over the modes
+        self._weights_now_columns = [weights[:, [column]] for column in now]
+        self._weights_next_columns = [weights[:, [column]] for column in following]
         self._scales = time_scale ** np.arange(1.0, len(now) + 1)  # b/V, (b/V)^2
         self.n_parameters = (1 + len(now) + len(self.lags)) * n_modes
         self.reset()
@@ -204,11 +205,14 @@ class RationalRegressor(_RowBuilder):
         drive = blocks[:, 1 + len(held) :]
         first = self._previous_held is None
         previous = tuple(signal[:1] for signal in held) if first else self._previous_held
-        drive[:] = 0.0
         for h, signal in enumerate(held):
-            drive += self._weights_now[:, h, None] * np.concatenate([previous[h],
-                                                                     signal[:-1]])[:, None]
-            drive += self._weights_next[:, h, None] * signal[:, None]
+            before = previous[h] if n_samples == 1 else np.concatenate([previous[h],
+                                                                        signal[:-1]])
+            if h == 0:  # (0 + x is x: the same sums as starting from zero)
+                np.multiply(self._weights_now_columns[h], before[:, None], out=drive)
+            else:
+                drive += self._weights_now_columns[h] * before[:, None]
+            drive += self._weights_next_columns[h] * signal[:, None]
         if first:
             drive[0] = 0.0  # the first sample starts the lag states at rest
         state = self._lag_filter_state
