@@ -13,14 +13,17 @@ that forces of different units weigh alike.
 
 The lag columns ``y_j`` are the same exact-hold filters of ``q'`` (and ``q''``) as
 :class:`~flutterscope.ident.regressors.RationalRegressor` (same hold, the weights in
-closed form), run as one first-order :func:`scipy.signal.lfilter` per root instead of a
-Python loop per sample; the root-independent columns are factored once, so a residual
-costs one small least-squares solve and an estimate on a few thousand samples tens of
-milliseconds. The optimizer's Jacobian is Kaufman's approximation of the projected one
-(each ``y_j`` differentiated in its own root by two filter runs and projected, no
-least-squares solve): on the test and bench cases half to a third of the residual
-evaluations of a difference Jacobian, 1.0-1.5x less time per estimate (a Jacobian costs
-about two residuals' work, which the count leaves out).
+closed form, every root's in one product), run as one first-order
+:func:`scipy.signal.lfilter` per root instead of a Python loop per sample; the
+root-independent columns are factored once, so a residual costs one small least-squares
+solve and an estimate on a few thousand samples tens of milliseconds. The optimizer's
+Jacobian is Kaufman's approximation of the projected one (each ``y_j`` differentiated in
+its own root by the differentiated recursion, one filter run on the states of the solve
+at the same point, and projected, no least-squares solve): on the test and bench cases
+half to a third of the residual evaluations of a difference Jacobian (a Jacobian costs
+about one residual's work, which the count leaves out). The last solve is kept, so the
+optimizer's start, its Jacobians and the optimum's residual and term shares cost no
+second solve.
 
 Ordered, distinct roots: the optimizer works on ``x = [ln beta_1, ln(beta_2 / beta_1),
 ...]`` with every increment bounded below by ``ln(1 + MIN_SEPARATION)``. Roots the data
@@ -141,27 +144,62 @@ class LagEstimate:
     coefficient_gradient: np.ndarray | None = None
 
 
-#: ``n! / (n + k + 1)!`` for ``k < 30`` (rows), ``n < 4`` (columns), and the powers ``k``.
-_SERIES_POWERS = np.arange(30)[:, None]
-_SERIES_RATIOS = factorial(np.arange(4)) / factorial(np.arange(4) + _SERIES_POWERS + 1)
+#: ``n! / (n + k + 1)!`` for the powers ``k < 30`` (rows) and ``n < 5`` (columns).
+_SERIES_POWERS = np.arange(30)
+_SERIES_RATIOS = factorial(np.arange(5)) / factorial(np.arange(5) + _SERIES_POWERS[:, None] + 1)
 
 
-def _moments(rate_step: float, n_moments: int) -> np.ndarray:
-    """``I_n = int_0^1 exp(-x (1 - tau)) tau^n d tau`` for ``n < n_moments``, ``x = rate dt``.
+def _moments(rate_steps: np.ndarray, n_moments: int) -> np.ndarray:
+    """``I_n = int_0^1 exp(-x (1 - tau)) tau^n d tau`` for ``n < n_moments <= 5`` at every
+    ``x = rate dt`` of ``rate_steps`` (n_rates,), shape (n_rates, n_moments).
 
     The series ``I_n = sum_k (-x)^k n! / (n + k + 1)!`` below ``x = 2`` (the recursion
     cancels there), the recursion ``I_n = (1 - n I_(n-1)) / x`` from
     ``I_0 = (1 - e^-x) / x`` above. Relative error ~1e-15 either way.
     """
-    x = rate_step
-    n = np.arange(n_moments)
-    if x < 2.0:
-        return ((-x) ** _SERIES_POWERS * _SERIES_RATIOS[:, :n_moments]).sum(axis=0)
-    moments = np.empty(n_moments)
-    moments[0] = -np.expm1(-x) / x
-    for order in n[1:]:
-        moments[order] = (1.0 - order * moments[order - 1]) / x
+    x = np.asarray(rate_steps, dtype=float)
+    small = x < 2.0
+    if small.all():  # the usual case: one product, no masks
+        return np.power.outer(-x, _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
+    moments = np.empty((x.size, n_moments))
+    moments[small] = np.power.outer(-x[small], _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
+    large = x[~small]
+    recursion = np.empty((large.size, n_moments))
+    recursion[:, 0] = -np.expm1(-large) / large
+    for order in range(1, n_moments):
+        recursion[:, order] = (1.0 - order * recursion[:, order - 1]) / large
+    moments[~small] = recursion
     return moments
+
+
+def _moment_map(dt: float, *, cubic: bool) -> np.ndarray:
+    """The hold's tap weights and their slopes from the moments ``I_0 .. I_4``, shape
+    (5, 2 n_taps): ``[I_n] @ map = [w, w' / (-x)]`` (:func:`_hold_steps`).
+
+    Taps ``q'_(k-1), q'_k`` and, ``cubic``, ``q''_(k-1), q''_k``: with ``g_n = dt I_n``,
+    ``w = (g0 - g1, g1)`` for the first-order hold, ``(g0 - 3 g2 + 2 g3, 3 g2 - 2 g3,
+    dt (g1 - 2 g2 + g3), dt (g3 - g2))`` for the cubic one (Hermite basis in ``t / dt``).
+    ``d g_n / d ln rate = x dt dI_n/dx = -x dt (I_n - I_(n+1))``.
+    """
+    if cubic:
+        weights = dt * np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, dt, 0.0],
+                                 [-3.0, 3.0, -2 * dt, -dt], [2.0, -2.0, dt, dt]])
+    else:
+        weights = dt * np.array([[1.0, 0.0], [-1.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+    zeros = np.zeros((1, weights.shape[1]))
+    values = np.vstack([weights, zeros])
+    return np.hstack([values, values - np.vstack([zeros, weights])])
+
+
+def _hold_steps(rates: np.ndarray, dt: float, moment_map: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Decays (n_rates,) and tap weights (n_rates, n_taps) of the exact hold at every rate
+    [1/s], and both differentiated in ``ln rate`` (``d e^-x / d ln rate = -x e^-x``,
+    ``x = rate dt``; ``moment_map`` of :func:`_moment_map` for ``dt``)."""
+    x = np.asarray(rates, dtype=float) * dt
+    combined = _moments(x, 5) @ moment_map
+    decay = np.exp(-x)
+    n_taps = moment_map.shape[1] // 2
+    return decay, combined[:, :n_taps], -x * decay, -x[:, None] * combined[:, n_taps:]
 
 
 def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
@@ -172,12 +210,54 @@ def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
     without a matrix exponential (``g_n = dt I_n(rate dt)``, :func:`_moments`): the
     optimizer evaluates them for every trial root.
     """
-    g0, g1, g2, g3 = dt * _moments(rate * dt, 4)
-    decay = float(np.exp(-rate * dt))
-    if cubic:
-        return (decay, g0 - 3 * g2 + 2 * g3, 3 * g2 - 2 * g3, dt * (g1 - 2 * g2 + g3),
-                dt * (g3 - g2))
-    return decay, g0 - g1, g1
+    decay, weights, *_ = _hold_steps(np.array([rate]), dt, _moment_map(dt, cubic=cubic))
+    return (float(decay[0]), *(float(weight) for weight in weights[0]))
+
+
+class _LagFilter:
+    """The lag states of one set of samples, for any roots (the hold's taps built once).
+
+    ``y_k = d y_(k-1) + w . taps_k`` with ``y_0 = 0``, the recursion of
+    :class:`~flutterscope.ident.regressors.RationalRegressor` (``taps_k`` the held signal at
+    ``k - 1`` and ``k``), as one first-order :func:`scipy.signal.lfilter` per root.
+    """
+
+    def __init__(self, samples: Samples, time_scale: float, *, use_acceleration: bool):
+        held = [samples.qdot, samples.qddot] if use_acceleration else [samples.qdot]
+        # (n_taps, n_modes (n_samples - 1)): q'_(k-1), q'_k [, q''_(k-1), q''_k] of step k.
+        self.taps = np.stack([tap for signal in held for tap in (signal[:-1].T, signal[1:].T)]
+                             ).reshape(2 * len(held), -1)
+        self.shape = (samples.n_modes, samples.n_samples - 1)
+        self.dt, self.time_scale = samples.dt, time_scale
+        self.moment_map = _moment_map(samples.dt, cubic=use_acceleration)
+
+    def hold(self, lags: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:func:`_hold_steps` of the roots ``lags`` (n_lags,) [-]."""
+        return _hold_steps(lags / self.time_scale, self.dt, self.moment_map)
+
+    def states(self, hold: tuple[np.ndarray, ...]) -> np.ndarray:
+        """``y_j`` at every sample, shape (n_lags, n_modes, n_samples), for :meth:`hold`."""
+        decay, weights, *_ = hold
+        return self._run(decay, weights @ self.taps)
+
+    def slopes(self, hold: tuple[np.ndarray, ...], states: np.ndarray) -> np.ndarray:
+        """``d y_j / d ln beta_j`` (the shape of :meth:`states`) from the states of ``hold``:
+        the recursion differentiated, ``z_k = d z_(k-1) + d' y_(k-1) + w' . taps_k``, one
+        filter run per root where central differences need two."""
+        decay, _, decay_slopes, weight_slopes = hold
+        drive = weight_slopes @ self.taps
+        drive += (decay_slopes[:, None, None] * states[:, :, :-1]).reshape(decay.size, -1)
+        return self._run(decay, drive)
+
+    def _run(self, decay: np.ndarray, drive: np.ndarray) -> np.ndarray:
+        """``y_k = decay_j y_(k-1) + drive_k`` from ``y_0 = 0`` for every root ``j``; ``drive``
+        of the steps ``k >= 1``, shape (n_lags, n_modes (n_samples - 1))."""
+        n_modes, n_steps = self.shape
+        states = np.zeros((decay.size, n_modes, n_steps + 1))
+        drive = drive.reshape(decay.size, n_modes, n_steps)
+        for j in range(decay.size if n_steps else 0):
+            states[j, :, 1:] = scipy.signal.lfilter([1.0], [1.0, -decay[j]], drive[j], axis=-1)
+        return states
 
 
 def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
@@ -186,7 +266,7 @@ def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
 
     The recursion of :class:`~flutterscope.ident.regressors.RationalRegressor`,
     ``y_{k+1} = d y_k + w0 q'_k + w1 q'_{k+1} [+ v0 q''_k + v1 q''_{k+1}]``, ``y_0 = 0``,
-    as one first-order ``lfilter`` per root on the two-tap drive (zero at ``k = 0``).
+    as one first-order ``lfilter`` per root.
 
     Parameters
     ----------
@@ -203,17 +283,8 @@ def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
     -------
     ndarray, shape (n_samples, n_lags, n_modes)
     """
-    held = [samples.qdot, samples.qddot] if use_acceleration else [samples.qdot]
-    states = np.empty((samples.n_samples, len(lags), samples.n_modes))
-    drive = np.zeros((samples.n_samples, samples.n_modes))
-    for j, beta in enumerate(np.asarray(lags, dtype=float)):
-        decay, *weights = hold_weights(beta / time_scale, samples.dt, cubic=use_acceleration)
-        # drive_k = w0 q'_(k-1) + w1 q'_k [+ v0 q''_(k-1) + v1 q''_k]; drive_0 = 0 keeps y_0 = 0.
-        drive[1:] = 0.0
-        for i, signal in enumerate(held):
-            drive[1:] += weights[2 * i] * signal[:-1] + weights[2 * i + 1] * signal[1:]
-        states[:, j] = scipy.signal.lfilter([1.0], [1.0, -decay], drive, axis=0)
-    return states
+    lag_filter = _LagFilter(samples, time_scale, use_acceleration=use_acceleration)
+    return lag_filter.states(lag_filter.hold(np.asarray(lags, dtype=float))).transpose(2, 0, 1)
 
 
 def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition, *,
@@ -236,13 +307,28 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
     return regressors, samples.force / condition.dynamic_pressure
 
 
+@dataclass(frozen=True)
+class _Solve:
+    """One variable-projection solve: what the Jacobian and the term shares reuse."""
+
+    lags: np.ndarray  # (n_lags,) [-]
+    hold: tuple[np.ndarray, ...]  # _LagFilter.hold(lags)
+    states: np.ndarray  # (n_lags, n_modes, n_samples), every sample
+    lag_rows: np.ndarray  # (n_rows, n_lags n_modes), unweighted
+    lag_basis: np.ndarray  # (n_rows, n_lags n_modes), of the projected weighted lag columns
+    lag_solution: np.ndarray  # (n_lags n_modes, n_outputs), scaled outputs
+    residual: np.ndarray  # (n_rows, n_outputs), weighted, scaled
+
+
 class _Projection:
     """The variable-projection residual on a fixed set of rows (counts evaluations).
 
     The columns ``q, (b/V) q', (b/V)^2 q''`` do not depend on the roots: they are
     factored once (``F = Q R``), and each trial projects the lag columns ``L`` and the
     targets off them, so a trial solves only the small ``(I - Q Q^T) L`` problem. One
-    projection serves every root set on its rows (also the refit after a drop).
+    projection serves every root set on its rows (also the refit after a drop). The last
+    solve is kept: ``least_squares`` asks for the Jacobian at the point it has just
+    evaluated, and the estimate for the residual and term shares at its optimum.
     """
 
     def __init__(self, samples, condition, rows, weights, use_acceleration):
@@ -258,41 +344,41 @@ class _Projection:
                                    use_acceleration=use_acceleration)
         self.basis, self.triangle = np.linalg.qr(self.weights * fixed[rows])
         self.projected_targets = self.targets - self.basis @ (self.basis.T @ self.targets)
+        self.lag_filter = _LagFilter(samples, condition.time_scale,
+                                     use_acceleration=use_acceleration)
         self.n_evaluations = 0
-        # The last solve: its roots, unweighted lag rows, lag basis and lag solution.
-        self._last = None
+        self._last: _Solve | None = None
 
-    def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
+    def solved(self, lags: np.ndarray) -> _Solve:
+        """The solve at ``lags`` (n_lags,) [-]: the last one when it was at ``lags``."""
+        if self._last is not None and np.array_equal(self._last.lags, lags):
+            return self._last
         self.n_evaluations += 1
-        lag_rows = self._lag_rows(lags)
-        lag_columns = self.weights * lag_rows
-        projected = lag_columns - self.basis @ (self.basis.T @ lag_columns)
+        hold = self.lag_filter.hold(lags)
+        states = self.lag_filter.states(hold)
+        lag_rows = states[:, :, self.rows].transpose(2, 0, 1).reshape(self.rows.size, -1)
+        projected = self.weights * lag_rows
+        projected -= self.basis @ (self.basis.T @ projected)
         lag_basis, lag_triangle = np.linalg.qr(projected)
         lag_solution, *_ = np.linalg.lstsq(
             lag_triangle, lag_basis.T @ self.projected_targets, rcond=None)
         residual = self.projected_targets - projected @ lag_solution
+        self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_rows, lag_basis,
+                            lag_solution, residual)
+        return self._last
+
+    def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
+        solved = self.solved(lags)
+        lag_columns = self.weights * solved.lag_rows
         fixed_solution, *_ = np.linalg.lstsq(
-            self.triangle, self.basis.T @ (self.targets - lag_columns @ lag_solution), rcond=None)
-        solution = np.vstack([fixed_solution, lag_solution])
-        self._last = (np.array(lags, dtype=float), lag_rows, lag_basis, lag_solution)
-        return (solution * self.output_scale).T, residual
-
-    def _solved(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The solve at ``lags`` (lag rows, lag basis, lag solution): the last one's when it
-        was at ``lags`` (``least_squares`` evaluates ``r(x)`` before its Jacobian)."""
-        if self._last is None or not np.array_equal(self._last[0], lags):
-            self.solve(lags)
-        return self._last[1:]
-
-    def _lag_rows(self, lags: np.ndarray) -> np.ndarray:
-        """The unweighted lag columns of the rows, shape (n_rows, n_lags n_modes)."""
-        states = lag_states(self.samples, lags, self.condition.time_scale,
-                            use_acceleration=self.use_acceleration)
-        return states.reshape(self.samples.n_samples, -1)[self.rows]
+            self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution),
+            rcond=None)
+        solution = np.vstack([fixed_solution, solved.lag_solution])
+        return (solution * self.output_scale).T, solved.residual
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
-        return self.solve(np.exp(log_lags))[1].ravel()
+        return self.solved(np.exp(log_lags)).residual.ravel()
 
     def jacobian(self, log_lags: np.ndarray) -> np.ndarray:
         """Kaufman's approximation of ``dr/du`` (n_rows n_modes, n_lags), ``u = ln beta``.
@@ -300,23 +386,19 @@ class _Projection:
         ``dr/du_j ~ -(I - P) (dL_j/du_j) Theta_j`` with ``P`` the projection onto every
         regressor column (Kaufman 1975: the term with the residual dropped, exact at a
         zero residual; the gradient ``J^T r`` is exact anyway, the dropped term being
-        orthogonal to ``r``). Each ``y_j`` depends on its own root only, so its derivative
-        costs two lag filters by central differences and two projections, no least-squares
-        solve: about two residuals' work instead of the ``n_lags`` of a difference Jacobian.
+        orthogonal to ``r``). Each ``y_j`` depends on its own root only: its derivative is
+        one filter run on the states of the solve at ``u`` (:meth:`_LagFilter.slopes`),
+        projected, with no least-squares solve.
         """
         lags = np.exp(log_lags)
-        _, lag_basis, lag_solution = self._solved(lags)
+        solved = self.solved(lags)
         n_rows, n_modes, n_lags = len(self.rows), self.samples.n_modes, len(lags)
-        steps = np.exp(np.array([_LOG_STEP, -_LOG_STEP]))
-        # Columns of root j at +h and -h are blocks 2j and 2j + 1 (each n_modes wide).
-        shifted = (self.weights * self._lag_rows(np.outer(lags, steps).ravel())).reshape(
-            n_rows, n_lags, 2, n_modes)
-        derivative = (shifted[:, :, 0] - shifted[:, :, 1]) / (2 * _LOG_STEP)
-        blocks = lag_solution.reshape(n_lags, n_modes, -1)
+        slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self.rows]
+        blocks = solved.lag_solution.reshape(n_lags, n_modes, -1)
         # (dL_j/du_j) Theta_j for every j, as columns (n_rows, n_lags n_outputs).
-        moved = np.matmul(derivative.transpose(1, 0, 2), blocks).transpose(1, 0, 2)
-        moved = moved.reshape(n_rows, -1)
-        for basis in (self.basis, lag_basis):
+        moved = np.matmul(slopes.transpose(0, 2, 1), blocks).transpose(1, 0, 2)
+        moved = self.weights * moved.reshape(n_rows, -1)
+        for basis in (self.basis, solved.lag_basis):
             moved -= basis @ (basis.T @ moved)
         # Residual layout (row, output) flattened, one column per root.
         return -moved.reshape(n_rows, n_lags, -1).transpose(0, 2, 1).reshape(-1, n_lags)
@@ -327,13 +409,13 @@ class _Projection:
         Over the rows, unweighted (the forgetting weights only order the fit), from the
         solve at ``lags``: its lag rows and coefficients.
         """
-        lag_rows, _, lag_solution = self._solved(lags)
+        solved = self.solved(lags)
         if not self.target_rms > 0:
             return np.zeros(len(lags))
-        coefficients = lag_solution * self.output_scale  # (n_lags n_modes, n_outputs)
+        coefficients = solved.lag_solution * self.output_scale  # (n_lags n_modes, n_outputs)
         n_modes = self.samples.n_modes
         blocks = [slice(j * n_modes, (j + 1) * n_modes) for j in range(len(lags))]
-        terms = [np.sqrt(np.mean((lag_rows[:, block] @ coefficients[block]) ** 2))
+        terms = [np.sqrt(np.mean((solved.lag_rows[:, block] @ coefficients[block]) ** 2))
                  for block in blocks]
         return np.array(terms) / self.target_rms
 
@@ -521,7 +603,9 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     n_unknowns = n_coefficients(samples.n_modes, n_lags,
                                 use_acceleration=problem.use_acceleration)
     degrees_of_freedom = rows.size * samples.n_modes - n_unknowns
-    initial_residual = problem.solve(initial)[1]
+    start = _to_x(initial)
+    # At the optimizer's own first point (``initial`` to round-off), which it then reuses.
+    initial_residual = problem.solved(_to_lags(start)).residual
     initial_cost = float(np.sum(initial_residual**2))
 
     def fall_back(reason: str, *, held: bool = False) -> LagEstimate:
@@ -538,7 +622,7 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     lower = np.concatenate([[low], np.full(n_lags - 1, separation)])
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
     result = scipy.optimize.least_squares(
-        lambda x: problem.residual(np.cumsum(x)), _to_x(initial), bounds=(lower, upper),
+        lambda x: problem.residual(np.cumsum(x)), start, bounds=(lower, upper),
         # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k.
         jac=lambda x: np.cumsum(problem.jacobian(np.cumsum(x))[:, ::-1], axis=1)[:, ::-1],
         method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, gtol=1e-8,
@@ -548,7 +632,7 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     log_lags = np.log(lags)
     if result.status <= 0:
         return fall_back(f"the optimizer stopped: {result.message}")
-    residual = problem.solve(lags)[1]
+    residual = problem.solved(lags).residual
     superfluous, why = _superfluous_roots(
         problem.lag_term_shares(lags), log_lags, result.x[1:], (low, high))
     if superfluous.size == n_lags:
