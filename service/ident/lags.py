@@ -307,6 +307,19 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
     return regressors, samples.force / condition.dynamic_pressure
 
 
+#: A QR triangle with a diagonal ratio below this is solved in the least-squares sense.
+_TRIANGLE_RATIO = 1e-10
+
+
+def _triangular_solve(triangle: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``triangle^-1 right`` for a QR factor (n, n) and ``right`` (n, k); the minimum-norm
+    least-squares solution when the factor is (nearly) singular, as of merging roots."""
+    diagonal = np.abs(np.diag(triangle))
+    if diagonal.size and diagonal.min() > _TRIANGLE_RATIO * diagonal.max():
+        return np.linalg.solve(triangle, right)  # a plain LU: less overhead than lstsq's SVD
+    return np.linalg.lstsq(triangle, right, rcond=None)[0]
+
+
 @dataclass(frozen=True)
 class _Solve:
     """One variable-projection solve: what the Jacobian and the term shares reuse."""
@@ -360,8 +373,7 @@ class _Projection:
         projected = self.weights * lag_rows
         projected -= self.basis @ (self.basis.T @ projected)
         lag_basis, lag_triangle = np.linalg.qr(projected)
-        lag_solution, *_ = np.linalg.lstsq(
-            lag_triangle, lag_basis.T @ self.projected_targets, rcond=None)
+        lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self.projected_targets)
         residual = self.projected_targets - projected @ lag_solution
         self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_rows, lag_basis,
                             lag_solution, residual)
@@ -371,9 +383,8 @@ class _Projection:
         """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
         solved = self.solved(lags)
         lag_columns = self.weights * solved.lag_rows
-        fixed_solution, *_ = np.linalg.lstsq(
-            self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution),
-            rcond=None)
+        fixed_solution = _triangular_solve(
+            self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution))
         solution = np.vstack([fixed_solution, solved.lag_solution])
         return (solution * self.output_scale).T, solved.residual
 
