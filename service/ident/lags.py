@@ -634,8 +634,9 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
     result = scipy.optimize.least_squares(
         lambda x: problem.residual(np.cumsum(x)), start, bounds=(lower, upper),
-        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k.
-        jac=lambda x: np.cumsum(problem.jacobian(np.cumsum(x))[:, ::-1], axis=1)[:, ::-1],
+        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k
+        # (a product, not a reversed cumsum: the optimizer's products want contiguous rows).
+        jac=lambda x: problem.jacobian(np.cumsum(x)) @ np.tri(n_lags),
         method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, gtol=1e-8,
         max_nfev=max_evaluations,
     )
