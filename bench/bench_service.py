@@ -453,6 +453,28 @@ def decision_cpu(seed: int = 0) -> tuple[int, float]:
     raise RuntimeError("the demo's run did not converge")
 
 
+def lag_estimate_cpu(seed: int = 0) -> tuple[int, float, float]:
+    """(lag-root estimates, their CPU seconds, the whole decision's CPU seconds) in
+    :func:`decision_cpu`'s run: the share of the decision's work the lag roots take."""
+    import flutterscope.ident.models as models
+
+    estimate, spent = models.estimate_lags, []
+
+    def timed(*args, **kwargs):
+        started = time.process_time()
+        try:
+            return estimate(*args, **kwargs)
+        finally:
+            spent.append(time.process_time() - started)
+
+    models.estimate_lags = timed
+    try:
+        _, cpu = decision_cpu(seed)
+    finally:
+        models.estimate_lags = estimate
+    return len(spent), sum(spent), cpu
+
+
 def stop_table() -> None:
     """The STOP's lag in steps at each pace, 1 and 8 runs, against the service as it was
     (:func:`_as_before`) measured alternately in the same run, with the floor the tracker's
