@@ -113,6 +113,22 @@ def test_a_redundant_third_root_is_dropped_and_the_other_two_are_jones(acceptanc
     np.testing.assert_allclose(estimate.lags, JONES_LAGS, rtol=1e-4)
 
 
+def test_two_roots_run_together_from_the_default_start_are_split_and_find_the_truth():
+    # Noise-free BAH over three periods: from the default start two roots press together
+    # at the separation bound (a local minimum; merged and refitted, two roots leave a
+    # residual 1e11 times the truth's). The refit from the pair split finds the three roots
+    # of the BAH Roger fit, which generated the data.
+    bah = bah_section()
+    run = run_setting(bah, upper=1e6)
+    signals = white_force_response(bah, run.run_pressure, run.dt, np.random.default_rng(0), 1,
+                                   run.n_samples(3))
+    estimate = estimate_lags(samples_of(signals, run.dt), bah.condition(run.run_pressure, run.dt),
+                             initial=(0.05, 0.2, 0.6), use_acceleration=True)
+    assert estimate.converged, estimate.reason
+    assert estimate.dropped.size == 0
+    np.testing.assert_allclose(estimate.lags, bah.lags, rtol=1e-5)
+
+
 def test_quasi_steady_data_pin_no_root_and_fall_back_to_the_start():
     # No lag states in the truth: every lag term fits zero force, the roots are free.
     section = typical_section(jones=False)

@@ -38,7 +38,11 @@ integral of ``q``, which can fit a slow force drift the motion does not explain 
 flow still relaxing from its start); two merging roots act as a root and its derivative,
 a term the data may need. When the test rejects the smaller set against both, the data
 need as many terms as the start has but pin no such roots: the estimate keeps the start
-(``converged=False``, ``held_at_start``; after an earlier drop, the roots it kept). With
+(``converged=False``, ``held_at_start``; after an earlier drop, the roots it kept). Two
+roots that merge may also be a local minimum the start ran into (the BAH wing's three
+roots from the default start): the estimate is fitted once more from the pair split (its
+upper root halfway, in ``ln beta``, to the next one up) and that fit kept when it keeps
+every root and the smaller set fits significantly worse than it (the same F-test). With
 no root left, an optimizer failure or a singular Jacobian the estimate also falls back to
 the initial roots with ``converged=False`` and the reason.
 
@@ -509,6 +513,27 @@ def reduction_test(full_cost: float, small_cost: float, n_residuals: int, full_u
     return ReductionTest(float(statistic), critical, bool(statistic > critical))
 
 
+def _split_start(lags: np.ndarray, bounds: tuple[float, float]) -> np.ndarray | None:
+    """``lags`` (n_lags,) with their lowest merging pair split, or None (no such pair, or no
+    room for a split at least ``MIN_SEPARATION`` apart inside ``bounds``).
+
+    The pair's upper root moves to the geometric middle between the pair and the next root
+    up (to the band's upper edge when there is none), where a root pressed down onto its
+    neighbour was headed from.
+    """
+    merging = np.flatnonzero(lags[1:] / lags[:-1] - 1 < MERGE_SEPARATION)
+    if merging.size == 0:
+        return None
+    upper = merging[0] + 1
+    above = lags[upper + 1] if upper + 1 < lags.size else bounds[1]
+    start = lags.copy()
+    start[upper] = np.sqrt(lags[upper] * above)
+    gaps = start[1:] / start[:-1] - 1
+    if np.any(gaps < MIN_SEPARATION) or not (bounds[0] < start[0] and start[-1] < bounds[1]):
+        return None
+    return start
+
+
 def _autocorrelation(residual: np.ndarray) -> np.ndarray:
     """Lag-1 autocorrelation of each column of ``residual`` (n_rows, n_outputs) [-]."""
     energy = np.sum(residual**2, axis=0)
@@ -601,12 +626,18 @@ def estimate_lags(
 
 
 def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, float],
-              max_evaluations: int) -> LagEstimate:
+              max_evaluations: int, *, may_split: bool = True) -> LagEstimate:
     """:func:`estimate_lags` from checked, sorted ``initial`` roots on ``problem``'s rows.
 
     After a drop the kept roots are fitted again on the same ``problem`` (its factored
     root-independent columns); its evaluation count runs on, so ``n_evaluations`` is every
-    evaluation since ``problem`` was made.
+    evaluation since ``problem`` was made. With ``may_split``, an optimum with a pair
+    pressed together (a merge) is also fitted once more from the pair split
+    (:func:`_split_start`), and that fit kept when it keeps every root and the fewer roots
+    fit significantly worse than it (:func:`reduction_test`): a start from which two roots
+    run together into one is a local minimum, not a sign that the flow has fewer lag
+    states (the BAH wing's three roots from the default start). At most one such refit
+    per estimate: none inside the refits.
     """
     samples, rows = problem.samples, problem.rows
     n_lags = initial.size
@@ -652,7 +683,8 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     if superfluous.size:
         # Fewer roots describe the data: drop the superfluous ones and fit the others again.
         logger.info("lag roots %s dropped (%s): estimating without them", lags[superfluous], why)
-        kept = _estimate(problem, np.delete(lags, superfluous), bounds, max_evaluations)
+        kept = _estimate(problem, np.delete(lags, superfluous), bounds, max_evaluations,
+                         may_split=False)
         if kept.held_at_start:  # the kept roots are needed but not pinned: hold them
             return dataclasses.replace(
                 kept, initial=initial, initial_cost=initial_cost,
@@ -667,6 +699,17 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
                                        use_acceleration=problem.use_acceleration)
         n_residuals = rows.size * samples.n_modes
         full_cost = float(np.sum(residual**2))
+        split = _split_start(lags, bounds) if may_split else None
+        if split is not None:
+            other = _estimate(problem, split, bounds, max_evaluations, may_split=False)
+            if (other.converged and other.lags.size == n_lags
+                    and other.residual_cost < full_cost
+                    and reduction_test(other.residual_cost, kept.residual_cost, n_residuals,
+                                       n_unknowns, kept_unknowns,
+                                       other.residual_autocorrelation).rejected):
+                logger.info("lag roots %s merged; from %s they do not: %s", _text(lags),
+                            _text(split), _text(other.lags))
+                return dataclasses.replace(other, initial=initial, initial_cost=initial_cost)
         against_optimum = reduction_test(full_cost, kept.residual_cost, n_residuals, n_unknowns,
                                          kept_unknowns, _autocorrelation(residual))
         against_start = reduction_test(initial_cost, kept.residual_cost, n_residuals,
