@@ -331,7 +331,6 @@ class _Solve:
     lags: np.ndarray  # (n_lags,) [-]
     hold: tuple[np.ndarray, ...]  # _LagFilter.hold(lags)
     states: np.ndarray  # (n_lags, n_modes, n_samples), every sample
-    lag_rows: np.ndarray  # (n_rows, n_lags n_modes), unweighted
     lag_basis: np.ndarray  # (n_rows, n_lags n_modes), of the projected weighted lag columns
     lag_solution: np.ndarray  # (n_lags n_modes, n_outputs), scaled outputs
     residual: np.ndarray  # (n_rows, n_outputs), weighted, scaled
@@ -373,20 +372,24 @@ class _Projection:
         self.n_evaluations += 1
         hold = self.lag_filter.hold(lags)
         states = self.lag_filter.states(hold)
-        lag_rows = states[:, :, self.rows].transpose(2, 0, 1).reshape(self.rows.size, -1)
-        projected = self.weights * lag_rows
+        projected = self.weights * self._lag_rows(states)
         projected -= self.basis @ (self.basis.T @ projected)
         lag_basis, lag_triangle = np.linalg.qr(projected)
         lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self.projected_targets)
         residual = self.projected_targets - projected @ lag_solution
-        self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_rows, lag_basis,
+        self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_basis,
                             lag_solution, residual)
         return self._last
+
+    def _lag_rows(self, states: np.ndarray) -> np.ndarray:
+        """The unweighted lag columns of the rows (n_rows, n_lags n_modes) from ``states``
+        (n_lags, n_modes, n_samples): made when needed, not kept beside the states."""
+        return states[:, :, self.rows].transpose(2, 0, 1).reshape(self.rows.size, -1)
 
     def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
         solved = self.solved(lags)
-        lag_columns = self.weights * solved.lag_rows
+        lag_columns = self.weights * self._lag_rows(solved.states)
         fixed_solution = _triangular_solve(
             self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution))
         solution = np.vstack([fixed_solution, solved.lag_solution])
@@ -430,7 +433,8 @@ class _Projection:
         coefficients = solved.lag_solution * self.output_scale  # (n_lags n_modes, n_outputs)
         n_modes = self.samples.n_modes
         blocks = [slice(j * n_modes, (j + 1) * n_modes) for j in range(len(lags))]
-        terms = [np.sqrt(np.mean((solved.lag_rows[:, block] @ coefficients[block]) ** 2))
+        lag_rows = self._lag_rows(solved.states)
+        terms = [np.sqrt(np.mean((lag_rows[:, block] @ coefficients[block]) ** 2))
                  for block in blocks]
         return np.array(terms) / self.target_rms
 
