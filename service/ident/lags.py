@@ -732,6 +732,7 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
         return dataclasses.replace(
             kept, initial=initial, initial_cost=initial_cost,
             dropped=np.concatenate([lags[superfluous], kept.dropped]),
+            n_evaluations=problem.n_evaluations,  # the split's refit too, when it ran
         )
     # Central differences in ln beta_j: the Jacobian and d Theta / d ln beta_j.
     jacobian = np.empty((rows.size, samples.n_modes, n_lags))
