@@ -1,10 +1,14 @@
 """Session-wide test set-up: built-in cases cache their expensive tables in a temporary
 folder of the session, never in the user's own cache (a test must not depend on, or leave,
-what an earlier run built)."""
+what an earlier run built); one BLAS thread, as the command line sets
+(``service/cli/__init__.py``), so that in-process services run as the commands do."""
 
 import os
 
 import pytest
+
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")  # before any test module imports numpy
 
 
 @pytest.fixture(scope="session", autouse=True)
