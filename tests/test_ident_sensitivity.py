@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 from flutterscope.ident.models import MimoModel, RationalModel
-from flutterscope.ident.prediction import _damping_derivative, predict
+from flutterscope.ident.prediction import predict
 from flutterscope.ident.sensitivity import null_vectors
+from flutterscope.model.statespace import damping_ratio_derivative
 
 from tests.finite_differences import finite_differences
 from tests.reference_systems import (
@@ -156,9 +157,10 @@ def test_damping_ratio_derivative_is_that_of_zeta_of_lambda():
 
     for root in roots:
         expected = [(zeta(root + 1e-7 * d) - zeta(root - 1e-7 * d)) / 2e-7 for d in directions]
-        found = _damping_derivative(np.array([root]), directions[None, :])[0]
+        found = damping_ratio_derivative(np.array([root]), directions[None, :])[0]
         np.testing.assert_allclose(found, expected, rtol=1e-6, atol=1e-9)
-    assert _damping_derivative(np.zeros(1, dtype=complex), np.ones((1, 2)))[0].tolist() == [0, 0]
+    at_zero = damping_ratio_derivative(np.zeros(1, dtype=complex), np.ones((1, 2)))
+    assert at_zero[0].tolist() == [0, 0]
 
 
 def test_a_rigid_body_root_at_zero_dynamic_pressure_has_no_model_derivative():

@@ -50,7 +50,7 @@ from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.models import ForceModel, RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.flutter import WarnOnce, structural_eigenvalues, trace_branches
-from flutterscope.model.statespace import modal_properties
+from flutterscope.model.statespace import damping_ratio_derivative, modal_properties
 from flutterscope.validation import validate_number
 from scipy.special import stdtrit
 
@@ -351,23 +351,10 @@ def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
 
 def _frequency_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
     """``d omega`` of ``omega = |Im(lambda)|`` for ``d lambda = derivatives``, shapes as
-    :func:`_damping_derivative`; 0 at a real root (``|Im|`` has no derivative there, and
+    :func:`damping_ratio_derivative`; 0 at a real root (``|Im|`` has no derivative there, and
     the branch's frequency stays 0 to first order while the root stays real)."""
     sign = np.sign(eigenvalues.imag).reshape(-1, *(1,) * (derivatives.ndim - 1))
     return sign * derivatives.imag
-
-
-def _damping_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
-    """``d zeta`` of ``zeta = -Re(lambda) / |lambda|`` for ``d lambda = derivatives`` (real
-    parameters: ``d lambda`` complex, ``d zeta`` real); ``eigenvalues`` shape (n_roots,),
-    ``derivatives`` shape (n_roots, ...)."""
-    eigenvalues = eigenvalues.reshape(-1, *(1,) * (derivatives.ndim - 1))
-    x, y = eigenvalues.real, eigenvalues.imag
-    cube = np.abs(eigenvalues) ** 3
-    # zeta(0) is taken as 0 (a rigid-body root at q = 0), and so is its derivative
-    return np.divide(-(y * y) * derivatives.real + x * y * derivatives.imag, cube,
-                     out=np.zeros(np.broadcast_shapes(cube.shape, derivatives.shape)),
-                     where=cube != 0)
 
 
 class _Sensitivity:
@@ -385,10 +372,10 @@ class _Sensitivity:
         ) else None
 
     def _variance(self, eigenvalues: np.ndarray, derivatives: RootDerivatives,
-                  of=_damping_derivative) -> np.ndarray:
-        """``var(zeta)`` (or of the quantity ``of`` differentiates: :func:`_damping_derivative`,
-        :func:`_frequency_derivative`) of each root, shape (n_roots,), from its derivatives
-        (module docstring)."""
+                  of=damping_ratio_derivative) -> np.ndarray:
+        """``var(zeta)`` (or of the quantity ``of`` differentiates:
+        :func:`damping_ratio_derivative`, :func:`_frequency_derivative`) of each root, shape
+        (n_roots,), from its derivatives (module docstring)."""
         by_coefficient = of(eigenvalues, derivatives.coefficients)
         variance = np.sum((by_coefficient.reshape(len(eigenvalues), -1) @ self.factor) ** 2,
                           axis=1)
@@ -411,7 +398,7 @@ class _Sensitivity:
             roots = eigenvalues[points].reshape(-1)
             at = np.repeat(density[points], eigenvalues.shape[1])
             derivatives = self.derivatives(speed, at, roots)
-            for variance, of in ((damping, _damping_derivative),
+            for variance, of in ((damping, damping_ratio_derivative),
                                  (frequency, _frequency_derivative)):
                 variance[points] = self._variance(roots, derivatives, of
                                                   ).reshape(-1, eigenvalues.shape[1])
@@ -422,7 +409,7 @@ class _Sensitivity:
         root = np.array([_flutter_root(eigenproblem, flutter)])
         derivatives = self.derivatives(flutter.velocity, flutter.density, root)
         if sweep == "density":
-            slope = float(_damping_derivative(root, derivatives.dynamic_pressure)[0])
+            slope = float(damping_ratio_derivative(root, derivatives.dynamic_pressure)[0])
         else:
             slope = _velocity_sweep_slope(eigenproblem, flutter, root[0])
         if slope >= 0:

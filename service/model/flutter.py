@@ -313,12 +313,41 @@ class StateSpaceEigenproblem:
             )
         return self._solve(velocity, density)
 
-    def _solve(self, velocity, density) -> tuple[np.ndarray, np.ndarray]:
-        system = aeroelastic_system_unchecked(
+    def with_pressure_derivative(self, velocity: float, density: float
+                                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As a call, with each root's exact derivative ``d lam / d qd`` at this velocity
+        (the density varied) [1/(s Pa)], shape (n_roots,): what the flutter point's Newton
+        search needs (:func:`trace_branches`).
+
+        The system ``S = [[0, I, 0], [Me^-1 G], [B V/b, 0, A V/b]]`` with
+        ``G = [-Ke, -De, qd C]`` changes with ``qd`` only in its middle block rows, by
+        ``Me^-1 (G' - Me' Me^-1 G)`` (``Me, De, Ke`` affine in ``qd``:
+        :func:`~flutterscope.model.statespace.effective_structure`), and a simple root moves
+        by ``u^H S' v / (u^H v)``, ``u^H`` the row of the inverse eigenvector matrix.
+        """
+        validate_number(velocity, "velocity", "[m/s]")
+        validate_number(density, "density", "[kg/m^3]", allow_zero=True)
+        system = self._system(velocity, density)
+        eigenvalues, eigenvectors = np.linalg.eig(system)
+        n_modes, aerodynamics = self.n_modes, self.aerodynamics
+        time_scale = self.reference_length / velocity
+        change = np.concatenate([aerodynamics.q0, time_scale * aerodynamics.q1,
+                                 aerodynamics.output_matrix], axis=1)
+        change += time_scale**2 * aerodynamics.q2 @ system[n_modes : 2 * n_modes]
+        mass = self.structure[0] - (0.5 * density * velocity**2) * time_scale**2 * aerodynamics.q2
+        middle = np.linalg.solve(mass, change)  # d S / d qd, rows n_modes .. 2 n_modes
+        left = np.linalg.inv(eigenvectors)[:, n_modes : 2 * n_modes]
+        derivative = np.einsum("ij,ji->i", left @ middle, eigenvectors)
+        return eigenvalues, eigenvectors[:n_modes], derivative
+
+    def _system(self, velocity, density) -> np.ndarray:
+        return aeroelastic_system_unchecked(
             self.structure, self.aerodynamics, self.reference_length, velocity,
             0.5 * density * velocity**2,
         )
-        eigenvalues, eigenvectors = np.linalg.eig(system)
+
+    def _solve(self, velocity, density) -> tuple[np.ndarray, np.ndarray]:
+        eigenvalues, eigenvectors = np.linalg.eig(self._system(velocity, density))
         return eigenvalues, eigenvectors[..., : self.n_modes, :]
 
 

@@ -407,6 +407,19 @@ def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(eigenvalues.imag), damping_ratio
 
 
+def damping_ratio_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
+    """``d zeta`` of ``zeta = -Re(lambda) / |lambda|`` (:func:`modal_properties`) for
+    ``d lambda = derivatives`` (real parameters: ``d lambda`` complex, ``d zeta`` real);
+    ``eigenvalues`` shape (n_roots,), ``derivatives`` shape (n_roots, ...)."""
+    eigenvalues = eigenvalues.reshape(-1, *(1,) * (derivatives.ndim - 1))
+    x, y = eigenvalues.real, eigenvalues.imag
+    cube = np.abs(eigenvalues) ** 3
+    # zeta(0) is taken as 0 (a rigid-body root at q = 0), and so is its derivative
+    return np.divide(-(y * y) * derivatives.real + x * y * derivatives.imag, cube,
+                     out=np.zeros(np.broadcast_shapes(cube.shape, derivatives.shape)),
+                     where=cube != 0)
+
+
 def modal_eigenvalue(frequency: np.ndarray, damping_ratio: np.ndarray) -> np.ndarray:
     """The upper-half-plane eigenvalue of a frequency and damping ratio.
 
