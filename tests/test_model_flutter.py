@@ -359,3 +359,63 @@ def test_the_lowest_of_two_branches_crossing_in_different_intervals_is_the_flutt
     assert np.count_nonzero(unstable) == 2
     crossing = np.where(unstable, np.argmax(diagram.damping_ratio < 0, axis=0), 99)
     assert diagram.flutter.mode == int(np.argmin(crossing))
+
+
+def damped_jones_problem():
+    """:func:`jones_problem` with 2 % structural damping: it flutters at a positive load."""
+    from tests.reference_systems import typical_section
+
+    section = typical_section(structural_damping_ratio=0.02)
+    eigenproblem = statespace_eigenproblem(section.mass, section.damping, section.stiffness,
+                                           section.aerodynamics, section.reference_length)
+    return eigenproblem, structural_eigenvalues(section.mass, section.damping,
+                                                section.stiffness)
+
+
+def test_pressure_derivative_of_every_root_matches_central_differences():
+    eigenproblem, _ = damped_jones_problem()
+    velocity, density = 2.0, 1.0
+    eigenvalues, shapes, derivatives = eigenproblem.with_pressure_derivative(velocity, density)
+    alone_eigenvalues, alone_shapes = eigenproblem(velocity, density)
+    np.testing.assert_array_equal(eigenvalues, alone_eigenvalues)
+    np.testing.assert_array_equal(shapes, alone_shapes)
+    step = 1e-6 * density
+    plus, minus = (eigenproblem(velocity, density + sign * step)[0] for sign in (1, -1))
+    # The structural roots (the lag roots, one per mode and lag, are repeated: no derivative)
+    oscillatory = eigenvalues.imag != 0
+    assert np.count_nonzero(oscillatory) == 4
+    for root, derivative in zip(eigenvalues[oscillatory], derivatives[oscillatory],
+                                strict=True):
+        central = (plus[np.argmin(np.abs(plus - root))] - minus[np.argmin(np.abs(minus - root))]
+                   ) / (2 * step * 0.5 * velocity**2)
+        assert abs(derivative - central) <= 1e-6 * abs(derivative)
+
+
+def test_newton_flutter_point_of_a_density_sweep_matches_closed_form_to_1e_10():
+    eigenproblem, start = coalescence_problem()
+    diagram = trace_branches(eigenproblem, np.full(17, 150.0), np.linspace(0.0, 0.01, 17),
+                             start, relative_tolerance=1e-10)
+    exact, frequency = exact_flutter()
+    assert diagram.flutter.dynamic_pressure == pytest.approx(exact, rel=1e-10)
+    assert diagram.flutter.frequency == pytest.approx(frequency, rel=1e-10)
+    assert abs(diagram.flutter.eigenvalue - 1j * frequency) <= 1e-10 * frequency
+
+
+def test_newton_flutter_point_of_lagged_aerodynamics_is_brents_on_the_same_branch():
+    # Jones' section with lag states (a velocity-dependent Q(p)): the eigenproblem without
+    # its derivative is searched by Brent's method, the same tracked branch.
+    eigenproblem, start = damped_jones_problem()
+    velocity, density = np.full(21, 2.0), np.linspace(0.0, 2.0, 21)
+    newton = trace_branches(eigenproblem, velocity, density, start, relative_tolerance=1e-10)
+
+    def without_derivative(v, rho):
+        return eigenproblem(v, rho)
+
+    brent = trace_branches(without_derivative, velocity, density, start,
+                           relative_tolerance=1e-10)
+    assert newton.flutter is not None and brent.flutter is not None
+    assert 0.1 < newton.flutter.dynamic_pressure < 3.9  # inside the sweep, not at its ends
+    assert newton.flutter.mode == brent.flutter.mode
+    assert newton.flutter.dynamic_pressure == pytest.approx(brent.flutter.dynamic_pressure,
+                                                            rel=1e-9)
+    assert newton.flutter.frequency == pytest.approx(brent.flutter.frequency, rel=1e-9)

@@ -56,6 +56,7 @@ import numpy as np
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system_unchecked,
+    damping_ratio_derivative,
     modal_properties,
     validate_aeroelastic_inputs,
     validate_structure,
@@ -873,32 +874,96 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
                 low.density + s * (high.density - low.density))
 
     # Every evaluation continues the branch from the nearest condition already tracked
-    # below it, so brentq sees one continuous branch even where two roots pass close.
+    # below it, so the search sees one continuous branch even where two roots pass close.
     tracked = {low_pressure: low, high_pressure: high}
     interval_change = high.eigenvalue - low.eigenvalue
 
-    def state_at(dynamic_pressure: float) -> _BranchState:
+    def state_at(dynamic_pressure: float, solution=None) -> _BranchState:
         if dynamic_pressure not in tracked:
             nearest = max(pressure for pressure in tracked if pressure < dynamic_pressure)
             origin = tracked[nearest]
             fraction = (dynamic_pressure - nearest) / (high_pressure - low_pressure)
             origin = replace(origin, slope=fraction * interval_change)
-            tracked[dynamic_pressure] = tracker.advance(origin, *condition(dynamic_pressure))
+            tracked[dynamic_pressure] = tracker.advance(origin, *condition(dynamic_pressure),
+                                                        solution=solution)
         return tracked[dynamic_pressure]
 
-    def damping_ratio(dynamic_pressure: float) -> float:
-        return float(modal_properties(state_at(dynamic_pressure).eigenvalue[mode])[1])
+    with_derivative = getattr(tracker.eigenproblem, "with_pressure_derivative", None)
+    if with_derivative is not None and low.velocity == high.velocity:
+        root, eigenvalue = _newton(state_at, with_derivative, low, high, mode,
+                                   relative_tolerance)
+    else:
+        def damping_ratio(dynamic_pressure: float) -> float:
+            return float(modal_properties(state_at(dynamic_pressure).eigenvalue[mode])[1])
 
-    root = brentq(damping_ratio, low_pressure, high_pressure,
-                  xtol=1e-12 * high_pressure, rtol=0.5 * relative_tolerance)
-    state = state_at(root)
+        root = brentq(damping_ratio, low_pressure, high_pressure,
+                      xtol=1e-12 * high_pressure, rtol=0.5 * relative_tolerance)
+        eigenvalue = complex(state_at(root).eigenvalue[mode])
     velocity, density = condition(root)
     return FlutterPoint(
         dynamic_pressure=float(root),
         velocity=float(velocity),
         density=float(density),
-        frequency=float(abs(state.eigenvalue[mode].imag)),
+        frequency=float(abs(eigenvalue.imag)),
         mode=mode,
-        eigenvalue=complex(state.eigenvalue[mode]),
+        eigenvalue=eigenvalue,
     )
 
+
+def _newton(state_at, with_derivative, low: _BranchState, high: _BranchState, mode: int,
+            relative_tolerance: float) -> tuple[float, complex]:
+    """The branch's damping-ratio root in dynamic pressure along a density sweep by Newton's
+    method on the root's exact derivative (docs/method.md §7.4), kept inside the bracket.
+
+    ``state_at(qd, solution)`` tracks the branches to ``qd`` with that condition's candidate
+    roots and shapes; ``with_derivative`` is the eigenproblem's
+    :meth:`StateSpaceEigenproblem.with_pressure_derivative`. From the secant point of the
+    grid interval, each step is ``-zeta / zeta'``; a step that leaves the bracket is replaced
+    by bisection. The search stops at a step below ``relative_tolerance / 2`` of the
+    dynamic pressure, or below what makes the step's own error (``zeta'' step^2 /
+    (2 zeta')``, the curvature from the last two slopes, ten times over) that small: the
+    point returned is the last one plus its Newton step, the root's value extrapolated
+    along its derivative (both correct to second order in that step).
+
+    Returns
+    -------
+    dynamic_pressure : float
+        [Pa].
+    eigenvalue : complex
+        The branch's root there [1/s].
+    """
+    velocity = low.velocity
+    below, above = (0.5 * state.density * velocity**2 for state in (low, high))
+    zeta_below, zeta_above = (float(modal_properties(state.eigenvalue[mode])[1])
+                              for state in (low, high))
+    pressure = below + zeta_below * (above - below) / (zeta_below - zeta_above)
+    previous: tuple[float, float] | None = None  # (dynamic pressure, zeta') of the last step
+    while True:
+        eigenvalues, shapes, derivatives = with_derivative(velocity,
+                                                           2.0 * pressure / velocity**2)
+        candidate = eigenvalues.imag >= 0
+        state = state_at(pressure, (eigenvalues[candidate],
+                                    unit_columns(shapes[:, candidate])))
+        eigenvalue = complex(state.eigenvalue[mode])
+        derivative = derivatives[candidate][np.argmin(np.abs(eigenvalues[candidate]
+                                                             - eigenvalue))]
+        zeta = float(modal_properties(eigenvalue)[1])
+        slope = float(damping_ratio_derivative(np.array([eigenvalue]),
+                                               np.array([derivative]))[0])
+        if zeta > 0:
+            below = pressure
+        else:
+            above = pressure
+        if zeta == 0 or above - below <= 0.5 * relative_tolerance * pressure:
+            return pressure, eigenvalue
+        step = -zeta / slope if slope < 0 else np.inf
+        settled = abs(step) <= 0.5 * relative_tolerance * pressure
+        if previous is not None and not settled and abs(step) <= 1e-3 * pressure:
+            curvature = (slope - previous[1]) / (pressure - previous[0])
+            settled = (10.0 * abs(curvature) * step**2 / (2.0 * abs(slope))
+                       <= 0.5 * relative_tolerance * pressure)
+        if settled and below <= pressure + step <= above:
+            return pressure + step, eigenvalue + derivative * step
+        previous = (pressure, slope)
+        pressure = (pressure + step if below < pressure + step < above
+                    else 0.5 * (below + above))
