@@ -878,20 +878,25 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
     tracked = {low_pressure: low, high_pressure: high}
     interval_change = high.eigenvalue - low.eigenvalue
 
-    def state_at(dynamic_pressure: float, solution=None) -> _BranchState:
+    def state_at(dynamic_pressure: float, at: tuple[float, float] | None = None,
+                 solution: tuple[np.ndarray, np.ndarray] | None = None) -> _BranchState:
+        """The branches tracked to ``dynamic_pressure``; ``at`` its ``(velocity, density)``
+        and ``solution`` its candidates when known."""
         if dynamic_pressure not in tracked:
             nearest = max(pressure for pressure in tracked if pressure < dynamic_pressure)
             origin = tracked[nearest]
             fraction = (dynamic_pressure - nearest) / (high_pressure - low_pressure)
             origin = replace(origin, slope=fraction * interval_change)
-            tracked[dynamic_pressure] = tracker.advance(origin, *condition(dynamic_pressure),
-                                                        solution=solution)
+            tracked[dynamic_pressure] = tracker.advance(
+                origin, *(condition(dynamic_pressure) if at is None else at),
+                solution=solution)
         return tracked[dynamic_pressure]
 
     with_derivative = getattr(tracker.eigenproblem, "with_pressure_derivative", None)
     if with_derivative is not None and low.velocity == high.velocity:
-        root, eigenvalue = _newton(state_at, with_derivative, low, high, mode,
+        root, eigenvalue = _newton(tracker, state_at, with_derivative, low, high, mode,
                                    relative_tolerance)
+        velocity, density = low.velocity, 2.0 * root / low.velocity**2
     else:
         def damping_ratio(dynamic_pressure: float) -> float:
             return float(modal_properties(state_at(dynamic_pressure).eigenvalue[mode])[1])
@@ -899,7 +904,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
         root = brentq(damping_ratio, low_pressure, high_pressure,
                       xtol=1e-12 * high_pressure, rtol=0.5 * relative_tolerance)
         eigenvalue = complex(state_at(root).eigenvalue[mode])
-    velocity, density = condition(root)
+        velocity, density = condition(root)
     return FlutterPoint(
         dynamic_pressure=float(root),
         velocity=float(velocity),
@@ -910,20 +915,20 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
     )
 
 
-def _newton(state_at, with_derivative, low: _BranchState, high: _BranchState, mode: int,
-            relative_tolerance: float) -> tuple[float, complex]:
+def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
+            high: _BranchState, mode: int, relative_tolerance: float) -> tuple[float, complex]:
     """The branch's damping-ratio root in dynamic pressure along a density sweep by Newton's
     method on the root's exact derivative (docs/method.md §7.4), kept inside the bracket.
 
-    ``state_at(qd, solution)`` tracks the branches to ``qd`` with that condition's candidate
-    roots and shapes; ``with_derivative`` is the eigenproblem's
-    :meth:`StateSpaceEigenproblem.with_pressure_derivative`. From the secant point of the
-    grid interval, each step is ``-zeta / zeta'``; a step that leaves the bracket is replaced
-    by bisection. The search stops at a step below ``relative_tolerance / 2`` of the
-    dynamic pressure, or below what makes the step's own error (``zeta'' step^2 /
-    (2 zeta')``, the curvature from the last two slopes, ten times over) that small: the
-    point returned is the last one plus its Newton step, the root's value extrapolated
-    along its derivative (both correct to second order in that step).
+    ``state_at(qd, (velocity, density), solution)`` tracks the branches to ``qd`` with that
+    condition's candidate roots and shapes (the ``tracker``'s); ``with_derivative`` is the
+    eigenproblem's :meth:`StateSpaceEigenproblem.with_pressure_derivative`. From the secant
+    point of the grid interval, each step is ``-zeta / zeta'``; a step that leaves the
+    bracket is replaced by bisection. The search stops at a step below
+    ``relative_tolerance / 2`` of the dynamic pressure, or below what makes the step's own
+    error (``zeta'' step^2 / (2 zeta')``, the curvature from the last two slopes, ten times
+    over) that small: the point returned is the last one plus its Newton step, the root's
+    value extrapolated along its derivative (both correct to second order in that step).
 
     Returns
     -------
@@ -939,11 +944,11 @@ def _newton(state_at, with_derivative, low: _BranchState, high: _BranchState, mo
     pressure = below + zeta_below * (above - below) / (zeta_below - zeta_above)
     previous: tuple[float, float] | None = None  # (dynamic pressure, zeta') of the last step
     while True:
-        eigenvalues, shapes, derivatives = with_derivative(velocity,
-                                                           2.0 * pressure / velocity**2)
+        density = 2.0 * pressure / velocity**2
+        eigenvalues, shapes, derivatives = with_derivative(velocity, density)
         candidate = eigenvalues.imag >= 0
-        state = state_at(pressure, (eigenvalues[candidate],
-                                    unit_columns(shapes[:, candidate])))
+        state = state_at(pressure, (velocity, density), tracker._candidates(
+            eigenvalues, unit_columns(shapes), velocity, density))
         eigenvalue = complex(state.eigenvalue[mode])
         derivative = derivatives[candidate][np.argmin(np.abs(eigenvalues[candidate]
                                                              - eigenvalue))]
