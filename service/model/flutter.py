@@ -843,15 +843,22 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
         low = states[index]
         if best is not None and 0.5 * low.density * low.velocity**2 >= best.dynamic_pressure:
             break
-        point = _bracket(tracker, low, states[index + 1], mode, relative_tolerance)
+        # The damping of the grid points around the interval start the Newton search.
+        around = slice(max(index - 1, 0), min(index + 3, len(states)))
+        grid = (np.array([0.5 * state.density * state.velocity**2 for state in states[around]]),
+                damping_ratio[around, mode])
+        point = _bracket(tracker, low, states[index + 1], mode, relative_tolerance, grid)
         if best is None or point.dynamic_pressure < best.dynamic_pressure:
             best = point
     return best
 
 
 def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int,
-             relative_tolerance: float) -> FlutterPoint:
+             relative_tolerance: float, grid: tuple[np.ndarray, np.ndarray]) -> FlutterPoint:
     """Root of the branch's damping ratio between two sweep points, in dynamic pressure.
+
+    ``grid`` are the dynamic pressures [Pa] and the branch's damping ratios of up to four
+    sweep points around the two (both included), for :func:`_newton`'s start.
 
     The condition moves on the straight line between the two points' (V, rho); brentq works
     on the dynamic pressure itself so its relative tolerance is the one asked for.
@@ -895,7 +902,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
     with_derivative = getattr(tracker.eigenproblem, "with_pressure_derivative", None)
     if with_derivative is not None and low.velocity == high.velocity:
         root, eigenvalue = _newton(tracker, state_at, with_derivative, low, high, mode,
-                                   relative_tolerance)
+                                   relative_tolerance, grid)
         velocity, density = low.velocity, 2.0 * root / low.velocity**2
     else:
         def damping_ratio(dynamic_pressure: float) -> float:
@@ -916,19 +923,24 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
 
 
 def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
-            high: _BranchState, mode: int, relative_tolerance: float) -> tuple[float, complex]:
+            high: _BranchState, mode: int, relative_tolerance: float,
+            grid: tuple[np.ndarray, np.ndarray]) -> tuple[float, complex]:
     """The branch's damping-ratio root in dynamic pressure along a density sweep by Newton's
     method on the root's exact derivative (docs/method.md §7.4), kept inside the bracket.
 
     ``state_at(qd, (velocity, density), solution)`` tracks the branches to ``qd`` with that
     condition's candidate roots and shapes (the ``tracker``'s); ``with_derivative`` is the
-    eigenproblem's :meth:`StateSpaceEigenproblem.with_pressure_derivative`. From the secant
-    point of the grid interval, each step is ``-zeta / zeta'``; a step that leaves the
-    bracket is replaced by bisection. The search stops at a step below
-    ``relative_tolerance / 2`` of the dynamic pressure, or below what makes the step's own
-    error (``zeta'' step^2 / (2 zeta')``, the curvature from the last two slopes, ten times
-    over) that small: the point returned is the last one plus its Newton step, the root's
-    value extrapolated along its derivative (both correct to second order in that step).
+    eigenproblem's :meth:`StateSpaceEigenproblem.with_pressure_derivative`. The search
+    starts at the root inside the bracket of the polynomial through the ``grid`` points'
+    damping (cubic through four: 3e-8 relative on Jones' section on the tracker's grid), or
+    at the bracket's secant point when that polynomial has no single root there; each step
+    is ``-zeta / zeta'``, and a step that leaves the bracket is replaced by bisection. The
+    search stops at a step below ``relative_tolerance / 2`` of the dynamic pressure, or below
+    what makes the step's own error (``zeta'' step^2 / (2 zeta')``, ten times over, the
+    curvature from the last two slopes or at first the polynomial's) that small: the point
+    returned is the last one plus its Newton step, the root's value extrapolated along its
+    derivative (both correct to second order in that step): one eigenproblem on a smooth
+    branch.
 
     Returns
     -------
@@ -941,7 +953,9 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
     below, above = (0.5 * state.density * velocity**2 for state in (low, high))
     zeta_below, zeta_above = (float(modal_properties(state.eigenvalue[mode])[1])
                               for state in (low, high))
-    pressure = below + zeta_below * (above - below) / (zeta_below - zeta_above)
+    pressure, curvature = _polynomial_start(below, above, *grid)
+    if pressure is None:
+        pressure = below + zeta_below * (above - below) / (zeta_below - zeta_above)
     previous: tuple[float, float] | None = None  # (dynamic pressure, zeta') of the last step
     while True:
         density = 2.0 * pressure / velocity**2
@@ -962,9 +976,10 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
         if zeta == 0 or above - below <= 0.5 * relative_tolerance * pressure:
             return pressure, eigenvalue
         step = -zeta / slope if slope < 0 else np.inf
-        settled = abs(step) <= 0.5 * relative_tolerance * pressure
-        if previous is not None and not settled and abs(step) <= 1e-3 * pressure:
+        if previous is not None:
             curvature = (slope - previous[1]) / (pressure - previous[0])
+        settled = abs(step) <= 0.5 * relative_tolerance * pressure
+        if curvature is not None and not settled and abs(step) <= 1e-3 * pressure:
             settled = (10.0 * abs(curvature) * step**2 / (2.0 * abs(slope))
                        <= 0.5 * relative_tolerance * pressure)
         if settled and below <= pressure + step <= above:
@@ -972,3 +987,20 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
         previous = (pressure, slope)
         pressure = (pressure + step if below < pressure + step < above
                     else 0.5 * (below + above))
+
+
+def _polynomial_start(below: float, above: float, pressures: np.ndarray, damping: np.ndarray
+                      ) -> tuple[float | None, float | None]:
+    """The single root in ``(below, above)`` of the polynomial through ``(pressures,
+    damping)`` [Pa] and its second derivative there [1/Pa^2]; ``(None, None)`` without one
+    (no curvature from two points either)."""
+    width = above - below
+    x = (pressures - below) / width  # the bracket is [0, 1]: a well-conditioned fit
+    coefficients = np.linalg.solve(np.vander(x, increasing=True), damping)
+    roots = np.polynomial.polynomial.polyroots(coefficients)
+    inside = roots[(roots.imag == 0) & (roots.real > 0) & (roots.real < 1)].real
+    if len(inside) != 1:
+        return None, None
+    curvature = (np.polynomial.polynomial.polyval(inside[0], np.polynomial.polynomial.polyder(
+        coefficients, 2)) / width**2 if len(coefficients) > 2 else None)
+    return float(below + inside[0] * width), curvature
