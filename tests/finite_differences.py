@@ -85,15 +85,17 @@ class FiniteDifferences:
                          for root in eigenvalues])
         return np.array(rows).reshape(len(self.steps), len(eigenvalues))
 
-    def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray,
-                   density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
+                   flutter=None) -> tuple[np.ndarray, np.ndarray, None]:
         assert np.all(velocity == self.velocity), "the differences are along a density sweep"
-        return tuple(
+        damping, frequency = (
             np.array([np.sqrt(np.sum(self.gradient(roots, rho, quantity) ** 2, axis=0))
                       for roots, rho in zip(eigenvalues, density, strict=True)])
             for quantity in (_damping, _frequency))
+        return damping, frequency, None  # no exact derivatives for flutter_std to reuse
 
-    def flutter_std(self, eigenproblem, flutter, sweep: str = "density") -> float:
+    def flutter_std(self, eigenproblem, flutter, sweep: str = "density",
+                    derivatives=None) -> float:
         assert sweep == "density", "the differences are along a density sweep"
         pressure = flutter.dynamic_pressure
         root = _nearest(eigenproblem(self.velocity, flutter.density)[0], 1j * flutter.frequency)

@@ -49,7 +49,12 @@ from flutterscope.ident.data import SWEEPS, RunCondition, sweep_conditions
 from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.models import ForceModel, RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
-from flutterscope.model.flutter import WarnOnce, structural_eigenvalues, trace_branches
+from flutterscope.model.flutter import (
+    FlutterPoint,
+    WarnOnce,
+    structural_eigenvalues,
+    trace_branches,
+)
 from flutterscope.model.statespace import damping_ratio_derivative, modal_properties
 from flutterscope.validation import validate_number
 from scipy.special import stdtrit
@@ -286,10 +291,11 @@ def predict(
         fields.update(quantile=quantile)
         if damping_intervals or flutter is not None:
             sensitivity = _Sensitivity(model, condition)
+        at_flutter = None
         if damping_intervals:
-            damping_std, frequency_std = (
-                inflation * std for std in sensitivity.branch_std(diagram.eigenvalue,
-                                                                  velocities, density))
+            damping_std, frequency_std, at_flutter = sensitivity.branch_std(
+                diagram.eigenvalue, velocities, density, flutter)
+            damping_std, frequency_std = inflation * damping_std, inflation * frequency_std
             fields.update(
                 damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
                 damping_ratio_high=diagram.damping_ratio + quantile * damping_std,
@@ -297,7 +303,8 @@ def predict(
                 frequency_high=diagram.frequency + quantile * frequency_std,
             )
         if flutter is not None:
-            flutter_std = inflation * sensitivity.flutter_std(eigenproblem, flutter, sweep)
+            flutter_std = inflation * sensitivity.flutter_std(eigenproblem, flutter, sweep,
+                                                              at_flutter)
             fields.update(
                 flutter_low=flutter.dynamic_pressure - quantile * flutter_std,
                 flutter_high=flutter.dynamic_pressure + quantile * flutter_std,
@@ -387,27 +394,42 @@ class _Sensitivity:
                                   along_lags)
         return variance
 
-    def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray,
-                   density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
+                   flutter: FlutterPoint | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, RootDerivatives | None]:
         """Standard deviations of each tracked damping ratio [-] and frequency [rad/s], each
         shape (n_points, n_modes), at the points' ``velocity`` and ``density``, shape
-        (n_points,): one set of root derivatives for both."""
+        (n_points,): one set of root derivatives for both, and for the ``flutter`` point's
+        root (for :meth:`flutter_std`) when it is at one of the points' speeds (a density
+        sweep's), else None."""
         damping, frequency = np.zeros(eigenvalues.shape), np.zeros(eigenvalues.shape)
+        at_flutter = None
         for speed in np.unique(velocity):  # one speed along a density sweep: one call
             points = velocity == speed
             roots = eigenvalues[points].reshape(-1)
             at = np.repeat(density[points], eigenvalues.shape[1])
+            with_flutter = (flutter is not None and flutter.velocity == speed
+                            and flutter.eigenvalue is not None)
+            if with_flutter:
+                roots = np.append(roots, flutter.eigenvalue)
+                at = np.append(at, flutter.density)
             derivatives = self.derivatives(speed, at, roots)
+            if with_flutter:
+                at_flutter = _part(derivatives, slice(-1, None))
+                roots, derivatives = roots[:-1], _part(derivatives, slice(None, -1))
             for variance, of in ((damping, damping_ratio_derivative),
                                  (frequency, _frequency_derivative)):
                 variance[points] = self._variance(roots, derivatives, of
                                                   ).reshape(-1, eigenvalues.shape[1])
-        return np.sqrt(damping), np.sqrt(frequency)
+        return np.sqrt(damping), np.sqrt(frequency), at_flutter
 
-    def flutter_std(self, eigenproblem, flutter, sweep: str = "density") -> float:
-        """Standard deviation of the flutter dynamic pressure (implicit-function theorem)."""
+    def flutter_std(self, eigenproblem, flutter, sweep: str = "density",
+                    derivatives: RootDerivatives | None = None) -> float:
+        """Standard deviation of the flutter dynamic pressure (implicit-function theorem);
+        ``derivatives`` those of its root when known (:meth:`branch_std`)."""
         root = np.array([_flutter_root(eigenproblem, flutter)])
-        derivatives = self.derivatives(flutter.velocity, flutter.density, root)
+        if derivatives is None:
+            derivatives = self.derivatives(flutter.velocity, flutter.density, root)
         if sweep == "density":
             slope = float(damping_ratio_derivative(root, derivatives.dynamic_pressure)[0])
         else:
@@ -419,6 +441,12 @@ class _Sensitivity:
             )
             return float("inf")
         return float(np.sqrt(self._variance(root, derivatives)[0]) / -slope)
+
+
+def _part(derivatives: RootDerivatives, roots: slice) -> RootDerivatives:
+    """The derivatives of some of the roots."""
+    return RootDerivatives(derivatives.coefficients[roots], derivatives.log_lags[roots],
+                           derivatives.dynamic_pressure[roots])
 
 
 def _flutter_root(eigenproblem, flutter) -> complex:
