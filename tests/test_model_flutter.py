@@ -394,7 +394,7 @@ def test_pressure_derivative_of_every_root_matches_central_differences():
 def test_newton_flutter_point_of_a_density_sweep_matches_closed_form_to_1e_10():
     eigenproblem, start = coalescence_problem()
     diagram = trace_branches(eigenproblem, np.full(17, 150.0), np.linspace(0.0, 0.01, 17),
-                             start, relative_tolerance=1e-10)
+                             start, relative_tolerance=1e-10, newton=True)
     exact, frequency = exact_flutter()
     assert diagram.flutter.dynamic_pressure == pytest.approx(exact, rel=1e-10)
     assert diagram.flutter.frequency == pytest.approx(frequency, rel=1e-10)
@@ -402,17 +402,13 @@ def test_newton_flutter_point_of_a_density_sweep_matches_closed_form_to_1e_10():
 
 
 def test_newton_flutter_point_of_lagged_aerodynamics_is_brents_on_the_same_branch():
-    # Jones' section with lag states (a velocity-dependent Q(p)): the eigenproblem without
-    # its derivative is searched by Brent's method, the same tracked branch.
+    # Jones' section with lag states (a velocity-dependent Q(p)), the same tracked branch
+    # searched by Brent's method.
     eigenproblem, start = damped_jones_problem()
     velocity, density = np.full(21, 2.0), np.linspace(0.0, 2.0, 21)
-    newton = trace_branches(eigenproblem, velocity, density, start, relative_tolerance=1e-10)
-
-    def without_derivative(v, rho):
-        return eigenproblem(v, rho)
-
-    brent = trace_branches(without_derivative, velocity, density, start,
-                           relative_tolerance=1e-10)
+    newton = trace_branches(eigenproblem, velocity, density, start, relative_tolerance=1e-10,
+                            newton=True)
+    brent = trace_branches(eigenproblem, velocity, density, start, relative_tolerance=1e-10)
     assert newton.flutter is not None and brent.flutter is not None
     assert 0.1 < newton.flutter.dynamic_pressure < 3.9  # inside the sweep, not at its ends
     assert newton.flutter.mode == brent.flutter.mode

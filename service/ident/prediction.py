@@ -257,7 +257,7 @@ def predict(
     warn_once = WarnOnce() if warn_once is None else warn_once
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
-                             warn_once=warn_once)
+                             warn_once=warn_once, newton=True)
     current_frequency, current_damping = modal_properties(
         _at_run(diagram, condition, eigenproblem, start, warn_once))
     flutter = diagram.flutter

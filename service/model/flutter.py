@@ -35,9 +35,9 @@ them confirmed together: a guessed assignment of every step (each point's candid
 continued from the previous point's) gives every step's cost at once, and each step where
 the guess is the one optimal assignment and clear is the step taken one by one; from the
 first where it is not, that step is taken alone (the assignment solver, halving) and the
-rest confirmed again. The flutter crossings are located by one Brent search each, at the
-lowest grid interval first: a branch that crosses above a located point's interval is not
-searched.
+rest confirmed again. The flutter crossings are located by one Brent search each (or, with
+``newton``, by Newton's method on the root's exact derivative), at the lowest grid
+interval first: a branch that crosses above a located point's interval is not searched.
 
 Candidates are the roots in the closed upper half plane (``Im lam >= 0``): one of each
 conjugate pair and every real root. The branches start from ``start_eigenvalues``, the
@@ -372,6 +372,7 @@ def trace_branches(
     relative_tolerance: float = 1e-4,
     ignore: Sequence[int] | None = None,
     warn_once: WarnOnce | None = None,
+    newton: bool = False,
 ) -> FlutterDiagram:
     """Track the structural branches through a sweep and locate the flutter point.
 
@@ -395,6 +396,12 @@ def trace_branches(
     warn_once : WarnOnce, optional
         Logs the warning of a sweep whose tracking stayed ambiguous: the caller's, when it
         repeats the analysis (a run's predictions); default a new one (it is a WARNING).
+    newton : bool
+        Locate the flutter point by Newton's method on the tracked root's exact derivative
+        (one eigenproblem where Brent's method takes four to six) where the eigenproblem
+        has one (:meth:`StateSpaceEigenproblem.with_pressure_derivative`) and the crossing's
+        grid interval is at one velocity (a density sweep); Brent's method elsewhere. Both
+        to ``relative_tolerance``; Newton's usually far closer.
 
     Returns
     -------
@@ -421,7 +428,8 @@ def trace_branches(
                                   else candidates.part(1 + len(lead_in), len(candidates)))
     eigenvalue = np.array([state.eigenvalue for state in states])
     frequency, damping_ratio = modal_properties(eigenvalue)
-    flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance)
+    flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance,
+                              newton)
     if tracker.unresolved:
         # Two roots this close (near an exact coalescence) may be swapped between branches:
         # one line per sweep (each step is at DEBUG), once per owner of the analysis.
@@ -810,7 +818,8 @@ def _is_ambiguous(cost: np.ndarray, columns: np.ndarray) -> bool:
     return not bool(np.all(clear))
 
 
-def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_tolerance):
+def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_tolerance,
+                    newton: bool):
     """The lowest-dynamic-pressure + to - crossing, bracketed on the tracked branch."""
     best: FlutterPoint | None = None
     crossings: list[tuple[int, int]] = []  # (grid interval, branch) of first crossings
@@ -847,18 +856,21 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
         around = slice(max(index - 1, 0), min(index + 3, len(states)))
         grid = (np.array([0.5 * state.density * state.velocity**2 for state in states[around]]),
                 damping_ratio[around, mode])
-        point = _bracket(tracker, low, states[index + 1], mode, relative_tolerance, grid)
+        point = _bracket(tracker, low, states[index + 1], mode, relative_tolerance, grid,
+                         newton)
         if best is None or point.dynamic_pressure < best.dynamic_pressure:
             best = point
     return best
 
 
 def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int,
-             relative_tolerance: float, grid: tuple[np.ndarray, np.ndarray]) -> FlutterPoint:
+             relative_tolerance: float, grid: tuple[np.ndarray, np.ndarray],
+             newton: bool) -> FlutterPoint:
     """Root of the branch's damping ratio between two sweep points, in dynamic pressure.
 
     ``grid`` are the dynamic pressures [Pa] and the branch's damping ratios of up to four
-    sweep points around the two (both included), for :func:`_newton`'s start.
+    sweep points around the two (both included), for :func:`_newton`'s start, which
+    ``newton`` asks for (:func:`trace_branches`).
 
     The condition moves on the straight line between the two points' (V, rho); brentq works
     on the dynamic pressure itself so its relative tolerance is the one asked for.
@@ -900,7 +912,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
         return tracked[dynamic_pressure]
 
     with_derivative = getattr(tracker.eigenproblem, "with_pressure_derivative", None)
-    if with_derivative is not None and low.velocity == high.velocity:
+    if newton and with_derivative is not None and low.velocity == high.velocity:
         root, eigenvalue = _newton(tracker, state_at, with_derivative, low, high, mode,
                                    relative_tolerance, grid)
         velocity, density = low.velocity, 2.0 * root / low.velocity**2
