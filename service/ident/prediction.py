@@ -3,9 +3,9 @@
 The identified model of ``f / q1`` is scaled to ``q2``, closed with the known structure
 (:mod:`flutterscope.ident.closedloop`), and its structural branches are tracked from
 ``q2 = 0`` by :func:`flutterscope.model.flutter.trace_branches` (a density sweep at the run's
-velocity), which locates the flutter point on the identified model by Brent's method
-between the grid points around the crossing, to :data:`FLUTTER_TOLERANCE` (docs/method.md
-§7.4): the same point on any grid.
+velocity), which locates the flutter point on the identified model by Newton's method
+between the grid points around the crossing (Brent's along a velocity sweep), to
+:data:`FLUTTER_TOLERANCE` (docs/method.md §3.4, §7.4): the same point on any grid.
 
 Uncertainty (linearized sensitivity). The fit's parameter covariance is
 ``C = Sigma_e (x) P`` (residual covariance times inverse information, row-major
@@ -61,8 +61,8 @@ from scipy.special import stdtrit
 
 logger = logging.getLogger(__name__)
 
-#: Relative accuracy to which the flutter point is located on the identified model, by
-#: Brent's method between the two grid points around the crossing (docs/method.md §7.4): far
+#: Relative accuracy to which the flutter point is located on the identified model, between
+#: the two grid points around the crossing (docs/method.md §3.4, §7.4): far
 #: below any interval the data give (1e-8 relative on a noise-free run), so the digits
 #: printed are the model's and not the grid's.
 FLUTTER_TOLERANCE = 1e-10
