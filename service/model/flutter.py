@@ -943,9 +943,9 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
     ``state_at(qd, (velocity, density), solution)`` tracks the branches to ``qd`` with that
     condition's candidate roots and shapes (the ``tracker``'s); ``with_derivative`` is the
     eigenproblem's :meth:`StateSpaceEigenproblem.with_pressure_derivative`. The search
-    starts at the root inside the bracket of the polynomial through the ``grid`` points'
+    starts at a root inside the bracket of the polynomial through the ``grid`` points'
     damping (cubic through four: 3e-8 relative on Jones' section on the tracker's grid), or
-    at the bracket's secant point when that polynomial has no single root there; each step
+    at the bracket's secant point when none is found; each step
     is ``-zeta / zeta'``, and a step that leaves the bracket is replaced by bisection. The
     search stops at a step below ``relative_tolerance / 2`` of the dynamic pressure, or below
     what makes the step's own error (``zeta'' step^2 / (2 zeta')``, ten times over, the
@@ -1003,16 +1003,30 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
 
 def _polynomial_start(below: float, above: float, pressures: np.ndarray, damping: np.ndarray
                       ) -> tuple[float | None, float | None]:
-    """The single root in ``(below, above)`` of the polynomial through ``(pressures,
-    damping)`` [Pa] and its second derivative there [1/Pa^2]; ``(None, None)`` without one
-    (no curvature from two points either)."""
+    """A root in ``(below, above)`` of the polynomial through ``(pressures, damping)`` [Pa]
+    and its second derivative there [1/Pa^2] (None from two points); ``(None, None)`` when
+    Newton's method on the polynomial from its secant point leaves the interval or does not
+    settle (plain floats: numpy's polynomial roots cost more than the eigenproblem saved)."""
     width = above - below
     x = (pressures - below) / width  # the bracket is [0, 1]: a well-conditioned fit
-    coefficients = np.linalg.solve(np.vander(x, increasing=True), damping)
-    roots = np.polynomial.polynomial.polyroots(coefficients)
-    inside = roots[(roots.imag == 0) & (roots.real > 0) & (roots.real < 1)].real
-    if len(inside) != 1:
-        return None, None
-    curvature = (np.polynomial.polynomial.polyval(inside[0], np.polynomial.polynomial.polyder(
-        coefficients, 2)) / width**2 if len(coefficients) > 2 else None)
-    return float(below + inside[0] * width), curvature
+    coefficients = np.linalg.solve(np.vander(x, increasing=True), damping).tolist()
+    slopes = [k * c for k, c in enumerate(coefficients)][1:]
+    curvatures = [k * c for k, c in enumerate(slopes)][1:]
+
+    def value(of: list[float], at: float) -> float:
+        total = 0.0
+        for c in reversed(of):
+            total = total * at + c
+        return total
+
+    start, end = value(coefficients, 0.0), value(coefficients, 1.0)
+    root = start / (start - end) if start != end else 0.5
+    for _ in range(20):
+        step = value(coefficients, root) / value(slopes, root)
+        root -= step
+        if not 0.0 < root < 1.0:
+            return None, None
+        if abs(step) <= 1e-14:
+            return (below + root * width,
+                    value(curvatures, root) / width**2 if curvatures else None)
+    return None, None
