@@ -359,7 +359,21 @@ def statespace_eigenproblem(
     aerodynamics: RationalAerodynamics,
     reference_length: float,
 ) -> StateSpaceEigenproblem:
-    """The :class:`StateSpaceEigenproblem` of these inputs (its parameters and errors)."""
+    """The :class:`StateSpaceEigenproblem` of these inputs (and its errors).
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
+        Generalized structural matrices [SI].
+    aerodynamics : RationalAerodynamics
+        Rational approximation of ``Q(p)``.
+    reference_length : float
+        ``b`` [m], > 0.
+
+    Returns
+    -------
+    StateSpaceEigenproblem
+    """
     return StateSpaceEigenproblem(mass, damping, stiffness, aerodynamics, reference_length)
 
 
