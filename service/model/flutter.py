@@ -363,12 +363,8 @@ def statespace_eigenproblem(
 
     Parameters
     ----------
-    mass, damping, stiffness : ndarray, shape (n_modes, n_modes)
-        Generalized structural matrices [SI].
-    aerodynamics : RationalAerodynamics
-        Rational approximation of ``Q(p)``.
-    reference_length : float
-        ``b`` [m], > 0.
+    mass, damping, stiffness, aerodynamics, reference_length
+        As the class takes them.
 
     Returns
     -------
