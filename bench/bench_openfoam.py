@@ -15,7 +15,8 @@ refinement 4 (9.5k cells), dt 1e-4 s, 3000 steps per run.
 - The one-run answer: a forced-motion run at run 1's condition (``--motion multisine``,
   the defaults), identified by the service's tracker (rational model) with the lag roots
   estimated (the service's default) and with them fixed at the estimate's start
-  (:data:`FIXED_LAGS`, ``--fixed-lags``), predicting every classical run's modes and the
+  (:data:`FIXED_LAGS`, ``--fixed-lags``) and with the drift term (:data:`DRIFT_TERMS`,
+  ``--drift-terms``), predicting every classical run's modes and the
   flutter dynamic pressure, with the flutter interval's half-width against the service's
   convergence tolerance (whether a live service would have stopped the run).
 - The other one-run answer, (1) excitation ropes: a coupled run at run 1's condition with
@@ -61,6 +62,8 @@ ORDER = 8
 FOLDER = Path("runs/bench_openfoam")
 #: ``--fixed-lags`` of the forced run's first answer (the estimated roots' start).
 FIXED_LAGS = (0.05, 0.2, 0.6)
+#: ``--drift-terms`` of the third answer (lag roots estimated): a constant force per mode.
+DRIFT_TERMS = 1
 
 
 def finished(case_dir: Path) -> bool:
@@ -143,12 +146,14 @@ RUNS = {**{f"coupled-rho-{ratio:g}": {"rho_inf": ratio} for ratio in DENSITIES},
 
 
 def one_run_answers(case_dir: Path, label: str) -> list:
-    """The tracker's answers from one run at run 1's condition, with the lag roots estimated
-    and fixed (:data:`FIXED_LAGS`), over all steps and at convergence: ``(label, tracker,
+    """The tracker's answers from one run at run 1's condition, with the lag roots estimated,
+    fixed (:data:`FIXED_LAGS`) and estimated with the drift term (:data:`DRIFT_TERMS`), over
+    all steps and at convergence: ``(label, tracker,
     estimator, steps, flutter dynamic pressure)`` each; the flutter interval printed."""
     answers = []
     for kind, options in (("estimated lags (default)", {}),
-                          ("fixed lags", {"fixed_lags": FIXED_LAGS})):
+                          ("fixed lags", {"fixed_lags": FIXED_LAGS}),
+                          (f"drift term ({DRIFT_TERMS})", {"drift_terms": DRIFT_TERMS})):
         tracker, records, n_rows = track(case_dir, **options)
         final = tracker.finish()
         converged = tracker.monitor_.converged_at_step_

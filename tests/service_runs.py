@@ -70,6 +70,22 @@ def jones_run(run_id: str = "jones", n_steps: int = 3000, seed: int = 1) -> Simu
                         run_id=run_id, model_name="jones typical section")
 
 
+def drifting_jones_run(n_steps: int = 3000, seed: int = 1) -> SimulatedRun:
+    """:func:`jones_run` with a force the motion does not explain, as a flow solver's mean
+    force drifts: a constant plus a linear drift per mode (0.05 and 0.05 more by the end,
+    times the forcing's standard deviation), felt by the structure and published in the force.
+    The RunInfo's exact answer is the section's: the disturbance changes no eigenvalue."""
+    section = typical_section()
+    flutter = section.flutter_dynamic_pressure()
+    dynamic_pressure = 0.5 * flutter
+    excitation = 0.1 * np.random.default_rng(seed).standard_normal((n_steps, 2))
+    drift = 0.1 * (0.5 + 0.5 * np.arange(n_steps) / (n_steps - 1))[:, None] * np.ones(2)
+    return _newmark_run(section, flutter, dynamic_pressure,
+                        2 * dynamic_pressure / section.velocity**2, excitation + drift,
+                        run_id="drifting", model_name="jones typical section",
+                        published=lambda trajectory: trajectory.force + drift)
+
+
 #: The dimensional section of a first-time user's own solver: b = 0.5 m, 5 and 10 Hz, Jones'
 #: two lags, mu = 54 at sea level, flown at 78.6 m/s and sea-level density (3784 Pa, 61 %
 #: of its exact flutter dynamic pressure along that velocity, 6233 Pa).

@@ -198,7 +198,7 @@ def test_info_shows_the_options_the_service_was_started_with(watched, capsys):
     assert line == ("service settings (watch --record): --model rational --fixed-lags "
                     "0.05,0.2,0.6 --predict-every 250 --estimate-every 125 --tolerance 0.02 "
                     "--window 3 --prefilter 0 --instruments --window-fraction 0.25 "
-                    "--predict-growth 0.25 --sweep density --grid-max-ratio 4")
+                    "--predict-growth 0.25 --sweep density --grid-max-ratio 4 --drift-terms 0")
 
 
 def test_recorded_options_the_typed_model_refuses_go_back_to_their_defaults():

@@ -21,11 +21,11 @@ from flutterscope.wire.convert import settings_message, tracker_settings
 TYPED = ["--model", "rational", "--fixed-lags", "0.1,0.4", "--predict-every", "300",
          "--estimate-every", "150", "--tolerance", "0.03", "--window", "4", "--prefilter", "3",
          "--instruments", "--window-fraction", "0.25", "--predict-growth", "0.2",
-         "--sweep", "velocity", "--grid-max-ratio", "6"]
+         "--sweep", "velocity", "--grid-max-ratio", "6", "--drift-terms", "2"]
 EXPECTED = TrackerSettings(model="rational", fixed_lags=(0.1, 0.4), predict_every=300,
                            estimate_every=150, tolerance=0.03, window=4, prefilter=3.0,
                            instruments=True, window_fraction=0.25, predict_growth=0.2,
-                           sweep="velocity", grid_max_ratio=6.0)
+                           sweep="velocity", grid_max_ratio=6.0, drift_terms=2)
 
 
 def test_the_options_are_the_settings_fields_in_the_message_order():
@@ -80,7 +80,7 @@ def test_watch_without_options_gives_the_documented_defaults():
     assert options == TrackerSettings(
         model="rational", fixed_lags=None, predict_every=500, estimate_every=250,
         tolerance=0.01, window=5, prefilter=0.0, instruments=False, window_fraction=0.5,
-        predict_growth=0.125, sweep="density")
+        predict_growth=0.125, sweep="density", drift_terms=0)
 
 
 def test_analyze_reports_only_the_options_typed_and_fills_in_the_defaults():

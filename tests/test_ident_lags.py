@@ -73,19 +73,30 @@ def test_closed_form_hold_steps_equal_the_matrix_exponential_ones(rate, dt):
                                first_order_hold_weights(rate, dt), rtol=1e-12)
 
 
+@pytest.mark.parametrize("drift_terms", [0, 2])
 @pytest.mark.parametrize("use_acceleration", [True, False])
-def test_vectorized_design_equals_the_streaming_regressor_rows(acceptance, use_acceleration):
+def test_vectorized_design_equals_the_streaming_regressor_rows(acceptance, use_acceleration,
+                                                               drift_terms):
     samples = samples_of(excited(acceptance, 3, 1, 0), acceptance.dt)
     condition = acceptance.condition
     lags = np.array([0.03, 0.2, 0.9])
     streaming = RationalRegressor(
         n_modes=2, lags=lags, use_acceleration=use_acceleration,
         time_scale=condition.time_scale, dynamic_pressure=condition.dynamic_pressure,
-        dt=condition.dt,
+        dt=condition.dt, drift_terms=drift_terms,
     )
     expected_rows, expected_targets = build_regressors(streaming, samples)
-    rows, targets = rational_design(samples, lags, condition, use_acceleration=use_acceleration)
-    np.testing.assert_allclose(rows, expected_rows, rtol=0, atol=1e-13 * np.abs(rows).max())
+    rows, targets = rational_design(samples, lags, condition, use_acceleration=use_acceleration,
+                                    drift_terms=drift_terms)
+    motion = streaming.n_motion_parameters
+    np.testing.assert_allclose(rows[:, :motion], expected_rows[:, :motion], rtol=0,
+                               atol=1e-13 * np.abs(rows[:, :motion]).max())
+    # the drift: 1 and t/tau with t from the first sample, the same numbers
+    np.testing.assert_array_equal(rows[:, motion:], expected_rows[:, motion:])
+    if drift_terms:
+        time = np.arange(samples.n_samples) * condition.dt / condition.time_scale
+        np.testing.assert_allclose(rows[:, motion:], np.stack([time**0, time], 1),
+                                   rtol=1e-14)
     np.testing.assert_allclose(targets, expected_targets, rtol=1e-15)
 
 

@@ -24,7 +24,9 @@ from tests.reference_systems import (
     acceptance_run,
     add_noise,
     free_decay,
+    random_excitation,
     samples_of,
+    simulate,
     typical_section,
     white_force_response,
 )
@@ -103,6 +105,37 @@ def test_rational_model_fixed_generic_lags_predict_flutter_within_half_percent_n
         for seed in range(7)
     ]
     assert np.median(np.abs(errors)) < 5e-3
+
+
+def test_a_drift_term_removes_the_bias_of_a_force_the_motion_does_not_explain(jones):
+    # A flow solver's mean force drifts: here a constant plus a linear drift per mode (20 %
+    # and 20 % more of the force's RMS), felt by the structure and added to the published
+    # force. Reference: the section's exact flutter point (the drift changes no eigenvalue).
+    n_samples = 2 * jones["n_three_periods"]
+    for seed in range(2):
+        rng = np.random.default_rng(seed)
+        forcing = random_excitation(rng, 1, n_samples, 2,
+                                    0.01 * np.diag(jones["section"].stiffness))
+        clean = simulate(jones["section"], jones["run_pressure"], jones["dt"], forcing)
+        rms = np.sqrt(np.mean(clean["force"][0] ** 2, axis=0))
+        drift = (0.2 + 0.2 * np.linspace(0.0, 1.0, n_samples))[:, None] * rms
+        signals = simulate(jones["section"], jones["run_pressure"], jones["dt"],
+                           forcing + drift)
+        signals["force"] = signals["force"] + drift
+        samples = samples_of(signals, jones["dt"])
+        fixed = {"lags": tuple(JONES_LAGS), "estimate_lags": False}
+        assert abs(flutter_error(RationalModel(**fixed), jones, samples)) > 0.01
+        assert abs(flutter_error(RationalModel(drift_terms=2, **fixed), jones, samples)) < 2e-4
+        # the lag roots estimated with the drift: Jones' own, the flutter point exact
+        model = RationalModel(drift_terms=2)
+        assert abs(flutter_error(model, jones, samples)) < 2e-4
+        np.testing.assert_allclose(model.lags_[:2], JONES_LAGS, rtol=1e-3)
+        # left out of the prediction, the drift's coefficients are the disturbance's
+        constant = model.coefficients_[:, -2] * jones["run_pressure"]
+        np.testing.assert_allclose(constant, 0.2 * rms, rtol=1e-3)
+        # instrumental variables: the drift instruments itself, the answer the same
+        instrumented = RationalModel(drift_terms=2, regression="instrumental_variables")
+        assert abs(flutter_error(instrumented, jones, samples)) < 2e-4
 
 
 def test_identified_roger_coefficients_match_the_section_when_the_lags_do(jones):

@@ -15,7 +15,7 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.convert import run_description, sample_block
 
 from tests.reference_systems import JONES_LAGS, released_decay, samples_of, typical_section
-from tests.service_runs import MODES, growing_schedule, jones_run
+from tests.service_runs import MODES, drifting_jones_run, growing_schedule, jones_run
 
 
 def tracker(run, **options):
@@ -52,6 +52,20 @@ def test_predicts_the_exact_flutter_dynamic_pressure_within_one_percent_and_conv
     assert low < last.flutter_dynamic_pressure < high
     assert follower.monitor_.converged_ and last.converged
     assert follower.monitor_.converged_at_step_ < run.n_steps - 1
+
+
+def test_the_drift_term_makes_a_run_with_a_drifting_force_converge_on_the_exact_flutter():
+    # The built-in simulation with a constant and a drifting force no motion explains (a
+    # flow solver's mean force), felt and published: the defaults' estimate is off by
+    # ~3 % and never converges; with the drift term it is where the clean run's is.
+    run = drifting_jones_run()
+    exact = run.exact_flutter_dynamic_pressure
+    for drift_terms, converges in ((0, False), (2, True)):
+        follower = RunTracker(run_description(run.info), TrackerSettings(drift_terms=drift_terms))
+        last = predictions(follower.add_samples(*run.arrays()))[-1]
+        assert follower.monitor_.converged_ is converges
+        error = abs(last.flutter_dynamic_pressure / exact - 1)
+        assert error > 0.01 if not converges else error < 1e-3
 
 
 def test_every_prediction_carries_a_damping_band_around_each_branch(fed_at_once):

@@ -139,6 +139,11 @@ def _option_table() -> dict[str, _TrackerOption]:
             "the predictions reach this multiple of the run's dynamic pressure (default "
             "{default}): raise it for a run far below flutter, whose flutter point lies "
             "beyond", metavar="RATIO"),
+        "drift_terms": _TrackerOption(
+            "fit the rational model's force with a drift no motion explains, left out of "
+            "the prediction: 1 a constant per mode, 2 a constant and a linear term in time, "
+            "...; for a flow solver's force, whose mean drifts as the flow relaxes from its "
+            "start (default {default}: none)", metavar="N"),
     }
     # in the fields' order; a field without its explanation here is a KeyError at start
     return {name: options[name] for name in recorded_fields()}

@@ -67,6 +67,7 @@ import scipy.optimize
 import scipy.signal
 import scipy.special
 from flutterscope.ident.data import RunCondition, Samples
+from flutterscope.ident.regressors import drift_columns
 from scipy.special import factorial
 
 logger = logging.getLogger(__name__)
@@ -292,13 +293,16 @@ def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
 
 
 def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition, *,
-                    use_acceleration: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Every row of the rational regression: ``RationalRegressor``'s rows, vectorized.
+                    use_acceleration: bool,
+                    drift_terms: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Every row of the rational regression: ``RationalRegressor``'s rows, vectorized
+    (``drift_terms`` as its option: the drift columns last, time zero at the first sample).
 
     Returns
     -------
     regressors : ndarray, shape (n_samples, n_parameters)
-        ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n]`` per row (blocks of n_modes).
+        ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n, drift]`` per row (blocks of n_modes, then
+        ``drift_terms`` columns).
     targets : ndarray, shape (n_samples, n_modes)
         ``f / q1``.
     """
@@ -307,7 +311,8 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
     if use_acceleration:
         parts.append(time_scale**2 * samples.qddot)
     states = lag_states(samples, lags, time_scale, use_acceleration=use_acceleration)
-    regressors = np.hstack([*parts, states.reshape(samples.n_samples, -1)])
+    drift = drift_columns(samples.n_samples, samples.dt, time_scale, drift_terms)
+    regressors = np.hstack([*parts, states.reshape(samples.n_samples, -1), drift])
     return regressors, samples.force / condition.dynamic_pressure
 
 
@@ -339,7 +344,7 @@ class _Solve:
 class _Projection:
     """The variable-projection residual on a fixed set of rows (counts evaluations).
 
-    The columns ``q, (b/V) q', (b/V)^2 q''`` do not depend on the roots: they are
+    The columns ``q, (b/V) q', (b/V)^2 q''`` and the drift do not depend on the roots: they are
     factored once (``F = Q R``), and each trial projects the lag columns ``L`` and the
     targets off them, so a trial solves only the small ``(I - Q Q^T) L`` problem. One
     projection serves every root set on its rows (also the refit after a drop). The last
@@ -347,17 +352,20 @@ class _Projection:
     evaluated, and the estimate for the residual and term shares at its optimum.
     """
 
-    def __init__(self, samples, condition, rows, weights, use_acceleration):
+    def __init__(self, samples, condition, rows, weights, use_acceleration, drift_terms=0):
         self.samples, self.condition, self.rows = samples, condition, rows
         self.weights = weights[:, None]
         self.use_acceleration = use_acceleration
+        self.drift_terms = drift_terms
+        # The fixed columns' solution rows that precede the lag blocks in Theta's layout.
+        self._n_leading = samples.n_modes * (2 + int(use_acceleration))
         targets = samples.force[rows] / condition.dynamic_pressure
         self.target_rms = np.sqrt(np.mean(targets**2))
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
         self.targets = self.weights * targets / self.output_scale
         fixed, _ = rational_design(samples, np.zeros(0), condition,
-                                   use_acceleration=use_acceleration)
+                                   use_acceleration=use_acceleration, drift_terms=drift_terms)
         self.basis, self.triangle = np.linalg.qr(self.weights * fixed[rows])
         self.projected_targets = self.targets - self.basis @ (self.basis.T @ self.targets)
         self.lag_filter = _LagFilter(samples, condition.time_scale,
@@ -392,7 +400,9 @@ class _Projection:
         lag_columns = self.weights * self._lag_rows(solved.states)
         fixed_solution = _triangular_solve(
             self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution))
-        solution = np.vstack([fixed_solution, solved.lag_solution])
+        leading = self._n_leading  # [q, q', q''; lags; drift], the regressor's layout
+        solution = np.vstack([fixed_solution[:leading], solved.lag_solution,
+                              fixed_solution[leading:]])
         return (solution * self.output_scale).T, solved.residual
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
@@ -460,9 +470,10 @@ def _superfluous_roots(shares, log_lags, increments, band) -> tuple[np.ndarray, 
     return found, "; ".join(f"{np.exp(log_lags[j]):.4g} {reasons[j]}" for j in found)
 
 
-def n_coefficients(n_modes: int, n_lags: int, *, use_acceleration: bool) -> int:
+def n_coefficients(n_modes: int, n_lags: int, *, use_acceleration: bool,
+                   drift_terms: int = 0) -> int:
     """Unknowns of the rational fit: every output's coefficients and the roots [-]."""
-    return n_modes * n_modes * (2 + int(use_acceleration) + n_lags) + n_lags
+    return n_modes * (n_modes * (2 + int(use_acceleration) + n_lags) + drift_terms) + n_lags
 
 
 @dataclass(frozen=True)
@@ -595,6 +606,7 @@ def estimate_lags(
     forgetting_factor: float = 1.0,
     bounds: tuple[float, float] = LAG_BAND,
     max_evaluations: int = 100,
+    drift_terms: int = 0,
 ) -> LagEstimate:
     """Least-squares lag roots of the rational model for ``samples`` (variable projection).
 
@@ -618,6 +630,9 @@ def estimate_lags(
         Band of admissible roots [-].
     max_evaluations : int
         Cap on residual evaluations of the optimizer.
+    drift_terms : int
+        Drift columns fitted with the coefficients (``RationalRegressor``'s option), so that
+        no root has to fit a force drift the motion does not explain.
 
     Returns
     -------
@@ -625,7 +640,7 @@ def estimate_lags(
     """
     initial, rows = _check(samples, condition, initial, bounds, rows)
     weights = np.sqrt(forgetting_factor ** np.arange(rows.size - 1, -1, -1.0))
-    problem = _Projection(samples, condition, rows, weights, use_acceleration)
+    problem = _Projection(samples, condition, rows, weights, use_acceleration, drift_terms)
     return _estimate(problem, initial, bounds, max_evaluations)
 
 
@@ -645,9 +660,11 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     """
     samples, rows = problem.samples, problem.rows
     n_lags = initial.size
-    n_parameters = samples.n_modes * (2 + int(problem.use_acceleration) + n_lags)
+    n_parameters = (samples.n_modes * (2 + int(problem.use_acceleration) + n_lags)
+                    + problem.drift_terms)
     n_unknowns = n_coefficients(samples.n_modes, n_lags,
-                                use_acceleration=problem.use_acceleration)
+                                use_acceleration=problem.use_acceleration,
+                                drift_terms=problem.drift_terms)
     degrees_of_freedom = rows.size * samples.n_modes - n_unknowns
     start = _to_x(initial)
     # At the optimizer's own first point (``initial`` to round-off), which it then reuses.
@@ -700,7 +717,8 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
         # start (as many terms, roots held) stands in for that optimum unless it fits
         # no better than the fewer roots either.
         kept_unknowns = n_coefficients(samples.n_modes, kept.lags.size,
-                                       use_acceleration=problem.use_acceleration)
+                                       use_acceleration=problem.use_acceleration,
+                                       drift_terms=problem.drift_terms)
         n_residuals = rows.size * samples.n_modes
         full_cost = float(np.sum(residual**2))
         split = _split_start(lags, bounds) if may_split else None

@@ -40,6 +40,7 @@ from flutterscope.ident.lags import (
     LagEstimate,
     estimate_lags,
     lag_states,
+    n_coefficients,
     rational_design,
 )
 from flutterscope.ident.prefilter import StreamingLowPass
@@ -391,6 +392,12 @@ class RationalModel(ForceModel):
         squares. The lag roots are still estimated by least squares (variable projection),
         and noise on ``q`` biases them too: on the BAH wing it leaves -3.7 to -4.9 % in the
         flutter point (against -9 to -10 % by least squares alone).
+    drift_terms : int, default 0
+        A drift fitted with the coefficients and left out of the prediction: 0 none, 1 a
+        constant per output, 2 a constant and a linear term in time, ... (docs/method.md
+        §5.2, :func:`~flutterscope.ident.regressors.drift_columns`). For a flow solver's
+        force, whose mean drifts as the flow relaxes from its start; the lag roots are
+        estimated with it, so that no root has to fit that drift.
 
     Attributes
     ----------
@@ -398,7 +405,7 @@ class RationalModel(ForceModel):
         The roots in use [-].
     lag_estimate_ : LagEstimate or None
         The latest estimate (None before the first, or without ``estimate_lags``).
-    coefficients_ : ndarray, shape (n_modes, n_modes (2 + use_acceleration + n_lags))
+    coefficients_ : ndarray, shape (n_modes, n_modes (2 + use_acceleration + n_lags) + drift_terms)
     roger_coefficients_ : ndarray, shape (3 + n_lags, n_modes, n_modes)
         ``A0, A1, A2, A3, ...`` [-].
     rls_ : BlockRecursiveLeastSquares or RecursiveInstrumentalVariables
@@ -428,6 +435,7 @@ class RationalModel(ForceModel):
         max_lag_samples: int = 2**17,
         lag_tolerance: float = 0.01,
         regression: str = "least_squares",
+        drift_terms: int = 0,
     ) -> None:
         self.lags = lags
         self.estimate_lags = estimate_lags
@@ -440,8 +448,10 @@ class RationalModel(ForceModel):
         self.max_lag_samples = max_lag_samples
         self.lag_tolerance = lag_tolerance
         self.regression = regression
+        self.drift_terms = drift_terms
 
     def _check_options(self) -> None:
+        validate_count(self.drift_terms, "RationalModel.drift_terms", minimum=0)
         lags = np.asarray(self.lags, dtype=float).reshape(-1)
         if not np.all(np.isfinite(lags) & (lags > 0)) or len(set(lags)) != len(lags):
             raise ValueError(
@@ -559,6 +569,7 @@ class RationalModel(ForceModel):
                 use_acceleration=self.use_acceleration,
                 rows=rows,
                 forgetting_factor=self.forgetting_factor,
+                drift_terms=self.drift_terms,
             )
             for start in starts
         ]
@@ -598,10 +609,11 @@ class RationalModel(ForceModel):
         coefficients along it widened the interval by a term that is not uncertainty (1.6-5x
         on three noisy BAH runs).
         """
-        own = self._own_instruments()
         condition, n_modes = self.condition_, self.condition_.n_modes
         regressors, targets = rational_design(stored, lags, condition,
-                                              use_acceleration=self.use_acceleration)
+                                              use_acceleration=self.use_acceleration,
+                                              drift_terms=self.drift_terms)
+        own = self._own_instruments(regressors.shape[1])
         regressors, targets = regressors[rows], targets[rows]
         first_lag_column = (2 + int(self.use_acceleration)) * n_modes
 
@@ -627,7 +639,8 @@ class RationalModel(ForceModel):
         weak third root (the prediction does not notice it)."""
         n_modes, n_lags = self.condition_.n_modes, estimate.lags.size
         n_residuals = estimate.n_rows * n_modes
-        n_parameters = n_lags + n_modes**2 * (2 + int(self.use_acceleration) + n_lags)
+        n_parameters = n_coefficients(n_modes, n_lags, use_acceleration=self.use_acceleration,
+                                      drift_terms=self.drift_terms)
         cost = max(estimate.residual_cost, np.finfo(float).tiny)
         return n_residuals * np.log(cost / n_residuals) + n_parameters * np.log(n_residuals)
 
@@ -648,14 +661,16 @@ class RationalModel(ForceModel):
             n_outputs=self.regressor_.n_modes,
             forgetting_factor=self.forgetting_factor,
             prior_information=prior_information,
-            own_instruments=self._own_instruments(),
+            own_instruments=self._own_instruments(self.regressor_.n_parameters),
         )
 
-    def _own_instruments(self) -> tuple[int, ...]:
-        """The columns that instrument themselves: the ``q''`` block (module docstring of
-        :mod:`flutterscope.ident.iv`)."""
+    def _own_instruments(self, n_parameters: int) -> tuple[int, ...]:
+        """The columns of a row of ``n_parameters`` that instrument themselves: the ``q''``
+        block (module docstring of :mod:`flutterscope.ident.iv`) and the drift (noise-free
+        functions of time), the last ``drift_terms``."""
         n_modes = self.condition_.n_modes
-        return tuple(range(2 * n_modes, 3 * n_modes)) if self.use_acceleration else ()
+        acceleration = range(2 * n_modes, 3 * n_modes) if self.use_acceleration else ()
+        return (*acceleration, *range(n_parameters - self.drift_terms, n_parameters))
 
     def _make_regressor(self, condition: RunCondition) -> RationalRegressor:
         return RationalRegressor(
@@ -665,6 +680,7 @@ class RationalModel(ForceModel):
             time_scale=condition.time_scale,
             dynamic_pressure=condition.dynamic_pressure,
             dt=condition.dt,
+            drift_terms=self.drift_terms,
         )
 
     @property

@@ -13,7 +13,8 @@ Models (docs/method.md §5, the paper's eqs. 1-16):
       y_j' = q' - (V/b) beta_j y_j          (y_j = p / (p + beta_j) q, p = s b / V)
 
   integrated exactly for ``q'`` cubic between samples (Hermite, slopes ``q''``) when
-  ``q''`` is regressed, else linear between samples (first-order hold).
+  ``q''`` is regressed, else linear between samples (first-order hold); optionally with a
+  drift, a polynomial in time per output that no motion explains (:func:`drift_columns`).
 - :class:`FirRegressor`: decoupled MIMO, eqs. 1-4, ``f_k = sum_n a_n q'_{k-n} + b_n q_{k-n}``,
   with ``autoregressive`` terms ``c_n f_{k-n}`` (MIMO*), ``order=1`` is MIMO0.
 - :class:`CoupledRegressor`: coupled MIMO, eqs. 5-16, from displacements alone.
@@ -107,8 +108,28 @@ def cubic_hold_weights(rate: float, dt: float) -> tuple[float, float, float, flo
     )
 
 
+def drift_columns(n_samples: int, dt: float, time_scale: float, n_terms: int) -> np.ndarray:
+    """The drift regressors ``(t / (b/V))^m``, ``m = 0 .. n_terms - 1``, of ``n_samples``
+    samples (``t = k dt``, zero at the first sample of the fit), docs/method.md §5.2.
+
+    A constant and a low-order polynomial in time per output: the part of a flow solver's
+    force that the motion does not explain (the slow drift of its mean force as the flow
+    relaxes from its start). Its coefficients are fitted with the others and left out of the
+    prediction (it is no aerodynamic feedback). Time in units of ``b/V``, the unit of the
+    rest of the row. The columns are not prefiltered: behind a low-pass the force's drift
+    differs from them only while the filter starts from rest (its delay on a linear drift is
+    a constant, which the constant column takes).
+
+    Returns
+    -------
+    ndarray, shape (n_samples, n_terms)
+    """
+    time = np.arange(n_samples) * (dt / time_scale)
+    return time[:, None] ** np.arange(n_terms)
+
+
 class RationalRegressor(_RowBuilder):
-    """Regressor ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n]`` and target ``f / q1``.
+    """Regressor ``[q, (b/V) q', (b/V)^2 q'', y_1 .. y_n, drift]`` and target ``f / q1``.
 
     The lag states start at zero with the first sample, i.e. the run is assumed to start
     from rest; otherwise their initial error decays with time constant ``b / (V beta_min)``.
@@ -126,6 +147,9 @@ class RationalRegressor(_RowBuilder):
         ``q1`` of the run [Pa].
     dt : float
         Sampling step [s].
+    drift_terms : int, default 0
+        Drift columns at the end of the row (:func:`drift_columns`): 0 none, 1 a constant,
+        2 a constant and a linear term in time, ...; one each, shared by the outputs.
     """
 
     def __init__(
@@ -137,8 +161,13 @@ class RationalRegressor(_RowBuilder):
         time_scale: float,
         dynamic_pressure: float,
         dt: float,
+        drift_terms: int = 0,
     ) -> None:
         self.n_modes = n_modes
+        self.drift_terms = drift_terms
+        # drift_columns' time step and powers, for the rows of a block
+        self._drift_time_step = dt / time_scale
+        self._drift_powers = np.arange(drift_terms)
         self.lags = np.asarray(lags, dtype=float)
         self.use_acceleration = use_acceleration
         self.time_scale = time_scale
@@ -162,16 +191,19 @@ class RationalRegressor(_RowBuilder):
         self._weights_now_columns = [weights[:, [column]] for column in now]
         self._weights_next_columns = [weights[:, [column]] for column in following]
         self._scales = time_scale ** np.arange(1.0, len(now) + 1)  # b/V, (b/V)^2
-        self.n_parameters = (1 + len(now) + len(self.lags)) * n_modes
+        self.n_motion_parameters = (1 + len(now) + len(self.lags)) * n_modes
+        self.n_parameters = self.n_motion_parameters + drift_terms
         self.reset()
 
     @property
     def names(self) -> list[str]:
         blocks = ["q", "(b/V) qdot"] + (["(b/V)^2 qddot"] if self.use_acceleration else [])
         blocks += [f"y(beta={beta:g})" for beta in self.lags]
-        return [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
+        names = [f"{block}[{mode}]" for block in blocks for mode in range(self.n_modes)]
+        return names + [f"drift (t V/b)^{power}" for power in range(self.drift_terms)]
 
     def reset(self) -> None:
+        self._n_pushed = 0  # samples since reset: the drift's time
         self._previous_held: tuple[np.ndarray, ...] | None = None  # q' (q'') of the last sample
         # Each lag recursion's state as lfilter keeps it, decay_j y_(j,k-1), shape (n_lags,
         # n_modes): zero at rest.
@@ -193,7 +225,12 @@ class RationalRegressor(_RowBuilder):
         n_samples = len(q)
         held = (qdot, qddot) if self.use_acceleration else (qdot,)
         regressors = np.empty((n_samples, self.n_parameters))
-        blocks = regressors.reshape(n_samples, -1, self.n_modes)
+        # (a view: splitting the row's motion part into blocks of n_modes needs no copy)
+        blocks = regressors[:, : self.n_motion_parameters].reshape(n_samples, -1, self.n_modes)
+        if self.drift_terms:
+            time = (self._n_pushed + np.arange(n_samples)) * self._drift_time_step
+            regressors[:, self.n_motion_parameters :] = time[:, None] ** self._drift_powers
+        self._n_pushed += n_samples
         blocks[:, 0] = q
         for h, signal in enumerate(held):
             blocks[:, 1 + h] = self._scales[h] * signal
@@ -235,10 +272,12 @@ class RationalRegressor(_RowBuilder):
         Returns
         -------
         ndarray, shape (3 + n_lags, n_modes, n_modes)
-            ``A2`` is zero when the acceleration block is off.
+            ``A2`` is zero when the acceleration block is off; the drift's coefficients
+            are left out (no aerodynamic feedback).
         """
         m = self.n_modes
-        blocks = coefficients.reshape(m, -1, m).transpose(1, 0, 2)
+        motion = coefficients[:, : self.n_motion_parameters]
+        blocks = motion.reshape(m, -1, m).transpose(1, 0, 2)
         if not self.use_acceleration:
             blocks = np.concatenate([blocks[:2], np.zeros((1, m, m)), blocks[2:]])
         return blocks
@@ -249,11 +288,14 @@ class RationalRegressor(_RowBuilder):
         :meth:`roger_coefficients`, ``A2`` dropped when the acceleration block is off.
 
         A selection, so it also takes derivatives with respect to Roger's matrices to
-        derivatives with respect to ``Theta``.
+        derivatives with respect to ``Theta`` (zero for the drift's coefficients, which the
+        prediction leaves out).
         """
         if not self.use_acceleration:
             blocks = np.delete(blocks, 2, axis=-3)
-        return np.moveaxis(blocks, -3, -2).reshape(*blocks.shape[:-3], self.n_modes, -1)
+        motion = np.moveaxis(blocks, -3, -2).reshape(*blocks.shape[:-3], self.n_modes, -1)
+        drift = np.zeros((*motion.shape[:-1], self.drift_terms), dtype=motion.dtype)
+        return np.concatenate([motion, drift], axis=-1)
 
 
 class FirRegressor(_RowBuilder):

@@ -77,6 +77,16 @@ def check_instruments(instruments, model: str, name: str = "instruments") -> boo
     return instruments
 
 
+def check_drift_terms(drift_terms, model: str, name: str = "drift_terms") -> int:
+    """``drift_terms`` as an int >= 0, or ValueError naming ``name``; only the rational model
+    has a drift term."""
+    value = validate_count(drift_terms, name, minimum=0)
+    if value and model != "rational":
+        raise ValueError(f"{name}: expected the rational model (the drift term is its alone); "
+                         f"found model {model!r}")
+    return value
+
+
 #: What a velocity sweep assumes, in one line (said with ``--sweep velocity`` and in its help).
 VELOCITY_SWEEP_CAVEAT = ("the velocity sweep assumes the aerodynamics do not change with Mach "
                          "number: true for an incompressible flow, not for a compressible CFD "
@@ -126,7 +136,7 @@ class TrackerSettings:
     """How :class:`~flutterscope.online.tracker.RunTracker` identifies a run and when it
     predicts and stops; checked when built (ValueError naming the field).
 
-    The fields down to ``grid_max_ratio`` are the command-line options of the same names
+    The fields down to ``drift_terms`` are the command-line options of the same names
     (``predict_every`` is ``--predict-every``) and the fields of the ``TrackerSettings``
     message, in its order; ``grid_points`` is the library's only (not recorded: ``analyze``
     uses its default). Values are normalized: ``fixed_lags`` a tuple of floats, ``prefilter``
@@ -174,6 +184,12 @@ class TrackerSettings:
         The predictions' grid spans ``[0, grid_max_ratio * run dynamic pressure]``;
         finite, > 0 [-]. A flutter point beyond it is not found: raise it for a run far
         below flutter.
+    drift_terms : int, default 0
+        The rational model's drift, fitted with its coefficients and left out of the
+        prediction: 0 none, 1 a constant force per mode, 2 a constant and a linear term in
+        time, ... (:class:`~flutterscope.ident.models.RationalModel`'s ``drift_terms``). For
+        a flow solver's force, whose mean drifts as the flow relaxes from its start; only
+        the rational model has it.
     grid_points : int, default 41
         Points of the dynamic-pressure grid of the flutter diagram, >= 2.
     """
@@ -195,6 +211,7 @@ class TrackerSettings:
     grid_max_ratio: float = _setting(
         4.0, lambda value, model, name: validate_number(
             value, name, "[-] (times the run's dynamic pressure)"))
+    drift_terms: int = _setting(0, lambda value, model, name: check_drift_terms(value, model, name))
     # predict needs a strictly increasing grid of two points at least
     grid_points: int = _setting(
         41, lambda value, model, name: validate_count(value, name, minimum=2), recorded=False)

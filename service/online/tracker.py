@@ -42,6 +42,7 @@ from flutterscope.online.plausibility import ResponseCheck
 from flutterscope.online.settings import (
     MODEL_NAMES,
     TrackerSettings,
+    check_drift_terms,
     check_fixed_lags,
     check_instruments,
     check_model,
@@ -106,7 +107,7 @@ def prefilter_cutoff(structural_roots: np.ndarray, prefilter: float) -> float | 
 def make_estimator(name: str, *, has_acceleration: bool,
                    fixed_lags: tuple[float, ...] | None = None,
                    prefilter_cutoff: float | None = None,
-                   instruments: bool = False):
+                   instruments: bool = False, drift_terms: int = 0):
     """A fresh, unfitted estimator for ``--model NAME``.
 
     Parameters
@@ -128,18 +129,22 @@ def make_estimator(name: str, *, has_acceleration: bool,
         Fit the rational model's coefficients by instrumental variables
         (``RationalModel(regression="instrumental_variables")``): most of that bias removed,
         at a larger variance. Only the rational model has it.
+    drift_terms : int, default 0
+        The rational model's drift (``RationalModel(drift_terms=...)``): a constant and a
+        low-order polynomial in time per mode, fitted and left out of the prediction.
     """
     from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
 
     check_model(name)
     fixed_lags = check_fixed_lags(fixed_lags, name)
     check_instruments(instruments, name)
+    check_drift_terms(drift_terms, name)
     cutoff = {"prefilter_cutoff": prefilter_cutoff}
     if name == "rational":
         regression = "instrumental_variables" if instruments else "least_squares"
         lags = {} if fixed_lags is None else {"lags": fixed_lags, "estimate_lags": False}
         return RationalModel(use_acceleration=has_acceleration, regression=regression,
-                             **lags, **cutoff)
+                             drift_terms=drift_terms, **lags, **cutoff)
     elif name == "mimo":
         return MimoModel(order=4, **cutoff)
     elif name == "mimo0":
@@ -602,7 +607,8 @@ class RunTracker:
         self._estimator = make_estimator(self.settings.model, has_acceleration=has_acceleration,
                                          fixed_lags=self.settings.fixed_lags,
                                          prefilter_cutoff=self._prefilter_cutoff,
-                                         instruments=self.settings.instruments)
+                                         instruments=self.settings.instruments,
+                                         drift_terms=self.settings.drift_terms)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
         self._next_prediction = self._spacing(0)

@@ -152,7 +152,7 @@ class Control(_message.Message):
     def __init__(self, action: _Optional[_Union[Control.Action, str]] = ..., reason: _Optional[str] = ..., step: _Optional[int] = ..., source: _Optional[str] = ...) -> None: ...
 
 class TrackerSettings(_message.Message):
-    __slots__ = ("model", "fixed_lags", "predict_every", "estimate_every", "tolerance", "window", "prefilter", "instruments", "window_fraction", "predict_growth", "sweep", "grid_max_ratio")
+    __slots__ = ("model", "fixed_lags", "predict_every", "estimate_every", "tolerance", "window", "prefilter", "instruments", "window_fraction", "predict_growth", "sweep", "grid_max_ratio", "drift_terms")
     MODEL_FIELD_NUMBER: _ClassVar[int]
     FIXED_LAGS_FIELD_NUMBER: _ClassVar[int]
     PREDICT_EVERY_FIELD_NUMBER: _ClassVar[int]
@@ -165,6 +165,7 @@ class TrackerSettings(_message.Message):
     PREDICT_GROWTH_FIELD_NUMBER: _ClassVar[int]
     SWEEP_FIELD_NUMBER: _ClassVar[int]
     GRID_MAX_RATIO_FIELD_NUMBER: _ClassVar[int]
+    DRIFT_TERMS_FIELD_NUMBER: _ClassVar[int]
     model: str
     fixed_lags: _containers.RepeatedScalarFieldContainer[float]
     predict_every: int
@@ -177,4 +178,5 @@ class TrackerSettings(_message.Message):
     predict_growth: float
     sweep: str
     grid_max_ratio: float
-    def __init__(self, model: _Optional[str] = ..., fixed_lags: _Optional[_Iterable[float]] = ..., predict_every: _Optional[int] = ..., estimate_every: _Optional[int] = ..., tolerance: _Optional[float] = ..., window: _Optional[int] = ..., prefilter: _Optional[float] = ..., instruments: _Optional[bool] = ..., window_fraction: _Optional[float] = ..., predict_growth: _Optional[float] = ..., sweep: _Optional[str] = ..., grid_max_ratio: _Optional[float] = ...) -> None: ...
+    drift_terms: int
+    def __init__(self, model: _Optional[str] = ..., fixed_lags: _Optional[_Iterable[float]] = ..., predict_every: _Optional[int] = ..., estimate_every: _Optional[int] = ..., tolerance: _Optional[float] = ..., window: _Optional[int] = ..., prefilter: _Optional[float] = ..., instruments: _Optional[bool] = ..., window_fraction: _Optional[float] = ..., predict_growth: _Optional[float] = ..., sweep: _Optional[str] = ..., grid_max_ratio: _Optional[float] = ..., drift_terms: _Optional[int] = ...) -> None: ...
