@@ -344,6 +344,23 @@ def test_the_prefilter_low_passes_at_its_multiple_of_the_highest_structural_freq
     assert tracker(run).settings.prefilter == 0.0  # the default: no prefilter
 
 
+@pytest.mark.parametrize("prefilter", [0.3, 0.1])
+def test_a_prefilter_that_leaves_few_rows_is_followed_to_the_end(prefilter):
+    # A low cutoff against the step (as a flow solver's small dt with --prefilter 3 gives)
+    # decimates to a few rows per estimate: the lag-root estimate's QR triangle is then not
+    # square, and the fit may have fewer rows than parameters at an estimate's step. The
+    # run is followed to its end, and an estimate is reported only once its residual's RMS
+    # exists (more rows than parameters), finite.
+    run = jones_run()
+    followed = tracker(run, prefilter=prefilter)
+    records = followed.add_samples(*run.arrays())
+    estimates = [record for record in records if isinstance(record, EstimateRecord)]
+    fit = followed.estimator_.rls_
+    assert fit is not None and fit.effective_samples_ > fit.n_parameters
+    assert all(np.isfinite(record.residual_rms) for record in estimates)
+    assert followed.finish() is not None
+
+
 @pytest.mark.parametrize(("options", "message"), [
     (dict(prefilter=-1.0), r"prefilter: expected a finite number >= 0 \[-\] \(a multiple of "
                            r"the highest structural frequency"),

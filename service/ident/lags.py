@@ -322,9 +322,11 @@ _TRIANGLE_RATIO = 1e-10
 
 def _triangular_solve(triangle: np.ndarray, right: np.ndarray) -> np.ndarray:
     """``triangle^-1 right`` for a QR factor (n, n) and ``right`` (n, k); the minimum-norm
-    least-squares solution when the factor is (nearly) singular, as of merging roots."""
+    least-squares solution when the factor is (nearly) singular, as of merging roots, or not
+    square (fewer rows than regressors: a decimating prefilter's first rows)."""
     diagonal = np.abs(np.diag(triangle))
-    if diagonal.size and diagonal.min() > _TRIANGLE_RATIO * diagonal.max():
+    if (triangle.shape[0] == triangle.shape[1] and diagonal.size
+            and diagonal.min() > _TRIANGLE_RATIO * diagonal.max()):
         return np.linalg.solve(triangle, right)  # a plain LU: less overhead than lstsq's SVD
     return np.linalg.lstsq(triangle, right, rcond=None)[0]
 

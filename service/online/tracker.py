@@ -522,7 +522,11 @@ class RunTracker:
                 continue
             self._estimator.update(samples)
             self._since_start += end - start
-            if self._since_start % self.settings.estimate_every == 0:
+            # no estimate before the fit has more rows than parameters (its residual's RMS is
+            # undefined until then; a decimating prefilter gives few rows)
+            fit = self._estimator.rls_
+            if (self._since_start % self.settings.estimate_every == 0 and fit is not None
+                    and fit.effective_samples_ > fit.n_parameters):
                 outputs.append(self._estimate(self.last_step_, self._last_time))
             if self._since_start == self._next_prediction:
                 outputs.append(self._predict(self.last_step_, self._last_time))
