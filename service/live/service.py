@@ -43,11 +43,14 @@ leaves on its DELETE, or only after its token has been missing from every reply 
 ``UNDECLARED_AFTER`` seconds with no sample in that time (a DELETE can be missed too), so a
 run whose solver stalls keeps its tracker.
 
-All zenoh callbacks only enqueue; one thread (the caller of :meth:`WatchService.run`) does
-the work, so the trackers need no locks. Each poll first takes what the sample subscriber
-holds, undecoded, into one queue per followed run (cheap: a few microseconds a message, up
-to ``PENDING_LIMIT`` messages of all runs together, so memory stays bounded and a service
-that falls behind blocks the publishers, losslessly), then works on those queues: every run
+All zenoh callbacks only enqueue, and the sample intake's thread only copies the samples
+out of zenoh as they come (:class:`~flutterscope.wire.session.SampleIntake`: a sample zenoh
+holds pins its receive buffer, and up to ``subscriber_capacity`` of them were hundreds of
+MB); one thread (the caller of :meth:`WatchService.run`) does the work, so the trackers
+need no locks. Each poll first takes what the intake holds, undecoded, into one queue per
+followed run (cheap: a microsecond a message, up to ``PENDING_LIMIT`` messages of all runs
+together, so memory stays bounded and a service that falls behind blocks the publishers,
+losslessly), then works on those queues: every run
 whose stop may still be due first, each up to its next prediction (round robin), its
 records (the STOP among them) published before it takes more; the other runs' queues only
 when none of those has a sample waiting. So a run that has decided, or never will, cannot
@@ -91,11 +94,7 @@ from flutterscope.wire.keys import (
     run_key,
     validate_run_id,
 )
-from flutterscope.wire.session import (
-    SampleMisses,
-    declare_sample_subscriber,
-    undeclare_sample_subscription,
-)
+from flutterscope.wire.session import INTAKE_CAPACITY, SampleIntake, SampleMisses
 
 logger = logging.getLogger(__name__)
 
@@ -110,12 +109,9 @@ BATCH_MESSAGES = 2000
 PENDING_LIMIT = 16384
 # Sleep when the subscriber is empty [s]; bounds the added latency.
 IDLE_SLEEP = 0.0002
-# FIFO capacity of the sample subscriber; a full FIFO blocks the publisher (lossless). Its
-# depth is what a burst lands in: a publisher that closes right after its last put loses
-# what is still on the way (8 bursts of 7,500 lost most of a run's samples with 4,096
-# here). zenoh's samples waiting in it are native memory, about 0.5 kB each (a full FIFO:
-# +32 MB of the service's peak).
-SUBSCRIBER_CAPACITY = 65536
+# Messages the sample intake holds copied out of zenoh; when it is full the publishers wait
+# (lossless). Its depth is what a burst lands in (see SampleIntake).
+SUBSCRIBER_CAPACITY = INTAKE_CAPACITY
 INFO_QUERY_TIMEOUT = 5.0
 # Samples of one run held while its info is being fetched; more are rejected (counted).
 INFO_BUFFER_SAMPLES = SUBSCRIBER_CAPACITY
@@ -303,8 +299,9 @@ class WatchService:
     source : str
         ``Control.source`` of the stop messages.
     subscriber_capacity : int
-        Messages the subscriber's FIFO holds; when it and the service's own queues
-        (``PENDING_LIMIT``) are full, the publishers wait (lossless).
+        Messages the sample intake holds (:class:`~flutterscope.wire.session.SampleIntake`);
+        when it and the service's own queues (``PENDING_LIMIT``) are full, the publishers
+        wait (lossless).
 
     Attributes
     ----------
@@ -368,8 +365,7 @@ class WatchService:
         self._n_pending = 0
         # when held samples came, info fetches went, the router came back (clock-based)
         self._membership = _RunMembership()
-        self._subscriber = None
-        self._sample_subscription: list = []
+        self._intake: SampleIntake | None = None
         self.sample_misses = SampleMisses("flutterscope watch")
         self._last_reconcile = time.monotonic()
         self._reconciling = False  # a reconciliation query is in flight
@@ -399,11 +395,8 @@ class WatchService:
         )
         # samples an outage cut off come back from their run's cache; those it no longer
         # held are counted per run in sample_misses (and logged)
-        sample_subscription = declare_sample_subscriber(
-            self.session, sample_key, zenoh.handlers.FifoChannel(self.subscriber_capacity),
-            self.sample_misses)
-        self._subscriber = sample_subscription[0]
-        self._sample_subscription = sample_subscription
+        self._intake = SampleIntake(self.session, sample_key, self.sample_misses,
+                                    capacity=self.subscriber_capacity)
         self._declared.append(self._info_subscriber)
         self._declared.append(
             self.session.liveliness().declare_subscriber(
@@ -430,9 +423,9 @@ class WatchService:
         """Undeclare everything (the session stays open), finish the open runs."""
         for run_id in list(self.runs):
             self._leave(run_id)
-        if self._sample_subscription:
-            undeclare_sample_subscription(self._sample_subscription)
-            self._sample_subscription = []
+        if self._intake is not None:
+            self._intake.close()
+            self._intake = None
         while self._declared:
             try:
                 self._declared.pop().undeclare()
@@ -464,28 +457,23 @@ class WatchService:
         return taken + fed
 
     def _take(self) -> tuple[int, bool]:
-        """Take up to ``BATCH_MESSAGES`` messages from the sample subscriber (fewer when
+        """Take up to ``BATCH_MESSAGES`` messages from the sample intake (fewer when
         ``PENDING_LIMIT`` would be passed): a followed run's go to its queue undecoded, any
         other's are held or rejected at once (:meth:`_handle_batch`). Return how many, and
-        whether the subscriber ran dry."""
+        whether the intake ran dry."""
         room = min(BATCH_MESSAGES, PENDING_LIMIT - self._n_pending)
+        messages = self._intake.take(room)
         pending, others = self._pending, []
-        taken = 0
-        while taken < room:
-            message = self._subscriber.try_recv()
-            if message is None:
-                break
-            taken += 1
-            key = str(message.key_expr)
+        for key, payload in messages:
             queue_of_run = pending.get(_run_id_of(key))
             if queue_of_run is not None:
-                queue_of_run.append(message.payload.to_bytes())
+                queue_of_run.append(payload)
                 self._n_pending += 1
             else:
-                others.append((key, message.payload.to_bytes()))
+                others.append((key, payload))
         if others:
             self._handle_batch(others)
-        return taken, taken < room
+        return len(messages), len(messages) < room
 
     def _work(self) -> int:
         """Feed the queued samples: each run whose stop may still be due up to its next

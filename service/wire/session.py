@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
+import time
+from collections import deque
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -222,13 +225,133 @@ def declare_sample_subscriber(session: zenoh.Session, key: str, handler, misses:
     return [subscriber, subscriber.sample_miss_listener(misses.on_miss), publishers]
 
 
+#: Depth of zenoh's own FIFO under a :class:`SampleIntake`. A sample zenoh holds pins the
+#: receive buffer of the batch it came in (zero-copy decoding): measured here 0.4 kB a
+#: sample when batches are full and 8 kB when each holds one sample, so 65,536 of them
+#: held 27-520 MB. The intake's thread empties it, so it only bridges that thread's waits
+#: for the interpreter (up to its 5 ms switch interval).
+INTAKE_FIFO = 4096
+#: Messages a :class:`SampleIntake` holds copied out of zenoh (bytes, about 0.2 kB each)
+#: before it stops taking and its publishers wait. Its depth is what a burst lands in: a
+#: publisher that closes right after its last put loses what is still on the way (8 runs of
+#: 7,500 samples published at once lost most of a run's samples with 4,096 here).
+INTAKE_CAPACITY = 65536
+# How long the intake's thread waits for room before it looks again [s] (it is woken when
+# messages are taken; this only bounds a missed wake-up).
+ROOM_WAIT = 0.05
+# The intake's thread sleeps this long when zenoh's FIFO is empty, doubling while it stays
+# so up to the longest [s]: at most 5 ms late to a message (about what waiting for the
+# interpreter costs anyway), and an idle service wakes 200 times a second, not 5,000.
+IDLE_WAIT_MIN = 0.0002
+IDLE_WAIT_MAX = 0.005
+
+
+class SampleIntake:
+    """The messages of :func:`declare_sample_subscriber` on ``key``, copied out of zenoh as
+    they arrive by a thread of its own into a queue of at most ``capacity`` ``(key,
+    payload)`` pairs; a full queue stops the copying, zenoh's FIFO fills and the publishers
+    wait (lossless).
+
+    zenoh's FIFO alone would hold the same messages as zenoh samples, each pinning the
+    receive buffer of its batch (:data:`INTAKE_FIFO`): memory that depended on how the
+    publishers' puts fell into batches, up to hundreds of MB. Copied out, a message costs
+    its bytes.
+
+    Use as ``with SampleIntake(...) as intake: ... intake.take(n) ...``; :meth:`close`
+    undeclares the subscription and discards what is still queued.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    key : str
+        Key expression of the subscription (see :func:`declare_sample_subscriber`).
+    misses : SampleMisses
+        Told of the samples recovery could not get back.
+    capacity : int
+        Messages queued at most (:data:`INTAKE_CAPACITY`).
+    fifo : int
+        Depth of zenoh's FIFO behind the queue (:data:`INTAKE_FIFO`).
+    """
+
+    def __init__(self, session: zenoh.Session, key: str, misses: SampleMisses, *,
+                 capacity: int = INTAKE_CAPACITY, fifo: int = INTAKE_FIFO):
+        import zenoh
+
+        for name, value in (("capacity", capacity), ("fifo", fifo)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}: expected an integer >= 1; found {value!r}")
+        self.capacity = capacity
+        self._queue: deque[tuple[str, bytes]] = deque()
+        self._room = threading.Condition()
+        self._closing = False
+        self._entities = declare_sample_subscriber(
+            session, key, zenoh.handlers.FifoChannel(fifo), misses)
+        self._thread = threading.Thread(target=self._copy, name="flutterscope sample intake",
+                                        daemon=True)
+        self._thread.start()
+
+    def __len__(self) -> int:
+        """Messages queued now."""
+        return len(self._queue)
+
+    def take(self, limit: int) -> list[tuple[str, bytes]]:
+        """Up to ``limit`` queued messages ``(key, payload)``, oldest first (fewer when fewer
+        are queued)."""
+        queued = self._queue
+        taken = [queued.popleft() for _ in range(min(limit, len(queued)))]
+        if taken:
+            with self._room:
+                self._room.notify()
+        return taken
+
+    def _copy(self) -> None:
+        """The thread: copy every message out of zenoh's FIFO, waiting while the queue is
+        full, until :meth:`close`. It polls (``try_recv``, sleeping longer the longer
+        nothing comes, up to ``IDLE_WAIT_MAX``): a thread blocked in ``recv`` keeps the
+        subscriber borrowed, and undeclaring it from another thread then fails."""
+        subscriber = self._entities[0]
+        queued = self._queue
+        keys: dict[str, str] = {}  # one str per key, not one per message
+        idle = IDLE_WAIT_MIN
+        while not self._closing:
+            message = subscriber.try_recv()
+            if message is None:
+                time.sleep(idle)
+                idle = min(2 * idle, IDLE_WAIT_MAX)
+                continue
+            idle = IDLE_WAIT_MIN
+            while len(queued) >= self.capacity and not self._closing:
+                with self._room:
+                    self._room.wait(ROOM_WAIT)
+            key = str(message.key_expr)
+            if len(keys) > 4096:  # runs come and go: the cache must not grow with them
+                keys.clear()
+            queued.append((keys.setdefault(key, key), message.payload.to_bytes()))
+
+    def __enter__(self) -> SampleIntake:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Undeclare the subscription (the samples still coming meanwhile are discarded) and
+        end the thread; the queued messages are discarded too."""
+        if self._closing:
+            return
+        self._closing = True
+        with self._room:
+            self._room.notify()
+        self._thread.join()
+        undeclare_sample_subscription(self._entities)
+        self._queue.clear()
+
+
 def undeclare_sample_subscription(entities: list) -> None:
     """Undeclare what :func:`declare_sample_subscriber` returned, taking (and discarding)
     the samples still coming meanwhile: an advanced subscriber's undeclares (its miss
     listener's too) wait for a delivery blocked on its full FIFO handler, a deadlock if
     nobody takes from it."""
-    import threading
-
     subscriber = entities[0]
     done = threading.Event()
 
