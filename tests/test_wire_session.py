@@ -151,3 +151,60 @@ def test_a_session_that_cannot_reach_a_tls_endpoint_says_tls_may_be_why(protocol
             "of another CA, none where the router wants one, or a name that does not match; "
             "the router's log says which, e.g. UnknownCA or 'peer sent no certificates')\n")
     assert error.endswith(hint) == (protocol == "tls")
+
+
+def _wait_for(condition, what, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"{what}: not within {timeout} s"
+        time.sleep(0.001)
+
+
+def test_the_sample_intake_copies_every_sample_in_order_and_holds_back_the_publisher():
+    import threading
+
+    from flutterscope.wire.session import SampleIntake, SampleMisses, declare_sample_publisher
+
+    # 10 MB in all: more than the socket buffers and zenoh's queues on the way can hold
+    n_samples, capacity, padding = 10_000, 100, bytes(1000)
+    port = free_port()
+    key = "flutterscope/run/intake/sample"
+    with open_session(role="router", port=port) as service, \
+            open_session(role="client", port=port) as solver:
+        intake = SampleIntake(service, key, SampleMisses("test"), capacity=capacity, fifo=10)
+        publisher = declare_sample_publisher(solver, key)
+        matching = solver.declare_publisher(key)  # the advanced one has no matching status
+        try:
+            _wait_for(lambda: matching.matching_status.matching, "the publisher's match")
+            put = []
+
+            def publish() -> None:
+                for index in range(n_samples):
+                    publisher.put(index.to_bytes(4, "little") + padding)
+                    put.append(index)
+
+            thread = threading.Thread(target=publish, daemon=True)
+            thread.start()
+            # nobody takes: the queue fills to its capacity and stays there, the rest waits
+            _wait_for(lambda: len(intake) == capacity, "a full intake")
+            assert len(put) < n_samples and len(intake) == capacity
+            taken = []
+            while len(taken) < n_samples:
+                batch = intake.take(37)
+                assert len(intake) <= capacity
+                taken += batch
+                if not batch:
+                    time.sleep(0.001)
+            thread.join(30)
+            assert {key_ for key_, _ in taken} == {key}
+            assert [int.from_bytes(payload[:4], "little") for _, payload in taken] \
+                == list(range(n_samples))
+            # closed while full and the publisher still putting: no deadlock, thread gone
+            for index in range(2 * capacity):
+                publisher.put(index.to_bytes(4, "little"))
+            _wait_for(lambda: len(intake) == capacity, "a full intake again")
+        finally:
+            intake.close()
+            matching.undeclare()
+            publisher.undeclare()
+        assert len(intake) == 0 and not intake._thread.is_alive()
