@@ -1,7 +1,9 @@
 """Memory and time of ``flutterscope analyze`` and ``flutterscope watch`` against the run's
 length: the peak resident memory of each command (its own process, ``wait4``'s
 ``ru_maxrss``) beyond the same command's on a run of ``BASELINE_STEPS`` samples, measured
-in the same run, and the analysis time per sample.
+in the same run, and the analysis time per sample, with the ratio of ``analyze``'s times at
+the longest and the shortest of the lengths, against the ratio of their samples (linear
+time: the two equal).
 
 The run: the Jones typical section at half its flutter dynamic pressure, random forcing,
 ``flutterscope sim --record`` (analyze) or ``sim --publish`` as fast as the service takes
@@ -103,16 +105,23 @@ def main(lengths: tuple[int, ...] = LENGTHS) -> None:
     print(f"| command | samples | peak RSS [MB] | beyond {BASELINE_STEPS:,} samples [MB] | "
           f"goal {GOAL_MB:.0f} MB | wall [s] | per sample [us] |")
     print("|---|---|---|---|---|---|---|")
-    for name, measure in (("analyze", lambda n: analyze(recording(folder, n))),
-                          ("watch", watch)):
+    walls: dict[str, dict[int, float]] = {}
+    for name, measure in (("watch", watch),
+                          ("analyze", lambda n: analyze(recording(folder, n)))):
         base, _ = measure(BASELINE_STEPS)
         print(f"| {name} | {BASELINE_STEPS:,} | {base:.0f} | - | - | - | - |", flush=True)
         for steps in lengths:
             peak, wall = measure(steps)
+            walls.setdefault(name, {})[steps] = wall
             beyond = peak - base
             print(f"| {name} | {steps:,} | {peak:.0f} | {beyond:+.0f} | "
                   f"{'met' if beyond <= GOAL_MB else 'not met'} | {wall:.1f} | "
                   f"{1e6 * wall / steps:.0f} |", flush=True)
+    if len(lengths) > 1:
+        shortest, longest = min(lengths), max(lengths)
+        for name, wall in walls.items():
+            print(f"{name}: time {longest:,} / {shortest:,} samples = "
+                  f"{wall[longest] / wall[shortest]:.2f} (samples: {longest / shortest:.0f})")
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
