@@ -52,6 +52,8 @@ _ALIVE_QUERY_TIMEOUT = 2.0
 #: while the run was cut off (a router outage) is lost, the service's answer is not, so a
 #: run learns it within this long of reconnecting.
 CONTROL_QUERY_INTERVAL = 0.5
+#: The longest a closing run waits for its samples to be taken [s] (:meth:`RunPublisher.close`).
+CLOSE_FLUSH_TIMEOUT = 10.0
 
 
 #: What a publishing run does with a step while no subscriber matches its samples (a
@@ -320,7 +322,10 @@ class RunPublisher:
                          timeout=_ALIVE_QUERY_TIMEOUT)
 
     def close(self) -> None:
-        """Undeclare in reverse order; close the session if this object opened it."""
+        """Let the samples put be taken (:meth:`_flush`), undeclare in reverse order, close
+        the session if this object opened it."""
+        if self._session is not None and self.n_published and self._matching.is_set():
+            self._flush()
         while self._declared:
             entity = self._declared.pop()
             try:
@@ -331,6 +336,17 @@ class RunPublisher:
         if self._owns_session and self._session is not None:
             self._session.close()
             self._session = None
+
+    def _flush(self) -> None:
+        """Wait (at most ``CLOSE_FLUSH_TIMEOUT``) for the answer to a control query: it
+        travels behind the samples put (same link, same priority), so once the service's
+        queryable has answered, they have reached it. A session that closes while its last
+        batches still wait for a subscriber that falls behind loses them (zenoh gives a closing
+        session's queue one keep-alive interval a batch); a STOP in the answer is taken too."""
+        replies = self.session.get(run_key(self.run_id, "control"), timeout=CLOSE_FLUSH_TIMEOUT)
+        for reply in replies:  # ends once every queryable has answered, or at the timeout
+            if reply.ok is not None:
+                self._on_control(reply.ok)
 
     def _declare(self, zenoh) -> None:
         # before anything of the run: its queryable would answer for the other run's info
