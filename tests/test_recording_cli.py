@@ -50,9 +50,9 @@ def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp
         "service settings (watch --record): --model rational --fixed-lags estimated "
         "--predict-every 250 --estimate-every 125 --tolerance 0.02 --window 3 --prefilter 0 "
         "--no-instruments --window-fraction 0 --predict-growth 0 --sweep density "
-        "--grid-max-ratio 4",
-        # fields 9 to 12 unset: the count-only window, every --predict-every samples, the
-        # density sweep, the grid to 4 x the run's dynamic pressure
+        "--grid-max-ratio 4 --drift-terms 0",
+        # fields 9 to 13 unset: the count-only window, every --predict-every samples, the
+        # density sweep, the grid to 4 x the run's dynamic pressure, no drift terms
         "run watched",
     ]
 
