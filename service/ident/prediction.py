@@ -283,10 +283,8 @@ def predict(
             flutter_density=flutter.density,
         )
     if uncertainty:
-        rls = model.rls_
-        degrees_of_freedom = rls.effective_samples_ - rls.n_parameters
         # Student's t quantile: scipy.stats.t.ppf is this function behind ~0.2 ms of checks.
-        quantile = float(stdtrit(degrees_of_freedom, 0.5 + 0.5 * confidence))
+        quantile = float(stdtrit(model.rls_.degrees_of_freedom_, 0.5 + 0.5 * confidence))
         inflation = serial_correlation_inflation(model)
         fields.update(quantile=quantile)
         if damping_intervals or flutter is not None:

@@ -142,12 +142,18 @@ class SharedRegressorFit:
         return self.prior_information * self.forgetting_factor**self.n_samples_seen_
 
     @property
+    def degrees_of_freedom_(self) -> float:
+        """``n_eff - n_parameters``: the residual's degrees of freedom, > 0 once the residual
+        variance exists."""
+        return self.effective_samples_ - self.n_parameters
+
+    @property
     def residual_variance_(self) -> np.ndarray:
         """Residual covariance ``J / (n_eff - n_parameters)``, shape (n_outputs, n_outputs).
 
         Raises ``ValueError`` while there are not more samples than parameters.
         """
-        degrees_of_freedom = self.effective_samples_ - self.n_parameters
+        degrees_of_freedom = self.degrees_of_freedom_
         if degrees_of_freedom <= 0:
             raise ValueError(
                 f"residual variance: expected more than {self.n_parameters} effective samples; "

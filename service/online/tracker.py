@@ -526,7 +526,7 @@ class RunTracker:
             # undefined until then; a decimating prefilter gives few rows)
             fit = self._estimator.rls_
             if (self._since_start % self.settings.estimate_every == 0 and fit is not None
-                    and fit.effective_samples_ > fit.n_parameters):
+                    and fit.degrees_of_freedom_ > 0):
                 outputs.append(self._estimate(self.last_step_, self._last_time))
             if self._since_start == self._next_prediction:
                 outputs.append(self._predict(self.last_step_, self._last_time))
