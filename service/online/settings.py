@@ -211,7 +211,7 @@ class TrackerSettings:
     grid_max_ratio: float = _setting(
         4.0, lambda value, model, name: validate_number(
             value, name, "[-] (times the run's dynamic pressure)"))
-    drift_terms: int = _setting(0, lambda value, model, name: check_drift_terms(value, model, name))
+    drift_terms: int = _setting(0, check_drift_terms)
     # predict needs a strictly increasing grid of two points at least
     grid_points: int = _setting(
         41, lambda value, model, name: validate_count(value, name, minimum=2), recorded=False)
