@@ -46,10 +46,11 @@ every root and the smaller set fits significantly worse than it (the same F-test
 no root left, an optimizer failure or a singular Jacobian the estimate also falls back to
 the initial roots with ``converged=False`` and the reason.
 
-Uncertainty (Gauss-Newton). With ``J = dr/du`` (the projected Jacobian, which already
-contains the refit of ``Theta``) and the weighted residual covariance ``Sigma`` of the
-outputs, ``cov(u) = H^-1 J^T (Sigma (x) I) J H^-1`` with ``H = J^T J`` (the sandwich form:
-the outputs are weighted by their RMS, not by ``Sigma^-1``). Because ``dr/du`` is
+Uncertainty (Gauss-Newton). With ``J = dr/du`` (the exact projected Jacobian of Golub &
+Pereyra at the optimum, which already contains the refit of ``Theta``) and the weighted
+residual covariance ``Sigma`` of the outputs, ``cov(u) = H^-1 J^T (Sigma (x) I) J H^-1``
+with ``H = J^T J`` (the sandwich form: the outputs are weighted by their RMS, not by
+``Sigma^-1``). Because ``dr/du`` is
 orthogonal to the regressors, ``u`` and ``Theta`` at fixed ``u`` are uncorrelated: the
 full covariance of ``[u, Theta]`` is this block plus the linear fit's own, coupled only
 through ``dTheta/du`` (returned as ``coefficient_gradient``), which is how
@@ -78,8 +79,6 @@ LAG_BAND = (1e-3, 10.0)
 MIN_SEPARATION = 0.05
 #: Roots closer than this relative gap after the fit count as merged.
 MERGE_SEPARATION = 0.1
-#: Step in ``ln beta`` of the central differences for the Jacobian and ``dTheta/du``.
-_LOG_STEP = 1e-5
 #: A root closer than this (in ``ln beta``) to a bound of the band counts as at the bound.
 _AT_BOUND = 1e-3
 #: A lag term with less RMS force than this fraction of ``f / q1``'s is not determined.
@@ -113,8 +112,8 @@ class LagEstimate:
     initial_cost : float
         The same at ``initial`` [-].
     n_evaluations : int
-        Residual evaluations spent (optimizer and the covariance's differences; the
-        optimizer's Jacobians, each about two residuals' work, are not counted).
+        Residual evaluations spent by the optimizer (its Jacobians, each about one
+        residual's work, and the covariance's exact derivatives are not counted).
     n_rows : int
         Regression rows used.
     residual_autocorrelation : ndarray, shape (n_modes,)
@@ -339,6 +338,7 @@ class _Solve:
     hold: tuple[np.ndarray, ...]  # _LagFilter.hold(lags)
     states: np.ndarray  # (n_lags, n_modes, n_samples), every sample
     lag_basis: np.ndarray  # (n_rows, n_lags n_modes), of the projected weighted lag columns
+    lag_triangle: np.ndarray  # (n_lags n_modes, n_lags n_modes), its QR triangle
     lag_solution: np.ndarray  # (n_lags n_modes, n_outputs), scaled outputs
     residual: np.ndarray  # (n_rows, n_outputs), weighted, scaled
 
@@ -388,7 +388,7 @@ class _Projection:
         lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self.projected_targets)
         residual = self.projected_targets - projected @ lag_solution
         self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_basis,
-                            lag_solution, residual)
+                            lag_triangle, lag_solution, residual)
         return self._last
 
     def _lag_rows(self, states: np.ndarray) -> np.ndarray:
@@ -420,18 +420,58 @@ class _Projection:
         one filter run on the states of the solve at ``u`` (:meth:`_LagFilter.slopes`),
         projected, with no least-squares solve.
         """
-        lags = np.exp(log_lags)
-        solved = self.solved(lags)
-        n_rows, n_modes, n_lags = len(self.rows), self.samples.n_modes, len(lags)
-        slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self.rows]
-        blocks = solved.lag_solution.reshape(n_lags, n_modes, -1)
-        # (dL_j/du_j) Theta_j for every j, as columns (n_rows, n_lags n_outputs).
-        moved = np.matmul(slopes.transpose(0, 2, 1), blocks).transpose(1, 0, 2)
-        moved = self.weights * moved.reshape(n_rows, -1)
+        solved = self.solved(np.exp(log_lags))
+        _, moved = self._moved(solved)
         for basis in (self.basis, solved.lag_basis):
             moved -= basis @ (basis.T @ moved)
         # Residual layout (row, output) flattened, one column per root.
+        n_rows, n_lags = len(self.rows), len(log_lags)
         return -moved.reshape(n_rows, n_lags, -1).transpose(0, 2, 1).reshape(-1, n_lags)
+
+    def _moved(self, solved: _Solve) -> tuple[np.ndarray, np.ndarray]:
+        """The weighted lag columns differentiated in their own roots, ``dL_j/du_j`` (n_lags,
+        n_rows, n_modes), and ``(dL_j/du_j) Theta_j`` for every ``j`` as columns (n_rows,
+        n_lags n_outputs), at the solve ``solved``."""
+        n_lags = solved.lags.size
+        slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self.rows]
+        slopes = self.weights * slopes.transpose(0, 2, 1)
+        blocks = solved.lag_solution.reshape(n_lags, self.samples.n_modes, -1)
+        moved = np.matmul(slopes, blocks).transpose(1, 0, 2)
+        return slopes, moved.reshape(len(self.rows), -1)
+
+    def derivatives(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact ``dr/du`` (n_rows, n_outputs, n_lags) and ``d Theta / du`` (n_lags,
+        n_modes, n_parameters) at ``lags`` (n_lags,) [-], ``u = ln beta``.
+
+        Golub & Pereyra's derivative of the projection: with ``A = [F, L] = Q R`` (``F``
+        the fixed columns, ``Q = [Q_F, Q_L]``), ``dA_j = dL_j/du_j`` in root ``j``'s
+        block and ``z_j = dA_j^T r``, ``dr/du_j = -(I - Q Q^T) dA_j Theta - Q_L R_L^-T z_j``
+        (Kaufman's term and the one with the residual) and ``dTheta/du_j = R^-1 (-Q^T dA_j
+        Theta + R^-T z_j)``: one filter run per root on the solve's states and small
+        triangular solves, where central differences need two solves per root.
+        """
+        solved = self.solved(lags)
+        n_rows, n_lags, n_modes = len(self.rows), lags.size, self.samples.n_modes
+        slopes, moved = self._moved(solved)
+        moved = moved.reshape(n_rows, n_lags, -1).transpose(1, 0, 2)  # (n_lags, rows, outputs)
+        lag_columns = self.weights * self._lag_rows(solved.states)
+        coupling = self.basis.T @ lag_columns  # R's block between the fixed and lag columns
+        jacobian = np.empty((n_rows, solved.residual.shape[1], n_lags))
+        gradient = np.empty((n_lags, solved.residual.shape[1], self._n_leading
+                             + lag_columns.shape[1] + self.triangle.shape[1] - self._n_leading))
+        for j in range(n_lags):
+            pulled = np.zeros(solved.lag_solution.shape)  # z_j: root j's block only
+            pulled[j * n_modes:(j + 1) * n_modes] = slopes[j].T @ solved.residual
+            pulled = _triangular_solve(solved.lag_triangle.T, pulled)
+            fixed_part, lag_part = self.basis.T @ moved[j], solved.lag_basis.T @ moved[j]
+            kaufman = moved[j] - self.basis @ fixed_part - solved.lag_basis @ lag_part
+            jacobian[..., j] = -kaufman - solved.lag_basis @ pulled
+            lag_change = _triangular_solve(solved.lag_triangle, pulled - lag_part)
+            fixed_change = _triangular_solve(self.triangle, -fixed_part - coupling @ lag_change)
+            leading = self._n_leading  # [q, q', q''; lags; drift], the regressor's layout
+            change = np.vstack([fixed_change[:leading], lag_change, fixed_change[leading:]])
+            gradient[j] = (change * self.output_scale).T
+        return jacobian, gradient
 
     def lag_term_shares(self, lags: np.ndarray) -> np.ndarray:
         """RMS of each lag term ``A_{j+2} y_j`` over the RMS of ``f / q1``, shape (n_lags,).
@@ -647,7 +687,8 @@ def estimate_lags(
 
 
 def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, float],
-              max_evaluations: int, *, may_split: bool = True) -> LagEstimate:
+              max_evaluations: int, *, may_split: bool = True,
+              needs_every_root: bool = False) -> LagEstimate:
     """:func:`estimate_lags` from checked, sorted ``initial`` roots on ``problem``'s rows.
 
     After a drop the kept roots are fitted again on the same ``problem`` (its factored
@@ -658,7 +699,9 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     fit significantly worse than it (:func:`reduction_test`): a start from which two roots
     run together into one is a local minimum, not a sign that the flow has fewer lag
     states (the BAH wing's three roots from the default start). At most one such refit
-    per estimate: none inside the refits.
+    per estimate: none inside the refits. With ``needs_every_root`` (that refit) an optimum
+    that would drop roots ends the estimate unconverged, without the refit of the others:
+    the caller refuses it either way.
     """
     samples, rows = problem.samples, problem.rows
     n_lags = initial.size
@@ -703,6 +746,8 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
         problem.lag_term_shares(lags), log_lags, result.x[1:], (low, high))
     if superfluous.size == n_lags:
         return fall_back(f"no root is pinned by the data ({lags}: {why})")
+    if superfluous.size and needs_every_root:
+        return fall_back(f"not every root is pinned by the data ({why})")
     if superfluous.size:
         # Fewer roots describe the data: drop the superfluous ones and fit the others again.
         logger.info("lag roots %s dropped (%s): estimating without them", lags[superfluous], why)
@@ -725,7 +770,8 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
         full_cost = float(np.sum(residual**2))
         split = _split_start(lags, bounds) if may_split else None
         if split is not None:
-            other = _estimate(problem, split, bounds, max_evaluations, may_split=False)
+            other = _estimate(problem, split, bounds, max_evaluations, may_split=False,
+                              needs_every_root=True)
             if (other.converged and other.lags.size == n_lags
                     and other.residual_cost < full_cost
                     and reduction_test(other.residual_cost, kept.residual_cost, n_residuals,
@@ -754,16 +800,7 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
             dropped=np.concatenate([lags[superfluous], kept.dropped]),
             n_evaluations=problem.n_evaluations,  # the split's refit too, when it ran
         )
-    # Central differences in ln beta_j: the Jacobian and d Theta / d ln beta_j.
-    jacobian = np.empty((rows.size, samples.n_modes, n_lags))
-    gradient = np.empty((n_lags, samples.n_modes, n_parameters))
-    for j in range(n_lags):
-        step = np.zeros(n_lags)
-        step[j] = _LOG_STEP
-        theta_plus, residual_plus = problem.solve(np.exp(log_lags + step))
-        theta_minus, residual_minus = problem.solve(np.exp(log_lags - step))
-        jacobian[..., j] = (residual_plus - residual_minus) / (2 * _LOG_STEP)
-        gradient[j] = (theta_plus - theta_minus) / (2 * _LOG_STEP)
+    jacobian, gradient = problem.derivatives(lags)
     flat = jacobian.reshape(-1, n_lags)
     hessian = flat.T @ flat
     if 1.0 / np.linalg.cond(hessian) < _CONDITION_TOLERANCE:
