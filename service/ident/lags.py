@@ -64,11 +64,12 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
+import scipy.linalg.lapack
 import scipy.signal
 import scipy.special
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.regressors import drift_columns
+from flutterscope.ident.trust_region import least_squares_in_box
 from scipy.special import factorial
 
 logger = logging.getLogger(__name__)
@@ -330,6 +331,20 @@ def _triangular_solve(triangle: np.ndarray, right: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(triangle, right, rcond=None)[0]
 
 
+def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.linalg.qr(matrix)`` of a tall ``matrix`` (m, k): the same LAPACK calls (dgeqrf,
+    dorgqr) without numpy's wrappers, which cost more than the factorization at the sizes
+    of a residual evaluation."""
+    n_rows, n_columns = matrix.shape
+    if n_rows < n_columns or not n_columns:
+        return np.linalg.qr(matrix)
+    factored, tau, _, info = scipy.linalg.lapack.dgeqrf(matrix)
+    basis, _, info_basis = scipy.linalg.lapack.dorgqr(factored, tau)
+    if info or info_basis:
+        return np.linalg.qr(matrix)
+    return basis, np.triu(factored[:n_columns])
+
+
 @dataclass(frozen=True)
 class _Solve:
     """One variable-projection solve: what the Jacobian and the term shares reuse."""
@@ -384,7 +399,7 @@ class _Projection:
         states = self.lag_filter.states(hold)
         projected = self.weights * self._lag_rows(states)
         projected -= self.basis @ (self.basis.T @ projected)
-        lag_basis, lag_triangle = np.linalg.qr(projected)
+        lag_basis, lag_triangle = _economic_qr(projected)
         lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self.projected_targets)
         residual = self.projected_targets - projected @ lag_solution
         self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_basis,
@@ -729,13 +744,13 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     separation = np.log1p(MIN_SEPARATION)
     lower = np.concatenate([[low], np.full(n_lags - 1, separation)])
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
-    result = scipy.optimize.least_squares(
-        lambda x: problem.residual(np.cumsum(x)), start, bounds=(lower, upper),
-        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k
-        # (a product, not a reversed cumsum: the optimizer's products want contiguous rows).
-        jac=lambda x: problem.jacobian(np.cumsum(x)) @ np.tri(n_lags),
-        method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, gtol=1e-8,
-        max_nfev=max_evaluations,
+    ones_below = np.tri(n_lags)
+    result = least_squares_in_box(
+        lambda x: problem.residual(np.cumsum(x)),
+        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k.
+        lambda x: problem.jacobian(np.cumsum(x)) @ ones_below,
+        start, lower, upper, xtol=1e-6, ftol=1e-8, gtol=1e-8,
+        max_evaluations=max_evaluations,
     )
     lags = _to_lags(result.x)
     log_lags = np.log(lags)
