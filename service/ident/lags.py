@@ -320,14 +320,19 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
 _TRIANGLE_RATIO = 1e-10
 
 
-def _triangular_solve(triangle: np.ndarray, right: np.ndarray) -> np.ndarray:
-    """``triangle^-1 right`` for a QR factor (n, n) and ``right`` (n, k); the minimum-norm
-    least-squares solution when the factor is (nearly) singular, as of merging roots, or not
-    square (fewer rows than regressors: a decimating prefilter's first rows)."""
-    diagonal = np.abs(np.diag(triangle))
+def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *,
+                      lower: bool = False) -> np.ndarray:
+    """``triangle^-1 right`` for a QR factor (n, n) (``lower``: its transpose) and ``right``
+    (n, k); the minimum-norm least-squares solution when the factor is (nearly) singular, as
+    of merging roots, or not square (fewer rows than regressors: a decimating prefilter's
+    first rows)."""
+    diagonal = np.abs(triangle.diagonal())
     if (triangle.shape[0] == triangle.shape[1] and diagonal.size
             and diagonal.min() > _TRIANGLE_RATIO * diagonal.max()):
-        return np.linalg.solve(triangle, right)  # a plain LU: less overhead than lstsq's SVD
+        # back substitution by LAPACK itself: less overhead than lstsq's SVD or numpy's LU
+        solution, info = scipy.linalg.lapack.dtrtrs(triangle, right, lower=int(lower))
+        if not info:
+            return solution
     return np.linalg.lstsq(triangle, right, rcond=None)[0]
 
 
@@ -477,7 +482,7 @@ class _Projection:
         for j in range(n_lags):
             pulled = np.zeros(solved.lag_solution.shape)  # z_j: root j's block only
             pulled[j * n_modes:(j + 1) * n_modes] = slopes[j].T @ solved.residual
-            pulled = _triangular_solve(solved.lag_triangle.T, pulled)
+            pulled = _triangular_solve(solved.lag_triangle.T, pulled, lower=True)
             fixed_part, lag_part = self.basis.T @ moved[j], solved.lag_basis.T @ moved[j]
             kaufman = moved[j] - self.basis @ fixed_part - solved.lag_basis @ lag_part
             jacobian[..., j] = -kaufman - solved.lag_basis @ pulled

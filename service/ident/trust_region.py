@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from math import copysign
 
 import numpy as np
+import scipy.linalg.lapack
 
 _EPS = np.finfo(float).eps
 
@@ -92,7 +93,7 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     status = None
     while True:
         scaling, scaling_slope = _coleman_li(x, gradient, lower, upper)
-        gradient_norm = float(np.max(np.abs(gradient * scaling)))
+        gradient_norm = max(abs(value) for value in (gradient * scaling).tolist())
         if gradient_norm < gtol:
             status = 1
         if status is not None or n_evaluations == max_evaluations:
@@ -102,9 +103,7 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
         diag_h = gradient * scaling_slope
         gradient_h = d * gradient
         slope_h = slope * d
-        u, singular, vt = np.linalg.svd(np.vstack([slope_h, np.diag(diag_h**0.5)]),
-                                        full_matrices=False)
-        v = vt.T
+        u, singular, v = _svd(np.vstack([slope_h, np.diag(diag_h**0.5)]))
         augmented_residual[:m] = f
         uf = u.T @ augmented_residual
         theta = max(0.995, 1.0 - gradient_norm)
@@ -140,6 +139,15 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     return BoxMinimum(x, status, _MESSAGES[status], n_evaluations)
 
 
+def _svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``U, s, V`` of a tall ``matrix`` (m, n): numpy's reduced SVD by its own LAPACK call
+    (dgesdd), without numpy's wrappers."""
+    u, singular, vt, info = scipy.linalg.lapack.dgesdd(matrix, full_matrices=0)
+    if info:
+        u, singular, vt = np.linalg.svd(matrix, full_matrices=False)
+    return u, singular, vt.T
+
+
 def _norm(vector: np.ndarray) -> float:
     return float(vector @ vector) ** 0.5
 
@@ -147,8 +155,10 @@ def _norm(vector: np.ndarray) -> float:
 def _coleman_li(x, gradient, lower, upper) -> tuple[np.ndarray, np.ndarray]:
     """Coleman and Li's scaling ``v`` (distance to the bound the gradient heads for, 1 at a
     zero gradient) and ``dv/dx``, both (n,); the bounds are finite."""
-    scaling = np.where(gradient < 0, upper - x, np.where(gradient > 0, x - lower, 1.0))
-    return scaling, np.sign(gradient)
+    scaling = [high - value if slope < 0 else value - low if slope > 0 else 1.0
+               for value, slope, low, high in zip(x.tolist(), gradient.tolist(), lower.tolist(),
+                                                  upper.tolist(), strict=True)]
+    return np.array(scaling), np.sign(gradient)
 
 
 def _strictly_feasible(x, lower, upper, rstep: float) -> np.ndarray:
