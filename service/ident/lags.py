@@ -60,6 +60,7 @@ through ``dTheta/du`` (returned as ``coefficient_gradient``), which is how
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from dataclasses import dataclass
 
@@ -347,7 +348,14 @@ def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     basis, _, info_basis = scipy.linalg.lapack.dorgqr(factored, tau)
     if info or info_basis:
         return np.linalg.qr(matrix)
-    return basis, np.triu(factored[:n_columns])
+    triangle = factored[:n_columns]
+    triangle[_below_diagonal(n_columns)] = 0.0  # the reflectors' part (np.triu, cheaper)
+    return basis, triangle
+
+
+@functools.lru_cache
+def _below_diagonal(size: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.tril_indices(size, -1)
 
 
 @dataclass(frozen=True)
@@ -397,7 +405,7 @@ class _Projection:
 
     def solved(self, lags: np.ndarray) -> _Solve:
         """The solve at ``lags`` (n_lags,) [-]: the last one when it was at ``lags``."""
-        if self._last is not None and np.array_equal(self._last.lags, lags):
+        if self._last is not None and self._last.lags.tolist() == list(lags):
             return self._last
         self.n_evaluations += 1
         hold = self.lag_filter.hold(lags)

@@ -103,7 +103,7 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
         diag_h = gradient * scaling_slope
         gradient_h = d * gradient
         slope_h = slope * d
-        u, singular, v = _svd(np.vstack([slope_h, np.diag(diag_h**0.5)]))
+        u, singular, v = _svd(np.concatenate([slope_h, np.diag(diag_h**0.5)]))
         augmented_residual[:m] = f
         uf = u.T @ augmented_residual
         theta = max(0.995, 1.0 - gradient_norm)
@@ -117,7 +117,7 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
             f_trial = residual(trial)
             n_evaluations += 1
             step_h_norm = _norm(step_h)
-            if not np.all(np.isfinite(f_trial)):
+            if not np.isfinite(f_trial).all():
                 radius = 0.25 * step_h_norm
                 continue
             cost_trial = 0.5 * float(f_trial @ f_trial)
@@ -164,9 +164,10 @@ def _coleman_li(x, gradient, lower, upper) -> tuple[np.ndarray, np.ndarray]:
 def _strictly_feasible(x, lower, upper, rstep: float) -> np.ndarray:
     """``x`` moved off any bound it is on (scipy's ``make_strictly_feasible``): by ``rstep``
     relative to the bound, or to the next float with ``rstep = 0``."""
-    to_lower, to_upper = x - lower, upper - x
-    if rstep == 0 and np.all(to_lower > 0) and np.all(to_upper > 0):
+    if rstep == 0 and all(low < value < high for value, low, high in zip(
+            x.tolist(), lower.tolist(), upper.tolist(), strict=True)):
         return x  # the usual case: inside
+    to_lower, to_upper = x - lower, upper - x
     moved = x.copy()
     if rstep == 0:
         at_upper = x >= upper
@@ -194,7 +195,7 @@ def _trust_region_step(m, uf, singular, v, radius, alpha) -> tuple[np.ndarray, f
     def phi_and_derivative(value):
         denominator = singular**2 + value
         p_norm = _norm(suf / denominator)
-        return p_norm - radius, -np.sum(suf**2 / denominator**3) / p_norm
+        return p_norm - radius, -(suf**2 / denominator**3).sum() / p_norm
 
     full_rank = m >= singular.size and singular[-1] > _EPS * m * singular[0]
     if full_rank:
@@ -228,7 +229,7 @@ def _select_step(x, slope_h, diag_h, gradient_h, p, p_h, d, radius, lower, upper
     """The best of the trust-region step (stopped short of a bound it would cross), its
     reflection off that bound and the scaled gradient step, by the quadratic model
     (scipy's trf ``select_step``): the step, in hat variables, and its predicted reduction."""
-    if np.all((x + p >= lower) & (x + p <= upper)):
+    if ((x + p >= lower) & (x + p <= upper)).all():
         return p, p_h, -_quadratic(slope_h, gradient_h, p_h, diag_h)
     p_stride, hits = _to_bound(x, p, lower, upper)
     r_h = p_h.copy()
@@ -308,7 +309,7 @@ def _to_bound(x, s, lower, upper) -> tuple[float, np.ndarray]:
     with np.errstate(over="ignore"):
         strides[moving] = np.maximum((lower - x)[moving] / s[moving],
                                      (upper - x)[moving] / s[moving])
-    shortest = np.min(strides)
+    shortest = strides.min()
     return float(shortest), np.equal(strides, shortest) * np.sign(s).astype(int)
 
 
