@@ -7,9 +7,10 @@ For fixed lag roots ``beta`` the force of the rational model (docs/method.md §5
 is linear in ``Theta = [A0, A1, A2, A3, ...]``: least squares gives ``Theta(beta)`` and the
 residual ``r(beta) = Y - Phi(beta) Theta(beta)^T``, the data projected off the regressors.
 Variable projection (Golub & Pereyra 1973) minimizes ``|r(beta)|^2`` over the few lag
-roots only, here in ``u = ln beta`` (positive roots, relative steps) with
-:func:`scipy.optimize.least_squares`. Each output column is divided by its target RMS so
-that forces of different units weigh alike.
+roots only, here in ``u = ln beta`` (positive roots, relative steps) with the steps of
+scipy's Trust Region Reflective method, without scipy's per-call overhead
+(:func:`~flutterscope.ident.trust_region.least_squares_in_box`). Each output column is
+divided by its target RMS so that forces of different units weigh alike.
 
 The lag columns ``y_j`` are the same exact-hold filters of ``q'`` (and ``q''``) as
 :class:`~flutterscope.ident.regressors.RationalRegressor` (same hold, the weights in
@@ -378,7 +379,7 @@ class _Projection:
     factored once (``F = Q R``), and each trial projects the lag columns ``L`` and the
     targets off them, so a trial solves only the small ``(I - Q Q^T) L`` problem. One
     projection serves every root set on its rows (also the refit after a drop). The last
-    solve is kept: ``least_squares`` asks for the Jacobian at the point it has just
+    solve is kept: the optimizer asks for the Jacobian at the point it has just
     evaluated, and the estimate for the residual and term shares at its optimum.
     """
 
