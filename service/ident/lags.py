@@ -372,6 +372,16 @@ class _Solve:
     residual: np.ndarray  # (n_rows, n_outputs), weighted, scaled
 
 
+def _as_slice(rows: np.ndarray) -> slice | np.ndarray:
+    """``rows`` (n_rows,) as the slice they are when evenly spaced and increasing (all of
+    them, or every D-th: a view where an index array copies), else ``rows`` itself."""
+    steps = np.diff(rows)
+    if rows.size and (steps.size == 0 or (steps[0] > 0 and np.all(steps == steps[0]))):
+        step = int(steps[0]) if steps.size else 1
+        return slice(int(rows[0]), int(rows[-1]) + 1, step)
+    return rows
+
+
 class _Projection:
     """The variable-projection residual on a fixed set of rows (counts evaluations).
 
@@ -385,6 +395,7 @@ class _Projection:
 
     def __init__(self, samples, condition, rows, weights, use_acceleration, drift_terms=0):
         self.samples, self.condition, self.rows = samples, condition, rows
+        self._row_index = _as_slice(rows)
         self.weights = weights[:, None]
         self.use_acceleration = use_acceleration
         self.drift_terms = drift_terms
@@ -423,7 +434,7 @@ class _Projection:
     def _lag_rows(self, states: np.ndarray) -> np.ndarray:
         """The unweighted lag columns of the rows (n_rows, n_lags n_modes) from ``states``
         (n_lags, n_modes, n_samples): made when needed, not kept beside the states."""
-        return states[:, :, self.rows].transpose(2, 0, 1).reshape(self.rows.size, -1)
+        return states[:, :, self._row_index].transpose(2, 0, 1).reshape(self.rows.size, -1)
 
     def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
@@ -462,7 +473,7 @@ class _Projection:
         n_rows, n_modes), and ``(dL_j/du_j) Theta_j`` for every ``j`` as columns (n_rows,
         n_lags n_outputs), at the solve ``solved``."""
         n_lags = solved.lags.size
-        slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self.rows]
+        slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self._row_index]
         slopes = self.weights * slopes.transpose(0, 2, 1)
         blocks = solved.lag_solution.reshape(n_lags, self.samples.n_modes, -1)
         moved = np.matmul(slopes, blocks).transpose(1, 0, 2)
