@@ -268,6 +268,7 @@ def _figures(taken: dict, put_times: dict) -> dict:
 
 def cost_breakdown(info, arrays) -> dict[str, float]:
     """Per-sample cost [us] of the service's stages, offline in this process."""
+    from flutterscope.live.service import BATCH_MESSAGES
     from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.codec import StreamValidator, make_sample
     from flutterscope.wire.convert import run_description, sample_block
@@ -277,17 +278,26 @@ def cost_breakdown(info, arrays) -> dict[str, float]:
     n = q.shape[0]
     payloads = [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k])
                 .SerializeToString() for k in range(n)]
-    validator = StreamValidator()
-    validator.accept(run_key(info.run_id, "info"), info.SerializeToString())
+    validator, in_blocks = StreamValidator(), StreamValidator()
+    for each in (validator, in_blocks):
+        each.accept(run_key(info.run_id, "info"), info.SerializeToString())
     key = run_key(info.run_id, "sample")
     started = time.perf_counter()
     messages = [validator.accept(key, payload).message for payload in payloads]
     validated = time.perf_counter()
     block = sample_block(messages, len(info.modes))
     converted = time.perf_counter()
+    # what the service runs: its queued payloads in blocks of up to BATCH_MESSAGES
+    for start in range(0, n, BATCH_MESSAGES):
+        in_blocks.accept_samples(info.run_id, payloads[start:start + BATCH_MESSAGES])
+    stacked = time.perf_counter()
+    assert in_blocks.n_accepted == n and not in_blocks.rejections
     costs = {
-        "decode and validate (codec.StreamValidator)": (validated - started) / n * 1e6,
-        "to arrays (watch.sample_block)": (converted - validated) / n * 1e6,
+        f"decode, validate and stack in blocks of {BATCH_MESSAGES:,} "
+        "(StreamValidator.accept_samples, the service's path)": (stacked - converted) / n * 1e6,
+        "decode and validate one by one (StreamValidator.accept)":
+            (validated - started) / n * 1e6,
+        "to arrays after it (convert.sample_block)": (converted - validated) / n * 1e6,
     }
     for name, options in LAG_SETTINGS:
         for size in ARRIVAL_BLOCKS if "fixed_lags" in options else ARRIVAL_BLOCKS[:1]:
