@@ -291,7 +291,7 @@ def cost_breakdown(info, arrays) -> dict[str, float]:
     for start in range(0, n, BATCH_MESSAGES):
         in_blocks.accept_samples(info.run_id, payloads[start:start + BATCH_MESSAGES])
     stacked = time.perf_counter()
-    assert in_blocks.n_accepted == n and not in_blocks.rejections
+    assert in_blocks.n_accepted == 1 + n and not in_blocks.rejections  # the RunInfo and all
     costs = {
         f"decode, validate and stack in blocks of {BATCH_MESSAGES:,} "
         "(StreamValidator.accept_samples, the service's path)": (stacked - converted) / n * 1e6,

@@ -22,6 +22,7 @@ Rules, per run (docs/method.md §1 conventions, ``schemas/flutterscope.proto``):
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
@@ -123,9 +124,23 @@ def make_sample(
     return sample
 
 
-# Wire-format tags of Sample (schemas/flutterscope.proto): field number << 3 | wire type.
-_STEP_TAG, _TIME_TAG = 0x08, 0x11  # varint, fixed64
-_VECTOR_TAGS = (0x1A, 0x22, 0x2A, 0x32, 0x3A)  # q, qdot, qddot, force, excitation: packed
+def _wire_tag(field_name: str) -> int:
+    """The one-byte wire-format tag of a Sample field, from the generated descriptor
+    (``schemas/flutterscope.proto``): field number << 3 | wire type."""
+    field = pb.Sample.DESCRIPTOR.fields_by_name[field_name]
+    if field.is_packed:
+        wire_type = 2  # length-delimited
+    else:
+        wire_type = {field.TYPE_UINT64: 0, field.TYPE_DOUBLE: 1}[field.type]  # varint, fixed64
+    tag = field.number << 3 | wire_type
+    assert tag < 0x80, f"Sample.{field_name}: expected a one-byte tag; found {tag}"
+    return tag
+
+
+_STEP_TAG, _TIME_TAG = _wire_tag("step"), _wire_tag("time")
+#: The Sample's vectors in field-number order, the order protobuf writes them in.
+_VECTOR_FIELDS = ("q", "qdot", "qddot", "force", "excitation")
+_VECTOR_TAGS = tuple(_wire_tag(name) for name in _VECTOR_FIELDS)
 
 
 def encode_samples(
@@ -345,19 +360,19 @@ class StreamValidator:
         accepted payloads and their values stacked (:func:`stack_samples`; None when none
         was accepted).
 
-        In bulk when every one passes: the lengths per message, then one finiteness check
-        over the stacked values and one comparison of their steps, so the values are gone
-        through once, for the arrays the tracker takes anyway. Else one by one with
-        :meth:`accept`, so that each rejection is counted and logged as it would be alone.
-        The rules and the result are :meth:`accept`'s either way.
+        In bulk when every one passes (:func:`_valid_block`): the payloads in the layout
+        protobuf writes a run's Samples in read as one byte array, any others parsed by
+        protobuf, then one finiteness check over the stacked values and one comparison of
+        their steps. Else one by one with :meth:`accept`, so that each rejection is counted
+        and logged as it would be alone. The rules and the result are :meth:`accept`'s
+        either way.
         """
         info = self.runs.get(run_id)
-        messages = None if info is None else _decoded_samples(payloads)
-        arrays = None if not messages else _valid_stack(
-            messages, len(info.modes), self._last_step.get((run_id, "sample")))
+        arrays = None if info is None or not payloads else _valid_block(
+            payloads, len(info.modes), self._last_step.get((run_id, "sample")))
         if arrays is not None:
             self._last_step[(run_id, "sample")] = int(arrays["step"][-1])
-            self.n_accepted += len(messages)
+            self.n_accepted += len(payloads)
             return payloads, arrays
         key = f"{RUN_PREFIX}/{run_id}/sample"
         accepted = [(payload, checked.message) for payload in payloads
@@ -481,12 +496,52 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
     }
 
 
-def _valid_stack(messages: list[pb.Sample], n_modes: int,
+def _valid_block(payloads: list[bytes], n_modes: int,
                  previous_step: int | None) -> dict[str, np.ndarray | None] | None:
-    """:func:`stack_samples` of ``messages`` when every one passes :func:`validate_sample`
-    with ``q', f`` present (``q''`` and the excitation each in all or none) and the steps
-    increase strictly from ``previous_step``; None otherwise (the per-message path then
-    says which and why)."""
+    """:func:`stack_samples` of ``payloads`` parsed as Samples when every one passes
+    :func:`validate_sample` with ``q', f`` present (``q''`` and the excitation each in all
+    or none) and the steps increase strictly from ``previous_step``; None otherwise (the
+    per-message path then says which and why).
+
+    The payloads go in runs of equal length (a run's Samples differ in length only by the
+    varint of their step): a run whose every payload is in a canonical layout is read from
+    its bytes (:func:`_canonical_arrays`, ~1 us a sample), any other through protobuf
+    (:func:`_protobuf_arrays`, its exact reference).
+    """
+    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+    bounds = [0, *(np.flatnonzero(np.diff(lengths)) + 1).tolist(), len(payloads)]
+    parts = []
+    for start, stop in itertools.pairwise(bounds):
+        part = _canonical_arrays(payloads[start:stop], n_modes)
+        if part is None:
+            part = _protobuf_arrays(payloads[start:stop], n_modes)
+        if part is None:
+            return None
+        parts.append(part)
+    if len(parts) == 1:
+        arrays = parts[0]
+    elif any((part["qddot"] is None) != (parts[0]["qddot"] is None)
+             or (part["excitation"] is None) != (parts[0]["excitation"] is None)
+             for part in parts):
+        return None  # q'' or the excitation in some only
+    else:
+        arrays = {name: None if first is None else np.concatenate([part[name] for part in parts])
+                  for name, first in parts[0].items()}
+    finite = all(np.isfinite(array).all() for array in arrays.values()
+                 if array is not None and array.dtype == float)
+    steps = arrays["step"]
+    if not (finite and np.all(np.diff(steps) > 0)
+            and (previous_step is None or steps[0] > previous_step)):
+        return None
+    return arrays
+
+
+def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
+    """:func:`stack_samples` of ``payloads`` parsed by protobuf when each is a Sample of the
+    lengths :func:`_valid_block` takes; None otherwise."""
+    messages = _decoded_samples(payloads)
+    if messages is None:
+        return None
     optional = (n_modes, 0)
     with_acceleration = with_excitation = 0
     for message in messages:
@@ -499,14 +554,105 @@ def _valid_stack(messages: list[pb.Sample], n_modes: int,
         with_excitation += excitation == n_modes
     if with_acceleration not in (0, len(messages)) or with_excitation not in (0, len(messages)):
         return None
-    arrays = stack_samples(messages, n_modes)
-    finite = all(np.isfinite(array).all() for array in arrays.values()
-                 if array is not None and array.dtype == float)
-    steps = arrays["step"]
-    if not (finite and np.all(np.diff(steps) > 0)
-            and (previous_step is None or steps[0] > previous_step)):
+    return stack_samples(messages, n_modes)
+
+
+#: Widest step varint read from the bytes: steps below 2**56 (an int64 with room to
+#: spare); wider ones go through protobuf.
+_MAX_STEP_WIDTH = 8
+
+
+@dataclass(frozen=True)
+class _CanonicalLayout:
+    """Where everything is in a Sample of one length as protobuf writes it: step, time, then
+    the vectors present, in field-number order, each packed with one length varint.
+
+    Attributes
+    ----------
+    step_width : int
+        Bytes of the step varint (from byte 1 on).
+    checked, mask, expected : ndarray, shape (n_checked,)
+        Byte offsets that hold no value (tags, lengths, the step varint's continuation
+        bits) and what ``byte & mask`` must be there.
+    time_offset : int
+        Offset of the time's 8 bytes.
+    vector_offsets : dict of str to int
+        Offset of the first value of each vector present (:data:`_VECTOR_FIELDS`).
+    """
+
+    step_width: int
+    checked: np.ndarray
+    mask: np.ndarray
+    expected: np.ndarray
+    time_offset: int
+    vector_offsets: dict[str, int]
+
+
+@functools.lru_cache(maxsize=64)
+def _canonical_layouts(length: int, n_modes: int) -> tuple[_CanonicalLayout, ...]:
+    """The canonical layouts of a Sample of ``length`` bytes with vectors of ``n_modes``
+    values: non-zero step and time, ``q, qdot, force``, and ``qddot`` and the excitation
+    each present or not. Up to two (``qddot`` alone and the excitation alone take as many
+    bytes), none when the length fits none."""
+    vector_header = _varint(8 * n_modes)  # after the tag
+    vector_bytes = 1 + len(vector_header) + 8 * n_modes
+    layouts = []
+    for with_acceleration, with_excitation in itertools.product((True, False), repeat=2):
+        present = [name for name in _VECTOR_FIELDS
+                   if (name != "qddot" or with_acceleration)
+                   and (name != "excitation" or with_excitation)]
+        step_width = length - 1 - 9 - len(present) * vector_bytes
+        if not 1 <= step_width <= _MAX_STEP_WIDTH:
+            continue
+        # (offset, mask, expected byte & mask): the step's tag, its varint's continuation
+        # bits (set on every byte but the last), the time's tag, then each vector's header
+        checked = [(0, 0xFF, _STEP_TAG)]
+        checked += [(1 + i, 0x80, 0x80 if i < step_width - 1 else 0) for i in range(step_width)]
+        checked.append((1 + step_width, 0xFF, _TIME_TAG))
+        position = 2 + step_width + 8
+        vector_offsets = {}
+        for name in present:
+            header = bytes([_VECTOR_TAGS[_VECTOR_FIELDS.index(name)]]) + vector_header
+            checked += [(position + i, 0xFF, byte) for i, byte in enumerate(header)]
+            vector_offsets[name] = position + len(header)
+            position = vector_offsets[name] + 8 * n_modes
+        offsets, masks, expected = (np.array(column) for column in zip(*checked, strict=True))
+        layouts.append(_CanonicalLayout(step_width, offsets, masks.astype(np.uint8),
+                                        expected.astype(np.uint8), 2 + step_width,
+                                        vector_offsets))
+    return tuple(layouts)
+
+
+def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
+    """The values of Samples of equal length as :func:`stack_samples` gives them, read
+    from their bytes when every one is in the same canonical layout
+    (:func:`_canonical_layouts`; such bytes are that Sample and no other, so protobuf
+    would read the same values); None otherwise (another layout, another field order,
+    unknown fields: protobuf's to read)."""
+    length = len(payloads[0])
+    rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), length)
+    layout = next((layout for layout in _canonical_layouts(length, n_modes)
+                   if np.array_equal(rows[0, layout.checked] & layout.mask, layout.expected)),
+                  None)
+    if layout is None or not ((rows[:, layout.checked] & layout.mask) == layout.expected).all():
         return None
-    return arrays
+
+    def doubles(offset: int, count: int) -> np.ndarray:
+        # copied out of the rows, contiguous: a view of 8 bytes at a time as '<f8'
+        return rows[:, offset:offset + 8 * count].copy().view("<f8").astype(float, copy=False)
+
+    shifts = 7 * np.arange(layout.step_width, dtype=np.int64)
+    step_bytes = rows[:, 1:1 + layout.step_width].astype(np.int64) & 0x7F
+    vectors = {name: doubles(offset, n_modes) for name, offset in layout.vector_offsets.items()}
+    return {
+        "step": (step_bytes << shifts).sum(axis=1),
+        "time": doubles(layout.time_offset, 1)[:, 0],
+        "q": vectors["q"],
+        "qdot": vectors["qdot"],
+        "force": vectors["force"],
+        "qddot": vectors.get("qddot"),
+        "excitation": vectors.get("excitation"),
+    }
 
 
 def _check_vector(
