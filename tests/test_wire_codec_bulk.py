@@ -176,7 +176,8 @@ def test_random_blocks_in_bulk_equal_one_by_one(n_modes):
             assert validator.accept(run_key("run1", "info"), run_info(n_modes).SerializeToString())
         step = int(rng.choice(FIRST_STEPS))
         for _ in range(3):  # one after the other: the last step carries over
-            payloads, step = random_block(rng, step, n_modes, int(rng.integers(1, 40)))
+            step -= int(rng.choice([0, 0, 1, 2]))  # the next, or the last again, or before it
+            payloads, step = random_block(rng, max(step, 0), n_modes, int(rng.integers(1, 40)))
             accepted, arrays = bulk.accept_samples("run1", payloads)
             expected_accepted, expected_arrays = one_by_one(reference, payloads, n_modes)
             assert accepted == expected_accepted

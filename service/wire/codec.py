@@ -503,18 +503,20 @@ def _valid_block(payloads: list[bytes], n_modes: int,
     or none) and the steps increase strictly from ``previous_step``; None otherwise (the
     per-message path then says which and why).
 
-    The payloads go in runs of equal length (a run's Samples differ in length only by the
-    varint of their step): a run whose every payload is in a canonical layout is read from
-    its bytes (:func:`_canonical_arrays`, ~1 us a sample), any other through protobuf
-    (:func:`_protobuf_arrays`, its exact reference).
+    The payloads go in stretches of equal length (a run's Samples differ in length only by
+    the varint of their step): a stretch of at least :data:`_MIN_FROM_BYTES` payloads all in
+    one canonical layout is read from its bytes (:func:`_canonical_arrays`, a fraction of a
+    us a sample), any other through protobuf (:func:`_protobuf_arrays`, the reference).
     """
-    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
-    bounds = [0, *(np.flatnonzero(np.diff(lengths)) + 1).tolist(), len(payloads)]
+    lengths = [len(payload) for payload in payloads]
+    bounds = [0, *(i for i in range(1, len(lengths)) if lengths[i] != lengths[i - 1]),
+              len(lengths)]
     parts = []
     for start, stop in itertools.pairwise(bounds):
-        part = _canonical_arrays(payloads[start:stop], n_modes)
+        stretch = payloads[start:stop]
+        part = _canonical_arrays(stretch, n_modes) if len(stretch) >= _MIN_FROM_BYTES else None
         if part is None:
-            part = _protobuf_arrays(payloads[start:stop], n_modes)
+            part = _protobuf_arrays(stretch, n_modes)
         if part is None:
             return None
         parts.append(part)
@@ -527,18 +529,16 @@ def _valid_block(payloads: list[bytes], n_modes: int,
     else:
         arrays = {name: None if first is None else np.concatenate([part[name] for part in parts])
                   for name, first in parts[0].items()}
-    finite = all(np.isfinite(array).all() for array in arrays.values()
-                 if array is not None and array.dtype == float)
     steps = arrays["step"]
-    if not (finite and np.all(np.diff(steps) > 0)
-            and (previous_step is None or steps[0] > previous_step)):
+    if (previous_step is not None and steps[0] <= previous_step) or (
+            len(steps) > 1 and not (steps[1:] > steps[:-1]).all()):
         return None
     return arrays
 
 
 def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
     """:func:`stack_samples` of ``payloads`` parsed by protobuf when each is a Sample of the
-    lengths :func:`_valid_block` takes; None otherwise."""
+    lengths :func:`_valid_block` takes, all values finite; None otherwise."""
     messages = _decoded_samples(payloads)
     if messages is None:
         return None
@@ -554,9 +554,15 @@ def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarra
         with_excitation += excitation == n_modes
     if with_acceleration not in (0, len(messages)) or with_excitation not in (0, len(messages)):
         return None
-    return stack_samples(messages, n_modes)
+    arrays = stack_samples(messages, n_modes)
+    finite = all(np.isfinite(array).all() for array in arrays.values()
+                 if array is not None and array.dtype == float)
+    return arrays if finite else None
 
 
+#: Fewest payloads of equal length read from their bytes: one alone costs protobuf's
+#: parse as little as the array operations' fixed cost (~10 us either).
+_MIN_FROM_BYTES = 2
 #: Widest step varint read from the bytes: steps below 2**56 (an int64 with room to
 #: spare); wider ones go through protobuf.
 _MAX_STEP_WIDTH = 8
@@ -569,23 +575,23 @@ class _CanonicalLayout:
 
     Attributes
     ----------
-    step_width : int
-        Bytes of the step varint (from byte 1 on).
     checked, mask, expected : ndarray, shape (n_checked,)
         Byte offsets that hold no value (tags, lengths, the step varint's continuation
         bits) and what ``byte & mask`` must be there.
-    time_offset : int
-        Offset of the time's 8 bytes.
-    vector_offsets : dict of str to int
-        Offset of the first value of each vector present (:data:`_VECTOR_FIELDS`).
+    step_bytes : ndarray, shape (step_width,)
+        Offsets of the step varint, least significant group first.
+    double_bytes : ndarray, shape (8 * (1 + n_vectors * n_modes),)
+        Offsets of the time's bytes, then of each vector's present in turn.
+    vectors : tuple of str
+        The vectors present (:data:`_VECTOR_FIELDS`), in that order.
     """
 
-    step_width: int
     checked: np.ndarray
     mask: np.ndarray
     expected: np.ndarray
-    time_offset: int
-    vector_offsets: dict[str, int]
+    step_bytes: np.ndarray
+    double_bytes: np.ndarray
+    vectors: tuple[str, ...]
 
 
 @functools.lru_cache(maxsize=64)
@@ -598,9 +604,9 @@ def _canonical_layouts(length: int, n_modes: int) -> tuple[_CanonicalLayout, ...
     vector_bytes = 1 + len(vector_header) + 8 * n_modes
     layouts = []
     for with_acceleration, with_excitation in itertools.product((True, False), repeat=2):
-        present = [name for name in _VECTOR_FIELDS
-                   if (name != "qddot" or with_acceleration)
-                   and (name != "excitation" or with_excitation)]
+        present = tuple(name for name in _VECTOR_FIELDS
+                        if (name != "qddot" or with_acceleration)
+                        and (name != "excitation" or with_excitation))
         step_width = length - 1 - 9 - len(present) * vector_bytes
         if not 1 <= step_width <= _MAX_STEP_WIDTH:
             continue
@@ -609,17 +615,18 @@ def _canonical_layouts(length: int, n_modes: int) -> tuple[_CanonicalLayout, ...
         checked = [(0, 0xFF, _STEP_TAG)]
         checked += [(1 + i, 0x80, 0x80 if i < step_width - 1 else 0) for i in range(step_width)]
         checked.append((1 + step_width, 0xFF, _TIME_TAG))
-        position = 2 + step_width + 8
-        vector_offsets = {}
+        doubles = list(range(2 + step_width, 10 + step_width))
+        position = 10 + step_width
         for name in present:
             header = bytes([_VECTOR_TAGS[_VECTOR_FIELDS.index(name)]]) + vector_header
             checked += [(position + i, 0xFF, byte) for i, byte in enumerate(header)]
-            vector_offsets[name] = position + len(header)
-            position = vector_offsets[name] + 8 * n_modes
+            position += len(header)
+            doubles += range(position, position + 8 * n_modes)
+            position += 8 * n_modes
         offsets, masks, expected = (np.array(column) for column in zip(*checked, strict=True))
-        layouts.append(_CanonicalLayout(step_width, offsets, masks.astype(np.uint8),
-                                        expected.astype(np.uint8), 2 + step_width,
-                                        vector_offsets))
+        layouts.append(_CanonicalLayout(
+            offsets, masks.astype(np.uint8), expected.astype(np.uint8),
+            np.arange(1, 1 + step_width), np.array(doubles), present))
     return tuple(layouts)
 
 
@@ -627,32 +634,30 @@ def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarr
     """The values of Samples of equal length as :func:`stack_samples` gives them, read
     from their bytes when every one is in the same canonical layout
     (:func:`_canonical_layouts`; such bytes are that Sample and no other, so protobuf
-    would read the same values); None otherwise (another layout, another field order,
-    unknown fields: protobuf's to read)."""
+    reads the same values) and every value is finite; None otherwise (another layout,
+    another field order, unknown fields: protobuf's to read)."""
     length = len(payloads[0])
-    rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), length)
-    layout = next((layout for layout in _canonical_layouts(length, n_modes)
-                   if np.array_equal(rows[0, layout.checked] & layout.mask, layout.expected)),
-                  None)
-    if layout is None or not ((rows[:, layout.checked] & layout.mask) == layout.expected).all():
+    layouts = _canonical_layouts(length, n_modes)
+    if not layouts:
         return None
-
-    def doubles(offset: int, count: int) -> np.ndarray:
-        # copied out of the rows, contiguous: a view of 8 bytes at a time as '<f8'
-        return rows[:, offset:offset + 8 * count].copy().view("<f8").astype(float, copy=False)
-
-    shifts = 7 * np.arange(layout.step_width, dtype=np.int64)
-    step_bytes = rows[:, 1:1 + layout.step_width].astype(np.int64) & 0x7F
-    vectors = {name: doubles(offset, n_modes) for name, offset in layout.vector_offsets.items()}
-    return {
-        "step": (step_bytes << shifts).sum(axis=1),
-        "time": doubles(layout.time_offset, 1)[:, 0],
-        "q": vectors["q"],
-        "qdot": vectors["qdot"],
-        "force": vectors["force"],
-        "qddot": vectors.get("qddot"),
-        "excitation": vectors.get("excitation"),
+    rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), length)
+    layout = next((layout for layout in layouts
+                   if ((rows[:, layout.checked] & layout.mask) == layout.expected).all()), None)
+    if layout is None:
+        return None
+    # one gather of every double (take: a C-contiguous copy, whose rows view as '<f8')
+    doubles = rows.take(layout.double_bytes, axis=1).view("<f8").astype(float, copy=False)
+    if not np.isfinite(doubles).all():
+        return None
+    weights = 128 ** np.arange(layout.step_bytes.size, dtype=np.int64)
+    arrays: dict[str, np.ndarray | None] = {
+        "step": (rows[:, layout.step_bytes] & 0x7F) @ weights,
+        "time": doubles[:, 0].copy(),
     }
+    for index, name in enumerate(layout.vectors):  # each its own contiguous array
+        arrays[name] = doubles[:, 1 + index * n_modes:1 + (index + 1) * n_modes].copy()
+    return {name: arrays.get(name) for name in ("step", "time", "q", "qdot", "force", "qddot",
+                                                 "excitation")}
 
 
 def _check_vector(
