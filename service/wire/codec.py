@@ -560,8 +560,8 @@ def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarra
     return arrays if finite else None
 
 
-#: Fewest payloads of equal length read from their bytes: one alone costs protobuf's
-#: parse as little as the array operations' fixed cost (~10 us either).
+#: Fewest payloads of equal length read from their bytes: for one alone, protobuf's parse
+#: costs about as much as the array operations' fixed cost.
 _MIN_FROM_BYTES = 2
 #: Widest step varint read from the bytes: steps below 2**56 (an int64 with room to
 #: spare); wider ones go through protobuf.
@@ -581,7 +581,7 @@ class _CanonicalLayout:
     step_bytes : ndarray, shape (step_width,)
         Offsets of the step varint, least significant group first.
     double_bytes : ndarray, shape (8 * (1 + n_vectors * n_modes),)
-        Offsets of the time's bytes, then of each vector's present in turn.
+        Offsets of the time's bytes, then those of each vector present in turn.
     vectors : tuple of str
         The vectors present (:data:`_VECTOR_FIELDS`), in that order.
     """
