@@ -19,7 +19,6 @@ from flutterscope.wire.codec import (
     stack_samples,
 )
 from flutterscope.wire.keys import run_key
-from google.protobuf.message import DecodeError
 
 VECTORS = ("q", "qdot", "qddot", "force", "excitation")
 #: First steps of the random blocks: step 0 (left out by proto3), and blocks that cross
@@ -124,22 +123,9 @@ def random_block(rng, first_step, n_modes, n_rows):
             step -= int(rng.integers(1, 3))
         payload = sample_payload(rng, max(step, 0), 0.001 * (step + 1), n_modes, present,
                                  mutation)
-        if lacks_velocity_or_force(payload):
-            continue  # accept takes it, stack_samples cannot: not a case of this comparison
         payloads.append(payload)
         step += 1
     return payloads, step
-
-
-def lacks_velocity_or_force(payload):
-    """A Sample (a truncated one, say) without ``qdot`` or ``force``: the rules let those
-    be empty, so ``accept`` takes it, but ``stack_samples`` (the tracker's arrays) needs
-    them and raises, in bulk and one by one alike."""
-    try:
-        message = pb.Sample.FromString(payload)
-    except DecodeError:
-        return False
-    return not (message.qdot and message.force)
 
 
 def one_by_one(validator, payloads, n_modes):
@@ -171,7 +157,7 @@ def test_random_blocks_in_bulk_equal_one_by_one(n_modes):
     rng = np.random.default_rng(n_modes)
     n_fast = 0
     for _ in range(50):
-        bulk, reference = StreamValidator(), StreamValidator()
+        bulk, reference = StreamValidator(identification=True), StreamValidator(identification=True)
         for validator in (bulk, reference):
             assert validator.accept(run_key("run1", "info"), run_info(n_modes).SerializeToString())
         step = int(rng.choice(FIRST_STEPS))
@@ -230,7 +216,7 @@ def test_a_run_as_published_is_read_from_its_bytes(n_modes, first_step):
         assert read is not None
         assert_same_arrays(read, stack_samples([pb.Sample.FromString(p) for p in group],
                                                n_modes))
-    validator = StreamValidator()
+    validator = StreamValidator(identification=True)
     validator.accept(run_key("run1", "info"), run_info(n_modes).SerializeToString())
     accepted, arrays = validator.accept_samples("run1", payloads)
     assert accepted == payloads and not validator.rejections
@@ -242,8 +228,32 @@ def test_a_run_as_published_is_read_from_its_bytes(n_modes, first_step):
 def test_a_sample_of_step_zero_and_time_zero_goes_through_protobuf():
     payload = make_sample(0, 0.0, [1.0], [2.0], force=[3.0]).SerializeToString()
     assert _canonical_arrays([payload], 1) is None  # proto3 left step and time out
-    validator = StreamValidator()
+    validator = StreamValidator(identification=True)
     validator.accept(run_key("run1", "info"), run_info(1).SerializeToString())
     accepted, arrays = validator.accept_samples("run1", [payload])
     assert accepted == [payload] and arrays["step"].tolist() == [0]
     assert arrays["time"].tolist() == [0.0] and arrays["force"].tolist() == [[3.0]]
+
+
+def test_samples_an_identification_cannot_use_are_rejected_not_raised():
+    """A Sample without q' or f (a truncated one, say) and one whose step is beyond int64
+    are valid protobuf; a validator for an identification rejects them, counted, and takes
+    the good samples around them (before, the stacking raised and stopped the service)."""
+    from flutterscope.wire.codec import MAX_STEP
+
+    validator = StreamValidator(identification=True)
+    validator.accept(run_key("run1", "info"), run_info(2).SerializeToString())
+    good = [make_sample(step, 0.1 * step, [1.0, 2.0], [0.1, 0.2], force=[3.0, 4.0])
+            .SerializeToString() for step in (1, 2, 5)]
+    no_force = make_sample(3, 0.3, [1.0, 2.0], [0.1, 0.2]).SerializeToString()
+    too_far = make_sample(MAX_STEP + 1, 0.4, [1.0, 2.0], [0.1, 0.2], force=[3.0, 4.0]) \
+        .SerializeToString()
+    accepted, arrays = validator.accept_samples("run1", [good[0], good[1], no_force, too_far,
+                                                         good[2]])
+    assert accepted == good
+    assert arrays["step"].tolist() == [1, 2, 5]
+    assert validator.rejections == {"wrong_length": 1, "step_too_large": 1}
+    # a recorder's validator takes the sample without force (it records what it gets)
+    recorder = StreamValidator()
+    recorder.accept(run_key("run1", "info"), run_info(2).SerializeToString())
+    assert recorder.accept(run_key("run1", "sample"), no_force) is not None

@@ -353,7 +353,7 @@ class WatchService:
         self.runs: dict[str, _FollowedRun] = {}
         self.finished: dict[str, RunTracker] = {}
         self.dropped: dict[str, str] = {}
-        self.validator = StreamValidator()
+        self.validator = StreamValidator(identification=True)
         # Filled by zenoh callbacks, emptied by the service thread: (kind, run_id, *data).
         self._events: queue.SimpleQueue = queue.SimpleQueue()
         self._declared: list = []

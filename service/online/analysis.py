@@ -280,7 +280,7 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
         raise ValueError(f"run {run_id!r} is not in the recording; it holds {runs}")
     total = sample_counts[run_id]
     done = 0
-    validator = StreamValidator()
+    validator = StreamValidator(identification=True)
     tracker: RunTracker | None = None
     predictions: list[PredictionRecord] = []
     pending: list = []

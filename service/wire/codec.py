@@ -13,7 +13,9 @@ Rules, per run (docs/method.md §1 conventions, ``schemas/flutterscope.proto``):
   identical to the known one is a ``duplicate_info`` (late-join query answers,
   re-publication); a different one for the same run id starts a new run.
 - ``sample``: ``q`` has ``n_modes`` values; ``qdot``, ``qddot``, ``force``, ``excitation``
-  have ``n_modes`` or none; all finite; ``step`` strictly increasing.
+  have ``n_modes`` or none (``qdot`` and ``force`` ``n_modes`` for a validator that feeds
+  an identification: it cannot use a sample without them); all finite; ``step`` strictly
+  increasing and below 2**63 (what an int64 array holds).
 - ``estimate``: per-mode vectors of ``n_modes`` values or none; ``step`` never decreasing.
 - ``prediction``: ``damping_ratio`` and ``frequency`` of ``n_points x n_modes``; ``step``
   never decreasing.
@@ -47,6 +49,7 @@ REJECTION_REASONS = (
     "wrong_length",  # vector length does not match n_modes
     "not_finite",  # NaN or infinity
     "step_not_increasing",  # step repeats or goes backwards
+    "step_too_large",  # step of 2**63 or more: beyond the int64 the arrays hold
     "invalid_control",  # unknown Control action
 )
 # Log the first few rejections of each reason in full, then only every n-th, so that a
@@ -265,11 +268,24 @@ def run_condition(info: pb.RunInfo) -> RunCondition:
     )
 
 
-def validate_sample(sample: pb.Sample, n_modes: int) -> pb.Sample:
-    """Check a Sample's vector lengths (``n_modes``) and values; raise ``RejectedMessage``."""
-    _check_vector(sample, "q", (n_modes,), "Sample")
-    for field in ("qdot", "qddot", "force", "excitation"):
-        _check_vector(sample, field, (n_modes, 0), "Sample")
+#: Largest step a Sample may have: the arrays of steps are int64.
+MAX_STEP = 2**63 - 1
+
+
+def validate_sample(sample: pb.Sample, n_modes: int, *,
+                    identification: bool = False) -> pb.Sample:
+    """Check a Sample's vector lengths (``n_modes``) and values; raise ``RejectedMessage``.
+
+    ``identification``: the sample is for an identification, which needs ``qdot`` and
+    ``force`` as well as ``q`` (elsewhere, a recording say, they may be empty).
+    """
+    required = ("q", "qdot", "force") if identification else ("q",)
+    for field in ("q", "qdot", "qddot", "force", "excitation"):
+        _check_vector(sample, field, (n_modes,) if field in required else (n_modes, 0),
+                      "Sample")
+    if sample.step > MAX_STEP:
+        raise RejectedMessage("step_too_large",
+                              f"Sample.step: expected at most 2**63 - 1; found {sample.step}")
     if not math.isfinite(sample.time):
         raise RejectedMessage("not_finite", f"Sample.time is {sample.time}")
     return sample
@@ -334,9 +350,17 @@ class StreamValidator:
         Number of rejected messages per reason (:data:`REJECTION_REASONS`).
     n_accepted : int
         Number of accepted messages.
+
+    Parameters
+    ----------
+    identification : bool
+        The samples feed an identification (the service, ``analyze``): a Sample without
+        ``qdot`` or ``force`` is rejected (``wrong_length``) instead of accepted, as a
+        recorder accepts it.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, identification: bool = False) -> None:
+        self.identification = identification
         self.runs: dict[str, pb.RunInfo] = {}
         self.rejections: Counter[str] = Counter()
         self.n_accepted = 0
@@ -410,7 +434,10 @@ class StreamValidator:
             raise RejectedMessage("unknown_run", f"{channel} for run {run_id!r} before its RunInfo")
         n_modes = len(info.modes)
         if channel == "sample":
-            self._check_step(run_id, channel, validate_sample(message, n_modes).step, strict=True)
+            self._check_step(
+                run_id, channel,
+                validate_sample(message, n_modes, identification=self.identification).step,
+                strict=True)
         elif channel == "estimate":
             self._check_step(
                 run_id, channel, validate_estimate(message, n_modes).step, strict=False
@@ -545,7 +572,8 @@ def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarra
     optional = (n_modes, 0)
     with_acceleration = with_excitation = 0
     for message in messages:
-        if (len(message.q), len(message.qdot), len(message.force)) != (n_modes,) * 3:
+        if (len(message.q), len(message.qdot), len(message.force)) != (n_modes,) * 3 \
+                or message.step > MAX_STEP:
             return None
         qddot, excitation = len(message.qddot), len(message.excitation)
         if qddot not in optional or excitation not in optional:
