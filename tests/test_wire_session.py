@@ -203,6 +203,11 @@ def test_the_sample_intake_copies_every_sample_in_order_and_holds_back_the_publi
             for index in range(2 * capacity):
                 publisher.put(index.to_bytes(4, "little"))
             _wait_for(lambda: len(intake) == capacity, "a full intake again")
+            # what was received and not taken comes back from close, in order (the queue's,
+            # then zenoh's FIFO's); what was still on its way is discarded
+            rest = [int.from_bytes(payload[:4], "little") for _, payload in intake.close()]
+            assert capacity <= len(rest) <= 2 * capacity and rest == list(range(len(rest)))
+            assert intake.close() == []
         finally:
             intake.close()
             matching.undeclare()

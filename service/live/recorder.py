@@ -23,17 +23,13 @@ from dataclasses import dataclass, field
 from flutterscope.files.recording import RecordingWriter
 from flutterscope.wire.codec import StreamValidator
 from flutterscope.wire.keys import ALL_ALIVE, ALL_INFO, ALL_RUNS, parse_alive_key, run_keys
-from flutterscope.wire.session import (
-    SampleMisses,
-    declare_sample_subscriber,
-    undeclare_sample_subscription,
-)
+from flutterscope.wire.session import SampleIntake, SampleMisses
 
 logger = logging.getLogger(__name__)
 
-# FIFO capacity of the subscriber: a full FIFO blocks the publishers (lossless), it never
-# drops, so this only sets how much the recorder may fall behind before they wait.
-FIFO_CAPACITY = 100_000
+# Messages taken from the intake at a time (its queue holds up to INTAKE_CAPACITY; when
+# it is full the publishers wait, losslessly).
+TAKE_MESSAGES = 1000
 # Sleep when there is nothing to read [s]; short, so that latency stays low.
 IDLE_SLEEP = 0.0005
 # How long to wait for the info of runs already live [s].
@@ -96,21 +92,23 @@ def record(
     # as to a plain subscriber); those it no longer held are counted in stats.missed
     misses = SampleMisses("flutterscope record")
     stats.missed = misses.counts
-    subscription = declare_sample_subscriber(
-        session, key, zenoh.handlers.FifoChannel(FIFO_CAPACITY), misses)
-    subscriber = subscription[0]
+    # copied out of zenoh as they come: a message zenoh holds pins its receive batch, and a
+    # recorder whose writes fall behind held thousands of them (SampleIntake)
+    intake = SampleIntake(session, key, misses)
     alive = session.liveliness().declare_subscriber(ALL_ALIVE, zenoh.handlers.FifoChannel(1024))
     try:
         wanted = zenoh.KeyExpr(key)
         for reply in session.get(ALL_INFO, timeout=INFO_QUERY_TIMEOUT):
             if reply.ok is not None and wanted.intersects(reply.ok.key_expr):
-                _write(validator, writer, stats, str(reply.ok.key_expr), reply.ok.payload)
+                _write(validator, writer, stats, str(reply.ok.key_expr),
+                       reply.ok.payload.to_bytes())
         if on_ready is not None:
             on_ready.set()
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
-            received = subscriber.try_recv()
-            if received is not None:
-                _write(validator, writer, stats, str(received.key_expr), received.payload)
+            taken = intake.take(TAKE_MESSAGES)
+            if taken:
+                for topic, data in taken:
+                    _write(validator, writer, stats, topic, data)
                 continue
             token = alive.try_recv()
             if token is not None and token.kind == zenoh.SampleKind.DELETE:
@@ -121,11 +119,11 @@ def record(
                 continue
             writer.flush_if_due()
             time.sleep(IDLE_SLEEP)
-        while (received := subscriber.try_recv()) is not None:
-            _write(validator, writer, stats, str(received.key_expr), received.payload)
+        for topic, data in intake.close():
+            _write(validator, writer, stats, topic, data)
     finally:
         alive.undeclare()
-        undeclare_sample_subscription(subscription)
+        intake.close()
     stats.rejections = dict(validator.rejections)
     return stats
 
@@ -166,9 +164,9 @@ class RunRecorder:
 
 
 def _write(
-    validator: StreamValidator, writer: RecordingWriter, stats: RecorderStats, key: str, payload
+    validator: StreamValidator, writer: RecordingWriter, stats: RecorderStats, key: str,
+    data: bytes
 ) -> None:
-    data = payload.to_bytes()
     accepted = validator.accept(key, data)
     if accepted is None:
         return

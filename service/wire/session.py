@@ -257,8 +257,9 @@ class SampleIntake:
     publishers' puts fell into batches, up to hundreds of MB. Copied out, a message costs
     its bytes.
 
-    Use as ``with SampleIntake(...) as intake: ... intake.take(n) ...``; :meth:`close`
-    undeclares the subscription and discards what is still queued.
+    The one subscription to runs' samples of the service and the recorder. Use as ``with
+    SampleIntake(...) as intake: ... intake.take(n) ...``; :meth:`close` undeclares the
+    subscription and returns what was received and not taken.
 
     Parameters
     ----------
@@ -334,17 +335,23 @@ class SampleIntake:
     def __exit__(self, *exc_info) -> None:
         self.close()
 
-    def close(self) -> None:
-        """Undeclare the subscription (the samples still coming meanwhile are discarded) and
-        end the thread; the queued messages are discarded too."""
+    def close(self) -> list[tuple[str, bytes]]:
+        """End the thread, undeclare the subscription (the samples still coming meanwhile
+        are discarded) and return the messages received and not taken: those queued, then
+        those left in zenoh's FIFO (none on a second call)."""
         if self._closing:
-            return
+            return []
         self._closing = True
         with self._room:
             self._room.notify()
         self._thread.join()
-        undeclare_sample_subscription(self._entities)
+        rest = list(self._queue)
         self._queue.clear()
+        subscriber = self._entities[0]
+        while (message := subscriber.try_recv()) is not None:
+            rest.append((str(message.key_expr), message.payload.to_bytes()))
+        undeclare_sample_subscription(self._entities)
+        return rest
 
 
 def undeclare_sample_subscription(entities: list) -> None:
