@@ -1,23 +1,29 @@
-"""Memory and time of ``flutterscope analyze`` and ``flutterscope watch`` against the run's
-length: the peak resident memory of each command (its own process, ``wait4``'s
-``ru_maxrss``) beyond the same command's on a run of ``BASELINE_STEPS`` samples, measured
-in the same run, and the analysis time per sample, with the ratio of ``analyze``'s times at
-the longest and the shortest of the lengths, against the ratio of their samples (linear
-time: the two equal).
+"""Memory and time of ``flutterscope analyze``, ``flutterscope watch`` and ``flutterscope
+record`` against the run's length: the peak resident memory of each command (its own
+process, ``wait4``'s ``ru_maxrss``) beyond the same command's on a run of
+``BASELINE_STEPS`` samples, measured in the same run, and the time per sample, with the
+ratio of each command's times at the longest and the shortest of the lengths, against the
+ratio of their samples (linear time: the two equal).
 
 The run: the Jones typical section at half its flutter dynamic pressure, random forcing,
 ``flutterscope sim --record`` (analyze) or ``sim --publish`` as fast as the service takes
-it (watch, ``--stop-when never --exit-after-runs 1``), the service's default settings.
+it (watch, ``--stop-when never --exit-after-runs 1``; record, ended by SIGTERM once its
+file stops growing, every sample checked to be in it), the service's default settings.
 Recordings are written once into ``FLUTTERSCOPE_BENCH_DIR`` (default a temporary folder)
-and reused. ``python -m bench.bench_memory [STEPS ...]`` (default 100000 1000000).
+and reused. ``python -m bench.bench_memory [--command NAME ...] [STEPS ...]`` (default: all
+three commands; 100000 1000000).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import re
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -48,8 +54,6 @@ def _wait_until_following(service: subprocess.Popen) -> None:
     """Until ``watch`` says it follows the runs (its subscribers declared): a fixed sleep
     was too short on a loaded machine, and a run published before the service listened was
     never seen, so the service waited for it forever."""
-    import threading
-
     for line in service.stderr:
         if "following" in line:
             # the rest read and dropped, so that no amount of logging can block the service
@@ -99,15 +103,54 @@ def watch(steps: int) -> tuple[float, float]:
     return peak, time.perf_counter() - started
 
 
-def main(lengths: tuple[int, ...] = LENGTHS) -> None:
+def record(folder: Path, steps: int) -> tuple[float, float]:
+    """(peak resident memory [MB], wall time [s]) of ``flutterscope record`` of one run of
+    ``steps`` samples published as fast as it takes them, ended by SIGTERM once the sim has
+    ended and the file has stopped growing (it flushes every second); RuntimeError unless
+    it recorded every sample (and the RunInfo)."""
+    port = str(free_port())
+    output = folder / f"recorded_{steps}.mcap"
+    started = time.perf_counter()
+    recorder = _command("record", "-o", str(output), "--zenoh-role", "router", "--zenoh-port",
+                        port, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in recorder.stderr:  # its subscriptions declared: the run starts after that
+        if line.startswith("recording to"):
+            threading.Thread(target=recorder.stderr.read, daemon=True).start()
+            break
+    simulation = _command(*SIM, "--steps", str(steps), "--publish", "--zenoh-role", "client",
+                          "--zenoh-port", port)
+    status, _ = _wait(simulation)
+    if status != 0:
+        recorder.kill()
+        raise RuntimeError(f"sim --publish of {steps} steps failed ({status})")
+    size = -1
+    while size != output.stat().st_size:  # more than a flush interval apart
+        size = output.stat().st_size
+        time.sleep(1.5)
+    recorder.send_signal(signal.SIGTERM)
+    said = recorder.stdout.read()
+    status, peak = _wait(recorder)
+    written = re.search(r"recorded (\d+) messages", said)
+    if status != 0 or written is None or int(written.group(1)) < steps + 1:
+        raise RuntimeError(f"record of {steps} samples: exit {status}, said {said!r}")
+    output.unlink()
+    return peak, time.perf_counter() - started
+
+
+COMMANDS = ("watch", "analyze", "record")
+
+
+def main(lengths: tuple[int, ...] = LENGTHS, commands: tuple[str, ...] = COMMANDS) -> None:
     folder = Path(os.environ.get("FLUTTERSCOPE_BENCH_DIR") or tempfile.mkdtemp())
+    measures = {"watch": watch, "analyze": lambda n: analyze(recording(folder, n)),
+                "record": lambda n: record(folder, n)}
     print(f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"| command | samples | peak RSS [MB] | beyond {BASELINE_STEPS:,} samples [MB] | "
           f"goal {GOAL_MB:.0f} MB | wall [s] | per sample [us] |")
     print("|---|---|---|---|---|---|---|")
     walls: dict[str, dict[int, float]] = {}
-    for name, measure in (("watch", watch),
-                          ("analyze", lambda n: analyze(recording(folder, n)))):
+    for name in commands:
+        measure = measures[name]
         base, _ = measure(BASELINE_STEPS)
         print(f"| {name} | {BASELINE_STEPS:,} | {base:.0f} | - | - | - | - |", flush=True)
         for steps in lengths:
@@ -126,4 +169,11 @@ def main(lengths: tuple[int, ...] = LENGTHS) -> None:
 
 
 if __name__ == "__main__":
-    main(tuple(int(arg) for arg in sys.argv[1:]) or LENGTHS)
+    parser = argparse.ArgumentParser(prog="python -m bench.bench_memory",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("steps", nargs="*", type=int, default=list(LENGTHS),
+                        help="run lengths [samples] (default: %(default)s)")
+    parser.add_argument("--command", action="append", choices=COMMANDS,
+                        help="a command to measure (repeatable; default: all)")
+    arguments = parser.parse_args()
+    main(tuple(arguments.steps), tuple(arguments.command or COMMANDS))

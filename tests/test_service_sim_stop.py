@@ -20,7 +20,7 @@ def test_the_built_in_simulation_stops_when_the_service_says_converged():
     port = free_port()
     with open_session(role="router", port=port) as session, \
             WatchService(session, settings=TrackerSettings(predict_every=500, window=3),
-                         subscriber_capacity=1000) as service:
+                         intake_capacity=1000) as service:
         simulation = subprocess.Popen(
             [sys.executable, "-c", CLI_CODE, "sim", "typical-section", "--set", "theodorsen=jones",
              "--lags", "0.0455,0.3", "--dynamic-pressure", "0.01933", "--steps", str(LIMIT),

@@ -101,7 +101,7 @@ def test_a_run_over_mutual_tls_is_followed_and_stopped_by_the_service(pki):
             zenoh.open(client_config(pki, port, "service")) as service_session, \
             zenoh.open(client_config(pki, port, "solver")) as solver_session, \
             WatchService(service_session, settings=TrackerSettings(predict_every=500, window=3),
-                         subscriber_capacity=1000) as service:
+                         intake_capacity=1000) as service:
         thread = threading.Thread(target=solver, args=(solver_session,), daemon=True)
         thread.start()
         serve_until(service, lambda: not thread.is_alive(), timeout=120)

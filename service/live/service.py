@@ -45,7 +45,7 @@ run whose solver stalls keeps its tracker.
 
 All zenoh callbacks only enqueue, and the sample intake's thread only copies the samples
 out of zenoh as they come (:class:`~flutterscope.wire.session.SampleIntake`: a sample zenoh
-holds pins its receive buffer, and up to ``subscriber_capacity`` of them were hundreds of
+holds pins its receive buffer, and a FIFO full of them was hundreds of
 MB); one thread (the caller of :meth:`WatchService.run`) does the work, so the trackers
 need no locks. Each poll first takes what the intake holds, undecoded, into one queue per
 followed run (cheap: a microsecond a message, up to ``PENDING_LIMIT`` messages of all runs
@@ -109,12 +109,9 @@ BATCH_MESSAGES = 2000
 PENDING_LIMIT = 16384
 # Sleep when the subscriber is empty [s]; bounds the added latency.
 IDLE_SLEEP = 0.0002
-# Messages the sample intake holds copied out of zenoh; when it is full the publishers wait
-# (lossless). Its depth is what a burst lands in (see SampleIntake).
-SUBSCRIBER_CAPACITY = INTAKE_CAPACITY
 INFO_QUERY_TIMEOUT = 5.0
 # Samples of one run held while its info is being fetched; more are rejected (counted).
-INFO_BUFFER_SAMPLES = SUBSCRIBER_CAPACITY
+INFO_BUFFER_SAMPLES = INTAKE_CAPACITY
 # Compare the followed runs with the live tokens this often [s]: a liveliness change can be
 # missed when many runs declare their tokens at once (seen with 8 runs on zenoh 1.10.2), and
 # a run must neither stay followed forever nor be missed. The query can also come back
@@ -298,7 +295,7 @@ class WatchService:
         Called after each batch of samples went into a tracker (latency measurement).
     source : str
         ``Control.source`` of the stop messages.
-    subscriber_capacity : int
+    intake_capacity : int
         Messages the sample intake holds (:class:`~flutterscope.wire.session.SampleIntake`);
         when it and the service's own queues (``PENDING_LIMIT``) are full, the publishers
         wait (lossless).
@@ -333,7 +330,7 @@ class WatchService:
         on_record: Callable | None = None,
         on_samples: Callable | None = None,
         source: str = "flutterscope watch",
-        subscriber_capacity: int = SUBSCRIBER_CAPACITY,
+        intake_capacity: int = INTAKE_CAPACITY,
     ) -> None:
         if stop_when not in STOP_WHEN:
             raise ValueError(
@@ -349,7 +346,7 @@ class WatchService:
         self.on_record = on_record
         self.on_samples = on_samples
         self.source = source
-        self.subscriber_capacity = subscriber_capacity
+        self.intake_capacity = intake_capacity
         self.runs: dict[str, _FollowedRun] = {}
         self.finished: dict[str, RunTracker] = {}
         self.dropped: dict[str, str] = {}
@@ -396,7 +393,7 @@ class WatchService:
         # samples an outage cut off come back from their run's cache; those it no longer
         # held are counted per run in sample_misses (and logged)
         self._intake = SampleIntake(self.session, sample_key, self.sample_misses,
-                                    capacity=self.subscriber_capacity)
+                                    capacity=self.intake_capacity)
         self._declared.append(self._info_subscriber)
         self._declared.append(
             self.session.liveliness().declare_subscriber(
