@@ -307,25 +307,40 @@ class RunPublisher:
             logger.warning("run %r: a subscriber is back: going on at step %d", self.run_id,
                            self.n_published)
 
-    def ask_for_control(self) -> None:
+    def ask_for_control(self, *, wait: bool = False) -> None:
         """Ask the run's control key for a stop decision (the service answers with the STOP
-        it sent, if any), without waiting: a reply is taken as a Control put would be.
-        :meth:`publish_encoded` does it every ``CONTROL_QUERY_INTERVAL`` s."""
+        it sent, if any); a reply is taken as a Control put would be.
+
+        Parameters
+        ----------
+        wait : bool
+            False: return at once, the replies taken as they come (on zenoh's thread);
+            :meth:`publish_encoded` asks so every ``CONTROL_QUERY_INTERVAL`` s. True: return
+            once every queryable has answered (at most ``CLOSE_FLUSH_TIMEOUT`` s), the
+            barrier of :meth:`close`: the answer travels behind the samples put (same link,
+            same priority), so once the service's queryable has answered, they have
+            reached it.
+        """
         import zenoh
 
         def on_reply(reply) -> None:
             if reply.ok is not None:
                 self._on_control(reply.ok)
 
+        answered = threading.Event()  # set when the query ends: all replies in, or timeout
         self.session.get(run_key(self.run_id, "control"),
-                         zenoh.handlers.Callback(on_reply, lambda: None),
-                         timeout=_ALIVE_QUERY_TIMEOUT)
+                         zenoh.handlers.Callback(on_reply, answered.set),
+                         timeout=CLOSE_FLUSH_TIMEOUT if wait else _ALIVE_QUERY_TIMEOUT)
+        if wait:
+            answered.wait(CLOSE_FLUSH_TIMEOUT)
 
     def close(self) -> None:
-        """Let the samples put be taken (:meth:`_flush`), undeclare in reverse order, close
-        the session if this object opened it."""
+        """Let the samples put be taken (:meth:`ask_for_control` waiting for the answer: a
+        session that closes while its last batches still wait for a subscriber that falls
+        behind loses them, zenoh giving a closing session's queue one keep-alive interval a
+        batch), undeclare in reverse order, close the session if this object opened it."""
         if self._session is not None and self.n_published and self._matching.is_set():
-            self._flush()
+            self.ask_for_control(wait=True)
         while self._declared:
             entity = self._declared.pop()
             try:
@@ -336,17 +351,6 @@ class RunPublisher:
         if self._owns_session and self._session is not None:
             self._session.close()
             self._session = None
-
-    def _flush(self) -> None:
-        """Wait (at most ``CLOSE_FLUSH_TIMEOUT``) for the answer to a control query: it
-        travels behind the samples put (same link, same priority), so once the service's
-        queryable has answered, they have reached it. A session that closes while its last
-        batches still wait for a subscriber that falls behind loses them (zenoh gives a closing
-        session's queue one keep-alive interval a batch); a STOP in the answer is taken too."""
-        replies = self.session.get(run_key(self.run_id, "control"), timeout=CLOSE_FLUSH_TIMEOUT)
-        for reply in replies:  # ends once every queryable has answered, or at the timeout
-            if reply.ok is not None:
-                self._on_control(reply.ok)
 
     def _declare(self, zenoh) -> None:
         # before anything of the run: its queryable would answer for the other run's info

@@ -113,6 +113,38 @@ def test_a_run_learns_a_stop_decision_by_asking_its_control_key(router):
     assert asked and set(asked) == {run_key("asking", "control")}
 
 
+def test_close_waits_for_the_answer_of_its_control_query(router):
+    # the closing barrier: close returns only once the queryable has answered (the answer
+    # travels behind the samples), here held back until the test lets it go
+    session, port = router
+    stop = pb.Control(action=pb.Control.STOP, reason="at close", step=3)
+    asked, release = threading.Event(), threading.Event()
+
+    def answer(query):
+        asked.set()
+        release.wait(30)
+        query.reply(run_key("closing", "control"), encode(stop))
+
+    subscriber = session.declare_subscriber(run_key("closing", "sample"),
+                                            zenoh.handlers.FifoChannel(100))
+    queryable = session.declare_queryable(run_key("closing", "control"), answer)
+    try:
+        run = RunPublisher(one_mode_run_info("closing"), role="client", port=port,
+                           wait_for_subscriber=10).__enter__()
+        run.publish(make_sample(0, 0.0, [0.0]))
+        closing = threading.Thread(target=run.close)
+        closing.start()
+        assert asked.wait(30)
+        assert closing.is_alive() and not run.stop_requested  # held by the unanswered query
+        release.set()
+        closing.join(30)
+        assert not closing.is_alive() and run.stop_requested and run.control == stop
+    finally:
+        release.set()
+        queryable.undeclare()
+        subscriber.undeclare()
+
+
 def test_without_subscriber_it_gives_up_waiting_after_the_timeout(router):
     _, port = router
     started = time.monotonic()
