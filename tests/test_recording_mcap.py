@@ -117,6 +117,19 @@ def test_time_based_flush_hands_idle_messages_to_the_file(tmp_path):
     writer.close()
 
 
+def test_a_writer_never_idle_still_flushes_by_time_on_its_writes(tmp_path):
+    # a slow source (a solver's step every few seconds) whose caller never calls
+    # flush_if_due: the write itself hands what is older than flush_seconds to the file
+    path = tmp_path / "busy.mcap"
+    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=0.01)
+    writer.write_message(run_key("rec", "info"), INFO)
+    assert len(list(read_recording(path))) == 0
+    time.sleep(0.02)
+    writer.write_message(run_key("rec", "sample"), make_sample(0, 0.0, [0.0, 0.0]))
+    assert len(list(read_recording(path))) == 2
+    writer.close()
+
+
 def test_summary_reports_counts_duration_and_gaps(tmp_path):
     path = tmp_path / "gaps.mcap"
     write_run(path, 0, steps=[0, 1, 2, 5, 6, 10])

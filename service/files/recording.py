@@ -109,8 +109,9 @@ class RecordingWriter:
     flush_messages : int
         Close the chunk after this many messages.
     flush_seconds : float
-        ... or when the oldest unflushed message is this old [s] (checked on every write
-        and by :meth:`flush_if_due`, which an idle caller calls periodically).
+        ... or when the oldest unflushed message is this old [s] (checked on every write,
+        by the clock reading the write takes for the record's time anyway, and by
+        :meth:`flush_if_due`, which an idle caller calls periodically).
     compression : {'zstd', 'lz4', 'none'}
         Of each chunk (zstd at ``ZSTD_LEVEL``); the mcap and rerun readers read all three.
     """
@@ -137,8 +138,9 @@ class RecordingWriter:
         self._writer.start(profile="", library="flutterscope")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._flush_ns = round(self.flush_seconds * 1e9)
         self._unflushed = 0
-        self._oldest_unflushed = 0.0
+        self._oldest_unflushed = 0  # time.time_ns() of the first unflushed write
         self._closed = False
 
     def __enter__(self) -> RecordingWriter:
@@ -161,11 +163,11 @@ class RecordingWriter:
         """
         now = time.time_ns()
         channel_id = self._channel_id(topic)
-        self._note_unflushed()
+        self._note_unflushed(now)
         self._writer.add_message(channel_id, now if log_time is None else int(log_time), data,
                                  now, self.n_messages)
         self._count_written(1)
-        self.flush_if_due()
+        self._flush_if_due(now)
 
     def write_many(self, topic: str, datas: list[bytes], log_times: list[int]) -> None:
         """:meth:`write` for a block of encoded messages on one topic (a simulation chunk).
@@ -182,13 +184,13 @@ class RecordingWriter:
         now = time.time_ns()
         start = 0
         while start < len(datas):
-            self._note_unflushed()
+            self._note_unflushed(now)
             stop = min(len(datas), start + self.flush_messages - self._unflushed)
             self._writer.add_messages(channel_id, datas[start:stop], log_times[start:stop],
                                       now, self.n_messages)
             self._count_written(stop - start)
             start = stop
-        self.flush_if_due()
+        self._flush_if_due(now)
 
     def write_message(self, topic: str, message: Message, log_time: int | None = None) -> None:
         """:meth:`write` for a protobuf message object."""
@@ -210,7 +212,12 @@ class RecordingWriter:
 
     def flush_if_due(self) -> None:
         """Flush when the oldest unflushed message is older than ``flush_seconds``."""
-        if self._unflushed and time.monotonic() - self._oldest_unflushed >= self.flush_seconds:
+        self._flush_if_due(time.time_ns())
+
+    def _flush_if_due(self, now: int) -> None:
+        """:meth:`flush_if_due` at ``now`` (``time.time_ns()``); also when the clock went
+        back past the oldest unflushed write (set back: its age is unknown)."""
+        if self._unflushed and not 0 <= now - self._oldest_unflushed < self._flush_ns:
             self.flush()
 
     def flush(self) -> None:
@@ -231,10 +238,11 @@ class RecordingWriter:
         channel_id = self._channels.get(topic)
         return self._register(topic) if channel_id is None else channel_id
 
-    def _note_unflushed(self) -> None:
-        """Before a write: the time of the oldest unflushed message, if it is the first."""
+    def _note_unflushed(self, now: int) -> None:
+        """Before a write at ``now`` (``time.time_ns()``): the time of the oldest unflushed
+        message, if it is the first."""
         if self._unflushed == 0:
-            self._oldest_unflushed = time.monotonic()
+            self._oldest_unflushed = now
 
     def _count_written(self, n_written: int) -> None:
         """After a write: count the messages, and flush every ``flush_messages``."""
