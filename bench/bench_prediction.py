@@ -1,5 +1,5 @@
-"""Cost of one prediction of a run's tracker (the STOP decision's main cost), against the
-code before the tracked sweep was batched.
+"""Cost of one prediction of a run's tracker (the STOP decision's main cost), against a
+baseline revision.
 
 :func:`~flutterscope.ident.prediction.predict` as the tracker calls it (its grid of 41
 points to 4 times the run's dynamic pressure, the intervals with the damping bands), on
@@ -9,11 +9,11 @@ the estimator the tracker holds:
 - the 4-mode bench case (``bench_service.four_mode_run``: two Jones sections side by side)
   after 3,000 samples.
 
-Baseline: the same measurement in a ``git worktree`` of :data:`BASELINE` (main before the
-batched sweep: one ``np.linalg.eig`` per point, one assignment solve per step, the modes at
-the run tracked in a second sweep), in its own process, alternating with this tree's, each
-figure the best of :data:`REPEATS` timings of the process's CPU time (one BLAS thread: the
-machine is shared). Both trees' predictions are compared (largest relative difference of
+Baseline: the same measurement in a ``git worktree`` of ``--baseline REV`` (default: where
+this branch left main, :func:`bench.baseline.baseline_revision`; ``e1ab245`` is main before
+the batched sweep), in its own process, alternating with this tree's, each figure the best
+of :data:`REPEATS` timings of the process's CPU time (one BLAS thread: the machine is
+shared). Both trees' predictions are compared (largest relative difference of
 the flutter point, the damping ratios and frequencies of the grid, the modes at the run),
 and ``bench_service.decision_cpu`` (the tracker's CPU time up to its decision: the
 predictions, the lag-root estimates, the identification) is given for seeds 0, 1, 2 from
@@ -23,17 +23,12 @@ both, the best of 3 in each process.
 from __future__ import annotations
 
 import inspect
-import json
 import os
-import subprocess
-import sys
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
-#: main before the batched sweep.
-BASELINE = "e1ab245"
+from bench.baseline import Trees, baseline_revision, parse_baseline
+
 REPEATS = 7
 ROUNDS = 2
 
@@ -100,16 +95,6 @@ def _measure() -> None:
     print(json.dumps(figures))
 
 
-def _run(tree: Path, package: Path) -> dict:
-    """:func:`_measure` in ``tree`` with its ``service`` imported as ``flutterscope``."""
-    code = inspect.getsource(_measure) + "\n_measure()\n"
-    environment = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "REPEATS": str(REPEATS),
-                   "PYTHONPATH": f"{package}{os.pathsep}{tree}"}
-    done = subprocess.run([sys.executable, "-c", code], cwd=tree, env=environment,
-                          capture_output=True, text=True, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 def _largest_difference(new: dict, old: dict) -> float:
     """Largest relative difference of the flutter point, the grid's and the run's modes."""
     worst = 0.0
@@ -120,30 +105,21 @@ def _largest_difference(new: dict, old: dict) -> float:
     return worst
 
 
-def main() -> None:
-    here = Path(__file__).resolve().parents[1]
-    with tempfile.TemporaryDirectory() as folder:
-        baseline = Path(folder) / "baseline"
-        subprocess.run(["git", "-C", str(here), "worktree", "add", "--detach", str(baseline),
-                        BASELINE], check=True, capture_output=True)
-        try:
-            packages = {}
-            for name, tree in (("new", here), ("old", baseline)):
-                packages[name] = Path(folder) / f"{name}-package"
-                packages[name].mkdir()
-                (packages[name] / "flutterscope").symlink_to(tree / "service")
-            print(f"load average at start {os.getloadavg()[0]:.1f}, one BLAS thread, best of "
-                  f"{REPEATS} per round, {ROUNDS} rounds alternating")
-            rounds = {"new": [], "old": []}
-            for _ in range(ROUNDS):
-                for name, tree in (("old", baseline), ("new", here)):
-                    rounds[name].append(_run(tree, packages[name]))
-        finally:
-            subprocess.run(["git", "-C", str(here), "worktree", "remove", "--force",
-                            str(baseline)], check=False, capture_output=True)
+def main(baseline: str | None = None) -> None:
+    """The tables, against ``baseline`` (a git revision; None: :func:`baseline_revision`'s
+    default)."""
+    revision = baseline_revision(baseline)
+    code = inspect.getsource(_measure) + "\n_measure()\n"
+    with Trees(revision) as trees:
+        print(f"load average at start {os.getloadavg()[0]:.1f}, one BLAS thread, best of "
+              f"{REPEATS} per round, {ROUNDS} rounds alternating")
+        rounds = {"new": [], "old": []}
+        for _ in range(ROUNDS):
+            for name, tree in (("old", "baseline"), ("new", "this tree")):
+                rounds[name].append(trees.run_json(tree, code, {"REPEATS": str(REPEATS)}))
     print(f"load average at end {os.getloadavg()[0]:.1f}")
     print()
-    print(f"| case | predict, {BASELINE} [ms] | predict, this tree [ms] | ratio | "
+    print(f"| case | predict, {revision} [ms] | predict, this tree [ms] | ratio | "
           "largest relative difference |")
     print("|---|---|---|---|---|")
     for case, label in (("jones", "Jones section at its decision"),
@@ -154,7 +130,7 @@ def main() -> None:
         print(f"| {label} | {1e3 * old:.2f} | {1e3 * new:.2f} | {old / new:.2f} | "
               f"{difference:.1e} |")
     print()
-    print(f"| seed | decision step | decision_cpu, {BASELINE} [s] | this tree [s] | ratio |")
+    print(f"| seed | decision step | decision_cpu, {revision} [s] | this tree [s] | ratio |")
     print("|---|---|---|---|---|")
     for seed in range(3):
         old = min(r["decision"][seed][1] for r in rounds["old"])
@@ -165,4 +141,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(parse_baseline("python -m bench.bench_prediction", __doc__.split("\n\n")[0]))

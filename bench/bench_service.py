@@ -384,29 +384,15 @@ def _jones_simulation(run_id: str, seed: int):
         run_id=run_id)
 
 
-def _as_before() -> None:
-    """The service as it was before the STOP went out with its decision (the baseline of
-    the STOP-lag table): every run's samples into its tracker up to 2,000 at a time, in
-    turn, whether its stop is due or not, the records published after them, the numerics
-    imported with the first run's first samples."""
-    import flutterscope.live.service as live
-
-    live.WatchService._stop_due = lambda self, run: False
-    live.import_numerics = lambda: None
-
-
-def _stop_lag_process(n_runs: int, pace: float, before: bool, results) -> None:
-    if before:
-        _as_before()
+def _stop_lag_process(n_runs: int, pace: float, results) -> None:
     results.put(stop_lag(n_runs=n_runs, pace=pace))
 
 
-def fresh_stop_lag(*, n_runs: int, pace: float, before: bool = False) -> list[tuple[int, int]]:
-    """:func:`stop_lag` in a fresh process (cold imports, as a service starts), with the
-    service as it was (:func:`_as_before`) when ``before``."""
+def fresh_stop_lag(*, n_runs: int, pace: float) -> list[tuple[int, int]]:
+    """:func:`stop_lag` in a fresh process (cold imports, as a service starts)."""
     context = multiprocessing.get_context("spawn")
     results = context.Queue()
-    process = context.Process(target=_stop_lag_process, args=(n_runs, pace, before, results))
+    process = context.Process(target=_stop_lag_process, args=(n_runs, pace, results))
     process.start()
     rows = results.get(timeout=900)
     process.join(60)
@@ -485,45 +471,57 @@ def lag_estimate_cpu(seed: int = 0) -> tuple[int, float, float]:
     return len(spent), sum(spent), cpu
 
 
-def stop_table() -> None:
-    """The STOP's lag in steps at each pace, 1 and 8 runs, against the service as it was
-    (:func:`_as_before`) measured alternately in the same run, with the floor the tracker's
-    own work before the decision sets (on a core of its own)."""
+#: Each tree's :func:`fresh_stop_lag` as JSON, run in the tree (:class:`bench.baseline.Trees`).
+_FRESH_STOP_LAG = ("import json\nfrom bench.bench_service import fresh_stop_lag\n"
+                   "print(json.dumps(fresh_stop_lag(n_runs={n_runs}, pace={pace})))\n")
+
+
+def stop_table(baseline: str | None = None) -> None:
+    """The STOP's lag in steps at each pace, 1 and 8 runs: :func:`fresh_stop_lag` of a git
+    worktree of ``baseline`` (a revision; None: where this branch left main,
+    :func:`bench.baseline.baseline_revision`) and of this tree, alternately row by row,
+    each in a process of its own; with the floor the tracker's own work before the
+    decision sets (on a core of its own)."""
     import os
 
+    from bench.baseline import Trees, baseline_revision
+
+    revision = baseline_revision(baseline)
     step, cpu = decision_cpu()
     print(f"The tracker's CPU time up to its decision at step {step}: {cpu:.3f} s "
           f"(load average {os.getloadavg()[0]:.1f})")
     print()
-    print("| runs | pace [steps/s per run] | STOP lag [steps], largest over the runs | "
-          "before (whole batches, cold imports) | ratio | goal | floor on an idle core "
-          "[steps] | load |")
+    print(f"| runs | pace [steps/s per run] | STOP lag [steps], largest over the runs | "
+          f"{revision} | ratio | goal | floor on an idle core [steps] | load |")
     print("|---|---|---|---|---|---|---|---|")
 
     def largest(rows) -> int:
         # a run whose STOP never came ran to its limit: its lag is the rest of the run
         return max(published - (decided + 1) for decided, published in rows)
 
-    for n_runs in STOP_RUNS:
-        for pace in STOP_PACES:
-            load = os.getloadavg()[0]
-            lag = largest(fresh_stop_lag(n_runs=n_runs, pace=pace))
-            before = largest(fresh_stop_lag(n_runs=n_runs, pace=pace, before=True))
-            goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
-            verdict = "-" if goal is None else f"{goal}: {'met' if lag <= goal else 'not met'}"
-            floor = max(0.0, n_runs * cpu * pace - step)
-            print(f"| {n_runs} | {pace:,.0f} | {lag:,} | {before:,} | {lag / before:.2f} | "
-                  f"{verdict} | {floor:,.0f} | {load:.1f} |", flush=True)
+    with Trees(revision) as trees:
+        for n_runs in STOP_RUNS:
+            for pace in STOP_PACES:
+                load = os.getloadavg()[0]
+                code = _FRESH_STOP_LAG.format(n_runs=n_runs, pace=pace)
+                before, lag = (largest(trees.run_json(name, code)) for name in trees.names)
+                goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
+                verdict = "-" if goal is None else f"{goal}: {'met' if lag <= goal else 'not met'}"
+                floor = max(0.0, n_runs * cpu * pace - step)
+                print(f"| {n_runs} | {pace:,.0f} | {lag:,} | {before:,} | "
+                      f"{lag / max(before, 1):.2f} | {verdict} | {floor:,.0f} | {load:.1f} |",
+                      flush=True)
 
 
-def main() -> None:
+def main(baseline: str | None = None) -> None:
+    """Every table; the STOP lag's against ``baseline`` (:func:`stop_table`)."""
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
     from flutterscope.cli.tracker_options import prediction_cadence
 
     defaults = TrackerSettings()  # RunTracker's: the rows below say what they ran
     fixed_cadence = {"predict_growth": 0.0}
-    stop_table()
+    stop_table(baseline)
     print()
     print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
           f"goal {GOAL // 1000}k | samples/s (bare zenoh) | vs bare |")
@@ -582,4 +580,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from bench.baseline import parse_baseline
+
+    main(parse_baseline("python -m bench.bench_service", __doc__.split("\n\n")[0]))
