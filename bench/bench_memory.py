@@ -50,16 +50,26 @@ def _wait(process: subprocess.Popen) -> tuple[int, float]:
     return process.returncode, usage.ru_maxrss / 1024.0  # KB on Linux
 
 
-def _wait_until_following(service: subprocess.Popen) -> None:
-    """Until ``watch`` says it follows the runs (its subscribers declared): a fixed sleep
-    was too short on a loaded machine, and a run published before the service listened was
-    never seen, so the service waited for it forever."""
-    for line in service.stderr:
-        if "following" in line:
-            # the rest read and dropped, so that no amount of logging can block the service
-            threading.Thread(target=service.stderr.read, daemon=True).start()
+def _wait_for_line(process: subprocess.Popen, text: str) -> None:
+    """Until ``process`` writes a line holding ``text`` on its stderr (its subscribers
+    declared: a fixed sleep was too short on a loaded machine, and a run published before
+    the command listened was never seen, so ``watch`` waited for it forever); the rest is
+    read and dropped, so that no amount of logging can block the command."""
+    for line in process.stderr:
+        if text in line:
+            threading.Thread(target=process.stderr.read, daemon=True).start()
             return
-    raise RuntimeError("watch ended before it followed the runs")
+    raise RuntimeError(f"{process.args[3]} ended before it said {text!r}")
+
+
+def _publish_to(listener: subprocess.Popen, port: str, steps: int) -> None:
+    """``sim --publish`` of ``steps`` samples to its end, a client of ``listener``'s router
+    on ``port`` (``listener`` killed when it fails)."""
+    status, _ = _wait(_command(*SIM, "--steps", str(steps), "--publish", "--zenoh-role",
+                               "client", "--zenoh-port", port))
+    if status != 0:
+        listener.kill()
+        raise RuntimeError(f"sim --publish of {steps} steps failed ({status})")
 
 
 def recording(folder: Path, steps: int) -> Path:
@@ -90,13 +100,8 @@ def watch(steps: int) -> tuple[float, float]:
     service = _command("watch", "--stop-when", "never", "--exit-after-runs", "1",
                        "--viewer", "none", "--zenoh-role", "router", "--zenoh-port", port,
                        stderr=subprocess.PIPE, text=True)
-    _wait_until_following(service)  # the router up before the run looks for it
-    simulation = _command(*SIM, "--steps", str(steps), "--publish", "--zenoh-role", "client",
-                          "--zenoh-port", port)
-    status, _ = _wait(simulation)
-    if status != 0:
-        service.kill()
-        raise RuntimeError(f"sim --publish of {steps} steps failed ({status})")
+    _wait_for_line(service, "following")  # the router up before the run looks for it
+    _publish_to(service, port, steps)
     status, peak = _wait(service)
     if status != 0:
         raise RuntimeError(f"watch failed ({status})")
@@ -113,16 +118,8 @@ def record(folder: Path, steps: int) -> tuple[float, float]:
     started = time.perf_counter()
     recorder = _command("record", "-o", str(output), "--zenoh-role", "router", "--zenoh-port",
                         port, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    for line in recorder.stderr:  # its subscriptions declared: the run starts after that
-        if line.startswith("recording to"):
-            threading.Thread(target=recorder.stderr.read, daemon=True).start()
-            break
-    simulation = _command(*SIM, "--steps", str(steps), "--publish", "--zenoh-role", "client",
-                          "--zenoh-port", port)
-    status, _ = _wait(simulation)
-    if status != 0:
-        recorder.kill()
-        raise RuntimeError(f"sim --publish of {steps} steps failed ({status})")
+    _wait_for_line(recorder, "recording to")
+    _publish_to(recorder, port, steps)
     size = -1
     while size != output.stat().st_size:  # more than a flush interval apart
         size = output.stat().st_size
