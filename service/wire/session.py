@@ -282,6 +282,7 @@ class SampleIntake:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}: expected an integer >= 1; found {value!r}")
         self.capacity = capacity
+        self.fifo = fifo
         self._queue: deque[tuple[str, bytes]] = deque()
         self._room = threading.Condition()
         self._closing = False
@@ -338,7 +339,8 @@ class SampleIntake:
     def close(self) -> list[tuple[str, bytes]]:
         """End the thread, undeclare the subscription (the samples still coming meanwhile
         are discarded) and return the messages received and not taken: those queued, then
-        those left in zenoh's FIFO (none on a second call)."""
+        up to ``fifo`` left in zenoh's FIFO (bounded: publishers still putting could keep it
+        from ever running dry); none on a second call."""
         if self._closing:
             return []
         self._closing = True
@@ -348,7 +350,10 @@ class SampleIntake:
         rest = list(self._queue)
         self._queue.clear()
         subscriber = self._entities[0]
-        while (message := subscriber.try_recv()) is not None:
+        for _ in range(self.fifo):
+            message = subscriber.try_recv()
+            if message is None:
+                break
             rest.append((str(message.key_expr), message.payload.to_bytes()))
         undeclare_sample_subscription(self._entities)
         return rest
