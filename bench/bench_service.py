@@ -491,8 +491,9 @@ def stop_table(baseline: str | None = None) -> None:
     print(f"The tracker's CPU time up to its decision at step {step}: {cpu:.3f} s "
           f"(load average {os.getloadavg()[0]:.1f})")
     print()
-    print(f"| runs | pace [steps/s per run] | STOP lag [steps], largest over the runs | "
-          f"{revision} | ratio | goal | floor on an idle core [steps] | load |")
+    print(f"| runs | pace [steps/s per run] | STOP lag [steps], this tree, largest over "
+          f"the runs | {revision} [steps] | ratio | goal | floor on an idle core [steps] | "
+          f"load |")
     print("|---|---|---|---|---|---|---|---|")
 
     def largest(rows) -> int:
