@@ -478,10 +478,10 @@ _FRESH_STOP_LAG = ("import json\nfrom bench.bench_service import fresh_stop_lag\
 
 def stop_table(baseline: str | None = None) -> None:
     """The STOP's lag in steps at each pace, 1 and 8 runs: :func:`fresh_stop_lag` of a git
-    worktree of ``baseline`` (a revision; None: where this branch left main,
-    :func:`bench.baseline.baseline_revision`) and of this tree, alternately row by row,
-    each in a process of its own; with the floor the tracker's own work before the
-    decision sets (on a core of its own)."""
+    worktree of ``baseline`` (a revision that has it, 8816a89 or later; None: where this
+    branch left main, :func:`bench.baseline.baseline_revision`) and of this tree,
+    alternately row by row, each in a process of its own; with the floor the tracker's own
+    work before the decision sets (on a core of its own)."""
     import os
 
     from bench.baseline import Trees, baseline_revision
