@@ -40,6 +40,7 @@ from flutterscope.online.tracker import (
     PredictionRecord,
     RunDescription,
     RunTracker,
+    SampleBlock,
     matched_flutter_point,
     predict_points,
 )
@@ -262,7 +263,7 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
     ValueError
         No run, an unknown ``run_id``, or several runs and no ``run_id``.
     """
-    from flutterscope.wire.convert import run_description, sample_block
+    from flutterscope.wire.convert import run_description
 
     if sample_counts is None:
         messages = list(messages)
@@ -286,9 +287,16 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
     pending: list = []
 
     def feed() -> None:
+        """Validate the pending recorded samples in one block, as the service does live
+        (``accept_samples``), and give the accepted ones to the tracker."""
         nonlocal done
-        if pending:
-            block = sample_block(pending, tracker.run.n_modes)
+        if not pending:
+            return
+        _, arrays = validator.accept_samples(run_id, pending)
+        done += len(pending)
+        pending.clear()
+        if arrays is not None:
+            block = SampleBlock(**arrays)
             try:
                 records = tracker.add_block(block)
             except ValueError as error:  # e.g. a diverged response the fit overflows on
@@ -299,29 +307,28 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
             predictions.extend(
                 r for r in records if isinstance(r, PredictionRecord)
                 and (keep_predictions or r.step == tracker.monitor_.converged_at_step_))
-            done += len(pending)
-            pending.clear()
-            if on_progress is not None:
-                on_progress(done, total)
+        if on_progress is not None:
+            on_progress(done, total)
 
     for recorded in messages:
         if recorded.run_id != run_id or recorded.channel not in ("info", "sample"):
             continue
         # the recorded bytes, as the service validated them live (not the decoded message
-        # encoded again: one encoding less per message)
-        accepted = validator.accept(run_key(run_id, recorded.channel), recorded.data)
-        if accepted is None:
-            continue
-        if accepted.channel == "info":
-            if tracker is not None:
-                logger.warning("run %r: a second RunInfo in the recording; analysing the "
-                               "first stretch only", run_id)
-                break
-            tracker = RunTracker(run_description(accepted.message), settings)
-        else:
-            pending.append(accepted.message)
+        # encoded again)
+        if recorded.channel == "sample" and tracker is not None:
+            pending.append(recorded.data)
             if len(pending) >= BLOCK_SAMPLES:
                 feed()
+            continue
+        feed()  # the samples before this message, validated in the state they came in
+        accepted = validator.accept(run_key(run_id, recorded.channel), recorded.data)
+        if accepted is None or accepted.channel != "info":
+            continue  # a sample before the RunInfo: rejected (unknown_run)
+        if tracker is not None:
+            logger.warning("run %r: a second RunInfo in the recording; analysing the "
+                           "first stretch only", run_id)
+            break
+        tracker = RunTracker(run_description(accepted.message), settings)
     if tracker is None:
         raise ValueError(f"run {run_id!r} has no valid RunInfo in the recording")
     feed()
