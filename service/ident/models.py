@@ -300,11 +300,13 @@ class ForceModel(_RegressionEstimator):
     def root_derivatives(
         self, condition: RunCondition | None = None
     ) -> Callable[[float, np.ndarray, np.ndarray], RootDerivatives]:
-        """``(velocity, density, eigenvalues) -> RootDerivatives`` of roots of
+        """``(velocity, density, eigenvalues, shapes=None) -> RootDerivatives`` of roots of
         :meth:`eigenproblem` with respect to the fitted coefficients (and lag roots), exact
         to first order (:mod:`flutterscope.ident.sensitivity`): what the prediction
         interval needs. ``eigenvalues`` shape (n_roots,) [1/s], each at its ``density``
-        (shape (n_roots,) or scalar) [kg/m^3] and the one ``velocity`` [m/s].
+        (shape (n_roots,) or scalar) [kg/m^3] and the one ``velocity`` [m/s]; ``shapes``,
+        shape (n_roots, n_modes), their displacement shapes where known (zero rows where
+        not), which spare the rational model's SVDs.
 
         ``condition`` supplies the structure (default: the run's own), checked by
         :meth:`eigenproblem`, not here.
@@ -692,9 +694,10 @@ class RationalModel(ForceModel):
         regressor, condition = self.regressor_, condition or self.condition_
         roger = self.roger_coefficients_
 
-        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray):
+        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray,
+                        shapes: np.ndarray | None = None):
             by_roger, log_lags, dynamic_pressure = rational_root_derivatives(
-                roger, regressor.lags, condition, velocity, density, eigenvalues
+                roger, regressor.lags, condition, velocity, density, eigenvalues, shapes
             )
             return RootDerivatives(regressor.coefficients_from_roger(by_roger), log_lags,
                                    dynamic_pressure)
@@ -851,7 +854,9 @@ class MimoModel(ForceModel):
         kept = self.regressor_.kept
         coefficients = self.regressor_.full_coefficients(self.coefficients_)
 
-        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray):
+        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray,
+                        shapes: np.ndarray | None = None):
+            # The FIR loop's null vectors are of [s, f], not the shapes: its SVDs find them.
             by_coefficient, dynamic_pressure = fir_root_derivatives(
                 coefficients, self.order, self.autoregressive, structure, condition.dt,
                 0.5 * np.asarray(density) * velocity**2, eigenvalues,

@@ -292,7 +292,7 @@ def predict(
         at_flutter = None
         if damping_intervals:
             damping_std, frequency_std, at_flutter = sensitivity.branch_std(
-                diagram.eigenvalue, velocities, density, flutter)
+                diagram.eigenvalue, velocities, density, flutter, diagram.shapes)
             damping_std, frequency_std = inflation * damping_std, inflation * frequency_std
             fields.update(
                 damping_ratio_low=diagram.damping_ratio - quantile * damping_std,
@@ -393,25 +393,31 @@ class _Sensitivity:
         return variance
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
-                   flutter: FlutterPoint | None = None
+                   flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray, RootDerivatives | None]:
         """Standard deviations of each tracked damping ratio [-] and frequency [rad/s], each
         shape (n_points, n_modes), at the points' ``velocity`` and ``density``, shape
         (n_points,): one set of root derivatives for both, and for the ``flutter`` point's
         root (for :meth:`flutter_std`) when it is at one of the points' speeds (a density
-        sweep's), else None."""
+        sweep's), else None. ``shapes`` (n_points, n_modes, n_modes), the roots' tracked
+        displacement shapes, spare the derivatives' SVDs where the model can use them."""
         damping, frequency = np.zeros(eigenvalues.shape), np.zeros(eigenvalues.shape)
         at_flutter = None
         for speed in np.unique(velocity):  # one speed along a density sweep: one call
             points = velocity == speed
             roots = eigenvalues[points].reshape(-1)
             at = np.repeat(density[points], eigenvalues.shape[1])
+            # (n_points, n_dof, n_modes) -> one row per root, in the roots' order
+            known = None if shapes is None else np.swapaxes(shapes[points], 1, 2).reshape(
+                len(roots), -1)
             with_flutter = (flutter is not None and flutter.velocity == speed
                             and flutter.eigenvalue is not None)
             if with_flutter:
                 roots = np.append(roots, flutter.eigenvalue)
                 at = np.append(at, flutter.density)
-            derivatives = self.derivatives(speed, at, roots)
+                if known is not None:  # its shape is not known: its null vectors by SVD
+                    known = np.vstack([known, np.zeros((1, known.shape[1]))])
+            derivatives = self.derivatives(speed, at, roots, known)
             if with_flutter:
                 at_flutter = _part(derivatives, slice(-1, None))
                 roots, derivatives = roots[:-1], _part(derivatives, slice(None, -1))

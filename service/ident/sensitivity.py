@@ -80,6 +80,61 @@ def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return left[..., :, -1], right_h[..., -1, :].conj()
 
 
+def left_null_vectors(matrices: np.ndarray, right: np.ndarray, slopes: np.ndarray
+                      ) -> np.ndarray | None:
+    """Left null vectors of singular square matrices whose right ones are known.
+
+    The bordered system ``[[T^H, x], [(T' x)^H, 0]] [xl; mu] = [0; 1]`` is regular at a
+    simple root (``xl^H T' x != 0``, ``T'`` the slope ``dT / d lambda``) and gives ``mu = 0``
+    and ``xl^H T = 0``: one small solve instead of an SVD, when the eigenproblem gave ``x``.
+
+    Parameters
+    ----------
+    matrices, slopes : ndarray, shape (k, n, n)
+        ``T`` and ``T'`` of each root.
+    right : ndarray of complex, shape (k, n)
+        ``x`` with ``T x ~ 0``.
+
+    Returns
+    -------
+    ndarray of complex, shape (k, n), or None
+        ``xl`` (``xl^H T' x = 1``); None when a bordered system is singular or its solution
+        not finite (a defective root: :func:`null_vectors` then).
+    """
+    k, n = right.shape
+    bordered = np.zeros((k, n + 1, n + 1), dtype=complex)
+    bordered[:, :n, :n] = np.swapaxes(matrices, 1, 2).conj()
+    bordered[:, :n, n] = right
+    bordered[:, n, :n] = np.einsum("kij,kj->ki", slopes, right).conj()
+    unit = np.zeros((k, n + 1, 1), dtype=complex)
+    unit[:, n] = 1.0
+    try:
+        solution = np.linalg.solve(bordered, unit)[:, :n, 0]
+    except np.linalg.LinAlgError:
+        return None
+    return solution if np.all(np.isfinite(solution)) else None
+
+
+def _null_vectors(matrices: np.ndarray, slopes: np.ndarray, shapes: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``left, right`` null vectors of ``matrices`` (shape (k, n, n)): from the known right
+    ones (``shapes``, zero rows unknown) by :func:`left_null_vectors`, the rest by
+    :func:`null_vectors`."""
+    if shapes is None:
+        return null_vectors(matrices)
+    right = np.array(shapes, dtype=complex)
+    known = np.any(right != 0, axis=1)
+    left = np.zeros_like(right)
+    if np.any(known):
+        found = left_null_vectors(matrices[known], right[known], slopes[known])
+        if found is None:
+            return null_vectors(matrices)
+        left[known] = found
+    if not np.all(known):
+        left[~known], right[~known] = null_vectors(matrices[~known])
+    return left, right
+
+
 def _quadratic(left: np.ndarray, matrices: np.ndarray, right: np.ndarray) -> np.ndarray:
     """``left_k^H matrices_k right_k`` for each ``k``: shapes (k, n), (k, n, n), (k, n)."""
     return np.einsum("ki,kij,kj->k", left.conj(), matrices, right)
@@ -107,6 +162,7 @@ def rational_root_derivatives(
     velocity: float,
     density: np.ndarray,
     eigenvalues: np.ndarray,
+    shapes: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives of roots of the Roger-form closed loop (module docstring).
 
@@ -122,6 +178,11 @@ def rational_root_derivatives(
         Of each root's condition [kg/m^3]; ``q2 = density velocity^2 / 2``.
     eigenvalues : ndarray of complex, shape (n_roots,)
         Simple roots of the closed loop at those conditions [1/s].
+    shapes : ndarray of complex, shape (n_roots, n_modes), optional
+        Each root's displacement shape (the ``q`` part of its eigenvector: the right null
+        vector of ``T``) when the eigenproblem gave it, a zero row where not: the left null
+        vectors then come from one bordered solve (:func:`left_null_vectors`) instead of
+        the SVDs (the same vectors to rounding).
 
     Returns
     -------
@@ -149,9 +210,9 @@ def rational_root_derivatives(
     load = dynamic_pressure[:, None, None]
     characteristic = (condition.mass * lam**2 + condition.damping * lam + condition.stiffness
                       - load * aerodynamics)
-    left, right = null_vectors(characteristic)
     slope = (2.0 * lam * condition.mass + condition.damping
              - load * time_scale * np.einsum("kc,cij->kij", gain_slopes, roger_coefficients))
+    left, right = _null_vectors(characteristic, slope, shapes)
     denominator = _quadratic(left, slope, right)
     scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T

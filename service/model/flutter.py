@@ -165,6 +165,8 @@ class FlutterDiagram:
         The lowest-dynamic-pressure crossing of ``damping_ratio`` from positive to negative
         among the branches not ignored, located to the requested relative tolerance in
         dynamic pressure; ``None`` when there is none in the sweep.
+    shapes : ndarray of complex, shape (n_points, n_dof, n_modes), or None
+        The unit displacement shape of each tracked root (None when not kept).
     """
 
     velocity: np.ndarray
@@ -174,6 +176,7 @@ class FlutterDiagram:
     frequency: np.ndarray
     damping_ratio: np.ndarray
     flutter: FlutterPoint | None
+    shapes: np.ndarray | None = None
 
     @property
     def n_modes(self) -> int:
@@ -460,6 +463,7 @@ def trace_branches(
         frequency=frequency,
         damping_ratio=damping_ratio,
         flutter=flutter,
+        shapes=np.array([state.shapes for state in states]),
     )
 
 
