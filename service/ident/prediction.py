@@ -354,14 +354,6 @@ def _nearest(eigenvalues: np.ndarray, target: complex) -> complex:
     return eigenvalues[np.argmin(np.abs(eigenvalues - target))]
 
 
-def _frequency_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
-    """``d omega`` of ``omega = |Im(lambda)|`` for ``d lambda = derivatives``, shapes as
-    :func:`damping_ratio_derivative`; 0 at a real root (``|Im|`` has no derivative there, and
-    the branch's frequency stays 0 to first order while the root stays real)."""
-    sign = np.sign(eigenvalues.imag).reshape(-1, *(1,) * (derivatives.ndim - 1))
-    return sign * derivatives.imag
-
-
 class _Sensitivity:
     """Standard deviations of tracked roots' damping ratios and frequencies and of the
     flutter point."""
@@ -376,21 +368,40 @@ class _Sensitivity:
             and np.array_equal(estimate.lags, model.regressor_.lags)
         ) else None
 
-    def _variance(self, eigenvalues: np.ndarray, derivatives: RootDerivatives,
-                  of=damping_ratio_derivative) -> np.ndarray:
-        """``var(zeta)`` (or of the quantity ``of`` differentiates:
-        :func:`damping_ratio_derivative`, :func:`_frequency_derivative`) of each root, shape
-        (n_roots,), from its derivatives (module docstring)."""
-        by_coefficient = of(eigenvalues, derivatives.coefficients)
-        variance = np.sum((by_coefficient.reshape(len(eigenvalues), -1) @ self.factor) ** 2,
-                          axis=1)
+    def _variances(self, eigenvalues: np.ndarray, derivatives: RootDerivatives
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """``var(zeta)`` and ``var(omega)`` of each root, each shape (n_roots,), from its
+        derivatives (module docstring).
+
+        Both are real-linear in ``d lambda``: ``d zeta = a Re + b Im``
+        (:func:`damping_ratio_derivative`), ``d omega = sign(Im lambda) Im`` (``omega =
+        |Im lambda|``; 0 at a real root, whose frequency stays 0 to first order while it
+        stays real), so the real and imaginary parts of the derivatives are projected on the
+        covariance factor once for both.
+        """
+        x, y = eigenvalues.real, eigenvalues.imag
+        cube = np.abs(eigenvalues) ** 3
+        real_weight, imaginary_weight = (  # zeta(0) is taken as 0, and so is its derivative
+            np.divide(numerator, cube, out=np.zeros_like(cube), where=cube != 0)
+            for numerator in (-(y * y), x * y))
+        sign = np.sign(y)
+        by_coefficient = derivatives.coefficients.reshape(len(eigenvalues), -1)
+        real, imaginary = by_coefficient.real @ self.factor, by_coefficient.imag @ self.factor
+        damping = np.sum((real_weight[:, None] * real + imaginary_weight[:, None] * imaginary)
+                         ** 2, axis=1)
+        frequency = np.sum(imaginary**2, axis=1) * sign**2
         estimate = self.lag_estimate
         if estimate is not None:
-            along_lags = of(eigenvalues, derivatives.log_lags) + np.einsum(
-                "jmp,kmp->kj", estimate.coefficient_gradient, by_coefficient)
-            variance += np.einsum("kj,jl,kl->k", along_lags, estimate.log_lag_covariance,
-                                  along_lags)
-        return variance
+            gradient = estimate.coefficient_gradient
+            along_lags = derivatives.log_lags + by_coefficient @ gradient.reshape(
+                len(gradient), -1).T
+            covariance = estimate.log_lag_covariance
+            for variance, of_root in (
+                    (damping, real_weight[:, None] * along_lags.real
+                     + imaginary_weight[:, None] * along_lags.imag),
+                    (frequency, sign[:, None] * along_lags.imag)):
+                variance += np.sum((of_root @ covariance) * of_root, axis=1)
+        return damping, frequency
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
                    flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None
@@ -421,10 +432,9 @@ class _Sensitivity:
             if with_flutter:
                 at_flutter = _part(derivatives, slice(-1, None))
                 roots, derivatives = roots[:-1], _part(derivatives, slice(None, -1))
-            for variance, of in ((damping, damping_ratio_derivative),
-                                 (frequency, _frequency_derivative)):
-                variance[points] = self._variance(roots, derivatives, of
-                                                  ).reshape(-1, eigenvalues.shape[1])
+            for variance, found in zip((damping, frequency),
+                                       self._variances(roots, derivatives), strict=True):
+                variance[points] = found.reshape(-1, eigenvalues.shape[1])
         return np.sqrt(damping), np.sqrt(frequency), at_flutter
 
     def flutter_std(self, eigenproblem, flutter, sweep: str = "density",
@@ -444,7 +454,7 @@ class _Sensitivity:
                 "no finite interval", slope,
             )
             return float("inf")
-        return float(np.sqrt(self._variance(root, derivatives)[0]) / -slope)
+        return float(np.sqrt(self._variances(root, derivatives)[0][0]) / -slope)
 
 
 def _part(derivatives: RootDerivatives, roots: slice) -> RootDerivatives:

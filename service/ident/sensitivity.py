@@ -137,7 +137,7 @@ def _null_vectors(matrices: np.ndarray, slopes: np.ndarray, shapes: np.ndarray |
 
 def _quadratic(left: np.ndarray, matrices: np.ndarray, right: np.ndarray) -> np.ndarray:
     """``left_k^H matrices_k right_k`` for each ``k``: shapes (k, n), (k, n, n), (k, n)."""
-    return np.einsum("ki,kij,kj->k", left.conj(), matrices, right)
+    return (left.conj()[:, None, :] @ matrices @ right[:, :, None])[:, 0, 0]
 
 
 def _loaded_inverse(dynamic_pressure: np.ndarray, denominator: np.ndarray) -> np.ndarray:
@@ -198,20 +198,24 @@ def rational_root_derivatives(
     dynamic_pressure = np.broadcast_to(0.5 * np.asarray(density) * velocity**2,
                                        eigenvalues.shape)
     time_scale = condition.reference_length / velocity
+    n_roots, n_modes = len(eigenvalues), condition.mass.shape[0]
     p = eigenvalues * time_scale
-    polynomial = np.stack([np.ones_like(p), p, p * p], axis=1)
-    gains = np.hstack([polynomial, p[:, None] / (p[:, None] + lags)])  # (k, 3 + L): dQ / dA_c
-    gain_slopes = np.hstack([  # d gains / dp
-        np.stack([np.zeros_like(p), np.ones_like(p), 2.0 * p], axis=1),
-        lags / (p[:, None] + lags) ** 2,
-    ])
-    aerodynamics = np.einsum("kc,cij->kij", gains, roger_coefficients)  # Q(p)
+    lag_denominator = p[:, None] + lags
+    gains = np.empty((n_roots, 3 + len(lags)), dtype=complex)  # dQ / dA_c
+    gains[:, 0], gains[:, 1], gains[:, 2] = 1.0, p, p * p
+    gains[:, 3:] = p[:, None] / lag_denominator
+    gain_slopes = np.empty_like(gains)  # d gains / dp
+    gain_slopes[:, 0], gain_slopes[:, 1], gain_slopes[:, 2] = 0.0, 1.0, 2.0 * p
+    gain_slopes[:, 3:] = lags / lag_denominator**2
+    # Matrix products over the flattened A_c (einsum's loops cost ten times more here).
+    flat = roger_coefficients.reshape(len(roger_coefficients), -1)
+    aerodynamics = (gains @ flat).reshape(n_roots, n_modes, n_modes)  # Q(p)
     lam = eigenvalues[:, None, None]
     load = dynamic_pressure[:, None, None]
     characteristic = (condition.mass * lam**2 + condition.damping * lam + condition.stiffness
                       - load * aerodynamics)
     slope = (2.0 * lam * condition.mass + condition.damping
-             - load * time_scale * np.einsum("kc,cij->kij", gain_slopes, roger_coefficients))
+             - load * time_scale * (gain_slopes @ flat).reshape(n_roots, n_modes, n_modes))
     left, right = _null_vectors(characteristic, slope, shapes)
     denominator = _quadratic(left, slope, right)
     scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
@@ -219,8 +223,8 @@ def rational_root_derivatives(
     outer = left.conj()[:, :, None] * right[:, None, :]
     roger = scale[:, None, None, None] * gains[:, :, None, None] * outer[:, None]
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
-    lag_terms = np.einsum("ki,jil,kl->kj", left.conj(), roger_coefficients[3:], right)
-    log_lags = -scale[:, None] * lags * p[:, None] / (p[:, None] + lags) ** 2 * lag_terms
+    lag_terms = outer.reshape(n_roots, -1) @ flat[3:].T
+    log_lags = -scale[:, None] * lags * p[:, None] / lag_denominator**2 * lag_terms
     # dT / d q2 = -Q(p)
     return roger, log_lags, _ratio(_quadratic(left, aerodynamics, right), denominator)
 
