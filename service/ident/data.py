@@ -8,8 +8,10 @@ their shapes. Conventions of docs/method.md §1: ``f`` is the generalized
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from flutterscope.model.flutter import structural_eigenvalues
 from flutterscope.model.statespace import validate_structure
 from flutterscope.validation import validate_number
 
@@ -222,6 +224,15 @@ class RunCondition:
     def time_scale(self) -> float:
         """``b / V`` [s]: reduced time ``p = s b / V``."""
         return self.reference_length / self.velocity
+
+    @cached_property
+    def structural_roots(self) -> np.ndarray:
+        """The structure's own roots, where every prediction's branches start
+        (:func:`~flutterscope.model.flutter.structural_eigenvalues`) [1/s], shape (n_modes,),
+        read only: computed once per condition, not at each of a run's predictions."""
+        roots = structural_eigenvalues(self.mass, self.damping, self.stiffness)
+        roots.flags.writeable = False
+        return roots
 
     def check_samples(self, samples: Samples) -> None:
         """Raise ``ValueError`` unless ``samples`` fit this condition (modes, step)."""

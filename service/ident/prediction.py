@@ -52,7 +52,6 @@ from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.flutter import (
     FlutterPoint,
     WarnOnce,
-    structural_eigenvalues,
     trace_branches,
 )
 from flutterscope.model.statespace import damping_ratio_derivative, modal_properties
@@ -252,7 +251,7 @@ def predict(
         return Prediction(identifiable=False, reason=model.reason_, confidence=confidence,
                           sweep=sweep)
     velocities, density = sweep_conditions(condition, grid, sweep, sweep_density)
-    start = structural_eigenvalues(condition.mass, condition.damping, condition.stiffness)
+    start = condition.structural_roots
     eigenproblem = model.eigenproblem(condition=condition)
     warn_once = WarnOnce() if warn_once is None else warn_once
     diagram = trace_branches(eigenproblem, velocities, density, start,
@@ -316,8 +315,8 @@ def _at_run(diagram, condition: RunCondition, eigenproblem, start: np.ndarray,
     diagram's where that condition is one of its points (to 1e-12, as on the tracker's
     default grid), else tracked from ``q2 = 0`` to it."""
     here = np.flatnonzero(
-        np.isclose(diagram.velocity, condition.velocity, rtol=1e-12, atol=0.0)
-        & np.isclose(diagram.density, condition.density, rtol=1e-12, atol=0.0))
+        (np.abs(diagram.velocity - condition.velocity) <= 1e-12 * condition.velocity)
+        & (np.abs(diagram.density - condition.density) <= 1e-12 * condition.density))
     if len(here):
         return diagram.eigenvalue[here[0]]
     return trace_branches(
