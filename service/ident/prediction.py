@@ -359,7 +359,7 @@ class _Sensitivity:
 
     def __init__(self, model: ForceModel, condition: RunCondition) -> None:
         self.derivatives = model.root_derivatives(condition)
-        self.factor = model.rls_.parameter_covariance_factor()
+        self.output_factor, self.parameter_factor = model.rls_.parameter_covariance_factors()
         estimate = model.lag_estimate_
         # Only the estimate the coefficients were fitted with, and one that converged.
         self.lag_estimate = estimate if (
@@ -372,35 +372,39 @@ class _Sensitivity:
         """``var(zeta)`` and ``var(omega)`` of each root, each shape (n_roots,), from its
         derivatives (module docstring).
 
-        Both are real-linear in ``d lambda``: ``d zeta = a Re + b Im``
-        (:func:`damping_ratio_derivative`), ``d omega = sign(Im lambda) Im`` (``omega =
-        |Im lambda|``; 0 at a real root, whose frequency stays 0 to first order while it
-        stays real), so the real and imaginary parts of the derivatives are projected on the
-        covariance factor once for both.
+        ``d zeta = a Re + b Im`` of ``d lambda`` (:func:`damping_ratio_derivative`) and
+        ``d omega = sign(Im lambda) Im`` (``omega = |Im lambda|``; 0 at a real root, whose
+        frequency stays 0 to first order while it stays real), both projected on the
+        covariance factor ``kron(R, S)`` at once as ``R^T G S`` per root.
         """
+        n_roots = len(eigenvalues)
         x, y = eigenvalues.real, eigenvalues.imag
         cube = np.abs(eigenvalues) ** 3
         real_weight, imaginary_weight = (  # zeta(0) is taken as 0, and so is its derivative
-            np.divide(numerator, cube, out=np.zeros_like(cube), where=cube != 0)
+            np.divide(numerator, cube, out=np.zeros_like(cube), where=cube != 0)[:, None]
             for numerator in (-(y * y), x * y))
-        sign = np.sign(y)
-        by_coefficient = derivatives.coefficients.reshape(len(eigenvalues), -1)
-        real, imaginary = by_coefficient.real @ self.factor, by_coefficient.imag @ self.factor
-        damping = np.sum((real_weight[:, None] * real + imaginary_weight[:, None] * imaginary)
-                         ** 2, axis=1)
-        frequency = np.sum(imaginary**2, axis=1) * sign**2
+        sign = np.sign(y)[:, None]
+
+        def of(derivative: np.ndarray) -> np.ndarray:
+            """``d zeta`` rows then ``d omega`` rows of complex ``derivative`` (n_roots, ...)."""
+            real = derivative.real.reshape(n_roots, -1)
+            imaginary = derivative.imag.reshape(n_roots, -1)
+            return np.concatenate([real_weight * real + imaginary_weight * imaginary,
+                                   sign * imaginary])
+
+        by_coefficient = of(derivatives.coefficients)  # (2 n_roots, n_modes n_parameters)
+        n_outputs, n_parameters = derivatives.coefficients.shape[1:]
+        projected = np.matmul(self.output_factor.T, (
+            by_coefficient.reshape(-1, n_parameters) @ self.parameter_factor
+        ).reshape(2 * n_roots, n_outputs, n_parameters))
+        variance = np.sum(projected.reshape(2 * n_roots, -1) ** 2, axis=1)
         estimate = self.lag_estimate
         if estimate is not None:
             gradient = estimate.coefficient_gradient
-            along_lags = derivatives.log_lags + by_coefficient @ gradient.reshape(
+            along_lags = of(derivatives.log_lags) + by_coefficient @ gradient.reshape(
                 len(gradient), -1).T
-            covariance = estimate.log_lag_covariance
-            for variance, of_root in (
-                    (damping, real_weight[:, None] * along_lags.real
-                     + imaginary_weight[:, None] * along_lags.imag),
-                    (frequency, sign[:, None] * along_lags.imag)):
-                variance += np.sum((of_root @ covariance) * of_root, axis=1)
-        return damping, frequency
+            variance += np.sum((along_lags @ estimate.log_lag_covariance) * along_lags, axis=1)
+        return variance[:n_roots], variance[n_roots:]
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
                    flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None

@@ -175,11 +175,18 @@ class SharedRegressorFit:
         Its columns are one-standard-deviation directions of ``vec(Theta)`` (row-major),
         shape (n_outputs * n_parameters, n_outputs * n_parameters).
         """
+        return np.kron(*self.parameter_covariance_factors())
+
+    def parameter_covariance_factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two factors ``R, S`` of :meth:`parameter_covariance_factor` ``= kron(R, S)``:
+        ``R R^T = Sigma_e``, shape (n_outputs, n_outputs), and ``S``, shape (n_parameters,
+        n_parameters). ``g^T L`` is ``R^T G S`` for ``g = vec(G)``: two small products
+        instead of one with the Kronecker product.
+        """
         residual = self.residual_variance_
         # eigh instead of cholesky: a noise-free fit may have a singular residual covariance.
         values, vectors = np.linalg.eigh(residual)
-        root = vectors * np.sqrt(np.clip(values, 0.0, None))
-        return np.kron(root, self.sqrt_covariance_)
+        return vectors * np.sqrt(np.clip(values, 0.0, None)), self.sqrt_covariance_
 
 
 class RecursiveLeastSquares(SharedRegressorFit):
