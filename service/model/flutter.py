@@ -50,7 +50,8 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from flutterscope.model.statespace import (
@@ -183,9 +184,9 @@ class FlutterDiagram:
         return self.eigenvalue.shape[1]
 
 
-@dataclass(frozen=True)
-class _BranchState:
-    """The tracked branches at one condition of the sweep (internal)."""
+class _BranchState(NamedTuple):
+    """The tracked branches at one condition of the sweep (internal; a named tuple: a
+    sweep makes one per step, and a frozen dataclass costs three times as much to make)."""
 
     velocity: float
     density: float
@@ -661,9 +662,9 @@ class _Tracker:
             eigenvalues[:-1], shapes[:-1], eigenvalues[1:], shapes[1:],
             scale=branch_scales(eigenvalues[:-1])),
             padding[1:]), axis=-1)  # (n_steps - 1, width): next step's column of each
-        guess = [first]
-        for step in continued:
-            guess.append(step[guess[-1]])
+        guess = [first.tolist()]
+        for step in continued.tolist():  # plain lists: a few branches, tens of steps
+            guess.append([step[column] for column in guess[-1]])
         columns = np.array(guess)  # (n_steps, n_modes)
         branch = np.take_along_axis(eigenvalues, columns, axis=1)
         branch_shapes = np.take_along_axis(shapes, columns[:, None, :], axis=2)
@@ -690,7 +691,7 @@ class _Tracker:
         columns, ambiguous = _assign(cost, self.checked)
         if ambiguous and halvings < MAX_STEP_HALVINGS:
             # Halve the step: the slope predicted over a half step is half the last one.
-            half_slope = replace(state, slope=0.5 * state.slope)
+            half_slope = state._replace(slope=0.5 * state.slope)
             middle = self.advance(half_slope, 0.5 * (state.velocity + velocity),
                                   0.5 * (state.density + density), halvings + 1)
             return self.advance(middle, velocity, density, halvings + 1,
@@ -919,7 +920,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
             nearest = max(pressure for pressure in tracked if pressure < dynamic_pressure)
             origin = tracked[nearest]
             fraction = (dynamic_pressure - nearest) / (high_pressure - low_pressure)
-            origin = replace(origin, slope=fraction * interval_change)
+            origin = origin._replace(slope=fraction * interval_change)
             tracked[dynamic_pressure] = tracker.advance(
                 origin, *(condition(dynamic_pressure) if at is None else at),
                 solution=solution)
