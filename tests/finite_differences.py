@@ -86,7 +86,8 @@ class FiniteDifferences:
         return np.array(rows).reshape(len(self.steps), len(eigenvalues))
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
-                   flutter=None) -> tuple[np.ndarray, np.ndarray, None]:
+                   flutter=None, shapes=None) -> tuple[np.ndarray, np.ndarray, None]:
+        # shapes (which spare the exact derivatives' SVDs) are of no use to the differences
         assert np.all(velocity == self.velocity), "the differences are along a density sweep"
         damping, frequency = (
             np.array([np.sqrt(np.sum(self.gradient(roots, rho, quantity) ** 2, axis=0))

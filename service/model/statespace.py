@@ -364,20 +364,19 @@ def aeroelastic_system_unchecked(
     velocity = np.asarray(velocity, dtype=float)[..., None, None]
     dynamic_pressure = np.asarray(dynamic_pressure, dtype=float)[..., None, None]
     time_scale = reference_length / velocity  # b/V [s]: p = s b/V
-    effective_mass, effective_damping, effective_stiffness = (
-        np.broadcast_to(matrix, velocity.shape[:-2] + (n_modes, n_modes))
-        for matrix in effective_structure(mass, damping, stiffness, aerodynamics,
-                                          reference_length, velocity, dynamic_pressure)
-    )
-    output = np.broadcast_to(dynamic_pressure * aerodynamics.output_matrix,
-                             velocity.shape[:-2] + (n_modes, n_states))
-    inverse_mass_times = np.linalg.solve(
-        effective_mass,
-        np.concatenate([-effective_stiffness, -effective_damping, output], axis=-1),
-    )
-    system = np.zeros(velocity.shape[:-2] + (2 * n_modes + n_states, 2 * n_modes + n_states))
+    stacked, size = velocity.shape[:-2], 2 * n_modes + n_states
+    effective_mass, effective_damping, effective_stiffness = effective_structure(
+        mass, damping, stiffness, aerodynamics, reference_length, velocity, dynamic_pressure)
+    # Me^-1 [-Ke, -De, qd C], the right-hand side written in place (a sweep's are small:
+    # the calls, not the arithmetic, are the cost)
+    loads = np.empty(stacked + (n_modes, size))
+    np.negative(effective_stiffness, out=loads[..., :n_modes])
+    np.negative(effective_damping, out=loads[..., n_modes : 2 * n_modes])
+    np.multiply(dynamic_pressure, aerodynamics.output_matrix, out=loads[..., 2 * n_modes :])
+    system = np.zeros(stacked + (size, size))
     system[..., :n_modes, n_modes : 2 * n_modes] = np.eye(n_modes)
-    system[..., n_modes : 2 * n_modes, :] = inverse_mass_times
+    system[..., n_modes : 2 * n_modes, :] = np.linalg.solve(
+        np.broadcast_to(effective_mass, stacked + (n_modes, n_modes)), loads)
     system[..., 2 * n_modes :, :n_modes] = aerodynamics.input_matrix / time_scale
     system[..., 2 * n_modes :, 2 * n_modes :] = aerodynamics.state_matrix / time_scale
     return system
