@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from flutterscope.ident.models import MimoModel, RationalModel
 from flutterscope.ident.prediction import predict
-from flutterscope.ident.sensitivity import null_vectors
+from flutterscope.ident.sensitivity import left_null_vectors, null_vectors
 from flutterscope.model.statespace import damping_ratio_derivative
 
 from tests.finite_differences import finite_differences
@@ -114,15 +114,39 @@ def test_lag_root_derivatives_match_central_differences_in_ln_beta(run, noisy_sa
             assert abs(found[j] - expected) < 1e-5 * max(abs(expected), 1e-3 * abs(root))
 
 
-def test_null_vectors_of_singular_matrices_annihilate_them_from_both_sides():
-    rng = np.random.default_rng(0)
-    tall = rng.standard_normal((5, 4, 3)) + 1j * rng.standard_normal((5, 4, 3))
-    matrices = tall @ rng.standard_normal((5, 3, 4))  # complex, rank 3, a stack of five
+def _singular(size: int, count: int = 5) -> np.ndarray:
+    """A stack of ``count`` complex ``size x size`` matrices of rank ``size - 1``."""
+    rng = np.random.default_rng(size)
+    tall = (rng.standard_normal((count, size, size - 1))
+            + 1j * rng.standard_normal((count, size, size - 1)))
+    return tall @ rng.standard_normal((count, size - 1, size))
+
+
+@pytest.mark.parametrize("size", [2, 4])  # 2 x 2 in closed form, larger by the SVD
+def test_null_vectors_of_singular_matrices_annihilate_them_from_both_sides(size):
+    matrices = _singular(size)
     lefts, rights = null_vectors(matrices)
     for matrix, left, right in zip(matrices, lefts, rights, strict=True):
         assert np.linalg.norm(matrix @ right) < 1e-12 * np.linalg.norm(matrix)
         assert np.linalg.norm(left.conj() @ matrix) < 1e-12 * np.linalg.norm(matrix)
         assert abs(np.linalg.norm(left) - 1) < 1e-12 and abs(np.linalg.norm(right) - 1) < 1e-12
+
+
+def test_left_null_vectors_from_the_right_ones_are_the_svds_scaled_by_the_slope():
+    matrices = _singular(4)
+    rng = np.random.default_rng(1)
+    slopes = rng.standard_normal((5, 4, 4)) + 1j * rng.standard_normal((5, 4, 4))
+    lefts, rights = null_vectors(matrices)
+    found = left_null_vectors(matrices, rights * np.exp(0.3j), slopes)  # any phase of x
+    for matrix, slope, left, right, vector in zip(matrices, slopes, lefts, rights, found,
+                                                  strict=True):
+        assert np.linalg.norm(vector.conj() @ matrix) < 1e-12 * np.linalg.norm(matrix) * \
+            np.linalg.norm(vector)
+        # the SVD's unit left vector, scaled so that xl^H T' x = 1
+        expected = left / (left.conj() @ slope @ (right * np.exp(0.3j))).conj()
+        np.testing.assert_allclose(vector, expected, rtol=1e-12, atol=1e-12 * abs(expected).max())
+    singular = np.zeros((1, 4, 4), dtype=complex)  # T' x = 0 too: a defective root
+    assert left_null_vectors(singular, rights[:1], singular) is None
 
 
 @pytest.mark.parametrize("name", ["rational", "mimo*"])

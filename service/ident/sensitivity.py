@@ -74,8 +74,21 @@ def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     -------
     left, right : ndarray of complex, shape (..., n)
         Unit vectors with ``left^H matrix ~ 0`` and ``matrix right ~ 0``: the singular pair
-        of each matrix's smallest singular value.
+        of each matrix's smallest singular value; of a 2 x 2 matrix ``[[a, b], [c, d]]``
+        in closed form, from its larger row and column (``(b, -a)`` or ``(d, -c)`` on the
+        right, the conjugates of ``(c, -a)`` or ``(d, -b)`` on the left: the same vectors to
+        rounding, without the SVD's cost).
     """
+    if matrices.shape[-1] == 2:
+        a, b, c, d = (matrices[..., i, j] for i in (0, 1) for j in (0, 1))
+        first_row = np.abs(a) ** 2 + np.abs(b) ** 2 >= np.abs(c) ** 2 + np.abs(d) ** 2
+        first_column = np.abs(a) ** 2 + np.abs(c) ** 2 >= np.abs(b) ** 2 + np.abs(d) ** 2
+        right = np.where(first_row[..., None], np.stack([b, -a], axis=-1),
+                         np.stack([d, -c], axis=-1))
+        left = np.where(first_column[..., None], np.stack([c, -a], axis=-1),
+                        np.stack([d, -b], axis=-1)).conj()
+        return (left / np.linalg.norm(left, axis=-1, keepdims=True),
+                right / np.linalg.norm(right, axis=-1, keepdims=True))
     left, _, right_h = np.linalg.svd(matrices)
     return left[..., :, -1], right_h[..., -1, :].conj()
 
@@ -120,7 +133,7 @@ def _null_vectors(matrices: np.ndarray, slopes: np.ndarray, shapes: np.ndarray |
     """``left, right`` null vectors of ``matrices`` (shape (k, n, n)): from the known right
     ones (``shapes``, zero rows unknown) by :func:`left_null_vectors`, the rest by
     :func:`null_vectors`."""
-    if shapes is None:
+    if shapes is None or matrices.shape[-1] == 2:  # 2 x 2: both in closed form
         return null_vectors(matrices)
     right = np.array(shapes, dtype=complex)
     known = np.any(right != 0, axis=1)
