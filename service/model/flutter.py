@@ -668,8 +668,8 @@ class _Tracker:
         columns = np.array(guess)  # (n_steps, n_modes)
         branch = np.take_along_axis(eigenvalues, columns, axis=1)
         branch_shapes = np.take_along_axis(shapes, columns[:, None, :], axis=2)
-        change = np.diff(np.concatenate([state.eigenvalue[None], branch]), axis=0)
-        before = np.concatenate([state.eigenvalue[None], branch[:-1]])
+        path = np.concatenate([state.eigenvalue[None], branch])
+        change, before = path[1:] - path[:-1], path[:-1]
         slope = np.concatenate([state.slope[None], change[:-1]])
         cost = candidates.masked(match_cost(
             before + slope, np.concatenate([state.shapes[None], branch_shapes[:-1]]),
@@ -677,8 +677,9 @@ class _Tracker:
         assigned, solved, ambiguous = _fast_assignment(cost, self.checked)
         confirmed = solved & ~ambiguous & np.all(assigned == columns, axis=1)
         count = len(confirmed) if np.all(confirmed) else int(np.argmin(confirmed))
-        return [_BranchState(velocity[k], density[k], branch[k], branch_shapes[k], change[k])
-                for k in range(count)]
+        return [_BranchState(*fields) for fields in zip(
+            velocity[:count].tolist(), density[:count].tolist(), branch[:count],
+            branch_shapes[:count], change[:count], strict=True)]
 
     def advance(self, state: _BranchState, velocity: float, density: float,
                 halvings: int = 0, solution: tuple[np.ndarray, np.ndarray] | None = None
