@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from flutterscope.ident.data import SWEEPS, RunCondition, sweep_conditions
@@ -408,13 +409,14 @@ class _Sensitivity:
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
                    flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray, RootDerivatives | None]:
+                   ) -> tuple[np.ndarray, np.ndarray, _FlutterRoot | None]:
         """Standard deviations of each tracked damping ratio [-] and frequency [rad/s], each
         shape (n_points, n_modes), at the points' ``velocity`` and ``density``, shape
-        (n_points,): one set of root derivatives for both, and for the ``flutter`` point's
-        root (for :meth:`flutter_std`) when it is at one of the points' speeds (a density
-        sweep's), else None. ``shapes`` (n_points, n_modes, n_modes), the roots' tracked
-        displacement shapes, spare the derivatives' SVDs where the model can use them."""
+        (n_points,): one set of root derivatives and one projection for both, and for the
+        ``flutter`` point's root (for :meth:`flutter_std`) when it is at one of the points'
+        speeds (a density sweep's), else None. ``shapes`` (n_points, n_modes, n_modes), the
+        roots' tracked displacement shapes, spare the derivatives' SVDs where the model can
+        use them."""
         damping, frequency = np.zeros(eigenvalues.shape), np.zeros(eigenvalues.shape)
         at_flutter = None
         for speed in np.unique(velocity):  # one speed along a density sweep: one call
@@ -432,23 +434,26 @@ class _Sensitivity:
                 if known is not None:  # its shape is not known: its null vectors by SVD
                     known = np.vstack([known, np.zeros((1, known.shape[1]))])
             derivatives = self.derivatives(speed, at, roots, known)
+            found_damping, found_frequency = self._variances(roots, derivatives)
             if with_flutter:
-                at_flutter = _part(derivatives, slice(-1, None))
-                roots, derivatives = roots[:-1], _part(derivatives, slice(None, -1))
-            for variance, found in zip((damping, frequency),
-                                       self._variances(roots, derivatives), strict=True):
-                variance[points] = found.reshape(-1, eigenvalues.shape[1])
+                at_flutter = _FlutterRoot(derivatives.dynamic_pressure[-1:],
+                                          float(found_damping[-1]))
+                found_damping, found_frequency = found_damping[:-1], found_frequency[:-1]
+            damping[points] = found_damping.reshape(-1, eigenvalues.shape[1])
+            frequency[points] = found_frequency.reshape(-1, eigenvalues.shape[1])
         return np.sqrt(damping), np.sqrt(frequency), at_flutter
 
     def flutter_std(self, eigenproblem, flutter, sweep: str = "density",
-                    derivatives: RootDerivatives | None = None) -> float:
+                    at_flutter: _FlutterRoot | None = None) -> float:
         """Standard deviation of the flutter dynamic pressure (implicit-function theorem);
-        ``derivatives`` those of its root when known (:meth:`branch_std`)."""
+        ``at_flutter`` its root's when known (:meth:`branch_std`)."""
         root = np.array([_flutter_root(eigenproblem, flutter)])
-        if derivatives is None:
+        if at_flutter is None:
             derivatives = self.derivatives(flutter.velocity, flutter.density, root)
+            at_flutter = _FlutterRoot(derivatives.dynamic_pressure,
+                                      float(self._variances(root, derivatives)[0][0]))
         if sweep == "density":
-            slope = float(damping_ratio_derivative(root, derivatives.dynamic_pressure)[0])
+            slope = float(damping_ratio_derivative(root, at_flutter.pressure_derivative)[0])
         else:
             slope = _velocity_sweep_slope(eigenproblem, flutter, root[0])
         if slope >= 0:
@@ -457,13 +462,14 @@ class _Sensitivity:
                 "no finite interval", slope,
             )
             return float("inf")
-        return float(np.sqrt(self._variances(root, derivatives)[0][0]) / -slope)
+        return float(np.sqrt(at_flutter.damping_variance) / -slope)
 
 
-def _part(derivatives: RootDerivatives, roots: slice) -> RootDerivatives:
-    """The derivatives of some of the roots."""
-    return RootDerivatives(derivatives.coefficients[roots], derivatives.log_lags[roots],
-                           derivatives.dynamic_pressure[roots])
+class _FlutterRoot(NamedTuple):
+    """What :meth:`_Sensitivity.flutter_std` needs of the flutter point's root."""
+
+    pressure_derivative: np.ndarray  # (1,) complex: d lambda / d q2 [1/(s Pa)]
+    damping_variance: float  # var(zeta) [-]
 
 
 def _flutter_root(eigenproblem, flutter) -> complex:
