@@ -125,7 +125,7 @@ def left_null_vectors(matrices: np.ndarray, right: np.ndarray, slopes: np.ndarra
         solution = np.linalg.solve(bordered, unit)[:, :n, 0]
     except np.linalg.LinAlgError:
         return None
-    return solution if np.all(np.isfinite(solution)) else None
+    return solution if np.isfinite(solution).all() else None
 
 
 def _null_vectors(matrices: np.ndarray, slopes: np.ndarray, shapes: np.ndarray | None
@@ -136,14 +136,14 @@ def _null_vectors(matrices: np.ndarray, slopes: np.ndarray, shapes: np.ndarray |
     if shapes is None or matrices.shape[-1] == 2:  # 2 x 2: both in closed form
         return null_vectors(matrices)
     right = np.array(shapes, dtype=complex)
-    known = np.any(right != 0, axis=1)
+    known = (right != 0).any(axis=1)
     left = np.zeros_like(right)
-    if np.any(known):
+    if known.any():
         found = left_null_vectors(matrices[known], right[known], slopes[known])
         if found is None:
             return null_vectors(matrices)
         left[known] = found
-    if not np.all(known):
+    if not known.all():
         left[~known], right[~known] = null_vectors(matrices[~known])
     return left, right
 
@@ -208,8 +208,9 @@ def rational_root_derivatives(
     """
     lags = np.asarray(lags, dtype=float).reshape(-1)
     eigenvalues = np.asarray(eigenvalues, dtype=complex).reshape(-1)
-    dynamic_pressure = np.broadcast_to(0.5 * np.asarray(density) * velocity**2,
-                                       eigenvalues.shape)
+    dynamic_pressure = 0.5 * np.asarray(density) * velocity**2
+    if dynamic_pressure.shape != eigenvalues.shape:  # one density for all
+        dynamic_pressure = np.broadcast_to(dynamic_pressure, eigenvalues.shape)
     time_scale = condition.reference_length / velocity
     n_roots, n_modes = len(eigenvalues), condition.mass.shape[0]
     p = eigenvalues * time_scale

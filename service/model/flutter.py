@@ -309,9 +309,9 @@ class StateSpaceEigenproblem:
         """
         velocity = np.asarray(velocity, dtype=float).reshape(-1)
         density = np.asarray(density, dtype=float).reshape(-1)
-        if not (velocity.shape == density.shape and np.all(np.isfinite(velocity))
-                and np.all(np.isfinite(density)) and np.all(velocity > 0)
-                and np.all(density >= 0)):
+        if not (velocity.shape == density.shape and np.isfinite(velocity).all()
+                and np.isfinite(density).all() and (velocity > 0).all()
+                and (density >= 0).all()):
             raise ValueError(
                 "velocity, density: expected 1-D arrays of one length, finite, velocity > 0 "
                 f"and density >= 0; found velocity {velocity}, density {density}"
@@ -479,14 +479,14 @@ def _validate_sweep(velocity, density, start_eigenvalues, relative_tolerance, ig
         )
     for name, values in (("velocity", velocity), ("density", density), ("start_eigenvalues",
                                                                         start)):
-        if not np.all(np.isfinite(values)):
+        if not np.isfinite(values).all():
             raise ValueError(f"{name}: expected finite values; found {values}")
-    if np.any(velocity <= 0) or np.any(density < 0):
+    if (velocity <= 0).any() or (density < 0).any():
         raise ValueError(
             "velocity, density: expected velocity > 0 and density >= 0; found velocity "
             f"{velocity.min()} .. {velocity.max()}, density {density.min()} .. {density.max()}"
         )
-    if np.any(np.diff(0.5 * density * velocity**2) <= 0):
+    if (np.diff(0.5 * density * velocity**2) <= 0).any():
         raise ValueError("the sweep's dynamic pressure rho V^2 / 2 must increase strictly")
     if len(start) == 0:
         raise ValueError("start_eigenvalues: expected at least one root; found none")
@@ -528,8 +528,7 @@ class _Candidates:
     def masked(cost: np.ndarray, padding: np.ndarray) -> np.ndarray:
         """``cost`` of shape (n_points, n_branches, width) with the padding's columns
         (``padding`` shape (n_points, width)) at infinity: never a best or a runner-up."""
-        cost[np.broadcast_to(padding[:, None, :], cost.shape)] = np.inf
-        return cost
+        return np.where(padding[:, None, :], np.inf, cost)
 
 
 class _Tracker:
@@ -567,7 +566,7 @@ class _Tracker:
         eigenvalues, shapes = batch(velocity, density)
         candidate = eigenvalues.imag >= 0
         counts = np.count_nonzero(candidate, axis=1)
-        if np.any(counts < self.n_modes):
+        if (counts < self.n_modes).any():
             first = int(np.argmax(counts < self.n_modes))
             self._candidates(eigenvalues[first], shapes[first], velocity[first],
                              density[first])  # raises, naming the condition
@@ -577,7 +576,8 @@ class _Tracker:
         eigenvalues = np.take_along_axis(eigenvalues, order, axis=1)
         shapes = unit_columns(np.take_along_axis(shapes, order[:, None, :], axis=2))
         eigenvalues[padding] = 0.0
-        shapes[np.broadcast_to(padding[:, None, :], shapes.shape)] = 0.0
+        if padding.any():
+            shapes[np.broadcast_to(padding[:, None, :], shapes.shape)] = 0.0
         return _Candidates(eigenvalues, shapes, counts)
 
     def _candidates(self, eigenvalues: np.ndarray, unit_shapes: np.ndarray, velocity: float,
@@ -675,8 +675,8 @@ class _Tracker:
             before + slope, np.concatenate([state.shapes[None], branch_shapes[:-1]]),
             eigenvalues, shapes, scale=branch_scales(before)), padding)
         assigned, solved, ambiguous = _fast_assignment(cost, self.checked)
-        confirmed = solved & ~ambiguous & np.all(assigned == columns, axis=1)
-        count = len(confirmed) if np.all(confirmed) else int(np.argmin(confirmed))
+        confirmed = solved & ~ambiguous & (assigned == columns).all(axis=1)
+        count = len(confirmed) if confirmed.all() else int(np.argmin(confirmed))
         return [_BranchState(*fields) for fields in zip(
             velocity[:count].tolist(), density[:count].tolist(), branch[:count],
             branch_shapes[:count], change[:count], strict=True)]
@@ -814,11 +814,11 @@ def _fast_assignment(cost: np.ndarray, checked: np.ndarray
         return columns, np.zeros(len(cost), dtype=bool), np.zeros(len(cost), dtype=bool)
     smallest = np.partition(cost, 1, axis=2)
     ordered = np.sort(columns, axis=1)
-    solved = (np.all(smallest[:, :, 0] < smallest[:, :, 1], axis=1)
-              & np.all(ordered[:, 1:] != ordered[:, :-1], axis=1))
+    solved = ((smallest[:, :, 0] < smallest[:, :, 1]).all(axis=1)
+              & (ordered[:, 1:] != ordered[:, :-1]).all(axis=1))
     assigned, runner_up = smallest[:, checked, 0], smallest[:, checked, 1]
     clear = (assigned <= 0.5 * runner_up) | (runner_up - assigned >= 0.5)
-    return columns, solved, ~np.all(clear, axis=1)
+    return columns, solved, ~clear.all(axis=1)
 
 
 def _is_ambiguous(cost: np.ndarray, columns: np.ndarray) -> bool:

@@ -377,8 +377,7 @@ def aeroelastic_system_unchecked(
     np.multiply(dynamic_pressure, aerodynamics.output_matrix, out=loads[..., 2 * n_modes :])
     system = np.zeros(stacked + (size, size))
     system[..., :n_modes, n_modes : 2 * n_modes] = np.eye(n_modes)
-    system[..., n_modes : 2 * n_modes, :] = np.linalg.solve(
-        np.broadcast_to(effective_mass, stacked + (n_modes, n_modes)), loads)
+    system[..., n_modes : 2 * n_modes, :] = np.linalg.solve(effective_mass, loads)
     system[..., 2 * n_modes :, :n_modes] = aerodynamics.input_matrix / time_scale
     system[..., 2 * n_modes :, 2 * n_modes :] = aerodynamics.state_matrix / time_scale
     return system
