@@ -395,9 +395,11 @@ class _Sensitivity:
 
         by_coefficient = of(derivatives.coefficients)  # (2 n_roots, n_modes n_parameters)
         n_outputs, n_parameters = derivatives.coefficients.shape[1:]
-        projected = np.matmul(self.output_factor.T, (
-            by_coefficient.reshape(-1, n_parameters) @ self.parameter_factor
-        ).reshape(2 * n_roots, n_outputs, n_parameters))
+        # G S for every root in one product, then R^T G S as (G S)^T R in another (its
+        # transpose: the same squared norm), not one small product per root
+        projected = (by_coefficient.reshape(-1, n_parameters) @ self.parameter_factor
+                     ).reshape(2 * n_roots, n_outputs, n_parameters).transpose(0, 2, 1).reshape(
+            -1, n_outputs) @ self.output_factor
         variance = np.sum(projected.reshape(2 * n_roots, -1) ** 2, axis=1)
         estimate = self.lag_estimate
         if estimate is not None:

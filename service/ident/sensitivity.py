@@ -118,7 +118,7 @@ def left_null_vectors(matrices: np.ndarray, right: np.ndarray, slopes: np.ndarra
     bordered = np.zeros((k, n + 1, n + 1), dtype=complex)
     bordered[:, :n, :n] = np.swapaxes(matrices, 1, 2).conj()
     bordered[:, :n, n] = right
-    bordered[:, n, :n] = np.einsum("kij,kj->ki", slopes, right).conj()
+    bordered[:, n, :n] = np.sum(slopes * right[:, None, :], axis=2).conj()
     unit = np.zeros((k, n + 1, 1), dtype=complex)
     unit[:, n] = 1.0
     try:
@@ -231,16 +231,16 @@ def rational_root_derivatives(
     slope = (2.0 * lam * condition.mass + condition.damping
              - load * time_scale * (gain_slopes @ flat).reshape(n_roots, n_modes, n_modes))
     left, right = _null_vectors(characteristic, slope, shapes)
-    denominator = _quadratic(left, slope, right)
+    outer = left.conj()[:, :, None] * right[:, None, :]  # xl^H M x = sum(outer * M)
+    denominator = np.sum(outer * slope, axis=(1, 2))
     scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T
-    outer = left.conj()[:, :, None] * right[:, None, :]
     roger = scale[:, None, None, None] * gains[:, :, None, None] * outer[:, None]
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
     lag_terms = outer.reshape(n_roots, -1) @ flat[3:].T
     log_lags = -scale[:, None] * lags * p[:, None] / lag_denominator**2 * lag_terms
     # dT / d q2 = -Q(p)
-    return roger, log_lags, _ratio(_quadratic(left, aerodynamics, right), denominator)
+    return roger, log_lags, _ratio(np.sum(outer * aerodynamics, axis=(1, 2)), denominator)
 
 
 def fir_root_derivatives(
