@@ -12,10 +12,12 @@ Uncertainty (linearized sensitivity). The fit's parameter covariance is
 ``vec(Theta)``), factored as ``C = L L^T`` with ``L = chol(Sigma_e) (x) S``. The gradient
 ``g`` of a tracked root's damping ratio with respect to ``vec(Theta)`` is exact
 (:mod:`flutterscope.ident.sensitivity`: the implicit-function theorem on the closed loop's
-characteristic matrix, one small SVD per root instead of two perturbed eigenproblems per
-parameter), and ``var(zeta) = |L^T g|^2``; the frequency ``omega = |Im lambda|`` of the
-same root takes the same derivatives (``d omega = sign(Im lambda) Im d lambda``), so each
-branch's frequency interval comes with its damping interval at no extra eigenproblem.
+characteristic matrix, one small solve per root, its right null vector the tracked shape,
+instead of two perturbed eigenproblems per parameter), and ``var(zeta) = |L^T g|^2``,
+computed as ``|R^T G S|^2`` for ``L = R (x) S`` and ``g = vec(G)``; the frequency
+``omega = |Im lambda|`` of the same root takes the same derivatives
+(``d omega = sign(Im lambda) Im d lambda``), so each branch's frequency interval comes with
+its damping interval at no extra eigenproblem.
 At the flutter point ``zeta(q_F, Theta) = 0``, so
 ``d q_F = -(d zeta / d Theta) / (d zeta / d q)`` and ``var(q_F) = var(zeta) / zeta_q^2``.
 The interval is ``estimate +- t sigma`` with ``t`` the Student quantile of the confidence
@@ -226,7 +228,7 @@ def predict(
         Compute the intervals.
     damping_intervals : bool
         With ``uncertainty``, also the damping-ratio and frequency bands at every grid point
-        (one small SVD per root and point, shared by both); without, only the flutter
+        (one small solve per root and point, shared by both); without, only the flutter
         interval, which is all the stop decision needs.
     warn_once : WarnOnce, optional
         Logs the mode tracking's warnings: a run's tracker passes its own, so that its

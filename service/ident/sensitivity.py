@@ -14,7 +14,9 @@ Differentiating it at a simple root and multiplying by the left null vector ``xl
 so the derivative along *every* coefficient at once costs one small SVD of ``T`` (its
 smallest singular pair is ``xl, x``), not a perturbed eigenproblem per coefficient; the
 functions here take many roots at once (every branch at every grid point of a diagram),
-their SVDs stacked.
+their SVDs stacked. Less still where ``x`` is known (the displacement part of the root's
+eigenvector, which a tracked sweep has: one bordered solve for ``xl``,
+:func:`left_null_vectors`) or ``T`` is 2 x 2 (both in closed form, :func:`null_vectors`).
 Written per model:
 
 - rational (Roger form, :class:`~flutterscope.ident.models.RationalModel`), on the
