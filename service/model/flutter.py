@@ -842,7 +842,7 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
     for mode in range(damping_ratio.shape[1]):
         if mode in ignored:
             continue
-        zeta = damping_ratio[:, mode]
+        zeta = damping_ratio[:, mode].tolist()  # plain floats: a loop of scalar tests
         if (states[0].density == 0.0 and abs(zeta[0]) < DAMPING_RATIO_NOISE
                 and zeta[1] < -DAMPING_RATIO_NOISE):
             # An undamped branch that loses damping at once flutters at no air at all,
