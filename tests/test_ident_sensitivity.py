@@ -2,9 +2,15 @@
 
 import numpy as np
 import pytest
+from flutterscope.ident.closedloop import rational_eigenproblem
+from flutterscope.ident.data import RunCondition
 from flutterscope.ident.models import MimoModel, RationalModel
 from flutterscope.ident.prediction import predict
-from flutterscope.ident.sensitivity import left_null_vectors, null_vectors
+from flutterscope.ident.sensitivity import (
+    left_null_vectors,
+    null_vectors,
+    rational_root_derivatives,
+)
 from flutterscope.model.statespace import damping_ratio_derivative
 
 from tests.finite_differences import finite_differences
@@ -204,3 +210,32 @@ def test_a_rigid_body_root_at_zero_dynamic_pressure_has_no_model_derivative():
         prediction = predict(model, condition, np.linspace(0.0, 3.0, 4))
         assert np.all(np.isfinite(prediction.damping_ratio_low))
         assert np.all(np.isfinite(prediction.damping_ratio_high))
+
+
+def test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds():
+    # Three modes: the left null vectors by the bordered solve on the eigenvectors' q parts
+    # (a zero row: not known, by the SVD) against the SVDs of every root.
+    rng = np.random.default_rng(5)
+    stiffness = np.diag([1.0, 4.0, 9.0]) + 0.1 * np.ones((3, 3))
+    condition = RunCondition(dynamic_pressure=0.5 * 1.2 * 30.0**2, velocity=30.0, density=1.2,
+                             reference_length=0.5, mass=np.eye(3) + 0.05 * np.ones((3, 3)),
+                             damping=0.01 * np.eye(3), stiffness=stiffness, dt=0.01)
+    lags = np.array([0.2, 0.7])
+    roger = 0.01 * rng.standard_normal((5, 3, 3))
+    eigenproblem = rational_eigenproblem(roger, lags, condition)
+    roots, shapes, density = [], [], []
+    for rho in (0.0, 0.6, 1.2, 2.4):
+        values, vectors = eigenproblem(condition.velocity, rho)
+        upper = values.imag > 0
+        roots += list(values[upper])
+        shapes += list(vectors[:, upper].T)
+        density += [rho] * int(np.count_nonzero(upper))
+    roots, shapes, density = np.array(roots), np.array(shapes), np.array(density)
+    shapes[-1] = 0.0  # this one by the SVD, in the same call
+    exact = rational_root_derivatives(roger, lags, condition, condition.velocity, density,
+                                      roots)
+    found = rational_root_derivatives(roger, lags, condition, condition.velocity, density,
+                                      roots, shapes)
+    for by_svd, by_shape in zip(exact, found, strict=True):
+        np.testing.assert_allclose(by_shape, by_svd, rtol=1e-10,
+                                   atol=1e-10 * np.abs(by_svd).max())
