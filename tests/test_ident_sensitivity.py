@@ -138,6 +138,13 @@ def test_null_vectors_of_singular_matrices_annihilate_them_from_both_sides(size)
         assert abs(np.linalg.norm(left) - 1) < 1e-12 and abs(np.linalg.norm(right) - 1) < 1e-12
 
 
+def test_null_vectors_of_the_zero_matrix_are_the_svds():
+    # T = 0 at a double root of two equal undamped modes at q2 = 0: any vector, no NaN
+    zero = np.zeros((1, 2, 2), dtype=complex)
+    for found, expected in zip(null_vectors(zero), (np.array([[0.0, 1.0]]),) * 2, strict=True):
+        np.testing.assert_array_equal(found, expected)
+
+
 def test_left_null_vectors_from_the_right_ones_are_the_svds_scaled_by_the_slope():
     matrices = _singular(4)
     rng = np.random.default_rng(1)

@@ -89,10 +89,18 @@ def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                          np.stack([d, -c], axis=-1))
         left = np.where(first_column[..., None], np.stack([c, -a], axis=-1),
                         np.stack([d, -b], axis=-1)).conj()
-        return (left / np.linalg.norm(left, axis=-1, keepdims=True),
-                right / np.linalg.norm(right, axis=-1, keepdims=True))
+        return _unit(left), _unit(right)
     left, _, right_h = np.linalg.svd(matrices)
     return left[..., :, -1], right_h[..., -1, :].conj()
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    """``vectors`` (shape (..., 2)) scaled to unit length; a zero one (of the zero matrix,
+    which every vector annihilates) is ``(0, 1)``, as the SVD gives it."""
+    norms = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    unit = np.zeros_like(vectors)
+    unit[..., 1] = 1.0
+    return np.divide(vectors, norms, out=unit, where=norms > 0)
 
 
 def left_null_vectors(matrices: np.ndarray, right: np.ndarray, slopes: np.ndarray
