@@ -403,20 +403,21 @@ class BlockRecursiveLeastSquares(SharedRegressorFit):
             raise np.linalg.LinAlgError(f"dgeqrf: expected info 0; found {info}")
 
     def _factor(self) -> np.ndarray:
-        """``R`` with the held rows taken in, shape (width, width), upper triangular; the
-        stored factor unchanged."""
-        if "factor" not in self._read:
-            width = self.n_parameters + self.n_outputs
+        """``R`` with the held rows taken in, shape (width, width), upper triangular
+        (read-only); the stored factor unchanged."""
+        width = self.n_parameters + self.n_outputs
+
+        def absorb_held() -> np.ndarray:
             if self._held == 0:
-                factor = self._stack[:width].copy()
-            else:
-                stack = np.array(self._stack[: width + self._held], order="F")
-                self._absorb(stack)
-                factor = np.triu(stack[:width])
-            self._read["factor"] = factor
-        return self._read["factor"]
+                return self._stack[:width].copy()
+            stack = np.array(self._stack[: width + self._held], order="F")
+            self._absorb(stack)
+            return np.triu(stack[:width])
+
+        return self._read_only("factor", absorb_held)
 
     def _read_only(self, name: str, compute) -> np.ndarray:
+        """``compute()`` once per update, kept read-only in ``_read`` until the next."""
         if name not in self._read:
             value = compute()
             value.flags.writeable = False

@@ -62,6 +62,12 @@ KINEMATIC_CHECK_SAMPLES = 200
 DIVERGENCE_GROWTH = 1e6
 DIVERGENCE_REFERENCE_SAMPLES = 200
 
+#: Most samples a tracker holds unidentified while nothing is due
+#: (:meth:`RunTracker.add_samples`): a block of the recursive fit
+#: (:data:`~flutterscope.ident.rls.BLOCK_ROWS`), where a pass through the estimator costs
+#: about as much per sample as in blocks of thousands.
+PENDING_SAMPLES = 128
+
 #: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0),
 #: unless ``predict_every`` is fewer. Not recorded in TrackerSettings: changing it changes
 #: what ``analyze`` gives on every recording made with a growing schedule.
@@ -420,13 +426,21 @@ class RunTracker:
         self.n_missing_ = 0
         self.diverged_at_step_: int | None = None
         self._early_amplitudes: list[float] = []
+        # DIVERGENCE_GROWTH times their largest, once they are all in
+        self._divergence_limit: float | None = None
         self.last_step_: int | None = None
         self.latest_prediction_: PredictionRecord | None = None
         self.converged_estimator_ = None
         self._estimator = None
+        # Samples checked and counted but not identified yet (add_samples): tuples of
+        # (step, time, q, qdot, force, qddot, excitation), consecutive, one layout.
+        self._pending: list[tuple] = []
+        self._pending_count = 0
+        self._pending_layout: tuple[bool, bool] | None = None
+        self._fed_step: int | None = None  # the last step identified (or settled on)
         self._since_start = 0
         self._next_prediction = 0
-        self.kinematic_misfit_: np.ndarray | None = None
+        self._kinematic_misfit: np.ndarray | None = None
         self._kinematics: KinematicCheck | None = None
         self._warmup_left = 0
         self._last_time = 0.0
@@ -436,8 +450,16 @@ class RunTracker:
 
     @property
     def estimator_(self):
-        """The current estimator (restarted after every gap); None before the first sample."""
+        """The current estimator (restarted after every gap), every sample taken identified;
+        None before the first sample."""
+        self._flush()
         return self._estimator
+
+    @property
+    def kinematic_misfit_(self) -> np.ndarray | None:
+        """See the class docstring (every sample taken identified)."""
+        self._flush()
+        return self._kinematic_misfit
 
     def add_samples(
         self,
@@ -450,6 +472,13 @@ class RunTracker:
         excitation: np.ndarray | None = None,
     ) -> list[EstimateRecord | PredictionRecord]:
         """Take a block of samples in step order; return what to publish, in order.
+
+        Samples after which nothing can be published (no estimate or prediction due, no
+        gap, fewer than :data:`PENDING_SAMPLES` held) are checked and counted at once but
+        identified with the next samples that reach an estimate, a prediction or that
+        count (or when ``estimator_``, ``kinematic_misfit_`` or :meth:`finish` is read):
+        a call on a few samples then costs their checks, not a pass through the
+        estimator. The records and numbers are those of identifying every block at once.
 
         Parameters
         ----------
@@ -466,73 +495,43 @@ class RunTracker:
             free decay (``Samples.forced``).
         """
         step = np.asarray(step, dtype=np.int64).reshape(-1)
-        if step.size == 0:
+        n_samples = step.size
+        if n_samples == 0:
             return []
         previous = self.last_step_
-        if np.any(np.diff(step) <= 0) or (previous is not None and step[0] <= previous):
+        if (n_samples > 1 and not (step[1:] > step[:-1]).all()) or (
+                previous is not None and step[0] <= previous):
             raise ValueError(
                 f"RunTracker.add_samples: expected steps increasing strictly; found "
                 f"{step[:3]}... after step {self.last_step_}"
             )
         time = np.asarray(time, dtype=float).reshape(-1)
-        outputs: list[EstimateRecord | PredictionRecord] = []
         if self.diverged_at_step_ is not None:
-            return outputs
-        end_of_identification = self._divergence_index(np.asarray(q))
-        if end_of_identification < step.size:
-            self.diverged_at_step_ = int(step[end_of_identification])
+            return []
+        signals = self._checked_signals(n_samples, q, qdot, force, qddot, excitation)
+        end = self._divergence_index(signals[0])
+        if end < n_samples:
+            self.diverged_at_step_ = int(step[end])
             logger.warning("run %r: %s", self.run.run_id, self.divergence_reason_)
-        start = 0
-        while start < end_of_identification:
-            if self._estimator is None or (
-                self.last_step_ is not None and step[start] != self.last_step_ + 1
-            ):
-                self._restart(step[start], qddot is not None)
-            # The block runs up to the next gap, prediction step or estimate step.
-            contiguous = np.flatnonzero(np.diff(step[start:end_of_identification]) != 1)
-            end = end_of_identification if contiguous.size == 0 else start + contiguous[0] + 1
-            to_boundary = min(
-                self.settings.estimate_every - self._since_start % self.settings.estimate_every,
-                self._next_prediction - self._since_start,
-            )
-            if self._warmup_left:
-                end = min(end, start + self._warmup_left)
-            else:
-                end = min(end, start + to_boundary)
-            block = slice(start, end)
-            self.n_samples_ += end - start
-            self.last_step_ = int(step[end - 1])
-            self._last_time = float(time[end - 1])
-            samples = Samples(
-                dt=self.run.condition.dt,
-                q=q[block],
-                qdot=qdot[block],
-                force=force[block],
-                qddot=None if qddot is None else qddot[block],
-                forced=self.run.forced_motion or (
-                    excitation is not None and bool(np.any(excitation[block] != 0))),
-            )
-            self._check_kinematics(samples)
-            self._response.update(samples.q, samples.qdot, samples.force)
-            if self._warmup_left:
-                # The lag filters settle on the signal; their start-up error stays out of the fit.
-                self._estimator.settle(samples)
-                self._warmup_left -= end - start
-                start = end
-                continue
-            self._estimator.update(samples)
-            self._since_start += end - start
-            # no estimate before the fit has more rows than parameters (its residual's RMS is
-            # undefined until then; a decimating prefilter gives few rows)
-            fit = self._estimator.rls_
-            if (self._since_start % self.settings.estimate_every == 0 and fit is not None
-                    and fit.degrees_of_freedom_ > 0):
-                outputs.append(self._estimate(self.last_step_, self._last_time))
-            if self._since_start == self._next_prediction:
-                outputs.append(self._predict(self.last_step_, self._last_time))
-                self._next_prediction += self._spacing(self._since_start)
-            start = end
-        return outputs
+        outputs: list[EstimateRecord | PredictionRecord] = []
+        layout = (qddot is None, excitation is None)
+        if self._pending and layout != self._pending_layout:
+            outputs = self._flush()
+        if end == 0:
+            return outputs + self._flush()
+        continues = previous is not None and step[0] == previous + 1 \
+            and step[end - 1] - step[0] == end - 1
+        self.n_samples_ += end
+        self.last_step_ = int(step[end - 1])
+        self._last_time = float(time[end - 1])
+        self._pending.append((step, time, *signals) if end == n_samples else tuple(
+            None if array is None else array[:end] for array in (step, time, *signals)))
+        self._pending_layout = layout
+        self._pending_count += end
+        if (continues and end == n_samples and self._estimator is not None
+                and self._pending_count < min(PENDING_SAMPLES + 1, self._samples_to_output())):
+            return outputs  # nothing due: identified with the samples that reach it
+        return outputs + self._flush()
 
     def add_block(self, block: SampleBlock) -> list[EstimateRecord | PredictionRecord]:
         """:meth:`add_samples` of the arrays of ``block``."""
@@ -551,10 +550,12 @@ class RunTracker:
         """
         if self._estimator is None:
             return self._spacing(0)
-        return self._warmup_left + self._next_prediction - self._since_start
+        return (self._warmup_left + self._next_prediction - self._since_start
+                - self._pending_count)
 
     def finish(self) -> PredictionRecord | None:
         """A last prediction from every sample taken (at the end of a run or recording)."""
+        self._flush()
         if self._estimator is None or self.last_step_ is None:
             return None
         latest = self.latest_prediction_
@@ -574,11 +575,99 @@ class RunTracker:
 
     # ------------------------------------------------------------------ internals
 
+    def _checked_signals(self, n_samples: int, q, qdot, force, qddot,
+                         excitation) -> tuple[np.ndarray | None, ...]:
+        """``q, qdot, force, qddot, excitation`` as float arrays, raising unless each but
+        the excitation is finite of shape (n_samples, n_modes): checked once per call,
+        as a ``Samples`` would (whose checks name the culprit when one fails)."""
+        arrays = tuple(None if signal is None else np.asarray(signal, dtype=float)
+                       for signal in (q, qdot, force, qddot, excitation))
+        shape = (n_samples, self.run.n_modes)
+        for array in arrays[:4]:
+            if array is not None and (array.shape != shape or not np.isfinite(array).all()):
+                self.run.condition.check_samples(Samples(
+                    dt=self.run.condition.dt, q=q, qdot=qdot, force=force, qddot=qddot))
+                raise ValueError(f"RunTracker.add_samples: expected signals of shape {shape}; "
+                                 f"found {array.shape}")
+        return arrays
+
+    def _samples_to_output(self) -> int:
+        """Samples, from the next one identified, up to and including the first after
+        which an estimate or a prediction is due (its warm-up counted)."""
+        every = self.settings.estimate_every
+        return self._warmup_left + min(every - self._since_start % every,
+                                       self._next_prediction - self._since_start)
+
+    def _flush(self) -> list[EstimateRecord | PredictionRecord]:
+        """Identify the samples held (:meth:`add_samples`); what they give, in order."""
+        if not self._pending:
+            return []
+        pending, self._pending, self._pending_count = self._pending, [], 0
+        arrays = pending[0] if len(pending) == 1 else tuple(
+            None if parts[0] is None else np.concatenate(parts)
+            for parts in zip(*pending, strict=True))
+        return self._identify(*arrays)
+
+    def _identify(self, step: np.ndarray, time: np.ndarray, q: np.ndarray, qdot: np.ndarray,
+                  force: np.ndarray, qddot: np.ndarray | None,
+                  excitation: np.ndarray | None) -> list[EstimateRecord | PredictionRecord]:
+        """Feed checked samples, counted already, to the estimator; the records due."""
+        outputs: list[EstimateRecord | PredictionRecord] = []
+        n_samples, start = len(step), 0
+        settings = self.settings
+        while start < n_samples:
+            if self._estimator is None or step[start] != self._fed_step + 1:
+                self._restart(step[start], qddot is not None)
+            # The block runs up to the next gap, prediction step or estimate step.
+            end = n_samples
+            if step[-1] - step[start] != n_samples - 1 - start:  # a gap (steps increase)
+                end = start + int(np.flatnonzero(np.diff(step[start:]) != 1)[0]) + 1
+            if self._warmup_left:
+                end = min(end, start + self._warmup_left)
+            else:
+                end = min(end, start + self._samples_to_output())
+            block = slice(start, end) if (start, end) != (0, n_samples) else slice(None)
+            self._fed_step = int(step[end - 1])
+            samples = Samples(
+                dt=self.run.condition.dt,
+                q=q[block],
+                qdot=qdot[block],
+                force=force[block],
+                qddot=None if qddot is None else qddot[block],
+                forced=self.run.forced_motion or (
+                    excitation is not None and bool(np.any(excitation[block] != 0))),
+            )
+            if self._kinematics is not None:
+                self._check_kinematics(samples)
+            self._response.update(samples.q, samples.qdot, samples.force)
+            if self._warmup_left:
+                # The lag filters settle on the signal; their start-up error stays out of the fit.
+                self._estimator.settle(samples)
+                self._warmup_left -= end - start
+                start = end
+                continue
+            self._estimator.update(samples)
+            self._since_start += end - start
+            # no estimate before the fit has more rows than parameters (its residual's RMS is
+            # undefined until then; a decimating prefilter gives few rows)
+            fit = self._estimator.rls_
+            if (self._since_start % settings.estimate_every == 0 and fit is not None
+                    and fit.degrees_of_freedom_ > 0):
+                outputs.append(self._estimate(self._fed_step, float(time[end - 1])))
+            if self._since_start == self._next_prediction:
+                outputs.append(self._predict(self._fed_step, float(time[end - 1])))
+                self._next_prediction += self._spacing(self._since_start)
+            start = end
+        return outputs
+
     def _divergence_index(self, q: np.ndarray) -> int:
         """Index of the block's first sample beyond :data:`DIVERGENCE_GROWTH` times the
         run's early amplitude, ``len(q)`` when none; the early amplitude is gathered from
         the run's first :data:`DIVERGENCE_REFERENCE_SAMPLES` samples with motion, which are
         not checked themselves."""
+        limit = self._divergence_limit
+        if limit is not None and not np.abs(q).max() > limit:  # (one reduction a block)
+            return len(q)
         amplitude = np.max(np.abs(q), axis=1) if q.size else np.zeros(len(q))
         checked_from = 0
         missing = DIVERGENCE_REFERENCE_SAMPLES - len(self._early_amplitudes)
@@ -588,21 +677,20 @@ class RunTracker:
             if len(self._early_amplitudes) < DIVERGENCE_REFERENCE_SAMPLES:
                 return len(q)
             checked_from = int(moving[-1]) + 1
-        # NaN compares False: the codec rejects non-finite samples before they get here
-        beyond = np.flatnonzero(
-            amplitude[checked_from:] > DIVERGENCE_GROWTH * max(self._early_amplitudes))
+            self._divergence_limit = DIVERGENCE_GROWTH * max(self._early_amplitudes)
+        beyond = np.flatnonzero(amplitude[checked_from:] > self._divergence_limit)
         return checked_from + int(beyond[0]) if beyond.size else len(q)
 
     def _restart(self, first_step: int, has_acceleration: bool) -> None:
-        if self.last_step_ is not None:
+        if self._fed_step is not None:
             self.n_gaps_ += 1
-            self.n_missing_ += int(first_step - self.last_step_ - 1)
+            self.n_missing_ += int(first_step - self._fed_step - 1)
             logger.warning(
                 "run %r: gap of %d steps after step %d; the identification restarts",
-                self.run.run_id, first_step - self.last_step_ - 1, self.last_step_,
+                self.run.run_id, first_step - self._fed_step - 1, self._fed_step,
             )
             self.monitor_.restart()  # a convergence declared before the gap stands
-        if not has_acceleration and self.settings.model == "rational" and self.last_step_ is None:
+        if not has_acceleration and self.settings.model == "rational" and self._fed_step is None:
             logger.warning(
                 "run %r: the samples carry no q''; the rational model is fitted without its "
                 "apparent-mass term A2 (biased when the aerodynamics has one: publish q'' if "
@@ -617,7 +705,7 @@ class RunTracker:
         self._since_start = 0
         self._next_prediction = self._spacing(0)
         self._response = ResponseCheck(self.run.condition.dt, self.run.modes)
-        if self.kinematic_misfit_ is None:  # measured over consecutive samples: start again
+        if self._kinematic_misfit is None:  # measured over consecutive samples: start again
             self._kinematics = KinematicCheck(KINEMATIC_CHECK_SAMPLES)
         # A run followed from its first step starts from rest, as the regressors assume;
         # one joined late or after a gap does not.
@@ -637,7 +725,7 @@ class RunTracker:
         check = self._kinematics
         if check is None or check.update(samples.q, samples.qdot, samples.dt).misfit_ is None:
             return
-        self.kinematic_misfit_, self._kinematics = check.misfit_, None
+        self._kinematic_misfit, self._kinematics = check.misfit_, None
         worst = float(np.max(check.misfit_))
         highest_frequency = float(np.max(np.abs(self._structural_roots)))
         if worst > noisy_misfit_limit(highest_frequency, samples.dt):
