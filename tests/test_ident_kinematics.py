@@ -34,7 +34,7 @@ def test_the_newmark_state_satisfies_the_rule_exactly_and_blocks_change_nothing(
     for start, stop in ((0, 1), (1, 7), (7, 150), (150, 1000)):
         assert in_blocks.misfit_ is None
         in_blocks.update(q[start:stop], qdot[start:stop], run.info.dt)
-    np.testing.assert_allclose(in_blocks.misfit_, at_once.misfit_, rtol=1e-12, atol=1e-16)
+    np.testing.assert_array_equal(in_blocks.misfit_, at_once.misfit_)
 
 
 def noisy(run, level, seed=0):

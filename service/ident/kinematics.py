@@ -61,10 +61,10 @@ class KinematicCheck:
     def __init__(self, n_samples: int = 200) -> None:
         self.n_samples = validate_count(n_samples, "n_samples", minimum=2)
         self.misfit_: np.ndarray | None = None
+        # The first n_samples q and q' themselves (small), the sums taken once over all of
+        # them: any split into blocks gives the same misfit bit for bit.
+        self._held: list[tuple[np.ndarray, np.ndarray]] = []
         self._taken = 0
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None
-        self._residual_squares = 0.0
-        self._change_squares = 0.0
 
     def update(self, q: np.ndarray, qdot: np.ndarray, dt: float) -> KinematicCheck:
         """Take consecutive samples (after the ones before, without a gap).
@@ -78,6 +78,23 @@ class KinematicCheck:
         """
         if self.misfit_ is not None:
             return self
+        take = min(len(q), self.n_samples - self._taken)
+        if take <= 0:
+            return self
+        self._held.append((np.array(q[:take], dtype=float), np.array(qdot[:take], dtype=float)))
+        self._taken += take
+        if self._taken == self.n_samples:
+            q, qdot = (np.concatenate(parts) for parts in zip(*self._held, strict=True))
+            self._held = []
+            change = np.diff(q, axis=0)
+            residual = change - 0.5 * dt * (qdot[1:] + qdot[:-1])
+            residual_squares = np.sum(residual**2, axis=0)
+            change_squares = np.sum(change**2, axis=0)
+            # A mode that never moved has no change to compare with: no misfit to report.
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = np.sqrt(residual_squares / change_squares)
+            self.misfit_ = np.where(change_squares > 0, ratio, 0.0)
+        return self
         q, qdot = np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)
         take = min(len(q), self.n_samples - self._taken)
         if take <= 0:
