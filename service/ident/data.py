@@ -135,20 +135,24 @@ class Samples:
         """The rows ``index`` (a slice) as a new ``Samples``."""
         if not isinstance(index, slice):
             raise TypeError(f"Samples can be sliced only by a slice; found {type(index).__name__}")
-        # Rows of validated arrays are valid: skip __post_init__ (it costs more than one
-        # online update; a recording replayed sample by sample slices once per sample).
-        rows = object.__new__(Samples)
-        fields = {
-            "dt": self.dt,
-            "q": self.q[index],
-            "qdot": self.qdot[index],
-            "force": self.force[index],
-            "qddot": None if self.qddot is None else self.qddot[index],
-            "forced": self.forced,
-        }
-        for name, value in fields.items():
-            object.__setattr__(rows, name, value)
-        return rows
+        # Rows of validated arrays are valid (a recording replayed sample by sample slices
+        # once per sample).
+        return Samples.checked(
+            dt=self.dt, q=self.q[index], qdot=self.qdot[index], force=self.force[index],
+            qddot=None if self.qddot is None else self.qddot[index], forced=self.forced)
+
+    @classmethod
+    def checked(cls, *, dt: float, q: np.ndarray, qdot: np.ndarray, force: np.ndarray,
+                qddot: np.ndarray | None = None, forced: bool | None = None) -> Samples:
+        """``Samples`` of arrays the caller has checked already as ``__post_init__`` would
+        (float, finite, shape (n_samples, n_modes) alike; ``dt`` a float > 0), without
+        checking them again: that costs more than one online update, and the tracker
+        checks each block it takes once."""
+        samples = object.__new__(cls)
+        for name, value in (("dt", dt), ("q", q), ("qdot", qdot), ("force", force),
+                            ("qddot", qddot), ("forced", forced)):
+            object.__setattr__(samples, name, value)
+        return samples
 
 
 @dataclass(frozen=True)

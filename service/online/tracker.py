@@ -432,11 +432,11 @@ class RunTracker:
         self.latest_prediction_: PredictionRecord | None = None
         self.converged_estimator_ = None
         self._estimator = None
-        # Samples checked and counted but not identified yet (add_samples): tuples of
-        # (step, time, q, qdot, force, qddot, excitation), consecutive, one layout.
-        self._pending: list[tuple] = []
+        # Samples checked and counted but not identified yet (add_samples), consecutive:
+        # the first _pending_count rows of (step, time, q, qdot, force, qddot, excitation),
+        # each of PENDING_SAMPLES rows (None: absent); None while none is held.
+        self._pending: tuple[np.ndarray | None, ...] | None = None
         self._pending_count = 0
-        self._pending_layout: tuple[bool, bool] | None = None
         self._fed_step: int | None = None  # the last step identified (or settled on)
         self._since_start = 0
         self._next_prediction = 0
@@ -514,9 +514,9 @@ class RunTracker:
             self.diverged_at_step_ = int(step[end])
             logger.warning("run %r: %s", self.run.run_id, self.divergence_reason_)
         outputs: list[EstimateRecord | PredictionRecord] = []
-        layout = (qddot is None, excitation is None)
-        if self._pending and layout != self._pending_layout:
-            outputs = self._flush()
+        if self._pending is not None and (qddot is None, excitation is None) != tuple(
+                self._pending[index] is None for index in (5, 6)):
+            outputs = self._flush()  # (another layout: no row of a block is missing)
         if end == 0:
             return outputs + self._flush()
         continues = previous is not None and step[0] == previous + 1 \
@@ -524,12 +524,15 @@ class RunTracker:
         self.n_samples_ += end
         self.last_step_ = int(step[end - 1])
         self._last_time = float(time[end - 1])
-        self._pending.append((step, time, *signals) if end == n_samples else tuple(
-            None if array is None else array[:end] for array in (step, time, *signals)))
-        self._pending_layout = layout
-        self._pending_count += end
+        arrays = (step, time, *signals)
+        if end < n_samples:
+            arrays = tuple(None if array is None else array[:end] for array in arrays)
+        held = self._pending_count + end
+        if held > PENDING_SAMPLES:  # too many to hold: the held ones, then these
+            return outputs + self._flush() + self._identify(*arrays)
+        self._hold(arrays)
         if (continues and end == n_samples and self._estimator is not None
-                and self._pending_count < min(PENDING_SAMPLES + 1, self._samples_to_output())):
+                and held < self._samples_to_output()):
             return outputs  # nothing due: identified with the samples that reach it
         return outputs + self._flush()
 
@@ -583,12 +586,15 @@ class RunTracker:
         arrays = tuple(None if signal is None else np.asarray(signal, dtype=float)
                        for signal in (q, qdot, force, qddot, excitation))
         shape = (n_samples, self.run.n_modes)
-        for array in arrays[:4]:
-            if array is not None and (array.shape != shape or not np.isfinite(array).all()):
-                self.run.condition.check_samples(Samples(
-                    dt=self.run.condition.dt, q=q, qdot=qdot, force=force, qddot=qddot))
-                raise ValueError(f"RunTracker.add_samples: expected signals of shape {shape}; "
-                                 f"found {array.shape}")
+        checked = [array for array in arrays[:4] if array is not None]
+        # (one finiteness check over all of them: a reduction per signal costs more than
+        # the rest of a call that only holds its samples)
+        if any(array.shape != shape for array in checked) or not np.isfinite(
+                np.concatenate(checked)).all():
+            self.run.condition.check_samples(Samples(
+                dt=self.run.condition.dt, q=q, qdot=qdot, force=force, qddot=qddot))
+            raise ValueError(f"RunTracker.add_samples: expected signals of shape {shape}; "
+                             f"found {[array.shape for array in checked]}")
         return arrays
 
     def _samples_to_output(self) -> int:
@@ -598,15 +604,28 @@ class RunTracker:
         return self._warmup_left + min(every - self._since_start % every,
                                        self._next_prediction - self._since_start)
 
+    def _hold(self, arrays: tuple[np.ndarray | None, ...]) -> None:
+        """Copy checked ``(step, time, q, qdot, force, qddot, excitation)`` below the samples
+        held, at most :data:`PENDING_SAMPLES` in all."""
+        if self._pending is None:  # new arrays each time: the estimator may keep views
+            shape = (PENDING_SAMPLES, self.run.n_modes)
+            self._pending = (np.empty(PENDING_SAMPLES, dtype=np.int64),
+                             np.empty(PENDING_SAMPLES), *(
+                                 None if array is None else np.empty(shape)
+                                 for array in arrays[2:]))
+        rows = slice(self._pending_count, self._pending_count + len(arrays[0]))
+        for held, array in zip(self._pending, arrays, strict=True):
+            if array is not None:
+                held[rows] = array
+        self._pending_count = rows.stop
+
     def _flush(self) -> list[EstimateRecord | PredictionRecord]:
         """Identify the samples held (:meth:`add_samples`); what they give, in order."""
-        if not self._pending:
+        if self._pending is None:
             return []
-        pending, self._pending, self._pending_count = self._pending, [], 0
-        arrays = pending[0] if len(pending) == 1 else tuple(
-            None if parts[0] is None else np.concatenate(parts)
-            for parts in zip(*pending, strict=True))
-        return self._identify(*arrays)
+        count, pending = self._pending_count, self._pending
+        self._pending, self._pending_count = None, 0
+        return self._identify(*(None if held is None else held[:count] for held in pending))
 
     def _identify(self, step: np.ndarray, time: np.ndarray, q: np.ndarray, qdot: np.ndarray,
                   force: np.ndarray, qddot: np.ndarray | None,
@@ -628,7 +647,7 @@ class RunTracker:
                 end = min(end, start + self._samples_to_output())
             block = slice(start, end) if (start, end) != (0, n_samples) else slice(None)
             self._fed_step = int(step[end - 1])
-            samples = Samples(
+            samples = Samples.checked(  # (checked by add_samples)
                 dt=self.run.condition.dt,
                 q=q[block],
                 qdot=qdot[block],
