@@ -63,10 +63,10 @@ DIVERGENCE_GROWTH = 1e6
 DIVERGENCE_REFERENCE_SAMPLES = 200
 
 #: Most samples a tracker holds unidentified while nothing is due
-#: (:meth:`RunTracker.add_samples`): a block of the recursive fit
-#: (:data:`~flutterscope.ident.rls.BLOCK_ROWS`), where a pass through the estimator costs
-#: about as much per sample as in blocks of thousands.
-PENDING_SAMPLES = 128
+#: (:meth:`RunTracker.add_samples`): enough that a pass through the estimator costs
+#: little more per sample than in blocks of thousands (2.6 against 1.1 us at 128 samples,
+#: 4 modes, fixed lag roots; ``BENCHMARKS.md``), few enough to be no memory.
+PENDING_SAMPLES = 256
 
 #: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0),
 #: unless ``predict_every`` is fewer. Not recorded in TrackerSettings: changing it changes
@@ -413,6 +413,7 @@ class RunTracker:
                                                         condition.stiffness)
         self._prefilter_cutoff = prefilter_cutoff(self._structural_roots, settings.prefilter)
         self.run = run
+        self._n_modes = run.n_modes
         self.settings = settings
         self.grid = np.linspace(0.0, settings.grid_max_ratio * condition.dynamic_pressure,
                                 settings.grid_points)
@@ -514,8 +515,9 @@ class RunTracker:
             self.diverged_at_step_ = int(step[end])
             logger.warning("run %r: %s", self.run.run_id, self.divergence_reason_)
         outputs: list[EstimateRecord | PredictionRecord] = []
-        if self._pending is not None and (qddot is None, excitation is None) != tuple(
-                self._pending[index] is None for index in (5, 6)):
+        pending = self._pending
+        if pending is not None and ((pending[5] is None) != (qddot is None)
+                                    or (pending[6] is None) != (excitation is None)):
             outputs = self._flush()  # (another layout: no row of a block is missing)
         if end == 0:
             return outputs + self._flush()
@@ -527,12 +529,13 @@ class RunTracker:
         arrays = (step, time, *signals)
         if end < n_samples:
             arrays = tuple(None if array is None else array[:end] for array in arrays)
-        held = self._pending_count + end
-        if held > PENDING_SAMPLES:  # too many to hold: the held ones, then these
-            return outputs + self._flush() + self._identify(*arrays)
+        if self._pending_count + end > PENDING_SAMPLES:  # no room: the held ones first
+            outputs += self._flush()
+            if end > PENDING_SAMPLES:
+                return outputs + self._identify(*arrays)
         self._hold(arrays)
         if (continues and end == n_samples and self._estimator is not None
-                and held < self._samples_to_output()):
+                and self._pending_count < self._samples_to_output()):
             return outputs  # nothing due: identified with the samples that reach it
         return outputs + self._flush()
 
@@ -583,19 +586,23 @@ class RunTracker:
         """``q, qdot, force, qddot, excitation`` as float arrays, raising unless each but
         the excitation is finite of shape (n_samples, n_modes): checked once per call,
         as a ``Samples`` would (whose checks name the culprit when one fails)."""
-        arrays = tuple(None if signal is None else np.asarray(signal, dtype=float)
-                       for signal in (q, qdot, force, qddot, excitation))
-        shape = (n_samples, self.run.n_modes)
-        checked = [array for array in arrays[:4] if array is not None]
+        q, qdot, force = (np.asarray(q, dtype=float), np.asarray(qdot, dtype=float),
+                          np.asarray(force, dtype=float))
+        checked = (q, qdot, force)
+        if qddot is not None:
+            qddot = np.asarray(qddot, dtype=float)
+            checked += (qddot,)
+        shape = (n_samples, self._n_modes)
         # (one finiteness check over all of them: a reduction per signal costs more than
         # the rest of a call that only holds its samples)
-        if any(array.shape != shape for array in checked) or not np.isfinite(
+        if any([array.shape != shape for array in checked]) or not np.isfinite(
                 np.concatenate(checked)).all():
             self.run.condition.check_samples(Samples(
                 dt=self.run.condition.dt, q=q, qdot=qdot, force=force, qddot=qddot))
             raise ValueError(f"RunTracker.add_samples: expected signals of shape {shape}; "
                              f"found {[array.shape for array in checked]}")
-        return arrays
+        return q, qdot, force, qddot, None if excitation is None else np.asarray(
+            excitation, dtype=float)
 
     def _samples_to_output(self) -> int:
         """Samples, from the next one identified, up to and including the first after
@@ -608,7 +615,7 @@ class RunTracker:
         """Copy checked ``(step, time, q, qdot, force, qddot, excitation)`` below the samples
         held, at most :data:`PENDING_SAMPLES` in all."""
         if self._pending is None:  # new arrays each time: the estimator may keep views
-            shape = (PENDING_SAMPLES, self.run.n_modes)
+            shape = (PENDING_SAMPLES, self._n_modes)
             self._pending = (np.empty(PENDING_SAMPLES, dtype=np.int64),
                              np.empty(PENDING_SAMPLES), *(
                                  None if array is None else np.empty(shape)
