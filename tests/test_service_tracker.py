@@ -116,6 +116,34 @@ def test_block_size_never_changes_a_number(fed_at_once):
             np.testing.assert_array_equal(one.damping_ratio_high, other.damping_ratio_high)
 
 
+def test_samples_held_until_a_record_is_due_give_the_numbers_of_one_block(fed_at_once):
+    """A call on a few samples holds them (copied) until an estimate or a prediction is due:
+    fed one at a time from arrays the caller overwrites, with the estimator read on the way,
+    the records, the estimator and the count to the next prediction are those of one block."""
+    run, at_once_tracker, at_once = fed_at_once
+    follower = tracker(run)
+    arrays = run.arrays()
+    reused = [np.empty_like(array[:1]) for array in arrays]
+    records, left = [], follower.samples_to_next_prediction()
+    for k in range(run.n_steps):
+        for buffer, array in zip(reused, arrays, strict=True):
+            buffer[:] = array[k : k + 1]
+        new = follower.add_samples(*reused)
+        records += new
+        expected = left - 1 if not predictions(new) else 500
+        left = follower.samples_to_next_prediction()
+        assert left == expected
+        if k == 1234:
+            assert follower.estimator_.rls_.n_samples_seen_ > 0  # identifies what it held
+    assert follower.n_samples_ == at_once_tracker.n_samples_ == run.n_steps
+    assert [(type(r), r.step) for r in records] == [(type(r), r.step) for r in at_once]
+    for one, other in zip(predictions(records), predictions(at_once), strict=True):
+        assert one.flutter_dynamic_pressure == other.flutter_dynamic_pressure
+        np.testing.assert_array_equal(one.damping_ratio_high, other.damping_ratio_high)
+    np.testing.assert_array_equal(follower.estimator_.coefficients_,
+                                  at_once_tracker.estimator_.coefficients_)
+
+
 def test_a_gap_is_counted_and_restarts_the_identification():
     run = jones_run()
     follower = tracker(run)
