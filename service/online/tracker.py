@@ -17,7 +17,10 @@ A gap in the step numbers (a lost or skipped sample) is counted and the estimato
 from its prior after it: its regressors hold a history of the signal (lag filters, FIR
 taps) that cannot be carried across missing samples, and bridging it would bias every
 later row. Samples are taken in blocks (the estimator's batch path runs the same per-sample
-code), split at prediction steps and gaps, so the block size never changes a number.
+code), split at prediction steps and gaps, so the block size never changes a number; a
+call after which nothing is due holds its samples, checked and counted, for the next that
+reaches a record (:data:`PENDING_SAMPLES` at most), so a call on one sample costs its
+checks rather than a pass through the estimator.
 """
 
 from __future__ import annotations
