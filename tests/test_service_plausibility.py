@@ -5,6 +5,7 @@ and analyze run it."""
 
 import numpy as np
 import pytest
+from flutterscope.online.plausibility import BLOCK_SAMPLES, ResponseCheck
 from flutterscope.online.tracker import PredictionRecord, RunTracker
 from flutterscope.wire.convert import run_description
 
@@ -70,3 +71,23 @@ def test_the_verdict_does_not_depend_on_the_blocks_the_samples_came_in():
     blocks, in_97 = tracked(run, block=97)
     assert whole.implausible_reason_ == blocks.implausible_reason_ != ""
     assert [p.reason for p in in_one] == [p.reason for p in in_97]
+
+
+def test_the_response_sums_and_maxima_do_not_depend_on_the_blocks_bit_for_bit():
+    rng = np.random.default_rng(3)
+    q, qdot, force = rng.standard_normal((3, 1234, 2)) * [1.0, 1e-3]
+    at_once, in_parts = ResponseCheck(0.01, ("h", "a")), ResponseCheck(0.01, ("h", "a"))
+    at_once.update(q, qdot, force)
+    edges = np.unique(np.concatenate([[0, 1, 2, 49, 50, 51, 1234],
+                                      rng.integers(0, 1234, 40)]))
+    for start, end in zip(edges[:-1], edges[1:], strict=True):
+        in_parts.update(q[start:end], qdot[start:end], force[start:end])
+    np.testing.assert_array_equal(in_parts.work_correlation(), at_once.work_correlation())
+    np.testing.assert_array_equal(in_parts._block_maxima, at_once._block_maxima)
+    # and they are what they say: the correlation of every sample, each whole block's maximum
+    expected = np.sum(force * qdot, axis=0) / np.sqrt(
+        np.sum(force**2, axis=0) * np.sum(qdot**2, axis=0))
+    np.testing.assert_allclose(at_once.work_correlation(), expected, rtol=1e-12)
+    whole = 1234 // BLOCK_SAMPLES * BLOCK_SAMPLES
+    np.testing.assert_array_equal(
+        at_once._block_maxima, np.abs(q[:whole]).reshape(-1, BLOCK_SAMPLES, 2).max(axis=1))

@@ -69,33 +69,46 @@ class ResponseCheck:
         self.modes = tuple(modes)
         n_modes = len(self.modes)
         self._block_maxima: list[np.ndarray] = []  # largest |q_i| of each whole block
-        self._partial = np.zeros(n_modes)
-        self._partial_count = 0
-        self._work = np.zeros(n_modes)  # sum f_i q'_i
-        self._force_square = np.zeros(n_modes)
-        self._rate_square = np.zeros(n_modes)
+        # q, q', f of the block being filled: its maximum and sums are taken once it is
+        # whole, so that any split of the samples gives the same numbers bit for bit
+        self._filling = np.zeros((3, BLOCK_SAMPLES, n_modes))
+        self._filled = 0
+        # sum f_i q'_i, f_i^2, q'_i^2 over the whole blocks, shape (3, n_modes)
+        self._sums = np.zeros((3, n_modes))
 
     def update(self, q: np.ndarray, qdot: np.ndarray, force: np.ndarray) -> None:
         """Take consecutive samples, each shape (n_samples, n_modes)."""
-        self._work += np.einsum("ki,ki->i", force, qdot)
-        self._force_square += np.einsum("ki,ki->i", force, force)
-        self._rate_square += np.einsum("ki,ki->i", qdot, qdot)
-        amplitude = np.abs(q)
-        start = 0
-        while start < len(amplitude):
-            end = min(len(amplitude), start + BLOCK_SAMPLES - self._partial_count)
-            self._partial = np.maximum(self._partial, amplitude[start:end].max(axis=0))
-            self._partial_count += end - start
-            if self._partial_count == BLOCK_SAMPLES:
-                self._block_maxima.append(self._partial)
-                self._partial = np.zeros_like(self._partial)
-                self._partial_count = 0
-            start = end
+        n_samples, start = len(q), 0
+        while start < n_samples:
+            if self._filled == 0 and n_samples - start >= BLOCK_SAMPLES:
+                end = start + (n_samples - start) // BLOCK_SAMPLES * BLOCK_SAMPLES
+                self._take_blocks(q[start:end], qdot[start:end], force[start:end])
+                start = end
+                continue
+            take = min(n_samples - start, BLOCK_SAMPLES - self._filled)
+            rows = slice(self._filled, self._filled + take)
+            self._filling[0, rows] = q[start : start + take]
+            self._filling[1, rows] = qdot[start : start + take]
+            self._filling[2, rows] = force[start : start + take]
+            self._filled += take
+            start += take
+            if self._filled == BLOCK_SAMPLES:
+                self._take_blocks(*self._filling)
+                self._filled = 0
+
+    def _take_blocks(self, q: np.ndarray, qdot: np.ndarray, force: np.ndarray) -> None:
+        """Whole blocks of samples, each signal shape (n_blocks * BLOCK_SAMPLES, n_modes)."""
+        shape = (-1, BLOCK_SAMPLES, q.shape[1])
+        self._block_maxima.extend(np.abs(q.reshape(shape)).max(axis=1))
+        for block in _sums(qdot.reshape(shape), force.reshape(shape)):
+            self._sums += block  # block after block, in order
 
     def work_correlation(self) -> np.ndarray:
         """``sum f_i q'_i / sqrt(sum f_i^2 sum q'_i^2)`` per coordinate [-] (0 without data)."""
-        scale = np.sqrt(self._force_square * self._rate_square)
-        return np.divide(self._work, scale, out=np.zeros_like(scale), where=scale > 0)
+        work, force_square, rate_square = self._sums + _sums(
+            self._filling[None, 1, : self._filled], self._filling[None, 2, : self._filled])[0]
+        scale = np.sqrt(force_square * rate_square)
+        return np.divide(work, scale, out=np.zeros_like(scale), where=scale > 0)
 
     def verdict(self, current_frequency: np.ndarray, current_damping_ratio: np.ndarray,
                 flutter_dynamic_pressure: float | None, run_dynamic_pressure: float) -> str:
@@ -162,3 +175,11 @@ class ResponseCheck:
                 "to q: f . dq is the work done on the structure, so a lift positive up on a "
                 f"plunge positive down is f = -L){named}; or the response is held by a "
                 "nonlinearity (a limit cycle) that a linear model cannot describe")
+
+
+def _sums(qdot: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """``sum f q', sum f^2, sum q'^2`` over each block's samples, shape (n_blocks, 3,
+    n_modes), of signals shape (n_blocks, n_samples, n_modes): a reduction over an axis
+    that is not the last adds the samples one after the other, whatever the block count."""
+    return np.stack([np.add.reduce(force * qdot, axis=1), np.add.reduce(force * force, axis=1),
+                     np.add.reduce(qdot * qdot, axis=1)], axis=1)
