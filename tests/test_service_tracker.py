@@ -302,6 +302,22 @@ def test_steps_that_do_not_increase_are_refused():
         follower.add_samples(*run.arrays(slice(5, 20)))
 
 
+def test_a_bad_sample_is_refused_by_the_call_that_brings_it_though_its_samples_are_held():
+    run = jones_run()
+    follower = tracker(run)
+    follower.add_samples(*run.arrays(slice(0, 10)))  # held from here on: nothing due
+    step, time, q, qdot, force, qddot = run.arrays(slice(10, 11))
+    with pytest.raises(ValueError, match=r"Samples.qdot: expected finite values"):
+        follower.add_samples(step, time, q, np.full_like(qdot, np.nan), force, qddot)
+    with pytest.raises(ValueError, match=r"Samples: expected 2 modes like the RunCondition"):
+        follower.add_samples(step, time, *(np.hstack([s, s[:, :1]])
+                                           for s in (q, qdot, force, qddot)))
+    with pytest.raises(ValueError, match=r"add_samples: expected signals of shape \(1, 2\)"):
+        follower.add_samples(step, time, *run.arrays(slice(10, 12))[2:])
+    assert follower.add_samples(step, time, q, qdot, force, qddot) == []
+    assert follower.n_samples_ == 11 and follower.last_step_ == 10
+
+
 def test_unknown_model_and_bad_cadence_are_rejected_with_the_allowed_values():
     info = jones_run().info
     with pytest.raises(ValueError, match=r"model: expected one of \{rational, mimo, mimo0, "
