@@ -66,9 +66,11 @@ DIVERGENCE_GROWTH = 1e6
 DIVERGENCE_REFERENCE_SAMPLES = 200
 
 #: Most samples a tracker holds unidentified while nothing is due
-#: (:meth:`RunTracker.add_samples`): enough that a pass through the estimator costs
-#: little more per sample than in blocks of thousands (2.6 against 1.1 us at 128 samples,
-#: 4 modes, fixed lag roots; ``BENCHMARKS.md``), few enough to be no memory.
+#: (:meth:`RunTracker.add_samples`): enough that a pass through the estimator costs little
+#: more per sample than in blocks of thousands (4 modes, fixed lag roots: ~2.6 us a sample
+#: in passes of 128, ~1.1 in passes of 20,000; ``BENCHMARKS.md``), few enough to be no
+#: memory (45 kB at 4 modes). The default schedule's estimates, every 250 samples, come
+#: sooner anyway.
 PENDING_SAMPLES = 256
 
 #: Fewest samples between two predictions of a growing schedule (``predict_growth`` > 0),
