@@ -69,9 +69,11 @@ class ResponseCheck:
         self.modes = tuple(modes)
         n_modes = len(self.modes)
         self._block_maxima: list[np.ndarray] = []  # largest |q_i| of each whole block
-        # q, q', f of the block being filled: its maximum and sums are taken once it is
-        # whole, so that any split of the samples gives the same numbers bit for bit
-        self._filling = np.zeros((3, BLOCK_SAMPLES, n_modes))
+        # q, q', f of the block being filled, samples last, shape (3, n_modes,
+        # BLOCK_SAMPLES): its maximum and sums are taken once it is whole, each over its
+        # own contiguous samples, so that any split of the samples gives the same numbers
+        # bit for bit
+        self._filling = np.zeros((3, n_modes, BLOCK_SAMPLES))
         self._filled = 0
         # sum f_i q'_i, f_i^2, q'_i^2 over the whole blocks, shape (3, n_modes)
         self._sums = np.zeros((3, n_modes))
@@ -82,31 +84,33 @@ class ResponseCheck:
         while start < n_samples:
             if self._filled == 0 and n_samples - start >= BLOCK_SAMPLES:
                 end = start + (n_samples - start) // BLOCK_SAMPLES * BLOCK_SAMPLES
-                self._take_blocks(q[start:end], qdot[start:end], force[start:end])
+                signals = np.stack([q[start:end], qdot[start:end], force[start:end]])
+                self._take_blocks(np.ascontiguousarray(signals.reshape(
+                    3, -1, BLOCK_SAMPLES, signals.shape[2]).transpose(1, 0, 3, 2)))
                 start = end
                 continue
             take = min(n_samples - start, BLOCK_SAMPLES - self._filled)
             rows = slice(self._filled, self._filled + take)
-            self._filling[0, rows] = q[start : start + take]
-            self._filling[1, rows] = qdot[start : start + take]
-            self._filling[2, rows] = force[start : start + take]
+            self._filling[0, :, rows] = q[start : start + take].T
+            self._filling[1, :, rows] = qdot[start : start + take].T
+            self._filling[2, :, rows] = force[start : start + take].T
             self._filled += take
             start += take
             if self._filled == BLOCK_SAMPLES:
-                self._take_blocks(*self._filling)
+                self._take_blocks(self._filling[None])
                 self._filled = 0
 
-    def _take_blocks(self, q: np.ndarray, qdot: np.ndarray, force: np.ndarray) -> None:
-        """Whole blocks of samples, each signal shape (n_blocks * BLOCK_SAMPLES, n_modes)."""
-        shape = (-1, BLOCK_SAMPLES, q.shape[1])
-        self._block_maxima.extend(np.abs(q.reshape(shape)).max(axis=1))
-        for block in _sums(qdot.reshape(shape), force.reshape(shape)):
-            self._sums += block  # block after block, in order
+    def _take_blocks(self, blocks: np.ndarray) -> None:
+        """Whole blocks of ``q, q', f``, shape (n_blocks, 3, n_modes, BLOCK_SAMPLES)."""
+        self._block_maxima.extend(np.abs(blocks[:, 0]).max(axis=-1))
+        # block after block, in order (a reduction over the first axis adds them in turn)
+        self._sums = np.add.reduce(np.concatenate(
+            [self._sums[None], _sums(blocks)]), axis=0)
 
     def work_correlation(self) -> np.ndarray:
         """``sum f_i q'_i / sqrt(sum f_i^2 sum q'_i^2)`` per coordinate [-] (0 without data)."""
-        work, force_square, rate_square = self._sums + _sums(
-            self._filling[None, 1, : self._filled], self._filling[None, 2, : self._filled])[0]
+        filled = self._filling[None, :, :, : self._filled]
+        work, force_square, rate_square = self._sums + _sums(filled)[0]
         scale = np.sqrt(force_square * rate_square)
         return np.divide(work, scale, out=np.zeros_like(scale), where=scale > 0)
 
@@ -177,9 +181,8 @@ class ResponseCheck:
                 "nonlinearity (a limit cycle) that a linear model cannot describe")
 
 
-def _sums(qdot: np.ndarray, force: np.ndarray) -> np.ndarray:
+def _sums(blocks: np.ndarray) -> np.ndarray:
     """``sum f q', sum f^2, sum q'^2`` over each block's samples, shape (n_blocks, 3,
-    n_modes), of signals shape (n_blocks, n_samples, n_modes): a reduction over an axis
-    that is not the last adds the samples one after the other, whatever the block count."""
-    return np.stack([np.add.reduce(force * qdot, axis=1), np.add.reduce(force * force, axis=1),
-                     np.add.reduce(qdot * qdot, axis=1)], axis=1)
+    n_modes), of ``q, q', f`` shape (n_blocks, 3, n_modes, n_samples) contiguous along the
+    samples: each sum is numpy's over one row of samples, whatever the block count."""
+    return np.add.reduce(blocks[:, [2, 2, 1]] * blocks[:, [1, 2, 1]], axis=-1)
