@@ -82,8 +82,11 @@ def test_the_response_sums_and_maxima_do_not_depend_on_the_blocks_bit_for_bit():
                                       rng.integers(0, 1234, 40)]))
     for start, end in zip(edges[:-1], edges[1:], strict=True):
         in_parts.update(q[start:end], qdot[start:end], force[start:end])
-    np.testing.assert_array_equal(in_parts.work_correlation(), at_once.work_correlation())
-    np.testing.assert_array_equal(in_parts._block_maxima, at_once._block_maxima)
+    fortran = ResponseCheck(0.01, ("h", "a"))  # another memory layout of the same samples
+    fortran.update(*(np.asfortranarray(signal) for signal in (q, qdot, force)))
+    for other in (in_parts, fortran):
+        np.testing.assert_array_equal(other.work_correlation(), at_once.work_correlation())
+        np.testing.assert_array_equal(other._block_maxima, at_once._block_maxima)
     # and they are what they say: the correlation of every sample, each whole block's maximum
     expected = np.sum(force * qdot, axis=0) / np.sqrt(
         np.sum(force**2, axis=0) * np.sum(qdot**2, axis=0))

@@ -69,11 +69,11 @@ class ResponseCheck:
         self.modes = tuple(modes)
         n_modes = len(self.modes)
         self._block_maxima: list[np.ndarray] = []  # largest |q_i| of each whole block
-        # q, q', f of the block being filled, samples last, shape (3, n_modes,
-        # BLOCK_SAMPLES): its maximum and sums are taken once it is whole, each over its
-        # own contiguous samples, so that any split of the samples gives the same numbers
-        # bit for bit
-        self._filling = np.zeros((3, n_modes, BLOCK_SAMPLES))
+        # q, q', f of the block being filled, shape (3, BLOCK_SAMPLES, n_modes): its
+        # maximum and sums are taken once it is whole, each by one reduction over its own
+        # rows of a C-ordered array, so that any split of the samples gives the same
+        # numbers bit for bit
+        self._filling = np.zeros((3, BLOCK_SAMPLES, n_modes))
         self._filled = 0
         # sum f_i q'_i, f_i^2, q'_i^2 over the whole blocks, shape (3, n_modes)
         self._sums = np.zeros((3, n_modes))
@@ -84,33 +84,37 @@ class ResponseCheck:
         while start < n_samples:
             if self._filled == 0 and n_samples - start >= BLOCK_SAMPLES:
                 end = start + (n_samples - start) // BLOCK_SAMPLES * BLOCK_SAMPLES
-                signals = np.stack([q[start:end], qdot[start:end], force[start:end]])
-                self._take_blocks(np.ascontiguousarray(signals.reshape(
-                    3, -1, BLOCK_SAMPLES, signals.shape[2]).transpose(1, 0, 3, 2)))
+                self._take_blocks(*(np.ascontiguousarray(signal[start:end])
+                                    for signal in (q, qdot, force)))
                 start = end
                 continue
             take = min(n_samples - start, BLOCK_SAMPLES - self._filled)
             rows = slice(self._filled, self._filled + take)
-            self._filling[0, :, rows] = q[start : start + take].T
-            self._filling[1, :, rows] = qdot[start : start + take].T
-            self._filling[2, :, rows] = force[start : start + take].T
+            self._filling[0, rows] = q[start : start + take]
+            self._filling[1, rows] = qdot[start : start + take]
+            self._filling[2, rows] = force[start : start + take]
             self._filled += take
             start += take
             if self._filled == BLOCK_SAMPLES:
-                self._take_blocks(self._filling[None])
+                self._take_blocks(*self._filling)
                 self._filled = 0
 
-    def _take_blocks(self, blocks: np.ndarray) -> None:
-        """Whole blocks of ``q, q', f``, shape (n_blocks, 3, n_modes, BLOCK_SAMPLES)."""
-        self._block_maxima.extend(np.abs(blocks[:, 0]).max(axis=-1))
+    def _take_blocks(self, q: np.ndarray, qdot: np.ndarray, force: np.ndarray) -> None:
+        """Whole blocks of samples, each signal C-ordered, shape (n_blocks *
+        BLOCK_SAMPLES, n_modes)."""
+        starts = np.arange(0, len(q), BLOCK_SAMPLES)
+        self._block_maxima.extend(np.maximum.reduceat(np.abs(q), starts, axis=0))
         # block after block, in order (a reduction over the first axis adds them in turn)
         self._sums = np.add.reduce(np.concatenate(
-            [self._sums[None], _sums(blocks)]), axis=0)
+            [self._sums[None], _sums(qdot, force, starts)]), axis=0)
 
     def work_correlation(self) -> np.ndarray:
         """``sum f_i q'_i / sqrt(sum f_i^2 sum q'_i^2)`` per coordinate [-] (0 without data)."""
-        filled = self._filling[None, :, :, : self._filled]
-        work, force_square, rate_square = self._sums + _sums(filled)[0]
+        sums = self._sums
+        if self._filled:
+            filled = self._filling[:, : self._filled]
+            sums = sums + _sums(filled[1], filled[2], np.zeros(1, dtype=int))[0]
+        work, force_square, rate_square = sums
         scale = np.sqrt(force_square * rate_square)
         return np.divide(work, scale, out=np.zeros_like(scale), where=scale > 0)
 
@@ -181,8 +185,11 @@ class ResponseCheck:
                 "nonlinearity (a limit cycle) that a linear model cannot describe")
 
 
-def _sums(blocks: np.ndarray) -> np.ndarray:
-    """``sum f q', sum f^2, sum q'^2`` over each block's samples, shape (n_blocks, 3,
-    n_modes), of ``q, q', f`` shape (n_blocks, 3, n_modes, n_samples) contiguous along the
-    samples: each sum is numpy's over one row of samples, whatever the block count."""
-    return np.add.reduce(blocks[:, [2, 2, 1]] * blocks[:, [1, 2, 1]], axis=-1)
+def _sums(qdot: np.ndarray, force: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """``sum f q', sum f^2, sum q'^2`` over the rows from each of ``starts`` to the next
+    (the last to the end), shape (n_starts, 3, n_modes), of signals C-ordered, shape
+    (n_samples, n_modes): one ``reduceat`` each, whose sum over a block's rows is the same
+    wherever the block lies."""
+    return np.stack([np.add.reduceat(force * qdot, starts, axis=0),
+                     np.add.reduceat(force * force, starts, axis=0),
+                     np.add.reduceat(qdot * qdot, starts, axis=0)], axis=1)
