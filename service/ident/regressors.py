@@ -187,9 +187,9 @@ class RationalRegressor(_RowBuilder):
         # cubic hold) of now_j h_(k-1) + next_j h_k: a first-order recursion per lag, run
         # over a whole block by one lfilter call with its state carried from block to block.
         self._decay = weights[:, 0]
-        # (n_lags, 1) columns per held signal, to broadcast over the modes
-        self._weights_now_columns = [weights[:, [column]] for column in now]
-        self._weights_next_columns = [weights[:, [column]] for column in following]
+        # per held signal, one weight per lag
+        self._weights_now = [weights[:, column].tolist() for column in now]
+        self._weights_next = [weights[:, column].tolist() for column in following]
         self._scales = time_scale ** np.arange(1.0, len(now) + 1)  # b/V, (b/V)^2
         self.n_motion_parameters = (1 + len(now) + len(self.lags)) * n_modes
         self.n_parameters = self.n_motion_parameters + drift_terms
@@ -236,32 +236,37 @@ class RationalRegressor(_RowBuilder):
             blocks[:, 1 + h] = self._scales[h] * signal
         if n_samples == 0:
             return regressors, force * self.inverse_dynamic_pressure
-        # drive[k, j] = sum_h now_(j,h) h_(k-1) + next_(j,h) h_k, written into the lag
-        # blocks, shape (n_samples, n_lags, n_modes), by elementwise products and sums in a
-        # fixed order (a function of each sample alone, whatever the chunk's length)
-        drive = blocks[:, 1 + len(held) :]
+        # drive[j, k] = sum_h now_(j,h) h_(k-1) + next_(j,h) h_k, shape (n_lags, n_samples,
+        # n_modes), by elementwise products and sums in a fixed order (a function of each
+        # sample alone, whatever the chunk's length); lag by lag, each over a contiguous
+        # (n_samples, n_modes), where numpy's loops are long
         first = self._previous_held is None
         previous = tuple(signal[:1] for signal in held) if first else self._previous_held
-        for h, signal in enumerate(held):
-            before = previous[h] if n_samples == 1 else np.concatenate([previous[h],
-                                                                        signal[:-1]])
-            if h == 0:  # (0 + x is x: the same sums as starting from zero)
-                np.multiply(self._weights_now_columns[h], before[:, None], out=drive)
-            else:
-                drive += self._weights_now_columns[h] * before[:, None]
-            drive += self._weights_next_columns[h] * signal[:, None]
+        befores = [previous[h] if n_samples == 1 else np.concatenate([previous[h], signal[:-1]])
+                   for h, signal in enumerate(held)]
+        drives = np.empty((len(self.lags), n_samples, self.n_modes))
+        for j, drive in enumerate(drives):
+            for h, signal in enumerate(held):
+                if h == 0:  # (0 + x is x: the same sums as starting from zero)
+                    np.multiply(befores[h], self._weights_now[h][j], out=drive)
+                else:
+                    drive += self._weights_now[h][j] * befores[h]
+                drive += self._weights_next[h][j] * signal
         if first:
-            drive[0] = 0.0  # the first sample starts the lag states at rest
+            drives[:, 0] = 0.0  # the first sample starts the lag states at rest
         state = self._lag_filter_state
+        lag_blocks = blocks[:, 1 + len(held) :]
         if n_samples < _LFILTER_FROM:
+            by_sample = drives.transpose(1, 0, 2)  # (n_samples, n_lags, n_modes)
             decay = self._decay[:, None]
-            for lag_states in drive:
+            for lag_states in by_sample:
                 lag_states += state
                 np.multiply(decay, lag_states, out=state)
+            lag_blocks[...] = by_sample
         else:
             for j, decay in enumerate(self._decay):
-                drive[:, j], zf = scipy.signal.lfilter([1.0], [1.0, -decay], drive[:, j],
-                                                       axis=0, zi=state[j : j + 1])
+                lag_blocks[:, j], zf = scipy.signal.lfilter([1.0], [1.0, -decay], drives[j],
+                                                            axis=0, zi=state[j : j + 1])
                 state[j] = zf[0]
         self._previous_held = tuple(signal[-1:].copy() for signal in held)
         return regressors, force * self.inverse_dynamic_pressure
