@@ -829,7 +829,8 @@ class RunTracker:
 
 def import_numerics() -> None:
     """Import what a tracker imports with its first samples and predictions (the
-    estimators, whose lag roots need scipy.signal and scipy.optimize, and the prediction):
+    estimators, whose lag roots need scipy.signal, and the prediction, whose branch
+    tracking needs scipy.optimize):
     4 s on a loaded 2-core machine, which the service pays once before any run starts
     instead of with the first run's first samples, whose stop it would delay by as much."""
     import flutterscope.ident.models  # noqa: F401
