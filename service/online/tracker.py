@@ -37,7 +37,6 @@ from flutterscope.model.flutter import (
     FlutterDiagram,
     FlutterPoint,
     WarnOnce,
-    structural_eigenvalues,
 )
 from flutterscope.model.statespace import modal_eigenvalue, modal_properties
 from flutterscope.online.monitor import NO_CROSSING, ConvergenceMonitor
@@ -414,8 +413,7 @@ class RunTracker:
                 f"model ({', '.join(name for name in MODEL_NAMES if name != 'coupled')})"
             )
         condition = run.condition
-        self._structural_roots = structural_eigenvalues(condition.mass, condition.damping,
-                                                        condition.stiffness)
+        self._structural_roots = condition.structural_roots
         self._prefilter_cutoff = prefilter_cutoff(self._structural_roots, settings.prefilter)
         self.run = run
         self._n_modes = run.n_modes
