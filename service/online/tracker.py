@@ -416,7 +416,6 @@ class RunTracker:
         self._structural_roots = condition.structural_roots
         self._prefilter_cutoff = prefilter_cutoff(self._structural_roots, settings.prefilter)
         self.run = run
-        self._n_modes = run.n_modes
         self.settings = settings
         self.grid = np.linspace(0.0, settings.grid_max_ratio * condition.dynamic_pressure,
                                 settings.grid_points)
@@ -595,7 +594,7 @@ class RunTracker:
         if qddot is not None:
             qddot = np.asarray(qddot, dtype=float)
             checked += (qddot,)
-        shape = (n_samples, self._n_modes)
+        shape = (n_samples, self.run.n_modes)
         # (one finiteness check over all of them: a reduction per signal costs more than
         # the rest of a call that only holds its samples)
         if any([array.shape != shape for array in checked]) or not np.isfinite(
@@ -618,7 +617,7 @@ class RunTracker:
         """Copy checked ``(step, time, q, qdot, force, qddot, excitation)`` below the samples
         held, at most :data:`PENDING_SAMPLES` in all."""
         if self._pending is None:  # new arrays each time: the estimator may keep views
-            shape = (PENDING_SAMPLES, self._n_modes)
+            shape = (PENDING_SAMPLES, self.run.n_modes)
             self._pending = (np.empty(PENDING_SAMPLES, dtype=np.int64),
                              np.empty(PENDING_SAMPLES), *(
                                  None if array is None else np.empty(shape)
@@ -666,8 +665,7 @@ class RunTracker:
                 forced=self.run.forced_motion or (
                     excitation is not None and bool(np.any(excitation[block] != 0))),
             )
-            if self._kinematics is not None:
-                self._check_kinematics(samples)
+            self._check_kinematics(samples)
             self._response.update(samples.q, samples.qdot, samples.force)
             if self._warmup_left:
                 # The lag filters settle on the signal; their start-up error stays out of the fit.
