@@ -505,3 +505,41 @@ def test_the_reduction_test_keeps_its_significance_with_white_and_serially_corre
     assert rejections(0.9, 0.0, counted=False) > 0.5
     assert rejections(0.9, 0.0, counted=True) < 0.1
     assert rejections(0.0, 0.05, counted=True) > 0.95
+
+
+def test_after_two_agreeing_restarts_the_estimates_start_from_the_roots_in_use_alone(
+    acceptance, monkeypatch,
+):
+    # Jones with 3 % noise: at 348 and 696 samples the start from the configured roots
+    # finds the roots the start from the roots in use finds; the estimate at 1,392 takes
+    # the latter alone, and loses nothing: a start from the configured roots on the same
+    # rows (run here, independently) finds its roots within the model's lag tolerance.
+    import flutterscope.ident.models as models
+
+    samples = samples_of(add_noise(excited(acceptance, 32, 1, 9), 0.03,
+                                   np.random.default_rng(5)), acceptance.dt)
+    starts = []
+
+    def counted(stored, *args, **kwargs):
+        starts.append((stored.n_samples, tuple(kwargs["initial"])))
+        return estimate_lags(stored, *args, **kwargs)
+
+    monkeypatch.setattr(models, "estimate_lags", counted)
+    model = RationalModel().reset(acceptance.condition)
+    estimates = fed(model, samples, 25)
+    configured = tuple(RationalModel().lags)
+    by_count = {}
+    for n_samples, initial in starts:
+        by_count.setdefault(n_samples, []).append(initial)
+    counts = sorted(by_count)
+    assert len(counts) >= 5  # 87, 174, 348, 696, 1392
+    assert [configured in by_count[n] for n in counts[2:4]] == [True, True]
+    last, in_use, _ = estimates[-1]
+    assert by_count[counts[-1]] == [tuple(in_use)]  # one start, from the roots in use
+    monkeypatch.undo()
+    rows = np.arange(last.n_rows)
+    again = estimate_lags(samples[: last.n_rows], acceptance.condition, initial=configured,
+                          use_acceleration=True, rows=rows)
+    assert again.lags.shape == last.lags.shape
+    np.testing.assert_allclose(np.log(again.lags), np.log(last.lags),
+                               atol=model.lag_tolerance)

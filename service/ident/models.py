@@ -59,6 +59,18 @@ from flutterscope.validation import validate_count, validate_fraction, validate_
 PREFILTER_ORDER = 4
 #: How the rational model's coefficients are fitted (its ``regression`` option).
 REGRESSIONS = ("least_squares", "instrumental_variables")
+
+#: Estimates in a row at which the start from the configured lag roots found the roots
+#: the start from the roots in use found (as many, within ``lag_tolerance``), after which
+#: the run's later estimates start from the roots in use alone. The configured start is
+#: there to add back a root the early rows could not pin, or to leave a local minimum;
+#: once it has found the same roots on n and on 2n samples, another try on 4n rarely finds
+#: others, and it costs 30-55 evaluations where the start from the roots in use takes 3-5
+#: (BENCHMARKS.md, the online service). Two, not one: on a Jones run with 1 % noise the
+#: configured start agreed at 696 samples and found a third root at 1,392 (which the BIC
+#: then rejected).
+STARTS_AGREED = 2
+
 #: Central-difference step in ``ln beta`` for the IV coefficients' gradient in the roots
 #: (1e-5 left round-off of 4e-5 relative in it; 1e-4, 3e-6).
 _INSTRUMENTAL_LAG_STEP = 1e-4
@@ -333,7 +345,8 @@ class RationalModel(ForceModel):
     samples with the new roots; every estimate after the first also starts again from
     ``lags`` (unless the roots in use are those) and keeps the better fit by BIC (the
     first, on few rows, may drop roots that more data pin, or stop in a local minimum that
-    a start from the roots in use never leaves). :meth:`fit` estimates once on the whole
+    a start from the roots in use never leaves), until that start has found the roots in
+    use :data:`STARTS_AGREED` estimates in a row. :meth:`fit` estimates once on the whole
     batch. The
     estimates stop, and the stored samples are dropped, once the roots have settled (an
     estimate moved none by more than ``lag_tolerance``) or the
@@ -495,6 +508,9 @@ class RationalModel(ForceModel):
         self._next_lag_estimate = (
             self._first_lag_estimate(condition) if self.estimate_lags else None
         )
+        # Estimates in a row whose start from ``lags`` found the roots the start from the
+        # roots in use found (_estimate_and_rebuild).
+        self._starts_agreed = 0
         return self
 
     def _first_lag_estimate(self, condition: RunCondition) -> int | None:
@@ -558,7 +574,8 @@ class RationalModel(ForceModel):
         rows = np.flatnonzero(fitted)[:: self._decimation]
         starts = [self.lags_]
         initial = np.asarray(self.lags, dtype=float).reshape(-1)
-        if not np.array_equal(np.sort(initial), self.lags_):
+        if self._starts_agreed < STARTS_AGREED and not np.array_equal(np.sort(initial),
+                                                                         self.lags_):
             # An early estimate on few rows may have dropped roots that more data pin, or
             # stopped in a local minimum it cannot leave: also start again from the
             # configured roots, and keep the better fit by BIC.
@@ -579,6 +596,9 @@ class RationalModel(ForceModel):
         # converged one (its cost is that of its roots).
         estimate = min(candidates, key=lambda e: (not (e.converged or e.held_at_start),
                                                   self._criterion(e)))
+        if len(candidates) == 2:
+            self._starts_agreed = (self._starts_agreed + 1
+                                   if _same_roots(*candidates, self.lag_tolerance) else 0)
         if self.regression == "instrumental_variables" and estimate.converged:
             estimate = dataclasses.replace(estimate, coefficient_gradient=(
                 self._instrumental_gradient(stored, rows, estimate.lags)))
@@ -713,6 +733,14 @@ class RationalModel(ForceModel):
             self.regressor_.lags if lags is None else lags,
             condition or self.condition_,
         )
+
+
+def _same_roots(first: LagEstimate, second: LagEstimate, tolerance: float) -> bool:
+    """Whether two converged estimates found the same roots: as many, each within
+    ``tolerance`` in ``ln beta`` of the other's (both sorted)."""
+    if not (first.converged and second.converged) or first.lags.shape != second.lags.shape:
+        return False
+    return bool(np.all(np.abs(np.log(np.sort(first.lags) / np.sort(second.lags))) <= tolerance))
 
 
 def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float) -> bool:
