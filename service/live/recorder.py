@@ -119,11 +119,12 @@ def record(
                 continue
             writer.flush_if_due()
             time.sleep(IDLE_SLEEP)
-        for topic, data in intake.close():
-            _write(validator, writer, stats, topic, data)
     finally:
         alive.undeclare()
-        intake.close()
+        # the one close, on every way out; what it returns was received and not yet taken
+        rest = intake.close()
+    for topic, data in rest:  # recorded as the loop would have (not when an error ended it)
+        _write(validator, writer, stats, topic, data)
     stats.rejections = dict(validator.rejections)
     return stats
 
