@@ -266,3 +266,14 @@ def test_samples_in_bulk_are_accepted_and_rejected_as_one_by_one(index):
     assert bulk.accept_samples("ghost", [encode(good_sample(1))]) == ([], None)
     assert bulk.rejections == Counter({reason: 1}) + Counter(step_not_increasing=1,
                                                              unknown_run=1)
+
+
+def test_a_block_of_samples_has_an_array_per_field_of_the_sample_message():
+    """The arrays' names come from the schema's Sample; SampleBlock declares the same."""
+    from dataclasses import fields
+
+    from flutterscope.online.tracker import SampleBlock
+    from flutterscope.wire.codec import SAMPLE_FIELDS
+
+    assert [field.name for field in pb.Sample.DESCRIPTOR.fields] == list(SAMPLE_FIELDS)
+    assert {field.name for field in fields(SampleBlock)} == set(SAMPLE_FIELDS)

@@ -28,7 +28,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples, sweep_condition, sweep_conditions
@@ -203,7 +203,8 @@ class RunDescription:
 @dataclass(frozen=True)
 class SampleBlock:
     """Samples of one run in step order, as arrays (a block of Sample messages:
-    :func:`~flutterscope.wire.convert.sample_block`); :meth:`RunTracker.add_block` takes it.
+    :func:`~flutterscope.wire.convert.sample_block`, one array per field of the message);
+    :meth:`RunTracker.add_block` takes it.
 
     Attributes
     ----------
@@ -232,12 +233,9 @@ class SampleBlock:
 
     def part(self, start: int, end: int) -> SampleBlock:
         """The samples ``start:end`` of the block (views, not copies)."""
-        return SampleBlock(
-            step=self.step[start:end], time=self.time[start:end], q=self.q[start:end],
-            qdot=self.qdot[start:end], force=self.force[start:end],
-            qddot=None if self.qddot is None else self.qddot[start:end],
-            excitation=None if self.excitation is None else self.excitation[start:end],
-        )
+        arrays = {field.name: getattr(self, field.name) for field in fields(self)}
+        return SampleBlock(**{name: None if values is None else values[start:end]
+                              for name, values in arrays.items()})
 
 
 @dataclass(frozen=True)

@@ -104,6 +104,16 @@ def matrix(info: pb.RunInfo, field: str) -> np.ndarray:
     return np.asarray(getattr(info, field), dtype=float).reshape(n_modes, n_modes)
 
 
+#: The Sample's fields in field-number order, the order protobuf writes them in, from the
+#: generated descriptor (``schemas/flutterscope.proto``): ``step``, ``time``, then its
+#: vectors (packed). The names of the arrays of a block of Samples too
+#: (:func:`stack_samples`, the fields of :class:`~flutterscope.online.tracker.SampleBlock`).
+SAMPLE_FIELDS = tuple(field.name for field in pb.Sample.DESCRIPTOR.fields)
+_VECTOR_FIELDS = tuple(field.name for field in pb.Sample.DESCRIPTOR.fields if field.is_packed)
+#: The vectors an identification cannot do without (the others: all samples' or none).
+_IDENTIFICATION_VECTORS = ("q", "qdot", "force")
+
+
 def make_sample(
     step: int,
     time: float,
@@ -141,8 +151,6 @@ def _wire_tag(field_name: str) -> int:
 
 
 _STEP_TAG, _TIME_TAG = _wire_tag("step"), _wire_tag("time")
-#: The Sample's vectors in field-number order, the order protobuf writes them in.
-_VECTOR_FIELDS = ("q", "qdot", "qddot", "force", "excitation")
 _VECTOR_TAGS = tuple(_wire_tag(name) for name in _VECTOR_FIELDS)
 
 
@@ -279,8 +287,8 @@ def validate_sample(sample: pb.Sample, n_modes: int, *,
     ``identification``: the sample is for an identification, which needs ``qdot`` and
     ``force`` as well as ``q`` (elsewhere, a recording say, they may be empty).
     """
-    required = ("q", "qdot", "force") if identification else ("q",)
-    for field in ("q", "qdot", "qddot", "force", "excitation"):
+    required = _IDENTIFICATION_VECTORS if identification else ("q",)
+    for field in _VECTOR_FIELDS:
         _check_vector(sample, field, (n_modes,) if field in required else (n_modes, 0),
                       "Sample")
     if sample.step > MAX_STEP:
@@ -510,17 +518,15 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
         values = itertools.chain.from_iterable(getattr(m, field) for m in messages)
         return np.fromiter(values, dtype=float, count=count * n_modes).reshape(count, n_modes)
 
-    has_acceleration = all(len(m.qddot) == n_modes for m in messages)
-    has_excitation = all(len(m.excitation) == n_modes for m in messages)
-    return {
+    arrays: dict[str, np.ndarray | None] = {
         "step": np.fromiter((m.step for m in messages), dtype=np.int64, count=count),
         "time": np.fromiter((m.time for m in messages), dtype=float, count=count),
-        "q": stacked("q"),
-        "qdot": stacked("qdot"),
-        "force": stacked("force"),
-        "qddot": stacked("qddot") if has_acceleration else None,
-        "excitation": stacked("excitation") if has_excitation else None,
     }
+    for field in _VECTOR_FIELDS:
+        carried = field in _IDENTIFICATION_VECTORS or all(
+            len(getattr(m, field)) == n_modes for m in messages)
+        arrays[field] = stacked(field) if carried else None
+    return arrays
 
 
 def _valid_block(payloads: list[bytes], n_modes: int,
@@ -684,8 +690,7 @@ def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarr
     }
     for index, name in enumerate(layout.vectors):  # each its own contiguous array
         arrays[name] = doubles[:, 1 + index * n_modes:1 + (index + 1) * n_modes].copy()
-    return {name: arrays.get(name) for name in ("step", "time", "q", "qdot", "force", "qddot",
-                                                 "excitation")}
+    return {name: arrays.get(name) for name in SAMPLE_FIELDS}
 
 
 def _check_vector(
