@@ -151,7 +151,80 @@ def _wire_tag(field_name: str) -> int:
 
 
 _STEP_TAG, _TIME_TAG = _wire_tag("step"), _wire_tag("time")
-_VECTOR_TAGS = tuple(_wire_tag(name) for name in _VECTOR_FIELDS)
+_VECTOR_TAGS = {name: _wire_tag(name) for name in _VECTOR_FIELDS}
+
+
+@dataclass(frozen=True)
+class _SampleLayout:
+    """Where everything is in a Sample as protobuf writes it when its step and time are not
+    zero (proto3 leaves zero scalars out): the step's tag and varint, the time's tag and its
+    8 bytes, then the vectors present, in field-number order, each its tag, one length
+    varint and its values. :func:`encode_samples` writes by it, :func:`_canonical_arrays`
+    reads by it.
+
+    Attributes
+    ----------
+    length : int
+        Bytes of the Sample.
+    vectors : tuple of str
+        The vectors present (:data:`_VECTOR_FIELDS`), in that order.
+    headers : tuple of (int, ndarray of uint8)
+        Offset and bytes of each tag with the length varint after it: every byte but the
+        step's and the values'.
+    step : slice
+        The step varint's bytes, least significant group first.
+    time : slice
+        The time's 8 bytes.
+    values : tuple of slice
+        The ``8 * n_modes`` bytes of each vector present, in the order of ``vectors``.
+    checked, mask, expected : ndarray, shape (n_checked,)
+        Byte offsets that hold no value (``headers`` and the step varint's continuation
+        bits) and what ``byte & mask`` must be there: the test that bytes are in this
+        layout.
+    double_bytes : ndarray, shape (8 * (1 + len(vectors) * n_modes),)
+        Offsets of the time's bytes, then those of each vector present in turn.
+    """
+
+    length: int
+    vectors: tuple[str, ...]
+    headers: tuple[tuple[int, np.ndarray], ...]
+    step: slice
+    time: slice
+    values: tuple[slice, ...]
+    checked: np.ndarray
+    mask: np.ndarray
+    expected: np.ndarray
+    double_bytes: np.ndarray
+
+
+@functools.lru_cache(maxsize=256)
+def _sample_layout(step_width: int, vectors: tuple[str, ...], n_modes: int) -> _SampleLayout:
+    """The layout of a Sample whose step varint takes ``step_width`` bytes, with
+    ``vectors`` (field-number order) of ``n_modes`` values each."""
+    step, time = slice(1, 1 + step_width), slice(2 + step_width, 10 + step_width)
+    headers = [(0, bytes([_STEP_TAG])), (step.stop, bytes([_TIME_TAG]))]
+    values = []
+    position = time.stop
+    for name in vectors:
+        headers.append((position, bytes([_VECTOR_TAGS[name]]) + _varint(8 * n_modes)))
+        position += len(headers[-1][1])
+        values.append(slice(position, position + 8 * n_modes))
+        position = values[-1].stop
+    # (offset, mask, expected byte & mask): the headers' bytes, and the step varint's
+    # continuation bits (set on every byte but the last)
+    checked = [(offset + i, 0xFF, byte) for offset, header in headers
+               for i, byte in enumerate(header)]
+    checked += [(step.start + i, 0x80, 0x80 if i < step_width - 1 else 0)
+                for i in range(step_width)]
+    offsets, masks, expected = (np.array(column) for column in zip(*checked, strict=True))
+    return _SampleLayout(
+        length=position, vectors=vectors,
+        headers=tuple((offset, np.frombuffer(header, dtype=np.uint8))
+                      for offset, header in headers),
+        step=step, time=time, values=tuple(values), checked=offsets,
+        mask=masks.astype(np.uint8), expected=expected.astype(np.uint8),
+        double_bytes=np.concatenate([np.arange(part.start, part.stop)
+                                     for part in (time, *values)]))
 
 
 def encode_samples(
@@ -161,7 +234,8 @@ def encode_samples(
 
     Byte for byte what ``Sample(...).SerializeToString()`` gives (a test pins this), at a
     fraction of the cost: every Sample of a run has the same layout apart from the varint
-    of its step, so the block is one ``uint8`` array per step-varint width.
+    of its step (:func:`_sample_layout`), so the block is one ``uint8`` array per
+    step-varint width.
 
     Parameters
     ----------
@@ -174,13 +248,13 @@ def encode_samples(
     """
     n_rows = len(time)
     steps = np.arange(first_step, first_step + n_rows, dtype=np.uint64)
-    body_parts = []
-    for tag, values in zip(_VECTOR_TAGS, vectors, strict=True):
-        values = np.ascontiguousarray(values, dtype="<f8").reshape(n_rows, -1)
-        if values.shape[1] == 0:
-            continue
-        header = np.frombuffer(bytes([tag]) + _varint(8 * values.shape[1]), dtype=np.uint8)
-        body_parts += [np.broadcast_to(header, (n_rows, header.size)), values.view(np.uint8)]
+    present = {name: np.ascontiguousarray(values, dtype="<f8").reshape(n_rows, -1)
+               for name, values in zip(_VECTOR_FIELDS, vectors, strict=True)}
+    present = {name: values for name, values in present.items() if values.shape[1]}
+    widths = {values.shape[1] for values in present.values()}
+    if len(widths) > 1:
+        raise ValueError(f"encode_samples: expected vectors of one width or 0; found {widths}")
+    n_modes = widths.pop() if widths else 0
     time_bytes = np.ascontiguousarray(time, dtype="<f8").reshape(n_rows, 1).view(np.uint8)
     encoded: list[bytes] = []
     start = 0
@@ -195,24 +269,20 @@ def encode_samples(
             start += 1
             continue
         rows = slice(start, stop)
-        step_bytes = np.empty((stop - start, width), dtype=np.uint8)
+        layout = _sample_layout(width, tuple(present), n_modes)
+        block = np.empty((stop - start, layout.length), dtype=np.uint8)
+        for offset, header in layout.headers:
+            block[:, offset:offset + header.size] = header
         remaining = steps[rows].copy()
-        for column in range(width):
-            step_bytes[:, column] = (remaining & np.uint64(0x7F)) | (
-                np.uint64(0x80) if column < width - 1 else np.uint64(0)
-            )
+        for column in range(layout.step.start, layout.step.stop):
+            block[:, column] = (remaining & np.uint64(0x7F)) | (
+                np.uint64(0x80) if column < layout.step.stop - 1 else np.uint64(0))
             remaining >>= np.uint64(7)
-        block = np.hstack(
-            [
-                np.full((stop - start, 1), _STEP_TAG, dtype=np.uint8),
-                step_bytes,
-                np.full((stop - start, 1), _TIME_TAG, dtype=np.uint8),
-                time_bytes[rows],
-            ]
-            + [part[rows] for part in body_parts]
-        )
-        flat, row_length = block.tobytes(), block.shape[1]
-        encoded.extend(flat[i : i + row_length] for i in range(0, len(flat), row_length))
+        block[:, layout.time] = time_bytes[rows]
+        for part, values in zip(layout.values, present.values(), strict=True):
+            block[:, part] = values[rows].view(np.uint8)
+        flat = block.tobytes()
+        encoded.extend(flat[i : i + layout.length] for i in range(0, len(flat), layout.length))
         start = stop
     return encoded
 
@@ -602,65 +672,20 @@ _MIN_FROM_BYTES = 2
 _MAX_STEP_WIDTH = 8
 
 
-@dataclass(frozen=True)
-class _CanonicalLayout:
-    """Where everything is in a Sample of one length as protobuf writes it: step, time, then
-    the vectors present, in field-number order, each packed with one length varint.
-
-    Attributes
-    ----------
-    checked, mask, expected : ndarray, shape (n_checked,)
-        Byte offsets that hold no value (tags, lengths, the step varint's continuation
-        bits) and what ``byte & mask`` must be there.
-    step_bytes : ndarray, shape (step_width,)
-        Offsets of the step varint, least significant group first.
-    double_bytes : ndarray, shape (8 * (1 + n_vectors * n_modes),)
-        Offsets of the time's bytes, then those of each vector present in turn.
-    vectors : tuple of str
-        The vectors present (:data:`_VECTOR_FIELDS`), in that order.
-    """
-
-    checked: np.ndarray
-    mask: np.ndarray
-    expected: np.ndarray
-    step_bytes: np.ndarray
-    double_bytes: np.ndarray
-    vectors: tuple[str, ...]
-
-
 @functools.lru_cache(maxsize=64)
-def _canonical_layouts(length: int, n_modes: int) -> tuple[_CanonicalLayout, ...]:
-    """The canonical layouts of a Sample of ``length`` bytes with vectors of ``n_modes``
-    values: non-zero step and time, ``q, qdot, force``, and ``qddot`` and the excitation
-    each present or not. Up to two (``qddot`` alone and the excitation alone take as many
-    bytes), none when the length fits none."""
-    vector_header = _varint(8 * n_modes)  # after the tag
-    vector_bytes = 1 + len(vector_header) + 8 * n_modes
+def _canonical_layouts(length: int, n_modes: int) -> tuple[_SampleLayout, ...]:
+    """The canonical layouts (:func:`_sample_layout`) of a Sample of ``length`` bytes with
+    vectors of ``n_modes`` values: non-zero step and time, ``q, qdot, force``, and ``qddot``
+    and the excitation each present or not. Up to two (``qddot`` alone and the excitation
+    alone take as many bytes), none when the length fits none."""
     layouts = []
     for with_acceleration, with_excitation in itertools.product((True, False), repeat=2):
         present = tuple(name for name in _VECTOR_FIELDS
                         if (name != "qddot" or with_acceleration)
                         and (name != "excitation" or with_excitation))
-        step_width = length - 1 - 9 - len(present) * vector_bytes
-        if not 1 <= step_width <= _MAX_STEP_WIDTH:
-            continue
-        # (offset, mask, expected byte & mask): the step's tag, its varint's continuation
-        # bits (set on every byte but the last), the time's tag, then each vector's header
-        checked = [(0, 0xFF, _STEP_TAG)]
-        checked += [(1 + i, 0x80, 0x80 if i < step_width - 1 else 0) for i in range(step_width)]
-        checked.append((1 + step_width, 0xFF, _TIME_TAG))
-        doubles = list(range(2 + step_width, 10 + step_width))
-        position = 10 + step_width
-        for name in present:
-            header = bytes([_VECTOR_TAGS[_VECTOR_FIELDS.index(name)]]) + vector_header
-            checked += [(position + i, 0xFF, byte) for i, byte in enumerate(header)]
-            position += len(header)
-            doubles += range(position, position + 8 * n_modes)
-            position += 8 * n_modes
-        offsets, masks, expected = (np.array(column) for column in zip(*checked, strict=True))
-        layouts.append(_CanonicalLayout(
-            offsets, masks.astype(np.uint8), expected.astype(np.uint8),
-            np.arange(1, 1 + step_width), np.array(doubles), present))
+        step_width = length - (_sample_layout(1, present, n_modes).length - 1)
+        if 1 <= step_width <= _MAX_STEP_WIDTH:
+            layouts.append(_sample_layout(step_width, present, n_modes))
     return tuple(layouts)
 
 
@@ -683,9 +708,9 @@ def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarr
     doubles = rows.take(layout.double_bytes, axis=1).view("<f8").astype(float, copy=False)
     if not np.isfinite(doubles).all():
         return None
-    weights = 128 ** np.arange(layout.step_bytes.size, dtype=np.int64)
+    weights = 128 ** np.arange(layout.step.stop - layout.step.start, dtype=np.int64)
     arrays: dict[str, np.ndarray | None] = {
-        "step": (rows[:, layout.step_bytes] & 0x7F) @ weights,
+        "step": (rows[:, layout.step] & 0x7F) @ weights,
         "time": doubles[:, 0].copy(),
     }
     for index, name in enumerate(layout.vectors):  # each its own contiguous array
