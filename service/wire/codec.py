@@ -29,6 +29,7 @@ import itertools
 import logging
 import math
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,7 +111,8 @@ def matrix(info: pb.RunInfo, field: str) -> np.ndarray:
 #: (:func:`stack_samples`, the fields of :class:`~flutterscope.online.tracker.SampleBlock`).
 SAMPLE_FIELDS = tuple(field.name for field in pb.Sample.DESCRIPTOR.fields)
 _VECTOR_FIELDS = tuple(field.name for field in pb.Sample.DESCRIPTOR.fields if field.is_packed)
-#: The vectors an identification cannot do without (the others: all samples' or none).
+#: The vectors an identification cannot do without (the others it takes when every sample
+#: of a block carries them: :func:`stack_samples`).
 _IDENTIFICATION_VECTORS = ("q", "qdot", "force")
 
 
@@ -350,22 +352,81 @@ def run_condition(info: pb.RunInfo) -> RunCondition:
 MAX_STEP = 2**63 - 1
 
 
+@dataclass(frozen=True)
+class SampleRules:
+    """What makes a Sample of a run valid (module docstring): the numbers of values each
+    vector may have, every value finite, ``step`` at most :data:`MAX_STEP`.
+
+    The one rule table of both paths: :meth:`check` applies it to one message and says why
+    not (:meth:`StreamValidator.accept`), :meth:`sizes_pass` and :meth:`values_pass` to a
+    block at once (:meth:`StreamValidator.accept_samples`), so that they take the same
+    samples; built by :func:`sample_rules`.
+
+    Attributes
+    ----------
+    n_modes : int
+    lengths : tuple of (str, tuple of int)
+        Each vector of :data:`_VECTOR_FIELDS`, in that order, and the numbers of values it
+        may have (``n_modes``, or ``n_modes`` or 0).
+    """
+
+    n_modes: int
+    lengths: tuple[tuple[str, tuple[int, ...]], ...]
+
+    def check(self, sample: pb.Sample) -> None:
+        """Raise ``RejectedMessage`` (its first broken rule: a vector's length or values, in
+        field order, then the step, then the time) unless ``sample`` is valid."""
+        for field, allowed in self.lengths:
+            _check_vector(sample, field, allowed, "Sample")
+        if sample.step > MAX_STEP:
+            raise RejectedMessage("step_too_large",
+                                  f"Sample.step: expected at most 2**63 - 1; found {sample.step}")
+        if not math.isfinite(sample.time):
+            raise RejectedMessage("not_finite", f"Sample.time is {sample.time}")
+
+    def sizes_pass(self, lengths: np.ndarray, steps: np.ndarray) -> bool:
+        """Whether every row of a block has vectors of lengths :meth:`check` takes and a
+        step it takes.
+
+        Parameters
+        ----------
+        lengths : ndarray of int, shape (n_samples, len(lengths))
+            Each sample's number of values per vector, in the order of ``lengths``.
+        steps : ndarray of uint64, shape (n_samples,)
+        """
+        # one comparison with every allowed length at once (np.isin per vector: ~40 us each)
+        return bool((steps <= MAX_STEP).all()
+                    and (lengths[:, :, None] == self._allowed_lengths).any(axis=2).all())
+
+    @functools.cached_property
+    def _allowed_lengths(self) -> np.ndarray:
+        """``lengths`` as an array of shape (n_vectors, 2): each vector's allowed numbers of
+        values (a single one twice)."""
+        return np.array([(allowed * 2)[:2] for _, allowed in self.lengths])
+
+    @staticmethod
+    def values_pass(values: Iterable[np.ndarray | None]) -> bool:
+        """Whether every value of a block's float arrays (its times and vectors; None: a
+        vector absent) is finite."""
+        return all(np.isfinite(array).all() for array in values
+                   if array is not None and array.dtype.kind == "f")
+
+
+@functools.lru_cache(maxsize=64)
+def sample_rules(n_modes: int, identification: bool = False) -> SampleRules:
+    """The :class:`SampleRules` of a run of ``n_modes`` modes: ``q`` of ``n_modes`` values,
+    and ``qdot`` and ``force`` too for an ``identification`` (which cannot use a sample
+    without them; elsewhere, a recording say, they may be empty like the others)."""
+    required = _IDENTIFICATION_VECTORS if identification else ("q",)
+    return SampleRules(n_modes, tuple(
+        (field, (n_modes,) if field in required else (n_modes, 0)) for field in _VECTOR_FIELDS))
+
+
 def validate_sample(sample: pb.Sample, n_modes: int, *,
                     identification: bool = False) -> pb.Sample:
-    """Check a Sample's vector lengths (``n_modes``) and values; raise ``RejectedMessage``.
-
-    ``identification``: the sample is for an identification, which needs ``qdot`` and
-    ``force`` as well as ``q`` (elsewhere, a recording say, they may be empty).
-    """
-    required = _IDENTIFICATION_VECTORS if identification else ("q",)
-    for field in _VECTOR_FIELDS:
-        _check_vector(sample, field, (n_modes,) if field in required else (n_modes, 0),
-                      "Sample")
-    if sample.step > MAX_STEP:
-        raise RejectedMessage("step_too_large",
-                              f"Sample.step: expected at most 2**63 - 1; found {sample.step}")
-    if not math.isfinite(sample.time):
-        raise RejectedMessage("not_finite", f"Sample.time is {sample.time}")
+    """Check a Sample's vector lengths (``n_modes``) and values (:func:`sample_rules`);
+    raise ``RejectedMessage``."""
+    sample_rules(n_modes, identification).check(sample)
     return sample
 
 
@@ -601,9 +662,9 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
 
 def _valid_block(payloads: list[bytes], n_modes: int,
                  previous_step: int | None) -> dict[str, np.ndarray | None] | None:
-    """:func:`stack_samples` of ``payloads`` parsed as Samples when every one passes
-    :func:`validate_sample` with ``q', f`` present (``q''`` and the excitation each in all
-    or none) and the steps increase strictly from ``previous_step``; None otherwise (the
+    """:func:`stack_samples` of ``payloads`` parsed as Samples when every one passes the
+    rules of a block (:func:`_block_rules`: :func:`validate_sample`'s with ``q', f``
+    present) and the steps increase strictly from ``previous_step``; None otherwise (the
     per-message path then says which and why).
 
     The payloads go in stretches of equal length (a run's Samples differ in length only by
@@ -623,15 +684,10 @@ def _valid_block(payloads: list[bytes], n_modes: int,
         if part is None:
             return None
         parts.append(part)
-    if len(parts) == 1:
-        arrays = parts[0]
-    elif any((part["qddot"] is None) != (parts[0]["qddot"] is None)
-             or (part["excitation"] is None) != (parts[0]["excitation"] is None)
-             for part in parts):
-        return None  # q'' or the excitation in some only
-    else:
-        arrays = {name: None if first is None else np.concatenate([part[name] for part in parts])
-                  for name, first in parts[0].items()}
+    # a vector in some stretches only is absent from the block, as stack_samples has it
+    arrays = parts[0] if len(parts) == 1 else {
+        name: None if any(part[name] is None for part in parts)
+        else np.concatenate([part[name] for part in parts]) for name in parts[0]}
     steps = arrays["step"]
     if (previous_step is not None and steps[0] <= previous_step) or (
             len(steps) > 1 and not (steps[1:] > steps[:-1]).all()):
@@ -640,49 +696,50 @@ def _valid_block(payloads: list[bytes], n_modes: int,
 
 
 def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
-    """:func:`stack_samples` of ``payloads`` parsed by protobuf when each is a Sample of the
-    lengths :func:`_valid_block` takes, all values finite; None otherwise."""
+    """:func:`stack_samples` of ``payloads`` parsed by protobuf when each is a Sample the
+    rules of a block (:func:`_block_rules`) take; None otherwise."""
     messages = _decoded_samples(payloads)
     if messages is None:
         return None
-    optional = (n_modes, 0)
-    with_acceleration = with_excitation = 0
-    for message in messages:
-        if (len(message.q), len(message.qdot), len(message.force)) != (n_modes,) * 3 \
-                or message.step > MAX_STEP:
-            return None
-        qddot, excitation = len(message.qddot), len(message.excitation)
-        if qddot not in optional or excitation not in optional:
-            return None
-        with_acceleration += qddot == n_modes
-        with_excitation += excitation == n_modes
-    if with_acceleration not in (0, len(messages)) or with_excitation not in (0, len(messages)):
+    rules = _block_rules(n_modes)
+    lengths = np.array([[len(getattr(message, field)) for field, _ in rules.lengths]
+                        for message in messages])
+    steps = np.fromiter((message.step for message in messages), dtype=np.uint64,
+                        count=len(messages))
+    if not rules.sizes_pass(lengths, steps):
         return None
     arrays = stack_samples(messages, n_modes)
-    finite = all(np.isfinite(array).all() for array in arrays.values()
-                 if array is not None and array.dtype == float)
-    return arrays if finite else None
+    return arrays if rules.values_pass(arrays.values()) else None
+
+
+def _block_rules(n_modes: int) -> SampleRules:
+    """The rules of a block read in bulk: an identification's (the arrays of a
+    :class:`~flutterscope.online.tracker.SampleBlock` hold ``q, qdot, force``)."""
+    return sample_rules(n_modes, identification=True)
 
 
 #: Fewest payloads of equal length read from their bytes: for one alone, protobuf's parse
 #: costs about as much as the array operations' fixed cost.
 _MIN_FROM_BYTES = 2
 #: Widest step varint read from the bytes: steps below 2**56 (an int64 with room to
-#: spare); wider ones go through protobuf.
+#: spare, below MAX_STEP: the step rule holds for every step read so); wider ones go
+#: through protobuf.
 _MAX_STEP_WIDTH = 8
+assert 128**_MAX_STEP_WIDTH - 1 <= MAX_STEP
 
 
 @functools.lru_cache(maxsize=64)
 def _canonical_layouts(length: int, n_modes: int) -> tuple[_SampleLayout, ...]:
     """The canonical layouts (:func:`_sample_layout`) of a Sample of ``length`` bytes with
-    vectors of ``n_modes`` values: non-zero step and time, ``q, qdot, force``, and ``qddot``
-    and the excitation each present or not. Up to two (``qddot`` alone and the excitation
-    alone take as many bytes), none when the length fits none."""
+    non-zero step and time and the vectors of a block's rules (:func:`_block_rules`): one
+    for each combination of lengths they allow (``q, qdot, force``, and ``qddot`` and the
+    excitation each present or not). Up to two fit one length (``qddot`` alone and the
+    excitation alone take as many bytes), none when it fits none."""
+    rules = _block_rules(n_modes)
     layouts = []
-    for with_acceleration, with_excitation in itertools.product((True, False), repeat=2):
-        present = tuple(name for name in _VECTOR_FIELDS
-                        if (name != "qddot" or with_acceleration)
-                        and (name != "excitation" or with_excitation))
+    for counts in itertools.product(*(allowed for _, allowed in rules.lengths)):
+        present = tuple(field for (field, _), count in zip(rules.lengths, counts, strict=True)
+                        if count)
         step_width = length - (_sample_layout(1, present, n_modes).length - 1)
         if 1 <= step_width <= _MAX_STEP_WIDTH:
             layouts.append(_sample_layout(step_width, present, n_modes))
@@ -692,8 +749,9 @@ def _canonical_layouts(length: int, n_modes: int) -> tuple[_SampleLayout, ...]:
 def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
     """The values of Samples of equal length as :func:`stack_samples` gives them, read
     from their bytes when every one is in the same canonical layout
-    (:func:`_canonical_layouts`; such bytes are that Sample and no other, so protobuf
-    reads the same values) and every value is finite; None otherwise (another layout,
+    (:func:`_canonical_layouts`, the lengths the rules allow; such bytes are that Sample
+    and no other, so protobuf reads the same values) and every value is finite
+    (:meth:`SampleRules.values_pass`); None otherwise (another layout,
     another field order, unknown fields: protobuf's to read)."""
     length = len(payloads[0])
     layouts = _canonical_layouts(length, n_modes)
@@ -706,7 +764,7 @@ def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarr
         return None
     # one gather of every double (take: a C-contiguous copy, whose rows view as '<f8')
     doubles = rows.take(layout.double_bytes, axis=1).view("<f8").astype(float, copy=False)
-    if not np.isfinite(doubles).all():
+    if not SampleRules.values_pass([doubles]):
         return None
     weights = 128 ** np.arange(layout.step.stop - layout.step.start, dtype=np.int64)
     arrays: dict[str, np.ndarray | None] = {
