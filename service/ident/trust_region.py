@@ -86,9 +86,9 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     m, n = slope.shape
     cost = 0.5 * float(f @ f)
     gradient = slope.T @ f
+    triangle, rotated = _compressed(slope, f)
     scaling, _ = _coleman_li(x, gradient, lower, upper)
     radius = _norm(x / scaling**0.5) or 1.0
-    augmented_residual = np.concatenate([f, np.zeros(n)])
     alpha = 0.0  # the Levenberg-Marquardt parameter of the last trust-region solve
     status = None
     while True:
@@ -102,10 +102,11 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
         d = scaling**0.5
         diag_h = gradient * scaling_slope
         gradient_h = d * gradient
-        slope_h = slope * d
+        # J d = Q (R d): trf's SVD of [J d; diag_h^1/2] is that of the small [R d; ...],
+        # and U^T [f; 0] = U_R^T [Q^T f; 0] (the same to round-off, at 2n rows, not m + n).
+        slope_h = triangle * d
         u, singular, v = _svd(np.concatenate([slope_h, np.diag(diag_h**0.5)]))
-        augmented_residual[:m] = f
-        uf = u.T @ augmented_residual
+        uf = u[:rotated.size].T @ rotated
         theta = max(0.995, 1.0 - gradient_norm)
         reduction = -1.0
         while reduction <= 0 and n_evaluations < max_evaluations:
@@ -135,8 +136,26 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
                 break  # trf's Jacobian at the last point would serve nothing here
             slope = jacobian(x)
             gradient = slope.T @ f
+            triangle, rotated = _compressed(slope, f)
     status = 0 if status is None else status
     return BoxMinimum(x, status, _MESSAGES[status], n_evaluations)
+
+
+def _compressed(slope: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``R`` (n, n) and ``Q^T f`` (n,) of the QR factors ``slope = Q R`` of a tall Jacobian
+    (m, n) with the residual ``f`` (m,): one Householder QR of ``[slope, f]``, whose last
+    column's top comes out as ``Q^T f``. ``slope`` and ``f`` themselves when ``m <= n``.
+
+    The trust-region step and the quadratic model see the Jacobian only through ``|J s|``
+    and the SVD of ``J d`` with ``U^T f``, which ``R`` and ``Q^T f`` give unchanged.
+    """
+    m, n = slope.shape
+    if m <= n:
+        return slope, f
+    factored, _, _, info = scipy.linalg.lapack.dgeqrf(np.column_stack([slope, f]))
+    if info:
+        return slope, f
+    return np.triu(factored[:n, :n]), factored[:n, n]
 
 
 def _svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
