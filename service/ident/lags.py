@@ -200,13 +200,13 @@ def _moment_map(dt: float, *, cubic: bool) -> np.ndarray:
 
 def _hold_steps(rates: np.ndarray, dt: float, moment_map: np.ndarray) -> tuple[np.ndarray, ...]:
     """Decays (n_rates,) and tap weights (n_rates, n_taps) of the exact hold at every rate
-    [1/s], and both differentiated in ``ln rate`` (``d e^-x / d ln rate = -x e^-x``,
-    ``x = rate dt``; ``moment_map`` of :func:`_moment_map` for ``dt``)."""
+    [1/s], both differentiated in ``ln rate`` (``d e^-x / d ln rate = -x e^-x``), and the
+    ``x = rate dt`` themselves (``moment_map`` of :func:`_moment_map` for ``dt``)."""
     x = np.asarray(rates, dtype=float) * dt
     combined = _moments(x, 5) @ moment_map
     decay = np.exp(-x)
     n_taps = moment_map.shape[1] // 2
-    return decay, combined[:, :n_taps], -x * decay, -x[:, None] * combined[:, n_taps:]
+    return decay, combined[:, :n_taps], -x * decay, -x[:, None] * combined[:, n_taps:], x
 
 
 def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
@@ -221,12 +221,17 @@ def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
     return (float(decay[0]), *(float(weight) for weight in weights[0]))
 
 
+#: Largest exponent ``x k`` of the powers ``e^(x k)`` that scale a block of
+#: :meth:`_LagFilter._run` (``e^400 ~ 1e174``: room for any force or motion below it).
+_BLOCK_EXPONENT = 400.0
+
+
 class _LagFilter:
     """The lag states of one set of samples, for any roots (the hold's taps built once).
 
     ``y_k = d y_(k-1) + w . taps_k`` with ``y_0 = 0``, the recursion of
     :class:`~flutterscope.ident.regressors.RationalRegressor` (``taps_k`` the held signal at
-    ``k - 1`` and ``k``), as one first-order :func:`scipy.signal.lfilter` per root.
+    ``k - 1`` and ``k``), in closed form for every root and mode at once (:meth:`_run`).
     """
 
     def __init__(self, samples: Samples, time_scale: float, *, use_acceleration: bool):
@@ -244,26 +249,51 @@ class _LagFilter:
 
     def states(self, hold: tuple[np.ndarray, ...]) -> np.ndarray:
         """``y_j`` at every sample, shape (n_lags, n_modes, n_samples), for :meth:`hold`."""
-        decay, weights, *_ = hold
-        return self._run(decay, weights @ self.taps)
+        _, weights, _, _, rate_steps = hold
+        return self._run(rate_steps, weights @ self.taps)
 
     def slopes(self, hold: tuple[np.ndarray, ...], states: np.ndarray) -> np.ndarray:
         """``d y_j / d ln beta_j`` (the shape of :meth:`states`) from the states of ``hold``:
         the recursion differentiated, ``z_k = d z_(k-1) + d' y_(k-1) + w' . taps_k``, one
-        filter run per root where central differences need two."""
-        decay, _, decay_slopes, weight_slopes = hold
+        filter run where central differences need two."""
+        decay, _, decay_slopes, weight_slopes, rate_steps = hold
         drive = weight_slopes @ self.taps
         drive += (decay_slopes[:, None, None] * states[:, :, :-1]).reshape(decay.size, -1)
-        return self._run(decay, drive)
+        return self._run(rate_steps, drive)
 
-    def _run(self, decay: np.ndarray, drive: np.ndarray) -> np.ndarray:
-        """``y_k = decay_j y_(k-1) + drive_k`` from ``y_0 = 0`` for every root ``j``; ``drive``
-        of the steps ``k >= 1``, shape (n_lags, n_modes (n_samples - 1))."""
+    def _run(self, rate_steps: np.ndarray, drive: np.ndarray) -> np.ndarray:
+        """``y_k = e^(-x_j) y_(k-1) + u_k`` from ``y_0 = 0`` for every root ``j`` (``x_j``
+        of ``rate_steps``, (n_lags,)); ``u`` the ``drive`` of the steps ``k >= 1``, shape
+        (n_lags, n_modes (n_samples - 1)).
+
+        In closed form, ``y_k = e^(-x (k - 1)) sum_(i <= k) e^(x (i - 1)) u_i``: one
+        cumulative sum over every root and mode, where a recursion runs a filter per root.
+        Its round-off is the recursion's (a partial sum's is ``eps`` of the state it
+        scales to); ``e^(x k)`` stays below ``e^_BLOCK_EXPONENT`` by blocks of steps, each
+        summed from rest, with the state at a block's end carried into the next.
+        """
         n_modes, n_steps = self.shape
-        states = np.zeros((decay.size, n_modes, n_steps + 1))
-        drive = drive.reshape(decay.size, n_modes, n_steps)
-        for j in range(decay.size if n_steps else 0):
-            states[j, :, 1:] = scipy.signal.lfilter([1.0], [1.0, -decay[j]], drive[j], axis=-1)
+        n_lags = rate_steps.size
+        states = np.zeros((n_lags, n_modes, n_steps + 1))
+        if not (n_steps and n_lags):
+            return states
+        length = min(n_steps, int(_BLOCK_EXPONENT / rate_steps.max()) + 1)
+        n_blocks = -(-n_steps // length)
+        exponents = rate_steps[:, None] * np.arange(length + 1.0)  # x i, i = 0 .. length
+        up, down = np.exp(exponents[:, None, :-1]), np.exp(-exponents[:, None, :])
+        drive = drive.reshape(n_lags, n_modes, n_steps)
+        if n_blocks == 1:  # the usual case
+            summed = np.cumsum(drive * up, axis=-1, out=states[:, :, 1:])
+            summed *= down[..., :-1]
+            return states
+        padded = np.zeros((n_lags, n_modes, n_blocks * length))
+        padded[..., :n_steps] = drive
+        blocks = np.cumsum(padded.reshape(n_lags, n_modes, n_blocks, length) * up[:, :, None],
+                           axis=-1)
+        blocks *= down[:, :, None, :-1]
+        for block in range(1, n_blocks):  # y at step i of a block gains e^(-x i) y at its start
+            blocks[:, :, block] += down[..., 1:] * blocks[:, :, block - 1, -1:]
+        states[:, :, 1:] = blocks.reshape(n_lags, n_modes, -1)[..., :n_steps]
         return states
 
 
