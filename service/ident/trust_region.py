@@ -208,20 +208,27 @@ def _strictly_feasible(x, lower, upper, rstep: float) -> np.ndarray:
 def _trust_region_step(m, uf, singular, v, radius, alpha) -> tuple[np.ndarray, float]:
     """Moré's step ``p`` with ``|p| <= radius`` from the SVD of the scaled Jacobian, and its
     Levenberg-Marquardt parameter (scipy's ``solve_lsq_trust_region``, rtol 0.01, 10
-    iterations at most)."""
-    suf = singular * uf
+    iterations at most). The Newton iteration on ``alpha`` in Python floats: for a few
+    unknowns a numpy call costs more than its arithmetic."""
+    singular_values = singular.tolist()
+    suf = [value * component for value, component in zip(singular_values, uf.tolist(),
+                                                          strict=True)]
 
     def phi_and_derivative(value):
-        denominator = singular**2 + value
-        p_norm = _norm(suf / denominator)
-        return p_norm - radius, -(suf**2 / denominator**3).sum() / p_norm
+        denominators = [single * single + value for single in singular_values]
+        p_norm = sum((top / bottom) ** 2 for top, bottom in zip(suf, denominators,
+                                                                  strict=True)) ** 0.5
+        slope = sum(top * top / bottom**3 for top, bottom in zip(suf, denominators,
+                                                                   strict=True))
+        return p_norm - radius, -slope / p_norm
 
-    full_rank = m >= singular.size and singular[-1] > _EPS * m * singular[0]
+    full_rank = (m >= len(singular_values)
+                 and singular_values[-1] > _EPS * m * singular_values[0])
     if full_rank:
         p = -v @ (uf / singular)
         if _norm(p) <= radius:
             return p, 0.0
-    alpha_upper = _norm(suf) / radius
+    alpha_upper = sum(top * top for top in suf) ** 0.5 / radius
     if full_rank:
         phi, phi_prime = phi_and_derivative(0.0)
         alpha_lower = -phi / phi_prime
@@ -238,9 +245,10 @@ def _trust_region_step(m, uf, singular, v, radius, alpha) -> tuple[np.ndarray, f
         ratio = phi / phi_prime
         alpha_lower = max(alpha_lower, alpha - ratio)
         alpha -= (phi + radius) * ratio / radius
-        if np.abs(phi) < 0.01 * radius:
+        if abs(phi) < 0.01 * radius:
             break
-    p = -v @ (suf / (singular**2 + alpha))
+    p = -v @ np.array([top / (single * single + alpha)
+                       for top, single in zip(suf, singular_values, strict=True)])
     return p * (radius / _norm(p)), alpha
 
 
@@ -248,7 +256,8 @@ def _select_step(x, slope_h, diag_h, gradient_h, p, p_h, d, radius, lower, upper
     """The best of the trust-region step (stopped short of a bound it would cross), its
     reflection off that bound and the scaled gradient step, by the quadratic model
     (scipy's trf ``select_step``): the step, in hat variables, and its predicted reduction."""
-    if ((x + p >= lower) & (x + p <= upper)).all():
+    if all(low <= value <= high for value, low, high in zip(
+            (x + p).tolist(), lower.tolist(), upper.tolist(), strict=True)):
         return p, p_h, -_quadratic(slope_h, gradient_h, p_h, diag_h)
     p_stride, hits = _to_bound(x, p, lower, upper)
     r_h = p_h.copy()
