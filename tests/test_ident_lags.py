@@ -411,7 +411,7 @@ def test_the_kaufman_jacobian_is_the_residual_derivative_at_a_zero_residual(acce
         for h in step * np.eye(log_lags.size)
     ], axis=1)
     problem.residual(log_lags)
-    jacobian = problem.jacobian(log_lags)
+    jacobian = problem.jacobian_with_residual(log_lags)[:, :-1]
     np.testing.assert_allclose(jacobian, differences, rtol=0,
                                atol=1e-4 * np.abs(differences).max())
 

@@ -71,7 +71,7 @@ import scipy.signal
 import scipy.special
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.regressors import drift_columns
-from flutterscope.ident.trust_region import least_squares_in_box
+from flutterscope.ident.trust_region import least_squares_in_box, qr_factors
 from scipy.special import factorial
 
 logger = logging.getLogger(__name__)
@@ -480,34 +480,40 @@ class _Projection:
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
         return self.solved(np.exp(log_lags)).residual.ravel()
 
-    def jacobian(self, log_lags: np.ndarray) -> np.ndarray:
-        """Kaufman's approximation of ``dr/du`` (n_rows n_modes, n_lags), ``u = ln beta``.
+    def jacobian_with_residual(self, log_lags: np.ndarray) -> np.ndarray:
+        """Kaufman's approximation of ``dr/du`` (n_rows n_outputs, n_lags), ``u = ln beta``,
+        with the residual ``r`` as a last column: ``[dr/du, r]``, Fortran-ordered for
+        :func:`~flutterscope.ident.trust_region.qr_factors` to factor in place.
 
         ``dr/du_j ~ -(I - P) (dL_j/du_j) Theta_j`` with ``P`` the projection onto every
         regressor column (Kaufman 1975: the term with the residual dropped, exact at a
         zero residual; the gradient ``J^T r`` is exact anyway, the dropped term being
         orthogonal to ``r``). Each ``y_j`` depends on its own root only: its derivative is
         one filter run on the states of the solve at ``u`` (:meth:`_LagFilter.slopes`),
-        projected, with no least-squares solve.
+        projected, with no least-squares solve. ``P = Q_F Q_F^T + Q_L Q_L^T`` (the two
+        bases are orthogonal), applied to every root's block at once.
         """
         solved = self.solved(np.exp(log_lags))
-        _, moved = self._moved(solved)
-        for basis in (self.basis, solved.lag_basis):
-            moved -= basis @ (basis.T @ moved)
-        # Residual layout (row, output) flattened, one column per root.
-        n_rows, n_lags = len(self.rows), len(log_lags)
-        return -moved.reshape(n_rows, n_lags, -1).transpose(0, 2, 1).reshape(-1, n_lags)
+        _, moved = self._moved(solved)  # (n_lags, n_rows, n_outputs)
+        n_lags = moved.shape[0]
+        # Each root's column in the residual's layout (row, output), contiguous.
+        augmented = np.empty((n_lags + 1, *moved.shape[1:]))
+        columns = augmented[:n_lags]
+        np.matmul(self.basis, np.matmul(self.basis.T, moved), out=columns)
+        columns += np.matmul(solved.lag_basis, np.matmul(solved.lag_basis.T, moved))
+        columns -= moved
+        augmented[n_lags] = solved.residual
+        return augmented.reshape(n_lags + 1, -1).T
 
     def _moved(self, solved: _Solve) -> tuple[np.ndarray, np.ndarray]:
         """The weighted lag columns differentiated in their own roots, ``dL_j/du_j`` (n_lags,
-        n_rows, n_modes), and ``(dL_j/du_j) Theta_j`` for every ``j`` as columns (n_rows,
-        n_lags n_outputs), at the solve ``solved``."""
+        n_rows, n_modes), and ``(dL_j/du_j) Theta_j`` (n_lags, n_rows, n_outputs), at the
+        solve ``solved``."""
         n_lags = solved.lags.size
         slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self._row_index]
         slopes = self.weights * slopes.transpose(0, 2, 1)
         blocks = solved.lag_solution.reshape(n_lags, self.samples.n_modes, -1)
-        moved = np.matmul(slopes, blocks).transpose(1, 0, 2)
-        return slopes, moved.reshape(len(self.rows), -1)
+        return slopes, np.matmul(slopes, blocks)
 
     def derivatives(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The exact ``dr/du`` (n_rows, n_outputs, n_lags) and ``d Theta / du`` (n_lags,
@@ -522,8 +528,7 @@ class _Projection:
         """
         solved = self.solved(lags)
         n_rows, n_lags, n_modes = len(self.rows), lags.size, self.samples.n_modes
-        slopes, moved = self._moved(solved)
-        moved = moved.reshape(n_rows, n_lags, -1).transpose(1, 0, 2)  # (n_lags, rows, outputs)
+        slopes, moved = self._moved(solved)  # moved: (n_lags, n_rows, n_outputs)
         lag_columns = self.weights * self._lag_rows(solved.states)
         coupling = self.basis.T @ lag_columns  # R's block between the fixed and lag columns
         jacobian = np.empty((n_rows, solved.residual.shape[1], n_lags))
@@ -800,10 +805,15 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     lower = np.concatenate([[low], np.full(n_lags - 1, separation)])
     upper = np.concatenate([[high], np.full(n_lags - 1, high - low)])
     ones_below = np.tri(n_lags)
+
+    def jacobian_factors(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k;
+        # J_u = Q R gives J_x = Q (R T).
+        triangle, rotated = qr_factors(problem.jacobian_with_residual(np.cumsum(x)))
+        return triangle @ ones_below, rotated
+
     result = least_squares_in_box(
-        lambda x: problem.residual(np.cumsum(x)),
-        # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k.
-        lambda x: problem.jacobian(np.cumsum(x)) @ ones_below,
+        lambda x: problem.residual(np.cumsum(x)), jacobian_factors,
         start, lower, upper, xtol=1e-6, ftol=1e-8, gtol=1e-8,
         max_evaluations=max_evaluations,
     )

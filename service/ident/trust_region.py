@@ -64,8 +64,11 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     residual : callable
         ``r(x)``, shape (m,), for ``x`` of shape (n,).
     jacobian : callable
-        ``dr/dx`` (m, n); asked only at the point of the last residual evaluation, and only
-        after it lowered the cost (so a residual may keep what its Jacobian reuses).
+        ``dr/dx`` (m, n), or its QR factors with the residual ``r`` there as the pair
+        ``(R, Q^T r)`` ((n, n) and (n,), ``dr/dx = Q R``: :func:`qr_factors`, without a
+        copy of a Fortran-ordered ``[dr/dx, r]``); asked only at
+        the point of the last residual evaluation, and only after it lowered the cost (so
+        a residual may keep what its Jacobian reuses).
     start : ndarray, shape (n,)
         Inside the box.
     lower, upper : ndarray, shape (n,)
@@ -82,11 +85,9 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     x = _strictly_feasible(np.asarray(start, dtype=float), lower, upper, 1e-10)
     f = residual(x)
     n_evaluations = 1
-    slope = jacobian(x)
-    m, n = slope.shape
+    m = f.size  # residuals (the full-rank test of the step counts them)
     cost = 0.5 * float(f @ f)
-    gradient = slope.T @ f
-    triangle, rotated = _compressed(slope, f)
+    triangle, rotated, gradient = _factored(jacobian(x), f)
     scaling, _ = _coleman_li(x, gradient, lower, upper)
     radius = _norm(x / scaling**0.5) or 1.0
     alpha = 0.0  # the Levenberg-Marquardt parameter of the last trust-region solve
@@ -134,28 +135,35 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
             x, f, cost = trial, f_trial, cost_trial
             if status is not None:
                 break  # trf's Jacobian at the last point would serve nothing here
-            slope = jacobian(x)
-            gradient = slope.T @ f
-            triangle, rotated = _compressed(slope, f)
+            triangle, rotated, gradient = _factored(jacobian(x), f)
     status = 0 if status is None else status
     return BoxMinimum(x, status, _MESSAGES[status], n_evaluations)
 
 
-def _compressed(slope: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``R`` (n, n) and ``Q^T f`` (n,) of the QR factors ``slope = Q R`` of a tall Jacobian
-    (m, n) with the residual ``f`` (m,): one Householder QR of ``[slope, f]``, whose last
-    column's top comes out as ``Q^T f``. ``slope`` and ``f`` themselves when ``m <= n``.
+def qr_factors(augmented: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``R`` (n, n) and ``Q^T f`` (n,) of the QR factors ``J = Q R`` of a tall Jacobian
+    from ``augmented = [J, f]`` (m, n + 1) with the residual ``f``: one Householder QR,
+    whose last column's top comes out as ``Q^T f``; ``J`` and ``f`` themselves when
+    ``m <= n``. A Fortran-ordered ``augmented`` is factored in place, without a copy.
 
-    The trust-region step and the quadratic model see the Jacobian only through ``|J s|``
-    and the SVD of ``J d`` with ``U^T f``, which ``R`` and ``Q^T f`` give unchanged.
+    The trust-region step and the quadratic model see the Jacobian only through ``|J s|``,
+    ``J^T f`` and the SVD of ``J d`` with ``U^T f``, which ``R`` and ``Q^T f`` give.
     """
-    m, n = slope.shape
+    m, n = augmented.shape[0], augmented.shape[1] - 1
     if m <= n:
-        return slope, f
-    factored, _, _, info = scipy.linalg.lapack.dgeqrf(np.column_stack([slope, f]))
+        return augmented[:, :n], augmented[:, n]
+    factored, _, _, info = scipy.linalg.lapack.dgeqrf(augmented, overwrite_a=1)
     if info:
-        return slope, f
+        raise np.linalg.LinAlgError(f"dgeqrf: expected info 0; found {info}")
     return np.triu(factored[:n, :n]), factored[:n, n]
+
+
+def _factored(slope, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``R``, ``Q^T f`` and the gradient ``J^T f = R^T Q^T f`` from what the Jacobian
+    callback returned (a matrix, or the pair of :func:`qr_factors`)."""
+    triangle, rotated = (slope if isinstance(slope, tuple)
+                         else qr_factors(np.column_stack([slope, f])))
+    return triangle, rotated, triangle.T @ rotated
 
 
 def _svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
