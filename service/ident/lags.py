@@ -61,7 +61,6 @@ through ``dTheta/du`` (returned as ``coefficient_gradient``), which is how
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 from dataclasses import dataclass
 
@@ -274,13 +273,15 @@ class _LagFilter:
         """
         n_modes, n_steps = self.shape
         n_lags = rate_steps.size
-        states = np.zeros((n_lags, n_modes, n_steps + 1))
+        states = np.empty((n_lags, n_modes, n_steps + 1))
+        states[:, :, 0] = 0.0
         if not (n_steps and n_lags):
+            states[:] = 0.0
             return states
         length = min(n_steps, int(_BLOCK_EXPONENT / rate_steps.max()) + 1)
         n_blocks = -(-n_steps // length)
-        exponents = rate_steps[:, None] * np.arange(length + 1.0)  # x i, i = 0 .. length
-        up, down = np.exp(exponents[:, None, :-1]), np.exp(-exponents[:, None, :])
+        down = _decays(rate_steps, length + 1)[:, None, :]  # e^(-x i), i = 0 .. length
+        up = 1.0 / down[..., :-1]
         drive = drive.reshape(n_lags, n_modes, n_steps)
         if n_blocks == 1:  # the usual case
             summed = np.cumsum(drive * up, axis=-1, out=states[:, :, 1:])
@@ -295,6 +296,16 @@ class _LagFilter:
             blocks[:, :, block] += down[..., 1:] * blocks[:, :, block - 1, -1:]
         states[:, :, 1:] = blocks.reshape(n_lags, n_modes, -1)[..., :n_steps]
         return states
+
+
+def _decays(rate_steps: np.ndarray, count: int) -> np.ndarray:
+    """``e^(-x k)`` for ``k = 0 .. count - 1`` at every ``x`` of ``rate_steps`` (n_rates,),
+    shape (n_rates, count): ``e^(-x s a) e^(-x b)`` with ``k = s a + b``, ``s ~ sqrt(count)``,
+    so ``2 sqrt(count)`` exponentials per rate (each product within ``1.5 eps`` of it)."""
+    stride = int(np.sqrt(count)) + 1
+    coarse = np.exp(np.multiply.outer(-stride * rate_steps, np.arange((count - 1) // stride + 1.0)))
+    fine = np.exp(np.multiply.outer(-rate_steps, np.arange(float(stride))))
+    return (coarse[:, :, None] * fine[:, None, :]).reshape(rate_steps.size, -1)[:, :count]
 
 
 def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
@@ -371,22 +382,18 @@ def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *,
 def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.linalg.qr(matrix)`` of a tall ``matrix`` (m, k): the same LAPACK calls (dgeqrf,
     dorgqr) without numpy's wrappers, which cost more than the factorization at the sizes
-    of a residual evaluation."""
+    of a residual evaluation. A Fortran-ordered ``matrix`` (the transpose of a C array) is
+    factored in place, its basis overwriting it."""
     n_rows, n_columns = matrix.shape
     if n_rows < n_columns or not n_columns:
         return np.linalg.qr(matrix)
-    factored, tau, _, info = scipy.linalg.lapack.dgeqrf(matrix)
-    basis, _, info_basis = scipy.linalg.lapack.dorgqr(factored, tau)
+    factored, tau, _, info = scipy.linalg.lapack.dgeqrf(matrix, overwrite_a=1)
+    triangle = np.triu(factored[:n_columns])
+    basis, _, info_basis = scipy.linalg.lapack.dorgqr(factored, tau, overwrite_a=1)
     if info or info_basis:
-        return np.linalg.qr(matrix)
-    triangle = factored[:n_columns]
-    triangle[_below_diagonal(n_columns)] = 0.0  # the reflectors' part (np.triu, cheaper)
+        raise np.linalg.LinAlgError(f"dgeqrf, dorgqr: expected info 0; found {info}, "
+                                    f"{info_basis}")
     return basis, triangle
-
-
-@functools.lru_cache
-def _below_diagonal(size: int) -> tuple[np.ndarray, np.ndarray]:
-    return np.tril_indices(size, -1)
 
 
 @dataclass(frozen=True)
@@ -399,7 +406,7 @@ class _Solve:
     lag_basis: np.ndarray  # (n_rows, n_lags n_modes), of the projected weighted lag columns
     lag_triangle: np.ndarray  # (n_lags n_modes, n_lags n_modes), its QR triangle
     lag_solution: np.ndarray  # (n_lags n_modes, n_outputs), scaled outputs
-    residual: np.ndarray  # (n_rows, n_outputs), weighted, scaled
+    residual: np.ndarray  # (n_rows, n_outputs), weighted, scaled; its transpose C-ordered
 
 
 def _as_slice(rows: np.ndarray) -> slice | np.ndarray:
@@ -421,12 +428,18 @@ class _Projection:
     projection serves every root set on its rows (also the refit after a drop). The last
     solve is kept: the optimizer asks for the Jacobian at the point it has just
     evaluated, and the estimate for the residual and term shares at its optimum.
+
+    Row-long arrays are held transposed, a row of samples per column (the lag states'
+    own layout, LAPACK's Fortran order): no evaluation copies one to another layout. The
+    optimizer's residual vector is ordered output by output (a permutation of the rows
+    changes neither its cost nor the QR factors of its Jacobian).
     """
 
     def __init__(self, samples, condition, rows, weights, use_acceleration, drift_terms=0):
         self.samples, self.condition, self.rows = samples, condition, rows
         self._row_index = _as_slice(rows)
-        self.weights = weights[:, None]
+        # None: every row weighs 1 (no forgetting), and the products by 1 are left out.
+        self._row_weights = None if np.all(weights == 1.0) else weights
         self.use_acceleration = use_acceleration
         self.drift_terms = drift_terms
         # The fixed columns' solution rows that precede the lag blocks in Theta's layout.
@@ -435,11 +448,13 @@ class _Projection:
         self.target_rms = np.sqrt(np.mean(targets**2))
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
-        self.targets = self.weights * targets / self.output_scale
+        targets = weights[:, None] * targets / self.output_scale
         fixed, _ = rational_design(samples, np.zeros(0), condition,
                                    use_acceleration=use_acceleration, drift_terms=drift_terms)
-        self.basis, self.triangle = np.linalg.qr(self.weights * fixed[rows])
-        self.projected_targets = self.targets - self.basis @ (self.basis.T @ self.targets)
+        self.basis, self.triangle = np.linalg.qr(weights[:, None] * fixed[rows])
+        # (n_outputs, n_rows): the targets off the fixed columns, transposed.
+        self._projected_targets = np.ascontiguousarray(
+            (targets - self.basis @ (self.basis.T @ targets)).T)
         self.lag_filter = _LagFilter(samples, condition.time_scale,
                                      use_acceleration=use_acceleration)
         self.n_evaluations = 0
@@ -452,36 +467,31 @@ class _Projection:
         self.n_evaluations += 1
         hold = self.lag_filter.hold(lags)
         states = self.lag_filter.states(hold)
-        projected = self.weights * self._lag_rows(states)
-        projected -= self.basis @ (self.basis.T @ projected)
-        lag_basis, lag_triangle = _economic_qr(projected)
-        lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self.projected_targets)
-        residual = self.projected_targets - projected @ lag_solution
+        columns = self._weighted(self._lag_rows(states))  # (n_lags n_modes, n_rows)
+        projected = columns - (columns @ self.basis) @ self.basis.T
+        lag_basis, lag_triangle = _economic_qr(projected.T)  # in place
+        lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self._projected_targets.T)
+        residual = self._projected_targets - (lag_triangle @ lag_solution).T @ lag_basis.T
         self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_basis,
-                            lag_triangle, lag_solution, residual)
+                            lag_triangle, lag_solution, residual.T)
         return self._last
 
     def _lag_rows(self, states: np.ndarray) -> np.ndarray:
-        """The unweighted lag columns of the rows (n_rows, n_lags n_modes) from ``states``
-        (n_lags, n_modes, n_samples): made when needed, not kept beside the states."""
-        return states[:, :, self._row_index].transpose(2, 0, 1).reshape(self.rows.size, -1)
+        """The unweighted lag columns of the rows, transposed (n_lags n_modes, n_rows), from
+        ``states`` (n_lags, n_modes, n_samples): a view of them when the rows are a slice."""
+        n_lags, n_modes, _ = states.shape
+        return states[:, :, self._row_index].reshape(n_lags * n_modes, self.rows.size)
 
-    def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
-        solved = self.solved(lags)
-        lag_columns = self.weights * self._lag_rows(solved.states)
-        fixed_solution = _triangular_solve(
-            self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution))
-        leading = self._n_leading  # [q, q', q''; lags; drift], the regressor's layout
-        solution = np.vstack([fixed_solution[:leading], solved.lag_solution,
-                              fixed_solution[leading:]])
-        return (solution * self.output_scale).T, solved.residual
+    def _weighted(self, transposed: np.ndarray) -> np.ndarray:
+        """``transposed`` (..., n_rows) times the rows' forgetting weights."""
+        return transposed if self._row_weights is None else transposed * self._row_weights
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
-        return self.solved(np.exp(log_lags)).residual.ravel()
+        """The weighted residual at ``u = ln beta`` (n_outputs n_rows,), output by output."""
+        return self.solved(np.exp(log_lags)).residual.T.ravel()
 
     def jacobian_with_residual(self, log_lags: np.ndarray) -> np.ndarray:
-        """Kaufman's approximation of ``dr/du`` (n_rows n_outputs, n_lags), ``u = ln beta``,
+        """Kaufman's approximation of ``dr/du`` (n_outputs n_rows, n_lags), ``u = ln beta``,
         with the residual ``r`` as a last column: ``[dr/du, r]``, Fortran-ordered for
         :func:`~flutterscope.ident.trust_region.qr_factors` to factor in place.
 
@@ -494,26 +504,25 @@ class _Projection:
         bases are orthogonal), applied to every root's block at once.
         """
         solved = self.solved(np.exp(log_lags))
-        _, moved = self._moved(solved)  # (n_lags, n_rows, n_outputs)
-        n_lags = moved.shape[0]
-        # Each root's column in the residual's layout (row, output), contiguous.
-        augmented = np.empty((n_lags + 1, *moved.shape[1:]))
-        columns = augmented[:n_lags]
-        np.matmul(self.basis, np.matmul(self.basis.T, moved), out=columns)
-        columns += np.matmul(solved.lag_basis, np.matmul(solved.lag_basis.T, moved))
-        columns -= moved
-        augmented[n_lags] = solved.residual
+        _, moved = self._moved(solved)  # (n_lags, n_outputs, n_rows)
+        n_lags, n_outputs, n_rows = moved.shape
+        augmented = np.empty((n_lags + 1, n_outputs, n_rows))
+        flat, columns = moved.reshape(-1, n_rows), augmented[:n_lags].reshape(-1, n_rows)
+        np.matmul(flat @ self.basis, self.basis.T, out=columns)
+        columns += (flat @ solved.lag_basis) @ solved.lag_basis.T
+        columns -= flat
+        augmented[n_lags] = solved.residual.T
         return augmented.reshape(n_lags + 1, -1).T
 
     def _moved(self, solved: _Solve) -> tuple[np.ndarray, np.ndarray]:
-        """The weighted lag columns differentiated in their own roots, ``dL_j/du_j`` (n_lags,
-        n_rows, n_modes), and ``(dL_j/du_j) Theta_j`` (n_lags, n_rows, n_outputs), at the
-        solve ``solved``."""
-        n_lags = solved.lags.size
+        """The weighted lag columns differentiated in their own roots, ``dL_j/du_j``
+        transposed (n_lags, n_modes, n_rows), and ``((dL_j/du_j) Theta_j)^T`` (n_lags,
+        n_outputs, n_rows), at the solve ``solved``."""
         slopes = self.lag_filter.slopes(solved.hold, solved.states)[:, :, self._row_index]
-        slopes = self.weights * slopes.transpose(0, 2, 1)
-        blocks = solved.lag_solution.reshape(n_lags, self.samples.n_modes, -1)
-        return slopes, np.matmul(slopes, blocks)
+        slopes = self._weighted(slopes)
+        n_lags, n_modes, _ = slopes.shape
+        blocks = solved.lag_solution.reshape(n_lags, n_modes, -1)
+        return slopes, np.matmul(blocks.transpose(0, 2, 1), slopes)
 
     def derivatives(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The exact ``dr/du`` (n_rows, n_outputs, n_lags) and ``d Theta / du`` (n_lags,
@@ -528,18 +537,19 @@ class _Projection:
         """
         solved = self.solved(lags)
         n_rows, n_lags, n_modes = len(self.rows), lags.size, self.samples.n_modes
-        slopes, moved = self._moved(solved)  # moved: (n_lags, n_rows, n_outputs)
-        lag_columns = self.weights * self._lag_rows(solved.states)
+        slopes, moved = self._moved(solved)
+        lag_columns = self._weighted(self._lag_rows(solved.states)).T
         coupling = self.basis.T @ lag_columns  # R's block between the fixed and lag columns
         jacobian = np.empty((n_rows, solved.residual.shape[1], n_lags))
         gradient = np.empty((n_lags, solved.residual.shape[1], self._n_leading
                              + lag_columns.shape[1] + self.triangle.shape[1] - self._n_leading))
         for j in range(n_lags):
             pulled = np.zeros(solved.lag_solution.shape)  # z_j: root j's block only
-            pulled[j * n_modes:(j + 1) * n_modes] = slopes[j].T @ solved.residual
+            pulled[j * n_modes:(j + 1) * n_modes] = slopes[j] @ solved.residual
             pulled = _triangular_solve(solved.lag_triangle.T, pulled, lower=True)
-            fixed_part, lag_part = self.basis.T @ moved[j], solved.lag_basis.T @ moved[j]
-            kaufman = moved[j] - self.basis @ fixed_part - solved.lag_basis @ lag_part
+            root_moved = moved[j].T  # (n_rows, n_outputs)
+            fixed_part, lag_part = self.basis.T @ root_moved, solved.lag_basis.T @ root_moved
+            kaufman = root_moved - self.basis @ fixed_part - solved.lag_basis @ lag_part
             jacobian[..., j] = -kaufman - solved.lag_basis @ pulled
             lag_change = _triangular_solve(solved.lag_triangle, pulled - lag_part)
             fixed_change = _triangular_solve(self.triangle, -fixed_part - coupling @ lag_change)
@@ -560,7 +570,7 @@ class _Projection:
         coefficients = solved.lag_solution * self.output_scale  # (n_lags n_modes, n_outputs)
         n_modes = self.samples.n_modes
         blocks = [slice(j * n_modes, (j + 1) * n_modes) for j in range(len(lags))]
-        lag_rows = self._lag_rows(solved.states)
+        lag_rows = self._lag_rows(solved.states).T
         terms = [np.sqrt(np.mean((lag_rows[:, block] @ coefficients[block]) ** 2))
                  for block in blocks]
         return np.array(terms) / self.target_rms
