@@ -70,7 +70,7 @@ import scipy.signal
 import scipy.special
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.regressors import drift_columns
-from flutterscope.ident.trust_region import least_squares_in_box, qr_factors
+from flutterscope.ident.trust_region import below_diagonal, least_squares_in_box, qr_factors
 from scipy.special import factorial
 
 logger = logging.getLogger(__name__)
@@ -241,6 +241,7 @@ class _LagFilter:
         self.shape = (samples.n_modes, samples.n_samples - 1)
         self.dt, self.time_scale = samples.dt, time_scale
         self.moment_map = _moment_map(samples.dt, cubic=use_acceleration)
+        self._steps = np.arange(float(samples.n_samples))  # 0, 1, ..: the powers of a decay
 
     def hold(self, lags: np.ndarray) -> tuple[np.ndarray, ...]:
         """:func:`_hold_steps` of the roots ``lags`` (n_lags,) [-]."""
@@ -280,7 +281,7 @@ class _LagFilter:
             return states
         length = min(n_steps, int(_BLOCK_EXPONENT / rate_steps.max()) + 1)
         n_blocks = -(-n_steps // length)
-        down = _decays(rate_steps, length + 1)[:, None, :]  # e^(-x i), i = 0 .. length
+        down = _decays(rate_steps, self._steps[:length + 1])[:, None, :]  # e^(-x i)
         up = 1.0 / down[..., :-1]
         drive = drive.reshape(n_lags, n_modes, n_steps)
         if n_blocks == 1:  # the usual case
@@ -298,14 +299,22 @@ class _LagFilter:
         return states
 
 
-def _decays(rate_steps: np.ndarray, count: int) -> np.ndarray:
-    """``e^(-x k)`` for ``k = 0 .. count - 1`` at every ``x`` of ``rate_steps`` (n_rates,),
-    shape (n_rates, count): ``e^(-x s a) e^(-x b)`` with ``k = s a + b``, ``s ~ sqrt(count)``,
-    so ``2 sqrt(count)`` exponentials per rate (each product within ``1.5 eps`` of it)."""
+def _decays(rate_steps: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """``e^(-x k)`` at every ``x`` of ``rate_steps`` (n_rates,) and ``k = 0, 1, ..`` of
+    ``steps`` (n_steps,), shape (n_rates, n_steps). Beyond a few hundred steps as
+    ``e^(-x s a) e^(-x b)`` with ``k = s a + b``, ``s ~ sqrt(n_steps)``: ``2 sqrt(n_steps)``
+    exponentials per rate instead of ``n_steps`` (each product within ``1.5 eps``)."""
+    count = steps.size
+    if count <= _DIRECT_DECAYS:
+        return np.exp(np.multiply.outer(-rate_steps, steps))
     stride = int(np.sqrt(count)) + 1
-    coarse = np.exp(np.multiply.outer(-stride * rate_steps, np.arange((count - 1) // stride + 1.0)))
-    fine = np.exp(np.multiply.outer(-rate_steps, np.arange(float(stride))))
+    coarse = np.exp(np.multiply.outer(-stride * rate_steps, steps[:(count - 1) // stride + 1]))
+    fine = np.exp(np.multiply.outer(-rate_steps, steps[:stride]))
     return (coarse[:, :, None] * fine[:, None, :]).reshape(rate_steps.size, -1)[:, :count]
+
+
+#: Up to this many powers :func:`_decays` takes each one's exponential (fewer calls).
+_DIRECT_DECAYS = 256
 
 
 def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
@@ -388,7 +397,8 @@ def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if n_rows < n_columns or not n_columns:
         return np.linalg.qr(matrix)
     factored, tau, _, info = scipy.linalg.lapack.dgeqrf(matrix, overwrite_a=1)
-    triangle = np.triu(factored[:n_columns])
+    triangle = factored[:n_columns].copy()
+    triangle[below_diagonal(n_columns)] = 0.0  # the reflectors' part (np.triu, cheaper)
     basis, _, info_basis = scipy.linalg.lapack.dorgqr(factored, tau, overwrite_a=1)
     if info or info_basis:
         raise np.linalg.LinAlgError(f"dgeqrf, dorgqr: expected info 0; found {info}, "

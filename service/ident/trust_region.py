@@ -12,6 +12,7 @@ themselves. The iterates are trf's to round-off.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from math import copysign
 
@@ -155,7 +156,15 @@ def qr_factors(augmented: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     factored, _, _, info = scipy.linalg.lapack.dgeqrf(augmented, overwrite_a=1)
     if info:
         raise np.linalg.LinAlgError(f"dgeqrf: expected info 0; found {info}")
-    return np.triu(factored[:n, :n]), factored[:n, n]
+    triangle = factored[:n, :n].copy()
+    triangle[below_diagonal(n)] = 0.0  # the reflectors' part (np.triu, cheaper)
+    return triangle, factored[:n, n]
+
+
+@functools.lru_cache
+def below_diagonal(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.tril_indices(size, -1)``, kept: the part of a QR factor under its triangle."""
+    return np.tril_indices(size, -1)
 
 
 def _factored(slope, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
