@@ -12,6 +12,7 @@ import pytest
 import scipy.signal
 from flutterscope.ident.data import Samples
 from flutterscope.ident.lags import (
+    _BLOCK_EXPONENT,
     _Projection,
     estimate_lags,
     hold_weights,
@@ -26,6 +27,7 @@ from flutterscope.ident.regressors import (
     cubic_hold_weights,
     first_order_hold_weights,
 )
+from flutterscope.ident.trust_region import qr_factors
 
 from tests.reference_systems import (
     JONES_LAGS,
@@ -414,6 +416,55 @@ def test_the_kaufman_jacobian_is_the_residual_derivative_at_a_zero_residual(acce
     jacobian = problem.jacobian_with_residual(log_lags)[:, :-1]
     np.testing.assert_allclose(jacobian, differences, rtol=0,
                                atol=1e-4 * np.abs(differences).max())
+
+
+def test_residual_and_jacobian_on_random_data_match_the_streaming_design_and_its_cost(
+        acceptance):
+    # Independent references on random signals: the residual of a plain least-squares fit
+    # of the streaming regressor's rows (per-sample recursion, matrix-exponential holds),
+    # weighted and scaled as the projection's; the optimizer's gradient J^T r, exact even
+    # for Kaufman's J, against central differences of that reference cost; and the QR
+    # factors handed to the optimizer against J itself. A fast root makes the closed-form
+    # filter run in blocks, every 3rd row and a forgetting factor the layouts' strides.
+    rng = np.random.default_rng(11)
+    condition, n_samples, n_modes = acceptance.condition, 700, 3
+    signals = {name: rng.standard_normal((n_samples, n_modes))
+               for name in ("q", "qdot", "qddot", "force")}
+    samples = Samples(dt=condition.dt, **signals)
+    lags = np.array([0.02, 0.3, 8.0])
+    assert lags[-1] / condition.time_scale * condition.dt * n_samples > _BLOCK_EXPONENT
+    rows = np.arange(5, n_samples, 3)
+    weights = np.sqrt(0.999 ** np.arange(rows.size - 1, -1, -1.0))
+    problem = _Projection(samples, condition, rows, weights, True)
+
+    def reference_residual(log_lags):
+        streaming = RationalRegressor(
+            n_modes=n_modes, lags=np.exp(log_lags), use_acceleration=True,
+            time_scale=condition.time_scale, dynamic_pressure=condition.dynamic_pressure,
+            dt=condition.dt)
+        design, targets = build_regressors(streaming, samples)
+        targets = targets[rows] / np.sqrt(np.mean(targets[rows] ** 2, axis=0))
+        design, targets = weights[:, None] * design[rows], weights[:, None] * targets
+        fit = np.linalg.lstsq(design, targets, rcond=None)[0]
+        return (targets - design @ fit).T.ravel()  # output by output, as the optimizer's
+
+    log_lags = np.log(lags)
+    expected = reference_residual(log_lags)
+    found = problem.residual(log_lags)
+    np.testing.assert_allclose(found, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    augmented = problem.jacobian_with_residual(log_lags)
+    jacobian, residual = augmented[:, :-1].copy(), augmented[:, -1].copy()
+    np.testing.assert_array_equal(residual, found)
+    step = 1e-5
+    half_cost_slope = np.array([
+        (np.sum(reference_residual(log_lags + h) ** 2)
+         - np.sum(reference_residual(log_lags - h) ** 2)) / (4 * step)
+        for h in step * np.eye(lags.size)])
+    np.testing.assert_allclose(jacobian.T @ residual, half_cost_slope, rtol=1e-6)
+    triangle, rotated = qr_factors(augmented)
+    np.testing.assert_allclose(triangle.T @ triangle, jacobian.T @ jacobian, rtol=1e-12,
+                               atol=1e-12 * np.abs(jacobian.T @ jacobian).max())
+    np.testing.assert_allclose(triangle.T @ rotated, jacobian.T @ residual, rtol=1e-10)
 
 
 def test_lag_term_shares_are_the_unweighted_terms_of_the_full_design(acceptance):

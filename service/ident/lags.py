@@ -14,10 +14,10 @@ divided by its target RMS so that forces of different units weigh alike.
 
 The lag columns ``y_j`` are the same exact-hold filters of ``q'`` (and ``q''``) as
 :class:`~flutterscope.ident.regressors.RationalRegressor` (same hold, the weights in
-closed form, every root's in one product), run as one first-order
-:func:`scipy.signal.lfilter` per root instead of a Python loop per sample; the
-root-independent columns are factored once, so a residual costs one small least-squares
-solve and an estimate on a few thousand samples tens of milliseconds. The optimizer's
+closed form, every root's in one product), run in closed form as one cumulative sum over
+every root and mode instead of a Python loop per sample; the root-independent columns
+are factored once, so a residual costs one small least-squares solve and an estimate on
+a few thousand samples tens of milliseconds. The optimizer's
 Jacobian is Kaufman's approximation of the projected one (each ``y_j`` differentiated in
 its own root by the differentiated recursion, one filter run on the states of the solve
 at the same point, and projected, no least-squares solve): on the test and bench cases
@@ -66,7 +66,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg.lapack
-import scipy.signal
 import scipy.special
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.regressors import drift_columns
@@ -323,7 +322,7 @@ def lag_states(samples: Samples, lags: np.ndarray, time_scale: float, *,
 
     The recursion of :class:`~flutterscope.ident.regressors.RationalRegressor`,
     ``y_{k+1} = d y_k + w0 q'_k + w1 q'_{k+1} [+ v0 q''_k + v1 q''_{k+1}]``, ``y_0 = 0``,
-    as one first-order ``lfilter`` per root.
+    in closed form for every root at once (:meth:`_LagFilter._run`).
 
     Parameters
     ----------

@@ -2,8 +2,9 @@
 
 :func:`least_squares_in_box` takes the steps of :func:`scipy.optimize.least_squares` with
 ``method="trf"`` on finite bounds (``x_scale=1``, no loss function, the exact trust-region
-solver): Coleman and Li's scaling, Moré's trust-region step from one SVD per iteration,
-the reflected and the gradient steps at a bound, the same radius updates and termination
+solver): Coleman and Li's scaling, Moré's trust-region step from one SVD per iteration
+(of the Jacobian's QR triangle, :func:`qr_factors`, not of the tall Jacobian), the
+reflected and the gradient steps at a bound, the same radius updates and termination
 tests, in plain numpy with none of scipy's input checks, wrappers and generality (robust
 losses, sparse and operator Jacobians, ``x_scale``, infinite bounds). For the lag roots'
 1-4 unknowns (:mod:`flutterscope.ident.lags`) that overhead cost as much as the residuals
