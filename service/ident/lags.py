@@ -457,13 +457,13 @@ class _Projection:
         self.target_rms = np.sqrt(np.mean(targets**2))
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
-        targets = weights[:, None] * targets / self.output_scale
+        self.targets = weights[:, None] * targets / self.output_scale
         fixed, _ = rational_design(samples, np.zeros(0), condition,
                                    use_acceleration=use_acceleration, drift_terms=drift_terms)
         self.basis, self.triangle = np.linalg.qr(weights[:, None] * fixed[rows])
         # (n_outputs, n_rows): the targets off the fixed columns, transposed.
         self._projected_targets = np.ascontiguousarray(
-            (targets - self.basis @ (self.basis.T @ targets)).T)
+            (self.targets - self.basis @ (self.basis.T @ self.targets)).T)
         self.lag_filter = _LagFilter(samples, condition.time_scale,
                                      use_acceleration=use_acceleration)
         self.n_evaluations = 0
@@ -494,6 +494,17 @@ class _Projection:
     def _weighted(self, transposed: np.ndarray) -> np.ndarray:
         """``transposed`` (..., n_rows) times the rows' forgetting weights."""
         return transposed if self._row_weights is None else transposed * self._row_weights
+
+    def solve(self, lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Theta`` (n_modes, n_parameters) and the weighted residual (n_rows, n_modes)."""
+        solved = self.solved(lags)
+        lag_columns = self._weighted(self._lag_rows(solved.states)).T
+        fixed_solution = _triangular_solve(
+            self.triangle, self.basis.T @ (self.targets - lag_columns @ solved.lag_solution))
+        leading = self._n_leading  # [q, q', q''; lags; drift], the regressor's layout
+        solution = np.vstack([fixed_solution[:leading], solved.lag_solution,
+                              fixed_solution[leading:]])
+        return (solution * self.output_scale).T, solved.residual
 
     def residual(self, log_lags: np.ndarray) -> np.ndarray:
         """The weighted residual at ``u = ln beta`` (n_outputs n_rows,), output by output."""
