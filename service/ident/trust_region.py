@@ -68,9 +68,9 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     jacobian : callable
         ``dr/dx`` (m, n), or its QR factors with the residual ``r`` there as the pair
         ``(R, Q^T r)`` ((n, n) and (n,), ``dr/dx = Q R``: :func:`qr_factors`, without a
-        copy of a Fortran-ordered ``[dr/dx, r]``); asked only at
-        the point of the last residual evaluation, and only after it lowered the cost (so
-        a residual may keep what its Jacobian reuses).
+        copy of a Fortran-ordered ``[dr/dx, r]``); asked only at the point of the last
+        residual evaluation, and only after it lowered the cost (so a residual may keep
+        what its Jacobian reuses).
     start : ndarray, shape (n,)
         Inside the box.
     lower, upper : ndarray, shape (n,)
