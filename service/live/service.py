@@ -461,13 +461,18 @@ class WatchService:
         room = min(BATCH_MESSAGES, PENDING_LIMIT - self._n_pending)
         messages = self._intake.take(room)
         pending, others = self._pending, []
+        # each key's queue looked up once a take (the intake gives one str per key)
+        queues: dict[str, list[bytes] | None] = {}
         for key, payload in messages:
-            queue_of_run = pending.get(_run_id_of(key))
+            try:
+                queue_of_run = queues[key]
+            except KeyError:
+                queue_of_run = queues[key] = pending.get(_run_id_of(key))
             if queue_of_run is not None:
                 queue_of_run.append(payload)
-                self._n_pending += 1
             else:
                 others.append((key, payload))
+        self._n_pending += len(messages) - len(others)
         if others:
             self._handle_batch(others)
         return len(messages), len(messages) < room

@@ -241,7 +241,10 @@ INTAKE_CAPACITY = 65536
 ROOM_WAIT = 0.05
 # The intake's thread sleeps this long when zenoh's FIFO is empty, doubling while it stays
 # so up to the longest [s]: at most 5 ms late to a message (about what waiting for the
-# interpreter costs anyway), and an idle service wakes 200 times a second, not 5,000.
+# interpreter costs anyway), and an idle service wakes 200 times a second, not 5,000. While
+# what it copied is still queued (the consumer is busy, not waiting), the longest at once:
+# each wake-up takes the interpreter from the consumer, and with 8 runs at 1,000 steps/s
+# waking every 0.2 ms made the trackers' own work 1.3-1.4x as costly (cache and switches).
 IDLE_WAIT_MIN = 0.0002
 IDLE_WAIT_MAX = 0.005
 
@@ -309,7 +312,8 @@ class SampleIntake:
     def _copy(self) -> None:
         """The thread: copy every message out of zenoh's FIFO, waiting while the queue is
         full, until :meth:`close`. It polls (``try_recv``, sleeping longer the longer
-        nothing comes, up to ``IDLE_WAIT_MAX``): a thread blocked in ``recv`` keeps the
+        nothing comes, up to ``IDLE_WAIT_MAX``, and that long at once while the consumer
+        has not taken what it copied yet): a thread blocked in ``recv`` keeps the
         subscriber borrowed, and undeclaring it from another thread then fails."""
         subscriber = self._entities[0]
         queued = self._queue
@@ -318,7 +322,7 @@ class SampleIntake:
         while not self._closing:
             message = subscriber.try_recv()
             if message is None:
-                time.sleep(idle)
+                time.sleep(IDLE_WAIT_MAX if queued else idle)
                 idle = min(2 * idle, IDLE_WAIT_MAX)
                 continue
             idle = IDLE_WAIT_MIN
