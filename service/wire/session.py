@@ -242,7 +242,8 @@ ROOM_WAIT = 0.05
 # The intake's thread sleeps this long when zenoh's FIFO is empty, doubling while it stays
 # so up to the longest [s]: at most 5 ms late to a message (about what waiting for the
 # interpreter costs anyway), and an idle service wakes 200 times a second, not 5,000. While
-# what it copied is still queued (the consumer is busy, not waiting), the longest at once:
+# the consumer is busy (it took nothing since the last wait and what was copied is still
+# queued), the longest at once, unless zenoh's FIFO filled to half its depth meanwhile:
 # each wake-up takes the interpreter from the consumer, and with 8 runs at 1,000 steps/s
 # waking every 0.2 ms made the trackers' own work 1.3-1.4x as costly (cache and switches).
 IDLE_WAIT_MIN = 0.0002
@@ -288,6 +289,7 @@ class SampleIntake:
         self.fifo = fifo
         self._queue: deque[tuple[str, bytes]] = deque()
         self._room = threading.Condition()
+        self._takes = 0  # takes that got messages (the copying thread watches the consumer)
         self._closing = False
         self._entities = declare_sample_subscriber(
             session, key, zenoh.handlers.FifoChannel(fifo), misses)
@@ -305,6 +307,7 @@ class SampleIntake:
         queued = self._queue
         taken = [queued.popleft() for _ in range(min(limit, len(queued)))]
         if taken:
+            self._takes += 1
             with self._room:
                 self._room.notify()
         return taken
@@ -312,20 +315,26 @@ class SampleIntake:
     def _copy(self) -> None:
         """The thread: copy every message out of zenoh's FIFO, waiting while the queue is
         full, until :meth:`close`. It polls (``try_recv``, sleeping longer the longer
-        nothing comes, up to ``IDLE_WAIT_MAX``, and that long at once while the consumer
-        has not taken what it copied yet): a thread blocked in ``recv`` keeps the
-        subscriber borrowed, and undeclaring it from another thread then fails."""
+        nothing comes, up to ``IDLE_WAIT_MAX``; that long at once while the consumer is
+        busy: it took nothing since the last wait and what was copied is still queued,
+        unless zenoh's FIFO filled to half its depth meanwhile): a thread blocked in
+        ``recv`` keeps the subscriber borrowed, and undeclaring it from another thread then
+        fails."""
         subscriber = self._entities[0]
         queued = self._queue
         keys: dict[str, str] = {}  # one str per key, not one per message
         idle = IDLE_WAIT_MIN
+        copied, takes = 0, 0  # since the FIFO last ran dry
         while not self._closing:
             message = subscriber.try_recv()
             if message is None:
-                time.sleep(IDLE_WAIT_MAX if queued else idle)
+                consumer_busy = queued and takes == self._takes and copied < self.fifo // 2
+                time.sleep(IDLE_WAIT_MAX if consumer_busy else idle)
                 idle = min(2 * idle, IDLE_WAIT_MAX)
+                copied, takes = 0, self._takes
                 continue
             idle = IDLE_WAIT_MIN
+            copied += 1
             while len(queued) >= self.capacity and not self._closing:
                 with self._room:
                     self._room.wait(ROOM_WAIT)
