@@ -229,7 +229,7 @@ def declare_sample_subscriber(session: zenoh.Session, key: str, handler, misses:
 #: receive buffer of the batch it came in (zero-copy decoding): measured here 0.4 kB a
 #: sample when batches are full and 8 kB when each holds one sample, so 65,536 of them
 #: held 27-520 MB. The intake's thread empties it, so it only bridges that thread's waits
-#: for the interpreter (up to its 5 ms switch interval).
+#: for the interpreter (up to its 5 ms switch interval) and its longest sleep (5 ms).
 INTAKE_FIFO = 4096
 #: Messages a :class:`SampleIntake` holds copied out of zenoh (bytes, about 0.2 kB each)
 #: before it stops taking and its publishers wait. Its depth is what a burst lands in: a
