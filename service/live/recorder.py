@@ -136,6 +136,16 @@ class RunRecorder:
     A context manager: on entry the subscriptions are declared (up to 30 s); on exit it
     listens :data:`RECORD_LINGER` seconds more for the service's last messages, then closes
     the file.
+
+    Its thread is not a daemon thread, and that matters at the process's exit: zenoh runs
+    each Python callback (here the sample subscription's miss listener and publisher
+    detection) on a ``threading.Thread`` of its own, started by the thread that declares
+    it and so a daemon thread when that one is. Undeclared, such a thread still has to take
+    the interpreter back once to end; a daemon thread the interpreter does not wait for that
+    takes it after finalization began is force-unwound (``pthread_exit``) through the Rust
+    frame it sleeps in, and glibc aborts the process ("FATAL: exception not rethrown",
+    SIGABRT, the recording complete). Threads that are not daemons the interpreter joins
+    before it finalizes.
     """
 
     def __init__(self, session, path: str, run_id: str):
@@ -151,14 +161,24 @@ class RunRecorder:
             target=record,
             args=(self.session, self.writer),
             kwargs={"key": run_keys(self.run_id), "stop": self.stop_event, "on_ready": ready},
-            daemon=True,
+            name="flutterscope run recorder",
+            daemon=False,  # see the class's docstring
         )
         self.thread.start()
-        ready.wait(timeout=30.0)
+        try:
+            ready.wait(timeout=30.0)
+        except BaseException:  # Ctrl-C: no __exit__ will stop the thread the process waits for
+            self._stop()
+            raise
         return self
 
     def __exit__(self, *exc_info) -> None:
-        time.sleep(RECORD_LINGER)
+        try:
+            time.sleep(RECORD_LINGER)
+        finally:  # however the linger ends (a second Ctrl-C)
+            self._stop()
+
+    def _stop(self) -> None:
         self.stop_event.set()
         self.thread.join()
         self.writer.close()
