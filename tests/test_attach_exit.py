@@ -6,11 +6,12 @@ exits, took the interpreter back after finalization had begun and was force-unwo
 through pyo3's frame: SIGABRT, "FATAL: exception not rethrown", after the command's last
 line (1 run in 54 under load, the recording complete). The first test checks the cause (no
 daemon thread of the recorder's but its own sample intake, which it joins); the second runs
-the command four times at once, its exit status and recording read back each time.
+the command six times at once on one CPU, its exit status and recording read back each time.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -24,7 +25,7 @@ from tests.test_tail_follow import map_file, su2_history
 
 FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
 N_ROWS = 40
-N_RUNS = 4  # at the same time: each loads the others' exits
+N_RUNS = 6  # at the same time, on one CPU: each delays the others' threads
 
 
 def test_the_recorders_threads_are_all_waited_for_at_exit_but_the_intake_it_joins(tmp_path):
@@ -41,7 +42,14 @@ def test_the_recorders_threads_are_all_waited_for_at_exit_but_the_intake_it_join
     assert not any(thread.is_alive() for thread in started if thread.daemon)
 
 
-def test_attach_publish_record_exits_0_with_its_recording_complete_four_runs_at_once(tmp_path):
+def on_one_cpu() -> None:
+    """Run the process on one CPU (of those this one may use), with the others: a thread
+    woken at its exit then waits its turn, as on a loaded machine (on main 12 of 60 exits
+    of a recorder aborted so, 4 at a time; none on all CPUs of an idle machine)."""
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def test_attach_publish_record_exits_0_its_recording_complete_six_at_once_on_one_cpu(tmp_path):
     history = su2_history(tmp_path / "history.csv", lambda row: (1e-3 * row, 0.0), (0.5, 0.1),
                           N_ROWS)
     map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
@@ -55,7 +63,7 @@ def test_attach_publish_record_exits_0_with_its_recording_complete_four_runs_at_
             "--zenoh-role", "router", "--zenoh-port", str(free_port()),
         ]  # fmt: skip
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                   text=True)
+                                   text=True, preexec_fn=on_one_cpu)
         runs.append((process, recording))
     for process, recording in runs:
         _, stderr = process.communicate(timeout=120)
