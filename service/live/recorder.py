@@ -137,15 +137,14 @@ class RunRecorder:
     listens :data:`RECORD_LINGER` seconds more for the service's last messages, then closes
     the file.
 
-    Its thread is not a daemon thread, and that matters at the process's exit: zenoh runs
-    each Python callback (here the sample subscription's miss listener and publisher
-    detection) on a ``threading.Thread`` of its own, started by the thread that declares
-    it and so a daemon thread when that one is. Undeclared, such a thread still has to take
-    the interpreter back once to end; a daemon thread the interpreter does not wait for that
-    takes it after finalization began is force-unwound (``pthread_exit``) through the Rust
-    frame it sleeps in, and glibc aborts the process ("FATAL: exception not rethrown",
-    SIGABRT, the recording complete). Threads that are not daemons the interpreter joins
-    before it finalizes.
+    Its thread is not a daemon thread, for the process's exit: zenoh runs each Python
+    callback (here the sample subscription's miss listener and publisher detection) on a
+    ``threading.Thread`` of its own, started by the declaring thread and so a daemon thread
+    when that one is. Undeclared, such a thread takes the interpreter back once to end. The
+    interpreter waits for threads that are not daemons before it finalizes; a daemon one
+    that takes it after finalization began is force-unwound (``pthread_exit``) through the
+    Rust frame it waits in, and glibc aborts the process ("FATAL: exception not rethrown",
+    SIGABRT; the recording is complete by then).
     """
 
     def __init__(self, session, path: str, run_id: str):
