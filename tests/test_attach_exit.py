@@ -4,9 +4,10 @@ zenoh runs each Python callback on a ``threading.Thread`` it starts from the dec
 thread, which passes its daemon flag on. A daemon one, undeclared just before the process
 exits, took the interpreter back after finalization had begun and was force-unwound
 through pyo3's frame: SIGABRT, "FATAL: exception not rethrown", after the command's last
-line (1 run in 54 under load, the recording complete). The first test checks the cause (no
-daemon thread of the recorder's but its own sample intake, which it joins); the second runs
-the command six times at once on one CPU, its exit status and recording read back each time.
+line (3 of 345 runs of the OpenFOAM command under load, each recording complete). The
+first test checks the cause (no daemon thread of the recorder's but its own sample intake,
+which it joins); the second runs the command six times at once on one CPU, its exit status
+and recording read back each time.
 """
 
 from __future__ import annotations
