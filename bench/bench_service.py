@@ -514,18 +514,16 @@ def stop_table(baseline: str | None = None) -> None:
                       flush=True)
 
 
-def main(baseline: str | None = None) -> None:
-    """Every table; the STOP lag's against ``baseline`` (:func:`stop_table`)."""
-    info, arrays = four_mode_run(N_BURST)
-    paced = tuple(array[:N_PACED] for array in arrays)
+def throughput_table(info, arrays) -> None:
+    """Samples/s of the service against bare zenoh (:func:`measure_bare`, measured before,
+    between and after the service's rows of a case, its best the baseline), the 4-mode
+    case's ``arrays`` published as fast as taken."""
     from flutterscope.cli.tracker_options import prediction_cadence
 
     defaults = TrackerSettings()  # RunTracker's: the rows below say what they ran
     fixed_cadence = {"predict_growth": 0.0}
-    stop_table(baseline)
-    print()
     print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
-          f"goal {GOAL // 1000}k | samples/s (bare zenoh) | vs bare |")
+          f"goal {GOAL // 1000}k | samples/s (bare zenoh, best of 3: all 3) | vs bare |")
     print("|---|---|---|---|---|---|---|---|")
     cases = [(1, "identification only", IDENTIFICATION_ONLY, N_BURST),
              (N_RUNS, "identification only", IDENTIFICATION_ONLY, N_BURST // N_RUNS),
@@ -536,16 +534,31 @@ def main(baseline: str | None = None) -> None:
               N_DEFAULT_CADENCE)]
     for n_runs, cadence, cadence_options, n_steps in cases:
         burst = tuple(array[:n_steps] for array in arrays)
-        bare = measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)
-        baseline = None
-        for lags, lag_options in LAG_SETTINGS:
+        # Bare zenoh before, between and after the service's rows, its best the baseline:
+        # its own rate (a Python publisher and subscriber) moves by up to 2x from one run
+        # to the next on this machine, more than the differences the ratio is for.
+        bares = [measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)["rate"]]
+        rates = []
+        for _, lag_options in LAG_SETTINGS:
             settings = TrackerSettings(**cadence_options, **lag_options)
-            rate = measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
-                                   settings=settings)["rate"]
-            baseline = baseline or rate
-            print(f"| {n_runs} | {cadence} | {lags} | {rate:,.0f} | {rate / baseline:.2f} | "
-                  f"{'met' if rate >= GOAL else 'not met'} | {bare['rate']:,.0f} | "
-                  f"{rate / bare['rate']:.2f} |", flush=True)
+            rates.append(measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
+                                         settings=settings)["rate"])
+            bares.append(measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)["rate"])
+        bare = max(bares)
+        spread = " / ".join(f"{each:,.0f}" for each in bares)
+        for (lags, _), rate in zip(LAG_SETTINGS, rates, strict=True):
+            print(f"| {n_runs} | {cadence} | {lags} | {rate:,.0f} | {rate / rates[0]:.2f} | "
+                  f"{'met' if rate >= GOAL else 'not met'} | {bare:,.0f}: {spread} | "
+                  f"{rate / bare:.2f} |", flush=True)
+
+
+def main(baseline: str | None = None) -> None:
+    """Every table; the STOP lag's against ``baseline`` (:func:`stop_table`)."""
+    info, arrays = four_mode_run(N_BURST)
+    paced = tuple(array[:N_PACED] for array in arrays)
+    stop_table(baseline)
+    print()
+    throughput_table(info, arrays)
     print()
     print("| stage, 4 modes, offline | cost per sample [us] |")
     print("|---|---|")
