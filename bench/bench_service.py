@@ -48,7 +48,10 @@ PACE = 2_000.0  # samples per second for the latency runs, per run
 N_RUNS = 8
 EARLY_STOP_LIMIT = 20_000
 EARLY_STOP_SEEDS = (0, 1, 2)
-GOAL = 20_000  # samples/s for 4 modes
+#: The service's throughput goals as fractions of bare zenoh's in the same run:
+#: identification only, and with a schedule that predicts.
+GOAL_IDENTIFICATION = 0.3
+GOAL_PREDICTING = 0.1
 #: Samples handed to the tracker per call in the cost breakdown: all at once, and as the
 #: service hands them over when it falls behind (up to a prediction: 25 to 500) or keeps
 #: up with a paced run (a few a poll). The estimated lags' rows: all at once only.
@@ -522,17 +525,18 @@ def throughput_table(info, arrays) -> None:
 
     defaults = TrackerSettings()  # RunTracker's: the rows below say what they ran
     fixed_cadence = {"predict_growth": 0.0}
-    print(f"| runs | cadence | lags | samples/s (service) | vs estimated | "
-          f"goal {GOAL // 1000}k | samples/s (bare zenoh, best of 3: all 3) | vs bare |")
+    print("| runs | cadence | lags | samples/s (service) | vs estimated | "
+          "samples/s (bare zenoh, best of 3: all 3) | vs bare | goal |")
     print("|---|---|---|---|---|---|---|---|")
-    cases = [(1, "identification only", IDENTIFICATION_ONLY, N_BURST),
-             (N_RUNS, "identification only", IDENTIFICATION_ONLY, N_BURST // N_RUNS),
+    cases = [(1, "identification only", IDENTIFICATION_ONLY, N_BURST, GOAL_IDENTIFICATION),
+             (N_RUNS, "identification only", IDENTIFICATION_ONLY, N_BURST // N_RUNS,
+              GOAL_IDENTIFICATION),
              (1, f"default (predictions {prediction_cadence(defaults)}; estimates every "
-                 f"{defaults.estimate_every})", {}, N_DEFAULT_CADENCE),
+                 f"{defaults.estimate_every})", {}, N_DEFAULT_CADENCE, GOAL_PREDICTING),
              (1, f"--predict-growth 0 (predictions "
                  f"{prediction_cadence(replace(defaults, **fixed_cadence))})", fixed_cadence,
-              N_DEFAULT_CADENCE)]
-    for n_runs, cadence, cadence_options, n_steps in cases:
+              N_DEFAULT_CADENCE, GOAL_PREDICTING)]
+    for n_runs, cadence, cadence_options, n_steps, goal in cases:
         burst = tuple(array[:n_steps] for array in arrays)
         # Bare zenoh before, between and after the service's rows, its best the baseline:
         # its own rate (a Python publisher and subscriber) moves by up to 2x from one run
@@ -547,9 +551,10 @@ def throughput_table(info, arrays) -> None:
         bare = max(bares)
         spread = " / ".join(f"{each:,.0f}" for each in bares)
         for (lags, _), rate in zip(LAG_SETTINGS, rates, strict=True):
+            verdict = "met" if rate >= goal * bare else "not met"
             print(f"| {n_runs} | {cadence} | {lags} | {rate:,.0f} | {rate / rates[0]:.2f} | "
-                  f"{'met' if rate >= GOAL else 'not met'} | {bare:,.0f}: {spread} | "
-                  f"{rate / bare:.2f} |", flush=True)
+                  f"{bare:,.0f}: {spread} | {rate / bare:.2f} | {goal:g}: {verdict} |",
+                  flush=True)
 
 
 def main(baseline: str | None = None) -> None:
