@@ -51,7 +51,7 @@ from flutterscope.ident.sensitivity import (
     fir_root_derivatives,
     rational_root_derivatives,
 )
-from flutterscope.model.flutter import Eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import Eigenproblem
 from flutterscope.model.statespace import modal_properties
 from flutterscope.validation import validate_count, validate_fraction, validate_number
 
@@ -514,8 +514,7 @@ class RationalModel(ForceModel):
         return self
 
     def _first_lag_estimate(self, condition: RunCondition) -> int | None:
-        frequencies = np.abs(structural_eigenvalues(condition.mass, condition.damping,
-                                                    condition.stiffness))
+        frequencies = np.abs(condition.structural_roots)
         frequencies = frequencies[frequencies > 0]
         if frequencies.size == 0:
             raise ValueError(

@@ -411,8 +411,7 @@ class RunTracker:
                 f"model ({', '.join(name for name in MODEL_NAMES if name != 'coupled')})"
             )
         condition = run.condition
-        self._structural_roots = condition.structural_roots
-        self._prefilter_cutoff = prefilter_cutoff(self._structural_roots, settings.prefilter)
+        self._prefilter_cutoff = prefilter_cutoff(condition.structural_roots, settings.prefilter)
         self.run = run
         self.settings = settings
         self.grid = np.linspace(0.0, settings.grid_max_ratio * condition.dynamic_pressure,
@@ -742,7 +741,7 @@ class RunTracker:
                         self.run.run_id, self._warmup_left, first_step)
         # Estimates pick their roots nearest these: the structure's own modes until a
         # prediction has tracked the branches up to the run's dynamic pressure.
-        self._reference_roots = self._structural_roots
+        self._reference_roots = self.run.condition.structural_roots
 
     def _check_kinematics(self, samples: Samples) -> None:
         """Once per run, when enough samples are in: say so if q and q' disagree like noisy
@@ -752,7 +751,7 @@ class RunTracker:
             return
         self._kinematic_misfit, self._kinematics = check.misfit_, None
         worst = float(np.max(check.misfit_))
-        highest_frequency = float(np.max(np.abs(self._structural_roots)))
+        highest_frequency = float(np.max(np.abs(self.run.condition.structural_roots)))
         if worst > noisy_misfit_limit(highest_frequency, samples.dt):
             logger.warning(
                 "run %r: q and q' disagree by %.1f %% of the change in q per step (the "
