@@ -133,8 +133,13 @@ def test_samples_held_until_a_record_is_due_give_the_numbers_of_one_block(fed_at
         expected = left - 1 if not predictions(new) else 500
         left = follower.samples_to_next_prediction()
         assert left == expected
-        if k == 1234:
-            assert follower.estimator_.rls_.n_samples_seen_ > 0  # identifies what it held
+        if k == 1234:  # reading the estimator identifies what is held: all 1,235 samples
+            assert follower._pending_count > 0  # held, not identified yet
+            prefix = tracker(run)
+            prefix.add_samples(*(array[: k + 1] for array in arrays))
+            np.testing.assert_array_equal(follower.estimator_.coefficients_,
+                                          prefix.estimator_.coefficients_)
+            assert follower._pending_count == 0
     assert follower.n_samples_ == at_once_tracker.n_samples_ == run.n_steps
     assert [(type(r), r.step) for r in records] == [(type(r), r.step) for r in at_once]
     for one, other in zip(predictions(records), predictions(at_once), strict=True):

@@ -90,9 +90,7 @@ class RationalAerodynamics:
             q0=coefficients[0] + lag_matrices.sum(axis=0),
             q1=coefficients[1],
             q2=coefficients[2],
-            # kron(diag(-lags), I), its products written out (np.kron's own costs more)
-            state_matrix=(np.diag(-lags)[:, None, :, None] * identity[:, None]).reshape(
-                len(lags) * n_modes, len(lags) * n_modes),
+            state_matrix=np.diag(np.repeat(-lags, n_modes)),  # kron(diag(-lags), I)
             input_matrix=np.tile(identity, (len(lags), 1)),
             output_matrix=np.hstack([-beta * a for beta, a in zip(lags, lag_matrices, strict=True)])
             if len(lags)

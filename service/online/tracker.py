@@ -651,7 +651,7 @@ class RunTracker:
                 end = min(end, start + self._warmup_left)
             else:
                 end = min(end, start + self._samples_to_output())
-            block = slice(start, end) if (start, end) != (0, n_samples) else slice(None)
+            block = slice(start, end)
             self._fed_step = int(step[end - 1])
             samples = Samples.checked(  # (checked by add_samples)
                 dt=self.run.condition.dt,
