@@ -257,3 +257,27 @@ def test_samples_an_identification_cannot_use_are_rejected_not_raised():
     recorder = StreamValidator()
     recorder.accept(run_key("run1", "info"), run_info(2).SerializeToString())
     assert recorder.accept(run_key("run1", "sample"), no_force) is not None
+
+
+def test_a_non_finite_vector_only_some_samples_carry_is_rejected_as_one_by_one():
+    """Two samples of one length in two layouts (q'' in one, the excitation in the other):
+    protobuf reads them, ``stack_samples`` keeps neither optional vector, and the NaN in the
+    first sample's q'' must still reject it, as ``accept`` does."""
+    payloads = [
+        make_sample(1, 0.1, [1.0, 2.0], [0.1, 0.2], [math.nan, 0.0], [3.0, 4.0])
+        .SerializeToString(),
+        make_sample(2, 0.2, [1.0, 2.0], [0.1, 0.2], force=[3.0, 4.0], excitation=[1.0, 1.0])
+        .SerializeToString(),
+    ]
+    assert len(payloads[0]) == len(payloads[1])
+    one_by_one, in_bulk = StreamValidator(identification=True), StreamValidator(
+        identification=True)
+    for validator in (one_by_one, in_bulk):
+        validator.accept(run_key("run1", "info"), run_info(2).SerializeToString())
+    expected = [payload for payload in payloads
+                if one_by_one.accept(run_key("run1", "sample"), payload) is not None]
+    accepted, arrays = in_bulk.accept_samples("run1", payloads)
+    assert expected == payloads[1:]  # accept rejects the NaN
+    assert accepted == expected
+    assert arrays["step"].tolist() == [2]
+    assert in_bulk.rejections == one_by_one.rejections == {"not_finite": 1}

@@ -29,7 +29,6 @@ import itertools
 import logging
 import math
 from collections import Counter
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -358,9 +357,10 @@ class SampleRules:
     vector may have, every value finite, ``step`` at most :data:`MAX_STEP`.
 
     The one rule table of both paths: :meth:`check` applies it to one message and says why
-    not (:meth:`StreamValidator.accept`), :meth:`sizes_pass` and :meth:`values_pass` to a
-    block at once (:meth:`StreamValidator.accept_samples`), so that they take the same
-    samples; built by :func:`sample_rules`.
+    not (:meth:`StreamValidator.accept`), and to each message of a block protobuf reads
+    (:meth:`StreamValidator.accept_samples`); the block read from its bytes takes only the
+    layouts the table allows (:func:`_canonical_layouts`), with every double finite and
+    steps below :data:`MAX_STEP`; built by :func:`sample_rules`.
 
     Attributes
     ----------
@@ -384,32 +384,6 @@ class SampleRules:
         if not math.isfinite(sample.time):
             raise RejectedMessage("not_finite", f"Sample.time is {sample.time}")
 
-    def sizes_pass(self, lengths: np.ndarray, steps: np.ndarray) -> bool:
-        """Whether every row of a block has vectors of lengths :meth:`check` takes and a
-        step it takes.
-
-        Parameters
-        ----------
-        lengths : ndarray of int, shape (n_samples, len(lengths))
-            Each sample's number of values per vector, in the order of ``lengths``.
-        steps : ndarray of uint64, shape (n_samples,)
-        """
-        # one comparison with every allowed length at once (np.isin per vector: ~40 us each)
-        return bool((steps <= MAX_STEP).all()
-                    and (lengths[:, :, None] == self._allowed_lengths).any(axis=2).all())
-
-    @functools.cached_property
-    def _allowed_lengths(self) -> np.ndarray:
-        """``lengths`` as an array of shape (n_vectors, 2): each vector's allowed numbers of
-        values (a single one twice)."""
-        return np.array([(allowed * 2)[:2] for _, allowed in self.lengths])
-
-    @staticmethod
-    def values_pass(values: Iterable[np.ndarray | None]) -> bool:
-        """Whether every value of a block's float arrays (its times and vectors; None: a
-        vector absent) is finite."""
-        return all(np.isfinite(array).all() for array in values
-                   if array is not None and array.dtype.kind == "f")
 
 
 @functools.lru_cache(maxsize=64)
@@ -702,14 +676,14 @@ def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarra
     if messages is None:
         return None
     rules = _block_rules(n_modes)
-    lengths = np.array([[len(getattr(message, field)) for field, _ in rules.lengths]
-                        for message in messages])
-    steps = np.fromiter((message.step for message in messages), dtype=np.uint64,
-                        count=len(messages))
-    if not rules.sizes_pass(lengths, steps):
+    try:
+        # every message by the rules one by one: a vector that only some of the block's
+        # samples carry is dropped by stack_samples, and its values must be checked anyway
+        for message in messages:
+            rules.check(message)
+    except RejectedMessage:
         return None
-    arrays = stack_samples(messages, n_modes)
-    return arrays if rules.values_pass(arrays.values()) else None
+    return stack_samples(messages, n_modes)
 
 
 def _block_rules(n_modes: int) -> SampleRules:
@@ -764,7 +738,7 @@ def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarr
         return None
     # one gather of every double (take: a C-contiguous copy, whose rows view as '<f8')
     doubles = rows.take(layout.double_bytes, axis=1).view("<f8").astype(float, copy=False)
-    if not SampleRules.values_pass([doubles]):
+    if not np.isfinite(doubles).all():
         return None
     weights = 128 ** np.arange(layout.step.stop - layout.step.start, dtype=np.int64)
     arrays: dict[str, np.ndarray | None] = {
