@@ -95,23 +95,3 @@ class KinematicCheck:
                 ratio = np.sqrt(residual_squares / change_squares)
             self.misfit_ = np.where(change_squares > 0, ratio, 0.0)
         return self
-        q, qdot = np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)
-        take = min(len(q), self.n_samples - self._taken)
-        if take <= 0:
-            return self
-        q, qdot = q[:take], qdot[:take]
-        if self._previous is not None:
-            q = np.vstack([self._previous[0], q])
-            qdot = np.vstack([self._previous[1], qdot])
-        change = np.diff(q, axis=0)
-        residual = change - 0.5 * dt * (qdot[1:] + qdot[:-1])
-        self._residual_squares = self._residual_squares + np.sum(residual**2, axis=0)
-        self._change_squares = self._change_squares + np.sum(change**2, axis=0)
-        self._previous = (q[-1:], qdot[-1:])
-        self._taken += take
-        if self._taken == self.n_samples:
-            # A mode that never moved has no change to compare with: no misfit to report.
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ratio = np.sqrt(self._residual_squares / self._change_squares)
-            self.misfit_ = np.where(self._change_squares > 0, ratio, 0.0)
-        return self
