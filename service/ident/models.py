@@ -735,11 +735,9 @@ class RationalModel(ForceModel):
 
 
 def _same_roots(first: LagEstimate, second: LagEstimate, tolerance: float) -> bool:
-    """Whether two converged estimates found the same roots: as many, each within
-    ``tolerance`` in ``ln beta`` of the other's (both sorted)."""
-    if not (first.converged and second.converged) or first.lags.shape != second.lags.shape:
-        return False
-    return bool(np.all(np.abs(np.log(np.sort(first.lags) / np.sort(second.lags))) <= tolerance))
+    """Whether two converged estimates found the same roots: ``second`` settled on
+    ``first``'s (:func:`_roots_settled`)."""
+    return first.converged and _roots_settled(first.lags, second, tolerance)
 
 
 def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float) -> bool:
