@@ -275,5 +275,7 @@ def test_a_block_of_samples_has_an_array_per_field_of_the_sample_message():
     from flutterscope.online.tracker import SampleBlock
     from flutterscope.wire.codec import SAMPLE_FIELDS
 
-    assert [field.name for field in pb.Sample.DESCRIPTOR.fields] == list(SAMPLE_FIELDS)
+    # the schema's Sample (schemas/flutterscope.proto), in field-number order
+    assert SAMPLE_FIELDS == ("step", "time", "q", "qdot", "qddot", "force", "excitation")
+    assert [field.number for field in pb.Sample.DESCRIPTOR.fields] == list(range(1, 8))
     assert {field.name for field in fields(SampleBlock)} == set(SAMPLE_FIELDS)
