@@ -327,12 +327,15 @@ class RunPublisher:
             if reply.ok is not None:
                 self._on_control(reply.ok)
 
-        answered = threading.Event()  # set when the query ends: all replies in, or timeout
-        self.session.get(run_key(self.run_id, "control"),
-                         zenoh.handlers.Callback(on_reply, answered.set),
-                         timeout=CLOSE_FLUSH_TIMEOUT if wait else _ALIVE_QUERY_TIMEOUT)
+        key = run_key(self.run_id, "control")
         if wait:
-            answered.wait(CLOSE_FLUSH_TIMEOUT)
+            # The replies read on this thread, which the iteration ends with the query: a
+            # callback would run on a thread of zenoh's (daemon when the caller is one) still
+            # alive as the session closes, or the process exits (docs/architecture.md).
+            for reply in self.session.get(key, timeout=CLOSE_FLUSH_TIMEOUT):
+                on_reply(reply)
+            return
+        self.session.get(key, zenoh.handlers.Callback(on_reply), timeout=_ALIVE_QUERY_TIMEOUT)
 
     def close(self) -> None:
         """Let the samples put be taken (:meth:`ask_for_control` waiting for the answer: a
