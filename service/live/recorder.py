@@ -95,8 +95,10 @@ def record(
     # copied out of zenoh as they come: a message zenoh holds pins its receive batch, and a
     # recorder whose writes fall behind held thousands of them (SampleIntake)
     intake = SampleIntake(session, key, misses)
-    alive = session.liveliness().declare_subscriber(ALL_ALIVE, zenoh.handlers.FifoChannel(1024))
-    try:
+    alive = None
+    try:  # from here on the intake's thread is closed however this ends
+        alive = session.liveliness().declare_subscriber(ALL_ALIVE,
+                                                        zenoh.handlers.FifoChannel(1024))
         wanted = zenoh.KeyExpr(key)
         for reply in session.get(ALL_INFO, timeout=INFO_QUERY_TIMEOUT):
             if reply.ok is not None and wanted.intersects(reply.ok.key_expr):
@@ -120,7 +122,8 @@ def record(
             writer.flush_if_due()
             time.sleep(IDLE_SLEEP)
     finally:
-        alive.undeclare()
+        if alive is not None:
+            alive.undeclare()
         # the one close, on every way out; what it returns was received and not yet taken
         rest = intake.close()
     for topic, data in rest:  # recorded as the loop would have (not when an error ended it)
