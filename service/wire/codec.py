@@ -364,13 +364,11 @@ class SampleRules:
 
     Attributes
     ----------
-    n_modes : int
     lengths : tuple of (str, tuple of int)
         Each vector of :data:`_VECTOR_FIELDS`, in that order, and the numbers of values it
         may have (``n_modes``, or ``n_modes`` or 0).
     """
 
-    n_modes: int
     lengths: tuple[tuple[str, tuple[int, ...]], ...]
 
     def check(self, sample: pb.Sample) -> None:
@@ -392,7 +390,7 @@ def sample_rules(n_modes: int, identification: bool = False) -> SampleRules:
     and ``qdot`` and ``force`` too for an ``identification`` (which cannot use a sample
     without them; elsewhere, a recording say, they may be empty like the others)."""
     required = _IDENTIFICATION_VECTORS if identification else ("q",)
-    return SampleRules(n_modes, tuple(
+    return SampleRules(tuple(
         (field, (n_modes,) if field in required else (n_modes, 0)) for field in _VECTOR_FIELDS))
 
 
@@ -400,7 +398,7 @@ def validate_sample(sample: pb.Sample, n_modes: int, *,
                     identification: bool = False) -> pb.Sample:
     """Check a Sample's vector lengths (``n_modes``) and values (:func:`sample_rules`);
     raise ``RejectedMessage``."""
-    sample_rules(n_modes, identification).check(sample)
+    sample_rules(n_modes, identification=identification).check(sample)
     return sample
 
 
