@@ -126,13 +126,7 @@ def make_sample(
 ) -> pb.Sample:
     """A Sample from arrays of shape (n_modes,) (``None`` leaves a channel empty)."""
     sample = pb.Sample(step=int(step), time=float(time))
-    for field, values in (
-        ("q", q),
-        ("qdot", qdot),
-        ("qddot", qddot),
-        ("force", force),
-        ("excitation", excitation),
-    ):
+    for field, values in zip(_VECTOR_FIELDS, (q, qdot, qddot, force, excitation), strict=True):
         if values is not None:
             getattr(sample, field).extend(np.asarray(values, dtype=float).tolist())
     return sample
