@@ -78,8 +78,9 @@ def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Unit vectors with ``left^H matrix ~ 0`` and ``matrix right ~ 0``: the singular pair
         of each matrix's smallest singular value; of a 2 x 2 matrix ``[[a, b], [c, d]]``
         in closed form, from its larger row and column (``(b, -a)`` or ``(d, -c)`` on the
-        right, the conjugates of ``(c, -a)`` or ``(d, -b)`` on the left: the same vectors to
-        rounding, without the SVD's cost).
+        right, the conjugates of ``(c, -a)`` or ``(d, -b)`` on the left: the SVD's vectors
+        to rounding up to a phase, which the root derivatives do not depend on, without the
+        SVD's cost).
     """
     if matrices.shape[-1] == 2:
         a, b, c, d = (matrices[..., i, j] for i in (0, 1) for j in (0, 1))
@@ -205,7 +206,8 @@ def rational_root_derivatives(
         Each root's displacement shape (the ``q`` part of its eigenvector: the right null
         vector of ``T``) when the eigenproblem gave it, a zero row where not: the left null
         vectors then come from one bordered solve (:func:`left_null_vectors`) instead of
-        the SVDs (the same vectors to rounding).
+        the SVDs (their direction to rounding, scaled as the derivative needs: what the
+        root derivatives come out of is the same).
 
     Returns
     -------
