@@ -69,7 +69,7 @@ import scipy.linalg.lapack
 import scipy.special
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.regressors import drift_columns
-from flutterscope.ident.trust_region import below_diagonal, least_squares_in_box, qr_factors
+from flutterscope.ident.trust_region import householder, least_squares_in_box, qr_factors
 from scipy.special import factorial
 
 logger = logging.getLogger(__name__)
@@ -395,13 +395,10 @@ def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n_rows, n_columns = matrix.shape
     if n_rows < n_columns or not n_columns:
         return np.linalg.qr(matrix)
-    factored, tau, _, info = scipy.linalg.lapack.dgeqrf(matrix, overwrite_a=1)
-    triangle = factored[:n_columns].copy()
-    triangle[below_diagonal(n_columns)] = 0.0  # the reflectors' part (np.triu, cheaper)
-    basis, _, info_basis = scipy.linalg.lapack.dorgqr(factored, tau, overwrite_a=1)
-    if info or info_basis:
-        raise np.linalg.LinAlgError(f"dgeqrf, dorgqr: expected info 0; found {info}, "
-                                    f"{info_basis}")
+    factored, tau, triangle = householder(matrix, n_columns)
+    basis, _, info = scipy.linalg.lapack.dorgqr(factored, tau, overwrite_a=1)
+    if info:
+        raise np.linalg.LinAlgError(f"dorgqr: expected info 0; found {info}")
     return basis, triangle
 
 

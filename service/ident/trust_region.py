@@ -154,12 +154,26 @@ def qr_factors(augmented: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     m, n = augmented.shape[0], augmented.shape[1] - 1
     if m <= n:
         return augmented[:, :n], augmented[:, n]
-    factored, _, _, info = scipy.linalg.lapack.dgeqrf(augmented, overwrite_a=1)
+    factored, _, triangle = householder(augmented, n)
+    return triangle, factored[:n, n]
+
+
+def householder(matrix: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """LAPACK's Householder QR (dgeqrf) of a tall ``matrix`` (m, k), in place when it is
+    Fortran-ordered: the factored matrix and the reflectors' scales (for dorgqr), and
+    ``R`` of its first ``size`` columns, (size, size), zero below its diagonal.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        dgeqrf reports an error.
+    """
+    factored, tau, _, info = scipy.linalg.lapack.dgeqrf(matrix, overwrite_a=1)
     if info:
         raise np.linalg.LinAlgError(f"dgeqrf: expected info 0; found {info}")
-    triangle = factored[:n, :n].copy()
-    triangle[below_diagonal(n)] = 0.0  # the reflectors' part (np.triu, cheaper)
-    return triangle, factored[:n, n]
+    triangle = factored[:size, :size].copy()
+    triangle[below_diagonal(size)] = 0.0  # the reflectors' part (np.triu, cheaper)
+    return factored, tau, triangle
 
 
 @functools.lru_cache
