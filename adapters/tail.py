@@ -45,7 +45,8 @@ class LineFollower:
     Parameters
     ----------
     path : path
-        File to follow; it may not exist yet.
+        File to follow; it may not exist yet (a poll that finds it missing after one that
+        did not, the first one too, logs "waiting for it to appear" at INFO).
 
     Attributes
     ----------
@@ -58,6 +59,7 @@ class LineFollower:
         self.n_restarts = 0
         self._identity: tuple[int, int] | None = None
         self._offset = 0
+        self._waiting = False  # the file was missing at the last poll (said once)
         self._partial = b""
         self._fingerprint = b""
 
@@ -75,7 +77,11 @@ class LineFollower:
         try:
             handle = open(self.path, "rb")  # noqa: SIM115 - closed below, also on error
         except FileNotFoundError:
+            if not self._waiting:
+                logger.info("%s does not exist (yet): waiting for it to appear", self.path)
+                self._waiting = True
             return [], False
+        self._waiting = False
         with handle:
             status = os.fstat(handle.fileno())
             identity = (status.st_dev, status.st_ino)

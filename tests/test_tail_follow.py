@@ -3,9 +3,9 @@ truncated, replaced and rewritten; SU2's history format; the TOML map's validati
 
 from __future__ import annotations
 
+import logging
 import os
 import textwrap
-import threading
 
 import numpy as np
 import pytest
@@ -359,16 +359,38 @@ def test_a_file_that_never_appears_is_named_in_the_waiting_line_and_the_error(
     assert not (tmp_path / "run.mcap").exists()
 
 
-def test_a_file_that_appears_after_the_start_is_followed(tmp_path, capsys):
+class WriteWhenWaitedFor(logging.Handler):
+    """Writes ``history`` (su2_history's arguments) once the follower of its path has said
+    it is waiting for the file: in the poll that found it missing, so the file appears
+    after the command started following it and before its next poll, however loaded the
+    machine is."""
+
+    def __init__(self, *history):
+        super().__init__(logging.INFO)
+        self.history = history
+        self.waiting = f"{history[0]} does not exist (yet): waiting for it to appear"
+        self.n_written = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.getMessage() == self.waiting:
+            su2_history(*self.history)
+            self.n_written += 1
+
+
+def test_a_file_that_appears_after_the_start_is_followed(tmp_path, capsys, caplog):
     path = tmp_path / "history.csv"
     map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
-    writer = threading.Timer(0.3, su2_history, (path, lambda step: (0.0, 0.0), (0.5, 0.1), 6))
-    writer.start()
+    writer = WriteWhenWaitedFor(path, lambda step: (0.0, 0.0), (0.5, 0.1), 6)
+    tail_logger = logging.getLogger("flutterscope.adapters.tail")
+    caplog.set_level(logging.INFO, logger=tail_logger.name)
+    tail_logger.addHandler(writer)
     try:
+        # the idle timeout runs from the start only until the file is there, a poll later
         assert main(["attach", "tail", str(path), "--map", str(map_path),
                      "--idle-timeout", "1.5"]) == 0
     finally:
-        writer.join()
+        tail_logger.removeHandler(writer)
+    assert writer.n_written == 1
     captured = capsys.readouterr()
     assert captured.err.startswith(f"attach tail: waiting for {str(path)!r} to appear")
     assert len(captured.out.splitlines()) == 1 + 4  # header and the rows after the first two
