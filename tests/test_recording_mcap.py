@@ -130,6 +130,41 @@ def test_a_writer_never_idle_still_flushes_by_time_on_its_writes(tmp_path):
     writer.close()
 
 
+class SetClock:
+    """A wall clock [ns since the epoch] the test sets, as an operator or NTP sets one."""
+
+    def __init__(self, now: int):
+        self.now = now
+
+    def __call__(self) -> int:
+        return self.now
+
+
+@pytest.mark.parametrize("due_on", ["flush_if_due", "write"])
+def test_a_wall_clock_set_back_flushes_what_was_written_before(tmp_path, due_on):
+    # the age of what is unflushed is unknown once the clock went back past its first
+    # write: the writer flushes then rather than keep it until the clock catches up
+    path = tmp_path / "set-back.mcap"
+    start = 1_700_000_000 * 10**9
+    clock = SetClock(start)
+    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=60.0, clock=clock)
+    writer.write_message(run_key("rec", "info"), INFO)
+    clock.now = start + 59 * 10**9  # younger than flush_seconds: not due
+    writer.write_message(run_key("rec", "sample"), make_sample(0, 0.0, [0.0, 0.0]))
+    clock.now = start + 30 * 10**9  # set back, but not past the first unflushed write
+    writer.flush_if_due()
+    assert list(read_recording(path)) == []
+    clock.now = start - 10**9  # set back 1 s past it
+    if due_on == "write":
+        writer.write_message(run_key("rec", "sample"), make_sample(1, 0.01, [0.0, 0.0]))
+    else:
+        writer.flush_if_due()
+    on_disk = [m.message.step if m.channel == "sample" else m.channel
+               for m in read_recording(path)]
+    assert on_disk == (["info", 0, 1] if due_on == "write" else ["info", 0])
+    writer.close()
+
+
 def test_summary_reports_counts_duration_and_gaps(tmp_path):
     path = tmp_path / "gaps.mcap"
     write_run(path, 0, steps=[0, 1, 2, 5, 6, 10])

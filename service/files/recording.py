@@ -114,6 +114,10 @@ class RecordingWriter:
         :meth:`flush_if_due`, which an idle caller calls periodically).
     compression : {'zstd', 'lz4', 'none'}
         Of each chunk (zstd at ``ZSTD_LEVEL``); the mcap and rerun readers read all three.
+    clock : callable () -> int
+        The wall clock [ns since the epoch] (default ``time.time_ns``): the records'
+        ``publish_time``, the ``log_time`` of a write that gives none, and the ages of the
+        flush schedule.
     """
 
     def __init__(
@@ -123,6 +127,7 @@ class RecordingWriter:
         flush_messages: int = FLUSH_MESSAGES,
         flush_seconds: float = FLUSH_SECONDS,
         compression: str = "zstd",
+        clock: Callable[[], int] = time.time_ns,
     ):
         if compression not in COMPRESSIONS:  # before the file is opened (overwritten)
             raise ValueError(f"compression: expected one of {', '.join(COMPRESSIONS)}; found "
@@ -138,9 +143,10 @@ class RecordingWriter:
         self._writer.start(profile="", library="flutterscope")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._clock = clock
         self._flush_ns = round(self.flush_seconds * 1e9)
         self._unflushed = 0
-        self._oldest_unflushed = 0  # time.time_ns() of the first unflushed write
+        self._oldest_unflushed = 0  # clock() of the first unflushed write
         self._closed = False
 
     def __enter__(self) -> RecordingWriter:
@@ -161,7 +167,7 @@ class RecordingWriter:
         log_time : int, optional
             [ns] since the epoch; now when omitted.
         """
-        now = time.time_ns()
+        now = self._clock()
         channel_id = self._channel_id(topic)
         self._note_unflushed(now)
         self._writer.add_message(channel_id, now if log_time is None else int(log_time), data,
@@ -181,7 +187,7 @@ class RecordingWriter:
                 f"{len(log_times)}"
             )
         channel_id = self._channel_id(topic)
-        now = time.time_ns()
+        now = self._clock()
         start = 0
         while start < len(datas):
             self._note_unflushed(now)
@@ -212,10 +218,10 @@ class RecordingWriter:
 
     def flush_if_due(self) -> None:
         """Flush when the oldest unflushed message is older than ``flush_seconds``."""
-        self._flush_if_due(time.time_ns())
+        self._flush_if_due(self._clock())
 
     def _flush_if_due(self, now: int) -> None:
-        """:meth:`flush_if_due` at ``now`` (``time.time_ns()``); also when the clock went
+        """:meth:`flush_if_due` at ``now`` (``clock()``); also when the clock went
         back past the oldest unflushed write (set back: its age is unknown)."""
         if self._unflushed and not 0 <= now - self._oldest_unflushed < self._flush_ns:
             self.flush()
@@ -239,7 +245,7 @@ class RecordingWriter:
         return self._register(topic) if channel_id is None else channel_id
 
     def _note_unflushed(self, now: int) -> None:
-        """Before a write at ``now`` (``time.time_ns()``): the time of the oldest unflushed
+        """Before a write at ``now`` (``clock()``): the time of the oldest unflushed
         message, if it is the first."""
         if self._unflushed == 0:
             self._oldest_unflushed = now
