@@ -513,13 +513,17 @@ class RunTracker:
         if end < n_samples:
             self.diverged_at_step_ = int(step[end])
             logger.warning("run %r: %s", self.run.run_id, self.divergence_reason_)
-        outputs: list[EstimateRecord | PredictionRecord] = []
+        # The samples held give no record when identified alone: they are held only while
+        # fewer than those up to the next estimate or prediction (the test at the end), and
+        # nothing is identified meanwhile. So flushing them before this block's returns [];
+        # only the last flush, of the held samples with this block's, can give records.
         pending = self._pending
         if pending is not None and ((pending[5] is None) != (qddot is None)
                                     or (pending[6] is None) != (excitation is None)):
-            outputs = self._flush()  # (another layout: no row of a block is missing)
+            self._flush()  # (another layout: no row of a block is missing)
         if end == 0:
-            return outputs + self._flush()
+            self._flush()
+            return []
         continues = previous is not None and step[0] == previous + 1 \
             and step[end - 1] - step[0] == end - 1
         self.n_samples_ += end
@@ -529,14 +533,14 @@ class RunTracker:
         if end < n_samples:
             arrays = tuple(None if array is None else array[:end] for array in arrays)
         if self._pending_count + end > PENDING_SAMPLES:  # no room: the held ones first
-            outputs += self._flush()
+            self._flush()
             if end > PENDING_SAMPLES:
-                return outputs + self._identify(*arrays)
+                return self._identify(*arrays)
         self._hold(arrays)
         if (continues and end == n_samples and self._estimator is not None
                 and self._pending_count < self._samples_to_output()):
-            return outputs  # nothing due: identified with the samples that reach it
-        return outputs + self._flush()
+            return []  # nothing due: identified with the samples that reach it
+        return self._flush()
 
     def add_block(self, block: SampleBlock) -> list[EstimateRecord | PredictionRecord]:
         """:meth:`add_samples` of the arrays of ``block``."""
