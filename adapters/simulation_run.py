@@ -305,12 +305,14 @@ def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[
 
 
 @contextmanager
-def interrupts_between_samples() -> Iterator[threading.Event]:
-    """Ctrl-C (SIGINT) sets the yielded event instead of raising at once, in the main
-    thread: the stream raises KeyboardInterrupt itself between two samples, never between
-    a sample's put and its count (the sample would have gone out uncounted, so unrecorded).
-    Elsewhere (no signal reaches another thread) the event is never set."""
-    interrupted = threading.Event()
+def interrupts_between_samples(
+        interrupted: threading.Event | None = None) -> Iterator[threading.Event]:
+    """Ctrl-C (SIGINT) sets the yielded event (``interrupted``, default a new one) instead
+    of raising at once, in the main thread: the stream raises KeyboardInterrupt itself
+    between two samples, never between a sample's put and its count (the sample would have
+    gone out uncounted, so unrecorded). Elsewhere no signal reaches the thread: only its
+    owner sets the event."""
+    interrupted = threading.Event() if interrupted is None else interrupted
     if threading.current_thread() is not threading.main_thread():
         yield interrupted
         return
@@ -322,7 +324,8 @@ def interrupts_between_samples() -> Iterator[threading.Event]:
 
 
 def stream_run(
-    run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None
+    run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None,
+    stop: threading.Event | None = None,
 ) -> tuple[int, bool]:
     """Produce the whole run into a recording and/or over zenoh, chunk by chunk.
 
@@ -342,6 +345,9 @@ def stream_run(
         sample 0); a run that falls behind catches up without sleeping. Steps per second, not
         a real-time factor, because a solver's speed is counted in steps. Needs
         ``publisher``; ``None`` (default): as fast as the subscribers take them.
+    stop : threading.Event, optional
+        Set (by another thread) to end the stream between two samples as Ctrl-C does: a
+        stream in a thread of its own, which no SIGINT reaches.
 
     Returns
     -------
@@ -353,8 +359,9 @@ def stream_run(
     Raises
     ------
     StreamInterrupted
-        On Ctrl-C, once the published samples of the chunk in progress are recorded too (a
-        chunk of ``chunk_steps`` samples is otherwise recorded after it is published).
+        On Ctrl-C (or ``stop``), once the published samples of the chunk in progress are
+        recorded too (a chunk of ``chunk_steps`` samples is otherwise recorded after it is
+        published).
     """
     if pace is not None:
         if publisher is None:
@@ -370,7 +377,7 @@ def stream_run(
     first_step, datas = 0, []  # the chunk in progress: its samples from step first_step
     first_published = None  # the pace counts from the first sample, not from set-up
     try:
-        with interrupts_between_samples() as interrupted:
+        with interrupts_between_samples(stop) as interrupted:
             if publisher is not None:
                 publisher.interrupt = interrupted  # Ctrl-C ends a wait for a subscriber too
             for first_step, chunk in run.chunks():

@@ -155,7 +155,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_system(simulation, directory: Path, args, settings: TrackerSettings) -> dict:
-    """Router, service, recorder and view in this process; the simulation in a thread."""
+    """Router, service, recorder and view in this process; the simulation in a thread.
+
+    The thread is not a daemon (zenoh's callback threads of the simulation's session would
+    be daemons too, and one woken after finalization began aborts the process:
+    docs/architecture.md). Whatever ends the wait (Ctrl-C), the simulation is told to stop
+    at its next sample and joined while the router and the service still run.
+    """
     import contextlib
 
     from flutterscope.cli.watch import open_view
@@ -168,6 +174,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
 
     port = free_port()
     published = {"steps": 0, "stopped": False, "error": None}
+    stop = threading.Event()
     predictions = {}  # by step
 
     def on_samples(run_id, last_step, n_samples) -> None:
@@ -192,9 +199,8 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
             WatchService(session, settings=settings, view=view, recorder=recorder,
                          on_record=on_record, on_samples=on_samples, source="flutterscope demo")
         )
-        thread = threading.Thread(
-            target=_simulate, args=(simulation, port, args.pace, published), daemon=True
-        )
+        thread = threading.Thread(target=_simulate, name="flutterscope demo simulation",
+                                  args=(simulation, port, args.pace, published, stop))
         thread.start()
 
         def done() -> bool:
@@ -203,8 +209,17 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
             failed = not thread.is_alive() and published["error"] is not None
             return failed or simulation.info.run_id in service.finished
 
-        service.run(threading.Event(), until=done)
-        thread.join(30)
+        try:
+            service.run(threading.Event(), until=done)
+        except BaseException as error:
+            stop.set()  # (the run has not ended: it would go on to --max-steps)
+            thread.join()
+            if isinstance(error, KeyboardInterrupt):
+                progress.write(f"flutterscope demo: interrupted; the simulation stopped after "
+                               f"{published['steps']} of its {args.max_steps} steps",
+                               file=sys.stderr)
+            raise
+        thread.join()
     return {"tracker": service.finished.get(simulation.info.run_id), "predictions": predictions,
             **published}
 
@@ -224,16 +239,20 @@ def progress_text(record) -> str:
     return text + (", converged" if record.converged else "")
 
 
-def _simulate(simulation, port: int, pace: float, published: dict) -> None:
-    """The built-in simulation as a solver runs: paced, publishing, obeying Control STOP."""
+def _simulate(simulation, port: int, pace: float, published: dict,
+              stop: threading.Event) -> None:
+    """The built-in simulation as a solver runs: paced, publishing, obeying Control STOP;
+    ended between two samples by ``stop``."""
     from flutterscope.adapters.publisher import RunPublisher
-    from flutterscope.adapters.simulation_run import stream_run
+    from flutterscope.adapters.simulation_run import StreamInterrupted, stream_run
 
     try:
         with RunPublisher(simulation.info, role="client", port=port) as publisher:
             published["steps"], published["stopped"] = stream_run(
-                simulation, publisher=publisher, pace=pace
+                simulation, publisher=publisher, pace=pace, stop=stop
             )
+    except StreamInterrupted as interrupted:
+        published["steps"] = interrupted.n_samples
     except Exception as error:  # reported by the main thread
         published["error"] = error
 

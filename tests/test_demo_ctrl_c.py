@@ -1,0 +1,58 @@
+"""Ctrl-C ends `flutterscope demo` at once: its simulation thread (not a daemon, so that
+zenoh's threads of its session are not either) stops at its next sample, the run is not
+played on to --max-steps."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from flutterscope.files.recording import read_recording
+
+FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
+MAX_STEPS = 1000
+# Slow enough that the service cannot have converged (at step ~320 with the default seed)
+# when the recording first holds samples (after its first flush, 1 s), and that a run
+# played on to MAX_STEPS would outlast the timeout below (100 s).
+PACE = 10
+
+
+def recorded_steps(runs: Path) -> list[int]:
+    """The steps of the samples the demo's recording holds so far (up to its last flush)."""
+    paths = list(runs.glob("*/recording.mcap"))
+    if not paths:
+        return []
+    return [m.message.step for m in read_recording(paths[0]) if m.channel == "sample"]
+
+
+def test_ctrl_c_ends_the_demo_at_the_next_sample_not_at_the_end_of_its_run(tmp_path):
+    runs = tmp_path / "runs"
+    process = subprocess.Popen(
+        [FLUTTERSCOPE, "demo", "--runs-dir", str(runs), "--viewer", "none", "--max-steps",
+         str(MAX_STEPS), "--pace", str(PACE)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        # until the service has recorded samples: the simulation is running (the count
+        # waited for; the deadline only bounds a failure)
+        deadline = time.monotonic() + 60
+        while not recorded_steps(runs) and process.poll() is None:
+            assert time.monotonic() < deadline, "no sample recorded within 60 s"
+            time.sleep(0.1)
+        before = len(recorded_steps(runs))
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr[-2000:]
+    (line,) = re.findall(r"flutterscope demo: interrupted; the simulation stopped after (\d+) "
+                         rf"of its {MAX_STEPS} steps", stderr)
+    n_published = int(line)
+    assert 0 < before <= n_published < MAX_STEPS
+    steps = recorded_steps(runs)  # the file closed: every sample the service took
+    assert steps == list(range(len(steps))) and before <= len(steps) <= n_published
+    assert "Traceback" not in stderr and "steps used" not in stdout
