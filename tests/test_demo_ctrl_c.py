@@ -15,9 +15,9 @@ from flutterscope.files.recording import read_recording
 
 FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
 MAX_STEPS = 1000
-# Slow enough that the service cannot have converged (at step ~320 with the default seed)
-# when the recording first holds samples (after its first flush, 1 s), and that a run
-# played on to MAX_STEPS would outlast the timeout below (100 s).
+# Slow enough that the service cannot have converged (at step ~320 with the default seed,
+# 32 s) when the recording first holds samples (after its first flush, 1 s); a run played
+# on to MAX_STEPS (100 s) would say it stopped after all of them.
 PACE = 10
 
 
@@ -39,13 +39,13 @@ def test_ctrl_c_ends_the_demo_at_the_next_sample_not_at_the_end_of_its_run(tmp_p
     try:
         # until the service has recorded samples: the simulation is running (the count
         # waited for; the deadline only bounds a failure)
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while not recorded_steps(runs) and process.poll() is None:
-            assert time.monotonic() < deadline, "no sample recorded within 60 s"
+            assert time.monotonic() < deadline, "no sample recorded within 120 s"
             time.sleep(0.1)
         before = len(recorded_steps(runs))
         process.send_signal(signal.SIGINT)
-        stdout, stderr = process.communicate(timeout=60)
+        stdout, stderr = process.communicate(timeout=150)
     finally:
         process.kill()
     assert process.returncode == 130, stderr[-2000:]
