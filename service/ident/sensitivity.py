@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.ident.data import RunCondition
+from flutterscope.model.statespace import closed_form_null_vectors
 
 
 @dataclass(frozen=True)
@@ -76,32 +77,15 @@ def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     -------
     left, right : ndarray of complex, shape (..., n)
         Unit vectors with ``left^H matrix ~ 0`` and ``matrix right ~ 0``: the singular pair
-        of each matrix's smallest singular value; of a 2 x 2 matrix ``[[a, b], [c, d]]``
-        in closed form, from its larger row and column (``(b, -a)`` or ``(d, -c)`` on the
-        right, the conjugates of ``(c, -a)`` or ``(d, -b)`` on the left: the SVD's vectors
+        of each matrix's smallest singular value; of a 2 x 2 matrix in closed form
+        (:func:`~flutterscope.model.statespace.closed_form_null_vectors`: the SVD's vectors
         to rounding up to a phase, which the root derivatives do not depend on, without the
         SVD's cost).
     """
     if matrices.shape[-1] == 2:
-        a, b, c, d = (matrices[..., i, j] for i in (0, 1) for j in (0, 1))
-        first_row = np.abs(a) ** 2 + np.abs(b) ** 2 >= np.abs(c) ** 2 + np.abs(d) ** 2
-        first_column = np.abs(a) ** 2 + np.abs(c) ** 2 >= np.abs(b) ** 2 + np.abs(d) ** 2
-        right = np.where(first_row[..., None], np.stack([b, -a], axis=-1),
-                         np.stack([d, -c], axis=-1))
-        left = np.where(first_column[..., None], np.stack([c, -a], axis=-1),
-                        np.stack([d, -b], axis=-1)).conj()
-        return _unit(left), _unit(right)
+        return closed_form_null_vectors(matrices)
     left, _, right_h = np.linalg.svd(matrices)
     return left[..., :, -1], right_h[..., -1, :].conj()
-
-
-def _unit(vectors: np.ndarray) -> np.ndarray:
-    """``vectors`` (shape (..., 2)) scaled to unit length; a zero one (of the zero matrix,
-    which every vector annihilates) is ``(0, 1)``, as the SVD gives it."""
-    norms = np.linalg.norm(vectors, axis=-1, keepdims=True)
-    unit = np.zeros_like(vectors)
-    unit[..., 1] = 1.0
-    return np.divide(vectors, norms, out=unit, where=norms > 0)
 
 
 def left_null_vectors(matrices: np.ndarray, right: np.ndarray, slopes: np.ndarray

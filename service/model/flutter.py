@@ -59,6 +59,7 @@ from flutterscope.model.statespace import (
     aeroelastic_system_unchecked,
     damping_ratio_derivative,
     modal_properties,
+    right_null_vectors,
     validate_aeroelastic_inputs,
     validate_structure,
 )
@@ -283,6 +284,22 @@ class StateSpaceEigenproblem:
         self.aerodynamics = aerodynamics
         self.reference_length = reference_length
         self.n_modes = self.structure[0].shape[0]
+        # With a diagonal A (Roger's lags) and 2 modes, T(s) of displacement_shapes is one
+        # product and its null vectors closed forms: a sweep's roots need no eigenvectors
+        # (batch_roots), a third of their cost. (With more modes the null vectors' solves
+        # cost what the eigenvectors do.)
+        state = np.asarray(aerodynamics.state_matrix, dtype=float)
+        poles = np.diag(state).copy()
+        self._poles = poles if (np.array_equal(state, np.diag(poles))
+                                and self.n_modes <= 2) else None
+        if self._poles is not None:
+            # T(s) = [s^2, s, 1, -qd, -qd p, -qd p^2, -qd / (p - a_i)] @ these, flattened:
+            # M, D, K, Q0, Q1, Q2 and the lag terms C_i B_i (C diag(1/(p - a)) B)
+            lag_terms = (aerodynamics.output_matrix.T[:, :, None]
+                         * aerodynamics.input_matrix[:, None, :])
+            self._characteristic_terms = np.concatenate([
+                np.stack([*self.structure, aerodynamics.q0, aerodynamics.q1,
+                          aerodynamics.q2]), lag_terms]).reshape(len(poles) + 6, -1)
 
     def __call__(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
         """All ``2 n_modes + n_states`` roots at one condition [1/s], shape (n_roots,), and
@@ -307,16 +324,59 @@ class StateSpaceEigenproblem:
         shapes : ndarray of complex, shape (n_points, n_modes, n_roots)
             The ``q`` part of each eigenvector.
         """
-        velocity = np.asarray(velocity, dtype=float).reshape(-1)
-        density = np.asarray(density, dtype=float).reshape(-1)
-        if not (velocity.shape == density.shape and np.isfinite(velocity).all()
-                and np.isfinite(density).all() and (velocity > 0).all()
-                and (density >= 0).all()):
-            raise ValueError(
-                "velocity, density: expected 1-D arrays of one length, finite, velocity > 0 "
-                f"and density >= 0; found velocity {velocity}, density {density}"
-            )
-        return self._solve(velocity, density)
+        return self._solve(*_sweep_arrays(velocity, density))
+
+    def batch_roots(self, velocity: np.ndarray, density: np.ndarray) -> np.ndarray | None:
+        """The roots of every condition at once without their eigenvectors, shape
+        (n_points, n_roots) [1/s] (:meth:`batch`'s to rounding), for
+        :meth:`displacement_shapes`; None when that cannot give the shapes (a state matrix
+        that is not diagonal): :meth:`batch` then."""
+        if self._poles is None:
+            return None
+        return np.linalg.eigvals(self._system(*_sweep_arrays(velocity, density)))
+
+    def displacement_shapes(self, velocity: np.ndarray, density: np.ndarray,
+                            eigenvalues: np.ndarray) -> np.ndarray:
+        """The unit ``q`` parts of the eigenvectors of roots found by :meth:`batch_roots`.
+
+        The ``q`` part of a simple root's eigenvector is the right null vector of the
+        characteristic matrix ``T(s) = M s^2 + D s + K - qd Q(s b / V)``
+        (:func:`~flutterscope.model.statespace.right_null_vectors`: one small solve, or the
+        closed form of 2 modes, instead of the eigenvectors of the whole state space).
+
+        Parameters
+        ----------
+        velocity, density : ndarray, shape (n_points,)
+            [m/s], [kg/m^3], as validated by :meth:`batch_roots`.
+        eigenvalues : ndarray of complex, shape (n_points, k)
+            Roots of each condition [1/s].
+
+        Returns
+        -------
+        ndarray of complex, shape (n_points, n_modes, k)
+            Unit columns, each up to a phase (of a root that is not one of its condition's,
+            e.g. padding, some unit vector).
+        """
+        s = np.asarray(eigenvalues, dtype=complex)
+        p = s * (self.reference_length / velocity)[:, None]
+        load = -0.5 * density * velocity**2
+        weights = np.empty(s.shape + (len(self._poles) + 6,), dtype=complex)
+        weights[..., 0], weights[..., 1], weights[..., 2] = s * s, s, 1.0
+        weights[..., 3] = load[:, None]
+        weights[..., 4] = load[:, None] * p
+        weights[..., 5] = weights[..., 4] * p
+        with np.errstate(divide="ignore", invalid="ignore"):  # a lag root at qd = 0 is a pole
+            weights[..., 6:] = load[:, None, None] / (p[..., None] - self._poles)
+        weights[density == 0, :, 3:] = 0.0  # no air, no aerodynamics (nor their poles)
+        characteristic = (weights @ self._characteristic_terms).reshape(
+            -1, self.n_modes, self.n_modes)
+        # A root at a pole of Q (a lag state that the coefficients leave uncoupled) moves
+        # no coordinate: its q part is zero.
+        at_pole = ~np.isfinite(characteristic).all(axis=(1, 2))
+        characteristic[at_pole] = np.eye(self.n_modes)  # any regular matrix
+        shapes = right_null_vectors(characteristic)
+        shapes[at_pole] = 0.0
+        return np.swapaxes(shapes.reshape(*s.shape, self.n_modes), 1, 2)
 
     def with_pressure_derivative(self, velocity: float, density: float
                                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -354,6 +414,20 @@ class StateSpaceEigenproblem:
     def _solve(self, velocity, density) -> tuple[np.ndarray, np.ndarray]:
         eigenvalues, eigenvectors = np.linalg.eig(self._system(velocity, density))
         return eigenvalues, eigenvectors[..., : self.n_modes, :]
+
+
+def _sweep_arrays(velocity: np.ndarray, density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``velocity, density`` of a batch as 1-D float arrays, or ``ValueError``."""
+    velocity = np.asarray(velocity, dtype=float).reshape(-1)
+    density = np.asarray(density, dtype=float).reshape(-1)
+    if not (velocity.shape == density.shape and np.isfinite(velocity).all()
+            and np.isfinite(density).all() and (velocity > 0).all()
+            and (density >= 0).all()):
+        raise ValueError(
+            "velocity, density: expected 1-D arrays of one length, finite, velocity > 0 "
+            f"and density >= 0; found velocity {velocity}, density {density}"
+        )
+    return velocity, density
 
 
 def statespace_eigenproblem(
@@ -563,19 +637,27 @@ class _Tracker:
         batch = getattr(self.eigenproblem, "batch", None)
         if batch is None:
             return None
-        eigenvalues, shapes = batch(velocity, density)
+        # The roots alone where the eigenproblem can give the candidates' shapes after them
+        roots = getattr(self.eigenproblem, "batch_roots", None)
+        eigenvalues = None if roots is None else roots(velocity, density)
+        shapes = None
+        if eigenvalues is None:
+            eigenvalues, shapes = batch(velocity, density)
         candidate = eigenvalues.imag >= 0
         counts = np.count_nonzero(candidate, axis=1)
         if (counts < self.n_modes).any():
             first = int(np.argmax(counts < self.n_modes))
-            self._candidates(eigenvalues[first], shapes[first], velocity[first],
-                             density[first])  # raises, naming the condition
+            self._candidates(eigenvalues[first], np.zeros((0, eigenvalues.shape[1])),
+                             velocity[first], density[first])  # raises, naming the condition
         # Each point's candidates first, in their order, then zeros (a stable sort).
         order = np.argsort(~candidate, axis=1, kind="stable")[:, : np.max(counts)]
         padding = np.arange(order.shape[1]) >= counts[:, None]
         eigenvalues = np.take_along_axis(eigenvalues, order, axis=1)
-        shapes = unit_columns(np.take_along_axis(shapes, order[:, None, :], axis=2))
         eigenvalues[padding] = 0.0
+        if shapes is None:
+            shapes = self.eigenproblem.displacement_shapes(velocity, density, eigenvalues)
+        else:
+            shapes = unit_columns(np.take_along_axis(shapes, order[:, None, :], axis=2))
         if padding.any():
             shapes[np.broadcast_to(padding[:, None, :], shapes.shape)] = 0.0
         return _Candidates(eigenvalues, shapes, counts)

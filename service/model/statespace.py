@@ -381,6 +381,94 @@ def aeroelastic_system_unchecked(
     return system
 
 
+def closed_form_null_vectors(matrices: np.ndarray, *, left: bool = True
+                             ) -> tuple[np.ndarray | None, np.ndarray]:
+    """Left and right null vectors of (numerically) singular 2 x 2 matrices in closed form.
+
+    Of ``[[a, b], [c, d]]`` from its larger row and column: ``(b, -a)`` or ``(d, -c)`` on
+    the right, the conjugates of ``(c, -a)`` or ``(d, -b)`` on the left (the SVD's smallest
+    singular pair to rounding, up to a phase, without the SVD's cost).
+
+    Parameters
+    ----------
+    matrices : ndarray, shape (..., 2, 2)
+    left : bool
+        Also the left ones (else None in their place).
+
+    Returns
+    -------
+    left, right : ndarray of complex, shape (..., 2)
+        Unit vectors with ``left^H matrix ~ 0`` and ``matrix right ~ 0``; of the zero matrix
+        (which every vector annihilates) ``(0, 1)``, as the SVD gives it.
+    """
+    a, b, c, d = (matrices[..., i, j] for i in (0, 1) for j in (0, 1))
+    right = _orthogonal_to_larger_row(a, b, c, d)
+    if not left:
+        return None, right
+    # xl^H T = 0 is T^H xl = 0, T^H = [[a*, c*], [b*, d*]]
+    return _orthogonal_to_larger_row(a.conj(), c.conj(), b.conj(), d.conj()), right
+
+
+def _orthogonal_to_larger_row(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray
+                              ) -> np.ndarray:
+    """The unit vector ``(b, -a)`` or ``(d, -c)``, of the row of ``[[a, b], [c, d]]`` with the
+    larger norm (``(0, 1)`` when both are zero), shape (..., 2)."""
+    first_norm = np.abs(a) ** 2 + np.abs(b) ** 2
+    second_norm = np.abs(c) ** 2 + np.abs(d) ** 2
+    first = first_norm >= second_norm
+    norm = np.sqrt(np.where(first, first_norm, second_norm))
+    vector = np.empty(a.shape + (2,), dtype=complex)
+    vector[..., 0] = np.where(first, b, d)
+    vector[..., 1] = np.where(first, -a, -c)
+    zero = norm == 0
+    if zero.any():
+        vector[zero] = (0.0, 1.0)
+        norm[zero] = 1.0
+    return vector / norm[..., None]
+
+
+def right_null_vectors(matrices: np.ndarray) -> np.ndarray:
+    """Unit right null vectors of (numerically) singular square matrices.
+
+    2 x 2 in closed form (:func:`closed_form_null_vectors`); larger ones from the bordered
+    system ``[[T, w], [w^H, 0]] [x; mu] = [0; 1]`` (regular at a simple singular ``T``
+    unless ``w`` is orthogonal to its null vectors: ``mu ~ 0`` and ``T x ~ 0``), one small
+    solve each instead of an SVD; the SVD's where a bordered system is singular.
+
+    Parameters
+    ----------
+    matrices : ndarray of complex, shape (k, n, n)
+
+    Returns
+    -------
+    ndarray of complex, shape (k, n)
+        Unit vectors, each up to a phase.
+    """
+    k, n = matrices.shape[:2]
+    if n == 2:
+        return closed_form_null_vectors(matrices, left=False)[1]
+    if n == 1:
+        return np.ones((k, 1), dtype=complex)
+    # A fixed border with no structure: a null vector orthogonal to it (as a mode shape
+    # can be to (1, 1, ...)) would make its system singular.
+    index = np.arange(1, n + 1)
+    border = np.exp(1j * index) * (1.0 + np.sqrt(index) % 1.0)
+    bordered = np.zeros((k, n + 1, n + 1), dtype=complex)
+    bordered[:, :n, :n] = matrices
+    bordered[:, :n, n] = border
+    bordered[:, n, :n] = border.conj()
+    unit = np.zeros((k, n + 1, 1), dtype=complex)
+    unit[:, n] = 1.0
+    try:
+        right = np.linalg.solve(bordered, unit)[:, :n, 0]
+        bad = ~np.isfinite(right).all(axis=1)
+    except np.linalg.LinAlgError:
+        right, bad = np.zeros((k, n), dtype=complex), np.ones(k, dtype=bool)
+    if bad.any():
+        right[bad] = np.linalg.svd(matrices[bad])[2][:, -1, :].conj()
+    return right / np.linalg.norm(right, axis=1, keepdims=True)
+
+
 def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Frequency and damping ratio of continuous-time eigenvalues (docs/method.md §1.3).
 
