@@ -257,9 +257,12 @@ def predict(
     start = condition.structural_roots
     eigenproblem = model.eigenproblem(condition=condition)
     warn_once = WarnOnce() if warn_once is None else warn_once
+    # The tracked shapes spare the bands' SVDs of more than 2 modes (2: closed forms)
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
-                             warn_once=warn_once, newton=True)
+                             warn_once=warn_once, newton=True,
+                             keep_shapes=uncertainty and damping_intervals
+                             and condition.n_modes > 2)
     current_frequency, current_damping = modal_properties(
         _at_run(diagram, condition, eigenproblem, start, warn_once))
     flutter = diagram.flutter
@@ -381,19 +384,13 @@ class _Sensitivity:
         covariance factor ``kron(R, S)`` at once as ``R^T G S`` per root.
         """
         n_roots = len(eigenvalues)
-        x, y = eigenvalues.real, eigenvalues.imag
-        cube = np.abs(eigenvalues) ** 3
-        real_weight, imaginary_weight = (  # zeta(0) is taken as 0, and so is its derivative
-            np.divide(numerator, cube, out=np.zeros_like(cube), where=cube != 0)[:, None]
-            for numerator in (-(y * y), x * y))
-        sign = np.sign(y)[:, None]
+        sign = np.sign(eigenvalues.imag)[:, None]
 
         def of(derivative: np.ndarray) -> np.ndarray:
             """``d zeta`` rows then ``d omega`` rows of complex ``derivative`` (n_roots, ...)."""
-            real = derivative.real.reshape(n_roots, -1)
-            imaginary = derivative.imag.reshape(n_roots, -1)
-            return np.concatenate([real_weight * real + imaginary_weight * imaginary,
-                                   sign * imaginary])
+            derivative = derivative.reshape(n_roots, -1)
+            return np.concatenate([damping_ratio_derivative(eigenvalues, derivative),
+                                   sign * derivative.imag])
 
         by_coefficient = of(derivatives.coefficients)  # (2 n_roots, n_modes n_parameters)
         n_outputs, n_parameters = derivatives.coefficients.shape[1:]

@@ -461,6 +461,7 @@ def trace_branches(
     ignore: Sequence[int] | None = None,
     warn_once: WarnOnce | None = None,
     newton: bool = False,
+    keep_shapes: bool = False,
 ) -> FlutterDiagram:
     """Track the structural branches through a sweep and locate the flutter point.
 
@@ -490,6 +491,8 @@ def trace_branches(
         has one (:meth:`StateSpaceEigenproblem.with_pressure_derivative`) and the crossing's
         grid interval is at one velocity (a density sweep); Brent's method elsewhere. Both
         to ``relative_tolerance``; Newton's usually far closer.
+    keep_shapes : bool
+        Keep the tracked roots' shapes in :attr:`FlutterDiagram.shapes` (else None).
 
     Returns
     -------
@@ -538,7 +541,7 @@ def trace_branches(
         frequency=frequency,
         damping_ratio=damping_ratio,
         flutter=flutter,
-        shapes=np.array([state.shapes for state in states]),
+        shapes=np.array([state.shapes for state in states]) if keep_shapes else None,
     )
 
 
