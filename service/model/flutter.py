@@ -57,7 +57,6 @@ import numpy as np
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system_unchecked,
-    damping_ratio_derivative,
     modal_properties,
     right_null_vectors,
     validate_aeroelastic_inputs,
@@ -365,11 +364,11 @@ class StateSpaceEigenproblem:
         weights[..., 3] = load[:, None]
         weights[..., 4] = load[:, None] * p
         weights[..., 5] = weights[..., 4] * p
-        with np.errstate(divide="ignore", invalid="ignore"):  # a lag root at qd = 0 is a pole
+        with np.errstate(divide="ignore", invalid="ignore"):  # a root at a pole: below
             weights[..., 6:] = load[:, None, None] / (p[..., None] - self._poles)
-        weights[density == 0, :, 3:] = 0.0  # no air, no aerodynamics (nor their poles)
-        characteristic = (weights @ self._characteristic_terms).reshape(
-            -1, self.n_modes, self.n_modes)
+            weights[density == 0, :, 3:] = 0.0  # no air, no aerodynamics (nor their poles)
+            characteristic = (weights @ self._characteristic_terms).reshape(
+                -1, self.n_modes, self.n_modes)
         # A root at a pole of Q (a lag state that the coefficients leave uncoupled) moves
         # no coordinate: its q part is zero.
         at_pole = ~np.isfinite(characteristic).all(axis=(1, 2))
@@ -1019,7 +1018,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
         velocity, density = low.velocity, 2.0 * root / low.velocity**2
     else:
         def damping_ratio(dynamic_pressure: float) -> float:
-            return float(modal_properties(state_at(dynamic_pressure).eigenvalue[mode])[1])
+            return _damping_ratio(complex(state_at(dynamic_pressure).eigenvalue[mode]))
 
         root = brentq(damping_ratio, low_pressure, high_pressure,
                       xtol=1e-12 * high_pressure, rtol=0.5 * relative_tolerance)
@@ -1064,7 +1063,7 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
     """
     velocity = low.velocity
     below, above = (0.5 * state.density * velocity**2 for state in (low, high))
-    zeta_below, zeta_above = (float(modal_properties(state.eigenvalue[mode])[1])
+    zeta_below, zeta_above = (_damping_ratio(complex(state.eigenvalue[mode]))
                               for state in (low, high))
     pressure, curvature = _polynomial_start(below, above, *grid)
     if pressure is None:
@@ -1079,9 +1078,8 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
         eigenvalue = complex(state.eigenvalue[mode])
         derivative = derivatives[candidate][np.argmin(np.abs(eigenvalues[candidate]
                                                              - eigenvalue))]
-        zeta = float(modal_properties(eigenvalue)[1])
-        slope = float(damping_ratio_derivative(np.array([eigenvalue]),
-                                               np.array([derivative]))[0])
+        zeta = _damping_ratio(eigenvalue)
+        slope = _damping_ratio_change(eigenvalue, complex(derivative))
         if zeta > 0:
             below = pressure
         else:
@@ -1100,6 +1098,21 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
         previous = (pressure, slope)
         pressure = (pressure + step if below < pressure + step < above
                     else 0.5 * (below + above))
+
+
+def _damping_ratio(eigenvalue: complex) -> float:
+    """:func:`~flutterscope.model.statespace.modal_properties`' damping ratio of one root,
+    in plain floats (a search's scalars: numpy's calls cost more than the arithmetic)."""
+    magnitude = abs(eigenvalue)
+    return -eigenvalue.real / magnitude if magnitude > 0 else 0.0
+
+
+def _damping_ratio_change(eigenvalue: complex, change: complex) -> float:
+    """:func:`~flutterscope.model.statespace.damping_ratio_derivative` of one root, in plain
+    floats."""
+    x, y = eigenvalue.real, eigenvalue.imag
+    cube = abs(eigenvalue) ** 3
+    return (-(y * y) * change.real + x * y * change.imag) / cube if cube != 0 else 0.0
 
 
 def _polynomial_start(below: float, above: float, pressures: np.ndarray, damping: np.ndarray
