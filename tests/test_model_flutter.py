@@ -300,6 +300,43 @@ def test_a_batch_gives_each_condition_the_roots_it_gives_alone(problem):
         eigenproblem.batch(np.array([1.0, 0.0]), np.array([1.0, 1.0]))
 
 
+def test_roots_alone_and_their_null_vector_shapes_are_the_eigenvectors_of_the_state_space():
+    # A 2-mode sweep takes its roots without eigenvectors and each root's shape as the null
+    # vector of its characteristic matrix: against the state space's own eig (another
+    # method), the same roots and, up to a phase, the same q parts of the eigenvectors.
+    eigenproblem, _ = jones_problem()
+    velocity = np.full(7, 1.5)
+    density = np.linspace(0.0, 40.0, 7)
+    roots = eigenproblem.batch_roots(velocity, density)
+    shapes = eigenproblem.displacement_shapes(velocity, density, roots)
+    eigenvalues, vectors = eigenproblem.batch(velocity, density)
+    for point in range(7):
+        order = [int(np.argmin(np.abs(eigenvalues[point] - root))) for root in roots[point]]
+        np.testing.assert_allclose(roots[point], eigenvalues[point, order], rtol=1e-12)
+        # (eig's eigenvectors have unit norm: a q part of norm 0 is a lag state that moves
+        # no coordinate, e.g. every lag root at qd = 0; its direction is round-off)
+        moving = np.linalg.norm(vectors[point][:, order], axis=0) > 1e-3
+        reference = vectors[point][:, order][:, moving]
+        reference /= np.linalg.norm(reference, axis=0)
+        np.testing.assert_allclose(
+            np.abs(np.sum(reference.conj() * shapes[point][:, moving], axis=0)), 1.0, rtol=0,
+            atol=1e-10)
+        assert np.count_nonzero(moving) >= 4  # the structural pair and coupled lag roots
+    # a state matrix that is not diagonal (or more than 2 modes): no roots alone
+    from tests.reference_systems import typical_section
+
+    section = typical_section()
+    aerodynamics = section.aerodynamics
+    coupled = statespace_eigenproblem(
+        section.mass, section.damping, section.stiffness,
+        RationalAerodynamics(aerodynamics.q0, aerodynamics.q1, aerodynamics.q2,
+                             aerodynamics.state_matrix + 1e-3 * np.ones_like(
+                                 aerodynamics.state_matrix),
+                             aerodynamics.input_matrix, aerodynamics.output_matrix),
+        section.reference_length)
+    assert coupled.batch_roots(velocity, density) is None
+
+
 @pytest.mark.parametrize("problem, top", [(jones_problem, 3.0), (coalescing_pairs_problem,
                                                                  400.0)])
 def test_steps_confirmed_at_once_are_the_steps_taken_one_by_one(problem, top):

@@ -57,8 +57,8 @@ import numpy as np
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     aeroelastic_system_unchecked,
+    closed_form_null_vectors,
     modal_properties,
-    right_null_vectors,
     validate_aeroelastic_inputs,
     validate_structure,
 )
@@ -329,7 +329,7 @@ class StateSpaceEigenproblem:
         """The roots of every condition at once without their eigenvectors, shape
         (n_points, n_roots) [1/s] (:meth:`batch`'s to rounding), for
         :meth:`displacement_shapes`; None when that cannot give the shapes (a state matrix
-        that is not diagonal): :meth:`batch` then."""
+        that is not diagonal, more than 2 modes): :meth:`batch` then."""
         if self._poles is None:
             return None
         return np.linalg.eigvals(self._system(*_sweep_arrays(velocity, density)))
@@ -339,9 +339,9 @@ class StateSpaceEigenproblem:
         """The unit ``q`` parts of the eigenvectors of roots found by :meth:`batch_roots`.
 
         The ``q`` part of a simple root's eigenvector is the right null vector of the
-        characteristic matrix ``T(s) = M s^2 + D s + K - qd Q(s b / V)``
-        (:func:`~flutterscope.model.statespace.right_null_vectors`: one small solve, or the
-        closed form of 2 modes, instead of the eigenvectors of the whole state space).
+        characteristic matrix ``T(s) = M s^2 + D s + K - qd Q(s b / V)``, of 2 modes in
+        closed form (:func:`~flutterscope.model.statespace.closed_form_null_vectors`)
+        instead of the eigenvectors of the whole state space.
 
         Parameters
         ----------
@@ -372,8 +372,11 @@ class StateSpaceEigenproblem:
         # A root at a pole of Q (a lag state that the coefficients leave uncoupled) moves
         # no coordinate: its q part is zero.
         at_pole = ~np.isfinite(characteristic).all(axis=(1, 2))
-        characteristic[at_pole] = np.eye(self.n_modes)  # any regular matrix
-        shapes = right_null_vectors(characteristic)
+        characteristic[at_pole] = np.eye(self.n_modes)  # any finite matrix
+        if self.n_modes == 2:
+            shapes = closed_form_null_vectors(characteristic, left=False)[1]
+        else:  # one mode: its shape is its coordinate
+            shapes = np.ones((len(characteristic), 1), dtype=complex)
         shapes[at_pole] = 0.0
         return np.swapaxes(shapes.reshape(*s.shape, self.n_modes), 1, 2)
 

@@ -427,48 +427,6 @@ def _orthogonal_to_larger_row(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np
     return vector / norm[..., None]
 
 
-def right_null_vectors(matrices: np.ndarray) -> np.ndarray:
-    """Unit right null vectors of (numerically) singular square matrices.
-
-    2 x 2 in closed form (:func:`closed_form_null_vectors`); larger ones from the bordered
-    system ``[[T, w], [w^H, 0]] [x; mu] = [0; 1]`` (regular at a simple singular ``T``
-    unless ``w`` is orthogonal to its null vectors: ``mu ~ 0`` and ``T x ~ 0``), one small
-    solve each instead of an SVD; the SVD's where a bordered system is singular.
-
-    Parameters
-    ----------
-    matrices : ndarray of complex, shape (k, n, n)
-
-    Returns
-    -------
-    ndarray of complex, shape (k, n)
-        Unit vectors, each up to a phase.
-    """
-    k, n = matrices.shape[:2]
-    if n == 2:
-        return closed_form_null_vectors(matrices, left=False)[1]
-    if n == 1:
-        return np.ones((k, 1), dtype=complex)
-    # A fixed border with no structure: a null vector orthogonal to it (as a mode shape
-    # can be to (1, 1, ...)) would make its system singular.
-    index = np.arange(1, n + 1)
-    border = np.exp(1j * index) * (1.0 + np.sqrt(index) % 1.0)
-    bordered = np.zeros((k, n + 1, n + 1), dtype=complex)
-    bordered[:, :n, :n] = matrices
-    bordered[:, :n, n] = border
-    bordered[:, n, :n] = border.conj()
-    unit = np.zeros((k, n + 1, 1), dtype=complex)
-    unit[:, n] = 1.0
-    try:
-        right = np.linalg.solve(bordered, unit)[:, :n, 0]
-        bad = ~np.isfinite(right).all(axis=1)
-    except np.linalg.LinAlgError:
-        right, bad = np.zeros((k, n), dtype=complex), np.ones(k, dtype=bool)
-    if bad.any():
-        right[bad] = np.linalg.svd(matrices[bad])[2][:, -1, :].conj()
-    return right / np.linalg.norm(right, axis=1, keepdims=True)
-
-
 def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Frequency and damping ratio of continuous-time eigenvalues (docs/method.md §1.3).
 
