@@ -30,7 +30,9 @@ except at exact coalescence.
 
 An eigenproblem that can solve many conditions at once has a ``batch(velocity, density)``
 method (:class:`StateSpaceEigenproblem`: one stacked ``np.linalg.eig``, each matrix's roots
-those it gives alone); the sweep's points are then solved together, and the steps through
+those it gives alone; of 2 modes with Roger's lags ``batch_roots``, one stacked
+``np.linalg.eigvals``, and ``displacement_shapes``, the characteristic matrices' null vectors
+in closed form); the sweep's points are then solved together, and the steps through
 them confirmed together: a guessed assignment of every step (each point's candidates
 continued from the previous point's) gives every step's cost at once, and each step where
 the guess is the one optimal assignment and clear is the step taken one by one; from the
@@ -285,8 +287,8 @@ class StateSpaceEigenproblem:
         self.n_modes = self.structure[0].shape[0]
         # With a diagonal A (Roger's lags) and 2 modes, T(s) of displacement_shapes is one
         # product and its null vectors closed forms: a sweep's roots need no eigenvectors
-        # (batch_roots), a third of their cost. (With more modes the null vectors' solves
-        # cost what the eigenvectors do.)
+        # (batch_roots), a third of their cost. (With more modes the null vectors' small
+        # solves cost more than the eigenvectors: measured on the 4-mode bench case.)
         state = np.asarray(aerodynamics.state_matrix, dtype=float)
         poles = np.diag(state).copy()
         self._poles = poles if (np.array_equal(state, np.diag(poles))
