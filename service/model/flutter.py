@@ -1116,8 +1116,8 @@ def _damping_ratio(eigenvalue: complex) -> float:
 
 
 def _damping_ratio_change(eigenvalue: complex, change: complex) -> float:
-    """:func:`~flutterscope.model.statespace.damping_ratio_derivative` of one root, in plain
-    floats."""
+    """:func:`~flutterscope.model.statespace.damping_ratio_derivative` of one root (to
+    rounding), in plain floats."""
     x, y = eigenvalue.real, eigenvalue.imag
     cube = abs(eigenvalue) ** 3
     return (-(y * y) * change.real + x * y * change.imag) / cube if cube != 0 else 0.0

@@ -454,14 +454,19 @@ def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def damping_ratio_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
     """``d zeta`` of ``zeta = -Re(lambda) / |lambda|`` (:func:`modal_properties`) for
     ``d lambda = derivatives`` (real parameters: ``d lambda`` complex, ``d zeta`` real);
-    ``eigenvalues`` shape (n_roots,), ``derivatives`` shape (n_roots, ...)."""
-    eigenvalues = eigenvalues.reshape(-1, *(1,) * (derivatives.ndim - 1))
+    ``eigenvalues`` shape (n_roots,), ``derivatives`` shape (n_roots, ...).
+
+    ``d zeta = a Re(d lambda) + b Im(d lambda)`` with ``a = -Im^2 / |lambda|^3`` and
+    ``b = Re Im / |lambda|^3``, the weights taken per root (a root's derivatives along many
+    parameters are then two products each).
+    """
     x, y = eigenvalues.real, eigenvalues.imag
     cube = np.abs(eigenvalues) ** 3
-    # zeta(0) is taken as 0 (a rigid-body root at q = 0), and so is its derivative
-    return np.divide(-(y * y) * derivatives.real + x * y * derivatives.imag, cube,
-                     out=np.zeros(np.broadcast_shapes(cube.shape, derivatives.shape)),
-                     where=cube != 0)
+    shape = (-1,) + (1,) * (derivatives.ndim - 1)
+    real_weight, imaginary_weight = (  # zeta(0) is taken as 0, and so is its derivative
+        np.divide(numerator, cube, out=np.zeros_like(cube), where=cube != 0).reshape(shape)
+        for numerator in (-(y * y), x * y))
+    return real_weight * derivatives.real + imaginary_weight * derivatives.imag
 
 
 def modal_eigenvalue(frequency: np.ndarray, damping_ratio: np.ndarray) -> np.ndarray:
