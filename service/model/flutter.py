@@ -687,16 +687,13 @@ class _Tracker:
         empty when it has none; ``candidates`` the :meth:`solve` of density 0 and of each
         (None: solved here).
         """
+        from scipy.optimize import linear_sum_assignment  # here: --help need not load it
+
         eigenvalues, shapes = (self.solve(velocity, 0.0) if candidates is None
                                else candidates.point(0))
         scale = branch_scales(start)
         distance = np.abs(eigenvalues[None, :] - start[:, None]) / scale[:, None]
-        columns, solved, _ = _fast_assignment(distance[None], self.checked)
-        columns = columns[0]
-        if not solved[0]:
-            from scipy.optimize import linear_sum_assignment  # here: --help need not load it
-
-            _, columns = linear_sum_assignment(distance)
+        _, columns = linear_sum_assignment(distance)
         state = _BranchState(velocity, 0.0, eigenvalues[columns], shapes[:, columns],
                              np.zeros(self.n_modes, dtype=complex))
         tracked = self.advance_all(state, np.full(len(lead_in), velocity), lead_in,
