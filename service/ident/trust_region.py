@@ -14,8 +14,10 @@ themselves. The iterates are trf's to round-off.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from math import copysign
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg.lapack
@@ -69,8 +71,8 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
         ``dr/dx`` (m, n), or its QR factors with the residual ``r`` there as the pair
         ``(R, Q^T r)`` ((n, n) and (n,), ``dr/dx = Q R``: :func:`qr_factors`, without a
         copy of a Fortran-ordered ``[dr/dx, r]``); asked only at the point of the last
-        residual evaluation, and only after it lowered the cost (so a residual may keep
-        what its Jacobian reuses).
+        residual evaluation (the same array), and only after it lowered the cost (so a
+        residual may keep what its Jacobian reuses).
     start : ndarray, shape (n,)
         Inside the box.
     lower, upper : ndarray, shape (n,)
@@ -84,47 +86,55 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     -------
     BoxMinimum
     """
-    x = _strictly_feasible(np.asarray(start, dtype=float), lower, upper, 1e-10)
-    f = residual(x)
+    # Every vector of n is a list of Python floats and every n x n matrix a list of rows:
+    # for a few unknowns a numpy call costs more than its arithmetic.
+    box = _Box(np.asarray(lower, dtype=float).tolist(), np.asarray(upper, dtype=float).tolist())
+    x = box.strictly_feasible(np.asarray(start, dtype=float).tolist(), 1e-10)
+    point = np.array(x)
+    f = residual(point)
     n_evaluations = 1
     m = f.size  # residuals (the full-rank test of the step counts them)
     cost = 0.5 * float(f @ f)
-    triangle, rotated, gradient = _factored(jacobian(x), f)
-    scaling, _ = _coleman_li(x, gradient, lower, upper)
-    radius = _norm(x / scaling**0.5) or 1.0
+    triangle, rotated, gradient = _factored(jacobian(point), f)
+    scaling, _ = box.coleman_li(x, gradient)
+    radius = _norm([value / math.sqrt(scale)
+                    for value, scale in zip(x, scaling, strict=True)]) or 1.0
     alpha = 0.0  # the Levenberg-Marquardt parameter of the last trust-region solve
     status = None
     while True:
-        scaling, scaling_slope = _coleman_li(x, gradient, lower, upper)
-        gradient_norm = max(abs(value) for value in (gradient * scaling).tolist())
+        scaling, scaling_slope = box.coleman_li(x, gradient)
+        gradient_norm = max(abs(slope * scale)
+                            for slope, scale in zip(gradient, scaling, strict=True))
         if gradient_norm < gtol:
             status = 1
         if status is not None or n_evaluations == max_evaluations:
             break
         # The "hat" variables of Coleman and Li: x = d x_hat, with the bounds' curvature.
-        d = scaling**0.5
-        diag_h = gradient * scaling_slope
-        gradient_h = d * gradient
+        d = [math.sqrt(scale) for scale in scaling]
+        model = _Model(
+            [[value * factor for value, factor in zip(row, d, strict=True)] for row in triangle],
+            _times(gradient, scaling_slope), _times(d, gradient))
         # J d = Q (R d): trf's SVD of [J d; diag_h^1/2] is that of the small [R d; ...],
         # and U^T [f; 0] = U_R^T [Q^T f; 0] (the same to round-off, at 2n rows, not m + n).
-        slope_h = triangle * d
-        u, singular, v = _svd(np.concatenate([slope_h, np.diag(diag_h**0.5)]))
-        uf = u[:rotated.size].T @ rotated
+        u, singular, vt = _svd(model.slope_h + [
+            [math.sqrt(curvature) if row == column else 0.0 for column in range(len(d))]
+            for row, curvature in enumerate(model.diag_h)])
+        uf = [_dot(column, rotated) for column in zip(*u[:len(rotated)], strict=True)]
         theta = max(0.995, 1.0 - gradient_norm)
         reduction = -1.0
         while reduction <= 0 and n_evaluations < max_evaluations:
-            p_h, alpha = _trust_region_step(m, uf, singular, v, radius, alpha)
-            p = d * p_h
-            step, step_h, predicted = _select_step(x, slope_h, diag_h, gradient_h, p, p_h, d,
-                                                   radius, lower, upper, theta)
-            trial = _strictly_feasible(x + step, lower, upper, 0.0)
-            f_trial = residual(trial)
+            p_h, alpha = _trust_region_step(m, uf, singular, vt, radius, alpha)
+            p = _times(d, p_h)
+            step, step_h, predicted = _select_step(x, model, p, p_h, d, radius, box, theta)
+            trial = box.strictly_feasible(_plus(x, step), 0.0)
+            trial_point = np.array(trial)
+            f_trial = residual(trial_point)
             n_evaluations += 1
             step_h_norm = _norm(step_h)
-            if not np.isfinite(f_trial).all():
+            cost_trial = 0.5 * float(f_trial @ f_trial)
+            if not math.isfinite(cost_trial) and not np.isfinite(f_trial).all():
                 radius = 0.25 * step_h_norm
                 continue
-            cost_trial = 0.5 * float(f_trial @ f_trial)
             reduction = cost - cost_trial
             new_radius, ratio = _updated_radius(radius, reduction, predicted, step_h_norm,
                                                 step_h_norm > 0.95 * radius)
@@ -134,12 +144,12 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
             alpha *= radius / new_radius
             radius = new_radius
         if reduction > 0:
-            x, f, cost = trial, f_trial, cost_trial
+            x, point, f, cost = trial, trial_point, f_trial, cost_trial
             if status is not None:
                 break  # trf's Jacobian at the last point would serve nothing here
-            triangle, rotated, gradient = _factored(jacobian(x), f)
+            triangle, rotated, gradient = _factored(jacobian(point), f)
     status = 0 if status is None else status
-    return BoxMinimum(x, status, _MESSAGES[status], n_evaluations)
+    return BoxMinimum(point, status, _MESSAGES[status], n_evaluations)
 
 
 def qr_factors(augmented: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,95 +192,161 @@ def below_diagonal(size: int) -> tuple[np.ndarray, np.ndarray]:
     return np.tril_indices(size, -1)
 
 
-def _factored(slope, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``R``, ``Q^T f`` and the gradient ``J^T f = R^T Q^T f`` from what the Jacobian
+class _Box(NamedTuple):
+    """Finite bounds ``lower < upper`` (lists of n floats) and what the steps ask of them."""
+
+    lower: list[float]
+    upper: list[float]
+
+    def coleman_li(self, x: list[float], gradient: list[float]) -> tuple[list[float], list[float]]:
+        """Coleman and Li's scaling ``v`` (distance to the bound the gradient heads for, 1 at
+        a zero gradient) and ``dv/dx`` (the gradient's sign)."""
+        scaling, slopes = [], []
+        for value, slope, low, high in zip(x, gradient, self.lower, self.upper, strict=True):
+            if slope < 0:
+                scaling.append(high - value)
+                slopes.append(-1.0)
+            elif slope > 0:
+                scaling.append(value - low)
+                slopes.append(1.0)
+            else:
+                scaling.append(1.0)
+                slopes.append(0.0)
+        return scaling, slopes
+
+    def contains(self, x: list[float]) -> bool:
+        return all(low <= value <= high
+                   for value, low, high in zip(x, self.lower, self.upper, strict=True))
+
+    def strictly_feasible(self, x: list[float], rstep: float) -> list[float]:
+        """``x`` moved off any bound it is on (scipy's ``make_strictly_feasible``): by
+        ``rstep`` relative to the bound, or to the next float with ``rstep = 0``."""
+        if rstep == 0 and all(low < value < high for value, low, high in zip(
+                x, self.lower, self.upper, strict=True)):
+            return x  # the usual case: inside
+        moved = []
+        for value, low, high in zip(x, self.lower, self.upper, strict=True):
+            if rstep == 0:
+                if value >= high:  # on both (a point box): the upper one, as scipy
+                    value = math.nextafter(high, low)
+                elif value <= low:
+                    value = math.nextafter(low, high)
+            else:
+                low_threshold, high_threshold = rstep * max(1, abs(low)), rstep * max(1, abs(high))
+                to_low, to_high = value - low, high - value
+                if to_high <= min(to_low, high_threshold):
+                    value = high - high_threshold
+                elif to_low <= min(to_high, low_threshold):
+                    value = low + low_threshold
+            moved.append(0.5 * (low + high) if value < low or value > high else value)
+        return moved
+
+
+class _Model(NamedTuple):
+    """The quadratic model of trf in hat variables: ``J_h = J d`` as its QR triangle's rows
+    ``R d`` (n lists of n), the bounds' curvature ``diag_h`` and the gradient ``g_h``."""
+
+    slope_h: list[list[float]]
+    diag_h: list[float]
+    gradient_h: list[float]
+
+    def value(self, s: list[float]) -> float:
+        """``|J_h s|^2 / 2 + s . diag s / 2 + g_h . s``."""
+        moved = _apply(self.slope_h, s)
+        return (0.5 * (_dot(moved, moved) + _dot(_times(s, self.diag_h), s))
+                + _dot(s, self.gradient_h))
+
+    def along(self, s: list[float], s0: list[float] | None) -> tuple[float, float, float]:
+        """``a, b, c`` of the model along ``s0 + t s`` (``s0`` None: from 0):
+        ``a t^2 + b t + c``."""
+        v = _apply(self.slope_h, s)
+        a = 0.5 * (_dot(v, v) + _dot(_times(s, self.diag_h), s))
+        b = _dot(self.gradient_h, s)
+        if s0 is None:
+            return a, b, 0.0
+        u = _apply(self.slope_h, s0)
+        b += _dot(u, v) + _dot(_times(s0, self.diag_h), s)
+        c = (0.5 * _dot(u, u) + _dot(self.gradient_h, s0)
+             + 0.5 * _dot(_times(s0, self.diag_h), s0))
+        return a, b, c
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    return sum(left * right for left, right in zip(a, b, strict=True))
+
+
+def _plus(a: list[float], b: list[float]) -> list[float]:
+    return [left + right for left, right in zip(a, b, strict=True)]
+
+
+def _times(a: list[float], b: list[float]) -> list[float]:
+    return [left * right for left, right in zip(a, b, strict=True)]
+
+
+def _scaled(a: list[float], factor: float) -> list[float]:
+    return [value * factor for value in a]
+
+
+def _apply(matrix: list[list[float]], vector: list[float]) -> list[float]:
+    return [_dot(row, vector) for row in matrix]
+
+
+def _norm(vector: list[float]) -> float:
+    return math.sqrt(_dot(vector, vector))
+
+
+def _factored(slope, f: np.ndarray) -> tuple[list[list[float]], list[float], list[float]]:
+    """``R`` (rows), ``Q^T f`` and the gradient ``J^T f = R^T Q^T f`` from what the Jacobian
     callback returned (a matrix, or the pair of :func:`qr_factors`)."""
     triangle, rotated = (slope if isinstance(slope, tuple)
                          else qr_factors(np.column_stack([slope, f])))
-    return triangle, rotated, triangle.T @ rotated
+    rows, rotated = triangle.tolist(), rotated.tolist()
+    return rows, rotated, [_dot(column, rotated) for column in zip(*rows, strict=True)]
 
 
-def _svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``U, s, V`` of a tall ``matrix`` (m, n): numpy's reduced SVD by its own LAPACK call
-    (dgesdd), without numpy's wrappers."""
+def _svd(rows: list[list[float]]) -> tuple[list[list[float]], list[float], list[list[float]]]:
+    """``U`` (rows), ``s`` and ``V^T`` (rows: the right singular vectors) of a tall matrix
+    (m, n) given by its rows: numpy's reduced SVD by its own LAPACK call (dgesdd), without
+    numpy's wrappers."""
+    matrix = np.array(rows)
     u, singular, vt, info = scipy.linalg.lapack.dgesdd(matrix, full_matrices=0)
     if info:
         u, singular, vt = np.linalg.svd(matrix, full_matrices=False)
-    return u, singular, vt.T
+    return u.tolist(), singular.tolist(), vt.tolist()
 
 
-def _norm(vector: np.ndarray) -> float:
-    return float(vector @ vector) ** 0.5
-
-
-def _coleman_li(x, gradient, lower, upper) -> tuple[np.ndarray, np.ndarray]:
-    """Coleman and Li's scaling ``v`` (distance to the bound the gradient heads for, 1 at a
-    zero gradient) and ``dv/dx``, both (n,); the bounds are finite."""
-    scaling = [high - value if slope < 0 else value - low if slope > 0 else 1.0
-               for value, slope, low, high in zip(x.tolist(), gradient.tolist(), lower.tolist(),
-                                                  upper.tolist(), strict=True)]
-    return np.array(scaling), np.sign(gradient)
-
-
-def _strictly_feasible(x, lower, upper, rstep: float) -> np.ndarray:
-    """``x`` moved off any bound it is on (scipy's ``make_strictly_feasible``): by ``rstep``
-    relative to the bound, or to the next float with ``rstep = 0``."""
-    if rstep == 0 and all(low < value < high for value, low, high in zip(
-            x.tolist(), lower.tolist(), upper.tolist(), strict=True)):
-        return x  # the usual case: inside
-    to_lower, to_upper = x - lower, upper - x
-    moved = x.copy()
-    if rstep == 0:
-        at_upper = x >= upper
-        at_lower = (x <= lower) & ~at_upper  # on both (a point box): the upper one, as scipy
-        moved[at_lower] = np.nextafter(lower[at_lower], upper[at_lower])
-        moved[at_upper] = np.nextafter(upper[at_upper], lower[at_upper])
-    else:
-        lower_threshold = rstep * np.maximum(1, np.abs(lower))
-        upper_threshold = rstep * np.maximum(1, np.abs(upper))
-        at_upper = to_upper <= np.minimum(to_lower, upper_threshold)
-        at_lower = (to_lower <= np.minimum(to_upper, lower_threshold)) & ~at_upper
-        moved[at_lower] = lower[at_lower] + lower_threshold[at_lower]
-        moved[at_upper] = upper[at_upper] - upper_threshold[at_upper]
-    tight = (moved < lower) | (moved > upper)
-    moved[tight] = 0.5 * (lower[tight] + upper[tight])
-    return moved
-
-
-def _trust_region_step(m, uf, singular, v, radius, alpha) -> tuple[np.ndarray, float]:
+def _trust_region_step(m, uf, singular, vt, radius, alpha) -> tuple[list[float], float]:
     """Moré's step ``p`` with ``|p| <= radius`` from the SVD of the scaled Jacobian, and its
     Levenberg-Marquardt parameter (scipy's ``solve_lsq_trust_region``, rtol 0.01, 10
-    iterations at most). The Newton iteration on ``alpha`` in Python floats: for a few
-    unknowns a numpy call costs more than its arithmetic."""
-    singular_values = singular.tolist()
-    suf = [value * component for value, component in zip(singular_values, uf.tolist(),
-                                                          strict=True)]
+    iterations at most)."""
+    suf = _times(singular, uf)
 
     def phi_and_derivative(value):
-        denominators = [single * single + value for single in singular_values]
-        p_norm = sum((top / bottom) ** 2 for top, bottom in zip(suf, denominators,
-                                                                  strict=True)) ** 0.5
-        slope = sum(top * top / bottom**3 for top, bottom in zip(suf, denominators,
-                                                                   strict=True))
+        denominators = [single * single + value for single in singular]
+        p_norm = math.sqrt(sum((top / bottom) ** 2
+                               for top, bottom in zip(suf, denominators, strict=True)))
+        slope = sum(top * top / bottom**3 for top, bottom in zip(suf, denominators, strict=True))
         return p_norm - radius, -slope / p_norm
 
-    full_rank = (m >= len(singular_values)
-                 and singular_values[-1] > _EPS * m * singular_values[0])
+    def combined(coefficients):  # -V c
+        return [-_dot(column, coefficients) for column in zip(*vt, strict=True)]
+
+    full_rank = m >= len(singular) and singular[-1] > _EPS * m * singular[0]
     if full_rank:
-        p = -v @ (uf / singular)
+        p = combined([top / single for top, single in zip(uf, singular, strict=True)])
         if _norm(p) <= radius:
             return p, 0.0
-    alpha_upper = sum(top * top for top in suf) ** 0.5 / radius
+    alpha_upper = _norm(suf) / radius
     if full_rank:
         phi, phi_prime = phi_and_derivative(0.0)
         alpha_lower = -phi / phi_prime
     else:
         alpha_lower = 0.0
     if not full_rank and alpha == 0:
-        alpha = max(0.001 * alpha_upper, (alpha_lower * alpha_upper) ** 0.5)
+        alpha = max(0.001 * alpha_upper, math.sqrt(alpha_lower * alpha_upper))
     for _ in range(10):
         if alpha < alpha_lower or alpha > alpha_upper:
-            alpha = max(0.001 * alpha_upper, (alpha_lower * alpha_upper) ** 0.5)
+            alpha = max(0.001 * alpha_upper, math.sqrt(alpha_lower * alpha_upper))
         phi, phi_prime = phi_and_derivative(alpha)
         if phi < 0:
             alpha_upper = alpha
@@ -279,25 +355,23 @@ def _trust_region_step(m, uf, singular, v, radius, alpha) -> tuple[np.ndarray, f
         alpha -= (phi + radius) * ratio / radius
         if abs(phi) < 0.01 * radius:
             break
-    p = -v @ np.array([top / (single * single + alpha)
-                       for top, single in zip(suf, singular_values, strict=True)])
-    return p * (radius / _norm(p)), alpha
+    p = combined([top / (single * single + alpha)
+                  for top, single in zip(suf, singular, strict=True)])
+    return _scaled(p, radius / _norm(p)), alpha
 
 
-def _select_step(x, slope_h, diag_h, gradient_h, p, p_h, d, radius, lower, upper, theta):
+def _select_step(x, model: _Model, p, p_h, d, radius, box: _Box, theta):
     """The best of the trust-region step (stopped short of a bound it would cross), its
     reflection off that bound and the scaled gradient step, by the quadratic model
     (scipy's trf ``select_step``): the step, in hat variables, and its predicted reduction."""
-    if all(low <= value <= high for value, low, high in zip(
-            (x + p).tolist(), lower.tolist(), upper.tolist(), strict=True)):
-        return p, p_h, -_quadratic(slope_h, gradient_h, p_h, diag_h)
-    p_stride, hits = _to_bound(x, p, lower, upper)
-    r_h = p_h.copy()
-    r_h[hits.astype(bool)] *= -1
-    r = d * r_h
-    p, p_h = p * p_stride, p_h * p_stride
+    if box.contains(_plus(x, p)):
+        return p, p_h, -model.value(p_h)
+    p_stride, hits = _to_bound(x, p, box)
+    r_h = [-value if hit else value for value, hit in zip(p_h, hits, strict=True)]
+    r = _times(d, r_h)
+    p, p_h = _scaled(p, p_stride), _scaled(p_h, p_stride)
     _, to_radius = _intersect_radius(p_h, r_h, radius)
-    to_bound, _ = _to_bound(x + p, r, lower, upper)
+    to_bound, _ = _to_bound(_plus(x, p), r, box)
     r_stride = min(to_bound, to_radius)
     if r_stride > 0:
         r_stride_lower = (1 - theta) * p_stride / r_stride
@@ -305,22 +379,22 @@ def _select_step(x, slope_h, diag_h, gradient_h, p, p_h, d, radius, lower, upper
     else:
         r_stride_lower, r_stride_upper = 0.0, -1.0
     if r_stride_lower <= r_stride_upper:
-        a, b, c = _line_quadratic(slope_h, gradient_h, r_h, diag_h, p_h)
+        a, b, c = model.along(r_h, p_h)
         r_stride, r_value = _minimize_on_interval(a, b, r_stride_lower, r_stride_upper, c)
-        r_h = p_h + r_h * r_stride
-        r = r_h * d
+        r_h = [start + value * r_stride for start, value in zip(p_h, r_h, strict=True)]
+        r = _times(r_h, d)
     else:
-        r_value = np.inf
-    p, p_h = p * theta, p_h * theta
-    p_value = _quadratic(slope_h, gradient_h, p_h, diag_h)
-    ag_h = -gradient_h
-    ag = d * ag_h
+        r_value = math.inf
+    p, p_h = _scaled(p, theta), _scaled(p_h, theta)
+    p_value = model.value(p_h)
+    ag_h = [-value for value in model.gradient_h]
+    ag = _times(d, ag_h)
     to_radius = radius / _norm(ag_h)
-    to_bound, _ = _to_bound(x, ag, lower, upper)
+    to_bound, _ = _to_bound(x, ag, box)
     ag_stride = theta * to_bound if to_bound < to_radius else to_radius
-    a, b, _ = _line_quadratic(slope_h, gradient_h, ag_h, diag_h, None)
+    a, b, _ = model.along(ag_h, None)
     ag_stride, ag_value = _minimize_on_interval(a, b, 0.0, ag_stride, 0.0)
-    ag_h, ag = ag_h * ag_stride, ag * ag_stride
+    ag_h, ag = _scaled(ag_h, ag_stride), _scaled(ag, ag_stride)
     if p_value < r_value and p_value < ag_value:
         return p, p_h, -p_value
     if r_value < p_value and r_value < ag_value:
@@ -328,55 +402,38 @@ def _select_step(x, slope_h, diag_h, gradient_h, p, p_h, d, radius, lower, upper
     return ag, ag_h, -ag_value
 
 
-def _quadratic(slope_h, gradient_h, s, diag_h) -> float:
-    """``|J_h s|^2 / 2 + s . diag s / 2 + g_h . s``."""
-    moved = slope_h @ s
-    return 0.5 * (float(moved @ moved) + float((s * diag_h) @ s)) + float(s @ gradient_h)
-
-
-def _line_quadratic(slope_h, gradient_h, s, diag_h, s0) -> tuple[float, float, float]:
-    """``a, b, c`` of the model along ``s0 + t s`` (``s0`` None: from 0):
-    ``a t^2 + b t + c``."""
-    v = slope_h @ s
-    a = 0.5 * (float(v @ v) + float((s * diag_h) @ s))
-    b = float(gradient_h @ s)
-    if s0 is None:
-        return a, b, 0.0
-    u = slope_h @ s0
-    b += float(u @ v) + float((s0 * diag_h) @ s)
-    c = 0.5 * float(u @ u) + float(gradient_h @ s0) + 0.5 * float((s0 * diag_h) @ s0)
-    return a, b, c
-
-
 def _minimize_on_interval(a, b, low, high, c) -> tuple[float, float]:
-    """The smallest of ``a t^2 + b t + c`` over ``low <= t <= high``: ``t`` and its value."""
+    """The smallest of ``a t^2 + b t + c`` over ``low <= t <= high``: ``t`` and its value
+    (the first of equals, a NaN before all, as ``numpy.argmin``)."""
     candidates = [low, high]
     if a != 0:
         extremum = -0.5 * b / a
         if low < extremum < high:
             candidates.append(extremum)
-    t = np.asarray(candidates)
-    values = t * (a * t + b) + c
-    best = int(np.argmin(values))
-    return float(t[best]), float(values[best])
+    best = None
+    for t in candidates:
+        value = t * (a * t + b) + c
+        if value != value:  # NaN
+            return t, value
+        if best is None or value < best[1]:
+            best = (t, value)
+    return best
 
 
-def _to_bound(x, s, lower, upper) -> tuple[float, np.ndarray]:
-    """The stride along ``s`` to the first bound, and which bounds it reaches there (-1
-    lower, 1 upper, 0 none), shape (n,)."""
-    moving = s != 0
-    strides = np.full(x.shape, np.inf)
-    with np.errstate(over="ignore"):
-        strides[moving] = np.maximum((lower - x)[moving] / s[moving],
-                                     (upper - x)[moving] / s[moving])
-    shortest = strides.min()
-    return float(shortest), np.equal(strides, shortest) * np.sign(s).astype(int)
+def _to_bound(x, s, box: _Box) -> tuple[float, list[bool]]:
+    """The stride along ``s`` to the first bound, and which unknowns reach a bound there."""
+    strides = [max((low - value) / move, (high - value) / move) if move != 0 else math.inf
+               for value, move, low, high in zip(x, s, box.lower, box.upper, strict=True)]
+    shortest = min(strides)
+    return shortest, [stride == shortest and move != 0
+                      for stride, move in zip(strides, s, strict=True)]
 
 
 def _intersect_radius(x, s, radius) -> tuple[float, float]:
     """The two ``t`` with ``|x + t s| = radius``, smaller first (``|x| <= radius``)."""
-    a, b, c = float(s @ s), float(x @ s), float(x @ x) - radius**2
-    root = np.sqrt(b * b - a * c)
+    a, b, c = _dot(s, s), _dot(x, s), _dot(x, x) - radius**2
+    discriminant = b * b - a * c
+    root = math.sqrt(discriminant) if discriminant >= 0 else math.nan
     q = -(b + copysign(root, b))
     return (q / a, c / q) if q / a < c / q else (c / q, q / a)
 
