@@ -63,6 +63,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg.lapack
@@ -164,8 +165,6 @@ def _moments(rate_steps: np.ndarray, n_moments: int) -> np.ndarray:
     """
     x = np.asarray(rate_steps, dtype=float)
     small = x < 2.0
-    if small.all():  # the usual case: one product, no masks
-        return np.power.outer(-x, _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     moments = np.empty((x.size, n_moments))
     moments[small] = np.power.outer(-x[small], _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     large = x[~small]
@@ -201,10 +200,20 @@ def _hold_steps(rates: np.ndarray, dt: float, moment_map: np.ndarray) -> tuple[n
     [1/s], both differentiated in ``ln rate`` (``d e^-x / d ln rate = -x e^-x``), and the
     ``x = rate dt`` themselves (``moment_map`` of :func:`_moment_map` for ``dt``)."""
     x = np.asarray(rates, dtype=float) * dt
-    combined = _moments(x, 5) @ moment_map
+    combined = _mapped_moments(x, moment_map, _SERIES_RATIOS @ moment_map)
     decay = np.exp(-x)
     n_taps = moment_map.shape[1] // 2
     return decay, combined[:, :n_taps], -x * decay, -x[:, None] * combined[:, n_taps:], x
+
+
+def _mapped_moments(rate_steps: np.ndarray, moment_map: np.ndarray,
+                    series_map: np.ndarray) -> np.ndarray:
+    """``_moments(rate_steps, 5) @ moment_map``, shape (n_rates, 2 n_taps); below ``x = 2``
+    the series with ``series_map = _SERIES_RATIOS @ moment_map`` (one product: the hold's
+    weights are the powers of ``-x`` times their own series coefficients)."""
+    if rate_steps.size and rate_steps.max() < 2.0:  # the usual case
+        return np.power.outer(-rate_steps, _SERIES_POWERS) @ series_map
+    return _moments(rate_steps, 5) @ moment_map
 
 
 def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
@@ -224,6 +233,17 @@ def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
 _BLOCK_EXPONENT = 400.0
 
 
+class _Hold(NamedTuple):
+    """The exact hold at a set of roots (:meth:`_LagFilter.hold`): what the states and their
+    slopes at those roots share, the powers of the decays computed once for both."""
+
+    weights: np.ndarray  # (n_lags, n_taps): w of the taps
+    weight_slopes: np.ndarray  # (n_lags, n_taps): d w / d ln rate
+    decay_slopes: np.ndarray  # (n_lags, 1, 1): d e^-x / d ln rate = -x e^-x
+    decays: np.ndarray  # (n_lags, 1, length + 1): e^(-x i), i = 0 .. length (a block)
+    growths: np.ndarray  # (n_lags, 1, length): 1 / e^(-x i), i < length
+
+
 class _LagFilter:
     """The lag states of one set of samples, for any roots (the hold's taps built once).
 
@@ -240,30 +260,37 @@ class _LagFilter:
         self.shape = (samples.n_modes, samples.n_samples - 1)
         self.dt, self.time_scale = samples.dt, time_scale
         self.moment_map = _moment_map(samples.dt, cubic=use_acceleration)
+        self._series_map = _SERIES_RATIOS @ self.moment_map
         self._steps = np.arange(float(samples.n_samples))  # 0, 1, ..: the powers of a decay
 
-    def hold(self, lags: np.ndarray) -> tuple[np.ndarray, ...]:
-        """:func:`_hold_steps` of the roots ``lags`` (n_lags,) [-]."""
-        return _hold_steps(lags / self.time_scale, self.dt, self.moment_map)
+    def hold(self, lags: np.ndarray) -> _Hold:
+        """The hold at the roots ``lags`` (n_lags,) [-] (:func:`_hold_steps`'s weights)."""
+        x = lags / self.time_scale * self.dt
+        combined = _mapped_moments(x, self.moment_map, self._series_map)
+        n_taps = self.taps.shape[0]
+        n_steps = self.shape[1]
+        # Blocks of steps keep e^(x i) below e^_BLOCK_EXPONENT (:meth:`_run`).
+        length = min(n_steps, int(_BLOCK_EXPONENT / x.max()) + 1) if x.size else 0
+        decays = _decays(x, self._steps[:length + 1])[:, None, :]
+        return _Hold(combined[:, :n_taps], -x[:, None] * combined[:, n_taps:],
+                     -x[:, None, None] * decays[..., 1:2], decays, 1.0 / decays[..., :-1])
 
-    def states(self, hold: tuple[np.ndarray, ...]) -> np.ndarray:
+    def states(self, hold: _Hold) -> np.ndarray:
         """``y_j`` at every sample, shape (n_lags, n_modes, n_samples), for :meth:`hold`."""
-        _, weights, _, _, rate_steps = hold
-        return self._run(rate_steps, weights @ self.taps)
+        return self._run(hold, hold.weights @ self.taps)
 
-    def slopes(self, hold: tuple[np.ndarray, ...], states: np.ndarray) -> np.ndarray:
+    def slopes(self, hold: _Hold, states: np.ndarray) -> np.ndarray:
         """``d y_j / d ln beta_j`` (the shape of :meth:`states`) from the states of ``hold``:
         the recursion differentiated, ``z_k = d z_(k-1) + d' y_(k-1) + w' . taps_k``, one
         filter run where central differences need two."""
-        decay, _, decay_slopes, weight_slopes, rate_steps = hold
-        drive = weight_slopes @ self.taps
-        drive += (decay_slopes[:, None, None] * states[:, :, :-1]).reshape(decay.size, -1)
-        return self._run(rate_steps, drive)
+        drive = (hold.weight_slopes @ self.taps).reshape(states.shape[0], *self.shape)
+        drive += hold.decay_slopes * states[:, :, :-1]
+        return self._run(hold, drive)
 
-    def _run(self, rate_steps: np.ndarray, drive: np.ndarray) -> np.ndarray:
-        """``y_k = e^(-x_j) y_(k-1) + u_k`` from ``y_0 = 0`` for every root ``j`` (``x_j``
-        of ``rate_steps``, (n_lags,)); ``u`` the ``drive`` of the steps ``k >= 1``, shape
-        (n_lags, n_modes (n_samples - 1)).
+    def _run(self, hold: _Hold, drive: np.ndarray) -> np.ndarray:
+        """``y_k = e^(-x_j) y_(k-1) + u_k`` from ``y_0 = 0`` for every root ``j`` of
+        ``hold``; ``u`` the ``drive`` of the steps ``k >= 1``, shape (n_lags, n_modes
+        (n_samples - 1)) or (n_lags, n_modes, n_samples - 1), its values overwritten.
 
         In closed form, ``y_k = e^(-x (k - 1)) sum_(i <= k) e^(x (i - 1)) u_i``: one
         cumulative sum over every root and mode, where a recursion runs a filter per root.
@@ -272,21 +299,21 @@ class _LagFilter:
         summed from rest, with the state at a block's end carried into the next.
         """
         n_modes, n_steps = self.shape
-        n_lags = rate_steps.size
+        n_lags = hold.decays.shape[0]
         states = np.empty((n_lags, n_modes, n_steps + 1))
         states[:, :, 0] = 0.0
         if not (n_steps and n_lags):
             states[:] = 0.0
             return states
-        length = min(n_steps, int(_BLOCK_EXPONENT / rate_steps.max()) + 1)
-        n_blocks = -(-n_steps // length)
-        down = _decays(rate_steps, self._steps[:length + 1])[:, None, :]  # e^(-x i)
-        up = 1.0 / down[..., :-1]
+        down, up = hold.decays, hold.growths
+        length = up.shape[-1]
         drive = drive.reshape(n_lags, n_modes, n_steps)
-        if n_blocks == 1:  # the usual case
-            summed = np.cumsum(drive * up, axis=-1, out=states[:, :, 1:])
+        if length == n_steps:  # the usual case: one block
+            np.multiply(drive, up, out=drive)
+            summed = np.cumsum(drive, axis=-1, out=states[:, :, 1:])
             summed *= down[..., :-1]
             return states
+        n_blocks = -(-n_steps // length)
         padded = np.zeros((n_lags, n_modes, n_blocks * length))
         padded[..., :n_steps] = drive
         blocks = np.cumsum(padded.reshape(n_lags, n_modes, n_blocks, length) * up[:, :, None],
@@ -377,14 +404,20 @@ def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *,
     (n, k); the minimum-norm least-squares solution when the factor is (nearly) singular, as
     of merging roots, or not square (fewer rows than regressors: a decimating prefilter's
     first rows)."""
-    diagonal = np.abs(triangle.diagonal())
-    if (triangle.shape[0] == triangle.shape[1] and diagonal.size
-            and diagonal.min() > _TRIANGLE_RATIO * diagonal.max()):
+    if _regular(triangle):
         # back substitution by LAPACK itself: less overhead than lstsq's SVD or numpy's LU
         solution, info = scipy.linalg.lapack.dtrtrs(triangle, right, lower=int(lower))
         if not info:
             return solution
     return np.linalg.lstsq(triangle, right, rcond=None)[0]
+
+
+def _regular(triangle: np.ndarray) -> bool:
+    """A square QR factor (n, n), n > 0, whose diagonal ratio is above ``_TRIANGLE_RATIO``:
+    :func:`_triangular_solve` solves it by back substitution."""
+    diagonal = np.abs(triangle.diagonal())
+    return bool(triangle.shape[0] == triangle.shape[1] and diagonal.size
+                and diagonal.min() > _TRIANGLE_RATIO * diagonal.max())
 
 
 def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -402,12 +435,11 @@ def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return basis, triangle
 
 
-@dataclass(frozen=True)
-class _Solve:
+class _Solve(NamedTuple):
     """One variable-projection solve: what the Jacobian and the term shares reuse."""
 
-    lags: np.ndarray  # (n_lags,) [-]
-    hold: tuple[np.ndarray, ...]  # _LagFilter.hold(lags)
+    lags: list[float]  # (n_lags,) [-]: the roots it was at
+    hold: _Hold  # _LagFilter.hold(lags)
     states: np.ndarray  # (n_lags, n_modes, n_samples), every sample
     lag_basis: np.ndarray  # (n_rows, n_lags n_modes), of the projected weighted lag columns
     lag_triangle: np.ndarray  # (n_lags n_modes, n_lags n_modes), its QR triangle
@@ -468,7 +500,8 @@ class _Projection:
 
     def solved(self, lags: np.ndarray) -> _Solve:
         """The solve at ``lags`` (n_lags,) [-]: the last one when it was at ``lags``."""
-        if self._last is not None and self._last.lags.tolist() == list(lags):
+        key = lags.tolist()
+        if self._last is not None and self._last.lags == key:
             return self._last
         self.n_evaluations += 1
         hold = self.lag_filter.hold(lags)
@@ -476,10 +509,15 @@ class _Projection:
         columns = self._weighted(self._lag_rows(states))  # (n_lags n_modes, n_rows)
         projected = columns - (columns @ self.basis) @ self.basis.T
         lag_basis, lag_triangle = _economic_qr(projected.T)  # in place
-        lag_solution = _triangular_solve(lag_triangle, lag_basis.T @ self._projected_targets.T)
-        residual = self._projected_targets - (lag_triangle @ lag_solution).T @ lag_basis.T
-        self._last = _Solve(np.array(lags, dtype=float), hold, states, lag_basis,
-                            lag_triangle, lag_solution, residual.T)
+        targets = self._projected_targets
+        rotated = targets @ lag_basis  # (Q_L^T t)^T, (n_outputs, n_lags n_modes)
+        lag_solution = _triangular_solve(lag_triangle, rotated.T)
+        if _regular(lag_triangle):  # R R^-1 Q_L^T t = Q_L^T t: no product by R
+            residual = targets - rotated @ lag_basis.T
+        else:  # only the part of Q_L^T t in R's range is fitted
+            residual = targets - (lag_triangle @ lag_solution).T @ lag_basis.T
+        self._last = _Solve(key, hold, states, lag_basis, lag_triangle, lag_solution,
+                            residual.T)
         return self._last
 
     def _lag_rows(self, states: np.ndarray) -> np.ndarray:
