@@ -212,7 +212,7 @@ def _mapped_moments(rate_steps: np.ndarray, moment_map: np.ndarray,
     the series with ``series_map = _SERIES_RATIOS @ moment_map`` (one product: the hold's
     weights are the powers of ``-x`` times their own series coefficients)."""
     if rate_steps.size and rate_steps.max() < 2.0:  # the usual case
-        return np.power.outer(-rate_steps, _SERIES_POWERS) @ series_map
+        return np.power.outer(-rate_steps, _SERIES_POWERS).dot(series_map)
     return _moments(rate_steps, 5) @ moment_map
 
 
@@ -277,13 +277,13 @@ class _LagFilter:
 
     def states(self, hold: _Hold) -> np.ndarray:
         """``y_j`` at every sample, shape (n_lags, n_modes, n_samples), for :meth:`hold`."""
-        return self._run(hold, hold.weights @ self.taps)
+        return self._run(hold, hold.weights.dot(self.taps))
 
     def slopes(self, hold: _Hold, states: np.ndarray) -> np.ndarray:
         """``d y_j / d ln beta_j`` (the shape of :meth:`states`) from the states of ``hold``:
         the recursion differentiated, ``z_k = d z_(k-1) + d' y_(k-1) + w' . taps_k``, one
         filter run where central differences need two."""
-        drive = (hold.weight_slopes @ self.taps).reshape(states.shape[0], *self.shape)
+        drive = hold.weight_slopes.dot(self.taps).reshape(states.shape[0], *self.shape)
         drive += hold.decay_slopes * states[:, :, :-1]
         return self._run(hold, drive)
 
@@ -507,13 +507,13 @@ class _Projection:
         hold = self.lag_filter.hold(lags)
         states = self.lag_filter.states(hold)
         columns = self._weighted(self._lag_rows(states))  # (n_lags n_modes, n_rows)
-        projected = columns - (columns @ self.basis) @ self.basis.T
+        projected = columns - columns.dot(self.basis).dot(self.basis.T)
         lag_basis, lag_triangle = _economic_qr(projected.T)  # in place
         targets = self._projected_targets
-        rotated = targets @ lag_basis  # (Q_L^T t)^T, (n_outputs, n_lags n_modes)
+        rotated = targets.dot(lag_basis)  # (Q_L^T t)^T, (n_outputs, n_lags n_modes)
         lag_solution = _triangular_solve(lag_triangle, rotated.T)
         if _regular(lag_triangle):  # R R^-1 Q_L^T t = Q_L^T t: no product by R
-            residual = targets - rotated @ lag_basis.T
+            residual = targets - rotated.dot(lag_basis.T)
         else:  # only the part of Q_L^T t in R's range is fitted
             residual = targets - (lag_triangle @ lag_solution).T @ lag_basis.T
         self._last = _Solve(key, hold, states, lag_basis, lag_triangle, lag_solution,
@@ -563,8 +563,8 @@ class _Projection:
         n_lags, n_outputs, n_rows = moved.shape
         augmented = np.empty((n_lags + 1, n_outputs, n_rows))
         flat, columns = moved.reshape(-1, n_rows), augmented[:n_lags].reshape(-1, n_rows)
-        np.matmul(flat @ self.basis, self.basis.T, out=columns)
-        columns += (flat @ solved.lag_basis) @ solved.lag_basis.T
+        np.dot(flat.dot(self.basis), self.basis.T, out=columns)
+        columns += flat.dot(solved.lag_basis).dot(solved.lag_basis.T)
         columns -= flat
         augmented[n_lags] = solved.residual.T
         return augmented.reshape(n_lags + 1, -1).T
@@ -875,7 +875,7 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
         # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k;
         # J_u = Q R gives J_x = Q (R T).
         triangle, rotated = qr_factors(problem.jacobian_with_residual(np.cumsum(x)))
-        return triangle @ ones_below, rotated
+        return triangle.dot(ones_below), rotated
 
     result = least_squares_in_box(
         lambda x: problem.residual(np.cumsum(x)), jacobian_factors,

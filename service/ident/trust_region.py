@@ -17,6 +17,7 @@ import functools
 import math
 from dataclasses import dataclass
 from math import copysign
+from operator import add, le, lt, mul, truediv
 from typing import NamedTuple
 
 import numpy as np
@@ -97,22 +98,20 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
     cost = 0.5 * float(f @ f)
     triangle, rotated, gradient = _factored(jacobian(point), f)
     scaling, _ = box.coleman_li(x, gradient)
-    radius = _norm([value / math.sqrt(scale)
-                    for value, scale in zip(x, scaling, strict=True)]) or 1.0
+    radius = _norm(list(map(truediv, x, map(math.sqrt, scaling)))) or 1.0
     alpha = 0.0  # the Levenberg-Marquardt parameter of the last trust-region solve
     status = None
     while True:
         scaling, scaling_slope = box.coleman_li(x, gradient)
-        gradient_norm = max(abs(slope * scale)
-                            for slope, scale in zip(gradient, scaling, strict=True))
+        gradient_norm = max(map(abs, map(mul, gradient, scaling)))
         if gradient_norm < gtol:
             status = 1
         if status is not None or n_evaluations == max_evaluations:
             break
         # The "hat" variables of Coleman and Li: x = d x_hat, with the bounds' curvature.
-        d = [math.sqrt(scale) for scale in scaling]
+        d = list(map(math.sqrt, scaling))
         model = _Model(
-            [[value * factor for value, factor in zip(row, d, strict=True)] for row in triangle],
+            [_times(row, d) for row in triangle],
             _times(gradient, scaling_slope), _times(d, gradient))
         # J d = Q (R d): trf's SVD of [J d; diag_h^1/2] is that of the small [R d; ...],
         # and U^T [f; 0] = U_R^T [Q^T f; 0] (the same to round-off, at 2n rows, not m + n).
@@ -215,14 +214,12 @@ class _Box(NamedTuple):
         return scaling, slopes
 
     def contains(self, x: list[float]) -> bool:
-        return all(low <= value <= high
-                   for value, low, high in zip(x, self.lower, self.upper, strict=True))
+        return all(map(le, self.lower, x)) and all(map(le, x, self.upper))
 
     def strictly_feasible(self, x: list[float], rstep: float) -> list[float]:
         """``x`` moved off any bound it is on (scipy's ``make_strictly_feasible``): by
         ``rstep`` relative to the bound, or to the next float with ``rstep = 0``."""
-        if rstep == 0 and all(low < value < high for value, low, high in zip(
-                x, self.lower, self.upper, strict=True)):
+        if rstep == 0 and all(map(lt, self.lower, x)) and all(map(lt, x, self.upper)):
             return x  # the usual case: inside
         moved = []
         for value, low, high in zip(x, self.lower, self.upper, strict=True):
@@ -272,15 +269,15 @@ class _Model(NamedTuple):
 
 
 def _dot(a: list[float], b: list[float]) -> float:
-    return sum(left * right for left, right in zip(a, b, strict=True))
+    return sum(map(mul, a, b))
 
 
 def _plus(a: list[float], b: list[float]) -> list[float]:
-    return [left + right for left, right in zip(a, b, strict=True)]
+    return list(map(add, a, b))
 
 
 def _times(a: list[float], b: list[float]) -> list[float]:
-    return [left * right for left, right in zip(a, b, strict=True)]
+    return list(map(mul, a, b))
 
 
 def _scaled(a: list[float], factor: float) -> list[float]:
@@ -323,8 +320,7 @@ def _trust_region_step(m, uf, singular, vt, radius, alpha) -> tuple[list[float],
 
     def phi_and_derivative(value):
         denominators = [single * single + value for single in singular]
-        p_norm = math.sqrt(sum((top / bottom) ** 2
-                               for top, bottom in zip(suf, denominators, strict=True)))
+        p_norm = _norm(list(map(truediv, suf, denominators)))
         slope = sum(top * top / bottom**3 for top, bottom in zip(suf, denominators, strict=True))
         return p_norm - radius, -slope / p_norm
 
@@ -333,7 +329,7 @@ def _trust_region_step(m, uf, singular, vt, radius, alpha) -> tuple[list[float],
 
     full_rank = m >= len(singular) and singular[-1] > _EPS * m * singular[0]
     if full_rank:
-        p = combined([top / single for top, single in zip(uf, singular, strict=True)])
+        p = combined(list(map(truediv, uf, singular)))
         if _norm(p) <= radius:
             return p, 0.0
     alpha_upper = _norm(suf) / radius
@@ -381,7 +377,7 @@ def _select_step(x, model: _Model, p, p_h, d, radius, box: _Box, theta):
     if r_stride_lower <= r_stride_upper:
         a, b, c = model.along(r_h, p_h)
         r_stride, r_value = _minimize_on_interval(a, b, r_stride_lower, r_stride_upper, c)
-        r_h = [start + value * r_stride for start, value in zip(p_h, r_h, strict=True)]
+        r_h = _plus(p_h, _scaled(r_h, r_stride))
         r = _times(r_h, d)
     else:
         r_value = math.inf
