@@ -385,13 +385,21 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
         ``f / q1``.
     """
     time_scale = condition.time_scale
-    parts = [samples.q, time_scale * samples.qdot]
-    if use_acceleration:
-        parts.append(time_scale**2 * samples.qddot)
+    parts = _motion_columns(samples, time_scale, use_acceleration=use_acceleration)
     states = lag_states(samples, lags, time_scale, use_acceleration=use_acceleration)
     drift = drift_columns(samples.n_samples, samples.dt, time_scale, drift_terms)
     regressors = np.hstack([*parts, states.reshape(samples.n_samples, -1), drift])
     return regressors, samples.force / condition.dynamic_pressure
+
+
+def _motion_columns(samples: Samples, time_scale: float, *,
+                    use_acceleration: bool) -> list[np.ndarray]:
+    """The regressor's leading blocks ``q, (b/V) q' [, (b/V)^2 q'']``, each (n_samples,
+    n_modes)."""
+    parts = [samples.q, time_scale * samples.qdot]
+    if use_acceleration:
+        parts.append(time_scale**2 * samples.qddot)
+    return parts
 
 
 #: A QR triangle with a diagonal ratio below this is solved in the least-squares sense.
@@ -487,9 +495,12 @@ class _Projection:
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
         self.targets = weights[:, None] * targets / self.output_scale
-        fixed, _ = rational_design(samples, np.zeros(0), condition,
-                                   use_acceleration=use_acceleration, drift_terms=drift_terms)
-        self.basis, self.triangle = np.linalg.qr(weights[:, None] * fixed[rows])
+        # (n_fixed, n_rows): the weighted root-independent columns of the rows, transposed
+        # (their QR in place, in LAPACK's layout); the lag columns' place is left out.
+        drift = drift_columns(samples.n_samples, samples.dt, condition.time_scale, drift_terms)
+        fixed = np.concatenate([part[self._row_index].T for part in _motion_columns(
+            samples, condition.time_scale, use_acceleration=use_acceleration) + [drift]])
+        self.basis, self.triangle = _economic_qr(self._weighted(fixed).T)
         # (n_outputs, n_rows): the targets off the fixed columns, transposed.
         self._projected_targets = np.ascontiguousarray(
             (self.targets - self.basis @ (self.basis.T @ self.targets)).T)
