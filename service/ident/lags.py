@@ -963,7 +963,9 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
         return fall_back("the Jacobian of the residual in the lags is singular")
     # Sandwich: J^T (Sigma (x) I_rows) J with Sigma the outputs' weighted residual covariance.
     output_covariance = residual.T @ residual / (degrees_of_freedom / samples.n_modes)
-    middle = np.einsum("rak,ab,rbl->kl", jacobian, output_covariance, jacobian)
+    # sum over rows r and outputs a, b of J_rak Sigma_ab J_rbl: Sigma applied row by row, then
+    # one product (a three-operand einsum loops over all five indices at once)
+    middle = flat.T.dot(np.matmul(output_covariance, jacobian).reshape(-1, n_lags))
     inverse = np.linalg.inv(hessian)
     covariance = inverse @ middle @ inverse
     return LagEstimate(
