@@ -599,30 +599,33 @@ class _Projection:
         block and ``z_j = dA_j^T r``, ``dr/du_j = -(I - Q Q^T) dA_j Theta - Q_L R_L^-T z_j``
         (Kaufman's term and the one with the residual) and ``dTheta/du_j = R^-1 (-Q^T dA_j
         Theta + R^-T z_j)``: one filter run per root on the solve's states and small
-        triangular solves, where central differences need two solves per root.
+        triangular solves, where central differences need two solves per root; every
+        root's right-hand sides solved together.
         """
         solved = self.solved(lags)
-        n_rows, n_lags, n_modes = len(self.rows), lags.size, self.samples.n_modes
+        n_lags, n_modes = lags.size, self.samples.n_modes
         slopes, moved = self._moved(solved)
+        n_outputs, n_rows = moved.shape[1:]
         lag_columns = self._weighted(self._lag_rows(solved.states)).T
-        coupling = self.basis.T @ lag_columns  # R's block between the fixed and lag columns
-        jacobian = np.empty((n_rows, solved.residual.shape[1], n_lags))
-        gradient = np.empty((n_lags, solved.residual.shape[1], self._n_leading
-                             + lag_columns.shape[1] + self.triangle.shape[1] - self._n_leading))
+        coupling = self.basis.T.dot(lag_columns)  # R's block between the fixed and lag columns
+        # Every root's right-hand sides side by side, root j's n_outputs columns j-th.
+        pulled = np.zeros((n_lags * n_modes, n_lags * n_outputs))  # z_j in root j's block only
+        pulls = slopes.reshape(n_lags * n_modes, n_rows).dot(solved.residual)
         for j in range(n_lags):
-            pulled = np.zeros(solved.lag_solution.shape)  # z_j: root j's block only
-            pulled[j * n_modes:(j + 1) * n_modes] = slopes[j] @ solved.residual
-            pulled = _triangular_solve(solved.lag_triangle.T, pulled, lower=True)
-            root_moved = moved[j].T  # (n_rows, n_outputs)
-            fixed_part, lag_part = self.basis.T @ root_moved, solved.lag_basis.T @ root_moved
-            kaufman = root_moved - self.basis @ fixed_part - solved.lag_basis @ lag_part
-            jacobian[..., j] = -kaufman - solved.lag_basis @ pulled
-            lag_change = _triangular_solve(solved.lag_triangle, pulled - lag_part)
-            fixed_change = _triangular_solve(self.triangle, -fixed_part - coupling @ lag_change)
-            leading = self._n_leading  # [q, q', q''; lags; drift], the regressor's layout
-            change = np.vstack([fixed_change[:leading], lag_change, fixed_change[leading:]])
-            gradient[j] = (change * self.output_scale).T
-        return jacobian, gradient
+            block = slice(j * n_modes, (j + 1) * n_modes)
+            pulled[block, j * n_outputs:(j + 1) * n_outputs] = pulls[block]
+        pulled = _triangular_solve(solved.lag_triangle.T, pulled, lower=True)
+        root_moved = moved.reshape(n_lags * n_outputs, n_rows).T  # (n_rows, n_lags n_outputs)
+        fixed_part, lag_part = self.basis.T.dot(root_moved), solved.lag_basis.T.dot(root_moved)
+        kaufman = root_moved - self.basis.dot(fixed_part) - solved.lag_basis.dot(lag_part)
+        jacobian = -kaufman - solved.lag_basis.dot(pulled)
+        lag_change = _triangular_solve(solved.lag_triangle, pulled - lag_part)
+        fixed_change = _triangular_solve(self.triangle, -fixed_part - coupling.dot(lag_change))
+        leading = self._n_leading  # [q, q', q''; lags; drift], the regressor's layout
+        change = np.vstack([fixed_change[:leading], lag_change, fixed_change[leading:]])
+        gradient = change.reshape(-1, n_lags, n_outputs) * self.output_scale
+        jacobian = jacobian.reshape(n_rows, n_lags, n_outputs).transpose(0, 2, 1)
+        return np.ascontiguousarray(jacobian), np.ascontiguousarray(gradient.transpose(1, 2, 0))
 
     def lag_term_shares(self, lags: np.ndarray) -> np.ndarray:
         """RMS of each lag term ``A_{j+2} y_j`` over the RMS of ``f / q1``, shape (n_lags,).
