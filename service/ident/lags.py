@@ -153,6 +153,8 @@ class LagEstimate:
 #: ``n! / (n + k + 1)!`` for the powers ``k < 30`` (rows) and ``n < 5`` (columns).
 _SERIES_POWERS = np.arange(30)
 _SERIES_RATIOS = factorial(np.arange(5)) / factorial(np.arange(5) + _SERIES_POWERS[:, None] + 1)
+#: The powers ``k <= 30`` of the hold's series and of its slope (one power more).
+_SERIES_STEPS = np.arange(31)
 
 
 def _moments(rate_steps: np.ndarray, n_moments: int) -> np.ndarray:
@@ -165,6 +167,8 @@ def _moments(rate_steps: np.ndarray, n_moments: int) -> np.ndarray:
     """
     x = np.asarray(rate_steps, dtype=float)
     small = x < 2.0
+    if small.all():  # the usual case: one product, no masks
+        return np.power.outer(-x, _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     moments = np.empty((x.size, n_moments))
     moments[small] = np.power.outer(-x[small], _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     large = x[~small]
@@ -200,20 +204,10 @@ def _hold_steps(rates: np.ndarray, dt: float, moment_map: np.ndarray) -> tuple[n
     [1/s], both differentiated in ``ln rate`` (``d e^-x / d ln rate = -x e^-x``), and the
     ``x = rate dt`` themselves (``moment_map`` of :func:`_moment_map` for ``dt``)."""
     x = np.asarray(rates, dtype=float) * dt
-    combined = _mapped_moments(x, moment_map, _SERIES_RATIOS @ moment_map)
+    combined = _moments(x, 5) @ moment_map
     decay = np.exp(-x)
     n_taps = moment_map.shape[1] // 2
     return decay, combined[:, :n_taps], -x * decay, -x[:, None] * combined[:, n_taps:], x
-
-
-def _mapped_moments(rate_steps: np.ndarray, moment_map: np.ndarray,
-                    series_map: np.ndarray) -> np.ndarray:
-    """``_moments(rate_steps, 5) @ moment_map``, shape (n_rates, 2 n_taps); below ``x = 2``
-    the series with ``series_map = _SERIES_RATIOS @ moment_map`` (one product: the hold's
-    weights are the powers of ``-x`` times their own series coefficients)."""
-    if rate_steps.size and rate_steps.max() < 2.0:  # the usual case
-        return np.power.outer(-rate_steps, _SERIES_POWERS).dot(series_map)
-    return _moments(rate_steps, 5) @ moment_map
 
 
 def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
@@ -260,19 +254,30 @@ class _LagFilter:
         self.shape = (samples.n_modes, samples.n_samples - 1)
         self.dt, self.time_scale = samples.dt, time_scale
         self.moment_map = _moment_map(samples.dt, cubic=use_acceleration)
-        self._series_map = _SERIES_RATIOS @ self.moment_map
+        # [w, w'] = [(-x)^k] @ series map, k = 0 .. 30: the series of :func:`_moments` mapped
+        # at once, w' = -x (w' / (-x)) as the next power (one product, no product by -x).
+        n_taps = self.taps.shape[0]
+        mapped = _SERIES_RATIOS @ self.moment_map  # (30, 2 n_taps)
+        self._series_map = np.zeros((mapped.shape[0] + 1, 2 * n_taps))
+        self._series_map[:-1, :n_taps] = mapped[:, :n_taps]
+        self._series_map[1:, n_taps:] = mapped[:, n_taps:]
         self._steps = np.arange(float(samples.n_samples))  # 0, 1, ..: the powers of a decay
 
     def hold(self, lags: np.ndarray) -> _Hold:
         """The hold at the roots ``lags`` (n_lags,) [-] (:func:`_hold_steps`'s weights)."""
         x = lags / self.time_scale * self.dt
-        combined = _mapped_moments(x, self.moment_map, self._series_map)
+        largest = max(x.tolist(), default=0.0)
         n_taps = self.taps.shape[0]
-        n_steps = self.shape[1]
+        if largest < 2.0:  # the usual case: the series
+            combined = np.power.outer(-x, _SERIES_STEPS).dot(self._series_map)
+        else:
+            combined = _moments(x, 5).dot(self.moment_map)
+            combined[:, n_taps:] *= -x[:, None]
         # Blocks of steps keep e^(x i) below e^_BLOCK_EXPONENT (:meth:`_run`).
-        length = min(n_steps, int(_BLOCK_EXPONENT / x.max()) + 1) if x.size else 0
+        n_steps = self.shape[1]
+        length = min(n_steps, int(_BLOCK_EXPONENT / largest) + 1) if x.size else 0
         decays = _decays(x, self._steps[:length + 1])[:, None, :]
-        return _Hold(combined[:, :n_taps], -x[:, None] * combined[:, n_taps:],
+        return _Hold(combined[:, :n_taps], combined[:, n_taps:],
                      -x[:, None, None] * decays[..., 1:2], decays, 1.0 / decays[..., :-1])
 
     def states(self, hold: _Hold) -> np.ndarray:
