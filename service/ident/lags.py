@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -315,7 +316,7 @@ class _LagFilter:
         drive = drive.reshape(n_lags, n_modes, n_steps)
         if length == n_steps:  # the usual case: one block
             np.multiply(drive, up, out=drive)
-            summed = np.cumsum(drive, axis=-1, out=states[:, :, 1:])
+            summed = drive.cumsum(axis=-1, out=states[:, :, 1:])
             summed *= down[..., :-1]
             return states
         n_blocks = -(-n_steps // length)
@@ -411,13 +412,13 @@ def _motion_columns(samples: Samples, time_scale: float, *,
 _TRIANGLE_RATIO = 1e-10
 
 
-def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *,
-                      lower: bool = False) -> np.ndarray:
+def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *, lower: bool = False,
+                      regular: bool | None = None) -> np.ndarray:
     """``triangle^-1 right`` for a QR factor (n, n) (``lower``: its transpose) and ``right``
     (n, k); the minimum-norm least-squares solution when the factor is (nearly) singular, as
     of merging roots, or not square (fewer rows than regressors: a decimating prefilter's
-    first rows)."""
-    if _regular(triangle):
+    first rows). ``regular``: :func:`_regular` of ``triangle``, when known."""
+    if _regular(triangle) if regular is None else regular:
         # back substitution by LAPACK itself: less overhead than lstsq's SVD or numpy's LU
         solution, info = scipy.linalg.lapack.dtrtrs(triangle, right, lower=int(lower))
         if not info:
@@ -428,9 +429,10 @@ def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *,
 def _regular(triangle: np.ndarray) -> bool:
     """A square QR factor (n, n), n > 0, whose diagonal ratio is above ``_TRIANGLE_RATIO``:
     :func:`_triangular_solve` solves it by back substitution."""
-    diagonal = np.abs(triangle.diagonal())
-    return bool(triangle.shape[0] == triangle.shape[1] and diagonal.size
-                and diagonal.min() > _TRIANGLE_RATIO * diagonal.max())
+    if triangle.shape[0] != triangle.shape[1] or not triangle.size:
+        return False
+    diagonal = list(map(abs, triangle.diagonal().tolist()))  # a few: Python floats
+    return math.isfinite(sum(diagonal)) and min(diagonal) > _TRIANGLE_RATIO * max(diagonal)
 
 
 def _economic_qr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -527,8 +529,9 @@ class _Projection:
         lag_basis, lag_triangle = _economic_qr(projected.T)  # in place
         targets = self._projected_targets
         rotated = targets.dot(lag_basis)  # (Q_L^T t)^T, (n_outputs, n_lags n_modes)
-        lag_solution = _triangular_solve(lag_triangle, rotated.T)
-        if _regular(lag_triangle):  # R R^-1 Q_L^T t = Q_L^T t: no product by R
+        regular = _regular(lag_triangle)
+        lag_solution = _triangular_solve(lag_triangle, rotated.T, regular=regular)
+        if regular:  # R R^-1 Q_L^T t = Q_L^T t: no product by R
             residual = targets - rotated.dot(lag_basis.T)
         else:  # only the part of Q_L^T t in R's range is fitted
             residual = targets - (lag_triangle @ lag_solution).T @ lag_basis.T
@@ -893,11 +896,11 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     def jacobian_factors(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # d u / d x is lower triangular ones (u = cumsum x): column k sums dr/du_i, i >= k;
         # J_u = Q R gives J_x = Q (R T).
-        triangle, rotated = qr_factors(problem.jacobian_with_residual(np.cumsum(x)))
+        triangle, rotated = qr_factors(problem.jacobian_with_residual(x.cumsum()))
         return triangle.dot(ones_below), rotated
 
     result = least_squares_in_box(
-        lambda x: problem.residual(np.cumsum(x)), jacobian_factors,
+        lambda x: problem.residual(x.cumsum()), jacobian_factors,
         start, lower, upper, xtol=1e-6, ftol=1e-8, gtol=1e-8,
         max_evaluations=max_evaluations,
     )
