@@ -13,6 +13,7 @@ import scipy.signal
 from flutterscope.ident.data import Samples
 from flutterscope.ident.lags import (
     _BLOCK_EXPONENT,
+    _LagFilter,
     _Projection,
     estimate_lags,
     hold_weights,
@@ -73,6 +74,31 @@ def test_closed_form_hold_steps_equal_the_matrix_exponential_ones(rate, dt):
                                rtol=1e-12)
     np.testing.assert_allclose(hold_weights(rate, dt, cubic=False),
                                first_order_hold_weights(rate, dt), rtol=1e-12)
+
+
+@pytest.mark.parametrize("rate_step", [1e-3, 0.3, 1.9, 2.1, 30.0])
+def test_the_filters_hold_and_its_slopes_equal_the_matrix_exponential_steps(rate_step):
+    # The lag filter's own hold (the series below rate dt = 2, the recursion above): its tap
+    # weights against the matrix exponential's, their slopes and the decay's in ln rate
+    # against the matrix exponential's central differences, the decay powers of its blocks
+    # against numpy's exponential.
+    dt, time_scale, n_samples = 0.01, 0.5, 6
+    signal = np.random.default_rng(0).standard_normal((n_samples, 1))
+    samples = Samples(dt=dt, q=signal, qdot=signal, force=signal, qddot=signal)
+    rates = np.array([rate_step, 1.5 * rate_step]) / dt  # [1/s]
+    hold = _LagFilter(samples, time_scale, use_acceleration=True).hold(rates * time_scale)
+    exact = np.array([cubic_hold_weights(rate, dt) for rate in rates])
+    step = 1e-5
+    slopes = (np.array([cubic_hold_weights(rate * np.exp(step), dt) for rate in rates])
+              - np.array([cubic_hold_weights(rate * np.exp(-step), dt) for rate in rates])
+              ) / (2 * step)
+    np.testing.assert_allclose(hold.weights, exact[:, 1:], rtol=1e-12)
+    np.testing.assert_allclose(hold.weight_slopes, slopes[:, 1:], rtol=1e-7,
+                               atol=1e-9 * np.abs(slopes[:, 1:]).max())
+    np.testing.assert_allclose(hold.decay_slopes.ravel(), slopes[:, 0], rtol=1e-7)
+    exponents = np.multiply.outer(rates * dt, np.arange(hold.decays.shape[-1]))
+    np.testing.assert_allclose(hold.decays[:, 0], np.exp(-exponents), rtol=1e-13, atol=1e-300)
+    np.testing.assert_allclose(hold.growths[:, 0], np.exp(exponents[:, :-1]), rtol=1e-13)
 
 
 @pytest.mark.parametrize("drift_terms", [0, 2])
