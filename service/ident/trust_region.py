@@ -111,21 +111,21 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
         # The "hat" variables of Coleman and Li: x = d x_hat, with the bounds' curvature.
         d = list(map(math.sqrt, scaling))
         model = _Model(
-            [_times(row, d) for row in triangle],
-            _times(gradient, scaling_slope), _times(d, gradient))
+            [list(map(mul, row, d)) for row in triangle],
+            list(map(mul, gradient, scaling_slope)), list(map(mul, d, gradient)))
         # J d = Q (R d): trf's SVD of [J d; diag_h^1/2] is that of the small [R d; ...],
         # and U^T [f; 0] = U_R^T [Q^T f; 0] (the same to round-off, at 2n rows, not m + n).
         u, singular, vt = _svd(model.slope_h + [
             [math.sqrt(curvature) if row == column else 0.0 for column in range(len(d))]
             for row, curvature in enumerate(model.diag_h)])
-        uf = [_dot(column, rotated) for column in zip(*u[:len(rotated)], strict=True)]
+        uf = [sum(map(mul, column, rotated)) for column in zip(*u[:len(rotated)], strict=True)]
         theta = max(0.995, 1.0 - gradient_norm)
         reduction = -1.0
         while reduction <= 0 and n_evaluations < max_evaluations:
             p_h, alpha = _trust_region_step(m, uf, singular, vt, radius, alpha)
-            p = _times(d, p_h)
+            p = list(map(mul, d, p_h))
             step, step_h, predicted = _select_step(x, model, p, p_h, d, radius, box, theta)
-            trial = box.strictly_feasible(_plus(x, step), 0.0)
+            trial = box.strictly_feasible(list(map(add, x, step)), 0.0)
             trial_point = np.array(trial)
             f_trial = residual(trial_point)
             n_evaluations += 1
@@ -249,47 +249,39 @@ class _Model(NamedTuple):
 
     def value(self, s: list[float]) -> float:
         """``|J_h s|^2 / 2 + s . diag s / 2 + g_h . s``."""
-        moved = _apply(self.slope_h, s)
-        return (0.5 * (_dot(moved, moved) + _dot(_times(s, self.diag_h), s))
-                + _dot(s, self.gradient_h))
+        moved = [sum(map(mul, row, s)) for row in self.slope_h]
+        return (0.5 * (sum(map(mul, moved, moved)) + sum(map(mul, map(mul, s, self.diag_h), s)))
+                + sum(map(mul, s, self.gradient_h)))
 
     def along(self, s: list[float], s0: list[float] | None) -> tuple[float, float, float]:
         """``a, b, c`` of the model along ``s0 + t s`` (``s0`` None: from 0):
         ``a t^2 + b t + c``."""
-        v = _apply(self.slope_h, s)
-        a = 0.5 * (_dot(v, v) + _dot(_times(s, self.diag_h), s))
-        b = _dot(self.gradient_h, s)
+        v = [sum(map(mul, row, s)) for row in self.slope_h]
+        a = 0.5 * (sum(map(mul, v, v)) + sum(map(mul, map(mul, s, self.diag_h), s)))
+        b = sum(map(mul, self.gradient_h, s))
         if s0 is None:
             return a, b, 0.0
-        u = _apply(self.slope_h, s0)
-        b += _dot(u, v) + _dot(_times(s0, self.diag_h), s)
-        c = (0.5 * _dot(u, u) + _dot(self.gradient_h, s0)
-             + 0.5 * _dot(_times(s0, self.diag_h), s0))
+        u = [sum(map(mul, row, s0)) for row in self.slope_h]
+        b += sum(map(mul, u, v)) + sum(map(mul, map(mul, s0, self.diag_h), s))
+        c = (0.5 * sum(map(mul, u, u)) + sum(map(mul, self.gradient_h, s0))
+             + 0.5 * sum(map(mul, map(mul, s0, self.diag_h), s0)))
         return a, b, c
 
 
-def _dot(a: list[float], b: list[float]) -> float:
-    return sum(map(mul, a, b))
 
 
-def _plus(a: list[float], b: list[float]) -> list[float]:
-    return list(map(add, a, b))
 
 
-def _times(a: list[float], b: list[float]) -> list[float]:
-    return list(map(mul, a, b))
 
 
 def _scaled(a: list[float], factor: float) -> list[float]:
     return [value * factor for value in a]
 
 
-def _apply(matrix: list[list[float]], vector: list[float]) -> list[float]:
-    return [_dot(row, vector) for row in matrix]
 
 
 def _norm(vector: list[float]) -> float:
-    return math.sqrt(_dot(vector, vector))
+    return math.sqrt(sum(map(mul, vector, vector)))
 
 
 def _factored(slope, f: np.ndarray) -> tuple[list[list[float]], list[float], list[float]]:
@@ -298,7 +290,7 @@ def _factored(slope, f: np.ndarray) -> tuple[list[list[float]], list[float], lis
     triangle, rotated = (slope if isinstance(slope, tuple)
                          else qr_factors(np.column_stack([slope, f])))
     rows, rotated = triangle.tolist(), rotated.tolist()
-    return rows, rotated, [_dot(column, rotated) for column in zip(*rows, strict=True)]
+    return rows, rotated, [sum(map(mul, column, rotated)) for column in zip(*rows, strict=True)]
 
 
 def _svd(rows: list[list[float]]) -> tuple[list[list[float]], list[float], list[list[float]]]:
@@ -316,7 +308,7 @@ def _trust_region_step(m, uf, singular, vt, radius, alpha) -> tuple[list[float],
     """Moré's step ``p`` with ``|p| <= radius`` from the SVD of the scaled Jacobian, and its
     Levenberg-Marquardt parameter (scipy's ``solve_lsq_trust_region``, rtol 0.01, 10
     iterations at most)."""
-    suf = _times(singular, uf)
+    suf = list(map(mul, singular, uf))
 
     def phi_and_derivative(value):
         denominators = [single * single + value for single in singular]
@@ -325,7 +317,7 @@ def _trust_region_step(m, uf, singular, vt, radius, alpha) -> tuple[list[float],
         return p_norm - radius, -slope / p_norm
 
     def combined(coefficients):  # -V c
-        return [-_dot(column, coefficients) for column in zip(*vt, strict=True)]
+        return [-sum(map(mul, column, coefficients)) for column in zip(*vt, strict=True)]
 
     full_rank = m >= len(singular) and singular[-1] > _EPS * m * singular[0]
     if full_rank:
@@ -360,14 +352,14 @@ def _select_step(x, model: _Model, p, p_h, d, radius, box: _Box, theta):
     """The best of the trust-region step (stopped short of a bound it would cross), its
     reflection off that bound and the scaled gradient step, by the quadratic model
     (scipy's trf ``select_step``): the step, in hat variables, and its predicted reduction."""
-    if box.contains(_plus(x, p)):
+    if box.contains(list(map(add, x, p))):
         return p, p_h, -model.value(p_h)
     p_stride, hits = _to_bound(x, p, box)
     r_h = [-value if hit else value for value, hit in zip(p_h, hits, strict=True)]
-    r = _times(d, r_h)
+    r = list(map(mul, d, r_h))
     p, p_h = _scaled(p, p_stride), _scaled(p_h, p_stride)
     _, to_radius = _intersect_radius(p_h, r_h, radius)
-    to_bound, _ = _to_bound(_plus(x, p), r, box)
+    to_bound, _ = _to_bound(list(map(add, x, p)), r, box)
     r_stride = min(to_bound, to_radius)
     if r_stride > 0:
         r_stride_lower = (1 - theta) * p_stride / r_stride
@@ -377,14 +369,14 @@ def _select_step(x, model: _Model, p, p_h, d, radius, box: _Box, theta):
     if r_stride_lower <= r_stride_upper:
         a, b, c = model.along(r_h, p_h)
         r_stride, r_value = _minimize_on_interval(a, b, r_stride_lower, r_stride_upper, c)
-        r_h = _plus(p_h, _scaled(r_h, r_stride))
-        r = _times(r_h, d)
+        r_h = list(map(add, p_h, _scaled(r_h, r_stride)))
+        r = list(map(mul, r_h, d))
     else:
         r_value = math.inf
     p, p_h = _scaled(p, theta), _scaled(p_h, theta)
     p_value = model.value(p_h)
     ag_h = [-value for value in model.gradient_h]
-    ag = _times(d, ag_h)
+    ag = list(map(mul, d, ag_h))
     to_radius = radius / _norm(ag_h)
     to_bound, _ = _to_bound(x, ag, box)
     ag_stride = theta * to_bound if to_bound < to_radius else to_radius
@@ -427,7 +419,7 @@ def _to_bound(x, s, box: _Box) -> tuple[float, list[bool]]:
 
 def _intersect_radius(x, s, radius) -> tuple[float, float]:
     """The two ``t`` with ``|x + t s| = radius``, smaller first (``|x| <= radius``)."""
-    a, b, c = _dot(s, s), _dot(x, s), _dot(x, x) - radius**2
+    a, b, c = sum(map(mul, s, s)), sum(map(mul, x, s)), sum(map(mul, x, x)) - radius**2
     discriminant = b * b - a * c
     root = math.sqrt(discriminant) if discriminant >= 0 else math.nan
     q = -(b + copysign(root, b))
