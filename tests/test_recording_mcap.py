@@ -1,7 +1,6 @@
 """MCAP recordings: schema embedded, typed decode by other readers, truncation tolerance."""
 
 import shutil
-import time
 
 import numpy as np
 import pytest
@@ -107,29 +106,6 @@ def test_a_writer_that_never_closed_loses_at_most_the_last_flush_interval(tmp_pa
     assert len(list(read_recording(crashed))) == 1200  # 1235 written, 12 flushes of 100
 
 
-def test_time_based_flush_hands_idle_messages_to_the_file(tmp_path):
-    path = tmp_path / "idle.mcap"
-    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=0.01)
-    writer.write_message(run_key("rec", "info"), INFO)
-    time.sleep(0.02)
-    writer.flush_if_due()
-    assert len(list(read_recording(path))) == 1
-    writer.close()
-
-
-def test_a_writer_never_idle_still_flushes_by_time_on_its_writes(tmp_path):
-    # a slow source (a solver's step every few seconds) whose caller never calls
-    # flush_if_due: the write itself hands what is older than flush_seconds to the file
-    path = tmp_path / "busy.mcap"
-    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=0.01)
-    writer.write_message(run_key("rec", "info"), INFO)
-    assert len(list(read_recording(path))) == 0
-    time.sleep(0.02)
-    writer.write_message(run_key("rec", "sample"), make_sample(0, 0.0, [0.0, 0.0]))
-    assert len(list(read_recording(path))) == 2
-    writer.close()
-
-
 class SetClock:
     """A wall clock [ns since the epoch] the test sets, as an operator or NTP sets one."""
 
@@ -140,21 +116,52 @@ class SetClock:
         return self.now
 
 
+#: A wall-clock reading the tests start from [ns since the epoch].
+START = 1_700_000_000 * 10**9
+
+
+def test_time_based_flush_hands_idle_messages_to_the_file(tmp_path):
+    path = tmp_path / "idle.mcap"
+    clock = SetClock(START)
+    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=0.01, clock=clock)
+    writer.write_message(run_key("rec", "info"), INFO)
+    clock.now = START + 5 * 10**6  # 5 ms: younger than flush_seconds
+    writer.flush_if_due()
+    assert list(read_recording(path)) == []
+    clock.now = START + 20 * 10**6
+    writer.flush_if_due()
+    assert len(list(read_recording(path))) == 1
+    writer.close()
+
+
+def test_a_writer_never_idle_still_flushes_by_time_on_its_writes(tmp_path):
+    # a slow source (a solver's step every few seconds) whose caller never calls
+    # flush_if_due: the write itself hands what is older than flush_seconds to the file
+    path = tmp_path / "busy.mcap"
+    clock = SetClock(START)
+    writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=0.01, clock=clock)
+    writer.write_message(run_key("rec", "info"), INFO)
+    assert len(list(read_recording(path))) == 0
+    clock.now = START + 20 * 10**6
+    writer.write_message(run_key("rec", "sample"), make_sample(0, 0.0, [0.0, 0.0]))
+    assert len(list(read_recording(path))) == 2
+    writer.close()
+
+
 @pytest.mark.parametrize("due_on", ["flush_if_due", "write"])
 def test_a_wall_clock_set_back_flushes_what_was_written_before(tmp_path, due_on):
     # the age of what is unflushed is unknown once the clock went back past its first
     # write: the writer flushes then rather than keep it until the clock catches up
     path = tmp_path / "set-back.mcap"
-    start = 1_700_000_000 * 10**9
-    clock = SetClock(start)
+    clock = SetClock(START)
     writer = RecordingWriter(path, flush_messages=10**6, flush_seconds=60.0, clock=clock)
     writer.write_message(run_key("rec", "info"), INFO)
-    clock.now = start + 59 * 10**9  # younger than flush_seconds: not due
+    clock.now = START + 59 * 10**9  # younger than flush_seconds: not due
     writer.write_message(run_key("rec", "sample"), make_sample(0, 0.0, [0.0, 0.0]))
-    clock.now = start + 30 * 10**9  # set back, but not past the first unflushed write
+    clock.now = START + 30 * 10**9  # set back, but not past the first unflushed write
     writer.flush_if_due()
     assert list(read_recording(path)) == []
-    clock.now = start - 10**9  # set back 1 s past it
+    clock.now = START - 10**9  # set back 1 s past it
     if due_on == "write":
         writer.write_message(run_key("rec", "sample"), make_sample(1, 0.01, [0.0, 0.0]))
     else:
