@@ -8,10 +8,11 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 from flutterscope.files.recording import read_recording
+
+from tests.service_runs import wait_until
 
 FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
 MAX_STEPS = 1000
@@ -38,11 +39,9 @@ def test_ctrl_c_ends_the_demo_at_the_next_sample_not_at_the_end_of_its_run(tmp_p
     )
     try:
         # until the service has recorded samples: the simulation is running (the count
-        # waited for; the deadline only bounds a failure)
-        deadline = time.monotonic() + 120
-        while not recorded_steps(runs) and process.poll() is None:
-            assert time.monotonic() < deadline, "no sample recorded within 120 s"
-            time.sleep(0.1)
+        # waited for; the timeout only bounds a failure)
+        assert wait_until(lambda: recorded_steps(runs) or process.poll() is not None,
+                          120, poll=0.1), "no sample recorded within 120 s"
         before = len(recorded_steps(runs))
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=150)
