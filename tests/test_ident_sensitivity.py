@@ -140,11 +140,11 @@ def test_null_vectors_of_singular_matrices_annihilate_them_from_both_sides(size)
 
 def test_null_vectors_of_the_zero_matrix_are_the_svds():
     # T = 0 at a double root of two equal undamped modes at q2 = 0: any vector, no NaN
-    zero = np.zeros((1, 2, 2), dtype=complex)
-    left, _, right_h = np.linalg.svd(zero)
-    svds = (left[..., :, -1], right_h[..., -1, :].conj())
-    for found, expected in zip(null_vectors(zero), svds, strict=True):
-        np.testing.assert_array_equal(found, expected)
+    for zero in (np.zeros((1, 2, 2), dtype=complex), np.zeros((2, 2), dtype=complex)):
+        left, _, right_h = np.linalg.svd(zero)
+        svds = (left[..., :, -1], right_h[..., -1, :].conj())
+        for found, expected in zip(null_vectors(zero), svds, strict=True):
+            np.testing.assert_array_equal(found, expected)
 
 
 def test_left_null_vectors_from_the_right_ones_are_the_svds_scaled_by_the_slope():

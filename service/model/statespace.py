@@ -417,14 +417,10 @@ def _orthogonal_to_larger_row(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np
     second_norm = np.abs(c) ** 2 + np.abs(d) ** 2
     first = first_norm >= second_norm
     norm = np.sqrt(np.where(first, first_norm, second_norm))
-    vector = np.empty(a.shape + (2,), dtype=complex)
-    vector[..., 0] = np.where(first, b, d)
-    vector[..., 1] = np.where(first, -a, -c)
-    zero = norm == 0
-    if zero.any():
-        vector[zero] = (0.0, 1.0)
-        norm[zero] = 1.0
-    return vector / norm[..., None]
+    vector = np.stack([np.where(first, b, d), np.where(first, -a, -c)], axis=-1)
+    unit = np.zeros(vector.shape, dtype=complex)
+    unit[..., 1] = 1.0  # the zero matrix's, left where the norm is 0
+    return np.divide(vector, norm[..., None], out=unit, where=norm[..., None] > 0)
 
 
 def modal_properties(eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
