@@ -268,16 +268,8 @@ class _Model(NamedTuple):
         return a, b, c
 
 
-
-
-
-
-
-
 def _scaled(a: list[float], factor: float) -> list[float]:
     return [value * factor for value in a]
-
-
 
 
 def _norm(vector: list[float]) -> float:
