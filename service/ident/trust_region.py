@@ -5,10 +5,12 @@
 solver): Coleman and Li's scaling, Moré's trust-region step from one SVD per iteration
 (of the Jacobian's QR triangle, :func:`qr_factors`, not of the tall Jacobian), the
 reflected and the gradient steps at a bound, the same radius updates and termination
-tests, in plain numpy with none of scipy's input checks, wrappers and generality (robust
-losses, sparse and operator Jacobians, ``x_scale``, infinite bounds). For the lag roots'
-1-4 unknowns (:mod:`flutterscope.ident.lags`) that overhead cost as much as the residuals
-themselves. The iterates are trf's to round-off.
+tests, with none of scipy's input checks, wrappers and generality (robust losses, sparse
+and operator Jacobians, ``x_scale``, infinite bounds). For the lag roots' 1-4 unknowns
+(:mod:`flutterscope.ident.lags`) that overhead cost as much as the residuals themselves.
+The iteration's vectors and small matrices are Python floats and lists: at 1-4 unknowns a
+numpy call costs more than its arithmetic; numpy and LAPACK serve only the tall residual,
+its Jacobian's QR and the small SVD. The iterates are trf's to round-off.
 """
 
 from __future__ import annotations
