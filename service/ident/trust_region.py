@@ -133,6 +133,7 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
             n_evaluations += 1
             step_h_norm = _norm(step_h)
             cost_trial = 0.5 * float(f_trial @ f_trial)
+            # A finite cost means finite residuals; one that overflows from them is a failed step.
             if not math.isfinite(cost_trial) and not np.isfinite(f_trial).all():
                 radius = 0.25 * step_h_norm
                 continue
