@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from math import copysign
 from operator import add, le, lt, mul, truediv
@@ -120,7 +121,7 @@ def least_squares_in_box(residual, jacobian, start: np.ndarray, lower: np.ndarra
         u, singular, vt = _svd(model.slope_h + [
             [math.sqrt(curvature) if row == column else 0.0 for column in range(len(d))]
             for row, curvature in enumerate(model.diag_h)])
-        uf = [sum(map(mul, column, rotated)) for column in zip(*u[:len(rotated)], strict=True)]
+        uf = [_dot(column, rotated) for column in zip(*u[:len(rotated)], strict=True)]
         theta = max(0.995, 1.0 - gradient_norm)
         reduction = -1.0
         while reduction <= 0 and n_evaluations < max_evaluations:
@@ -252,22 +253,21 @@ class _Model(NamedTuple):
 
     def value(self, s: list[float]) -> float:
         """``|J_h s|^2 / 2 + s . diag s / 2 + g_h . s``."""
-        moved = [sum(map(mul, row, s)) for row in self.slope_h]
-        return (0.5 * (sum(map(mul, moved, moved)) + sum(map(mul, map(mul, s, self.diag_h), s)))
-                + sum(map(mul, s, self.gradient_h)))
+        a, b, _ = self.along(s, None)
+        return a + b
 
     def along(self, s: list[float], s0: list[float] | None) -> tuple[float, float, float]:
         """``a, b, c`` of the model along ``s0 + t s`` (``s0`` None: from 0):
         ``a t^2 + b t + c``."""
-        v = [sum(map(mul, row, s)) for row in self.slope_h]
-        a = 0.5 * (sum(map(mul, v, v)) + sum(map(mul, map(mul, s, self.diag_h), s)))
-        b = sum(map(mul, self.gradient_h, s))
+        v = [_dot(row, s) for row in self.slope_h]
+        a = 0.5 * (_dot(v, v) + _dot(map(mul, s, self.diag_h), s))
+        b = _dot(self.gradient_h, s)
         if s0 is None:
             return a, b, 0.0
-        u = [sum(map(mul, row, s0)) for row in self.slope_h]
-        b += sum(map(mul, u, v)) + sum(map(mul, map(mul, s0, self.diag_h), s))
-        c = (0.5 * sum(map(mul, u, u)) + sum(map(mul, self.gradient_h, s0))
-             + 0.5 * sum(map(mul, map(mul, s0, self.diag_h), s0)))
+        u = [_dot(row, s0) for row in self.slope_h]
+        b += _dot(u, v) + _dot(map(mul, s0, self.diag_h), s)
+        c = (0.5 * _dot(u, u) + _dot(self.gradient_h, s0)
+             + 0.5 * _dot(map(mul, s0, self.diag_h), s0))
         return a, b, c
 
 
@@ -275,8 +275,13 @@ def _scaled(a: list[float], factor: float) -> list[float]:
     return [value * factor for value in a]
 
 
+def _dot(a: Iterable[float], b: Iterable[float]) -> float:
+    """``a . b`` of two vectors of Python floats (or iterables of them), in order."""
+    return sum(map(mul, a, b))
+
+
 def _norm(vector: list[float]) -> float:
-    return math.sqrt(sum(map(mul, vector, vector)))
+    return math.sqrt(_dot(vector, vector))
 
 
 def _factored(slope, f: np.ndarray) -> tuple[list[list[float]], list[float], list[float]]:
@@ -285,7 +290,7 @@ def _factored(slope, f: np.ndarray) -> tuple[list[list[float]], list[float], lis
     triangle, rotated = (slope if isinstance(slope, tuple)
                          else qr_factors(np.column_stack([slope, f])))
     rows, rotated = triangle.tolist(), rotated.tolist()
-    return rows, rotated, [sum(map(mul, column, rotated)) for column in zip(*rows, strict=True)]
+    return rows, rotated, [_dot(column, rotated) for column in zip(*rows, strict=True)]
 
 
 def _svd(rows: list[list[float]]) -> tuple[list[list[float]], list[float], list[list[float]]]:
@@ -312,7 +317,7 @@ def _trust_region_step(m, uf, singular, vt, radius, alpha) -> tuple[list[float],
         return p_norm - radius, -slope / p_norm
 
     def combined(coefficients):  # -V c
-        return [-sum(map(mul, column, coefficients)) for column in zip(*vt, strict=True)]
+        return [-_dot(column, coefficients) for column in zip(*vt, strict=True)]
 
     full_rank = m >= len(singular) and singular[-1] > _EPS * m * singular[0]
     if full_rank:
@@ -414,7 +419,7 @@ def _to_bound(x, s, box: _Box) -> tuple[float, list[bool]]:
 
 def _intersect_radius(x, s, radius) -> tuple[float, float]:
     """The two ``t`` with ``|x + t s| = radius``, smaller first (``|x| <= radius``)."""
-    a, b, c = sum(map(mul, s, s)), sum(map(mul, x, s)), sum(map(mul, x, x)) - radius**2
+    a, b, c = _dot(s, s), _dot(x, s), _dot(x, x) - radius**2
     discriminant = b * b - a * c
     root = math.sqrt(discriminant) if discriminant >= 0 else math.nan
     q = -(b + copysign(root, b))
