@@ -418,7 +418,9 @@ def _triangular_solve(triangle: np.ndarray, right: np.ndarray, *, lower: bool = 
     (n, k); the minimum-norm least-squares solution when the factor is (nearly) singular, as
     of merging roots, or not square (fewer rows than regressors: a decimating prefilter's
     first rows). ``regular``: :func:`_regular` of ``triangle``, when known."""
-    if _regular(triangle) if regular is None else regular:
+    if regular is None:
+        regular = _regular(triangle)
+    if regular:
         # back substitution by LAPACK itself: less overhead than lstsq's SVD or numpy's LU
         solution, info = scipy.linalg.lapack.dtrtrs(triangle, right, lower=int(lower))
         if not info:
