@@ -155,19 +155,22 @@ class LagEstimate:
 _SERIES_POWERS = np.arange(30)
 _SERIES_RATIOS = factorial(np.arange(5)) / factorial(np.arange(5) + _SERIES_POWERS[:, None] + 1)
 #: The powers ``k <= 30`` of the hold's series and of its slope (one power more).
-_SERIES_STEPS = np.arange(31)
+_SERIES_STEPS = np.arange(_SERIES_POWERS.size + 1)
+#: Below this ``x = rate dt`` the hold's moments are summed as their series (30 powers: a
+#: relative error ~1e-15 there), from it on by the recursion (which cancels below).
+_SERIES_LIMIT = 2.0
 
 
 def _moments(rate_steps: np.ndarray, n_moments: int) -> np.ndarray:
     """``I_n = int_0^1 exp(-x (1 - tau)) tau^n d tau`` for ``n < n_moments <= 5`` at every
     ``x = rate dt`` of ``rate_steps`` (n_rates,), shape (n_rates, n_moments).
 
-    The series ``I_n = sum_k (-x)^k n! / (n + k + 1)!`` below ``x = 2`` (the recursion
-    cancels there), the recursion ``I_n = (1 - n I_(n-1)) / x`` from
+    The series ``I_n = sum_k (-x)^k n! / (n + k + 1)!`` below ``x = _SERIES_LIMIT`` (the
+    recursion cancels there), the recursion ``I_n = (1 - n I_(n-1)) / x`` from
     ``I_0 = (1 - e^-x) / x`` above. Relative error ~1e-15 either way.
     """
     x = np.asarray(rate_steps, dtype=float)
-    small = x < 2.0
+    small = x < _SERIES_LIMIT
     if small.all():  # the usual case: one product, no masks
         return np.power.outer(-x, _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     moments = np.empty((x.size, n_moments))
@@ -269,7 +272,7 @@ class _LagFilter:
         x = lags / self.time_scale * self.dt
         largest = max(x.tolist(), default=0.0)
         n_taps = self.taps.shape[0]
-        if largest < 2.0:  # the usual case: the series
+        if largest < _SERIES_LIMIT:  # the usual case: the series
             combined = np.power.outer(-x, _SERIES_STEPS).dot(self._series_map)
         else:
             combined = _moments(x, 5).dot(self.moment_map)
