@@ -171,8 +171,6 @@ def _moments(rate_steps: np.ndarray, n_moments: int) -> np.ndarray:
     """
     x = np.asarray(rate_steps, dtype=float)
     small = x < _SERIES_LIMIT
-    if small.all():  # the usual case: one product, no masks
-        return np.power.outer(-x, _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     moments = np.empty((x.size, n_moments))
     moments[small] = np.power.outer(-x[small], _SERIES_POWERS) @ _SERIES_RATIOS[:, :n_moments]
     large = x[~small]
@@ -203,15 +201,32 @@ def _moment_map(dt: float, *, cubic: bool) -> np.ndarray:
     return np.hstack([values, values - np.vstack([zeros, weights])])
 
 
-def _hold_steps(rates: np.ndarray, dt: float, moment_map: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Decays (n_rates,) and tap weights (n_rates, n_taps) of the exact hold at every rate
-    [1/s], both differentiated in ``ln rate`` (``d e^-x / d ln rate = -x e^-x``), and the
-    ``x = rate dt`` themselves (``moment_map`` of :func:`_moment_map` for ``dt``)."""
-    x = np.asarray(rates, dtype=float) * dt
-    combined = _moments(x, 5) @ moment_map
-    decay = np.exp(-x)
+def _series_map(moment_map: np.ndarray) -> np.ndarray:
+    """The series of :func:`_moments` mapped by ``moment_map`` (5, 2 n_taps) of
+    :func:`_moment_map`, shape (31, 2 n_taps): ``[(-x)^k, k = 0 .. 30] @ map = [w, w']``
+    below ``x = _SERIES_LIMIT`` (:func:`_hold_steps`), ``w' = -x (w' / (-x))`` as the next
+    power (one product, no product by ``-x``)."""
     n_taps = moment_map.shape[1] // 2
-    return decay, combined[:, :n_taps], -x * decay, -x[:, None] * combined[:, n_taps:], x
+    mapped = _SERIES_RATIOS @ moment_map  # (30, 2 n_taps)
+    series_map = np.zeros((mapped.shape[0] + 1, 2 * n_taps))
+    series_map[:-1, :n_taps] = mapped[:, :n_taps]
+    series_map[1:, n_taps:] = mapped[:, n_taps:]
+    return series_map
+
+
+def _hold_steps(x: np.ndarray, moment_map: np.ndarray,
+                series_map: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tap weights ``w`` (n_rates, n_taps) of the exact hold at every ``x = rate dt`` of
+    ``x`` (n_rates,), and their slopes ``d w / d ln rate`` (n_rates, n_taps), from the maps
+    of :func:`_moment_map` and :func:`_series_map` for ``dt``: the series when every ``x``
+    is below ``_SERIES_LIMIT`` (the usual case: one product), else :func:`_moments`."""
+    n_taps = moment_map.shape[1] // 2
+    if max(x.tolist(), default=0.0) < _SERIES_LIMIT:
+        combined = np.power.outer(-x, _SERIES_STEPS).dot(series_map)
+    else:
+        combined = _moments(x, 5).dot(moment_map)
+        combined[:, n_taps:] *= -x[:, None]
+    return combined[:, :n_taps], combined[:, n_taps:]
 
 
 def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
@@ -219,11 +234,12 @@ def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
 
     Same values as :func:`~flutterscope.ident.regressors.cubic_hold_weights` (``cubic``)
     and :func:`~flutterscope.ident.regressors.first_order_hold_weights` to round-off,
-    without a matrix exponential (``g_n = dt I_n(rate dt)``, :func:`_moments`): the
-    optimizer evaluates them for every trial root.
+    without a matrix exponential (``g_n = dt I_n(rate dt)``): the decay ``e^(-rate dt)``
+    and the tap weights of the lag filter's own hold (:func:`_hold_steps`).
     """
-    decay, weights, *_ = _hold_steps(np.array([rate]), dt, _moment_map(dt, cubic=cubic))
-    return (float(decay[0]), *(float(weight) for weight in weights[0]))
+    moment_map = _moment_map(dt, cubic=cubic)
+    weights, _ = _hold_steps(np.array([rate * dt]), moment_map, _series_map(moment_map))
+    return (math.exp(-rate * dt), *weights[0].tolist())
 
 
 #: Largest exponent ``x k`` of the powers ``e^(x k)`` that scale a block of
@@ -258,30 +274,19 @@ class _LagFilter:
         self.shape = (samples.n_modes, samples.n_samples - 1)
         self.dt, self.time_scale = samples.dt, time_scale
         self.moment_map = _moment_map(samples.dt, cubic=use_acceleration)
-        # [w, w'] = [(-x)^k] @ series map, k = 0 .. 30: the series of :func:`_moments` mapped
-        # at once, w' = -x (w' / (-x)) as the next power (one product, no product by -x).
-        n_taps = self.taps.shape[0]
-        mapped = _SERIES_RATIOS @ self.moment_map  # (30, 2 n_taps)
-        self._series_map = np.zeros((mapped.shape[0] + 1, 2 * n_taps))
-        self._series_map[:-1, :n_taps] = mapped[:, :n_taps]
-        self._series_map[1:, n_taps:] = mapped[:, n_taps:]
+        self.series_map = _series_map(self.moment_map)
         self._steps = np.arange(float(samples.n_samples))  # 0, 1, ..: the powers of a decay
 
     def hold(self, lags: np.ndarray) -> _Hold:
-        """The hold at the roots ``lags`` (n_lags,) [-] (:func:`_hold_steps`'s weights)."""
+        """The hold at the roots ``lags`` (n_lags,) [-]: :func:`_hold_steps`'s weights."""
         x = lags / self.time_scale * self.dt
-        largest = max(x.tolist(), default=0.0)
-        n_taps = self.taps.shape[0]
-        if largest < _SERIES_LIMIT:  # the usual case: the series
-            combined = np.power.outer(-x, _SERIES_STEPS).dot(self._series_map)
-        else:
-            combined = _moments(x, 5).dot(self.moment_map)
-            combined[:, n_taps:] *= -x[:, None]
+        weights, weight_slopes = _hold_steps(x, self.moment_map, self.series_map)
         # Blocks of steps keep e^(x i) below e^_BLOCK_EXPONENT (:meth:`_run`).
         n_steps = self.shape[1]
-        length = min(n_steps, int(_BLOCK_EXPONENT / largest) + 1) if x.size else 0
+        length = (min(n_steps, int(_BLOCK_EXPONENT / max(x.tolist())) + 1) if x.size
+                  else 0)
         decays = _decays(x, self._steps[:length + 1])[:, None, :]
-        return _Hold(combined[:, :n_taps], combined[:, n_taps:],
+        return _Hold(weights, weight_slopes,
                      -x[:, None, None] * decays[..., 1:2], decays, 1.0 / decays[..., :-1])
 
     def states(self, hold: _Hold) -> np.ndarray:
