@@ -399,21 +399,27 @@ def rational_design(samples: Samples, lags: np.ndarray, condition: RunCondition,
         ``f / q1``.
     """
     time_scale = condition.time_scale
-    parts = _motion_columns(samples, time_scale, use_acceleration=use_acceleration)
+    fixed, n_leading = _fixed_columns(samples, time_scale, use_acceleration=use_acceleration,
+                                      drift_terms=drift_terms)
     states = lag_states(samples, lags, time_scale, use_acceleration=use_acceleration)
-    drift = drift_columns(samples.n_samples, samples.dt, time_scale, drift_terms)
-    regressors = np.hstack([*parts, states.reshape(samples.n_samples, -1), drift])
+    regressors = np.hstack([fixed[:n_leading].T, states.reshape(samples.n_samples, -1),
+                            fixed[n_leading:].T])
     return regressors, samples.force / condition.dynamic_pressure
 
 
-def _motion_columns(samples: Samples, time_scale: float, *,
-                    use_acceleration: bool) -> list[np.ndarray]:
-    """The regressor's leading blocks ``q, (b/V) q' [, (b/V)^2 q'']``, each (n_samples,
-    n_modes)."""
-    parts = [samples.q, time_scale * samples.qdot]
+def _fixed_columns(samples: Samples, time_scale: float, *, use_acceleration: bool,
+                   drift_terms: int,
+                   rows: slice | np.ndarray = slice(None)) -> tuple[np.ndarray, int]:
+    """The regressor's root-independent columns at ``rows`` (default all), transposed
+    (n_fixed, n_rows): ``q, (b/V) q' [, (b/V)^2 q'']`` (blocks of n_modes), then the
+    ``drift_terms`` drift columns; and the count of the motion columns, which precede the
+    lag columns in the regressor's layout (the drift follows them)."""
+    motion = [samples.q, time_scale * samples.qdot]
     if use_acceleration:
-        parts.append(time_scale**2 * samples.qddot)
-    return parts
+        motion.append(time_scale**2 * samples.qddot)
+    drift = drift_columns(samples.n_samples, samples.dt, time_scale, drift_terms)
+    fixed = np.concatenate([part[rows].T for part in [*motion, drift]])
+    return fixed, samples.n_modes * len(motion)
 
 
 #: A QR triangle with a diagonal ratio below this is solved in the least-squares sense.
@@ -505,18 +511,18 @@ class _Projection:
         self._row_weights = None if np.all(weights == 1.0) else weights
         self.use_acceleration = use_acceleration
         self.drift_terms = drift_terms
-        # The fixed columns' solution rows that precede the lag blocks in Theta's layout.
-        self._n_leading = samples.n_modes * (2 + int(use_acceleration))
         targets = samples.force[rows] / condition.dynamic_pressure
         self.target_rms = np.sqrt(np.mean(targets**2))
         scale = np.sqrt(np.mean(targets**2, axis=0))
         self.output_scale = np.where(scale > 0, scale, 1.0)
         self.targets = weights[:, None] * targets / self.output_scale
         # (n_fixed, n_rows): the weighted root-independent columns of the rows, transposed
-        # (their QR in place, in LAPACK's layout); the lag columns' place is left out.
-        drift = drift_columns(samples.n_samples, samples.dt, condition.time_scale, drift_terms)
-        fixed = np.concatenate([part[self._row_index].T for part in _motion_columns(
-            samples, condition.time_scale, use_acceleration=use_acceleration) + [drift]])
+        # (their QR in place, in LAPACK's layout); the lag columns' place is left out, and
+        # the fixed columns' solution rows that precede the lag blocks in Theta's layout
+        # are the first _n_leading.
+        fixed, self._n_leading = _fixed_columns(
+            samples, condition.time_scale, use_acceleration=use_acceleration,
+            drift_terms=drift_terms, rows=self._row_index)
         self.basis, self.triangle = _economic_qr(self._weighted(fixed).T)
         # (n_outputs, n_rows): the targets off the fixed columns, transposed.
         self._projected_targets = np.ascontiguousarray(
