@@ -6,6 +6,7 @@ regressor and matrix-exponential hold steps of ``regressors.py`` for the vectori
 """
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -76,29 +77,40 @@ def test_closed_form_hold_steps_equal_the_matrix_exponential_ones(rate, dt):
                                first_order_hold_weights(rate, dt), rtol=1e-12)
 
 
-@pytest.mark.parametrize("rate_step", [1e-3, 0.3, 1.9, 2.1, 30.0])
-def test_the_filters_hold_and_its_slopes_equal_the_matrix_exponential_steps(rate_step):
-    # The lag filter's own hold (the series below rate dt = 2, the recursion above): its tap
+@pytest.mark.parametrize("rate_steps", [(1e-3, 1.5e-3), (0.3, 1.9), (1.9, 1.99), (1.9, 2.1),
+                                        (2.1, 30.0)])
+@pytest.mark.parametrize("use_acceleration", [True, False])
+def test_the_filters_hold_and_its_slopes_equal_the_matrix_exponential_steps(rate_steps,
+                                                                           use_acceleration):
+    # The lag filter's own hold at two roots (the series when both rate dt are below 2, up
+    # to 1.99; the recursion otherwise, for (1.9, 2.1) with the series inside it): its tap
     # weights against the matrix exponential's, their slopes and the decay's in ln rate
-    # against the matrix exponential's central differences, the decay powers of its blocks
-    # against numpy's exponential.
-    dt, time_scale, n_samples = 0.01, 0.5, 6
+    # against the matrix exponential's central differences, the decay powers of its
+    # blocks (400 steps at the smallest rates: beyond the powers taken one by one) against
+    # the decay multiplied step by step.
+    dt, time_scale, n_samples = 0.01, 0.5, 400
     signal = np.random.default_rng(0).standard_normal((n_samples, 1))
     samples = Samples(dt=dt, q=signal, qdot=signal, force=signal, qddot=signal)
-    rates = np.array([rate_step, 1.5 * rate_step]) / dt  # [1/s]
-    hold = _LagFilter(samples, time_scale, use_acceleration=True).hold(rates * time_scale)
-    exact = np.array([cubic_hold_weights(rate, dt) for rate in rates])
+    reference = cubic_hold_weights if use_acceleration else first_order_hold_weights
+    rates = np.array(rate_steps) / dt  # [1/s]
+    hold = _LagFilter(samples, time_scale, use_acceleration=use_acceleration).hold(
+        rates * time_scale)
+    exact = np.array([reference(rate, dt) for rate in rates])
     step = 1e-5
-    slopes = (np.array([cubic_hold_weights(rate * np.exp(step), dt) for rate in rates])
-              - np.array([cubic_hold_weights(rate * np.exp(-step), dt) for rate in rates])
-              ) / (2 * step)
+    slopes = (np.array([reference(rate * np.exp(step), dt) for rate in rates])
+              - np.array([reference(rate * np.exp(-step), dt) for rate in rates])) / (2 * step)
     np.testing.assert_allclose(hold.weights, exact[:, 1:], rtol=1e-12)
     np.testing.assert_allclose(hold.weight_slopes, slopes[:, 1:], rtol=1e-7,
                                atol=1e-9 * np.abs(slopes[:, 1:]).max())
     np.testing.assert_allclose(hold.decay_slopes.ravel(), slopes[:, 0], rtol=1e-7)
-    exponents = np.multiply.outer(rates * dt, np.arange(hold.decays.shape[-1]))
-    np.testing.assert_allclose(hold.decays[:, 0], np.exp(-exponents), rtol=1e-13, atol=1e-300)
-    np.testing.assert_allclose(hold.growths[:, 0], np.exp(exponents[:, :-1]), rtol=1e-13)
+    # e^(-x i) as i products of e^-x: round-off below i eps (i <= 400), the filter's own
+    # e^(-x i) below (x i / 2 + 2) eps (x i < _BLOCK_EXPONENT + x): both below 1e-13
+    n_powers = hold.decays.shape[-1]
+    powers = np.ones((rates.size, n_powers))
+    for power in range(1, n_powers):
+        powers[:, power] = powers[:, power - 1] * [math.exp(-rate * dt) for rate in rates]
+    np.testing.assert_allclose(hold.decays[:, 0], powers, rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(hold.growths[:, 0], 1.0 / powers[:, :-1], rtol=1e-12)
 
 
 @pytest.mark.parametrize("drift_terms", [0, 2])
