@@ -715,11 +715,12 @@ class RationalModel(ForceModel):
 
         def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray,
                         shapes: np.ndarray | None = None):
-            by_roger, log_lags, dynamic_pressure = rational_root_derivatives(
+            weights, roger_values, log_lags, dynamic_pressure = rational_root_derivatives(
                 roger, regressor.lags, condition, velocity, density, eigenvalues, shapes
             )
-            return RootDerivatives(regressor.coefficients_from_roger(by_roger), log_lags,
-                                   dynamic_pressure)
+            # Roger's layout of the rank-one factor's regressor values: one output row
+            values = regressor.coefficients_from_roger(roger_values[:, :, None, :])
+            return RootDerivatives(weights, values[:, 0], log_lags, dynamic_pressure)
 
         return derivatives
 
@@ -882,12 +883,12 @@ class MimoModel(ForceModel):
         def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray,
                         shapes: np.ndarray | None = None):
             # The FIR loop's null vectors are of [s, f], not the shapes: its SVDs find them.
-            by_coefficient, dynamic_pressure = fir_root_derivatives(
+            weights, values, dynamic_pressure = fir_root_derivatives(
                 coefficients, self.order, self.autoregressive, structure, condition.dt,
                 0.5 * np.asarray(density) * velocity**2, eigenvalues,
             )
             no_lags = np.zeros((len(dynamic_pressure), 0), dtype=complex)
-            return RootDerivatives(by_coefficient[..., kept], no_lags, dynamic_pressure)
+            return RootDerivatives(weights, values[..., kept], no_lags, dynamic_pressure)
 
         return derivatives
 

@@ -378,33 +378,42 @@ class _Sensitivity:
         """``var(zeta)`` and ``var(omega)`` of each root, each shape (n_roots,), from its
         derivatives (module docstring).
 
-        ``d zeta = a Re + b Im`` of ``d lambda`` (:func:`damping_ratio_derivative`) and
-        ``d omega = sign(Im lambda) Im`` (``omega = |Im lambda|``; 0 at a real root, whose
-        frequency stays 0 to first order while it stays real), both projected on the
-        covariance factor ``kron(R, S)`` at once as ``R^T G S`` per root.
+        ``d zeta = a Re + b Im`` of ``d lambda`` (:func:`damping_ratio_derivative`) is
+        ``Re(w d lambda)`` with ``w = a - i b``, and ``d omega = sign(Im lambda) Im`` (``omega
+        = |Im lambda|``; 0 at a real root, whose frequency stays 0 to first order while it
+        stays real) is ``Re(w d lambda)`` with ``w = -i sign(Im lambda)``. Of the rank-one
+        ``d lambda / d Theta = u psi^T`` (:class:`RootDerivatives`) the projection on the
+        covariance factor ``kron(R, S)`` is then ``R^T Re(w u psi^T) S = Re(alpha beta^T)``
+        with ``alpha = R^T (w u)`` and ``beta = S^T psi``: two small products per root, not
+        the full ``G S``.
         """
         n_roots = len(eigenvalues)
-        sign = np.sign(eigenvalues.imag)[:, None]
-
-        def of(derivative: np.ndarray) -> np.ndarray:
-            """``d zeta`` rows then ``d omega`` rows of complex ``derivative`` (n_roots, ...)."""
-            derivative = derivative.reshape(n_roots, -1)
-            return np.concatenate([damping_ratio_derivative(eigenvalues, derivative),
-                                   sign * derivative.imag])
-
-        by_coefficient = of(derivatives.coefficients)  # (2 n_roots, n_modes n_parameters)
-        n_outputs, n_parameters = derivatives.coefficients.shape[1:]
-        # G S for every root in one product, then R^T G S as (G S)^T R in another (its
-        # transpose: the same squared norm), not one small product per root
-        projected = (by_coefficient.reshape(-1, n_parameters) @ self.parameter_factor
-                     ).reshape(2 * n_roots, n_outputs, n_parameters).transpose(0, 2, 1).reshape(
-            -1, n_outputs) @ self.output_factor
-        variance = np.sum(projected.reshape(2 * n_roots, -1) ** 2, axis=1)
+        ones = np.ones(n_roots)
+        weights = np.concatenate([  # w of d zeta, then of d omega, per root
+            damping_ratio_derivative(eigenvalues, ones)
+            - 1j * damping_ratio_derivative(eigenvalues, 1j * ones),
+            -1j * np.sign(eigenvalues.imag)])
+        outputs = weights[:, None] * np.concatenate([derivatives.output_weights] * 2)
+        # Real and imaginary parts in one real product each (R^T (w u) and S^T psi)
+        alpha = np.concatenate([outputs.real, outputs.imag]) @ self.output_factor
+        values = derivatives.regressor_values
+        beta = np.concatenate([values.real, values.imag]) @ self.parameter_factor
+        n_rows, n_values = 2 * n_roots, len(values)
+        beta_real = np.concatenate([beta[:n_values]] * 2)[:, None, :]
+        beta_imaginary = np.concatenate([beta[n_values:]] * 2)[:, None, :]
+        projected = (alpha[:n_rows, :, None] * beta_real
+                     - alpha[n_rows:, :, None] * beta_imaginary)  # Re(alpha beta^T)
+        variance = np.sum(projected.reshape(n_rows, -1) ** 2, axis=1)
         estimate = self.lag_estimate
         if estimate is not None:
-            gradient = estimate.coefficient_gradient
-            along_lags = of(derivatives.log_lags) + by_coefficient @ gradient.reshape(
-                len(gradient), -1).T
+            gradient = estimate.coefficient_gradient  # (n_lags, n_outputs, n_parameters)
+            n_lags, n_outputs = gradient.shape[:2]
+            # d lambda / d ln beta along the roots with the refit: u^T (d Theta / d ln beta) psi
+            refit = (values @ gradient.reshape(n_lags * n_outputs, -1).T).reshape(
+                n_roots, n_lags, n_outputs)
+            total = derivatives.log_lags + np.sum(
+                derivatives.output_weights[:, None, :] * refit, axis=2)
+            along_lags = (weights[:, None] * np.concatenate([total, total])).real
             variance += np.sum((along_lags @ estimate.log_lag_covariance) * along_lags, axis=1)
         return variance[:n_roots], variance[n_roots:]
 

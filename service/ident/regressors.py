@@ -288,9 +288,11 @@ class RationalRegressor(_RowBuilder):
         return blocks
 
     def coefficients_from_roger(self, blocks: np.ndarray) -> np.ndarray:
-        """Roger's ``A0, A1, A2, A3, ...`` (shape (..., 3 + n_lags, n_modes, n_modes)) in
-        the layout of ``Theta`` (shape (..., n_modes, n_parameters)): the inverse of
-        :meth:`roger_coefficients`, ``A2`` dropped when the acceleration block is off.
+        """Roger's ``A0, A1, A2, A3, ...`` (shape (..., 3 + n_lags, n_rows, n_modes); their
+        ``n_modes`` output rows, or one: the regressor values of a rank-one root
+        derivative) in the layout of ``Theta`` (shape (..., n_rows, n_parameters)): the
+        inverse of :meth:`roger_coefficients`, ``A2`` dropped when the acceleration block is
+        off.
 
         A selection, so it also takes derivatives with respect to Roger's matrices to
         derivatives with respect to ``Theta`` (zero for the drift's coefficients, which the
@@ -298,7 +300,8 @@ class RationalRegressor(_RowBuilder):
         """
         if not self.use_acceleration:
             blocks = np.delete(blocks, 2, axis=-3)
-        motion = np.moveaxis(blocks, -3, -2).reshape(*blocks.shape[:-3], self.n_modes, -1)
+        motion = np.moveaxis(blocks, -3, -2)
+        motion = motion.reshape(*motion.shape[:-2], -1)
         drift = np.zeros((*motion.shape[:-1], self.drift_terms), dtype=motion.dtype)
         return np.concatenate([motion, drift], axis=-1)
 

@@ -50,10 +50,17 @@ from flutterscope.model.statespace import closed_form_null_vectors
 class RootDerivatives:
     """First derivatives of ``n_roots`` closed-loop roots ``lambda`` [1/s].
 
+    ``d lambda / d Theta`` of a root is the outer product of a weight per output row and the
+    regressor row of the mode itself (module docstring), kept as those two factors: the
+    variances project them on the covariance's factors one each, never the full array.
+
     Attributes
     ----------
-    coefficients : ndarray of complex, shape (n_roots, n_modes, n_parameters)
-        ``d lambda / d Theta`` in the regressor's layout of ``Theta`` [1/s].
+    output_weights : ndarray of complex, shape (n_roots, n_modes)
+        ``conj(xl_f[r]) / (xl^H T_lambda x)`` of each output row ``r`` [1/s per unit of
+        ``psi``].
+    regressor_values : ndarray of complex, shape (n_roots, n_parameters)
+        ``psi_c``, the regressor columns' values on the root's mode (zero on the drift's).
     log_lags : ndarray of complex, shape (n_roots, n_lags)
         ``d lambda / d ln beta_j`` at fixed ``Theta`` [1/s]; no columns for a model without
         lag roots.
@@ -61,9 +68,16 @@ class RootDerivatives:
         ``d lambda / d q2`` at fixed model [1/(s Pa)].
     """
 
-    coefficients: np.ndarray
+    output_weights: np.ndarray
+    regressor_values: np.ndarray
     log_lags: np.ndarray
     dynamic_pressure: np.ndarray
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """``d lambda / d Theta`` in the regressor's layout of ``Theta`` [1/s], shape
+        (n_roots, n_modes, n_parameters): the outer product of the two factors."""
+        return self.output_weights[:, :, None] * self.regressor_values[:, None, :]
 
 
 def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,8 +209,10 @@ def rational_root_derivatives(
 
     Returns
     -------
-    roger : ndarray of complex, shape (n_roots, 3 + n_lags, n_modes, n_modes)
-        ``d lambda / d A_c[r, m]`` [1/s].
+    output_weights : ndarray of complex, shape (n_roots, n_modes)
+    roger_values : ndarray of complex, shape (n_roots, 3 + n_lags, n_modes)
+        ``d lambda / d A_c[r, m] = output_weights[r] roger_values[c, m]`` [1/s]: the rank-one
+        factors (:class:`RootDerivatives`) in Roger's layout.
     log_lags : ndarray of complex, shape (n_roots, n_lags)
         ``d lambda / d ln beta_j`` [1/s].
     dynamic_pressure : ndarray of complex, shape (n_roots,)
@@ -231,12 +247,14 @@ def rational_root_derivatives(
     denominator = np.sum(outer * slope, axis=(1, 2))
     scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T
-    roger = scale[:, None, None, None] * gains[:, :, None, None] * outer[:, None]
+    output_weights = scale[:, None] * left.conj()
+    roger_values = gains[:, :, None] * right[:, None, :]
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
     lag_terms = outer.reshape(n_roots, -1) @ flat[3:].T
     log_lags = -scale[:, None] * lags * p[:, None] / lag_denominator**2 * lag_terms
     # dT / d q2 = -Q(p)
-    return roger, log_lags, _ratio(np.sum(outer * aerodynamics, axis=(1, 2)), denominator)
+    return (output_weights, roger_values, log_lags,
+            _ratio(np.sum(outer * aerodynamics, axis=(1, 2)), denominator))
 
 
 def fir_root_derivatives(
@@ -268,8 +286,10 @@ def fir_root_derivatives(
 
     Returns
     -------
-    coefficients : ndarray of complex, shape (n_roots, n_modes, n_parameters)
-        ``d lambda / d Theta`` [1/s].
+    output_weights : ndarray of complex, shape (n_roots, n_modes)
+    regressor_values : ndarray of complex, shape (n_roots, n_parameters)
+        ``d lambda / d Theta[r, c] = output_weights[r] regressor_values[c]`` [1/s]
+        (:class:`RootDerivatives`).
     dynamic_pressure : ndarray of complex, shape (n_roots,)
         ``d lambda / d q2`` [1/(s Pa)].
     """
@@ -309,7 +329,6 @@ def fir_root_derivatives(
         (recursion_delays[:, :, None] * force[:, None, :]).reshape(n_roots, -1),
     ])
     denominator = _quadratic(left, slope, right) * z[:, 0] * dt  # d lambda = d z / (z dt)
-    gradient = (force_left[:, :, None] * mode_row[:, None, :]
-                * _loaded_inverse(load, denominator)[:, None, None])
     pressure = np.einsum("ki,kij,kj->k", force_left, motion_gain, right[:, motion_rows])
-    return gradient, _ratio(pressure, denominator)
+    return (force_left * _loaded_inverse(load, denominator)[:, None], mode_row,
+            _ratio(pressure, denominator))
