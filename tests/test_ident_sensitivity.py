@@ -241,10 +241,13 @@ def test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds():
         density += [rho] * int(np.count_nonzero(upper))
     roots, shapes, density = np.array(roots), np.array(shapes), np.array(density)
     shapes[-1] = 0.0  # this one by the SVD, in the same call
-    exact = rational_root_derivatives(roger, lags, condition, condition.velocity, density,
-                                      roots)
-    found = rational_root_derivatives(roger, lags, condition, condition.velocity, density,
-                                      roots, shapes)
-    for by_svd, by_shape in zip(exact, found, strict=True):
+
+    def derivatives(*shape):
+        weights, values, log_lags, pressure = rational_root_derivatives(
+            roger, lags, condition, condition.velocity, density, roots, *shape)
+        # d lambda / d A_c[r, m]: the rank-one factors' product (each alone has a phase)
+        return weights[:, None, :, None] * values[:, :, None, :], log_lags, pressure
+
+    for by_svd, by_shape in zip(derivatives(), derivatives(shapes), strict=True):
         np.testing.assert_allclose(by_shape, by_svd, rtol=1e-10,
                                    atol=1e-10 * np.abs(by_svd).max())

@@ -412,7 +412,7 @@ def damped_jones_problem():
 def test_pressure_derivative_of_every_root_matches_central_differences():
     eigenproblem, _ = damped_jones_problem()
     velocity, density = 2.0, 1.0
-    eigenvalues, shapes, derivatives = eigenproblem.with_pressure_derivative(velocity, density)
+    eigenvalues, shapes, derivative = eigenproblem.with_pressure_derivative(velocity, density)
     alone_eigenvalues, alone_shapes = eigenproblem(velocity, density)
     np.testing.assert_array_equal(eigenvalues, alone_eigenvalues)
     np.testing.assert_array_equal(shapes, alone_shapes)
@@ -421,11 +421,11 @@ def test_pressure_derivative_of_every_root_matches_central_differences():
     # The structural roots (the lag roots, one per mode and lag, are repeated: no derivative)
     oscillatory = eigenvalues.imag != 0
     assert np.count_nonzero(oscillatory) == 4
-    for root, derivative in zip(eigenvalues[oscillatory], derivatives[oscillatory],
-                                strict=True):
+    for index in np.flatnonzero(oscillatory):
+        root, found = eigenvalues[index], derivative(int(index))
         central = (plus[np.argmin(np.abs(plus - root))] - minus[np.argmin(np.abs(minus - root))]
                    ) / (2 * step * 0.5 * velocity**2)
-        assert abs(derivative - central) <= 1e-6 * abs(derivative)
+        assert abs(found - central) <= 1e-6 * abs(found)
 
 
 def test_newton_flutter_point_of_a_density_sweep_matches_closed_form_to_1e_10():

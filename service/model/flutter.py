@@ -383,16 +383,19 @@ class StateSpaceEigenproblem:
         return np.swapaxes(shapes.reshape(*s.shape, self.n_modes), 1, 2)
 
     def with_pressure_derivative(self, velocity: float, density: float
-                                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """As a call, with each root's exact derivative ``d lam / d qd`` at this velocity
-        (the density varied) [1/(s Pa)], shape (n_roots,): what the flutter point's Newton
-        search needs (:func:`trace_branches`).
+                                 ) -> tuple[np.ndarray, np.ndarray, Callable[[int], complex]]:
+        """As a call, with the exact derivative ``d lam / d qd`` at this velocity (the
+        density varied) [1/(s Pa)] of any one root, ``derivative(index)`` of the root
+        ``eigenvalues[index]``: what the flutter point's Newton search needs of its tracked
+        root (:func:`trace_branches`).
 
         The system ``S = [[0, I, 0], [Me^-1 G], [B V/b, 0, A V/b]]`` with
         ``G = [-Ke, -De, qd C]`` changes with ``qd`` only in its middle block rows, by
         ``Me^-1 (G' - Me' Me^-1 G)`` (``Me, De, Ke`` affine in ``qd``:
         :func:`~flutterscope.model.statespace.effective_structure`), and a simple root moves
-        by ``u^H S' v / (u^H v)``, ``u^H`` the row of the inverse eigenvector matrix.
+        by ``u^H S' v / (u^H v)``, ``u^H`` its row of the inverse eigenvector matrix: of one
+        root, one solve with the eigenvectors and ``S' v`` as the product of its parts with
+        ``v``, never ``S'`` or the inverse whole.
         """
         validate_number(velocity, "velocity", "[m/s]")
         validate_number(density, "density", "[kg/m^3]", allow_zero=True)
@@ -400,13 +403,21 @@ class StateSpaceEigenproblem:
         eigenvalues, eigenvectors = np.linalg.eig(system)
         n_modes, aerodynamics = self.n_modes, self.aerodynamics
         time_scale = self.reference_length / velocity
-        change = np.concatenate([aerodynamics.q0, time_scale * aerodynamics.q1,
-                                 aerodynamics.output_matrix], axis=1)
-        change += time_scale**2 * aerodynamics.q2 @ system[n_modes : 2 * n_modes]
         mass = self.structure[0] - (0.5 * density * velocity**2) * time_scale**2 * aerodynamics.q2
-        middle = np.linalg.solve(mass, change)  # d S / d qd, rows n_modes .. 2 n_modes
-        left = np.linalg.inv(eigenvectors)[:, n_modes : 2 * n_modes]
-        derivative = np.einsum("ij,ji->i", left @ middle, eigenvectors)
+
+        def derivative(index: int) -> complex:
+            vector = eigenvectors[:, index]
+            # G' v - Me' (Me^-1 G v): [Q0, (b/V) Q1, C] v + (b/V)^2 Q2 (S v)_middle
+            change = (aerodynamics.q0 @ vector[:n_modes]
+                      + time_scale * (aerodynamics.q1 @ vector[n_modes : 2 * n_modes])
+                      + aerodynamics.output_matrix @ vector[2 * n_modes :]
+                      + time_scale**2 * (aerodynamics.q2
+                                         @ (system[n_modes : 2 * n_modes] @ vector)))
+            unit = np.zeros(len(eigenvalues))
+            unit[index] = 1.0
+            left = np.linalg.solve(eigenvectors.T, unit)  # row `index` of the inverse
+            return complex(left[n_modes : 2 * n_modes] @ np.linalg.solve(mass, change))
+
         return eigenvalues, eigenvectors[:n_modes], derivative
 
     def _system(self, velocity, density) -> np.ndarray:
@@ -1076,15 +1087,16 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
     previous: tuple[float, float] | None = None  # (dynamic pressure, zeta') of the last step
     while True:
         density = 2.0 * pressure / velocity**2
-        eigenvalues, shapes, derivatives = with_derivative(velocity, density)
+        eigenvalues, shapes, derivative_of = with_derivative(velocity, density)
         candidate = eigenvalues.imag >= 0
         state = state_at(pressure, (velocity, density), tracker._candidates(
             eigenvalues, unit_columns(shapes), velocity, density))
         eigenvalue = complex(state.eigenvalue[mode])
-        derivative = derivatives[candidate][np.argmin(np.abs(eigenvalues[candidate]
-                                                             - eigenvalue))]
+        index = np.flatnonzero(candidate)[np.argmin(np.abs(eigenvalues[candidate]
+                                                           - eigenvalue))]
+        derivative = derivative_of(int(index))
         zeta = _damping_ratio(eigenvalue)
-        slope = _damping_ratio_change(eigenvalue, complex(derivative))
+        slope = _damping_ratio_change(eigenvalue, derivative)
         if zeta > 0:
             below = pressure
         else:
