@@ -388,11 +388,11 @@ class _Sensitivity:
         the full ``G S``.
         """
         n_roots = len(eigenvalues)
-        ones = np.ones(n_roots)
+        # a, b of each root: d zeta of d lambda = 1 and of d lambda = i
+        real_weight, imaginary_weight = damping_ratio_derivative(
+            eigenvalues, np.broadcast_to(np.array([1.0, 1.0j]), (n_roots, 2))).T
         weights = np.concatenate([  # w of d zeta, then of d omega, per root
-            damping_ratio_derivative(eigenvalues, ones)
-            - 1j * damping_ratio_derivative(eigenvalues, 1j * ones),
-            -1j * np.sign(eigenvalues.imag)])
+            real_weight - 1j * imaginary_weight, -1j * np.sign(eigenvalues.imag)])
         outputs = weights[:, None] * np.concatenate([derivatives.output_weights] * 2)
         # Real and imaginary parts in one real product each (R^T (w u) and S^T psi)
         alpha = np.concatenate([outputs.real, outputs.imag]) @ self.output_factor
