@@ -57,7 +57,11 @@ from flutterscope.model.flutter import (
     WarnOnce,
     trace_branches,
 )
-from flutterscope.model.statespace import damping_ratio_derivative, modal_properties
+from flutterscope.model.statespace import (
+    damping_ratio_derivative,
+    damping_ratio_weights,
+    modal_properties,
+)
 from flutterscope.validation import validate_number
 from scipy.special import stdtrit
 
@@ -388,22 +392,15 @@ class _Sensitivity:
         the full ``G S``.
         """
         n_roots = len(eigenvalues)
-        # a, b of each root: d zeta of d lambda = 1 and of d lambda = i
-        real_weight, imaginary_weight = damping_ratio_derivative(
-            eigenvalues, np.broadcast_to(np.array([1.0, 1.0j]), (n_roots, 2))).T
-        weights = np.concatenate([  # w of d zeta, then of d omega, per root
-            real_weight - 1j * imaginary_weight, -1j * np.sign(eigenvalues.imag)])
-        outputs = weights[:, None] * np.concatenate([derivatives.output_weights] * 2)
-        # Real and imaginary parts in one real product each (R^T (w u) and S^T psi)
-        alpha = np.concatenate([outputs.real, outputs.imag]) @ self.output_factor
+        weights = np.concatenate([  # w of d zeta, then of d omega, per root: (2, n_roots)
+            damping_ratio_weights(eigenvalues), -1j * np.sign(eigenvalues.imag)]).reshape(2, -1)
+        outputs = weights[:, :, None] * derivatives.output_weights  # w u: (2, n_roots, n_outputs)
         values = derivatives.regressor_values
-        beta = np.concatenate([values.real, values.imag]) @ self.parameter_factor
-        n_rows, n_values = 2 * n_roots, len(values)
-        beta_real = np.concatenate([beta[:n_values]] * 2)[:, None, :]
-        beta_imaginary = np.concatenate([beta[n_values:]] * 2)[:, None, :]
-        projected = (alpha[:n_rows, :, None] * beta_real
-                     - alpha[n_rows:, :, None] * beta_imaginary)  # Re(alpha beta^T)
-        variance = np.sum(projected.reshape(n_rows, -1) ** 2, axis=1)
+        # Real and imaginary parts in one real product each: R^T (w u), S^T psi
+        alpha = (np.stack([outputs.real, outputs.imag]) @ self.output_factor)[..., None]
+        beta = (np.stack([values.real, values.imag]) @ self.parameter_factor)[:, :, None, :]
+        projected = alpha[0] * beta[0] - alpha[1] * beta[1]  # Re(alpha beta^T) of each
+        variance = np.sum(projected.reshape(2, n_roots, -1) ** 2, axis=2)
         estimate = self.lag_estimate
         if estimate is not None:
             gradient = estimate.coefficient_gradient  # (n_lags, n_outputs, n_parameters)
@@ -411,11 +408,10 @@ class _Sensitivity:
             # d lambda / d ln beta along the roots with the refit: u^T (d Theta / d ln beta) psi
             refit = (values @ gradient.reshape(n_lags * n_outputs, -1).T).reshape(
                 n_roots, n_lags, n_outputs)
-            total = derivatives.log_lags + np.sum(
-                derivatives.output_weights[:, None, :] * refit, axis=2)
-            along_lags = (weights[:, None] * np.concatenate([total, total])).real
-            variance += np.sum((along_lags @ estimate.log_lag_covariance) * along_lags, axis=1)
-        return variance[:n_roots], variance[n_roots:]
+            total = derivatives.log_lags + (refit @ derivatives.output_weights[:, :, None])[..., 0]
+            along_lags = (weights[:, :, None] * total).real  # (2, n_roots, n_lags)
+            variance += np.sum((along_lags @ estimate.log_lag_covariance) * along_lags, axis=2)
+        return variance[0], variance[1]
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
                    flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None

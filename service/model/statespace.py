@@ -456,13 +456,23 @@ def damping_ratio_derivative(eigenvalues: np.ndarray, derivatives: np.ndarray) -
     ``b = Re Im / |lambda|^3``, the weights taken per root (a root's derivatives along many
     parameters are then two products each).
     """
+    weights = damping_ratio_weights(eigenvalues).reshape((-1,) + (1,) * (derivatives.ndim - 1))
+    # a Re + b Im in two real products (numpy's complex product Re(w d) rounds otherwise)
+    return weights.real * derivatives.real - weights.imag * derivatives.imag
+
+
+def damping_ratio_weights(eigenvalues: np.ndarray) -> np.ndarray:
+    """``w = a - i b`` of each root, ``d zeta = Re(w d lambda)`` (the weights of
+    :func:`damping_ratio_derivative`); ``eigenvalues`` and the result shape (n_roots,),
+    ``w = 0`` where ``lambda = 0`` (``zeta(0)`` is taken as 0, and so is its derivative).
+    """
     x, y = eigenvalues.real, eigenvalues.imag
     cube = np.abs(eigenvalues) ** 3
-    shape = (-1,) + (1,) * (derivatives.ndim - 1)
-    real_weight, imaginary_weight = (  # zeta(0) is taken as 0, and so is its derivative
-        np.divide(numerator, cube, out=np.zeros_like(cube), where=cube != 0).reshape(shape)
-        for numerator in (-(y * y), x * y))
-    return real_weight * derivatives.real + imaginary_weight * derivatives.imag
+    weights = np.zeros(cube.shape, dtype=complex)
+    nonzero = cube != 0
+    np.divide(-(y * y), cube, out=weights.real, where=nonzero)
+    np.divide(-(x * y), cube, out=weights.imag, where=nonzero)
+    return weights
 
 
 def modal_eigenvalue(frequency: np.ndarray, damping_ratio: np.ndarray) -> np.ndarray:
