@@ -57,10 +57,11 @@ class RootDerivatives:
     Attributes
     ----------
     output_weights : ndarray of complex, shape (n_roots, n_modes)
-        ``conj(xl_f[r]) / (xl^H T_lambda x)`` of each output row ``r`` [1/s per unit of
-        ``psi``].
+        ``conj(xl_f[r]) / (xl^H T_lambda x)`` of each output row ``r``.
     regressor_values : ndarray of complex, shape (n_roots, n_parameters)
-        ``psi_c``, the regressor columns' values on the root's mode (zero on the drift's).
+        ``psi_c``, the regressor columns' values on the root's mode (zero on the drift's);
+        only the product of the two factors has units (``d lambda / d Theta`` [1/s]) and
+        a model may keep a common scalar (e.g. ``q2``) in either.
     log_lags : ndarray of complex, shape (n_roots, n_lags)
         ``d lambda / d ln beta_j`` at fixed ``Theta`` [1/s]; no columns for a model without
         lag roots.
