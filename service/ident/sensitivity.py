@@ -233,7 +233,8 @@ def rational_root_derivatives(
     gains[:, 3:] = p[:, None] / lag_denominator
     gain_slopes = np.empty_like(gains)  # d gains / dp
     gain_slopes[:, 0], gain_slopes[:, 1], gain_slopes[:, 2] = 0.0, 1.0, 2.0 * p
-    gain_slopes[:, 3:] = lags / lag_denominator**2
+    lag_square = lag_denominator**2
+    gain_slopes[:, 3:] = lags / lag_square
     # Matrix products over the flattened A_c (einsum's loops cost ten times more here).
     flat = roger_coefficients.reshape(len(roger_coefficients), -1)
     aerodynamics = (gains @ flat).reshape(n_roots, n_modes, n_modes)  # Q(p)
@@ -244,15 +245,16 @@ def rational_root_derivatives(
     slope = (2.0 * lam * condition.mass + condition.damping
              - load * time_scale * (gain_slopes @ flat).reshape(n_roots, n_modes, n_modes))
     left, right = _null_vectors(characteristic, slope, shapes)
-    outer = left.conj()[:, :, None] * right[:, None, :]  # xl^H M x = sum(outer * M)
+    left = left.conj()
+    outer = left[:, :, None] * right[:, None, :]  # xl^H M x = sum(outer * M)
     denominator = np.sum(outer * slope, axis=(1, 2))
     scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T
-    output_weights = scale[:, None] * left.conj()
+    output_weights = scale[:, None] * left
     roger_values = gains[:, :, None] * right[:, None, :]
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
     lag_terms = outer.reshape(n_roots, -1) @ flat[3:].T
-    log_lags = -scale[:, None] * lags * p[:, None] / lag_denominator**2 * lag_terms
+    log_lags = -scale[:, None] * lags * p[:, None] / lag_square * lag_terms
     # dT / d q2 = -Q(p)
     return (output_weights, roger_values, log_lags,
             _ratio(np.sum(outer * aerodynamics, axis=(1, 2)), denominator))
