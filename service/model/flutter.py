@@ -359,7 +359,8 @@ class StateSpaceEigenproblem:
             e.g. padding, some unit vector).
         """
         s = np.asarray(eigenvalues, dtype=complex)
-        p = s * (self.reference_length / velocity)[:, None]
+        time_scale = (self.reference_length / velocity)[:, None]  # b/V as the system has it
+        p = s * time_scale
         load = -0.5 * density * velocity**2
         weights = np.empty(s.shape + (len(self._poles) + 6,), dtype=complex)
         weights[..., 0], weights[..., 1], weights[..., 2] = s * s, s, 1.0
@@ -368,12 +369,14 @@ class StateSpaceEigenproblem:
         weights[..., 5] = weights[..., 4] * p
         with np.errstate(divide="ignore", invalid="ignore"):  # a root at a pole: below
             weights[..., 6:] = load[:, None, None] / (p[..., None] - self._poles)
-            weights[density == 0, :, 3:] = 0.0  # no air, no aerodynamics (nor their poles)
             characteristic = (weights @ self._characteristic_terms).reshape(
                 -1, self.n_modes, self.n_modes)
-        # A root at a pole of Q (a lag state that the coefficients leave uncoupled) moves
-        # no coordinate: its q part is zero.
-        at_pole = ~np.isfinite(characteristic).all(axis=(1, 2))
+        # A root at a pole of Q (a lag state that the coefficients leave uncoupled, as every
+        # lag state at qd = 0) moves no coordinate: its q part is zero, as eig gives it.
+        # eig puts such a root on the system's a V/b exactly, which p = s b/V can miss by a
+        # rounding (then T(s) is finite): the root is compared with a V/b too.
+        at_pole = (~np.isfinite(characteristic).all(axis=(1, 2))
+                   | (s[..., None] == self._poles / time_scale[..., None]).any(-1).reshape(-1))
         characteristic[at_pole] = np.eye(self.n_modes)  # any finite matrix
         if self.n_modes == 2:
             shapes = closed_form_null_vectors(characteristic, left=False)[1]
