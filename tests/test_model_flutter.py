@@ -322,7 +322,20 @@ def test_roots_alone_and_their_null_vector_shapes_are_the_eigenvectors_of_the_st
             np.abs(np.sum(reference.conj() * shapes[point][:, moving], axis=0)), 1.0, rtol=0,
             atol=1e-10)
         assert np.count_nonzero(moving) >= 4  # the structural pair and coupled lag roots
-    # a state matrix that is not diagonal (or more than 2 modes): no roots alone
+        if density[point] == 0:  # every lag root on its pole: eig's q parts exactly 0
+            assert np.count_nonzero(~moving) == 4
+            assert (shapes[point][:, ~moving] == 0).all()
+    # At qd = 0 at any velocity, also where p = s b/V misses the pole by a rounding
+    velocities = np.linspace(0.1, 30.0, 201)
+    still = np.zeros_like(velocities)
+    roots = eigenproblem.batch_roots(velocities, still)
+    shapes = eigenproblem.displacement_shapes(velocities, still, roots)
+    lag = roots.imag == 0
+    assert np.count_nonzero(lag) == 4 * len(velocities)
+    assert (np.swapaxes(shapes, 1, 2)[lag] == 0).all()
+    eigenvalues, vectors = eigenproblem.batch(velocities, still)
+    assert (np.swapaxes(vectors, 1, 2)[eigenvalues.imag == 0] == 0).all()
+    # a state matrix that is not diagonal, or more than 2 modes: no roots alone
     from tests.reference_systems import typical_section
 
     section = typical_section()
@@ -335,6 +348,7 @@ def test_roots_alone_and_their_null_vector_shapes_are_the_eigenvectors_of_the_st
                              aerodynamics.input_matrix, aerodynamics.output_matrix),
         section.reference_length)
     assert coupled.batch_roots(velocity, density) is None
+    assert coalescing_pairs_problem()[0].batch_roots(velocity, density) is None
 
 
 @pytest.mark.parametrize("problem, top", [(jones_problem, 3.0), (coalescing_pairs_problem,
