@@ -103,6 +103,13 @@ def null_vectors(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return left[..., :, -1], right_h[..., -1, :].conj()
 
 
+def shapes_spare_svds(n_modes: int) -> bool:
+    """Whether known displacement shapes spare :func:`rational_root_derivatives` the SVDs
+    of its null vectors: of more than 2 modes (of 2, :func:`null_vectors` gives both in
+    closed form, cheaper than the bordered solve, and the shapes are not used)."""
+    return n_modes > 2
+
+
 def left_null_vectors(matrices: np.ndarray, right: np.ndarray, slopes: np.ndarray
                       ) -> np.ndarray | None:
     """Left null vectors of singular square matrices whose right ones are known.
@@ -143,7 +150,7 @@ def _null_vectors(matrices: np.ndarray, slopes: np.ndarray, shapes: np.ndarray |
     """``left, right`` null vectors of ``matrices`` (shape (k, n, n)): from the known right
     ones (``shapes``, zero rows unknown) by :func:`left_null_vectors`, the rest by
     :func:`null_vectors`."""
-    if shapes is None or matrices.shape[-1] == 2:  # 2 x 2: both in closed form
+    if shapes is None or not shapes_spare_svds(matrices.shape[-1]):
         return null_vectors(matrices)
     right = np.array(shapes, dtype=complex)
     known = (right != 0).any(axis=1)
