@@ -466,3 +466,29 @@ def test_newton_flutter_point_of_lagged_aerodynamics_is_brents_on_the_same_branc
     assert newton.flutter.dynamic_pressure == pytest.approx(brent.flutter.dynamic_pressure,
                                                             rel=1e-9)
     assert newton.flutter.frequency == pytest.approx(brent.flutter.frequency, rel=1e-9)
+
+
+class _LosingRoot:
+    """One mode whose eigenproblem loses its root with Im >= 0 from density 2 kg/m^3 on."""
+
+    @staticmethod
+    def roots(density: float) -> np.ndarray:
+        return (np.array([-0.1 + 2j, -0.1 - 2j]) if density < 2.0
+                else np.array([-0.1 - 2j, -0.2 - 1j]))
+
+    def __call__(self, velocity, density):
+        return self.roots(density), np.ones((1, 2), dtype=complex)
+
+
+class _BatchLosingRoot(_LosingRoot):
+    def batch(self, velocity, density):
+        return (np.array([self.roots(rho) for rho in density]),
+                np.ones((len(density), 1, 2), dtype=complex))
+
+
+@pytest.mark.parametrize("eigenproblem", [_LosingRoot(), _BatchLosingRoot()])
+def test_too_few_candidate_roots_stop_the_sweep_naming_the_first_such_condition(eigenproblem):
+    # One point at a time or the whole sweep in one batch: the same one line
+    with pytest.raises(ValueError, match=r"^eigenproblem returned 0 roots with Im >= 0 at "
+                                         r"velocity 1\.0, density 2\.0; expected at least 1$"):
+        trace_branches(eigenproblem, np.ones(5), np.arange(5.0), np.array([-0.1 + 2j]))

@@ -666,10 +666,8 @@ class _Tracker:
             eigenvalues, shapes = batch(velocity, density)
         candidate = eigenvalues.imag >= 0
         counts = np.count_nonzero(candidate, axis=1)
-        if (counts < self.n_modes).any():
-            first = int(np.argmax(counts < self.n_modes))
-            self._candidates(eigenvalues[first], np.zeros((0, eigenvalues.shape[1])),
-                             velocity[first], density[first])  # raises, naming the condition
+        first = int(np.argmax(counts < self.n_modes))  # the first short one, if any
+        self._check_count(int(counts[first]), velocity[first], density[first])
         # Each point's candidates first, in their order, then zeros (a stable sort).
         order = np.argsort(~candidate, axis=1, kind="stable")[:, : np.max(counts)]
         padding = np.arange(order.shape[1]) >= counts[:, None]
@@ -686,12 +684,17 @@ class _Tracker:
     def _candidates(self, eigenvalues: np.ndarray, unit_shapes: np.ndarray, velocity: float,
                     density: float) -> tuple[np.ndarray, np.ndarray]:
         candidate = eigenvalues.imag >= 0
-        if np.count_nonzero(candidate) < self.n_modes:
+        self._check_count(np.count_nonzero(candidate), velocity, density)
+        return eigenvalues[candidate], unit_shapes[:, candidate]
+
+    def _check_count(self, count: int, velocity: float, density: float) -> None:
+        """``ValueError`` naming the condition when its ``count`` roots with Im >= 0 (the
+        candidates) are fewer than the branches."""
+        if count < self.n_modes:
             raise ValueError(
-                f"eigenproblem returned {np.count_nonzero(candidate)} roots with Im >= 0 at "
+                f"eigenproblem returned {count} roots with Im >= 0 at "
                 f"velocity {velocity}, density {density}; expected at least {self.n_modes}"
             )
-        return eigenvalues[candidate], unit_shapes[:, candidate]
 
     def initial(self, velocity: float, lead_in: np.ndarray, start: np.ndarray,
                 candidates: _Candidates | None) -> _BranchState:
