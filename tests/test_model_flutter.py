@@ -9,11 +9,17 @@ from flutterscope.model.flutter import (
     MAX_STEP_HALVINGS,
     FlutterDiagram,
     WarnOnce,
+    _damping_ratio,
+    _damping_ratio_change,
     statespace_eigenproblem,
     structural_eigenvalues,
     trace_branches,
 )
-from flutterscope.model.statespace import RationalAerodynamics
+from flutterscope.model.statespace import (
+    RationalAerodynamics,
+    damping_ratio_derivative,
+    modal_properties,
+)
 
 
 def quasi_static(q0: np.ndarray) -> RationalAerodynamics:
@@ -492,3 +498,18 @@ def test_too_few_candidate_roots_stop_the_sweep_naming_the_first_such_condition(
     with pytest.raises(ValueError, match=r"^eigenproblem returned 0 roots with Im >= 0 at "
                                          r"velocity 1\.0, density 2\.0; expected at least 1$"):
         trace_branches(eigenproblem, np.ones(5), np.arange(5.0), np.array([-0.1 + 2j]))
+
+
+@pytest.mark.parametrize("eigenvalue", [-0.1 + 2j, 0.3 - 1.5j, 1e-3 + 40j, -5.0 + 1e-8j, 0j,
+                                        -2.0 + 0j, 0.5 + 0j])
+def test_the_searches_scalar_damping_ratio_and_its_change_are_the_array_versions(eigenvalue):
+    # The flutter search's plain-float copies against statespace's array functions, also at
+    # lambda = 0 (zeta and its change taken as 0) and at real roots
+    change = 0.7 - 0.2j
+    assert abs(_damping_ratio(eigenvalue)
+               - float(modal_properties(np.array([eigenvalue]))[1][0])) <= 1e-15
+    scale = abs(change) / abs(eigenvalue) if eigenvalue != 0 else 1.0  # |d zeta| at most
+    array = float(damping_ratio_derivative(np.array([eigenvalue]), np.array([change]))[0])
+    assert abs(_damping_ratio_change(eigenvalue, change) - array) <= 1e-15 * scale
+    if eigenvalue.imag == 0:  # both weights (of Re and Im of the change) vanish: exactly 0
+        assert _damping_ratio_change(eigenvalue, change) == array == 0.0
