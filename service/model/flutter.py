@@ -369,20 +369,19 @@ class StateSpaceEigenproblem:
         weights[..., 5] = weights[..., 4] * p
         with np.errstate(divide="ignore", invalid="ignore"):  # a root at a pole: below
             weights[..., 6:] = load[:, None, None] / (p[..., None] - self._poles)
-            characteristic = (weights @ self._characteristic_terms).reshape(
-                -1, self.n_modes, self.n_modes)
         # A root at a pole of Q (a lag state that the coefficients leave uncoupled, as every
         # lag state at qd = 0) moves no coordinate: its q part is zero, as eig gives it.
-        # eig puts such a root on the system's a V/b exactly, which p = s b/V can miss by a
-        # rounding (then T(s) is finite): the root is compared with a V/b too.
-        at_pole = (~np.isfinite(characteristic).all(axis=(1, 2))
-                   | (s[..., None] == self._poles / time_scale[..., None]).any(-1).reshape(-1))
-        characteristic[at_pole] = np.eye(self.n_modes)  # any finite matrix
+        # Its weight is not finite (then neither is T(s)); but eig puts such a root on the
+        # system's a V/b exactly, which p = s b/V can miss by a rounding: compared too.
+        at_pole = (~np.isfinite(weights).all(axis=-1)
+                   | (s[..., None] == self._poles / time_scale[..., None]).any(axis=-1))
         if self.n_modes == 2:
+            weights[at_pole] = 0.0  # any finite T(s)
+            characteristic = (weights @ self._characteristic_terms).reshape(-1, 2, 2)
             shapes = closed_form_null_vectors(characteristic, left=False)[1]
         else:  # one mode: its shape is its coordinate
-            shapes = np.ones((len(characteristic), 1), dtype=complex)
-        shapes[at_pole] = 0.0
+            shapes = np.ones((s.size, 1), dtype=complex)
+        shapes[at_pole.reshape(-1)] = 0.0
         return np.swapaxes(shapes.reshape(*s.shape, self.n_modes), 1, 2)
 
     def with_pressure_derivative(self, velocity: float, density: float
