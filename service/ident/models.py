@@ -718,9 +718,8 @@ class RationalModel(ForceModel):
             weights, roger_values, log_lags, dynamic_pressure = rational_root_derivatives(
                 roger, regressor.lags, condition, velocity, density, eigenvalues, shapes
             )
-            # Roger's layout of the rank-one factor's regressor values: one output row
-            values = regressor.coefficients_from_roger(roger_values[:, :, None, :])
-            return RootDerivatives(weights, values[:, 0], log_lags, dynamic_pressure)
+            return RootDerivatives(weights, regressor.coefficient_row_from_roger(roger_values),
+                                   log_lags, dynamic_pressure)
 
         return derivatives
 

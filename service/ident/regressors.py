@@ -287,21 +287,20 @@ class RationalRegressor(_RowBuilder):
             blocks = np.concatenate([blocks[:2], np.zeros((1, m, m)), blocks[2:]])
         return blocks
 
-    def coefficients_from_roger(self, blocks: np.ndarray) -> np.ndarray:
-        """Roger's ``A0, A1, A2, A3, ...`` (shape (..., 3 + n_lags, n_rows, n_modes); their
-        ``n_modes`` output rows, or one: the regressor values of a rank-one root
-        derivative) in the layout of ``Theta`` (shape (..., n_rows, n_parameters)): the
-        inverse of :meth:`roger_coefficients`, ``A2`` dropped when the acceleration block is
+    def coefficient_row_from_roger(self, rows: np.ndarray) -> np.ndarray:
+        """One output row of Roger's ``A0, A1, A2, A3, ...`` (shape (..., 3 + n_lags,
+        n_modes)) as that row of ``Theta`` (shape (..., n_parameters)): the inverse of
+        :meth:`roger_coefficients` row by row, ``A2`` dropped when the acceleration block is
         off.
 
-        A selection, so it also takes derivatives with respect to Roger's matrices to
-        derivatives with respect to ``Theta`` (zero for the drift's coefficients, which the
-        prediction leaves out).
+        A selection, so it also takes derivatives with respect to a row of Roger's matrices
+        to derivatives with respect to that row of ``Theta`` (zero for the drift's
+        coefficients, which the prediction leaves out): the regressor values of a rank-one
+        root derivative.
         """
         if not self.use_acceleration:
-            blocks = np.delete(blocks, 2, axis=-3)
-        motion = np.moveaxis(blocks, -3, -2)
-        motion = motion.reshape(*motion.shape[:-2], -1)
+            rows = np.delete(rows, 2, axis=-2)
+        motion = rows.reshape(*rows.shape[:-2], -1)
         drift = np.zeros((*motion.shape[:-1], self.drift_terms), dtype=motion.dtype)
         return np.concatenate([motion, drift], axis=-1)
 
