@@ -261,8 +261,8 @@ def predict(
     start = condition.structural_roots
     eigenproblem = model.eigenproblem(condition=condition)
     warn_once = WarnOnce() if warn_once is None else warn_once
-    # The tracked shapes where they spare the bands' SVDs (kept for 2 modes, in vain, they
-    # cost ~1 % of a prediction)
+    # The tracked shapes only where they spare the bands' SVDs (for 2 modes they would go
+    # unused, at ~1 % of a prediction)
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
                              warn_once=warn_once, newton=True,

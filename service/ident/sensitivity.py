@@ -77,7 +77,8 @@ class RootDerivatives:
     @property
     def coefficients(self) -> np.ndarray:
         """``d lambda / d Theta`` in the regressor's layout of ``Theta`` [1/s], shape
-        (n_roots, n_modes, n_parameters): the outer product of the two factors."""
+        (n_roots, n_modes, n_parameters): the outer product of the two factors, for checks
+        (the prediction's bands project the factors themselves and never build it)."""
         return self.output_weights[:, :, None] * self.regressor_values[:, None, :]
 
 

@@ -185,13 +185,13 @@ def householder(matrix: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, 
     if info:
         raise np.linalg.LinAlgError(f"dgeqrf: expected info 0; found {info}")
     triangle = factored[:size, :size].copy()
-    triangle[below_diagonal(size)] = 0.0  # the reflectors' part (np.triu, cheaper)
+    triangle[_below_diagonal(size)] = 0.0  # the reflectors' part (np.triu, cheaper)
     return factored, tau, triangle
 
 
 @functools.lru_cache
-def below_diagonal(size: int) -> tuple[np.ndarray, np.ndarray]:
-    """``np.tril_indices(size, -1)``, kept: the part of a QR factor under its triangle."""
+def _below_diagonal(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.tril_indices(size, -1)``, cached: the part of a QR factor under its triangle."""
     return np.tril_indices(size, -1)
 
 

@@ -717,7 +717,7 @@ def _canonical_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarr
     from their bytes when every one is in the same canonical layout
     (:func:`_canonical_layouts`, the lengths the rules allow; such bytes are that Sample
     and no other, so protobuf reads the same values) and every value is finite
-    (:meth:`SampleRules.values_pass`); None otherwise (another layout,
+    (``np.isfinite``); None otherwise (another layout,
     another field order, unknown fields: protobuf's to read)."""
     length = len(payloads[0])
     layouts = _canonical_layouts(length, n_modes)
