@@ -1,10 +1,11 @@
 """zenoh on loopback: messages per second and one-way latency (median, p99) of Samples from a
-RunPublisher to a subscriber in another process, for 4 and 200 modes; and the recorder's
-writing throughput.
+RunPublisher to a subscriber in another process, for 4 and 200 modes; the recorder's
+writing throughput; and the validator's protobuf path for blocks of Samples.
 
 Baselines, measured in the same run: a ``multiprocessing`` pipe between the same two
 processes carrying the same bytes (the operating system's IPC without middleware), and for
-the recording a plain file write of the same bytes. Latency is ``perf_counter`` at arrival
+the recording a plain file write of the same bytes, for the protobuf path ``accept`` of the
+same payloads one by one. Latency is ``perf_counter`` at arrival
 minus the ``perf_counter`` the sender put into ``Sample.time`` (one clock on one machine).
 Throughput: ``N_BURST`` messages as fast as the publisher can put them (lossless: BLOCK);
 latency: ``N_PACED`` messages one every ``PACE`` seconds, so no queue builds up.
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import encode_samples
+from flutterscope.wire.codec import StreamValidator, encode_samples
 from flutterscope.wire.keys import run_key
 
 N_BURST = 20_000
@@ -156,6 +157,44 @@ def measure_recording(n_modes: int) -> tuple[float, float, float]:
     return tuple(rates)
 
 
+def reordered(payload: bytes) -> bytes:
+    """The same Sample with its time written before its step: valid protobuf, not the
+    layout protobuf writes, so that ``StreamValidator.accept_samples`` parses it with
+    protobuf instead of reading it from the bytes."""
+    sample = pb.Sample.FromString(payload)
+    time_first = pb.Sample(time=sample.time).SerializeToString()
+    sample.ClearField("time")
+    return time_first + sample.SerializeToString()
+
+
+def protobuf_path_cost(n_modes: int, block_size: int, n_samples: int = 4_000,
+                       rounds: int = 5) -> tuple[float, float]:
+    """CPU time [us a sample] (``time.process_time``, best of ``rounds``) of
+    ``StreamValidator.accept_samples`` on ``n_samples`` Samples not in the canonical layout
+    (:func:`reordered`: protobuf parses them), in blocks of ``block_size``, and of
+    ``StreamValidator.accept`` on each of them (the baseline)."""
+    messages = [reordered(payload) for payload in payloads(n_modes, n_samples)]
+    info = pb.RunInfo(run_id=RUN_ID, modes=[f"m{i}" for i in range(n_modes)], dt=1.0,
+                      mass=np.eye(n_modes).ravel(), damping=np.zeros(n_modes**2),
+                      stiffness=np.eye(n_modes).ravel()).SerializeToString()
+    key = run_key(RUN_ID, "sample")
+    in_blocks, one_by_one = [], []
+    for _ in range(rounds):
+        for costs in (in_blocks, one_by_one):
+            validator = StreamValidator(identification=True)
+            validator.accept(run_key(RUN_ID, "info"), info)
+            started = time.process_time()
+            if costs is in_blocks:
+                for start in range(0, n_samples, block_size):
+                    validator.accept_samples(RUN_ID, messages[start:start + block_size])
+            else:
+                for message in messages:
+                    validator.accept(key, message)
+            costs.append((time.process_time() - started) / n_samples * 1e6)
+            assert validator.n_accepted == 1 + n_samples and not validator.rejections
+    return min(in_blocks), min(one_by_one)
+
+
 def main() -> None:
     print(
         "| modes | payload [B] | zenoh [msg/s] | pipe [msg/s] | zenoh / pipe | zenoh latency "
@@ -184,6 +223,14 @@ def main() -> None:
         size = len(payloads(n_modes, 1)[0])
         print(f"| {n_modes} | {size} | {single:,.0f} | {many:,.0f} | {many * size / 1e6:.1f} | "
               f"{plain:,.0f} | {plain * size / 1e6:.1f} | {many / plain:.3f} |")
+    print()
+    print("| modes | block of | accept_samples, protobuf path [us a sample] | "
+          "accept one by one [us a sample] | accept_samples / accept |")
+    print("|---|---|---|---|---|")
+    for block_size in (1, 2, 100, 2_000):
+        in_blocks, one_by_one = protobuf_path_cost(4, block_size)
+        print(f"| 4 | {block_size:,} | {in_blocks:.2f} | {one_by_one:.2f} | "
+              f"{in_blocks / one_by_one:.2f} |")
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ import functools
 import itertools
 import logging
 import math
+import operator
 from collections import Counter
 from dataclasses import dataclass
 
@@ -663,19 +664,31 @@ def _valid_block(payloads: list[bytes], n_modes: int,
 
 def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
     """:func:`stack_samples` of ``payloads`` parsed by protobuf when each is a Sample the
-    rules of a block (:func:`_block_rules`) take; None otherwise."""
+    rules of a block (:func:`_block_rules`) take; None otherwise.
+
+    The rules over the block as a whole, which a block passes exactly when each of its
+    Samples passes :meth:`SampleRules.check`: every step at most :data:`MAX_STEP`, each
+    vector's lengths among those it allows, and every value finite, checked on the stacked
+    arrays; a vector that only some of the Samples carry (``stack_samples`` leaves it out
+    of the block) has its values checked where they are, in the messages.
+    """
     messages = _decoded_samples(payloads)
     if messages is None:
         return None
-    rules = _block_rules(n_modes)
-    try:
-        # every message by the rules one by one: a vector that only some of the block's
-        # samples carry is dropped by stack_samples, and its values must be checked anyway
-        for message in messages:
-            rules.check(message)
-    except RejectedMessage:
+    # before stack_samples: its steps are int64
+    if max(map(operator.attrgetter("step"), messages)) > MAX_STEP:
         return None
-    return stack_samples(messages, n_modes)
+    for field, allowed in _block_rules(n_modes).lengths:
+        vectors = list(map(operator.attrgetter(field), messages))
+        lengths = set(map(len, vectors))
+        if not lengths <= set(allowed) or len(lengths) > 1 and not all(
+                map(math.isfinite, itertools.chain.from_iterable(vectors))):
+            return None
+    arrays = stack_samples(messages, n_modes)
+    if not all(np.isfinite(arrays[name]).all() for name in ("time", *_VECTOR_FIELDS)
+               if arrays[name] is not None):
+        return None
+    return arrays
 
 
 def _block_rules(n_modes: int) -> SampleRules:
