@@ -281,3 +281,150 @@ def test_a_non_finite_vector_only_some_samples_carry_is_rejected_as_one_by_one()
     assert accepted == expected
     assert arrays["step"].tolist() == [2]
     assert in_bulk.rejections == one_by_one.rejections == {"not_finite": 1}
+
+
+def time_first(sample):
+    """A Sample's bytes with its time before its step: valid protobuf in another field
+    order than protobuf writes, so that ``accept_samples`` parses it with protobuf."""
+    rest = pb.Sample()
+    rest.CopyFrom(sample)
+    rest.ClearField("time")
+    return field_bytes("time", sample.time) + rest.SerializeToString()
+
+
+def independent_arrays(messages, n_modes):
+    """What ``stack_samples`` must give, built plainly: one ``np.array`` per field, a vector
+    kept when every message carries its ``n_modes`` values (q, q', f always)."""
+    arrays = {"step": np.array([m.step for m in messages], dtype=np.int64),
+              "time": np.array([m.time for m in messages], dtype=float)}
+    for name in VECTORS:
+        kept = name in ("q", "qdot", "force") or all(
+            len(getattr(m, name)) == n_modes for m in messages)
+        arrays[name] = (np.array([list(getattr(m, name)) for m in messages], dtype=float)
+                        .reshape(len(messages), n_modes) if kept else None)
+    return arrays
+
+
+def four_mode_block(rng, n_rows, first_step=1):
+    """Samples of 4 modes with q, q', q'' and f, as a tracker's source sends them."""
+    return [make_sample(step, 0.01 * step, *rng.standard_normal((4, 4)))
+            for step in range(first_step, first_step + n_rows)]
+
+
+def bulk_and_one_by_one(payloads, n_modes=4):
+    """``accept_samples`` of ``payloads`` and the reference (:func:`one_by_one`), each on a
+    validator of its own; the two validators too."""
+    bulk, reference = StreamValidator(identification=True), StreamValidator(identification=True)
+    for validator in (bulk, reference):
+        validator.accept(run_key("run1", "info"), run_info(n_modes).SerializeToString())
+    return bulk.accept_samples("run1", payloads), one_by_one(reference, payloads, n_modes), \
+        bulk, reference
+
+
+def test_stack_samples_equals_arrays_built_plainly():
+    """Bit for bit, dtype and shape, each array C-contiguous (the views SampleBlock.part
+    takes); a vector some samples lack is None, one all lack too."""
+    rng = np.random.default_rng(3)
+    messages = four_mode_block(rng, 7)
+    messages[4].ClearField("qddot")
+    messages[2].excitation.extend([0.5, -1e300, 2.0, 3.0])  # one sample only
+    arrays = stack_samples(messages, 4)
+    assert_same_arrays(arrays, independent_arrays(messages, 4))
+    assert arrays["qddot"] is None and arrays["excitation"] is None
+    assert all(arrays[name].flags.c_contiguous for name in ("step", "time", "q", "qdot", "force"))
+    full = four_mode_block(rng, 3)
+    assert_same_arrays(stack_samples(full, 4), independent_arrays(full, 4))
+    assert stack_samples(full, 4)["qddot"].shape == (3, 4)
+
+
+@pytest.mark.parametrize("n_rows", [1, 2, 100])
+def test_a_block_protobuf_reads_with_a_nan_in_one_force_is_rejected_as_accept_rejects_it(n_rows):
+    """Samples with their time first (not the canonical layout: protobuf reads them), the
+    block clean and with a NaN in the force of one: ``accept_samples`` takes what
+    ``accept`` takes one by one, its arrays bit for bit ``stack_samples``' of those and
+    the plainly built ones."""
+    rng = np.random.default_rng(n_rows)
+    messages = four_mode_block(rng, n_rows)
+    payloads = [time_first(message) for message in messages]
+    assert _canonical_arrays(payloads, 4) is None
+    (accepted, arrays), (expected, expected_arrays), bulk, reference = bulk_and_one_by_one(
+        payloads)
+    assert accepted == expected == payloads and not bulk.rejections
+    assert_same_arrays(arrays, expected_arrays)
+    assert_same_arrays(arrays, independent_arrays(messages, 4))
+
+    bad = n_rows // 2
+    messages[bad].force[1] = math.nan
+    payloads = [time_first(message) for message in messages]
+    (accepted, arrays), (expected, expected_arrays), bulk, reference = bulk_and_one_by_one(
+        payloads)
+    assert accepted == expected == payloads[:bad] + payloads[bad + 1:]
+    assert bulk.rejections == reference.rejections == {"not_finite": 1}
+    assert bulk.n_accepted == reference.n_accepted == n_rows  # the RunInfo and the others
+    assert_same_arrays(arrays, expected_arrays)
+    if n_rows > 1:
+        kept = messages[:bad] + messages[bad + 1:]
+        assert_same_arrays(arrays, independent_arrays(kept, 4))
+
+
+@pytest.mark.parametrize("field", ["time", "q", "qdot", "qddot", "force"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_every_value_of_a_block_protobuf_reads_is_checked(field, value):
+    """Each field of a 100-sample block with its time first (protobuf's path), a value not
+    finite at the last sample: rejected as by ``accept``."""
+    messages = four_mode_block(np.random.default_rng(0), 100)
+    if field == "time":
+        messages[-1].time = value
+    else:
+        getattr(messages[-1], field)[3] = value
+    payloads = [time_first(message) for message in messages]
+    (accepted, _), (expected, _), bulk, reference = bulk_and_one_by_one(payloads)
+    assert accepted == expected == payloads[:-1]
+    assert bulk.rejections == reference.rejections == {"not_finite": 1}
+
+
+@pytest.mark.parametrize("nan_in", [None, "qddot", "excitation"])
+def test_a_block_protobuf_reads_where_one_sample_lacks_qddot(nan_in):
+    """One sample of a 50-sample block (time first: protobuf's path) without q'': the
+    block has none. The samples of its length (q'' in place of the excitation: the
+    same bytes) are read together, ``stack_samples`` drops both vectors, and a NaN in either
+    is still rejected as by ``accept``; with the excitation left out instead, that sample
+    has a length of its own."""
+    rng = np.random.default_rng(5)
+    for swap in (True, False):
+        messages = four_mode_block(rng, 50)
+        messages[20].ClearField("qddot")
+        if swap:
+            messages[20].excitation.extend(rng.standard_normal(4))
+        if nan_in == "qddot":
+            messages[30].qddot[0] = math.nan
+        elif nan_in == "excitation" and swap:
+            messages[20].excitation[2] = math.nan
+        payloads = [time_first(message) for message in messages]
+        assert (len(set(map(len, payloads))) == 1) == swap
+        (accepted, arrays), (expected, expected_arrays), bulk, reference = \
+            bulk_and_one_by_one(payloads)
+        assert accepted == expected
+        assert bulk.rejections == reference.rejections
+        assert_same_arrays(arrays, expected_arrays)
+        rejected = {None: None, "qddot": 30, "excitation": 20 if swap else None}[nan_in]
+        # q'' kept only when the sample without it was rejected
+        assert (arrays["qddot"] is None) == (rejected != 20) and arrays["excitation"] is None
+        assert len(accepted) == 50 - (rejected is not None)
+        assert_same_arrays(arrays, independent_arrays(
+            [m for index, m in enumerate(messages) if index != rejected], 4))
+
+
+def test_a_step_beyond_int64_in_a_block_protobuf_reads_is_rejected_not_raised():
+    """A sample, then two of one length with steps above 2**63 - 1 (valid uint64s, their
+    time first): those two are rejected (``step_too_large``), the first taken."""
+    from flutterscope.wire.codec import MAX_STEP
+
+    messages = [make_sample(step, 0.1, *np.ones((4, 4)))
+                for step in (5, MAX_STEP + 1, MAX_STEP + 2)]
+    payloads = [time_first(message) for message in messages]
+    assert len(payloads[1]) == len(payloads[2])
+    (accepted, arrays), (expected, _), bulk, reference = bulk_and_one_by_one(payloads)
+    assert accepted == expected == payloads[:1]
+    assert arrays["step"].tolist() == [5]
+    assert bulk.rejections == reference.rejections == {"step_too_large": 2}

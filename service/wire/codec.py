@@ -610,21 +610,35 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
     ``q, qdot, force`` of shape (n, n_modes), ``qddot`` and ``excitation`` too when every
     sample carries them, else None (the fields of
     :class:`~flutterscope.online.tracker.SampleBlock`)."""
+    return _stacked(messages, n_modes, _vectors(messages))[0]
+
+
+def _vectors(messages: list[pb.Sample]) -> dict[str, list]:
+    """Each vector field (:data:`_VECTOR_FIELDS`) of every message, in order: the repeated
+    fields themselves, not copies."""
+    return {field: list(map(operator.attrgetter(field), messages)) for field in _VECTOR_FIELDS}
+
+
+def _stacked(messages: list[pb.Sample], n_modes: int, vectors: dict[str, list]
+             ) -> tuple[dict[str, np.ndarray | None], np.ndarray]:
+    """:func:`stack_samples` of Samples whose vectors (:func:`_vectors`) have the lengths
+    the rules allow, and the one float array that its ``time`` and vectors are views of
+    (times, then each vector stacked in turn): read in one pass and checked in one."""
     count = len(messages)
-
-    def stacked(field: str) -> np.ndarray:
-        values = itertools.chain.from_iterable(getattr(m, field) for m in messages)
-        return np.fromiter(values, dtype=float, count=count * n_modes).reshape(count, n_modes)
-
-    arrays: dict[str, np.ndarray | None] = {
-        "step": np.fromiter((m.step for m in messages), dtype=np.int64, count=count),
-        "time": np.fromiter((m.time for m in messages), dtype=float, count=count),
-    }
-    for field in _VECTOR_FIELDS:
-        carried = field in _IDENTIFICATION_VECTORS or all(
-            len(getattr(m, field)) == n_modes for m in messages)
-        arrays[field] = stacked(field) if carried else None
-    return arrays
+    carried = [field for field in _VECTOR_FIELDS if field in _IDENTIFICATION_VECTORS
+               or all(len(values) == n_modes for values in vectors[field])]
+    doubles = np.fromiter(
+        itertools.chain(map(operator.attrgetter("time"), messages),
+                        *(itertools.chain.from_iterable(vectors[field]) for field in carried)),
+        dtype=float, count=count * (1 + len(carried) * n_modes))
+    arrays: dict[str, np.ndarray | None] = dict.fromkeys(SAMPLE_FIELDS)
+    arrays["step"] = np.fromiter(map(operator.attrgetter("step"), messages), dtype=np.int64,
+                                 count=count)
+    arrays["time"] = doubles[:count]
+    for index, field in enumerate(carried):  # each a contiguous part of doubles
+        start = count * (1 + index * n_modes)
+        arrays[field] = doubles[start:start + count * n_modes].reshape(count, n_modes)
+    return arrays, doubles
 
 
 def _valid_block(payloads: list[bytes], n_modes: int,
@@ -669,26 +683,23 @@ def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarra
     The rules over the block as a whole, which a block passes exactly when each of its
     Samples passes :meth:`SampleRules.check`: every step at most :data:`MAX_STEP`, each
     vector's lengths among those it allows, and every value finite, checked on the stacked
-    arrays; a vector that only some of the Samples carry (``stack_samples`` leaves it out
-    of the block) has its values checked where they are, in the messages.
+    values at once; a vector that only some of the Samples carry (``stack_samples`` leaves
+    it out of the block) has its values checked where they are, in the messages.
     """
     messages = _decoded_samples(payloads)
     if messages is None:
         return None
-    # before stack_samples: its steps are int64
+    # before the stacking: its steps are int64
     if max(map(operator.attrgetter("step"), messages)) > MAX_STEP:
         return None
+    vectors = _vectors(messages)
     for field, allowed in _block_rules(n_modes).lengths:
-        vectors = list(map(operator.attrgetter(field), messages))
-        lengths = set(map(len, vectors))
-        if not lengths <= set(allowed) or len(lengths) > 1 and not all(
-                map(math.isfinite, itertools.chain.from_iterable(vectors))):
+        lengths = set(map(len, vectors[field]))
+        if not lengths.issubset(allowed) or len(lengths) > 1 and not all(
+                map(math.isfinite, itertools.chain.from_iterable(vectors[field]))):
             return None
-    arrays = stack_samples(messages, n_modes)
-    if not all(np.isfinite(arrays[name]).all() for name in ("time", *_VECTOR_FIELDS)
-               if arrays[name] is not None):
-        return None
-    return arrays
+    arrays, doubles = _stacked(messages, n_modes, vectors)
+    return arrays if np.isfinite(doubles).all() else None
 
 
 def _block_rules(n_modes: int) -> SampleRules:
