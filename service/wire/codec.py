@@ -352,10 +352,12 @@ class SampleRules:
     vector may have, every value finite, ``step`` at most :data:`MAX_STEP`.
 
     The one rule table of both paths: :meth:`check` applies it to one message and says why
-    not (:meth:`StreamValidator.accept`), and to each message of a block protobuf reads
-    (:meth:`StreamValidator.accept_samples`); the block read from its bytes takes only the
-    layouts the table allows (:func:`_canonical_layouts`), with every double finite and
-    steps below :data:`MAX_STEP`; built by :func:`sample_rules`.
+    not (:meth:`StreamValidator.accept`); :meth:`StreamValidator.accept_samples` applies it
+    to a block as a whole, which passes exactly when each of its messages would: a block
+    protobuf reads by each vector's lengths and the stacked values
+    (:func:`_protobuf_arrays`), a block read from its bytes by the layouts the table allows
+    (:func:`_canonical_layouts`), with every double finite and steps below
+    :data:`MAX_STEP`; built by :func:`sample_rules`.
 
     Attributes
     ----------
@@ -609,7 +611,8 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
     """The values of validated Samples as arrays: ``step`` (int), ``time`` of shape (n,),
     ``q, qdot, force`` of shape (n, n_modes), ``qddot`` and ``excitation`` too when every
     sample carries them, else None (the fields of
-    :class:`~flutterscope.online.tracker.SampleBlock`)."""
+    :class:`~flutterscope.online.tracker.SampleBlock`; ``time`` and the vectors are
+    contiguous views of one array)."""
     return _stacked(messages, n_modes, _vectors(messages))[0]
 
 
