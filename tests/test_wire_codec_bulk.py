@@ -305,10 +305,10 @@ def independent_arrays(messages, n_modes):
     return arrays
 
 
-def four_mode_block(rng, n_rows, first_step=1):
-    """Samples of 4 modes with q, q', q'' and f, as a tracker's source sends them."""
+def four_mode_block(rng, n_rows):
+    """Samples 1, 2, ... of 4 modes with q, q', q'' and f, as a tracker's source sends them."""
     return [make_sample(step, 0.01 * step, *rng.standard_normal((4, 4)))
-            for step in range(first_step, first_step + n_rows)]
+            for step in range(1, n_rows + 1)]
 
 
 def bulk_and_one_by_one(payloads, n_modes=4):
