@@ -204,7 +204,8 @@ class RunDescription:
 class SampleBlock:
     """Samples of one run in step order, as arrays (a block of Sample messages:
     :func:`~flutterscope.wire.convert.sample_block`, one array per field of the message);
-    :meth:`RunTracker.add_block` takes it.
+    :meth:`RunTracker.add_block` takes it, and a tracker holds the samples it has not
+    identified yet in one.
 
     Attributes
     ----------
@@ -433,9 +434,9 @@ class RunTracker:
         self.converged_estimator_ = None
         self._estimator = None
         # Samples checked and counted but not identified yet (add_samples), consecutive:
-        # the first _pending_count rows of (step, time, q, qdot, force, qddot, excitation),
-        # each of PENDING_SAMPLES rows (None: absent); None while none is held.
-        self._pending: tuple[np.ndarray | None, ...] | None = None
+        # the first _pending_count rows of a block of PENDING_SAMPLES rows; None while none
+        # is held.
+        self._pending: SampleBlock | None = None
         self._pending_count = 0
         self._fed_step: int | None = None  # the last step identified (or settled on)
         self._since_start = 0
@@ -508,8 +509,8 @@ class RunTracker:
         time = np.asarray(time, dtype=float).reshape(-1)
         if self.diverged_at_step_ is not None:
             return []
-        signals = self._checked_signals(n_samples, q, qdot, force, qddot, excitation)
-        end = self._divergence_index(signals[0])
+        block = self._checked_block(step, time, q, qdot, force, qddot, excitation)
+        end = self._divergence_index(block.q)
         if end < n_samples:
             self.diverged_at_step_ = int(step[end])
             logger.warning("run %r: %s", self.run.run_id, self.divergence_reason_)
@@ -518,8 +519,8 @@ class RunTracker:
         # nothing is identified meanwhile. So flushing them before this block's returns [];
         # only the last flush, of the held samples with this block's, can give records.
         pending = self._pending
-        if pending is not None and ((pending[5] is None) != (qddot is None)
-                                    or (pending[6] is None) != (excitation is None)):
+        if pending is not None and ((pending.qddot is None) != (block.qddot is None)
+                                    or (pending.excitation is None) != (block.excitation is None)):
             self._flush()  # (another layout: no row of a block is missing)
         if end == 0:
             self._flush()
@@ -529,14 +530,13 @@ class RunTracker:
         self.n_samples_ += end
         self.last_step_ = int(step[end - 1])
         self._last_time = float(time[end - 1])
-        arrays = (step, time, *signals)
         if end < n_samples:
-            arrays = tuple(None if array is None else array[:end] for array in arrays)
+            block = block.part(0, end)
         if self._pending_count + end > PENDING_SAMPLES:  # no room: the held ones first
             self._flush()
             if end > PENDING_SAMPLES:
-                return self._identify(*arrays)
-        self._hold(arrays)
+                return self._identify(block)
+        self._hold(block)
         if (continues and end == n_samples and self._estimator is not None
                 and self._pending_count < self._samples_to_output()):
             return []  # nothing due: identified with the samples that reach it
@@ -584,18 +584,19 @@ class RunTracker:
 
     # ------------------------------------------------------------------ internals
 
-    def _checked_signals(self, n_samples: int, q, qdot, force, qddot,
-                         excitation) -> tuple[np.ndarray | None, ...]:
-        """``q, qdot, force, qddot, excitation`` as float arrays, raising unless each but
-        the excitation is finite of shape (n_samples, n_modes): checked once per call,
-        as a ``Samples`` would (whose checks name the culprit when one fails)."""
+    def _checked_block(self, step: np.ndarray, time: np.ndarray, q, qdot, force, qddot,
+                       excitation) -> SampleBlock:
+        """The samples as a block of float arrays (``step`` and ``time`` as they are),
+        raising unless each signal but the excitation is finite of shape (n_samples,
+        n_modes): checked once per call, as a ``Samples`` would (whose checks name the
+        culprit when one fails)."""
         q, qdot, force = (np.asarray(q, dtype=float), np.asarray(qdot, dtype=float),
                           np.asarray(force, dtype=float))
         checked = (q, qdot, force)
         if qddot is not None:
             qddot = np.asarray(qddot, dtype=float)
             checked += (qddot,)
-        shape = (n_samples, self.run.n_modes)
+        shape = (len(step), self.run.n_modes)
         # (one finiteness check over all of them: a reduction per signal costs more than
         # the rest of a call that only holds its samples)
         if any([array.shape != shape for array in checked]) or not np.isfinite(
@@ -604,8 +605,9 @@ class RunTracker:
                 dt=self.run.condition.dt, q=q, qdot=qdot, force=force, qddot=qddot))
             raise ValueError(f"RunTracker.add_samples: expected signals of shape {shape}; "
                              f"found {[array.shape for array in checked]}")
-        return q, qdot, force, qddot, None if excitation is None else np.asarray(
-            excitation, dtype=float)
+        return SampleBlock(step=step, time=time, q=q, qdot=qdot, force=force, qddot=qddot,
+                           excitation=None if excitation is None else np.asarray(
+                               excitation, dtype=float))
 
     def _samples_to_output(self) -> int:
         """Samples, from the next one identified, up to and including the first after
@@ -614,19 +616,23 @@ class RunTracker:
         return self._warmup_left + min(every - self._since_start % every,
                                        self._next_prediction - self._since_start)
 
-    def _hold(self, arrays: tuple[np.ndarray | None, ...]) -> None:
-        """Copy checked ``(step, time, q, qdot, force, qddot, excitation)`` below the samples
-        held, at most :data:`PENDING_SAMPLES` in all."""
+    def _hold(self, block: SampleBlock) -> None:
+        """Copy the checked ``block`` below the samples held, at most
+        :data:`PENDING_SAMPLES` in all."""
         if self._pending is None:  # new arrays each time: the estimator may keep views
             shape = (PENDING_SAMPLES, self.run.n_modes)
-            self._pending = (np.empty(PENDING_SAMPLES, dtype=np.int64),
-                             np.empty(PENDING_SAMPLES), *(
-                                 None if array is None else np.empty(shape)
-                                 for array in arrays[2:]))
-        rows = slice(self._pending_count, self._pending_count + len(arrays[0]))
-        for held, array in zip(self._pending, arrays, strict=True):
-            if array is not None:
-                held[rows] = array
+            self._pending = SampleBlock(
+                step=np.empty(PENDING_SAMPLES, dtype=np.int64), time=np.empty(PENDING_SAMPLES),
+                q=np.empty(shape), qdot=np.empty(shape), force=np.empty(shape),
+                qddot=None if block.qddot is None else np.empty(shape),
+                excitation=None if block.excitation is None else np.empty(shape))
+        held, rows = self._pending, slice(self._pending_count, self._pending_count + len(block))
+        held.step[rows], held.time[rows] = block.step, block.time
+        held.q[rows], held.qdot[rows], held.force[rows] = block.q, block.qdot, block.force
+        if held.qddot is not None:  # (add_samples flushes the held ones of another layout)
+            held.qddot[rows] = block.qddot
+        if held.excitation is not None:
+            held.excitation[rows] = block.excitation
         self._pending_count = rows.stop
 
     def _flush(self) -> list[EstimateRecord | PredictionRecord]:
@@ -635,14 +641,14 @@ class RunTracker:
             return []
         count, pending = self._pending_count, self._pending
         self._pending, self._pending_count = None, 0
-        return self._identify(*(None if held is None else held[:count] for held in pending))
+        return self._identify(pending.part(0, count))
 
-    def _identify(self, step: np.ndarray, time: np.ndarray, q: np.ndarray, qdot: np.ndarray,
-                  force: np.ndarray, qddot: np.ndarray | None,
-                  excitation: np.ndarray | None) -> list[EstimateRecord | PredictionRecord]:
-        """Feed checked samples, counted already, to the estimator; the records due."""
+    def _identify(self, block: SampleBlock) -> list[EstimateRecord | PredictionRecord]:
+        """Feed the checked samples of ``block``, counted already, to the estimator; the
+        records due."""
         outputs: list[EstimateRecord | PredictionRecord] = []
-        n_samples, start = len(step), 0
+        step, time, qddot, excitation = block.step, block.time, block.qddot, block.excitation
+        n_samples, start = len(block), 0
         settings = self.settings
         while start < n_samples:
             if self._estimator is None or step[start] != self._fed_step + 1:
@@ -655,16 +661,16 @@ class RunTracker:
                 end = min(end, start + self._warmup_left)
             else:
                 end = min(end, start + self._samples_to_output())
-            block = slice(start, end)
+            part = slice(start, end)
             self._fed_step = int(step[end - 1])
             samples = Samples.checked(  # (checked by add_samples)
                 dt=self.run.condition.dt,
-                q=q[block],
-                qdot=qdot[block],
-                force=force[block],
-                qddot=None if qddot is None else qddot[block],
+                q=block.q[part],
+                qdot=block.qdot[part],
+                force=block.force[part],
+                qddot=None if qddot is None else qddot[part],
                 forced=self.run.forced_motion or (
-                    excitation is not None and bool(np.any(excitation[block] != 0))),
+                    excitation is not None and bool(np.any(excitation[part] != 0))),
             )
             self._check_kinematics(samples)
             self._response.update(samples.q, samples.qdot, samples.force)
