@@ -45,8 +45,9 @@ class LineFollower:
     Parameters
     ----------
     path : path
-        File to follow; it may not exist yet (a poll that finds it missing after one that
-        did not, the first one too, logs "waiting for it to appear" at INFO).
+        File to follow; it may not exist yet. A poll that finds it gone after one that read
+        it logs so at INFO, once until it is back; one missing from the start is logged at
+        DEBUG only, once (``attach tail`` says itself which files it waits for).
 
     Attributes
     ----------
@@ -59,7 +60,7 @@ class LineFollower:
         self.n_restarts = 0
         self._identity: tuple[int, int] | None = None
         self._offset = 0
-        self._waiting = False  # the file was missing at the last poll (said once)
+        self._missing = False  # the file was missing at the last poll (said once)
         self._partial = b""
         self._fingerprint = b""
 
@@ -77,11 +78,13 @@ class LineFollower:
         try:
             handle = open(self.path, "rb")  # noqa: SIM115 - closed below, also on error
         except FileNotFoundError:
-            if not self._waiting:
-                logger.info("%s does not exist (yet): waiting for it to appear", self.path)
-                self._waiting = True
+            if not self._missing and self._identity is None:
+                logger.debug("%s does not exist yet: waiting for it to appear", self.path)
+            elif not self._missing:
+                logger.info("%s disappeared: waiting for it to appear again", self.path)
+            self._missing = True
             return [], False
-        self._waiting = False
+        self._missing = False
         with handle:
             status = os.fstat(handle.fileno())
             identity = (status.st_dev, status.st_ino)

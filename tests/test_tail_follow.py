@@ -94,6 +94,25 @@ def test_truncation_replacement_and_in_place_rewrite_start_again_from_the_top(tm
     assert follower.n_restarts == 3
 
 
+def test_a_file_that_disappears_is_said_once_at_info_and_read_from_the_top_when_back(
+        tmp_path, caplog):
+    path = tmp_path / "out.dat"
+    follower = LineFollower(path)
+    caplog.set_level(logging.DEBUG, logger="flutterscope.adapters.tail")
+    assert follower.poll() == ([], False)
+    path.write_text("1 10\n")
+    assert follower.poll() == (["1 10"], False)
+    path.unlink()
+    assert follower.poll() == follower.poll() == ([], False)
+    path.write_text("2 20\n")
+    assert follower.poll() == (["2 20"], True)
+    assert [(r.levelname, r.getMessage()) for r in caplog.records] == [
+        ("DEBUG", f"{path} does not exist yet: waiting for it to appear"),
+        ("INFO", f"{path} disappeared: waiting for it to appear again"),
+        ("INFO", f"{path} was truncated or rewritten: reading it again"),
+    ]
+
+
 def test_openfoam_vectors_and_comments_become_flat_numeric_rows(tmp_path):
     path = tmp_path / "force.dat"
     path.write_text(
@@ -366,9 +385,9 @@ class WriteWhenWaitedFor(logging.Handler):
     machine is."""
 
     def __init__(self, *history):
-        super().__init__(logging.INFO)
+        super().__init__(logging.DEBUG)
         self.history = history
-        self.waiting = f"{history[0]} does not exist (yet): waiting for it to appear"
+        self.waiting = f"{history[0]} does not exist yet: waiting for it to appear"
         self.n_written = 0
 
     def emit(self, record: logging.LogRecord) -> None:
@@ -382,7 +401,7 @@ def test_a_file_that_appears_after_the_start_is_followed(tmp_path, capsys, caplo
     map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
     writer = WriteWhenWaitedFor(path, lambda step: (0.0, 0.0), (0.5, 0.1), 6)
     tail_logger = logging.getLogger("flutterscope.adapters.tail")
-    caplog.set_level(logging.INFO, logger=tail_logger.name)
+    caplog.set_level(logging.DEBUG, logger=tail_logger.name)
     tail_logger.addHandler(writer)
     try:
         # the idle timeout runs from the start only until the file is there, a poll later
@@ -393,6 +412,9 @@ def test_a_file_that_appears_after_the_start_is_followed(tmp_path, capsys, caplo
     assert writer.n_written == 1
     captured = capsys.readouterr()
     assert captured.err.startswith(f"attach tail: waiting for {str(path)!r} to appear")
+    # said once: the follower's line of the missing file is below -v's INFO
+    assert [r.getMessage() for r in caplog.records
+            if r.name == tail_logger.name and r.levelno >= logging.INFO] == []
     assert len(captured.out.splitlines()) == 1 + 4  # header and the rows after the first two
 
 
