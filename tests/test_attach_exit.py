@@ -4,29 +4,30 @@ zenoh runs each Python callback on a ``threading.Thread`` it starts from the dec
 thread, which passes its daemon flag on. A daemon one, undeclared just before the process
 exits, took the interpreter back after finalization had begun and was force-unwound
 through pyo3's frame: SIGABRT, "FATAL: exception not rethrown", after the command's last
-line (3 of 345 runs of the OpenFOAM command under load, each recording complete). The
-first test checks the cause (no daemon thread of the recorder's but its own sample intake,
-which it joins); the second runs the command six times at once on one CPU, its exit status
-and recording read back each time.
+line (3 of 345 runs of the OpenFOAM command under load, each recording complete). Whether a
+process aborts so is a race at its exit; whether the threads are daemons is not, so both
+tests check that: the first for the recorder alone (no daemon thread of its but its own
+sample intake, which it joins), the second for the whole command, every thread it starts
+seen as it starts.
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
+import re
 import sys
 import threading
-from pathlib import Path
 
+from flutterscope.cli import main
 from flutterscope.files.recording import read_recording
 from flutterscope.live.recorder import RunRecorder
 from flutterscope.wire.session import free_port, open_session
 
 from tests.test_tail_follow import map_file, su2_history
 
-FLUTTERSCOPE = str(Path(sys.executable).parent / "flutterscope")
 N_ROWS = 40
-N_RUNS = 6  # at the same time, on one CPU: each delays the others' threads
+#: The daemon threads the command may start: the sample intake and the drain of an
+#: undeclared subscription (``flutterscope.wire.session``), each joined by what starts it.
+JOINED_DAEMONS = {"flutterscope sample intake", "(drain)"}
 
 
 def test_the_recorders_threads_are_all_waited_for_at_exit_but_the_intake_it_joins(tmp_path):
@@ -43,32 +44,34 @@ def test_the_recorders_threads_are_all_waited_for_at_exit_but_the_intake_it_join
     assert not any(thread.is_alive() for thread in started if thread.daemon)
 
 
-def on_one_cpu() -> None:
-    """Run the process on one CPU (of those this one may use), with the others: a thread
-    woken at its exit then waits its turn, as on a loaded machine (on main 12 of 60 exits
-    of a recorder aborted so, 4 at a time; none on all CPUs of an idle machine)."""
-    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-
-
-def test_attach_publish_record_exits_0_its_recording_complete_six_at_once_on_one_cpu(tmp_path):
+def test_attach_publish_record_starts_no_daemon_thread_but_those_it_joins(tmp_path):
+    """The command in this process's main thread, as in its own process: each thread it
+    starts runs ``threading.setprofile``'s function before its target, so even one that
+    ends at once is seen (on the recorder of a daemon thread this failed every time, where
+    six processes at once on one CPU aborted one time in three)."""
     history = su2_history(tmp_path / "history.csv", lambda row: (1e-3 * row, 0.0), (0.5, 0.1),
                           N_ROWS)
     map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
-    runs = []
-    for index in range(N_RUNS):
-        recording = tmp_path / f"run-{index}.mcap"
-        command = [
-            FLUTTERSCOPE, "attach", "tail", str(history), "--map", str(map_path),
-            "--idle-timeout", "0.2", "--publish", "--wait-for-subscriber", "0",
-            "--run-id", f"exit-{index}", "--record", str(recording),
-            "--zenoh-role", "router", "--zenoh-port", str(free_port()),
-        ]  # fmt: skip
-        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                   text=True, preexec_fn=on_one_cpu)
-        runs.append((process, recording))
-    for process, recording in runs:
-        _, stderr = process.communicate(timeout=120)
-        assert process.returncode == 0, stderr[-2000:]
-        samples = [m.message for m in read_recording(recording) if m.channel == "sample"]
-        # the first two rows only start the derived rate (no qdot column)
-        assert [sample.step for sample in samples] == list(range(N_ROWS - 2))
+    recording = tmp_path / "run.mcap"
+    started: list[threading.Thread] = []
+
+    def seen(frame, event, arg) -> None:
+        started.append(threading.current_thread())
+        sys.setprofile(None)  # once per thread
+
+    threading.setprofile(seen)
+    try:
+        assert main(["attach", "tail", str(history), "--map", str(map_path),
+                     "--idle-timeout", "0.2", "--publish", "--wait-for-subscriber", "0",
+                     "--run-id", "exit-run", "--record", str(recording),
+                     "--zenoh-role", "router", "--zenoh-port", str(free_port())]) == 0
+    finally:
+        threading.setprofile(None)
+    # zenoh's callback threads were among those seen: the check saw what it is about
+    assert any(thread.name.endswith("(pyo3-closure)") for thread in started)
+    daemons = {re.sub(r"^Thread-\d+ ", "", thread.name) for thread in started if thread.daemon}
+    assert daemons - JOINED_DAEMONS == set()
+    assert not any(thread.is_alive() for thread in started if thread.daemon)
+    samples = [m.message for m in read_recording(recording) if m.channel == "sample"]
+    # the first two rows only start the derived rate (no qdot column)
+    assert [sample.step for sample in samples] == list(range(N_ROWS - 2))
