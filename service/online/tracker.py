@@ -495,17 +495,11 @@ class RunTracker:
             motion, ``run.forced_motion``) is forced, one without (None, or all zero) a
             free decay (``Samples.forced``).
         """
-        step = np.asarray(step, dtype=np.int64).reshape(-1)
+        step = self._checked_steps(step)
         n_samples = step.size
         if n_samples == 0:
             return []
         previous = self.last_step_
-        if (n_samples > 1 and not (step[1:] > step[:-1]).all()) or (
-                previous is not None and step[0] <= previous):
-            raise ValueError(
-                f"RunTracker.add_samples: expected steps increasing strictly; found "
-                f"{step[:3]}... after step {self.last_step_}"
-            )
         time = np.asarray(time, dtype=float).reshape(-1)
         if self.diverged_at_step_ is not None:
             return []
@@ -583,6 +577,19 @@ class RunTracker:
                 f"{max(self._early_amplitudes):.3g}): identified from the samples before it only")
 
     # ------------------------------------------------------------------ internals
+
+    def _checked_steps(self, step) -> np.ndarray:
+        """``step`` as int64 of shape (n_samples,), raising unless the steps increase
+        strictly from the last one taken."""
+        step = np.asarray(step, dtype=np.int64).reshape(-1)
+        previous = self.last_step_
+        if (step.size > 1 and not (step[1:] > step[:-1]).all()) or (
+                step.size and previous is not None and step[0] <= previous):
+            raise ValueError(
+                f"RunTracker.add_samples: expected steps increasing strictly; found "
+                f"{step[:3]}... after step {previous}"
+            )
+        return step
 
     def _checked_block(self, step: np.ndarray, time: np.ndarray, q, qdot, force, qddot,
                        excitation) -> SampleBlock:
