@@ -23,7 +23,8 @@ def register(subparsers) -> None:
                         help="rational fit for --method statespace (default roger)")
     add_fit_arguments(parser)
     parser.add_argument("--sweep", choices=("velocity", "density"), default="velocity",
-                        help="velocity at the model's density, or density at its velocity")
+                        help="velocity at the model's density, or density at its velocity "
+                             "(default velocity)")
     parser.add_argument("--from", dest="start", type=float, metavar="X",
                         help="start of the swept variable [m/s or kg/m^3]")
     parser.add_argument("--to", dest="stop", type=float, metavar="Y",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from flutterscope.adapters.motion import MOTION_KINDS
-from flutterscope.adapters.openfoam_setup import EXCITATION_KINDS
+from flutterscope.adapters.openfoam_setup import EXCITATION_KINDS, EXCITATION_STATIC_FRACTION
 from flutterscope.cli import UsageError
 
 
@@ -19,7 +19,13 @@ def register(subparsers) -> None:
         "`flutterscope attach openfoam DIR`.",
     )
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
-    prepare = actions.add_parser("prepare", help="copy, edit and mesh the tutorial into DIR")
+    prepare = actions.add_parser(
+        "prepare", help="copy, edit and mesh the tutorial into DIR",
+        description="Copy OpenFOAM's wingMotion tutorial into DIR and edit it for a live run: "
+        "a coarser wing mesh, a fixed time step, the generalized forces written every step, "
+        "a steady start; with --motion a forced run (a known multisine or 3211 of plunge and "
+        "pitch), with --excitation the coupled case under a known applied force. Meshes it "
+        "unless --no-mesh. Then `pimpleFoam -case DIR` and `flutterscope attach openfoam DIR`.")
     prepare.add_argument("case_dir", metavar="DIR", help="new case folder")
     prepare.add_argument(
         "--stiffness-scale",
@@ -32,10 +38,11 @@ def register(subparsers) -> None:
         "--rho-inf", type=float, metavar="RHO", help="free-stream density [kg/m^3] (default 1)"
     )
     prepare.add_argument(
-        "--end-time", type=float, default=0.3, metavar="T", help="simulated time [s] (0.3)"
+        "--end-time", type=float, default=0.3, metavar="T", help="simulated time [s] (default 0.3)"
     )
     prepare.add_argument(
-        "--time-step", type=float, default=1e-4, metavar="DT", help="fixed time step [s] (1e-4)"
+        "--time-step", type=float, default=1e-4, metavar="DT",
+        help="fixed time step [s] (default 1e-4)"
     )
     prepare.add_argument(
         "--wing-refinement",
@@ -96,7 +103,8 @@ def register(subparsers) -> None:
         type=_pair,
         metavar="F,M",
         help="peak plunge force [N] and pitch moment [N m] of the excitation (default the "
-        "springs' force at 80 %% of the default motion amplitudes)",
+        f"springs' force at {100 * EXCITATION_STATIC_FRACTION:g} %% of the default motion "
+        "amplitudes)",
     )
     prepare.add_argument(
         "--excitation-band",

@@ -148,8 +148,9 @@ class RationalFit:
 def default_lags(reduced_frequencies: np.ndarray, n_lags: int = 4) -> np.ndarray:
     """Lag roots spread geometrically over the table: ``k_max / 50 .. k_max / 2`` [-].
 
-    The classical choice (and the unweighted fit's); :func:`flutter_range_lags` spreads
-    them over the flutter range instead.
+    The classical choice, kept as the baseline the benchmarks and tests compare with;
+    :func:`fit_roger` starts from :func:`flutter_range_lags`, which spreads them over the
+    flutter range instead, whatever the weighting.
 
     Parameters
     ----------
