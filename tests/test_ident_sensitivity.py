@@ -251,3 +251,13 @@ def test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds():
     for by_svd, by_shape in zip(derivatives(), derivatives(shapes), strict=True):
         np.testing.assert_allclose(by_shape, by_svd, rtol=1e-10,
                                    atol=1e-10 * np.abs(by_svd).max())
+
+
+def test_only_the_rational_model_of_more_than_two_modes_uses_the_tracked_shapes():
+    # What predict asks before it keeps the tracked shapes: the rational model's bordered
+    # solve needs them above 2 modes (of 2 its null vectors are closed forms); the FIR
+    # loop's null vectors are of [s, f], which the shapes are not, so never.
+    assert RationalModel().root_derivatives_use_shapes(3)
+    assert not RationalModel().root_derivatives_use_shapes(2)
+    for model in (MimoModel(order=4), MimoModel(order=4, autoregressive=2)):
+        assert not model.root_derivatives_use_shapes(3)

@@ -50,6 +50,7 @@ from flutterscope.ident.sensitivity import (
     RootDerivatives,
     fir_root_derivatives,
     rational_root_derivatives,
+    shapes_spare_svds,
 )
 from flutterscope.model.flutter import Eigenproblem
 from flutterscope.model.statespace import modal_properties
@@ -318,12 +319,17 @@ class ForceModel(_RegressionEstimator):
         interval needs. ``eigenvalues`` shape (n_roots,) [1/s], each at its ``density``
         (shape (n_roots,) or scalar) [kg/m^3] and the one ``velocity`` [m/s]; ``shapes``,
         shape (n_roots, n_modes), their displacement shapes where known (zero rows where
-        not), which spare the rational model's SVDs.
+        not), used where :meth:`root_derivatives_use_shapes` says.
 
         ``condition`` supplies the structure (default: the run's own), checked by
         :meth:`eigenproblem`, not here.
         """
         raise NotImplementedError
+
+    def root_derivatives_use_shapes(self, n_modes: int) -> bool:
+        """Whether :meth:`root_derivatives` of ``n_modes`` modes uses the roots' known
+        displacement shapes (a prediction keeps its tracked ones only then); here never."""
+        return False
 
 
 class RationalModel(ForceModel):
@@ -723,6 +729,11 @@ class RationalModel(ForceModel):
 
         return derivatives
 
+    def root_derivatives_use_shapes(self, n_modes: int) -> bool:
+        """As :meth:`ForceModel.root_derivatives_use_shapes`: of more than 2 modes, where
+        they spare the SVDs (:func:`~flutterscope.ident.sensitivity.shapes_spare_svds`)."""
+        return shapes_spare_svds(n_modes)
+
     def eigenproblem(self, coefficients=None, condition=None, *, lags=None) -> Eigenproblem:
         """As :meth:`ForceModel.eigenproblem`; ``lags`` (default the roots in use) pairs with
         ``coefficients`` (e.g. other roots with their refit)."""
@@ -881,7 +892,8 @@ class MimoModel(ForceModel):
 
         def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray,
                         shapes: np.ndarray | None = None):
-            # The FIR loop's null vectors are of [s, f], not the shapes: its SVDs find them.
+            # The FIR loop's null vectors are of [s, f], not the shapes: its SVDs find them
+            # (root_derivatives_use_shapes: never).
             weights, values, dynamic_pressure = fir_root_derivatives(
                 coefficients, self.order, self.autoregressive, structure, condition.dt,
                 0.5 * np.asarray(density) * velocity**2, eigenvalues,

@@ -51,7 +51,7 @@ import numpy as np
 from flutterscope.ident.data import SWEEPS, RunCondition, sweep_conditions
 from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.models import ForceModel, RationalModel
-from flutterscope.ident.sensitivity import RootDerivatives, shapes_spare_svds
+from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.flutter import (
     FlutterPoint,
     WarnOnce,
@@ -261,13 +261,13 @@ def predict(
     start = condition.structural_roots
     eigenproblem = model.eigenproblem(condition=condition)
     warn_once = WarnOnce() if warn_once is None else warn_once
-    # The tracked shapes only where they spare the bands' SVDs (for 2 modes they would go
+    # The tracked shapes only where the bands' derivatives use them (else they would go
     # unused, at ~1 % of a prediction)
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
                              warn_once=warn_once, newton=True,
                              keep_shapes=uncertainty and damping_intervals
-                             and shapes_spare_svds(condition.n_modes))
+                             and model.root_derivatives_use_shapes(condition.n_modes))
     current_frequency, current_damping = modal_properties(
         _at_run(diagram, condition, eigenproblem, start, warn_once))
     flutter = diagram.flutter
