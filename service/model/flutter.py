@@ -648,7 +648,7 @@ class _Tracker:
                 f"eigenproblem: expected shapes of shape (n_dof, {len(eigenvalues)}) for "
                 f"{len(eigenvalues)} eigenvalues; found {shapes.shape}"
             )
-        return self._candidates(eigenvalues, unit_columns(shapes), velocity, density)
+        return self._candidates(eigenvalues, unit_columns(shapes), velocity, density)[:2]
 
     def solve_all(self, velocity: np.ndarray, density: np.ndarray) -> _Candidates | None:
         """:meth:`solve` of each condition, shapes (n_points,), in one call of the
@@ -681,10 +681,13 @@ class _Tracker:
         return _Candidates(eigenvalues, shapes, counts)
 
     def _candidates(self, eigenvalues: np.ndarray, unit_shapes: np.ndarray, velocity: float,
-                    density: float) -> tuple[np.ndarray, np.ndarray]:
-        candidate = eigenvalues.imag >= 0
-        self._check_count(np.count_nonzero(candidate), velocity, density)
-        return eigenvalues[candidate], unit_shapes[:, candidate]
+                    density: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The candidates of one condition's roots, shape (n_roots,), and unit shapes,
+        shape (n_dof, n_roots): their roots, shapes and indices among the roots, shape
+        (n_candidates,)."""
+        index = np.flatnonzero(eigenvalues.imag >= 0)
+        self._check_count(len(index), velocity, density)
+        return eigenvalues[index], unit_shapes[:, index], index
 
     def _check_count(self, count: int, velocity: float, density: float) -> None:
         """``ValueError`` naming the condition when its ``count`` roots with Im >= 0 (the
@@ -1093,13 +1096,11 @@ def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
     while True:
         density = 2.0 * pressure / velocity**2
         eigenvalues, shapes, derivative_of = with_derivative(velocity, density)
-        candidate = eigenvalues.imag >= 0
-        state = state_at(pressure, (velocity, density), tracker._candidates(
-            eigenvalues, unit_columns(shapes), velocity, density))
+        candidates, candidate_shapes, index = tracker._candidates(
+            eigenvalues, unit_columns(shapes), velocity, density)
+        state = state_at(pressure, (velocity, density), (candidates, candidate_shapes))
         eigenvalue = complex(state.eigenvalue[mode])
-        index = np.flatnonzero(candidate)[np.argmin(np.abs(eigenvalues[candidate]
-                                                           - eigenvalue))]
-        derivative = derivative_of(int(index))
+        derivative = derivative_of(int(index[np.argmin(np.abs(candidates - eigenvalue))]))
         zeta = _damping_ratio(eigenvalue)
         slope = _damping_ratio_change(eigenvalue, derivative)
         if zeta > 0:
