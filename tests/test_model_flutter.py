@@ -328,9 +328,14 @@ def test_roots_alone_and_their_null_vector_shapes_are_the_eigenvectors_of_the_st
             np.abs(np.sum(reference.conj() * shapes[point][:, moving], axis=0)), 1.0, rtol=0,
             atol=1e-10)
         assert np.count_nonzero(moving) >= 4  # the structural pair and coupled lag roots
+        # A zero shape only where eig's q part is 0 or a rounding: a root on a pole, or
+        # within 2 eps of it (a lag's combination that Jones' rank-one lag matrices leave
+        # uncoupled, at any qd), never a coupled lag root
+        zero = (shapes[point] == 0).all(axis=0)
+        assert (np.linalg.norm(vectors[point][:, order][:, zero], axis=0) < 1e-12).all()
         if density[point] == 0:  # every lag root on its pole: eig's q parts exactly 0
             assert np.count_nonzero(~moving) == 4
-            assert (shapes[point][:, ~moving] == 0).all()
+            assert zero[~moving].all()
     # At qd = 0 at any velocity, also where p = s b/V misses the pole by a rounding
     velocities = np.linspace(0.1, 30.0, 201)
     still = np.zeros_like(velocities)

@@ -367,14 +367,16 @@ class StateSpaceEigenproblem:
         weights[..., 3] = load[:, None]
         weights[..., 4] = load[:, None] * p
         weights[..., 5] = weights[..., 4] * p
-        with np.errstate(divide="ignore", invalid="ignore"):  # a root at a pole: below
-            weights[..., 6:] = load[:, None, None] / (p[..., None] - self._poles)
-        # A root at a pole of Q (a lag state that the coefficients leave uncoupled, as every
-        # lag state at qd = 0) moves no coordinate: its q part is zero, as eig gives it.
-        # Its weight is not finite (then neither is T(s)); but eig puts such a root on the
-        # system's a V/b exactly, which p = s b/V can miss by a rounding: compared too.
-        at_pole = (~np.isfinite(weights).all(axis=-1)
-                   | (s[..., None] == self._poles / time_scale[..., None]).any(axis=-1))
+        distance = p[..., None] - self._poles
+        with np.errstate(divide="ignore", invalid="ignore"):  # a root on a pole: below
+            weights[..., 6:] = load[:, None, None] / distance
+        # A root at a pole of Q (a lag state, or a combination of a lag's states, that the
+        # coefficients leave uncoupled: every lag state at qd = 0, a rank-deficient lag
+        # matrix's null space at any qd) moves no coordinate: its q part is zero (eig's is,
+        # to rounding). eig puts it on the system's a V/b, exactly or to a rounding, whose
+        # p = s b/V is a to two more: within 2 eps of a (its weight then huge or infinite).
+        at_pole = (np.abs(distance)
+                   <= 2.0 * np.finfo(float).eps * np.abs(self._poles)).any(axis=-1)
         if self.n_modes == 2:
             weights[at_pole] = 0.0  # any finite T(s)
             characteristic = (weights @ self._characteristic_terms).reshape(-1, 2, 2)
