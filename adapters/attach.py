@@ -200,7 +200,8 @@ class TailSource(FollowedSource):
                     f"{where} {str(path)!r}: expected the column file the solver writes; "
                     "found a folder"
                 )
-        self.sampler = TailSampler(self.tail_map, self.paths)
+        # attach tail says which files it waits for (missing_files): the followers need not
+        self.sampler = TailSampler(self.tail_map, self.paths, announce_missing=False)
 
     def missing_files(self) -> str:
         """The files of the map that do not exist (yet), as text; "" for none."""

@@ -46,8 +46,10 @@ class LineFollower:
     ----------
     path : path
         File to follow; it may not exist yet. A poll that finds it gone after one that read
-        it logs so at INFO, once until it is back; one missing from the start is logged at
-        DEBUG only, once (``attach tail`` says itself which files it waits for).
+        it logs so at INFO, once until it is back.
+    announce_missing : bool
+        Log a file missing from the start at INFO (once); False logs it at DEBUG only, for
+        an owner that says itself which files it waits for (``attach tail`` does).
 
     Attributes
     ----------
@@ -55,9 +57,10 @@ class LineFollower:
         How often the file was found truncated, replaced or rewritten.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, *, announce_missing: bool = True):
         self.path = Path(path)
         self.n_restarts = 0
+        self._missing_level = logging.INFO if announce_missing else logging.DEBUG
         self._identity: tuple[int, int] | None = None
         self._offset = 0
         self._missing = False  # the file was missing at the last poll (said once)
@@ -78,10 +81,12 @@ class LineFollower:
         try:
             handle = open(self.path, "rb")  # noqa: SIM115 - closed below, also on error
         except FileNotFoundError:
-            if not self._missing and self._identity is None:
-                logger.debug("%s does not exist yet: waiting for it to appear", self.path)
-            elif not self._missing:
-                logger.info("%s disappeared: waiting for it to appear again", self.path)
+            if not self._missing:
+                if self._identity is None:
+                    logger.log(self._missing_level,
+                               "%s does not exist yet: waiting for it to appear", self.path)
+                else:
+                    logger.info("%s disappeared: waiting for it to appear again", self.path)
             self._missing = True
             return [], False
         self._missing = False
@@ -120,9 +125,9 @@ class ColumnFile:
         Lines that were not comments, not the header and did not parse as numbers.
     """
 
-    def __init__(self, path: str | Path, spec: FileSpec):
+    def __init__(self, path: str | Path, spec: FileSpec, *, announce_missing: bool = True):
         self.spec = spec
-        self.follower = LineFollower(path)
+        self.follower = LineFollower(path, announce_missing=announce_missing)
         self.names: list[str] | None = None
         self.n_skipped = 0
         self._width: int | None = None
@@ -375,6 +380,8 @@ class TailSampler:
         Files, columns, offsets, scales and signs.
     paths : mapping of str to path
         Path of each file the map names (``tail_map.files`` keys).
+    announce_missing : bool
+        Whether a file missing from the start is logged at INFO (:class:`LineFollower`).
 
     Attributes
     ----------
@@ -385,12 +392,16 @@ class TailSampler:
         no ``qdot`` column): the first two steps of the file.
     """
 
-    def __init__(self, tail_map: TailMap, paths: dict[str, str | Path]):
+    def __init__(self, tail_map: TailMap, paths: dict[str, str | Path], *,
+                 announce_missing: bool = True):
         missing = set(tail_map.files) - set(paths)
         if missing:
             raise ValueError(f"paths: expected one for each file of the map, missing {missing}")
         self.tail_map = tail_map
-        self.files = {name: ColumnFile(paths[name], spec) for name, spec in tail_map.files.items()}
+        self.files = {
+            name: ColumnFile(paths[name], spec, announce_missing=announce_missing)
+            for name, spec in tail_map.files.items()
+        }
         self.n_emitted = 0
         self.n_rate_start = 0
         self._order = StepOrder(tail_map.time_tolerance)

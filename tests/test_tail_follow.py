@@ -9,6 +9,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from flutterscope.adapters.openfoam import STATE_FILE, WingMotionCase, WingMotionSampler
 from flutterscope.adapters.tail import ColumnFile, LineFollower, StepNumbers, TailSampler
 from flutterscope.adapters.tailmap import FileSpec, TailMapError, tail_map_from_dict
 from flutterscope.cli import build_parser, main
@@ -97,7 +98,7 @@ def test_truncation_replacement_and_in_place_rewrite_start_again_from_the_top(tm
 def test_a_file_that_disappears_is_said_once_at_info_and_read_from_the_top_when_back(
         tmp_path, caplog):
     path = tmp_path / "out.dat"
-    follower = LineFollower(path)
+    follower = LineFollower(path, announce_missing=False)  # as attach tail's followers
     caplog.set_level(logging.DEBUG, logger="flutterscope.adapters.tail")
     assert follower.poll() == ([], False)
     path.write_text("1 10\n")
@@ -111,6 +112,30 @@ def test_a_file_that_disappears_is_said_once_at_info_and_read_from_the_top_when_
         ("INFO", f"{path} disappeared: waiting for it to appear again"),
         ("INFO", f"{path} was truncated or rewritten: reading it again"),
     ]
+
+
+def test_the_openfoam_samplers_say_at_info_once_which_file_they_wait_for(tmp_path, caplog):
+    # attach openfoam prints no waiting line of its own: its followers say it under -v
+    case = WingMotionCase(
+        modes=("plunge", "pitch"), mass=np.eye(2), damping=np.zeros((2, 2)),
+        stiffness=np.eye(2), centre_of_rotation=np.zeros(3),
+        plunge_direction=np.array([0.0, 1.0, 0.0]), reference_pitch=0.0,
+        moment_point=np.zeros(3), density=1.0, velocity=1.0, reference_length=1.0,
+        time_step=1e-3, angle_unit="degrees", forces_name="forces", steady_force=np.zeros(2),
+    )
+    sampler = WingMotionSampler(tmp_path, case)
+    force_file = tmp_path / "postProcessing/forces/0/force.dat"
+    caplog.set_level(logging.INFO, logger="flutterscope.adapters.tail")
+    assert sampler.poll() == []
+    assert sampler.poll() == []
+    force_file.parent.mkdir(parents=True)
+    force_file.write_text("# Time forces\n")  # it appears late, its first row still to come
+    assert sampler.poll() == []
+    waiting = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    assert sorted(waiting) == sorted(
+        f"{path} does not exist yet: waiting for it to appear"
+        for path in (tmp_path / STATE_FILE, force_file, force_file.with_name("moment.dat"))
+    )
 
 
 def test_openfoam_vectors_and_comments_become_flat_numeric_rows(tmp_path):
