@@ -353,19 +353,22 @@ class SampleRules:
 
     The one rule table of both paths: :meth:`check` applies it to one message and says why
     not (:meth:`StreamValidator.accept`); :meth:`StreamValidator.accept_samples` applies it
-    to a block as a whole, which passes exactly when each of its messages would: a block
-    protobuf reads by each vector's lengths and the stacked values
-    (:func:`_protobuf_arrays`), a block read from its bytes by the layouts the table allows
+    to a block as a whole, which passes exactly when each of its messages would. Each rule
+    of :meth:`check` has its block form in :meth:`check_block` (a block protobuf parsed);
+    a block read from its bytes takes only the layouts the table allows
     (:func:`_canonical_layouts`), with every double finite and steps below
-    :data:`MAX_STEP`; built by :func:`sample_rules`.
+    :data:`MAX_STEP`. Built by :func:`sample_rules`.
 
     Attributes
     ----------
+    n_modes : int
+        Modes of the run: the values of a vector that has any.
     lengths : tuple of (str, tuple of int)
         Each vector of :data:`_VECTOR_FIELDS`, in that order, and the numbers of values it
         may have (``n_modes``, or ``n_modes`` or 0).
     """
 
+    n_modes: int
     lengths: tuple[tuple[str, tuple[int, ...]], ...]
 
     def check(self, sample: pb.Sample) -> None:
@@ -379,6 +382,28 @@ class SampleRules:
         if not math.isfinite(sample.time):
             raise RejectedMessage("not_finite", f"Sample.time is {sample.time}")
 
+    def check_block(self, messages: list[pb.Sample]) -> dict[str, np.ndarray | None] | None:
+        """:func:`stack_samples` of ``messages`` (at least one) when each passes
+        :meth:`check`; None otherwise (:meth:`check` of each then says which and why).
+
+        The rules of :meth:`check` over the block as a whole: the largest step at most
+        :data:`MAX_STEP`; each vector's set of lengths among those it allows; every value
+        finite, checked on the stacked time and vectors at once, and for a vector that only
+        some of the messages carry (``stack_samples`` leaves it out of the block) where its
+        values are, in the messages.
+        """
+        # before the stacking: its steps are int64
+        if max(map(operator.attrgetter("step"), messages)) > MAX_STEP:
+            return None
+        vectors = _vectors(messages)
+        for field, allowed in self.lengths:
+            lengths = set(map(len, vectors[field]))
+            if not lengths.issubset(allowed) or len(lengths) > 1 and not all(
+                    map(math.isfinite, itertools.chain.from_iterable(vectors[field]))):
+                return None
+        arrays, doubles = _stacked(messages, self.n_modes, vectors)
+        return arrays if np.isfinite(doubles).all() else None
+
 
 
 @functools.lru_cache(maxsize=64)
@@ -387,7 +412,7 @@ def sample_rules(n_modes: int, identification: bool = False) -> SampleRules:
     and ``qdot`` and ``force`` too for an ``identification`` (which cannot use a sample
     without them; elsewhere, a recording say, they may be empty like the others)."""
     required = _IDENTIFICATION_VECTORS if identification else ("q",)
-    return SampleRules(tuple(
+    return SampleRules(n_modes, tuple(
         (field, (n_modes,) if field in required else (n_modes, 0)) for field in _VECTOR_FIELDS))
 
 
@@ -681,28 +706,10 @@ def _valid_block(payloads: list[bytes], n_modes: int,
 
 def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarray | None] | None:
     """:func:`stack_samples` of ``payloads`` parsed by protobuf when each is a Sample the
-    rules of a block (:func:`_block_rules`) take; None otherwise.
-
-    The rules over the block as a whole, which a block passes exactly when each of its
-    Samples passes :meth:`SampleRules.check`: every step at most :data:`MAX_STEP`, each
-    vector's lengths among those it allows, and every value finite, checked on the stacked
-    values at once; a vector that only some of the Samples carry (``stack_samples`` leaves
-    it out of the block) has its values checked where they are, in the messages.
-    """
+    rules of a block (:func:`_block_rules`, :meth:`SampleRules.check_block`) take; None
+    otherwise."""
     messages = _decoded_samples(payloads)
-    if messages is None:
-        return None
-    # before the stacking: its steps are int64
-    if max(map(operator.attrgetter("step"), messages)) > MAX_STEP:
-        return None
-    vectors = _vectors(messages)
-    for field, allowed in _block_rules(n_modes).lengths:
-        lengths = set(map(len, vectors[field]))
-        if not lengths.issubset(allowed) or len(lengths) > 1 and not all(
-                map(math.isfinite, itertools.chain.from_iterable(vectors[field]))):
-            return None
-    arrays, doubles = _stacked(messages, n_modes, vectors)
-    return arrays if np.isfinite(doubles).all() else None
+    return None if messages is None else _block_rules(n_modes).check_block(messages)
 
 
 def _block_rules(n_modes: int) -> SampleRules:
