@@ -396,12 +396,17 @@ class SampleRules:
         if max(map(operator.attrgetter("step"), messages)) > MAX_STEP:
             return None
         vectors = _vectors(messages)
+        carried = []
         for field, allowed in self.lengths:
             lengths = set(map(len, vectors[field]))
-            if not lengths.issubset(allowed) or len(lengths) > 1 and not all(
+            if not lengths.issubset(allowed):
+                return None
+            if lengths == {self.n_modes}:
+                carried.append(field)
+            elif len(lengths) > 1 and not all(
                     map(math.isfinite, itertools.chain.from_iterable(vectors[field]))):
                 return None
-        arrays, doubles = _stacked(messages, self.n_modes, vectors)
+        arrays, doubles = _stacked(messages, self.n_modes, vectors, carried)
         return arrays if np.isfinite(doubles).all() else None
 
 
@@ -638,7 +643,10 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
     sample carries them, else None (the fields of
     :class:`~flutterscope.online.tracker.SampleBlock`; ``time`` and the vectors are
     contiguous views of one array)."""
-    return _stacked(messages, n_modes, _vectors(messages))[0]
+    vectors = _vectors(messages)
+    carried = [field for field in _VECTOR_FIELDS
+               if all(len(values) == n_modes for values in vectors[field])]
+    return _stacked(messages, n_modes, vectors, carried)[0]
 
 
 def _vectors(messages: list[pb.Sample]) -> dict[str, list]:
@@ -647,14 +655,14 @@ def _vectors(messages: list[pb.Sample]) -> dict[str, list]:
     return {field: list(map(operator.attrgetter(field), messages)) for field in _VECTOR_FIELDS}
 
 
-def _stacked(messages: list[pb.Sample], n_modes: int, vectors: dict[str, list]
-             ) -> tuple[dict[str, np.ndarray | None], np.ndarray]:
-    """:func:`stack_samples` of Samples whose vectors (:func:`_vectors`) have the lengths
-    the rules allow, and the one float array that its ``time`` and vectors are views of
-    (times, then each vector stacked in turn): read in one pass and checked in one."""
+def _stacked(messages: list[pb.Sample], n_modes: int, vectors: dict[str, list],
+             carried: list[str]) -> tuple[dict[str, np.ndarray | None], np.ndarray]:
+    """:func:`stack_samples` of Samples (their vectors: :func:`_vectors`) of which every
+    one carries ``n_modes`` values of each ``carried`` vector (in :data:`_VECTOR_FIELDS`
+    order; the others are None), and the one float array that its ``time`` and vectors are
+    views of (times, then each vector stacked in turn): read in one pass and checked in
+    one."""
     count = len(messages)
-    carried = [field for field in _VECTOR_FIELDS if field in _IDENTIFICATION_VECTORS
-               or all(len(values) == n_modes for values in vectors[field])]
     doubles = np.fromiter(
         itertools.chain(map(operator.attrgetter("time"), messages),
                         *(itertools.chain.from_iterable(vectors[field]) for field in carried)),
