@@ -5,10 +5,9 @@ thread, which passes its daemon flag on. A daemon one, undeclared just before th
 exits, took the interpreter back after finalization had begun and was force-unwound
 through pyo3's frame: SIGABRT, "FATAL: exception not rethrown", after the command's last
 line (3 of 345 runs of the OpenFOAM command under load, each recording complete). Whether a
-process aborts so is a race at its exit; whether the threads are daemons is not, so both
-tests check that: the first for the recorder alone (no daemon thread of its but its own
-sample intake, which it joins), the second for the whole command, every thread it starts
-seen as it starts.
+process aborts so is a race at its exit; whether the threads are daemons is not, so the
+test checks that for the whole command with ``--record`` (its zenoh session, publisher and
+:class:`~flutterscope.live.recorder.RunRecorder`), every thread it starts seen as it starts.
 """
 
 from __future__ import annotations
@@ -19,8 +18,7 @@ import threading
 
 from flutterscope.cli import main
 from flutterscope.files.recording import read_recording
-from flutterscope.live.recorder import RunRecorder
-from flutterscope.wire.session import free_port, open_session
+from flutterscope.wire.session import free_port
 
 from tests.test_tail_follow import map_file, su2_history
 
@@ -28,20 +26,6 @@ N_ROWS = 40
 #: The daemon threads the command may start: the sample intake and the drain of an
 #: undeclared subscription (``flutterscope.wire.session``), each joined by what starts it.
 JOINED_DAEMONS = {"flutterscope sample intake", "(drain)"}
-
-
-def test_the_recorders_threads_are_all_waited_for_at_exit_but_the_intake_it_joins(tmp_path):
-    before = set(threading.enumerate())
-    with open_session(role="router", port=free_port()) as session:
-        with RunRecorder(session, str(tmp_path / "run.mcap"), "exit-run"):
-            started = [thread for thread in threading.enumerate() if thread not in before]
-    # the recorder's own thread and zenoh's callback threads (miss listener, publisher
-    # detection) at least
-    assert len(started) >= 3
-    daemons = [thread.name for thread in started
-               if thread.daemon and thread.name != "flutterscope sample intake"]
-    assert daemons == []
-    assert not any(thread.is_alive() for thread in started if thread.daemon)
 
 
 def test_attach_publish_record_starts_no_daemon_thread_but_those_it_joins(tmp_path):
@@ -67,8 +51,11 @@ def test_attach_publish_record_starts_no_daemon_thread_but_those_it_joins(tmp_pa
                      "--zenoh-role", "router", "--zenoh-port", str(free_port())]) == 0
     finally:
         threading.setprofile(None)
-    # zenoh's callback threads were among those seen: the check saw what it is about
+    # zenoh's callback threads and the recorder's were among those seen: the check saw
+    # what it is about
     assert any(thread.name.endswith("(pyo3-closure)") for thread in started)
+    assert {"flutterscope run recorder", "flutterscope sample intake"} <= {
+        thread.name for thread in started}
     daemons = {re.sub(r"^Thread-\d+ ", "", thread.name) for thread in started if thread.daemon}
     assert daemons - JOINED_DAEMONS == set()
     assert not any(thread.is_alive() for thread in started if thread.daemon)
