@@ -122,6 +122,16 @@ def four_mode_run(n_steps: int, seed: int = 0):
     return info, (trajectory.q, trajectory.qdot, trajectory.qddot, trajectory.force)
 
 
+def four_mode_payloads(info, arrays) -> list[bytes]:
+    """The encoded Samples of a :func:`four_mode_run` (its ``info, arrays``), step ``k`` at
+    ``k * info.dt``."""
+    from flutterscope.wire.codec import make_sample
+
+    q, qdot, qddot, force = arrays
+    return [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k]).SerializeToString()
+            for k in range(len(q))]
+
+
 def _roger_coefficients(aerodynamics, lags: np.ndarray) -> np.ndarray:
     """Back from ``from_roger``'s state-space form to ``A0, A1, A2, A3, ...``."""
     n = aerodynamics.n_modes
@@ -273,14 +283,12 @@ def cost_breakdown(info, arrays) -> dict[str, float]:
     """Per-sample cost [us] of the service's stages, offline in this process."""
     from flutterscope.live.service import BATCH_MESSAGES
     from flutterscope.online.tracker import RunTracker
-    from flutterscope.wire.codec import StreamValidator, make_sample
+    from flutterscope.wire.codec import StreamValidator
     from flutterscope.wire.convert import run_description, sample_block
     from flutterscope.wire.keys import run_key
 
-    q, qdot, qddot, force = arrays
-    n = q.shape[0]
-    payloads = [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k])
-                .SerializeToString() for k in range(n)]
+    payloads = four_mode_payloads(info, arrays)
+    n = len(payloads)
     validator, in_blocks = StreamValidator(), StreamValidator()
     for each in (validator, in_blocks):
         each.accept(run_key(info.run_id, "info"), info.SerializeToString())

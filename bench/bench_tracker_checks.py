@@ -28,8 +28,8 @@ REPEATS = 5
 def checks(tracker, block) -> None:
     """The tracker's checks of ``block`` as :meth:`RunTracker.add_samples` runs them."""
     step = tracker._checked_steps(block.step)
-    tracker._checked_block(step, np.asarray(block.time, dtype=float).reshape(-1), block.q,
-                           block.qdot, block.force, block.qddot, block.excitation)
+    tracker._checked_block(step, block.time, block.q, block.qdot, block.force, block.qddot,
+                           block.excitation)
 
 
 def checks_time(info, blocks) -> float:
@@ -50,12 +50,12 @@ def checks_time(info, blocks) -> float:
 def codec_blocks(info, arrays, size: int) -> list:
     """The SampleBlocks the service builds of the run's payloads, ``size`` at a time."""
     from flutterscope.online.tracker import SampleBlock
-    from flutterscope.wire.codec import StreamValidator, make_sample
+    from flutterscope.wire.codec import StreamValidator
     from flutterscope.wire.keys import run_key
 
-    q, qdot, qddot, force = arrays
-    payloads = [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k])
-                .SerializeToString() for k in range(len(q))]
+    from bench.bench_service import four_mode_payloads
+
+    payloads = four_mode_payloads(info, arrays)
     validator = StreamValidator(identification=True)
     validator.accept(run_key(info.run_id, "info"), info.SerializeToString())
     return [SampleBlock(**validator.accept_samples(info.run_id, payloads[s:s + size])[1])

@@ -500,7 +500,6 @@ class RunTracker:
         if n_samples == 0:
             return []
         previous = self.last_step_
-        time = np.asarray(time, dtype=float).reshape(-1)
         if self.diverged_at_step_ is not None:
             return []
         block = self._checked_block(step, time, q, qdot, force, qddot, excitation)
@@ -523,7 +522,7 @@ class RunTracker:
             and step[end - 1] - step[0] == end - 1
         self.n_samples_ += end
         self.last_step_ = int(step[end - 1])
-        self._last_time = float(time[end - 1])
+        self._last_time = float(block.time[end - 1])
         if end < n_samples:
             block = block.part(0, end)
         if self._pending_count + end > PENDING_SAMPLES:  # no room: the held ones first
@@ -591,12 +590,13 @@ class RunTracker:
             )
         return step
 
-    def _checked_block(self, step: np.ndarray, time: np.ndarray, q, qdot, force, qddot,
+    def _checked_block(self, step: np.ndarray, time, q, qdot, force, qddot,
                        excitation) -> SampleBlock:
-        """The samples as a block of float arrays (``step`` and ``time`` as they are),
-        raising unless each signal but the excitation is finite of shape (n_samples,
-        n_modes): checked once per call, as a ``Samples`` would (whose checks name the
-        culprit when one fails)."""
+        """The samples as a block of float arrays (``step`` as it is, checked by
+        :meth:`_checked_steps`; ``time`` of shape (n_samples,)), raising unless each signal
+        but the excitation is finite of shape (n_samples, n_modes): checked once per call,
+        as a ``Samples`` would (whose checks name the culprit when one fails)."""
+        time = np.asarray(time, dtype=float).reshape(-1)
         q, qdot, force = (np.asarray(q, dtype=float), np.asarray(qdot, dtype=float),
                           np.asarray(force, dtype=float))
         checked = (q, qdot, force)
