@@ -23,6 +23,8 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode_samples
 from flutterscope.wire.keys import run_key
 
+from tests.sample_layouts import time_first
+
 N_BURST = 20_000
 N_PACED = 2_000
 PACE = 0.0005  # [s]
@@ -157,42 +159,37 @@ def measure_recording(n_modes: int) -> tuple[float, float, float]:
     return tuple(rates)
 
 
-def reordered(payload: bytes) -> bytes:
-    """The same Sample with its time written before its step: valid protobuf, not the
-    layout protobuf writes, so that ``StreamValidator.accept_samples`` parses it with
-    protobuf instead of reading it from the bytes."""
-    sample = pb.Sample.FromString(payload)
-    time_first = pb.Sample(time=sample.time).SerializeToString()
-    sample.ClearField("time")
-    return time_first + sample.SerializeToString()
-
-
 def protobuf_path_cost(n_modes: int, block_size: int, n_samples: int = 4_000,
                        rounds: int = 5) -> tuple[float, float]:
     """CPU time [us a sample] (``time.process_time``, best of ``rounds``) of
     ``StreamValidator.accept_samples`` on ``n_samples`` Samples not in the canonical layout
-    (:func:`reordered`: protobuf parses them), in blocks of ``block_size``, and of
-    ``StreamValidator.accept`` on each of them (the baseline)."""
-    messages = [reordered(payload) for payload in payloads(n_modes, n_samples)]
+    (``tests.sample_layouts.time_first``: protobuf parses them), in blocks of
+    ``block_size``, and of ``StreamValidator.accept`` on each of them (the baseline)."""
+    messages = [time_first(pb.Sample.FromString(payload))
+                for payload in payloads(n_modes, n_samples)]
     info = pb.RunInfo(run_id=RUN_ID, modes=[f"m{i}" for i in range(n_modes)], dt=1.0,
                       mass=np.eye(n_modes).ravel(), damping=np.zeros(n_modes**2),
                       stiffness=np.eye(n_modes).ravel()).SerializeToString()
     key = run_key(RUN_ID, "sample")
-    in_blocks, one_by_one = [], []
+
+    def in_blocks(validator: StreamValidator) -> None:
+        for start in range(0, n_samples, block_size):
+            validator.accept_samples(RUN_ID, messages[start:start + block_size])
+
+    def one_by_one(validator: StreamValidator) -> None:
+        for message in messages:
+            validator.accept(key, message)
+
+    costs = {in_blocks: [], one_by_one: []}
     for _ in range(rounds):
-        for costs in (in_blocks, one_by_one):
+        for validate, spent in costs.items():
             validator = StreamValidator(identification=True)
             validator.accept(run_key(RUN_ID, "info"), info)
             started = time.process_time()
-            if costs is in_blocks:
-                for start in range(0, n_samples, block_size):
-                    validator.accept_samples(RUN_ID, messages[start:start + block_size])
-            else:
-                for message in messages:
-                    validator.accept(key, message)
-            costs.append((time.process_time() - started) / n_samples * 1e6)
+            validate(validator)
+            spent.append((time.process_time() - started) / n_samples * 1e6)
             assert validator.n_accepted == 1 + n_samples and not validator.rejections
-    return min(in_blocks), min(one_by_one)
+    return min(costs[in_blocks]), min(costs[one_by_one])
 
 
 def main() -> None:

@@ -20,6 +20,8 @@ from flutterscope.wire.codec import (
 )
 from flutterscope.wire.keys import run_key
 
+from tests.sample_layouts import time_first
+
 VECTORS = ("q", "qdot", "qddot", "force", "excitation")
 #: First steps of the random blocks: step 0 (left out by proto3), and blocks that cross
 #: from a 1- to a 2-byte, a 2- to a 3-byte, a 3- to a 4-byte and an 8- to a 9-byte varint.
@@ -281,15 +283,6 @@ def test_a_non_finite_vector_only_some_samples_carry_is_rejected_as_one_by_one()
     assert accepted == expected
     assert arrays["step"].tolist() == [2]
     assert in_bulk.rejections == one_by_one.rejections == {"not_finite": 1}
-
-
-def time_first(sample):
-    """A Sample's bytes with its time before its step: valid protobuf in another field
-    order than protobuf writes, so that ``accept_samples`` parses it with protobuf."""
-    rest = pb.Sample()
-    rest.CopyFrom(sample)
-    rest.ClearField("time")
-    return field_bytes("time", sample.time) + rest.SerializeToString()
 
 
 def independent_arrays(messages, n_modes):
