@@ -376,36 +376,38 @@ def test_every_value_of_a_block_protobuf_reads_is_checked(field, value):
     assert bulk.rejections == reference.rejections == {"not_finite": 1}
 
 
-@pytest.mark.parametrize("nan_in", [None, "qddot", "excitation"])
-def test_a_block_protobuf_reads_where_one_sample_lacks_qddot(nan_in):
+@pytest.mark.parametrize(("swap", "nan_in"), [
+    (True, None), (True, "qddot"), (True, "excitation"),
+    (False, None), (False, "qddot"),  # (no excitation then for a NaN to be in)
+])
+def test_a_block_protobuf_reads_where_one_sample_lacks_qddot(swap, nan_in):
     """One sample of a 50-sample block (time first: protobuf's path) without q'': the
-    block has none. The samples of its length (q'' in place of the excitation: the
-    same bytes) are read together, ``stack_samples`` drops both vectors, and a NaN in either
-    is still rejected as by ``accept``; with the excitation left out instead, that sample
-    has a length of its own."""
+    block has none. With ``swap``, the samples of its length (q'' in place of the
+    excitation: the same bytes) are read together, ``stack_samples`` drops both vectors,
+    and a NaN in either is still rejected as by ``accept``; with the excitation left out
+    instead, that sample has a length of its own."""
     rng = np.random.default_rng(5)
-    for swap in (True, False):
-        messages = four_mode_block(rng, 50)
-        messages[20].ClearField("qddot")
-        if swap:
-            messages[20].excitation.extend(rng.standard_normal(4))
-        if nan_in == "qddot":
-            messages[30].qddot[0] = math.nan
-        elif nan_in == "excitation" and swap:
-            messages[20].excitation[2] = math.nan
-        payloads = [time_first(message) for message in messages]
-        assert (len(set(map(len, payloads))) == 1) == swap
-        (accepted, arrays), (expected, expected_arrays), bulk, reference = \
-            bulk_and_one_by_one(payloads)
-        assert accepted == expected
-        assert bulk.rejections == reference.rejections
-        assert_same_arrays(arrays, expected_arrays)
-        rejected = {None: None, "qddot": 30, "excitation": 20 if swap else None}[nan_in]
-        # q'' kept only when the sample without it was rejected
-        assert (arrays["qddot"] is None) == (rejected != 20) and arrays["excitation"] is None
-        assert len(accepted) == 50 - (rejected is not None)
-        assert_same_arrays(arrays, independent_arrays(
-            [m for index, m in enumerate(messages) if index != rejected], 4))
+    messages = four_mode_block(rng, 50)
+    messages[20].ClearField("qddot")
+    if swap:
+        messages[20].excitation.extend(rng.standard_normal(4))
+    if nan_in == "qddot":
+        messages[30].qddot[0] = math.nan
+    elif nan_in == "excitation":
+        messages[20].excitation[2] = math.nan
+    payloads = [time_first(message) for message in messages]
+    assert (len(set(map(len, payloads))) == 1) == swap
+    (accepted, arrays), (expected, expected_arrays), bulk, reference = \
+        bulk_and_one_by_one(payloads)
+    assert accepted == expected
+    assert bulk.rejections == reference.rejections
+    assert_same_arrays(arrays, expected_arrays)
+    rejected = {None: None, "qddot": 30, "excitation": 20}[nan_in]
+    # q'' kept only when the sample without it was rejected
+    assert (arrays["qddot"] is None) == (rejected != 20) and arrays["excitation"] is None
+    assert len(accepted) == 50 - (rejected is not None)
+    assert_same_arrays(arrays, independent_arrays(
+        [m for index, m in enumerate(messages) if index != rejected], 4))
 
 
 def test_a_step_beyond_int64_in_a_block_protobuf_reads_is_rejected_not_raised():
