@@ -179,7 +179,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
 
     def on_samples(run_id, last_step, n_samples) -> None:
         if progress.n == 0:  # time from the first sample, not from the set-up before it
-            progress.reset(total=args.max_steps)  # (its seconds made the first estimate hours)
+            progress.reset()  # (its seconds made the first estimate hours; tqdm keeps the total)
         progress.update(n_samples)
 
     def on_record(run_id, record) -> None:

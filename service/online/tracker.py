@@ -634,6 +634,8 @@ class RunTracker:
                 qddot=None if block.qddot is None else np.empty(shape),
                 excitation=None if block.excitation is None else np.empty(shape))
         held, rows = self._pending, slice(self._pending_count, self._pending_count + len(block))
+        # field by field: a loop over fields() (as SampleBlock.part) costs about twice as
+        # much a call, 3.3 against 1.8 us on 4 modes (this runs on every add_samples)
         held.step[rows], held.time[rows] = block.step, block.time
         held.q[rows], held.qdot[rows], held.force[rows] = block.q, block.qdot, block.force
         if held.qddot is not None:  # (add_samples flushes the held ones of another layout)
@@ -655,6 +657,7 @@ class RunTracker:
         records due."""
         outputs: list[EstimateRecord | PredictionRecord] = []
         step, time, qddot, excitation = block.step, block.time, block.qddot, block.excitation
+        q, qdot, force = block.q, block.qdot, block.force
         n_samples, start = len(block), 0
         settings = self.settings
         while start < n_samples:
@@ -672,9 +675,9 @@ class RunTracker:
             self._fed_step = int(step[end - 1])
             samples = Samples.checked(  # (checked by add_samples)
                 dt=self.run.condition.dt,
-                q=block.q[part],
-                qdot=block.qdot[part],
-                force=block.force[part],
+                q=q[part],
+                qdot=qdot[part],
+                force=force[part],
                 qddot=None if qddot is None else qddot[part],
                 forced=self.run.forced_motion or (
                     excitation is not None and bool(np.any(excitation[part] != 0))),
