@@ -378,10 +378,10 @@ class _Sensitivity:
             and np.array_equal(estimate.lags, model.regressor_.lags)
         ) else None
 
-    def _variances(self, eigenvalues: np.ndarray, derivatives: RootDerivatives, *,
-                   frequency: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    def _variances(self, eigenvalues: np.ndarray, derivatives: RootDerivatives
+                   ) -> tuple[np.ndarray, np.ndarray]:
         """``var(zeta)`` and ``var(omega)`` of each root, each shape (n_roots,), from its
-        derivatives (module docstring); ``var(omega)`` None without ``frequency``.
+        derivatives (module docstring).
 
         ``d zeta = a Re + b Im`` of ``d lambda`` (:func:`damping_ratio_derivative`) is
         ``Re(w d lambda)`` with ``w = a - i b``, and ``d omega = sign(Im lambda) Im`` (``omega
@@ -393,18 +393,15 @@ class _Sensitivity:
         the full ``G S``.
         """
         n_roots = len(eigenvalues)
-        # w of d zeta, then of d omega, per root: (n_kinds, n_roots), n_kinds 2 or 1
-        weights = (np.concatenate([damping_ratio_weights(eigenvalues),
-                                   -1j * np.sign(eigenvalues.imag)]) if frequency
-                   else damping_ratio_weights(eigenvalues)).reshape(-1, n_roots)
-        # w u: (n_kinds, n_roots, n_outputs)
-        outputs = weights[:, :, None] * derivatives.output_weights
+        weights = np.concatenate([  # w of d zeta, then of d omega, per root: (2, n_roots)
+            damping_ratio_weights(eigenvalues), -1j * np.sign(eigenvalues.imag)]).reshape(2, -1)
+        outputs = weights[:, :, None] * derivatives.output_weights  # w u: (2, n_roots, n_outputs)
         values = derivatives.regressor_values
         # Real and imaginary parts in one real product each: R^T (w u), S^T psi
         alpha = (np.stack([outputs.real, outputs.imag]) @ self.output_factor)[..., None]
         beta = (np.stack([values.real, values.imag]) @ self.parameter_factor)[:, :, None, :]
         projected = alpha[0] * beta[0] - alpha[1] * beta[1]  # Re(alpha beta^T) of each
-        variance = np.sum(projected.reshape(len(weights), n_roots, -1) ** 2, axis=2)
+        variance = np.sum(projected.reshape(2, n_roots, -1) ** 2, axis=2)
         estimate = self.lag_estimate
         if estimate is not None:
             gradient = estimate.coefficient_gradient  # (n_lags, n_outputs, n_parameters)
@@ -413,9 +410,9 @@ class _Sensitivity:
             refit = (values @ gradient.reshape(n_lags * n_outputs, -1).T).reshape(
                 n_roots, n_lags, n_outputs)
             total = derivatives.log_lags + (refit @ derivatives.output_weights[:, :, None])[..., 0]
-            along_lags = (weights[:, :, None] * total).real  # (n_kinds, n_roots, n_lags)
+            along_lags = (weights[:, :, None] * total).real  # (2, n_roots, n_lags)
             variance += np.sum((along_lags @ estimate.log_lag_covariance) * along_lags, axis=2)
-        return variance[0], variance[1] if frequency else None
+        return variance[0], variance[1]
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
                    flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None
@@ -445,7 +442,7 @@ class _Sensitivity:
                     known = np.vstack([known, np.zeros((1, known.shape[1]))])
             derivatives = self.derivatives(speed, at, roots, known)
             found_damping, found_frequency = self._variances(roots, derivatives)
-            if with_flutter:  # (its var(omega) a row of the same products: not worth a split)
+            if with_flutter:
                 at_flutter = _FlutterRoot(derivatives.dynamic_pressure[-1:],
                                           float(found_damping[-1]))
                 found_damping, found_frequency = found_damping[:-1], found_frequency[:-1]
@@ -460,8 +457,8 @@ class _Sensitivity:
         root = np.array([_flutter_root(eigenproblem, flutter)])
         if at_flutter is None:
             derivatives = self.derivatives(flutter.velocity, flutter.density, root)
-            at_flutter = _FlutterRoot(derivatives.dynamic_pressure, float(
-                self._variances(root, derivatives, frequency=False)[0][0]))
+            at_flutter = _FlutterRoot(derivatives.dynamic_pressure,
+                                      float(self._variances(root, derivatives)[0][0]))
         if sweep == "density":
             slope = float(damping_ratio_derivative(root, at_flutter.pressure_derivative)[0])
         else:
