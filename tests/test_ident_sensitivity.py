@@ -1,5 +1,8 @@
 """Exact root derivatives of the closed loop against central differences of its eigenvalues."""
 
+from dataclasses import astuple
+from functools import partial
+
 import numpy as np
 import pytest
 from flutterscope.ident.closedloop import rational_eigenproblem
@@ -11,11 +14,12 @@ from flutterscope.ident.sensitivity import (
     null_vectors,
     rational_root_derivatives,
 )
-from flutterscope.model.statespace import damping_ratio_derivative
+from flutterscope.model.statespace import RationalAerodynamics, damping_ratio_derivative
 
 from tests.finite_differences import finite_differences
 from tests.reference_systems import (
     JONES_LAGS,
+    Section,
     acceptance_run,
     add_noise,
     samples_of,
@@ -253,11 +257,51 @@ def test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds():
                                    atol=1e-10 * np.abs(by_svd).max())
 
 
-def test_only_the_rational_model_of_more_than_two_modes_uses_the_tracked_shapes():
-    # What predict asks before it keeps the tracked shapes: the rational model's bordered
-    # solve needs them above 2 modes (of 2 its null vectors are closed forms); the FIR
-    # loop's null vectors are of [s, f], which the shapes are not, so never.
-    assert RationalModel().root_derivatives_use_shapes(3)
-    assert not RationalModel().root_derivatives_use_shapes(2)
-    for model in (MimoModel(order=4), MimoModel(order=4, autoregressive=2)):
-        assert not model.root_derivatives_use_shapes(3)
+def three_mode_section() -> Section:
+    """A 3-mode structure with small random Roger aerodynamics (two lags), stable at rest."""
+    roger = 0.01 * np.random.default_rng(5).standard_normal((5, 3, 3))
+    return Section(mass=np.eye(3) + 0.05 * np.ones((3, 3)), damping=0.01 * np.eye(3),
+                   stiffness=np.diag([1.0, 4.0, 9.0]) + 0.1 * np.ones((3, 3)),
+                   aerodynamics=RationalAerodynamics.from_roger(roger, np.array([0.2, 0.7])),
+                   reference_length=0.5, velocity=30.0)
+
+
+@pytest.mark.parametrize("section", [typical_section, three_mode_section])
+def test_root_derivatives_use_the_shapes_given_exactly_where_the_model_says(section):
+    # Arbitrary shapes leave the derivatives as without any, to the bit, where the model
+    # says it does not use them (FIR: its null vectors are of [s, f]; the rational model of
+    # 2 modes: closed forms); where it says it does (rational, 3 modes: the bordered solve
+    # takes them for the SVDs) they change them, and the true shapes give the SVDs' result.
+    section = section()
+    dt = 0.05
+    condition = section.condition(0.5 * 1.2 * section.velocity**2 / 4, dt)
+    signals = white_force_response(section, condition.dynamic_pressure, dt,
+                                   np.random.default_rng(0), 1, 3000)
+    samples = samples_of(add_noise(signals, 0.01, np.random.default_rng(1)), dt)
+    n_modes = section.mass.shape[0]
+    models = (RationalModel(lags=tuple(section.lags), estimate_lags=False),
+              MimoModel(order=4), MimoModel(order=4, autoregressive=2))
+    for model in models:
+        model.fit(samples, condition)
+        density = 1.5 * condition.density
+        roots, vectors = model.eigenproblem()(condition.velocity, density)
+        upper = roots.imag > 0
+        roots, true_shapes = roots[upper], vectors[:n_modes, upper].T
+        rng = np.random.default_rng(2)
+        arbitrary = rng.standard_normal((len(roots), n_modes, 2)) @ np.array([1.0, 1j])
+        derivatives = partial(model.root_derivatives(), condition.velocity, density, roots)
+        if not model.root_derivatives_use_shapes(n_modes):
+            for without, given in zip(astuple(derivatives()), astuple(derivatives(arbitrary)),
+                                      strict=True):
+                assert np.array_equal(given, without)
+            continue
+        # The rank-one factors' product (each alone has a phase)
+        without, given, true = ((found.coefficients, found.log_lags, found.dynamic_pressure)
+                                for found in (derivatives(), derivatives(arbitrary),
+                                              derivatives(true_shapes)))
+        change = max(np.abs(by_shape - by_svd).max() / np.abs(by_svd).max()
+                     for by_svd, by_shape in zip(without, given, strict=True))
+        assert change > 1e-3  # the arbitrary shapes were used
+        for by_svd, by_shape in zip(without, true, strict=True):
+            np.testing.assert_allclose(by_shape, by_svd, rtol=1e-10,
+                                       atol=1e-10 * np.abs(by_svd).max())
