@@ -356,7 +356,7 @@ class StateSpaceEigenproblem:
         -------
         ndarray of complex, shape (n_points, n_modes, k)
             Unit columns, each up to a phase (of a root that is not one of its condition's,
-            e.g. padding, some unit vector).
+            e.g. padding, some unit vector); zero for a root on a pole (see the code).
         """
         s = np.asarray(eigenvalues, dtype=complex)
         time_scale = (self.reference_length / velocity)[:, None]  # b/V as the system has it
@@ -373,8 +373,14 @@ class StateSpaceEigenproblem:
         # A root at a pole of Q (a lag state, or a combination of a lag's states, that the
         # coefficients leave uncoupled: every lag state at qd = 0, a rank-deficient lag
         # matrix's null space at any qd) moves no coordinate: its q part is zero (eig's is,
-        # to rounding). eig puts it on the system's a V/b, exactly or to a rounding, whose
-        # p = s b/V is a to two more: within 2 eps of a (its weight then huge or infinite).
+        # to rounding). Where eig puts it on the system's a V/b, exactly or to a rounding
+        # (p = s b/V is then within 2 eps of a, its weight huge or infinite), its shape is
+        # zero here too. eig puts it there only to its backward error, which grows with qd
+        # (up to thousands of eps off the pole): those further off get the closed form's
+        # null vector of a T(s) that the pole's term dominates, a unit vector of no meaning,
+        # as eig's round-off q part scaled to unit length is on the eig path. They are real
+        # roots; zeroing every one of them (a count per pole) moved no tracked branch in
+        # 368 predictions and cost 2 % a prediction, so it was not kept (BENCHMARKS.md).
         at_pole = (np.abs(distance)
                    <= 2.0 * np.finfo(float).eps * np.abs(self._poles)).any(axis=-1)
         if self.n_modes == 2:
