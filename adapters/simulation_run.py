@@ -50,6 +50,11 @@ FLUTTER_SEARCH_FACTOR = 4.0
 FLUTTER_SEARCH_POINTS = 41
 # Default excitation amplitude: the force that deflects each mode statically by this [-].
 DEFAULT_STATIC_DEFLECTION = 0.01
+#: How early a paced sample may go out [s]: the samples due within this go out at once, so
+#: that a fast pace sleeps once per this long, not once per sample. A sleep and its wake-up
+#: cost ~50 us of CPU, which at 1,000 steps/s was more than half of a paced publisher's
+#: 91 us per sample (36 us with this slack; BENCHMARKS.md, "The online service").
+PACE_SLACK = 0.005
 
 
 @dataclass(frozen=True)
@@ -323,6 +328,15 @@ def interrupts_between_samples(
         signal.signal(signal.SIGINT, previous)
 
 
+def pace_wait(index: int, pace: float, elapsed: float, slack: float = PACE_SLACK) -> float:
+    """Seconds to wait before sample ``index`` goes out, ``elapsed`` [s] after sample 0 at
+    ``pace`` samples/s: none while it is due within ``slack`` [s], else until it is due
+    (``index / pace`` after sample 0), so that no sample goes out more than ``slack`` early
+    and a run that fell behind catches up without waiting."""
+    ahead = index / pace - elapsed
+    return ahead if ahead > slack else 0.0
+
+
 def stream_run(
     run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None,
     stop: threading.Event | None = None,
@@ -342,9 +356,10 @@ def stream_run(
     pace : float, optional
         Publish at most this many samples per second of wall-clock time [1/s], as a solver
         of that speed would (sample ``n`` goes out no earlier than ``n / pace`` s after
-        sample 0); a run that falls behind catches up without sleeping. Steps per second, not
-        a real-time factor, because a solver's speed is counted in steps. Needs
-        ``publisher``; ``None`` (default): as fast as the subscribers take them.
+        sample 0, less :data:`PACE_SLACK`: :func:`pace_wait`); a run that falls behind
+        catches up without sleeping. Steps per second, not a real-time factor, because a
+        solver's speed is counted in steps. Needs ``publisher``; ``None`` (default): as fast
+        as the subscribers take them.
     stop : threading.Event, optional
         Set (by another thread) to end the stream between two samples as Ctrl-C does: a
         stream in a thread of its own, which no SIGINT reaches.
@@ -388,9 +403,9 @@ def stream_run(
                             now = time.perf_counter()
                             first_published = (now if first_published is None
                                                else first_published)
-                            ahead = index / pace - (now - first_published)
-                            if ahead > 0:
-                                time.sleep(ahead)
+                            wait = pace_wait(index, pace, now - first_published)
+                            if wait:
+                                time.sleep(wait)
                         if interrupted.is_set():
                             raise KeyboardInterrupt
                         if publisher.stop_requested:  # after the wait: a STOP may come in it

@@ -6,7 +6,7 @@ import math
 
 import pytest
 from flutterscope.adapters.publisher import RunPublisher
-from flutterscope.adapters.simulation_run import stream_run
+from flutterscope.adapters.simulation_run import PACE_SLACK, pace_wait, stream_run
 from flutterscope.cli import main
 from flutterscope.wire.session import free_port
 
@@ -32,6 +32,21 @@ def test_stream_run_refuses_a_pace_that_is_not_a_finite_positive_rate(pace):
                            rf"\[samples/s\]; found {pace!r}$"):
             stream_run(run, publisher=publisher, pace=pace)
         assert publisher.n_published == 0
+
+
+@pytest.mark.parametrize("pace", [20.0, 1000.0, 5000.0])
+def test_a_paced_sample_goes_out_at_once_within_the_slack_and_else_waits_until_it_is_due(pace):
+    for index in range(1, 200):
+        due = index / pace
+        early = (due - 2 * PACE_SLACK, due - PACE_SLACK - 1e-6)
+        in_time = (due - PACE_SLACK + 1e-6, due - 0.5 * PACE_SLACK, due, due + 1.0 / pace)
+        for elapsed in early:  # too early: waits until it is due
+            if elapsed >= 0:
+                assert pace_wait(index, pace, elapsed) == pytest.approx(due - elapsed, abs=1e-12)
+        for elapsed in in_time:  # due within the slack, or late: at once
+            assert pace_wait(index, pace, elapsed) == 0.0
+    # a pace slower than the slack paces every sample (its period is longer than the slack)
+    assert all(pace_wait(index, 20.0, (index - 1) / 20.0) > 0 for index in range(1, 50))
 
 
 def test_stream_run_refuses_a_pace_without_a_publisher():
