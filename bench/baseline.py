@@ -1,7 +1,8 @@
 """The benches' "before": a ``git worktree`` of another revision, timed against this tree
-alternately, each measurement in a process of its own with the tree's ``service`` imported
-as ``flutterscope`` (a package folder per tree on ``PYTHONPATH``, ahead of the installed
-one) and one BLAS thread.
+alternately, each measurement in a process of its own with the tree's package imported as
+``flutterscope``, laid out as pyproject.toml lays it out (``service/``'s modules with
+``adapters/`` and ``schemas/`` in it; a package folder per tree on ``PYTHONPATH``, ahead of
+the installed one) and one BLAS thread.
 
 ::
 
@@ -84,8 +85,15 @@ class Trees:
         self.packages = {}
         for name, tree in self.trees.items():
             self.packages[name] = folder / f"package-{len(self.packages)}"
-            self.packages[name].mkdir()
-            (self.packages[name] / "flutterscope").symlink_to(tree / "service")
+            package = self.packages[name] / "flutterscope"
+            package.mkdir(parents=True)
+            # The package as pyproject.toml lays it out: service/'s entries, with adapters/
+            # and schemas/ inside it. With service/ alone, flutterscope.adapters fell through
+            # to the installed package's, this tree's, so both trees ran one adapters/.
+            for entry in (tree / "service").iterdir():
+                (package / entry.name).symlink_to(entry)
+            for subpackage in ("adapters", "schemas"):
+                (package / subpackage).symlink_to(tree / subpackage)
         return self
 
     def __exit__(self, *exc_info) -> None:
