@@ -52,8 +52,8 @@ FLUTTER_SEARCH_POINTS = 41
 DEFAULT_STATIC_DEFLECTION = 0.01
 #: How early a paced sample may go out [s]: the samples due within this go out at once, so
 #: that a fast pace sleeps once per this long, not once per sample. A sleep and its wake-up
-#: cost ~50 us of CPU, which at 1,000 steps/s was more than half of a paced publisher's
-#: 91 us per sample (36 us with this slack; BENCHMARKS.md, "The online service").
+#: cost ~50 us of CPU, more than half of what a paced publisher spent per sample at 1,000
+#: steps/s (BENCHMARKS.md, "The online service": ``paced_publisher_cpu``).
 PACE_SLACK = 0.005
 
 
@@ -328,13 +328,13 @@ def interrupts_between_samples(
         signal.signal(signal.SIGINT, previous)
 
 
-def pace_wait(index: int, pace: float, elapsed: float, slack: float = PACE_SLACK) -> float:
+def pace_wait(index: int, pace: float, elapsed: float) -> float:
     """Seconds to wait before sample ``index`` goes out, ``elapsed`` [s] after sample 0 at
-    ``pace`` samples/s: none while it is due within ``slack`` [s], else until it is due
-    (``index / pace`` after sample 0), so that no sample goes out more than ``slack`` early
+    ``pace`` samples/s: none while it is due within :data:`PACE_SLACK`, else until it is due
+    (``index / pace`` after sample 0), so that no sample goes out more than the slack early
     and a run that fell behind catches up without waiting."""
     ahead = index / pace - elapsed
-    return ahead if ahead > slack else 0.0
+    return ahead if ahead > PACE_SLACK else 0.0
 
 
 def stream_run(

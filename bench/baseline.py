@@ -62,6 +62,15 @@ def parse_baseline(prog: str, description: str) -> str:
         parser.error(str(error))
 
 
+def _package_dirs(tree: Path) -> dict[str, str]:
+    """``[tool.setuptools] package-dir`` of the tree's pyproject.toml: each package of
+    ``flutterscope`` and its folder in the tree."""
+    import tomllib
+
+    with open(tree / "pyproject.toml", "rb") as file:
+        return dict(tomllib.load(file)["tool"]["setuptools"]["package-dir"])
+
+
 class Trees:
     """This tree and a worktree of ``revision`` (removed on exit), each with its package
     folder. ``names``: ``("baseline", "this tree")``, the order to alternate in.
@@ -87,13 +96,14 @@ class Trees:
             self.packages[name] = folder / f"package-{len(self.packages)}"
             package = self.packages[name] / "flutterscope"
             package.mkdir(parents=True)
-            # The package as pyproject.toml lays it out: service/'s entries, with adapters/
-            # and schemas/ inside it. With service/ alone, flutterscope.adapters fell through
-            # to the installed package's, this tree's, so both trees ran one adapters/.
-            for entry in (tree / "service").iterdir():
+            # The package as the tree's pyproject.toml lays it out: service/'s entries, with
+            # adapters/ and schemas/ inside it. With service/ alone, flutterscope.adapters
+            # fell through to the installed package's, this tree's: one adapters/ for both.
+            folders = _package_dirs(tree)
+            for entry in (tree / folders.pop("flutterscope")).iterdir():
                 (package / entry.name).symlink_to(entry)
-            for subpackage in ("adapters", "schemas"):
-                (package / subpackage).symlink_to(tree / subpackage)
+            for subpackage, source in folders.items():
+                (package / subpackage.removeprefix("flutterscope.")).symlink_to(tree / source)
         return self
 
     def __exit__(self, *exc_info) -> None:
@@ -101,12 +111,16 @@ class Trees:
                         str(self.trees["baseline"])], check=False, capture_output=True)
         self._folder.cleanup()
 
-    def run_json(self, name: str, code: str, environment: dict[str, str] | None = None):
-        """Run the Python ``code`` in the tree ``name`` (its folder the working directory,
-        so ``bench`` is its own) and return the JSON its last line of output holds."""
+    def run_json(self, name: str, code: str, environment: dict[str, str] | None = None,
+                 bench_tree: str | None = None):
+        """Run the Python ``code`` with the package of the tree ``name`` and return the
+        JSON its last line of output holds; in the folder of ``bench_tree`` (default
+        ``name``: its ``bench`` its own), e.g. ``"this tree"`` for a bench newer than the
+        baseline."""
+        folder = self.trees[bench_tree or name]
         environment = {**os.environ, **(environment or {}), "OPENBLAS_NUM_THREADS": "1",
-                       "PYTHONPATH": f"{self.packages[name]}{os.pathsep}{self.trees[name]}"}
-        done = subprocess.run([sys.executable, "-c", code], cwd=self.trees[name],
+                       "PYTHONPATH": f"{self.packages[name]}{os.pathsep}{folder}"}
+        done = subprocess.run([sys.executable, "-c", code], cwd=folder,
                               env=environment, capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"{name} ({self.trees[name]}) failed ({done.returncode}): "

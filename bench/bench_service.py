@@ -380,7 +380,7 @@ def _simulate_jones(port: int, run_id: str, seed: int, pace: float, results, rea
     results.put((run_id, n_samples, stopped))
 
 
-def _jones_simulation(run_id: str, seed: int):
+def _jones_simulation(run_id: str, seed: int, n_steps: int = STOP_LIMIT):
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
     from flutterscope.files.cases import build_case
     from flutterscope.model.rfa import fit_roger
@@ -391,8 +391,78 @@ def _jones_simulation(run_id: str, seed: int):
         dynamic_pressure=model.dynamic_pressure, n_steps=1), run_id="probe")
     exact = probe.info.reference_flutter_dynamic_pressure
     return SimulationRun(model, aerodynamics, SimulationSettings(
-        dynamic_pressure=0.5 * exact, n_steps=STOP_LIMIT, excitation="random", seed=seed),
+        dynamic_pressure=0.5 * exact, n_steps=n_steps, excitation="random", seed=seed),
         run_id=run_id)
+
+
+def _paced_publisher(port: int, pace: float, n_samples: int, results) -> None:
+    """A publisher process as :func:`_simulate_jones`'s: its CPU seconds and voluntary
+    context switches while it streams ``n_samples`` at ``pace``."""
+    import resource
+
+    from flutterscope.adapters.publisher import RunPublisher
+    from flutterscope.adapters.simulation_run import stream_run
+
+    simulation = _jones_simulation("paced", 0, n_steps=n_samples)
+    with RunPublisher(simulation.info, role="client", port=port,
+                      wait_for_subscriber=20.0) as publisher:
+        before, cpu = resource.getrusage(resource.RUSAGE_SELF), time.process_time()
+        published, _ = stream_run(simulation, publisher=publisher, pace=pace)
+        after = resource.getrusage(resource.RUSAGE_SELF)
+    results.put((published, time.process_time() - cpu, after.ru_nvcsw - before.ru_nvcsw))
+
+
+def paced_publisher_cpu(pace: float = 1_000.0, n_samples: int = 5_000) -> dict[str, float]:
+    """CPU [us] and voluntary context switches per sample of one paced Jones publisher, the
+    STOP-lag benches' (:func:`_simulate_jones`), to a bare subscriber (no STOP)."""
+    import zenoh
+    from flutterscope.wire.session import free_port, open_session
+
+    port = free_port()
+    context = multiprocessing.get_context("spawn")
+    results = context.Queue()
+    with open_session(role="router", port=port) as session:
+        subscriber = session.declare_subscriber("flutterscope/run/*/sample",
+                                                zenoh.handlers.FifoChannel(2 * n_samples))
+        process = context.Process(target=_paced_publisher,
+                                  args=(port, pace, n_samples, results))
+        process.start()
+        published, cpu, switches = results.get(timeout=60 + 2 * n_samples / pace)
+        process.join(30)
+        subscriber.undeclare()
+    return {"cpu_us": 1e6 * cpu / published, "switches": switches / published}
+
+
+def live_decision_cpu(n_runs: int = N_RUNS, pace: float = 1_000.0) -> dict[str, float]:
+    """The tracker's CPU seconds inside the service (``time.thread_time`` of
+    ``RunTracker.add_block``) up to the last decision of :func:`stop_lag`'s runs, the
+    samples fed by then, and the service thread's CPU by then: what the live service spends
+    on the decisions, against :func:`decision_cpu` offline."""
+    from flutterscope.online.tracker import RunTracker
+
+    add_block, spent = RunTracker.add_block, {"tracker": 0.0, "samples": 0}
+    decided: dict[str, tuple] = {}
+    thread_start: list[float] = []
+
+    def timed(tracker, block):
+        started = time.thread_time()
+        thread_start[:] = thread_start or [started]
+        try:
+            return add_block(tracker, block)
+        finally:
+            spent["tracker"] += time.thread_time() - started
+            spent["samples"] += len(block)
+            if tracker.monitor_.converged_ and tracker.run.run_id not in decided:
+                decided[tracker.run.run_id] = (spent["tracker"], spent["samples"],
+                                               time.thread_time() - thread_start[0])
+
+    RunTracker.add_block = timed
+    try:
+        stop_lag(n_runs=n_runs, pace=pace)
+    finally:
+        RunTracker.add_block = add_block
+    tracker, samples, thread = max(decided.values())
+    return {"tracker_cpu": tracker, "samples": samples, "service_thread_cpu": thread}
 
 
 def _stop_lag_process(n_runs: int, pace: float, results) -> None:
@@ -565,11 +635,42 @@ def throughput_table(info, arrays) -> None:
                   flush=True)
 
 
+def publisher_table(baseline: str | None = None, rounds: int = 2) -> None:
+    """:func:`paced_publisher_cpu` at 1,000 and 5,000 steps/s of this tree's bench with the
+    package of a worktree of ``baseline`` (:func:`stop_table`'s) and of this tree,
+    alternately, each in a process of its own."""
+    from bench.baseline import Trees, baseline_revision
+
+    revision = baseline_revision(baseline)
+    print(f"| pace [steps/s] | round | CPU per sample, {revision} [us] | this tree [us] | "
+          f"voluntary switches per sample, {revision} | this tree |")
+    print("|---|---|---|---|---|---|")
+    with Trees(revision) as trees:
+        for pace in (1_000.0, 5_000.0):
+            code = ("import json\nfrom bench.bench_service import paced_publisher_cpu\n"
+                    f"print(json.dumps(paced_publisher_cpu({pace})))\n")
+            for index in range(rounds):
+                before, now = (trees.run_json(name, code, bench_tree="this tree")
+                               for name in trees.names)
+                print(f"| {pace:,.0f} | {index + 1} | {before['cpu_us']:.0f} | "
+                      f"{now['cpu_us']:.0f} | {before['switches']:.2f} | "
+                      f"{now['switches']:.2f} |", flush=True)
+
+
 def main(baseline: str | None = None) -> None:
-    """Every table; the STOP lag's against ``baseline`` (:func:`stop_table`)."""
+    """Every table; the STOP lag's and the paced publisher's against ``baseline``
+    (:func:`stop_table`, :func:`publisher_table`)."""
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
     stop_table(baseline)
+    print()
+    publisher_table(baseline)
+    print()
+    live = live_decision_cpu()
+    print(f"Live, {N_RUNS} runs at 1,000 steps/s: the tracker's CPU to the last decision "
+          f"{live['tracker_cpu']:.3f} s over {live['samples']:,} samples (the service "
+          f"thread's {live['service_thread_cpu']:.3f} s); offline (decision_cpu) "
+          f"{decision_cpu()[1]:.3f} s a run")
     print()
     throughput_table(info, arrays)
     print()

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from flutterscope.adapters.simulation_run import PACE_SLACK
 from flutterscope.cli import main
 from flutterscope.files.recording import read_recording
 from flutterscope.model.section import typical_section
@@ -227,10 +228,10 @@ def test_duration_with_the_default_step_sets_the_number_of_samples(tmp_path):
 
 def test_a_paced_published_run_goes_no_faster_than_its_pace(capsys):
     # The pace is the sender's promise: sample n goes out no earlier than n / pace after the
-    # first is sent. Arrival times add the network's latency, which a loaded machine makes
-    # uneven, and a first put that blocks lets the samples due meanwhile follow at once, so
-    # the check is the one no load can break: from before the publisher starts to after its
-    # last put, 400 samples take at least 399 / pace.
+    # first is sent, less PACE_SLACK. Arrival times add the network's latency, which a loaded
+    # machine makes uneven, and a first put that blocks lets the samples due meanwhile follow
+    # at once, so the check is the one no load can break: from before the publisher starts
+    # to after its last put, 400 samples take at least 399 / pace - PACE_SLACK.
     from tests.service_runs import PublishedRun, jones_run
 
     pace = 1000.0
@@ -253,7 +254,7 @@ def test_a_paced_published_run_goes_no_faster_than_its_pace(capsys):
             subscriber.undeclare()
     assert published.error is None and published.n_published == 400
     assert [sample.step for sample in arrivals] == list(range(400))
-    assert ended - started >= 399 / pace
+    assert ended - started >= 399 / pace - PACE_SLACK
     assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--record", "x.mcap",
                  "--pace", "1000"]) == 2
     assert capsys.readouterr().err == (

@@ -34,19 +34,29 @@ def test_stream_run_refuses_a_pace_that_is_not_a_finite_positive_rate(pace):
         assert publisher.n_published == 0
 
 
-@pytest.mark.parametrize("pace", [20.0, 1000.0, 5000.0])
-def test_a_paced_sample_goes_out_at_once_within_the_slack_and_else_waits_until_it_is_due(pace):
-    for index in range(1, 200):
-        due = index / pace
-        early = (due - 2 * PACE_SLACK, due - PACE_SLACK - 1e-6)
-        in_time = (due - PACE_SLACK + 1e-6, due - 0.5 * PACE_SLACK, due, due + 1.0 / pace)
-        for elapsed in early:  # too early: waits until it is due
-            if elapsed >= 0:
-                assert pace_wait(index, pace, elapsed) == pytest.approx(due - elapsed, abs=1e-12)
-        for elapsed in in_time:  # due within the slack, or late: at once
-            assert pace_wait(index, pace, elapsed) == 0.0
-    # a pace slower than the slack paces every sample (its period is longer than the slack)
-    assert all(pace_wait(index, 20.0, (index - 1) / 20.0) > 0 for index in range(1, 50))
+@pytest.mark.parametrize("pace, cost", [(1000.0, 30e-6), (5000.0, 30e-6), (20.0, 30e-6),
+                                         (1000.0, 2e-3)])
+def test_a_paced_stream_sleeps_once_per_slack_and_sends_no_sample_more_than_it_early(pace,
+                                                                                     cost):
+    # stream_run's loop on a clock of its own: each sample costs `cost` seconds to send, each
+    # wait is slept exactly
+    elapsed, waits, earliest = 0.0, 0, 0.0
+    n_samples = 3000
+    for index in range(n_samples):
+        wait = pace_wait(index, pace, elapsed)
+        waits += wait > 0
+        elapsed += wait
+        earliest = max(earliest, index / pace - elapsed)  # how early it goes out
+        elapsed += cost
+    assert earliest <= PACE_SLACK
+    period = 1.0 / pace
+    if cost >= period:  # slower than its pace: it never waits, and falls behind
+        assert waits == 0 and elapsed > n_samples * period
+    elif period > PACE_SLACK:  # each sample waits until it is due
+        assert waits == n_samples - 1
+    else:  # one wait per slack: after it, the samples that send within the slack of due
+        per_wait = math.floor(PACE_SLACK / (period - cost)) + 1
+        assert waits == pytest.approx(n_samples / per_wait, abs=2)
 
 
 def test_stream_run_refuses_a_pace_without_a_publisher():

@@ -51,7 +51,8 @@ def register(subparsers) -> None:
     parser.add_argument("--max-steps", type=int, default=20000, metavar="N",
                         help="the run's limit in steps (default 20000)")
     parser.add_argument("--pace", type=float, default=1000.0, metavar="STEPS_PER_S",
-                        help="simulation speed, as a solver would run (default 1000 steps/s)")
+                        help="simulation speed, as a solver would run, the steps due within "
+                        "5 ms sent together (default 1000 steps/s)")
     parser.add_argument("--viewer", default=None, metavar="spawn|serve|none",
                         help="live view besides the .rrd (default: spawn when a display is "
                         "available, else none)")

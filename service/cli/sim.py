@@ -130,7 +130,8 @@ def register(subparsers) -> None:
         type=float,
         metavar="STEPS_PER_S",
         help="with --publish: at most this many steps per second, as a solver of that speed "
-        "would run (default: as fast as the subscribers take them)",
+        "would run, the steps due within 5 ms sent together (default: as fast as the "
+        "subscribers take them)",
     )
     parser.add_argument("--run-id", help="run id (default sim-<UTC time>-<6 random hex digits>, "
                         "unique to this run); refused when a live run already has it")

@@ -375,10 +375,10 @@ class StateSpaceEigenproblem:
         # matrix's null space at any qd) moves no coordinate: its q part is zero (eig's is,
         # to rounding). Where eig puts it on the system's a V/b, exactly or to a rounding
         # (p = s b/V is then within 2 eps of a, its weight huge or infinite), its shape is
-        # zero here too. eig puts it there only to its backward error, which grows with qd
-        # (up to thousands of eps off the pole): those further off get the closed form's
-        # null vector of a T(s) that the pole's term dominates, a unit vector of no meaning,
-        # as eig's round-off q part scaled to unit length is on the eig path. They are real
+        # zero here too. eig puts it there only to its backward error (on Jones' section a
+        # median 12.5 and up to ~1e5 eps |a| off the pole): those further off get the closed
+        # form's null vector of a T(s) that the pole's term dominates, a unit vector of no
+        # meaning, as eig's round-off q part scaled to unit length is on the eig path. They are real
         # roots; zeroing every one of them (a count per pole) moved no tracked branch in
         # 368 predictions and cost 2 % a prediction, so it was not kept (BENCHMARKS.md).
         at_pole = (np.abs(distance)
