@@ -3,6 +3,7 @@
 project gives (``statespace.validate_number``)."""
 
 import math
+from pathlib import Path
 
 import pytest
 from flutterscope.adapters.publisher import RunPublisher
@@ -57,6 +58,17 @@ def test_a_paced_stream_sleeps_once_per_slack_and_sends_no_sample_more_than_it_e
     else:  # one wait per slack: after it, the samples that send within the slack of due
         per_wait = math.floor(PACE_SLACK / (period - cost)) + 1
         assert waits == pytest.approx(n_samples / per_wait, abs=2)
+
+
+@pytest.mark.parametrize("command", ["sim", "demo"])
+def test_the_help_and_the_docs_give_the_pace_slack_the_stream_has(command, capsys):
+    # (the --help texts say it in words: the CLI does not import the simulation to show them)
+    slack = f"within {1e3 * PACE_SLACK:g} ms"
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    assert slack in " ".join(capsys.readouterr().out.split())
+    commands = (Path(__file__).parents[1] / "docs" / "commands.md").read_text()
+    assert commands.count(slack) == 2  # sim's and demo's --pace rows
 
 
 def test_stream_run_refuses_a_pace_without_a_publisher():
