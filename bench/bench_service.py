@@ -440,29 +440,29 @@ def live_decision_cpu(n_runs: int = N_RUNS, pace: float = 1_000.0) -> dict[str, 
     on the decisions, against :func:`decision_cpu` offline."""
     from flutterscope.online.tracker import RunTracker
 
-    add_block, spent = RunTracker.add_block, {"tracker": 0.0, "samples": 0}
-    decided: dict[str, tuple] = {}
-    thread_start: list[float] = []
+    add_block = RunTracker.add_block
+    spent = {"tracker": 0.0, "samples": 0}  # and "first": the thread's CPU at the first block
+    decided: dict[str, dict] = {}  # by run, in the order decided
 
     def timed(tracker, block):
-        started = time.thread_time()
-        thread_start[:] = thread_start or [started]
+        started = time.thread_time()  # the service's thread: this one (stop_lag runs it)
+        spent.setdefault("first", started)
         try:
             return add_block(tracker, block)
         finally:
             spent["tracker"] += time.thread_time() - started
             spent["samples"] += len(block)
             if tracker.monitor_.converged_ and tracker.run.run_id not in decided:
-                decided[tracker.run.run_id] = (spent["tracker"], spent["samples"],
-                                               time.thread_time() - thread_start[0])
+                decided[tracker.run.run_id] = {
+                    "tracker_cpu": spent["tracker"], "samples": spent["samples"],
+                    "service_thread_cpu": time.thread_time() - spent["first"]}
 
     RunTracker.add_block = timed
     try:
         stop_lag(n_runs=n_runs, pace=pace)
     finally:
         RunTracker.add_block = add_block
-    tracker, samples, thread = max(decided.values())
-    return {"tracker_cpu": tracker, "samples": samples, "service_thread_cpu": thread}
+    return list(decided.values())[-1]  # the last decision's
 
 
 def _stop_lag_process(n_runs: int, pace: float, results) -> None:
