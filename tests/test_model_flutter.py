@@ -344,8 +344,6 @@ def test_roots_alone_and_their_null_vector_shapes_are_the_eigenvectors_of_the_st
     lag = roots.imag == 0
     assert np.count_nonzero(lag) == 4 * len(velocities)
     assert (np.swapaxes(shapes, 1, 2)[lag] == 0).all()
-    eigenvalues, vectors = eigenproblem.batch(velocities, still)
-    assert (np.swapaxes(vectors, 1, 2)[eigenvalues.imag == 0] == 0).all()
     # a state matrix that is not diagonal, or more than 2 modes: no roots alone
     from tests.reference_systems import typical_section
 

@@ -12,8 +12,9 @@ Uncertainty (linearized sensitivity). The fit's parameter covariance is
 ``vec(Theta)``), factored as ``C = L L^T`` with ``L = chol(Sigma_e) (x) S``. The gradient
 ``g`` of a tracked root's damping ratio with respect to ``vec(Theta)`` is exact
 (:mod:`flutterscope.ident.sensitivity`: the implicit-function theorem on the closed loop's
-characteristic matrix, one small solve per root, its right null vector the tracked shape,
-instead of two perturbed eigenproblems per parameter), and ``var(zeta) = |L^T g|^2``,
+characteristic matrix, its null vectors per root in closed form for 2 modes, else by one
+small SVD, or a bordered solve on the tracked shape where the model uses the shapes, instead
+of two perturbed eigenproblems per parameter), and ``var(zeta) = |L^T g|^2``,
 computed as ``|R^T G S|^2`` for ``L = R (x) S`` and ``g = vec(G)``; the frequency
 ``omega = |Im lambda|`` of the same root takes the same derivatives
 (``d omega = sign(Im lambda) Im d lambda``), so each branch's frequency interval comes with
@@ -393,8 +394,8 @@ class _Sensitivity:
         the full ``G S``.
         """
         n_roots = len(eigenvalues)
-        weights = np.concatenate([  # w of d zeta, then of d omega, per root: (2, n_roots)
-            damping_ratio_weights(eigenvalues), -1j * np.sign(eigenvalues.imag)]).reshape(2, -1)
+        weights = np.stack([  # w of d zeta, then of d omega, per root: (2, n_roots)
+            damping_ratio_weights(eigenvalues), -1j * np.sign(eigenvalues.imag)])
         outputs = weights[:, :, None] * derivatives.output_weights  # w u: (2, n_roots, n_outputs)
         values = derivatives.regressor_values
         # Real and imaginary parts in one real product each: R^T (w u), S^T psi

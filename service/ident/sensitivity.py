@@ -194,7 +194,7 @@ def rational_root_derivatives(
     density: np.ndarray,
     eigenvalues: np.ndarray,
     shapes: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives of roots of the Roger-form closed loop (module docstring).
 
     Parameters
@@ -253,12 +253,12 @@ def rational_root_derivatives(
     slope = (2.0 * lam * condition.mass + condition.damping
              - load * time_scale * (gain_slopes @ flat).reshape(n_roots, n_modes, n_modes))
     left, right = _null_vectors(characteristic, slope, shapes)
-    left = left.conj()
-    outer = left[:, :, None] * right[:, None, :]  # xl^H M x = sum(outer * M)
+    left_h = left.conj()  # rows of xl^H
+    outer = left_h[:, :, None] * right[:, None, :]  # xl^H M x = sum(outer * M)
     denominator = np.sum(outer * slope, axis=(1, 2))
     scale = dynamic_pressure * _loaded_inverse(dynamic_pressure, denominator)
     # dT / dA_c[r, m] = -q2 gains[c] e_r e_m^T
-    output_weights = scale[:, None] * left
+    output_weights = scale[:, None] * left_h
     roger_values = gains[:, :, None] * right[:, None, :]
     # dT / d ln beta_j = q2 beta_j p / (p + beta_j)^2 A_{j+2}
     lag_terms = outer.reshape(n_roots, -1) @ flat[3:].T
@@ -276,7 +276,7 @@ def fir_root_derivatives(
     dt: float,
     dynamic_pressure: np.ndarray,
     eigenvalues: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives of roots ``ln(z) / dt`` of the FIR/ARX closed loop (module docstring).
 
     Parameters
