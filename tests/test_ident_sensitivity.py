@@ -225,16 +225,20 @@ def test_a_rigid_body_root_at_zero_dynamic_pressure_has_no_model_derivative():
         assert np.all(np.isfinite(prediction.damping_ratio_high))
 
 
+#: A 3-mode structure with small random Roger aerodynamics (two lags), stable at rest.
+THREE_MODES = dict(mass=np.eye(3) + 0.05 * np.ones((3, 3)), damping=0.01 * np.eye(3),
+                   stiffness=np.diag([1.0, 4.0, 9.0]) + 0.1 * np.ones((3, 3)),
+                   reference_length=0.5, velocity=30.0)
+THREE_MODE_ROGER = 0.01 * np.random.default_rng(5).standard_normal((5, 3, 3))
+THREE_MODE_LAGS = np.array([0.2, 0.7])
+
+
 def test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds():
     # Three modes: the left null vectors by the bordered solve on the eigenvectors' q parts
     # (a zero row: not known, by the SVD) against the SVDs of every root.
-    rng = np.random.default_rng(5)
-    stiffness = np.diag([1.0, 4.0, 9.0]) + 0.1 * np.ones((3, 3))
-    condition = RunCondition(dynamic_pressure=0.5 * 1.2 * 30.0**2, velocity=30.0, density=1.2,
-                             reference_length=0.5, mass=np.eye(3) + 0.05 * np.ones((3, 3)),
-                             damping=0.01 * np.eye(3), stiffness=stiffness, dt=0.01)
-    lags = np.array([0.2, 0.7])
-    roger = 0.01 * rng.standard_normal((5, 3, 3))
+    condition = RunCondition(dynamic_pressure=0.5 * 1.2 * 30.0**2, density=1.2, dt=0.01,
+                             **THREE_MODES)
+    lags, roger = THREE_MODE_LAGS, THREE_MODE_ROGER
     eigenproblem = rational_eigenproblem(roger, lags, condition)
     roots, shapes, density = [], [], []
     for rho in (0.0, 0.6, 1.2, 2.4):
@@ -258,12 +262,10 @@ def test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds():
 
 
 def three_mode_section() -> Section:
-    """A 3-mode structure with small random Roger aerodynamics (two lags), stable at rest."""
-    roger = 0.01 * np.random.default_rng(5).standard_normal((5, 3, 3))
-    return Section(mass=np.eye(3) + 0.05 * np.ones((3, 3)), damping=0.01 * np.eye(3),
-                   stiffness=np.diag([1.0, 4.0, 9.0]) + 0.1 * np.ones((3, 3)),
-                   aerodynamics=RationalAerodynamics.from_roger(roger, np.array([0.2, 0.7])),
-                   reference_length=0.5, velocity=30.0)
+    """:data:`THREE_MODES` as a section."""
+    return Section(aerodynamics=RationalAerodynamics.from_roger(THREE_MODE_ROGER,
+                                                                THREE_MODE_LAGS),
+                   **THREE_MODES)
 
 
 @pytest.mark.parametrize("section", [typical_section, three_mode_section])
@@ -271,7 +273,8 @@ def test_root_derivatives_use_the_shapes_given_exactly_where_the_model_says(sect
     # Arbitrary shapes leave the derivatives as without any, to the bit, where the model
     # says it does not use them (FIR: its null vectors are of [s, f]; the rational model of
     # 2 modes: closed forms); where it says it does (rational, 3 modes: the bordered solve
-    # takes them for the SVDs) they change them, and the true shapes give the SVDs' result.
+    # takes them for the SVDs) they change them (that the true shapes give the SVDs' result:
+    # test_roger_derivatives_from_the_tracked_shapes_equal_those_of_the_svds).
     section = section()
     dt = 0.05
     condition = section.condition(0.5 * 1.2 * section.velocity**2 / 4, dt)
@@ -284,9 +287,8 @@ def test_root_derivatives_use_the_shapes_given_exactly_where_the_model_says(sect
     for model in models:
         model.fit(samples, condition)
         density = 1.5 * condition.density
-        roots, vectors = model.eigenproblem()(condition.velocity, density)
-        upper = roots.imag > 0
-        roots, true_shapes = roots[upper], vectors[:n_modes, upper].T
+        roots = model.eigenproblem()(condition.velocity, density)[0]
+        roots = roots[roots.imag > 0]
         rng = np.random.default_rng(2)
         arbitrary = rng.standard_normal((len(roots), n_modes, 2)) @ np.array([1.0, 1j])
         derivatives = partial(model.root_derivatives(), condition.velocity, density, roots)
@@ -296,12 +298,8 @@ def test_root_derivatives_use_the_shapes_given_exactly_where_the_model_says(sect
                 assert np.array_equal(given, without)
             continue
         # The rank-one factors' product (each alone has a phase)
-        without, given, true = ((found.coefficients, found.log_lags, found.dynamic_pressure)
-                                for found in (derivatives(), derivatives(arbitrary),
-                                              derivatives(true_shapes)))
+        without, given = ((found.coefficients, found.log_lags, found.dynamic_pressure)
+                          for found in (derivatives(), derivatives(arbitrary)))
         change = max(np.abs(by_shape - by_svd).max() / np.abs(by_svd).max()
                      for by_svd, by_shape in zip(without, given, strict=True))
         assert change > 1e-3  # the arbitrary shapes were used
-        for by_svd, by_shape in zip(without, true, strict=True):
-            np.testing.assert_allclose(by_shape, by_svd, rtol=1e-10,
-                                       atol=1e-10 * np.abs(by_svd).max())
