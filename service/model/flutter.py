@@ -361,15 +361,7 @@ class StateSpaceEigenproblem:
         s = np.asarray(eigenvalues, dtype=complex)
         time_scale = (self.reference_length / velocity)[:, None]  # b/V as the system has it
         p = s * time_scale
-        load = -0.5 * density * velocity**2
-        weights = np.empty(s.shape + (len(self._poles) + 6,), dtype=complex)
-        weights[..., 0], weights[..., 1], weights[..., 2] = s * s, s, 1.0
-        weights[..., 3] = load[:, None]
-        weights[..., 4] = load[:, None] * p
-        weights[..., 5] = weights[..., 4] * p
         distance = p[..., None] - self._poles
-        with np.errstate(divide="ignore", invalid="ignore"):  # a root on a pole: below
-            weights[..., 6:] = load[:, None, None] / distance
         # A root at a pole of Q (a lag state, or a combination of a lag's states, that the
         # coefficients leave uncoupled: every lag state at qd = 0, a rank-deficient lag
         # matrix's null space at any qd) moves no coordinate: its q part is zero (eig's is,
@@ -384,6 +376,14 @@ class StateSpaceEigenproblem:
         at_pole = (np.abs(distance)
                    <= 2.0 * np.finfo(float).eps * np.abs(self._poles)).any(axis=-1)
         if self.n_modes == 2:
+            load = -0.5 * density * velocity**2
+            weights = np.empty(s.shape + (len(self._poles) + 6,), dtype=complex)
+            weights[..., 0], weights[..., 1], weights[..., 2] = s * s, s, 1.0
+            weights[..., 3] = load[:, None]
+            weights[..., 4] = load[:, None] * p
+            weights[..., 5] = weights[..., 4] * p
+            with np.errstate(divide="ignore", invalid="ignore"):  # a root on a pole: above
+                weights[..., 6:] = load[:, None, None] / distance
             weights[at_pole] = 0.0  # any finite T(s)
             characteristic = (weights @ self._characteristic_terms).reshape(-1, 2, 2)
             shapes = closed_form_null_vectors(characteristic, left=False)[1]
