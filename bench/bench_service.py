@@ -123,13 +123,12 @@ def four_mode_run(n_steps: int, seed: int = 0):
 
 
 def four_mode_payloads(info, arrays) -> list[bytes]:
-    """The encoded Samples of a :func:`four_mode_run` (its ``info, arrays``), step ``k`` at
-    ``k * info.dt``."""
-    from flutterscope.wire.codec import make_sample
+    """The encoded Samples of a :func:`four_mode_run` (its ``info, arrays``: ``q, qdot,
+    qddot, force``, no excitation), step ``k`` at ``k * info.dt``."""
+    from flutterscope.wire.codec import encode_samples
 
-    q, qdot, qddot, force = arrays
-    return [make_sample(k, k * info.dt, q[k], qdot[k], qddot[k], force[k]).SerializeToString()
-            for k in range(len(q))]
+    n_steps = len(arrays[0])
+    return encode_samples(0, np.arange(n_steps) * info.dt, (*arrays, np.zeros((n_steps, 0))))
 
 
 def _roger_coefficients(aerodynamics, lags: np.ndarray) -> np.ndarray:
@@ -557,12 +556,13 @@ _FRESH_STOP_LAG = ("import json\nfrom bench.bench_service import fresh_stop_lag\
                    "print(json.dumps(fresh_stop_lag(n_runs={n_runs}, pace={pace})))\n")
 
 
-def stop_table(baseline: str | None = None) -> None:
+def stop_table(baseline: str | None = None) -> float:
     """The STOP's lag in steps at each pace, 1 and 8 runs: :func:`fresh_stop_lag` of a git
     worktree of ``baseline`` (a revision that has it, 8816a89 or later; None: where this
     branch left main, :func:`bench.baseline.baseline_revision`) and of this tree,
     alternately row by row, each in a process of its own; with the floor the tracker's own
-    work before the decision sets (on a core of its own)."""
+    work before the decision sets (on a core of its own). Returns that work
+    (:func:`decision_cpu`'s seconds) the floor was taken from."""
     import os
 
     from bench.baseline import Trees, baseline_revision
@@ -593,6 +593,7 @@ def stop_table(baseline: str | None = None) -> None:
                 print(f"| {n_runs} | {pace:,.0f} | {lag:,} | {before:,} | "
                       f"{lag / max(before, 1):.2f} | {verdict} | {floor:,.0f} | {load:.1f} |",
                       flush=True)
+    return cpu
 
 
 def throughput_table(info, arrays) -> None:
@@ -662,7 +663,7 @@ def main(baseline: str | None = None) -> None:
     (:func:`stop_table`, :func:`publisher_table`)."""
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
-    stop_table(baseline)
+    offline_cpu = stop_table(baseline)
     print()
     publisher_table(baseline)
     print()
@@ -670,7 +671,7 @@ def main(baseline: str | None = None) -> None:
     print(f"Live, {N_RUNS} runs at 1,000 steps/s: the tracker's CPU to the last decision "
           f"{live['tracker_cpu']:.3f} s over {live['samples']:,} samples (the service "
           f"thread's {live['service_thread_cpu']:.3f} s); offline (decision_cpu) "
-          f"{decision_cpu()[1]:.3f} s a run")
+          f"{offline_cpu:.3f} s a run")
     print()
     throughput_table(info, arrays)
     print()
