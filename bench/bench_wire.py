@@ -37,6 +37,13 @@ def payloads(n_modes: int, count: int) -> list[bytes]:
     return encode_samples(1, np.ones(count), vectors)
 
 
+def bench_info(n_modes: int) -> pb.RunInfo:
+    """The benches' RunInfo of ``n_modes`` modes (identity mass and stiffness, dt 1 s)."""
+    return pb.RunInfo(run_id=RUN_ID, modes=[f"m{i}" for i in range(n_modes)], dt=1.0,
+                      mass=np.eye(n_modes).ravel(), damping=np.zeros(n_modes**2),
+                      stiffness=np.eye(n_modes).ravel())
+
+
 def stamped(payload: bytes) -> bytes:
     """The payload with ``time`` replaced by the send instant (perf_counter)."""
     sample = pb.Sample.FromString(payload)
@@ -96,14 +103,7 @@ def measure_zenoh(n_modes: int) -> dict:
     results = context.Queue()
     port = free_port()
     messages = payloads(n_modes, N_BURST)
-    info = pb.RunInfo(
-        run_id=RUN_ID,
-        modes=[f"m{i}" for i in range(n_modes)],
-        dt=1.0,
-        mass=np.eye(n_modes).ravel(),
-        damping=np.zeros(n_modes**2),
-        stiffness=np.eye(n_modes).ravel(),
-    )
+    info = bench_info(n_modes)
     with open_session(role="router", port=port) as session:
         receiver = context.Process(target=_receive_zenoh, args=(port, N_BURST, results))
         receiver.start()
@@ -165,20 +165,18 @@ def protobuf_path_cost(n_modes: int, block_size: int, n_samples: int = 4_000,
     ``StreamValidator.accept_samples`` on ``n_samples`` Samples not in the canonical layout
     (``tests.sample_layouts.time_first``: protobuf parses them), in blocks of
     ``block_size``, and of ``StreamValidator.accept`` on each of them (the baseline)."""
-    messages = [time_first(pb.Sample.FromString(payload))
-                for payload in payloads(n_modes, n_samples)]
-    info = pb.RunInfo(run_id=RUN_ID, modes=[f"m{i}" for i in range(n_modes)], dt=1.0,
-                      mass=np.eye(n_modes).ravel(), damping=np.zeros(n_modes**2),
-                      stiffness=np.eye(n_modes).ravel()).SerializeToString()
+    reordered = [time_first(pb.Sample.FromString(payload))
+                 for payload in payloads(n_modes, n_samples)]
+    info = bench_info(n_modes).SerializeToString()
     key = run_key(RUN_ID, "sample")
 
     def in_blocks(validator: StreamValidator) -> None:
         for start in range(0, n_samples, block_size):
-            validator.accept_samples(RUN_ID, messages[start:start + block_size])
+            validator.accept_samples(RUN_ID, reordered[start:start + block_size])
 
     def one_by_one(validator: StreamValidator) -> None:
-        for message in messages:
-            validator.accept(key, message)
+        for payload in reordered:
+            validator.accept(key, payload)
 
     costs = {in_blocks: [], one_by_one: []}
     for _ in range(rounds):

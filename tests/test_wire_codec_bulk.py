@@ -272,17 +272,11 @@ def test_a_non_finite_vector_only_some_samples_carry_is_rejected_as_one_by_one()
         .SerializeToString(),
     ]
     assert len(payloads[0]) == len(payloads[1])
-    one_by_one, in_bulk = StreamValidator(identification=True), StreamValidator(
-        identification=True)
-    for validator in (one_by_one, in_bulk):
-        validator.accept(run_key("run1", "info"), run_info(2).SerializeToString())
-    expected = [payload for payload in payloads
-                if one_by_one.accept(run_key("run1", "sample"), payload) is not None]
-    accepted, arrays = in_bulk.accept_samples("run1", payloads)
+    (accepted, arrays), (expected, _), in_bulk, reference = bulk_and_one_by_one(payloads, 2)
     assert expected == payloads[1:]  # accept rejects the NaN
     assert accepted == expected
     assert arrays["step"].tolist() == [2]
-    assert in_bulk.rejections == one_by_one.rejections == {"not_finite": 1}
+    assert in_bulk.rejections == reference.rejections == {"not_finite": 1}
 
 
 def independent_arrays(messages, n_modes):
