@@ -17,7 +17,6 @@ from flutterscope.ident.lags import (
     _LagFilter,
     _Projection,
     estimate_lags,
-    hold_weights,
     rational_design,
     reduction_test,
 )
@@ -70,11 +69,19 @@ def fed(model, samples, block):
 
 @pytest.mark.parametrize("rate", [1e-4, 0.05, 1.9, 2.1, 30.0])
 @pytest.mark.parametrize("dt", [0.01, 0.2])
-def test_closed_form_hold_steps_equal_the_matrix_exponential_ones(rate, dt):
-    np.testing.assert_allclose(hold_weights(rate, dt, cubic=True), cubic_hold_weights(rate, dt),
-                               rtol=1e-12)
-    np.testing.assert_allclose(hold_weights(rate, dt, cubic=False),
-                               first_order_hold_weights(rate, dt), rtol=1e-12)
+@pytest.mark.parametrize("use_acceleration", [True, False])
+def test_the_filters_hold_steps_equal_the_matrix_exponential_ones(rate, dt, use_acceleration):
+    # one root at a time, over rate dt from 1e-6 to 6 (the slopes' central differences are
+    # too coarse below 1e-3: the test below takes them)
+    signal = np.zeros((3, 1))
+    samples = Samples(dt=dt, q=signal, qdot=signal, force=signal, qddot=signal)
+    time_scale = 0.5
+    hold = _LagFilter(samples, time_scale, use_acceleration=use_acceleration).hold(
+        np.array([rate * time_scale]))
+    reference = cubic_hold_weights if use_acceleration else first_order_hold_weights
+    exact = reference(rate, dt)
+    np.testing.assert_allclose(hold.weights[0], exact[1:], rtol=1e-12)
+    assert hold.decays[0, 0, 1] == pytest.approx(exact[0], rel=1e-15)
 
 
 @pytest.mark.parametrize("rate_steps", [(1e-3, 1.5e-3), (0.3, 1.9), (1.9, 1.99), (1.9, 2.1),

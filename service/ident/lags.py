@@ -214,32 +214,20 @@ def _series_map(moment_map: np.ndarray) -> np.ndarray:
     return series_map
 
 
-def _hold_steps(x: np.ndarray, moment_map: np.ndarray,
+def _hold_steps(x: np.ndarray, largest: float, moment_map: np.ndarray,
                 series_map: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tap weights ``w`` (n_rates, n_taps) of the exact hold at every ``x = rate dt`` of
-    ``x`` (n_rates,), and their slopes ``d w / d ln rate`` (n_rates, n_taps), from the maps
-    of :func:`_moment_map` and :func:`_series_map` for ``dt``: the series when every ``x``
-    is below ``_SERIES_LIMIT`` (the usual case: one product), else :func:`_moments`."""
+    ``x`` (n_rates,), the largest ``largest``, and their slopes ``d w / d ln rate`` (n_rates,
+    n_taps), from the maps of :func:`_moment_map` and :func:`_series_map` for ``dt``: the
+    series when every ``x`` is below ``_SERIES_LIMIT`` (the usual case: one product), else
+    :func:`_moments`."""
     n_taps = moment_map.shape[1] // 2
-    if max(x.tolist(), default=0.0) < _SERIES_LIMIT:
+    if largest < _SERIES_LIMIT:
         combined = np.power.outer(-x, _SERIES_STEPS).dot(series_map)
     else:
         combined = _moments(x, 5).dot(moment_map)
         combined[:, n_taps:] *= -x[:, None]
     return combined[:, :n_taps], combined[:, n_taps:]
-
-
-def hold_weights(rate: float, dt: float, *, cubic: bool) -> tuple[float, ...]:
-    """The exact hold steps of :mod:`flutterscope.ident.regressors`, in closed form.
-
-    Same values as :func:`~flutterscope.ident.regressors.cubic_hold_weights` (``cubic``)
-    and :func:`~flutterscope.ident.regressors.first_order_hold_weights` to round-off,
-    without a matrix exponential (``g_n = dt I_n(rate dt)``): the decay ``e^(-rate dt)``
-    and the tap weights of the lag filter's own hold (:func:`_hold_steps`).
-    """
-    moment_map = _moment_map(dt, cubic=cubic)
-    weights, _ = _hold_steps(np.array([rate * dt]), moment_map, _series_map(moment_map))
-    return (math.exp(-rate * dt), *weights[0].tolist())
 
 
 #: Largest exponent ``x k`` of the powers ``e^(x k)`` that scale a block of
@@ -280,11 +268,10 @@ class _LagFilter:
     def hold(self, lags: np.ndarray) -> _Hold:
         """The hold at the roots ``lags`` (n_lags,) [-]: :func:`_hold_steps`'s weights."""
         x = lags / self.time_scale * self.dt
-        weights, weight_slopes = _hold_steps(x, self.moment_map, self.series_map)
+        largest = max(x.tolist(), default=0.0)
+        weights, weight_slopes = _hold_steps(x, largest, self.moment_map, self.series_map)
         # Blocks of steps keep e^(x i) below e^_BLOCK_EXPONENT (:meth:`_run`).
-        n_steps = self.shape[1]
-        length = (min(n_steps, int(_BLOCK_EXPONENT / max(x.tolist())) + 1) if x.size
-                  else 0)
+        length = min(self.shape[1], int(_BLOCK_EXPONENT / largest) + 1) if x.size else 0
         decays = _decays(x, self._steps[:length + 1])[:, None, :]
         return _Hold(weights, weight_slopes,
                      -x[:, None, None] * decays[..., 1:2], decays, 1.0 / decays[..., :-1])
