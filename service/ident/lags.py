@@ -870,11 +870,10 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
     """
     samples, rows = problem.samples, problem.rows
     n_lags = initial.size
-    n_parameters = (samples.n_modes * (2 + int(problem.use_acceleration) + n_lags)
-                    + problem.drift_terms)
     n_unknowns = n_coefficients(samples.n_modes, n_lags,
                                 use_acceleration=problem.use_acceleration,
                                 drift_terms=problem.drift_terms)
+    n_parameters = (n_unknowns - n_lags) // samples.n_modes  # coefficients per output
     degrees_of_freedom = rows.size * samples.n_modes - n_unknowns
     start = _to_x(initial)
     # At the optimizer's own first point (``initial`` to round-off), which it then reuses.
