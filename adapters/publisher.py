@@ -61,6 +61,21 @@ CLOSE_FLUSH_TIMEOUT = 10.0
 #: (a simulation or a replay can pause), ``drop`` counts it as not delivered and goes on
 #: (an external solver cannot wait).
 ON_DISCONNECT = ("wait", "drop")
+#: How early a paced sample may go out [s]: the samples due within this go out at once, so
+#: that a fast pace sleeps once per this long, not once per sample. A sleep and its wake-up
+#: cost ~50 us of CPU, more than half of what a paced publisher spent per sample at 1,000
+#: steps/s (BENCHMARKS.md, "The online service": ``paced_publisher_cpu``).
+PACE_SLACK = 0.005
+
+
+def pace_wait(due: float, elapsed: float) -> float:
+    """Seconds to wait before a sample that is due ``due`` [s] after the first goes out,
+    ``elapsed`` [s] after the first: none while it is due within :data:`PACE_SLACK`, else
+    until it is due, so that no sample goes out more than the slack early and a source that
+    fell behind catches up without waiting (the simulation's ``--pace``, the replay's
+    ``--speed``)."""
+    ahead = due - elapsed
+    return ahead if ahead > PACE_SLACK else 0.0
 
 
 class RunIdInUse(ValueError):

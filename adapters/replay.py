@@ -3,7 +3,9 @@
 Each run of the file gets its own :class:`~flutterscope.adapters.publisher.RunPublisher`
 (RunInfo on entry, liveliness token, ``info`` queryable, ``control`` listener), opened when
 its RunInfo comes up in the file; its samples follow with the recorded pacing (``log_time``)
-divided by ``speed``, or as fast as the subscribers take them (``speed=None``). Only the
+divided by ``speed`` (those due within :data:`~flutterscope.adapters.publisher.PACE_SLACK`
+together, as a paced simulation sends them), or as fast as the subscribers take them
+(``speed=None``). Only the
 runs' own channels (info, sample) are replayed: estimates, predictions and controls came
 from the service listening to the run, which recomputes them from the replay. A run told to
 STOP publishes no more samples. The recording is read into memory first (about 100 bytes
@@ -19,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flutterscope.adapters.publisher import RunPublisher
+from flutterscope.adapters.publisher import RunPublisher, pace_wait
 from flutterscope.files.recording import read_recording
 from flutterscope.online.analysis import recorded_run_ids
 
@@ -51,7 +53,9 @@ def replay(
     Parameters
     ----------
     speed : float or None
-        Pacing factor (2 = twice as fast as recorded); ``None``: no pacing.
+        Pacing factor (2 = twice as fast as recorded); ``None``: no pacing. No message goes
+        out more than :data:`~flutterscope.adapters.publisher.PACE_SLACK` early
+        (:func:`~flutterscope.adapters.publisher.pace_wait`).
     run_id : str, optional
         Publish the recording's (single) run under this id instead.
     wait_for_subscriber : float
@@ -82,10 +86,10 @@ def replay(
             if on_progress is not None and done:  # the messages before this one are out
                 on_progress(done, len(messages))
             if speed is not None:
-                due = start_wall + (recorded.log_time - start_log) * 1e-9 / speed
-                delay = due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                wait = pace_wait((recorded.log_time - start_log) * 1e-9 / speed,
+                                 time.monotonic() - start_wall)
+                if wait:
+                    time.sleep(wait)
             published_id = rename.get(recorded.run_id, recorded.run_id)
             if recorded.channel == "info":
                 if recorded.run_id not in publishers:

@@ -19,6 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from flutterscope.adapters.publisher import pace_wait
 from flutterscope.model.aeroelastic import AeroelasticModel
 from flutterscope.model.flutter import (
     statespace_eigenproblem,
@@ -50,11 +51,6 @@ FLUTTER_SEARCH_FACTOR = 4.0
 FLUTTER_SEARCH_POINTS = 41
 # Default excitation amplitude: the force that deflects each mode statically by this [-].
 DEFAULT_STATIC_DEFLECTION = 0.01
-#: How early a paced sample may go out [s]: the samples due within this go out at once, so
-#: that a fast pace sleeps once per this long, not once per sample. A sleep and its wake-up
-#: cost ~50 us of CPU, more than half of what a paced publisher spent per sample at 1,000
-#: steps/s (BENCHMARKS.md, "The online service": ``paced_publisher_cpu``).
-PACE_SLACK = 0.005
 
 
 @dataclass(frozen=True)
@@ -328,15 +324,6 @@ def interrupts_between_samples(
         signal.signal(signal.SIGINT, previous)
 
 
-def pace_wait(index: int, pace: float, elapsed: float) -> float:
-    """Seconds to wait before sample ``index`` goes out, ``elapsed`` [s] after sample 0 at
-    ``pace`` samples/s: none while it is due within :data:`PACE_SLACK`, else until it is due
-    (``index / pace`` after sample 0), so that no sample goes out more than the slack early
-    and a run that fell behind catches up without waiting."""
-    ahead = index / pace - elapsed
-    return ahead if ahead > PACE_SLACK else 0.0
-
-
 def stream_run(
     run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None,
     stop: threading.Event | None = None,
@@ -356,7 +343,8 @@ def stream_run(
     pace : float, optional
         Publish at most this many samples per second of wall-clock time [1/s], as a solver
         of that speed would (sample ``n`` goes out no earlier than ``n / pace`` s after
-        sample 0, less :data:`PACE_SLACK`: :func:`pace_wait`); a run that falls behind
+        sample 0, less :data:`~flutterscope.adapters.publisher.PACE_SLACK`:
+        :func:`~flutterscope.adapters.publisher.pace_wait`); a run that falls behind
         catches up without sleeping. Steps per second, not a real-time factor, because a
         solver's speed is counted in steps. Needs ``publisher``; ``None`` (default): as fast
         as the subscribers take them.
@@ -403,7 +391,7 @@ def stream_run(
                             now = time.perf_counter()
                             first_published = (now if first_published is None
                                                else first_published)
-                            wait = pace_wait(index, pace, now - first_published)
+                            wait = pace_wait(index / pace, now - first_published)
                             if wait:
                                 time.sleep(wait)
                         if interrupted.is_set():

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from flutterscope.adapters.simulation_run import PACE_SLACK
+from flutterscope.adapters.publisher import PACE_SLACK
 from flutterscope.cli import main
 from flutterscope.files.recording import read_recording
 from flutterscope.model.section import typical_section

@@ -6,8 +6,8 @@ import math
 from pathlib import Path
 
 import pytest
-from flutterscope.adapters.publisher import RunPublisher
-from flutterscope.adapters.simulation_run import PACE_SLACK, pace_wait, stream_run
+from flutterscope.adapters.publisher import PACE_SLACK, RunPublisher, pace_wait
+from flutterscope.adapters.simulation_run import stream_run
 from flutterscope.cli import main
 from flutterscope.wire.session import free_port
 
@@ -44,7 +44,7 @@ def test_a_paced_stream_sleeps_once_per_slack_and_sends_no_sample_more_than_it_e
     elapsed, waits, earliest = 0.0, 0, 0.0
     n_samples = 3000
     for index in range(n_samples):
-        wait = pace_wait(index, pace, elapsed)
+        wait = pace_wait(index / pace, elapsed)
         waits += wait > 0
         elapsed += wait
         earliest = max(earliest, index / pace - elapsed)  # how early it goes out
@@ -60,15 +60,15 @@ def test_a_paced_stream_sleeps_once_per_slack_and_sends_no_sample_more_than_it_e
         assert waits == pytest.approx(n_samples / per_wait, abs=2)
 
 
-@pytest.mark.parametrize("command", ["sim", "demo"])
+@pytest.mark.parametrize("command", ["sim", "demo", "replay"])
 def test_the_help_and_the_docs_give_the_pace_slack_the_stream_has(command, capsys):
-    # (the --help texts say it in words: the CLI does not import the simulation to show them)
+    # (the --help texts say it in words: the CLI does not import the publishers to show them)
     slack = f"within {1e3 * PACE_SLACK:g} ms"
     with pytest.raises(SystemExit):
         main([command, "--help"])
     assert slack in " ".join(capsys.readouterr().out.split())
     commands = (Path(__file__).parents[1] / "docs" / "commands.md").read_text()
-    assert commands.count(slack) == 2  # sim's and demo's --pace rows
+    assert commands.count(slack) == 3  # sim's and demo's --pace rows, replay's --speed row
 
 
 def test_stream_run_refuses_a_pace_without_a_publisher():

@@ -21,7 +21,8 @@ def register(subparsers) -> None:
         type=float,
         default=1.0,
         metavar="X",
-        help="X times the recorded pace (default 1)",
+        help="X times the recorded pace (default 1; the messages due within 5 ms go out "
+             "together)",
     )
     pacing.add_argument("--fast", action="store_true", help="no pacing")
     parser.add_argument("--run-id", metavar="NEW", help="publish the (single) run as NEW")
