@@ -394,26 +394,52 @@ def _jones_simulation(run_id: str, seed: int, n_steps: int = STOP_LIMIT):
         run_id=run_id)
 
 
-def _paced_publisher(port: int, pace: float, n_samples: int, results) -> None:
-    """A publisher process as :func:`_simulate_jones`'s: its CPU seconds and voluntary
-    context switches while it streams ``n_samples`` at ``pace``."""
+def _paced_source(port: int, source: str, pace: float, n_samples: int, results) -> None:
+    """A paced source process: the Jones simulation of :func:`_simulate_jones`
+    (``stream_run``) or a replay of its recording (``replay``, at the speed that gives
+    ``pace``); its CPU seconds and voluntary context switches while it publishes
+    ``n_samples`` at ``pace``."""
     import resource
+    import tempfile
+    from pathlib import Path
 
     from flutterscope.adapters.publisher import RunPublisher
+    from flutterscope.adapters.replay import replay
     from flutterscope.adapters.simulation_run import stream_run
+    from flutterscope.files.recording import RecordingWriter
+    from flutterscope.wire.session import open_session
 
     simulation = _jones_simulation("paced", 0, n_steps=n_samples)
-    with RunPublisher(simulation.info, role="client", port=port,
-                      wait_for_subscriber=20.0) as publisher:
+
+    def measured(publish) -> None:
         before, cpu = resource.getrusage(resource.RUSAGE_SELF), time.process_time()
-        published, _ = stream_run(simulation, publisher=publisher, pace=pace)
+        published = publish()
         after = resource.getrusage(resource.RUSAGE_SELF)
-    results.put((published, time.process_time() - cpu, after.ru_nvcsw - before.ru_nvcsw))
+        results.put((published, time.process_time() - cpu, after.ru_nvcsw - before.ru_nvcsw))
+
+    if source == "simulation":
+        with RunPublisher(simulation.info, role="client", port=port,
+                          wait_for_subscriber=20.0) as publisher:
+            measured(lambda: stream_run(simulation, publisher=publisher, pace=pace)[0])
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "paced.mcap"
+        with RecordingWriter(path) as writer:
+            stream_run(simulation, writer=writer)
+        with open_session(role="client", port=port) as session:
+            measured(lambda: sum(replay(path, session, speed=pace * simulation.dt,
+                                        wait_for_subscriber=20.0).n_samples.values()))
 
 
-def paced_publisher_cpu(pace: float = 1_000.0, n_samples: int = 5_000) -> dict[str, float]:
-    """CPU [us] and voluntary context switches per sample of one paced Jones publisher, the
-    STOP-lag benches' (:func:`_simulate_jones`), to a bare subscriber (no STOP)."""
+#: The paced sources of :func:`paced_publisher_cpu`: ``sim --pace`` and ``replay --speed``.
+PACED_SOURCES = ("simulation", "replay")
+
+
+def paced_publisher_cpu(pace: float = 1_000.0, n_samples: int = 5_000,
+                        source: str = "simulation") -> dict[str, float]:
+    """CPU [us] and voluntary context switches per sample of one paced Jones source of
+    :data:`PACED_SOURCES` (the STOP-lag benches' publisher, :func:`_simulate_jones`, or a
+    replay of its recording), to a bare subscriber (no STOP)."""
     import zenoh
     from flutterscope.wire.session import free_port, open_session
 
@@ -423,8 +449,8 @@ def paced_publisher_cpu(pace: float = 1_000.0, n_samples: int = 5_000) -> dict[s
     with open_session(role="router", port=port) as session:
         subscriber = session.declare_subscriber("flutterscope/run/*/sample",
                                                 zenoh.handlers.FifoChannel(2 * n_samples))
-        process = context.Process(target=_paced_publisher,
-                                  args=(port, pace, n_samples, results))
+        process = context.Process(target=_paced_source,
+                                  args=(port, source, pace, n_samples, results))
         process.start()
         published, cpu, switches = results.get(timeout=60 + 2 * n_samples / pace)
         process.join(30)
@@ -637,25 +663,26 @@ def throughput_table(info, arrays) -> None:
 
 
 def publisher_table(baseline: str | None = None, rounds: int = 2) -> None:
-    """:func:`paced_publisher_cpu` at 1,000 and 5,000 steps/s of this tree's bench with the
-    package of a worktree of ``baseline`` (:func:`stop_table`'s) and of this tree,
-    alternately, each in a process of its own."""
+    """:func:`paced_publisher_cpu` of each of :data:`PACED_SOURCES` at 1,000 and 5,000
+    steps/s, this tree's bench with the package of a worktree of ``baseline``
+    (:func:`stop_table`'s) and of this tree, alternately, each in a process of its own."""
     from bench.baseline import Trees, baseline_revision
 
     revision = baseline_revision(baseline)
-    print(f"| pace [steps/s] | round | CPU per sample, {revision} [us] | this tree [us] | "
-          f"voluntary switches per sample, {revision} | this tree |")
-    print("|---|---|---|---|---|---|")
+    print(f"| source | pace [steps/s] | round | CPU per sample, {revision} [us] | this tree [us] "
+          f"| voluntary switches per sample, {revision} | this tree |")
+    print("|---|---|---|---|---|---|---|")
     with Trees(revision) as trees:
-        for pace in (1_000.0, 5_000.0):
-            code = ("import json\nfrom bench.bench_service import paced_publisher_cpu\n"
-                    f"print(json.dumps(paced_publisher_cpu({pace})))\n")
-            for index in range(rounds):
-                before, now = (trees.run_json(name, code, bench_tree="this tree")
-                               for name in trees.names)
-                print(f"| {pace:,.0f} | {index + 1} | {before['cpu_us']:.0f} | "
-                      f"{now['cpu_us']:.0f} | {before['switches']:.2f} | "
-                      f"{now['switches']:.2f} |", flush=True)
+        for source in PACED_SOURCES:
+            for pace in (1_000.0, 5_000.0):
+                code = ("import json\nfrom bench.bench_service import paced_publisher_cpu\n"
+                        f"print(json.dumps(paced_publisher_cpu({pace}, source={source!r})))\n")
+                for index in range(rounds):
+                    before, now = (trees.run_json(name, code, bench_tree="this tree")
+                                   for name in trees.names)
+                    print(f"| {source} | {pace:,.0f} | {index + 1} | {before['cpu_us']:.0f} | "
+                          f"{now['cpu_us']:.0f} | {before['switches']:.2f} | "
+                          f"{now['switches']:.2f} |", flush=True)
 
 
 def main(baseline: str | None = None) -> None:
