@@ -5,10 +5,9 @@ Each run of the file gets its own :class:`~flutterscope.adapters.publisher.RunPu
 its RunInfo comes up in the file; its samples follow with the recorded pacing (``log_time``)
 divided by ``speed`` (those due within :data:`~flutterscope.adapters.publisher.PACE_SLACK`
 together, as a paced simulation sends them), or as fast as the subscribers take them
-(``speed=None``). Only the
-runs' own channels (info, sample) are replayed: estimates, predictions and controls came
-from the service listening to the run, which recomputes them from the replay. A run told to
-STOP publishes no more samples. The recording is read into memory first (about 100 bytes
+(``speed=None``). Only the runs' own channels (info, sample) are replayed: estimates,
+predictions and controls came from the service listening to the run, which recomputes them
+from the replay. A run told to STOP publishes no more samples. The recording is read into memory first (about 100 bytes
 per sample of a few modes).
 """
 
