@@ -7,8 +7,8 @@ divided by ``speed`` (those due within :data:`~flutterscope.adapters.publisher.P
 together, as a paced simulation sends them), or as fast as the subscribers take them
 (``speed=None``). Only the runs' own channels (info, sample) are replayed: estimates,
 predictions and controls came from the service listening to the run, which recomputes them
-from the replay. A run told to STOP publishes no more samples. The recording is read into memory first (about 100 bytes
-per sample of a few modes).
+from the replay. A run told to STOP publishes no more samples. The recording is read into
+memory first (about 100 bytes per sample of a few modes).
 """
 
 from __future__ import annotations
