@@ -5,6 +5,8 @@
 - :mod:`~flutterscope.online.tracker`: :class:`RunTracker`, the identification of one run
   and its predictions on a schedule.
 - :mod:`~flutterscope.online.monitor`: the convergence monitor behind the stop decision.
+- :mod:`~flutterscope.online.points`: predictions at given dynamic pressures and the flutter
+  point matched to an atmosphere (``analyze --dynamic-pressures``, ``--atmosphere``).
 - :mod:`~flutterscope.online.analysis`: the offline analysis of a run's message stream with
   exactly the tracker the live service runs.
 

@@ -33,17 +33,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.model.sweep import diagram_points
-from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import (
+from flutterscope.online.points import (
     MatchedFlutterPoint,
     PointPrediction,
-    PredictionRecord,
-    RunDescription,
-    RunTracker,
-    SampleBlock,
     matched_flutter_point,
     predict_points,
 )
+from flutterscope.online.settings import TrackerSettings
+from flutterscope.online.tracker import PredictionRecord, RunDescription, RunTracker, SampleBlock
 from flutterscope.wire.codec import StreamValidator
 from flutterscope.wire.keys import run_key
 
@@ -91,7 +88,7 @@ class AnalysisResult:
         The ISA altitude the flutter point was matched to [m] (None: none asked).
     matched, matched_at_convergence : MatchedFlutterPoint or None
         The flutter point of a flight at ``altitude`` from every sample and from the model
-        the run converged on (:func:`~flutterscope.online.tracker.matched_flutter_point`);
+        the run converged on (:func:`~flutterscope.online.points.matched_flutter_point`);
         None when none was asked, none was found or the run did not converge.
     """
 
@@ -251,11 +248,11 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
         converged on (if any) and the last, so that a long run's result stays small.
     dynamic_pressures : array_like, shape (n_requested,), optional
         Where to predict the modes exactly [Pa], from every sample and from the model the
-        run converged on (:func:`~flutterscope.online.tracker.predict_points`).
+        run converged on (:func:`~flutterscope.online.points.predict_points`).
     altitude : float, optional
         Also match the flutter point to a flight at this geopotential altitude of the ISA
         troposphere [m], from every sample and from the model the run converged on
-        (:func:`~flutterscope.online.tracker.matched_flutter_point`; the rational model
+        (:func:`~flutterscope.online.points.matched_flutter_point`; the rational model
         only).
 
     Raises
