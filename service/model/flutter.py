@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -77,6 +77,11 @@ DAMPING_RATIO_NOISE = 1e-6
 MAX_STEP_HALVINGS = 6
 #: Steps taken from density 0 to the first sweep point when that point has a load.
 LEAD_IN_STEPS = 8
+#: A root with ``|Im lam|`` (and, to be unstable, ``Re lam``) at most this fraction of the
+#: largest structural ``|lam|`` is real (eig gives real roots of a real matrix Im 0
+#: exactly; a pair about to meet on the real axis may keep a round-off Im): its crossing
+#: is static divergence, not flutter.
+REAL_ROOT_FREQUENCY = 1e-6
 
 class WarnOnce:
     """Log each warning as a WARNING the first time its template is seen, then at DEBUG.
@@ -119,7 +124,12 @@ class WarnOnce:
 
 @dataclass(frozen=True)
 class FlutterPoint:
-    """The first crossing of a tracked branch's damping ratio from positive to negative.
+    """The stability boundary of a sweep: the first root that goes unstable.
+
+    Usually the first crossing of a tracked branch's damping ratio from positive to
+    negative (``kind`` "flutter"); a real root that crosses zero (a branch that went real,
+    or, of an eigenproblem with all its roots at once, any real root of the system) is
+    static divergence (``kind`` "divergence", ``frequency`` 0): docs/method.md §3.4.
 
     Attributes
     ----------
@@ -136,6 +146,10 @@ class FlutterPoint:
         (structural mode order).
     eigenvalue : complex or None
         The branch's root at the crossing [1/s] (``None`` when not known).
+    kind : {'flutter', 'divergence'}
+        "divergence" when the root is real (``|Im lam|`` at most
+        :data:`REAL_ROOT_FREQUENCY` of the largest structural ``|lam|``); of a real root on
+        no tracked branch, ``mode`` is the tracked branch whose shape is nearest its own.
     """
 
     dynamic_pressure: float
@@ -144,6 +158,7 @@ class FlutterPoint:
     frequency: float
     mode: int
     eigenvalue: complex | None = None
+    kind: str = "flutter"
 
 
 @dataclass(frozen=True)
@@ -487,6 +502,7 @@ def trace_branches(
     warn_once: WarnOnce | None = None,
     newton: bool = False,
     keep_shapes: bool = False,
+    check_divergence: bool = True,
 ) -> FlutterDiagram:
     """Track the structural branches through a sweep and locate the flutter point.
 
@@ -518,10 +534,20 @@ def trace_branches(
         to ``relative_tolerance``; Newton's usually far closer.
     keep_shapes : bool
         Keep the tracked roots' shapes in :attr:`FlutterDiagram.shapes` (else None).
+    check_divergence : bool
+        Of an eigenproblem that solves the sweep's points at once (``batch``: it gives all
+        the system's roots, lag roots included), look at every root of every point: a real
+        root with ``Re > 0`` below the tracked flutter point (on no tracked branch, e.g. a
+        lag root, or the half of a pair that met on the real axis that the branch did not
+        keep) is static divergence first, located by Brent's method on the largest real
+        root and reported instead, with a warning (``warn_once``) when it displaces a
+        tracked flutter point. The tracked branches are the same either way.
 
     Returns
     -------
     FlutterDiagram
+        Its ``flutter`` is the first instability: ``kind`` "divergence" when its root is
+        real (:class:`FlutterPoint`).
     """
     velocity, density, start, ignored = _validate_sweep(
         velocity, density, start_eigenvalues, relative_tolerance, ignore
@@ -546,6 +572,25 @@ def trace_branches(
     frequency, damping_ratio = modal_properties(eigenvalue)
     flutter = _locate_flutter(tracker, states, damping_ratio, ignored, relative_tolerance,
                               newton)
+    real_scale = REAL_ROOT_FREQUENCY * float(np.max(np.abs(start)))
+    if flutter is not None and abs(flutter.frequency) <= real_scale:
+        flutter = replace(flutter, kind="divergence")
+    if check_divergence:
+        grid = (tracker.solved_roots(states) if candidates is None
+                else candidates.part(len(lead_in), len(candidates)))
+        divergence = _locate_divergence(tracker, states, eigenvalue, grid, flutter, ignored,
+                                        relative_tolerance, real_scale)
+        if divergence is not None:
+            if flutter is not None:
+                (WarnOnce() if warn_once is None else warn_once)(
+                    logger,
+                    "a real root goes unstable (static divergence) at dynamic pressure "
+                    "%.6g Pa (velocity %.6g m/s, density %.6g kg/m^3), before the tracked "
+                    "branches' %s at %.6g Pa: divergence is the stability boundary reported",
+                    divergence.dynamic_pressure, divergence.velocity, divergence.density,
+                    flutter.kind, flutter.dynamic_pressure,
+                )
+            flutter = divergence
     if tracker.unresolved:
         # Two roots this close (near an exact coalescence) may be swapped between branches:
         # one line per sweep (each step is at DEBUG), once per owner of the analysis.
@@ -645,10 +690,13 @@ class _Tracker:
         self.n_modes = n_modes
         self.checked = np.array([mode not in ignored for mode in range(n_modes)])
         self.unresolved: list[tuple[float, float]] = []  # (velocity, density) of such steps
+        # (velocity, density) -> candidate roots of each condition solved one at a time
+        self.solved: dict[tuple[float, float], np.ndarray] = {}
 
     def solve(self, velocity: float, density: float) -> tuple[np.ndarray, np.ndarray]:
         """Candidate roots (closed upper half plane) and unit displacement shapes."""
-        eigenvalues, shapes = self.eigenproblem(float(velocity), float(density))
+        velocity, density = float(velocity), float(density)
+        eigenvalues, shapes = self.eigenproblem(velocity, density)
         eigenvalues = np.asarray(eigenvalues, dtype=complex).reshape(-1)
         shapes = np.asarray(shapes, dtype=complex)
         if shapes.ndim != 2 or shapes.shape[1] != len(eigenvalues):
@@ -656,7 +704,21 @@ class _Tracker:
                 f"eigenproblem: expected shapes of shape (n_dof, {len(eigenvalues)}) for "
                 f"{len(eigenvalues)} eigenvalues; found {shapes.shape}"
             )
-        return self._candidates(eigenvalues, unit_columns(shapes), velocity, density)[:2]
+        candidates, candidate_shapes, _ = self._candidates(eigenvalues, unit_columns(shapes),
+                                                           velocity, density)
+        self.solved[velocity, density] = candidates
+        return candidates, candidate_shapes
+
+    def solved_roots(self, states: Sequence[_BranchState]) -> _Candidates:
+        """The candidate roots :meth:`solve` found at the conditions of ``states`` (all
+        solved), as :meth:`solve_all` gives them (their shapes left empty)."""
+        roots = [self.solved[float(state.velocity), float(state.density)] for state in states]
+        counts = np.array([len(point) for point in roots])
+        eigenvalues = np.zeros((len(roots), int(counts.max())), dtype=complex)
+        for row, point in zip(eigenvalues, roots, strict=True):
+            row[: len(point)] = point
+        return _Candidates(eigenvalues, np.zeros((len(roots), 0, eigenvalues.shape[1])),
+                           counts)
 
     def solve_all(self, velocity: np.ndarray, density: np.ndarray) -> _Candidates | None:
         """:meth:`solve` of each condition, shapes (n_points,), in one call of the
@@ -1013,16 +1075,7 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
     high_pressure = 0.5 * high.density * high.velocity**2
 
     def condition(dynamic_pressure: float) -> tuple[float, float]:
-        # Fraction s of the way from low to high with rho(s) V(s)^2 / 2 = dynamic_pressure;
-        # it is monotone in s because the sweep's dynamic pressure increases.
-        def residual(s: float) -> float:
-            v = low.velocity + s * (high.velocity - low.velocity)
-            rho = low.density + s * (high.density - low.density)
-            return 0.5 * rho * v**2 - dynamic_pressure
-
-        s = brentq(residual, 0.0, 1.0, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-        return (low.velocity + s * (high.velocity - low.velocity),
-                low.density + s * (high.density - low.density))
+        return _condition_between(low, high, dynamic_pressure)
 
     # Every evaluation continues the branch from the nearest condition already tracked
     # below it, so the search sees one continuous branch even where two roots pass close.
@@ -1064,6 +1117,84 @@ def _bracket(tracker: _Tracker, low: _BranchState, high: _BranchState, mode: int
         mode=mode,
         eigenvalue=eigenvalue,
     )
+
+
+def _condition_between(low: _BranchState, high: _BranchState, dynamic_pressure: float
+                       ) -> tuple[float, float]:
+    """``(velocity, density)`` [m/s], [kg/m^3] at ``dynamic_pressure`` [Pa] on the straight
+    line between two sweep points' conditions."""
+    from scipy.optimize import brentq
+
+    # Fraction s of the way from low to high with rho(s) V(s)^2 / 2 = dynamic_pressure;
+    # it is monotone in s because the sweep's dynamic pressure increases.
+    def residual(s: float) -> float:
+        v = low.velocity + s * (high.velocity - low.velocity)
+        rho = low.density + s * (high.density - low.density)
+        return 0.5 * rho * v**2 - dynamic_pressure
+
+    s = brentq(residual, 0.0, 1.0, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    return (low.velocity + s * (high.velocity - low.velocity),
+            low.density + s * (high.density - low.density))
+
+
+def _locate_divergence(tracker: _Tracker, states: list[_BranchState], eigenvalue: np.ndarray,
+                       grid: _Candidates, flutter: FlutterPoint | None,
+                       ignored: frozenset[int], relative_tolerance: float,
+                       real_scale: float) -> FlutterPoint | None:
+    """The first zero crossing of a real root of the whole system below ``flutter``.
+
+    ``grid`` are the candidates of the sweep's points (``states``, tracked ``eigenvalue``
+    shape (n_points, n_modes)); a real candidate (``|Im|`` and ``Re`` against
+    ``real_scale`` [1/s]) with ``Re > real_scale`` that is not an ignored branch's root
+    (a rigid-body root split by round-off) makes its point divergent. Between the last
+    stable point and it, the crossing is Brent's root of the largest real root's
+    ``Re - real_scale`` in dynamic pressure; None when there is none, or when it is not
+    below ``flutter`` by more than ``relative_tolerance`` (then ``flutter`` is that
+    crossing itself or the first instability).
+    """
+    from scipy.optimize import brentq
+
+    roots = grid.eigenvalues
+    unstable = ((np.arange(roots.shape[1]) < grid.counts[:, None])
+                & (np.abs(roots.imag) <= real_scale) & (roots.real > real_scale))
+    for mode in ignored:
+        unstable &= roots != eigenvalue[:, mode, None]
+    pressure = np.array([0.5 * state.density * state.velocity**2 for state in states])
+    divergent = np.flatnonzero(unstable.any(axis=1))
+    if len(divergent) == 0:
+        return None
+    index = int(divergent[0])
+    limit = np.inf if flutter is None else flutter.dynamic_pressure * (1 - relative_tolerance)
+    if pressure[max(index - 1, 0)] >= limit:
+        return None
+    if index == 0:  # divergent from the sweep's first point: no stable point below it
+        crossing = pressure[0]
+        at = (states[0].velocity, states[0].density)
+    else:
+        low, high = states[index - 1], states[index]
+
+        def largest_real_root(dynamic_pressure: float) -> float:
+            roots, _ = tracker.solve(*_condition_between(low, high, dynamic_pressure))
+            real = roots[np.abs(roots.imag) <= real_scale].real
+            return (float(real.max()) if len(real) else -1.0) - real_scale
+
+        if largest_real_root(pressure[index - 1]) >= 0:
+            return None  # an ignored branch's real root is unstable there: no bracket
+        crossing = brentq(largest_real_root, pressure[index - 1], pressure[index],
+                          xtol=1e-12 * pressure[index], rtol=0.5 * relative_tolerance)
+        at = _condition_between(low, high, crossing)
+    if crossing >= limit:
+        return None
+    roots, shapes = tracker.solve(*at)
+    real = np.flatnonzero(np.abs(roots.imag) <= real_scale)
+    root = real[np.argmax(roots[real].real)] if len(real) else int(np.argmax(roots.real))
+    # The branch nearest in shape (by MAC) among those not ignored, at the point below.
+    checked = np.flatnonzero(tracker.checked)
+    mac = np.abs(states[max(index - 1, 0)].shapes[:, checked].conj().T @ shapes[:, root])
+    return FlutterPoint(dynamic_pressure=float(crossing), velocity=float(at[0]),
+                        density=float(at[1]), frequency=float(abs(roots[root].imag)),
+                        mode=int(checked[np.argmax(mac)]) if len(checked) else 0,
+                        eigenvalue=complex(roots[root]), kind="divergence")
 
 
 def _newton(tracker: _Tracker, state_at, with_derivative, low: _BranchState,
