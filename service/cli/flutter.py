@@ -189,16 +189,18 @@ def _resolve_model(text: str, overrides: Sequence[str]):
 
 
 def describe(flutter, sweep: str, mode_names) -> str:
-    """One line for a FlutterPoint (or its absence); its mode by index (0-based, as in
-    ``--json``) and name."""
+    """One line for a FlutterPoint (or its absence): "flutter: ..." or, of a real root
+    (``kind`` "divergence", frequency 0), "divergence: ..."; its mode by index (0-based, as
+    in ``--json``) and name."""
     if flutter is None:
         return f"no flutter in the {sweep} sweep"
-    return (
-        f"flutter: velocity {flutter.velocity:.6g} m/s, density {flutter.density:.6g} kg/m^3, "
-        f"dynamic pressure {flutter.dynamic_pressure:.6g} Pa, frequency "
-        f"{flutter.frequency:.6g} rad/s ({flutter.frequency / math.tau:.6g} Hz), "
-        f"mode {flutter.mode} ({mode_names[flutter.mode]})"
-    )
+    mode = f"mode {flutter.mode} ({mode_names[flutter.mode]})"
+    where = (f"velocity {flutter.velocity:.6g} m/s, density {flutter.density:.6g} kg/m^3, "
+             f"dynamic pressure {flutter.dynamic_pressure:.6g} Pa")
+    if flutter.kind == "divergence":
+        return f"divergence: {where} (static: a real root crosses zero), {mode}"
+    return (f"flutter: {where}, frequency {flutter.frequency:.6g} rad/s "
+            f"({flutter.frequency / math.tau:.6g} Hz), {mode}")
 
 
 def read_comparison(path: str, model, sweep: str):

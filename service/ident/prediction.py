@@ -264,9 +264,11 @@ def predict(
     warn_once = WarnOnce() if warn_once is None else warn_once
     # The tracked shapes only where the bands' derivatives use them (else they would go
     # unused, at ~1 % of a prediction)
+    # Without the search for a real root on no tracked branch (divergence): the flutter
+    # point's bands follow its tracked root (_Sensitivity), which such a root is not.
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
-                             warn_once=warn_once, newton=True,
+                             warn_once=warn_once, newton=True, check_divergence=False,
                              keep_shapes=uncertainty and damping_intervals
                              and model.root_derivatives_use_shapes(condition.n_modes))
     current_frequency, current_damping = modal_properties(
