@@ -516,3 +516,83 @@ def test_the_searches_scalar_damping_ratio_and_its_change_are_the_array_versions
     assert abs(_damping_ratio_change(eigenvalue, change) - array) <= 1e-15 * scale
     if eigenvalue.imag == 0:  # both weights (of Re and Im of the change) vanish: exactly 0
         assert _damping_ratio_change(eigenvalue, change) == array == 0.0
+
+
+def lag_divergence_problem():
+    """One mode ``q'' + 0.1 q' + 4 q = qd Q(s b / V) q``, ``b = 1`` m, with no aerodynamic
+    stiffness but a lag, ``Q(p) = 0.5 / (p + 0.5)``: ``Q(0) = 1``. The constant term of
+    the characteristic polynomial is ``0.5 (4 - qd Q(0))``, so a real root crosses zero at
+    ``qd = 4`` Pa exactly, and it is the lag root: the mode's own pair stays oscillatory
+    (its stiffness is still 4 there) and stable."""
+    aerodynamics = RationalAerodynamics(
+        q0=np.zeros((1, 1)), q1=np.zeros((1, 1)), q2=np.zeros((1, 1)),
+        state_matrix=np.array([[-0.5]]), input_matrix=np.array([[1.0]]),
+        output_matrix=np.array([[0.5]]),
+    )
+    mass, damping, stiffness = np.eye(1), np.array([[0.1]]), np.array([[4.0]])
+    return (statespace_eigenproblem(mass, damping, stiffness, aerodynamics, 1.0),
+            structural_eigenvalues(mass, damping, stiffness))
+
+
+def test_a_lag_root_that_crosses_zero_is_divergence_at_the_exact_pressure():
+    eigenproblem, start = lag_divergence_problem()
+    velocity = np.full(30, 2.0)
+    density = np.linspace(0.0, 4.0, 30)  # qd = 2 rho: 0 .. 8 Pa
+    diagram = trace_branches(eigenproblem, velocity, density, start)
+    divergence = diagram.flutter
+    assert divergence.kind == "divergence"
+    assert divergence.dynamic_pressure == pytest.approx(4.0, rel=1e-4)
+    assert divergence.frequency == 0.0 and divergence.mode == 0
+    # The tracked branch is untouched, and stable all along: without the search, nothing.
+    tracked_only = trace_branches(eigenproblem, velocity, density, start,
+                                  check_divergence=False)
+    assert tracked_only.flutter is None
+    np.testing.assert_array_equal(diagram.eigenvalue, tracked_only.eigenvalue)
+    assert (diagram.damping_ratio > 0).all()
+
+
+def test_divergence_found_one_condition_at_a_time_is_the_batchs():
+    # An eigenproblem without batch (p-k's kind) has its roots recorded as it is solved.
+    eigenproblem, start = lag_divergence_problem()
+    velocity, density = np.full(30, 2.0), np.linspace(0.0, 4.0, 30)
+    one_by_one = trace_branches(lambda v, rho: eigenproblem(v, rho), velocity, density, start)
+    batch = trace_branches(eigenproblem, velocity, density, start)
+    assert one_by_one.flutter.kind == "divergence"
+    assert one_by_one.flutter.dynamic_pressure == pytest.approx(
+        batch.flutter.dynamic_pressure, rel=1e-4)
+
+
+def test_divergence_before_the_tracked_flutter_point_is_reported_with_a_warning(caplog):
+    # Hodges & Pierce's section with the elastic axis at a = 0.2: the Roger fit's state
+    # space has a real root that goes unstable before its pitch branch flutters. Its zero
+    # crossing is where K - qd Q(0) is singular, Q(0) = Q0 - C A^-1 B of the fit (the fit's
+    # own exact divergence), and the quasi-steady q_D = K_theta / (2 pi 2b b (1/2 + a))
+    # (tests/test_model_pk.py) to the fit's accuracy at k -> 0.
+    from flutterscope.files.cases import build_case
+    from flutterscope.model.sweep import fit_table
+
+    model = build_case("typical-section", {"a": 0.2, "e": 0.1})
+    aerodynamics = fit_table(model).aerodynamics
+    eigenproblem = statespace_eigenproblem(model.mass, model.damping, model.stiffness,
+                                           aerodynamics, model.reference_length)
+    start = structural_eigenvalues(model.mass, model.damping, model.stiffness)
+    velocity = np.linspace(0.2, 4.0, 40)
+    density = np.full(40, model.density)
+    with caplog.at_level(logging.WARNING, logger="flutterscope.model.flutter"):
+        diagram = trace_branches(eigenproblem, velocity, density, start)
+    tracked_only = trace_branches(eigenproblem, velocity, density, start,
+                                  check_divergence=False)
+    steady = (aerodynamics.q0 - aerodynamics.output_matrix
+              @ np.linalg.solve(aerodynamics.state_matrix, aerodynamics.input_matrix))
+    singular = scipy.linalg.eigvals(model.stiffness, steady)
+    exact = min(value.real for value in singular if value.imag == 0 and value.real > 0)
+    divergence = diagram.flutter
+    assert divergence.kind == "divergence" and divergence.frequency == 0.0
+    assert divergence.dynamic_pressure == pytest.approx(exact, rel=1e-4)
+    assert divergence.dynamic_pressure == pytest.approx(0.24 / (2 * np.pi * 2 * 0.7), rel=2e-3)
+    # The tracked pitch branch still flutters later, with the same numbers as without.
+    assert tracked_only.flutter.kind == "flutter"
+    assert tracked_only.flutter.dynamic_pressure > 1.1 * divergence.dynamic_pressure
+    np.testing.assert_array_equal(diagram.eigenvalue, tracked_only.eigenvalue)
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "static divergence" in warnings[0]

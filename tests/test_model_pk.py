@@ -201,3 +201,42 @@ def test_pk_roots_need_a_positive_velocity_and_a_non_negative_density(velocity, 
     solver = PkEigenproblem(**_typical_section_inputs())
     with pytest.raises(ValueError, match=message):
         solver(velocity, density)
+
+
+def steady_divergence_pressure(a: float) -> float:
+    """Quasi-steady divergence dynamic pressure [Pa] of the default typical section with its
+    elastic axis at ``a`` semichords aft of midchord.
+
+    Per unit span the steady lift is ``L = qd S C_L_alpha theta`` with ``S = 2b`` and
+    ``C_L_alpha = 2 pi`` (Theodorsen's ``C(k -> 0) = 1``), acting at the quarter chord,
+    ``e_AC = b (1/2 + a)`` ahead of the elastic axis: its nose-up moment
+    ``qd S C_L_alpha e_AC theta`` cancels the spring ``K_theta theta`` at
+    ``q_D = K_theta / (C_L_alpha S e_AC)``, ``K_theta = m b^2 r2 omega_theta^2`` (0.24 N m
+    per rad with the case's m = 1 kg/m, b = 1 m, r2 = 0.24, omega_theta = 1 rad/s).
+    """
+    b, r2, omega_theta, mass = 1.0, 0.24, 1.0, 1.0
+    return mass * b**2 * r2 * omega_theta**2 / (2 * np.pi * 2 * b * b * (0.5 + a))
+
+
+def test_pk_crossing_at_zero_frequency_is_the_quasi_steady_divergence():
+    # The elastic axis at 0.2 semichords aft of midchord (0.7 b behind the quarter chord):
+    # the section diverges (q_D = 0.02728 Pa) before it flutters.
+    model = build_case("typical-section", {"a": 0.2, "e": 0.1})
+    divergence = pk_flutter(model, *velocity_sweep(model, 0.2, 4.0, 40)).flutter
+    assert divergence.kind == "divergence"
+    assert divergence.frequency == 0.0
+    reference = steady_divergence_pressure(0.2)
+    # The table starts at k = 1e-3, where p-k holds Q for a real root: its lift there is
+    # Re C(1e-3) = 0.9984 of the steady one, so q_D / Re C(k_min) to the search's accuracy,
+    # and the steady q_D to that 0.16 %.
+    k_min = model.gaf.reduced_frequencies[0]
+    lowest = theodorsen_function(np.array([k_min]))[0].real
+    assert divergence.dynamic_pressure == pytest.approx(reference / lowest, rel=2e-4)
+    assert divergence.dynamic_pressure == pytest.approx(reference, rel=2e-3)
+
+
+def test_the_default_sections_flutter_is_still_flutter():
+    model = build_case("typical-section")
+    flutter = pk_flutter(model, *velocity_sweep(model, 0.2, 4.0, 40)).flutter
+    assert flutter.kind == "flutter"
+    assert flutter.frequency == pytest.approx(0.649, rel=5e-3)  # Hodges & Pierce
