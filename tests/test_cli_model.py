@@ -3,6 +3,7 @@
 import json
 import re
 
+import numpy as np
 import pytest
 from flutterscope.cli import main
 from flutterscope.files.modelfile import load_model
@@ -205,3 +206,15 @@ def test_modes_option_keeps_the_elastic_modes_and_refuses_unknown_ones(capsys):
     assert main(["rfa", "bah", "--match", "soon"]) == 2
     assert "--match: expected flutter, none or a reduced frequency [-]; found 'soon'" in (
         capsys.readouterr().err)
+
+
+def test_flutter_says_divergence_for_a_static_instability(capsys):
+    # Elastic axis 0.7 b behind the quarter chord: quasi-steady divergence at
+    # K_theta / (2 pi 2b b 0.7) = 0.02728 Pa, V = sqrt(2 q_D / rho) = 1.852 m/s, before flutter.
+    assert main(["flutter", "typical-section", "--set", "a=0.2", "--set", "e=0.1",
+                 "--points", "40"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("divergence: velocity ")
+    velocity = float(re.search(r"velocity (\S+) m/s", line).group(1))
+    assert velocity == pytest.approx(np.sqrt(2 * 0.24 / (2 * np.pi * 2 * 0.7)
+                                             / (1 / (20 * np.pi))), rel=2e-3)
