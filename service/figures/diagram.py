@@ -118,7 +118,7 @@ def flutter_diagram_figure(
             panel.axvline(at, color="black", linestyle="--", linewidth=0.8)
         damping_axes.plot([at], [0.0], "kx", markersize=10, markeredgewidth=2)
         frequency_axes.plot([at], [flutter.frequency], "kx", markersize=10, markeredgewidth=2,
-                            label=f"flutter: {label.split(' [')[0]} = {at:.4g}, "
+                            label=f"{flutter.kind}: {label.split(' [')[0]} = {at:.4g}, "
                                   f"omega = {flutter.frequency:.4g} rad/s, "
                                   f"branch {names[flutter.mode]}")
     for (at, text), style in zip(marks, itertools.cycle((":", "-.", (0, (1, 3))))):
