@@ -41,6 +41,12 @@ rest confirmed again. The flutter crossings are located by one Brent search each
 ``newton``, by Newton's method on the root's exact derivative), at the lowest grid
 interval first: a branch that crosses above a located point's interval is not searched.
 
+The first instability may also be static divergence, a real root crossing zero
+(docs/method.md §3.4): a tracked branch's crossing whose root is real, or, of an
+eigenproblem that gives all the roots (lag roots included), a real root on no tracked
+branch that turns unstable below the tracked flutter point (:func:`trace_branches`,
+``check_divergence``); the point's ``kind`` says which.
+
 Candidates are the roots in the closed upper half plane (``Im lam >= 0``): one of each
 conjugate pair and every real root. The branches start from ``start_eigenvalues``, the
 structure's own roots at dynamic pressure 0 (:func:`structural_eigenvalues`); when the
@@ -181,8 +187,9 @@ class FlutterDiagram:
         ``-Re lam / |lam|`` [-], positive when stable.
     flutter : FlutterPoint or None
         The lowest-dynamic-pressure crossing of ``damping_ratio`` from positive to negative
-        among the branches not ignored, located to the requested relative tolerance in
-        dynamic pressure; ``None`` when there is none in the sweep.
+        among the branches not ignored, or a real root's zero crossing below it (static
+        divergence, :func:`trace_branches`), located to the requested relative tolerance
+        in dynamic pressure; ``None`` when there is none in the sweep.
     shapes : ndarray of complex, shape (n_points, n_dof, n_modes), or None
         The unit displacement shape of each tracked root (None when not kept).
     """
@@ -1176,6 +1183,8 @@ def _locate_divergence(tracker: _Tracker, states: list[_BranchState], eigenvalue
         def largest_real_root(dynamic_pressure: float) -> float:
             roots, _ = tracker.solve(*_condition_between(low, high, dynamic_pressure))
             real = roots[np.abs(roots.imag) <= real_scale].real
+            # No real root at all (no lag states, every root oscillatory): stable, and a
+            # bracketing search needs only the sign.
             return (float(real.max()) if len(real) else -1.0) - real_scale
 
         if largest_real_root(pressure[index - 1]) >= 0:
