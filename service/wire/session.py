@@ -377,13 +377,18 @@ def undeclare_sample_subscription(entities: list) -> None:
     the samples still coming meanwhile: an advanced subscriber's undeclares (its miss
     listener's too) wait for a delivery blocked on its full FIFO handler, a deadlock if
     nobody takes from it."""
+    import zenoh
+
     subscriber = entities[0]
     done = threading.Event()
 
     def drain() -> None:
         while not done.wait(0.01):
-            while subscriber.try_recv() is not None:
-                pass
+            try:
+                while subscriber.try_recv() is not None:
+                    pass
+            except zenoh.ZError:  # the subscriber itself is undeclared (the last): done
+                return
 
     drainer = threading.Thread(target=drain, daemon=True)
     drainer.start()
