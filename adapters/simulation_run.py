@@ -22,6 +22,7 @@ import numpy as np
 from flutterscope.adapters.publisher import pace_wait
 from flutterscope.model.aeroelastic import AeroelasticModel
 from flutterscope.model.flutter import (
+    WarnOnce,
     statespace_eigenproblem,
     structural_eigenvalues,
     trace_branches,
@@ -98,6 +99,10 @@ class SimulationSettings:
 class SimulationRun:
     """The model, its rational aerodynamics and the settings, ready to produce samples.
 
+    ``warn_once`` (a :class:`~flutterscope.model.flutter.WarnOnce`, optional) logs the
+    warnings of the reference sweeps that fill :attr:`info`, each once: pass one to several
+    runs of one model (the demo's probe and its run) to hear each warning once.
+
     Attributes
     ----------
     simulation : NewmarkSimulation
@@ -113,6 +118,7 @@ class SimulationRun:
         *,
         run_id: str,
         source: str = "flutterscope sim (Newmark average acceleration)",
+        warn_once: WarnOnce | None = None,
     ):
         if (settings.n_steps is None) == (settings.duration is None):
             raise ValueError(
@@ -150,7 +156,9 @@ class SimulationRun:
         )
         if not self.n_steps >= 1:
             raise ValueError(f"n_steps: expected an integer >= 1; found {self.n_steps!r}")
-        self.info = self._run_info(run_id, source)
+        # the reference sweeps' warnings, once each (a caller building several runs of one
+        # model passes one for all of them)
+        self.info = self._run_info(run_id, source, WarnOnce() if warn_once is None else warn_once)
 
     @property
     def dt(self) -> float:
@@ -213,7 +221,7 @@ class SimulationRun:
             return (0.1, 1.0)
         return (0.5 * frequencies.min(), 1.5 * frequencies.max())
 
-    def _run_info(self, run_id: str, source: str) -> pb.RunInfo:
+    def _run_info(self, run_id: str, source: str, warn_once: WarnOnce) -> pb.RunInfo:
         model, dynamic_pressure = self.model, self.settings.dynamic_pressure
         density = 2 * dynamic_pressure / model.velocity**2
         info = pb.RunInfo(
@@ -241,7 +249,8 @@ class SimulationRun:
         if density > 0:
             # the run's own condition: track the structural branches from density 0 to it
             at_run = trace_branches(
-                eigenproblem, velocity[:8], np.linspace(0, density, 9)[1:], start
+                eigenproblem, velocity[:8], np.linspace(0, density, 9)[1:], start,
+                warn_once=warn_once,
             )
             frequency, damping_ratio = at_run.frequency[-1], at_run.damping_ratio[-1]
         else:
@@ -250,7 +259,7 @@ class SimulationRun:
         info.reference_damping_ratio.extend(damping_ratio)
         top = FLUTTER_SEARCH_FACTOR * max(dynamic_pressure, model.dynamic_pressure)
         densities = np.linspace(0, 2 * top / model.velocity**2, FLUTTER_SEARCH_POINTS + 1)[1:]
-        sweep = trace_branches(eigenproblem, velocity, densities, start)
+        sweep = trace_branches(eigenproblem, velocity, densities, start, warn_once=warn_once)
         if sweep.flutter is not None:
             info.reference_flutter_dynamic_pressure = sweep.flutter.dynamic_pressure
             info.reference_flutter_frequency = sweep.flutter.frequency

@@ -190,3 +190,19 @@ def test_select_modes_keeps_rows_and_columns_and_names_the_reduction():
     with pytest.raises(ValueError, match=r"modes: expected distinct indices in 0..9; "
                                          r"found \[2, 2\]"):
         select_modes(model, [2, 2])
+
+
+def test_a_flutter_matched_fit_logs_its_sweeps_tracking_warning_once(caplog):
+    # `rfa bah`: the fit and its refits track the same ambiguous branches (the rigid-body
+    # pair), one warning for them all, the repeats at DEBUG.
+    import logging
+
+    from flutterscope.model.sweep import rational_fit
+
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
+        fit, _ = rational_fit(build_case("bah"), sweep="velocity")
+    summaries = [r for r in caplog.records if "stayed ambiguous" in r.getMessage()]
+    assert fit.matched_frequency is not None  # refitted at least once
+    assert len(summaries) >= 2
+    assert [r.levelno for r in summaries] == [logging.WARNING] + [logging.DEBUG] * (
+        len(summaries) - 1)

@@ -91,3 +91,29 @@ def test_ctrl_c_during_a_stream_is_taken_between_two_samples_and_the_handler_res
         os.kill(os.getpid(), signal.SIGINT)  # would raise KeyboardInterrupt here otherwise
         assert interrupted.wait(5)
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_runs_of_one_model_sharing_a_warn_once_log_the_reference_sweeps_warning_once(caplog):
+    # The demo's probe and its run of bah: both track the rigid-body pair ambiguously in
+    # their reference sweeps (at the run's condition and to flutter), one warning for all.
+    import logging
+
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.files.cases import build_case
+    from flutterscope.model.flutter import WarnOnce
+    from flutterscope.model.sweep import rational_fit
+
+    model = build_case("bah")
+    aerodynamics = rational_fit(model)[0].aerodynamics
+    warn_once = WarnOnce()
+    caplog.clear()  # the fit's own warning
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
+        for fraction in (1.0, 0.5):
+            SimulationRun(model, aerodynamics,
+                          SimulationSettings(dynamic_pressure=fraction * model.dynamic_pressure,
+                                             n_steps=1),
+                          run_id=f"run-{fraction}", warn_once=warn_once)
+    summaries = [r for r in caplog.records if "stayed ambiguous" in r.getMessage()]
+    assert len(summaries) >= 3
+    assert [r.levelno for r in summaries] == [logging.WARNING] + [logging.DEBUG] * (
+        len(summaries) - 1)

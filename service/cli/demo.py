@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.sim import default_rational_fit
     from flutterscope.files.cases import CASES
+    from flutterscope.model.flutter import WarnOnce
     from flutterscope.model.rfa import fit_roger
     from flutterscope.model.sweep import flutter_analysis
 
@@ -102,9 +103,10 @@ def run(args: argparse.Namespace) -> int:
         model = resolve_model(args.case, args.overrides)
         aerodynamics = default_rational_fit(model)
         table = "the table"
+    warn_once = WarnOnce()  # the probe's and the run's reference sweeps track the same branches
     probe = SimulationRun(model, aerodynamics,
                           SimulationSettings(dynamic_pressure=model.dynamic_pressure, n_steps=1),
-                          run_id="probe")
+                          run_id="probe", warn_once=warn_once)
     # the run is at a fraction of the flutter point of the density sweep at its velocity
     run_pressure = args.fraction * probe.info.reference_flutter_dynamic_pressure
     if settings.sweep == "density":
@@ -121,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
         SimulationSettings(dynamic_pressure=run_pressure,
                            n_steps=args.max_steps, excitation="random", seed=args.seed),
         run_id=run_id, source="flutterscope demo (Newmark average acceleration)",
+        warn_once=warn_once,
     )
     directory = args.runs_dir / run_id
     directory.mkdir(parents=True, exist_ok=True)

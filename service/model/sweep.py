@@ -135,6 +135,7 @@ def rational_fit(
     *,
     sweep: str = "density",
     points: int = MATCH_POINTS,
+    warn_once: WarnOnce | None = None,
 ) -> tuple[RationalFit, FlutterDiagram | None]:
     """The rational fit of ``options``, flutter-matched when ``options.match == 'flutter'``.
 
@@ -155,6 +156,9 @@ def rational_fit(
         The sweep whose flutter point is matched (the one the caller computes).
     points : int
         Its number of points.
+    warn_once : WarnOnce, optional
+        Logs the warnings of all the matching sweeps, each once (a fit refitted four times
+        tracks the same branches five times); default a new one for this fit.
 
     Returns
     -------
@@ -167,8 +171,9 @@ def rational_fit(
         match = None if options.match is None or isinstance(options.match, str) \
             or options.fit == "pade" else float(options.match)
         return fit_table(model, options, match), None
+    warn_once = WarnOnce() if warn_once is None else warn_once
     result = fit_table(model, options)
-    diagram = _statespace_diagram(model, result.aerodynamics, sweep, points)
+    diagram = _statespace_diagram(model, result.aerodynamics, sweep, points, warn_once)
     k = model.gaf.reduced_frequencies
     for _ in range(MATCH_ITERATIONS):
         flutter = diagram.flutter
@@ -184,7 +189,7 @@ def rational_fit(
                 abs(target - result.matched_frequency) <= MATCH_TOLERANCE * target:
             break
         result = fit_table(model, options, target)
-        diagram = _statespace_diagram(model, result.aerodynamics, sweep, points)
+        diagram = _statespace_diagram(model, result.aerodynamics, sweep, points, warn_once)
     return result, diagram
 
 
@@ -202,11 +207,10 @@ def reduced_frequency(flutter: FlutterPoint, reference_length: float) -> float:
 
 
 def _statespace_diagram(model: AeroelasticModel, aerodynamics: RationalAerodynamics,
-                        sweep: str, points: int) -> FlutterDiagram:
+                        sweep: str, points: int, warn_once: WarnOnce) -> FlutterDiagram:
     factory = lambda: statespace_eigenproblem(  # noqa: E731
         model.mass, model.damping, model.stiffness, aerodynamics, model.reference_length)
-    # the fit's own sweeps (while matching it) warn apart from the analysis that asked
-    return _widening_sweep(model, factory, sweep, None, None, points, None, WarnOnce())
+    return _widening_sweep(model, factory, sweep, None, None, points, None, warn_once)
 
 
 def sweep_conditions(
@@ -295,7 +299,8 @@ def flutter_analysis(
         raise ValueError(
             f"fit: expected one of {sorted(FITS)}; found {options.fit!r}"
         )
-    result, _ = rational_fit(model, options, sweep=sweep, points=min(points, MATCH_POINTS))
+    result, _ = rational_fit(model, options, sweep=sweep, points=min(points, MATCH_POINTS),
+                             warn_once=warn_once)
     warn_if_fit_is_off(result, "state-space flutter results follow the fit, compare with "
                                "--method pk")
     aerodynamics = result.aerodynamics
