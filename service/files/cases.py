@@ -3,8 +3,8 @@
 - ``typical-section``: the pitch-plunge section of Hodges & Pierce (chapter 5),
   :func:`flutterscope.model.section.typical_section`, in the textbook's nondimensional
   numbers.
-- ``wing-section``: the same section in metres, hertz and sea-level air (the demo's),
-  :func:`flutterscope.model.section.wing_section`.
+- ``wing-section``: the same section in metres, hertz and sea-level air (the demo's, which
+  sets ``theodorsen=jones``), :func:`flutterscope.model.section.wing_section`.
 - ``bah``: the BAH wing at Mach 0.2 (MSC Nastran SOL 145 QHH, pyNastran's BSD-licensed
   ``models/aero/bah_plane``), bundled in ``files/data/bah_m02.json``.
 - ``agard-445.6``: the AGARD 445.6 weakened wing, four plate modes and doublet-lattice
@@ -125,12 +125,14 @@ CASES: dict[str, Case] = {
         Case(
             "wing-section",
             "the typical section in SI: 1.5 m chord, 4 / 10 Hz, sea-level air at 94 m/s "
-            "(flutter EAS 133 m/s)",
+            "(p-k flutter 10.09 kPa, 128.3 m/s; the demo's, with Jones' aerodynamics, "
+            "10.88 kPa along 94 m/s, EAS 133 m/s)",
             wing_section,
         ),
         Case(
             "bah",
-            "BAH wing, 10 modes, Nastran QHH at Mach 0.2 (PK flutter 394.03 m/s, 3.178 Hz)",
+            "BAH wing, 10 modes, Nastran QHH at Mach 0.2 (p-k flutter 394.15 m/s, 3.178 Hz; "
+            "Nastran's SOL 145 PK 394.03 m/s)",
             bah_wing,
         ),
         Case(

@@ -124,8 +124,9 @@ def wing_section(
     It is Hodges & Pierce's section (``a, e, r2`` and ``sigma = 0.4`` as
     :func:`typical_section`) at the same reduced velocity ``V / (b omega_theta) = 2``, with
     the mass ratio ``mu = m / (pi rho b^2)`` at which this condition is half the flutter
-    dynamic pressure of a density sweep at this velocity (flutter at about 10.9 kPa, EAS
-    133 m/s): the textbook demo's run, dynamically similar, in metres and seconds.
+    dynamic pressure of a density sweep at this velocity (flutter at 11.0 kPa, EAS 134 m/s;
+    10.9 kPa, EAS 133 m/s with Jones' aerodynamics, the demo's): the textbook demo's run,
+    dynamically similar, in metres and seconds.
 
     Parameters
     ----------
