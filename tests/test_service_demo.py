@@ -20,19 +20,19 @@ MAX_STEPS = 60000
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     runs = tmp_path_factory.mktemp("runs")
-    output = io.StringIO()
+    output, errors = io.StringIO(), io.StringIO()
     # A limit far beyond the stop (~2,500 steps): under load the service can fall seconds
     # behind the paced run, and the STOP must still come before the run's end (12,000 steps
     # at 1,500 steps/s ran out on a machine at load 15 before the service had converged).
-    with contextlib.redirect_stdout(output):
+    with contextlib.redirect_stdout(output), contextlib.redirect_stderr(errors):
         status = main(["demo", "--runs-dir", str(runs), "--viewer", "none", "--max-steps",
                        str(MAX_STEPS), "--pace", "1500"])
     (directory,) = runs.iterdir()
-    return status, directory, output.getvalue()
+    return status, directory, output.getvalue(), errors.getvalue()
 
 
 def test_demo_stops_early_within_one_percent_and_leaves_its_files(demo):
-    status, directory, _ = demo
+    status, directory, *_ = demo
     assert status == 0
     assert {path.name for path in directory.iterdir()} == {"recording.mcap", "view.rrd",
                                                             "flutter.png"}
@@ -56,7 +56,7 @@ def test_demo_stops_early_within_one_percent_and_leaves_its_files(demo):
 
 
 def test_demo_view_holds_the_run_and_its_flutter_diagram(demo):
-    _, directory, _ = demo
+    _, directory, *_ = demo
     entities = {chunk.entity_path for chunk in RrdReader(directory / "view.rrd").stream()}
     run = f"/runs/{directory.name}"
     for entity in ("signals/q/plunge_h", "estimate/frequency/pitch_theta",
@@ -84,7 +84,7 @@ def test_demo_view_holds_the_run_and_its_flutter_diagram(demo):
 
 
 def test_demo_prints_predicted_against_exact_and_the_steps_used(demo):
-    out = demo[2]
+    out, errors = demo[2:]
     # the answer the service stopped on, at the step it converged at
     stop = re.search(r"converged at step (\d+)", out).group(1)
     assert re.search(rf"predicted at the stop \(step {stop}\)\s+1\d{{4}}(\.\d+)?\s+[+-]0\.\d+%",
@@ -93,6 +93,8 @@ def test_demo_prints_predicted_against_exact_and_the_steps_used(demo):
     assert re.search(r"flutter EAS at the stop \[m/s\]\s+133\.\d+", out)
     assert re.search(rf"steps used: \d+ of {MAX_STEPS} \(converged at step \d+, stopped early",
                      out)
+    # the progress bar is drawn on a terminal only: none of its frames in a log
+    assert "\r" not in out + errors and "identified" not in errors
 
 
 def test_the_demo_view_renders_with_the_flutter_diagram_in_its_room(demo, tmp_path):
@@ -105,7 +107,7 @@ def test_the_demo_view_renders_with_the_flutter_diagram_in_its_room(demo, tmp_pa
     reason = missing_tools()
     if reason is not None:
         pytest.skip(reason)
-    _, directory, _ = demo
+    _, directory, *_ = demo
     image = imread(screenshot(directory / "view.rrd", tmp_path / "view.png"))[:, :, :3]
     height, width, _ = image.shape
     assert (width, height) == (1600, 900)

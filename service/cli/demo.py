@@ -196,7 +196,9 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
         view = open_view(args.viewer, None, save_path=directory / "view.rrd")
         # closed however the rest fails: a served viewer would outlive us, holding its port
         stack.callback(view.close)
-        progress = tqdm(total=args.max_steps, unit="step", desc="identified", leave=True)
+        # on a terminal only (as analyze's): in a log its carriage-return frames are noise
+        progress = tqdm(total=args.max_steps, unit="step", desc="identified", leave=True,
+                        disable=None)
         stack.callback(progress.close)
         session = stack.enter_context(open_session(role="router", port=port))
         recorder = stack.enter_context(RecordingWriter(directory / "recording.mcap"))
