@@ -225,3 +225,14 @@ def test_the_progress_of_a_flutter_point_at_no_air_has_no_relative_width():
     assert progress_text(dataclasses.replace(record, flutter_dynamic_pressure=100.0,
                                              flutter_interval=(99.0, 101.0))) == (
         "flutter 100 Pa +-1 %")
+
+
+def test_the_demo_refuses_bah_in_one_line_with_the_reason_before_any_run(tmp_path, capsys):
+    # bah's rigid-body modes leave the regressor rank-deficient (the walkthrough's run: 58 of
+    # 60 directions): the demo refuses it with why instead of running 20,000 steps for exit 1
+    assert main(["demo", "--case", "bah", "--runs-dir", str(tmp_path), "--viewer", "none"]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("flutterscope demo: error: --case: expected a case the demo "
+                           "simulates (agard-445.6, typical-section, wing-section); found 'bah'")
+    assert "rigid-body modes" in line
+    assert list(tmp_path.iterdir()) == []

@@ -35,6 +35,12 @@ JONES_LAGS = (0.0455, 0.3)
 # The built-in case the demo simulates: a section in metres, hertz and sea-level air
 # (``typical-section`` is the same in the textbook's nondimensional numbers).
 DEMO_CASE = "wing-section"
+# Built-in cases the demo does not simulate, and why (what a user who asks is told).
+NOT_DEMO_CASES = {
+    "bah": "its two rigid-body modes leave two regressor directions unspanned, so nothing "
+           "is predicted, and its elastic modes alone give the flutter point but no "
+           "converged interval within 60,000 steps",
+}
 
 
 def register(subparsers) -> None:
@@ -53,14 +59,15 @@ def register(subparsers) -> None:
     parser.add_argument("--pace", type=float, default=1000.0, metavar="STEPS_PER_S",
                         help="simulation speed, as a solver would run, the steps due within "
                         "5 ms sent together (default 1000 steps/s)")
-    parser.add_argument("--viewer", default=None, metavar="spawn|serve|none",
-                        help="live view besides the .rrd (default: spawn when a display is "
-                        "available, else none)")
+    parser.add_argument("--viewer", default=None,
+                        metavar="spawn|serve|save:FILE.rrd|connect:URL|none",
+                        help="live view besides runs/<run_id>/view.rrd, as watch's (default: "
+                        "spawn when a display is available, else none)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the random forcing (default 0; the same seed, the same run)")
     parser.add_argument("--case", default=DEMO_CASE, metavar="CASE",
                         help=f"built-in case to simulate (default {DEMO_CASE}; e.g. "
-                        "agard-445.6)")
+                        f"agard-445.6; not {', '.join(NOT_DEMO_CASES)})")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="parameter of the case (repeatable)")
     # the other options at the service's defaults
@@ -92,8 +99,12 @@ def run(args: argparse.Namespace) -> int:
     caveat = sweep_caveat(settings, "demo")
     if caveat:
         print(caveat, file=sys.stderr)
+    demo_cases = ", ".join(sorted(set(CASES) - set(NOT_DEMO_CASES)))
+    if args.case in NOT_DEMO_CASES:
+        raise UsageError(f"--case: expected a case the demo simulates ({demo_cases}); found "
+                         f"{args.case!r}: {NOT_DEMO_CASES[args.case]}")
     if args.case not in CASES:
-        raise UsageError(f"--case: expected a built-in case ({', '.join(sorted(CASES))}); "
+        raise UsageError(f"--case: expected a built-in case ({demo_cases}); "
                          f"found {args.case!r}")
     if args.case == DEMO_CASE:
         model = resolve_model(DEMO_CASE, ["theodorsen=jones", *args.overrides])
