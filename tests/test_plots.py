@@ -200,3 +200,23 @@ def test_importing_the_figures_leaves_the_backend_and_pyplot_alone():
     output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                             check=True, env={"MPLBACKEND": "svg", "PATH": ""}).stdout
     assert output.split() == ["svg", "False"]
+
+
+@pytest.mark.parametrize("sweep, unit", [("dynamic_pressure", "Pa"), ("velocity", "m/s"),
+                                         ("density", "kg/m^3")])
+def test_the_legend_quotes_the_flutter_point_and_the_marks_in_the_swept_unit(
+        sweep, unit, tmp_path):
+    from flutterscope.model.flutter import FlutterPoint
+
+    # branch 1's damping 0.04 - 0.03 q crosses zero at q = 4/3 (V = 1 m/s, rho = 2 q)
+    point = FlutterPoint(dynamic_pressure=4 / 3, velocity=1.0, density=8 / 3, frequency=1.73,
+                         mode=1)
+    path = tmp_path / "legend.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        save_figure(flutter_diagram_figure(replace(diagram(), flutter=point), sweep=sweep,
+                                           mode_names=["plunge", "pitch"],
+                                           marks=[(0.5, "the run")]), path)
+    text = svg_text(path)
+    at = f"{getattr(point, sweep):.4g}"
+    assert f"= {at} {unit}, omega = 1.73 rad/s" in text
+    assert f"the run: 0.5 {unit}" in text

@@ -30,6 +30,8 @@ if TYPE_CHECKING:
 SWEPT_AXIS = {"velocity": "velocity V [m/s]",
               "density": "density rho [kg/m^3]",
               "dynamic_pressure": "dynamic pressure [Pa]"}
+#: The unit of each swept variable, for the values the legend quotes.
+SWEPT_UNIT = {"velocity": "m/s", "density": "kg/m^3", "dynamic_pressure": "Pa"}
 
 #: Characters per title line (medium font over an 8 in wide figure).
 TITLE_WIDTH = 95
@@ -62,7 +64,8 @@ def flutter_diagram_figure(
     title : str, optional
     marks : sequence of (float, str)
         Further vertical lines at values of the swept variable, with their labels (for
-        instance the run's own dynamic pressure and the exact flutter point).
+        instance the run's own dynamic pressure and the exact flutter point); the legend
+        quotes each value in the swept variable's unit.
     damping_band : (ndarray, ndarray), each shape (n_points, n_modes), optional
         Low and high edges of each damping ratio's interval [-], shaded around its branch.
     muted : sequence of int
@@ -84,6 +87,7 @@ def flutter_diagram_figure(
     if sweep not in SWEPT_AXIS:
         raise ValueError(f"sweep: expected one of {sorted(SWEPT_AXIS)}; found {sweep!r}")
     label = SWEPT_AXIS[sweep] if axis_label is None else axis_label
+    unit = SWEPT_UNIT[sweep]
     swept = getattr(diagram, sweep)
     names = mode_names or [f"mode {index}" for index in range(diagram.n_modes)]
     if axes is None:
@@ -118,13 +122,13 @@ def flutter_diagram_figure(
             panel.axvline(at, color="black", linestyle="--", linewidth=0.8)
         damping_axes.plot([at], [0.0], "kx", markersize=10, markeredgewidth=2)
         frequency_axes.plot([at], [flutter.frequency], "kx", markersize=10, markeredgewidth=2,
-                            label=f"{flutter.kind}: {label.split(' [')[0]} = {at:.4g}, "
+                            label=f"{flutter.kind}: {label.split(' [')[0]} = {at:.4g} {unit}, "
                                   f"omega = {flutter.frequency:.4g} rad/s, "
                                   f"branch {names[flutter.mode]}")
     for (at, text), style in zip(marks, itertools.cycle((":", "-.", (0, (1, 3))))):
         for panel in (damping_axes, frequency_axes):
             panel.axvline(at, color="grey", linestyle=style, linewidth=1.0)
-        frequency_axes.plot([], [], color="grey", linestyle=style, label=f"{text}: {at:.4g}")
+        frequency_axes.plot([], [], color="grey", linestyle=style, label=f"{text}: {at:.4g} {unit}")
     if flutter is not None or marks:
         frequency_axes.legend(loc="best", fontsize="small")
     damping_axes.set_ylabel("damping ratio zeta [-]\n(positive = stable)")
