@@ -38,7 +38,7 @@ DEMO_CASE = "wing-section"
 # Built-in cases the demo does not simulate, and why (what a user who asks is told).
 NOT_DEMO_CASES = {
     "bah": "its two rigid-body modes leave two regressor directions unspanned, so nothing "
-           "is predicted, and its elastic modes alone give the flutter point but no "
+           "is predicted, and its other modes alone give the flutter point but no "
            "converged interval within 60,000 steps",
 }
 
