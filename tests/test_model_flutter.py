@@ -238,8 +238,9 @@ def test_ambiguous_tracking_warns_once_per_owner_with_each_step_at_debug(caplog)
     # each coalescence sits on a grid point (density 2 q): the step into it and the step
     # out of it are ambiguous
     ambiguous = 2 * len(pairs)
-    assert (f"stayed ambiguous at {ambiguous} steps halved {MAX_STEP_HALVINGS} times, in a "
-            f"{density.size}-point sweep") in warnings[0].getMessage()
+    assert (f"stayed ambiguous at {ambiguous} step(s) of a {density.size}-point sweep, each "
+            f"halved {MAX_STEP_HALVINGS} times (the first at velocity 1 m/s, density "
+            ) in warnings[0].getMessage()
     summaries = [r for r in records if "stayed ambiguous" in r.getMessage()]
     assert [r.levelno for r in summaries] == [logging.WARNING, logging.DEBUG, logging.DEBUG]
     steps = [r for r in records if r.getMessage().startswith("mode tracking ambiguous")]

@@ -601,14 +601,17 @@ def trace_branches(
     if tracker.unresolved:
         # Two roots this close (near an exact coalescence) may be swapped between branches:
         # one line per sweep (each step is at DEBUG), once per owner of the analysis.
-        velocities, densities = np.array(tracker.unresolved).T
+        (first_velocity, first_density), (last_velocity, last_density) = (
+            tracker.unresolved[0], tracker.unresolved[-1])
+        where = f"at velocity {first_velocity:.6g} m/s, density {first_density:.6g} kg/m^3"
+        if len(tracker.unresolved) > 1:
+            where = (f"the first {where}, the last at velocity {last_velocity:.6g} m/s, "
+                     f"density {last_density:.6g} kg/m^3")
         (WarnOnce() if warn_once is None else warn_once)(
             logger,
-            "mode tracking stayed ambiguous at %d steps halved %d times, in a %d-point "
-            "sweep (first at velocity %.6g m/s, density %.6g kg/m^3; velocity %.6g .. "
-            "%.6g m/s, density %.6g .. %.6g kg/m^3): branches may swap there",
-            len(velocities), MAX_STEP_HALVINGS, len(velocity), velocities[0], densities[0],
-            velocities.min(), velocities.max(), densities.min(), densities.max(),
+            "mode tracking stayed ambiguous at %d step(s) of a %d-point sweep, each halved "
+            "%d times (%s): branches may swap there",
+            len(tracker.unresolved), len(velocity), MAX_STEP_HALVINGS, where,
         )
     return FlutterDiagram(
         velocity=velocity,
