@@ -335,7 +335,9 @@ def _print_table(at_stop, final, exact_flutter, reference, outcome, max_steps, t
     for name, value, interval in rows:
         print(f"{name:<{width}} {value:>10.6g}  {100 * (value / exact_flutter - 1):>+7.3f}%  "
               f"{interval}")
-    print(f"(the flutter points {sweep_text(tracker.run.condition, at_stop)})")
+    print(f"(the flutter points {sweep_text(tracker.run.condition, at_stop)}; the interval "
+          "covers the fit's noise, not an integration error or a model bias: "
+          "docs/accuracy.md)")
     print(f"{frequency:<{width}} {at_stop.flutter_frequency / (2 * math.pi):>10.5g}")
     eas = equivalent_airspeed(at_stop.flutter_dynamic_pressure)
     print(f"{speed:<{width}} {eas:>10.5g}")
