@@ -311,3 +311,37 @@ def test_the_modes_at_the_run_are_the_same_on_or_off_the_grid_and_exact(acceptan
         np.testing.assert_allclose(getattr(on_grid, name), getattr(off_grid, name), rtol=1e-9)
     exact = acceptance.section.structural_eigenvalues(acceptance.run_pressure)
     np.testing.assert_allclose(on_grid.current_frequency, np.abs(exact.imag), rtol=1e-5)
+
+
+def test_an_identified_model_that_diverges_before_it_flutters_says_so(caplog):
+    # Hodges & Pierce's section with its elastic axis at a = 0.2 diverges at the
+    # quasi-steady q_D = K_theta / (2 pi 2b b (1/2 + a)) = 0.0273 Pa, before its pitch
+    # branch flutters (tests/test_model_flutter.py). A model identified from a run at half
+    # of q_D keeps predicting its oscillating branches' flutter point (the intervals follow
+    # a tracked root) and says that the divergence comes first, near q_D.
+    import logging
+    import re
+
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.files.cases import build_case
+    from flutterscope.model.sweep import fit_table
+    from flutterscope.online.tracker import RunTracker
+    from flutterscope.wire.convert import run_description
+
+    model = build_case("typical-section", {"a": 0.2, "e": 0.1})
+    divergence = 0.24 / (2 * np.pi * 2 * 0.7)
+    run = SimulationRun(model, fit_table(model).aerodynamics, SimulationSettings(
+        dynamic_pressure=0.5 * divergence, n_steps=3000, seed=1), run_id="divergent")
+    ((first, trajectory),) = list(run.chunks())
+    step = np.arange(first, first + trajectory.n_steps)
+    tracker = RunTracker(run_description(run.info))
+    with caplog.at_level(logging.WARNING, logger="flutterscope.ident.prediction"):
+        tracker.add_samples(step, step * run.dt, trajectory.q, trajectory.qdot,
+                            trajectory.force, trajectory.qddot)
+    flutter = tracker.latest_prediction_.flutter_dynamic_pressure
+    assert flutter > 1.1 * divergence  # the pitch branch's flutter point, as before
+    (said,) = [r.getMessage() for r in caplog.records if "diverges statically" in r.getMessage()]
+    said_at, below = (float(value) for value in re.findall(r"([\d.]+) Pa", said)[:2])
+    assert said_at < below
+    # the first prediction's (the warning is said once): within 3 % of q_D
+    assert said_at == pytest.approx(divergence, rel=0.03)

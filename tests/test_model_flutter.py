@@ -546,7 +546,7 @@ def test_a_lag_root_that_crosses_zero_is_divergence_at_the_exact_pressure():
     assert divergence.frequency == 0.0 and divergence.mode == 0
     # The tracked branch is untouched, and stable all along: without the search, nothing.
     tracked_only = trace_branches(eigenproblem, velocity, density, start,
-                                  check_divergence=False)
+                                  divergence="off")
     assert tracked_only.flutter is None
     np.testing.assert_array_equal(diagram.eigenvalue, tracked_only.eigenvalue)
     assert (diagram.damping_ratio > 0).all()
@@ -582,7 +582,7 @@ def test_divergence_before_the_tracked_flutter_point_is_reported_with_a_warning(
     with caplog.at_level(logging.WARNING, logger="flutterscope.model.flutter"):
         diagram = trace_branches(eigenproblem, velocity, density, start)
     tracked_only = trace_branches(eigenproblem, velocity, density, start,
-                                  check_divergence=False)
+                                  divergence="off")
     steady = (aerodynamics.q0 - aerodynamics.output_matrix
               @ np.linalg.solve(aerodynamics.state_matrix, aerodynamics.input_matrix))
     singular = scipy.linalg.eigvals(model.stiffness, steady)

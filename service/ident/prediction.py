@@ -264,13 +264,24 @@ def predict(
     warn_once = WarnOnce() if warn_once is None else warn_once
     # The tracked shapes only where the bands' derivatives use them (else they would go
     # unused, at ~1 % of a prediction)
-    # Without the search for a real root on no tracked branch (divergence): the flutter
-    # point's bands follow its tracked root (_Sensitivity), which such a root is not.
+    # A real root on no tracked branch that goes unstable first (divergence) is said, not
+    # made the flutter point: the flutter point's bands follow its tracked root
+    # (_Sensitivity), which such a root is not.
     diagram = trace_branches(eigenproblem, velocities, density, start,
                              relative_tolerance=FLUTTER_TOLERANCE,
-                             warn_once=warn_once, newton=True, check_divergence=False,
+                             warn_once=warn_once, newton=True, divergence="apart",
                              keep_shapes=uncertainty and damping_intervals
                              and model.root_derivatives_use_shapes(condition.n_modes))
+    if diagram.divergence is not None:
+        warn_once(
+            logger,
+            "the identified model diverges statically (a real root crosses zero) at %.6g Pa, "
+            "%s: that is its stability boundary (the predictions' flutter point, and a stop "
+            "on it, are the oscillating branches')",
+            diagram.divergence.dynamic_pressure,
+            "with no flutter point in the sweep" if diagram.flutter is None
+            else f"below its flutter point at {diagram.flutter.dynamic_pressure:.6g} Pa",
+        )
     current_frequency, current_damping = modal_properties(
         _at_run(diagram, condition, eigenproblem, start, warn_once))
     flutter = diagram.flutter

@@ -45,7 +45,7 @@ The first instability may also be static divergence, a real root crossing zero
 (docs/method.md §3.4): a tracked branch's crossing whose root is real, or, of an
 eigenproblem that gives all the roots (lag roots included), a real root on no tracked
 branch that turns unstable below the tracked flutter point (:func:`trace_branches`,
-``check_divergence``); the point's ``kind`` says which.
+``divergence``); the point's ``kind`` says which.
 
 Candidates are the roots in the closed upper half plane (``Im lam >= 0``): one of each
 conjugate pair and every real root. The branches start from ``start_eigenvalues``, the
@@ -88,6 +88,8 @@ LEAD_IN_STEPS = 8
 #: exactly; a pair about to meet on the real axis may keep a round-off Im): its crossing
 #: is static divergence, not flutter.
 REAL_ROOT_FREQUENCY = 1e-6
+#: :func:`trace_branches`' ``divergence`` searches.
+DIVERGENCE_SEARCHES = ("first", "apart", "off")
 
 class WarnOnce:
     """Log each warning as a WARNING the first time its template is seen, then at DEBUG.
@@ -192,6 +194,11 @@ class FlutterDiagram:
         in dynamic pressure; ``None`` when there is none in the sweep.
     shapes : ndarray of complex, shape (n_points, n_dof, n_modes), or None
         The unit displacement shape of each tracked root (None when not kept).
+    divergence : FlutterPoint or None
+        A real root on no tracked branch that goes unstable below the tracked branches'
+        flutter point (``kind`` "divergence"), when the search for one ran
+        (:func:`trace_branches`, ``divergence`` "first" or "apart"); with "first" it is
+        also :attr:`flutter`.
     """
 
     velocity: np.ndarray
@@ -202,6 +209,7 @@ class FlutterDiagram:
     damping_ratio: np.ndarray
     flutter: FlutterPoint | None
     shapes: np.ndarray | None = None
+    divergence: FlutterPoint | None = None
 
     @property
     def n_modes(self) -> int:
@@ -509,7 +517,7 @@ def trace_branches(
     warn_once: WarnOnce | None = None,
     newton: bool = False,
     keep_shapes: bool = False,
-    check_divergence: bool = True,
+    divergence: str = "first",
 ) -> FlutterDiagram:
     """Track the structural branches through a sweep and locate the flutter point.
 
@@ -541,14 +549,16 @@ def trace_branches(
         to ``relative_tolerance``; Newton's usually far closer.
     keep_shapes : bool
         Keep the tracked roots' shapes in :attr:`FlutterDiagram.shapes` (else None).
-    check_divergence : bool
-        Of an eigenproblem that solves the sweep's points at once (``batch``: it gives all
-        the system's roots, lag roots included), look at every root of every point: a real
-        root with ``Re > 0`` below the tracked flutter point (on no tracked branch, e.g. a
-        lag root, or the half of a pair that met on the real axis that the branch did not
-        keep) is static divergence first, located by Brent's method on the largest real
-        root and reported instead, with a warning (``warn_once``) when it displaces a
-        tracked flutter point. The tracked branches are the same either way.
+    divergence : {'first', 'apart', 'off'}
+        Look at every root of every point (all the system's roots, lag roots included): a
+        real root with ``Re > 0`` below the tracked flutter point (on no tracked branch,
+        e.g. a lag root, or the half of a pair that met on the real axis that the branch
+        did not keep) is static divergence, located by Brent's method on the largest real
+        root and kept in :attr:`FlutterDiagram.divergence`. "first": it is also the
+        reported :attr:`~FlutterDiagram.flutter` point, the first instability, with a
+        warning (``warn_once``) when it displaces a tracked flutter point; "apart": the
+        flutter point stays the tracked branches' (a prediction, whose intervals follow a
+        tracked root); "off": no search. The tracked branches are the same either way.
 
     Returns
     -------
@@ -582,22 +592,26 @@ def trace_branches(
     real_scale = REAL_ROOT_FREQUENCY * float(np.max(np.abs(start)))
     if flutter is not None and abs(flutter.frequency) <= real_scale:
         flutter = replace(flutter, kind="divergence")
-    if check_divergence:
+    if divergence not in DIVERGENCE_SEARCHES:
+        raise ValueError(f"divergence: expected one of {DIVERGENCE_SEARCHES}; found "
+                         f"{divergence!r}")
+    divergent = None
+    if divergence != "off":
         grid = (tracker.solved_roots(states) if candidates is None
                 else candidates.part(len(lead_in), len(candidates)))
-        divergence = _locate_divergence(tracker, states, eigenvalue, grid, flutter, ignored,
-                                        relative_tolerance, real_scale)
-        if divergence is not None:
+        divergent = _locate_divergence(tracker, states, eigenvalue, grid, flutter, ignored,
+                                       relative_tolerance, real_scale)
+        if divergent is not None and divergence == "first":
             if flutter is not None:
                 (WarnOnce() if warn_once is None else warn_once)(
                     logger,
                     "a real root goes unstable (static divergence) at dynamic pressure "
                     "%.6g Pa (velocity %.6g m/s, density %.6g kg/m^3), before the tracked "
                     "branches' %s at %.6g Pa: divergence is the stability boundary reported",
-                    divergence.dynamic_pressure, divergence.velocity, divergence.density,
+                    divergent.dynamic_pressure, divergent.velocity, divergent.density,
                     flutter.kind, flutter.dynamic_pressure,
                 )
-            flutter = divergence
+            flutter = divergent
     if tracker.unresolved:
         # Two roots this close (near an exact coalescence) may be swapped between branches:
         # one line per sweep (each step is at DEBUG), once per owner of the analysis.
@@ -622,6 +636,7 @@ def trace_branches(
         damping_ratio=damping_ratio,
         flutter=flutter,
         shapes=np.array([state.shapes for state in states]) if keep_shapes else None,
+        divergence=divergent,
     )
 
 
