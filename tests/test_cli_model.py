@@ -43,7 +43,8 @@ def test_flutter_json_has_the_issue_format_and_the_textbook_answer(capsys):
     assert set(report) == {"method", "sweep", "flutter", "points"}
     assert (report["method"], report["sweep"]) == ("pk", "velocity")
     assert set(report["flutter"]) == {"velocity", "density", "dynamic_pressure", "frequency",
-                                      "mode"}
+                                      "mode", "kind"}
+    assert report["flutter"]["kind"] == "flutter"
     assert report["flutter"]["velocity"] == pytest.approx(2.184, rel=2e-3)
     assert len(report["points"]) == 40
     point = report["points"][-1]
@@ -218,3 +219,8 @@ def test_flutter_says_divergence_for_a_static_instability(capsys):
     velocity = float(re.search(r"velocity (\S+) m/s", line).group(1))
     assert velocity == pytest.approx(np.sqrt(2 * 0.24 / (2 * np.pi * 2 * 0.7)
                                              / (1 / (20 * np.pi))), rel=2e-3)
+    assert main(["flutter", "typical-section", "--set", "a=0.2", "--set", "e=0.1",
+                 "--points", "40", "--json"]) == 0
+    flutter = json.loads(capsys.readouterr().out)["flutter"]
+    assert (flutter["kind"], flutter["frequency"]) == ("divergence", 0.0)
+    assert flutter["velocity"] == pytest.approx(velocity, rel=1e-5)  # the line has 6 digits

@@ -370,9 +370,10 @@ def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[
     """The ``flutterscope flutter --json`` document of a diagram (docs/commands.md, flutter).
 
     ``{"method", "sweep", "flutter": {"velocity", "density", "dynamic_pressure",
-    "frequency", "mode"} or None, "points": [{"velocity", "density", "dynamic_pressure",
-    "modes": [{"frequency", "damping_ratio"}]}]}``; frequencies in rad/s, damping ratio
-    positive when stable.
+    "frequency", "mode", "kind"} or None, "points": [{"velocity", "density",
+    "dynamic_pressure", "modes": [{"frequency", "damping_ratio"}]}]}``; frequencies in
+    rad/s, damping ratio positive when stable; ``kind`` "flutter" or "divergence" (a real
+    root, frequency 0: :class:`~flutterscope.model.flutter.FlutterPoint`).
 
     Parameters
     ----------
@@ -390,6 +391,7 @@ def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[
             "dynamic_pressure": flutter.dynamic_pressure,
             "frequency": flutter.frequency,
             "mode": flutter.mode,
+            "kind": flutter.kind,
         },
         "points": diagram_points(diagram),
     }
