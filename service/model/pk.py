@@ -228,8 +228,8 @@ class PkEigenproblem:
         if damping_ratio > HEAVILY_DAMPED:
             logger.info(
                 "p-k: a heavily damped mode (damping ratio %.2f) did not converge at velocity "
-                "%.6g m/s, density %.6g kg/m^3 (no flutter point there): root %s",
-                damping_ratio, velocity, density, root,
+                "%.6g m/s, density %.6g kg/m^3 (no flutter point there): root %.6g%+.6gj 1/s",
+                damping_ratio, velocity, density, root.real, root.imag,
             )
             return root, shape
         # One warning line per owner (a sweep, or each sweep of one analysis, may hit this
@@ -237,8 +237,9 @@ class PkEigenproblem:
         self._warn_once(
             logger,
             "p-k: a mode did not converge in %d iterations at velocity %.6g m/s, density "
-            "%.6g kg/m^3: k = %.6g, last update %.3g, root %s (started from %s)",
-            self.max_iterations, velocity, density, k, previous_update, root, start_root,
+            "%.6g kg/m^3: k = %.6g, last update %.3g, root %.6g%+.6gj 1/s (started from "
+            "%.6g%+.6gj)", self.max_iterations, velocity, density, k, previous_update,
+            root.real, root.imag, start_root.real, start_root.imag,
         )
         return root, shape
 
