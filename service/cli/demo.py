@@ -55,7 +55,7 @@ def register(subparsers) -> None:
                         help="run dynamic pressure as a fraction of the exact flutter one "
                         "(default 0.5)")
     parser.add_argument("--max-steps", type=int, default=20000, metavar="N",
-                        help="the run's limit in steps (default 20000)")
+                        help="the run's limit in steps, at least 1000 (default 20000)")
     parser.add_argument("--pace", type=float, default=1000.0, metavar="STEPS_PER_S",
                         help="simulation speed, as a solver would run, the steps due within "
                         "5 ms sent together (default 1000 steps/s)")
