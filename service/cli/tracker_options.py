@@ -87,7 +87,10 @@ def _option_table() -> dict[str, _TrackerOption]:
 
     options = {
         "model": _TrackerOption(
-            "identified model (default {default}: predicts best)", choices=MODEL_NAMES),
+            "identified model: rational (predicts best), mimo (order 4), mimo0 (static), "
+            "mimo-ar (order 4 with 2 autoregressive terms), coupled (the current modes only, "
+            "from free decay: forcing and lag states bias its damping; docs/accuracy.md) "
+            "(default {default})", choices=MODEL_NAMES),
         "fixed_lags": _TrackerOption(
             "keep the rational model's lag roots fixed at these reduced frequencies "
             "(e.g. 0.05,0.2,0.6): a constant per-sample cost for many concurrent runs or a hard "
