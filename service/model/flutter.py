@@ -554,7 +554,9 @@ def trace_branches(
         real root with ``Re > 0`` below the tracked flutter point (on no tracked branch,
         e.g. a lag root, or the half of a pair that met on the real axis that the branch
         did not keep) is static divergence, located by Brent's method on the largest real
-        root and kept in :attr:`FlutterDiagram.divergence`. "first": it is also the
+        root and kept in :attr:`FlutterDiagram.divergence`; not searched when the structure
+        has rigid-body modes (a start root at 0: the free body's static instability is
+        flight mechanics). "first": it is also the
         reported :attr:`~FlutterDiagram.flutter` point, the first instability, with a
         warning (``warn_once``) when it displaces a tracked flutter point; "apart": the
         flutter point stays the tracked branches' (a prediction, whose intervals follow a
@@ -596,7 +598,10 @@ def trace_branches(
         raise ValueError(f"divergence: expected one of {DIVERGENCE_SEARCHES}; found "
                          f"{divergence!r}")
     divergent = None
-    if divergence != "off":
+    # A structure with rigid-body modes (roots at 0 at q = 0) has the free body's real roots
+    # too, whose static instability (a free wing's pitch) is flight mechanics, not the
+    # aeroelastic divergence of a restrained structure: no search there.
+    if divergence != "off" and not np.any(np.abs(start) <= real_scale):
         grid = (tracker.solved_roots(states) if candidates is None
                 else candidates.part(len(lead_in), len(candidates)))
         divergent = _locate_divergence(tracker, states, eigenvalue, grid, flutter, ignored,
