@@ -363,3 +363,9 @@ def test_a_velocity_sweep_live_is_repeated_offline_and_finds_the_fixed_density_f
             in captured.out)
     assert "--sweep velocity: the velocity sweep assumes the aerodynamics do not change " \
            "with Mach number" in captured.err
+    # the RunInfo's exact answer is along the density: no error against another sweep's
+    reference = run.info.reference_flutter_dynamic_pressure
+    assert reference == pytest.approx(run.exact_flutter_dynamic_pressure, rel=1e-9)
+    assert (f"  exact flutter (from the run's RunInfo) at {reference:.6g} Pa, along the "
+            f"density sweep at V = {run.info.velocity:.4g} m/s: not comparable with this "
+            "velocity sweep's flutter point") in captured.out.splitlines()

@@ -182,13 +182,15 @@ def test_a_recording_without_settings_is_analysed_with_the_defaults_and_says_so(
                 step=step, time=time, q=q, qdot=qdot, force=force, qddot=qddot))
     assert read_settings(path) is None
     document, line = analyze_json(capsys, str(path))
-    assert line == ("analyze: the recording holds no service settings (not made by watch "
-                    "--record): the defaults")
+    assert line == (f"analyze: no tracker settings in {path} (only watch --record writes "
+                    "them): analysed with the defaults; pass the service's options to match "
+                    "its answer")
     defaults = analyze_recording(path, settings=TrackerSettings())
     assert document["flutter"]["dynamic_pressure"] == defaults.final.flutter_dynamic_pressure
     assert document["samples"] == 1200
     _, line = analyze_json(capsys, str(path), "--window", "2")
-    assert line.endswith("the defaults except --window 2")
+    assert line.endswith("the defaults except --window 2; pass the service's options to "
+                         "match its answer")
 
 
 def test_info_shows_the_options_the_service_was_started_with(watched, capsys):

@@ -436,6 +436,25 @@ def test_a_sim_above_its_reference_flutter_point_or_on_a_poor_fit_says_so(tmp_pa
     assert not [r for r in caplog.records if "above the reference" in r.getMessage()]
 
 
+@pytest.mark.parametrize(("nonlinearity", "outcome"), [
+    ([], "its response grows until it diverges"),
+    # freeplay: beyond its gap the spring is the linear one, so the growth goes on
+    (["--freeplay", "pitch_theta:0.01"], "its response grows until it diverges"),
+    (["--cubic", "pitch_theta:-50"], "its response grows until it diverges"),
+    (["--cubic", "pitch_theta:50"], "the hardening cubic stiffness (pitch_theta 50) may bound "
+     "the growing motion in a limit cycle")], ids=["linear", "freeplay", "softening",
+                                                   "hardening"])
+def test_a_sim_above_flutter_says_a_hardening_cubic_may_bound_it_and_else_that_it_diverges(
+        nonlinearity, outcome, tmp_path, caplog):
+    with caplog.at_level(logging.WARNING):
+        assert main(["sim", "typical-section", "--dynamic-pressure", "0.042", "--steps", "20",
+                     *nonlinearity, "--record", str(tmp_path / "above.mcap")]) == 0
+    (above,) = [r.getMessage() for r in caplog.records if "above the reference" in
+                r.getMessage()]
+    assert "(its linear flutter boundary): " + outcome in above
+    assert ("diverges" in above) == (outcome.endswith("diverges"))
+
+
 def test_a_free_free_model_that_diverges_says_its_rigid_body_modes_and_modes_keeps_the_rest(
         tmp_path, capsys):
     # BAH's first two modes have no stiffness (the free-free aircraft's plunge and pitch):

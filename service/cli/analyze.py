@@ -67,19 +67,22 @@ def typed_options(args: argparse.Namespace) -> tuple[TrackerSettings, list[str]]
 
 
 def analysis_options(options: TrackerSettings, typed: list[str],
-                     message: pb.TrackerSettings | None) -> tuple[TrackerSettings, str]:
+                     message: pb.TrackerSettings | None,
+                     recording: str = "the recording") -> tuple[TrackerSettings, str]:
     """The settings a recording's ``message`` records (None: the defaults in ``options``)
     overridden by the ``typed`` ones of ``options``, and the line that says which were
-    used."""
+    used (``recording``: how it names the file)."""
     from dataclasses import asdict
 
     from flutterscope.online.settings import TrackerSettings
     from flutterscope.wire.convert import tracker_settings
 
     if message is None:
-        return options, ("analyze: the recording holds no service settings (not made by "
-                         "watch --record): " + ("the defaults" if not typed else
-                         "the defaults except " + shown(options, typed)))
+        # a `record` of a service's run: its answer is the live one only with its options
+        return options, (f"analyze: no tracker settings in {recording} (only watch --record "
+                         "writes them): analysed with the defaults"
+                         + ("" if not typed else " except " + shown(options, typed))
+                         + "; pass the service's options to match its answer")
     recorded = tracker_settings(message)
     merged = {**asdict(recorded), **{name: getattr(options, name) for name in typed}}
     # Recorded options a typed one refuses (another --model than the recording's: its lag
@@ -103,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_plot_path(args.plot)  # before the analysis, which may take minutes
     try:
-        options, line = analysis_options(options, typed, read_settings(args.recording))
+        options, line = analysis_options(options, typed, read_settings(args.recording),
+                                           str(args.recording))
         print(line, file=sys.stderr)
         caveat = sweep_caveat(options, "analyze")
         if caveat:
@@ -148,9 +152,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  flutter at {_flutter_text(flutter, names, result.sweep)}")
     exact = result.run.reference_flutter_dynamic_pressure
     if exact:  # a simulation that knows its answer (a zero would be no answer to compare)
-        error = "" if flutter is None else (
-            f", predicted {100 * (flutter['dynamic_pressure'] / exact - 1):+.3g} %")
-        print(f"  exact flutter (from the run's RunInfo) at {exact:.6g} Pa{error}")
+        print(f"  {_reference_text(exact, flutter, result)}")
     converged = summary["converged_at_step"]
     if converged is None:
         print("  not converged")
@@ -171,6 +173,19 @@ def run(args: argparse.Namespace) -> int:
         if summary.get(key) is not None:
             _print_points(summary[key], names, label)
     return 0 if plotted else 1
+
+
+def _reference_text(exact: float, flutter: dict | None, result: AnalysisResult) -> str:
+    """The run's exact flutter point (RunInfo's, found along the density at the run's
+    velocity) and the prediction's error against it, which only a density sweep's
+    prediction has: a velocity sweep's flutter point is another condition."""
+    text = f"exact flutter (from the run's RunInfo) at {exact:.6g} Pa"
+    if result.sweep != "density":
+        return (f"{text}, along the density sweep at V = {result.run.condition.velocity:.4g} "
+                f"m/s: not comparable with this {result.sweep} sweep's flutter point")
+    if flutter is None:
+        return text
+    return f"{text}, predicted {100 * (flutter['dynamic_pressure'] / exact - 1):+.3g} %"
 
 
 def _pressures(text: str) -> list[float]:

@@ -187,10 +187,9 @@ def run(args: argparse.Namespace) -> int:
     if simulation_run.info.HasField("reference_flutter_dynamic_pressure") \
             and settings.dynamic_pressure > reference:
         logger.warning(
-            "run at %g Pa, above the reference flutter point %.6g Pa of the simulated system: "
-            "its response grows until it diverges (a growing mode swamps the excitation, so "
-            "the run identifies poorly); below the flutter point is where this tool predicts "
-            "it", settings.dynamic_pressure, reference)
+            "run at %g Pa, above the reference flutter point %.6g Pa of the simulated system "
+            "(its linear flutter boundary): %s; below the flutter point is where this tool predicts it", settings.dynamic_pressure,
+            reference, _above_flutter(settings.nonlinearities, model.modes))
     started = time.perf_counter()
     try:
         n_samples, stopped, control = _execute(simulation_run, args)
@@ -225,6 +224,20 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None:
         print(f"recorded {args.record}")
     return 0
+
+
+def _above_flutter(nonlinearities, modes: tuple[str, ...]) -> str:
+    """What a run above its linear flutter point does: grow until it diverges, unless a
+    hardening cubic stiffness bounds it (freeplay and a softening cubic do not: beyond the
+    gap, and ever more with amplitude, the system is the linear one or softer)."""
+    hardening = [f"{modes[n.mode]} {n.value:g}" for n in nonlinearities
+                 if n.kind == "cubic" and n.value > 0]
+    if hardening:
+        return ("the hardening cubic stiffness (" + ", ".join(hardening) + ") may bound the "
+                "growing motion in a limit cycle, which a linear model cannot describe, so the "
+                "run identifies poorly")
+    return ("its response grows until it diverges (a growing mode swamps the excitation, so "
+            "the run identifies poorly)")
 
 
 def _rigid_body_note(model) -> str:
