@@ -188,8 +188,9 @@ def run(args: argparse.Namespace) -> int:
             and settings.dynamic_pressure > reference:
         logger.warning(
             "run at %g Pa, above the reference flutter point %.6g Pa of the simulated system "
-            "(its linear flutter boundary): %s; below the flutter point is where this tool predicts it", settings.dynamic_pressure,
-            reference, _above_flutter(settings.nonlinearities, model.modes))
+            "(its linear flutter boundary): %s; below the flutter point is where this tool "
+            "predicts it", settings.dynamic_pressure, reference,
+            _above_flutter(settings.nonlinearities, model.modes))
     started = time.perf_counter()
     try:
         n_samples, stopped, control = _execute(simulation_run, args)
