@@ -478,9 +478,15 @@ class _Sensitivity:
         else:
             slope = _velocity_sweep_slope(eigenproblem, flutter, root[0])
         if slope >= 0:
+            # Of this prediction only (a later one may have an interval): the branch is no
+            # stable-to-unstable crossing there, to first order, so the implicit-function
+            # theorem gives the point no spread
             logger.warning(
-                "damping ratio does not decrease through the flutter point (slope %.3g 1/Pa): "
-                "no finite interval", slope,
+                "a prediction's flutter point at %.6g Pa (mode %d, %.6g rad/s): its damping "
+                "ratio does not decrease through it (slope %.3g 1/Pa), so that prediction's "
+                "flutter point has no interval (none is reported for it and the run cannot "
+                "converge on it)", flutter.dynamic_pressure, flutter.mode, flutter.frequency,
+                slope,
             )
             return float("inf")
         return float(np.sqrt(at_flutter.damping_variance) / -slope)
