@@ -161,8 +161,18 @@ def read_case(case_dir: str | Path, *, reference_length: float | None = None) ->
         Semi-chord [m]; None measures it on the wing surface of the tutorial's mesh case.
     """
     case_dir = Path(case_dir)
+    if not case_dir.is_dir():
+        raise OpenFoamError(f"{case_dir}: expected an OpenFOAM case folder; it does not exist")
     forced = (case_dir / MOTION_FILE).exists()
     motion_path = case_dir / (COUPLED_DICT if forced else "constant/dynamicMeshDict")
+    # all at once, by name, before a bare errno of the first one read
+    missing = [name for name in (str(motion_path.relative_to(case_dir)), "system/controlDict",
+                                 "0/include/initialConditions")
+               if not (case_dir / name).is_file()]
+    if missing:
+        raise OpenFoamError(f"{case_dir}: expected a wingMotion-type OpenFOAM case "
+                            f"(flutterscope openfoam prepare makes one); found no "
+                            f"{', '.join(missing)}")
     parts = structure(read_foam_dict(motion_path), str(motion_path))
     controls = read_foam_dict(case_dir / "system/controlDict")
     if str(controls.get("adjustTimeStep", "no")) in ("yes", "on", "true"):

@@ -37,6 +37,10 @@ from flutterscope.online.settings import TrackerSettings
          "rational; found "
          "'0.5,0.5' (fixed_lags: expected one or more distinct finite reduced frequencies > 0; "
          "found [0.5, 0.5])"),
+        (["attach", "tail", "history.csv", "--map", "missing.toml"],
+         "--map 'missing.toml': expected a TOML map file; it does not exist"),
+        (["attach", "openfoam", "nodir"],
+         "nodir: expected an OpenFOAM case folder; it does not exist"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_status_2(argv, message, capsys, tmp_path,
@@ -45,6 +49,17 @@ def test_bad_input_is_one_line_and_exit_status_2(argv, message, capsys, tmp_path
     assert main(argv) == 2
     error = capsys.readouterr().err
     assert error == f"flutterscope {argv[0]}: error: {message}\n"
+
+
+def test_attach_to_a_folder_that_is_no_openfoam_case_names_the_files_it_lacks(capsys, tmp_path):
+    case_dir = tmp_path / "adir"
+    (case_dir / "system").mkdir(parents=True)
+    (case_dir / "system/controlDict").write_text("FoamFile {}\n")
+    assert main(["attach", "openfoam", str(case_dir)]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope attach: error: {case_dir}: expected a wingMotion-type OpenFOAM case "
+        "(flutterscope openfoam prepare makes one); found no constant/dynamicMeshDict, "
+        "0/include/initialConditions\n")
 
 
 def test_spawn_without_a_display_is_refused(capsys, monkeypatch):

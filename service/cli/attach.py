@@ -162,6 +162,9 @@ def _source(args: argparse.Namespace, following):
             following=following,
         )
     if args.source == "tail":
+        from flutterscope.cli.paths import check_input_file
+
+        check_input_file(args.map, "--map", "a TOML map file")
         source = TailSource(args.file, args.map, following=following)
         missing = source.missing_files()
         if missing:

@@ -23,6 +23,17 @@ def check_recording_path(path: str | Path) -> Path:
     return path
 
 
+def check_input_file(path: str | Path, option: str, expected: str) -> Path:
+    """``path`` as a Path; UsageError naming ``option`` (e.g. ``'--map'``) and what it is
+    ``expected`` to be unless it is a file."""
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"{option} {str(path)!r}: expected {expected}; found a folder")
+    if not path.is_file():
+        raise UsageError(f"{option} {str(path)!r}: expected {expected}; it does not exist")
+    return path
+
+
 #: In an output file's name, replaced by the UTC time the command started: a service that
 #: restarts (docker compose's ``restart: unless-stopped``) writes a new recording each time
 #: instead of replacing the one before.
