@@ -188,6 +188,19 @@ def test_a_bad_plot_path_is_a_usage_error_before_anything_is_computed(
     assert list(tmp_path.iterdir()) == []  # matplotlib wrote no diagram.png either
 
 
+@pytest.mark.parametrize(("options", "message"), [
+    (["--denominator-order", "3"], "--denominator-order: expected only with --method pade; "
+     "found --method roger"),
+    (["--method", "pade", "--denominator-order", "5"],
+     "--denominator-order: expected an integer in [1, 3]; found 5"),
+    (["--method", "pade", "--numerator-order", "9"],
+     "--numerator-order: expected an integer in [0, --denominator-order + 2 = 4]; found 9")],
+    ids=["not-pade", "denominator", "numerator"])
+def test_a_bad_fit_order_names_its_option(options, message, capsys):
+    assert main(["rfa", "typical-section", *options]) == 2
+    assert capsys.readouterr().err == f"flutterscope rfa: error: {message}\n"
+
+
 def test_case_to_a_folder_that_does_not_exist_is_a_one_line_usage_error(tmp_path, capsys):
     path = tmp_path / "missing" / "model.json"
     assert main(["case", "typical-section", "-o", str(path)]) == 2

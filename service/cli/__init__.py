@@ -11,6 +11,7 @@ import argparse
 import importlib
 import logging
 import os
+import re
 import sys
 
 from flutterscope import __version__
@@ -33,6 +34,25 @@ COMMAND_MODULES = (
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2, no traceback."""
+
+
+def option_error(error: Exception, options: dict[str, str]) -> UsageError:
+    """A library's ``field: expected ...; found ...`` message in the words the user typed.
+
+    The leading field, and every other field with an underscore in it (an identifier,
+    never a word of the text: ``numerator_order`` but not ``motion``), are replaced by the
+    option or argument that gave them (``options``: field -> option, e.g.
+    ``{"denominator_order": "--denominator-order", "case_dir": "DIR"}``); the rest of the
+    message is kept.
+    """
+    text = str(error)
+    field, separator, rest = text.partition(":")
+    if separator and field in options:
+        text = options[field] + separator + rest
+    for name, option in options.items():
+        if "_" in name:
+            text = re.sub(rf"(?<![\w-]){re.escape(name)}(?![\w-])", option, text)
+    return UsageError(text)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,6 +3,13 @@
 from __future__ import annotations
 
 
+#: The option of each fit field the library's messages name ('denominator_order: ...').
+FIT_FIELD_OPTIONS = {"denominator_order": "--denominator-order",
+                     "numerator_order": "--numerator-order", "lags": "--lags",
+                     "weighting": "--weighting", "match_frequency": "--match"}
+DEFAULT_DENOMINATOR_ORDER = 2
+
+
 def register(subparsers) -> None:
     from flutterscope.cli.flutter import FIT_CHOICES, add_fit_arguments, add_model_arguments
 
@@ -17,21 +24,28 @@ def register(subparsers) -> None:
     parser.add_argument("--method", choices=FIT_CHOICES, default="roger",
                         help="fit form (default roger)")
     add_fit_arguments(parser)
-    parser.add_argument("--denominator-order", type=int, default=2, metavar="N",
-                        help="Pade denominator order n, 1..3 (default 2)")
+    parser.add_argument("--denominator-order", type=int, metavar="N",
+                        help="Pade denominator order n, 1..3 (default 2; --method pade only)")
     parser.add_argument("--numerator-order", type=int, metavar="M",
-                        help="Pade numerator order m <= n + 2 (default n + 2)")
+                        help="Pade numerator order m <= n + 2 (default n + 2; --method pade "
+                        "only)")
     parser.add_argument("--plot", metavar="FILE.png", help="write tabulated vs fitted Q")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     import numpy as np
-    from flutterscope.cli import UsageError
+    from flutterscope.cli import UsageError, option_error
     from flutterscope.cli.flutter import fit_options, resolve_model
     from flutterscope.cli.paths import check_plot_path, writing
     from flutterscope.model.sweep import rational_fit
 
+    for name in ("denominator_order", "numerator_order"):
+        if getattr(args, name) is not None and args.method != "pade":  # else ignored
+            raise UsageError(f"{FIT_FIELD_OPTIONS[name]}: expected only with --method pade; "
+                             f"found --method {args.method}")
+    if args.denominator_order is None:
+        args.denominator_order = DEFAULT_DENOMINATOR_ORDER
     model = resolve_model(args.model, args.overrides, args.modes)
     if args.plot:
         check_plot_path(args.plot)  # before the fit
@@ -39,7 +53,7 @@ def run(args) -> int:
     try:
         fit, _ = rational_fit(model, options, sweep="velocity")
     except ValueError as error:
-        raise UsageError(str(error)) from None
+        raise option_error(error, FIT_FIELD_OPTIONS) from None
     roots = "" if not len(fit.roots) else (
         " roots " + ", ".join(f"{root:.4g}" for root in fit.roots) + ";")
     matched = ("" if fit.matched_frequency is None

@@ -10,7 +10,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from flutterscope.cli import UsageError
+from flutterscope.cli import UsageError, option_error
 from flutterscope.wire.session import SAMPLE_CACHE
 
 logger = logging.getLogger(__name__)
@@ -182,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
     except ValueError as error:
-        raise _option_error(error) from None
+        raise option_error(error, FIELD_OPTIONS) from None
     reference = simulation_run.info.reference_flutter_dynamic_pressure
     if simulation_run.info.HasField("reference_flutter_dynamic_pressure") \
             and settings.dynamic_pressure > reference:
@@ -364,14 +364,6 @@ def _nonlinearity(text: str, modes: tuple[str, ...], kind: str):
         ) from None
 
 
-def _option_error(error: ValueError) -> UsageError:
-    """The library's ``field: expected ...`` message about a setting, its field replaced by
-    the option that gave it (``FIELD_OPTIONS``); other messages as they are."""
-    field, separator, rest = str(error).partition(":")
-    option = FIELD_OPTIONS.get(field) if separator else None
-    return UsageError(f"{option}:{rest}" if option else str(error))
-
-
 def default_rational_fit(model, lags_text: str | None = None):
     """The default fit (weighted Roger, flutter-matched in a density sweep at the model's
     velocity, as the reference flutter point is found), with ``--lags`` as fixed roots."""
@@ -382,7 +374,7 @@ def default_rational_fit(model, lags_text: str | None = None):
     try:
         fit, _ = rational_fit(model, replace(DEFAULT_FIT, lags=lags), sweep="density")
     except ValueError as error:
-        raise _option_error(error) from None
+        raise option_error(error, FIELD_OPTIONS) from None
     logger.info("%s fit, %d aerodynamic states, largest flutter-range element error %.3g%s",
                 fit.method, fit.aerodynamics.n_states, fit.flutter_range_error.max(),
                 "" if fit.matched_frequency is None
