@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 #: The option of each fit field the library's messages name ('denominator_order: ...').
 FIT_FIELD_OPTIONS = {"denominator_order": "--denominator-order",
                      "numerator_order": "--numerator-order", "lags": "--lags",
