@@ -41,6 +41,12 @@ from flutterscope.online.settings import TrackerSettings
          "--map 'missing.toml': expected a TOML map file; it does not exist"),
         (["attach", "openfoam", "nodir"],
          "nodir: expected an OpenFOAM case folder; it does not exist"),
+        (["openfoam", "prepare", "case", "--stiffness", "1"],
+         "--stiffness: expected H,THETA (two numbers); found '1'"),
+        (["openfoam", "prepare", "case", "--stiffness-scale", "0"],
+         "--stiffness-scale: expected a number > 0; found 0.0"),
+        (["openfoam", "prepare", "case", "--motion-band", "1:2"],
+         "--motion-amplitude and --motion-band need a motion ('multisine', '3211')"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_status_2(argv, message, capsys, tmp_path,
@@ -60,6 +66,12 @@ def test_attach_to_a_folder_that_is_no_openfoam_case_names_the_files_it_lacks(ca
         f"flutterscope attach: error: {case_dir}: expected a wingMotion-type OpenFOAM case "
         "(flutterscope openfoam prepare makes one); found no constant/dynamicMeshDict, "
         "0/include/initialConditions\n")
+
+
+def test_openfoam_prepare_into_an_existing_folder_names_its_argument(capsys, tmp_path):
+    assert main(["openfoam", "prepare", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == (f"flutterscope openfoam: error: DIR {str(tmp_path)!r} "
+                                       "exists; give a new folder\n")
 
 
 def test_spawn_without_a_display_is_refused(capsys, monkeypatch):

@@ -6,7 +6,7 @@ import argparse
 
 from flutterscope.adapters.motion import MOTION_KINDS
 from flutterscope.adapters.openfoam_setup import EXCITATION_KINDS, EXCITATION_STATIC_FRACTION
-from flutterscope.cli import UsageError
+from flutterscope.cli import UsageError, option_error
 
 
 def register(subparsers) -> None:
@@ -53,7 +53,6 @@ def register(subparsers) -> None:
     )
     prepare.add_argument(
         "--stiffness",
-        type=_pair,
         metavar="H,THETA",
         help="plunge [N/m] and pitch [N m/rad] spring stiffnesses instead of the scaled ones",
     )
@@ -79,14 +78,12 @@ def register(subparsers) -> None:
     )
     prepare.add_argument(
         "--motion-amplitude",
-        type=_pair,
         metavar="H,THETA",
         help="peak plunge [m] and pitch [deg] of the motion (default 0.2 %% of the chord and "
         "0.3 deg: linear aerodynamics, forces well above the solver's noise)",
     )
     prepare.add_argument(
         "--motion-band",
-        type=_band,
         metavar="LOW:HIGH",
         help="multisine band [rad/s] (default 0.3 x the lowest to 3 x the highest structural "
         "frequency); a 3211's time unit is pi over its mean",
@@ -100,7 +97,6 @@ def register(subparsers) -> None:
     )
     prepare.add_argument(
         "--excitation-amplitude",
-        type=_pair,
         metavar="F,M",
         help="peak plunge force [N] and pitch moment [N m] of the excitation (default the "
         f"springs' force at {100 * EXCITATION_STATIC_FRACTION:g} %% of the default motion "
@@ -108,7 +104,6 @@ def register(subparsers) -> None:
     )
     prepare.add_argument(
         "--excitation-band",
-        type=_band,
         metavar="LOW:HIGH",
         help="multisine band of the excitation [rad/s] (default as --motion-band's)",
     )
@@ -118,29 +113,36 @@ def register(subparsers) -> None:
     prepare.set_defaults(func=run)
 
 
-def _pair(text: str) -> tuple[float, float]:
-    """``A,B`` as two floats (argparse type)."""
-    return _numbers(text, ",", "A,B")
+#: The two-number options, their separator and form: parsed in :func:`run`, so that a bad
+#: one is one line (an argparse type's error prints the whole usage first).
+PAIR_OPTIONS = {"stiffness": (",", "H,THETA"), "motion_amplitude": (",", "H,THETA"),
+                "motion_band": (":", "LOW:HIGH"), "excitation_amplitude": (",", "F,M"),
+                "excitation_band": (":", "LOW:HIGH")}
+#: The argument of each prepare_case field its messages name ('stiffness_scale: ...').
+FIELD_OPTIONS = {"case_dir": "DIR", **{name: "--" + name.replace("_", "-") for name in (
+    "stiffness_scale", "stiffness", "mass_scale", "rotation_centre", "rho_inf", "end_time",
+    "time_step", "wing_refinement", "motion", "motion_amplitude", "motion_band",
+    "excitation", "excitation_amplitude", "excitation_band")}}
 
 
-def _band(text: str) -> tuple[float, float]:
-    """``LOW:HIGH`` as two floats (argparse type)."""
-    return _numbers(text, ":", "LOW:HIGH")
-
-
-def _numbers(text: str, separator: str, form: str) -> tuple[float, float]:
+def _numbers(text: str, option: str, separator: str, form: str) -> tuple[float, float]:
+    """``text`` as the two numbers of ``option`` (``A,B`` or ``LOW:HIGH``: ``form``)."""
     parts = text.split(separator)
     try:
         if len(parts) != 2:
             raise ValueError
         return float(parts[0]), float(parts[1])
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {form} (two numbers); found {text!r}") from None
+        raise UsageError(f"{option}: expected {form} (two numbers); found {text!r}") from None
 
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.openfoam_setup import OpenFoamError, prepare_case
 
+    for name, (separator, form) in PAIR_OPTIONS.items():
+        if getattr(args, name) is not None:
+            setattr(args, name, _numbers(getattr(args, name), FIELD_OPTIONS[name], separator,
+                                         form))
     try:
         case_dir = prepare_case(
             args.case_dir,
@@ -161,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
             mesh=not args.no_mesh,
         )
     except (ValueError, FileExistsError, OpenFoamError) as error:
-        raise UsageError(str(error)) from None
+        raise option_error(error, FIELD_OPTIONS) from None
     print(
         f"prepared {case_dir}: run `pimpleFoam -case {case_dir}` (WM_PROJECT_DIR set) and "
         f"`flutterscope attach openfoam {case_dir} --publish`, or both at once with "
