@@ -281,7 +281,15 @@ def test_dynamic_pressures_predict_the_exact_modes_of_the_simulated_section(tmp_
     assert f"{first['frequency']:.6g} rad/s" in text
 
 
-def test_dynamic_pressures_must_be_positive_numbers(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        main(["analyze", str(tmp_path / "none.mcap"), "--dynamic-pressures", "1000,-5"])
-    assert "expected dynamic pressures > 0 [Pa]" in capsys.readouterr().err
+@pytest.mark.parametrize(("option", "message"), [
+    (["--dynamic-pressures", "1000,-5"],
+     "--dynamic-pressures: expected dynamic pressures > 0 [Pa] separated by commas; found "
+     "'1000,-5'"),
+    (["--atmosphere", "1000"],
+     "--atmosphere: expected altitude=ALT_M, a geopotential altitude in [0, 11000] m (the ISA "
+     "troposphere); found '1000'")], ids=["dynamic-pressures", "atmosphere"])
+def test_dynamic_pressures_and_atmosphere_are_checked_in_one_line(option, message, tmp_path,
+                                                                  capsys):
+    # before the file is looked at (none.mcap does not exist), and without the usage
+    assert main(["analyze", str(tmp_path / "none.mcap"), *option]) == 2
+    assert capsys.readouterr().err == f"flutterscope analyze: error: {message}\n"

@@ -41,6 +41,8 @@ from flutterscope.online.settings import TrackerSettings
          "--map 'missing.toml': expected a TOML map file; it does not exist"),
         (["attach", "openfoam", "nodir"],
          "nodir: expected an OpenFOAM case folder; it does not exist"),
+        (["sim", "typical-section", "--dynamic-pressure", "0.01", "--record", "x.mcap",
+          "--cache-samples", "0"], "--cache-samples: expected an integer >= 1; found '0'"),
         (["openfoam", "prepare", "case", "--stiffness", "1"],
          "--stiffness: expected H,THETA (two numbers); found '1'"),
         (["openfoam", "prepare", "case", "--stiffness-scale", "0"],

@@ -40,10 +40,12 @@ def register(subparsers) -> None:
                         help="the recording to analyse (watch --record, record, sim --record)")
     parser.add_argument("--run", metavar="RUN", help="run id (needed when the file has several)")
     add_tracker_arguments(parser, from_recording=True)
-    parser.add_argument("--dynamic-pressures", type=_pressures, metavar="Q1,Q2,...",
+    # --dynamic-pressures and --atmosphere are parsed in run(): one line when bad (an
+    # argparse type's error prints the whole usage first)
+    parser.add_argument("--dynamic-pressures", metavar="Q1,Q2,...",
                         help="also predict the modes at these dynamic pressures [Pa] (from "
                         "every sample, and from the model the run converged on)")
-    parser.add_argument("--atmosphere", type=_atmosphere, metavar="altitude=ALT_M",
+    parser.add_argument("--atmosphere", metavar="altitude=ALT_M",
                         help="also report the flutter point of a flight at this geopotential "
                         "altitude of the ISA troposphere, 0 to 11000 m (the velocity varied at "
                         "its density; --model rational only, and it assumes the aerodynamics "
@@ -102,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     options, typed = typed_options(args)
+    pressures = None if args.dynamic_pressures is None else _pressures(args.dynamic_pressures)
+    altitude = None if args.atmosphere is None else _atmosphere(args.atmosphere)
     check_recording_path(args.recording)
     if args.plot is not None:
         check_plot_path(args.plot)  # before the analysis, which may take minutes
@@ -112,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         caveat = sweep_caveat(options, "analyze")
         if caveat:
             print(caveat, file=sys.stderr)
-        if args.atmosphere is not None:
+        if altitude is not None:
             _check_atmosphere(options, caveat)
         with tqdm(unit="sample", desc="analysed", leave=False, disable=None) as progress:
 
@@ -123,8 +127,7 @@ def run(args: argparse.Namespace) -> int:
             # the result needs the final prediction and the one at the stop only
             result = analyze_recording(args.recording, run_id=args.run, settings=options,
                                        on_progress=advance, keep_predictions=False,
-                                       dynamic_pressures=args.dynamic_pressures,
-                                       altitude=args.atmosphere)
+                                       dynamic_pressures=pressures, altitude=altitude)
     except ValueError as error:
         raise UsageError(str(error)) from None
     summary = result.to_json()
@@ -189,20 +192,20 @@ def _reference_text(exact: float, flutter: dict | None, result: AnalysisResult) 
 
 
 def _pressures(text: str) -> list[float]:
-    """``Q1,Q2,...`` as dynamic pressures > 0 [Pa] (argparse type)."""
+    """``Q1,Q2,...`` as dynamic pressures > 0 [Pa] (UsageError naming the option)."""
     try:
         values = [float(part) for part in text.split(",")]
     except ValueError:
         values = []
     if not values or not all(value > 0 for value in values):
-        raise argparse.ArgumentTypeError(
-            f"expected dynamic pressures > 0 [Pa] separated by commas; found {text!r}")
+        raise UsageError(f"--dynamic-pressures: expected dynamic pressures > 0 [Pa] "
+                         f"separated by commas; found {text!r}")
     return values
 
 
 def _atmosphere(text: str) -> float:
-    """``altitude=ALT_M`` as a geopotential altitude of the ISA troposphere [m] (argparse
-    type)."""
+    """``altitude=ALT_M`` as a geopotential altitude of the ISA troposphere [m] (UsageError
+    naming the option)."""
     from flutterscope.model.atmosphere import isa_density
 
     name, _, value = text.partition("=")
@@ -213,9 +216,9 @@ def _atmosphere(text: str) -> float:
     except ValueError:
         altitude = None
     if altitude is None:
-        raise argparse.ArgumentTypeError(
-            f"expected altitude=ALT_M, a geopotential altitude in [0, 11000] m (the ISA "
-            f"troposphere); found {text!r}")
+        raise UsageError(
+            f"--atmosphere: expected altitude=ALT_M, a geopotential altitude in [0, 11000] m "
+            f"(the ISA troposphere); found {text!r}")
     return altitude
 
 

@@ -136,7 +136,7 @@ def register(subparsers) -> None:
     parser.add_argument("--run-id", help="run id (default sim-<UTC time>-<6 random hex digits>, "
                         "unique to this run); refused when a live run already has it")
     parser.add_argument(
-        "--cache-samples", type=_cache_samples, default=SAMPLE_CACHE, metavar="N",
+        "--cache-samples", default=str(SAMPLE_CACHE), metavar="N",
         help="with --publish: the last N samples kept for subscribers to recover after an "
         f"outage; older ones are lost, and counted (default {SAMPLE_CACHE}: 10 s at 1000 "
         "steps/s)")
@@ -145,12 +145,14 @@ def register(subparsers) -> None:
 
 
 def _cache_samples(text: str) -> int:
+    """``--cache-samples`` as an integer >= 1, parsed in :func:`run`: one line when bad (an
+    argparse type's error prints the whole usage first)."""
     try:
         value = int(text)
     except ValueError:
         value = 0
     if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1; found {text!r}")
+        raise UsageError(f"--cache-samples: expected an integer >= 1; found {text!r}")
     return value
 
 
@@ -167,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
     if args.record is not None:
         args.record = check_recording_output(args.record, "--record")
+    args.cache_samples = _cache_samples(args.cache_samples)
     if args.pace is not None:
         if not args.publish:
             raise UsageError(f"--pace: expected only with --publish (it paces the published "
