@@ -76,8 +76,7 @@ def test_an_atmosphere_needs_the_rational_model_and_an_altitude_of_the_troposphe
     assert capsys.readouterr().err.splitlines()[-1].endswith(
         "--atmosphere: expected the rational model (a flight at another density needs lags "
         "in reduced frequency); found model 'mimo'")
-    with pytest.raises(SystemExit) as exit_status:
-        main(["analyze", str(path), "--atmosphere", "altitude=12000"])
-    assert exit_status.value.code == 2
-    assert "expected altitude=ALT_M, a geopotential altitude in [0, 11000] m" in \
-        capsys.readouterr().err
+    assert main(["analyze", str(path), "--atmosphere", "altitude=12000"]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope analyze: error: --atmosphere: expected altitude=ALT_M, a geopotential "
+        "altitude in [0, 11000] m (the ISA troposphere); found 'altitude=12000'\n")
