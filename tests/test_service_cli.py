@@ -25,18 +25,18 @@ from flutterscope.online.settings import TrackerSettings
         (["watch", "--tolerance", "inf"],
          "--tolerance: expected a finite number > 0 [-]; found inf"),
         (["watch", "--fixed-lags", "0.05,fast"],
-         "--fixed-lags: expected comma-separated distinct reduced frequencies > 0 with --model "
-         "rational; found '0.05,fast' (could not convert string to float: 'fast')"),
+         "--fixed-lags: expected comma-separated distinct finite reduced frequencies > 0 with "
+         "--model rational; found '0.05,fast'"),
         (["analyze", "x.mcap", "--model", "mimo", "--fixed-lags", "0.05"],
-         "--fixed-lags: expected comma-separated distinct reduced frequencies > 0 with --model "
-         "rational; found '0.05' (fixed_lags: expected the 'rational' model (the one with lag "
-         "roots); found model 'mimo')"),
-        # demo has --model too: the message names the model the roots belong to
+         "--fixed-lags: expected --model rational (the model with lag roots); found --model "
+         "mimo"),
+        # demo has --model too: the message names the model the roots belong to; said once
         (["demo", "--fixed-lags", "0.5,0.5"],
-         "--fixed-lags: expected comma-separated distinct reduced frequencies > 0 with --model "
-         "rational; found "
-         "'0.5,0.5' (fixed_lags: expected one or more distinct finite reduced frequencies > 0; "
-         "found [0.5, 0.5])"),
+         "--fixed-lags: expected comma-separated distinct finite reduced frequencies > 0 with "
+         "--model rational; found '0.5,0.5'"),
+        (["demo", "--fixed-lags", "-1"],
+         "--fixed-lags: expected comma-separated distinct finite reduced frequencies > 0 with "
+         "--model rational; found '-1'"),
         (["attach", "tail", "history.csv", "--map", "missing.toml"],
          "--map 'missing.toml': expected a TOML map file; it does not exist"),
         (["attach", "openfoam", "nodir"],

@@ -262,10 +262,14 @@ def _fixed_lags(flag: str, text, values: dict) -> tuple[float, ...] | None:
 
     if text is None or text == "estimated":
         return None
+    model = _model(values)
+    if model != "rational":  # check_fixed_lags's first refusal, in the options' words
+        raise UsageError(f"{flag}: expected --model rational (the model with lag roots); "
+                         f"found --model {model}")
     try:
         roots = [float(part) for part in text.split(",")] if isinstance(text, str) else text
-        return check_fixed_lags(roots, _model(values))
-    except ValueError as error:
+        return check_fixed_lags(roots, model)
+    except ValueError:  # not numbers, or not distinct, finite, > 0: the line says which
         with_model = "" if values.get("model") is None else " with --model rational"
-        raise UsageError(f"{flag}: expected comma-separated distinct reduced frequencies "
-                         f"> 0{with_model}; found {text!r} ({error})") from None
+        raise UsageError(f"{flag}: expected comma-separated distinct finite reduced "
+                         f"frequencies > 0{with_model}; found {text!r}") from None
