@@ -76,6 +76,16 @@ def test_openfoam_prepare_into_an_existing_folder_names_its_argument(capsys, tmp
                                        "exists; give a new folder\n")
 
 
+def test_the_verbose_option_after_the_command_says_where_it_goes(capsys, tmp_path):
+    assert main(["info", str(tmp_path / "x.mcap"), "-vv"]) == 2
+    assert capsys.readouterr().err == ("flutterscope info: error: -vv: expected before the "
+                                       "command (flutterscope -vv info ...)\n")
+    with pytest.raises(SystemExit) as exited:  # another unknown argument: argparse's usage
+        main(["info", str(tmp_path / "x.mcap"), "--bogus"])
+    assert exited.value.code == 2
+    assert capsys.readouterr().err.endswith("error: unrecognized arguments: --bogus\n")
+
+
 def test_spawn_without_a_display_is_refused(capsys, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -75,7 +75,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    misplaced = [text for text in unknown if re.fullmatch(r"-v+|--verbose", text)]
+    if misplaced:  # argparse would say only "unrecognized arguments: -v"
+        print(f"flutterscope {args.command}: error: {misplaced[0]}: expected before the "
+              f"command (flutterscope {misplaced[0]} {args.command} ...)", file=sys.stderr)
+        return 2
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(levelname)s %(name)s: %(message)s",
