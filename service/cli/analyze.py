@@ -3,8 +3,9 @@ service, and print its flutter prediction ('--json' for the machine-readable sum
 '--plot' for the last prediction's flutter diagram with each damping ratio's interval).
 
 The identification options default to the settings the service recorded ('watch --record');
-an option typed here overrides its recorded value. A recording without them ('record' of a
-simulation) is analysed with the defaults. Either is reported in one line on stderr."""
+an option typed here overrides its recorded value. A recording without them ('record', also
+of a run a service followed with other options) is analysed with the defaults: type the
+service's options to match its answer. Either is reported in one line on stderr."""
 
 from __future__ import annotations
 
