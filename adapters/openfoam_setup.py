@@ -502,7 +502,8 @@ def run_utility(command: tuple[str, ...], case: Path, *, log_dir: Path) -> None:
 
 
 def start_solver(case_dir: str | Path) -> subprocess.Popen:
-    """Start ``pimpleFoam`` on the case (output in ``log.pimpleFoam``); the caller waits."""
+    """Start ``pimpleFoam`` on the case (output in ``log.pimpleFoam``); the caller waits.
+    :class:`OpenFoamError` when it is not on PATH."""
     case_dir = Path(case_dir).absolute()  # the utilities run in other folders
     log = open(case_dir / "log.pimpleFoam", "w")  # noqa: SIM115 - owned by the process
     try:
@@ -512,6 +513,8 @@ def start_solver(case_dir: str | Path) -> subprocess.Popen:
             stderr=subprocess.STDOUT,
             env=foam_environment(),
         )
+    except FileNotFoundError:
+        raise OpenFoamError("pimpleFoam is not on PATH: is OpenFOAM installed?") from None
     finally:
         log.close()  # the child holds its own descriptor
 

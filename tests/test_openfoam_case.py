@@ -208,3 +208,14 @@ def test_a_3211_moves_plunge_then_pitch_and_comes_back_to_rest():
     for level, at in ((1.0, 2.5), (-1.0, 5.0), (1.0, 6.5), (-1.0, 7.5)):
         assert q[np.searchsorted(time, at * unit), 0] == pytest.approx(level * 1e-3)
     np.testing.assert_array_equal(q[-1], 0.0)
+
+
+@requires_openfoam
+def test_attach_run_without_pimplefoam_on_the_path_is_one_line(tmp_path, capsys, monkeypatch):
+    from flutterscope.cli import main
+
+    case_dir = prepare_case(tmp_path / "case", mesh=False)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))  # no pimpleFoam there
+    assert main(["attach", "openfoam", str(case_dir), "--run"]) == 2
+    assert capsys.readouterr().err == ("flutterscope attach: error: pimpleFoam is not on "
+                                       "PATH: is OpenFOAM installed?\n")

@@ -91,6 +91,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.attach import AttachError, Following, Rows, record_steps
+    from flutterscope.adapters.openfoam_setup import OpenFoamError
     from flutterscope.adapters.publisher import RunIdInUse
     from flutterscope.adapters.tail import StepNumbers
     from flutterscope.adapters.tailmap import TailMapError
@@ -110,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     )
     try:
         source = _source(args, following)
-    except AttachError as error:
+    except (AttachError, OpenFoamError) as error:  # OpenFoamError: --run without pimpleFoam
         raise UsageError(str(error)) from None
     try:
         if source.process is not None:
