@@ -482,11 +482,11 @@ class _Sensitivity:
             # stable-to-unstable crossing there, to first order, so the implicit-function
             # theorem gives the point no spread
             logger.warning(
-                "a prediction's flutter point at %.6g Pa (mode %d, %.6g rad/s): its damping "
+                "a prediction's %s point at %.6g Pa (mode %d, %.6g rad/s): its damping "
                 "ratio does not decrease through it (slope %.3g 1/Pa), so that prediction's "
-                "flutter point has no interval (none is reported for it and the run cannot "
-                "converge on it)", flutter.dynamic_pressure, flutter.mode, flutter.frequency,
-                slope,
+                "%s point has no interval (none is reported for it and the run cannot "
+                "converge on it)", flutter.kind, flutter.dynamic_pressure, flutter.mode,
+                flutter.frequency, slope, flutter.kind,
             )
             return float("inf")
         return float(np.sqrt(at_flutter.damping_variance) / -slope)
