@@ -99,6 +99,9 @@ def test_unknown_model_and_half_bounds_are_usage_errors(capsys):
     assert "neither a model file nor a built-in case" in capsys.readouterr().err
     assert main(["flutter", "typical-section", "--from", "1"]) == 2
     assert "--from and --to go together" in capsys.readouterr().err
+    assert main(["flutter", "typical-section", "--from", "3", "--to", "1"]) == 2
+    assert capsys.readouterr().err.endswith(
+        "error: --to: expected a sweep end above its start 3.0; found 1.0\n")
 
 
 def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):

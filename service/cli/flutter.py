@@ -274,7 +274,11 @@ def run(args) -> int:
                 progress=progress,
             )
         except ValueError as error:
-            raise UsageError(str(error)) from None
+            from flutterscope.cli import option_error
+            from flutterscope.cli.rfa import FIT_FIELD_OPTIONS
+
+            raise option_error(error, {"start": "--from", "stop": "--to", "points": "--points",
+                                       **FIT_FIELD_OPTIONS}) from None
     if args.plot:
         from flutterscope.figures.diagram import flutter_diagram_figure
         from flutterscope.figures.save import save_figure
