@@ -110,8 +110,11 @@ def test_the_predicted_diagram_title_gives_the_widest_half_width(tmp_path):
     path = tmp_path / "velocity.svg"
     with matplotlib.rc_context({"svg.fonttype": "none"}):
         save_figure(predicted_diagram_figure(replace(record, sweep="velocity"), run), path)
+    velocity_text = svg_text(path)
     assert (f"dynamic pressure [Pa], at the run's rho = {run.condition.density:.4g} kg/m^3 with "
-            "the velocity varied (V = sqrt(2 q / rho))") in svg_text(path)
+            "the velocity varied (V = sqrt(2 q / rho))") in velocity_text
+    # the RunInfo's exact flutter point is the density sweep's: not marked on this one
+    assert "exact flutter" not in velocity_text
 
 
 def test_the_frequency_panel_also_reads_in_hertz(tmp_path):

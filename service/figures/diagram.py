@@ -211,7 +211,7 @@ def predicted_diagram_figure(record: PredictionRecord, run: RunDescription, *,
     exact = run.reference_flutter_dynamic_pressure
     answer = ("no flutter crossing in the prediction range" if flutter is None
               else f"predicted flutter {flutter.dynamic_pressure:.5g} Pa")
-    if exact is not None:
+    if exact is not None and record.sweep == "density":  # the RunInfo's is the density's
         marks.append((exact, "exact flutter"))
         answer = f"exact flutter {exact:.5g} Pa, {answer}"
     # A well-identified run's band is thinner than the line: say how wide it is.

@@ -402,7 +402,9 @@ class LiveView:
                                     rr.Scalars(float(run.speed(flutter_interval[0]))))
                     self.stream.log(f"{root}/flutter/high",
                                     rr.Scalars(float(run.speed(flutter_interval[1]))))
-            if run.reference_flutter_dynamic_pressure is not None:
+            # The RunInfo's exact flutter point is along the density: of a velocity sweep's
+            # predictions it is another point
+            if run.reference_flutter_dynamic_pressure is not None and run.sweep == "density":
                 reference = run.reference_flutter_dynamic_pressure
                 self.stream.log(f"{root}/flutter/reference",
                                 rr.Scalars(float(run.speed(reference))))
@@ -759,7 +761,8 @@ def status_markdown(run: _RunLayout, *, step, flutter_q, interval, flutter_frequ
             lines.append(f"95 % interval \u00b1{half:.2g} % ({low:.{digits}f} to "
                          f"{high:.{digits}f}): the fit's noise only, not model or "
                          "time-step error")
-        if run.reference_flutter_dynamic_pressure:  # a zero is no answer to compare with
+        # a zero is no answer to compare with; the RunInfo's is along the density
+        if run.reference_flutter_dynamic_pressure and run.sweep == "density":
             exact = run.reference_flutter_dynamic_pressure
             error = 100.0 * (float(run.speed(flutter_q)) / float(run.speed(exact)) - 1.0)
             lines.append(f"exact {run.speed_text(exact)} ({error:+.2g} %)")
