@@ -597,3 +597,46 @@ def test_divergence_before_the_tracked_flutter_point_is_reported_with_a_warning(
     np.testing.assert_array_equal(diagram.eigenvalue, tracked_only.eigenvalue)
     warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
     assert len(warnings) == 1 and "static divergence" in warnings[0]
+
+
+def _jones_section_statespace(sign: float = 1.0):
+    """The Jones typical section (undamped structure) and its exact Roger state space; with
+    ``sign`` -1 the aerodynamic force of the wrong sign."""
+    import dataclasses
+
+    from flutterscope.files.cases import build_case
+    from flutterscope.model.rfa import fit_roger
+
+    model = build_case("typical-section", {"theodorsen": "jones"})
+    aerodynamics = fit_roger(model.gaf, lags=np.array([0.0455, 0.3])).aerodynamics
+    aerodynamics = dataclasses.replace(
+        aerodynamics, q0=sign * aerodynamics.q0, q1=sign * aerodynamics.q1,
+        q2=sign * aerodynamics.q2, output_matrix=sign * aerodynamics.output_matrix)
+    return (model, statespace_eigenproblem(model.mass, model.damping, model.stiffness,
+                                           aerodynamics, model.reference_length),
+            structural_eigenvalues(model.mass, model.damping, model.stiffness))
+
+
+@pytest.mark.parametrize("past", [1.05, 1.5, 3.0])
+def test_a_first_sweep_point_past_flutter_still_locates_the_crossing(past):
+    # The undamped section's pitch branch gains damping from no air on and loses it at
+    # flutter: a coarse density sweep whose first point after no air is already past
+    # flutter crosses inside that interval. It was taken for a branch that loses damping
+    # at once, flutter at 0 Pa. The reference: the same sweep on a fine grid.
+    model, eigenproblem, start = _jones_section_statespace()
+    velocity = model.velocity
+    fine = trace_branches(eigenproblem, np.full(81, velocity), np.linspace(0, 0.1, 81), start)
+    density = np.array([0.0, past, 2 * past]) * fine.flutter.density
+    coarse = trace_branches(eigenproblem, np.full(3, velocity), density, start)
+    assert (coarse.flutter.kind, coarse.flutter.mode) == ("flutter", fine.flutter.mode)
+    assert coarse.flutter.dynamic_pressure == pytest.approx(fine.flutter.dynamic_pressure,
+                                                            rel=2e-4)
+
+
+def test_an_undamped_branch_that_loses_damping_at_once_flutters_at_no_air():
+    # A force of the wrong sign: every bit of air destabilizes the pitch branch.
+    model, eigenproblem, start = _jones_section_statespace(sign=-1.0)
+    density = np.linspace(0.0, 0.04, 21)
+    diagram = trace_branches(eigenproblem, np.full(21, model.velocity), density, start)
+    assert diagram.flutter.dynamic_pressure == 0.0
+    assert diagram.damping_ratio[1, diagram.flutter.mode] < 0

@@ -88,6 +88,12 @@ LEAD_IN_STEPS = 8
 #: exactly; a pair about to meet on the real axis may keep a round-off Im): its crossing
 #: is static divergence, not flutter.
 REAL_ROOT_FREQUENCY = 1e-6
+#: Where an undamped branch at no air, unstable at the sweep's next point, is looked at
+#: (this fraction of that point's dynamic pressure): damped there, it crosses inside the
+#: interval; not, it flutters at 0 Pa. Its damping ratio there is ~1e-3 of the next
+#: point's, far above the round-off (:data:`ZERO_AIR_ROUNDOFF`) it is told from.
+ZERO_AIR_PROBE = 1e-3
+ZERO_AIR_ROUNDOFF = 1e-12
 #: :func:`trace_branches`' ``divergence`` searches.
 DIVERGENCE_SEARCHES = ("first", "apart", "off")
 
@@ -1046,15 +1052,28 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
                     newton: bool):
     """The lowest-dynamic-pressure + to - crossing, bracketed on the tracked branch."""
     best: FlutterPoint | None = None
-    crossings: list[tuple[int, int]] = []  # (grid interval, branch) of first crossings
+    # (grid interval, branch, the interval's low end when it is not the grid point) of the
+    # first crossings
+    crossings: list[tuple[int, int, _BranchState | None]] = []
+    probe = None  # the branches just above no air, tracked once when a branch needs them
     for mode in range(damping_ratio.shape[1]):
         if mode in ignored:
             continue
         zeta = damping_ratio[:, mode].tolist()  # plain floats: a loop of scalar tests
         if (states[0].density == 0.0 and abs(zeta[0]) < DAMPING_RATIO_NOISE
                 and zeta[1] < -DAMPING_RATIO_NOISE):
-            # An undamped branch that loses damping at once flutters at no air at all,
-            # whichever sign round-off gave its zeta = 0 there (docs/method.md §3.4).
+            # An undamped branch unstable at the next point: it flutters at no air at all
+            # when it loses damping at once (whichever sign round-off gave its zeta = 0),
+            # else it gains some first and crosses inside the interval (docs/method.md
+            # §3.4): the sign just above no air tells which.
+            if probe is None:
+                first_pressure = 0.5 * states[1].density * states[1].velocity**2
+                probe = tracker.advance(states[0], *_condition_between(
+                    states[0], states[1], ZERO_AIR_PROBE * first_pressure))
+            root = probe.eigenvalue[mode]
+            if -root.real / abs(root) > ZERO_AIR_ROUNDOFF:
+                crossings.append((0, mode, probe))
+                continue
             point = FlutterPoint(dynamic_pressure=0.0, velocity=float(states[0].velocity),
                                  density=0.0,
                                  frequency=float(abs(states[0].eigenvalue[mode].imag)),
@@ -1067,13 +1086,13 @@ def _locate_flutter(tracker: _Tracker, states, damping_ratio, ignored, relative_
                 continue
             if max(abs(zeta[index]), abs(zeta[index + 1])) < DAMPING_RATIO_NOISE:
                 continue  # round-off on an aerodynamically inert branch, not flutter
-            crossings.append((index, mode))
+            crossings.append((index, mode, None))
             break  # only the first crossing of each branch matters
     # By grid interval (and mode): a branch that crosses above a located flutter point's
     # interval crosses above the point itself (its damping is positive at its interval's
     # start), so it is not located at all.
-    for index, mode in sorted(crossings):
-        low = states[index]
+    for index, mode, start in sorted(crossings, key=lambda crossing: crossing[:2]):
+        low = states[index] if start is None else start
         if best is not None and 0.5 * low.density * low.velocity**2 >= best.dynamic_pressure:
             break
         # The damping of the grid points around the interval start the Newton search.
