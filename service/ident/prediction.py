@@ -128,6 +128,9 @@ class Prediction:
     quantile : float or None
         The Student quantile ``t`` of the intervals (half-width = ``t`` sigma), None
         without uncertainty.
+    divergence_dynamic_pressure : float or None
+        Where a real root of the model on no tracked branch goes unstable below the flutter
+        point (static divergence, docs/method.md §3.4) [Pa]; None when none does.
     """
 
     identifiable: bool
@@ -153,6 +156,7 @@ class Prediction:
     density: np.ndarray | None = None
     flutter_velocity: float | None = None
     flutter_density: float | None = None
+    divergence_dynamic_pressure: float | None = None
 
 
 def _check_inputs(model, condition, dynamic_pressures, confidence, sweep) -> np.ndarray:
@@ -297,6 +301,8 @@ def predict(
         sweep=sweep,
         velocity=velocities,
         density=density,
+        divergence_dynamic_pressure=(None if diagram.divergence is None
+                                     else diagram.divergence.dynamic_pressure),
     )
     if flutter is not None:
         fields.update(

@@ -831,6 +831,8 @@ class RunTracker:
                        f"dynamic pressure)")
         if self.monitor_.converged_:  # the STOP's reason: say what the pressure is along
             reason += f" ({sweep_text(self.run.condition, predicted)})"
+        if predicted.identifiable and predicted.reason:  # what it says of itself
+            reason = f"{reason}; {predicted.reason}" if reason else predicted.reason
         if predicted.identifiable:
             self._reference_roots = modal_eigenvalue(
                 predicted.current_frequency, predicted.current_damping_ratio
@@ -928,10 +930,11 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
                      warn_once: WarnOnce | None = None,
                      sweep: str = "density") -> PredictionRecord:
     """The prediction of ``estimator`` on ``grid`` after sample ``step`` at ``time`` [s], before
-    the stop decision: ``converged`` False and ``reason`` the identification's (empty when it
-    predicted). For a model that predicts nothing else (coupled), its current modes, matched
-    to ``previous`` as :func:`current_modes` does. ``warn_once`` logs the prediction's
-    warnings and ``sweep`` says what the grid varies
+    the stop decision: ``converged`` False and ``reason`` the identification's; when it
+    predicted, what the prediction says of itself (a static divergence below its flutter
+    point, :func:`divergence_text`), else empty. For a model that predicts nothing else
+    (coupled), its current modes, matched to ``previous`` as :func:`current_modes` does.
+    ``warn_once`` logs the prediction's warnings and ``sweep`` says what the grid varies
     (:func:`~flutterscope.ident.prediction.predict`)."""
     n_modes = condition.n_modes
     no_grid = np.zeros((0, n_modes))
@@ -979,5 +982,15 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
         flutter_mode=prediction.flutter_mode,
         current_frequency=prediction.current_frequency,
         current_damping_ratio=prediction.current_damping_ratio,
-        identifiable=True, converged=False, reason="", sweep=sweep,
+        identifiable=True, converged=False, reason=divergence_text(prediction), sweep=sweep,
     )
+
+
+def divergence_text(prediction) -> str:
+    """What a :class:`~flutterscope.ident.prediction.Prediction` says of a static divergence
+    of its model below its flutter point (docs/method.md §3.4), or "" when there is none."""
+    if prediction.divergence_dynamic_pressure is None:
+        return ""
+    return (f"the identified model diverges statically at "
+            f"{prediction.divergence_dynamic_pressure:.6g} Pa, below its flutter point: that "
+            "is its stability boundary")
