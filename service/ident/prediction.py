@@ -159,6 +159,17 @@ class Prediction:
     divergence_dynamic_pressure: float | None = None
 
 
+def divergence_text(prediction: Prediction) -> str:
+    """What ``prediction`` says of a static divergence of its model below its flutter point
+    (docs/method.md §3.4) in a prediction's reason, or "" when there is none; the warning of
+    :func:`predict` says the same once, with the flutter point."""
+    if prediction.divergence_dynamic_pressure is None:
+        return ""
+    return (f"the identified model diverges statically at "
+            f"{prediction.divergence_dynamic_pressure:.6g} Pa, below its flutter point: that "
+            "is its stability boundary")
+
+
 def _check_inputs(model, condition, dynamic_pressures, confidence, sweep) -> np.ndarray:
     if not isinstance(model, ForceModel):
         raise TypeError(

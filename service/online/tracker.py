@@ -932,8 +932,9 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
     """The prediction of ``estimator`` on ``grid`` after sample ``step`` at ``time`` [s], before
     the stop decision: ``converged`` False and ``reason`` the identification's; when it
     predicted, what the prediction says of itself (a static divergence below its flutter
-    point, :func:`divergence_text`), else empty. For a model that predicts nothing else
-    (coupled), its current modes, matched to ``previous`` as :func:`current_modes` does.
+    point, :func:`~flutterscope.ident.prediction.divergence_text`), else empty. For a model
+    that predicts nothing else (coupled), its current modes, matched to ``previous`` as
+    :func:`current_modes` does.
     ``warn_once`` logs the prediction's warnings and ``sweep`` says what the grid varies
     (:func:`~flutterscope.ident.prediction.predict`)."""
     n_modes = condition.n_modes
@@ -948,7 +949,7 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
         reason=estimator.reason_, sweep=sweep,
     )
     from flutterscope.ident.models import ForceModel
-    from flutterscope.ident.prediction import predict
+    from flutterscope.ident.prediction import divergence_text, predict
 
     if not isinstance(estimator, ForceModel):  # the coupled MIMO
         unidentified = replace(unidentified,
@@ -985,12 +986,3 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
         identifiable=True, converged=False, reason=divergence_text(prediction), sweep=sweep,
     )
 
-
-def divergence_text(prediction) -> str:
-    """What a :class:`~flutterscope.ident.prediction.Prediction` says of a static divergence
-    of its model below its flutter point (docs/method.md §3.4), or "" when there is none."""
-    if prediction.divergence_dynamic_pressure is None:
-        return ""
-    return (f"the identified model diverges statically at "
-            f"{prediction.divergence_dynamic_pressure:.6g} Pa, below its flutter point: that "
-            "is its stability boundary")
