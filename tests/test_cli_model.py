@@ -233,10 +233,11 @@ def test_flutter_says_divergence_for_a_static_instability(capsys):
     line = capsys.readouterr().out.strip().splitlines()[-1]
     assert line.startswith("divergence: velocity ")
     velocity = float(re.search(r"velocity (\S+) m/s", line).group(1))
-    assert velocity == pytest.approx(np.sqrt(2 * 0.24 / (2 * np.pi * 2 * 0.7)
-                                             / (1 / (20 * np.pi))), rel=2e-3)
+    textbook = np.sqrt(2 * 0.24 / (2 * np.pi * 2 * 0.7) / (1 / (20 * np.pi)))
+    assert velocity == pytest.approx(textbook, rel=2e-3)
     assert main(["flutter", "typical-section", "--set", "a=0.2", "--set", "e=0.1",
                  "--points", "40", "--json"]) == 0
     flutter = json.loads(capsys.readouterr().out)["flutter"]
     assert (flutter["kind"], flutter["frequency"]) == ("divergence", 0.0)
+    assert flutter["velocity"] == pytest.approx(textbook, rel=2e-3)
     assert flutter["velocity"] == pytest.approx(velocity, rel=1e-5)  # the line has 6 digits
