@@ -33,6 +33,10 @@ def _damping(eigenvalue: complex) -> float:
     return float(-eigenvalue.real / abs(eigenvalue)) if eigenvalue != 0 else 0.0
 
 
+def _real(eigenvalue: complex) -> float:
+    return float(eigenvalue.real)
+
+
 def _frequency(eigenvalue: complex) -> float:
     return float(abs(eigenvalue.imag))
 
@@ -97,15 +101,25 @@ class FiniteDifferences:
 
     def flutter_std(self, eigenproblem, flutter, sweep: str = "density",
                     derivatives=None) -> float:
-        assert sweep == "density", "the differences are along a density sweep"
-        pressure = flutter.dynamic_pressure
         root = _nearest(eigenproblem(self.velocity, flutter.density)[0], 1j * flutter.frequency)
-        gradient = self.gradient(np.array([root]), flutter.density)[:, 0]
+        return abs(self._point_std(eigenproblem, flutter, root, _damping, sweep))
+
+    def divergence_std(self, eigenproblem, divergence, sweep: str = "density") -> float:
+        std = self._point_std(eigenproblem, divergence, divergence.eigenvalue, _real, sweep)
+        return std if std > 0 else float("inf")  # a root that does not grow through it
+
+    def _point_std(self, eigenproblem, point, root: complex, quantity, sweep: str) -> float:
+        """The implicit-function theorem on ``quantity`` of the root at the point: its
+        differences along the covariance over its difference in dynamic pressure (signed:
+        negative when the quantity falls through the point)."""
+        assert sweep == "density", "the differences are along a density sweep"
+        pressure = point.dynamic_pressure
+        gradient = self.gradient(np.array([root]), point.density, quantity)[:, 0]
         delta = PRESSURE_STEP * pressure
         up = eigenproblem(self.velocity, 2 * (pressure + delta) / self.velocity**2)[0]
         down = eigenproblem(self.velocity, 2 * (pressure - delta) / self.velocity**2)[0]
-        slope = (_damping(_nearest(up, root)) - _damping(_nearest(down, root))) / (2 * delta)
-        return float(np.sqrt(np.sum((gradient / slope) ** 2)))
+        slope = (quantity(_nearest(up, root)) - quantity(_nearest(down, root))) / (2 * delta)
+        return float(np.sqrt(np.sum(gradient**2)) / slope)
 
 
 @contextmanager

@@ -316,9 +316,10 @@ def test_the_modes_at_the_run_are_the_same_on_or_off_the_grid_and_exact(acceptan
 def test_an_identified_model_that_diverges_before_it_flutters_says_so(caplog):
     # Hodges & Pierce's section with its elastic axis at a = 0.2 diverges at the
     # quasi-steady q_D = K_theta / (2 pi 2b b (1/2 + a)) = 0.0273 Pa, before its pitch
-    # branch flutters (tests/test_model_flutter.py). A model identified from a run at half
-    # of q_D keeps predicting its oscillating branches' flutter point (the intervals follow
-    # a tracked root) and says that the divergence comes first, near q_D.
+    # branch flutters (tests/test_model_flutter.py); the simulated fit of its table at the
+    # RunInfo's exact divergence. A model identified from a run at half of q_D keeps
+    # predicting its oscillating branches' flutter point (the intervals follow a tracked
+    # root) and says, once it has converged, that the divergence comes first, near q_D.
     import logging
     import re
 
@@ -332,16 +333,67 @@ def test_an_identified_model_that_diverges_before_it_flutters_says_so(caplog):
     divergence = 0.24 / (2 * np.pi * 2 * 0.7)
     run = SimulationRun(model, fit_table(model).aerodynamics, SimulationSettings(
         dynamic_pressure=0.5 * divergence, n_steps=3000, seed=1), run_id="divergent")
+    exact = run.info.reference_flutter_dynamic_pressure  # the fit's own first instability
+    assert exact == pytest.approx(divergence, rel=0.05)
     ((first, trajectory),) = list(run.chunks())
     step = np.arange(first, first + trajectory.n_steps)
     tracker = RunTracker(run_description(run.info))
-    with caplog.at_level(logging.WARNING, logger="flutterscope.ident.prediction"):
+    with caplog.at_level(logging.WARNING):
         tracker.add_samples(step, step * run.dt, trajectory.q, trajectory.qdot,
                             trajectory.force, trajectory.qddot)
+    assert tracker.monitor_.converged_
     flutter = tracker.latest_prediction_.flutter_dynamic_pressure
     assert flutter > 1.1 * divergence  # the pitch branch's flutter point, as before
     (said,) = [r.getMessage() for r in caplog.records if "diverges statically" in r.getMessage()]
-    said_at, below = (float(value) for value in re.findall(r"([\d.]+) Pa", said)[:2])
-    assert said_at < below
-    # the first prediction's (the warning is said once): within 3 % of q_D
-    assert said_at == pytest.approx(divergence, rel=0.03)
+    assert said.startswith("run 'divergent': the identified model diverges statically at ")
+    said_at, low, high = (float(value) for value in re.findall(
+        r"at ([\d.]+) Pa \(95% interval \[([\d.]+), ([\d.]+)\] Pa\)", said)[0])
+    assert low < said_at < high < flutter  # the data put it first
+    # within 3 % of the exact divergence (the interval covers the fit's noise, not the
+    # model's bias: 1.1 % off here, half-width 0.8 %)
+    assert said_at == pytest.approx(exact, rel=0.03)
+    # the STOP's reason (the converged prediction's) says it too
+    assert "diverges statically" in tracker.latest_prediction_.reason
+
+
+def test_an_early_model_s_lag_root_is_not_said_to_diverge(caplog):
+    # The demo's wing section flutters and does not diverge (its exact first instability,
+    # the RunInfo's, is the flutter of a tracked branch). With the forcing of seed 5, an
+    # early model has a real root crossing zero at 13 % of the run's dynamic pressure
+    # (unstable at the run's own condition, which the run is not), later ones at 150-190 %,
+    # whose intervals reach the flutter point's: none is said, neither in a warning nor in
+    # the converged prediction's reason.
+    import logging
+
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.files.cases import build_case
+    from flutterscope.model.rfa import fit_roger
+    from flutterscope.online.tracker import RunTracker
+    from flutterscope.wire.convert import run_description
+
+    model = build_case("wing-section", {"theodorsen": "jones"})
+    aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
+    probe = SimulationRun(model, aerodynamics, SimulationSettings(
+        dynamic_pressure=model.dynamic_pressure, n_steps=1), run_id="probe")
+    exact = probe.info.reference_flutter_dynamic_pressure
+    run = SimulationRun(model, aerodynamics, SimulationSettings(
+        dynamic_pressure=0.5 * exact, n_steps=1000, excitation="random", seed=5), run_id="early")
+    ((first, trajectory),) = list(run.chunks())
+    tracker = RunTracker(run_description(run.info))
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.ident.prediction"):
+        for start in range(0, trajectory.n_steps, 25):  # as a service that keeps up
+            part = slice(start, start + 25)
+            step = np.arange(first + start, first + min(start + 25, trajectory.n_steps))
+            tracker.add_samples(step, step * run.dt, trajectory.q[part], trajectory.qdot[part],
+                                trajectory.force[part], trajectory.qddot[part])
+            if tracker.monitor_.converged_:
+                break
+    assert tracker.monitor_.converged_
+    assert tracker.latest_prediction_.flutter_dynamic_pressure == pytest.approx(exact,
+                                                                                rel=0.01)
+    messages = [r.getMessage() for r in caplog.records]
+    assert not [m for m in messages if "diverges statically" in m]
+    assert "diverges" not in tracker.latest_prediction_.reason
+    # the early models' crossings were there, and were looked at
+    assert [m for m in messages if "unstable at the run's own condition already" in m]
+    assert [m for m in messages if "not below the flutter point's" in m]

@@ -6,7 +6,7 @@ from functools import partial
 import numpy as np
 import pytest
 from flutterscope.ident.closedloop import rational_eigenproblem
-from flutterscope.ident.data import RunCondition
+from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.ident.models import MimoModel, RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.sensitivity import (
@@ -15,6 +15,7 @@ from flutterscope.ident.sensitivity import (
     rational_root_derivatives,
 )
 from flutterscope.model.statespace import RationalAerodynamics, damping_ratio_derivative
+from flutterscope.wire.convert import run_description
 
 from tests.finite_differences import finite_differences
 from tests.reference_systems import (
@@ -303,3 +304,30 @@ def test_root_derivatives_use_the_shapes_given_exactly_where_the_model_says(sect
         change = max(np.abs(by_shape - by_svd).max() / np.abs(by_svd).max()
                      for by_svd, by_shape in zip(without, given, strict=True))
         assert change > 1e-3  # the arbitrary shapes were used
+
+
+def test_the_divergence_interval_equals_that_of_central_differences():
+    # The section at a = 0.2 diverges before it flutters (tests/test_ident_prediction.py);
+    # its identified model's divergence interval, from the real root's exact derivatives,
+    # against central differences of that root's Re lambda along the covariance and in q.
+    from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
+    from flutterscope.files.cases import build_case
+    from flutterscope.model.sweep import fit_table
+
+    section = build_case("typical-section", {"a": 0.2, "e": 0.1})
+    divergence = 0.24 / (2 * np.pi * 2 * 0.7)
+    run = SimulationRun(section, fit_table(section).aerodynamics, SimulationSettings(
+        dynamic_pressure=0.5 * divergence, n_steps=2000, seed=1), run_id="divergent")
+    ((_, trajectory),) = list(run.chunks())
+    condition = run_description(run.info).condition
+    samples = Samples(dt=run.dt, q=trajectory.q, qdot=trajectory.qdot, force=trajectory.force,
+                      qddot=trajectory.qddot)
+    model = RationalModel().fit(samples, condition)
+    grid = np.linspace(0.0, 4 * condition.dynamic_pressure, 41)
+    exact = predict(model, condition, grid, damping_intervals=False)
+    with finite_differences(relative_step=1e-4):
+        reference = predict(model, condition, grid, damping_intervals=False)
+    assert exact.divergence_dynamic_pressure == reference.divergence_dynamic_pressure
+    assert exact.divergence_dynamic_pressure == pytest.approx(divergence, rel=0.05)
+    width, reference_width = ((p.divergence_high - p.divergence_low) for p in (exact, reference))
+    assert 0 < width == pytest.approx(reference_width, rel=1e-5)

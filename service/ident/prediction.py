@@ -45,6 +45,7 @@ noise seeds.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -54,6 +55,7 @@ from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.models import ForceModel, RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.flutter import (
+    REAL_ROOT_FREQUENCY,
     FlutterPoint,
     WarnOnce,
     trace_branches,
@@ -130,7 +132,13 @@ class Prediction:
         without uncertainty.
     divergence_dynamic_pressure : float or None
         Where a real root of the model on no tracked branch goes unstable below the flutter
-        point (static divergence, docs/method.md §3.4) [Pa]; None when none does.
+        point (static divergence, docs/method.md §3.4) [Pa]; None when none does, or when
+        that root is unstable at the run's own condition already (the fit's, not the
+        structure's: the run did not diverge).
+    divergence_low, divergence_high : float or None
+        Its interval [Pa] (from ``Re lambda`` of that root, as the flutter point's from the
+        damping ratio), with ``uncertainty``; infinite when the root does not grow through
+        the crossing.
     """
 
     identifiable: bool
@@ -157,17 +165,23 @@ class Prediction:
     flutter_velocity: float | None = None
     flutter_density: float | None = None
     divergence_dynamic_pressure: float | None = None
+    divergence_low: float | None = None
+    divergence_high: float | None = None
 
 
 def divergence_text(prediction: Prediction) -> str:
     """What ``prediction`` says of a static divergence of its model below its flutter point
-    (docs/method.md §3.4) in a prediction's reason, or "" when there is none; the warning of
-    :func:`predict` says the same once, with the flutter point."""
+    (docs/method.md §3.4), with its interval when it has one, or "" when there is none: a
+    prediction's reason, and the tracker's warning once a run's answer says it."""
     if prediction.divergence_dynamic_pressure is None:
         return ""
+    interval = ""
+    low, high = prediction.divergence_low, prediction.divergence_high
+    if low is not None and np.isfinite(low + high):
+        interval = f" ({prediction.confidence:.0%} interval [{low:.6g}, {high:.6g}] Pa)"
     return (f"the identified model diverges statically at "
-            f"{prediction.divergence_dynamic_pressure:.6g} Pa, below its flutter point: that "
-            "is its stability boundary")
+            f"{prediction.divergence_dynamic_pressure:.6g} Pa{interval}, below its flutter "
+            "point: that is its stability boundary")
 
 
 def _check_inputs(model, condition, dynamic_pressures, confidence, sweep) -> np.ndarray:
@@ -287,16 +301,16 @@ def predict(
                              warn_once=warn_once, newton=True, divergence="apart",
                              keep_shapes=uncertainty and damping_intervals
                              and model.root_derivatives_use_shapes(condition.n_modes))
-    if diagram.divergence is not None:
-        warn_once(
-            logger,
-            "the identified model diverges statically (a real root crosses zero) at %.6g Pa, "
-            "%s: that is its stability boundary (the predictions' flutter point, and a stop "
-            "on it, are the oscillating branches')",
-            diagram.divergence.dynamic_pressure,
-            "with no flutter point in the sweep" if diagram.flutter is None
-            else f"below its flutter point at {diagram.flutter.dynamic_pressure:.6g} Pa",
-        )
+    divergence = diagram.divergence
+    if divergence is not None and _diverged_at_run(eigenproblem, condition, start):
+        # The run's samples are of a response that did not diverge (the tracker stops
+        # identifying one that does): a real root already unstable at the run's own
+        # condition is the fit's (an early model's lag root), and its crossing no stability
+        # boundary of the structure.
+        logger.debug("a real root of the identified model crosses zero at %.6g Pa, but is "
+                     "unstable at the run's own condition already: not said to diverge",
+                     divergence.dynamic_pressure)
+        divergence = None
     current_frequency, current_damping = modal_properties(
         _at_run(diagram, condition, eigenproblem, start, warn_once))
     flutter = diagram.flutter
@@ -312,8 +326,7 @@ def predict(
         sweep=sweep,
         velocity=velocities,
         density=density,
-        divergence_dynamic_pressure=(None if diagram.divergence is None
-                                     else diagram.divergence.dynamic_pressure),
+        divergence_dynamic_pressure=None if divergence is None else divergence.dynamic_pressure,
     )
     if flutter is not None:
         fields.update(
@@ -328,7 +341,7 @@ def predict(
         quantile = float(stdtrit(model.rls_.degrees_of_freedom_, 0.5 + 0.5 * confidence))
         inflation = serial_correlation_inflation(model)
         fields.update(quantile=quantile)
-        if damping_intervals or flutter is not None:
+        if damping_intervals or flutter is not None or divergence is not None:
             sensitivity = _Sensitivity(model, condition)
         at_flutter = None
         if damping_intervals:
@@ -348,7 +361,33 @@ def predict(
                 flutter_low=flutter.dynamic_pressure - quantile * flutter_std,
                 flutter_high=flutter.dynamic_pressure + quantile * flutter_std,
             )
+        if divergence is not None:
+            divergence_half_width = quantile * inflation * sensitivity.divergence_std(
+                eigenproblem, divergence, sweep)
+            high = divergence.dynamic_pressure + divergence_half_width
+            # Said only when the data put it first: an interval that reaches the flutter
+            # point's is a real root the samples do not pin (an early lag root, or the
+            # converged model's of a section that does not diverge, 0.0371 [0.0244, 0.0499]
+            # Pa under its flutter point at 0.0387 Pa on the bench's Jones run, seed 5).
+            flutter_low = fields.get("flutter_low", np.inf)
+            if high < flutter_low:
+                fields.update(divergence_low=divergence.dynamic_pressure
+                              - divergence_half_width, divergence_high=high)
+            else:
+                logger.debug("a real root of the identified model crosses zero at %.6g Pa, "
+                             "its interval up to %.6g Pa, not below the flutter point's: "
+                             "not said to diverge first", divergence.dynamic_pressure, high)
+                fields.update(divergence_dynamic_pressure=None)
     return Prediction(**fields)
+
+
+def _diverged_at_run(eigenproblem, condition: RunCondition, start: np.ndarray) -> bool:
+    """Whether the model has a real root unstable at the run's own condition: ``Re lam``
+    and ``|Im lam|`` against :data:`~flutterscope.model.flutter.REAL_ROOT_FREQUENCY` of the
+    largest structural root ``start`` [1/s], as the divergence search tells them."""
+    roots, _ = eigenproblem(condition.velocity, condition.density)
+    scale = REAL_ROOT_FREQUENCY * float(np.max(np.abs(start)))
+    return bool(np.any((np.abs(roots.imag) <= scale) & (roots.real > scale)))
 
 
 def _at_run(diagram, condition: RunCondition, eigenproblem, start: np.ndarray,
@@ -409,10 +448,11 @@ class _Sensitivity:
             and np.array_equal(estimate.lags, model.regressor_.lags)
         ) else None
 
-    def _variances(self, eigenvalues: np.ndarray, derivatives: RootDerivatives
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """``var(zeta)`` and ``var(omega)`` of each root, each shape (n_roots,), from its
-        derivatives (module docstring).
+    def _variances(self, eigenvalues: np.ndarray, derivatives: RootDerivatives,
+                   weights: np.ndarray | None = None) -> np.ndarray:
+        """``var(zeta)`` and ``var(omega)`` of each root, shape (2, n_roots), from its
+        derivatives (module docstring); with ``weights`` (n_quantities, n_roots), of the
+        quantities ``Re(w d lambda)`` they give instead (``w = 1``: ``Re lambda``).
 
         ``d zeta = a Re + b Im`` of ``d lambda`` (:func:`damping_ratio_derivative`) is
         ``Re(w d lambda)`` with ``w = a - i b``, and ``d omega = sign(Im lambda) Im`` (``omega
@@ -424,15 +464,17 @@ class _Sensitivity:
         the full ``G S``.
         """
         n_roots = len(eigenvalues)
-        weights = np.stack([  # w of d zeta, then of d omega, per root: (2, n_roots)
-            damping_ratio_weights(eigenvalues), -1j * np.sign(eigenvalues.imag)])
+        if weights is None:  # w of d zeta, then of d omega, per root: (2, n_roots)
+            weights = np.stack([damping_ratio_weights(eigenvalues),
+                                -1j * np.sign(eigenvalues.imag)])
+        n_quantities = len(weights)
         outputs = weights[:, :, None] * derivatives.output_weights  # w u: (2, n_roots, n_outputs)
         values = derivatives.regressor_values
         # Real and imaginary parts in one real product each: R^T (w u), S^T psi
         alpha = (np.stack([outputs.real, outputs.imag]) @ self.output_factor)[..., None]
         beta = (np.stack([values.real, values.imag]) @ self.parameter_factor)[:, :, None, :]
         projected = alpha[0] * beta[0] - alpha[1] * beta[1]  # Re(alpha beta^T) of each
-        variance = np.sum(projected.reshape(2, n_roots, -1) ** 2, axis=2)
+        variance = np.sum(projected.reshape(n_quantities, n_roots, -1) ** 2, axis=2)
         estimate = self.lag_estimate
         if estimate is not None:
             gradient = estimate.coefficient_gradient  # (n_lags, n_outputs, n_parameters)
@@ -443,7 +485,7 @@ class _Sensitivity:
             total = derivatives.log_lags + (refit @ derivatives.output_weights[:, :, None])[..., 0]
             along_lags = (weights[:, :, None] * total).real  # (2, n_roots, n_lags)
             variance += np.sum((along_lags @ estimate.log_lag_covariance) * along_lags, axis=2)
-        return variance[0], variance[1]
+        return variance
 
     def branch_std(self, eigenvalues: np.ndarray, velocity: np.ndarray, density: np.ndarray,
                    flutter: FlutterPoint | None = None, shapes: np.ndarray | None = None
@@ -508,6 +550,22 @@ class _Sensitivity:
             return float("inf")
         return float(np.sqrt(at_flutter.damping_variance) / -slope)
 
+    def divergence_std(self, eigenproblem, divergence: FlutterPoint,
+                       sweep: str = "density") -> float:
+        """Standard deviation of the static divergence dynamic pressure [Pa]: of its real
+        root crossing zero, ``sd(Re lambda) / (d Re lambda / d q2)`` (the implicit-function
+        theorem, as :meth:`flutter_std`, on ``Re lambda``: a real root's damping ratio jumps
+        from 1 to -1 there); inf when the root does not grow through the crossing."""
+        root = np.array([divergence.eigenvalue])
+        derivatives = self.derivatives(divergence.velocity, divergence.density, root)
+        (variance,), = self._variances(root, derivatives, weights=np.ones((1, 1)))
+        if sweep == "density":
+            slope = float(derivatives.dynamic_pressure[0].real)
+        else:
+            slope = _velocity_sweep_slope(eigenproblem, divergence, root[0],
+                                          measure=lambda nearest: nearest.real)
+        return float(np.sqrt(variance) / slope) if slope > 0 else float("inf")
+
 
 class _FlutterRoot(NamedTuple):
     """What :meth:`_Sensitivity.flutter_std` needs of the flutter point's root."""
@@ -525,11 +583,16 @@ def _flutter_root(eigenproblem, flutter) -> complex:
     return _nearest(roots, 1j * flutter.frequency)
 
 
-def _velocity_sweep_slope(eigenproblem, flutter, root: complex) -> float:
+def _velocity_sweep_slope(eigenproblem, flutter, root: complex,
+                          measure: Callable[[complex], float] | None = None) -> float:
     """``d zeta / d q2`` of the flutter branch along a velocity sweep at the flutter point's
-    density [1/Pa], by a central difference of relative step :data:`_SLOPE_STEP`."""
-    damping = []
+    density [1/Pa], by a central difference of relative step :data:`_SLOPE_STEP`; of
+    ``measure(root)`` [1/(s Pa)] instead when given (the nearest root to ``root`` there)."""
+    if measure is None:
+        def measure(nearest: complex) -> float:
+            return float(modal_properties(nearest)[1])
+    values = []
     for factor in (1.0 - _SLOPE_STEP, 1.0 + _SLOPE_STEP):
         roots = eigenproblem(flutter.velocity * np.sqrt(factor), flutter.density)[0]
-        damping.append(float(modal_properties(_nearest(roots, root))[1]))
-    return (damping[1] - damping[0]) / (2.0 * _SLOPE_STEP * flutter.dynamic_pressure)
+        values.append(measure(_nearest(roots, root)))
+    return (values[1] - values[0]) / (2.0 * _SLOPE_STEP * flutter.dynamic_pressure)

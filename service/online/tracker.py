@@ -431,6 +431,9 @@ class RunTracker:
         self._divergence_limit: float | None = None
         self.last_step_: int | None = None
         self.latest_prediction_: PredictionRecord | None = None
+        # What the latest prediction says of itself (predicted_record's reason): a static
+        # divergence below its flutter point, or ""
+        self._divergence = ""
         self.converged_estimator_ = None
         self._estimator = None
         # Samples checked and counted but not identified yet (add_samples), consecutive:
@@ -561,9 +564,10 @@ class RunTracker:
         if self._estimator is None or self.last_step_ is None:
             return None
         latest = self.latest_prediction_
-        if latest is not None and latest.step == self.last_step_:
-            return latest
-        return self._predict(self.last_step_, self._last_time)
+        if latest is None or latest.step != self.last_step_:
+            latest = self._predict(self.last_step_, self._last_time)
+        self._say_divergence()
+        return latest
 
     @property
     def divergence_reason_(self) -> str:
@@ -833,6 +837,9 @@ class RunTracker:
             reason += f" ({sweep_text(self.run.condition, predicted)})"
         if predicted.identifiable and predicted.reason:  # what it says of itself
             reason = f"{reason}; {predicted.reason}" if reason else predicted.reason
+        self._divergence = predicted.reason if predicted.identifiable else ""
+        if self.monitor_.converged_:
+            self._say_divergence()
         if predicted.identifiable:
             self._reference_roots = modal_eigenvalue(
                 predicted.current_frequency, predicted.current_damping_ratio
@@ -840,6 +847,18 @@ class RunTracker:
         record = replace(predicted, converged=self.monitor_.converged_, reason=reason)
         self.latest_prediction_ = record
         return record
+
+
+    def _say_divergence(self) -> None:
+        """Warn, once per run, that the latest prediction's model diverges statically below
+        its flutter point: only of a run's answer (the model it converged on, or the last one
+        at its end), not of an early model, whose lag root may cross zero below the flutter
+        point until more samples move it (the demo's section, which does not diverge, at
+        its 100th sample)."""
+        if self._divergence:
+            self.warn_once_(logger, "run %r: %s (the predictions' flutter point, and a stop "
+                            "on it, are the oscillating branches')", self.run.run_id,
+                            self._divergence)
 
 
 def import_numerics() -> None:
