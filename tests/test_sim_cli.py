@@ -504,3 +504,31 @@ def test_a_published_run_nobody_took_says_so_at_its_end_and_in_its_recording(tmp
     assert f"sim: {said}\n" in capsys.readouterr().out
     assert main(["info", str(path)]) == 0
     assert f"  published   {said}\n" in capsys.readouterr().out
+
+
+def test_a_section_that_diverges_first_is_named_a_divergence_by_sim_info_analyze_and_demo(
+        tmp_path, capsys):
+    # Hodges & Pierce's section at a = 0.2 diverges statically at the quasi-steady
+    # q_D = K_theta / (2 pi 2b b (1/2 + a)) = 0.0273 Pa, before it flutters: the RunInfo's
+    # reference is that divergence (frequency 0), and nothing compares it with a flutter point
+    divergence = 0.24 / (2 * np.pi * 2 * 0.7)
+    section = ["typical-section", "--set", "a=0.2", "--set", "e=0.1"]
+    path = tmp_path / "divergent.mcap"
+    assert main(["sim", *section, "--dynamic-pressure", f"{0.5 * divergence}", "--steps",
+                 "1500", "--seed", "1", "--record", str(path)]) == 0
+    info = next(iter(read_recording(path))).message
+    assert info.reference_flutter_frequency == 0
+    assert info.reference_flutter_dynamic_pressure == pytest.approx(divergence, rel=0.02)
+    said = capsys.readouterr().out
+    assert f"reference static divergence {info.reference_flutter_dynamic_pressure:.6g} Pa" in said
+    assert main(["info", str(path)]) == 0
+    assert "reference   static divergence at" in capsys.readouterr().out
+    assert main(["analyze", str(path)]) == 0
+    analysed = capsys.readouterr().out
+    assert "exact first instability (from the run's RunInfo): static divergence at" in analysed
+    assert "predicted +" not in analysed and "predicted -" not in analysed
+    assert main(["demo", "--viewer", "none", "--runs-dir", str(tmp_path), "--case",
+                 *section]) == 2
+    refused = capsys.readouterr().err.strip().splitlines()[-1]
+    assert refused.startswith("flutterscope demo: error: --set: expected a case that flutters "
+                              "first; found one that diverges statically at 0.0273")

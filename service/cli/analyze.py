@@ -183,6 +183,10 @@ def _reference_text(exact: float, flutter: dict | None, result: AnalysisResult) 
     """The run's exact flutter point (RunInfo's, found along the density at the run's
     velocity) and the prediction's error against it, which only a density sweep's
     prediction has: a velocity sweep's flutter point is another condition."""
+    if result.run.reference_divergence:
+        return (f"exact first instability (from the run's RunInfo): static divergence at "
+                f"{exact:.6g} Pa, which the flutter point above (the oscillating branches') "
+                "is not")
     text = f"exact flutter (from the run's RunInfo) at {exact:.6g} Pa"
     if result.sweep != "density":
         return (f"{text}, along the density sweep at V = {result.run.condition.velocity:.4g} "

@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.model.flutter import WarnOnce
     from flutterscope.model.rfa import fit_roger
     from flutterscope.model.sweep import flutter_analysis
+    from flutterscope.wire.convert import is_reference_divergence
 
     if not 0 < args.fraction < 1:
         raise UsageError(f"--fraction: expected a number in (0, 1); found {args.fraction}")
@@ -106,18 +107,26 @@ def run(args: argparse.Namespace) -> int:
     if args.case not in CASES:
         raise UsageError(f"--case: expected a built-in case ({demo_cases}); "
                          f"found {args.case!r}")
+    # the fit's matching sweeps and the probe's and the run's reference sweeps track the
+    # same branches: their warnings once
+    warn_once = WarnOnce()
     if args.case == DEMO_CASE:
         model = resolve_model(DEMO_CASE, ["theodorsen=jones", *args.overrides])
         aerodynamics = fit_roger(model.gaf, lags=np.array(JONES_LAGS)).aerodynamics
         table = "the Jones table"
     else:  # what `sim` integrates: the default fit, flutter-matched
         model = resolve_model(args.case, args.overrides)
-        aerodynamics = default_rational_fit(model)
+        aerodynamics = default_rational_fit(model, warn_once=warn_once)
         table = "the table"
-    warn_once = WarnOnce()  # the probe's and the run's reference sweeps track the same branches
     probe = SimulationRun(model, aerodynamics,
                           SimulationSettings(dynamic_pressure=model.dynamic_pressure, n_steps=1),
                           run_id="probe", warn_once=warn_once)
+    if is_reference_divergence(probe.info):
+        # the demo's table and stop compare the prediction's flutter point with the exact one
+        raise UsageError(
+            f"--set: expected a case that flutters first; found one that diverges statically "
+            f"at {probe.info.reference_flutter_dynamic_pressure:.6g} Pa, below its flutter "
+            "point (simulate it with `flutterscope sim` and `analyze` the recording)")
     # the run is at a fraction of the flutter point of the density sweep at its velocity
     run_pressure = args.fraction * probe.info.reference_flutter_dynamic_pressure
     if settings.sweep == "density":

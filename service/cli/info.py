@@ -62,8 +62,10 @@ def run(args: argparse.Namespace) -> int:
                 f"{summary.dynamic_pressure:.6g} Pa"
             )
             if summary.reference_flutter_dynamic_pressure is not None:
-                print(f"  reference   flutter at {summary.reference_flutter_dynamic_pressure:.6g}"
-                      f" Pa (the RunInfo's: the simulated system's exact point)")
+                kind = "static divergence" if summary.reference_divergence else "flutter"
+                print(f"  reference   {kind} at "
+                      f"{summary.reference_flutter_dynamic_pressure:.6g} Pa (the RunInfo's: the "
+                      f"simulated system's exact first instability)")
         else:
             print("  (no RunInfo recorded)")
         for step, reason in summary.stops:

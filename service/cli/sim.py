@@ -162,8 +162,10 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.paths import check_recording_output
     from flutterscope.cli.session_options import checked_run_id
+    from flutterscope.model.flutter import WarnOnce
     from flutterscope.model.newmark import DivergedResponse
     from flutterscope.validation import validate_number
+    from flutterscope.wire.convert import is_reference_divergence
 
     if args.record is None and not args.publish:
         raise UsageError("nothing to do: give --record FILE.mcap and/or --publish")
@@ -179,21 +181,34 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as error:
             raise UsageError(str(error)) from None
     model = resolve_model(args.model, args.overrides, args.modes)
-    aerodynamics = default_rational_fit(model, args.lags)
+    # the fit's matching sweeps and the run's reference sweep track the same branches:
+    # their warnings once
+    warn_once = WarnOnce()
+    aerodynamics = default_rational_fit(model, args.lags, warn_once)
     settings = _settings(args, model)
     run_id = checked_run_id(args.run_id) or default_run_id("sim")
     try:
-        simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id)
+        simulation_run = SimulationRun(model, aerodynamics, settings, run_id=run_id,
+                                       warn_once=warn_once)
     except ValueError as error:
         raise option_error(error, FIELD_OPTIONS) from None
     reference = simulation_run.info.reference_flutter_dynamic_pressure
     if simulation_run.info.HasField("reference_flutter_dynamic_pressure") \
             and settings.dynamic_pressure > reference:
-        logger.warning(
-            "run at %g Pa, above the reference flutter point %.6g Pa of the simulated system "
-            "(its linear flutter boundary): %s; below the flutter point is where this tool "
-            "predicts it", settings.dynamic_pressure, reference,
-            _above_flutter(settings.nonlinearities, model.modes))
+        if is_reference_divergence(simulation_run.info):
+            logger.warning(
+                "run at %g Pa, above the reference static divergence point %.6g Pa of the "
+                "simulated system (its linear stability boundary): its response drifts away "
+                "from equilibrium until it diverges (a growing real root swamps the "
+                "excitation, so the run identifies poorly); below it is where this tool "
+                "identifies a run and predicts its boundaries", settings.dynamic_pressure,
+                reference)
+        else:
+            logger.warning(
+                "run at %g Pa, above the reference flutter point %.6g Pa of the simulated "
+                "system (its linear flutter boundary): %s; below the flutter point is where "
+                "this tool predicts it", settings.dynamic_pressure, reference,
+                _above_flutter(settings.nonlinearities, model.modes))
     started = time.perf_counter()
     try:
         n_samples, stopped, control = _execute(simulation_run, args)
@@ -202,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
             ("recorded", f" to {args.record}", args.record is not None),
             ("published", "", args.publish)) if wanted]
         print(f"flutterscope sim: {diverged}; run at {settings.dynamic_pressure:g} Pa, "
-              f"reference flutter {_reference_flutter(simulation_run.info)}; "
+              f"{_reference_text(simulation_run.info)}; "
               + " and ".join(kept) + _rigid_body_note(model), file=sys.stderr)
         return 1
     except RunIdInUse as error:
@@ -217,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
     info = simulation_run.info
     print(
         f"run {run_id}: {n_samples} samples, dt {info.dt:.6g} s, dynamic pressure "
-        f"{info.dynamic_pressure:.6g} Pa, reference flutter {_reference_flutter(info)}, "
+        f"{info.dynamic_pressure:.6g} Pa, {_reference_text(info)}, "
         f"{n_samples / max(elapsed, 1e-9):,.0f} steps/s"
         + (", stopped by control" if stopped else "")
     )
@@ -258,10 +273,15 @@ def _rigid_body_note(model) -> str:
             "rigid-body divergence, not flutter; --modes elastic keeps the elastic modes")
 
 
-def _reference_flutter(info) -> str:
-    if info.HasField("reference_flutter_dynamic_pressure"):
-        return f"{info.reference_flutter_dynamic_pressure:.6g} Pa"
-    return "none found"
+def _reference_text(info) -> str:
+    """"reference flutter X Pa", "reference static divergence X Pa" (the first instability
+    the RunInfo gives) or "reference flutter none found"."""
+    from flutterscope.wire.convert import is_reference_divergence
+
+    if not info.HasField("reference_flutter_dynamic_pressure"):
+        return "reference flutter none found"
+    kind = "static divergence" if is_reference_divergence(info) else "flutter"
+    return f"reference {kind} {info.reference_flutter_dynamic_pressure:.6g} Pa"
 
 
 def _execute(simulation_run, args) -> tuple[int, bool, object]:
@@ -367,15 +387,17 @@ def _nonlinearity(text: str, modes: tuple[str, ...], kind: str):
         ) from None
 
 
-def default_rational_fit(model, lags_text: str | None = None):
+def default_rational_fit(model, lags_text: str | None = None, warn_once=None):
     """The default fit (weighted Roger, flutter-matched in a density sweep at the model's
-    velocity, as the reference flutter point is found), with ``--lags`` as fixed roots."""
+    velocity, as the reference flutter point is found), with ``--lags`` as fixed roots;
+    ``warn_once`` logs its matching sweeps' warnings (``rational_fit``)."""
     from flutterscope.cli.flutter import parse_lag_roots
     from flutterscope.model.sweep import DEFAULT_FIT, rational_fit, warn_if_fit_is_off
 
     lags = parse_lag_roots(lags_text) if lags_text else None
     try:
-        fit, _ = rational_fit(model, replace(DEFAULT_FIT, lags=lags), sweep="density")
+        fit, _ = rational_fit(model, replace(DEFAULT_FIT, lags=lags), sweep="density",
+                              warn_once=warn_once)
     except ValueError as error:
         raise option_error(error, FIELD_OPTIONS) from None
     logger.info("%s fit, %d aerodynamic states, largest flutter-range element error %.3g%s",

@@ -212,8 +212,9 @@ def predicted_diagram_figure(record: PredictionRecord, run: RunDescription, *,
     answer = ("no flutter crossing in the prediction range" if flutter is None
               else f"predicted flutter {flutter.dynamic_pressure:.5g} Pa")
     if exact is not None and record.sweep == "density":  # the RunInfo's is the density's
-        marks.append((exact, "exact flutter"))
-        answer = f"exact flutter {exact:.5g} Pa, {answer}"
+        kind = "divergence" if run.reference_divergence else "flutter"
+        marks.append((exact, f"exact {kind}"))
+        answer = f"exact {kind} {exact:.5g} Pa, {answer}"
     # A well-identified run's band is thinner than the line: say how wide it is.
     widest = 0.5 * float(np.max(record.damping_ratio_high - record.damping_ratio_low))
     return flutter_diagram_figure(

@@ -35,6 +35,7 @@ from flutterscope.online.analysis import (
 from flutterscope.online.settings import TrackerSettings
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import RejectedMessage, decode
+from flutterscope.wire.convert import is_reference_divergence
 from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, run_key
 from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
@@ -448,6 +449,8 @@ class RunSummary:
         simulated time for a simulation that wrote directly.
     reference_flutter_dynamic_pressure : float or None
         The RunInfo's, for a simulation that knows its answer [Pa].
+    reference_divergence : bool
+        That reference is a static divergence, not flutter (its frequency is 0).
     stops : tuple of (int, str)
         ``(step, reason)`` of every Control STOP sent to the run.
     """
@@ -466,6 +469,7 @@ class RunSummary:
     duration: float
     recorded_seconds: float
     reference_flutter_dynamic_pressure: float | None = None
+    reference_divergence: bool = False
     stops: tuple[tuple[int, str], ...] = ()
 
 
@@ -508,6 +512,7 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                 reference_flutter_dynamic_pressure=(
                     info.reference_flutter_dynamic_pressure
                     if info and info.HasField("reference_flutter_dynamic_pressure") else None),
+                reference_divergence=bool(info) and is_reference_divergence(info),
                 stops=tuple(run["stops"]),
             )
         )

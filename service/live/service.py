@@ -682,7 +682,10 @@ class WatchService:
                 density=description.condition.density,
                 reference_frequency=description.reference_frequency,
                 reference_damping_ratio=description.reference_damping_ratio,
-                reference_flutter_dynamic_pressure=description.reference_flutter_dynamic_pressure,
+                # the view compares its flutter estimates with it: not with a divergence
+                reference_flutter_dynamic_pressure=(
+                    None if description.reference_divergence
+                    else description.reference_flutter_dynamic_pressure),
                 sweep=self.settings.sweep,
             )
         # the samples that came while the info was on its way, in the order they came

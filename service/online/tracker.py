@@ -180,7 +180,10 @@ class RunDescription:
     reference_frequency, reference_damping_ratio : ndarray, shape (n_modes,), or None
         Exact values at the run's dynamic pressure, when the run knows them [rad/s], [-].
     reference_flutter_dynamic_pressure : float or None
-        Exact flutter dynamic pressure [Pa], when known.
+        Exact first instability's dynamic pressure [Pa], when known: flutter, or a static
+        divergence when ``reference_divergence``.
+    reference_divergence : bool
+        That reference is a static divergence (the RunInfo's reference frequency is 0).
     forced_motion : bool
         The motion was prescribed (a forced-motion run): the force model is identified
         open loop, and ``condition``'s structure, never in the loop, only closes it for the
@@ -193,6 +196,7 @@ class RunDescription:
     reference_frequency: np.ndarray | None = None
     reference_damping_ratio: np.ndarray | None = None
     reference_flutter_dynamic_pressure: float | None = None
+    reference_divergence: bool = False
     forced_motion: bool = False
 
     @property

@@ -24,6 +24,14 @@ from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import run_condition, stack_samples
 
 
+def is_reference_divergence(info: pb.RunInfo) -> bool:
+    """Whether the RunInfo's reference first instability is a static divergence: a reference
+    point with frequency 0 (schemas/flutterscope.proto)."""
+    return (info.HasField("reference_flutter_dynamic_pressure")
+            and info.HasField("reference_flutter_frequency")
+            and info.reference_flutter_frequency == 0)
+
+
 def run_description(info: pb.RunInfo) -> RunDescription:
     """A tracker's :class:`RunDescription` from a validated RunInfo; ``ValueError`` for one
     without a flight condition (:data:`~flutterscope.wire.codec.CONDITION_FIELDS` all 0)."""
@@ -39,6 +47,7 @@ def run_description(info: pb.RunInfo) -> RunDescription:
         reference_flutter_dynamic_pressure=info.reference_flutter_dynamic_pressure
         if info.HasField("reference_flutter_dynamic_pressure")
         else None,
+        reference_divergence=is_reference_divergence(info),
         forced_motion=info.forced_motion,
     )
 
