@@ -21,12 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from flutterscope.adapters.publisher import pace_wait
 from flutterscope.model.aeroelastic import AeroelasticModel
-from flutterscope.model.flutter import (
-    WarnOnce,
-    statespace_eigenproblem,
-    structural_eigenvalues,
-    trace_branches,
-)
+from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import WarnOnce, trace_branches
 from flutterscope.model.newmark import (
     DivergedResponse,
     Excitation,

@@ -16,11 +16,8 @@ import time
 import numpy as np
 from flutterscope.files.cases import build_case
 from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
-from flutterscope.model.flutter import (
-    statespace_eigenproblem,
-    structural_eigenvalues,
-    trace_branches,
-)
+from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import trace_branches
 from flutterscope.model.pk import pk_flutter, rigid_body_modes
 from flutterscope.model.rfa import fit_roger
 from flutterscope.model.statespace import RationalAerodynamics

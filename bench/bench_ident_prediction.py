@@ -33,7 +33,7 @@ import timeit
 import numpy as np
 from flutterscope.ident import prediction
 from flutterscope.ident.models import MimoModel, RationalModel
-from flutterscope.model.flutter import FlutterPoint
+from flutterscope.model.crossings import FlutterPoint
 from flutterscope.model.statespace import modal_eigenvalue
 
 from tests.finite_differences import FiniteDifferences, finite_differences

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 from flutterscope.ident.data import RunCondition, Samples
-from flutterscope.model.flutter import statespace_eigenproblem, structural_eigenvalues
+from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
 from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
 from flutterscope.online.tracker import prefilter_cutoff
 

@@ -6,9 +6,9 @@ import re
 
 import pytest
 
-MODULES = ["model.flutter", "model.pk", "model.rfa", "model.theodorsen", "model.section",
-           "model.sweep", "model.newmark", "files.cases", "files.modelfile",
-           "files.nastran"]
+MODULES = ["model.eigenproblems", "model.tracking", "model.crossings", "model.flutter",
+           "model.pk", "model.rfa", "model.theodorsen", "model.section", "model.sweep",
+           "model.newmark", "files.cases", "files.modelfile", "files.nastran"]
 #: A numpy-style parameter line: ``name : type`` or ``name, other : type`` (or the names alone).
 PARAMETER_LINE = re.compile(r"^\s*(\w+(?:, \w+)*)\s*(?::.*)?$", re.MULTILINE)
 

@@ -5,21 +5,15 @@ import logging
 import numpy as np
 import pytest
 import scipy.linalg
-from flutterscope.model.flutter import (
-    MAX_STEP_HALVINGS,
-    FlutterDiagram,
-    WarnOnce,
-    _damping_ratio,
-    _damping_ratio_change,
-    statespace_eigenproblem,
-    structural_eigenvalues,
-    trace_branches,
-)
+from flutterscope.model.crossings import _damping_ratio, _damping_ratio_change
+from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import FlutterDiagram, WarnOnce, trace_branches
 from flutterscope.model.statespace import (
     RationalAerodynamics,
     damping_ratio_derivative,
     modal_properties,
 )
+from flutterscope.model.tracking import MAX_STEP_HALVINGS
 
 
 def quasi_static(q0: np.ndarray) -> RationalAerodynamics:
@@ -229,7 +223,8 @@ def test_ambiguous_tracking_warns_once_per_owner_with_each_step_at_debug(caplog)
     eigenproblem, start = coalescing_pairs_problem()
     density = np.linspace(0.0, 400.0, 41)  # V = 1 m/s: q = density / 2
     warn_once = WarnOnce()  # a run's tracker's
-    with caplog.at_level(logging.DEBUG, logger="flutterscope.model.flutter"):
+    # the sweep's summary is trace_branches' (model.flutter), each step's the tracker's
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.model"):
         for _ in range(3):  # a run's tracker repeats its analysis at every prediction
             trace_branches(eigenproblem, np.ones(41), density, start, warn_once=warn_once)
     records = [r for r in caplog.records if r.name == "flutterscope.model.flutter"]
@@ -243,7 +238,8 @@ def test_ambiguous_tracking_warns_once_per_owner_with_each_step_at_debug(caplog)
             ) in warnings[0].getMessage()
     summaries = [r for r in records if "stayed ambiguous" in r.getMessage()]
     assert [r.levelno for r in summaries] == [logging.WARNING, logging.DEBUG, logging.DEBUG]
-    steps = [r for r in records if r.getMessage().startswith("mode tracking ambiguous")]
+    steps = [r for r in caplog.records if r.getMessage().startswith("mode tracking ambiguous")]
+    assert {r.name for r in steps} == {"flutterscope.model.tracking"}
     assert len(steps) == 3 * ambiguous and all(r.levelno == logging.DEBUG for r in steps)
     # Each ambiguous step is at a coalescence: within one halved step of density 2 q.
     finest = (density[1] - density[0]) / 2**MAX_STEP_HALVINGS
@@ -263,7 +259,8 @@ def test_an_undamped_branch_that_loses_damping_at_once_flutters_at_zero(round_of
     # -qd c q': unstable at any air at all (a force of the wrong sign on an undamped
     # structure). Whatever sign round-off gives zeta at qd = 0, flutter is at 0 Pa; the same
     # with positive damping has none.
-    from flutterscope.model.flutter import quadratic_eigenproblem, trace_branches
+    from flutterscope.model.eigenproblems import quadratic_eigenproblem
+    from flutterscope.model.flutter import trace_branches
 
     def eigenproblem(sign):
         def solve(velocity, density):
@@ -367,12 +364,12 @@ def test_steps_confirmed_at_once_are_the_steps_taken_one_by_one(problem, top):
     # The reference is the step-by-step continuation (one advance per point, from the
     # previous state): the vectorized confirmation must give the same branches exactly,
     # also where steps are ambiguous and halved (the coalescing pairs, at every 10th point).
-    from flutterscope.model.flutter import _Tracker
+    from flutterscope.model.tracking import BranchTracker
 
     eigenproblem, start = problem()
     density = np.linspace(0.0, top, 41)
     velocity = np.ones(41)
-    tracker = _Tracker(eigenproblem, len(start), frozenset())
+    tracker = BranchTracker(eigenproblem, len(start), frozenset())
     candidates = tracker.solve_all(velocity, density)
     first = tracker.initial(1.0, np.zeros(0), start, candidates.part(0, 1))
     at_once = tracker.advance_all(first, velocity[1:], density[1:], candidates.part(1, 41))

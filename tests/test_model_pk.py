@@ -99,11 +99,8 @@ def test_a_heavily_damped_mode_that_does_not_converge_is_information_not_a_warni
     # point; that cannot move the flutter point, so it is logged at INFO, not WARNING.
     import logging
 
-    from flutterscope.model.flutter import (
-        statespace_eigenproblem,
-        structural_eigenvalues,
-        trace_branches,
-    )
+    from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+    from flutterscope.model.flutter import trace_branches
     from flutterscope.model.rfa import fit_roger
     from flutterscope.model.sweep import flutter_analysis
 

@@ -4,11 +4,8 @@ import numpy as np
 import pytest
 from flutterscope.files.cases import build_case
 from flutterscope.model.aeroelastic import GafTable
-from flutterscope.model.flutter import (
-    statespace_eigenproblem,
-    structural_eigenvalues,
-    trace_branches,
-)
+from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import trace_branches
 from flutterscope.model.pk import pk_flutter
 from flutterscope.model.rfa import default_lags, fit_pade, fit_roger
 

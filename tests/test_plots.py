@@ -209,7 +209,7 @@ def test_importing_the_figures_leaves_the_backend_and_pyplot_alone():
                                          ("density", "kg/m^3")])
 def test_the_legend_quotes_the_flutter_point_and_the_marks_in_the_swept_unit(
         sweep, unit, tmp_path):
-    from flutterscope.model.flutter import FlutterPoint
+    from flutterscope.model.crossings import FlutterPoint
 
     # branch 1's damping 0.04 - 0.03 q crosses zero at q = 4/3 (V = 1 m/s, rho = 2 q)
     point = FlutterPoint(dynamic_pressure=4 / 3, velocity=1.0, density=8 / 3, frequency=1.73,

@@ -293,11 +293,8 @@ def _exact_velocity_flutter(model, aerodynamics, density: float, run_pressure: f
     by root finding (:func:`~flutterscope.model.flutter.trace_branches`)."""
     import numpy as np
     from flutterscope.adapters.simulation_run import FLUTTER_SEARCH_FACTOR, FLUTTER_SEARCH_POINTS
-    from flutterscope.model.flutter import (
-        statespace_eigenproblem,
-        structural_eigenvalues,
-        trace_branches,
-    )
+    from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+    from flutterscope.model.flutter import trace_branches
 
     top = FLUTTER_SEARCH_FACTOR * max(run_pressure, model.dynamic_pressure)
     grid = np.linspace(0.0, top, FLUTTER_SEARCH_POINTS + 1)[1:]

@@ -1,6 +1,6 @@
 """Identified force models closed with the known structure: eigenproblem closures.
 
-Each closure has the signature of :mod:`flutterscope.model.flutter`:
+Each closure has the signature of :data:`flutterscope.model.eigenproblems.Eigenproblem`:
 ``eigenproblem(velocity, density) -> (eigenvalues [1/s], q-part of eigenvectors)``, so
 :func:`flutterscope.model.flutter.trace_branches` tracks its structural branches.
 docs/method.md §7.1: a force model identified at ``q1`` predicts ``(q2 / q1)`` times
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 from flutterscope.ident.data import RunCondition
-from flutterscope.model.flutter import Eigenproblem, statespace_eigenproblem
+from flutterscope.model.eigenproblems import Eigenproblem, statespace_eigenproblem
 from flutterscope.model.statespace import RationalAerodynamics
 
 #: Smallest |z| used in ``ln(z) / dt``: history states of an FIR loop sit at z = 0.

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from flutterscope.model.flutter import structural_eigenvalues
+from flutterscope.model.eigenproblems import structural_eigenvalues
 from flutterscope.model.statespace import validate_structure
 from flutterscope.validation import validate_number
 
@@ -232,7 +232,7 @@ class RunCondition:
     @cached_property
     def structural_roots(self) -> np.ndarray:
         """The structure's own roots, where every prediction's branches start
-        (:func:`~flutterscope.model.flutter.structural_eigenvalues`) [1/s], shape (n_modes,),
+        (:func:`~flutterscope.model.eigenproblems.structural_eigenvalues`) [1/s], shape (n_modes,),
         read only: computed once per condition, not at each of a run's predictions."""
         roots = structural_eigenvalues(self.mass, self.damping, self.stiffness)
         roots.flags.writeable = False

@@ -52,7 +52,7 @@ from flutterscope.ident.sensitivity import (
     rational_root_derivatives,
     shapes_spare_svds,
 )
-from flutterscope.model.flutter import Eigenproblem
+from flutterscope.model.eigenproblems import Eigenproblem
 from flutterscope.model.statespace import modal_properties
 from flutterscope.validation import validate_count, validate_fraction, validate_number
 

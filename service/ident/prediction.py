@@ -54,12 +54,8 @@ from flutterscope.ident.data import SWEEPS, RunCondition, sweep_conditions
 from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.models import ForceModel, RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
-from flutterscope.model.flutter import (
-    REAL_ROOT_FREQUENCY,
-    FlutterPoint,
-    WarnOnce,
-    trace_branches,
-)
+from flutterscope.model.crossings import FlutterPoint
+from flutterscope.model.flutter import REAL_ROOT_FREQUENCY, WarnOnce, trace_branches
 from flutterscope.model.statespace import (
     damping_ratio_derivative,
     damping_ratio_weights,

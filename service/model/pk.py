@@ -11,7 +11,7 @@ axis ``s b / V = i k``, so the matrix equals ``s^2 M + s D + K - qd Q(ik)`` exac
 converged root, which is why p-k and the exact answer coincide at the flutter point.
 
 The root of "this mode" is the one closest to the mode's previous root in eigenvalue and
-shape (:func:`flutterscope.model.flutter.match_cost`). The eigenproblem object remembers the
+shape (:func:`flutterscope.model.tracking.match_cost`). The eigenproblem object remembers the
 last converged root and shape of every mode and warm-starts from them, so along a sweep
 (and inside the flutter bracketing) each mode continues from where it was. Below the
 table's first reduced frequency ``Q`` and ``Im Q / k`` are frozen at their values there:
@@ -25,18 +25,11 @@ from collections.abc import Sequence
 
 import numpy as np
 from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
-from flutterscope.model.flutter import (
-    FlutterDiagram,
-    FlutterPoint,
-    WarnOnce,
-    branch_scales,
-    match_cost,
-    quadratic_eigenproblem,
-    structural_eigenvalues,
-    trace_branches,
-    unit_columns,
-)
+from flutterscope.model.crossings import FlutterPoint
+from flutterscope.model.eigenproblems import quadratic_eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import FlutterDiagram, WarnOnce, trace_branches
 from flutterscope.model.statespace import validate_gaf_table, validate_structure
+from flutterscope.model.tracking import branch_scales, match_cost, unit_columns
 from flutterscope.validation import validate_count, validate_fraction, validate_number
 from scipy.interpolate import CubicSpline
 

@@ -17,14 +17,9 @@ from typing import Any
 
 import numpy as np
 from flutterscope.model.aeroelastic import AeroelasticModel
-from flutterscope.model.flutter import (
-    FlutterDiagram,
-    FlutterPoint,
-    WarnOnce,
-    statespace_eigenproblem,
-    structural_eigenvalues,
-    trace_branches,
-)
+from flutterscope.model.crossings import FlutterPoint
+from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
+from flutterscope.model.flutter import FlutterDiagram, WarnOnce, trace_branches
 from flutterscope.model.pk import PkEigenproblem, rigid_body_modes
 from flutterscope.model.rfa import (
     DEFAULT_FLUTTER_RANGE,
@@ -373,7 +368,7 @@ def diagram_report(diagram: FlutterDiagram, *, method: str, sweep: str) -> dict[
     "frequency", "mode", "kind"} or None, "points": [{"velocity", "density",
     "dynamic_pressure", "modes": [{"frequency", "damping_ratio"}]}]}``; frequencies in
     rad/s, damping ratio positive when stable; ``kind`` "flutter" or "divergence" (a real
-    root, frequency 0: :class:`~flutterscope.model.flutter.FlutterPoint`).
+    root, frequency 0: :class:`~flutterscope.model.crossings.FlutterPoint`).
 
     Parameters
     ----------

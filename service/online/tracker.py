@@ -33,11 +33,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples, sweep_condition, sweep_conditions
 from flutterscope.ident.kinematics import KinematicCheck, noisy_misfit_limit
-from flutterscope.model.flutter import (
-    FlutterDiagram,
-    FlutterPoint,
-    WarnOnce,
-)
+from flutterscope.model.crossings import FlutterPoint
+from flutterscope.model.flutter import FlutterDiagram, WarnOnce
 from flutterscope.model.statespace import modal_eigenvalue, modal_properties
 from flutterscope.online.monitor import NO_CROSSING, ConvergenceMonitor
 from flutterscope.online.plausibility import ResponseCheck
