@@ -132,7 +132,8 @@ def test_prediction_marks_run_and_flutter(written_view):
     summary = last(table, "/runs/r1/status/summary", "TextDocument:text")[0]
     first, second = summary.split("  \n")[:2]
     assert first.startswith("**flutter 1 Pa**")  # the answer first ...
-    assert "95 % interval \u00b12 %" in second  # ... its interval, and what it covers
+    # ... its interval, and what it covers
+    assert "95 % interval of q \u00b12 % (0.980 to 1.020 Pa)" in second
     assert "the fit's noise only" in second
     assert "converged since step 199" in summary
 
@@ -194,7 +195,8 @@ def test_a_run_with_a_velocity_is_drawn_against_equivalent_airspeed(tmp_path):
     assert estimate == pytest.approx(eas[1])
     summary = last(table, "/runs/r/status/summary", "TextDocument:text")[0]
     assert summary.startswith(f"**flutter {eas[1]:.4g} m/s** EAS, q 10 kPa, 4.77 Hz (plunge)")
-    assert "stop sent at step 12" in summary and "exact 127.8 m/s (+0 %)" in summary
+    assert "stop sent at step 12" in summary
+    assert "exact 127.8 m/s EAS, q 10 kPa: predicted q +0 %" in summary
 
 
 def test_the_file_carries_a_blueprint_that_opens_at_the_end_with_the_diagram_first(
@@ -331,3 +333,17 @@ def test_a_flutter_point_at_no_air_against_an_exact_zero_is_shown_without_dividi
                            converged=False, reason="")
     assert text.startswith("**flutter 0 m/s** EAS, q 0 Pa")
     assert "\u00b1nan %" in text and "exact" not in text
+
+
+def test_the_status_gives_its_percentages_in_dynamic_pressure_as_the_stop_does():
+    # flutter predicted at 10.1 kPa, 95 % interval 10.0 to 10.2 kPa, exact 10 kPa: in q the
+    # half-width is 100 Pa / 10.1 kPa = 0.990 % and the error +1 %; in EAS (the square root)
+    # both would be about half (0.495 %, +0.499 %)
+    run = _RunLayout(MODES, 5000.0, 90.35, 1.225, None, None, 10000.0)
+    text = status_markdown(run, step=10, flutter_q=10100.0, interval=(10000.0, 10200.0),
+                           flutter_frequency=30.0, flutter_mode=0, identifiable=True,
+                           converged=False, reason="")
+    eas_low, eas_high = np.sqrt(2 * np.array([10000.0, 10200.0]) / 1.225)
+    assert (f"95 % interval of q \u00b10.99 % ({eas_low:.2f} to {eas_high:.2f} m/s EAS)"
+            in text)
+    assert f"exact {np.sqrt(2 * 10000.0 / 1.225):.4g} m/s EAS, q 10 kPa: predicted q +1 %" in text

@@ -752,20 +752,26 @@ def status_markdown(run: _RunLayout, *, step, flutter_q, interval, flutter_frequ
             head += f" ({run.modes[flutter_mode]})"
         lines.append(head)
         if interval is not None:
+            # in per cent of the dynamic pressure, as the stop's reason, --tolerance and
+            # analyze say it (of the EAS, which goes as its square root, it would be half)
+            half = (50.0 * (interval[1] - interval[0]) / flutter_q if flutter_q
+                    else float("nan"))
             low, high = (float(run.speed(value)) for value in interval)
-            centre = float(run.speed(flutter_q))
-            half = 50.0 * (high - low) / centre if centre else float("nan")
             # enough decimals to tell the two ends apart
             digits = 1 if not high > low else int(min(6, max(1, 1 - np.floor(
                 np.log10(0.5 * (high - low))))))
-            lines.append(f"95 % interval \u00b1{half:.2g} % ({low:.{digits}f} to "
-                         f"{high:.{digits}f}): the fit's noise only, not model or "
+            unit = "Pa" if run.velocity is None else "m/s EAS"
+            lines.append(f"95 % interval of q \u00b1{half:.3g} % ({low:.{digits}f} to "
+                         f"{high:.{digits}f} {unit}): the fit's noise only, not model or "
                          "time-step error")
         # a zero is no answer to compare with; the RunInfo's is along the density
         if run.reference_flutter_dynamic_pressure and run.sweep == "density":
             exact = run.reference_flutter_dynamic_pressure
-            error = 100.0 * (float(run.speed(flutter_q)) / float(run.speed(exact)) - 1.0)
-            lines.append(f"exact {run.speed_text(exact)} ({error:+.2g} %)")
+            error = 100.0 * (flutter_q / exact - 1.0)
+            exact_text = run.speed_text(exact)
+            if run.velocity is not None:
+                exact_text += f" EAS, q {_si(exact, 'Pa')}"
+            lines.append(f"exact {exact_text}: predicted q {error:+.3g} %")
     elif identifiable:
         lines.append("**no flutter** in the predicted range")
     else:
