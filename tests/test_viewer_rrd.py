@@ -1,5 +1,8 @@
 """The live view written to an .rrd and read back with rerun's own reader."""
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from flutterscope.live.viewer import (
@@ -16,6 +19,7 @@ from flutterscope.live.viewer_sinks import ViewerTarget, parse_viewer_target
 from rerun.chunk import RrdReader
 
 MODES = ("plunge", "pitch")
+COMMANDS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "commands.md"
 
 
 def chunks_by_entity(path):
@@ -347,3 +351,45 @@ def test_the_status_gives_its_percentages_in_dynamic_pressure_as_the_stop_does()
     assert (f"95 % interval of q \u00b10.99 % ({eas_low:.2f} to {eas_high:.2f} m/s EAS)"
             in text)
     assert f"exact {np.sqrt(2 * 10000.0 / 1.225):.4g} m/s EAS, q 10 kPa: predicted q +1 %" in text
+
+
+def test_the_docs_read_a_saved_view_as_they_say(tmp_path, monkeypatch, capsys):
+    # docs/commands.md, "Reading a saved view": its snippet prints each prediction's flutter
+    # point in m/s EAS, and every entity its table names is in the file
+    page = COMMANDS_PAGE.read_text()
+    section = page[page.index("**Reading a saved view.**"):page.index("**Crashes.**")]
+    (snippet,) = re.findall(r"^```python\n(.*?)^```", section, flags=re.DOTALL | re.MULTILINE)
+    view = LiveView.open(ViewerTarget(kind="save", path=tmp_path / "view.rrd"),
+                         min_prediction_interval=0.0)
+    view.add_run("r", MODES, 5000.0, velocity=90.35, density=1.225,
+                 reference_frequency=np.array([30.0, 60.0]),
+                 reference_damping_ratio=np.array([0.02, 0.05]),
+                 reference_flutter_dynamic_pressure=10000.0)
+    view.log_samples("r", np.arange(3), 0.01 * np.arange(3), np.ones((3, 2)), np.ones((3, 2)))
+    view.log_estimate("r", 2, 0.02, np.array([30.0, 60.0]), np.array([0.02, 0.05]),
+                      identifiable=True)
+    grid = np.linspace(0.0, 20000.0, 41)
+    for step, flutter in ((10, 10000.0), (20, 12000.0)):
+        view.log_prediction("r", step, 0.01 * step, dynamic_pressure=grid,
+                            damping_ratio=np.column_stack([0.1 - grid / 1e5, 0.05 + 0 * grid]),
+                            frequency=np.full((41, 2), 30.0), flutter_dynamic_pressure=flutter,
+                            flutter_interval=(0.99 * flutter, 1.01 * flutter),
+                            flutter_frequency=30.0, identifiable=True, converged=False,
+                            reason="test", flutter_mode=0)
+    view.close()
+    monkeypatch.chdir(tmp_path)
+    exec(compile(snippet, str(COMMANDS_PAGE), "exec"), {})
+    # EAS = sqrt(2 q / 1.225 kg/m^3)
+    assert capsys.readouterr().out.splitlines() == [
+        f"/runs/r/flutter/estimate: step {step}, flutter {np.sqrt(2 * q / 1.225):.6g} m/s EAS"
+        for step, q in ((10, 10000.0), (20, 12000.0))]
+    entities = set(chunks_by_entity(tmp_path / "view.rrd"))
+    table = [line for line in section.splitlines() if line.startswith("| `")]
+    named = [name for line in table for name in re.findall(r"`([a-z_/<>.]+)`",
+                                                             line.split(" | ")[0])]
+    assert len(named) >= 10
+    for name in named:
+        for mode_name in (name.replace("<mode>", mode) for mode in MODES):
+            path = f"/runs/r/{mode_name}".removesuffix("/...")
+            assert any(entity == path or entity.startswith(path + "/") for entity in entities), \
+                path
