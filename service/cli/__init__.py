@@ -55,8 +55,24 @@ def option_error(error: Exception, options: dict[str, str]) -> UsageError:
     return UsageError(text)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser that takes every ``-`` followed by a digit for a value, not an
+    option: a negative comma list (``--lags -0.1,0.3``) or exponent (``--tolerance -1e-3``).
+
+    Python 3.11's argparse knows a negative number only as ``-1`` or ``-0.5``; anything else
+    ended in "expected one argument" and the whole usage, before the option's own check
+    could say what is wrong with the value. Python 3.13's rule is the one here (no option of
+    flutterscope starts with ``-`` and a digit). Sub-parsers are of this class too (argparse
+    makes them of their parent's).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"-\.?\d")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="flutterscope",
         description=(
             "Flutter diagrams from one running time-marching aeroelastic simulation: identify "
