@@ -4,9 +4,11 @@ minus sign, and input rejections, each said in one line with exit status 2."""
 from __future__ import annotations
 
 import argparse
+import importlib
+import logging
 
 import pytest
-from flutterscope.cli import build_parser, main
+from flutterscope.cli import INPUT_REJECTIONS, build_parser, main, run_command
 
 
 def all_parsers(parser: argparse.ArgumentParser, name: str = "flutterscope"):
@@ -66,3 +68,32 @@ def test_sim_lags_negative_is_refused_by_its_own_check(capsys, tmp_path):
     (line,) = capsys.readouterr().err.splitlines()
     assert line.startswith("flutterscope sim: error: --lags: expected distinct numbers > 0")
     assert not (tmp_path / "run.mcap").exists()
+
+
+def test_a_message_the_codec_refuses_is_one_line_with_its_traceback_at_debug(capsys, caplog):
+    from flutterscope.adapters.solver import run_info
+    from flutterscope.wire.codec import RejectedMessage
+
+    def command(args):  # what `attach openfoam CASE --reference-length -1` came to
+        run_info(run_id="r", modes=("plunge",), dt=1e-3, mass=[[1.0]], damping=[[0.0]],
+                 stiffness=[[1.0]], velocity=10.0, density=1.2, reference_length=-1.0)
+
+    with caplog.at_level(logging.DEBUG, logger="flutterscope.cli"):
+        assert run_command(argparse.Namespace(command="attach", func=command)) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope attach: error: RunInfo: RunCondition.reference_length: expected a "
+        "finite number > 0 [m]; found -1.0\n")
+    (record,) = caplog.records
+    assert record.levelno == logging.DEBUG and record.exc_info[0] is RejectedMessage
+
+
+def test_a_value_error_that_is_no_input_rejection_is_not_hidden():
+    with pytest.raises(ValueError, match="could not convert string to float"):
+        run_command(argparse.Namespace(command="sim", func=lambda args: float("x")))
+
+
+def test_every_input_rejection_named_is_a_value_error_of_its_module():
+    for module_name, class_name in INPUT_REJECTIONS:
+        rejection = getattr(importlib.import_module(module_name), class_name)
+        assert issubclass(rejection, ValueError) and rejection.__module__ == module_name
+
