@@ -97,3 +97,10 @@ def test_every_input_rejection_named_is_a_value_error_of_its_module():
         rejection = getattr(importlib.import_module(module_name), class_name)
         assert issubclass(rejection, ValueError) and rejection.__module__ == module_name
 
+
+def test_the_help_says_what_v_and_vv_log(capsys):
+    with pytest.raises(SystemExit) as exit_status:
+        main(["--help"])
+    assert exit_status.value.code == 0
+    page = " ".join(capsys.readouterr().out.split())
+    assert "-v, --verbose more log output: -v informational, -vv debug" in page
