@@ -6,7 +6,7 @@ dataclass's, the one RunTracker runs with."""
 from dataclasses import fields, replace
 
 import pytest
-from flutterscope.cli import UsageError, build_parser
+from flutterscope.cli import UsageError, build_parser, main
 from flutterscope.cli.analyze import typed_options
 from flutterscope.cli.tracker_options import (
     prediction_cadence,
@@ -133,6 +133,20 @@ def test_a_negative_or_infinite_predict_growth_is_a_usage_error_naming_the_optio
     with pytest.raises(UsageError, match=r"^--predict-growth: expected a finite number >= 0 "
                                          rf"\[-\]; found {typed}"):
         settings_from_arguments(build_parser().parse_args(["watch", "--predict-growth", typed]))
+
+
+@pytest.mark.parametrize("command", [["watch"], ["analyze", "x.mcap"]])
+def test_a_grid_that_stops_below_the_run_is_a_usage_error_naming_the_option(command, capsys):
+    # [0, 0.5 q_run]: the diagram short of the run's own condition, where the model is fitted
+    assert main([*command, "--grid-max-ratio", "0.5"]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope {command[0]}: error: --grid-max-ratio: expected a finite number >= 1 "
+        "[-] (times the run's dynamic pressure: the grid reaches the run's own at least); "
+        "found 0.5\n")
+    # the run's own condition at the grid's end is a grid
+    options = settings_from_arguments(build_parser().parse_args(
+        ["watch", "--grid-max-ratio", "1"]))
+    assert options.grid_max_ratio == 1.0
 
 
 def test_the_watch_start_line_names_the_growing_cadence_or_the_fixed_one():

@@ -139,7 +139,7 @@ def _option_table() -> dict[str, _TrackerOption]:
             f"are in reduced frequency: {VELOCITY_SWEEP_CAVEAT}) (default {{default}})",
             choices=SWEEPS),
         "grid_max_ratio": _TrackerOption(
-            "the predictions reach this multiple of the run's dynamic pressure (default "
+            "the predictions reach this multiple of the run's dynamic pressure, >= 1 (default "
             "{default}): raise it for a run far below flutter, whose flutter point lies "
             "beyond", metavar="RATIO"),
         "drift_terms": _TrackerOption(

@@ -87,6 +87,18 @@ def check_drift_terms(drift_terms, model: str, name: str = "drift_terms") -> int
     return value
 
 
+def check_grid_max_ratio(ratio, name: str = "grid_max_ratio") -> float:
+    """``ratio`` as a float >= 1, or ValueError naming ``name``: the grid
+    ``[0, ratio * run dynamic pressure]`` reaches the run's own condition at least, where the
+    model is identified (below it, the diagram stopped short of the run and a flutter
+    point between the grid's end and the run was not found)."""
+    value = validate_number(ratio, name, "[-] (times the run's dynamic pressure)")
+    if value < 1.0:
+        raise ValueError(f"{name}: expected a finite number >= 1 [-] (times the run's dynamic "
+                         f"pressure: the grid reaches the run's own at least); found {ratio!r}")
+    return value
+
+
 #: What a velocity sweep assumes, in one line (said with ``--sweep velocity`` and in its help).
 VELOCITY_SWEEP_CAVEAT = ("the velocity sweep assumes the aerodynamics do not change with Mach "
                          "number: true for an incompressible flow, not for a compressible CFD "
@@ -182,8 +194,8 @@ class TrackerSettings:
         not change with Mach number: :data:`VELOCITY_SWEEP_CAVEAT`).
     grid_max_ratio : float, default 4.0
         The predictions' grid spans ``[0, grid_max_ratio * run dynamic pressure]``;
-        finite, > 0 [-]. A flutter point beyond it is not found: raise it for a run far
-        below flutter.
+        finite, >= 1 [-] (the run's own condition inside). A flutter point beyond it is not
+        found: raise it for a run far below flutter.
     drift_terms : int, default 0
         The rational model's drift, fitted with its coefficients and left out of the
         prediction: 0 none, 1 a constant force per mode, 2 a constant and a linear term in
@@ -209,8 +221,7 @@ class TrackerSettings:
         0.125, lambda value, model, name: validate_predict_growth(value, name))
     sweep: str = _setting("density", check_sweep)
     grid_max_ratio: float = _setting(
-        4.0, lambda value, model, name: validate_number(
-            value, name, "[-] (times the run's dynamic pressure)"))
+        4.0, lambda value, model, name: check_grid_max_ratio(value, name))
     drift_terms: int = _setting(0, check_drift_terms)
     # predict needs a strictly increasing grid of two points at least
     grid_points: int = _setting(
