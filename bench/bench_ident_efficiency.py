@@ -56,8 +56,9 @@ from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
 from flutterscope.ident.siso import matrix_pencil
 from flutterscope.model.statespace import modal_properties
+from flutterscope.online.records import PredictionRecord, RunDescription
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import PredictionRecord, RunDescription, RunTracker
+from flutterscope.online.tracker import RunTracker
 from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 

@@ -45,13 +45,10 @@ from flutterscope.adapters.openfoam import WingMotionSampler, read_case, sampler
 from flutterscope.adapters.openfoam_setup import prepare_case, start_solver
 from flutterscope.ident.data import RunCondition
 from flutterscope.ident.siso import matrix_pencil
+from flutterscope.online.points import predict_points
+from flutterscope.online.records import PredictionRecord, RunDescription
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import (
-    PredictionRecord,
-    RunDescription,
-    RunTracker,
-    predict_points,
-)
+from flutterscope.online.tracker import RunTracker
 
 STRUCTURE = {"rotation_centre": 0.45, "mass_scale": 0.5, "stiffness": (60000.0, 7130.0)}
 DENSITIES = (1.0, 2.5, 3.5, 4.0, 6.0)

@@ -41,7 +41,8 @@ def _measure() -> None:
 
     import numpy as np
     from flutterscope.ident.prediction import predict
-    from flutterscope.online.tracker import RunTracker, import_numerics
+    from flutterscope.online.estimators import import_numerics
+    from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 
     from bench.bench_service import _jones_simulation, decision_cpu, four_mode_run

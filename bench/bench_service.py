@@ -326,7 +326,8 @@ def early_stopping(settings: TrackerSettings) -> list[tuple]:
     from flutterscope.adapters.simulation_run import SimulationRun, SimulationSettings
     from flutterscope.files.cases import build_case
     from flutterscope.model.rfa import fit_roger
-    from flutterscope.online.tracker import PredictionRecord, RunTracker
+    from flutterscope.online.records import PredictionRecord
+    from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 
     model = build_case("typical-section", {"theodorsen": "jones"})
@@ -535,7 +536,8 @@ def decision_cpu(seed: int = 0) -> tuple[int, float]:
     """(decision step, CPU seconds the tracker spends up to it) for the Jones run offline,
     in blocks of 25 samples as a service that keeps up takes them: the work the service
     must do before it can send the STOP, whatever the pace."""
-    from flutterscope.online.tracker import RunTracker, import_numerics
+    from flutterscope.online.estimators import import_numerics
+    from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 
     import_numerics()

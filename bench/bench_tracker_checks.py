@@ -49,7 +49,7 @@ def checks_time(info, blocks) -> float:
 
 def codec_blocks(info, arrays, size: int) -> list:
     """The SampleBlocks the service builds of the run's payloads, ``size`` at a time."""
-    from flutterscope.online.tracker import SampleBlock
+    from flutterscope.online.records import SampleBlock
     from flutterscope.wire.codec import StreamValidator
     from flutterscope.wire.keys import run_key
 
@@ -92,7 +92,8 @@ def default_schedule(info, arrays) -> tuple[int, int | None, float, float]:
     """(blocks, decision step, add_block [us a sample], checks [us a sample]) of the
     default schedule fed as the service feeds it."""
     from flutterscope.live.service import BATCH_MESSAGES
-    from flutterscope.online.tracker import RunTracker, SampleBlock
+    from flutterscope.online.records import SampleBlock
+    from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 
     q, qdot, qddot, force = (values[:N_DEFAULT_SCHEDULE] for values in arrays)
@@ -115,7 +116,7 @@ def default_schedule(info, arrays) -> tuple[int, int | None, float, float]:
 
 
 def main() -> None:
-    from flutterscope.online.tracker import import_numerics
+    from flutterscope.online.estimators import import_numerics
 
     from bench.bench_service import four_mode_run
 

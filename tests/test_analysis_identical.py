@@ -12,8 +12,8 @@ from flutterscope.cli import build_parser, main
 from flutterscope.cli.tracker_options import settings_from_arguments
 from flutterscope.files.recording import RecordingWriter, analyze_recording, read_recording
 from flutterscope.live.service import WatchService
+from flutterscope.online.records import PredictionRecord
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import PredictionRecord
 from flutterscope.wire.convert import settings_message
 from flutterscope.wire.session import free_port, open_session
 

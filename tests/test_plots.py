@@ -17,7 +17,7 @@ from flutterscope.figures.save import figure_formats, save_figure
 from flutterscope.ident.data import RunCondition
 from flutterscope.model.flutter import FlutterDiagram
 from flutterscope.model.statespace import modal_eigenvalue
-from flutterscope.online.tracker import PredictionRecord, RunDescription
+from flutterscope.online.records import PredictionRecord, RunDescription
 
 
 def diagram():

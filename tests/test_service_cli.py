@@ -168,7 +168,8 @@ def test_the_terminal_line_of_a_prediction_gives_its_interval_or_why_there_is_no
     import dataclasses
 
     from flutterscope.cli.watch import prediction_line
-    from flutterscope.online.tracker import PredictionRecord, RunTracker
+    from flutterscope.online.records import PredictionRecord
+    from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 
     from tests.service_runs import jones_run

@@ -211,7 +211,7 @@ def test_a_simulation_that_dies_before_announcing_its_run_ends_the_wait_with_its
 def test_the_progress_of_a_flutter_point_at_no_air_has_no_relative_width():
     # a force with the wrong sign on an undamped structure predicts flutter at 0 Pa
     from flutterscope.cli.demo import progress_text
-    from flutterscope.online.tracker import PredictionRecord
+    from flutterscope.online.records import PredictionRecord
 
     no_grid = np.zeros((0, 2))
     record = PredictionRecord(

@@ -6,7 +6,8 @@ and analyze run it."""
 import numpy as np
 import pytest
 from flutterscope.online.plausibility import BLOCK_SAMPLES, ResponseCheck
-from flutterscope.online.tracker import PredictionRecord, RunTracker
+from flutterscope.online.records import PredictionRecord
+from flutterscope.online.tracker import RunTracker
 from flutterscope.wire.convert import run_description
 
 from tests.service_runs import section_run

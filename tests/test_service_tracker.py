@@ -3,14 +3,10 @@
 import numpy as np
 import pytest
 from flutterscope.ident.identifiability import FREE_DECAY
+from flutterscope.online.records import EstimateRecord, PredictionRecord, RunDescription
+from flutterscope.online.schedule import prediction_spacing
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import (
-    EstimateRecord,
-    PredictionRecord,
-    RunDescription,
-    RunTracker,
-    prediction_spacing,
-)
+from flutterscope.online.tracker import RunTracker
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.convert import run_description, sample_block
 
@@ -422,7 +418,7 @@ def test_bad_prefilters_are_rejected_when_the_tracker_is_built(options, message)
 
 
 def test_an_unknown_model_is_refused_by_the_tracker_and_the_estimator_factory_alike():
-    from flutterscope.online.tracker import make_estimator
+    from flutterscope.online.estimators import make_estimator
 
     message = r"model: expected one of \{rational, mimo, mimo0, mimo-ar, coupled\}; found 'arx'"
     with pytest.raises(ValueError, match=message):

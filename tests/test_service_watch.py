@@ -13,8 +13,8 @@ import zenoh
 from flutterscope.adapters.publisher import RunPublisher
 from flutterscope.adapters.simulation_run import encoded_samples
 from flutterscope.live.service import LEAVE_QUIET, WatchService
+from flutterscope.online.records import PredictionRecord
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import PredictionRecord
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode, encode_samples, make_sample
 from flutterscope.wire.keys import alive_key, run_key

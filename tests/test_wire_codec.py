@@ -272,7 +272,7 @@ def test_a_block_of_samples_has_an_array_per_field_of_the_sample_message():
     """The arrays' names come from the schema's Sample; SampleBlock declares the same."""
     from dataclasses import fields
 
-    from flutterscope.online.tracker import SampleBlock
+    from flutterscope.online.records import SampleBlock
     from flutterscope.wire.codec import SAMPLE_FIELDS
 
     # the schema's Sample (schemas/flutterscope.proto), in field-number order

@@ -191,7 +191,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
     from flutterscope.cli.watch import open_view
     from flutterscope.files.recording import RecordingWriter
     from flutterscope.live.service import WatchService
-    from flutterscope.online.tracker import PredictionRecord
+    from flutterscope.online.records import PredictionRecord
     from flutterscope.wire.convert import settings_message
     from flutterscope.wire.session import free_port, open_session
     from tqdm import tqdm
@@ -254,7 +254,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
 
 def progress_text(record) -> str:
     """What the progress bar says of a
-    :class:`~flutterscope.online.tracker.PredictionRecord`: the flutter point and its
+    :class:`~flutterscope.online.records.PredictionRecord`: the flutter point and its
     interval's half-width in per cent (none for a point at 0 Pa, which has no relative
     width), and whether it converged."""
     flutter, interval = record.flutter_dynamic_pressure, record.flutter_interval
@@ -317,7 +317,7 @@ def _print_table(at_stop, final, exact_flutter, reference, outcome, max_steps, t
     import math
 
     from flutterscope.model.aeroelastic import equivalent_airspeed
-    from flutterscope.online.tracker import sweep_text
+    from flutterscope.online.predictions import sweep_text
 
     print()
     if at_stop is None or at_stop.flutter_dynamic_pressure is None:

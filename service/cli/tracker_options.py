@@ -52,7 +52,7 @@ def shown(settings: TrackerSettings, names: Iterable[str] | None = None) -> str:
 def prediction_cadence(settings: TrackerSettings) -> str:
     """When a tracker with ``settings`` predicts, in words: "every 500 samples" or "every 25
     to 500 samples (0.125 x the samples taken so far)"."""
-    from flutterscope.online.tracker import MIN_PREDICTION_SPACING
+    from flutterscope.online.schedule import MIN_PREDICTION_SPACING
 
     most, growth = settings.predict_every, settings.predict_growth
     if growth == 0 or most <= MIN_PREDICTION_SPACING:
@@ -82,8 +82,8 @@ class _TrackerOption:
 def _option_table() -> dict[str, _TrackerOption]:
     """One :class:`_TrackerOption` per recorded field of ``TrackerSettings``, in its order."""
     from flutterscope.ident.data import SWEEPS
+    from flutterscope.online.schedule import MIN_PREDICTION_SPACING
     from flutterscope.online.settings import MODEL_NAMES, VELOCITY_SWEEP_CAVEAT, recorded_fields
-    from flutterscope.online.tracker import MIN_PREDICTION_SPACING
 
     options = {
         "model": _TrackerOption(

@@ -102,7 +102,7 @@ def open_view(text: str | None, port: int | None, *, save_path: Path | None = No
 
 
 def prediction_line(record) -> str:
-    """What a :class:`~flutterscope.online.tracker.PredictionRecord` says, for the terminal: the
+    """What a :class:`~flutterscope.online.records.PredictionRecord` says, for the terminal: the
     flutter point with its interval, or why there is none."""
     if not record.identifiable:
         return f"not identifiable ({record.reason})"
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.session_options import session_from_arguments
     from flutterscope.files.recording import RecordingWriter
     from flutterscope.live.service import WatchService
-    from flutterscope.online.tracker import PredictionRecord
+    from flutterscope.online.records import PredictionRecord
     from flutterscope.wire.convert import settings_message
 
     settings = settings_from_arguments(args)

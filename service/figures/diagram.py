@@ -24,7 +24,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 if TYPE_CHECKING:
-    from flutterscope.online.tracker import PredictionRecord, RunDescription
+    from flutterscope.online.records import PredictionRecord, RunDescription
 
 #: Axis label of each swept variable; the key is also the FlutterDiagram/FlutterPoint field.
 SWEPT_AXIS = {"velocity": "velocity V [m/s]",

@@ -70,14 +70,10 @@ from collections.abc import Callable, Container
 from dataclasses import dataclass, field
 
 import numpy as np
+from flutterscope.online.estimators import import_numerics
+from flutterscope.online.records import EstimateRecord, PredictionRecord, SampleBlock
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import (
-    EstimateRecord,
-    PredictionRecord,
-    RunTracker,
-    SampleBlock,
-    import_numerics,
-)
+from flutterscope.online.tracker import RunTracker
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import StreamValidator, encode
 from flutterscope.wire.convert import (

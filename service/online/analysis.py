@@ -39,8 +39,9 @@ from flutterscope.online.points import (
     matched_flutter_point,
     predict_points,
 )
+from flutterscope.online.records import PredictionRecord, RunDescription, SampleBlock
 from flutterscope.online.settings import TrackerSettings
-from flutterscope.online.tracker import PredictionRecord, RunDescription, RunTracker, SampleBlock
+from flutterscope.online.tracker import RunTracker
 from flutterscope.wire.codec import StreamValidator
 from flutterscope.wire.keys import run_key
 

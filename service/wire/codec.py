@@ -108,7 +108,7 @@ def matrix(info: pb.RunInfo, field: str) -> np.ndarray:
 #: The Sample's fields in field-number order, the order protobuf writes them in, from the
 #: generated descriptor (``schemas/flutterscope.proto``): ``step``, ``time``, then its
 #: vectors (packed). The names of the arrays of a block of Samples too
-#: (:func:`stack_samples`, the fields of :class:`~flutterscope.online.tracker.SampleBlock`).
+#: (:func:`stack_samples`, the fields of :class:`~flutterscope.online.records.SampleBlock`).
 SAMPLE_FIELDS = tuple(field.name for field in pb.Sample.DESCRIPTOR.fields)
 _VECTOR_FIELDS = tuple(field.name for field in pb.Sample.DESCRIPTOR.fields if field.is_packed)
 #: The vectors an identification cannot do without (the others it takes when every sample
@@ -641,7 +641,7 @@ def stack_samples(messages: list[pb.Sample], n_modes: int) -> dict[str, np.ndarr
     """The values of validated Samples as arrays: ``step`` (int), ``time`` of shape (n,),
     ``q, qdot, force`` of shape (n, n_modes), ``qddot`` and ``excitation`` too when every
     sample carries them, else None (the fields of
-    :class:`~flutterscope.online.tracker.SampleBlock`; ``time`` and the vectors are
+    :class:`~flutterscope.online.records.SampleBlock`; ``time`` and the vectors are
     contiguous views of one array)."""
     vectors = _vectors(messages)
     carried = [field for field in _VECTOR_FIELDS
@@ -722,7 +722,7 @@ def _protobuf_arrays(payloads: list[bytes], n_modes: int) -> dict[str, np.ndarra
 
 def _block_rules(n_modes: int) -> SampleRules:
     """The rules of a block read in bulk: an identification's (the arrays of a
-    :class:`~flutterscope.online.tracker.SampleBlock` hold ``q, qdot, force``)."""
+    :class:`~flutterscope.online.records.SampleBlock` hold ``q, qdot, force``)."""
     return sample_rules(n_modes, identification=True)
 
 

@@ -1,7 +1,7 @@
 """Every conversion between the wire's messages and the core's types, in one place.
 
 The zenoh service, the offline analysis and the recorder all turn a ``RunInfo`` into the
-tracker's :class:`~flutterscope.online.tracker.RunDescription`, a block of ``Sample``
+tracker's :class:`~flutterscope.online.records.RunDescription`, a block of ``Sample``
 messages into arrays, and the tracker's records into ``Estimate`` and ``Prediction``
 messages with these functions, so live and offline read the same numbers; the tracker's
 :class:`~flutterscope.online.settings.TrackerSettings` travel as the ``TrackerSettings``
@@ -13,13 +13,13 @@ from __future__ import annotations
 from dataclasses import fields
 
 import numpy as np
-from flutterscope.online.settings import TrackerSettings, recorded_fields
-from flutterscope.online.tracker import (
+from flutterscope.online.records import (
     EstimateRecord,
     PredictionRecord,
     RunDescription,
     SampleBlock,
 )
+from flutterscope.online.settings import TrackerSettings, recorded_fields
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import run_condition, stack_samples
 
