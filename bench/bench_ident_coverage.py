@@ -15,8 +15,8 @@ percentile of the error. The baseline is the nominal 95 %. Fixed generic lags
 from __future__ import annotations
 
 import numpy as np
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 
 from tests.reference_systems import (
     JONES_LAGS,

@@ -52,8 +52,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.cli.tracker_options import prediction_cadence
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.siso import matrix_pencil
 from flutterscope.model.statespace import modal_properties
 from flutterscope.online.records import PredictionRecord, RunDescription

@@ -17,8 +17,8 @@ import functools
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 from tqdm import tqdm
 
 from tests.reference_systems import (

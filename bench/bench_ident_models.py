@@ -16,8 +16,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from flutterscope.ident.models import MimoModel, RationalModel
+from flutterscope.ident.mimo import MimoModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 
 from tests.reference_systems import (
     JONES_LAGS,

@@ -17,8 +17,8 @@ estimated from the noisy data (the default) and with the truth's own roots
 from __future__ import annotations
 
 import numpy as np
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 
 from tests.reference_systems import (
     add_noise,

@@ -13,10 +13,10 @@ the copies skipped the public checks, which made the reference path 1.15-1.29x f
 than here; the table's ratios are against the public path.) Both must give the same
 interval to the finite differences' truncation.
 
-Cases: the default :class:`~flutterscope.ident.models.RationalModel` (lag roots estimated)
+Cases: the default :class:`~flutterscope.ident.rational.RationalModel` (lag roots estimated)
 fitted on the exact response to white force of the four elastic BAH modes (6 periods) and
 of Jones' section (10 periods), and the default
-:class:`~flutterscope.ident.models.MimoModel` (order 4) on the BAH run with 1 % noise on
+:class:`~flutterscope.ident.mimo.MimoModel` (order 4) on the BAH run with 1 % noise on
 every channel; a 31-point grid to 1.5 times the exact flutter pressure.
 Timed: ``damping_intervals=False`` (the flutter interval alone: the tracker's call) and
 the full prediction (the damping band at every grid point too). The machine is shared:
@@ -32,7 +32,8 @@ import timeit
 
 import numpy as np
 from flutterscope.ident import prediction
-from flutterscope.ident.models import MimoModel, RationalModel
+from flutterscope.ident.mimo import MimoModel
+from flutterscope.ident.rational import RationalModel
 from flutterscope.model.crossings import FlutterPoint
 from flutterscope.model.statespace import modal_eigenvalue
 

@@ -1,6 +1,6 @@
 """Online identification cost: RLS per sample against refitting by batch least squares.
 
-For 2, 4, 10 and 20 modes, :class:`~flutterscope.ident.models.RationalModel` with the
+For 2, 4, 10 and 20 modes, :class:`~flutterscope.ident.rational.RationalModel` with the
 target configuration, three fixed lags (0.05, 0.2, 0.6) and acceleration on
 (``6 n_modes`` regressors shared by ``n_modes`` outputs; the default before the lag roots
 were estimated):
@@ -39,7 +39,7 @@ from math import sqrt
 
 import numpy as np
 from flutterscope.ident.data import RunCondition, Samples
-from flutterscope.ident.models import RationalModel
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.regressors import (
     RationalRegressor,
     build_regressors,

@@ -560,9 +560,9 @@ def decision_cpu(seed: int = 0) -> tuple[int, float]:
 def lag_estimate_cpu(seed: int = 0) -> tuple[int, float, float]:
     """(lag-root estimates, their CPU seconds, the whole decision's CPU seconds) in
     :func:`decision_cpu`'s run: the share of the decision's work the lag roots take."""
-    import flutterscope.ident.models as models
+    import flutterscope.ident.rational as rational
 
-    estimate, spent = models.estimate_lags, []
+    estimate, spent = rational.estimate_lags, []
 
     def timed(*args, **kwargs):
         started = time.process_time()
@@ -571,11 +571,11 @@ def lag_estimate_cpu(seed: int = 0) -> tuple[int, float, float]:
         finally:
             spent.append(time.process_time() - started)
 
-    models.estimate_lags = timed
+    rational.estimate_lags = timed
     try:
         _, cpu = decision_cpu(seed)
     finally:
-        models.estimate_lags = estimate
+        rational.estimate_lags = estimate
     return len(spent), sum(spent), cpu
 
 

@@ -7,8 +7,8 @@ import copy
 import numpy as np
 import pytest
 from flutterscope.ident.iv import RecursiveInstrumentalVariables, batch_instrumental_variables
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.rls import RecursiveLeastSquares
 
 from tests.reference_systems import (

@@ -20,8 +20,8 @@ from flutterscope.ident.lags import (
     rational_design,
     reduction_test,
 )
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.regressors import (
     RationalRegressor,
     build_regressors,
@@ -610,7 +610,7 @@ def test_after_two_agreeing_restarts_the_estimates_start_from_the_roots_in_use_a
     # finds the roots the start from the roots in use finds; the estimate at 1,392 takes
     # the latter alone, and loses nothing: a start from the configured roots on the same
     # rows (run here, independently) finds its roots within the model's lag tolerance.
-    import flutterscope.ident.models as models
+    import flutterscope.ident.rational as rational
 
     samples = samples_of(add_noise(excited(acceptance, 32, 1, 9), 0.03,
                                    np.random.default_rng(5)), acceptance.dt)
@@ -620,7 +620,7 @@ def test_after_two_agreeing_restarts_the_estimates_start_from_the_roots_in_use_a
         starts.append((stored.n_samples, tuple(kwargs["initial"])))
         return estimate_lags(stored, *args, **kwargs)
 
-    monkeypatch.setattr(models, "estimate_lags", counted)
+    monkeypatch.setattr(rational, "estimate_lags", counted)
     model = RationalModel().reset(acceptance.condition)
     estimates = fed(model, samples, 25)
     configured = tuple(RationalModel().lags)

@@ -9,8 +9,9 @@ import scipy.integrate
 from flutterscope.ident.closedloop import fir_eigenproblem
 from flutterscope.ident.data import Samples
 from flutterscope.ident.identifiability import FREE_DECAY, UNDER_EXCITED
-from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
+from flutterscope.ident.mimo import CoupledMimo, MimoModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.regressors import (
     build_regressors,
     cubic_hold_weights,

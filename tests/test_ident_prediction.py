@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from flutterscope.ident.models import RationalModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 
 from tests.reference_systems import (
     JONES_LAGS,
@@ -253,7 +253,7 @@ def test_a_velocity_sweep_predicts_the_exact_fixed_density_flutter_point_with_it
 
 
 def test_a_velocity_sweep_is_refused_for_a_model_tied_to_the_runs_velocity(acceptance):
-    from flutterscope.ident.models import MimoModel
+    from flutterscope.ident.mimo import MimoModel
 
     signals, _ = seeded_runs(acceptance, 3, seed=27)
     model = MimoModel(order=1).fit(samples_of(signals, acceptance.dt, 0), acceptance.condition)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from flutterscope.ident.closedloop import rational_eigenproblem
 from flutterscope.ident.data import RunCondition, Samples
-from flutterscope.ident.models import MimoModel, RationalModel
+from flutterscope.ident.mimo import MimoModel
 from flutterscope.ident.prediction import predict
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.sensitivity import (
     left_null_vectors,
     null_vectors,

@@ -373,7 +373,7 @@ def test_the_prefilter_low_passes_at_its_multiple_of_the_highest_structural_freq
     # fit is the prefiltered model's on the same samples.
     import scipy.linalg
     from flutterscope.ident.data import Samples
-    from flutterscope.ident.models import RationalModel
+    from flutterscope.ident.rational import RationalModel
 
     run = jones_run()
     filtered = tracker(run, prefilter=2.0)

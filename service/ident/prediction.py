@@ -51,8 +51,9 @@ from typing import NamedTuple
 
 import numpy as np
 from flutterscope.ident.data import SWEEPS, RunCondition, sweep_conditions
+from flutterscope.ident.estimator import ForceModel
 from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
-from flutterscope.ident.models import ForceModel, RationalModel
+from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
 from flutterscope.model.crossings import FlutterPoint
 from flutterscope.model.flutter import REAL_ROOT_FREQUENCY, WarnOnce, trace_branches

@@ -19,10 +19,10 @@ eigenvector, which a tracked sweep has: one bordered solve for ``xl``,
 :func:`left_null_vectors`) or ``T`` is 2 x 2 (both in closed form, :func:`null_vectors`).
 Written per model:
 
-- rational (Roger form, :class:`~flutterscope.ident.models.RationalModel`), on the
+- rational (Roger form, :class:`~flutterscope.ident.rational.RationalModel`), on the
   structural coordinates ``u``: ``T(s) = M s^2 + D s + K - q2 Q(p)``, ``p = s b / V``,
   ``Q(p) = A0 + A1 p + A2 p^2 + sum_j A_{j+2} p / (p + beta_j)`` (the paper's eq. 20);
-- FIR/ARX (:class:`~flutterscope.ident.models.MimoModel`, eqs. 1-4) in the multiplier
+- FIR/ARX (:class:`~flutterscope.ident.mimo.MimoModel`, eqs. 1-4) in the multiplier
   ``z = exp(s dt)``, on ``[s, f]`` (held structural state ``s = [q, q']`` and force ``f``)::
 
       | z I - Phi                         -(Gamma0 + z Gamma1)        |

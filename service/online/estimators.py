@@ -51,7 +51,8 @@ def make_estimator(name: str, *, has_acceleration: bool,
         The rational model's drift (``RationalModel(drift_terms=...)``): a constant and a
         low-order polynomial in time per mode, fitted and left out of the prediction.
     """
-    from flutterscope.ident.models import CoupledMimo, MimoModel, RationalModel
+    from flutterscope.ident.mimo import CoupledMimo, MimoModel
+    from flutterscope.ident.rational import RationalModel
 
     check_model(name)
     fixed_lags = check_fixed_lags(fixed_lags, name)
@@ -82,7 +83,8 @@ def import_numerics() -> None:
     tracking needs scipy.optimize):
     4 s on a loaded 2-core machine, which the service pays once before any run starts
     instead of with the first run's first samples, whose stop it would delay by as much."""
-    import flutterscope.ident.models  # noqa: F401
+    import flutterscope.ident.mimo  # noqa: F401
     import flutterscope.ident.prediction  # noqa: F401
+    import flutterscope.ident.rational  # noqa: F401
     import scipy.optimize  # noqa: F401
 

@@ -144,8 +144,8 @@ def matched_flutter_point(estimator, condition: RunCondition, grid: np.ndarray,
     MatchedFlutterPoint or None
         None when the model is not identifiable or no branch crosses on ``grid``.
     """
-    from flutterscope.ident.models import RationalModel
     from flutterscope.ident.prediction import predict
+    from flutterscope.ident.rational import RationalModel
     from flutterscope.model.atmosphere import isa_density
 
     if not isinstance(estimator, RationalModel):

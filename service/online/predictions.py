@@ -35,7 +35,7 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
     ndarray of complex, shape (n_modes,)
         [1/s]; NaN where fewer oscillatory roots than modes were found.
     """
-    from flutterscope.ident.models import CoupledMimo
+    from flutterscope.ident.mimo import CoupledMimo
     from scipy.optimize import linear_sum_assignment
 
     if isinstance(estimator, CoupledMimo):  # the current condition only
@@ -87,7 +87,7 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
         current_damping_ratio=np.zeros(0), identifiable=False, converged=False,
         reason=estimator.reason_, sweep=sweep,
     )
-    from flutterscope.ident.models import ForceModel
+    from flutterscope.ident.estimator import ForceModel
     from flutterscope.ident.prediction import divergence_text, predict
 
     if not isinstance(estimator, ForceModel):  # the coupled MIMO

@@ -59,7 +59,7 @@ def warmup_samples(estimator, condition: RunCondition) -> int:
     ``ln(1 / WARMUP_DECAY) b / (V beta_min)`` seconds. FIR models only wait for their
     taps to fill, which their regressors already do (no row until then): 0.
     """
-    from flutterscope.ident.models import RationalModel
+    from flutterscope.ident.rational import RationalModel
 
     if not isinstance(estimator, RationalModel):
         return 0

@@ -199,7 +199,7 @@ class TrackerSettings:
     drift_terms : int, default 0
         The rational model's drift, fitted with its coefficients and left out of the
         prediction: 0 none, 1 a constant force per mode, 2 a constant and a linear term in
-        time, ... (:class:`~flutterscope.ident.models.RationalModel`'s ``drift_terms``). For
+        time, ... (:class:`~flutterscope.ident.rational.RationalModel`'s ``drift_terms``). For
         a flow solver's force, whose mean drifts as the flow relaxes from its start; only
         the rational model has it.
     grid_points : int, default 41

@@ -1,20 +1,8 @@
-"""The estimators: one interface for every regression model of docs/method.md §5.
-
-Scikit-learn style: the keyword-only ``__init__`` only stores options; ``reset(condition)``
-starts from the prior; ``update(samples)`` feeds samples in time order (one row or many,
-through the same per-sample code); ``fit(samples, condition)`` is ``reset`` then
-``update``. Every state lives in the estimator, so feeding a run sample by sample online
-and replaying its recording offline give the same numbers bit for bit. (The rational
-model with estimated lag roots, the default, re-estimates them at fixed sample counts;
-its ``fit`` estimates them once on the whole batch.)
-
-- :class:`RationalModel`: continuous-time Roger-form regression (the default; predicts at
-  other dynamic pressures through the appendix-A state space); its coefficients by
-  recursive least squares or, for noisy structural signals, instrumental variables
-  (:mod:`flutterscope.ident.iv`).
-- :class:`MimoModel`: the paper's decoupled MIMO (eqs. 1-4), MIMO* (``autoregressive > 0``)
-  and MIMO0 (``order=1``); predicts through the discrete-time closed loop.
-- :class:`CoupledMimo`: the paper's coupled MIMO (eqs. 5-16): the current modes only.
+"""The rational model: the continuous-time Roger form of the aerodynamic force
+(docs/method.md §5.2), its lag roots estimated from the data by variable projection on a
+schedule of sample counts (§5.3), its coefficients by recursive least squares or, for noisy
+structural signals, instrumental variables (§5.7, :mod:`flutterscope.ident.iv`); it predicts
+at other dynamic pressures through the appendix-A state space (§7.2).
 """
 
 from __future__ import annotations
@@ -22,17 +10,11 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from collections.abc import Callable
-from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
-from flutterscope.ident.closedloop import (
-    fir_eigenproblem,
-    rational_eigenproblem,
-    structure_first_order_hold,
-)
+from flutterscope.ident.closedloop import rational_eigenproblem
 from flutterscope.ident.data import RunCondition, Samples
-from flutterscope.ident.identifiability import Identifiability, assess_information
+from flutterscope.ident.estimator import ForceModel, low_passed
 from flutterscope.ident.iv import RecursiveInstrumentalVariables, batch_instrumental_variables
 from flutterscope.ident.lags import (
     LAG_BAND,
@@ -43,21 +25,16 @@ from flutterscope.ident.lags import (
     n_coefficients,
     rational_design,
 )
-from flutterscope.ident.prefilter import StreamingLowPass
-from flutterscope.ident.regressors import CoupledRegressor, FirRegressor, RationalRegressor
-from flutterscope.ident.rls import BlockRecursiveLeastSquares, SharedRegressorFit
+from flutterscope.ident.regressors import RationalRegressor
+from flutterscope.ident.rls import SharedRegressorFit
 from flutterscope.ident.sensitivity import (
     RootDerivatives,
-    fir_root_derivatives,
     rational_root_derivatives,
     shapes_spare_svds,
 )
 from flutterscope.model.eigenproblems import Eigenproblem
-from flutterscope.model.statespace import modal_properties
-from flutterscope.validation import validate_count, validate_fraction, validate_number
+from flutterscope.validation import validate_count, validate_number
 
-#: Butterworth order of the optional common prefilter.
-PREFILTER_ORDER = 4
 #: How the rational model's coefficients are fitted (its ``regression`` option).
 REGRESSIONS = ("least_squares", "instrumental_variables")
 
@@ -75,261 +52,6 @@ STARTS_AGREED = 2
 #: Central-difference step in ``ln beta`` for the IV coefficients' gradient in the roots
 #: (1e-5 left round-off of 4e-5 relative in it; 1e-4, 3e-6).
 _INSTRUMENTAL_LAG_STEP = 1e-4
-
-
-class NotFittedError(RuntimeError):
-    """The estimator was used before ``reset``/``fit``."""
-
-
-class _RegressionEstimator:
-    """Regressor builder + shared-regressor recursive fit + identifiability (internal base)."""
-
-    #: Smallest acceptable reciprocal condition of the scaled information matrix.
-    rank_tolerance: float
-    #: The common low-pass's cutoff [rad/s] (the force models' option); None: none, and
-    #: always for the coupled MIMO, which has no such option.
-    prefilter_cutoff: float | None = None
-    #: Whether the regression takes ``q''`` (the rational model's option); the FIR and
-    #: coupled regressions never do.
-    use_acceleration: bool = False
-    #: The run's regressor, built by ``reset``; None before (not fitted).
-    regressor_ = None
-    #: Whether the samples fed since ``reset`` said they were forced (``Samples.forced``):
-    #: True once one did, False while every one that said said not, None while none said.
-    forced_: bool | None = None
-
-    def _make_regressor(self, condition: RunCondition):
-        raise NotImplementedError
-
-    def _check_options(self) -> None:
-        """Validate the stored options (at ``reset``, scikit-learn style)."""
-
-    def reset(self, condition: RunCondition) -> _RegressionEstimator:
-        """Start over for a run with ``condition``."""
-        if not isinstance(condition, RunCondition):
-            raise TypeError(f"condition: expected a RunCondition; found {type(condition).__name__}")
-        self._check_options()
-        validate_number(self.relative_prior, f"{type(self).__name__}.relative_prior", "[-]",
-                        below=1e-3)
-        # Here, not only when the fit starts after the warm-up rows (and the lag estimate
-        # uses it before that).
-        validate_fraction(self.forgetting_factor, f"{type(self).__name__}.forgetting_factor")
-        self.condition_ = condition
-        self.regressor_ = self._make_regressor(condition)
-        if self.prefilter_cutoff is None:
-            self._prefilter, self._decimation = None, 1
-        else:
-            self._prefilter = self._new_prefilter()
-            self._decimation = max(1, int(np.pi / condition.dt / float(self.prefilter_cutoff)))
-        self._rows_built = 0
-        self.rls_: SharedRegressorFit | None = None
-        self._warm_up: list[tuple[np.ndarray, np.ndarray]] = []
-        self.forced_: bool | None = None
-        self.__dict__.pop("identifiability_", None)
-        return self
-
-    def update(self, samples: Samples) -> _RegressionEstimator:
-        """Feed ``samples`` (one row or many, in time order) after :meth:`reset`.
-
-        ``forced_`` becomes True once samples say they are forced (``Samples.forced``),
-        False while every sample that says says not; it stays None while none says.
-        """
-        if samples.forced is not None:
-            self.forced_ = bool(self.forced_) or samples.forced
-        regressors, targets = self._rows(samples)
-        built, self._rows_built = self._rows_built, self._rows_built + len(regressors)
-        if self._decimation > 1:  # prefiltered rows: every D-th keeps the residuals near white
-            kept = (built + np.arange(len(regressors))) % self._decimation == 0
-            regressors, targets = regressors[kept], targets[kept]
-        taken = 0
-        while self.rls_ is None and taken < len(regressors):
-            self._warm_up.append((regressors[taken], targets[taken]))
-            taken += 1
-            self._start_when_warm()
-        if taken < len(regressors):
-            if regressors.shape[1] != self.regressor_.n_parameters:
-                # the start dropped columns (MimoModel's displacement lags): the rows built
-                # before it are in the full layout, of which the kept columns are the rows
-                regressors = regressors[:, self.regressor_.kept]
-            self.rls_.update_many(regressors[taken:], targets[taken:])
-        self.__dict__.pop("identifiability_", None)
-        return self
-
-    def settle(self, samples: Samples) -> _RegressionEstimator:
-        """Run ``samples`` through the signal filters only (prefilter, lag states), not the fit.
-
-        After a late join or a gap the filters start from rest, not from the run's state;
-        settling them on the first samples keeps that start-up error out of the fit.
-        """
-        self._rows(samples)
-        return self
-
-    def _check_samples(self, samples: Samples) -> None:
-        """Raise unless the estimator was reset and ``samples`` fit its run and regressor."""
-        if self.regressor_ is None:
-            raise NotFittedError(f"{type(self).__name__}.update called before reset or fit")
-        self.condition_.check_samples(samples)
-        if self.use_acceleration and samples.qddot is None:
-            raise ValueError(
-                f"Samples.qddot: expected an array ({type(self).__name__} with "
-                "use_acceleration=True regresses on q''); found None"
-            )
-
-    def _rows(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
-        """The regression rows of ``samples``, once filtered: regressors (n_rows,
-        n_parameters) and outputs (n_rows, n_modes)."""
-        self._check_samples(samples)
-        if self._prefilter is not None:
-            signals = _low_passed(samples, self._prefilter)
-        else:
-            qddot = samples.qddot if samples.qddot is not None else samples.q  # unused if absent
-            signals = (samples.q, samples.qdot, qddot, samples.force)
-        return self.regressor_.push_many(*signals)
-
-    def _new_prefilter(self) -> StreamingLowPass:
-        """The common low-pass of every channel, from rest, for this run's step."""
-        return StreamingLowPass(order=PREFILTER_ORDER, cutoff=float(self.prefilter_cutoff),
-                                dt=self.condition_.dt, n_channels=4 * self.condition_.n_modes)
-
-    def _start_when_warm(self) -> None:
-        """Start the RLS once ``n_parameters`` rows exist, with a prior scaled to them.
-
-        The prior of regressor ``i`` is ``relative_prior`` times its information in those
-        rows (floored at 1e-6 of the largest), so it is equally negligible whatever the
-        regressor's units; then the buffered rows are replayed through the RLS.
-        """
-        n_parameters = self.regressor_.n_parameters
-        if len(self._warm_up) < n_parameters:
-            return
-        regressors = np.array([row[0] for row in self._warm_up])
-        energy = np.sum(regressors**2, axis=0)
-        if energy.max() == 0.0:
-            return  # still at rest: nothing sets a scale yet
-        self.rls_ = self._new_fit(self.relative_prior * np.maximum(energy, 1e-6 * energy.max()))
-        self.rls_.update_many(regressors, np.array([row[1] for row in self._warm_up]))
-        self._warm_up = []
-
-    def _new_fit(self, prior_information: np.ndarray) -> SharedRegressorFit:
-        """The recursive fit of the rows, from ``prior_information`` (n_parameters,): least
-        squares by blocks of rows (one QR each), fixed by the row count since the start."""
-        return BlockRecursiveLeastSquares(
-            n_parameters=self.regressor_.n_parameters,
-            n_outputs=self.regressor_.n_modes,
-            forgetting_factor=self.forgetting_factor,
-            prior_information=prior_information,
-        )
-
-    def fit(self, samples: Samples, condition: RunCondition) -> _RegressionEstimator:
-        """``reset(condition)`` then ``update(samples)``."""
-        return self.reset(condition).update(samples)
-
-    def _fitted(self) -> SharedRegressorFit:
-        if self.regressor_ is None:
-            raise NotFittedError(f"{type(self).__name__} is not fitted: call fit or reset first")
-        if self.rls_ is None:
-            raise NotFittedError(
-                f"{type(self).__name__} has seen {len(self._warm_up)} regression rows; it starts "
-                f"estimating after {self.regressor_.n_parameters} (one per regressor)"
-            )
-        return self.rls_
-
-    @property
-    def coefficients_(self) -> np.ndarray:
-        """``Theta``, shape (n_modes, n_parameters), in the regressor's layout."""
-        return self._fitted().coefficients_
-
-    @property
-    def n_samples_seen_(self) -> int:
-        """Regression rows so far (samples that only filled a history do not count)."""
-        return self._fitted().n_samples_seen_
-
-    @cached_property
-    def identifiability_(self) -> Identifiability:
-        """Rank and conditioning verdict; recomputed after every update."""
-        if self.regressor_ is not None and self.rls_ is None:
-            n_parameters = self.regressor_.n_parameters
-            return Identifiability(
-                False,
-                f"{len(self._warm_up)} regression rows for {n_parameters} regressors: need "
-                "more rows than regressors, and motion",
-                0.0,
-                0,
-                n_parameters,
-            )
-        rls = self._fitted()
-        try:
-            information, information_diagonal = rls.information_, rls.information_diagonal_
-        except np.linalg.LinAlgError:  # a factor that underflowed to singular: no verdict
-            n_parameters = self.regressor_.n_parameters
-            return Identifiability(False, "information matrix numerically singular: its "
-                                   "square-root factor does not invert", 0.0, 0, n_parameters)
-        verdict = assess_information(
-            information,
-            information_diagonal,
-            rls.effective_samples_,
-            self.regressor_.names,
-            prior_weight=rls.prior_weight_,
-            tolerance=self.rank_tolerance,
-            singular_cause=self._singular_cause,
-            forced=self.forced_,
-        )
-        weakness = rls.weakness(self.rank_tolerance) if verdict.identifiable else None
-        if weakness is not None:
-            reason, reciprocal_condition = weakness
-            return Identifiability(False, reason, reciprocal_condition, verdict.rank,
-                                   verdict.n_parameters)
-        return verdict
-
-    def _singular_cause(self, information: np.ndarray) -> str:
-        """What else than the excitation makes the data's ``information`` (the prior taken
-        out) singular, for the reason; '' when nothing is known."""
-        return ""
-
-    @property
-    def identifiable_(self) -> bool:
-        return self.identifiability_.identifiable
-
-    @property
-    def reason_(self) -> str:
-        return self.identifiability_.reason
-
-
-class ForceModel(_RegressionEstimator):
-    """A model of the aerodynamic force: can predict at other dynamic pressures."""
-
-    #: The latest estimate of the lag roots, whose covariance the prediction interval takes
-    #: in; None without one (a model without lag roots, fixed roots, none yet).
-    lag_estimate_: LagEstimate | None = None
-
-    def eigenproblem(
-        self, coefficients: np.ndarray | None = None, condition: RunCondition | None = None
-    ) -> Eigenproblem:
-        """The closed loop with the structure, for ``coefficients`` (default: the fitted ones).
-
-        ``condition`` supplies the structure (default: the run's own).
-        """
-        raise NotImplementedError
-
-    def root_derivatives(
-        self, condition: RunCondition | None = None
-    ) -> Callable[[float, np.ndarray, np.ndarray], RootDerivatives]:
-        """``(velocity, density, eigenvalues, shapes=None) -> RootDerivatives`` of roots of
-        :meth:`eigenproblem` with respect to the fitted coefficients (and lag roots), exact
-        to first order (:mod:`flutterscope.ident.sensitivity`): what the prediction
-        interval needs. ``eigenvalues`` shape (n_roots,) [1/s], each at its ``density``
-        (shape (n_roots,) or scalar) [kg/m^3] and the one ``velocity`` [m/s]; ``shapes``,
-        shape (n_roots, n_modes), their displacement shapes where known (zero rows where
-        not), used where :meth:`root_derivatives_use_shapes` says.
-
-        ``condition`` supplies the structure (default: the run's own), checked by
-        :meth:`eigenproblem`, not here.
-        """
-        raise NotImplementedError
-
-    def root_derivatives_use_shapes(self, n_modes: int) -> bool:
-        """Whether :meth:`root_derivatives` of ``n_modes`` modes uses the roots' known
-        displacement shapes (a prediction keeps its tracked ones only then); here never."""
-        return False
 
 
 class RationalModel(ForceModel):
@@ -676,7 +398,7 @@ class RationalModel(ForceModel):
         stored = _concatenate([chunk for chunk, _ in self._stored])
         if self.prefilter_cutoff is None:
             return stored
-        q, qdot, qddot, force = _low_passed(stored, self._new_prefilter())
+        q, qdot, qddot, force = low_passed(stored, self._new_prefilter())
         return Samples(dt=stored.dt, q=q, qdot=qdot, force=force,
                        qddot=qddot if stored.qddot is not None else None)
 
@@ -730,13 +452,15 @@ class RationalModel(ForceModel):
         return derivatives
 
     def root_derivatives_use_shapes(self, n_modes: int) -> bool:
-        """As :meth:`ForceModel.root_derivatives_use_shapes`: of more than 2 modes, where
-        they spare the SVDs (:func:`~flutterscope.ident.sensitivity.shapes_spare_svds`)."""
+        """As :meth:`~flutterscope.ident.estimator.ForceModel.root_derivatives_use_shapes`:
+        of more than 2 modes, where they spare the SVDs
+        (:func:`~flutterscope.ident.sensitivity.shapes_spare_svds`)."""
         return shapes_spare_svds(n_modes)
 
     def eigenproblem(self, coefficients=None, condition=None, *, lags=None) -> Eigenproblem:
-        """As :meth:`ForceModel.eigenproblem`; ``lags`` (default the roots in use) pairs with
-        ``coefficients`` (e.g. other roots with their refit)."""
+        """As :meth:`~flutterscope.ident.estimator.ForceModel.eigenproblem`; ``lags``
+        (default the roots in use) pairs with ``coefficients`` (e.g. other roots with their
+        refit)."""
         coefficients = self.coefficients_ if coefficients is None else coefficients
         return rational_eigenproblem(
             self.regressor_.roger_coefficients(coefficients),
@@ -764,18 +488,6 @@ def _roots_settled(previous: np.ndarray, estimate: LagEstimate, tolerance: float
         return False
     return bool(np.all(np.abs(np.log(estimate.lags / previous)) <= tolerance))
 
-
-def _low_passed(samples: Samples, low_pass: StreamingLowPass) -> tuple[np.ndarray, ...]:
-    """``q, q', q'', f`` of ``samples`` through ``low_pass`` (its state carried on), every
-    channel alike, each shape (n_samples, n_modes); ``q''`` is the filtered ``q`` when the
-    samples have none (unused then). Arrays, not a new ``Samples``: this runs on every
-    received block, where building and checking one more ``Samples`` cost ~13 %."""
-    qddot = samples.qddot if samples.qddot is not None else samples.q
-    stacked = np.hstack([samples.q, samples.qdot, qddot, samples.force])
-    filtered = np.array([low_pass.push(row) for row in stacked])
-    return tuple(np.hsplit(filtered, 4))
-
-
 def _concatenate(chunks: list[Samples]) -> Samples:
     """Consecutive ``Samples`` of one run as one."""
     if len(chunks) == 1:
@@ -790,187 +502,3 @@ def _concatenate(chunks: list[Samples]) -> Samples:
         qddot=qddot,
         forced=any(said) if said else None,
     )
-
-
-class MimoModel(ForceModel):
-    """The paper's decoupled MIMO force model (eqs. 1-4), MIMO* and MIMO0.
-
-    ``f_k = sum_{n<N} (a_n q'_{k-n} + b_n q_{k-n}) + sum_{n=1}^{Na} c_n f_{k-n}``. Predicts by
-    closing the loop with the structure held first-order between samples (docs/method.md §7.3).
-    Identifiable with an independent excitation on every mode; free decay spans only as many
-    regressor directions as the system has states, so ``2 n_modes N + n_modes Na`` above
-    that is singular, and for ``N >= 2`` the model can also express the structure's reaction.
-    When the first rows obey the trapezoidal rule (Newmark's average acceleration), the
-    ``q`` lags but ``q_k``, combinations of ``q_k`` and the ``q'`` lags there, are dropped
-    (:meth:`_start_when_warm`); ``coefficients_`` is then in that reduced layout.
-
-    Parameters
-    ----------
-    order : int, default 4
-        ``N >= 1``; 1 is MIMO0, the static model.
-    autoregressive : int, default 0
-        ``Na >= 0``; positive is MIMO*.
-    forgetting_factor, relative_prior, rank_tolerance, prefilter_cutoff : float
-        As for :class:`RationalModel`.
-    """
-
-    def __init__(
-        self,
-        *,
-        order: int = 4,
-        autoregressive: int = 0,
-        forgetting_factor: float = 1.0,
-        relative_prior: float = 1e-12,
-        rank_tolerance: float = 1e-10,
-        prefilter_cutoff: float | None = None,
-    ) -> None:
-        self.order = order
-        self.autoregressive = autoregressive
-        self.forgetting_factor = forgetting_factor
-        self.relative_prior = relative_prior
-        self.rank_tolerance = rank_tolerance
-        self.prefilter_cutoff = prefilter_cutoff
-
-    def _check_options(self) -> None:
-        validate_count(self.order, "MimoModel.order")
-        validate_count(self.autoregressive, "MimoModel.autoregressive", minimum=0)
-
-    def _make_regressor(self, condition: RunCondition) -> FirRegressor:
-        return FirRegressor(
-            n_modes=condition.n_modes,
-            order=self.order,
-            autoregressive=self.autoregressive,
-            dynamic_pressure=condition.dynamic_pressure,
-        )
-
-    def _trapezoidal_misfit(self, information: np.ndarray) -> float:
-        """How far the rows behind ``information`` (full layout) are from obeying
-        ``q_k - q_{k-1} = dt/2 (q'_k + q'_{k-1})`` [-]: ``sqrt(v^T I v / v^T D v)`` of the
-        relation's direction ``v`` (``D = diag I``), the worst mode; 0 when they obey it
-        (samples of a trapezoidal or Newmark average-acceleration integrator)."""
-        n_modes, dt = self.condition_.n_modes, self.condition_.dt
-        residuals = []
-        for mode in range(n_modes):
-            # FirRegressor's layout: q' lags (newest first), then q lags, by mode
-            direction = np.zeros(len(information))
-            direction[[mode, n_modes + mode]] = -0.5 * dt
-            direction[self.order * n_modes + mode] = 1.0
-            direction[(self.order + 1) * n_modes + mode] = -1.0
-            weight = direction**2 @ np.diag(information)
-            residuals.append(direction @ information @ direction / weight if weight else 1.0)
-        return float(np.sqrt(max(max(residuals), 0.0)))
-
-    def _start_when_warm(self) -> None:
-        """As the base class; first, with ``N >= 2``, samples that obey the trapezoidal rule
-        (Newmark's average acceleration, the built-in ``sim``) tie ``n_modes (N - 1)`` of
-        the ``q`` lags to ``q_k`` and the ``q'`` lags whatever the excitation, so those lags
-        are dropped (:meth:`FirRegressor.drop_displacement_lags`): the same forces, fitted
-        by unique coefficients."""
-        regressor = self.regressor_
-        if (self.order >= 2 and not regressor.displacement_lags_dropped
-                and len(self._warm_up) >= regressor.n_parameters):
-            rows = np.array([row[0] for row in self._warm_up])
-            if np.any(rows) and self._trapezoidal_misfit(rows.T @ rows) <= np.sqrt(
-                    self.rank_tolerance):
-                regressor.drop_displacement_lags()
-                self._warm_up = [(row[regressor.kept], target) for row, target in self._warm_up]
-        super()._start_when_warm()
-
-    def eigenproblem(self, coefficients=None, condition=None) -> Eigenproblem:
-        coefficients = self.coefficients_ if coefficients is None else coefficients
-        return fir_eigenproblem(
-            self.regressor_.full_coefficients(coefficients), self.order, self.autoregressive,
-            condition or self.condition_,
-        )
-
-    def root_derivatives(self, condition=None) -> Callable[[float, np.ndarray, np.ndarray],
-                                                           RootDerivatives]:
-        condition = condition or self.condition_
-        structure = structure_first_order_hold(condition)
-        kept = self.regressor_.kept
-        coefficients = self.regressor_.full_coefficients(self.coefficients_)
-
-        def derivatives(velocity: float, density: np.ndarray, eigenvalues: np.ndarray,
-                        shapes: np.ndarray | None = None):
-            # The FIR loop's null vectors are of [s, f], not the shapes: its SVDs find them
-            # (root_derivatives_use_shapes: never).
-            weights, values, dynamic_pressure = fir_root_derivatives(
-                coefficients, self.order, self.autoregressive, structure, condition.dt,
-                0.5 * np.asarray(density) * velocity**2, eigenvalues,
-            )
-            no_lags = np.zeros((len(dynamic_pressure), 0), dtype=complex)
-            return RootDerivatives(weights, values[..., kept], no_lags, dynamic_pressure)
-
-        return derivatives
-
-
-@dataclass(frozen=True)
-class CurrentModes:
-    """Modes of the coupled system at the run's own condition.
-
-    Attributes
-    ----------
-    eigenvalue : ndarray of complex, shape (n_found,)
-        ``lam`` [1/s], upper half plane, by frequency.
-    frequency : ndarray, shape (n_found,)
-        [rad/s].
-    damping_ratio : ndarray, shape (n_found,)
-        [-], positive when stable.
-    """
-
-    eigenvalue: np.ndarray
-    frequency: np.ndarray
-    damping_ratio: np.ndarray
-
-
-class CoupledMimo(_RegressionEstimator):
-    """The paper's coupled MIMO (eqs. 5-16): current modes from displacements alone.
-
-    Regresses ``D1_{k+L}`` on ``[x_k; D1_k]`` to get ``[A, I + B]`` (eq. 13); the eigenvalues
-    ``z`` of ``[[I, I], [A, I + B]]`` give ``lam = ln(z) / (L dt)``. Exact for a system with
-    ``2 n_modes`` states (no aerodynamic lags) in free decay or any response not driven during
-    the fit window; an independent excitation or unmodelled lag states act as noise. It
-    describes the run's condition only and cannot predict at other dynamic pressures.
-
-    Parameters
-    ----------
-    lag : int, default 1
-        ``L >= 1`` samples between the differences.
-    forgetting_factor, relative_prior, rank_tolerance : float
-        As for :class:`RationalModel`.
-    """
-
-    def __init__(
-        self,
-        *,
-        lag: int = 1,
-        forgetting_factor: float = 1.0,
-        relative_prior: float = 1e-12,
-        rank_tolerance: float = 1e-10,
-    ) -> None:
-        self.lag = lag
-        self.forgetting_factor = forgetting_factor
-        self.relative_prior = relative_prior
-        self.rank_tolerance = rank_tolerance
-
-    def _check_options(self) -> None:
-        validate_count(self.lag, "CoupledMimo.lag")
-
-    def _make_regressor(self, condition: RunCondition) -> CoupledRegressor:
-        return CoupledRegressor(n_modes=condition.n_modes, lag=self.lag)
-
-    def current_modes(self) -> CurrentModes:
-        """Eigenvalues of the identified ``2 n_modes`` transition (eqs. 14-16)."""
-        if not self.identifiable_:
-            raise ValueError(f"CoupledMimo is not identifiable: {self.reason_}")
-        m = self.condition_.n_modes
-        transition = np.zeros((2 * m, 2 * m))
-        transition[:m, :m] = np.eye(m)
-        transition[:m, m:] = np.eye(m)
-        transition[m:] = self.coefficients_
-        multipliers = np.linalg.eigvals(transition)
-        eigenvalues = np.log(multipliers.astype(complex)) / (self.lag * self.condition_.dt)
-        eigenvalues = eigenvalues[eigenvalues.imag >= 0]
-        eigenvalues = eigenvalues[np.argsort(eigenvalues.imag)]
-        frequency, damping_ratio = modal_properties(eigenvalues)
-        return CurrentModes(eigenvalues, frequency, damping_ratio)
