@@ -4,7 +4,11 @@ A :class:`RunTracker` is pure (no zenoh, no files, no clock): it takes samples i
 order and returns what the service should publish. The zenoh shell
 (:mod:`flutterscope.live.service`) and the offline analysis of a recording
 (:mod:`flutterscope.online.analysis`) drive the very same object, so live, replayed and
-offline analyses of the same samples give identical numbers.
+offline analyses of the same samples give identical numbers (docs/method.md §8.1). It
+takes and gives the records of :mod:`~flutterscope.online.records`, runs the estimator of
+:mod:`~flutterscope.online.estimators` on the schedule of
+:mod:`~flutterscope.online.schedule`, and reads its modes and predictions as records with
+:mod:`~flutterscope.online.predictions`.
 
 Per run::
 
