@@ -200,7 +200,8 @@ def test_info_shows_the_runs_reference_flutter_point_and_the_stop_it_was_sent(tm
     path = tmp_path / "stopped.mcap"
     with RecordingWriter(path) as writer:
         info = pb.RunInfo(run_id="stopped", modes=["a"], dt=0.5, mass=[1.0], damping=[0.0],
-                          stiffness=[1.0], reference_flutter_dynamic_pressure=0.0386611)
+                          stiffness=[1.0], velocity=3.5,
+                          reference_flutter_dynamic_pressure=0.0386611)
         writer.write_message(run_key("stopped", "info"), info)
         for step in range(5):
             writer.write_message(run_key("stopped", "sample"), make_sample(step, 0.5 * step, [0.0]))
@@ -209,6 +210,7 @@ def test_info_shows_the_runs_reference_flutter_point_and_the_stop_it_was_sent(tm
     assert main(["info", str(path)]) == 0
     out = capsys.readouterr().out
     assert "  reference   flutter at 0.0386611 Pa (the RunInfo's" in out
+    assert "first instability, density sweep at 3.5 m/s)" in out  # the sweep it is along
     assert "  stop        sent at step 3: converged: test" in out
 
 

@@ -343,7 +343,7 @@ def test_a_sim_above_flutter_records_up_to_where_it_diverged_and_says_so(tmp_pat
         r"the system is unstable at this dynamic pressure \(above its flutter boundary, or "
         r"driven past it by a softening nonlinearity\); run "
         r"at 0.06 Pa, reference flutter " + re.escape(f"{reference:g}")
-        + r"\d* Pa; recorded steps 0..(\d+) to (.*)\n", err)
+        + r"\d* Pa \(density sweep at 2 m/s\); recorded steps 0..(\d+) to (.*)\n", err)
     assert match, err
     step = int(match[1])
     assert int(match[2]) == step - 1 and match[3] == str(path)

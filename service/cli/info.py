@@ -65,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                 kind = "static divergence" if summary.reference_divergence else "flutter"
                 print(f"  reference   {kind} at "
                       f"{summary.reference_flutter_dynamic_pressure:.6g} Pa (the RunInfo's: the "
-                      f"simulated system's exact first instability)")
+                      f"simulated system's exact first instability, density sweep at "
+                      f"{summary.velocity:.6g} m/s)")
         else:
             print("  (no RunInfo recorded)")
         for step, reason in summary.stops:

@@ -274,14 +274,17 @@ def _rigid_body_note(model) -> str:
 
 
 def _reference_text(info) -> str:
-    """"reference flutter X Pa", "reference static divergence X Pa" (the first instability
-    the RunInfo gives) or "reference flutter none found"."""
+    """"reference flutter X Pa (density sweep at V m/s)", "reference static divergence X Pa
+    (...)" (the first instability the RunInfo gives, found along the density at the run's
+    velocity: ``flutter``'s default velocity sweep finds another point) or "reference flutter
+    none found (...)"."""
     from flutterscope.wire.convert import is_reference_divergence
 
+    sweep = f"density sweep at {info.velocity:.6g} m/s"
     if not info.HasField("reference_flutter_dynamic_pressure"):
-        return "reference flutter none found"
+        return f"reference flutter none found ({sweep})"
     kind = "static divergence" if is_reference_divergence(info) else "flutter"
-    return f"reference {kind} {info.reference_flutter_dynamic_pressure:.6g} Pa"
+    return f"reference {kind} {info.reference_flutter_dynamic_pressure:.6g} Pa ({sweep})"
 
 
 def _execute(simulation_run, args) -> tuple[int, bool, object]:

@@ -451,6 +451,8 @@ class RunSummary:
         The RunInfo's, for a simulation that knows its answer [Pa].
     reference_divergence : bool
         That reference is a static divergence, not flutter (its frequency is 0).
+    velocity : float
+        The RunInfo's [m/s]: the reference is found along the density at it.
     stops : tuple of (int, str)
         ``(step, reason)`` of every Control STOP sent to the run.
     """
@@ -470,6 +472,7 @@ class RunSummary:
     recorded_seconds: float
     reference_flutter_dynamic_pressure: float | None = None
     reference_divergence: bool = False
+    velocity: float = 0.0
     stops: tuple[tuple[int, str], ...] = ()
 
 
@@ -513,6 +516,7 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                     info.reference_flutter_dynamic_pressure
                     if info and info.HasField("reference_flutter_dynamic_pressure") else None),
                 reference_divergence=bool(info) and is_reference_divergence(info),
+                velocity=info.velocity if info else 0.0,
                 stops=tuple(run["stops"]),
             )
         )
