@@ -204,6 +204,15 @@ def test_a_bad_fit_order_names_its_option(options, message, capsys):
     assert capsys.readouterr().err == f"flutterscope rfa: error: {message}\n"
 
 
+def test_case_refuses_to_write_json_into_a_file_named_otherwise(tmp_path, capsys):
+    path = tmp_path / "x.yaml"
+    assert main(["case", "typical-section", "-o", str(path)]) == 2
+    assert capsys.readouterr().err == (
+        f"flutterscope case: error: -o {str(path)!r}: expected a file name ending in .json (a "
+        "model file is JSON); found '.yaml'\n")
+    assert not path.exists()
+
+
 def test_case_to_a_folder_that_does_not_exist_is_a_one_line_usage_error(tmp_path, capsys):
     path = tmp_path / "missing" / "model.json"
     assert main(["case", "typical-section", "-o", str(path)]) == 2

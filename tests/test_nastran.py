@@ -2,6 +2,7 @@
 checked against the hand-converted BAH case and Nastran's own flutter point."""
 
 import json
+import logging
 import shutil
 from pathlib import Path
 
@@ -137,6 +138,39 @@ def test_a_deck_without_aero_names_the_card(tmp_path, capsys):
                  str(tmp_path / "m.json")]) == 2
     assert capsys.readouterr().err == ("flutterscope case: error: AERO: expected an AERO (or "
                                        "AEROS) card with the reference chord REFC; found none\n")
+
+
+def test_structural_damping_the_deck_asks_for_is_warned_of_and_other_solutions_refused(
+        tmp_path, capsys, caplog):
+    deck = staged(tmp_path)
+    text = deck.read_text()
+    output = tmp_path / "m.json"
+    # the validation deck has TABDMP1 2001 but selects it nowhere: no warning
+    with caplog.at_level(logging.WARNING):
+        assert main(["case", "nastran", str(deck), "--mach", "0.2", "-o", str(output)]) == 0
+    assert not caplog.records
+    caplog.clear()
+    deck.write_text(text.replace("SPC = 101", "SPC = 101\nSDAMP = 2001"))
+    with caplog.at_level(logging.WARNING):
+        assert main(["case", "nastran", str(deck), "--mach", "0.2", "-o", str(output)]) == 0
+    (warning,) = [record.getMessage() for record in caplog.records]
+    assert warning.startswith("SDAMP = 2001: structural damping (TABDMP1 2001) is not imported")
+    deck.write_text(text.replace("SOL 145", "SOL 103"))
+    capsys.readouterr()
+    output.unlink()
+    assert main(["case", "nastran", str(deck), "--mach", "0.2", "-o", str(output)]) == 2
+    assert capsys.readouterr().err == ("flutterscope case: error: SOL: expected 145 (SEFLUTTR, "
+                                       "the flutter solution); found 103\n")
+    assert not output.exists()
+
+
+def test_an_f06_given_as_the_deck_is_said_to_be_one(tmp_path, capsys):
+    f06 = DATA / "bah_plane_qhh.f06"
+    assert main(["case", "nastran", str(f06), "--mach", "0.2", "-o",
+                 str(tmp_path / "m.json")]) == 2
+    assert capsys.readouterr().err == (
+        "flutterscope case: error: deck: expected a bulk data deck (BEGIN BULK and its "
+        f"cards); found Nastran's printed output in {f06} (an f06: give it with --f06)\n")
 
 
 def test_nastran_options_belong_to_case_nastran_only(tmp_path, capsys):

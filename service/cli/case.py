@@ -35,8 +35,8 @@ def register(subparsers) -> None:
                              "deck's MKAERO1 cards have several)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a parameter (repeatable)")
-    parser.add_argument("-o", "--output", required=True, metavar="FILE",
-                        help="model file to write")
+    parser.add_argument("-o", "--output", required=True, metavar="FILE.json",
+                        help="model file to write (JSON)")
     parser.set_defaults(func=run)
 
 
@@ -59,7 +59,11 @@ def run(args) -> int:
     from flutterscope.files.cases import build_case
     from flutterscope.files.modelfile import save_model
 
-    check_output_path(args.output, "-o")
+    output = check_output_path(args.output, "-o")
+    if output.suffix.lower() != ".json":  # a model file is JSON whatever its name says
+        suffix = repr(output.suffix) if output.suffix else "no suffix"
+        raise UsageError(f"-o {str(output)!r}: expected a file name ending in .json (a model "
+                         f"file is JSON); found {suffix}")
     if args.name == "nastran":
         model = import_nastran_run(args)
     else:

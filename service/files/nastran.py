@@ -22,6 +22,7 @@ Every defect raises :class:`NastranError`, whose message names the card, matrix 
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 from dataclasses import dataclass, field
@@ -34,6 +35,13 @@ from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
 SAME = 1e-9
 #: The FLUTTER methods whose third FLFACT list holds velocities.
 PK_METHODS = {"PK", "PKNL", "PKS", "PKNLS"}
+#: The SOL names and numbers of the flutter solution; SOL 200 (optimization) may run one too.
+FLUTTER_SOLUTIONS = {"145", "SEFLUTTR"}
+OPTIMIZATION_SOLUTIONS = {"200", "DESOPT"}
+#: Text of an f06 (Nastran's printed output) that no bulk data deck holds.
+F06_MARKERS = ("N A S T R A N", "FLUTTER  SUMMARY", "E I G E N V A L U E S")
+
+logger = logging.getLogger(__name__)
 
 
 class NastranError(ValueError):
@@ -574,6 +582,40 @@ def build_model(bulk: BulkData, qhh: list[np.ndarray], mass: np.ndarray, stiffne
     )
 
 
+def check_solution(bulk: BulkData) -> None:
+    """Refuse a deck whose executive control asks for a solution other than flutter, and warn
+    of structural damping the case control selects, which the import leaves out.
+
+    Parameters
+    ----------
+    bulk : BulkData
+
+    Raises
+    ------
+    NastranError
+        ``SOL`` is neither 145 (``SEFLUTTR``) nor 200 (a design optimization, which may run
+        a flutter analysis: warned).
+    """
+    for line in bulk.case_control:
+        match = re.match(r"SOL\s+(\w+)", line)
+        if match is None:
+            continue
+        solution = match.group(1)
+        if solution in OPTIMIZATION_SOLUTIONS:
+            logger.warning("SOL %s: a design optimization; read as the flutter analysis it runs "
+                           "(its QHH, FLUTTER and FLFACT)", solution)
+        elif solution not in FLUTTER_SOLUTIONS:
+            raise NastranError(f"SOL: expected 145 (SEFLUTTR, the flutter solution); found "
+                               f"{solution}")
+    for line in bulk.case_control:
+        match = re.match(r"SDAMP\s*(?:\([^)]*\))?\s*=\s*(\w+)", line)
+        if match is not None:
+            logger.warning("SDAMP = %s: structural damping (TABDMP1 %s) is not imported: the "
+                           "model has none but BHH's (when the OP4 holds it), so its damping "
+                           "is lower than Nastran's", match.group(1), match.group(1))
+            return
+
+
 def _read(path: Path, what: str) -> str:
     try:
         return Path(path).read_text(errors="replace")
@@ -589,7 +631,12 @@ def read_deck(path: str | Path) -> BulkData:
     path : str or Path
     """
     path = Path(path)
-    return parse_bulk(_read(path, "deck"), lambda p: _read(p, "INCLUDE"), path.parent)
+    text = _read(path, "deck")
+    content = "\n".join(line.split("$", 1)[0] for line in text.splitlines())
+    if any(marker in content for marker in F06_MARKERS):
+        raise NastranError(f"deck: expected a bulk data deck (BEGIN BULK and its cards); found "
+                           f"Nastran's printed output in {path} (an f06: give it with --f06)")
+    return parse_bulk(text, lambda p: _read(p, "INCLUDE"), path.parent)
 
 
 def import_nastran(deck: str | Path, *, op4: str | Path | None = None,
@@ -617,6 +664,7 @@ def import_nastran(deck: str | Path, *, op4: str | Path | None = None,
     """
     deck = Path(deck)
     bulk = read_deck(deck)
+    check_solution(bulk)
     op4 = Path(op4) if op4 is not None else deck.with_suffix(".op4")
     if not op4.is_file():
         raise NastranError(f"QHH: expected the OP4 file that OUTPUT4 QHH writes ({op4}); "
