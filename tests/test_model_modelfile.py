@@ -56,13 +56,48 @@ def defect(document, edit):
 
 def test_missing_key_is_named(document):
     assert defect(document, lambda d: d.pop("stiffness")) == (
-        "model: 'stiffness' is a required property"
+        "stiffness: expected a value (a required key); found none"
+    )
+    assert defect(document, lambda d: d["gaf"].pop("imag")) == (
+        "gaf.imag: expected a value (a required key); found none"
     )
 
 
 def test_wrong_type_is_named_with_its_path(document):
     message = defect(document, lambda d: d["gaf"]["real"][3][1].__setitem__(0, "x"))
-    assert message.startswith("gaf.real[3][1][0]: 'x' is not of type 'number'")
+    assert message == 'gaf.real[3][1][0]: expected a number; found "x" (a string)'
+    assert defect(document, lambda d: d.__setitem__("density", "1.2")) == (
+        'density: expected a number; found "1.2" (a string)'
+    )
+    with pytest.raises(ModelFileError) as error:
+        model_from_dict([1, 2])
+    assert str(error.value) == "model: expected an object; found [1, 2] (an array)"
+
+
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("density", -1.0, "density: expected a number > 0; found -1.0"),
+    ("reference_length", 0, "reference_length: expected a number > 0; found 0"),
+    ("mach", -0.1, "mach: expected a number >= 0; found -0.1"),
+])
+def test_a_number_out_of_range_says_the_bound(document, key, value, message):
+    assert defect(document, lambda d: d.__setitem__(key, value)) == message
+
+
+def test_too_few_reduced_frequencies_are_counted(document):
+    def keep_three(d):
+        for part in ("reduced_frequencies", "real", "imag"):
+            d["gaf"][part] = d["gaf"][part][:3]
+
+    assert defect(document, keep_three) == (
+        "gaf.reduced_frequencies: expected at least 4 items; found 3"
+    )
+
+
+def test_a_mode_name_given_twice_is_refused(document):
+    # `--modes a` would be ambiguous
+    assert defect(document, lambda d: d.__setitem__("modes", ["a", "a"])) == (
+        'modes: expected each item once; found "a" more than once'
+    )
 
 
 def test_wrong_matrix_shape_says_expected_and_found(document):

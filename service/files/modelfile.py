@@ -1,7 +1,8 @@
 """Reading and writing the JSON model file (``schemas/model.schema.json``).
 
-The JSON Schema checks the structure (keys, types, at least 4 reduced frequencies); this
-module checks what a schema cannot: that every matrix is ``n_modes x n_modes`` with
+The JSON Schema checks the structure (keys, types, at least 4 reduced frequencies, unique
+mode names), its failures said in the house form (``density: expected a number > 0; found
+-1.0``); this module checks what a schema cannot: that every matrix is ``n_modes x n_modes`` with
 ``n_modes = len(modes)``, one ``Q`` matrix per reduced frequency, all numbers finite, the
 mass symmetric positive-definite, the stiffness non-negative (eigenvalues of its symmetric
 part ``>= -tol``) and the reduced frequencies strictly increasing. Every defect raises one
@@ -137,7 +138,7 @@ def model_from_dict(document: Any) -> AeroelasticModel:
     """
     error = jsonschema.exceptions.best_match(model_validator().iter_errors(document))
     if error is not None:
-        raise ModelFileError(f"{_field_name(error.absolute_path)}: {error.message}")
+        raise ModelFileError(_schema_failure(error))
     modes = tuple(document["modes"])
     n_modes = len(modes)
     mass = _matrix(document["mass"], "mass", n_modes)
@@ -181,6 +182,57 @@ def model_from_dict(document: Any) -> AeroelasticModel:
         gaf=gaf_table,
         mach=float(document["mach"]) if "mach" in document else None,
     )
+
+
+#: JSON Schema's type names as the messages say them.
+_TYPE_NAMES = {"number": "a number", "integer": "an integer", "string": "a string",
+               "array": "an array", "object": "an object", "boolean": "true or false",
+               "null": "null"}
+
+
+def _json_kind(value: Any) -> str:
+    """What a parsed JSON value is, in the words of :data:`_TYPE_NAMES`."""
+    if isinstance(value, bool):
+        return _TYPE_NAMES["boolean"]
+    if isinstance(value, (int, float)):
+        return _TYPE_NAMES["number"]
+    return {str: "a string", list: "an array", dict: "an object"}.get(type(value), "null")
+
+
+def _shown(value: Any) -> str:
+    """``value`` as JSON, cut short: a whole matrix in a message helps nobody."""
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _schema_failure(error: jsonschema.ValidationError) -> str:
+    """One JSON Schema failure as ``field: expected ...; found ...``; a kind of failure not
+    translated keeps jsonschema's own words after the field."""
+    field, rule, value = _field_name(error.absolute_path), error.validator, error.validator_value
+    found = error.instance
+    if rule == "required":
+        missing = next(key for key in value if key not in found)
+        where = f"{field}.{missing}" if field != "model" else missing
+        return f"{where}: expected a value (a required key); found none"
+    if rule == "type":
+        names = [value] if isinstance(value, str) else value
+        expected = " or ".join(_TYPE_NAMES.get(name, name) for name in names)
+        return f"{field}: expected {expected}; found {_shown(found)} ({_json_kind(found)})"
+    if rule in ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"):
+        sign = {"minimum": ">=", "exclusiveMinimum": ">", "maximum": "<=",
+                "exclusiveMaximum": "<"}[rule]
+        return f"{field}: expected a number {sign} {value:g}; found {found!r}"
+    if rule == "enum":
+        return (f"{field}: expected one of {', '.join(_shown(item) for item in value)}; found "
+                f"{_shown(found)}")
+    if rule == "minItems":
+        return (f"{field}: expected at least {value} item{'s' if value != 1 else ''}; found "
+                f"{len(found)}")
+    if rule == "uniqueItems":
+        repeated = [item for index, item in enumerate(found) if item in found[:index]]
+        if repeated:  # (jsonschema's equality is not Python's for every value)
+            return f"{field}: expected each item once; found {_shown(repeated[0])} more than once"
+    return f"{field}: {error.message}"
 
 
 def _field_name(path) -> str:
