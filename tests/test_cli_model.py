@@ -6,6 +6,7 @@ import re
 import numpy as np
 import pytest
 from flutterscope.cli import main
+from flutterscope.files.cases import build_case
 from flutterscope.files.modelfile import load_model
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -40,8 +41,10 @@ def test_case_with_a_bad_parameter_is_a_one_line_usage_error(tmp_path, capsys):
 def test_flutter_json_has_the_issue_format_and_the_textbook_answer(capsys):
     assert main(["flutter", "typical-section", "--json", "--points", "40"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert set(report) == {"method", "sweep", "flutter", "points"}
-    assert (report["method"], report["sweep"]) == ("pk", "velocity")
+    assert set(report) == {"method", "sweep", "damping", "modes", "flutter", "points"}
+    assert (report["method"], report["sweep"], report["damping"]) == ("pk", "velocity", "zeta")
+    assert report["modes"] == [{"name": "plunge_h", "rigid_body": False},
+                               {"name": "pitch_theta", "rigid_body": False}]
     assert set(report["flutter"]) == {"velocity", "density", "dynamic_pressure", "frequency",
                                       "mode", "kind"}
     assert report["flutter"]["kind"] == "flutter"
@@ -52,6 +55,30 @@ def test_flutter_json_has_the_issue_format_and_the_textbook_answer(capsys):
     assert set(point["modes"][0]) == {"frequency", "damping_ratio"}
     # Past flutter the pitch branch is unstable: negative damping ratio.
     assert point["modes"][report["flutter"]["mode"]]["damping_ratio"] < 0
+
+
+def test_flutter_damping_g_is_minus_twice_the_damping_ratio_in_json_and_plot(tmp_path, capsys):
+    from flutterscope.figures.diagram import flutter_diagram_figure
+    from flutterscope.model.sweep import flutter_analysis
+
+    options = ["flutter", "typical-section", "--json", "--points", "20"]
+    assert main(options) == 0
+    zeta = json.loads(capsys.readouterr().out)
+    assert main([*options, "--damping", "g", "--plot", str(tmp_path / "vg.png")]) == 0
+    g = json.loads(capsys.readouterr().out)
+    assert g["damping"] == "g" and g["flutter"] == zeta["flutter"]
+    for ours, theirs in zip(zeta["points"], g["points"], strict=True):
+        for mode_zeta, mode_g in zip(ours["modes"], theirs["modes"], strict=True):
+            assert set(mode_g) == {"frequency", "g"}
+            assert mode_g["g"] == -2 * mode_zeta["damping_ratio"]
+    # past flutter the flutter mode's g is positive: Nastran's sign, unstable
+    assert g["points"][-1]["modes"][g["flutter"]["mode"]]["g"] > 0
+    diagram = flutter_analysis(build_case("typical-section"), points=20)
+    damping_axes = flutter_diagram_figure(diagram, damping="g").axes[0]
+    for mode, line in enumerate(damping_axes.get_lines()[:2]):
+        np.testing.assert_array_equal(line.get_ydata(), -2 * diagram.damping_ratio[:, mode])
+    assert damping_axes.get_ylabel().startswith("structural damping g = -2 zeta")
+    assert (tmp_path / "vg.png").read_bytes().startswith(PNG_SIGNATURE)
 
 
 def test_flutter_density_sweep_in_state_space_finds_the_same_dynamic_pressure(capsys):

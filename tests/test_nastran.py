@@ -189,12 +189,19 @@ def test_compare_f06_prints_both_flutter_points_and_draws_nastrans(imported, tmp
     assert main(["flutter", str(path), "--from", "30", "--to", "450", "--points", "30",
                  "--compare-f06", f06, "--plot", str(plot)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[1].startswith("nastran: velocity 394.026 m/s, frequency 3.1784 Hz (root 4); "
-                               "difference: velocity +0.")
+    # Nastran's root named by the index of our mode it starts from, as our flutter mode is
+    assert lines[0].endswith("mode 3 (m4_3.754Hz)")
+    assert lines[1].startswith("nastran: velocity 394.026 m/s, frequency 19.9705 rad/s (3.1784 "
+                               "Hz), mode 3 (its POINT 4); difference: velocity +0.")
     assert plot.read_bytes().startswith(b"\x89PNG")
     assert main(["flutter", str(path), "--json", "--compare-f06", f06]) == 0
-    nastran = json.loads(capsys.readouterr().out)["nastran"]
+    report = json.loads(capsys.readouterr().out)
+    nastran = report["nastran"]
     assert nastran["velocity"] == pytest.approx(NASTRAN_VELOCITY, rel=1e-4)
+    # rad/s and 0-based, as the rest of the document
+    assert nastran["frequency"] == pytest.approx(2 * np.pi * NASTRAN_FREQUENCY_HZ, rel=1e-3)
+    assert (nastran["mode"], nastran["point"]) == (report["flutter"]["mode"], 4)
+    assert [mode["rigid_body"] for mode in report["modes"]] == [True, True] + [False] * 8
     # a model without a Mach number, and a summary without the model's
     assert main(["flutter", "typical-section", "--compare-f06", f06]) == 2
     assert capsys.readouterr().err == ("flutterscope flutter: error: --compare-f06: expected "

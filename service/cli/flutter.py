@@ -30,6 +30,11 @@ def register(subparsers) -> None:
     parser.add_argument("--to", dest="stop", type=float, metavar="Y",
                         help="end of the swept variable")
     parser.add_argument("--points", type=int, default=100, help="sweep points (default 100)")
+    parser.add_argument("--damping", choices=("zeta", "g"), default="zeta",
+                        help="the damping of --plot and --json: the damping ratio zeta "
+                             "(positive = stable), or the structural damping g = -2 zeta of "
+                             "a V-g plot, in Nastran's sign (positive = unstable) (default "
+                             "zeta)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--plot", metavar="FILE.png", help="write the flutter diagram")
     parser.add_argument("--compare-f06", metavar="FILE.f06",
@@ -230,11 +235,13 @@ def read_comparison(path: str, model, sweep: str):
 
 
 def compare_line(nastran, flutter) -> str:
-    """Nastran's flutter point and ours, with the difference, in one line."""
+    """Nastran's flutter point and ours, with the difference, in one line; its root named
+    as ours are, by the 0-based index of the mode it starts from (Nastran's POINT - 1)."""
     if nastran is None:
         return "nastran: no flutter crossing in its summary"
     text = (f"nastran: velocity {nastran['velocity']:.6g} m/s, frequency "
-            f"{nastran['frequency_hz']:.6g} Hz (root {nastran['point']})")
+            f"{math.tau * nastran['frequency_hz']:.6g} rad/s ({nastran['frequency_hz']:.6g} "
+            f"Hz), mode {nastran['point'] - 1} (its POINT {nastran['point']})")
     if flutter is not None:
         hertz = flutter.frequency / math.tau
         text += (f"; difference: velocity {flutter.velocity - nastran['velocity']:+.4g} m/s "
@@ -243,12 +250,43 @@ def compare_line(nastran, flutter) -> str:
     return text
 
 
+def nastran_report(nastran) -> dict | None:
+    """The ``nastran`` object of ``--json`` in the document's own rule (frequencies in rad/s,
+    modes by 0-based index): ``{"velocity", "frequency", "mode", "point"}``, ``point``
+    Nastran's own 1-based root number."""
+    if nastran is None:
+        return None
+    return {"velocity": nastran["velocity"], "frequency": math.tau * nastran["frequency_hz"],
+            "mode": nastran["point"] - 1, "point": nastran["point"]}
+
+
+def json_report(diagram, model, args, nastran) -> dict:
+    """The ``--json`` document: :func:`~flutterscope.model.sweep.diagram_report`'s, with
+    the modes' names and rigid-body flags, the damping measure (``g = -2 zeta`` in the
+    points instead of ``damping_ratio`` with ``--damping g``) and Nastran's point."""
+    from flutterscope.model.pk import rigid_body_modes
+    from flutterscope.model.sweep import diagram_report
+
+    report = diagram_report(diagram, method=args.method, sweep=args.sweep)
+    rigid = set(rigid_body_modes(model))
+    report["damping"] = args.damping
+    report["modes"] = [{"name": name, "rigid_body": index in rigid}
+                       for index, name in enumerate(model.modes)]
+    if args.damping == "g":
+        for point in report["points"]:
+            for mode in point["modes"]:
+                mode["g"] = -2.0 * mode.pop("damping_ratio")
+    if args.compare_f06:
+        report["nastran"] = nastran_report(nastran)
+    return report
+
+
 def run(args) -> int:
     import json
 
     from flutterscope.cli import UsageError
     from flutterscope.cli.paths import check_plot_path, writing
-    from flutterscope.model.sweep import diagram_report, flutter_analysis
+    from flutterscope.model.sweep import flutter_analysis
     from tqdm import tqdm
 
     model = resolve_model(args.model, args.overrides, args.modes)
@@ -285,7 +323,7 @@ def run(args) -> int:
         from flutterscope.model.pk import rigid_body_modes
 
         figure = flutter_diagram_figure(
-            diagram, sweep=args.sweep, mode_names=model.modes,
+            diagram, sweep=args.sweep, damping=args.damping, mode_names=model.modes,
             title=f"{model.name}\n{args.method}, {args.sweep} sweep",
             muted=rigid_body_modes(model),
         )
@@ -302,14 +340,13 @@ def run(args) -> int:
             half_g = table[:, 1] / 2
             add_reference_points(figure, table[:, 0], -half_g / np.sqrt(1 + half_g**2),
                                  math.tau * table[:, 2],
-                                 f"Nastran ({Path(args.compare_f06).name})")
+                                 f"Nastran ({Path(args.compare_f06).name})",
+                                 damping=args.damping)
         with writing(args.plot, "--plot"):
             save_figure(figure, args.plot)
     if args.json:
-        report = diagram_report(diagram, method=args.method, sweep=args.sweep)
-        if comparison is not None:
-            report["nastran"] = comparison[1]
-        print(json.dumps(report))
+        print(json.dumps(json_report(diagram, model, args,
+                                     None if comparison is None else comparison[1])))
     else:
         print(describe(diagram.flutter, args.sweep, model.modes))
         if comparison is not None:

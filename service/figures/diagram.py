@@ -33,6 +33,13 @@ SWEPT_AXIS = {"velocity": "velocity V [m/s]",
 #: The unit of each swept variable, for the values the legend quotes.
 SWEPT_UNIT = {"velocity": "m/s", "density": "kg/m^3", "dynamic_pressure": "Pa"}
 
+#: The damping measures a diagram shows: the damping ratio zeta (positive = stable), or the
+#: structural damping g = -2 zeta of a V-g plot in Nastran's sign (positive = unstable).
+DAMPING_MEASURES = ("zeta", "g")
+#: The damping axis's label of each measure.
+DAMPING_AXIS = {"zeta": "damping ratio zeta [-]\n(positive = stable)",
+                "g": "structural damping g = -2 zeta [-]\n(Nastran's sign: positive = unstable)"}
+
 #: Characters per title line (medium font over an 8 in wide figure).
 TITLE_WIDTH = 95
 #: Size [in] and resolution [dots per inch] of a new diagram's figure.
@@ -40,10 +47,21 @@ FIGURE_SIZE = (8, 7)
 FIGURE_DPI = 110
 
 
+def in_damping_measure(damping_ratio: np.ndarray, damping: str) -> np.ndarray:
+    """``damping_ratio`` [-] in the measure ``damping`` of :data:`DAMPING_MEASURES`: as is
+    for ``'zeta'``, ``g = -2 zeta`` for ``'g'``."""
+    if damping not in DAMPING_MEASURES:
+        raise ValueError(f"damping: expected one of {', '.join(DAMPING_MEASURES)}; found "
+                         f"{damping!r}")
+    damping_ratio = np.asarray(damping_ratio, dtype=float)
+    return damping_ratio if damping == "zeta" else -2.0 * damping_ratio
+
+
 def flutter_diagram_figure(
     diagram: FlutterDiagram,
     *,
     sweep: str = "velocity",
+    damping: str = "zeta",
     mode_names: Sequence[str] | None = None,
     title: str | None = None,
     marks: Sequence[tuple[float, str]] = (),
@@ -59,6 +77,9 @@ def flutter_diagram_figure(
     diagram : FlutterDiagram
     sweep : {'velocity', 'density', 'dynamic_pressure'}
         The variable on the horizontal axis.
+    damping : {'zeta', 'g'}
+        The damping axis: the damping ratio (positive = stable), or ``g = -2 zeta`` in
+        Nastran's sign (positive = unstable), the V-g plot's.
     mode_names : sequence of str, optional
         Legend entries, one per branch.
     title : str, optional
@@ -89,6 +110,10 @@ def flutter_diagram_figure(
     label = SWEPT_AXIS[sweep] if axis_label is None else axis_label
     unit = SWEPT_UNIT[sweep]
     swept = getattr(diagram, sweep)
+    shown_damping = in_damping_measure(diagram.damping_ratio, damping)
+    if damping_band is not None:
+        low, high = (in_damping_measure(edge, damping) for edge in damping_band)
+        damping_band = (low, high) if damping == "zeta" else (high, low)  # g = -2 zeta: turned
     names = mode_names or [f"mode {index}" for index in range(diagram.n_modes)]
     if axes is None:
         figure = Figure(figsize=FIGURE_SIZE, dpi=FIGURE_DPI)
@@ -103,14 +128,14 @@ def flutter_diagram_figure(
         style = dict(color=colour) if mode in checked else dict(
             color=colour, linestyle=":", linewidth=1.0, scalex=False, scaley=False)
         legend = names[mode] if mode in checked else f"{names[mode]} (not checked for flutter)"
-        damping_axes.plot(swept, diagram.damping_ratio[:, mode], label=legend, **style)
+        damping_axes.plot(swept, shown_damping[:, mode], label=legend, **style)
         if damping_band is not None:
             damping_axes.fill_between(swept, damping_band[0][:, mode], damping_band[1][:, mode],
                                       color=colour, alpha=0.2, linewidth=0)
         frequency_axes.plot(swept, diagram.frequency[:, mode], **style)
     if muted and checked:
         # the damping axis spans the checked branches (and zero), with a margin
-        shown = diagram.damping_ratio[:, checked]
+        shown = shown_damping[:, checked]
         low, high = min(0.0, float(np.min(shown))), max(0.0, float(np.max(shown)))
         margin = 0.1 * (high - low) or 0.01
         damping_axes.set_ylim(low - margin, high + margin)
@@ -131,7 +156,7 @@ def flutter_diagram_figure(
         frequency_axes.plot([], [], color="grey", linestyle=style, label=f"{text}: {at:.4g} {unit}")
     if flutter is not None or marks:
         frequency_axes.legend(loc="best", fontsize="small")
-    damping_axes.set_ylabel("damping ratio zeta [-]\n(positive = stable)")
+    damping_axes.set_ylabel(DAMPING_AXIS[damping])
     frequency_axes.set_ylabel("frequency omega [rad/s]")
     frequency_axes.secondary_yaxis(
         "right", functions=(lambda omega: omega / (2 * np.pi), lambda hertz: 2 * np.pi * hertz)
@@ -151,7 +176,8 @@ def flutter_diagram_figure(
 
 
 def add_reference_points(figure: Figure, swept: np.ndarray, damping_ratio: np.ndarray,
-                         frequency: np.ndarray, label: str, *, marker: str = "o") -> Figure:
+                         frequency: np.ndarray, label: str, *, marker: str = "o",
+                         damping: str = "zeta") -> Figure:
     """Another solver's points over a diagram of :func:`flutter_diagram_figure`.
 
     Parameters
@@ -169,6 +195,8 @@ def add_reference_points(figure: Figure, swept: np.ndarray, damping_ratio: np.nd
         The legend entry.
     marker : str
         matplotlib's marker of the points (another for each solver on one figure).
+    damping : {'zeta', 'g'}
+        The figure's damping measure (:func:`flutter_diagram_figure`'s).
 
     Returns
     -------
@@ -178,7 +206,7 @@ def add_reference_points(figure: Figure, swept: np.ndarray, damping_ratio: np.nd
     damping_axes, frequency_axes = figure.axes[:2]
     limits = damping_axes.get_ylim(), frequency_axes.get_ylim()
     style = dict(marker=marker, s=9, facecolors="none", edgecolors="black", linewidths=0.6)
-    damping_axes.scatter(swept, damping_ratio, label=label, **style)
+    damping_axes.scatter(swept, in_damping_measure(damping_ratio, damping), label=label, **style)
     frequency_axes.scatter(swept, frequency, **style)
     damping_axes.set_ylim(*limits[0])
     frequency_axes.set_ylim(min(limits[1][0], float(np.min(frequency, initial=np.inf))),
