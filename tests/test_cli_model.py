@@ -1,6 +1,7 @@
 """The model-core commands end to end, in process: files written and read back."""
 
 import json
+import logging
 import re
 
 import numpy as np
@@ -139,6 +140,41 @@ def test_rfa_prints_the_error_table_and_plots_every_element(tmp_path, capsys):
     assert "largest" in out
     assert path.read_bytes().startswith(PNG_SIGNATURE)
 
+
+
+def test_rfa_of_bah_shows_the_flutter_range_first_and_the_elements_without_aerodynamics_apart(
+        capsys, caplog):
+    from flutterscope.figures.rfa import rational_fit_figure
+    from flutterscope.model.aeroelastic import select_modes
+    from flutterscope.model.sweep import FitOptions, rational_fit
+
+    with caplog.at_level(logging.WARNING):
+        assert main(["rfa", "bah"]) == 0
+    # the fit's internal flutter-matching sweeps (to 3x the velocity) are no user's warning
+    assert not caplog.records
+    lines = capsys.readouterr().out.splitlines()
+    assert "error per element for k <= 1" in lines[0]
+    assert "-: no aerodynamics" in lines[0]
+    # bah's modes 4 and 9 have none: their rows and columns are "-", the others numbers
+    rows = [line.replace("[", " ").replace("]", " ").split() for line in lines[1:11]]
+    blank = {(i, j) for i, row in enumerate(rows) for j, item in enumerate(row) if item == "-"}
+    assert blank == {(i, j) for i in range(10) for j in range(10) if 4 in (i, j) or 9 in (i, j)}
+    values = [float(item) for row in rows for item in row if item != "-"]
+    largest, median = (float(part.split()[1]) for part in lines[11].split(", "))
+    # over the elements with aerodynamics (of the table's 3-digit values: to 3 digits)
+    assert (largest, median) == pytest.approx((max(values), np.median(values)), rel=5e-3)
+    assert max(values) < 0.02  # the whole table's 965 % is not the headline
+    assert lines[12].startswith("relative error per element over the whole table, k 0.001 .. 10")
+    # the figure (of modes 2-4: a 100-panel one takes long to lay out): panels of the k <= 1
+    # error, none drawn for mode 4's elements, which have no aerodynamics
+    model = select_modes(build_case("bah"), [2, 3, 4])
+    fit, _ = rational_fit(model, FitOptions(lags=(0.2, 0.6), match=None))
+    panels = np.array(rational_fit_figure(fit).axes).reshape(3, 3)
+    assert not panels[2, 0].get_lines() and panels[2, 0].get_title() == "Q[2, 0]"
+    assert panels[0, 0].get_title() == f"Q[0, 0]  err {fit.flutter_range_error[0, 0]:.1e}"
+    # the y axis spans the values up to k = 2, not the k = 10 point's
+    low, high = panels[0, 0].get_ylim()
+    assert high - low < np.ptp(fit.tabulated[:, 0, 0].real)
 
 
 def test_rfa_takes_lag_roots_typed_as_sim_and_watch_type_lists(capsys):

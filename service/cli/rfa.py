@@ -33,7 +33,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
     from flutterscope.cli import UsageError, option_error
     from flutterscope.cli.flutter import fit_options, resolve_model
     from flutterscope.cli.paths import check_plot_path, writing
@@ -50,25 +49,27 @@ def run(args) -> int:
         check_plot_path(args.plot)  # before the fit
     options = fit_options(args, args.method)
     try:
-        fit, _ = rational_fit(model, options, sweep="velocity")
+        fit, _ = rational_fit(model, options, sweep="velocity", warn_once=_log_matching_sweep)
     except ValueError as error:
         raise option_error(error, FIT_FIELD_OPTIONS) from None
     roots = "" if not len(fit.roots) else (
         " roots " + ", ".join(f"{root:.4g}" for root in fit.roots) + ";")
     matched = ("" if fit.matched_frequency is None
                else f" exact at k = {fit.matched_frequency:.4g};")
+    zero = fit.zero_elements
+    k = fit.reduced_frequencies
+    # the flutter range first: it is what the fit is for and what the 2 % warning measures
     print(f"{fit.method} fit, {fit.aerodynamics.n_states} aerodynamic states;{roots}{matched} "
-          "relative error per element over the table (rows: force on mode i, columns: "
-          "mode j):")
-    with np.printoptions(precision=2, linewidth=200, formatter={"float": "{:9.2e}".format}):
-        print(fit.relative_error)
-    print(f"largest {fit.relative_error.max():.3e}, median {np.median(fit.relative_error):.3e}")
-    print(f"error per element for k <= {fit.flutter_range:g}, relative to max(element, "
-          f"0.1 x its modes' diagonal scale):")
-    with np.printoptions(precision=2, linewidth=200, formatter={"float": "{:9.2e}".format}):
-        print(fit.flutter_range_error)
-    print(f"largest {fit.flutter_range_error.max():.3e}, median "
-          f"{np.median(fit.flutter_range_error):.3e}")
+          f"error per element for k <= {fit.flutter_range:g}, relative to max(element, 0.1 x "
+          "its modes' diagonal scale) (rows: force on mode i, columns: mode j"
+          + ("; -: no aerodynamics, zero in the table" if zero.any() else "") + "):")
+    _print_table(fit.flutter_range_error, zero)
+    print(f"relative error per element over the whole table, k {k.min():g} .. {k.max():g}"
+          + (f" (the element weighting weights k > {fit.flutter_range:g} down by "
+             f"({fit.flutter_range:g}/k)^16)"
+             if k.max() > fit.flutter_range and args.weighting == "element"
+             and args.method != "pade" else "") + ":")  # (Pade's fit is unweighted)
+    _print_table(fit.relative_error, zero)
     if args.plot:
         from flutterscope.figures.rfa import rational_fit_figure
         from flutterscope.figures.save import save_figure
@@ -78,3 +79,25 @@ def run(args) -> int:
             save_figure(figure, args.plot)
         print(f"wrote {args.plot}")
     return 0
+
+
+def _log_matching_sweep(log, message: str, *args: object) -> None:
+    """Where the flutter-matched fit's own sweeps log (``rational_fit``'s ``warn_once``): at
+    INFO, named as that sweep. The state space of each refit is swept over a range the user
+    never asked for (``flutter``'s default, widened until flutter), so what its mode
+    tracking meets there (bah: an ambiguous step at 1117 m/s) says nothing of the fit that
+    ``rfa`` prints."""
+    log.info("the fit's flutter-matching sweep: " + message, *args)
+
+
+def _print_table(errors, zero) -> None:
+    """One error table (rows: force on mode i), ``-`` where the element has no
+    aerodynamics, and its largest and median over the other elements."""
+    import numpy as np
+
+    shown = np.where(zero, np.nan, errors)
+    with np.printoptions(linewidth=200, formatter={
+            "float": lambda value: "        -" if np.isnan(value) else f"{value:9.2e}"}):
+        print(shown)
+    kept = errors[~zero] if (~zero).any() else errors.ravel()
+    print(f"largest {kept.max():.3e}, median {np.median(kept):.3e}")

@@ -140,6 +140,12 @@ class RationalFit:
     matched_frequency: float | None = None
 
     @property
+    def zero_elements(self) -> np.ndarray:
+        """Elements whose table is zero (norm below ``ZERO_ELEMENT`` of the largest): no
+        aerodynamics, fitted as zero; bool, shape (n_modes, n_modes)."""
+        return _zero_elements(np.asarray(self.tabulated))
+
+    @property
     def worst_significant_error(self) -> float:
         """Largest flutter-range error over all elements [-] (module docstring)."""
         return float(np.max(self.flutter_range_error))
