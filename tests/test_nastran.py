@@ -61,6 +61,20 @@ def test_flutter_on_the_import_gives_nastrans_flutter_point(imported, tmp_path, 
     assert point["frequency"] / (2 * np.pi) == pytest.approx(NASTRAN_FREQUENCY_HZ, rel=3e-3)
 
 
+def test_a_sweep_beyond_the_tables_velocity_says_so(imported, tmp_path, capsys):
+    from flutterscope.files.modelfile import save_model
+
+    path = tmp_path / "bah.json"
+    save_model(imported, path)
+    capsys.readouterr()
+    assert main(["flutter", str(path), "--from", "300", "--to", "500", "--points", "8"]) == 0
+    assert capsys.readouterr().out.splitlines()[1] == (
+        "note: the sweep reaches 500 m/s, 1.11 times the velocity of the table's condition "
+        "(450 m/s); the Mach 0.2 table stands for every velocity (an unmatched analysis)")
+    assert main(["flutter", str(path), "--from", "300", "--to", "450", "--points", "8"]) == 0
+    assert "note:" not in capsys.readouterr().out
+
+
 def test_the_f06_flutter_summary_gives_nastrans_crossing():
     summaries = parse_flutter_summaries((DATA / "bah_plane_qhh.f06").read_text())
     assert len(summaries) == 20 and {s.mach for s in summaries} == {0.0, 0.2}
@@ -202,6 +216,9 @@ def test_compare_f06_prints_both_flutter_points_and_draws_nastrans(imported, tmp
     assert nastran["frequency"] == pytest.approx(2 * np.pi * NASTRAN_FREQUENCY_HZ, rel=1e-3)
     assert (nastran["mode"], nastran["point"]) == (report["flutter"]["mode"], 4)
     assert [mode["rigid_body"] for mode in report["modes"]] == [True, True] + [False] * 8
+    # without --from/--to the sweep is Nastran's own: its FLFACT's 30 .. 450 m/s
+    velocities = [point["velocity"] for point in report["points"]]
+    assert (min(velocities), max(velocities)) == (30.0, 450.0)
     # a model without a Mach number, and a summary without the model's
     assert main(["flutter", "typical-section", "--compare-f06", f06]) == 2
     assert capsys.readouterr().err == ("flutterscope flutter: error: --compare-f06: expected "

@@ -223,3 +223,25 @@ def test_the_legend_quotes_the_flutter_point_and_the_marks_in_the_swept_unit(
     at = f"{getattr(point, sweep):.4g}"
     assert f"= {at} {unit}, omega = 1.73 rad/s" in text
     assert f"the run: 0.5 {unit}" in text
+
+
+def test_a_long_damping_legend_goes_beside_the_branches_not_over_them():
+    from flutterscope.figures.diagram import add_reference_points
+
+    two = diagram()
+    many = FlutterDiagram(**{**two.__dict__, **{
+        name: np.tile(getattr(two, name), (1, 5))
+        for name in ("eigenvalue", "frequency", "damping_ratio")}})
+    for flutter, outside in ((two, False), (many, True)):
+        figure = flutter_diagram_figure(flutter, sweep="dynamic_pressure")
+        if outside:
+            add_reference_points(figure, flutter.dynamic_pressure, flutter.damping_ratio[:, 0],
+                                 flutter.frequency[:, 0], "reference")
+        damping_axes = figure.axes[0]
+        figure.canvas.draw()
+        legend = damping_axes.get_legend().get_window_extent()
+        panel = damping_axes.get_window_extent()
+        # ten branches: the legend starts right of the damping panel and the figure widens
+        assert (legend.x0 >= panel.x1) == outside
+        assert figure.get_figwidth() == (11.2 if outside else 8)
+        assert len(damping_axes.get_legend().get_texts()) == (11 if outside else 2)

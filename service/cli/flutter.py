@@ -250,6 +250,18 @@ def compare_line(nastran, flutter) -> str:
     return text
 
 
+def beyond_the_table(model, diagram, sweep: str) -> str:
+    """A line saying a velocity sweep went beyond the velocity of a table with a Mach number
+    (a compressible one, a Nastran QHH), where that Mach number is no longer the flight's;
+    "" otherwise."""
+    top = float(max(diagram.velocity))
+    if model.mach is None or sweep != "velocity" or top <= model.velocity * (1 + 1e-9):
+        return ""
+    return (f"note: the sweep reaches {top:.4g} m/s, {top / model.velocity:.3g} times the "
+            f"velocity of the table's condition ({model.velocity:.4g} m/s); the Mach "
+            f"{model.mach:g} table stands for every velocity (an unmatched analysis)")
+
+
 def nastran_report(nastran) -> dict | None:
     """The ``nastran`` object of ``--json`` in the document's own rule (frequencies in rad/s,
     modes by 0-based index): ``{"velocity", "frequency", "mode", "point"}``, ``point``
@@ -284,6 +296,7 @@ def json_report(diagram, model, args, nastran) -> dict:
 def run(args) -> int:
     import json
 
+    import numpy as np
     from flutterscope.cli import UsageError
     from flutterscope.cli.paths import check_plot_path, writing
     from flutterscope.model.sweep import flutter_analysis
@@ -298,6 +311,10 @@ def run(args) -> int:
         raise UsageError("--from and --to go together: give both or neither")
     comparison = (read_comparison(args.compare_f06, model, args.sweep)
                   if args.compare_f06 else None)
+    if comparison is not None and args.start is None:
+        # the summary's own velocities: the same range as Nastran's, not 3x beyond the table
+        velocities = np.concatenate([summary.velocity for summary in comparison[0]])
+        args.start, args.stop = float(velocities.min()), float(velocities.max())
     index = 0 if args.sweep == "velocity" else 1
     with tqdm(total=None, unit="solve", leave=False, disable=args.json or None,
               file=sys.stderr) as bar:
@@ -328,7 +345,6 @@ def run(args) -> int:
             muted=rigid_body_modes(model),
         )
         if comparison is not None:
-            import numpy as np
             from flutterscope.figures.diagram import add_reference_points
 
             # Nastran's root p = omega (g/2 + i), g positive unstable: zeta = -Re p / |p|;
@@ -349,6 +365,9 @@ def run(args) -> int:
                                      None if comparison is None else comparison[1])))
     else:
         print(describe(diagram.flutter, args.sweep, model.modes))
+        beyond = beyond_the_table(model, diagram, args.sweep)
+        if beyond:
+            print(beyond)
         if comparison is not None:
             print(compare_line(comparison[1], diagram.flutter))
         if args.plot:

@@ -44,6 +44,10 @@ DAMPING_AXIS = {"zeta": "damping ratio zeta [-]\n(positive = stable)",
 TITLE_WIDTH = 95
 #: Size [in] and resolution [dots per inch] of a new diagram's figure.
 FIGURE_SIZE = (8, 7)
+#: A new figure's damping legend with more entries than this goes to the right of the
+#: axes, the figure widened by LEGEND_WIDTH [in]: inside, it covers the branches.
+INSIDE_LEGEND_ENTRIES = 5
+LEGEND_WIDTH = 3.2
 FIGURE_DPI = 110
 
 
@@ -162,7 +166,9 @@ def flutter_diagram_figure(
         "right", functions=(lambda omega: omega / (2 * np.pi), lambda hertz: 2 * np.pi * hertz)
     ).set_ylabel("frequency f [Hz]")
     frequency_axes.set_xlabel(label)
-    damping_axes.legend(loc="best", fontsize="small", ncol=2)
+    outside = axes is None and _place_damping_legend(damping_axes)
+    if axes is not None:
+        damping_axes.legend(loc="best", fontsize="small", ncol=2)
     damping_axes.grid(True, alpha=0.3)
     frequency_axes.grid(True, alpha=0.3)
     if title:
@@ -171,8 +177,22 @@ def flutter_diagram_figure(
         lines = [textwrap.fill(line, TITLE_WIDTH) for line in title.splitlines()]
         damping_axes.set_title("\n".join(lines), fontsize="medium")
     if axes is None:
+        if outside:
+            figure.set_size_inches(FIGURE_SIZE[0] + LEGEND_WIDTH, FIGURE_SIZE[1])
         figure.tight_layout()
     return figure
+
+
+def _place_damping_legend(damping_axes: Axes) -> bool:
+    """The damping legend of a new figure: inside ("best") when short, else to the right of
+    the axes, outside the branches; whether it went outside."""
+    entries = len(damping_axes.get_legend_handles_labels()[1])
+    if entries <= INSIDE_LEGEND_ENTRIES:
+        damping_axes.legend(loc="best", fontsize="small", ncol=2)
+        return False
+    damping_axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="x-small",
+                        borderaxespad=0.0)
+    return True
 
 
 def add_reference_points(figure: Figure, swept: np.ndarray, damping_ratio: np.ndarray,
@@ -211,7 +231,9 @@ def add_reference_points(figure: Figure, swept: np.ndarray, damping_ratio: np.nd
     damping_axes.set_ylim(*limits[0])
     frequency_axes.set_ylim(min(limits[1][0], float(np.min(frequency, initial=np.inf))),
                             max(limits[1][1], float(np.max(frequency, initial=-np.inf))))
-    damping_axes.legend(loc="best", fontsize="small", ncol=2)
+    if _place_damping_legend(damping_axes):
+        figure.set_size_inches(FIGURE_SIZE[0] + LEGEND_WIDTH, FIGURE_SIZE[1])
+        figure.tight_layout()
     return figure
 
 
