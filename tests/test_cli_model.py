@@ -313,3 +313,14 @@ def test_flutter_says_divergence_for_a_static_instability(capsys):
     assert (flutter["kind"], flutter["frequency"]) == ("divergence", 0.0)
     assert flutter["velocity"] == pytest.approx(textbook, rel=2e-3)
     assert flutter["velocity"] == pytest.approx(velocity, rel=1e-5)  # the line has 6 digits
+
+
+def test_a_sections_name_says_which_aerodynamics_in_words(tmp_path, capsys):
+    # the name is what `info` prints of a run's model
+    for value, words in (("jones", "Jones' approximation of Theodorsen's function"),
+                         ("exact", "Theodorsen's function")):
+        path = tmp_path / f"{value}.json"
+        assert main(["case", "wing-section", "--set", f"theodorsen={value}", "-o",
+                     str(path)]) == 0
+        assert load_model(path).name.endswith(f"at 94.25 m/s, {words}")
+    capsys.readouterr()

@@ -20,6 +20,9 @@ TYPICAL_SECTION_REDUCED_FREQUENCIES = np.concatenate(
 
 
 LIFT_DEFICIENCY = {"exact": theodorsen_function, "jones": jones_function}
+#: How a model's name says each (``info`` prints the name).
+AERODYNAMICS_NAMES = {"exact": "Theodorsen's function",
+                      "jones": "Jones' approximation of Theodorsen's function"}
 
 
 def typical_section(
@@ -90,7 +93,7 @@ def typical_section(
         name=(
             f"typical section (Hodges & Pierce): a={a:g}, e={e:g}, mu={mu:g}, r2={r2:g}, "
             f"sigma={sigma:g}, b={b:g} m, omega_theta={omega_theta:g} rad/s, "
-            f"{theodorsen} Theodorsen"
+            f"{AERODYNAMICS_NAMES[theodorsen]}"
         ),
         modes=("plunge_h", "pitch_theta"),
         mass=mass * np.array([[1.0, b * x_theta], [b * x_theta, b**2 * r2]]),
@@ -166,5 +169,5 @@ def wing_section(
     return dataclasses.replace(model, name=(
         f"wing section (Hodges & Pierce's typical section in SI): chord {2 * semichord:g} m, "
         f"plunge {plunge_frequency:g} Hz, pitch {pitch_frequency:g} Hz, {mass:g} kg/m, "
-        f"air {density:g} kg/m^3 at {velocity:g} m/s, {theodorsen} Theodorsen"
+        f"air {density:g} kg/m^3 at {velocity:g} m/s, {AERODYNAMICS_NAMES[theodorsen]}"
     ))
