@@ -5,8 +5,8 @@ For each fit: its aerodynamic states; its largest element error over the flutter
 ``k <= 1`` on the elements that matter for the flutter root (influence at least
 ``MATTERS`` of the largest, :func:`flutterscope.model.pk.flutter_influence`, each error
 relative to the element's own RMS there) and on every element (relative to
-``max(element, 0.1 x its modes' diagonal scale)``, ``rfa``'s second table); its largest
-relative error over the whole table (``rfa``'s first table); the state-space flutter speed
+``max(element, 0.1 x its modes' diagonal scale)``, ``rfa``'s first table); its largest
+relative error over the whole table (``rfa``'s second table); the state-space flutter speed
 of a velocity sweep against p-k's on the same table, and the fit's CPU time (the
 flutter-matched fits include their refits and state-space sweeps). Run with
 ``python -m bench.bench_rfa``.
