@@ -44,11 +44,11 @@ DAMPING_AXIS = {"zeta": "damping ratio zeta [-]\n(positive = stable)",
 TITLE_WIDTH = 95
 #: Size [in] and resolution [dots per inch] of a new diagram's figure.
 FIGURE_SIZE = (8, 7)
+FIGURE_DPI = 110
 #: A new figure's damping legend with more entries than this goes to the right of the
 #: axes, the figure widened by LEGEND_WIDTH [in]: inside, it covers the branches.
 INSIDE_LEGEND_ENTRIES = 5
 LEGEND_WIDTH = 3.2
-FIGURE_DPI = 110
 
 
 def in_damping_measure(damping_ratio: np.ndarray, damping: str) -> np.ndarray:
