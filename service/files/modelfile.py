@@ -2,12 +2,12 @@
 
 The JSON Schema checks the structure (keys, types, at least 4 reduced frequencies, unique
 mode names), its failures said in the house form (``density: expected a number > 0; found
--1.0``); this module checks what a schema cannot: that every matrix is ``n_modes x
-n_modes`` with ``n_modes = len(modes)``, one ``Q`` matrix per reduced frequency, all
-numbers finite, the mass symmetric positive-definite, the stiffness non-negative
-(eigenvalues of its symmetric part ``>= -tol``) and the reduced frequencies strictly
-increasing. Every defect raises one
-:class:`ModelFileError` whose message names the field, e.g.
+-1.0``); this module checks what a schema cannot: that every matrix is
+``n_modes x n_modes`` with ``n_modes = len(modes)``, one ``Q`` matrix per reduced
+frequency, all numbers finite, the mass symmetric positive-definite, the stiffness
+non-negative (eigenvalues of its symmetric part ``>= -tol``) and the reduced frequencies
+strictly increasing. Every defect raises one :class:`ModelFileError` whose message names
+the field, e.g.
 ``gaf.real[3]: expected a 2x2 matrix; found 2x3``.
 """
 
