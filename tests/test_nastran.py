@@ -169,6 +169,12 @@ def test_structural_damping_the_deck_asks_for_is_warned_of_and_other_solutions_r
         assert main(["case", "nastran", str(deck), "--mach", "0.2", "-o", str(output)]) == 0
     (warning,) = [record.getMessage() for record in caplog.records]
     assert warning.startswith("SDAMP = 2001: structural damping (TABDMP1 2001) is not imported")
+    caplog.clear()
+    deck.write_text(text.replace("SOL 145", "SOL 200"))  # an optimization may run SOL 145's
+    with caplog.at_level(logging.WARNING):
+        assert main(["case", "nastran", str(deck), "--mach", "0.2", "-o", str(output)]) == 0
+    assert [record.getMessage().split(";")[0] for record in caplog.records] == [
+        "SOL 200: a design optimization"]
     deck.write_text(text.replace("SOL 145", "SOL 103"))
     capsys.readouterr()
     output.unlink()
