@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 #: The option of each fit field the library's messages name ('denominator_order: ...').
 FIT_FIELD_OPTIONS = {"denominator_order": "--denominator-order",
                      "numerator_order": "--numerator-order", "lags": "--lags",
@@ -36,6 +38,7 @@ def run(args) -> int:
     from flutterscope.cli import UsageError, option_error
     from flutterscope.cli.flutter import fit_options, resolve_model
     from flutterscope.cli.paths import check_plot_path, writing
+    from flutterscope.model.flutter import WarnOnce
     from flutterscope.model.sweep import rational_fit
 
     for name in ("denominator_order", "numerator_order"):
@@ -49,7 +52,11 @@ def run(args) -> int:
         check_plot_path(args.plot)  # before the fit
     options = fit_options(args, args.method)
     try:
-        fit, _ = rational_fit(model, options, sweep="velocity", warn_once=_log_matching_sweep)
+        # The state space of each refit is swept over a range the user never asked for
+        # (flutter's default, widened until flutter): what its mode tracking meets there
+        # (bah: an ambiguous step at 1117 m/s) says nothing of the fit printed, so at INFO
+        fit, _ = rational_fit(model, options, sweep="velocity", warn_once=WarnOnce(
+            level=logging.INFO, context="the fit's flutter-matching sweep: "))
     except ValueError as error:
         raise option_error(error, FIT_FIELD_OPTIONS) from None
     roots = "" if not len(fit.roots) else (
@@ -79,15 +86,6 @@ def run(args) -> int:
             save_figure(figure, args.plot)
         print(f"wrote {args.plot}")
     return 0
-
-
-def _log_matching_sweep(log, message: str, *args: object) -> None:
-    """Where the flutter-matched fit's own sweeps log (``rational_fit``'s ``warn_once``): at
-    INFO, named as that sweep. The state space of each refit is swept over a range the user
-    never asked for (``flutter``'s default, widened until flutter), so what its mode
-    tracking meets there (bah: an ambiguous step at 1117 m/s) says nothing of the fit that
-    ``rfa`` prints."""
-    log.info("the fit's flutter-matching sweep: " + message, *args)
 
 
 def _print_table(errors, zero) -> None:

@@ -45,17 +45,27 @@ class WarnOnce:
     :func:`~flutterscope.model.sweep.flutter_analysis`), passed down to them: a run that
     joins a service neither re-arms nor silences the warnings of another.
 
+    Parameters
+    ----------
+    level : int
+        The first time's logging level: WARNING, or lower for analyses whose owner says they
+        are not the user's concern (``rfa``'s flutter-matching sweeps, at INFO).
+    context : str
+        Put before every message (what analysis it is from).
+
     Attributes
     ----------
     warned_ : set of (str, str)
-        ``(logger name, message template)`` of the warnings logged as WARNINGs.
+        ``(logger name, message template)`` of the warnings logged at ``level``.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, level: int = logging.WARNING, context: str = "") -> None:
+        self.level = level
+        self.context = context
         self.warned_: set[tuple[str, str]] = set()
 
     def __call__(self, log: logging.Logger, message: str, *args: object) -> None:
-        """Log ``message % args`` on ``log``: a WARNING the first time, then at DEBUG.
+        """Log ``message % args`` on ``log``: at ``level`` the first time, then at DEBUG.
 
         Parameters
         ----------
@@ -67,10 +77,11 @@ class WarnOnce:
         """
         key = (log.name, message)
         if key in self.warned_:
-            log.debug(message, *args)
+            log.debug(self.context + message, *args)
         else:
             self.warned_.add(key)
-            log.warning(message + " (later ones are logged at DEBUG)", *args)
+            log.log(self.level, self.context + message + " (later ones are logged at DEBUG)",
+                    *args)
 
 
 @dataclass(frozen=True)
