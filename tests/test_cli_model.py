@@ -324,3 +324,15 @@ def test_a_sections_name_says_which_aerodynamics_in_words(tmp_path, capsys):
                      str(path)]) == 0
         assert load_model(path).name.endswith(f"at 94.25 m/s, {words}")
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("option", [["--lags", "0.1,0.3"], ["--n-lags", "3"],
+                                    ["--fit", "minimum-state"], ["--match", "none"]])
+def test_a_fit_option_with_p_k_is_refused_not_ignored(option, capsys):
+    # p-k solves on the table itself: a fit's option would change nothing it computes
+    assert main(["flutter", "typical-section", *option]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == (f"flutterscope flutter: error: {option[0]}: expected only with --method "
+                    "statespace (p-k solves on the table, no rational fit); found it with "
+                    "--method pk")
+    assert main(["flutter", "typical-section", "--method", "statespace", *option]) == 0

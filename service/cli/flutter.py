@@ -309,6 +309,16 @@ def run(args) -> int:
         raise UsageError(f"--points: expected an integer >= 2; found {args.points}")
     if (args.start is None) != (args.stop is None):
         raise UsageError("--from and --to go together: give both or neither")
+    if args.method == "pk":  # p-k solves on the table itself: a fit's options would go unused
+        given = [option for option, value, default in (
+            ("--fit", args.fit, "roger"), ("--lags", args.lags, None),
+            ("--n-lags", args.n_lags, None), ("--weighting", args.weighting, "element"),
+            ("--flutter-range", args.flutter_range, 1.0), ("--match", args.match, "flutter"),
+        ) if value != default]
+        if given:
+            raise UsageError(f"{given[0]}: expected only with --method statespace (p-k "
+                             f"solves on the table, no rational fit); found it with --method "
+                             "pk")
     comparison = (read_comparison(args.compare_f06, model, args.sweep)
                   if args.compare_f06 else None)
     if comparison is not None and args.start is None:

@@ -421,7 +421,7 @@ def fit_roger(
         start = np.sort(np.asarray(lags, dtype=float).reshape(-1))
         if np.any(start <= 0) or len(np.unique(start)) != len(start):
             raise ValueError(f"lags: expected distinct numbers > 0 [-]; found "
-                             f"{np.asarray(lags, dtype=float)}")
+                             f"{np.asarray(lags, dtype=float).reshape(-1).tolist()}")
         optimize = bool(optimize)
     constraints = _constraint_rows(gaf, static, match_frequency)
     if len(k) < 3 + len(start):
@@ -514,7 +514,8 @@ def fit_minimum_state(
     else:
         roots = np.sort(np.asarray(roots, dtype=float).reshape(-1))
         if np.any(roots <= 0) or len(np.unique(roots)) != len(roots):
-            raise ValueError(f"roots: expected distinct numbers > 0 [-]; found {roots}")
+            raise ValueError(f"roots: expected distinct numbers > 0 [-]; found "
+                             f"{roots.tolist()}")
         if n_states is not None and n_states != len(roots):
             raise ValueError(f"n_states: expected len(roots) = {len(roots)}; found {n_states}")
     validate_count(iterations, "iterations")
