@@ -219,3 +219,23 @@ def test_attach_run_without_pimplefoam_on_the_path_is_one_line(tmp_path, capsys,
     assert main(["attach", "openfoam", str(case_dir), "--run"]) == 2
     assert capsys.readouterr().err == ("flutterscope attach: error: pimpleFoam is not on "
                                        "PATH: is OpenFOAM installed?\n")
+
+
+@pytest.mark.parametrize(("option", "value", "message"), [
+    ("--reference-length", "-1",
+     "--reference-length: expected a finite number > 0 [m]; found -1.0"),
+    ("--reference-length", "0", "--reference-length: expected a finite number > 0 [m]; found 0.0"),
+    ("--reference-length", "nan",
+     "--reference-length: expected a finite number > 0 [m]; found nan"),
+    ("--idle-timeout", "0", "--idle-timeout: expected a finite number > 0 [s]; found 0.0"),
+    ("--poll-interval", "inf", "--poll-interval: expected a finite number > 0 [s]; found inf"),
+    ("--wait-for-subscriber", "-2",
+     "--wait-for-subscriber: expected a finite number >= 0 [s]; found -2.0"),
+])
+def test_attach_openfoam_numeric_options_out_of_range_are_one_line_naming_the_option(
+        tmp_path, capsys, option, value, message):
+    # checked before the case is read or a solver started: DIR need not even exist
+    from flutterscope.cli import main
+
+    assert main(["attach", "openfoam", str(tmp_path / "no-case"), "--run", option, value]) == 2
+    assert capsys.readouterr().err == f"flutterscope attach: error: {message}\n"

@@ -101,10 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.record:
         args.record = check_recording_output(args.record, "--record")  # before the solver
-    for name in ("idle_timeout", "poll_interval"):
-        if not getattr(args, name) > 0:
-            raise UsageError(f"--{name.replace('_', '-')}: expected a number > 0 [s]; found "
-                             f"{getattr(args, name)}")
+    check_numeric_options(args)
     checked_run_id(args.run_id)
     following = Following(
         run_id=args.run_id, idle_timeout=args.idle_timeout, poll_interval=args.poll_interval
@@ -145,6 +142,28 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+#: The numeric options of attach and their units: each must be finite and > 0 (the
+#: reference length too: the service would refuse the run with a traceback-like message).
+NUMERIC_OPTIONS = {"idle_timeout": "[s]", "poll_interval": "[s]", "reference_length": "[m]"}
+
+
+def check_numeric_options(args: argparse.Namespace) -> None:
+    """Every numeric option of ``args`` given (:data:`NUMERIC_OPTIONS`,
+    ``--wait-for-subscriber``) finite and in range, before any file or solver is touched;
+    else one :class:`~flutterscope.cli.UsageError` naming the option."""
+    from flutterscope.cli.session_options import checked_wait_for_subscriber
+    from flutterscope.validation import validate_number
+
+    for name, unit in NUMERIC_OPTIONS.items():
+        value = getattr(args, name, None)
+        if value is not None:
+            try:
+                validate_number(value, "--" + name.replace("_", "-"), unit)
+            except ValueError as error:
+                raise UsageError(str(error)) from None
+    checked_wait_for_subscriber(args.wait_for_subscriber)
 
 
 def exit_on_sigterm() -> None:
