@@ -289,6 +289,33 @@ def test_the_samples_forcing_decides_between_too_few_samples_free_decay_and_unde
             "samples yet (16 for 12 regressors") in forced.reason_
 
 
+def test_a_forced_run_shorter_than_two_slowest_periods_is_called_short_not_under_excited(
+        jones):
+    # The impulse run above (forced at its start, free decay after: 239 samples, 2.75
+    # periods of the slowest mode) is under-excited; the same samples under a structure 25
+    # times heavier (every period 5 times longer) are 0.55 periods: the reason says the run
+    # is too short, in periods of the slowest mode, and not that the forcing misses a
+    # direction. The period is checked against the undamped structure's own eigenvalues.
+    import scipy.linalg
+
+    decay = samples_of(three_periods_of_free_decay(jones), jones["dt"])
+    heavy = dataclasses.replace(jones["condition"], mass=25.0 * jones["condition"].mass)
+    omega = np.sqrt(scipy.linalg.eigvals(heavy.stiffness, heavy.mass).real)
+    period = 2 * np.pi / omega.min()
+    length = decay.n_samples * jones["dt"]
+    assert 0.5 * period < length < period  # the case the comment says
+    model = RationalModel().reset(heavy)
+    model.update(dataclasses.replace(decay[0:1], forced=True))
+    model.update(dataclasses.replace(decay[1:decay.n_samples], forced=False))
+    assert "numerically singular" in model.reason_
+    assert UNDER_EXCITED not in model.reason_
+    assert ("the run is forced (a non-zero excitation or a prescribed motion), but too "
+            "short yet: its ") in model.reason_
+    rows = model.n_samples_seen_ * jones["dt"]  # the regression rows (some start lags)
+    assert f"are {rows / period:.2g} periods of its slowest structural mode " \
+        f"({period:.3g} s), fewer than 2" in model.reason_, model.reason_
+
+
 def test_the_fir_models_drop_the_q_lags_newmark_samples_tie_and_predict_the_exact_flutter():
     # Newmark's average acceleration gives q_k - q_{k-1} = dt/2 (q'_k + q'_{k-1}) exactly:
     # n_modes (N - 1) of the 2 n_modes N motion directions are never spanned, whatever the

@@ -62,6 +62,13 @@ UNDER_EXCITED = ("the run is forced, but its forcing does not separate aerodynam
 #: the regressors only because there are few of them (the Jones run: singular at 15-20
 #: samples for 12 regressors, identifiable from 24).
 SAMPLES_PER_REGRESSOR = 10
+#: Periods of the slowest structural mode below which a forced run's singular information
+#: is put down to its length rather than to its forcing: a forcing's lines at or below the
+#: slowest mode's frequency (a multisine's lowest, 0.3 of it by default) have not been
+#: through one cycle, and the mode's own response has not shown its frequency and decay
+#: (two short OpenFOAM runs, 0.02-0.03 s of a 0.09 s period, forced on both modes by a
+#: multisine, were blamed on the forcing).
+SLOWEST_PERIODS = 2.0
 
 
 def assess_information(
@@ -74,6 +81,8 @@ def assess_information(
     tolerance: float,
     singular_cause: Callable[[np.ndarray], str],
     forced: bool | None = None,
+    dt: float | None = None,
+    slowest_period: float | None = None,
 ) -> Identifiability:
     """Rank and conditioning of the information matrix of a recursive fit.
 
@@ -101,7 +110,15 @@ def assess_information(
         regressor, else to a forcing that misses a direction (:data:`UNDER_EXCITED`);
         False (no excitation, or all zero): free decay (:data:`FREE_DECAY`) however many
         samples; None (not known): too few samples while fewer than
-        :data:`SAMPLES_PER_REGRESSOR` per regressor, else free decay.
+        :data:`SAMPLES_PER_REGRESSOR` per regressor, else free decay. A forced run with
+        enough samples but shorter than :data:`SLOWEST_PERIODS` periods of its slowest
+        mode is said to be too short (given ``dt`` and ``slowest_period``) before its
+        forcing is blamed (:data:`UNDER_EXCITED`).
+    dt : float or None
+        Sampling step [s]; with ``slowest_period``, gives the run's length in periods.
+    slowest_period : float or None
+        ``2 pi / |lambda|`` of the structure's slowest root [s] (None: not known, or a
+        rigid-body mode).
     """
     n_parameters = len(information_diagonal)
     if effective_samples <= n_parameters:
@@ -132,8 +149,10 @@ def assess_information(
     reciprocal_condition = float(max(eigenvalues[-1], 0.0) / eigenvalues[0])
     rank = int(np.count_nonzero(eigenvalues > tolerance * eigenvalues[0]))
     if reciprocal_condition < tolerance:
+        periods = (None if dt is None or slowest_period is None
+                   else (effective_samples * dt, slowest_period))
         cause = singular_cause(information) or _singular_data(effective_samples,
-                                                              n_parameters, forced)
+                                                              n_parameters, forced, periods)
         return Identifiability(
             False,
             f"information matrix numerically singular: the data span {rank} of "
@@ -146,16 +165,27 @@ def assess_information(
     return Identifiability(True, "", reciprocal_condition, rank, n_parameters)
 
 
-def _singular_data(effective_samples: float, n_parameters: int, forced: bool | None) -> str:
+def _singular_data(effective_samples: float, n_parameters: int, forced: bool | None,
+                   periods: tuple[float, float] | None = None) -> str:
     """Why the data's information is singular when the model knows no cause of its own
-    (:func:`assess_information`'s ``forced``)."""
+    (:func:`assess_information`'s ``forced``; ``periods``: the run's length [s] and its
+    slowest structural period [s], None when not known)."""
     few = effective_samples < SAMPLES_PER_REGRESSOR * n_parameters
     if forced is False:
         return "the samples carry no excitation (absent or zero): " + FREE_DECAY
-    if not few:
-        return UNDER_EXCITED if forced else FREE_DECAY
     known = "the run is forced (a non-zero excitation or a prescribed motion), but " if forced \
         else ""
+    if not few and forced and periods is not None and \
+            periods[0] < SLOWEST_PERIODS * periods[1]:
+        length, period = periods
+        return (f"{known}too short yet: its {effective_samples:.0f} samples ({length:.3g} s) "
+                f"are {length / period:.2g} periods of its slowest structural mode "
+                f"({period:.3g} s), fewer than {SLOWEST_PERIODS:g}: run it for at least "
+                f"{SLOWEST_PERIODS * period:.3g} s, a multisine's lowest line and a 3211's "
+                "whole signal within it (still singular then: the forcing misses a direction, "
+                "force every mode throughout the run)")
+    if not few:
+        return UNDER_EXCITED if forced else FREE_DECAY
     return (f"{known}too few samples yet ({effective_samples:.0f} for {n_parameters} "
             f"regressors, fewer than {SAMPLES_PER_REGRESSOR} per regressor): more samples "
             "usually separate them")
