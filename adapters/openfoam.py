@@ -300,15 +300,16 @@ def steady_force(case_dir: str | Path, plunge_direction: np.ndarray) -> np.ndarr
     return np.array([rows["force"] @ plunge_direction, rows["moment"][2]])
 
 
-def semi_chord(case_dir: str | Path) -> float:
-    """Half the largest distance between two vertices of the wing surface (``*.obj``) [m]."""
+def wing_vertices(case_dir: str | Path) -> np.ndarray:
+    """x, y of the vertices of the wing surface (``*.obj`` of the mesh case) [m], shape
+    (n_vertices, 2)."""
     surfaces = sorted(Path(case_dir).glob(f"{MESH_FOLDER}/*/constant/triSurface/*.obj"))
     if not surfaces:
         raise OpenFoamError(
             f"no wing surface (*.obj) under {case_dir}/{MESH_FOLDER}: give the reference "
             "length (semi-chord) explicitly"
         )
-    vertices = np.array(
+    return np.array(
         [
             line.split()[1:4]
             for line in surfaces[0].read_text().splitlines()
@@ -316,6 +317,11 @@ def semi_chord(case_dir: str | Path) -> float:
         ],
         dtype=float,
     )[:, :2]
+
+
+def semi_chord(case_dir: str | Path) -> float:
+    """Half the largest distance between two vertices of the wing surface (``*.obj``) [m]."""
+    vertices = wing_vertices(case_dir)
     # The diameter of an airfoil's outline is its chord: the vertex farthest from any point
     # is a tip (leading or trailing edge), and the vertex farthest from that is the other.
     tip = vertices[np.argmax(np.linalg.norm(vertices - vertices.mean(axis=0), axis=1))]

@@ -196,10 +196,16 @@ def prepare_case(
     """
     _check_positive(stiffness_scale=stiffness_scale, mass_scale=mass_scale, end_time=end_time,
                     time_step=time_step)
+    if end_time < time_step:
+        raise ValueError(f"end_time: expected at least one time_step ({time_step:g} s); found "
+                         f"{end_time!r}")
     if rho_inf is not None:
         _check_positive(rho_inf=rho_inf)
     if stiffness is not None:
         _check_pair(stiffness, "stiffness")
+    for band, name in ((motion_band, "motion_band"), (excitation_band, "excitation_band")):
+        if band is not None:  # before the copy: a refused case leaves no folder behind
+            _check_band(band, name)
     if motion is not None and motion not in MOTION_KINDS:
         raise ValueError(f"motion: expected one of {MOTION_KINDS} or None; found {motion!r}")
     if motion is None and (motion_amplitude is not None or motion_band is not None):
@@ -231,6 +237,8 @@ def prepare_case(
     for name in (SNAPPY_CASE, EXTRUDE_CASE):
         shutil.copytree(tutorial / name, mesh_dir / name)
     _gunzip_all(mesh_dir)
+    if rotation_centre is not None:
+        _check_on_the_wing(rotation_centre, case_dir)
     snappy_dict = mesh_dir / SNAPPY_CASE / "system/snappyHexMeshDict"
     _substitute(
         snappy_dict, r"level\s*\(\s*5\s+5\s*\)", f"level ({wing_refinement} {wing_refinement})"
@@ -322,6 +330,7 @@ def make_forced(
     band = _band(band, parts, "motion_band")
     if kind == "multisine":
         motion = multisine(amplitudes, band, end_time - rest_time, start_time=rest_time)
+        _warn_if_short("multisine motion", band, end_time - rest_time, end_time)
     elif kind == "3211":
         motion = signal_3211(amplitudes, 0.5 * (band[0] + band[1]), start_time=rest_time)
         if motion.end_time > end_time:
@@ -415,6 +424,7 @@ def make_ropes(
     band = _band(band, parts, "excitation_band")
     signal = multisine([float(value) for value in amplitude], band, end_time - rest_time,
                        start_time=rest_time)
+    _warn_if_short("ropes' multisine force", band, end_time - rest_time, end_time)
     time = np.arange(round(end_time / time_step) + 3) * time_step
     mass = float(lookup(parsed, "mass", source=str(motion_path)))
     holding = np.zeros(2)  # no rest: the wing swings about its own equilibrium
@@ -637,14 +647,49 @@ functions
 """
 
 
+def _check_on_the_wing(rotation_centre: float, case_dir: Path) -> None:
+    """``rotation_centre`` [m] within the chordwise extent of the wing surface the case was
+    copied with; else the case folder is removed again and ValueError names the extent."""
+    from flutterscope.adapters.openfoam import wing_vertices
+
+    x = wing_vertices(case_dir)[:, 0]
+    if not x.min() <= rotation_centre <= x.max():
+        shutil.rmtree(case_dir)
+        raise ValueError(
+            f"rotation_centre: expected a chordwise x on the wing, {x.min():.4g} to "
+            f"{x.max():.4g} m (chord {x.max() - x.min():.4g} m); found {rotation_centre!r}"
+        )
+
+
+def _warn_if_short(signal: str, band: tuple[float, float], duration: float,
+                   end_time: float) -> None:
+    """Warn when ``duration`` [s] of a multisine is shorter than the period of its lowest
+    line ``band[0]`` [rad/s]: the run cannot tell that line from a drift, and the
+    identification calls it too short (in periods of the slowest mode)."""
+    period = 2.0 * np.pi / band[0]
+    if duration < period:
+        logger.warning(
+            "the %s lasts %.4g s (end_time %.4g s), less than one period of its lowest line "
+            "(%.4g rad/s: %.4g s); the identification needs a run of a few such periods: "
+            "give end_time >= %.4g s, or a band that starts higher", signal, duration,
+            end_time, band[0], period, end_time - duration + 2.0 * period,
+        )
+
+
 def _band(band: tuple[float, float] | None, parts, name: str) -> tuple[float, float]:
     """``band`` checked, or the default: ``BAND_MULTIPLES`` of the structure's lowest and
     highest frequencies (``parts``: a :class:`~flutterscope.adapters.openfoam.Structure`)."""
     if band is None:
         frequencies = np.sqrt(np.diag(parts.stiffness) / np.diag(parts.mass))  # both diagonal
         band = (BAND_MULTIPLES[0] * frequencies.min(), BAND_MULTIPLES[1] * frequencies.max())
-    _check_pair(band, name)
+    _check_band(band, name)
     return band
+
+
+def _check_band(band: tuple[float, float], name: str) -> None:
+    _check_pair(band, name)
+    if not band[0] < band[1]:
+        raise ValueError(f"{name}: expected LOW < HIGH [rad/s]; found {band[0]:g}:{band[1]:g}")
 
 
 def _check_pair(values, name: str) -> None:

@@ -239,3 +239,57 @@ def test_attach_openfoam_numeric_options_out_of_range_are_one_line_naming_the_op
 
     assert main(["attach", "openfoam", str(tmp_path / "no-case"), "--run", option, value]) == 2
     assert capsys.readouterr().err == f"flutterscope attach: error: {message}\n"
+
+
+@requires_openfoam
+@pytest.mark.parametrize(("options", "message"), [
+    (["--rotation-centre", "5"], "--rotation-centre: expected a chordwise x on the wing, "
+     "-7.607e-05 to 1.005 m (chord 1.005 m); found 5.0"),
+    (["--end-time", "1e-5"], "--end-time: expected at least one --time-step (0.0001 s); found "
+     "1e-05"),
+    (["--motion", "multisine", "--motion-band", "100:10"],
+     "--motion-band: expected LOW < HIGH [rad/s]; found 100:10"),
+    (["--excitation", "ropes", "--excitation-band", "30:30"],
+     "--excitation-band: expected LOW < HIGH [rad/s]; found 30:30"),
+])
+def test_prepare_questions_a_centre_off_the_wing_a_run_under_one_step_and_a_reversed_band(
+        tmp_path, capsys, options, message):
+    # the tutorial's wing surface spans x = -7.6066e-05 .. 1.00488 m (its .obj's vertices)
+    from flutterscope.cli import main
+
+    case_dir = tmp_path / "case"
+    assert main(["openfoam", "prepare", str(case_dir), "--no-mesh", *options]) == 2
+    assert capsys.readouterr().err == f"flutterscope openfoam: error: {message}\n"
+    assert not case_dir.exists()  # nothing left behind to refuse the next try
+
+
+@requires_openfoam
+@pytest.mark.parametrize("options", [{"motion": "multisine"}, {"excitation": "ropes"}])
+def test_prepare_warns_when_a_multisine_run_is_shorter_than_its_lowest_lines_period(
+        tmp_path, caplog, options):
+    # band 30:200 rad/s: the lowest line's period is 2 pi / 30 = 0.2094 s; a run of 0.03 s
+    # (0.02 s of it after a forced motion's 0.01 s rest) is warned about, one of 0.5 s not
+    band = {"motion_band" if "motion" in options else "excitation_band": (30.0, 200.0)}
+    prepare_case(tmp_path / "short", end_time=0.03, mesh=False, **options, **band)
+    short = [record.getMessage() for record in caplog.records if record.levelname == "WARNING"
+             and "lowest line" in record.getMessage()]
+    assert len(short) == 1 and "(30 rad/s: 0.2094 s)" in short[0], short
+    caplog.clear()
+    prepare_case(tmp_path / "long", end_time=0.5, mesh=False, **options, **band)
+    assert not [record for record in caplog.records if "lowest line" in record.getMessage()]
+
+
+@requires_openfoam
+def test_the_prepare_summary_gives_the_designed_frequencies_steps_and_motion(tmp_path):
+    from flutterscope.cli.openfoam import case_summary
+
+    case_dir = prepare_case(tmp_path / "case", rotation_centre=0.45, mass_scale=0.5,
+                            stiffness=(60000.0, 7130.0), motion="multisine",
+                            motion_band=(20.0, 250.0), motion_amplitude=(0.002, 0.3),
+                            end_time=0.3, mesh=False)
+    case = read_case(case_dir)
+    lines = case_summary(case, 0.3)
+    plunge = math.sqrt(60000.0 / case.mass[0, 0])  # the springs asked for, the case's mass
+    assert f"uncoupled plunge {plunge:.4g} rad/s" in lines[0]
+    assert "dt 0.0001 s to 0.3 s, 3000 steps" in lines[1]
+    assert "peaks plunge 0.002 m, pitch 0.3 deg, lines 20-250 rad/s" in lines[2]

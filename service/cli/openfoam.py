@@ -164,9 +164,55 @@ def run(args: argparse.Namespace) -> int:
         )
     except (ValueError, FileExistsError, OpenFoamError) as error:
         raise option_error(error, FIELD_OPTIONS) from None
+    if not args.no_mesh:  # unmeshed, it has no steady start to read yet
+        from flutterscope.adapters.openfoam import read_case
+
+        for line in case_summary(read_case(case_dir), args.end_time):
+            print(line)
     print(
         f"prepared {case_dir}: run `pimpleFoam -case {case_dir}` (WM_PROJECT_DIR set) and "
         f"`flutterscope attach openfoam {case_dir} --publish`, or both at once with "
         f"`flutterscope attach openfoam {case_dir} --run --publish`"
     )
     return 0
+
+
+def case_summary(case, end_time: float) -> list[str]:
+    """What ``prepare`` designed, a few lines: the structure's uncoupled frequencies and
+    their reduced frequencies, the steps and how many periods of the slowest mode they
+    cover, the motion's band and peaks or the ropes' stiffness (``case``: a
+    :class:`~flutterscope.adapters.openfoam.WingMotionCase`; ``end_time`` [s])."""
+    import numpy as np
+
+    omega = np.sqrt(np.diag(case.stiffness) / np.diag(case.mass))  # M, K diagonal (read_case)
+    reduced = omega * case.reference_length / case.velocity
+    slowest_period = 2.0 * np.pi / omega.min()
+    n_steps = round(end_time / case.time_step)
+    lines = [
+        f"  structure: uncoupled plunge {omega[0]:.4g} rad/s, pitch {omega[1]:.4g} rad/s; "
+        f"k = omega b / V = {reduced[0]:.3g}, {reduced[1]:.3g} (b {case.reference_length:.4g} "
+        f"m, V {case.velocity:.4g} m/s, rho {case.density:.4g} kg/m^3, dynamic pressure "
+        f"{0.5 * case.density * case.velocity**2:.4g} Pa)",
+        f"  time: dt {case.time_step:g} s to {end_time:g} s, {n_steps} steps, "
+        f"{end_time / slowest_period:.3g} periods of the slowest mode ({slowest_period:.4g} s)",
+    ]
+    if case.motion is not None:
+        time = np.arange(n_steps + 1) * case.time_step
+        peaks = np.abs(case.motion.evaluate(time)[0]).max(axis=0)
+        lines.append(f"  motion: {case.motion.kind} after {case.motion.start_time:g} s at rest, "
+                     f"peaks plunge {peaks[0]:.4g} m, pitch {np.degrees(peaks[1]):.4g} deg"
+                     + _lines_of(case.motion))
+    if case.ropes is not None:
+        stiffness = [rope.stiffness for rope in case.ropes.ropes]
+        lines.append(f"  ropes: {len(stiffness)} linearSpringDamper of {min(stiffness):.4g} N/m "
+                     "each (the springs softened by as much), their multisine force published "
+                     "as the excitation")
+    return lines
+
+
+def _lines_of(motion) -> str:
+    """``, lines LOW-HIGH rad/s`` of a multisine ``motion``; '' for a 3211."""
+    frequencies = [value for channel in motion.channels for value in channel.frequencies]
+    if not frequencies:
+        return ""
+    return f", lines {min(frequencies):.4g}-{max(frequencies):.4g} rad/s"
