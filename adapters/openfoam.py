@@ -108,6 +108,12 @@ class WingMotionCase:
         The plunge and pitch of a forced-motion case (``constant/flutterscopeMotion.json``,
         written by :func:`~flutterscope.adapters.openfoam_setup.make_forced`); None for a
         coupled case. The structure is then the coupled case's (``dynamicMeshDict.coupled``).
+    initial_q : ndarray, shape (2,), or None
+        ``q`` at t = 0 (the dictionary's own centre of rotation and orientation) of a
+        coupled case whose solver is ``symplectic`` without acceleration damping or
+        relaxation: its state's ``q''`` follows exactly from ``q`` and ``q'``
+        (:class:`WingMotionSampler`). None: no ``q''`` is derived (another solver, or a
+        forced-motion case, whose ``q''`` is the table's).
     """
 
     @property
@@ -133,6 +139,7 @@ class WingMotionCase:
     steady_force: np.ndarray
     motion: PrescribedMotion | None = None
     ropes: RopeSet | None = None
+    initial_q: np.ndarray | None = None
 
     @property
     def dynamic_pressure(self) -> float:
@@ -173,7 +180,8 @@ def read_case(case_dir: str | Path, *, reference_length: float | None = None) ->
         raise OpenFoamError(f"{case_dir}: expected a wingMotion-type OpenFOAM case "
                             f"(flutterscope openfoam prepare makes one); found no "
                             f"{', '.join(missing)}")
-    parts = structure(read_foam_dict(motion_path), str(motion_path))
+    motion_dict = read_foam_dict(motion_path)
+    parts = structure(motion_dict, str(motion_path))
     controls = read_foam_dict(case_dir / "system/controlDict")
     if str(controls.get("adjustTimeStep", "no")) in ("yes", "on", "true"):
         raise OpenFoamError(
@@ -204,7 +212,27 @@ def read_case(case_dir: str | Path, *, reference_length: float | None = None) ->
         motion=(PrescribedMotion.from_dict(json.loads((case_dir / MOTION_FILE).read_text()))
                 if forced else None),
         ropes=None if forced else parts.ropes,
+        initial_q=None if forced or not _symplectic(motion_dict) else np.array(
+            [0.0, parts.initial_pitch - parts.reference_pitch]),
     )
+
+
+def _symplectic(motion: dict) -> bool:
+    """Whether ``sixDoFRigidBodyMotion`` (its dictionary ``motion``) integrates with the
+    ``symplectic`` solver and neither damps nor relaxes the acceleration (both default 1).
+
+    Its step (OpenFOAM's ``sixDoFSolvers/symplectic/symplectic.C``): ``v* = v_{k-1} +
+    dt/2 a_{k-1}``, ``x_k = x_{k-1} + dt v*`` (the rotation likewise, about the one free
+    axis), then ``a_k`` from the forces, ``v_k = v* + dt/2 a_k``; so ``a_k = 2 (v_k -
+    (x_k - x_{k-1}) / dt) / dt`` exactly. ``accelerationDamping`` scales both half steps
+    and ``accelerationRelaxation`` blends ``a_k`` with ``a_{k-1}``; with either the
+    relation no longer gives the acceleration the structure's equations set.
+    """
+    solver = motion.get("solver")
+    kind = solver.get("type") if isinstance(solver, dict) else None
+    return kind == "symplectic" and all(
+        float(motion.get(name, 1.0)) == 1.0
+        for name in ("accelerationDamping", "accelerationRelaxation"))
 
 
 class Structure(NamedTuple):
@@ -370,6 +398,8 @@ class WingMotionSampler:
         # no rest to measure: the steady start's force is the reference
         self.rest_force_: np.ndarray | None = None if case.rest_time > 0.0 else np.zeros(2)
         self._held: list[TailRow] = []
+        # the step before the next row (time, q), from which its q'' follows
+        self._previous = None if case.initial_q is None else (0.0, case.initial_q)
 
     def _column_files(self, case_dir: Path, case: WingMotionCase) -> dict[str, ColumnFile]:
         forces_dir = case_dir / "postProcessing" / case.forces_name / "0"
@@ -386,7 +416,9 @@ class WingMotionSampler:
         for joined in self._joiner.poll():
             time = float(joined[self.time_file][0])
             if self.order.accept(time):
-                rows.append(self.generalized(time, joined))
+                row = self.generalized(time, joined)
+                if row is not None:
+                    rows.append(row)
         if self.rest_force_ is None:
             self._held.extend(rows)
             rows = self._release()
@@ -408,8 +440,10 @@ class WingMotionSampler:
         held, self._held = self._held, []
         return held
 
-    def generalized(self, time: float, rows: dict[str, np.ndarray]) -> TailRow:
-        """q, qdot and f of one step from its state, force and moment rows."""
+    def generalized(self, time: float, rows: dict[str, np.ndarray]) -> TailRow | None:
+        """q, qdot, f (and q'' when ``case.initial_q`` is set) of one step from its state,
+        force and moment rows; None for a row whose step before is missing (a gap: its q''
+        cannot be derived, and the gap grows by one step)."""
         case, state = self.case, rows["state"]
         direction = case.plunge_direction
         centre = state[_STATE["centre_of_rotation"]]
@@ -423,12 +457,21 @@ class WingMotionSampler:
             excitation = case.ropes.excitation(
                 centre, rotation - case.ropes.initial_pitch, q, time
             )
+        qdot = np.array(
+            [state[_STATE["velocity"]] @ direction, self._angle * state[_STATE["omega"]][2]]
+        )
+        qddot = None
+        if self._previous is not None:  # the symplectic step (_symplectic): exact
+            previous_time, previous_q = self._previous
+            self._previous = time, q
+            if abs(time - previous_time - case.time_step) > 1e-6 * case.time_step:
+                return None
+            qddot = 2.0 * (qdot - (q - previous_q) / case.time_step) / case.time_step
         return TailRow(
             time=time,
             q=q,
-            qdot=np.array(
-                [state[_STATE["velocity"]] @ direction, self._angle * state[_STATE["omega"]][2]]
-            ),
+            qdot=qdot,
+            qddot=qddot,
             force=generalized_force(case, centre, force, moment) - case.steady_force,
             excitation=excitation,
         )

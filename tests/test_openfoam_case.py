@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -293,3 +294,74 @@ def test_the_prepare_summary_gives_the_designed_frequencies_steps_and_motion(tmp
     assert f"uncoupled plunge {plunge:.4g} rad/s" in lines[0]
     assert "dt 0.0001 s to 0.3 s, 3000 steps" in lines[1]
     assert "peaks plunge 0.002 m, pitch 0.3 deg, lines 20-250 rad/s" in lines[2]
+
+
+def symplectic_state_rows(acceleration: np.ndarray, dt: float, initial_pitch: float,
+                          initial_rate: np.ndarray) -> list[str]:
+    """Rows of sixDoFRigidBodyState.dat for a body moved by OpenFOAM's symplectic step
+    (``sixDoFSolvers/symplectic/symplectic.C``: v* = v + dt/2 a_{k-1}, x += dt v*, a_k,
+    v = v* + dt/2 a_k) under the given plunge and pitch ``acceleration`` (n_steps, 2),
+    from rest at the origin (the pitch at ``initial_pitch``) with ``initial_rate``."""
+    x, v, a = np.array([0.0, initial_pitch]), np.array(initial_rate, float), np.zeros(2)
+    rows = []
+    for k, a_k in enumerate(acceleration, start=1):
+        v_star = v + 0.5 * dt * a
+        x = x + dt * v_star
+        a = a_k
+        v = v_star + 0.5 * dt * a
+        rows.append(f"{k * dt:.12g} (0 {x[0]:.12g} 0) (0 0 0) (0 0 {x[1]:.12g}) "
+                    f"(0 {v[0]:.12g} 0) (0 0 {v[1]:.12g})")
+    return rows
+
+
+def test_a_symplectic_coupled_case_publishes_the_solvers_own_acceleration(tmp_path):
+    # The acceleration the scheme applied comes back from q and q' alone (to the file's 12
+    # digits), from the dictionary's initial pitch; a missing step drops the row after it
+    # (its q'' would span two steps) and the next ones have q'' again.
+    from flutterscope.adapters.openfoam import STATE_FILE, WingMotionCase, WingMotionSampler
+
+    dt, pitch0 = 1e-4, -0.0962
+    time = dt * np.arange(1, 41)
+    acceleration = np.column_stack([3.0 * np.sin(70 * time), -20.0 * np.cos(80 * time)])
+    rows = symplectic_state_rows(acceleration, dt, pitch0, [0.0, -0.1])
+    del rows[20]  # step 21 lost
+    state = tmp_path / STATE_FILE
+    state.parent.mkdir(parents=True)
+    state.write_text("# Time centreOfRotation centreOfMass rotation velocity omega\n"
+                     + "\n".join(rows) + "\n")
+    forces = tmp_path / "postProcessing/forces/0"
+    forces.mkdir(parents=True)
+    for name in ("force", "moment"):
+        (forces / f"{name}.dat").write_text("".join(
+            f"{t:.12g} (1 2 0) (0 0 0) (0 0 0)\n" for k, t in enumerate(time) if k != 20))
+    case = WingMotionCase(
+        modes=("plunge", "pitch"), mass=np.eye(2), damping=np.zeros((2, 2)),
+        stiffness=np.eye(2), centre_of_rotation=np.zeros(3),
+        plunge_direction=np.array([0.0, 1.0, 0.0]), reference_pitch=pitch0,
+        moment_point=np.zeros(3), density=1.0, velocity=1.0, reference_length=1.0,
+        time_step=dt, angle_unit="radians", forces_name="forces", steady_force=np.zeros(2),
+        initial_q=np.zeros(2),
+    )
+    published = WingMotionSampler(tmp_path, case).poll()
+    kept = [k for k in range(40) if k not in (20, 21)]  # step 22 follows the gap
+    np.testing.assert_allclose([row.time for row in published], time[kept], rtol=1e-12)
+    np.testing.assert_allclose([row.qddot for row in published], acceleration[kept],
+                               rtol=0, atol=1e-6 * np.abs(acceleration).max())
+    # without initial_q (another solver, or damping or relaxation of the acceleration): none
+    rows = WingMotionSampler(tmp_path, replace(case, initial_q=None)).poll()
+    assert len(rows) == 39 and all(row.qddot is None for row in rows)
+
+
+@requires_openfoam
+def test_read_case_derives_qddot_only_for_the_plain_symplectic_solver(tmp_path):
+    case_dir = prepare_case(tmp_path / "case", mesh=False)
+    np.testing.assert_array_equal(read_case(case_dir).initial_q, [0.0, 0.0])
+    path = case_dir / "constant/dynamicMeshDict"
+    text = path.read_text()
+    path.write_text(text.replace("report          on;",
+                                 "report          on;\naccelerationRelaxation 0.9;"))
+    assert read_case(case_dir).initial_q is None
+    path.write_text(text.replace("type symplectic;", "type Newmark;"))
+    assert read_case(case_dir).initial_q is None
+    forced_dir = prepare_case(tmp_path / "forced", motion="multisine", mesh=False)
+    assert read_case(forced_dir).initial_q is None  # its q'' is the table's

@@ -339,14 +339,17 @@ def test_the_ropes_run_publishes_the_force_openfoam_says_the_ropes_applied(ropes
 def test_the_ropes_force_closes_the_solvers_equation_of_motion(ropes_run):
     # The symplectic solver: q_k = q_{k-1} + dt v*_k, v_k = v*_k + dt/2 qddot_k with
     # M qddot_k = f_{k-1} + e_k - K q_k - D v*_k + weight, K the springs' and the ropes'.
+    # The adapter publishes that qddot_k (from q_0 = 0, the dictionary's state): the
+    # equation, with OpenFOAM's own structure and logged rope forces, checks it.
     case = read_case(ropes_run.case_dir)
     sampler = WingMotionSampler(ropes_run.case_dir, case)
     rows = sampler.poll()
-    q, qdot, force, excitation = (np.array([getattr(row, name) for row in rows])
-                                  for name in ("q", "qdot", "force", "excitation"))
+    q, qdot, qddot, force, excitation = (
+        np.array([getattr(row, name) for row in rows])
+        for name in ("q", "qdot", "qddot", "force", "excitation"))
+    np.testing.assert_array_equal(qddot, [sample.qddot for sample in ropes_run.samples])
     force = force + case.steady_force + sampler.rest_force_
     half_step = np.diff(q, axis=0, prepend=np.zeros((1, 2))) / case.time_step  # from q_0 = 0
-    qddot = 2.0 * (qdot - half_step) / case.time_step
     residual = qddot @ case.mass.T + half_step @ case.damping.T + q @ case.stiffness.T
     residual[1:] -= force[:-1]
     # the weight's moment about the centre of rotation beyond its linear part (K holds
