@@ -11,7 +11,9 @@ service's stop decision on to the source; :func:`record_steps` writes them to an
 from __future__ import annotations
 
 import logging
+import os
 import re
+import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +22,7 @@ import numpy as np
 from flutterscope.adapters.foamdict import FoamDictError
 from flutterscope.adapters.openfoam import read_case, sampler
 from flutterscope.adapters.openfoam_setup import OpenFoamError, request_stop, start_solver
-from flutterscope.adapters.publisher import default_run_id, describe_undelivered
+from flutterscope.adapters.publisher import default_run_id, describe_stop, describe_undelivered
 from flutterscope.adapters.solver import SolverRun, run_info
 from flutterscope.adapters.tail import TailSampler
 from flutterscope.adapters.tailmap import TailMapError, load_tail_map, tail_run_info
@@ -177,13 +179,20 @@ class TailSource(FollowedSource):
     following : Following
         Run id (default: ``run.run_id`` of the map, else from the file's name), idle
         timeout (counted from the start while a file does not exist yet) and poll interval.
+    on_stop : str or None
+        A shell command run once when the service asks the run to stop, with the stop
+        (``STOP from ... at step N: reason``) in the environment variable
+        :data:`STOP_VARIABLE`: flutterscope did not start the solver, so this is how its
+        decision can reach it (``touch STOP``, ``scancel $SLURM_JOB_ID``, ...). None: the
+        stop is only logged.
     """
 
     def __init__(self, file: str | Path, map_path: str | Path, *,
-                 following: Following = Following()):
+                 following: Following = Following(), on_stop: str | None = None):
         super().__init__(following)
         self.file = file
         self.map_path = map_path
+        self.on_stop = on_stop
         try:
             self.tail_map = load_tail_map(map_path)
         except (OSError, TailMapError) as error:
@@ -202,6 +211,16 @@ class TailSource(FollowedSource):
                 )
         # attach tail says which files it waits for (missing_files): the followers need not
         self.sampler = TailSampler(self.tail_map, self.paths, announce_missing=False)
+
+    def stop(self, reason: str) -> None:
+        if self.on_stop is None:
+            super().stop(reason)
+            return
+        logger.info("the service asked to stop (%s): running --on-stop %r", reason, self.on_stop)
+        status = subprocess.run(self.on_stop, shell=True, check=False,
+                                env={**os.environ, STOP_VARIABLE: reason}).returncode
+        if status != 0:
+            logger.warning("--on-stop %r failed with status %d", self.on_stop, status)
 
     def missing_files(self) -> str:
         """The files of the map that do not exist (yet), as text; "" for none."""
@@ -257,6 +276,10 @@ class TailSource(FollowedSource):
         )
 
 
+#: The environment variable that holds the stop for a tail source's ``on_stop`` command.
+STOP_VARIABLE = "FLUTTERSCOPE_STOP"
+
+
 class Rows:
     """A generator with a push-back buffer (so dt can be read from the first rows)."""
 
@@ -299,7 +322,7 @@ def publish_steps(source: FollowedSource, info, steps, *, session,
             n_steps += 1
             if solver_run.stop_requested and not stop_sent:
                 stop_sent = True
-                source.stop(solver_run.control.reason)
+                source.stop(describe_stop(solver_run.control))
         publisher = solver_run.publisher
         if publisher.undelivered:
             logger.warning("attach: %s", describe_undelivered(

@@ -54,6 +54,13 @@ def register(subparsers) -> None:
         "--map", required=True, metavar="MAP.toml",
         help="the TOML map: files, columns, offsets, scales and signs, [run], [structure]",
     )
+    tail.add_argument(
+        "--on-stop", metavar="CMD",
+        help="with --publish: a shell command run once when the service asks the run to stop "
+        "(the stop in $FLUTTERSCOPE_STOP), e.g. 'touch STOP' or 'scancel $SLURM_JOB_ID'; "
+        "attach itself cannot stop a solver it did not start, and follows the files on "
+        "until they idle",
+    )
     # What differs between the sources: where the default run id comes from and what ends
     # the run (a solver attach started ends it; tail has no --run).
     source_help = {
@@ -185,7 +192,7 @@ def _source(args: argparse.Namespace, following):
         from flutterscope.cli.paths import check_input_file
 
         check_input_file(args.map, "--map", "a TOML map file")
-        source = TailSource(args.file, args.map, following=following)
+        source = TailSource(args.file, args.map, following=following, on_stop=args.on_stop)
         missing = source.missing_files()
         if missing:
             print(
