@@ -52,12 +52,14 @@ NOT_RUN = {
     "flutterscope attach openfoam wing --run --publish --record wing.mcap":
         "needs OpenFOAM; a 2.5-minute CFD run",
     "WM_PROJECT_DIR=/usr/share/openfoam pimpleFoam -case wing": "needs OpenFOAM",
-    "flutterscope openfoam prepare wing-forced --motion multisine --end-time 0.3   # ~20 s":
-        "needs OpenFOAM",
+    "flutterscope openfoam prepare wing-tutorial-forced --stiffness-scale 30 --motion multisine "
+    "--end-time 0.3   # ~20 s": "needs OpenFOAM",
+    "flutterscope attach openfoam wing-tutorial-forced --run --publish --record "
+    "wing-tutorial-forced.mcap": "needs OpenFOAM and a service",
+    "flutterscope analyze wing-tutorial-forced.mcap --dynamic-pressures 5000,12500,20000":
+        "analyses the OpenFOAM run above",
     "flutterscope attach openfoam wing-forced --run --publish --record wing-forced.mcap":
         "needs OpenFOAM and a service",
-    "flutterscope analyze wing-forced.mcap --dynamic-pressures 5000,12500,20000":
-        "analyses the OpenFOAM run above",
     "flutterscope openfoam prepare wing-flutter --rotation-centre 0.45 --mass-scale 0.5 "
     "--stiffness 60000,7130": "needs OpenFOAM",
     "flutterscope openfoam prepare wing-ropes --rotation-centre 0.45 --mass-scale 0.5 "
