@@ -181,9 +181,9 @@ def _singular_data(effective_samples: float, n_parameters: int, forced: bool | N
         return (f"{known}too short yet: its {effective_samples:.0f} samples ({length:.3g} s) "
                 f"are {length / period:.2g} periods of its slowest structural mode "
                 f"({period:.3g} s), fewer than {SLOWEST_PERIODS:g}: run it for at least "
-                f"{SLOWEST_PERIODS * period:.3g} s, a multisine's lowest line and a 3211's "
-                "whole signal within it (still singular then: the forcing misses a direction, "
-                "force every mode throughout the run)")
+                f"{SLOWEST_PERIODS * period:.3g} s, and for a period of a multisine's lowest "
+                "line or a 3211's whole signal if longer (still singular then: the forcing "
+                "misses a direction; force every mode throughout the run)")
     if not few:
         return UNDER_EXCITED if forced else FREE_DECAY
     return (f"{known}too few samples yet ({effective_samples:.0f} for {n_parameters} "
