@@ -16,6 +16,7 @@ from __future__ import annotations
 import gzip
 import json
 import logging
+import math
 import os
 import re
 import shutil
@@ -693,9 +694,9 @@ def _check_band(band: tuple[float, float], name: str) -> None:
 
 
 def _check_pair(values, name: str) -> None:
-    if len(values) != 2 or not all(isinstance(value, int | float) and value > 0
+    if len(values) != 2 or not all(isinstance(value, int | float) and 0 < value < math.inf
                                    for value in values):
-        raise ValueError(f"{name}: expected two numbers > 0; found {values!r}")
+        raise ValueError(f"{name}: expected two finite numbers > 0; found {values!r}")
 
 
 _FORCED_MESH_DICT = """FoamFile
@@ -744,5 +745,6 @@ _DISPLACEMENT_FUNCTION = f"""
 
 def _check_positive(**values: float) -> None:
     for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-            raise ValueError(f"{name}: expected a number > 0; found {value!r}")
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or not 0 < value < math.inf):
+            raise ValueError(f"{name}: expected a finite number > 0; found {value!r}")

@@ -100,7 +100,7 @@ def test_read_case_refuses_a_plunge_spring_off_the_centre_and_names_its_anchor(t
 def test_prepare_refuses_an_existing_folder_and_a_bad_scale(tmp_path):
     with pytest.raises(FileExistsError, match="exists; give a new folder"):
         prepare_case(tmp_path, mesh=False)
-    with pytest.raises(ValueError, match="stiffness_scale: expected a number > 0; found -1"):
+    with pytest.raises(ValueError, match="stiffness_scale: expected a finite number > 0; found -1"):
         prepare_case(tmp_path / "case", stiffness_scale=-1, mesh=False)
 
 
@@ -252,6 +252,9 @@ def test_attach_openfoam_numeric_options_out_of_range_are_one_line_naming_the_op
      "--motion-band: expected LOW < HIGH [rad/s]; found 100:10"),
     (["--excitation", "ropes", "--excitation-band", "30:30"],
      "--excitation-band: expected LOW < HIGH [rad/s]; found 30:30"),
+    (["--end-time", "inf"], "--end-time: expected a finite number > 0; found inf"),
+    (["--motion", "3211", "--motion-band", "10:inf"],
+     "--motion-band: expected two finite numbers > 0; found (10.0, inf)"),
 ])
 def test_prepare_questions_a_centre_off_the_wing_a_run_under_one_step_and_a_reversed_band(
         tmp_path, capsys, options, message):

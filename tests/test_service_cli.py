@@ -46,7 +46,7 @@ from flutterscope.online.settings import TrackerSettings
         (["openfoam", "prepare", "case", "--stiffness", "1"],
          "--stiffness: expected H,THETA (two numbers); found '1'"),
         (["openfoam", "prepare", "case", "--stiffness-scale", "0"],
-         "--stiffness-scale: expected a number > 0; found 0.0"),
+         "--stiffness-scale: expected a finite number > 0; found 0.0"),
         (["openfoam", "prepare", "case", "--motion-band", "1:2"],
          "--motion-amplitude and --motion-band need a motion ('multisine', '3211')"),
     ],
