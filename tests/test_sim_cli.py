@@ -183,7 +183,7 @@ def test_control_stop_ends_a_published_run_with_a_finished_recording(tmp_path):
         (["--steps", "10", "--record", "x.mcap", "--seed", "-1"],
          "--seed: expected an integer >= 0; found -1"),
         (["--steps", "10", "--record", "x.mcap", "--lags", "0.2,0.2"],
-         "--lags: expected distinct numbers > 0 [-]; found [0.2 0.2]"),
+         "--lags: expected distinct numbers > 0 [-]; found [0.2, 0.2]"),
         (["--steps", "10", "--record", "x.txt"],
          "--record 'x.txt': expected a file name ending in .mcap; found '.txt'"),
         (["--steps", "10", "--record", "x"],
