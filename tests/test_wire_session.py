@@ -213,3 +213,44 @@ def test_the_sample_intake_copies_every_sample_in_order_and_holds_back_the_publi
             matching.undeclare()
             publisher.undeclare()
         assert len(intake) == 0 and not intake._thread.is_alive()
+
+
+def test_a_subscriber_that_joins_a_paused_run_starts_at_its_latest_sample():
+    # A subscriber with no number yet of a run's publisher took the publisher's first
+    # heartbeat as samples missed since the run's start and pulled the whole cache, but only
+    # when that heartbeat came before the run's next sample: always while the run is paused.
+    # Waited for here by counts and events, not by time: a heartbeat that reached the
+    # subscriber's session, then the first sample it delivers.
+    from flutterscope.wire.session import (
+        LATE_JOIN_HISTORY,
+        SampleIntake,
+        SampleMisses,
+        declare_sample_publisher,
+    )
+
+    n_before, n_after = 2000, 10
+    port = free_port()
+    key = "flutterscope/run/paused/sample"
+    with open_session(role="router", port=port) as solver, \
+            open_session(role="client", port=port) as service:
+        publisher = declare_sample_publisher(solver, key)
+        for index in range(n_before):
+            publisher.put(index.to_bytes(4, "little"))
+        intake = SampleIntake(service, key, SampleMisses("test"))
+        heartbeats = []  # the run's heartbeats that reached the intake's session after it
+        watcher = service.declare_subscriber(f"{key}/@adv/pub/**", heartbeats.append)
+        try:
+            _wait_for(lambda: heartbeats, "a heartbeat of the paused run")
+            _wait_for(lambda: len(intake), "a first sample")
+            taken = intake.take(n_before)
+            for index in range(n_before, n_before + n_after):  # the run goes on
+                publisher.put(index.to_bytes(4, "little"))
+            while not taken or int.from_bytes(taken[-1][1], "little") < n_before + n_after - 1:
+                taken += intake.take(n_before)
+                time.sleep(0.001)
+        finally:
+            watcher.undeclare()
+            intake.close()
+            publisher.undeclare()
+    steps = [int.from_bytes(payload, "little") for _, payload in taken]
+    assert steps == list(range(n_before - LATE_JOIN_HISTORY, n_before + n_after))

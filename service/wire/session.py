@@ -148,6 +148,13 @@ def free_port() -> int:
 # order before the rest. Those the cache no longer holds are reported to its miss listener:
 # only those are lost. A plain subscriber still gets every sample as put (same key, same
 # bytes): the numbering travels in zenoh's source info, not in the payload.
+#
+# A subscriber that joins a run late starts at the run's latest sample, asked of its cache
+# when it subscribes (or detects the run's publisher): a subscriber that has no number yet
+# of a publisher takes the first heartbeat it gets as samples missed since the run's start,
+# so whether it got the whole cache or none of it depended on which came first, that
+# heartbeat or the run's next sample (a paused run: always the heartbeat; a service joining
+# a running one on a loaded machine: sometimes).
 
 #: Samples a run's publisher keeps for recovery: 10 s at 1,000 steps/s (about 2 MB for a
 #: sample of 200 bytes). An outage whose steps exceed it loses the older ones, counted.
@@ -155,6 +162,9 @@ SAMPLE_CACHE = 10_000
 #: The publisher's heartbeat period [s]: how soon a subscriber learns of samples it missed
 #: when no later one comes (the last steps before a router's death).
 HEARTBEAT_PERIOD = 0.5
+#: Samples of a run's cache a subscriber that joins the run late starts with: the latest,
+#: whose number says where it starts (see above).
+LATE_JOIN_HISTORY = 1
 
 
 def declare_sample_publisher(session: zenoh.Session, key: str, cache_samples: int = SAMPLE_CACHE):
@@ -216,11 +226,13 @@ def declare_sample_subscriber(session: zenoh.Session, key: str, handler, misses:
     """An advanced subscriber on ``key`` (a run's samples, or wider: other publishers' messages
     come through as to a plain subscriber) that recovers missed samples from their
     publisher's cache (:func:`declare_sample_publisher`) and tells ``misses`` of those it
-    could not; the entities to undeclare, the subscriber first (it has ``try_recv``)."""
+    could not, each run from its latest sample when it subscribed (:data:`LATE_JOIN_HISTORY`);
+    the entities to undeclare, the subscriber first (it has ``try_recv``)."""
     from zenoh import ext
 
     subscriber = ext.declare_advanced_subscriber(
-        session, key, handler, recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True))
+        session, key, handler, recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+        history=ext.HistoryConfig(detect_late_publishers=True, max_samples=LATE_JOIN_HISTORY))
     publishers = subscriber.detect_publishers(misses.on_publisher, history=True)
     return [subscriber, subscriber.sample_miss_listener(misses.on_miss), publishers]
 
