@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
@@ -151,18 +151,39 @@ def _newmark_run(section, flutter: float, dynamic_pressure: float, density: floa
     return SimulatedRun(info, flutter, trajectory)
 
 
+class HeldPublisher(RunPublisher):
+    """A :class:`RunPublisher` whose sample ``n`` (counted from 0) waits until
+    ``may_publish(n)``: a run held back by a count its test follows (how far a service got),
+    not by the clock. A STOP that comes while it waits ends the wait: that sample is not put
+    (as :meth:`RunPublisher.publish_encoded` does when it waits for a subscriber)."""
+
+    def __init__(self, info, may_publish: Callable[[int], bool], **options):
+        super().__init__(info, **options)
+        self.may_publish = may_publish
+
+    def publish_encoded(self, data: bytes, step: int | None = None) -> None:
+        while not self.may_publish(self.n_published):
+            if self.stop_requested:
+                return
+            time.sleep(0.001)
+        super().publish_encoded(data, step)
+
+
 class PublishedRun(threading.Thread):
     """Publish a simulated run over zenoh, paced, obeying Control STOP: the sim's own
     :func:`~flutterscope.adapters.simulation_run.stream_run`, in a thread.
 
-    ``pace`` [samples/s], ``None``: as fast as the subscribers take them. ``n_published``
+    ``pace`` [samples/s], ``None``: as fast as the subscribers take them; ``may_publish``:
+    sample ``n`` also waits until ``may_publish(n)`` (:class:`HeldPublisher`). ``n_published``
     counts the samples put so far, ``stopped_at`` is the count when a STOP ended the run.
     """
 
-    def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=5.0):
+    def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=5.0,
+                 may_publish: Callable[[int], bool] | None = None):
         super().__init__(daemon=True)
         self.run_data, self.port, self.pace = run, port, pace
         self.wait_for_subscriber = wait_for_subscriber
+        self.may_publish = may_publish
         self.publisher = None
         self.stopped_at = None
         self.error = None
@@ -173,8 +194,11 @@ class PublishedRun(threading.Thread):
 
     def run(self):
         try:
-            with RunPublisher(self.run_data.info, role="client", port=self.port,
-                              wait_for_subscriber=self.wait_for_subscriber) as publisher:
+            options = dict(role="client", port=self.port,
+                           wait_for_subscriber=self.wait_for_subscriber)
+            publisher = (RunPublisher(self.run_data.info, **options) if self.may_publish is None
+                         else HeldPublisher(self.run_data.info, self.may_publish, **options))
+            with publisher:
                 self.publisher = publisher
                 n_samples, stopped = stream_run(self.run_data, publisher=publisher,
                                                 pace=self.pace)

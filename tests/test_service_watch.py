@@ -18,7 +18,7 @@ from flutterscope.online.settings import TrackerSettings
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode, encode_samples, make_sample
 from flutterscope.wire.keys import alive_key, run_key
-from flutterscope.wire.session import free_port, open_session
+from flutterscope.wire.session import LATE_JOIN_HISTORY, free_port, open_session
 
 from tests.service_runs import Observer, PublishedRun, SimulatedRun, jones_run, serve_until
 
@@ -97,29 +97,48 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run(cap
     run = jones_run(run_id="late", n_steps=30000)
     port = free_port()
     caplog.set_level(logging.INFO, logger="flutterscope.live.service")
+    # The run against the service by counts, not by the clock: its first JOIN_AT samples at
+    # its pace, then it waits until the service has subscribed, and from then on it never
+    # leads the service's tracker by more than LEAD samples. Paced freely, a service that
+    # took 24 s to start on a loaded machine joined at step 26006 of 30000, and the run
+    # ended before the STOP reached it.
+    join_at, lead = 2000, 2000
+    progress = {"fed_to": join_at}  # "subscribed", "closed": the service; "fed_to": a step
+
+    def may_publish(n_published: int) -> bool:
+        return n_published < join_at or "closed" in progress \
+            or "subscribed" in progress and n_published < progress["fed_to"] + lead
+
+    def on_samples(run_id, last_step, n_samples) -> None:
+        progress["fed_to"] = last_step
+
     with open_session(role="router", port=port) as router:
-        publisher = PublishedRun(run, port, wait_for_subscriber=0.0)
+        publisher = PublishedRun(run, port, wait_for_subscriber=0.0, may_publish=may_publish)
         publisher.start()
-        while publisher.n_published < 2000:
+        while publisher.n_published < join_at:
             time.sleep(0.01)
         with open_session(role="client", port=port) as session, \
-                WatchService(session, settings=TRACKING) as service:
+                WatchService(session, settings=TRACKING, on_samples=on_samples) as service:
+            progress["subscribed"] = True
             serve_until(service, lambda: "late" in service.finished)
-            # The record of its info fetch goes once it no longer rate-limits a fetch.
-            serve_until(service, lambda: "late" not in service._membership.last_fetch, timeout=5.0)
+            # The record of its info fetch goes once it no longer rate-limits a fetch (a
+            # state of the clock, RECONCILE_INTERVAL; the timeout only bounds a failure).
+            serve_until(service, lambda: "late" not in service._membership.last_fetch)
+        progress["closed"] = True  # nothing holds the run any longer
         publisher.join(10)
         del router
     tracker = service.finished["late"]
     assert publisher.error is None and publisher.stopped_at is not None
-    assert tracker.n_samples_ < publisher.stopped_at - 2000  # it joined late ...
     last = tracker.latest_prediction_
     assert last.converged  # ... and still converged, on the info fetched from the queryable
     assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
                                                           rel=0.01)
+    # It joined late: at the run's latest sample when it subscribed (the one it asks the
+    # run's cache for), or at a later one; none of the run's first samples came to it.
+    first_step = publisher.stopped_at - tracker.n_samples_
+    assert first_step >= join_at - LATE_JOIN_HISTORY
     # the person at the terminal is told it joined late, and where
     (joined,) = [r.getMessage() for r in caplog.records if "joined" in r.getMessage()]
-    first_step = publisher.stopped_at - tracker.n_samples_
-    assert first_step >= 2000
     assert joined == f"run 'late': joined late, at step {first_step} (2 modes)"
 
 
