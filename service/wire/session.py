@@ -149,12 +149,15 @@ def free_port() -> int:
 # only those are lost. A plain subscriber still gets every sample as put (same key, same
 # bytes): the numbering travels in zenoh's source info, not in the payload.
 #
-# A subscriber that joins a run late starts at the run's latest sample, asked of its cache
-# when it subscribes (or detects the run's publisher): a subscriber that has no number yet
-# of a publisher takes the first heartbeat it gets as samples missed since the run's start,
-# so whether it got the whole cache or none of it depended on which came first, that
-# heartbeat or the run's next sample (a paused run: always the heartbeat; a service joining
-# a running one on a loaded machine: sometimes).
+# A subscriber that joins a run late starts at the run's latest sample, asked of the caches
+# of the runs live when it subscribes: a subscriber that has no number yet of a publisher
+# takes the first heartbeat it gets as samples missed since the run's start, so whether it
+# got the whole cache or none of it depended on which came first, that heartbeat or the
+# run's next sample (a paused run: always the heartbeat; a service joining a running one on
+# a loaded machine: sometimes). Only then, not also whenever a publisher's token comes back
+# (zenoh's ``detect_late_publishers``): after an outage, that query's one sample could be
+# flushed before the outage's samples were asked for, and they would count as missed
+# (zenoh-ext 1.10 flushes at the end of any query, a gap or not).
 
 #: Samples a run's publisher keeps for recovery: 10 s at 1,000 steps/s (about 2 MB for a
 #: sample of 200 bytes). An outage whose steps exceed it loses the older ones, counted.
@@ -226,13 +229,13 @@ def declare_sample_subscriber(session: zenoh.Session, key: str, handler, misses:
     """An advanced subscriber on ``key`` (a run's samples, or wider: other publishers' messages
     come through as to a plain subscriber) that recovers missed samples from their
     publisher's cache (:func:`declare_sample_publisher`) and tells ``misses`` of those it
-    could not, each run from its latest sample when it subscribed (:data:`LATE_JOIN_HISTORY`);
+    could not, a run live when it subscribes from its latest sample (:data:`LATE_JOIN_HISTORY`);
     the entities to undeclare, the subscriber first (it has ``try_recv``)."""
     from zenoh import ext
 
     subscriber = ext.declare_advanced_subscriber(
         session, key, handler, recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
-        history=ext.HistoryConfig(detect_late_publishers=True, max_samples=LATE_JOIN_HISTORY))
+        history=ext.HistoryConfig(detect_late_publishers=False, max_samples=LATE_JOIN_HISTORY))
     publishers = subscriber.detect_publishers(misses.on_publisher, history=True)
     return [subscriber, subscriber.sample_miss_listener(misses.on_miss), publishers]
 
