@@ -169,16 +169,45 @@ class HeldPublisher(RunPublisher):
         super().publish_encoded(data, step)
 
 
+class Leash:
+    """Paced runs held to a service by counts, not raced against it: a run's sample ``n``
+    waits while it is ``lead`` samples or more past the last step of that run the service's
+    tracker took, so that a service slowed by the machine's load decides before the run
+    reaches its end, however slow; while the service keeps up, the run keeps its pace.
+
+    :meth:`may_publish` goes to :class:`PublishedRun`, :meth:`on_samples` to the
+    :class:`~flutterscope.live.service.WatchService`; :meth:`release` lets every run go
+    (the service is gone)."""
+
+    def __init__(self, lead: int = 2000):
+        self.lead = lead
+        self.fed_to: dict[str, int] = {}  # run id -> the last step its tracker took
+        self.released = False
+
+    def on_samples(self, run_id: str, last_step: int, n_samples: int) -> None:
+        self.fed_to[run_id] = last_step
+
+    def may_publish(self, run_id: str) -> Callable[[int], bool]:
+        return lambda n_published: (self.released
+                                    or n_published < self.fed_to.get(run_id, 0) + self.lead)
+
+    def release(self) -> None:
+        self.released = True
+
+
 class PublishedRun(threading.Thread):
     """Publish a simulated run over zenoh, paced, obeying Control STOP: the sim's own
     :func:`~flutterscope.adapters.simulation_run.stream_run`, in a thread.
 
     ``pace`` [samples/s], ``None``: as fast as the subscribers take them; ``may_publish``:
-    sample ``n`` also waits until ``may_publish(n)`` (:class:`HeldPublisher`). ``n_published``
-    counts the samples put so far, ``stopped_at`` is the count when a STOP ended the run.
+    sample ``n`` also waits until ``may_publish(n)`` (:class:`HeldPublisher`, :class:`Leash`).
+    ``wait_for_subscriber`` [s] only bounds the wait for the match of a service that
+    subscribed before the run started (a run that gave up would put samples nobody gets).
+    ``n_published`` counts the samples put so far, ``stopped_at`` is the count when a STOP
+    ended the run.
     """
 
-    def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=5.0,
+    def __init__(self, run, port, *, pace=1000.0, wait_for_subscriber=30.0,
                  may_publish: Callable[[int], bool] | None = None):
         super().__init__(daemon=True)
         self.run_data, self.port, self.pace = run, port, pace

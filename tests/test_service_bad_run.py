@@ -10,7 +10,7 @@ from flutterscope.live.service import WatchService
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.session import free_port, open_session
 
-from tests.service_runs import Observer, PublishedRun, section_run, serve_until
+from tests.service_runs import Leash, Observer, PublishedRun, section_run, serve_until
 
 
 def test_a_run_with_a_flipped_force_is_reported_while_a_healthy_one_beside_it_stops(caplog):
@@ -22,12 +22,17 @@ def test_a_run_with_a_flipped_force_is_reported_while_a_healthy_one_beside_it_st
             open_session(role="router", port=port) as session, \
             open_session(role="client", port=port) as observer_session:
         observer = Observer(observer_session)
-        with WatchService(session) as service:  # the defaults, as `watch` runs
-            publishers = {run.info.run_id: PublishedRun(run, port, pace=2000.0)
+        # the runs on a leash: a service the machine's load slows still decides in time
+        leash = Leash()
+        with WatchService(session, on_samples=leash.on_samples) as service:  # `watch` settings
+            publishers = {run.info.run_id: PublishedRun(run, port, pace=2000.0,
+                                                        may_publish=leash.may_publish(
+                                                            run.info.run_id))
                           for run in (healthy, flipped)}
             for publisher in publishers.values():
                 publisher.start()
             serve_until(service, lambda: runs <= set(service.finished))
+            leash.release()
             for publisher in publishers.values():
                 publisher.join(10)
             assert service.poll() >= 0  # still serving

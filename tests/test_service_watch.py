@@ -20,27 +20,48 @@ from flutterscope.wire.codec import encode, encode_samples, make_sample
 from flutterscope.wire.keys import alive_key, run_key
 from flutterscope.wire.session import LATE_JOIN_HISTORY, free_port, open_session
 
-from tests.service_runs import Observer, PublishedRun, SimulatedRun, jones_run, serve_until
+from tests.service_runs import (
+    Leash,
+    Observer,
+    PublishedRun,
+    SimulatedRun,
+    jones_run,
+    serve_until,
+    wait_for_token,
+)
 
 TRACKING = TrackerSettings(predict_every=500, estimate_every=250, window=3)
 #: For the tests of runs coming and going: a prediction every 1000 samples, no more.
 FEW_PREDICTIONS = TrackerSettings(predict_every=1000, predict_growth=0.0)
 
 
-def watched(run: SimulatedRun, *, pace: float | None = 1000.0,
+def watched(run: SimulatedRun, *, pace: float | None = 1000.0, on_samples=None,
             **service_options) -> tuple[WatchService, PublishedRun, Observer]:
-    """``run`` published at ``pace`` [samples/s] (:class:`PublishedRun`) to a router on a free
-    loopback port whose WatchService (``TRACKING``, ``service_options``) serves until the run
-    has finished, with an :class:`Observer` in another session: (service, publisher,
-    observer), all closed, the publisher's thread ended without an error."""
+    """``run`` published at ``pace`` [samples/s] (:class:`PublishedRun`, on a
+    :class:`Leash`: never more than its ``lead`` past the service, so that it cannot end
+    before a loaded service decided) to a router on a free loopback port whose WatchService
+    (``TRACKING``, ``on_samples``, ``service_options``) serves until the run has finished,
+    with an :class:`Observer` in another session: (service, publisher, observer), all
+    closed, the publisher's thread ended without an error. ``pace=None``: as fast as zenoh
+    takes the samples, unleashed."""
     port = free_port()
+    leash = Leash()
+
+    def samples_taken(run_id, last_step, n_samples) -> None:
+        leash.on_samples(run_id, last_step, n_samples)
+        if on_samples is not None:
+            on_samples(run_id, last_step, n_samples)
+
     with open_session(role="router", port=port) as session, \
             open_session(role="client", port=port) as observer_session:
         observer = Observer(observer_session)
-        with WatchService(session, settings=TRACKING, **service_options) as service:
-            publisher = PublishedRun(run, port, pace=pace)
+        with WatchService(session, settings=TRACKING, on_samples=samples_taken,
+                          **service_options) as service:
+            publisher = PublishedRun(run, port, pace=pace, may_publish=None if pace is None
+                                     else leash.may_publish(run.info.run_id))
             publisher.start()
             serve_until(service, lambda: run.info.run_id in service.finished)
+            leash.release()
             publisher.join(10)
         observer.close()
     assert publisher.error is None
@@ -170,14 +191,19 @@ def test_a_service_keyed_to_one_run_follows_only_that_run():
     with open_session(role="router", port=port) as session, \
             WatchService(session, key="flutterscope/run/chosen/*", stop_when="never",
                          settings=FEW_PREDICTIONS) as service:
-        publishers = [PublishedRun(run, port, pace=None) for run in (chosen, other)]
+        # nothing subscribes to the other run's samples: it does not wait for a subscriber
+        publishers = [PublishedRun(chosen, port, pace=None),
+                      PublishedRun(other, port, pace=None, wait_for_subscriber=0.0)]
         for publisher in publishers:
             publisher.start()
         serve_until(service, lambda: "chosen" in service.finished)
         for publisher in publishers:
             publisher.join(10)
-        time.sleep(1.5)  # a reconciliation of the live tokens passes, too
-        service.poll()
+        # a reconciliation of the live tokens passes, too: asked once the runs ended (after
+        # any in flight), answered and applied
+        serve_until(service, lambda: not service._reconciling)
+        service._reconcile()
+        serve_until(service, lambda: not service._reconciling)
     assert list(service.finished) == ["chosen"] and not service.runs
     assert service.finished["chosen"].n_samples_ == 600
 
@@ -252,14 +278,16 @@ class StallingSolver(threading.Thread):
 
     def run(self):
         try:
-            with RunPublisher(self.info, role="client", port=self.port) as publisher:
+            with RunPublisher(self.info, role="client", port=self.port,
+                              wait_for_subscriber=30.0) as publisher:
                 self.publish(publisher, self.samples[: self.STALL_AT])
                 while not (self.resume.wait(0.01) or self.reconnect.is_set()):
                     pass
                 if self.resume.is_set():
                     self.publish(publisher, self.samples[self.STALL_AT :])
                     return
-            with RunPublisher(self.info, role="client", port=self.port) as publisher:
+            with RunPublisher(self.info, role="client", port=self.port,
+                              wait_for_subscriber=30.0) as publisher:
                 self.reconnected.set()
                 self.resume.wait(60)
                 self.publish(publisher, self.samples[self.STALL_AT :])
@@ -281,9 +309,12 @@ def empty_liveliness_replies(service, solver):
 
 def session_reconnecting(service, solver):
     # The token's DELETE, then its PUT (the solver's session reconnecting): the PUT must
-    # cancel the pending leave.
+    # cancel the pending leave. Not served meanwhile, so that both reach the service before
+    # it looks again: served, a reconnection slower than LEAVE_QUIET (a loaded machine's)
+    # would rightly let the run leave first.
     solver.reconnect.set()
-    serve_until(service, solver.reconnected.is_set)
+    assert solver.reconnected.wait(60), "the solver did not reconnect"
+    wait_for_token(service.session, "stalling")
 
 
 @pytest.mark.parametrize("mislead", [empty_liveliness_replies, session_reconnecting])
@@ -336,7 +367,8 @@ class ShapeChangingSolver(threading.Thread):
         without = encode_samples(half, time_of[half:], (
             t.q[half:], t.qdot[half:], none[half:], t.force[half:], none[half:]))
         try:
-            with RunPublisher(self.info, role="client", port=self.port) as publisher:
+            with RunPublisher(self.info, role="client", port=self.port,
+                              wait_for_subscriber=30.0) as publisher:
                 StallingSolver.publish(publisher, with_acceleration)
                 self.taken.wait(30)
                 StallingSolver.publish(publisher, without)
