@@ -402,6 +402,11 @@ def undeclare_sample_subscription(entities: list) -> None:
             try:
                 while subscriber.try_recv() is not None:
                     pass
+            except RuntimeError:
+                # "Already mutably borrowed": the subscriber's own undeclare (the last) is
+                # under way on the other thread; look again until it has returned (seen
+                # as an exception left unhandled in this thread, under load)
+                continue
             except zenoh.ZError:  # the subscriber itself is undeclared (the last): done
                 return
 
