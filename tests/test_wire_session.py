@@ -196,6 +196,10 @@ def test_the_sample_intake_copies_every_sample_in_order_and_holds_back_the_publi
                 if not batch:
                     time.sleep(0.001)
             thread.join(30)
+            # everything taken, zenoh's FIFO runs dry: the count a leaving run waits to see
+            # move (WatchService._let_leave) moves
+            polls = intake.dry_polls
+            _wait_for(lambda: intake.dry_polls > polls, "a poll of an empty FIFO")
             assert {key_ for key_, _ in taken} == {key}
             assert [int.from_bytes(payload[:4], "little") for _, payload in taken] \
                 == list(range(n_samples))

@@ -25,7 +25,9 @@ Estimate and Prediction records are published on the run's ``estimate`` and ``pr
 keys, logged to the view and recorded. When a run converges (``stop_when="converged"``)
 the service publishes ``Control: STOP`` with the reason, once. A run whose token goes away
 gets a last prediction and is forgotten, once ``LEAVE_QUIET`` s passed without a sample of
-it (its last samples can arrive after the token's DELETE), and while the session is
+it (its last samples can arrive after the token's DELETE) and the sample intake has found
+zenoh's FIFO empty since the DELETE (a copying thread starved on a loaded machine may not
+have taken them out yet: ``SampleIntake.dry_polls``), and while the session is
 connected to the router it had: when that router goes (an outage), every token learnt from
 it goes at once, and the runs are kept until it is back; those whose tokens do not come back
 within ``OUTAGE_GRACE`` s of it leave then.
@@ -180,6 +182,8 @@ class _FollowedRun:
     missing_since: float | None = None
     # its token went away: (when its sample count last changed, that count); None: staying
     leaving: tuple[float, int] | None = None
+    # the intake's dry polls when its token went away: it leaves only after one more
+    dry_polls_at_leave: int = 0
 
 
 class _RunMembership:
@@ -518,7 +522,11 @@ class WatchService:
             since, n_samples = run.leaving
             if run.tracker.n_samples_ != n_samples:
                 run.leaving = (now, run.tracker.n_samples_)
-            elif now - since >= LEAVE_QUIET:
+            elif now - since >= LEAVE_QUIET and (
+                    self._intake is None or self._intake.dry_polls > run.dry_polls_at_leave):
+                # and the intake found zenoh's FIFO empty since its token went: its last
+                # samples, delivered before the token's DELETE, are all taken (a copying
+                # thread starved for LEAVE_QUIET on a loaded machine has not copied them)
                 self._leave(run_id)
 
     def _router_lost(self) -> bool:
@@ -602,6 +610,8 @@ class WatchService:
                 self._tokens.discard(run_id)
                 if run is not None and run.leaving is None:
                     run.leaving = (time.monotonic(), run.tracker.n_samples_)
+                    run.dry_polls_at_leave = (0 if self._intake is None
+                                              else self._intake.dry_polls)
             elif kind == "info":
                 self._accept(*data)  # a reply of _fetch_info: (key, payload)
             elif kind == "info_done":

@@ -280,6 +280,10 @@ class SampleIntake:
     SampleIntake(...) as intake: ... intake.take(n) ...``; :meth:`close` undeclares the
     subscription and returns what was received and not taken.
 
+    ``dry_polls`` counts the thread's polls that found zenoh's FIFO empty: once it has
+    moved since a moment, every message zenoh delivered before that moment is in the
+    queue (a thread starved by a loaded machine may not have copied them yet).
+
     Parameters
     ----------
     session : zenoh.Session
@@ -305,6 +309,7 @@ class SampleIntake:
         self._queue: deque[tuple[str, bytes]] = deque()
         self._room = threading.Condition()
         self._takes = 0  # takes that got messages (the copying thread watches the consumer)
+        self.dry_polls = 0
         self._closing = False
         self._entities = declare_sample_subscriber(
             session, key, zenoh.handlers.FifoChannel(fifo), misses)
@@ -343,6 +348,7 @@ class SampleIntake:
         while not self._closing:
             message = subscriber.try_recv()
             if message is None:
+                self.dry_polls += 1
                 consumer_busy = queued and takes == self._takes and copied < self.fifo // 2
                 time.sleep(IDLE_WAIT_MAX if consumer_busy else idle)
                 idle = min(2 * idle, IDLE_WAIT_MAX)
