@@ -13,13 +13,15 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from flutterscope.validation import InputRejected
+
 _TOKEN = re.compile(r'"[^"]*"|[{}();]|[^\s{}();"]+')
 _COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.DOTALL)
 
 FoamValue = float | str | list | dict
 
 
-class FoamDictError(ValueError):
+class FoamDictError(InputRejected):
     """A dictionary file that does not parse, or lacks an entry flutterscope needs."""
 
 

@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from flutterscope.validation import InputRejected
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import RejectedMessage, decode, encode, validate_control, validate_info
 from flutterscope.wire.keys import alive_key, run_key, validate_run_id
@@ -78,7 +79,7 @@ def pace_wait(due: float, elapsed: float) -> float:
     return ahead if ahead > PACE_SLACK else 0.0
 
 
-class RunIdInUse(ValueError):
+class RunIdInUse(InputRejected):
     """The liveliness token of the run id is already on the network: another run is live
     under that id."""
 

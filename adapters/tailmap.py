@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 from flutterscope.ident.data import CONDITION_FIELDS
+from flutterscope.validation import InputRejected
 
 CHANNELS = ("q", "qdot", "qddot", "force")
 REQUIRED_CHANNELS = ("q", "force")
@@ -54,7 +55,7 @@ _LATER_FIELDS = {"run_id": "map-check", "dt": 1.0}
 STRUCTURE_MATRICES = ("mass", "damping", "stiffness")
 
 
-class TailMapError(ValueError):
+class TailMapError(InputRejected):
     """A map file that does not say what the tail adapter needs; the message names the key."""
 
 

@@ -11,6 +11,13 @@ import math
 import numpy as np
 
 
+class InputRejected(ValueError):
+    """An input flutterscope refuses (a message, a model or map file, a run id), its message
+    one line that says why: the command line says that line, not a traceback. The modules
+    that read such inputs derive their errors from it; a plain ``ValueError`` stays a
+    traceback (a bug, or a check without words yet)."""
+
+
 def validate_number(value: float, name: str, unit: str, *, allow_zero: bool = False,
                     below: float | None = None) -> float:
     """``value`` as a float when it is finite and > 0 (>= 0 with ``allow_zero``), and

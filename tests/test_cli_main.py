@@ -8,7 +8,7 @@ import importlib
 import logging
 
 import pytest
-from flutterscope.cli import INPUT_REJECTIONS, build_parser, main, run_command
+from flutterscope.cli import build_parser, main, run_command
 
 
 def all_parsers(parser: argparse.ArgumentParser, name: str = "flutterscope"):
@@ -92,10 +92,19 @@ def test_a_value_error_that_is_no_input_rejection_is_not_hidden():
         run_command(argparse.Namespace(command="sim", func=lambda args: float("x")))
 
 
-def test_every_input_rejection_named_is_a_value_error_of_its_module():
-    for module_name, class_name in INPUT_REJECTIONS:
-        rejection = getattr(importlib.import_module(module_name), class_name)
-        assert issubclass(rejection, ValueError) and rejection.__module__ == module_name
+@pytest.mark.parametrize("module_name, class_name", [
+    ("flutterscope.wire.codec", "RejectedMessage"),
+    ("flutterscope.adapters.publisher", "RunIdInUse"),
+    ("flutterscope.adapters.tailmap", "TailMapError"),
+    ("flutterscope.adapters.foamdict", "FoamDictError"),
+    ("flutterscope.files.modelfile", "ModelFileError"),
+    ("flutterscope.files.nastran", "NastranError"),
+])
+def test_the_input_errors_of_the_readers_are_input_rejections(module_name, class_name):
+    from flutterscope.validation import InputRejected
+
+    rejection = getattr(importlib.import_module(module_name), class_name)
+    assert issubclass(rejection, InputRejected) and issubclass(rejection, ValueError)
 
 
 def test_the_help_says_what_v_and_vv_log(capsys):

@@ -15,6 +15,7 @@ import re
 import sys
 
 from flutterscope import __version__
+from flutterscope.validation import InputRejected
 
 # The numerics are many small matrices (tens of states), on which BLAS threads only spin: on a
 # loaded machine OpenBLAS's threads made one small product of a prediction cost 7 ms of CPU
@@ -40,27 +41,6 @@ class UsageError(Exception):
 #: that a check of a value raises (``name: expected ...; found ...``), never a bug's. They
 #: are looked up in ``sys.modules`` (an exception comes only from a module already
 #: imported), so that the command line imports none of these modules before a command runs.
-INPUT_REJECTIONS = (
-    ("flutterscope.wire.codec", "RejectedMessage"),  # a RunInfo, Sample, ... it refuses
-    ("flutterscope.adapters.publisher", "RunIdInUse"),
-    ("flutterscope.adapters.tailmap", "TailMapError"),
-    ("flutterscope.adapters.foamdict", "FoamDictError"),
-    ("flutterscope.files.modelfile", "ModelFileError"),
-    ("flutterscope.files.nastran", "NastranError"),
-)
-
-
-def input_rejection(error: BaseException) -> str | None:
-    """The one line that says ``error``, when it is one of :data:`INPUT_REJECTIONS`
-    (a codec's rejection without its reason code: ``RunInfo: RunCondition.reference_length:
-    expected ...``); None for any other exception, a bug's included."""
-    for module_name, class_name in INPUT_REJECTIONS:
-        module = sys.modules.get(module_name)
-        if module is not None and isinstance(error, getattr(module, class_name)):
-            return str(getattr(error, "detail", error))
-    return None
-
-
 def option_error(error: Exception, options: dict[str, str]) -> UsageError:
     """A library's ``field: expected ...; found ...`` message in the words the user typed.
 
@@ -135,20 +115,20 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_command(args: argparse.Namespace) -> int:
     """Run the parsed command ``args.func(args)``: its exit status; 2 for a
-    :class:`UsageError` or an input rejection (:func:`input_rejection`), said in one line
-    (with ``-vv``, the rejection's traceback too); 130 when interrupted; 141 when the
-    reader of the output went away."""
+    :class:`UsageError` or an input the package refuses
+    (:class:`~flutterscope.validation.InputRejected`), said in one line (with ``-vv``, the
+    rejection's traceback too); 130 when interrupted; 141 when the reader of the output
+    went away."""
     try:
         return int(args.func(args) or 0)
     except UsageError as error:
         print(f"flutterscope {args.command}: error: {error}", file=sys.stderr)
         return 2
-    except ValueError as error:
-        text = input_rejection(error)
-        if text is None:  # a bug, or a check that has no words yet: the traceback shows it
-            raise
+    except InputRejected as error:  # any other ValueError is a bug's: its traceback shows
         logging.getLogger(__name__).debug("the input refused", exc_info=error)
-        print(f"flutterscope {args.command}: error: {text}", file=sys.stderr)
+        # a codec's rejection says its detail without its reason code
+        print(f"flutterscope {args.command}: error: {getattr(error, 'detail', error)}",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -24,12 +24,13 @@ import jsonschema
 import numpy as np
 from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
 from flutterscope.model.statespace import validate_gaf_table
+from flutterscope.validation import InputRejected
 
 #: Relative tolerance of the symmetry and non-negativity checks.
 MATRIX_TOLERANCE = 1e-9
 
 
-class ModelFileError(ValueError):
+class ModelFileError(InputRejected):
     """A model file that cannot be read or breaks the format; the message names the field."""
 
 

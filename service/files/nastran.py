@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from flutterscope.model.aeroelastic import AeroelasticModel, GafTable
+from flutterscope.validation import InputRejected
 
 #: Two Mach numbers or reduced frequencies closer than this (relative) are the same.
 SAME = 1e-9
@@ -44,7 +45,7 @@ F06_MARKERS = ("N A S T R A N", "FLUTTER  SUMMARY", "E I G E N V A L U E S")
 logger = logging.getLogger(__name__)
 
 
-class NastranError(ValueError):
+class NastranError(InputRejected):
     """A Nastran file that lacks what the import needs; the message names the card."""
 
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.ident.data import CONDITION_FIELDS, RunCondition
-from flutterscope.validation import validate_number
+from flutterscope.validation import InputRejected, validate_number
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.keys import MESSAGE_TYPES, RUN_PREFIX, parse_run_key, validate_run_id
 from google.protobuf.message import DecodeError, Message
@@ -59,7 +59,7 @@ _LOG_FIRST = 5
 _LOG_EVERY = 1000
 
 
-class RejectedMessage(ValueError):
+class RejectedMessage(InputRejected):
     """A message that fails validation; ``reason`` is one of :data:`REJECTION_REASONS`."""
 
     def __init__(self, reason: str, detail: str):
