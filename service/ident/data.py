@@ -238,6 +238,15 @@ class RunCondition:
         roots.flags.writeable = False
         return roots
 
+    @property
+    def slowest_period(self) -> float | None:
+        """``2 pi / |lambda|`` of the slowest structural root that is not a rigid-body one
+        [s] (what a run's length is measured in: its lag-root estimates, whether it is long
+        enough to identify); None when every root is at 0."""
+        magnitudes = np.abs(self.structural_roots)
+        magnitudes = magnitudes[magnitudes > 0]
+        return 2.0 * np.pi / float(magnitudes.min()) if magnitudes.size else None
+
     def check_samples(self, samples: Samples) -> None:
         """Raise ``ValueError`` unless ``samples`` fit this condition (modes, step)."""
         if samples.n_modes != self.n_modes:

@@ -254,7 +254,7 @@ class RegressionEstimator:
             singular_cause=self._singular_cause,
             forced=self.forced_,
             dt=self.condition_.dt,
-            slowest_period=_slowest_period(self.condition_),
+            slowest_period=self.condition_.slowest_period,
         )
         weakness = rls.weakness(self.rank_tolerance) if verdict.identifiable else None
         if weakness is not None:
@@ -339,10 +339,3 @@ def low_passed(samples: Samples, low_pass: StreamingLowPass) -> tuple[np.ndarray
     stacked = np.hstack([samples.q, samples.qdot, qddot, samples.force])
     filtered = np.array([low_pass.push(row) for row in stacked])
     return tuple(np.hsplit(filtered, 4))
-
-
-def _slowest_period(condition: RunCondition) -> float | None:
-    """``2 pi / |lambda|`` of the structure's slowest root [s]; None for a rigid-body mode
-    (no period)."""
-    slowest = float(np.min(np.abs(condition.structural_roots)))
-    return 2.0 * np.pi / slowest if slowest > 0.0 else None

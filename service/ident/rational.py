@@ -242,15 +242,13 @@ class RationalModel(ForceModel):
         return self
 
     def _first_lag_estimate(self, condition: RunCondition) -> int | None:
-        frequencies = np.abs(condition.structural_roots)
-        frequencies = frequencies[frequencies > 0]
-        if frequencies.size == 0:
+        period = condition.slowest_period
+        if period is None:
             raise ValueError(
                 "RationalModel with estimate_lags=True needs a structure with an oscillating "
                 "mode (its slowest period sets the first estimate); RunCondition.stiffness "
                 "has none"
             )
-        period = 2 * np.pi / frequencies.min()
         first = int(np.ceil(self.lag_estimation_periods * period / condition.dt))
         return first if first <= self.max_lag_samples else None
 
