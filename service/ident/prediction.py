@@ -55,7 +55,7 @@ from flutterscope.ident.estimator import ForceModel
 from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
-from flutterscope.model.crossings import FlutterPoint
+from flutterscope.model.crossings import FlutterPoint, unstable_real
 from flutterscope.model.flutter import REAL_ROOT_FREQUENCY, WarnOnce, trace_branches
 from flutterscope.model.statespace import (
     damping_ratio_derivative,
@@ -383,8 +383,7 @@ def _diverged_at_run(eigenproblem, condition: RunCondition, start: np.ndarray) -
     and ``|Im lam|`` against :data:`~flutterscope.model.flutter.REAL_ROOT_FREQUENCY` of the
     largest structural root ``start`` [1/s], as the divergence search tells them."""
     roots, _ = eigenproblem(condition.velocity, condition.density)
-    scale = REAL_ROOT_FREQUENCY * float(np.max(np.abs(start)))
-    return bool(np.any((np.abs(roots.imag) <= scale) & (roots.real > scale)))
+    return bool(np.any(unstable_real(roots, REAL_ROOT_FREQUENCY * float(np.max(np.abs(start))))))
 
 
 def _at_run(diagram, condition: RunCondition, eigenproblem, start: np.ndarray,

@@ -234,6 +234,24 @@ def _condition_between(low: BranchState, high: BranchState, dynamic_pressure: fl
             low.density + s * (high.density - low.density))
 
 
+def unstable_real(roots: np.ndarray, real_scale: float) -> np.ndarray:
+    """Which roots are real and unstable (the divergence search's test).
+
+    Parameters
+    ----------
+    roots : ndarray of complex
+        Roots [1/s], any shape.
+    real_scale : float
+        ``|Im lam|`` at most and ``Re lam`` above it [1/s] (``REAL_ROOT_FREQUENCY`` of the
+        largest structural root).
+
+    Returns
+    -------
+    ndarray of bool, the shape of ``roots``
+    """
+    return (np.abs(roots.imag) <= real_scale) & (roots.real > real_scale)
+
+
 def locate_divergence(tracker: BranchTracker, states: list[BranchState],
                       eigenvalue: np.ndarray, grid: Candidates, flutter: FlutterPoint | None,
                       ignored: frozenset[int], relative_tolerance: float,
@@ -276,7 +294,7 @@ def locate_divergence(tracker: BranchTracker, states: list[BranchState],
 
     roots = grid.eigenvalues
     unstable = ((np.arange(roots.shape[1]) < grid.counts[:, None])
-                & (np.abs(roots.imag) <= real_scale) & (roots.real > real_scale))
+                & unstable_real(roots, real_scale))
     for mode in ignored:
         unstable &= roots != eigenvalue[:, mode, None]
     pressure = np.array([0.5 * state.density * state.velocity**2 for state in states])
