@@ -41,7 +41,7 @@ def _measure() -> None:
 
     import numpy as np
     from flutterscope.ident.prediction import predict
-    from flutterscope.online.estimators import import_numerics
+    from flutterscope.online.estimator_setup import import_numerics
     from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 

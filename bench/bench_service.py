@@ -536,7 +536,7 @@ def decision_cpu(seed: int = 0) -> tuple[int, float]:
     """(decision step, CPU seconds the tracker spends up to it) for the Jones run offline,
     in blocks of 25 samples as a service that keeps up takes them: the work the service
     must do before it can send the STOP, whatever the pace."""
-    from flutterscope.online.estimators import import_numerics
+    from flutterscope.online.estimator_setup import import_numerics
     from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
 

@@ -116,7 +116,7 @@ def default_schedule(info, arrays) -> tuple[int, int | None, float, float]:
 
 
 def main() -> None:
-    from flutterscope.online.estimators import import_numerics
+    from flutterscope.online.estimator_setup import import_numerics
 
     from bench.bench_service import four_mode_run
 

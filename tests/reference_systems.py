@@ -17,7 +17,7 @@ import scipy.optimize
 from flutterscope.ident.data import RunCondition, Samples
 from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
 from flutterscope.model.statespace import RationalAerodynamics, aeroelastic_system
-from flutterscope.online.estimators import prefilter_cutoff
+from flutterscope.online.estimator_setup import prefilter_cutoff
 
 JONES_LAGS = np.array([0.0455, 0.3])
 JONES_WEIGHTS = np.array([0.165, 0.335])

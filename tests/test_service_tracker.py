@@ -418,7 +418,7 @@ def test_bad_prefilters_are_rejected_when_the_tracker_is_built(options, message)
 
 
 def test_an_unknown_model_is_refused_by_the_tracker_and_the_estimator_factory_alike():
-    from flutterscope.online.estimators import make_estimator
+    from flutterscope.online.estimator_setup import make_estimator
 
     message = r"model: expected one of \{rational, mimo, mimo0, mimo-ar, coupled\}; found 'arx'"
     with pytest.raises(ValueError, match=message):

@@ -72,7 +72,7 @@ from collections.abc import Callable, Container
 from dataclasses import dataclass, field
 
 import numpy as np
-from flutterscope.online.estimators import import_numerics
+from flutterscope.online.estimator_setup import import_numerics
 from flutterscope.online.records import EstimateRecord, PredictionRecord, SampleBlock
 from flutterscope.online.settings import TrackerSettings
 from flutterscope.online.tracker import RunTracker

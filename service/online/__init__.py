@@ -6,7 +6,7 @@
   description, blocks of samples, estimates and predictions).
 - :mod:`~flutterscope.online.tracker`: :class:`RunTracker`, the identification of one run
   and its predictions on a schedule, with the estimator that
-  :mod:`~flutterscope.online.estimators` makes, the schedule of
+  :mod:`~flutterscope.online.estimator_setup` makes, the schedule of
   :mod:`~flutterscope.online.schedule` and the records of
   :mod:`~flutterscope.online.predictions`.
 - :mod:`~flutterscope.online.monitor`: the convergence monitor behind the stop decision.

@@ -160,7 +160,7 @@ class TrackerSettings:
         One of :data:`MODEL_NAMES`.
     fixed_lags : tuple of float, optional
         Keep the rational model's lag roots fixed at these reduced frequencies [-] instead
-        of estimating them (see :func:`~flutterscope.online.estimators.make_estimator`).
+        of estimating them (see :func:`~flutterscope.online.estimator_setup.make_estimator`).
     predict_every : int, default 500
         Samples between two predictions (counted since the estimator's last start), the
         most with ``predict_growth``.
@@ -175,7 +175,7 @@ class TrackerSettings:
         data); 0: none, right for a flow solver's own structural state.
     instruments : bool, default False
         Fit the rational model by instrumental variables instead of least squares, for
-        noisy ``q, q'`` (see :func:`~flutterscope.online.estimators.make_estimator`); least
+        noisy ``q, q'`` (see :func:`~flutterscope.online.estimator_setup.make_estimator`); least
         squares is right for a flow solver's own structural state.
     predict_growth : float, default 0.125
         The samples between two predictions are this fraction of the samples taken since

@@ -6,7 +6,7 @@ order and returns what the service should publish. The zenoh shell
 (:mod:`flutterscope.online.analysis`) drive the very same object, so live, replayed and
 offline analyses of the same samples give identical numbers (docs/method.md §8.1). It
 takes and gives the records of :mod:`~flutterscope.online.records`, runs the estimator of
-:mod:`~flutterscope.online.estimators` on the schedule of
+:mod:`~flutterscope.online.estimator_setup` on the schedule of
 :mod:`~flutterscope.online.schedule`, and reads its modes and predictions as records with
 :mod:`~flutterscope.online.predictions`.
 
@@ -38,7 +38,7 @@ from flutterscope.ident.data import Samples
 from flutterscope.ident.kinematics import KinematicCheck, noisy_misfit_limit
 from flutterscope.model.flutter import WarnOnce
 from flutterscope.model.statespace import modal_eigenvalue, modal_properties
-from flutterscope.online.estimators import make_estimator, prefilter_cutoff
+from flutterscope.online.estimator_setup import make_estimator, prefilter_cutoff
 from flutterscope.online.monitor import NO_CROSSING, ConvergenceMonitor
 from flutterscope.online.plausibility import ResponseCheck
 from flutterscope.online.predictions import current_modes, predicted_record, sweep_text
