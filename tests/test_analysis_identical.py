@@ -137,12 +137,17 @@ def test_the_recorded_predictions_carry_the_live_bands_point_by_mode(live_record
     _, path, live = live_recording
     recorded = [m.message for m in read_recording(path) if m.channel == "prediction"]
     assert [m.step for m in recorded] == [p.step for p in live]
+    assert [m.flutter_point_only for m in recorded] == [p.flutter_point_only for p in live]
+    assert any(p.flutter_point_only for p in live) and not live[-1].flutter_point_only
     for message, record in zip(recorded, live, strict=True):
         shape = record.damping_ratio.shape
         for field in ("damping_ratio", "damping_ratio_low", "damping_ratio_high",
                       "frequency", "frequency_low", "frequency_high"):
             np.testing.assert_array_equal(
                 np.reshape(getattr(message, field), shape), getattr(record, field))
+        if record.flutter_point_only:  # between two diagrams: no grid
+            assert shape[0] == 0 and message.HasField("flutter_dynamic_pressure_low")
+            continue
         assert message.damping_ratio_low[-1] < message.damping_ratio[-1] \
             < message.damping_ratio_high[-1]
         assert message.frequency_low[-1] < message.frequency[-1] < message.frequency_high[-1]

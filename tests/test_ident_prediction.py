@@ -339,10 +339,13 @@ def test_an_identified_model_that_diverges_before_it_flutters_says_so(caplog):
     step = np.arange(first, first + trajectory.n_steps)
     tracker = RunTracker(run_description(run.info))
     with caplog.at_level(logging.WARNING):
-        tracker.add_samples(step, step * run.dt, trajectory.q, trajectory.qdot,
-                            trajectory.force, trajectory.qddot)
+        records = tracker.add_samples(step, step * run.dt, trajectory.q, trajectory.qdot,
+                                      trajectory.force, trajectory.qddot)
     assert tracker.monitor_.converged_
-    flutter = tracker.latest_prediction_.flutter_dynamic_pressure
+    (at_stop,) = [record for record in records
+                  if getattr(record, "converged", False)
+                  and record.step == tracker.monitor_.converged_at_step_]
+    flutter = at_stop.flutter_dynamic_pressure
     assert flutter > 1.1 * divergence  # the pitch branch's flutter point, as before
     (said,) = [r.getMessage() for r in caplog.records if "diverges statically" in r.getMessage()]
     assert said.startswith("run 'divergent': the identified model diverges statically at ")
@@ -352,8 +355,9 @@ def test_an_identified_model_that_diverges_before_it_flutters_says_so(caplog):
     # within 3 % of the exact divergence (the interval covers the fit's noise, not the
     # model's bias: 1.1 % off here, half-width 0.8 %)
     assert said_at == pytest.approx(exact, rel=0.03)
-    # the STOP's reason (the converged prediction's) says it too
-    assert "diverges statically" in tracker.latest_prediction_.reason
+    # the STOP's reason (the converged prediction's, a traced diagram's) says it too
+    assert not at_stop.flutter_point_only
+    assert "diverges statically" in at_stop.reason
 
 
 def test_an_early_model_s_lag_root_is_not_said_to_diverge(caplog):

@@ -1,5 +1,6 @@
 """Mode tracking and flutter location against closed-form answers."""
 
+import dataclasses
 import logging
 
 import numpy as np
@@ -637,3 +638,51 @@ def test_an_undamped_branch_that_loses_damping_at_once_flutters_at_no_air():
     diagram = trace_branches(eigenproblem, np.full(21, model.velocity), density, start)
     assert diagram.flutter.dynamic_pressure == 0.0
     assert diagram.damping_ratio[1, diagram.flutter.mode] < 0
+
+
+def _changed(problem, factor: float):
+    """The damped Jones section's eigenproblem with its structural stiffness scaled: a
+    changed model whose flutter point moves (an identified model from one prediction to
+    the next), and its flutter point traced over a whole density sweep (the reference)."""
+    from tests.reference_systems import typical_section
+
+    section = typical_section(structural_damping_ratio=0.02)
+    eigenproblem = statespace_eigenproblem(section.mass, section.damping,
+                                           factor * section.stiffness, section.aerodynamics,
+                                           section.reference_length)
+    start = structural_eigenvalues(section.mass, section.damping, factor * section.stiffness)
+    traced = trace_branches(eigenproblem, np.full(41, 2.0), np.linspace(0.0, 2.0, 41), start,
+                            relative_tolerance=1e-10, newton=True).flutter
+    return eigenproblem, traced
+
+
+@pytest.mark.parametrize("factor", [1.0, 1.01, 0.97])
+def test_a_followed_flutter_point_is_the_traced_one_of_the_changed_model(factor):
+    from flutterscope.model.crossings import follow_flutter
+
+    _, earlier = _changed(damped_jones_problem, 1.0)
+    eigenproblem, traced = _changed(damped_jones_problem, factor)
+    assert abs(traced.dynamic_pressure / earlier.dynamic_pressure - 1) > 0.005 or factor == 1
+    # from the earlier point, as a tracker knows it: its pressure, frequency and branch
+    start = dataclasses.replace(earlier, eigenvalue=None)
+    followed = follow_flutter(eigenproblem.with_pressure_derivative, 2.0, start, 1e-10)
+    assert followed.mode == traced.mode == earlier.mode
+    assert followed.dynamic_pressure == pytest.approx(traced.dynamic_pressure, rel=1e-9)
+    assert followed.frequency == pytest.approx(traced.frequency, rel=1e-9)
+    assert followed.density == pytest.approx(2 * followed.dynamic_pressure / 2.0**2, rel=1e-15)
+
+
+def test_a_flutter_point_too_far_or_on_a_branch_that_gains_damping_is_not_followed():
+    from flutterscope.model.crossings import follow_flutter
+
+    eigenproblem, traced = _changed(damped_jones_problem, 1.0)
+    derivative = eigenproblem.with_pressure_derivative
+    far = dataclasses.replace(traced, dynamic_pressure=0.5 * traced.dynamic_pressure,
+                              eigenvalue=None)
+    assert follow_flutter(derivative, 2.0, far, 1e-10) is None  # a Newton step of > 25 %
+    # the other branch (plunge, gaining damping with the load) near the flutter frequency
+    roots = eigenproblem(2.0, traced.density)[0]
+    other = roots[(roots.imag > 0) & (np.abs(roots - traced.eigenvalue) > 1e-6)]
+    plunge = other[np.argmin(np.abs(other - traced.eigenvalue))]
+    wrong = dataclasses.replace(traced, eigenvalue=complex(plunge))
+    assert follow_flutter(derivative, 2.0, wrong, 1e-10) is None

@@ -580,3 +580,62 @@ def test_the_samples_excitation_reaches_the_tracker_when_every_sample_carries_it
     messages.append(pb.Sample(step=3, time=0.3, q=[1.0, 2.0], qdot=[0.0, 0.0],
                               force=[0.0, 0.0]))
     assert sample_block(messages, 2).excitation is None
+
+
+def test_a_followed_flutter_point_is_the_traced_diagram_s_on_the_same_model():
+    # The default (growing) schedule: between two diagrams a prediction follows the flutter
+    # point alone. On the same estimator the whole traced diagram (another search: every
+    # branch over the grid, Newton between grid points) gives the same point, interval and
+    # current modes.
+    from flutterscope.online.predictions import predicted_record
+
+    run = jones_run()
+    follower = RunTracker(run_description(run.info))
+    arrays, fed, compared = run.arrays(), 0, 0
+    while compared < 4:
+        count = follower.samples_to_next_prediction()
+        follower.add_samples(*(array[fed:fed + count] for array in arrays))
+        fed += count
+        latest = follower.latest_prediction_
+        if latest is None or not latest.flutter_point_only:
+            continue
+        assert latest.step == fed - 1 and latest.dynamic_pressure.shape == (0,)
+        traced = predicted_record(follower.estimator_, follower.run.condition, follower.grid,
+                                  np.zeros(2), step=latest.step, time=latest.time,
+                                  model_name="rational")
+        assert not traced.flutter_point_only and traced.dynamic_pressure.size == 41
+        assert latest.flutter_mode == traced.flutter_mode
+        assert latest.flutter_dynamic_pressure == pytest.approx(
+            traced.flutter_dynamic_pressure, rel=1e-9)
+        assert latest.flutter_frequency == pytest.approx(traced.flutter_frequency, rel=1e-9)
+        np.testing.assert_allclose(latest.flutter_interval, traced.flutter_interval, rtol=1e-7)
+        np.testing.assert_allclose(latest.current_frequency, traced.current_frequency,
+                                   rtol=1e-9)
+        np.testing.assert_allclose(latest.current_damping_ratio, traced.current_damping_ratio,
+                                   rtol=1e-7)
+        compared += 1
+
+
+def test_the_stop_and_the_end_of_a_run_are_decided_on_a_traced_diagram():
+    run = jones_run()
+    follower = RunTracker(run_description(run.info))  # the growing schedule
+    arrays, fed, records = run.arrays(), 0, []
+    while not (follower.monitor_.converged_ and records[-1].flutter_point_only):
+        count = follower.samples_to_next_prediction()
+        records += predictions(follower.add_samples(*(array[fed:fed + count]
+                                                      for array in arrays)))
+        fed += count
+    (at_stop,) = [r for r in records if r.step == follower.monitor_.converged_at_step_]
+    assert at_stop.converged and not at_stop.flutter_point_only
+    assert at_stop.dynamic_pressure.size == 41
+    assert any(r.flutter_point_only for r in records if r.step < at_stop.step)
+    # The run ends on a followed point: finish traces its diagram at the same step, with
+    # the same verdict.
+    last = records[-1]
+    assert last.step == fed - 1 and last.converged
+    final = follower.finish()
+    assert not final.flutter_point_only and final.step == last.step
+    assert final.converged and final.dynamic_pressure.size == 41
+    assert final.flutter_dynamic_pressure == pytest.approx(last.flutter_dynamic_pressure,
+                                                           rel=1e-9)
+    assert follower.monitor_.n_predictions_ == len(records)  # no second decision

@@ -98,8 +98,10 @@ def _option_table() -> dict[str, _TrackerOption]:
             "but each estimate stalls the service",
             metavar="BETA,BETA,...|estimated", parse=_fixed_lags),
         "predict_every": _TrackerOption(
-            "the most samples between two predictions (default {default}; with "
-            "--predict-growth 0, the samples between every two)", metavar="N"),
+            "the most samples between two predictions, and between two that trace the "
+            "whole flutter diagram: the denser ones of --predict-growth in between find the "
+            "flutter point alone again (default {default}; with --predict-growth 0, the "
+            "samples between every two, each a diagram)", metavar="N"),
         "estimate_every": _TrackerOption(
             "samples between estimates of the current modes (default {default})", metavar="N"),
         "tolerance": _TrackerOption(

@@ -55,13 +55,14 @@ from flutterscope.ident.estimator import ForceModel
 from flutterscope.ident.lags import LARGEST_AUTOCORRELATION
 from flutterscope.ident.rational import RationalModel
 from flutterscope.ident.sensitivity import RootDerivatives
-from flutterscope.model.crossings import FlutterPoint, unstable_real
+from flutterscope.model.crossings import FlutterPoint, follow_flutter, unstable_real
 from flutterscope.model.flutter import REAL_ROOT_FREQUENCY, WarnOnce, trace_branches
 from flutterscope.model.statespace import (
     damping_ratio_derivative,
     damping_ratio_weights,
     modal_properties,
 )
+from flutterscope.model.tracking import matched_roots
 from flutterscope.validation import validate_number
 from scipy.special import stdtrit
 
@@ -376,6 +377,69 @@ def predict(
                              "not said to diverge first", divergence.dynamic_pressure, high)
                 fields.update(divergence_dynamic_pressure=None)
     return Prediction(**fields)
+
+
+def predict_flutter_point(model: ForceModel, condition: RunCondition, near: FlutterPoint,
+                          reference_roots: np.ndarray, *, confidence: float = 0.95
+                          ) -> Prediction | None:
+    """The flutter point alone and its interval, found again near an earlier one.
+
+    What a run's tracker predicts between two whole diagrams (docs/method.md §8.1): the
+    model changes little from one prediction to the next, so Newton's method on the
+    crossing branch from the earlier point (:func:`~flutterscope.model.crossings.follow_flutter`)
+    finds the new one in a few eigenproblems, where :func:`predict` traces every branch
+    over the grid. The interval is :func:`predict`'s, from the same sensitivities. Along a
+    density sweep at the run's velocity only (Newton's derivative is that of the density).
+
+    Parameters
+    ----------
+    model : RationalModel or MimoModel
+        Fitted on the run, identifiable.
+    condition : RunCondition
+        The run's, as for :func:`predict`.
+    near : FlutterPoint
+        The earlier flutter point, at the run's velocity [Pa, rad/s].
+    reference_roots : ndarray of complex, shape (n_modes,)
+        The earlier prediction's roots at the run's condition [1/s], which the current
+        modes are matched to (:func:`~flutterscope.model.tracking.matched_roots`).
+    confidence : float
+        Probability content of the interval.
+
+    Returns
+    -------
+    Prediction or None
+        ``dynamic_pressure`` and the branch arrays empty (no grid); None when the point
+        cannot be followed
+        there (the search's reasons), or the model is not identifiable: then
+        :func:`predict` is the answer.
+    """
+    _check_inputs(model, condition, np.array([0.0, 1.0]), confidence, "density")
+    if not model.identifiable_:
+        return None
+    eigenproblem = model.eigenproblem(condition=condition)
+    with_derivative = getattr(eigenproblem, "with_pressure_derivative", None)
+    if with_derivative is None:
+        return None
+    flutter = follow_flutter(with_derivative, condition.velocity, near, FLUTTER_TOLERANCE)
+    if flutter is None:
+        return None
+    quantile = float(stdtrit(model.rls_.degrees_of_freedom_, 0.5 + 0.5 * confidence))
+    flutter_std = serial_correlation_inflation(model) * _Sensitivity(
+        model, condition).flutter_std(eigenproblem, flutter)
+    current_frequency, current_damping = modal_properties(matched_roots(
+        eigenproblem(condition.velocity, condition.density)[0], reference_roots))
+    no_grid = np.zeros((0, condition.n_modes))
+    return Prediction(
+        identifiable=True, reason="", confidence=confidence, dynamic_pressure=np.zeros(0),
+        frequency=no_grid, damping_ratio=no_grid, velocity=np.zeros(0), density=np.zeros(0),
+        flutter_dynamic_pressure=flutter.dynamic_pressure,
+        flutter_low=flutter.dynamic_pressure - quantile * flutter_std,
+        flutter_high=flutter.dynamic_pressure + quantile * flutter_std,
+        flutter_frequency=flutter.frequency, flutter_mode=flutter.mode,
+        flutter_velocity=flutter.velocity, flutter_density=flutter.density,
+        current_frequency=current_frequency, current_damping_ratio=current_damping,
+        quantile=quantile,
+    )
 
 
 def _diverged_at_run(eigenproblem, condition: RunCondition, start: np.ndarray) -> bool:

@@ -370,7 +370,8 @@ class LiveView:
         Parameters
         ----------
         dynamic_pressure : ndarray, shape (n_points,)
-            Grid [Pa].
+            Grid [Pa]; empty for a flutter point alone (``flutter_point_only``), which
+            leaves the last diagram drawn.
         damping_ratio, frequency : ndarray, shape (n_points, n_modes)
             Tracked branches [-], [rad/s].
         damping_band : (ndarray, ndarray), each shape (n_points, n_modes), optional
@@ -417,7 +418,7 @@ class LiveView:
                                    converged=converged, reason=reason)
             self._log_status(run_id)
         now = time.monotonic()
-        if not identifiable or (
+        if not identifiable or len(dynamic_pressure) == 0 or (  # (a followed flutter point's)
             not force_draw and now - run.last_prediction_wall_time < self.min_prediction_interval
         ):
             return

@@ -12,6 +12,10 @@ The first instability may also be static divergence, a real root crossing zero
 eigenproblem that gives all the roots (lag roots included), a real root on no tracked
 branch that turns unstable below the tracked flutter point (:func:`locate_divergence`);
 the :class:`FlutterPoint`'s ``kind`` says which.
+
+Between two predictions of a run the flutter point moves little: :func:`follow_flutter`
+finds it again on the crossing branch alone, by Newton's method from the earlier one
+(docs/method.md §8.1).
 """
 
 from __future__ import annotations
@@ -401,6 +405,88 @@ def _newton(tracker: BranchTracker, state_at, with_derivative, low: BranchState,
         previous = (pressure, slope)
         pressure = (pressure + step if below < pressure + step < above
                     else 0.5 * (below + above))
+
+
+#: Most Newton steps :func:`follow_flutter` takes from the earlier flutter point: from a
+#: start within a few per cent it settles in three or four.
+FOLLOW_STEPS = 8
+#: :func:`follow_flutter` gives up where the root nearest the predicted one is not nearer
+#: than this fraction of the distance to the next: two roots close enough to be confused.
+FOLLOW_SEPARATION = 0.5
+#: ... and where a Newton step would move the dynamic pressure by more than this fraction:
+#: a start that far off is no longer the same crossing's neighbourhood.
+FOLLOW_LARGEST_STEP = 0.25
+
+
+def follow_flutter(with_derivative, velocity: float, start: FlutterPoint,
+                   relative_tolerance: float) -> FlutterPoint | None:
+    """The flutter point of a changed eigenproblem near an earlier one, by Newton's method
+    on the crossing branch alone, along a density sweep at ``velocity``.
+
+    Between two predictions of a run the identified model changes a little, and so does
+    its flutter point: Newton's method from the earlier point (its root ``i omega``)
+    finds it again in a few eigenproblems, against a whole sweep of them, tracked. Each
+    step continues the branch from the last: the root taken is the one nearest the root
+    the last step's derivative predicted (``lam + lam' step``). Only that branch is looked
+    at: a crossing of another branch below it, or a new one of this branch below, goes
+    unseen, which is why a tracker traces the whole diagram before it stops a run
+    (docs/method.md §8.1).
+
+    Parameters
+    ----------
+    with_derivative : callable
+        The eigenproblem's
+        :meth:`~flutterscope.model.eigenproblems.StateSpaceEigenproblem.with_pressure_derivative`.
+    velocity : float
+        The sweep's velocity [m/s].
+    start : FlutterPoint
+        The earlier flutter point (``kind`` "flutter", at ``velocity``).
+    relative_tolerance : float
+        Relative accuracy of the crossing's dynamic pressure [-], as
+        :func:`locate_flutter`'s.
+
+    Returns
+    -------
+    FlutterPoint or None
+        With ``start``'s mode; None when the search does not settle within
+        :data:`FOLLOW_STEPS`, when the predicted root is not told apart from another
+        (:data:`FOLLOW_SEPARATION`), when the branch does not lose damping through the
+        crossing, or when a step would move the dynamic pressure by more than
+        :data:`FOLLOW_LARGEST_STEP` of it: then the caller traces the diagram.
+    """
+    pressure = start.dynamic_pressure
+    predicted = start.eigenvalue if start.eigenvalue is not None else 1j * start.frequency
+    previous: tuple[float, float] | None = None  # (dynamic pressure, zeta') of the last step
+    for _ in range(FOLLOW_STEPS):
+        eigenvalues, _, derivative_of = with_derivative(velocity, 2.0 * pressure / velocity**2)
+        distance = np.abs(eigenvalues - predicted)
+        nearest, runner_up = np.argpartition(distance, 1)[:2]
+        if not distance[nearest] < FOLLOW_SEPARATION * distance[runner_up]:
+            return None
+        eigenvalue = complex(eigenvalues[nearest])
+        derivative = derivative_of(int(nearest))
+        slope = _damping_ratio_change(eigenvalue, derivative)
+        if not slope < 0:
+            return None
+        step = -_damping_ratio(eigenvalue) / slope
+        if not abs(step) <= FOLLOW_LARGEST_STEP * pressure:
+            return None
+        # Settled as _newton's search settles: the step below the tolerance, or its own
+        # error (from the curvature of the last two slopes) far below it.
+        settled = abs(step) <= 0.5 * relative_tolerance * pressure
+        if previous is not None and not settled and abs(step) <= 1e-3 * pressure:
+            curvature = (slope - previous[1]) / (pressure - previous[0])
+            settled = (10.0 * abs(curvature) * step**2 / (2.0 * abs(slope))
+                       <= 0.5 * relative_tolerance * pressure)
+        previous = (pressure, slope)
+        predicted = eigenvalue + derivative * step
+        pressure += step
+        if settled:  # the last point plus its Newton step, correct to second order in it
+            return FlutterPoint(dynamic_pressure=float(pressure), velocity=float(velocity),
+                                density=float(2.0 * pressure / velocity**2),
+                                frequency=float(abs(predicted.imag)), mode=start.mode,
+                                eigenvalue=predicted)
+    return None
 
 
 def _damping_ratio(eigenvalue: complex) -> float:

@@ -360,6 +360,35 @@ class BranchTracker:
                             new_eigenvalue - state.eigenvalue)
 
 
+def matched_roots(roots: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """The oscillatory roots (``Im lam > 0``) of ``roots`` matched one to one to
+    ``previous``: one linear sum assignment on their distance relative to ``|previous|``,
+    so no root is taken twice (a run's current modes from one estimate to the next,
+    without a sweep to track them along).
+
+    Parameters
+    ----------
+    roots : ndarray of complex, shape (n_roots,)
+        Every root of the system at one condition [1/s].
+    previous : ndarray of complex, shape (n_modes,)
+        The roots to match [1/s].
+
+    Returns
+    -------
+    ndarray of complex, shape (n_modes,)
+        [1/s]; NaN where fewer oscillatory roots than ``previous`` were found.
+    """
+    from scipy.optimize import linear_sum_assignment  # here: --help need not load it
+
+    candidates = roots[roots.imag > 0]
+    result = np.full(previous.shape, np.nan + 0j)
+    if candidates.size:
+        scale = np.maximum(np.abs(previous), 1e-12)[:, None]
+        rows, columns = linear_sum_assignment(np.abs(previous[:, None] - candidates) / scale)
+        result[rows] = candidates[columns]
+    return result
+
+
 def match_cost(
     eigenvalue: np.ndarray,
     shapes: np.ndarray,

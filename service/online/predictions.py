@@ -13,6 +13,7 @@ import numpy as np
 from flutterscope.ident.data import RunCondition
 from flutterscope.model.flutter import WarnOnce
 from flutterscope.model.statespace import modal_properties
+from flutterscope.model.tracking import matched_roots
 from flutterscope.online.records import PredictionRecord
 
 
@@ -20,8 +21,8 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
     """Eigenvalues of the identified system at the run's own condition, one per mode.
 
     Cheaper than a tracked prediction (one eigenproblem): the oscillatory roots are matched
-    to ``previous`` by one linear sum assignment on their distance, so no root is taken
-    twice. The tracker passes the current modes of its last identifiable prediction since
+    to ``previous`` (:func:`~flutterscope.model.tracking.matched_roots`). The tracker
+    passes the current modes of its last identifiable prediction since
     the estimator (re)started, or the structure's own modes before one.
 
     Parameters
@@ -36,20 +37,12 @@ def current_modes(estimator, previous: np.ndarray) -> np.ndarray:
         [1/s]; NaN where fewer oscillatory roots than modes were found.
     """
     from flutterscope.ident.mimo import CoupledMimo
-    from scipy.optimize import linear_sum_assignment
 
     if isinstance(estimator, CoupledMimo):  # the current condition only
-        candidates = estimator.current_modes().eigenvalue
-    else:
-        condition = estimator.condition_
-        candidates = estimator.eigenproblem()(condition.velocity, condition.density)[0]
-    candidates = candidates[candidates.imag > 0]
-    result = np.full(previous.shape, np.nan + 0j)
-    if candidates.size:
-        scale = np.maximum(np.abs(previous), 1e-12)[:, None]
-        rows, columns = linear_sum_assignment(np.abs(previous[:, None] - candidates) / scale)
-        result[rows] = candidates[columns]
-    return result
+        return matched_roots(estimator.current_modes().eigenvalue, previous)
+    condition = estimator.condition_
+    return matched_roots(estimator.eigenproblem()(condition.velocity, condition.density)[0],
+                         previous)
 
 
 def sweep_text(condition: RunCondition, record: PredictionRecord) -> str:
@@ -103,25 +96,62 @@ def predicted_record(estimator, condition: RunCondition, grid: np.ndarray,
     prediction = predict(estimator, condition, grid, warn_once=warn_once, sweep=sweep)
     if not prediction.identifiable:
         return replace(unidentified, reason=prediction.reason)
+    return _record(prediction, step=step, time=time, model_name=model_name,
+                   reason=divergence_text(prediction))
+
+
+def followed_record(estimator, condition: RunCondition, previous: PredictionRecord,
+                    reference_roots: np.ndarray, *, step: int, time: float,
+                    model_name: str) -> PredictionRecord | None:
+    """The flutter point of ``estimator`` after sample ``step`` at ``time`` [s], found again
+    near ``previous``'s (:func:`~flutterscope.ident.prediction.predict_flutter_point`), as
+    a record with ``flutter_point_only`` and no grid, before the stop decision; its current
+    modes matched to ``reference_roots``, as :func:`current_modes` does. None where the
+    point is not followed (no earlier one, a velocity sweep, a coupled or unidentifiable
+    model, or the search's own reasons): the tracker traces the diagram then
+    (:func:`predicted_record`)."""
+    from flutterscope.ident.estimator import ForceModel
+    from flutterscope.ident.prediction import predict_flutter_point
+    from flutterscope.model.crossings import FlutterPoint
+
+    if (previous.flutter_dynamic_pressure is None or previous.sweep != "density"
+            or not isinstance(estimator, ForceModel) or not estimator.identifiable_):
+        return None
+    velocity, density = previous.flutter_condition(condition)
+    near = FlutterPoint(dynamic_pressure=previous.flutter_dynamic_pressure, velocity=velocity,
+                        density=density, frequency=previous.flutter_frequency,
+                        mode=previous.flutter_mode)
+    prediction = predict_flutter_point(estimator, condition, near, reference_roots)
+    if prediction is None:
+        return None
+    return _record(prediction, step=step, time=time, model_name=model_name, reason="",
+                   flutter_point_only=True)
+
+
+def _record(prediction, *, step: int, time: float, model_name: str, reason: str,
+            flutter_point_only: bool = False) -> PredictionRecord:
+    """The PredictionRecord of an identifiable ``prediction``, before the stop decision."""
     interval = None
     low, high = prediction.flutter_low, prediction.flutter_high
     if low is not None and np.isfinite(low + high):
         interval = (float(low), float(high))
+    n_modes = len(prediction.current_frequency)
+    no_grid = np.zeros((len(prediction.dynamic_pressure), n_modes))
+    band = {name: no_grid if getattr(prediction, name) is None else getattr(prediction, name)
+            for name in ("damping_ratio_low", "damping_ratio_high", "frequency_low",
+                         "frequency_high")}
     return PredictionRecord(
         step=step, time=time, model_name=model_name,
         dynamic_pressure=prediction.dynamic_pressure,
         damping_ratio=prediction.damping_ratio,
         frequency=prediction.frequency,
-        damping_ratio_low=prediction.damping_ratio_low,
-        damping_ratio_high=prediction.damping_ratio_high,
-        frequency_low=prediction.frequency_low,
-        frequency_high=prediction.frequency_high,
+        **band,
         flutter_dynamic_pressure=prediction.flutter_dynamic_pressure,
         flutter_interval=interval,
         flutter_frequency=prediction.flutter_frequency,
         flutter_mode=prediction.flutter_mode,
         current_frequency=prediction.current_frequency,
         current_damping_ratio=prediction.current_damping_ratio,
-        identifiable=True, converged=False, reason=divergence_text(prediction), sweep=sweep,
+        identifiable=True, converged=False, reason=reason, sweep=prediction.sweep,
+        flutter_point_only=flutter_point_only,
     )
-

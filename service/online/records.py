@@ -143,7 +143,8 @@ class PredictionRecord:
         The estimator's ``--model`` name, one of
         :data:`~flutterscope.online.settings.MODEL_NAMES`.
     dynamic_pressure : ndarray, shape (n_points,)
-        Grid [Pa]; empty when the model is not identifiable.
+        Grid [Pa]; empty when the model is not identifiable, and with
+        ``flutter_point_only``.
     damping_ratio, frequency : ndarray, shape (n_points, n_modes)
         Tracked structural branches [-], [rad/s].
     damping_ratio_low, damping_ratio_high : ndarray, shape (n_points, n_modes)
@@ -171,6 +172,10 @@ class PredictionRecord:
         What the grid varies from the run's condition
         (:data:`~flutterscope.ident.data.SWEEPS`): the density at the run's velocity, or
         the velocity at its density (``TrackerSettings.sweep``).
+    flutter_point_only : bool, default False
+        The flutter point, its interval and the current modes alone, found again near the
+        last prediction's (between two whole diagrams, docs/method.md §8.1): the grid and
+        the branch arrays are empty though ``identifiable``.
     """
 
     step: int
@@ -193,6 +198,7 @@ class PredictionRecord:
     converged: bool
     reason: str
     sweep: str = "density"
+    flutter_point_only: bool = False
 
     def flutter_condition(self, condition: RunCondition) -> tuple[float, float] | None:
         """``(velocity, density)`` of the flutter point along :attr:`sweep` from the run's

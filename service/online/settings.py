@@ -163,7 +163,9 @@ class TrackerSettings:
         of estimating them (see :func:`~flutterscope.online.estimator_setup.make_estimator`).
     predict_every : int, default 500
         Samples between two predictions (counted since the estimator's last start), the
-        most with ``predict_growth``.
+        most with ``predict_growth``; also the most between two that trace the whole
+        diagram (the growing schedule's in between give the flutter point alone,
+        docs/method.md §8.1).
     estimate_every : int, default 250
         Samples between two estimates of the current modes.
     tolerance, window, window_fraction : float, int, float, default 0.01, 5, 0.5

@@ -41,7 +41,12 @@ from flutterscope.model.statespace import modal_eigenvalue, modal_properties
 from flutterscope.online.estimator_setup import make_estimator, prefilter_cutoff
 from flutterscope.online.monitor import NO_CROSSING, ConvergenceMonitor
 from flutterscope.online.plausibility import ResponseCheck
-from flutterscope.online.predictions import current_modes, predicted_record, sweep_text
+from flutterscope.online.predictions import (
+    current_modes,
+    followed_record,
+    predicted_record,
+    sweep_text,
+)
 from flutterscope.online.records import (
     EstimateRecord,
     PredictionRecord,
@@ -158,6 +163,7 @@ class RunTracker:
         self._pending_count = 0
         self._fed_step: int | None = None  # the last step identified (or settled on)
         self._since_start = 0
+        self._diagram_at: int | None = None
         self._next_prediction = 0
         self._kinematic_misfit: np.ndarray | None = None
         self._kinematics: KinematicCheck | None = None
@@ -274,13 +280,18 @@ class RunTracker:
                 - self._pending_count)
 
     def finish(self) -> PredictionRecord | None:
-        """A last prediction from every sample taken (at the end of a run or recording)."""
+        """A last prediction from every sample taken (at the end of a run or recording),
+        with its whole diagram: the latest one's again at the same step when it was a
+        followed flutter point."""
         self._flush()
         if self._estimator is None or self.last_step_ is None:
             return None
         latest = self.latest_prediction_
         if latest is None or latest.step != self.last_step_:
-            latest = self._predict(self.last_step_, self._last_time)
+            latest = self._predict(self.last_step_, self._last_time, trace=True)
+        elif latest.flutter_point_only:  # its diagram, the verdict unchanged
+            latest = self._judged(self._traced(latest.step, latest.time))
+            self.latest_prediction_ = latest
         self._say_divergence()
         return latest
 
@@ -466,6 +477,7 @@ class RunTracker:
                                          drift_terms=self.settings.drift_terms)
         self._estimator.reset(self.run.condition)
         self._since_start = 0
+        self._diagram_at = None  # samples since the start at the last diagram traced
         self._next_prediction = self._spacing(0)
         self._response = ResponseCheck(self.run.condition.dt, self.run.modes)
         if self._kinematic_misfit is None:  # measured over consecutive samples: start again
@@ -522,14 +534,22 @@ class RunTracker:
             model_name=self.settings.model,
         )
 
-    def _predict(self, step: int, time: float) -> PredictionRecord:
-        predicted = predicted_record(self._estimator, self.run.condition, self.grid,
-                                     self._reference_roots, step=step, time=time,
-                                     model_name=self.settings.model,
-                                     warn_once=self.warn_once_, sweep=self.settings.sweep)
-        implausible = "" if not predicted.identifiable else self._response.verdict(
-            predicted.current_frequency, predicted.current_damping_ratio,
-            predicted.flutter_dynamic_pressure, self.run.condition.dynamic_pressure)
+    def _predict(self, step: int, time: float, *, trace: bool = False) -> PredictionRecord:
+        """The prediction after sample ``step``, fed to the stop decision: the flutter point
+        followed from the last prediction's while a diagram is not due
+        (:meth:`_diagram_due`), else, and whenever the decision would converge on it or
+        ``trace`` asks, the whole diagram traced (docs/method.md §8.1)."""
+        predicted = None
+        if not trace and not self._diagram_due():
+            predicted = followed_record(self._estimator, self.run.condition,
+                                        self.latest_prediction_, self._reference_roots,
+                                        step=step, time=time, model_name=self.settings.model)
+        implausible = None if predicted is None else self._implausible(predicted)
+        if predicted is not None and self._would_converge(step, predicted, implausible):
+            predicted = None  # a stop is decided on a traced diagram, every branch seen
+        if predicted is None:
+            predicted = self._traced(step, time)
+            implausible = self._implausible(predicted)
         if implausible and not self.implausible_reason_:  # said once per run
             self.implausible_reason_ = implausible
             logger.warning("run %r: %s", self.run.run_id, implausible)
@@ -543,6 +563,58 @@ class RunTracker:
         )
         if self.monitor_.converged_ and self.converged_estimator_ is None:
             self.converged_estimator_ = copy.deepcopy(self._estimator)
+        if predicted.identifiable:
+            self._reference_roots = modal_eigenvalue(
+                predicted.current_frequency, predicted.current_damping_ratio
+            )
+        record = self._judged(predicted)
+        self.latest_prediction_ = record
+        return record
+
+    def _diagram_due(self) -> bool:
+        """Whether the next prediction traces the whole diagram: the first since the
+        estimator (re)started, one after a prediction without a flutter point to follow,
+        and one at least every ``predict_every`` samples; the growing schedule's denser
+        predictions in between follow the flutter point alone."""
+        latest = self.latest_prediction_
+        return (self._diagram_at is None or latest is None or not latest.identifiable
+                or latest.flutter_dynamic_pressure is None
+                or self._since_start - self._diagram_at >= self.settings.predict_every)
+
+    def _traced(self, step: int, time: float) -> PredictionRecord:
+        """The whole diagram after sample ``step``, before the stop decision."""
+        predicted = predicted_record(self._estimator, self.run.condition, self.grid,
+                                     self._reference_roots, step=step, time=time,
+                                     model_name=self.settings.model,
+                                     warn_once=self.warn_once_, sweep=self.settings.sweep)
+        self._diagram_at = self._since_start
+        # What it says of itself (a static divergence below its flutter point), or "": a
+        # followed flutter point looks for none, so the last diagram's stands.
+        self._divergence = predicted.reason if predicted.identifiable else ""
+        return predicted
+
+    def _implausible(self, predicted: PredictionRecord) -> str:
+        """Why ``predicted`` contradicts the run's response, '' when it does not
+        (:class:`~flutterscope.online.plausibility.ResponseCheck`)."""
+        if not predicted.identifiable:
+            return ""
+        return self._response.verdict(
+            predicted.current_frequency, predicted.current_damping_ratio,
+            predicted.flutter_dynamic_pressure, self.run.condition.dynamic_pressure)
+
+    def _would_converge(self, step: int, predicted: PredictionRecord, implausible: str) -> bool:
+        """Whether the stop decision would converge on ``predicted`` (tried on a copy of
+        the monitor)."""
+        if self.monitor_.converged_:
+            return False
+        trial = copy.deepcopy(self.monitor_)
+        trial.update(step, predicted.flutter_dynamic_pressure, predicted.flutter_interval,
+                     identifiable=predicted.identifiable, samples=self._since_start,
+                     implausible=implausible)
+        return trial.converged_
+
+    def _judged(self, predicted: PredictionRecord) -> PredictionRecord:
+        """``predicted`` with the stop decision's verdict and reason as they stand."""
         reason = predicted.reason if not predicted.identifiable else self.monitor_.reason_
         if reason == NO_CROSSING:  # say where the crossing was looked for
             reason += (f", 0 .. {self.grid[-1]:.4g} Pa "
@@ -552,17 +624,9 @@ class RunTracker:
             reason += f" ({sweep_text(self.run.condition, predicted)})"
         if predicted.identifiable and predicted.reason:  # what it says of itself
             reason = f"{reason}; {predicted.reason}" if reason else predicted.reason
-        self._divergence = predicted.reason if predicted.identifiable else ""
         if self.monitor_.converged_:
             self._say_divergence()
-        if predicted.identifiable:
-            self._reference_roots = modal_eigenvalue(
-                predicted.current_frequency, predicted.current_damping_ratio
-            )
-        record = replace(predicted, converged=self.monitor_.converged_, reason=reason)
-        self.latest_prediction_ = record
-        return record
-
+        return replace(predicted, converged=self.monitor_.converged_, reason=reason)
 
     def _say_divergence(self) -> None:
         """Warn, once per run, that the latest prediction's model diverges statically below

@@ -75,7 +75,7 @@ def prediction_message(record: PredictionRecord, n_modes: int) -> pb.Prediction:
     message = pb.Prediction(
         step=record.step, time=record.time, model_name=record.model_name, n_modes=n_modes,
         identifiable=record.identifiable, converged=record.converged, reason=record.reason,
-        sweep=record.sweep,
+        sweep=record.sweep, flutter_point_only=record.flutter_point_only,
     )
     message.dynamic_pressure.extend(record.dynamic_pressure.tolist())
     message.damping_ratio.extend(record.damping_ratio.ravel().tolist())

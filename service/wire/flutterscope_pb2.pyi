@@ -86,7 +86,7 @@ class Estimate(_message.Message):
     def __init__(self, step: _Optional[int] = ..., time: _Optional[float] = ..., frequency: _Optional[_Iterable[float]] = ..., damping_ratio: _Optional[_Iterable[float]] = ..., residual_rms: _Optional[float] = ..., identifiable: _Optional[bool] = ..., model_name: _Optional[str] = ...) -> None: ...
 
 class Prediction(_message.Message):
-    __slots__ = ("step", "time", "model_name", "n_modes", "dynamic_pressure", "damping_ratio", "frequency", "flutter_dynamic_pressure", "flutter_dynamic_pressure_low", "flutter_dynamic_pressure_high", "flutter_frequency", "identifiable", "converged", "reason", "current_frequency", "current_damping_ratio", "damping_ratio_low", "damping_ratio_high", "frequency_low", "frequency_high", "sweep")
+    __slots__ = ("step", "time", "model_name", "n_modes", "dynamic_pressure", "damping_ratio", "frequency", "flutter_dynamic_pressure", "flutter_dynamic_pressure_low", "flutter_dynamic_pressure_high", "flutter_frequency", "identifiable", "converged", "reason", "current_frequency", "current_damping_ratio", "damping_ratio_low", "damping_ratio_high", "frequency_low", "frequency_high", "sweep", "flutter_point_only")
     STEP_FIELD_NUMBER: _ClassVar[int]
     TIME_FIELD_NUMBER: _ClassVar[int]
     MODEL_NAME_FIELD_NUMBER: _ClassVar[int]
@@ -108,6 +108,7 @@ class Prediction(_message.Message):
     FREQUENCY_LOW_FIELD_NUMBER: _ClassVar[int]
     FREQUENCY_HIGH_FIELD_NUMBER: _ClassVar[int]
     SWEEP_FIELD_NUMBER: _ClassVar[int]
+    FLUTTER_POINT_ONLY_FIELD_NUMBER: _ClassVar[int]
     step: int
     time: float
     model_name: str
@@ -129,7 +130,8 @@ class Prediction(_message.Message):
     frequency_low: _containers.RepeatedScalarFieldContainer[float]
     frequency_high: _containers.RepeatedScalarFieldContainer[float]
     sweep: str
-    def __init__(self, step: _Optional[int] = ..., time: _Optional[float] = ..., model_name: _Optional[str] = ..., n_modes: _Optional[int] = ..., dynamic_pressure: _Optional[_Iterable[float]] = ..., damping_ratio: _Optional[_Iterable[float]] = ..., frequency: _Optional[_Iterable[float]] = ..., flutter_dynamic_pressure: _Optional[float] = ..., flutter_dynamic_pressure_low: _Optional[float] = ..., flutter_dynamic_pressure_high: _Optional[float] = ..., flutter_frequency: _Optional[float] = ..., identifiable: _Optional[bool] = ..., converged: _Optional[bool] = ..., reason: _Optional[str] = ..., current_frequency: _Optional[_Iterable[float]] = ..., current_damping_ratio: _Optional[_Iterable[float]] = ..., damping_ratio_low: _Optional[_Iterable[float]] = ..., damping_ratio_high: _Optional[_Iterable[float]] = ..., frequency_low: _Optional[_Iterable[float]] = ..., frequency_high: _Optional[_Iterable[float]] = ..., sweep: _Optional[str] = ...) -> None: ...
+    flutter_point_only: bool
+    def __init__(self, step: _Optional[int] = ..., time: _Optional[float] = ..., model_name: _Optional[str] = ..., n_modes: _Optional[int] = ..., dynamic_pressure: _Optional[_Iterable[float]] = ..., damping_ratio: _Optional[_Iterable[float]] = ..., frequency: _Optional[_Iterable[float]] = ..., flutter_dynamic_pressure: _Optional[float] = ..., flutter_dynamic_pressure_low: _Optional[float] = ..., flutter_dynamic_pressure_high: _Optional[float] = ..., flutter_frequency: _Optional[float] = ..., identifiable: _Optional[bool] = ..., converged: _Optional[bool] = ..., reason: _Optional[str] = ..., current_frequency: _Optional[_Iterable[float]] = ..., current_damping_ratio: _Optional[_Iterable[float]] = ..., damping_ratio_low: _Optional[_Iterable[float]] = ..., damping_ratio_high: _Optional[_Iterable[float]] = ..., frequency_low: _Optional[_Iterable[float]] = ..., frequency_high: _Optional[_Iterable[float]] = ..., sweep: _Optional[str] = ..., flutter_point_only: _Optional[bool] = ...) -> None: ...
 
 class Control(_message.Message):
     __slots__ = ("action", "reason", "step", "source")
