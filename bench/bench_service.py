@@ -579,6 +579,71 @@ def lag_estimate_cpu(seed: int = 0) -> tuple[int, float, float]:
     return len(spent), sum(spent), cpu
 
 
+def prediction_cost(seed: int = 0, calls: int = 200) -> dict[str, float]:
+    """CPU [ms] of one prediction of the Jones run's estimator at its decision (step 321 of
+    seed 0), alternately a followed flutter point
+    (:func:`~flutterscope.online.predictions.followed_record`) and a traced diagram
+    (:func:`~flutterscope.online.predictions.predicted_record`), ``calls`` each."""
+    from flutterscope.online.predictions import followed_record, predicted_record
+    from flutterscope.online.tracker import RunTracker
+    from flutterscope.wire.convert import run_description
+
+    simulation = _jones_simulation("cost", seed)
+    ((first_step, chunk), *_) = list(simulation.chunks())
+    tracker = RunTracker(run_description(simulation.info))
+    step = decision_cpu(seed)[0] + 1
+    steps = np.arange(first_step, first_step + step)
+    tracker.add_samples(steps, steps * simulation.dt, chunk.q[:step], chunk.qdot[:step],
+                        chunk.force[:step], chunk.qddot[:step])
+    estimator, condition, latest = tracker.estimator_, tracker.run.condition, \
+        tracker.latest_prediction_
+    roots = condition.structural_roots
+    calls_of = {
+        "followed": lambda: followed_record(estimator, condition, latest, roots, step=step,
+                                            time=0.0, model_name="rational"),
+        "traced": lambda: predicted_record(estimator, condition, tracker.grid, roots,
+                                           step=step, time=0.0, model_name="rational"),
+    }
+    spent = dict.fromkeys(calls_of, 0.0)
+    for _ in range(calls):
+        for name, call in calls_of.items():
+            started = time.process_time()
+            call()
+            spent[name] += time.process_time() - started
+    return {name: 1e3 * total / calls for name, total in spent.items()}
+
+
+def decision_table(baseline: str | None = None, seeds: range = range(8)) -> None:
+    """:func:`decision_cpu` of each seed in a worktree of ``baseline``
+    (:func:`stop_table`'s) and in this tree, alternately, each in a process of its own,
+    with :func:`prediction_cost` in this tree."""
+    from bench.baseline import Trees, baseline_revision
+
+    revision = baseline_revision(baseline)
+    code = ("import json\nfrom bench.bench_service import decision_cpu\n"
+            "print(json.dumps(decision_cpu({seed})))\n")
+    print(f"| seed | decision step, {revision} | this tree | tracker CPU to it, {revision} "
+          f"[s] | this tree [s] | ratio |")
+    print("|---|---|---|---|---|---|")
+    totals = {name: 0.0 for name in Trees.names}
+    with Trees(revision) as trees:
+        for seed in seeds:
+            (before_step, before), (step, now) = (
+                trees.run_json(name, code.format(seed=seed), bench_tree="this tree")
+                for name in trees.names)
+            totals["baseline"] += before
+            totals["this tree"] += now
+            print(f"| {seed} | {before_step} | {step} | {before:.3f} | {now:.3f} | "
+                  f"{now / before:.2f} |", flush=True)
+    print(f"| all | | | {totals['baseline']:.3f} | {totals['this tree']:.3f} | "
+          f"{totals['this tree'] / totals['baseline']:.2f} |")
+    cost = prediction_cost()
+    print()
+    print(f"One prediction at the decision (seed 0), this tree: a followed flutter point "
+          f"{cost['followed']:.2f} ms, a traced diagram {cost['traced']:.2f} ms "
+          f"(ratio {cost['followed'] / cost['traced']:.2f})")
+
+
 #: Each tree's :func:`fresh_stop_lag` as JSON, run in the tree (:class:`bench.baseline.Trees`).
 _FRESH_STOP_LAG = ("import json\nfrom bench.bench_service import fresh_stop_lag\n"
                    "print(json.dumps(fresh_stop_lag(n_runs={n_runs}, pace={pace})))\n")
@@ -692,6 +757,8 @@ def main(baseline: str | None = None) -> None:
     (:func:`stop_table`, :func:`publisher_table`)."""
     info, arrays = four_mode_run(N_BURST)
     paced = tuple(array[:N_PACED] for array in arrays)
+    decision_table(baseline)
+    print()
     offline_cpu = stop_table(baseline)
     print()
     publisher_table(baseline)
