@@ -614,14 +614,17 @@ def prediction_cost(seed: int = 0, calls: int = 200) -> dict[str, float]:
 
 
 def decision_table(baseline: str | None = None, seeds: range = range(8)) -> None:
-    """:func:`decision_cpu` of each seed in a worktree of ``baseline``
+    """:func:`decision_cpu` of each seed (the least of three) in a worktree of ``baseline``
     (:func:`stop_table`'s) and in this tree, alternately, each in a process of its own,
     with :func:`prediction_cost` in this tree."""
     from bench.baseline import Trees, baseline_revision
 
     revision = baseline_revision(baseline)
+    # the least of three in one process: the first pays for first calls, and on a shared
+    # machine the least is the work itself
     code = ("import json\nfrom bench.bench_service import decision_cpu\n"
-            "print(json.dumps(decision_cpu({seed})))\n")
+            "print(json.dumps(min((decision_cpu({seed}) for _ in range(3)), "
+            "key=lambda row: row[1])))\n")
     print(f"| seed | decision step, {revision} | this tree | tracker CPU to it, {revision} "
           f"[s] | this tree [s] | ratio |")
     print("|---|---|---|---|---|---|")
@@ -637,11 +640,43 @@ def decision_table(baseline: str | None = None, seeds: range = range(8)) -> None
                   f"{now / before:.2f} |", flush=True)
     print(f"| all | | | {totals['baseline']:.3f} | {totals['this tree']:.3f} | "
           f"{totals['this tree'] / totals['baseline']:.2f} |")
+    code = ("import json\nfrom bench.bench_service import schedule_cpu\n"
+            "print(json.dumps(schedule_cpu()))\n")
+    with Trees(revision) as trees:
+        (before, count), (now, _) = (trees.run_json(name, code, bench_tree="this tree")
+                                     for name in trees.names)
+    print()
+    print(f"The default schedule, 4 modes, {N_DEFAULT_CADENCE:,} samples offline ({count} "
+          f"predictions): {before:.1f} us a sample at {revision}, {now:.1f} in this tree "
+          f"(ratio {now / before:.2f})")
     cost = prediction_cost()
     print()
     print(f"One prediction at the decision (seed 0), this tree: a followed flutter point "
           f"{cost['followed']:.2f} ms, a traced diagram {cost['traced']:.2f} ms "
           f"(ratio {cost['followed'] / cost['traced']:.2f})")
+
+
+def schedule_cpu(n_samples: int = N_DEFAULT_CADENCE) -> tuple[float, int]:
+    """(CPU [us] a sample, predictions) of a tracker with the default schedule over the
+    first ``n_samples`` of the 4-mode run (:func:`four_mode_run`), in blocks of 25: the
+    work behind the throughput table's default-schedule row, offline."""
+    from flutterscope.online.estimator_setup import import_numerics
+    from flutterscope.online.records import PredictionRecord
+    from flutterscope.online.tracker import RunTracker
+    from flutterscope.wire.convert import run_description
+
+    import_numerics()
+    info, (q, qdot, qddot, force) = four_mode_run(n_samples)
+    step = np.arange(n_samples)
+    tracker = RunTracker(run_description(info))
+    predictions = 0
+    started = time.process_time()
+    for start in range(0, n_samples, 25):
+        part = slice(start, start + 25)
+        records = tracker.add_samples(step[part], step[part] * info.dt, q[part], qdot[part],
+                                      force[part], qddot[part])
+        predictions += sum(isinstance(record, PredictionRecord) for record in records)
+    return 1e6 * (time.process_time() - started) / n_samples, predictions
 
 
 #: Each tree's :func:`fresh_stop_lag` as JSON, run in the tree (:class:`bench.baseline.Trees`).
