@@ -159,7 +159,8 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     document = json.loads(capsys.readouterr().out)
     assert list(document) == ["run_id", "samples", "model", "dynamic_pressure", "identifiable",
                               "current", "sweep", "flutter", "converged_at_step",
-                              "diverged_at_step", "flutter_at_convergence", "points"]
+                              "diverged_at_step", "flutter_at_convergence", "points",
+                              "reason", "reference"]
     assert document["sweep"] == "density"
     assert document["run_id"] == "same" and document["samples"] == 2200
     assert document["model"] == "rational" and document["identifiable"] is True
@@ -178,6 +179,14 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     low, high = flutter["interval"]
     assert low < flutter["dynamic_pressure"] < high
     assert document["converged_at_step"] in [p.step for p in live if p.converged][:1]
+    assert document["reason"] == live[-1].reason
+    # what the simulation knew: its exact flutter point and current modes (reference_systems)
+    reference = document["reference"]
+    assert reference["kind"] == "flutter"
+    assert reference["dynamic_pressure"] == pytest.approx(run.exact_flutter_dynamic_pressure,
+                                                          rel=1e-9)
+    assert [mode["frequency"] for mode in reference["current"]] == pytest.approx(
+        [mode["frequency"] for mode in document["current"]], rel=0.01)
     # the diagram: the flutter branch's damping changes sign across the flutter point
     pressures = np.array([point["dynamic_pressure"] for point in document["points"]])
     damping = np.array([point["modes"][flutter["mode"]]["damping_ratio"]
@@ -374,3 +383,23 @@ def test_a_velocity_sweep_live_is_repeated_offline_and_finds_the_fixed_density_f
     assert (f"  exact flutter (from the run's RunInfo) at {reference:.6g} Pa, along the "
             f"density sweep at V = {run.info.velocity:.4g} m/s: not comparable with this "
             "velocity sweep's flutter point") in captured.out.splitlines()
+
+
+def test_analyze_json_says_why_a_free_decay_is_not_identifiable(tmp_path, capsys):
+    # A script over many recordings tells a free decay from too few samples by the reason
+    # (the text output's "no flutter predicted (...)"), which the document carries.
+    path = tmp_path / "decay.mcap"
+    assert main(["sim", "wing-section", "--dynamic-pressure", "3000", "--excitation",
+                 "impulse", "--steps", "3000", "--record", str(path)]) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(path), "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert main(["analyze", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert document["identifiable"] is False and document["flutter"] is None
+    assert "free decay" in document["reason"]
+    assert f"no flutter predicted ({document['reason']})" in text
+    # the RunInfo's answer, as the text gives it: the section flutters
+    assert document["reference"]["kind"] == "flutter"
+    assert f"exact flutter (from the run's RunInfo) at " \
+           f"{document['reference']['dynamic_pressure']:.6g} Pa" in text

@@ -11,15 +11,26 @@ checks it bit for bit). The summary is the ``flutterscope analyze --json`` docum
      "flutter": {"dynamic_pressure", "velocity", "density", "frequency", "mode",
                  "interval": [low, high]} or null,
      "converged_at_step": int or null, "diverged_at_step": int or null,
+     "flutter_at_convergence": {...} or null,
      "points": [{"velocity", "density", "dynamic_pressure",
                  "modes": [{"frequency", "damping_ratio", "damping_ratio_interval": [low, high],
-                            "frequency_interval": [low, high]}]}]}
+                            "frequency_interval": [low, high]}]}],
+     "reason": str,
+     "reference": {"dynamic_pressure": float or null, "kind": "flutter" or "divergence"
+                   or null, "current": [{"frequency", "damping_ratio"}]}}
+
+and, when asked, ``predicted`` and ``predicted_at_convergence`` (``--dynamic-pressures``),
+``matched`` and ``matched_at_convergence`` (``--atmosphere``).
 
 ``sweep`` is what the predictions vary from the run's condition: the density at its
 velocity (the default), or the velocity at its density (``--sweep velocity``); the flutter
 point's ``velocity`` and ``density`` are along it. ``points`` is the last prediction's
 flutter diagram, in the layout of ``flutterscope flutter --json`` (empty when the model is
-not identifiable), so one script reads both.
+not identifiable), so one script reads both. ``reason`` is the last prediction's: why the
+model is not identifiable, or where the stop decision stands. ``reference`` is what the
+run's RunInfo knows of its answer (a simulation's): its first instability along the
+density, a flutter point or a static divergence (null, null when it gives none), and its
+exact current modes (empty when it gives none).
 
 SI units, frequencies in rad/s, damping ratio positive when stable.
 """
@@ -132,8 +143,9 @@ class AnalysisResult:
         return next((p for p in self.predictions if p.step == self.converged_at_step), None)
 
     def to_json(self) -> dict:
-        """The ``--json`` document (docs/commands.md, analyze), with ``flutter_at_convergence``: the
-        flutter point of :attr:`at_convergence` (null when not converged or none there)."""
+        """The ``--json`` document (the module docstring; docs/commands.md, analyze);
+        ``flutter_at_convergence`` is the flutter point of :attr:`at_convergence` (null when
+        not converged or none there)."""
         final = self.final
         identifiable = final is not None and final.identifiable
         # the current modes also of a model that predicts nothing else (coupled)
@@ -157,6 +169,8 @@ class AnalysisResult:
             "flutter_at_convergence": _flutter_document(self.at_convergence,
                                                         self.run.condition),
             "points": self._diagram_points() if identifiable else [],
+            "reason": "" if final is None else final.reason,
+            "reference": self._reference(),
         }
         if self.altitude is not None:  # --atmosphere
             document["matched"] = _matched_document(self.matched)
@@ -167,6 +181,19 @@ class AnalysisResult:
                 None if self.predicted_at_convergence is None
                 else _points_document(self.predicted_at_convergence))
         return document
+
+    def _reference(self) -> dict:
+        """What the run's RunInfo knows of its answer, in the ``--json`` layout."""
+        run = self.run
+        flutter = run.reference_flutter_dynamic_pressure or None  # 0: none given
+        current = [] if run.reference_frequency is None or run.reference_damping_ratio is None \
+            else [{"frequency": float(frequency), "damping_ratio": float(damping)}
+                  for frequency, damping in zip(run.reference_frequency,
+                                                run.reference_damping_ratio, strict=True)]
+        return {"dynamic_pressure": flutter,
+                "kind": None if flutter is None
+                else "divergence" if run.reference_divergence else "flutter",
+                "current": current}
 
     def _diagram_points(self) -> list[dict]:
         """The final prediction's diagram, one entry per dynamic pressure of its grid."""
