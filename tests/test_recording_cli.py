@@ -155,7 +155,8 @@ def test_a_file_that_is_not_mcap_is_a_usage_error_saying_so(command, content, tm
         expected = (f"{path} is not an MCAP file: expected the MCAP magic "
                     f"b'\\x89MCAP0\\r\\n' at its start; it begins with b'not a re'")
     else:
-        expected = f"recording {str(path)!r} is empty: nothing recorded (yet)"
+        expected = (f"recording {str(path)!r}: expected an MCAP file; found an empty file: "
+                    "nothing recorded (yet)")
     # replay reads the file with its session open: a router of its own
     session = ["--zenoh-role", "router", "--zenoh-port", str(free_port())]
     assert main([command, str(path), *(session if command == "replay" else [])]) == 2
@@ -217,7 +218,7 @@ def test_info_shows_the_runs_reference_flutter_point_and_the_stop_it_was_sent(tm
 @pytest.mark.parametrize("command", ["info", "analyze", "replay"])
 def test_a_folder_given_as_a_recording_is_called_a_folder(command, tmp_path, capsys):
     assert main([command, str(tmp_path)]) == 2
-    assert f"recording {str(tmp_path)!r} is a directory: expected an MCAP file" in (
+    assert f"recording {str(tmp_path)!r}: expected an MCAP file; found a folder" in (
         capsys.readouterr().err)
 
 

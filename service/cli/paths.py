@@ -10,27 +10,25 @@ from pathlib import Path
 from flutterscope.cli import UsageError
 
 
-def check_recording_path(path: str | Path) -> Path:
-    """``path`` as a Path; UsageError unless it is a file with something in it (an empty
-    one is no recording yet: its writer has flushed nothing)."""
+def check_input_file(path: str | Path, name: str, expected: str) -> Path:
+    """``path`` as a Path; UsageError naming ``name`` (the option or argument that gave it,
+    e.g. ``'--map'`` or ``'recording'``) and what it is ``expected`` to be unless it is a
+    file."""
     path = Path(path)
     if path.is_dir():
-        raise UsageError(f"recording {str(path)!r} is a directory: expected an MCAP file")
+        raise UsageError(f"{name} {str(path)!r}: expected {expected}; found a folder")
     if not path.is_file():
-        raise UsageError(f"recording {str(path)!r} does not exist")
-    if path.stat().st_size == 0:
-        raise UsageError(f"recording {str(path)!r} is empty: nothing recorded (yet)")
+        raise UsageError(f"{name} {str(path)!r}: expected {expected}; it does not exist")
     return path
 
 
-def check_input_file(path: str | Path, option: str, expected: str) -> Path:
-    """``path`` as a Path; UsageError naming ``option`` (e.g. ``'--map'``) and what it is
-    ``expected`` to be unless it is a file."""
-    path = Path(path)
-    if path.is_dir():
-        raise UsageError(f"{option} {str(path)!r}: expected {expected}; found a folder")
-    if not path.is_file():
-        raise UsageError(f"{option} {str(path)!r}: expected {expected}; it does not exist")
+def check_recording_path(path: str | Path) -> Path:
+    """:func:`check_input_file` for a recording, which must also hold something (an empty
+    file is no recording yet: its writer has flushed nothing)."""
+    path = check_input_file(path, "recording", "an MCAP file")
+    if path.stat().st_size == 0:
+        raise UsageError(f"recording {str(path)!r}: expected an MCAP file; found an empty "
+                         "file: nothing recorded (yet)")
     return path
 
 
