@@ -163,6 +163,45 @@ def test_a_file_that_is_not_mcap_is_a_usage_error_saying_so(command, content, tm
     assert capsys.readouterr().err == f"flutterscope {command}: error: {expected}\n"
 
 
+def damaged_chunk(path, damage: str) -> None:
+    """Damage the second chunk of the finished recording at ``path`` in place: one bit of its
+    CRC of the uncompressed records (``crc``), or zeros over the middle of its compressed
+    data (``data``: zstd or the CRC then finds it)."""
+    from mcap.reader import SeekingReader
+
+    with open(path, "rb") as stream:
+        chunk = SeekingReader(stream).get_summary().chunk_indexes[1]
+    data = bytearray(path.read_bytes())
+    # a chunk record: opcode (1), length (8), start and end time, uncompressed size (8
+    # each), the CRC (4), the compression (4 + its name), the records' length (8), records
+    crc = chunk.chunk_start_offset + 1 + 8 + 3 * 8
+    if damage == "crc":
+        data[crc] ^= 1
+    else:
+        records = crc + 4 + 4 + len(chunk.compression) + 8
+        middle = (records + chunk.chunk_start_offset + chunk.chunk_length) // 2
+        data[middle - 16 : middle + 16] = bytes(32)
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("command", ["info", "analyze", "replay"])
+@pytest.mark.parametrize("damage", ["crc", "data"])
+def test_a_recording_with_a_damaged_chunk_inside_is_refused_in_one_line(command, damage,
+                                                                          tmp_path, capsys):
+    # not read as if it ended there (a CRC mismatch passed for a killed writer's tail:
+    # 'info' said nothing and counted the samples before it), nor a decompressor's traceback
+    path = tmp_path / "damaged.mcap"
+    write_runs(path, {"run": range(2000)}, flush_messages=500)
+    damaged_chunk(path, damage)
+    session = ["--zenoh-role", "router", "--zenoh-port", str(free_port())]
+    assert main([command, str(path), *(session if command == "replay" else [])]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert re.fullmatch(
+        rf"flutterscope {command}: error: {re.escape(str(path))}: corrupt: a damaged record "
+        rf"before byte \d+ of {path.stat().st_size} \(.+\): a disk or copy error, not the "
+        r"incomplete end a killed writer leaves", err[-1]), err
+
+
 @pytest.mark.parametrize("content", [b"", b"\x89MCA"], ids=["empty", "half the magic"])
 def test_a_recording_its_writer_has_not_flushed_yet_reads_as_no_messages(content, tmp_path):
     # what a reader of a live recording sees in its first second (watch --record just began)

@@ -12,7 +12,9 @@ the file and :func:`read_recording`, which yields the run messages, passes over 
 A writer killed mid-run leaves a file the normal MCAP reader rejects. Each flush closes the
 chunk in progress and hands it to the operating system, so :func:`read_recording`
 (``NonSeekingReader``, linear) recovers every message up to the last flush: a kill loses at
-most ``flush_messages`` messages or ``flush_seconds`` of them.
+most ``flush_messages`` messages or ``flush_seconds`` of them. A whole record that is damaged
+(a chunk that fails its CRC or does not decompress) is no such tail: the readers raise
+:class:`CorruptRecording` instead of stopping there.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from flutterscope.online.analysis import (
     recorded_sample_counts,
 )
 from flutterscope.online.settings import TrackerSettings
+from flutterscope.validation import InputRejected
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import RejectedMessage, decode
 from flutterscope.wire.convert import is_reference_divergence
@@ -42,8 +45,10 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
+from mcap.stream_reader import CRCValidationError
 from mcap.writer import MCAP0_MAGIC
 from mcap_protobuf.schema import build_file_descriptor_set
+from zstandard import ZstdError
 
 logger = logging.getLogger(__name__)
 
@@ -55,8 +60,18 @@ FLUSH_SECONDS = 1.0
 ZSTD_LEVEL = 1
 #: MCAP topic of the service's TrackerSettings; not a zenoh key (nothing publishes it).
 SETTINGS_TOPIC = "flutterscope/service/settings"
+# What the MCAP reader raises at a record that is whole but damaged: a chunk whose data
+# fail its CRC or do not decompress (lz4's error is a RuntimeError). A crashed writer's
+# incomplete last record ends the file before it can be checked, so these are never its
+# tail; they are caught before TRUNCATED, which holds ValueError (the CRC's base).
+CORRUPT = (CRCValidationError, ZstdError, RuntimeError)
 # What the MCAP reader raises at the incomplete tail of a crashed writer's file.
 TRUNCATED = (McapError, EOFError, ValueError, OSError, struct.error)
+
+
+class CorruptRecording(InputRejected):
+    """A recording with a damaged record inside it (a disk or copy error, not a crashed
+    writer): refused, never read as if it ended there."""
 
 
 @dataclass(frozen=True)
@@ -288,6 +303,8 @@ def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
     ------
     ValueError
         ``path`` is not an MCAP file (it lacks the magic at its start).
+    CorruptRecording
+        A whole record inside it is damaged (a chunk fails its CRC or does not decompress).
     """
     with open(path, "rb") as stream:
         for channel_record, record in _linear_records(stream, path):
@@ -325,7 +342,10 @@ def read_settings(path: str | Path) -> pb.TrackerSettings | None:
                        reader.iter_messages(topics=[SETTINGS_TOPIC], log_time_order=False))
         else:
             return None
-        _, record = next(records, (None, None))
+        try:
+            _, record = next(records, (None, None))
+        except CORRUPT as error:
+            raise _corrupt(path, stream, error) from None
     if record is None:
         return None
     try:
@@ -398,6 +418,9 @@ def _linear_records(stream, path: str | Path,
     ValueError
         The file does not begin with the MCAP magic: not a recording at all, which must
         not pass for one truncated before its first message.
+    CorruptRecording
+        A whole record is damaged: not a truncated file either, which must not pass for
+        one that ends there.
     """
     start = stream.read(len(MCAP0_MAGIC))
     if MCAP0_MAGIC.startswith(start) and start != MCAP0_MAGIC:
@@ -414,11 +437,22 @@ def _linear_records(stream, path: str | Path,
             _, channel_record, record = next(messages)
         except StopIteration:
             return
+        except CORRUPT as error:
+            raise _corrupt(path, stream, error) from None
         except TRUNCATED as error:
             # everything before the incomplete record was returned
             logger.info("%s ends in an incomplete record (%s): stopping there", path, error)
             return
         yield channel_record, record
+
+
+def _corrupt(path: str | Path, stream, error: Exception) -> CorruptRecording:
+    """The error for the damaged record that the reader of ``stream`` (the open ``path``)
+    has just read."""
+    return CorruptRecording(
+        f"{path}: corrupt: a damaged record before byte {stream.tell()} of "
+        f"{Path(path).stat().st_size} ({error}): a disk or copy error, not the incomplete "
+        "end a killed writer leaves")
 
 
 @dataclass(frozen=True)
