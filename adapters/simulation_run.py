@@ -283,18 +283,23 @@ def _describe(settings: SimulationSettings) -> str:
 
 
 class StreamInterrupted(KeyboardInterrupt):
-    """Ctrl-C (SIGINT) ended :func:`stream_run`; the samples that went out were recorded.
+    """Ctrl-C (SIGINT) or SIGTERM ended :func:`stream_run`; the samples that went out were
+    recorded.
 
     Attributes
     ----------
     n_samples : int
         Samples produced, steps ``0 .. n_samples - 1``: in the recording when there is one
         (every published sample included), else published.
+    signal_number : int
+        The signal that ended it (SIGINT also when the stream's owner set its ``stop``): a
+        command exits with ``128 + signal_number``, as the signal's default would.
     """
 
-    def __init__(self, n_samples: int):
+    def __init__(self, n_samples: int, signal_number: int = signal.SIGINT):
         super().__init__(n_samples)
         self.n_samples = n_samples
+        self.signal_number = signal_number
 
 
 def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[bytes]:
@@ -310,23 +315,52 @@ def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[
     return encode_samples(first_step, time, vectors)
 
 
+#: The signals a stream takes between two samples: Ctrl-C, and the SIGTERM that a batch
+#: scheduler (``scancel``, a job's time limit) or ``docker stop`` sends, whose default
+#: would end the process on the spot, its recording unwritten.
+INTERRUPTING_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@dataclass
+class Interruption:
+    """What ends a stream between two samples.
+
+    Attributes
+    ----------
+    event : threading.Event
+        Set by one of :data:`INTERRUPTING_SIGNALS` (in the main thread) or by the stream's
+        owner.
+    signal_number : int
+        The signal that set it; SIGINT until one did.
+    """
+
+    event: threading.Event
+    signal_number: int = signal.SIGINT
+
+
 @contextmanager
 def interrupts_between_samples(
-        interrupted: threading.Event | None = None) -> Iterator[threading.Event]:
-    """Ctrl-C (SIGINT) sets the yielded event (``interrupted``, default a new one) instead
-    of raising at once, in the main thread: the stream raises KeyboardInterrupt itself
-    between two samples, never between a sample's put and its count (the sample would have
-    gone out uncounted, so unrecorded). Elsewhere no signal reaches the thread: only its
-    owner sets the event."""
-    interrupted = threading.Event() if interrupted is None else interrupted
+        interrupted: threading.Event | None = None) -> Iterator[Interruption]:
+    """Ctrl-C (SIGINT) and SIGTERM set the event (``interrupted``, default a new one) of the
+    yielded :class:`Interruption` instead of ending the process at once, in the main
+    thread: the stream raises KeyboardInterrupt itself between two samples, never between a
+    sample's put and its count (the sample would have gone out uncounted, so unrecorded).
+    Elsewhere no signal reaches the thread: only its owner sets the event."""
+    interruption = Interruption(threading.Event() if interrupted is None else interrupted)
     if threading.current_thread() is not threading.main_thread():
-        yield interrupted
+        yield interruption
         return
-    previous = signal.signal(signal.SIGINT, lambda number, frame: interrupted.set())
+
+    def on_signal(number: int, frame) -> None:
+        interruption.signal_number = number
+        interruption.event.set()
+
+    previous = {number: signal.signal(number, on_signal) for number in INTERRUPTING_SIGNALS}
     try:
-        yield interrupted
+        yield interruption
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def stream_run(
@@ -355,7 +389,7 @@ def stream_run(
         as the subscribers take them.
     stop : threading.Event, optional
         Set (by another thread) to end the stream between two samples as Ctrl-C does: a
-        stream in a thread of its own, which no SIGINT reaches.
+        stream in a thread of its own, which no signal reaches.
 
     Returns
     -------
@@ -367,7 +401,7 @@ def stream_run(
     Raises
     ------
     StreamInterrupted
-        On Ctrl-C (or ``stop``), once the published samples of the chunk in progress are
+        On Ctrl-C or SIGTERM (or ``stop``), once the published samples of the chunk in progress are
         recorded too (a chunk of ``chunk_steps`` samples is otherwise recorded after it is
         published).
     """
@@ -384,8 +418,9 @@ def stream_run(
     n_samples = 0
     first_step, datas = 0, []  # the chunk in progress: its samples from step first_step
     first_published = None  # the pace counts from the first sample, not from set-up
-    try:
-        with interrupts_between_samples(stop) as interrupted:
+    with interrupts_between_samples(stop) as interruption:
+        interrupted = interruption.event
+        try:
             if publisher is not None:
                 publisher.interrupt = interrupted  # Ctrl-C ends a wait for a subscriber too
             for first_step, chunk in run.chunks():
@@ -412,17 +447,18 @@ def stream_run(
                     return n_samples, True
                 if interrupted.is_set():
                     raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        if writer is None:
-            raise StreamInterrupted(n_samples if publisher is None
-                                    else publisher.n_published) from None
-        # Ctrl-C: the published samples of the chunk in progress go into the recording too
-        # (its owner finishes the file), so that it holds every sample that went out.
-        n_recorded = writer.n_messages - before_samples
-        if publisher is not None:
-            missing = datas[n_recorded - first_step : publisher.n_published - first_step]
-            _record(writer, sample_topic, start_ns, info.dt, n_recorded, missing)
-        raise StreamInterrupted(writer.n_messages - before_samples) from None
+        except KeyboardInterrupt:
+            if writer is None:
+                n_produced = n_samples if publisher is None else publisher.n_published
+                raise StreamInterrupted(n_produced, interruption.signal_number) from None
+            # Ctrl-C or SIGTERM: the published samples of the chunk in progress go into the
+            # recording too (its owner finishes the file): it holds every sample that went out.
+            n_recorded = writer.n_messages - before_samples
+            if publisher is not None:
+                missing = datas[n_recorded - first_step : publisher.n_published - first_step]
+                _record(writer, sample_topic, start_ns, info.dt, n_recorded, missing)
+            raise StreamInterrupted(writer.n_messages - before_samples,
+                                    interruption.signal_number) from None
     return n_samples, False
 
 

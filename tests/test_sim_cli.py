@@ -304,22 +304,28 @@ def test_a_published_sim_under_a_live_run_id_is_refused_before_recording(tmp_pat
     assert not path.exists()
 
 
-def test_ctrl_c_on_a_published_recorded_sim_records_every_published_sample(tmp_path):
+@pytest.mark.parametrize(("name", "said"), [("SIGINT", "interrupted"),
+                                           ("SIGTERM", "ended by SIGTERM")])
+def test_a_signal_on_a_published_recorded_sim_records_every_published_sample(name, said,
+                                                                              tmp_path):
+    # Ctrl-C, and the SIGTERM of a batch scheduler or docker stop, which ended the process
+    # on the spot with an empty recording (its samples are recorded a chunk at a time)
+    number = signal.Signals[name]
     path = tmp_path / "interrupted.mcap"
     # 20000 steps at 2000 steps/s: the interrupt comes inside the first 16384-step chunk
     with published_sim(path, "ctrl-c", 100_000, "--steps", "20000", "--pace", "2000") as (
             _, subscriber, sim):
         received = [pb.Sample.FromString(sample.payload.to_bytes()).step for sample in
                     itertools.islice(arrivals(subscriber, sim, time.monotonic() + 60), 4000)]
-        sim.send_signal(signal.SIGINT)
+        sim.send_signal(number)
         out, err = sim.communicate(timeout=30)
         while (sample := subscriber.try_recv()) is not None:
             received.append(pb.Sample.FromString(sample.payload.to_bytes()).step)
-    assert sim.returncode == 130, err
+    assert sim.returncode == 128 + number, err
     n_published = len(received)
     assert received == list(range(n_published))
     assert 4000 <= n_published < 16384
-    assert err == (f"flutterscope sim: interrupted before step {n_published}; recorded "
+    assert err == (f"flutterscope sim: {said} before step {n_published}; recorded "
                    f"{n_published} samples to {path}\n")
     assert finished_summary(path) is not None
     steps = [m.message.step for m in read_recording(path) if m.channel == "sample"]

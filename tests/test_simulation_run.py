@@ -76,21 +76,25 @@ def test_stream_run_refuses_a_pace_without_a_publisher():
         stream_run(jones_run(run_id="paced", n_steps=10), pace=100.0)
 
 
-def test_ctrl_c_during_a_stream_is_taken_between_two_samples_and_the_handler_restored():
-    # A SIGINT sets the event instead of raising wherever the interpreter is (between a
-    # sample's put and its count it would leave a published sample unrecorded); the stream
-    # raises KeyboardInterrupt itself before its next sample.
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_a_stream_is_taken_between_two_samples_and_the_handler_restored(name):
+    # A SIGINT (Ctrl-C) or SIGTERM (a batch scheduler's, docker stop's) sets the event
+    # instead of ending the process wherever the interpreter is (between a sample's put and
+    # its count it would leave a published sample unrecorded; SIGTERM's default, the whole
+    # recording); the stream raises KeyboardInterrupt itself before its next sample.
     import os
     import signal
 
     from flutterscope.adapters.simulation_run import interrupts_between_samples
 
-    before = signal.getsignal(signal.SIGINT)
-    with interrupts_between_samples() as interrupted:
-        assert not interrupted.is_set()
-        os.kill(os.getpid(), signal.SIGINT)  # would raise KeyboardInterrupt here otherwise
-        assert interrupted.wait(5)
-    assert signal.getsignal(signal.SIGINT) is before
+    number = signal.Signals[name]
+    before = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM)}
+    with interrupts_between_samples() as interruption:
+        assert not interruption.event.is_set()
+        os.kill(os.getpid(), number)  # would end the test here otherwise
+        assert interruption.event.wait(5)
+        assert interruption.signal_number == number
+    assert {n: signal.getsignal(n) for n in before} == before
 
 
 def test_runs_of_one_model_sharing_a_warn_once_log_the_reference_sweeps_warning_once(caplog):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 import time
 from dataclasses import replace
@@ -226,8 +227,10 @@ def run(args: argparse.Namespace) -> int:
         n_samples = interrupted.n_samples
         done = (f"recorded {n_samples} samples to {args.record}" if args.record is not None
                 else f"published {n_samples} samples")
-        print(f"flutterscope sim: interrupted before step {n_samples}; {done}", file=sys.stderr)
-        return 130
+        how = ("interrupted" if interrupted.signal_number == signal.SIGINT
+               else f"ended by {signal.Signals(interrupted.signal_number).name}")
+        print(f"flutterscope sim: {how} before step {n_samples}; {done}", file=sys.stderr)
+        return 128 + interrupted.signal_number
     elapsed = time.perf_counter() - started
     info = simulation_run.info
     print(
