@@ -78,6 +78,23 @@ def test_info_reads_a_truncated_recording_up_to_its_last_flush(tmp_path, capsys)
     assert "truncated:" not in capsys.readouterr().out.replace(str(tmp_path), "")
 
 
+def test_analyze_of_a_truncated_recording_says_so_as_info_does(tmp_path, capsys):
+    # a crashed run's, or one still being written: its samples end early, and the answer
+    # is the one of the samples up to the last flush
+    path = tmp_path / "whole.mcap"
+    assert main(["sim", "typical-section", "--dynamic-pressure", "0.02", "--steps", "3000",
+                 "--record", str(path)]) == 0
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(path.read_bytes()[: int(0.8 * path.stat().st_size)])
+    capsys.readouterr()
+    for recording, said in ((path, False), (truncated, True)):
+        assert main(["analyze", str(recording), "--json"]) == 0
+        err = capsys.readouterr().err.splitlines()
+        line = (f"analyze: {recording}: truncated: no summary or footer (its writer was "
+                "killed, crashed or is still writing); analysed up to its last flush")
+        assert (line in err) is said, err
+
+
 def test_replay_usage_errors_are_one_line(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "missing.mcap")]) == 2
     assert "does not exist" in capsys.readouterr().err

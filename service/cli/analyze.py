@@ -101,7 +101,12 @@ def analysis_options(options: TrackerSettings, typed: list[str],
 
 
 def run(args: argparse.Namespace) -> int:
-    from flutterscope.files.recording import analyze_recording, read_settings
+    from flutterscope.files.recording import (
+        TRUNCATED_TEXT,
+        analyze_recording,
+        is_complete,
+        read_settings,
+    )
     from tqdm import tqdm
 
     options, typed = typed_options(args)
@@ -114,6 +119,9 @@ def run(args: argparse.Namespace) -> int:
         options, line = analysis_options(options, typed, read_settings(args.recording),
                                            str(args.recording))
         print(line, file=sys.stderr)
+        if not is_complete(args.recording):  # as info says it: the samples may end early
+            print(f"analyze: {args.recording}: {TRUNCATED_TEXT}; analysed up to its last "
+                  "flush", file=sys.stderr)
         caveat = sweep_caveat(options, "analyze")
         if caveat:
             print(caveat, file=sys.stderr)

@@ -23,6 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.paths import check_recording_path
     from flutterscope.cli.tracker_options import shown
     from flutterscope.files.recording import (
+        TRUNCATED_TEXT,
         read_metadata,
         read_settings,
         recording_state,
@@ -39,9 +40,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as error:  # not an MCAP file; settings that do not decode
         raise UsageError(str(error)) from None
     if not state.complete:
-        print(f"{args.recording}: truncated: no summary or footer (its writer was killed, "
-              f"crashed or is still writing); {state.n_messages} message(s) recovered, up to "
-              "its last flush")
+        print(f"{args.recording}: {TRUNCATED_TEXT}; {state.n_messages} message(s) "
+              "recovered, up to its last flush")
     if summaries:
         print(f"{args.recording}: {len(summaries)} run(s)")
     else:

@@ -392,16 +392,27 @@ class RecordingState:
     n_messages: int
 
 
+#: What a recording without its summary and footer is, in the words of ``info`` and
+#: ``analyze``.
+TRUNCATED_TEXT = ("truncated: no summary or footer (its writer was killed, crashed or is "
+                  "still writing)")
+
+
 def recording_state(path: str | Path) -> RecordingState:
     """:class:`RecordingState` of ``path``; ValueError when it is not an MCAP file."""
     with open(path, "rb") as stream:
         n_messages = sum(1 for _ in _linear_records(stream, path))
-        stream.seek(0)
+    return RecordingState(complete=is_complete(path), n_messages=n_messages)
+
+
+def is_complete(path: str | Path) -> bool:
+    """Whether the recording at ``path`` ends in its summary and footer (its writer closed
+    it), read from its end only."""
+    with open(path, "rb") as stream:
         try:
-            complete = SeekingReader(stream, validate_crcs=True).get_summary() is not None
+            return SeekingReader(stream, validate_crcs=True).get_summary() is not None
         except TRUNCATED:  # no footer, or a footer that points at nothing
-            complete = False
-    return RecordingState(complete=complete, n_messages=n_messages)
+            return False
 
 
 def _linear_records(stream, path: str | Path,
