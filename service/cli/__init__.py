@@ -37,10 +37,6 @@ class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2, no traceback."""
 
 
-#: The package's own exceptions for input it refuses, by module: each a ``ValueError``
-#: that a check of a value raises (``name: expected ...; found ...``), never a bug's. They
-#: are looked up in ``sys.modules`` (an exception comes only from a module already
-#: imported), so that the command line imports none of these modules before a command runs.
 def option_error(error: Exception, options: dict[str, str]) -> UsageError:
     """A library's ``field: expected ...; found ...`` message in the words the user typed.
 
