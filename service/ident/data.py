@@ -76,13 +76,14 @@ class Samples:
     dt : float
         Sampling step [s].
     q : ndarray, shape (n_samples, n_modes)
-        Generalized coordinates [-].
+        Generalized coordinates, each in its mode's own unit [m for a displacement, rad
+        for a rotation].
     qdot : ndarray, shape (n_samples, n_modes)
-        Their time derivatives [1/s].
+        Their time derivatives [m/s or rad/s].
     force : ndarray, shape (n_samples, n_modes)
-        Generalized aerodynamic force ``f`` [N, generalized].
+        Generalized aerodynamic force ``f``, work-conjugate to ``q`` [N or N m].
     qddot : ndarray, shape (n_samples, n_modes), or None
-        Second derivatives [1/s^2]; needed only by models that regress on them.
+        Second derivatives [m/s^2 or rad/s^2]; needed only by models that regress on them.
     forced : bool or None
         Whether an input independent of the aerodynamic feedback drives the run these
         samples come from (a non-zero applied excitation, a prescribed motion), False when
