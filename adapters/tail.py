@@ -1,6 +1,6 @@
 """Follow the column files a solver appends to, and turn their rows into samples.
 
-Three layers, each usable alone:
+Four layers, each usable alone:
 
 - :class:`LineFollower` returns the complete new lines of one file on every ``poll()``. A
   line is complete when its newline has been written, so a row the solver is still writing
