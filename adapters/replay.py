@@ -75,7 +75,8 @@ def replay(
     if not runs:
         raise ValueError(f"{path} holds no RunInfo: nothing to replay")
     if run_id is not None and len(runs) != 1:
-        raise ValueError(f"run_id can rename a single run; {path} holds {len(runs)}: {runs}")
+        raise ValueError(f"run_id: expected a recording of one run to rename; {path} holds "
+                         f"{len(runs)}: {runs}")
     rename = {runs[0]: run_id} if run_id is not None else {}
     publishers: dict[str, RunPublisher] = {}
     counts: dict[str, int] = {}

@@ -102,7 +102,9 @@ def test_replay_usage_errors_are_one_line(tmp_path, capsys):
     write_runs(path, {"a": [0], "b": [0]})
     assert main(["replay", str(path), "--fast", "--run-id", "x", "--zenoh-role", "router",
                  "--zenoh-port", str(free_port())]) == 2
-    assert "run_id can rename a single run" in capsys.readouterr().err
+    assert capsys.readouterr().err.endswith(  # the option, not the library's field
+        f"flutterscope replay: error: --run-id: expected a recording of one run to rename; "
+        f"{path} holds 2: ['a', 'b']\n")
 
 
 def test_info_into_a_closed_pipe_stops_quietly(tmp_path):

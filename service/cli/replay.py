@@ -32,7 +32,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flutterscope.adapters.replay import replay
-    from flutterscope.cli import UsageError
+    from flutterscope.cli import UsageError, option_error
     from flutterscope.cli.paths import check_recording_path
     from flutterscope.cli.session_options import session_from_arguments
 
@@ -59,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
                 on_progress=advance,
                 on_disconnect=args.on_disconnect,
             )
-        except ValueError as error:
-            raise UsageError(str(error)) from None
+        except ValueError as error:  # replay's own fields in the options' words
+            raise option_error(error, {"run_id": "--run-id"}) from None
     for run_id, count in result.n_samples.items():
         stopped = " (stopped by control)" if run_id in result.stopped else ""
         print(f"replayed run {run_id}: {count} samples{stopped}")
