@@ -87,6 +87,16 @@ def test_the_verbose_option_after_the_command_says_where_it_goes(capsys, tmp_pat
     assert capsys.readouterr().err.endswith("error: unrecognized arguments: --bogus\n")
 
 
+def test_what_a_command_leaves_over_is_said_with_the_command_s_usage(capsys):
+    # two recordings to analyze: its usage says it takes one, flutterscope's would not
+    with pytest.raises(SystemExit) as exited:
+        main(["analyze", "a.mcap", "b.mcap"])
+    assert exited.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: flutterscope analyze [-h]")
+    assert err.endswith("\nflutterscope analyze: error: unrecognized arguments: b.mcap\n")
+
+
 def test_spawn_without_a_display_is_refused(capsys, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -89,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(f"flutterscope.cli.{name}").register(subparsers)
+    for command_parser in subparsers.choices.values():
+        # what a command leaves over is said with the command's usage (main)
+        command_parser.set_defaults(command_parser=command_parser)
     return parser
 
 
@@ -100,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flutterscope {args.command}: error: {misplaced[0]}: expected before the "
               f"command (flutterscope {misplaced[0]} {args.command} ...)", file=sys.stderr)
         return 2
-    if unknown:
-        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    if unknown:  # (argparse's own parse_args would give flutterscope's usage, not the command's)
+        args.command_parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(levelname)s %(name)s: %(message)s",
