@@ -375,7 +375,9 @@ def stream_run(
         Or anything with its ``info`` and ``chunks()``.
     writer : RecordingWriter, optional
         Gets the RunInfo and every sample, ``log_time`` = start + simulated time (so that a
-        replay paces by the simulation).
+        replay paces by the simulation): a chunk at once, or with ``publisher`` the
+        published samples as they go out, every ``flush_messages`` of them or
+        ``flush_seconds``, so that a killed stream's file holds all but the last flushes'.
     publisher : RunPublisher, optional
         Open; gets every sample until a Control STOP arrives (the recording then ends at
         the same sample).
@@ -401,9 +403,7 @@ def stream_run(
     Raises
     ------
     StreamInterrupted
-        On Ctrl-C or SIGTERM (or ``stop``), once the published samples of the chunk in progress are
-        recorded too (a chunk of ``chunk_steps`` samples is otherwise recorded after it is
-        published).
+        On Ctrl-C or SIGTERM (or ``stop``), once every published sample is recorded too.
     """
     if pace is not None:
         if publisher is None:
@@ -425,7 +425,9 @@ def stream_run(
                 publisher.interrupt = interrupted  # Ctrl-C ends a wait for a subscriber too
             for first_step, chunk in run.chunks():
                 datas = encoded_samples(first_step, info.dt, chunk)
+                recorded = 0  # of the chunk's samples, in the recording already
                 if publisher is not None:
+                    last_recorded = time.monotonic()
                     for index, data in enumerate(datas, start=n_samples):
                         if pace is not None:
                             now = time.perf_counter()
@@ -439,9 +441,17 @@ def stream_run(
                         if publisher.stop_requested:  # after the wait: a STOP may come in it
                             break
                         publisher.publish_encoded(data, index)
+                        if writer is not None:  # as they go out: a kill loses a flush's worth
+                            now, published = time.monotonic(), index + 1 - n_samples
+                            if (published - recorded >= writer.flush_messages
+                                    or now - last_recorded >= writer.flush_seconds):
+                                _record(writer, sample_topic, start_ns, info.dt,
+                                        first_step + recorded, datas[recorded:published])
+                                recorded, last_recorded = published, now
                     datas = datas[: publisher.n_published - n_samples]
                 if writer is not None:
-                    _record(writer, sample_topic, start_ns, info.dt, first_step, datas)
+                    _record(writer, sample_topic, start_ns, info.dt, first_step + recorded,
+                            datas[recorded:])
                 n_samples += len(datas)
                 if publisher is not None and publisher.stop_requested:
                     return n_samples, True

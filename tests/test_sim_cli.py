@@ -332,6 +332,25 @@ def test_a_signal_on_a_published_recorded_sim_records_every_published_sample(nam
     assert steps == list(range(n_published))
 
 
+def test_a_killed_published_recorded_sim_leaves_the_samples_it_published_up_to_a_flush(
+        tmp_path):
+    # kill -9 (an out-of-memory kill, a node lost): the published samples were recorded a
+    # chunk (16384) at a time after they went out, so the file held none of the first 16384
+    path = tmp_path / "killed.mcap"
+    with published_sim(path, "killed", 100_000, "--steps", "20000", "--pace", "2000") as (
+            _, subscriber, sim):
+        n_received = sum(1 for _ in itertools.islice(
+            arrivals(subscriber, sim, time.monotonic() + 60), 4000))
+        sim.kill()
+        sim.communicate(timeout=30)
+    assert n_received == 4000 and sim.returncode == -signal.SIGKILL
+    steps = [m.message.step for m in read_recording(path) if m.channel == "sample"]
+    # recorded every 1000 published (the writer's flush_messages) before the next one goes
+    # out: the three records before the 4000th are flushed at every 1000 messages, each
+    # flush leaving one sample behind (the RunInfo took the first one's place)
+    assert len(steps) >= 3000 - 3 and steps == list(range(len(steps)))
+
+
 def test_a_sim_above_flutter_records_up_to_where_it_diverged_and_says_so(tmp_path, capsys):
     from flutterscope.model.newmark import DIVERGENCE_LIMIT
 
