@@ -544,10 +544,6 @@ class StreamValidator:
         return ([payload for payload, _ in accepted],
                 stack_samples([message for _, message in accepted], len(info.modes)))
 
-    def accept_message(self, run_id: str, channel: str, message: Message) -> Accepted | None:
-        """:meth:`accept` for a message already decoded (a recording being read)."""
-        return self.accept(f"{RUN_PREFIX}/{run_id}/{channel}", encode(message))
-
     def forget(self, run_id: str) -> None:
         """The run left (its liveliness token went away): its id may start afresh.
 
