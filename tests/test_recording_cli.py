@@ -38,6 +38,36 @@ def test_info_lists_runs_counts_duration_and_gaps(tmp_path, capsys):
     assert "settings" not in out  # `record` or `sim` wrote it: no service settings
 
 
+def test_info_json_gives_what_the_text_says_for_a_script(tmp_path, capsys):
+    import json
+
+    path = tmp_path / "two.mcap"
+    settings = pb.TrackerSettings(model="mimo", predict_every=250, estimate_every=125,
+                                  tolerance=0.02, window=3)
+    write_runs(path, {"first": [0, 1, 2, 7, 8], "second": range(10)}, settings=settings)
+    assert main(["info", str(path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["complete"], summary["messages"]) == (True, 2 + 15 + 1)
+    assert summary["settings"]["model"] == "mimo" and summary["settings"]["window"] == 3
+    first, second = summary["runs"]
+    assert first == {
+        "run_id": "first", "model": "model of first", "source": "test", "modes": 1,
+        "dt": 0.5, "dynamic_pressure": 0.0, "reference": None, "stops": [],
+        "messages": {"info": 1, "sample": 5}, "log_seconds": first["log_seconds"],
+        "first_step": 0, "last_step": 8, "simulated_seconds": 4.0, "gaps": [[2, 7]],
+        "missing_steps": 4, "undelivered": None}
+    assert (second["last_step"], second["gaps"], second["simulated_seconds"]) == (9, [], 4.5)
+    # a truncated file: what was recovered, and that it is not complete
+    write_runs(path, {"cut": range(2000)}, flush_messages=500)
+    path.write_bytes(path.read_bytes()[: int(0.8 * path.stat().st_size)])
+    assert main(["info", str(path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["complete"] is False and summary["settings"] is None
+    (cut,) = summary["runs"]
+    assert summary["messages"] == cut["messages"]["sample"] + 1  # and the RunInfo
+    assert cut["last_step"] == cut["messages"]["sample"] - 1 and cut["gaps"] == []
+
+
 def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp_path, capsys):
     path = tmp_path / "watched.mcap"
     settings = pb.TrackerSettings(model="rational", predict_every=250, estimate_every=125,

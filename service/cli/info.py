@@ -1,10 +1,12 @@
 """flutterscope info: what a recording holds: the online service's settings ('watch
 --record'), runs, channels, message counts, duration and missing steps. Reads truncated
-(crashed) recordings up to their last flush."""
+(crashed) recordings up to their last flush. '--json' for the machine-readable summary."""
 
 from __future__ import annotations
 
 import argparse
+import json
+from dataclasses import asdict
 from pathlib import Path
 
 # Gaps listed in full up to this many; beyond, only their number.
@@ -15,6 +17,7 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("info", help="summarize an MCAP recording", description=__doc__)
     parser.add_argument("recording", type=Path, metavar="FILE.mcap",
                         help="the recording to describe")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(func=run)
 
 
@@ -39,6 +42,10 @@ def run(args: argparse.Namespace) -> int:
         state = recording_state(args.recording)
     except ValueError as error:  # not an MCAP file; settings that do not decode
         raise UsageError(str(error)) from None
+    undelivered = read_metadata(args.recording).get("flutterscope/undelivered")
+    if args.json:
+        print(json.dumps(_summary_json(state, settings, summaries, undelivered), indent=2))
+        return 0
     if not state.complete:
         print(f"{args.recording}: {TRUNCATED_TEXT}; {state.n_messages} message(s) "
               "recovered, up to its last flush")
@@ -48,7 +55,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.recording}: an MCAP file without any run message")
     if settings is not None:
         print(f"service settings (watch --record): {shown(settings)}")
-    undelivered = read_metadata(args.recording).get("flutterscope/undelivered")
     for summary in summaries:
         print(f"run {summary.run_id}")
         if undelivered is not None and undelivered.get("run_id") == summary.run_id:
@@ -90,3 +96,39 @@ def run(args: argparse.Namespace) -> int:
                 + (f": {listed}{more}" if listed else "")
             )
     return 0
+
+
+def _summary_json(state, settings, summaries, undelivered: dict | None) -> dict:
+    """What the text says, as ``info --json`` prints it (docs/commands.md, info): SI units,
+    steps as recorded; a run without a RunInfo has null for what only its RunInfo gives."""
+    runs = []
+    for summary in summaries:
+        described = bool(summary.n_modes)
+        reference = None
+        if summary.reference_flutter_dynamic_pressure is not None:
+            reference = {
+                "dynamic_pressure": summary.reference_flutter_dynamic_pressure,
+                "kind": "divergence" if summary.reference_divergence else "flutter",
+                "velocity": summary.velocity}  # found along the density at it
+        steps = summary.first_step is not None
+        runs.append({
+            "run_id": summary.run_id,
+            "model": summary.model_name if described else None,
+            "source": summary.source if described else None,
+            "modes": summary.n_modes if described else None,
+            "dt": summary.dt if described else None,
+            "dynamic_pressure": summary.dynamic_pressure if described else None,
+            "reference": reference,
+            "stops": [{"step": step, "reason": reason} for step, reason in summary.stops],
+            "messages": dict(summary.counts),
+            "log_seconds": summary.recorded_seconds,
+            "first_step": summary.first_step,
+            "last_step": summary.last_step,
+            "simulated_seconds": summary.duration if steps else None,
+            "gaps": [list(gap) for gap in summary.gaps],
+            "missing_steps": summary.n_missing,
+            "undelivered": (undelivered.get("text") if undelivered is not None
+                            and undelivered.get("run_id") == summary.run_id else None),
+        })
+    return {"complete": state.complete, "messages": state.n_messages,
+            "settings": None if settings is None else asdict(settings), "runs": runs}
