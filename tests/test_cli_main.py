@@ -6,9 +6,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+from pathlib import Path
 
 import pytest
 from flutterscope.cli import build_parser, main, run_command
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def all_parsers(parser: argparse.ArgumentParser, name: str = "flutterscope"):
@@ -113,3 +116,15 @@ def test_the_help_says_what_v_and_vv_log(capsys):
     assert exit_status.value.code == 0
     page = " ".join(capsys.readouterr().out.split())
     assert "-v, --verbose more log output: -v informational, -vv debug" in page
+
+
+@pytest.mark.parametrize(("command", "shown"), [
+    (["watch"], "--zenoh-port PORT"), (["attach", "tail"], "--zenoh-port PORT"),
+    (["sim"], "--steps N"), (["flutter"], "--points N")])
+def test_a_count_or_a_port_is_named_in_the_help_as_the_docs_name_it(command, shown, capsys):
+    # not argparse's upper-cased field (ZENOH_PORT, STEPS, POINTS)
+    with pytest.raises(SystemExit):
+        main([*command, "--help"])
+    assert shown in capsys.readouterr().out
+    docs = "\n".join(page.read_text() for page in (ROOT / "docs").glob("*.md"))
+    assert f"`{shown}" in docs

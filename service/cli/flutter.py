@@ -29,7 +29,8 @@ def register(subparsers) -> None:
                         help="start of the swept variable [m/s or kg/m^3]")
     parser.add_argument("--to", dest="stop", type=float, metavar="Y",
                         help="end of the swept variable")
-    parser.add_argument("--points", type=int, default=100, help="sweep points (default 100)")
+    parser.add_argument("--points", type=int, default=100, metavar="N",
+                        help="sweep points (default 100)")
     parser.add_argument("--damping", choices=("zeta", "g"), default="zeta",
                         help="the damping of --plot and --json: the damping ratio zeta "
                              "(positive = stable), or the structural damping g = -2 zeta of "

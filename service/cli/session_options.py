@@ -28,6 +28,7 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
         "--zenoh-port",
         type=int,
         default=DEFAULT_PORT,
+        metavar="PORT",
         help=f"router port on 127.0.0.1 (default {DEFAULT_PORT})",
     )
     group.add_argument(

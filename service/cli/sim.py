@@ -61,7 +61,7 @@ def register(subparsers) -> None:
         "dynamic pressure (default: 40 samples per period)",
     )
     length = parser.add_mutually_exclusive_group()
-    length.add_argument("--steps", type=int,
+    length.add_argument("--steps", type=int, metavar="N",
                         help=f"number of samples, the one at t=0 included (default "
                         f"{DEFAULT_STEPS})")
     length.add_argument("--duration", type=float, metavar="SECONDS",
