@@ -51,7 +51,7 @@ def test_info_json_gives_what_the_text_says_for_a_script(tmp_path, capsys):
     assert summary["settings"]["model"] == "mimo" and summary["settings"]["window"] == 3
     first, second = summary["runs"]
     assert first == {
-        "run_id": "first", "model": "model of first", "source": "test", "modes": 1,
+        "run_id": "first", "repeat": 0, "model": "model of first", "source": "test", "modes": 1,
         "dt": 0.5, "dynamic_pressure": 0.0, "reference": None, "stops": [],
         "messages": {"info": 1, "sample": 5}, "log_seconds": first["log_seconds"],
         "first_step": 0, "last_step": 8, "simulated_seconds": 4.0, "gaps": [[2, 7]],
@@ -66,6 +66,34 @@ def test_info_json_gives_what_the_text_says_for_a_script(tmp_path, capsys):
     (cut,) = summary["runs"]
     assert summary["messages"] == cut["messages"]["sample"] + 1  # and the RunInfo
     assert cut["last_step"] == cut["messages"]["sample"] - 1 and cut["gaps"] == []
+
+
+def test_info_tells_apart_two_runs_under_one_id_as_analyze_does(tmp_path, capsys):
+    # a run started again with the same id (a tail map's run_id) and another RunInfo: two
+    # runs, not one whose steps jump back (it said 'gaps 1 (0 missing step(s)): 4->0');
+    # the same RunInfo again (a late joiner's query answered) is the same run
+    import json
+
+    path = tmp_path / "again.mcap"
+    with RecordingWriter(path) as writer:
+        for dt in (0.5, 0.25):
+            info = pb.RunInfo(run_id="same", modes=["a"], dt=dt, mass=[1.0], damping=[0.0],
+                              stiffness=[1.0], model_name=f"dt {dt}", source="test")
+            writer.write_message(run_key("same", "info"), info)
+            for step in range(5):
+                writer.write_message(run_key("same", "sample"), make_sample(step, dt * step, [0.0]))
+                if step == 2:
+                    writer.write_message(run_key("same", "info"), info)
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"{path}: 2 run(s)\nrun same\n  model       dt 0.5\n")
+    assert ("run same (again, its RunInfo number 2: a new run under the same id; analyze "
+            "reads the first)\n  model       dt 0.25\n") in out
+    assert out.count("gaps        0 (0 missing step(s))") == 2
+    assert main(["info", str(path), "--json"]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert [(run["repeat"], run["dt"], run["messages"], run["last_step"]) for run in runs] == [
+        (0, 0.5, {"info": 2, "sample": 5}, 4), (1, 0.25, {"info": 2, "sample": 5}, 4)]
 
 
 def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp_path, capsys):

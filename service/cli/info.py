@@ -56,7 +56,9 @@ def run(args: argparse.Namespace) -> int:
     if settings is not None:
         print(f"service settings (watch --record): {shown(settings)}")
     for summary in summaries:
-        print(f"run {summary.run_id}")
+        again = (f" (again, its RunInfo number {summary.repeat + 1}: a new run under the same "
+                 "id; analyze reads the first)" if summary.repeat else "")
+        print(f"run {summary.run_id}{again}")
         if undelivered is not None and undelivered.get("run_id") == summary.run_id:
             # a publisher's own recording holds every step; this says which reached nobody
             print(f"  published   {undelivered.get('text', '')}")
@@ -113,6 +115,7 @@ def _summary_json(state, settings, summaries, undelivered: dict | None) -> dict:
         steps = summary.first_step is not None
         runs.append({
             "run_id": summary.run_id,
+            "repeat": summary.repeat,
             "model": summary.model_name if described else None,
             "source": summary.source if described else None,
             "modes": summary.n_modes if described else None,

@@ -500,6 +500,9 @@ class RunSummary:
         The RunInfo's [m/s]: the reference is found along the density at it.
     stops : tuple of (int, str)
         ``(step, reason)`` of every Control STOP sent to the run.
+    repeat : int
+        0 for the first run of its id in the recording, 1 for the run a different RunInfo
+        of that id started after it, and so on.
     """
 
     run_id: str
@@ -519,14 +522,26 @@ class RunSummary:
     reference_divergence: bool = False
     velocity: float = 0.0
     stops: tuple[tuple[int, str], ...] = ()
+    repeat: int = 0
 
 
 def summarize_recording(path: str | Path) -> list[RunSummary]:
-    """One :class:`RunSummary` per run of the recording, in order of first appearance."""
-    runs: dict[str, dict] = {}
+    """One :class:`RunSummary` per run of the recording, in order of first appearance.
+
+    A RunInfo that differs from the one its run id had starts another run under that id
+    (a run started again with the same id: a tail map's ``run_id``), as the service and
+    ``analyze`` take it; an identical one (a late joiner's query answered) does not.
+    """
+    runs: dict[tuple[str, int], dict] = {}
+    repeats: dict[str, int] = {}  # run id -> the latest of its runs
     for recorded in read_recording(path):
+        repeat = repeats.setdefault(recorded.run_id, 0)
+        if recorded.channel == "info":
+            known = runs.get((recorded.run_id, repeat), {}).get("info")
+            if known is not None and recorded.message != known:
+                repeat = repeats[recorded.run_id] = repeat + 1
         run = runs.setdefault(
-            recorded.run_id,
+            (recorded.run_id, repeat),
             {"info": None, "counts": {}, "steps": [], "times": [], "log": [], "stops": []},
         )
         run["log"].append(recorded.log_time)
@@ -539,7 +554,7 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
         elif recorded.channel == "control" and recorded.message.action == pb.Control.STOP:
             run["stops"].append((int(recorded.message.step), recorded.message.reason))
     summaries = []
-    for run_id, run in runs.items():
+    for (run_id, repeat), run in runs.items():
         info, steps, times = run["info"], run["steps"], run["times"]
         gaps = tuple((a, b) for a, b in pairwise(steps) if b != a + 1)
         summaries.append(
@@ -563,6 +578,7 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                 reference_divergence=bool(info) and is_reference_divergence(info),
                 velocity=info.velocity if info else 0.0,
                 stops=tuple(run["stops"]),
+                repeat=repeat,
             )
         )
     return summaries
