@@ -7,7 +7,9 @@ divided by ``speed`` (those due within :data:`~flutterscope.adapters.publisher.P
 together, as a paced simulation sends them), or as fast as the subscribers take them
 (``speed=None``). Only the runs' own channels (info, sample) are replayed: estimates,
 predictions and controls came from the service listening to the run, which recomputes them
-from the replay. A run told to STOP publishes no more samples. The recording is read into
+from the replay. A run told to STOP publishes no more samples. A run id whose RunInfo comes
+again, different (a run started again under the same id), is replayed up to there: its
+first run, the one ``analyze`` analyses. The recording is read into
 memory first (about 100 bytes per sample of a few modes).
 """
 
@@ -23,6 +25,7 @@ from pathlib import Path
 from flutterscope.adapters.publisher import RunPublisher, pace_wait
 from flutterscope.files.recording import read_recording
 from flutterscope.online.analysis import recorded_run_ids
+from flutterscope.wire import flutterscope_pb2 as pb
 
 logger = logging.getLogger(__name__)
 
@@ -79,12 +82,19 @@ def replay(
                          f"{len(runs)}: {runs}")
     rename = {runs[0]: run_id} if run_id is not None else {}
     publishers: dict[str, RunPublisher] = {}
+    # runs whose id came again with another RunInfo (a run started again under its id): the
+    # first run only is replayed, as analyze analyses it; the rest would join the first
+    # (a service refuses their steps as not increasing)
+    ended: set[str] = set()
+    recorded_infos: dict[str, pb.RunInfo] = {}  # the first of each run id
     counts: dict[str, int] = {}
     start_wall, start_log = time.monotonic(), messages[0].log_time
     with contextlib.ExitStack() as stack:
         for done, recorded in enumerate(messages):
             if on_progress is not None and done:  # the messages before this one are out
                 on_progress(done, len(messages))
+            if recorded.run_id in ended:
+                continue
             if speed is not None:
                 wait = pace_wait((recorded.log_time - start_log) * 1e-9 / speed,
                                  time.monotonic() - start_wall)
@@ -92,7 +102,13 @@ def replay(
                     time.sleep(wait)
             published_id = rename.get(recorded.run_id, recorded.run_id)
             if recorded.channel == "info":
-                if recorded.run_id not in publishers:
+                first = recorded_infos.setdefault(recorded.run_id, recorded.message)
+                if recorded.message != first:
+                    logger.warning("%s: run %r: another RunInfo after %d samples (a new run "
+                                   "under the same id): replaying the first run only", path,
+                                   recorded.run_id, counts[published_id])
+                    ended.add(recorded.run_id)
+                elif recorded.run_id not in publishers:
                     info = type(recorded.message)()
                     info.CopyFrom(recorded.message)
                     info.run_id = published_id

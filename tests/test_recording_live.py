@@ -1,6 +1,7 @@
 """Acceptance over real processes: a published 100k-step run arrives complete and in order
 at a subscriber in another process and in the recording; kill -9 of the recorder; replay."""
 
+import logging
 import os
 import signal
 import subprocess
@@ -365,3 +366,30 @@ def test_a_replay_reports_its_progress_message_by_message_to_the_end(router, tmp
                     on_progress=lambda done, total: calls.append((done, total)))
     assert result.n_samples == {"progress": 40}
     assert calls == [(done, 41) for done in range(1, 42)]  # the info, then every sample
+
+
+def test_a_replay_of_two_runs_under_one_id_replays_the_first_as_analyze_reads_it(
+        router, tmp_path, caplog):
+    # the second run's samples went out under the first's publisher, its steps starting
+    # again at 0: every one of them refused by the service (step_not_increasing)
+    from flutterscope.adapters.replay import replay
+    from flutterscope.files.recording import RecordingWriter
+
+    session, _ = router
+    path = tmp_path / "again.mcap"
+    with RecordingWriter(path) as writer:
+        for dt in (0.01, 0.02):
+            info = pb.RunInfo(run_id="same", modes=["a"], dt=dt, mass=[1.0], damping=[0.0],
+                              stiffness=[4.0])
+            writer.write_message(run_key("same", "info"), info)
+            for step in range(30):
+                writer.write_message(run_key("same", "sample"),
+                                     make_sample(step, dt * step, np.array([0.1 * step])))
+                if step == 10:  # the same RunInfo again (a late joiner's answer): one run
+                    writer.write_message(run_key("same", "info"), info)
+    with caplog.at_level(logging.WARNING, logger="flutterscope.adapters.replay"):
+        result = replay(path, session, speed=None, wait_for_subscriber=0)
+    assert result.n_samples == {"same": 30}
+    assert [r.getMessage() for r in caplog.records if r.name == "flutterscope.adapters.replay"
+            ] == [f"{path}: run 'same': another RunInfo after 30 samples (a new run under the "
+                  "same id): replaying the first run only"]
