@@ -46,6 +46,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import CRCValidationError
+from mcap.summary import Summary
 from mcap.writer import MCAP0_MAGIC
 from mcap_protobuf.schema import build_file_descriptor_set
 from zstandard import ZstdError
@@ -329,11 +330,7 @@ def read_settings(path: str | Path) -> pb.TrackerSettings | None:
     read linearly up to its last flush.
     """
     with open(path, "rb") as stream:
-        try:
-            reader = SeekingReader(stream, validate_crcs=True)
-            summary = reader.get_summary()
-        except TRUNCATED:  # no footer: the writer was killed before it finished the file
-            summary = None
+        reader, summary = _seeking_summary(stream)
         if summary is None:
             stream.seek(0)
             records = _linear_records(stream, path, topics=[SETTINGS_TOPIC])
@@ -356,8 +353,9 @@ def read_settings(path: str | Path) -> pb.TrackerSettings | None:
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
-    """The MCAP metadata records of ``path`` by name (:meth:`RecordingWriter.write_metadata`),
-    read linearly up to the first incomplete record (a truncated file too)."""
+    """The MCAP metadata records of ``path`` by name (:meth:`RecordingWriter.write_metadata`):
+    a complete file's through its summary's index, a truncated one's read linearly up to
+    the first incomplete record."""
     from mcap.records import Metadata
     from mcap.stream_reader import StreamReader
 
@@ -365,14 +363,32 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     with open(path, "rb") as stream:
         if stream.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
             return found
+        reader, summary = _seeking_summary(stream)
         stream.seek(0)
+        records = (reader.iter_metadata() if summary is not None
+                   else StreamReader(stream, validate_crcs=True).records)
         try:
-            for record in StreamReader(stream, validate_crcs=True).records:
+            for record in records:
                 if isinstance(record, Metadata):
                     found[record.name] = dict(record.metadata)
         except TRUNCATED:
             pass
     return found
+
+
+def _seeking_summary(stream) -> tuple[SeekingReader | None, Summary | None]:
+    """A seeking reader of the open recording ``stream`` (from its start) and its summary;
+    the summary None when the file has none (no footer: its writer was killed, or is still
+    writing), the reader too when the file does not even begin as an MCAP file."""
+    stream.seek(0)
+    try:
+        reader = SeekingReader(stream, validate_crcs=True)  # reads the magic
+    except TRUNCATED:
+        return None, None
+    try:
+        return reader, reader.get_summary()
+    except TRUNCATED:  # no footer, or a footer that points at nothing
+        return reader, None
 
 
 @dataclass(frozen=True)
@@ -399,20 +415,22 @@ TRUNCATED_TEXT = ("truncated: no summary or footer (its writer was killed, crash
 
 
 def recording_state(path: str | Path) -> RecordingState:
-    """:class:`RecordingState` of ``path``; ValueError when it is not an MCAP file."""
+    """:class:`RecordingState` of ``path``: a complete file's count from its summary's
+    statistics, a truncated one's by reading it; ValueError when it is not an MCAP file."""
     with open(path, "rb") as stream:
+        _, summary = _seeking_summary(stream)
+        if summary is not None and summary.statistics is not None:
+            return RecordingState(complete=True, n_messages=summary.statistics.message_count)
+        stream.seek(0)
         n_messages = sum(1 for _ in _linear_records(stream, path))
-    return RecordingState(complete=is_complete(path), n_messages=n_messages)
+    return RecordingState(complete=summary is not None, n_messages=n_messages)
 
 
 def is_complete(path: str | Path) -> bool:
     """Whether the recording at ``path`` ends in its summary and footer (its writer closed
     it), read from its end only."""
     with open(path, "rb") as stream:
-        try:
-            return SeekingReader(stream, validate_crcs=True).get_summary() is not None
-        except TRUNCATED:  # no footer, or a footer that points at nothing
-            return False
+        return _seeking_summary(stream)[1] is not None
 
 
 def _linear_records(stream, path: str | Path,
