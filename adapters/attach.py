@@ -63,12 +63,21 @@ class Following:
 
 
 class FollowedSource:
-    """Rows of a sampler while the solver runs: until its process ends or the files idle."""
+    """Rows of a sampler while the solver runs: until its process ends or the files idle.
+
+    Attributes
+    ----------
+    n_non_finite : int
+        Rows left out because a value of theirs is not finite (NaN or infinity: a solver
+        that diverged writes them), which every subscriber would refuse; their steps are a
+        gap in the step numbers.
+    """
 
     def __init__(self, following: Following):
         self.following = following
         self.process = None
         self.sampler = None
+        self.n_non_finite = 0
 
     def rows(self):
         following, sampler = self.following, self.sampler
@@ -76,26 +85,42 @@ class FollowedSource:
         while True:
             finished = self.process is not None and self.process.poll() is not None
             new_rows = sampler.poll()
-            yield from new_rows
+            yield from self._finite(new_rows)
             if new_rows:
                 last_progress = time.monotonic()
             elif finished:
-                yield from self._finish()
+                yield from self._finite(self._finish())
                 return
             elif (self.process is None
                   and time.monotonic() - last_progress > following.idle_timeout):
                 logger.info("no new time step for %.1f s: done", following.idle_timeout)
-                yield from self._finish()
+                yield from self._finite(self._finish())
                 return
             else:
                 time.sleep(following.poll_interval)
+
+    def _finite(self, rows):
+        """``rows`` but those with a value that is not finite, counted; the first said."""
+        for row in rows:
+            values = (row.time, row.q, row.qdot, row.force, row.qddot, row.excitation)
+            if all(np.isfinite(value).all() for value in values if value is not None):
+                yield row
+                continue
+            self.n_non_finite += 1
+            if self.n_non_finite == 1:
+                logger.warning("the row at t = %g s holds a value that is not finite (NaN or "
+                               "infinity: has the solver diverged?): left out, a gap in the "
+                               "step numbers; later ones are counted", row.time)
 
     def _finish(self):
         return []
 
     def unpublished_rows(self) -> str:
         """What the summary line adds about rows read but not published; "" for none."""
-        return ""
+        if not self.n_non_finite:
+            return ""
+        return (f"; {self.n_non_finite} row(s) left out for a value that is not finite (NaN "
+                "or infinity)")
 
     def stop(self, reason: str) -> None:
         logger.warning("the service asked to stop (%s); this source cannot stop its solver", reason)
@@ -231,10 +256,10 @@ class TailSource(FollowedSource):
 
     def unpublished_rows(self) -> str:
         count = self.sampler.n_rate_start
-        if not count:
-            return ""
-        return (f"; the first {count} row(s) before them only started the derived q' (the "
-                f"map has no qdot column: a second-order backward difference)")
+        started = "" if not count else (
+            f"; the first {count} row(s) before them only started the derived q' (the map "
+            "has no qdot column: a second-order backward difference)")
+        return started + super().unpublished_rows()
 
     def run_info(self, rows):
         run = dict(self.tail_map.run)

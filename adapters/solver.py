@@ -216,6 +216,12 @@ class SolverRun:
             aerodynamic force and applied generalized force (work-conjugate to ``q``, e.g. N
             for a plunge in m, N m for a pitch in rad). The identification needs ``qdot``
             and ``force``.
+
+        Raises
+        ------
+        ValueError
+            A vector of another shape, or a value that is not finite (NaN or infinity, as a
+            solver that diverged gives): nothing is sent, and the step is not used up.
         """
         vectors = {"q": q, "qdot": qdot, "force": force, "qddot": qddot, "excitation": excitation}
         for name, value in vectors.items():
@@ -224,6 +230,13 @@ class SolverRun:
                     f"{name}: expected shape ({self.n_modes},) (one value per mode) but found "
                     f"{np.shape(value)}"
                 )
+            # every subscriber would refuse the sample, and its step be a gap: said here,
+            # in the solver's loop, before anything is sent
+            if value is not None and not np.isfinite(value).all():
+                raise ValueError(f"{name}: expected finite values (a solver that diverged?); "
+                                 f"found {np.asarray(value).tolist()} at t = {time:g} s")
+        if not np.isfinite(time):
+            raise ValueError(f"time: expected a finite number [s]; found {time!r}")
         sample = make_sample(self.next_step, time, **vectors)
         self.publisher.publish_encoded(sample.SerializeToString(), self.next_step)
         self.next_step += 1

@@ -94,6 +94,21 @@ def test_a_vector_of_the_wrong_length_is_refused_naming_the_field(router):
         assert run.next_step == 0
 
 
+def test_a_value_that_is_not_finite_is_refused_in_the_loop_not_by_every_subscriber(router):
+    # a diverged solver's NaN went out, every subscriber refused the sample (not_finite)
+    # and its step was a gap; the loop heard nothing
+    _, port = router
+    with SolverRun(wing_info(), role="client", port=port, wait_for_subscriber=0) as run:
+        with pytest.raises(ValueError, match=r"^q: expected finite values \(a solver that "
+                           r"diverged\?\); found \[nan, 0.0\] at t = 0.002 s$"):
+            run.publish_step(0.002, q=[np.nan, 0.0], qdot=[0.0, 0.0], force=[1.0, 2.0])
+        with pytest.raises(ValueError, match=r"^force: expected finite values"):
+            run.publish_step(0.002, q=[0.0, 0.0], qdot=[0.0, 0.0], force=[np.inf, 2.0])
+        with pytest.raises(ValueError, match=r"^time: expected a finite number \[s\]; found nan$"):
+            run.publish_step(float("nan"), q=[0.0, 0.0], qdot=[0.0, 0.0], force=[1.0, 2.0])
+        assert run.next_step == 0  # nothing sent
+
+
 def test_run_info_refuses_a_structure_matrix_of_the_wrong_shape():
     with pytest.raises(ValueError, match=r"stiffness matrix; expected \(2, 2\) .* found \(3,\)"):
         run_info(

@@ -329,6 +329,31 @@ def test_a_malformed_row_leaves_a_gap_of_one_step_in_the_recording(tmp_path, cap
     assert summary.n_missing == 1
 
 
+def test_rows_a_diverged_solver_writes_with_nan_are_left_out_as_a_gap_and_counted(
+        tmp_path, capsys, caplog):
+    # they went out (or into the recording) and every subscriber refused them as not_finite
+    path = su2_history(tmp_path / "history.csv",
+                       lambda row: (float("nan") if row == 15 else 0.01 * row, 0.0),
+                       (0.5, 0.1), 30)
+    map_path = map_file(tmp_path / "map.toml", 'preset = "su2"\nrows_per_step = "one"\n')
+    recording = tmp_path / "run.mcap"
+    with caplog.at_level(logging.WARNING, logger="flutterscope.adapters.attach"):
+        assert main(["attach", "tail", str(path), "--map", str(map_path), "--idle-timeout",
+                     "0.3", "--record", str(recording)]) == 0
+    # the NaN q of row 15 and the rates the backward difference derives from it (rows 16, 17)
+    assert ("25 time steps (3 missing in 1 gap(s)); the first 2 row(s) before them only "
+            "started the derived q' (the map has no qdot column: a second-order backward "
+            "difference); 3 row(s) left out for a value that is not finite (NaN or "
+            "infinity)\n") in capsys.readouterr().err
+    assert [r.getMessage() for r in caplog.records if r.name == "flutterscope.adapters.attach"
+            ] == ["the row at t = 0.16 s holds a value that is not finite (NaN or infinity: has "
+                  "the solver diverged?): left out, a gap in the step numbers; later ones are "
+                  "counted"]
+    samples = [m.message for m in read_recording(recording) if m.channel == "sample"]
+    assert [sample.step for sample in samples] == [*range(13), *range(16, 28)]
+    assert all(np.isfinite(list(sample.q) + list(sample.qdot)).all() for sample in samples)
+
+
 def test_step_numbers_count_time_steps_and_do_not_drift_with_a_dt_off_in_its_digits():
     numbers = StepNumbers(1e-3)
     solver_dt = 1e-3 * (1 + 1e-4)  # time / dt is half a step off after 5000 steps
