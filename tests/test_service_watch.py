@@ -456,6 +456,30 @@ def test_samples_that_come_before_the_run_answers_for_its_info_wait_for_it():
     assert not service.validator.rejections
 
 
+def test_a_run_still_going_when_the_service_ends_is_not_said_to_have_ended(caplog):
+    # the service's close said 'ended at step N' of every run it still followed, as of a
+    # solver that had finished (a docker stop of the service, a watch killed by SIGTERM)
+    run = jones_run(run_id="going", n_steps=2000)
+    port = free_port()
+    caplog.set_level(logging.INFO, logger="flutterscope.live.service")
+    released = threading.Event()  # the run's first 500 samples, then until the service ends
+    with open_session(role="router", port=port):
+        publisher = PublishedRun(run, port, pace=None,
+                                 may_publish=lambda n: n < 500 or released.is_set())
+        with open_session(role="client", port=port) as session, \
+                WatchService(session, stop_when="never", settings=FEW_PREDICTIONS) as service:
+            publisher.start()
+            serve_until(service, lambda: "going" in service.runs
+                        and service.runs["going"].tracker.n_samples_ == 500)
+        released.set()
+        publisher.join(30)
+    assert publisher.error is None and publisher.n_published == 2000
+    said = [r.getMessage() for r in caplog.records if r.name == "flutterscope.live.service"]
+    assert said == ["run 'going': joined at step 0 (2 modes)",
+                    "run 'going': left at step 499 after 500 samples, the service ending (the "
+                    "run may go on)"]
+
+
 def test_a_run_is_kept_while_the_service_has_lost_its_router(caplog):
     # The router goes: every token the service's client session learnt from it goes at
     # once, the run's too; the run is not over, and once the router is back it goes on

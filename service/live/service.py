@@ -419,7 +419,7 @@ class WatchService:
     def close(self) -> None:
         """Undeclare everything (the session stays open), finish the open runs."""
         for run_id in list(self.runs):
-            self._leave(run_id)
+            self._leave(run_id, service_ends=True)
         if self._intake is not None:
             self._intake.close()
             self._intake = None
@@ -697,7 +697,8 @@ class WatchService:
         # the samples that came while the info was on its way, in the order they came
         self._handle_batch(self._held.pop(info.run_id, []))
 
-    def _leave(self, run_id: str) -> None:
+    def _leave(self, run_id: str, *, service_ends: bool = False) -> None:
+        """The run is followed no more: it ended, or (``service_ends``) the service does."""
         self._feed_queued(run_id, len(self._pending[run_id]))  # every sample it sent
         if run_id not in self.runs:  # dropped on them
             return
@@ -720,8 +721,12 @@ class WatchService:
         self.validator.forget(run_id)
         self.finished[run_id] = run.tracker
         # INFO, like joining and the stop: the events a person at ``watch`` follows
-        logger.info("run %r: ended at step %s after %d samples", run_id, run.last_step,
-                    run.tracker.n_samples_)
+        if service_ends:  # not the run's end: a solver that goes on must not read as done
+            logger.info("run %r: left at step %s after %d samples, the service ending (the "
+                        "run may go on)", run_id, run.last_step, run.tracker.n_samples_)
+        else:
+            logger.info("run %r: ended at step %s after %d samples", run_id, run.last_step,
+                        run.tracker.n_samples_)
 
     def _drop(self, run_id: str, what: str, error: Exception) -> None:
         """The run's tracker failed at ``what``: warn, and let the run go without a last
