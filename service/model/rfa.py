@@ -145,11 +145,6 @@ class RationalFit:
         aerodynamics, fitted as zero; bool, shape (n_modes, n_modes)."""
         return _zero_elements(np.asarray(self.tabulated))
 
-    @property
-    def worst_significant_error(self) -> float:
-        """Largest flutter-range error over all elements [-] (module docstring)."""
-        return float(np.max(self.flutter_range_error))
-
 
 def default_lags(reduced_frequencies: np.ndarray, n_lags: int = 4) -> np.ndarray:
     """Lag roots spread geometrically over the table: ``k_max / 50 .. k_max / 2`` [-].
