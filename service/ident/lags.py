@@ -86,6 +86,13 @@ MERGE_SEPARATION = 0.1
 _AT_BOUND = 1e-3
 #: A lag term with less RMS force than this fraction of ``f / q1``'s is not determined.
 _SILENT_TERM = 1e-6
+#: The optimizer's ``xtol``: it stops after a step that moved ``x = [ln beta_1, ln(beta_2 /
+#: beta_1), ...]`` by less than this fraction of ``|x|`` (a few 1e-4 in ``ln beta``, a
+#: fraction of ``lag_tolerance``'s 1e-2 and of the roots' standard deviation). The 1e-6
+#: it replaced spent 4-11 % more evaluations on the last digits (BENCHMARKS.md, the online
+#: service); the loosest step tolerance that changed no outcome of the recorded estimates
+#: (3e-4 left a root short of the band's edge that it reaches, and is dropped at).
+_STEP_TOLERANCE = 1e-4
 #: Smallest acceptable reciprocal condition of the Jacobian ``H``.
 _CONDITION_TOLERANCE = 1e-12
 #: Probability that :func:`reduction_test` rejects a smaller root set that fits as well.
@@ -903,7 +910,7 @@ def _estimate(problem: _Projection, initial: np.ndarray, bounds: tuple[float, fl
 
     result = least_squares_in_box(
         lambda x: problem.residual(x.cumsum()), jacobian_factors,
-        start, lower, upper, xtol=1e-6, ftol=1e-8, gtol=1e-8,
+        start, lower, upper, xtol=_STEP_TOLERANCE, ftol=1e-8, gtol=1e-8,
         max_evaluations=max_evaluations,
     )
     lags = _to_lags(result.x)
