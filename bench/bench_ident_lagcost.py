@@ -31,7 +31,7 @@ SEEDS = tuple(range(8))
 N_RUNS, N_SAMPLES = 8, 7_500
 #: Samples handed to a tracker per call in that row (the service takes what has arrived).
 BLOCK = 250
-ROUNDS = 3
+ROUNDS = 5
 
 #: Each tree's :func:`figures` as JSON, run in the tree's package with this tree's bench.
 _FIGURES = ("import json\nfrom bench.bench_ident_lagcost import figures\n"
@@ -234,45 +234,62 @@ def lever(name: str):
     §5.3): ``"as is"``; ``"STARTS_AGREED 1"`` (the restart from the configured roots ends
     after one agreement, not two); ``"no restart"`` (never: every estimate after the first
     from the roots in use alone); ``"no split refit"`` (a merged pair is not split and
-    fitted again)."""
+    fitted again); ``"first estimate at 2 periods"`` (``lag_estimation_periods=2``, the
+    first estimate on twice the samples)."""
     import flutterscope.ident.lags as lags
     import flutterscope.ident.rational as rational
 
     agreed, split = rational.STARTS_AGREED, lags._split_start
+    defaults = rational.RationalModel.__init__.__kwdefaults__
+    periods = defaults["lag_estimation_periods"]
     if name == "STARTS_AGREED 1":
         rational.STARTS_AGREED = 1
     elif name == "no restart":
         rational.STARTS_AGREED = 0
     elif name == "no split refit":
         lags._split_start = lambda lags, bounds: None
+    elif name == "first estimate at 2 periods":
+        defaults["lag_estimation_periods"] = 2.0
     elif name != "as is":
-        raise ValueError(f"lever: expected one of as is, STARTS_AGREED 1, no restart, no "
-                         f"split refit; found {name!r}")
+        raise ValueError(f"lever: expected one of {LEVERS}; found {name!r}")
     try:
         yield
     finally:
         rational.STARTS_AGREED, lags._split_start = agreed, split
+        defaults["lag_estimation_periods"] = periods
 
 
-LEVERS = ("as is", "STARTS_AGREED 1", "no restart", "no split refit")
+LEVERS = ("as is", "STARTS_AGREED 1", "no restart", "no split refit",
+          "first estimate at 2 periods")
 
 
 def levers_table() -> None:
     """:func:`figures` under each of :data:`LEVERS`, in this process, :data:`ROUNDS`
-    rounds alternately (best of each)."""
+    rounds alternately (best of each), and the flutter errors of the early-stopping runs
+    (:func:`bench.bench_service.early_stopping`, the default settings: Jones seeds 0-2 to
+    20,000 steps) at their stop and at the limit."""
+    from flutterscope.online.settings import TrackerSettings
+
+    from bench.bench_service import early_stopping
+
     rounds = {name: [] for name in LEVERS}
     for _ in range(ROUNDS):
         for name in LEVERS:
             with lever(name):
                 rounds[name].append(figures())
     print("| lever | decision steps, seeds 0-7 | lag-root estimates' CPU [s] | decisions' CPU "
-          f"[s] | {N_RUNS} trackers' CPU [s] (estimates') |")
-    print("|---|---|---|---|---|")
+          f"[s] | {N_RUNS} trackers' CPU [s] (estimates') | early stopping, seeds 0-2: "
+          "step, flutter error at the stop / at 20,000 steps |")
+    print("|---|---|---|---|---|---|")
     for name, runs in rounds.items():
         best = {key: min(run[key] for run in runs) for key in runs[0] if key != "steps"}
+        with lever(name):
+            stops = early_stopping(TrackerSettings())
+        early = "; ".join(f"{used}, {at_stop:+.3f} / {at_end:+.3f} %"
+                          for _, used, _, at_stop, at_end in stops)
         print(f"| {name} | {', '.join(map(str, runs[0]['steps']))} | {best['lag_cpu']:.3f} | "
               f"{best['decision_cpu']:.3f} | {best['identification_cpu']:.3f} "
-              f"({best['identification_lag_cpu']:.3f}) |", flush=True)
+              f"({best['identification_lag_cpu']:.3f}) | {early} |", flush=True)
 
 
 def main(baseline: str | None = None) -> None:
