@@ -87,11 +87,11 @@ _AT_BOUND = 1e-3
 #: A lag term with less RMS force than this fraction of ``f / q1``'s is not determined.
 _SILENT_TERM = 1e-6
 #: The optimizer's ``xtol``: it stops after a step that moved ``x = [ln beta_1, ln(beta_2 /
-#: beta_1), ...]`` by less than this fraction of ``|x|`` (a few 1e-4 in ``ln beta``, a
+#: beta_1), ...]`` by less than this fraction of ``|x|`` (a few 1e-4 in ``ln beta``: a
 #: fraction of ``lag_tolerance``'s 1e-2 and of the roots' standard deviation). The 1e-6
-#: it replaced spent 4-11 % more evaluations on the last digits (BENCHMARKS.md, the online
-#: service); the loosest step tolerance that changed no outcome of the recorded estimates
-#: (3e-4 left a root short of the band's edge that it reaches, and is dropped at).
+#: before spent 4-11 % more evaluations on digits no estimate used (BENCHMARKS.md, the
+#: online service); 3e-4 changed outcomes (a root stopped short of the band's edge, where
+#: it is dropped).
 _STEP_TOLERANCE = 1e-4
 #: Smallest acceptable reciprocal condition of the Jacobian ``H``.
 _CONDITION_TOLERANCE = 1e-12
