@@ -1,7 +1,8 @@
 """What the lag-root estimates cost the online service, against a baseline revision.
 
-- The Jones decisions (:func:`bench.bench_service.lag_estimate_cpu`, seeds 0-7): the
-  estimates' CPU and the whole decision's, summed over the seeds, with the decision steps.
+- The Jones decisions (:func:`bench.bench_service.decision_cpu`, seeds 0-7): the CPU of
+  the lag-root estimates with the rebuild after each (:func:`timed_estimates`) and of the
+  whole decision, summed over the seeds, with the decision steps.
 - Identification only with 8 runs, offline: the CPU of 8 trackers each fed the 7,500
   samples of :func:`bench.bench_service.four_mode_run` (the throughput table's 8-run row
   without zenoh), with estimated and with fixed roots, and the estimates' share.
@@ -40,30 +41,29 @@ _FIGURES = ("import json\nfrom bench.bench_ident_lagcost import figures\n"
 
 @contextmanager
 def timed_estimates():
-    """``rational.estimate_lags`` timed while inside: yields the list of each call's CPU
-    seconds."""
+    """Each lag-root estimate with the rebuild after it (``RationalModel.
+    _estimate_and_rebuild``) timed while inside: yields the list of their CPU seconds."""
     import flutterscope.ident.rational as rational
 
-    estimate, spent = rational.estimate_lags, []
+    rebuild, spent = rational.RationalModel._estimate_and_rebuild, []
 
-    def timed(*args, **kwargs):
+    def timed(model) -> None:
         started = time.process_time()
-        try:
-            return estimate(*args, **kwargs)
-        finally:
-            spent.append(time.process_time() - started)
+        rebuild(model)
+        spent.append(time.process_time() - started)
 
-    rational.estimate_lags = timed
+    rational.RationalModel._estimate_and_rebuild = timed
     try:
         yield spent
     finally:
-        rational.estimate_lags = estimate
+        rational.RationalModel._estimate_and_rebuild = rebuild
 
 
 def identification_cpu(*, fixed: bool, arrays=None) -> tuple[float, float]:
     """(CPU seconds of :data:`N_RUNS` trackers fed :data:`N_SAMPLES` samples of the 4-mode
     run each in blocks of :data:`BLOCK`, identification only; the lag estimates' share of
-    it), estimated roots or the default's starting roots kept ``fixed``."""
+    it, with their rebuilds: :func:`timed_estimates`), estimated roots or the default's
+    starting roots kept ``fixed``."""
     from flutterscope.online.settings import TrackerSettings
     from flutterscope.online.tracker import RunTracker
     from flutterscope.wire.convert import run_description
@@ -88,15 +88,16 @@ def identification_cpu(*, fixed: bool, arrays=None) -> tuple[float, float]:
 
 def figures() -> dict:
     """This process's package: the decisions' and the identification row's figures."""
-    from bench.bench_service import decision_cpu, four_mode_run, lag_estimate_cpu
+    from bench.bench_service import decision_cpu, four_mode_run
 
-    rows = [lag_estimate_cpu(seed) for seed in SEEDS]
-    steps = [decision_cpu(seed)[0] for seed in SEEDS]
+    with timed_estimates() as spent:
+        decisions = [decision_cpu(seed) for seed in SEEDS]
     arrays = four_mode_run(N_SAMPLES)
     estimated, estimates = identification_cpu(fixed=False, arrays=arrays)
     fixed, _ = identification_cpu(fixed=True, arrays=arrays)
-    return {"estimates": sum(row[0] for row in rows), "lag_cpu": sum(row[1] for row in rows),
-            "decision_cpu": sum(row[2] for row in rows), "steps": steps,
+    return {"estimates": len(spent), "lag_cpu": sum(spent),
+            "decision_cpu": sum(cpu for _, cpu in decisions),
+            "steps": [step for step, _ in decisions],
             "identification_cpu": estimated, "identification_lag_cpu": estimates,
             "identification_fixed_cpu": fixed}
 
@@ -120,10 +121,11 @@ def comparison_table(revision: str) -> None:
     print()
     print(f"| CPU [s], best of {ROUNDS} (all rounds) | {revision} | this tree | ratio |")
     print("|---|---|---|---|")
-    for key, text in (("lag_cpu", f"lag-root estimates of the decisions, seeds 0-{SEEDS[-1]}"),
+    for key, text in (("lag_cpu", "lag-root estimates and rebuilds of the decisions, seeds "
+                       f"0-{SEEDS[-1]}"),
                       ("decision_cpu", "the decisions"),
-                      ("identification_lag_cpu", f"lag-root estimates of {N_RUNS} trackers x "
-                       f"{N_SAMPLES:,} samples"),
+                      ("identification_lag_cpu", f"lag-root estimates and rebuilds of {N_RUNS} "
+                       f"trackers x {N_SAMPLES:,} samples"),
                       ("identification_cpu", f"{N_RUNS} trackers x {N_SAMPLES:,} samples, "
                        "estimated roots"),
                       ("identification_fixed_cpu", "the same, fixed roots")):
@@ -277,7 +279,8 @@ def levers_table() -> None:
         for name in LEVERS:
             with lever(name):
                 rounds[name].append(figures())
-    print("| lever | decision steps, seeds 0-7 | lag-root estimates' CPU [s] | decisions' CPU "
+    print("| lever | decision steps, seeds 0-7 | lag-root estimates' and rebuilds' CPU [s] | "
+          "decisions' CPU "
           f"[s] | {N_RUNS} trackers' CPU [s] (estimates') | early stopping, seeds 0-2: "
           "step, flutter error at the stop / at 20,000 steps |")
     print("|---|---|---|---|---|---|")
