@@ -12,9 +12,8 @@ process of its own, alternately round by round, one BLAS thread; the ratios take
 tree's best round. Then, in this tree alone, where the estimates' residual evaluations go:
 by start (the first estimate, from the roots in use, from the configured roots) and by fit
 (the start's own, the refit after a drop, the refit from a merged pair split), and what the
-decisions and the 8 trackers cost without the restart from the configured roots or the
-split pair's refit (levers measured, not taken: each gives up a protection of docs/method.md
-§5.3).
+decisions, the early-stopping runs and the 8 trackers cost and give with one protection of
+docs/method.md §5.3 left out (:data:`LEVERS`: levers measured, not taken).
 """
 
 from __future__ import annotations
@@ -148,6 +147,7 @@ def counted_evaluations():
     estimate, rebuild, inner = (rational.estimate_lags,
                                 rational.RationalModel._estimate_and_rebuild, lags._estimate)
     starts: list[str] = []  # the starts of the estimate under way, in call order
+    with_start: list[str] = []  # the start of the estimate_lags call under way
     nested: list[int] = []  # evaluations of the refits inside each fit under way
 
     def rebuilt(model):
@@ -163,8 +163,6 @@ def counted_evaluations():
             return estimate(*args, **options)
         finally:
             with_start.pop()
-
-    with_start: list[str] = []
 
     def fitted(problem, initial, bounds, max_evaluations, *, may_split=True,
                needs_every_root=False):
