@@ -696,7 +696,8 @@ def stop_table(baseline: str | None = None) -> float:
     from bench.baseline import Trees, baseline_revision
 
     revision = baseline_revision(baseline)
-    step, cpu = decision_cpu()
+    # the least of three: the first pays for first calls (decision_table's rule)
+    step, cpu = min((decision_cpu() for _ in range(3)), key=lambda row: row[1])
     print(f"The tracker's CPU time up to its decision at step {step}: {cpu:.3f} s "
           f"(load average {os.getloadavg()[0]:.1f})")
     print()
