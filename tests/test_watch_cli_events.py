@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 
+import pytest
 from flutterscope.live.viewer_sinks import grpc_url
 from flutterscope.wire.session import free_port
 
@@ -87,3 +88,20 @@ def test_a_run_joining_its_stop_and_its_end_are_one_line_each_on_stderr():
     assert any(line.startswith(f"told step {stop_step}: flutter") and "converged" in line
                for line in output), output
     assert not any("told step" in line for line in errors)
+
+
+@pytest.mark.parametrize(("stop_when", "said"), [
+    ("converged", "a run stopped once its prediction has converged"),
+    ("never", "no run stopped (--stop-when never)")])
+def test_the_start_line_says_whether_runs_are_stopped(stop_when, said):
+    service, errors, _, readers = start_watch(
+        "--zenoh-role", "router", "--zenoh-port", str(free_port()), "--viewer", "none",
+        "--stop-when", stop_when)
+    try:
+        assert wait_until(lambda: any("Ctrl-C ends" in line for line in errors), 60,
+                          poll=0.05), errors
+        (line,) = [line for line in errors if "Ctrl-C ends" in line]
+        assert f", {said}; Ctrl-C ends" in line
+    finally:
+        service.send_signal(signal.SIGTERM)
+        end(service, readers)

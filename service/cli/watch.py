@@ -170,8 +170,10 @@ def run(args: argparse.Namespace) -> int:
             )
         except ValueError as error:
             raise UsageError(str(error)) from None
+        stopping = ("a run stopped once its prediction has converged"
+                    if args.stop_when == "converged" else "no run stopped (--stop-when never)")
         print(f"flutterscope watch: following {args.key}, predicting "
-              f"{prediction_cadence(settings)}, stop when {args.stop_when}; Ctrl-C ends",
+              f"{prediction_cadence(settings)}, {stopping}; Ctrl-C ends",
               file=sys.stderr, flush=True)
         if view.serving_url is not None:
             print(f"flutterscope watch: viewer served; look with: rerun {view.serving_url}",
