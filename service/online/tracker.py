@@ -17,6 +17,11 @@ Per run::
                        └──(prediction_spacing)──> predict ──> PredictionRecord
                                                            └──> ConvergenceMonitor
 
+A prediction traces the whole diagram at least every ``predict_every`` samples, at the one
+the stop is decided on and at the run's end; the growing schedule's in between follow the
+flutter point alone (:func:`~flutterscope.online.predictions.followed_record`,
+docs/method.md §8.1).
+
 A gap in the step numbers (a lost or skipped sample) is counted and the estimator restarts
 from its prior after it: its regressors hold a history of the signal (lag filters, FIR
 taps) that cannot be carried across missing samples, and bridging it would bias every
