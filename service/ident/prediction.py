@@ -183,6 +183,26 @@ def divergence_text(prediction: Prediction) -> str:
 
 
 def _check_inputs(model, condition, dynamic_pressures, confidence, sweep) -> np.ndarray:
+    _check_model(model, condition, confidence)
+    grid = np.asarray(dynamic_pressures, dtype=float).reshape(-1)
+    if len(grid) < 2 or not np.all(np.isfinite(grid)) or grid[0] < 0 or np.any(np.diff(grid) <= 0):
+        raise ValueError(
+            "dynamic_pressures: expected at least 2 finite, non-negative, strictly increasing "
+            f"values [Pa]; found {grid}"
+        )
+    if sweep not in SWEEPS:
+        raise ValueError(f"sweep: expected one of {SWEEPS}; found {sweep!r}")
+    if sweep == "velocity" and not isinstance(model, RationalModel):
+        raise ValueError(
+            f"sweep: expected 'density' for a {type(model).__name__} (its coefficients are "
+            "tied to samples of physical time at the run's velocity; only the rational "
+            "model's lags are in reduced frequency); found 'velocity'"
+        )
+    return grid
+
+
+def _check_model(model, condition, confidence) -> None:
+    """A force model fitted on ``condition``'s run, and a confidence in (0, 1)."""
     if not isinstance(model, ForceModel):
         raise TypeError(
             "model: expected a force model (RationalModel or MimoModel); found "
@@ -204,23 +224,8 @@ def _check_inputs(model, condition, dynamic_pressures, confidence, sweep) -> np.
             f"condition: expected {fitted.n_modes} modes like the fitted run; found "
             f"{condition.n_modes}"
         )
-    grid = np.asarray(dynamic_pressures, dtype=float).reshape(-1)
-    if len(grid) < 2 or not np.all(np.isfinite(grid)) or grid[0] < 0 or np.any(np.diff(grid) <= 0):
-        raise ValueError(
-            "dynamic_pressures: expected at least 2 finite, non-negative, strictly increasing "
-            f"values [Pa]; found {grid}"
-        )
     if not 0 < confidence < 1:
         raise ValueError(f"confidence: expected a number in (0, 1); found {confidence!r}")
-    if sweep not in SWEEPS:
-        raise ValueError(f"sweep: expected one of {SWEEPS}; found {sweep!r}")
-    if sweep == "velocity" and not isinstance(model, RationalModel):
-        raise ValueError(
-            f"sweep: expected 'density' for a {type(model).__name__} (its coefficients are "
-            "tied to samples of physical time at the run's velocity; only the rational "
-            "model's lags are in reduced frequency); found 'velocity'"
-        )
-    return grid
 
 
 def predict(
@@ -413,7 +418,7 @@ def predict_flutter_point(model: ForceModel, condition: RunCondition, near: Flut
         there (the search's reasons), or the model is not identifiable: then
         :func:`predict` is the answer.
     """
-    _check_inputs(model, condition, np.array([0.0, 1.0]), confidence, "density")
+    _check_model(model, condition, confidence)
     if not model.identifiable_:
         return None
     eigenproblem = model.eigenproblem(condition=condition)
