@@ -639,3 +639,16 @@ def test_the_stop_and_the_end_of_a_run_are_decided_on_a_traced_diagram():
     assert final.flutter_dynamic_pressure == pytest.approx(last.flutter_dynamic_pressure,
                                                            rel=1e-9)
     assert follower.monitor_.n_predictions_ == len(records)  # no second decision
+
+
+@pytest.mark.parametrize("options", [{"model": "mimo"}, {"sweep": "velocity"}])
+def test_models_and_sweeps_without_the_density_derivative_trace_every_prediction(options):
+    # The FIR models' eigenproblem has no d lambda / d q2, and a velocity sweep is not
+    # along the density: each of their predictions is a whole diagram.
+    run = jones_run()
+    follower = RunTracker(run_description(run.info), TrackerSettings(**options))
+    records = [r for r in predictions(follower.add_samples(*run.arrays(slice(0, 1500))))
+               if r.identifiable]
+    assert len(records) > 10
+    assert not any(r.flutter_point_only for r in records)
+    assert all(r.dynamic_pressure.size == 41 for r in records)
