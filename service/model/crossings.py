@@ -396,11 +396,8 @@ def _newton(tracker: BranchTracker, state_at, with_derivative, low: BranchState,
         step = -zeta / slope if slope < 0 else np.inf
         if previous is not None:
             curvature = (slope - previous[1]) / (pressure - previous[0])
-        settled = abs(step) <= 0.5 * relative_tolerance * pressure
-        if curvature is not None and not settled and abs(step) <= 1e-3 * pressure:
-            settled = (10.0 * abs(curvature) * step**2 / (2.0 * abs(slope))
-                       <= 0.5 * relative_tolerance * pressure)
-        if settled and below <= pressure + step <= above:
+        if _settled(step, slope, pressure, curvature, relative_tolerance) \
+                and below <= pressure + step <= above:
             return pressure + step, eigenvalue + derivative * step
         previous = (pressure, slope)
         pressure = (pressure + step if below < pressure + step < above
@@ -471,13 +468,9 @@ def follow_flutter(with_derivative, velocity: float, start: FlutterPoint,
         step = -_damping_ratio(eigenvalue) / slope
         if not abs(step) <= FOLLOW_LARGEST_STEP * pressure:
             return None
-        # Settled as _newton's search settles: the step below the tolerance, or its own
-        # error (from the curvature of the last two slopes) far below it.
-        settled = abs(step) <= 0.5 * relative_tolerance * pressure
-        if previous is not None and not settled and abs(step) <= 1e-3 * pressure:
-            curvature = (slope - previous[1]) / (pressure - previous[0])
-            settled = (10.0 * abs(curvature) * step**2 / (2.0 * abs(slope))
-                       <= 0.5 * relative_tolerance * pressure)
+        curvature = None if previous is None else (
+            (slope - previous[1]) / (pressure - previous[0]))
+        settled = _settled(step, slope, pressure, curvature, relative_tolerance)
         previous = (pressure, slope)
         predicted = eigenvalue + derivative * step
         pressure += step
@@ -487,6 +480,20 @@ def follow_flutter(with_derivative, velocity: float, start: FlutterPoint,
                                 frequency=float(abs(predicted.imag)), mode=start.mode,
                                 eigenvalue=predicted)
     return None
+
+
+def _settled(step: float, slope: float, pressure: float, curvature: float | None,
+             relative_tolerance: float) -> bool:
+    """Whether a Newton step ``step`` [Pa] from ``pressure`` [Pa] ends a search: the step is
+    below ``relative_tolerance / 2`` of the dynamic pressure, or its own error
+    (``zeta'' step^2 / (2 zeta')``, ten times over, with ``curvature`` [1/Pa^2] the
+    estimate of ``zeta''``; ``slope`` is ``zeta'`` [1/Pa]) is that small for a step of at
+    most 1e-3 of it (:func:`_newton`, :func:`follow_flutter`)."""
+    if abs(step) <= 0.5 * relative_tolerance * pressure:
+        return True
+    return (curvature is not None and abs(step) <= 1e-3 * pressure
+            and 10.0 * abs(curvature) * step**2 / (2.0 * abs(slope))
+            <= 0.5 * relative_tolerance * pressure)
 
 
 def _damping_ratio(eigenvalue: complex) -> float:
