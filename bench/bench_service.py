@@ -557,6 +557,12 @@ def decision_cpu(seed: int = 0) -> tuple[int, float]:
     raise RuntimeError("the demo's run did not converge")
 
 
+def least_decision_cpu(seed: int = 0, rounds: int = 3) -> tuple[int, float]:
+    """:func:`decision_cpu` the least of ``rounds`` times in this process: the first pays
+    for first calls, and on a shared machine the least is the work itself."""
+    return min((decision_cpu(seed) for _ in range(rounds)), key=lambda row: row[1])
+
+
 def lag_estimate_cpu(seed: int = 0) -> tuple[int, float, float]:
     """(lag-root estimates, their CPU seconds, the whole decision's CPU seconds) in
     :func:`decision_cpu`'s run: the share of the decision's work the lag roots take."""
@@ -614,17 +620,14 @@ def prediction_cost(seed: int = 0, calls: int = 200) -> dict[str, float]:
 
 
 def decision_table(baseline: str | None = None, seeds: range = range(8)) -> None:
-    """:func:`decision_cpu` of each seed (the least of three) in a worktree of ``baseline``
+    """:func:`least_decision_cpu` of each seed in a worktree of ``baseline``
     (:func:`stop_table`'s) and in this tree, alternately, each in a process of its own,
     with :func:`prediction_cost` in this tree."""
     from bench.baseline import Trees, baseline_revision
 
     revision = baseline_revision(baseline)
-    # the least of three in one process: the first pays for first calls, and on a shared
-    # machine the least is the work itself
-    code = ("import json\nfrom bench.bench_service import decision_cpu\n"
-            "print(json.dumps(min((decision_cpu({seed}) for _ in range(3)), "
-            "key=lambda row: row[1])))\n")
+    code = ("import json\nfrom bench.bench_service import least_decision_cpu\n"
+            "print(json.dumps(least_decision_cpu({seed})))\n")
     print(f"| seed | decision step, {revision} | this tree | tracker CPU to it, {revision} "
           f"[s] | this tree [s] | ratio |")
     print("|---|---|---|---|---|---|")
@@ -696,8 +699,7 @@ def stop_table(baseline: str | None = None) -> float:
     from bench.baseline import Trees, baseline_revision
 
     revision = baseline_revision(baseline)
-    # the least of three: the first pays for first calls (decision_table's rule)
-    step, cpu = min((decision_cpu() for _ in range(3)), key=lambda row: row[1])
+    step, cpu = least_decision_cpu()
     print(f"The tracker's CPU time up to its decision at step {step}: {cpu:.3f} s "
           f"(load average {os.getloadavg()[0]:.1f})")
     print()
