@@ -32,3 +32,9 @@ def test_the_command_line_parser_loads_no_scipy_zenoh_rerun_or_matplotlib():
     names = loaded("from flutterscope.cli import build_parser; build_parser()",
                    ("scipy", "zenoh", "rerun", "matplotlib"))
     assert names == []
+
+
+def test_the_command_line_sets_its_thread_limits_before_numpy_is_loaded():
+    # OPENBLAS_NUM_THREADS=1 and its kin take effect only if set before numpy's first
+    # import: loading the command line must not import it
+    assert loaded("import flutterscope.cli", ("numpy",)) == []

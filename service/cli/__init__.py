@@ -15,7 +15,6 @@ import re
 import sys
 
 from flutterscope import __version__
-from flutterscope.validation import InputRejected
 
 # The numerics are many small matrices (tens of states), on which BLAS threads only spin: on a
 # loaded machine OpenBLAS's threads made one small product of a prediction cost 7 ms of CPU
@@ -118,6 +117,10 @@ def run_command(args: argparse.Namespace) -> int:
     (:class:`~flutterscope.validation.InputRejected`), said in one line (with ``-vv``, the
     rejection's traceback too); 130 when interrupted; 141 when the reader of the output
     went away."""
+    # here, not at the top: flutterscope.validation imports numpy, which must come after
+    # the thread limits above
+    from flutterscope.validation import InputRejected
+
     try:
         return int(args.func(args) or 0)
     except UsageError as error:
