@@ -1,6 +1,7 @@
 """`flutterscope info` and the usage errors of `replay`."""
 
 import re
+import time
 
 import pytest
 from flutterscope.cli import main
@@ -44,12 +45,16 @@ def test_info_json_gives_what_the_text_says_for_a_script(tmp_path, capsys):
     path = tmp_path / "two.mcap"
     settings = pb.TrackerSettings(model="mimo", predict_every=250, estimate_every=125,
                                   tolerance=0.02, window=3)
+    started = time.monotonic()
     write_runs(path, {"first": [0, 1, 2, 7, 8], "second": range(10)}, settings=settings)
+    writing = time.monotonic() - started
     assert main(["info", str(path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert (summary["complete"], summary["messages"]) == (True, 2 + 15 + 1)
     assert summary["settings"]["model"] == "mimo" and summary["settings"]["window"] == 3
     first, second = summary["runs"]
+    # the span of the log times the writer stamped: within the time the writing took
+    assert 0 <= first["log_seconds"] <= writing + 1e-3
     assert first == {
         "run_id": "first", "repeat": 0, "model": "model of first", "source": "test", "modes": 1,
         "dt": 0.5, "dynamic_pressure": 0.0, "reference": None, "stops": [],

@@ -18,7 +18,7 @@ from flutterscope.online.settings import TrackerSettings
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import encode, encode_samples, make_sample
 from flutterscope.wire.keys import alive_key, run_key
-from flutterscope.wire.session import LATE_JOIN_HISTORY, free_port, open_session
+from flutterscope.wire.session import free_port, open_session
 
 from tests.service_runs import (
     Leash,
@@ -157,7 +157,7 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run(cap
     # It joined late: at the run's latest sample when it subscribed (the one it asks the
     # run's cache for), or at a later one; none of the run's first samples came to it.
     first_step = publisher.stopped_at - tracker.n_samples_
-    assert first_step >= join_at - LATE_JOIN_HISTORY
+    assert first_step >= join_at - 1  # at most the run's latest sample before the join
     # the person at the terminal is told it joined late, and where
     (joined,) = [r.getMessage() for r in caplog.records if "joined" in r.getMessage()]
     assert joined == f"run 'late': joined late, at step {first_step} (2 modes)"

@@ -226,7 +226,6 @@ def test_a_subscriber_that_joins_a_paused_run_starts_at_its_latest_sample():
     # Waited for here by counts and events, not by time: a heartbeat that reached the
     # subscriber's session, then the first sample it delivers.
     from flutterscope.wire.session import (
-        LATE_JOIN_HISTORY,
         SampleIntake,
         SampleMisses,
         declare_sample_publisher,
@@ -257,4 +256,5 @@ def test_a_subscriber_that_joins_a_paused_run_starts_at_its_latest_sample():
             intake.close()
             publisher.undeclare()
     steps = [int.from_bytes(payload, "little") for _, payload in taken]
-    assert steps == list(range(n_before - LATE_JOIN_HISTORY, n_before + n_after))
+    # from the run's latest sample on: the one before the join, then every later one
+    assert steps == list(range(n_before - 1, n_before + n_after))
