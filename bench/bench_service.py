@@ -20,7 +20,9 @@ in this process on the router session.
   throughput figures are given with identification only (``predict_every`` and
   ``estimate_every`` beyond the run), with the service's default schedule (predictions 25
   to 500 samples apart, dense in a run's first 4,000 samples) and with a prediction every
-  500 (``--predict-growth 0``).
+  500 (``--predict-growth 0``). Each over a whole run (60,000 samples a run, 1 and 8 runs:
+  the rate the service keeps up) and over a run's start (60,000 samples shared by 8 runs;
+  5,000 with predictions), where the lag-root estimates and the dense predictions fall.
 - Early stopping: the Jones section run offline by the service's tracker to a limit of
   20,000 steps, at the default prediction schedule and at a fixed 500; steps to
   convergence and the flutter error there and at the limit.
@@ -42,7 +44,8 @@ from flutterscope.online.settings import TrackerSettings
 
 RATE_BURST = 1e9  # publish as fast as possible
 N_BURST = 60_000
-N_DEFAULT_CADENCE = 5_000  # a 4-mode prediction takes seconds: keep the count small
+#: A run's start with predictions: the growing schedule's densest part (to 4,000 samples).
+N_DEFAULT_CADENCE = 5_000
 N_PACED = 3_000
 PACE = 2_000.0  # samples per second for the latency runs, per run
 N_RUNS = 8
@@ -491,25 +494,28 @@ def live_decision_cpu(n_runs: int = N_RUNS, pace: float = 1_000.0) -> dict[str, 
     return list(decided.values())[-1]  # the last decision's
 
 
-def _stop_lag_process(n_runs: int, pace: float, results) -> None:
-    results.put(stop_lag(n_runs=n_runs, pace=pace))
+def _stop_lag_process(n_runs: int, pace: float, settings, results) -> None:
+    results.put(stop_lag(n_runs=n_runs, pace=pace, settings=settings))
 
 
-def fresh_stop_lag(*, n_runs: int, pace: float) -> list[tuple[int, int]]:
+def fresh_stop_lag(*, n_runs: int, pace: float,
+                   settings: TrackerSettings | None = None) -> list[tuple[int, int]]:
     """:func:`stop_lag` in a fresh process (cold imports, as a service starts)."""
     context = multiprocessing.get_context("spawn")
     results = context.Queue()
-    process = context.Process(target=_stop_lag_process, args=(n_runs, pace, results))
+    process = context.Process(target=_stop_lag_process,
+                              args=(n_runs, pace, settings, results))
     process.start()
     rows = results.get(timeout=900)
     process.join(60)
     return rows
 
 
-def stop_lag(*, n_runs: int, pace: float) -> list[tuple[int, int]]:
-    """(decision step, samples the run published) per run: the service's defaults, the
-    Jones section's run (:func:`_simulate_jones`) at ``pace`` steps/s each, publishers in
-    their own processes."""
+def stop_lag(*, n_runs: int, pace: float,
+             settings: TrackerSettings | None = None) -> list[tuple[int, int]]:
+    """(decision step, samples the run published) per run: the service's ``settings``
+    (None: its defaults), the Jones section's run (:func:`_simulate_jones`, seed = the
+    run's index) at ``pace`` steps/s each, publishers in their own processes."""
     from flutterscope.live.service import WatchService
     from flutterscope.wire.session import free_port, open_session
 
@@ -517,7 +523,8 @@ def stop_lag(*, n_runs: int, pace: float) -> list[tuple[int, int]]:
     context = multiprocessing.get_context("spawn")
     results, ready, go = context.Queue(), context.Queue(), context.Event()
     run_ids = [f"stop{index}" for index in range(n_runs)]
-    with open_session(role="router", port=port) as session, WatchService(session) as service:
+    with open_session(role="router", port=port) as session, \
+            WatchService(session, settings=settings) as service:
         processes = [context.Process(target=_simulate_jones,
                                      args=(port, run_id, index, pace, results, ready, go))
                      for index, run_id in enumerate(run_ids)]
@@ -708,16 +715,12 @@ def stop_table(baseline: str | None = None) -> float:
           f"load |")
     print("|---|---|---|---|---|---|---|---|")
 
-    def largest(rows) -> int:
-        # a run whose STOP never came ran to its limit: its lag is the rest of the run
-        return max(published - (decided + 1) for decided, published in rows)
-
     with Trees(revision) as trees:
         for n_runs in STOP_RUNS:
             for pace in STOP_PACES:
                 load = os.getloadavg()[0]
                 code = _FRESH_STOP_LAG.format(n_runs=n_runs, pace=pace)
-                before, lag = (largest(trees.run_json(name, code)) for name in trees.names)
+                before, lag = (_largest_lag(trees.run_json(name, code)) for name in trees.names)
                 goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
                 verdict = "-" if goal is None else f"{goal}: {'met' if lag <= goal else 'not met'}"
                 floor = max(0.0, n_runs * cpu * pace - step)
@@ -727,44 +730,117 @@ def stop_table(baseline: str | None = None) -> float:
     return cpu
 
 
+def _largest_lag(rows: list[tuple[int, int]]) -> int:
+    """The largest STOP lag [steps] of :func:`stop_lag`'s rows: a run whose STOP never came
+    ran to its limit, and its lag is the rest of the run."""
+    return max(published - (decided + 1) for decided, published in rows)
+
+
+def lag_setting_stop_table(rounds: int = 3) -> None:
+    """The STOP's lag in steps at each pace, 1 and 8 runs, with each lag setting
+    (:data:`LAG_SETTINGS`) in this tree, alternately, ``rounds`` times, each in a process of
+    its own: what ``--fixed-lags`` buys a service that follows many fast runs."""
+    import os
+
+    print("| runs | pace [steps/s per run] | lags | STOP lag [steps], largest over the runs, "
+          "each round | median | goal | decision steps (first round) | load |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n_runs in STOP_RUNS:
+        for pace in STOP_PACES:
+            lags: dict[str, list[int]] = {name: [] for name, _ in LAG_SETTINGS}
+            decisions: dict[str, list[int]] = {}
+            load = os.getloadavg()[0]
+            for _ in range(rounds):
+                for name, options in LAG_SETTINGS:
+                    rows = fresh_stop_lag(n_runs=n_runs, pace=pace,
+                                          settings=TrackerSettings(**options))
+                    lags[name].append(_largest_lag(rows))
+                    decisions.setdefault(name, [decided for decided, _ in rows])
+            goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
+            for name, _ in LAG_SETTINGS:
+                median = int(np.median(lags[name]))
+                verdict = "-" if goal is None else \
+                    f"{goal}: {'met' if median <= goal else 'not met'}"
+                print(f"| {n_runs} | {pace:,.0f} | {name} | "
+                      f"{' / '.join(f'{lag:,}' for lag in lags[name])} | {median:,} | "
+                      f"{verdict} | {', '.join(map(str, decisions[name]))} | {load:.1f} |",
+                      flush=True)
+
+
 def throughput_table(info, arrays) -> None:
     """Samples/s of the service against bare zenoh (:func:`measure_bare`, measured before,
     between and after the service's rows of a case, its best the baseline), the 4-mode
-    case's ``arrays`` published as fast as taken."""
+    case's ``arrays`` published as fast as taken.
+
+    Each cadence twice: over a whole run (:data:`N_BURST` samples a run, 1 and 8 runs), the
+    rate the service keeps up, and over a run's start (:data:`N_BURST` shared by the 8 runs;
+    :data:`N_DEFAULT_CADENCE` samples with predictions), where the lag-root estimates and the
+    growing schedule's dense predictions all fall (:data:`RUN_START`).
+    """
+    print(_throughput_header())
+    for row in _throughput_cases():
+        print(_throughput_row(info, arrays, *row), flush=True)
+
+
+#: A run's first samples: those of the lag-root estimates before the roots settle and of the
+#: growing prediction schedule's densest part (25 to 500 samples apart up to 4,000).
+RUN_START = "start"
+#: A run's whole length in the throughput table.
+WHOLE_RUN = "whole run"
+
+
+def _throughput_header() -> str:
+    return ("| runs | samples a run | part of the run | cadence | lags | samples/s (service) | "
+            "vs estimated | samples/s (bare zenoh, best of 3: all 3) | vs bare | goal |\n"
+            "|---|---|---|---|---|---|---|---|---|---|")
+
+
+def _throughput_cases() -> list[tuple]:
+    """(runs, samples a run, part, cadence, its TrackerSettings fields, goal) of each row."""
     from flutterscope.cli.tracker_options import prediction_cadence
 
     defaults = TrackerSettings()  # RunTracker's: the rows below say what they ran
     fixed_cadence = {"predict_growth": 0.0}
-    print("| runs | cadence | lags | samples/s (service) | vs estimated | "
-          "samples/s (bare zenoh, best of 3: all 3) | vs bare | goal |")
-    print("|---|---|---|---|---|---|---|---|")
-    cases = [(1, "identification only", IDENTIFICATION_ONLY, N_BURST, GOAL_IDENTIFICATION),
-             (N_RUNS, "identification only", IDENTIFICATION_ONLY, N_BURST // N_RUNS,
-              GOAL_IDENTIFICATION),
-             (1, f"default (predictions {prediction_cadence(defaults)}; estimates every "
-                 f"{defaults.estimate_every})", {}, N_DEFAULT_CADENCE, GOAL_PREDICTING),
-             (1, f"--predict-growth 0 (predictions "
-                 f"{prediction_cadence(replace(defaults, **fixed_cadence))})", fixed_cadence,
-              N_DEFAULT_CADENCE, GOAL_PREDICTING)]
-    for n_runs, cadence, cadence_options, n_steps, goal in cases:
-        burst = tuple(array[:n_steps] for array in arrays)
-        # Bare zenoh before, between and after the service's rows, its best the baseline:
-        # its own rate (a Python publisher and subscriber) moves by up to 2x from one run
-        # to the next on this machine, more than the differences the ratio is for.
-        bares = [measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)["rate"]]
-        rates = []
-        for _, lag_options in LAG_SETTINGS:
-            settings = TrackerSettings(**cadence_options, **lag_options)
-            rates.append(measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
-                                         settings=settings)["rate"])
-            bares.append(measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)["rate"])
-        bare = max(bares)
-        spread = " / ".join(f"{each:,.0f}" for each in bares)
-        for (lags, _), rate in zip(LAG_SETTINGS, rates, strict=True):
-            verdict = "met" if rate >= goal * bare else "not met"
-            print(f"| {n_runs} | {cadence} | {lags} | {rate:,.0f} | {rate / rates[0]:.2f} | "
-                  f"{bare:,.0f}: {spread} | {rate / bare:.2f} | {goal:g}: {verdict} |",
-                  flush=True)
+    default = (f"default (predictions {prediction_cadence(defaults)}; estimates every "
+               f"{defaults.estimate_every})")
+    growth_0 = (f"--predict-growth 0 (predictions "
+                f"{prediction_cadence(replace(defaults, **fixed_cadence))})")
+    identification = ("identification only", IDENTIFICATION_ONLY, GOAL_IDENTIFICATION)
+    predicting = (default, {}, GOAL_PREDICTING)
+    return [
+        (1, N_BURST, WHOLE_RUN, *identification),
+        (N_RUNS, N_BURST, WHOLE_RUN, *identification),
+        (N_RUNS, N_BURST // N_RUNS, RUN_START, *identification),
+        (1, N_BURST, WHOLE_RUN, *predicting),
+        (N_RUNS, N_BURST, WHOLE_RUN, *predicting),
+        (1, N_DEFAULT_CADENCE, RUN_START, *predicting),
+        (1, N_DEFAULT_CADENCE, RUN_START, growth_0, fixed_cadence, GOAL_PREDICTING),
+    ]
+
+
+def _throughput_row(info, arrays, n_runs: int, n_steps: int, part: str, cadence: str,
+                   cadence_options: dict, goal: float) -> str:
+    """The table's rows of one case, a row per lag setting (:data:`LAG_SETTINGS`)."""
+    burst = tuple(array[:n_steps] for array in arrays)
+    # Bare zenoh before, between and after the service's rows, its best the baseline: its
+    # own rate (a Python publisher and subscriber) moves by up to 2x from one run to the
+    # next on this machine, more than the differences the ratio is for.
+    bares = [measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)["rate"]]
+    rates = []
+    for _, lag_options in LAG_SETTINGS:
+        settings = TrackerSettings(**cadence_options, **lag_options)
+        rates.append(measure_service(info, burst, n_runs=n_runs, rate=RATE_BURST,
+                                     settings=settings)["rate"])
+        bares.append(measure_bare(info, burst, n_runs=n_runs, rate=RATE_BURST)["rate"])
+    bare = max(bares)
+    spread = " / ".join(f"{each:,.0f}" for each in bares)
+    rows = []
+    for (lags, _), rate in zip(LAG_SETTINGS, rates, strict=True):
+        verdict = "met" if rate >= goal * bare else "not met"
+        rows.append(f"| {n_runs} | {n_steps:,} | {part} | {cadence} | {lags} | {rate:,.0f} | "
+                    f"{rate / rates[0]:.2f} | {bare:,.0f}: {spread} | {rate / bare:.2f} | "
+                    f"{goal:g}: {verdict} |")
+    return "\n".join(rows)
 
 
 def publisher_table(baseline: str | None = None, rounds: int = 2) -> None:
@@ -798,6 +874,8 @@ def main(baseline: str | None = None) -> None:
     decision_table(baseline)
     print()
     offline_cpu = stop_table(baseline)
+    print()
+    lag_setting_stop_table()
     print()
     publisher_table(baseline)
     print()
