@@ -65,7 +65,7 @@ ON_DISCONNECT = ("wait", "drop")
 #: How early a paced sample may go out [s]: the samples due within this go out at once, so
 #: that a fast pace sleeps once per this long, not once per sample. A sleep and its wake-up
 #: cost ~50 us of CPU, more than half of what a paced publisher spent per sample at 1,000
-#: steps/s (BENCHMARKS.md, "The online service": ``paced_publisher_cpu``).
+#: steps/s (bench/HISTORY.md, "The online service": ``paced_publisher_cpu``).
 PACE_SLACK = 0.005
 
 

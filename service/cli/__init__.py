@@ -18,7 +18,7 @@ from flutterscope import __version__
 
 # The numerics are many small matrices (tens of states), on which BLAS threads only spin: on a
 # loaded machine OpenBLAS's threads made one small product of a prediction cost 7 ms of CPU
-# instead of 0.1 ms (BENCHMARKS.md, "The online service"). One thread each, before numpy is
+# instead of 0.1 ms (bench/HISTORY.md, the `sweep` branch). One thread each, before numpy is
 # first imported (the commands import it lazily); a user's own setting wins.
 for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")

@@ -216,7 +216,8 @@ class StateSpaceEigenproblem:
         # form's null vector of a T(s) that the pole's term dominates, a unit vector of no
         # meaning, as eig's round-off q part scaled to unit length is on the eig path. They are real
         # roots; zeroing every one of them (a count per pole) moved no tracked branch in
-        # 368 predictions and cost 2 % a prediction, so it was not kept (BENCHMARKS.md).
+        # 368 predictions and cost 2 % a prediction, so it was not kept (bench/HISTORY.md,
+        # the `polemend` branch).
         at_pole = (np.abs(distance)
                    <= 2.0 * np.finfo(float).eps * np.abs(self._poles)).any(axis=-1)
         if self.n_modes == 2:

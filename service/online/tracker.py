@@ -78,7 +78,7 @@ DIVERGENCE_REFERENCE_SAMPLES = 200
 #: Most samples a tracker holds unidentified while nothing is due
 #: (:meth:`RunTracker.add_samples`): enough that a pass through the estimator costs little
 #: more per sample than in blocks of thousands (4 modes, fixed lag roots: ~2.6 us a sample
-#: in passes of 128, ~1.1 in passes of 20,000; ``BENCHMARKS.md``), few enough to be no
+#: in passes of 128, ~1.1 in passes of 20,000; ``bench/HISTORY.md``), few enough to be no
 #: memory (45 kB at 4 modes). The default schedule's estimates, every 250 samples, come
 #: sooner anyway.
 PENDING_SAMPLES = 256
