@@ -43,8 +43,8 @@ REGRESSIONS = ("least_squares", "instrumental_variables")
 #: the run's later estimates start from the roots in use alone. The configured start is
 #: there to add back a root the early rows could not pin, or to leave a local minimum;
 #: once it has found the same roots on n and on 2n samples, another try on 4n rarely finds
-#: others, and it costs 31-38 evaluations on average where the start from the roots in use
-#: takes 9-16, 3-5 in late estimates (BENCHMARKS.md, the online service). Two, not one:
+#: others, and it costs 35-38 evaluations on average where the start from the roots in use
+#: takes 10-16 (BENCHMARKS.md, the online service: "Where the evaluations go"). Two, not one:
 #: on a Jones run with 1 % noise the configured start agreed at 696 samples and found a
 #: third root at 1,392 (which the BIC then rejected).
 STARTS_AGREED = 2
