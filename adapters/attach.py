@@ -27,7 +27,7 @@ from flutterscope.adapters.solver import SolverRun, run_info
 from flutterscope.adapters.tail import TailSampler
 from flutterscope.adapters.tailmap import TailMapError, load_tail_map, tail_run_info
 from flutterscope.files.recording import RecordingWriter
-from flutterscope.wire.codec import make_sample
+from flutterscope.wire.codec import RejectedMessage, make_sample, validate_sample
 from flutterscope.wire.keys import run_key
 
 logger = logging.getLogger(__name__)
@@ -102,8 +102,7 @@ class FollowedSource:
     def _finite(self, rows):
         """``rows`` but those with a value that is not finite, counted; the first said."""
         for row in rows:
-            values = (row.time, row.q, row.qdot, row.force, row.qddot, row.excitation)
-            if all(np.isfinite(value).all() for value in values if value is not None):
+            if _all_finite(row):
                 yield row
                 continue
             self.n_non_finite += 1
@@ -368,6 +367,19 @@ def record_steps(path: str, info, steps) -> int:
             writer.write_message(topic, sample)
             n_steps += 1
     return n_steps
+
+
+def _all_finite(row) -> bool:
+    """Whether every value of ``row`` is finite, by the rule every subscriber applies to its
+    Sample (:func:`~flutterscope.wire.codec.validate_sample`)."""
+    sample = make_sample(0, row.time, row.q, row.qdot, row.qddot, row.force, row.excitation)
+    try:
+        validate_sample(sample, len(row.q))
+    except RejectedMessage as rejection:
+        if rejection.reason != "not_finite":
+            raise  # a row of another length: the sampler's bug, not the solver's
+        return False
+    return True
 
 
 def _run_id(text: str) -> str:

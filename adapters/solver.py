@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from flutterscope.adapters.publisher import RunPublisher
 from flutterscope.wire import flutterscope_pb2 as pb
-from flutterscope.wire.codec import RejectedMessage, make_sample, validate_info
+from flutterscope.wire.codec import RejectedMessage, make_sample, validate_info, validate_sample
 
 #: A ``dynamic_pressure`` given to :func:`run_info` within this of ``density * velocity**2 /
 #: 2`` (relative) is taken as that, written exactly; the wire's own check is 1e-9
@@ -230,14 +230,14 @@ class SolverRun:
                     f"{name}: expected shape ({self.n_modes},) (one value per mode) but found "
                     f"{np.shape(value)}"
                 )
-            # every subscriber would refuse the sample, and its step be a gap: said here,
-            # in the solver's loop, before anything is sent
-            if value is not None and not np.isfinite(value).all():
-                raise ValueError(f"{name}: expected finite values (a solver that diverged?); "
-                                 f"found {np.asarray(value).tolist()} at t = {time:g} s")
-        if not np.isfinite(time):
-            raise ValueError(f"time: expected a finite number [s]; found {time!r}")
         sample = make_sample(self.next_step, time, **vectors)
+        # every subscriber would refuse it (a value that is not finite), and its step be a
+        # gap: said here, in the solver's loop, before anything is sent
+        try:
+            validate_sample(sample, self.n_modes)
+        except RejectedMessage as rejection:
+            raise ValueError(f"{rejection.detail} at t = {time:g} s (has the solver "
+                             "diverged?): not sent") from None
         self.publisher.publish_encoded(sample.SerializeToString(), self.next_step)
         self.next_step += 1
         return sample
