@@ -24,8 +24,7 @@ from pathlib import Path
 
 from flutterscope.adapters.publisher import RunPublisher, pace_wait
 from flutterscope.files.recording import read_recording
-from flutterscope.online.analysis import recorded_run_ids
-from flutterscope.wire import flutterscope_pb2 as pb
+from flutterscope.online.analysis import recorded_run_ids, recorded_runs
 
 logger = logging.getLogger(__name__)
 
@@ -86,29 +85,27 @@ def replay(
     # first run only is replayed, as analyze analyses it; the rest would join the first
     # (a service refuses their steps as not increasing)
     ended: set[str] = set()
-    recorded_infos: dict[str, pb.RunInfo] = {}  # the first of each run id
     counts: dict[str, int] = {}
     start_wall, start_log = time.monotonic(), messages[0].log_time
     with contextlib.ExitStack() as stack:
-        for done, recorded in enumerate(messages):
+        for done, (repeat, recorded) in enumerate(recorded_runs(messages)):
             if on_progress is not None and done:  # the messages before this one are out
                 on_progress(done, len(messages))
-            if recorded.run_id in ended:
+            published_id = rename.get(recorded.run_id, recorded.run_id)
+            if repeat:
+                if recorded.run_id not in ended:
+                    logger.warning("%s: run %r: another RunInfo after %d samples (a new run "
+                                   "under the same id): replaying the first run only", path,
+                                   recorded.run_id, counts[published_id])
+                    ended.add(recorded.run_id)
                 continue
             if speed is not None:
                 wait = pace_wait((recorded.log_time - start_log) * 1e-9 / speed,
                                  time.monotonic() - start_wall)
                 if wait:
                     time.sleep(wait)
-            published_id = rename.get(recorded.run_id, recorded.run_id)
             if recorded.channel == "info":
-                first = recorded_infos.setdefault(recorded.run_id, recorded.message)
-                if recorded.message != first:
-                    logger.warning("%s: run %r: another RunInfo after %d samples (a new run "
-                                   "under the same id): replaying the first run only", path,
-                                   recorded.run_id, counts[published_id])
-                    ended.add(recorded.run_id)
-                elif recorded.run_id not in publishers:
+                if recorded.run_id not in publishers:
                     info = type(recorded.message)()
                     info.CopyFrom(recorded.message)
                     info.run_id = published_id

@@ -403,3 +403,40 @@ def test_analyze_json_says_why_a_free_decay_is_not_identifiable(tmp_path, capsys
     assert document["reference"]["kind"] == "flutter"
     assert f"exact flutter (from the run's RunInfo) at " \
            f"{document['reference']['dynamic_pressure']:.6g} Pa" in text
+
+
+def test_analyze_reads_the_first_of_two_runs_under_one_id_as_info_and_replay_do(
+        tmp_path, caplog):
+    # a run started again with the same id and another RunInfo: the first run alone, the
+    # same RunInfo again (a late joiner's query answered) within it not a new run
+    import logging
+
+    from flutterscope.files.recording import summarize_recording
+    from flutterscope.wire.codec import make_sample
+
+    first, again = jones_run(run_id="same", n_steps=600), jones_run(run_id="same", n_steps=600,
+                                                                     seed=2)
+    again.info.model_name = "started again"
+    alone, both = tmp_path / "alone.mcap", tmp_path / "both.mcap"
+    write_run(alone, first)
+    with RecordingWriter(both) as writer:
+        for run in (first, again):
+            writer.write_message("flutterscope/run/same/info", run.info)
+            for step, sample_time, q, qdot, force, qddot in zip(*run.arrays(), strict=True):
+                writer.write_message("flutterscope/run/same/sample",
+                                     make_sample(int(step), float(sample_time), q, qdot, qddot,
+                                                 force))
+                if step == 300:
+                    writer.write_message("flutterscope/run/same/info", run.info)
+    assert [(summary.repeat, summary.counts) for summary in summarize_recording(both)] == [
+        (0, {"info": 2, "sample": 600}), (1, {"info": 2, "sample": 600})]
+    options = TrackerSettings(predict_every=200, estimate_every=200)
+    with caplog.at_level(logging.WARNING, logger="flutterscope.online.analysis"):
+        result = analyze_recording(both, settings=options)
+    assert [r.getMessage() for r in caplog.records if r.name == "flutterscope.online.analysis"
+            ] == ["run 'same': a second RunInfo in the recording; analysing the first "
+                  "stretch only"]
+    reference = analyze_recording(alone, settings=options)
+    assert result.samples == reference.samples == 600
+    assert result.rejections == {"duplicate_info": 1}  # the RunInfo at step 300
+    assert result.to_json() == reference.to_json()

@@ -32,6 +32,7 @@ from flutterscope.files.mcap_writer import COMPRESSIONS, BlockWriter
 from flutterscope.online.analysis import (
     AnalysisResult,
     analyze_messages,
+    recorded_runs,
     recorded_sample_counts,
 )
 from flutterscope.online.settings import TrackerSettings
@@ -547,17 +548,13 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
     """One :class:`RunSummary` per run of the recording, in order of first appearance.
 
     A RunInfo that differs from the one its run id had starts another run under that id
-    (a run started again with the same id: a tail map's ``run_id``), as the service and
-    ``analyze`` take it; an identical one (a late joiner's query answered) does not.
+    (a run started again with the same id: a tail map's ``run_id``), as the service,
+    ``replay`` and ``analyze`` take it
+    (:func:`~flutterscope.online.analysis.recorded_runs`); an identical one (a late
+    joiner's query answered) does not.
     """
     runs: dict[tuple[str, int], dict] = {}
-    repeats: dict[str, int] = {}  # run id -> the latest of its runs
-    for recorded in read_recording(path):
-        repeat = repeats.setdefault(recorded.run_id, 0)
-        if recorded.channel == "info":
-            known = runs.get((recorded.run_id, repeat), {}).get("info")
-            if known is not None and recorded.message != known:
-                repeat = repeats[recorded.run_id] = repeat + 1
+    for repeat, recorded in recorded_runs(read_recording(path)):
         run = runs.setdefault(
             (recorded.run_id, repeat),
             {"info": None, "counts": {}, "steps": [], "times": [], "log": [], "stops": []},

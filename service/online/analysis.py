@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +53,7 @@ from flutterscope.online.points import (
 from flutterscope.online.records import PredictionRecord, RunDescription, SampleBlock
 from flutterscope.online.settings import TrackerSettings
 from flutterscope.online.tracker import RunTracker
-from flutterscope.wire.codec import StreamValidator
+from flutterscope.wire.codec import StreamValidator, starts_run
 from flutterscope.wire.keys import run_key
 
 logger = logging.getLogger(__name__)
@@ -335,9 +335,13 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
         if on_progress is not None:
             on_progress(done, total)
 
-    for recorded in messages:
+    for repeat, recorded in recorded_runs(messages):
         if recorded.run_id != run_id or recorded.channel not in ("info", "sample"):
             continue
+        if repeat:
+            logger.warning("run %r: a second RunInfo in the recording; analysing the "
+                           "first stretch only", run_id)
+            break
         # the recorded bytes, as the service validated them live (not the decoded message
         # encoded again)
         if recorded.channel == "sample" and tracker is not None:
@@ -349,10 +353,6 @@ def analyze_messages(messages: Iterable, *, run_id: str | None = None,
         accepted = validator.accept(run_key(run_id, recorded.channel), recorded.data)
         if accepted is None or accepted.channel != "info":
             continue  # a sample before the RunInfo: rejected (unknown_run)
-        if tracker is not None:
-            logger.warning("run %r: a second RunInfo in the recording; analysing the "
-                           "first stretch only", run_id)
-            break
         tracker = RunTracker(run_description(accepted.message), settings)
     if tracker is None:
         raise ValueError(f"run {run_id!r} has no valid RunInfo in the recording")
@@ -418,6 +418,25 @@ def _matched_points(tracker: RunTracker, altitude: float | None) -> dict:
         "matched_at_convergence": None if converged is None else matched_flutter_point(
             converged, condition, tracker.grid, altitude),
     }
+
+
+def recorded_runs(messages: Iterable) -> Iterator[tuple[int, object]]:
+    """``(repeat, message)`` for each of recorded ``messages``
+    (:class:`~flutterscope.files.recording.RecordedMessage`), in order: ``repeat`` is 0 for
+    the first run of the message's id, 1 for the run a RunInfo that starts a new one
+    (:func:`~flutterscope.wire.codec.starts_run`: a different one) began after it, and so
+    on; a message before its id's first RunInfo is of run 0. What ``info`` summarizes,
+    ``replay`` publishes (run 0) and ``analyze`` analyses (run 0)."""
+    current: dict[str, object] = {}  # run id -> the RunInfo of its latest run
+    repeats: dict[str, int] = {}
+    for recorded in messages:
+        repeat = repeats.setdefault(recorded.run_id, 0)
+        if recorded.channel == "info":
+            known = current.get(recorded.run_id)
+            if known is not None and starts_run(known, recorded.message):
+                repeat = repeats[recorded.run_id] = repeat + 1
+            current[recorded.run_id] = recorded.message
+        yield repeat, recorded
 
 
 def recorded_run_ids(messages: Iterable) -> list[str]:

@@ -327,6 +327,16 @@ def validate_info(info: pb.RunInfo) -> pb.RunInfo:
     return info
 
 
+def starts_run(known: pb.RunInfo | None, info: pb.RunInfo) -> bool:
+    """Whether ``info`` starts a run of its id, the id's current run described by ``known``
+    (None: the id has none yet): unless it is identical to ``known`` (a late joiner's query
+    answered, a re-publication), a RunInfo is a new run, also under an id already seen (a
+    run started again with the same id: a tail map's ``run_id``). The one rule of the
+    service (:class:`StreamValidator`), the summary, the replay and the analysis of a
+    recording (:func:`~flutterscope.online.analysis.recorded_runs`)."""
+    return known is None or info != known
+
+
 def run_condition(info: pb.RunInfo) -> RunCondition:
     """The :class:`~flutterscope.ident.data.RunCondition` of a RunInfo with a flight
     condition; ``ValueError`` (naming the field) for one it refuses."""
@@ -591,7 +601,7 @@ class StreamValidator:
             )
         known = self.runs.get(run_id)
         if known is not None and run_id not in self._left:
-            if known == info:
+            if not starts_run(known, info):
                 raise RejectedMessage("duplicate_info", f"RunInfo of run {run_id!r} seen before")
             logger.warning("run %r: a different RunInfo starts the run afresh", run_id)
         self._left.discard(run_id)
