@@ -182,11 +182,16 @@ def test_analyze_json_prints_the_issue_document(live_recording, capsys):
     assert document["reason"] == live[-1].reason
     # what the simulation knew: its exact flutter point and current modes (reference_systems)
     reference = document["reference"]
-    assert reference["kind"] == "flutter"
+    assert list(reference) == ["dynamic_pressure", "kind", "velocity", "current"]
+    assert reference["kind"] == "flutter" and reference["velocity"] == run.info.velocity
     assert reference["dynamic_pressure"] == pytest.approx(run.exact_flutter_dynamic_pressure,
                                                           rel=1e-9)
     assert [mode["frequency"] for mode in reference["current"]] == pytest.approx(
         [mode["frequency"] for mode in document["current"]], rel=0.01)
+    # info --json gives the run the same block
+    assert main(["info", str(path), "--json"]) == 0
+    (summary,) = json.loads(capsys.readouterr().out)["runs"]
+    assert summary["reference"] == reference
     # the diagram: the flutter branch's damping changes sign across the flutter point
     pressures = np.array([point["dynamic_pressure"] for point in document["points"]])
     damping = np.array([point["modes"][flutter["mode"]]["damping_ratio"]

@@ -57,7 +57,9 @@ def test_info_json_gives_what_the_text_says_for_a_script(tmp_path, capsys):
     assert 0 <= first["log_seconds"] <= writing + 1e-3
     assert first == {
         "run_id": "first", "repeat": 0, "model": "model of first", "source": "test", "modes": 1,
-        "dt": 0.5, "dynamic_pressure": 0.0, "reference": None, "stops": [],
+        "dt": 0.5, "dynamic_pressure": 0.0,
+        "reference": {"dynamic_pressure": None, "kind": None, "velocity": 0.0, "current": []},
+        "stops": [],
         "messages": {"info": 1, "sample": 5}, "log_seconds": first["log_seconds"],
         "first_step": 0, "last_step": 8, "simulated_seconds": 4.0, "gaps": [[2, 7]],
         "missing_steps": 4, "undelivered": None}

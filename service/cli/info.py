@@ -103,15 +103,16 @@ def run(args: argparse.Namespace) -> int:
 def _summary_json(state, settings, summaries, undelivered: dict | None) -> dict:
     """What the text says, as ``info --json`` prints it (docs/commands.md, info): SI units,
     steps as recorded; a run without a RunInfo has null for what only its RunInfo gives."""
+    from flutterscope.online.analysis import reference_document
+
     runs = []
     for summary in summaries:
         described = bool(summary.n_modes)
-        reference = None
-        if summary.reference_flutter_dynamic_pressure is not None:
-            reference = {
-                "dynamic_pressure": summary.reference_flutter_dynamic_pressure,
-                "kind": "divergence" if summary.reference_divergence else "flutter",
-                "velocity": summary.velocity}  # found along the density at it
+        reference = None if not described else reference_document(
+            flutter_dynamic_pressure=summary.reference_flutter_dynamic_pressure,
+            divergence=summary.reference_divergence, velocity=summary.velocity,
+            frequency=summary.reference_frequency,
+            damping_ratio=summary.reference_damping_ratio)
         steps = summary.first_step is not None
         runs.append({
             "run_id": summary.run_id,

@@ -517,6 +517,8 @@ class RunSummary:
         That reference is a static divergence, not flutter (its frequency is 0).
     velocity : float
         The RunInfo's [m/s]: the reference is found along the density at it.
+    reference_frequency, reference_damping_ratio : tuple of float, length n_modes, or None
+        The RunInfo's exact current modes [rad/s], [-], when it gives them.
     stops : tuple of (int, str)
         ``(step, reason)`` of every Control STOP sent to the run.
     repeat : int
@@ -540,6 +542,8 @@ class RunSummary:
     reference_flutter_dynamic_pressure: float | None = None
     reference_divergence: bool = False
     velocity: float = 0.0
+    reference_frequency: tuple[float, ...] | None = None
+    reference_damping_ratio: tuple[float, ...] | None = None
     stops: tuple[tuple[int, str], ...] = ()
     repeat: int = 0
 
@@ -592,11 +596,20 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                     if info and info.HasField("reference_flutter_dynamic_pressure") else None),
                 reference_divergence=bool(info) and is_reference_divergence(info),
                 velocity=info.velocity if info else 0.0,
+                reference_frequency=_per_mode(info, "reference_frequency"),
+                reference_damping_ratio=_per_mode(info, "reference_damping_ratio"),
                 stops=tuple(run["stops"]),
                 repeat=repeat,
             )
         )
     return summaries
+
+
+def _per_mode(info: pb.RunInfo | None, field: str) -> tuple[float, ...] | None:
+    """A per-mode field of a RunInfo (one value per mode), None when it has none."""
+    if info is None or len(getattr(info, field)) != len(info.modes):
+        return None
+    return tuple(getattr(info, field))
 
 
 def analyze_recording(path: str | Path, *, run_id: str | None = None,

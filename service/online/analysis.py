@@ -17,7 +17,7 @@ checks it bit for bit). The summary is the ``flutterscope analyze --json`` docum
                             "frequency_interval": [low, high]}]}],
      "reason": str,
      "reference": {"dynamic_pressure": float or null, "kind": "flutter" or "divergence"
-                   or null, "current": [{"frequency", "damping_ratio"}]}}
+                   or null, "velocity", "current": [{"frequency", "damping_ratio"}]}}
 
 and, when asked, ``predicted`` and ``predicted_at_convergence`` (``--dynamic-pressures``),
 ``matched`` and ``matched_at_convergence`` (``--atmosphere``).
@@ -29,8 +29,9 @@ flutter diagram, in the layout of ``flutterscope flutter --json`` (empty when th
 not identifiable), so one script reads both. ``reason`` is the last prediction's: why the
 model is not identifiable, or where the stop decision stands. ``reference`` is what the
 run's RunInfo knows of its answer (a simulation's): its first instability along the
-density, a flutter point or a static divergence (null, null when it gives none), and its
-exact current modes (empty when it gives none).
+density at ``velocity`` (the run's), a flutter point or a static divergence (null, null when
+it gives none), and its exact current modes (empty when it gives none):
+:func:`reference_document`, which also builds each run's ``reference`` of ``info --json``.
 
 SI units, frequencies in rad/s, damping ratio positive when stable.
 """
@@ -185,15 +186,10 @@ class AnalysisResult:
     def _reference(self) -> dict:
         """What the run's RunInfo knows of its answer, in the ``--json`` layout."""
         run = self.run
-        flutter = run.reference_flutter_dynamic_pressure or None  # 0: none given
-        current = [] if run.reference_frequency is None or run.reference_damping_ratio is None \
-            else [{"frequency": float(frequency), "damping_ratio": float(damping)}
-                  for frequency, damping in zip(run.reference_frequency,
-                                                run.reference_damping_ratio, strict=True)]
-        return {"dynamic_pressure": flutter,
-                "kind": None if flutter is None
-                else "divergence" if run.reference_divergence else "flutter",
-                "current": current}
+        return reference_document(
+            flutter_dynamic_pressure=run.reference_flutter_dynamic_pressure,
+            divergence=run.reference_divergence, velocity=run.condition.velocity,
+            frequency=run.reference_frequency, damping_ratio=run.reference_damping_ratio)
 
     def _diagram_points(self) -> list[dict]:
         """The final prediction's diagram, one entry per dynamic pressure of its grid."""
@@ -201,6 +197,35 @@ class AnalysisResult:
         diagram = final.diagram(self.run.condition)
         return diagram_points(diagram, (final.damping_ratio_low, final.damping_ratio_high),
                               (final.frequency_low, final.frequency_high))
+
+
+def reference_document(*, flutter_dynamic_pressure: float | None, divergence: bool,
+                       velocity: float, frequency, damping_ratio) -> dict:
+    """What a run's RunInfo knows of its answer, as ``analyze --json`` and each run of
+    ``info --json`` give it (docs/commands.md)::
+
+        {"dynamic_pressure": float or null, "kind": "flutter" or "divergence" or null,
+         "velocity": float, "current": [{"frequency", "damping_ratio"}]}
+
+    Parameters
+    ----------
+    flutter_dynamic_pressure : float or None
+        The exact first instability along the density at ``velocity`` [Pa]; None (or 0)
+        when the RunInfo gives none.
+    divergence : bool
+        That instability is a static divergence, not flutter.
+    velocity : float
+        The run's [m/s]: the instability is found along the density at it.
+    frequency, damping_ratio : array_like, shape (n_modes,), or None
+        The exact current modes [rad/s], [-]; None when the RunInfo gives none.
+    """
+    flutter = flutter_dynamic_pressure or None  # 0: none given
+    current = [] if frequency is None or damping_ratio is None else [
+        {"frequency": float(mode_frequency), "damping_ratio": float(mode_damping)}
+        for mode_frequency, mode_damping in zip(frequency, damping_ratio, strict=True)]
+    return {"dynamic_pressure": flutter,
+            "kind": None if flutter is None else "divergence" if divergence else "flutter",
+            "velocity": float(velocity), "current": current}
 
 
 def _points_document(points: tuple[PointPrediction, ...]) -> list[dict]:
