@@ -103,6 +103,32 @@ def test_info_tells_apart_two_runs_under_one_id_as_analyze_does(tmp_path, capsys
         (0, 0.5, {"info": 2, "sample": 5}, 4), (1, 0.25, {"info": 2, "sample": 5}, 4)]
 
 
+def test_info_says_the_undelivered_steps_of_the_publishers_run_alone(tmp_path, capsys):
+    # a publisher's own recording (sim --record) holds every step and, in its metadata, the
+    # line of the steps that reached nobody: said under that run only
+    import json
+
+    path = tmp_path / "published.mcap"
+    said = "2 of 5 steps were not delivered (no subscriber from step 1 to 2)"
+    with RecordingWriter(path) as writer:
+        for run_id, n_steps in (("other", 3), ("own", 5)):
+            writer.write_message(run_key(run_id, "info"), pb.RunInfo(
+                run_id=run_id, modes=["a"], dt=0.5, mass=[1.0], damping=[0.0], stiffness=[1.0]))
+            for step in range(n_steps):
+                writer.write_message(run_key(run_id, "sample"), make_sample(step, 0.5 * step,
+                                                                            [0.0]))
+        writer.write_metadata("flutterscope/undelivered",
+                              {"run_id": "own", "text": said, "steps": "1-2"})
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("  published   ") == 1
+    assert f"run own\n  published   {said}\n" in out
+    assert main(["info", str(path), "--json"]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert [(run["run_id"], run["undelivered"]) for run in runs] == [("other", None),
+                                                                      ("own", said)]
+
+
 def test_info_shows_the_service_settings_as_the_watch_options_that_give_them(tmp_path, capsys):
     path = tmp_path / "watched.mcap"
     settings = pb.TrackerSettings(model="rational", predict_every=250, estimate_every=125,

@@ -59,9 +59,10 @@ def run(args: argparse.Namespace) -> int:
         again = (f" (again, its RunInfo number {summary.repeat + 1}: a new run under the same "
                  "id; analyze reads the first)" if summary.repeat else "")
         print(f"run {summary.run_id}{again}")
-        if undelivered is not None and undelivered.get("run_id") == summary.run_id:
+        published = _undelivered_text(undelivered, summary.run_id)
+        if published is not None:
             # a publisher's own recording holds every step; this says which reached nobody
-            print(f"  published   {undelivered.get('text', '')}")
+            print(f"  published   {published}")
         if summary.n_modes:
             print(f"  model       {summary.model_name}")
             print(f"  source      {summary.source}")
@@ -131,8 +132,16 @@ def _summary_json(state, settings, summaries, undelivered: dict | None) -> dict:
             "simulated_seconds": summary.duration if steps else None,
             "gaps": [list(gap) for gap in summary.gaps],
             "missing_steps": summary.n_missing,
-            "undelivered": (undelivered.get("text") if undelivered is not None
-                            and undelivered.get("run_id") == summary.run_id else None),
+            "undelivered": _undelivered_text(undelivered, summary.run_id),
         })
     return {"complete": state.complete, "messages": state.n_messages,
             "settings": None if settings is None else asdict(settings), "runs": runs}
+
+
+def _undelivered_text(undelivered: dict | None, run_id: str) -> str | None:
+    """The publisher's line of the steps of run ``run_id`` that reached nobody, from the
+    recording's ``flutterscope/undelivered`` metadata (``sim --record`` writes it for its
+    run); None for any other run, or without it."""
+    if undelivered is None or undelivered.get("run_id") != run_id:
+        return None
+    return undelivered.get("text", "")
