@@ -15,11 +15,11 @@ import signal
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 from flutterscope.adapters.publisher import pace_wait
+from flutterscope.live.signals import stop_on_signals
 from flutterscope.model.aeroelastic import AeroelasticModel
 from flutterscope.model.eigenproblems import statespace_eigenproblem, structural_eigenvalues
 from flutterscope.model.flutter import WarnOnce, trace_branches
@@ -315,54 +315,6 @@ def encoded_samples(first_step: int, dt: float, trajectory: Trajectory) -> list[
     return encode_samples(first_step, time, vectors)
 
 
-#: The signals a stream takes between two samples: Ctrl-C, and the SIGTERM that a batch
-#: scheduler (``scancel``, a job's time limit) or ``docker stop`` sends, whose default
-#: would end the process on the spot, its recording unwritten.
-INTERRUPTING_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-@dataclass
-class Interruption:
-    """What ends a stream between two samples.
-
-    Attributes
-    ----------
-    event : threading.Event
-        Set by one of :data:`INTERRUPTING_SIGNALS` (in the main thread) or by the stream's
-        owner.
-    signal_number : int
-        The signal that set it; SIGINT until one did.
-    """
-
-    event: threading.Event
-    signal_number: int = signal.SIGINT
-
-
-@contextmanager
-def interrupts_between_samples(
-        interrupted: threading.Event | None = None) -> Iterator[Interruption]:
-    """Ctrl-C (SIGINT) and SIGTERM set the event (``interrupted``, default a new one) of the
-    yielded :class:`Interruption` instead of ending the process at once, in the main
-    thread: the stream raises KeyboardInterrupt itself between two samples, never between a
-    sample's put and its count (the sample would have gone out uncounted, so unrecorded).
-    Elsewhere no signal reaches the thread: only its owner sets the event."""
-    interruption = Interruption(threading.Event() if interrupted is None else interrupted)
-    if threading.current_thread() is not threading.main_thread():
-        yield interruption
-        return
-
-    def on_signal(number: int, frame) -> None:
-        interruption.signal_number = number
-        interruption.event.set()
-
-    previous = {number: signal.signal(number, on_signal) for number in INTERRUPTING_SIGNALS}
-    try:
-        yield interruption
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
-
-
 def stream_run(
     run: SimulationRun, *, writer=None, publisher=None, pace: float | None = None,
     stop: threading.Event | None = None,
@@ -418,7 +370,10 @@ def stream_run(
     n_samples = 0
     first_step, datas = 0, []  # the chunk in progress: its samples from step first_step
     first_published = None  # the pace counts from the first sample, not from set-up
-    with interrupts_between_samples(stop) as interruption:
+    # Ctrl-C and SIGTERM set the event, and the stream raises KeyboardInterrupt itself
+    # between two samples, never between a sample's put and its count (the sample would have
+    # gone out uncounted, so unrecorded)
+    with stop_on_signals(stop) as interruption:
         interrupted = interruption.event
         try:
             if publisher is not None:

@@ -40,15 +40,13 @@ def watched(tmp_path_factory):
     starter = threading.Timer(1.0, publisher.start)
     handlers = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
     starter.start()
-    try:
-        status = main(["watch", "--record", str(path), "--viewer", "none", "--stop-when", "never",
-                       "--exit-after-runs", "1", "--zenoh-role", "router", "--zenoh-port",
-                       str(port), *WATCH_OPTIONS])
-    finally:
-        for number, handler in handlers.items():
-            signal.signal(number, handler)
+    status = main(["watch", "--record", str(path), "--viewer", "none", "--stop-when", "never",
+                   "--exit-after-runs", "1", "--zenoh-role", "router", "--zenoh-port",
+                   str(port), *WATCH_OPTIONS])
     publisher.join(30)
     assert status == 0 and publisher.error is None
+    # watch took Ctrl-C and SIGTERM while it ran, and gave them back
+    assert {number: signal.getsignal(number) for number in handlers} == handlers
     published = [m.message for m in read_recording(path) if m.channel == "prediction"]
     return path, published
 

@@ -333,13 +333,17 @@ def test_a_valid_recording_without_runs_says_so(tmp_path, capsys):
 def test_a_time_field_in_the_output_name_gives_a_new_file_at_every_start(tmp_path, capsys):
     # a service restarted by its supervisor (docker compose) must not replace the
     # recording of the run before: {time} is the UTC start time
+    import signal
     import time
 
+    handlers = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
     for start in range(2):
         if start:
             time.sleep(1.1)  # the field has a resolution of one second
         assert main(["record", "-o", str(tmp_path / "all-{time}.mcap"), "--duration", "0.2",
                      "--zenoh-role", "router", "--zenoh-port", str(free_port())]) == 0
+        # record took Ctrl-C and SIGTERM while it ran, and gave them back
+        assert {number: signal.getsignal(number) for number in handlers} == handlers
     names = sorted(path.name for path in tmp_path.iterdir())
     assert len(names) == 2
     assert all(re.fullmatch(r"all-\d{8}T\d{6}Z\.mcap", name) for name in names)

@@ -85,11 +85,11 @@ def test_a_signal_during_a_stream_is_taken_between_two_samples_and_the_handler_r
     import os
     import signal
 
-    from flutterscope.adapters.simulation_run import interrupts_between_samples
+    from flutterscope.live.signals import stop_on_signals
 
     number = signal.Signals[name]
     before = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM)}
-    with interrupts_between_samples() as interruption:
+    with stop_on_signals() as interruption:
         assert not interruption.event.is_set()
         os.kill(os.getpid(), number)  # would end the test here otherwise
         assert interruption.event.wait(5)

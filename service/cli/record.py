@@ -4,7 +4,6 @@ from zenoh into an MCAP file, until interrupted (Ctrl-C, SIGTERM) or '--duration
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 from pathlib import Path
@@ -44,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
         check_flush_schedule,
     )
     from flutterscope.live.recorder import record
+    from flutterscope.live.signals import stop_on_signals
     from flutterscope.wire.keys import ALL_RUNS
 
     args.output = check_recording_output(args.output, "-o")
@@ -59,14 +59,12 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
-    stop = threading.Event()
-    # SIGTERM and Ctrl-C end the recording cleanly: the file gets its summary and index.
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
     ready = threading.Event()
+    # SIGTERM and Ctrl-C end the recording cleanly: the file gets its summary and index.
     # The session first: opening the writer truncates the file, and a session that cannot
     # open must leave an earlier recording of the same name as it was.
-    with session_from_arguments(args) as session:
+    with stop_on_signals() as interruption, session_from_arguments(args) as session:
+        stop = interruption.event
         try:
             writer = RecordingWriter(
                 args.output, flush_messages=flush_messages, flush_seconds=flush_seconds

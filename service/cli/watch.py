@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from flutterscope.cli import UsageError
@@ -125,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.session_options import session_from_arguments
     from flutterscope.files.recording import RecordingWriter
     from flutterscope.live.service import WatchService
+    from flutterscope.live.signals import stop_on_signals
     from flutterscope.online.records import PredictionRecord
     from flutterscope.wire.convert import settings_message
 
@@ -141,10 +140,6 @@ def run(args: argparse.Namespace) -> int:
     # the service's INFO lines (its only ones), on stderr beside the warnings.
     service_logger = logging.getLogger("flutterscope.live.service")
     service_logger.setLevel(min(logging.INFO, service_logger.getEffectiveLevel()))
-    stop = threading.Event()
-    for signal_number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signal_number, lambda *_: stop.set())
-
     def report(run_id, record) -> None:
         if not isinstance(record, PredictionRecord):
             return  # an estimate of the current modes
@@ -152,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
 
 
     with contextlib.ExitStack() as stack:
+        # Ctrl-C and SIGTERM end the service cleanly: the recording gets its summary and index
+        stop = stack.enter_context(stop_on_signals()).event
         view = open_view(args.viewer, args.viewer_port)
         # closed however the rest fails: a served viewer would outlive us, holding its port
         stack.callback(view.close)

@@ -1,0 +1,56 @@
+"""Ctrl-C and SIGTERM as an event: what lets ``watch``, ``record`` and a simulation's stream
+end cleanly (a recording's summary and index written, every published sample recorded)
+instead of wherever the interpreter is when the signal comes."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+#: The signals a command takes as "end now, cleanly": Ctrl-C, and the SIGTERM that a batch
+#: scheduler (``scancel``, a job's time limit) or ``docker stop`` sends, whose default
+#: would end the process on the spot, its recording unwritten.
+INTERRUPTING_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@dataclass
+class Interruption:
+    """What ends a command's loop.
+
+    Attributes
+    ----------
+    event : threading.Event
+        Set by one of :data:`INTERRUPTING_SIGNALS` (in the main thread) or by the loop's
+        owner.
+    signal_number : int
+        The signal that set it; SIGINT until one did.
+    """
+
+    event: threading.Event
+    signal_number: int = signal.SIGINT
+
+
+@contextmanager
+def stop_on_signals(event: threading.Event | None = None) -> Iterator[Interruption]:
+    """Within the block, :data:`INTERRUPTING_SIGNALS` set the event (``event``, default a
+    new one) of the yielded :class:`Interruption` instead of ending the process, whose loop
+    ends when it sees it; the handlers before are restored after. In the main thread only:
+    elsewhere no signal reaches the thread, and only the owner sets the event."""
+    interruption = Interruption(threading.Event() if event is None else event)
+    if threading.current_thread() is not threading.main_thread():
+        yield interruption
+        return
+
+    def on_signal(number: int, frame) -> None:
+        interruption.signal_number = number
+        interruption.event.set()
+
+    previous = {number: signal.signal(number, on_signal) for number in INTERRUPTING_SIGNALS}
+    try:
+        yield interruption
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
