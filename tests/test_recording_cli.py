@@ -5,16 +5,17 @@ import time
 
 import pytest
 from flutterscope.cli import main
-from flutterscope.files.recording import RecordingWriter, read_recording
+from flutterscope.files.recording import RecordingWriter, read_recording, summarize_recording
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import make_sample
 from flutterscope.wire.keys import run_key
 from flutterscope.wire.session import free_port
 
 
-def write_runs(path, steps_by_run, flush_messages=1000, settings=None):
+def write_runs(path, steps_by_run, flush_messages=1000, settings=None, compression="zstd"):
     """Runs of one mode; with ``settings``, the service's TrackerSettings after them."""
-    with RecordingWriter(path, flush_messages=flush_messages) as writer:
+    with RecordingWriter(path, flush_messages=flush_messages,
+                         compression=compression) as writer:
         for run_id, steps in steps_by_run.items():
             info = pb.RunInfo(run_id=run_id, modes=["a"], dt=0.5, mass=[1.0], damping=[0.0],
                               stiffness=[1.0], model_name=f"model of {run_id}", source="test")
@@ -275,8 +276,9 @@ def test_a_file_that_is_not_mcap_is_a_usage_error_saying_so(command, content, tm
 
 def damaged_chunk(path, damage: str) -> None:
     """Damage the second chunk of the finished recording at ``path`` in place: one bit of its
-    CRC of the uncompressed records (``crc``), or zeros over the middle of its compressed
-    data (``data``: zstd or the CRC then finds it)."""
+    CRC of the uncompressed records (``crc``), zeros over the middle of its compressed data
+    (``data``: the decompressor or the CRC then finds it), or over the first bytes of its
+    compressed data, the frame's magic number (``header``: the decompressor finds it)."""
     from mcap.reader import SeekingReader
 
     with open(path, "rb") as stream:
@@ -285,23 +287,26 @@ def damaged_chunk(path, damage: str) -> None:
     # a chunk record: opcode (1), length (8), start and end time, uncompressed size (8
     # each), the CRC (4), the compression (4 + its name), the records' length (8), records
     crc = chunk.chunk_start_offset + 1 + 8 + 3 * 8
+    records = crc + 4 + 4 + len(chunk.compression) + 8
     if damage == "crc":
         data[crc] ^= 1
+    elif damage == "header":
+        data[records : records + 4] = bytes(4)
     else:
-        records = crc + 4 + 4 + len(chunk.compression) + 8
         middle = (records + chunk.chunk_start_offset + chunk.chunk_length) // 2
         data[middle - 16 : middle + 16] = bytes(32)
     path.write_bytes(bytes(data))
 
 
 @pytest.mark.parametrize("command", ["info", "analyze", "replay"])
-@pytest.mark.parametrize("damage", ["crc", "data"])
-def test_a_recording_with_a_damaged_chunk_inside_is_refused_in_one_line(command, damage,
-                                                                          tmp_path, capsys):
+@pytest.mark.parametrize("damage", ["crc", "data", "header"])
+@pytest.mark.parametrize("compression", ["zstd", "lz4"])
+def test_a_recording_with_a_damaged_chunk_inside_is_refused_in_one_line(
+        command, damage, compression, tmp_path, capsys):
     # not read as if it ended there (a CRC mismatch passed for a killed writer's tail:
     # 'info' said nothing and counted the samples before it), nor a decompressor's traceback
     path = tmp_path / "damaged.mcap"
-    write_runs(path, {"run": range(2000)}, flush_messages=500)
+    write_runs(path, {"run": range(2000)}, flush_messages=500, compression=compression)
     damaged_chunk(path, damage)
     session = ["--zenoh-role", "router", "--zenoh-port", str(free_port())]
     assert main([command, str(path), *(session if command == "replay" else [])]) == 2
@@ -310,6 +315,23 @@ def test_a_recording_with_a_damaged_chunk_inside_is_refused_in_one_line(command,
         rf"flutterscope {command}: error: {re.escape(str(path))}: corrupt: a damaged record "
         rf"before byte \d+ of {path.stat().st_size} \(.+\): a disk or copy error, not the "
         r"incomplete end a killed writer leaves", err[-1]), err
+
+
+def test_a_runtime_error_of_the_reader_itself_is_not_called_a_corrupt_file(tmp_path,
+                                                                           monkeypatch):
+    # lz4 raises a bare RuntimeError; one that is not lz4's (a reader's bug) must stay a
+    # traceback, not send the user after a disk error
+    import mcap.stream_reader
+
+    path = tmp_path / "sound.mcap"
+    write_runs(path, {"run": range(20)})
+
+    def broken(chunk, validate_crc=False):
+        raise RuntimeError("a bug in the reader")
+
+    monkeypatch.setattr(mcap.stream_reader, "get_chunk_data_stream", broken)
+    with pytest.raises(RuntimeError, match="^a bug in the reader$"):
+        summarize_recording(path)
 
 
 @pytest.mark.parametrize("content", [b"", b"\x89MCA"], ids=["empty", "half the magic"])

@@ -63,10 +63,15 @@ ZSTD_LEVEL = 1
 #: MCAP topic of the service's TrackerSettings; not a zenoh key (nothing publishes it).
 SETTINGS_TOPIC = "flutterscope/service/settings"
 # What the MCAP reader raises at a record that is whole but damaged: a chunk whose data
-# fail its CRC or do not decompress (lz4's error is a RuntimeError). A crashed writer's
-# incomplete last record ends the file before it can be checked, so these are never its
-# tail; they are caught before TRUNCATED, which holds ValueError (the CRC's base).
+# fail its CRC or do not decompress. lz4.frame has no exception of its own: its C code
+# raises a bare RuntimeError that names the LZ4F_ call ("LZ4F_getFrameInfo failed with
+# code: ERROR_frameType_unknown", "Frame incomplete. LZ4F_decompress returned: 3"), so only
+# such a RuntimeError is the damage (_is_damage) and any other, a reader's bug, stays a
+# traceback. A crashed writer's incomplete last record ends the file before it can be
+# checked, so these are never its tail; they are caught before TRUNCATED, which holds
+# ValueError (the CRC's base).
 CORRUPT = (CRCValidationError, ZstdError, RuntimeError)
+_LZ4_ERROR_MARK = "LZ4F_"
 # What the MCAP reader raises at the incomplete tail of a crashed writer's file.
 TRUNCATED = (McapError, EOFError, ValueError, OSError, struct.error)
 
@@ -343,6 +348,8 @@ def read_settings(path: str | Path) -> pb.TrackerSettings | None:
         try:
             _, record = next(records, (None, None))
         except CORRUPT as error:
+            if not _is_damage(error):
+                raise
             raise _corrupt(path, stream, error) from None
     if record is None:
         return None
@@ -468,12 +475,20 @@ def _linear_records(stream, path: str | Path,
         except StopIteration:
             return
         except CORRUPT as error:
+            if not _is_damage(error):
+                raise
             raise _corrupt(path, stream, error) from None
         except TRUNCATED as error:
             # everything before the incomplete record was returned
             logger.info("%s ends in an incomplete record (%s): stopping there", path, error)
             return
         yield channel_record, record
+
+
+def _is_damage(error: Exception) -> bool:
+    """Whether ``error``, one of :data:`CORRUPT`, is the reader's at a damaged record: a CRC
+    mismatch, zstd's error, or the RuntimeError of lz4's decompression, not any other."""
+    return not isinstance(error, RuntimeError) or _LZ4_ERROR_MARK in str(error)
 
 
 def _corrupt(path: str | Path, stream, error: Exception) -> CorruptRecording:
