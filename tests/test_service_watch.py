@@ -118,34 +118,27 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run(cap
     run = jones_run(run_id="late", n_steps=30000)
     port = free_port()
     caplog.set_level(logging.INFO, logger="flutterscope.live.service")
-    # The run against the service by counts, not by the clock: its first JOIN_AT samples at
-    # its pace, then it waits until the service has subscribed, and from then on it never
-    # leads the service's tracker by more than LEAD samples. Paced freely, a service that
-    # took 24 s to start on a loaded machine joined at step 26006 of 30000, and the run
-    # ended before the STOP reached it.
-    join_at, lead = 2000, 2000
-    progress = {"fed_to": join_at}  # "subscribed", "closed": the service; "fed_to": a step
-
-    def may_publish(n_published: int) -> bool:
-        return n_published < join_at or "closed" in progress \
-            or "subscribed" in progress and n_published < progress["fed_to"] + lead
-
-    def on_samples(run_id, last_step, n_samples) -> None:
-        progress["fed_to"] = last_step
-
+    # The run against the service by counts, not by the clock, on a Leash: its first
+    # join_at samples (the leash's lead, which no step the service took has moved yet) at
+    # its pace, then it waits until the service, joined, has taken its latest sample, and
+    # from then on it never leads the service's tracker by join_at samples or more. Paced
+    # freely, a service that took 24 s to start on a loaded machine joined at step 26006 of
+    # 30000, and the run ended before the STOP reached it.
+    join_at = 2000
+    leash = Leash(lead=join_at)
     with open_session(role="router", port=port) as router:
-        publisher = PublishedRun(run, port, wait_for_subscriber=0.0, may_publish=may_publish)
+        publisher = PublishedRun(run, port, wait_for_subscriber=0.0,
+                                 may_publish=leash.may_publish("late"))
         publisher.start()
         while publisher.n_published < join_at:
             time.sleep(0.01)
         with open_session(role="client", port=port) as session, \
-                WatchService(session, settings=TRACKING, on_samples=on_samples) as service:
-            progress["subscribed"] = True
+                WatchService(session, settings=TRACKING, on_samples=leash.on_samples) as service:
             serve_until(service, lambda: "late" in service.finished)
             # The record of its info fetch goes once it no longer rate-limits a fetch (a
             # state of the clock, RECONCILE_INTERVAL; the timeout only bounds a failure).
             serve_until(service, lambda: "late" not in service._membership.last_fetch)
-        progress["closed"] = True  # nothing holds the run any longer
+        leash.release()  # nothing holds the run any longer
         publisher.join(10)
         del router
     tracker = service.finished["late"]
@@ -155,9 +148,10 @@ def test_a_service_started_halfway_gets_the_info_converges_and_stops_the_run(cap
     assert last.flutter_dynamic_pressure == pytest.approx(run.exact_flutter_dynamic_pressure,
                                                           rel=0.01)
     # It joined late: at the run's latest sample when it subscribed (the one it asks the
-    # run's cache for), or at a later one; none of the run's first samples came to it.
+    # run's cache for; the run on its leash waited for it there); none of the run's first
+    # samples came to it.
     first_step = publisher.stopped_at - tracker.n_samples_
-    assert first_step >= join_at - 1  # at most the run's latest sample before the join
+    assert first_step == join_at - 1
     # the person at the terminal is told it joined late, and where
     (joined,) = [r.getMessage() for r in caplog.records if "joined" in r.getMessage()]
     assert joined == f"run 'late': joined late, at step {first_step} (2 modes)"
