@@ -141,11 +141,11 @@ def test_bad_inputs_name_what_was_expected():
 def test_on_noisy_bah_runs_iv_removes_the_bias_that_least_squares_shows():
     # 1 % noise on every channel of the BAH wing (4 elastic modes, 3-lag Roger truth), 30
     # slowest periods, three seeds, against the exact flutter point (the truth system's
-    # eigenvalues): least squares is biased by about +4 % (30 seeds: +4.2 %, its 95 %
+    # eigenvalues): least squares is biased by about +8 % (30 seeds: +7.7 %, its 95 %
     # interval covering none); IV's error is within three of its own standard deviations
-    # (1.5 half-widths of its 95 % interval) on every seed, and a fraction of the bias.
-    # (On this mix the roots' bias from q and the coefficients' from q' partly cancel:
-    # the next test isolates what IV itself removes.)
+    # (1.5 half-widths of its 95 % interval) on every seed, and a fraction of the bias
+    # (30 seeds: +1.6 %). test_iv_removes_the_coefficient_bias_of_noise_on_q_at_the_truths_roots
+    # isolates what IV itself removes.
     run = run_setting(bah_section(), upper=1e6)
     grid = np.linspace(0.0, 1.5 * run.flutter, 31)
     errors = {"least_squares": [], "instrumental_variables": []}

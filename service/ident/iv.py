@@ -3,7 +3,7 @@
 Noise on the regressors (``q, q'`` measured with noise) biases least squares: the
 information ``Phi^T Phi`` carries the noise's own variance and shrinks the coefficients
 (errors in variables; ``bench_ident_noise_channels``: 1 % noise on ``q`` moves the BAH
-wing's flutter dynamic pressure by -9 to -10 %). Instrumental variables replace the
+wing's flutter dynamic pressure by -1.8 to -4.4 %). Instrumental variables replace the
 left factor of the normal equations by instruments ``z_k``, correlated with the regressor's
 signal but not with its noise or the output's::
 
@@ -19,9 +19,9 @@ instrument, while noise on ``q''`` hardly biases least squares, ``bench_ident_no
 The first row only primes the instrument.
 
 What this removes, and what not (the rational model, ``bench_ident_noise_channels``): the
-bias from white noise on ``q`` (BAH, the truth's lag roots: +6 to +8 % by least squares,
-+0.3 to +0.9 % by IV); about half of that from noise on ``q'`` (+0.9 to +1.1 %, +0.4 to
-+0.7 %), because the lag states are filtered ``q'``: their noise is correlated from row to
+bias from white noise on ``q`` (BAH, the truth's lag roots: -3.4 to -4.4 % by least
+squares, +0.0 to +0.6 % by IV); not that from noise on ``q'`` (on BAH +0.0 to +0.5 % either
+way), because the lag states are filtered ``q'``: their noise is correlated from row to
 row, so the previous row's lag states are not independent of the current row's.
 
 The estimator runs the least-squares fit of the same rows alongside

@@ -129,12 +129,12 @@ class RationalModel(ForceModel):
     regression : {"least_squares", "instrumental_variables"}, default "least_squares"
         How the coefficients are fitted. Instrumental variables
         (:mod:`flutterscope.ident.iv`; instruments the previous row, ``q''`` its own) remove
-        the coefficients' errors-in-variables bias from noise on ``q`` and about half of
-        that from noise on ``q'``, at a larger variance; for measured or noisy structural
-        signals. Noise-free signals (a coupled CFD run integrates its own ``q``) need least
-        squares. The lag roots are still estimated by least squares (variable projection),
-        and noise on ``q`` biases them too: on the BAH wing it leaves -3.7 to -4.9 % in the
-        flutter point (against -9 to -10 % by least squares alone).
+        most of the coefficients' errors-in-variables bias from noise on ``q``, at a larger
+        variance; for measured or noisy structural signals. Noise-free signals (a coupled
+        CFD run integrates its own ``q``) need least squares. The lag roots are still
+        estimated by least squares (variable projection), and noise moves them too: with 1 %
+        noise on every channel of the BAH wing the flutter point is +1.5 to +1.6 % off
+        (least squares +7.0 to +8.4 %; docs/accuracy.md).
     drift_terms : int, default 0
         A drift fitted with the coefficients and left out of the prediction: 0 none, 1 a
         constant per output, 2 a constant and a linear term in time, ... (docs/method.md
