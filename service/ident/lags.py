@@ -89,7 +89,7 @@ _SILENT_TERM = 1e-6
 #: The optimizer's ``xtol``: it stops after a step that moved ``x = [ln beta_1, ln(beta_2 /
 #: beta_1), ...]`` by less than this fraction of ``|x|`` (a few 1e-4 in ``ln beta``: a
 #: fraction of ``lag_tolerance``'s 1e-2 and of the roots' standard deviation). The 1e-6
-#: before spent 4-11 % more evaluations on digits no estimate used (BENCHMARKS.md, the
+#: before spent 4-12 % more evaluations on digits no estimate used (BENCHMARKS.md, the
 #: online service); 3e-4 changed outcomes (a root stopped short of the band's edge, where
 #: it is dropped).
 _STEP_TOLERANCE = 1e-4
