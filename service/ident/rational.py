@@ -116,9 +116,11 @@ class RationalModel(ForceModel):
         Periods of the structure's slowest mode (``M, K`` of the condition) fed before the
         first lag estimate. One suffices noise-free (the first estimate often pins every
         root; one that drops a root is mended at a later doubling) and gives the exact
-        answer sooner: noise-free BAH within 1 % after 225 steps instead of 450 from two
-        (``BENCHMARKS.md``, data efficiency); on the bench's noisy Jones runs one and two
-        periods give the same outcomes.
+        answer sooner: noise-free BAH within 1 % after 225 steps (``BENCHMARKS.md``, data
+        efficiency), and from two the service's stop on BAH seeds 0 and 1 moves from 409
+        steps to 833, on Jones from 200 to 322 (``BENCHMARKS.md``, the online service: the
+        lag-root estimates' levers); on the bench's noisy Jones runs one and two periods
+        give the same outcomes.
     max_lag_samples : int, default 131072
         Samples stored for the lag estimates; no estimate after the count would exceed it.
     lag_tolerance : float, default 0.01
