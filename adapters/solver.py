@@ -236,8 +236,9 @@ class SolverRun:
         try:
             validate_sample(sample, self.n_modes)
         except RejectedMessage as rejection:
-            raise ValueError(f"{rejection.detail} at t = {time:g} s (has the solver "
-                             "diverged?): not sent") from None
+            when = f" at t = {time:g} s" if np.isfinite(time) else ""  # (else its own detail)
+            raise ValueError(f"{rejection.detail}{when} (has the solver diverged?): not sent"
+                             ) from None
         self.publisher.publish_encoded(sample.SerializeToString(), self.next_step)
         self.next_step += 1
         return sample

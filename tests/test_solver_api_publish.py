@@ -100,13 +100,14 @@ def test_a_value_that_is_not_finite_is_refused_in_the_loop_not_by_every_subscrib
     _, port = router
     with SolverRun(wing_info(), role="client", port=port, wait_for_subscriber=0) as run:
         # in the words of the subscribers' own rule (validate_sample)
-        with pytest.raises(ValueError, match=r"^Sample.q contains NaN or infinity at t = 0.002 s "
-                           r"\(has the solver diverged\?\): not sent$"):
+        with pytest.raises(ValueError, match=r"^Sample.q contains NaN or infinity: found "
+                           r"\[nan, 0\] at t = 0.002 s \(has the solver diverged\?\): not sent$"):
             run.publish_step(0.002, q=[np.nan, 0.0], qdot=[0.0, 0.0], force=[1.0, 2.0])
-        with pytest.raises(ValueError, match=r"^Sample.excitation contains NaN or infinity"):
+        with pytest.raises(ValueError, match=r"^Sample.excitation contains NaN or infinity: "
+                           r"found \[0, -inf\] at t = 0.002 s"):
             run.publish_step(0.002, q=[0.0, 0.0], qdot=[0.0, 0.0], force=[1.0, 2.0],
                              excitation=[0.0, -np.inf])
-        with pytest.raises(ValueError, match=r"^Sample.time is nan at t = nan s"):
+        with pytest.raises(ValueError, match=r"^Sample.time is nan \(has the solver diverged"):
             run.publish_step(float("nan"), q=[0.0, 0.0], qdot=[0.0, 0.0], force=[1.0, 2.0])
         assert run.next_step == 0  # nothing sent
 

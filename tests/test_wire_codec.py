@@ -15,6 +15,8 @@ from flutterscope.wire.codec import (
     make_sample,
     matrix,
     validate_info,
+    validate_prediction,
+    validate_sample,
 )
 from flutterscope.wire.keys import run_key
 
@@ -181,6 +183,21 @@ def test_prediction_grid_must_be_points_times_modes(validator):
     prediction.frequency.append(1.0)
     assert feed(validator, "prediction", prediction) is not None
     assert validator.rejections == {"wrong_length": 1}
+
+
+def test_a_value_that_is_not_finite_is_named_with_what_was_found():
+    # the few values of a Sample whole, the first 8 of a Prediction's grid with the count
+    with pytest.raises(RejectedMessage, match=r"^not_finite: Sample.force contains NaN or "
+                       r"infinity: found \[1, nan, -inf\]$"):
+        validate_sample(make_sample(0, 0.0, q=[0.0] * 3, qdot=[0.0] * 3,
+                                    force=[1.0, math.nan, -math.inf]), 3)
+    grid = [0.1] * 40 + [math.nan, 0.1]
+    prediction = pb.Prediction(step=1, n_modes=2, dynamic_pressure=[float(k) for k in range(21)],
+                               damping_ratio=grid, frequency=[1.0] * 42)
+    with pytest.raises(RejectedMessage, match=r"^not_finite: Prediction.damping_ratio contains "
+                       r"NaN or infinity: found \[0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, ...\] "
+                       r"\(42 values\)$"):
+        validate_prediction(prediction)
 
 
 @pytest.mark.parametrize("band", ["damping_ratio", "frequency"])

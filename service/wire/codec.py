@@ -327,14 +327,22 @@ def validate_info(info: pb.RunInfo) -> pb.RunInfo:
     return info
 
 
-def starts_run(known: pb.RunInfo | None, info: pb.RunInfo) -> bool:
-    """Whether ``info`` starts a run of its id, the id's current run described by ``known``
-    (None: the id has none yet): unless it is identical to ``known`` (a late joiner's query
-    answered, a re-publication), a RunInfo is a new run, also under an id already seen (a
-    run started again with the same id: a tail map's ``run_id``). The one rule of the
-    service (:class:`StreamValidator`), the summary, the replay and the analysis of a
-    recording (:func:`~flutterscope.online.analysis.recorded_runs`)."""
-    return known is None or info != known
+def _shown(values, most: int = 8) -> str:
+    """The first ``most`` of a repeated field's ``values`` as a list, for a rejection's
+    "found" (a Prediction's grid has hundreds)."""
+    shown = ", ".join(f"{value:g}" for value in list(values)[:most])
+    return f"[{shown}]" if len(values) <= most else f"[{shown}, ...] ({len(values)} values)"
+
+
+def starts_run(known: pb.RunInfo, info: pb.RunInfo) -> bool:
+    """Whether ``info`` starts another run of the id whose current run ``known`` describes:
+    unless it is identical to ``known`` (a late joiner's query answered, a re-publication),
+    a RunInfo is a new run (a run started again with the same id: a tail map's
+    ``run_id``). The rule :class:`StreamValidator` and the summary, replay and analysis of
+    a recording (:func:`~flutterscope.online.analysis.recorded_runs`) share; the validator
+    also takes an identical RunInfo as a new run once the id's run has left (liveliness),
+    which a recording does not show."""
+    return info != known
 
 
 def run_condition(info: pb.RunInfo) -> RunCondition:
@@ -807,4 +815,5 @@ def _check_vector(
     # math.isfinite over the repeated field: converting it to an array first cost ~4 us a
     # field, most of a sample's validation.
     if not all(map(math.isfinite, values)):
-        raise RejectedMessage("not_finite", f"{message_name}.{field} contains NaN or infinity")
+        raise RejectedMessage("not_finite", f"{message_name}.{field} contains NaN or infinity: "
+                                            f"found {_shown(values)}")
