@@ -220,6 +220,23 @@ def test_an_unknown_model_is_a_usage_error(capsys):
     assert "neither a model file nor a built-in case" in capsys.readouterr().err
 
 
+def test_a_ctrl_c_while_the_recording_is_closed_leaves_it_whole(tmp_path, monkeypatch):
+    # A second Ctrl-C (or a scheduler's SIGTERM) as the run's recording is being finished:
+    # the handlers stay until the file is closed, so it gets its summary and every sample.
+    from flutterscope.files.recording import RecordingWriter
+
+    finish = RecordingWriter.close
+
+    def interrupted_close(writer) -> None:
+        signal.raise_signal(signal.SIGINT)  # delivered to this (the main) thread at once
+        finish(writer)
+
+    monkeypatch.setattr(RecordingWriter, "close", interrupted_close)
+    info, samples = simulate(tmp_path, "--steps", "300")
+    assert len(samples) == 300 and [s.step for s in samples] == list(range(300))
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # given back
+
+
 def test_duration_with_the_default_step_sets_the_number_of_samples(tmp_path):
     info, samples = simulate(tmp_path, "--duration", "100")
     assert len(samples) == round(100 / info.dt) + 1

@@ -298,9 +298,14 @@ def _execute(simulation_run, args) -> tuple[int, bool, object]:
     from flutterscope.adapters.simulation_run import stream_run
     from flutterscope.cli.paths import writing
     from flutterscope.files.recording import RecordingWriter
+    from flutterscope.live.signals import stop_on_signals
 
     info = simulation_run.info
     with contextlib.ExitStack() as stack:
+        # Ctrl-C and SIGTERM end the stream between two samples, and are held off until the
+        # recording and the publisher are closed (entered first, left last): one during the
+        # closing would leave the file without its summary.
+        stop = stack.enter_context(stop_on_signals()).event
         # The session before the writer: opening the writer truncates the file, and a
         # session that cannot open must leave an earlier recording of that name as it was.
         publisher = None
@@ -319,7 +324,7 @@ def _execute(simulation_run, args) -> tuple[int, bool, object]:
             with writing(args.record, "--record"):
                 writer = stack.enter_context(RecordingWriter(args.record))
         n_samples, stopped = stream_run(simulation_run, writer=writer, publisher=publisher,
-                                        pace=args.pace)
+                                        pace=args.pace, stop=stop)
         if publisher is not None and publisher.undelivered:
             from flutterscope.adapters.publisher import describe_undelivered
 
