@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from flutterscope.files.recording import read_recording
 
 from tests.service_runs import wait_until
@@ -30,7 +31,12 @@ def recorded_steps(runs: Path) -> list[int]:
     return [m.message.step for m in read_recording(paths[0]) if m.channel == "sample"]
 
 
-def test_ctrl_c_ends_the_demo_at_the_next_sample_not_at_the_end_of_its_run(tmp_path):
+@pytest.mark.parametrize(("name", "status", "said"), [("SIGINT", 130, "interrupted"),
+                                                     ("SIGTERM", 143, "ended by SIGTERM")])
+def test_ctrl_c_ends_the_demo_at_the_next_sample_not_at_the_end_of_its_run(tmp_path, name,
+                                                                          status, said):
+    # Ctrl-C, and the SIGTERM of a batch scheduler or docker stop (which ended the process
+    # on the spot, its recording without a summary): the same clean end
     runs = tmp_path / "runs"
     process = subprocess.Popen(
         [FLUTTERSCOPE, "demo", "--runs-dir", str(runs), "--viewer", "none", "--max-steps",
@@ -43,12 +49,12 @@ def test_ctrl_c_ends_the_demo_at_the_next_sample_not_at_the_end_of_its_run(tmp_p
         assert wait_until(lambda: recorded_steps(runs) or process.poll() is not None,
                           120, poll=0.1), "no sample recorded within 120 s"
         before = len(recorded_steps(runs))
-        process.send_signal(signal.SIGINT)
+        process.send_signal(getattr(signal, name))
         stdout, stderr = process.communicate(timeout=150)
     finally:
         process.kill()
-    assert process.returncode == 130, stderr[-2000:]
-    (line,) = re.findall(r"flutterscope demo: interrupted; the simulation stopped after (\d+) "
+    assert process.returncode == status, stderr[-2000:]
+    (line,) = re.findall(rf"flutterscope demo: {said}; the simulation stopped after (\d+) "
                          rf"of its {MAX_STEPS} steps", stderr)
     n_published = int(line)
     assert 0 < before <= n_published < MAX_STEPS

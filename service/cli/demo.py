@@ -14,6 +14,7 @@ AGARD 445.6 wing, with --set mach=...) is simulated the same way, on the rationa
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -191,6 +192,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
     from flutterscope.cli.watch import open_view
     from flutterscope.files.recording import RecordingWriter
     from flutterscope.live.service import WatchService
+    from flutterscope.live.signals import stop_on_signals
     from flutterscope.online.records import PredictionRecord
     from flutterscope.wire.convert import settings_message
     from flutterscope.wire.session import free_port, open_session
@@ -213,6 +215,9 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
         progress.set_postfix_str(progress_text(record))
 
     with contextlib.ExitStack() as stack:
+        # Ctrl-C and SIGTERM end the service's loop between two polls, not inside a tracker's
+        # update or a recording's write, and are held off until everything is closed
+        interruption = stack.enter_context(stop_on_signals())
         view = open_view(args.viewer, None, save_path=directory / "view.rrd")
         # closed however the rest fails: a served viewer would outlive us, holding its port
         stack.callback(view.close)
@@ -238,12 +243,17 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
             return failed or simulation.info.run_id in service.finished
 
         try:
-            service.run(threading.Event(), until=done)
+            service.run(interruption.event, until=done)
+            if interruption.event.is_set():  # exit status 130 (Ctrl-C) or 143 (SIGTERM)
+                number = interruption.signal_number
+                raise KeyboardInterrupt if number == signal.SIGINT else SystemExit(128 + number)
         except BaseException as error:
             stop.set()  # (the run has not ended: it would go on to --max-steps)
             thread.join()
-            if isinstance(error, KeyboardInterrupt):
-                progress.write(f"flutterscope demo: interrupted; the simulation stopped after "
+            if isinstance(error, KeyboardInterrupt | SystemExit):
+                how = ("interrupted" if interruption.signal_number == signal.SIGINT
+                       else f"ended by {signal.Signals(interruption.signal_number).name}")
+                progress.write(f"flutterscope demo: {how}; the simulation stopped after "
                                f"{published['steps']} of its {args.max_steps} steps",
                                file=sys.stderr)
             raise
