@@ -721,13 +721,19 @@ def stop_table(baseline: str | None = None) -> float:
                 load = os.getloadavg()[0]
                 code = _FRESH_STOP_LAG.format(n_runs=n_runs, pace=pace)
                 before, lag = (_largest_lag(trees.run_json(name, code)) for name in trees.names)
-                goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
-                verdict = "-" if goal is None else f"{goal}: {'met' if lag <= goal else 'not met'}"
+                verdict = _stop_verdict(pace, lag)
                 floor = max(0.0, n_runs * cpu * pace - step)
                 print(f"| {n_runs} | {pace:,.0f} | {lag:,} | {before:,} | "
                       f"{lag / max(before, 1):.2f} | {verdict} | {floor:,.0f} | {load:.1f} |",
                       flush=True)
     return cpu
+
+
+def _stop_verdict(pace: float, lag: int) -> str:
+    """The issue's STOP-lag goal at ``pace`` [steps/s] against ``lag`` [steps]: within 100
+    steps at 1,000 steps/s, 500 at 5,000; "-" at a pace without a goal."""
+    goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
+    return "-" if goal is None else f"{goal}: {'met' if lag <= goal else 'not met'}"
 
 
 def _largest_lag(rows: list[tuple[int, int]]) -> int:
@@ -756,11 +762,9 @@ def lag_setting_stop_table(rounds: int = 3) -> None:
                                           settings=TrackerSettings(**options))
                     lags[name].append(_largest_lag(rows))
                     decisions.setdefault(name, [decided for decided, _ in rows])
-            goal = 100 if pace <= 1_000 else 500 if pace >= 5_000 else None
             for name, _ in LAG_SETTINGS:
                 median = int(np.median(lags[name]))
-                verdict = "-" if goal is None else \
-                    f"{goal}: {'met' if median <= goal else 'not met'}"
+                verdict = _stop_verdict(pace, median)
                 print(f"| {n_runs} | {pace:,.0f} | {name} | "
                       f"{' / '.join(f'{lag:,}' for lag in lags[name])} | {median:,} | "
                       f"{verdict} | {', '.join(map(str, decisions[name]))} | {load:.1f} |",
