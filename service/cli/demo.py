@@ -244,9 +244,8 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
 
         try:
             service.run(interruption.event, until=done)
-            if interruption.event.is_set():  # exit status 130 (Ctrl-C) or 143 (SIGTERM)
-                number = interruption.signal_number
-                raise KeyboardInterrupt if number == signal.SIGINT else SystemExit(128 + number)
+            if interruption.event.is_set():
+                interruption.end_command()  # exit status 130 (Ctrl-C) or 143 (SIGTERM)
         except BaseException as error:
             stop.set()  # (the run has not ended: it would go on to --max-steps)
             thread.join()

@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         check_flush_schedule,
     )
     from flutterscope.live.recorder import record
-    from flutterscope.live.signals import stop_on_signals
+    from flutterscope.live.signals import stop_on_signals, unless_interrupted
     from flutterscope.wire.keys import ALL_RUNS
 
     args.output = check_recording_output(args.output, "-o")
@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     # SIGTERM and Ctrl-C end the recording cleanly: the file gets its summary and index.
     # The session first: opening the writer truncates the file, and a session that cannot
     # open must leave an earlier recording of the same name as it was.
-    with stop_on_signals() as interruption, session_from_arguments(args) as session:
+    with stop_on_signals() as interruption, \
+            unless_interrupted(lambda: session_from_arguments(args), interruption) as session:
         stop = interruption.event
         try:
             writer = RecordingWriter(

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.session_options import session_from_arguments
     from flutterscope.files.recording import RecordingWriter
     from flutterscope.live.service import WatchService
-    from flutterscope.live.signals import stop_on_signals
+    from flutterscope.live.signals import stop_on_signals, unless_interrupted
     from flutterscope.online.records import PredictionRecord
     from flutterscope.wire.convert import settings_message
 
@@ -148,11 +148,13 @@ def run(args: argparse.Namespace) -> int:
 
     with contextlib.ExitStack() as stack:
         # Ctrl-C and SIGTERM end the service cleanly: the recording gets its summary and index
-        stop = stack.enter_context(stop_on_signals()).event
+        interruption = stack.enter_context(stop_on_signals())
+        stop = interruption.event
         view = open_view(args.viewer, args.viewer_port)
         # closed however the rest fails: a served viewer would outlive us, holding its port
         stack.callback(view.close)
-        session = stack.enter_context(session_from_arguments(args))
+        session = stack.enter_context(
+            unless_interrupted(lambda: session_from_arguments(args), interruption))
         recorder = None
         if args.record is not None:
             with writing(args.record, "--record"):

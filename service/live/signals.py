@@ -6,14 +6,17 @@ from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, ExitStack, contextmanager
 from dataclasses import dataclass
+from typing import TypeVar
 
 #: The signals a command takes as "end now, cleanly": Ctrl-C, and the SIGTERM that a batch
 #: scheduler (``scancel``, a job's time limit) or ``docker stop`` sends, whose default
 #: would end the process on the spot, its recording unwritten.
 INTERRUPTING_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -31,6 +34,13 @@ class Interruption:
 
     event: threading.Event
     signal_number: int = signal.SIGINT
+
+    def end_command(self) -> None:
+        """End the command as interrupted: KeyboardInterrupt for Ctrl-C (exit status 130),
+        ``SystemExit(128 + n)`` for another signal (143 for SIGTERM)."""
+        if self.signal_number == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(128 + self.signal_number)
 
 
 @contextmanager
@@ -54,3 +64,23 @@ def stop_on_signals(event: threading.Event | None = None) -> Iterator[Interrupti
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+
+
+@contextmanager
+def unless_interrupted(open_manager: Callable[[], AbstractContextManager[T]],
+                       interruption: Interruption) -> Iterator[T]:
+    """The context manager ``open_manager()`` opens, entered, unless a signal set
+    ``interruption`` while it was being opened: then the command ends as interrupted
+    (:meth:`Interruption.end_command`), whatever the open's own outcome. For an open that
+    blocks and does not see the signal (a zenoh client session waiting for its router):
+    Ctrl-C then ends the command, not the open's error after its timeout."""
+    with ExitStack() as stack:
+        try:
+            entered = stack.enter_context(open_manager())
+        except Exception:
+            if interruption.event.is_set():
+                interruption.end_command()
+            raise
+        if interruption.event.is_set():
+            interruption.end_command()
+        yield entered
