@@ -14,7 +14,6 @@ AGARD 445.6 wing, with --set mach=...) is simulated the same way, on the rationa
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 from pathlib import Path
@@ -192,7 +191,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
     from flutterscope.cli.watch import open_view
     from flutterscope.files.recording import RecordingWriter
     from flutterscope.live.service import WatchService
-    from flutterscope.live.signals import stop_on_signals
+    from flutterscope.live.signals import how_ended, stop_on_signals
     from flutterscope.online.records import PredictionRecord
     from flutterscope.wire.convert import settings_message
     from flutterscope.wire.session import free_port, open_session
@@ -250,8 +249,7 @@ def _run_system(simulation, directory: Path, args, settings: TrackerSettings) ->
             stop.set()  # (the run has not ended: it would go on to --max-steps)
             thread.join()
             if isinstance(error, KeyboardInterrupt | SystemExit):
-                how = ("interrupted" if interruption.signal_number == signal.SIGINT
-                       else f"ended by {signal.Signals(interruption.signal_number).name}")
+                how = how_ended(interruption.signal_number)
                 progress.write(f"flutterscope demo: {how}; the simulation stopped after "
                                f"{published['steps']} of its {args.max_steps} steps",
                                file=sys.stderr)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 import time
 from dataclasses import replace
@@ -163,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
     from flutterscope.cli.flutter import resolve_model
     from flutterscope.cli.paths import check_recording_output
     from flutterscope.cli.session_options import checked_run_id
+    from flutterscope.live.signals import how_ended
     from flutterscope.model.flutter import WarnOnce
     from flutterscope.model.newmark import DivergedResponse
     from flutterscope.validation import validate_number
@@ -227,9 +227,8 @@ def run(args: argparse.Namespace) -> int:
         n_samples = interrupted.n_samples
         done = (f"recorded {n_samples} samples to {args.record}" if args.record is not None
                 else f"published {n_samples} samples")
-        how = ("interrupted" if interrupted.signal_number == signal.SIGINT
-               else f"ended by {signal.Signals(interrupted.signal_number).name}")
-        print(f"flutterscope sim: {how} before step {n_samples}; {done}", file=sys.stderr)
+        print(f"flutterscope sim: {how_ended(interrupted.signal_number)} before step "
+              f"{n_samples}; {done}", file=sys.stderr)
         return 128 + interrupted.signal_number
     elapsed = time.perf_counter() - started
     info = simulation_run.info

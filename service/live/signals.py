@@ -19,6 +19,14 @@ INTERRUPTING_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 T = TypeVar("T")
 
 
+def how_ended(signal_number: int) -> str:
+    """What a command cut short by ``signal_number`` says of it: "interrupted" (Ctrl-C) or
+    "ended by SIGTERM"."""
+    if signal_number == signal.SIGINT:
+        return "interrupted"
+    return f"ended by {signal.Signals(signal_number).name}"
+
+
 @dataclass
 class Interruption:
     """What ends a command's loop.
