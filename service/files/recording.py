@@ -39,7 +39,7 @@ from flutterscope.online.settings import TrackerSettings
 from flutterscope.validation import InputRejected
 from flutterscope.wire import flutterscope_pb2 as pb
 from flutterscope.wire.codec import RejectedMessage, decode
-from flutterscope.wire.convert import is_reference_divergence
+from flutterscope.wire.convert import is_reference_divergence, per_mode
 from flutterscope.wire.keys import MESSAGE_TYPES, parse_run_key, run_key
 from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
@@ -611,20 +611,14 @@ def summarize_recording(path: str | Path) -> list[RunSummary]:
                     if info and info.HasField("reference_flutter_dynamic_pressure") else None),
                 reference_divergence=bool(info) and is_reference_divergence(info),
                 velocity=info.velocity if info else 0.0,
-                reference_frequency=_per_mode(info, "reference_frequency"),
-                reference_damping_ratio=_per_mode(info, "reference_damping_ratio"),
+                reference_frequency=per_mode(info, "reference_frequency") if info else None,
+                reference_damping_ratio=(per_mode(info, "reference_damping_ratio")
+                                         if info else None),
                 stops=tuple(run["stops"]),
                 repeat=repeat,
             )
         )
     return summaries
-
-
-def _per_mode(info: pb.RunInfo | None, field: str) -> tuple[float, ...] | None:
-    """A per-mode field of a RunInfo (one value per mode), None when it has none."""
-    if info is None or len(getattr(info, field)) != len(info.modes):
-        return None
-    return tuple(getattr(info, field))
 
 
 def analyze_recording(path: str | Path, *, run_id: str | None = None,

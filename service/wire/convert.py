@@ -32,18 +32,24 @@ def is_reference_divergence(info: pb.RunInfo) -> bool:
             and info.reference_flutter_frequency == 0)
 
 
+def per_mode(info: pb.RunInfo, field: str) -> tuple[float, ...] | None:
+    """A RunInfo's per-mode ``field`` (``reference_frequency``, ``reference_damping_ratio``):
+    its values when it holds one for every mode, None when it does not (absent)."""
+    values = getattr(info, field)
+    return tuple(values) if len(values) == len(info.modes) else None
+
+
 def run_description(info: pb.RunInfo) -> RunDescription:
     """A tracker's :class:`RunDescription` from a validated RunInfo; ``ValueError`` for one
     without a flight condition (:data:`~flutterscope.wire.codec.CONDITION_FIELDS` all 0)."""
-    n_modes = len(info.modes)
-    reference_frequency = np.asarray(info.reference_frequency, dtype=float)
-    reference_damping = np.asarray(info.reference_damping_ratio, dtype=float)
+    frequency, damping = (per_mode(info, field)
+                          for field in ("reference_frequency", "reference_damping_ratio"))
     return RunDescription(
         run_id=info.run_id,
         modes=tuple(info.modes),
         condition=run_condition(info),
-        reference_frequency=reference_frequency if reference_frequency.size == n_modes else None,
-        reference_damping_ratio=reference_damping if reference_damping.size == n_modes else None,
+        reference_frequency=None if frequency is None else np.array(frequency, dtype=float),
+        reference_damping_ratio=None if damping is None else np.array(damping, dtype=float),
         reference_flutter_dynamic_pressure=info.reference_flutter_dynamic_pressure
         if info.HasField("reference_flutter_dynamic_pressure")
         else None,
