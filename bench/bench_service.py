@@ -781,7 +781,7 @@ def throughput_table(info, arrays) -> None:
     :data:`N_DEFAULT_CADENCE` samples with predictions), where the lag-root estimates and the
     growing schedule's dense predictions all fall (:data:`RUN_START`).
     """
-    print(_throughput_header())
+    print(_THROUGHPUT_HEADER)
     for row in _throughput_cases():
         print(_throughput_row(info, arrays, *row), flush=True)
 
@@ -793,10 +793,11 @@ RUN_START = "start"
 WHOLE_RUN = "whole run"
 
 
-def _throughput_header() -> str:
-    return ("| runs | samples a run | part of the run | cadence | lags | samples/s (service) | "
-            "vs estimated | samples/s (bare zenoh, best of 3: all 3) | vs bare | goal |\n"
-            "|---|---|---|---|---|---|---|---|---|---|")
+#: The throughput table's header.
+_THROUGHPUT_HEADER = (
+    "| runs | samples a run | part of the run | cadence | lags | samples/s (service) | "
+    "vs estimated | samples/s (bare zenoh, best of 3: all 3) | vs bare | goal |\n"
+    "|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _throughput_cases() -> list[tuple]:
