@@ -29,10 +29,12 @@ def catches(pid: int, number: int) -> bool:
 
 @pytest.mark.parametrize(("command", "name", "status"), [
     (["record", "-o", "{tmp}/run.mcap"], "SIGINT", 130),
-    (["watch", "--viewer", "none"], "SIGTERM", 143),
+    (["watch", "--viewer", "none", "--record", "{tmp}/run.mcap"], "SIGTERM", 143),
 ])
 def test_a_signal_while_the_session_opens_ends_the_command_as_interrupted(tmp_path, command,
                                                                            name, status):
+    earlier = tmp_path / "run.mcap"
+    earlier.write_bytes(b"an earlier recording")
     argv = [FLUTTERSCOPE, *(part.format(tmp=tmp_path) for part in command),
             "--zenoh-role", "client", "--zenoh-port", str(free_port())]  # no router there
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -47,4 +49,5 @@ def test_a_signal_while_the_session_opens_ends_the_command_as_interrupted(tmp_pa
         process.kill()
     assert process.returncode == status, stderr[-2000:]
     assert "no zenoh router" not in stderr and "Traceback" not in stderr
-    assert not (tmp_path / "run.mcap").exists()  # nothing written for a run never recorded
+    # the session comes before the recording: an earlier file of that name is left alone
+    assert earlier.read_bytes() == b"an earlier recording"
